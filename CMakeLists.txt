@@ -1,0 +1,71 @@
+cmake_minimum_required(VERSION 3.25)
+project(cleave VERSION 0.1.0 LANGUAGES CXX)
+
+# cleave: brittle fracture of real triangle meshes.
+# Modules and their one-way dependencies:  mesh <- volume <- sim <- src (cleave::cleave, the CLI).
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(CLEAVE_BUILD_TESTS "Build the test suite" ON)
+option(CLEAVE_BUILD_BENCH "Build the Google Benchmark programs in bench/" ON)
+option(CLEAVE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+# Results must not depend on whether the compiler fuses a*b+c.
+add_compile_options(-ffp-contract=off -Wall -Wextra)
+if(CLEAVE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(assimp REQUIRED)
+find_package(CGAL REQUIRED)
+find_package(TBB REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+
+# The real meshes the tests and the demo use come from Debian packages: CGAL's data corpus ships as a
+# tarball (libcgal-demo) and is unpacked into the build tree; assimp's models are plain files.
+set(CLEAVE_CGAL_DATA_TARBALL "/usr/share/doc/libcgal-dev/data.tar.gz" CACHE FILEPATH "CGAL data corpus")
+set(CLEAVE_ASSIMP_MODELS "/usr/share/assimp/models" CACHE PATH "assimp test models")
+set(CLEAVE_CGAL_MESHES "${CMAKE_BINARY_DIR}/corpus/cgal/data/meshes")
+if(EXISTS "${CLEAVE_CGAL_DATA_TARBALL}" AND NOT EXISTS "${CLEAVE_CGAL_MESHES}/bunny00.off")
+  file(ARCHIVE_EXTRACT INPUT "${CLEAVE_CGAL_DATA_TARBALL}" DESTINATION "${CMAKE_BINARY_DIR}/corpus/cgal"
+       PATTERNS "data/meshes/*")
+endif()
+if(NOT EXISTS "${CLEAVE_CGAL_MESHES}/bunny00.off")
+  message(WARNING "CGAL mesh corpus not found (install libcgal-demo); corpus tests and the demo will fail")
+endif()
+
+add_subdirectory(mesh)
+add_subdirectory(volume)
+add_subdirectory(sim)
+add_subdirectory(src)
+
+if(CLEAVE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(CLEAVE_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+# Package config so that find_package(cleave) works from another project.
+install(EXPORT cleaveTargets NAMESPACE cleave:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cleave)
+configure_package_config_file(src/cleaveConfig.cmake.in ${CMAKE_BINARY_DIR}/cleaveConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cleave)
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/cleaveConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/cleaveConfig.cmake ${CMAKE_BINARY_DIR}/cleaveConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cleave)

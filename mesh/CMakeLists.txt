@@ -1,0 +1,19 @@
+# cleave::mesh: mesh types, IO, diagnostics, repair, mass properties (later: Voronoi cells, BSP, clipping).
+add_library(cleave_mesh STATIC
+  src/triangle_mesh.cpp
+  src/polygon.cpp
+  src/off_reader.cpp
+  src/load.cpp
+  src/save.cpp
+  src/diagnostics.cpp
+  src/self_intersections.cpp
+  src/repair.cpp
+  src/mass_properties.cpp)
+add_library(cleave::mesh ALIAS cleave_mesh)
+set_target_properties(cleave_mesh PROPERTIES EXPORT_NAME mesh OUTPUT_NAME cleave_mesh)
+target_include_directories(cleave_mesh PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(cleave_mesh PUBLIC Eigen3::Eigen
+                                  PRIVATE assimp::assimp CGAL::CGAL TBB::tbb nlohmann_json::nlohmann_json)
+install(TARGETS cleave_mesh EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -1,0 +1,83 @@
+/// @file io.hpp
+/// @brief Reading meshes of any format assimp knows (plus cleave's own OFF reader), writing OBJ, PLY,
+///        STL and binary glTF, always atomically.
+#pragma once
+
+#include <cleave/mesh/result.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <filesystem>
+#include <functional>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace cleave::mesh {
+
+/// A named part of the loaded scene (one assimp mesh instance, or the whole OFF file).
+struct MeshPart {
+  std::string name;
+  std::uint32_t first_triangle = 0; ///< index into TriangleMesh::triangles right after loading
+  std::uint32_t triangle_count = 0;
+};
+
+/// What the reader found and did. Nothing is changed silently: every dropped or merged item is counted.
+struct LoadReport {
+  std::string reader;                     ///< "cleave-off" or "assimp"
+  std::string format;                     ///< file extension or assimp's format id
+  std::size_t faces_read = 0;             ///< faces in the file (polygons count once)
+  std::size_t polygons_triangulated = 0;  ///< faces with more than three corners, split into triangles
+  std::size_t non_surface_faces_skipped = 0; ///< points and lines, which carry no surface
+  std::size_t exact_duplicates_merged = 0;   ///< vertices at bit-identical positions, merged into one
+  std::vector<MeshPart> parts;
+  std::vector<std::string> notes;         ///< anything else worth telling the user
+};
+
+struct LoadOptions {
+  /// Merge vertices with bit-identical coordinates. Most formats split a vertex wherever its normal or
+  /// UV changes, and cleave keeps positions only, so without this a closed OBJ would look open.
+  /// It never moves a vertex.
+  bool merge_exact_duplicates = true;
+  /// Refuse files with more triangles than this (guards against hostile headers).
+  std::size_t max_triangles = std::size_t(1) << 28;
+};
+
+struct LoadedMesh {
+  TriangleMesh mesh;
+  LoadReport report;
+};
+
+/// Load a triangle mesh from `path`: every mesh of every scene node, with node transforms applied.
+///
+/// `.off` files are read by cleave's own OFF reader (OFF, COFF, NOFF, CNOFF, STOFF, 4OFF headers,
+/// counts on the header line, comments, colours, polygons); everything else goes through assimp.
+/// Source ids: for OFF, the polygon's index in the file; for assimp, the triangle's index after
+/// assimp's triangulation, counted over the scene's meshes in node order.
+///
+/// @return the mesh, or an error (NotFound, UnsupportedFormat, ParseError, EmptyMesh,
+///         NonFiniteInput) whose message starts with the path.
+Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions& options = {});
+
+/// Parse OFF text from a stream. `name` is used in error messages. Exposed for tests and pipes.
+Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const LoadOptions& options = {});
+
+enum class MeshFormat { Obj, Ply, Stl, Glb };
+
+/// The format an extension names (.obj .ply .stl .glb, case-insensitive), or an UnsupportedFormat error.
+Result<MeshFormat> formatFromExtension(const std::filesystem::path& path);
+
+/// Write `mesh` to `path` in `format`. Coordinates are written at full double precision for OBJ and
+/// PLY; STL and glTF store 32-bit floats by specification. The file is written to a temporary name in
+/// the same folder and renamed, so a failure never leaves a half-written file at `path`.
+/// @return IoError on failure (the message names the path), EmptyMesh for a mesh with no triangles.
+Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format);
+
+/// As above with the format taken from the extension.
+Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path);
+
+/// Write a file atomically: `write` fills a stream opened on a temporary file next to `path`; when it
+/// returns true and the stream is good, the temporary file is renamed to `path`, else it is removed.
+/// Creates missing parent folders. Used for every file cleave writes.
+Status writeFileAtomically(const std::filesystem::path& path, const std::function<bool(std::ostream&)>& write);
+
+} // namespace cleave::mesh

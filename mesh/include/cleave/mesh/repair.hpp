@@ -1,0 +1,57 @@
+/// @file repair.hpp
+/// @brief Repair that never changes the shape beyond the weld tolerance: weld, drop degenerate and
+///        duplicate triangles, orient every component consistently and outward.
+#pragma once
+
+#include <cleave/mesh/result.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <string>
+#include <vector>
+
+namespace cleave::mesh {
+
+struct RepairOptions {
+  bool weld = true;                ///< merge vertices within the weld distance
+  bool drop_degenerate = true;     ///< remove needles and caps, splitting the neighbour at T-junctions
+  bool drop_duplicates = true;     ///< remove repeated triangles
+  bool orient = true;              ///< make orientation consistent and outward per component
+  bool drop_unreferenced = true;   ///< remove vertices no triangle uses
+  /// Weld distance relative to the bounding-box diagonal (default RelativeTolerance::kWeld).
+  double weld_relative = -1;
+};
+
+/// What the repair changed. Every change is counted; `actions` says it in words.
+struct RepairReport {
+  std::size_t vertices_welded = 0;
+  double max_vertex_shift = 0; ///< largest distance a vertex moved (length units), <= weld distance
+  std::size_t collapsed_triangles_dropped = 0; ///< two corners welded into one
+  std::size_t degenerate_triangles_dropped = 0;
+  std::size_t tjunction_splits = 0;  ///< neighbours split where a dropped needle's middle corner lay
+  std::size_t duplicate_triangles_dropped = 0;
+  std::size_t triangles_flipped = 0; ///< orientation changed
+  std::size_t components = 0;
+  std::size_t components_inverted = 0;    ///< whole components turned inside out (e.g. head.off)
+  std::size_t components_nested = 0;      ///< closed components found inside another (cavities)
+  std::size_t orientation_conflicts = 0;  ///< edges left inconsistent (non-orientable surfaces)
+  std::size_t unreferenced_vertices_dropped = 0;
+  double weld_tolerance = 0;
+  std::vector<std::string> actions;
+  bool changed() const { return !actions.empty(); }
+};
+
+struct RepairedMesh {
+  TriangleMesh mesh;
+  RepairReport report;
+};
+
+/// Repair `mesh` (see RepairOptions). Source ids travel with their triangles; triangles added by
+/// T-junction splits keep the id of the triangle they were split from.
+///
+/// Outward means: for every closed component, positive enclosed volume, or negative when it lies inside
+/// another closed component (an inner wall of a cavity). Open components are turned so that their
+/// signed volume about their own bounding-box centre is positive.
+/// @return InvalidArgument when the mesh is structurally invalid (bad index, non-finite coordinate).
+Result<RepairedMesh> repair(const TriangleMesh& mesh, const RepairOptions& options = {});
+
+} // namespace cleave::mesh

@@ -1,0 +1,68 @@
+/// @file result.hpp
+/// @brief Expected failures as values: `Status` and `Result<T>`.
+///
+/// cleave's core throws no exceptions for bad input. An operation that can fail on the data it is
+/// given returns a `Status` (or a `Result<T>` that holds either a value or a `Status`). The message is
+/// one line that names the file (where there is one) and the problem, fit to print as is.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <utility>
+#include <variant>
+
+namespace cleave {
+
+/// What went wrong, in categories a caller can branch on.
+enum class ErrorCode {
+  Ok = 0,
+  NotFound,         ///< The file does not exist or cannot be opened.
+  UnsupportedFormat,///< No reader or writer for this format.
+  ParseError,       ///< The file is malformed or truncated.
+  EmptyMesh,        ///< The input holds no usable triangle.
+  NonFiniteInput,   ///< A coordinate or parameter is NaN or infinite.
+  InvalidArgument,  ///< A parameter is out of its documented range.
+  IoError,          ///< Writing failed (disk full, permissions, ...).
+  Degenerate,       ///< The geometry cannot support the operation (zero volume, ...).
+};
+
+/// Success, or an error code with a one-line message.
+class Status {
+public:
+  Status() = default;
+  Status(ErrorCode code, std::string message) : code_(code), message_(std::move(message)) {}
+  static Status ok() { return {}; }
+
+  bool isOk() const { return code_ == ErrorCode::Ok; }
+  explicit operator bool() const { return isOk(); }
+  ErrorCode code() const { return code_; }
+  const std::string& message() const { return message_; }
+
+private:
+  ErrorCode code_ = ErrorCode::Ok;
+  std::string message_;
+};
+
+/// Either a value of type T or a failed Status.
+template <class T> class Result {
+public:
+  Result(T value) : state_(std::move(value)) {}
+  Result(Status status) : state_(std::move(status)) {}
+  Result(ErrorCode code, std::string message) : state_(Status(code, std::move(message))) {}
+
+  bool isOk() const { return std::holds_alternative<T>(state_); }
+  explicit operator bool() const { return isOk(); }
+  /// Precondition: isOk().
+  T& value() & { return std::get<T>(state_); }
+  const T& value() const& { return std::get<T>(state_); }
+  T&& value() && { return std::get<T>(std::move(state_)); }
+  T* operator->() { return &value(); }
+  const T* operator->() const { return &value(); }
+  /// The failure; an Ok status when the result holds a value.
+  Status status() const { return isOk() ? Status::ok() : std::get<Status>(state_); }
+
+private:
+  std::variant<T, Status> state_;
+};
+
+} // namespace cleave

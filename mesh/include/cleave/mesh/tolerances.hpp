@@ -1,0 +1,43 @@
+/// @file tolerances.hpp
+/// @brief Every geometric tolerance of the mesh stage, in one place, relative to the object's size.
+///
+/// A tolerance is never a bare literal in the code: it is one of the relative factors below, scaled by
+/// the bounding-box diagonal of the object it applies to (Manifold's habit: each body carries its own
+/// epsilon).
+#pragma once
+
+#include <cleave/mesh/triangle_mesh.hpp>
+
+namespace cleave::mesh {
+
+/// Relative factors (dimensionless, multiplied by the bounding-box diagonal).
+struct RelativeTolerance {
+  /// Two vertices closer than this are the same point (weld, duplicate-vertex diagnostics).
+  /// 1e-6 is above the rounding of coordinates written with 7 significant digits, the usual worst case
+  /// in real files, and far below any feature a fracture tool must keep.
+  static constexpr double kWeld = 1e-6;
+  /// A triangle whose height over its longest edge is below this is degenerate (a needle or a cap).
+  /// Equal to the weld distance: dropping such a triangle moves the surface by less than a weld does.
+  static constexpr double kDegenerateHeight = kWeld;
+  /// Volumes below this fraction of the bounding-box volume count as zero (mass properties, orientation).
+  static constexpr double kZeroVolume = 1e-12;
+};
+
+/// Absolute tolerances of one object, derived from its bounding box.
+struct Tolerances {
+  double weld = 0;              ///< length units
+  double degenerate_height = 0; ///< length units
+  double zero_volume = 0;       ///< length³
+
+  /// Precondition: a non-empty box. A box of zero size yields zero tolerances (every comparison exact).
+  static Tolerances forBounds(const Aabb& box) {
+    const double d = box.diagonal();
+    Tolerances t;
+    t.weld = RelativeTolerance::kWeld * d;
+    t.degenerate_height = RelativeTolerance::kDegenerateHeight * d;
+    t.zero_volume = RelativeTolerance::kZeroVolume * d * d * d;
+    return t;
+  }
+};
+
+} // namespace cleave::mesh

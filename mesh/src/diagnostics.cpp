@@ -1,0 +1,128 @@
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/tolerances.hpp>
+
+#include "edges.hpp"
+
+#include <cmath>
+#include <unordered_map>
+
+namespace cleave::mesh {
+
+std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double weld) {
+  std::vector<std::uint32_t> rep(vertices.size());
+  std::iota(rep.begin(), rep.end(), 0u);
+  if (vertices.empty()) return rep;
+  Aabb box;
+  for (const Vec3& p : vertices) box.extend(p);
+  // Cells of the weld size: a vertex can only weld to representatives in its own or the 26 adjacent
+  // cells. A zero weld distance still merges bit-identical points (cell size 1 over the box's size).
+  const double cell = weld > 0 ? weld : std::max(box.diagonal(), 1.0);
+  auto cellOf = [&](const Vec3& p) {
+    return Eigen::Array3d(((p - box.min) / cell).array().floor()).cast<std::int64_t>().eval();
+  };
+  auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
+    return static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^ static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
+           static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ull;
+  };
+  std::unordered_multimap<std::uint64_t, std::uint32_t> grid;
+  grid.reserve(vertices.size());
+  const double weld2 = weld * weld;
+  for (std::uint32_t i = 0; i < vertices.size(); ++i) {
+    const auto c = cellOf(vertices[i]);
+    std::uint32_t best = i;
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto range = grid.equal_range(key(c[0] + dx, c[1] + dy, c[2] + dz));
+          for (auto it = range.first; it != range.second; ++it)
+            if (it->second < best && (vertices[it->second] - vertices[i]).squaredNorm() <= weld2) best = it->second;
+        }
+    rep[i] = best;
+    if (best == i) grid.emplace(key(c[0], c[1], c[2]), i);
+  }
+  return rep;
+}
+
+MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& options) {
+  MeshDiagnostics d;
+  d.vertices = mesh.vertexCount();
+  d.triangles = mesh.triangleCount();
+  d.bounds = referencedBounds(mesh);
+  if (mesh.triangles.empty()) {
+    d.unreferenced_vertices = d.vertices;
+    return d;
+  }
+  const Tolerances tol = Tolerances::forBounds(d.bounds);
+  d.weld_tolerance = tol.weld;
+
+  std::vector<char> referenced(mesh.vertexCount(), 0);
+  detail::DisjointSets vertex_sets(mesh.vertexCount());
+  for (const Triangle& t : mesh.triangles) {
+    for (std::uint32_t v : t) referenced[v] = 1;
+    vertex_sets.unite(t[0], t[1]);
+    vertex_sets.unite(t[1], t[2]);
+  }
+  for (std::uint32_t v = 0; v < mesh.vertexCount(); ++v) {
+    if (!referenced[v]) ++d.unreferenced_vertices;
+    else if (vertex_sets.find(v) == v) ++d.components;
+  }
+
+  // Edges: boundary, non-manifold, inconsistent; and corner fans for non-manifold vertices.
+  const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(mesh.triangles);
+  detail::DisjointSets corners(mesh.triangleCount() * 3);
+  auto cornerOf = [&](std::uint32_t t, std::uint32_t v) {
+    const Triangle& tri = mesh.triangles[t];
+    return 3 * t + (tri[0] == v ? 0 : tri[1] == v ? 1 : 2);
+  };
+  detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
+    const std::size_t n = last - first;
+    if (n == 1) ++d.boundary_edges;
+    else if (n >= 3) ++d.nonmanifold_edges;
+    else if (uses[first].forward == uses[first + 1].forward) ++d.inconsistent_edges;
+    for (std::size_t k = first + 1; k < last; ++k) {
+      corners.unite(cornerOf(uses[first].triangle, uses[first].lo), cornerOf(uses[k].triangle, uses[k].lo));
+      corners.unite(cornerOf(uses[first].triangle, uses[first].hi), cornerOf(uses[k].triangle, uses[k].hi));
+    }
+  });
+  std::vector<std::uint32_t> fan(mesh.vertexCount(), std::numeric_limits<std::uint32_t>::max());
+  std::vector<char> pinched(mesh.vertexCount(), 0);
+  for (std::uint32_t t = 0; t < mesh.triangleCount(); ++t)
+    for (int k = 0; k < 3 && !detail::isCollapsed(mesh.triangles[t]); ++k) {
+      const std::uint32_t v = mesh.triangles[t][k];
+      const std::uint32_t root = corners.find(3 * t + k);
+      if (fan[v] == std::numeric_limits<std::uint32_t>::max()) fan[v] = root;
+      else if (fan[v] != root) pinched[v] = 1;
+    }
+  for (char p : pinched) d.nonmanifold_vertices += p;
+
+  // Degenerate and duplicate triangles.
+  std::vector<std::array<std::uint32_t, 3>> keys;
+  keys.reserve(mesh.triangleCount());
+  for (const Triangle& t : mesh.triangles) {
+    if (detail::triangleHeight(mesh.vertices, t) <= tol.degenerate_height) ++d.degenerate_triangles;
+    std::array<std::uint32_t, 3> k = t;
+    std::sort(k.begin(), k.end());
+    keys.push_back(k);
+  }
+  std::sort(keys.begin(), keys.end());
+  for (std::size_t i = 1; i < keys.size(); ++i)
+    if (keys[i] == keys[i - 1]) ++d.duplicate_triangles;
+
+  const std::vector<std::uint32_t> rep = weldMap(mesh.vertices, tol.weld);
+  for (std::uint32_t v = 0; v < rep.size(); ++v)
+    if (rep[v] != v) ++d.duplicate_vertices;
+
+  if (options.check_self_intersections) {
+    d.self_intersection_checked = true;
+    d.self_intersecting_pairs = selfIntersections(mesh, tol.weld).size();
+    d.self_intersecting = d.self_intersecting_pairs > 0;
+  }
+  d.closed = d.boundary_edges == 0 && d.nonmanifold_edges == 0;
+  d.oriented = d.inconsistent_edges == 0;
+  d.signed_volume = signedVolume(mesh);
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) d.surface_area += 0.5 * doubleAreaVector(mesh, t).norm();
+  return d;
+}
+
+} // namespace cleave::mesh

@@ -1,0 +1,78 @@
+// Internal: the undirected edges of a triangle mesh, grouped, with the triangles that use them.
+#pragma once
+
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <vector>
+
+namespace cleave::mesh::detail {
+
+/// One use of an undirected edge {lo, hi} by a triangle; `forward` when the triangle runs lo -> hi.
+struct EdgeUse {
+  std::uint32_t lo, hi, triangle;
+  bool forward;
+};
+
+inline bool isCollapsed(const Triangle& t) { return t[0] == t[1] || t[1] == t[2] || t[0] == t[2]; }
+
+/// All edge uses sorted by (lo, hi, triangle), so the uses of one edge are adjacent. Collapsed
+/// triangles (two equal indices) have no edges. Deterministic.
+inline std::vector<EdgeUse> sortedEdgeUses(const std::vector<Triangle>& triangles) {
+  std::vector<EdgeUse> uses;
+  uses.reserve(triangles.size() * 3);
+  for (std::uint32_t t = 0; t < triangles.size(); ++t) {
+    if (isCollapsed(triangles[t])) continue;
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t a = triangles[t][k], b = triangles[t][(k + 1) % 3];
+      uses.push_back({std::min(a, b), std::max(a, b), t, a < b});
+    }
+  }
+  std::sort(uses.begin(), uses.end(), [](const EdgeUse& x, const EdgeUse& y) {
+    return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.triangle < y.triangle;
+  });
+  return uses;
+}
+
+/// Calls f(first, last) for each run of uses of the same edge.
+template <class F> void forEachEdge(const std::vector<EdgeUse>& uses, F&& f) {
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i + 1;
+    while (j < uses.size() && uses[j].lo == uses[i].lo && uses[j].hi == uses[i].hi) ++j;
+    f(i, j);
+    i = j;
+  }
+}
+
+/// Union-find with path halving; deterministic (the smaller root wins).
+class DisjointSets {
+public:
+  explicit DisjointSets(std::size_t n) : parent_(n) { std::iota(parent_.begin(), parent_.end(), 0u); }
+  std::uint32_t find(std::uint32_t x) {
+    while (parent_[x] != x) x = parent_[x] = parent_[parent_[x]];
+    return x;
+  }
+  void unite(std::uint32_t a, std::uint32_t b) {
+    a = find(a);
+    b = find(b);
+    if (a == b) return;
+    if (a < b) std::swap(a, b);
+    parent_[a] = b;
+  }
+
+private:
+  std::vector<std::uint32_t> parent_;
+};
+
+/// Height of triangle t over its longest edge (length units); 0 for a collapsed triangle.
+inline double triangleHeight(const std::vector<Vec3>& v, const Triangle& t) {
+  if (isCollapsed(t)) return 0;
+  const Vec3 &a = v[t[0]], &b = v[t[1]], &c = v[t[2]];
+  const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+  if (!(longest > 0)) return 0;
+  return (b - a).cross(c - a).norm() / longest;
+}
+
+} // namespace cleave::mesh::detail

@@ -1,0 +1,313 @@
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/mesh/tolerances.hpp>
+
+#include "edges.hpp"
+#include <cleave/mesh/solid_angle.hpp>
+
+#include <cmath>
+#include <deque>
+#include <map>
+#include <numbers>
+#include <sstream>
+
+namespace cleave::mesh {
+
+namespace {
+
+std::string count(std::size_t n, const char* what) {
+  return std::to_string(n) + " " + what;
+}
+
+// Drops triangles whose flag is set, keeping the order (and source ids) of the rest.
+void dropTriangles(TriangleMesh& m, const std::vector<char>& drop) {
+  std::size_t w = 0;
+  for (std::size_t t = 0; t < m.triangles.size(); ++t)
+    if (!drop[t]) {
+      m.triangles[w] = m.triangles[t];
+      m.source[w++] = m.source[t];
+    }
+  m.triangles.resize(w);
+  m.source.resize(w);
+}
+
+// Removes degenerate triangles (height over the longest edge at most `tol`). A needle whose middle
+// corner c lies on the long edge (a, b) leaves a T-junction; the neighbours across (a, b) are split at c
+// so the surface stays closed. Returns {dropped, splits}.
+std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol) {
+  std::size_t dropped = 0, splits = 0;
+  constexpr int kMaxPasses = 16; // each pass resolves every needle whose neighbours it did not touch
+  for (int pass = 0; pass < kMaxPasses; ++pass) {
+    std::vector<char> degenerate(m.triangles.size(), 0);
+    bool any = false;
+    for (std::size_t t = 0; t < m.triangles.size(); ++t)
+      if (detail::triangleHeight(m.vertices, m.triangles[t]) <= tol) degenerate[t] = any = 1;
+    if (!any) break;
+    const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
+    auto usesOf = [&](std::uint32_t a, std::uint32_t b) {
+      const std::uint32_t lo = std::min(a, b), hi = std::max(a, b);
+      auto it = std::lower_bound(uses.begin(), uses.end(), std::make_pair(lo, hi), [](const detail::EdgeUse& u, const std::pair<std::uint32_t, std::uint32_t>& k) {
+        return u.lo != k.first ? u.lo < k.first : u.hi < k.second;
+      });
+      auto end = it;
+      while (end != uses.end() && end->lo == lo && end->hi == hi) ++end;
+      return std::make_pair(it, end);
+    };
+    std::vector<char> touched(m.triangles.size(), 0), drop(m.triangles.size(), 0);
+    const std::size_t original = m.triangles.size();
+    bool deferred = false;
+    for (std::size_t t = 0; t < original; ++t) {
+      if (!degenerate[t]) continue;
+      const Triangle tri = m.triangles[t];
+      if (detail::isCollapsed(tri)) {
+        drop[t] = 1;
+        continue;
+      }
+      // The longest edge (a, b) and the corner c opposite it.
+      int k = 0;
+      double longest = -1;
+      for (int e = 0; e < 3; ++e) {
+        const double len = (m.vertices[tri[(e + 1) % 3]] - m.vertices[tri[e]]).squaredNorm();
+        if (len > longest) longest = len, k = e;
+      }
+      const std::uint32_t a = tri[k], b = tri[(k + 1) % 3], c = tri[(k + 2) % 3];
+      auto [first, last] = usesOf(a, b);
+      bool blocked = false;
+      for (auto u = first; u != last; ++u)
+        if (u->triangle != t && (touched[u->triangle] || (u->triangle < original && drop[u->triangle]))) blocked = true;
+      if (blocked || touched[t]) {
+        deferred = true; // a neighbour changed in this pass: resolve this needle in the next one
+        continue;
+      }
+      for (auto u = first; u != last; ++u) {
+        const std::uint32_t n = u->triangle;
+        if (n == t || degenerate[n]) continue;
+        // Split neighbour n = (x, y, d), which contains the edge {a, b}, at c, keeping its winding.
+        Triangle nt = m.triangles[n];
+        int i = 0;
+        while (!((nt[i] == a && nt[(i + 1) % 3] == b) || (nt[i] == b && nt[(i + 1) % 3] == a))) ++i;
+        const std::uint32_t x = nt[i], y = nt[(i + 1) % 3], d = nt[(i + 2) % 3];
+        m.triangles[n] = {x, c, d};
+        m.triangles.push_back({c, y, d});
+        m.source.push_back(m.source[n]);
+        touched[n] = 1;
+        touched.push_back(1);
+        drop.push_back(0);
+        ++splits;
+      }
+      drop[t] = 1;
+      touched[t] = 1;
+    }
+    for (char x : drop) dropped += x;
+    dropTriangles(m, drop);
+    if (!deferred) break;
+  }
+  // Whatever is still degenerate after the passes (cycles of needles) is dropped without a split.
+  std::vector<char> drop(m.triangles.size(), 0);
+  for (std::size_t t = 0; t < m.triangles.size(); ++t)
+    if (detail::triangleHeight(m.vertices, m.triangles[t]) <= tol) drop[t] = 1, ++dropped;
+  dropTriangles(m, drop);
+  return {dropped, splits};
+}
+
+std::size_t removeDuplicateTriangles(TriangleMesh& m) {
+  std::vector<std::pair<std::array<std::uint32_t, 3>, std::uint32_t>> keys(m.triangles.size());
+  for (std::uint32_t t = 0; t < m.triangles.size(); ++t) {
+    keys[t] = {m.triangles[t], t};
+    std::sort(keys[t].first.begin(), keys[t].first.end());
+  }
+  std::sort(keys.begin(), keys.end());
+  std::vector<char> drop(m.triangles.size(), 0);
+  std::size_t n = 0;
+  for (std::size_t i = 1; i < keys.size(); ++i)
+    if (keys[i].first == keys[i - 1].first) drop[keys[i].second] = 1, ++n; // keeps the first in file order
+  dropTriangles(m, drop);
+  return n;
+}
+
+struct Orientation {
+  std::size_t patches = 0, flipped = 0, inverted = 0, nested = 0, conflicts = 0;
+};
+
+// Orients each patch (triangles connected through edges with exactly two triangles) consistently, then
+// turns each patch outward: closed patches by their enclosed volume and nesting depth, open ones by
+// their signed volume about their own box centre.
+Orientation orient(TriangleMesh& m) {
+  Orientation out;
+  const std::size_t nt = m.triangles.size();
+  const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
+  // Adjacency through manifold edges: neighbour and whether both run the edge the same way.
+  std::vector<std::vector<std::pair<std::uint32_t, bool>>> adj(nt);
+  std::vector<char> closed_edge_ok(nt, 1); // false once a triangle has a boundary or non-manifold edge
+  detail::forEachEdge(uses, [&](std::size_t f, std::size_t l) {
+    if (l - f == 2) {
+      const bool same = uses[f].forward == uses[f + 1].forward;
+      adj[uses[f].triangle].push_back({uses[f + 1].triangle, same});
+      adj[uses[f + 1].triangle].push_back({uses[f].triangle, same});
+    } else {
+      for (std::size_t k = f; k < l; ++k) closed_edge_ok[uses[k].triangle] = 0;
+    }
+  });
+  constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+  std::vector<std::uint32_t> patch(nt, kNone);
+  std::vector<char> flip(nt, 0);
+  std::vector<std::vector<std::uint32_t>> members;
+  std::vector<char> patch_closed;
+  for (std::uint32_t seed = 0; seed < nt; ++seed) {
+    if (patch[seed] != kNone || detail::isCollapsed(m.triangles[seed])) continue;
+    const std::uint32_t id = static_cast<std::uint32_t>(members.size());
+    members.emplace_back();
+    patch_closed.push_back(1);
+    std::deque<std::uint32_t> queue{seed};
+    patch[seed] = id;
+    while (!queue.empty()) {
+      const std::uint32_t t = queue.front();
+      queue.pop_front();
+      members[id].push_back(t);
+      if (!closed_edge_ok[t]) patch_closed[id] = 0;
+      for (auto [n, same] : adj[t]) {
+        const char want = flip[t] ^ (same ? 1 : 0);
+        if (patch[n] == kNone) {
+          patch[n] = id;
+          flip[n] = want;
+          queue.push_back(n);
+        } else if (patch[n] == id && flip[n] != want && t < n) {
+          ++out.conflicts; // non-orientable (a Möbius-like patch): this edge stays inconsistent
+        }
+      }
+    }
+  }
+  out.patches = members.size();
+  // Apply the relative orientation, then measure each patch.
+  for (std::uint32_t t = 0; t < nt; ++t)
+    if (flip[t]) std::swap(m.triangles[t][1], m.triangles[t][2]);
+  std::vector<double> volume(members.size(), 0);
+  std::vector<Aabb> box(members.size());
+  for (std::size_t p = 0; p < members.size(); ++p) {
+    for (std::uint32_t t : members[p])
+      for (std::uint32_t v : m.triangles[t]) box[p].extend(m.vertices[v]);
+    const Vec3 o = box[p].center();
+    for (std::uint32_t t : members[p]) {
+      const Triangle& tri = m.triangles[t];
+      volume[p] += (m.vertices[tri[0]] - o).dot((m.vertices[tri[1]] - o).cross(m.vertices[tri[2]] - o)) / 6.0;
+    }
+  }
+  // Nesting depth of closed patches: how many other closed patches contain this one. Containment needs
+  // a box inside the other's box, no shared vertex, and sample corners with |winding number| > 1/2.
+  detail::DisjointSets linked(m.vertices.size());
+  for (const Triangle& t : m.triangles) linked.unite(t[0], t[1]), linked.unite(t[1], t[2]);
+  std::vector<int> depth(members.size(), 0);
+  constexpr std::size_t kNestingSamples = 5; // corners tested per patch pair
+  for (std::size_t a = 0; a < members.size(); ++a) {
+    if (!patch_closed[a]) continue;
+    for (std::size_t b = 0; b < members.size(); ++b) {
+      if (a == b || !patch_closed[b]) continue;
+      if ((box[a].min.array() < box[b].min.array()).any() || (box[a].max.array() > box[b].max.array()).any()) continue;
+      if (linked.find(m.triangles[members[a][0]][0]) == linked.find(m.triangles[members[b][0]][0])) continue;
+      bool inside = true;
+      for (std::size_t s = 0; s < kNestingSamples && inside; ++s) {
+        const Vec3& q = m.vertices[m.triangles[members[a][s * members[a].size() / kNestingSamples]][0]];
+        double omega = 0;
+        for (std::uint32_t t : members[b]) {
+          const Triangle& tri = m.triangles[t];
+          omega += solidAngle(m.vertices[tri[0]] - q, m.vertices[tri[1]] - q, m.vertices[tri[2]] - q);
+        }
+        inside = std::abs(omega) > 2.0 * std::numbers::pi; // |winding number| > 1/2
+      }
+      if (inside) ++depth[a];
+    }
+  }
+  for (std::size_t p = 0; p < members.size(); ++p) {
+    const bool want_positive = depth[p] % 2 == 0;
+    if (depth[p] > 0) ++out.nested;
+    if ((volume[p] > 0) == want_positive || volume[p] == 0) continue;
+    ++out.inverted;
+    for (std::uint32_t t : members[p]) {
+      std::swap(m.triangles[t][1], m.triangles[t][2]);
+      flip[t] ^= 1;
+    }
+  }
+  for (char f : flip) out.flipped += f;
+  return out;
+}
+
+} // namespace
+
+Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& options) {
+  if (!isStructurallyValid(input))
+    return {ErrorCode::InvalidArgument, "repair: the mesh has out-of-range indices, non-finite coordinates or missing source ids"};
+  RepairedMesh out;
+  TriangleMesh& m = out.mesh;
+  m = input;
+  RepairReport& r = out.report;
+  const Aabb bounds = referencedBounds(m);
+  Tolerances tol = Tolerances::forBounds(bounds);
+  if (options.weld_relative >= 0) tol.weld = tol.degenerate_height = options.weld_relative * bounds.diagonal();
+  r.weld_tolerance = tol.weld;
+
+  if (options.weld) {
+    const std::vector<std::uint32_t> rep = weldMap(m.vertices, tol.weld);
+    for (std::uint32_t v = 0; v < rep.size(); ++v)
+      if (rep[v] != v) {
+        ++r.vertices_welded;
+        r.max_vertex_shift = std::max(r.max_vertex_shift, (m.vertices[v] - m.vertices[rep[v]]).norm());
+      }
+    for (Triangle& t : m.triangles)
+      for (std::uint32_t& v : t) v = rep[v];
+    std::vector<char> drop(m.triangles.size(), 0);
+    for (std::size_t t = 0; t < m.triangles.size(); ++t)
+      if (detail::isCollapsed(m.triangles[t])) drop[t] = 1, ++r.collapsed_triangles_dropped;
+    dropTriangles(m, drop);
+    if (r.vertices_welded)
+      r.actions.push_back("welded " + count(r.vertices_welded, "vertices") + " within " + std::to_string(tol.weld) +
+                          " (largest move " + std::to_string(r.max_vertex_shift) + ")");
+    if (r.collapsed_triangles_dropped)
+      r.actions.push_back("dropped " + count(r.collapsed_triangles_dropped, "triangles") + " collapsed by the weld");
+  }
+  if (options.drop_degenerate) {
+    auto [dropped, splits] = removeDegenerate(m, tol.degenerate_height);
+    r.degenerate_triangles_dropped = dropped;
+    r.tjunction_splits = splits;
+    if (dropped)
+      r.actions.push_back("dropped " + count(dropped, "degenerate triangles") +
+                          (splits ? ", splitting " + count(splits, "neighbours") + " at the T-junctions they left" : std::string()));
+  }
+  if (options.drop_duplicates) {
+    r.duplicate_triangles_dropped = removeDuplicateTriangles(m);
+    if (r.duplicate_triangles_dropped) r.actions.push_back("dropped " + count(r.duplicate_triangles_dropped, "duplicate triangles"));
+  }
+  if (options.orient) {
+    const Orientation o = orient(m);
+    r.components = o.patches;
+    r.triangles_flipped = o.flipped;
+    r.components_inverted = o.inverted;
+    r.components_nested = o.nested;
+    r.orientation_conflicts = o.conflicts;
+    if (o.flipped)
+      r.actions.push_back("flipped " + count(o.flipped, "triangles") + " to orient " + count(o.patches, "patches") +
+                          " consistently and outward (" + count(o.inverted, "patches") + " were inside out)");
+    if (o.nested) r.actions.push_back("kept " + count(o.nested, "closed patches") + " facing inward: they bound cavities");
+    if (o.conflicts) r.actions.push_back("left " + count(o.conflicts, "edges") + " inconsistent: their patch is not orientable");
+  }
+  if (options.drop_unreferenced) {
+    std::vector<std::uint32_t> remap(m.vertices.size(), std::numeric_limits<std::uint32_t>::max());
+    std::vector<Vec3> kept;
+    for (Triangle& t : m.triangles)
+      for (std::uint32_t& v : t) {
+        if (remap[v] == std::numeric_limits<std::uint32_t>::max()) {
+          remap[v] = static_cast<std::uint32_t>(kept.size());
+          kept.push_back(m.vertices[v]);
+        }
+        v = remap[v];
+      }
+    // Welded-away vertices are not counted again here.
+    r.unreferenced_vertices_dropped = m.vertices.size() - kept.size() - r.vertices_welded;
+    m.vertices = std::move(kept);
+    if (r.unreferenced_vertices_dropped)
+      r.actions.push_back("dropped " + count(r.unreferenced_vertices_dropped, "unreferenced vertices"));
+  }
+  return out;
+}
+
+} // namespace cleave::mesh

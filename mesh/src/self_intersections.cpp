@@ -1,0 +1,90 @@
+// Self-intersection search: CGAL's box intersection for candidate pairs, exact predicates to decide.
+// Kept in its own translation unit because CGAL headers compile slowly.
+#include <cleave/mesh/diagnostics.hpp>
+
+#include "edges.hpp"
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/box_intersection_d.h>
+#include <CGAL/intersections.h>
+
+#include <tbb/parallel_for.h>
+
+namespace cleave::mesh {
+
+namespace {
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Point = K::Point_3;
+using Box = CGAL::Box_intersection_d::Box_with_info_d<double, 3, std::uint32_t>;
+
+// Triangles t1 = (s0, s1, s2) and t2 = (u0, u1, u2), given by welded vertex ids and positions.
+bool trianglesIntersect(const std::array<std::uint32_t, 3>& i1, const std::array<Point, 3>& p1,
+                        const std::array<std::uint32_t, 3>& i2, const std::array<Point, 3>& p2) {
+  int shared = 0, a1 = -1, a2 = -1;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b)
+      if (i1[a] == i2[b]) {
+        ++shared;
+        a1 = a;
+        a2 = b;
+      }
+  if (shared == 3) return false; // the same triangle twice: a duplicate, reported as such
+  if (shared == 2) {
+    // Sharing an edge: they overlap only when coplanar with both far corners on the same side.
+    int r1 = 0, r2 = 0;
+    for (int a = 0; a < 3; ++a) {
+      if (i1[a] != i2[0] && i1[a] != i2[1] && i1[a] != i2[2]) r1 = a;
+      if (i2[a] != i1[0] && i2[a] != i1[1] && i2[a] != i1[2]) r2 = a;
+    }
+    const Point &p = p1[(r1 + 1) % 3], &q = p1[(r1 + 2) % 3], &r = p1[r1], &s = p2[r2];
+    return CGAL::coplanar(p, q, r, s) && CGAL::coplanar_orientation(p, q, r, s) == CGAL::POSITIVE;
+  }
+  if (shared == 1) {
+    // Sharing a corner: they intersect beyond it exactly when the edge opposite the shared corner of
+    // one triangle meets the other triangle.
+    const K::Segment_3 e1(p1[(a1 + 1) % 3], p1[(a1 + 2) % 3]), e2(p2[(a2 + 1) % 3], p2[(a2 + 2) % 3]);
+    return CGAL::do_intersect(e1, K::Triangle_3(p2[0], p2[1], p2[2])) ||
+           CGAL::do_intersect(e2, K::Triangle_3(p1[0], p1[1], p1[2]));
+  }
+  return CGAL::do_intersect(K::Triangle_3(p1[0], p1[1], p1[2]), K::Triangle_3(p2[0], p2[1], p2[2]));
+}
+
+} // namespace
+
+std::vector<std::pair<std::uint32_t, std::uint32_t>> selfIntersections(const TriangleMesh& mesh, double weld) {
+  const std::vector<std::uint32_t> rep = weldMap(mesh.vertices, weld);
+  std::vector<std::array<std::uint32_t, 3>> ids(mesh.triangleCount());
+  std::vector<std::array<Point, 3>> pts(mesh.triangleCount());
+  std::vector<Box> boxes;
+  boxes.reserve(mesh.triangleCount());
+  for (std::uint32_t t = 0; t < mesh.triangleCount(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      ids[t][k] = rep[mesh.triangles[t][k]];
+      const Vec3& v = mesh.vertices[ids[t][k]];
+      pts[t][k] = Point(v.x(), v.y(), v.z());
+    }
+    if (ids[t][0] == ids[t][1] || ids[t][1] == ids[t][2] || ids[t][0] == ids[t][2]) continue;
+    if (CGAL::collinear(pts[t][0], pts[t][1], pts[t][2])) continue; // degenerate: no interior to cross
+    boxes.emplace_back(pts[t][0].bbox() + pts[t][1].bbox() + pts[t][2].bbox(), t);
+  }
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> candidates;
+  CGAL::box_self_intersection_d(boxes.begin(), boxes.end(), [&](const Box& a, const Box& b) {
+    candidates.emplace_back(std::min(a.info(), b.info()), std::max(a.info(), b.info()));
+  });
+  std::vector<char> hit(candidates.size(), 0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      const auto [s, t] = candidates[i];
+      hit[i] = trianglesIntersect(ids[s], pts[s], ids[t], pts[t]) ? 1 : 0;
+    }
+  });
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> out;
+  for (std::size_t i = 0; i < candidates.size(); ++i)
+    if (hit[i]) out.push_back(candidates[i]);
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+} // namespace cleave::mesh

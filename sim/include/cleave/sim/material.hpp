@@ -1,0 +1,52 @@
+/// @file material.hpp
+/// @brief Brittle materials and the bond-based PMB constants derived from them (Silling & Askari 2005).
+///
+/// Micromodulus c = 18 K / (π δ⁴) and critical stretch s0 = sqrt(5 G / (9 K δ)), with K the bulk
+/// modulus, G the fracture energy and δ the horizon. (The paper's eq. 13 is garbled; these are the
+/// formulas of its source, Levine et al. 2014.)
+#pragma once
+
+#include <cleave/mesh/result.hpp>
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace cleave::sim {
+
+/// Bulk properties of a brittle solid. SI units throughout.
+struct Material {
+  std::string name;
+  double bulk_modulus = 0;    ///< K, Pa
+  double fracture_energy = 0; ///< G, J/m²
+  double density = 0;         ///< ρ, kg/m³
+  double horizon_factor = 3;  ///< m in δ = m·h (2 <= m <= 6)
+  double stretch_spread = 0.02;   ///< relative standard deviation of each bond's s0 (paper: 2%)
+  double compression_alpha = 0.25; ///< α in s0' = s0 − α·min(0, s_min) (paper eq. 14)
+  std::string source;         ///< where the numbers come from
+};
+
+/// The named presets: "glass", "porcelain", "stone", "artistic".
+const std::vector<Material>& materialPresets();
+
+/// A preset by name, or InvalidArgument listing the names that exist.
+Result<Material> materialPreset(std::string_view name);
+
+/// Checks ranges: positive finite K, G, ρ; 2 <= m <= 6; 0 <= spread < 0.5; alpha >= 0.
+Status validate(const Material& material);
+
+/// PMB constants for one horizon.
+struct PmbConstants {
+  double horizon = 0;          ///< δ, m
+  double micromodulus = 0;     ///< c, N/m⁶ (force per volume² per unit stretch)
+  double critical_stretch = 0; ///< s0, dimensionless
+};
+
+/// c and s0 for bulk modulus K (Pa), fracture energy G (J/m²) and horizon δ (m), all > 0 and finite.
+Result<PmbConstants> pmbConstants(double bulk_modulus, double fracture_energy, double horizon);
+
+/// The fracture energy that critical stretch s0 implies: G = 9 K δ s0² / 5 (J/m²). Used to express
+/// LAMMPS inputs, which give s0 directly, as a material.
+double fractureEnergyFromStretch(double bulk_modulus, double critical_stretch, double horizon);
+
+} // namespace cleave::sim

@@ -1,0 +1,15 @@
+# cleave::cleave: the pipeline API (scene in, result out), reports; and the cleave CLI.
+add_library(cleave_cleave STATIC lib/inspect.cpp)
+add_library(cleave::cleave ALIAS cleave_cleave)
+set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cleave)
+target_include_directories(cleave_cleave PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(cleave_cleave PUBLIC cleave::sim PRIVATE nlohmann_json::nlohmann_json)
+install(TARGETS cleave_cleave EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+add_executable(cleave_cli cli/main.cpp)
+set_target_properties(cleave_cli PROPERTIES OUTPUT_NAME cleave)
+target_link_libraries(cleave_cli PRIVATE cleave::cleave CLI11::CLI11)
+target_compile_definitions(cleave_cli PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
+install(TARGETS cleave_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

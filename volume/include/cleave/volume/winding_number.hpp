@@ -1,0 +1,61 @@
+/// @file winding_number.hpp
+/// @brief Fast generalized winding number of a triangle soup (Barill et al. 2018): a bounding-volume
+///        tree over the triangles whose far nodes are replaced by their dipole expansion.
+///
+/// The winding number decides "inside" for messy meshes (holes, flips, overlaps) where ray parity and
+/// flood fills fail: inside means w > 1/2. The exact O(n) sum is `cleave::mesh::windingNumber`.
+#pragma once
+
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <span>
+#include <vector>
+
+namespace cleave::volume {
+
+using mesh::Vec3;
+
+struct WindingNumberOptions {
+  /// A node is expanded instead of summed exactly when the query is farther than `beta` times the
+  /// node's radius from its centre (dimensionless). Larger is more accurate and slower; Barill et al.
+  /// use 2. The first-order far-field error of a node falls as (1/beta)².
+  double beta = 2.0;
+  /// Most triangles in a leaf (summed exactly).
+  int leaf_size = 8;
+};
+
+/// Reusable evaluator: build once per mesh (O(n log n)), query in O(log n) per point.
+/// Thread-safe for concurrent queries. Keeps a copy of the mesh's vertices and triangles.
+class WindingNumber {
+public:
+  /// Precondition: mesh::isStructurallyValid(mesh). An empty mesh gives 0 everywhere.
+  explicit WindingNumber(const mesh::TriangleMesh& mesh, const WindingNumberOptions& options = {});
+
+  /// Winding number at p (dimensionless): ~1 inside a closed outward surface, ~0 outside.
+  double operator()(const Vec3& p) const;
+
+  /// Winding numbers at many points, in parallel (TBB); `out.size()` must equal `points.size()`.
+  /// Each value is identical to operator()(points[i]) whatever the thread count.
+  void evaluate(std::span<const Vec3> points, std::span<double> out) const;
+
+  std::size_t nodeCount() const { return nodes_.size(); }
+
+private:
+  struct Node {
+    Vec3 center = Vec3::Zero();      ///< area-weighted centroid of the node's triangles
+    Vec3 area_normal = Vec3::Zero(); ///< sum of area × unit normal (the dipole moment)
+    double radius = 0;               ///< largest distance from `center` to a corner in the node
+    std::uint32_t first = 0, count = 0; ///< leaf: range in order_; inner: count == 0
+    std::uint32_t left = 0, right = 0;  ///< inner: children
+  };
+  std::uint32_t build(std::uint32_t first, std::uint32_t count, int depth);
+
+  std::vector<Vec3> vertices_;
+  std::vector<mesh::Triangle> triangles_;
+  std::vector<std::uint32_t> order_;
+  std::vector<Vec3> centroid_;
+  std::vector<Node> nodes_;
+  WindingNumberOptions options_;
+};
+
+} // namespace cleave::volume
