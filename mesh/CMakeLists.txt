@@ -8,7 +8,8 @@ add_library(cleave_mesh STATIC
   src/diagnostics.cpp
   src/self_intersections.cpp
   src/repair.cpp
-  src/mass_properties.cpp)
+  src/mass_properties.cpp
+  src/primitives.cpp)
 add_library(cleave::mesh ALIAS cleave_mesh)
 set_target_properties(cleave_mesh PROPERTIES EXPORT_NAME mesh OUTPUT_NAME cleave_mesh)
 target_include_directories(cleave_mesh PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

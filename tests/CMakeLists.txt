@@ -1,1 +1,38 @@
+# Tests mirror the modules: tests/mesh, tests/volume, tests/sim, tests/src (pipeline and CLI).
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+set(CLEAVE_TEST_TMP ${CMAKE_CURRENT_BINARY_DIR}/tmp)
+file(MAKE_DIRECTORY ${CLEAVE_TEST_TMP})
+
+function(cleave_test name)
+  add_executable(${name} ${ARGN})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+  target_link_libraries(${name} PRIVATE cleave::cleave GTest::gtest_main TBB::tbb nlohmann_json::nlohmann_json)
+  target_compile_definitions(${name} PRIVATE
+    CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}"
+    CLEAVE_ASSIMP_MODELS="${CLEAVE_ASSIMP_MODELS}"
+    CLEAVE_BIN="$<TARGET_FILE:cleave_cli>"
+    CLEAVE_TEST_TMP="${CLEAVE_TEST_TMP}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
+endfunction()
+
+cleave_test(test_mesh_io mesh/test_io.cpp)
+cleave_test(test_mesh_diagnostics mesh/test_diagnostics.cpp)
+cleave_test(test_mesh_repair mesh/test_repair.cpp)
+cleave_test(test_mesh_mass_properties mesh/test_mass_properties.cpp)
+cleave_test(test_mesh_corpus mesh/test_corpus.cpp)
+# The corpus test checks volumes against CGAL's own reader and PMP::volume, an independent computation.
+target_link_libraries(test_mesh_corpus PRIVATE CGAL::CGAL)
+cleave_test(test_volume_winding volume/test_winding_number.cpp)
+cleave_test(test_sim_material sim/test_material.cpp)
+cleave_test(test_cli src/test_cli.cpp)
+add_dependencies(test_cli cleave_cli)
+
+# find_package(cleave) from another project, against an installed copy.
+add_test(NAME install_consumer
+         COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
+                 -DWORK=${CMAKE_CURRENT_BINARY_DIR}/consumer-work -DGENERATOR=${CMAKE_GENERATOR}
+                 -DMESH=${CLEAVE_CGAL_MESHES}/cube.off
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)

@@ -3,12 +3,22 @@
 
 #include <cleave/mesh/io.hpp>
 
+#include <assimp/DefaultLogger.hpp>
 #include <assimp/Importer.hpp>
+#include <assimp/LogStream.hpp>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <chrono>
+#include <cstring>
 #include <fstream>
+#include <mutex>
 #include <system_error>
 
 namespace cleave::mesh {
@@ -95,8 +105,34 @@ struct AssimpCollector {
   }
 };
 
+// Collects assimp's warnings and errors, so the load report can say what the reader complained about.
+class CollectingStream : public Assimp::LogStream {
+public:
+  explicit CollectingStream(std::vector<std::string>& out) : out_(out) {}
+  void write(const char* message) override {
+    std::string m(message);
+    // assimp prefixes "Error, T0: " / "Warn,  T0: "; keep only the text.
+    if (auto colon = m.find(": "); colon != std::string::npos && colon < 16) m.erase(0, colon + 2);
+    while (!m.empty() && (m.back() == '\n' || m.back() == '\r')) m.pop_back();
+    if (out_.size() < kMaxNotes && std::find(out_.begin(), out_.end(), m) == out_.end()) out_.push_back(m);
+  }
+  static constexpr std::size_t kMaxNotes = 20;
+
+private:
+  std::vector<std::string>& out_;
+};
+
 Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadOptions& options) {
   const std::string name = path.string();
+  // assimp's logger is a process-wide singleton.
+  static std::mutex logger_mutex;
+  std::lock_guard<std::mutex> lock(logger_mutex);
+  std::vector<std::string> warnings;
+  Assimp::DefaultLogger::create("", Assimp::Logger::NORMAL, 0);
+  Assimp::DefaultLogger::get()->attachStream(new CollectingStream(warnings), Assimp::Logger::Warn | Assimp::Logger::Err);
+  struct KillLogger {
+    ~KillLogger() { Assimp::DefaultLogger::kill(); }
+  } kill_logger;
   Assimp::Importer importer;
   // Points and lines are counted and skipped by the collector, so keep them in the scene.
   const unsigned flags = aiProcess_Triangulate | aiProcess_ValidateDataStructure;
@@ -115,18 +151,215 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   if (!scene->mRootNode || scene->mNumMeshes == 0) return {ErrorCode::EmptyMesh, name + ": the file holds no mesh"};
   AssimpCollector collect{scene, options, {}, 0, {}};
   collect.out.report.reader = "assimp";
-  collect.out.report.format = lowerExtension(path).substr(1);
+  collect.out.report.format = lowerExtension(path);
+  if (!collect.out.report.format.empty()) collect.out.report.format.erase(0, 1);
   collect.visit(scene->mRootNode, Eigen::Matrix4d::Identity(), 0);
   if (!collect.error.empty()) {
     const ErrorCode code = collect.error.find("non-finite") != std::string::npos ? ErrorCode::NonFiniteInput : ErrorCode::ParseError;
     return {code, name + ": " + collect.error};
   }
   LoadedMesh out = std::move(collect.out);
+  for (std::string& w : warnings) out.report.notes.push_back("assimp: " + w);
   if (out.mesh.triangles.empty())
     return {ErrorCode::EmptyMesh, name + ": no triangles (" + std::to_string(out.report.faces_read) + " faces)"};
   if (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) out.report.notes.push_back("assimp marked the scene incomplete");
   if (options.merge_exact_duplicates) out.report.exact_duplicates_merged = detail::mergeExactDuplicates(out.mesh);
   return out;
+}
+
+// assimp 5.2's PLY reader loops forever on a header without end_header: check before handing it over.
+Status checkPlyHeader(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string head(64 * 1024, '\0');
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  head.resize(static_cast<std::size_t>(in.gcount()));
+  if (head.find("end_header") == std::string::npos)
+    return {ErrorCode::ParseError, path.string() + ": PLY header has no end_header (truncated file?)"};
+  return Status::ok();
+}
+
+// --- Running assimp in a child process -------------------------------------------------------------
+// A third-party reader can crash or hang on a hostile file. In the child, the result is written to a
+// pipe; the parent enforces a deadline and turns a crash or a timeout into an error.
+
+void putBytes(std::string& buf, const void* p, std::size_t n) { buf.append(static_cast<const char*>(p), n); }
+template <class T> void put(std::string& buf, const T& v) { putBytes(buf, &v, sizeof v); }
+void putString(std::string& buf, const std::string& s) {
+  put(buf, static_cast<std::uint64_t>(s.size()));
+  putBytes(buf, s.data(), s.size());
+}
+
+class Reader {
+public:
+  explicit Reader(const std::string& b) : buf_(b) {}
+  template <class T> bool get(T& v) { return bytes(&v, sizeof v); }
+  bool bytes(void* p, std::size_t n) {
+    if (n > buf_.size() - pos_) return false;
+    std::memcpy(p, buf_.data() + pos_, n);
+    pos_ += n;
+    return true;
+  }
+  bool string(std::string& s) {
+    std::uint64_t n = 0;
+    if (!get(n) || n > buf_.size() - pos_) return false;
+    s.assign(buf_.data() + pos_, n);
+    pos_ += n;
+    return true;
+  }
+  template <class T> bool vector(std::vector<T>& v) {
+    std::uint64_t n = 0;
+    if (!get(n) || n > (buf_.size() - pos_) / sizeof(T)) return false;
+    v.resize(n);
+    return bytes(v.data(), n * sizeof(T));
+  }
+
+private:
+  const std::string& buf_;
+  std::size_t pos_ = 0;
+};
+
+std::string serialize(const Result<LoadedMesh>& r) {
+  std::string b;
+  put(b, static_cast<std::uint8_t>(r.isOk()));
+  if (!r.isOk()) {
+    put(b, static_cast<std::uint32_t>(r.status().code()));
+    putString(b, r.status().message());
+    return b;
+  }
+  const LoadedMesh& m = r.value();
+  auto putVec = [&b](const auto& v) {
+    put(b, static_cast<std::uint64_t>(v.size()));
+    putBytes(b, v.data(), v.size() * sizeof(v[0]));
+  };
+  putVec(m.mesh.vertices);
+  putVec(m.mesh.triangles);
+  putVec(m.mesh.source);
+  putString(b, m.report.reader);
+  putString(b, m.report.format);
+  for (std::size_t x : {m.report.faces_read, m.report.polygons_triangulated, m.report.non_surface_faces_skipped,
+                        m.report.exact_duplicates_merged})
+    put(b, static_cast<std::uint64_t>(x));
+  put(b, static_cast<std::uint64_t>(m.report.parts.size()));
+  for (const MeshPart& p : m.report.parts) {
+    putString(b, p.name);
+    put(b, p.first_triangle);
+    put(b, p.triangle_count);
+  }
+  put(b, static_cast<std::uint64_t>(m.report.notes.size()));
+  for (const std::string& n : m.report.notes) putString(b, n);
+  return b;
+}
+
+Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
+  Reader in(b);
+  const Result<LoadedMesh> corrupt(ErrorCode::ParseError, name + ": reader process returned a corrupt result");
+  std::uint8_t ok = 0;
+  if (!in.get(ok)) return corrupt;
+  if (!ok) {
+    std::uint32_t code = 0;
+    std::string message;
+    if (!in.get(code) || !in.string(message)) return corrupt;
+    return {static_cast<ErrorCode>(code), message};
+  }
+  LoadedMesh m;
+  if (!in.vector(m.mesh.vertices) || !in.vector(m.mesh.triangles) || !in.vector(m.mesh.source) ||
+      !in.string(m.report.reader) || !in.string(m.report.format))
+    return corrupt;
+  std::uint64_t counts[4], n = 0;
+  for (auto& c : counts)
+    if (!in.get(c)) return corrupt;
+  m.report.faces_read = counts[0];
+  m.report.polygons_triangulated = counts[1];
+  m.report.non_surface_faces_skipped = counts[2];
+  m.report.exact_duplicates_merged = counts[3];
+  if (!in.get(n)) return corrupt;
+  for (std::uint64_t i = 0; i < n; ++i) {
+    MeshPart p;
+    if (!in.string(p.name) || !in.get(p.first_triangle) || !in.get(p.triangle_count)) return corrupt;
+    m.report.parts.push_back(std::move(p));
+  }
+  if (!in.get(n)) return corrupt;
+  for (std::uint64_t i = 0; i < n; ++i) {
+    std::string s;
+    if (!in.string(s)) return corrupt;
+    m.report.notes.push_back(std::move(s));
+  }
+  if (!isStructurallyValid(m.mesh)) return corrupt;
+  return m;
+}
+
+Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, const LoadOptions& options) {
+  const std::string name = path.string();
+  int fds[2];
+  if (::pipe(fds) != 0) return loadWithAssimp(path, options);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    return loadWithAssimp(path, options);
+  }
+  if (pid == 0) {
+    ::close(fds[0]);
+    std::string bytes;
+    try {
+      bytes = serialize(loadWithAssimp(path, options));
+    } catch (...) {
+      bytes = serialize(Result<LoadedMesh>(ErrorCode::ParseError, name + ": the reader failed"));
+    }
+    std::size_t done = 0;
+    while (done < bytes.size()) {
+      const ssize_t w = ::write(fds[1], bytes.data() + done, bytes.size() - done);
+      if (w <= 0) break;
+      done += static_cast<std::size_t>(w);
+    }
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string bytes;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(options.reader_timeout_seconds);
+  bool timed_out = false;
+  char chunk[1 << 16];
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    if (left <= 0) {
+      timed_out = true;
+      break;
+    }
+    pollfd p{fds[0], POLLIN, 0};
+    const int ready = ::poll(&p, 1, static_cast<int>(std::min<long long>(left, 1000)));
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) continue;
+    const ssize_t r = ::read(fds[0], chunk, sizeof chunk);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) break;
+    bytes.append(chunk, static_cast<std::size_t>(r));
+  }
+  ::close(fds[0]);
+  if (timed_out) ::kill(pid, SIGKILL);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (timed_out)
+    return {ErrorCode::ParseError, name + ": the reader did not finish within " + std::to_string(options.reader_timeout_seconds) +
+                                       " s (malformed file?)"};
+  if (WIFSIGNALED(status))
+    return {ErrorCode::ParseError, name + ": the reader crashed on this file (signal " + std::to_string(WTERMSIG(status)) + ")"};
+  return deserialize(bytes, name);
+}
+
+// True when the file starts (after blank lines and comments) with an OFF keyword, whatever its name.
+bool looksLikeOff(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string line;
+  for (int i = 0; i < 64 && std::getline(in, line); ++i) {
+    const auto start = line.find_first_not_of(" \t\r");
+    if (start == std::string::npos || line[start] == '#') continue;
+    const auto end = line.find_first_of(" \t\r", start);
+    const std::string word = line.substr(start, end == std::string::npos ? std::string::npos : end - start);
+    return word.size() >= 3 && word.size() <= 9 && word.ends_with("OFF") &&
+           word.find_first_not_of("STCN4nOF") == std::string::npos;
+  }
+  return false;
 }
 
 } // namespace
@@ -138,12 +371,14 @@ Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions
   if (std::filesystem::is_directory(path, ec)) return {ErrorCode::NotFound, name + ": is a directory, not a mesh file"};
   if (std::filesystem::file_size(path, ec) == 0 && !ec) return {ErrorCode::EmptyMesh, name + ": empty file"};
   try {
-    if (lowerExtension(path) == ".off") {
+    if (lowerExtension(path) == ".off" || looksLikeOff(path)) {
       std::ifstream in(path, std::ios::binary);
       if (!in) return {ErrorCode::NotFound, name + ": cannot open"};
       return readOff(in, name, options);
     }
-    return loadWithAssimp(path, options);
+    if (lowerExtension(path) == ".ply")
+      if (Status s = checkPlyHeader(path); !s) return s;
+    return options.isolate_reader ? loadWithAssimpIsolated(path, options) : loadWithAssimp(path, options);
   } catch (const std::bad_alloc&) {
     return {ErrorCode::ParseError, name + ": out of memory while reading (corrupt counts?)"};
   }

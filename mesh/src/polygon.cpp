@@ -12,9 +12,10 @@ double orient2d(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen:
   return (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
 }
 
-bool strictlyInside(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b,
-                    const Eigen::Vector2d& c) {
-  return orient2d(a, b, p) > 0 && orient2d(b, c, p) > 0 && orient2d(c, a, p) > 0;
+// Inside or on the boundary: a corner touching a candidate ear (a polygon that touches itself) blocks
+// it, or the ear would cover the notch behind that corner.
+bool insideOrOn(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c) {
+  return orient2d(a, b, p) >= 0 && orient2d(b, c, p) >= 0 && orient2d(c, a, p) >= 0;
 }
 
 } // namespace
@@ -55,7 +56,8 @@ void triangulatePolygon(const std::vector<Vec3>& corners, std::vector<std::array
       if (orient2d(p2[a], p2[b], p2[c]) <= 0) continue; // reflex or flat corner: not an ear
       bool empty = true;
       for (std::uint32_t w : ring)
-        if (w != a && w != b && w != c && strictlyInside(p2[w], p2[a], p2[b], p2[c])) {
+        if (w != a && w != b && w != c && p2[w] != p2[a] && p2[w] != p2[b] && p2[w] != p2[c] &&
+            insideOrOn(p2[w], p2[a], p2[b], p2[c])) {
           empty = false;
           break;
         }

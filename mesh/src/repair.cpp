@@ -291,19 +291,24 @@ Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& opti
     if (o.conflicts) r.actions.push_back("left " + count(o.conflicts, "edges") + " inconsistent: their patch is not orientable");
   }
   if (options.drop_unreferenced) {
-    std::vector<std::uint32_t> remap(m.vertices.size(), std::numeric_limits<std::uint32_t>::max());
-    std::vector<Vec3> kept;
-    for (Triangle& t : m.triangles)
-      for (std::uint32_t& v : t) {
-        if (remap[v] == std::numeric_limits<std::uint32_t>::max()) {
-          remap[v] = static_cast<std::uint32_t>(kept.size());
-          kept.push_back(m.vertices[v]);
-        }
-        v = remap[v];
-      }
-    // Welded-away vertices are not counted again here.
-    r.unreferenced_vertices_dropped = m.vertices.size() - kept.size() - r.vertices_welded;
-    m.vertices = std::move(kept);
+    // Compact the vertex array, keeping the surviving vertices in their original order.
+    std::vector<char> used(m.vertices.size(), 0);
+    for (const Triangle& t : m.triangles)
+      for (std::uint32_t v : t) used[v] = 1;
+    std::size_t kept = 0;
+    for (char u : used) kept += u;
+    if (kept < m.vertices.size()) {
+      std::vector<std::uint32_t> remap(m.vertices.size(), 0);
+      std::vector<Vec3> vertices;
+      vertices.reserve(kept);
+      for (std::uint32_t v = 0; v < m.vertices.size(); ++v)
+        if (used[v]) remap[v] = static_cast<std::uint32_t>(vertices.size()), vertices.push_back(m.vertices[v]);
+      for (Triangle& t : m.triangles)
+        for (std::uint32_t& v : t) v = remap[v];
+      // Welded-away vertices were already reported as welded.
+      r.unreferenced_vertices_dropped = m.vertices.size() - kept - r.vertices_welded;
+      m.vertices = std::move(vertices);
+    }
     if (r.unreferenced_vertices_dropped)
       r.actions.push_back("dropped " + count(r.unreferenced_vertices_dropped, "unreferenced vertices"));
   }

@@ -48,8 +48,20 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
     box.extend(centroid_[order_[k]]);
   }
   node.center = area > 0 ? Vec3(weighted / area) : box.center();
-  for (std::uint32_t k = first; k < first + count; ++k)
-    for (std::uint32_t v : triangles_[order_[k]]) node.radius = std::max(node.radius, (vertices_[v] - node.center).norm());
+  for (std::uint32_t k = first; k < first + count; ++k) {
+    const auto& tri = triangles_[order_[k]];
+    const Vec3 n = 0.5 * (vertices_[tri[1]] - vertices_[tri[0]]).cross(vertices_[tri[2]] - vertices_[tri[0]]);
+    const Vec3 yc = centroid_[order_[k]] - node.center;
+    node.spread += yc * n.transpose();
+    // ∫_T y yᵀ dA = A/12 (Σ_corners y_v y_vᵀ + 9 y_c y_cᵀ) for a flat triangle; times the unit normal.
+    mesh::Mat3 moment = 9.0 * yc * yc.transpose();
+    for (std::uint32_t v : tri) {
+      const Vec3 y = vertices_[v] - node.center;
+      moment += y * y.transpose();
+    }
+    for (int i = 0; i < 3; ++i) node.second[i] += (n[i] / 12.0) * moment;
+    for (std::uint32_t v : tri) node.radius = std::max(node.radius, (vertices_[v] - node.center).norm());
+  }
   if (count <= static_cast<std::uint32_t>(options_.leaf_size) || depth >= kMaxDepth) {
     node.first = first;
     node.count = count;
@@ -80,8 +92,19 @@ double WindingNumber::operator()(const Vec3& p) const {
     const Vec3 d = node.center - p;
     const double dist = d.norm();
     if (dist > options_.beta * node.radius) {
-      // Far field: a dipole of moment area_normal at the centre subtends d·N / |d|³ steradians.
-      omega += d.dot(node.area_normal) / (dist * dist * dist);
+      // Far field: expand the kernel K(r) = r / |r|³ of ∫ K(x − p)·n dA about the node centre,
+      // K(d + y) ≈ K(d) + J(d) y with J = 1/|d|³ − 3 d dᵀ/|d|⁵; the y-term integrates to tr(J S), S = spread.
+      // The second derivative H_ijk = −3 (δ_ij d_k + δ_ik d_j + δ_jk d_i)/|d|⁵ + 15 d_i d_j d_k/|d|⁷
+      // contracts with T_ijk = Σ n_i ∫ y_j y_k dA to the next term, with a factor 1/2.
+      const double inv2 = 1.0 / (dist * dist), inv3 = inv2 / dist, inv5 = inv3 * inv2, inv7 = inv5 * inv2;
+      double cross_terms = 0, trace_terms = 0, cubic = 0;
+      for (int i = 0; i < 3; ++i) {
+        cross_terms += node.second[i].row(i).dot(d);
+        trace_terms += d[i] * node.second[i].trace();
+        cubic += d[i] * d.dot(node.second[i] * d);
+      }
+      omega += d.dot(node.area_normal) * inv3 + node.spread.trace() * inv3 - 3.0 * d.dot(node.spread * d) * inv5 +
+               0.5 * (-3.0 * inv5 * (2.0 * cross_terms + trace_terms) + 15.0 * inv7 * cubic);
     } else if (node.count > 0) {
       for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
         const auto& tri = triangles_[order_[k]];

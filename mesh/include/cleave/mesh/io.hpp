@@ -40,6 +40,12 @@ struct LoadOptions {
   bool merge_exact_duplicates = true;
   /// Refuse files with more triangles than this (guards against hostile headers).
   std::size_t max_triangles = std::size_t(1) << 28;
+  /// Run assimp in a forked child process, so that a reader that crashes or loops forever on a hostile
+  /// file (assimp 5.2 has both) becomes an error instead of taking the caller down. Costs a fork per
+  /// load (a few milliseconds). Turn it off where forking is not allowed.
+  bool isolate_reader = true;
+  /// With isolate_reader: give up on a reader that has not finished after this long (seconds).
+  double reader_timeout_seconds = 120;
 };
 
 struct LoadedMesh {

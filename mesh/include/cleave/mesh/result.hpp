@@ -59,7 +59,10 @@ public:
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
   /// The failure; an Ok status when the result holds a value.
-  Status status() const { return isOk() ? Status::ok() : std::get<Status>(state_); }
+  const Status& status() const {
+    static const Status ok;
+    return isOk() ? ok : std::get<Status>(state_);
+  }
 
 private:
   std::variant<T, Status> state_;

@@ -1,0 +1,126 @@
+// Diagnostics on constructed defects with known counts, and on real corpus meshes.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/primitives.hpp>
+
+#include "test_support.hpp"
+
+using namespace cleave;
+using namespace cleave::mesh;
+
+namespace {
+
+TriangleMesh concat(const TriangleMesh& a, const TriangleMesh& b, const Vec3& shift) {
+  TriangleMesh m = a;
+  const auto base = static_cast<std::uint32_t>(m.vertices.size());
+  for (const Vec3& p : b.vertices) m.vertices.push_back(p + shift);
+  for (const Triangle& t : b.triangles) m.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+  m.source.resize(m.triangles.size(), 0);
+  return m;
+}
+
+} // namespace
+
+TEST(Diagnostics, ClosedBox) {
+  const MeshDiagnostics d = diagnose(makeBox(Vec3(1, 2, 3)));
+  EXPECT_EQ(d.vertices, 8u);
+  EXPECT_EQ(d.triangles, 12u);
+  EXPECT_EQ(d.components, 1u);
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(d.oriented);
+  EXPECT_EQ(d.boundary_edges + d.nonmanifold_edges + d.nonmanifold_vertices + d.degenerate_triangles, 0u);
+  EXPECT_FALSE(d.self_intersecting);
+  EXPECT_NEAR(d.signed_volume, 6.0, 1e-12);
+  EXPECT_NEAR(d.surface_area, 22.0, 1e-12);
+}
+
+TEST(Diagnostics, HoleFlipAndDuplicates) {
+  TriangleMesh open = makeBox(Vec3(1, 1, 1));
+  open.triangles.pop_back();
+  open.source.pop_back();
+  MeshDiagnostics d = diagnose(open);
+  EXPECT_EQ(d.boundary_edges, 3u);
+  EXPECT_FALSE(d.closed);
+
+  TriangleMesh flipped = makeBox(Vec3(1, 1, 1));
+  std::swap(flipped.triangles[0][1], flipped.triangles[0][2]);
+  d = diagnose(flipped);
+  EXPECT_EQ(d.inconsistent_edges, 3u);
+  EXPECT_TRUE(d.closed);
+  EXPECT_FALSE(d.oriented);
+
+  TriangleMesh dup = makeBox(Vec3(1, 1, 1));
+  dup.vertices.push_back(dup.vertices[0] + Vec3(1e-9, 0, 0));
+  dup.triangles.push_back(dup.triangles[3]);
+  dup.source.push_back(3);
+  d = diagnose(dup);
+  EXPECT_EQ(d.duplicate_vertices, 1u);
+  EXPECT_EQ(d.unreferenced_vertices, 1u);
+  EXPECT_EQ(d.duplicate_triangles, 1u);
+  EXPECT_EQ(d.nonmanifold_edges, 3u); // the doubled triangle's edges now have three triangles
+}
+
+TEST(Diagnostics, NonManifoldEdgeAndVertex) {
+  const TriangleMesh box = makeBox(Vec3(1, 1, 1));
+  // Two cubes sharing one edge: that edge has four triangles; its two end vertices are pinched too.
+  TriangleMesh edge = concat(box, box, Vec3(1, 1, 0));
+  auto welded = weldMap(edge.vertices, 1e-9);
+  for (Triangle& t : edge.triangles)
+    for (std::uint32_t& v : t) v = welded[v];
+  MeshDiagnostics d = diagnose(edge);
+  EXPECT_EQ(d.nonmanifold_edges, 1u);
+  EXPECT_EQ(d.components, 1u);
+  EXPECT_FALSE(d.closed);
+  // Two cubes sharing one corner: a non-manifold vertex, every edge manifold.
+  TriangleMesh corner = concat(box, box, Vec3(1, 1, 1));
+  welded = weldMap(corner.vertices, 1e-9);
+  for (Triangle& t : corner.triangles)
+    for (std::uint32_t& v : t) v = welded[v];
+  d = diagnose(corner);
+  EXPECT_EQ(d.nonmanifold_vertices, 1u);
+  EXPECT_EQ(d.nonmanifold_edges, 0u);
+  EXPECT_TRUE(d.closed);
+  EXPECT_FALSE(d.self_intersecting) << "touching at a shared corner is not an intersection";
+}
+
+TEST(Diagnostics, SelfIntersectionOfOverlappingComponents) {
+  const TriangleMesh sphere = makeIcosphere(1.0, 2);
+  MeshDiagnostics d = diagnose(concat(sphere, sphere, Vec3(0.5, 0, 0)));
+  EXPECT_TRUE(d.self_intersecting);
+  EXPECT_GT(d.self_intersecting_pairs, 10u);
+  EXPECT_EQ(d.components, 2u);
+  d = diagnose(concat(sphere, sphere, Vec3(2.5, 0, 0)));
+  EXPECT_FALSE(d.self_intersecting);
+  // A triangle folded back onto its neighbour (coplanar overlap across a shared edge).
+  TriangleMesh fold;
+  fold.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0.6, 0.6, 0}};
+  fold.triangles = {{0, 1, 2}, {0, 1, 3}};
+  fold.source = {0, 1};
+  EXPECT_TRUE(diagnose(fold).self_intersecting);
+}
+
+TEST(Diagnostics, DegenerateNeedle) {
+  TriangleMesh m = makeBox(Vec3(1, 1, 1));
+  m.vertices.push_back(0.5 * (m.vertices[0] + m.vertices[1]));
+  m.triangles.push_back({0, 1, 8});
+  m.source.push_back(12);
+  EXPECT_EQ(diagnose(m).degenerate_triangles, 1u);
+}
+
+TEST(Diagnostics, RealMeshes) {
+  const MeshDiagnostics bunny = diagnose(test::loadOrFail(test::cgalMesh("bunny00.off")));
+  EXPECT_EQ(bunny.triangles, 75408u);
+  EXPECT_TRUE(bunny.closed);
+  EXPECT_TRUE(bunny.oriented);
+  EXPECT_FALSE(bunny.self_intersecting);
+  EXPECT_GT(bunny.signed_volume, 0);
+
+  const MeshDiagnostics holes = diagnose(test::loadOrFail(test::cgalMesh("elephant-with-holes.off")));
+  EXPECT_FALSE(holes.closed);
+  EXPECT_GT(holes.boundary_edges, 0u);
+
+  const MeshDiagnostics head = diagnose(test::loadOrFail(test::cgalMesh("head.off")));
+  EXPECT_LT(head.signed_volume, 0) << "head.off is inside out";
+
+  const MeshDiagnostics cubes = diagnose(test::loadOrFail(test::cgalMesh("blobby_3cc.off")));
+  EXPECT_EQ(cubes.components, 3u);
+}

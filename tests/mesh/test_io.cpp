@@ -1,0 +1,195 @@
+// Mesh in and out: OFF dialects, assimp formats, writers read back by assimp, atomic writes.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/io.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/primitives.hpp>
+
+#include "test_support.hpp"
+
+#include <sstream>
+
+using namespace cleave;
+using namespace cleave::mesh;
+
+namespace {
+
+Result<LoadedMesh> offFromText(const std::string& text) {
+  std::istringstream in(text);
+  return readOff(in, "test.off");
+}
+
+} // namespace
+
+TEST(OffReader, CountsOnTheHeaderLineCommentsAndColours) {
+  auto r = offFromText("COFF 4 4 6 # a tetrahedron\n"
+                       "# comment line\n\n"
+                       "0 0 0 255 0 0 255\n1 0 0 255 0 0 255\n0 1 0 0 255 0 255\n0 0 1 0 0 255 255\n"
+                       "3 0 2 1 10 20 30\n3 0 1 3\n3 0 3 2\n3 1 2 3 # last face\n");
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  EXPECT_EQ(r->mesh.vertexCount(), 4u);
+  EXPECT_EQ(r->mesh.triangleCount(), 4u);
+  EXPECT_NEAR(signedVolume(r->mesh), 1.0 / 6.0, 1e-15);
+  EXPECT_EQ(r->report.reader, "cleave-off");
+}
+
+TEST(OffReader, NoffHomogeneousAndCountsOnTheirOwnLine) {
+  auto noff = offFromText("NOFF\n3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2\n");
+  ASSERT_TRUE(noff.isOk()) << noff.status().message();
+  EXPECT_EQ(noff->mesh.triangleCount(), 1u);
+  auto four = offFromText("4OFF\n3 1 0\n0 0 0 1\n2 0 0 2\n0 4 0 4\n3 0 1 2\n");
+  ASSERT_TRUE(four.isOk()) << four.status().message();
+  EXPECT_DOUBLE_EQ(four->mesh.vertices[1].x(), 1.0);
+  EXPECT_DOUBLE_EQ(four->mesh.vertices[2].y(), 1.0);
+}
+
+TEST(OffReader, ConcavePolygonIsEarClippedWithItsArea) {
+  // An L-shaped hexagon of area 3: a fan from corner 0 would leave the notch and overlap.
+  auto r = offFromText("OFF\n6 1 0\n0 0 0\n2 0 0\n2 1 0\n1 1 0\n1 2 0\n0 2 0\n6 0 1 2 3 4 5\n");
+  ASSERT_TRUE(r.isOk());
+  EXPECT_EQ(r->mesh.triangleCount(), 4u);
+  EXPECT_EQ(r->report.polygons_triangulated, 1u);
+  double area = 0;
+  for (std::size_t t = 0; t < r->mesh.triangleCount(); ++t) {
+    const Vec3 n = doubleAreaVector(r->mesh, t);
+    EXPECT_GT(n.z(), 0) << "triangle " << t << " lost the polygon's winding";
+    area += 0.5 * n.norm();
+  }
+  EXPECT_NEAR(area, 3.0, 1e-12);
+  for (std::uint32_t s : r->mesh.source) EXPECT_EQ(s, 0u);
+}
+
+TEST(OffReader, BadInputGivesOneLineErrorsNamingTheFile) {
+  const std::pair<const char*, ErrorCode> cases[] = {
+      {"OFF\n4 1 0\n0 0 0\n1 0 0\n", ErrorCode::ParseError},                         // truncated vertices
+      {"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", ErrorCode::ParseError},          // truncated faces
+      {"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", ErrorCode::ParseError},          // index out of range
+      {"OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", ErrorCode::NonFiniteInput},    // NaN
+      {"OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n", ErrorCode::ParseError},          // not a number
+      {"OFF\n99999999999 99999999999 0\n0 0 0\n", ErrorCode::ParseError},             // hostile counts
+      {"OFF BINARY\n", ErrorCode::ParseError},
+      {"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", ErrorCode::EmptyMesh},             // only a line
+      {"", ErrorCode::EmptyMesh},
+  };
+  for (const auto& [text, code] : cases) {
+    auto r = offFromText(text);
+    ASSERT_FALSE(r.isOk()) << text;
+    EXPECT_EQ(r.status().code(), code) << text << " -> " << r.status().message();
+    EXPECT_EQ(r.status().message().rfind("test.off", 0), 0u) << r.status().message();
+    EXPECT_EQ(r.status().message().find('\n'), std::string::npos);
+  }
+}
+
+TEST(OffReader, CgalOffStandardHeaders) {
+  // cactus.off and dino.off: COFF with RGBA per vertex, counts on the second line.
+  for (const auto& [name, nv, nf] : {std::tuple{"cactus.off", 620u, 1236u}, std::tuple{"dino.off", 3916u, 7828u}}) {
+    auto r = loadMesh(test::cgalMesh(name));
+    ASSERT_TRUE(r.isOk()) << r.status().message();
+    EXPECT_EQ(r->mesh.vertexCount(), nv) << name;
+    EXPECT_EQ(r->mesh.triangleCount(), nf) << name;
+  }
+}
+
+TEST(Loader, AssimpSceneNodesWithTransformsApplied) {
+  // A glTF scene with two nodes instancing one triangle: one translated by (10, 0, 0), one scaled by 2.
+  const auto dir = test::scratch("gltf_nodes");
+  const float tri[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  const std::string b64 = [&] {
+    static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    const auto* bytes = reinterpret_cast<const unsigned char*>(tri);
+    std::string out;
+    for (std::size_t i = 0; i < sizeof tri; i += 3) {
+      const unsigned v = bytes[i] << 16 | bytes[i + 1] << 8 | bytes[i + 2];
+      for (int k = 3; k >= 0; --k) out += tbl[(v >> (6 * k)) & 63];
+    }
+    return out;
+  }();
+  test::writeText(dir / "nodes.gltf",
+                  R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,1]}],)"
+                  R"("nodes":[{"mesh":0,"translation":[10,0,0]},{"mesh":0,"scale":[2,2,2]}],)"
+                  R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                  R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" + b64 + R"("}],)"
+                  R"("bufferViews":[{"buffer":0,"byteLength":36}],)"
+                  R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})");
+  auto r = loadMesh(dir / "nodes.gltf");
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_EQ(r->mesh.triangleCount(), 2u);
+  const Aabb box = referencedBounds(r->mesh);
+  EXPECT_DOUBLE_EQ(box.max.x(), 11.0);
+  EXPECT_DOUBLE_EQ(box.max.y(), 2.0);
+  EXPECT_EQ(r->report.parts.size(), 2u);
+  EXPECT_EQ(r->mesh.source[0], 0u);
+  EXPECT_EQ(r->mesh.source[1], 1u);
+}
+
+TEST(Loader, ColladaDuckAndStlWithHole) {
+  auto duck = loadMesh(test::assimpModels() / "Collada" / "duck.dae");
+  ASSERT_TRUE(duck.isOk()) << duck.status().message();
+  EXPECT_GT(duck->mesh.triangleCount(), 4000u);
+  EXPECT_GT(duck->report.exact_duplicates_merged, 0u) << "Collada splits vertices by UV; positions must merge";
+  auto sphere = loadMesh(test::assimpModels() / "STL" / "sphereWithHole.stl");
+  ASSERT_TRUE(sphere.isOk()) << sphere.status().message();
+  const MeshDiagnostics d = diagnose(sphere->mesh);
+  EXPECT_FALSE(d.closed);
+  EXPECT_GT(d.boundary_edges, 0u);
+}
+
+TEST(Loader, MissingAndEmptyFiles) {
+  const auto dir = test::scratch("missing");
+  auto none = loadMesh(dir / "nope.obj");
+  EXPECT_EQ(none.status().code(), ErrorCode::NotFound);
+  test::writeText(dir / "empty.stl", "");
+  EXPECT_EQ(loadMesh(dir / "empty.stl").status().code(), ErrorCode::EmptyMesh);
+  EXPECT_EQ(loadMesh(dir).status().code(), ErrorCode::NotFound);
+}
+
+class RoundTrip : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(RoundTrip, WrittenFileReadsBackThroughAssimp) {
+  const TriangleMesh sphere = makeIcosphere(0.7, 3);
+  const auto dir = test::scratch(std::string("roundtrip_") + GetParam());
+  const auto file = dir / (std::string("sphere.") + GetParam());
+  ASSERT_TRUE(saveMesh(sphere, file).isOk());
+  // Read back through assimp, not through cleave's writer's assumptions.
+  auto back = loadMesh(file);
+  ASSERT_TRUE(back.isOk()) << back.status().message();
+  EXPECT_EQ(back->report.reader, "assimp");
+  EXPECT_EQ(back->mesh.triangleCount(), sphere.triangleCount());
+  EXPECT_EQ(back->mesh.vertexCount(), sphere.vertexCount()); // STL is a soup: positions merge back
+  // assimp 5.2 keeps coordinates as 32-bit floats, whatever precision the file has.
+  EXPECT_NEAR(signedVolume(back->mesh), signedVolume(sphere), 1e-6);
+  EXPECT_TRUE(diagnose(back->mesh).closed);
+  for (const auto& entry : std::filesystem::directory_iterator(dir))
+    EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos) << "temporary file left behind";
+}
+
+INSTANTIATE_TEST_SUITE_P(Formats, RoundTrip, ::testing::Values("obj", "ply", "stl", "glb"));
+
+TEST(AtomicWrite, FailedWriteLeavesTheOldFileAndNoTemporary) {
+  const auto dir = test::scratch("atomic");
+  const auto file = dir / "keep.obj";
+  test::writeText(file, "original");
+  auto s = writeFileAtomically(file, [](std::ostream& out) {
+    out << "half a file";
+    return false; // the writer gives up midway
+  });
+  EXPECT_FALSE(s.isOk());
+  std::ifstream in(file);
+  std::string content((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_EQ(content, "original");
+  std::size_t files = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir)) ++files;
+  EXPECT_EQ(files, 1u);
+}
+
+TEST(AtomicWrite, RefusesBadTargets) {
+  const auto dir = test::scratch("atomic_bad");
+  const TriangleMesh box = makeBox(Vec3(1, 1, 1));
+  EXPECT_EQ(saveMesh(box, dir / "box.xyz").code(), ErrorCode::UnsupportedFormat);
+  EXPECT_EQ(saveMesh(TriangleMesh{}, dir / "empty.obj").code(), ErrorCode::EmptyMesh);
+  test::writeText(dir / "file", "x");
+  EXPECT_EQ(saveMesh(box, dir / "file" / "box.obj").code(), ErrorCode::IoError); // parent is a file
+  TriangleMesh bad = box;
+  bad.vertices[0].x() = std::nan("");
+  EXPECT_EQ(saveMesh(bad, dir / "nan.obj").code(), ErrorCode::InvalidArgument);
+  EXPECT_FALSE(std::filesystem::exists(dir / "nan.obj"));
+}

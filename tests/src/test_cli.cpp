@@ -1,0 +1,144 @@
+// The cleave command line, run as a separate process: exit codes, one-line errors, JSON read back.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/io.hpp>
+
+#include "test_support.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cstdlib>
+#include <sys/wait.h>
+
+using namespace cleave;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CliRun {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+CliRun cleaveCli(const std::string& args, const fs::path& dir) {
+  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
+  const std::string cmd = std::string("'") + CLEAVE_BIN + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
+  const int status = std::system(cmd.c_str());
+  CliRun r;
+  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  else r.exit_code = 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0); // a crash
+  r.out = slurp(out);
+  r.err = slurp(err);
+  return r;
+}
+
+std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
+
+} // namespace
+
+TEST(Cli, InfoJsonHasTheRequiredKeysAndMatchesTheLibrary) {
+  const fs::path dir = test::scratch("cli_info");
+  const fs::path mesh = test::cgalMesh("elephant-with-holes.off");
+  const CliRun r = cleaveCli("info " + quoted(mesh) + " --json " + quoted(dir / "info.json"), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(slurp(dir / "info.json"));
+  for (const char* key : {"vertices", "triangles", "components", "boundary_edges", "nonmanifold_edges", "closed",
+                          "self_intersecting", "volume", "stages"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  const mesh::MeshDiagnostics d = mesh::diagnose(test::loadOrFail(mesh));
+  EXPECT_EQ(j["triangles"].get<std::size_t>(), d.triangles);
+  EXPECT_EQ(j["boundary_edges"].get<std::size_t>(), d.boundary_edges);
+  EXPECT_EQ(j["closed"].get<bool>(), false);
+  EXPECT_DOUBLE_EQ(j["volume"].get<double>(), d.signed_volume);
+  EXPECT_NE(r.out.find("boundary edges"), std::string::npos) << "human-readable text expected on stdout";
+}
+
+TEST(Cli, InfoRepairWritesARepairedMesh) {
+  const fs::path dir = test::scratch("cli_repair");
+  const CliRun r = cleaveCli("info " + quoted(test::cgalMesh("head.off")) + " --out " + quoted(dir / "head.ply") + " --json -", dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_LT(j["volume"].get<double>(), 0);
+  EXPECT_GT(j["repaired"]["volume"].get<double>(), 0);
+  EXPECT_GT(j["repair"]["triangles_flipped"].get<std::size_t>(), 0u);
+  auto back = mesh::loadMesh(dir / "head.ply");
+  ASSERT_TRUE(back.isOk()) << back.status().message();
+  EXPECT_GT(mesh::diagnose(back->mesh).signed_volume, 0);
+}
+
+TEST(Cli, InvalidCorpusFilesGiveAOneLineErrorAndNonZeroExit) {
+  const fs::path dir = test::scratch("cli_invalid");
+  std::size_t tried = 0;
+  for (const auto& e : fs::directory_iterator(test::assimpModels() / "invalid")) {
+    if (e.path().extension() == ".txt") continue;
+    const CliRun r = cleaveCli("info " + quoted(e.path()), dir);
+    EXPECT_NE(r.err.find(e.path().string()), std::string::npos) << "the message must name the file: " << r.err;
+    if (e.path().filename() == "malformed2.obj") {
+      // A sound cube with a missing material: loaded, with assimp's complaints as warnings.
+      EXPECT_EQ(r.exit_code, 0) << r.err;
+      EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
+      continue;
+    }
+    EXPECT_EQ(r.exit_code, 1) << e.path() << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    ++tried;
+  }
+  EXPECT_GE(tried, 10u);
+}
+
+TEST(Cli, TruncatedAndGarbageFiles) {
+  const fs::path dir = test::scratch("cli_garbage");
+  const std::string bunny = slurp(test::cgalMesh("bunny00.off"));
+  test::writeText(dir / "half-bunny.off", bunny.substr(0, bunny.size() / 2));
+  std::mt19937 rng(3);
+  std::string noise(4096, '\0');
+  for (char& c : noise) c = static_cast<char>(rng());
+  for (const char* ext : {".obj", ".stl", ".ply", ".glb", ".dae", ".fbx", ".off"}) test::writeText(dir / (std::string("noise") + ext), noise);
+  test::writeText(dir / "header-only.ply", "ply\nformat ascii 1.0\nelement vertex 3\n");
+  test::writeText(dir / "header-only.stl", "solid x\n");
+  // A binary STL claiming a million triangles but holding one.
+  std::string stl(80, ' ');
+  const std::uint32_t count = 1000000;
+  stl.append(reinterpret_cast<const char*>(&count), 4);
+  stl.append(50, '\0');
+  test::writeText(dir / "lying.stl", stl);
+  std::size_t tried = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() == ".txt") continue;
+    const CliRun r = cleaveCli("info " + quoted(e.path()), dir);
+    EXPECT_EQ(r.exit_code, 1) << e.path() << " exit " << r.exit_code << ": " << r.out << r.err;
+    EXPECT_NE(r.err.find(e.path().string()), std::string::npos) << r.err;
+    ++tried;
+  }
+  EXPECT_GE(tried, 10u);
+}
+
+TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {
+  const fs::path dir = test::scratch("cli_usage");
+  EXPECT_EQ(cleaveCli("", dir).exit_code, 2);
+  EXPECT_EQ(cleaveCli("frobnicate", dir).exit_code, 2);
+  EXPECT_EQ(cleaveCli("info", dir).exit_code, 2);
+  const CliRun bad_out = cleaveCli("info " + quoted(test::cgalMesh("cube.off")) + " --out " + quoted(dir / "cube.xyz"), dir);
+  EXPECT_EQ(bad_out.exit_code, 1);
+  EXPECT_NE(bad_out.err.find("cube.xyz"), std::string::npos);
+  EXPECT_FALSE(fs::exists(dir / "cube.xyz"));
+}
+
+TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
+  const fs::path dir = test::scratch("cli_demo");
+  const CliRun r = cleaveCli("demo --out " + quoted(dir / "out"), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto report = nlohmann::json::parse(slurp(dir / "out" / "report.json"));
+  ASSERT_EQ(report.size(), 3u);
+  for (const auto& entry : report) {
+    EXPECT_TRUE(entry.contains("stages"));
+    EXPECT_GT(entry["repaired"]["volume"].get<double>(), 0) << entry["file"];
+  }
+  auto glb = mesh::loadMesh(dir / "out" / "bunny00-repaired.glb");
+  ASSERT_TRUE(glb.isOk()) << glb.status().message();
+  EXPECT_EQ(glb->mesh.triangleCount(), 75408u);
+}

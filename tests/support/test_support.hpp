@@ -1,0 +1,60 @@
+// Shared helpers for cleave's tests: corpus paths, scratch folders, procedural mesh damage.
+#pragma once
+
+#include <cleave/mesh/io.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <gtest/gtest.h>
+
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <string>
+
+namespace cleave::test {
+
+inline std::filesystem::path cgalMesh(const std::string& name) { return std::filesystem::path(CLEAVE_CGAL_MESHES) / name; }
+inline std::filesystem::path assimpModels() { return CLEAVE_ASSIMP_MODELS; }
+
+/// A fresh, empty scratch folder for one test.
+inline std::filesystem::path scratch(const std::string& name) {
+  const auto dir = std::filesystem::path(CLEAVE_TEST_TMP) / name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+inline void writeText(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream(p, std::ios::binary) << text;
+}
+
+/// Loads a corpus mesh or fails the test.
+inline mesh::TriangleMesh loadOrFail(const std::filesystem::path& p) {
+  auto r = mesh::loadMesh(p);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  return r.isOk() ? std::move(r.value().mesh) : mesh::TriangleMesh{};
+}
+
+/// Indices of about `fraction` of the triangles forming one edge-connected patch grown from `seed`.
+inline std::vector<std::uint32_t> growPatch(const mesh::TriangleMesh& m, std::uint32_t seed, double fraction) {
+  std::vector<std::vector<std::uint32_t>> by_vertex(m.vertexCount());
+  for (std::uint32_t t = 0; t < m.triangleCount(); ++t)
+    for (std::uint32_t v : m.triangles[t]) by_vertex[v].push_back(t);
+  const std::size_t want = static_cast<std::size_t>(fraction * m.triangleCount());
+  std::vector<char> taken(m.triangleCount(), 0);
+  std::vector<std::uint32_t> out;
+  std::deque<std::uint32_t> queue{seed};
+  taken[seed] = 1;
+  while (!queue.empty() && out.size() < want) {
+    const std::uint32_t t = queue.front();
+    queue.pop_front();
+    out.push_back(t);
+    for (std::uint32_t v : m.triangles[t])
+      for (std::uint32_t n : by_vertex[v])
+        if (!taken[n]) taken[n] = 1, queue.push_back(n);
+  }
+  return out;
+}
+
+} // namespace cleave::test

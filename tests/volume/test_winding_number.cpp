@@ -1,0 +1,79 @@
+// The hierarchical winding number against the exact sum, on a real mesh, with holes, and across threads.
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/volume/winding_number.hpp>
+
+#include "test_support.hpp"
+
+#include <tbb/global_control.h>
+
+#include <cstring>
+
+using namespace cleave;
+using namespace cleave::mesh;
+
+namespace {
+
+std::vector<Vec3> randomPoints(const Aabb& box, std::size_t n, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const Vec3 lo = box.min - 0.1 * box.extent(), size = 1.2 * box.extent();
+  std::vector<Vec3> p(n);
+  for (Vec3& q : p) q = lo + Vec3(u(rng) * size.x(), u(rng) * size.y(), u(rng) * size.z());
+  return p;
+}
+
+} // namespace
+
+TEST(FastWindingNumber, MatchesExactSumOnBunny) {
+  const TriangleMesh bunny = test::loadOrFail(test::cgalMesh("bunny00.off"));
+  const volume::WindingNumber fast(bunny);
+  const auto points = randomPoints(referencedBounds(bunny), 2000, 1);
+  std::vector<double> w(points.size());
+  fast.evaluate(points, w);
+  std::size_t agree = 0;
+  double worst = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const double exact = windingNumber(bunny, points[i]);
+    agree += (exact > 0.5) == (w[i] > 0.5);
+    worst = std::max(worst, std::abs(exact - w[i]));
+  }
+  EXPECT_GE(agree, points.size() - 1) << "inside/outside disagreements";
+  EXPECT_LT(worst, 0.01);
+}
+
+TEST(FastWindingNumber, HolesGiveFractionalValuesNotFlips) {
+  TriangleMesh sphere = makeIcosphere(1.0, 4);
+  const auto hole = test::growPatch(sphere, 0, 0.05);
+  std::vector<char> drop(sphere.triangleCount(), 0);
+  for (std::uint32_t t : hole) drop[t] = 1;
+  TriangleMesh holed;
+  holed.vertices = sphere.vertices;
+  for (std::size_t t = 0; t < sphere.triangleCount(); ++t)
+    if (!drop[t]) holed.triangles.push_back(sphere.triangles[t]), holed.source.push_back(sphere.source[t]);
+  const volume::WindingNumber fast(holed);
+  EXPECT_GT(fast(Vec3(0, 0, 0)), 0.8);
+  EXPECT_LT(fast(Vec3(0, 0, 3)), 0.05);
+  EXPECT_NEAR(fast(Vec3(0.1, -0.2, 0.3)), windingNumber(holed, Vec3(0.1, -0.2, 0.3)), 0.01);
+}
+
+TEST(FastWindingNumber, BitIdenticalAcrossThreadCounts) {
+  const TriangleMesh bunny = test::loadOrFail(test::cgalMesh("bunny00.off"));
+  const volume::WindingNumber fast(bunny);
+  const auto points = randomPoints(referencedBounds(bunny), 5000, 2);
+  std::vector<double> one(points.size()), two(points.size());
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    fast.evaluate(points, one);
+  }
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 2);
+    fast.evaluate(points, two);
+  }
+  EXPECT_EQ(std::memcmp(one.data(), two.data(), one.size() * sizeof(double)), 0);
+}
+
+TEST(FastWindingNumber, EmptyMeshIsZero) {
+  const volume::WindingNumber w(TriangleMesh{});
+  EXPECT_EQ(w(Vec3(0, 0, 0)), 0.0);
+}
