@@ -1,1 +1,6 @@
-
+# Google Benchmark programs. Run them, never time unit tests: quote medians and ratios
+# (e.g. --benchmark_repetitions=5 --benchmark_report_aggregates_only=true).
+find_package(benchmark REQUIRED)
+add_executable(bench_mesh bench_mesh.cpp)
+target_link_libraries(bench_mesh PRIVATE cleave::cleave benchmark::benchmark)
+target_compile_definitions(bench_mesh PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")

@@ -13,7 +13,8 @@ function(cleave_test name)
     CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}"
     CLEAVE_ASSIMP_MODELS="${CLEAVE_ASSIMP_MODELS}"
     CLEAVE_BIN="$<TARGET_FILE:cleave_cli>"
-    CLEAVE_TEST_TMP="${CLEAVE_TEST_TMP}")
+    CLEAVE_TEST_TMP="${CLEAVE_TEST_TMP}"
+    CLEAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
 endfunction()
 
@@ -33,6 +34,6 @@ add_dependencies(test_cli cleave_cli)
 add_test(NAME install_consumer
          COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
                  -DWORK=${CMAKE_CURRENT_BINARY_DIR}/consumer-work -DGENERATOR=${CMAKE_GENERATOR}
-                 -DMESH=${CLEAVE_CGAL_MESHES}/cube.off
+                 -DMESH=${CLEAVE_CGAL_MESHES}/cube.off -DSANITIZE=${CLEAVE_SANITIZE}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)

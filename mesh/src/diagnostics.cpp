@@ -22,7 +22,8 @@ std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double wel
     return Eigen::Array3d(((p - box.min) / cell).array().floor()).cast<std::int64_t>().eval();
   };
   auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
-    return static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^ static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
+    return static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
+           static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
            static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ull;
   };
   std::unordered_multimap<std::uint64_t, std::uint32_t> grid;
@@ -64,8 +65,10 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
     vertex_sets.unite(t[1], t[2]);
   }
   for (std::uint32_t v = 0; v < mesh.vertexCount(); ++v) {
-    if (!referenced[v]) ++d.unreferenced_vertices;
-    else if (vertex_sets.find(v) == v) ++d.components;
+    if (!referenced[v])
+      ++d.unreferenced_vertices;
+    else if (vertex_sets.find(v) == v)
+      ++d.components;
   }
 
   // Edges: boundary, non-manifold, inconsistent; and corner fans for non-manifold vertices.
@@ -77,9 +80,12 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
   };
   detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
     const std::size_t n = last - first;
-    if (n == 1) ++d.boundary_edges;
-    else if (n >= 3) ++d.nonmanifold_edges;
-    else if (uses[first].forward == uses[first + 1].forward) ++d.inconsistent_edges;
+    if (n == 1)
+      ++d.boundary_edges;
+    else if (n >= 3)
+      ++d.nonmanifold_edges;
+    else if (uses[first].forward == uses[first + 1].forward)
+      ++d.inconsistent_edges;
     for (std::size_t k = first + 1; k < last; ++k) {
       corners.unite(cornerOf(uses[first].triangle, uses[first].lo), cornerOf(uses[k].triangle, uses[k].lo));
       corners.unite(cornerOf(uses[first].triangle, uses[first].hi), cornerOf(uses[k].triangle, uses[k].hi));
@@ -91,8 +97,10 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
     for (int k = 0; k < 3 && !detail::isCollapsed(mesh.triangles[t]); ++k) {
       const std::uint32_t v = mesh.triangles[t][k];
       const std::uint32_t root = corners.find(3 * t + k);
-      if (fan[v] == std::numeric_limits<std::uint32_t>::max()) fan[v] = root;
-      else if (fan[v] != root) pinched[v] = 1;
+      if (fan[v] == std::numeric_limits<std::uint32_t>::max())
+        fan[v] = root;
+      else if (fan[v] != root)
+        pinched[v] = 1;
     }
   for (char p : pinched) d.nonmanifold_vertices += p;
 

@@ -27,7 +27,8 @@ namespace {
 
 std::string lowerExtension(const std::filesystem::path& path) {
   std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return ext;
 }
 
@@ -101,7 +102,8 @@ struct AssimpCollector {
       }
     }
     std::string name = m.mName.length ? std::string(m.mName.C_Str()) : node_name;
-    out.report.parts.push_back({name, first_triangle, static_cast<std::uint32_t>(mesh.triangles.size()) - first_triangle});
+    out.report.parts.push_back(
+        {name, first_triangle, static_cast<std::uint32_t>(mesh.triangles.size()) - first_triangle});
   }
 };
 
@@ -129,7 +131,8 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   std::lock_guard<std::mutex> lock(logger_mutex);
   std::vector<std::string> warnings;
   Assimp::DefaultLogger::create("", Assimp::Logger::NORMAL, 0);
-  Assimp::DefaultLogger::get()->attachStream(new CollectingStream(warnings), Assimp::Logger::Warn | Assimp::Logger::Err);
+  Assimp::DefaultLogger::get()->attachStream(new CollectingStream(warnings),
+                                             Assimp::Logger::Warn | Assimp::Logger::Err);
   struct KillLogger {
     ~KillLogger() { Assimp::DefaultLogger::kill(); }
   } kill_logger;
@@ -155,7 +158,8 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   if (!collect.out.report.format.empty()) collect.out.report.format.erase(0, 1);
   collect.visit(scene->mRootNode, Eigen::Matrix4d::Identity(), 0);
   if (!collect.error.empty()) {
-    const ErrorCode code = collect.error.find("non-finite") != std::string::npos ? ErrorCode::NonFiniteInput : ErrorCode::ParseError;
+    const ErrorCode code =
+        collect.error.find("non-finite") != std::string::npos ? ErrorCode::NonFiniteInput : ErrorCode::ParseError;
     return {code, name + ": " + collect.error};
   }
   LoadedMesh out = std::move(collect.out);
@@ -316,11 +320,13 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   }
   ::close(fds[1]);
   std::string bytes;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(options.reader_timeout_seconds);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(options.reader_timeout_seconds);
   bool timed_out = false;
   char chunk[1 << 16];
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
     if (left <= 0) {
       timed_out = true;
       break;
@@ -340,10 +346,11 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
   if (timed_out)
-    return {ErrorCode::ParseError, name + ": the reader did not finish within " + std::to_string(options.reader_timeout_seconds) +
-                                       " s (malformed file?)"};
+    return {ErrorCode::ParseError, name + ": the reader did not finish within " +
+                                       std::to_string(options.reader_timeout_seconds) + " s (malformed file?)"};
   if (WIFSIGNALED(status))
-    return {ErrorCode::ParseError, name + ": the reader crashed on this file (signal " + std::to_string(WTERMSIG(status)) + ")"};
+    return {ErrorCode::ParseError,
+            name + ": the reader crashed on this file (signal " + std::to_string(WTERMSIG(status)) + ")"};
   return deserialize(bytes, name);
 }
 

@@ -157,13 +157,15 @@ Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const Load
   const std::size_t coords = header.homogeneous ? 4 : 3;
   for (std::uint64_t i = 0; i < nv; ++i) {
     if (!lex.nextLine(line))
-      return {ErrorCode::ParseError, name + ": truncated: expected " + std::to_string(nv) + " vertices, found " +
-                                         std::to_string(i)};
+      return {ErrorCode::ParseError,
+              name + ": truncated: expected " + std::to_string(nv) + " vertices, found " + std::to_string(i)};
     tok = tokens(line);
-    if (tok.size() < coords) return fail("vertex " + std::to_string(i) + " has fewer than " + std::to_string(coords) + " coordinates");
+    if (tok.size() < coords)
+      return fail("vertex " + std::to_string(i) + " has fewer than " + std::to_string(coords) + " coordinates");
     double x[4] = {0, 0, 0, 1};
     for (std::size_t c = 0; c < coords; ++c)
-      if (!parseDouble(tok[c], x[c])) return fail("vertex " + std::to_string(i) + ": not a number: '" + std::string(tok[c]) + "'");
+      if (!parseDouble(tok[c], x[c]))
+        return fail("vertex " + std::to_string(i) + ": not a number: '" + std::string(tok[c]) + "'");
     if (header.homogeneous) {
       if (x[3] == 0) return {ErrorCode::NonFiniteInput, name + ": vertex " + std::to_string(i) + " has w = 0"};
       for (int c = 0; c < 3; ++c) x[c] /= x[3];
@@ -179,11 +181,14 @@ Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const Load
   std::vector<std::array<std::uint32_t, 3>> tris;
   for (std::uint64_t f = 0; f < nf; ++f) {
     if (!lex.nextLine(line))
-      return {ErrorCode::ParseError, name + ": truncated: expected " + std::to_string(nf) + " faces, found " + std::to_string(f)};
+      return {ErrorCode::ParseError,
+              name + ": truncated: expected " + std::to_string(nf) + " faces, found " + std::to_string(f)};
     tok = tokens(line);
     std::uint64_t n = 0;
-    if (!parseCount(tok[0], n)) return fail("face " + std::to_string(f) + ": bad corner count '" + std::string(tok[0]) + "'");
-    if (tok.size() < n + 1) return fail("face " + std::to_string(f) + " lists fewer than its " + std::to_string(n) + " corners");
+    if (!parseCount(tok[0], n))
+      return fail("face " + std::to_string(f) + ": bad corner count '" + std::string(tok[0]) + "'");
+    if (tok.size() < n + 1)
+      return fail("face " + std::to_string(f) + " lists fewer than its " + std::to_string(n) + " corners");
     ++out.report.faces_read;
     if (n < 3) {
       ++out.report.non_surface_faces_skipped;
@@ -193,7 +198,8 @@ Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const Load
     corners.clear();
     for (std::uint64_t k = 0; k < n; ++k) {
       std::int64_t idx = 0;
-      if (!parseIndex(tok[k + 1], idx)) return fail("face " + std::to_string(f) + ": bad index '" + std::string(tok[k + 1]) + "'");
+      if (!parseIndex(tok[k + 1], idx))
+        return fail("face " + std::to_string(f) + ": bad index '" + std::string(tok[k + 1]) + "'");
       if (idx < 0 || static_cast<std::uint64_t>(idx) >= nv)
         return fail("face " + std::to_string(f) + " refers to vertex " + std::to_string(idx) + ", but there are " +
                     std::to_string(nv));
@@ -210,7 +216,8 @@ Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const Load
     if (mesh.triangles.size() > options.max_triangles) return fail("too many triangles");
   }
   if (mesh.triangles.empty()) return {ErrorCode::EmptyMesh, name + ": no triangles (" + std::to_string(nf) + " faces)"};
-  if (lex.nextLine(line)) out.report.notes.push_back("ignored text after the last face (line " + std::to_string(lex.lineNumber()) + ")");
+  if (lex.nextLine(line))
+    out.report.notes.push_back("ignored text after the last face (line " + std::to_string(lex.lineNumber()) + ")");
   if (options.merge_exact_duplicates) out.report.exact_duplicates_merged = detail::mergeExactDuplicates(mesh);
   out.report.parts.push_back({name, 0, static_cast<std::uint32_t>(mesh.triangles.size())});
   return out;

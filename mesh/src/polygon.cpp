@@ -14,7 +14,8 @@ double orient2d(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen:
 
 // Inside or on the boundary: a corner touching a candidate ear (a polygon that touches itself) blocks
 // it, or the ear would cover the notch behind that corner.
-bool insideOrOn(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c) {
+bool insideOrOn(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b,
+                const Eigen::Vector2d& c) {
   return orient2d(a, b, p) >= 0 && orient2d(b, c, p) >= 0 && orient2d(c, a, p) >= 0;
 }
 
@@ -35,8 +36,8 @@ void triangulatePolygon(const std::vector<Vec3>& corners, std::vector<std::array
   for (std::size_t i = 0; i < n; ++i) {
     const Vec3& p = corners[i];
     const Vec3& q = corners[(i + 1) % n];
-    normal += Vec3((p.y() - q.y()) * (p.z() + q.z()), (p.z() - q.z()) * (p.x() + q.x()),
-                   (p.x() - q.x()) * (p.y() + q.y()));
+    normal +=
+        Vec3((p.y() - q.y()) * (p.z() + q.z()), (p.z() - q.z()) * (p.x() + q.x()), (p.x() - q.x()) * (p.y() + q.y()));
   }
   if (!(normal.norm() > 0)) return fan();
   normal.normalize();
@@ -51,8 +52,7 @@ void triangulatePolygon(const std::vector<Vec3>& corners, std::vector<std::array
   while (ring.size() > 3) {
     bool clipped = false;
     for (std::size_t k = 0; k < ring.size(); ++k) {
-      const std::uint32_t a = ring[(k + ring.size() - 1) % ring.size()], b = ring[k],
-                          c = ring[(k + 1) % ring.size()];
+      const std::uint32_t a = ring[(k + ring.size() - 1) % ring.size()], b = ring[k], c = ring[(k + 1) % ring.size()];
       if (orient2d(p2[a], p2[b], p2[c]) <= 0) continue; // reflex or flat corner: not an ear
       bool empty = true;
       for (std::uint32_t w : ring)

@@ -16,9 +16,7 @@ namespace cleave::mesh {
 
 namespace {
 
-std::string count(std::size_t n, const char* what) {
-  return std::to_string(n) + " " + what;
-}
+std::string count(std::size_t n, const char* what) { return std::to_string(n) + " " + what; }
 
 // Drops triangles whose flag is set, keeping the order (and source ids) of the rest.
 void dropTriangles(TriangleMesh& m, const std::vector<char>& drop) {
@@ -47,9 +45,10 @@ std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol
     const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
     auto usesOf = [&](std::uint32_t a, std::uint32_t b) {
       const std::uint32_t lo = std::min(a, b), hi = std::max(a, b);
-      auto it = std::lower_bound(uses.begin(), uses.end(), std::make_pair(lo, hi), [](const detail::EdgeUse& u, const std::pair<std::uint32_t, std::uint32_t>& k) {
-        return u.lo != k.first ? u.lo < k.first : u.hi < k.second;
-      });
+      auto it = std::lower_bound(uses.begin(), uses.end(), std::make_pair(lo, hi),
+                                 [](const detail::EdgeUse& u, const std::pair<std::uint32_t, std::uint32_t>& k) {
+                                   return u.lo != k.first ? u.lo < k.first : u.hi < k.second;
+                                 });
       auto end = it;
       while (end != uses.end() && end->lo == lo && end->hi == hi) ++end;
       return std::make_pair(it, end);
@@ -236,7 +235,8 @@ Orientation orient(TriangleMesh& m) {
 
 Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& options) {
   if (!isStructurallyValid(input))
-    return {ErrorCode::InvalidArgument, "repair: the mesh has out-of-range indices, non-finite coordinates or missing source ids"};
+    return {ErrorCode::InvalidArgument,
+            "repair: the mesh has out-of-range indices, non-finite coordinates or missing source ids"};
   RepairedMesh out;
   TriangleMesh& m = out.mesh;
   m = input;
@@ -270,12 +270,14 @@ Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& opti
     r.degenerate_triangles_dropped = dropped;
     r.tjunction_splits = splits;
     if (dropped)
-      r.actions.push_back("dropped " + count(dropped, "degenerate triangles") +
-                          (splits ? ", splitting " + count(splits, "neighbours") + " at the T-junctions they left" : std::string()));
+      r.actions.push_back(
+          "dropped " + count(dropped, "degenerate triangles") +
+          (splits ? ", splitting " + count(splits, "neighbours") + " at the T-junctions they left" : std::string()));
   }
   if (options.drop_duplicates) {
     r.duplicate_triangles_dropped = removeDuplicateTriangles(m);
-    if (r.duplicate_triangles_dropped) r.actions.push_back("dropped " + count(r.duplicate_triangles_dropped, "duplicate triangles"));
+    if (r.duplicate_triangles_dropped)
+      r.actions.push_back("dropped " + count(r.duplicate_triangles_dropped, "duplicate triangles"));
   }
   if (options.orient) {
     const Orientation o = orient(m);
@@ -287,8 +289,10 @@ Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& opti
     if (o.flipped)
       r.actions.push_back("flipped " + count(o.flipped, "triangles") + " to orient " + count(o.patches, "patches") +
                           " consistently and outward (" + count(o.inverted, "patches") + " were inside out)");
-    if (o.nested) r.actions.push_back("kept " + count(o.nested, "closed patches") + " facing inward: they bound cavities");
-    if (o.conflicts) r.actions.push_back("left " + count(o.conflicts, "edges") + " inconsistent: their patch is not orientable");
+    if (o.nested)
+      r.actions.push_back("kept " + count(o.nested, "closed patches") + " facing inward: they bound cavities");
+    if (o.conflicts)
+      r.actions.push_back("left " + count(o.conflicts, "edges") + " inconsistent: their patch is not orientable");
   }
   if (options.drop_unreferenced) {
     // Compact the vertex array, keeping the surviving vertices in their original order.

@@ -21,7 +21,8 @@ Status writeFileAtomically(const std::filesystem::path& path, const std::functio
   std::error_code ec;
   const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
   fs::create_directories(parent, ec);
-  if (ec) return {ErrorCode::IoError, path.string() + ": cannot create folder " + parent.string() + ": " + ec.message()};
+  if (ec)
+    return {ErrorCode::IoError, path.string() + ": cannot create folder " + parent.string() + ": " + ec.message()};
   static std::atomic<unsigned> counter{0};
   const fs::path tmp = parent / ("." + path.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
                                  std::to_string(counter.fetch_add(1)));
@@ -141,21 +142,35 @@ bool writeGlb(const TriangleMesh& mesh, std::ostream& out) {
       {"scene", 0},
       {"scenes", json::array({{{"nodes", {0}}}})},
       {"nodes", json::array({{{"mesh", 0}, {"name", "mesh"}}})},
-      {"meshes", json::array({{{"primitives", json::array({{{"attributes", {{"POSITION", 0}, {"NORMAL", 1}}},
-                                                             {"indices", 2},
-                                                             {"mode", 4}}})}}})},
+      {"meshes",
+       json::array(
+           {{{"primitives",
+              json::array({{{"attributes", {{"POSITION", 0}, {"NORMAL", 1}}}, {"indices", 2}, {"mode", 4}}})}}})},
       {"buffers", json::array({{{"byteLength", bin.size()}}})},
       {"bufferViews", json::array({{{"buffer", 0}, {"byteOffset", 0}, {"byteLength", normal_offset}, {"target", 34962}},
-                                   {{"buffer", 0}, {"byteOffset", normal_offset}, {"byteLength", index_offset - normal_offset}, {"target", 34962}},
-                                   {{"buffer", 0}, {"byteOffset", index_offset}, {"byteLength", mesh.triangleCount() * 12}, {"target", 34963}}})},
-      {"accessors", json::array({{{"bufferView", 0}, {"componentType", 5126}, {"count", nv}, {"type", "VEC3"},
-                                  {"min", {lo.x(), lo.y(), lo.z()}}, {"max", {hi.x(), hi.y(), hi.z()}}},
-                                 {{"bufferView", 1}, {"componentType", 5126}, {"count", nv}, {"type", "VEC3"}},
-                                 {{"bufferView", 2}, {"componentType", 5125}, {"count", mesh.triangleCount() * 3}, {"type", "SCALAR"}}})},
+                                   {{"buffer", 0},
+                                    {"byteOffset", normal_offset},
+                                    {"byteLength", index_offset - normal_offset},
+                                    {"target", 34962}},
+                                   {{"buffer", 0},
+                                    {"byteOffset", index_offset},
+                                    {"byteLength", mesh.triangleCount() * 12},
+                                    {"target", 34963}}})},
+      {"accessors",
+       json::array(
+           {{{"bufferView", 0},
+             {"componentType", 5126},
+             {"count", nv},
+             {"type", "VEC3"},
+             {"min", {lo.x(), lo.y(), lo.z()}},
+             {"max", {hi.x(), hi.y(), hi.z()}}},
+            {{"bufferView", 1}, {"componentType", 5126}, {"count", nv}, {"type", "VEC3"}},
+            {{"bufferView", 2}, {"componentType", 5125}, {"count", mesh.triangleCount() * 3}, {"type", "SCALAR"}}})},
   };
   std::string text = doc.dump();
   while (text.size() % 4) text.push_back(' ');
-  const std::uint32_t total = 12 + 8 + static_cast<std::uint32_t>(text.size()) + 8 + static_cast<std::uint32_t>(bin.size());
+  const std::uint32_t total =
+      12 + 8 + static_cast<std::uint32_t>(text.size()) + 8 + static_cast<std::uint32_t>(bin.size());
   putRaw(out, std::uint32_t(0x46546C67)); // "glTF"
   putRaw(out, std::uint32_t(2));
   putRaw(out, total);
@@ -172,7 +187,8 @@ bool writeGlb(const TriangleMesh& mesh, std::ostream& out) {
 
 Result<MeshFormat> formatFromExtension(const std::filesystem::path& path) {
   std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   if (ext == ".obj") return MeshFormat::Obj;
   if (ext == ".ply") return MeshFormat::Ply;
   if (ext == ".stl") return MeshFormat::Stl;
@@ -181,16 +197,23 @@ Result<MeshFormat> formatFromExtension(const std::filesystem::path& path) {
 }
 
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format) {
-  if (mesh.triangles.empty()) return {ErrorCode::EmptyMesh, path.string() + ": refusing to write a mesh with no triangles"};
-  if (!isStructurallyValid(mesh)) return {ErrorCode::InvalidArgument, path.string() + ": the mesh has out-of-range indices or non-finite coordinates"};
+  if (mesh.triangles.empty())
+    return {ErrorCode::EmptyMesh, path.string() + ": refusing to write a mesh with no triangles"};
+  if (!isStructurallyValid(mesh))
+    return {ErrorCode::InvalidArgument,
+            path.string() + ": the mesh has out-of-range indices or non-finite coordinates"};
   if (format == MeshFormat::Ply && mesh.vertexCount() > std::size_t(std::numeric_limits<std::int32_t>::max()))
     return {ErrorCode::InvalidArgument, path.string() + ": too many vertices for PLY int indices"};
   return writeFileAtomically(path, [&](std::ostream& out) {
     switch (format) {
-    case MeshFormat::Obj: return writeObj(mesh, out);
-    case MeshFormat::Ply: return writePly(mesh, out);
-    case MeshFormat::Stl: return writeStl(mesh, out);
-    case MeshFormat::Glb: return writeGlb(mesh, out);
+    case MeshFormat::Obj:
+      return writeObj(mesh, out);
+    case MeshFormat::Ply:
+      return writePly(mesh, out);
+    case MeshFormat::Stl:
+      return writeStl(mesh, out);
+    case MeshFormat::Glb:
+      return writeGlb(mesh, out);
     }
     return false;
   });

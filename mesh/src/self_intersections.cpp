@@ -73,12 +73,13 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>> selfIntersections(const Tri
     candidates.emplace_back(std::min(a.info(), b.info()), std::max(a.info(), b.info()));
   });
   std::vector<char> hit(candidates.size(), 0);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i != r.end(); ++i) {
-      const auto [s, t] = candidates[i];
-      hit[i] = trianglesIntersect(ids[s], pts[s], ids[t], pts[t]) ? 1 : 0;
-    }
-  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 256),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                        const auto [s, t] = candidates[i];
+                        hit[i] = trianglesIntersect(ids[s], pts[s], ids[t], pts[t]) ? 1 : 0;
+                      }
+                    });
   std::vector<std::pair<std::uint32_t, std::uint32_t>> out;
   for (std::size_t i = 0; i < candidates.size(); ++i)
     if (hit[i]) out.push_back(candidates[i]);

@@ -26,11 +26,14 @@ const std::vector<Material>& materialPresets() {
   static const std::vector<Material> presets = [] {
     std::vector<Material> p;
     p.push_back(fromHandbook("glass", 70e9, 0.22, 0.75e6, 2500,
-                             "soda-lime glass: E 70 GPa, nu 0.22, K_Ic 0.75 MPa m^0.5, 2500 kg/m3 (Shelby, Introduction to Glass Science and Technology)"));
+                             "soda-lime glass: E 70 GPa, nu 0.22, K_Ic 0.75 MPa m^0.5, 2500 kg/m3 (Shelby, "
+                             "Introduction to Glass Science and Technology)"));
     p.push_back(fromHandbook("porcelain", 85e9, 0.22, 1.2e6, 2400,
-                             "hard porcelain: E 70-100 GPa, nu 0.22, K_Ic 1.0-1.4 MPa m^0.5, 2400 kg/m3 (Carty & Senapati, J. Am. Ceram. Soc. 81, 1998)"));
-    p.push_back(fromHandbook("stone", 50e9, 0.26, 1.5e6, 2700,
-                             "granite: E 50 GPa, nu 0.26, K_Ic 1.5 MPa m^0.5, 2700 kg/m3 (Atkinson, Fracture Mechanics of Rock, 1987)"));
+                             "hard porcelain: E 70-100 GPa, nu 0.22, K_Ic 1.0-1.4 MPa m^0.5, 2400 kg/m3 (Carty & "
+                             "Senapati, J. Am. Ceram. Soc. 81, 1998)"));
+    p.push_back(fromHandbook(
+        "stone", 50e9, 0.26, 1.5e6, 2700,
+        "granite: E 50 GPa, nu 0.26, K_Ic 1.5 MPa m^0.5, 2700 kg/m3 (Atkinson, Fracture Mechanics of Rock, 1987)"));
     Material artistic;
     artistic.name = "artistic";
     artistic.bulk_modulus = 1e6;
@@ -58,8 +61,10 @@ Status validate(const Material& m) {
   if (!positive(m.fracture_energy)) return {ErrorCode::InvalidArgument, "fracture energy must be positive and finite"};
   if (!positive(m.density)) return {ErrorCode::InvalidArgument, "density must be positive and finite"};
   if (!(m.horizon_factor >= 2 && m.horizon_factor <= 6))
-    return {ErrorCode::InvalidArgument, "horizon factor must be between 2 and 6, got " + std::to_string(m.horizon_factor)};
-  if (!(m.stretch_spread >= 0 && m.stretch_spread < 0.5)) return {ErrorCode::InvalidArgument, "stretch spread must be in [0, 0.5)"};
+    return {ErrorCode::InvalidArgument,
+            "horizon factor must be between 2 and 6, got " + std::to_string(m.horizon_factor)};
+  if (!(m.stretch_spread >= 0 && m.stretch_spread < 0.5))
+    return {ErrorCode::InvalidArgument, "stretch spread must be in [0, 0.5)"};
   if (!(m.compression_alpha >= 0 && std::isfinite(m.compression_alpha)))
     return {ErrorCode::InvalidArgument, "compression alpha must be non-negative"};
   return Status::ok();

@@ -41,7 +41,8 @@ int runInfo(const std::string& path, const std::string& json, bool repair, const
   options.self_intersections = !skip_si;
   auto inspection = cleave::inspectMesh(path, options);
   if (!inspection) return fail(inspection.status().message());
-  for (const std::string& note : inspection->load.notes) std::cerr << "cleave: warning: " << path << ": " << note << "\n";
+  for (const std::string& note : inspection->load.notes)
+    std::cerr << "cleave: warning: " << path << ": " << note << "\n";
   if (!json.empty()) {
     if (auto s = writeText(json, cleave::inspectionJson(inspection.value())); !s) return fail(s.message());
   }

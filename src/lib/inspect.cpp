@@ -12,9 +12,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double secondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 std::string diagnosisLine(const mesh::MeshDiagnostics& d) {
   std::ostringstream s;
@@ -44,8 +42,9 @@ nlohmann::json diagnosticsJson(const mesh::MeshDiagnostics& d) {
       {"oriented", d.oriented},
       {"volume", d.signed_volume},
       {"surface_area", d.surface_area},
-      {"bounds", {{"min", {d.bounds.min.x(), d.bounds.min.y(), d.bounds.min.z()}},
-                  {"max", {d.bounds.max.x(), d.bounds.max.y(), d.bounds.max.z()}}}},
+      {"bounds",
+       {{"min", {d.bounds.min.x(), d.bounds.min.y(), d.bounds.min.z()}},
+        {"max", {d.bounds.max.x(), d.bounds.max.y(), d.bounds.max.z()}}}},
       {"weld_tolerance", d.weld_tolerance},
   };
 }
@@ -60,7 +59,8 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
   if (!loaded) return loaded.status();
   out.load = std::move(loaded->report);
   out.mesh = std::move(loaded->mesh);
-  out.stages.push_back({"load", true, secondsSince(start), -1, "", out.load.reader + " read " + std::to_string(out.load.faces_read) + " faces"});
+  out.stages.push_back({"load", true, secondsSince(start), -1, "",
+                        out.load.reader + " read " + std::to_string(out.load.faces_read) + " faces"});
 
   mesh::DiagnoseOptions diag;
   diag.check_self_intersections = options.self_intersections;
@@ -76,8 +76,10 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
     out.mesh = std::move(repaired->mesh);
     // Error measure: how far repair moved any vertex, relative to the object's size.
     const double diagonal = out.diagnostics.bounds.diagonal();
-    std::string summary = out.repair->changed() ? std::to_string(out.repair->actions.size()) + " kinds of change" : "nothing to repair";
-    out.stages.push_back({"repair", true, secondsSince(start), diagonal > 0 ? out.repair->max_vertex_shift / diagonal : 0,
+    std::string summary =
+        out.repair->changed() ? std::to_string(out.repair->actions.size()) + " kinds of change" : "nothing to repair";
+    out.stages.push_back({"repair", true, secondsSince(start),
+                          diagonal > 0 ? out.repair->max_vertex_shift / diagonal : 0,
                           "largest vertex move / bounding-box diagonal", summary});
     start = Clock::now();
     out.repaired = mesh::diagnose(out.mesh, diag);
@@ -95,8 +97,10 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
     out.mass_skipped_reason = "the mesh is not consistently oriented";
   } else {
     auto mass = mesh::massProperties(out.mesh, options.density);
-    if (mass) out.mass = mass.value();
-    else out.mass_skipped_reason = mass.status().message();
+    if (mass)
+      out.mass = mass.value();
+    else
+      out.mass_skipped_reason = mass.status().message();
   }
   if (out.mass) {
     // Error measure: disagreement between the divergence volume summed about two different origins,
@@ -105,7 +109,8 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
     const mesh::Vec3 offset = final_diag.bounds.extent();
     for (mesh::Vec3& p : shifted.vertices) p += offset;
     const double v2 = mesh::signedVolume(shifted);
-    out.stages.push_back({"mass_properties", true, secondsSince(start), std::abs(v2 - out.mass->volume) / out.mass->volume,
+    out.stages.push_back({"mass_properties", true, secondsSince(start),
+                          std::abs(v2 - out.mass->volume) / out.mass->volume,
                           "relative volume change under translation", "volume " + std::to_string(out.mass->volume)});
   } else {
     out.stages.push_back({"mass_properties", false, 0, -1, "", out.mass_skipped_reason});
@@ -146,7 +151,10 @@ std::string inspectionJson(const Inspection& in, int indent) {
     const auto& m = *in.mass;
     nlohmann::json inertia = nlohmann::json::array();
     for (int r = 0; r < 3; ++r) inertia.push_back({m.inertia(r, 0), m.inertia(r, 1), m.inertia(r, 2)});
-    j["mass_properties"] = {{"volume", m.volume}, {"mass", m.mass}, {"centroid", {m.centroid.x(), m.centroid.y(), m.centroid.z()}}, {"inertia", inertia}};
+    j["mass_properties"] = {{"volume", m.volume},
+                            {"mass", m.mass},
+                            {"centroid", {m.centroid.x(), m.centroid.y(), m.centroid.z()}},
+                            {"inertia", inertia}};
   } else {
     j["mass_properties"] = nullptr;
     j["mass_properties_skipped"] = in.mass_skipped_reason;
@@ -166,7 +174,8 @@ std::string inspectionText(const Inspection& in) {
   std::ostringstream s;
   auto block = [&s](const char* title, const mesh::MeshDiagnostics& d) {
     s << title << "\n";
-    s << "  vertices              " << d.vertices << (d.unreferenced_vertices ? " (" + std::to_string(d.unreferenced_vertices) + " unreferenced)" : "") << "\n";
+    s << "  vertices              " << d.vertices
+      << (d.unreferenced_vertices ? " (" + std::to_string(d.unreferenced_vertices) + " unreferenced)" : "") << "\n";
     s << "  triangles             " << d.triangles << "\n";
     s << "  components            " << d.components << "\n";
     s << "  closed                " << (d.closed ? "yes" : "no") << "\n";
@@ -177,7 +186,8 @@ std::string inspectionText(const Inspection& in) {
     s << "  degenerate triangles  " << d.degenerate_triangles << "\n";
     s << "  duplicate triangles   " << d.duplicate_triangles << "\n";
     s << "  duplicate vertices    " << d.duplicate_vertices << " (within " << d.weld_tolerance << ")\n";
-    s << "  self-intersections    " << (d.self_intersection_checked ? std::to_string(d.self_intersecting_pairs) + " pairs" : "not checked") << "\n";
+    s << "  self-intersections    "
+      << (d.self_intersection_checked ? std::to_string(d.self_intersecting_pairs) + " pairs" : "not checked") << "\n";
     s << "  signed volume         " << d.signed_volume << (d.closed ? "" : " (open mesh: indicative only)") << "\n";
     s << "  surface area          " << d.surface_area << "\n";
     s << "  bounds                [" << d.bounds.min.transpose() << "] .. [" << d.bounds.max.transpose() << "]\n";
@@ -197,8 +207,10 @@ std::string inspectionText(const Inspection& in) {
   }
   if (in.mass) {
     s << "mass properties (density " << in.mass->mass / in.mass->volume << ")\n";
-    s << "  volume   " << in.mass->volume << "\n  mass     " << in.mass->mass << "\n  centroid " << in.mass->centroid.transpose() << "\n";
-    s << "  inertia  [" << in.mass->inertia.row(0) << "; " << in.mass->inertia.row(1) << "; " << in.mass->inertia.row(2) << "]\n";
+    s << "  volume   " << in.mass->volume << "\n  mass     " << in.mass->mass << "\n  centroid "
+      << in.mass->centroid.transpose() << "\n";
+    s << "  inertia  [" << in.mass->inertia.row(0) << "; " << in.mass->inertia.row(1) << "; " << in.mass->inertia.row(2)
+      << "]\n";
   } else {
     s << "mass properties: skipped, " << in.mass_skipped_reason << "\n";
   }

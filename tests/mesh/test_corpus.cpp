@@ -29,7 +29,8 @@ std::vector<fs::path> filesUnder(const fs::path& root) {
 }
 
 bool finiteDiagnostics(const MeshDiagnostics& d) {
-  return std::isfinite(d.signed_volume) && std::isfinite(d.surface_area) && (d.triangles == 0 || d.bounds.min.allFinite());
+  return std::isfinite(d.signed_volume) && std::isfinite(d.surface_area) &&
+         (d.triangles == 0 || d.bounds.min.allFinite());
 }
 
 void checkLoadsOrFailsCleanly(const fs::path& file, std::size_t& loaded, std::size_t& refused) {

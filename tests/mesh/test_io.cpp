@@ -60,14 +60,14 @@ TEST(OffReader, ConcavePolygonIsEarClippedWithItsArea) {
 
 TEST(OffReader, BadInputGivesOneLineErrorsNamingTheFile) {
   const std::pair<const char*, ErrorCode> cases[] = {
-      {"OFF\n4 1 0\n0 0 0\n1 0 0\n", ErrorCode::ParseError},                         // truncated vertices
-      {"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", ErrorCode::ParseError},          // truncated faces
-      {"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", ErrorCode::ParseError},          // index out of range
-      {"OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", ErrorCode::NonFiniteInput},    // NaN
-      {"OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n", ErrorCode::ParseError},          // not a number
-      {"OFF\n99999999999 99999999999 0\n0 0 0\n", ErrorCode::ParseError},             // hostile counts
+      {"OFF\n4 1 0\n0 0 0\n1 0 0\n", ErrorCode::ParseError},                       // truncated vertices
+      {"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", ErrorCode::ParseError},       // truncated faces
+      {"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", ErrorCode::ParseError},       // index out of range
+      {"OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n", ErrorCode::NonFiniteInput}, // NaN
+      {"OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n", ErrorCode::ParseError},       // not a number
+      {"OFF\n99999999999 99999999999 0\n0 0 0\n", ErrorCode::ParseError},          // hostile counts
       {"OFF BINARY\n", ErrorCode::ParseError},
-      {"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", ErrorCode::EmptyMesh},             // only a line
+      {"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", ErrorCode::EmptyMesh}, // only a line
       {"", ErrorCode::EmptyMesh},
   };
   for (const auto& [text, code] : cases) {
@@ -103,13 +103,16 @@ TEST(Loader, AssimpSceneNodesWithTransformsApplied) {
     }
     return out;
   }();
-  test::writeText(dir / "nodes.gltf",
-                  R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,1]}],)"
-                  R"("nodes":[{"mesh":0,"translation":[10,0,0]},{"mesh":0,"scale":[2,2,2]}],)"
-                  R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-                  R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" + b64 + R"("}],)"
-                  R"("bufferViews":[{"buffer":0,"byteLength":36}],)"
-                  R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})");
+  test::writeText(
+      dir / "nodes.gltf",
+      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,1]}],)"
+      R"("nodes":[{"mesh":0,"translation":[10,0,0]},{"mesh":0,"scale":[2,2,2]}],)"
+      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+      R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" +
+          b64 +
+          R"("}],)"
+          R"("bufferViews":[{"buffer":0,"byteLength":36}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})");
   auto r = loadMesh(dir / "nodes.gltf");
   ASSERT_TRUE(r.isOk()) << r.status().message();
   ASSERT_EQ(r->mesh.triangleCount(), 2u);
@@ -192,4 +195,21 @@ TEST(AtomicWrite, RefusesBadTargets) {
   bad.vertices[0].x() = std::nan("");
   EXPECT_EQ(saveMesh(bad, dir / "nan.obj").code(), ErrorCode::InvalidArgument);
   EXPECT_FALSE(std::filesystem::exists(dir / "nan.obj"));
+}
+
+TEST(Regressions, DataFolderFiles) {
+  const std::filesystem::path data = std::filesystem::path(CLEAVE_SOURCE_DIR) / "data" / "regressions";
+  auto hexagon = loadMesh(data / "concave-hexagon.off");
+  ASSERT_TRUE(hexagon.isOk()) << hexagon.status().message();
+  EXPECT_EQ(hexagon->mesh.triangleCount(), 4u);
+  auto ply = loadMesh(data / "ply-without-end-header.ply"); // would hang inside assimp
+  ASSERT_FALSE(ply.isOk());
+  EXPECT_EQ(ply.status().code(), ErrorCode::ParseError);
+  // With the pre-check bypassed (no extension), the isolated reader's deadline still ends it.
+  const auto dir = test::scratch("hang");
+  std::filesystem::copy_file(data / "ply-without-end-header.ply", dir / "noext");
+  LoadOptions quick;
+  quick.reader_timeout_seconds = 5;
+  auto hung = loadMesh(dir / "noext", quick);
+  EXPECT_FALSE(hung.isOk());
 }

@@ -63,7 +63,9 @@ TEST(MassProperties, RotatedTranslatedBoxTransformsItsInertia) {
   ASSERT_TRUE(a.isOk() && b.isOk());
   const double m = 6.0;
   const Mat3 analytic = (Vec3(size.y() * size.y() + size.z() * size.z(), size.x() * size.x() + size.z() * size.z(),
-                              size.x() * size.x() + size.y() * size.y()) * (m / 12.0)).asDiagonal();
+                              size.x() * size.x() + size.y() * size.y()) *
+                         (m / 12.0))
+                            .asDiagonal();
   EXPECT_LT((a->inertia - analytic).norm(), 1e-13);
   EXPECT_LT((b->centroid - shift).norm(), 1e-13);
   EXPECT_LT((b->inertia - R * analytic * R.transpose()).norm(), 1e-12);

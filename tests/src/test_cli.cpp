@@ -26,11 +26,14 @@ std::string slurp(const fs::path& p) {
 
 CliRun cleaveCli(const std::string& args, const fs::path& dir) {
   const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  const std::string cmd = std::string("'") + CLEAVE_BIN + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
+  const std::string cmd =
+      std::string("'") + CLEAVE_BIN + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
   const int status = std::system(cmd.c_str());
   CliRun r;
-  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
-  else r.exit_code = 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0); // a crash
+  if (WIFEXITED(status))
+    r.exit_code = WEXITSTATUS(status);
+  else
+    r.exit_code = 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0); // a crash
   r.out = slurp(out);
   r.err = slurp(err);
   return r;
@@ -59,7 +62,8 @@ TEST(Cli, InfoJsonHasTheRequiredKeysAndMatchesTheLibrary) {
 
 TEST(Cli, InfoRepairWritesARepairedMesh) {
   const fs::path dir = test::scratch("cli_repair");
-  const CliRun r = cleaveCli("info " + quoted(test::cgalMesh("head.off")) + " --out " + quoted(dir / "head.ply") + " --json -", dir);
+  const CliRun r =
+      cleaveCli("info " + quoted(test::cgalMesh("head.off")) + " --out " + quoted(dir / "head.ply") + " --json -", dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_LT(j["volume"].get<double>(), 0);
@@ -97,7 +101,8 @@ TEST(Cli, TruncatedAndGarbageFiles) {
   std::mt19937 rng(3);
   std::string noise(4096, '\0');
   for (char& c : noise) c = static_cast<char>(rng());
-  for (const char* ext : {".obj", ".stl", ".ply", ".glb", ".dae", ".fbx", ".off"}) test::writeText(dir / (std::string("noise") + ext), noise);
+  for (const char* ext : {".obj", ".stl", ".ply", ".glb", ".dae", ".fbx", ".off"})
+    test::writeText(dir / (std::string("noise") + ext), noise);
   test::writeText(dir / "header-only.ply", "ply\nformat ascii 1.0\nelement vertex 3\n");
   test::writeText(dir / "header-only.stl", "solid x\n");
   // A binary STL claiming a million triangles but holding one.
@@ -122,7 +127,8 @@ TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {
   EXPECT_EQ(cleaveCli("", dir).exit_code, 2);
   EXPECT_EQ(cleaveCli("frobnicate", dir).exit_code, 2);
   EXPECT_EQ(cleaveCli("info", dir).exit_code, 2);
-  const CliRun bad_out = cleaveCli("info " + quoted(test::cgalMesh("cube.off")) + " --out " + quoted(dir / "cube.xyz"), dir);
+  const CliRun bad_out =
+      cleaveCli("info " + quoted(test::cgalMesh("cube.off")) + " --out " + quoted(dir / "cube.xyz"), dir);
   EXPECT_EQ(bad_out.exit_code, 1);
   EXPECT_NE(bad_out.err.find("cube.xyz"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir / "cube.xyz"));

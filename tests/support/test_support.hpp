@@ -14,7 +14,9 @@
 
 namespace cleave::test {
 
-inline std::filesystem::path cgalMesh(const std::string& name) { return std::filesystem::path(CLEAVE_CGAL_MESHES) / name; }
+inline std::filesystem::path cgalMesh(const std::string& name) {
+  return std::filesystem::path(CLEAVE_CGAL_MESHES) / name;
+}
 inline std::filesystem::path assimpModels() { return CLEAVE_ASSIMP_MODELS; }
 
 /// A fresh, empty scratch folder for one test.

@@ -119,9 +119,10 @@ double WindingNumber::operator()(const Vec3& p) const {
 }
 
 void WindingNumber::evaluate(std::span<const Vec3> points, std::span<double> out) const {
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i != r.end(); ++i) out[i] = (*this)(points[i]);
-  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 64),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t i = r.begin(); i != r.end(); ++i) out[i] = (*this)(points[i]);
+                    });
 }
 
 } // namespace cleave::volume

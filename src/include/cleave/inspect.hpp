@@ -36,12 +36,12 @@ struct InspectOptions {
 struct Inspection {
   std::string path;
   mesh::LoadReport load;
-  mesh::MeshDiagnostics diagnostics;                ///< of the mesh as loaded
-  std::optional<mesh::RepairReport> repair;         ///< when repair was asked for
-  std::optional<mesh::MeshDiagnostics> repaired;    ///< of the repaired mesh
-  std::optional<mesh::MassProperties> mass;         ///< when the final mesh is closed
-  std::string mass_skipped_reason;                  ///< why `mass` is empty
-  mesh::TriangleMesh mesh;                          ///< repaired when repair ran, else as loaded
+  mesh::MeshDiagnostics diagnostics;             ///< of the mesh as loaded
+  std::optional<mesh::RepairReport> repair;      ///< when repair was asked for
+  std::optional<mesh::MeshDiagnostics> repaired; ///< of the repaired mesh
+  std::optional<mesh::MassProperties> mass;      ///< when the final mesh is closed
+  std::string mass_skipped_reason;               ///< why `mass` is empty
+  mesh::TriangleMesh mesh;                       ///< repaired when repair ran, else as loaded
   std::vector<StageRecord> stages;
 };
 

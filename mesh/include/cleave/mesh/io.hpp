@@ -23,14 +23,14 @@ struct MeshPart {
 
 /// What the reader found and did. Nothing is changed silently: every dropped or merged item is counted.
 struct LoadReport {
-  std::string reader;                     ///< "cleave-off" or "assimp"
-  std::string format;                     ///< file extension or assimp's format id
-  std::size_t faces_read = 0;             ///< faces in the file (polygons count once)
-  std::size_t polygons_triangulated = 0;  ///< faces with more than three corners, split into triangles
+  std::string reader;                        ///< "cleave-off" or "assimp"
+  std::string format;                        ///< file extension or assimp's format id
+  std::size_t faces_read = 0;                ///< faces in the file (polygons count once)
+  std::size_t polygons_triangulated = 0;     ///< faces with more than three corners, split into triangles
   std::size_t non_surface_faces_skipped = 0; ///< points and lines, which carry no surface
   std::size_t exact_duplicates_merged = 0;   ///< vertices at bit-identical positions, merged into one
   std::vector<MeshPart> parts;
-  std::vector<std::string> notes;         ///< anything else worth telling the user
+  std::vector<std::string> notes; ///< anything else worth telling the user
 };
 
 struct LoadOptions {

@@ -9,8 +9,8 @@
 namespace cleave::mesh {
 
 struct MassProperties {
-  double volume = 0;  ///< length³ (m³ when the mesh is in metres)
-  double mass = 0;    ///< density × volume (kg for density in kg/m³)
+  double volume = 0;            ///< length³ (m³ when the mesh is in metres)
+  double mass = 0;              ///< density × volume (kg for density in kg/m³)
   Vec3 centroid = Vec3::Zero(); ///< centre of mass (length units)
   /// Inertia tensor about the centroid, in the mesh's axes: kg·m² for metres and kg/m³.
   Mat3 inertia = Mat3::Zero();

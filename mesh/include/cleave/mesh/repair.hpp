@@ -12,11 +12,11 @@
 namespace cleave::mesh {
 
 struct RepairOptions {
-  bool weld = true;                ///< merge vertices within the weld distance
-  bool drop_degenerate = true;     ///< remove needles and caps, splitting the neighbour at T-junctions
-  bool drop_duplicates = true;     ///< remove repeated triangles
-  bool orient = true;              ///< make orientation consistent and outward per component
-  bool drop_unreferenced = true;   ///< remove vertices no triangle uses
+  bool weld = true;              ///< merge vertices within the weld distance
+  bool drop_degenerate = true;   ///< remove needles and caps, splitting the neighbour at T-junctions
+  bool drop_duplicates = true;   ///< remove repeated triangles
+  bool orient = true;            ///< make orientation consistent and outward per component
+  bool drop_unreferenced = true; ///< remove vertices no triangle uses
   /// Weld distance relative to the bounding-box diagonal (default RelativeTolerance::kWeld).
   double weld_relative = -1;
 };
@@ -24,16 +24,16 @@ struct RepairOptions {
 /// What the repair changed. Every change is counted; `actions` says it in words.
 struct RepairReport {
   std::size_t vertices_welded = 0;
-  double max_vertex_shift = 0; ///< largest distance a vertex moved (length units), <= weld distance
+  double max_vertex_shift = 0;                 ///< largest distance a vertex moved (length units), <= weld distance
   std::size_t collapsed_triangles_dropped = 0; ///< two corners welded into one
   std::size_t degenerate_triangles_dropped = 0;
-  std::size_t tjunction_splits = 0;  ///< neighbours split where a dropped needle's middle corner lay
+  std::size_t tjunction_splits = 0; ///< neighbours split where a dropped needle's middle corner lay
   std::size_t duplicate_triangles_dropped = 0;
   std::size_t triangles_flipped = 0; ///< orientation changed
   std::size_t components = 0;
-  std::size_t components_inverted = 0;    ///< whole components turned inside out (e.g. head.off)
-  std::size_t components_nested = 0;      ///< closed components found inside another (cavities)
-  std::size_t orientation_conflicts = 0;  ///< edges left inconsistent (non-orientable surfaces)
+  std::size_t components_inverted = 0;   ///< whole components turned inside out (e.g. head.off)
+  std::size_t components_nested = 0;     ///< closed components found inside another (cavities)
+  std::size_t orientation_conflicts = 0; ///< edges left inconsistent (non-orientable surfaces)
   std::size_t unreferenced_vertices_dropped = 0;
   double weld_tolerance = 0;
   std::vector<std::string> actions;

@@ -16,14 +16,14 @@ namespace cleave {
 /// What went wrong, in categories a caller can branch on.
 enum class ErrorCode {
   Ok = 0,
-  NotFound,         ///< The file does not exist or cannot be opened.
-  UnsupportedFormat,///< No reader or writer for this format.
-  ParseError,       ///< The file is malformed or truncated.
-  EmptyMesh,        ///< The input holds no usable triangle.
-  NonFiniteInput,   ///< A coordinate or parameter is NaN or infinite.
-  InvalidArgument,  ///< A parameter is out of its documented range.
-  IoError,          ///< Writing failed (disk full, permissions, ...).
-  Degenerate,       ///< The geometry cannot support the operation (zero volume, ...).
+  NotFound,          ///< The file does not exist or cannot be opened.
+  UnsupportedFormat, ///< No reader or writer for this format.
+  ParseError,        ///< The file is malformed or truncated.
+  EmptyMesh,         ///< The input holds no usable triangle.
+  NonFiniteInput,    ///< A coordinate or parameter is NaN or infinite.
+  InvalidArgument,   ///< A parameter is out of its documented range.
+  IoError,           ///< Writing failed (disk full, permissions, ...).
+  Degenerate,        ///< The geometry cannot support the operation (zero volume, ...).
 };
 
 /// Success, or an error code with a one-line message.

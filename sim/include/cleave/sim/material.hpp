@@ -17,13 +17,13 @@ namespace cleave::sim {
 /// Bulk properties of a brittle solid. SI units throughout.
 struct Material {
   std::string name;
-  double bulk_modulus = 0;    ///< K, Pa
-  double fracture_energy = 0; ///< G, J/m²
-  double density = 0;         ///< ρ, kg/m³
-  double horizon_factor = 3;  ///< m in δ = m·h (2 <= m <= 6)
-  double stretch_spread = 0.02;   ///< relative standard deviation of each bond's s0 (paper: 2%)
+  double bulk_modulus = 0;         ///< K, Pa
+  double fracture_energy = 0;      ///< G, J/m²
+  double density = 0;              ///< ρ, kg/m³
+  double horizon_factor = 3;       ///< m in δ = m·h (2 <= m <= 6)
+  double stretch_spread = 0.02;    ///< relative standard deviation of each bond's s0 (paper: 2%)
   double compression_alpha = 0.25; ///< α in s0' = s0 − α·min(0, s_min) (paper eq. 14)
-  std::string source;         ///< where the numbers come from
+  std::string source;              ///< where the numbers come from
 };
 
 /// The named presets: "glass", "porcelain", "stone", "artistic".

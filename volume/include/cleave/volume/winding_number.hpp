@@ -44,11 +44,11 @@ public:
 
 private:
   struct Node {
-    Vec3 center = Vec3::Zero();      ///< area-weighted centroid of the node's triangles
-    Vec3 area_normal = Vec3::Zero(); ///< sum of area × unit normal (the dipole moment)
+    Vec3 center = Vec3::Zero();             ///< area-weighted centroid of the node's triangles
+    Vec3 area_normal = Vec3::Zero();        ///< sum of area × unit normal (the dipole moment)
     mesh::Mat3 spread = mesh::Mat3::Zero(); ///< Σ ∫ y nᵀ dA, y = x − center (first derivative term)
     mesh::Mat3 second[3] = {mesh::Mat3::Zero(), mesh::Mat3::Zero(), mesh::Mat3::Zero()}; ///< Σ n_i ∫ y yᵀ dA
-    double radius = 0;               ///< largest distance from `center` to a corner in the node
+    double radius = 0;                  ///< largest distance from `center` to a corner in the node
     std::uint32_t first = 0, count = 0; ///< leaf: range in order_; inner: count == 0
     std::uint32_t left = 0, right = 0;  ///< inner: children
   };

@@ -1,0 +1,75 @@
+// Stage-1 costs on the real 75k-triangle bunny: load, diagnose, repair, mass properties, and the fast
+// winding number against the exact O(n) sum on the same points (the ratio is the figure to quote).
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/io.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/volume/winding_number.hpp>
+
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+using namespace cleave;
+
+namespace {
+
+const mesh::TriangleMesh& bunny() {
+  static const mesh::TriangleMesh m = [] {
+    auto r = mesh::loadMesh(std::string(CLEAVE_CGAL_MESHES) + "/bunny00.off");
+    if (!r) throw std::runtime_error(r.status().message());
+    return std::move(r.value().mesh);
+  }();
+  return m;
+}
+
+std::vector<mesh::Vec3> boxPoints(std::size_t n) {
+  const mesh::Aabb box = mesh::referencedBounds(bunny());
+  std::mt19937_64 rng(42);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<mesh::Vec3> p(n);
+  for (auto& q : p) q = box.min + box.extent().cwiseProduct(mesh::Vec3(u(rng), u(rng), u(rng)));
+  return p;
+}
+
+void BM_LoadBunny(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(mesh::loadMesh(std::string(CLEAVE_CGAL_MESHES) + "/bunny00.off"));
+}
+void BM_DiagnoseBunny(benchmark::State& state) {
+  mesh::DiagnoseOptions o;
+  o.check_self_intersections = state.range(0) != 0;
+  for (auto _ : state) benchmark::DoNotOptimize(mesh::diagnose(bunny(), o));
+}
+void BM_RepairBunny(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(mesh::repair(bunny()));
+}
+void BM_MassPropertiesBunny(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(mesh::massProperties(bunny(), 1000.0));
+}
+void BM_WindingExact(benchmark::State& state) {
+  const auto pts = boxPoints(64);
+  for (auto _ : state)
+    for (const auto& p : pts) benchmark::DoNotOptimize(mesh::windingNumber(bunny(), p));
+  state.SetItemsProcessed(state.iterations() * pts.size());
+}
+void BM_WindingFast(benchmark::State& state) {
+  const auto pts = boxPoints(64);
+  const volume::WindingNumber w(bunny());
+  for (auto _ : state)
+    for (const auto& p : pts) benchmark::DoNotOptimize(w(p));
+  state.SetItemsProcessed(state.iterations() * pts.size());
+}
+void BM_WindingBuild(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(volume::WindingNumber(bunny()).nodeCount());
+}
+
+} // namespace
+
+BENCHMARK(BM_LoadBunny)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DiagnoseBunny)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RepairBunny)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MassPropertiesBunny)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_WindingExact)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_WindingFast)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WindingBuild)->Unit(benchmark::kMillisecond);
+BENCHMARK_MAIN();
