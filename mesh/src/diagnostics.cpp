@@ -16,8 +16,9 @@ std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double wel
   Aabb box;
   for (const Vec3& p : vertices) box.extend(p);
   // Cells of the weld size: a vertex can only weld to representatives in its own or the 26 adjacent
-  // cells. A zero weld distance still merges bit-identical points (cell size 1 over the box's size).
-  const double cell = weld > 0 ? weld : std::max(box.diagonal(), 1.0);
+  // cells. With a zero weld distance only bit-identical points merge; they share a cell of any size.
+  const double fallback = box.diagonal() > 0 ? RelativeTolerance::kWeld * box.diagonal() : 1.0;
+  const double cell = weld > 0 ? weld : fallback;
   auto cellOf = [&](const Vec3& p) {
     return Eigen::Array3d(((p - box.min) / cell).array().floor()).cast<std::int64_t>().eval();
   };
