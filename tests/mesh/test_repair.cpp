@@ -169,3 +169,27 @@ TEST(Repair, RefusesInvalidInput) {
   m.source.push_back(0);
   EXPECT_EQ(repair(m).status().code(), ErrorCode::InvalidArgument);
 }
+
+TEST(Repair, ShuffledOrientationCorpusMeshes) {
+  // CGAL's *-shuffled meshes have randomly flipped triangles. cube-shuffled is an axis-aligned cube, so
+  // its repaired volume must equal its bounding box's.
+  const TriangleMesh cube = test::loadOrFail(test::cgalMesh("cube-shuffled.off"));
+  const RepairedMesh r = repairOrFail(cube);
+  const Vec3 extent = referencedBounds(cube).extent();
+  EXPECT_TRUE(diagnose(r.mesh).oriented);
+  EXPECT_NEAR(signedVolume(r.mesh), extent.prod(), 1e-12 * extent.prod());
+  for (const char* name : {"tet-shuffled.off", "blobby-shuffled.off", "oblong-shuffled.off"}) {
+    const RepairedMesh s = repairOrFail(test::loadOrFail(test::cgalMesh(name)));
+    const MeshDiagnostics d = diagnose(s.mesh);
+    EXPECT_TRUE(d.closed && d.oriented) << name;
+    EXPECT_GT(d.signed_volume, 0) << name;
+    EXPECT_GT(s.report.triangles_flipped, 0u) << name;
+  }
+  // The corpus also holds the unshuffled originals: the repaired volume must be theirs.
+  for (const auto& [shuffled, original, tolerance] : {std::tuple{"blobby-shuffled.off", "blobby.off", 1e-12},
+                                                      std::tuple{"oblong-shuffled.off", "oblong.off", 1e-6}}) {
+    const double reference = signedVolume(test::loadOrFail(test::cgalMesh(original)));
+    const RepairedMesh s = repairOrFail(test::loadOrFail(test::cgalMesh(shuffled)));
+    EXPECT_NEAR(signedVolume(s.mesh) / reference, 1.0, tolerance) << shuffled;
+  }
+}
