@@ -106,17 +106,9 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
   for (char p : pinched) d.nonmanifold_vertices += p;
 
   // Degenerate and duplicate triangles.
-  std::vector<std::array<std::uint32_t, 3>> keys;
-  keys.reserve(mesh.triangleCount());
-  for (const Triangle& t : mesh.triangles) {
+  for (const Triangle& t : mesh.triangles)
     if (detail::triangleHeight(mesh.vertices, t) <= tol.degenerate_height) ++d.degenerate_triangles;
-    std::array<std::uint32_t, 3> k = t;
-    std::sort(k.begin(), k.end());
-    keys.push_back(k);
-  }
-  std::sort(keys.begin(), keys.end());
-  for (std::size_t i = 1; i < keys.size(); ++i)
-    if (keys[i] == keys[i - 1]) ++d.duplicate_triangles;
+  for (char later : detail::laterDuplicateTriangles(mesh.triangles)) d.duplicate_triangles += later;
 
   const std::vector<std::uint32_t> rep = weldMap(mesh.vertices, tol.weld);
   for (std::uint32_t v = 0; v < rep.size(); ++v)

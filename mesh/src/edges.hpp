@@ -75,4 +75,25 @@ inline double triangleHeight(const std::vector<Vec3>& v, const Triangle& t) {
   return (b - a).cross(c - a).norm() / longest;
 }
 
+/// Flags every triangle that has the same three vertices (in either winding) as an earlier one, so the
+/// first occurrence in file order is the one kept. Deterministic.
+inline std::vector<char> laterDuplicateTriangles(const std::vector<Triangle>& triangles) {
+  std::vector<std::pair<std::array<std::uint32_t, 3>, std::uint32_t>> keys(triangles.size());
+  for (std::uint32_t t = 0; t < triangles.size(); ++t) {
+    keys[t] = {triangles[t], t};
+    std::sort(keys[t].first.begin(), keys[t].first.end());
+  }
+  std::sort(keys.begin(), keys.end());
+  std::vector<char> later(triangles.size(), 0);
+  for (std::size_t i = 1; i < keys.size(); ++i)
+    if (keys[i].first == keys[i - 1].first) later[keys[i].second] = 1;
+  return later;
+}
+
+/// Six times the signed volume of the tetrahedron (o, a, b, c): positive when (a, b, c) winds
+/// counter-clockwise seen from outside, o behind it.
+inline double tetraVolume6(const Vec3& o, const Vec3& a, const Vec3& b, const Vec3& c) {
+  return (a - o).dot((b - o).cross(c - o));
+}
+
 } // namespace cleave::mesh::detail

@@ -44,6 +44,8 @@ struct AssimpCollector {
   LoadedMesh out;
   std::uint32_t next_source = 0;
   std::string error;
+  std::vector<std::array<std::uint32_t, 3>> tris; // scratch, reused for every face
+  std::vector<Vec3> corners;
 
   void visit(const aiNode* node, const Eigen::Matrix4d& parent, int depth) {
     if (!error.empty() || depth > 256) return; // a cyclic or absurdly deep hierarchy is not a scene
@@ -81,8 +83,8 @@ struct AssimpCollector {
         ++out.report.non_surface_faces_skipped;
         continue;
       }
-      std::vector<std::array<std::uint32_t, 3>> tris;
-      std::vector<Vec3> corners;
+      tris.clear();
+      corners.clear();
       for (unsigned k = 0; k < face.mNumIndices; ++k) {
         if (face.mIndices[k] >= m.mNumVertices) {
           error = "face " + std::to_string(source) + " refers to a missing vertex";
@@ -152,7 +154,7 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
     return {ErrorCode::ParseError, name + ": " + why};
   }
   if (!scene->mRootNode || scene->mNumMeshes == 0) return {ErrorCode::EmptyMesh, name + ": the file holds no mesh"};
-  AssimpCollector collect{scene, options, {}, 0, {}};
+  AssimpCollector collect{scene, options, {}, 0, {}, {}, {}};
   collect.out.report.reader = "assimp";
   collect.out.report.format = lowerExtension(path);
   if (!collect.out.report.format.empty()) collect.out.report.format.erase(0, 1);

@@ -35,16 +35,16 @@ VolumeIntegrals integrate(const TriangleMesh& mesh, const Vec3& o) {
 
 } // namespace
 
+double signedVolumeAbout(const TriangleMesh& mesh, const Vec3& origin) {
+  double v = 0;
+  for (const Triangle& t : mesh.triangles)
+    v += detail::tetraVolume6(origin, mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]);
+  return v / 6.0;
+}
+
 double signedVolume(const TriangleMesh& mesh) {
   const Aabb box = referencedBounds(mesh);
-  if (box.empty()) return 0;
-  const Vec3 o = box.center();
-  double v = 0;
-  for (const Triangle& t : mesh.triangles) {
-    const Vec3 a = mesh.vertices[t[0]] - o, b = mesh.vertices[t[1]] - o, c = mesh.vertices[t[2]] - o;
-    v += a.dot(b.cross(c));
-  }
-  return v / 6.0;
+  return box.empty() ? 0.0 : signedVolumeAbout(mesh, box.center());
 }
 
 Result<MassProperties> massProperties(const TriangleMesh& mesh, double density) {

@@ -3,14 +3,13 @@
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/tolerances.hpp>
 
-#include "edges.hpp"
 #include <cleave/mesh/solid_angle.hpp>
+
+#include "edges.hpp"
 
 #include <cmath>
 #include <deque>
-#include <map>
 #include <numbers>
-#include <sstream>
 
 namespace cleave::mesh {
 
@@ -74,7 +73,7 @@ std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol
       auto [first, last] = usesOf(a, b);
       bool blocked = false;
       for (auto u = first; u != last; ++u)
-        if (u->triangle != t && (touched[u->triangle] || (u->triangle < original && drop[u->triangle]))) blocked = true;
+        if (u->triangle != t && (touched[u->triangle] || drop[u->triangle])) blocked = true;
       if (blocked || touched[t]) {
         deferred = true; // a neighbour changed in this pass: resolve this needle in the next one
         continue;
@@ -111,18 +110,9 @@ std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol
 }
 
 std::size_t removeDuplicateTriangles(TriangleMesh& m) {
-  std::vector<std::pair<std::array<std::uint32_t, 3>, std::uint32_t>> keys(m.triangles.size());
-  for (std::uint32_t t = 0; t < m.triangles.size(); ++t) {
-    keys[t] = {m.triangles[t], t};
-    std::sort(keys[t].first.begin(), keys[t].first.end());
-  }
-  std::sort(keys.begin(), keys.end());
-  std::vector<char> drop(m.triangles.size(), 0);
-  std::size_t n = 0;
-  for (std::size_t i = 1; i < keys.size(); ++i)
-    if (keys[i].first == keys[i - 1].first) drop[keys[i].second] = 1, ++n; // keeps the first in file order
+  const std::vector<char> drop = detail::laterDuplicateTriangles(m.triangles);
   dropTriangles(m, drop);
-  return n;
+  return static_cast<std::size_t>(std::count(drop.begin(), drop.end(), 1));
 }
 
 struct Orientation {
@@ -189,7 +179,7 @@ Orientation orient(TriangleMesh& m) {
     const Vec3 o = box[p].center();
     for (std::uint32_t t : members[p]) {
       const Triangle& tri = m.triangles[t];
-      volume[p] += (m.vertices[tri[0]] - o).dot((m.vertices[tri[1]] - o).cross(m.vertices[tri[2]] - o)) / 6.0;
+      volume[p] += detail::tetraVolume6(o, m.vertices[tri[0]], m.vertices[tri[1]], m.vertices[tri[2]]) / 6.0;
     }
   }
   // Nesting depth of closed patches: how many other closed patches contain this one. Containment needs

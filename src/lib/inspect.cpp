@@ -105,13 +105,10 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
   if (out.mass) {
     // Error measure: disagreement between the divergence volume summed about two different origins,
     // which is rounding only when the surface is closed.
-    mesh::TriangleMesh shifted = out.mesh;
-    const mesh::Vec3 offset = final_diag.bounds.extent();
-    for (mesh::Vec3& p : shifted.vertices) p += offset;
-    const double v2 = mesh::signedVolume(shifted);
-    out.stages.push_back({"mass_properties", true, secondsSince(start),
-                          std::abs(v2 - out.mass->volume) / out.mass->volume,
-                          "relative volume change under translation", "volume " + std::to_string(out.mass->volume)});
+    const double v2 = mesh::signedVolumeAbout(out.mesh, final_diag.bounds.max + final_diag.bounds.extent());
+    out.stages.push_back(
+        {"mass_properties", true, secondsSince(start), std::abs(v2 - out.mass->volume) / out.mass->volume,
+         "relative volume change when summed about a far origin", "volume " + std::to_string(out.mass->volume)});
   } else {
     out.stages.push_back({"mass_properties", false, 0, -1, "", out.mass_skipped_reason});
   }

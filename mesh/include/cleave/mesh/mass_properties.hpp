@@ -20,6 +20,10 @@ struct MassProperties {
 /// cancellation. Exact for a closed outward-oriented mesh; negative when inverted.
 double signedVolume(const TriangleMesh& mesh);
 
+/// Signed volume summed over tetrahedra from `origin` (length³). For a closed mesh the origin cancels
+/// out up to rounding, so comparing two origins measures how closed the surface really is.
+double signedVolumeAbout(const TriangleMesh& mesh, const Vec3& origin);
+
 /// Mass properties of a closed, consistently outward-oriented surface of uniform `density` (> 0).
 /// The caller ensures closure (diagnose().closed); an open mesh gives a number that depends on where
 /// its holes are.
