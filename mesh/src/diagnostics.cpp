@@ -116,7 +116,7 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
 
   if (options.check_self_intersections) {
     d.self_intersection_checked = true;
-    d.self_intersecting_pairs = selfIntersections(mesh, tol.weld).size();
+    d.self_intersecting_pairs = detail::selfIntersectionPairs(mesh, rep).size();
     d.self_intersecting = d.self_intersecting_pairs > 0;
   }
   d.closed = d.boundary_edges == 0 && d.nonmanifold_edges == 0;

@@ -75,6 +75,10 @@ inline double triangleHeight(const std::vector<Vec3>& v, const Triangle& t) {
   return (b - a).cross(c - a).norm() / longest;
 }
 
+/// selfIntersections() with the weld map already computed (`rep[v]`: the vertex v merges into).
+std::vector<std::pair<std::uint32_t, std::uint32_t>> selfIntersectionPairs(const TriangleMesh& mesh,
+                                                                           const std::vector<std::uint32_t>& rep);
+
 /// Flags every triangle that has the same three vertices (in either winding) as an earlier one, so the
 /// first occurrence in file order is the one kept. Deterministic.
 inline std::vector<char> laterDuplicateTriangles(const std::vector<Triangle>& triangles) {

@@ -53,7 +53,11 @@ bool trianglesIntersect(const std::array<std::uint32_t, 3>& i1, const std::array
 } // namespace
 
 std::vector<std::pair<std::uint32_t, std::uint32_t>> selfIntersections(const TriangleMesh& mesh, double weld) {
-  const std::vector<std::uint32_t> rep = weldMap(mesh.vertices, weld);
+  return detail::selfIntersectionPairs(mesh, weldMap(mesh.vertices, weld));
+}
+
+std::vector<std::pair<std::uint32_t, std::uint32_t>>
+detail::selfIntersectionPairs(const TriangleMesh& mesh, const std::vector<std::uint32_t>& rep) {
   std::vector<std::array<std::uint32_t, 3>> ids(mesh.triangleCount());
   std::vector<std::array<Point, 3>> pts(mesh.triangleCount());
   std::vector<Box> boxes;
