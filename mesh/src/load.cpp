@@ -43,7 +43,8 @@ struct AssimpCollector {
   const LoadOptions& options;
   LoadedMesh out;
   std::uint32_t next_source = 0;
-  std::string error;
+  std::string error; ///< empty while all is well
+  ErrorCode error_code = ErrorCode::ParseError;
   std::vector<std::array<std::uint32_t, 3>> tris; // scratch, reused for every face
   std::vector<Vec3> corners;
 
@@ -71,6 +72,7 @@ struct AssimpCollector {
       if (p[3] != 1.0 && p[3] != 0.0) q /= p[3];
       if (!q.allFinite()) {
         error = "vertex " + std::to_string(mesh.vertices.size()) + " has a non-finite coordinate";
+        error_code = ErrorCode::NonFiniteInput;
         return;
       }
       mesh.vertices.push_back(q);
@@ -154,16 +156,12 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
     return {ErrorCode::ParseError, name + ": " + why};
   }
   if (!scene->mRootNode || scene->mNumMeshes == 0) return {ErrorCode::EmptyMesh, name + ": the file holds no mesh"};
-  AssimpCollector collect{scene, options, {}, 0, {}, {}, {}};
+  AssimpCollector collect{scene, options, {}, 0, {}, ErrorCode::ParseError, {}, {}};
   collect.out.report.reader = "assimp";
   collect.out.report.format = lowerExtension(path);
   if (!collect.out.report.format.empty()) collect.out.report.format.erase(0, 1);
   collect.visit(scene->mRootNode, Eigen::Matrix4d::Identity(), 0);
-  if (!collect.error.empty()) {
-    const ErrorCode code =
-        collect.error.find("non-finite") != std::string::npos ? ErrorCode::NonFiniteInput : ErrorCode::ParseError;
-    return {code, name + ": " + collect.error};
-  }
+  if (!collect.error.empty()) return {collect.error_code, name + ": " + collect.error};
   LoadedMesh out = std::move(collect.out);
   for (std::string& w : warnings) out.report.notes.push_back("assimp: " + w);
   if (out.mesh.triangles.empty())

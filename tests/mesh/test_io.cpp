@@ -213,3 +213,11 @@ TEST(Regressions, DataFolderFiles) {
   auto hung = loadMesh(dir / "noext", quick);
   EXPECT_FALSE(hung.isOk());
 }
+
+TEST(Loader, NonFiniteCoordinateThroughAssimp) {
+  const auto dir = test::scratch("nan_obj");
+  test::writeText(dir / "nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
+  auto r = loadMesh(dir / "nan.obj");
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().code(), ErrorCode::NonFiniteInput) << r.status().message();
+}
