@@ -176,9 +176,7 @@ TEST(AtomicWrite, FailedWriteLeavesTheOldFileAndNoTemporary) {
     return false; // the writer gives up midway
   });
   EXPECT_FALSE(s.isOk());
-  std::ifstream in(file);
-  std::string content((std::istreambuf_iterator<char>(in)), {});
-  EXPECT_EQ(content, "original");
+  EXPECT_EQ(test::readText(file), "original");
   std::size_t files = 0;
   for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator(dir)) ++files;
   EXPECT_EQ(files, 1u);

@@ -19,11 +19,6 @@ struct CliRun {
   std::string out, err;
 };
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
-
 CliRun cleaveCli(const std::string& args, const fs::path& dir) {
   const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
   const std::string cmd =
@@ -34,8 +29,8 @@ CliRun cleaveCli(const std::string& args, const fs::path& dir) {
     r.exit_code = WEXITSTATUS(status);
   else
     r.exit_code = 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0); // a crash
-  r.out = slurp(out);
-  r.err = slurp(err);
+  r.out = test::readText(out);
+  r.err = test::readText(err);
   return r;
 }
 
@@ -48,7 +43,7 @@ TEST(Cli, InfoJsonHasTheRequiredKeysAndMatchesTheLibrary) {
   const fs::path mesh = test::cgalMesh("elephant-with-holes.off");
   const CliRun r = cleaveCli("info " + quoted(mesh) + " --json " + quoted(dir / "info.json"), dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const auto j = nlohmann::json::parse(slurp(dir / "info.json"));
+  const auto j = nlohmann::json::parse(test::readText(dir / "info.json"));
   for (const char* key : {"vertices", "triangles", "components", "boundary_edges", "nonmanifold_edges", "closed",
                           "self_intersecting", "volume", "stages"})
     EXPECT_TRUE(j.contains(key)) << key;
@@ -96,7 +91,7 @@ TEST(Cli, InvalidCorpusFilesGiveAOneLineErrorAndNonZeroExit) {
 
 TEST(Cli, TruncatedAndGarbageFiles) {
   const fs::path dir = test::scratch("cli_garbage");
-  const std::string bunny = slurp(test::cgalMesh("bunny00.off"));
+  const std::string bunny = test::readText(test::cgalMesh("bunny00.off"));
   test::writeText(dir / "half-bunny.off", bunny.substr(0, bunny.size() / 2));
   std::mt19937 rng(3);
   std::string noise(4096, '\0');
@@ -138,7 +133,7 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   const fs::path dir = test::scratch("cli_demo");
   const CliRun r = cleaveCli("demo --out " + quoted(dir / "out"), dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const auto report = nlohmann::json::parse(slurp(dir / "out" / "report.json"));
+  const auto report = nlohmann::json::parse(test::readText(dir / "out" / "report.json"));
   ASSERT_EQ(report.size(), 3u);
   for (const auto& entry : report) {
     EXPECT_TRUE(entry.contains("stages"));

@@ -31,6 +31,11 @@ inline void writeText(const std::filesystem::path& p, const std::string& text) {
   std::ofstream(p, std::ios::binary) << text;
 }
 
+inline std::string readText(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
 /// Loads a corpus mesh or fails the test.
 inline mesh::TriangleMesh loadOrFail(const std::filesystem::path& p) {
   auto r = mesh::loadMesh(p);
