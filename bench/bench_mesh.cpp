@@ -1,9 +1,10 @@
-// Stage-1 costs on the real 75k-triangle bunny: load, diagnose, repair, mass properties, and the fast
-// winding number against the exact O(n) sum on the same points (the ratio is the figure to quote).
+// Costs on the real 75k-triangle bunny: load, diagnose, repair, mass properties, the fast winding number
+// against the exact O(n) sum on the same points (the ratio is the figure to quote), and the level set.
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/repair.hpp>
+#include <cleave/volume/level_set.hpp>
 #include <cleave/volume/winding_number.hpp>
 
 #include <benchmark/benchmark.h>
@@ -63,6 +64,15 @@ void BM_WindingBuild(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(volume::WindingNumber(bunny()).nodeCount());
 }
 
+// Issue 3's figure: the grid at the default resolution (diagonal / 256), signed by winding number.
+void BM_LevelSetBunny(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(volume::LevelSet::fromMesh(bunny()).value().activeVoxelCount());
+}
+void BM_LevelSetVolumeBunny(benchmark::State& state) {
+  const volume::LevelSet ls = volume::LevelSet::fromMesh(bunny()).value();
+  for (auto _ : state) benchmark::DoNotOptimize(ls.volume());
+}
+
 } // namespace
 
 BENCHMARK(BM_LoadBunny)->Unit(benchmark::kMillisecond);
@@ -72,4 +82,6 @@ BENCHMARK(BM_MassPropertiesBunny)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_WindingExact)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_WindingFast)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WindingBuild)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LevelSetBunny)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LevelSetVolumeBunny)->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

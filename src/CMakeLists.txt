@@ -10,6 +10,6 @@ install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
 add_executable(cleave_cli cli/main.cpp)
 set_target_properties(cleave_cli PROPERTIES OUTPUT_NAME cleave)
-target_link_libraries(cleave_cli PRIVATE cleave::cleave CLI11::CLI11)
+target_link_libraries(cleave_cli PRIVATE cleave::cleave CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(cleave_cli PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
 install(TARGETS cleave_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -26,6 +26,8 @@ cleave_test(test_mesh_corpus mesh/test_corpus.cpp)
 # The corpus test checks volumes against CGAL's own reader and PMP::volume, an independent computation.
 target_link_libraries(test_mesh_corpus PRIVATE CGAL::CGAL)
 cleave_test(test_volume_winding volume/test_winding_number.cpp)
+cleave_test(test_volume_level_set volume/test_level_set.cpp)
+target_link_libraries(test_volume_level_set PRIVATE OpenVDB::openvdb)
 cleave_test(test_sim_material sim/test_material.cpp)
 cleave_test(test_cli src/test_cli.cpp)
 add_dependencies(test_cli cleave_cli)

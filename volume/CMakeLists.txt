@@ -1,9 +1,9 @@
-# cleave::volume: inside/outside and volumes (winding numbers now; OpenVDB level sets next).
-add_library(cleave_volume STATIC src/winding_number.cpp)
+# cleave::volume: inside/outside and volumes winding numbers, OpenVDB level sets.
+add_library(cleave_volume STATIC src/winding_number.cpp src/level_set.cpp)
 add_library(cleave::volume ALIAS cleave_volume)
 set_target_properties(cleave_volume PROPERTIES EXPORT_NAME volume OUTPUT_NAME cleave_volume)
 target_include_directories(cleave_volume PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(cleave_volume PUBLIC cleave::mesh PRIVATE TBB::tbb)
+target_link_libraries(cleave_volume PUBLIC cleave::mesh PRIVATE TBB::tbb OpenVDB::openvdb)
 install(TARGETS cleave_volume EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -2,9 +2,15 @@
 //
 // Exit codes: 0 success, 1 bad input (the file named in the one-line error), 2 bad usage.
 #include <cleave/inspect.hpp>
+#include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/volume/level_set.hpp>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
 
 #include <cstdlib>
 #include <filesystem>
@@ -54,6 +60,91 @@ int runInfo(const std::string& path, const std::string& json, bool repair, const
   return 0;
 }
 
+// Stage 2 on its own: mesh -> level set, its volume against the mesh's, seconds per step.
+int runLevelSet(const std::string& path, double voxel_size, int resolution, const std::string& out,
+                const std::string& json, bool no_repair) {
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
+  const auto t_all = Clock::now();
+  auto t = Clock::now();
+  auto loaded = cleave::mesh::loadMesh(path);
+  if (!loaded) return fail(loaded.status().message());
+  const double t_load = seconds(t);
+  for (const std::string& note : loaded->report.notes) std::cerr << "cleave: warning: " << path << ": " << note << "\n";
+  cleave::mesh::DiagnoseOptions quick;
+  quick.check_self_intersections = false;
+  const cleave::mesh::MeshDiagnostics d = cleave::mesh::diagnose(loaded->mesh, quick);
+  // The winding number trusts orientation: repair (weld, orient) first unless asked not to.
+  t = Clock::now();
+  cleave::mesh::TriangleMesh input = std::move(loaded->mesh);
+  std::size_t flipped = 0;
+  if (!no_repair) {
+    auto repaired = cleave::mesh::repair(input);
+    if (!repaired) return fail(path + ": " + repaired.status().message());
+    flipped = repaired->report.triangles_flipped;
+    input = std::move(repaired->mesh);
+  }
+  const double t_repair = seconds(t);
+  cleave::volume::LevelSetOptions options;
+  options.voxel_size = voxel_size;
+  if (resolution > 0) options.resolution = resolution;
+  t = Clock::now();
+  auto level_set = cleave::volume::LevelSet::fromMesh(input, options);
+  if (!level_set) return fail(path + ": " + level_set.status().message());
+  const double t_build = seconds(t);
+  t = Clock::now();
+  const double volume = level_set->volume();
+  const double t_volume = seconds(t);
+  double t_write = 0;
+  if (!out.empty()) {
+    t = Clock::now();
+    if (auto s = level_set->write(out); !s) return fail(s.message());
+    t_write = seconds(t);
+  }
+  const auto& r = level_set->report();
+  nlohmann::json j = {{"file", path},
+                      {"voxel_size", r.voxel_size},
+                      {"active_voxels", r.active_voxels},
+                      {"band_voxels_signed", r.band_voxels_signed},
+                      {"tiles_signed", r.tiles_signed},
+                      {"volume", volume},
+                      {"mesh_closed", d.closed && d.oriented},
+                      {"repaired", !no_repair},
+                      {"triangles_flipped_by_repair", flipped},
+                      {"mesh_volume", d.signed_volume},
+                      {"seconds", seconds(t_all)},
+                      {"seconds_per_step",
+                       {{"load", t_load},
+                        {"repair", t_repair},
+                        {"band", r.seconds_band},
+                        {"winding_tree", r.seconds_winding_tree},
+                        {"sign", r.seconds_sign},
+                        {"build_total", t_build},
+                        {"volume", t_volume},
+                        {"write", t_write}}}};
+  // The error measure: the level set's volume against the divergence volume, where that is exact
+  // (closed; after repair, orientation no longer matters).
+  const double mesh_volume = no_repair ? d.signed_volume : cleave::mesh::signedVolume(input);
+  j["mesh_volume"] = mesh_volume;
+  if (d.closed && (d.oriented || !no_repair) && mesh_volume > 0)
+    j["relative_difference"] = (volume - mesh_volume) / mesh_volume;
+  else
+    j["relative_difference"] = nullptr;
+  if (!json.empty())
+    if (auto s = writeText(json, j.dump(2)); !s) return fail(s.message());
+  if (json != "-") {
+    std::cout << path << "\n  voxel size      " << r.voxel_size << "\n  active voxels   " << r.active_voxels
+              << "\n  level-set volume " << volume << "\n  mesh volume     " << mesh_volume
+              << (j["relative_difference"].is_null() ? " (mesh not closed: not a reference)" : "") << "\n";
+    if (!j["relative_difference"].is_null())
+      std::cout << "  difference      " << 100.0 * j["relative_difference"].get<double>() << " %\n";
+    std::cout << "  seconds         load " << t_load << ", band " << r.seconds_band << ", winding tree "
+              << r.seconds_winding_tree << ", sign " << r.seconds_sign << ", volume " << t_volume << "\n";
+    if (!out.empty()) std::cout << "wrote " << out << "\n";
+  }
+  return 0;
+}
+
 // The demo: what cleave does so far, on real meshes from the corpus. Diagnose and repair the default
 // scene's object (the bunny) and two messy meshes (an inverted head, an elephant with holes), write the
 // repaired meshes and one JSON report.
@@ -99,6 +190,20 @@ int main(int argc, char** argv) {
   info->add_option("--out", info_out, "write the repaired mesh here (.obj .ply .stl .glb); implies --repair");
   info->add_flag("--no-self-intersections", info_no_si, "skip the self-intersection search");
 
+  std::string ls_mesh, ls_out, ls_json;
+  double ls_voxel = 0;
+  int ls_resolution = 0;
+  CLI::App* ls = app.add_subcommand("levelset", "Convert a mesh to an OpenVDB level set signed by winding number");
+  ls->add_option("MESH", ls_mesh, "mesh file")->required();
+  auto* voxel_opt = ls->add_option("--voxel-size", ls_voxel, "voxel edge in mesh units")->check(CLI::PositiveNumber);
+  ls->add_option("--resolution", ls_resolution, "voxels along the bounding-box diagonal (default 256)")
+      ->check(CLI::Range(8, 4096))
+      ->excludes(voxel_opt);
+  ls->add_option("--out", ls_out, "write the grid to this .vdb file");
+  ls->add_option("--json", ls_json, "write the report as JSON to this file ('-' for standard output)");
+  bool ls_no_repair = false;
+  ls->add_flag("--no-repair", ls_no_repair, "use the mesh as loaded (the winding number then trusts its orientation)");
+
   std::string demo_out = "demo-out";
   CLI::App* demo = app.add_subcommand("demo", "Run the built-in demonstration on real corpus meshes");
   demo->add_option("--out", demo_out, "output folder")->capture_default_str();
@@ -114,6 +219,7 @@ int main(int argc, char** argv) {
   try {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
     if (*demo) return runDemo(demo_out);
+    if (*ls) return runLevelSet(ls_mesh, ls_voxel, ls_resolution, ls_out, ls_json, ls_no_repair);
   } catch (const std::exception& e) {
     return fail(std::string("internal error: ") + e.what());
   }

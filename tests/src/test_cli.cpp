@@ -143,3 +143,23 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   ASSERT_TRUE(glb.isOk()) << glb.status().message();
   EXPECT_EQ(glb->mesh.triangleCount(), 75408u);
 }
+
+TEST(Cli, LevelSetReportsVolumeAgainstTheMesh) {
+  const fs::path dir = test::scratch("cli_levelset");
+  const CliRun r = cleaveCli("levelset " + quoted(test::cgalMesh("cow.off")) + " --resolution 128 --out " +
+                                 quoted(dir / "cow.vdb") + " --json " + quoted(dir / "cow.json"),
+                             dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(test::readText(dir / "cow.json"));
+  for (const char* key :
+       {"voxel_size", "volume", "seconds", "active_voxels", "relative_difference", "seconds_per_step"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_LT(std::abs(j["relative_difference"].get<double>()), 0.01);
+  EXPECT_GT(fs::file_size(dir / "cow.vdb"), 1000u);
+  EXPECT_EQ(
+      cleaveCli("levelset " + quoted(test::cgalMesh("cow.off")) + " --resolution 64 --voxel-size 0.1", dir).exit_code,
+      2);
+  const CliRun missing = cleaveCli("levelset " + quoted(dir / "none.off"), dir);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("none.off"), std::string::npos);
+}

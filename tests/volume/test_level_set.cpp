@@ -1,0 +1,193 @@
+// The winding-number-signed OpenVDB level set: volumes against analytic solids and the divergence
+// theorem, messy versions of a closed mesh against the closed original, cells, re-extraction, files.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/volume/level_set.hpp>
+
+#include "test_support.hpp"
+
+#include <openvdb/io/File.h>
+#include <openvdb/openvdb.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <numbers>
+
+using namespace cleave;
+using namespace cleave::mesh;
+using volume::LevelSet;
+
+namespace {
+
+LevelSet build(const TriangleMesh& m, const volume::LevelSetOptions& o = {}) {
+  auto r = LevelSet::fromMesh(m, o);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  return std::move(r).value();
+}
+
+TriangleMesh withoutTriangles(const TriangleMesh& m, const std::vector<char>& drop) {
+  TriangleMesh out;
+  out.vertices = m.vertices;
+  for (std::size_t t = 0; t < m.triangleCount(); ++t)
+    if (!drop[t]) out.triangles.push_back(m.triangles[t]), out.source.push_back(m.source[t]);
+  return out;
+}
+
+// Removes about `fraction` of the triangles in `patches` edge-connected patches from random seeds.
+TriangleMesh punchHoles(const TriangleMesh& m, double fraction, int patches, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::vector<char> drop(m.triangleCount(), 0);
+  for (int p = 0; p < patches; ++p) {
+    const auto patch = test::growPatch(m, rng() % m.triangleCount(), fraction / patches);
+    for (std::uint32_t t : patch) drop[t] = 1;
+  }
+  return withoutTriangles(m, drop);
+}
+
+const TriangleMesh& bunny() {
+  static const TriangleMesh m = test::loadOrFail(test::cgalMesh("bunny00.off"));
+  return m;
+}
+
+} // namespace
+
+TEST(LevelSet, SphereVolumeInsideAndDistance) {
+  const TriangleMesh sphere = makeIcosphere(1.0, 6);
+  const LevelSet ls = build(sphere);
+  const double exact = signedVolume(sphere);
+  EXPECT_NEAR(ls.volume() / exact, 1.0, 0.005);
+  EXPECT_TRUE(ls.inside(Vec3(0, 0, 0)));
+  EXPECT_TRUE(ls.inside(Vec3(0.9, 0, 0)));
+  EXPECT_FALSE(ls.inside(Vec3(1.1, 0, 0)));
+  EXPECT_FALSE(ls.inside(Vec3(5, 5, 5)));
+  const double h = ls.voxelSize();
+  EXPECT_NEAR(ls.distance(Vec3(1.0 + h, 0, 0)), h, 0.3 * h);
+  EXPECT_NEAR(ls.distance(Vec3(0, 1.0 - h, 0)), -h, 0.3 * h);
+  EXPECT_NEAR(h, referencedBounds(sphere).diagonal() / 256, 1e-12);
+}
+
+TEST(LevelSet, ClosedCorpusMeshesMatchTheirDivergenceVolume) {
+  for (const char* name : {"bunny00.off", "cow.off", "elephant.off", "armadillo.off"}) {
+    const TriangleMesh m = test::loadOrFail(test::cgalMesh(name));
+    const LevelSet ls = build(m);
+    EXPECT_NEAR(ls.volume() / signedVolume(m), 1.0, 0.005) << name;
+  }
+}
+
+TEST(LevelSet, HolesKeepTheVolumeOfTheClosedOriginal) {
+  const double reference = signedVolume(bunny());
+  for (double fraction : {0.01, 0.05, 0.10}) {
+    const TriangleMesh holed = punchHoles(bunny(), fraction, 12, 5);
+    ASSERT_GT(diagnose(holed, {false}).boundary_edges, 0u);
+    const LevelSet ls = build(holed);
+    std::cout << "holes " << fraction << ": volume ratio " << ls.volume() / reference << "\n";
+    EXPECT_NEAR(ls.volume() / reference, 1.0, 0.02) << fraction;
+  }
+}
+
+TEST(LevelSet, FlippedPatchesDuplicatedVerticesAndShuffles) {
+  const double reference = signedVolume(bunny());
+  // 10% of the triangles flipped, in patches.
+  TriangleMesh flipped = bunny();
+  std::mt19937 rng(9);
+  for (int p = 0; p < 12; ++p)
+    for (std::uint32_t t : test::growPatch(bunny(), rng() % bunny().triangleCount(), 0.10 / 12))
+      std::swap(flipped.triangles[t][1], flipped.triangles[t][2]);
+  // The winding number trusts orientation, so the pipeline repairs first: repair turns the patches back.
+  auto repaired = repair(flipped);
+  ASSERT_TRUE(repaired.isOk());
+  const double flipped_ratio = build(repaired->mesh).volume() / reference;
+  std::cout << "flipped: volume ratio " << flipped_ratio << "\n";
+  EXPECT_NEAR(flipped_ratio, 1.0, 0.02);
+  // Every triangle with its own corners (a soup), in shuffled triangle order.
+  TriangleMesh soup;
+  std::vector<std::uint32_t> order(bunny().triangleCount());
+  std::iota(order.begin(), order.end(), 0u);
+  std::shuffle(order.begin(), order.end(), rng);
+  for (std::uint32_t t : order) {
+    Triangle tri;
+    for (int k = 0; k < 3; ++k) {
+      tri[k] = static_cast<std::uint32_t>(soup.vertices.size());
+      soup.vertices.push_back(bunny().vertices[bunny().triangles[t][k]]);
+    }
+    soup.triangles.push_back(tri);
+    soup.source.push_back(t);
+  }
+  EXPECT_NEAR(build(soup).volume() / reference, 1.0, 0.005);
+}
+
+TEST(LevelSet, OverlappingCopiesGiveTheirUnion) {
+  // Two unit spheres 1 apart: union = 2 V − lens, lens = π (4r + d)(2r − d)² / 12.
+  const TriangleMesh a = makeIcosphere(1.0, 6);
+  TriangleMesh both = a;
+  const auto base = static_cast<std::uint32_t>(both.vertices.size());
+  for (const Vec3& p : a.vertices) both.vertices.push_back(p + Vec3(1.0, 0, 0));
+  for (const Triangle& t : a.triangles) both.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+  both.source.resize(both.triangles.size(), 0);
+  const double r = 1.0, d = 1.0;
+  const double sphere = 4.0 / 3.0 * std::numbers::pi,
+               lens = std::numbers::pi * (4 * r + d) * (2 * r - d) * (2 * r - d) / 12;
+  EXPECT_NEAR(build(both).volume() / (2 * sphere - lens), 1.0, 0.01);
+}
+
+TEST(LevelSet, VolumeInsideCellsAndReExtraction) {
+  const TriangleMesh sphere = makeIcosphere(1.0, 6);
+  const LevelSet ls = build(sphere);
+  const double whole = ls.volume();
+  EXPECT_NEAR(ls.volumeInside(ConvexCell{}) / whole, 1.0, 0.005);
+  ConvexCell half;
+  half.planes.push_back({Vec3(1, 0, 0), 0.0}); // x <= 0
+  EXPECT_NEAR(ls.volumeInside(half) / (0.5 * whole), 1.0, 0.01);
+  auto piece = ls.extract(half);
+  ASSERT_TRUE(piece.isOk()) << piece.status().message();
+  const MeshDiagnostics d = diagnose(piece.value(), {false});
+  EXPECT_TRUE(d.closed);
+  EXPECT_TRUE(d.oriented);
+  EXPECT_NEAR(d.signed_volume / (0.5 * whole), 1.0, 0.02);
+  EXPECT_LT(referencedBounds(piece.value()).max.x(), ls.voxelSize());
+  ConvexCell away = ConvexCell::box(Vec3(5, 5, 5), Vec3(6, 6, 6));
+  EXPECT_NEAR(ls.volumeInside(away), 0.0, 1e-12);
+  EXPECT_EQ(ls.extract(away).status().code(), ErrorCode::Degenerate);
+}
+
+TEST(LevelSet, WrittenGridReadsBackWithOpenVdb) {
+  const LevelSet ls = build(makeIcosphere(1.0, 4), {0, 64});
+  const auto dir = test::scratch("vdb");
+  ASSERT_TRUE(ls.write(dir / "sphere.vdb").isOk());
+  openvdb::initialize();
+  openvdb::io::File file((dir / "sphere.vdb").string());
+  file.open();
+  openvdb::GridBase::Ptr grid = file.readGrid("cleave_level_set");
+  file.close();
+  ASSERT_TRUE(grid);
+  EXPECT_EQ(grid->activeVoxelCount(), ls.activeVoxelCount());
+  EXPECT_EQ(grid->getGridClass(), openvdb::GRID_LEVEL_SET);
+}
+
+TEST(LevelSet, BitIdenticalAcrossThreadCounts) {
+  std::uint64_t one = 0, two = 0;
+  double v1 = 0, v2 = 0;
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    const LevelSet ls = build(bunny());
+    one = ls.stateHash();
+    v1 = ls.volumeInside(ConvexCell{});
+  }
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 2);
+    const LevelSet ls = build(bunny());
+    two = ls.stateHash();
+    v2 = ls.volumeInside(ConvexCell{});
+  }
+  EXPECT_EQ(one, two);
+  EXPECT_EQ(v1, v2);
+}
+
+TEST(LevelSet, RefusesEmptyMeshAndBadVoxel) {
+  EXPECT_EQ(LevelSet::fromMesh(TriangleMesh{}).status().code(), ErrorCode::EmptyMesh);
+  volume::LevelSetOptions tiny;
+  tiny.voxel_size = 1e-9;
+  EXPECT_EQ(LevelSet::fromMesh(makeBox(Vec3(1, 1, 1)), tiny).status().code(), ErrorCode::InvalidArgument);
+}

@@ -1,0 +1,91 @@
+/// @file level_set.hpp
+/// @brief OpenVDB signed-distance level set of a (possibly messy) triangle mesh, signed by the
+///        generalized winding number: O(1) inside and distance queries, volumes, volumes inside convex
+///        cells, and re-extraction of a cell's part of the solid as a closed mesh.
+///
+/// OpenVDB stays out of this header (it compiles slowly); the grid lives behind a pointer.
+#pragma once
+
+#include <cleave/mesh/convex_cell.hpp>
+#include <cleave/mesh/result.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+#include <cleave/volume/winding_number.hpp>
+
+#include <filesystem>
+#include <memory>
+
+namespace cleave::volume {
+
+struct LevelSetOptions {
+  /// Voxel edge (length units). 0 means bounding-box diagonal / resolution.
+  double voxel_size = 0;
+  /// Voxels along the bounding-box diagonal when voxel_size is 0 (default: diagonal / 256).
+  int resolution = 256;
+  /// Narrow band on each side of the surface, in voxels (>= 2). Beyond it, values are ±band (clamped).
+  double half_width = 3;
+  WindingNumberOptions winding;
+};
+
+/// What building the level set cost and found, stage by stage.
+struct LevelSetReport {
+  double voxel_size = 0;
+  std::size_t active_voxels = 0;
+  std::size_t band_voxels_signed = 0; ///< winding-number evaluations on band voxels (far voxels share)
+  std::size_t tiles_signed = 0;       ///< winding-number evaluations on interior/exterior tiles
+  double seconds_band = 0;            ///< unsigned distance band (OpenVDB)
+  double seconds_winding_tree = 0;    ///< building the winding-number tree
+  double seconds_sign = 0;            ///< signing band voxels and tiles
+};
+
+/// A signed-distance grid: negative inside, with the sign decided by winding number > 1/2.
+class LevelSet {
+public:
+  /// Build from a mesh: OpenVDB's unsigned distance in a narrow band, then every voxel of every leaf
+  /// and every tile signed by the fast winding number (so holes do not leak the sign the way ray parity
+  /// and exterior flood fill do). Orientation matters: repair flipped patches first (mesh::repair).
+  /// Precondition: mesh::isStructurallyValid(mesh).
+  /// @return EmptyMesh for a mesh without triangles; InvalidArgument for a non-positive voxel size or a
+  ///         grid that would exceed 2^31 voxels along an axis.
+  static Result<LevelSet> fromMesh(const mesh::TriangleMesh& mesh, const LevelSetOptions& options = {});
+
+  LevelSet(LevelSet&&) noexcept;
+  LevelSet& operator=(LevelSet&&) noexcept;
+  ~LevelSet();
+
+  double voxelSize() const;
+  std::size_t activeVoxelCount() const;
+  const LevelSetReport& report() const;
+
+  /// Signed distance at p (length units), trilinear; clamped to ±half_width·voxel beyond the band.
+  double distance(const mesh::Vec3& p) const;
+  /// distance(p) < 0. O(1).
+  bool inside(const mesh::Vec3& p) const;
+
+  /// Enclosed volume (length³): Σ over voxels of a smoothed Heaviside of φ, one voxel wide. A count
+  /// of voxels, not a surface integral over the zero crossing (OpenVDB's LevelSetMeasure), which is
+  /// wrong wherever the band is open, as it is across a mesh's holes. Deterministic.
+  double volume() const;
+
+  /// Volume of the solid inside `cell` (length³): Σ over voxels of a smoothed Heaviside of
+  /// max(φ, cell distance), one voxel wide. The reference that validates clipped fragments.
+  double volumeInside(const mesh::ConvexCell& cell) const;
+
+  /// The solid ∩ cell as a closed, outward-oriented triangle mesh (OpenVDB volumeToMesh of
+  /// max(φ, cell distance)). `adaptivity` in [0, 1] merges flat regions (0: none).
+  /// @return Degenerate when the cell holds none of the solid.
+  Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, double adaptivity = 0) const;
+
+  /// FNV-1a hash of every active voxel's coordinate and value bits and every tile, in tree order:
+  /// equal hashes mean bit-identical grids (the determinism check across thread counts).
+  std::uint64_t stateHash() const;
+
+  /// Write the grid to a .vdb file, atomically. @return IoError on failure.
+  Status write(const std::filesystem::path& path) const;
+
+private:
+  struct Impl;
+  explicit LevelSet(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+} // namespace cleave::volume
