@@ -283,7 +283,6 @@ std::uint64_t LevelSet::stateHash() const {
     for (std::size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
   };
   for (auto it = impl_->grid->tree().cbeginValueAll(); it; ++it) {
-    if (!it.isValueOn() && !it.isTileValue()) continue;
     const openvdb::Coord c = it.getCoord();
     const float v = it.getValue();
     const int depth = it.getDepth();

@@ -30,7 +30,7 @@ struct LevelSetOptions {
 struct LevelSetReport {
   double voxel_size = 0;
   std::size_t active_voxels = 0;
-  std::size_t band_voxels_signed = 0; ///< winding-number evaluations on band voxels (far voxels share)
+  std::size_t band_voxels_signed = 0; ///< winding-number evaluations for leaf voxels (far ones share)
   std::size_t tiles_signed = 0;       ///< winding-number evaluations on interior/exterior tiles
   double seconds_band = 0;            ///< unsigned distance band (OpenVDB)
   double seconds_winding_tree = 0;    ///< building the winding-number tree
@@ -75,7 +75,7 @@ public:
   /// @return Degenerate when the cell holds none of the solid.
   Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, double adaptivity = 0) const;
 
-  /// FNV-1a hash of every active voxel's coordinate and value bits and every tile, in tree order:
+  /// FNV-1a hash of every voxel's and tile's coordinate, depth and value bits, in tree order:
   /// equal hashes mean bit-identical grids (the determinism check across thread counts).
   std::uint64_t stateHash() const;
 
