@@ -76,6 +76,33 @@ TEST(LevelSet, ClosedCorpusMeshesMatchTheirDivergenceVolume) {
   }
 }
 
+TEST(LevelSet, EveryClosedCorpusMeshWithinHalfAPercent) {
+  // Every CGAL corpus mesh that is closed after repair, at the default resolution.
+  std::size_t compared = 0;
+  double worst = 0;
+  std::string worst_name;
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::directory_iterator(CLEAVE_CGAL_MESHES))
+    if (e.path().extension() == ".off") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  for (const auto& file : files) {
+    auto loaded = loadMesh(file);
+    if (!loaded) continue;
+    auto fixed = repair(loaded->mesh);
+    ASSERT_TRUE(fixed.isOk());
+    const MeshDiagnostics d = diagnose(fixed->mesh, {false});
+    if (!d.closed || !d.oriented || !(d.signed_volume > 0)) continue;
+    auto ls = LevelSet::fromMesh(fixed->mesh);
+    ASSERT_TRUE(ls.isOk()) << file << ": " << ls.status().message();
+    const double error = std::abs(ls->volume() / d.signed_volume - 1.0);
+    EXPECT_LT(error, 0.005) << file;
+    if (error > worst) worst = error, worst_name = file.filename().string();
+    ++compared;
+  }
+  std::cout << compared << " closed meshes; worst " << worst_name << " at " << 100 * worst << "%\n";
+  EXPECT_GE(compared, 60u);
+}
+
 TEST(LevelSet, HolesKeepTheVolumeOfTheClosedOriginal) {
   const double reference = signedVolume(bunny());
   for (double fraction : {0.01, 0.05, 0.10}) {

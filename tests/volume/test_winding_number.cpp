@@ -6,6 +6,7 @@
 #include "test_support.hpp"
 
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 
 #include <cstring>
 
@@ -26,18 +27,21 @@ std::vector<Vec3> randomPoints(const Aabb& box, std::size_t n, unsigned seed) {
 } // namespace
 
 TEST(FastWindingNumber, MatchesExactSumOnBunny) {
+  // Issue 3's figure: the same inside/outside answer on at least 99.99% of points (here: at most one
+  // disagreement in 10,000 points spread over the bunny's box).
   const TriangleMesh bunny = test::loadOrFail(test::cgalMesh("bunny00.off"));
   const volume::WindingNumber fast(bunny);
-  const auto points = randomPoints(referencedBounds(bunny), 2000, 1);
-  std::vector<double> w(points.size());
+  const auto points = randomPoints(referencedBounds(bunny), 10000, 1);
+  std::vector<double> w(points.size()), exact(points.size());
   fast.evaluate(points, w);
+  tbb::parallel_for(std::size_t(0), points.size(), [&](std::size_t i) { exact[i] = windingNumber(bunny, points[i]); });
   std::size_t agree = 0;
   double worst = 0;
   for (std::size_t i = 0; i < points.size(); ++i) {
-    const double exact = windingNumber(bunny, points[i]);
-    agree += (exact > 0.5) == (w[i] > 0.5);
-    worst = std::max(worst, std::abs(exact - w[i]));
+    agree += (exact[i] > 0.5) == (w[i] > 0.5);
+    worst = std::max(worst, std::abs(exact[i] - w[i]));
   }
+  std::cout << agree << " of " << points.size() << " agree; worst |fast - exact| " << worst << "\n";
   EXPECT_GE(agree, points.size() - 1) << "inside/outside disagreements";
   EXPECT_LT(worst, 0.01);
 }
