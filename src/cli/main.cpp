@@ -107,6 +107,10 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
                       {"active_voxels", r.active_voxels},
                       {"band_voxels_signed", r.band_voxels_signed},
                       {"tiles_signed", r.tiles_signed},
+                      {"refined_evaluations", r.refined_evaluations},
+                      {"boundary_edges", r.boundary_edges},
+                      {"boundary_leaves", r.boundary_leaves},
+                      {"estimated_bytes", r.estimated_bytes},
                       {"volume", volume},
                       {"mesh_closed", d.closed && d.oriented},
                       {"repaired", !no_repair},
@@ -138,6 +142,10 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
               << (j["relative_difference"].is_null() ? " (mesh not closed: not a reference)" : "") << "\n";
     if (!j["relative_difference"].is_null())
       std::cout << "  difference      " << 100.0 * j["relative_difference"].get<double>() << " %\n";
+    if (r.boundary_edges > 0)
+      std::cout << "  open surface    " << r.boundary_edges
+                << " boundary edges; inside is where the winding number exceeds 1/2 (" << r.boundary_leaves
+                << " leaves near them signed voxel by voxel)\n";
     std::cout << "  seconds         load " << t_load << ", band " << r.seconds_band << ", winding tree "
               << r.seconds_winding_tree << ", sign " << r.seconds_sign << ", volume " << t_volume << "\n";
     if (!out.empty()) std::cout << "wrote " << out << "\n";

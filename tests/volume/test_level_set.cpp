@@ -13,6 +13,7 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 using namespace cleave;
@@ -180,7 +181,9 @@ TEST(LevelSet, VolumeInsideCellsAndReExtraction) {
 }
 
 TEST(LevelSet, WrittenGridReadsBackWithOpenVdb) {
-  const LevelSet ls = build(makeIcosphere(1.0, 4), {0, 64});
+  volume::LevelSetOptions coarse;
+  coarse.resolution = 64;
+  const LevelSet ls = build(makeIcosphere(1.0, 4), coarse);
   const auto dir = test::scratch("vdb");
   ASSERT_TRUE(ls.write(dir / "sphere.vdb").isOk());
   openvdb::initialize();
@@ -217,4 +220,51 @@ TEST(LevelSet, RefusesEmptyMeshAndBadVoxel) {
   volume::LevelSetOptions tiny;
   tiny.voxel_size = 1e-9;
   EXPECT_EQ(LevelSet::fromMesh(makeBox(Vec3(1, 1, 1)), tiny).status().code(), ErrorCode::InvalidArgument);
+  TriangleMesh nan = makeBox(Vec3(1, 1, 1));
+  nan.vertices[3].y() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(LevelSet::fromMesh(nan).status().code(), ErrorCode::NonFiniteInput);
+}
+
+TEST(LevelSet, RefusesAVoxelOverTheMemoryBudgetWithTheEstimate) {
+  volume::LevelSetOptions fine;
+  fine.resolution = 20000;
+  const auto r = LevelSet::fromMesh(bunny(), fine);
+  ASSERT_EQ(r.status().code(), ErrorCode::InvalidArgument);
+  EXPECT_NE(r.status().message().find("GiB"), std::string::npos) << r.status().message();
+  // The estimate tracks the real band: at the default resolution it is within 2x of active voxels × 48 B.
+  const LevelSet ls = build(bunny());
+  const double per_voxel = ls.report().estimated_bytes / double(ls.activeVoxelCount());
+  EXPECT_GT(per_voxel, 24.0);
+  EXPECT_LT(per_voxel, 96.0);
+  volume::LevelSetOptions small_budget;
+  small_budget.memory_budget_bytes = 0.5 * ls.report().estimated_bytes;
+  EXPECT_EQ(LevelSet::fromMesh(bunny(), small_budget).status().code(), ErrorCode::InvalidArgument);
+}
+
+TEST(LevelSet, OpenSurfacesWithoutInteriorAreReportedNotPassedOn) {
+  TriangleMesh one;
+  one.vertices = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)};
+  one.triangles = {{0, 1, 2}};
+  one.source = {0};
+  for (const TriangleMesh& m : {one, test::loadOrFail(test::cgalMesh("plane.off"))}) {
+    const auto r = LevelSet::fromMesh(m);
+    ASSERT_EQ(r.status().code(), ErrorCode::Degenerate);
+    EXPECT_NE(r.status().message().find("no interior"), std::string::npos) << r.status().message();
+  }
+  // A cube missing one face still encloses its inside by winding number (5/6 at the centre): a solid
+  // close to the cube, reported as open, with the leaves near the opening signed voxel by voxel.
+  const LevelSet open_cube = build(test::loadOrFail(test::cgalMesh("cube-ouvert.off")));
+  EXPECT_EQ(open_cube.report().boundary_edges, 4u);
+  EXPECT_GT(open_cube.report().boundary_leaves, 0u);
+  EXPECT_NEAR(open_cube.volume() / 8.0, 1.0, 0.03);
+  EXPECT_TRUE(open_cube.inside(Vec3(0, 0, 0)));
+  EXPECT_FALSE(open_cube.inside(Vec3(0, 0, 1.2)));
+}
+
+TEST(LevelSet, ClosedMeshesHaveNoBoundaryAndShareSigns) {
+  const LevelSet ls = build(bunny());
+  EXPECT_EQ(ls.report().boundary_edges, 0u);
+  EXPECT_EQ(ls.report().boundary_leaves, 0u);
+  // Sharing signs within far groups: far fewer evaluations than active voxels.
+  EXPECT_LT(ls.report().band_voxels_signed, ls.activeVoxelCount());
 }

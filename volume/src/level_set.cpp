@@ -11,7 +11,9 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 
+#include <algorithm>
 #include <array>
+#include <cstdio>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -30,6 +32,71 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // face neighbours (their centres are one voxel away); 5% above 1 absorbs the float rounding of the
 // distances OpenVDB computes.
 constexpr double kFarVoxelFactor = 1.05;
+
+// Leaves within this many voxels of a boundary edge sign every voxel on its own. Beyond it, w changes
+// by at most about (leaf diagonal)/(2π·reach) ≈ 0.14 across a leaf, well inside the sign margin.
+constexpr double kBoundaryReachVoxels = 16;
+
+// Measured memory of OpenVDB's band build per band voxel (distance and closest-triangle grids, leaf
+// slack): 43 bytes on bunny00 at 256 and 512 voxels per diagonal; rounded up.
+constexpr double kBytesPerBandVoxel = 48;
+
+// Edges of the surface's boundary chain: an undirected edge whose uses in one direction do not cancel
+// its uses in the other (holes, non-manifold fins, orientation seams). Off the surface, w is constant
+// away from these edges and varies smoothly near them.
+std::vector<std::array<std::uint32_t, 2>> boundaryChain(const mesh::TriangleMesh& m) {
+  std::vector<std::pair<std::uint64_t, int>> uses;
+  uses.reserve(3 * m.triangleCount());
+  for (const mesh::Triangle& t : m.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t a = t[k], b = t[(k + 1) % 3];
+      if (a == b) continue;
+      uses.emplace_back((std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), a < b ? 1 : -1);
+    }
+  std::sort(uses.begin(), uses.end());
+  std::vector<std::array<std::uint32_t, 2>> chain;
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i;
+    int net = 0;
+    for (; j < uses.size() && uses[j].first == uses[i].first; ++j) net += uses[j].second;
+    if (net != 0) chain.push_back({std::uint32_t(uses[i].first >> 32), std::uint32_t(uses[i].first & 0xffffffffu)});
+    i = j;
+  }
+  return chain;
+}
+
+openvdb::Coord leafOrigin(const openvdb::Coord& c) {
+  constexpr int kMask = ~(int(openvdb::FloatTree::LeafNodeType::DIM) - 1);
+  return openvdb::Coord(c.x() & kMask, c.y() & kMask, c.z() & kMask);
+}
+
+// Origins of the leaves within kBoundaryReachVoxels of any edge of `chain`, sorted.
+std::vector<openvdb::Coord> leavesNear(const mesh::TriangleMesh& m,
+                                       const std::vector<std::array<std::uint32_t, 2>>& chain,
+                                       const openvdb::math::Transform& xform) {
+  constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
+  std::vector<openvdb::Coord> out;
+  for (const auto& e : chain) {
+    const openvdb::Vec3d a = xform.worldToIndex(openvdb::Vec3d(m.vertices[e[0]].data()));
+    const openvdb::Vec3d b = xform.worldToIndex(openvdb::Vec3d(m.vertices[e[1]].data()));
+    const int steps = 1 + int(std::ceil((b - a).length() / kDim));
+    for (int s = 0; s <= steps; ++s) {
+      const openvdb::Vec3d p = a + (b - a) * (double(s) / steps);
+      const openvdb::Coord lo = leafOrigin(openvdb::Coord::floor(p - openvdb::Vec3d(kBoundaryReachVoxels + kDim)));
+      const openvdb::Coord hi = leafOrigin(openvdb::Coord::floor(p + openvdb::Vec3d(kBoundaryReachVoxels + kDim)));
+      for (int x = lo.x(); x <= hi.x(); x += kDim)
+        for (int y = lo.y(); y <= hi.y(); y += kDim)
+          for (int z = lo.z(); z <= hi.z(); z += kDim) out.emplace_back(x, y, z);
+    }
+    if (out.size() > (1u << 22)) {
+      std::sort(out.begin(), out.end());
+      out.erase(std::unique(out.begin(), out.end()), out.end());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
 
 void initializeOpenVdb() {
   static std::once_flag once;
@@ -69,6 +136,11 @@ LevelSet::~LevelSet() = default;
 
 Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetOptions& options) {
   if (m.triangles.empty()) return {ErrorCode::EmptyMesh, "level set of a mesh without triangles"};
+  if (!mesh::isStructurallyValid(m)) {
+    for (const mesh::Vec3& p : m.vertices)
+      if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "level set of a mesh with NaN or infinite coordinates"};
+    return {ErrorCode::InvalidArgument, "level set of a mesh with out-of-range vertex indices"};
+  }
   const mesh::Aabb box = mesh::referencedBounds(m);
   const double diagonal = box.diagonal();
   const double voxel = options.voxel_size > 0 ? options.voxel_size : diagonal / std::max(1, options.resolution);
@@ -77,10 +149,22 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   if (box.extent().maxCoeff() / voxel > 1 << 20)
     return {ErrorCode::InvalidArgument, "level set would have more than 2^20 voxels along an axis; use a larger voxel"};
   const double half_width = std::max(2.0, options.half_width);
+  double area = 0;
+  for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
+  const double estimate = (area / (voxel * voxel) * 2 * half_width + 1) * kBytesPerBandVoxel;
+  if (estimate > options.memory_budget_bytes) {
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "level set at voxel size %.6g would need about %.3g GiB, over the budget of %.3g GiB; use a larger "
+                  "voxel size",
+                  voxel, estimate / (1ull << 30), options.memory_budget_bytes / (1ull << 30));
+    return {ErrorCode::InvalidArgument, text};
+  }
   initializeOpenVdb();
 
   auto impl = std::make_unique<Impl>();
   impl->report.voxel_size = voxel;
+  impl->report.estimated_bytes = estimate;
   const openvdb::math::Transform::Ptr xform = openvdb::math::Transform::createLinearTransform(voxel);
   std::vector<openvdb::Vec3I> triangles;
   triangles.reserve(m.triangleCount());
@@ -107,17 +191,34 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   const WindingNumber& winding = *tree;
 
   // Sign every voxel of every leaf by the winding number. A voxel whose unsigned distance exceeds the
-  // voxel size (every inactive one does) has no surface within one voxel of it, so it shares its sign
-  // with each face neighbour: within a leaf, each connected group of such far voxels needs one
-  // evaluation. Voxels nearer the surface get their own. No flood fill: through a hole it would carry
-  // the sign from one side to the other.
+  // voxel size (every inactive one does) has no surface within one voxel of it, so, away from boundary
+  // edges, it shares its sign with each face neighbour: within a leaf, each connected group of such far
+  // voxels needs one evaluation. Voxels nearer the surface, and every voxel of a leaf near a boundary
+  // edge, get their own. No flood fill: through a hole it would carry the sign from one side to the other.
+  // Each evaluation is a coarse pass (sign_beta), repeated at full accuracy when it lands near 1/2.
   const auto t = Clock::now();
+  const auto chain = boundaryChain(m);
+  const std::vector<openvdb::Coord> boundary_leaves = leavesNear(m, chain, *xform);
+  impl->report.boundary_edges = chain.size();
   const float far = float(kFarVoxelFactor * voxel);
-  std::atomic<std::size_t> evaluations{0};
+  const double sign_beta = std::max(0.1, std::min(options.sign_beta, options.winding.beta));
+  const double margin = std::clamp(options.sign_margin, 0.0, 0.5);
+  std::atomic<std::size_t> evaluations{0}, refined{0}, unshared{0};
+  std::atomic<bool> deep_inside{false};
   openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
   leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
     constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
     constexpr int kSize = kDim * kDim * kDim;
+    std::size_t local = 0, local_refined = 0;
+    auto insideAt = [&](const openvdb::Coord& c) {
+      const mesh::Vec3 p = toVec(xform->indexToWorld(c));
+      double w = winding.at(p, sign_beta);
+      if (std::abs(w - 0.5) < margin) w = winding(p), ++local_refined;
+      ++local;
+      return w > 0.5;
+    };
+    const bool share = !std::binary_search(boundary_leaves.begin(), boundary_leaves.end(), leaf.origin());
+    if (!share) ++unshared;
     std::array<std::int16_t, kSize> parent;
     auto find = [&parent](int x) {
       while (parent[x] != x) x = parent[x] = parent[parent[x]];
@@ -126,37 +227,41 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     for (int n = 0; n < kSize; ++n) parent[n] = static_cast<std::int16_t>(n);
     // Inactive voxels lie beyond the band: far by construction.
     auto isFar = [&](int n) { return !leaf.isValueOn(n) || leaf.getValue(n) > far; };
-    for (int n = 0; n < kSize; ++n) {
-      if (!isFar(n)) continue;
-      const int x = n / (kDim * kDim), y = (n / kDim) % kDim, z = n % kDim;
-      const int up[3] = {x + 1 < kDim ? n + kDim * kDim : -1, y + 1 < kDim ? n + kDim : -1, z + 1 < kDim ? n + 1 : -1};
-      for (int m : up)
-        if (m >= 0 && isFar(m)) {
-          const int a = find(n), b = find(m);
-          parent[std::max(a, b)] = static_cast<std::int16_t>(std::min(a, b));
-        }
-    }
+    if (share)
+      for (int n = 0; n < kSize; ++n) {
+        if (!isFar(n)) continue;
+        const int x = n / (kDim * kDim), y = (n / kDim) % kDim, z = n % kDim;
+        const int up[3] = {x + 1 < kDim ? n + kDim * kDim : -1, y + 1 < kDim ? n + kDim : -1,
+                           z + 1 < kDim ? n + 1 : -1};
+        for (int m : up)
+          if (m >= 0 && isFar(m)) {
+            const int a = find(n), b = find(m);
+            parent[std::max(a, b)] = static_cast<std::int16_t>(std::min(a, b));
+          }
+      }
     std::array<std::int8_t, kSize> root_inside;
     root_inside.fill(-1);
-    std::size_t local = 0;
+    bool deep = false;
     for (auto it = leaf.beginValueAll(); it; ++it) {
       const int n = static_cast<int>(it.pos());
+      const bool is_far = isFar(n);
       bool inside;
-      if (isFar(n)) {
+      if (share && is_far) {
         const int r = find(n);
-        if (root_inside[r] < 0) {
-          root_inside[r] = winding(toVec(xform->indexToWorld(it.getCoord()))) > 0.5 ? 1 : 0;
-          ++local;
-        }
+        if (root_inside[r] < 0) root_inside[r] = insideAt(it.getCoord()) ? 1 : 0;
         inside = root_inside[r] == 1;
       } else {
-        inside = winding(toVec(xform->indexToWorld(it.getCoord()))) > 0.5;
-        ++local;
+        inside = insideAt(it.getCoord());
       }
       if (inside) it.setValue(-it.getValue());
+      deep = deep || (inside && is_far);
     }
     evaluations += local;
+    refined += local_refined;
+    if (deep) deep_inside = true;
   });
+  impl->report.boundary_leaves = unshared.load();
+  impl->report.refined_evaluations = refined.load();
   impl->report.band_voxels_signed = evaluations.load();
   // Tiles hold no surface; each is signed by the winding number at its centre.
   // Outside the mesh's bounding box (hence outside its convex hull) |w| < 1/2 for any surface, open or
@@ -182,10 +287,20 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     if (!it.isTileValue()) continue;
     openvdb::CoordBBox b;
     it.getBoundingBox(b);
-    it.setValue(b.hasOverlap(mesh_box) && tile_w[k++] > 0.5 ? -bg : bg);
+    const bool inside = b.hasOverlap(mesh_box) && tile_w[k++] > 0.5;
+    it.setValue(inside ? -bg : bg);
+    if (inside) deep_inside = true;
   }
   impl->report.tiles_signed = tile_centers.size();
   impl->report.seconds_sign = since(t);
+  if (!deep_inside) {
+    char text[240];
+    std::snprintf(text, sizeof text,
+                  "no interior: the winding number exceeds 1/2 nowhere deeper than one voxel (%.6g) inside; the "
+                  "surface is open (%zu boundary edges) or thinner than two voxels",
+                  voxel, chain.size());
+    return {ErrorCode::Degenerate, text};
+  }
   grid->setGridClass(openvdb::GRID_LEVEL_SET);
   grid->setName("cleave_level_set");
   impl->report.active_voxels = grid->activeVoxelCount();

@@ -81,7 +81,7 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
   return id;
 }
 
-double WindingNumber::operator()(const Vec3& p) const {
+double WindingNumber::at(const Vec3& p, double beta) const {
   if (nodes_.empty()) return 0;
   double omega = 0;
   std::uint32_t stack[2 * kMaxDepth + 2];
@@ -91,7 +91,7 @@ double WindingNumber::operator()(const Vec3& p) const {
     const Node& node = nodes_[stack[--top]];
     const Vec3 d = node.center - p;
     const double dist = d.norm();
-    if (dist > options_.beta * node.radius) {
+    if (dist > beta * node.radius) {
       // Far field: expand the kernel K(r) = r / |r|³ of ∫ K(x − p)·n dA about the node centre,
       // K(d + y) ≈ K(d) + J(d) y with J = 1/|d|³ − 3 d dᵀ/|d|⁵; the y-term integrates to tr(J S), S = spread.
       // The second derivative H_ijk = −3 (δ_ij d_k + δ_ik d_j + δ_jk d_i)/|d|⁵ + 15 d_i d_j d_k/|d|⁷

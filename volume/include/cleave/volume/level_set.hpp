@@ -22,7 +22,16 @@ struct LevelSetOptions {
   /// Voxels along the bounding-box diagonal when voxel_size is 0 (default: diagonal / 256).
   int resolution = 256;
   /// Narrow band on each side of the surface, in voxels (>= 2). Beyond it, values are ±band (clamped).
-  double half_width = 3;
+  double half_width = 2;
+  /// Expansion threshold for the first, coarse winding-number pass that signs voxels (dimensionless,
+  /// see WindingNumberOptions::beta). Measured on bunny00 at band points: worst error 0.095, 2.7x
+  /// cheaper than beta 2.
+  double sign_beta = 1.2;
+  /// A coarse answer within this of 1/2 is evaluated again with `winding.beta` (dimensionless; must
+  /// exceed the coarse pass's error, so that no sign it settles can be wrong).
+  double sign_margin = 0.25;
+  /// Refuse grids whose estimated memory exceeds this (bytes).
+  double memory_budget_bytes = 4.0 * (1ull << 30);
   WindingNumberOptions winding;
 };
 
@@ -30,11 +39,15 @@ struct LevelSetOptions {
 struct LevelSetReport {
   double voxel_size = 0;
   std::size_t active_voxels = 0;
-  std::size_t band_voxels_signed = 0; ///< winding-number evaluations for leaf voxels (far ones share)
-  std::size_t tiles_signed = 0;       ///< winding-number evaluations on interior/exterior tiles
-  double seconds_band = 0;            ///< unsigned distance band (OpenVDB)
-  double seconds_winding_tree = 0;    ///< building the winding-number tree
-  double seconds_sign = 0;            ///< signing band voxels and tiles
+  std::size_t band_voxels_signed = 0;  ///< winding-number evaluations for leaf voxels (far ones share)
+  std::size_t tiles_signed = 0;        ///< winding-number evaluations on interior/exterior tiles
+  std::size_t refined_evaluations = 0; ///< coarse answers near 1/2 evaluated again at full accuracy
+  std::size_t boundary_edges = 0;      ///< edges where the surface's orientation does not cancel (holes)
+  std::size_t boundary_leaves = 0;     ///< leaves near those edges, signed voxel by voxel
+  double estimated_bytes = 0;          ///< the memory estimate checked against the budget
+  double seconds_band = 0;             ///< unsigned distance band (OpenVDB)
+  double seconds_winding_tree = 0;     ///< building the winding-number tree
+  double seconds_sign = 0;             ///< signing band voxels and tiles
 };
 
 /// A signed-distance grid: negative inside, with the sign decided by winding number > 1/2.
@@ -44,8 +57,13 @@ public:
   /// and every tile signed by the fast winding number (so holes do not leak the sign the way ray parity
   /// and exterior flood fill do). Orientation matters: repair flipped patches first (mesh::repair).
   /// Precondition: mesh::isStructurallyValid(mesh).
-  /// @return EmptyMesh for a mesh without triangles; InvalidArgument for a non-positive voxel size or a
-  ///         grid that would exceed 2^31 voxels along an axis.
+  /// Within a leaf, voxels farther than a voxel from the surface share one evaluation per connected
+  /// group, except near boundary edges (holes), where w changes without crossing the surface.
+  /// @return EmptyMesh for a mesh without triangles; NonFiniteInput for NaN or infinite coordinates;
+  ///         InvalidArgument for a non-positive voxel size, a grid over 2^20 voxels along an axis or one
+  ///         whose estimated memory exceeds the budget (the message gives the estimate); Degenerate when
+  ///         no voxel lies more than a voxel deep inside (an open sheet, a plane, a single triangle, or
+  ///         a solid thinner than two voxels): "no interior".
   static Result<LevelSet> fromMesh(const mesh::TriangleMesh& mesh, const LevelSetOptions& options = {});
 
   LevelSet(LevelSet&&) noexcept;

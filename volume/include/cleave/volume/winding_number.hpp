@@ -34,7 +34,11 @@ public:
   explicit WindingNumber(const mesh::TriangleMesh& mesh, const WindingNumberOptions& options = {});
 
   /// Winding number at p (dimensionless): ~1 inside a closed outward surface, ~0 outside.
-  double operator()(const Vec3& p) const;
+  double operator()(const Vec3& p) const { return at(p, options_.beta); }
+
+  /// Winding number at p with a given expansion threshold `beta` (> 0; see WindingNumberOptions):
+  /// a cheaper, coarser answer for queries that only need to know which side of 1/2 they are on.
+  double at(const Vec3& p, double beta) const;
 
   /// Winding numbers at many points, in parallel (TBB); `out.size()` must equal `points.size()`.
   /// Each value is identical to operator()(points[i]) whatever the thread count.
