@@ -1,4 +1,4 @@
-# cleave::mesh: mesh types, IO, diagnostics, repair, mass properties (later: Voronoi cells, BSP, clipping).
+# cleave::mesh: mesh types, IO, diagnostics, repair, mass properties Voronoi cells, BSP tree, clipping and caps.
 add_library(cleave_mesh STATIC
   src/triangle_mesh.cpp
   src/polygon.cpp
@@ -9,7 +9,11 @@ add_library(cleave_mesh STATIC
   src/self_intersections.cpp
   src/repair.cpp
   src/mass_properties.cpp
-  src/primitives.cpp)
+  src/primitives.cpp
+  src/convex_cell.cpp
+  src/voronoi.cpp
+  src/bsp.cpp
+  src/clip.cpp)
 add_library(cleave::mesh ALIAS cleave_mesh)
 set_target_properties(cleave_mesh PROPERTIES EXPORT_NAME mesh OUTPUT_NAME cleave_mesh)
 target_include_directories(cleave_mesh PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
