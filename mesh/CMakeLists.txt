@@ -13,7 +13,8 @@ add_library(cleave_mesh STATIC
   src/convex_cell.cpp
   src/voronoi.cpp
   src/bsp.cpp
-  src/clip.cpp)
+  src/clip.cpp
+  src/impact.cpp)
 add_library(cleave::mesh ALIAS cleave_mesh)
 set_target_properties(cleave_mesh PROPERTIES EXPORT_NAME mesh OUTPUT_NAME cleave_mesh)
 target_include_directories(cleave_mesh PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -1,5 +1,5 @@
 # cleave::volume: inside/outside and volumes winding numbers, OpenVDB level sets.
-add_library(cleave_volume STATIC src/winding_number.cpp src/level_set.cpp)
+add_library(cleave_volume STATIC src/winding_number.cpp src/level_set.cpp src/shatter.cpp)
 add_library(cleave::volume ALIAS cleave_volume)
 set_target_properties(cleave_volume PROPERTIES EXPORT_NAME volume OUTPUT_NAME cleave_volume)
 target_include_directories(cleave_volume PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

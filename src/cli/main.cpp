@@ -2,6 +2,7 @@
 //
 // Exit codes: 0 success, 1 bad input (the file named in the one-line error), 2 bad usage.
 #include <cleave/inspect.hpp>
+#include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
@@ -11,8 +12,11 @@
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <tbb/global_control.h>
 
+#include <cmath>
 #include <cstdlib>
+#include <optional>
 #include <filesystem>
 #include <iostream>
 
@@ -39,6 +43,42 @@ cleave::Status writeText(const std::string& path, const std::string& text) {
     out << text << "\n";
     return true;
   });
+}
+
+// Parses "x,y,z" (or n comma-separated numbers) into `out`.
+bool parseNumbers(const std::string& text, std::size_t n, std::vector<double>& out) {
+  out.clear();
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', start), text.size());
+    const std::string part = text.substr(start, comma - start);
+    char* end = nullptr;
+    const double v = std::strtod(part.c_str(), &end);
+    if (part.empty() || end != part.c_str() + part.size() || !std::isfinite(v)) return false;
+    out.push_back(v);
+    start = comma + 1;
+  }
+  return out.size() == n;
+}
+
+int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool quiet) {
+  auto r = cleave::runShatter(rq);
+  if (!r) return fail(r.status().message());
+  for (const std::string& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
+  if (!json.empty())
+    if (auto s = writeText(json, r->report_json); !s) return fail(s.message());
+  if (!quiet && json != "-") {
+    const auto j = nlohmann::json::parse(r->report_json);
+    std::cout << rq.mesh.string() << ": " << j["fragments"].size() << " fragments (" << j["fallbacks"]
+              << " from the level set) in " << j["cells"] << " cells, " << j["empty_cells"] << " empty\n";
+    for (const auto& st : j["stages"])
+      std::cout << "  " << st["name"].get<std::string>() << ": " << st["seconds"].get<double>() << " s, error "
+                << st["error"].dump() << " - " << st["note"].get<std::string>() << "\n";
+    std::cout << "  volume sum " << j["volume_sum"] << ", level set " << j["volume_reference"]["level_set"]
+              << ", divergence " << j["volume_reference"]["divergence"] << "\n";
+    if (!rq.out_dir.empty()) std::cout << "wrote " << r->files.size() << " files to " << rq.out_dir.string() << "\n";
+  }
+  return 0;
 }
 
 int runInfo(const std::string& path, const std::string& json, bool repair, const std::string& out, bool skip_si) {
@@ -212,6 +252,45 @@ int main(int argc, char** argv) {
   bool ls_no_repair = false;
   ls->add_flag("--no-repair", ls_no_repair, "use the mesh as loaded (the winding number then trusts its orientation)");
 
+  cleave::ShatterRequest sh;
+  std::string sh_mesh, sh_json, sh_impact, sh_impactor, sh_velocity, sh_format = "obj", sh_up = "z", sh_out;
+  double sh_drop = -1;
+  bool sh_no_repair = false, sh_quiet = false;
+  int sh_threads = 0;
+  CLI::App* shc = app.add_subcommand("shatter", "Fracture a mesh into validated, closed fragments");
+  shc->add_option("MESH", sh_mesh, "mesh file")->required();
+  auto* pieces_opt =
+      shc->add_option("--pieces", sh.pieces, "number of seeds (default: from the impact speed, else 100)")
+          ->check(CLI::Range(1, 100000));
+  auto* impact_opt = shc->add_option("--impact", sh_impact, "impact point X,Y,Z (seeds cluster around it)");
+  shc->add_option("--speed", sh.impact_speed, "normal impact speed at --impact, m/s")->check(CLI::NonNegativeNumber);
+  auto* impactor_opt =
+      shc->add_option("--impactor", sh_impactor, "impacting sphere X,Y,Z,R: its first contact is the impact")
+          ->excludes(impact_opt);
+  shc->add_option("--velocity", sh_velocity, "the impactor's velocity VX,VY,VZ (m/s)");
+  shc->add_option("--drop", sh_drop, "drop height (m): the lowest point hits the ground first")
+      ->check(CLI::NonNegativeNumber)
+      ->excludes(impact_opt)
+      ->excludes(impactor_opt);
+  shc->add_option("--up", sh_up, "up axis for --drop: x, y or z")->check(CLI::IsMember({"x", "y", "z"}));
+  shc->add_option("--material", sh.material, "material preset: glass, porcelain, stone, artistic")
+      ->capture_default_str();
+  shc->add_option("--seed", sh.seed, "random seed")->capture_default_str();
+  shc->add_option("--sigma", sh.sigma_relative, "seed spread around the impact / the diagonal")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  shc->add_flag("--uniform", sh.uniform, "uniform seeds even with an impact point");
+  shc->add_option("--resolution", sh.resolution, "level-set voxels along the diagonal")
+      ->check(CLI::Range(16, 4096))
+      ->capture_default_str();
+  shc->add_option("--out", sh_out, "write one file per fragment into this folder");
+  shc->add_option("--format", sh_format, "fragment file format")->check(CLI::IsMember({"obj", "ply", "stl", "glb"}));
+  shc->add_option("--json", sh_json, "write the report as JSON to this file ('-' for standard output)");
+  shc->add_flag("--no-repair", sh_no_repair, "use the mesh as loaded");
+  shc->add_flag("--quiet", sh_quiet, "print nothing but errors and warnings");
+  shc->add_option("--threads", sh_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  (void)pieces_opt;
+
   std::string demo_out = "demo-out";
   CLI::App* demo = app.add_subcommand("demo", "Run the built-in demonstration on real corpus meshes");
   demo->add_option("--out", demo_out, "output folder")->capture_default_str();
@@ -228,6 +307,35 @@ int main(int argc, char** argv) {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
     if (*demo) return runDemo(demo_out);
     if (*ls) return runLevelSet(ls_mesh, ls_voxel, ls_resolution, ls_out, ls_json, ls_no_repair);
+    if (*shc) {
+      std::vector<double> v;
+      sh.mesh = sh_mesh;
+      sh.out_dir = sh_out;
+      sh.repair = !sh_no_repair;
+      if (!sh_impact.empty()) {
+        if (!parseNumbers(sh_impact, 3, v)) return fail("--impact wants X,Y,Z, got '" + sh_impact + "'", kExitUsage);
+        sh.impact_point = cleave::mesh::Vec3(v[0], v[1], v[2]);
+      }
+      if (!sh_impactor.empty()) {
+        if (!parseNumbers(sh_impactor, 4, v) || !(v[3] > 0))
+          return fail("--impactor wants X,Y,Z,R with R > 0, got '" + sh_impactor + "'", kExitUsage);
+        cleave::ShatterRequest::Impactor im;
+        im.center = cleave::mesh::Vec3(v[0], v[1], v[2]);
+        im.radius = v[3];
+        if (!parseNumbers(sh_velocity, 3, v)) return fail("--impactor needs --velocity VX,VY,VZ", kExitUsage);
+        im.velocity = cleave::mesh::Vec3(v[0], v[1], v[2]);
+        sh.impactor = im;
+      }
+      if (sh_drop >= 0) sh.drop_height = sh_drop;
+      sh.up = cleave::mesh::Vec3::Unit(sh_up == "x" ? 0 : sh_up == "y" ? 1 : 2);
+      sh.format = sh_format == "ply"   ? cleave::mesh::MeshFormat::Ply
+                  : sh_format == "stl" ? cleave::mesh::MeshFormat::Stl
+                  : sh_format == "glb" ? cleave::mesh::MeshFormat::Glb
+                                       : cleave::mesh::MeshFormat::Obj;
+      std::optional<tbb::global_control> threads;
+      if (sh_threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, std::size_t(sh_threads));
+      return runShatterCommand(sh, sh_json, sh_quiet);
+    }
   } catch (const std::exception& e) {
     return fail(std::string("internal error: ") + e.what());
   }

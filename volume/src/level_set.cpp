@@ -118,6 +118,7 @@ double insideFraction(double f, double eps) {
 
 struct LevelSet::Impl {
   openvdb::FloatGrid::Ptr grid;
+  std::optional<WindingNumber> winding;
   LevelSetReport report;
   double background = 0;
 
@@ -175,7 +176,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   // The unsigned band (OpenVDB, threaded) and the winding-number tree (sequential) are independent:
   // build them side by side.
   openvdb::FloatGrid::Ptr grid;
-  std::optional<WindingNumber> tree;
+  std::optional<WindingNumber>& tree = impl->winding;
   tbb::parallel_invoke(
       [&] {
         const auto start = Clock::now();
@@ -322,8 +323,20 @@ bool LevelSet::inside(const mesh::Vec3& p) const { return distance(p) < 0; }
 
 double LevelSet::volume() const { return volumeInside(mesh::ConvexCell{}); }
 
-double LevelSet::volumeInside(const mesh::ConvexCell& cell) const {
-  const openvdb::CoordBBox box = impl_->region();
+const WindingNumber& LevelSet::windingNumber() const { return *impl_->winding; }
+
+double LevelSet::volumeInside(const mesh::ConvexCell& cell) const { return volumeInside(cell, mesh::Aabb{}); }
+
+double LevelSet::volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bounds) const {
+  openvdb::CoordBBox box = impl_->region();
+  if (!bounds.empty()) {
+    const auto& x = impl_->grid->transform();
+    openvdb::CoordBBox b(x.worldToIndexCellCentered(openvdb::Vec3d(bounds.min.data())),
+                         x.worldToIndexCellCentered(openvdb::Vec3d(bounds.max.data())));
+    b.expand(2);
+    box.intersect(b);
+    if (box.empty()) return 0;
+  }
   const auto& xform = impl_->grid->transform();
   const double h = impl_->report.voxel_size;
   const int z0 = box.min().z(), nz = box.max().z() - z0 + 1;

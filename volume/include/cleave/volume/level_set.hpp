@@ -87,6 +87,13 @@ public:
   /// Volume of the solid inside `cell` (length³): Σ over voxels of a smoothed Heaviside of
   /// max(φ, cell distance), one voxel wide. The reference that validates clipped fragments.
   double volumeInside(const mesh::ConvexCell& cell) const;
+  /// The same, summed only over voxels within `bounds` (grown by two voxels): precondition, the cell
+  /// lies inside `bounds`. Cost in proportion to the box, not to the whole grid.
+  double volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bounds) const;
+
+  /// The winding-number evaluator the grid was signed with (built once per object; reuse it for every
+  /// later inside test instead of building another).
+  const WindingNumber& windingNumber() const;
 
   /// The solid ∩ cell as a closed, outward-oriented triangle mesh (OpenVDB volumeToMesh of
   /// max(φ, cell distance)). `adaptivity` in [0, 1] merges flat regions (0: none).

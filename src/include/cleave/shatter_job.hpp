@@ -1,0 +1,52 @@
+/// @file shatter_job.hpp
+/// @brief The whole shatter command as a library call: load, repair, level set, impact, seeds,
+///        Voronoi, clipping, validation, mass properties, fragment files and the JSON report.
+#pragma once
+
+#include <cleave/mesh/impact.hpp>
+#include <cleave/mesh/io.hpp>
+#include <cleave/volume/shatter.hpp>
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace cleave {
+
+struct ShatterRequest {
+  std::filesystem::path mesh;             ///< input mesh file
+  std::size_t pieces = 0;                 ///< explicit seed count; 0: from the impact speed (Grady), else 100
+  std::optional<mesh::Vec3> impact_point; ///< given impact point (with impact_speed)
+  double impact_speed = 0;                ///< m/s, with impact_point
+  struct Impactor {
+    mesh::Vec3 center = mesh::Vec3::Zero();
+    double radius = 0;
+    mesh::Vec3 velocity = mesh::Vec3::Zero();
+  };
+  std::optional<Impactor> impactor;  ///< a sphere whose first contact gives the point and speed
+  std::optional<double> drop_height; ///< m above the ground; the lowest point along −up hits first
+  mesh::Vec3 up = mesh::Vec3::UnitZ();
+  std::string material = "glass";
+  std::uint64_t seed = 1;
+  double sigma_relative = 0.25; ///< seed spread around the impact point / the object's diagonal
+  bool uniform = false;         ///< uniform seeds even when an impact point is known
+  int resolution = 128;         ///< level-set voxels along the diagonal (validation and fallback)
+  double voxel_size = 0;        ///< overrides resolution when > 0
+  std::size_t max_pieces = 10000;
+  bool repair = true;
+  std::filesystem::path out_dir; ///< empty: write no fragment files
+  mesh::MeshFormat format = mesh::MeshFormat::Obj;
+};
+
+struct ShatterJobResult {
+  volume::ShatterResult shatter;
+  std::vector<std::filesystem::path> files; ///< one per fragment, in fragment order
+  std::string report_json;                  ///< the report (see README: `cleave shatter`)
+  std::vector<std::string> warnings;        ///< reader notes and anything the run chose for the user
+};
+
+/// Runs the request. Failures name the input file and the problem in one line; files are written
+/// atomically, and nothing is written when the run fails before the write stage.
+Result<ShatterJobResult> runShatter(const ShatterRequest& request);
+
+} // namespace cleave

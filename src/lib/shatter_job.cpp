@@ -1,0 +1,236 @@
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/shatter_job.hpp>
+#include <cleave/sim/fragmentation.hpp>
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+
+namespace cleave {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+const char* extension(mesh::MeshFormat f) {
+  switch (f) {
+  case mesh::MeshFormat::Obj:
+    return ".obj";
+  case mesh::MeshFormat::Ply:
+    return ".ply";
+  case mesh::MeshFormat::Stl:
+    return ".stl";
+  case mesh::MeshFormat::Glb:
+    return ".glb";
+  }
+  return ".obj";
+}
+
+// A JSON number, or null when the value is not finite (JSON has no NaN).
+nlohmann::json number(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+} // namespace
+
+Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
+  const std::string file = rq.mesh.string();
+  auto failed = [&](const Status& s) { return Status(s.code(), file + ": " + s.message()); };
+  ShatterJobResult out;
+  nlohmann::json stages = nlohmann::json::array();
+  auto stage = [&](const char* name, double seconds, nlohmann::json error, const std::string& note) {
+    stages.push_back({{"name", name}, {"seconds", seconds}, {"error", error}, {"note", note}});
+  };
+  const auto t_all = Clock::now();
+
+  auto t = Clock::now();
+  auto loaded = mesh::loadMesh(rq.mesh);
+  if (!loaded) return loaded.status(); // the loader's message names the file
+  for (const std::string& n : loaded->report.notes) out.warnings.push_back(file + ": " + n);
+  stage("load", since(t), nullptr, std::to_string(loaded->mesh.triangleCount()) + " triangles");
+
+  t = Clock::now();
+  mesh::TriangleMesh object = std::move(loaded->mesh);
+  std::string repair_note = "not requested";
+  if (rq.repair) {
+    auto repaired = mesh::repair(object);
+    if (!repaired) return failed(repaired.status());
+    const auto& r = repaired->report;
+    repair_note = std::to_string(r.vertices_welded) + " vertices welded, " + std::to_string(r.triangles_flipped) +
+                  " triangles flipped";
+    object = std::move(repaired->mesh);
+  }
+  mesh::DiagnoseOptions quick;
+  quick.check_self_intersections = false;
+  const mesh::MeshDiagnostics diag = mesh::diagnose(object, quick);
+  const bool closed = diag.closed && diag.oriented && diag.nonmanifold_edges == 0;
+  const double divergence = mesh::signedVolume(object);
+  stage("repair", since(t), nullptr, repair_note + (closed ? "; closed" : "; open or non-manifold"));
+
+  auto material = sim::materialPreset(rq.material);
+  if (!material) return material.status();
+
+  t = Clock::now();
+  volume::LevelSetOptions lso;
+  lso.resolution = rq.resolution;
+  lso.voxel_size = rq.voxel_size;
+  auto solid = volume::LevelSet::fromMesh(object, lso);
+  if (!solid) return failed(solid.status());
+  const double ls_volume = solid->volume();
+  const double ls_error = closed && divergence > 0 ? std::abs(ls_volume - divergence) / divergence : NAN;
+  const double t_levelset = since(t);
+  stage("levelset", t_levelset, number(ls_error),
+        "voxel " + std::to_string(solid->voxelSize()) + ", " + std::to_string(solid->activeVoxelCount()) +
+            " active voxels");
+
+  // Impact: given, from an impactor's path, or from a drop.
+  t = Clock::now();
+  std::optional<mesh::Impact> impact;
+  if (rq.impact_point) {
+    mesh::Impact i;
+    i.point = *rq.impact_point;
+    i.normal_speed = rq.impact_speed;
+    impact = i;
+  } else if (rq.impactor) {
+    auto i = mesh::predictSphereImpact(object, rq.impactor->center, rq.impactor->radius, rq.impactor->velocity);
+    if (!i) return failed(i.status());
+    if (i->overlapping) return Status(ErrorCode::InvalidArgument, file + ": the impactor already overlaps the object");
+    impact = i.value();
+  } else if (rq.drop_height) {
+    auto i = mesh::predictDrop(object, rq.up, *rq.drop_height);
+    if (!i) return failed(i.status());
+    impact = i.value();
+  }
+  const mesh::Aabb bounds = mesh::referencedBounds(object);
+  std::size_t pieces = rq.pieces;
+  nlohmann::json count_law = nullptr;
+  if (pieces == 0 && impact) {
+    auto est = sim::fragmentCount(material.value(), impact->normal_speed, bounds.diagonal(),
+                                  ls_volume > 0 ? ls_volume : divergence, rq.max_pieces);
+    if (!est) return failed(est.status());
+    pieces = est->count;
+    count_law = {{"law", "Grady 1982: N = V / s^3, s = (sqrt(24) K_Ic / (rho c v/L))^(2/3)"},
+                 {"strain_rate", est->strain_rate},
+                 {"fragment_size", number(est->fragment_size)},
+                 {"raw_count", est->raw_count}};
+  }
+  if (pieces == 0) pieces = 100;
+  pieces = std::min(pieces, rq.max_pieces);
+  volume::SeedOptions so;
+  so.count = pieces;
+  so.seed = rq.seed;
+  so.sigma_relative = rq.sigma_relative;
+  if (impact && !rq.uniform) {
+    so.normal = true;
+    so.center = impact->point;
+  }
+  volume::SeedReport seed_report;
+  auto seeds = volume::scatterSeeds(solid.value(), bounds, so, &seed_report);
+  if (!seeds) return failed(seeds.status());
+  if (seed_report.exhausted)
+    out.warnings.push_back(file + ": only " + std::to_string(seeds->size()) + " of " + std::to_string(pieces) +
+                           " seeds landed inside the object");
+  const double t_seeds = since(t);
+  stage("seeds", t_seeds,
+        seed_report.drawn ? nlohmann::json(double(seed_report.rejected) / double(seed_report.drawn)) : nullptr,
+        std::to_string(seeds->size()) + " seeds, " + std::to_string(seed_report.rejected) + " draws rejected" +
+            (so.normal ? " (normal around the impact point)" : " (uniform)"));
+
+  volume::ShatterOptions sho;
+  sho.density = material->density;
+  auto shattered = volume::shatter(object, solid.value(), seeds.value(), sho);
+  if (!shattered) return failed(shattered.status());
+  const volume::ShatterReport& sr = shattered->report;
+  stage("voronoi", sr.seconds_voronoi, sr.voronoi_volume_error,
+        std::to_string(sr.cells) + " cells, " + std::to_string(sr.duplicate_seeds) + " duplicate seeds");
+  stage("bsp", sr.seconds_bsp, nullptr, "k-d BSP over " + std::to_string(object.triangleCount()) + " triangles");
+  const double sum_error = closed && divergence > 0
+                               ? std::abs(sr.volume_sum - divergence) / divergence
+                               : (ls_volume > 0 ? std::abs(sr.volume_sum - ls_volume) / ls_volume : NAN);
+  stage("clip", sr.seconds_clip, number(sum_error),
+        std::to_string(sr.clipped_triangles) + " triangles cut, " + std::to_string(sr.cap_triangles) +
+            " cap triangles; error: volume sum against the " + (closed ? "divergence" : "level-set") + " volume");
+  stage("validate", sr.seconds_validate, sr.worst_relative_validation,
+        std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; worst |V - V_ls| / tolerance " +
+            std::to_string(sr.worst_validation));
+
+  // Files.
+  t = Clock::now();
+  nlohmann::json fragments = nlohmann::json::array();
+  if (!rq.out_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(rq.out_dir, ec);
+    if (ec) return Status(ErrorCode::IoError, rq.out_dir.string() + ": cannot create the folder: " + ec.message());
+  }
+  for (std::size_t i = 0; i < shattered->fragments.size(); ++i) {
+    const volume::ShatterFragment& f = shattered->fragments[i];
+    std::string name;
+    if (!rq.out_dir.empty()) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, extension(rq.format));
+      const auto path = rq.out_dir / buf;
+      if (auto s = mesh::saveMesh(f.fragment.mesh, path, rq.format); !s) return s;
+      out.files.push_back(path);
+      name = buf;
+    }
+    std::size_t caps = 0;
+    for (auto c : f.fragment.cap) caps += c;
+    const auto& I = f.mass.inertia;
+    fragments.push_back({{"id", i},
+                         {"cell", f.cell},
+                         {"file", name.empty() ? nlohmann::json(nullptr) : nlohmann::json(name)},
+                         {"volume", f.volume},
+                         {"level_set_volume", f.level_set_volume},
+                         {"mass", f.mass.mass},
+                         {"centroid", vec(f.mass.centroid)},
+                         {"inertia", {vec(I.row(0)), vec(I.row(1)), vec(I.row(2))}},
+                         {"triangles", f.fragment.mesh.triangleCount()},
+                         {"cap_triangles", caps},
+                         {"closed", f.closed},
+                         {"method", f.method == volume::FragmentMethod::Bsp ? "bsp" : "levelset"},
+                         {"why", f.why}});
+  }
+  const double t_write = since(t);
+  stage("write", t_write, nullptr,
+        rq.out_dir.empty() ? "no output folder" : std::to_string(out.files.size()) + " files");
+
+  nlohmann::json timings = {{"levelset", t_levelset}, {"seeds", t_seeds},        {"voronoi", sr.seconds_voronoi},
+                            {"bsp", sr.seconds_bsp},  {"clip", sr.seconds_clip}, {"validate", sr.seconds_validate},
+                            {"write", t_write},       {"total", since(t_all)}};
+  nlohmann::json report = {
+      {"file", file},
+      {"material", material->name},
+      {"pieces_requested", pieces},
+      {"count_law", count_law},
+      {"impact", impact ? nlohmann::json{{"point", vec(impact->point)},
+                                         {"normal", vec(impact->normal)},
+                                         {"normal_speed", impact->normal_speed},
+                                         {"time", impact->time}}
+                        : nlohmann::json(nullptr)},
+      {"seed", rq.seed},
+      {"input_closed", closed},
+      {"cells", sr.cells},
+      {"cells_with_material", sr.cells_with_material},
+      {"empty_cells", sr.empty_cells},
+      {"lost_cells", sr.lost_cells},
+      {"fallbacks", sr.fallbacks},
+      {"fragments", fragments},
+      {"volume_sum", sr.volume_sum},
+      {"volume_reference",
+       {{"level_set", ls_volume}, {"divergence", closed ? nlohmann::json(divergence) : nlohmann::json(nullptr)}}},
+      {"volume_error",
+       {{"against_divergence", closed && divergence > 0 ? nlohmann::json(sr.volume_sum / divergence - 1) : nullptr},
+        {"against_level_set", ls_volume > 0 ? nlohmann::json(sr.volume_sum / ls_volume - 1) : nullptr}}},
+      {"voxel_size", solid->voxelSize()},
+      {"timings", timings},
+      {"stages", stages},
+      {"warnings", out.warnings}};
+  out.report_json = report.dump(2);
+  out.shatter = std::move(shattered).value();
+  return out;
+}
+
+} // namespace cleave

@@ -1,0 +1,86 @@
+/// @file shatter.hpp
+/// @brief Seeds inside the object, then the whole fracture: Voronoi cells, BSP clipping, caps,
+///        validation of every fragment against the level set, re-extraction where clipping fails, and
+///        mass properties.
+#pragma once
+
+#include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/volume/level_set.hpp>
+
+#include <cstdint>
+#include <string>
+
+namespace cleave::volume {
+
+/// Where seeds come from. Reproducible: the same options give the same seeds on every machine
+/// (std::mt19937_64 and our own Box-Muller; no library distribution whose output may change).
+struct SeedOptions {
+  std::size_t count = 100;                ///< seeds to draw (besides `given`)
+  std::uint64_t seed = 1;                 ///< the random stream
+  bool normal = false;                    ///< false: uniform in the box; true: normal around `center`
+  mesh::Vec3 center = mesh::Vec3::Zero(); ///< the impact point (length units), for `normal`
+  double sigma_relative = 0.25;           ///< standard deviation per axis / the box's diagonal (dimensionless)
+  std::vector<mesh::Vec3> given;          ///< user seeds, used as they are (inside or not)
+  std::size_t attempts_per_seed = 200;    ///< give up after count × this many draws
+};
+
+struct SeedReport {
+  std::size_t drawn = 0;    ///< random points drawn
+  std::size_t rejected = 0; ///< outside the box or outside the solid
+  std::size_t given = 0;
+  bool exhausted = false; ///< the attempt budget ran out before `count` seeds were found
+};
+
+/// Seeds inside the solid: random points in `box` kept where the level set (signed by the winding
+/// number) says inside, plus `given`. @return Degenerate when no seed at all could be placed.
+Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::Aabb& box, const SeedOptions& options,
+                                             SeedReport* report = nullptr);
+
+struct ShatterOptions {
+  double density = 2500;           ///< kg/m³ (per length unit³ of the mesh), for masses
+  double uv_scale_relative = 0.05; ///< one unit of cap texture space / the object's diagonal
+  /// Validation: a clipped fragment passes when |V − V_levelset| <= validate_area_factor·h·A + h³, with
+  /// h the voxel, A the fragment's area (the Heaviside volume is one voxel wide at the surface).
+  double validate_area_factor = 0.5;
+  /// Box margin around the object for the Voronoi cells, relative to its diagonal: no cell face then
+  /// lies on the object's own bounding planes.
+  double box_margin_relative = 0.01;
+};
+
+enum class FragmentMethod { Bsp, LevelSet };
+
+struct ShatterFragment {
+  std::uint32_t cell = 0;
+  mesh::Fragment fragment;
+  mesh::MassProperties mass;
+  FragmentMethod method = FragmentMethod::Bsp;
+  std::string why;             ///< for LevelSet: why clipping was not used
+  double volume = 0;           ///< length³, of the fragment's mesh
+  double level_set_volume = 0; ///< length³, of the level set inside the cell (the reference)
+  bool closed = false;
+  std::size_t nonmanifold_edges = 0;
+};
+
+struct ShatterReport {
+  std::size_t seeds = 0, cells = 0, cells_with_material = 0, empty_cells = 0, lost_cells = 0;
+  std::size_t fallbacks = 0, duplicate_seeds = 0, clipped_triangles = 0, cap_triangles = 0;
+  double seconds_voronoi = 0, seconds_bsp = 0, seconds_clip = 0, seconds_validate = 0;
+  double voronoi_volume_error = 0;      ///< |Σ cell volumes − box volume| / box volume
+  double volume_sum = 0;                ///< Σ fragment volumes (length³)
+  double level_set_volume = 0;          ///< of the whole object
+  double worst_validation = 0;          ///< max over bsp fragments of |V − V_ls| / tolerance (< 1 passes)
+  double worst_relative_validation = 0; ///< max over bsp fragments of |V − V_ls| / V_ls
+};
+
+struct ShatterResult {
+  std::vector<ShatterFragment> fragments; ///< in cell order
+  ShatterReport report;
+};
+
+/// Fractures `mesh` (the repaired object, the same one `solid` was built from) at `seeds`.
+/// @return InvalidArgument for no seeds or a non-finite one; EmptyMesh for a mesh without triangles.
+Result<ShatterResult> shatter(const mesh::TriangleMesh& mesh, const LevelSet& solid, std::span<const mesh::Vec3> seeds,
+                              const ShatterOptions& options = {});
+
+} // namespace cleave::volume

@@ -1,0 +1,226 @@
+#include <cleave/volume/shatter.hpp>
+
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <random>
+
+namespace cleave::volume {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// A double in [0, 1) from 53 bits of the stream: the same on every platform.
+double unit(std::mt19937_64& rng) { return double(rng() >> 11) * 0x1.0p-53; }
+
+// Standard normal by Box-Muller, from two uniforms (never log(0)).
+double gaussian(std::mt19937_64& rng) {
+  const double u1 = 1.0 - unit(rng), u2 = unit(rng);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+// Directed-edge check of a mesh: each edge once in each direction.
+void topology(const mesh::TriangleMesh& m, bool& closed, std::size_t& nonmanifold) {
+  std::vector<std::uint64_t> directed;
+  directed.reserve(3 * m.triangleCount());
+  for (const auto& t : m.triangles)
+    for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
+  std::sort(directed.begin(), directed.end());
+  nonmanifold = 0;
+  std::size_t open = 0;
+  for (std::size_t i = 0; i < directed.size(); ++i) {
+    if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++nonmanifold;
+    const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
+    if (!std::binary_search(directed.begin(), directed.end(), reverse)) ++open;
+  }
+  closed = !m.triangles.empty() && open == 0 && nonmanifold == 0;
+}
+
+// Tags a re-extracted fragment's triangles that lie on a cell face as fracture surface, with UVs.
+mesh::Fragment tagExtracted(mesh::TriangleMesh m, const mesh::CellPolytope& cell, double voxel, double uv_scale) {
+  mesh::Fragment f;
+  f.cap.assign(m.triangleCount(), 0);
+  f.uv.assign(m.triangleCount(), {});
+  for (std::size_t t = 0; t < m.triangleCount(); ++t) {
+    for (const mesh::CellFace& face : cell.faces) {
+      const mesh::Plane& pl = cell.cell.planes[face.plane];
+      bool on = true;
+      for (std::uint32_t v : m.triangles[t]) on = on && std::abs(pl.signedDistance(m.vertices[v])) <= 0.5 * voxel;
+      if (!on) continue;
+      f.cap[t] = 1;
+      m.source[t] = mesh::Fragment::kCapSource;
+      const mesh::Vec3 u = pl.normal.unitOrthogonal(), w = pl.normal.cross(u);
+      for (int c = 0; c < 3; ++c) {
+        f.uv[t][2 * c] = float(m.vertices[m.triangles[t][c]].dot(u) / uv_scale);
+        f.uv[t][2 * c + 1] = float(m.vertices[m.triangles[t][c]].dot(w) / uv_scale);
+      }
+      break;
+    }
+  }
+  f.mesh = std::move(m);
+  return f;
+}
+
+} // namespace
+
+Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::Aabb& box, const SeedOptions& o,
+                                             SeedReport* report) {
+  SeedReport r;
+  std::vector<mesh::Vec3> out;
+  for (const mesh::Vec3& p : o.given) {
+    if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "a given seed has a NaN or infinite coordinate"};
+    out.push_back(p);
+  }
+  r.given = o.given.size();
+  if (box.empty()) return {ErrorCode::InvalidArgument, "seeds in an empty box"};
+  if (o.normal && !o.center.allFinite()) return {ErrorCode::NonFiniteInput, "the impact point is not finite"};
+  std::mt19937_64 rng(o.seed);
+  const mesh::Vec3 e = box.extent();
+  const double sigma = o.sigma_relative * box.diagonal();
+  const std::size_t budget = o.count * std::max<std::size_t>(1, o.attempts_per_seed);
+  std::size_t found = 0;
+  while (found < o.count && r.drawn < budget) {
+    mesh::Vec3 p;
+    if (o.normal) {
+      const double x = gaussian(rng), y = gaussian(rng), z = gaussian(rng);
+      p = o.center + sigma * mesh::Vec3(x, y, z);
+    } else {
+      const double x = unit(rng), y = unit(rng), z = unit(rng);
+      p = box.min + mesh::Vec3(x * e.x(), y * e.y(), z * e.z());
+    }
+    ++r.drawn;
+    if ((p.array() < box.min.array()).any() || (p.array() > box.max.array()).any() || !solid.inside(p)) {
+      ++r.rejected;
+      continue;
+    }
+    out.push_back(p);
+    ++found;
+  }
+  r.exhausted = found < o.count;
+  if (report) *report = r;
+  if (out.empty())
+    return {ErrorCode::Degenerate, "no seed landed inside the solid after " + std::to_string(r.drawn) + " draws"};
+  return out;
+}
+
+Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid, std::span<const mesh::Vec3> seeds,
+                              const ShatterOptions& o) {
+  if (m.triangles.empty()) return {ErrorCode::EmptyMesh, "shatter of a mesh without triangles"};
+  if (seeds.empty()) return {ErrorCode::InvalidArgument, "shatter with no seeds"};
+  ShatterResult result;
+  ShatterReport& rep = result.report;
+  const mesh::Aabb object = mesh::referencedBounds(m);
+  const double diag = object.diagonal();
+  mesh::Aabb box = object;
+  box.min -= o.box_margin_relative * diag * mesh::Vec3::Ones();
+  box.max += o.box_margin_relative * diag * mesh::Vec3::Ones();
+
+  auto t = Clock::now();
+  auto diagram = mesh::voronoiCells(seeds, box);
+  if (!diagram) return diagram.status();
+  rep.seconds_voronoi = since(t);
+  rep.seeds = diagram->seeds.size();
+  rep.duplicate_seeds = diagram->duplicate_seeds;
+  rep.cells = diagram->cells.size();
+  rep.voronoi_volume_error = diagram->volume_error;
+
+  t = Clock::now();
+  const mesh::TriangleBsp bsp(m);
+  rep.seconds_bsp = since(t);
+
+  const WindingNumber& winding = solid.windingNumber();
+  const mesh::WindingFunction inside = [&winding](const mesh::Vec3& p) { return winding(p); };
+  const mesh::ClipTolerances tol = mesh::ClipTolerances::forBounds(object);
+  const double uv_scale = o.uv_scale_relative * diag;
+  const std::size_t n = diagram->cells.size();
+  std::vector<mesh::Fragment> clipped(n);
+  std::vector<mesh::ClipReport> reports(n);
+  t = Clock::now();
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    clipped[i] = mesh::clipToCell(bsp, diagram->cells[i].polytope, inside, tol, uv_scale, reports[i]);
+  });
+  rep.seconds_clip = since(t);
+
+  // Validation against the level set, and re-extraction where clipping failed.
+  t = Clock::now();
+  const double h = solid.voxelSize();
+  std::vector<std::optional<ShatterFragment>> slots(n);
+  std::vector<char> lost(n, 0);
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    const mesh::CellPolytope& cell = diagram->cells[i].polytope;
+    if (cell.faces.empty()) return;
+    const mesh::ClipReport& cr = reports[i];
+    const double reference = solid.volumeInside(cell.cell, cell.bounds);
+    ShatterFragment f;
+    f.cell = std::uint32_t(i);
+    f.level_set_volume = reference;
+    std::string why;
+    if (clipped[i].mesh.triangles.empty()) {
+      // Nothing of the surface in the cell, and no cap: the level set decides whether that is right.
+      if (reference <= h * h * h) return;
+      why = "clipping found none of the surface, the level set holds " + std::to_string(reference);
+    } else if (!cr.closed) {
+      why = "not closed: " + std::to_string(cr.open_edges) + " open and " + std::to_string(cr.nonmanifold_edges) +
+            " non-manifold edges";
+    } else if (!(cr.volume > 0)) {
+      why = "non-positive volume " + std::to_string(cr.volume);
+    } else {
+      const double tolerance = o.validate_area_factor * h * cr.area + h * h * h;
+      const double err = std::abs(cr.volume - reference);
+      if (err > tolerance)
+        why = "volume " + std::to_string(cr.volume) + " differs from the level set's " + std::to_string(reference) +
+              " by more than " + std::to_string(tolerance);
+    }
+    if (why.empty()) {
+      f.fragment = std::move(clipped[i]);
+      f.method = FragmentMethod::Bsp;
+      f.closed = true;
+      f.volume = cr.volume;
+    } else {
+      auto extracted = solid.extract(cell.cell);
+      if (!extracted) {
+        lost[i] = 1;
+        return;
+      }
+      f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
+      f.method = FragmentMethod::LevelSet;
+      f.why = why;
+      topology(f.fragment.mesh, f.closed, f.nonmanifold_edges);
+      f.volume = mesh::signedVolume(f.fragment.mesh);
+    }
+    auto mp = mesh::massProperties(f.fragment.mesh, o.density);
+    if (mp) f.mass = mp.value();
+    slots[i] = std::move(f);
+  });
+  rep.seconds_validate = since(t);
+  for (std::size_t i = 0; i < n; ++i) {
+    rep.clipped_triangles += reports[i].clipped_triangles;
+    rep.cap_triangles += reports[i].cap_triangles;
+    if (lost[i]) ++rep.lost_cells;
+    if (!slots[i]) {
+      if (!lost[i]) ++rep.empty_cells;
+      continue;
+    }
+    ShatterFragment& f = *slots[i];
+    ++rep.cells_with_material;
+    rep.volume_sum += f.volume;
+    if (f.method == FragmentMethod::LevelSet) {
+      ++rep.fallbacks;
+    } else {
+      const double tolerance = o.validate_area_factor * h * reports[i].area + h * h * h;
+      rep.worst_validation = std::max(rep.worst_validation, std::abs(f.volume - f.level_set_volume) / tolerance);
+      if (f.level_set_volume > 0)
+        rep.worst_relative_validation =
+            std::max(rep.worst_relative_validation, std::abs(f.volume - f.level_set_volume) / f.level_set_volume);
+    }
+    result.fragments.push_back(std::move(f));
+  }
+  rep.level_set_volume = solid.volume();
+  return result;
+}
+
+} // namespace cleave::volume
