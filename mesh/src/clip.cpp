@@ -22,7 +22,9 @@ ClipTolerances ClipTolerances::forBounds(const Aabb& object) {
   ClipTolerances t;
   // Far below any feature and far above the rounding of a plane evaluation at this size.
   t.snap = 1e-9 * d;
-  t.probe = 1e-7 * d;
+  // Off the plane only as far as it takes to see a face of the mesh lying on the plane from the right
+  // side; any farther and a surface grazing the plane could be crossed.
+  t.probe = 1e-11 * d;
   t.weld = 1e-9 * d;
   return t;
 }
@@ -303,20 +305,20 @@ private:
     for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
       if (f->info() >= 0) continue;
       const std::int32_t r = std::int32_t(region_inside.size());
-      Vec3 probe = Vec3::Zero();
-      for (int c = 0; c < 3; ++c) {
-        const auto& q = f->vertex(c)->point();
-        probe += o + q.x() * u + q.y() * v;
-      }
-      probe /= 3.0;
       // A region that reaches the convex hull through an unconstrained edge lies outside the ring (a
       // sliver between a split point a hair outside the face and the face's edge): never a cap.
       bool outside_ring = false;
+      // The probe sits at the centroid of the region's largest triangle, as far from its constraints
+      // (the surface) as the region allows.
+      Cdt::Face_handle best = f;
+      double best_area = -1;
       f->info() = r;
       stack.push_back(f);
       while (!stack.empty()) {
         Cdt::Face_handle g = stack.back();
         stack.pop_back();
+        const double a = std::abs(CGAL::area(g->vertex(0)->point(), g->vertex(1)->point(), g->vertex(2)->point()));
+        if (a > best_area) best_area = a, best = g;
         for (int e = 0; e < 3; ++e) {
           Cdt::Face_handle h = g->neighbor(e);
           if (g->is_constrained(e)) continue;
@@ -329,7 +331,21 @@ private:
           stack.push_back(h);
         }
       }
+      Vec3 probe = Vec3::Zero();
+      for (int c = 0; c < 3; ++c) {
+        const auto& q = best->vertex(c)->point();
+        probe += o + q.x() * u + q.y() * v;
+      }
+      probe /= 3.0;
       region_inside.push_back(!outside_ring && insideAt(probe, pl));
+    }
+    if (std::getenv("CLEAVE_CLIP_DEBUG")) {
+      std::size_t extra = 0;
+      for (auto v = cdt.finite_vertices_begin(); v != cdt.finite_vertices_end(); ++v) extra += v->info().id == kNoId;
+      std::string flags;
+      for (char c : region_inside) flags += c ? '1' : '0';
+      std::fprintf(stderr, "face %u: %zu segments, ring %zu, %zu vertices (%zu new), regions %s\n", j, segs.size(),
+                   ring.size(), cdt.number_of_vertices(), extra, flags.c_str());
     }
     for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
       if (!region_inside[f->info()]) continue;
@@ -419,7 +435,24 @@ private:
       for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
     std::sort(directed.begin(), directed.end());
     for (std::size_t i = 0; i < directed.size(); ++i) {
-      if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++report.nonmanifold_edges;
+      if (i + 1 < directed.size() && directed[i + 1] == directed[i]) {
+        ++report.nonmanifold_edges;
+        if (std::getenv("CLEAVE_CLIP_DEBUG")) {
+          const std::uint32_t a = std::uint32_t(directed[i] >> 32);
+          std::uint32_t id = 0;
+          for (std::uint32_t g = 0; g < local.size(); ++g)
+            if (local[g] == a) id = g;
+          std::string s;
+          for (const auto& [k, v] : ids_)
+            if (v == id)
+              s = std::to_string(k.kind) + ":" + std::to_string(k.a) + "," + std::to_string(k.b) + "," +
+                  std::to_string(k.c);
+          s += " on";
+          for (std::size_t j = 0; j < planes_.size(); ++j)
+            if (dist(id, j) == 0) s += " " + std::to_string(j);
+          std::fprintf(stderr, "nm %u (%s) -> %u\n", a, s.c_str(), unsigned(directed[i] & 0xffffffffu));
+        }
+      }
       const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
       if (!std::binary_search(directed.begin(), directed.end(), reverse)) {
         ++report.open_edges;

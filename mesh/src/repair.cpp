@@ -310,3 +310,73 @@ Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& opti
 }
 
 } // namespace cleave::mesh
+
+namespace cleave::mesh {
+
+TriangleMesh fillHoles(const TriangleMesh& mesh, HoleFillReport* report) {
+  HoleFillReport r;
+  TriangleMesh out = mesh;
+  // Net directed uses per undirected edge: +1 for a→b with a < b, -1 for b→a.
+  std::vector<std::pair<std::uint64_t, int>> uses;
+  uses.reserve(3 * mesh.triangleCount());
+  for (const Triangle& t : mesh.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t a = t[k], b = t[(k + 1) % 3];
+      if (a != b) uses.emplace_back((std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), a < b ? 1 : -1);
+    }
+  std::sort(uses.begin(), uses.end());
+  // The hole runs against the boundary: for a surplus of a→b, the filling needs b→a.
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> hole_edges;
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i;
+    int net = 0;
+    for (; j < uses.size() && uses[j].first == uses[i].first; ++j) net += uses[j].second;
+    const std::uint32_t lo = std::uint32_t(uses[i].first >> 32), hi = std::uint32_t(uses[i].first & 0xffffffffu);
+    for (int n = 0; n < std::abs(net); ++n) hole_edges.emplace_back(net > 0 ? hi : lo, net > 0 ? lo : hi);
+    i = j;
+  }
+  std::sort(hole_edges.begin(), hole_edges.end());
+  std::vector<char> used(hole_edges.size(), 0);
+  auto next_from = [&](std::uint32_t v) -> std::ptrdiff_t {
+    auto it = std::lower_bound(hole_edges.begin(), hole_edges.end(), std::make_pair(v, std::uint32_t(0)));
+    for (; it != hole_edges.end() && it->first == v; ++it)
+      if (!used[std::size_t(it - hole_edges.begin())]) return it - hole_edges.begin();
+    return -1;
+  };
+  for (std::size_t s = 0; s < hole_edges.size(); ++s) {
+    if (used[s]) continue;
+    std::vector<std::uint32_t> loop;
+    std::ptrdiff_t e = std::ptrdiff_t(s);
+    const std::uint32_t start = hole_edges[s].first;
+    while (e >= 0) {
+      used[std::size_t(e)] = 1;
+      loop.push_back(hole_edges[std::size_t(e)].first);
+      const std::uint32_t to = hole_edges[std::size_t(e)].second;
+      if (to == start) break;
+      e = next_from(to);
+    }
+    if (e < 0 || loop.size() < 3) continue; // an open chain (cannot happen for a net boundary) or a sliver
+    ++r.holes;
+    auto add = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
+      out.triangles.push_back({a, b, c});
+      out.source.push_back(kHoleFillSource);
+      ++r.triangles_added;
+      r.area_added += 0.5 * (out.vertices[b] - out.vertices[a]).cross(out.vertices[c] - out.vertices[a]).norm();
+    };
+    if (loop.size() == 3) {
+      add(loop[0], loop[1], loop[2]);
+      continue;
+    }
+    Vec3 c = Vec3::Zero();
+    for (std::uint32_t v : loop) c += mesh.vertices[v];
+    c /= double(loop.size());
+    const std::uint32_t centre = std::uint32_t(out.vertices.size());
+    out.vertices.push_back(c);
+    ++r.vertices_added;
+    for (std::size_t i = 0; i < loop.size(); ++i) add(loop[i], loop[(i + 1) % loop.size()], centre);
+  }
+  if (report) *report = r;
+  return out;
+}
+
+} // namespace cleave::mesh

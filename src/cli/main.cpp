@@ -280,9 +280,9 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   shc->add_flag("--uniform", sh.uniform, "uniform seeds even with an impact point");
-  shc->add_option("--resolution", sh.resolution, "level-set voxels along the diagonal")
-      ->check(CLI::Range(16, 4096))
-      ->capture_default_str();
+  shc->add_option("--resolution", sh.resolution,
+                  "level-set voxels along the diagonal (default 128 for a closed mesh, 256 for an open one)")
+      ->check(CLI::Range(16, 4096));
   shc->add_option("--out", sh_out, "write one file per fragment into this folder");
   shc->add_option("--format", sh_format, "fragment file format")->check(CLI::IsMember({"obj", "ply", "stl", "glb"}));
   shc->add_option("--json", sh_json, "write the report as JSON to this file ('-' for standard output)");

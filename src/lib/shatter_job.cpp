@@ -68,6 +68,15 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   const mesh::MeshDiagnostics diag = mesh::diagnose(object, quick);
   const bool closed = diag.closed && diag.oriented && diag.nonmanifold_edges == 0;
   const double divergence = mesh::signedVolume(object);
+  // An open surface is clipped with its holes closed by fans (the BSP path needs a closed surface);
+  // the level set, which defines the solid, comes from the surface as it is.
+  mesh::TriangleMesh clip_surface;
+  if (!closed) {
+    mesh::HoleFillReport fill;
+    clip_surface = mesh::fillHoles(object, &fill);
+    repair_note += "; " + std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
+                   " triangles for clipping";
+  }
   stage("repair", since(t), nullptr, repair_note + (closed ? "; closed" : "; open or non-manifold"));
 
   auto material = sim::materialPreset(rq.material);
@@ -75,7 +84,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
 
   t = Clock::now();
   volume::LevelSetOptions lso;
-  lso.resolution = rq.resolution;
+  // Validation only needs a coarse grid on a closed surface; an open one leans on re-extraction more.
+  lso.resolution = rq.resolution > 0 ? rq.resolution : (closed ? 128 : 256);
   lso.voxel_size = rq.voxel_size;
   auto solid = volume::LevelSet::fromMesh(object, lso);
   if (!solid) return failed(solid.status());
@@ -141,7 +151,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
 
   volume::ShatterOptions sho;
   sho.density = material->density;
-  auto shattered = volume::shatter(object, solid.value(), seeds.value(), sho);
+  auto shattered = volume::shatter(closed ? object : clip_surface, solid.value(), seeds.value(), sho);
   if (!shattered) return failed(shattered.status());
   const volume::ShatterReport& sr = shattered->report;
   stage("voronoi", sr.seconds_voronoi, sr.voronoi_volume_error,

@@ -360,8 +360,19 @@ double LevelSet::volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bo
 }
 
 Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, double adaptivity) const {
-  const openvdb::CoordBBox box = impl_->region();
+  return extract(cell, mesh::Aabb{}, adaptivity);
+}
+
+Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds,
+                                             double adaptivity) const {
+  openvdb::CoordBBox box = impl_->region();
   const auto& xform = impl_->grid->transform();
+  if (!bounds.empty()) {
+    openvdb::CoordBBox b(xform.worldToIndexCellCentered(openvdb::Vec3d(bounds.min.data())),
+                         xform.worldToIndexCellCentered(openvdb::Vec3d(bounds.max.data())));
+    b.expand(2);
+    box.intersect(b);
+  }
   const float bg = impl_->background;
   openvdb::FloatGrid::Ptr clipped = openvdb::FloatGrid::create(bg);
   clipped->setTransform(impl_->grid->transform().copy());
@@ -369,7 +380,10 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, doubl
   auto in = impl_->grid->getConstAccessor();
   auto out = clipped->getAccessor();
   bool any_inside = false;
-  for (auto it = box.begin(); it; ++it) {
+  // Every voxel of the solid ∩ cell is active, the deep ones too: across a hole in the mesh the sign
+  // changes between voxels far from any triangle (|φ| at the band's clamp), and volumeToMesh only
+  // looks for crossings among active voxels.
+  for (auto it = box.begin(); box.volume() > 0 && it; ++it) {
     const openvdb::Coord ijk = *it;
     const double phi = in.getValue(ijk);
     if (phi >= bg) continue;
@@ -377,10 +391,7 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, doubl
     if (f >= bg) continue;
     const float v = float(std::max(f, -double(bg)));
     if (v < 0) any_inside = true;
-    if (v > -bg)
-      out.setValue(ijk, v);
-    else
-      out.setValueOff(ijk, -bg);
+    out.setValue(ijk, v);
   }
   if (!any_inside) return {ErrorCode::Degenerate, "the cell holds none of the solid"};
   std::vector<openvdb::Vec3s> points;

@@ -181,7 +181,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.closed = true;
       f.volume = cr.volume;
     } else {
-      auto extracted = solid.extract(cell.cell);
+      auto extracted = solid.extract(cell.cell, cell.bounds);
       if (!extracted) {
         lost[i] = 1;
         return;

@@ -30,7 +30,7 @@ struct ShatterRequest {
   std::uint64_t seed = 1;
   double sigma_relative = 0.25; ///< seed spread around the impact point / the object's diagonal
   bool uniform = false;         ///< uniform seeds even when an impact point is known
-  int resolution = 128;         ///< level-set voxels along the diagonal (validation and fallback)
+  int resolution = 0;           ///< level-set voxels along the diagonal; 0: 128 closed, 256 open
   double voxel_size = 0;        ///< overrides resolution when > 0
   std::size_t max_pieces = 10000;
   bool repair = true;

@@ -55,3 +55,25 @@ struct RepairedMesh {
 Result<RepairedMesh> repair(const TriangleMesh& mesh, const RepairOptions& options = {});
 
 } // namespace cleave::mesh
+
+namespace cleave::mesh {
+
+/// What hole filling did.
+struct HoleFillReport {
+  std::size_t holes = 0; ///< boundary loops closed
+  std::size_t triangles_added = 0;
+  std::size_t vertices_added = 0; ///< one centre per loop longer than three edges
+  double area_added = 0;          ///< length²
+};
+
+/// Source id of the triangles that fill holes.
+inline constexpr std::uint32_t kHoleFillSource = 0xfffffffeu;
+
+/// Closes every loop of the surface's boundary chain (directed edges whose reverse is missing, counted
+/// with multiplicity, so fins and orientation seams count too) with a fan around the loop's centroid,
+/// oriented to match its neighbours. The result is closed in the edge sense; where a loop is far from
+/// planar the fan approximates the w = 1/2 surface across the hole, which the level set then checks.
+/// Precondition: isStructurallyValid(mesh). Deterministic. A closed mesh is returned unchanged.
+TriangleMesh fillHoles(const TriangleMesh& mesh, HoleFillReport* report = nullptr);
+
+} // namespace cleave::mesh

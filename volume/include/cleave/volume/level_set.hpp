@@ -99,6 +99,9 @@ public:
   /// max(φ, cell distance)). `adaptivity` in [0, 1] merges flat regions (0: none).
   /// @return Degenerate when the cell holds none of the solid.
   Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, double adaptivity = 0) const;
+  /// The same over voxels within `bounds` (grown by two voxels) only; precondition: the cell lies inside.
+  Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds,
+                                     double adaptivity = 0) const;
 
   /// FNV-1a hash of every voxel's and tile's coordinate, depth and value bits, in tree order:
   /// equal hashes mean bit-identical grids (the determinism check across thread counts).
