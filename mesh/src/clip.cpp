@@ -9,8 +9,6 @@
 #include <Eigen/LU>
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <string>
 #include <cmath>
 #include <unordered_map>
@@ -339,14 +337,6 @@ private:
       probe /= 3.0;
       region_inside.push_back(!outside_ring && insideAt(probe, pl));
     }
-    if (std::getenv("CLEAVE_CLIP_DEBUG")) {
-      std::size_t extra = 0;
-      for (auto v = cdt.finite_vertices_begin(); v != cdt.finite_vertices_end(); ++v) extra += v->info().id == kNoId;
-      std::string flags;
-      for (char c : region_inside) flags += c ? '1' : '0';
-      std::fprintf(stderr, "face %u: %zu segments, ring %zu, %zu vertices (%zu new), regions %s\n", j, segs.size(),
-                   ring.size(), cdt.number_of_vertices(), extra, flags.c_str());
-    }
     for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
       if (!region_inside[f->info()]) continue;
       std::uint32_t t[3];
@@ -435,46 +425,9 @@ private:
       for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
     std::sort(directed.begin(), directed.end());
     for (std::size_t i = 0; i < directed.size(); ++i) {
-      if (i + 1 < directed.size() && directed[i + 1] == directed[i]) {
-        ++report.nonmanifold_edges;
-        if (std::getenv("CLEAVE_CLIP_DEBUG")) {
-          const std::uint32_t a = std::uint32_t(directed[i] >> 32);
-          std::uint32_t id = 0;
-          for (std::uint32_t g = 0; g < local.size(); ++g)
-            if (local[g] == a) id = g;
-          std::string s;
-          for (const auto& [k, v] : ids_)
-            if (v == id)
-              s = std::to_string(k.kind) + ":" + std::to_string(k.a) + "," + std::to_string(k.b) + "," +
-                  std::to_string(k.c);
-          s += " on";
-          for (std::size_t j = 0; j < planes_.size(); ++j)
-            if (dist(id, j) == 0) s += " " + std::to_string(j);
-          std::fprintf(stderr, "nm %u (%s) -> %u\n", a, s.c_str(), unsigned(directed[i] & 0xffffffffu));
-        }
-      }
+      if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++report.nonmanifold_edges;
       const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
-      if (!std::binary_search(directed.begin(), directed.end(), reverse)) {
-        ++report.open_edges;
-        if (std::getenv("CLEAVE_CLIP_DEBUG")) {
-          const std::uint32_t a = std::uint32_t(directed[i] >> 32), b = std::uint32_t(directed[i] & 0xffffffffu);
-          auto desc = [&](std::uint32_t lv) {
-            std::uint32_t id = 0;
-            for (std::uint32_t g = 0; g < local.size(); ++g)
-              if (local[g] == lv) id = g;
-            std::string s;
-            for (const auto& [k, v] : ids_)
-              if (v == id)
-                s = std::to_string(k.kind) + ":" + std::to_string(k.a) + "," + std::to_string(k.b) + "," +
-                    std::to_string(k.c);
-            s += " on";
-            for (std::size_t j = 0; j < planes_.size(); ++j)
-              if (dist(id, j) == 0) s += " " + std::to_string(j);
-            return s;
-          };
-          std::fprintf(stderr, "open %s -> %s\n", desc(a).c_str(), desc(b).c_str());
-        }
-      }
+      if (!std::binary_search(directed.begin(), directed.end(), reverse)) ++report.open_edges;
     }
     const Vec3 c = poly_.bounds.empty() ? Vec3::Zero() : poly_.bounds.center();
     double v6 = 0, area2 = 0;

@@ -1,4 +1,5 @@
 #include <cleave/mesh/impact.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 
 #include <cmath>
 #include <limits>
@@ -92,7 +93,8 @@ Result<Impact> predictSphereImpact(const TriangleMesh& m, const Vec3& center, do
                      cylinderHit(center, d, b, c, radius), cylinderHit(center, d, c, a, radius)});
   }
   Impact out;
-  if (closest0 <= radius) {
+  // Touching the surface, or wholly inside the solid (winding number > 1/2 at the centre).
+  if (closest0 <= radius || windingNumber(m, center) > 0.5) {
     out.overlapping = true;
     best = 0;
   }

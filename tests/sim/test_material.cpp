@@ -42,3 +42,25 @@ TEST(Material, ValidationRejectsOutOfRange) {
   EXPECT_FALSE(pmbConstants(1e9, std::nan(""), 1e-3).isOk());
   EXPECT_FALSE(pmbConstants(0, 1, 1e-3).isOk());
 }
+
+#include <cleave/sim/fragmentation.hpp>
+
+TEST(Fragmentation, GradyCountGrowsWithTheSquareOfTheSpeed) {
+  const auto glass = cleave::sim::materialPreset("glass");
+  ASSERT_TRUE(glass.isOk());
+  auto at = [&](double v) { return cleave::sim::fragmentCount(*glass, v, 1.0, 0.2).value(); };
+  const auto slow = at(7), fast = at(14);
+  EXPECT_NEAR(fast.raw_count / slow.raw_count, 4.0, 1e-9);
+  EXPECT_NEAR(slow.strain_rate, 7.0, 1e-12);
+  // s = (√24 K_Ic / (ρ c ε̇))^(2/3) from the preset's K and G (ν = 1/4), recomputed here.
+  const double E = 1.5 * glass->bulk_modulus, kic = std::sqrt(glass->fracture_energy * E);
+  const double c = std::sqrt(E / glass->density);
+  const double s = std::pow(std::sqrt(24.0) * kic / (glass->density * c * 7.0), 2.0 / 3.0);
+  EXPECT_NEAR(slow.fragment_size / s, 1.0, 1e-12);
+  EXPECT_EQ(slow.count, std::size_t(std::round(0.2 / (s * s * s))));
+  // At rest nothing breaks; the clamp holds; bad input is refused.
+  EXPECT_EQ(at(0).count, 1u);
+  EXPECT_EQ(cleave::sim::fragmentCount(*glass, 1e4, 1.0, 0.2, 500)->count, 500u);
+  EXPECT_FALSE(cleave::sim::fragmentCount(*glass, -1, 1.0, 0.2).isOk());
+  EXPECT_FALSE(cleave::sim::fragmentCount(*glass, 1, 0.0, 0.2).isOk());
+}

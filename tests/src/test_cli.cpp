@@ -163,3 +163,49 @@ TEST(Cli, LevelSetReportsVolumeAgainstTheMesh) {
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.err.find("none.off"), std::string::npos);
 }
+
+TEST(Cli, ShatterWritesFragmentsAndTheReport) {
+  const fs::path dir = test::scratch("cli_shatter");
+  const CliRun r = cleaveCli("shatter " + quoted(test::cgalMesh("elephant.off")) + " --pieces 12 --seed 3 --out " +
+                                 quoted(dir / "pieces") + " --format obj --json " + quoted(dir / "report.json"),
+                             dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(test::readText(dir / "report.json"));
+  for (const char* key : {"fragments", "volume_sum", "volume_reference", "timings", "stages", "fallbacks"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  for (const char* key : {"levelset", "seeds", "voronoi", "bsp", "clip", "validate"})
+    EXPECT_TRUE(j["timings"].contains(key)) << key;
+  for (const auto& s : j["stages"]) {
+    EXPECT_TRUE(s.contains("error")) << s.dump();
+    EXPECT_GE(s["seconds"].get<double>(), 0);
+  }
+  ASSERT_EQ(j["fragments"].size(), 12u);
+  double sum = 0;
+  for (const auto& f : j["fragments"]) {
+    for (const char* key : {"file", "volume", "mass", "centroid", "triangles", "closed", "method"})
+      EXPECT_TRUE(f.contains(key)) << key;
+    EXPECT_TRUE(f["closed"].get<bool>());
+    const auto back = mesh::loadMesh(dir / "pieces" / f["file"].get<std::string>());
+    ASSERT_TRUE(back.isOk()) << back.status().message();
+    EXPECT_EQ(back->mesh.triangleCount(), f["triangles"].get<std::size_t>());
+    sum += f["volume"].get<double>();
+  }
+  EXPECT_NEAR(sum, j["volume_sum"].get<double>(), 1e-12 * sum);
+  EXPECT_NEAR(j["volume_sum"].get<double>() / j["volume_reference"]["divergence"].get<double>(), 1.0, 1e-9);
+  // Bad input: one line naming the file, exit 1, nothing written. Bad usage: exit 2.
+  const CliRun open = cleaveCli("shatter " + quoted(test::cgalMesh("plane.off")) + " --out " + quoted(dir / "no"), dir);
+  EXPECT_EQ(open.exit_code, 1);
+  EXPECT_NE(open.err.find("plane.off: no interior"), std::string::npos) << open.err;
+  EXPECT_FALSE(fs::exists(dir / "no"));
+  EXPECT_EQ(cleaveCli("shatter " + quoted(test::cgalMesh("cow.off")) + " --pieces 0", dir).exit_code, 2);
+  EXPECT_EQ(cleaveCli("shatter " + quoted(test::cgalMesh("cow.off")) + " --impact 1,2", dir).exit_code, 2);
+  const CliRun missing = cleaveCli("shatter " + quoted(dir / "none.obj"), dir);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("none.obj"), std::string::npos);
+  // A drop from 10 m: the piece count comes from the impact speed (Grady's law) and is reported.
+  const CliRun drop = cleaveCli("shatter " + quoted(test::cgalMesh("cow.off")) + " --drop 10 --up y --json -", dir);
+  ASSERT_EQ(drop.exit_code, 0) << drop.err;
+  const auto d = nlohmann::json::parse(drop.out);
+  EXPECT_NEAR(d["impact"]["normal_speed"].get<double>(), std::sqrt(2 * 9.81 * 10), 1e-9);
+  EXPECT_FALSE(d["count_law"].is_null());
+}

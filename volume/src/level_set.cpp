@@ -206,16 +206,20 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   const double margin = std::clamp(options.sign_margin, 0.0, 0.5);
   std::atomic<std::size_t> evaluations{0}, refined{0}, unshared{0};
   std::atomic<bool> deep_inside{false};
+  double deep_winding = 0; // the largest w seen more than a voxel inside
+  std::mutex deep_mutex;
   openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
   leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
     constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
     constexpr int kSize = kDim * kDim * kDim;
     std::size_t local = 0, local_refined = 0;
+    double last_w = 0, local_deep_w = 0;
     auto insideAt = [&](const openvdb::Coord& c) {
       const mesh::Vec3 p = toVec(xform->indexToWorld(c));
       double w = winding.at(p, sign_beta);
       if (std::abs(w - 0.5) < margin) w = winding(p), ++local_refined;
       ++local;
+      last_w = w;
       return w > 0.5;
     };
     const bool share = !std::binary_search(boundary_leaves.begin(), boundary_leaves.end(), leaf.origin());
@@ -249,10 +253,14 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
       bool inside;
       if (share && is_far) {
         const int r = find(n);
-        if (root_inside[r] < 0) root_inside[r] = insideAt(it.getCoord()) ? 1 : 0;
+        if (root_inside[r] < 0) {
+          root_inside[r] = insideAt(it.getCoord()) ? 1 : 0;
+          local_deep_w = std::max(local_deep_w, last_w);
+        }
         inside = root_inside[r] == 1;
       } else {
         inside = insideAt(it.getCoord());
+        if (is_far) local_deep_w = std::max(local_deep_w, last_w);
       }
       if (inside) it.setValue(-it.getValue());
       deep = deep || (inside && is_far);
@@ -260,6 +268,8 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     evaluations += local;
     refined += local_refined;
     if (deep) deep_inside = true;
+    std::lock_guard<std::mutex> lock(deep_mutex);
+    deep_winding = std::max(deep_winding, local_deep_w);
   });
   impl->report.boundary_leaves = unshared.load();
   impl->report.refined_evaluations = refined.load();
@@ -288,12 +298,23 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     if (!it.isTileValue()) continue;
     openvdb::CoordBBox b;
     it.getBoundingBox(b);
-    const bool inside = b.hasOverlap(mesh_box) && tile_w[k++] > 0.5;
+    const bool overlaps = b.hasOverlap(mesh_box);
+    const bool inside = overlaps && tile_w[k] > 0.5;
+    if (overlaps) deep_winding = std::max(deep_winding, tile_w[k++]);
     it.setValue(inside ? -bg : bg);
     if (inside) deep_inside = true;
   }
   impl->report.tiles_signed = tile_centers.size();
   impl->report.seconds_sign = since(t);
+  impl->report.deep_winding = deep_winding;
+  if (deep_inside && deep_winding < options.solid_winding) {
+    char text[240];
+    std::snprintf(text, sizeof text,
+                  "no interior: the winding number reaches only %.3g more than a voxel inside (a solid reaches "
+                  "%.3g); an open surface with %zu boundary edges bounds no solid",
+                  deep_winding, options.solid_winding, chain.size());
+    return {ErrorCode::Degenerate, text};
+  }
   if (!deep_inside) {
     char text[240];
     std::snprintf(text, sizeof text,

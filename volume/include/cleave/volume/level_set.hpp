@@ -30,6 +30,10 @@ struct LevelSetOptions {
   /// A coarse answer within this of 1/2 is evaluated again with `winding.beta` (dimensionless; must
   /// exceed the coarse pass's error, so that no sign it settles can be wrong).
   double sign_margin = 0.25;
+  /// A solid must reach this winding number somewhere more than a voxel inside (dimensionless): 1 deep
+  /// inside a closed surface, 5/6 in a cube missing a face, but only a little over 1/2 in the lens
+  /// beside a curved open sheet, which is not an object.
+  double solid_winding = 0.75;
   /// Refuse grids whose estimated memory exceeds this (bytes).
   double memory_budget_bytes = 4.0 * (1ull << 30);
   WindingNumberOptions winding;
@@ -45,6 +49,7 @@ struct LevelSetReport {
   std::size_t boundary_edges = 0;      ///< edges where the surface's orientation does not cancel (holes)
   std::size_t boundary_leaves = 0;     ///< leaves near those edges, signed voxel by voxel
   double estimated_bytes = 0;          ///< the memory estimate checked against the budget
+  double deep_winding = 0;             ///< largest winding number seen more than a voxel inside
   double seconds_band = 0;             ///< unsigned distance band (OpenVDB)
   double seconds_winding_tree = 0;     ///< building the winding-number tree
   double seconds_sign = 0;             ///< signing band voxels and tiles
@@ -63,7 +68,7 @@ public:
   ///         InvalidArgument for a non-positive voxel size, a grid over 2^20 voxels along an axis or one
   ///         whose estimated memory exceeds the budget (the message gives the estimate); Degenerate when
   ///         no voxel lies more than a voxel deep inside (an open sheet, a plane, a single triangle, or
-  ///         a solid thinner than two voxels): "no interior".
+  ///         a solid thinner than two voxels), or w never reaches `solid_winding` there: "no interior".
   static Result<LevelSet> fromMesh(const mesh::TriangleMesh& mesh, const LevelSetOptions& options = {});
 
   LevelSet(LevelSet&&) noexcept;

@@ -1,0 +1,119 @@
+// The shatter pipeline end to end (cleave::runShatter, the library behind `cleave shatter`) over the
+// real corpora: every mesh with an interior shatters into closed 2-manifolds with no non-manifold edge,
+// whose volumes add up to the level set's; outputs are byte-identical with 1 and 2 threads.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/shatter_job.hpp>
+
+#include "test_support.hpp"
+
+#include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
+
+#include <filesystem>
+
+using namespace cleave;
+
+namespace {
+
+std::vector<std::filesystem::path> corpus() {
+  std::vector<std::filesystem::path> out;
+  for (const auto& e : std::filesystem::directory_iterator(CLEAVE_CGAL_MESHES))
+    if (e.is_regular_file()) out.push_back(e.path());
+  std::sort(out.begin(), out.end());
+  for (const char* m : {"Collada/duck.dae", "OBJ/WusonOBJ.obj", "STL/Wuson.stl", "STL/sphereWithHole.stl"})
+    out.push_back(std::filesystem::path(CLEAVE_ASSIMP_MODELS) / m);
+  return out;
+}
+
+} // namespace
+
+TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
+  std::size_t shattered = 0, refused = 0, within_1 = 0, within_5 = 0;
+  double worst = 0;
+  std::string worst_name;
+  for (const auto& path : corpus()) {
+    ShatterRequest rq;
+    rq.mesh = path;
+    rq.pieces = 16;
+    auto r = runShatter(rq);
+    if (!r) {
+      // Refusals are one line naming the file: unreadable files and surfaces without an interior.
+      const std::string& msg = r.status().message();
+      EXPECT_NE(msg.find(path.filename().string()), std::string::npos) << msg;
+      EXPECT_EQ(msg.find('\n'), std::string::npos);
+      ++refused;
+      continue;
+    }
+    ++shattered;
+    const auto& rep = r->shatter.report;
+    EXPECT_EQ(rep.lost_cells, 0u) << path;
+    EXPECT_GT(r->shatter.fragments.size(), 0u) << path;
+    for (const auto& f : r->shatter.fragments) {
+      const mesh::MeshDiagnostics d = mesh::diagnose(f.fragment.mesh, {false});
+      EXPECT_TRUE(d.closed && d.oriented) << path << " cell " << f.cell;
+      EXPECT_EQ(d.nonmanifold_edges, 0u) << path << " cell " << f.cell;
+      EXPECT_GT(f.volume, 0) << path << " cell " << f.cell;
+      for (const auto& p : f.fragment.mesh.vertices) ASSERT_TRUE(p.allFinite());
+    }
+    const double err = std::abs(rep.volume_sum / rep.level_set_volume - 1);
+    within_1 += err <= 0.01;
+    within_5 += err <= 0.05;
+    if (err > worst) worst = err, worst_name = path.filename().string();
+    EXPECT_LT(err, 0.05) << path;
+  }
+  std::cout << shattered << " meshes shattered, " << refused << " refused; volume sum within 1% of the level set on "
+            << within_1 << ", within 5% on " << within_5 << "; worst " << worst_name << " at " << 100 * worst << "%\n";
+  EXPECT_GE(shattered, 60u);
+  EXPECT_GE(double(within_1), 0.9 * double(shattered));
+}
+
+TEST(ShatterJob, OutputFilesAreByteIdenticalWithOneAndTwoThreads) {
+  auto run = [](int threads, const std::filesystem::path& dir) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+    ShatterRequest rq;
+    rq.mesh = test::cgalMesh("bunny00.off");
+    rq.pieces = 50;
+    rq.seed = 9;
+    rq.out_dir = dir;
+    rq.format = mesh::MeshFormat::Ply;
+    auto r = runShatter(rq);
+    EXPECT_TRUE(r.isOk()) << r.status().message();
+    return r->files;
+  };
+  const auto one = run(1, test::scratch("shatter_1thread"));
+  const auto two = run(2, test::scratch("shatter_2threads"));
+  ASSERT_EQ(one.size(), two.size());
+  ASSERT_GT(one.size(), 10u);
+  for (std::size_t i = 0; i < one.size(); ++i) EXPECT_EQ(test::readText(one[i]), test::readText(two[i])) << one[i];
+}
+
+TEST(ShatterJob, ImpactSpeedSetsThePieceCountAndFragmentsReadBack) {
+  auto pieces = [](double speed) {
+    ShatterRequest rq;
+    rq.mesh = test::cgalMesh("elephant.off");
+    rq.impact_point = mesh::Vec3(0, 0, 0);
+    rq.impact_speed = speed;
+    auto r = runShatter(rq);
+    EXPECT_TRUE(r.isOk()) << r.status().message();
+    return nlohmann::json::parse(r->report_json)["pieces_requested"].get<std::size_t>();
+  };
+  const std::size_t slow = pieces(20), fast = pieces(40);
+  EXPECT_GT(fast, slow);
+  // Grady: N ∝ v² (before rounding and the clamp).
+  EXPECT_NEAR(double(fast) / double(slow), 4.0, 0.5);
+  // Files written by the job load back through a real reader with the volumes the report gives.
+  ShatterRequest rq;
+  rq.mesh = test::cgalMesh("elephant.off");
+  rq.pieces = 12;
+  rq.out_dir = test::scratch("shatter_readback");
+  rq.format = mesh::MeshFormat::Stl;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk());
+  const auto report = nlohmann::json::parse(r->report_json);
+  ASSERT_EQ(r->files.size(), report["fragments"].size());
+  for (std::size_t i = 0; i < r->files.size(); ++i) {
+    const mesh::TriangleMesh back = test::loadOrFail(r->files[i]);
+    const double v = report["fragments"][i]["volume"].get<double>();
+    EXPECT_NEAR(mesh::signedVolume(back) / v, 1.0, 1e-5) << r->files[i]; // STL stores floats
+  }
+}

@@ -1,0 +1,154 @@
+// The shatter stage on its own: seeds, then Voronoi + BSP clipping + validation + re-extraction.
+// Closed meshes conserve their divergence volume to 1e-9; the level set validates every fragment;
+// a self-intersecting input takes the re-extraction path and still yields closed fragments; moving the
+// input moves the fragments; seeds are reproducible and inside.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/volume/shatter.hpp>
+
+#include "test_support.hpp"
+
+#include <Eigen/Geometry>
+
+using namespace cleave;
+using namespace cleave::mesh;
+using volume::LevelSet;
+
+namespace {
+
+LevelSet levelSet(const TriangleMesh& m, int resolution = 128) {
+  volume::LevelSetOptions o;
+  o.resolution = resolution;
+  auto r = LevelSet::fromMesh(m, o);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  return std::move(r).value();
+}
+
+std::vector<Vec3> seedsIn(const LevelSet& ls, const TriangleMesh& m, std::size_t n, std::uint64_t seed) {
+  volume::SeedOptions o;
+  o.count = n;
+  o.seed = seed;
+  auto s = volume::scatterSeeds(ls, referencedBounds(m), o);
+  EXPECT_TRUE(s.isOk());
+  return *s;
+}
+
+} // namespace
+
+TEST(Shatter, ClosedMeshesConserveTheirDivergenceVolume) {
+  for (const char* name : {"bunny00.off", "armadillo.off", "elephant.off", "fandisk.off"}) {
+    const TriangleMesh m = test::loadOrFail(test::cgalMesh(name));
+    const double reference = signedVolume(m);
+    const LevelSet ls = levelSet(m);
+    for (std::size_t pieces : {10u, 100u, 1000u}) {
+      auto r = volume::shatter(m, ls, seedsIn(ls, m, pieces, 7));
+      ASSERT_TRUE(r.isOk()) << r.status().message();
+      EXPECT_EQ(r->report.fallbacks, 0u) << name << " " << pieces;
+      EXPECT_EQ(r->report.lost_cells, 0u);
+      EXPECT_EQ(r->report.cells_with_material + r->report.empty_cells, r->report.cells);
+      EXPECT_NEAR(r->report.volume_sum / reference, 1.0, 1e-9) << name << " " << pieces;
+      EXPECT_LT(r->report.worst_validation, 1.0) << name;
+      double mass = 0;
+      for (const auto& f : r->fragments) {
+        EXPECT_TRUE(f.closed);
+        EXPECT_EQ(f.method, volume::FragmentMethod::Bsp);
+        EXPECT_GT(f.volume, 0);
+        EXPECT_NEAR(f.mass.mass, 2500 * f.volume, 1e-9 * 2500 * f.volume);
+        mass += f.mass.mass;
+      }
+      EXPECT_NEAR(mass / (2500 * reference), 1.0, 1e-9);
+      std::cout << name << " " << pieces << " pieces: " << r->fragments.size() << " fragments, volume error "
+                << r->report.volume_sum / reference - 1 << "\n";
+    }
+  }
+}
+
+TEST(Shatter, SelfIntersectingInputIsReExtractedAndStaysClosed) {
+  // Two overlapping spheres as one mesh: the divergence volume counts the lens twice, the level set
+  // (winding number > 1/2) once. Cells through the lens fail validation and are re-extracted.
+  TriangleMesh both = makeIcosphere(1.0, 4);
+  TriangleMesh second = makeIcosphere(1.0, 4);
+  const std::uint32_t offset = std::uint32_t(both.vertexCount());
+  for (const Vec3& v : second.vertices) both.vertices.push_back(v + Vec3(1.0, 0, 0));
+  for (std::size_t t = 0; t < second.triangleCount(); ++t) {
+    const Triangle& tri = second.triangles[t];
+    both.triangles.push_back({tri[0] + offset, tri[1] + offset, tri[2] + offset});
+    both.source.push_back(second.source[t]);
+  }
+  const LevelSet ls = levelSet(both, 256);
+  auto r = volume::shatter(both, ls, seedsIn(ls, both, 30, 3));
+  ASSERT_TRUE(r.isOk());
+  EXPECT_GT(r->report.fallbacks, 0u);
+  for (const auto& f : r->fragments) {
+    EXPECT_TRUE(f.closed) << f.cell;
+    EXPECT_EQ(f.nonmanifold_edges, 0u);
+    if (f.method == volume::FragmentMethod::LevelSet) {
+      EXPECT_FALSE(f.why.empty());
+    }
+  }
+  // The union of two unit spheres at distance 1: 2·(4π/3) − lens, lens = 5π/12.
+  const double exact = 2 * 4 * std::numbers::pi / 3 - 5 * std::numbers::pi / 12;
+  std::cout << "union: volume sum / exact " << r->report.volume_sum / exact << ", " << r->report.fallbacks
+            << " re-extracted\n";
+  EXPECT_NEAR(r->report.volume_sum / exact, 1.0, 0.02);
+}
+
+TEST(Shatter, MovingTheInputMovesTheFragments) {
+  const TriangleMesh m = test::loadOrFail(test::cgalMesh("elephant.off"));
+  const LevelSet ls = levelSet(m);
+  const std::vector<Vec3> seeds = seedsIn(ls, m, 40, 5);
+  const Eigen::Matrix3d rot = Eigen::AngleAxisd(0.7, Vec3(1, 2, 3).normalized()).toRotationMatrix();
+  const Vec3 shift(3.5, -2.25, 10);
+  TriangleMesh moved = m;
+  for (Vec3& v : moved.vertices) v = rot * v + shift;
+  std::vector<Vec3> moved_seeds;
+  for (const Vec3& s : seeds) moved_seeds.push_back(rot * s + shift);
+  auto a = volume::shatter(m, ls, seeds);
+  auto b = volume::shatter(moved, levelSet(moved), moved_seeds);
+  ASSERT_TRUE(a.isOk() && b.isOk());
+  ASSERT_EQ(a->fragments.size(), b->fragments.size());
+  const double diag = referencedBounds(m).diagonal();
+  for (std::size_t i = 0; i < a->fragments.size(); ++i) {
+    const auto& fa = a->fragments[i];
+    const auto& fb = b->fragments[i];
+    EXPECT_EQ(fa.cell, fb.cell);
+    EXPECT_NEAR(fb.volume / fa.volume, 1.0, 1e-9);
+    EXPECT_LT((fb.mass.centroid - (rot * fa.mass.centroid + shift)).norm(), 1e-9 * diag);
+    // Inertia about the centroid turns with the body: I' = R I Rᵀ.
+    const Mat3 expected = rot * fa.mass.inertia * rot.transpose();
+    EXPECT_LT((fb.mass.inertia - expected).norm(), 1e-7 * fa.mass.inertia.norm());
+  }
+}
+
+TEST(Shatter, SeedsAreReproducibleInsideAndClusterAroundTheImpact) {
+  const TriangleMesh m = test::loadOrFail(test::cgalMesh("bunny00.off"));
+  const LevelSet ls = levelSet(m);
+  const Aabb box = referencedBounds(m);
+  volume::SeedOptions o;
+  o.count = 200;
+  o.seed = 42;
+  auto a = volume::scatterSeeds(ls, box, o);
+  auto b = volume::scatterSeeds(ls, box, o);
+  ASSERT_TRUE(a.isOk() && b.isOk());
+  EXPECT_EQ(*a, *b);
+  for (const Vec3& p : *a) EXPECT_GT(windingNumber(m, p), 0.5);
+  o.seed = 43;
+  EXPECT_NE(*volume::scatterSeeds(ls, box, o), *a);
+  // Normal around a point on the surface: seeds nearer it than uniform ones.
+  const Vec3 impact = m.vertices[m.triangles[0][0]];
+  o.normal = true;
+  o.center = impact;
+  o.sigma_relative = 0.1;
+  auto n = volume::scatterSeeds(ls, box, o);
+  ASSERT_TRUE(n.isOk());
+  double near = 0, far = 0;
+  for (const Vec3& p : *n) near += (p - impact).norm();
+  for (const Vec3& p : *a) far += (p - impact).norm();
+  EXPECT_LT(near / n->size(), 0.6 * far / a->size());
+  // Given seeds pass through as they are.
+  volume::SeedOptions given;
+  given.count = 0;
+  given.given = {Vec3(0, 0, 0), Vec3(0.1, 0, 0)};
+  EXPECT_EQ(volume::scatterSeeds(ls, box, given)->size(), 2u);
+}
