@@ -220,7 +220,18 @@ int runDemo(const std::string& out_dir) {
   const std::string report_path = (std::filesystem::path(out_dir) / "report.json").string();
   if (auto s = writeText(report_path, report); !s) return fail(s.message());
   std::cout << "wrote " << report_path << "\n";
-  return 0;
+  // The default scene's fracture: the glass bunny (y up, 1 m tall in its own units) dropped from 10 m;
+  // the piece count follows from the impact speed, the seeds cluster around the first contact.
+  cleave::ShatterRequest rq;
+  rq.mesh = corpus / "bunny00.off";
+  rq.drop_height = 10.0;
+  rq.up = cleave::mesh::Vec3::UnitY();
+  rq.out_dir = std::filesystem::path(out_dir) / "bunny-fragments";
+  rq.format = cleave::mesh::MeshFormat::Glb;
+  std::cout << "shatter: " << rq.mesh.string() << " dropped from 10 m\n";
+  const int rc = runShatterCommand(rq, (std::filesystem::path(out_dir) / "shatter.json").string(), false);
+  if (rc == 0) std::cout << "wrote " << (std::filesystem::path(out_dir) / "shatter.json").string() << "\n";
+  return rc;
 }
 
 } // namespace

@@ -1,0 +1,95 @@
+// Fracture throughput: seeds, Voronoi, BSP and clipping with caps (the fracture stages proper), and the
+// whole shatter call with validation, on CGAL's bunny; and the scaling over 1k to 1.3M triangles
+// (icospheres) and 10 to 10,000 pieces.
+// Run: build/bin/bench_shatter --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include <cleave/mesh/io.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/volume/shatter.hpp>
+
+#include <benchmark/benchmark.h>
+
+#include <map>
+#include <memory>
+
+using namespace cleave;
+
+namespace {
+
+struct Object {
+  mesh::TriangleMesh mesh;
+  std::unique_ptr<volume::LevelSet> solid;
+};
+
+Object prepare(mesh::TriangleMesh m) {
+  Object o;
+  o.mesh = std::move(m);
+  volume::LevelSetOptions ls;
+  ls.resolution = 128;
+  o.solid = std::make_unique<volume::LevelSet>(std::move(volume::LevelSet::fromMesh(o.mesh, ls).value()));
+  return o;
+}
+
+const Object& bunny() {
+  static const Object o = prepare(mesh::loadMesh(std::string(CLEAVE_CGAL_MESHES) + "/bunny00.off").value().mesh);
+  return o;
+}
+
+const Object& sphere(int subdivisions) {
+  static std::map<int, Object> cache;
+  auto it = cache.find(subdivisions);
+  if (it == cache.end()) it = cache.emplace(subdivisions, prepare(mesh::makeIcosphere(1.0, subdivisions))).first;
+  return it->second;
+}
+
+std::vector<mesh::Vec3> seeds(const Object& o, std::size_t n) {
+  volume::SeedOptions so;
+  so.count = n;
+  so.seed = 1;
+  return volume::scatterSeeds(*o.solid, mesh::referencedBounds(o.mesh), so).value();
+}
+
+// Seeds, Voronoi, BSP and clipping: the stages the 0.25 s / 1.5 s targets cover. The shatter
+// call also validates; its own timers separate the stages, reported as counters.
+void runFracture(benchmark::State& state, const Object& o, std::size_t pieces) {
+  double fracture = 0, validate = 0;
+  std::size_t fragments = 0;
+  for (auto _ : state) {
+    const auto s = seeds(o, pieces);
+    auto r = volume::shatter(o.mesh, *o.solid, s);
+    benchmark::DoNotOptimize(r);
+    const auto& rep = r->report;
+    fracture += rep.seconds_voronoi + rep.seconds_bsp + rep.seconds_clip;
+    validate += rep.seconds_validate;
+    fragments = r->fragments.size();
+  }
+  const double n = double(state.iterations());
+  state.counters["voronoi_bsp_clip_s"] = fracture / n;
+  state.counters["validate_s"] = validate / n;
+  state.counters["fragments"] = double(fragments);
+  state.counters["triangles"] = double(o.mesh.triangleCount());
+}
+
+void BM_ShatterBunny(benchmark::State& state) { runFracture(state, bunny(), std::size_t(state.range(0))); }
+
+void BM_SeedsBunny(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(seeds(bunny(), std::size_t(state.range(0))));
+}
+
+void BM_ShatterScaling(benchmark::State& state) {
+  const Object& o = sphere(int(state.range(0)));
+  runFracture(state, o, std::size_t(state.range(1)));
+  // Cost per unit of input size (triangles + pieces): flat across rows means linear scaling.
+  state.counters["us_per_item"] = benchmark::Counter(
+      1e6 * state.counters["voronoi_bsp_clip_s"] / double(o.mesh.triangleCount() + std::size_t(state.range(1))));
+}
+
+} // namespace
+
+BENCHMARK(BM_SeedsBunny)->Arg(100)->Arg(1000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ShatterBunny)->Arg(100)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ShatterScaling)
+    ->ArgsProduct({{3, 5, 7, 8}, {10, 100, 1000, 10000}})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_MAIN();
