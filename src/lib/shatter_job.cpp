@@ -128,7 +128,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                  {"raw_count", est->raw_count}};
   }
   if (pieces == 0) pieces = 100;
-  pieces = std::min(pieces, rq.max_pieces);
+  if (pieces > rq.max_pieces) {
+    out.warnings.push_back(file + ": " + std::to_string(pieces) + " pieces asked for, clamped to " +
+                           std::to_string(rq.max_pieces));
+    pieces = rq.max_pieces;
+  }
   volume::SeedOptions so;
   so.count = pieces;
   so.seed = rq.seed;

@@ -1,0 +1,68 @@
+/// @file bonds.hpp
+/// @brief Material points and the peridynamic bond network between them (bond-based PMB).
+///
+/// Points are stored as structure-of-arrays. Bonds are a compressed row list with both directions:
+/// row p holds p's neighbours, so each point sums its own forces in a fixed order (deterministic and
+/// parallel without atomics). A bond costs 16 bytes in all: per direction a 32-bit neighbour index and
+/// a 32-bit float s0 scale (the N(1, spread) draw, shared by both directions; negative once broken,
+/// +inf when the bond cannot break).
+#pragma once
+
+#include <cleave/mesh/result.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace cleave::sim {
+
+using mesh::Vec3;
+
+/// Material points (SI units). All arrays have one entry per point.
+struct MaterialPoints {
+  std::vector<Vec3> position;          ///< reference positions, m
+  std::vector<double> volume;          ///< m³
+  std::vector<std::uint32_t> fragment; ///< owning fragment (0 when there is one body)
+  double spacing = 0;                  ///< lattice spacing h, m
+  std::size_t size() const { return position.size(); }
+};
+
+/// A simple-cubic lattice of spacing h (m) filling the box [min, max], points at cell centres, each
+/// with volume h³ (LAMMPS's `lattice sc` + `create_atoms` in a block).
+/// @return InvalidArgument for h <= 0, an empty box or more than 2^31 points.
+Result<MaterialPoints> latticeInBox(const Vec3& min, const Vec3& max, double h);
+
+/// The lattice points of latticeInBox(center ± radius) inside a sphere.
+Result<MaterialPoints> latticeInSphere(const Vec3& center, double radius, double h);
+
+/// The bond network.
+struct BondNetwork {
+  std::vector<std::uint32_t> offset;       ///< size points + 1: row p is [offset[p], offset[p+1])
+  std::vector<std::uint32_t> neighbour;    ///< the other end of each directed entry
+  std::vector<float> s0_scale;             ///< per directed entry; < 0 broken, +inf unbreakable
+  std::vector<double> initial_bond_volume; ///< per point: Σ partial-volume × V_j over its bonds (m³)
+  double horizon = 0;                      ///< δ, m
+  double spacing = 0;                      ///< h, m
+  std::size_t bonds() const { return neighbour.size() / 2; }
+  /// Bytes held per bond by the per-bond arrays (neighbour, s0_scale): 16.
+  double bytesPerBond() const;
+};
+
+struct BondOptions {
+  double horizon = 0;                       ///< δ, m (> 0): bonds join points closer than this
+  double spread = 0.02;                     ///< relative standard deviation of each bond's s0 (paper: 2%)
+  std::uint64_t seed = 1;                   ///< for the spread draws
+  bool unbreakable_within_fragment = false; ///< bonds inside one fragment never break
+};
+
+/// Every pair of points within the horizon, found with a uniform cell grid of cell size δ.
+/// Deterministic: rows are sorted by neighbour index; s0 draws depend only on the pair and the seed.
+/// @return InvalidArgument for a non-positive horizon or more than 2^32 directed entries.
+Result<BondNetwork> buildBonds(const MaterialPoints& points, const BondOptions& options);
+
+/// The partial-volume factor of a neighbour at reference distance r (m) for horizon δ and spacing h:
+/// 1 within δ − h/2, falling linearly to 1/2 at δ (and 0 beyond).
+double partialVolume(double r, double horizon, double spacing);
+
+} // namespace cleave::sim

@@ -1,0 +1,87 @@
+/// @file pd_solver.hpp
+/// @brief Explicit bond-based peridynamics (PMB): velocity Verlet, bond breaking with compression
+///        strengthening, damage, and an energy account per step. SI units throughout.
+#pragma once
+
+#include <cleave/sim/bonds.hpp>
+#include <cleave/sim/material.hpp>
+
+#include <functional>
+#include <string>
+
+namespace cleave::sim {
+
+/// How compression raises a point's critical stretch (s_min: the smallest stretch over its bonds).
+enum class Strengthening {
+  Paper,  ///< s0' = s0 − α·min(0, s_min) (the paper's eq. 14)
+  Lammps, ///< s0' = s00 − α·s_min, no clamp (LAMMPS pair peri/pmb)
+};
+
+struct SolverOptions {
+  double safety = 0.7;            ///< fraction of the stable step (MISSION.md's formula)
+  double max_move_fraction = 0.1; ///< no point moves more than this × h in one step
+  double time_step = 0;           ///< s; 0 picks the step automatically
+  bool clamp_time_step = false;   ///< a given step above the stable one: clamp (true) or refuse (false)
+  Strengthening strengthening = Strengthening::Paper;
+  double alpha = 0.25;         ///< α of the strengthening
+  Vec3 gravity = Vec3::Zero(); ///< m/s²
+};
+
+/// Energies in joules. balance_error = |E_k + E_el + E_released − W_ext − E_0| / max(E_0, W_ext, tiny).
+struct EnergyAccount {
+  double kinetic = 0, elastic = 0, released = 0, external_work = 0, balance_error = 0;
+};
+
+class PdSolver {
+public:
+  /// Takes the points, their bonds and the PMB constants (micromodulus c in N/m⁶, critical stretch s00)
+  /// for a material of density ρ (kg/m³).
+  /// @return InvalidArgument for mismatched sizes, non-positive constants, or a given time step above
+  ///         the stable one (the message gives the stable value) unless clamp_time_step.
+  static Result<PdSolver> create(MaterialPoints points, BondNetwork bonds, const PmbConstants& pmb, double density,
+                                 const SolverOptions& options = {});
+
+  /// The stable step at rest, s: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ_ij|).
+  double stableTimeStep() const { return stable_dt_; }
+  /// The step the next call to step() uses (also limited by the current speeds), s.
+  double timeStep() const;
+  double time() const { return time_; }
+  std::size_t steps() const { return steps_; }
+
+  /// Advances n steps. `progress(step, total)` may return false to stop early (then step() returns
+  /// Ok with fewer steps taken).
+  Status step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress = {});
+
+  std::span<const Vec3> positions() const { return x_; }
+  std::span<Vec3> velocities() { return v_; }
+  std::span<const Vec3> velocities() const { return v_; }
+  std::span<const Vec3> referencePositions() const { return points_.position; }
+  /// Per point: 1 − intact bond volume / initial bond volume (LAMMPS's damage/atom).
+  std::vector<double> damage() const;
+  std::size_t brokenBonds() const { return broken_ / 2; }
+  const BondNetwork& bonds() const { return bonds_; }
+  EnergyAccount energy() const;
+  std::vector<std::string> warnings() const { return warnings_; }
+  /// FNV-1a over positions and velocities: equal hashes mean bit-identical states.
+  std::uint64_t stateHash() const;
+
+private:
+  PdSolver() = default;
+  void computeForces();
+  void breakBonds();
+  double elasticEnergy() const;
+
+  MaterialPoints points_;
+  BondNetwork bonds_;
+  PmbConstants pmb_;
+  double density_ = 0;
+  SolverOptions options_;
+  std::vector<Vec3> x_, v_, a_;
+  std::vector<double> mass_, s0_, s_min_;
+  double stable_dt_ = 0, time_ = 0;
+  std::size_t steps_ = 0, broken_ = 0;
+  double released_ = 0, external_work_ = 0, initial_energy_ = 0;
+  std::vector<std::string> warnings_;
+};
+
+} // namespace cleave::sim

@@ -1,0 +1,158 @@
+#include <cleave/sim/bonds.hpp>
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <unordered_map>
+
+namespace cleave::sim {
+
+namespace {
+
+// A standard normal from a 64-bit hash (SplitMix64 twice, then Box-Muller): the same draw for a
+// pair (i, j) whichever end asks and whatever the thread.
+std::uint64_t splitmix(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+double pairNormal(std::uint64_t seed, std::uint32_t a, std::uint32_t b) {
+  const std::uint64_t key = (std::uint64_t(std::min(a, b)) << 32) | std::max(a, b);
+  const std::uint64_t h1 = splitmix(key ^ splitmix(seed)), h2 = splitmix(h1);
+  const double u1 = (double(h1 >> 11) + 1.0) * 0x1.0p-53, u2 = double(h2 >> 11) * 0x1.0p-53;
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * 3.14159265358979323846 * u2);
+}
+
+} // namespace
+
+double partialVolume(double r, double horizon, double spacing) {
+  if (r > horizon) return 0;
+  const double inner = horizon - 0.5 * spacing;
+  if (r <= inner) return 1;
+  return 1.0 - 0.5 * (r - inner) / (horizon - inner);
+}
+
+double BondNetwork::bytesPerBond() const {
+  if (bonds() == 0) return 0;
+  return double(neighbour.size() * sizeof(std::uint32_t) + s0_scale.size() * sizeof(float)) / double(bonds());
+}
+
+Result<MaterialPoints> latticeInBox(const Vec3& min, const Vec3& max, double h) {
+  if (!(h > 0) || !std::isfinite(h)) return {ErrorCode::InvalidArgument, "lattice spacing must be positive"};
+  if (!min.allFinite() || !max.allFinite() || (max.array() <= min.array()).any())
+    return {ErrorCode::InvalidArgument, "lattice box is empty or not finite"};
+  const Vec3 e = max - min;
+  const double nx = std::floor(e.x() / h), ny = std::floor(e.y() / h), nz = std::floor(e.z() / h);
+  if (nx * ny * nz > double(1u << 31)) return {ErrorCode::InvalidArgument, "lattice would exceed 2^31 points"};
+  MaterialPoints p;
+  p.spacing = h;
+  // Centre the lattice in the box.
+  const Vec3 start = min + 0.5 * (e - h * Vec3(nx, ny, nz)) + 0.5 * h * Vec3::Ones();
+  for (int i = 0; i < int(nx); ++i)
+    for (int j = 0; j < int(ny); ++j)
+      for (int k = 0; k < int(nz); ++k) p.position.push_back(start + h * Vec3(i, j, k));
+  p.volume.assign(p.position.size(), h * h * h);
+  p.fragment.assign(p.position.size(), 0);
+  return p;
+}
+
+Result<MaterialPoints> latticeInSphere(const Vec3& center, double radius, double h) {
+  if (!(radius > 0)) return {ErrorCode::InvalidArgument, "sphere radius must be positive"};
+  auto box = latticeInBox(center - Vec3::Constant(radius), center + Vec3::Constant(radius), h);
+  if (!box) return box.status();
+  MaterialPoints p;
+  p.spacing = h;
+  for (std::size_t i = 0; i < box->size(); ++i)
+    if ((box->position[i] - center).norm() <= radius) {
+      p.position.push_back(box->position[i]);
+      p.volume.push_back(box->volume[i]);
+      p.fragment.push_back(0);
+    }
+  return p;
+}
+
+Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) {
+  if (!(o.horizon > 0) || !std::isfinite(o.horizon)) return {ErrorCode::InvalidArgument, "horizon must be positive"};
+  const std::size_t n = pts.size();
+  BondNetwork net;
+  net.horizon = o.horizon;
+  net.spacing = pts.spacing;
+  net.offset.assign(n + 1, 0);
+  net.initial_bond_volume.assign(n, 0);
+  if (n == 0) return net;
+  // Cell grid of cell size δ: neighbours lie in the 27 surrounding cells.
+  mesh::Aabb box;
+  for (const Vec3& p : pts.position) box.extend(p);
+  const double cell = o.horizon;
+  const Vec3 ext = box.extent();
+  const std::int64_t gx = std::int64_t(ext.x() / cell) + 1, gy = std::int64_t(ext.y() / cell) + 1,
+                     gz = std::int64_t(ext.z() / cell) + 1;
+  auto cellOf = [&](const Vec3& p) {
+    const Vec3 q = (p - box.min) / cell;
+    return std::array<std::int64_t, 3>{std::min(gx - 1, std::int64_t(q.x())), std::min(gy - 1, std::int64_t(q.y())),
+                                       std::min(gz - 1, std::int64_t(q.z()))};
+  };
+  auto key = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return (x * gy + y) * gz + z; };
+  // Points sorted by cell (counting sort keyed by linear cell index, stable: deterministic).
+  std::vector<std::pair<std::int64_t, std::uint32_t>> order(n);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const auto c = cellOf(pts.position[i]);
+    order[i] = {key(c[0], c[1], c[2]), i};
+  }
+  std::sort(order.begin(), order.end());
+  std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges; // cell -> [begin, end)
+  for (std::uint32_t k = 0; k < n;) {
+    std::uint32_t e = k;
+    while (e < n && order[e].first == order[k].first) ++e;
+    ranges[order[k].first] = {k, e};
+    k = e;
+  }
+  const double d2 = o.horizon * o.horizon;
+  std::vector<std::vector<std::uint32_t>> rows(n);
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    const auto c = cellOf(pts.position[i]);
+    auto& row = rows[i];
+    for (std::int64_t dx = -1; dx <= 1; ++dx)
+      for (std::int64_t dy = -1; dy <= 1; ++dy)
+        for (std::int64_t dz = -1; dz <= 1; ++dz) {
+          const std::int64_t x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
+          if (x < 0 || y < 0 || z < 0 || x >= gx || y >= gy || z >= gz) continue;
+          auto it = ranges.find(key(x, y, z));
+          if (it == ranges.end()) continue;
+          for (std::uint32_t k = it->second.first; k < it->second.second; ++k) {
+            const std::uint32_t j = order[k].second;
+            if (j != i && (pts.position[j] - pts.position[i]).squaredNorm() <= d2) row.push_back(j);
+          }
+        }
+    std::sort(row.begin(), row.end());
+  });
+  std::size_t total = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    total += rows[i].size();
+    if (total > std::numeric_limits<std::uint32_t>::max())
+      return {ErrorCode::InvalidArgument, "more than 2^32 directed bonds; use a coarser lattice"};
+    net.offset[i + 1] = std::uint32_t(total);
+  }
+  net.neighbour.resize(total);
+  net.s0_scale.resize(total);
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    std::uint32_t at = net.offset[i];
+    double bond_volume = 0;
+    for (std::uint32_t j : rows[i]) {
+      net.neighbour[at] = j;
+      const bool fixed = o.unbreakable_within_fragment && pts.fragment[i] == pts.fragment[j];
+      net.s0_scale[at] = fixed ? std::numeric_limits<float>::infinity()
+                               : float(std::max(0.0, 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j)));
+      bond_volume += partialVolume((pts.position[j] - pts.position[i]).norm(), o.horizon, pts.spacing) * pts.volume[j];
+      ++at;
+    }
+    net.initial_bond_volume[i] = bond_volume;
+  });
+  return net;
+}
+
+} // namespace cleave::sim

@@ -1,0 +1,217 @@
+#include <cleave/sim/pd_solver.hpp>
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+
+namespace cleave::sim {
+
+namespace {
+
+template <class F> void forPoints(std::size_t n, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) f(i);
+  });
+}
+
+} // namespace
+
+Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, const PmbConstants& pmb, double density,
+                                  const SolverOptions& options) {
+  const std::size_t n = points.size();
+  if (points.volume.size() != n || points.fragment.size() != n || bonds.offset.size() != n + 1)
+    return {ErrorCode::InvalidArgument, "points and bonds do not match"};
+  if (!(pmb.micromodulus > 0) || !(pmb.critical_stretch > 0) || !(density > 0) || !std::isfinite(pmb.micromodulus))
+    return {ErrorCode::InvalidArgument, "micromodulus, critical stretch and density must be positive"};
+  if (!(options.safety > 0 && options.safety <= 1) || !(options.max_move_fraction > 0))
+    return {ErrorCode::InvalidArgument, "safety must be in (0, 1] and the move fraction positive"};
+  PdSolver s;
+  s.points_ = std::move(points);
+  s.bonds_ = std::move(bonds);
+  s.pmb_ = pmb;
+  s.density_ = density;
+  s.options_ = options;
+  s.x_ = s.points_.position;
+  s.v_.assign(n, Vec3::Zero());
+  s.a_.assign(n, Vec3::Zero());
+  s.mass_.resize(n);
+  s.s0_.assign(n, pmb.critical_stretch);
+  s.s_min_.assign(n, 0);
+  for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
+  // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|).
+  double worst = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    double k = 0;
+    for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
+      const std::uint32_t j = s.bonds_.neighbour[e];
+      const double r0 = (s.points_.position[j] - s.points_.position[i]).norm();
+      k += partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.points_.volume[j] * pmb.micromodulus / r0;
+    }
+    worst = std::max(worst, k);
+  }
+  s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
+  if (options.time_step > 0 && options.time_step > s.stable_dt_) {
+    char text[200];
+    std::snprintf(text, sizeof text, "time step %.6g s exceeds the stable step %.6g s (safety %.3g)", options.time_step,
+                  s.stable_dt_, options.safety);
+    if (!options.clamp_time_step) return {ErrorCode::InvalidArgument, text};
+    s.warnings_.push_back(std::string(text) + "; clamped to the stable step");
+    s.options_.time_step = s.stable_dt_;
+  }
+  s.computeForces();
+  return s;
+}
+
+double PdSolver::timeStep() const {
+  double dt = options_.time_step > 0 ? options_.time_step : stable_dt_;
+  double vmax = 0;
+  for (const Vec3& v : v_) vmax = std::max(vmax, v.norm());
+  if (vmax > 0 && points_.spacing > 0) dt = std::min(dt, options_.max_move_fraction * points_.spacing / vmax);
+  return dt;
+}
+
+void PdSolver::computeForces() {
+  const double c = pmb_.micromodulus;
+  forPoints(x_.size(), [&](std::size_t i) {
+    Vec3 f = Vec3::Zero();
+    double s_min = std::numeric_limits<double>::infinity();
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      if (bonds_.s0_scale[e] < 0) continue;
+      const std::uint32_t j = bonds_.neighbour[e];
+      const double r0 = (points_.position[j] - points_.position[i]).norm();
+      const Vec3 d = x_[j] - x_[i];
+      const double r = d.norm();
+      if (!(r > 0)) continue;
+      const double s = (r - r0) / r0;
+      s_min = std::min(s_min, s);
+      f += (c * s * partialVolume(r0, bonds_.horizon, bonds_.spacing) * points_.volume[j] * points_.volume[i] / r) * d;
+    }
+    a_[i] = f / mass_[i] + options_.gravity;
+    s_min_[i] = std::isfinite(s_min) ? s_min : 0;
+  });
+  // Critical stretch per point for the next breaking check.
+  const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
+  forPoints(x_.size(), [&](std::size_t i) {
+    s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, s_min_[i])
+                                                            : s00 - alpha * s_min_[i];
+  });
+}
+
+void PdSolver::breakBonds() {
+  const double c = pmb_.micromodulus;
+  std::vector<double> released(x_.size(), 0);
+  std::vector<std::size_t> count(x_.size(), 0);
+  forPoints(x_.size(), [&](std::size_t i) {
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      const float scale = bonds_.s0_scale[e];
+      if (scale < 0 || std::isinf(scale)) continue;
+      const std::uint32_t j = bonds_.neighbour[e];
+      const double r0 = (points_.position[j] - points_.position[i]).norm();
+      const double s = ((x_[j] - x_[i]).norm() - r0) / r0;
+      // The same test from both ends: symmetric in i and j.
+      if (s > double(scale) * std::min(s0_[i], s0_[j])) {
+        bonds_.s0_scale[e] = -1;
+        const double lambda = partialVolume(r0, bonds_.horizon, bonds_.spacing);
+        released[i] += 0.25 * c * lambda * s * s * r0 * points_.volume[i] * points_.volume[j];
+        ++count[i];
+      }
+    }
+  });
+  for (std::size_t i = 0; i < x_.size(); ++i) released_ += released[i], broken_ += count[i];
+}
+
+Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
+  if (steps_ == 0) {
+    // The reference of the energy balance: the state the caller set up (velocities included).
+    double kinetic = 0;
+    for (std::size_t i = 0; i < x_.size(); ++i) kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
+    initial_energy_ = kinetic + elasticEnergy();
+  }
+  for (std::size_t k = 0; k < n; ++k) {
+    if (progress && !progress(k, n)) return Status::ok();
+    const double dt = timeStep();
+    // Gravity's work over the drift: m g · Δx, exact for a constant field.
+    std::vector<double> work(x_.size(), 0);
+    forPoints(x_.size(), [&](std::size_t i) {
+      v_[i] += 0.5 * dt * a_[i];
+      const Vec3 dx = dt * v_[i];
+      x_[i] += dx;
+      work[i] = mass_[i] * options_.gravity.dot(dx);
+    });
+    for (double w : work) external_work_ += w;
+    breakBonds();
+    computeForces();
+    forPoints(x_.size(), [&](std::size_t i) { v_[i] += 0.5 * dt * a_[i]; });
+    time_ += dt;
+    ++steps_;
+    for (const Vec3& p : x_)
+      if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
+  }
+  return Status::ok();
+}
+
+double PdSolver::elasticEnergy() const {
+  const double c = pmb_.micromodulus;
+  std::vector<double> w(x_.size(), 0);
+  forPoints(x_.size(), [&](std::size_t i) {
+    double sum = 0;
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      if (bonds_.s0_scale[e] < 0) continue;
+      const std::uint32_t j = bonds_.neighbour[e];
+      const double r0 = (points_.position[j] - points_.position[i]).norm();
+      const double s = ((x_[j] - x_[i]).norm() - r0) / r0;
+      sum += 0.25 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * s * s * r0 * points_.volume[i] *
+             points_.volume[j];
+    }
+    w[i] = sum;
+  });
+  double total = 0;
+  for (double x : w) total += x;
+  return total;
+}
+
+EnergyAccount PdSolver::energy() const {
+  EnergyAccount e;
+  for (std::size_t i = 0; i < x_.size(); ++i) e.kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
+  e.elastic = elasticEnergy();
+  e.released = released_;
+  e.external_work = external_work_;
+  const double now = e.kinetic + e.elastic + e.released - e.external_work;
+  const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic, 1e-300});
+  e.balance_error = std::abs(now - initial_energy_) / scale;
+  return e;
+}
+
+std::vector<double> PdSolver::damage() const {
+  std::vector<double> d(x_.size(), 0);
+  forPoints(x_.size(), [&](std::size_t i) {
+    double intact = 0;
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      if (bonds_.s0_scale[e] < 0) continue;
+      const std::uint32_t j = bonds_.neighbour[e];
+      intact += partialVolume((points_.position[j] - points_.position[i]).norm(), bonds_.horizon, bonds_.spacing) *
+                points_.volume[j];
+    }
+    const double total = bonds_.initial_bond_volume[i];
+    d[i] = total > 0 ? 1.0 - intact / total : 0.0;
+  });
+  return d;
+}
+
+std::uint64_t PdSolver::stateHash() const {
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&h](const Vec3& v) {
+    unsigned char b[sizeof(double) * 3];
+    std::memcpy(b, v.data(), sizeof b);
+    for (unsigned char c : b) h = (h ^ c) * 1099511628211ull;
+  };
+  for (const Vec3& p : x_) mix(p);
+  for (const Vec3& v : v_) mix(v);
+  return h;
+}
+
+} // namespace cleave::sim

@@ -1,0 +1,204 @@
+// The PMB engine: bonds against a brute-force search, 16 bytes per bond, the energy of a stretched bond,
+// breaking at the critical stretch, damage, the stable step, second-order energy conservation of an
+// elastic run and bit-identical states with 1 and 2 threads.
+#include <cleave/sim/pd_solver.hpp>
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <iostream>
+#include <random>
+
+using namespace cleave;
+using namespace cleave::sim;
+
+namespace {
+
+// LAMMPS's examples/peri/in.peri.pmb material: K = 14.9 GPa, δ = 1.5 mm, s00 = 5e-4, ρ = 2200.
+PmbConstants lammpsPmb() {
+  PmbConstants p;
+  p.horizon = 1.5e-3;
+  p.micromodulus = 18 * 14.9e9 / (3.14159265358979323846 * std::pow(1.5e-3, 4));
+  p.critical_stretch = 5e-4;
+  return p;
+}
+
+MaterialPoints block(int n, double h) { return latticeInBox(Vec3::Zero(), Vec3::Constant(n * h), h).value(); }
+
+} // namespace
+
+TEST(Bonds, GridSearchFindsExactlyThePairsWithinTheHorizon) {
+  const double h = 5e-4;
+  const MaterialPoints pts = block(7, h);
+  ASSERT_EQ(pts.size(), 343u);
+  BondOptions o;
+  o.horizon = 3.01 * h;
+  auto net = buildBonds(pts, o);
+  ASSERT_TRUE(net.isOk());
+  std::size_t directed = 0;
+  for (std::uint32_t i = 0; i < pts.size(); ++i) {
+    std::vector<std::uint32_t> brute;
+    for (std::uint32_t j = 0; j < pts.size(); ++j)
+      if (j != i && (pts.position[j] - pts.position[i]).norm() <= o.horizon) brute.push_back(j);
+    const std::vector<std::uint32_t> row(net->neighbour.begin() + net->offset[i],
+                                         net->neighbour.begin() + net->offset[i + 1]);
+    EXPECT_EQ(row, brute) << i;
+    directed += brute.size();
+  }
+  EXPECT_EQ(net->bonds() * 2, directed);
+  // The centre point sees every lattice offset of length <= 3 spacings: 122 of them.
+  int offsets = 0;
+  for (int x = -3; x <= 3; ++x)
+    for (int y = -3; y <= 3; ++y)
+      for (int z = -3; z <= 3; ++z) offsets += (x || y || z) && x * x + y * y + z * z <= 9;
+  EXPECT_EQ(offsets, 122);
+  const std::uint32_t centre = 3 * 49 + 3 * 7 + 3;
+  EXPECT_EQ(net->offset[centre + 1] - net->offset[centre], std::uint32_t(offsets));
+  EXPECT_DOUBLE_EQ(net->bytesPerBond(), 16.0);
+  // Both directions of a bond carry the same s0 draw, spread about 1 by ~2%.
+  double sum = 0, sq = 0;
+  std::size_t n = 0;
+  for (std::uint32_t i = 0; i < pts.size(); ++i)
+    for (std::uint32_t e = net->offset[i]; e < net->offset[i + 1]; ++e) {
+      const std::uint32_t j = net->neighbour[e];
+      const auto* row = &net->neighbour[net->offset[j]];
+      const auto k = std::lower_bound(row, row + (net->offset[j + 1] - net->offset[j]), i) - row;
+      EXPECT_EQ(net->s0_scale[e], net->s0_scale[net->offset[j] + k]);
+      sum += net->s0_scale[e], sq += double(net->s0_scale[e]) * net->s0_scale[e], ++n;
+    }
+  const double mean = sum / n, sd = std::sqrt(sq / n - mean * mean);
+  EXPECT_NEAR(mean, 1.0, 0.002);
+  EXPECT_NEAR(sd, 0.02, 0.002);
+}
+
+TEST(PdSolver, ElasticEnergyMatchesThePmbMicropotential) {
+  const double h = 5e-4;
+  MaterialPoints pts = block(4, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200);
+  ASSERT_TRUE(solver.isOk());
+  // A deformed body stores energy.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0, 1);
+  for (auto& v : solver->velocities()) v = Vec3(g(rng), g(rng), g(rng));
+  ASSERT_TRUE(solver->step(1).isOk());
+  const double e0 = solver->energy().elastic;
+  EXPECT_GT(e0, 0);
+  // Energy of two points stretched by s: ½ c λ s² r0 V1 V2 (both directions).
+  MaterialPoints two;
+  two.spacing = h;
+  two.position = {Vec3::Zero(), Vec3(h, 0, 0)};
+  two.volume = {h * h * h, h * h * h};
+  two.fragment = {0, 0};
+  BondOptions near;
+  near.horizon = 3 * h;
+  near.spread = 0;
+  auto pair = PdSolver::create(two, buildBonds(two, near).value(), lammpsPmb(), 2200);
+  ASSERT_TRUE(pair.isOk());
+  pair->velocities()[1] = Vec3(1e-3 / pair->stableTimeStep() * h * 1e-3, 0, 0);
+  ASSERT_TRUE(pair->step(1).isOk());
+  const double r = (pair->positions()[1] - pair->positions()[0]).norm();
+  const double s = (r - h) / h;
+  const double expected = 0.5 * lammpsPmb().micromodulus * s * s * h * std::pow(h, 6);
+  EXPECT_NEAR(pair->energy().elastic / expected, 1.0, 1e-9);
+}
+
+TEST(PdSolver, BondsBreakBeyondTheCriticalStretchAndDamageCounts) {
+  const double h = 5e-4;
+  MaterialPoints two;
+  two.spacing = h;
+  two.position = {Vec3::Zero(), Vec3(h, 0, 0)};
+  two.volume = {h * h * h, h * h * h};
+  two.fragment = {0, 0};
+  BondOptions o;
+  o.horizon = 3 * h;
+  o.spread = 0;
+  auto slow = PdSolver::create(two, buildBonds(two, o).value(), lammpsPmb(), 2200);
+  auto fast = PdSolver::create(two, buildBonds(two, o).value(), lammpsPmb(), 2200);
+  ASSERT_TRUE(slow.isOk() && fast.isOk());
+  // Pull the points apart: 0.5 s0 (holds) and 3 s0 (breaks) over one step.
+  const double dt = slow->stableTimeStep();
+  slow->velocities()[1] = Vec3(0.5 * 5e-4 * h / dt, 0, 0);
+  fast->velocities()[1] = Vec3(3.0 * 5e-4 * h / dt, 0, 0);
+  ASSERT_TRUE(slow->step(1).isOk() && fast->step(1).isOk());
+  EXPECT_EQ(slow->brokenBonds(), 0u);
+  EXPECT_EQ(fast->brokenBonds(), 1u);
+  EXPECT_DOUBLE_EQ(fast->damage()[0], 1.0);
+  EXPECT_DOUBLE_EQ(slow->damage()[0], 0.0);
+  EXPECT_GT(fast->energy().released, 0);
+}
+
+TEST(PdSolver, RefusesAStepAboveTheStableOneOrClampsIt) {
+  const double h = 5e-4;
+  MaterialPoints pts = block(4, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  auto probe = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200);
+  ASSERT_TRUE(probe.isOk());
+  SolverOptions big;
+  big.time_step = 2 * probe->stableTimeStep();
+  auto refused = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, big);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("stable step"), std::string::npos);
+  big.clamp_time_step = true;
+  auto clamped = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, big);
+  ASSERT_TRUE(clamped.isOk());
+  EXPECT_DOUBLE_EQ(clamped->timeStep(), clamped->stableTimeStep());
+  EXPECT_EQ(clamped->warnings().size(), 1u);
+  // Δt ∝ h·sqrt(ρ/K): the stable step of a 4x stiffer material is half as long.
+  PmbConstants stiff = lammpsPmb();
+  stiff.micromodulus *= 4;
+  auto s4 = PdSolver::create(pts, buildBonds(pts, o).value(), stiff, 2200);
+  EXPECT_NEAR(s4->stableTimeStep() / probe->stableTimeStep(), 0.5, 1e-12);
+}
+
+TEST(PdSolver, ElasticRunConservesEnergyToSecondOrder) {
+  // A gentle breathing mode (stretches far below s0: nothing breaks) over the same physical time at
+  // two step sizes. Velocity Verlet's energy error is bounded and falls as Δt².
+  auto worstError = [](double safety) {
+    const double h = 5e-4;
+    MaterialPoints pts = block(8, h);
+    BondOptions o;
+    o.horizon = 3 * h;
+    SolverOptions so;
+    so.safety = safety;
+    auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
+    EXPECT_TRUE(solver.isOk());
+    const Vec3 c = Vec3::Constant(4 * h);
+    auto v = solver->velocities();
+    for (std::size_t i = 0; i < v.size(); ++i) v[i] = 0.05 * (solver->referencePositions()[i] - c);
+    double worst = 0;
+    while (solver->time() < 2e-6) {
+      EXPECT_TRUE(solver->step(5).isOk());
+      worst = std::max(worst, solver->energy().balance_error);
+    }
+    EXPECT_EQ(solver->brokenBonds(), 0u);
+    EXPECT_GT(solver->energy().elastic, 0);
+    return worst;
+  };
+  const double coarse = worstError(0.7), fine = worstError(0.35);
+  std::cout << "worst energy balance error: " << coarse << " at safety 0.7, " << fine << " at 0.35\n";
+  EXPECT_LT(fine, 0.01);
+  EXPECT_GT(coarse / fine, 2.5); // second order would give 4
+}
+
+TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
+  auto run = [](int threads) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+    const double h = 5e-4;
+    MaterialPoints pts = block(10, h);
+    BondOptions o;
+    o.horizon = 3 * h;
+    o.seed = 5;
+    auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200);
+    // One half flies off the other fast enough to tear the bonds between them.
+    auto v = solver->velocities();
+    for (std::size_t i = 0; i < v.size(); ++i)
+      if (solver->referencePositions()[i].x() > 5 * h) v[i] = Vec3(20, 0, 0);
+    EXPECT_TRUE(solver->step(60).isOk());
+    EXPECT_GT(solver->brokenBonds(), 0u);
+    return std::make_pair(solver->stateHash(), solver->brokenBonds());
+  };
+  EXPECT_EQ(run(1), run(2));
+}
