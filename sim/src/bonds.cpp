@@ -75,6 +75,39 @@ Result<MaterialPoints> latticeInSphere(const Vec3& center, double radius, double
   return p;
 }
 
+Result<MaterialPoints> latticeInCylinder(int axis, double ca, double cb, double radius, double lo, double hi,
+                                         double h) {
+  if (axis < 0 || axis > 2) return {ErrorCode::InvalidArgument, "cylinder axis must be 0, 1 or 2"};
+  if (!(h > 0) || !(radius > 0) || !(hi >= lo) || !std::isfinite(radius + lo + hi + h))
+    return {ErrorCode::InvalidArgument, "cylinder lattice needs h > 0, radius > 0 and lo <= hi"};
+  const int a = (axis + 1) % 3, b = (axis + 2) % 3;
+  const int u = std::min(a, b), w = std::max(a, b); // the two other axes, in increasing order
+  const double eps = 1e-9 * h;
+  const auto lo_i = std::int64_t(std::ceil((lo - eps) / h)), hi_i = std::int64_t(std::floor((hi + eps) / h));
+  const auto u_lo = std::int64_t(std::ceil((ca - radius - eps) / h)),
+             u_hi = std::int64_t(std::floor((ca + radius + eps) / h));
+  const auto w_lo = std::int64_t(std::ceil((cb - radius - eps) / h)),
+             w_hi = std::int64_t(std::floor((cb + radius + eps) / h));
+  if (double(hi_i - lo_i + 1) * double(u_hi - u_lo + 1) * double(w_hi - w_lo + 1) > double(1u << 31))
+    return {ErrorCode::InvalidArgument, "cylinder lattice would exceed 2^31 points"};
+  MaterialPoints p;
+  p.spacing = h;
+  for (std::int64_t i = u_lo; i <= u_hi; ++i)
+    for (std::int64_t j = lo_i; j <= hi_i; ++j)
+      for (std::int64_t k = w_lo; k <= w_hi; ++k) {
+        const double du = double(i) * h - ca, dw = double(k) * h - cb;
+        if (du * du + dw * dw > radius * radius + 2 * eps * radius) continue;
+        Vec3 q;
+        q[u] = double(i) * h;
+        q[axis] = double(j) * h;
+        q[w] = double(k) * h;
+        p.position.push_back(q);
+      }
+  p.volume.assign(p.position.size(), h * h * h);
+  p.fragment.assign(p.position.size(), 0);
+  return p;
+}
+
 Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) {
   if (!(o.horizon > 0) || !std::isfinite(o.horizon)) return {ErrorCode::InvalidArgument, "horizon must be positive"};
   const std::size_t n = pts.size();
@@ -147,7 +180,7 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
       const bool fixed = o.unbreakable_within_fragment && pts.fragment[i] == pts.fragment[j];
       net.s0_scale[at] = fixed ? std::numeric_limits<float>::infinity()
                                : float(std::max(0.0, 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j)));
-      bond_volume += partialVolume((pts.position[j] - pts.position[i]).norm(), o.horizon, pts.spacing) * pts.volume[j];
+      bond_volume += pts.volume[j];
       ++at;
     }
     net.initial_bond_volume[i] = bond_volume;

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <unordered_map>
 
 namespace cleave::sim {
 
@@ -62,7 +63,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.warnings_.push_back(std::string(text) + "; clamped to the stable step");
     s.options_.time_step = s.stable_dt_;
   }
-  s.computeForces();
+  s.f_ext_.assign(n, Vec3::Zero());
+  s.computeForces(false);
   return s;
 }
 
@@ -74,54 +76,122 @@ double PdSolver::timeStep() const {
   return dt;
 }
 
-void PdSolver::computeForces() {
+// Bond forces from the intact bonds at the current positions, then (when asked) the breaking check
+// against each point's critical stretch of the previous step, then the new critical stretches: the
+// order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks.
+void PdSolver::computeForces(bool break_bonds) {
   const double c = pmb_.micromodulus;
-  forPoints(x_.size(), [&](std::size_t i) {
+  const std::size_t n = x_.size();
+  std::vector<double> released(n, 0);
+  std::vector<std::size_t> count(n, 0);
+  forPoints(n, [&](std::size_t i) {
     Vec3 f = Vec3::Zero();
     double s_min = std::numeric_limits<double>::infinity();
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      if (bonds_.s0_scale[e] < 0) continue;
+      const float scale = bonds_.s0_scale[e];
+      if (scale < 0) continue;
       const std::uint32_t j = bonds_.neighbour[e];
       const double r0 = (points_.position[j] - points_.position[i]).norm();
       const Vec3 d = x_[j] - x_[i];
       const double r = d.norm();
-      if (!(r > 0)) continue;
       const double s = (r - r0) / r0;
+      const double lambda = partialVolume(r0, bonds_.horizon, bonds_.spacing);
+      if (r > 0) f += (c * s * lambda * points_.volume[j] * points_.volume[i] / r) * d;
       s_min = std::min(s_min, s);
-      f += (c * s * partialVolume(r0, bonds_.horizon, bonds_.spacing) * points_.volume[j] * points_.volume[i] / r) * d;
-    }
-    a_[i] = f / mass_[i] + options_.gravity;
-    s_min_[i] = std::isfinite(s_min) ? s_min : 0;
-  });
-  // Critical stretch per point for the next breaking check.
-  const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
-  forPoints(x_.size(), [&](std::size_t i) {
-    s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, s_min_[i])
-                                                            : s00 - alpha * s_min_[i];
-  });
-}
-
-void PdSolver::breakBonds() {
-  const double c = pmb_.micromodulus;
-  std::vector<double> released(x_.size(), 0);
-  std::vector<std::size_t> count(x_.size(), 0);
-  forPoints(x_.size(), [&](std::size_t i) {
-    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      const float scale = bonds_.s0_scale[e];
-      if (scale < 0 || std::isinf(scale)) continue;
-      const std::uint32_t j = bonds_.neighbour[e];
-      const double r0 = (points_.position[j] - points_.position[i]).norm();
-      const double s = ((x_[j] - x_[i]).norm() - r0) / r0;
-      // The same test from both ends: symmetric in i and j.
-      if (s > double(scale) * std::min(s0_[i], s0_[j])) {
+      // The same test from both ends (s, the draw and min(s0_i, s0_j) are symmetric).
+      if (break_bonds && !std::isinf(scale) && s > double(scale) * std::min(s0_[i], s0_[j])) {
         bonds_.s0_scale[e] = -1;
-        const double lambda = partialVolume(r0, bonds_.horizon, bonds_.spacing);
         released[i] += 0.25 * c * lambda * s * s * r0 * points_.volume[i] * points_.volume[j];
         ++count[i];
       }
     }
+    a_[i] = f;
+    s_min_[i] = std::isfinite(s_min) ? s_min : 0;
   });
-  for (std::size_t i = 0; i < x_.size(); ++i) released_ += released[i], broken_ += count[i];
+  for (std::size_t i = 0; i < n; ++i) released_ += released[i], broken_ += count[i];
+  const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
+  forPoints(n, [&](std::size_t i) {
+    s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, s_min_[i])
+                                                            : s00 - alpha * s_min_[i];
+  });
+  if (options_.contact) contactForces();
+  // Indenters at the current time, and gravity.
+  const double t = time_;
+  forPoints(n, [&](std::size_t i) {
+    Vec3 fe = mass_[i] * options_.gravity;
+    for (const Indenter& ind : options_.indenters) {
+      const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
+      const double r = d.norm();
+      if (r < ind.radius && r > 0) {
+        const double dr = ind.radius - r;
+        fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
+      }
+    }
+    f_ext_[i] = fe;
+    a_[i] = (a_[i] + fe) / mass_[i];
+  });
+}
+
+// Pairs nearer than min(0.9 r0, 1.35 h), found on a grid of cell 1.35 h at the current positions.
+void PdSolver::contactForces() {
+  const std::size_t n = x_.size();
+  const double h = points_.spacing, reach = 1.35 * h, c = pmb_.micromodulus;
+  if (!(h > 0) || n < 2) return;
+  mesh::Aabb box;
+  for (const Vec3& p : x_) box.extend(p);
+  const Vec3 ext = box.extent();
+  const std::int64_t gx = std::int64_t(ext.x() / reach) + 1, gy = std::int64_t(ext.y() / reach) + 1,
+                     gz = std::int64_t(ext.z() / reach) + 1;
+  auto cellOf = [&](const Vec3& p) {
+    const Vec3 q = (p - box.min) / reach;
+    return std::array<std::int64_t, 3>{std::min(gx - 1, std::int64_t(q.x())), std::min(gy - 1, std::int64_t(q.y())),
+                                       std::min(gz - 1, std::int64_t(q.z()))};
+  };
+  auto key = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return (x * gy + y) * gz + z; };
+  std::vector<std::pair<std::int64_t, std::uint32_t>> order(n);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const auto cc = cellOf(x_[i]);
+    order[i] = {key(cc[0], cc[1], cc[2]), i};
+  }
+  std::sort(order.begin(), order.end());
+  std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges;
+  for (std::uint32_t k = 0; k < n;) {
+    std::uint32_t e = k;
+    while (e < n && order[e].first == order[k].first) ++e;
+    ranges[order[k].first] = {k, e};
+    k = e;
+  }
+  const double delta = bonds_.horizon;
+  forPoints(n, [&](std::size_t i) {
+    const auto cc = cellOf(x_[i]);
+    Vec3 f = Vec3::Zero();
+    for (std::int64_t dx = -1; dx <= 1; ++dx)
+      for (std::int64_t dy = -1; dy <= 1; ++dy)
+        for (std::int64_t dz = -1; dz <= 1; ++dz) {
+          const std::int64_t X = cc[0] + dx, Y = cc[1] + dy, Z = cc[2] + dz;
+          if (X < 0 || Y < 0 || Z < 0 || X >= gx || Y >= gy || Z >= gz) continue;
+          auto it = ranges.find(key(X, Y, Z));
+          if (it == ranges.end()) continue;
+          for (std::uint32_t k = it->second.first; k < it->second.second; ++k) {
+            const std::uint32_t j = order[k].second;
+            if (j == i) continue;
+            const Vec3 d = x_[i] - x_[j];
+            const double r = d.norm();
+            if (r >= reach) continue;
+            const double r0 = (points_.position[i] - points_.position[j]).norm();
+            const double dij = std::min(0.9 * r0, reach);
+            if (r >= dij || !(r > 0)) continue;
+            if (!options_.contact_bonded_pairs) {
+              const auto* row = &bonds_.neighbour[bonds_.offset[i]];
+              const auto len = bonds_.offset[i + 1] - bonds_.offset[i];
+              const auto at = std::lower_bound(row, row + len, j) - row;
+              if (at < std::ptrdiff_t(len) && row[at] == j && bonds_.s0_scale[bonds_.offset[i] + at] >= 0) continue;
+            }
+            f += (15.0 * c * points_.volume[j] * points_.volume[i] * (dij - r) / (delta * r)) * d;
+          }
+        }
+    a_[i] += f;
+  });
 }
 
 Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
@@ -129,25 +199,24 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     // The reference of the energy balance: the state the caller set up (velocities included).
     double kinetic = 0;
     for (std::size_t i = 0; i < x_.size(); ++i) kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
-    initial_energy_ = kinetic + elasticEnergy();
+    initial_energy_ = kinetic + elasticEnergy() + contactEnergy();
   }
   for (std::size_t k = 0; k < n; ++k) {
     if (progress && !progress(k, n)) return Status::ok();
     const double dt = timeStep();
-    // Gravity's work over the drift: m g · Δx, exact for a constant field.
+    // External forces' work over the drift (gravity exactly, indenters to first order).
     std::vector<double> work(x_.size(), 0);
     forPoints(x_.size(), [&](std::size_t i) {
       v_[i] += 0.5 * dt * a_[i];
       const Vec3 dx = dt * v_[i];
       x_[i] += dx;
-      work[i] = mass_[i] * options_.gravity.dot(dx);
+      work[i] = f_ext_[i].dot(dx);
     });
     for (double w : work) external_work_ += w;
-    breakBonds();
-    computeForces();
-    forPoints(x_.size(), [&](std::size_t i) { v_[i] += 0.5 * dt * a_[i]; });
     time_ += dt;
     ++steps_;
+    computeForces(true);
+    forPoints(x_.size(), [&](std::size_t i) { v_[i] += 0.5 * dt * a_[i]; });
     for (const Vec3& p : x_)
       if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
   }
@@ -174,13 +243,32 @@ double PdSolver::elasticEnergy() const {
   return total;
 }
 
+double PdSolver::contactEnergy() const {
+  if (!options_.contact) return 0;
+  // ½ · 15 c V_i V_j (d − r)² / (2δ) per directed pair: the potential whose gradient is the contact force.
+  // Brute force over bonded neighbours and near pairs is O(N²) in the worst case; use the bonds' rows,
+  // which hold every pair within the horizon at rest, plus nothing else (an estimate once points travel).
+  const double h = points_.spacing, reach = 1.35 * h, c = pmb_.micromodulus, delta = bonds_.horizon;
+  double total = 0;
+  for (std::size_t i = 0; i < x_.size(); ++i)
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      const std::uint32_t j = bonds_.neighbour[e];
+      const double r = (x_[i] - x_[j]).norm();
+      const double dij = std::min(0.9 * (points_.position[i] - points_.position[j]).norm(), reach);
+      if (r < dij)
+        total += 0.5 * 15.0 * c * points_.volume[i] * points_.volume[j] * (dij - r) * (dij - r) / (2 * delta);
+    }
+  return total;
+}
+
 EnergyAccount PdSolver::energy() const {
   EnergyAccount e;
   for (std::size_t i = 0; i < x_.size(); ++i) e.kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
   e.elastic = elasticEnergy();
+  e.contact = contactEnergy();
   e.released = released_;
   e.external_work = external_work_;
-  const double now = e.kinetic + e.elastic + e.released - e.external_work;
+  const double now = e.kinetic + e.elastic + e.contact + e.released - e.external_work;
   const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic, 1e-300});
   e.balance_error = std::abs(now - initial_energy_) / scale;
   return e;
@@ -193,8 +281,7 @@ std::vector<double> PdSolver::damage() const {
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
       if (bonds_.s0_scale[e] < 0) continue;
       const std::uint32_t j = bonds_.neighbour[e];
-      intact += partialVolume((points_.position[j] - points_.position[i]).norm(), bonds_.horizon, bonds_.spacing) *
-                points_.volume[j];
+      intact += points_.volume[j];
     }
     const double total = bonds_.initial_bond_volume[i];
     d[i] = total > 0 ? 1.0 - intact / total : 0.0;

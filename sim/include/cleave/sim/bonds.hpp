@@ -36,12 +36,19 @@ Result<MaterialPoints> latticeInBox(const Vec3& min, const Vec3& max, double h);
 /// The lattice points of latticeInBox(center ± radius) inside a sphere.
 Result<MaterialPoints> latticeInSphere(const Vec3& center, double radius, double h);
 
+/// LAMMPS's `lattice sc h` + `region cylinder` + `create_atoms`: points at integer multiples of h
+/// (the lattice is anchored at the origin) with |(p − centre) ⊥ axis| <= radius and lo <= p[axis] <= hi,
+/// both inclusive (up to 1e-9 of h), each of volume h³. `axis` is 0, 1 or 2; `centre` gives the two
+/// other coordinates in increasing axis order.
+Result<MaterialPoints> latticeInCylinder(int axis, double centre_a, double centre_b, double radius, double lo,
+                                         double hi, double h);
+
 /// The bond network.
 struct BondNetwork {
   std::vector<std::uint32_t> offset;       ///< size points + 1: row p is [offset[p], offset[p+1])
   std::vector<std::uint32_t> neighbour;    ///< the other end of each directed entry
   std::vector<float> s0_scale;             ///< per directed entry; < 0 broken, +inf unbreakable
-  std::vector<double> initial_bond_volume; ///< per point: Σ partial-volume × V_j over its bonds (m³)
+  std::vector<double> initial_bond_volume; ///< per point: Σ V_j over its bonds (m³), LAMMPS's vinter
   double horizon = 0;                      ///< δ, m
   double spacing = 0;                      ///< h, m
   std::size_t bonds() const { return neighbour.size() / 2; }

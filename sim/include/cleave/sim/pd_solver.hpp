@@ -17,6 +17,15 @@ enum class Strengthening {
   Lammps, ///< s0' = s00 − α·s_min, no clamp (LAMMPS pair peri/pmb)
 };
 
+/// A kinematic sphere that pushes points out with LAMMPS's `fix indent` law: force K (R − r)² (times
+/// the point's volume: LAMMPS's peri atoms carry force densities) along the radius, for r < R.
+struct Indenter {
+  Vec3 center = Vec3::Zero();   ///< m, at time 0
+  Vec3 velocity = Vec3::Zero(); ///< m/s, constant
+  double radius = 0;            ///< m
+  double stiffness = 0;         ///< K, N/m⁵ (force density per length²)
+};
+
 struct SolverOptions {
   double safety = 0.7;            ///< fraction of the stable step (MISSION.md's formula)
   double max_move_fraction = 0.1; ///< no point moves more than this × h in one step
@@ -25,11 +34,16 @@ struct SolverOptions {
   Strengthening strengthening = Strengthening::Paper;
   double alpha = 0.25;         ///< α of the strengthening
   Vec3 gravity = Vec3::Zero(); ///< m/s²
+  /// Short-range repulsion (LAMMPS pair peri/pmb): two points nearer than d = min(0.9 r0, 1.35 h)
+  /// (r0 their reference distance) push apart with force density 15 c V_j (d − r) / δ.
+  bool contact = true;
+  bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
+  std::vector<Indenter> indenters;
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released − W_ext − E_0| / max(E_0, W_ext, tiny).
 struct EnergyAccount {
-  double kinetic = 0, elastic = 0, released = 0, external_work = 0, balance_error = 0;
+  double kinetic = 0, elastic = 0, contact = 0, released = 0, external_work = 0, balance_error = 0;
 };
 
 class PdSolver {
@@ -56,7 +70,7 @@ public:
   std::span<Vec3> velocities() { return v_; }
   std::span<const Vec3> velocities() const { return v_; }
   std::span<const Vec3> referencePositions() const { return points_.position; }
-  /// Per point: 1 − intact bond volume / initial bond volume (LAMMPS's damage/atom).
+  /// Per point: 1 − Σ intact V_j / Σ initial V_j over its bonds (LAMMPS's damage/atom).
   std::vector<double> damage() const;
   std::size_t brokenBonds() const { return broken_ / 2; }
   const BondNetwork& bonds() const { return bonds_; }
@@ -67,16 +81,17 @@ public:
 
 private:
   PdSolver() = default;
-  void computeForces();
-  void breakBonds();
+  void computeForces(bool break_bonds);
+  void contactForces();
   double elasticEnergy() const;
+  double contactEnergy() const;
 
   MaterialPoints points_;
   BondNetwork bonds_;
   PmbConstants pmb_;
   double density_ = 0;
   SolverOptions options_;
-  std::vector<Vec3> x_, v_, a_;
+  std::vector<Vec3> x_, v_, a_, f_ext_;
   std::vector<double> mass_, s0_, s_min_;
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
