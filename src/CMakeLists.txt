@@ -1,10 +1,10 @@
 # cleave::cleave: the pipeline API (scene in, result out), reports; and the cleave CLI.
-add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatter_job.cpp)
+add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatter_job.cpp lib/pd_job.cpp)
 add_library(cleave::cleave ALIAS cleave_cleave)
 set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cleave)
 target_include_directories(cleave_cleave PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(cleave_cleave PUBLIC cleave::sim PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(cleave_cleave PUBLIC cleave::sim PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 install(TARGETS cleave_cleave EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 

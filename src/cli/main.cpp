@@ -2,6 +2,7 @@
 //
 // Exit codes: 0 success, 1 bad input (the file named in the one-line error), 2 bad usage.
 #include <cleave/inspect.hpp>
+#include <cleave/pd_job.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
@@ -302,6 +303,13 @@ int main(int argc, char** argv) {
   shc->add_option("--threads", sh_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   (void)pieces_opt;
 
+  std::string pd_scene, pd_json;
+  int pd_threads = 0;
+  CLI::App* pdc = app.add_subcommand("pd", "Run a peridynamics-only scene (JSON), e.g. data/scenes/lammps-peri-pmb.json");
+  pdc->add_option("SCENE", pd_scene, "scene file")->required();
+  pdc->add_option("--threads", pd_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  pdc->add_option("--json", pd_json, "write the report as JSON to this file ('-' for standard output)");
+
   std::string demo_out = "demo-out";
   CLI::App* demo = app.add_subcommand("demo", "Run the built-in demonstration on real corpus meshes");
   demo->add_option("--out", demo_out, "output folder")->capture_default_str();
@@ -318,6 +326,24 @@ int main(int argc, char** argv) {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
     if (*demo) return runDemo(demo_out);
     if (*ls) return runLevelSet(ls_mesh, ls_voxel, ls_resolution, ls_out, ls_json, ls_no_repair);
+    if (*pdc) {
+      auto r = cleave::runPdScene(pd_scene, pd_threads);
+      if (!r) return fail(r.status().message(), r.status().code() == cleave::ErrorCode::InvalidArgument ? kExitUsage
+                                                                                                         : kExitBadInput);
+      if (!pd_json.empty())
+        if (auto s = writeText(pd_json, r->report_json); !s) return fail(s.message());
+      if (pd_json != "-") {
+        const auto j = nlohmann::json::parse(r->report_json);
+        std::cout << pd_scene << ": " << j["points"] << " points, " << j["bonds"] << " bonds ("
+                  << j["bytes_per_bond"] << " bytes each), " << j["steps"] << " steps of " << j["time_step"]
+                  << " s (stable " << j["stable_time_step"] << " s)\n  broken bonds " << j["broken_bonds"]
+                  << ", wall " << j["wall_seconds"] << " s, " << j["bond_updates_per_second"]
+                  << " bond updates/s, energy balance error " << j["energy"]["balance_error"] << "\n  mean damage";
+        for (const auto& d : j["mean_damage"]) std::cout << " " << d[0] << ":" << d[1];
+        std::cout << "\n";
+      }
+      return 0;
+    }
     if (*shc) {
       std::vector<double> v;
       sh.mesh = sh_mesh;

@@ -209,3 +209,47 @@ TEST(Cli, ShatterWritesFragmentsAndTheReport) {
   EXPECT_NEAR(d["impact"]["normal_speed"].get<double>(), std::sqrt(2 * 9.81 * 10), 1e-9);
   EXPECT_FALSE(d["count_law"].is_null());
 }
+
+TEST(Cli, PdRunsASceneAndNamesTheJsonPathOfEveryProblem) {
+  const fs::path dir = test::scratch("cli_pd");
+  auto scene = nlohmann::json::parse(test::readText(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/lammps-peri-pmb.json"));
+  scene["steps"] = 200;
+  test::writeText(dir / "short.json", scene.dump());
+  const CliRun r = cleaveCli("pd " + quoted(dir / "short.json") + " --json " + quoted(dir / "pd.json"), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(test::readText(dir / "pd.json"));
+  for (const char* key : {"steps", "bonds", "broken_bonds", "wall_seconds", "mean_damage", "energy", "time_step"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_EQ(j["points"].get<int>(), 3487);
+  EXPECT_EQ(j["steps"].get<int>(), 200);
+  ASSERT_EQ(j["mean_damage"].size(), 2u);
+  EXPECT_EQ(j["mean_damage"][1][0].get<int>(), 200);
+  EXPECT_GT(j["mean_damage"][1][1].get<double>(), j["mean_damage"][0][1].get<double>());
+  EXPECT_DOUBLE_EQ(j["bytes_per_bond"].get<double>(), 16.0);
+  // Every bad scene: exit 2, one line with the JSON path.
+  auto expectRefused = [&](nlohmann::json bad, const std::string& path) {
+    test::writeText(dir / "bad.json", bad.dump());
+    const CliRun b = cleaveCli("pd " + quoted(dir / "bad.json"), dir);
+    EXPECT_EQ(b.exit_code, 2) << path;
+    EXPECT_NE(b.err.find("bad.json: " + path), std::string::npos) << b.err;
+    EXPECT_EQ(std::count(b.err.begin(), b.err.end(), '\n'), 1) << b.err;
+  };
+  auto unknown = scene;
+  unknown["material"]["colour"] = "red";
+  expectRefused(unknown, "/material/colour: unknown key");
+  auto radius = scene;
+  radius["indenters"][0]["radius"] = -1;
+  expectRefused(radius, "/indenters/0/radius: must be positive");
+  auto type = scene;
+  type["steps"] = "many";
+  expectRefused(type, "/steps: must be a number");
+  auto step = scene;
+  step["time_step"] = 1e-6; // far above the stable step
+  test::writeText(dir / "fast.json", step.dump());
+  const CliRun f = cleaveCli("pd " + quoted(dir / "fast.json"), dir);
+  EXPECT_EQ(f.exit_code, 2);
+  EXPECT_NE(f.err.find("stable step"), std::string::npos) << f.err;
+  const CliRun missing = cleaveCli("pd " + quoted(dir / "none.json"), dir);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("none.json"), std::string::npos);
+}

@@ -1,0 +1,249 @@
+#include <cleave/pd_job.hpp>
+#include <cleave/sim/pd_solver.hpp>
+
+#include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
+
+#include <chrono>
+#include <fstream>
+#include <optional>
+#include <set>
+
+namespace cleave {
+
+namespace {
+
+using nlohmann::json;
+
+// Reads typed values out of a JSON object, collecting the first problem with its JSON path.
+class Reader {
+public:
+  explicit Reader(std::string file) : file_(std::move(file)) {}
+  bool failed() const { return !error_.empty(); }
+  const std::string& error() const { return error_; }
+  void fail(const std::string& path, const std::string& what) {
+    if (error_.empty()) error_ = file_ + ": " + path + ": " + what;
+  }
+  void allow(const json& obj, const std::string& path, std::set<std::string> keys) {
+    if (!obj.is_object()) return fail(path, "must be an object");
+    for (const auto& [k, v] : obj.items())
+      if (!keys.count(k)) fail(path + "/" + k, "unknown key");
+  }
+  double number(const json& obj, const std::string& path, const char* key, std::optional<double> fallback = {}) {
+    if (!obj.contains(key)) {
+      if (fallback) return *fallback;
+      fail(path + "/" + key, "missing");
+      return 0;
+    }
+    const json& v = obj[key];
+    if (!v.is_number()) {
+      fail(path + "/" + key, "must be a number");
+      return 0;
+    }
+    const double x = v.get<double>();
+    if (!std::isfinite(x)) fail(path + "/" + key, "must be finite");
+    return x;
+  }
+  double positive(const json& obj, const std::string& path, const char* key, std::optional<double> fallback = {}) {
+    const double x = number(obj, path, key, fallback);
+    if (!failed() && !(x > 0)) fail(path + "/" + key, "must be positive");
+    return x;
+  }
+  sim::Vec3 vec(const json& obj, const std::string& path, const char* key, std::optional<sim::Vec3> fallback = {}) {
+    if (!obj.contains(key)) {
+      if (fallback) return *fallback;
+      fail(path + "/" + key, "missing");
+      return sim::Vec3::Zero();
+    }
+    const json& v = obj[key];
+    if (!v.is_array() || v.size() != 3) {
+      fail(path + "/" + key, "must be [x, y, z]");
+      return sim::Vec3::Zero();
+    }
+    sim::Vec3 out;
+    for (int i = 0; i < 3; ++i) {
+      if (!v[i].is_number() || !std::isfinite(v[i].get<double>())) {
+        fail(path + "/" + key + "/" + std::to_string(i), "must be a finite number");
+        return sim::Vec3::Zero();
+      }
+      out[i] = v[i].get<double>();
+    }
+    return out;
+  }
+  std::string text(const json& obj, const std::string& path, const char* key, std::set<std::string> choices,
+                   std::optional<std::string> fallback = {}) {
+    if (!obj.contains(key)) {
+      if (fallback) return *fallback;
+      fail(path + "/" + key, "missing");
+      return {};
+    }
+    if (!obj[key].is_string()) {
+      fail(path + "/" + key, "must be a string");
+      return {};
+    }
+    const std::string s = obj[key].get<std::string>();
+    if (!choices.empty() && !choices.count(s)) fail(path + "/" + key, "unknown value '" + s + "'");
+    return s;
+  }
+
+private:
+  std::string file_, error_;
+};
+
+} // namespace
+
+Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) {
+  const std::string file = scene.string();
+  std::ifstream in(scene);
+  if (!in) return {ErrorCode::NotFound, file + ": cannot open the scene"};
+  json j;
+  try {
+    j = json::parse(in);
+  } catch (const json::exception& e) {
+    return {ErrorCode::ParseError, file + ": not valid JSON: " + e.what()};
+  }
+  Reader r(file);
+  r.allow(j, "", {"description", "points", "material", "indenters", "gravity", "time_step", "safety", "steps",
+                  "report_every"});
+  if (!j.contains("points")) r.fail("/points", "missing");
+  if (!j.contains("material")) r.fail("/material", "missing");
+  if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+
+  // Points.
+  const json& jp = j["points"];
+  r.allow(jp, "/points", {"lattice", "axis", "center", "radius", "lo", "hi", "min", "max", "spacing", "point_volume"});
+  const std::string lattice = r.text(jp, "/points", "lattice", {"cylinder", "box", "sphere"});
+  const double h = r.positive(jp, "/points", "spacing");
+  if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+  Result<sim::MaterialPoints> pts{ErrorCode::InvalidArgument, "no lattice"};
+  if (lattice == "cylinder") {
+    const std::string axis = r.text(jp, "/points", "axis", {"x", "y", "z"});
+    const json& c = jp.contains("center") ? jp["center"] : json();
+    if (!c.is_array() || c.size() != 2 || !c[0].is_number() || !c[1].is_number()) r.fail("/points/center", "must be [a, b]");
+    const double radius = r.positive(jp, "/points", "radius");
+    const double lo = r.number(jp, "/points", "lo"), hi = r.number(jp, "/points", "hi");
+    if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    pts = sim::latticeInCylinder(axis == "x" ? 0 : axis == "y" ? 1 : 2, c[0].get<double>(), c[1].get<double>(), radius,
+                                 lo, hi, h);
+  } else if (lattice == "box") {
+    const sim::Vec3 lo = r.vec(jp, "/points", "min"), hi = r.vec(jp, "/points", "max");
+    if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    pts = sim::latticeInBox(lo, hi, h);
+  } else {
+    const sim::Vec3 c = r.vec(jp, "/points", "center");
+    const double radius = r.positive(jp, "/points", "radius");
+    if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    pts = sim::latticeInSphere(c, radius, h);
+  }
+  if (!pts) return {pts.status().code(), file + ": /points: " + pts.status().message()};
+  const double point_volume = r.positive(jp, "/points", "point_volume", h * h * h);
+  for (double& v : pts->volume) v = point_volume;
+
+  // Material.
+  const json& jm = j["material"];
+  r.allow(jm, "/material", {"preset", "horizon_factor", "micromodulus", "horizon", "critical_stretch", "density",
+                            "alpha", "strengthening", "spread", "seed"});
+  sim::PmbConstants pmb;
+  double density = 0;
+  if (jm.contains("preset")) {
+    const std::string name = r.text(jm, "/material", "preset", {});
+    auto m = sim::materialPreset(name);
+    if (!m) return {ErrorCode::InvalidArgument, file + ": /material/preset: " + m.status().message()};
+    const double factor = r.positive(jm, "/material", "horizon_factor", m->horizon_factor);
+    if (!r.failed() && (factor < 2 || factor > 6)) r.fail("/material/horizon_factor", "must be in [2, 6]");
+    if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    auto c = sim::pmbConstants(m->bulk_modulus, m->fracture_energy, factor * h);
+    if (!c) return {ErrorCode::InvalidArgument, file + ": /material: " + c.status().message()};
+    pmb = *c;
+    density = r.positive(jm, "/material", "density", m->density);
+  } else {
+    pmb.micromodulus = r.positive(jm, "/material", "micromodulus");
+    pmb.horizon = r.positive(jm, "/material", "horizon");
+    pmb.critical_stretch = r.positive(jm, "/material", "critical_stretch");
+    density = r.positive(jm, "/material", "density");
+  }
+  sim::SolverOptions so;
+  so.alpha = r.number(jm, "/material", "alpha", 0.25);
+  so.strengthening = r.text(jm, "/material", "strengthening", {"paper", "lammps"}, std::string("paper")) == "lammps"
+                         ? sim::Strengthening::Lammps
+                         : sim::Strengthening::Paper;
+  sim::BondOptions bo;
+  bo.horizon = pmb.horizon;
+  bo.spread = r.number(jm, "/material", "spread", 0.02);
+  if (!r.failed() && (bo.spread < 0 || bo.spread >= 0.5)) r.fail("/material/spread", "must be in [0, 0.5)");
+  bo.seed = std::uint64_t(r.number(jm, "/material", "seed", 1));
+
+  // Indenters, gravity, time.
+  if (j.contains("indenters")) {
+    if (!j["indenters"].is_array()) r.fail("/indenters", "must be a list");
+    else
+      for (std::size_t k = 0; k < j["indenters"].size(); ++k) {
+        const json& ji = j["indenters"][k];
+        const std::string path = "/indenters/" + std::to_string(k);
+        r.allow(ji, path, {"center", "velocity", "radius", "stiffness"});
+        sim::Indenter ind;
+        ind.center = r.vec(ji, path, "center");
+        ind.velocity = r.vec(ji, path, "velocity", sim::Vec3::Zero());
+        ind.radius = r.positive(ji, path, "radius");
+        ind.stiffness = r.positive(ji, path, "stiffness");
+        so.indenters.push_back(ind);
+      }
+  }
+  so.gravity = r.vec(j, "", "gravity", sim::Vec3::Zero());
+  so.time_step = r.number(j, "", "time_step", 0.0);
+  if (!r.failed() && so.time_step < 0) r.fail("/time_step", "must be >= 0");
+  so.safety = r.positive(j, "", "safety", 0.7);
+  if (!r.failed() && so.safety > 1) r.fail("/safety", "must be <= 1");
+  const double steps = r.positive(j, "", "steps");
+  const double every = r.positive(j, "", "report_every", 100);
+  if (!r.failed() && steps > 1e8) r.fail("/steps", "more than 1e8 steps");
+  if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+
+  std::optional<tbb::global_control> limit;
+  if (threads > 0) limit.emplace(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+  const auto start = std::chrono::steady_clock::now();
+  auto bonds = sim::buildBonds(*pts, bo);
+  if (!bonds) return {bonds.status().code(), file + ": " + bonds.status().message()};
+  const std::size_t bond_count = bonds->bonds();
+  const double bytes = bonds->bytesPerBond();
+  const std::size_t points = pts->size();
+  auto solver = sim::PdSolver::create(std::move(pts).value(), std::move(bonds).value(), pmb, density, so);
+  if (!solver) return {solver.status().code(), file + ": " + solver.status().message()};
+  json damage = json::array();
+  const std::size_t total = std::size_t(steps), block = std::max<std::size_t>(1, std::size_t(every));
+  while (solver->steps() < total) {
+    const std::size_t n = std::min(block - solver->steps() % block, total - solver->steps());
+    if (auto s = solver->step(n); !s) return {s.code(), file + ": " + s.message()};
+    if (solver->steps() % block == 0 || solver->steps() == total) {
+      const auto d = solver->damage();
+      double mean = 0;
+      for (double x : d) mean += x;
+      damage.push_back({solver->steps(), d.empty() ? 0.0 : mean / double(d.size())});
+    }
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const auto e = solver->energy();
+  json report = {{"scene", file},
+                 {"points", points},
+                 {"bonds", bond_count},
+                 {"bytes_per_bond", bytes},
+                 {"steps", solver->steps()},
+                 {"time_step", solver->timeStep()},
+                 {"stable_time_step", solver->stableTimeStep()},
+                 {"simulated_seconds", solver->time()},
+                 {"broken_bonds", solver->brokenBonds()},
+                 {"wall_seconds", wall},
+                 {"bond_updates_per_second", wall > 0 ? double(bond_count) * double(solver->steps()) / wall : 0.0},
+                 {"mean_damage", damage},
+                 {"energy",
+                  {{"kinetic", e.kinetic},
+                   {"elastic", e.elastic},
+                   {"contact", e.contact},
+                   {"released", e.released},
+                   {"external_work", e.external_work},
+                   {"balance_error", e.balance_error}}},
+                 {"warnings", solver->warnings()}};
+  return PdRunResult{report.dump(2)};
+}
+
+} // namespace cleave
