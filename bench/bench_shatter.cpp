@@ -79,8 +79,8 @@ void BM_ShatterScaling(benchmark::State& state) {
   const Object& o = sphere(int(state.range(0)));
   runFracture(state, o, std::size_t(state.range(1)));
   // Cost per unit of input size (triangles + pieces): flat across rows means linear scaling.
-  state.counters["us_per_item"] = benchmark::Counter(
-      1e6 * state.counters["voronoi_bsp_clip_s"] / double(o.mesh.triangleCount() + std::size_t(state.range(1))));
+  state.counters["us_per_item"] = benchmark::Counter(1e6 * state.counters["voronoi_bsp_clip_s"] /
+                                                     double(o.mesh.triangleCount() + std::size_t(state.range(1))));
 }
 
 } // namespace

@@ -29,13 +29,6 @@ double pairNormal(std::uint64_t seed, std::uint32_t a, std::uint32_t b) {
 
 } // namespace
 
-double partialVolume(double r, double horizon, double spacing) {
-  if (r > horizon) return 0;
-  const double inner = horizon - 0.5 * spacing;
-  if (r <= inner) return 1;
-  return 1.0 - 0.5 * (r - inner) / (horizon - inner);
-}
-
 double BondNetwork::bytesPerBond() const {
   if (bonds() == 0) return 0;
   return double(neighbour.size() * sizeof(std::uint32_t) + s0_scale.size() * sizeof(float)) / double(bonds());

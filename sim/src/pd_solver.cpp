@@ -161,7 +161,7 @@ void PdSolver::contactForces() {
     ranges[order[k].first] = {k, e};
     k = e;
   }
-  const double delta = bonds_.horizon;
+  const double delta = bonds_.horizon, reach2 = reach * reach;
   forPoints(n, [&](std::size_t i) {
     const auto cc = cellOf(x_[i]);
     Vec3 f = Vec3::Zero();
@@ -176,11 +176,12 @@ void PdSolver::contactForces() {
             const std::uint32_t j = order[k].second;
             if (j == i) continue;
             const Vec3 d = x_[i] - x_[j];
-            const double r = d.norm();
-            if (r >= reach) continue;
+            const double r2 = d.squaredNorm();
+            if (r2 >= reach2) continue;
             const double r0 = (points_.position[i] - points_.position[j]).norm();
             const double dij = std::min(0.9 * r0, reach);
-            if (r >= dij || !(r > 0)) continue;
+            if (r2 >= dij * dij || !(r2 > 0)) continue;
+            const double r = std::sqrt(r2);
             if (!options_.contact_bonded_pairs) {
               const auto* row = &bonds_.neighbour[bonds_.offset[i]];
               const auto len = bonds_.offset[i + 1] - bonds_.offset[i];

@@ -305,7 +305,8 @@ int main(int argc, char** argv) {
 
   std::string pd_scene, pd_json;
   int pd_threads = 0;
-  CLI::App* pdc = app.add_subcommand("pd", "Run a peridynamics-only scene (JSON), e.g. data/scenes/lammps-peri-pmb.json");
+  CLI::App* pdc =
+      app.add_subcommand("pd", "Run a peridynamics-only scene (JSON), e.g. data/scenes/lammps-peri-pmb.json");
   pdc->add_option("SCENE", pd_scene, "scene file")->required();
   pdc->add_option("--threads", pd_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   pdc->add_option("--json", pd_json, "write the report as JSON to this file ('-' for standard output)");
@@ -328,16 +329,17 @@ int main(int argc, char** argv) {
     if (*ls) return runLevelSet(ls_mesh, ls_voxel, ls_resolution, ls_out, ls_json, ls_no_repair);
     if (*pdc) {
       auto r = cleave::runPdScene(pd_scene, pd_threads);
-      if (!r) return fail(r.status().message(), r.status().code() == cleave::ErrorCode::InvalidArgument ? kExitUsage
-                                                                                                         : kExitBadInput);
+      if (!r)
+        return fail(r.status().message(),
+                    r.status().code() == cleave::ErrorCode::InvalidArgument ? kExitUsage : kExitBadInput);
       if (!pd_json.empty())
         if (auto s = writeText(pd_json, r->report_json); !s) return fail(s.message());
       if (pd_json != "-") {
         const auto j = nlohmann::json::parse(r->report_json);
-        std::cout << pd_scene << ": " << j["points"] << " points, " << j["bonds"] << " bonds ("
-                  << j["bytes_per_bond"] << " bytes each), " << j["steps"] << " steps of " << j["time_step"]
-                  << " s (stable " << j["stable_time_step"] << " s)\n  broken bonds " << j["broken_bonds"]
-                  << ", wall " << j["wall_seconds"] << " s, " << j["bond_updates_per_second"]
+        std::cout << pd_scene << ": " << j["points"] << " points, " << j["bonds"] << " bonds (" << j["bytes_per_bond"]
+                  << " bytes each), " << j["steps"] << " steps of " << j["time_step"] << " s (stable "
+                  << j["stable_time_step"] << " s)\n  broken bonds " << j["broken_bonds"] << ", wall "
+                  << j["wall_seconds"] << " s, " << j["bond_updates_per_second"]
                   << " bond updates/s, energy balance error " << j["energy"]["balance_error"] << "\n  mean damage";
         for (const auto& d : j["mean_damage"]) std::cout << " " << d[0] << ":" << d[1];
         std::cout << "\n";

@@ -103,8 +103,9 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
     return {ErrorCode::ParseError, file + ": not valid JSON: " + e.what()};
   }
   Reader r(file);
-  r.allow(j, "", {"description", "points", "material", "indenters", "gravity", "time_step", "safety", "steps",
-                  "report_every"});
+  r.allow(
+      j, "",
+      {"description", "points", "material", "indenters", "gravity", "time_step", "safety", "steps", "report_every"});
   if (!j.contains("points")) r.fail("/points", "missing");
   if (!j.contains("material")) r.fail("/material", "missing");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
@@ -119,12 +120,15 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
   if (lattice == "cylinder") {
     const std::string axis = r.text(jp, "/points", "axis", {"x", "y", "z"});
     const json& c = jp.contains("center") ? jp["center"] : json();
-    if (!c.is_array() || c.size() != 2 || !c[0].is_number() || !c[1].is_number()) r.fail("/points/center", "must be [a, b]");
+    if (!c.is_array() || c.size() != 2 || !c[0].is_number() || !c[1].is_number())
+      r.fail("/points/center", "must be [a, b]");
     const double radius = r.positive(jp, "/points", "radius");
     const double lo = r.number(jp, "/points", "lo"), hi = r.number(jp, "/points", "hi");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    pts = sim::latticeInCylinder(axis == "x" ? 0 : axis == "y" ? 1 : 2, c[0].get<double>(), c[1].get<double>(), radius,
-                                 lo, hi, h);
+    pts = sim::latticeInCylinder(axis == "x"   ? 0
+                                 : axis == "y" ? 1
+                                               : 2,
+                                 c[0].get<double>(), c[1].get<double>(), radius, lo, hi, h);
   } else if (lattice == "box") {
     const sim::Vec3 lo = r.vec(jp, "/points", "min"), hi = r.vec(jp, "/points", "max");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
@@ -141,8 +145,9 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
 
   // Material.
   const json& jm = j["material"];
-  r.allow(jm, "/material", {"preset", "horizon_factor", "micromodulus", "horizon", "critical_stretch", "density",
-                            "alpha", "strengthening", "spread", "seed"});
+  r.allow(jm, "/material",
+          {"preset", "horizon_factor", "micromodulus", "horizon", "critical_stretch", "density", "alpha",
+           "strengthening", "spread", "seed"});
   sim::PmbConstants pmb;
   double density = 0;
   if (jm.contains("preset")) {
@@ -175,7 +180,8 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
 
   // Indenters, gravity, time.
   if (j.contains("indenters")) {
-    if (!j["indenters"].is_array()) r.fail("/indenters", "must be a list");
+    if (!j["indenters"].is_array())
+      r.fail("/indenters", "must be a list");
     else
       for (std::size_t k = 0; k < j["indenters"].size(); ++k) {
         const json& ji = j["indenters"][k];

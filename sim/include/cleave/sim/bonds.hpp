@@ -70,6 +70,11 @@ Result<BondNetwork> buildBonds(const MaterialPoints& points, const BondOptions& 
 
 /// The partial-volume factor of a neighbour at reference distance r (m) for horizon δ and spacing h:
 /// 1 within δ − h/2, falling linearly to 1/2 at δ (and 0 beyond).
-double partialVolume(double r, double horizon, double spacing);
+inline double partialVolume(double r, double horizon, double spacing) {
+  if (r > horizon) return 0;
+  const double inner = horizon - 0.5 * spacing;
+  if (r <= inner) return 1;
+  return 1.0 - 0.5 * (r - inner) / (horizon - inner);
+}
 
 } // namespace cleave::sim
