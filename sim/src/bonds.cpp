@@ -1,11 +1,12 @@
 #include <cleave/sim/bonds.hpp>
 
+#include "point_grid.hpp"
+
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <unordered_map>
 
 namespace cleave::sim {
 
@@ -111,49 +112,14 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
   net.initial_bond_volume.assign(n, 0);
   if (n == 0) return net;
   // Cell grid of cell size δ: neighbours lie in the 27 surrounding cells.
-  mesh::Aabb box;
-  for (const Vec3& p : pts.position) box.extend(p);
-  const double cell = o.horizon;
-  const Vec3 ext = box.extent();
-  const std::int64_t gx = std::int64_t(ext.x() / cell) + 1, gy = std::int64_t(ext.y() / cell) + 1,
-                     gz = std::int64_t(ext.z() / cell) + 1;
-  auto cellOf = [&](const Vec3& p) {
-    const Vec3 q = (p - box.min) / cell;
-    return std::array<std::int64_t, 3>{std::min(gx - 1, std::int64_t(q.x())), std::min(gy - 1, std::int64_t(q.y())),
-                                       std::min(gz - 1, std::int64_t(q.z()))};
-  };
-  auto key = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return (x * gy + y) * gz + z; };
-  // Points sorted by cell (counting sort keyed by linear cell index, stable: deterministic).
-  std::vector<std::pair<std::int64_t, std::uint32_t>> order(n);
-  for (std::uint32_t i = 0; i < n; ++i) {
-    const auto c = cellOf(pts.position[i]);
-    order[i] = {key(c[0], c[1], c[2]), i};
-  }
-  std::sort(order.begin(), order.end());
-  std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges; // cell -> [begin, end)
-  for (std::uint32_t k = 0; k < n;) {
-    std::uint32_t e = k;
-    while (e < n && order[e].first == order[k].first) ++e;
-    ranges[order[k].first] = {k, e};
-    k = e;
-  }
+  const detail::PointGrid grid(pts.position, o.horizon);
   const double d2 = o.horizon * o.horizon;
   std::vector<std::vector<std::uint32_t>> rows(n);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
-    const auto c = cellOf(pts.position[i]);
     auto& row = rows[i];
-    for (std::int64_t dx = -1; dx <= 1; ++dx)
-      for (std::int64_t dy = -1; dy <= 1; ++dy)
-        for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          const std::int64_t x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
-          if (x < 0 || y < 0 || z < 0 || x >= gx || y >= gy || z >= gz) continue;
-          auto it = ranges.find(key(x, y, z));
-          if (it == ranges.end()) continue;
-          for (std::uint32_t k = it->second.first; k < it->second.second; ++k) {
-            const std::uint32_t j = order[k].second;
-            if (j != i && (pts.position[j] - pts.position[i]).squaredNorm() <= d2) row.push_back(j);
-          }
-        }
+    grid.forNear(pts.position[i], [&](std::uint32_t j) {
+      if (j != i && (pts.position[j] - pts.position[i]).squaredNorm() <= d2) row.push_back(j);
+    });
     std::sort(row.begin(), row.end());
   });
   std::size_t total = 0;

@@ -1,5 +1,7 @@
 #include <cleave/sim/pd_solver.hpp>
 
+#include "point_grid.hpp"
+
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -137,60 +139,27 @@ void PdSolver::contactForces() {
   const std::size_t n = x_.size();
   const double h = points_.spacing, reach = 1.35 * h, c = pmb_.micromodulus;
   if (!(h > 0) || n < 2) return;
-  mesh::Aabb box;
-  for (const Vec3& p : x_) box.extend(p);
-  const Vec3 ext = box.extent();
-  const std::int64_t gx = std::int64_t(ext.x() / reach) + 1, gy = std::int64_t(ext.y() / reach) + 1,
-                     gz = std::int64_t(ext.z() / reach) + 1;
-  auto cellOf = [&](const Vec3& p) {
-    const Vec3 q = (p - box.min) / reach;
-    return std::array<std::int64_t, 3>{std::min(gx - 1, std::int64_t(q.x())), std::min(gy - 1, std::int64_t(q.y())),
-                                       std::min(gz - 1, std::int64_t(q.z()))};
-  };
-  auto key = [&](std::int64_t x, std::int64_t y, std::int64_t z) { return (x * gy + y) * gz + z; };
-  std::vector<std::pair<std::int64_t, std::uint32_t>> order(n);
-  for (std::uint32_t i = 0; i < n; ++i) {
-    const auto cc = cellOf(x_[i]);
-    order[i] = {key(cc[0], cc[1], cc[2]), i};
-  }
-  std::sort(order.begin(), order.end());
-  std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges;
-  for (std::uint32_t k = 0; k < n;) {
-    std::uint32_t e = k;
-    while (e < n && order[e].first == order[k].first) ++e;
-    ranges[order[k].first] = {k, e};
-    k = e;
-  }
+  const detail::PointGrid grid(x_, reach);
   const double delta = bonds_.horizon, reach2 = reach * reach;
   forPoints(n, [&](std::size_t i) {
-    const auto cc = cellOf(x_[i]);
     Vec3 f = Vec3::Zero();
-    for (std::int64_t dx = -1; dx <= 1; ++dx)
-      for (std::int64_t dy = -1; dy <= 1; ++dy)
-        for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          const std::int64_t X = cc[0] + dx, Y = cc[1] + dy, Z = cc[2] + dz;
-          if (X < 0 || Y < 0 || Z < 0 || X >= gx || Y >= gy || Z >= gz) continue;
-          auto it = ranges.find(key(X, Y, Z));
-          if (it == ranges.end()) continue;
-          for (std::uint32_t k = it->second.first; k < it->second.second; ++k) {
-            const std::uint32_t j = order[k].second;
-            if (j == i) continue;
-            const Vec3 d = x_[i] - x_[j];
-            const double r2 = d.squaredNorm();
-            if (r2 >= reach2) continue;
-            const double r0 = (points_.position[i] - points_.position[j]).norm();
-            const double dij = std::min(0.9 * r0, reach);
-            if (r2 >= dij * dij || !(r2 > 0)) continue;
-            const double r = std::sqrt(r2);
-            if (!options_.contact_bonded_pairs) {
-              const auto* row = &bonds_.neighbour[bonds_.offset[i]];
-              const auto len = bonds_.offset[i + 1] - bonds_.offset[i];
-              const auto at = std::lower_bound(row, row + len, j) - row;
-              if (at < std::ptrdiff_t(len) && row[at] == j && bonds_.s0_scale[bonds_.offset[i] + at] >= 0) continue;
-            }
-            f += (15.0 * c * points_.volume[j] * points_.volume[i] * (dij - r) / (delta * r)) * d;
-          }
-        }
+    grid.forNear(x_[i], [&](std::uint32_t j) {
+      if (j == i) return;
+      const Vec3 d = x_[i] - x_[j];
+      const double r2 = d.squaredNorm();
+      if (r2 >= reach2) return;
+      const double r0 = (points_.position[i] - points_.position[j]).norm();
+      const double dij = std::min(0.9 * r0, reach);
+      if (r2 >= dij * dij || !(r2 > 0)) return;
+      if (!options_.contact_bonded_pairs) {
+        const auto* row = &bonds_.neighbour[bonds_.offset[i]];
+        const auto len = bonds_.offset[i + 1] - bonds_.offset[i];
+        const auto at = std::lower_bound(row, row + len, j) - row;
+        if (at < std::ptrdiff_t(len) && row[at] == j && bonds_.s0_scale[bonds_.offset[i] + at] >= 0) return;
+      }
+      const double r = std::sqrt(r2);
+      f += (15.0 * c * points_.volume[j] * points_.volume[i] * (dij - r) / (delta * r)) * d;
+    });
     a_[i] += f;
   });
 }

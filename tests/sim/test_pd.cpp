@@ -86,15 +86,7 @@ TEST(PdSolver, ElasticEnergyMatchesThePmbMicropotential) {
   const double e0 = solver->energy().elastic;
   EXPECT_GT(e0, 0);
   // Energy of two points stretched by s: ½ c λ s² r0 V1 V2 (both directions).
-  MaterialPoints two;
-  two.spacing = h;
-  two.position = {Vec3::Zero(), Vec3(h, 0, 0)};
-  two.volume = {h * h * h, h * h * h};
-  two.fragment = {0, 0};
-  BondOptions near;
-  near.horizon = 3 * h;
-  near.spread = 0;
-  auto pair = PdSolver::create(two, buildBonds(two, near).value(), lammpsPmb(), 2200);
+  auto pair = twoPoints(h);
   ASSERT_TRUE(pair.isOk());
   pair->velocities()[1] = Vec3(1e-3 / pair->stableTimeStep() * h * 1e-3, 0, 0);
   ASSERT_TRUE(pair->step(1).isOk());
@@ -106,16 +98,8 @@ TEST(PdSolver, ElasticEnergyMatchesThePmbMicropotential) {
 
 TEST(PdSolver, BondsBreakBeyondTheCriticalStretchAndDamageCounts) {
   const double h = 5e-4;
-  MaterialPoints two;
-  two.spacing = h;
-  two.position = {Vec3::Zero(), Vec3(h, 0, 0)};
-  two.volume = {h * h * h, h * h * h};
-  two.fragment = {0, 0};
-  BondOptions o;
-  o.horizon = 3 * h;
-  o.spread = 0;
-  auto slow = PdSolver::create(two, buildBonds(two, o).value(), lammpsPmb(), 2200);
-  auto fast = PdSolver::create(two, buildBonds(two, o).value(), lammpsPmb(), 2200);
+  auto slow = twoPoints(h);
+  auto fast = twoPoints(h);
   ASSERT_TRUE(slow.isOk() && fast.isOk());
   // Pull the points apart: 0.5 s0 (holds) and 3 s0 (breaks) over one step.
   const double dt = slow->stableTimeStep();
