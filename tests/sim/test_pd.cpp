@@ -25,6 +25,19 @@ PmbConstants lammpsPmb() {
 
 MaterialPoints block(int n, double h) { return latticeInBox(Vec3::Zero(), Vec3::Constant(n * h), h).value(); }
 
+// Two points one spacing apart, bonded, with no spread on s0.
+Result<PdSolver> twoPoints(double h) {
+  MaterialPoints two;
+  two.spacing = h;
+  two.position = {Vec3::Zero(), Vec3(h, 0, 0)};
+  two.volume = {h * h * h, h * h * h};
+  two.fragment = {0, 0};
+  BondOptions o;
+  o.horizon = 3 * h;
+  o.spread = 0;
+  return PdSolver::create(two, buildBonds(two, o).value(), lammpsPmb(), 2200);
+}
+
 } // namespace
 
 TEST(Bonds, GridSearchFindsExactlyThePairsWithinTheHorizon) {
