@@ -3,6 +3,12 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 set(CLEAVE_TEST_TMP ${CMAKE_CURRENT_BINARY_DIR}/tmp)
+# The corpus-wide tests take about a minute each; under the sanitizers about ten times as long.
+if(CLEAVE_SANITIZE)
+  set(CLEAVE_TEST_TIMEOUT 3600)
+else()
+  set(CLEAVE_TEST_TIMEOUT 600)
+endif()
 file(MAKE_DIRECTORY ${CLEAVE_TEST_TMP})
 
 function(cleave_test name)
@@ -15,7 +21,7 @@ function(cleave_test name)
     CLEAVE_BIN="$<TARGET_FILE:cleave_cli>"
     CLEAVE_TEST_TMP="${CLEAVE_TEST_TMP}"
     CLEAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${CLEAVE_TEST_TIMEOUT})
 endfunction()
 
 cleave_test(test_mesh_io mesh/test_io.cpp)
