@@ -117,10 +117,15 @@ void PdSolver::computeForces(bool break_bonds) {
                                                             : s00 - alpha * s_min_[i];
   });
   if (options_.contact) contactForces();
-  // Indenters at the current time, and gravity.
+  // Indenters at the current time, the ground, and gravity.
   const double t = time_;
+  const double kg = groundStiffness();
   forPoints(n, [&](std::size_t i) {
     Vec3 fe = mass_[i] * options_.gravity;
+    if (options_.ground) {
+      const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
+      if (depth > 0) fe += (kg * depth * points_.volume[i]) * options_.ground->normal;
+    }
     for (const Indenter& ind : options_.indenters) {
       const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
       const double r = d.norm();
@@ -129,8 +134,13 @@ void PdSolver::computeForces(bool break_bonds) {
         fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
       }
     }
-    f_ext_[i] = fe;
     a_[i] = (a_[i] + fe) / mass_[i];
+    // The ground is conservative (its energy is counted apart); the rest is external work.
+    if (options_.ground) {
+      const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
+      if (depth > 0) fe -= (kg * depth * points_.volume[i]) * options_.ground->normal;
+    }
+    f_ext_[i] = fe;
   });
 }
 
@@ -169,7 +179,7 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     // The reference of the energy balance: the state the caller set up (velocities included).
     double kinetic = 0;
     for (std::size_t i = 0; i < x_.size(); ++i) kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
-    initial_energy_ = kinetic + elasticEnergy() + contactEnergy();
+    initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy();
   }
   for (std::size_t k = 0; k < n; ++k) {
     if (progress && !progress(k, n)) return Status::ok();
@@ -231,14 +241,52 @@ double PdSolver::contactEnergy() const {
   return total;
 }
 
+double PdSolver::groundStiffness() const {
+  if (!options_.ground) return 0;
+  if (options_.ground->stiffness > 0) return options_.ground->stiffness;
+  const double h = points_.spacing;
+  return 15.0 * pmb_.micromodulus * h * h * h / bonds_.horizon;
+}
+
+double PdSolver::groundEnergy() const {
+  if (!options_.ground) return 0;
+  const double kg = groundStiffness();
+  double total = 0;
+  for (std::size_t i = 0; i < x_.size(); ++i) {
+    const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
+    if (depth > 0) total += 0.5 * kg * depth * depth * points_.volume[i];
+  }
+  return total;
+}
+
+std::vector<std::uint32_t> PdSolver::fragmentGroups() const {
+  std::uint32_t count = 0;
+  for (std::uint32_t f : points_.fragment) count = std::max(count, f + 1);
+  std::vector<std::uint32_t> parent(count);
+  for (std::uint32_t f = 0; f < count; ++f) parent[f] = f;
+  auto find = [&](std::uint32_t a) {
+    while (parent[a] != a) a = parent[a] = parent[parent[a]];
+    return a;
+  };
+  for (std::size_t i = 0; i < x_.size(); ++i)
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      if (bonds_.s0_scale[e] < 0) continue;
+      const std::uint32_t a = find(points_.fragment[i]), b = find(points_.fragment[bonds_.neighbour[e]]);
+      if (a != b) parent[std::max(a, b)] = std::min(a, b);
+    }
+  for (std::uint32_t f = 0; f < count; ++f) parent[f] = find(f);
+  return parent;
+}
+
 EnergyAccount PdSolver::energy() const {
   EnergyAccount e;
   for (std::size_t i = 0; i < x_.size(); ++i) e.kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
   e.elastic = elasticEnergy();
   e.contact = contactEnergy();
+  e.ground = groundEnergy();
   e.released = released_;
   e.external_work = external_work_;
-  const double now = e.kinetic + e.elastic + e.contact + e.released - e.external_work;
+  const double now = e.kinetic + e.elastic + e.contact + e.ground + e.released - e.external_work;
   const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic, 1e-300});
   e.balance_error = std::abs(now - initial_energy_) / scale;
   return e;

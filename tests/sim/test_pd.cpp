@@ -199,3 +199,53 @@ TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
   };
   EXPECT_EQ(run(1), run(2));
 }
+
+TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {
+  // An unbreakable 6x6x6 block falls 1 m/s onto the ground and bounces, under gravity, for 10,000 steps.
+  const double h = 5e-4;
+  MaterialPoints pts = block(6, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  o.unbreakable_within_fragment = true;
+  SolverOptions so;
+  so.safety = 0.35;
+  so.gravity = Vec3(0, 0, -9.81);
+  so.ground = Ground{Vec3::UnitZ(), -0.2 * h, 0};
+  auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
+  ASSERT_TRUE(solver.isOk());
+  for (auto& v : solver->velocities()) v = Vec3(0, 0, -1);
+  double worst = 0, lowest = 1, rebound = -1;
+  for (int k = 0; k < 100; ++k) {
+    ASSERT_TRUE(solver->step(100).isOk());
+    worst = std::max(worst, solver->energy().balance_error);
+    double vz = 0;
+    for (const auto& v : solver->velocities()) vz += v.z();
+    rebound = std::max(rebound, vz / double(solver->velocities().size()));
+    for (const auto& p : solver->positions()) lowest = std::min(lowest, p.z());
+  }
+  std::cout << "bounce: worst energy balance error " << worst << ", lowest point " << lowest / h
+            << " h, fastest mean upward speed " << rebound << " m/s\n";
+  EXPECT_EQ(solver->brokenBonds(), 0u);
+  EXPECT_GT(rebound, 0.5);   // it came back up
+  EXPECT_GT(lowest, -3 * h); // and did not sink through the ground
+  EXPECT_LT(worst, 0.005);   // the 0.5% over 10,000 steps
+}
+
+TEST(PdSolver, FragmentGroupsFollowTheIntactBonds) {
+  const double h = 5e-4;
+  MaterialPoints pts = block(8, h);
+  for (std::size_t i = 0; i < pts.size(); ++i) pts.fragment[i] = pts.position[i].x() > 4 * h ? 1 : 0;
+  BondOptions o;
+  o.horizon = 3 * h;
+  o.unbreakable_within_fragment = true;
+  auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200);
+  ASSERT_TRUE(solver.isOk());
+  EXPECT_EQ(solver->fragmentGroups(), (std::vector<std::uint32_t>{0, 0}));
+  // Pull the halves apart: the bonds between them break, those inside each half cannot.
+  auto v = solver->velocities();
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = Vec3(pts.fragment[i] ? 30 : -30, 0, 0);
+  ASSERT_TRUE(solver->step(80).isOk());
+  EXPECT_EQ(solver->fragmentGroups(), (std::vector<std::uint32_t>{0, 1}));
+  const auto damage = solver->damage();
+  EXPECT_GT(*std::max_element(damage.begin(), damage.end()), 0.0);
+}

@@ -7,6 +7,7 @@
 #include <cleave/sim/material.hpp>
 
 #include <functional>
+#include <optional>
 #include <string>
 
 namespace cleave::sim {
@@ -26,6 +27,15 @@ struct Indenter {
   double stiffness = 0;         ///< K, N/m⁵ (force density per length²)
 };
 
+/// A ground half-space n·x >= offset. Points below it are pushed out by a linear penalty: force
+/// stiffness·depth·V_i along n (stiffness in N/m⁴, per unit volume and penetration depth; 0 picks
+/// 15·c·h³/δ, the contact stiffness of one neighbour, which keeps the stable step).
+struct Ground {
+  Vec3 normal = Vec3::UnitZ();
+  double offset = 0;    ///< m
+  double stiffness = 0; ///< N/m⁴
+};
+
 struct SolverOptions {
   double safety = 0.7;            ///< fraction of the stable step (MISSION.md's formula)
   double max_move_fraction = 0.1; ///< no point moves more than this × h in one step
@@ -39,11 +49,12 @@ struct SolverOptions {
   bool contact = true;
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
   std::vector<Indenter> indenters;
+  std::optional<Ground> ground;
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released − W_ext − E_0| / max(E_0, W_ext, tiny).
 struct EnergyAccount {
-  double kinetic = 0, elastic = 0, contact = 0, released = 0, external_work = 0, balance_error = 0;
+  double kinetic = 0, elastic = 0, contact = 0, ground = 0, released = 0, external_work = 0, balance_error = 0;
 };
 
 class PdSolver {
@@ -73,6 +84,9 @@ public:
   /// Per point: 1 − Σ intact V_j / Σ initial V_j over its bonds (LAMMPS's damage/atom).
   std::vector<double> damage() const;
   std::size_t brokenBonds() const { return broken_ / 2; }
+  /// Which fragments are still joined: per fragment id (0 .. max id), the smallest fragment id it is
+  /// connected to through intact bonds (union-find over the bonds between fragments).
+  std::vector<std::uint32_t> fragmentGroups() const;
   const BondNetwork& bonds() const { return bonds_; }
   EnergyAccount energy() const;
   std::vector<std::string> warnings() const { return warnings_; }
@@ -85,6 +99,8 @@ private:
   void contactForces();
   double elasticEnergy() const;
   double contactEnergy() const;
+  double groundEnergy() const;
+  double groundStiffness() const;
 
   MaterialPoints points_;
   BondNetwork bonds_;
