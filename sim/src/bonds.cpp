@@ -102,6 +102,38 @@ Result<MaterialPoints> latticeInCylinder(int axis, double ca, double cb, double 
   return p;
 }
 
+Result<MaterialPoints> pointsAtCentroids(std::span<const Vec3> centroids, std::span<const double> volumes) {
+  if (centroids.size() != volumes.size()) return {ErrorCode::InvalidArgument, "one volume per centroid"};
+  MaterialPoints p;
+  double total = 0;
+  for (std::size_t i = 0; i < centroids.size(); ++i) {
+    if (!centroids[i].allFinite()) return {ErrorCode::NonFiniteInput, "fragment centroid is not finite"};
+    if (!(volumes[i] > 0) || !std::isfinite(volumes[i]))
+      return {ErrorCode::InvalidArgument, "fragment " + std::to_string(i) + " has a non-positive volume"};
+    p.position.push_back(centroids[i]);
+    p.volume.push_back(volumes[i]);
+    p.fragment.push_back(std::uint32_t(i));
+    total += volumes[i];
+  }
+  p.spacing = centroids.empty() ? 0 : std::cbrt(total / double(centroids.size()));
+  return p;
+}
+
+Result<MaterialPoints> latticeWhere(const mesh::Aabb& box, double h, const std::function<bool(const Vec3&)>& inside,
+                                    const std::function<std::uint32_t(const Vec3&)>& owner) {
+  auto all = latticeInBox(box.min, box.max, h);
+  if (!all) return all.status();
+  MaterialPoints p;
+  p.spacing = h;
+  for (const Vec3& q : all->position)
+    if (inside(q)) {
+      p.position.push_back(q);
+      p.volume.push_back(h * h * h);
+      p.fragment.push_back(owner ? owner(q) : 0);
+    }
+  return p;
+}
+
 Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) {
   if (!(o.horizon > 0) || !std::isfinite(o.horizon)) return {ErrorCode::InvalidArgument, "horizon must be positive"};
   const std::size_t n = pts.size();

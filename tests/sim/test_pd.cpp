@@ -249,3 +249,28 @@ TEST(PdSolver, FragmentGroupsFollowTheIntactBonds) {
   const auto damage = solver->damage();
   EXPECT_GT(*std::max_element(damage.begin(), damage.end()), 0.0);
 }
+
+TEST(Points, CentroidModeAndVolumetricSampling) {
+  const std::vector<Vec3> c = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 2, 0)};
+  const std::vector<double> v = {1.0, 2.0, 5.0};
+  auto p = pointsAtCentroids(c, v);
+  ASSERT_TRUE(p.isOk());
+  EXPECT_EQ(p->position, c);
+  EXPECT_EQ(p->fragment, (std::vector<std::uint32_t>{0, 1, 2}));
+  EXPECT_NEAR(p->spacing, std::cbrt(8.0 / 3.0), 1e-12);
+  EXPECT_FALSE(pointsAtCentroids(c, std::vector<double>{1, 0, 1}).isOk());
+  // A sphere of radius 1 sampled at h = 0.05, split at x = 0 into two owners: the points' volume is
+  // the sphere's to the lattice's accuracy, and each half owns its side.
+  mesh::Aabb box;
+  box.extend(Vec3::Constant(-1));
+  box.extend(Vec3::Constant(1));
+  auto s = latticeWhere(
+      box, 0.05, [](const Vec3& q) { return q.norm() <= 1; }, [](const Vec3& q) { return q.x() > 0 ? 1u : 0u; });
+  ASSERT_TRUE(s.isOk());
+  double volume = 0;
+  for (std::size_t i = 0; i < s->size(); ++i) {
+    volume += s->volume[i];
+    EXPECT_EQ(s->fragment[i], s->position[i].x() > 0 ? 1u : 0u);
+  }
+  EXPECT_NEAR(volume / (4.0 / 3.0 * 3.14159265358979323846), 1.0, 0.01);
+}

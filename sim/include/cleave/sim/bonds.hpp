@@ -12,6 +12,7 @@
 #include <cleave/mesh/triangle_mesh.hpp>
 
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <vector>
 
@@ -42,6 +43,16 @@ Result<MaterialPoints> latticeInSphere(const Vec3& center, double radius, double
 /// other coordinates in increasing axis order.
 Result<MaterialPoints> latticeInCylinder(int axis, double centre_a, double centre_b, double radius, double lo,
                                          double hi, double h);
+
+/// The paper's real-time mode: one point per fragment at its centroid (m) with its volume (m³).
+/// `spacing` becomes the cube root of the mean volume. Fragment ids are the indices.
+/// @return InvalidArgument for sizes that differ, a non-positive volume or a non-finite centroid.
+Result<MaterialPoints> pointsAtCentroids(std::span<const Vec3> centroids, std::span<const double> volumes);
+
+/// The volumetric mode: lattice points of spacing h (m) in `box` where `inside` says so, each owned
+/// by `owner(p)` (the fragment whose cell holds it). Both callbacks are called once per lattice point.
+Result<MaterialPoints> latticeWhere(const mesh::Aabb& box, double h, const std::function<bool(const Vec3&)>& inside,
+                                    const std::function<std::uint32_t(const Vec3&)>& owner);
 
 /// The bond network.
 struct BondNetwork {
