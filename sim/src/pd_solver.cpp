@@ -66,6 +66,11 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.options_.time_step = s.stable_dt_;
   }
   s.f_ext_.assign(n, Vec3::Zero());
+  for (const DynamicSphere& d : options.spheres)
+    if (!(d.radius > 0) || !(d.mass > 0) || !(d.stiffness > 0) || !d.center.allFinite() || !d.velocity.allFinite())
+      return {ErrorCode::InvalidArgument, "a dynamic sphere needs a positive radius, mass and stiffness"};
+  s.spheres_ = options.spheres;
+  s.sphere_force_.assign(s.spheres_.size(), Vec3::Zero());
   s.computeForces(false);
   return s;
 }
@@ -117,6 +122,20 @@ void PdSolver::computeForces(bool break_bonds) {
                                                             : s00 - alpha * s_min_[i];
   });
   if (options_.contact) contactForces();
+  // Reactions on the dynamic spheres: summed over points in index order (deterministic).
+  for (std::size_t k = 0; k < spheres_.size(); ++k) {
+    const DynamicSphere& sp = spheres_[k];
+    Vec3 total = Vec3::Zero();
+    for (std::size_t i = 0; i < n; ++i) {
+      const Vec3 d = x_[i] - sp.center;
+      const double r = d.norm();
+      if (r < sp.radius && r > 0) {
+        const double dr = sp.radius - r;
+        total -= (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
+      }
+    }
+    sphere_force_[k] = total;
+  }
   // Indenters at the current time, the ground, and gravity.
   const double t = time_;
   const double kg = groundStiffness();
@@ -132,6 +151,14 @@ void PdSolver::computeForces(bool break_bonds) {
       if (r < ind.radius && r > 0) {
         const double dr = ind.radius - r;
         fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
+      }
+    }
+    for (const DynamicSphere& sp : spheres_) {
+      const Vec3 d = x_[i] - sp.center;
+      const double r = d.norm();
+      if (r < sp.radius && r > 0) {
+        const double dr = sp.radius - r;
+        a_[i] += (sp.stiffness * dr * dr * points_.volume[i] / r) * d; // internal to the system: not external work
       }
     }
     a_[i] = (a_[i] + fe) / mass_[i];
@@ -179,7 +206,8 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     // The reference of the energy balance: the state the caller set up (velocities included).
     double kinetic = 0;
     for (std::size_t i = 0; i < x_.size(); ++i) kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
-    initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy();
+    for (const DynamicSphere& sp : spheres_) kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
+    initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy() + sphereEnergy();
   }
   for (std::size_t k = 0; k < n; ++k) {
     if (progress && !progress(k, n)) return Status::ok();
@@ -193,10 +221,16 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
       work[i] = f_ext_[i].dot(dx);
     });
     for (double w : work) external_work_ += w;
+    for (std::size_t k = 0; k < spheres_.size(); ++k) {
+      spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
+      spheres_[k].center += dt * spheres_[k].velocity;
+    }
     time_ += dt;
     ++steps_;
     computeForces(true);
     forPoints(x_.size(), [&](std::size_t i) { v_[i] += 0.5 * dt * a_[i]; });
+    for (std::size_t k = 0; k < spheres_.size(); ++k)
+      spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
     for (const Vec3& p : x_)
       if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
   }
@@ -278,15 +312,34 @@ std::vector<std::uint32_t> PdSolver::fragmentGroups() const {
   return parent;
 }
 
+double PdSolver::sphereEnergy() const {
+  double total = 0;
+  for (const DynamicSphere& sp : spheres_)
+    for (std::size_t i = 0; i < x_.size(); ++i) {
+      const double r = (x_[i] - sp.center).norm();
+      if (r < sp.radius) total += sp.stiffness * std::pow(sp.radius - r, 3) / 3.0 * points_.volume[i];
+    }
+  return total;
+}
+
+Vec3 PdSolver::momentum() const {
+  Vec3 p = Vec3::Zero();
+  for (std::size_t i = 0; i < x_.size(); ++i) p += mass_[i] * v_[i];
+  for (const DynamicSphere& sp : spheres_) p += sp.mass * sp.velocity;
+  return p;
+}
+
 EnergyAccount PdSolver::energy() const {
   EnergyAccount e;
   for (std::size_t i = 0; i < x_.size(); ++i) e.kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
   e.elastic = elasticEnergy();
   e.contact = contactEnergy();
   e.ground = groundEnergy();
+  e.impactor = sphereEnergy();
+  for (const DynamicSphere& sp : spheres_) e.kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
   e.released = released_;
   e.external_work = external_work_;
-  const double now = e.kinetic + e.elastic + e.contact + e.ground + e.released - e.external_work;
+  const double now = e.kinetic + e.elastic + e.contact + e.ground + e.impactor + e.released - e.external_work;
   const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic, 1e-300});
   e.balance_error = std::abs(now - initial_energy_) / scale;
   return e;

@@ -274,3 +274,36 @@ TEST(Points, CentroidModeAndVolumetricSampling) {
   }
   EXPECT_NEAR(volume / (4.0 / 3.0 * 3.14159265358979323846), 1.0, 0.01);
 }
+
+TEST(PdSolver, DynamicSphereExchangesMomentumWithTheBody) {
+  const double h = 5e-4;
+  MaterialPoints pts = block(8, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  SolverOptions so;
+  so.safety = 0.5;
+  double body_mass = 0;
+  for (double v : pts.volume) body_mass += 2200 * v;
+  DynamicSphere ball;
+  ball.center = Vec3(4 * h, 4 * h, 8 * h + 1.5e-3);
+  ball.velocity = Vec3(0, 0, -20);
+  ball.radius = 1.5e-3;
+  ball.stiffness = 1e17;
+  ball.mass = 0.5 * body_mass;
+  so.spheres = {ball};
+  auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
+  ASSERT_TRUE(solver.isOk());
+  const Vec3 p0 = solver->momentum();
+  ASSERT_TRUE(solver->step(600).isOk());
+  const Vec3 p1 = solver->momentum();
+  // Nothing outside acts: momentum is conserved to rounding, and the ball has handed some to the body.
+  EXPECT_LT((p1 - p0).norm(), 1e-9 * p0.norm());
+  EXPECT_GT(solver->spheres()[0].velocity.z(), -20.0 + 1.0);
+  double vz = 0;
+  for (const auto& v : solver->velocities()) vz += v.z();
+  EXPECT_LT(vz, 0); // the body moves down
+  const auto e = solver->energy();
+  std::cout << "ball: speed " << solver->spheres()[0].velocity.z() << " m/s, broken bonds " << solver->brokenBonds()
+            << ", energy balance error " << e.balance_error << "\n";
+  EXPECT_LT(e.balance_error, 0.05);
+}

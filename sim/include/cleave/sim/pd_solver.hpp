@@ -27,6 +27,16 @@ struct Indenter {
   double stiffness = 0;         ///< K, N/m⁵ (force density per length²)
 };
 
+/// A rigid sphere with mass that moves under the points' reactions (two-way momentum exchange), with
+/// the indenter's force law between it and the points.
+struct DynamicSphere {
+  Vec3 center = Vec3::Zero();   ///< m
+  Vec3 velocity = Vec3::Zero(); ///< m/s
+  double radius = 0;            ///< m
+  double stiffness = 0;         ///< K, N/m⁵
+  double mass = 0;              ///< kg
+};
+
 /// A ground half-space n·x >= offset. Points below it are pushed out by a linear penalty: force
 /// stiffness·depth·V_i along n (stiffness in N/m⁴, per unit volume and penetration depth; 0 picks
 /// 15·c·h³/δ, the contact stiffness of one neighbour, which keeps the stable step).
@@ -50,11 +60,14 @@ struct SolverOptions {
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
   std::vector<Indenter> indenters;
   std::optional<Ground> ground;
+  std::vector<DynamicSphere> spheres;
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released − W_ext − E_0| / max(E_0, W_ext, tiny).
+/// kinetic includes the dynamic spheres'; impactor is their contact energy with the points.
 struct EnergyAccount {
-  double kinetic = 0, elastic = 0, contact = 0, ground = 0, released = 0, external_work = 0, balance_error = 0;
+  double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0,
+         balance_error = 0;
 };
 
 class PdSolver {
@@ -90,6 +103,10 @@ public:
   const BondNetwork& bonds() const { return bonds_; }
   EnergyAccount energy() const;
   std::vector<std::string> warnings() const { return warnings_; }
+  /// The dynamic spheres' current state (same order as SolverOptions::spheres).
+  std::span<const DynamicSphere> spheres() const { return spheres_; }
+  /// Σ m v over points and spheres (kg·m/s).
+  Vec3 momentum() const;
   /// FNV-1a over positions and velocities: equal hashes mean bit-identical states.
   std::uint64_t stateHash() const;
 
@@ -101,6 +118,7 @@ private:
   double contactEnergy() const;
   double groundEnergy() const;
   double groundStiffness() const;
+  double sphereEnergy() const;
 
   MaterialPoints points_;
   BondNetwork bonds_;
@@ -113,6 +131,8 @@ private:
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
   std::vector<std::string> warnings_;
+  std::vector<DynamicSphere> spheres_;
+  std::vector<Vec3> sphere_force_;
 };
 
 } // namespace cleave::sim
