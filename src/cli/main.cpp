@@ -311,6 +311,12 @@ int main(int argc, char** argv) {
   pdc->add_option("--threads", pd_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   pdc->add_option("--json", pd_json, "write the report as JSON to this file ('-' for standard output)");
 
+  std::string ex_scene, ex_out;
+  CLI::App* exc =
+      app.add_subcommand("export-lammps", "Write a peridynamics scene as a LAMMPS data file and input script");
+  exc->add_option("SCENE", ex_scene, "scene file")->required();
+  exc->add_option("--out", ex_out, "output folder (data.cleave, in.cleave)")->required();
+
   std::string demo_out = "demo-out";
   CLI::App* demo = app.add_subcommand("demo", "Run the built-in demonstration on real corpus meshes");
   demo->add_option("--out", demo_out, "output folder")->capture_default_str();
@@ -327,6 +333,16 @@ int main(int argc, char** argv) {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
     if (*demo) return runDemo(demo_out);
     if (*ls) return runLevelSet(ls_mesh, ls_voxel, ls_resolution, ls_out, ls_json, ls_no_repair);
+    if (*exc) {
+      auto r = cleave::exportLammps(ex_scene, ex_out);
+      if (!r)
+        return fail(r.status().message(),
+                    r.status().code() == cleave::ErrorCode::InvalidArgument ? kExitUsage : kExitBadInput);
+      for (const auto& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
+      std::cout << "wrote " << r->data.string() << " and " << r->input.string() << "\nrun: cd " << ex_out
+                << " && mpirun -np 2 lmp -in in.cleave\n";
+      return 0;
+    }
     if (*pdc) {
       auto r = cleave::runPdScene(pd_scene, pd_threads);
       if (!r)

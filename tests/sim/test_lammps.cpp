@@ -2,7 +2,10 @@
 // constants, indenter, step and compression rule; the mean damage at steps 500 and 1000 must agree
 // with what LAMMPS prints on this machine (0.1007 and 0.4074, ../shared/peers/README.md) within 10%.
 // Where `lmp` is installed the test also runs LAMMPS itself on the same input and compares.
+#include <cleave/pd_job.hpp>
 #include <cleave/sim/pd_solver.hpp>
+
+#include <nlohmann/json.hpp>
 
 #include "test_support.hpp"
 
@@ -69,17 +72,13 @@ Damage runCleave() {
 
 // Runs lmp on the example from the lammps-examples package, with the mean of damage/atom printed
 // every 100 steps. Returns false when LAMMPS or its example is not installed.
-bool runLammps(Damage& d) {
-  const std::filesystem::path example = "/usr/share/lammps/examples/peri/in.peri.pmb";
-  if (std::system("command -v lmp >/dev/null 2>&1") != 0 || !std::filesystem::exists(example)) return false;
-  const auto dir = test::scratch("lammps_peri");
-  std::string input = test::readText(example);
-  const std::string reduce = "compute 2 all reduce ave c_1\nthermo_style custom step c_2\nthermo 100\n";
-  const auto at = input.rfind("run");
-  EXPECT_NE(at, std::string::npos);
-  input.insert(at, reduce);
-  test::writeText(dir / "in.peri", input);
-  const std::string cmd = "cd '" + dir.string() + "' && lmp -in in.peri -log none -echo none > out.txt 2>&1";
+// Runs `lmp` (through mpirun with `ranks` ranks when asked) on DIR/INPUT and reads the mean damage it
+// prints at steps 500 and 1000.
+bool lammpsDamage(const std::filesystem::path& dir, const std::string& input, int ranks, Damage& d) {
+  const std::string launcher =
+      ranks > 1 ? "mpirun --allow-run-as-root --oversubscribe -np " + std::to_string(ranks) + " " : "";
+  const std::string cmd =
+      "cd '" + dir.string() + "' && " + launcher + "lmp -in " + input + " -log none -echo none > out.txt 2>&1";
   EXPECT_EQ(std::system(cmd.c_str()), 0) << test::readText(dir / "out.txt");
   std::istringstream out(test::readText(dir / "out.txt"));
   std::string line;
@@ -93,7 +92,41 @@ bool runLammps(Damage& d) {
   return d.at500 > 0 && d.at1000 > 0;
 }
 
+bool haveLammps() { return std::system("command -v lmp >/dev/null 2>&1") == 0; }
+
+// The example as the lammps-examples package ships it, with the mean damage printed every 100 steps.
+bool runLammps(Damage& d) {
+  const std::filesystem::path example = "/usr/share/lammps/examples/peri/in.peri.pmb";
+  if (!haveLammps() || !std::filesystem::exists(example)) return false;
+  const auto dir = test::scratch("lammps_peri");
+  std::string input = test::readText(example);
+  const std::string reduce = "compute 2 all reduce ave c_1\nthermo_style custom step c_2\nthermo 100\n";
+  const auto at = input.rfind("run");
+  EXPECT_NE(at, std::string::npos);
+  input.insert(at, reduce);
+  test::writeText(dir / "in.peri", input);
+  return lammpsDamage(dir, "in.peri", 1, d);
+}
+
 } // namespace
+
+TEST(Lammps, ExportedSceneRunsInLammpsOnTwoRanksWithTheSameDamage) {
+  if (!haveLammps()) GTEST_SKIP() << "lmp not installed";
+  const auto dir = test::scratch("lammps_export");
+  auto ex = exportLammps(std::filesystem::path(CLEAVE_SOURCE_DIR) / "data/scenes/lammps-peri-pmb.json", dir);
+  ASSERT_TRUE(ex.isOk()) << ex.status().message();
+  EXPECT_TRUE(ex->warnings.empty());
+  const int ranks = std::system("command -v mpirun >/dev/null 2>&1") == 0 ? 2 : 1;
+  Damage lammps;
+  ASSERT_TRUE(lammpsDamage(dir, "in.cleave", ranks, lammps));
+  auto own = runPdScene(std::filesystem::path(CLEAVE_SOURCE_DIR) / "data/scenes/lammps-peri-pmb.json");
+  ASSERT_TRUE(own.isOk());
+  const auto j = nlohmann::json::parse(own->report_json);
+  std::cout << "exported to LAMMPS (" << ranks << " ranks): mean damage " << lammps.at500 << ", " << lammps.at1000
+            << "; cleave " << j["mean_damage"][4][1] << ", " << j["mean_damage"][9][1] << "\n";
+  EXPECT_NEAR(j["mean_damage"][4][1].get<double>() / lammps.at500, 1.0, 0.10);
+  EXPECT_NEAR(j["mean_damage"][9][1].get<double>() / lammps.at1000, 1.0, 0.10);
+}
 
 TEST(Lammps, PeriPmbExampleMeanDamageAgrees) {
   const Damage d = runCleave();

@@ -252,4 +252,12 @@ TEST(Cli, PdRunsASceneAndNamesTheJsonPathOfEveryProblem) {
   const CliRun missing = cleaveCli("pd " + quoted(dir / "none.json"), dir);
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.err.find("none.json"), std::string::npos);
+  // export-lammps writes the data file and the input script; a bad scene writes nothing.
+  const CliRun ex = cleaveCli("export-lammps " + quoted(dir / "short.json") + " --out " + quoted(dir / "lmp"), dir);
+  ASSERT_EQ(ex.exit_code, 0) << ex.err;
+  EXPECT_NE(test::readText(dir / "lmp" / "in.cleave").find("pair_style peri/pmb"), std::string::npos);
+  EXPECT_NE(test::readText(dir / "lmp" / "data.cleave").find("3487 atoms"), std::string::npos);
+  EXPECT_EQ(cleaveCli("export-lammps " + quoted(dir / "bad.json") + " --out " + quoted(dir / "lmp-bad"), dir).exit_code,
+            2);
+  EXPECT_FALSE(fs::exists(dir / "lmp-bad"));
 }

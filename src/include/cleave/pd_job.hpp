@@ -17,6 +17,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace cleave {
 
@@ -26,5 +27,17 @@ struct PdRunResult {
 
 /// Runs the scene. Bad scenes fail with InvalidArgument and a message "FILE: /json/path: problem".
 Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads = 0);
+
+struct LammpsExport {
+  std::filesystem::path data, input; ///< DIR/data.cleave and DIR/in.cleave
+  std::vector<std::string> warnings; ///< what LAMMPS cannot express (spread, paper's rule, spheres, ground)
+};
+
+/// Writes the scene as a LAMMPS problem: a data file (atom_style peri: id type volume density x y z)
+/// and an input script (pair peri/pmb with the scene's c, δ, s00, α; `lattice sc h` so that LAMMPS's
+/// partial-volume factor uses the scene's spacing; fix nve; a moving fix indent per indenter; fix
+/// gravity; damage/atom averaged every report interval). Run: `mpirun -np N lmp -in DIR/in.cleave`
+/// from DIR. Both files are written atomically.
+Result<LammpsExport> exportLammps(const std::filesystem::path& scene, const std::filesystem::path& dir);
 
 } // namespace cleave
