@@ -1,4 +1,5 @@
 #include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/tolerances.hpp>
 
 #include <CGAL/Constrained_Delaunay_triangulation_2.h>
@@ -419,16 +420,9 @@ private:
       out.uv.push_back(uv);
     }
     // Topology: every directed edge once, and its reverse once.
-    std::vector<std::uint64_t> directed;
-    directed.reserve(3 * out.mesh.triangles.size());
-    for (const Triangle& t : out.mesh.triangles)
-      for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
-    std::sort(directed.begin(), directed.end());
-    for (std::size_t i = 0; i < directed.size(); ++i) {
-      if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++report.nonmanifold_edges;
-      const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
-      if (!std::binary_search(directed.begin(), directed.end(), reverse)) ++report.open_edges;
-    }
+    const EdgeTopology topo = edgeTopology(out.mesh);
+    report.open_edges = topo.open_edges;
+    report.nonmanifold_edges = topo.nonmanifold_edges;
     const Vec3 c = poly_.bounds.empty() ? Vec3::Zero() : poly_.bounds.center();
     double v6 = 0, area2 = 0;
     for (const Triangle& t : out.mesh.triangles) {

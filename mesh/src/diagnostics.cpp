@@ -126,4 +126,20 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
   return d;
 }
 
+EdgeTopology edgeTopology(const TriangleMesh& mesh) {
+  std::vector<std::uint64_t> directed;
+  directed.reserve(3 * mesh.triangleCount());
+  for (const Triangle& t : mesh.triangles)
+    for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
+  std::sort(directed.begin(), directed.end());
+  EdgeTopology e;
+  for (std::size_t i = 0; i < directed.size(); ++i) {
+    if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++e.nonmanifold_edges;
+    const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
+    if (!std::binary_search(directed.begin(), directed.end(), reverse)) ++e.open_edges;
+  }
+  e.closed = !mesh.triangles.empty() && e.open_edges == 0 && e.nonmanifold_edges == 0;
+  return e;
+}
+
 } // namespace cleave::mesh

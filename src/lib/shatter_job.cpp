@@ -63,10 +63,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                   " triangles flipped";
     object = std::move(repaired->mesh);
   }
-  mesh::DiagnoseOptions quick;
-  quick.check_self_intersections = false;
-  const mesh::MeshDiagnostics diag = mesh::diagnose(object, quick);
-  const bool closed = diag.closed && diag.oriented && diag.nonmanifold_edges == 0;
+  // After repair (welded, oriented) the directed-edge test is the whole question: closed, consistently
+  // oriented, no edge used twice the same way.
+  const bool closed = mesh::edgeTopology(object).closed;
   const double divergence = mesh::signedVolume(object);
   // An open surface is clipped with its holes closed by fans (the BSP path needs a closed surface);
   // the level set, which defines the solid, comes from the surface as it is.

@@ -1,3 +1,4 @@
+#include <cleave/mesh/diagnostics.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <tbb/parallel_for.h>
@@ -21,23 +22,6 @@ double unit(std::mt19937_64& rng) { return double(rng() >> 11) * 0x1.0p-53; }
 double gaussian(std::mt19937_64& rng) {
   const double u1 = 1.0 - unit(rng), u2 = unit(rng);
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
-}
-
-// Directed-edge check of a mesh: each edge once in each direction.
-void topology(const mesh::TriangleMesh& m, bool& closed, std::size_t& nonmanifold) {
-  std::vector<std::uint64_t> directed;
-  directed.reserve(3 * m.triangleCount());
-  for (const auto& t : m.triangles)
-    for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
-  std::sort(directed.begin(), directed.end());
-  nonmanifold = 0;
-  std::size_t open = 0;
-  for (std::size_t i = 0; i < directed.size(); ++i) {
-    if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++nonmanifold;
-    const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
-    if (!std::binary_search(directed.begin(), directed.end(), reverse)) ++open;
-  }
-  closed = !m.triangles.empty() && open == 0 && nonmanifold == 0;
 }
 
 // Tags a re-extracted fragment's triangles that lie on a cell face as fracture surface, with UVs.
@@ -189,7 +173,9 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
       f.method = FragmentMethod::LevelSet;
       f.why = why;
-      topology(f.fragment.mesh, f.closed, f.nonmanifold_edges);
+      const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);
+      f.closed = topo.closed;
+      f.nonmanifold_edges = topo.nonmanifold_edges;
       f.volume = mesh::signedVolume(f.fragment.mesh);
     }
     auto mp = mesh::massProperties(f.fragment.mesh, o.density);

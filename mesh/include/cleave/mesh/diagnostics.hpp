@@ -46,6 +46,16 @@ struct MeshDiagnostics {
 /// Never fails: an empty mesh gives zero counts.
 MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& options = {});
 
+/// The cheap part of `diagnose` that fracture needs, by vertex index (no welding): directed edges
+/// without their reverse (open or inconsistently oriented) and directed edges used more than once
+/// (non-manifold). `closed` means both are zero and there is at least one triangle.
+struct EdgeTopology {
+  std::size_t open_edges = 0;
+  std::size_t nonmanifold_edges = 0;
+  bool closed = false;
+};
+EdgeTopology edgeTopology(const TriangleMesh& mesh);
+
 /// Pairs of triangles (i < j) that intersect other than along shared vertices or edges, sharing decided
 /// after merging vertices within `weld` of each other. Degenerate triangles are skipped.
 /// Exact predicates (CGAL), so the answer does not depend on rounding.
