@@ -142,4 +142,26 @@ EdgeTopology edgeTopology(const TriangleMesh& mesh) {
   return e;
 }
 
+std::vector<ChainEdge> boundaryChain(const TriangleMesh& mesh) {
+  // Net directed uses per undirected edge: +1 for a→b with a < b, -1 for b→a.
+  std::vector<std::pair<std::uint64_t, int>> uses;
+  uses.reserve(3 * mesh.triangleCount());
+  for (const Triangle& t : mesh.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t a = t[k], b = t[(k + 1) % 3];
+      if (a != b) uses.emplace_back((std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), a < b ? 1 : -1);
+    }
+  std::sort(uses.begin(), uses.end());
+  std::vector<ChainEdge> chain;
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i;
+    int net = 0;
+    for (; j < uses.size() && uses[j].first == uses[i].first; ++j) net += uses[j].second;
+    const std::uint32_t lo = std::uint32_t(uses[i].first >> 32), hi = std::uint32_t(uses[i].first & 0xffffffffu);
+    if (net != 0) chain.push_back({net > 0 ? lo : hi, net > 0 ? hi : lo, std::uint32_t(std::abs(net))});
+    i = j;
+  }
+  return chain;
+}
+
 } // namespace cleave::mesh

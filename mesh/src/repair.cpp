@@ -316,25 +316,10 @@ namespace cleave::mesh {
 TriangleMesh fillHoles(const TriangleMesh& mesh, HoleFillReport* report) {
   HoleFillReport r;
   TriangleMesh out = mesh;
-  // Net directed uses per undirected edge: +1 for a→b with a < b, -1 for b→a.
-  std::vector<std::pair<std::uint64_t, int>> uses;
-  uses.reserve(3 * mesh.triangleCount());
-  for (const Triangle& t : mesh.triangles)
-    for (int k = 0; k < 3; ++k) {
-      const std::uint32_t a = t[k], b = t[(k + 1) % 3];
-      if (a != b) uses.emplace_back((std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), a < b ? 1 : -1);
-    }
-  std::sort(uses.begin(), uses.end());
   // The hole runs against the boundary: for a surplus of a→b, the filling needs b→a.
   std::vector<std::pair<std::uint32_t, std::uint32_t>> hole_edges;
-  for (std::size_t i = 0; i < uses.size();) {
-    std::size_t j = i;
-    int net = 0;
-    for (; j < uses.size() && uses[j].first == uses[i].first; ++j) net += uses[j].second;
-    const std::uint32_t lo = std::uint32_t(uses[i].first >> 32), hi = std::uint32_t(uses[i].first & 0xffffffffu);
-    for (int n = 0; n < std::abs(net); ++n) hole_edges.emplace_back(net > 0 ? hi : lo, net > 0 ? lo : hi);
-    i = j;
-  }
+  for (const ChainEdge& e : boundaryChain(mesh))
+    for (std::uint32_t n = 0; n < e.surplus; ++n) hole_edges.emplace_back(e.to, e.from);
   std::sort(hole_edges.begin(), hole_edges.end());
   std::vector<char> used(hole_edges.size(), 0);
   auto next_from = [&](std::uint32_t v) -> std::ptrdiff_t {

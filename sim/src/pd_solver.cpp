@@ -122,23 +122,11 @@ void PdSolver::computeForces(bool break_bonds) {
                                                             : s00 - alpha * s_min_[i];
   });
   if (options_.contact) contactForces();
-  // Reactions on the dynamic spheres: summed over points in index order (deterministic).
-  for (std::size_t k = 0; k < spheres_.size(); ++k) {
-    const DynamicSphere& sp = spheres_[k];
-    Vec3 total = Vec3::Zero();
-    for (std::size_t i = 0; i < n; ++i) {
-      const Vec3 d = x_[i] - sp.center;
-      const double r = d.norm();
-      if (r < sp.radius && r > 0) {
-        const double dr = sp.radius - r;
-        total -= (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
-      }
-    }
-    sphere_force_[k] = total;
-  }
   // Indenters at the current time, the ground, and gravity.
   const double t = time_;
   const double kg = groundStiffness();
+  // Each point's push from each dynamic sphere, kept so the spheres' reactions are its sum.
+  std::vector<Vec3> push(spheres_.size() * n, Vec3::Zero());
   forPoints(n, [&](std::size_t i) {
     Vec3 fe = mass_[i] * options_.gravity;
     if (options_.ground) {
@@ -153,12 +141,14 @@ void PdSolver::computeForces(bool break_bonds) {
         fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
       }
     }
-    for (const DynamicSphere& sp : spheres_) {
+    for (std::size_t k = 0; k < spheres_.size(); ++k) {
+      const DynamicSphere& sp = spheres_[k];
       const Vec3 d = x_[i] - sp.center;
       const double r = d.norm();
       if (r < sp.radius && r > 0) {
         const double dr = sp.radius - r;
-        a_[i] += (sp.stiffness * dr * dr * points_.volume[i] / r) * d; // internal to the system: not external work
+        push[k * n + i] = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
+        a_[i] += push[k * n + i]; // internal to the system: not external work
       }
     }
     a_[i] = (a_[i] + fe) / mass_[i];
@@ -169,6 +159,12 @@ void PdSolver::computeForces(bool break_bonds) {
     }
     f_ext_[i] = fe;
   });
+  // Reactions on the dynamic spheres: summed over points in index order (deterministic).
+  for (std::size_t k = 0; k < spheres_.size(); ++k) {
+    Vec3 total = Vec3::Zero();
+    for (std::size_t i = 0; i < n; ++i) total -= push[k * n + i];
+    sphere_force_[k] = total;
+  }
 }
 
 // Pairs nearer than min(0.9 r0, 1.35 h), found on a grid of cell 1.35 h at the current positions.

@@ -1,3 +1,4 @@
+#include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/volume/level_set.hpp>
 
@@ -41,44 +42,20 @@ constexpr double kBoundaryReachVoxels = 16;
 // slack): 43 bytes on bunny00 at 256 and 512 voxels per diagonal; rounded up.
 constexpr double kBytesPerBandVoxel = 48;
 
-// Edges of the surface's boundary chain: an undirected edge whose uses in one direction do not cancel
-// its uses in the other (holes, non-manifold fins, orientation seams). Off the surface, w is constant
-// away from these edges and varies smoothly near them.
-std::vector<std::array<std::uint32_t, 2>> boundaryChain(const mesh::TriangleMesh& m) {
-  std::vector<std::pair<std::uint64_t, int>> uses;
-  uses.reserve(3 * m.triangleCount());
-  for (const mesh::Triangle& t : m.triangles)
-    for (int k = 0; k < 3; ++k) {
-      const std::uint32_t a = t[k], b = t[(k + 1) % 3];
-      if (a == b) continue;
-      uses.emplace_back((std::uint64_t(std::min(a, b)) << 32) | std::max(a, b), a < b ? 1 : -1);
-    }
-  std::sort(uses.begin(), uses.end());
-  std::vector<std::array<std::uint32_t, 2>> chain;
-  for (std::size_t i = 0; i < uses.size();) {
-    std::size_t j = i;
-    int net = 0;
-    for (; j < uses.size() && uses[j].first == uses[i].first; ++j) net += uses[j].second;
-    if (net != 0) chain.push_back({std::uint32_t(uses[i].first >> 32), std::uint32_t(uses[i].first & 0xffffffffu)});
-    i = j;
-  }
-  return chain;
-}
-
 openvdb::Coord leafOrigin(const openvdb::Coord& c) {
   constexpr int kMask = ~(int(openvdb::FloatTree::LeafNodeType::DIM) - 1);
   return openvdb::Coord(c.x() & kMask, c.y() & kMask, c.z() & kMask);
 }
 
 // Origins of the leaves within kBoundaryReachVoxels of any edge of `chain`, sorted.
-std::vector<openvdb::Coord> leavesNear(const mesh::TriangleMesh& m,
-                                       const std::vector<std::array<std::uint32_t, 2>>& chain,
+std::vector<openvdb::Coord> leavesNear(const mesh::TriangleMesh& m, const std::vector<mesh::ChainEdge>& chain,
                                        const openvdb::math::Transform& xform) {
   constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
   std::vector<openvdb::Coord> out;
   for (const auto& e : chain) {
-    const openvdb::Vec3d a = xform.worldToIndex(openvdb::Vec3d(m.vertices[e[0]].data()));
-    const openvdb::Vec3d b = xform.worldToIndex(openvdb::Vec3d(m.vertices[e[1]].data()));
+    const std::uint32_t lo = std::min(e.from, e.to), hi = std::max(e.from, e.to);
+    const openvdb::Vec3d a = xform.worldToIndex(openvdb::Vec3d(m.vertices[lo].data()));
+    const openvdb::Vec3d b = xform.worldToIndex(openvdb::Vec3d(m.vertices[hi].data()));
     const int steps = 1 + int(std::ceil((b - a).length() / kDim));
     for (int s = 0; s <= steps; ++s) {
       const openvdb::Vec3d p = a + (b - a) * (double(s) / steps);
@@ -126,6 +103,18 @@ struct LevelSet::Impl {
   openvdb::CoordBBox region() const {
     openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
     box.expand(1);
+    return box;
+  }
+
+  // region() cut to the voxels of `bounds` grown by two (all of region() for an empty box).
+  openvdb::CoordBBox regionWithin(const mesh::Aabb& bounds) const {
+    openvdb::CoordBBox box = region();
+    if (bounds.empty()) return box;
+    const auto& x = grid->transform();
+    openvdb::CoordBBox b(x.worldToIndexCellCentered(openvdb::Vec3d(bounds.min.data())),
+                         x.worldToIndexCellCentered(openvdb::Vec3d(bounds.max.data())));
+    b.expand(2);
+    box.intersect(b);
     return box;
   }
 };
@@ -198,7 +187,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   // edge, get their own. No flood fill: through a hole it would carry the sign from one side to the other.
   // Each evaluation is a coarse pass (sign_beta), repeated at full accuracy when it lands near 1/2.
   const auto t = Clock::now();
-  const auto chain = boundaryChain(m);
+  const auto chain = mesh::boundaryChain(m);
   const std::vector<openvdb::Coord> boundary_leaves = leavesNear(m, chain, *xform);
   impl->report.boundary_edges = chain.size();
   const float far = float(kFarVoxelFactor * voxel);
@@ -349,15 +338,8 @@ const WindingNumber& LevelSet::windingNumber() const { return *impl_->winding; }
 double LevelSet::volumeInside(const mesh::ConvexCell& cell) const { return volumeInside(cell, mesh::Aabb{}); }
 
 double LevelSet::volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bounds) const {
-  openvdb::CoordBBox box = impl_->region();
-  if (!bounds.empty()) {
-    const auto& x = impl_->grid->transform();
-    openvdb::CoordBBox b(x.worldToIndexCellCentered(openvdb::Vec3d(bounds.min.data())),
-                         x.worldToIndexCellCentered(openvdb::Vec3d(bounds.max.data())));
-    b.expand(2);
-    box.intersect(b);
-    if (box.empty()) return 0;
-  }
+  const openvdb::CoordBBox box = impl_->regionWithin(bounds);
+  if (box.empty()) return 0;
   const auto& xform = impl_->grid->transform();
   const double h = impl_->report.voxel_size;
   const int z0 = box.min().z(), nz = box.max().z() - z0 + 1;
@@ -386,14 +368,8 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, doubl
 
 Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds,
                                              double adaptivity) const {
-  openvdb::CoordBBox box = impl_->region();
+  const openvdb::CoordBBox box = impl_->regionWithin(bounds);
   const auto& xform = impl_->grid->transform();
-  if (!bounds.empty()) {
-    openvdb::CoordBBox b(xform.worldToIndexCellCentered(openvdb::Vec3d(bounds.min.data())),
-                         xform.worldToIndexCellCentered(openvdb::Vec3d(bounds.max.data())));
-    b.expand(2);
-    box.intersect(b);
-  }
   const float bg = impl_->background;
   openvdb::FloatGrid::Ptr clipped = openvdb::FloatGrid::create(bg);
   clipped->setTransform(impl_->grid->transform().copy());

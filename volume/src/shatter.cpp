@@ -132,6 +132,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   // Validation against the level set, and re-extraction where clipping failed.
   t = Clock::now();
   const double h = solid.voxelSize();
+  // The validation tolerance of a fragment of surface area `area` (length³).
+  auto tolerance = [&](double area) { return o.validate_area_factor * h * area + h * h * h; };
   std::vector<std::optional<ShatterFragment>> slots(n);
   std::vector<char> lost(n, 0);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
@@ -153,11 +155,10 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     } else if (!(cr.volume > 0)) {
       why = "non-positive volume " + std::to_string(cr.volume);
     } else {
-      const double tolerance = o.validate_area_factor * h * cr.area + h * h * h;
       const double err = std::abs(cr.volume - reference);
-      if (err > tolerance)
+      if (err > tolerance(cr.area))
         why = "volume " + std::to_string(cr.volume) + " differs from the level set's " + std::to_string(reference) +
-              " by more than " + std::to_string(tolerance);
+              " by more than " + std::to_string(tolerance(cr.area));
     }
     if (why.empty()) {
       f.fragment = std::move(clipped[i]);
@@ -197,8 +198,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     if (f.method == FragmentMethod::LevelSet) {
       ++rep.fallbacks;
     } else {
-      const double tolerance = o.validate_area_factor * h * reports[i].area + h * h * h;
-      rep.worst_validation = std::max(rep.worst_validation, std::abs(f.volume - f.level_set_volume) / tolerance);
+      rep.worst_validation =
+          std::max(rep.worst_validation, std::abs(f.volume - f.level_set_volume) / tolerance(reports[i].area));
       if (f.level_set_volume > 0)
         rep.worst_relative_validation =
             std::max(rep.worst_relative_validation, std::abs(f.volume - f.level_set_volume) / f.level_set_volume);
