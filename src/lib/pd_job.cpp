@@ -6,6 +6,7 @@
 #include <tbb/global_control.h>
 
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <optional>
 #include <set>
@@ -90,6 +91,9 @@ public:
 private:
   std::string file_, error_;
 };
+
+// Largest estimated memory of a scene's points and bonds (bytes).
+constexpr double kPdMemoryBudget = 4.0 * (1ull << 30);
 
 struct PdScene {
   sim::MaterialPoints points;
@@ -212,6 +216,19 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const double every = r.positive(j, "", "report_every", 100);
   if (!r.failed() && steps > 1e8) r.fail("/steps", "more than 1e8 steps");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+  // Memory before anything is built: 16 bytes per bond (both directions), about (4π/3)(δ/h)³ / 2
+  // bonds per point, plus the per-point state (positions, velocities, forces, masses, ...: ~200 B).
+  {
+    const double m = pmb.horizon / h;
+    const double bytes = double(pts->size()) * (16.0 * 4.18879 * m * m * m / 2.0 + 200.0);
+    if (bytes > kPdMemoryBudget) {
+      char text[200];
+      std::snprintf(text, sizeof text,
+                    "%zu points with horizon %.3g h would need about %.3g GiB, over the budget of %.3g GiB",
+                    pts->size(), m, bytes / (1ull << 30), kPdMemoryBudget / (1ull << 30));
+      return {ErrorCode::InvalidArgument, file + ": /points: " + text};
+    }
+  }
 
   PdScene out;
   out.points = std::move(pts).value();

@@ -243,6 +243,10 @@ TEST(Cli, PdRunsASceneAndNamesTheJsonPathOfEveryProblem) {
   auto type = scene;
   type["steps"] = "many";
   expectRefused(type, "/steps: must be a number");
+  auto huge = scene;
+  huge["points"]["spacing"] = 2e-5; // 49 million points at m = 9: about 1,100 GiB of bonds
+  huge["material"]["horizon"] = 1.8e-4;
+  expectRefused(huge, "/points: ");
   auto step = scene;
   step["time_step"] = 1e-6; // far above the stable step
   test::writeText(dir / "fast.json", step.dump());
