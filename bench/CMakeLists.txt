@@ -7,3 +7,5 @@ target_compile_definitions(bench_mesh PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_
 add_executable(bench_shatter bench_shatter.cpp)
 target_link_libraries(bench_shatter PRIVATE cleave::cleave benchmark::benchmark)
 target_compile_definitions(bench_shatter PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
+add_executable(bench_pd bench_pd.cpp)
+target_link_libraries(bench_pd PRIVATE cleave::sim benchmark::benchmark TBB::tbb)

@@ -32,7 +32,16 @@ double pairNormal(std::uint64_t seed, std::uint32_t a, std::uint32_t b) {
 
 double BondNetwork::bytesPerBond() const {
   if (bonds() == 0) return 0;
-  return double(neighbour.size() * sizeof(std::uint32_t) + s0_scale.size() * sizeof(float)) / double(bonds());
+  return double(neighbour.size() * sizeof(std::uint32_t) + s0_scale.size() * sizeof(float) +
+                length.size() * sizeof(double)) /
+         double(bonds());
+}
+
+std::uint32_t BondNetwork::span() const {
+  std::uint32_t widest = 0;
+  for (std::size_t p = 0; p + 1 < offset.size(); ++p)
+    if (offset[p + 1] > offset[p]) widest = std::max(widest, neighbour[offset[p + 1] - 1] - std::uint32_t(p));
+  return widest;
 }
 
 Result<MaterialPoints> latticeInBox(const Vec3& min, const Vec3& max, double h) {
@@ -147,34 +156,38 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
   const detail::PointGrid grid(pts.position, o.horizon);
   const double d2 = o.horizon * o.horizon;
   std::vector<std::vector<std::uint32_t>> rows(n);
+  // Every neighbour is found from both ends (for the bond volumes); a row keeps the higher ones.
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     auto& row = rows[i];
+    double bond_volume = 0;
     grid.forNear(pts.position[i], [&](std::uint32_t j) {
-      if (j != i && (pts.position[j] - pts.position[i]).squaredNorm() <= d2) row.push_back(j);
+      if (j == i || (pts.position[j] - pts.position[i]).squaredNorm() > d2) return;
+      bond_volume += pts.volume[j];
+      if (j > i) row.push_back(j);
     });
     std::sort(row.begin(), row.end());
+    net.initial_bond_volume[i] = bond_volume;
   });
   std::size_t total = 0;
   for (std::size_t i = 0; i < n; ++i) {
     total += rows[i].size();
     if (total > std::numeric_limits<std::uint32_t>::max())
-      return {ErrorCode::InvalidArgument, "more than 2^32 directed bonds; use a coarser lattice"};
+      return {ErrorCode::InvalidArgument, "more than 2^32 bonds; use a coarser lattice"};
     net.offset[i + 1] = std::uint32_t(total);
   }
   net.neighbour.resize(total);
   net.s0_scale.resize(total);
+  net.length.resize(total);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     std::uint32_t at = net.offset[i];
-    double bond_volume = 0;
     for (std::uint32_t j : rows[i]) {
       net.neighbour[at] = j;
       const bool fixed = o.unbreakable_within_fragment && pts.fragment[i] == pts.fragment[j];
       net.s0_scale[at] = fixed ? std::numeric_limits<float>::infinity()
                                : float(std::max(0.0, 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j)));
-      bond_volume += pts.volume[j];
+      net.length[at] = (pts.position[j] - pts.position[i]).norm();
       ++at;
     }
-    net.initial_bond_volume[i] = bond_volume;
   });
   return net;
 }

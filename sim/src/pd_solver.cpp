@@ -1,8 +1,10 @@
 #include <cleave/sim/pd_solver.hpp>
 
+#include "bond_kernel.hpp"
 #include "point_grid.hpp"
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <cmath>
@@ -45,17 +47,17 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.s0_.assign(n, pmb.critical_stretch);
   s.s_min_.assign(n, 0);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
-  // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|).
-  double worst = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    double k = 0;
+  // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
+  std::vector<double> stiffness(n, 0);
+  for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
       const std::uint32_t j = s.bonds_.neighbour[e];
-      const double r0 = (s.points_.position[j] - s.points_.position[i]).norm();
-      k += partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.points_.volume[j] * pmb.micromodulus / r0;
+      const double r0 = s.bonds_.length[e];
+      const double k = partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * pmb.micromodulus / r0;
+      stiffness[i] += k * s.points_.volume[j];
+      stiffness[j] += k * s.points_.volume[i];
     }
-    worst = std::max(worst, k);
-  }
+  const double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
   s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
   if (options.time_step > 0 && options.time_step > s.stable_dt_) {
     char text[200];
@@ -71,63 +73,108 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       return {ErrorCode::InvalidArgument, "a dynamic sphere needs a positive radius, mass and stiffness"};
   s.spheres_ = options.spheres;
   s.sphere_force_.assign(s.spheres_.size(), Vec3::Zero());
+  s.push_.assign(s.spheres_.size() * n, Vec3::Zero());
+  s.work_.assign(n, 0);
+  // Blocks of at least span/k points write into the next k blocks at most, so blocks k + 1 apart never
+  // share a point: k + 1 phases. k grows (to 8) until there are 16 blocks, for balance. All of it
+  // depends on the bonds alone, not on the thread count.
+  {
+    const std::size_t reach = std::size_t(s.bonds_.span()) + 1;
+    std::size_t k = 1;
+    while (k < 8 && n / std::max<std::size_t>((reach + k - 1) / k, 64) < 16) ++k;
+    s.block_ = std::max<std::size_t>((reach + k - 1) / k, 64);
+    s.phases_ = k + 1;
+  }
+  s.uniform_volume_ = std::all_of(s.points_.volume.begin(), s.points_.volume.end(),
+                                  [&](double v) { return v == s.points_.volume.front(); });
+  s.s0_floor_ = pmb.critical_stretch;
+  const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
+  s.block_released_.assign(blocks, 0);
+  s.block_broken_.assign(blocks, 0);
   s.computeForces(false);
   return s;
 }
 
+bool PdSolver::vectorised() const { return options_.vectorise && detail::bondRowsVectorised(); }
+
 double PdSolver::timeStep() const {
-  double dt = options_.time_step > 0 ? options_.time_step : stable_dt_;
   double vmax = 0;
   for (const Vec3& v : v_) vmax = std::max(vmax, v.norm());
+  return stepFor(vmax);
+}
+
+double PdSolver::stepFor(double vmax) const {
+  double dt = options_.time_step > 0 ? options_.time_step : stable_dt_;
   if (vmax > 0 && points_.spacing > 0) dt = std::min(dt, options_.max_move_fraction * points_.spacing / vmax);
   return dt;
 }
 
 // Bond forces from the intact bonds at the current positions, then (when asked) the breaking check
 // against each point's critical stretch of the previous step, then the new critical stretches: the
-// order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks.
+// order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks. Each bond is evaluated
+// once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
+// pair within the horizon for it).
+void PdSolver::bondForces(bool break_bonds) {
+  const std::size_t n = x_.size(), blocks = block_released_.size();
+  std::fill(a_.begin(), a_.end(), Vec3::Zero());
+  std::fill(s_min_.begin(), s_min_.end(), std::numeric_limits<double>::infinity());
+  const detail::BondKernel k{bonds_.offset.data(),
+                             bonds_.neighbour.data(),
+                             bonds_.s0_scale.data(),
+                             bonds_.length.data(),
+                             x_.data()->data(),
+                             points_.volume.data(),
+                             s0_.data(),
+                             a_.data()->data(),
+                             s_min_.data(),
+                             pmb_.micromodulus,
+                             15.0 * pmb_.micromodulus / bonds_.horizon,
+                             1.35 * points_.spacing,
+                             bonds_.horizon - 0.5 * bonds_.spacing,
+                             bonds_.spacing > 0 ? 1.0 / bonds_.spacing : 0.0,
+                             s0_floor_,
+                             uniform_volume_,
+                             break_bonds,
+                             options_.contact && points_.spacing > 0,
+                             options_.contact_bonded_pairs};
+  const std::size_t phases = phases_;
+  for (std::size_t phase = 0; phase < phases; ++phase)
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (blocks + phases - 1 - phase) / phases, 1),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t q = r.begin(); q != r.end(); ++q) {
+                          const std::size_t b = phases * q + phase;
+                          block_released_[b] = detail::bondRows(k, b * block_, std::min(n, (b + 1) * block_),
+                                                                block_broken_[b], options_.vectorise);
+                        }
+                      });
+  for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
+}
+
 void PdSolver::computeForces(bool break_bonds) {
-  const double c = pmb_.micromodulus;
   const std::size_t n = x_.size();
-  std::vector<double> released(n, 0);
-  std::vector<std::size_t> count(n, 0);
-  forPoints(n, [&](std::size_t i) {
-    Vec3 f = Vec3::Zero();
-    double s_min = std::numeric_limits<double>::infinity();
-    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      const float scale = bonds_.s0_scale[e];
-      if (scale < 0) continue;
-      const std::uint32_t j = bonds_.neighbour[e];
-      const double r0 = (points_.position[j] - points_.position[i]).norm();
-      const Vec3 d = x_[j] - x_[i];
-      const double r = d.norm();
-      const double s = (r - r0) / r0;
-      const double lambda = partialVolume(r0, bonds_.horizon, bonds_.spacing);
-      if (r > 0) f += (c * s * lambda * points_.volume[j] * points_.volume[i] / r) * d;
-      s_min = std::min(s_min, s);
-      // The same test from both ends (s, the draw and min(s0_i, s0_j) are symmetric).
-      if (break_bonds && !std::isinf(scale) && s > double(scale) * std::min(s0_[i], s0_[j])) {
-        bonds_.s0_scale[e] = -1;
-        released[i] += 0.25 * c * lambda * s * s * r0 * points_.volume[i] * points_.volume[j];
-        ++count[i];
-      }
-    }
-    a_[i] = f;
-    s_min_[i] = std::isfinite(s_min) ? s_min : 0;
-  });
-  for (std::size_t i = 0; i < n; ++i) released_ += released[i], broken_ += count[i];
+  bondForces(break_bonds);
   const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
-  forPoints(n, [&](std::size_t i) {
-    s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, s_min_[i])
-                                                            : s00 - alpha * s_min_[i];
-  });
-  if (options_.contact) contactForces();
-  // Indenters at the current time, the ground, and gravity.
+  const bool contact = options_.contact && points_.spacing > 0 && n > 1;
+  if (contact) refreshContactList();
+  // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
+  // the current time, the ground, gravity and the dynamic spheres.
   const double t = time_;
   const double kg = groundStiffness();
-  // Each point's push from each dynamic sphere, kept so the spheres' reactions are its sum.
-  std::vector<Vec3> push(spheres_.size() * n, Vec3::Zero());
+  const double reach = 1.35 * points_.spacing, contact_k = 15.0 * pmb_.micromodulus / bonds_.horizon;
   forPoints(n, [&](std::size_t i) {
+    const double smin = std::isfinite(s_min_[i]) ? s_min_[i] : 0.0;
+    s_min_[i] = smin;
+    s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
+    if (contact)
+      for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) {
+        const std::uint32_t j = near_[e];
+        const Vec3 d = x_[i] - x_[j];
+        const double r2 = d.squaredNorm();
+        const double dij = std::min(0.9 * (points_.position[i] - points_.position[j]).norm(), reach);
+        if (r2 >= dij * dij || !(r2 > 0)) continue;
+        const double r = std::sqrt(r2);
+        a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
+      }
     Vec3 fe = mass_[i] * options_.gravity;
     if (options_.ground) {
       const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
@@ -145,11 +192,13 @@ void PdSolver::computeForces(bool break_bonds) {
       const DynamicSphere& sp = spheres_[k];
       const Vec3 d = x_[i] - sp.center;
       const double r = d.norm();
+      Vec3 push = Vec3::Zero();
       if (r < sp.radius && r > 0) {
         const double dr = sp.radius - r;
-        push[k * n + i] = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
-        a_[i] += push[k * n + i]; // internal to the system: not external work
+        push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
+        a_[i] += push; // internal to the system: not external work
       }
+      push_[k * n + i] = push;
     }
     a_[i] = (a_[i] + fe) / mass_[i];
     // The ground is conservative (its energy is counted apart); the rest is external work.
@@ -159,42 +208,53 @@ void PdSolver::computeForces(bool break_bonds) {
     }
     f_ext_[i] = fe;
   });
+  s0_floor_ = n ? *std::min_element(s0_.begin(), s0_.end()) : s00;
   // Reactions on the dynamic spheres: summed over points in index order (deterministic).
   for (std::size_t k = 0; k < spheres_.size(); ++k) {
     Vec3 total = Vec3::Zero();
-    for (std::size_t i = 0; i < n; ++i) total -= push[k * n + i];
+    for (std::size_t i = 0; i < n; ++i) total -= push_[k * n + i];
     sphere_force_[k] = total;
   }
 }
 
-// Pairs nearer than min(0.9 r0, 1.35 h), found on a grid of cell 1.35 h at the current positions.
-void PdSolver::contactForces() {
+// The pairs that are not bonded and lie within 1.35 h + skin at the current positions, both directions.
+void PdSolver::buildContactList() {
   const std::size_t n = x_.size();
-  const double h = points_.spacing, reach = 1.35 * h, c = pmb_.micromodulus;
-  if (!(h > 0) || n < 2) return;
-  const detail::PointGrid grid(x_, reach);
-  const double delta = bonds_.horizon, reach2 = reach * reach;
+  const double h = points_.spacing, radius = (1.35 + options_.contact_skin) * h, r2max = radius * radius;
+  const detail::PointGrid grid(x_, radius);
+  std::vector<std::vector<std::uint32_t>> once(n);
+  auto bonded = [&](std::uint32_t a, std::uint32_t b) { // a < b
+    const auto* first = bonds_.neighbour.data() + bonds_.offset[a];
+    const auto* last = bonds_.neighbour.data() + bonds_.offset[a + 1];
+    return std::binary_search(first, last, b);
+  };
   forPoints(n, [&](std::size_t i) {
-    Vec3 f = Vec3::Zero();
-    grid.forNear(x_[i], [&](std::uint32_t j) {
-      if (j == i) return;
-      const Vec3 d = x_[i] - x_[j];
-      const double r2 = d.squaredNorm();
-      if (r2 >= reach2) return;
-      const double r0 = (points_.position[i] - points_.position[j]).norm();
-      const double dij = std::min(0.9 * r0, reach);
-      if (r2 >= dij * dij || !(r2 > 0)) return;
-      if (!options_.contact_bonded_pairs) {
-        const auto* row = &bonds_.neighbour[bonds_.offset[i]];
-        const auto len = bonds_.offset[i + 1] - bonds_.offset[i];
-        const auto at = std::lower_bound(row, row + len, j) - row;
-        if (at < std::ptrdiff_t(len) && row[at] == j && bonds_.s0_scale[bonds_.offset[i] + at] >= 0) return;
-      }
-      const double r = std::sqrt(r2);
-      f += (15.0 * c * points_.volume[j] * points_.volume[i] * (dij - r) / (delta * r)) * d;
+    grid.forNearOnce(std::uint32_t(i), x_[i], [&](std::uint32_t j) {
+      if ((x_[j] - x_[i]).squaredNorm() < r2max &&
+          !bonded(std::uint32_t(std::min<std::size_t>(i, j)), std::uint32_t(std::max<std::size_t>(i, j))))
+        once[i].push_back(j);
     });
-    a_[i] += f;
   });
+  // Both directions, each row by increasing neighbour.
+  near_offset_.assign(n + 1, 0);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t j : once[i]) ++near_offset_[i + 1], ++near_offset_[j + 1];
+  for (std::size_t i = 0; i < n; ++i) near_offset_[i + 1] += near_offset_[i];
+  near_.resize(near_offset_[n]);
+  std::vector<std::uint32_t> at(near_offset_.begin(), near_offset_.end() - 1);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t j : once[i]) near_[at[i]++] = j, near_[at[j]++] = std::uint32_t(i);
+  forPoints(n, [&](std::size_t i) { std::sort(near_.begin() + near_offset_[i], near_.begin() + near_offset_[i + 1]); });
+  x_listed_ = x_;
+}
+
+// The unbonded-pair list is found again once a point has moved half the skin since it was made.
+void PdSolver::refreshContactList() {
+  const std::size_t n = x_.size();
+  const double half_skin = 0.5 * options_.contact_skin * points_.spacing;
+  bool stale = x_listed_.size() != n;
+  for (std::size_t i = 0; i < n && !stale; ++i) stale = (x_[i] - x_listed_[i]).squaredNorm() > half_skin * half_skin;
+  if (stale) buildContactList();
 }
 
 Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
@@ -205,18 +265,19 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     for (const DynamicSphere& sp : spheres_) kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
     initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy() + sphereEnergy();
   }
+  double vmax = 0;
+  for (const Vec3& v : v_) vmax = std::max(vmax, v.norm());
   for (std::size_t k = 0; k < n; ++k) {
     if (progress && !progress(k, n)) return Status::ok();
-    const double dt = timeStep();
+    const double dt = stepFor(vmax);
     // External forces' work over the drift (gravity exactly, indenters to first order).
-    std::vector<double> work(x_.size(), 0);
     forPoints(x_.size(), [&](std::size_t i) {
       v_[i] += 0.5 * dt * a_[i];
       const Vec3 dx = dt * v_[i];
       x_[i] += dx;
-      work[i] = f_ext_[i].dot(dx);
+      work_[i] = f_ext_[i].dot(dx);
     });
-    for (double w : work) external_work_ += w;
+    for (double w : work_) external_work_ += w;
     for (std::size_t k = 0; k < spheres_.size(); ++k) {
       spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
       spheres_[k].center += dt * spheres_[k].velocity;
@@ -224,11 +285,24 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     time_ += dt;
     ++steps_;
     computeForces(true);
-    forPoints(x_.size(), [&](std::size_t i) { v_[i] += 0.5 * dt * a_[i]; });
+    // The second half kick, with the fastest speed (for the next step) and a check for divergence.
+    const auto [v2max, finite] = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, x_.size(), 256), std::pair<double, bool>(0.0, true),
+        [&](const tbb::blocked_range<std::size_t>& r, std::pair<double, bool> acc) {
+          for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            v_[i] += 0.5 * dt * a_[i];
+            acc.first = std::max(acc.first, v_[i].squaredNorm());
+            acc.second = acc.second && x_[i].allFinite();
+          }
+          return acc;
+        },
+        [](std::pair<double, bool> a, std::pair<double, bool> b) {
+          return std::pair<double, bool>(std::max(a.first, b.first), a.second && b.second);
+        });
     for (std::size_t k = 0; k < spheres_.size(); ++k)
       spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
-    for (const Vec3& p : x_)
-      if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
+    if (!finite) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
+    vmax = std::sqrt(v2max);
   }
   return Status::ok();
 }
@@ -241,9 +315,9 @@ double PdSolver::elasticEnergy() const {
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
       if (bonds_.s0_scale[e] < 0) continue;
       const std::uint32_t j = bonds_.neighbour[e];
-      const double r0 = (points_.position[j] - points_.position[i]).norm();
-      const double s = ((x_[j] - x_[i]).norm() - r0) / r0;
-      sum += 0.25 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * s * s * r0 * points_.volume[i] *
+      const double r0 = bonds_.length[e], r = (x_[j] - x_[i]).norm();
+      const double s = (r * r - r0 * r0) / ((r + r0) * r0);
+      sum += 0.5 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * s * s * r0 * points_.volume[i] *
              points_.volume[j];
     }
     w[i] = sum;
@@ -254,20 +328,22 @@ double PdSolver::elasticEnergy() const {
 }
 
 double PdSolver::contactEnergy() const {
-  if (!options_.contact) return 0;
-  // ½ · 15 c V_i V_j (d − r)² / (2δ) per directed pair: the potential whose gradient is the contact force.
-  // Brute force over bonded neighbours and near pairs is O(N²) in the worst case; use the bonds' rows,
-  // which hold every pair within the horizon at rest, plus nothing else (an estimate once points travel).
-  const double h = points_.spacing, reach = 1.35 * h, c = pmb_.micromodulus, delta = bonds_.horizon;
+  if (!options_.contact || !(points_.spacing > 0)) return 0;
+  // 15 c V_i V_j (d − r)² / (2δ) per pair: the potential whose gradient is the contact force.
+  const double reach = 1.35 * points_.spacing, k = 15.0 * pmb_.micromodulus / bonds_.horizon;
+  auto pair = [&](std::size_t i, std::size_t j, double r0) {
+    const double r = (x_[i] - x_[j]).norm(), dij = std::min(0.9 * r0, reach);
+    return r < dij ? 0.5 * k * points_.volume[i] * points_.volume[j] * (dij - r) * (dij - r) : 0.0;
+  };
   double total = 0;
-  for (std::size_t i = 0; i < x_.size(); ++i)
-    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      const std::uint32_t j = bonds_.neighbour[e];
-      const double r = (x_[i] - x_[j]).norm();
-      const double dij = std::min(0.9 * (points_.position[i] - points_.position[j]).norm(), reach);
-      if (r < dij)
-        total += 0.5 * 15.0 * c * points_.volume[i] * points_.volume[j] * (dij - r) * (dij - r) / (2 * delta);
-    }
+  for (std::size_t i = 0; i < x_.size(); ++i) {
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e)
+      if (options_.contact_bonded_pairs || bonds_.s0_scale[e] < 0)
+        total += pair(i, bonds_.neighbour[e], bonds_.length[e]);
+    if (i + 1 < near_offset_.size())
+      for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e)
+        if (near_[e] > i) total += pair(i, near_[e], (points_.position[i] - points_.position[near_[e]]).norm());
+  }
   return total;
 }
 
@@ -342,17 +418,19 @@ EnergyAccount PdSolver::energy() const {
 }
 
 std::vector<double> PdSolver::damage() const {
-  std::vector<double> d(x_.size(), 0);
-  forPoints(x_.size(), [&](std::size_t i) {
-    double intact = 0;
+  const std::size_t n = x_.size();
+  std::vector<double> intact(n, 0), d(n, 0);
+  for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
       if (bonds_.s0_scale[e] < 0) continue;
       const std::uint32_t j = bonds_.neighbour[e];
-      intact += points_.volume[j];
+      intact[i] += points_.volume[j];
+      intact[j] += points_.volume[i];
     }
+  for (std::size_t i = 0; i < n; ++i) {
     const double total = bonds_.initial_bond_volume[i];
-    d[i] = total > 0 ? 1.0 - intact / total : 0.0;
-  });
+    d[i] = total > 0 ? 1.0 - intact[i] / total : 0.0;
+  }
   return d;
 }
 

@@ -11,22 +11,39 @@
 
 namespace cleave::sim::detail {
 
+/// Points bucketed by cell, by increasing index within a cell (deterministic). A grid of up to
+/// 8 cells per point (plus 4096) is a dense table filled by a counting sort; a sparser one (pieces
+/// flown far apart) keeps only its occupied cells in a hash map.
 class PointGrid {
 public:
-  /// Points sorted by cell (ties by index: deterministic). Precondition: cell > 0, points finite.
+  /// Precondition: cell > 0, points finite.
   PointGrid(std::span<const Vec3> points, double cell) : cell_(cell) {
     for (const Vec3& p : points) box_.extend(p);
     const Vec3 ext = box_.extent();
     g_ = {std::int64_t(ext.x() / cell) + 1, std::int64_t(ext.y() / cell) + 1, std::int64_t(ext.z() / cell) + 1};
+    const double cells = double(g_[0]) * double(g_[1]) * double(g_[2]);
+    dense_ = cells <= 8.0 * double(points.size()) + 4096.0;
+    std::vector<std::int64_t> keys(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) keys[i] = key(cellOf(points[i]));
     order_.resize(points.size());
-    for (std::uint32_t i = 0; i < points.size(); ++i) order_[i] = {key(cellOf(points[i])), i};
-    std::sort(order_.begin(), order_.end());
-    for (std::uint32_t k = 0; k < order_.size();) {
+    if (dense_) {
+      start_.assign(std::size_t(cells) + 1, 0);
+      for (std::int64_t k : keys) ++start_[std::size_t(k) + 1];
+      for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
+      std::vector<std::uint32_t> at(start_.begin(), start_.end() - 1);
+      for (std::uint32_t i = 0; i < points.size(); ++i) order_[at[std::size_t(keys[i])]++] = i;
+      return;
+    }
+    std::vector<std::pair<std::int64_t, std::uint32_t>> sorted(points.size());
+    for (std::uint32_t i = 0; i < points.size(); ++i) sorted[i] = {keys[i], i};
+    std::sort(sorted.begin(), sorted.end());
+    for (std::uint32_t k = 0; k < sorted.size();) {
       std::uint32_t e = k;
-      while (e < order_.size() && order_[e].first == order_[k].first) ++e;
-      ranges_[order_[k].first] = {k, e};
+      while (e < sorted.size() && sorted[e].first == sorted[k].first) ++e;
+      ranges_[sorted[k].first] = {k, e};
       k = e;
     }
+    for (std::size_t k = 0; k < sorted.size(); ++k) order_[k] = sorted[k].second;
   }
 
   /// Calls f(j) for every point j in the 27 cells around p (p itself included if it is one of them),
@@ -38,9 +55,39 @@ public:
         for (std::int64_t dz = -1; dz <= 1; ++dz) {
           const std::array<std::int64_t, 3> q = {c[0] + dx, c[1] + dy, c[2] + dz};
           if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g_[0] || q[1] >= g_[1] || q[2] >= g_[2]) continue;
-          auto it = ranges_.find(key(q));
-          if (it == ranges_.end()) continue;
-          for (std::uint32_t k = it->second.first; k < it->second.second; ++k) f(order_[k].second);
+          std::uint32_t begin, end;
+          if (dense_) {
+            begin = start_[std::size_t(key(q))], end = start_[std::size_t(key(q)) + 1];
+          } else {
+            auto it = ranges_.find(key(q));
+            if (it == ranges_.end()) continue;
+            begin = it->second.first, end = it->second.second;
+          }
+          for (std::uint32_t k = begin; k < end; ++k) f(order_[k]);
+        }
+  }
+
+  /// Calls f(j) once for every j such that point i (at p, one of the grid's points) and j lie in the
+  /// same or adjacent cells, over half of the 27-cell stencil: each such pair is met from exactly one
+  /// of its two ends. Order: fixed, as forNear.
+  template <class F> void forNearOnce(std::uint32_t i, const Vec3& p, F&& f) const {
+    const auto c = cellOf(p);
+    for (std::int64_t dx = 0; dx <= 1; ++dx)
+      for (std::int64_t dy = dx ? -1 : 0; dy <= 1; ++dy)
+        for (std::int64_t dz = (dx || dy) ? -1 : 0; dz <= 1; ++dz) {
+          const std::array<std::int64_t, 3> q = {c[0] + dx, c[1] + dy, c[2] + dz};
+          if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g_[0] || q[1] >= g_[1] || q[2] >= g_[2]) continue;
+          std::uint32_t begin, end;
+          if (dense_) {
+            begin = start_[std::size_t(key(q))], end = start_[std::size_t(key(q)) + 1];
+          } else {
+            auto it = ranges_.find(key(q));
+            if (it == ranges_.end()) continue;
+            begin = it->second.first, end = it->second.second;
+          }
+          const bool own = !dx && !dy && !dz;
+          for (std::uint32_t k = begin; k < end; ++k)
+            if (!own || order_[k] > i) f(order_[k]);
         }
   }
 
@@ -56,8 +103,10 @@ private:
   double cell_;
   mesh::Aabb box_;
   std::array<std::int64_t, 3> g_{};
-  std::vector<std::pair<std::int64_t, std::uint32_t>> order_;
-  std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges_; // cell -> [begin, end)
+  bool dense_ = false;
+  std::vector<std::uint32_t> order_;                                                 // point indices by cell
+  std::vector<std::uint32_t> start_;                                                 // dense: cell -> first slot
+  std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges_; // sparse: cell -> [begin, end)
 };
 
 } // namespace cleave::sim::detail

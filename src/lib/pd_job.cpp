@@ -216,11 +216,12 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const double every = r.positive(j, "", "report_every", 100);
   if (!r.failed() && steps > 1e8) r.fail("/steps", "more than 1e8 steps");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-  // Memory before anything is built: 16 bytes per bond (both directions), about (4π/3)(δ/h)³ / 2
-  // bonds per point, plus the per-point state (positions, velocities, forces, masses, ...: ~200 B).
+  // Memory before anything is built: 20 bytes per bond at the peak (16 kept, 4 more while the rows
+  // are sorted), about (4π/3)(δ/h)³ / 2 bonds per point, plus the per-point state (positions, velocities, forces,
+  // masses, ...: ~200 B).
   {
     const double m = pmb.horizon / h;
-    const double bytes = double(pts->size()) * (16.0 * 4.18879 * m * m * m / 2.0 + 200.0);
+    const double bytes = double(pts->size()) * (20.0 * 4.18879 * m * m * m / 2.0 + 200.0);
     if (bytes > kPdMemoryBudget) {
       char text[200];
       std::snprintf(text, sizeof text,

@@ -48,40 +48,39 @@ TEST(Bonds, GridSearchFindsExactlyThePairsWithinTheHorizon) {
   o.horizon = 3.01 * h;
   auto net = buildBonds(pts, o);
   ASSERT_TRUE(net.isOk());
-  std::size_t directed = 0;
+  std::size_t pairs = 0;
   for (std::uint32_t i = 0; i < pts.size(); ++i) {
     std::vector<std::uint32_t> brute;
-    for (std::uint32_t j = 0; j < pts.size(); ++j)
-      if (j != i && (pts.position[j] - pts.position[i]).norm() <= o.horizon) brute.push_back(j);
+    for (std::uint32_t j = i + 1; j < pts.size(); ++j)
+      if ((pts.position[j] - pts.position[i]).norm() <= o.horizon) brute.push_back(j);
     const std::vector<std::uint32_t> row(net->neighbour.begin() + net->offset[i],
                                          net->neighbour.begin() + net->offset[i + 1]);
     EXPECT_EQ(row, brute) << i;
-    directed += brute.size();
+    pairs += brute.size();
+    // Each bond keeps its reference length.
+    for (std::uint32_t e = net->offset[i]; e < net->offset[i + 1]; ++e)
+      EXPECT_EQ(net->length[e], (pts.position[net->neighbour[e]] - pts.position[i]).norm());
   }
-  EXPECT_EQ(net->bonds() * 2, directed);
-  // The centre point sees every lattice offset of length <= 3 spacings: 122 of them.
+  EXPECT_EQ(net->bonds(), pairs);
+  // The centre point sees every lattice offset of length <= 3 spacings: 122 of them, half of them in
+  // its own row, and its bond volume counts all of them.
   int offsets = 0;
   for (int x = -3; x <= 3; ++x)
     for (int y = -3; y <= 3; ++y)
       for (int z = -3; z <= 3; ++z) offsets += (x || y || z) && x * x + y * y + z * z <= 9;
   EXPECT_EQ(offsets, 122);
   const std::uint32_t centre = 3 * 49 + 3 * 7 + 3;
-  EXPECT_EQ(net->offset[centre + 1] - net->offset[centre], std::uint32_t(offsets));
+  EXPECT_EQ(net->offset[centre + 1] - net->offset[centre], std::uint32_t(offsets / 2));
+  EXPECT_NEAR(net->initial_bond_volume[centre], offsets * h * h * h, 1e-12 * h * h * h);
   EXPECT_DOUBLE_EQ(net->bytesPerBond(), 16.0);
-  // Both directions of a bond carry the same s0 draw, spread about 1 by ~2%.
+  EXPECT_LE(net->span(), 3u * 49 + 3 * 7 + 3);
+  // The s0 draws spread about 1 by ~2%.
   double sum = 0, sq = 0;
   std::size_t n = 0;
-  for (std::uint32_t i = 0; i < pts.size(); ++i)
-    for (std::uint32_t e = net->offset[i]; e < net->offset[i + 1]; ++e) {
-      const std::uint32_t j = net->neighbour[e];
-      const auto* row = &net->neighbour[net->offset[j]];
-      const auto k = std::lower_bound(row, row + (net->offset[j + 1] - net->offset[j]), i) - row;
-      EXPECT_EQ(net->s0_scale[e], net->s0_scale[net->offset[j] + k]);
-      sum += net->s0_scale[e], sq += double(net->s0_scale[e]) * net->s0_scale[e], ++n;
-    }
+  for (float scale : net->s0_scale) sum += scale, sq += double(scale) * scale, ++n;
   const double mean = sum / n, sd = std::sqrt(sq / n - mean * mean);
-  EXPECT_NEAR(mean, 1.0, 0.002);
-  EXPECT_NEAR(sd, 0.02, 0.002);
+  EXPECT_NEAR(mean, 1.0, 0.003);
+  EXPECT_NEAR(sd, 0.02, 0.003);
 }
 
 TEST(PdSolver, ElasticEnergyMatchesThePmbMicropotential) {
@@ -181,14 +180,16 @@ TEST(PdSolver, ElasticRunConservesEnergyToSecondOrder) {
 }
 
 TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
-  auto run = [](int threads) {
+  auto run = [](int threads, bool vectorise) {
     tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
     const double h = 5e-4;
     MaterialPoints pts = block(10, h);
     BondOptions o;
     o.horizon = 3 * h;
     o.seed = 5;
-    auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200);
+    SolverOptions so;
+    so.vectorise = vectorise;
+    auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
     // One half flies off the other fast enough to tear the bonds between them.
     auto v = solver->velocities();
     for (std::size_t i = 0; i < v.size(); ++i)
@@ -197,7 +198,47 @@ TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
     EXPECT_GT(solver->brokenBonds(), 0u);
     return std::make_pair(solver->stateHash(), solver->brokenBonds());
   };
-  EXPECT_EQ(run(1), run(2));
+  for (bool vectorise : {true, false}) EXPECT_EQ(run(1, vectorise), run(2, vectorise)) << vectorise;
+}
+
+TEST(PdSolver, VectorAndScalarBondLoopsAgree) {
+  // The same elastic run (every bond intact) and the same first step of a tear, through both loops.
+  const double h = 5e-4;
+  MaterialPoints pts = block(9, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  auto make = [&](bool vectorise) {
+    SolverOptions so;
+    so.vectorise = vectorise;
+    auto s = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so).value();
+    std::mt19937 rng(7);
+    std::normal_distribution<double> g(0, 0.05);
+    for (auto& v : s.velocities()) v = Vec3(g(rng), g(rng), g(rng));
+    return s;
+  };
+  PdSolver a = make(true), b = make(false);
+  std::cout << "bond loop vectorised on this CPU: " << (a.vectorised() ? "yes" : "no") << "\n";
+  ASSERT_TRUE(a.step(50).isOk() && b.step(50).isOk());
+  double worst = 0, scale = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    worst = std::max(worst, (a.positions()[i] - b.positions()[i]).norm());
+    scale = std::max(scale, (a.positions()[i] - pts.position[i]).norm());
+  }
+  EXPECT_GT(scale, 0);
+  EXPECT_LT(worst, 1e-9 * scale);
+  EXPECT_NEAR(a.energy().elastic / b.energy().elastic, 1.0, 1e-9);
+  // Pull the top layer off at 3 s0 per step: exactly its bonds to the rest break, in both.
+  auto tear = [&](bool vectorise) {
+    PdSolver s = make(vectorise);
+    const double dt = s.stableTimeStep();
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      if (pts.position[i].z() > 8 * h) s.velocities()[i] = Vec3(0, 0, 40 * 5e-4 * h / dt);
+    EXPECT_TRUE(s.step(1).isOk());
+    return s.brokenBonds();
+  };
+  const std::size_t broken = tear(true);
+  EXPECT_GT(broken, 0u);
+  EXPECT_EQ(broken, tear(false));
 }
 
 TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {

@@ -1,11 +1,13 @@
 /// @file bonds.hpp
 /// @brief Material points and the peridynamic bond network between them (bond-based PMB).
 ///
-/// Points are stored as structure-of-arrays. Bonds are a compressed row list with both directions:
-/// row p holds p's neighbours, so each point sums its own forces in a fixed order (deterministic and
-/// parallel without atomics). A bond costs 16 bytes in all: per direction a 32-bit neighbour index and
-/// a 32-bit float s0 scale (the N(1, spread) draw, shared by both directions; negative once broken,
-/// +inf when the bond cannot break).
+/// Points are stored as structure-of-arrays. Bonds are a compressed row list that holds each bond once:
+/// row p holds p's neighbours q > p, so a bond's stretch is computed once and its force applied to both
+/// ends (Newton's third law). A bond costs 16 bytes: a 32-bit neighbour index, a 32-bit float s0 scale
+/// (the N(1, spread) draw; negative once broken, +inf when the bond cannot break) and its reference
+/// length as a double. A float length would shift the stretch of a bond at rest by 1e-8, and a
+/// lattice's symmetric bonds would then break in a different order; the partial-volume factor is
+/// recomputed from the length instead of being stored.
 #pragma once
 
 #include <cleave/mesh/result.hpp>
@@ -54,16 +56,19 @@ Result<MaterialPoints> pointsAtCentroids(std::span<const Vec3> centroids, std::s
 Result<MaterialPoints> latticeWhere(const mesh::Aabb& box, double h, const std::function<bool(const Vec3&)>& inside,
                                     const std::function<std::uint32_t(const Vec3&)>& owner);
 
-/// The bond network.
+/// The bond network: each bond once, in the row of its lower-numbered end.
 struct BondNetwork {
   std::vector<std::uint32_t> offset;       ///< size points + 1: row p is [offset[p], offset[p+1])
-  std::vector<std::uint32_t> neighbour;    ///< the other end of each directed entry
-  std::vector<float> s0_scale;             ///< per directed entry; < 0 broken, +inf unbreakable
-  std::vector<double> initial_bond_volume; ///< per point: Σ V_j over its bonds (m³), LAMMPS's vinter
+  std::vector<std::uint32_t> neighbour;    ///< the other end q > p, increasing within a row
+  std::vector<float> s0_scale;             ///< per bond; < 0 broken, +inf unbreakable
+  std::vector<double> length;              ///< per bond: reference length |X_q − X_p|, m
+  std::vector<double> initial_bond_volume; ///< per point: Σ V_j over all its bonds (m³), LAMMPS's vinter
   double horizon = 0;                      ///< δ, m
   double spacing = 0;                      ///< h, m
-  std::size_t bonds() const { return neighbour.size() / 2; }
-  /// Bytes held per bond by the per-bond arrays (neighbour, s0_scale): 16.
+  std::size_t bonds() const { return neighbour.size(); }
+  /// The largest q − p over all bonds (0 when there are none): how far in index a row reaches.
+  std::uint32_t span() const;
+  /// Bytes held per bond by the per-bond arrays (neighbour, s0_scale, length): 16.
   double bytesPerBond() const;
 };
 
@@ -76,7 +81,7 @@ struct BondOptions {
 
 /// Every pair of points within the horizon, found with a uniform cell grid of cell size δ.
 /// Deterministic: rows are sorted by neighbour index; s0 draws depend only on the pair and the seed.
-/// @return InvalidArgument for a non-positive horizon or more than 2^32 directed entries.
+/// @return InvalidArgument for a non-positive horizon or more than 2^32 bonds.
 Result<BondNetwork> buildBonds(const MaterialPoints& points, const BondOptions& options);
 
 /// The partial-volume factor of a neighbour at reference distance r (m) for horizon δ and spacing h:

@@ -55,9 +55,14 @@ struct SolverOptions {
   double alpha = 0.25;         ///< α of the strengthening
   Vec3 gravity = Vec3::Zero(); ///< m/s²
   /// Short-range repulsion (LAMMPS pair peri/pmb): two points nearer than d = min(0.9 r0, 1.35 h)
-  /// (r0 their reference distance) push apart with force density 15 c V_j (d − r) / δ.
+  /// (r0 their reference distance) push apart with force density 15 c V_j (d − r) / δ. Bonded pairs are
+  /// tested in the bond loop; other pairs come from a neighbour list with a skin of contact_skin × h.
   bool contact = true;
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
+  double contact_skin = 0.5;        ///< × h: the neighbour list's margin (rebuilt after skin/2 of motion)
+  /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar
+  /// loop. Either is deterministic; they agree to rounding.
+  bool vectorise = true;
   std::vector<Indenter> indenters;
   std::optional<Ground> ground;
   std::vector<DynamicSphere> spheres;
@@ -86,6 +91,8 @@ public:
   double time() const { return time_; }
   std::size_t steps() const { return steps_; }
 
+  /// Whether the bond loop runs its AVX-512 path (options and CPU).
+  bool vectorised() const;
   /// Advances n steps. `progress(step, total)` may return false to stop early (then step() returns
   /// Ok with fewer steps taken).
   Status step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress = {});
@@ -96,7 +103,7 @@ public:
   std::span<const Vec3> referencePositions() const { return points_.position; }
   /// Per point: 1 − Σ intact V_j / Σ initial V_j over its bonds (LAMMPS's damage/atom).
   std::vector<double> damage() const;
-  std::size_t brokenBonds() const { return broken_ / 2; }
+  std::size_t brokenBonds() const { return broken_; }
   /// Which fragments are still joined: per fragment id (0 .. max id), the smallest fragment id it is
   /// connected to through intact bonds (union-find over the bonds between fragments).
   std::vector<std::uint32_t> fragmentGroups() const;
@@ -113,7 +120,10 @@ public:
 private:
   PdSolver() = default;
   void computeForces(bool break_bonds);
-  void contactForces();
+  void bondForces(bool break_bonds);
+  void refreshContactList();
+  void buildContactList();
+  double stepFor(double vmax) const;
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;
@@ -133,6 +143,20 @@ private:
   std::vector<std::string> warnings_;
   std::vector<DynamicSphere> spheres_;
   std::vector<Vec3> sphere_force_;
+  // Rows are processed in blocks of block_ points, in phases_ phases (block b in phase b mod phases_),
+  // so two blocks that run at once never write the same point: the forces are summed in an order that
+  // does not depend on the thread count.
+  std::size_t block_ = 1, phases_ = 2;
+  bool uniform_volume_ = false;
+  double s0_floor_ = 0; // the smallest s0_ (no bond below scale · s0_floor_ can break)
+  std::vector<double> block_released_;
+  std::vector<std::size_t> block_broken_;
+  // Pairs that are not bonded but near (within 1.35 h plus a skin), both directions, found at the
+  // positions x_listed_ and found again once a point has moved half the skin.
+  std::vector<std::uint32_t> near_offset_, near_;
+  std::vector<Vec3> x_listed_;
+  std::vector<Vec3> push_;   // per sphere and point: the sphere's push (its reaction is their sum)
+  std::vector<double> work_; // per point: external work over the last drift
 };
 
 } // namespace cleave::sim

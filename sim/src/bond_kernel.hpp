@@ -1,0 +1,41 @@
+// The PMB bond loop over a range of rows: forces on both ends of every bond, stretches, breaking and
+// the contact repulsion of bonded pairs. Internal to cleave::sim.
+#pragma once
+
+#include <cleave/sim/bonds.hpp>
+
+#include <cstddef>
+#include <cstdint>
+
+namespace cleave::sim::detail {
+
+/// Everything the loop reads and writes, as plain pointers (x, f: 3 doubles per point).
+struct BondKernel {
+  const std::uint32_t* offset;
+  const std::uint32_t* neighbour;
+  float* s0_scale;      ///< set to −1 where a bond breaks
+  const double* length; ///< reference lengths, m
+  const double* x;      ///< current positions, m
+  const double* V;      ///< volumes, m³
+  const double* s0;     ///< per point critical stretch of the previous step
+  double* f;            ///< forces, N: accumulated into (both ends of each bond)
+  double* s_min;        ///< per point smallest stretch of its intact bonds: min-accumulated into
+  double c;             ///< micromodulus, N/m⁶
+  double contact_k;     ///< 15 c / δ
+  double reach;         ///< 1.35 h: contact distance cap, m
+  double inner, slope;  ///< partial volume λ = min(1, 1 − (r0 − inner) · slope)
+  double s0_floor;      ///< the smallest s0 over all points (a bond under scale · that cannot break)
+  bool uniform_volume;  ///< every V equal (a lattice): V_i V_j = V_i²
+  bool break_bonds, contact, bonded_contact;
+};
+
+/// Rows [begin, end). Returns the energy released by the bonds that broke (J) and their number in
+/// `broken`. Rows must not share a point with rows another thread runs at the same time.
+/// `vector` picks the AVX-512 path when the CPU has it (the scalar one otherwise); the two agree to
+/// rounding (they sum in different orders), and each is deterministic.
+double bondRows(const BondKernel& k, std::size_t begin, std::size_t end, std::size_t& broken, bool vector);
+
+/// Whether bondRows(…, vector = true) runs the AVX-512 path on this CPU.
+bool bondRowsVectorised();
+
+} // namespace cleave::sim::detail
