@@ -19,6 +19,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
   const double* __restrict length = k.length;
   const double* __restrict x = k.x;
   const double* __restrict V = k.V;
+  const double* __restrict W = k.W;
   const double* __restrict s0 = k.s0;
   double* __restrict f = k.f;
   double* __restrict s_min = k.s_min;
@@ -28,7 +29,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
   std::size_t count = 0;
   for (std::size_t i = begin; i < end; ++i) {
     const double xi = x[3 * i], yi = x[3 * i + 1], zi = x[3 * i + 2];
-    const double Vi = V[i], s0i = s0[i];
+    const double Vi = V[i], Wi = W[i], s0i = s0[i];
     double fx = 0, fy = 0, fz = 0, smin_i = s_min[i];
     const std::uint32_t row_end = offset[i + 1];
     for (std::uint32_t e = offset[i]; e < row_end; ++e) {
@@ -37,7 +38,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
       const double dx = x[3 * j] - xi, dy = x[3 * j + 1] - yi, dz = x[3 * j + 2] - zi;
       const double r2 = dx * dx + dy * dy + dz * dz;
       if (!(r2 > 0)) continue;
-      const double r = std::sqrt(r2), r0 = length[e], pair = Vi * V[j];
+      const double r = std::sqrt(r2), r0 = length[e], pair = Wi * W[j];
       const double lambda = std::min(1.0, 1.0 - (r0 - inner) * slope);
       if (scale >= 0) {
         // s = (r − r0) / r0, from r² − r0² (no cancellation at small stretches).
@@ -60,7 +61,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
       if (contact) {
         const double dij = std::min(0.9 * r0, reach);
         if (r < dij) {
-          const double g = contact_k * pair * (dij - r) / r;
+          const double g = contact_k * Vi * V[j] * (dij - r) / r;
           fx -= g * dx, fy -= g * dy, fz -= g * dz;
           f[3 * j] += g * dx, f[3 * j + 1] += g * dy, f[3 * j + 2] += g * dz;
         }
@@ -89,7 +90,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl"))) double vectorRows(const Bon
   std::size_t count = 0;
   for (std::size_t i = begin; i < end; ++i) {
     const __m512d xi = _mm512_set1_pd(x[3 * i]), yi = _mm512_set1_pd(x[3 * i + 1]), zi = _mm512_set1_pd(x[3 * i + 2]);
-    const __m512d Vi = _mm512_set1_pd(k.V[i]), s0i = _mm512_set1_pd(k.s0[i]);
+    const __m512d Vi = _mm512_set1_pd(k.V[i]), Wi = _mm512_set1_pd(k.W[i]), s0i = _mm512_set1_pd(k.s0[i]);
     const __m512d vv = _mm512_mul_pd(Vi, Vi), s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
     __m512d fx = zero, fy = zero, fz = zero, smin_i = _mm512_set1_pd(k.s_min[i]);
     const std::uint32_t row_end = k.offset[i + 1];
@@ -107,7 +108,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl"))) double vectorRows(const Bon
       const __m512d scale = _mm512_cvtps_pd(_mm256_maskz_loadu_ps(lanes, k.s0_scale + e));
       const __m512d r0 = _mm512_mask_loadu_pd(one, lanes, k.length + e);
       const __m512d r = _mm512_sqrt_pd(_mm512_mask_blend_pd(valid, one, r2));
-      const __m512d pair = k.uniform_volume ? vv : _mm512_mul_pd(Vi, _mm512_mask_i32gather_pd(zero, valid, j, k.V, 8));
+      const __m512d pair = k.uniform_volume ? vv : _mm512_mul_pd(Wi, _mm512_mask_i32gather_pd(zero, valid, j, k.W, 8));
       const __m512d lambda = _mm512_min_pd(one, _mm512_fnmadd_pd(_mm512_sub_pd(r0, inner), slope, one));
       const __mmask8 intact = _mm512_mask_cmp_pd_mask(valid, scale, zero, _CMP_GE_OQ);
       // s = (r − r0) / r0 from r² − r0²; q = 1 / ((r + r0) r0 r).
@@ -140,7 +141,9 @@ __attribute__((target("avx512f,avx512dq,avx512vl"))) double vectorRows(const Bon
         const __m512d dij = _mm512_min_pd(_mm512_mul_pd(nine, r0), reach);
         const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
         if (touching) {
-          const __m512d push = _mm512_div_pd(_mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_sub_pd(dij, r)), r);
+          const __m512d volumes =
+              k.uniform_volume ? vv : _mm512_mul_pd(Vi, _mm512_mask_i32gather_pd(zero, touching, j, k.V, 8));
+          const __m512d push = _mm512_div_pd(_mm512_mul_pd(_mm512_mul_pd(contact_k, volumes), _mm512_sub_pd(dij, r)), r);
           g = _mm512_mask_sub_pd(g, touching, g, push);
         }
       }

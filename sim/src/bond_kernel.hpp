@@ -16,7 +16,8 @@ struct BondKernel {
   float* s0_scale;      ///< set to −1 where a bond breaks
   const double* length; ///< reference lengths, m
   const double* x;      ///< current positions, m
-  const double* V;      ///< volumes, m³
+  const double* V;      ///< volumes, m³ (contact)
+  const double* W;      ///< bond weights V_i sqrt(g_i), m³ (bond forces: V_i V_j → W_i W_j)
   const double* s0;     ///< per point critical stretch of the previous step
   double* f;            ///< forces, N: accumulated into (both ends of each bond)
   double* s_min;        ///< per point smallest stretch of its intact bonds: min-accumulated into

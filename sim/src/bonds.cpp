@@ -189,6 +189,20 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
       ++at;
     }
   });
+  if (o.surface_correction) {
+    // Σ_j λ |ξ| V_j over both ends of every bond, then g = π δ⁴ / that sum.
+    std::vector<double> sum(n, 0);
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::uint32_t e = net.offset[i]; e < net.offset[i + 1]; ++e) {
+        const std::uint32_t j = net.neighbour[e];
+        const double w = partialVolume(net.length[e], o.horizon, pts.spacing) * net.length[e];
+        sum[i] += w * pts.volume[j];
+        sum[j] += w * pts.volume[i];
+      }
+    const double full = 3.14159265358979323846 * std::pow(o.horizon, 4);
+    net.correction.resize(n);
+    for (std::size_t i = 0; i < n; ++i) net.correction[i] = sum[i] > 0 ? full / sum[i] : 1.0;
+  }
   return net;
 }
 

@@ -47,6 +47,10 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.s0_.assign(n, pmb.critical_stretch);
   s.s_min_.assign(n, 0);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
+  if (!s.bonds_.correction.empty() && s.bonds_.correction.size() != n)
+    return {ErrorCode::InvalidArgument, "surface correction factors do not match the points"};
+  s.weight_ = s.points_.volume;
+  for (std::size_t i = 0; i < s.bonds_.correction.size(); ++i) s.weight_[i] *= std::sqrt(s.bonds_.correction[i]);
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
   std::vector<double> stiffness(n, 0);
   for (std::size_t i = 0; i < n; ++i)
@@ -54,8 +58,9 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       const std::uint32_t j = s.bonds_.neighbour[e];
       const double r0 = s.bonds_.length[e];
       const double k = partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * pmb.micromodulus / r0;
-      stiffness[i] += k * s.points_.volume[j];
-      stiffness[j] += k * s.points_.volume[i];
+      const double pair = s.weight_[i] * s.weight_[j];
+      stiffness[i] += k * pair / s.points_.volume[i];
+      stiffness[j] += k * pair / s.points_.volume[j];
     }
   const double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
   s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
@@ -86,7 +91,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.phases_ = k + 1;
   }
   s.uniform_volume_ = std::all_of(s.points_.volume.begin(), s.points_.volume.end(),
-                                  [&](double v) { return v == s.points_.volume.front(); });
+                                  [&](double v) { return v == s.points_.volume.front(); }) &&
+                      s.weight_ == s.points_.volume;
   s.s0_floor_ = pmb.critical_stretch;
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
   s.block_released_.assign(blocks, 0);
@@ -124,6 +130,7 @@ void PdSolver::bondForces(bool break_bonds) {
                              bonds_.length.data(),
                              x_.data()->data(),
                              points_.volume.data(),
+                             weight_.data(),
                              s0_.data(),
                              a_.data()->data(),
                              s_min_.data(),
@@ -317,8 +324,7 @@ double PdSolver::elasticEnergy() const {
       const std::uint32_t j = bonds_.neighbour[e];
       const double r0 = bonds_.length[e], r = (x_[j] - x_[i]).norm();
       const double s = (r * r - r0 * r0) / ((r + r0) * r0);
-      sum += 0.5 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * s * s * r0 * points_.volume[i] *
-             points_.volume[j];
+      sum += 0.5 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * s * s * r0 * weight_[i] * weight_[j];
     }
     w[i] = sum;
   });

@@ -46,6 +46,14 @@ public:
     if (!std::isfinite(x)) fail(path + "/" + key, "must be finite");
     return x;
   }
+  bool flag(const json& obj, const std::string& path, const char* key, bool fallback) {
+    if (!obj.contains(key)) return fallback;
+    if (!obj[key].is_boolean()) {
+      fail(path + "/" + key, "must be true or false");
+      return fallback;
+    }
+    return obj[key].get<bool>();
+  }
   double positive(const json& obj, const std::string& path, const char* key, std::optional<double> fallback = {}) {
     const double x = number(obj, path, key, fallback);
     if (!failed() && !(x > 0)) fail(path + "/" + key, "must be positive");
@@ -159,7 +167,7 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const json& jm = j["material"];
   r.allow(jm, "/material",
           {"preset", "horizon_factor", "micromodulus", "horizon", "critical_stretch", "density", "alpha",
-           "strengthening", "spread", "seed"});
+           "strengthening", "spread", "seed", "surface_correction"});
   sim::PmbConstants pmb;
   double density = 0;
   if (jm.contains("preset")) {
@@ -189,6 +197,9 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   bo.spread = r.number(jm, "/material", "spread", 0.02);
   if (!r.failed() && (bo.spread < 0 || bo.spread >= 0.5)) r.fail("/material/spread", "must be in [0, 0.5)");
   bo.seed = std::uint64_t(r.number(jm, "/material", "seed", 1));
+  // A preset is a material: its stiffness is corrected to the continuum's by default. Direct PMB
+  // constants are taken as they are (as LAMMPS takes them).
+  bo.surface_correction = r.flag(jm, "/material", "surface_correction", jm.contains("preset"));
 
   // Indenters, gravity, time.
   if (j.contains("indenters")) {
@@ -282,6 +293,8 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
                  {"points", points},
                  {"bonds", bond_count},
                  {"bytes_per_bond", bytes},
+                 {"surface_correction", sc.bonds.surface_correction},
+                 {"vectorised", solver->vectorised()},
                  {"steps", solver->steps()},
                  {"time_step", solver->timeStep()},
                  {"stable_time_step", solver->stableTimeStep()},
@@ -308,6 +321,8 @@ Result<LammpsExport> exportLammps(const std::filesystem::path& scene, const std:
   LammpsExport out;
   const std::string file = scene.string();
   if (sc.bonds.spread > 0) out.warnings.push_back(file + ": LAMMPS has no spread of s0; exported without it");
+  if (sc.bonds.surface_correction)
+    out.warnings.push_back(file + ": LAMMPS has no surface correction; exported without it (stiffer near surfaces)");
   if (sc.solver.strengthening == sim::Strengthening::Paper)
     out.warnings.push_back(file + ": LAMMPS uses its own compression rule (s0 = s00 - alpha s_min), not the paper's");
   if (!sc.solver.spheres.empty()) out.warnings.push_back(file + ": dynamic spheres are not exported");

@@ -8,7 +8,8 @@
 /// - `material`: either `preset` (glass, porcelain, stone, artistic) with optional `horizon_factor`
 ///   (δ = m·h), or `micromodulus` (N/m⁶), `horizon` (m) and `critical_stretch`; `density` (kg/m³,
 ///   defaults to the preset's); optional `alpha` (0.25), `strengthening` ("paper" | "lammps"), `spread`
-///   (0.02), `seed`.
+///   (0.02), `seed`, `surface_correction` (bool; default true with a preset, false with direct
+///   constants: see sim::BondOptions::surface_correction).
 /// - `indenters`: list of {`center`, `velocity`, `radius`, `stiffness`}.
 /// - `gravity` [x, y, z]; `time_step` (0 or absent: automatic); `safety` (0.7); `steps`; `report_every`.
 #pragma once

@@ -63,6 +63,9 @@ struct BondNetwork {
   std::vector<float> s0_scale;             ///< per bond; < 0 broken, +inf unbreakable
   std::vector<double> length;              ///< per bond: reference length |X_q − X_p|, m
   std::vector<double> initial_bond_volume; ///< per point: Σ V_j over all its bonds (m³), LAMMPS's vinter
+  /// Per point surface-correction factor g_i (empty: none). A bond's stiffness is scaled by
+  /// sqrt(g_i g_j), so that each point's stiffness under a uniform stretch is the continuum's.
+  std::vector<double> correction;
   double horizon = 0;                      ///< δ, m
   double spacing = 0;                      ///< h, m
   std::size_t bonds() const { return neighbour.size(); }
@@ -77,6 +80,11 @@ struct BondOptions {
   double spread = 0.02;                     ///< relative standard deviation of each bond's s0 (paper: 2%)
   std::uint64_t seed = 1;                   ///< for the spread draws
   bool unbreakable_within_fragment = false; ///< bonds inside one fragment never break
+  /// Scale bond stiffnesses so that every point's energy under a uniform stretch is the continuum's:
+  /// g_i = π δ⁴ / Σ_j λ_ij |ξ_ij| V_j (the integral of |ξ| over a full horizon sphere over the lattice
+  /// sum). This removes both the lattice's discretisation deficit (about 10% at δ = 3h) and the
+  /// softening of points near a free surface. LAMMPS has no such correction: keep it off to compare.
+  bool surface_correction = false;
 };
 
 /// Every pair of points within the horizon, found with a uniform cell grid of cell size δ.
