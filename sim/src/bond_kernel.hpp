@@ -13,20 +13,20 @@ namespace cleave::sim::detail {
 struct BondKernel {
   const std::uint32_t* offset;
   const std::uint32_t* neighbour;
-  float* s0_scale;      ///< set to −1 where a bond breaks
-  const double* length; ///< reference lengths, m
-  const double* x;      ///< current positions, m
-  const double* V;      ///< volumes, m³ (contact)
-  const double* W;      ///< bond weights V_i sqrt(g_i), m³ (bond forces: V_i V_j → W_i W_j)
-  const double* s0;     ///< per point critical stretch of the previous step
-  double* f;            ///< forces, N: accumulated into (both ends of each bond)
-  double* s_min;        ///< per point smallest stretch of its intact bonds: min-accumulated into
-  double c;             ///< micromodulus, N/m⁶
-  double contact_k;     ///< 15 c / δ
-  double reach;         ///< 1.35 h: contact distance cap, m
-  double inner, slope;  ///< partial volume λ = min(1, 1 − (r0 − inner) · slope)
-  double s0_floor;      ///< the smallest s0 over all points (a bond under scale · that cannot break)
-  bool uniform_volume;  ///< every V equal (a lattice): V_i V_j = V_i²
+  std::uint16_t* strength;        ///< BondNetwork strength codes: set to kBroken where a bond breaks
+  const std::uint16_t* stiffness; ///< BondNetwork stiffness codes
+  const double* length;           ///< reference lengths, m
+  const double* x;                ///< current positions, m
+  const double* V;                ///< volumes, m³
+  const double* s0;               ///< per point critical stretch of the previous step
+  double* f;                      ///< forces, N: accumulated into (both ends of each bond)
+  double* s_min;                  ///< per point smallest stretch of its intact bonds: min-accumulated into
+  double c;                       ///< micromodulus, N/m⁶
+  double contact_k;               ///< 15 c / δ
+  double reach;                   ///< 1.35 h: contact distance cap, m
+  double inner, slope;            ///< partial volume λ = min(1, 1 − (r0 − inner) · slope)
+  double s0_floor;                ///< the smallest s0 over all points (a bond under scale · that cannot break)
+  bool uniform_volume;            ///< every V equal (a lattice): V_i V_j = V_i²
   bool break_bonds, contact, bonded_contact;
 };
 

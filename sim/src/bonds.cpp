@@ -32,8 +32,8 @@ double pairNormal(std::uint64_t seed, std::uint32_t a, std::uint32_t b) {
 
 double BondNetwork::bytesPerBond() const {
   if (bonds() == 0) return 0;
-  return double(neighbour.size() * sizeof(std::uint32_t) + s0_scale.size() * sizeof(float) +
-                length.size() * sizeof(double)) /
+  return double(neighbour.size() * sizeof(std::uint32_t) + length.size() * sizeof(double) +
+                (strength.size() + stiffness.size()) * sizeof(std::uint16_t)) /
          double(bonds());
 }
 
@@ -176,32 +176,46 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
     net.offset[i + 1] = std::uint32_t(total);
   }
   net.neighbour.resize(total);
-  net.s0_scale.resize(total);
+  net.strength.resize(total);
+  net.stiffness.assign(total, std::uint16_t(8192));
   net.length.resize(total);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     std::uint32_t at = net.offset[i];
     for (std::uint32_t j : rows[i]) {
       net.neighbour[at] = j;
       const bool fixed = o.unbreakable_within_fragment && pts.fragment[i] == pts.fragment[j];
-      net.s0_scale[at] = fixed ? std::numeric_limits<float>::infinity()
-                               : float(std::max(0.0, 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j)));
+      const double draw = 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j);
+      net.strength[at] = fixed ? BondNetwork::kUnbreakable
+                               : std::uint16_t(std::clamp(std::lround(draw / BondNetwork::kStrengthUnit), 1L, 65534L));
       net.length[at] = (pts.position[j] - pts.position[i]).norm();
       ++at;
     }
   });
   if (o.surface_correction) {
-    // Σ_j λ |ξ| V_j over both ends of every bond, then g = π δ⁴ / that sum.
-    std::vector<double> sum(n, 0);
+    // Per point and axis: Σ_j λ |ξ| n_k⁴ V_j over both ends of every bond, then g_k = (π δ⁴ / 5) / that.
+    std::vector<Vec3> sum(n, Vec3::Zero());
+    auto direction = [&](std::size_t i, std::uint32_t e) {
+      return Vec3((pts.position[net.neighbour[e]] - pts.position[i]) / net.length[e]);
+    };
     for (std::size_t i = 0; i < n; ++i)
       for (std::uint32_t e = net.offset[i]; e < net.offset[i + 1]; ++e) {
         const std::uint32_t j = net.neighbour[e];
+        const Vec3 q = direction(i, e).array().square().square();
         const double w = partialVolume(net.length[e], o.horizon, pts.spacing) * net.length[e];
-        sum[i] += w * pts.volume[j];
-        sum[j] += w * pts.volume[i];
+        sum[i] += (w * pts.volume[j]) * q;
+        sum[j] += (w * pts.volume[i]) * q;
       }
-    const double full = 3.14159265358979323846 * std::pow(o.horizon, 4);
-    net.correction.resize(n);
-    for (std::size_t i = 0; i < n; ++i) net.correction[i] = sum[i] > 0 ? full / sum[i] : 1.0;
+    const double full = 3.14159265358979323846 * std::pow(o.horizon, 4) / 5.0;
+    std::vector<Vec3> g(n);
+    for (std::size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) g[i][k] = sum[i][k] > 0 ? full / sum[i][k] : 1.0;
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+      for (std::uint32_t e = net.offset[i]; e < net.offset[i + 1]; ++e) {
+        const Vec3 u = direction(i, e), mean = 0.5 * (g[i] + g[net.neighbour[e]]);
+        const double factor = 1.0 / u.cwiseQuotient(mean).norm();
+        net.stiffness[e] = std::uint16_t(std::clamp(std::lround(factor / BondNetwork::kStiffnessUnit), 1L, 65535L));
+      }
+    });
   }
   return net;
 }

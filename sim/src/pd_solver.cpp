@@ -47,20 +47,16 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.s0_.assign(n, pmb.critical_stretch);
   s.s_min_.assign(n, 0);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
-  if (!s.bonds_.correction.empty() && s.bonds_.correction.size() != n)
-    return {ErrorCode::InvalidArgument, "surface correction factors do not match the points"};
-  s.weight_ = s.points_.volume;
-  for (std::size_t i = 0; i < s.bonds_.correction.size(); ++i) s.weight_[i] *= std::sqrt(s.bonds_.correction[i]);
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
   std::vector<double> stiffness(n, 0);
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
       const std::uint32_t j = s.bonds_.neighbour[e];
       const double r0 = s.bonds_.length[e];
-      const double k = partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * pmb.micromodulus / r0;
-      const double pair = s.weight_[i] * s.weight_[j];
-      stiffness[i] += k * pair / s.points_.volume[i];
-      stiffness[j] += k * pair / s.points_.volume[j];
+      const double k =
+          partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.bonds_.stiffnessFactor(e) * pmb.micromodulus / r0;
+      stiffness[i] += k * s.points_.volume[j];
+      stiffness[j] += k * s.points_.volume[i];
     }
   const double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
   s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
@@ -91,8 +87,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.phases_ = k + 1;
   }
   s.uniform_volume_ = std::all_of(s.points_.volume.begin(), s.points_.volume.end(),
-                                  [&](double v) { return v == s.points_.volume.front(); }) &&
-                      s.weight_ == s.points_.volume;
+                                  [&](double v) { return v == s.points_.volume.front(); });
   s.s0_floor_ = pmb.critical_stretch;
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
   s.block_released_.assign(blocks, 0);
@@ -126,11 +121,11 @@ void PdSolver::bondForces(bool break_bonds) {
   std::fill(s_min_.begin(), s_min_.end(), std::numeric_limits<double>::infinity());
   const detail::BondKernel k{bonds_.offset.data(),
                              bonds_.neighbour.data(),
-                             bonds_.s0_scale.data(),
+                             bonds_.strength.data(),
+                             bonds_.stiffness.data(),
                              bonds_.length.data(),
                              x_.data()->data(),
                              points_.volume.data(),
-                             weight_.data(),
                              s0_.data(),
                              a_.data()->data(),
                              s_min_.data(),
@@ -320,11 +315,12 @@ double PdSolver::elasticEnergy() const {
   forPoints(x_.size(), [&](std::size_t i) {
     double sum = 0;
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      if (bonds_.s0_scale[e] < 0) continue;
+      if (!bonds_.intact(e)) continue;
       const std::uint32_t j = bonds_.neighbour[e];
       const double r0 = bonds_.length[e], r = (x_[j] - x_[i]).norm();
       const double s = (r * r - r0 * r0) / ((r + r0) * r0);
-      sum += 0.5 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * s * s * r0 * weight_[i] * weight_[j];
+      sum += 0.5 * c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * s * s * r0 *
+             points_.volume[i] * points_.volume[j];
     }
     w[i] = sum;
   });
@@ -344,8 +340,7 @@ double PdSolver::contactEnergy() const {
   double total = 0;
   for (std::size_t i = 0; i < x_.size(); ++i) {
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e)
-      if (options_.contact_bonded_pairs || bonds_.s0_scale[e] < 0)
-        total += pair(i, bonds_.neighbour[e], bonds_.length[e]);
+      if (options_.contact_bonded_pairs || !bonds_.intact(e)) total += pair(i, bonds_.neighbour[e], bonds_.length[e]);
     if (i + 1 < near_offset_.size())
       for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e)
         if (near_[e] > i) total += pair(i, near_[e], (points_.position[i] - points_.position[near_[e]]).norm());
@@ -382,7 +377,7 @@ std::vector<std::uint32_t> PdSolver::fragmentGroups() const {
   };
   for (std::size_t i = 0; i < x_.size(); ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      if (bonds_.s0_scale[e] < 0) continue;
+      if (!bonds_.intact(e)) continue;
       const std::uint32_t a = find(points_.fragment[i]), b = find(points_.fragment[bonds_.neighbour[e]]);
       if (a != b) parent[std::max(a, b)] = std::min(a, b);
     }
@@ -428,7 +423,7 @@ std::vector<double> PdSolver::damage() const {
   std::vector<double> intact(n, 0), d(n, 0);
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      if (bonds_.s0_scale[e] < 0) continue;
+      if (!bonds_.intact(e)) continue;
       const std::uint32_t j = bonds_.neighbour[e];
       intact[i] += points_.volume[j];
       intact[j] += points_.volume[i];

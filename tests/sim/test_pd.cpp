@@ -77,7 +77,12 @@ TEST(Bonds, GridSearchFindsExactlyThePairsWithinTheHorizon) {
   // The s0 draws spread about 1 by ~2%.
   double sum = 0, sq = 0;
   std::size_t n = 0;
-  for (float scale : net->s0_scale) sum += scale, sq += double(scale) * scale, ++n;
+  for (std::size_t e = 0; e < net->bonds(); ++e) {
+    EXPECT_TRUE(net->intact(e));
+    EXPECT_EQ(net->stiffnessFactor(e), 1.0); // no surface correction asked for
+    const double scale = net->scale(e);
+    sum += scale, sq += scale * scale, ++n;
+  }
   const double mean = sum / n, sd = std::sqrt(sq / n - mean * mean);
   EXPECT_NEAR(mean, 1.0, 0.003);
   EXPECT_NEAR(sd, 0.02, 0.003);

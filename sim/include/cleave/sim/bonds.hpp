@@ -3,16 +3,17 @@
 ///
 /// Points are stored as structure-of-arrays. Bonds are a compressed row list that holds each bond once:
 /// row p holds p's neighbours q > p, so a bond's stretch is computed once and its force applied to both
-/// ends (Newton's third law). A bond costs 16 bytes: a 32-bit neighbour index, a 32-bit float s0 scale
-/// (the N(1, spread) draw; negative once broken, +inf when the bond cannot break) and its reference
-/// length as a double. A float length would shift the stretch of a bond at rest by 1e-8, and a
-/// lattice's symmetric bonds would then break in a different order; the partial-volume factor is
-/// recomputed from the length instead of being stored.
+/// ends (Newton's third law). A bond costs 16 bytes: a 32-bit neighbour index, its reference length as
+/// a double, and two 16-bit codes: its strength (the N(1, spread) draw of its s0 scale, or broken, or
+/// unbreakable) and its stiffness factor (the surface correction; 1 without it). A float length would
+/// shift the stretch of a bond at rest by 1e-8, and a lattice's symmetric bonds would then break in a
+/// different order; the partial-volume factor is recomputed from the length instead of being stored.
 #pragma once
 
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <span>
@@ -58,20 +59,30 @@ Result<MaterialPoints> latticeWhere(const mesh::Aabb& box, double h, const std::
 
 /// The bond network: each bond once, in the row of its lower-numbered end.
 struct BondNetwork {
+  /// Strength codes: s0 scale = code / 2^15 (0 < scale < 2, resolution 3e-5), or one of these.
+  static constexpr std::uint16_t kBroken = 0, kUnbreakable = 0xFFFF;
+  static constexpr double kStrengthUnit = 1.0 / 32768.0;
+  /// Stiffness codes: factor = code / 2^13 (0 <= factor < 8, resolution 1.2e-4; 1 is exact).
+  static constexpr double kStiffnessUnit = 1.0 / 8192.0;
+
   std::vector<std::uint32_t> offset;       ///< size points + 1: row p is [offset[p], offset[p+1])
   std::vector<std::uint32_t> neighbour;    ///< the other end q > p, increasing within a row
-  std::vector<float> s0_scale;             ///< per bond; < 0 broken, +inf unbreakable
   std::vector<double> length;              ///< per bond: reference length |X_q − X_p|, m
+  std::vector<std::uint16_t> strength;     ///< per bond: strength code
+  std::vector<std::uint16_t> stiffness;    ///< per bond: stiffness code
   std::vector<double> initial_bond_volume; ///< per point: Σ V_j over all its bonds (m³), LAMMPS's vinter
-  /// Per point surface-correction factor g_i (empty: none). A bond's stiffness is scaled by
-  /// sqrt(g_i g_j), so that each point's stiffness under a uniform stretch is the continuum's.
-  std::vector<double> correction;
   double horizon = 0;                      ///< δ, m
   double spacing = 0;                      ///< h, m
   std::size_t bonds() const { return neighbour.size(); }
+  bool intact(std::size_t e) const { return strength[e] != kBroken; }
+  /// The bond's s0 scale: +inf when it cannot break, 0 once broken.
+  double scale(std::size_t e) const {
+    return strength[e] == kUnbreakable ? HUGE_VAL : double(strength[e]) * kStrengthUnit;
+  }
+  double stiffnessFactor(std::size_t e) const { return double(stiffness[e]) * kStiffnessUnit; }
   /// The largest q − p over all bonds (0 when there are none): how far in index a row reaches.
   std::uint32_t span() const;
-  /// Bytes held per bond by the per-bond arrays (neighbour, s0_scale, length): 16.
+  /// Bytes held per bond by the per-bond arrays (neighbour, length, strength, stiffness): 16.
   double bytesPerBond() const;
 };
 
@@ -80,10 +91,12 @@ struct BondOptions {
   double spread = 0.02;                     ///< relative standard deviation of each bond's s0 (paper: 2%)
   std::uint64_t seed = 1;                   ///< for the spread draws
   bool unbreakable_within_fragment = false; ///< bonds inside one fragment never break
-  /// Scale bond stiffnesses so that every point's energy under a uniform stretch is the continuum's:
-  /// g_i = π δ⁴ / Σ_j λ_ij |ξ_ij| V_j (the integral of |ξ| over a full horizon sphere over the lattice
-  /// sum). This removes both the lattice's discretisation deficit (about 10% at δ = 3h) and the
-  /// softening of points near a free surface. LAMMPS has no such correction: keep it off to compare.
+  /// Scale bond stiffnesses so that every point's energy under a uniaxial strain along x, y and z is
+  /// the continuum's (the energy method of Madenci & Oterkus): per point and axis k,
+  /// g_k = (π δ⁴ / 5) / Σ_j λ_ij |ξ_ij| n_k⁴ V_j (n = ξ/|ξ|); a bond takes the mean of its ends' g and
+  /// the ellipsoid through them along its direction, 1 / sqrt(Σ_k (n_k / g_k)²). This removes both
+  /// the lattice's own deficit (13.5% at δ = 3h) and the softening near free surfaces. LAMMPS has no
+  /// such correction: keep it off to compare with it.
   bool surface_correction = false;
 };
 

@@ -137,7 +137,6 @@ private:
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
   std::vector<double> mass_, s0_, s_min_;
-  std::vector<double> weight_; // V_i sqrt(g_i): bond stiffness c λ W_i W_j (W = V without correction)
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
