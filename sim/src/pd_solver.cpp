@@ -58,8 +58,22 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       stiffness[i] += k * s.points_.volume[j];
       stiffness[j] += k * s.points_.volume[i];
     }
-  const double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
+  double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
+  // Stiff boundaries shorten the step too (per unit volume and displacement, N/m⁴): the ground's
+  // penalty on top of the bonds, and each sphere's 2 K (R − r) at a penetration of one spacing. A
+  // penalty switches on abruptly, so stability is not enough: each counts kContactResolution times,
+  // which spreads the shortest contact over about ten steps (a point alone on the ground bounces
+  // with a 0.3% energy error instead of 10%).
+  constexpr double kContactResolution = 12;
+  double boundary = 0;
+  if (options.ground) boundary += s.groundStiffness();
+  for (const Indenter& ind : options.indenters) boundary += 2 * ind.stiffness * s.points_.spacing;
+  for (const DynamicSphere& d : options.spheres) boundary += 2 * d.stiffness * s.points_.spacing;
+  worst += kContactResolution * boundary;
+  if (!std::isfinite(worst)) return {ErrorCode::InvalidArgument, "a stiffness is not finite: no stable step exists"};
   s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
+  if (!std::isfinite(s.stable_dt_) && !(options.time_step > 0))
+    return {ErrorCode::InvalidArgument, "nothing limits the time step (no bonds, ground or spheres): give a time step"};
   if (options.time_step > 0 && options.time_step > s.stable_dt_) {
     char text[200];
     std::snprintf(text, sizeof text, "time step %.6g s exceeds the stable step %.6g s (safety %.3g)", options.time_step,
@@ -268,7 +282,10 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy() + sphereEnergy();
   }
   double vmax = 0;
-  for (const Vec3& v : v_) vmax = std::max(vmax, v.norm());
+  for (const Vec3& v : v_) {
+    if (!v.allFinite()) return {ErrorCode::NonFiniteInput, "a velocity is not finite; nothing was stepped"};
+    vmax = std::max(vmax, v.norm());
+  }
   for (std::size_t k = 0; k < n; ++k) {
     if (progress && !progress(k, n)) return Status::ok();
     const double dt = stepFor(vmax);

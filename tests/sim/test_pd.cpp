@@ -254,7 +254,7 @@ TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {
   o.horizon = 3 * h;
   o.unbreakable_within_fragment = true;
   SolverOptions so;
-  so.safety = 0.35;
+  so.safety = 0.7; // the ground's contact resolution keeps the step short enough
   so.gravity = Vec3(0, 0, -9.81);
   so.ground = Ground{Vec3::UnitZ(), -0.2 * h, 0};
   auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);

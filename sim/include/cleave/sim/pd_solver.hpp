@@ -84,7 +84,10 @@ public:
   static Result<PdSolver> create(MaterialPoints points, BondNetwork bonds, const PmbConstants& pmb, double density,
                                  const SolverOptions& options = {});
 
-  /// The stable step at rest, s: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ_ij|).
+  /// The stable step at rest, s: safety · min_i sqrt(2ρ / k_i), with k_i = Σ_j λ f V_j c / |ξ_ij| (f the
+  /// bond's stiffness factor) plus the ground's penalty stiffness and 2 K h for each indenter and
+  /// dynamic sphere (their stiffness at a penetration of one spacing). create() refuses a scene where
+  /// nothing bounds it (no bonds, ground or spheres) unless a time step is given.
   double stableTimeStep() const { return stable_dt_; }
   /// The step the next call to step() uses (also limited by the current speeds), s.
   double timeStep() const;
