@@ -5,6 +5,7 @@ set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cl
 target_include_directories(cleave_cleave PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(cleave_cleave PUBLIC cleave::sim PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
+target_compile_definitions(cleave_cleave PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
 install(TARGETS cleave_cleave EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 

@@ -1,4 +1,7 @@
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/volume/level_set.hpp>
+#include <cleave/volume/shatter.hpp>
 #include <cleave/pd_job.hpp>
 #include <cleave/sim/pd_solver.hpp>
 
@@ -6,6 +9,8 @@
 #include <tbb/global_control.h>
 
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <optional>
@@ -112,6 +117,48 @@ struct PdScene {
   std::size_t steps = 0, every = 100;
 };
 
+// "cgal:NAME" is NAME in the CGAL corpus (libcgal-demo; CLEAVE_CGAL_MESHES overrides where it is);
+// a relative path is relative to the scene's folder.
+std::filesystem::path meshPath(const std::string& spec, const std::filesystem::path& scene) {
+  if (spec.rfind("cgal:", 0) == 0) {
+    const char* env = std::getenv("CLEAVE_CGAL_MESHES");
+    return std::filesystem::path(env && *env ? env : CLEAVE_CGAL_MESHES) / spec.substr(5);
+  }
+  const std::filesystem::path p(spec);
+  return p.is_absolute() ? p : scene.parent_path() / p;
+}
+
+// The volumetric mode on a real mesh: load, repair, scale to metres, build the level set, scatter
+// `pieces` seeds inside it, and keep the lattice points of spacing h inside the solid, each owned by
+// the fragment of its nearest seed (the Voronoi cell that holds it).
+Result<sim::MaterialPoints> shatteredMeshPoints(const std::filesystem::path& path, double scale, double h,
+                                                std::size_t pieces, std::uint64_t seed) {
+  auto loaded = mesh::loadMesh(path);
+  if (!loaded) return loaded.status();
+  auto fixed = mesh::repair(loaded->mesh);
+  if (!fixed) return {fixed.status().code(), path.string() + ": " + fixed.status().message()};
+  mesh::TriangleMesh m = std::move(fixed->mesh);
+  for (mesh::Vec3& v : m.vertices) v *= scale;
+  auto solid = volume::LevelSet::fromMesh(m);
+  if (!solid) return {solid.status().code(), path.string() + ": " + solid.status().message()};
+  mesh::Aabb box;
+  for (const mesh::Vec3& v : m.vertices) box.extend(v);
+  volume::SeedOptions so;
+  so.count = pieces;
+  so.seed = seed;
+  auto seeds = volume::scatterSeeds(*solid, box, so);
+  if (!seeds) return {seeds.status().code(), path.string() + ": " + seeds.status().message()};
+  const std::vector<mesh::Vec3>& s = *seeds;
+  return sim::latticeWhere(
+      box, h, [&](const sim::Vec3& p) { return solid->inside(p); },
+      [&](const sim::Vec3& p) {
+        std::uint32_t best = 0;
+        for (std::uint32_t k = 1; k < s.size(); ++k)
+          if ((s[k] - p).squaredNorm() < (s[best] - p).squaredNorm()) best = k;
+        return best;
+      });
+}
+
 Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const std::string file = scene.string();
   std::ifstream in(scene);
@@ -132,8 +179,10 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
 
   // Points.
   const json& jp = j["points"];
-  r.allow(jp, "/points", {"lattice", "axis", "center", "radius", "lo", "hi", "min", "max", "spacing", "point_volume"});
-  const std::string lattice = r.text(jp, "/points", "lattice", {"cylinder", "box", "sphere"});
+  r.allow(jp, "/points",
+          {"lattice", "axis", "center", "radius", "lo", "hi", "min", "max", "spacing", "point_volume", "mesh", "scale",
+           "pieces", "seed"});
+  const std::string lattice = r.text(jp, "/points", "lattice", {"cylinder", "box", "sphere", "mesh"});
   const double h = r.positive(jp, "/points", "spacing");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   Result<sim::MaterialPoints> pts{ErrorCode::InvalidArgument, "no lattice"};
@@ -153,13 +202,23 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const sim::Vec3 lo = r.vec(jp, "/points", "min"), hi = r.vec(jp, "/points", "max");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
     pts = sim::latticeInBox(lo, hi, h);
-  } else {
+  } else if (lattice == "sphere") {
     const sim::Vec3 c = r.vec(jp, "/points", "center");
     const double radius = r.positive(jp, "/points", "radius");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
     pts = sim::latticeInSphere(c, radius, h);
+  } else {
+    const std::string spec = r.text(jp, "/points", "mesh", {});
+    const double scale = r.positive(jp, "/points", "scale", 1.0);
+    const double pieces = r.positive(jp, "/points", "pieces", 1.0);
+    const double seed = r.number(jp, "/points", "seed", 1.0);
+    if (!r.failed() && (pieces != std::floor(pieces) || pieces > 1e5)) r.fail("/points/pieces", "must be 1 to 100000");
+    if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed));
+    if (!pts) return {ErrorCode::InvalidArgument, file + ": /points/mesh: " + pts.status().message()};
   }
   if (!pts) return {pts.status().code(), file + ": /points: " + pts.status().message()};
+  if (pts->size() == 0) return {ErrorCode::InvalidArgument, file + ": /points: the lattice holds no point"};
   const double point_volume = r.positive(jp, "/points", "point_volume", h * h * h);
   for (double& v : pts->volume) v = point_volume;
 
@@ -289,6 +348,11 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const auto e = solver->energy();
+  // Fragments that own points, and how many separate clusters of them the intact bonds leave.
+  std::set<std::uint32_t> owners(solver->fragmentIds().begin(), solver->fragmentIds().end()), clusters;
+  const auto joined = solver->fragmentGroups();
+  for (std::uint32_t f : owners) clusters.insert(joined[f]);
+  const std::size_t fragments = owners.size(), groups = clusters.size();
   json report = {{"scene", file},
                  {"points", points},
                  {"bonds", bond_count},
@@ -300,6 +364,8 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
                  {"stable_time_step", solver->stableTimeStep()},
                  {"simulated_seconds", solver->time()},
                  {"broken_bonds", solver->brokenBonds()},
+                 {"fragments", fragments},
+                 {"fragment_groups", groups},
                  {"wall_seconds", wall},
                  {"bond_updates_per_second", wall > 0 ? double(bond_count) * double(solver->steps()) / wall : 0.0},
                  {"mean_damage", damage},

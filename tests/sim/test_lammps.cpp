@@ -141,3 +141,29 @@ TEST(Lammps, PeriPmbExampleMeanDamageAgrees) {
   EXPECT_NEAR(d.at500 / lammps.at500, 1.0, 0.10);
   EXPECT_NEAR(d.at1000 / lammps.at1000, 1.0, 0.10);
 }
+
+TEST(Lammps, ShatteredMeshSceneExportedRunsInLammpsWithTheSameDamage) {
+  // The volumetric mode on a real mesh: the bunny's level set sampled on a lattice, its points owned by
+  // 20 Voronoi fragments, hit by LAMMPS's indenter. Exported, run by lmp on 2 ranks, compared.
+  if (!haveLammps()) GTEST_SKIP() << "lmp not installed";
+  const auto scene = std::filesystem::path(CLEAVE_SOURCE_DIR) / "data/scenes/lammps-bunny.json";
+  const auto dir = test::scratch("lammps_bunny");
+  auto ex = exportLammps(scene, dir);
+  ASSERT_TRUE(ex.isOk()) << ex.status().message();
+  EXPECT_TRUE(ex->warnings.empty());
+  const int ranks = std::system("command -v mpirun >/dev/null 2>&1") == 0 ? 2 : 1;
+  Damage lammps;
+  ASSERT_TRUE(lammpsDamage(dir, "in.cleave", ranks, lammps));
+  auto own = runPdScene(scene);
+  ASSERT_TRUE(own.isOk()) << own.status().message();
+  const auto j = nlohmann::json::parse(own->report_json);
+  std::cout << "bunny, " << j["points"] << " points in " << j["fragments"] << " fragments, exported to LAMMPS ("
+            << ranks << " ranks): mean damage " << lammps.at500 << ", " << lammps.at1000 << "; cleave "
+            << j["mean_damage"][4][1] << ", " << j["mean_damage"][9][1] << "; clusters left " << j["fragment_groups"]
+            << "\n";
+  EXPECT_EQ(j["fragments"].get<int>(), 20);
+  EXPECT_GT(j["points"].get<int>(), 1000);
+  EXPECT_GT(lammps.at1000, 0.1); // the indenter went through
+  EXPECT_NEAR(j["mean_damage"][4][1].get<double>() / lammps.at500, 1.0, 0.10);
+  EXPECT_NEAR(j["mean_damage"][9][1].get<double>() / lammps.at1000, 1.0, 0.10);
+}

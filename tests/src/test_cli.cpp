@@ -247,6 +247,12 @@ TEST(Cli, PdRunsASceneAndNamesTheJsonPathOfEveryProblem) {
   huge["points"]["spacing"] = 2e-5; // 49 million points at m = 9: about 1,100 GiB of bonds
   huge["material"]["horizon"] = 1.8e-4;
   expectRefused(huge, "/points: ");
+  auto nomesh = scene;
+  nomesh["points"] = {{"lattice", "mesh"}, {"mesh", "no-such-mesh.off"}, {"spacing", 5e-4}};
+  expectRefused(nomesh, "/points/mesh: ");
+  auto pieces = scene;
+  pieces["points"] = {{"lattice", "mesh"}, {"mesh", "cgal:bunny00.off"}, {"spacing", 5e-4}, {"pieces", 2.5}};
+  expectRefused(pieces, "/points/pieces: must be 1 to 100000");
   auto step = scene;
   step["time_step"] = 1e-6; // far above the stable step
   test::writeText(dir / "fast.json", step.dump());

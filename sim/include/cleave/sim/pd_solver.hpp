@@ -104,6 +104,8 @@ public:
   std::span<Vec3> velocities() { return v_; }
   std::span<const Vec3> velocities() const { return v_; }
   std::span<const Vec3> referencePositions() const { return points_.position; }
+  /// Each point's owning fragment.
+  std::span<const std::uint32_t> fragmentIds() const { return points_.fragment; }
   /// Per point: 1 − Σ intact V_j / Σ initial V_j over its bonds (LAMMPS's damage/atom).
   std::vector<double> damage() const;
   std::size_t brokenBonds() const { return broken_; }
