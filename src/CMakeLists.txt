@@ -1,11 +1,16 @@
 # cleave::cleave: the pipeline API (scene in, result out), reports; and the cleave CLI.
-add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatter_job.cpp lib/pd_job.cpp)
+add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatter_job.cpp lib/pd_job.cpp lib/render.cpp)
 add_library(cleave::cleave ALIAS cleave_cleave)
 set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cleave)
 target_include_directories(cleave_cleave PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(cleave_cleave PUBLIC cleave::sim PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(cleave_cleave PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
+# Rendering: OSMesa (GL without a display) and stb (PNG, Perlin noise), from Debian's packages.
+find_library(CLEAVE_OSMESA OSMesa REQUIRED)
+find_library(CLEAVE_STB stb REQUIRED)
+target_include_directories(cleave_cleave PRIVATE /usr/include/stb)
+target_link_libraries(cleave_cleave PRIVATE ${CLEAVE_OSMESA} ${CLEAVE_STB})
 install(TARGETS cleave_cleave EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 

@@ -44,6 +44,7 @@ cleave_test(test_sim_pd_stability sim/test_pd_stability.cpp)
 cleave_test(test_sim_lammps sim/test_lammps.cpp)
 cleave_test(test_shatter_job src/test_shatter_job.cpp)
 cleave_test(test_cli src/test_cli.cpp)
+cleave_test(test_render src/test_render.cpp)
 add_dependencies(test_cli cleave_cli)
 
 # find_package(cleave) from another project, against an installed copy.

@@ -3,6 +3,7 @@
 // Exit codes: 0 success, 1 bad input (the file named in the one-line error), 2 bad usage.
 #include <cleave/inspect.hpp>
 #include <cleave/pd_job.hpp>
+#include <cleave/render.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
@@ -62,9 +63,28 @@ bool parseNumbers(const std::string& text, std::size_t n, std::vector<double>& o
   return out.size() == n;
 }
 
-int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool quiet) {
+// What `--render` asks of a shatter: one PNG of the fragments, pulled apart to show the fracture faces.
+struct FrameRequest {
+  std::string png;
+  double explode = 0.3;
+  bool normal_map = true;
+  int width = 1280, height = 720;
+};
+
+int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool quiet, const FrameRequest& frame = {}) {
   auto r = cleave::runShatter(rq);
   if (!r) return fail(r.status().message());
+  if (!frame.png.empty()) {
+    cleave::RenderOptions ro;
+    ro.width = frame.width, ro.height = frame.height, ro.normal_map = frame.normal_map, ro.up = rq.up;
+    const auto t0 = std::chrono::steady_clock::now();
+    auto img = cleave::renderFragments(r->shatter, frame.explode, ro);
+    if (!img) return fail(frame.png + ": " + img.status().message());
+    if (auto s = cleave::writePng(*img, frame.png); !s) return fail(s.message());
+    if (!quiet && json != "-")
+      std::cout << "rendered " << frame.png << " (" << frame.width << "x" << frame.height << ", "
+                << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s)\n";
+  }
   for (const std::string& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
   if (!json.empty())
     if (auto s = writeText(json, r->report_json); !s) return fail(s.message());
@@ -230,7 +250,9 @@ int runDemo(const std::string& out_dir) {
   rq.out_dir = std::filesystem::path(out_dir) / "bunny-fragments";
   rq.format = cleave::mesh::MeshFormat::Glb;
   std::cout << "shatter: " << rq.mesh.string() << " dropped from 10 m\n";
-  const int rc = runShatterCommand(rq, (std::filesystem::path(out_dir) / "shatter.json").string(), false);
+  FrameRequest frame;
+  frame.png = (std::filesystem::path(out_dir) / "bunny-fragments.png").string();
+  const int rc = runShatterCommand(rq, (std::filesystem::path(out_dir) / "shatter.json").string(), false, frame);
   if (rc == 0) std::cout << "wrote " << (std::filesystem::path(out_dir) / "shatter.json").string() << "\n";
   return rc;
 }
@@ -301,6 +323,16 @@ int main(int argc, char** argv) {
   shc->add_flag("--no-repair", sh_no_repair, "use the mesh as loaded");
   shc->add_flag("--quiet", sh_quiet, "print nothing but errors and warnings");
   shc->add_option("--threads", sh_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  FrameRequest sh_frame;
+  shc->add_option("--render", sh_frame.png, "render the fragments to this PNG (OSMesa, no display needed)");
+  shc->add_option("--explode", sh_frame.explode, "for --render: move each fragment out by this x its offset")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  shc->add_option("--size", sh_frame.width, "for --render: image width (height = 9/16 of it)")
+      ->check(CLI::Range(16, 8192))
+      ->capture_default_str();
+  bool sh_flat = false;
+  shc->add_flag("--no-normal-map", sh_flat, "for --render: flat fracture faces");
   (void)pieces_opt;
 
   std::string pd_scene, pd_json;
@@ -389,7 +421,9 @@ int main(int argc, char** argv) {
                                        : cleave::mesh::MeshFormat::Obj;
       std::optional<tbb::global_control> threads;
       if (sh_threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, std::size_t(sh_threads));
-      return runShatterCommand(sh, sh_json, sh_quiet);
+      sh_frame.normal_map = !sh_flat;
+      sh_frame.height = std::max(9, sh_frame.width * 9 / 16);
+      return runShatterCommand(sh, sh_json, sh_quiet, sh_frame);
     }
   } catch (const std::exception& e) {
     return fail(std::string("internal error: ") + e.what());

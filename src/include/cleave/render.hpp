@@ -1,0 +1,75 @@
+/// @file render.hpp
+/// @brief Offscreen rendering through OSMesa (no display): shaded fragments on a ground plane, the
+///        fracture faces bump-mapped with a normal map made from Perlin noise, written as PNG.
+///
+/// Units: whatever the meshes use (metres in scenes); angles in degrees. The outer surface takes
+/// smooth normals across edges flatter than the crease angle and its material colour; cap (fracture)
+/// triangles take their plane's normal perturbed by the normal map, sampled with their planar UVs in
+/// a tangent frame from those UVs.
+#pragma once
+
+#include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/result.hpp>
+#include <cleave/volume/shatter.hpp>
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <span>
+#include <vector>
+
+namespace cleave {
+
+/// One mesh to draw: triangles, which are caps (1) and their UVs (as mesh::Fragment holds them), an
+/// offset applied to every vertex, and the outer surface's colour (linear RGB, 0..1).
+struct RenderItem {
+  const mesh::TriangleMesh* mesh = nullptr;
+  std::span<const std::uint8_t> cap;        ///< empty: no caps
+  std::span<const std::array<float, 6>> uv; ///< per triangle, with cap
+  mesh::Vec3 offset = mesh::Vec3::Zero();
+  std::array<float, 3> colour = {0.46f, 0.62f, 0.70f}; ///< a glazed celadon
+};
+
+struct Camera {
+  mesh::Vec3 eye = mesh::Vec3::Zero(), target = mesh::Vec3::Zero();
+  double fov_degrees = 35;
+};
+
+struct RenderOptions {
+  int width = 1280, height = 720;      ///< pixels (1 to 8192)
+  int supersample = 2;                 ///< anti-aliasing: render n×n samples per pixel (1 to 4)
+  bool normal_map = true;              ///< false: caps are flat (the paper's Fig. 7/8 comparison)
+  mesh::Vec3 up = mesh::Vec3::UnitZ(); ///< the scene's up (the ground lies below everything along it)
+  bool ground = true;
+  std::optional<Camera> camera;                            ///< empty: framed on the items' bounding sphere
+  double crease_degrees = 40;                              ///< outer-surface normals are smoothed across flatter edges
+  std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f}; ///< the unglazed body inside
+  std::filesystem::path cache_dir; ///< where the normal map is kept (empty: the system temp folder)
+};
+
+/// An 8-bit RGB image, rows top to bottom.
+struct Image {
+  int width = 0, height = 0;
+  std::vector<std::uint8_t> rgb;
+};
+
+/// Renders the items. Fails with InvalidArgument for bad sizes or no triangles, and with IoError
+/// when no OSMesa GL 3.3 core context can be made (the message says which step failed).
+Result<Image> render(std::span<const RenderItem> items, const RenderOptions& options = {});
+
+/// A shatter result's fragments, each moved away from the object's centroid by `explode` times its
+/// own centroid's offset (0: the object as it was; 0.3 opens the cracks so the fracture faces show).
+Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options = {});
+
+/// Writes a PNG atomically (a temporary file, then rename). IoError names the path.
+Status writePng(const Image& image, const std::filesystem::path& path);
+
+/// Reads a PNG back (for tests and the normal-map cache). IoError or ParseError name the path.
+Result<Image> readPng(const std::filesystem::path& path);
+
+/// The tangent-space normal map of a tileable Perlin height field (fBm, 6 octaves), size × size,
+/// normal components mapped from [-1, 1] to [0, 255] (paper III.D). `strength` scales the slopes.
+Image noiseNormalMap(int size, double strength = 2.5, std::uint32_t seed = 7);
+
+} // namespace cleave

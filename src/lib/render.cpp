@@ -1,0 +1,403 @@
+#include <cleave/mesh/io.hpp>
+#include <cleave/render.hpp>
+
+#define GL_GLEXT_PROTOTYPES 1
+#include <GL/osmesa.h>
+#include <GL/gl.h>
+#include <GL/glext.h>
+#include <stb_image.h>
+#include <stb_image_write.h>
+#include <stb_perlin.h>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+
+namespace cleave {
+
+namespace {
+
+using Vec3f = Eigen::Vector3f;
+using Mat4f = Eigen::Matrix4f;
+constexpr double kPi = 3.14159265358979323846;
+
+// One vertex as the shaders take it: position, normal, tangent, uv, cap flag, colour (15 floats).
+struct Vertex {
+  float p[3], n[3], t[3], uv[2], cap, c[3];
+};
+
+const char* kVertexShader = R"(#version 330 core
+layout(location = 0) in vec3 p;
+layout(location = 1) in vec3 n;
+layout(location = 2) in vec3 t;
+layout(location = 3) in vec2 uv;
+layout(location = 4) in float cap;
+layout(location = 5) in vec3 colour;
+uniform mat4 view_projection;
+out vec3 world; out vec3 normal; out vec3 tangent; out vec2 tex; out float is_cap; out vec3 base;
+void main() {
+  world = p; normal = n; tangent = t; tex = uv; is_cap = cap; base = colour;
+  gl_Position = view_projection * vec4(p, 1.0);
+}
+)";
+
+// Blinn-Phong under a key light and a sky/ground hemisphere; caps perturbed by the normal map; the
+// ground gets a soft checker so that scale and contact read; gamma 2.2 on the way out.
+const char* kFragmentShader = R"(#version 330 core
+in vec3 world; in vec3 normal; in vec3 tangent; in vec2 tex; in float is_cap; in vec3 base;
+uniform vec3 eye; uniform vec3 light; uniform vec3 up; uniform sampler2D normal_map; uniform int use_map;
+uniform float checker;
+out vec4 colour;
+void main() {
+  vec3 N = normalize(normal);
+  vec3 V = normalize(eye - world);
+  if (dot(N, V) < 0.0) N = -N;
+  vec3 albedo = base;
+  float shininess = 60.0, spec_strength = 0.35;
+  if (is_cap > 1.5) { // the ground
+    vec2 q = floor(world.xy * checker) + floor(world.yz * checker) + floor(world.zx * checker);
+    albedo *= 0.92 + 0.08 * mod(q.x + q.y, 2.0);
+    spec_strength = 0.05;
+  } else if (is_cap > 0.5) {
+    if (use_map == 1) {
+      vec3 T = normalize(tangent - N * dot(N, tangent));
+      vec3 B = cross(N, T);
+      vec3 m = texture(normal_map, tex).xyz * 2.0 - 1.0;
+      N = normalize(T * m.x + B * m.y + N * m.z);
+    }
+    shininess = 12.0; spec_strength = 0.15;
+  }
+  vec3 L = normalize(light);
+  float diffuse = max(dot(N, L), 0.0);
+  float hemi = 0.5 + 0.5 * dot(N, normalize(up));
+  float spec = pow(max(dot(N, normalize(L + V)), 0.0), shininess) * spec_strength;
+  vec3 lit = albedo * (0.22 + 0.18 * hemi + 0.75 * diffuse) + vec3(spec);
+  colour = vec4(pow(clamp(lit, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0);
+}
+)";
+
+// Smooth normals per corner across edges flatter than the crease angle (area-weighted), and the
+// caps' flat normals and UV tangents.
+void appendItem(const RenderItem& item, const RenderOptions& o, const std::array<float, 3>& cap_colour,
+                std::vector<Vertex>& out) {
+  const mesh::TriangleMesh& m = *item.mesh;
+  const std::size_t nt = m.triangles.size();
+  std::vector<mesh::Vec3> face(nt);
+  std::vector<std::vector<std::uint32_t>> around(m.vertices.size());
+  for (std::size_t t = 0; t < nt; ++t) {
+    const auto& tri = m.triangles[t];
+    face[t] = (m.vertices[tri[1]] - m.vertices[tri[0]]).cross(m.vertices[tri[2]] - m.vertices[tri[0]]);
+    for (int c = 0; c < 3; ++c) around[tri[c]].push_back(std::uint32_t(t));
+  }
+  const double crease = std::cos(o.crease_degrees * kPi / 180.0);
+  for (std::size_t t = 0; t < nt; ++t) {
+    const auto& tri = m.triangles[t];
+    const bool cap = t < item.cap.size() && item.cap[t];
+    const mesh::Vec3 own = face[t].normalized();
+    if (!own.allFinite()) continue; // degenerate: nothing to see
+    mesh::Vec3 tangent = mesh::Vec3::UnitX();
+    if (cap && t < item.uv.size()) {
+      const auto& uv = item.uv[t];
+      const mesh::Vec3 e1 = m.vertices[tri[1]] - m.vertices[tri[0]], e2 = m.vertices[tri[2]] - m.vertices[tri[0]];
+      const double du1 = uv[2] - uv[0], dv1 = uv[3] - uv[1], du2 = uv[4] - uv[0], dv2 = uv[5] - uv[1];
+      const double det = du1 * dv2 - du2 * dv1;
+      if (std::abs(det) > 0) tangent = ((e1 * dv2 - e2 * dv1) / det).normalized();
+      if (!tangent.allFinite()) tangent = own.unitOrthogonal();
+    }
+    for (int c = 0; c < 3; ++c) {
+      mesh::Vec3 n = own;
+      if (!cap) {
+        n = mesh::Vec3::Zero();
+        for (std::uint32_t u : around[tri[c]]) {
+          const bool other_cap = u < item.cap.size() && item.cap[u];
+          const mesh::Vec3 f = face[u];
+          if (!other_cap && f.norm() > 0 && f.normalized().dot(own) >= crease) n += f;
+        }
+        n = n.norm() > 0 ? n.normalized() : own;
+      }
+      Vertex v{};
+      const mesh::Vec3 p = m.vertices[tri[c]] + item.offset;
+      for (int k = 0; k < 3; ++k) v.p[k] = float(p[k]), v.n[k] = float(n[k]), v.t[k] = float(tangent[k]);
+      if (cap && t < item.uv.size()) v.uv[0] = item.uv[t][2 * c], v.uv[1] = item.uv[t][2 * c + 1];
+      v.cap = cap ? 1.0f : 0.0f;
+      const auto& col = cap ? cap_colour : item.colour;
+      for (int k = 0; k < 3; ++k) v.c[k] = col[k];
+      out.push_back(v);
+    }
+  }
+}
+
+Mat4f lookAt(const Vec3f& eye, const Vec3f& target, const Vec3f& up) {
+  const Vec3f f = (target - eye).normalized(), s = f.cross(up).normalized(), u = s.cross(f);
+  Mat4f m = Mat4f::Identity();
+  m.block<1, 3>(0, 0) = s.transpose();
+  m.block<1, 3>(1, 0) = u.transpose();
+  m.block<1, 3>(2, 0) = -f.transpose();
+  m(0, 3) = -s.dot(eye), m(1, 3) = -u.dot(eye), m(2, 3) = f.dot(eye);
+  return m;
+}
+
+Mat4f perspective(double fov_degrees, double aspect, double near, double far) {
+  const double f = 1.0 / std::tan(0.5 * fov_degrees * kPi / 180.0);
+  Mat4f m = Mat4f::Zero();
+  m(0, 0) = float(f / aspect), m(1, 1) = float(f);
+  m(2, 2) = float((far + near) / (near - far)), m(2, 3) = float(2 * far * near / (near - far));
+  m(3, 2) = -1;
+  return m;
+}
+
+GLuint compile(GLenum kind, const char* source, std::string& log) {
+  const GLuint s = glCreateShader(kind);
+  glShaderSource(s, 1, &source, nullptr);
+  glCompileShader(s);
+  GLint ok = 0;
+  glGetShaderiv(s, GL_COMPILE_STATUS, &ok);
+  if (!ok) {
+    char text[1024] = {};
+    glGetShaderInfoLog(s, sizeof text - 1, nullptr, text);
+    log = text;
+  }
+  return s;
+}
+
+// The normal map from the disk cache, made and cached when missing or unreadable.
+Image cachedNormalMap(const RenderOptions& o) {
+  constexpr int kSize = 512;
+  std::error_code ec;
+  const std::filesystem::path dir =
+      o.cache_dir.empty() ? std::filesystem::temp_directory_path(ec) / "cleave-cache" : o.cache_dir;
+  const std::filesystem::path file = dir / ("fracture-normal-map-" + std::to_string(kSize) + "-v1.png");
+  if (auto cached = readPng(file); cached && cached->width == kSize && cached->height == kSize) return *cached;
+  Image map = noiseNormalMap(kSize);
+  (void)writePng(map, file); // a cache: failing to keep it only costs time next run
+  return map;
+}
+
+} // namespace
+
+Image noiseNormalMap(int size, double strength, std::uint32_t seed) {
+  // fBm of tileable Perlin noise: octave k repeats every 2^(k+2) cells across the map.
+  std::vector<double> height(std::size_t(size) * size);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      double sum = 0, amp = 1;
+      for (int k = 0; k < 6; ++k) {
+        const int wrap = 4 << k;
+        const float u = float(x) / float(size) * float(wrap), v = float(y) / float(size) * float(wrap);
+        sum += amp * stb_perlin_noise3_seed(u, v, 0.5f * float(k), wrap, wrap, 0, int(seed));
+        amp *= 0.5;
+      }
+      height[std::size_t(y) * size + x] = sum;
+    }
+  Image img;
+  img.width = img.height = size;
+  img.rgb.resize(std::size_t(size) * size * 3);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      auto h = [&](int i, int j) { return height[std::size_t((j + size) % size) * size + (i + size) % size]; };
+      const double dx = (h(x + 1, y) - h(x - 1, y)) * 0.5 * strength * size / 64.0;
+      const double dy = (h(x, y + 1) - h(x, y - 1)) * 0.5 * strength * size / 64.0;
+      const mesh::Vec3 n = mesh::Vec3(-dx, -dy, 1).normalized();
+      for (int k = 0; k < 3; ++k)
+        img.rgb[(std::size_t(y) * size + x) * 3 + k] = std::uint8_t(std::lround((n[k] * 0.5 + 0.5) * 255.0));
+    }
+  return img;
+}
+
+Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options) {
+  if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
+  double mass = 0;
+  mesh::Vec3 centre = mesh::Vec3::Zero();
+  for (const auto& f : result.fragments) mass += f.volume, centre += f.volume * f.mass.centroid;
+  if (mass > 0) centre /= mass;
+  std::vector<RenderItem> items;
+  for (const auto& f : result.fragments) {
+    RenderItem item;
+    item.mesh = &f.fragment.mesh;
+    item.cap = f.fragment.cap;
+    item.uv = f.fragment.uv;
+    item.offset = explode * (f.mass.centroid - centre);
+    items.push_back(item);
+  }
+  return render(items, options);
+}
+
+Status writePng(const Image& image, const std::filesystem::path& path) {
+  if (image.width <= 0 || image.height <= 0 || image.rgb.size() != std::size_t(image.width) * image.height * 3)
+    return {ErrorCode::InvalidArgument, path.string() + ": image has no pixels"};
+  std::vector<char> png;
+  const auto sink = [](void* context, void* data, int size) {
+    auto* out = static_cast<std::vector<char>*>(context);
+    out->insert(out->end(), static_cast<char*>(data), static_cast<char*>(data) + size);
+  };
+  if (!stbi_write_png_to_func(sink, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3))
+    return {ErrorCode::IoError, path.string() + ": PNG encoding failed"};
+  return mesh::writeFileAtomically(path, [&](std::ostream& os) {
+    os.write(png.data(), std::streamsize(png.size()));
+    return bool(os);
+  });
+}
+
+Result<Image> readPng(const std::filesystem::path& path) {
+  int w = 0, h = 0, channels = 0;
+  unsigned char* data = stbi_load(path.string().c_str(), &w, &h, &channels, 3);
+  if (!data) return {ErrorCode::ParseError, path.string() + ": not a readable image"};
+  Image img;
+  img.width = w, img.height = h;
+  img.rgb.assign(data, data + std::size_t(w) * h * 3);
+  stbi_image_free(data);
+  return img;
+}
+
+Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) {
+  if (o.width < 1 || o.height < 1 || o.width > 8192 || o.height > 8192 || o.supersample < 1 || o.supersample > 4)
+    return {ErrorCode::InvalidArgument, "image size must be 1 to 8192 and supersampling 1 to 4"};
+  std::vector<Vertex> vertices;
+  for (const RenderItem& item : items)
+    if (item.mesh) appendItem(item, o, o.cap_colour, vertices);
+  if (vertices.empty()) return {ErrorCode::InvalidArgument, "nothing to render: no triangles"};
+  // Frame: the bounding sphere of everything drawn.
+  mesh::Aabb box;
+  for (const Vertex& v : vertices) box.extend(mesh::Vec3(v.p[0], v.p[1], v.p[2]));
+  const mesh::Vec3 centre = 0.5 * (box.min + box.max);
+  const double radius = std::max(0.5 * box.extent().norm(), 1e-9);
+  const mesh::Vec3 up = o.up.normalized();
+  if (!up.allFinite()) return {ErrorCode::InvalidArgument, "the up direction is zero"};
+  Camera cam;
+  if (o.camera) {
+    cam = *o.camera;
+  } else {
+    // 35° azimuth, 25° elevation, far enough that the sphere fits the narrower field of view.
+    const mesh::Vec3 side = up.unitOrthogonal(), other = up.cross(side);
+    const double az = 35 * kPi / 180, el = 25 * kPi / 180;
+    const mesh::Vec3 dir = std::cos(el) * (std::cos(az) * side + std::sin(az) * other) + std::sin(el) * up;
+    const double aspect = double(o.width) / o.height;
+    const double half = 0.5 * cam.fov_degrees * kPi / 180;
+    const double narrow = aspect >= 1 ? half : std::atan(std::tan(half) * aspect);
+    cam.eye = centre + dir * (1.02 * radius / std::sin(narrow));
+    cam.target = centre;
+  }
+  // The ground: a square of 30 radii under the lowest point, drawn as flag 2.
+  if (o.ground) {
+    double lowest = HUGE_VAL;
+    for (const Vertex& v : vertices) lowest = std::min(lowest, mesh::Vec3(v.p[0], v.p[1], v.p[2]).dot(up));
+    const mesh::Vec3 a = up.unitOrthogonal() * 15 * radius, b = up.cross(up.unitOrthogonal()) * 15 * radius;
+    const mesh::Vec3 base = centre + (lowest - centre.dot(up)) * up;
+    const mesh::Vec3 corner[4] = {base - a - b, base + a - b, base + a + b, base - a + b};
+    for (int k : {0, 1, 2, 0, 2, 3}) {
+      Vertex v{};
+      for (int d = 0; d < 3; ++d) v.p[d] = float(corner[k][d]), v.n[d] = float(up[d]);
+      v.cap = 2;
+      v.c[0] = 0.55f, v.c[1] = 0.56f, v.c[2] = 0.58f;
+      vertices.push_back(v);
+    }
+  }
+
+  const int W = o.width * o.supersample, H = o.height * o.supersample;
+  const int attribs[] = {OSMESA_FORMAT,
+                         OSMESA_RGBA,
+                         OSMESA_DEPTH_BITS,
+                         24,
+                         OSMESA_PROFILE,
+                         OSMESA_CORE_PROFILE,
+                         OSMESA_CONTEXT_MAJOR_VERSION,
+                         3,
+                         OSMESA_CONTEXT_MINOR_VERSION,
+                         3,
+                         0};
+  OSMesaContext ctx = OSMesaCreateContextAttribs(attribs, nullptr);
+  if (!ctx) return {ErrorCode::IoError, "OSMesa: no GL 3.3 core context"};
+  std::unique_ptr<std::remove_pointer_t<OSMesaContext>, decltype(&OSMesaDestroyContext)> owned(ctx,
+                                                                                               &OSMesaDestroyContext);
+  std::vector<std::uint8_t> buffer(std::size_t(W) * H * 4);
+  if (!OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, W, H))
+    return {ErrorCode::IoError, "OSMesa: cannot bind a " + std::to_string(W) + "x" + std::to_string(H) + " buffer"};
+  std::string log;
+  const GLuint vs = compile(GL_VERTEX_SHADER, kVertexShader, log);
+  const GLuint fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, log);
+  if (!log.empty()) return {ErrorCode::IoError, "OSMesa: shader: " + log.substr(0, log.find('\n'))};
+  const GLuint program = glCreateProgram();
+  glAttachShader(program, vs);
+  glAttachShader(program, fs);
+  glLinkProgram(program);
+  GLint linked = 0;
+  glGetProgramiv(program, GL_LINK_STATUS, &linked);
+  if (!linked) return {ErrorCode::IoError, "OSMesa: the shaders do not link"};
+  glUseProgram(program);
+
+  GLuint vao = 0, vbo = 0, tex = 0;
+  glGenVertexArrays(1, &vao);
+  glBindVertexArray(vao);
+  glGenBuffers(1, &vbo);
+  glBindBuffer(GL_ARRAY_BUFFER, vbo);
+  glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(vertices.size() * sizeof(Vertex)), vertices.data(), GL_STATIC_DRAW);
+  const std::size_t offsets[] = {offsetof(Vertex, p),  offsetof(Vertex, n),   offsetof(Vertex, t),
+                                 offsetof(Vertex, uv), offsetof(Vertex, cap), offsetof(Vertex, c)};
+  const int sizes[] = {3, 3, 3, 2, 1, 3};
+  for (GLuint a = 0; a < 6; ++a) {
+    glEnableVertexAttribArray(a);
+    glVertexAttribPointer(a, sizes[a], GL_FLOAT, GL_FALSE, sizeof(Vertex), reinterpret_cast<const void*>(offsets[a]));
+  }
+  const Image map = cachedNormalMap(o);
+  glGenTextures(1, &tex);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, tex);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, map.width, map.height, 0, GL_RGB, GL_UNSIGNED_BYTE, map.rgb.data());
+  glGenerateMipmap(GL_TEXTURE_2D);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_REPEAT);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+
+  const Vec3f eye = cam.eye.cast<float>(), target = cam.target.cast<float>();
+  Vec3f view_up = up.cast<float>();
+  if (std::abs((target - eye).normalized().dot(view_up)) > 0.999f) view_up = up.unitOrthogonal().cast<float>();
+  const double distance = (cam.eye - cam.target).norm();
+  // Near at a fiftieth of the distance (the ground reaches to 15 radii): depth keeps 24 bits' worth.
+  const Mat4f vp = perspective(cam.fov_degrees, double(W) / H, 0.02 * distance, distance + 40 * radius) *
+                   lookAt(eye, target, view_up);
+  glUniformMatrix4fv(glGetUniformLocation(program, "view_projection"), 1, GL_FALSE, vp.data());
+  const mesh::Vec3 light = (0.6 * up + 0.5 * up.unitOrthogonal() + 0.35 * up.cross(up.unitOrthogonal())).normalized();
+  glUniform3f(glGetUniformLocation(program, "eye"), eye.x(), eye.y(), eye.z());
+  glUniform3f(glGetUniformLocation(program, "light"), float(light.x()), float(light.y()), float(light.z()));
+  glUniform3f(glGetUniformLocation(program, "up"), float(up.x()), float(up.y()), float(up.z()));
+  glUniform1i(glGetUniformLocation(program, "normal_map"), 0);
+  glUniform1i(glGetUniformLocation(program, "use_map"), o.normal_map ? 1 : 0);
+  glUniform1f(glGetUniformLocation(program, "checker"), float(2.0 / radius));
+  glViewport(0, 0, W, H);
+  glEnable(GL_DEPTH_TEST);
+  glClearColor(0.86f, 0.89f, 0.93f, 1.0f);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  glDrawArrays(GL_TRIANGLES, 0, GLsizei(vertices.size()));
+  glFinish();
+  if (glGetError() != GL_NO_ERROR) return {ErrorCode::IoError, "OSMesa: GL reported an error while drawing"};
+
+  // Box-filter the supersamples; OSMesa's rows run bottom to top.
+  Image img;
+  img.width = o.width, img.height = o.height;
+  img.rgb.resize(std::size_t(o.width) * o.height * 3);
+  const int s = o.supersample;
+  for (int y = 0; y < o.height; ++y)
+    for (int x = 0; x < o.width; ++x)
+      for (int k = 0; k < 3; ++k) {
+        int sum = 0;
+        for (int dy = 0; dy < s; ++dy)
+          for (int dx = 0; dx < s; ++dx) sum += buffer[(std::size_t(H - 1 - (y * s + dy)) * W + (x * s + dx)) * 4 + k];
+        img.rgb[(std::size_t(y) * o.width + x) * 3 + k] = std::uint8_t((sum + s * s / 2) / (s * s));
+      }
+  glDeleteTextures(1, &tex);
+  glDeleteBuffers(1, &vbo);
+  glDeleteVertexArrays(1, &vao);
+  glDeleteProgram(program);
+  glDeleteShader(vs);
+  glDeleteShader(fs);
+  return img;
+}
+
+} // namespace cleave
