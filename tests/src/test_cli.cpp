@@ -1,6 +1,7 @@
 // The cleave command line, run as a separate process: exit codes, one-line errors, JSON read back.
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
+#include <cleave/render.hpp>
 
 #include "test_support.hpp"
 
@@ -142,6 +143,13 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   auto glb = mesh::loadMesh(dir / "out" / "bunny00-repaired.glb");
   ASSERT_TRUE(glb.isOk()) << glb.status().message();
   EXPECT_EQ(glb->mesh.triangleCount(), 75408u);
+  // The rendered frame reads back at 1280x720 and is not one flat colour.
+  auto png = readPng(dir / "out" / "bunny-fragments.png");
+  ASSERT_TRUE(png.isOk()) << png.status().message();
+  EXPECT_EQ(png->width, 1280);
+  EXPECT_EQ(png->height, 720);
+  const auto [lo, hi] = std::minmax_element(png->rgb.begin(), png->rgb.end());
+  EXPECT_GT(int(*hi) - int(*lo), 100);
 }
 
 TEST(Cli, LevelSetReportsVolumeAgainstTheMesh) {
