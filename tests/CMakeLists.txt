@@ -45,6 +45,9 @@ cleave_test(test_sim_lammps sim/test_lammps.cpp)
 cleave_test(test_shatter_job src/test_shatter_job.cpp)
 cleave_test(test_cli src/test_cli.cpp)
 cleave_test(test_render src/test_render.cpp)
+cleave_test(test_gltf src/test_gltf.cpp)
+target_link_libraries(test_gltf PRIVATE assimp::assimp)
+target_compile_definitions(test_gltf PRIVATE CLEAVE_BINARY_DIR="${CMAKE_BINARY_DIR}")
 add_dependencies(test_cli cleave_cli)
 
 # find_package(cleave) from another project, against an installed copy.

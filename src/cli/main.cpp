@@ -1,6 +1,7 @@
 // The cleave command-line tool.
 //
 // Exit codes: 0 success, 1 bad input (the file named in the one-line error), 2 bad usage.
+#include <cleave/gltf.hpp>
 #include <cleave/inspect.hpp>
 #include <cleave/pd_job.hpp>
 #include <cleave/render.hpp>
@@ -65,6 +66,7 @@ bool parseNumbers(const std::string& text, std::size_t n, std::vector<double>& o
 
 // What `--render` asks of a shatter: one PNG of the fragments, pulled apart to show the fracture faces.
 struct FrameRequest {
+  std::string glb; // all fragments in one glTF binary, with outer and fracture materials
   std::string png;
   double explode = 0.3;
   bool normal_map = true;
@@ -74,6 +76,13 @@ struct FrameRequest {
 int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool quiet, const FrameRequest& frame = {}) {
   auto r = cleave::runShatter(rq);
   if (!r) return fail(r.status().message());
+  if (!frame.glb.empty()) {
+    std::vector<cleave::GltfFragment> parts;
+    for (const auto& f : r->shatter.fragments)
+      parts.push_back({&f.fragment.mesh, f.fragment.cap, f.fragment.uv, f.mass.centroid});
+    if (auto s = cleave::writeGlb(parts, {}, frame.glb); !s) return fail(s.message());
+    if (!quiet && json != "-") std::cout << "wrote " << frame.glb << " (" << parts.size() << " fragment nodes)\n";
+  }
   if (!frame.png.empty()) {
     cleave::RenderOptions ro;
     ro.width = frame.width, ro.height = frame.height, ro.normal_map = frame.normal_map, ro.up = rq.up;
@@ -252,6 +261,7 @@ int runDemo(const std::string& out_dir) {
   std::cout << "shatter: " << rq.mesh.string() << " dropped from 10 m\n";
   FrameRequest frame;
   frame.png = (std::filesystem::path(out_dir) / "bunny-fragments.png").string();
+  frame.glb = (std::filesystem::path(out_dir) / "bunny-fragments-scene.glb").string();
   const int rc = runShatterCommand(rq, (std::filesystem::path(out_dir) / "shatter.json").string(), false, frame);
   if (rc == 0) std::cout << "wrote " << (std::filesystem::path(out_dir) / "shatter.json").string() << "\n";
   return rc;
@@ -324,6 +334,7 @@ int main(int argc, char** argv) {
   shc->add_flag("--quiet", sh_quiet, "print nothing but errors and warnings");
   shc->add_option("--threads", sh_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   FrameRequest sh_frame;
+  shc->add_option("--glb", sh_frame.glb, "write all fragments into one .glb, fracture faces normal-mapped");
   shc->add_option("--render", sh_frame.png, "render the fragments to this PNG (OSMesa, no display needed)");
   shc->add_option("--explode", sh_frame.explode, "for --render: move each fragment out by this x its offset")
       ->check(CLI::NonNegativeNumber)

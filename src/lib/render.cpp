@@ -1,6 +1,8 @@
 #include <cleave/mesh/io.hpp>
 #include <cleave/render.hpp>
 
+#include "shading.hpp"
+
 #define GL_GLEXT_PROTOTYPES 1
 #include <GL/osmesa.h>
 #include <GL/gl.h>
@@ -81,49 +83,21 @@ void main() {
 }
 )";
 
-// Smooth normals per corner across edges flatter than the crease angle (area-weighted), and the
-// caps' flat normals and UV tangents.
+// The item's triangles as vertices: smooth outer normals, flat cap normals with their UV tangents.
 void appendItem(const RenderItem& item, const RenderOptions& o, const std::array<float, 3>& cap_colour,
                 std::vector<Vertex>& out) {
   const mesh::TriangleMesh& m = *item.mesh;
-  const std::size_t nt = m.triangles.size();
-  std::vector<mesh::Vec3> face(nt);
-  std::vector<std::vector<std::uint32_t>> around(m.vertices.size());
-  for (std::size_t t = 0; t < nt; ++t) {
-    const auto& tri = m.triangles[t];
-    face[t] = (m.vertices[tri[1]] - m.vertices[tri[0]]).cross(m.vertices[tri[2]] - m.vertices[tri[0]]);
-    for (int c = 0; c < 3; ++c) around[tri[c]].push_back(std::uint32_t(t));
-  }
-  const double crease = std::cos(o.crease_degrees * kPi / 180.0);
-  for (std::size_t t = 0; t < nt; ++t) {
-    const auto& tri = m.triangles[t];
+  const std::vector<mesh::Vec3> normals = detail::cornerNormals(m, item.cap, o.crease_degrees);
+  for (std::size_t t = 0; t < m.triangles.size(); ++t) {
+    if (!(normals[3 * t].norm() > 0)) continue; // degenerate: nothing to see
     const bool cap = t < item.cap.size() && item.cap[t];
-    const mesh::Vec3 own = face[t].normalized();
-    if (!own.allFinite()) continue; // degenerate: nothing to see
-    mesh::Vec3 tangent = mesh::Vec3::UnitX();
-    if (cap && t < item.uv.size()) {
-      const auto& uv = item.uv[t];
-      const mesh::Vec3 e1 = m.vertices[tri[1]] - m.vertices[tri[0]], e2 = m.vertices[tri[2]] - m.vertices[tri[0]];
-      const double du1 = uv[2] - uv[0], dv1 = uv[3] - uv[1], du2 = uv[4] - uv[0], dv2 = uv[5] - uv[1];
-      const double det = du1 * dv2 - du2 * dv1;
-      if (std::abs(det) > 0) tangent = ((e1 * dv2 - e2 * dv1) / det).normalized();
-      if (!tangent.allFinite()) tangent = own.unitOrthogonal();
-    }
+    const bool mapped = cap && t < item.uv.size();
+    const mesh::Vec3 tangent = mapped ? detail::uvTangent(m, t, item.uv[t]) : mesh::Vec3::UnitX();
     for (int c = 0; c < 3; ++c) {
-      mesh::Vec3 n = own;
-      if (!cap) {
-        n = mesh::Vec3::Zero();
-        for (std::uint32_t u : around[tri[c]]) {
-          const bool other_cap = u < item.cap.size() && item.cap[u];
-          const mesh::Vec3 f = face[u];
-          if (!other_cap && f.norm() > 0 && f.normalized().dot(own) >= crease) n += f;
-        }
-        n = n.norm() > 0 ? n.normalized() : own;
-      }
       Vertex v{};
-      const mesh::Vec3 p = m.vertices[tri[c]] + item.offset;
+      const mesh::Vec3 p = m.vertices[m.triangles[t][c]] + item.offset, n = normals[3 * t + c];
       for (int k = 0; k < 3; ++k) v.p[k] = float(p[k]), v.n[k] = float(n[k]), v.t[k] = float(tangent[k]);
-      if (cap && t < item.uv.size()) v.uv[0] = item.uv[t][2 * c], v.uv[1] = item.uv[t][2 * c + 1];
+      if (mapped) v.uv[0] = item.uv[t][2 * c], v.uv[1] = item.uv[t][2 * c + 1];
       v.cap = cap ? 1.0f : 0.0f;
       const auto& col = cap ? cap_colour : item.colour;
       for (int k = 0; k < 3; ++k) v.c[k] = col[k];
@@ -227,18 +201,23 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
   return render(items, options);
 }
 
-Status writePng(const Image& image, const std::filesystem::path& path) {
+std::vector<std::uint8_t> encodePng(const Image& image) {
+  std::vector<std::uint8_t> png;
   if (image.width <= 0 || image.height <= 0 || image.rgb.size() != std::size_t(image.width) * image.height * 3)
-    return {ErrorCode::InvalidArgument, path.string() + ": image has no pixels"};
-  std::vector<char> png;
+    return png;
   const auto sink = [](void* context, void* data, int size) {
-    auto* out = static_cast<std::vector<char>*>(context);
-    out->insert(out->end(), static_cast<char*>(data), static_cast<char*>(data) + size);
+    auto* out = static_cast<std::vector<std::uint8_t>*>(context);
+    out->insert(out->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + size);
   };
-  if (!stbi_write_png_to_func(sink, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3))
-    return {ErrorCode::IoError, path.string() + ": PNG encoding failed"};
+  if (!stbi_write_png_to_func(sink, &png, image.width, image.height, 3, image.rgb.data(), image.width * 3)) png.clear();
+  return png;
+}
+
+Status writePng(const Image& image, const std::filesystem::path& path) {
+  const std::vector<std::uint8_t> png = encodePng(image);
+  if (png.empty()) return {ErrorCode::InvalidArgument, path.string() + ": image has no pixels"};
   return mesh::writeFileAtomically(path, [&](std::ostream& os) {
-    os.write(png.data(), std::streamsize(png.size()));
+    os.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size()));
     return bool(os);
   });
 }

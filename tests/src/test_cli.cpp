@@ -150,6 +150,13 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   EXPECT_EQ(png->height, 720);
   const auto [lo, hi] = std::minmax_element(png->rgb.begin(), png->rgb.end());
   EXPECT_GT(int(*hi) - int(*lo), 100);
+  // And one glTF of all fragments, which reads back with as many triangles as the report counts.
+  const auto shatter = nlohmann::json::parse(test::readText(dir / "out" / "shatter.json"));
+  std::size_t triangles = 0;
+  for (const auto& f : shatter["fragments"]) triangles += f["triangles"].get<std::size_t>();
+  auto scene = mesh::loadMesh(dir / "out" / "bunny-fragments-scene.glb");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  EXPECT_EQ(scene->mesh.triangleCount(), triangles);
 }
 
 TEST(Cli, LevelSetReportsVolumeAgainstTheMesh) {

@@ -65,6 +65,9 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
 /// Writes a PNG atomically (a temporary file, then rename). IoError names the path.
 Status writePng(const Image& image, const std::filesystem::path& path);
 
+/// The PNG file's bytes (for embedding); empty when the image has no pixels.
+std::vector<std::uint8_t> encodePng(const Image& image);
+
 /// Reads a PNG back (for tests and the normal-map cache). IoError or ParseError name the path.
 Result<Image> readPng(const std::filesystem::path& path);
 

@@ -1,0 +1,53 @@
+/// @file gltf.hpp
+/// @brief Fragments as one glTF 2.0 binary (.glb): a node per fragment, its mesh once (outer surface
+///        and fracture faces as two primitives with their own materials, the fracture normal map as
+///        an embedded texture), and optionally translation and rotation keyframes per frame.
+///
+/// Units: metres, seconds. Each fragment's mesh is stored relative to its centroid, so a node's
+/// translation is where its centroid is and its rotation turns the fragment about it.
+#pragma once
+
+#include <cleave/mesh/result.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <Eigen/Geometry>
+
+#include <array>
+#include <filesystem>
+#include <span>
+#include <vector>
+
+namespace cleave {
+
+/// One fragment: its triangles (in the object's frame), which are caps and their UVs (as
+/// mesh::Fragment holds them), and its centroid (the origin of its node).
+struct GltfFragment {
+  const mesh::TriangleMesh* mesh = nullptr;
+  std::span<const std::uint8_t> cap;
+  std::span<const std::array<float, 6>> uv;
+  mesh::Vec3 centroid = mesh::Vec3::Zero();
+};
+
+/// Where a fragment is at one frame: its centroid's position (m) and its rotation since the start.
+struct RigidPose {
+  mesh::Vec3 position = mesh::Vec3::Zero();
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
+};
+
+struct GltfOptions {
+  double frame_rate = 60; ///< frames per second of the keyframes
+  std::array<float, 3> outer_colour = {0.46f, 0.62f, 0.70f};
+  std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f};
+  bool normal_map = true;     ///< embed the fracture normal map and use it
+  int normal_map_size = 256;  ///< pixels per side (16 to 2048)
+  double crease_degrees = 40; ///< outer normals are smoothed across flatter edges
+};
+
+/// Writes the fragments atomically. `frames[k][f]` is fragment f's pose at time k / frame_rate; with no
+/// frames the file holds the fragments at rest and no animation. Each frame must list every fragment.
+/// @return InvalidArgument for a missing mesh, a frame of the wrong size, non-finite poses or a bad
+///         option; IoError naming the path when the write fails.
+Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::vector<RigidPose>> frames,
+                const std::filesystem::path& path, const GltfOptions& options = {});
+
+} // namespace cleave
