@@ -11,7 +11,7 @@ target_compile_definitions(cleave_cleave PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CG
 find_library(CLEAVE_OSMESA OSMesa REQUIRED)
 find_library(CLEAVE_STB stb REQUIRED)
 target_include_directories(cleave_cleave PRIVATE /usr/include/stb)
-target_link_libraries(cleave_cleave PRIVATE ${CLEAVE_OSMESA} ${CLEAVE_STB})
+target_link_libraries(cleave_cleave PRIVATE ${CLEAVE_OSMESA} ${CLEAVE_STB} assimp::assimp)
 install(TARGETS cleave_cleave EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 

@@ -360,6 +360,22 @@ int main(int argc, char** argv) {
   exc->add_option("SCENE", ex_scene, "scene file")->required();
   exc->add_option("--out", ex_out, "output folder (data.cleave, in.cleave)")->required();
 
+  std::string rn_in, rn_out, rn_up = "z";
+  double rn_explode = 0;
+  int rn_width = 1280;
+  bool rn_flat = false;
+  CLI::App* rnc = app.add_subcommand("render", "Render a stored result (.glb from --glb or the demo) again");
+  rnc->add_option("FILE", rn_in, "the .glb (or any file assimp reads)")->required();
+  rnc->add_option("--out", rn_out, "PNG to write")->required();
+  rnc->add_option("--size", rn_width, "image width (height = 9/16 of it)")
+      ->check(CLI::Range(16, 8192))
+      ->capture_default_str();
+  rnc->add_option("--explode", rn_explode, "move each node out by this x its offset")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  rnc->add_option("--up", rn_up, "up axis: x, y or z")->check(CLI::IsMember({"x", "y", "z"}))->capture_default_str();
+  rnc->add_flag("--no-normal-map", rn_flat, "flat fracture faces");
+
   std::string demo_out = "demo-out";
   CLI::App* demo = app.add_subcommand("demo", "Run the built-in demonstration on real corpus meshes");
   demo->add_option("--out", demo_out, "output folder")->capture_default_str();
@@ -375,6 +391,16 @@ int main(int argc, char** argv) {
   try {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
     if (*demo) return runDemo(demo_out);
+    if (*rnc) {
+      cleave::RenderOptions ro;
+      ro.width = rn_width, ro.height = std::max(9, rn_width * 9 / 16), ro.normal_map = !rn_flat;
+      ro.up = cleave::mesh::Vec3::Unit(rn_up == "x" ? 0 : rn_up == "y" ? 1 : 2);
+      auto img = cleave::renderFile(rn_in, rn_explode, ro);
+      if (!img) return fail(img.status().message());
+      if (auto st = cleave::writePng(*img, rn_out); !st) return fail(st.message());
+      std::cout << "rendered " << rn_in << " to " << rn_out << "\n";
+      return 0;
+    }
     if (*ls) return runLevelSet(ls_mesh, ls_voxel, ls_resolution, ls_out, ls_json, ls_no_repair);
     if (*exc) {
       auto r = cleave::exportLammps(ex_scene, ex_out);

@@ -12,11 +12,16 @@
 #include <stb_perlin.h>
 
 #include <Eigen/Geometry>
+#include <assimp/Importer.hpp>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <functional>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -199,6 +204,79 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
     items.push_back(item);
   }
   return render(items, options);
+}
+
+Result<Image> renderFile(const std::filesystem::path& path, double explode, const RenderOptions& options) {
+  if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(path.string(), aiProcess_Triangulate);
+  if (!scene || !scene->mRootNode)
+    return {ErrorCode::ParseError, path.string() + ": " + std::string(importer.GetErrorString())};
+  // One part per node that holds meshes, in the node's world transform.
+  struct Part {
+    mesh::TriangleMesh mesh;
+    std::vector<std::uint8_t> cap;
+    std::vector<std::array<float, 6>> uv;
+  };
+  std::vector<Part> parts;
+  std::function<void(const aiNode*, const aiMatrix4x4&)> walk = [&](const aiNode* node, const aiMatrix4x4& parent) {
+    const aiMatrix4x4 world = parent * node->mTransformation;
+    if (node->mNumMeshes > 0) {
+      Part part;
+      std::map<std::array<float, 3>, std::uint32_t> welded;
+      for (unsigned k = 0; k < node->mNumMeshes; ++k) {
+        const aiMesh* m = scene->mMeshes[node->mMeshes[k]];
+        const aiMaterial* mat = scene->mMaterials[m->mMaterialIndex];
+        const bool cap = std::string(mat->GetName().C_Str()) == "fracture surface";
+        // glTF stores corners unshared; equal positions are welded again so that outer normals smooth.
+        std::vector<std::uint32_t> index(m->mNumVertices);
+        for (unsigned v = 0; v < m->mNumVertices; ++v) {
+          const aiVector3D p = world * m->mVertices[v];
+          const auto [it, fresh] = welded.try_emplace({p.x, p.y, p.z}, std::uint32_t(part.mesh.vertices.size()));
+          if (fresh) part.mesh.vertices.emplace_back(p.x, p.y, p.z);
+          index[v] = it->second;
+        }
+        for (unsigned f = 0; f < m->mNumFaces; ++f) {
+          const aiFace& face = m->mFaces[f];
+          if (face.mNumIndices != 3) continue;
+          part.mesh.triangles.push_back({index[face.mIndices[0]], index[face.mIndices[1]], index[face.mIndices[2]]});
+          part.mesh.source.push_back(cap ? mesh::Fragment::kCapSource : f);
+          part.cap.push_back(cap ? 1 : 0);
+          std::array<float, 6> uv{};
+          if (cap && m->HasTextureCoords(0))
+            for (int c = 0; c < 3; ++c) {
+              const aiVector3D t = m->mTextureCoords[0][face.mIndices[c]];
+              uv[2 * c] = t.x, uv[2 * c + 1] = t.y;
+            }
+          part.uv.push_back(uv);
+        }
+      }
+      if (!part.mesh.triangles.empty()) parts.push_back(std::move(part));
+    }
+    for (unsigned c = 0; c < node->mNumChildren; ++c) walk(node->mChildren[c], world);
+  };
+  walk(scene->mRootNode, aiMatrix4x4());
+  if (parts.empty()) return {ErrorCode::EmptyMesh, path.string() + ": no triangles to render"};
+  std::vector<mesh::Vec3> centres;
+  mesh::Vec3 all = mesh::Vec3::Zero();
+  std::size_t count = 0;
+  for (const Part& p : parts) {
+    mesh::Vec3 c = mesh::Vec3::Zero();
+    for (const mesh::Vec3& v : p.mesh.vertices) c += v;
+    all += c, count += p.mesh.vertices.size();
+    centres.push_back(c / double(p.mesh.vertices.size()));
+  }
+  all /= double(count);
+  std::vector<RenderItem> items;
+  for (std::size_t k = 0; k < parts.size(); ++k) {
+    RenderItem item;
+    item.mesh = &parts[k].mesh, item.cap = parts[k].cap, item.uv = parts[k].uv;
+    item.offset = explode * (centres[k] - all);
+    items.push_back(item);
+  }
+  auto img = render(items, options);
+  if (!img) return {img.status().code(), path.string() + ": " + img.status().message()};
+  return img;
 }
 
 std::vector<std::uint8_t> encodePng(const Image& image) {

@@ -157,6 +157,19 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   auto scene = mesh::loadMesh(dir / "out" / "bunny-fragments-scene.glb");
   ASSERT_TRUE(scene.isOk()) << scene.status().message();
   EXPECT_EQ(scene->mesh.triangleCount(), triangles);
+  // cleave render draws that file again, at another size; a missing file is named.
+  const CliRun again = cleaveCli("render " + quoted(dir / "out" / "bunny-fragments-scene.glb") + " --out " +
+                                     quoted(dir / "again.png") + " --up y --size 320 --explode 0.3",
+                                 dir);
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  auto small = readPng(dir / "again.png");
+  ASSERT_TRUE(small.isOk());
+  EXPECT_EQ(small->width, 320);
+  EXPECT_EQ(small->height, 180);
+  const CliRun missing = cleaveCli("render " + quoted(dir / "none.glb") + " --out " + quoted(dir / "x.png"), dir);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("none.glb"), std::string::npos) << missing.err;
+  EXPECT_FALSE(fs::exists(dir / "x.png"));
 }
 
 TEST(Cli, LevelSetReportsVolumeAgainstTheMesh) {

@@ -1,6 +1,7 @@
 // Offscreen rendering (OSMesa): a shattered bunny drawn where the camera looks, the normal map acting
 // on the fracture faces only, a golden image within a tolerance, PNG files read back, and the noise
 // normal map's range and tiling.
+#include <cleave/gltf.hpp>
 #include <cleave/render.hpp>
 #include <cleave/shatter_job.hpp>
 
@@ -116,6 +117,32 @@ TEST(Render, MatchesTheGoldenImage) {
   std::cout << "against the golden image: mean difference " << mean << " levels, " << far << " channels over 24\n";
   EXPECT_LT(mean, 2.0);
   EXPECT_LT(double(far), 0.005 * double(img->rgb.size()));
+}
+
+TEST(Render, AStoredGlbRendersLikeTheFragmentsItHolds) {
+  // cleave render: the .glb of the fragments drawn again matches drawing the fragments themselves.
+  std::vector<GltfFragment> parts;
+  for (const auto& f : bunny20().fragments)
+    parts.push_back({&f.fragment.mesh, f.fragment.cap, f.fragment.uv, f.mass.centroid});
+  const auto dir = test::scratch("render_glb");
+  ASSERT_TRUE(writeGlb(parts, {}, dir / "bunny.glb").isOk());
+  auto again = renderFile(dir / "bunny.glb", 0, small());
+  auto direct = renderFragments(bunny20(), 0, small());
+  ASSERT_TRUE(again.isOk()) << again.status().message();
+  ASSERT_TRUE(direct.isOk());
+  double sum = 0;
+  std::size_t far = 0;
+  for (std::size_t k = 0; k < direct->rgb.size(); ++k) {
+    const int d = std::abs(int(direct->rgb[k]) - int(again->rgb[k]));
+    sum += d, far += d > 8;
+  }
+  const double mean = sum / double(direct->rgb.size());
+  std::cout << "stored .glb against the fragments: mean difference " << mean << " levels, " << far
+            << " channels over 8\n";
+  // Tight enough that losing the caps' normal map (0.3% of the channels change) would fail.
+  EXPECT_LT(mean, 0.02);
+  EXPECT_LT(double(far), 0.001 * double(direct->rgb.size()));
+  EXPECT_FALSE(renderFile(dir / "missing.glb", 0, small()).isOk());
 }
 
 TEST(Render, PngFilesReadBackAndBadPathsAreNamed) {

@@ -65,6 +65,12 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
 /// Writes a PNG atomically (a temporary file, then rename). IoError names the path.
 Status writePng(const Image& image, const std::filesystem::path& path);
 
+/// Renders a .glb written by writeGlb (or any glTF/asset assimp reads) again: each node's meshes at
+/// their transforms (at rest, the first frame), primitives whose material is named "fracture surface"
+/// drawn as caps with their TEXCOORD_0, each node moved out by `explode` like renderFragments.
+/// Fails with the reader's message, naming the file.
+Result<Image> renderFile(const std::filesystem::path& path, double explode, const RenderOptions& options = {});
+
 /// The PNG file's bytes (for embedding); empty when the image has no pixels.
 std::vector<std::uint8_t> encodePng(const Image& image);
 
