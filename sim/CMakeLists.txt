@@ -1,5 +1,5 @@
 # cleave::sim: materials, fragment-count law (now); bond network, integrator, contacts and rigid phases next.
-add_library(cleave_sim STATIC src/material.cpp src/fragmentation.cpp src/bonds.cpp src/bond_kernel.cpp
+add_library(cleave_sim STATIC src/material.cpp src/fragmentation.cpp src/bonds.cpp src/bond_kernel.cpp src/rigid.cpp
                               src/pd_solver.cpp)
 add_library(cleave::sim ALIAS cleave_sim)
 set_target_properties(cleave_sim PROPERTIES EXPORT_NAME sim OUTPUT_NAME cleave_sim)
