@@ -8,3 +8,8 @@ target_include_directories(cleave_sim PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_S
 target_link_libraries(cleave_sim PUBLIC cleave::volume PRIVATE TBB::tbb)
 install(TARGETS cleave_sim EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# GCC 12's AVX-512 headers start some intrinsics from _mm512_undefined_*(), which -Wmaybe-uninitialized
+# reports inside the headers themselves (a known false positive); keep it quiet for this file only.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/bond_kernel.cpp PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized")
+endif()
