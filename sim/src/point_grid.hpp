@@ -53,16 +53,8 @@ public:
     for (std::int64_t dx = -1; dx <= 1; ++dx)
       for (std::int64_t dy = -1; dy <= 1; ++dy)
         for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          const std::array<std::int64_t, 3> q = {c[0] + dx, c[1] + dy, c[2] + dz};
-          if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g_[0] || q[1] >= g_[1] || q[2] >= g_[2]) continue;
           std::uint32_t begin, end;
-          if (dense_) {
-            begin = start_[std::size_t(key(q))], end = start_[std::size_t(key(q)) + 1];
-          } else {
-            auto it = ranges_.find(key(q));
-            if (it == ranges_.end()) continue;
-            begin = it->second.first, end = it->second.second;
-          }
+          if (!slots({c[0] + dx, c[1] + dy, c[2] + dz}, begin, end)) continue;
           for (std::uint32_t k = begin; k < end; ++k) f(order_[k]);
         }
   }
@@ -75,16 +67,8 @@ public:
     for (std::int64_t dx = 0; dx <= 1; ++dx)
       for (std::int64_t dy = dx ? -1 : 0; dy <= 1; ++dy)
         for (std::int64_t dz = (dx || dy) ? -1 : 0; dz <= 1; ++dz) {
-          const std::array<std::int64_t, 3> q = {c[0] + dx, c[1] + dy, c[2] + dz};
-          if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g_[0] || q[1] >= g_[1] || q[2] >= g_[2]) continue;
           std::uint32_t begin, end;
-          if (dense_) {
-            begin = start_[std::size_t(key(q))], end = start_[std::size_t(key(q)) + 1];
-          } else {
-            auto it = ranges_.find(key(q));
-            if (it == ranges_.end()) continue;
-            begin = it->second.first, end = it->second.second;
-          }
+          if (!slots({c[0] + dx, c[1] + dy, c[2] + dz}, begin, end)) continue;
           const bool own = !dx && !dy && !dz;
           for (std::uint32_t k = begin; k < end; ++k)
             if (!own || order_[k] > i) f(order_[k]);
@@ -92,6 +76,18 @@ public:
   }
 
 private:
+  // The slots [begin, end) of order_ that cell q holds; false for a cell outside the grid or empty.
+  bool slots(const std::array<std::int64_t, 3>& q, std::uint32_t& begin, std::uint32_t& end) const {
+    if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g_[0] || q[1] >= g_[1] || q[2] >= g_[2]) return false;
+    if (dense_) {
+      begin = start_[std::size_t(key(q))], end = start_[std::size_t(key(q)) + 1];
+      return begin < end;
+    }
+    auto it = ranges_.find(key(q));
+    if (it == ranges_.end()) return false;
+    begin = it->second.first, end = it->second.second;
+    return true;
+  }
   std::array<std::int64_t, 3> cellOf(const Vec3& p) const {
     const Vec3 q = (p - box_.min) / cell_;
     return {std::clamp<std::int64_t>(std::int64_t(q.x()), 0, g_[0] - 1),

@@ -2,8 +2,8 @@
 // normal map, keyframe counts, the last keyframe equal to the final poses, vertices where they
 // were), checked by the Khronos validator when it installed, and bad input refused by name.
 #include <cleave/gltf.hpp>
-#include <cleave/shatter_job.hpp>
 
+#include "shattered.hpp"
 #include "test_support.hpp"
 
 #include <assimp/Importer.hpp>
@@ -20,15 +20,7 @@ using namespace cleave;
 namespace {
 
 const volume::ShatterResult& bunny12() {
-  static const volume::ShatterResult result = [] {
-    ShatterRequest rq;
-    rq.mesh = std::filesystem::path(CLEAVE_CGAL_MESHES) / "bunny00.off";
-    rq.pieces = 12;
-    rq.up = mesh::Vec3::UnitY();
-    auto r = runShatter(rq);
-    EXPECT_TRUE(r.isOk()) << r.status().message();
-    return r->shatter;
-  }();
+  static const volume::ShatterResult result = test::shatterBunny(12, 1);
   return result;
 }
 

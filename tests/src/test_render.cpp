@@ -3,8 +3,8 @@
 // normal map's range and tiling.
 #include <cleave/gltf.hpp>
 #include <cleave/render.hpp>
-#include <cleave/shatter_job.hpp>
 
+#include "shattered.hpp"
 #include "test_support.hpp"
 
 #include <gtest/gtest.h>
@@ -18,16 +18,7 @@ using namespace cleave;
 namespace {
 
 const volume::ShatterResult& bunny20() {
-  static const volume::ShatterResult result = [] {
-    ShatterRequest rq;
-    rq.mesh = std::filesystem::path(CLEAVE_CGAL_MESHES) / "bunny00.off";
-    rq.pieces = 20;
-    rq.seed = 4;
-    rq.up = mesh::Vec3::UnitY();
-    auto r = runShatter(rq);
-    EXPECT_TRUE(r.isOk()) << r.status().message();
-    return r->shatter;
-  }();
+  static const volume::ShatterResult result = test::shatterBunny(20, 4);
   return result;
 }
 
