@@ -45,6 +45,39 @@ BENCHMARK(BM_RenderBunny100)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// The same frame from a Renderer kept between frames: upload, draw, read-back and downsampling only
+// (the cost an animation pays per frame).
+void BM_RenderBunny100Frame(benchmark::State& state) {
+  RenderOptions o;
+  o.up = mesh::Vec3::UnitY();
+  o.normal_map = state.range(0) != 0;
+  o.supersample = int(state.range(1));
+  auto renderer = Renderer::create(o);
+  if (!renderer) {
+    state.SkipWithError(renderer.status().message().c_str());
+    return;
+  }
+  std::vector<RenderItem> items;
+  for (const auto& f : bunny100().fragments) {
+    RenderItem item;
+    item.mesh = &f.fragment.mesh, item.cap = f.fragment.cap, item.uv = f.fragment.uv;
+    items.push_back(item);
+  }
+  for (auto _ : state) {
+    auto img = renderer->frame(items);
+    if (!img) state.SkipWithError(img.status().message().c_str());
+    benchmark::DoNotOptimize(img->rgb.data());
+  }
+}
+BENCHMARK(BM_RenderBunny100Frame)
+    ->ArgNames({"normal_map", "supersample"})
+    ->Args({1, 2})
+    ->Args({0, 2})
+    ->Args({1, 1})
+    ->Args({0, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 } // namespace
 
 BENCHMARK_MAIN();

@@ -311,9 +311,96 @@ Result<Image> readPng(const std::filesystem::path& path) {
   return img;
 }
 
-Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) {
+// The GL state kept between frames: context, colour/depth buffer, program, normal-map texture.
+struct Renderer::Impl {
+  RenderOptions o;
+  OSMesaContext ctx = nullptr;
+  std::vector<std::uint8_t> buffer;
+  GLuint program = 0, vs = 0, fs = 0, vao = 0, vbo = 0, tex = 0;
+  int W = 0, H = 0;
+  ~Impl() {
+    if (!ctx) return;
+    if (OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, W, H)) {
+      glDeleteTextures(1, &tex);
+      glDeleteBuffers(1, &vbo);
+      glDeleteVertexArrays(1, &vao);
+      glDeleteProgram(program);
+      glDeleteShader(vs);
+      glDeleteShader(fs);
+    }
+    OSMesaDestroyContext(ctx);
+  }
+};
+
+Renderer::Renderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Renderer::Renderer(Renderer&&) noexcept = default;
+Renderer& Renderer::operator=(Renderer&&) noexcept = default;
+Renderer::~Renderer() = default;
+
+Result<Renderer> Renderer::create(const RenderOptions& o) {
   if (o.width < 1 || o.height < 1 || o.width > 8192 || o.height > 8192 || o.supersample < 1 || o.supersample > 4)
     return {ErrorCode::InvalidArgument, "image size must be 1 to 8192 and supersampling 1 to 4"};
+  if (!o.up.allFinite() || !(o.up.norm() > 0)) return {ErrorCode::InvalidArgument, "the up direction is zero"};
+  auto r = std::make_unique<Impl>();
+  r->o = o;
+  r->W = o.width * o.supersample, r->H = o.height * o.supersample;
+  const int attribs[] = {OSMESA_FORMAT,
+                         OSMESA_RGBA,
+                         OSMESA_DEPTH_BITS,
+                         24,
+                         OSMESA_PROFILE,
+                         OSMESA_CORE_PROFILE,
+                         OSMESA_CONTEXT_MAJOR_VERSION,
+                         3,
+                         OSMESA_CONTEXT_MINOR_VERSION,
+                         3,
+                         0};
+  r->ctx = OSMesaCreateContextAttribs(attribs, nullptr);
+  if (!r->ctx) return {ErrorCode::IoError, "OSMesa: no GL 3.3 core context"};
+  r->buffer.resize(std::size_t(r->W) * r->H * 4);
+  if (!OSMesaMakeCurrent(r->ctx, r->buffer.data(), GL_UNSIGNED_BYTE, r->W, r->H))
+    return {ErrorCode::IoError,
+            "OSMesa: cannot bind a " + std::to_string(r->W) + "x" + std::to_string(r->H) + " buffer"};
+  std::string log;
+  r->vs = compile(GL_VERTEX_SHADER, kVertexShader, log);
+  r->fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, log);
+  if (!log.empty()) return {ErrorCode::IoError, "OSMesa: shader: " + log.substr(0, log.find('\n'))};
+  r->program = glCreateProgram();
+  glAttachShader(r->program, r->vs);
+  glAttachShader(r->program, r->fs);
+  glLinkProgram(r->program);
+  GLint linked = 0;
+  glGetProgramiv(r->program, GL_LINK_STATUS, &linked);
+  if (!linked) return {ErrorCode::IoError, "OSMesa: the shaders do not link"};
+  glGenVertexArrays(1, &r->vao);
+  glBindVertexArray(r->vao);
+  glGenBuffers(1, &r->vbo);
+  glBindBuffer(GL_ARRAY_BUFFER, r->vbo);
+  const std::size_t offsets[] = {offsetof(Vertex, p),  offsetof(Vertex, n),   offsetof(Vertex, t),
+                                 offsetof(Vertex, uv), offsetof(Vertex, cap), offsetof(Vertex, c)};
+  const int sizes[] = {3, 3, 3, 2, 1, 3};
+  for (GLuint a = 0; a < 6; ++a) {
+    glEnableVertexAttribArray(a);
+    glVertexAttribPointer(a, sizes[a], GL_FLOAT, GL_FALSE, sizeof(Vertex), reinterpret_cast<const void*>(offsets[a]));
+  }
+  const Image map = cachedNormalMap(o);
+  glGenTextures(1, &r->tex);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, r->tex);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, map.width, map.height, 0, GL_RGB, GL_UNSIGNED_BYTE, map.rgb.data());
+  glGenerateMipmap(GL_TEXTURE_2D);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_REPEAT);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  if (glGetError() != GL_NO_ERROR) return {ErrorCode::IoError, "OSMesa: GL reported an error while setting up"};
+  return Renderer(std::move(r));
+}
+
+Result<Image> Renderer::frame(std::span<const RenderItem> items) {
+  Impl& r = *impl_;
+  const RenderOptions& o = r.o;
   std::vector<Vertex> vertices;
   for (const RenderItem& item : items)
     if (item.mesh) appendItem(item, o, o.cap_colour, vertices);
@@ -324,7 +411,6 @@ Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) 
   const mesh::Vec3 centre = 0.5 * (box.min + box.max);
   const double radius = std::max(0.5 * box.extent().norm(), 1e-9);
   const mesh::Vec3 up = o.up.normalized();
-  if (!up.allFinite()) return {ErrorCode::InvalidArgument, "the up direction is zero"};
   Camera cam;
   if (o.camera) {
     cam = *o.camera;
@@ -354,71 +440,23 @@ Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) 
       vertices.push_back(v);
     }
   }
-
-  const int W = o.width * o.supersample, H = o.height * o.supersample;
-  const int attribs[] = {OSMESA_FORMAT,
-                         OSMESA_RGBA,
-                         OSMESA_DEPTH_BITS,
-                         24,
-                         OSMESA_PROFILE,
-                         OSMESA_CORE_PROFILE,
-                         OSMESA_CONTEXT_MAJOR_VERSION,
-                         3,
-                         OSMESA_CONTEXT_MINOR_VERSION,
-                         3,
-                         0};
-  OSMesaContext ctx = OSMesaCreateContextAttribs(attribs, nullptr);
-  if (!ctx) return {ErrorCode::IoError, "OSMesa: no GL 3.3 core context"};
-  std::unique_ptr<std::remove_pointer_t<OSMesaContext>, decltype(&OSMesaDestroyContext)> owned(ctx,
-                                                                                               &OSMesaDestroyContext);
-  std::vector<std::uint8_t> buffer(std::size_t(W) * H * 4);
-  if (!OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, W, H))
-    return {ErrorCode::IoError, "OSMesa: cannot bind a " + std::to_string(W) + "x" + std::to_string(H) + " buffer"};
-  std::string log;
-  const GLuint vs = compile(GL_VERTEX_SHADER, kVertexShader, log);
-  const GLuint fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, log);
-  if (!log.empty()) return {ErrorCode::IoError, "OSMesa: shader: " + log.substr(0, log.find('\n'))};
-  const GLuint program = glCreateProgram();
-  glAttachShader(program, vs);
-  glAttachShader(program, fs);
-  glLinkProgram(program);
-  GLint linked = 0;
-  glGetProgramiv(program, GL_LINK_STATUS, &linked);
-  if (!linked) return {ErrorCode::IoError, "OSMesa: the shaders do not link"};
-  glUseProgram(program);
-
-  GLuint vao = 0, vbo = 0, tex = 0;
-  glGenVertexArrays(1, &vao);
-  glBindVertexArray(vao);
-  glGenBuffers(1, &vbo);
-  glBindBuffer(GL_ARRAY_BUFFER, vbo);
-  glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(vertices.size() * sizeof(Vertex)), vertices.data(), GL_STATIC_DRAW);
-  const std::size_t offsets[] = {offsetof(Vertex, p),  offsetof(Vertex, n),   offsetof(Vertex, t),
-                                 offsetof(Vertex, uv), offsetof(Vertex, cap), offsetof(Vertex, c)};
-  const int sizes[] = {3, 3, 3, 2, 1, 3};
-  for (GLuint a = 0; a < 6; ++a) {
-    glEnableVertexAttribArray(a);
-    glVertexAttribPointer(a, sizes[a], GL_FLOAT, GL_FALSE, sizeof(Vertex), reinterpret_cast<const void*>(offsets[a]));
-  }
-  const Image map = cachedNormalMap(o);
-  glGenTextures(1, &tex);
+  if (!OSMesaMakeCurrent(r.ctx, r.buffer.data(), GL_UNSIGNED_BYTE, r.W, r.H))
+    return {ErrorCode::IoError, "OSMesa: cannot make the context current"};
+  glUseProgram(r.program);
+  glBindVertexArray(r.vao);
+  glBindBuffer(GL_ARRAY_BUFFER, r.vbo);
+  glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(vertices.size() * sizeof(Vertex)), vertices.data(), GL_STREAM_DRAW);
   glActiveTexture(GL_TEXTURE0);
-  glBindTexture(GL_TEXTURE_2D, tex);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, map.width, map.height, 0, GL_RGB, GL_UNSIGNED_BYTE, map.rgb.data());
-  glGenerateMipmap(GL_TEXTURE_2D);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_REPEAT);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glBindTexture(GL_TEXTURE_2D, r.tex);
 
   const Vec3f eye = cam.eye.cast<float>(), target = cam.target.cast<float>();
   Vec3f view_up = up.cast<float>();
   if (std::abs((target - eye).normalized().dot(view_up)) > 0.999f) view_up = up.unitOrthogonal().cast<float>();
   const double distance = (cam.eye - cam.target).norm();
   // Near at a fiftieth of the distance (the ground reaches to 15 radii): depth keeps 24 bits' worth.
-  const Mat4f vp = perspective(cam.fov_degrees, double(W) / H, 0.02 * distance, distance + 40 * radius) *
+  const Mat4f vp = perspective(cam.fov_degrees, double(r.W) / r.H, 0.02 * distance, distance + 40 * radius) *
                    lookAt(eye, target, view_up);
+  const GLuint program = r.program;
   glUniformMatrix4fv(glGetUniformLocation(program, "view_projection"), 1, GL_FALSE, vp.data());
   const mesh::Vec3 light = (0.6 * up + 0.5 * up.unitOrthogonal() + 0.35 * up.cross(up.unitOrthogonal())).normalized();
   glUniform3f(glGetUniformLocation(program, "eye"), eye.x(), eye.y(), eye.z());
@@ -427,7 +465,7 @@ Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) 
   glUniform1i(glGetUniformLocation(program, "normal_map"), 0);
   glUniform1i(glGetUniformLocation(program, "use_map"), o.normal_map ? 1 : 0);
   glUniform1f(glGetUniformLocation(program, "checker"), float(2.0 / radius));
-  glViewport(0, 0, W, H);
+  glViewport(0, 0, r.W, r.H);
   glEnable(GL_DEPTH_TEST);
   glClearColor(0.86f, 0.89f, 0.93f, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
@@ -439,22 +477,23 @@ Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) 
   Image img;
   img.width = o.width, img.height = o.height;
   img.rgb.resize(std::size_t(o.width) * o.height * 3);
-  const int s = o.supersample;
+  const int s = o.supersample, W = r.W, H = r.H;
   for (int y = 0; y < o.height; ++y)
     for (int x = 0; x < o.width; ++x)
       for (int k = 0; k < 3; ++k) {
         int sum = 0;
         for (int dy = 0; dy < s; ++dy)
-          for (int dx = 0; dx < s; ++dx) sum += buffer[(std::size_t(H - 1 - (y * s + dy)) * W + (x * s + dx)) * 4 + k];
+          for (int dx = 0; dx < s; ++dx)
+            sum += r.buffer[(std::size_t(H - 1 - (y * s + dy)) * W + (x * s + dx)) * 4 + k];
         img.rgb[(std::size_t(y) * o.width + x) * 3 + k] = std::uint8_t((sum + s * s / 2) / (s * s));
       }
-  glDeleteTextures(1, &tex);
-  glDeleteBuffers(1, &vbo);
-  glDeleteVertexArrays(1, &vao);
-  glDeleteProgram(program);
-  glDeleteShader(vs);
-  glDeleteShader(fs);
   return img;
+}
+
+Result<Image> render(std::span<const RenderItem> items, const RenderOptions& o) {
+  auto r = Renderer::create(o);
+  if (!r) return r.status();
+  return r->frame(items);
 }
 
 } // namespace cleave

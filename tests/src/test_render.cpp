@@ -136,6 +136,30 @@ TEST(Render, AStoredGlbRendersLikeTheFragmentsItHolds) {
   EXPECT_FALSE(renderFile(dir / "missing.glb", 0, small()).isOk());
 }
 
+TEST(Render, ARendererKeptBetweenFramesDrawsEachAsAFreshOne) {
+  // Frame after frame from one context: the same items give the same image as a one-off render, and
+  // moved items a different one.
+  std::vector<RenderItem> items;
+  for (const auto& f : bunny20().fragments) {
+    RenderItem item;
+    item.mesh = &f.fragment.mesh, item.cap = f.fragment.cap, item.uv = f.fragment.uv;
+    items.push_back(item);
+  }
+  auto renderer = Renderer::create(small());
+  ASSERT_TRUE(renderer.isOk()) << renderer.status().message();
+  auto first = renderer->frame(items);
+  for (auto& item : items) item.offset = mesh::Vec3(0.3, 0, 0);
+  auto moved = renderer->frame(items);
+  for (auto& item : items) item.offset = mesh::Vec3::Zero();
+  auto again = renderer->frame(items);
+  auto once = render(items, small());
+  ASSERT_TRUE(first.isOk() && moved.isOk() && again.isOk() && once.isOk());
+  EXPECT_EQ(first->rgb, again->rgb);
+  EXPECT_EQ(first->rgb, once->rgb);
+  EXPECT_NE(first->rgb, moved->rgb);
+  EXPECT_FALSE(renderer->frame({}).isOk());
+}
+
 TEST(Render, PngFilesReadBackAndBadPathsAreNamed) {
   Image img;
   img.width = 7, img.height = 3;

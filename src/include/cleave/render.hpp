@@ -15,6 +15,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <span>
 #include <vector>
@@ -54,8 +55,26 @@ struct Image {
   std::vector<std::uint8_t> rgb;
 };
 
-/// Renders the items. Fails with InvalidArgument for bad sizes or no triangles, and with IoError
-/// when no OSMesa GL 3.3 core context can be made (the message says which step failed).
+/// An offscreen GL context kept between frames (OSMesa), with its shaders and normal map: the
+/// per-frame cost is the upload, the draw and the read-back. Not thread-safe: one thread at a time.
+class Renderer {
+public:
+  /// InvalidArgument for bad sizes or up; IoError when no OSMesa GL 3.3 core context can be made.
+  static Result<Renderer> create(const RenderOptions& options = {});
+  /// One frame of the items (InvalidArgument when they hold no triangle).
+  Result<Image> frame(std::span<const RenderItem> items);
+  Renderer(Renderer&&) noexcept;
+  Renderer& operator=(Renderer&&) noexcept;
+  ~Renderer();
+
+private:
+  struct Impl;
+  explicit Renderer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Renders the items once (Renderer::create, then frame). Fails with InvalidArgument for bad sizes or no triangles, and
+/// with IoError when no OSMesa GL 3.3 core context can be made (the message says which step failed).
 Result<Image> render(std::span<const RenderItem> items, const RenderOptions& options = {});
 
 /// A shatter result's fragments, each moved away from the object's centroid by `explode` times its
