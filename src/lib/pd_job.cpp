@@ -107,6 +107,9 @@ private:
 
 // Largest estimated memory of a scene's points and bonds (bytes).
 constexpr double kPdMemoryBudget = 4.0 * (1ull << 30);
+// Bytes per lattice point before any bond: the box lattice sampling walks (position, volume, owner:
+// 36 B) and the solver's per-point state (positions, velocities, forces, masses, s0, ...: ~200 B).
+constexpr double kBytesPerPointAlone = 240;
 
 struct PdScene {
   sim::MaterialPoints points;
@@ -132,17 +135,26 @@ std::filesystem::path meshPath(const std::string& spec, const std::filesystem::p
 // `pieces` seeds inside it, and keep the lattice points of spacing h inside the solid, each owned by
 // the fragment of its nearest seed (the Voronoi cell that holds it).
 Result<sim::MaterialPoints> shatteredMeshPoints(const std::filesystem::path& path, double scale, double h,
-                                                std::size_t pieces, std::uint64_t seed) {
+                                                std::size_t pieces, std::uint64_t seed, double max_points) {
   auto loaded = mesh::loadMesh(path);
   if (!loaded) return loaded.status();
   auto fixed = mesh::repair(loaded->mesh);
   if (!fixed) return {fixed.status().code(), path.string() + ": " + fixed.status().message()};
   mesh::TriangleMesh m = std::move(fixed->mesh);
   for (mesh::Vec3& v : m.vertices) v *= scale;
-  auto solid = volume::LevelSet::fromMesh(m);
-  if (!solid) return {solid.status().code(), path.string() + ": " + solid.status().message()};
   mesh::Aabb box;
   for (const mesh::Vec3& v : m.vertices) box.extend(v);
+  const mesh::Vec3 e = box.extent() / h;
+  const double bound = (std::floor(e.x()) + 1) * (std::floor(e.y()) + 1) * (std::floor(e.z()) + 1);
+  if (!(bound <= max_points)) {
+    char text[160];
+    std::snprintf(text, sizeof text,
+                  "its box holds about %.3g lattice points at this spacing, over the %.3g the budget allows", bound,
+                  max_points);
+    return {ErrorCode::InvalidArgument, path.string() + ": " + text};
+  }
+  auto solid = volume::LevelSet::fromMesh(m);
+  if (!solid) return {solid.status().code(), path.string() + ": " + solid.status().message()};
   volume::SeedOptions so;
   so.count = pieces;
   so.seed = seed;
@@ -186,6 +198,19 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const double h = r.positive(jp, "/points", "spacing");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   Result<sim::MaterialPoints> pts{ErrorCode::InvalidArgument, "no lattice"};
+  // Before a lattice is made, its point count is bounded from its box: points alone (their state and
+  // the box lattice that sampling walks) must fit the budget, or nothing is allocated.
+  const auto tooMany = [&](double bound) -> std::optional<Status> {
+    if (!(bound * kBytesPerPointAlone <= kPdMemoryBudget)) {
+      char text[200];
+      std::snprintf(text, sizeof text,
+                    "about %.3g points would need %.3g GiB before any bond, over the budget of %.3g GiB", bound,
+                    bound * kBytesPerPointAlone / (1ull << 30), kPdMemoryBudget / (1ull << 30));
+      return Status{ErrorCode::InvalidArgument, file + ": /points: " + text};
+    }
+    return std::nullopt;
+  };
+  const auto cells = [&](double extent) { return std::floor(std::max(extent, 0.0) / h) + 1.0; };
   if (lattice == "cylinder") {
     const std::string axis = r.text(jp, "/points", "axis", {"x", "y", "z"});
     const json& c = jp.contains("center") ? jp["center"] : json();
@@ -194,6 +219,7 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const double radius = r.positive(jp, "/points", "radius");
     const double lo = r.number(jp, "/points", "lo"), hi = r.number(jp, "/points", "hi");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    if (auto refused = tooMany(cells(2 * radius) * cells(2 * radius) * cells(hi - lo))) return *refused;
     pts = sim::latticeInCylinder(axis == "x"   ? 0
                                  : axis == "y" ? 1
                                                : 2,
@@ -201,11 +227,14 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   } else if (lattice == "box") {
     const sim::Vec3 lo = r.vec(jp, "/points", "min"), hi = r.vec(jp, "/points", "max");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    if (auto refused = tooMany(cells(hi.x() - lo.x()) * cells(hi.y() - lo.y()) * cells(hi.z() - lo.z())))
+      return *refused;
     pts = sim::latticeInBox(lo, hi, h);
   } else if (lattice == "sphere") {
     const sim::Vec3 c = r.vec(jp, "/points", "center");
     const double radius = r.positive(jp, "/points", "radius");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+    if (auto refused = tooMany(std::pow(cells(2 * radius), 3))) return *refused;
     pts = sim::latticeInSphere(c, radius, h);
   } else {
     const std::string spec = r.text(jp, "/points", "mesh", {});
@@ -214,7 +243,8 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const double seed = r.number(jp, "/points", "seed", 1.0);
     if (!r.failed() && (pieces != std::floor(pieces) || pieces > 1e5)) r.fail("/points/pieces", "must be 1 to 100000");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed));
+    pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed),
+                              kPdMemoryBudget / kBytesPerPointAlone);
     if (!pts) return {ErrorCode::InvalidArgument, file + ": /points/mesh: " + pts.status().message()};
   }
   if (!pts) return {pts.status().code(), file + ": /points: " + pts.status().message()};

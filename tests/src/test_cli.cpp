@@ -275,6 +275,12 @@ TEST(Cli, PdRunsASceneAndNamesTheJsonPathOfEveryProblem) {
   huge["points"]["spacing"] = 2e-5; // 49 million points at m = 9: about 1,100 GiB of bonds
   huge["material"]["horizon"] = 1.8e-4;
   expectRefused(huge, "/points: ");
+  auto planet = scene; // 1e27 points: refused from the box alone, before anything is allocated
+  planet["points"] = {{"lattice", "box"}, {"min", {0, 0, 0}}, {"max", {1e6, 1e6, 1e6}}, {"spacing", 1e-3}};
+  expectRefused(planet, "/points: about 1e+27 points");
+  auto bigmesh = scene;
+  bigmesh["points"] = {{"lattice", "mesh"}, {"mesh", "cgal:bunny00.off"}, {"scale", 1000.0}, {"spacing", 1e-3}};
+  expectRefused(bigmesh, "/points/mesh: ");
   auto nomesh = scene;
   nomesh["points"] = {{"lattice", "mesh"}, {"mesh", "no-such-mesh.off"}, {"spacing", 5e-4}};
   expectRefused(nomesh, "/points/mesh: ");
