@@ -262,14 +262,26 @@ void PdSolver::buildContactList() {
     for (std::uint32_t j : once[i]) near_[at[i]++] = j, near_[at[j]++] = std::uint32_t(i);
   forPoints(n, [&](std::size_t i) { std::sort(near_.begin() + near_offset_[i], near_.begin() + near_offset_[i + 1]); });
   x_listed_ = x_;
+  ++contact_lists_;
 }
 
-// The unbonded-pair list is found again once a point has moved half the skin since it was made.
+// The unbonded-pair list holds every unbonded pair within reach + skin when it was made. A pair
+// outside it can only have come within reach if its ends moved apart by more than the skin relative to
+// each other: |Δ_i − Δ_j| <= |Δ_i − c| + |Δ_j − c| for any common c, so with c the centre of the
+// displacements' box the list stays valid while 2 max |Δ_i − c| <= skin. A body that only translates
+// (falling, flying) never needs a new list.
 void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
-  const double half_skin = 0.5 * options_.contact_skin * points_.spacing;
+  const double skin = options_.contact_skin * points_.spacing;
   bool stale = x_listed_.size() != n;
-  for (std::size_t i = 0; i < n && !stale; ++i) stale = (x_[i] - x_listed_[i]).squaredNorm() > half_skin * half_skin;
+  if (!stale) {
+    mesh::Aabb moved;
+    for (std::size_t i = 0; i < n; ++i) moved.extend(x_[i] - x_listed_[i]);
+    const Vec3 c = 0.5 * (moved.min + moved.max);
+    double worst = 0;
+    for (std::size_t i = 0; i < n; ++i) worst = std::max(worst, (x_[i] - x_listed_[i] - c).squaredNorm());
+    stale = 4 * worst > skin * skin;
+  }
   if (stale) buildContactList();
 }
 

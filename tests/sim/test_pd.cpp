@@ -353,3 +353,21 @@ TEST(PdSolver, DynamicSphereExchangesMomentumWithTheBody) {
             << ", energy balance error " << e.balance_error << "\n";
   EXPECT_LT(e.balance_error, 0.05);
 }
+
+TEST(PdSolver, ContactListIgnoresRigidTranslationButFollowsRelativeMotion) {
+  const double h = 5e-4;
+  const MaterialPoints pts = block(6, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  // Flying at 50 m/s for 200 steps: ~100 h of travel, no relative motion, one list.
+  auto flying = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200).value();
+  for (auto& v : flying.velocities()) v = Vec3(50, -20, 10);
+  ASSERT_TRUE(flying.step(200).isOk());
+  EXPECT_EQ(flying.contactListBuilds(), 1u);
+  // Two halves flying apart: the list is made again as they separate.
+  auto parting = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200).value();
+  for (std::size_t i = 0; i < pts.size(); ++i)
+    parting.velocities()[i] = Vec3(pts.position[i].x() > 3 * h ? 50 : -50, 0, 0);
+  ASSERT_TRUE(parting.step(200).isOk());
+  EXPECT_GT(parting.contactListBuilds(), 3u);
+}

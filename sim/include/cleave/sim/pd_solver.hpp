@@ -119,6 +119,9 @@ public:
   std::span<const DynamicSphere> spheres() const { return spheres_; }
   /// Σ m v over points and spheres (kg·m/s).
   Vec3 momentum() const;
+  /// How many times the unbonded-pair contact list has been made (once at the start, then whenever
+  /// points have moved a half skin relative to each other).
+  std::size_t contactListBuilds() const { return contact_lists_; }
   /// FNV-1a over positions and velocities: equal hashes mean bit-identical states.
   std::uint64_t stateHash() const;
 
@@ -160,6 +163,7 @@ private:
   // positions x_listed_ and found again once a point has moved half the skin.
   std::vector<std::uint32_t> near_offset_, near_;
   std::vector<Vec3> x_listed_;
+  std::size_t contact_lists_ = 0;
   std::vector<Vec3> push_;   // per sphere and point: the sphere's push (its reaction is their sum)
   std::vector<double> work_; // per point: external work over the last drift
 };
