@@ -61,7 +61,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
         }
       }
       if (contact) {
-        const double dij = std::min(0.9 * r0, reach);
+        const double dij = std::min(kContactShrink * r0, reach);
         if (r < dij) {
           const double g = contact_k * pair * (dij - r) / r;
           fx -= g * dx, fy -= g * dy, fz -= g * dz;
@@ -89,7 +89,8 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw"))) double vectorRows(
   const __m512d stiffness_unit = _mm512_set1_pd(BondNetwork::kStiffnessUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
   const __m512d c = _mm512_set1_pd(k.c), contact_k = _mm512_set1_pd(k.contact_k), reach = _mm512_set1_pd(k.reach);
-  const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope), nine = _mm512_set1_pd(0.9);
+  const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope),
+                shrink = _mm512_set1_pd(kContactShrink);
   const __m256i three = _mm256_set1_epi32(3), one_i = _mm256_set1_epi32(1), two_i = _mm256_set1_epi32(2);
   double released = 0;
   std::size_t count = 0;
@@ -149,7 +150,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw"))) double vectorRows(
       }
       if (k.contact) {
         const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
-        const __m512d dij = _mm512_min_pd(_mm512_mul_pd(nine, r0), reach);
+        const __m512d dij = _mm512_min_pd(_mm512_mul_pd(shrink, r0), reach);
         const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
         if (touching) {
           const __m512d push = _mm512_div_pd(_mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_sub_pd(dij, r)), r);

@@ -9,6 +9,10 @@
 
 namespace cleave::sim::detail {
 
+/// LAMMPS's contact law (pair peri/pmb), in one place: two points nearer than
+/// d = min(kContactShrink · r0, kContactReach · h) repel with force kContactStiffness · c · V_i V_j (d − r) / δ.
+constexpr double kContactShrink = 0.9, kContactReach = 1.35, kContactStiffness = 15.0;
+
 /// Everything the loop reads and writes, as plain pointers (x, f: 3 doubles per point).
 struct BondKernel {
   const std::uint32_t* offset;

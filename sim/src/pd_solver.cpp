@@ -11,7 +11,6 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
-#include <unordered_map>
 
 namespace cleave::sim {
 
@@ -62,8 +61,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   // Stiff boundaries shorten the step too (per unit volume and displacement, N/m⁴): the ground's
   // penalty on top of the bonds, and each sphere's 2 K (R − r) at a penetration of one spacing. A
   // penalty switches on abruptly, so stability is not enough: each counts kContactResolution times,
-  // which spreads the shortest contact over about ten steps (a point alone on the ground bounces
-  // with a 0.3% energy error instead of 10%).
+  // which spreads the shortest contact over about ten steps (one point per fragment bouncing on the
+  // ground: a 1% energy balance error instead of 10%).
   constexpr double kContactResolution = 12;
   double boundary = 0;
   if (options.ground) boundary += s.groundStiffness();
@@ -144,8 +143,8 @@ void PdSolver::bondForces(bool break_bonds) {
                              a_.data()->data(),
                              s_min_.data(),
                              pmb_.micromodulus,
-                             15.0 * pmb_.micromodulus / bonds_.horizon,
-                             1.35 * points_.spacing,
+                             contactStiffness(),
+                             detail::kContactReach * points_.spacing,
                              bonds_.horizon - 0.5 * bonds_.spacing,
                              bonds_.spacing > 0 ? 1.0 / bonds_.spacing : 0.0,
                              s0_floor_,
@@ -176,7 +175,7 @@ void PdSolver::computeForces(bool break_bonds) {
   // the current time, the ground, gravity and the dynamic spheres.
   const double t = time_;
   const double kg = groundStiffness();
-  const double reach = 1.35 * points_.spacing, contact_k = 15.0 * pmb_.micromodulus / bonds_.horizon;
+  const double reach = detail::kContactReach * points_.spacing, contact_k = contactStiffness();
   forPoints(n, [&](std::size_t i) {
     const double smin = std::isfinite(s_min_[i]) ? s_min_[i] : 0.0;
     s_min_[i] = smin;
@@ -186,16 +185,17 @@ void PdSolver::computeForces(bool break_bonds) {
         const std::uint32_t j = near_[e];
         const Vec3 d = x_[i] - x_[j];
         const double r2 = d.squaredNorm();
-        const double dij = std::min(0.9 * (points_.position[i] - points_.position[j]).norm(), reach);
+        const double dij = std::min(detail::kContactShrink * (points_.position[i] - points_.position[j]).norm(), reach);
         if (r2 >= dij * dij || !(r2 > 0)) continue;
         const double r = std::sqrt(r2);
         a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
       }
-    Vec3 fe = mass_[i] * options_.gravity;
+    // The ground is conservative (its energy is counted apart); gravity and indenters do external work.
     if (options_.ground) {
       const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
-      if (depth > 0) fe += (kg * depth * points_.volume[i]) * options_.ground->normal;
+      if (depth > 0) a_[i] += (kg * depth * points_.volume[i]) * options_.ground->normal;
     }
+    Vec3 fe = mass_[i] * options_.gravity;
     for (const Indenter& ind : options_.indenters) {
       const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
       const double r = d.norm();
@@ -217,11 +217,6 @@ void PdSolver::computeForces(bool break_bonds) {
       push_[k * n + i] = push;
     }
     a_[i] = (a_[i] + fe) / mass_[i];
-    // The ground is conservative (its energy is counted apart); the rest is external work.
-    if (options_.ground) {
-      const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
-      if (depth > 0) fe -= (kg * depth * points_.volume[i]) * options_.ground->normal;
-    }
     f_ext_[i] = fe;
   });
   s0_floor_ = n ? *std::min_element(s0_.begin(), s0_.end()) : s00;
@@ -236,7 +231,8 @@ void PdSolver::computeForces(bool break_bonds) {
 // The pairs that are not bonded and lie within 1.35 h + skin at the current positions, both directions.
 void PdSolver::buildContactList() {
   const std::size_t n = x_.size();
-  const double h = points_.spacing, radius = (1.35 + options_.contact_skin) * h, r2max = radius * radius;
+  const double h = points_.spacing, radius = (detail::kContactReach + options_.contact_skin) * h,
+               r2max = radius * radius;
   const detail::PointGrid grid(x_, radius);
   std::vector<std::vector<std::uint32_t>> once(n);
   auto bonded = [&](std::uint32_t a, std::uint32_t b) { // a < b
@@ -360,10 +356,10 @@ double PdSolver::elasticEnergy() const {
 
 double PdSolver::contactEnergy() const {
   if (!options_.contact || !(points_.spacing > 0)) return 0;
-  // 15 c V_i V_j (d − r)² / (2δ) per pair: the potential whose gradient is the contact force.
-  const double reach = 1.35 * points_.spacing, k = 15.0 * pmb_.micromodulus / bonds_.horizon;
+  // k V_i V_j (d − r)² / 2 per pair (k = 15 c / δ): the potential whose gradient is the contact force.
+  const double reach = detail::kContactReach * points_.spacing, k = contactStiffness();
   auto pair = [&](std::size_t i, std::size_t j, double r0) {
-    const double r = (x_[i] - x_[j]).norm(), dij = std::min(0.9 * r0, reach);
+    const double r = (x_[i] - x_[j]).norm(), dij = std::min(detail::kContactShrink * r0, reach);
     return r < dij ? 0.5 * k * points_.volume[i] * points_.volume[j] * (dij - r) * (dij - r) : 0.0;
   };
   double total = 0;
@@ -381,8 +377,10 @@ double PdSolver::groundStiffness() const {
   if (!options_.ground) return 0;
   if (options_.ground->stiffness > 0) return options_.ground->stiffness;
   const double h = points_.spacing;
-  return 15.0 * pmb_.micromodulus * h * h * h / bonds_.horizon;
+  return contactStiffness() * h * h * h;
 }
+
+double PdSolver::contactStiffness() const { return detail::kContactStiffness * pmb_.micromodulus / bonds_.horizon; }
 
 double PdSolver::groundEnergy() const {
   if (!options_.ground) return 0;

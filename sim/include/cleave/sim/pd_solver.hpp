@@ -136,6 +136,7 @@ private:
   double contactEnergy() const;
   double groundEnergy() const;
   double groundStiffness() const;
+  double contactStiffness() const; // kContactStiffness · c / δ, N/m⁷ per unit volume²
   double sphereEnergy() const;
 
   MaterialPoints points_;
