@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <tbb/global_control.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
@@ -131,11 +132,79 @@ std::filesystem::path meshPath(const std::string& spec, const std::filesystem::p
   return p.is_absolute() ? p : scene.parent_path() / p;
 }
 
+// How many points a lattice of spacing h can hold in a box of this extent (an upper bound).
+double latticeBound(const mesh::Vec3& extent, double h) {
+  double n = 1;
+  for (int k = 0; k < 3; ++k) n *= std::floor(std::max(extent[k], 0.0) / h) + 1;
+  return n;
+}
+
+// Points alone (their state and the box lattice that sampling walks) must fit the budget before a
+// lattice is made, or nothing is allocated.
+Status pointBudget(double bound) {
+  if (bound * kBytesPerPointAlone <= kPdMemoryBudget) return Status::ok();
+  char text[200];
+  std::snprintf(text, sizeof text, "about %.3g points would need %.3g GiB before any bond, over the budget of %.3g GiB",
+                bound, bound * kBytesPerPointAlone / (1ull << 30), kPdMemoryBudget / (1ull << 30));
+  return {ErrorCode::InvalidArgument, text};
+}
+
+// The nearest seed to a point (the Voronoi cell that holds it), ties to the lower index as a linear
+// scan would give: seeds bucketed on a grid of about one seed per cell, searched ring by ring until
+// no unvisited cell can hold anything nearer.
+class NearestSeed {
+public:
+  explicit NearestSeed(const std::vector<mesh::Vec3>& seeds) : seeds_(seeds) {
+    for (const mesh::Vec3& p : seeds) box_.extend(p);
+    const int per_axis = std::max(1, int(std::cbrt(double(seeds.size()))));
+    cell_ = (box_.extent() / per_axis).cwiseMax(1e-12 * (box_.extent().norm() + 1));
+    for (int k = 0; k < 3; ++k) dims_[k] = std::max(1, int(std::ceil(box_.extent()[k] / cell_[k])));
+    cells_.resize(std::size_t(dims_[0]) * dims_[1] * dims_[2]);
+    for (std::uint32_t i = 0; i < seeds.size(); ++i) cells_[index(cellOf(seeds[i]))].push_back(i);
+  }
+  std::uint32_t operator()(const mesh::Vec3& p) const {
+    const std::array<int, 3> c = cellOf(p);
+    std::uint32_t best = 0;
+    double best_d2 = HUGE_VAL;
+    const double step = cell_.minCoeff();
+    for (int ring = 0;; ++ring) {
+      for (int x = c[0] - ring; x <= c[0] + ring; ++x)
+        for (int y = c[1] - ring; y <= c[1] + ring; ++y)
+          for (int z = c[2] - ring; z <= c[2] + ring; ++z) {
+            if (std::max({std::abs(x - c[0]), std::abs(y - c[1]), std::abs(z - c[2])}) != ring) continue;
+            if (x < 0 || y < 0 || z < 0 || x >= dims_[0] || y >= dims_[1] || z >= dims_[2]) continue;
+            for (std::uint32_t i : cells_[index({x, y, z})]) {
+              const double d2 = (seeds_[i] - p).squaredNorm();
+              if (d2 < best_d2 || (d2 == best_d2 && i < best)) best = i, best_d2 = d2;
+            }
+          }
+      // Cells of the next ring lie at least `ring` cells from p's own: nothing there is nearer.
+      const bool past_grid = ring > dims_[0] && ring > dims_[1] && ring > dims_[2];
+      if (past_grid || (best_d2 < HUGE_VAL && std::sqrt(best_d2) < double(ring) * step)) return best;
+    }
+  }
+
+private:
+  std::array<int, 3> cellOf(const mesh::Vec3& p) const {
+    std::array<int, 3> c{};
+    for (int k = 0; k < 3; ++k) c[k] = std::clamp(int(std::floor((p[k] - box_.min[k]) / cell_[k])), 0, dims_[k] - 1);
+    return c;
+  }
+  std::size_t index(const std::array<int, 3>& c) const {
+    return (std::size_t(c[0]) * dims_[1] + c[1]) * dims_[2] + c[2];
+  }
+  const std::vector<mesh::Vec3>& seeds_;
+  mesh::Aabb box_;
+  mesh::Vec3 cell_;
+  std::array<int, 3> dims_{};
+  std::vector<std::vector<std::uint32_t>> cells_;
+};
+
 // The volumetric mode on a real mesh: load, repair, scale to metres, build the level set, scatter
 // `pieces` seeds inside it, and keep the lattice points of spacing h inside the solid, each owned by
 // the fragment of its nearest seed (the Voronoi cell that holds it).
 Result<sim::MaterialPoints> shatteredMeshPoints(const std::filesystem::path& path, double scale, double h,
-                                                std::size_t pieces, std::uint64_t seed, double max_points) {
+                                                std::size_t pieces, std::uint64_t seed) {
   auto loaded = mesh::loadMesh(path);
   if (!loaded) return loaded.status();
   auto fixed = mesh::repair(loaded->mesh);
@@ -144,15 +213,8 @@ Result<sim::MaterialPoints> shatteredMeshPoints(const std::filesystem::path& pat
   for (mesh::Vec3& v : m.vertices) v *= scale;
   mesh::Aabb box;
   for (const mesh::Vec3& v : m.vertices) box.extend(v);
-  const mesh::Vec3 e = box.extent() / h;
-  const double bound = (std::floor(e.x()) + 1) * (std::floor(e.y()) + 1) * (std::floor(e.z()) + 1);
-  if (!(bound <= max_points)) {
-    char text[160];
-    std::snprintf(text, sizeof text,
-                  "its box holds about %.3g lattice points at this spacing, over the %.3g the budget allows", bound,
-                  max_points);
-    return {ErrorCode::InvalidArgument, path.string() + ": " + text};
-  }
+  if (Status budget = pointBudget(latticeBound(box.extent(), h)); !budget)
+    return {budget.code(), path.string() + ": its box at this spacing holds " + budget.message()};
   auto solid = volume::LevelSet::fromMesh(m);
   if (!solid) return {solid.status().code(), path.string() + ": " + solid.status().message()};
   volume::SeedOptions so;
@@ -160,15 +222,9 @@ Result<sim::MaterialPoints> shatteredMeshPoints(const std::filesystem::path& pat
   so.seed = seed;
   auto seeds = volume::scatterSeeds(*solid, box, so);
   if (!seeds) return {seeds.status().code(), path.string() + ": " + seeds.status().message()};
-  const std::vector<mesh::Vec3>& s = *seeds;
+  const NearestSeed nearest(*seeds);
   return sim::latticeWhere(
-      box, h, [&](const sim::Vec3& p) { return solid->inside(p); },
-      [&](const sim::Vec3& p) {
-        std::uint32_t best = 0;
-        for (std::uint32_t k = 1; k < s.size(); ++k)
-          if ((s[k] - p).squaredNorm() < (s[best] - p).squaredNorm()) best = k;
-        return best;
-      });
+      box, h, [&](const sim::Vec3& p) { return solid->inside(p); }, [&](const sim::Vec3& p) { return nearest(p); });
 }
 
 Result<PdScene> loadScene(const std::filesystem::path& scene) {
@@ -198,19 +254,11 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const double h = r.positive(jp, "/points", "spacing");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   Result<sim::MaterialPoints> pts{ErrorCode::InvalidArgument, "no lattice"};
-  // Before a lattice is made, its point count is bounded from its box: points alone (their state and
-  // the box lattice that sampling walks) must fit the budget, or nothing is allocated.
-  const auto tooMany = [&](double bound) -> std::optional<Status> {
-    if (!(bound * kBytesPerPointAlone <= kPdMemoryBudget)) {
-      char text[200];
-      std::snprintf(text, sizeof text,
-                    "about %.3g points would need %.3g GiB before any bond, over the budget of %.3g GiB", bound,
-                    bound * kBytesPerPointAlone / (1ull << 30), kPdMemoryBudget / (1ull << 30));
-      return Status{ErrorCode::InvalidArgument, file + ": /points: " + text};
-    }
+  const auto tooMany = [&](const mesh::Vec3& extent) -> std::optional<Status> {
+    if (Status budget = pointBudget(latticeBound(extent, h)); !budget)
+      return Status{budget.code(), file + ": /points: " + budget.message()};
     return std::nullopt;
   };
-  const auto cells = [&](double extent) { return std::floor(std::max(extent, 0.0) / h) + 1.0; };
   if (lattice == "cylinder") {
     const std::string axis = r.text(jp, "/points", "axis", {"x", "y", "z"});
     const json& c = jp.contains("center") ? jp["center"] : json();
@@ -219,7 +267,7 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const double radius = r.positive(jp, "/points", "radius");
     const double lo = r.number(jp, "/points", "lo"), hi = r.number(jp, "/points", "hi");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    if (auto refused = tooMany(cells(2 * radius) * cells(2 * radius) * cells(hi - lo))) return *refused;
+    if (auto refused = tooMany(mesh::Vec3(2 * radius, 2 * radius, hi - lo))) return *refused;
     pts = sim::latticeInCylinder(axis == "x"   ? 0
                                  : axis == "y" ? 1
                                                : 2,
@@ -227,14 +275,13 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   } else if (lattice == "box") {
     const sim::Vec3 lo = r.vec(jp, "/points", "min"), hi = r.vec(jp, "/points", "max");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    if (auto refused = tooMany(cells(hi.x() - lo.x()) * cells(hi.y() - lo.y()) * cells(hi.z() - lo.z())))
-      return *refused;
+    if (auto refused = tooMany(hi - lo)) return *refused;
     pts = sim::latticeInBox(lo, hi, h);
   } else if (lattice == "sphere") {
     const sim::Vec3 c = r.vec(jp, "/points", "center");
     const double radius = r.positive(jp, "/points", "radius");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    if (auto refused = tooMany(std::pow(cells(2 * radius), 3))) return *refused;
+    if (auto refused = tooMany(mesh::Vec3::Constant(2 * radius))) return *refused;
     pts = sim::latticeInSphere(c, radius, h);
   } else {
     const std::string spec = r.text(jp, "/points", "mesh", {});
@@ -243,8 +290,7 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const double seed = r.number(jp, "/points", "seed", 1.0);
     if (!r.failed() && (pieces != std::floor(pieces) || pieces > 1e5)) r.fail("/points/pieces", "must be 1 to 100000");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed),
-                              kPdMemoryBudget / kBytesPerPointAlone);
+    pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed));
     if (!pts) return {ErrorCode::InvalidArgument, file + ": /points/mesh: " + pts.status().message()};
   }
   if (!pts) return {pts.status().code(), file + ": /points: " + pts.status().message()};
