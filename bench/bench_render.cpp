@@ -36,14 +36,12 @@ void BM_RenderBunny100(benchmark::State& state) {
   }
   state.counters["triangles"] = double(triangles);
 }
-BENCHMARK(BM_RenderBunny100)
-    ->ArgNames({"normal_map", "supersample"})
-    ->Args({1, 2})
-    ->Args({0, 2})
-    ->Args({1, 1})
-    ->Args({0, 1})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+// normal map on/off × 2×2 or no supersampling, for both benchmarks.
+void mapAndSamples(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"normal_map", "supersample"})->Args({1, 2})->Args({0, 2})->Args({1, 1})->Args({0, 1});
+  b->Unit(benchmark::kMillisecond)->UseRealTime();
+}
+BENCHMARK(BM_RenderBunny100)->Apply(mapAndSamples);
 
 // The same frame from a Renderer kept between frames: upload, draw, read-back and downsampling only
 // (the cost an animation pays per frame).
@@ -57,26 +55,14 @@ void BM_RenderBunny100Frame(benchmark::State& state) {
     state.SkipWithError(renderer.status().message().c_str());
     return;
   }
-  std::vector<RenderItem> items;
-  for (const auto& f : bunny100().fragments) {
-    RenderItem item;
-    item.mesh = &f.fragment.mesh, item.cap = f.fragment.cap, item.uv = f.fragment.uv;
-    items.push_back(item);
-  }
+  const std::vector<RenderItem> items = fragmentItems(bunny100(), 0.3);
   for (auto _ : state) {
     auto img = renderer->frame(items);
     if (!img) state.SkipWithError(img.status().message().c_str());
     benchmark::DoNotOptimize(img->rgb.data());
   }
 }
-BENCHMARK(BM_RenderBunny100Frame)
-    ->ArgNames({"normal_map", "supersample"})
-    ->Args({1, 2})
-    ->Args({0, 2})
-    ->Args({1, 1})
-    ->Args({0, 1})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+BENCHMARK(BM_RenderBunny100Frame)->Apply(mapAndSamples);
 
 } // namespace
 

@@ -77,9 +77,7 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
   auto r = cleave::runShatter(rq);
   if (!r) return fail(r.status().message());
   if (!frame.glb.empty()) {
-    std::vector<cleave::GltfFragment> parts;
-    for (const auto& f : r->shatter.fragments)
-      parts.push_back({&f.fragment.mesh, f.fragment.cap, f.fragment.uv, f.mass.centroid});
+    const std::vector<cleave::GltfFragment> parts = cleave::gltfFragments(r->shatter);
     if (auto s = cleave::writeGlb(parts, {}, frame.glb); !s) return fail(s.message());
     if (!quiet && json != "-") std::cout << "wrote " << frame.glb << " (" << parts.size() << " fragment nodes)\n";
   }

@@ -56,6 +56,13 @@ bool finitePose(const RigidPose& p) { return p.position.allFinite() && p.rotatio
 
 } // namespace
 
+std::vector<GltfFragment> gltfFragments(const volume::ShatterResult& result) {
+  std::vector<GltfFragment> out;
+  for (const auto& f : result.fragments)
+    out.push_back({&f.fragment.mesh, f.fragment.cap, f.fragment.uv, f.mass.centroid});
+  return out;
+}
+
 Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::vector<RigidPose>> frames,
                 const std::filesystem::path& path, const GltfOptions& o) {
   const std::string file = path.string();

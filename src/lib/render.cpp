@@ -188,12 +188,11 @@ Image noiseNormalMap(int size, double strength, std::uint32_t seed) {
   return img;
 }
 
-Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options) {
-  if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
-  double mass = 0;
+std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, double explode) {
+  double volume = 0;
   mesh::Vec3 centre = mesh::Vec3::Zero();
-  for (const auto& f : result.fragments) mass += f.volume, centre += f.volume * f.mass.centroid;
-  if (mass > 0) centre /= mass;
+  for (const auto& f : result.fragments) volume += f.volume, centre += f.volume * f.mass.centroid;
+  if (volume > 0) centre /= volume;
   std::vector<RenderItem> items;
   for (const auto& f : result.fragments) {
     RenderItem item;
@@ -203,7 +202,12 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
     item.offset = explode * (f.mass.centroid - centre);
     items.push_back(item);
   }
-  return render(items, options);
+  return items;
+}
+
+Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options) {
+  if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
+  return render(fragmentItems(result, explode), options);
 }
 
 Result<Image> renderFile(const std::filesystem::path& path, double explode, const RenderOptions& options) {

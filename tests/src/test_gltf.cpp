@@ -24,12 +24,7 @@ const volume::ShatterResult& bunny12() {
   return result;
 }
 
-std::vector<GltfFragment> fragments() {
-  std::vector<GltfFragment> out;
-  for (const auto& f : bunny12().fragments)
-    out.push_back({&f.fragment.mesh, f.fragment.cap, f.fragment.uv, f.mass.centroid});
-  return out;
-}
+std::vector<GltfFragment> fragments() { return gltfFragments(bunny12()); }
 
 // 30 frames at 60 fps: every fragment flies out from the middle under gravity, spinning.
 std::vector<std::vector<RigidPose>> flight(const std::vector<GltfFragment>& fr) {

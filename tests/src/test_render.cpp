@@ -62,14 +62,8 @@ TEST(Render, TheNormalMapActsOnTheFractureFacesOnly) {
   // Caps red, outer surface blue: the pixels the map changes must be the red ones.
   RenderOptions o = small();
   o.cap_colour = {0.9f, 0.15f, 0.1f};
-  std::vector<RenderItem> items;
-  for (const auto& f : bunny20().fragments) {
-    RenderItem item;
-    item.mesh = &f.fragment.mesh, item.cap = f.fragment.cap, item.uv = f.fragment.uv;
-    item.colour = {0.1f, 0.2f, 0.9f};
-    item.offset = 0.3 * (f.mass.centroid - bunny20().fragments[0].mass.centroid);
-    items.push_back(item);
-  }
+  std::vector<RenderItem> items = fragmentItems(bunny20(), 0.3);
+  for (RenderItem& item : items) item.colour = {0.1f, 0.2f, 0.9f};
   auto mapped = render(items, o);
   o.normal_map = false;
   auto flat = render(items, o);
@@ -112,11 +106,8 @@ TEST(Render, MatchesTheGoldenImage) {
 
 TEST(Render, AStoredGlbRendersLikeTheFragmentsItHolds) {
   // cleave render: the .glb of the fragments drawn again matches drawing the fragments themselves.
-  std::vector<GltfFragment> parts;
-  for (const auto& f : bunny20().fragments)
-    parts.push_back({&f.fragment.mesh, f.fragment.cap, f.fragment.uv, f.mass.centroid});
   const auto dir = test::scratch("render_glb");
-  ASSERT_TRUE(writeGlb(parts, {}, dir / "bunny.glb").isOk());
+  ASSERT_TRUE(writeGlb(gltfFragments(bunny20()), {}, dir / "bunny.glb").isOk());
   auto again = renderFile(dir / "bunny.glb", 0, small());
   auto direct = renderFragments(bunny20(), 0, small());
   ASSERT_TRUE(again.isOk()) << again.status().message();
@@ -139,12 +130,7 @@ TEST(Render, AStoredGlbRendersLikeTheFragmentsItHolds) {
 TEST(Render, ARendererKeptBetweenFramesDrawsEachAsAFreshOne) {
   // Frame after frame from one context: the same items give the same image as a one-off render, and
   // moved items a different one.
-  std::vector<RenderItem> items;
-  for (const auto& f : bunny20().fragments) {
-    RenderItem item;
-    item.mesh = &f.fragment.mesh, item.cap = f.fragment.cap, item.uv = f.fragment.uv;
-    items.push_back(item);
-  }
+  std::vector<RenderItem> items = fragmentItems(bunny20());
   auto renderer = Renderer::create(small());
   ASSERT_TRUE(renderer.isOk()) << renderer.status().message();
   auto first = renderer->frame(items);

@@ -9,6 +9,7 @@
 
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
+#include <cleave/volume/shatter.hpp>
 
 #include <Eigen/Geometry>
 
@@ -27,6 +28,9 @@ struct GltfFragment {
   std::span<const std::array<float, 6>> uv;
   mesh::Vec3 centroid = mesh::Vec3::Zero();
 };
+
+/// A shatter result's fragments as glTF fragments (pointing into `result`, which must outlive them).
+std::vector<GltfFragment> gltfFragments(const volume::ShatterResult& result);
 
 /// Where a fragment is at one frame: its centroid's position (m) and its rotation since the start.
 struct RigidPose {

@@ -77,6 +77,10 @@ private:
 /// with IoError when no OSMesa GL 3.3 core context can be made (the message says which step failed).
 Result<Image> render(std::span<const RenderItem> items, const RenderOptions& options = {});
 
+/// A shatter result's fragments as items, each moved away from the object's (volume-weighted) centroid
+/// by `explode` times its own centroid's offset. The items point into `result`, which must outlive them.
+std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, double explode = 0);
+
 /// A shatter result's fragments, each moved away from the object's centroid by `explode` times its
 /// own centroid's offset (0: the object as it was; 0.3 opens the cracks so the fracture faces show).
 Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options = {});
@@ -86,7 +90,8 @@ Status writePng(const Image& image, const std::filesystem::path& path);
 
 /// Renders a .glb written by writeGlb (or any glTF/asset assimp reads) again: each node's meshes at
 /// their transforms (at rest, the first frame), primitives whose material is named "fracture surface"
-/// drawn as caps with their TEXCOORD_0, each node moved out by `explode` like renderFragments.
+/// drawn as caps with their TEXCOORD_0, each node moved out by `explode` times its offset from the
+/// mean of all vertices (a file holds no volumes to weight by).
 /// Fails with the reader's message, naming the file.
 Result<Image> renderFile(const std::filesystem::path& path, double explode, const RenderOptions& options = {});
 
