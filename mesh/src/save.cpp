@@ -167,23 +167,28 @@ bool writeGlb(const TriangleMesh& mesh, std::ostream& out) {
             {{"bufferView", 1}, {"componentType", 5126}, {"count", nv}, {"type", "VEC3"}},
             {{"bufferView", 2}, {"componentType", 5125}, {"count", mesh.triangleCount() * 3}, {"type", "SCALAR"}}})},
   };
-  std::string text = doc.dump();
-  while (text.size() % 4) text.push_back(' ');
-  const std::uint32_t total =
-      12 + 8 + static_cast<std::uint32_t>(text.size()) + 8 + static_cast<std::uint32_t>(bin.size());
-  putRaw(out, std::uint32_t(0x46546C67)); // "glTF"
-  putRaw(out, std::uint32_t(2));
-  putRaw(out, total);
-  putRaw(out, static_cast<std::uint32_t>(text.size()));
-  putRaw(out, std::uint32_t(0x4E4F534A)); // "JSON"
-  out.write(text.data(), static_cast<std::streamsize>(text.size()));
-  putRaw(out, static_cast<std::uint32_t>(bin.size()));
-  putRaw(out, std::uint32_t(0x004E4942)); // "BIN\0"
-  out.write(bin.data(), static_cast<std::streamsize>(bin.size()));
-  return true;
+  return writeGlbContainer(out, doc.dump(), bin);
 }
 
 } // namespace
+
+bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin) {
+  while (json.size() % 4) json.push_back(' ');
+  std::string padded(bin);
+  while (padded.size() % 4) padded.push_back('\0');
+  const std::uint32_t total =
+      12 + 8 + static_cast<std::uint32_t>(json.size()) + 8 + static_cast<std::uint32_t>(padded.size());
+  putRaw(out, std::uint32_t(0x46546C67)); // "glTF"
+  putRaw(out, std::uint32_t(2));
+  putRaw(out, total);
+  putRaw(out, static_cast<std::uint32_t>(json.size()));
+  putRaw(out, std::uint32_t(0x4E4F534A)); // "JSON"
+  out.write(json.data(), static_cast<std::streamsize>(json.size()));
+  putRaw(out, static_cast<std::uint32_t>(padded.size()));
+  putRaw(out, std::uint32_t(0x004E4942)); // "BIN\0"
+  out.write(padded.data(), static_cast<std::streamsize>(padded.size()));
+  return bool(out);
+}
 
 Result<MeshFormat> formatFromExtension(const std::filesystem::path& path) {
   std::string ext = path.extension().string();

@@ -50,8 +50,6 @@ public:
   json views = json::array(), accessors = json::array();
 };
 
-void put32(std::ostream& os, std::uint32_t v) { os.write(reinterpret_cast<const char*>(&v), 4); }
-
 bool finitePose(const RigidPose& p) { return p.position.allFinite() && p.rotation.coeffs().allFinite(); }
 
 } // namespace
@@ -188,21 +186,9 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
   out["buffers"] = {{{"byteLength", b.bin.size()}}};
   out["bufferViews"] = b.views;
   out["accessors"] = b.accessors;
-
-  std::string text = out.dump();
-  while (text.size() % 4) text.push_back(' ');
-  return mesh::writeFileAtomically(path, [&](std::ostream& os) {
-    put32(os, 0x46546C67); // "glTF"
-    put32(os, 2);
-    put32(os, std::uint32_t(12 + 8 + text.size() + 8 + b.bin.size()));
-    put32(os, std::uint32_t(text.size()));
-    put32(os, 0x4E4F534A); // "JSON"
-    os.write(text.data(), std::streamsize(text.size()));
-    put32(os, std::uint32_t(b.bin.size()));
-    put32(os, 0x004E4942); // "BIN\0"
-    os.write(reinterpret_cast<const char*>(b.bin.data()), std::streamsize(b.bin.size()));
-    return bool(os);
-  });
+  const std::string_view bin(reinterpret_cast<const char*>(b.bin.data()), b.bin.size());
+  return mesh::writeFileAtomically(path,
+                                   [&](std::ostream& os) { return mesh::writeGlbContainer(os, out.dump(), bin); });
 }
 
 } // namespace cleave

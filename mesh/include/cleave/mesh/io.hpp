@@ -10,6 +10,7 @@
 #include <functional>
 #include <iosfwd>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace cleave::mesh {
@@ -80,6 +81,10 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, Mes
 
 /// As above with the format taken from the extension.
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path);
+
+/// The glTF 2.0 binary container: the 12-byte header, the JSON chunk (padded with spaces) and the
+/// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.
+bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin);
 
 /// Write a file atomically: `write` fills a stream opened on a temporary file next to `path`; when it
 /// returns true and the stream is good, the temporary file is renamed to `path`, else it is removed.
