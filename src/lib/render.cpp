@@ -212,6 +212,9 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
 
 Result<Image> renderFile(const std::filesystem::path& path, double explode, const RenderOptions& options) {
   if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
+  // The loader reads the file first in its forked, time-limited child (assimp crashes or hangs on
+  // some malformed files); only a file it read is parsed again here, for its nodes and materials.
+  if (auto checked = mesh::loadMesh(path); !checked) return checked.status();
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(path.string(), aiProcess_Triangulate);
   if (!scene || !scene->mRootNode)

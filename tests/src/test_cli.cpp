@@ -169,6 +169,12 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   const CliRun missing = cleaveCli("render " + quoted(dir / "none.glb") + " --out " + quoted(dir / "x.png"), dir);
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.err.find("none.glb"), std::string::npos) << missing.err;
+  // A truncated file (the first half of the scene) is refused by name, and no image is written.
+  const std::string whole = test::readText(dir / "out" / "bunny-fragments-scene.glb");
+  test::writeText(dir / "half.glb", whole.substr(0, whole.size() / 2));
+  const CliRun half = cleaveCli("render " + quoted(dir / "half.glb") + " --out " + quoted(dir / "x.png"), dir);
+  EXPECT_EQ(half.exit_code, 1);
+  EXPECT_NE(half.err.find("half.glb"), std::string::npos) << half.err;
   EXPECT_FALSE(fs::exists(dir / "x.png"));
 }
 
