@@ -29,6 +29,10 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   const std::size_t n = points.size();
   if (points.volume.size() != n || points.fragment.size() != n || bonds.offset.size() != n + 1)
     return {ErrorCode::InvalidArgument, "points and bonds do not match"};
+  if (!points.contact_radius.empty() && points.contact_radius.size() != n)
+    return {ErrorCode::InvalidArgument, "contact radii do not match the points"};
+  for (double r : points.contact_radius)
+    if (!(r >= 0) || !std::isfinite(r)) return {ErrorCode::InvalidArgument, "a contact radius is negative or not finite"};
   if (!(pmb.micromodulus > 0) || !(pmb.critical_stretch > 0) || !(density > 0) || !std::isfinite(pmb.micromodulus))
     return {ErrorCode::InvalidArgument, "micromodulus, critical stretch and density must be positive"};
   if (!(options.safety > 0 && options.safety <= 1) || !(options.max_move_fraction > 0))
@@ -45,6 +49,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.mass_.resize(n);
   s.s0_.assign(n, pmb.critical_stretch);
   s.s_min_.assign(n, 0);
+  s.lift_ = s.points_.contact_radius.empty() ? std::vector<double>(n, 0.0) : s.points_.contact_radius;
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
   std::vector<double> stiffness(n, 0);
@@ -192,10 +197,16 @@ void PdSolver::computeForces(bool break_bonds) {
       }
     // The ground is conservative (its energy is counted apart); gravity and indenters do external work.
     if (options_.ground) {
-      const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
+      const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
       if (depth > 0) a_[i] += (kg * depth * points_.volume[i]) * options_.ground->normal;
     }
     Vec3 fe = mass_[i] * options_.gravity;
+    if (options_.ground && options_.ground->damping_ratio > 0) {
+      const Vec3& nrm = options_.ground->normal;
+      const double depth = options_.ground->offset + lift_[i] - nrm.dot(x_[i]);
+      const double vn = nrm.dot(v_[i]);
+      if (depth > 0) fe -= (2 * options_.ground->damping_ratio * std::sqrt(kg * points_.volume[i] * mass_[i]) * vn) * nrm;
+    }
     for (const Indenter& ind : options_.indenters) {
       const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
       const double r = d.norm();
@@ -209,8 +220,8 @@ void PdSolver::computeForces(bool break_bonds) {
       const Vec3 d = x_[i] - sp.center;
       const double r = d.norm();
       Vec3 push = Vec3::Zero();
-      if (r < sp.radius && r > 0) {
-        const double dr = sp.radius - r;
+      if (r < sp.radius + lift_[i] && r > 0) {
+        const double dr = sp.radius + lift_[i] - r;
         push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
         a_[i] += push; // internal to the system: not external work
       }
@@ -387,7 +398,7 @@ double PdSolver::groundEnergy() const {
   const double kg = groundStiffness();
   double total = 0;
   for (std::size_t i = 0; i < x_.size(); ++i) {
-    const double depth = options_.ground->offset - options_.ground->normal.dot(x_[i]);
+    const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
     if (depth > 0) total += 0.5 * kg * depth * depth * points_.volume[i];
   }
   return total;
@@ -417,7 +428,7 @@ double PdSolver::sphereEnergy() const {
   for (const DynamicSphere& sp : spheres_)
     for (std::size_t i = 0; i < x_.size(); ++i) {
       const double r = (x_[i] - sp.center).norm();
-      if (r < sp.radius) total += sp.stiffness * std::pow(sp.radius - r, 3) / 3.0 * points_.volume[i];
+      if (r < sp.radius + lift_[i]) total += sp.stiffness * std::pow(sp.radius + lift_[i] - r, 3) / 3.0 * points_.volume[i];
     }
   return total;
 }

@@ -5,6 +5,7 @@
 #include <cleave/inspect.hpp>
 #include <cleave/pd_job.hpp>
 #include <cleave/render.hpp>
+#include <cleave/scene.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
@@ -22,6 +23,7 @@
 #include <optional>
 #include <filesystem>
 #include <iostream>
+#include <unistd.h>
 
 #ifndef CLEAVE_CGAL_MESHES
 #define CLEAVE_CGAL_MESHES ""
@@ -221,48 +223,80 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
   return 0;
 }
 
-// The demo: what cleave does so far, on real meshes from the corpus. Diagnose and repair the default
-// scene's object (the bunny) and two messy meshes (an inverted head, an elephant with holes), write the
-// repaired meshes and one JSON report.
-int runDemo(const std::string& out_dir) {
-  const char* env = std::getenv("CLEAVE_CGAL_MESHES");
-  const std::filesystem::path corpus = env && *env ? env : CLEAVE_CGAL_MESHES;
-  const char* names[] = {"bunny00", "head", "elephant-with-holes"};
-  std::string report = "[";
-  for (const char* name : names) {
-    const std::filesystem::path in = corpus / (std::string(name) + ".off");
-    cleave::InspectOptions options;
-    options.repair = true;
-    options.density = 2500.0; // glass, kg/m³
-    auto inspection = cleave::inspectMesh(in.string(), options);
-    if (!inspection) return fail(inspection.status().message() + " (install libcgal-demo, or set CLEAVE_CGAL_MESHES)");
-    std::cout << cleave::inspectionText(inspection.value()) << "\n";
-    for (const char* ext : {".glb", ".obj"}) {
-      const std::filesystem::path file = std::filesystem::path(out_dir) / (std::string(name) + "-repaired" + ext);
-      if (auto s = cleave::mesh::saveMesh(inspection->mesh, file); !s) return fail(s.message());
-      std::cout << "wrote " << file.string() << "\n";
+// A progress bar on standard error, for a terminal only, for stages that have run over a second.
+class ProgressBar {
+public:
+  explicit ProgressBar(bool enabled) : enabled_(enabled && isatty(2)) {}
+  ~ProgressBar() { finish(); }
+  void operator()(const std::string& stage, double fraction) {
+    if (!enabled_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (stage != stage_) {
+      finish();
+      stage_ = stage, start_ = now;
     }
-    report += (report.size() > 1 ? "," : "") + cleave::inspectionJson(inspection.value());
+    if (now - start_ < std::chrono::seconds(1) || now - drawn_ < std::chrono::milliseconds(100)) return;
+    drawn_ = now;
+    const int filled = int(std::clamp(fraction, 0.0, 1.0) * 30);
+    std::fprintf(stderr, "\r%-14s [%s%s] %3d%%", stage.c_str(), std::string(filled, '#').c_str(),
+                 std::string(30 - filled, ' ').c_str(), int(fraction * 100));
+    shown_ = true;
   }
-  report += "]";
-  const std::string report_path = (std::filesystem::path(out_dir) / "report.json").string();
-  if (auto s = writeText(report_path, report); !s) return fail(s.message());
-  std::cout << "wrote " << report_path << "\n";
-  // The default scene's fracture: the glass bunny (y up, 1 m tall in its own units) dropped from 10 m;
-  // the piece count follows from the impact speed, the seeds cluster around the first contact.
-  cleave::ShatterRequest rq;
-  rq.mesh = corpus / "bunny00.off";
-  rq.drop_height = 10.0;
-  rq.up = cleave::mesh::Vec3::UnitY();
-  rq.out_dir = std::filesystem::path(out_dir) / "bunny-fragments";
-  rq.format = cleave::mesh::MeshFormat::Glb;
-  std::cout << "shatter: " << rq.mesh.string() << " dropped from 10 m\n";
-  FrameRequest frame;
-  frame.png = (std::filesystem::path(out_dir) / "bunny-fragments.png").string();
-  frame.glb = (std::filesystem::path(out_dir) / "bunny-fragments-scene.glb").string();
-  const int rc = runShatterCommand(rq, (std::filesystem::path(out_dir) / "shatter.json").string(), false, frame);
-  if (rc == 0) std::cout << "wrote " << (std::filesystem::path(out_dir) / "shatter.json").string() << "\n";
-  return rc;
+  void finish() {
+    if (shown_) std::fprintf(stderr, "\n");
+    shown_ = false;
+  }
+
+private:
+  bool enabled_;
+  bool shown_ = false;
+  std::string stage_;
+  std::chrono::steady_clock::time_point start_{}, drawn_{};
+};
+
+// `cleave run SCENE` and `cleave demo` (the built-in scene).
+int runSceneCommand(const std::string& scene_path, bool builtin, const std::string& out_dir, bool quiet, bool json) {
+  auto scene = builtin ? cleave::parseScene(cleave::defaultSceneJson(), "built-in scene")
+                       : cleave::loadScene(scene_path);
+  if (!scene) {
+    const auto code = scene.status().code();
+    return fail(scene.status().message(),
+                code == cleave::ErrorCode::InvalidArgument || code == cleave::ErrorCode::ParseError ? kExitUsage
+                                                                                                  : kExitBadInput);
+  }
+  ProgressBar bar(!quiet && !json);
+  cleave::SceneRunOptions options;
+  options.out_dir = out_dir;
+  options.progress = [&](const std::string& stage, double f) { bar(stage, f); };
+  auto result = cleave::runScene(*scene, options);
+  bar.finish();
+  if (!result) {
+    const auto code = result.status().code();
+    return fail(result.status().message(), code == cleave::ErrorCode::InvalidArgument ? kExitUsage : kExitBadInput);
+  }
+  if (json) {
+    std::cout << result->report_json << "\n";
+    return 0;
+  }
+  for (const auto& w : result->warnings) std::cerr << "cleave: warning: " << w << "\n";
+  if (quiet) return 0;
+  std::printf("%-13s %-4s %9s %11s  %s\n", "stage", "ran", "seconds", "error", "what it found and did");
+  for (const auto& st : result->stages) {
+    char err[32] = "-";
+    if (st.error >= 0) std::snprintf(err, sizeof err, "%.3g", st.error);
+    std::printf("%-13s %-4s %9.4f %11s  %s\n", st.name.c_str(), st.ran ? "yes" : "no", st.seconds, err,
+                st.summary.c_str());
+  }
+  std::size_t pieces = result->fragments.size();
+  if (result->event) pieces = result->event->pieces;
+  std::printf("%zu fragments in %zu pieces; %.4f s per frame (simulation), %.2f s in all\n", result->fragments.size(),
+              pieces, result->seconds_per_frame, result->total_seconds);
+  if (result->event)
+    for (const auto& sw : result->event->switches)
+      std::printf("%s at %.4f s: momentum error %.2e, energy error %.2e (vibration %.3g J, stored %.3g J dropped)\n",
+                  sw.name.c_str(), sw.time, sw.momentum_error, sw.energy_error, sw.vibration, sw.stored);
+  if (!out_dir.empty()) std::printf("wrote %zu files in %s (report.json last)\n", result->files.size(), out_dir.c_str());
+  return 0;
 }
 
 } // namespace
@@ -375,8 +409,19 @@ int main(int argc, char** argv) {
   rnc->add_flag("--no-normal-map", rn_flat, "flat fracture faces");
 
   std::string demo_out = "demo-out";
-  CLI::App* demo = app.add_subcommand("demo", "Run the built-in demonstration on real corpus meshes");
+  bool demo_quiet = false, demo_json = false;
+  CLI::App* demo = app.add_subcommand("demo", "Run the built-in scene: the glass bunny dropped from 10 m, all outputs");
   demo->add_option("--out", demo_out, "output folder")->capture_default_str();
+  demo->add_flag("--quiet", demo_quiet, "print nothing but errors and warnings");
+  demo->add_flag("--json", demo_json, "print the report as JSON");
+
+  std::string run_scene, run_out;
+  bool run_quiet = false, run_json = false;
+  CLI::App* runc = app.add_subcommand("run", "Run a fracture scene (JSON): shatter, simulate, render, export, report");
+  runc->add_option("SCENE", run_scene, "scene file (see README: Scenes)")->required();
+  runc->add_option("--out", run_out, "output folder (none: write nothing)");
+  runc->add_flag("--quiet", run_quiet, "print nothing but errors and warnings");
+  runc->add_flag("--json", run_json, "print the report as JSON");
 
   try {
     app.parse(argc, argv);
@@ -388,7 +433,8 @@ int main(int argc, char** argv) {
   }
   try {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
-    if (*demo) return runDemo(demo_out);
+    if (*demo) return runSceneCommand("", true, demo_out, demo_quiet, demo_json);
+    if (*runc) return runSceneCommand(run_scene, false, run_out, run_quiet, run_json);
     if (*rnc) {
       cleave::RenderOptions ro;
       ro.width = rn_width, ro.height = std::max(9, rn_width * 9 / 16), ro.normal_map = !rn_flat;

@@ -41,19 +41,26 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   auto failed = [&](const Status& s) { return Status(s.code(), file + ": " + s.message()); };
   ShatterJobResult out;
   nlohmann::json stages = nlohmann::json::array();
-  auto stage = [&](const char* name, double seconds, nlohmann::json error, const std::string& note) {
+  auto stage = [&](const char* name, double seconds, nlohmann::json error, const std::string& note,
+                   const char* error_kind = "") {
     stages.push_back({{"name", name}, {"seconds", seconds}, {"error", error}, {"note", note}});
+    out.stages.push_back({name, true, seconds, error.is_number() ? error.get<double>() : -1.0, error_kind, note});
   };
   const auto t_all = Clock::now();
 
   auto t = Clock::now();
-  auto loaded = mesh::loadMesh(rq.mesh);
-  if (!loaded) return loaded.status(); // the loader's message names the file
-  for (const std::string& n : loaded->report.notes) out.warnings.push_back(file + ": " + n);
-  stage("load", since(t), nullptr, std::to_string(loaded->mesh.triangleCount()) + " triangles");
+  mesh::TriangleMesh object;
+  if (rq.object) {
+    object = *rq.object;
+  } else {
+    auto loaded = mesh::loadMesh(rq.mesh);
+    if (!loaded) return loaded.status(); // the loader's message names the file
+    for (const std::string& n : loaded->report.notes) out.warnings.push_back(file + ": " + n);
+    object = std::move(loaded->mesh);
+    stage("load", since(t), nullptr, std::to_string(object.triangleCount()) + " triangles");
+  }
 
   t = Clock::now();
-  mesh::TriangleMesh object = std::move(loaded->mesh);
   std::string repair_note = "not requested";
   if (rq.repair) {
     auto repaired = mesh::repair(object);
@@ -78,7 +85,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   }
   stage("repair", since(t), nullptr, repair_note + (closed ? "; closed" : "; open or non-manifold"));
 
-  auto material = sim::materialPreset(rq.material);
+  auto material = rq.material_values ? Result<sim::Material>(*rq.material_values) : sim::materialPreset(rq.material);
   if (!material) return material.status();
 
   t = Clock::now();
@@ -93,7 +100,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   const double t_levelset = since(t);
   stage("levelset", t_levelset, number(ls_error),
         "voxel " + std::to_string(solid->voxelSize()) + ", " + std::to_string(solid->activeVoxelCount()) +
-            " active voxels");
+            " active voxels",
+        "level-set volume against the mesh's divergence volume");
 
   // Impact: given, from an impactor's path, or from a drop.
   t = Clock::now();
@@ -165,10 +173,12 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                                : (ls_volume > 0 ? std::abs(sr.volume_sum - ls_volume) / ls_volume : NAN);
   stage("clip", sr.seconds_clip, number(sum_error),
         std::to_string(sr.clipped_triangles) + " triangles cut, " + std::to_string(sr.cap_triangles) +
-            " cap triangles; error: volume sum against the " + (closed ? "divergence" : "level-set") + " volume");
+            " cap triangles; error: volume sum against the " + (closed ? "divergence" : "level-set") + " volume",
+        "fragment volume sum against the object's volume");
   stage("validate", sr.seconds_validate, sr.worst_relative_validation,
         std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; worst |V - V_ls| / tolerance " +
-            std::to_string(sr.worst_validation));
+            std::to_string(sr.worst_validation),
+        "worst fragment's |V - V_levelset| / V_levelset");
 
   // Files.
   t = Clock::now();
@@ -243,6 +253,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       {"warnings", out.warnings}};
   out.report_json = report.dump(2);
   out.shatter = std::move(shattered).value();
+  out.object = std::move(object);
+  out.solid = std::make_shared<const volume::LevelSet>(std::move(solid).value());
+  out.pieces = pieces;
   return out;
 }
 

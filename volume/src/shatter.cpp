@@ -111,6 +111,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   rep.duplicate_seeds = diagram->duplicate_seeds;
   rep.cells = diagram->cells.size();
   rep.voronoi_volume_error = diagram->volume_error;
+  std::vector<mesh::Vec3> cell_seeds;
+  for (const mesh::VoronoiCell& c : diagram->cells) cell_seeds.push_back(diagram->seeds[c.seed]);
 
   t = Clock::now();
   const mesh::TriangleBsp bsp(m);
@@ -207,6 +209,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     result.fragments.push_back(std::move(f));
   }
   rep.level_set_volume = solid.volume();
+  result.cell_seeds = std::move(cell_seeds);
   return result;
 }
 

@@ -9,6 +9,7 @@
 
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
+#include <cleave/sim/rigid.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <Eigen/Geometry>
@@ -33,10 +34,7 @@ struct GltfFragment {
 std::vector<GltfFragment> gltfFragments(const volume::ShatterResult& result);
 
 /// Where a fragment is at one frame: its centroid's position (m) and its rotation since the start.
-struct RigidPose {
-  mesh::Vec3 position = mesh::Vec3::Zero();
-  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
-};
+using RigidPose = sim::Pose;
 
 struct GltfOptions {
   double frame_rate = 60; ///< frames per second of the keyframes

@@ -3,18 +3,22 @@
 ///        Voronoi, clipping, validation, mass properties, fragment files and the JSON report.
 #pragma once
 
+#include <cleave/inspect.hpp>
 #include <cleave/mesh/impact.hpp>
 #include <cleave/mesh/io.hpp>
+#include <cleave/sim/material.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 
 namespace cleave {
 
 struct ShatterRequest {
-  std::filesystem::path mesh;             ///< input mesh file
+  std::filesystem::path mesh;             ///< input mesh file (with `object`: only its name, for messages)
+  std::optional<mesh::TriangleMesh> object; ///< a mesh already in memory (placed, in m): no load stage
   std::size_t pieces = 0;                 ///< explicit seed count; 0: from the impact speed (Grady), else 100
   std::optional<mesh::Vec3> impact_point; ///< given impact point (with impact_speed)
   double impact_speed = 0;                ///< m/s, with impact_point
@@ -27,6 +31,7 @@ struct ShatterRequest {
   std::optional<double> drop_height; ///< m above the ground; the lowest point along −up hits first
   mesh::Vec3 up = mesh::Vec3::UnitZ();
   std::string material = "glass";
+  std::optional<sim::Material> material_values; ///< overrides the preset `material` when given
   std::uint64_t seed = 1;
   double sigma_relative = 0.25; ///< seed spread around the impact point / the object's diagonal
   bool uniform = false;         ///< uniform seeds even when an impact point is known
@@ -43,6 +48,10 @@ struct ShatterJobResult {
   std::vector<std::filesystem::path> files; ///< one per fragment, in fragment order
   std::string report_json;                  ///< the report (see README: `cleave shatter`)
   std::vector<std::string> warnings;        ///< reader notes and anything the run chose for the user
+  std::vector<StageRecord> stages;          ///< load, repair, levelset, seeds, voronoi, bsp, clip, validate, write
+  mesh::TriangleMesh object;                ///< the repaired object that was fractured
+  std::shared_ptr<const volume::LevelSet> solid; ///< its level set (inside tests for sampling)
+  std::size_t pieces = 0;                   ///< seeds asked for (given, or from the impact speed)
 };
 
 /// Runs the request. Failures name the input file and the problem in one line; files are written

@@ -29,6 +29,10 @@ struct MaterialPoints {
   std::vector<double> volume;          ///< m³
   std::vector<std::uint32_t> fragment; ///< owning fragment (0 when there is one body)
   double spacing = 0;                  ///< lattice spacing h, m
+  /// Optional (empty: 0 for every point), m: each point touches the ground and the dynamic spheres as a
+  /// ball of this radius. The paper's one-point-per-fragment mode gives each point its fragment's reach
+  /// below its centroid, so that a fragment meets the ground with its surface, not its centre.
+  std::vector<double> contact_radius;
   std::size_t size() const { return position.size(); }
 };
 

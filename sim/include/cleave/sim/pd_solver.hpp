@@ -44,6 +44,10 @@ struct Ground {
   Vec3 normal = Vec3::UnitZ();
   double offset = 0;    ///< m
   double stiffness = 0; ///< N/m⁴
+  /// ζ of a normal dashpot beside the penalty (per point: 2ζ·sqrt(k_i m_i) times the approach speed,
+  /// while the point is in contact), so that a point bounces with restitution e = exp(−πζ/√(1−ζ²)).
+  /// 0: a perfectly elastic ground. Its work is counted as external work in the energy account.
+  double damping_ratio = 0;
 };
 
 struct SolverOptions {
@@ -145,7 +149,7 @@ private:
   double density_ = 0;
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
-  std::vector<double> mass_, s0_, s_min_;
+  std::vector<double> mass_, s0_, s_min_, lift_; // lift_: each point's contact radius (0 when none given)
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;

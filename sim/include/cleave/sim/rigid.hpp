@@ -16,6 +16,13 @@ namespace cleave::sim {
 
 using mesh::Vec3;
 
+/// Where a rigid piece is: its centroid's position (m) and its rotation since a reference pose. A
+/// point X of the piece at the reference pose (centroid c) is at rotation · (X − c) + position.
+struct Pose {
+  Vec3 position = Vec3::Zero();
+  Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
+};
+
 /// x ≈ rotation · (X − reference_centroid) + centroid.
 struct RigidTransform {
   Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();

@@ -75,6 +75,8 @@ struct ShatterReport {
 
 struct ShatterResult {
   std::vector<ShatterFragment> fragments; ///< in cell order
+  std::vector<mesh::Vec3> cell_seeds;     ///< per cell (ShatterFragment::cell), its seed: the cell holds
+                                          ///< the points nearer to it than to any other cell's seed
   ShatterReport report;
 };
 

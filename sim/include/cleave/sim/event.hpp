@@ -1,0 +1,155 @@
+/// @file event.hpp
+/// @brief The phases of a fracture event: rigid flight until the first contact, peridynamics while
+///        the object breaks, then rigid bodies (one per cluster of still-joined fragments) with contacts
+///        until everything rests or the time is up. Every switch is accounted for in momentum and
+///        energy. SI units throughout; the ground is the plane up·x = height.
+///
+/// Phase 1, flight: nothing touches, so the pre-fractured object moves as one rigid body without spin
+/// under gravity, in closed form (no steps at all). The impactors fly the same way; as both feel the
+/// same gravity their relative motion is a straight line, so the first contact with a ball is the swept
+/// sphere's first hit on the object (mesh::predictSphereImpact) and the first contact with the ground
+/// is the lowest vertex's parabola meeting the plane.
+///
+/// Phase 2, peridynamics: the points start from the rigid motion at the contact; bonds between
+/// fragments can break, bonds inside a fragment cannot. It ends when, for `quiet_crossings` wave
+/// crossings of the object, no bond has broken, and the elastic and contact energy have fallen below
+/// `quiet_energy_fraction` of the elastic peak; or after `max_pd_crossings` crossings.
+///
+/// Phase 3, rigid bodies: each cluster of fragments still joined by intact bonds becomes a body with
+/// the mass, centroid and inertia of its fragments' meshes and the linear and angular momentum of its
+/// points (ω = I⁻¹ L), shaped as the convex hulls of its fragments (RigidWorld). A later impact does not
+/// re-enter the PD phase: clusters stay whole once rigid.
+#pragma once
+
+#include <cleave/sim/material.hpp>
+#include <cleave/sim/pd_solver.hpp>
+#include <cleave/sim/rigid.hpp>
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace cleave::sim {
+
+/// A fragment at its rest pose at time 0 (world coordinates).
+struct EventFragment {
+  const mesh::TriangleMesh* mesh = nullptr;          ///< closed, m
+  double volume = 0;                                 ///< m³
+  double mass = 0;                                   ///< kg
+  Vec3 centroid = Vec3::Zero();                      ///< m
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero(); ///< kg·m², about the centroid, world axes
+};
+
+struct EventImpactor {
+  double radius = 0;            ///< m
+  double mass = 0;              ///< kg
+  Vec3 position = Vec3::Zero(); ///< m, at time 0
+  Vec3 velocity = Vec3::Zero(); ///< m/s, at time 0
+};
+
+struct EventGround {
+  double height = 0;        ///< m, along `up`
+  double friction = 0.5;    ///< Coulomb coefficient
+  double restitution = 0.2; ///< 0 to 1 (rigid phase)
+};
+
+enum class PdMode {
+  PerFragment, ///< one point per fragment at its centroid (the paper's real-time mode)
+  Volumetric,  ///< lattice points of spacing h inside the object, each owned by a fragment
+};
+
+struct EventOptions {
+  Material material;
+  Vec3 up = Vec3::UnitZ();
+  Vec3 gravity = Vec3(0, 0, -9.81); ///< m/s²
+  Vec3 velocity = Vec3::Zero();     ///< the object's at time 0, m/s
+  std::optional<EventGround> ground;
+  std::vector<EventImpactor> impactors;
+  PdMode mode = PdMode::PerFragment;
+  /// Volumetric mode: the points (reference positions at time 0, fragment owners, spacing). Their
+  /// volumes are rescaled per fragment so that each fragment's points weigh what its mesh weighs; a
+  /// fragment that holds no point gets one at its centroid.
+  MaterialPoints points;
+  std::uint64_t seed = 1;      ///< for the bonds' strength draws
+  double duration = 3;         ///< s
+  double frame_rate = 60;      ///< frames per second
+  double safety = 0.7;         ///< of the stable PD step
+  double quiet_crossings = 3;  ///< PD end: wave crossings without a broken bond
+  double quiet_energy_fraction = 0.05;
+  double max_pd_crossings = 400; ///< PD end at the latest
+  /// The ground's PD penalty stiffness relative to the object's own contact stiffness (15 c h³/δ per
+  /// unit volume): a floor is far softer than glass, and a ground as stiff as the object throws a coarse
+  /// network back up like a spring (0.5 of the impact momentum at 1, 0.26 at 0.001, 10 m glass bunny).
+  double ground_compliance = 0.001;
+  double rigid_step = 1.0 / 240.0;
+  double rest_speed = 0.03; ///< m/s, for "at rest"
+  bool pd = true;           ///< false: no PD phase (the object stays whole; a shatter-only or rigid scene)
+};
+
+/// One phase as it ran: its span of simulated time, its wall time and its error measure.
+struct PhaseRecord {
+  std::string name; ///< "flight", "peridynamics", "rigid"
+  bool ran = false;
+  double start = 0, end = 0; ///< s, simulated
+  double seconds = 0;        ///< wall clock
+  std::size_t steps = 0;
+  double error = -1;      ///< dimensionless; negative when none
+  std::string error_kind; ///< what `error` measures
+  std::string summary;
+};
+
+/// Momentum and energy on both sides of a phase switch. energy_error =
+/// |E_before − E_after − E_vibration − E_stored| / E_before, where E_vibration is the points' kinetic
+/// energy that the rigid motion does not carry and E_stored the elastic and contact energy the rigid
+/// bodies drop; momentum_error = |P_before − P_after| / |P_before|.
+struct PhaseSwitch {
+  std::string name; ///< "flight to peridynamics", "peridynamics to rigid"
+  double time = 0;  ///< s
+  Vec3 momentum_before = Vec3::Zero(), momentum_after = Vec3::Zero();
+  double energy_before = 0, energy_after = 0, vibration = 0, stored = 0;
+  double momentum_error = 0, energy_error = 0;
+};
+
+struct EventResult {
+  std::vector<std::vector<Pose>> frames;         ///< [frame][fragment], frame k at k / frame_rate
+  std::vector<std::vector<Vec3>> impactor_paths; ///< [frame][impactor] centre
+  std::vector<Pose> final_pose;
+  std::vector<Vec3> final_velocity;      ///< of each fragment's centroid, m/s
+  std::vector<std::uint32_t> piece;      ///< per fragment: its cluster (the smallest fragment id in it)
+  std::size_t pieces = 1;                ///< clusters at the end
+  std::vector<PhaseRecord> phases;       ///< flight, peridynamics, rigid (in that order)
+  std::vector<PhaseSwitch> switches;     ///< the switches that happened
+  double contact_time = -1;              ///< s, first contact; negative when nothing was hit
+  Vec3 contact_point = Vec3::Zero();     ///< m
+  double contact_speed = 0;              ///< closing speed, m/s
+  std::size_t points = 0, bonds = 0, broken_bonds = 0;
+  double pd_time_step = 0;               ///< s
+  double wave_crossing = 0;              ///< s: the object's size / its P-wave speed
+  double pd_energy_error = 0;            ///< worst energy balance error during the PD phase
+  bool at_rest = false;                  ///< every body below rest_speed at the end
+  double rest_time = -1;                 ///< s, from when every body stayed at rest; negative if never
+  std::vector<std::string> notes;        ///< what the event chose and found, one line each
+};
+
+/// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground
+/// or an impactor, when it moves with `options.velocity` under gravity. Negative time: no contact.
+struct FirstContact {
+  double time = -1;
+  Vec3 point = Vec3::Zero();
+  Vec3 normal = Vec3::UnitZ(); ///< out of the object, toward what it hits
+  double speed = 0;            ///< closing speed along the normal, m/s
+  int impactor = -1;           ///< which impactor; -1: the ground
+};
+Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
+
+/// Runs the event for the pre-fractured object (`fragments`, which make up `object`).
+/// `progress(phase, fraction)` is called now and then.
+/// @return InvalidArgument for no fragments, a fragment without mesh or with a non-positive mass,
+///         a non-positive duration or frame rate, or a material that fails validate(); the PD solver's
+///         own refusals (named).
+Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                  const EventOptions& options,
+                                  const std::function<void(const char*, double)>& progress = {});
+
+} // namespace cleave::sim

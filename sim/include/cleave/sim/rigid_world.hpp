@@ -1,0 +1,87 @@
+/// @file rigid_world.hpp
+/// @brief The rigid phase: bodies made of convex pieces, spheres and a ground plane, with friction,
+///        restitution and contacts between everything, stepped at a fixed rate. Bullet (double
+///        precision) does the collision detection and the contact solve; this header keeps it out of
+///        sight. SI units throughout.
+#pragma once
+
+#include <cleave/sim/rigid.hpp>
+
+#include <memory>
+#include <optional>
+#include <vector>
+
+namespace cleave::sim {
+
+struct RigidGround {
+  Vec3 normal = Vec3::UnitZ(); ///< unit, pointing out of the ground
+  double offset = 0;           ///< m: the plane is normal·x = offset
+  double friction = 0.5;       ///< Coulomb coefficient
+  double restitution = 0.2;    ///< 0 to 1
+};
+
+struct RigidWorldOptions {
+  Vec3 gravity = Vec3(0, 0, -9.81);
+  std::optional<RigidGround> ground;
+  double step = 1.0 / 240.0; ///< s, fixed
+  /// A body whose speed stays below `rest_speed` (m/s) and spin below `rest_spin` (rad/s) for
+  /// `rest_time` seconds is put to sleep (Bullet's deactivation) and stays still until something hits it.
+  double rest_speed = 0.03, rest_spin = 0.3, rest_time = 0.25;
+  double angular_damping = 0.3;    ///< fraction of spin lost per second (air, and losses in contacts)
+  double linear_damping = 0.02;    ///< fraction of speed lost per second (air)
+  double rolling_resistance = 0.1; ///< rolling and spinning friction, as a fraction of each body's size
+  int solver_iterations = 20;
+};
+
+/// A body at its creation pose: mass, centroid and inertia tensor (world axes, about the centroid),
+/// velocity and spin, and its shape as convex hulls of the given points (world coordinates). A body of
+/// several hulls (a cluster of fragments that stayed joined) collides as their union.
+struct RigidBodySpec {
+  double mass = 0;                                   ///< kg
+  Vec3 centroid = Vec3::Zero();                      ///< m
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero(); ///< kg·m², symmetric positive definite
+  Vec3 velocity = Vec3::Zero();                      ///< m/s
+  Vec3 angular_velocity = Vec3::Zero();              ///< rad/s
+  std::vector<std::vector<Vec3>> hulls;              ///< m, at least 4 non-coplanar points each
+  double friction = 0.5, restitution = 0.2;
+};
+
+class RigidWorld {
+public:
+  /// @return InvalidArgument for a non-positive step or a ground normal that is not unit length.
+  static Result<RigidWorld> create(const RigidWorldOptions& options);
+  RigidWorld(RigidWorld&&) noexcept;
+  RigidWorld& operator=(RigidWorld&&) noexcept;
+  ~RigidWorld();
+
+  /// Adds a body; its index is the count of bodies and spheres added before it.
+  /// @return InvalidArgument for a non-positive or non-finite mass, an inertia that is not positive
+  ///         definite, no hull, or a hull that is flat (fewer than 4 non-coplanar points).
+  Result<std::size_t> addBody(const RigidBodySpec& body);
+  /// Adds a solid sphere (radius m, mass kg). @return InvalidArgument for a non-positive radius or mass.
+  Result<std::size_t> addSphere(double radius, double mass, const Vec3& center, const Vec3& velocity,
+                                double friction = 0.5, double restitution = 0.3);
+
+  /// Advances by one fixed step.
+  void step();
+  double time() const;
+  std::size_t bodies() const;
+
+  /// Body k's pose: the rotation since it was added and its centroid's position now.
+  Pose pose(std::size_t k) const;
+  Vec3 velocity(std::size_t k) const;
+  Vec3 angularVelocity(std::size_t k) const;
+  /// Σ ½ m v² + ½ ωᵀ I ω over all bodies and spheres, J.
+  double kineticEnergy() const;
+  /// Σ m v over all bodies and spheres, kg·m/s.
+  Vec3 momentum() const;
+  /// Whether body k is asleep or below the rest speed and spin.
+  bool atRest(std::size_t k) const;
+
+private:
+  RigidWorld() = default;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+} // namespace cleave::sim

@@ -1,0 +1,545 @@
+#include "bond_kernel.hpp"
+
+#include <cleave/mesh/impact.hpp>
+#include <cleave/sim/event.hpp>
+#include <cleave/sim/rigid_world.hpp>
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <cstdlib>
+
+namespace cleave::sim {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Mass properties of a set of fragments placed by one rigid motion (rotation R, fragment centroids
+// already placed): total mass, centroid and inertia about it in world axes.
+struct Lump {
+  double mass = 0;
+  Vec3 centroid = Vec3::Zero();
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();
+};
+
+Lump lump(std::span<const EventFragment> fragments, std::span<const std::uint32_t> members,
+          std::span<const Vec3> placed, const Eigen::Matrix3d& R) {
+  Lump l;
+  for (std::uint32_t f : members) {
+    l.mass += fragments[f].mass;
+    l.centroid += fragments[f].mass * placed[f];
+  }
+  l.centroid /= l.mass;
+  for (std::uint32_t f : members) {
+    const Vec3 d = placed[f] - l.centroid;
+    l.inertia += R * fragments[f].inertia * R.transpose() +
+                 fragments[f].mass * (d.squaredNorm() * Eigen::Matrix3d::Identity() - d * d.transpose());
+  }
+  return l;
+}
+
+// The smallest t >= 0 with ½ a t² + b t + d = 0 (d > 0: the gap; b, a: its rate and acceleration), or
+// −1 when the gap never closes.
+double closingTime(double d, double b, double a) {
+  if (d <= 0) return 0;
+  if (std::abs(a) < 1e-300) return b < 0 ? -d / b : -1;
+  const double disc = b * b - 2 * a * d;
+  if (disc < 0) return -1;
+  const double s = std::sqrt(disc);
+  // Roots of ½ a t² + b t + d: (−b ± s) / a; the stable form avoids cancellation.
+  const double q = -(b + std::copysign(s, b));
+  double r1 = q / a, r2 = q != 0 ? 2 * d / q : -1;
+  if (r1 > r2) std::swap(r1, r2);
+  if (r1 >= 0) return r1;
+  if (r2 >= 0) return r2;
+  return -1;
+}
+
+} // namespace
+
+Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& o) {
+  FirstContact best;
+  if (object.vertices.empty()) return {ErrorCode::InvalidArgument, "the object has no vertices"};
+  const Vec3 u = o.up.normalized();
+  if (o.ground) {
+    std::size_t low = 0;
+    for (std::size_t i = 1; i < object.vertices.size(); ++i)
+      if (u.dot(object.vertices[i]) < u.dot(object.vertices[low])) low = i;
+    const double gap = u.dot(object.vertices[low]) - o.ground->height;
+    const double t = closingTime(gap, u.dot(o.velocity), u.dot(o.gravity));
+    if (t >= 0) {
+      best.time = t;
+      best.point = object.vertices[low] + o.velocity * t + 0.5 * o.gravity * t * t;
+      best.normal = -u;
+      best.speed = -(u.dot(o.velocity) + u.dot(o.gravity) * t);
+    }
+  }
+  for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+    const EventImpactor& b = o.impactors[k];
+    const Vec3 w = b.velocity - o.velocity; // relative motion is a straight line: both feel gravity
+    if (!(w.norm() > 0)) continue;
+    auto hit = mesh::predictSphereImpact(object, b.position, b.radius, w);
+    if (!hit) {
+      if (hit.status().code() == ErrorCode::Degenerate) continue; // its path misses the object
+      return hit.status();
+    }
+    if (hit->overlapping)
+      return {ErrorCode::InvalidArgument, "impactor " + std::to_string(k) + " already touches the object"};
+    if (best.time >= 0 && hit->time >= best.time) continue;
+    best.time = hit->time;
+    best.point = hit->point + o.velocity * hit->time + 0.5 * o.gravity * hit->time * hit->time;
+    best.normal = hit->normal;
+    best.speed = hit->normal_speed;
+    best.impactor = int(k);
+  }
+  return best;
+}
+
+Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                  const EventOptions& o, const std::function<void(const char*, double)>& progress) {
+  const std::size_t n = fragments.size();
+  if (n == 0) return {ErrorCode::InvalidArgument, "no fragments"};
+  for (const EventFragment& f : fragments)
+    if (!f.mesh || f.mesh->vertices.empty() || !(f.mass > 0) || !(f.volume > 0) || !f.centroid.allFinite())
+      return {ErrorCode::InvalidArgument, "a fragment has no mesh or a non-positive mass"};
+  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate))
+    return {ErrorCode::InvalidArgument, "duration and frame rate must be positive"};
+  if (auto s = validate(o.material); !s) return s;
+  if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
+    return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
+  auto report = [&](const char* phase, double f) {
+    if (progress) progress(phase, std::clamp(f, 0.0, 1.0));
+  };
+
+  const Vec3 u = o.up.normalized();
+  const Vec3 g = o.gravity;
+  EventResult r;
+  const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
+  auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
+  auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
+  double total_mass = 0;
+  for (const EventFragment& f : fragments) total_mass += f.mass;
+  mesh::Aabb box;
+  for (const Vec3& p : object.vertices) box.extend(p);
+  // The P-wave speed of the bond-based solid (ν = 1/4: M = 9K(1 − ν)/(3(1 + ν))·... = 1.8 K).
+  const double wave_speed = std::sqrt(1.8 * o.material.bulk_modulus / o.material.density);
+  r.wave_crossing = box.diagonal() / wave_speed;
+
+  auto contact = firstContact(object, o);
+  if (!contact) return contact.status();
+  r.contact_time = contact->time < o.duration ? contact->time : -1;
+  r.contact_point = contact->point;
+  r.contact_speed = contact->speed;
+  const bool pd = o.pd && r.contact_time >= 0;
+  const double t_flight_end = r.contact_time >= 0 ? r.contact_time : o.duration;
+
+  // Phase 1: flight in closed form.
+  auto t0 = Clock::now();
+  std::size_t next_frame = 0;
+  auto flightFrame = [&](double t) {
+    std::vector<Pose> poses(n);
+    for (std::size_t f = 0; f < n; ++f) poses[f].position = flight(fragments[f].centroid, o.velocity, t);
+    std::vector<Vec3> balls;
+    for (const EventImpactor& b : o.impactors) balls.push_back(flight(b.position, b.velocity, t));
+    r.frames.push_back(std::move(poses));
+    r.impactor_paths.push_back(std::move(balls));
+  };
+  while (next_frame < frame_count && (frameTime(next_frame) < t_flight_end || r.contact_time < 0))
+    flightFrame(frameTime(next_frame++));
+  {
+    PhaseRecord ph{"flight", true, 0, t_flight_end, since(t0), 0, 0, "exact (closed form)", ""};
+    ph.summary = r.contact_time >= 0 ? "rigid flight in closed form until the first contact at " +
+                                           std::to_string(r.contact_time) + " s (" +
+                                           (contact->impactor < 0 ? std::string("the ground")
+                                                                  : "impactor " + std::to_string(contact->impactor)) +
+                                           ", " + std::to_string(r.contact_speed) + " m/s)"
+                                     : "nothing is hit before the end: rigid flight throughout";
+    r.phases.push_back(ph);
+  }
+  report("flight", 1);
+  const Vec3 v_contact = o.velocity + g * t_flight_end;
+  std::vector<Vec3> shifted(n); // fragment centroids at the contact
+  for (std::size_t f = 0; f < n; ++f) shifted[f] = flight(fragments[f].centroid, o.velocity, t_flight_end);
+  const Vec3 shift = flight(Vec3::Zero(), o.velocity, t_flight_end);
+
+  // State handed to the rigid phase: per cluster, its fragments placed by one rigid motion.
+  struct Cluster {
+    std::vector<std::uint32_t> members;
+    Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); // since time 0
+    std::vector<Vec3> placed;                               // member fragment centroids at the switch
+    Vec3 velocity = Vec3::Zero(), angular_velocity = Vec3::Zero();
+  };
+  std::vector<Cluster> clusters;
+  std::vector<DynamicSphere> balls_after;
+  double t_rigid = t_flight_end;
+  r.piece.assign(n, 0);
+
+  if (!pd) {
+    r.phases.push_back({"peridynamics", false, 0, 0, 0, 0, -1, "", o.pd ? "nothing is hit" : "not requested"});
+    Cluster c;
+    for (std::uint32_t f = 0; f < n; ++f) c.members.push_back(f);
+    c.placed = shifted;
+    c.velocity = v_contact;
+    clusters.push_back(std::move(c));
+    for (const EventImpactor& b : o.impactors)
+      balls_after.push_back(
+          {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, 0, b.mass});
+  } else {
+    // Phase 2: peridynamics from the rigid motion at the contact.
+    t0 = Clock::now();
+    MaterialPoints points;
+    double horizon = 0;
+    if (o.mode == PdMode::PerFragment) {
+      std::vector<double> volumes(n);
+      for (std::size_t f = 0; f < n; ++f) volumes[f] = fragments[f].volume;
+      auto made = pointsAtCentroids(shifted, volumes);
+      if (!made) return made.status();
+      points = std::move(made).value();
+      // Each point reaches down to its fragment's lowest vertex.
+      points.contact_radius.resize(n);
+      for (std::size_t f = 0; f < n; ++f) {
+        double reach = 0;
+        for (const Vec3& p : fragments[f].mesh->vertices) reach = std::max(reach, u.dot(fragments[f].centroid - p));
+        points.contact_radius[f] = reach;
+      }
+      // δ = m·h with h the cube root of the mean volume, but never so small that a point has no bond.
+      horizon = o.material.horizon_factor * points.spacing;
+      double widest = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        double nearest = HUGE_VAL;
+        for (std::size_t j = 0; j < n; ++j)
+          if (j != i) nearest = std::min(nearest, (shifted[i] - shifted[j]).norm());
+        if (std::isfinite(nearest)) widest = std::max(widest, nearest);
+      }
+      if (1.05 * widest > horizon) {
+        r.notes.push_back("per-fragment horizon widened from " + std::to_string(horizon) + " m to " +
+                          std::to_string(1.05 * widest) + " m so that every fragment has a bond");
+        horizon = 1.05 * widest;
+      }
+    } else {
+      points = o.points;
+      if (!(points.spacing > 0) || points.size() == 0 || points.volume.size() != points.size() ||
+          points.fragment.size() != points.size())
+        return {ErrorCode::InvalidArgument, "volumetric mode needs points with a spacing"};
+      std::vector<double> held(n, 0);
+      for (std::size_t i = 0; i < points.size(); ++i) {
+        if (points.fragment[i] >= n) return {ErrorCode::InvalidArgument, "a point's fragment does not exist"};
+        held[points.fragment[i]] += points.volume[i];
+        points.position[i] += shift;
+      }
+      std::size_t added = 0;
+      for (std::uint32_t f = 0; f < n; ++f)
+        if (held[f] == 0) {
+          points.position.push_back(shifted[f]);
+          points.volume.push_back(fragments[f].volume);
+          points.fragment.push_back(f);
+          held[f] = fragments[f].volume;
+          ++added;
+        }
+      for (std::size_t i = 0; i < points.size(); ++i)
+        points.volume[i] *= fragments[points.fragment[i]].volume / held[points.fragment[i]];
+      if (added)
+        r.notes.push_back(std::to_string(added) + " fragments smaller than the lattice got one point at their centroid");
+      points.contact_radius.assign(points.size(), 0.5 * points.spacing);
+      horizon = o.material.horizon_factor * points.spacing;
+    }
+    auto pmb = pmbConstants(o.material.bulk_modulus, o.material.fracture_energy, horizon);
+    if (!pmb) return pmb.status();
+    BondOptions bo;
+    bo.horizon = horizon;
+    bo.spread = o.material.stretch_spread;
+    bo.seed = o.seed;
+    bo.unbreakable_within_fragment = true;
+    bo.surface_correction = o.mode == PdMode::Volumetric;
+    auto bonds = buildBonds(points, bo);
+    if (!bonds) return bonds.status();
+    r.points = points.size();
+    r.bonds = bonds->bonds();
+    const double h = points.spacing;
+    const double ground_k = detail::kContactStiffness * pmb->micromodulus / horizon * h * h * h;
+    SolverOptions so;
+    so.safety = o.safety;
+    so.alpha = o.material.compression_alpha;
+    so.gravity = g;
+    if (o.ground) {
+      // The ground's restitution through a dashpot: ζ = −ln e / sqrt(π² + ln² e) (e = 0: critical).
+      const double e = std::clamp(o.ground->restitution, 1e-6, 1.0), le = std::log(e);
+      so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, -le / std::sqrt(M_PI * M_PI + le * le)};
+    }
+    for (const EventImpactor& b : o.impactors)
+      so.spheres.push_back(
+          {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, ground_k / h, b.mass});
+    std::vector<std::vector<std::uint32_t>> members(n);
+    for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
+    auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
+    if (!made) return made.status();
+    PdSolver solver = std::move(made).value();
+    for (Vec3& v : solver.velocities()) v = v_contact;
+    r.pd_time_step = solver.timeStep();
+
+    PhaseSwitch in{"flight to peridynamics", t_flight_end};
+    in.momentum_before = total_mass * v_contact;
+    in.energy_before = 0.5 * total_mass * v_contact.squaredNorm();
+    for (const DynamicSphere& b : so.spheres) {
+      in.momentum_before += b.mass * b.velocity;
+      in.energy_before += 0.5 * b.mass * b.velocity.squaredNorm();
+    }
+    {
+      const EnergyAccount e = solver.energy();
+      in.momentum_after = solver.momentum();
+      in.energy_after = e.kinetic;
+      in.stored = e.elastic + e.contact + e.ground + e.impactor;
+      in.momentum_error = (in.momentum_before - in.momentum_after).norm() / std::max(in.momentum_before.norm(), 1e-300);
+      in.energy_error = std::abs(in.energy_before - in.energy_after - in.stored) / std::max(in.energy_before, 1e-300);
+    }
+    r.switches.push_back(in);
+
+    // Fragment poses from their points.
+    const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
+    std::vector<double> weight(points.volume);
+    auto fragmentPose = [&](std::uint32_t f) -> Result<RigidTransform> {
+      std::vector<Vec3> ref, cur;
+      std::vector<double> w;
+      for (std::uint32_t i : members[f]) {
+        ref.push_back(reference[i]);
+        cur.push_back(solver.positions()[i]);
+        w.push_back(weight[i]);
+      }
+      return fitRigidTransform(ref, cur, w);
+    };
+    auto pdFrame = [&]() -> Status {
+      std::vector<Pose> poses(n);
+      for (std::uint32_t f = 0; f < n; ++f) {
+        auto fit = fragmentPose(f);
+        if (!fit) return fit.status();
+        poses[f].rotation = fit->rotation;
+        poses[f].position = fit->apply(shifted[f]);
+      }
+      std::vector<Vec3> balls;
+      for (const DynamicSphere& b : solver.spheres()) balls.push_back(b.center);
+      r.frames.push_back(std::move(poses));
+      r.impactor_paths.push_back(std::move(balls));
+      return {};
+    };
+
+    const double crossing = r.wave_crossing;
+    const double t_end_max = std::min(o.duration - t_flight_end, o.max_pd_crossings * crossing);
+    double peak = 0, last_break = 0;
+    std::size_t broken = 0;
+    std::string why_end = "the PD time limit (" + std::to_string(o.max_pd_crossings) + " wave crossings)";
+    const std::size_t chunk = 32;
+    while (solver.time() < t_end_max) {
+      if (auto s = solver.step(chunk); !s) return s;
+      const double t = solver.time();
+      while (next_frame < frame_count && frameTime(next_frame) <= t_flight_end + t)
+        if (auto s = pdFrame(); !s) return s;
+        else ++next_frame;
+      if (solver.brokenBonds() != broken) {
+        broken = solver.brokenBonds();
+        last_break = t;
+      }
+      const EnergyAccount e = solver.energy();
+      if (!std::isfinite(e.kinetic) || !std::isfinite(e.elastic))
+        return {ErrorCode::Degenerate, "the PD phase went non-finite at t = " + std::to_string(t_flight_end + t) + " s"};
+      r.pd_energy_error = std::max(r.pd_energy_error, e.balance_error);
+      const double stored = e.elastic + e.contact + e.ground + e.impactor;
+      peak = std::max(peak, stored);
+      report("peridynamics", t / t_end_max);
+      if (peak > 0 && t - last_break >= o.quiet_crossings * crossing && stored <= o.quiet_energy_fraction * peak) {
+        why_end = "no bond broke for " + std::to_string(o.quiet_crossings) +
+                  " wave crossings and the stored energy fell below " + std::to_string(o.quiet_energy_fraction) +
+                  " of its peak";
+        break;
+      }
+    }
+    r.broken_bonds = solver.brokenBonds();
+    t_rigid = t_flight_end + solver.time();
+    {
+      PhaseRecord ph{"peridynamics", true, t_flight_end, t_rigid, since(t0), solver.steps(), r.pd_energy_error,
+                     "worst energy balance error", ""};
+      ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
+                   std::to_string(r.broken_bonds) + " broken; step " + std::to_string(r.pd_time_step) +
+                   " s; ended by " + why_end;
+      r.phases.push_back(ph);
+    }
+
+    // The switch to rigid bodies: clusters of still-joined fragments.
+    const std::vector<std::uint32_t> groups = solver.fragmentGroups();
+    std::map<std::uint32_t, std::size_t> index;
+    for (std::uint32_t f = 0; f < n; ++f) {
+      auto [it, fresh] = index.try_emplace(groups[f], clusters.size());
+      if (fresh) clusters.emplace_back();
+      clusters[it->second].members.push_back(f);
+    }
+    PhaseSwitch out{"peridynamics to rigid", t_rigid};
+    const EnergyAccount e = solver.energy();
+    out.momentum_before = solver.momentum();
+    out.energy_before = e.kinetic + e.elastic + e.contact + e.ground + e.impactor;
+    out.stored = e.elastic + e.contact + e.ground + e.impactor;
+    const auto x = solver.positions();
+    const auto v = solver.velocities();
+    for (Cluster& c : clusters) {
+      std::vector<Vec3> ref, cur, vel;
+      std::vector<double> w, m;
+      for (std::uint32_t f : c.members)
+        for (std::uint32_t i : members[f]) {
+          ref.push_back(reference[i]);
+          cur.push_back(x[i]);
+          vel.push_back(v[i]);
+          w.push_back(weight[i]);
+          m.push_back(weight[i] * o.material.density);
+        }
+      auto fit = fitRigidTransform(ref, cur, w);
+      if (!fit) return fit.status();
+      auto body = rigidBodyFromPoints(cur, vel, m, o.mode == PdMode::Volumetric ? h * h / 12 : 0.0);
+      if (!body) return body.status();
+      c.rotation = fit->rotation.toRotationMatrix();
+      for (std::uint32_t f : c.members) c.placed.push_back(fit->apply(shifted[f]));
+      std::vector<Vec3> placed_all(n, Vec3::Zero());
+      for (std::size_t k = 0; k < c.members.size(); ++k) placed_all[c.members[k]] = c.placed[k];
+      const Lump l = lump(fragments, c.members, placed_all, c.rotation);
+      c.velocity = body->momentum / l.mass;
+      const Vec3 L = body->angular_momentum + (body->centroid - l.centroid).cross(body->momentum);
+      c.angular_velocity = l.inertia.inverse() * L;
+      out.momentum_after += l.mass * c.velocity;
+      out.energy_after += 0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
+      for (std::size_t i = 0; i < cur.size(); ++i) {
+        const Vec3 vr = c.velocity + c.angular_velocity.cross(cur[i] - l.centroid);
+        out.vibration += 0.5 * m[i] * (vel[i] - vr).squaredNorm();
+      }
+    }
+    for (const DynamicSphere& b : solver.spheres()) {
+      out.momentum_after += b.mass * b.velocity;
+      out.energy_after += 0.5 * b.mass * b.velocity.squaredNorm();
+      balls_after.push_back(b);
+    }
+    out.momentum_error = (out.momentum_before - out.momentum_after).norm() / std::max(out.momentum_before.norm(), 1e-300);
+    out.energy_error = std::abs(out.energy_before - out.energy_after - out.vibration - out.stored) /
+                       std::max(out.energy_before, 1e-300);
+    r.switches.push_back(out);
+  }
+  for (const Cluster& c : clusters)
+    for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
+  r.pieces = clusters.size();
+
+  // Phase 3: rigid bodies, while there is time left and something to collide with.
+  t0 = Clock::now();
+  std::vector<Vec3> body_centroid(clusters.size());
+  std::vector<Pose> last(n);
+  std::vector<Vec3> last_v(n, Vec3::Zero());
+  const bool rigid = t_rigid < o.duration && (o.ground || !o.impactors.empty());
+  if (!rigid) {
+    // Nothing left to hit (or no time left): the pieces fly on from the switch in closed form.
+    for (; next_frame < frame_count; ++next_frame) {
+      const double dt = frameTime(next_frame) - t_rigid;
+      std::vector<Pose> poses(n);
+      for (const Cluster& c : clusters)
+        for (std::size_t k = 0; k < c.members.size(); ++k) {
+          poses[c.members[k]].position = flight(c.placed[k], c.velocity, dt);
+          poses[c.members[k]].rotation = Eigen::Quaterniond(c.rotation);
+        }
+      r.frames.push_back(std::move(poses));
+      r.impactor_paths.emplace_back();
+      for (const DynamicSphere& b : balls_after) r.impactor_paths.back().push_back(flight(b.center, b.velocity, dt));
+    }
+    last = r.frames.back();
+    const double dt = frameTime(frame_count - 1) - t_rigid;
+    for (const Cluster& c : clusters)
+      for (std::uint32_t f : c.members) last_v[f] = c.velocity + g * std::max(dt, 0.0);
+    r.phases.push_back({"rigid", false, 0, 0, 0, 0, -1, "", "nothing left to collide with"});
+  } else {
+    RigidWorldOptions wo;
+    wo.gravity = g;
+    if (o.ground) wo.ground = RigidGround{u, o.ground->height, o.ground->friction, o.ground->restitution};
+    wo.step = o.rigid_step;
+    wo.rest_speed = o.rest_speed;
+    auto made = RigidWorld::create(wo);
+    if (!made) return made.status();
+    RigidWorld world = std::move(made).value();
+    for (std::size_t k = 0; k < clusters.size(); ++k) {
+      const Cluster& c = clusters[k];
+      std::vector<Vec3> placed_all(n, Vec3::Zero());
+      for (std::size_t j = 0; j < c.members.size(); ++j) placed_all[c.members[j]] = c.placed[j];
+      const Lump l = lump(fragments, c.members, placed_all, c.rotation);
+      RigidBodySpec spec;
+      spec.mass = l.mass;
+      spec.centroid = l.centroid;
+      spec.inertia = l.inertia;
+      spec.velocity = c.velocity;
+      spec.angular_velocity = c.angular_velocity;
+      spec.friction = o.ground ? o.ground->friction : 0.5;
+      spec.restitution = o.ground ? o.ground->restitution : 0.2;
+      for (std::size_t j = 0; j < c.members.size(); ++j) {
+        std::vector<Vec3> hull;
+        const EventFragment& fr = fragments[c.members[j]];
+        for (const Vec3& p : fr.mesh->vertices) hull.push_back(c.rotation * (p - fr.centroid) + c.placed[j]);
+        spec.hulls.push_back(std::move(hull));
+      }
+      auto added = world.addBody(spec);
+      if (!added) return Status(added.status().code(), "fragment " + std::to_string(c.members.front()) + ": " +
+                                                           added.status().message());
+      body_centroid[k] = l.centroid;
+    }
+    for (const DynamicSphere& b : balls_after)
+      if (auto s = world.addSphere(b.radius, b.mass, b.center, b.velocity); !s) return s.status();
+    auto place = [&]() {
+      for (std::size_t k = 0; k < clusters.size(); ++k) {
+        const Pose p = world.pose(k);
+        const Vec3 w = world.angularVelocity(k), vb = world.velocity(k);
+        const Cluster& c = clusters[k];
+        for (std::size_t j = 0; j < c.members.size(); ++j) {
+          const Vec3 arm = p.rotation * (c.placed[j] - body_centroid[k]);
+          last[c.members[j]].position = p.position + arm;
+          last[c.members[j]].rotation = (p.rotation * Eigen::Quaterniond(c.rotation)).normalized();
+          last_v[c.members[j]] = vb + w.cross(arm);
+        }
+      }
+    };
+    auto allAtRest = [&]() {
+      for (std::size_t k = 0; k < world.bodies(); ++k)
+        if (!world.atRest(k)) return false;
+      return true;
+    };
+    std::size_t steps = 0;
+    double t = t_rigid;
+    while (next_frame < frame_count) {
+      if (frameTime(next_frame) <= t + 1e-12) {
+        place();
+        r.frames.push_back(last);
+        r.impactor_paths.emplace_back();
+        for (std::size_t k = clusters.size(); k < world.bodies(); ++k)
+          r.impactor_paths.back().push_back(world.pose(k).position);
+        ++next_frame;
+        continue;
+      }
+      world.step();
+      ++steps;
+      t = t_rigid + world.time();
+      if (allAtRest()) {
+        if (r.rest_time < 0) r.rest_time = t;
+      } else {
+        r.rest_time = -1;
+      }
+      report("rigid", (t - t_rigid) / (o.duration - t_rigid));
+    }
+    place();
+    r.at_rest = allAtRest();
+    PhaseRecord ph{"rigid", true, t_rigid, o.duration, since(t0), steps, -1, "", ""};
+    ph.summary = std::to_string(clusters.size()) + " bodies" +
+                 (balls_after.empty() ? "" : " and " + std::to_string(balls_after.size()) + " spheres") + ", " +
+                 std::to_string(steps) + " steps of " + std::to_string(o.rigid_step) + " s; " +
+                 (r.at_rest ? "all at rest from " + std::to_string(r.rest_time) + " s" : "still moving at the end");
+    r.phases.push_back(ph);
+  }
+  if (r.frames.size() != frame_count) return {ErrorCode::Degenerate, "internal: frames missing"};
+  r.final_pose = last;
+  r.final_velocity = last_v;
+  return r;
+}
+
+} // namespace cleave::sim

@@ -1,0 +1,220 @@
+#include <cleave/sim/rigid_world.hpp>
+
+#include <Eigen/Eigenvalues>
+
+#include <LinearMath/btConvexHullComputer.h>
+#include <btBulletDynamicsCommon.h>
+
+#include <cmath>
+
+namespace cleave::sim {
+
+namespace {
+
+btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
+Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
+
+btMatrix3x3 bt(const Eigen::Matrix3d& m) {
+  return btMatrix3x3(m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2));
+}
+Eigen::Matrix3d eig(const btMatrix3x3& m) {
+  Eigen::Matrix3d r;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) r(i, j) = m[i][j];
+  return r;
+}
+
+} // namespace
+
+struct RigidWorld::Impl {
+  RigidWorldOptions options;
+  btDefaultCollisionConfiguration config;
+  btCollisionDispatcher dispatcher{&config};
+  btDbvtBroadphase broadphase;
+  btSequentialImpulseConstraintSolver solver;
+  btDiscreteDynamicsWorld world{&dispatcher, &broadphase, &solver, &config};
+  std::vector<std::unique_ptr<btCollisionShape>> shapes;
+  std::vector<std::unique_ptr<btDefaultMotionState>> states;
+  std::unique_ptr<btRigidBody> ground;
+  struct Entry {
+    std::unique_ptr<btRigidBody> body;
+    Eigen::Matrix3d principal; // body axes in world axes at creation
+    double mass = 0;
+    Vec3 inertia = Vec3::Zero(); // principal moments
+  };
+  std::vector<Entry> entries;
+  double time = 0;
+
+  ~Impl() {
+    for (Entry& e : entries) world.removeRigidBody(e.body.get());
+    if (ground) world.removeRigidBody(ground.get());
+  }
+
+  btRigidBody* add(btCollisionShape* shape, double mass, const Eigen::Matrix3d& principal, const Vec3& moments,
+                   const Vec3& centre, const Vec3& v, const Vec3& w, double friction, double restitution,
+                   double size) {
+    btTransform start;
+    start.setBasis(bt(principal));
+    start.setOrigin(bt(centre));
+    states.push_back(std::make_unique<btDefaultMotionState>(start));
+    btRigidBody::btRigidBodyConstructionInfo info(mass, states.back().get(), shape, bt(moments));
+    info.m_friction = friction;
+    info.m_restitution = restitution;
+    info.m_linearSleepingThreshold = options.rest_speed;
+    info.m_angularSleepingThreshold = options.rest_spin;
+    info.m_angularDamping = std::clamp(options.angular_damping, 0.0, 1.0);
+    // Rolling and spinning resistance as lengths (torque = length × normal force): a tenth of the
+    // piece's size, so that rubble stops rolling the way broken shards do.
+    info.m_rollingFriction = options.rolling_resistance * size;
+    info.m_spinningFriction = options.rolling_resistance * size;
+    info.m_linearDamping = std::clamp(options.linear_damping, 0.0, 1.0);
+    auto body = std::make_unique<btRigidBody>(info);
+    body->setLinearVelocity(bt(v));
+    body->setAngularVelocity(bt(w));
+    // Continuous collision for pieces that move more than half their size in one step.
+    body->setCcdMotionThreshold(0.5 * size);
+    body->setCcdSweptSphereRadius(0.25 * size);
+    world.addRigidBody(body.get());
+    btRigidBody* raw = body.get();
+    entries.push_back({std::move(body), principal, mass, moments});
+    return raw;
+  }
+};
+
+Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
+  if (!(options.step > 0) || !std::isfinite(options.step))
+    return {ErrorCode::InvalidArgument, "the rigid step must be positive"};
+  if (!options.gravity.allFinite()) return {ErrorCode::InvalidArgument, "gravity is not finite"};
+  if (options.ground &&
+      (std::abs(options.ground->normal.norm() - 1) > 1e-9 || !std::isfinite(options.ground->offset)))
+    return {ErrorCode::InvalidArgument, "the ground normal must be a unit vector"};
+  RigidWorld w;
+  w.impl_ = std::make_unique<Impl>();
+  Impl& m = *w.impl_;
+  m.options = options;
+  // Bullet keeps the sleep delay in a global; every world here uses the same value.
+  gDeactivationTime = options.rest_time;
+  m.world.setGravity(bt(options.gravity));
+  btContactSolverInfo& si = m.world.getSolverInfo();
+  si.m_numIterations = options.solver_iterations;
+  si.m_splitImpulse = 1; // push out of penetration without adding energy
+  if (options.ground) {
+    m.shapes.push_back(std::make_unique<btStaticPlaneShape>(bt(options.ground->normal), options.ground->offset));
+    m.states.push_back(std::make_unique<btDefaultMotionState>());
+    btRigidBody::btRigidBodyConstructionInfo info(0, m.states.back().get(), m.shapes.back().get());
+    info.m_friction = options.ground->friction;
+    info.m_restitution = options.ground->restitution;
+    info.m_rollingFriction = 0;
+    m.ground = std::make_unique<btRigidBody>(info);
+    m.world.addRigidBody(m.ground.get());
+  }
+  return w;
+}
+
+RigidWorld::RigidWorld(RigidWorld&&) noexcept = default;
+RigidWorld& RigidWorld::operator=(RigidWorld&&) noexcept = default;
+RigidWorld::~RigidWorld() = default;
+
+Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
+  if (!(b.mass > 0) || !std::isfinite(b.mass) || !b.centroid.allFinite() || !b.velocity.allFinite() ||
+      !b.angular_velocity.allFinite() || !b.inertia.allFinite())
+    return {ErrorCode::InvalidArgument, "a rigid body needs a positive mass and finite state"};
+  if (b.hulls.empty()) return {ErrorCode::InvalidArgument, "a rigid body needs at least one hull"};
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(0.5 * (b.inertia + b.inertia.transpose()));
+  if (es.info() != Eigen::Success || !(es.eigenvalues().minCoeff() > 0))
+    return {ErrorCode::InvalidArgument, "a rigid body's inertia is not positive definite"};
+  Eigen::Matrix3d axes = es.eigenvectors();
+  if (axes.determinant() < 0) axes.col(2) = -axes.col(2);
+  Impl& m = *impl_;
+  // Each hull, in body axes, shrunk by the collision margin so that hull plus margin is the piece.
+  auto compound = std::make_unique<btCompoundShape>();
+  double size = HUGE_VAL;
+  for (const auto& hull : b.hulls) {
+    std::vector<double> local;
+    local.reserve(3 * hull.size());
+    mesh::Aabb box;
+    for (const Vec3& p : hull) {
+      if (!p.allFinite()) return {ErrorCode::InvalidArgument, "a hull point is not finite"};
+      const Vec3 q = axes.transpose() * (p - b.centroid);
+      local.insert(local.end(), {q.x(), q.y(), q.z()});
+      box.extend(q);
+    }
+    const double extent = (box.max - box.min).minCoeff();
+    if (hull.size() < 4 || !(extent > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
+    const double margin = std::min(0.04, 0.05 * extent);
+    btConvexHullComputer computer;
+    computer.compute(local.data(), 3 * sizeof(double), int(hull.size()), margin, 0.5 * margin);
+    if (computer.vertices.size() < 4) return {ErrorCode::InvalidArgument, "a hull is flat"};
+    auto shape = std::make_unique<btConvexHullShape>();
+    for (int i = 0; i < computer.vertices.size(); ++i) shape->addPoint(computer.vertices[i], false);
+    shape->recalcLocalAabb();
+    shape->setMargin(margin);
+    compound->addChildShape(btTransform::getIdentity(), shape.get());
+    m.shapes.push_back(std::move(shape));
+    size = std::min(size, (box.max - box.min).maxCoeff());
+  }
+  btCollisionShape* shape = compound.get();
+  m.shapes.push_back(std::move(compound));
+  m.add(shape, b.mass, axes, es.eigenvalues(), b.centroid, b.velocity, b.angular_velocity, b.friction, b.restitution,
+        size);
+  return m.entries.size() - 1;
+}
+
+Result<std::size_t> RigidWorld::addSphere(double radius, double mass, const Vec3& center, const Vec3& velocity,
+                                          double friction, double restitution) {
+  if (!(radius > 0) || !(mass > 0) || !std::isfinite(radius) || !std::isfinite(mass) || !center.allFinite() ||
+      !velocity.allFinite())
+    return {ErrorCode::InvalidArgument, "a sphere needs a positive radius and mass and a finite state"};
+  Impl& m = *impl_;
+  m.shapes.push_back(std::make_unique<btSphereShape>(radius));
+  const double moment = 0.4 * mass * radius * radius;
+  m.add(m.shapes.back().get(), mass, Eigen::Matrix3d::Identity(), Vec3::Constant(moment), center, velocity,
+        Vec3::Zero(), friction, restitution, 2 * radius);
+  return m.entries.size() - 1;
+}
+
+void RigidWorld::step() {
+  impl_->world.stepSimulation(impl_->options.step, 0);
+  impl_->time += impl_->options.step;
+}
+
+double RigidWorld::time() const { return impl_->time; }
+std::size_t RigidWorld::bodies() const { return impl_->entries.size(); }
+
+Pose RigidWorld::pose(std::size_t k) const {
+  const Impl::Entry& e = impl_->entries[k];
+  const btTransform& t = e.body->getCenterOfMassTransform();
+  Pose p;
+  p.position = eig(t.getOrigin());
+  p.rotation = Eigen::Quaterniond(eig(t.getBasis()) * e.principal.transpose()).normalized();
+  return p;
+}
+
+Vec3 RigidWorld::velocity(std::size_t k) const { return eig(impl_->entries[k].body->getLinearVelocity()); }
+Vec3 RigidWorld::angularVelocity(std::size_t k) const { return eig(impl_->entries[k].body->getAngularVelocity()); }
+
+double RigidWorld::kineticEnergy() const {
+  double e = 0;
+  for (const Impl::Entry& en : impl_->entries) {
+    const Vec3 v = eig(en.body->getLinearVelocity());
+    const Eigen::Matrix3d basis = eig(en.body->getCenterOfMassTransform().getBasis());
+    const Vec3 w = basis.transpose() * eig(en.body->getAngularVelocity()); // in body axes
+    e += 0.5 * en.mass * v.squaredNorm() + 0.5 * w.dot(en.inertia.cwiseProduct(w));
+  }
+  return e;
+}
+
+Vec3 RigidWorld::momentum() const {
+  Vec3 p = Vec3::Zero();
+  for (const Impl::Entry& en : impl_->entries) p += en.mass * eig(en.body->getLinearVelocity());
+  return p;
+}
+
+bool RigidWorld::atRest(std::size_t k) const {
+  const btRigidBody& b = *impl_->entries[k].body;
+  if (b.getActivationState() == ISLAND_SLEEPING) return true;
+  return b.getLinearVelocity().length() < impl_->options.rest_speed &&
+         b.getAngularVelocity().length() < impl_->options.rest_spin;
+}
+
+} // namespace cleave::sim

@@ -1,0 +1,109 @@
+/// @file scene.hpp
+/// @brief The fracture event as one call: a scene (JSON) in, a result and its files out.
+///
+/// The world is z-up, in metres, seconds and kilograms. A scene names the object (a mesh file or a
+/// primitive), where it is and how it moves, its material, the ground and impactors, the seeding, the
+/// PD resolution, the duration and frame rate, and the outputs. `cleave run SCENE` runs it; the keys
+/// are listed in README.md ("Scenes"). Only the stages the outputs need run: without motion no bond
+/// network is built, without frames no GL context is opened, without a ground nothing touches one.
+///
+/// The same stages are callable one by one for users who want their own loop: runShatter
+/// (shatter_job.hpp), sim::simulateEvent (sim/event.hpp), Renderer (render.hpp), writeGlb (gltf.hpp).
+#pragma once
+
+#include <cleave/inspect.hpp>
+#include <cleave/mesh/io.hpp>
+#include <cleave/sim/event.hpp>
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace cleave {
+
+struct Scene {
+  std::filesystem::path file; ///< where it was read from (names it in messages)
+  std::string description;
+  // The object.
+  std::filesystem::path mesh;                    ///< empty with a primitive
+  std::string primitive;                         ///< "box", "sphere", "cylinder" (empty with a mesh)
+  mesh::Vec3 box_size = mesh::Vec3::Constant(1); ///< m, box
+  double radius = 0.5, height = 1;               ///< m, sphere and cylinder (axis z)
+  double size = 0;                               ///< m: scale the mesh so its largest extent is this (0: `scale`)
+  double scale = 1;                              ///< mesh units to metres
+  mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
+  mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
+  std::optional<double> drop_height;                ///< m: the lowest point this far above the ground
+  mesh::Vec3 velocity = mesh::Vec3::Zero();         ///< m/s at time 0
+  sim::Material material;
+  std::optional<sim::EventGround> ground;
+  std::vector<sim::EventImpactor> impactors;
+  mesh::Vec3 gravity = mesh::Vec3(0, 0, -9.81);
+  // Seeding.
+  std::size_t pieces = 0; ///< 0: from the impact speed (Grady's law)
+  std::uint64_t seed = 1;
+  double sigma_relative = 0.25;
+  bool uniform = false;
+  std::size_t max_pieces = 10000;
+  // PD resolution.
+  sim::PdMode mode = sim::PdMode::PerFragment;
+  bool pd = true;     ///< false: the object stays whole (rigid only)
+  double spacing = 0; ///< m, volumetric mode (0: from `points`)
+  std::size_t points = 20000; ///< volumetric mode without a spacing: about this many points
+  // Time.
+  double duration = 3, frame_rate = 60;
+  // Outputs.
+  bool motion = true;                                    ///< simulate at all (false: shatter only)
+  std::optional<mesh::MeshFormat> fragment_format = mesh::MeshFormat::Obj; ///< empty: no fragment files
+  bool gltf = true;                                      ///< DIR/event.glb, animated
+  bool frames = false;                                   ///< DIR/frames/frame_NNNN.png
+  int frame_width = 640;                                 ///< pixels (height 9/16 of it)
+  int frame_every = 1;                                   ///< render every n-th frame
+};
+
+/// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
+/// InvalidArgument (unknown keys, wrong types, out-of-range values, a mesh file that does not exist,
+/// an impactor inside the object's bounds, a duration over the step budget); NotFound or ParseError
+/// for a file that cannot be read or is not JSON.
+Result<Scene> loadScene(const std::filesystem::path& path);
+/// The same from text; `name` stands for the file in messages and anchors relative mesh paths.
+Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name);
+
+/// The built-in default scene (`cleave demo`): CGAL's bunny, 30 cm tall, glass, dropped from 10 m
+/// onto the ground, all outputs on.
+std::string defaultSceneJson();
+
+struct SceneFragment {
+  std::size_t id = 0;
+  std::uint32_t piece = 0; ///< the cluster it ended in (the smallest fragment id of it)
+  double volume = 0;       ///< m³
+  double mass = 0;         ///< kg
+  mesh::Vec3 final_position = mesh::Vec3::Zero();                          ///< centroid, m
+  Eigen::Quaterniond final_rotation = Eigen::Quaterniond::Identity();      ///< since time 0
+  double final_speed = 0;                                                  ///< m/s
+  double lowest_point = 0; ///< m, its lowest vertex above the ground plane (above z = 0 without one)
+};
+
+struct SceneResult {
+  std::vector<StageRecord> stages; ///< every stage, ran or skipped
+  std::vector<SceneFragment> fragments;
+  std::optional<sim::EventResult> event; ///< when motion was simulated
+  double seconds_per_frame = 0;          ///< wall seconds of the simulation stages per output frame
+  double total_seconds = 0;
+  std::vector<std::filesystem::path> files; ///< everything written, report last
+  std::vector<std::string> warnings;
+  std::string report_json;
+};
+
+struct SceneRunOptions {
+  std::filesystem::path out_dir; ///< empty: write nothing
+  /// Called at the start and end of each stage and now and then inside long ones (fraction 0 to 1).
+  std::function<void(const std::string& stage, double fraction)> progress;
+};
+
+/// Runs the scene. Files are written atomically, and only after every computing stage succeeded.
+Result<SceneResult> runScene(const Scene& scene, const SceneRunOptions& options = {});
+
+} // namespace cleave

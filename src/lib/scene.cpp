@@ -1,0 +1,626 @@
+#include <cleave/gltf.hpp>
+#include <cleave/mesh/impact.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/render.hpp>
+#include <cleave/scene.hpp>
+#include <cleave/shatter_job.hpp>
+#include <cleave/sim/bonds.hpp>
+
+#include "scene_common.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+namespace cleave {
+
+namespace {
+
+using nlohmann::json;
+using namespace scene_detail;
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+// Budgets a scene must stay within, checked before anything runs.
+constexpr double kMaxFrames = 1e5;     // output frames (duration × frame rate)
+constexpr double kMaxRigidSteps = 2e6; // rigid steps at 240 Hz (about 2.3 hours of scene)
+constexpr double kMaxPieces = 1e5;
+constexpr double kMaxPoints = 5e6; // volumetric PD points
+
+bool wholeNumber(double x, double lo, double hi) { return x == std::floor(x) && x >= lo && x <= hi; }
+
+} // namespace
+
+std::string defaultSceneJson() {
+  return R"({
+  "description": "The default scene: CGAL's bunny, 30 cm tall, glass, dropped from 10 m onto the ground",
+  "object": {"mesh": "cgal:bunny00.off", "size": 0.3, "rotation": [90, 0, 0]},
+  "material": {"preset": "glass"},
+  "ground": {"height": 0, "friction": 0.6, "restitution": 0.15},
+  "drop_height": 10,
+  "seeding": {"count": 26, "seed": 1},
+  "pd": {"mode": "fragment"},
+  "duration": 3,
+  "frame_rate": 60,
+  "outputs": {"fragments": "obj", "gltf": true, "frames": true, "frame_width": 640, "frame_every": 1}
+})";
+}
+
+Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name) {
+  const std::string file = name.string();
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::exception& e) {
+    return {ErrorCode::ParseError, file + ": not valid JSON: " + e.what()};
+  }
+  Reader r(file);
+  auto bad = [&]() -> Status { return {ErrorCode::InvalidArgument, r.error()}; };
+  r.allow(j, "",
+          {"description", "object", "material", "ground", "impactors", "drop_height", "velocity", "gravity", "seeding",
+           "pd", "duration", "frame_rate", "outputs"});
+  if (r.failed()) return bad();
+  Scene s;
+  s.file = name;
+  if (j.contains("description")) {
+    if (!j["description"].is_string()) r.fail("/description", "must be a string");
+    else s.description = j["description"].get<std::string>();
+  }
+  // Object.
+  if (!j.contains("object")) r.fail("/object", "missing");
+  if (r.failed()) return bad();
+  const json& jo = j["object"];
+  r.allow(jo, "/object", {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position"});
+  if (r.failed()) return bad();
+  if (jo.contains("mesh") == jo.contains("primitive")) r.fail("/object", "needs exactly one of mesh and primitive");
+  if (r.failed()) return bad();
+  if (jo.contains("mesh")) {
+    const std::string spec = r.text(jo, "/object", "mesh", {});
+    if (r.failed()) return bad();
+    s.mesh = meshPath(spec, name);
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(s.mesh, ec)) r.fail("/object/mesh", "no such file: " + s.mesh.string());
+    s.size = jo.contains("size") ? r.positive(jo, "/object", "size") : 0.0;
+    s.scale = r.positive(jo, "/object", "scale", 1.0);
+  } else {
+    s.primitive = r.text(jo, "/object", "primitive", {"box", "sphere", "cylinder"});
+    if (s.primitive == "box") {
+      s.box_size = r.vec(jo, "/object", "dimensions", mesh::Vec3::Constant(0.2));
+      if (!r.failed() && !(s.box_size.minCoeff() > 0)) r.fail("/object/dimensions", "must be positive");
+    } else {
+      s.radius = r.positive(jo, "/object", "radius", 0.1);
+      if (s.primitive == "cylinder") s.height = r.positive(jo, "/object", "height", 0.2);
+    }
+  }
+  s.rotation_degrees = r.vec(jo, "/object", "rotation", mesh::Vec3::Zero());
+  s.position = r.vec(jo, "/object", "position", mesh::Vec3::Zero());
+  if (r.failed()) return bad();
+
+  // Material: a preset, with any of its values overridden.
+  const json jm = j.contains("material") ? j["material"] : json::object();
+  r.allow(jm, "/material",
+          {"preset", "density", "bulk_modulus", "fracture_energy", "horizon_factor", "spread", "alpha"});
+  if (r.failed()) return bad();
+  {
+    auto m = sim::materialPreset(r.text(jm, "/material", "preset", {}, std::string("glass")));
+    if (r.failed()) return bad();
+    if (!m) return {ErrorCode::InvalidArgument, file + ": /material/preset: " + m.status().message()};
+    s.material = m.value();
+    s.material.density = r.positive(jm, "/material", "density", s.material.density);
+    s.material.bulk_modulus = r.positive(jm, "/material", "bulk_modulus", s.material.bulk_modulus);
+    s.material.fracture_energy = r.positive(jm, "/material", "fracture_energy", s.material.fracture_energy);
+    s.material.horizon_factor = r.positive(jm, "/material", "horizon_factor", s.material.horizon_factor);
+    s.material.stretch_spread = r.number(jm, "/material", "spread", s.material.stretch_spread);
+    s.material.compression_alpha = r.number(jm, "/material", "alpha", s.material.compression_alpha);
+    if (r.failed()) return bad();
+    if (auto v = sim::validate(s.material); !v) return {ErrorCode::InvalidArgument, file + ": /material: " + v.message()};
+  }
+  // Ground and impactors.
+  if (j.contains("ground") && !j["ground"].is_null()) {
+    const json& jg = j["ground"];
+    r.allow(jg, "/ground", {"height", "friction", "restitution"});
+    sim::EventGround g;
+    g.height = r.number(jg, "/ground", "height", 0.0);
+    g.friction = r.number(jg, "/ground", "friction", 0.5);
+    g.restitution = r.number(jg, "/ground", "restitution", 0.2);
+    if (!r.failed() && !(g.friction >= 0 && g.friction <= 10)) r.fail("/ground/friction", "must be in [0, 10]");
+    if (!r.failed() && !(g.restitution >= 0 && g.restitution <= 1)) r.fail("/ground/restitution", "must be in [0, 1]");
+    s.ground = g;
+  }
+  if (j.contains("impactors")) {
+    const json& ji = j["impactors"];
+    if (!ji.is_array()) r.fail("/impactors", "must be a list");
+    for (std::size_t k = 0; !r.failed() && k < ji.size(); ++k) {
+      const std::string p = "/impactors/" + std::to_string(k);
+      r.allow(ji[k], p, {"radius", "mass", "position", "velocity"});
+      sim::EventImpactor b;
+      b.radius = r.positive(ji[k], p, "radius");
+      b.mass = r.positive(ji[k], p, "mass");
+      b.position = r.vec(ji[k], p, "position");
+      b.velocity = r.vec(ji[k], p, "velocity", mesh::Vec3::Zero());
+      s.impactors.push_back(b);
+    }
+  }
+  if (j.contains("drop_height")) {
+    s.drop_height = r.number(j, "", "drop_height");
+    if (!r.failed() && !(*s.drop_height >= 0)) r.fail("/drop_height", "must be zero or more");
+    if (!r.failed() && !s.ground) r.fail("/drop_height", "needs a ground");
+  }
+  s.velocity = r.vec(j, "", "velocity", mesh::Vec3::Zero());
+  s.gravity = r.vec(j, "", "gravity", s.gravity);
+  if (r.failed()) return bad();
+
+  // Seeding and PD.
+  const json js = j.contains("seeding") ? j["seeding"] : json::object();
+  r.allow(js, "/seeding", {"count", "seed", "sigma", "uniform", "max"});
+  if (js.contains("count")) {
+    const double c = r.number(js, "/seeding", "count");
+    if (!r.failed() && !wholeNumber(c, 1, kMaxPieces)) r.fail("/seeding/count", "must be a whole number from 1 to 100000");
+    s.pieces = std::size_t(c);
+  }
+  const double seed = r.number(js, "/seeding", "seed", 1.0);
+  if (!r.failed() && !wholeNumber(seed, 0, 9.007e15)) r.fail("/seeding/seed", "must be a whole number >= 0");
+  s.seed = std::uint64_t(seed);
+  s.sigma_relative = r.positive(js, "/seeding", "sigma", 0.25);
+  s.uniform = r.flag(js, "/seeding", "uniform", false);
+  const double mx = r.number(js, "/seeding", "max", 10000.0);
+  if (!r.failed() && !wholeNumber(mx, 1, kMaxPieces)) r.fail("/seeding/max", "must be a whole number from 1 to 100000");
+  s.max_pieces = std::size_t(mx);
+  const json jp = j.contains("pd") ? j["pd"] : json::object();
+  r.allow(jp, "/pd", {"mode", "spacing", "points"});
+  const std::string mode = r.text(jp, "/pd", "mode", {"fragment", "volumetric", "none"}, std::string("fragment"));
+  s.mode = mode == "volumetric" ? sim::PdMode::Volumetric : sim::PdMode::PerFragment;
+  s.pd = mode != "none";
+  s.spacing = jp.contains("spacing") ? r.positive(jp, "/pd", "spacing") : 0.0;
+  const double pts = r.number(jp, "/pd", "points", 20000.0);
+  if (!r.failed() && !wholeNumber(pts, 100, kMaxPoints)) r.fail("/pd/points", "must be a whole number from 100 to 5000000");
+  s.points = std::size_t(pts);
+  if (r.failed()) return bad();
+
+  // Time, with its budgets.
+  s.duration = r.positive(j, "", "duration", 3.0);
+  s.frame_rate = r.positive(j, "", "frame_rate", 60.0);
+  if (!r.failed() && s.frame_rate > 1000) r.fail("/frame_rate", "must be at most 1000");
+  if (!r.failed() && s.duration * s.frame_rate > kMaxFrames)
+    r.fail("/duration", "needs " + std::to_string(std::llround(s.duration * s.frame_rate)) +
+                            " frames, over the budget of 100000");
+  if (!r.failed() && s.duration * 240 > kMaxRigidSteps)
+    r.fail("/duration", "needs " + std::to_string(std::llround(s.duration * 240)) +
+                            " rigid steps, over the budget of 2000000");
+  if (r.failed()) return bad();
+
+  // Outputs.
+  const json ju = j.contains("outputs") ? j["outputs"] : json::object();
+  r.allow(ju, "/outputs", {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion"});
+  if (ju.contains("fragments")) {
+    const json& f = ju["fragments"];
+    if (f.is_boolean() && !f.get<bool>()) s.fragment_format.reset();
+    else {
+      const std::string fmt = r.text(ju, "/outputs", "fragments", {"obj", "ply", "stl", "glb"});
+      s.fragment_format = fmt == "ply"   ? mesh::MeshFormat::Ply
+                          : fmt == "stl" ? mesh::MeshFormat::Stl
+                          : fmt == "glb" ? mesh::MeshFormat::Glb
+                                         : mesh::MeshFormat::Obj;
+    }
+  }
+  s.gltf = r.flag(ju, "/outputs", "gltf", true);
+  s.frames = r.flag(ju, "/outputs", "frames", false);
+  s.motion = r.flag(ju, "/outputs", "motion", true);
+  const double width = r.number(ju, "/outputs", "frame_width", 640.0);
+  if (!r.failed() && !wholeNumber(width, 16, 8192)) r.fail("/outputs/frame_width", "must be a whole number from 16 to 8192");
+  s.frame_width = int(width);
+  const double every = r.number(ju, "/outputs", "frame_every", 1.0);
+  if (!r.failed() && !wholeNumber(every, 1, 1e5)) r.fail("/outputs/frame_every", "must be a whole number >= 1");
+  s.frame_every = int(every);
+  if (r.failed()) return bad();
+  if (!s.motion && (s.gltf || s.frames)) {
+    // An animation or frames need the motion: keep the user's explicit choice consistent.
+    if (ju.contains("motion")) r.fail("/outputs/motion", "false, but gltf or frames need the motion");
+    if (r.failed()) return bad();
+  }
+  return s;
+}
+
+Result<Scene> loadScene(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return {ErrorCode::NotFound, path.string() + ": cannot open the scene"};
+  std::stringstream text;
+  text << in.rdbuf();
+  return parseScene(text.str(), path);
+}
+
+namespace {
+
+// The object in metres at its place at time 0.
+Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std::vector<std::string>& notes) {
+  if (s.mesh.empty()) {
+    // Primitives are made in metres already.
+  } else {
+    mesh::Aabb box;
+    for (const mesh::Vec3& v : m.vertices) box.extend(v);
+    const double extent = box.extent().maxCoeff();
+    if (!(extent > 0) || !std::isfinite(extent)) return {ErrorCode::Degenerate, "the mesh has no extent"};
+    const double scale = s.size > 0 ? s.size / extent : s.scale;
+    for (mesh::Vec3& v : m.vertices) v *= scale;
+    if (s.size > 0) notes.push_back("scaled by " + std::to_string(scale) + " to " + std::to_string(s.size) + " m");
+  }
+  const double d2r = M_PI / 180.0;
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(s.rotation_degrees.z() * d2r, mesh::Vec3::UnitZ()) *
+                             Eigen::AngleAxisd(s.rotation_degrees.y() * d2r, mesh::Vec3::UnitY()) *
+                             Eigen::AngleAxisd(s.rotation_degrees.x() * d2r, mesh::Vec3::UnitX()))
+                                .toRotationMatrix();
+  for (mesh::Vec3& v : m.vertices) v = R * v;
+  mesh::Aabb box;
+  for (const mesh::Vec3& v : m.vertices) box.extend(v);
+  mesh::Vec3 shift = s.position - box.center();
+  if (s.drop_height) shift.z() = s.ground->height + *s.drop_height - box.min.z();
+  for (mesh::Vec3& v : m.vertices) v += shift;
+  return m;
+}
+
+// The lattice spacing that gives about `target` points in a solid of volume V.
+double spacingFor(double volume, std::size_t target) { return std::cbrt(volume / double(target)); }
+
+} // namespace
+
+Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
+  const std::string file = s.file.string();
+  auto named = [&](const Status& st) { return Status(st.code(), file + ": " + st.message()); };
+  auto progress = [&](const std::string& stage, double f) {
+    if (ro.progress) ro.progress(stage, f);
+  };
+  SceneResult out;
+  const auto t_all = Clock::now();
+  auto record = [&](StageRecord st) { out.stages.push_back(std::move(st)); };
+  auto skipped = [&](const char* name, const std::string& why) { record({name, false, 0, -1, "", why}); };
+
+  // Load (or make) the object and place it.
+  progress("load", 0);
+  auto t = Clock::now();
+  mesh::TriangleMesh raw;
+  std::vector<std::string> notes;
+  if (!s.mesh.empty()) {
+    auto loaded = mesh::loadMesh(s.mesh);
+    if (!loaded) return loaded.status();
+    for (const std::string& n : loaded->report.notes) out.warnings.push_back(s.mesh.string() + ": " + n);
+    raw = std::move(loaded->mesh);
+  } else if (s.primitive == "box") {
+    raw = mesh::makeBox(s.box_size);
+  } else if (s.primitive == "sphere") {
+    raw = mesh::makeIcosphere(s.radius, 4);
+  } else {
+    raw = mesh::makeCylinder(s.radius, s.height, 64);
+  }
+  auto placed = placeObject(s, std::move(raw), notes);
+  if (!placed) return named(placed.status());
+  const mesh::TriangleMesh object = std::move(placed).value();
+  {
+    std::string note = std::to_string(object.triangleCount()) + " triangles" +
+                       (s.mesh.empty() ? " (" + s.primitive + ")" : " from " + s.mesh.string());
+    for (const std::string& n : notes) note += "; " + n;
+    record({"load", true, since(t), -1, "", note});
+  }
+  progress("load", 1);
+
+  // Impactors must start clear of the object.
+  for (std::size_t k = 0; k < s.impactors.size(); ++k) {
+    const sim::EventImpactor& b = s.impactors[k];
+    const mesh::Vec3 dir = b.velocity.norm() > 0 ? mesh::Vec3(b.velocity) : mesh::Vec3::UnitX();
+    auto hit = mesh::predictSphereImpact(object, b.position, b.radius, dir);
+    if (hit && hit->overlapping)
+      return Status(ErrorCode::InvalidArgument,
+                    file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
+  }
+
+  // The first contact decides the seeding.
+  t = Clock::now();
+  sim::EventOptions eo;
+  eo.material = s.material;
+  eo.gravity = s.gravity;
+  eo.velocity = s.velocity;
+  eo.ground = s.ground;
+  eo.impactors = s.impactors;
+  eo.mode = s.mode;
+  eo.seed = s.seed;
+  eo.duration = s.duration;
+  eo.frame_rate = s.frame_rate;
+  eo.pd = s.pd;
+  auto contact = sim::firstContact(object, eo);
+  if (!contact) return named(contact.status());
+  {
+    std::string note = contact->time < 0 ? "nothing is hit: uniform seeds"
+                                         : std::string(contact->impactor < 0 ? "the ground" : "impactor " +
+                                                                                              std::to_string(contact->impactor)) +
+                                               " at " + std::to_string(contact->time) + " s, " +
+                                               std::to_string(contact->speed) + " m/s";
+    record({"impact", true, since(t), 0, "exact (closed form and swept sphere)", note});
+  }
+
+  // Pre-fracture: repair, level set, seeds, Voronoi, clipping, validation.
+  ShatterRequest rq;
+  rq.mesh = s.mesh.empty() ? std::filesystem::path(s.primitive) : s.mesh;
+  rq.object = object;
+  rq.pieces = s.pieces;
+  rq.seed = s.seed;
+  rq.sigma_relative = s.sigma_relative;
+  rq.uniform = s.uniform;
+  rq.max_pieces = s.max_pieces;
+  rq.material_values = s.material;
+  if (contact->time >= 0) {
+    rq.impact_point = contact->point - (s.velocity * contact->time + 0.5 * s.gravity * contact->time * contact->time);
+    rq.impact_speed = contact->speed;
+  }
+  progress("shatter", 0);
+  auto shattered = runShatter(rq);
+  if (!shattered) return shattered.status();
+  progress("shatter", 1);
+  for (const std::string& w : shattered->warnings) out.warnings.push_back(w);
+  for (const StageRecord& st : shattered->stages)
+    if (st.name != "write") record(st);
+  const volume::ShatterResult& sr = shattered->shatter;
+  const std::size_t n = sr.fragments.size();
+  if (n == 0) return Status(ErrorCode::Degenerate, file + ": the object gave no fragment");
+
+  // Network and simulation, when motion is wanted.
+  std::vector<sim::EventFragment> frags(n);
+  for (std::size_t f = 0; f < n; ++f)
+    frags[f] = {&sr.fragments[f].fragment.mesh, sr.fragments[f].volume, sr.fragments[f].mass.mass,
+                sr.fragments[f].mass.centroid, sr.fragments[f].mass.inertia};
+  if (s.motion) {
+    t = Clock::now();
+    if (s.pd && s.mode == sim::PdMode::Volumetric) {
+      double volume = 0;
+      for (const auto& f : sr.fragments) volume += f.volume;
+      const double h = s.spacing > 0 ? s.spacing : spacingFor(volume, s.points);
+      mesh::Aabb box;
+      for (const mesh::Vec3& v : shattered->object.vertices) box.extend(v);
+      if (Status budget = pointBudget(latticeBound(box.extent(), h)); !budget)
+        return Status(ErrorCode::InvalidArgument, file + ": /pd/spacing: " + budget.message());
+      if (latticeBound(box.extent(), h) > 20 * kMaxPoints)
+        return Status(ErrorCode::InvalidArgument, file + ": /pd/spacing: too fine for the object's size");
+      std::vector<std::int64_t> owner_of_cell(sr.cell_seeds.size(), -1);
+      for (std::size_t f = 0; f < n; ++f) owner_of_cell[sr.fragments[f].cell] = std::int64_t(f);
+      const NearestSeed nearest(sr.cell_seeds);
+      const volume::LevelSet& solid = *shattered->solid;
+      auto pts = sim::latticeWhere(
+          box, h, [&](const mesh::Vec3& p) { return solid.inside(p) && owner_of_cell[nearest(p)] >= 0; },
+          [&](const mesh::Vec3& p) { return std::uint32_t(owner_of_cell[nearest(p)]); });
+      if (!pts) return named(pts.status());
+      eo.points = std::move(pts).value();
+      record({"network", true, since(t), -1, "",
+              std::to_string(eo.points.size()) + " lattice points at h = " + std::to_string(h) +
+                  " m inside the level set, owned by their Voronoi cell's fragment; bonds are made at contact"});
+    } else if (s.pd) {
+      record({"network", true, since(t), -1, "",
+              std::to_string(n) + " points, one per fragment at its centroid; bonds are made at contact"});
+    } else {
+      skipped("network", "pd mode none: the object stays whole");
+    }
+    progress("simulate", 0);
+    auto ev = sim::simulateEvent(frags, shattered->object, eo,
+                                 [&](const char* phase, double f) { progress(phase, f); });
+    if (!ev) return named(ev.status());
+    for (const sim::PhaseRecord& ph : ev->phases) record({ph.name, ph.ran, ph.seconds, ph.error, ph.error_kind, ph.summary});
+    for (const std::string& nt : ev->notes) out.warnings.push_back(file + ": " + nt);
+    out.event = std::move(ev).value();
+  } else {
+    skipped("network", "no motion asked for (shatter only)");
+    for (const char* ph : {"flight", "peridynamics", "rigid"}) skipped(ph, "no motion asked for (shatter only)");
+  }
+
+  // Per-fragment results.
+  const double ground_h = s.ground ? s.ground->height : 0.0;
+  for (std::size_t f = 0; f < n; ++f) {
+    SceneFragment sf;
+    sf.id = f;
+    sf.volume = sr.fragments[f].volume;
+    sf.mass = sr.fragments[f].mass.mass;
+    const mesh::Vec3 c = sr.fragments[f].mass.centroid;
+    sim::Pose pose{c, Eigen::Quaterniond::Identity()};
+    if (out.event) {
+      pose = out.event->final_pose[f];
+      sf.piece = out.event->piece[f];
+      sf.final_speed = out.event->final_velocity[f].norm();
+    } else {
+      sf.piece = std::uint32_t(f);
+    }
+    sf.final_position = pose.position;
+    sf.final_rotation = pose.rotation;
+    double low = HUGE_VAL;
+    for (const mesh::Vec3& v : sr.fragments[f].fragment.mesh.vertices)
+      low = std::min(low, (pose.rotation * (v - c) + pose.position).z());
+    sf.lowest_point = low - ground_h;
+    out.fragments.push_back(sf);
+  }
+
+  // Frames (rendered into memory; written with the other files at the end).
+  std::vector<std::pair<std::size_t, std::vector<std::uint8_t>>> pngs;
+  if (s.frames && out.event) {
+    t = Clock::now();
+    progress("render", 0);
+    RenderOptions opt;
+    opt.width = s.frame_width;
+    opt.height = std::max(9, s.frame_width * 9 / 16);
+    opt.supersample = 1;
+    opt.up = mesh::Vec3::UnitZ();
+    // One camera for the whole sequence, on the first contact (or the object's start), looking
+    // slightly down from five object sizes away: the object falls into view and its pieces settle in it.
+    mesh::Aabb box;
+    for (const mesh::Vec3& v : shattered->object.vertices) box.extend(v);
+    const double size = box.diagonal();
+    Camera cam;
+    cam.target = out.event->contact_time >= 0 ? out.event->contact_point : box.center();
+    cam.target.z() = std::max(cam.target.z(), ground_h) + 0.25 * size;
+    cam.eye = cam.target + 3.2 * size * mesh::Vec3(0.55, -0.75, 0.38).normalized();
+    opt.camera = cam;
+    auto renderer = Renderer::create(opt);
+    if (!renderer) return named(renderer.status());
+    std::vector<mesh::TriangleMesh> moved(n);
+    const mesh::TriangleMesh ball = mesh::makeIcosphere(1.0, 3);
+    std::vector<mesh::TriangleMesh> balls(s.impactors.size(), ball);
+    const auto& frames = out.event->frames;
+    for (std::size_t k = 0; k < frames.size(); k += std::size_t(s.frame_every)) {
+      std::vector<RenderItem> items;
+      for (std::size_t f = 0; f < n; ++f) {
+        const auto& src = sr.fragments[f];
+        moved[f] = src.fragment.mesh;
+        const sim::Pose& p = frames[k][f];
+        for (mesh::Vec3& v : moved[f].vertices) v = p.rotation * (v - src.mass.centroid) + p.position;
+        items.push_back({&moved[f], src.fragment.cap, src.fragment.uv, mesh::Vec3::Zero()});
+      }
+      for (std::size_t b = 0; b < balls.size() && b < out.event->impactor_paths[k].size(); ++b) {
+        balls[b] = ball;
+        for (mesh::Vec3& v : balls[b].vertices) v = v * s.impactors[b].radius + out.event->impactor_paths[k][b];
+        items.push_back({&balls[b], {}, {}, mesh::Vec3::Zero(), {0.55f, 0.18f, 0.12f}});
+      }
+      auto img = renderer->frame(items);
+      if (!img) return named(img.status());
+      pngs.emplace_back(k, encodePng(*img));
+      progress("render", double(k + 1) / double(frames.size()));
+    }
+    record({"render", true, since(t), -1, "",
+            std::to_string(pngs.size()) + " frames of " + std::to_string(opt.width) + "x" +
+                std::to_string(opt.height) + " through OSMesa"});
+  } else {
+    skipped("render", s.frames ? "no motion" : "no frames asked for: no GL context opened");
+  }
+
+  // Export: fragments at their final poses, the animated glTF, the frames. Atomic files.
+  t = Clock::now();
+  std::size_t written = 0;
+  if (!ro.out_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(ro.out_dir, ec);
+    if (ec) return Status(ErrorCode::IoError, ro.out_dir.string() + ": cannot create the folder: " + ec.message());
+    if (s.fragment_format) {
+      const std::filesystem::path dir = ro.out_dir / "fragments";
+      std::filesystem::create_directories(dir, ec);
+      if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
+      const char* ext = *s.fragment_format == mesh::MeshFormat::Ply   ? ".ply"
+                        : *s.fragment_format == mesh::MeshFormat::Stl ? ".stl"
+                        : *s.fragment_format == mesh::MeshFormat::Glb ? ".glb"
+                                                                      : ".obj";
+      for (std::size_t f = 0; f < n; ++f) {
+        mesh::TriangleMesh m = sr.fragments[f].fragment.mesh;
+        const mesh::Vec3 c = sr.fragments[f].mass.centroid;
+        for (mesh::Vec3& v : m.vertices) v = out.fragments[f].final_rotation * (v - c) + out.fragments[f].final_position;
+        char name[64];
+        std::snprintf(name, sizeof name, "fragment_%04zu%s", f, ext);
+        if (auto st = mesh::saveMesh(m, dir / name, *s.fragment_format); !st) return st;
+        out.files.push_back(dir / name);
+        ++written;
+      }
+    }
+    if (s.gltf && out.event) {
+      const auto path = ro.out_dir / "event.glb";
+      GltfOptions go;
+      go.frame_rate = s.frame_rate;
+      if (auto st = writeGlb(gltfFragments(sr), out.event->frames, path, go); !st) return st;
+      out.files.push_back(path);
+      ++written;
+    }
+    if (!pngs.empty()) {
+      const std::filesystem::path dir = ro.out_dir / "frames";
+      std::filesystem::create_directories(dir, ec);
+      if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
+      for (const auto& [k, bytes] : pngs) {
+        char name[64];
+        std::snprintf(name, sizeof name, "frame_%05zu.png", k);
+        auto write = [&bytes](std::ostream& os) {
+          return bool(os.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size())));
+        };
+        if (auto st = mesh::writeFileAtomically(dir / name, write); !st) return st;
+        out.files.push_back(dir / name);
+        ++written;
+      }
+    }
+  }
+  record({"export", !ro.out_dir.empty(), since(t), -1, "",
+          ro.out_dir.empty() ? "no output folder" : std::to_string(written) + " files in " + ro.out_dir.string()});
+
+  // Report.
+  double sim_seconds = 0, all_but_output = 0;
+  for (const StageRecord& st : out.stages) {
+    if (st.name == "flight" || st.name == "peridynamics" || st.name == "rigid") sim_seconds += st.seconds;
+    if (st.name != "render" && st.name != "export") all_but_output += st.seconds;
+  }
+  const double frame_count = out.event ? double(out.event->frames.size()) : 1.0;
+  out.seconds_per_frame = sim_seconds / frame_count;
+  out.total_seconds = since(t_all);
+  json stages = json::array();
+  for (const StageRecord& st : out.stages)
+    stages.push_back({{"name", st.name},
+                      {"ran", st.ran},
+                      {"seconds", st.seconds},
+                      {"error", st.error >= 0 ? json(st.error) : json(nullptr)},
+                      {"error_kind", st.error_kind},
+                      {"note", st.summary}});
+  stages.push_back({{"name", "report"}, {"ran", true}, {"seconds", 0.0}, {"error", nullptr}, {"error_kind", ""},
+                    {"note", ro.out_dir.empty() ? "in memory" : "report.json"}});
+  json fragments = json::array();
+  for (const SceneFragment& f : out.fragments) {
+    const Eigen::Quaterniond& q = f.final_rotation;
+    fragments.push_back({{"id", f.id},
+                         {"piece", f.piece},
+                         {"volume", f.volume},
+                         {"mass", f.mass},
+                         {"final_position", vec(f.final_position)},
+                         {"final_rotation", {q.w(), q.x(), q.y(), q.z()}},
+                         {"final_speed", f.final_speed},
+                         {"lowest_point", f.lowest_point}});
+  }
+  json report = {{"scene", file},
+                 {"description", s.description},
+                 {"material", s.material.name},
+                 {"fragment_count", n},
+                 {"pieces", out.event ? out.event->pieces : n},
+                 {"stages", stages},
+                 {"fragments", fragments},
+                 {"seconds_per_frame", out.seconds_per_frame},
+                 {"seconds_per_frame_all_stages", all_but_output / frame_count},
+                 {"frames", out.event ? out.event->frames.size() : 0},
+                 {"total_seconds", out.total_seconds},
+                 {"warnings", out.warnings}};
+  if (out.event) {
+    const sim::EventResult& e = *out.event;
+    json sw = json::array();
+    for (const sim::PhaseSwitch& x : e.switches)
+      sw.push_back({{"name", x.name},
+                    {"time", x.time},
+                    {"momentum_before", vec(x.momentum_before)},
+                    {"momentum_after", vec(x.momentum_after)},
+                    {"energy_before", x.energy_before},
+                    {"energy_after", x.energy_after},
+                    {"vibration", x.vibration},
+                    {"stored", x.stored},
+                    {"momentum_error", number(x.momentum_error)},
+                    {"energy_error", number(x.energy_error)}});
+    report["event"] = {{"contact_time", e.contact_time},
+                       {"contact_point", vec(e.contact_point)},
+                       {"contact_speed", e.contact_speed},
+                       {"points", e.points},
+                       {"bonds", e.bonds},
+                       {"broken_bonds", e.broken_bonds},
+                       {"pd_time_step", e.pd_time_step},
+                       {"wave_crossing", e.wave_crossing},
+                       {"pd_energy_error", e.pd_energy_error},
+                       {"switches", sw},
+                       {"at_rest", e.at_rest},
+                       {"rest_time", e.rest_time}};
+  }
+  out.report_json = report.dump(2);
+  if (!ro.out_dir.empty()) {
+    const auto path = ro.out_dir / "report.json";
+    auto write = [&out](std::ostream& os) { return bool(os << out.report_json << "\n"); };
+    if (auto st = mesh::writeFileAtomically(path, write); !st) return st;
+    out.files.push_back(path);
+  }
+  return out;
+}
+
+} // namespace cleave
