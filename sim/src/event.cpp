@@ -5,6 +5,7 @@
 #include <cleave/sim/rigid_world.hpp>
 
 #include <Eigen/LU>
+#include <Eigen/QR>
 
 #include <algorithm>
 #include <chrono>
@@ -60,28 +61,48 @@ double closingTime(double d, double b, double a) {
   return -1;
 }
 
+// Whether the object stands on the ground at time 0 (touching it and not moving into or away from
+// it): the ground then carries its weight, and only an impactor can start the event.
+bool standing(const mesh::TriangleMesh& object, const EventOptions& o) {
+  if (!o.ground || object.vertices.empty()) return false;
+  const Vec3 u = o.up.normalized();
+  mesh::Aabb box;
+  double low = HUGE_VAL;
+  for (const Vec3& p : object.vertices) low = std::min(low, u.dot(p)), box.extend(p);
+  return std::abs(low - o.ground->height) <= 1e-6 * box.diagonal() && std::abs(u.dot(o.velocity)) <= 1e-12;
+}
+
+// The object's acceleration in flight: gravity, less what the ground carries when it stands on it.
+Vec3 objectGravity(const mesh::TriangleMesh& object, const EventOptions& o) {
+  const Vec3 u = o.up.normalized();
+  return standing(object, o) ? Vec3(o.gravity - u * u.dot(o.gravity)) : o.gravity;
+}
+
 } // namespace
 
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& o) {
   FirstContact best;
   if (object.vertices.empty()) return {ErrorCode::InvalidArgument, "the object has no vertices"};
   const Vec3 u = o.up.normalized();
-  if (o.ground) {
+  const Vec3 g = objectGravity(object, o);
+  if (o.ground && !standing(object, o)) {
     std::size_t low = 0;
     for (std::size_t i = 1; i < object.vertices.size(); ++i)
       if (u.dot(object.vertices[i]) < u.dot(object.vertices[low])) low = i;
     const double gap = u.dot(object.vertices[low]) - o.ground->height;
-    const double t = closingTime(gap, u.dot(o.velocity), u.dot(o.gravity));
+    const double t = closingTime(gap, u.dot(o.velocity), u.dot(g));
     if (t >= 0) {
       best.time = t;
-      best.point = object.vertices[low] + o.velocity * t + 0.5 * o.gravity * t * t;
+      best.point = object.vertices[low] + o.velocity * t + 0.5 * g * t * t;
       best.normal = -u;
-      best.speed = -(u.dot(o.velocity) + u.dot(o.gravity) * t);
+      best.speed = -(u.dot(o.velocity) + u.dot(g) * t);
     }
   }
   for (std::size_t k = 0; k < o.impactors.size(); ++k) {
     const EventImpactor& b = o.impactors[k];
-    const Vec3 w = b.velocity - o.velocity; // relative motion is a straight line: both feel gravity
+    // Relative motion is a straight line when both feel gravity; for an object standing on the ground
+    // the ball's own drop over its flight is left out (1 cm for 0.45 m at 10 m/s).
+    const Vec3 w = b.velocity - o.velocity;
     if (!(w.norm() > 0)) continue;
     auto hit = mesh::predictSphereImpact(object, b.position, b.radius, w);
     if (!hit) {
@@ -92,7 +113,7 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
       return {ErrorCode::InvalidArgument, "impactor " + std::to_string(k) + " already touches the object"};
     if (best.time >= 0 && hit->time >= best.time) continue;
     best.time = hit->time;
-    best.point = hit->point + o.velocity * hit->time + 0.5 * o.gravity * hit->time * hit->time;
+    best.point = hit->point + o.velocity * hit->time + 0.5 * g * hit->time * hit->time;
     best.normal = hit->normal;
     best.speed = hit->normal_speed;
     best.impactor = int(k);
@@ -122,6 +143,8 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
   const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
+  const Vec3 g_obj = objectGravity(object, o);
+  auto carried = [&](const Vec3& p, double t) -> Vec3 { return p + o.velocity * t + 0.5 * g_obj * t * t; };
   double total_mass = 0;
   for (const EventFragment& f : fragments) total_mass += f.mass;
   mesh::Aabb box;
@@ -143,7 +166,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
   std::size_t next_frame = 0;
   auto flightFrame = [&](double t) {
     std::vector<Pose> poses(n);
-    for (std::size_t f = 0; f < n; ++f) poses[f].position = flight(fragments[f].centroid, o.velocity, t);
+    for (std::size_t f = 0; f < n; ++f) poses[f].position = carried(fragments[f].centroid, t);
     std::vector<Vec3> balls;
     for (const EventImpactor& b : o.impactors) balls.push_back(flight(b.position, b.velocity, t));
     r.frames.push_back(std::move(poses));
@@ -162,10 +185,10 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     r.phases.push_back(ph);
   }
   report("flight", 1);
-  const Vec3 v_contact = o.velocity + g * t_flight_end;
+  const Vec3 v_contact = o.velocity + g_obj * t_flight_end;
   std::vector<Vec3> shifted(n); // fragment centroids at the contact
-  for (std::size_t f = 0; f < n; ++f) shifted[f] = flight(fragments[f].centroid, o.velocity, t_flight_end);
-  const Vec3 shift = flight(Vec3::Zero(), o.velocity, t_flight_end);
+  for (std::size_t f = 0; f < n; ++f) shifted[f] = carried(fragments[f].centroid, t_flight_end);
+  const Vec3 shift = carried(Vec3::Zero(), t_flight_end);
 
   // State handed to the rigid phase: per cluster, its fragments placed by one rigid motion.
   struct Cluster {
@@ -205,6 +228,11 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       for (std::size_t f = 0; f < n; ++f) {
         double reach = 0;
         for (const Vec3& p : fragments[f].mesh->vertices) reach = std::max(reach, u.dot(fragments[f].centroid - p));
+        // Clear of every impactor at the start: the reach is downward, a ball may come from the side.
+        for (const EventImpactor& b : o.impactors) {
+          const Vec3 ball = flight(b.position, b.velocity, t_flight_end);
+          reach = std::min(reach, std::max(0.0, (ball - shifted[f]).norm() - b.radius - 1e-9));
+        }
         points.contact_radius[f] = reach;
       }
       // δ = m·h with h the cube root of the mean volume, but never so small that a point has no bond.
@@ -244,7 +272,8 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       for (std::size_t i = 0; i < points.size(); ++i)
         points.volume[i] *= fragments[points.fragment[i]].volume / held[points.fragment[i]];
       if (added)
-        r.notes.push_back(std::to_string(added) + " fragments smaller than the lattice got one point at their centroid");
+        r.notes.push_back(std::to_string(added) +
+                          " fragments smaller than the lattice got one point at their centroid");
       points.contact_radius.assign(points.size(), 0.5 * points.spacing);
       horizon = o.material.horizon_factor * points.spacing;
     }
@@ -272,8 +301,8 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, -le / std::sqrt(M_PI * M_PI + le * le)};
     }
     for (const EventImpactor& b : o.impactors)
-      so.spheres.push_back(
-          {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, ground_k / h, b.mass});
+      so.spheres.push_back({flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius,
+                            ground_k / h, b.mass});
     std::vector<std::vector<std::uint32_t>> members(n);
     for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
     auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
@@ -337,15 +366,18 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       if (auto s = solver.step(chunk); !s) return s;
       const double t = solver.time();
       while (next_frame < frame_count && frameTime(next_frame) <= t_flight_end + t)
-        if (auto s = pdFrame(); !s) return s;
-        else ++next_frame;
+        if (auto s = pdFrame(); !s)
+          return s;
+        else
+          ++next_frame;
       if (solver.brokenBonds() != broken) {
         broken = solver.brokenBonds();
         last_break = t;
       }
       const EnergyAccount e = solver.energy();
       if (!std::isfinite(e.kinetic) || !std::isfinite(e.elastic))
-        return {ErrorCode::Degenerate, "the PD phase went non-finite at t = " + std::to_string(t_flight_end + t) + " s"};
+        return {ErrorCode::Degenerate,
+                "the PD phase went non-finite at t = " + std::to_string(t_flight_end + t) + " s"};
       r.pd_energy_error = std::max(r.pd_energy_error, e.balance_error);
       const double stored = e.elastic + e.contact + e.ground + e.impactor;
       peak = std::max(peak, stored);
@@ -360,8 +392,15 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     r.broken_bonds = solver.brokenBonds();
     t_rigid = t_flight_end + solver.time();
     {
-      PhaseRecord ph{"peridynamics", true, t_flight_end, t_rigid, since(t0), solver.steps(), r.pd_energy_error,
-                     "worst energy balance error", ""};
+      PhaseRecord ph{"peridynamics",
+                     true,
+                     t_flight_end,
+                     t_rigid,
+                     since(t0),
+                     solver.steps(),
+                     r.pd_energy_error,
+                     "worst energy balance error",
+                     ""};
       ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
                    std::to_string(r.broken_bonds) + " broken; step " + std::to_string(r.pd_time_step) +
                    " s; ended by " + why_end;
@@ -403,14 +442,34 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       std::vector<Vec3> placed_all(n, Vec3::Zero());
       for (std::size_t k = 0; k < c.members.size(); ++k) placed_all[c.members[k]] = c.placed[k];
       const Lump l = lump(fragments, c.members, placed_all, c.rotation);
+      // The body keeps the points' momentum and angular momentum (about its own centroid).
       c.velocity = body->momentum / l.mass;
       const Vec3 L = body->angular_momentum + (body->centroid - l.centroid).cross(body->momentum);
       c.angular_velocity = l.inertia.inverse() * L;
+      const double body_energy =
+          0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
       out.momentum_after += l.mass * c.velocity;
-      out.energy_after += 0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
-      for (std::size_t i = 0; i < cur.size(); ++i) {
-        const Vec3 vr = c.velocity + c.angular_velocity.cross(cur[i] - l.centroid);
-        out.vibration += 0.5 * m[i] * (vel[i] - vr).squaredNorm();
+      out.energy_after += body_energy;
+      // The points' kinetic energy splits exactly into their own rigid motion and the rest (vibration).
+      double kinetic = 0;
+      for (std::size_t i = 0; i < cur.size(); ++i) kinetic += 0.5 * m[i] * vel[i].squaredNorm();
+      // (Least squares: a single point or a line of points has a singular inertia, and no spin about it.)
+      const Vec3 w_points = body->inertia.completeOrthogonalDecomposition().solve(body->angular_momentum);
+      const double points_rigid =
+          0.5 * body->momentum.squaredNorm() / body->mass + 0.5 * w_points.dot(body->inertia * w_points);
+      out.vibration += kinetic - points_rigid;
+      out.rotation_dropped += points_rigid - body_energy;
+      // A piece pressed into the ground by the PD penalty starts the rigid phase on it, not in it.
+      if (o.ground) {
+        double low = HUGE_VAL;
+        for (std::size_t j = 0; j < c.members.size(); ++j)
+          for (const Vec3& p : fragments[c.members[j]].mesh->vertices)
+            low = std::min(low, u.dot(c.rotation * (p - fragments[c.members[j]].centroid) + c.placed[j]));
+        const double depth = o.ground->height - low;
+        if (depth > 0) {
+          for (Vec3& p : c.placed) p += depth * u;
+          r.ground_lift = std::max(r.ground_lift, depth);
+        }
       }
     }
     for (const DynamicSphere& b : solver.spheres()) {
@@ -418,9 +477,11 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       out.energy_after += 0.5 * b.mass * b.velocity.squaredNorm();
       balls_after.push_back(b);
     }
-    out.momentum_error = (out.momentum_before - out.momentum_after).norm() / std::max(out.momentum_before.norm(), 1e-300);
-    out.energy_error = std::abs(out.energy_before - out.energy_after - out.vibration - out.stored) /
-                       std::max(out.energy_before, 1e-300);
+    out.momentum_error =
+        (out.momentum_before - out.momentum_after).norm() / std::max(out.momentum_before.norm(), 1e-300);
+    out.energy_error =
+        std::abs(out.energy_before - out.energy_after - out.vibration - out.stored - out.rotation_dropped) /
+        std::max(out.energy_before, 1e-300);
     r.switches.push_back(out);
   }
   for (const Cluster& c : clusters)
@@ -481,8 +542,9 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
         spec.hulls.push_back(std::move(hull));
       }
       auto added = world.addBody(spec);
-      if (!added) return Status(added.status().code(), "fragment " + std::to_string(c.members.front()) + ": " +
-                                                           added.status().message());
+      if (!added)
+        return Status(added.status().code(),
+                      "fragment " + std::to_string(c.members.front()) + ": " + added.status().message());
       body_centroid[k] = l.centroid;
     }
     for (const DynamicSphere& b : balls_after)

@@ -32,7 +32,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   if (!points.contact_radius.empty() && points.contact_radius.size() != n)
     return {ErrorCode::InvalidArgument, "contact radii do not match the points"};
   for (double r : points.contact_radius)
-    if (!(r >= 0) || !std::isfinite(r)) return {ErrorCode::InvalidArgument, "a contact radius is negative or not finite"};
+    if (!(r >= 0) || !std::isfinite(r))
+      return {ErrorCode::InvalidArgument, "a contact radius is negative or not finite"};
   if (!(pmb.micromodulus > 0) || !(pmb.critical_stretch > 0) || !(density > 0) || !std::isfinite(pmb.micromodulus))
     return {ErrorCode::InvalidArgument, "micromodulus, critical stretch and density must be positive"};
   if (!(options.safety > 0 && options.safety <= 1) || !(options.max_move_fraction > 0))
@@ -205,7 +206,8 @@ void PdSolver::computeForces(bool break_bonds) {
       const Vec3& nrm = options_.ground->normal;
       const double depth = options_.ground->offset + lift_[i] - nrm.dot(x_[i]);
       const double vn = nrm.dot(v_[i]);
-      if (depth > 0) fe -= (2 * options_.ground->damping_ratio * std::sqrt(kg * points_.volume[i] * mass_[i]) * vn) * nrm;
+      if (depth > 0)
+        fe -= (2 * options_.ground->damping_ratio * std::sqrt(kg * points_.volume[i] * mass_[i]) * vn) * nrm;
     }
     for (const Indenter& ind : options_.indenters) {
       const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
@@ -428,7 +430,8 @@ double PdSolver::sphereEnergy() const {
   for (const DynamicSphere& sp : spheres_)
     for (std::size_t i = 0; i < x_.size(); ++i) {
       const double r = (x_[i] - sp.center).norm();
-      if (r < sp.radius + lift_[i]) total += sp.stiffness * std::pow(sp.radius + lift_[i] - r, 3) / 3.0 * points_.volume[i];
+      if (r < sp.radius + lift_[i])
+        total += sp.stiffness * std::pow(sp.radius + lift_[i] - r, 3) / 3.0 * points_.volume[i];
     }
   return total;
 }

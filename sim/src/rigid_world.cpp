@@ -51,8 +51,7 @@ struct RigidWorld::Impl {
   }
 
   btRigidBody* add(btCollisionShape* shape, double mass, const Eigen::Matrix3d& principal, const Vec3& moments,
-                   const Vec3& centre, const Vec3& v, const Vec3& w, double friction, double restitution,
-                   double size) {
+                   const Vec3& centre, const Vec3& v, const Vec3& w, double friction, double restitution, double size) {
     btTransform start;
     start.setBasis(bt(principal));
     start.setOrigin(bt(centre));
@@ -85,8 +84,7 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
   if (!(options.step > 0) || !std::isfinite(options.step))
     return {ErrorCode::InvalidArgument, "the rigid step must be positive"};
   if (!options.gravity.allFinite()) return {ErrorCode::InvalidArgument, "gravity is not finite"};
-  if (options.ground &&
-      (std::abs(options.ground->normal.norm() - 1) > 1e-9 || !std::isfinite(options.ground->offset)))
+  if (options.ground && (std::abs(options.ground->normal.norm() - 1) > 1e-9 || !std::isfinite(options.ground->offset)))
     return {ErrorCode::InvalidArgument, "the ground normal must be a unit vector"};
   RigidWorld w;
   w.impl_ = std::make_unique<Impl>();

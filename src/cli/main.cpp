@@ -256,13 +256,13 @@ private:
 
 // `cleave run SCENE` and `cleave demo` (the built-in scene).
 int runSceneCommand(const std::string& scene_path, bool builtin, const std::string& out_dir, bool quiet, bool json) {
-  auto scene = builtin ? cleave::parseScene(cleave::defaultSceneJson(), "built-in scene")
-                       : cleave::loadScene(scene_path);
+  auto scene =
+      builtin ? cleave::parseScene(cleave::defaultSceneJson(), "built-in scene") : cleave::loadScene(scene_path);
   if (!scene) {
     const auto code = scene.status().code();
     return fail(scene.status().message(),
                 code == cleave::ErrorCode::InvalidArgument || code == cleave::ErrorCode::ParseError ? kExitUsage
-                                                                                                  : kExitBadInput);
+                                                                                                    : kExitBadInput);
   }
   ProgressBar bar(!quiet && !json);
   cleave::SceneRunOptions options;
@@ -295,7 +295,8 @@ int runSceneCommand(const std::string& scene_path, bool builtin, const std::stri
     for (const auto& sw : result->event->switches)
       std::printf("%s at %.4f s: momentum error %.2e, energy error %.2e (vibration %.3g J, stored %.3g J dropped)\n",
                   sw.name.c_str(), sw.time, sw.momentum_error, sw.energy_error, sw.vibration, sw.stored);
-  if (!out_dir.empty()) std::printf("wrote %zu files in %s (report.json last)\n", result->files.size(), out_dir.c_str());
+  if (!out_dir.empty())
+    std::printf("wrote %zu files in %s (report.json last)\n", result->files.size(), out_dir.c_str());
   return 0;
 }
 

@@ -68,14 +68,17 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   Scene s;
   s.file = name;
   if (j.contains("description")) {
-    if (!j["description"].is_string()) r.fail("/description", "must be a string");
-    else s.description = j["description"].get<std::string>();
+    if (!j["description"].is_string())
+      r.fail("/description", "must be a string");
+    else
+      s.description = j["description"].get<std::string>();
   }
   // Object.
   if (!j.contains("object")) r.fail("/object", "missing");
   if (r.failed()) return bad();
   const json& jo = j["object"];
-  r.allow(jo, "/object", {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position"});
+  r.allow(jo, "/object",
+          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position"});
   if (r.failed()) return bad();
   if (jo.contains("mesh") == jo.contains("primitive")) r.fail("/object", "needs exactly one of mesh and primitive");
   if (r.failed()) return bad();
@@ -118,7 +121,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     s.material.stretch_spread = r.number(jm, "/material", "spread", s.material.stretch_spread);
     s.material.compression_alpha = r.number(jm, "/material", "alpha", s.material.compression_alpha);
     if (r.failed()) return bad();
-    if (auto v = sim::validate(s.material); !v) return {ErrorCode::InvalidArgument, file + ": /material: " + v.message()};
+    if (auto v = sim::validate(s.material); !v)
+      return {ErrorCode::InvalidArgument, file + ": /material: " + v.message()};
   }
   // Ground and impactors.
   if (j.contains("ground") && !j["ground"].is_null()) {
@@ -160,7 +164,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   r.allow(js, "/seeding", {"count", "seed", "sigma", "uniform", "max"});
   if (js.contains("count")) {
     const double c = r.number(js, "/seeding", "count");
-    if (!r.failed() && !wholeNumber(c, 1, kMaxPieces)) r.fail("/seeding/count", "must be a whole number from 1 to 100000");
+    if (!r.failed() && !wholeNumber(c, 1, kMaxPieces))
+      r.fail("/seeding/count", "must be a whole number from 1 to 100000");
     s.pieces = std::size_t(c);
   }
   const double seed = r.number(js, "/seeding", "seed", 1.0);
@@ -178,7 +183,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.pd = mode != "none";
   s.spacing = jp.contains("spacing") ? r.positive(jp, "/pd", "spacing") : 0.0;
   const double pts = r.number(jp, "/pd", "points", 20000.0);
-  if (!r.failed() && !wholeNumber(pts, 100, kMaxPoints)) r.fail("/pd/points", "must be a whole number from 100 to 5000000");
+  if (!r.failed() && !wholeNumber(pts, 100, kMaxPoints))
+    r.fail("/pd/points", "must be a whole number from 100 to 5000000");
   s.points = std::size_t(pts);
   if (r.failed()) return bad();
 
@@ -187,11 +193,11 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.frame_rate = r.positive(j, "", "frame_rate", 60.0);
   if (!r.failed() && s.frame_rate > 1000) r.fail("/frame_rate", "must be at most 1000");
   if (!r.failed() && s.duration * s.frame_rate > kMaxFrames)
-    r.fail("/duration", "needs " + std::to_string(std::llround(s.duration * s.frame_rate)) +
-                            " frames, over the budget of 100000");
+    r.fail("/duration",
+           "needs " + std::to_string(std::llround(s.duration * s.frame_rate)) + " frames, over the budget of 100000");
   if (!r.failed() && s.duration * 240 > kMaxRigidSteps)
-    r.fail("/duration", "needs " + std::to_string(std::llround(s.duration * 240)) +
-                            " rigid steps, over the budget of 2000000");
+    r.fail("/duration",
+           "needs " + std::to_string(std::llround(s.duration * 240)) + " rigid steps, over the budget of 2000000");
   if (r.failed()) return bad();
 
   // Outputs.
@@ -199,7 +205,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   r.allow(ju, "/outputs", {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion"});
   if (ju.contains("fragments")) {
     const json& f = ju["fragments"];
-    if (f.is_boolean() && !f.get<bool>()) s.fragment_format.reset();
+    if (f.is_boolean() && !f.get<bool>())
+      s.fragment_format.reset();
     else {
       const std::string fmt = r.text(ju, "/outputs", "fragments", {"obj", "ply", "stl", "glb"});
       s.fragment_format = fmt == "ply"   ? mesh::MeshFormat::Ply
@@ -212,7 +219,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.frames = r.flag(ju, "/outputs", "frames", false);
   s.motion = r.flag(ju, "/outputs", "motion", true);
   const double width = r.number(ju, "/outputs", "frame_width", 640.0);
-  if (!r.failed() && !wholeNumber(width, 16, 8192)) r.fail("/outputs/frame_width", "must be a whole number from 16 to 8192");
+  if (!r.failed() && !wholeNumber(width, 16, 8192))
+    r.fail("/outputs/frame_width", "must be a whole number from 16 to 8192");
   s.frame_width = int(width);
   const double every = r.number(ju, "/outputs", "frame_every", 1.0);
   if (!r.failed() && !wholeNumber(every, 1, 1e5)) r.fail("/outputs/frame_every", "must be a whole number >= 1");
@@ -333,11 +341,11 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   auto contact = sim::firstContact(object, eo);
   if (!contact) return named(contact.status());
   {
-    std::string note = contact->time < 0 ? "nothing is hit: uniform seeds"
-                                         : std::string(contact->impactor < 0 ? "the ground" : "impactor " +
-                                                                                              std::to_string(contact->impactor)) +
-                                               " at " + std::to_string(contact->time) + " s, " +
-                                               std::to_string(contact->speed) + " m/s";
+    std::string note =
+        contact->time < 0
+            ? "nothing is hit: uniform seeds"
+            : std::string(contact->impactor < 0 ? "the ground" : "impactor " + std::to_string(contact->impactor)) +
+                  " at " + std::to_string(contact->time) + " s, " + std::to_string(contact->speed) + " m/s";
     record({"impact", true, since(t), 0, "exact (closed form and swept sphere)", note});
   }
 
@@ -402,10 +410,11 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       skipped("network", "pd mode none: the object stays whole");
     }
     progress("simulate", 0);
-    auto ev = sim::simulateEvent(frags, shattered->object, eo,
-                                 [&](const char* phase, double f) { progress(phase, f); });
+    auto ev =
+        sim::simulateEvent(frags, shattered->object, eo, [&](const char* phase, double f) { progress(phase, f); });
     if (!ev) return named(ev.status());
-    for (const sim::PhaseRecord& ph : ev->phases) record({ph.name, ph.ran, ph.seconds, ph.error, ph.error_kind, ph.summary});
+    for (const sim::PhaseRecord& ph : ev->phases)
+      record({ph.name, ph.ran, ph.seconds, ph.error, ph.error_kind, ph.summary});
     for (const std::string& nt : ev->notes) out.warnings.push_back(file + ": " + nt);
     out.event = std::move(ev).value();
   } else {
@@ -484,8 +493,8 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       progress("render", double(k + 1) / double(frames.size()));
     }
     record({"render", true, since(t), -1, "",
-            std::to_string(pngs.size()) + " frames of " + std::to_string(opt.width) + "x" +
-                std::to_string(opt.height) + " through OSMesa"});
+            std::to_string(pngs.size()) + " frames of " + std::to_string(opt.width) + "x" + std::to_string(opt.height) +
+                " through OSMesa"});
   } else {
     skipped("render", s.frames ? "no motion" : "no frames asked for: no GL context opened");
   }
@@ -508,7 +517,8 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       for (std::size_t f = 0; f < n; ++f) {
         mesh::TriangleMesh m = sr.fragments[f].fragment.mesh;
         const mesh::Vec3 c = sr.fragments[f].mass.centroid;
-        for (mesh::Vec3& v : m.vertices) v = out.fragments[f].final_rotation * (v - c) + out.fragments[f].final_position;
+        for (mesh::Vec3& v : m.vertices)
+          v = out.fragments[f].final_rotation * (v - c) + out.fragments[f].final_position;
         char name[64];
         std::snprintf(name, sizeof name, "fragment_%04zu%s", f, ext);
         if (auto st = mesh::saveMesh(m, dir / name, *s.fragment_format); !st) return st;
@@ -560,7 +570,11 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                       {"error", st.error >= 0 ? json(st.error) : json(nullptr)},
                       {"error_kind", st.error_kind},
                       {"note", st.summary}});
-  stages.push_back({{"name", "report"}, {"ran", true}, {"seconds", 0.0}, {"error", nullptr}, {"error_kind", ""},
+  stages.push_back({{"name", "report"},
+                    {"ran", true},
+                    {"seconds", 0.0},
+                    {"error", nullptr},
+                    {"error_kind", ""},
                     {"note", ro.out_dir.empty() ? "in memory" : "report.json"}});
   json fragments = json::array();
   for (const SceneFragment& f : out.fragments) {
@@ -598,6 +612,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                     {"energy_after", x.energy_after},
                     {"vibration", x.vibration},
                     {"stored", x.stored},
+                    {"rotation_dropped", x.rotation_dropped},
                     {"momentum_error", number(x.momentum_error)},
                     {"energy_error", number(x.energy_error)}});
     report["event"] = {{"contact_time", e.contact_time},
@@ -609,6 +624,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                        {"pd_time_step", e.pd_time_step},
                        {"wave_crossing", e.wave_crossing},
                        {"pd_energy_error", e.pd_energy_error},
+                       {"ground_lift", e.ground_lift},
                        {"switches", sw},
                        {"at_rest", e.at_rest},
                        {"rest_time", e.rest_time}};

@@ -113,7 +113,6 @@ constexpr double kPdMemoryBudget = 4.0 * (1ull << 30);
 // 36 B) and the solver's per-point state (positions, velocities, forces, masses, s0, ...: ~200 B).
 constexpr double kBytesPerPointAlone = 240;
 
-
 // "cgal:NAME" is NAME in the CGAL corpus (libcgal-demo; CLEAVE_CGAL_MESHES overrides where it is),
 // "assimp:PATH" is PATH in assimp's test models (assimp-testmodels; CLEAVE_ASSIMP_MODELS overrides);
 // a relative path is relative to the scene's folder.

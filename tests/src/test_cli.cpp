@@ -130,36 +130,46 @@ TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {
   EXPECT_FALSE(fs::exists(dir / "cube.xyz"));
 }
 
-TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
+TEST(Cli, DemoRunsTheDefaultSceneWithEveryOutput) {
   const fs::path dir = test::scratch("cli_demo");
   const CliRun r = cleaveCli("demo --out " + quoted(dir / "out"), dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("peridynamics"), std::string::npos) << r.out;
   const auto report = nlohmann::json::parse(test::readText(dir / "out" / "report.json"));
-  ASSERT_EQ(report.size(), 3u);
-  for (const auto& entry : report) {
-    EXPECT_TRUE(entry.contains("stages"));
-    EXPECT_GT(entry["repaired"]["volume"].get<double>(), 0) << entry["file"];
-  }
-  auto glb = mesh::loadMesh(dir / "out" / "bunny00-repaired.glb");
-  ASSERT_TRUE(glb.isOk()) << glb.status().message();
-  EXPECT_EQ(glb->mesh.triangleCount(), 75408u);
-  // The rendered frame reads back at 1280x720 and is not one flat colour.
-  auto png = readPng(dir / "out" / "bunny-fragments.png");
+  ASSERT_GT(report["fragments"].size(), 10u);
+  for (const auto& s : report["stages"]) EXPECT_TRUE(s["ran"].get<bool>()) << s["name"];
+  EXPECT_GT(report["seconds_per_frame"].get<double>(), 0);
+  // A frame of the sequence reads back at 640x360 and is not one flat colour.
+  auto png = readPng(dir / "out" / "frames" / "frame_00120.png");
   ASSERT_TRUE(png.isOk()) << png.status().message();
-  EXPECT_EQ(png->width, 1280);
-  EXPECT_EQ(png->height, 720);
+  EXPECT_EQ(png->width, 640);
+  EXPECT_EQ(png->height, 360);
   const auto [lo, hi] = std::minmax_element(png->rgb.begin(), png->rgb.end());
   EXPECT_GT(int(*hi) - int(*lo), 100);
-  // And one glTF of all fragments, which reads back with as many triangles as the report counts.
-  const auto shatter = nlohmann::json::parse(test::readText(dir / "out" / "shatter.json"));
+  // The animated glTF of all fragments reads back with as many triangles as the fragment files.
   std::size_t triangles = 0;
-  for (const auto& f : shatter["fragments"]) triangles += f["triangles"].get<std::size_t>();
-  auto scene = mesh::loadMesh(dir / "out" / "bunny-fragments-scene.glb");
+  for (std::size_t f = 0; f < report["fragments"].size(); ++f) {
+    char name[64];
+    std::snprintf(name, sizeof name, "fragment_%04zu.obj", f);
+    auto m = mesh::loadMesh(dir / "out" / "fragments" / name);
+    ASSERT_TRUE(m.isOk()) << m.status().message();
+    triangles += m->mesh.triangleCount();
+  }
+  auto scene = mesh::loadMesh(dir / "out" / "event.glb");
   ASSERT_TRUE(scene.isOk()) << scene.status().message();
   EXPECT_EQ(scene->mesh.triangleCount(), triangles);
+  // A bad scene: exit code 2, one line naming the JSON path, nothing written.
+  {
+    std::ofstream(dir / "bad.json")
+        << R"({"object": {"primitive": "box"}, "impactors": [{"radius": -1, "mass": 1, "position": [1, 0, 0]}]})";
+    const CliRun bad = cleaveCli("run " + quoted(dir / "bad.json") + " --out " + quoted(dir / "bad-out"), dir);
+    EXPECT_EQ(bad.exit_code, 2);
+    EXPECT_NE(bad.err.find("/impactors/0/radius: must be positive"), std::string::npos) << bad.err;
+    EXPECT_FALSE(fs::exists(dir / "bad-out"));
+  }
   // cleave render draws that file again, at another size; a missing file is named.
-  const CliRun again = cleaveCli("render " + quoted(dir / "out" / "bunny-fragments-scene.glb") + " --out " +
-                                     quoted(dir / "again.png") + " --up y --size 320 --explode 0.3",
+  const CliRun again = cleaveCli("render " + quoted(dir / "out" / "event.glb") + " --out " + quoted(dir / "again.png") +
+                                     " --up z --size 320 --explode 0.3",
                                  dir);
   ASSERT_EQ(again.exit_code, 0) << again.err;
   auto small = readPng(dir / "again.png");
@@ -170,7 +180,7 @@ TEST(Cli, DemoWritesRepairedMeshesAndAReport) {
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.err.find("none.glb"), std::string::npos) << missing.err;
   // A truncated file (the first half of the scene) is refused by name, and no image is written.
-  const std::string whole = test::readText(dir / "out" / "bunny-fragments-scene.glb");
+  const std::string whole = test::readText(dir / "out" / "event.glb");
   test::writeText(dir / "half.glb", whole.substr(0, whole.size() / 2));
   const CliRun half = cleaveCli("render " + quoted(dir / "half.glb") + " --out " + quoted(dir / "x.png"), dir);
   EXPECT_EQ(half.exit_code, 1);

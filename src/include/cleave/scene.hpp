@@ -27,12 +27,12 @@ struct Scene {
   std::filesystem::path file; ///< where it was read from (names it in messages)
   std::string description;
   // The object.
-  std::filesystem::path mesh;                    ///< empty with a primitive
-  std::string primitive;                         ///< "box", "sphere", "cylinder" (empty with a mesh)
-  mesh::Vec3 box_size = mesh::Vec3::Constant(1); ///< m, box
-  double radius = 0.5, height = 1;               ///< m, sphere and cylinder (axis z)
-  double size = 0;                               ///< m: scale the mesh so its largest extent is this (0: `scale`)
-  double scale = 1;                              ///< mesh units to metres
+  std::filesystem::path mesh;                       ///< empty with a primitive
+  std::string primitive;                            ///< "box", "sphere", "cylinder" (empty with a mesh)
+  mesh::Vec3 box_size = mesh::Vec3::Constant(1);    ///< m, box
+  double radius = 0.5, height = 1;                  ///< m, sphere and cylinder (axis z)
+  double size = 0;                                  ///< m: scale the mesh so its largest extent is this (0: `scale`)
+  double scale = 1;                                 ///< mesh units to metres
   mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
   mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
   std::optional<double> drop_height;                ///< m: the lowest point this far above the ground
@@ -49,18 +49,18 @@ struct Scene {
   std::size_t max_pieces = 10000;
   // PD resolution.
   sim::PdMode mode = sim::PdMode::PerFragment;
-  bool pd = true;     ///< false: the object stays whole (rigid only)
-  double spacing = 0; ///< m, volumetric mode (0: from `points`)
+  bool pd = true;             ///< false: the object stays whole (rigid only)
+  double spacing = 0;         ///< m, volumetric mode (0: from `points`)
   std::size_t points = 20000; ///< volumetric mode without a spacing: about this many points
   // Time.
   double duration = 3, frame_rate = 60;
   // Outputs.
-  bool motion = true;                                    ///< simulate at all (false: shatter only)
+  bool motion = true;                                                      ///< simulate at all (false: shatter only)
   std::optional<mesh::MeshFormat> fragment_format = mesh::MeshFormat::Obj; ///< empty: no fragment files
-  bool gltf = true;                                      ///< DIR/event.glb, animated
-  bool frames = false;                                   ///< DIR/frames/frame_NNNN.png
-  int frame_width = 640;                                 ///< pixels (height 9/16 of it)
-  int frame_every = 1;                                   ///< render every n-th frame
+  bool gltf = true;                                                        ///< DIR/event.glb, animated
+  bool frames = false;                                                     ///< DIR/frames/frame_NNNN.png
+  int frame_width = 640;                                                   ///< pixels (height 9/16 of it)
+  int frame_every = 1;                                                     ///< render every n-th frame
 };
 
 /// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
@@ -77,12 +77,12 @@ std::string defaultSceneJson();
 
 struct SceneFragment {
   std::size_t id = 0;
-  std::uint32_t piece = 0; ///< the cluster it ended in (the smallest fragment id of it)
-  double volume = 0;       ///< m³
-  double mass = 0;         ///< kg
-  mesh::Vec3 final_position = mesh::Vec3::Zero();                          ///< centroid, m
-  Eigen::Quaterniond final_rotation = Eigen::Quaterniond::Identity();      ///< since time 0
-  double final_speed = 0;                                                  ///< m/s
+  std::uint32_t piece = 0;                        ///< the cluster it ended in (the smallest fragment id of it)
+  double volume = 0;                              ///< m³
+  double mass = 0;                                ///< kg
+  mesh::Vec3 final_position = mesh::Vec3::Zero(); ///< centroid, m
+  Eigen::Quaterniond final_rotation = Eigen::Quaterniond::Identity(); ///< since time 0
+  double final_speed = 0;                                             ///< m/s
   double lowest_point = 0; ///< m, its lowest vertex above the ground plane (above z = 0 without one)
 };
 

@@ -17,11 +17,11 @@
 namespace cleave {
 
 struct ShatterRequest {
-  std::filesystem::path mesh;             ///< input mesh file (with `object`: only its name, for messages)
+  std::filesystem::path mesh;               ///< input mesh file (with `object`: only its name, for messages)
   std::optional<mesh::TriangleMesh> object; ///< a mesh already in memory (placed, in m): no load stage
-  std::size_t pieces = 0;                 ///< explicit seed count; 0: from the impact speed (Grady), else 100
-  std::optional<mesh::Vec3> impact_point; ///< given impact point (with impact_speed)
-  double impact_speed = 0;                ///< m/s, with impact_point
+  std::size_t pieces = 0;                   ///< explicit seed count; 0: from the impact speed (Grady), else 100
+  std::optional<mesh::Vec3> impact_point;   ///< given impact point (with impact_speed)
+  double impact_speed = 0;                  ///< m/s, with impact_point
   struct Impactor {
     mesh::Vec3 center = mesh::Vec3::Zero();
     double radius = 0;
@@ -45,13 +45,13 @@ struct ShatterRequest {
 
 struct ShatterJobResult {
   volume::ShatterResult shatter;
-  std::vector<std::filesystem::path> files; ///< one per fragment, in fragment order
-  std::string report_json;                  ///< the report (see README: `cleave shatter`)
-  std::vector<std::string> warnings;        ///< reader notes and anything the run chose for the user
-  std::vector<StageRecord> stages;          ///< load, repair, levelset, seeds, voronoi, bsp, clip, validate, write
-  mesh::TriangleMesh object;                ///< the repaired object that was fractured
+  std::vector<std::filesystem::path> files;      ///< one per fragment, in fragment order
+  std::string report_json;                       ///< the report (see README: `cleave shatter`)
+  std::vector<std::string> warnings;             ///< reader notes and anything the run chose for the user
+  std::vector<StageRecord> stages;               ///< load, repair, levelset, seeds, voronoi, bsp, clip, validate, write
+  mesh::TriangleMesh object;                     ///< the repaired object that was fractured
   std::shared_ptr<const volume::LevelSet> solid; ///< its level set (inside tests for sampling)
-  std::size_t pieces = 0;                   ///< seeds asked for (given, or from the impact speed)
+  std::size_t pieces = 0;                        ///< seeds asked for (given, or from the impact speed)
 };
 
 /// Runs the request. Failures name the input file and the problem in one line; files are written

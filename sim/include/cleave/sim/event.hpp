@@ -71,11 +71,11 @@ struct EventOptions {
   /// volumes are rescaled per fragment so that each fragment's points weigh what its mesh weighs; a
   /// fragment that holds no point gets one at its centroid.
   MaterialPoints points;
-  std::uint64_t seed = 1;      ///< for the bonds' strength draws
-  double duration = 3;         ///< s
-  double frame_rate = 60;      ///< frames per second
-  double safety = 0.7;         ///< of the stable PD step
-  double quiet_crossings = 3;  ///< PD end: wave crossings without a broken bond
+  std::uint64_t seed = 1;     ///< for the bonds' strength draws
+  double duration = 3;        ///< s
+  double frame_rate = 60;     ///< frames per second
+  double safety = 0.7;        ///< of the stable PD step
+  double quiet_crossings = 3; ///< PD end: wave crossings without a broken bond
   double quiet_energy_fraction = 0.05;
   double max_pd_crossings = 400; ///< PD end at the latest
   /// The ground's PD penalty stiffness relative to the object's own contact stiffness (15 c h³/δ per
@@ -99,15 +99,17 @@ struct PhaseRecord {
   std::string summary;
 };
 
-/// Momentum and energy on both sides of a phase switch. energy_error =
-/// |E_before − E_after − E_vibration − E_stored| / E_before, where E_vibration is the points' kinetic
-/// energy that the rigid motion does not carry and E_stored the elastic and contact energy the rigid
-/// bodies drop; momentum_error = |P_before − P_after| / |P_before|.
+/// Momentum and energy on both sides of a phase switch, every joule in a named bucket:
+/// energy_error = |E_before − E_after − E_vibration − E_stored − E_rotation| / E_before, where
+/// E_vibration is the points' kinetic energy beyond their own rigid motion, E_stored the elastic and
+/// contact energy the rigid bodies drop, and E_rotation the spin energy lost because a body's inertia
+/// (from its fragments' meshes) exceeds its points' (one point per fragment has no inertia of its own)
+/// while the angular momentum is kept; momentum_error = |P_before − P_after| / |P_before|.
 struct PhaseSwitch {
   std::string name; ///< "flight to peridynamics", "peridynamics to rigid"
   double time = 0;  ///< s
   Vec3 momentum_before = Vec3::Zero(), momentum_after = Vec3::Zero();
-  double energy_before = 0, energy_after = 0, vibration = 0, stored = 0;
+  double energy_before = 0, energy_after = 0, vibration = 0, stored = 0, rotation_dropped = 0;
   double momentum_error = 0, energy_error = 0;
 };
 
@@ -115,21 +117,22 @@ struct EventResult {
   std::vector<std::vector<Pose>> frames;         ///< [frame][fragment], frame k at k / frame_rate
   std::vector<std::vector<Vec3>> impactor_paths; ///< [frame][impactor] centre
   std::vector<Pose> final_pose;
-  std::vector<Vec3> final_velocity;      ///< of each fragment's centroid, m/s
-  std::vector<std::uint32_t> piece;      ///< per fragment: its cluster (the smallest fragment id in it)
-  std::size_t pieces = 1;                ///< clusters at the end
-  std::vector<PhaseRecord> phases;       ///< flight, peridynamics, rigid (in that order)
-  std::vector<PhaseSwitch> switches;     ///< the switches that happened
-  double contact_time = -1;              ///< s, first contact; negative when nothing was hit
-  Vec3 contact_point = Vec3::Zero();     ///< m
-  double contact_speed = 0;              ///< closing speed, m/s
+  std::vector<Vec3> final_velocity;  ///< of each fragment's centroid, m/s
+  std::vector<std::uint32_t> piece;  ///< per fragment: its cluster (the smallest fragment id in it)
+  std::size_t pieces = 1;            ///< clusters at the end
+  std::vector<PhaseRecord> phases;   ///< flight, peridynamics, rigid (in that order)
+  std::vector<PhaseSwitch> switches; ///< the switches that happened
+  double contact_time = -1;          ///< s, first contact; negative when nothing was hit
+  Vec3 contact_point = Vec3::Zero(); ///< m
+  double contact_speed = 0;          ///< closing speed, m/s
   std::size_t points = 0, bonds = 0, broken_bonds = 0;
-  double pd_time_step = 0;               ///< s
-  double wave_crossing = 0;              ///< s: the object's size / its P-wave speed
-  double pd_energy_error = 0;            ///< worst energy balance error during the PD phase
-  bool at_rest = false;                  ///< every body below rest_speed at the end
-  double rest_time = -1;                 ///< s, from when every body stayed at rest; negative if never
-  std::vector<std::string> notes;        ///< what the event chose and found, one line each
+  double pd_time_step = 0;        ///< s
+  double wave_crossing = 0;       ///< s: the object's size / its P-wave speed
+  double pd_energy_error = 0;     ///< worst energy balance error during the PD phase
+  double ground_lift = 0;         ///< m: the most a piece was lifted out of the ground at the switch
+  bool at_rest = false;           ///< every body below rest_speed at the end
+  double rest_time = -1;          ///< s, from when every body stayed at rest; negative if never
+  std::vector<std::string> notes; ///< what the event chose and found, one line each
 };
 
 /// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground

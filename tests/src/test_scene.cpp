@@ -1,0 +1,291 @@
+// The fracture event end to end: scene validation by JSON path, the stage list, the phases and their
+// momentum and energy accounts, physical sense of drops, determinism, and the files read back.
+#include "test_support.hpp"
+
+#include <cleave/mesh/io.hpp>
+#include <cleave/render.hpp>
+#include <cleave/scene.hpp>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
+
+#include <algorithm>
+#include <fstream>
+
+namespace fs = std::filesystem;
+using namespace cleave;
+
+namespace {
+
+// A 20 cm glass box, tilted so that a corner lands first, dropped from `height` metres.
+nlohmann::json boxDrop(double height) {
+  return {{"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}, {"rotation", {20, 10, 0}}}},
+          {"ground", {{"restitution", 0.15}, {"friction", 0.6}}},
+          {"drop_height", height},
+          {"duration", 3},
+          {"outputs", {{"fragments", false}, {"gltf", false}}}};
+}
+
+Result<Scene> parse(const nlohmann::json& j) { return parseScene(j.dump(), test::scratch("scene_parse") / "s.json"); }
+
+SceneResult run(const nlohmann::json& j, const fs::path& out = {}) {
+  auto scene = parse(j);
+  EXPECT_TRUE(scene.isOk()) << scene.status().message();
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(scene.value(), o);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  return std::move(r).value();
+}
+
+const StageRecord* stage(const SceneResult& r, const std::string& name) {
+  for (const StageRecord& s : r.stages)
+    if (s.name == name) return &s;
+  return nullptr;
+}
+
+} // namespace
+
+TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
+  struct Case {
+    const char* what;
+    std::function<void(nlohmann::json&)> edit;
+    const char* path;
+  };
+  const Case cases[] = {
+      {"unknown key", [](nlohmann::json& j) { j["object"]["colour"] = "red"; }, "/object/colour: unknown key"},
+      {"unknown top key", [](nlohmann::json& j) { j["speed"] = 3; }, "/speed: unknown key"},
+      {"wrong type", [](nlohmann::json& j) { j["duration"] = "3"; }, "/duration: must be a number"},
+      {"negative density", [](nlohmann::json& j) { j["material"]["density"] = -2500; }, "/material/density"},
+      {"negative radius",
+       [](nlohmann::json& j) {
+         j["impactors"] = {{{"radius", -0.05}, {"mass", 1}, {"position", {1, 0, 0.3}}, {"velocity", {-10, 0, 0}}}};
+       },
+       "/impactors/0/radius: must be positive"},
+      {"missing mesh",
+       [](nlohmann::json& j) {
+         j["object"] = {{"mesh", "no-such-mesh.off"}};
+       },
+       "/object/mesh: no such file"},
+      {"frame budget", [](nlohmann::json& j) { j["duration"] = 1e4; }, "/duration: needs 600000 frames"},
+      {"step budget",
+       [](nlohmann::json& j) {
+         j["duration"] = 1e4;
+         j["frame_rate"] = 1;
+       },
+       "/duration: needs 2400000 rigid steps"},
+      {"restitution range", [](nlohmann::json& j) { j["ground"]["restitution"] = 1.5; }, "/ground/restitution"},
+      {"drop without ground", [](nlohmann::json& j) { j.erase("ground"); }, "/drop_height: needs a ground"},
+      {"bad mode",
+       [](nlohmann::json& j) {
+         j["pd"] = {{"mode", "fast"}};
+       },
+       "/pd/mode: unknown value 'fast'"},
+      {"bad vector",
+       [](nlohmann::json& j) {
+         j["velocity"] = {1, 2};
+       },
+       "/velocity: must be [x, y, z]"},
+  };
+  for (const Case& c : cases) {
+    nlohmann::json j = boxDrop(1);
+    c.edit(j);
+    auto s = parse(j);
+    ASSERT_FALSE(s.isOk()) << c.what;
+    EXPECT_EQ(s.status().code(), ErrorCode::InvalidArgument) << c.what;
+    EXPECT_NE(s.status().message().find(c.path), std::string::npos) << c.what << ": " << s.status().message();
+    EXPECT_EQ(s.status().message().find('\n'), std::string::npos) << c.what;
+    EXPECT_NE(s.status().message().find("s.json"), std::string::npos) << c.what;
+  }
+  EXPECT_EQ(parseScene("{ not json", "x.json").status().code(), ErrorCode::ParseError);
+  EXPECT_EQ(loadScene("/no/such/scene.json").status().code(), ErrorCode::NotFound);
+}
+
+TEST(Scene, AnImpactorInsideTheObjectIsRefusedAndNothingIsWritten) {
+  nlohmann::json j = boxDrop(1);
+  j["impactors"] = {{{"radius", 0.05}, {"mass", 1}, {"position", {0, 0, 1.1}}, {"velocity", {0, 0, -10}}}};
+  auto scene = parse(j);
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  const fs::path out = test::scratch("scene_inside") / "out";
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(*scene, o);
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().code(), ErrorCode::InvalidArgument);
+  EXPECT_NE(r.status().message().find("/impactors/0: inside or touching the object"), std::string::npos)
+      << r.status().message();
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(Scene, HigherDropsMakeMorePiecesAndEverySwitchIsAccountedFor) {
+  const SceneResult low = run(boxDrop(10)), high = run(boxDrop(20));
+  ASSERT_TRUE(low.event && high.event);
+  // Seeds follow the impact speed (Grady), and the PD decides which stay joined.
+  EXPECT_GT(high.fragments.size(), low.fragments.size());
+  EXPECT_GT(high.event->pieces, low.event->pieces);
+  for (const SceneResult* r : {&low, &high}) {
+    ASSERT_EQ(r->event->switches.size(), 2u);
+    for (const sim::PhaseSwitch& s : r->event->switches) {
+      EXPECT_LT(s.momentum_error, 0.01) << s.name;
+      EXPECT_LT(s.energy_error, 0.01) << s.name;
+      // The buckets are not empty labels: the energy after is most of what went in at the first
+      // switch, and the spin the fragments' own inertia cannot carry is a small share.
+      EXPECT_LE(s.rotation_dropped, 0.05 * s.energy_before) << s.name;
+    }
+    EXPECT_NEAR(r->event->switches[0].energy_after, r->event->switches[0].energy_before,
+                1e-9 * r->event->switches[0].energy_before);
+    EXPECT_LT(r->event->pd_energy_error, 0.01);
+    // The fall took sqrt(2 h / g).
+    EXPECT_NEAR(r->event->contact_time, std::sqrt(2 * (r == &low ? 10.0 : 20.0) / 9.81), 1e-9);
+  }
+}
+
+TEST(Scene, FragmentsAreSmallerNearTheImpactPoint) {
+  const SceneResult r = run(boxDrop(10));
+  ASSERT_TRUE(r.event);
+  // Distance of each fragment's rest centroid from the first contact, taken at time 0.
+  const double t = r.event->contact_time;
+  const mesh::Vec3 hit0 = r.event->contact_point - 0.5 * mesh::Vec3(0, 0, -9.81) * t * t;
+  std::vector<std::pair<double, double>> by_distance; // (distance, volume)
+  for (std::size_t f = 0; f < r.fragments.size(); ++f) {
+    const auto& frame0 = r.event->frames.front()[f];
+    by_distance.emplace_back((frame0.position - hit0).norm(), r.fragments[f].volume);
+  }
+  std::sort(by_distance.begin(), by_distance.end());
+  const std::size_t q = by_distance.size() / 4;
+  ASSERT_GT(q, 3u);
+  double near = 0, far = 0;
+  for (std::size_t i = 0; i < q; ++i)
+    near += by_distance[i].second, far += by_distance[by_distance.size() - 1 - i].second;
+  EXPECT_LT(near, 0.5 * far) << "nearest quarter " << near << " m3, farthest quarter " << far << " m3";
+}
+
+TEST(Scene, ALowDropComesToRestOnTheGroundWithoutSinking) {
+  const SceneResult r = run(boxDrop(1));
+  ASSERT_TRUE(r.event);
+  EXPECT_TRUE(r.event->at_rest);
+  EXPECT_GE(r.event->rest_time, 0);
+  EXPECT_LT(r.event->rest_time, 3.0);
+  for (const SceneFragment& f : r.fragments) {
+    EXPECT_LT(f.final_speed, 0.05) << f.id;
+    EXPECT_GT(f.lowest_point, -0.002) << f.id; // 1% of the box: Bullet's contact slop
+    EXPECT_LT(f.lowest_point, 0.2) << f.id;    // and on the ground, not hovering
+  }
+}
+
+TEST(Scene, ResultsAreBitIdenticalWhateverTheThreadCount) {
+  std::vector<SceneFragment> a, b;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    a = run(boxDrop(10)).fragments;
+  }
+  {
+    tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+    b = run(boxDrop(10)).fragments;
+  }
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].final_position, b[i].final_position) << i;
+    EXPECT_EQ(a[i].final_rotation.coeffs(), b[i].final_rotation.coeffs()) << i;
+    EXPECT_EQ(a[i].piece, b[i].piece) << i;
+  }
+}
+
+TEST(Scene, VolumetricModeRunsOnTwentyThousandPoints) {
+  nlohmann::json j = boxDrop(10);
+  j["pd"] = {{"mode", "volumetric"}, {"points", 20000}};
+  j["seeding"] = {{"count", 30}};
+  j["duration"] = 2;
+  const SceneResult r = run(j);
+  ASSERT_TRUE(r.event);
+  EXPECT_GE(r.event->points, 19000u);
+  EXPECT_GT(r.event->broken_bonds, 0u);
+  for (const sim::PhaseSwitch& s : r.event->switches) {
+    EXPECT_LT(s.momentum_error, 0.01) << s.name;
+    EXPECT_LT(s.energy_error, 0.01) << s.name;
+  }
+  // With many points per fragment the bodies' mesh inertia matches the points' closely.
+  EXPECT_LT(r.event->switches[1].rotation_dropped, 0.02 * r.event->switches[1].energy_before);
+}
+
+TEST(Scene, AShatterOnlySceneRunsNoNetworkNoSimulationAndNoRenderer) {
+  nlohmann::json j = boxDrop(1);
+  j["outputs"] = {{"fragments", "obj"}, {"gltf", false}, {"frames", false}, {"motion", false}};
+  const fs::path out = test::scratch("scene_shatter_only");
+  const SceneResult r = run(j, out);
+  EXPECT_FALSE(r.event);
+  for (const char* name : {"network", "flight", "peridynamics", "rigid", "render"}) {
+    const StageRecord* s = stage(r, name);
+    ASSERT_TRUE(s) << name;
+    EXPECT_FALSE(s->ran) << name;
+  }
+  ASSERT_TRUE(stage(r, "clip") && stage(r, "clip")->ran);
+  // The fragments read back and sum to the box's volume.
+  double volume = 0;
+  for (std::size_t f = 0; f < r.fragments.size(); ++f) {
+    char name[64];
+    std::snprintf(name, sizeof name, "fragment_%04zu.obj", f);
+    auto m = mesh::loadMesh(out / "fragments" / name);
+    ASSERT_TRUE(m.isOk()) << m.status().message();
+    volume += mesh::signedVolume(m->mesh);
+  }
+  EXPECT_NEAR(volume, 0.008, 1e-6 * 0.008); // OBJ keeps about 7 digits
+  const auto report = nlohmann::json::parse(test::readText(out / "report.json"));
+  EXPECT_EQ(report["fragments"].size(), r.fragments.size());
+}
+
+TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {
+  nlohmann::json j = boxDrop(2);
+  j["duration"] = 1;
+  j["outputs"] = {{"fragments", "ply"}, {"gltf", true}, {"frames", true}, {"frame_width", 96}, {"frame_every", 20}};
+  j["impactors"] = {{{"radius", 0.04}, {"mass", 0.5}, {"position", {0.6, 0, 2.1}}, {"velocity", {-12, 0, 0}}}};
+  const fs::path out = test::scratch("scene_files");
+  const SceneResult r = run(j, out);
+  ASSERT_TRUE(r.event);
+  EXPECT_EQ(r.event->frames.size(), 61u);
+  const auto report = nlohmann::json::parse(test::readText(out / "report.json"));
+  for (const char* key : {"stages", "fragments", "seconds_per_frame"}) EXPECT_TRUE(report.contains(key)) << key;
+  std::set<std::string> names;
+  for (const auto& s : report["stages"]) {
+    for (const char* key : {"name", "ran", "seconds", "error"}) EXPECT_TRUE(s.contains(key)) << key;
+    names.insert(s["name"].get<std::string>());
+  }
+  for (const char* n : {"load", "repair", "levelset", "impact", "seeds", "voronoi", "clip", "validate", "network",
+                        "flight", "peridynamics", "rigid", "render", "export", "report"})
+    EXPECT_TRUE(names.count(n)) << n;
+  for (const auto& f : report["fragments"]) {
+    for (const char* key : {"id", "volume", "mass", "final_position", "final_rotation", "final_speed", "lowest_point"})
+      EXPECT_TRUE(f.contains(key)) << key;
+    EXPECT_EQ(f["final_rotation"].size(), 4u);
+    double norm2 = 0;
+    for (const auto& c : f["final_rotation"]) norm2 += c.get<double>() * c.get<double>();
+    EXPECT_NEAR(norm2, 1.0, 1e-9);
+  }
+  // The ball hit first (it was aimed at the box's side before the box could fall 0.1 m).
+  EXPECT_LT(r.event->contact_time, 0.1);
+  // The animated glTF reads back through assimp with every fragment's triangles.
+  std::size_t triangles = 0;
+  for (std::size_t f = 0; f < r.fragments.size(); ++f) {
+    char name[64];
+    std::snprintf(name, sizeof name, "fragment_%04zu.ply", f);
+    auto m = mesh::loadMesh(out / "fragments" / name);
+    ASSERT_TRUE(m.isOk()) << m.status().message();
+    triangles += m->mesh.triangleCount();
+  }
+  auto glb = mesh::loadMesh(out / "event.glb");
+  ASSERT_TRUE(glb.isOk()) << glb.status().message();
+  EXPECT_EQ(glb->mesh.triangleCount(), triangles);
+  // Every 20th frame was rendered, at 96 x 54, and is not blank.
+  for (int k : {0, 20, 40, 60}) {
+    char name[64];
+    std::snprintf(name, sizeof name, "frame_%05d.png", k);
+    auto png = readPng(out / "frames" / name);
+    ASSERT_TRUE(png.isOk()) << png.status().message();
+    EXPECT_EQ(png->width, 96);
+    EXPECT_EQ(png->height, 54);
+    const auto [lo, hi] = std::minmax_element(png->rgb.begin(), png->rgb.end());
+    EXPECT_GT(int(*hi) - int(*lo), 40) << name;
+  }
+  EXPECT_FALSE(fs::exists(out / "frames" / "frame_00001.png"));
+}
