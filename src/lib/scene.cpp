@@ -464,8 +464,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     const double size = box.diagonal();
     Camera cam;
     cam.target = out.event->contact_time >= 0 ? out.event->contact_point : box.center();
-    cam.target.z() = std::max(cam.target.z(), ground_h) + 0.25 * size;
-    cam.eye = cam.target + 3.2 * size * mesh::Vec3(0.55, -0.75, 0.38).normalized();
+    // A contact in mid-air: frame both it and the ground below, where the pieces end.
+    const double above = s.ground ? std::max(0.0, cam.target.z() - ground_h) : 0.0;
+    cam.target.z() = std::max(cam.target.z() - 0.5 * above, ground_h) + 0.25 * size;
+    cam.eye = cam.target + std::max(3.2 * size, 1.6 * above) * mesh::Vec3(0.55, -0.75, 0.38).normalized();
     opt.camera = cam;
     auto renderer = Renderer::create(opt);
     if (!renderer) return named(renderer.status());
