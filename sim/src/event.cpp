@@ -93,6 +93,7 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
     const double t = closingTime(gap, u.dot(o.velocity), u.dot(g));
     if (t >= 0) {
       best.time = t;
+      best.point_on_object = object.vertices[low];
       best.point = object.vertices[low] + o.velocity * t + 0.5 * g * t * t;
       best.normal = -u;
       best.speed = -(u.dot(o.velocity) + u.dot(g) * t);
@@ -113,6 +114,7 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
       return {ErrorCode::InvalidArgument, "impactor " + std::to_string(k) + " already touches the object"};
     if (best.time >= 0 && hit->time >= best.time) continue;
     best.time = hit->time;
+    best.point_on_object = hit->point;
     best.point = hit->point + o.velocity * hit->time + 0.5 * g * hit->time * hit->time;
     best.normal = hit->normal;
     best.speed = hit->normal_speed;

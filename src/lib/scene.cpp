@@ -360,7 +360,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   rq.max_pieces = s.max_pieces;
   rq.material_values = s.material;
   if (contact->time >= 0) {
-    rq.impact_point = contact->point - (s.velocity * contact->time + 0.5 * s.gravity * contact->time * contact->time);
+    rq.impact_point = contact->point_on_object;
     rq.impact_speed = contact->speed;
   }
   progress("shatter", 0);

@@ -139,10 +139,11 @@ struct EventResult {
 /// or an impactor, when it moves with `options.velocity` under gravity. Negative time: no contact.
 struct FirstContact {
   double time = -1;
-  Vec3 point = Vec3::Zero();
-  Vec3 normal = Vec3::UnitZ(); ///< out of the object, toward what it hits
-  double speed = 0;            ///< closing speed along the normal, m/s
-  int impactor = -1;           ///< which impactor; -1: the ground
+  Vec3 point = Vec3::Zero();           ///< m, where the contact happens
+  Vec3 point_on_object = Vec3::Zero(); ///< m, the same point of the object at time 0
+  Vec3 normal = Vec3::UnitZ();         ///< out of the object, toward what it hits
+  double speed = 0;                    ///< closing speed along the normal, m/s
+  int impactor = -1;                   ///< which impactor; -1: the ground
 };
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
 
