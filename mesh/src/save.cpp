@@ -84,11 +84,24 @@ bool writePly(const TriangleMesh& mesh, std::ostream& out) {
   out << "ply\nformat binary_little_endian 1.0\ncomment written by cleave\n"
       << "element vertex " << mesh.vertexCount() << "\nproperty double x\nproperty double y\nproperty double z\n"
       << "element face " << mesh.triangleCount() << "\nproperty list uchar int vertex_indices\nend_header\n";
-  for (const Vec3& p : mesh.vertices)
-    for (int c = 0; c < 3; ++c) putRaw(out, p[c]);
+  // assimp's binary PLY reader skips white space after end_header, eating the first data byte when it
+  // happens to be one (the low byte of the first x). Start the vertex list at a vertex whose x does not
+  // begin with such a byte, and renumber the faces to match: the same mesh, readable everywhere.
+  const std::size_t n = mesh.vertexCount();
+  auto firstByteIsSpace = [&](std::size_t v) {
+    unsigned char b[sizeof(double)];
+    const double x = mesh.vertices[v].x();
+    std::memcpy(b, &x, sizeof x);
+    return b[0] == ' ' || (b[0] >= '\t' && b[0] <= '\r');
+  };
+  std::size_t first = 0;
+  while (first < n && firstByteIsSpace(first)) ++first;
+  if (first == n) first = 0; // every x starts with white space: nothing helps (not seen in practice)
+  for (std::size_t k = 0; k < n; ++k)
+    for (int c = 0; c < 3; ++c) putRaw(out, mesh.vertices[(first + k) % n][c]);
   for (const Triangle& t : mesh.triangles) {
     putRaw(out, std::uint8_t(3));
-    for (std::uint32_t v : t) putRaw(out, static_cast<std::int32_t>(v));
+    for (std::uint32_t v : t) putRaw(out, static_cast<std::int32_t>((v + n - first) % n));
   }
   return true;
 }

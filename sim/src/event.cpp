@@ -11,7 +11,6 @@
 #include <chrono>
 #include <cmath>
 #include <map>
-#include <cstdlib>
 
 namespace cleave::sim {
 
@@ -297,11 +296,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     so.safety = o.safety;
     so.alpha = o.material.compression_alpha;
     so.gravity = g;
-    if (o.ground) {
-      // The ground's restitution through a dashpot: ζ = −ln e / sqrt(π² + ln² e) (e = 0: critical).
-      const double e = std::clamp(o.ground->restitution, 1e-6, 1.0), le = std::log(e);
-      so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, -le / std::sqrt(M_PI * M_PI + le * le)};
-    }
+    if (o.ground) so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution};
     for (const EventImpactor& b : o.impactors)
       so.spheres.push_back({flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius,
                             ground_k / h, b.mass});
@@ -474,6 +469,9 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
         }
       }
     }
+    double fastest = 0;
+    for (const Cluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
+    r.phases.back().summary += "; the fastest piece leaves at " + std::to_string(fastest) + " m/s";
     for (const DynamicSphere& b : solver.spheres()) {
       out.momentum_after += b.mass * b.velocity;
       out.energy_after += 0.5 * b.mass * b.velocity.squaredNorm();

@@ -51,6 +51,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.s0_.assign(n, pmb.critical_stretch);
   s.s_min_.assign(n, 0);
   s.lift_ = s.points_.contact_radius.empty() ? std::vector<double>(n, 0.0) : s.points_.contact_radius;
+  s.ground_deepest_.assign(n, 0);
+  s.ground_loss_.assign(n, 0);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
   std::vector<double> stiffness(n, 0);
@@ -71,7 +73,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   // ground: a 1% energy balance error instead of 10%).
   constexpr double kContactResolution = 12;
   double boundary = 0;
-  if (options.ground) boundary += s.groundStiffness();
+  if (options.ground) boundary += s.groundStiffness() / s.groundRestitution2(); // the unloading stiffness
   for (const Indenter& ind : options.indenters) boundary += 2 * ind.stiffness * s.points_.spacing;
   for (const DynamicSphere& d : options.spheres) boundary += 2 * d.stiffness * s.points_.spacing;
   worst += kContactResolution * boundary;
@@ -180,7 +182,6 @@ void PdSolver::computeForces(bool break_bonds) {
   // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
   // the current time, the ground, gravity and the dynamic spheres.
   const double t = time_;
-  const double kg = groundStiffness();
   const double reach = detail::kContactReach * points_.spacing, contact_k = contactStiffness();
   forPoints(n, [&](std::size_t i) {
     const double smin = std::isfinite(s_min_[i]) ? s_min_[i] : 0.0;
@@ -196,19 +197,13 @@ void PdSolver::computeForces(bool break_bonds) {
         const double r = std::sqrt(r2);
         a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
       }
-    // The ground is conservative (its energy is counted apart); gravity and indenters do external work.
+    // The ground (its energy counted apart; with restitution < 1 its loss too); gravity and indenters do
+    // external work.
     if (options_.ground) {
       const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
-      if (depth > 0) a_[i] += (kg * depth * points_.volume[i]) * options_.ground->normal;
+      a_[i] += (groundPressure(i, depth) * points_.volume[i]) * options_.ground->normal;
     }
     Vec3 fe = mass_[i] * options_.gravity;
-    if (options_.ground && options_.ground->damping_ratio > 0) {
-      const Vec3& nrm = options_.ground->normal;
-      const double depth = options_.ground->offset + lift_[i] - nrm.dot(x_[i]);
-      const double vn = nrm.dot(v_[i]);
-      if (depth > 0)
-        fe -= (2 * options_.ground->damping_ratio * std::sqrt(kg * points_.volume[i] * mass_[i]) * vn) * nrm;
-    }
     for (const Indenter& ind : options_.indenters) {
       const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
       const double r = d.norm();
@@ -386,6 +381,32 @@ double PdSolver::contactEnergy() const {
   return total;
 }
 
+// The ground's force per unit volume on point i at penetration `depth`. With restitution e < 1 it
+// loads at k and unloads at k/e² along a line through the deepest point (Walton & Braun), so a point
+// leaves with e times its approach speed whatever the mass behind it; the loop's energy is booked in
+// ground_loss_ as the depth grows.
+double PdSolver::groundPressure(std::size_t i, double depth) {
+  const double k = groundStiffness(), e2 = groundRestitution2();
+  if (e2 >= 1) return depth > 0 ? k * depth : 0.0;
+  double& deepest = ground_deepest_[i];
+  if (depth <= 0) {
+    deepest = 0;
+    return 0;
+  }
+  if (depth > deepest) {
+    ground_loss_[i] += 0.5 * k * (1 - e2) * (depth * depth - deepest * deepest) * points_.volume[i];
+    deepest = depth;
+  }
+  const double rest = deepest * (1 - e2);
+  return depth > rest ? k / e2 * (depth - rest) : 0.0;
+}
+
+double PdSolver::groundRestitution2() const {
+  if (!options_.ground) return 1;
+  const double e = std::clamp(options_.ground->restitution, 0.05, 1.0);
+  return e * e;
+}
+
 double PdSolver::groundStiffness() const {
   if (!options_.ground) return 0;
   if (options_.ground->stiffness > 0) return options_.ground->stiffness;
@@ -397,11 +418,17 @@ double PdSolver::contactStiffness() const { return detail::kContactStiffness * p
 
 double PdSolver::groundEnergy() const {
   if (!options_.ground) return 0;
-  const double kg = groundStiffness();
+  const double k = groundStiffness(), e2 = groundRestitution2();
   double total = 0;
   for (std::size_t i = 0; i < x_.size(); ++i) {
     const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
-    if (depth > 0) total += 0.5 * kg * depth * depth * points_.volume[i];
+    if (e2 >= 1) {
+      if (depth > 0) total += 0.5 * k * depth * depth * points_.volume[i];
+      continue;
+    }
+    const double rest = ground_deepest_[i] * (1 - e2);
+    if (depth > rest && ground_deepest_[i] > 0)
+      total += 0.5 * k / e2 * (depth - rest) * (depth - rest) * points_.volume[i];
   }
   return total;
 }
@@ -452,8 +479,10 @@ EnergyAccount PdSolver::energy() const {
   e.impactor = sphereEnergy();
   for (const DynamicSphere& sp : spheres_) e.kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
   e.released = released_;
+  for (double loss : ground_loss_) e.damped += loss;
   e.external_work = external_work_;
-  const double now = e.kinetic + e.elastic + e.contact + e.ground + e.impactor + e.released - e.external_work;
+  const double now =
+      e.kinetic + e.elastic + e.contact + e.ground + e.impactor + e.released + e.damped - e.external_work;
   const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic, 1e-300});
   e.balance_error = std::abs(now - initial_energy_) / scale;
   return e;

@@ -57,8 +57,10 @@ struct RigidWorld::Impl {
     start.setOrigin(bt(centre));
     states.push_back(std::make_unique<btDefaultMotionState>(start));
     btRigidBody::btRigidBodyConstructionInfo info(mass, states.back().get(), shape, bt(moments));
-    info.m_friction = friction;
-    info.m_restitution = restitution;
+    // Bullet combines two objects' coefficients by their product: each gets the square root, so that
+    // a pair of the same material, the ground's included, gets exactly the value asked for.
+    info.m_friction = std::sqrt(std::max(friction, 0.0));
+    info.m_restitution = std::sqrt(std::clamp(restitution, 0.0, 1.0));
     info.m_linearSleepingThreshold = options.rest_speed;
     info.m_angularSleepingThreshold = options.rest_spin;
     info.m_angularDamping = std::clamp(options.angular_damping, 0.0, 1.0);
@@ -100,8 +102,8 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
     m.shapes.push_back(std::make_unique<btStaticPlaneShape>(bt(options.ground->normal), options.ground->offset));
     m.states.push_back(std::make_unique<btDefaultMotionState>());
     btRigidBody::btRigidBodyConstructionInfo info(0, m.states.back().get(), m.shapes.back().get());
-    info.m_friction = options.ground->friction;
-    info.m_restitution = options.ground->restitution;
+    info.m_friction = std::sqrt(std::max(options.ground->friction, 0.0));
+    info.m_restitution = std::sqrt(std::clamp(options.ground->restitution, 0.0, 1.0));
     info.m_rollingFriction = 0;
     m.ground = std::make_unique<btRigidBody>(info);
     m.world.addRigidBody(m.ground.get());

@@ -632,6 +632,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                        {"rest_time", e.rest_time}};
   }
   out.report_json = report.dump(2);
+  out.shatter = shattered->shatter;
   if (!ro.out_dir.empty()) {
     const auto path = ro.out_dir / "report.json";
     auto write = [&out](std::ostream& os) { return bool(os << out.report_json << "\n"); };

@@ -6,6 +6,7 @@
 
 #include "test_support.hpp"
 
+#include <cstring>
 #include <sstream>
 
 using namespace cleave;
@@ -218,4 +219,24 @@ TEST(Loader, NonFiniteCoordinateThroughAssimp) {
   auto r = loadMesh(dir / "nan.obj");
   ASSERT_FALSE(r.isOk());
   EXPECT_EQ(r.status().code(), ErrorCode::NonFiniteInput) << r.status().message();
+}
+
+// assimp's binary PLY reader eats a first data byte that looks like white space; the writer starts the
+// vertex list where that cannot happen, and the mesh reads back exactly.
+TEST(Writer, BinaryPlyWhoseFirstByteWouldBeWhiteSpaceReadsBack) {
+  for (unsigned char low : {'\n', '\r', ' ', '\t'}) {
+    TriangleMesh m = makeBox(Vec3(1, 2, 3));
+    double x = m.vertices[0].x();
+    unsigned char bytes[sizeof x];
+    std::memcpy(bytes, &x, sizeof x);
+    bytes[0] = low;
+    std::memcpy(&x, bytes, sizeof x);
+    m.vertices[0].x() = x; // moves the corner by a few ulps
+    const auto path = test::scratch("ply_whitespace") / "box.ply";
+    ASSERT_TRUE(saveMesh(m, path).isOk());
+    auto back = loadMesh(path);
+    ASSERT_TRUE(back.isOk()) << int(low) << ": " << back.status().message();
+    EXPECT_EQ(back->mesh.triangleCount(), m.triangleCount());
+    EXPECT_NEAR(signedVolume(back->mesh), signedVolume(m), 1e-12) << int(low);
+  }
 }

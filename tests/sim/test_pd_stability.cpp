@@ -179,3 +179,28 @@ TEST(PdStability, PointWithNoBondsAndCasesRefusedUpFront) {
   EXPECT_FALSE(s.step(1).isOk());
   EXPECT_EQ(s.steps(), before);
 }
+
+// An inelastic ground (restitution e < 1): a point leaves it with e times its approach speed, for a
+// light and a heavy point alike, and the energy the contact took is booked (the balance closes).
+TEST(PdStability, InelasticGroundGivesItsRestitutionWhateverTheMass) {
+  for (double volume : {1e-9, 1e-3}) {
+    for (double e : {0.15, 0.5}) {
+      MaterialPoints pts =
+          pointsAtCentroids(std::vector<Vec3>{Vec3(0, 0, 0.0101)}, std::vector<double>{volume}).value();
+      pts.contact_radius = {0.01}; // it touches the ground 0.1 mm below it
+      BondOptions bo;
+      bo.horizon = 3 * pts.spacing;
+      SolverOptions so;
+      so.ground = Ground{Vec3::UnitZ(), 0, 0, e};
+      PdSolver s = PdSolver::create(pts, buildBonds(pts, bo).value(), material(40e9, bo.horizon), kRho, so).value();
+      s.velocities()[0] = Vec3(0, 0, -3);
+      // Until it is clear of the ground again, rising.
+      for (int k = 0; k < 100000 && !(s.positions()[0].z() > 0.0102 && s.velocities()[0].z() > 0); ++k)
+        ASSERT_TRUE(s.step(1).isOk());
+      EXPECT_NEAR(s.velocities()[0].z(), 3 * e, 0.02 * 3 * e) << "volume " << volume << ", e " << e;
+      const EnergyAccount acc = s.energy();
+      EXPECT_NEAR(acc.damped, 0.5 * kRho * volume * 9 * (1 - e * e), 0.03 * 0.5 * kRho * volume * 9);
+      EXPECT_LT(acc.balance_error, 0.01);
+    }
+  }
+}

@@ -5,6 +5,7 @@
 #include <cleave/mesh/io.hpp>
 #include <cleave/render.hpp>
 #include <cleave/scene.hpp>
+#include <cleave/volume/winding_number.hpp>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -12,6 +13,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <iostream>
 
 namespace fs = std::filesystem;
 using namespace cleave;
@@ -159,6 +161,47 @@ TEST(Scene, FragmentsAreSmallerNearTheImpactPoint) {
   for (std::size_t i = 0; i < q; ++i)
     near += by_distance[i].second, far += by_distance[by_distance.size() - 1 - i].second;
   EXPECT_LT(near, 0.5 * far) << "nearest quarter " << near << " m3, farthest quarter " << far << " m3";
+}
+
+TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
+  nlohmann::json j = nlohmann::json::parse(defaultSceneJson());
+  j["outputs"] = {{"fragments", false}, {"gltf", false}, {"frames", false}};
+  const SceneResult r = run(j);
+  ASSERT_TRUE(r.event);
+  EXPECT_TRUE(r.event->at_rest);
+  EXPECT_LT(r.event->rest_time, 3.0);
+  EXPECT_GT(r.event->pieces, 10u); // it did shatter
+  for (const SceneFragment& f : r.fragments) {
+    EXPECT_LT(f.final_speed, 0.03) << f.id;
+    EXPECT_GT(f.lowest_point, -0.003) << f.id; // 1% of the bunny: Bullet's contact slop
+    EXPECT_LT(f.lowest_point, 0.3) << f.id;    // on the ground or on other pieces, not in the air
+  }
+  // Nothing ends inside another fragment: points a fifth of the way in from each of B's vertices
+  // toward its centroid (well inside B) must lie outside A (winding number of A under 1/2).
+  const std::size_t n = r.fragments.size();
+  std::vector<mesh::TriangleMesh> placed(n);
+  std::vector<mesh::Aabb> box(n);
+  for (std::size_t f = 0; f < n; ++f) {
+    placed[f] = r.shatter.fragments[f].fragment.mesh;
+    const mesh::Vec3 c = r.shatter.fragments[f].mass.centroid;
+    for (mesh::Vec3& v : placed[f].vertices) {
+      v = r.fragments[f].final_rotation * (v - c) + r.fragments[f].final_position;
+      box[f].extend(v);
+    }
+  }
+  std::size_t pairs = 0;
+  for (std::size_t a = 0; a < n; ++a) {
+    const volume::WindingNumber inside_a(placed[a]);
+    for (std::size_t b = 0; b < n; ++b) {
+      if (a == b || (box[a].max.array() < box[b].min.array()).any() || (box[b].max.array() < box[a].min.array()).any())
+        continue;
+      ++pairs;
+      const mesh::Vec3 cb = r.fragments[b].final_position;
+      for (const mesh::Vec3& v : placed[b].vertices)
+        ASSERT_LT(inside_a(v + 0.2 * (cb - v)), 0.5) << "fragment " << b << " is inside fragment " << a;
+    }
+  }
+  std::cout << pairs << " touching or near pairs checked for overlap\n";
 }
 
 TEST(Scene, ALowDropComesToRestOnTheGroundWithoutSinking) {

@@ -14,6 +14,7 @@
 #include <cleave/inspect.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/sim/event.hpp>
+#include <cleave/volume/shatter.hpp>
 
 #include <filesystem>
 #include <functional>
@@ -88,6 +89,8 @@ struct SceneFragment {
 
 struct SceneResult {
   std::vector<StageRecord> stages; ///< every stage, ran or skipped
+  volume::ShatterResult shatter;   ///< the fragments' meshes at time 0 (fragment f's final mesh: its
+                                   ///< vertices v at final_rotation · (v − centroid) + final_position)
   std::vector<SceneFragment> fragments;
   std::optional<sim::EventResult> event; ///< when motion was simulated
   double seconds_per_frame = 0;          ///< wall seconds of the simulation stages per output frame

@@ -44,10 +44,10 @@ struct Ground {
   Vec3 normal = Vec3::UnitZ();
   double offset = 0;    ///< m
   double stiffness = 0; ///< N/m⁴
-  /// ζ of a normal dashpot beside the penalty (per point: 2ζ·sqrt(k_i m_i) times the approach speed,
-  /// while the point is in contact), so that a point bounces with restitution e = exp(−πζ/√(1−ζ²)).
-  /// 0: a perfectly elastic ground. Its work is counted as external work in the energy account.
-  double damping_ratio = 0;
+  /// 1: elastic. Below 1 (down to 0.05) the penalty unloads at stiffness/e² (Walton & Braun), so a
+  /// point leaves with e times its approach speed; the loop's loss is EnergyAccount::damped, and the
+  /// stable step counts the unloading stiffness.
+  double restitution = 1;
 };
 
 struct SolverOptions {
@@ -72,10 +72,11 @@ struct SolverOptions {
   std::vector<DynamicSphere> spheres;
 };
 
-/// Energies in joules. balance_error = |E_k + E_el + E_released − W_ext − E_0| / max(E_0, W_ext, tiny).
+/// Energies in joules. balance_error = |E_k + E_el + E_released + E_damped − W_ext − E_0| /
+/// max(E_0, W_ext, tiny); damped is what an inelastic ground (Ground::restitution < 1) has taken.
 /// kinetic includes the dynamic spheres'; impactor is their contact energy with the points.
 struct EnergyAccount {
-  double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0,
+  double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0, damped = 0,
          balance_error = 0;
 };
 
@@ -153,6 +154,9 @@ private:
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
+  double groundPressure(std::size_t i, double depth);
+  double groundRestitution2() const;
+  std::vector<double> ground_deepest_, ground_loss_; // per point: this contact's deepest depth, the loss so far
   std::vector<std::string> warnings_;
   std::vector<DynamicSphere> spheres_;
   std::vector<Vec3> sphere_force_;

@@ -29,7 +29,7 @@ struct RigidWorldOptions {
   double rest_speed = 0.03, rest_spin = 0.3, rest_time = 0.25;
   double angular_damping = 0.3;    ///< fraction of spin lost per second (air, and losses in contacts)
   double linear_damping = 0.02;    ///< fraction of speed lost per second (air)
-  double rolling_resistance = 0.1; ///< rolling and spinning friction, as a fraction of each body's size
+  double rolling_resistance = 0.3; ///< rolling and spinning friction, as a fraction of each body's size
   int solver_iterations = 20;
 };
 
@@ -43,6 +43,8 @@ struct RigidBodySpec {
   Vec3 velocity = Vec3::Zero();                      ///< m/s
   Vec3 angular_velocity = Vec3::Zero();              ///< rad/s
   std::vector<std::vector<Vec3>> hulls;              ///< m, at least 4 non-coplanar points each
+  /// A contact between two objects uses the geometric mean of their coefficients (so two objects of
+  /// one material, or a body and a ground of the same values, get exactly these).
   double friction = 0.5, restitution = 0.2;
 };
 
