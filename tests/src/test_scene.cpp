@@ -47,6 +47,36 @@ const StageRecord* stage(const SceneResult& r, const std::string& name) {
   return nullptr;
 }
 
+// Nothing ends inside another fragment: points a fifth of the way in from each of B's vertices toward
+// its centroid (well inside B) must lie outside A (A's winding number under 1/2), for every pair whose
+// final bounding boxes overlap. Returns how many pairs were checked.
+std::size_t overlapChecks(const SceneResult& r) {
+  const std::size_t n = r.fragments.size();
+  std::vector<mesh::TriangleMesh> placed(n);
+  std::vector<mesh::Aabb> box(n);
+  for (std::size_t f = 0; f < n; ++f) {
+    placed[f] = r.shatter.fragments[f].fragment.mesh;
+    const mesh::Vec3 c = r.shatter.fragments[f].mass.centroid;
+    for (mesh::Vec3& v : placed[f].vertices) {
+      v = r.fragments[f].final_rotation * (v - c) + r.fragments[f].final_position;
+      box[f].extend(v);
+    }
+  }
+  std::size_t pairs = 0;
+  for (std::size_t a = 0; a < n; ++a) {
+    const volume::WindingNumber inside_a(placed[a]);
+    for (std::size_t b = 0; b < n; ++b) {
+      if (a == b || (box[a].max.array() < box[b].min.array()).any() || (box[b].max.array() < box[a].min.array()).any())
+        continue;
+      ++pairs;
+      const mesh::Vec3 cb = r.fragments[b].final_position;
+      for (const mesh::Vec3& v : placed[b].vertices)
+        EXPECT_LT(inside_a(v + 0.2 * (cb - v)), 0.5) << "fragment " << b << " is inside fragment " << a;
+    }
+  }
+  return pairs;
+}
+
 } // namespace
 
 TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
@@ -176,37 +206,13 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
     EXPECT_GT(f.lowest_point, -0.003) << f.id; // 1% of the bunny: Bullet's contact slop
     EXPECT_LT(f.lowest_point, 0.3) << f.id;    // on the ground or on other pieces, not in the air
   }
-  // Nothing ends inside another fragment: points a fifth of the way in from each of B's vertices
-  // toward its centroid (well inside B) must lie outside A (winding number of A under 1/2).
-  const std::size_t n = r.fragments.size();
-  std::vector<mesh::TriangleMesh> placed(n);
-  std::vector<mesh::Aabb> box(n);
-  for (std::size_t f = 0; f < n; ++f) {
-    placed[f] = r.shatter.fragments[f].fragment.mesh;
-    const mesh::Vec3 c = r.shatter.fragments[f].mass.centroid;
-    for (mesh::Vec3& v : placed[f].vertices) {
-      v = r.fragments[f].final_rotation * (v - c) + r.fragments[f].final_position;
-      box[f].extend(v);
-    }
-  }
-  std::size_t pairs = 0;
-  for (std::size_t a = 0; a < n; ++a) {
-    const volume::WindingNumber inside_a(placed[a]);
-    for (std::size_t b = 0; b < n; ++b) {
-      if (a == b || (box[a].max.array() < box[b].min.array()).any() || (box[b].max.array() < box[a].min.array()).any())
-        continue;
-      ++pairs;
-      const mesh::Vec3 cb = r.fragments[b].final_position;
-      for (const mesh::Vec3& v : placed[b].vertices)
-        ASSERT_LT(inside_a(v + 0.2 * (cb - v)), 0.5) << "fragment " << b << " is inside fragment " << a;
-    }
-  }
-  std::cout << pairs << " touching or near pairs checked for overlap\n";
+  EXPECT_GT(overlapChecks(r), 0u);
 }
 
 TEST(Scene, ALowDropComesToRestOnTheGroundWithoutSinking) {
   const SceneResult r = run(boxDrop(1));
   ASSERT_TRUE(r.event);
+  EXPECT_GT(overlapChecks(r), 4u); // pieces of a low drop stay close: many pairs touch
   EXPECT_TRUE(r.event->at_rest);
   EXPECT_GE(r.event->rest_time, 0);
   EXPECT_LT(r.event->rest_time, 3.0);
