@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <BulletCollision/CollisionShapes/btShapeHull.h>
 #include <LinearMath/btConvexHullComputer.h>
 #include <btBulletDynamicsCommon.h>
 
@@ -10,6 +11,9 @@
 namespace cleave::sim {
 
 namespace {
+
+// Hulls with more vertices than this are reduced (see addBody).
+constexpr int kMaxHullVertices = 64;
 
 btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
 Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
@@ -149,6 +153,18 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     for (int i = 0; i < computer.vertices.size(); ++i) shape->addPoint(computer.vertices[i], false);
     shape->recalcLocalAabb();
     shape->setMargin(margin);
+    // A fragment of a fine mesh has hundreds of hull vertices, and every contact query walks them all:
+    // keep Bullet's reduced hull (the support points in 42 directions, a subset, so never larger).
+    if (computer.vertices.size() > kMaxHullVertices) {
+      btShapeHull reduce(shape.get());
+      if (reduce.buildHull(0) && reduce.numVertices() >= 4) {
+        auto reduced = std::make_unique<btConvexHullShape>();
+        for (int i = 0; i < reduce.numVertices(); ++i) reduced->addPoint(reduce.getVertexPointer()[i], false);
+        reduced->recalcLocalAabb();
+        reduced->setMargin(margin);
+        shape = std::move(reduced);
+      }
+    }
     compound->addChildShape(btTransform::getIdentity(), shape.get());
     m.shapes.push_back(std::move(shape));
     size = std::min(size, (box.max - box.min).maxCoeff());
