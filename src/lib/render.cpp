@@ -325,6 +325,10 @@ struct Renderer::Impl {
   std::vector<std::uint8_t> buffer;
   GLuint program = 0, vs = 0, fs = 0, vao = 0, vbo = 0, tex = 0;
   int W = 0, H = 0;
+  // Kept between frames: the vertex list (no allocation once it has grown) and the GL buffer's size
+  // (re-specified only when a frame needs more, otherwise overwritten in place).
+  std::vector<Vertex> vertices;
+  std::size_t vbo_bytes = 0;
   ~Impl() {
     if (!ctx) return;
     if (OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, W, H)) {
@@ -408,7 +412,8 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
 Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   Impl& r = *impl_;
   const RenderOptions& o = r.o;
-  std::vector<Vertex> vertices;
+  std::vector<Vertex>& vertices = r.vertices;
+  vertices.clear();
   for (const RenderItem& item : items)
     if (item.mesh) appendItem(item, o, o.cap_colour, vertices);
   if (vertices.empty()) return {ErrorCode::InvalidArgument, "nothing to render: no triangles"};
@@ -436,6 +441,7 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   if (o.ground) {
     double lowest = HUGE_VAL;
     for (const Vertex& v : vertices) lowest = std::min(lowest, mesh::Vec3(v.p[0], v.p[1], v.p[2]).dot(up));
+    if (o.ground_level) lowest = *o.ground_level;
     const mesh::Vec3 a = up.unitOrthogonal() * 15 * radius, b = up.cross(up.unitOrthogonal()) * 15 * radius;
     const mesh::Vec3 base = centre + (lowest - centre.dot(up)) * up;
     const mesh::Vec3 corner[4] = {base - a - b, base + a - b, base + a + b, base - a + b};
@@ -452,7 +458,12 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   glUseProgram(r.program);
   glBindVertexArray(r.vao);
   glBindBuffer(GL_ARRAY_BUFFER, r.vbo);
-  glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(vertices.size() * sizeof(Vertex)), vertices.data(), GL_STREAM_DRAW);
+  const std::size_t bytes = vertices.size() * sizeof(Vertex);
+  if (bytes > r.vbo_bytes) {
+    r.vbo_bytes = bytes + bytes / 4;
+    glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(r.vbo_bytes), nullptr, GL_DYNAMIC_DRAW);
+  }
+  glBufferSubData(GL_ARRAY_BUFFER, 0, GLsizeiptr(bytes), vertices.data());
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D, r.tex);
 
