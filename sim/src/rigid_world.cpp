@@ -1,8 +1,8 @@
+#include <cleave/mesh/primitives.hpp>
 #include <cleave/sim/rigid_world.hpp>
 
 #include <Eigen/Eigenvalues>
 
-#include <BulletCollision/CollisionShapes/btShapeHull.h>
 #include <LinearMath/btConvexHullComputer.h>
 #include <btBulletDynamicsCommon.h>
 
@@ -12,8 +12,15 @@ namespace cleave::sim {
 
 namespace {
 
-// Hulls with more vertices than this are reduced (see addBody).
-constexpr int kMaxHullVertices = 64;
+// The vertices of a once-subdivided icosahedron: 42 directions, evenly spread.
+const std::vector<Vec3>& directions() {
+  static const std::vector<Vec3> dirs = [] {
+    std::vector<Vec3> d = mesh::makeIcosphere(1.0, 1).vertices;
+    for (Vec3& v : d) v.normalize();
+    return d;
+  }();
+  return dirs;
+}
 
 btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
 Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
@@ -146,25 +153,30 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     const double extent = (box.max - box.min).minCoeff();
     if (hull.size() < 4 || !(extent > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
     const double margin = std::min(0.04, 0.05 * extent);
+    // A fragment of a fine mesh has thousands of vertices; its hull, hundreds, and every contact query
+    // walks them all. Keep the points that are extreme along 42 directions and take the hull of those
+    // (at most 42 vertices; a subset, so the collision shape can only shrink: pieces may sink into
+    // each other by the difference, a few percent of their size at rounded corners, never overlap more).
+    std::vector<char> keep(hull.size(), 0);
+    for (const Vec3& d : directions()) {
+      std::size_t best = 0;
+      double best_dot = -HUGE_VAL;
+      for (std::size_t i = 0; i < hull.size(); ++i) {
+        const double t = d.x() * local[3 * i] + d.y() * local[3 * i + 1] + d.z() * local[3 * i + 2];
+        if (t > best_dot) best_dot = t, best = i;
+      }
+      keep[best] = 1;
+    }
+    std::vector<double> extreme;
+    for (std::size_t i = 0; i < hull.size(); ++i)
+      if (keep[i]) extreme.insert(extreme.end(), {local[3 * i], local[3 * i + 1], local[3 * i + 2]});
     btConvexHullComputer computer;
-    computer.compute(local.data(), 3 * sizeof(double), int(hull.size()), margin, 0.5 * margin);
+    computer.compute(extreme.data(), 3 * sizeof(double), int(extreme.size() / 3), margin, 0.5 * margin);
     if (computer.vertices.size() < 4) return {ErrorCode::InvalidArgument, "a hull is flat"};
     auto shape = std::make_unique<btConvexHullShape>();
     for (int i = 0; i < computer.vertices.size(); ++i) shape->addPoint(computer.vertices[i], false);
     shape->recalcLocalAabb();
     shape->setMargin(margin);
-    // A fragment of a fine mesh has hundreds of hull vertices, and every contact query walks them all:
-    // keep Bullet's reduced hull (the support points in 42 directions, a subset, so never larger).
-    if (computer.vertices.size() > kMaxHullVertices) {
-      btShapeHull reduce(shape.get());
-      if (reduce.buildHull(0) && reduce.numVertices() >= 4) {
-        auto reduced = std::make_unique<btConvexHullShape>();
-        for (int i = 0; i < reduce.numVertices(); ++i) reduced->addPoint(reduce.getVertexPointer()[i], false);
-        reduced->recalcLocalAabb();
-        reduced->setMargin(margin);
-        shape = std::move(reduced);
-      }
-    }
     compound->addChildShape(btTransform::getIdentity(), shape.get());
     m.shapes.push_back(std::move(shape));
     size = std::min(size, (box.max - box.min).maxCoeff());
