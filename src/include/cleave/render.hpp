@@ -44,8 +44,8 @@ struct RenderOptions {
   mesh::Vec3 up = mesh::Vec3::UnitZ(); ///< the scene's up (the ground lies below everything along it)
   bool ground = true;
   std::optional<double> ground_level; ///< the ground's height along `up`; empty: under the lowest point
-  std::optional<Camera> camera;                            ///< empty: framed on the items' bounding sphere
-  double crease_degrees = 40;                              ///< outer-surface normals are smoothed across flatter edges
+  std::optional<Camera> camera;       ///< empty: framed on the items' bounding sphere
+  double crease_degrees = 40;         ///< outer-surface normals are smoothed across flatter edges
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f}; ///< the unglazed body inside
   std::filesystem::path cache_dir; ///< where the normal map is kept (empty: the system temp folder)
 };
