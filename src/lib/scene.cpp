@@ -457,8 +457,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     opt.height = std::max(9, s.frame_width * 9 / 16);
     opt.supersample = 1;
     opt.up = mesh::Vec3::UnitZ();
-    if (s.ground) opt.ground_level = s.ground->height;
-    else opt.ground = false;
+    if (s.ground)
+      opt.ground_level = s.ground->height;
+    else
+      opt.ground = false;
     // One camera for the whole sequence, on the first contact (or the object's start), looking
     // slightly down from five object sizes away: the object falls into view and its pieces settle in it.
     mesh::Aabb box;
