@@ -30,7 +30,10 @@ json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 constexpr double kMaxFrames = 1e5;     // output frames (duration × frame rate)
 constexpr double kMaxRigidSteps = 2e6; // rigid steps at 240 Hz (about 2.3 hours of scene)
 constexpr double kMaxPieces = 1e5;
-constexpr double kMaxPoints = 5e6; // volumetric PD points
+constexpr double kMaxPoints = 5e6;   // volumetric PD points
+constexpr double kMaxSpeed = 1e5;    // m/s
+constexpr double kMaxGravity = 1e4;  // m/s²
+constexpr double kMaxDistance = 1e6; // m
 
 bool wholeNumber(double x, double lo, double hi) { return x == std::floor(x) && x >= lo && x <= hi; }
 
@@ -157,6 +160,16 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   }
   s.velocity = r.vec(j, "", "velocity", mesh::Vec3::Zero());
   s.gravity = r.vec(j, "", "gravity", s.gravity);
+  // Magnitudes beyond any fracture event (and where squares overflow): refused by name.
+  if (!r.failed() && s.velocity.norm() > kMaxSpeed) r.fail("/velocity", "faster than 100 km/s");
+  if (!r.failed() && s.gravity.norm() > kMaxGravity) r.fail("/gravity", "stronger than 10,000 m/s^2");
+  for (std::size_t k = 0; !r.failed() && k < s.impactors.size(); ++k) {
+    const std::string p = "/impactors/" + std::to_string(k);
+    if (s.impactors[k].velocity.norm() > kMaxSpeed) r.fail(p + "/velocity", "faster than 100 km/s");
+    if (s.impactors[k].position.norm() > kMaxDistance) r.fail(p + "/position", "farther than 1000 km");
+  }
+  if (!r.failed() && s.position.norm() > kMaxDistance) r.fail("/object/position", "farther than 1000 km");
+  if (!r.failed() && s.drop_height && *s.drop_height > kMaxDistance) r.fail("/drop_height", "higher than 1000 km");
   if (r.failed()) return bad();
 
   // Seeding and PD.
@@ -315,6 +328,17 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   }
   progress("load", 1);
 
+  // The object must start on or above the ground.
+  if (s.ground) {
+    double low = HUGE_VAL;
+    for (const mesh::Vec3& v : object.vertices) low = std::min(low, v.z());
+    mesh::Aabb box;
+    for (const mesh::Vec3& v : object.vertices) box.extend(v);
+    if (low < s.ground->height - 1e-6 * box.diagonal())
+      return Status(ErrorCode::InvalidArgument,
+                    file + ": /ground/height: the object starts below the ground (its lowest point is " +
+                        std::to_string(s.ground->height - low) + " m under it)");
+  }
   // Impactors must start clear of the object.
   for (std::size_t k = 0; k < s.impactors.size(); ++k) {
     const sim::EventImpactor& b = s.impactors[k];

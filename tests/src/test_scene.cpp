@@ -119,6 +119,16 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
          j["velocity"] = {1, 2};
        },
        "/velocity: must be [x, y, z]"},
+      {"absurd speed",
+       [](nlohmann::json& j) {
+         j["velocity"] = {0, 0, 1e308};
+       },
+       "/velocity: faster than"},
+      {"absurd ball speed",
+       [](nlohmann::json& j) {
+         j["impactors"] = {{{"radius", 0.05}, {"mass", 1}, {"position", {1, 0, 0.3}}, {"velocity", {-1e9, 0, 0}}}};
+       },
+       "/impactors/0/velocity: faster than"},
   };
   for (const Case& c : cases) {
     nlohmann::json j = boxDrop(1);
@@ -148,6 +158,19 @@ TEST(Scene, AnImpactorInsideTheObjectIsRefusedAndNothingIsWritten) {
   EXPECT_NE(r.status().message().find("/impactors/0: inside or touching the object"), std::string::npos)
       << r.status().message();
   EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(Scene, AnObjectThatStartsBelowTheGroundIsRefused) {
+  nlohmann::json j = boxDrop(1);
+  j.erase("drop_height");
+  j["ground"]["height"] = 5; // the box sits at the origin, 5 m under it
+  auto scene = parse(j);
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  auto r = runScene(*scene);
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().code(), ErrorCode::InvalidArgument);
+  EXPECT_NE(r.status().message().find("/ground/height: the object starts below the ground"), std::string::npos)
+      << r.status().message();
 }
 
 TEST(Scene, HigherDropsMakeMorePiecesAndEverySwitchIsAccountedFor) {
