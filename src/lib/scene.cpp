@@ -30,10 +30,11 @@ json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 constexpr double kMaxFrames = 1e5;     // output frames (duration × frame rate)
 constexpr double kMaxRigidSteps = 2e6; // rigid steps at 240 Hz (about 2.3 hours of scene)
 constexpr double kMaxPieces = 1e5;
-constexpr double kMaxPoints = 5e6;   // volumetric PD points
-constexpr double kMaxSpeed = 1e5;    // m/s
-constexpr double kMaxGravity = 1e4;  // m/s²
-constexpr double kMaxDistance = 1e6; // m
+constexpr double kMaxPoints = 5e6;                // volumetric PD points
+constexpr double kMaxSpeed = 1e5;                 // m/s
+constexpr double kMaxGravity = 1e4;               // m/s²
+constexpr double kMaxDistance = 1e6;              // m
+constexpr double kMinSize = 1e-4, kMaxSize = 1e4; // m, the object's largest extent
 
 bool wholeNumber(double x, double lo, double hi) { return x == std::floor(x) && x >= lo && x <= hi; }
 
@@ -328,6 +329,17 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   }
   progress("load", 1);
 
+  // Sizes the grids and solvers are made for: from 0.1 mm to 10 km.
+  {
+    mesh::Aabb box;
+    for (const mesh::Vec3& v : object.vertices) box.extend(v);
+    const double extent = box.extent().maxCoeff();
+    if (!(extent >= kMinSize && extent <= kMaxSize)) {
+      char text[160];
+      std::snprintf(text, sizeof text, ": /object: its largest extent, %.3g m, is outside 0.1 mm to 10 km", extent);
+      return Status(ErrorCode::InvalidArgument, file + text);
+    }
+  }
   // The object must start on or above the ground.
   if (s.ground) {
     double low = HUGE_VAL;

@@ -173,6 +173,16 @@ TEST(Scene, AnObjectThatStartsBelowTheGroundIsRefused) {
       << r.status().message();
 }
 
+TEST(Scene, ObjectsTooSmallOrTooLargeForTheGridsAreRefused) {
+  for (double size : {1e-9, 1e5}) {
+    nlohmann::json j = boxDrop(1);
+    j["object"]["dimensions"] = {size, size, size};
+    auto r = runScene(parse(j).value());
+    ASSERT_FALSE(r.isOk()) << size;
+    EXPECT_NE(r.status().message().find("/object: its largest extent"), std::string::npos) << r.status().message();
+  }
+}
+
 TEST(Scene, HigherDropsMakeMorePiecesAndEverySwitchIsAccountedFor) {
   const SceneResult low = run(boxDrop(10)), high = run(boxDrop(20));
   ASSERT_TRUE(low.event && high.event);
