@@ -591,7 +591,22 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     }
     place();
     r.at_rest = allAtRest();
-    PhaseRecord ph{"rigid", true, t_rigid, o.duration, since(t0), steps, -1, "", ""};
+    // Its error: the deepest any piece ends in the ground, relative to the object's size.
+    double sink = 0;
+    if (o.ground)
+      for (std::size_t f = 0; f < n; ++f)
+        for (const Vec3& p : fragments[f].mesh->vertices)
+          sink = std::max(sink,
+                          o.ground->height - u.dot(last[f].rotation * (p - fragments[f].centroid) + last[f].position));
+    PhaseRecord ph{"rigid",
+                   true,
+                   t_rigid,
+                   o.duration,
+                   since(t0),
+                   steps,
+                   o.ground ? sink / box.diagonal() : -1.0,
+                   o.ground ? "deepest penetration into the ground at the end / the object's size" : "",
+                   ""};
     ph.summary = std::to_string(clusters.size()) + " bodies" +
                  (balls_after.empty() ? "" : " and " + std::to_string(balls_after.size()) + " spheres") + ", " +
                  std::to_string(steps) + " steps of " + std::to_string(o.rigid_step) + " s; " +

@@ -234,6 +234,11 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
   EXPECT_TRUE(r.event->at_rest);
   EXPECT_LT(r.event->rest_time, 3.0);
   EXPECT_GT(r.event->pieces, 10u); // it did shatter
+  // Every stage says what it cost, and the rigid one how deep anything ended in the ground.
+  const StageRecord* rigid = stage(r, "rigid");
+  ASSERT_TRUE(rigid && rigid->ran);
+  EXPECT_GE(rigid->error, 0);
+  EXPECT_LT(rigid->error, 0.01);
   for (const SceneFragment& f : r.fragments) {
     EXPECT_LT(f.final_speed, 0.03) << f.id;
     EXPECT_GT(f.lowest_point, -0.003) << f.id; // 1% of the bunny: Bullet's contact slop
