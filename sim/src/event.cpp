@@ -27,16 +27,18 @@ struct Lump {
   Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();
 };
 
+// `placed[k]` is where members[k]'s centroid is.
 Lump lump(std::span<const EventFragment> fragments, std::span<const std::uint32_t> members,
           std::span<const Vec3> placed, const Eigen::Matrix3d& R) {
   Lump l;
-  for (std::uint32_t f : members) {
-    l.mass += fragments[f].mass;
-    l.centroid += fragments[f].mass * placed[f];
+  for (std::size_t k = 0; k < members.size(); ++k) {
+    l.mass += fragments[members[k]].mass;
+    l.centroid += fragments[members[k]].mass * placed[k];
   }
   l.centroid /= l.mass;
-  for (std::uint32_t f : members) {
-    const Vec3 d = placed[f] - l.centroid;
+  for (std::size_t k = 0; k < members.size(); ++k) {
+    const std::uint32_t f = members[k];
+    const Vec3 d = placed[k] - l.centroid;
     l.inertia += R * fragments[f].inertia * R.transpose() +
                  fragments[f].mass * (d.squaredNorm() * Eigen::Matrix3d::Identity() - d * d.transpose());
   }
@@ -436,9 +438,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       if (!body) return body.status();
       c.rotation = fit->rotation.toRotationMatrix();
       for (std::uint32_t f : c.members) c.placed.push_back(fit->apply(shifted[f]));
-      std::vector<Vec3> placed_all(n, Vec3::Zero());
-      for (std::size_t k = 0; k < c.members.size(); ++k) placed_all[c.members[k]] = c.placed[k];
-      const Lump l = lump(fragments, c.members, placed_all, c.rotation);
+      const Lump l = lump(fragments, c.members, c.placed, c.rotation);
       // The body keeps the points' momentum and angular momentum (about its own centroid).
       c.velocity = body->momentum / l.mass;
       const Vec3 L = body->angular_momentum + (body->centroid - l.centroid).cross(body->momentum);
@@ -524,9 +524,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     RigidWorld world = std::move(made).value();
     for (std::size_t k = 0; k < clusters.size(); ++k) {
       const Cluster& c = clusters[k];
-      std::vector<Vec3> placed_all(n, Vec3::Zero());
-      for (std::size_t j = 0; j < c.members.size(); ++j) placed_all[c.members[j]] = c.placed[j];
-      const Lump l = lump(fragments, c.members, placed_all, c.rotation);
+      const Lump l = lump(fragments, c.members, c.placed, c.rotation);
       RigidBodySpec spec;
       spec.mass = l.mass;
       spec.centroid = l.centroid;

@@ -330,23 +330,18 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   progress("load", 1);
 
   // Sizes the grids and solvers are made for: from 0.1 mm to 10 km.
-  {
-    mesh::Aabb box;
-    for (const mesh::Vec3& v : object.vertices) box.extend(v);
-    const double extent = box.extent().maxCoeff();
-    if (!(extent >= kMinSize && extent <= kMaxSize)) {
-      char text[160];
-      std::snprintf(text, sizeof text, ": /object: its largest extent, %.3g m, is outside 0.1 mm to 10 km", extent);
-      return Status(ErrorCode::InvalidArgument, file + text);
-    }
+  mesh::Aabb object_box;
+  for (const mesh::Vec3& v : object.vertices) object_box.extend(v);
+  const double extent = object_box.extent().maxCoeff();
+  if (!(extent >= kMinSize && extent <= kMaxSize)) {
+    char text[160];
+    std::snprintf(text, sizeof text, ": /object: its largest extent, %.3g m, is outside 0.1 mm to 10 km", extent);
+    return Status(ErrorCode::InvalidArgument, file + text);
   }
   // The object must start on or above the ground.
   if (s.ground) {
-    double low = HUGE_VAL;
-    for (const mesh::Vec3& v : object.vertices) low = std::min(low, v.z());
-    mesh::Aabb box;
-    for (const mesh::Vec3& v : object.vertices) box.extend(v);
-    if (low < s.ground->height - 1e-6 * box.diagonal())
+    const double low = object_box.min.z();
+    if (low < s.ground->height - 1e-6 * object_box.diagonal())
       return Status(ErrorCode::InvalidArgument,
                     file + ": /ground/height: the object starts below the ground (its lowest point is " +
                         std::to_string(s.ground->height - low) + " m under it)");
