@@ -3,7 +3,8 @@
 # 3), beside the paper's seconds per frame (i7-6700). Prints, per scene: fragments, pieces at the end,
 # the median simulation seconds per frame (flight + peridynamics + rigid over the 60 fps frames), the
 # paper's figure and the ratio, the median seconds per frame of all computing stages (shatter included),
-# the median total seconds, and whether the pieces came to rest.
+# the median total seconds, and when the pieces came to rest, in seconds after the first contact ("-": not by
+# the scene's end).
 # usage: bench/event_vs_paper.sh [RUNS]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -20,7 +21,7 @@ declare -A paper=(
   [table4-bunny-ball-10ms]=0.007 [table4-bunny-ball-15ms]=0.013 [table4-bunny-ball-20ms]=0.029
   [table4-camel-ball-10ms]=0.011 [table4-camel-ball-15ms]=0.019 [table4-camel-ball-20ms]=0.032
 )
-printf '%-34s %5s %6s %11s %8s %7s %11s %8s %5s\n' scene frags pieces "s/frame" paper ratio "all s/frame" total rest
+printf '%-34s %5s %6s %11s %8s %7s %11s %8s %6s\n' scene frags pieces "s/frame" paper ratio "all s/frame" total rest
 for scene in "$root"/data/scenes/table*.json; do
   name=$(basename "$scene" .json)
   for ((k = 0; k < runs; ++k)); do
@@ -33,8 +34,9 @@ reports = [json.load(open(f"{work}/{name}.{k}.json")) for k in range(runs)]
 med = lambda key: statistics.median(r[key] for r in reports)
 r = reports[0]
 spf = med("seconds_per_frame")
-rest = r["event"]["at_rest"] if "event" in r else False
+ev = r.get("event", {})
+rest = f"{ev['rest_time'] - ev['contact_time']:.2f}" if ev.get("at_rest") else "-"
 print(f"{name:34s} {r['fragment_count']:5d} {r['pieces']:6d} {spf:11.5f} {paper:8.3f} {paper / spf:6.1f}x "
-      f"{med('seconds_per_frame_all_stages'):11.5f} {med('total_seconds'):8.2f} {str(rest):>5s}")
+      f"{med('seconds_per_frame_all_stages'):11.5f} {med('total_seconds'):8.2f} {rest:>6s}")
 PY
 done

@@ -298,7 +298,9 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     so.safety = o.safety;
     so.alpha = o.material.compression_alpha;
     so.gravity = g;
-    if (o.ground) so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution};
+    if (o.ground)
+      so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution,
+                         o.ground->friction};
     for (const EventImpactor& b : o.impactors)
       so.spheres.push_back({flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius,
                             ground_k / h, b.mass});
@@ -575,6 +577,14 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
         for (std::size_t k = clusters.size(); k < world.bodies(); ++k)
           r.impactor_paths.back().push_back(world.pose(k).position);
         ++next_frame;
+        continue;
+      }
+      // Everything asleep: nothing moves again (nothing is left to wake it), so the remaining frames
+      // repeat the last poses without stepping.
+      bool sleeping = true;
+      for (std::size_t k = 0; k < world.bodies() && sleeping; ++k) sleeping = world.asleep(k);
+      if (sleeping) {
+        t = frameTime(next_frame);
         continue;
       }
       world.step();

@@ -201,7 +201,18 @@ void PdSolver::computeForces(bool break_bonds) {
     // external work.
     if (options_.ground) {
       const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
-      a_[i] += (groundPressure(i, depth) * points_.volume[i]) * options_.ground->normal;
+      const Vec3& up = options_.ground->normal;
+      const double normal_force = groundPressure(i, depth) * points_.volume[i];
+      a_[i] += normal_force * up;
+      if (options_.ground->friction > 0 && normal_force > 0 && dt_now_ > 0) {
+        const Vec3 slide = v_[i] - up.dot(v_[i]) * up;
+        const double speed = slide.norm();
+        if (speed > 0) {
+          const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt_now_);
+          a_[i] -= (f / speed) * slide;
+          ground_loss_[i] += f * speed * dt_now_;
+        }
+      }
     }
     Vec3 fe = mass_[i] * options_.gravity;
     for (const Indenter& ind : options_.indenters) {
@@ -319,6 +330,7 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     }
     time_ += dt;
     ++steps_;
+    dt_now_ = dt;
     computeForces(true);
     // The second half kick, with the fastest speed (for the next step) and a check for divergence.
     const auto [v2max, finite] = tbb::parallel_reduce(

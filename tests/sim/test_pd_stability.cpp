@@ -182,6 +182,34 @@ TEST(PdStability, PointWithNoBondsAndCasesRefusedUpFront) {
 
 // An inelastic ground (restitution e < 1): a point leaves it with e times its approach speed, for a
 // light and a heavy point alike, and the energy the contact took is booked (the balance closes).
+// A point sliding on the ground under gravity stops after v0² / (2 μ g), its kinetic energy booked as
+// damped; without friction it keeps its speed.
+TEST(PdStability, GroundFrictionStopsASlidingPointAtTheCoulombDistance) {
+  const double v0 = 0.5, g = 9.81;
+  for (double mu : {0.0, 0.3, 0.6}) {
+    MaterialPoints pts = pointsAtCentroids(std::vector<Vec3>{Vec3(0, 0, 0.01)}, std::vector<double>{1e-6}).value();
+    pts.contact_radius = {0.01}; // resting on the ground
+    BondOptions bo;
+    bo.horizon = 3 * pts.spacing;
+    SolverOptions so;
+    so.gravity = Vec3(0, 0, -g);
+    so.ground = Ground{Vec3::UnitZ(), 0, 0, 0.5, mu};
+    PdSolver s = PdSolver::create(pts, buildBonds(pts, bo).value(), material(40e9, bo.horizon), kRho, so).value();
+    s.velocities()[0] = Vec3(v0, 0, 0);
+    const double stop = mu > 0 ? v0 / (mu * g) : 0.2;
+    while (s.time() < 1.2 * stop) ASSERT_TRUE(s.step(64).isOk());
+    const EnergyAccount acc = s.energy();
+    if (mu > 0) {
+      EXPECT_NEAR(s.positions()[0].x(), v0 * v0 / (2 * mu * g), 0.02 * v0 * v0 / (2 * mu * g)) << "mu " << mu;
+      EXPECT_LT(std::abs(s.velocities()[0].x()), 1e-3 * v0) << "mu " << mu;
+      EXPECT_NEAR(acc.damped, 0.5 * kRho * 1e-6 * v0 * v0, 0.02 * 0.5 * kRho * 1e-6 * v0 * v0) << "mu " << mu;
+    } else {
+      EXPECT_NEAR(s.velocities()[0].x(), v0, 1e-9);
+    }
+    EXPECT_LT(acc.balance_error, 0.01) << "mu " << mu;
+  }
+}
+
 TEST(PdStability, InelasticGroundGivesItsRestitutionWhateverTheMass) {
   for (double volume : {1e-9, 1e-3}) {
     for (double e : {0.15, 0.5}) {

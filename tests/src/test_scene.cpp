@@ -247,6 +247,42 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
   overlapChecks(r); // the pieces scatter: few or no pairs are near (the low box drop has many)
 }
 
+// Every per-fragment drop in data/scenes (the paper's Tables 1 and 3; each lasts its fall plus 3 s,
+// rounded up to the half second) ends with its pieces at rest, none below the ground by more than 1%
+// of the object, and each switch accounted for within 1%. The slowest, the camel from 20 m, rests
+// 3.44 s after its impact: a piece thrown at 18 m/s slides 35 m.
+TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
+  std::size_t scenes = 0;
+  for (const auto& entry : fs::directory_iterator(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes")) {
+    const std::string name = entry.path().stem().string();
+    if (!(name.rfind("table3-", 0) == 0 || name.rfind("table1-", 0) == 0) ||
+        name.find("volumetric") != std::string::npos)
+      continue;
+    auto scene = loadScene(entry.path());
+    ASSERT_TRUE(scene.isOk()) << scene.status().message();
+    scene->fragment_format.reset();
+    scene->gltf = false;
+    scene->frames = false;
+    auto r = runScene(scene.value());
+    ASSERT_TRUE(r.isOk()) << name << ": " << r.status().message();
+    ASSERT_TRUE(r->event) << name;
+    ++scenes;
+    const sim::EventResult& ev = *r->event;
+    EXPECT_TRUE(ev.at_rest) << name;
+    EXPECT_GE(ev.rest_time, ev.contact_time) << name;
+    EXPECT_LT(ev.rest_time - ev.contact_time, 3.5) << name;
+    EXPECT_GT(ev.pieces, 1u) << name << ": it did break";
+    for (const sim::PhaseSwitch& s : ev.switches) {
+      EXPECT_LT(s.momentum_error, 0.01) << name << ": " << s.name;
+      EXPECT_LT(s.energy_error, 0.01) << name << ": " << s.name;
+    }
+    const StageRecord* rigid = stage(r.value(), "rigid");
+    ASSERT_TRUE(rigid && rigid->ran) << name;
+    EXPECT_LT(rigid->error, 0.01) << name << ": deepest in the ground over the object's size";
+  }
+  EXPECT_EQ(scenes, 9u); // Table 1's cube and Table 3's four objects from 10 m and 20 m
+}
+
 TEST(Scene, ALowDropComesToRestOnTheGroundWithoutSinking) {
   const SceneResult r = run(boxDrop(1));
   ASSERT_TRUE(r.event);

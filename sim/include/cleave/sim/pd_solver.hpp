@@ -48,6 +48,12 @@ struct Ground {
   /// point leaves with e times its approach speed; the loop's loss is EnergyAccount::damped, and the
   /// stable step counts the unloading stiffness.
   double restitution = 1;
+  /// Coulomb friction coefficient (0: frictionless, as LAMMPS). A point pressed into the ground with
+  /// normal force N gets the tangential force −min(μ N, m |v_t| / Δt) along its sliding velocity v_t
+  /// (the half-step velocity): it can stop the sliding within a step but never reverse it. Without it a
+  /// light point wedged between the ground and a heavy body squirts out sideways at several times the
+  /// impact speed. Its loss goes to EnergyAccount::damped.
+  double friction = 0;
 };
 
 struct SolverOptions {
@@ -151,7 +157,7 @@ private:
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
   std::vector<double> mass_, s0_, s_min_, lift_; // lift_: each point's contact radius (0 when none given)
-  double stable_dt_ = 0, time_ = 0;
+  double stable_dt_ = 0, time_ = 0, dt_now_ = 0; // dt_now_: the step being taken (ground friction)
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
   double groundPressure(std::size_t i, double depth);

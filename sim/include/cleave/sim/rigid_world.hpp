@@ -79,6 +79,8 @@ public:
   Vec3 momentum() const;
   /// Whether body k is asleep or below the rest speed and spin.
   bool atRest(std::size_t k) const;
+  /// Whether body k is asleep (Bullet's deactivation): it will not move until something wakes it.
+  bool asleep(std::size_t k) const;
 
 private:
   RigidWorld() = default;
