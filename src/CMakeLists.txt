@@ -1,13 +1,14 @@
 # cleave::cleave: the pipeline API (scene in, result out), reports; and the cleave CLI.
 add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatter_job.cpp lib/pd_job.cpp lib/render.cpp
-                                lib/shading.cpp lib/gltf.cpp lib/scene.cpp)
+                                lib/shading.cpp lib/gltf.cpp lib/scene.cpp lib/report.cpp)
 add_library(cleave::cleave ALIAS cleave_cleave)
 set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cleave)
 target_include_directories(cleave_cleave PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(cleave_cleave PUBLIC cleave::sim PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(cleave_cleave PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}"
-                                                CLEAVE_ASSIMP_MODELS="${CLEAVE_ASSIMP_MODELS}")
+                                                CLEAVE_ASSIMP_MODELS="${CLEAVE_ASSIMP_MODELS}"
+                                                CLEAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 # Rendering: OSMesa (GL without a display) and stb (PNG, Perlin noise), from Debian's packages.
 find_library(CLEAVE_OSMESA OSMesa REQUIRED)
 find_library(CLEAVE_STB stb REQUIRED)

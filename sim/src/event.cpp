@@ -299,8 +299,8 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     so.alpha = o.material.compression_alpha;
     so.gravity = g;
     if (o.ground)
-      so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution,
-                         o.ground->friction};
+      so.ground =
+          Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution, o.ground->friction};
     for (const EventImpactor& b : o.impactors)
       so.spheres.push_back({flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius,
                             ground_k / h, b.mass});

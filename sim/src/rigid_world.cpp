@@ -240,9 +240,7 @@ Vec3 RigidWorld::momentum() const {
   return p;
 }
 
-bool RigidWorld::asleep(std::size_t k) const {
-  return impl_->entries[k].body->getActivationState() == ISLAND_SLEEPING;
-}
+bool RigidWorld::asleep(std::size_t k) const { return impl_->entries[k].body->getActivationState() == ISLAND_SLEEPING; }
 
 bool RigidWorld::atRest(std::size_t k) const {
   const btRigidBody& b = *impl_->entries[k].body;

@@ -5,6 +5,7 @@
 #include <cleave/inspect.hpp>
 #include <cleave/pd_job.hpp>
 #include <cleave/render.hpp>
+#include <cleave/report.hpp>
 #include <cleave/scene.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
@@ -424,6 +425,17 @@ int main(int argc, char** argv) {
   runc->add_flag("--quiet", run_quiet, "print nothing but errors and warnings");
   runc->add_flag("--json", run_json, "print the report as JSON");
 
+  std::string report_out = "report", report_source;
+  bool report_quick = false, report_quiet = false;
+  CLI::App* repc = app.add_subcommand(
+      "report",
+      "Measure error against run time (sweeps, the paper's scenes, LAMMPS and Blender): CSV, plots, report.md");
+  repc->add_flag("--quick", report_quick, "the short form (under 2 minutes on 2 cores; CI runs it)");
+  repc->add_option("--out", report_out, "output folder")->capture_default_str();
+  repc->add_option("--source", report_source,
+                   "the source tree with data/scenes (default: the one cleave was built from)");
+  repc->add_flag("--quiet", report_quiet, "print nothing but warnings and the page's path");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -435,6 +447,19 @@ int main(int argc, char** argv) {
   try {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);
     if (*demo) return runSceneCommand("", true, demo_out, demo_quiet, demo_json);
+    if (*repc) {
+      cleave::ReportOptions ro;
+      ro.quick = report_quick;
+      ro.out_dir = report_out;
+      ro.source_dir = report_source;
+      if (!report_quiet) ro.progress = [](const std::string& line) { std::cout << line << std::endl; };
+      auto r = cleave::runReport(ro);
+      if (!r) return fail(r.status().message(), kExitBadInput);
+      for (const auto& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
+      std::cout << "wrote " << (std::filesystem::path(report_out) / "report.md").string() << " and "
+                << r->files.size() - 1 << " other files in " << r->seconds << " s\n";
+      return 0;
+    }
     if (*runc) return runSceneCommand(run_scene, false, run_out, run_quiet, run_json);
     if (*rnc) {
       cleave::RenderOptions ro;

@@ -46,7 +46,7 @@ TEST(PdPhysics, BarCarriesAPulseAtTheBarVelocity) {
 
 TEST(PdPhysics, NotchedBarReleasesGTimesTheNewCrackArea) {
   const CrackRelease corrected = notchedBar(8, true, 0), raw = notchedBar(8, false, 0),
-              strengthened = notchedBar(8, true, 0.25);
+                     strengthened = notchedBar(8, true, 0.25);
   const double ratio = corrected.released / corrected.expected;
   std::cout << "notched 8 x 8 bar: released / (G * area) = " << ratio << " with the surface correction, "
             << raw.released / raw.expected << " without, " << strengthened.released / strengthened.expected

@@ -13,10 +13,10 @@ namespace cleave::sim {
 
 /// A bar of length_cells × cross_cells × cross_cells lattice points of spacing h.
 struct BarWaveOptions {
-  int length_cells = 480;     ///< >= 40
-  int cross_cells = 8;        ///< >= 1
-  double spacing = 1e-3;      ///< h, m
-  double horizon_factor = 3;  ///< m: δ = m h
+  int length_cells = 480;    ///< >= 40
+  int cross_cells = 8;       ///< >= 1
+  double spacing = 1e-3;     ///< h, m
+  double horizon_factor = 3; ///< m: δ = m h
   bool surface_correction = true;
   double bulk_modulus = 40e9; ///< Pa
   double density = 2500;      ///< kg/m³
@@ -24,9 +24,9 @@ struct BarWaveOptions {
 };
 
 struct BarWave {
-  double speed_ratio = 0;     ///< measured speed / sqrt(1.5 K / ρ)
-  double energy_error = 0;    ///< the energy balance error at the end (the integrator's drift)
-  double seconds = 0;         ///< wall clock, set-up included
+  double speed_ratio = 0;  ///< measured speed / sqrt(1.5 K / ρ)
+  double energy_error = 0; ///< the energy balance error at the end (the integrator's drift)
+  double seconds = 0;      ///< wall clock, set-up included
   std::size_t points = 0, bonds = 0, steps = 0;
 };
 
@@ -40,21 +40,21 @@ Result<BarWave> barWaveSpeed(const BarWaveOptions& options);
 /// below y = notch_cells h. Four layers at each end are grips (unbreakable inside), pulled apart at
 /// ±speed (ramped over 20 µs) until they are 0.1 h further apart, far past separation.
 struct NotchedBarOptions {
-  int length_cells = 30;  ///< >= 12
-  int cross_cells = 8;    ///< > notch_cells
-  int notch_cells = 2;    ///< >= 0
-  double spacing = 1e-3;  ///< h, m
+  int length_cells = 30; ///< >= 12
+  int cross_cells = 8;   ///< > notch_cells
+  int notch_cells = 2;   ///< >= 0
+  double spacing = 1e-3; ///< h, m
   double horizon_factor = 3;
   bool surface_correction = true;
-  double alpha = 0;       ///< compression strengthening (the paper's rule)
+  double alpha = 0; ///< compression strengthening (the paper's rule)
   double bulk_modulus = 40e9, fracture_energy = 10, density = 2500;
-  double speed = 0.05;    ///< m/s, each grip
+  double speed = 0.05; ///< m/s, each grip
   double safety = 0.4;
 };
 
 struct CrackRelease {
-  double released = 0;    ///< J, the broken bonds' energy
-  double expected = 0;    ///< J, G × the unnotched cross-section
+  double released = 0; ///< J, the broken bonds' energy
+  double expected = 0; ///< J, G × the unnotched cross-section
   double seconds = 0;
   std::size_t points = 0, bonds = 0, steps = 0;
 };
