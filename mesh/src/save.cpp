@@ -203,6 +203,20 @@ bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin
   return bool(out);
 }
 
+const char* extensionOf(MeshFormat format) {
+  switch (format) {
+  case MeshFormat::Ply:
+    return ".ply";
+  case MeshFormat::Stl:
+    return ".stl";
+  case MeshFormat::Glb:
+    return ".glb";
+  case MeshFormat::Obj:
+    break;
+  }
+  return ".obj";
+}
+
 Result<MeshFormat> formatFromExtension(const std::filesystem::path& path) {
   std::string ext = path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(),

@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <optional>
 #include <set>
 
@@ -66,12 +67,11 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const std::string file = scene.string();
   std::ifstream in(scene);
   if (!in) return {ErrorCode::NotFound, file + ": cannot open the scene"};
-  json j;
-  try {
-    j = json::parse(in);
-  } catch (const json::exception& e) {
-    return {ErrorCode::ParseError, file + ": not valid JSON: " + e.what()};
-  }
+  std::ostringstream text;
+  text << in.rdbuf();
+  auto parsed = parseJson(text.str(), file);
+  if (!parsed) return parsed.status();
+  const json j = std::move(parsed).value();
   Reader r(file);
   r.allow(
       j, "",

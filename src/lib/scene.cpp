@@ -57,12 +57,9 @@ std::string defaultSceneJson() {
 
 Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name) {
   const std::string file = name.string();
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::exception& e) {
-    return {ErrorCode::ParseError, file + ": not valid JSON: " + e.what()};
-  }
+  auto parsed = parseJson(text, file);
+  if (!parsed) return parsed.status();
+  const json j = std::move(parsed).value();
   Reader r(file);
   auto bad = [&]() -> Status { return {ErrorCode::InvalidArgument, r.error()}; };
   r.allow(j, "",
@@ -547,10 +544,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       const std::filesystem::path dir = ro.out_dir / "fragments";
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
-      const char* ext = *s.fragment_format == mesh::MeshFormat::Ply   ? ".ply"
-                        : *s.fragment_format == mesh::MeshFormat::Stl ? ".stl"
-                        : *s.fragment_format == mesh::MeshFormat::Glb ? ".glb"
-                                                                      : ".obj";
+      const char* ext = mesh::extensionOf(*s.fragment_format);
       for (std::size_t f = 0; f < n; ++f) {
         mesh::TriangleMesh m = sr.fragments[f].fragment.mesh;
         const mesh::Vec3 c = sr.fragments[f].mass.centroid;

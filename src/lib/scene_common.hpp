@@ -116,6 +116,15 @@ constexpr double kBytesPerPointAlone = 240;
 // "cgal:NAME" is NAME in the CGAL corpus (libcgal-demo; CLEAVE_CGAL_MESHES overrides where it is),
 // "assimp:PATH" is PATH in assimp's test models (assimp-testmodels; CLEAVE_ASSIMP_MODELS overrides);
 // a relative path is relative to the scene's folder.
+// A scene's text as JSON, or ParseError "FILE: not valid JSON: ...".
+inline Result<nlohmann::json> parseJson(const std::string& text, const std::string& file) {
+  try {
+    return nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    return {ErrorCode::ParseError, file + ": not valid JSON: " + e.what()};
+  }
+}
+
 inline std::filesystem::path meshPath(const std::string& spec, const std::filesystem::path& scene) {
   if (spec.rfind("cgal:", 0) == 0) {
     const char* env = std::getenv("CLEAVE_CGAL_MESHES");

@@ -17,20 +17,6 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
-const char* extension(mesh::MeshFormat f) {
-  switch (f) {
-  case mesh::MeshFormat::Obj:
-    return ".obj";
-  case mesh::MeshFormat::Ply:
-    return ".ply";
-  case mesh::MeshFormat::Stl:
-    return ".stl";
-  case mesh::MeshFormat::Glb:
-    return ".glb";
-  }
-  return ".obj";
-}
-
 // A JSON number, or null when the value is not finite (JSON has no NaN).
 nlohmann::json number(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
 
@@ -193,7 +179,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     std::string name;
     if (!rq.out_dir.empty()) {
       char buf[64];
-      std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, extension(rq.format));
+      std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, mesh::extensionOf(rq.format));
       const auto path = rq.out_dir / buf;
       if (auto s = mesh::saveMesh(f.fragment.mesh, path, rq.format); !s) return s;
       out.files.push_back(path);

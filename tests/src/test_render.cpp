@@ -87,7 +87,9 @@ TEST(Render, MatchesTheGoldenImage) {
   const std::filesystem::path golden = std::filesystem::path(CLEAVE_SOURCE_DIR) / "data/golden/bunny20.png";
   auto img = renderFragments(bunny20(), 0.25, small());
   ASSERT_TRUE(img.isOk()) << img.status().message();
-  if (std::getenv("CLEAVE_WRITE_GOLDEN")) ASSERT_TRUE(writePng(*img, golden).isOk());
+  if (std::getenv("CLEAVE_WRITE_GOLDEN")) {
+    ASSERT_TRUE(writePng(*img, golden).isOk());
+  }
   auto want = readPng(golden);
   ASSERT_TRUE(want.isOk()) << want.status().message();
   ASSERT_EQ(want->width, img->width);

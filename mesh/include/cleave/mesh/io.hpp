@@ -73,6 +73,9 @@ enum class MeshFormat { Obj, Ply, Stl, Glb };
 /// The format an extension names (.obj .ply .stl .glb, case-insensitive), or an UnsupportedFormat error.
 Result<MeshFormat> formatFromExtension(const std::filesystem::path& path);
 
+/// The extension a format's files get, with its dot: ".obj", ".ply", ".stl" or ".glb".
+const char* extensionOf(MeshFormat format);
+
 /// Write `mesh` to `path` in `format`. Coordinates are written at full double precision for OBJ and
 /// PLY; STL and glTF store 32-bit floats by specification. The file is written to a temporary name in
 /// the same folder and renamed, so a failure never leaves a half-written file at `path`.
