@@ -213,7 +213,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
 
   // Outputs.
   const json ju = j.contains("outputs") ? j["outputs"] : json::object();
-  r.allow(ju, "/outputs", {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion"});
+  r.allow(ju, "/outputs",
+          {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion", "camera", "obj_sequence"});
   if (ju.contains("fragments")) {
     const json& f = ju["fragments"];
     if (f.is_boolean() && !f.get<bool>())
@@ -236,10 +237,26 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   const double every = r.number(ju, "/outputs", "frame_every", 1.0);
   if (!r.failed() && !wholeNumber(every, 1, 1e5)) r.fail("/outputs/frame_every", "must be a whole number >= 1");
   s.frame_every = int(every);
+  s.obj_sequence = r.flag(ju, "/outputs", "obj_sequence", false);
+  if (ju.contains("camera")) {
+    const json& jc = ju["camera"];
+    r.allow(jc, "/outputs/camera", {"eye", "target", "fov"});
+    Scene::View v;
+    v.eye = r.vec(jc, "/outputs/camera", "eye");
+    v.target = r.vec(jc, "/outputs/camera", "target");
+    v.fov_degrees = r.number(jc, "/outputs/camera", "fov", 35.0);
+    if (!r.failed() && !(v.fov_degrees >= 5 && v.fov_degrees <= 150))
+      r.fail("/outputs/camera/fov", "must be from 5 to 150 degrees");
+    if (!r.failed() && !((v.eye - v.target).norm() > 0))
+      r.fail("/outputs/camera", "the eye and the target are the same point");
+    if (!r.failed() && (v.target - v.eye).normalized().cross(mesh::Vec3::UnitZ()).norm() < 1e-6)
+      r.fail("/outputs/camera", "looks straight up or down: the view has no up direction");
+    s.camera = v;
+  }
   if (r.failed()) return bad();
-  if (!s.motion && (s.gltf || s.frames)) {
+  if (!s.motion && (s.gltf || s.frames || s.obj_sequence)) {
     // An animation or frames need the motion: keep the user's explicit choice consistent.
-    if (ju.contains("motion")) r.fail("/outputs/motion", "false, but gltf or frames need the motion");
+    if (ju.contains("motion")) r.fail("/outputs/motion", "false, but gltf, frames or obj_sequence need the motion");
     if (r.failed()) return bad();
   }
   return s;
@@ -500,6 +517,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     const double above = s.ground ? std::max(0.0, cam.target.z() - ground_h) : 0.0;
     cam.target.z() = std::max(cam.target.z() - 0.5 * above, ground_h) + 0.25 * size;
     cam.eye = cam.target + std::max(3.2 * size, 1.6 * above) * mesh::Vec3(0.55, -0.75, 0.38).normalized();
+    if (s.camera) cam = Camera{s.camera->eye, s.camera->target, s.camera->fov_degrees};
     opt.camera = cam;
     auto renderer = Renderer::create(opt);
     if (!renderer) return named(renderer.status());
@@ -574,6 +592,41 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
         std::snprintf(name, sizeof name, "frame_%05zu.png", k);
         auto write = [&bytes](std::ostream& os) {
           return bool(os.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size())));
+        };
+        if (auto st = mesh::writeFileAtomically(dir / name, write); !st) return st;
+        out.files.push_back(dir / name);
+        ++written;
+      }
+    }
+    if (s.obj_sequence && out.event) {
+      const std::filesystem::path dir = ro.out_dir / "sequence";
+      std::filesystem::create_directories(dir, ec);
+      if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
+      const auto& frames = out.event->frames;
+      for (std::size_t k = 0; k < frames.size(); k += std::size_t(s.frame_every)) {
+        char name[64];
+        std::snprintf(name, sizeof name, "frame_%05zu.obj", k);
+        auto write = [&](std::ostream& os) {
+          char line[160];
+          std::size_t base = 1;
+          os << "# cleave: frame " << k << " at " << double(k) / s.frame_rate << " s, " << n << " fragments\n";
+          for (std::size_t f = 0; f < n; ++f) {
+            const auto& src = sr.fragments[f];
+            const sim::Pose& p = frames[k][f];
+            std::snprintf(line, sizeof line, "o fragment_%04zu\n", f);
+            os << line;
+            for (const mesh::Vec3& v0 : src.fragment.mesh.vertices) {
+              const mesh::Vec3 v = p.rotation * (v0 - src.mass.centroid) + p.position;
+              std::snprintf(line, sizeof line, "v %.17g %.17g %.17g\n", v.x(), v.y(), v.z());
+              os << line;
+            }
+            for (const auto& tri : src.fragment.mesh.triangles) {
+              std::snprintf(line, sizeof line, "f %zu %zu %zu\n", base + tri[0], base + tri[1], base + tri[2]);
+              os << line;
+            }
+            base += src.fragment.mesh.vertices.size();
+          }
+          return bool(os);
         };
         if (auto st = mesh::writeFileAtomically(dir / name, write); !st) return st;
         out.files.push_back(dir / name);

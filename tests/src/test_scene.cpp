@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 namespace fs = std::filesystem;
 using namespace cleave;
@@ -129,6 +130,16 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
          j["impactors"] = {{{"radius", 0.05}, {"mass", 1}, {"position", {1, 0, 0.3}}, {"velocity", {-1e9, 0, 0}}}};
        },
        "/impactors/0/velocity: faster than"},
+      {"camera field of view",
+       [](nlohmann::json& j) {
+         j["outputs"]["camera"] = {{"eye", {1, -1, 1}}, {"target", {0, 0, 0}}, {"fov", 200}};
+       },
+       "/outputs/camera/fov: must be from 5 to 150"},
+      {"camera looking straight down",
+       [](nlohmann::json& j) {
+         j["outputs"]["camera"] = {{"eye", {0, 0, 3}}, {"target", {0, 0, 0}}};
+       },
+       "/outputs/camera: looks straight up or down"},
   };
   for (const Case& c : cases) {
     nlohmann::json j = boxDrop(1);
@@ -356,6 +367,60 @@ TEST(Scene, AShatterOnlySceneRunsNoNetworkNoSimulationAndNoRenderer) {
   EXPECT_NEAR(volume, 0.008, 1e-6 * 0.008); // OBJ keeps about 7 digits
   const auto report = nlohmann::json::parse(test::readText(out / "report.json"));
   EXPECT_EQ(report["fragments"].size(), r.fragments.size());
+}
+
+// The OBJ sequence: one file per frame, every fragment an object at its pose that frame (read back by
+// assimp: the last file's vertices are the fragments' final ones); a given camera is the frames' camera.
+TEST(Scene, ObjSequencesAndAGivenCameraFollowTheEvent) {
+  nlohmann::json j = boxDrop(1);
+  j["duration"] = 1.0;
+  j["frame_rate"] = 10;
+  j["outputs"] = {
+      {"fragments", false}, {"gltf", false}, {"frames", true}, {"frame_width", 160}, {"obj_sequence", true}};
+  const fs::path out = test::scratch("scene_sequence");
+  const SceneResult r = run(j, out / "default");
+  ASSERT_TRUE(r.event);
+  const std::size_t frames = r.event->frames.size();
+  ASSERT_EQ(frames, 11u);
+  std::size_t vertices = 0;
+  mesh::Aabb final_box;
+  for (std::size_t f = 0; f < r.fragments.size(); ++f) {
+    const auto& src = r.shatter.fragments[f];
+    vertices += src.fragment.mesh.vertices.size();
+    for (const mesh::Vec3& v : src.fragment.mesh.vertices)
+      final_box.extend(r.fragments[f].final_rotation * (v - src.mass.centroid) + r.fragments[f].final_position);
+  }
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(out / "default" / "sequence")) files += e.path().extension() == ".obj";
+  EXPECT_EQ(files, frames);
+  // Every fragment is an object with all its vertices (counted in the text), and assimp reads the
+  // file: its bounds are the fragments' final bounds (to float rounding, assimp's precision).
+  const std::string text = test::readText(out / "default" / "sequence" / "frame_00010.obj");
+  std::size_t objects = 0, vs = 0;
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);)
+    objects += line.rfind("o ", 0) == 0, vs += line.rfind("v ", 0) == 0;
+  EXPECT_EQ(objects, r.fragments.size());
+  EXPECT_EQ(vs, vertices);
+  auto last = mesh::loadMesh(out / "default" / "sequence" / "frame_00010.obj");
+  ASSERT_TRUE(last.isOk()) << last.status().message();
+  mesh::Aabb read_box;
+  for (const mesh::Vec3& v : last->mesh.vertices) read_box.extend(v);
+  EXPECT_LT((read_box.min - final_box.min).norm(), 1e-6);
+  EXPECT_LT((read_box.max - final_box.max).norm(), 1e-6);
+  // A camera looking away from everything sees nothing move: its first and last frames are the same
+  // picture, where the default camera's differ (the box falls and breaks in view).
+  j["outputs"]["obj_sequence"] = false;
+  j["outputs"]["camera"] = {{"eye", {0, 0, 0.5}}, {"target", {0, 5, 5}}, {"fov", 30}};
+  run(j, out / "away");
+  auto png = [&](const char* run_name, const char* frame) {
+    auto im = readPng(out / run_name / "frames" / frame);
+    EXPECT_TRUE(im.isOk()) << run_name << " " << frame;
+    return im ? im->rgb : std::vector<std::uint8_t>{};
+  };
+  EXPECT_NE(png("default", "frame_00000.png"), png("default", "frame_00010.png"));
+  EXPECT_EQ(png("away", "frame_00000.png"), png("away", "frame_00010.png"));
+  EXPECT_NE(png("away", "frame_00010.png"), png("default", "frame_00010.png"));
 }
 
 TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {

@@ -62,6 +62,16 @@ struct Scene {
   bool frames = false;                                                     ///< DIR/frames/frame_NNNN.png
   int frame_width = 640;                                                   ///< pixels (height 9/16 of it)
   int frame_every = 1;                                                     ///< render every n-th frame
+  /// The frames' camera (m, world coordinates; field of view in degrees). Empty: one camera on the
+  /// first contact, five object sizes away, looking slightly down.
+  struct View {
+    mesh::Vec3 eye = mesh::Vec3::Zero(), target = mesh::Vec3::Zero();
+    double fov_degrees = 35;
+  };
+  std::optional<View> camera;
+  /// DIR/sequence/frame_NNNNN.obj at every `frame_every`-th frame: every fragment at its pose that
+  /// frame, one `o fragment_FFFF` object each (for tools that read mesh sequences).
+  bool obj_sequence = false;
 };
 
 /// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
