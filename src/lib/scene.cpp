@@ -12,6 +12,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 
@@ -51,7 +52,7 @@ std::string defaultSceneJson() {
   "pd": {"mode": "fragment"},
   "duration": 3,
   "frame_rate": 60,
-  "outputs": {"fragments": "obj", "gltf": true, "frames": true, "frame_width": 640, "frame_every": 1}
+  "outputs": {"fragments": "obj", "gltf": true, "frames": true, "frame_width": 640, "frame_every": 1, "mp4": true}
 })";
 }
 
@@ -214,7 +215,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   // Outputs.
   const json ju = j.contains("outputs") ? j["outputs"] : json::object();
   r.allow(ju, "/outputs",
-          {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion", "camera", "obj_sequence"});
+          {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion", "camera", "obj_sequence", "mp4"});
   if (ju.contains("fragments")) {
     const json& f = ju["fragments"];
     if (f.is_boolean() && !f.get<bool>())
@@ -238,6 +239,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (!r.failed() && !wholeNumber(every, 1, 1e5)) r.fail("/outputs/frame_every", "must be a whole number >= 1");
   s.frame_every = int(every);
   s.obj_sequence = r.flag(ju, "/outputs", "obj_sequence", false);
+  s.mp4 = r.flag(ju, "/outputs", "mp4", false);
+  if (!r.failed() && s.mp4 && !s.frames) r.fail("/outputs/mp4", "needs frames: true");
   if (ju.contains("camera")) {
     const json& jc = ju["camera"];
     r.allow(jc, "/outputs/camera", {"eye", "target", "fov"});
@@ -595,6 +598,33 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
         };
         if (auto st = mesh::writeFileAtomically(dir / name, write); !st) return st;
         out.files.push_back(dir / name);
+        ++written;
+      }
+    }
+    if (s.mp4 && !pngs.empty()) {
+      // The frames as H.264, through ffmpeg when it is installed, into a temporary name first.
+      auto quote = [](const std::string& x) {
+        std::string q = "'";
+        for (char c : x) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+        return q + "'";
+      };
+      if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0) {
+        out.warnings.push_back("ffmpeg is not installed (apt-get install ffmpeg): no event.mp4");
+      } else {
+        const std::filesystem::path part = ro.out_dir / "event.part.mp4", mp4 = ro.out_dir / "event.mp4";
+        char rate[32];
+        std::snprintf(rate, sizeof rate, "%.9g", s.frame_rate / s.frame_every);
+        const std::string cmd = "ffmpeg -y -loglevel error -framerate " + std::string(rate) +
+                                " -pattern_type glob -i " + quote((ro.out_dir / "frames").string() + "/frame_*.png") +
+                                " -vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' -c:v libx264 -pix_fmt yuv420p -crf 20 " +
+                                quote(part.string()) + " >/dev/null 2>&1";
+        if (std::system(cmd.c_str()) != 0 || !std::filesystem::exists(part)) {
+          std::filesystem::remove(part, ec);
+          return Status(ErrorCode::IoError, mp4.string() + ": ffmpeg could not encode the frames");
+        }
+        std::filesystem::rename(part, mp4, ec);
+        if (ec) return Status(ErrorCode::IoError, mp4.string() + ": " + ec.message());
+        out.files.push_back(mp4);
         ++written;
       }
     }

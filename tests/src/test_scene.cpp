@@ -423,6 +423,39 @@ TEST(Scene, ObjSequencesAndAGivenCameraFollowTheEvent) {
   EXPECT_NE(png("away", "frame_00010.png"), png("default", "frame_00010.png"));
 }
 
+// With ffmpeg installed (the bootstrap installs it), `mp4` encodes the frames: ffprobe reads back one
+// video frame per PNG at the frame size. Without ffmpeg the scene still runs and says so.
+TEST(Scene, Mp4FromTheFramesReadsBackWithEveryFrame) {
+  nlohmann::json j = boxDrop(1);
+  j["duration"] = 1.0;
+  j["frame_rate"] = 10;
+  j["outputs"] = {{"fragments", false}, {"gltf", false}, {"frames", true}, {"frame_width", 160}, {"mp4", true}};
+  const fs::path out = test::scratch("scene_mp4");
+  const SceneResult r = run(j, out);
+  if (std::system("command -v ffprobe >/dev/null 2>&1") != 0) {
+    ASSERT_FALSE(fs::exists(out / "event.mp4"));
+    ASSERT_FALSE(r.warnings.empty());
+    GTEST_SKIP() << "ffmpeg is not installed: checked that the scene ran without an MP4";
+  }
+  ASSERT_TRUE(fs::exists(out / "event.mp4"));
+  EXPECT_FALSE(fs::exists(out / "event.part.mp4"));
+  const fs::path probe = out / "probe.txt";
+  const std::string cmd = "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+                          "stream=nb_read_frames,width,height,codec_name -of default=noprint_wrappers=1 '" +
+                          (out / "event.mp4").string() + "' > '" + probe.string() + "'";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  const std::string info = test::readText(probe);
+  EXPECT_NE(info.find("codec_name=h264"), std::string::npos) << info;
+  EXPECT_NE(info.find("width=160"), std::string::npos) << info;
+  EXPECT_NE(info.find("height=90"), std::string::npos) << info;
+  EXPECT_NE(info.find("nb_read_frames=" + std::to_string(r.event->frames.size())), std::string::npos) << info;
+  // mp4 without frames is refused by path.
+  j["outputs"]["frames"] = false;
+  auto bad = parse(j);
+  ASSERT_FALSE(bad.isOk());
+  EXPECT_NE(bad.status().message().find("/outputs/mp4: needs frames"), std::string::npos) << bad.status().message();
+}
+
 TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {
   nlohmann::json j = boxDrop(2);
   j["duration"] = 1;

@@ -72,6 +72,9 @@ struct Scene {
   /// DIR/sequence/frame_NNNNN.obj at every `frame_every`-th frame: every fragment at its pose that
   /// frame, one `o fragment_FFFF` object each (for tools that read mesh sequences).
   bool obj_sequence = false;
+  /// DIR/event.mp4 from the frames (H.264, the frame rate over frame_every) when ffmpeg is on the PATH;
+  /// without it, a warning and no MP4. Needs `frames`.
+  bool mp4 = false;
 };
 
 /// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
