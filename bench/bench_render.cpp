@@ -64,6 +64,31 @@ void BM_RenderBunny100Frame(benchmark::State& state) {
 }
 BENCHMARK(BM_RenderBunny100Frame)->Apply(mapAndSamples);
 
+// A kept Renderer at 1280x720 without supersampling, shadows off and on (the depth pass's cost).
+void BM_RenderBunny100FrameShadows(benchmark::State& state) {
+  RenderOptions o;
+  o.up = mesh::Vec3::UnitY();
+  o.supersample = 1;
+  o.shadows = state.range(0) != 0;
+  auto renderer = Renderer::create(o);
+  if (!renderer) {
+    state.SkipWithError(renderer.status().message().c_str());
+    return;
+  }
+  const std::vector<RenderItem> items = fragmentItems(bunny100(), 0.3);
+  for (auto _ : state) {
+    auto img = renderer->frame(items);
+    if (!img) state.SkipWithError(img.status().message().c_str());
+    benchmark::DoNotOptimize(img->rgb.data());
+  }
+}
+BENCHMARK(BM_RenderBunny100FrameShadows)
+    ->ArgName("shadows")
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 } // namespace
 
 BENCHMARK_MAIN();

@@ -46,9 +46,11 @@ layout(location = 3) in vec2 uv;
 layout(location = 4) in float cap;
 layout(location = 5) in vec3 colour;
 uniform mat4 view_projection;
-out vec3 world; out vec3 normal; out vec3 tangent; out vec2 tex; out float is_cap; out vec3 base;
+uniform mat4 light_projection;
+out vec3 world; out vec4 light_space; out vec3 normal; out vec3 tangent; out vec2 tex; out float is_cap; out vec3 base;
 void main() {
   world = p; normal = n; tangent = t; tex = uv; is_cap = cap; base = colour;
+  light_space = light_projection * vec4(p, 1.0);
   gl_Position = view_projection * vec4(p, 1.0);
 }
 )";
@@ -56,9 +58,23 @@ void main() {
 // Blinn-Phong under a key light and a sky/ground hemisphere; caps perturbed by the normal map; the
 // ground gets a soft checker so that scale and contact read; gamma 2.2 on the way out.
 const char* kFragmentShader = R"(#version 330 core
-in vec3 world; in vec3 normal; in vec3 tangent; in vec2 tex; in float is_cap; in vec3 base;
+in vec3 world; in vec4 light_space; in vec3 normal; in vec3 tangent; in vec2 tex; in float is_cap; in vec3 base;
 uniform vec3 eye; uniform vec3 light; uniform vec3 up; uniform sampler2D normal_map; uniform int use_map;
 uniform float checker;
+uniform sampler2D shadow_map; uniform int use_shadows; uniform float shadow_bias;
+// The share of the key light that reaches this point: 3 x 3 depth-map taps (percentage closer).
+float lightReaching(vec3 N, vec3 L) {
+  if (use_shadows == 0) return 1.0;
+  vec3 q = light_space.xyz / light_space.w * 0.5 + 0.5;
+  if (q.x <= 0.0 || q.x >= 1.0 || q.y <= 0.0 || q.y >= 1.0 || q.z >= 1.0) return 1.0;
+  float bias = shadow_bias * (1.0 + 2.0 * (1.0 - max(dot(N, L), 0.0)));
+  vec2 texel = 1.0 / vec2(textureSize(shadow_map, 0));
+  float lit = 0.0;
+  for (int dx = -1; dx <= 1; ++dx)
+    for (int dy = -1; dy <= 1; ++dy)
+      lit += q.z - bias <= texture(shadow_map, q.xy + vec2(dx, dy) * texel).r ? 1.0 : 0.0;
+  return lit / 9.0;
+}
 out vec4 colour;
 void main() {
   vec3 N = normalize(normal);
@@ -80,9 +96,10 @@ void main() {
     shininess = 12.0; spec_strength = 0.15;
   }
   vec3 L = normalize(light);
-  float diffuse = max(dot(N, L), 0.0);
+  float reach = lightReaching(normalize(normal), L);
+  float diffuse = max(dot(N, L), 0.0) * reach;
   float hemi = 0.5 + 0.5 * dot(N, normalize(up));
-  float spec = pow(max(dot(N, normalize(L + V)), 0.0), shininess) * spec_strength;
+  float spec = pow(max(dot(N, normalize(L + V)), 0.0), shininess) * spec_strength * reach;
   vec3 lit = albedo * (0.22 + 0.18 * hemi + 0.75 * diffuse) + vec3(spec);
   colour = vec4(pow(clamp(lit, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0);
 }
@@ -120,6 +137,26 @@ Mat4f lookAt(const Vec3f& eye, const Vec3f& target, const Vec3f& up) {
   m(0, 3) = -s.dot(eye), m(1, 3) = -u.dot(eye), m(2, 3) = f.dot(eye);
   return m;
 }
+
+// A box [-half, half]² × [near, far] in front of the eye onto the clip cube.
+Mat4f orthographic(double half, double near, double far) {
+  Mat4f m = Mat4f::Identity();
+  m(0, 0) = m(1, 1) = float(1 / half);
+  m(2, 2) = float(-2 / (far - near)), m(2, 3) = float(-(far + near) / (far - near));
+  return m;
+}
+
+// The depth pass: positions only, from the light.
+const char* kDepthVertexShader = R"(#version 330 core
+layout(location = 0) in vec3 p;
+uniform mat4 light_projection;
+void main() { gl_Position = light_projection * vec4(p, 1.0); }
+)";
+const char* kDepthFragmentShader = R"(#version 330 core
+void main() {}
+)";
+// The shadow map's side: the larger side of the render, from 512 to 2048 texels.
+int shadowMapSize(int W, int H) { return std::clamp(std::max(W, H), 512, 2048); }
 
 Mat4f perspective(double fov_degrees, double aspect, double near, double far) {
   const double f = 1.0 / std::tan(0.5 * fov_degrees * kPi / 180.0);
@@ -324,6 +361,7 @@ struct Renderer::Impl {
   OSMesaContext ctx = nullptr;
   std::vector<std::uint8_t> buffer;
   GLuint program = 0, vs = 0, fs = 0, vao = 0, vbo = 0, tex = 0;
+  GLuint depth_program = 0, depth_vs = 0, depth_fs = 0, shadow_fbo = 0, shadow_tex = 0; // shadows only
   int W = 0, H = 0;
   // Kept between frames: the vertex list (no allocation once it has grown) and the GL buffer's size
   // (re-specified only when a frame needs more, otherwise overwritten in place).
@@ -333,6 +371,11 @@ struct Renderer::Impl {
     if (!ctx) return;
     if (OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, W, H)) {
       glDeleteTextures(1, &tex);
+      if (shadow_fbo) glDeleteFramebuffers(1, &shadow_fbo);
+      if (shadow_tex) glDeleteTextures(1, &shadow_tex);
+      if (depth_program) glDeleteProgram(depth_program);
+      if (depth_vs) glDeleteShader(depth_vs);
+      if (depth_fs) glDeleteShader(depth_fs);
       glDeleteBuffers(1, &vbo);
       glDeleteVertexArrays(1, &vao);
       glDeleteProgram(program);
@@ -405,6 +448,36 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  if (o.shadows) {
+    r->depth_vs = compile(GL_VERTEX_SHADER, kDepthVertexShader, log);
+    r->depth_fs = compile(GL_FRAGMENT_SHADER, kDepthFragmentShader, log);
+    if (!log.empty()) return {ErrorCode::IoError, "OSMesa: depth shader: " + log.substr(0, log.find('\n'))};
+    r->depth_program = glCreateProgram();
+    glAttachShader(r->depth_program, r->depth_vs);
+    glAttachShader(r->depth_program, r->depth_fs);
+    glLinkProgram(r->depth_program);
+    GLint depth_linked = 0;
+    glGetProgramiv(r->depth_program, GL_LINK_STATUS, &depth_linked);
+    if (!depth_linked) return {ErrorCode::IoError, "OSMesa: the depth shaders do not link"};
+    glGenTextures(1, &r->shadow_tex);
+    glActiveTexture(GL_TEXTURE1);
+    glBindTexture(GL_TEXTURE_2D, r->shadow_tex);
+    const int side = shadowMapSize(r->W, r->H);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT24, side, side, 0, GL_DEPTH_COMPONENT, GL_FLOAT, nullptr);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+    glGenFramebuffers(1, &r->shadow_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, r->shadow_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, r->shadow_tex, 0);
+    glDrawBuffer(GL_NONE);
+    glReadBuffer(GL_NONE);
+    const bool complete = glCheckFramebufferStatus(GL_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE;
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    glActiveTexture(GL_TEXTURE0);
+    if (!complete) return {ErrorCode::IoError, "OSMesa: the shadow map's framebuffer is incomplete"};
+  }
   if (glGetError() != GL_NO_ERROR) return {ErrorCode::IoError, "OSMesa: GL reported an error while setting up"};
   return Renderer(std::move(r));
 }
@@ -437,6 +510,7 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
     cam.eye = centre + dir * (1.02 * radius / std::sin(narrow));
     cam.target = centre;
   }
+  const std::size_t item_vertices = vertices.size(); // the shadow casters (not the ground)
   // The ground: a square of 30 radii under the lowest point, drawn as flag 2.
   if (o.ground) {
     double lowest = HUGE_VAL;
@@ -475,8 +549,32 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   const Mat4f vp = perspective(cam.fov_degrees, double(r.W) / r.H, 0.02 * distance, distance + 40 * radius) *
                    lookAt(eye, target, view_up);
   const GLuint program = r.program;
-  glUniformMatrix4fv(glGetUniformLocation(program, "view_projection"), 1, GL_FALSE, vp.data());
   const mesh::Vec3 light = (0.6 * up + 0.5 * up.unitOrthogonal() + 0.35 * up.cross(up.unitOrthogonal())).normalized();
+  // The light's view: an orthographic box around the items' bounding sphere, looking along −light.
+  const Vec3f light_up = (std::abs(light.dot(up)) > 0.999 ? up.unitOrthogonal() : up).cast<float>();
+  const Mat4f light_vp = orthographic(radius, 0.0, 4 * radius) *
+                         lookAt((centre + 2 * radius * light).cast<float>(), centre.cast<float>(), light_up);
+  if (o.shadows) {
+    glBindFramebuffer(GL_FRAMEBUFFER, r.shadow_fbo);
+    glViewport(0, 0, shadowMapSize(r.W, r.H), shadowMapSize(r.W, r.H));
+    glEnable(GL_DEPTH_TEST);
+    glClear(GL_DEPTH_BUFFER_BIT);
+    glUseProgram(r.depth_program);
+    glUniformMatrix4fv(glGetUniformLocation(r.depth_program, "light_projection"), 1, GL_FALSE, light_vp.data());
+    glDrawArrays(GL_TRIANGLES, 0, GLsizei(item_vertices));
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    glUseProgram(program);
+    glActiveTexture(GL_TEXTURE1);
+    glBindTexture(GL_TEXTURE_2D, r.shadow_tex);
+    glActiveTexture(GL_TEXTURE0);
+  }
+  glUniformMatrix4fv(glGetUniformLocation(program, "view_projection"), 1, GL_FALSE, vp.data());
+  glUniformMatrix4fv(glGetUniformLocation(program, "light_projection"), 1, GL_FALSE, light_vp.data());
+  glUniform1i(glGetUniformLocation(program, "shadow_map"), 1);
+  glUniform1i(glGetUniformLocation(program, "use_shadows"), o.shadows ? 1 : 0);
+  // Half a depth-map texel of the box's depth range, in [0, 1] depth units, against acne.
+  glUniform1f(glGetUniformLocation(program, "shadow_bias"),
+              float(1.5 * (2.0 * radius / shadowMapSize(r.W, r.H)) / (4 * radius)));
   glUniform3f(glGetUniformLocation(program, "eye"), eye.x(), eye.y(), eye.z());
   glUniform3f(glGetUniformLocation(program, "light"), float(light.x()), float(light.y()), float(light.z()));
   glUniform3f(glGetUniformLocation(program, "up"), float(up.x()), float(up.y()), float(up.z()));

@@ -215,7 +215,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   // Outputs.
   const json ju = j.contains("outputs") ? j["outputs"] : json::object();
   r.allow(ju, "/outputs",
-          {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion", "camera", "obj_sequence", "mp4"});
+          {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion", "camera", "obj_sequence", "mp4",
+           "shadows"});
   if (ju.contains("fragments")) {
     const json& f = ju["fragments"];
     if (f.is_boolean() && !f.get<bool>())
@@ -240,6 +241,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.frame_every = int(every);
   s.obj_sequence = r.flag(ju, "/outputs", "obj_sequence", false);
   s.mp4 = r.flag(ju, "/outputs", "mp4", false);
+  s.shadows = r.flag(ju, "/outputs", "shadows", true);
   if (!r.failed() && s.mp4 && !s.frames) r.fail("/outputs/mp4", "needs frames: true");
   if (ju.contains("camera")) {
     const json& jc = ju["camera"];
@@ -504,6 +506,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     opt.width = s.frame_width;
     opt.height = std::max(9, s.frame_width * 9 / 16);
     opt.supersample = 1;
+    opt.shadows = s.shadows;
     opt.up = mesh::Vec3::UnitZ();
     if (s.ground)
       opt.ground_level = s.ground->height;

@@ -2,6 +2,7 @@
 // on the fracture faces only, a golden image within a tolerance, PNG files read back, and the noise
 // normal map's range and tiling.
 #include <cleave/gltf.hpp>
+#include <cleave/mesh/primitives.hpp>
 #include <cleave/render.hpp>
 
 #include "shattered.hpp"
@@ -184,4 +185,32 @@ TEST(Render, NoiseNormalMapIsANormalMapThatTiles) {
   }
   EXPECT_GT(z / (128 * 128), 0.8); // mostly facing out of the surface
   EXPECT_LT(seam, 2.5 * inner + 128);
+}
+
+// Shadows only take light away: with them on, a box held above the ground darkens a patch of the
+// ground (and nothing gets brighter); the rest of the picture is unchanged.
+TEST(Render, ShadowsDarkenTheGroundUnderAFloatingBoxAndNothingElse) {
+  mesh::TriangleMesh box = mesh::makeBox(mesh::Vec3(0.2, 0.2, 0.2));
+  for (mesh::Vec3& v : box.vertices) v.z() += 0.25; // 15 cm above the ground at z = 0
+  RenderItem item{&box, {}, {}, mesh::Vec3::Zero()};
+  RenderOptions o = small();
+  o.up = mesh::Vec3::UnitZ();
+  o.ground_level = 0.0;
+  o.camera = Camera{mesh::Vec3(0.6, -0.8, 0.6), mesh::Vec3(0, 0, 0.1), 40};
+  auto plain = render(std::span<const RenderItem>(&item, 1), o);
+  o.shadows = true;
+  auto shaded = render(std::span<const RenderItem>(&item, 1), o);
+  ASSERT_TRUE(plain.isOk()) << plain.status().message();
+  ASSERT_TRUE(shaded.isOk()) << shaded.status().message();
+  ASSERT_EQ(plain->rgb.size(), shaded->rgb.size());
+  std::size_t darker = 0, brighter = 0, pixels = plain->rgb.size() / 3;
+  for (std::size_t i = 0; i < pixels; ++i) {
+    int d = 0;
+    for (int k = 0; k < 3; ++k) d += int(shaded->rgb[3 * i + k]) - int(plain->rgb[3 * i + k]);
+    darker += d < -30;
+    brighter += d > 6;
+  }
+  EXPECT_GT(darker, pixels / 200) << "the box casts a shadow";
+  EXPECT_LT(darker, pixels / 3) << "only a patch is in shadow";
+  EXPECT_EQ(brighter, 0u);
 }

@@ -46,6 +46,10 @@ struct RenderOptions {
   std::optional<double> ground_level; ///< the ground's height along `up`; empty: under the lowest point
   std::optional<Camera> camera;       ///< empty: framed on the items' bounding sphere
   double crease_degrees = 40;         ///< outer-surface normals are smoothed across flatter edges
+  /// Shadows of the items from the key light: a depth map over the items' bounding sphere, as many
+  /// texels square as the render's larger side (512 to 2048), sampled with 3 × 3 percentage-closer
+  /// filtering. They fall on the ground and on other items. Off by default.
+  bool shadows = false;
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f}; ///< the unglazed body inside
   std::filesystem::path cache_dir; ///< where the normal map is kept (empty: the system temp folder)
 };

@@ -75,6 +75,7 @@ struct Scene {
   /// DIR/event.mp4 from the frames (H.264, the frame rate over frame_every) when ffmpeg is on the PATH;
   /// without it, a warning and no MP4. Needs `frames`.
   bool mp4 = false;
+  bool shadows = true; ///< the frames' shadows from the key light (RenderOptions::shadows)
 };
 
 /// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
