@@ -43,13 +43,9 @@ void mapAndSamples(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK(BM_RenderBunny100)->Apply(mapAndSamples);
 
-// The same frame from a Renderer kept between frames: upload, draw, read-back and downsampling only
-// (the cost an animation pays per frame).
-void BM_RenderBunny100Frame(benchmark::State& state) {
-  RenderOptions o;
-  o.up = mesh::Vec3::UnitY();
-  o.normal_map = state.range(0) != 0;
-  o.supersample = int(state.range(1));
+// Frames from one Renderer kept between them: upload, draw, read-back and downsampling only (the cost
+// an animation pays per frame).
+void keptFrames(benchmark::State& state, const RenderOptions& o) {
   auto renderer = Renderer::create(o);
   if (!renderer) {
     state.SkipWithError(renderer.status().message().c_str());
@@ -62,25 +58,23 @@ void BM_RenderBunny100Frame(benchmark::State& state) {
     benchmark::DoNotOptimize(img->rgb.data());
   }
 }
+
+void BM_RenderBunny100Frame(benchmark::State& state) {
+  RenderOptions o;
+  o.up = mesh::Vec3::UnitY();
+  o.normal_map = state.range(0) != 0;
+  o.supersample = int(state.range(1));
+  keptFrames(state, o);
+}
 BENCHMARK(BM_RenderBunny100Frame)->Apply(mapAndSamples);
 
-// A kept Renderer at 1280x720 without supersampling, shadows off and on (the depth pass's cost).
+// 1280x720 without supersampling, shadows off and on (the depth pass's cost).
 void BM_RenderBunny100FrameShadows(benchmark::State& state) {
   RenderOptions o;
   o.up = mesh::Vec3::UnitY();
   o.supersample = 1;
   o.shadows = state.range(0) != 0;
-  auto renderer = Renderer::create(o);
-  if (!renderer) {
-    state.SkipWithError(renderer.status().message().c_str());
-    return;
-  }
-  const std::vector<RenderItem> items = fragmentItems(bunny100(), 0.3);
-  for (auto _ : state) {
-    auto img = renderer->frame(items);
-    if (!img) state.SkipWithError(img.status().message().c_str());
-    benchmark::DoNotOptimize(img->rgb.data());
-  }
+  keptFrames(state, o);
 }
 BENCHMARK(BM_RenderBunny100FrameShadows)
     ->ArgName("shadows")

@@ -415,17 +415,24 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   if (!OSMesaMakeCurrent(r->ctx, r->buffer.data(), GL_UNSIGNED_BYTE, r->W, r->H))
     return {ErrorCode::IoError,
             "OSMesa: cannot bind a " + std::to_string(r->W) + "x" + std::to_string(r->H) + " buffer"};
-  std::string log;
-  r->vs = compile(GL_VERTEX_SHADER, kVertexShader, log);
-  r->fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, log);
-  if (!log.empty()) return {ErrorCode::IoError, "OSMesa: shader: " + log.substr(0, log.find('\n'))};
-  r->program = glCreateProgram();
-  glAttachShader(r->program, r->vs);
-  glAttachShader(r->program, r->fs);
-  glLinkProgram(r->program);
-  GLint linked = 0;
-  glGetProgramiv(r->program, GL_LINK_STATUS, &linked);
-  if (!linked) return {ErrorCode::IoError, "OSMesa: the shaders do not link"};
+  // Compiles and links a vertex and fragment shader pair into `program`.
+  auto build = [](const char* vertex, const char* fragment, GLuint& vs, GLuint& fs, GLuint& program,
+                  const char* what) -> Status {
+    std::string log;
+    vs = compile(GL_VERTEX_SHADER, vertex, log);
+    fs = compile(GL_FRAGMENT_SHADER, fragment, log);
+    if (!log.empty())
+      return {ErrorCode::IoError, std::string("OSMesa: ") + what + ": " + log.substr(0, log.find('\n'))};
+    program = glCreateProgram();
+    glAttachShader(program, vs);
+    glAttachShader(program, fs);
+    glLinkProgram(program);
+    GLint linked = 0;
+    glGetProgramiv(program, GL_LINK_STATUS, &linked);
+    if (!linked) return {ErrorCode::IoError, std::string("OSMesa: the ") + what + " does not link"};
+    return {};
+  };
+  if (auto st = build(kVertexShader, kFragmentShader, r->vs, r->fs, r->program, "shader"); !st) return st;
   glGenVertexArrays(1, &r->vao);
   glBindVertexArray(r->vao);
   glGenBuffers(1, &r->vbo);
@@ -449,16 +456,10 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
   if (o.shadows) {
-    r->depth_vs = compile(GL_VERTEX_SHADER, kDepthVertexShader, log);
-    r->depth_fs = compile(GL_FRAGMENT_SHADER, kDepthFragmentShader, log);
-    if (!log.empty()) return {ErrorCode::IoError, "OSMesa: depth shader: " + log.substr(0, log.find('\n'))};
-    r->depth_program = glCreateProgram();
-    glAttachShader(r->depth_program, r->depth_vs);
-    glAttachShader(r->depth_program, r->depth_fs);
-    glLinkProgram(r->depth_program);
-    GLint depth_linked = 0;
-    glGetProgramiv(r->depth_program, GL_LINK_STATUS, &depth_linked);
-    if (!depth_linked) return {ErrorCode::IoError, "OSMesa: the depth shaders do not link"};
+    if (auto st =
+            build(kDepthVertexShader, kDepthFragmentShader, r->depth_vs, r->depth_fs, r->depth_program, "depth shader");
+        !st)
+      return st;
     glGenTextures(1, &r->shadow_tex);
     glActiveTexture(GL_TEXTURE1);
     glBindTexture(GL_TEXTURE_2D, r->shadow_tex);
