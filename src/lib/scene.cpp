@@ -216,7 +216,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   const json ju = j.contains("outputs") ? j["outputs"] : json::object();
   r.allow(ju, "/outputs",
           {"fragments", "gltf", "frames", "frame_width", "frame_every", "motion", "camera", "obj_sequence", "mp4",
-           "shadows"});
+           "shadows", "normal_map", "supersample"});
   if (ju.contains("fragments")) {
     const json& f = ju["fragments"];
     if (f.is_boolean() && !f.get<bool>())
@@ -242,6 +242,10 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.obj_sequence = r.flag(ju, "/outputs", "obj_sequence", false);
   s.mp4 = r.flag(ju, "/outputs", "mp4", false);
   s.shadows = r.flag(ju, "/outputs", "shadows", true);
+  s.normal_map = r.flag(ju, "/outputs", "normal_map", true);
+  const double samples = r.number(ju, "/outputs", "supersample", 1.0);
+  if (!r.failed() && !wholeNumber(samples, 1, 4)) r.fail("/outputs/supersample", "must be a whole number from 1 to 4");
+  s.supersample = int(samples);
   if (!r.failed() && s.mp4 && !s.frames) r.fail("/outputs/mp4", "needs frames: true");
   if (ju.contains("camera")) {
     const json& jc = ju["camera"];
@@ -505,8 +509,9 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     RenderOptions opt;
     opt.width = s.frame_width;
     opt.height = std::max(9, s.frame_width * 9 / 16);
-    opt.supersample = 1;
+    opt.supersample = s.supersample;
     opt.shadows = s.shadows;
+    opt.normal_map = s.normal_map;
     opt.up = mesh::Vec3::UnitZ();
     if (s.ground)
       opt.ground_level = s.ground->height;

@@ -135,6 +135,7 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
          j["outputs"]["camera"] = {{"eye", {1, -1, 1}}, {"target", {0, 0, 0}}, {"fov", 200}};
        },
        "/outputs/camera/fov: must be from 5 to 150"},
+      {"supersample range", [](nlohmann::json& j) { j["outputs"]["supersample"] = 8; }, "/outputs/supersample"},
       {"camera looking straight down",
        [](nlohmann::json& j) {
          j["outputs"]["camera"] = {{"eye", {0, 0, 3}}, {"target", {0, 0, 0}}};
@@ -421,6 +422,12 @@ TEST(Scene, ObjSequencesAndAGivenCameraFollowTheEvent) {
   EXPECT_NE(png("default", "frame_00000.png"), png("default", "frame_00010.png"));
   EXPECT_EQ(png("away", "frame_00000.png"), png("away", "frame_00010.png"));
   EXPECT_NE(png("away", "frame_00010.png"), png("default", "frame_00010.png"));
+  // The normal map off flattens the fracture faces: the same frame, different pixels.
+  j["outputs"].erase("camera");
+  j["outputs"]["normal_map"] = false;
+  run(j, out / "flat");
+  EXPECT_NE(png("flat", "frame_00010.png"), png("default", "frame_00010.png"));
+  EXPECT_EQ(png("flat", "frame_00000.png").size(), png("default", "frame_00000.png").size());
 }
 
 // With ffmpeg installed (the bootstrap installs it), `mp4` encodes the frames: ffprobe reads back one

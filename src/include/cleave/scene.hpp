@@ -75,7 +75,9 @@ struct Scene {
   /// DIR/event.mp4 from the frames (H.264, the frame rate over frame_every) when ffmpeg is on the PATH;
   /// without it, a warning and no MP4. Needs `frames`.
   bool mp4 = false;
-  bool shadows = true; ///< the frames' shadows from the key light (RenderOptions::shadows)
+  bool shadows = true;    ///< the frames' shadows from the key light (RenderOptions::shadows)
+  bool normal_map = true; ///< fracture faces bump-mapped (false: flat, the paper's Fig. 7/8 comparison)
+  int supersample = 1;    ///< anti-aliasing: n × n samples per pixel (1 to 4)
 };
 
 /// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
