@@ -113,7 +113,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
   s.block_released_.assign(blocks, 0);
   s.block_broken_.assign(blocks, 0);
-  s.computeForces(false);
+  s.computeForces(false, 0);
   return s;
 }
 
@@ -173,7 +173,7 @@ void PdSolver::bondForces(bool break_bonds) {
   for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
 }
 
-void PdSolver::computeForces(bool break_bonds) {
+void PdSolver::computeForces(bool break_bonds, double dt) {
   const std::size_t n = x_.size();
   bondForces(break_bonds);
   const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
@@ -204,13 +204,13 @@ void PdSolver::computeForces(bool break_bonds) {
       const Vec3& up = options_.ground->normal;
       const double normal_force = groundPressure(i, depth) * points_.volume[i];
       a_[i] += normal_force * up;
-      if (options_.ground->friction > 0 && normal_force > 0 && dt_now_ > 0) {
+      if (options_.ground->friction > 0 && normal_force > 0 && dt > 0) {
         const Vec3 slide = v_[i] - up.dot(v_[i]) * up;
         const double speed = slide.norm();
         if (speed > 0) {
-          const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt_now_);
+          const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt);
           a_[i] -= (f / speed) * slide;
-          ground_loss_[i] += f * speed * dt_now_;
+          ground_loss_[i] += f * speed * dt;
         }
       }
     }
@@ -330,8 +330,7 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     }
     time_ += dt;
     ++steps_;
-    dt_now_ = dt;
-    computeForces(true);
+    computeForces(true, dt);
     // The second half kick, with the fastest speed (for the next step) and a check for divergence.
     const auto [v2max, finite] = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, x_.size(), 256), std::pair<double, bool>(0.0, true),

@@ -555,9 +555,10 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   const Vec3f light_up = (std::abs(light.dot(up)) > 0.999 ? up.unitOrthogonal() : up).cast<float>();
   const Mat4f light_vp = orthographic(radius, 0.0, 4 * radius) *
                          lookAt((centre + 2 * radius * light).cast<float>(), centre.cast<float>(), light_up);
+  const int shadow_side = shadowMapSize(r.W, r.H);
   if (o.shadows) {
     glBindFramebuffer(GL_FRAMEBUFFER, r.shadow_fbo);
-    glViewport(0, 0, shadowMapSize(r.W, r.H), shadowMapSize(r.W, r.H));
+    glViewport(0, 0, shadow_side, shadow_side);
     glEnable(GL_DEPTH_TEST);
     glClear(GL_DEPTH_BUFFER_BIT);
     glUseProgram(r.depth_program);
@@ -573,9 +574,8 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   glUniformMatrix4fv(glGetUniformLocation(program, "light_projection"), 1, GL_FALSE, light_vp.data());
   glUniform1i(glGetUniformLocation(program, "shadow_map"), 1);
   glUniform1i(glGetUniformLocation(program, "use_shadows"), o.shadows ? 1 : 0);
-  // Half a depth-map texel of the box's depth range, in [0, 1] depth units, against acne.
-  glUniform1f(glGetUniformLocation(program, "shadow_bias"),
-              float(1.5 * (2.0 * radius / shadowMapSize(r.W, r.H)) / (4 * radius)));
+  // 1.5 texels (2 r / side each) over the box's depth range of 4 r: 0.75 / side in depth units, against acne.
+  glUniform1f(glGetUniformLocation(program, "shadow_bias"), float(0.75 / shadow_side));
   glUniform3f(glGetUniformLocation(program, "eye"), eye.x(), eye.y(), eye.z());
   glUniform3f(glGetUniformLocation(program, "light"), float(light.x()), float(light.y()), float(light.z()));
   glUniform3f(glGetUniformLocation(program, "up"), float(up.x()), float(up.y()), float(up.z()));

@@ -15,6 +15,8 @@
 #include <cleave/volume/level_set.hpp>
 #include <cleave/volume/shatter.hpp>
 
+#include "process.hpp"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -101,21 +103,9 @@ std::string markdownTable(const Table& t) {
   return o.str();
 }
 
-// A shell word: single-quoted, with embedded quotes closed and escaped.
-std::string shellQuote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-bool haveProgram(const std::string& name) {
-  return std::system(("command -v " + shellQuote(name) + " >/dev/null 2>&1").c_str()) == 0;
-}
-
-// Runs a shell command with its output in `log`; the exit status.
-int runLogged(const std::string& command, const fs::path& log) {
-  return std::system((command + " >" + shellQuote(log.string()) + " 2>&1").c_str());
-}
+using process::haveProgram;
+using process::runLogged;
+using process::shellQuote;
 
 std::string readText(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);

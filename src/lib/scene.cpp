@@ -6,6 +6,7 @@
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/bonds.hpp>
 
+#include "process.hpp"
 #include "scene_common.hpp"
 
 #include <nlohmann/json.hpp>
@@ -36,6 +37,13 @@ constexpr double kMaxSpeed = 1e5;                 // m/s
 constexpr double kMaxGravity = 1e4;               // m/s²
 constexpr double kMaxDistance = 1e6;              // m
 constexpr double kMinSize = 1e-4, kMaxSize = 1e4; // m, the object's largest extent
+
+// `out` becomes fragment f's mesh at `pose`: its centroid at pose.position, turned by pose.rotation
+// since time 0.
+void posed(const volume::ShatterFragment& f, const sim::Pose& pose, mesh::TriangleMesh& out) {
+  out = f.fragment.mesh;
+  for (mesh::Vec3& v : out.vertices) v = pose.rotation * (v - f.mass.centroid) + pose.position;
+}
 
 bool wholeNumber(double x, double lo, double hi) { return x == std::floor(x) && x >= lo && x <= hi; }
 
@@ -540,9 +548,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       std::vector<RenderItem> items;
       for (std::size_t f = 0; f < n; ++f) {
         const auto& src = sr.fragments[f];
-        moved[f] = src.fragment.mesh;
-        const sim::Pose& p = frames[k][f];
-        for (mesh::Vec3& v : moved[f].vertices) v = p.rotation * (v - src.mass.centroid) + p.position;
+        posed(src, frames[k][f], moved[f]);
         items.push_back({&moved[f], src.fragment.cap, src.fragment.uv, mesh::Vec3::Zero()});
       }
       for (std::size_t b = 0; b < balls.size() && b < out.event->impactor_paths[k].size(); ++b) {
@@ -575,10 +581,8 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
       const char* ext = mesh::extensionOf(*s.fragment_format);
       for (std::size_t f = 0; f < n; ++f) {
-        mesh::TriangleMesh m = sr.fragments[f].fragment.mesh;
-        const mesh::Vec3 c = sr.fragments[f].mass.centroid;
-        for (mesh::Vec3& v : m.vertices)
-          v = out.fragments[f].final_rotation * (v - c) + out.fragments[f].final_position;
+        mesh::TriangleMesh m;
+        posed(sr.fragments[f], sim::Pose{out.fragments[f].final_position, out.fragments[f].final_rotation}, m);
         char name[64];
         std::snprintf(name, sizeof name, "fragment_%04zu%s", f, ext);
         if (auto st = mesh::saveMesh(m, dir / name, *s.fragment_format); !st) return st;
@@ -611,22 +615,18 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     }
     if (s.mp4 && !pngs.empty()) {
       // The frames as H.264, through ffmpeg when it is installed, into a temporary name first.
-      auto quote = [](const std::string& x) {
-        std::string q = "'";
-        for (char c : x) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-        return q + "'";
-      };
-      if (std::system("command -v ffmpeg >/dev/null 2>&1") != 0) {
+      if (!process::haveProgram("ffmpeg")) {
         out.warnings.push_back("ffmpeg is not installed (apt-get install ffmpeg): no event.mp4");
       } else {
         const std::filesystem::path part = ro.out_dir / "event.part.mp4", mp4 = ro.out_dir / "event.mp4";
         char rate[32];
         std::snprintf(rate, sizeof rate, "%.9g", s.frame_rate / s.frame_every);
         const std::string cmd = "ffmpeg -y -loglevel error -framerate " + std::string(rate) +
-                                " -pattern_type glob -i " + quote((ro.out_dir / "frames").string() + "/frame_*.png") +
+                                " -pattern_type glob -i " +
+                                process::shellQuote((ro.out_dir / "frames").string() + "/frame_*.png") +
                                 " -vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' -c:v libx264 -pix_fmt yuv420p -crf 20 " +
-                                quote(part.string()) + " >/dev/null 2>&1";
-        if (std::system(cmd.c_str()) != 0 || !std::filesystem::exists(part)) {
+                                process::shellQuote(part.string());
+        if (process::runLogged(cmd, "/dev/null") != 0 || !std::filesystem::exists(part)) {
           std::filesystem::remove(part, ec);
           return Status(ErrorCode::IoError, mp4.string() + ": ffmpeg could not encode the frames");
         }
@@ -644,25 +644,24 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       for (std::size_t k = 0; k < frames.size(); k += std::size_t(s.frame_every)) {
         char name[64];
         std::snprintf(name, sizeof name, "frame_%05zu.obj", k);
+        mesh::TriangleMesh m;
         auto write = [&](std::ostream& os) {
           char line[160];
           std::size_t base = 1;
           os << "# cleave: frame " << k << " at " << double(k) / s.frame_rate << " s, " << n << " fragments\n";
           for (std::size_t f = 0; f < n; ++f) {
-            const auto& src = sr.fragments[f];
-            const sim::Pose& p = frames[k][f];
+            posed(sr.fragments[f], frames[k][f], m);
             std::snprintf(line, sizeof line, "o fragment_%04zu\n", f);
             os << line;
-            for (const mesh::Vec3& v0 : src.fragment.mesh.vertices) {
-              const mesh::Vec3 v = p.rotation * (v0 - src.mass.centroid) + p.position;
+            for (const mesh::Vec3& v : m.vertices) {
               std::snprintf(line, sizeof line, "v %.17g %.17g %.17g\n", v.x(), v.y(), v.z());
               os << line;
             }
-            for (const auto& tri : src.fragment.mesh.triangles) {
+            for (const auto& tri : m.triangles) {
               std::snprintf(line, sizeof line, "f %zu %zu %zu\n", base + tri[0], base + tri[1], base + tri[2]);
               os << line;
             }
-            base += src.fragment.mesh.vertices.size();
+            base += m.vertices.size();
           }
           return bool(os);
         };

@@ -79,7 +79,8 @@ struct SolverOptions {
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released + E_damped − W_ext − E_0| /
-/// max(E_0, W_ext, tiny); damped is what an inelastic ground (Ground::restitution < 1) has taken.
+/// max(E_0, W_ext, tiny); damped is what the ground has taken: its restitution loop (Ground::restitution
+/// < 1) and its friction (Ground::friction > 0).
 /// kinetic includes the dynamic spheres'; impactor is their contact energy with the points.
 struct EnergyAccount {
   double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0, damped = 0,
@@ -138,7 +139,8 @@ public:
 
 private:
   PdSolver() = default;
-  void computeForces(bool break_bonds);
+  // dt: the step being taken, for the ground's friction (0 at set-up: no friction, nothing breaks).
+  void computeForces(bool break_bonds, double dt);
   void bondForces(bool break_bonds);
   void refreshContactList();
   void buildContactList();
@@ -157,7 +159,7 @@ private:
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
   std::vector<double> mass_, s0_, s_min_, lift_; // lift_: each point's contact radius (0 when none given)
-  double stable_dt_ = 0, time_ = 0, dt_now_ = 0; // dt_now_: the step being taken (ground friction)
+  double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
   double groundPressure(std::size_t i, double depth);
