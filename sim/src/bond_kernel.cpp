@@ -61,7 +61,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
         }
       }
       if (contact) {
-        const double dij = std::min(kContactShrink * r0, reach);
+        const double dij = std::min(k.shrink * r0, reach);
         if (r < dij) {
           const double g = contact_k * pair * (dij - r) / r;
           fx -= g * dx, fy -= g * dy, fz -= g * dz;
@@ -89,8 +89,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw"))) double vectorRows(
   const __m512d stiffness_unit = _mm512_set1_pd(BondNetwork::kStiffnessUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
   const __m512d c = _mm512_set1_pd(k.c), contact_k = _mm512_set1_pd(k.contact_k), reach = _mm512_set1_pd(k.reach);
-  const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope),
-                shrink = _mm512_set1_pd(kContactShrink);
+  const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope), shrink = _mm512_set1_pd(k.shrink);
   const __m256i three = _mm256_set1_epi32(3), one_i = _mm256_set1_epi32(1), two_i = _mm256_set1_epi32(2);
   double released = 0;
   std::size_t count = 0;

@@ -9,9 +9,9 @@
 
 namespace cleave::sim::detail {
 
-/// LAMMPS's contact law (pair peri/pmb), in one place: two points nearer than
-/// d = min(kContactShrink · r0, kContactReach · h) repel with force kContactStiffness · c · V_i V_j (d − r) / δ.
-constexpr double kContactShrink = 0.9, kContactReach = 1.35, kContactStiffness = 15.0;
+/// LAMMPS's contact law (pair peri/pmb): two points nearer than d = min(shrink · r0, reach) repel with
+/// force kContactStiffness · c · V_i V_j (d − r) / δ (shrink and reach are SolverOptions').
+constexpr double kContactStiffness = 15.0;
 
 /// Everything the loop reads and writes, as plain pointers (x, f: 3 doubles per point).
 struct BondKernel {
@@ -27,7 +27,8 @@ struct BondKernel {
   double* s_min;                  ///< per point smallest stretch of its intact bonds: min-accumulated into
   double c;                       ///< micromodulus, N/m⁶
   double contact_k;               ///< 15 c / δ
-  double reach;                   ///< 1.35 h: contact distance cap, m
+  double reach;                   ///< contact distance cap (1.35 h in LAMMPS), m
+  double shrink;                  ///< contact distance as a fraction of r0 (0.9 in LAMMPS)
   double inner, slope;            ///< partial volume λ = min(1, 1 − (r0 − inner) · slope)
   double s0_floor;                ///< the smallest s0 over all points (a bond under scale · that cannot break)
   bool uniform_volume;            ///< every V equal (a lattice): V_i V_j = V_i²

@@ -102,11 +102,19 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   }
   for (std::size_t k = 0; k < o.impactors.size(); ++k) {
     const EventImpactor& b = o.impactors[k];
-    // Relative motion is a straight line when both feel gravity; for an object standing on the ground
-    // the ball's own drop over its flight is left out (1 cm for 0.45 m at 10 m/s).
-    const Vec3 w = b.velocity - o.velocity;
+    // Relative motion is a straight line when both feel gravity. For an object standing on the ground
+    // the ball also drops, relative to it, by ½ g_rel t²: the path is then taken as the chord to where
+    // the ball is at the time of the hit, found again from the new chord until the time settles.
+    const Vec3 w = b.velocity - o.velocity, g_rel = o.gravity - g;
     if (!(w.norm() > 0)) continue;
     auto hit = mesh::predictSphereImpact(object, b.position, b.radius, w);
+    for (int pass = 0; pass < 8 && hit && !hit->overlapping && g_rel.squaredNorm() > 0; ++pass) {
+      const double t = hit->time;
+      auto again = mesh::predictSphereImpact(object, b.position, b.radius, w + 0.5 * g_rel * t);
+      if (!again) break; // the chord misses: keep the straight path's hit
+      hit = std::move(again);
+      if (std::abs(hit->time - t) <= 1e-9 * std::max(t, 1e-300)) break;
+    }
     if (!hit) {
       if (hit.status().code() == ErrorCode::Degenerate) continue; // its path misses the object
       return hit.status();
@@ -298,12 +306,56 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     so.safety = o.safety;
     so.alpha = o.material.compression_alpha;
     so.gravity = g;
+    if (o.mode == PdMode::PerFragment) {
+      // The points stand for space-filling cells: two whose centroids come nearer than at rest overlap.
+      // Broken and never-bonded pairs repel from their rest distance (within the horizon); an intact
+      // bond resists compression by itself.
+      so.contact_shrink = 1.0;
+      so.contact_reach = horizon / points.spacing;
+      so.contact_bonded_pairs = false;
+    }
     if (o.ground)
       so.ground =
           Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution, o.ground->friction};
     for (const EventImpactor& b : o.impactors)
       so.spheres.push_back({flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius,
                             ground_k / h, b.mass});
+    if (o.mode == PdMode::PerFragment) {
+      // Each fragment in a ball's path meets it at the surface point the path touches first (the swept
+      // sphere, relative to the object), so the push follows the surface normal there. A fragment out
+      // of the path keeps the ball of its reach.
+      std::size_t touching = 0;
+      for (DynamicSphere& sp : so.spheres) {
+        sp.touch.assign(n, Vec3::Zero());
+        sp.touches.assign(n, 0);
+        const Vec3 rel = sp.velocity - v_contact;
+        if (!(rel.squaredNorm() > 0)) continue;
+        const Vec3 dir = rel.normalized();
+        // In the frame of time 0, backed off by a radius: the ball touches the first fragment now (and
+        // overlaps it by its own drop when the object stands; see firstContact), and the swept test
+        // wants it clear. On a straight path the first touches are the same from farther back.
+        const Vec3 start = sp.center - shift - sp.radius * dir;
+        for (std::uint32_t f = 0; f < n; ++f) {
+          const mesh::TriangleMesh& fm = *fragments[f].mesh;
+          mesh::Aabb fb;
+          for (const Vec3& p : fm.vertices) fb.extend(p);
+          const Vec3 c = 0.5 * (fb.min + fb.max), off = (c - start) - (c - start).dot(dir) * dir;
+          if ((c - start).dot(dir) < -0.5 * fb.diagonal() || off.norm() > sp.radius + 0.5 * fb.diagonal()) continue;
+          auto hit = mesh::predictSphereImpact(fm, start, sp.radius, rel);
+          if (!hit || hit->overlapping) continue;
+          // Never inside the ball now (the chord's error in firstContact): on its surface at worst.
+          Vec3 at = hit->point;
+          const Vec3 from = (sp.center - shift) - at;
+          if (from.norm() < sp.radius) at = (sp.center - shift) - sp.radius * from.normalized();
+          sp.touch[f] = at - fragments[f].centroid;
+          sp.touches[f] = 1;
+          ++touching;
+        }
+      }
+      if (!so.spheres.empty())
+        r.notes.push_back(std::to_string(touching) +
+                          " fragments meet a ball at the surface point its path touches first");
+    }
     std::vector<std::vector<std::uint32_t>> members(n);
     for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
     auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
@@ -473,6 +525,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     }
     double fastest = 0;
     for (const Cluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
+    r.fastest_speed = fastest;
     r.phases.back().summary += "; the fastest piece leaves at " + std::to_string(fastest) + " m/s";
     for (const DynamicSphere& b : solver.spheres()) {
       out.momentum_after += b.mass * b.velocity;
@@ -549,6 +602,21 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     }
     for (const DynamicSphere& b : balls_after)
       if (auto s = world.addSphere(b.radius, b.mass, b.center, b.velocity); !s) return s.status();
+    // Each cluster's home: its centroid in the unbroken object, where no two fragments overlap.
+    std::vector<Pose> homes(clusters.size());
+    for (std::size_t k = 0; k < clusters.size(); ++k) {
+      double mass = 0;
+      for (std::uint32_t f : clusters[k].members) {
+        homes[k].position += fragments[f].mass * fragments[f].centroid;
+        mass += fragments[f].mass;
+      }
+      homes[k].position /= mass;
+      homes[k].rotation = Eigen::Quaterniond(clusters[k].rotation);
+    }
+    const RigidWorld::Separation sep = world.separate(o.overlap_tolerance * box.diagonal(), 60, homes);
+    r.separation = sep.largest_move;
+    r.overlap_left = sep.deepest_left;
+    // Where the bodies moved, the pieces' poses come from the world from here on: place() reads them.
     auto place = [&]() {
       for (std::size_t k = 0; k < clusters.size(); ++k) {
         const Pose p = world.pose(k);
@@ -562,8 +630,9 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
         }
       }
     };
+    // The pieces (not the impactors, which may roll on long after) at rest.
     auto allAtRest = [&]() {
-      for (std::size_t k = 0; k < world.bodies(); ++k)
+      for (std::size_t k = 0; k < clusters.size(); ++k)
         if (!world.atRest(k)) return false;
       return true;
     };
@@ -618,7 +687,10 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     ph.summary = std::to_string(clusters.size()) + " bodies" +
                  (balls_after.empty() ? "" : " and " + std::to_string(balls_after.size()) + " spheres") + ", " +
                  std::to_string(steps) + " steps of " + std::to_string(o.rigid_step) + " s; " +
-                 (r.at_rest ? "all at rest from " + std::to_string(r.rest_time) + " s" : "still moving at the end");
+                 (r.at_rest ? "all pieces at rest from " + std::to_string(r.rest_time) + " s"
+                            : "pieces still moving at the end") +
+                 "; overlaps at the start undone by moving bodies up to " + std::to_string(r.separation) + " m (" +
+                 std::to_string(sep.passes) + " passes, " + std::to_string(r.overlap_left) + " m left)";
     r.phases.push_back(ph);
   }
   if (r.frames.size() != frame_count) return {ErrorCode::Degenerate, "internal: frames missing"};

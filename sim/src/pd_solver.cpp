@@ -38,6 +38,9 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     return {ErrorCode::InvalidArgument, "micromodulus, critical stretch and density must be positive"};
   if (!(options.safety > 0 && options.safety <= 1) || !(options.max_move_fraction > 0))
     return {ErrorCode::InvalidArgument, "safety must be in (0, 1] and the move fraction positive"};
+  if (!(options.contact_shrink > 0 && options.contact_shrink <= 1) || !(options.contact_reach > 0) ||
+      !std::isfinite(options.contact_reach))
+    return {ErrorCode::InvalidArgument, "the contact shrink must be in (0, 1] and the contact reach positive"};
   PdSolver s;
   s.points_ = std::move(points);
   s.bonds_ = std::move(bonds);
@@ -93,6 +96,11 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   for (const DynamicSphere& d : options.spheres)
     if (!(d.radius > 0) || !(d.mass > 0) || !(d.stiffness > 0) || !d.center.allFinite() || !d.velocity.allFinite())
       return {ErrorCode::InvalidArgument, "a dynamic sphere needs a positive radius, mass and stiffness"};
+    else if (d.touch.size() != d.touches.size() || (!d.touch.empty() && d.touch.size() != n))
+      return {ErrorCode::InvalidArgument, "a dynamic sphere's touch offsets do not match the points"};
+    else
+      for (const Vec3& o : d.touch)
+        if (!o.allFinite()) return {ErrorCode::InvalidArgument, "a dynamic sphere's touch offset is not finite"};
   s.spheres_ = options.spheres;
   s.sphere_force_.assign(s.spheres_.size(), Vec3::Zero());
   s.push_.assign(s.spheres_.size() * n, Vec3::Zero());
@@ -152,7 +160,8 @@ void PdSolver::bondForces(bool break_bonds) {
                              s_min_.data(),
                              pmb_.micromodulus,
                              contactStiffness(),
-                             detail::kContactReach * points_.spacing,
+                             options_.contact_reach * points_.spacing,
+                             options_.contact_shrink,
                              bonds_.horizon - 0.5 * bonds_.spacing,
                              bonds_.spacing > 0 ? 1.0 / bonds_.spacing : 0.0,
                              s0_floor_,
@@ -182,7 +191,7 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
   // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
   // the current time, the ground, gravity and the dynamic spheres.
   const double t = time_;
-  const double reach = detail::kContactReach * points_.spacing, contact_k = contactStiffness();
+  const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
   forPoints(n, [&](std::size_t i) {
     const double smin = std::isfinite(s_min_[i]) ? s_min_[i] : 0.0;
     s_min_[i] = smin;
@@ -192,7 +201,8 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
         const std::uint32_t j = near_[e];
         const Vec3 d = x_[i] - x_[j];
         const double r2 = d.squaredNorm();
-        const double dij = std::min(detail::kContactShrink * (points_.position[i] - points_.position[j]).norm(), reach);
+        const double dij =
+            std::min(options_.contact_shrink * (points_.position[i] - points_.position[j]).norm(), reach);
         if (r2 >= dij * dij || !(r2 > 0)) continue;
         const double r = std::sqrt(r2);
         a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
@@ -225,11 +235,12 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
     }
     for (std::size_t k = 0; k < spheres_.size(); ++k) {
       const DynamicSphere& sp = spheres_[k];
-      const Vec3 d = x_[i] - sp.center;
-      const double r = d.norm();
+      const bool at_surface = !sp.touches.empty() && sp.touches[i];
+      const Vec3 d = x_[i] + (at_surface ? sp.touch[i] : Vec3::Zero()) - sp.center;
+      const double r = d.norm(), reach = sp.radius + (at_surface ? 0.0 : lift_[i]);
       Vec3 push = Vec3::Zero();
-      if (r < sp.radius + lift_[i] && r > 0) {
-        const double dr = sp.radius + lift_[i] - r;
+      if (r < reach && r > 0) {
+        const double dr = reach - r;
         push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
         a_[i] += push; // internal to the system: not external work
       }
@@ -250,7 +261,7 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
 // The pairs that are not bonded and lie within 1.35 h + skin at the current positions, both directions.
 void PdSolver::buildContactList() {
   const std::size_t n = x_.size();
-  const double h = points_.spacing, radius = (detail::kContactReach + options_.contact_skin) * h,
+  const double h = points_.spacing, radius = (options_.contact_reach + options_.contact_skin) * h,
                r2max = radius * radius;
   const detail::PointGrid grid(x_, radius);
   std::vector<std::vector<std::uint32_t>> once(n);
@@ -376,9 +387,9 @@ double PdSolver::elasticEnergy() const {
 double PdSolver::contactEnergy() const {
   if (!options_.contact || !(points_.spacing > 0)) return 0;
   // k V_i V_j (d − r)² / 2 per pair (k = 15 c / δ): the potential whose gradient is the contact force.
-  const double reach = detail::kContactReach * points_.spacing, k = contactStiffness();
+  const double reach = options_.contact_reach * points_.spacing, k = contactStiffness();
   auto pair = [&](std::size_t i, std::size_t j, double r0) {
-    const double r = (x_[i] - x_[j]).norm(), dij = std::min(detail::kContactShrink * r0, reach);
+    const double r = (x_[i] - x_[j]).norm(), dij = std::min(options_.contact_shrink * r0, reach);
     return r < dij ? 0.5 * k * points_.volume[i] * points_.volume[j] * (dij - r) * (dij - r) : 0.0;
   };
   double total = 0;
@@ -467,9 +478,10 @@ double PdSolver::sphereEnergy() const {
   double total = 0;
   for (const DynamicSphere& sp : spheres_)
     for (std::size_t i = 0; i < x_.size(); ++i) {
-      const double r = (x_[i] - sp.center).norm();
-      if (r < sp.radius + lift_[i])
-        total += sp.stiffness * std::pow(sp.radius + lift_[i] - r, 3) / 3.0 * points_.volume[i];
+      const bool at_surface = !sp.touches.empty() && sp.touches[i];
+      const double r = (x_[i] + (at_surface ? sp.touch[i] : Vec3::Zero()) - sp.center).norm();
+      const double reach = sp.radius + (at_surface ? 0.0 : lift_[i]);
+      if (r < reach) total += sp.stiffness * std::pow(reach - r, 3) / 3.0 * points_.volume[i];
     }
   return total;
 }

@@ -2,9 +2,17 @@
 
 #include <Eigen/SVD>
 
+#include <algorithm>
 #include <cmath>
 
 namespace cleave::sim {
+
+namespace {
+// H's second singular value below this fraction of its first: the points lie on a line.
+constexpr double kCollinearRatio = 1e-9;
+// Points spread less than this fraction of their coordinates' size about their centroid are one point.
+constexpr double kPointRatio = 1e-12;
+} // namespace
 
 Result<RigidTransform> fitRigidTransform(std::span<const Vec3> reference, std::span<const Vec3> current,
                                          std::span<const double> weights) {
@@ -24,11 +32,31 @@ Result<RigidTransform> fitRigidTransform(std::span<const Vec3> reference, std::s
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
   for (std::size_t i = 0; i < n; ++i) H += weights[i] * (current[i] - x0) * (reference[i] - X0).transpose();
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
-  const Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();
+  const Vec3 sv = svd.singularValues();
   RigidTransform t;
-  t.rotation = Eigen::Quaterniond(R).normalized();
+  // The spread of each set about its centroid, against the rounding of the coordinates themselves:
+  // one point leaves H at rounding noise (x̄ is not exactly x), whose SVD is an arbitrary rotation.
+  double spread_ref = 0, spread_cur = 0, magnitude = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    spread_ref += weights[i] * (reference[i] - X0).squaredNorm();
+    spread_cur += weights[i] * (current[i] - x0).squaredNorm();
+    magnitude = std::max({magnitude, reference[i].norm(), current[i].norm()});
+  }
+  const double noise = kPointRatio * magnitude;
+  if (!(sv(0) > 0) || spread_ref <= total * noise * noise || spread_cur <= total * noise * noise) {
+    // One point (or all at one place): no rotation can be seen.
+    t.rotation = Eigen::Quaterniond::Identity();
+  } else if (sv(1) <= kCollinearRatio * sv(0)) {
+    // Collinear points (two fragments' points, a line of points): the twist about the line cannot be
+    // seen, and the SVD's other axes are arbitrary. Take the least rotation that turns the reference
+    // line (V's first axis) onto the current one (U's first).
+    t.rotation = Eigen::Quaterniond::FromTwoVectors(svd.matrixV().col(0), svd.matrixU().col(0)).normalized();
+  } else {
+    Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+    if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+    const Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();
+    t.rotation = Eigen::Quaterniond(R).normalized();
+  }
   t.reference_centroid = X0;
   t.centroid = x0;
   double sq = 0;

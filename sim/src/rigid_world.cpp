@@ -6,7 +6,10 @@
 #include <LinearMath/btConvexHullComputer.h>
 #include <btBulletDynamicsCommon.h>
 
+#include <algorithm>
 #include <cmath>
+#include <map>
+#include <tuple>
 
 namespace cleave::sim {
 
@@ -21,6 +24,11 @@ const std::vector<Vec3>& directions() {
   }();
   return dirs;
 }
+
+// A hull is shrunk by at most this fraction of its inner radius before Bullet's margin is added back.
+constexpr double kMaxShrinkOfInnerRadius = 0.5;
+// Bullet's collision margin as a fraction of a hull's thinnest extent.
+constexpr double kMarginOfExtent = 0.01;
 
 btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
 Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
@@ -109,6 +117,9 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
   btContactSolverInfo& si = m.world.getSolverInfo();
   si.m_numIterations = options.solver_iterations;
   si.m_splitImpulse = 1; // push out of penetration without adding energy
+  // ... at every depth: Bullet's default uses it only beyond 4 cm of penetration and corrects shallower
+  // ones by a velocity bias (Baumgarte) that adds energy, which keeps centimetre pieces rocking.
+  si.m_splitImpulsePenetrationThreshold = 0;
   if (options.ground) {
     m.shapes.push_back(std::make_unique<btStaticPlaneShape>(bt(options.ground->normal), options.ground->offset));
     m.states.push_back(std::make_unique<btDefaultMotionState>());
@@ -152,8 +163,10 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     }
     const double extent = (box.max - box.min).minCoeff();
     if (hull.size() < 4 || !(extent > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
-    // Bullet's margin: 4% of the hull's thinnest extent (at most Bullet's usual 4 cm).
-    const double margin = std::min(0.04, 0.04 * extent);
+    // Bullet's margin: kMarginOfExtent of the hull's thinnest extent (at most Bullet's usual 4 cm).
+    // The hull is shrunk by it and Bullet rounds it back out, so corners are rounded by the margin: a
+    // piece standing on a sharp corner sinks by about that much.
+    const double margin = std::min(0.04, kMarginOfExtent * extent);
     // A fragment of a fine mesh has thousands of vertices; its hull, hundreds, and every contact query
     // walks them all. Keep the points that are extreme along 162 directions and take the hull of those
     // (at most 162 vertices; a subset, so the collision shape can only shrink: pieces may sink into
@@ -172,13 +185,18 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     std::vector<double> extreme;
     for (std::size_t i = 0; i < hull.size(); ++i)
       if (keep[i]) extreme.insert(extreme.end(), {local[3 * i], local[3 * i + 1], local[3 * i + 2]});
+    // Shrunk by the margin (at most half the hull's inner radius: the clamp is a fraction of it), so
+    // that the margin Bullet adds back gives the piece's own faces. Without the shrink every two
+    // neighbours of the unbroken object overlap by two margins, and the contact solver, pushing them
+    // apart, keeps them jittering.
     btConvexHullComputer computer;
-    computer.compute(extreme.data(), 3 * sizeof(double), int(extreme.size() / 3), margin, 0.5 * margin);
-    if (computer.vertices.size() < 4) return {ErrorCode::InvalidArgument, "a hull is flat"};
+    const double shrunk =
+        computer.compute(extreme.data(), 3 * sizeof(double), int(extreme.size() / 3), margin, kMaxShrinkOfInnerRadius);
+    if (computer.vertices.size() < 4 || !(shrunk > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
     auto shape = std::make_unique<btConvexHullShape>();
     for (int i = 0; i < computer.vertices.size(); ++i) shape->addPoint(computer.vertices[i], false);
     shape->recalcLocalAabb();
-    shape->setMargin(margin);
+    shape->setMargin(shrunk);
     compound->addChildShape(btTransform::getIdentity(), shape.get());
     m.shapes.push_back(std::move(shape));
     size = std::min(size, (box.max - box.min).maxCoeff());
@@ -201,6 +219,80 @@ Result<std::size_t> RigidWorld::addSphere(double radius, double mass, const Vec3
   m.add(m.shapes.back().get(), mass, Eigen::Matrix3d::Identity(), Vec3::Constant(moment), center, velocity,
         Vec3::Zero(), friction, restitution, 2 * radius);
   return m.entries.size() - 1;
+}
+
+RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, std::span<const Pose> homes,
+                                            int push_passes) {
+  Impl& m = *impl_;
+  Separation out;
+  std::vector<btVector3> start(m.entries.size());
+  for (std::size_t k = 0; k < m.entries.size(); ++k) start[k] = m.entries[k].body->getCenterOfMassPosition();
+  auto shift = [](btRigidBody* b, const btVector3& d) {
+    btTransform t = b->getCenterOfMassTransform();
+    t.setOrigin(t.getOrigin() + d);
+    b->setCenterOfMassTransform(t);
+    b->getMotionState()->setWorldTransform(t);
+  };
+  for (; out.passes < max_passes; ++out.passes) {
+    m.world.performDiscreteCollisionDetection();
+    // The deepest contact of each pair of bodies (a compound pair has a manifold per pair of hulls).
+    std::map<std::pair<const void*, const void*>, const btManifoldPoint*> deepest;
+    std::map<std::pair<const void*, const void*>, std::pair<btRigidBody*, btRigidBody*>> bodies;
+    btDispatcher* d = m.world.getDispatcher();
+    for (int i = 0; i < d->getNumManifolds(); ++i) {
+      btPersistentManifold* pm = d->getManifoldByIndexInternal(i);
+      auto* a = const_cast<btRigidBody*>(btRigidBody::upcast(pm->getBody0()));
+      auto* b = const_cast<btRigidBody*>(btRigidBody::upcast(pm->getBody1()));
+      if (!a || !b || a->getInvMass() + b->getInvMass() == 0) continue;
+      const auto key = std::make_pair(static_cast<const void*>(a), static_cast<const void*>(b));
+      for (int c = 0; c < pm->getNumContacts(); ++c) {
+        const btManifoldPoint& p = pm->getContactPoint(c);
+        auto [it, fresh] = deepest.try_emplace(key, &p);
+        if (!fresh && p.getDistance() < it->second->getDistance()) it->second = &p;
+        bodies[key] = {a, b};
+      }
+    }
+    // Pairs in the order of the first body's index, then the second's (deterministic, not by address).
+    std::map<const void*, std::size_t> index;
+    for (std::size_t k = 0; k < m.entries.size(); ++k) index[m.entries[k].body.get()] = k;
+    auto rank = [&](const void* o) { return index.count(o) ? index[o] : m.entries.size(); };
+    std::vector<std::tuple<std::size_t, std::size_t, btRigidBody*, btRigidBody*, btVector3, double>> fixes;
+    double worst = 0;
+    for (const auto& [key, p] : deepest) {
+      const double depth = -p->getDistance();
+      worst = std::max(worst, depth);
+      if (depth <= tolerance) continue;
+      const auto [a, b] = bodies[key];
+      fixes.emplace_back(rank(a), rank(b), a, b, p->m_normalWorldOnB, depth);
+    }
+    out.deepest_left = worst;
+    if (fixes.empty()) break;
+    std::sort(fixes.begin(), fixes.end(), [](const auto& x, const auto& y) {
+      return std::tie(std::get<0>(x), std::get<1>(x)) < std::tie(std::get<0>(y), std::get<1>(y));
+    });
+    // The normal is on B, pointing toward A: A moves along it, B against it. Or, for a pair that stays
+    // stuck and has homes, the pair's offset goes halfway back to its home offset.
+    for (const auto& [ia, ib, a, b, n, depth] : fixes) {
+      const double wa = a->getInvMass(), wb = b->getInvMass();
+      btVector3 move = n * depth; // of A relative to B
+      if (out.passes >= push_passes && ia < homes.size() && ib < homes.size()) {
+        const Pose& turn = wa <= wb ? homes[ia] : homes[ib];
+        const Vec3 home = turn.rotation * (homes[ia].position - homes[ib].position);
+        move = 0.5 * (bt(home) - (a->getCenterOfMassPosition() - b->getCenterOfMassPosition()));
+      }
+      if (wa > 0) shift(a, move * (wa / (wa + wb)));
+      if (wb > 0) shift(b, -move * (wb / (wa + wb)));
+      a->activate(true);
+      b->activate(true);
+    }
+  }
+  for (std::size_t k = 0; k < m.entries.size(); ++k)
+    out.largest_move =
+        std::max(out.largest_move, double((m.entries[k].body->getCenterOfMassPosition() - start[k]).length()));
+  // Contacts found while separating are of the old positions: let the first step find its own.
+  for (int i = m.world.getDispatcher()->getNumManifolds() - 1; i >= 0; --i)
+    m.world.getDispatcher()->getManifoldByIndexInternal(i)->clearManifold();
+  return out;
 }
 
 void RigidWorld::step() {

@@ -746,6 +746,9 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                        {"wave_crossing", e.wave_crossing},
                        {"pd_energy_error", e.pd_energy_error},
                        {"ground_lift", e.ground_lift},
+                       {"fastest_speed", e.fastest_speed},
+                       {"separation", e.separation},
+                       {"overlap_left", e.overlap_left},
                        {"switches", sw},
                        {"at_rest", e.at_rest},
                        {"rest_time", e.rest_time}};

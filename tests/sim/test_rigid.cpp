@@ -60,12 +60,42 @@ TEST(RigidFit, FlatSingleAndCollinearSetsAndBadInput) {
   auto single = fitRigidTransform(one, there, std::vector<double>{2.0});
   ASSERT_TRUE(single.isOk());
   EXPECT_LT((single->apply(one[0]) - there[0]).norm(), 1e-15);
+  EXPECT_EQ(single->rotation.angularDistance(Eigen::Quaterniond::Identity()), 0.0);
+  // Also where the weighted mean is not exactly the point (x̄ = (w x) / w rounds): the noise left in
+  // the covariance has an arbitrary SVD, which must not turn the point's fragment. Such points are
+  // common; the loop finds ones (seeded) and checks that it did.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> coord(-2, 2), weight(1e-6, 5);
+  int rounded = 0;
+  for (int trial = 0; trial < 200 && rounded < 20; ++trial) {
+    const double w = weight(rng);
+    const std::vector<Vec3> p = {Vec3(coord(rng), coord(rng), coord(rng))},
+                            p2 = {Vec3(coord(rng), coord(rng), coord(rng))};
+    const Vec3 mean = Vec3(w * p[0]) / w, mean2 = Vec3(w * p2[0]) / w;
+    if (mean == p[0] && mean2 == p2[0]) continue;
+    ++rounded;
+    auto fit1 = fitRigidTransform(p, p2, std::vector<double>{w});
+    ASSERT_TRUE(fit1.isOk());
+    EXPECT_EQ(fit1->rotation.angularDistance(Eigen::Quaterniond::Identity()), 0.0) << w;
+  }
+  EXPECT_EQ(rounded, 20);
   // Collinear points: the line lands where it went.
   const std::vector<Vec3> line = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(3, 0, 0)};
   const auto line_moved = moved(line, q, Vec3(0, 1, 0));
   auto along = fitRigidTransform(line, line_moved, std::vector<double>(3, 1.0));
   ASSERT_TRUE(along.isOk());
   for (std::size_t i = 0; i < 3; ++i) EXPECT_LT((along->apply(line[i]) - line_moved[i]).norm(), 1e-12);
+  // ... by the least rotation: no twist about the line, which the points cannot show. Two points that
+  // only moved apart along their line do not turn at all (the SVD alone returned an arbitrary twist,
+  // which turned a two-fragment cluster's hulls into its neighbours at the PD-to-rigid switch).
+  const Vec3 a = line[2] - line[0], b = line_moved[2] - line_moved[0];
+  EXPECT_NEAR(along->rotation.angularDistance(Eigen::Quaterniond::FromTwoVectors(a, b)), 0.0, 1e-9);
+  const std::vector<Vec3> pair = {Vec3(0.1, 0.2, 0.3), Vec3(0.15, 0.18, 0.31)};
+  const std::vector<Vec3> stretched = {Vec3(0.1, 0.2, 0.3) - 1e-4 * (pair[1] - pair[0]),
+                                       Vec3(0.15, 0.18, 0.31) + 1e-4 * (pair[1] - pair[0])};
+  auto still = fitRigidTransform(pair, stretched, std::vector<double>{1.0, 3.0});
+  ASSERT_TRUE(still.isOk());
+  EXPECT_LT(still->rotation.angularDistance(Eigen::Quaterniond::Identity()), 1e-9);
   EXPECT_FALSE(fitRigidTransform(line, one, std::vector<double>(3, 1.0)).isOk());
   EXPECT_FALSE(fitRigidTransform(line, line, std::vector<double>(3, 0.0)).isOk());
   EXPECT_FALSE(fitRigidTransform(line, line, std::vector<double>{1, NAN, 1}).isOk());

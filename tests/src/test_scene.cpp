@@ -259,10 +259,12 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
   overlapChecks(r); // the pieces scatter: few or no pairs are near (the low box drop has many)
 }
 
-// Every per-fragment drop in data/scenes (the paper's Tables 1 and 3; each lasts its fall plus 3 s,
-// rounded up to the half second) ends with its pieces at rest, none below the ground by more than 1%
-// of the object, and each switch accounted for within 1%. The slowest, the camel from 20 m, rests
-// 3.44 s after its impact: a piece thrown at 18 m/s slides 35 m.
+// Every per-fragment drop in data/scenes (the paper's Tables 1 and 3; each lasts its fall plus about
+// 4 s: 5.5 s from 10 m, 6 s from 20 m) ends with its pieces at rest, none below the ground by more
+// than 1% of the object, and each switch accounted for within 1%. A piece thrown at speed v slides
+// for v / (μ g) under Coulomb friction before it can rest; each scene must rest within a second of
+// that for its fastest piece. The slowest, the camel from 20 m, throws a 99 g piece at 19.7 m/s, which
+// slides 37 m (3.35 s at μ = 0.6).
 TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
   std::size_t scenes = 0;
   for (const auto& entry : fs::directory_iterator(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes")) {
@@ -282,7 +284,8 @@ TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
     const sim::EventResult& ev = *r->event;
     EXPECT_TRUE(ev.at_rest) << name;
     EXPECT_GE(ev.rest_time, ev.contact_time) << name;
-    EXPECT_LT(ev.rest_time - ev.contact_time, 3.5) << name;
+    EXPECT_LT(ev.rest_time - ev.contact_time, ev.fastest_speed / (scene->ground->friction * 9.81) + 1.0)
+        << name << ": the fastest piece left at " << ev.fastest_speed << " m/s";
     EXPECT_GT(ev.pieces, 1u) << name << ": it did break";
     for (const sim::PhaseSwitch& s : ev.switches) {
       EXPECT_LT(s.momentum_error, 0.01) << name << ": " << s.name;
@@ -461,6 +464,37 @@ TEST(Scene, Mp4FromTheFramesReadsBackWithEveryFrame) {
   auto bad = parse(j);
   ASSERT_FALSE(bad.isOk());
   EXPECT_NE(bad.status().message().find("/outputs/mp4: needs frames"), std::string::npos) << bad.status().message();
+}
+
+// One point per fragment, hit by a ball: the ball meets each fragment in its path at the surface point
+// its swept sphere touches first, so a ball striking a box's vertical face square on leaves along the
+// face's normal (here: back, level). Measured from a straight line to the touched fragment's centroid
+// instead, the push tilted with wherever that centroid lay, and the bunny hit at 15 m/s sent the ball
+// straight up at 13 m/s.
+TEST(Scene, ABallStrikingAFaceSquareOnLeavesAlongItsNormal) {
+  nlohmann::json j = {{"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}}},
+                      {"ground", {{"restitution", 0.15}, {"friction", 0.6}}},
+                      {"drop_height", 0},
+                      {"seeding", {{"count", 20}, {"seed", 3}}},
+                      {"duration", 0.2},
+                      {"outputs", {{"fragments", false}, {"gltf", false}}}};
+  j["impactors"] = {{{"radius", 0.03}, {"mass", 0.3}, {"position", {0.5, 0, 0.1}}, {"velocity", {-10, 0, 0}}}};
+  const SceneResult r = run(j);
+  ASSERT_TRUE(r.event);
+  ASSERT_GE(r.event->contact_time, 0);
+  EXPECT_LT(r.event->contact_time, 0.05);
+  // The box stands on z = 0 with its centre at z = 0.1: the ball meets the face x = 0.1 at its middle.
+  EXPECT_NEAR(r.event->contact_point.x(), 0.1, 1e-3);
+  EXPECT_NEAR(r.event->contact_point.z(), 0.1, 0.01); // the ball drops 6 mm on its way
+  // Its velocity in free flight between frames 4 and 6 (0.067 s and 0.1 s), gravity taken out.
+  const auto& path = r.event->impactor_paths;
+  ASSERT_GE(path.size(), 7u);
+  const double dt = 2.0 / 60, t_mid = 5.0 / 60;
+  const mesh::Vec3 v = (path[6][0] - path[4][0]) / dt;
+  const double vz = v.z() + 9.81 * t_mid;
+  EXPECT_GT(v.x(), 1.0) << "the ball bounces back";
+  EXPECT_LT(std::abs(vz), 0.15 * v.x()) << "vertical " << vz << " m/s against " << v.x() << " m/s back";
+  EXPECT_LT(std::abs(v.y()), 0.15 * v.x()) << "sideways " << v.y() << " m/s against " << v.x() << " m/s back";
 }
 
 TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {

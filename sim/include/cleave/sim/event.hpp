@@ -17,7 +17,9 @@
 ///
 /// Phase 3, rigid bodies: each cluster of fragments still joined by intact bonds becomes a body with
 /// the mass, centroid and inertia of its fragments' meshes and the linear and angular momentum of its
-/// points (ω = I⁻¹ L), shaped as the convex hulls of its fragments (RigidWorld). A later impact does not
+/// points (ω = I⁻¹ L), shaped as the convex hulls of its fragments (RigidWorld). The overlaps the PD
+/// phase leaves between hulls (its points know nothing of the shapes) are pushed apart before the first
+/// rigid step (RigidWorld::separate; EventResult::separation says how far). A later impact does not
 /// re-enter the PD phase: clusters stay whole once rigid.
 #pragma once
 
@@ -84,7 +86,10 @@ struct EventOptions {
   double ground_compliance = 0.001;
   double rigid_step = 1.0 / 240.0;
   double rest_speed = 0.03; ///< m/s, for "at rest"
-  bool pd = true;           ///< false: no PD phase (the object stays whole; a shatter-only or rigid scene)
+  /// At the switch to rigid bodies, overlaps deeper than this fraction of the object's bounding-box
+  /// diagonal are pushed apart (RigidWorld::separate) before the first rigid step.
+  double overlap_tolerance = 1e-3;
+  bool pd = true; ///< false: no PD phase (the object stays whole; a shatter-only or rigid scene)
 };
 
 /// One phase as it ran: its span of simulated time, its wall time and its error measure.
@@ -129,9 +134,12 @@ struct EventResult {
   double pd_time_step = 0;        ///< s
   double wave_crossing = 0;       ///< s: the object's size / its P-wave speed
   double pd_energy_error = 0;     ///< worst energy balance error during the PD phase
+  double fastest_speed = 0;       ///< m/s: the fastest piece as the rigid phase begins
   double ground_lift = 0;         ///< m: the most a piece was lifted out of the ground at the switch
-  bool at_rest = false;           ///< every body below rest_speed at the end
-  double rest_time = -1;          ///< s, from when every body stayed at rest; negative if never
+  double separation = 0;          ///< m: the farthest a body was moved at the switch to undo overlaps
+  double overlap_left = 0;        ///< m: the deepest overlap left after that (≤ the tolerance)
+  bool at_rest = false;           ///< every piece below rest_speed at the end (impactors aside)
+  double rest_time = -1;          ///< s, from when every piece stayed at rest; negative if never
   std::vector<std::string> notes; ///< what the event chose and found, one line each
 };
 

@@ -35,6 +35,13 @@ struct DynamicSphere {
   double radius = 0;            ///< m
   double stiffness = 0;         ///< K, N/m⁵
   double mass = 0;              ///< kg
+  /// Optional, one per point (empty: none), m. A point with `touches[i]` set meets this sphere at the
+  /// fixed offset `touch[i]` from itself, as a bare point (the sphere's radius alone), instead of as a
+  /// ball of its contact radius. One point per fragment uses it for the fragment's surface point that
+  /// the sphere's path meets first, so that the push follows the surface normal there, not the line to
+  /// the fragment's centroid.
+  std::vector<Vec3> touch;
+  std::vector<std::uint8_t> touches;
 };
 
 /// A ground half-space n·x >= offset. Points below it are pushed out by a linear penalty: force
@@ -64,10 +71,15 @@ struct SolverOptions {
   Strengthening strengthening = Strengthening::Paper;
   double alpha = 0.25;         ///< α of the strengthening
   Vec3 gravity = Vec3::Zero(); ///< m/s²
-  /// Short-range repulsion (LAMMPS pair peri/pmb): two points nearer than d = min(0.9 r0, 1.35 h)
-  /// (r0 their reference distance) push apart with force density 15 c V_j (d − r) / δ. Bonded pairs are
-  /// tested in the bond loop; other pairs come from a neighbour list with a skin of contact_skin × h.
+  /// Short-range repulsion (LAMMPS pair peri/pmb): two points nearer than
+  /// d = min(contact_shrink · r0, contact_reach · h) (r0 their reference distance) push apart with force
+  /// density 15 c V_j (d − r) / δ. Bonded pairs are tested in the bond loop; other pairs come from a
+  /// neighbour list with a skin of contact_skin × h. LAMMPS's values are 0.9 and 1.35. One point per
+  /// fragment (space-filling cells) wants 1 and δ/h: two fragments whose centroids come nearer than they
+  /// were at rest overlap, and LAMMPS's law lets them sink 10% into each other first.
   bool contact = true;
+  double contact_shrink = 0.9;      ///< of r0, in (0, 1]
+  double contact_reach = 1.35;      ///< × h, > 0
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
   double contact_skin = 0.5;        ///< × h: the neighbour list's margin (rebuilt after skin/2 of motion)
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar

@@ -34,7 +34,8 @@ struct RigidTransform {
 
 /// The rotation R and translation minimising Σ w_i |R (X_i − X̄) + x̄ − x_i|², from the polar
 /// decomposition of the weighted cross-covariance (Eigen's SVD, a proper rotation: det R = +1).
-/// With fewer than three non-collinear points the rotation about the missing axes is the identity's.
+/// Collinear points (two, say) give the least rotation that turns their line onto its new direction
+/// (no twist about it, which they cannot show); one point gives the identity.
 /// @return InvalidArgument for sizes that differ, no points, negative or zero total weight, or
 ///         non-finite input.
 Result<RigidTransform> fitRigidTransform(std::span<const Vec3> reference, std::span<const Vec3> current,

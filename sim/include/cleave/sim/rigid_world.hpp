@@ -9,6 +9,7 @@
 
 #include <memory>
 #include <optional>
+#include <span>
 #include <vector>
 
 namespace cleave::sim {
@@ -63,6 +64,26 @@ public:
   /// Adds a solid sphere (radius m, mass kg). @return InvalidArgument for a non-positive radius or mass.
   Result<std::size_t> addSphere(double radius, double mass, const Vec3& center, const Vec3& velocity,
                                 double friction = 0.5, double restitution = 0.3);
+
+  /// What separate() did.
+  struct Separation {
+    int passes = 0;          ///< collision passes run
+    double largest_move = 0; ///< m, the farthest any body was moved
+    double deepest_left = 0; ///< m, the deepest overlap left (≤ the tolerance unless passes ran out)
+  };
+  /// Pushes overlapping bodies apart before the first step, by translation only (velocities, spins and
+  /// rotations untouched, so momentum and kinetic energy are exactly kept): for every pair that overlaps
+  /// by more than `tolerance` (m, > 0), its deepest contact is undone along the contact normal, shared in
+  /// the inverse ratio of the masses (the ground does not move), for at most `max_passes` passes of
+  /// collision detection. Bodies handed over from a simulation that knows nothing of their shapes (one
+  /// PD point per fragment) can overlap by centimetres; left so, the contact solver pushes them apart
+  /// step after step, and a piece wedged between two hulls of a cluster never comes to rest.
+  /// `homes` (optional) gives bodies 0 to homes.size() − 1 their centroids (m) in a configuration where
+  /// they did not overlap (the unbroken object), and their rotations since then. A pair that still
+  /// overlaps after `push_passes` passes (pushing along the normal cannot free a piece wedged in a
+  /// pocket: the normals alternate) is instead drawn halfway back to its home offset each pass, turned
+  /// with the heavier body of the two, which frees it as the pocket fitted it.
+  Separation separate(double tolerance, int max_passes = 60, std::span<const Pose> homes = {}, int push_passes = 10);
 
   /// Advances by one fixed step.
   void step();
