@@ -270,6 +270,9 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
     std::sort(fixes.begin(), fixes.end(), [](const auto& x, const auto& y) {
       return std::tie(std::get<0>(x), std::get<1>(x)) < std::tie(std::get<0>(y), std::get<1>(y));
     });
+    // Only the bodies that move need their pairs tested again (a pair is tested when one of its bodies
+    // is active): the others are put to sleep until the end. Every body of a fix is woken below.
+    for (Impl::Entry& e : m.entries) e.body->forceActivationState(ISLAND_SLEEPING);
     // The normal is on B, pointing toward A: A moves along it, B against it. Or, for a pair that stays
     // stuck and has homes, the pair's offset goes halfway back to its home offset.
     for (const auto& [ia, ib, a, b, n, depth] : fixes) {
@@ -289,6 +292,10 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
   for (std::size_t k = 0; k < m.entries.size(); ++k)
     out.largest_move =
         std::max(out.largest_move, double((m.entries[k].body->getCenterOfMassPosition() - start[k]).length()));
+  for (Impl::Entry& e : m.entries) {
+    e.body->forceActivationState(ACTIVE_TAG);
+    e.body->setDeactivationTime(0);
+  }
   // Contacts found while separating are of the old positions: let the first step find its own.
   for (int i = m.world.getDispatcher()->getNumManifolds() - 1; i >= 0; --i)
     m.world.getDispatcher()->getManifoldByIndexInternal(i)->clearManifold();

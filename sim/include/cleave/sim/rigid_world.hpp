@@ -75,9 +75,11 @@ public:
   /// rotations untouched, so momentum and kinetic energy are exactly kept): for every pair that overlaps
   /// by more than `tolerance` (m, > 0), its deepest contact is undone along the contact normal, shared in
   /// the inverse ratio of the masses (the ground does not move), for at most `max_passes` passes of
-  /// collision detection. Bodies handed over from a simulation that knows nothing of their shapes (one
+  /// collision detection (what is left after that, a piece turned against its pocket, the contact
+  /// solver takes over). Bodies handed over from a simulation that knows nothing of their shapes (one
   /// PD point per fragment) can overlap by centimetres; left so, the contact solver pushes them apart
   /// step after step, and a piece wedged between two hulls of a cluster never comes to rest.
+  /// Precondition: before the first step(). Failures: none (a pair that cannot be freed is left).
   /// `homes` (optional) gives bodies 0 to homes.size() − 1 their centroids (m) in a configuration where
   /// they did not overlap (the unbroken object), and their rotations since then. A pair that still
   /// overlaps after `push_passes` passes (pushing along the normal cannot free a piece wedged in a
