@@ -115,6 +115,8 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
       hit = std::move(again);
       if (std::abs(hit->time - t) <= 1e-9 * std::max(t, 1e-300)) break;
     }
+    // The closing speed is the ball's at the hit, not the chord's mean.
+    if (hit && g_rel.squaredNorm() > 0) hit->normal_speed = -hit->normal.dot(w + g_rel * hit->time);
     if (!hit) {
       if (hit.status().code() == ErrorCode::Degenerate) continue; // its path misses the object
       return hit.status();

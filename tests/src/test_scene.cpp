@@ -486,6 +486,11 @@ TEST(Scene, ABallStrikingAFaceSquareOnLeavesAlongItsNormal) {
   // The box stands on z = 0 with its centre at z = 0.1: the ball meets the face x = 0.1 at its middle.
   EXPECT_NEAR(r.event->contact_point.x(), 0.1, 1e-3);
   EXPECT_NEAR(r.event->contact_point.z(), 0.1, 0.01); // the ball drops 6 mm on its way
+  // The PD phase starts with the ball touching, not inside (its drop is in the contact time): nothing
+  // is stored in the contact at the switch.
+  ASSERT_FALSE(r.event->switches.empty());
+  EXPECT_LT(r.event->switches[0].stored, 1e-9 * r.event->switches[0].energy_before);
+  EXPECT_NEAR(r.event->contact_speed, 10.0, 0.05);
   // Its velocity in free flight between frames 4 and 6 (0.067 s and 0.1 s), gravity taken out.
   const auto& path = r.event->impactor_paths;
   ASSERT_GE(path.size(), 7u);
