@@ -200,7 +200,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                          {"cap_triangles", caps},
                          {"closed", f.closed},
                          {"method", f.method == volume::FragmentMethod::Bsp ? "bsp" : "levelset"},
-                         {"why", f.why}});
+                         {"why", f.why},
+                         {"grown", f.grown}});
   }
   const double t_write = since(t);
   stage("write", t_write, nullptr,

@@ -28,7 +28,7 @@ std::vector<std::filesystem::path> corpus() {
 } // namespace
 
 TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
-  std::size_t shattered = 0, refused = 0, within_1 = 0, within_5 = 0;
+  std::size_t shattered = 0, refused = 0, within_1 = 0, within_5 = 0, extracted = 0, matched = 0;
   double worst = 0;
   std::string worst_name;
   for (const auto& path : corpus()) {
@@ -49,6 +49,10 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
     EXPECT_EQ(rep.lost_cells, 0u) << path;
     EXPECT_GT(r->shatter.fragments.size(), 0u) << path;
     for (const auto& f : r->shatter.fragments) {
+      if (f.method == volume::FragmentMethod::LevelSet) {
+        ++extracted;
+        matched += std::abs(f.volume / f.level_set_volume - 1) <= 1e-3;
+      }
       const mesh::MeshDiagnostics d = mesh::diagnose(f.fragment.mesh, {false});
       EXPECT_TRUE(d.closed && d.oriented) << path << " cell " << f.cell;
       EXPECT_EQ(d.nonmanifold_edges, 0u) << path << " cell " << f.cell;
@@ -59,12 +63,18 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
     within_1 += err <= 0.01;
     within_5 += err <= 0.05;
     if (err > worst) worst = err, worst_name = path.filename().string();
+    if (err > 0.01) std::cout << path.filename().string() << ": volume sum off the level set by " << 100 * err << "%\n";
     EXPECT_LT(err, 0.05) << path;
   }
   std::cout << shattered << " meshes shattered, " << refused << " refused; volume sum within 1% of the level set on "
-            << within_1 << ", within 5% on " << within_5 << "; worst " << worst_name << " at " << 100 * worst << "%\n";
+            << within_1 << ", within 5% on " << within_5 << "; worst " << worst_name << " at " << 100 * worst << "%; "
+            << matched << " of " << extracted << " re-extracted fragments hold their cell's level-set volume to 0.1%\n";
   EXPECT_GE(shattered, 60u);
-  EXPECT_GE(double(within_1), 0.9 * double(shattered));
+  // 125 of 127 here (121 before re-extraction matched the level set's volume; the two left are open
+  // meshes whose clipped fragments, closed by hole fans, pass validation but hold less than w > 1/2).
+  EXPECT_GE(double(within_1), 0.97 * double(shattered));
+  // 153 of 172 here; the others need more than a voxel of offset, or stop improving.
+  EXPECT_GE(double(matched), 0.85 * double(extracted));
 }
 
 TEST(ShatterJob, OutputFilesAreByteIdenticalWithOneAndTwoThreads) {

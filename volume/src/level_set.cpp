@@ -366,8 +366,10 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, doubl
   return extract(cell, mesh::Aabb{}, adaptivity);
 }
 
-Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds,
-                                             double adaptivity) const {
+Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds, double adaptivity,
+                                             double grow) const {
+  if (!std::isfinite(grow) || std::abs(grow) > 2 * voxelSize())
+    return {ErrorCode::InvalidArgument, "a level-set extraction may grow the surface by at most two voxels"};
   const openvdb::CoordBBox box = impl_->regionWithin(bounds);
   const auto& xform = impl_->grid->transform();
   const float bg = impl_->background;
@@ -382,8 +384,9 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const
   // looks for crossings among active voxels.
   for (auto it = box.begin(); box.volume() > 0 && it; ++it) {
     const openvdb::Coord ijk = *it;
-    const double phi = in.getValue(ijk);
-    if (phi >= bg) continue;
+    const double raw = in.getValue(ijk);
+    if (raw >= bg) continue;
+    const double phi = raw - grow;
     const double f = std::max(phi, cell.signedDistance(toVec(xform.indexToWorld(ijk))));
     if (f >= bg) continue;
     const float v = float(std::max(f, -double(bg)));

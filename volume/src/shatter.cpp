@@ -12,6 +12,12 @@ namespace cleave::volume {
 
 namespace {
 
+// Re-extraction's volume match: at most this many secant steps, stopping within this fraction of the
+// level set's volume in the cell, and never moving the surface more than this many voxels.
+constexpr int kMatchSteps = 4;
+constexpr double kMatchTolerance = 1e-3;
+constexpr double kMaxGrowVoxels = 1.0;
+
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
@@ -173,7 +179,35 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         lost[i] = 1;
         return;
       }
+      // The extracted surface loses volume where the solid is thinner than a few voxels (and gains it
+      // in sharp hollows). Grow or shrink it, within kMaxGrowVoxels voxels, until it holds the level
+      // set's own volume in the cell: secant steps on the offset, starting from volume error / area.
+      double v = mesh::signedVolume(extracted.value()), grow = 0;
+      double area = 0;
+      for (const auto& tri : extracted->triangles)
+        area += 0.5 * (extracted->vertices[tri[1]] - extracted->vertices[tri[0]])
+                          .cross(extracted->vertices[tri[2]] - extracted->vertices[tri[0]])
+                          .norm();
+      double prev_grow = 0, prev_v = v;
+      for (int step = 0; step < kMatchSteps && std::abs(v - reference) > kMatchTolerance * reference && area > 0;
+           ++step) {
+        const double slope = step == 0 || grow == prev_grow ? area : (v - prev_v) / (grow - prev_grow);
+        if (!(slope > 0)) break;
+        const double next = std::clamp(grow + (reference - v) / slope, -kMaxGrowVoxels * h, kMaxGrowVoxels * h);
+        if (next == grow) break;
+        auto again = solid.extract(cell.cell, cell.bounds, 0.0, next);
+        if (!again) break;
+        const double v_next = mesh::signedVolume(again.value());
+        prev_grow = grow, prev_v = v;
+        if (std::abs(v_next - reference) < std::abs(v - reference)) {
+          extracted = std::move(again);
+          grow = next, v = v_next;
+        } else {
+          break;
+        }
+      }
       f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
+      f.grown = grow;
       f.method = FragmentMethod::LevelSet;
       f.why = why;
       const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);

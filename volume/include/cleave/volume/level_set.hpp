@@ -105,8 +105,10 @@ public:
   /// @return Degenerate when the cell holds none of the solid.
   Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, double adaptivity = 0) const;
   /// The same over voxels within `bounds` (grown by two voxels) only; precondition: the cell lies inside.
-  Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds,
-                                     double adaptivity = 0) const;
+  /// `grow` (length units, |grow| ≤ 2 voxels) moves the solid's surface outward (inward when negative)
+  /// before the cut, max(φ − grow, cell distance): the cell's faces stay where they are.
+  Result<mesh::TriangleMesh> extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds, double adaptivity = 0,
+                                     double grow = 0) const;
 
   /// FNV-1a hash of every voxel's and tile's coordinate, depth and value bits, in tree order:
   /// equal hashes mean bit-identical grids (the determinism check across thread counts).

@@ -58,6 +58,9 @@ struct ShatterFragment {
   std::string why;             ///< for LevelSet: why clipping was not used
   double volume = 0;           ///< length³, of the fragment's mesh
   double level_set_volume = 0; ///< length³, of the level set inside the cell (the reference)
+  /// For LevelSet: how far (length units) the re-extracted surface was moved out (in, if negative) so
+  /// that it holds level_set_volume to a thousandth (thin parts lose volume in the surface's voxels).
+  double grown = 0;
   bool closed = false;
   std::size_t nonmanifold_edges = 0;
 };
