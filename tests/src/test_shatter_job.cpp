@@ -70,8 +70,9 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
             << within_1 << ", within 5% on " << within_5 << "; worst " << worst_name << " at " << 100 * worst << "%; "
             << matched << " of " << extracted << " re-extracted fragments hold their cell's level-set volume to 0.1%\n";
   EXPECT_GE(shattered, 60u);
-  // 125 of 127 here (121 before re-extraction matched the level set's volume; the two left are open
-  // meshes whose clipped fragments, closed by hole fans, pass validation but hold less than w > 1/2).
+  // 125 of 127 here (121 before re-extraction matched the level set's volume). Left: nefertiti (open;
+  // its clipped fragments, closed by hole fans, hold less than w > 1/2) and boeing (closed, exact to its
+  // divergence volume; the level set overstates its thin wings).
   EXPECT_GE(double(within_1), 0.97 * double(shattered));
   // 153 of 172 here; the others need more than a voxel of offset, or stop improving.
   EXPECT_GE(double(matched), 0.85 * double(extracted));
