@@ -569,6 +569,9 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     const double dt = frameTime(frame_count - 1) - t_rigid;
     for (const Cluster& c : clusters)
       for (std::uint32_t f : c.members) last_v[f] = c.velocity + g * std::max(dt, 0.0);
+    // An object standing untouched (or pieces that stopped before the end) is at rest.
+    r.at_rest = std::all_of(last_v.begin(), last_v.end(), [&](const Vec3& v) { return v.norm() < o.rest_speed; });
+    if (r.at_rest) r.rest_time = r.contact_time < 0 ? 0.0 : t_rigid;
     r.phases.push_back({"rigid", false, 0, 0, 0, 0, -1, "", "nothing left to collide with"});
   } else {
     RigidWorldOptions wo;

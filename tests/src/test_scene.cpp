@@ -471,6 +471,30 @@ TEST(Scene, Mp4FromTheFramesReadsBackWithEveryFrame) {
 // face's normal (here: back, level). Measured from a straight line to the touched fragment's centroid
 // instead, the push tilted with wherever that centroid lay, and the bunny hit at 15 m/s sent the ball
 // straight up at 13 m/s.
+// A box standing on the ground beside a ball that does not move: nothing is hit, nothing breaks or
+// moves, and the event says the object is at rest from the start (it said "still moving" before).
+TEST(Scene, AnObjectThatNothingHitsStaysWholeAndAtRest) {
+  nlohmann::json j = {{"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}}},
+                      {"ground", nlohmann::json::object()},
+                      {"drop_height", 0},
+                      {"duration", 0.5},
+                      {"outputs", {{"fragments", false}, {"gltf", false}}}};
+  j["impactors"] = {{{"radius", 0.03}, {"mass", 0.3}, {"position", {0.5, 0, 0.1}}, {"velocity", {0, 0, 0}}}};
+  const SceneResult r = run(j);
+  ASSERT_TRUE(r.event);
+  EXPECT_LT(r.event->contact_time, 0);
+  EXPECT_EQ(r.event->pieces, 1u);
+  EXPECT_TRUE(r.event->at_rest);
+  EXPECT_EQ(r.event->rest_time, 0.0);
+  // Its pre-fractured pieces stay where they were: the lowest touches the ground, none is below it.
+  double lowest = HUGE_VAL;
+  for (const auto& f : r.fragments) {
+    EXPECT_GT(f.lowest_point, -1e-9);
+    lowest = std::min(lowest, f.lowest_point);
+  }
+  EXPECT_NEAR(lowest, 0.0, 1e-9);
+}
+
 TEST(Scene, ABallStrikingAFaceSquareOnLeavesAlongItsNormal) {
   nlohmann::json j = {{"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}}},
                       {"ground", {{"restitution", 0.15}, {"friction", 0.6}}},
