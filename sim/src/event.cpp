@@ -610,13 +610,10 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     // Each cluster's home: its centroid in the unbroken object, where no two fragments overlap.
     std::vector<Pose> homes(clusters.size());
     for (std::size_t k = 0; k < clusters.size(); ++k) {
-      double mass = 0;
-      for (std::uint32_t f : clusters[k].members) {
-        homes[k].position += fragments[f].mass * fragments[f].centroid;
-        mass += fragments[f].mass;
-      }
-      homes[k].position /= mass;
-      homes[k].rotation = Eigen::Quaterniond(clusters[k].rotation);
+      std::vector<Vec3> at_rest;
+      for (std::uint32_t f : clusters[k].members) at_rest.push_back(fragments[f].centroid);
+      homes[k] = {lump(fragments, clusters[k].members, at_rest, Eigen::Matrix3d::Identity()).centroid,
+                  Eigen::Quaterniond(clusters[k].rotation)};
     }
     const RigidWorld::Separation sep = world.separate(o.overlap_tolerance * box.diagonal(), 60, homes);
     r.separation = sep.largest_move;

@@ -233,43 +233,44 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
     b->setCenterOfMassTransform(t);
     b->getMotionState()->setWorldTransform(t);
   };
+  // Pairs are fixed in the order of the first body's index, then the second's (deterministic, not by
+  // address); the ground, not an entry, ranks last.
+  std::map<const btCollisionObject*, std::size_t> index;
+  for (std::size_t k = 0; k < m.entries.size(); ++k) index[m.entries[k].body.get()] = k;
+  auto rank = [&](const btCollisionObject* o) {
+    const auto it = index.find(o);
+    return it == index.end() ? m.entries.size() : it->second;
+  };
+  struct Deepest {
+    btRigidBody *a, *b;
+    const btManifoldPoint* point;
+  };
   for (; out.passes < max_passes; ++out.passes) {
     m.world.performDiscreteCollisionDetection();
     // The deepest contact of each pair of bodies (a compound pair has a manifold per pair of hulls).
-    std::map<std::pair<const void*, const void*>, const btManifoldPoint*> deepest;
-    std::map<std::pair<const void*, const void*>, std::pair<btRigidBody*, btRigidBody*>> bodies;
+    std::map<std::pair<std::size_t, std::size_t>, Deepest> deepest;
     btDispatcher* d = m.world.getDispatcher();
     for (int i = 0; i < d->getNumManifolds(); ++i) {
       btPersistentManifold* pm = d->getManifoldByIndexInternal(i);
       auto* a = const_cast<btRigidBody*>(btRigidBody::upcast(pm->getBody0()));
       auto* b = const_cast<btRigidBody*>(btRigidBody::upcast(pm->getBody1()));
       if (!a || !b || a->getInvMass() + b->getInvMass() == 0) continue;
-      const auto key = std::make_pair(static_cast<const void*>(a), static_cast<const void*>(b));
       for (int c = 0; c < pm->getNumContacts(); ++c) {
         const btManifoldPoint& p = pm->getContactPoint(c);
-        auto [it, fresh] = deepest.try_emplace(key, &p);
-        if (!fresh && p.getDistance() < it->second->getDistance()) it->second = &p;
-        bodies[key] = {a, b};
+        auto [it, fresh] = deepest.try_emplace({rank(a), rank(b)}, Deepest{a, b, &p});
+        if (!fresh && p.getDistance() < it->second.point->getDistance()) it->second.point = &p;
       }
     }
-    // Pairs in the order of the first body's index, then the second's (deterministic, not by address).
-    std::map<const void*, std::size_t> index;
-    for (std::size_t k = 0; k < m.entries.size(); ++k) index[m.entries[k].body.get()] = k;
-    auto rank = [&](const void* o) { return index.count(o) ? index[o] : m.entries.size(); };
     std::vector<std::tuple<std::size_t, std::size_t, btRigidBody*, btRigidBody*, btVector3, double>> fixes;
     double worst = 0;
-    for (const auto& [key, p] : deepest) {
-      const double depth = -p->getDistance();
+    for (const auto& [ranks, deep] : deepest) {
+      const double depth = -deep.point->getDistance();
       worst = std::max(worst, depth);
-      if (depth <= tolerance) continue;
-      const auto [a, b] = bodies[key];
-      fixes.emplace_back(rank(a), rank(b), a, b, p->m_normalWorldOnB, depth);
+      if (depth > tolerance)
+        fixes.emplace_back(ranks.first, ranks.second, deep.a, deep.b, deep.point->m_normalWorldOnB, depth);
     }
     out.deepest_left = worst;
     if (fixes.empty()) break;
-    std::sort(fixes.begin(), fixes.end(), [](const auto& x, const auto& y) {
-      return std::tie(std::get<0>(x), std::get<1>(x)) < std::tie(std::get<0>(y), std::get<1>(y));
-    });
     // Only the bodies that move need their pairs tested again (a pair is tested when one of its bodies
     // is active): the others are put to sleep until the end. Every body of a fix is woken below.
     for (Impl::Entry& e : m.entries) e.body->forceActivationState(ISLAND_SLEEPING);

@@ -184,14 +184,12 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       // set's own volume in the cell: secant steps on the offset, starting from volume error / area.
       double v = mesh::signedVolume(extracted.value()), grow = 0;
       double area = 0;
-      for (const auto& tri : extracted->triangles)
-        area += 0.5 * (extracted->vertices[tri[1]] - extracted->vertices[tri[0]])
-                          .cross(extracted->vertices[tri[2]] - extracted->vertices[tri[0]])
-                          .norm();
+      for (std::size_t tri = 0; tri < extracted->triangleCount(); ++tri)
+        area += 0.5 * mesh::doubleAreaVector(extracted.value(), tri).norm();
       double prev_grow = 0, prev_v = v;
       for (int step = 0; step < kMatchSteps && std::abs(v - reference) > kMatchTolerance * reference && area > 0;
            ++step) {
-        const double slope = step == 0 || grow == prev_grow ? area : (v - prev_v) / (grow - prev_grow);
+        const double slope = grow == prev_grow ? area : (v - prev_v) / (grow - prev_grow);
         if (!(slope > 0)) break;
         const double next = std::clamp(grow + (reference - v) / slope, -kMaxGrowVoxels * h, kMaxGrowVoxels * h);
         if (next == grow) break;
