@@ -1,8 +1,9 @@
 // The PMB engine's throughput: LAMMPS's peri/pmb example (the scene data/scenes/lammps-peri-pmb.json)
 // and a 1-million-point block, with 1 and 2 threads, beside the machine's memory bandwidth.
 //   build/bin/bench_pd --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
-// Counters: bonds/s (each bond evaluated once per step, its force applied to both ends) and bytes/s
-// of the per-bond arrays streamed by the bond loop (16 bytes per bond).
+// Counters: bonds/s over whole steps (each bond evaluated once per step, its force applied to both
+// ends), loop_bonds/s over the bond loop alone, and bytes/s of the per-bond arrays streamed by the
+// bond loop (16 bytes per bond).
 #include <cleave/sim/pd_solver.hpp>
 
 #include <benchmark/benchmark.h>
@@ -37,6 +38,7 @@ PdSolver lammpsExample(bool vectorise) {
 void BM_LammpsExample(benchmark::State& state) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(state.range(0)));
   std::size_t bonds = 0;
+  double loop_rate = 0;
   for (auto _ : state) {
     state.PauseTiming();
     PdSolver solver = lammpsExample(state.range(1) != 0);
@@ -44,7 +46,9 @@ void BM_LammpsExample(benchmark::State& state) {
     state.ResumeTiming();
     if (!solver.step(1000).isOk()) state.SkipWithError("step failed");
     benchmark::DoNotOptimize(solver.brokenBonds());
+    loop_rate = double(solver.bondLoopUpdates()) / solver.bondLoopSeconds();
   }
+  state.counters["loop_bonds/s"] = loop_rate;
   state.counters["bonds/s"] = benchmark::Counter(double(bonds) * 1000.0, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_LammpsExample)
@@ -76,9 +80,14 @@ PdSolver& block() {
 void BM_Block1M(benchmark::State& state) {
   PdSolver& solver = block();
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(state.range(0)));
+  const double loop_seconds = solver.bondLoopSeconds();
+  const std::size_t loop_updates = solver.bondLoopUpdates();
   for (auto _ : state)
     if (!solver.step(5).isOk()) state.SkipWithError("step failed");
   const double bonds = double(solver.bonds().bonds());
+  // The bond loop alone (the rest of each step: integration, the other forces, the lists).
+  state.counters["loop_bonds/s"] =
+      double(solver.bondLoopUpdates() - loop_updates) / (solver.bondLoopSeconds() - loop_seconds);
   state.counters["bonds"] = bonds;
   state.counters["bonds/s"] = benchmark::Counter(bonds * 5, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["bond_bytes/s"] =

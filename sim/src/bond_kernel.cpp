@@ -18,39 +18,37 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
   std::uint16_t* __restrict strength = k.strength;
   const std::uint16_t* __restrict stiffness = k.stiffness;
   const double* __restrict length = k.length;
-  const double* __restrict x = k.x;
-  const double* __restrict V = k.V;
+  const double* __restrict p = k.point;
   const double* __restrict s0 = k.s0;
-  double* __restrict f = k.f;
-  double* __restrict s_min = k.s_min;
+  double* __restrict acc = k.acc;
   const double c = k.c, contact_k = k.contact_k, reach = k.reach, inner = k.inner, slope = k.slope;
   const bool break_bonds = k.break_bonds, contact = k.contact, bonded_contact = k.bonded_contact;
   double released = 0;
   std::size_t count = 0;
   for (std::size_t i = begin; i < end; ++i) {
-    const double xi = x[3 * i], yi = x[3 * i + 1], zi = x[3 * i + 2];
-    const double Vi = V[i], s0i = s0[i];
-    double fx = 0, fy = 0, fz = 0, smin_i = s_min[i];
+    const double xi = p[4 * i], yi = p[4 * i + 1], zi = p[4 * i + 2], Vi = p[4 * i + 3];
+    const double s0i = s0[i];
+    double fx = 0, fy = 0, fz = 0, smin_i = acc[4 * i + 3];
     const std::uint32_t row_end = offset[i + 1];
     for (std::uint32_t e = offset[i]; e < row_end; ++e) {
       const std::uint32_t j = neighbour[e];
       const std::uint16_t code = strength[e];
-      const double dx = x[3 * j] - xi, dy = x[3 * j + 1] - yi, dz = x[3 * j + 2] - zi;
+      const double* pj = p + 4 * std::size_t(j);
+      double* aj = acc + 4 * std::size_t(j);
+      const double dx = pj[0] - xi, dy = pj[1] - yi, dz = pj[2] - zi;
       const double r2 = dx * dx + dy * dy + dz * dz;
       if (!(r2 > 0)) continue;
-      const double r = std::sqrt(r2), r0 = length[e], pair = Vi * V[j];
+      const double r = std::sqrt(r2), r0 = length[e], pair = Vi * pj[3];
       const double lambda = std::min(1.0, 1.0 - (r0 - inner) * slope);
       if (code != BondNetwork::kBroken) {
         const double scale = code == BondNetwork::kUnbreakable ? HUGE_VAL : double(code) * BondNetwork::kStrengthUnit;
         const double kb = c * lambda * double(stiffness[e]) * BondNetwork::kStiffnessUnit;
-        // s = (r − r0) / r0, from r² − r0² (no cancellation at small stretches).
-        const double q = 1.0 / ((r + r0) * r0 * r);
-        const double num = r2 - r0 * r0, st = num * q * r;
-        const double g = kb * pair * num * q;
+        const double st = (r - r0) / r0;
+        const double g = kb * pair * st / r;
         fx += g * dx, fy += g * dy, fz += g * dz;
-        f[3 * j] -= g * dx, f[3 * j + 1] -= g * dy, f[3 * j + 2] -= g * dz;
+        aj[0] -= g * dx, aj[1] -= g * dy, aj[2] -= g * dz;
         smin_i = std::min(smin_i, st);
-        s_min[j] = std::min(s_min[j], st);
+        aj[3] = std::min(aj[3], st);
         // The same test from both ends (s, the draw and min(s0_i, s0_j) are symmetric).
         if (break_bonds && st > scale * std::min(s0i, s0[j])) {
           strength[e] = BondNetwork::kBroken;
@@ -65,48 +63,100 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
         if (r < dij) {
           const double g = contact_k * pair * (dij - r) / r;
           fx -= g * dx, fy -= g * dy, fz -= g * dz;
-          f[3 * j] += g * dx, f[3 * j + 1] += g * dy, f[3 * j + 2] += g * dz;
+          aj[0] += g * dx, aj[1] += g * dy, aj[2] += g * dz;
         }
       }
     }
-    f[3 * i] += fx, f[3 * i + 1] += fy, f[3 * i + 2] += fz;
-    s_min[i] = smin_i;
+    acc[4 * i] += fx, acc[4 * i + 1] += fy, acc[4 * i + 2] += fz;
+    acc[4 * i + 3] = smin_i;
   }
   broken = count;
   return released;
 }
 
 #ifdef CLEAVE_HAVE_AVX512
-// Eight bonds of a row at a time. Within a row every neighbour differs, so the gathers and scatters
-// of the neighbours' forces and stretches never collide. The rare breaking lanes are finished in
-// scalar code, in lane order.
-__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw"))) double vectorRows(const BondKernel& k, std::size_t begin,
-                                                                                std::size_t end, std::size_t& broken) {
-  const double* x = k.x;
-  double* f = k.f;
+#define CLEAVE_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw")))
+
+// 1/√a and 1/a to full double precision: the 14-bit hardware estimates, refined by two Newton steps
+// (14 → 28 → 56 bits), about five times cheaper than a square root and a division.
+CLEAVE_AVX512 inline __m512d reciprocalSqrt(__m512d a) {
+  const __m512d half_a = _mm512_mul_pd(_mm512_set1_pd(0.5), a), three_halves = _mm512_set1_pd(1.5);
+  __m512d y = _mm512_rsqrt14_pd(a);
+  y = _mm512_mul_pd(y, _mm512_fnmadd_pd(_mm512_mul_pd(half_a, y), y, three_halves));
+  return _mm512_mul_pd(y, _mm512_fnmadd_pd(_mm512_mul_pd(half_a, y), y, three_halves));
+}
+CLEAVE_AVX512 inline __m512d reciprocal(__m512d a) {
+  const __m512d two = _mm512_set1_pd(2.0);
+  __m512d y = _mm512_rcp14_pd(a);
+  y = _mm512_mul_pd(y, _mm512_fnmadd_pd(a, y, two));
+  return _mm512_mul_pd(y, _mm512_fnmadd_pd(a, y, two));
+}
+
+CLEAVE_AVX512 inline __m256d loadRow(const char* base, std::uint64_t byte_offset) {
+  return _mm256_load_pd(reinterpret_cast<const double*>(base + byte_offset));
+}
+
+// Two neighbours' rows (fx, fy, fz, s_min) at the byte offsets lo and hi take their reactions: the
+// forces w[0..2] and w[4..6] are subtracted, the stretches w[3] and w[7] min-ed in.
+CLEAVE_AVX512 inline void react(char* base, std::uint64_t lo, std::uint64_t hi, __m512d w) {
+  constexpr __mmask8 kForce = 0x77, kStretch = 0x88;
+  double* a = reinterpret_cast<double*>(base + lo);
+  double* b = reinterpret_cast<double*>(base + hi);
+  __m512d v = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_load_pd(a)), _mm256_load_pd(b), 1);
+  v = _mm512_mask_sub_pd(v, kForce, v, w);
+  v = _mm512_mask_min_pd(v, kStretch, v, w);
+  _mm256_store_pd(a, _mm512_castpd512_pd256(v));
+  _mm256_store_pd(b, _mm512_extractf64x4_pd(v, 1));
+}
+
+// Eight bonds of a row at a time. Each neighbour's (x, y, z, V) is one 32-byte load, and the eight are
+// transposed into coordinate vectors; the neighbours' reactions go back the same way, two rows of
+// (fx, fy, fz, s_min) per read-modify-write. Within a row every neighbour differs, so the updates
+// never collide; the lanes past the row's end point at i itself and carry exact zeros. The rare
+// breaking lanes are finished in scalar code, in lane order.
+CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::size_t end, std::size_t& broken) {
+  const double* p = k.point;
+  double* acc = k.acc;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
-  const __m512d stiffness_unit = _mm512_set1_pd(BondNetwork::kStiffnessUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
-  const __m512d c = _mm512_set1_pd(k.c), contact_k = _mm512_set1_pd(k.contact_k), reach = _mm512_set1_pd(k.reach);
+  const __m512d c_unit = _mm512_set1_pd(k.c * BondNetwork::kStiffnessUnit), contact_k = _mm512_set1_pd(k.contact_k),
+                reach = _mm512_set1_pd(k.reach);
   const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope), shrink = _mm512_set1_pd(k.shrink);
-  const __m256i three = _mm256_set1_epi32(3), one_i = _mm256_set1_epi32(1), two_i = _mm256_set1_epi32(2);
+  const __m512d s0_all = _mm512_set1_pd(k.s0_floor);
+  // Transposes: [p0|p4], [p1|p5], [p2|p6], [p3|p7] → x, y, z, V; and back.
+  const __m512i pick_even = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i pick_odd = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  const __m512i rows_02 = _mm512_set_epi64(11, 10, 3, 2, 9, 8, 1, 0);
+  const __m512i rows_46 = _mm512_set_epi64(15, 14, 7, 6, 13, 12, 5, 4);
   double released = 0;
   std::size_t count = 0;
   for (std::size_t i = begin; i < end; ++i) {
-    const __m512d xi = _mm512_set1_pd(x[3 * i]), yi = _mm512_set1_pd(x[3 * i + 1]), zi = _mm512_set1_pd(x[3 * i + 2]);
-    const __m512d Vi = _mm512_set1_pd(k.V[i]), s0i = _mm512_set1_pd(k.s0[i]);
-    const __m512d vv = _mm512_mul_pd(Vi, Vi), s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
-    __m512d fx = zero, fy = zero, fz = zero, smin_i = _mm512_set1_pd(k.s_min[i]);
+    const double* pi = p + 4 * i;
+    const __m512d xi = _mm512_set1_pd(pi[0]), yi = _mm512_set1_pd(pi[1]), zi = _mm512_set1_pd(pi[2]);
+    const __m512d Vi = _mm512_set1_pd(pi[3]), s0i = _mm512_set1_pd(k.s0[i]);
+    const __m512d s0_floor = _mm512_min_pd(s0i, s0_all);
+    __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
     const std::uint32_t row_end = k.offset[i + 1];
     for (std::uint32_t e = k.offset[i]; e < row_end; e += 8) {
       const unsigned left = row_end - e;
       const __mmask8 lanes = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1);
-      const __m256i j = _mm256_maskz_loadu_epi32(lanes, k.neighbour + e);
-      const __m256i j3 = _mm256_mullo_epi32(j, three);
-      const __m512d dx = _mm512_sub_pd(_mm512_mask_i32gather_pd(xi, lanes, j3, x, 8), xi);
-      const __m512d dy = _mm512_sub_pd(_mm512_mask_i32gather_pd(yi, lanes, _mm256_add_epi32(j3, one_i), x, 8), yi);
-      const __m512d dz = _mm512_sub_pd(_mm512_mask_i32gather_pd(zi, lanes, _mm256_add_epi32(j3, two_i), x, 8), zi);
+      const __m256i j = _mm256_mask_loadu_epi32(_mm256_set1_epi32(int(i)), lanes, k.neighbour + e);
+      // Byte offsets of the neighbours' rows (32 bytes each), computed once for loads and updates.
+      alignas(64) std::uint64_t at[8];
+      _mm512_store_si512(at, _mm512_slli_epi64(_mm512_cvtepu32_epi64(j), 5));
+      const char* pb = reinterpret_cast<const char*>(p);
+      char* ab = reinterpret_cast<char*>(acc);
+      const __m512d q0 = _mm512_insertf64x4(_mm512_castpd256_pd512(loadRow(pb, at[0])), loadRow(pb, at[4]), 1);
+      const __m512d q1 = _mm512_insertf64x4(_mm512_castpd256_pd512(loadRow(pb, at[1])), loadRow(pb, at[5]), 1);
+      const __m512d q2 = _mm512_insertf64x4(_mm512_castpd256_pd512(loadRow(pb, at[2])), loadRow(pb, at[6]), 1);
+      const __m512d q3 = _mm512_insertf64x4(_mm512_castpd256_pd512(loadRow(pb, at[3])), loadRow(pb, at[7]), 1);
+      const __m512d t0 = _mm512_unpacklo_pd(q0, q1), t1 = _mm512_unpackhi_pd(q0, q1);
+      const __m512d t2 = _mm512_unpacklo_pd(q2, q3), t3 = _mm512_unpackhi_pd(q2, q3);
+      const __m512d dx = _mm512_sub_pd(_mm512_permutex2var_pd(t0, pick_even, t2), xi);
+      const __m512d dy = _mm512_sub_pd(_mm512_permutex2var_pd(t1, pick_even, t3), yi);
+      const __m512d dz = _mm512_sub_pd(_mm512_permutex2var_pd(t0, pick_odd, t2), zi);
+      const __m512d pair = _mm512_mul_pd(Vi, _mm512_permutex2var_pd(t1, pick_odd, t3));
       const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
       const __mmask8 valid = _mm512_mask_cmp_pd_mask(lanes, r2, zero, _CMP_GT_OQ);
       if (!valid) continue;
@@ -116,17 +166,14 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw"))) double vectorRows(
       const __m512d scale =
           _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
       const __m512d r0 = _mm512_mask_loadu_pd(one, lanes, k.length + e);
-      const __m512d r = _mm512_sqrt_pd(_mm512_mask_blend_pd(valid, one, r2));
-      const __m512d pair = k.uniform_volume ? vv : _mm512_mul_pd(Vi, _mm512_mask_i32gather_pd(zero, valid, j, k.V, 8));
+      const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
+      const __m512d inv_r = reciprocalSqrt(r2v);
+      const __m512d r = _mm512_mul_pd(r2v, inv_r);
       const __m512d lambda = _mm512_min_pd(one, _mm512_fnmadd_pd(_mm512_sub_pd(r0, inner), slope, one));
       const __mmask8 intact = _mm256_mask_cmpneq_epi32_mask(valid, code, _mm256_setzero_si256());
-      const __m512d kb =
-          _mm512_mul_pd(_mm512_mul_pd(c, lambda), _mm512_mul_pd(_mm512_cvtepi32_pd(stiff), stiffness_unit));
-      // s = (r − r0) / r0 from r² − r0²; q = 1 / ((r + r0) r0 r).
-      const __m512d q = _mm512_div_pd(one, _mm512_mul_pd(_mm512_mul_pd(_mm512_add_pd(r, r0), r0), r));
-      const __m512d num = _mm512_fnmadd_pd(r0, r0, _mm512_mask_blend_pd(valid, one, r2));
-      const __m512d st = _mm512_mul_pd(_mm512_mul_pd(num, q), r);
-      __m512d g = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(num, q));
+      const __m512d kb = _mm512_mul_pd(_mm512_mul_pd(c_unit, lambda), _mm512_cvtepi32_pd(stiff));
+      const __m512d st = _mm512_fmsub_pd(r, reciprocal(r0), one); // (r − r0) / r0
+      __m512d g = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
       smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
       __mmask8 broke = 0;
       // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break: gather s0_j for those.
@@ -152,29 +199,27 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw"))) double vectorRows(
         const __m512d dij = _mm512_min_pd(_mm512_mul_pd(shrink, r0), reach);
         const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
         if (touching) {
-          const __m512d push = _mm512_div_pd(_mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_sub_pd(dij, r)), r);
+          const __m512d push =
+              _mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
           g = _mm512_mask_sub_pd(g, touching, g, push);
         }
       }
-      fx = _mm512_fmadd_pd(g, dx, fx), fy = _mm512_fmadd_pd(g, dy, fy), fz = _mm512_fmadd_pd(g, dz, fz);
-      // The neighbours' reactions: scalar read-modify-writes beat scatters on current cores.
-      alignas(64) double gx[8], gy[8], gz[8], sl[8];
-      alignas(32) std::uint32_t jl[8];
-      _mm512_store_pd(gx, _mm512_mul_pd(g, dx)), _mm512_store_pd(gy, _mm512_mul_pd(g, dy));
-      _mm512_store_pd(gz, _mm512_mul_pd(g, dz)), _mm256_store_si256(reinterpret_cast<__m256i*>(jl), j);
-      _mm512_store_pd(sl, _mm512_mask_blend_pd(intact, huge, st));
-      // Lanes of the row with r = 0 carry g = 0: only the tail beyond the row is skipped.
-      const unsigned used = left >= 8 ? 8 : left;
-      for (unsigned l = 0; l < used; ++l) {
-        double* fj = f + 3 * std::size_t(jl[l]);
-        fj[0] -= gx[l], fj[1] -= gy[l], fj[2] -= gz[l];
-        k.s_min[jl[l]] = std::min(k.s_min[jl[l]], sl[l]);
-      }
+      const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
+      fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
+      // The reactions, as rows (gx, gy, gz, s) of lanes 0|2, 4|6, 1|3 and 5|7.
+      const __m512d sj = _mm512_mask_blend_pd(intact, huge, st);
+      const __m512d u0 = _mm512_unpacklo_pd(gx, gy), u1 = _mm512_unpackhi_pd(gx, gy);
+      const __m512d u2 = _mm512_unpacklo_pd(gz, sj), u3 = _mm512_unpackhi_pd(gz, sj);
+      react(ab, at[0], at[2], _mm512_permutex2var_pd(u0, rows_02, u2));
+      react(ab, at[4], at[6], _mm512_permutex2var_pd(u0, rows_46, u2));
+      react(ab, at[1], at[3], _mm512_permutex2var_pd(u1, rows_02, u3));
+      react(ab, at[5], at[7], _mm512_permutex2var_pd(u1, rows_46, u3));
     }
-    f[3 * i] += _mm512_reduce_add_pd(fx);
-    f[3 * i + 1] += _mm512_reduce_add_pd(fy);
-    f[3 * i + 2] += _mm512_reduce_add_pd(fz);
-    k.s_min[i] = std::min(k.s_min[i], _mm512_reduce_min_pd(smin_i));
+    double* ai = acc + 4 * i;
+    ai[0] += _mm512_reduce_add_pd(fx);
+    ai[1] += _mm512_reduce_add_pd(fy);
+    ai[2] += _mm512_reduce_add_pd(fz);
+    ai[3] = std::min(ai[3], _mm512_reduce_min_pd(smin_i));
   }
   broken = count;
   return released;

@@ -13,32 +13,33 @@ namespace cleave::sim::detail {
 /// force kContactStiffness · c · V_i V_j (d − r) / δ (shrink and reach are SolverOptions').
 constexpr double kContactStiffness = 15.0;
 
-/// Everything the loop reads and writes, as plain pointers (x, f: 3 doubles per point).
+/// Everything the loop reads and writes, as plain pointers. Points are rows of 4 doubles, 32-byte
+/// aligned, so one load fetches a neighbour and one read-modify-write updates it:
+/// point[4i..4i+3] = (x, y, z in m, V in m³) and acc[4i..4i+3] = (fx, fy, fz in N, s_min).
 struct BondKernel {
   const std::uint32_t* offset;
   const std::uint32_t* neighbour;
   std::uint16_t* strength;        ///< BondNetwork strength codes: set to kBroken where a bond breaks
   const std::uint16_t* stiffness; ///< BondNetwork stiffness codes
   const double* length;           ///< reference lengths, m
-  const double* x;                ///< current positions, m
-  const double* V;                ///< volumes, m³
+  const double* point;            ///< current position and volume per point
   const double* s0;               ///< per point critical stretch of the previous step
-  double* f;                      ///< forces, N: accumulated into (both ends of each bond)
-  double* s_min;                  ///< per point smallest stretch of its intact bonds: min-accumulated into
+  double* acc;                    ///< force (accumulated into, both ends of each bond) and smallest
+                                  ///< stretch of the intact bonds (min-accumulated into) per point
   double c;                       ///< micromodulus, N/m⁶
   double contact_k;               ///< 15 c / δ
   double reach;                   ///< contact distance cap (1.35 h in LAMMPS), m
   double shrink;                  ///< contact distance as a fraction of r0 (0.9 in LAMMPS)
   double inner, slope;            ///< partial volume λ = min(1, 1 − (r0 − inner) · slope)
   double s0_floor;                ///< the smallest s0 over all points (a bond under scale · that cannot break)
-  bool uniform_volume;            ///< every V equal (a lattice): V_i V_j = V_i²
   bool break_bonds, contact, bonded_contact;
 };
 
 /// Rows [begin, end). Returns the energy released by the bonds that broke (J) and their number in
 /// `broken`. Rows must not share a point with rows another thread runs at the same time.
 /// `vector` picks the AVX-512 path when the CPU has it (the scalar one otherwise); the two agree to
-/// rounding (they sum in different orders), and each is deterministic.
+/// rounding (the vector path takes 1/r and 1/r0 from Newton-refined reciprocal estimates, and sums in
+/// another order), and each is deterministic.
 double bondRows(const BondKernel& k, std::size_t begin, std::size_t end, std::size_t& broken, bool vector);
 
 /// Whether bondRows(…, vector = true) runs the AVX-512 path on this CPU.

@@ -149,6 +149,7 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
   BondNetwork net;
   net.horizon = o.horizon;
   net.spacing = pts.spacing;
+  net.complete_within = o.horizon;
   net.offset.assign(n + 1, 0);
   net.initial_bond_volume.assign(n, 0);
   if (n == 0) return net;

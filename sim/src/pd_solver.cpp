@@ -7,7 +7,9 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <limits>
@@ -15,6 +17,16 @@
 namespace cleave::sim {
 
 namespace {
+
+// The first 64-byte aligned address of `buffer` sized to hold `count` doubles from there. Recomputed
+// at each use, so a copied solver (whose buffers align differently) stays correct: the contents are
+// rewritten every step.
+double* aligned(std::vector<double>& buffer, std::size_t count) {
+  constexpr std::size_t kSlack = 8;
+  if (buffer.size() < count + kSlack) buffer.resize(count + kSlack);
+  const auto address = reinterpret_cast<std::uintptr_t>(buffer.data());
+  return buffer.data() + (((64 - address % 64) % 64) / sizeof(double));
+}
 
 template <class F> void forPoints(std::size_t n, F&& f) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -115,8 +127,6 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.block_ = std::max<std::size_t>((reach + k - 1) / k, 64);
     s.phases_ = k + 1;
   }
-  s.uniform_volume_ = std::all_of(s.points_.volume.begin(), s.points_.volume.end(),
-                                  [&](double v) { return v == s.points_.volume.front(); });
   s.s0_floor_ = pmb.critical_stretch;
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
   s.block_released_.assign(blocks, 0);
@@ -146,18 +156,22 @@ double PdSolver::stepFor(double vmax) const {
 // pair within the horizon for it).
 void PdSolver::bondForces(bool break_bonds) {
   const std::size_t n = x_.size(), blocks = block_released_.size();
-  std::fill(a_.begin(), a_.end(), Vec3::Zero());
-  std::fill(s_min_.begin(), s_min_.end(), std::numeric_limits<double>::infinity());
+  double* point = aligned(point_buf_, 4 * n);
+  double* acc = aligned(acc_buf_, 4 * n);
+  constexpr double kNoStretch = std::numeric_limits<double>::infinity();
+  forPoints(n, [&](std::size_t i) {
+    point[4 * i] = x_[i].x(), point[4 * i + 1] = x_[i].y(), point[4 * i + 2] = x_[i].z();
+    point[4 * i + 3] = points_.volume[i];
+    acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
+  });
   const detail::BondKernel k{bonds_.offset.data(),
                              bonds_.neighbour.data(),
                              bonds_.strength.data(),
                              bonds_.stiffness.data(),
                              bonds_.length.data(),
-                             x_.data()->data(),
-                             points_.volume.data(),
+                             point,
                              s0_.data(),
-                             a_.data()->data(),
-                             s_min_.data(),
+                             acc,
                              pmb_.micromodulus,
                              contactStiffness(),
                              options_.contact_reach * points_.spacing,
@@ -165,11 +179,11 @@ void PdSolver::bondForces(bool break_bonds) {
                              bonds_.horizon - 0.5 * bonds_.spacing,
                              bonds_.spacing > 0 ? 1.0 / bonds_.spacing : 0.0,
                              s0_floor_,
-                             uniform_volume_,
                              break_bonds,
                              options_.contact && points_.spacing > 0,
                              options_.contact_bonded_pairs};
   const std::size_t phases = phases_;
+  const auto start = std::chrono::steady_clock::now();
   for (std::size_t phase = 0; phase < phases; ++phase)
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (blocks + phases - 1 - phase) / phases, 1),
                       [&](const tbb::blocked_range<std::size_t>& r) {
@@ -179,6 +193,8 @@ void PdSolver::bondForces(bool break_bonds) {
                                                                 block_broken_[b], options_.vectorise);
                         }
                       });
+  bond_loop_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  bond_loop_updates_ += bonds_.bonds();
   for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
 }
 
@@ -192,8 +208,10 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
   // the current time, the ground, gravity and the dynamic spheres.
   const double t = time_;
   const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
+  const double* acc = aligned(acc_buf_, 4 * n);
   forPoints(n, [&](std::size_t i) {
-    const double smin = std::isfinite(s_min_[i]) ? s_min_[i] : 0.0;
+    a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]);
+    const double smin = std::isfinite(acc[4 * i + 3]) ? acc[4 * i + 3] : 0.0;
     s_min_[i] = smin;
     s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
     if (contact)
@@ -265,7 +283,11 @@ void PdSolver::buildContactList() {
                r2max = radius * radius;
   const detail::PointGrid grid(x_, radius);
   std::vector<std::vector<std::uint32_t>> once(n);
+  // Whether the network holds the pair: by reference distance when it promises completeness (the
+  // test buildBonds made), by a search of the row otherwise.
+  const double complete2 = bonds_.complete_within * bonds_.complete_within;
   auto bonded = [&](std::uint32_t a, std::uint32_t b) { // a < b
+    if (complete2 > 0 && (points_.position[b] - points_.position[a]).squaredNorm() <= complete2) return true;
     const auto* first = bonds_.neighbour.data() + bonds_.offset[a];
     const auto* last = bonds_.neighbour.data() + bonds_.offset[a + 1];
     return std::binary_search(first, last, b);
@@ -291,24 +313,49 @@ void PdSolver::buildContactList() {
   ++contact_lists_;
 }
 
-// The unbonded-pair list holds every unbonded pair within reach + skin when it was made. A pair
-// outside it can only have come within reach if its ends moved apart by more than the skin relative to
-// each other: |Δ_i − Δ_j| <= |Δ_i − c| + |Δ_j − c| for any common c, so with c the centre of the
-// displacements' box the list stays valid while 2 max |Δ_i − c| <= skin. A body that only translates
-// (falling, flying) never needs a new list.
+// How far a set of displacements d_i strays from a common shift: max_i |d_i − c| with c the centre
+// of their box (order-independent, so the same with any thread count).
+double PdSolver::deformation(const std::vector<Vec3>& from) const {
+  using Box = std::pair<Vec3, Vec3>;
+  const std::size_t n = x_.size();
+  const Box box = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, 4096), Box(Vec3::Constant(HUGE_VAL), Vec3::Constant(-HUGE_VAL)),
+      [&](const tbb::blocked_range<std::size_t>& r, Box b) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+          const Vec3 d = x_[i] - from[i];
+          b.first = b.first.cwiseMin(d), b.second = b.second.cwiseMax(d);
+        }
+        return b;
+      },
+      [](const Box& a, const Box& b) { return Box(a.first.cwiseMin(b.first), a.second.cwiseMax(b.second)); });
+  const Vec3 c = 0.5 * (box.first + box.second);
+  const double worst = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, 4096), 0.0,
+      [&](const tbb::blocked_range<std::size_t>& r, double w) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) w = std::max(w, (x_[i] - from[i] - c).squaredNorm());
+        return w;
+      },
+      [](double a, double b) { return std::max(a, b); });
+  return std::sqrt(worst);
+}
+
+// Pairs outside the bond network need a list only once some could be within reach. Those are at
+// least complete_within apart at reference, and |x_i − x_j| >= |X_i − X_j| − 2 max_k |Δ_k − c| for
+// the displacements Δ from the reference and any common c: while twice the deformation stays under
+// complete_within − reach, none is near and no list is kept (a body at rest, falling or flying
+// needs none). Otherwise the list holds every unbonded pair within reach + skin when it was made;
+// by the same bound, with Δ measured from those positions, it stays valid while twice that
+// deformation is at most the skin.
 void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
-  const double skin = options_.contact_skin * points_.spacing;
-  bool stale = x_listed_.size() != n;
-  if (!stale) {
-    mesh::Aabb moved;
-    for (std::size_t i = 0; i < n; ++i) moved.extend(x_[i] - x_listed_[i]);
-    const Vec3 c = 0.5 * (moved.min + moved.max);
-    double worst = 0;
-    for (std::size_t i = 0; i < n; ++i) worst = std::max(worst, (x_[i] - x_listed_[i] - c).squaredNorm());
-    stale = 4 * worst > skin * skin;
+  const double reach = options_.contact_reach * points_.spacing, skin = options_.contact_skin * points_.spacing;
+  const double room = bonds_.complete_within - reach;
+  if (room > 0 && 2 * deformation(points_.position) < room) {
+    if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
+    x_listed_.clear();
+    return;
   }
-  if (stale) buildContactList();
+  if (x_listed_.size() != n || 2 * deformation(x_listed_) > skin) buildContactList();
 }
 
 Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {

@@ -12,8 +12,8 @@
 namespace cleave::sim::detail {
 
 /// Points bucketed by cell, by increasing index within a cell (deterministic). A grid of up to
-/// 8 cells per point (plus 4096) is a dense table filled by a counting sort; a sparser one (pieces
-/// flown far apart) keeps only its occupied cells in a hash map.
+/// 16 cells per point (plus 2^16) is a dense table filled by a counting sort (4 bytes per cell); a
+/// sparser one (pieces flown far apart) keeps only its occupied cells in a hash map.
 class PointGrid {
 public:
   /// Precondition: cell > 0, points finite.
@@ -22,7 +22,7 @@ public:
     const Vec3 ext = box_.extent();
     g_ = {std::int64_t(ext.x() / cell) + 1, std::int64_t(ext.y() / cell) + 1, std::int64_t(ext.z() / cell) + 1};
     const double cells = double(g_[0]) * double(g_[1]) * double(g_[2]);
-    dense_ = cells <= 8.0 * double(points.size()) + 4096.0;
+    dense_ = cells <= 16.0 * double(points.size()) + 65536.0;
     std::vector<std::int64_t> keys(points.size());
     for (std::size_t i = 0; i < points.size(); ++i) keys[i] = key(cellOf(points[i]));
     order_.resize(points.size());

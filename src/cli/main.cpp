@@ -495,7 +495,8 @@ int main(int argc, char** argv) {
                   << " bytes each), " << j["steps"] << " steps of " << j["time_step"] << " s (stable "
                   << j["stable_time_step"] << " s)\n  broken bonds " << j["broken_bonds"] << ", wall "
                   << j["wall_seconds"] << " s, " << j["bond_updates_per_second"]
-                  << " bond updates/s, energy balance error " << j["energy"]["balance_error"] << "\n  mean damage";
+                  << " bond updates/s (the bond loop alone: " << j["bond_loop_updates_per_second"]
+                  << "), energy balance error " << j["energy"]["balance_error"] << "\n  mean damage";
         for (const auto& d : j["mean_damage"]) std::cout << " " << d[0] << ":" << d[1];
         std::cout << "\n";
       }

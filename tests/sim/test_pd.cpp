@@ -359,12 +359,21 @@ TEST(PdSolver, ContactListIgnoresRigidTranslationButFollowsRelativeMotion) {
   const MaterialPoints pts = block(6, h);
   BondOptions o;
   o.horizon = 3 * h;
-  // Flying at 50 m/s for 200 steps: ~100 h of travel, no relative motion, one list.
-  auto flying = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200).value();
-  for (auto& v : flying.velocities()) v = Vec3(50, -20, 10);
-  ASSERT_TRUE(flying.step(200).isOk());
-  EXPECT_EQ(flying.contactListBuilds(), 1u);
-  // Two halves flying apart: the list is made again as they separate.
+  // Flying at 50 m/s for 200 steps: ~100 h of travel and no deformation. Every pair within δ is
+  // bonded, so no pair outside the network can come within reach: no list at all.
+  auto fly = [&](BondNetwork net) {
+    auto s = PdSolver::create(pts, std::move(net), lammpsPmb(), 2200).value();
+    for (auto& v : s.velocities()) v = Vec3(50, -20, 10);
+    EXPECT_TRUE(s.step(200).isOk());
+    return s.contactListBuilds();
+  };
+  EXPECT_EQ(fly(buildBonds(pts, o).value()), 0u);
+  // A network that promises nothing about the pairs it lacks: one list, kept through the flight.
+  BondNetwork bare = buildBonds(pts, o).value();
+  bare.complete_within = 0;
+  EXPECT_EQ(fly(std::move(bare)), 1u);
+  // Two halves flying apart: lists are made as soon as they have moved 0.8 h apart, and again as
+  // they separate.
   auto parting = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200).value();
   for (std::size_t i = 0; i < pts.size(); ++i)
     parting.velocities()[i] = Vec3(pts.position[i].x() > 3 * h ? 50 : -50, 0, 0);

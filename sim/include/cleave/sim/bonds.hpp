@@ -77,6 +77,11 @@ struct BondNetwork {
   std::vector<double> initial_bond_volume; ///< per point: Σ V_j over all its bonds (m³), LAMMPS's vinter
   double horizon = 0;                      ///< δ, m
   double spacing = 0;                      ///< h, m
+  /// Every pair of points whose reference distance is at most this (m) has a bond (intact or
+  /// broken): buildBonds sets δ. 0 promises nothing. The solver needs no list of unbonded near pairs
+  /// while the body has deformed too little for any pair farther apart than this to come within
+  /// contact reach.
+  double complete_within = 0;
   std::size_t bonds() const { return neighbour.size(); }
   bool intact(std::size_t e) const { return strength[e] != kBroken; }
   /// The bond's s0 scale: +inf when it cannot break, 0 once broken.

@@ -143,9 +143,15 @@ public:
   std::span<const DynamicSphere> spheres() const { return spheres_; }
   /// Σ m v over points and spheres (kg·m/s).
   Vec3 momentum() const;
-  /// How many times the unbonded-pair contact list has been made (once at the start, then whenever
-  /// points have moved a half skin relative to each other).
+  /// How many times the unbonded-pair contact list has been made: never while no pair outside the
+  /// bond network can be within reach (BondNetwork::complete_within), then whenever points have
+  /// moved a half skin relative to each other.
   std::size_t contactListBuilds() const { return contact_lists_; }
+  /// Wall seconds spent in the bond loop (forces, stretches, breaking, bonded contact) over all
+  /// steps so far, and how many bond evaluations it made: the loop's own throughput, apart from
+  /// integration, contact lists and the other forces.
+  double bondLoopSeconds() const { return bond_loop_seconds_; }
+  std::size_t bondLoopUpdates() const { return bond_loop_updates_; }
   /// FNV-1a over positions and velocities: equal hashes mean bit-identical states.
   std::uint64_t stateHash() const;
 
@@ -157,6 +163,7 @@ private:
   void refreshContactList();
   void buildContactList();
   double stepFor(double vmax) const;
+  double deformation(const std::vector<Vec3>& from) const;
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;
@@ -184,8 +191,9 @@ private:
   // so two blocks that run at once never write the same point: the forces are summed in an order that
   // does not depend on the thread count.
   std::size_t block_ = 1, phases_ = 2;
-  bool uniform_volume_ = false;
   double s0_floor_ = 0; // the smallest s0_ (no bond below scale · s0_floor_ can break)
+  // Per point, 4 doubles in 64-byte aligned storage for the bond loop: (x, y, z, V) and (f, s_min).
+  std::vector<double> point_buf_, acc_buf_;
   std::vector<double> block_released_;
   std::vector<std::size_t> block_broken_;
   // Pairs that are not bonded but near (within 1.35 h plus a skin), both directions, found at the
@@ -193,6 +201,8 @@ private:
   std::vector<std::uint32_t> near_offset_, near_;
   std::vector<Vec3> x_listed_;
   std::size_t contact_lists_ = 0;
+  double bond_loop_seconds_ = 0;
+  std::size_t bond_loop_updates_ = 0;
   std::vector<Vec3> push_;   // per sphere and point: the sphere's push (its reaction is their sum)
   std::vector<double> work_; // per point: external work over the last drift
 };
