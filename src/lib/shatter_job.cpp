@@ -15,6 +15,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
+// A closed surface's level set whose volume is off its divergence volume by more than this (relative)
+// is built once more at twice the resolution: at 128 voxels per diagonal, thin parts (a plane's
+// wings) gain a voxel's width of volume, and the validation would then measure fragments against a
+// reference that is itself wrong.
+constexpr double kLevelSetRebuildError = 5e-3;
+
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
 // A JSON number, or null when the value is not finite (JSON has no NaN).
@@ -81,12 +87,25 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   lso.voxel_size = rq.voxel_size;
   auto solid = volume::LevelSet::fromMesh(object, lso);
   if (!solid) return failed(solid.status());
+  auto against = [&](double v) { return closed && divergence > 0 ? std::abs(v - divergence) / divergence : NAN; };
+  std::string rebuilt;
+  if (const double first = against(solid->volume());
+      first > kLevelSetRebuildError && rq.resolution <= 0 && !(rq.voxel_size > 0)) {
+    lso.resolution *= 2;
+    auto finer = volume::LevelSet::fromMesh(object, lso);
+    if (!finer) return failed(finer.status());
+    char text[160];
+    std::snprintf(text, sizeof text, "; built again at %d voxels per diagonal (volume %.3g%% off at %d)",
+                  lso.resolution, 100 * first, lso.resolution / 2);
+    rebuilt = text;
+    solid = std::move(finer);
+  }
   const double ls_volume = solid->volume();
-  const double ls_error = closed && divergence > 0 ? std::abs(ls_volume - divergence) / divergence : NAN;
+  const double ls_error = against(ls_volume);
   const double t_levelset = since(t);
   stage("levelset", t_levelset, number(ls_error),
         "voxel " + std::to_string(solid->voxelSize()) + ", " + std::to_string(solid->activeVoxelCount()) +
-            " active voxels",
+            " active voxels" + rebuilt,
         "level-set volume against the mesh's divergence volume");
 
   // Impact: given, from an impactor's path, or from a drop.

@@ -63,19 +63,20 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
     within_1 += err <= 0.01;
     within_5 += err <= 0.05;
     if (err > worst) worst = err, worst_name = path.filename().string();
-    if (err > 0.01) std::cout << path.filename().string() << ": volume sum off the level set by " << 100 * err << "%\n";
-    EXPECT_LT(err, 0.05) << path;
+    if (err > 0.005)
+      std::cout << path.filename().string() << ": volume sum off the level set by " << 100 * err << "%\n";
+    EXPECT_LE(err, 0.01) << path;
   }
   std::cout << shattered << " meshes shattered, " << refused << " refused; volume sum within 1% of the level set on "
             << within_1 << ", within 5% on " << within_5 << "; worst " << worst_name << " at " << 100 * worst << "%; "
             << matched << " of " << extracted << " re-extracted fragments hold their cell's level-set volume to 0.1%\n";
   EXPECT_GE(shattered, 60u);
-  // 125 of 127 here (121 before re-extraction matched the level set's volume). Left: nefertiti (open;
-  // its clipped fragments, closed by hole fans, hold less than w > 1/2) and boeing (closed, exact to its
-  // divergence volume; the level set overstates its thin wings).
-  EXPECT_GE(double(within_1), 0.97 * double(shattered));
-  // 153 of 172 here; the others need more than a voxel of offset, or stop improving.
-  EXPECT_GE(double(matched), 0.85 * double(extracted));
+  // Every one (121 of 127 before re-extraction matched the level set's volume, 125 before fragments
+  // holding hole fills were held to a tighter tolerance and boeing's level set was rebuilt finer);
+  // the worst is camel.off at 0.46%.
+  EXPECT_EQ(within_1, shattered);
+  // 199 of 215 here; the others need more than a voxel of offset, or stop improving.
+  EXPECT_GE(double(matched), 0.9 * double(extracted));
 }
 
 TEST(ShatterJob, OutputFilesAreByteIdenticalWithOneAndTwoThreads) {
@@ -96,6 +97,32 @@ TEST(ShatterJob, OutputFilesAreByteIdenticalWithOneAndTwoThreads) {
   ASSERT_EQ(one.size(), two.size());
   ASSERT_GT(one.size(), 10u);
   for (std::size_t i = 0; i < one.size(); ++i) EXPECT_EQ(test::readText(one[i]), test::readText(two[i])) << one[i];
+}
+
+TEST(ShatterJob, ALevelSetOffAClosedSurfacesVolumeIsBuiltOnceMoreAtTwiceTheResolution) {
+  auto levelset = [](const char* name, int resolution) {
+    ShatterRequest rq;
+    rq.mesh = test::cgalMesh(name);
+    rq.pieces = 16;
+    rq.resolution = resolution;
+    auto r = runShatter(rq);
+    EXPECT_TRUE(r.isOk()) << r.status().message();
+    for (const StageRecord& s : r->stages)
+      if (s.name == "levelset") return std::make_pair(s.error, s.summary);
+    ADD_FAILURE() << "no levelset stage";
+    return std::make_pair(-1.0, std::string());
+  };
+  // boeing.off's thin wings: 1.07% too much volume at 128 voxels per diagonal, under 0.1% at 256.
+  const auto [given, given_note] = levelset("boeing.off", 128);
+  EXPECT_GT(given, 0.005) << given_note;
+  EXPECT_EQ(given_note.find("built again"), std::string::npos);
+  const auto [chosen, chosen_note] = levelset("boeing.off", 0);
+  EXPECT_LT(chosen, 0.005) << chosen_note;
+  EXPECT_NE(chosen_note.find("built again at 256"), std::string::npos) << chosen_note;
+  // A level set right the first time is built once (the bunny: 0.09% at 128).
+  const auto [bunny, bunny_note] = levelset("bunny00.off", 0);
+  EXPECT_LT(bunny, 0.005);
+  EXPECT_EQ(bunny_note.find("built again"), std::string::npos) << bunny_note;
 }
 
 TEST(ShatterJob, ImpactSpeedSetsThePieceCountAndFragmentsReadBack) {

@@ -1,4 +1,5 @@
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/repair.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <tbb/parallel_for.h>
@@ -14,7 +15,7 @@ namespace {
 
 // Re-extraction's volume match: at most this many secant steps, stopping within this fraction of the
 // level set's volume in the cell, and never moving the surface more than this many voxels.
-constexpr int kMatchSteps = 4;
+constexpr int kMatchSteps = 6;
 constexpr double kMatchTolerance = 1e-3;
 constexpr double kMaxGrowVoxels = 1.0;
 
@@ -141,7 +142,12 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   t = Clock::now();
   const double h = solid.voxelSize();
   // The validation tolerance of a fragment of surface area `area` (length³).
-  auto tolerance = [&](double area) { return o.validate_area_factor * h * area + h * h * h; };
+  auto holdsFill = [&](const mesh::Fragment& f) {
+    return std::find(f.mesh.source.begin(), f.mesh.source.end(), mesh::kHoleFillSource) != f.mesh.source.end();
+  };
+  auto tolerance = [&](double area, bool fill) {
+    return (fill ? o.validate_fill_area_factor : o.validate_area_factor) * h * area + h * h * h;
+  };
   std::vector<std::optional<ShatterFragment>> slots(n);
   std::vector<char> lost(n, 0);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
@@ -163,10 +169,10 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     } else if (!(cr.volume > 0)) {
       why = "non-positive volume " + std::to_string(cr.volume);
     } else {
-      const double err = std::abs(cr.volume - reference);
-      if (err > tolerance(cr.area))
+      const double err = std::abs(cr.volume - reference), allowed = tolerance(cr.area, holdsFill(clipped[i]));
+      if (err > allowed)
         why = "volume " + std::to_string(cr.volume) + " differs from the level set's " + std::to_string(reference) +
-              " by more than " + std::to_string(tolerance(cr.area));
+              " by more than " + std::to_string(allowed);
     }
     if (why.empty()) {
       f.fragment = std::move(clipped[i]);
@@ -196,12 +202,14 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         auto again = solid.extract(cell.cell, cell.bounds, 0.0, next);
         if (!again) break;
         const double v_next = mesh::signedVolume(again.value());
-        prev_grow = grow, prev_v = v;
+        // Keep the better surface; either way the two last offsets make the next secant (a step that
+        // overshot, or met the mesher's noise, is followed by one between the two).
         if (std::abs(v_next - reference) < std::abs(v - reference)) {
+          prev_grow = grow, prev_v = v;
           extracted = std::move(again);
           grow = next, v = v_next;
         } else {
-          break;
+          prev_grow = next, prev_v = v_next;
         }
       }
       f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
@@ -232,8 +240,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     if (f.method == FragmentMethod::LevelSet) {
       ++rep.fallbacks;
     } else {
-      rep.worst_validation =
-          std::max(rep.worst_validation, std::abs(f.volume - f.level_set_volume) / tolerance(reports[i].area));
+      rep.worst_validation = std::max(rep.worst_validation, std::abs(f.volume - f.level_set_volume) /
+                                                                tolerance(reports[i].area, holdsFill(f.fragment)));
       if (f.level_set_volume > 0)
         rep.worst_relative_validation =
             std::max(rep.worst_relative_validation, std::abs(f.volume - f.level_set_volume) / f.level_set_volume);

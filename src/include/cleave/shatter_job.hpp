@@ -35,7 +35,8 @@ struct ShatterRequest {
   std::uint64_t seed = 1;
   double sigma_relative = 0.25; ///< seed spread around the impact point / the object's diagonal
   bool uniform = false;         ///< uniform seeds even when an impact point is known
-  int resolution = 0;           ///< level-set voxels along the diagonal; 0: 128 closed, 256 open
+  int resolution = 0;           ///< level-set voxels along the diagonal; 0: 128 closed (256 when the
+                                ///< volume at 128 is 0.5% off the divergence volume), 256 open
   double voxel_size = 0;        ///< overrides resolution when > 0
   std::size_t max_pieces = 10000;
   bool repair = true;

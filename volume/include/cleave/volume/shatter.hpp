@@ -43,6 +43,10 @@ struct ShatterOptions {
   /// Validation: a clipped fragment passes when |V − V_levelset| <= validate_area_factor·h·A + h³, with
   /// h the voxel, A the fragment's area (the Heaviside volume is one voxel wide at the surface).
   double validate_area_factor = 0.5;
+  /// The same for a fragment that holds hole-fill triangles (mesh::kHoleFillSource): across a hole the
+  /// fill is only a guess at the w = 1/2 surface that defines the solid, so the level set is trusted
+  /// more there and such a fragment is re-extracted sooner.
+  double validate_fill_area_factor = 0.1;
   /// Box margin around the object for the Voronoi cells, relative to its diagonal: no cell face then
   /// lies on the object's own bounding planes.
   double box_margin_relative = 0.01;
