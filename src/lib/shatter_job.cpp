@@ -182,7 +182,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         "fragment volume sum against the object's volume");
   stage("validate", sr.seconds_validate, sr.worst_relative_validation,
         std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; worst |V - V_ls| / tolerance " +
-            std::to_string(sr.worst_validation),
+            std::to_string(sr.worst_validation) + "; " + std::to_string(sr.slivers_found) + " sliver triangles, " +
+            std::to_string(sr.slivers_left) + " left after " + std::to_string(sr.sliver_flips) + " flips and " +
+            std::to_string(sr.sliver_collapses) + " collapses",
         "worst fragment's |V - V_levelset| / V_levelset");
 
   // Files.
@@ -246,6 +248,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       {"empty_cells", sr.empty_cells},
       {"lost_cells", sr.lost_cells},
       {"fallbacks", sr.fallbacks},
+      {"slivers",
+       {{"found", sr.slivers_found},
+        {"left", sr.slivers_left},
+        {"flips", sr.sliver_flips},
+        {"collapses", sr.sliver_collapses}}},
       {"fragments", fragments},
       {"volume_sum", sr.volume_sum},
       {"volume_reference",

@@ -6,6 +6,7 @@
 #include <cleave/mesh/impact.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
+#include <cleave/mesh/tolerances.hpp>
 
 #include "test_support.hpp"
 
@@ -174,4 +175,109 @@ TEST(Impact, DropHitsTheLowestPoint) {
   EXPECT_NEAR(drop->normal_speed, std::sqrt(2 * 9.81 * 10), 1e-12);
   EXPECT_NEAR(drop->normal.z(), -1.0, 1e-15);
   EXPECT_EQ(predictDrop(box, Vec3::Zero(), 1).status().code(), ErrorCode::InvalidArgument);
+}
+
+namespace {
+
+// A unit cube whose top face (z = 1) is the given triangles over its four corners 4..7 plus `extra`
+// points; the other faces are two triangles each. Every triangle is tagged as a cap of its own face
+// (source 0..5), with UVs from the top face's plane.
+Fragment cubeWithTop(const std::vector<Vec3>& extra, const std::vector<Triangle>& top) {
+  Fragment f;
+  TriangleMesh& m = f.mesh;
+  for (int z = 0; z < 2; ++z)
+    for (Vec3 p : {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 1, 0), Vec3(0, 1, 0)}) m.vertices.push_back(p + Vec3(0, 0, z));
+  for (const Vec3& p : extra) m.vertices.push_back(p);
+  const std::vector<std::pair<Triangle, std::uint32_t>> sides = {
+      {{0, 2, 1}, 0}, {{0, 3, 2}, 0}, {{0, 1, 5}, 1}, {{0, 5, 4}, 1}, {{1, 2, 6}, 2},
+      {{1, 6, 5}, 2}, {{2, 3, 7}, 3}, {{2, 7, 6}, 3}, {{3, 0, 4}, 4}, {{3, 4, 7}, 4}};
+  for (const auto& [t, s] : sides) m.triangles.push_back(t), m.source.push_back(s);
+  for (const Triangle& t : top) m.triangles.push_back(t), m.source.push_back(5);
+  f.cap.assign(m.triangleCount(), 1);
+  f.uv.assign(m.triangleCount(), {});
+  for (std::size_t t = 0; t < m.triangleCount(); ++t)
+    if (m.source[t] == 5)
+      for (int c = 0; c < 3; ++c)
+        f.uv[t][2 * c] = float(m.vertices[m.triangles[t][c]].x()),
+                    f.uv[t][2 * c + 1] = float(m.vertices[m.triangles[t][c]].y());
+  return f;
+}
+
+double height(const Fragment& f) { return Tolerances::forBounds(referencedBounds(f.mesh)).degenerate_height; }
+
+void expectClosedWithoutSlivers(const Fragment& f) {
+  const MeshDiagnostics d = diagnose(f.mesh, {false});
+  EXPECT_TRUE(d.closed && d.oriented);
+  EXPECT_EQ(d.nonmanifold_edges, 0u);
+  EXPECT_EQ(d.degenerate_triangles, 0u);
+  EXPECT_EQ(f.cap.size(), f.mesh.triangleCount());
+  EXPECT_EQ(f.uv.size(), f.mesh.triangleCount());
+  EXPECT_NEAR(signedVolume(f.mesh), 1.0, 1e-14);
+  // The top face's UVs still follow its plane's map (u, v) = (x, y).
+  for (std::size_t t = 0; t < f.mesh.triangleCount(); ++t)
+    if (f.mesh.source[t] == 5)
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_NEAR(f.uv[t][2 * c], f.mesh.vertices[f.mesh.triangles[t][c]].x(), 1e-6);
+        EXPECT_NEAR(f.uv[t][2 * c + 1], f.mesh.vertices[f.mesh.triangles[t][c]].y(), 1e-6);
+      }
+}
+
+} // namespace
+
+TEST(Slivers, ACapAgainstACreaseIsMovedOntoItAndFlippedAway) {
+  // Point 8 lies 1e-9 inside the top face from its front edge 4-5: (4, 5, 8) is a cap sliver whose
+  // long edge is the cube's edge, so flipping it alone would bend the front face; the point goes onto
+  // the edge first, within the top plane, and the volume stays 1.
+  Fragment f = cubeWithTop({Vec3(0.5, 1e-9, 1)}, {{4, 5, 8}, {4, 8, 7}, {8, 5, 6}, {8, 6, 7}});
+  ASSERT_GT(diagnose(f.mesh, {false}).degenerate_triangles, 0u);
+  const SliverReport r = removeSlivers(f, height(f), 1e-12);
+  EXPECT_EQ(r.found, 1u);
+  EXPECT_EQ(r.left, 0u);
+  EXPECT_EQ(r.flipped, 1u);
+  expectClosedWithoutSlivers(f);
+}
+
+TEST(Slivers, ANeedleIsCollapsedIntoTheEndThatKeepsTheShape) {
+  // Point 8 sits 2e-9 from the top corner 6, fanning the top face: two needles. Moving 8 onto 6 keeps
+  // the cube; moving 6 onto 8 would not, so 6 stays where it is.
+  Fragment f = cubeWithTop({Vec3(1 - 1e-9, 1 - 2e-9, 1)}, {{8, 4, 5}, {8, 5, 6}, {8, 6, 7}, {8, 7, 4}});
+  const SliverReport r = removeSlivers(f, height(f), 1e-12);
+  EXPECT_EQ(r.found, 2u);
+  EXPECT_EQ(r.left, 0u);
+  EXPECT_EQ(r.collapsed, 1u);
+  EXPECT_EQ(f.mesh.vertexCount(), 8u);
+  EXPECT_EQ(f.mesh.triangleCount(), 12u);
+  for (const Vec3& p : f.mesh.vertices) EXPECT_TRUE(p == p.array().round().matrix()) << p.transpose();
+  expectClosedWithoutSlivers(f);
+}
+
+TEST(Slivers, NothingChangesWhereEveryFixWouldMoveTheVolume) {
+  Fragment f = cubeWithTop({Vec3(0.5, 1e-9, 1)}, {{4, 5, 8}, {4, 8, 7}, {8, 5, 6}, {8, 6, 7}});
+  const TriangleMesh before = f.mesh;
+  // A volume budget below zero allows nothing: the sliver is reported and left.
+  const SliverReport r = removeSlivers(f, height(f), -1);
+  EXPECT_EQ(r.found, 1u);
+  EXPECT_EQ(r.left, 1u);
+  EXPECT_EQ(r.flipped + r.collapsed, 0u);
+  EXPECT_EQ(f.mesh.triangles, before.triangles);
+  EXPECT_EQ(f.mesh.vertices, before.vertices);
+  // Mismatched tags: refused as a whole, nothing touched.
+  f.cap.pop_back();
+  EXPECT_EQ(removeSlivers(f, height(f), 1e-12).found, 0u);
+  EXPECT_EQ(f.mesh.triangles, before.triangles);
+}
+
+TEST(Slivers, AClosedPieceOfSliversAloneIsDropped) {
+  // A crumb beside the cube: two nearly collinear triangles back to back, enclosing nothing.
+  Fragment f = cubeWithTop({Vec3(2, 0, 0), Vec3(2.5, 1e-9, 0), Vec3(3, 0, 0)}, {{4, 5, 6}, {4, 6, 7}});
+  f.mesh.triangles.push_back({8, 9, 10}), f.mesh.triangles.push_back({8, 10, 9});
+  f.mesh.source.insert(f.mesh.source.end(), {7, 7});
+  f.cap.insert(f.cap.end(), {0, 0});
+  f.uv.resize(f.mesh.triangleCount());
+  const SliverReport r = removeSlivers(f, height(f), 1e-12);
+  EXPECT_EQ(r.found, 2u);
+  EXPECT_EQ(r.left, 0u);
+  EXPECT_EQ(f.mesh.triangleCount(), 12u);
+  EXPECT_EQ(f.mesh.vertexCount(), 8u);
+  expectClosedWithoutSlivers(f);
 }

@@ -29,6 +29,7 @@ std::vector<std::filesystem::path> corpus() {
 
 TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
   std::size_t shattered = 0, refused = 0, within_1 = 0, within_5 = 0, extracted = 0, matched = 0;
+  std::size_t triangles = 0, degenerate = 0, degenerate_ls = 0;
   double worst = 0;
   std::string worst_name;
   for (const auto& path : corpus()) {
@@ -56,6 +57,12 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
       const mesh::MeshDiagnostics d = mesh::diagnose(f.fragment.mesh, {false});
       EXPECT_TRUE(d.closed && d.oriented) << path << " cell " << f.cell;
       EXPECT_EQ(d.nonmanifold_edges, 0u) << path << " cell " << f.cell;
+      triangles += f.fragment.mesh.triangleCount();
+      degenerate += d.degenerate_triangles;
+      if (f.method == volume::FragmentMethod::LevelSet) degenerate_ls += d.degenerate_triangles;
+      if (d.degenerate_triangles)
+        std::cout << path.filename().string() << " cell " << f.cell << ": " << d.degenerate_triangles
+                  << " degenerate triangles\n";
       EXPECT_GT(f.volume, 0) << path << " cell " << f.cell;
       for (const auto& p : f.fragment.mesh.vertices) ASSERT_TRUE(p.allFinite());
     }
@@ -70,6 +77,10 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
   std::cout << shattered << " meshes shattered, " << refused << " refused; volume sum within 1% of the level set on "
             << within_1 << ", within 5% on " << within_5 << "; worst " << worst_name << " at " << 100 * worst << "%; "
             << matched << " of " << extracted << " re-extracted fragments hold their cell's level-set volume to 0.1%\n";
+  std::cout << degenerate << " degenerate triangles (height under 1e-6 of the fragment's diagonal) of " << triangles
+            << ", " << degenerate_ls << " of them in re-extracted fragments\n";
+  // 4 of 6.4 million here, where no flip or collapse keeps the volume (213 before slivers were removed).
+  EXPECT_LE(double(degenerate), 1e-6 * double(triangles));
   EXPECT_GE(shattered, 60u);
   // Every one (121 of 127 before re-extraction matched the level set's volume, 125 before fragments
   // holding hole fills were held to a tighter tolerance and boeing's level set was rebuilt finer);

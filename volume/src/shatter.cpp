@@ -1,5 +1,6 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/repair.hpp>
+#include <cleave/mesh/tolerances.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <tbb/parallel_for.h>
@@ -18,6 +19,9 @@ namespace {
 constexpr int kMatchSteps = 6;
 constexpr double kMatchTolerance = 1e-3;
 constexpr double kMaxGrowVoxels = 1.0;
+// Removing a fragment's sliver triangles may move its volume by at most this fraction of it (so a
+// closed input's fragments still sum to its volume ten times closer than the 1e-9 asked of them).
+constexpr double kSliverVolumeFraction = 1e-10;
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
@@ -150,6 +154,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   };
   std::vector<std::optional<ShatterFragment>> slots(n);
   std::vector<char> lost(n, 0);
+  std::vector<mesh::SliverReport> slivers(n);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     const mesh::CellPolytope& cell = diagram->cells[i].polytope;
     if (cell.faces.empty()) return;
@@ -221,6 +226,17 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.nonmanifold_edges = topo.nonmanifold_edges;
       f.volume = mesh::signedVolume(f.fragment.mesh);
     }
+    // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
+    // by no more than kSliverVolumeFraction of it.
+    const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(f.fragment.mesh));
+    slivers[i] = mesh::removeSlivers(f.fragment, ft.degenerate_height,
+                                     std::max(ft.zero_volume, kSliverVolumeFraction * std::abs(f.volume)));
+    if (slivers[i].flipped || slivers[i].collapsed) {
+      f.volume = mesh::signedVolume(f.fragment.mesh);
+      const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);
+      f.closed = topo.closed;
+      f.nonmanifold_edges = topo.nonmanifold_edges;
+    }
     auto mp = mesh::massProperties(f.fragment.mesh, o.density);
     if (mp) f.mass = mp.value();
     slots[i] = std::move(f);
@@ -230,6 +246,10 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     rep.clipped_triangles += reports[i].clipped_triangles;
     rep.cap_triangles += reports[i].cap_triangles;
     if (lost[i]) ++rep.lost_cells;
+    rep.slivers_found += slivers[i].found;
+    rep.slivers_left += slivers[i].left;
+    rep.sliver_flips += slivers[i].flipped;
+    rep.sliver_collapses += slivers[i].collapsed;
     if (!slots[i]) {
       if (!lost[i]) ++rep.empty_cells;
       continue;

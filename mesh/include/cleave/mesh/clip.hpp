@@ -79,4 +79,25 @@ struct ClipReport {
 Fragment clipToCell(const TriangleBsp& bsp, const CellPolytope& cell, const WindingFunction& winding,
                     const ClipTolerances& tolerances, double uv_scale, ClipReport& report);
 
+/// What removeSlivers found and did.
+struct SliverReport {
+  std::size_t found = 0;     ///< slivers in the fragment as given
+  std::size_t flipped = 0;   ///< edges flipped (a cap's long edge)
+  std::size_t collapsed = 0; ///< edges collapsed (a needle's short edge, or a thin strip's), and closed
+                             ///< pieces of slivers only that enclosed no volume, dropped
+  std::size_t left = 0;      ///< slivers no allowed change could remove
+};
+
+/// Removes sliver triangles from a closed, oriented fragment: those whose height over their longest
+/// edge is at most `height` (length units; diagnose() counts Tolerances::degenerate_height of the
+/// fragment's own box). A cap (a corner next to the opposite edge) has that edge flipped with the
+/// triangle across it; a needle (an edge at most `height` long) has that edge collapsed into whichever
+/// end moves the surface less. A change is made only where the result stays a closed, oriented
+/// 2-manifold, makes no new sliver, turns no triangle over, and moves the enclosed volume by at most
+/// `volume` (length³): flips within one planar cap or one input face, collapses of a needle lying
+/// flat. A closed piece made of slivers alone, enclosing at most `volume`, is dropped. Cap tags,
+/// source ids and UVs follow the triangles; vertices no triangle uses are dropped.
+/// Deterministic. Precondition: the fragment's per-triangle arrays match its mesh.
+SliverReport removeSlivers(Fragment& fragment, double height, double volume);
+
 } // namespace cleave::mesh

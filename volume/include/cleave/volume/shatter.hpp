@@ -78,6 +78,9 @@ struct ShatterReport {
   double level_set_volume = 0;          ///< of the whole object
   double worst_validation = 0;          ///< max over bsp fragments of |V − V_ls| / tolerance (< 1 passes)
   double worst_relative_validation = 0; ///< max over bsp fragments of |V − V_ls| / V_ls
+  /// Sliver triangles (mesh::removeSlivers) over all fragments: found, and left in place after the
+  /// flips and collapses that removed the others.
+  std::size_t slivers_found = 0, slivers_left = 0, sliver_flips = 0, sliver_collapses = 0;
 };
 
 struct ShatterResult {
