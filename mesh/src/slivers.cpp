@@ -1,4 +1,5 @@
 #include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/diagnostics.hpp>
 
 #include "edges.hpp"
 
@@ -343,6 +344,14 @@ SliverReport removeSlivers(Fragment& fragment, double height, double volume) {
       break;
     }
   if (!any) return {};
+  // The edge bookkeeping assumes each directed edge once: anything else is counted and left alone.
+  if (!edgeTopology(fragment.mesh).closed) {
+    SliverReport r;
+    for (const Triangle& t : fragment.mesh.triangles)
+      r.found += detail::triangleHeight(fragment.mesh.vertices, t) <= height;
+    r.left = r.found;
+    return r;
+  }
   return SliverRemover(fragment, height, volume).run();
 }
 

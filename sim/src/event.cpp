@@ -224,7 +224,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
     clusters.push_back(std::move(c));
     for (const EventImpactor& b : o.impactors)
       balls_after.push_back(
-          {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, 0, b.mass});
+          {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, 0, b.mass, {}, {}});
   } else {
     // Phase 2: peridynamics from the rigid motion at the contact.
     t0 = Clock::now();
@@ -320,8 +320,13 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       so.ground =
           Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution, o.ground->friction};
     for (const EventImpactor& b : o.impactors)
-      so.spheres.push_back({flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius,
-                            ground_k / h, b.mass});
+      so.spheres.push_back({flight(b.position, b.velocity, t_flight_end),
+                            b.velocity + g * t_flight_end,
+                            b.radius,
+                            ground_k / h,
+                            b.mass,
+                            {},
+                            {}});
     if (o.mode == PdMode::PerFragment) {
       // Each fragment in a ball's path meets it at the surface point the path touches first (the swept
       // sphere, relative to the object), so the push follows the surface normal there. A fragment out

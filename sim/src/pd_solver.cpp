@@ -64,7 +64,6 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.a_.assign(n, Vec3::Zero());
   s.mass_.resize(n);
   s.s0_.assign(n, pmb.critical_stretch);
-  s.s_min_.assign(n, 0);
   s.lift_ = s.points_.contact_radius.empty() ? std::vector<double>(n, 0.0) : s.points_.contact_radius;
   s.ground_deepest_.assign(n, 0);
   s.ground_loss_.assign(n, 0);
@@ -212,7 +211,6 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
   forPoints(n, [&](std::size_t i) {
     a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]);
     const double smin = std::isfinite(acc[4 * i + 3]) ? acc[4 * i + 3] : 0.0;
-    s_min_[i] = smin;
     s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
     if (contact)
       for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) {

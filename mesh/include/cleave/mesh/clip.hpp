@@ -91,13 +91,15 @@ struct SliverReport {
 /// Removes sliver triangles from a closed, oriented fragment: those whose height over their longest
 /// edge is at most `height` (length units; diagnose() counts Tolerances::degenerate_height of the
 /// fragment's own box). A cap (a corner next to the opposite edge) has that edge flipped with the
-/// triangle across it; a needle (an edge at most `height` long) has that edge collapsed into whichever
-/// end moves the surface less. A change is made only where the result stays a closed, oriented
-/// 2-manifold, makes no new sliver, turns no triangle over, and moves the enclosed volume by at most
+/// triangle across it, its corner first moved onto the edge within its own plane where the edge is a
+/// crease; a needle (an edge at most `height` long), or a cap in a strip too thin for any flip, has its
+/// short edge collapsed into whichever end moves the surface less. A change is made only where the result stays a
+/// closed, oriented 2-manifold, makes no new sliver, turns no triangle over, and moves the enclosed volume by at most
 /// `volume` (length³): flips within one planar cap or one input face, collapses of a needle lying
 /// flat. A closed piece made of slivers alone, enclosing at most `volume`, is dropped. Cap tags,
 /// source ids and UVs follow the triangles; vertices no triangle uses are dropped.
-/// Deterministic. Precondition: the fragment's per-triangle arrays match its mesh.
+/// Deterministic. A fragment that is not closed in the edge sense, or whose per-triangle arrays do not
+/// match its mesh, is left as it is (its slivers counted as left, or nothing counted).
 SliverReport removeSlivers(Fragment& fragment, double height, double volume);
 
 } // namespace cleave::mesh

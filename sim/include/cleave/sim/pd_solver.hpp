@@ -177,7 +177,7 @@ private:
   double density_ = 0;
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
-  std::vector<double> mass_, s0_, s_min_, lift_; // lift_: each point's contact radius (0 when none given)
+  std::vector<double> mass_, s0_, lift_; // lift_: each point's contact radius (0 when none given)
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
