@@ -336,13 +336,14 @@ SliverReport removeSlivers(Fragment& fragment, double height, double volume) {
   if (fragment.cap.size() != fragment.mesh.triangleCount() || fragment.uv.size() != fragment.mesh.triangleCount() ||
       fragment.mesh.source.size() != fragment.mesh.triangleCount())
     return {};
-  // Most fragments have none: find that out before building any adjacency.
-  bool any = false;
-  for (const Triangle& t : fragment.mesh.triangles)
-    if (detail::triangleHeight(fragment.mesh.vertices, t) <= height) {
-      any = true;
-      break;
-    }
+  // Most fragments have none: find that out before building any adjacency, without square roots
+  // (height <= h exactly when |2·area|² <= h² · longest²).
+  const auto& v = fragment.mesh.vertices;
+  const bool any = std::any_of(fragment.mesh.triangles.begin(), fragment.mesh.triangles.end(), [&](const Triangle& t) {
+    const Vec3 ab = v[t[1]] - v[t[0]], bc = v[t[2]] - v[t[1]], ca = v[t[0]] - v[t[2]];
+    const double longest2 = std::max({ab.squaredNorm(), bc.squaredNorm(), ca.squaredNorm()});
+    return !(ab.cross(-ca).squaredNorm() > height * height * longest2);
+  });
   if (!any) return {};
   // The edge bookkeeping assumes each directed edge once: anything else is counted and left alone.
   if (!edgeTopology(fragment.mesh).closed) {
