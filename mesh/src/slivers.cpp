@@ -339,18 +339,17 @@ SliverReport removeSlivers(Fragment& fragment, double height, double volume) {
   // Most fragments have none: find that out before building any adjacency, without square roots
   // (height <= h exactly when |2·area|² <= h² · longest²).
   const auto& v = fragment.mesh.vertices;
-  const bool any = std::any_of(fragment.mesh.triangles.begin(), fragment.mesh.triangles.end(), [&](const Triangle& t) {
+  auto sliver = [&](const Triangle& t) {
     const Vec3 ab = v[t[1]] - v[t[0]], bc = v[t[2]] - v[t[1]], ca = v[t[0]] - v[t[2]];
     const double longest2 = std::max({ab.squaredNorm(), bc.squaredNorm(), ca.squaredNorm()});
     return !(ab.cross(-ca).squaredNorm() > height * height * longest2);
-  });
-  if (!any) return {};
+  };
+  const auto& tris = fragment.mesh.triangles;
+  if (std::none_of(tris.begin(), tris.end(), sliver)) return {};
   // The edge bookkeeping assumes each directed edge once: anything else is counted and left alone.
   if (!edgeTopology(fragment.mesh).closed) {
     SliverReport r;
-    for (const Triangle& t : fragment.mesh.triangles)
-      r.found += detail::triangleHeight(fragment.mesh.vertices, t) <= height;
-    r.left = r.found;
+    r.found = r.left = std::size_t(std::count_if(tris.begin(), tris.end(), sliver));
     return r;
   }
   return SliverRemover(fragment, height, volume).run();

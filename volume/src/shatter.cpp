@@ -221,18 +221,17 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.grown = grow;
       f.method = FragmentMethod::LevelSet;
       f.why = why;
-      const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);
-      f.closed = topo.closed;
-      f.nonmanifold_edges = topo.nonmanifold_edges;
-      f.volume = mesh::signedVolume(f.fragment.mesh);
+      f.volume = v; // the kept surface's (tagging moves nothing)
     }
     // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
     // by no more than kSliverVolumeFraction of it.
     const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(f.fragment.mesh));
     slivers[i] = mesh::removeSlivers(f.fragment, ft.degenerate_height,
                                      std::max(ft.zero_volume, kSliverVolumeFraction * std::abs(f.volume)));
-    if (slivers[i].flipped || slivers[i].collapsed) {
-      f.volume = mesh::signedVolume(f.fragment.mesh);
+    const bool reshaped = slivers[i].flipped || slivers[i].collapsed;
+    if (reshaped) f.volume = mesh::signedVolume(f.fragment.mesh);
+    // A clipped fragment was checked closed when it was made; a re-extracted or reshaped one is now.
+    if (reshaped || f.method == FragmentMethod::LevelSet) {
       const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);
       f.closed = topo.closed;
       f.nonmanifold_edges = topo.nonmanifold_edges;
