@@ -10,10 +10,14 @@ target_compile_definitions(cleave_cleave PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CG
                                                 CLEAVE_ASSIMP_MODELS="${CLEAVE_ASSIMP_MODELS}"
                                                 CLEAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 # Rendering: OSMesa (GL without a display) and stb (PNG, Perlin noise), from Debian's packages.
+# OSMesa is not linked but opened by render.cpp on the first render (it drags libLLVM in, whose
+# loading would otherwise cost every run, rendering or not); the path found here is tried first.
 find_library(CLEAVE_OSMESA OSMesa REQUIRED)
+get_filename_component(CLEAVE_OSMESA_REAL ${CLEAVE_OSMESA} REALPATH)
 find_library(CLEAVE_STB stb REQUIRED)
 target_include_directories(cleave_cleave PRIVATE /usr/include/stb)
-target_link_libraries(cleave_cleave PRIVATE ${CLEAVE_OSMESA} ${CLEAVE_STB} assimp::assimp)
+target_compile_definitions(cleave_cleave PRIVATE CLEAVE_OSMESA_LIBRARY="${CLEAVE_OSMESA_REAL}")
+target_link_libraries(cleave_cleave PRIVATE ${CLEAVE_STB} assimp::assimp ${CMAKE_DL_LIBS})
 install(TARGETS cleave_cleave EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 

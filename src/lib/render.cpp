@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <dlfcn.h>
 #include <functional>
 #include <map>
 #include <memory>
@@ -28,6 +29,65 @@
 namespace cleave {
 
 namespace {
+
+// OSMesa is opened on the first Renderer::create, not linked: its llvmpipe pulls in libLLVM, whose
+// relocation cost every cleave run about 0.15 s before main, rendering or not. The names below are
+// function pointers in this namespace; unqualified calls in cleave resolve to them, not to the
+// prototypes gl.h declares at global scope (which nothing here takes the address of, so nothing links).
+#define CLEAVE_GL_FUNCTIONS(X)                                                                                         \
+  X(glActiveTexture)                                                                                                   \
+  X(glAttachShader) X(glBindBuffer) X(glBindFramebuffer) X(glBindTexture) X(glBindVertexArray) X(glBufferData)         \
+      X(glBufferSubData) X(glCheckFramebufferStatus) X(glClear) X(glClearColor) X(glCompileShader) X(glCreateProgram)  \
+          X(glCreateShader) X(glDeleteBuffers) X(glDeleteFramebuffers) X(glDeleteProgram) X(glDeleteShader)            \
+              X(glDeleteTextures) X(glDeleteVertexArrays) X(glDrawArrays) X(glDrawBuffer) X(glEnable)                  \
+                  X(glEnableVertexAttribArray) X(glFinish) X(glFramebufferTexture2D) X(glGenBuffers)                   \
+                      X(glGenFramebuffers) X(glGenTextures) X(glGenVertexArrays) X(glGenerateMipmap) X(glGetError)     \
+                          X(glGetProgramiv) X(glGetShaderInfoLog) X(glGetShaderiv) X(glGetUniformLocation)             \
+                              X(glLinkProgram) X(glPixelStorei) X(glReadBuffer) X(glShaderSource) X(glTexImage2D)      \
+                                  X(glTexParameteri) X(glUniform1f) X(glUniform1i) X(glUniform3f)                      \
+                                      X(glUniformMatrix4fv) X(glUseProgram) X(glVertexAttribPointer) X(glViewport)
+#define CLEAVE_OSMESA_FUNCTIONS(X) X(OSMesaCreateContextAttribs) X(OSMesaMakeCurrent) X(OSMesaDestroyContext)
+#define CLEAVE_DECLARE_POINTER(name) decltype(&::name) name = nullptr;
+CLEAVE_GL_FUNCTIONS(CLEAVE_DECLARE_POINTER)
+CLEAVE_OSMESA_FUNCTIONS(CLEAVE_DECLARE_POINTER)
+#undef CLEAVE_DECLARE_POINTER
+
+// Opens libOSMesa and fills the pointers above, once per process (thread-safe). Fails, with the
+// loader's message, where the library or one of its entry points is missing; the pointers are then
+// left null and nothing calls them.
+Status loadOsmesa() {
+  static const Status loaded = []() -> Status {
+    void* lib = nullptr;
+    std::string why;
+    for (const char* name : {CLEAVE_OSMESA_LIBRARY, "libOSMesa.so.8", "libOSMesa.so"}) {
+      if ((lib = dlopen(name, RTLD_NOW | RTLD_LOCAL))) break;
+      if (const char* e = dlerror(); e && why.empty()) why = e;
+    }
+    if (!lib) return {ErrorCode::IoError, "OSMesa: cannot load the library: " + why};
+    using GetProc = void* (*)(const char*);
+    auto get_proc = reinterpret_cast<GetProc>(dlsym(lib, "OSMesaGetProcAddress"));
+    std::string missing;
+    auto find = [&](const char* name) -> void* {
+      void* f = dlsym(lib, name);
+      if (!f && get_proc) f = get_proc(name);
+      if (!f) missing += std::string(missing.empty() ? "" : ", ") + name;
+      return f;
+    };
+#define CLEAVE_LOAD_POINTER(name) name = reinterpret_cast<decltype(name)>(find(#name));
+    CLEAVE_OSMESA_FUNCTIONS(CLEAVE_LOAD_POINTER)
+    CLEAVE_GL_FUNCTIONS(CLEAVE_LOAD_POINTER)
+#undef CLEAVE_LOAD_POINTER
+    if (!missing.empty()) {
+#define CLEAVE_CLEAR_POINTER(name) name = nullptr;
+      CLEAVE_OSMESA_FUNCTIONS(CLEAVE_CLEAR_POINTER)
+      CLEAVE_GL_FUNCTIONS(CLEAVE_CLEAR_POINTER)
+#undef CLEAVE_CLEAR_POINTER
+      return {ErrorCode::IoError, "OSMesa: the library lacks " + missing};
+    }
+    return {};
+  }();
+  return loaded;
+}
 
 using Vec3f = Eigen::Vector3f;
 using Mat4f = Eigen::Matrix4f;
@@ -395,6 +455,7 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   if (o.width < 1 || o.height < 1 || o.width > 8192 || o.height > 8192 || o.supersample < 1 || o.supersample > 4)
     return {ErrorCode::InvalidArgument, "image size must be 1 to 8192 and supersampling 1 to 4"};
   if (!o.up.allFinite() || !(o.up.norm() > 0)) return {ErrorCode::InvalidArgument, "the up direction is zero"};
+  if (auto st = loadOsmesa(); !st) return st;
   auto r = std::make_unique<Impl>();
   r->o = o;
   r->W = o.width * o.supersample, r->H = o.height * o.supersample;
