@@ -5,7 +5,8 @@
 #include "edges.hpp"
 
 #include <cmath>
-#include <unordered_map>
+#include <limits>
+#include <numeric>
 
 namespace cleave::mesh {
 
@@ -15,33 +16,56 @@ std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double wel
   if (vertices.empty()) return rep;
   Aabb box;
   for (const Vec3& p : vertices) box.extend(p);
-  // Cells of the weld size: a vertex can only weld to representatives in its own or the 26 adjacent
-  // cells. With a zero weld distance only bit-identical points merge; they share a cell of any size.
+  // Cells three weld distances wide: a point's weld ball then reaches, along each axis, only its own
+  // cell and the neighbour on the side of the cell's centre it lies on, so 8 cells hold every candidate
+  // (with a margin of a tenth of a cell against rounding). With a zero weld distance only bit-identical
+  // points merge; they share a cell of any size.
+  constexpr double kCellWelds = 3;
   const double fallback = box.diagonal() > 0 ? RelativeTolerance::kWeld * box.diagonal() : 1.0;
-  const double cell = weld > 0 ? weld : fallback;
-  auto cellOf = [&](const Vec3& p) {
-    return Eigen::Array3d(((p - box.min) / cell).array().floor()).cast<std::int64_t>().eval();
-  };
+  const double cell = weld > 0 ? kCellWelds * weld : fallback;
   auto key = [](std::int64_t x, std::int64_t y, std::int64_t z) {
     return static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
            static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
            static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ull;
   };
-  std::unordered_multimap<std::uint64_t, std::uint32_t> grid;
-  grid.reserve(vertices.size());
+  // The representatives so far, by cell key, in an open-addressing table (linear probing, at most half
+  // full). The result does not depend on the table's layout: each vertex takes the lowest-numbered
+  // representative within the weld distance.
+  std::size_t size = 16;
+  while (size < 2 * vertices.size()) size *= 2;
+  const std::size_t mask = size - 1;
+  constexpr std::uint32_t kEmpty = std::numeric_limits<std::uint32_t>::max();
+  struct Slot {
+    std::uint64_t key;
+    std::uint32_t vertex;
+  };
+  std::vector<Slot> table(size, Slot{0, kEmpty});
+  auto home = [mask](std::uint64_t k) {
+    return static_cast<std::size_t>((k ^ (k >> 29)) * 0xBF58476D1CE4E5B9ull >> 20) & mask;
+  };
   const double weld2 = weld * weld;
   for (std::uint32_t i = 0; i < vertices.size(); ++i) {
-    const auto c = cellOf(vertices[i]);
+    const Eigen::Array3d u = (vertices[i] - box.min).array() / cell;
+    const Eigen::Array3d f = u.floor();
+    const Eigen::Array<std::int64_t, 3, 1> c = f.cast<std::int64_t>();
+    int side[3];
+    for (int a = 0; a < 3; ++a) side[a] = u[a] - f[a] < 0.5 ? -1 : 1;
     std::uint32_t best = i;
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          auto range = grid.equal_range(key(c[0] + dx, c[1] + dy, c[2] + dz));
-          for (auto it = range.first; it != range.second; ++it)
-            if (it->second < best && (vertices[it->second] - vertices[i]).squaredNorm() <= weld2) best = it->second;
-        }
+    for (int n = 0; n < 8; ++n) {
+      const std::uint64_t k =
+          key(c[0] + (n & 1 ? side[0] : 0), c[1] + (n & 2 ? side[1] : 0), c[2] + (n & 4 ? side[2] : 0));
+      for (std::size_t h = home(k); table[h].vertex != kEmpty; h = (h + 1) & mask)
+        if (table[h].key == k && table[h].vertex < best &&
+            (vertices[table[h].vertex] - vertices[i]).squaredNorm() <= weld2)
+          best = table[h].vertex;
+    }
     rep[i] = best;
-    if (best == i) grid.emplace(key(c[0], c[1], c[2]), i);
+    if (best == i) {
+      const std::uint64_t k = key(c[0], c[1], c[2]);
+      std::size_t h = home(k);
+      while (table[h].vertex != kEmpty) h = (h + 1) & mask;
+      table[h] = {k, i};
+    }
   }
   return rep;
 }
@@ -127,17 +151,25 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
 }
 
 EdgeTopology edgeTopology(const TriangleMesh& mesh) {
-  std::vector<std::uint64_t> directed;
-  directed.reserve(3 * mesh.triangleCount());
+  // Directed edges a -> b grouped by a (a counting sort), each group sorted by b: a repeated edge is
+  // two equal neighbours in its group, and the reverse b -> a is a binary search in b's group.
+  std::uint32_t n = 0;
+  for (const Triangle& t : mesh.triangles) n = std::max({n, t[0] + 1, t[1] + 1, t[2] + 1});
+  std::vector<std::uint32_t> start(std::size_t(n) + 1, 0);
   for (const Triangle& t : mesh.triangles)
-    for (int c = 0; c < 3; ++c) directed.push_back((std::uint64_t(t[c]) << 32) | t[(c + 1) % 3]);
-  std::sort(directed.begin(), directed.end());
+    for (std::uint32_t v : t) ++start[v + 1];
+  for (std::uint32_t v = 0; v < n; ++v) start[v + 1] += start[v];
+  std::vector<std::uint32_t> to(start[n]), next(start.begin(), start.end() - 1);
+  for (const Triangle& t : mesh.triangles)
+    for (int c = 0; c < 3; ++c) to[next[t[c]]++] = t[(c + 1) % 3];
+  for (std::uint32_t v = 0; v < n; ++v) std::sort(to.begin() + start[v], to.begin() + start[v + 1]);
   EdgeTopology e;
-  for (std::size_t i = 0; i < directed.size(); ++i) {
-    if (i + 1 < directed.size() && directed[i + 1] == directed[i]) ++e.nonmanifold_edges;
-    const std::uint64_t reverse = (directed[i] << 32) | (directed[i] >> 32);
-    if (!std::binary_search(directed.begin(), directed.end(), reverse)) ++e.open_edges;
-  }
+  for (std::uint32_t a = 0; a < n; ++a)
+    for (std::uint32_t i = start[a]; i < start[a + 1]; ++i) {
+      const std::uint32_t b = to[i];
+      if (i + 1 < start[a + 1] && to[i + 1] == b) ++e.nonmanifold_edges;
+      if (!std::binary_search(to.begin() + start[b], to.begin() + start[b + 1], a)) ++e.open_edges;
+    }
   e.closed = !mesh.triangles.empty() && e.open_edges == 0 && e.nonmanifold_edges == 0;
   return e;
 }

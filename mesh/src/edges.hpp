@@ -21,18 +21,40 @@ inline bool isCollapsed(const Triangle& t) { return t[0] == t[1] || t[1] == t[2]
 /// All edge uses sorted by (lo, hi, triangle), so the uses of one edge are adjacent. Collapsed
 /// triangles (two equal indices) have no edges. Deterministic.
 inline std::vector<EdgeUse> sortedEdgeUses(const std::vector<Triangle>& triangles) {
-  std::vector<EdgeUse> uses;
-  uses.reserve(triangles.size() * 3);
+  // A counting sort by lo (stable, so each bucket keeps triangle order), then each bucket, a handful of
+  // uses, sorted by hi with an insertion sort (stable too): the order a full (lo, hi, triangle) sort
+  // gives, in linear time.
+  std::uint32_t vertices = 0;
+  for (const Triangle& t : triangles) vertices = std::max({vertices, t[0] + 1, t[1] + 1, t[2] + 1});
+  std::vector<std::uint32_t> start(std::size_t(vertices) + 1, 0);
+  for (const Triangle& t : triangles) {
+    if (isCollapsed(t)) continue;
+    for (int k = 0; k < 3; ++k) ++start[std::min(t[k], t[(k + 1) % 3]) + 1];
+  }
+  for (std::uint32_t v = 0; v < vertices; ++v) start[v + 1] += start[v];
+  std::vector<EdgeUse> uses(start[vertices]);
+  std::vector<std::uint32_t> next(start.begin(), start.end() - 1);
   for (std::uint32_t t = 0; t < triangles.size(); ++t) {
     if (isCollapsed(triangles[t])) continue;
     for (int k = 0; k < 3; ++k) {
       const std::uint32_t a = triangles[t][k], b = triangles[t][(k + 1) % 3];
-      uses.push_back({std::min(a, b), std::max(a, b), t, a < b});
+      uses[next[std::min(a, b)]++] = {std::min(a, b), std::max(a, b), t, a < b};
     }
   }
-  std::sort(uses.begin(), uses.end(), [](const EdgeUse& x, const EdgeUse& y) {
-    return x.lo != y.lo ? x.lo < y.lo : x.hi != y.hi ? x.hi < y.hi : x.triangle < y.triangle;
-  });
+  constexpr std::uint32_t kInsertionSortLimit = 32; // a bigger fan (a hole's fill) takes a merge sort
+  for (std::uint32_t v = 0; v < vertices; ++v) {
+    if (start[v + 1] - start[v] > kInsertionSortLimit) {
+      std::stable_sort(uses.begin() + start[v], uses.begin() + start[v + 1],
+                       [](const EdgeUse& x, const EdgeUse& y) { return x.hi < y.hi; });
+      continue;
+    }
+    for (std::uint32_t i = start[v] + 1; i < start[v + 1]; ++i) {
+      const EdgeUse u = uses[i];
+      std::uint32_t j = i;
+      for (; j > start[v] && uses[j - 1].hi > u.hi; --j) uses[j] = uses[j - 1];
+      uses[j] = u;
+    }
+  }
   return uses;
 }
 

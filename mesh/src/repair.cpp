@@ -8,7 +8,8 @@
 #include "edges.hpp"
 
 #include <cmath>
-#include <deque>
+#include <array>
+#include <span>
 #include <numbers>
 
 namespace cleave::mesh {
@@ -126,14 +127,21 @@ Orientation orient(TriangleMesh& m) {
   Orientation out;
   const std::size_t nt = m.triangles.size();
   const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
-  // Adjacency through manifold edges: neighbour and whether both run the edge the same way.
-  std::vector<std::vector<std::pair<std::uint32_t, bool>>> adj(nt);
+  // Adjacency through manifold edges: neighbour and whether both run the edge the same way. A triangle
+  // has three edges, so at most three such neighbours.
+  struct Neighbour {
+    std::uint32_t triangle;
+    bool same;
+  };
+  std::vector<std::array<Neighbour, 3>> adj(nt);
+  std::vector<std::uint8_t> degree(nt, 0);
   std::vector<char> closed_edge_ok(nt, 1); // false once a triangle has a boundary or non-manifold edge
   detail::forEachEdge(uses, [&](std::size_t f, std::size_t l) {
     if (l - f == 2) {
       const bool same = uses[f].forward == uses[f + 1].forward;
-      adj[uses[f].triangle].push_back({uses[f + 1].triangle, same});
-      adj[uses[f + 1].triangle].push_back({uses[f].triangle, same});
+      const std::uint32_t a = uses[f].triangle, b = uses[f + 1].triangle;
+      adj[a][degree[a]++] = {b, same};
+      adj[b][degree[b]++] = {a, same};
     } else {
       for (std::size_t k = f; k < l; ++k) closed_edge_ok[uses[k].triangle] = 0;
     }
@@ -141,32 +149,39 @@ Orientation orient(TriangleMesh& m) {
   constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
   std::vector<std::uint32_t> patch(nt, kNone);
   std::vector<char> flip(nt, 0);
-  std::vector<std::vector<std::uint32_t>> members;
+  // Breadth-first over each patch in turn; `order` is the queue, and afterwards holds each patch's
+  // triangles contiguously, patch p's from first[p] to first[p + 1].
+  std::vector<std::uint32_t> order;
+  order.reserve(nt);
+  std::vector<std::size_t> first;
   std::vector<char> patch_closed;
   for (std::uint32_t seed = 0; seed < nt; ++seed) {
     if (patch[seed] != kNone || detail::isCollapsed(m.triangles[seed])) continue;
-    const std::uint32_t id = static_cast<std::uint32_t>(members.size());
-    members.emplace_back();
+    const std::uint32_t id = static_cast<std::uint32_t>(first.size());
+    first.push_back(order.size());
     patch_closed.push_back(1);
-    std::deque<std::uint32_t> queue{seed};
     patch[seed] = id;
-    while (!queue.empty()) {
-      const std::uint32_t t = queue.front();
-      queue.pop_front();
-      members[id].push_back(t);
+    order.push_back(seed);
+    for (std::size_t head = first.back(); head < order.size(); ++head) {
+      const std::uint32_t t = order[head];
       if (!closed_edge_ok[t]) patch_closed[id] = 0;
-      for (auto [n, same] : adj[t]) {
+      for (std::uint8_t k = 0; k < degree[t]; ++k) {
+        const auto [n, same] = adj[t][k];
         const char want = flip[t] ^ (same ? 1 : 0);
         if (patch[n] == kNone) {
           patch[n] = id;
           flip[n] = want;
-          queue.push_back(n);
+          order.push_back(n);
         } else if (patch[n] == id && flip[n] != want && t < n) {
           ++out.conflicts; // non-orientable (a Möbius-like patch): this edge stays inconsistent
         }
       }
     }
   }
+  first.push_back(order.size());
+  const std::span<const std::uint32_t> all(order);
+  std::vector<std::span<const std::uint32_t>> members;
+  for (std::size_t p = 0; p + 1 < first.size(); ++p) members.push_back(all.subspan(first[p], first[p + 1] - first[p]));
   out.patches = members.size();
   // Apply the relative orientation, then measure each patch.
   for (std::uint32_t t = 0; t < nt; ++t)
