@@ -5,7 +5,6 @@
 #include <openvdb/io/Stream.h>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
-#include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <openvdb/tree/LeafManager.h>
 
@@ -31,7 +30,7 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 
 // A band voxel farther than this many voxel sizes from the surface has no surface between it and its
 // face neighbours (their centres are one voxel away); 5% above 1 absorbs the float rounding of the
-// distances OpenVDB computes.
+// distances the band holds (floats).
 constexpr double kFarVoxelFactor = 1.05;
 
 // Leaves within this many voxels of a boundary edge sign every voxel on its own. Beyond it, w changes
@@ -73,6 +72,132 @@ std::vector<openvdb::Coord> leavesNear(const mesh::TriangleMesh& m, const std::v
   std::sort(out.begin(), out.end());
   out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
+}
+
+// Squared distance (length units squared) from p to the triangle abc, by the region of the triangle's
+// plane that p projects into (a vertex, an edge or the face). A degenerate triangle falls back to its
+// three edges.
+double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const mesh::Vec3& b, const mesh::Vec3& c) {
+  auto toSegment = [&p](const mesh::Vec3& u, const mesh::Vec3& v) {
+    const mesh::Vec3 e = v - u;
+    const double len2 = e.squaredNorm();
+    const double s = len2 > 0 ? std::clamp((p - u).dot(e) / len2, 0.0, 1.0) : 0.0;
+    return (p - u - s * e).squaredNorm();
+  };
+  const mesh::Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
+  const mesh::Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return bp.squaredNorm();
+  const mesh::Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return cp.squaredNorm();
+  // Barycentric-like areas opposite each vertex; a negative one puts p beyond that edge.
+  const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return toSegment(a, b);
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return toSegment(a, c);
+  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) return toSegment(b, c);
+  const double sum = va + vb + vc;
+  if (!(sum > 0)) return std::min({toSegment(a, b), toSegment(b, c), toSegment(a, c)});
+  const double v = vb / sum, w = vc / sum;
+  return (ap - v * ab - w * ac).squaredNorm();
+}
+
+// The unsigned distance band of a triangle soup: every voxel whose centre (index i at i·voxel) lies
+// within half_width voxels of a triangle is active and holds that distance (length units); every other
+// voxel is inactive at the background half_width·voxel. Triangles are bucketed by the leaves their
+// grown boxes reach (leaves whose centre is too far from a triangle's plane are skipped), then each leaf
+// takes the minimum over its triangles on its own, so the result does not depend on the thread count.
+// Replaces OpenVDB's meshToUnsignedDistanceField, which spends most of its time on per-triangle
+// bookkeeping when triangles are small against voxels (bunny00 at 128 voxels per diagonal).
+openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb::math::Transform::Ptr& xform,
+                                     double voxel, double half_width) {
+  using Leaf = openvdb::FloatTree::LeafNodeType;
+  constexpr int kDim = Leaf::DIM;
+  const double reach = half_width * voxel, reach2 = reach * reach;
+  const double leaf_radius = 0.5 * std::sqrt(3.0) * kDim * voxel;
+  struct Entry {
+    openvdb::Coord leaf;
+    std::uint32_t triangle;
+    bool operator<(const Entry& o) const { return leaf != o.leaf ? leaf < o.leaf : triangle < o.triangle; }
+  };
+  std::vector<Entry> entries;
+  entries.reserve(2 * m.triangleCount());
+  auto indexBox = [&](std::uint32_t t) {
+    const mesh::Triangle& tri = m.triangles[t];
+    mesh::Vec3 lo = m.vertices[tri[0]], hi = lo;
+    for (int k = 1; k < 3; ++k) lo = lo.cwiseMin(m.vertices[tri[k]]), hi = hi.cwiseMax(m.vertices[tri[k]]);
+    const mesh::Vec3 a = (lo / voxel).array() - half_width, b = (hi / voxel).array() + half_width;
+    return openvdb::CoordBBox(openvdb::Coord(int(std::ceil(a.x())), int(std::ceil(a.y())), int(std::ceil(a.z()))),
+                              openvdb::Coord(int(std::floor(b.x())), int(std::floor(b.y())), int(std::floor(b.z()))));
+  };
+  for (std::uint32_t t = 0; t < m.triangleCount(); ++t) {
+    const openvdb::CoordBBox box = indexBox(t);
+    if (box.empty()) continue;
+    const mesh::Triangle& tri = m.triangles[t];
+    const mesh::Vec3& a = m.vertices[tri[0]];
+    mesh::Vec3 n = (m.vertices[tri[1]] - a).cross(m.vertices[tri[2]] - a);
+    const double len = n.norm();
+    n = len > 0 ? mesh::Vec3(n / len) : mesh::Vec3::Zero();
+    const openvdb::Coord lo = leafOrigin(box.min()), hi = leafOrigin(box.max());
+    for (int x = lo.x(); x <= hi.x(); x += kDim)
+      for (int y = lo.y(); y <= hi.y(); y += kDim)
+        for (int z = lo.z(); z <= hi.z(); z += kDim) {
+          const mesh::Vec3 centre =
+              voxel * mesh::Vec3(x + 0.5 * (kDim - 1), y + 0.5 * (kDim - 1), z + 0.5 * (kDim - 1));
+          if (std::abs(n.dot(centre - a)) > reach + leaf_radius) continue;
+          entries.push_back({openvdb::Coord(x, y, z), t});
+        }
+  }
+  std::sort(entries.begin(), entries.end());
+  std::vector<std::size_t> starts;
+  for (std::size_t i = 0; i < entries.size(); ++i)
+    if (i == 0 || entries[i].leaf != entries[i - 1].leaf) starts.push_back(i);
+  starts.push_back(entries.size());
+  const std::size_t leaves = starts.size() - 1;
+  std::vector<std::unique_ptr<Leaf>> made(leaves);
+  const float background = float(reach);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves), [&](const tbb::blocked_range<std::size_t>& range) {
+    std::array<double, Leaf::SIZE> d2;
+    for (std::size_t g = range.begin(); g != range.end(); ++g) {
+      const openvdb::Coord origin = entries[starts[g]].leaf;
+      const openvdb::CoordBBox leaf_box(origin, origin.offsetBy(kDim - 1));
+      d2.fill(reach2);
+      bool any = false;
+      for (std::size_t e = starts[g]; e < starts[g + 1]; ++e) {
+        const std::uint32_t t = entries[e].triangle;
+        openvdb::CoordBBox box = indexBox(t);
+        box.intersect(leaf_box);
+        if (box.empty()) continue;
+        const mesh::Triangle& tri = m.triangles[t];
+        const mesh::Vec3 &a = m.vertices[tri[0]], &b = m.vertices[tri[1]], &c = m.vertices[tri[2]];
+        mesh::Vec3 n = (b - a).cross(c - a);
+        const double len = n.norm();
+        n = len > 0 ? mesh::Vec3(n / len) : mesh::Vec3::Zero();
+        for (int x = box.min().x(); x <= box.max().x(); ++x)
+          for (int y = box.min().y(); y <= box.max().y(); ++y)
+            for (int z = box.min().z(); z <= box.max().z(); ++z) {
+              const mesh::Vec3 p = voxel * mesh::Vec3(x, y, z);
+              const double h = n.dot(p - a);
+              const int offset = ((x - origin.x()) * kDim + (y - origin.y())) * kDim + (z - origin.z());
+              if (h * h >= d2[offset]) continue;
+              const double q = squaredDistanceToTriangle(p, a, b, c);
+              if (q < d2[offset]) d2[offset] = q, any = true;
+            }
+      }
+      if (!any) continue;
+      auto leaf = std::make_unique<Leaf>(origin, background, false);
+      for (int k = 0; k < int(Leaf::SIZE); ++k)
+        if (d2[k] < reach2) leaf->setValueOn(k, float(std::sqrt(d2[k])));
+      made[g] = std::move(leaf);
+    }
+  });
+  openvdb::FloatGrid::Ptr grid = openvdb::FloatGrid::create(background);
+  grid->setTransform(xform);
+  for (auto& leaf : made)
+    if (leaf) grid->tree().addLeaf(leaf.release());
+  return grid;
 }
 
 void initializeOpenVdb() {
@@ -156,21 +281,14 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   impl->report.voxel_size = voxel;
   impl->report.estimated_bytes = estimate;
   const openvdb::math::Transform::Ptr xform = openvdb::math::Transform::createLinearTransform(voxel);
-  std::vector<openvdb::Vec3I> triangles;
-  triangles.reserve(m.triangleCount());
-  for (const mesh::Triangle& tri : m.triangles) triangles.emplace_back(tri[0], tri[1], tri[2]);
-  std::vector<openvdb::Vec3s> world;
-  world.reserve(m.vertexCount());
-  for (const mesh::Vec3& p : m.vertices) world.emplace_back(float(p.x()), float(p.y()), float(p.z()));
-  // The unsigned band (OpenVDB, threaded) and the winding-number tree (sequential) are independent:
+  // The unsigned band (threaded) and the winding-number tree (sequential) are independent:
   // build them side by side.
   openvdb::FloatGrid::Ptr grid;
   std::optional<WindingNumber>& tree = impl->winding;
   tbb::parallel_invoke(
       [&] {
         const auto start = Clock::now();
-        grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*xform, world, triangles, {},
-                                                                               float(half_width));
+        grid = unsignedBand(m, xform, voxel, half_width);
         impl->report.seconds_band = since(start);
       },
       [&] {
