@@ -166,6 +166,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             (so.normal ? " (normal around the impact point)" : " (uniform)"));
 
   volume::ShatterOptions sho;
+  sho.exact_volume = closed;
   sho.density = material->density;
   auto shattered = volume::shatter(closed ? object : clip_surface, solid.value(), seeds.value(), sho);
   if (!shattered) return failed(shattered.status());

@@ -79,8 +79,9 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
             << matched << " of " << extracted << " re-extracted fragments hold their cell's level-set volume to 0.1%\n";
   std::cout << degenerate << " degenerate triangles (height under 1e-6 of the fragment's diagonal) of " << triangles
             << ", " << degenerate_ls << " of them in re-extracted fragments\n";
-  // 4 of 6.4 million here, where no flip or collapse keeps the volume (213 before slivers were removed).
-  EXPECT_LE(double(degenerate), 1e-6 * double(triangles));
+  // None (213 before slivers were removed; 4 before a fragment held to the level set only, or
+  // re-extracted, could move 1e-6 of its volume to lose one).
+  EXPECT_EQ(degenerate, 0u);
   EXPECT_GE(shattered, 60u);
   // Every one (121 of 127 before re-extraction matched the level set's volume, 125 before fragments
   // holding hole fills were held to a tighter tolerance and boeing's level set was rebuilt finer);

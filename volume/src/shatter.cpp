@@ -21,7 +21,11 @@ constexpr double kMatchTolerance = 1e-3;
 constexpr double kMaxGrowVoxels = 1.0;
 // Removing a fragment's sliver triangles may move its volume by at most this fraction of it (so a
 // closed input's fragments still sum to its volume ten times closer than the 1e-9 asked of them).
+// A re-extracted fragment is matched to its cell's level-set volume only to kMatchTolerance, and the
+// fragments of a surface that is not closed to the level set's volume only: such a fragment may move
+// by a thousandth of kMatchTolerance.
 constexpr double kSliverVolumeFraction = 1e-10;
+constexpr double kLooseSliverVolumeFraction = 1e-3 * kMatchTolerance;
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
@@ -224,10 +228,13 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.volume = v; // the kept surface's (tagging moves nothing)
     }
     // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
-    // by no more than kSliverVolumeFraction of it.
+    // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to the
+    // level set only).
     const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(f.fragment.mesh));
-    slivers[i] = mesh::removeSlivers(f.fragment, ft.degenerate_height,
-                                     std::max(ft.zero_volume, kSliverVolumeFraction * std::abs(f.volume)));
+    const double fraction =
+        f.method == FragmentMethod::LevelSet || !o.exact_volume ? kLooseSliverVolumeFraction : kSliverVolumeFraction;
+    slivers[i] =
+        mesh::removeSlivers(f.fragment, ft.degenerate_height, std::max(ft.zero_volume, fraction * std::abs(f.volume)));
     const bool reshaped = slivers[i].flipped || slivers[i].collapsed;
     if (reshaped) f.volume = mesh::signedVolume(f.fragment.mesh);
     // A clipped fragment was checked closed when it was made; a re-extracted or reshaped one is now.

@@ -50,6 +50,11 @@ struct ShatterOptions {
   /// Box margin around the object for the Voronoi cells, relative to its diagonal: no cell face then
   /// lies on the object's own bounding planes.
   double box_margin_relative = 0.01;
+  /// The surface is closed and the fragments must sum to its divergence volume (to 1e-9): removing a
+  /// fragment's slivers may then move its volume by 1e-10 of it. Otherwise the fragments are held to
+  /// the level set (to 1%), and each sliver fix may move 1e-6 of the fragment, as it may for a
+  /// re-extracted fragment (matched to 1e-3) in either case.
+  bool exact_volume = true;
 };
 
 enum class FragmentMethod { Bsp, LevelSet };
