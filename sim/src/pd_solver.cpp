@@ -291,9 +291,8 @@ void PdSolver::buildContactList() {
     return std::binary_search(first, last, b);
   };
   forPoints(n, [&](std::size_t i) {
-    grid.forNearOnce(std::uint32_t(i), x_[i], [&](std::uint32_t j) {
-      if ((x_[j] - x_[i]).squaredNorm() < r2max &&
-          !bonded(std::uint32_t(std::min<std::size_t>(i, j)), std::uint32_t(std::max<std::size_t>(i, j))))
+    grid.forNearOnceWithin(std::uint32_t(i), x_[i], r2max, [&](std::uint32_t j) {
+      if (!bonded(std::uint32_t(std::min<std::size_t>(i, j)), std::uint32_t(std::max<std::size_t>(i, j))))
         once[i].push_back(j);
     });
   });

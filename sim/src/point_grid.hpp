@@ -32,6 +32,7 @@ public:
       for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
       std::vector<std::uint32_t> at(start_.begin(), start_.end() - 1);
       for (std::uint32_t i = 0; i < points.size(); ++i) order_[at[std::size_t(keys[i])]++] = i;
+      gather(points);
       return;
     }
     std::vector<std::pair<std::int64_t, std::uint32_t>> sorted(points.size());
@@ -44,6 +45,7 @@ public:
       k = e;
     }
     for (std::size_t k = 0; k < sorted.size(); ++k) order_[k] = sorted[k].second;
+    gather(points);
   }
 
   /// Calls f(j) for every point j in the 27 cells around p (p itself included if it is one of them),
@@ -59,10 +61,11 @@ public:
         }
   }
 
-  /// Calls f(j) once for every j such that point i (at p, one of the grid's points) and j lie in the
-  /// same or adjacent cells, over half of the 27-cell stencil: each such pair is met from exactly one
-  /// of its two ends. Order: fixed, as forNear.
-  template <class F> void forNearOnce(std::uint32_t i, const Vec3& p, F&& f) const {
+  /// Calls f(j) once for every j within distance √r2 of point i (at p, one of the grid's points) that
+  /// lies in the same or an adjacent cell, over half of the 27-cell stencil: each such pair is met
+  /// from exactly one of its two ends. Distances are to the positions the grid was built from, kept
+  /// in cell order so the scan reads them contiguously. Order: fixed, as forNear.
+  template <class F> void forNearOnceWithin(std::uint32_t i, const Vec3& p, double r2, F&& f) const {
     const auto c = cellOf(p);
     for (std::int64_t dx = 0; dx <= 1; ++dx)
       for (std::int64_t dy = dx ? -1 : 0; dy <= 1; ++dy)
@@ -70,12 +73,19 @@ public:
           std::uint32_t begin, end;
           if (!slots({c[0] + dx, c[1] + dy, c[2] + dz}, begin, end)) continue;
           const bool own = !dx && !dy && !dz;
-          for (std::uint32_t k = begin; k < end; ++k)
-            if (!own || order_[k] > i) f(order_[k]);
+          for (std::uint32_t k = begin; k < end; ++k) {
+            const double ddx = pos_[3 * k] - p.x(), ddy = pos_[3 * k + 1] - p.y(), ddz = pos_[3 * k + 2] - p.z();
+            if (ddx * ddx + ddy * ddy + ddz * ddz < r2 && (!own || order_[k] > i)) f(order_[k]);
+          }
         }
   }
 
 private:
+  void gather(std::span<const Vec3> points) {
+    pos_.resize(3 * order_.size());
+    for (std::size_t k = 0; k < order_.size(); ++k)
+      for (int a = 0; a < 3; ++a) pos_[3 * k + a] = points[order_[k]][a];
+  }
   // The slots [begin, end) of order_ that cell q holds; false for a cell outside the grid or empty.
   bool slots(const std::array<std::int64_t, 3>& q, std::uint32_t& begin, std::uint32_t& end) const {
     if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= g_[0] || q[1] >= g_[1] || q[2] >= g_[2]) return false;
@@ -101,6 +111,7 @@ private:
   std::array<std::int64_t, 3> g_{};
   bool dense_ = false;
   std::vector<std::uint32_t> order_;                                                 // point indices by cell
+  std::vector<double> pos_;                                                          // their positions, x y z
   std::vector<std::uint32_t> start_;                                                 // dense: cell -> first slot
   std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges_; // sparse: cell -> [begin, end)
 };
