@@ -8,6 +8,7 @@
 
 #include "test_support.hpp"
 
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <openvdb/io/File.h>
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
@@ -15,6 +16,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <random>
 
 using namespace cleave;
 using namespace cleave::mesh;
@@ -67,6 +69,52 @@ TEST(LevelSet, SphereVolumeInsideAndDistance) {
   EXPECT_NEAR(ls.distance(Vec3(1.0 + h, 0, 0)), h, 0.3 * h);
   EXPECT_NEAR(ls.distance(Vec3(0, 1.0 - h, 0)), -h, 0.3 * h);
   EXPECT_NEAR(h, referencedBounds(sphere).diagonal() / 256, 1e-12);
+}
+
+// The band holds, at every voxel centre, the distance to the nearest triangle (against CGAL's
+// point-triangle distance, over all triangles), and the background beyond it. Small triangles against
+// the voxel (bunny00 at 128 per diagonal) and large ones (fandisk at 48, which reach across many leaves,
+// most of them skipped by the plane test).
+TEST(LevelSet, BandHoldsTheExactDistanceAtVoxelCentres) {
+  using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+  struct Case {
+    const char* file;
+    int resolution;
+    int samples;
+  };
+  for (const Case c : {Case{"bunny00.off", 128, 200}, Case{"fandisk.off", 48, 800}}) {
+    TriangleMesh m = test::loadOrFail(test::cgalMesh(c.file));
+    m = repair(m).value().mesh;
+    volume::LevelSetOptions o;
+    o.resolution = c.resolution;
+    const LevelSet ls = build(m, o);
+    const double h = ls.voxelSize(), band = 2 * h;
+    std::vector<K::Triangle_3> triangles;
+    auto point = [](const Vec3& p) { return K::Point_3(p.x(), p.y(), p.z()); };
+    for (const Triangle& t : m.triangles)
+      triangles.emplace_back(point(m.vertices[t[0]]), point(m.vertices[t[1]]), point(m.vertices[t[2]]));
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> offset(-3.0, 3.0);
+    int inside_band = 0, beyond = 0;
+    for (int s = 0; s < c.samples; ++s) {
+      // A voxel centre within about three voxels of a vertex.
+      const Vec3& v = m.vertices[rng() % m.vertices.size()];
+      Vec3 q;
+      for (int a = 0; a < 3; ++a) q[a] = h * std::round(v[a] / h + offset(rng));
+      double best = std::numeric_limits<double>::infinity();
+      for (const auto& t : triangles) best = std::min(best, CGAL::squared_distance(point(q), t));
+      const double expected = std::sqrt(best), got = std::abs(ls.distance(q));
+      if (expected < band * (1 - 1e-6)) {
+        ++inside_band;
+        EXPECT_NEAR(got, expected, 1e-6 * h) << c.file << " at " << q.transpose();
+      } else if (expected > band * (1 + 1e-6)) {
+        ++beyond;
+        EXPECT_NEAR(got, band, 1e-6 * h) << c.file << " at " << q.transpose();
+      }
+    }
+    EXPECT_GT(inside_band, c.samples / 3) << c.file;
+    EXPECT_GT(beyond, 0) << c.file;
+  }
 }
 
 TEST(LevelSet, ClosedCorpusMeshesMatchTheirDivergenceVolume) {
@@ -223,6 +271,12 @@ TEST(LevelSet, RefusesEmptyMeshAndBadVoxel) {
   TriangleMesh nan = makeBox(Vec3(1, 1, 1));
   nan.vertices[3].y() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(LevelSet::fromMesh(nan).status().code(), ErrorCode::NonFiniteInput);
+  // A unit box 1e12 from the origin: its voxel indices would not fit 32 bits.
+  TriangleMesh far = makeBox(Vec3(1, 1, 1));
+  for (Vec3& v : far.vertices) v.x() += 1e12;
+  const auto refused = LevelSet::fromMesh(far);
+  EXPECT_EQ(refused.status().code(), ErrorCode::InvalidArgument);
+  EXPECT_NE(refused.status().message().find("from the origin"), std::string::npos) << refused.status().message();
 }
 
 TEST(LevelSet, RefusesAVoxelOverTheMemoryBudgetWithTheEstimate) {

@@ -263,6 +263,10 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     return {ErrorCode::InvalidArgument, "level set voxel size must be positive (got " + std::to_string(voxel) + ")"};
   if (box.extent().maxCoeff() / voxel > 1 << 20)
     return {ErrorCode::InvalidArgument, "level set would have more than 2^20 voxels along an axis; use a larger voxel"};
+  // Voxel indices are 32-bit (OpenVDB's Coord): the mesh must lie within 2^30 voxels of the origin.
+  if (std::max(box.min.cwiseAbs().maxCoeff(), box.max.cwiseAbs().maxCoeff()) / voxel > double(1 << 30))
+    return {ErrorCode::InvalidArgument,
+            "the mesh lies more than 2^30 voxels from the origin; move it nearer or use a larger voxel"};
   const double half_width = std::max(2.0, options.half_width);
   double area = 0;
   for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
