@@ -20,7 +20,7 @@ namespace {
 
 // LAMMPS's examples/peri/in.peri.pmb: 3487 points, c = 1.6863e22, δ = 0.0015001, s00 = 5e-4, α = 0.25,
 // ρ = 2200, an indenter of R = 1.5 mm, K = 1e17 from y = 1.55 mm at −100 m/s, Δt = 1e-7.
-PdSolver lammpsExample(bool vectorise) {
+PdSolver lammpsExample(bool vectorise, bool lattice) {
   MaterialPoints pts = latticeInCylinder(1, 0, 0, 0.005, -0.005, 0, 0.0005).value();
   BondOptions bo;
   bo.horizon = 0.0015001;
@@ -31,6 +31,7 @@ PdSolver lammpsExample(bool vectorise) {
   so.time_step = 1e-7;
   so.strengthening = Strengthening::Lammps;
   so.vectorise = vectorise;
+  so.lattice_groups = lattice;
   so.indenters = {Indenter{Vec3(0, 0.00155, 0), Vec3(0, -100, 0), 0.0015, 1e17}};
   return PdSolver::create(pts, buildBonds(pts, bo).value(), pmb, 2200, so).value();
 }
@@ -38,47 +39,57 @@ PdSolver lammpsExample(bool vectorise) {
 void BM_LammpsExample(benchmark::State& state) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(state.range(0)));
   std::size_t bonds = 0;
-  double loop_rate = 0;
+  double loop_rate = 0, lattice = 0;
   for (auto _ : state) {
     state.PauseTiming();
-    PdSolver solver = lammpsExample(state.range(1) != 0);
+    PdSolver solver = lammpsExample(state.range(1) != 0, state.range(2) != 0);
     bonds = solver.bonds().bonds();
     state.ResumeTiming();
     if (!solver.step(1000).isOk()) state.SkipWithError("step failed");
     benchmark::DoNotOptimize(solver.brokenBonds());
     loop_rate = double(solver.bondLoopUpdates()) / solver.bondLoopSeconds();
+    lattice = solver.latticeBondFraction();
   }
   state.counters["loop_bonds/s"] = loop_rate;
+  state.counters["lattice"] = lattice;
   state.counters["bonds/s"] = benchmark::Counter(double(bonds) * 1000.0, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_LammpsExample)
-    ->ArgNames({"threads", "simd"})
-    ->Args({1, 1})
-    ->Args({2, 1})
-    ->Args({1, 0})
+    ->ArgNames({"threads", "simd", "lattice"})
+    ->Args({1, 1, 1})
+    ->Args({2, 1, 1})
+    ->Args({1, 1, 0})
+    ->Args({2, 1, 0})
+    ->Args({1, 0, 0})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(1);
 
-// 100³ = 1e6 points, δ = 3 h (about 57 million bonds), glass-like, breathing gently (nothing breaks).
-PdSolver& block() {
-  static std::unique_ptr<PdSolver> solver = [] {
+// 100³ = 1e6 points, δ = 3.0002 h (about 58 million bonds; just over 3 h, as in LAMMPS's example, so
+// that every pair 3 h apart is bonded whatever the rounding), glass-like, breathing gently (nothing
+// breaks). One solver with lattice groups, one without.
+PdSolver& block(bool lattice) {
+  static std::unique_ptr<PdSolver> solvers[2];
+  std::unique_ptr<PdSolver>& solver = solvers[lattice ? 1 : 0];
+  if (!solver) {
     const double h = 1e-3;
     MaterialPoints pts = latticeInBox(Vec3::Zero(), Vec3::Constant(100 * h), h).value();
     BondOptions bo;
-    bo.horizon = 3 * h;
-    PmbConstants pmb{3 * h, 18 * 65e9 / (3.14159265358979323846 * std::pow(3 * h, 4)), 1e-3};
-    auto s = std::make_unique<PdSolver>(PdSolver::create(pts, buildBonds(pts, bo).value(), pmb, 2500).value());
+    bo.horizon = 3.0002 * h;
+    PmbConstants pmb{bo.horizon, 18 * 65e9 / (3.14159265358979323846 * std::pow(bo.horizon, 4)), 1e-3};
+    SolverOptions so;
+    so.lattice_groups = lattice;
+    auto s = std::make_unique<PdSolver>(PdSolver::create(pts, buildBonds(pts, bo).value(), pmb, 2500, so).value());
     std::mt19937 rng(1);
     std::normal_distribution<double> g(0, 0.01);
     for (auto& v : s->velocities()) v = Vec3(g(rng), g(rng), g(rng));
-    return s;
-  }();
+    solver = std::move(s);
+  }
   return *solver;
 }
 
 void BM_Block1M(benchmark::State& state) {
-  PdSolver& solver = block();
+  PdSolver& solver = block(state.range(1) != 0);
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(state.range(0)));
   const double loop_seconds = solver.bondLoopSeconds();
   const std::size_t loop_updates = solver.bondLoopUpdates();
@@ -89,11 +100,19 @@ void BM_Block1M(benchmark::State& state) {
   state.counters["loop_bonds/s"] =
       double(solver.bondLoopUpdates() - loop_updates) / (solver.bondLoopSeconds() - loop_seconds);
   state.counters["bonds"] = bonds;
+  state.counters["lattice"] = solver.latticeBondFraction();
   state.counters["bonds/s"] = benchmark::Counter(bonds * 5, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["bond_bytes/s"] =
       benchmark::Counter(bonds * 5 * solver.bonds().bytesPerBond(), benchmark::Counter::kIsIterationInvariantRate);
 }
-BENCHMARK(BM_Block1M)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Block1M)
+    ->ArgNames({"threads", "lattice"})
+    ->Args({1, 1})
+    ->Args({2, 1})
+    ->Args({1, 0})
+    ->Args({2, 0})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // STREAM-like triad a = b + s·c over three 128 MiB arrays: the machine's sustainable bandwidth.
 void BM_MemoryTriad(benchmark::State& state) {

@@ -109,6 +109,98 @@ CLEAVE_AVX512 inline void react(char* base, std::uint64_t lo, std::uint64_t hi, 
   _mm256_store_pd(b, _mm512_extractf64x4_pd(v, 1));
 }
 
+// One regular group of rows i0..i0+7 (latticeGroups): lane l is row i0 + l, and its k-th bond goes to
+// j0 + l with j0 the first row's k-th neighbour, so each step over k loads the eight neighbours'
+// coordinates as whole vectors from the columns and adds their reactions into the reaction columns
+// (fx, fy, fz, s_min), contiguous, with four read-modify-writes. The reference length and stiffness are
+// one value per k; only the strength codes differ per lane (gathered). The rows' own forces stay in
+// registers until the group ends. Same arithmetic as vectorRows, summed in another order.
+CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t i0, double& released, std::size_t& count) {
+  const double *cx = k.columns, *cy = cx + k.stride, *cz = cy + k.stride, *cv = cz + k.stride;
+  double *rx = k.reactions, *ry = rx + k.stride, *rz = ry + k.stride, *rs = rz + k.stride;
+  const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
+  const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
+  const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable), low16 = _mm256_set1_epi32(0xFFFF);
+  const __m512d contact_k = _mm512_set1_pd(k.contact_k), reach = _mm512_set1_pd(k.reach);
+  const __m512d xi = _mm512_loadu_pd(cx + i0), yi = _mm512_loadu_pd(cy + i0), zi = _mm512_loadu_pd(cz + i0);
+  const __m512d Vi = _mm512_loadu_pd(cv + i0), s0i = _mm512_loadu_pd(k.s0 + i0);
+  const __m512d s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
+  const std::uint32_t e0 = k.offset[i0], L = k.offset[i0 + 1] - e0;
+  // Lane l's bonds start at e0 + l·L.
+  const __m256i lane_start =
+      _mm256_add_epi32(_mm256_set1_epi32(int(e0)),
+                       _mm256_mullo_epi32(_mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0), _mm256_set1_epi32(int(L))));
+  __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
+  for (std::uint32_t q = 0; q < L; ++q) {
+    const std::uint32_t e = e0 + q;
+    const std::size_t j = k.neighbour[e];
+    const __m512d dx = _mm512_sub_pd(_mm512_loadu_pd(cx + j), xi);
+    const __m512d dy = _mm512_sub_pd(_mm512_loadu_pd(cy + j), yi);
+    const __m512d dz = _mm512_sub_pd(_mm512_loadu_pd(cz + j), zi);
+    const __m512d pair = _mm512_mul_pd(Vi, _mm512_loadu_pd(cv + j));
+    const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
+    const __mmask8 valid = _mm512_cmp_pd_mask(r2, zero, _CMP_GT_OQ);
+    if (!valid) continue;
+    // The strength codes: 32 bits at each lane's bond, the low 16 its code.
+    const __m256i code =
+        _mm256_and_si256(_mm256_i32gather_epi32(reinterpret_cast<const int*>(k.strength),
+                                                _mm256_add_epi32(lane_start, _mm256_set1_epi32(int(q))), 2),
+                         low16);
+    const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
+    const __m512d scale =
+        _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
+    // One reference length and stiffness per k: the bond constants are scalars.
+    const double r0s = k.length[e];
+    const double lambda = std::min(1.0, 1.0 - (r0s - k.inner) * k.slope);
+    const __m512d r0 = _mm512_set1_pd(r0s), inv_r0 = _mm512_set1_pd(1.0 / r0s);
+    const __m512d kb = _mm512_set1_pd(k.c * lambda * double(k.stiffness[e]) * BondNetwork::kStiffnessUnit);
+    const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
+    const __m512d inv_r = reciprocalSqrt(r2v);
+    const __m512d r = _mm512_mul_pd(r2v, inv_r);
+    const __mmask8 intact = _mm256_mask_cmpneq_epi32_mask(valid, code, _mm256_setzero_si256());
+    const __m512d st = _mm512_fmsub_pd(r, inv_r0, one); // (r − r0) / r0
+    __m512d g = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
+    smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
+    __mmask8 broke = 0;
+    const __mmask8 may_break =
+        k.break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ) : 0;
+    if (may_break) {
+      const __m512d s0j = _mm512_loadu_pd(k.s0 + j);
+      broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
+      if (broke) {
+        alignas(64) double st_l[8], pair_l[8];
+        _mm512_store_pd(st_l, st), _mm512_store_pd(pair_l, pair);
+        const double kb_s = _mm512_cvtsd_f64(kb);
+        for (unsigned l = 0; l < 8; ++l)
+          if (broke & (1u << l)) {
+            k.strength[e + l * L] = BondNetwork::kBroken;
+            released += 0.5 * kb_s * st_l[l] * st_l[l] * r0s * pair_l[l];
+            ++count;
+          }
+      }
+    }
+    if (k.contact) {
+      const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
+      const __m512d dij = _mm512_min_pd(_mm512_mul_pd(_mm512_set1_pd(k.shrink), r0), reach);
+      const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
+      if (touching) {
+        const __m512d push = _mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
+        g = _mm512_mask_sub_pd(g, touching, g, push);
+      }
+    }
+    const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
+    fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
+    _mm512_storeu_pd(rx + j, _mm512_sub_pd(_mm512_loadu_pd(rx + j), gx));
+    _mm512_storeu_pd(ry + j, _mm512_sub_pd(_mm512_loadu_pd(ry + j), gy));
+    _mm512_storeu_pd(rz + j, _mm512_sub_pd(_mm512_loadu_pd(rz + j), gz));
+    _mm512_storeu_pd(rs + j, _mm512_mask_min_pd(_mm512_loadu_pd(rs + j), intact, _mm512_loadu_pd(rs + j), st));
+  }
+  _mm512_storeu_pd(rx + i0, _mm512_add_pd(_mm512_loadu_pd(rx + i0), fx));
+  _mm512_storeu_pd(ry + i0, _mm512_add_pd(_mm512_loadu_pd(ry + i0), fy));
+  _mm512_storeu_pd(rz + i0, _mm512_add_pd(_mm512_loadu_pd(rz + i0), fz));
+  _mm512_storeu_pd(rs + i0, _mm512_min_pd(_mm512_loadu_pd(rs + i0), smin_i));
+}
+
 // Eight bonds of a row at a time. Each neighbour's (x, y, z, V) is one 32-byte load, and the eight are
 // transposed into coordinate vectors; the neighbours' reactions go back the same way, two rows of
 // (fx, fy, fz, s_min) per read-modify-write. Within a row every neighbour differs, so the updates
@@ -132,6 +224,11 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
   double released = 0;
   std::size_t count = 0;
   for (std::size_t i = begin; i < end; ++i) {
+    if (k.lattice && i % 8 == 0 && i + 8 <= end && k.lattice[i / 8]) {
+      latticeGroup(k, i, released, count);
+      i += 7;
+      continue;
+    }
     const double* pi = p + 4 * i;
     const __m512d xi = _mm512_set1_pd(pi[0]), yi = _mm512_set1_pd(pi[1]), zi = _mm512_set1_pd(pi[2]);
     const __m512d Vi = _mm512_set1_pd(pi[3]), s0i = _mm512_set1_pd(k.s0[i]);
@@ -227,6 +324,33 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
 #endif
 
 } // namespace
+
+// A lattice group runs every lane with its first row's reference lengths: they must agree to this
+// fraction (lattice coordinates i·h carry rounding of about 1e-16 of the object's size).
+constexpr double kLatticeLength = 1e-14;
+
+std::vector<std::uint8_t> latticeGroups(const BondNetwork& b) {
+  const std::size_t n = b.offset.empty() ? 0 : b.offset.size() - 1, groups = n / 8;
+  std::vector<std::uint8_t> out(groups, 0);
+  // The strength gather takes 32-bit indices and reads 2 bytes past a lane's bond.
+  if (b.bonds() + 1 >= (std::size_t(1) << 31)) return out;
+  for (std::size_t m = 0; m < groups; ++m) {
+    const std::size_t i0 = 8 * m;
+    const std::uint32_t e0 = b.offset[i0], L = b.offset[i0 + 1] - e0;
+    if (L == 0 || b.offset[i0 + 8] >= b.bonds()) continue;
+    bool regular = true;
+    for (std::size_t l = 1; l < 8 && regular; ++l) {
+      const std::uint32_t el = b.offset[i0 + l];
+      if (b.offset[i0 + l + 1] - el != L) regular = false;
+      for (std::uint32_t q = 0; q < L && regular; ++q)
+        regular = b.neighbour[el + q] == b.neighbour[e0 + q] + l &&
+                  std::abs(b.length[el + q] - b.length[e0 + q]) <= kLatticeLength * b.length[e0 + q] &&
+                  b.stiffness[el + q] == b.stiffness[e0 + q];
+    }
+    out[m] = regular ? 1 : 0;
+  }
+  return out;
+}
 
 bool bondRowsVectorised() {
 #ifdef CLEAVE_HAVE_AVX512

@@ -126,6 +126,11 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.block_ = std::max<std::size_t>((reach + k - 1) / k, 64);
     s.phases_ = k + 1;
   }
+  if (s.vectorised() && options.lattice_groups) {
+    s.lattice_ = detail::latticeGroups(s.bonds_);
+    if (std::find(s.lattice_.begin(), s.lattice_.end(), 1) == s.lattice_.end()) s.lattice_.clear();
+    s.column_stride_ = (n + 7) / 8 * 8;
+  }
   s.s0_floor_ = pmb.critical_stretch;
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
   s.block_released_.assign(blocks, 0);
@@ -135,6 +140,14 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
 }
 
 bool PdSolver::vectorised() const { return options_.vectorise && detail::bondRowsVectorised(); }
+
+double PdSolver::latticeBondFraction() const {
+  if (lattice_.empty() || bonds_.bonds() == 0) return 0;
+  std::size_t in = 0;
+  for (std::size_t m = 0; m < lattice_.size(); ++m)
+    if (lattice_[m]) in += bonds_.offset[8 * m + 8] - bonds_.offset[8 * m];
+  return double(in) / double(bonds_.bonds());
+}
 
 double PdSolver::timeStep() const {
   double vmax = 0;
@@ -158,10 +171,19 @@ void PdSolver::bondForces(bool break_bonds) {
   double* point = aligned(point_buf_, 4 * n);
   double* acc = aligned(acc_buf_, 4 * n);
   constexpr double kNoStretch = std::numeric_limits<double>::infinity();
+  const bool columns = !lattice_.empty();
+  double* column = columns ? aligned(column_buf_, 4 * column_stride_) : nullptr;
+  double* reaction = columns ? aligned(reaction_buf_, 4 * column_stride_) : nullptr;
+  const std::size_t cs = column_stride_;
   forPoints(n, [&](std::size_t i) {
     point[4 * i] = x_[i].x(), point[4 * i + 1] = x_[i].y(), point[4 * i + 2] = x_[i].z();
     point[4 * i + 3] = points_.volume[i];
     acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
+    if (columns) {
+      column[i] = x_[i].x(), column[cs + i] = x_[i].y(), column[2 * cs + i] = x_[i].z();
+      column[3 * cs + i] = points_.volume[i];
+      reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
+    }
   });
   const detail::BondKernel k{bonds_.offset.data(),
                              bonds_.neighbour.data(),
@@ -180,7 +202,11 @@ void PdSolver::bondForces(bool break_bonds) {
                              s0_floor_,
                              break_bonds,
                              options_.contact && points_.spacing > 0,
-                             options_.contact_bonded_pairs};
+                             options_.contact_bonded_pairs,
+                             columns ? lattice_.data() : nullptr,
+                             column,
+                             reaction,
+                             cs};
   const std::size_t phases = phases_;
   const auto start = std::chrono::steady_clock::now();
   for (std::size_t phase = 0; phase < phases; ++phase)
@@ -192,6 +218,12 @@ void PdSolver::bondForces(bool break_bonds) {
                                                                 block_broken_[b], options_.vectorise);
                         }
                       });
+  // The lattice groups' reactions join the rows'.
+  if (columns)
+    forPoints(n, [&](std::size_t i) {
+      acc[4 * i] += reaction[i], acc[4 * i + 1] += reaction[cs + i], acc[4 * i + 2] += reaction[2 * cs + i];
+      acc[4 * i + 3] = std::min(acc[4 * i + 3], reaction[3 * cs + i]);
+    });
   bond_loop_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   bond_loop_updates_ += bonds_.bonds();
   for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];

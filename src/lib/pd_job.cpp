@@ -283,6 +283,7 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
                  {"bond_loop_seconds", solver->bondLoopSeconds()},
                  {"bond_loop_updates_per_second",
                   solver->bondLoopSeconds() > 0 ? double(solver->bondLoopUpdates()) / solver->bondLoopSeconds() : 0.0},
+                 {"lattice_bond_fraction", solver->latticeBondFraction()},
                  {"mean_damage", damage},
                  {"energy",
                   {{"kinetic", e.kinetic},

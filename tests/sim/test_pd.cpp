@@ -246,6 +246,51 @@ TEST(PdSolver, VectorAndScalarBondLoopsAgree) {
   EXPECT_EQ(broken, tear(false));
 }
 
+TEST(PdSolver, LatticeGroupsAgreeWithTheScalarLoop) {
+  // A 20³ block with δ a little over 3 h, as LAMMPS's example has it (at exactly 3 h, rounding decides
+  // which pairs 3 h apart are bonded, and rows differ): many groups of 8 points along z are regular,
+  // and the vector loop runs them as lattice groups. The same elastic run and the same tear as above,
+  // against the scalar loop.
+  const double h = 5e-4;
+  MaterialPoints pts = block(20, h);
+  BondOptions o;
+  o.horizon = 3.0002 * h;
+  auto make = [&](bool vectorise) {
+    SolverOptions so;
+    so.vectorise = vectorise;
+    auto s = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so).value();
+    std::mt19937 rng(3);
+    std::normal_distribution<double> g(0, 0.05);
+    for (auto& v : s.velocities()) v = Vec3(g(rng), g(rng), g(rng));
+    return s;
+  };
+  PdSolver a = make(true), b = make(false);
+  EXPECT_EQ(b.latticeBondFraction(), 0.0);
+  if (!a.vectorised()) GTEST_SKIP() << "no AVX-512 on this CPU: the lattice groups do not run";
+  std::cout << "bonds in lattice groups: " << a.latticeBondFraction() << "\n";
+  EXPECT_GT(a.latticeBondFraction(), 0.3);
+  ASSERT_TRUE(a.step(30).isOk() && b.step(30).isOk());
+  double worst = 0, scale = 0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    worst = std::max(worst, (a.positions()[i] - b.positions()[i]).norm());
+    scale = std::max(scale, (a.positions()[i] - pts.position[i]).norm());
+  }
+  EXPECT_GT(scale, 0);
+  EXPECT_LT(worst, 1e-9 * scale);
+  EXPECT_NEAR(a.energy().elastic / b.energy().elastic, 1.0, 1e-9);
+  auto tear = [&](bool vectorise) {
+    PdSolver s = make(vectorise);
+    const double dt = s.stableTimeStep();
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      if (pts.position[i].x() > 10 * h) s.velocities()[i] = Vec3(40 * 5e-4 * h / dt, 0, 0);
+    EXPECT_TRUE(s.step(1).isOk());
+    return s.brokenBonds();
+  };
+  const std::size_t broken = tear(true);
+  EXPECT_GT(broken, 0u);
+  EXPECT_EQ(broken, tear(false));
+}
+
 TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {
   // An unbreakable 6x6x6 block falls 1 m/s onto the ground and bounces, under gravity, for 10,000 steps.
   const double h = 5e-4;

@@ -85,6 +85,9 @@ struct SolverOptions {
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar
   /// loop. Either is deterministic; they agree to rounding.
   bool vectorise = true;
+  /// With vectorise: run regular groups of 8 rows as lattice groups (see latticeBondFraction()); false
+  /// runs every row through the row loop (to measure one against the other). They agree to rounding.
+  bool lattice_groups = true;
   std::vector<Indenter> indenters;
   std::optional<Ground> ground;
   std::vector<DynamicSphere> spheres;
@@ -120,6 +123,10 @@ public:
 
   /// Whether the bond loop runs its AVX-512 path (options and CPU).
   bool vectorised() const;
+  /// The fraction of bonds (0 to 1) that the vectorised loop runs as lattice groups: eight
+  /// consecutive points whose bonds are the same shifted by one (the interior of a simple-cubic
+  /// lattice along its fastest axis), loaded and updated as whole vectors. 0 when not vectorised.
+  double latticeBondFraction() const;
   /// Advances n steps. `progress(step, total)` may return false to stop early (then step() returns
   /// Ok with fewer steps taken).
   Status step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress = {});
@@ -194,6 +201,11 @@ private:
   double s0_floor_ = 0; // the smallest s0_ (no bond below scale · s0_floor_ can break)
   // Per point, 4 doubles in 64-byte aligned storage for the bond loop: (x, y, z, V) and (f, s_min).
   std::vector<double> point_buf_, acc_buf_;
+  // The vector loop's regular groups of 8 rows (detail::latticeGroups), and for them the positions and
+  // volumes again as four columns of column_stride_ doubles, and four columns of their reactions.
+  std::vector<std::uint8_t> lattice_;
+  std::vector<double> column_buf_, reaction_buf_;
+  std::size_t column_stride_ = 0;
   std::vector<double> block_released_;
   std::vector<std::size_t> block_broken_;
   // Pairs that are not bonded but near (within 1.35 h plus a skin), both directions, found at the
