@@ -342,35 +342,36 @@ void PdSolver::buildContactList() {
   ++contact_lists_;
 }
 
-// How far a set of displacements d_i strays from a common shift: max_i |d_i − c| with c the centre
-// of their box (order-independent, so the same with any thread count).
-double PdSolver::deformation(const std::vector<Vec3>& from) const {
-  using Box = std::pair<Vec3, Vec3>;
+// How far a set of displacements d_i strays from the common shift c: max_i |d_i − c|, with the centre
+// of their box (from which the next call's c is predicted: any c gives a valid bound, the centre the
+// tightest). One pass; min, max and their combination do not depend on the
+// order, so the result is the same with any thread count.
+std::pair<double, Vec3> PdSolver::deformation(const std::vector<Vec3>& from, const Vec3& c) const {
+  struct Reach {
+    Vec3 lo = Vec3::Constant(HUGE_VAL), hi = Vec3::Constant(-HUGE_VAL);
+    double worst = 0;
+  };
   const std::size_t n = x_.size();
-  const Box box = tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, n, 4096), Box(Vec3::Constant(HUGE_VAL), Vec3::Constant(-HUGE_VAL)),
-      [&](const tbb::blocked_range<std::size_t>& r, Box b) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+  const Reach r = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, 4096), Reach(),
+      [&](const tbb::blocked_range<std::size_t>& range, Reach acc) {
+        for (std::size_t i = range.begin(); i != range.end(); ++i) {
           const Vec3 d = x_[i] - from[i];
-          b.first = b.first.cwiseMin(d), b.second = b.second.cwiseMax(d);
+          acc.lo = acc.lo.cwiseMin(d), acc.hi = acc.hi.cwiseMax(d);
+          acc.worst = std::max(acc.worst, (d - c).squaredNorm());
         }
-        return b;
+        return acc;
       },
-      [](const Box& a, const Box& b) { return Box(a.first.cwiseMin(b.first), a.second.cwiseMax(b.second)); });
-  const Vec3 c = 0.5 * (box.first + box.second);
-  const double worst = tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, n, 4096), 0.0,
-      [&](const tbb::blocked_range<std::size_t>& r, double w) {
-        for (std::size_t i = r.begin(); i != r.end(); ++i) w = std::max(w, (x_[i] - from[i] - c).squaredNorm());
-        return w;
-      },
-      [](double a, double b) { return std::max(a, b); });
-  return std::sqrt(worst);
+      [](const Reach& x, const Reach& y) {
+        return Reach{x.lo.cwiseMin(y.lo), x.hi.cwiseMax(y.hi), std::max(x.worst, y.worst)};
+      });
+  return {std::sqrt(r.worst), n ? Vec3(0.5 * (r.lo + r.hi)) : Vec3::Zero()};
 }
 
 // Pairs outside the bond network need a list only once some could be within reach. Those are at
 // least complete_within apart at reference, and |x_i − x_j| >= |X_i − X_j| − 2 max_k |Δ_k − c| for
-// the displacements Δ from the reference and any common c: while twice the deformation stays under
+// the displacements Δ from the reference and any common c (predicted from the last steps' centres):
+// while twice the deformation stays under
 // complete_within − reach, none is near and no list is kept (a body at rest, falling or flying
 // needs none). Otherwise the list holds every unbonded pair within reach + skin when it was made;
 // by the same bound, with Δ measured from those positions, it stays valid while twice that
@@ -379,12 +380,25 @@ void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
   const double reach = options_.contact_reach * points_.spacing, skin = options_.contact_skin * points_.spacing;
   const double room = bonds_.complete_within - reach;
-  if (room > 0 && 2 * deformation(points_.position) < room) {
-    if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
-    x_listed_.clear();
-    return;
+  // Each shift is predicted from the last two steps' centres (exact for a steady drift).
+  auto predict = [](const std::array<Vec3, 2>& c) { return Vec3(2 * c[1] - c[0]); };
+  auto remember = [](std::array<Vec3, 2>& c, const Vec3& centre) { c = {c[1], centre}; };
+  if (room > 0) {
+    const auto [reached, centre] = deformation(points_.position, predict(shift_reference_));
+    remember(shift_reference_, centre);
+    if (2 * reached < room) {
+      if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
+      x_listed_.clear();
+      return;
+    }
   }
-  if (x_listed_.size() != n || 2 * deformation(x_listed_) > skin) buildContactList();
+  if (x_listed_.size() == n) {
+    const auto [reached, centre] = deformation(x_listed_, predict(shift_listed_));
+    remember(shift_listed_, centre);
+    if (2 * reached <= skin) return;
+  }
+  buildContactList();
+  shift_listed_ = {Vec3::Zero(), Vec3::Zero()};
 }
 
 Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {

@@ -6,6 +6,7 @@
 #include <cleave/sim/bonds.hpp>
 #include <cleave/sim/material.hpp>
 
+#include <array>
 #include <functional>
 #include <optional>
 #include <string>
@@ -170,7 +171,7 @@ private:
   void refreshContactList();
   void buildContactList();
   double stepFor(double vmax) const;
-  double deformation(const std::vector<Vec3>& from) const;
+  std::pair<double, Vec3> deformation(const std::vector<Vec3>& from, const Vec3& c) const;
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;
@@ -212,6 +213,9 @@ private:
   // positions x_listed_ and found again once a point has moved half the skin.
   std::vector<std::uint32_t> near_offset_, near_;
   std::vector<Vec3> x_listed_;
+  // The centres of the boxes of the displacements from the reference and from x_listed_ at the last
+  // two steps (older first), from which the shift each is measured about is predicted.
+  std::array<Vec3, 2> shift_reference_{Vec3::Zero(), Vec3::Zero()}, shift_listed_{Vec3::Zero(), Vec3::Zero()};
   std::size_t contact_lists_ = 0;
   double bond_loop_seconds_ = 0;
   std::size_t bond_loop_updates_ = 0;
