@@ -109,6 +109,21 @@ CLEAVE_AVX512 inline void react(char* base, std::uint64_t lo, std::uint64_t hi, 
   _mm256_store_pd(b, _mm512_extractf64x4_pd(v, 1));
 }
 
+// The contact repulsion of bonded pairs (LAMMPS's pair peri/pmb): lanes nearer than
+// min(shrink · r0, reach) are pushed apart, those of broken bonds always and those of intact ones
+// when bonded_contact. Returns g (force over distance, N/m) with the push taken off.
+CLEAVE_AVX512 inline __m512d withContact(const BondKernel& k, __m512d g, __mmask8 valid, __mmask8 intact,
+                                         __mmask8 broke, __m512d r0, __m512d r, __m512d inv_r, __m512d pair) {
+  if (!k.contact) return g;
+  const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
+  const __m512d dij = _mm512_min_pd(_mm512_mul_pd(_mm512_set1_pd(k.shrink), r0), _mm512_set1_pd(k.reach));
+  const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
+  if (!touching) return g;
+  const __m512d push =
+      _mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(k.contact_k), pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
+  return _mm512_mask_sub_pd(g, touching, g, push);
+}
+
 // One regular group of rows i0..i0+7 (latticeGroups): lane l is row i0 + l, and its k-th bond goes to
 // j0 + l with j0 the first row's k-th neighbour, so each step over k loads the eight neighbours'
 // coordinates as whole vectors from the columns and adds their reactions into the reaction columns
@@ -121,7 +136,6 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t i0, double& rel
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable), low16 = _mm256_set1_epi32(0xFFFF);
-  const __m512d contact_k = _mm512_set1_pd(k.contact_k), reach = _mm512_set1_pd(k.reach);
   const __m512d xi = _mm512_loadu_pd(cx + i0), yi = _mm512_loadu_pd(cy + i0), zi = _mm512_loadu_pd(cz + i0);
   const __m512d Vi = _mm512_loadu_pd(cv + i0), s0i = _mm512_loadu_pd(k.s0 + i0);
   const __m512d s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
@@ -179,15 +193,7 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t i0, double& rel
           }
       }
     }
-    if (k.contact) {
-      const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
-      const __m512d dij = _mm512_min_pd(_mm512_mul_pd(_mm512_set1_pd(k.shrink), r0), reach);
-      const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
-      if (touching) {
-        const __m512d push = _mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
-        g = _mm512_mask_sub_pd(g, touching, g, push);
-      }
-    }
+    g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
     const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
     fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
     _mm512_storeu_pd(rx + j, _mm512_sub_pd(_mm512_loadu_pd(rx + j), gx));
@@ -212,9 +218,8 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
-  const __m512d c_unit = _mm512_set1_pd(k.c * BondNetwork::kStiffnessUnit), contact_k = _mm512_set1_pd(k.contact_k),
-                reach = _mm512_set1_pd(k.reach);
-  const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope), shrink = _mm512_set1_pd(k.shrink);
+  const __m512d c_unit = _mm512_set1_pd(k.c * BondNetwork::kStiffnessUnit);
+  const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope);
   const __m512d s0_all = _mm512_set1_pd(k.s0_floor);
   // Transposes: [p0|p4], [p1|p5], [p2|p6], [p3|p7] → x, y, z, V; and back.
   const __m512i pick_even = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
@@ -291,16 +296,7 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
             }
         }
       }
-      if (k.contact) {
-        const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
-        const __m512d dij = _mm512_min_pd(_mm512_mul_pd(shrink, r0), reach);
-        const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
-        if (touching) {
-          const __m512d push =
-              _mm512_mul_pd(_mm512_mul_pd(contact_k, pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
-          g = _mm512_mask_sub_pd(g, touching, g, push);
-        }
-      }
+      g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
       const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
       fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
       // The reactions, as rows (gx, gy, gz, s) of lanes 0|2, 4|6, 1|3 and 5|7.

@@ -206,70 +206,26 @@ TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
   for (bool vectorise : {true, false}) EXPECT_EQ(run(1, vectorise), run(2, vectorise)) << vectorise;
 }
 
-TEST(PdSolver, VectorAndScalarBondLoopsAgree) {
-  // The same elastic run (every bond intact) and the same first step of a tear, through both loops.
-  const double h = 5e-4;
-  MaterialPoints pts = block(9, h);
+// The same elastic run (every bond intact, random velocities) through the vector and the scalar loop
+// agrees to 1e-9, and so does the first step of a tear: the points with position[axis] above `cut`
+// leave at 40 s0·h per step along that axis, and exactly the same bonds break in both. Returns the
+// vector solver, for more checks.
+PdSolver expectLoopsAgree(const MaterialPoints& pts, double horizon, int steps, unsigned seed, int axis, double cut) {
+  const double h = pts.spacing;
   BondOptions o;
-  o.horizon = 3 * h;
+  o.horizon = horizon;
   auto make = [&](bool vectorise) {
     SolverOptions so;
     so.vectorise = vectorise;
     auto s = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so).value();
-    std::mt19937 rng(7);
-    std::normal_distribution<double> g(0, 0.05);
-    for (auto& v : s.velocities()) v = Vec3(g(rng), g(rng), g(rng));
-    return s;
-  };
-  PdSolver a = make(true), b = make(false);
-  std::cout << "bond loop vectorised on this CPU: " << (a.vectorised() ? "yes" : "no") << "\n";
-  ASSERT_TRUE(a.step(50).isOk() && b.step(50).isOk());
-  double worst = 0, scale = 0;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    worst = std::max(worst, (a.positions()[i] - b.positions()[i]).norm());
-    scale = std::max(scale, (a.positions()[i] - pts.position[i]).norm());
-  }
-  EXPECT_GT(scale, 0);
-  EXPECT_LT(worst, 1e-9 * scale);
-  EXPECT_NEAR(a.energy().elastic / b.energy().elastic, 1.0, 1e-9);
-  // Pull the top layer off at 3 s0 per step: exactly its bonds to the rest break, in both.
-  auto tear = [&](bool vectorise) {
-    PdSolver s = make(vectorise);
-    const double dt = s.stableTimeStep();
-    for (std::size_t i = 0; i < pts.size(); ++i)
-      if (pts.position[i].z() > 8 * h) s.velocities()[i] = Vec3(0, 0, 40 * 5e-4 * h / dt);
-    EXPECT_TRUE(s.step(1).isOk());
-    return s.brokenBonds();
-  };
-  const std::size_t broken = tear(true);
-  EXPECT_GT(broken, 0u);
-  EXPECT_EQ(broken, tear(false));
-}
-
-TEST(PdSolver, LatticeGroupsAgreeWithTheScalarLoop) {
-  // A 20³ block with δ a little over 3 h, as LAMMPS's example has it (at exactly 3 h, rounding decides
-  // which pairs 3 h apart are bonded, and rows differ): many groups of 8 points along z are regular,
-  // and the vector loop runs them as lattice groups. The same elastic run and the same tear as above,
-  // against the scalar loop.
-  const double h = 5e-4;
-  MaterialPoints pts = block(20, h);
-  BondOptions o;
-  o.horizon = 3.0002 * h;
-  auto make = [&](bool vectorise) {
-    SolverOptions so;
-    so.vectorise = vectorise;
-    auto s = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so).value();
-    std::mt19937 rng(3);
+    std::mt19937 rng(seed);
     std::normal_distribution<double> g(0, 0.05);
     for (auto& v : s.velocities()) v = Vec3(g(rng), g(rng), g(rng));
     return s;
   };
   PdSolver a = make(true), b = make(false);
   EXPECT_EQ(b.latticeBondFraction(), 0.0);
-  if (!a.vectorised()) GTEST_SKIP() << "no AVX-512 on this CPU: the lattice groups do not run";
-  std::cout << "bonds in lattice groups: " << a.latticeBondFraction() << "\n";
-  EXPECT_GT(a.latticeBondFraction(), 0.3);
-  ASSERT_TRUE(a.step(30).isOk() && b.step(30).isOk());
+  EXPECT_TRUE(a.step(steps).isOk() && b.step(steps).isOk());
   double worst = 0, scale = 0;
   for (std::size_t i = 0; i < pts.size(); ++i) {
     worst = std::max(worst, (a.positions()[i] - b.positions()[i]).norm());
@@ -282,13 +238,31 @@ TEST(PdSolver, LatticeGroupsAgreeWithTheScalarLoop) {
     PdSolver s = make(vectorise);
     const double dt = s.stableTimeStep();
     for (std::size_t i = 0; i < pts.size(); ++i)
-      if (pts.position[i].x() > 10 * h) s.velocities()[i] = Vec3(40 * 5e-4 * h / dt, 0, 0);
+      if (pts.position[i][axis] > cut) s.velocities()[i] = Vec3::Unit(axis) * (40 * 5e-4 * h / dt);
     EXPECT_TRUE(s.step(1).isOk());
     return s.brokenBonds();
   };
   const std::size_t broken = tear(true);
   EXPECT_GT(broken, 0u);
   EXPECT_EQ(broken, tear(false));
+  return a;
+}
+
+TEST(PdSolver, VectorAndScalarBondLoopsAgree) {
+  const double h = 5e-4;
+  const PdSolver a = expectLoopsAgree(block(9, h), 3 * h, 50, 7, 2, 8 * h);
+  std::cout << "bond loop vectorised on this CPU: " << (a.vectorised() ? "yes" : "no") << "\n";
+}
+
+TEST(PdSolver, LatticeGroupsAgreeWithTheScalarLoop) {
+  // A 20³ block with δ a little over 3 h, as LAMMPS's example has it (at exactly 3 h, rounding decides
+  // which pairs 3 h apart are bonded, and rows differ): many groups of 8 points along z are regular,
+  // and the vector loop runs them as lattice groups.
+  const double h = 5e-4;
+  const PdSolver a = expectLoopsAgree(block(20, h), 3.0002 * h, 30, 3, 0, 10 * h);
+  if (!a.vectorised()) GTEST_SKIP() << "no AVX-512 on this CPU: the lattice groups do not run";
+  std::cout << "bonds in lattice groups: " << a.latticeBondFraction() << "\n";
+  EXPECT_GT(a.latticeBondFraction(), 0.3);
 }
 
 TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {
