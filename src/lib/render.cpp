@@ -34,18 +34,58 @@ namespace {
 // relocation cost every cleave run about 0.15 s before main, rendering or not. The names below are
 // function pointers in this namespace; unqualified calls in cleave resolve to them, not to the
 // prototypes gl.h declares at global scope (which nothing here takes the address of, so nothing links).
-#define CLEAVE_GL_FUNCTIONS(X)                                                                                         \
-  X(glActiveTexture)                                                                                                   \
-  X(glAttachShader) X(glBindBuffer) X(glBindFramebuffer) X(glBindTexture) X(glBindVertexArray) X(glBufferData)         \
-      X(glBufferSubData) X(glCheckFramebufferStatus) X(glClear) X(glClearColor) X(glCompileShader) X(glCreateProgram)  \
-          X(glCreateShader) X(glDeleteBuffers) X(glDeleteFramebuffers) X(glDeleteProgram) X(glDeleteShader)            \
-              X(glDeleteTextures) X(glDeleteVertexArrays) X(glDrawArrays) X(glDrawBuffer) X(glEnable)                  \
-                  X(glEnableVertexAttribArray) X(glFinish) X(glFramebufferTexture2D) X(glGenBuffers)                   \
-                      X(glGenFramebuffers) X(glGenTextures) X(glGenVertexArrays) X(glGenerateMipmap) X(glGetError)     \
-                          X(glGetProgramiv) X(glGetShaderInfoLog) X(glGetShaderiv) X(glGetUniformLocation)             \
-                              X(glLinkProgram) X(glPixelStorei) X(glReadBuffer) X(glShaderSource) X(glTexImage2D)      \
-                                  X(glTexParameteri) X(glUniform1f) X(glUniform1i) X(glUniform3f)                      \
-                                      X(glUniformMatrix4fv) X(glUseProgram) X(glVertexAttribPointer) X(glViewport)
+// clang-format off
+#define CLEAVE_GL_FUNCTIONS(X) \
+  X(glActiveTexture) \
+  X(glAttachShader) \
+  X(glBindBuffer) \
+  X(glBindFramebuffer) \
+  X(glBindTexture) \
+  X(glBindVertexArray) \
+  X(glBufferData) \
+  X(glBufferSubData) \
+  X(glCheckFramebufferStatus) \
+  X(glClear) \
+  X(glClearColor) \
+  X(glCompileShader) \
+  X(glCreateProgram) \
+  X(glCreateShader) \
+  X(glDeleteBuffers) \
+  X(glDeleteFramebuffers) \
+  X(glDeleteProgram) \
+  X(glDeleteShader) \
+  X(glDeleteTextures) \
+  X(glDeleteVertexArrays) \
+  X(glDrawArrays) \
+  X(glDrawBuffer) \
+  X(glEnable) \
+  X(glEnableVertexAttribArray) \
+  X(glFinish) \
+  X(glFramebufferTexture2D) \
+  X(glGenBuffers) \
+  X(glGenFramebuffers) \
+  X(glGenTextures) \
+  X(glGenVertexArrays) \
+  X(glGenerateMipmap) \
+  X(glGetError) \
+  X(glGetProgramiv) \
+  X(glGetShaderInfoLog) \
+  X(glGetShaderiv) \
+  X(glGetUniformLocation) \
+  X(glLinkProgram) \
+  X(glPixelStorei) \
+  X(glReadBuffer) \
+  X(glShaderSource) \
+  X(glTexImage2D) \
+  X(glTexParameteri) \
+  X(glUniform1f) \
+  X(glUniform1i) \
+  X(glUniform3f) \
+  X(glUniformMatrix4fv) \
+  X(glUseProgram) \
+  X(glVertexAttribPointer) \
+  X(glViewport)
+// clang-format on
 #define CLEAVE_OSMESA_FUNCTIONS(X) X(OSMesaCreateContextAttribs) X(OSMesaMakeCurrent) X(OSMesaDestroyContext)
 #define CLEAVE_DECLARE_POINTER(name) decltype(&::name) name = nullptr;
 CLEAVE_GL_FUNCTIONS(CLEAVE_DECLARE_POINTER)
