@@ -37,8 +37,10 @@ constexpr double kFarVoxelFactor = 1.05;
 // by at most about (leaf diagonal)/(2π·reach) ≈ 0.14 across a leaf, well inside the sign margin.
 constexpr double kBoundaryReachVoxels = 16;
 
-// Measured memory of OpenVDB's band build per band voxel (distance and closest-triangle grids, leaf
-// slack): 43 bytes on bunny00 at 256 and 512 voxels per diagonal; rounded up.
+// Memory of the band build per band voxel, as measured on OpenVDB's (distance and closest-triangle
+// grids, leaf slack: 43 bytes on bunny00 at 256 and 512 voxels per diagonal), rounded up. unsignedBand
+// keeps no closest-triangle grid but 16 bytes per (leaf, triangle) pair: less at the fine resolutions
+// where the budget matters; at coarse ones (bunny00 at 128: 2.4 MB) the pairs can outweigh the band.
 constexpr double kBytesPerBandVoxel = 48;
 
 openvdb::Coord leafOrigin(const openvdb::Coord& c) {
