@@ -4,6 +4,7 @@
 #include <cleave/sim/fragmentation.hpp>
 
 #include <nlohmann/json.hpp>
+#include <tbb/parallel_for.h>
 
 #include <chrono>
 #include <cstdio>
@@ -196,16 +197,29 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     std::filesystem::create_directories(rq.out_dir, ec);
     if (ec) return Status(ErrorCode::IoError, rq.out_dir.string() + ": cannot create the folder: " + ec.message());
   }
-  for (std::size_t i = 0; i < shattered->fragments.size(); ++i) {
+  // The files are written in parallel (each through its own temporary file); the first failure in
+  // fragment order is the one reported, whatever the thread count.
+  const std::size_t count = shattered->fragments.size();
+  auto fileName = [&](std::size_t i) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, mesh::extensionOf(rq.format));
+    return std::string(buf);
+  };
+  if (!rq.out_dir.empty()) {
+    std::vector<Status> saved(count);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i != r.end(); ++i)
+        saved[i] = mesh::saveMesh(shattered->fragments[i].fragment.mesh, rq.out_dir / fileName(i), rq.format);
+    });
+    for (const Status& s : saved)
+      if (!s) return s;
+  }
+  for (std::size_t i = 0; i < count; ++i) {
     const volume::ShatterFragment& f = shattered->fragments[i];
     std::string name;
     if (!rq.out_dir.empty()) {
-      char buf[64];
-      std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, mesh::extensionOf(rq.format));
-      const auto path = rq.out_dir / buf;
-      if (auto s = mesh::saveMesh(f.fragment.mesh, path, rq.format); !s) return s;
-      out.files.push_back(path);
-      name = buf;
+      name = fileName(i);
+      out.files.push_back(rq.out_dir / name);
     }
     std::size_t caps = 0;
     for (auto c : f.fragment.cap) caps += c;
