@@ -109,6 +109,21 @@ CLEAVE_AVX512 inline void react(char* base, std::uint64_t lo, std::uint64_t hi, 
   _mm256_store_pd(b, _mm512_extractf64x4_pd(v, 1));
 }
 
+// Marks the bonds of the `broke` lanes broken (lane l's bond is first + l · stride) and adds the
+// energy they held, 0.5 kb s² r0 V_i V_j each, in lane order.
+CLEAVE_AVX512 inline void breakLanes(const BondKernel& k, __mmask8 broke, std::size_t first, std::size_t stride,
+                                     __m512d st, __m512d kb, __m512d r0, __m512d pair, double& released,
+                                     std::size_t& count) {
+  alignas(64) double st_l[8], kb_l[8], r0_l[8], pair_l[8];
+  _mm512_store_pd(st_l, st), _mm512_store_pd(kb_l, kb), _mm512_store_pd(r0_l, r0), _mm512_store_pd(pair_l, pair);
+  for (unsigned l = 0; l < 8; ++l)
+    if (broke & (1u << l)) {
+      k.strength[first + l * stride] = BondNetwork::kBroken;
+      released += 0.5 * kb_l[l] * st_l[l] * st_l[l] * r0_l[l] * pair_l[l];
+      ++count;
+    }
+}
+
 // The contact repulsion of bonded pairs (LAMMPS's pair peri/pmb): lanes nearer than
 // min(shrink · r0, reach) are pushed apart, those of broken bonds always and those of intact ones
 // when bonded_contact. Returns g (force over distance, N/m) with the push taken off.
@@ -181,17 +196,7 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t i0, double& rel
     if (may_break) {
       const __m512d s0j = _mm512_loadu_pd(k.s0 + j);
       broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
-      if (broke) {
-        alignas(64) double st_l[8], pair_l[8];
-        _mm512_store_pd(st_l, st), _mm512_store_pd(pair_l, pair);
-        const double kb_s = _mm512_cvtsd_f64(kb);
-        for (unsigned l = 0; l < 8; ++l)
-          if (broke & (1u << l)) {
-            k.strength[e + l * L] = BondNetwork::kBroken;
-            released += 0.5 * kb_s * st_l[l] * st_l[l] * r0s * pair_l[l];
-            ++count;
-          }
-      }
+      if (broke) breakLanes(k, broke, e, L, st, kb, r0, pair, released, count);
     }
     g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
     const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
@@ -284,17 +289,7 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
       if (may_break) {
         const __m512d s0j = _mm512_mask_i32gather_pd(one, may_break, j, k.s0, 8);
         broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
-        if (broke) {
-          alignas(64) double st_l[8], kb_l[8], r0_l[8], pair_l[8];
-          _mm512_store_pd(st_l, st), _mm512_store_pd(kb_l, kb), _mm512_store_pd(r0_l, r0);
-          _mm512_store_pd(pair_l, pair);
-          for (unsigned l = 0; l < 8; ++l)
-            if (broke & (1u << l)) {
-              k.strength[e + l] = BondNetwork::kBroken;
-              released += 0.5 * kb_l[l] * st_l[l] * st_l[l] * r0_l[l] * pair_l[l];
-              ++count;
-            }
-        }
+        if (broke) breakLanes(k, broke, e, 1, st, kb, r0, pair, released, count);
       }
       g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
       const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);

@@ -218,12 +218,6 @@ void PdSolver::bondForces(bool break_bonds) {
                                                                 block_broken_[b], options_.vectorise);
                         }
                       });
-  // The lattice groups' reactions join the rows'.
-  if (columns)
-    forPoints(n, [&](std::size_t i) {
-      acc[4 * i] += reaction[i], acc[4 * i + 1] += reaction[cs + i], acc[4 * i + 2] += reaction[2 * cs + i];
-      acc[4 * i + 3] = std::min(acc[4 * i + 3], reaction[3 * cs + i]);
-    });
   bond_loop_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   bond_loop_updates_ += bonds_.bonds();
   for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
@@ -240,9 +234,17 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
   const double t = time_;
   const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
   const double* acc = aligned(acc_buf_, 4 * n);
+  // The lattice groups' reactions (bondForces' columns) join the rows' here.
+  const double* reaction = lattice_.empty() ? nullptr : aligned(reaction_buf_, 4 * column_stride_);
+  const std::size_t cs = column_stride_;
   forPoints(n, [&](std::size_t i) {
     a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]);
-    const double smin = std::isfinite(acc[4 * i + 3]) ? acc[4 * i + 3] : 0.0;
+    double stretch = acc[4 * i + 3];
+    if (reaction) {
+      a_[i] += Vec3(reaction[i], reaction[cs + i], reaction[2 * cs + i]);
+      stretch = std::min(stretch, reaction[3 * cs + i]);
+    }
+    const double smin = std::isfinite(stretch) ? stretch : 0.0;
     s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
     if (contact)
       for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) {
