@@ -40,8 +40,9 @@ Status writeFileAtomically(const std::filesystem::path& path, const std::functio
   }
   fs::rename(tmp, path, ec);
   if (ec) {
+    const std::string why = ec.message(); // before the clean-up reuses ec
     fs::remove(tmp, ec);
-    return {ErrorCode::IoError, path.string() + ": cannot rename temporary file: " + ec.message()};
+    return {ErrorCode::IoError, path.string() + ": cannot rename temporary file: " + why};
   }
   return Status::ok();
 }

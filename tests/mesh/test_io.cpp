@@ -194,6 +194,15 @@ TEST(AtomicWrite, RefusesBadTargets) {
   bad.vertices[0].x() = std::nan("");
   EXPECT_EQ(saveMesh(bad, dir / "nan.obj").code(), ErrorCode::InvalidArgument);
   EXPECT_FALSE(std::filesystem::exists(dir / "nan.obj"));
+  // A target that is a non-empty folder: the rename fails, the message gives the system's reason (not
+  // that of the clean-up after it), and no temporary file stays.
+  std::filesystem::create_directories(dir / "taken.obj" / "inside");
+  const Status taken = saveMesh(box, dir / "taken.obj");
+  EXPECT_EQ(taken.code(), ErrorCode::IoError);
+  EXPECT_NE(taken.message().find("cannot rename"), std::string::npos) << taken.message();
+  EXPECT_EQ(taken.message().find("Success"), std::string::npos) << taken.message();
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".tmp-"), std::string::npos) << e.path();
 }
 
 TEST(Regressions, DataFolderFiles) {
