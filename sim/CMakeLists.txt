@@ -1,6 +1,6 @@
 # cleave::sim: materials, fragment-count law, bond network, PD integrator and contacts, rigid motion (fits and a
 # Bullet-backed rigid world) and the phases of a fracture event.
-add_library(cleave_sim STATIC src/material.cpp src/fragmentation.cpp src/bonds.cpp src/bond_kernel.cpp src/rigid.cpp
+add_library(cleave_sim STATIC src/material.cpp src/fragmentation.cpp src/bonds.cpp src/bond_kernel.cpp src/point_grid.cpp src/rigid.cpp
                               src/rigid_world.cpp src/pd_solver.cpp src/event.cpp
                               src/calibration.cpp)
 add_library(cleave::sim ALIAS cleave_sim)

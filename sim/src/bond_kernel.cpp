@@ -1,7 +1,11 @@
 #include "bond_kernel.hpp"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
+#include <iterator>
+#include <utility>
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
@@ -109,16 +113,15 @@ CLEAVE_AVX512 inline void react(char* base, std::uint64_t lo, std::uint64_t hi, 
   _mm256_store_pd(b, _mm512_extractf64x4_pd(v, 1));
 }
 
-// Marks the bonds of the `broke` lanes broken (lane l's bond is first + l · stride) and adds the
-// energy they held, 0.5 kb s² r0 V_i V_j each, in lane order.
-CLEAVE_AVX512 inline void breakLanes(const BondKernel& k, __mmask8 broke, std::size_t first, std::size_t stride,
-                                     __m512d st, __m512d kb, __m512d r0, __m512d pair, double& released,
-                                     std::size_t& count) {
+// Marks the network's bonds at[l] of the `broke` lanes broken and adds the energy they held,
+// 0.5 kb s² r0 V_i V_j each, in lane order.
+CLEAVE_AVX512 inline void breakLanes(const BondKernel& k, __mmask8 broke, const std::uint32_t* at, __m512d st,
+                                     __m512d kb, __m512d r0, __m512d pair, double& released, std::size_t& count) {
   alignas(64) double st_l[8], kb_l[8], r0_l[8], pair_l[8];
   _mm512_store_pd(st_l, st), _mm512_store_pd(kb_l, kb), _mm512_store_pd(r0_l, r0), _mm512_store_pd(pair_l, pair);
   for (unsigned l = 0; l < 8; ++l)
     if (broke & (1u << l)) {
-      k.strength[first + l * stride] = BondNetwork::kBroken;
+      k.strength[at[l]] = BondNetwork::kBroken;
       released += 0.5 * kb_l[l] * st_l[l] * st_l[l] * r0_l[l] * pair_l[l];
       ++count;
     }
@@ -139,72 +142,81 @@ CLEAVE_AVX512 inline __m512d withContact(const BondKernel& k, __m512d g, __mmask
   return _mm512_mask_sub_pd(g, touching, g, push);
 }
 
-// One regular group of rows i0..i0+7 (latticeGroups): lane l is row i0 + l, and its k-th bond goes to
-// j0 + l with j0 the first row's k-th neighbour, so each step over k loads the eight neighbours'
-// coordinates as whole vectors from the columns and adds their reactions into the reaction columns
-// (fx, fy, fz, s_min), contiguous, with four read-modify-writes. The reference length and stiffness are
-// one value per k; only the strength codes differ per lane (gathered). The rows' own forces stay in
-// registers until the group ends. Same arithmetic as vectorRows, summed in another order.
-CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t i0, double& released, std::size_t& count) {
+// Group g of k.groups: lane l is row i0 + l, and an entry's bond goes to j0 + l, so each entry loads
+// its eight neighbours' coordinates as whole vectors from the columns and adds their reactions into
+// the reaction columns (fx, fy, fz, s_min), contiguous, with four read-modify-writes (masked to the
+// lanes that hold the bond). The reference length and micromodulus are one value per entry, the
+// strength codes one 16-byte load. The rows' own forces stay in registers until the group ends. Same
+// arithmetic as vectorRows but for 1/r0 (divided once, when the groups form), summed in another order.
+CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& released, std::size_t& count) {
+  LatticeGroups& G = *k.groups;
   const double *cx = k.columns, *cy = cx + k.stride, *cz = cy + k.stride, *cv = cz + k.stride;
   double *rx = k.reactions, *ry = rx + k.stride, *rz = ry + k.stride, *rs = rz + k.stride;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
-  const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable), low16 = _mm256_set1_epi32(0xFFFF);
+  const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
+  const std::size_t i0 = G.row[g];
+  const std::uint32_t* __restrict target = G.target.data();
+  const std::uint8_t* __restrict lane_mask = G.lanes.data();
+  const double* __restrict length = G.length.data();
+  const double* __restrict inverse_length = G.inverse_length.data();
+  const double* __restrict modulus = G.modulus.data();
+  const std::uint16_t* __restrict codes = G.strength.data();
   const __m512d xi = _mm512_loadu_pd(cx + i0), yi = _mm512_loadu_pd(cy + i0), zi = _mm512_loadu_pd(cz + i0);
   const __m512d Vi = _mm512_loadu_pd(cv + i0), s0i = _mm512_loadu_pd(k.s0 + i0);
   const __m512d s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
-  const std::uint32_t e0 = k.offset[i0], L = k.offset[i0 + 1] - e0;
-  // Lane l's bonds start at e0 + l·L.
-  const __m256i lane_start =
-      _mm256_add_epi32(_mm256_set1_epi32(int(e0)),
-                       _mm256_mullo_epi32(_mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0), _mm256_set1_epi32(int(L))));
   __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
-  for (std::uint32_t q = 0; q < L; ++q) {
-    const std::uint32_t e = e0 + q;
-    const std::size_t j = k.neighbour[e];
-    const __m512d dx = _mm512_sub_pd(_mm512_loadu_pd(cx + j), xi);
-    const __m512d dy = _mm512_sub_pd(_mm512_loadu_pd(cy + j), yi);
-    const __m512d dz = _mm512_sub_pd(_mm512_loadu_pd(cz + j), zi);
-    const __m512d pair = _mm512_mul_pd(Vi, _mm512_loadu_pd(cv + j));
+  for (std::uint32_t t = G.first[g], last = G.first[g + 1]; t < last; ++t) {
+    const std::size_t j = target[t];
+    const __mmask8 lanes = lane_mask[t];
+    const __m512d dx = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cx + j), xi);
+    const __m512d dy = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cy + j), yi);
+    const __m512d dz = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cz + j), zi);
+    const __m512d pair = _mm512_mul_pd(Vi, _mm512_maskz_loadu_pd(lanes, cv + j));
     const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
-    const __mmask8 valid = _mm512_cmp_pd_mask(r2, zero, _CMP_GT_OQ);
+    const __mmask8 valid = _mm512_mask_cmp_pd_mask(lanes, r2, zero, _CMP_GT_OQ);
     if (!valid) continue;
-    // The strength codes: 32 bits at each lane's bond, the low 16 its code.
     const __m256i code =
-        _mm256_and_si256(_mm256_i32gather_epi32(reinterpret_cast<const int*>(k.strength),
-                                                _mm256_add_epi32(lane_start, _mm256_set1_epi32(int(q))), 2),
-                         low16);
+        _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(codes + 8 * std::size_t(t))));
     const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
     const __m512d scale =
         _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
-    // One reference length and stiffness per k: the bond constants are scalars.
-    const double r0s = k.length[e];
-    const double lambda = std::min(1.0, 1.0 - (r0s - k.inner) * k.slope);
-    const __m512d r0 = _mm512_set1_pd(r0s), inv_r0 = _mm512_set1_pd(1.0 / r0s);
-    const __m512d kb = _mm512_set1_pd(k.c * lambda * double(k.stiffness[e]) * BondNetwork::kStiffnessUnit);
+    const __m512d r0 = _mm512_set1_pd(length[t]), inv_r0 = _mm512_set1_pd(inverse_length[t]);
+    const __m512d kb = _mm512_set1_pd(modulus[t]);
     const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
     const __m512d inv_r = reciprocalSqrt(r2v);
     const __m512d r = _mm512_mul_pd(r2v, inv_r);
     const __mmask8 intact = _mm256_mask_cmpneq_epi32_mask(valid, code, _mm256_setzero_si256());
     const __m512d st = _mm512_fmsub_pd(r, inv_r0, one); // (r − r0) / r0
-    __m512d g = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
+    __m512d gf = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
     smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
     __mmask8 broke = 0;
     const __mmask8 may_break =
         k.break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ) : 0;
     if (may_break) {
-      const __m512d s0j = _mm512_loadu_pd(k.s0 + j);
+      const __m512d s0j = _mm512_maskz_loadu_pd(may_break, k.s0 + j);
       broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
-      if (broke) breakLanes(k, broke, e, L, st, kb, r0, pair, released, count);
+      if (broke) {
+        // Each broken lane's bond in the network: row i0 + l's entry for j + l (rows are sorted).
+        alignas(64) std::uint32_t at[8];
+        for (unsigned l = 0; l < 8; ++l)
+          if (broke & (1u << l)) {
+            G.strength[8 * std::size_t(t) + l] = BondNetwork::kBroken;
+            const std::uint32_t* row = k.neighbour + k.offset[i0 + l];
+            const std::uint32_t* end = k.neighbour + k.offset[i0 + l + 1];
+            at[l] = std::uint32_t(std::lower_bound(row, end, std::uint32_t(j + l)) - k.neighbour);
+          }
+        breakLanes(k, broke, at, st, kb, r0, pair, released, count);
+      }
     }
-    g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
-    const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
+    gf = withContact(k, gf, valid, intact, broke, r0, r, inv_r, pair);
+    const __m512d gx = _mm512_mul_pd(gf, dx), gy = _mm512_mul_pd(gf, dy), gz = _mm512_mul_pd(gf, dz);
     fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
-    _mm512_storeu_pd(rx + j, _mm512_sub_pd(_mm512_loadu_pd(rx + j), gx));
-    _mm512_storeu_pd(ry + j, _mm512_sub_pd(_mm512_loadu_pd(ry + j), gy));
-    _mm512_storeu_pd(rz + j, _mm512_sub_pd(_mm512_loadu_pd(rz + j), gz));
-    _mm512_storeu_pd(rs + j, _mm512_mask_min_pd(_mm512_loadu_pd(rs + j), intact, _mm512_loadu_pd(rs + j), st));
+    _mm512_mask_storeu_pd(rx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, rx + j), gx));
+    _mm512_mask_storeu_pd(ry + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, ry + j), gy));
+    _mm512_mask_storeu_pd(rz + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, rz + j), gz));
+    const __m512d sj = _mm512_maskz_loadu_pd(intact, rs + j);
+    _mm512_mask_storeu_pd(rs + j, intact, _mm512_min_pd(sj, st));
   }
   _mm512_storeu_pd(rx + i0, _mm512_add_pd(_mm512_loadu_pd(rx + i0), fx));
   _mm512_storeu_pd(ry + i0, _mm512_add_pd(_mm512_loadu_pd(ry + i0), fy));
@@ -233,9 +245,15 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
   const __m512i rows_46 = _mm512_set_epi64(15, 14, 7, 6, 13, 12, 5, 4);
   double released = 0;
   std::size_t count = 0;
+  // The groups that start in [begin, end) (they never straddle a block).
+  const std::size_t groups = k.groups ? k.groups->row.size() : 0;
+  std::size_t g =
+      k.groups
+          ? std::size_t(std::lower_bound(k.groups->row.begin(), k.groups->row.end(), begin) - k.groups->row.begin())
+          : 0;
   for (std::size_t i = begin; i < end; ++i) {
-    if (k.lattice && i % 8 == 0 && i + 8 <= end && k.lattice[i / 8]) {
-      latticeGroup(k, i, released, count);
+    if (g < groups && k.groups->row[g] == i) {
+      latticeGroup(k, g++, released, count);
       i += 7;
       continue;
     }
@@ -289,7 +307,11 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
       if (may_break) {
         const __m512d s0j = _mm512_mask_i32gather_pd(one, may_break, j, k.s0, 8);
         broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
-        if (broke) breakLanes(k, broke, e, 1, st, kb, r0, pair, released, count);
+        if (broke) {
+          alignas(64) std::uint32_t at[8];
+          for (unsigned l = 0; l < 8; ++l) at[l] = e + l;
+          breakLanes(k, broke, at, st, kb, r0, pair, released, count);
+        }
       }
       g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
       const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
@@ -316,29 +338,136 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
 
 } // namespace
 
-// A lattice group runs every lane with its first row's reference lengths: they must agree to this
-// fraction (lattice coordinates i·h carry rounding of about 1e-16 of the object's size).
+// A group's entry runs all its lanes with one reference length: theirs must agree to this fraction
+// (lattice coordinates i·h carry rounding of about 1e-16 of the object's size).
 constexpr double kLatticeLength = 1e-14;
+// An entry costs its eight lanes whether or not they hold a bond, about a third of what eight bonds
+// cost in the vector rows: a group forms only where its bonds fill at least this fraction of its lanes.
+constexpr double kGroupFill = 0.5;
 
-std::vector<std::uint8_t> latticeGroups(const BondNetwork& b) {
-  const std::size_t n = b.offset.empty() ? 0 : b.offset.size() - 1, groups = n / 8;
-  std::vector<std::uint8_t> out(groups, 0);
-  // The strength gather takes 32-bit indices and reads 2 bytes past a lane's bond.
-  if (b.bonds() + 1 >= (std::size_t(1) << 31)) return out;
-  for (std::size_t m = 0; m < groups; ++m) {
-    const std::size_t i0 = 8 * m;
-    const std::uint32_t e0 = b.offset[i0], L = b.offset[i0 + 1] - e0;
-    if (L == 0 || b.offset[i0 + 8] >= b.bonds()) continue;
-    bool regular = true;
-    for (std::size_t l = 1; l < 8 && regular; ++l) {
-      const std::uint32_t el = b.offset[i0 + l];
-      if (b.offset[i0 + l + 1] - el != L) regular = false;
-      for (std::uint32_t q = 0; q < L && regular; ++q)
-        regular = b.neighbour[el + q] == b.neighbour[e0 + q] + l &&
-                  std::abs(b.length[el + q] - b.length[e0 + q]) <= kLatticeLength * b.length[e0 + q] &&
-                  b.stiffness[el + q] == b.stiffness[e0 + q];
+namespace {
+
+struct GroupEntry {
+  std::uint32_t d; // j0 − i0
+  std::uint8_t lanes;
+  std::uint16_t stiffness;
+  double length;
+  std::uint16_t strength[8];
+};
+
+// Rows i0..i0+7 as one group's entries, or false where they fill less than kGroupFill of them.
+bool formGroup(const BondNetwork& b, std::size_t i0, std::vector<std::pair<std::uint64_t, std::uint32_t>>& uses,
+               std::vector<GroupEntry>& entries, std::size_t& held) {
+  const std::uint32_t* nb = b.neighbour.data();
+  // Cheap rejection first: the last lane must share at least kGroupFill of the first lane's shapes.
+  {
+    const std::uint32_t *p = nb + b.offset[i0], *pe = nb + b.offset[i0 + 1];
+    const std::uint32_t *q = nb + b.offset[i0 + 7], *qe = nb + b.offset[i0 + 8];
+    const std::size_t most = std::max(pe - p, qe - q);
+    if (most == 0) return false;
+    std::size_t common = 0;
+    while (p != pe && q != qe)
+      if (*p + 7 < *q)
+        ++p;
+      else if (*p + 7 > *q)
+        ++q;
+      else
+        ++common, ++p, ++q;
+    if (double(common) < kGroupFill * double(most)) return false;
+  }
+  // Every bond of the 8 rows as (d, lane) in the high and low bits, with its index.
+  uses.clear();
+  for (std::uint32_t l = 0; l < 8; ++l)
+    for (std::uint32_t e = b.offset[i0 + l]; e < b.offset[i0 + l + 1]; ++e)
+      uses.push_back({std::uint64_t(nb[e] - std::uint32_t(i0) - l) * 8 + l, e});
+  std::sort(uses.begin(), uses.end());
+  entries.clear();
+  std::size_t d_first = 0; // the first entry of the current d
+  for (std::size_t u = 0; u < uses.size(); ++u) {
+    const auto d = std::uint32_t(uses[u].first / 8), l = std::uint32_t(uses[u].first % 8);
+    const std::uint32_t e = uses[u].second;
+    if (u == 0 || d != uses[u - 1].first / 8) d_first = entries.size();
+    std::size_t x = d_first;
+    while (x < entries.size() && !(entries[x].stiffness == b.stiffness[e] &&
+                                   std::abs(entries[x].length - b.length[e]) <= kLatticeLength * entries[x].length))
+      ++x;
+    if (x == entries.size()) {
+      GroupEntry fresh{d, 0, b.stiffness[e], b.length[e], {}};
+      std::fill(std::begin(fresh.strength), std::end(fresh.strength), BondNetwork::kBroken);
+      entries.push_back(fresh);
     }
-    out[m] = regular ? 1 : 0;
+    entries[x].lanes |= std::uint8_t(1u << l);
+    entries[x].strength[l] = b.strength[e];
+  }
+  if (double(uses.size()) < kGroupFill * 8.0 * double(entries.size())) return false;
+  held = uses.size();
+  return true;
+}
+
+} // namespace
+
+LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, double inner, double slope) {
+  LatticeGroups out;
+  out.first.push_back(0);
+  const std::size_t n = b.offset.empty() ? 0 : b.offset.size() - 1;
+  if (n < 8 || block < 8) return out;
+  const std::size_t blocks = (n + block - 1) / block;
+  struct Part {
+    LatticeGroups groups;
+    std::size_t bonds = 0;
+  };
+  std::vector<Part> parts(blocks);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> uses;
+    std::vector<GroupEntry> entries;
+    std::vector<std::size_t> run_start;
+    for (std::size_t blk = r.begin(); blk != r.end(); ++blk) {
+      LatticeGroups& G = parts[blk].groups;
+      const std::size_t end = std::min(n, (blk + 1) * block);
+      for (std::size_t i0 = blk * block; i0 + 8 <= end;) {
+        std::size_t held = 0;
+        if (!formGroup(b, i0, uses, entries, held)) {
+          ++i0;
+          continue;
+        }
+        // Entries come sorted by d. Runs of them whose 8-wide windows overlap are interleaved, so
+        // that an entry's reaction update rarely reads what the previous one has just written.
+        run_start.clear();
+        for (std::size_t x = 0; x < entries.size(); ++x)
+          if (x == 0 || entries[x].d >= entries[x - 1].d + 8) run_start.push_back(x);
+        run_start.push_back(entries.size());
+        G.row.push_back(std::uint32_t(i0));
+        for (std::size_t depth = 0, emitted = 0; emitted < entries.size(); ++depth)
+          for (std::size_t q = 0; q + 1 < run_start.size(); ++q) {
+            if (run_start[q] + depth >= run_start[q + 1]) continue;
+            const GroupEntry& en = entries[run_start[q] + depth];
+            G.target.push_back(std::uint32_t(i0) + en.d);
+            G.lanes.push_back(en.lanes);
+            G.length.push_back(en.length);
+            G.inverse_length.push_back(1.0 / en.length);
+            const double lambda = std::min(1.0, 1.0 - (en.length - inner) * slope);
+            G.modulus.push_back(c * lambda * double(en.stiffness) * BondNetwork::kStiffnessUnit);
+            G.strength.insert(G.strength.end(), std::begin(en.strength), std::end(en.strength));
+            ++emitted;
+          }
+        G.first.push_back(std::uint32_t(G.target.size()));
+        parts[blk].bonds += held;
+        i0 += 8;
+      }
+    }
+  });
+  for (Part& part : parts) {
+    const LatticeGroups& G = part.groups;
+    const auto base = std::uint32_t(out.target.size());
+    out.row.insert(out.row.end(), G.row.begin(), G.row.end());
+    for (std::size_t g = 0; g < G.row.size(); ++g) out.first.push_back(base + G.first[g]);
+    out.target.insert(out.target.end(), G.target.begin(), G.target.end());
+    out.lanes.insert(out.lanes.end(), G.lanes.begin(), G.lanes.end());
+    out.length.insert(out.length.end(), G.length.begin(), G.length.end());
+    out.inverse_length.insert(out.inverse_length.end(), G.inverse_length.begin(), G.inverse_length.end());
+    out.modulus.insert(out.modulus.end(), G.modulus.begin(), G.modulus.end());
+    out.strength.insert(out.strength.end(), G.strength.begin(), G.strength.end());
+    out.bonds += part.bonds;
   }
   return out;
 }

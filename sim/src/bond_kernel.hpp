@@ -2,7 +2,7 @@
 // the contact repulsion of bonded pairs. Internal to cleave::sim.
 #pragma once
 
-#include <cleave/sim/bonds.hpp>
+#include <cleave/sim/pd_solver.hpp>
 
 #include <cstddef>
 #include <cstdint>
@@ -34,24 +34,22 @@ struct BondKernel {
   double inner, slope;            ///< partial volume λ = min(1, 1 − (r0 − inner) · slope)
   double s0_floor;                ///< the smallest s0 over all points (a bond under scale · that cannot break)
   bool break_bonds, contact, bonded_contact;
-  /// Optional (null: none): per group of 8 rows 8m..8m+7, 1 where latticeGroups() found it regular.
-  const std::uint8_t* lattice = nullptr;
-  /// With `lattice`: the positions and volumes again as four arrays (x, y, z, V), each `stride` long,
-  /// and four more (fx, fy, fz in N, s_min) that the lattice groups accumulate into instead of acc (the
-  /// caller adds them to acc's, and min-s the stretches, afterwards).
+  /// Optional (null: none): groups of 8 rows that run as eight lanes (latticeGroups()), with the
+  /// positions and volumes again as four arrays (x, y, z, V), each `stride` long, and four more
+  /// (fx, fy, fz in N, s_min) that the groups accumulate into instead of acc (the caller adds them to
+  /// acc's, and min-s the stretches, afterwards).
+  LatticeGroups* groups = nullptr;
   const double* columns = nullptr;
   double* reactions = nullptr;
   std::size_t stride = 0;
 };
 
-/// Marks the groups of 8 consecutive rows 8m..8m+7 that a lattice makes regular: the rows are equally
-/// long, row 8m+l's k-th neighbour is row 8m's plus l, and each k-th bond has the same stiffness code
-/// and, to 1e-14 of it, the same reference length in all 8 rows (an interior run along a simple-cubic
-/// lattice's fastest axis); the group then uses the first row's. The
-/// vector loop runs such a group as eight lanes with contiguous neighbours: no transposes, no gathers
-/// but the strength codes. The last group that holds the network's final bond is never marked (the
-/// strength gather reads 4 bytes). Depends only on the network.
-std::vector<std::uint8_t> latticeGroups(const BondNetwork& bonds);
+/// Forms groups greedily, row by row: rows i0..i0+7 become a group when they lie in one block of
+/// `block` rows (blocks are the solver's unit of parallel work) and their bonds fill at least
+/// kGroupFill of the group's entries' lanes. Entries are ordered so that consecutive ones update
+/// disjoint stretches of the reaction arrays where they can. c (N/m⁶), inner and slope as in
+/// BondKernel. Depends only on the network and these arguments; empty when no group forms.
+LatticeGroups latticeGroups(const BondNetwork& bonds, std::size_t block, double c, double inner, double slope);
 
 /// Rows [begin, end). Returns the energy released by the bonds that broke (J) and their number in
 /// `broken`. Rows must not share a point with rows another thread runs at the same time.

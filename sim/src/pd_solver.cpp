@@ -127,8 +127,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.phases_ = k + 1;
   }
   if (s.vectorised() && options.lattice_groups) {
-    s.lattice_ = detail::latticeGroups(s.bonds_);
-    if (std::find(s.lattice_.begin(), s.lattice_.end(), 1) == s.lattice_.end()) s.lattice_.clear();
+    s.groups_ = detail::latticeGroups(s.bonds_, s.block_, pmb.micromodulus, s.bonds_.horizon - 0.5 * s.bonds_.spacing,
+                                      s.bonds_.spacing > 0 ? 1.0 / s.bonds_.spacing : 0.0);
     s.column_stride_ = (n + 7) / 8 * 8;
   }
   s.s0_floor_ = pmb.critical_stretch;
@@ -142,11 +142,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
 bool PdSolver::vectorised() const { return options_.vectorise && detail::bondRowsVectorised(); }
 
 double PdSolver::latticeBondFraction() const {
-  if (lattice_.empty() || bonds_.bonds() == 0) return 0;
-  std::size_t in = 0;
-  for (std::size_t m = 0; m < lattice_.size(); ++m)
-    if (lattice_[m]) in += bonds_.offset[8 * m + 8] - bonds_.offset[8 * m];
-  return double(in) / double(bonds_.bonds());
+  return bonds_.bonds() ? double(groups_.bonds) / double(bonds_.bonds()) : 0.0;
 }
 
 double PdSolver::timeStep() const {
@@ -171,7 +167,7 @@ void PdSolver::bondForces(bool break_bonds) {
   double* point = aligned(point_buf_, 4 * n);
   double* acc = aligned(acc_buf_, 4 * n);
   constexpr double kNoStretch = std::numeric_limits<double>::infinity();
-  const bool columns = !lattice_.empty();
+  const bool columns = !groups_.row.empty();
   double* column = columns ? aligned(column_buf_, 4 * column_stride_) : nullptr;
   double* reaction = columns ? aligned(reaction_buf_, 4 * column_stride_) : nullptr;
   const std::size_t cs = column_stride_;
@@ -203,7 +199,7 @@ void PdSolver::bondForces(bool break_bonds) {
                              break_bonds,
                              options_.contact && points_.spacing > 0,
                              options_.contact_bonded_pairs,
-                             columns ? lattice_.data() : nullptr,
+                             columns ? &groups_ : nullptr,
                              column,
                              reaction,
                              cs};
@@ -235,7 +231,7 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
   const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
   const double* acc = aligned(acc_buf_, 4 * n);
   // The lattice groups' reactions (bondForces' columns) join the rows' here.
-  const double* reaction = lattice_.empty() ? nullptr : aligned(reaction_buf_, 4 * column_stride_);
+  const double* reaction = groups_.row.empty() ? nullptr : aligned(reaction_buf_, 4 * column_stride_);
   const std::size_t cs = column_stride_;
   forPoints(n, [&](std::size_t i) {
     a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]);
@@ -308,37 +304,67 @@ void PdSolver::computeForces(bool break_bonds, double dt) {
   }
 }
 
-// The pairs that are not bonded and lie within 1.35 h + skin at the current positions, both directions.
-void PdSolver::buildContactList() {
+// The pairs that are not bonded and lie within 1.35 h + skin at the current positions, both
+// directions. Only pairs with an end that has strayed more than `still` from the reference (about the
+// common shift `shift`) are searched from it: two points that have both strayed less are at least
+// complete_within − 2 · still apart, which the caller makes at least reach + skin (still < 0: every
+// point is searched from).
+void PdSolver::buildContactList(const Vec3& shift, double still) {
   const std::size_t n = x_.size();
   const double h = points_.spacing, radius = (options_.contact_reach + options_.contact_skin) * h,
                r2max = radius * radius;
-  const detail::PointGrid grid(x_, radius);
-  std::vector<std::vector<std::uint32_t>> once(n);
-  // Whether the network holds the pair: by reference distance when it promises completeness (the
-  // test buildBonds made), by a search of the row otherwise.
+  // Pairs within complete_within at reference are bonded (the promise buildBonds made): the grid
+  // drops them by their reference distance. The rest are looked up in the row.
   const double complete2 = bonds_.complete_within * bonds_.complete_within;
-  auto bonded = [&](std::uint32_t a, std::uint32_t b) { // a < b
-    if (complete2 > 0 && (points_.position[b] - points_.position[a]).squaredNorm() <= complete2) return true;
+  const detail::PointGrid grid(x_, radius, points_.position);
+  auto unbonded = [&](std::uint32_t a, std::uint32_t b) { // a < b
     const auto* first = bonds_.neighbour.data() + bonds_.offset[a];
     const auto* last = bonds_.neighbour.data() + bonds_.offset[a + 1];
-    return std::binary_search(first, last, b);
+    return !std::binary_search(first, last, b);
   };
-  forPoints(n, [&](std::size_t i) {
-    grid.forNearOnceWithin(std::uint32_t(i), x_[i], r2max, [&](std::uint32_t j) {
-      if (!bonded(std::uint32_t(std::min<std::size_t>(i, j)), std::uint32_t(std::max<std::size_t>(i, j))))
-        once[i].push_back(j);
-    });
+  std::vector<std::uint32_t> from;
+  if (still >= 0) {
+    for (std::size_t i = 0; i < n; ++i)
+      if ((x_[i] - points_.position[i] - shift).squaredNorm() > still * still) from.push_back(std::uint32_t(i));
+  }
+  const bool everyone = !(still >= 0) || from.size() == n;
+  std::vector<std::uint8_t> searched;
+  if (!everyone) {
+    searched.assign(n, 0);
+    for (std::uint32_t i : from) searched[i] = 1;
+  }
+  // Pairs (i, j) found from i, in fixed chunks of the searched points (the rows are sorted at the end,
+  // so the result does not depend on how the chunks are scheduled).
+  constexpr std::size_t kChunk = 256;
+  const std::size_t searches = everyone ? n : from.size(), chunks = (searches + kChunk - 1) / kChunk;
+  std::vector<std::vector<std::uint32_t>> found(chunks);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c)
+      for (std::size_t f = c * kChunk; f < std::min(searches, (c + 1) * kChunk); ++f) {
+        const std::uint32_t i = everyone ? std::uint32_t(f) : from[f];
+        auto keep = [&](std::uint32_t j) {
+          if (unbonded(std::min(i, j), std::max(i, j))) found[c].push_back(i), found[c].push_back(j);
+        };
+        if (everyone) {
+          grid.forNearOnceWithin(i, x_[i], r2max, points_.position[i], complete2, keep);
+        } else {
+          // Each pair once: from its lower end when both strayed, from the one that did otherwise.
+          grid.forNearWithin(x_[i], r2max, points_.position[i], complete2, [&](std::uint32_t j) {
+            if (j != i && !(searched[j] && j < i)) keep(j);
+          });
+        }
+      }
   });
   // Both directions, each row by increasing neighbour.
   near_offset_.assign(n + 1, 0);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t j : once[i]) ++near_offset_[i + 1], ++near_offset_[j + 1];
+  for (const auto& pairs : found)
+    for (std::size_t t = 0; t < pairs.size(); t += 2) ++near_offset_[pairs[t] + 1], ++near_offset_[pairs[t + 1] + 1];
   for (std::size_t i = 0; i < n; ++i) near_offset_[i + 1] += near_offset_[i];
   near_.resize(near_offset_[n]);
   std::vector<std::uint32_t> at(near_offset_.begin(), near_offset_.end() - 1);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t j : once[i]) near_[at[i]++] = j, near_[at[j]++] = std::uint32_t(i);
+  for (const auto& pairs : found)
+    for (std::size_t t = 0; t < pairs.size(); t += 2)
+      near_[at[pairs[t]]++] = pairs[t + 1], near_[at[pairs[t + 1]]++] = pairs[t];
   forPoints(n, [&](std::size_t i) { std::sort(near_.begin() + near_offset_[i], near_.begin() + near_offset_[i + 1]); });
   x_listed_ = x_;
   ++contact_lists_;
@@ -371,13 +397,13 @@ std::pair<double, Vec3> PdSolver::deformation(const std::vector<Vec3>& from, con
 }
 
 // Pairs outside the bond network need a list only once some could be within reach. Those are at
-// least complete_within apart at reference, and |x_i − x_j| >= |X_i − X_j| − 2 max_k |Δ_k − c| for
-// the displacements Δ from the reference and any common c (predicted from the last steps' centres):
-// while twice the deformation stays under
-// complete_within − reach, none is near and no list is kept (a body at rest, falling or flying
-// needs none). Otherwise the list holds every unbonded pair within reach + skin when it was made;
-// by the same bound, with Δ measured from those positions, it stays valid while twice that
-// deformation is at most the skin.
+// least complete_within apart at reference, and |x_i − x_j| >= |X_i − X_j| − |Δ_i − c| − |Δ_j − c|
+// for the displacements Δ from the reference and any common c (predicted from the last steps'
+// centres): while twice the largest |Δ_k − c| stays under complete_within − reach, none is near and no
+// list is kept (a body at rest, falling or flying needs none). Otherwise the list holds every unbonded
+// pair within reach + skin when it was made, searched from the points that have strayed enough to be
+// in such a pair (the indenter's crater, a crack's faces), and by the same bound, with Δ measured from
+// those positions, it stays valid while twice the largest deformation since is at most the skin.
 void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
   const double reach = options_.contact_reach * points_.spacing, skin = options_.contact_skin * points_.spacing;
@@ -385,21 +411,25 @@ void PdSolver::refreshContactList() {
   // Each shift is predicted from the last two steps' centres (exact for a steady drift).
   auto predict = [](const std::array<Vec3, 2>& c) { return Vec3(2 * c[1] - c[0]); };
   auto remember = [](std::array<Vec3, 2>& c, const Vec3& centre) { c = {c[1], centre}; };
+  Vec3 shift = Vec3::Zero();
+  double still = -1; // every point strays (see buildContactList)
   if (room > 0) {
-    const auto [reached, centre] = deformation(points_.position, predict(shift_reference_));
+    shift = predict(shift_reference_);
+    const auto [reached, centre] = deformation(points_.position, shift);
     remember(shift_reference_, centre);
     if (2 * reached < room) {
       if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
       x_listed_.clear();
       return;
     }
+    still = 0.5 * (room - skin);
   }
   if (x_listed_.size() == n) {
     const auto [reached, centre] = deformation(x_listed_, predict(shift_listed_));
     remember(shift_listed_, centre);
     if (2 * reached <= skin) return;
   }
-  buildContactList();
+  buildContactList(shift, still);
   shift_listed_ = {Vec3::Zero(), Vec3::Zero()};
 }
 

@@ -11,13 +11,29 @@
 
 namespace cleave::sim::detail {
 
+/// A grid's slots as columns, for scanSlots.
+struct SlotScan {
+  const double *x, *y, *z;    ///< positions by slot
+  const double *sx, *sy, *sz; ///< second positions by slot
+  const std::uint32_t* order; ///< point index by slot
+  bool far;                   ///< apply the far test
+};
+constexpr std::uint32_t kScanChunk = 64;
+
+/// Writes to `out` (room for end − begin + 8) the point indices of slots [begin, end) (at most
+/// kScanChunk) nearer than √r2 to p, with index >= lowest, and (when s.far) with a second position
+/// farther than √far2 from q, in slot order; returns how many. AVX-512 where the CPU has it.
+std::uint32_t scanSlots(const SlotScan& s, std::uint32_t begin, std::uint32_t end, const Vec3& p, double r2,
+                        const Vec3& q, double far2, std::uint32_t lowest, std::uint32_t* out);
+
 /// Points bucketed by cell, by increasing index within a cell (deterministic). A grid of up to
 /// 16 cells per point (plus 2^16) is a dense table filled by a counting sort (4 bytes per cell); a
 /// sparser one (pieces flown far apart) keeps only its occupied cells in a hash map.
 class PointGrid {
 public:
-  /// Precondition: cell > 0, points finite.
-  PointGrid(std::span<const Vec3> points, double cell) : cell_(cell) {
+  /// Precondition: cell > 0, points finite; `second` empty or as long as points (a second position per
+  /// point, kept in cell order for the `far` test of the searches).
+  PointGrid(std::span<const Vec3> points, double cell, std::span<const Vec3> second = {}) : cell_(cell) {
     for (const Vec3& p : points) box_.extend(p);
     const Vec3 ext = box_.extent();
     g_ = {std::int64_t(ext.x() / cell) + 1, std::int64_t(ext.y() / cell) + 1, std::int64_t(ext.z() / cell) + 1};
@@ -32,7 +48,7 @@ public:
       for (std::size_t c = 1; c < start_.size(); ++c) start_[c] += start_[c - 1];
       std::vector<std::uint32_t> at(start_.begin(), start_.end() - 1);
       for (std::uint32_t i = 0; i < points.size(); ++i) order_[at[std::size_t(keys[i])]++] = i;
-      gather(points);
+      gather(points, second);
       return;
     }
     std::vector<std::pair<std::int64_t, std::uint32_t>> sorted(points.size());
@@ -45,7 +61,7 @@ public:
       k = e;
     }
     for (std::size_t k = 0; k < sorted.size(); ++k) order_[k] = sorted[k].second;
-    gather(points);
+    gather(points, second);
   }
 
   /// Calls f(j) for every point j in the 27 cells around p (p itself included if it is one of them),
@@ -61,30 +77,53 @@ public:
         }
   }
 
-  /// Calls f(j) once for every j within distance √r2 of point i (at p, one of the grid's points) that
-  /// lies in the same or an adjacent cell, over half of the 27-cell stencil: each such pair is met
-  /// from exactly one of its two ends. Distances are to the positions the grid was built from, kept
-  /// in cell order so the scan reads them contiguously. Order: fixed, as forNear.
-  template <class F> void forNearOnceWithin(std::uint32_t i, const Vec3& p, double r2, F&& f) const {
+  /// Calls f(j) for every grid point j within distance √r2 of p that lies in the same or an adjacent
+  /// cell (p itself included if it is one of them) and, when far2 > 0, whose `second` position (the
+  /// constructor's) is farther than √far2 from q. Distances are to the positions the grid was built
+  /// from, kept in cell order so the scan reads them contiguously. Order: fixed, as forNear.
+  template <class F> void forNearWithin(const Vec3& p, double r2, const Vec3& q, double far2, F&& f) const {
+    const auto c = cellOf(p);
+    for (std::int64_t dx = -1; dx <= 1; ++dx)
+      for (std::int64_t dy = -1; dy <= 1; ++dy)
+        for (std::int64_t dz = -1; dz <= 1; ++dz) scan({c[0] + dx, c[1] + dy, c[2] + dz}, p, r2, q, far2, 0, f);
+  }
+
+  /// As forNearWithin, for point i (at p, one of the grid's points) over half of the 27-cell stencil:
+  /// each pair is met from exactly one of its two ends.
+  template <class F>
+  void forNearOnceWithin(std::uint32_t i, const Vec3& p, double r2, const Vec3& q, double far2, F&& f) const {
     const auto c = cellOf(p);
     for (std::int64_t dx = 0; dx <= 1; ++dx)
       for (std::int64_t dy = dx ? -1 : 0; dy <= 1; ++dy)
-        for (std::int64_t dz = (dx || dy) ? -1 : 0; dz <= 1; ++dz) {
-          std::uint32_t begin, end;
-          if (!slots({c[0] + dx, c[1] + dy, c[2] + dz}, begin, end)) continue;
-          const bool own = !dx && !dy && !dz;
-          for (std::uint32_t k = begin; k < end; ++k) {
-            const double ddx = pos_[3 * k] - p.x(), ddy = pos_[3 * k + 1] - p.y(), ddz = pos_[3 * k + 2] - p.z();
-            if (ddx * ddx + ddy * ddy + ddz * ddz < r2 && (!own || order_[k] > i)) f(order_[k]);
-          }
-        }
+        for (std::int64_t dz = (dx || dy) ? -1 : 0; dz <= 1; ++dz)
+          scan({c[0] + dx, c[1] + dy, c[2] + dz}, p, r2, q, far2, !dx && !dy && !dz ? i + 1 : 0, f);
   }
 
 private:
-  void gather(std::span<const Vec3> points) {
-    pos_.resize(3 * order_.size());
-    for (std::size_t k = 0; k < order_.size(); ++k)
-      for (int a = 0; a < 3; ++a) pos_[3 * k + a] = points[order_[k]][a];
+  void gather(std::span<const Vec3> points, std::span<const Vec3> second) {
+    const std::size_t m = order_.size();
+    pos_.resize((second.empty() ? 3 : 6) * m);
+    for (std::size_t k = 0; k < m; ++k)
+      for (int a = 0; a < 3; ++a) pos_[a * m + k] = points[order_[k]][a];
+    has_second_ = !second.empty();
+    for (std::size_t k = 0; k < m && has_second_; ++k)
+      for (int a = 0; a < 3; ++a) pos_[(3 + a) * m + k] = second[order_[k]][a];
+  }
+  // Cell `cell`'s points j >= lowest that pass the tests of forNearWithin (scanSlots), handed to f in
+  // order.
+  template <class F>
+  void scan(const std::array<std::int64_t, 3>& cell, const Vec3& p, double r2, const Vec3& q, double far2,
+            std::uint32_t lowest, F&& f) const {
+    std::uint32_t begin, end;
+    if (!slots(cell, begin, end)) return;
+    const std::size_t m = order_.size();
+    const SlotScan scan{pos_.data(),         pos_.data() + m,     pos_.data() + 2 * m, pos_.data() + 3 * m,
+                        pos_.data() + 4 * m, pos_.data() + 5 * m, order_.data(),       has_second_ && far2 > 0};
+    std::uint32_t hit[kScanChunk + 8];
+    for (std::uint32_t k0 = begin; k0 < end; k0 += kScanChunk) {
+      const std::uint32_t found = scanSlots(scan, k0, std::min(end, k0 + kScanChunk), p, r2, q, far2, lowest, hit);
+      for (std::uint32_t t = 0; t < found; ++t) f(hit[t]);
+    }
   }
   // The slots [begin, end) of order_ that cell q holds; false for a cell outside the grid or empty.
   bool slots(const std::array<std::int64_t, 3>& q, std::uint32_t& begin, std::uint32_t& end) const {
@@ -110,8 +149,9 @@ private:
   mesh::Aabb box_;
   std::array<std::int64_t, 3> g_{};
   bool dense_ = false;
-  std::vector<std::uint32_t> order_;                                                 // point indices by cell
-  std::vector<double> pos_;                                                          // their positions, x y z
+  std::vector<std::uint32_t> order_; // point indices by cell
+  std::vector<double> pos_;          // their positions as columns x, y, z, then their second ones
+  bool has_second_ = false;
   std::vector<std::uint32_t> start_;                                                 // dense: cell -> first slot
   std::unordered_map<std::int64_t, std::pair<std::uint32_t, std::uint32_t>> ranges_; // sparse: cell -> [begin, end)
 };

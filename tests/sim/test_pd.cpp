@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <cmath>
 #include <iostream>
 #include <random>
 
@@ -391,11 +392,17 @@ TEST(PdSolver, ContactListIgnoresRigidTranslationButFollowsRelativeMotion) {
   BondNetwork bare = buildBonds(pts, o).value();
   bare.complete_within = 0;
   EXPECT_EQ(fly(std::move(bare)), 1u);
-  // Two halves flying apart: lists are made as soon as they have moved 0.8 h apart, and again as
-  // they separate.
-  auto parting = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200).value();
-  for (std::size_t i = 0; i < pts.size(); ++i)
-    parting.velocities()[i] = Vec3(pts.position[i].x() > 3 * h ? 50 : -50, 0, 0);
-  ASSERT_TRUE(parting.step(200).isOk());
-  EXPECT_GT(parting.contactListBuilds(), 3u);
+  // Two halves flying apart, each 2 h in all: a list is made once each has moved 0.825 h (twice that
+  // is δ − 1.35 h), and again each time they have moved another half skin: with a skin of 0.5 h at
+  // 1.075 h, 1.325 h, 1.575 h and 1.825 h (5 lists), with 1 h at 1.325 h and 1.825 h (3 lists).
+  for (const auto& [skin, lists] : {std::pair(0.5, 5u), std::pair(1.0, 3u)}) {
+    SolverOptions so;
+    so.contact_skin = skin;
+    auto parting = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so).value();
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      parting.velocities()[i] = Vec3(pts.position[i].x() > 3 * h ? 50 : -50, 0, 0);
+    const std::size_t steps = std::size_t(std::ceil(2 * h / 50 / parting.timeStep()));
+    ASSERT_TRUE(parting.step(steps).isOk());
+    EXPECT_EQ(parting.contactListBuilds(), lists) << skin;
+  }
 }

@@ -82,7 +82,7 @@ struct SolverOptions {
   double contact_shrink = 0.9;      ///< of r0, in (0, 1]
   double contact_reach = 1.35;      ///< × h, > 0
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
-  double contact_skin = 0.5;        ///< × h: the neighbour list's margin (rebuilt after skin/2 of motion)
+  double contact_skin = 1.0;        ///< × h: the neighbour list's margin (rebuilt after skin/2 of motion)
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar
   /// loop. Either is deterministic; they agree to rounding.
   bool vectorise = true;
@@ -102,6 +102,30 @@ struct EnergyAccount {
   double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0, damped = 0,
          balance_error = 0;
 };
+
+namespace detail {
+
+/// Groups of 8 consecutive rows i0..i0+7 whose bonds line up: each of a group's entries is one bond
+/// shape, held by some of the 8 lanes, lane l's bond going from row i0 + l to point j0 + l, all with
+/// the same reference length (to kLatticeLength) and stiffness code. In a simple-cubic lattice the
+/// points along its fastest axis form such groups, the lanes that reach past a surface simply lacking
+/// the bond. The vector loop runs an entry as eight lanes whose neighbours are contiguous: whole-vector
+/// loads and updates, no transposes, no gathers. Internal to PdSolver (bond_kernel.cpp).
+struct LatticeGroups {
+  std::vector<std::uint32_t> row;     ///< per group: its first row i0, increasing
+  std::vector<std::uint32_t> first;   ///< per group, and one more: its first entry
+  std::vector<std::uint32_t> target;  ///< per entry: j0
+  std::vector<std::uint8_t> lanes;    ///< per entry: bit l is set where lane l has the bond
+  std::vector<double> length;         ///< per entry: r0, m
+  std::vector<double> inverse_length; ///< per entry: 1 / r0, 1/m
+  std::vector<double> modulus;        ///< per entry: c λ f, the bond's micromodulus, N/m⁶
+  /// Per entry, 8 lanes: the lanes' strength codes (kBroken where a lane lacks the bond). The loop reads
+  /// these, and marks a bond that breaks both here and in the network.
+  std::vector<std::uint16_t> strength;
+  std::size_t bonds = 0; ///< how many of the network's bonds the groups hold
+};
+
+} // namespace detail
 
 class PdSolver {
 public:
@@ -169,7 +193,7 @@ private:
   void computeForces(bool break_bonds, double dt);
   void bondForces(bool break_bonds);
   void refreshContactList();
-  void buildContactList();
+  void buildContactList(const Vec3& shift, double still);
   double stepFor(double vmax) const;
   std::pair<double, Vec3> deformation(const std::vector<Vec3>& from, const Vec3& c) const;
   double elasticEnergy() const;
@@ -204,7 +228,7 @@ private:
   std::vector<double> point_buf_, acc_buf_;
   // The vector loop's regular groups of 8 rows (detail::latticeGroups), and for them the positions and
   // volumes again as four columns of column_stride_ doubles, and four columns of their reactions.
-  std::vector<std::uint8_t> lattice_;
+  detail::LatticeGroups groups_;
   std::vector<double> column_buf_, reaction_buf_;
   std::size_t column_stride_ = 0;
   std::vector<double> block_released_;
