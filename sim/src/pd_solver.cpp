@@ -18,15 +18,23 @@ namespace cleave::sim {
 
 namespace {
 
-// The first 64-byte aligned address of `buffer` sized to hold `count` doubles from there. Recomputed
-// at each use, so a copied solver (whose buffers align differently) stays correct: the contents are
-// rewritten every step.
-double* aligned(std::vector<double>& buffer, std::size_t count) {
-  constexpr std::size_t kSlack = 8;
-  if (buffer.size() < count + kSlack) buffer.resize(count + kSlack);
-  const auto address = reinterpret_cast<std::uintptr_t>(buffer.data());
-  return buffer.data() + (((64 - address % 64) % 64) / sizeof(double));
+// Fixed chunks of points for the passes that sum or bound something: each chunk's result is kept and
+// the chunks are combined in order, so the result does not depend on the thread count.
+constexpr std::size_t kChunk = 512;
+
+template <class F> void forChunks(std::size_t n, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kChunk - 1) / kChunk, 1),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t c = r.begin(); c != r.end(); ++c)
+                        f(c, c * kChunk, std::min(n, (c + 1) * kChunk));
+                    });
 }
+
+// The shift each deformation bound is measured about, predicted from the last two steps' centres
+// (exact for a steady drift).
+Vec3 predictShift(const std::array<Vec3, 2>& c) { return 2 * c[1] - c[0]; }
+
+constexpr double kNoStretch = std::numeric_limits<double>::infinity();
 
 template <class F> void forPoints(std::size_t n, F&& f) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -115,7 +123,6 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.spheres_ = options.spheres;
   s.sphere_force_.assign(s.spheres_.size(), Vec3::Zero());
   s.push_.assign(s.spheres_.size() * n, Vec3::Zero());
-  s.work_.assign(n, 0);
   // Blocks of at least span/k points write into the next k blocks at most, so blocks k + 1 apart never
   // share a point: k + 1 phases. k grows (to 8) until there are 16 blocks, for balance. All of it
   // depends on the bonds alone, not on the thread count.
@@ -131,11 +138,30 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
                                       s.bonds_.spacing > 0 ? 1.0 / s.bonds_.spacing : 0.0);
     s.column_stride_ = (n + 7) / 8 * 8;
   }
+  s.point_buf_.assign(4 * n, 0);
+  s.acc_buf_.assign(4 * n, 0);
+  if (!s.groups_.row.empty()) {
+    s.column_buf_.assign(4 * s.column_stride_ + 8, 0);
+    s.reaction_buf_.assign(4 * s.column_stride_ + 8, 0);
+    // The rows the groups do not hold, and their neighbours, are all the row path touches.
+    s.row_point_.assign(n, 0);
+    std::size_t g = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (g < s.groups_.row.size() && s.groups_.row[g] == i) {
+        i += 7, ++g;
+        continue;
+      }
+      s.row_point_[i] = 1;
+      for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e)
+        s.row_point_[s.bonds_.neighbour[e]] = 1;
+    }
+  }
+  s.chunks_.resize((n + kChunk - 1) / kChunk);
   s.s0_floor_ = pmb.critical_stretch;
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
   s.block_released_.assign(blocks, 0);
   s.block_broken_.assign(blocks, 0);
-  s.computeForces(false, 0);
+  s.computeForces(false, 0, 0);
   return s;
 }
 
@@ -164,23 +190,25 @@ double PdSolver::stepFor(double vmax) const {
 // pair within the horizon for it).
 void PdSolver::bondForces(bool break_bonds) {
   const std::size_t n = x_.size(), blocks = block_released_.size();
-  double* point = aligned(point_buf_, 4 * n);
-  double* acc = aligned(acc_buf_, 4 * n);
-  constexpr double kNoStretch = std::numeric_limits<double>::infinity();
+  double* point = point_buf_.data();
+  double* acc = acc_buf_.data();
   const bool columns = !groups_.row.empty();
-  double* column = columns ? aligned(column_buf_, 4 * column_stride_) : nullptr;
-  double* reaction = columns ? aligned(reaction_buf_, 4 * column_stride_) : nullptr;
+  double* column = columns ? column_buf_.data() : nullptr;
+  double* reaction = columns ? reaction_buf_.data() : nullptr;
   const std::size_t cs = column_stride_;
-  forPoints(n, [&](std::size_t i) {
-    point[4 * i] = x_[i].x(), point[4 * i + 1] = x_[i].y(), point[4 * i + 2] = x_[i].z();
-    point[4 * i + 3] = points_.volume[i];
-    acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
-    if (columns) {
-      column[i] = x_[i].x(), column[cs + i] = x_[i].y(), column[2 * cs + i] = x_[i].z();
-      column[3 * cs + i] = points_.volume[i];
-      reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
-    }
-  });
+  // Every point's row and columns, unless the drift has just written what changed.
+  if (!packed_)
+    forPoints(n, [&](std::size_t i) {
+      point[4 * i] = x_[i].x(), point[4 * i + 1] = x_[i].y(), point[4 * i + 2] = x_[i].z();
+      point[4 * i + 3] = points_.volume[i];
+      acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
+      if (columns) {
+        column[i] = x_[i].x(), column[cs + i] = x_[i].y(), column[2 * cs + i] = x_[i].z();
+        column[3 * cs + i] = points_.volume[i];
+        reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
+      }
+    });
+  packed_ = false;
   const detail::BondKernel k{bonds_.offset.data(),
                              bonds_.neighbour.data(),
                              bonds_.strength.data(),
@@ -219,83 +247,99 @@ void PdSolver::bondForces(bool break_bonds) {
   for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
 }
 
-void PdSolver::computeForces(bool break_bonds, double dt) {
+void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   const std::size_t n = x_.size();
   bondForces(break_bonds);
   const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
   const bool contact = options_.contact && points_.spacing > 0 && n > 1;
   if (contact) refreshContactList();
+  spread_ready_ = listed_ready_ = false;
   // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
-  // the current time, the ground, gravity and the dynamic spheres.
+  // the current time, the ground, gravity and the dynamic spheres; then the half kick, the fastest
+  // speed and a check for divergence.
   const double t = time_;
   const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
-  const double* acc = aligned(acc_buf_, 4 * n);
+  const double* acc = acc_buf_.data();
   // The lattice groups' reactions (bondForces' columns) join the rows' here.
-  const double* reaction = groups_.row.empty() ? nullptr : aligned(reaction_buf_, 4 * column_stride_);
+  const double* reaction = groups_.row.empty() ? nullptr : reaction_buf_.data();
+  const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
   const std::size_t cs = column_stride_;
-  forPoints(n, [&](std::size_t i) {
-    a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]);
-    double stretch = acc[4 * i + 3];
-    if (reaction) {
-      a_[i] += Vec3(reaction[i], reaction[cs + i], reaction[2 * cs + i]);
-      stretch = std::min(stretch, reaction[3 * cs + i]);
-    }
-    const double smin = std::isfinite(stretch) ? stretch : 0.0;
-    s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
-    if (contact)
-      for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) {
-        const std::uint32_t j = near_[e];
-        const Vec3 d = x_[i] - x_[j];
-        const double r2 = d.squaredNorm();
-        const double dij =
-            std::min(options_.contact_shrink * (points_.position[i] - points_.position[j]).norm(), reach);
-        if (r2 >= dij * dij || !(r2 > 0)) continue;
-        const double r = std::sqrt(r2);
-        a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
+  forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+    ChunkResult& out = chunks_[chunk];
+    out.v2max = 0, out.s0_min = HUGE_VAL, out.finite = true;
+    for (std::size_t i = begin; i < end; ++i) {
+      double stretch = kNoStretch;
+      a_[i] = Vec3::Zero();
+      if (!in_rows || in_rows[i]) a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]), stretch = acc[4 * i + 3];
+      if (reaction) {
+        a_[i] += Vec3(reaction[i], reaction[cs + i], reaction[2 * cs + i]);
+        stretch = std::min(stretch, reaction[3 * cs + i]);
       }
-    // The ground (its energy counted apart; with restitution < 1 its loss too); gravity and indenters do
-    // external work.
-    if (options_.ground) {
-      const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
-      const Vec3& up = options_.ground->normal;
-      const double normal_force = groundPressure(i, depth) * points_.volume[i];
-      a_[i] += normal_force * up;
-      if (options_.ground->friction > 0 && normal_force > 0 && dt > 0) {
-        const Vec3 slide = v_[i] - up.dot(v_[i]) * up;
-        const double speed = slide.norm();
-        if (speed > 0) {
-          const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt);
-          a_[i] -= (f / speed) * slide;
-          ground_loss_[i] += f * speed * dt;
+      const double smin = std::isfinite(stretch) ? stretch : 0.0;
+      s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
+      if (contact)
+        for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) {
+          const std::uint32_t j = near_[e];
+          const Vec3 d = x_[i] - x_[j];
+          const double r2 = d.squaredNorm();
+          const double dij =
+              std::min(options_.contact_shrink * (points_.position[i] - points_.position[j]).norm(), reach);
+          if (r2 >= dij * dij || !(r2 > 0)) continue;
+          const double r = std::sqrt(r2);
+          a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
+        }
+      // The ground (its energy counted apart; with restitution < 1 its loss too); gravity and indenters do
+      // external work.
+      if (options_.ground) {
+        const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
+        const Vec3& up = options_.ground->normal;
+        const double normal_force = groundPressure(i, depth) * points_.volume[i];
+        a_[i] += normal_force * up;
+        if (options_.ground->friction > 0 && normal_force > 0 && dt > 0) {
+          const Vec3 slide = v_[i] - up.dot(v_[i]) * up;
+          const double speed = slide.norm();
+          if (speed > 0) {
+            const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt);
+            a_[i] -= (f / speed) * slide;
+            ground_loss_[i] += f * speed * dt;
+          }
         }
       }
-    }
-    Vec3 fe = mass_[i] * options_.gravity;
-    for (const Indenter& ind : options_.indenters) {
-      const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
-      const double r = d.norm();
-      if (r < ind.radius && r > 0) {
-        const double dr = ind.radius - r;
-        fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
+      Vec3 fe = mass_[i] * options_.gravity;
+      for (const Indenter& ind : options_.indenters) {
+        const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
+        const double r = d.norm();
+        if (r < ind.radius && r > 0) {
+          const double dr = ind.radius - r;
+          fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
+        }
       }
-    }
-    for (std::size_t k = 0; k < spheres_.size(); ++k) {
-      const DynamicSphere& sp = spheres_[k];
-      const bool at_surface = !sp.touches.empty() && sp.touches[i];
-      const Vec3 d = x_[i] + (at_surface ? sp.touch[i] : Vec3::Zero()) - sp.center;
-      const double r = d.norm(), reach = sp.radius + (at_surface ? 0.0 : lift_[i]);
-      Vec3 push = Vec3::Zero();
-      if (r < reach && r > 0) {
-        const double dr = reach - r;
-        push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
-        a_[i] += push; // internal to the system: not external work
+      for (std::size_t k = 0; k < spheres_.size(); ++k) {
+        const DynamicSphere& sp = spheres_[k];
+        const bool at_surface = !sp.touches.empty() && sp.touches[i];
+        const Vec3 d = x_[i] + (at_surface ? sp.touch[i] : Vec3::Zero()) - sp.center;
+        const double r = d.norm(), reach = sp.radius + (at_surface ? 0.0 : lift_[i]);
+        Vec3 push = Vec3::Zero();
+        if (r < reach && r > 0) {
+          const double dr = reach - r;
+          push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
+          a_[i] += push; // internal to the system: not external work
+        }
+        push_[k * n + i] = push;
       }
-      push_[k * n + i] = push;
+      a_[i] = (a_[i] + fe) / mass_[i];
+      f_ext_[i] = fe;
+      if (kick > 0) v_[i] += kick * a_[i];
+      out.v2max = std::max(out.v2max, v_[i].squaredNorm());
+      out.s0_min = std::min(out.s0_min, s0_[i]);
+      out.finite = out.finite && x_[i].allFinite() && v_[i].allFinite();
     }
-    a_[i] = (a_[i] + fe) / mass_[i];
-    f_ext_[i] = fe;
   });
-  s0_floor_ = n ? *std::min_element(s0_.begin(), s0_.end()) : s00;
+  s0_floor_ = s00;
+  if (n) {
+    s0_floor_ = HUGE_VAL;
+    for (std::size_t c = 0; c < chunks_.size(); ++c) s0_floor_ = std::min(s0_floor_, chunks_[c].s0_min);
+  }
   // Reactions on the dynamic spheres: summed over points in index order (deterministic).
   for (std::size_t k = 0; k < spheres_.size(); ++k) {
     Vec3 total = Vec3::Zero();
@@ -370,30 +414,22 @@ void PdSolver::buildContactList(const Vec3& shift, double still) {
   ++contact_lists_;
 }
 
-// How far a set of displacements d_i strays from the common shift c: max_i |d_i − c|, with the centre
-// of their box (from which the next call's c is predicted: any c gives a valid bound, the centre the
-// tightest). One pass; min, max and their combination do not depend on the
-// order, so the result is the same with any thread count.
-std::pair<double, Vec3> PdSolver::deformation(const std::vector<Vec3>& from, const Vec3& c) const {
-  struct Reach {
-    Vec3 lo = Vec3::Constant(HUGE_VAL), hi = Vec3::Constant(-HUGE_VAL);
-    double worst = 0;
-  };
-  const std::size_t n = x_.size();
-  const Reach r = tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, n, 4096), Reach(),
-      [&](const tbb::blocked_range<std::size_t>& range, Reach acc) {
-        for (std::size_t i = range.begin(); i != range.end(); ++i) {
-          const Vec3 d = x_[i] - from[i];
-          acc.lo = acc.lo.cwiseMin(d), acc.hi = acc.hi.cwiseMax(d);
-          acc.worst = std::max(acc.worst, (d - c).squaredNorm());
-        }
+// How far a set of displacements d_i = x_i − from_i strays from the common shift c: max_i |d_i − c|²,
+// with the box of the d_i (from whose centre the next call's c is predicted: any c gives a valid
+// bound, the centre the tightest). Min and max do not depend on the order, so the result is the same
+// with any thread count. The drift measures the same while it moves the points (drift_reference_,
+// drift_listed_); this pass serves the set-up's first step.
+PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3& c) const {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, x_.size(), 4096), Spread(),
+      [&](const tbb::blocked_range<std::size_t>& range, Spread acc) {
+        for (std::size_t i = range.begin(); i != range.end(); ++i) acc.add(x_[i] - from[i], c);
         return acc;
       },
-      [](const Reach& x, const Reach& y) {
-        return Reach{x.lo.cwiseMin(y.lo), x.hi.cwiseMax(y.hi), std::max(x.worst, y.worst)};
+      [](Spread x, const Spread& y) {
+        x.merge(y);
+        return x;
       });
-  return {std::sqrt(r.worst), n ? Vec3(0.5 * (r.lo + r.hi)) : Vec3::Zero()};
 }
 
 // Pairs outside the bond network need a list only once some could be within reach. Those are at
@@ -408,15 +444,17 @@ void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
   const double reach = options_.contact_reach * points_.spacing, skin = options_.contact_skin * points_.spacing;
   const double room = bonds_.complete_within - reach;
-  // Each shift is predicted from the last two steps' centres (exact for a steady drift).
-  auto predict = [](const std::array<Vec3, 2>& c) { return Vec3(2 * c[1] - c[0]); };
-  auto remember = [](std::array<Vec3, 2>& c, const Vec3& centre) { c = {c[1], centre}; };
+  // The bound, and the centre of the box from which the next shift is predicted.
+  auto remember = [n](std::array<Vec3, 2>& c, const Spread& s) {
+    c = {c[1], n ? Vec3(0.5 * (s.lo + s.hi)) : Vec3::Zero()};
+    return std::sqrt(s.worst);
+  };
   Vec3 shift = Vec3::Zero();
   double still = -1; // every point strays (see buildContactList)
   if (room > 0) {
-    shift = predict(shift_reference_);
-    const auto [reached, centre] = deformation(points_.position, shift);
-    remember(shift_reference_, centre);
+    shift = predictShift(shift_reference_);
+    const double reached =
+        remember(shift_reference_, spread_ready_ ? drift_reference_ : deformation(points_.position, shift));
     if (2 * reached < room) {
       if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
       x_listed_.clear();
@@ -425,12 +463,60 @@ void PdSolver::refreshContactList() {
     still = 0.5 * (room - skin);
   }
   if (x_listed_.size() == n) {
-    const auto [reached, centre] = deformation(x_listed_, predict(shift_listed_));
-    remember(shift_listed_, centre);
+    const double reached =
+        remember(shift_listed_, listed_ready_ ? drift_listed_ : deformation(x_listed_, predictShift(shift_listed_)));
     if (2 * reached <= skin) return;
   }
   buildContactList(shift, still);
   shift_listed_ = {Vec3::Zero(), Vec3::Zero()};
+}
+
+// The first half kick and the drift, in one pass that also writes the new positions into the bond
+// loop's arrays (clearing its accumulators) and measures how far they have strayed for the contact
+// list, with the shifts refreshContactList will use.
+void PdSolver::drift(double dt) {
+  const std::size_t n = x_.size();
+  const bool contact = options_.contact && points_.spacing > 0 && n > 1;
+  const bool reference = contact && bonds_.complete_within - options_.contact_reach * points_.spacing > 0;
+  const bool listed = contact && x_listed_.size() == n;
+  const Vec3 c_reference = predictShift(shift_reference_), c_listed = predictShift(shift_listed_);
+  double* point = point_buf_.data();
+  double* acc = acc_buf_.data();
+  const bool columns = !groups_.row.empty();
+  double* column = columns ? column_buf_.data() : nullptr;
+  double* reaction = columns ? reaction_buf_.data() : nullptr;
+  const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
+  const std::size_t cs = column_stride_;
+  forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+    ChunkResult& out = chunks_[chunk];
+    out.work = 0, out.reference = Spread(), out.listed = Spread();
+    for (std::size_t i = begin; i < end; ++i) {
+      v_[i] += 0.5 * dt * a_[i];
+      const Vec3 dx = dt * v_[i];
+      const Vec3 x = x_[i] += dx;
+      // External forces' work over the drift (gravity exactly, indenters to first order).
+      out.work += f_ext_[i].dot(dx);
+      if (!in_rows || in_rows[i]) {
+        point[4 * i] = x.x(), point[4 * i + 1] = x.y(), point[4 * i + 2] = x.z();
+        acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
+      }
+      if (columns) {
+        column[i] = x.x(), column[cs + i] = x.y(), column[2 * cs + i] = x.z();
+        reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
+      }
+      if (reference) out.reference.add(x - points_.position[i], c_reference);
+      if (listed) out.listed.add(x - x_listed_[i], c_listed);
+    }
+  });
+  drift_reference_ = drift_listed_ = Spread();
+  for (const ChunkResult& c : chunks_) {
+    external_work_ += c.work;
+    drift_reference_.merge(c.reference);
+    drift_listed_.merge(c.listed);
+  }
+  packed_ = true;
+  spread_ready_ = reference;
+  listed_ready_ = listed;
 }
 
 Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
@@ -449,35 +535,19 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
   for (std::size_t k = 0; k < n; ++k) {
     if (progress && !progress(k, n)) return Status::ok();
     const double dt = stepFor(vmax);
-    // External forces' work over the drift (gravity exactly, indenters to first order).
-    forPoints(x_.size(), [&](std::size_t i) {
-      v_[i] += 0.5 * dt * a_[i];
-      const Vec3 dx = dt * v_[i];
-      x_[i] += dx;
-      work_[i] = f_ext_[i].dot(dx);
-    });
-    for (double w : work_) external_work_ += w;
+    drift(dt);
     for (std::size_t k = 0; k < spheres_.size(); ++k) {
       spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
       spheres_[k].center += dt * spheres_[k].velocity;
     }
     time_ += dt;
     ++steps_;
-    computeForces(true, dt);
-    // The second half kick, with the fastest speed (for the next step) and a check for divergence.
-    const auto [v2max, finite] = tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, x_.size(), 256), std::pair<double, bool>(0.0, true),
-        [&](const tbb::blocked_range<std::size_t>& r, std::pair<double, bool> acc) {
-          for (std::size_t i = r.begin(); i != r.end(); ++i) {
-            v_[i] += 0.5 * dt * a_[i];
-            acc.first = std::max(acc.first, v_[i].squaredNorm());
-            acc.second = acc.second && x_[i].allFinite();
-          }
-          return acc;
-        },
-        [](std::pair<double, bool> a, std::pair<double, bool> b) {
-          return std::pair<double, bool>(std::max(a.first, b.first), a.second && b.second);
-        });
+    // The forces, then the second half kick, the fastest speed (for the next step) and a check for
+    // divergence, in the same pass.
+    computeForces(true, dt, 0.5 * dt);
+    double v2max = 0;
+    bool finite = true;
+    for (const ChunkResult& c : chunks_) v2max = std::max(v2max, c.v2max), finite = finite && c.finite;
     for (std::size_t k = 0; k < spheres_.size(); ++k)
       spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
     if (!finite) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};

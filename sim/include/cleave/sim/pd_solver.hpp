@@ -6,8 +6,11 @@
 #include <cleave/sim/bonds.hpp>
 #include <cleave/sim/material.hpp>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <functional>
+#include <new>
 #include <optional>
 #include <string>
 
@@ -105,6 +108,17 @@ struct EnergyAccount {
 
 namespace detail {
 
+/// An allocator whose blocks start on a 64-byte boundary, so that a copied vector keeps its elements
+/// aligned as the original's were (the bond loop reads whole aligned rows). Internal to PdSolver.
+template <class T> struct CacheAligned {
+  using value_type = T;
+  CacheAligned() = default;
+  template <class U> CacheAligned(const CacheAligned<U>&) {}
+  T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
+  void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
+  template <class U> bool operator==(const CacheAligned<U>&) const { return true; }
+};
+
 /// Groups of 8 consecutive rows i0..i0+7 whose bonds line up: each of a group's entries is one bond
 /// shape, held by some of the 8 lanes, lane l's bond going from row i0 + l to point j0 + l, all with
 /// the same reference length (to kLatticeLength) and stiffness code. In a simple-cubic lattice the
@@ -190,12 +204,12 @@ public:
 private:
   PdSolver() = default;
   // dt: the step being taken, for the ground's friction (0 at set-up: no friction, nothing breaks).
-  void computeForces(bool break_bonds, double dt);
+  // kick: the half step (s) by which the new accelerations advance the velocities (0: none).
+  void computeForces(bool break_bonds, double dt, double kick);
   void bondForces(bool break_bonds);
   void refreshContactList();
   void buildContactList(const Vec3& shift, double still);
   double stepFor(double vmax) const;
-  std::pair<double, Vec3> deformation(const std::vector<Vec3>& from, const Vec3& c) const;
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;
@@ -224,12 +238,14 @@ private:
   // does not depend on the thread count.
   std::size_t block_ = 1, phases_ = 2;
   double s0_floor_ = 0; // the smallest s0_ (no bond below scale · s0_floor_ can break)
-  // Per point, 4 doubles in 64-byte aligned storage for the bond loop: (x, y, z, V) and (f, s_min).
-  std::vector<double> point_buf_, acc_buf_;
+  // Per point, 4 doubles for the bond loop's rows: (x, y, z, V) and (f, s_min). Only the points the
+  // rows touch (row_point_; empty: all) are kept up to date.
+  std::vector<double, detail::CacheAligned<double>> point_buf_, acc_buf_;
+  std::vector<std::uint8_t> row_point_;
   // The vector loop's regular groups of 8 rows (detail::latticeGroups), and for them the positions and
   // volumes again as four columns of column_stride_ doubles, and four columns of their reactions.
   detail::LatticeGroups groups_;
-  std::vector<double> column_buf_, reaction_buf_;
+  std::vector<double, detail::CacheAligned<double>> column_buf_, reaction_buf_;
   std::size_t column_stride_ = 0;
   std::vector<double> block_released_;
   std::vector<std::size_t> block_broken_;
@@ -243,8 +259,30 @@ private:
   std::size_t contact_lists_ = 0;
   double bond_loop_seconds_ = 0;
   std::size_t bond_loop_updates_ = 0;
-  std::vector<Vec3> push_;   // per sphere and point: the sphere's push (its reaction is their sum)
-  std::vector<double> work_; // per point: external work over the last drift
+  // How far displacements stray from a common shift c: their box, and max |d − c|² (refreshContactList).
+  struct Spread {
+    Vec3 lo = Vec3::Constant(HUGE_VAL), hi = Vec3::Constant(-HUGE_VAL);
+    double worst = 0;
+    [[gnu::always_inline]] void add(const Vec3& d, const Vec3& c) {
+      lo = lo.cwiseMin(d), hi = hi.cwiseMax(d), worst = std::max(worst, (d - c).squaredNorm());
+    }
+    void merge(const Spread& o) { lo = lo.cwiseMin(o.lo), hi = hi.cwiseMax(o.hi), worst = std::max(worst, o.worst); }
+  };
+  // Per chunk of kChunk points: what a pass sums or bounds, combined in chunk order afterwards (so
+  // the results do not depend on the thread count).
+  struct ChunkResult {
+    double work = 0, v2max = 0, s0_min = HUGE_VAL;
+    bool finite = true;
+    Spread reference, listed;
+  };
+  std::vector<ChunkResult> chunks_;
+  // Set by the drift, which has already written this step's positions into the bond loop's arrays
+  // (packed_) and measured their spread from the reference and from x_listed_ (spread_ready_).
+  bool packed_ = false, spread_ready_ = false, listed_ready_ = false;
+  Spread drift_reference_, drift_listed_;
+  void drift(double dt);
+  Spread deformation(const std::vector<Vec3>& from, const Vec3& c) const;
+  std::vector<Vec3> push_; // per sphere and point: the sphere's push (its reaction is their sum)
 };
 
 } // namespace cleave::sim
