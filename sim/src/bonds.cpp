@@ -155,14 +155,15 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
   if (n == 0) return net;
   // Cell grid of cell size δ: neighbours lie in the 27 surrounding cells.
   const detail::PointGrid grid(pts.position, o.horizon);
-  const double d2 = o.horizon * o.horizon;
+  // Distances up to δ inclusive: below the next double above δ².
+  const double d2 = std::nextafter(o.horizon * o.horizon, HUGE_VAL);
   std::vector<std::vector<std::uint32_t>> rows(n);
   // Every neighbour is found from both ends (for the bond volumes); a row keeps the higher ones.
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     auto& row = rows[i];
     double bond_volume = 0;
-    grid.forNear(pts.position[i], [&](std::uint32_t j) {
-      if (j == i || (pts.position[j] - pts.position[i]).squaredNorm() > d2) return;
+    grid.forNearWithin(pts.position[i], d2, pts.position[i], 0, [&](std::uint32_t j) {
+      if (j == i) return;
       bond_volume += pts.volume[j];
       if (j > i) row.push_back(j);
     });
@@ -185,7 +186,7 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
     for (std::uint32_t j : rows[i]) {
       net.neighbour[at] = j;
       const bool fixed = o.unbreakable_within_fragment && pts.fragment[i] == pts.fragment[j];
-      const double draw = 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j);
+      const double draw = o.spread != 0 ? 1.0 + o.spread * pairNormal(o.seed, std::uint32_t(i), j) : 1.0;
       net.strength[at] = fixed ? BondNetwork::kUnbreakable
                                : std::uint16_t(std::clamp(std::lround(draw / BondNetwork::kStrengthUnit), 1L, 65534L));
       net.length[at] = (pts.position[j] - pts.position[i]).norm();
