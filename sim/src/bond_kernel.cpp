@@ -128,13 +128,12 @@ CLEAVE_AVX512 inline void breakLanes(const BondKernel& k, __mmask8 broke, const 
 }
 
 // The contact repulsion of bonded pairs (LAMMPS's pair peri/pmb): lanes nearer than
-// min(shrink · r0, reach) are pushed apart, those of broken bonds always and those of intact ones
+// dij = min(shrink · r0, reach) are pushed apart, those of broken bonds always and those of intact ones
 // when bonded_contact. Returns g (force over distance, N/m) with the push taken off.
 CLEAVE_AVX512 inline __m512d withContact(const BondKernel& k, __m512d g, __mmask8 valid, __mmask8 intact,
-                                         __mmask8 broke, __m512d r0, __m512d r, __m512d inv_r, __m512d pair) {
+                                         __mmask8 broke, __m512d dij, __m512d r, __m512d inv_r, __m512d pair) {
   if (!k.contact) return g;
   const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
-  const __m512d dij = _mm512_min_pd(_mm512_mul_pd(_mm512_set1_pd(k.shrink), r0), _mm512_set1_pd(k.reach));
   const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
   if (!touching) return g;
   const __m512d push =
@@ -178,11 +177,7 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
     if (!valid) continue;
     const __m256i code =
         _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(codes + 8 * std::size_t(t))));
-    const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
-    const __m512d scale =
-        _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
-    const __m512d r0 = _mm512_set1_pd(length[t]), inv_r0 = _mm512_set1_pd(inverse_length[t]);
-    const __m512d kb = _mm512_set1_pd(modulus[t]);
+    const __m512d inv_r0 = _mm512_set1_pd(inverse_length[t]), kb = _mm512_set1_pd(modulus[t]);
     const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
     const __m512d inv_r = reciprocalSqrt(r2v);
     const __m512d r = _mm512_mul_pd(r2v, inv_r);
@@ -191,9 +186,14 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
     __m512d gf = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
     smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
     __mmask8 broke = 0;
+    // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break: load s0_j for those.
+    const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
+    const __m512d scale =
+        _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
     const __mmask8 may_break =
         k.break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ) : 0;
     if (may_break) {
+      const __m512d r0 = _mm512_set1_pd(length[t]);
       const __m512d s0j = _mm512_maskz_loadu_pd(may_break, k.s0 + j);
       broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
       if (broke) {
@@ -209,7 +209,8 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
         breakLanes(k, broke, at, st, kb, r0, pair, released, count);
       }
     }
-    gf = withContact(k, gf, valid, intact, broke, r0, r, inv_r, pair);
+    gf = withContact(k, gf, valid, intact, broke, _mm512_set1_pd(std::min(k.shrink * length[t], k.reach)), r, inv_r,
+                     pair);
     const __m512d gx = _mm512_mul_pd(gf, dx), gy = _mm512_mul_pd(gf, dy), gz = _mm512_mul_pd(gf, dz);
     fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
     _mm512_mask_storeu_pd(rx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, rx + j), gx));
@@ -238,6 +239,7 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
   const __m512d c_unit = _mm512_set1_pd(k.c * BondNetwork::kStiffnessUnit);
   const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope);
   const __m512d s0_all = _mm512_set1_pd(k.s0_floor);
+  const __m512d shrink = _mm512_set1_pd(k.shrink), reach = _mm512_set1_pd(k.reach);
   // Transposes: [p0|p4], [p1|p5], [p2|p6], [p3|p7] → x, y, z, V; and back.
   const __m512i pick_even = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
   const __m512i pick_odd = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
@@ -313,7 +315,7 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
           breakLanes(k, broke, at, st, kb, r0, pair, released, count);
         }
       }
-      g = withContact(k, g, valid, intact, broke, r0, r, inv_r, pair);
+      g = withContact(k, g, valid, intact, broke, _mm512_min_pd(_mm512_mul_pd(shrink, r0), reach), r, inv_r, pair);
       const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
       fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
       // The reactions, as rows (gx, gy, gz, s) of lanes 0|2, 4|6, 1|3 and 5|7.
@@ -343,7 +345,7 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
 constexpr double kLatticeLength = 1e-14;
 // An entry costs its eight lanes whether or not they hold a bond, about a third of what eight bonds
 // cost in the vector rows: a group forms only where its bonds fill at least this fraction of its lanes.
-constexpr double kGroupFill = 0.5;
+constexpr double kGroupFill = 0.35;
 
 namespace {
 

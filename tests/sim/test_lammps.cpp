@@ -24,9 +24,11 @@ namespace {
 
 struct Damage {
   double at500 = 0, at1000 = 0;
+  std::size_t broken = 0; // bonds broken by step 1000 (cleave's runs)
 };
 
-Damage runCleave() {
+// vectorise: the AVX-512 bond loop with its lattice groups where the CPU has it, or the scalar loop.
+Damage runCleave(bool vectorise = true) {
   auto pts = latticeInCylinder(1, 0.0, 0.0, 0.005, -0.005, 0.0, 0.0005);
   EXPECT_TRUE(pts.isOk());
   EXPECT_EQ(pts->size(), 3487u);
@@ -46,6 +48,7 @@ Damage runCleave() {
   so.strengthening = Strengthening::Lammps;
   so.alpha = 0.25;
   so.max_move_fraction = 1.0;
+  so.vectorise = vectorise;
   Indenter ind;
   ind.center = Vec3(0, 0.00155, 0);
   ind.velocity = Vec3(0, -100, 0);
@@ -67,6 +70,7 @@ Damage runCleave() {
     if (block == 5) d.at500 = mean;
     if (block == 10) d.at1000 = mean;
   }
+  d.broken = solver->brokenBonds();
   return d;
 }
 
@@ -140,6 +144,17 @@ TEST(Lammps, PeriPmbExampleMeanDamageAgrees) {
             << ", " << d.at1000 << "\n";
   EXPECT_NEAR(d.at500 / lammps.at500, 1.0, 0.10);
   EXPECT_NEAR(d.at1000 / lammps.at1000, 1.0, 0.10);
+}
+
+TEST(Lammps, VectorAndScalarLoopsBreakTheSameBondsOnTheExample) {
+  // The two loops round differently (and the fracture amplifies it), but over the whole impact they
+  // must break the same bonds to 0.1%: a breaking test that one of them gets wrong in a rare state
+  // (LAMMPS's rule drives s0 below zero under strong tension) shows up here as several percent.
+  const Damage vector = runCleave(true), scalar = runCleave(false);
+  std::cout << "broken bonds: vector loop " << vector.broken << ", scalar loop " << scalar.broken << "\n";
+  EXPECT_NEAR(double(vector.broken) / double(scalar.broken), 1.0, 1e-3);
+  EXPECT_NEAR(vector.at500 / scalar.at500, 1.0, 1e-4);
+  EXPECT_NEAR(vector.at1000 / scalar.at1000, 1.0, 1e-3);
 }
 
 TEST(Lammps, ShatteredMeshSceneExportedRunsInLammpsWithTheSameDamage) {
