@@ -75,7 +75,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.lift_ = s.points_.contact_radius.empty() ? std::vector<double>(n, 0.0) : s.points_.contact_radius;
   s.ground_deepest_.assign(n, 0);
   s.ground_loss_.assign(n, 0);
-  for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i];
+  s.inverse_mass_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i], s.inverse_mass_[i] = 1.0 / s.mass_[i];
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
   std::vector<double> stiffness(n, 0);
   for (std::size_t i = 0; i < n; ++i)
@@ -259,21 +260,28 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   // speed and a check for divergence.
   const double t = time_;
   const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
-  const double* acc = acc_buf_.data();
-  // The lattice groups' reactions (bondForces' columns) join the rows' here.
-  const double* reaction = groups_.row.empty() ? nullptr : reaction_buf_.data();
+  // The lattice groups' reactions (bondForces' columns) join the rows' here, and both are cleared for
+  // the next step once read (cheaper than in the drift, which would fetch them only to overwrite them).
+  double* acc = acc_buf_.data();
+  double* reaction = groups_.row.empty() ? nullptr : reaction_buf_.data();
+  const bool external = hasExternalForces(), gravity = options_.gravity != Vec3::Zero();
   const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
   const std::size_t cs = column_stride_;
   forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
-    ChunkResult& out = chunks_[chunk];
-    out.v2max = 0, out.s0_min = HUGE_VAL, out.finite = true;
+    // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
+    double v2max = 0, s0_min = HUGE_VAL;
+    bool finite = true;
     for (std::size_t i = begin; i < end; ++i) {
       double stretch = kNoStretch;
       a_[i] = Vec3::Zero();
-      if (!in_rows || in_rows[i]) a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]), stretch = acc[4 * i + 3];
+      if (!in_rows || in_rows[i]) {
+        a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]), stretch = acc[4 * i + 3];
+        acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
+      }
       if (reaction) {
         a_[i] += Vec3(reaction[i], reaction[cs + i], reaction[2 * cs + i]);
         stretch = std::min(stretch, reaction[3 * cs + i]);
+        reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
       }
       const double smin = std::isfinite(stretch) ? stretch : 0.0;
       s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
@@ -305,7 +313,8 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
           }
         }
       }
-      Vec3 fe = mass_[i] * options_.gravity;
+      Vec3 fe = Vec3::Zero();
+      if (gravity) fe = mass_[i] * options_.gravity;
       for (const Indenter& ind : options_.indenters) {
         const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
         const double r = d.norm();
@@ -327,13 +336,15 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
         }
         push_[k * n + i] = push;
       }
-      a_[i] = (a_[i] + fe) / mass_[i];
-      f_ext_[i] = fe;
+      a_[i] = (a_[i] + fe) * inverse_mass_[i];
+      if (external) f_ext_[i] = fe; // (zero from the start otherwise)
       if (kick > 0) v_[i] += kick * a_[i];
-      out.v2max = std::max(out.v2max, v_[i].squaredNorm());
-      out.s0_min = std::min(out.s0_min, s0_[i]);
-      out.finite = out.finite && x_[i].allFinite() && v_[i].allFinite();
+      v2max = std::max(v2max, v_[i].squaredNorm());
+      s0_min = std::min(s0_min, s0_[i]);
+      finite = finite && v_[i].allFinite();
     }
+    ChunkResult& out = chunks_[chunk];
+    out.v2max = v2max, out.s0_min = s0_min, out.finite = finite;
   });
   s0_floor_ = s00;
   if (n) {
@@ -481,32 +492,29 @@ void PdSolver::drift(double dt) {
   const bool listed = contact && x_listed_.size() == n;
   const Vec3 c_reference = predictShift(shift_reference_), c_listed = predictShift(shift_listed_);
   double* point = point_buf_.data();
-  double* acc = acc_buf_.data();
-  const bool columns = !groups_.row.empty();
+  const bool columns = !groups_.row.empty(), external = hasExternalForces();
   double* column = columns ? column_buf_.data() : nullptr;
-  double* reaction = columns ? reaction_buf_.data() : nullptr;
   const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
   const std::size_t cs = column_stride_;
   forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
-    ChunkResult& out = chunks_[chunk];
-    out.work = 0, out.reference = Spread(), out.listed = Spread();
+    // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
+    double work = 0;
+    Spread from_reference, from_listed;
+    bool finite = true;
     for (std::size_t i = begin; i < end; ++i) {
       v_[i] += 0.5 * dt * a_[i];
       const Vec3 dx = dt * v_[i];
       const Vec3 x = x_[i] += dx;
+      finite = finite && x.allFinite();
       // External forces' work over the drift (gravity exactly, indenters to first order).
-      out.work += f_ext_[i].dot(dx);
-      if (!in_rows || in_rows[i]) {
-        point[4 * i] = x.x(), point[4 * i + 1] = x.y(), point[4 * i + 2] = x.z();
-        acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
-      }
-      if (columns) {
-        column[i] = x.x(), column[cs + i] = x.y(), column[2 * cs + i] = x.z();
-        reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
-      }
-      if (reference) out.reference.add(x - points_.position[i], c_reference);
-      if (listed) out.listed.add(x - x_listed_[i], c_listed);
+      if (external) work += f_ext_[i].dot(dx);
+      if (!in_rows || in_rows[i]) point[4 * i] = x.x(), point[4 * i + 1] = x.y(), point[4 * i + 2] = x.z();
+      if (columns) column[i] = x.x(), column[cs + i] = x.y(), column[2 * cs + i] = x.z();
+      if (reference) from_reference.add(x - points_.position[i], c_reference);
+      if (listed) from_listed.add(x - x_listed_[i], c_listed);
     }
+    ChunkResult& out = chunks_[chunk];
+    out.work = work, out.reference = from_reference, out.listed = from_listed, out.moved_finite = finite;
   });
   drift_reference_ = drift_listed_ = Spread();
   for (const ChunkResult& c : chunks_) {
@@ -547,7 +555,8 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     computeForces(true, dt, 0.5 * dt);
     double v2max = 0;
     bool finite = true;
-    for (const ChunkResult& c : chunks_) v2max = std::max(v2max, c.v2max), finite = finite && c.finite;
+    for (const ChunkResult& c : chunks_)
+      v2max = std::max(v2max, c.v2max), finite = finite && c.finite && c.moved_finite;
     for (std::size_t k = 0; k < spheres_.size(); ++k)
       spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
     if (!finite) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
@@ -627,6 +636,8 @@ double PdSolver::groundStiffness() const {
   const double h = points_.spacing;
   return contactStiffness() * h * h * h;
 }
+
+bool PdSolver::hasExternalForces() const { return options_.gravity != Vec3::Zero() || !options_.indenters.empty(); }
 
 double PdSolver::contactStiffness() const { return detail::kContactStiffness * pmb_.micromodulus / bonds_.horizon; }
 

@@ -214,6 +214,7 @@ private:
   double contactEnergy() const;
   double groundEnergy() const;
   double groundStiffness() const;
+  bool hasExternalForces() const;  // gravity or indenters: the drift books their work
   double contactStiffness() const; // kContactStiffness · c / δ, N/m⁷ per unit volume²
   double sphereEnergy() const;
 
@@ -223,7 +224,7 @@ private:
   double density_ = 0;
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
-  std::vector<double> mass_, s0_, lift_; // lift_: each point's contact radius (0 when none given)
+  std::vector<double> mass_, inverse_mass_, s0_, lift_; // lift_: each point's contact radius (0 when none given)
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
@@ -272,7 +273,7 @@ private:
   // the results do not depend on the thread count).
   struct ChunkResult {
     double work = 0, v2max = 0, s0_min = HUGE_VAL;
-    bool finite = true;
+    bool finite = true, moved_finite = true; // the velocities after the kick, the positions after the drift
     Spread reference, listed;
   };
   std::vector<ChunkResult> chunks_;
