@@ -61,6 +61,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   if (!(options.contact_shrink > 0 && options.contact_shrink <= 1) || !(options.contact_reach > 0) ||
       !std::isfinite(options.contact_reach))
     return {ErrorCode::InvalidArgument, "the contact shrink must be in (0, 1] and the contact reach positive"};
+  if (!(options.contact_skin >= 0) || !std::isfinite(options.contact_skin))
+    return {ErrorCode::InvalidArgument, "the contact skin must be zero or positive"};
   PdSolver s;
   s.points_ = std::move(points);
   s.bonds_ = std::move(bonds);

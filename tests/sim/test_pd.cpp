@@ -153,6 +153,18 @@ TEST(PdSolver, RefusesAStepAboveTheStableOneOrClampsIt) {
   stiff.micromodulus *= 4;
   auto s4 = PdSolver::create(pts, buildBonds(pts, o).value(), stiff, 2200);
   EXPECT_NEAR(s4->stableTimeStep() / probe->stableTimeStep(), 0.5, 1e-12);
+  // A contact list without a margin is allowed (rebuilt at every motion); a negative or non-finite
+  // one would miss pairs, and is refused.
+  for (double skin : {-0.5, std::nan(""), HUGE_VAL}) {
+    SolverOptions bad;
+    bad.contact_skin = skin;
+    auto r = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, bad);
+    ASSERT_FALSE(r.isOk()) << skin;
+    EXPECT_NE(r.status().message().find("contact skin"), std::string::npos);
+  }
+  SolverOptions none;
+  none.contact_skin = 0;
+  EXPECT_TRUE(PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, none).isOk());
 }
 
 TEST(PdSolver, ElasticRunConservesEnergyToSecondOrder) {

@@ -85,11 +85,11 @@ struct SolverOptions {
   double contact_shrink = 0.9;      ///< of r0, in (0, 1]
   double contact_reach = 1.35;      ///< × h, > 0
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
-  double contact_skin = 1.0;        ///< × h: the neighbour list's margin (rebuilt after skin/2 of motion)
+  double contact_skin = 1.0;        ///< × h, >= 0: the neighbour list's margin (rebuilt after skin/2 of motion)
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar
   /// loop. Either is deterministic; they agree to rounding.
   bool vectorise = true;
-  /// With vectorise: run regular groups of 8 rows as lattice groups (see latticeBondFraction()); false
+  /// With vectorise: run groups of 8 rows whose bonds line up as lattice groups (latticeBondFraction()); false
   /// runs every row through the row loop (to measure one against the other). They agree to rounding.
   bool lattice_groups = true;
   std::vector<Indenter> indenters;
@@ -163,8 +163,9 @@ public:
   /// Whether the bond loop runs its AVX-512 path (options and CPU).
   bool vectorised() const;
   /// The fraction of bonds (0 to 1) that the vectorised loop runs as lattice groups: eight
-  /// consecutive points whose bonds are the same shifted by one (the interior of a simple-cubic
-  /// lattice along its fastest axis), loaded and updated as whole vectors. 0 when not vectorised.
+  /// consecutive points whose bonds line up, lane l's going to the first lane's neighbour plus l with the
+  /// same length (a simple-cubic lattice along its fastest axis; lanes that lack a bond are masked),
+  /// loaded and updated as whole vectors. 0 when not vectorised or when lattice_groups is off.
   double latticeBondFraction() const;
   /// Advances n steps. `progress(step, total)` may return false to stop early (then step() returns
   /// Ok with fewer steps taken).
