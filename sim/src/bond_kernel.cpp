@@ -414,17 +414,13 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, d
   const std::size_t n = b.offset.empty() ? 0 : b.offset.size() - 1;
   if (n < 8 || block < 8) return out;
   const std::size_t blocks = (n + block - 1) / block;
-  struct Part {
-    LatticeGroups groups;
-    std::size_t bonds = 0;
-  };
-  std::vector<Part> parts(blocks);
+  std::vector<LatticeGroups> parts(blocks); // per block, merged in block order
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> uses;
     std::vector<GroupEntry> entries;
     std::vector<std::size_t> run_start;
     for (std::size_t blk = r.begin(); blk != r.end(); ++blk) {
-      LatticeGroups& G = parts[blk].groups;
+      LatticeGroups& G = parts[blk];
       const std::size_t end = std::min(n, (blk + 1) * block);
       for (std::size_t i0 = blk * block; i0 + 8 <= end;) {
         std::size_t held = 0;
@@ -453,13 +449,12 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, d
             ++emitted;
           }
         G.first.push_back(std::uint32_t(G.target.size()));
-        parts[blk].bonds += held;
+        G.bonds += held;
         i0 += 8;
       }
     }
   });
-  for (Part& part : parts) {
-    const LatticeGroups& G = part.groups;
+  for (const LatticeGroups& G : parts) {
     const auto base = std::uint32_t(out.target.size());
     out.row.insert(out.row.end(), G.row.begin(), G.row.end());
     for (std::size_t g = 0; g < G.row.size(); ++g) out.first.push_back(base + G.first[g]);
@@ -469,7 +464,7 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, d
     out.inverse_length.insert(out.inverse_length.end(), G.inverse_length.begin(), G.inverse_length.end());
     out.modulus.insert(out.modulus.end(), G.modulus.begin(), G.modulus.end());
     out.strength.insert(out.strength.end(), G.strength.begin(), G.strength.end());
-    out.bonds += part.bonds;
+    out.bonds += G.bonds;
   }
   return out;
 }

@@ -254,7 +254,7 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   const std::size_t n = x_.size();
   bondForces(break_bonds);
   const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
-  const bool contact = options_.contact && points_.spacing > 0 && n > 1;
+  const bool contact = unbondedContact();
   if (contact) refreshContactList();
   spread_ready_ = listed_ready_ = false;
   // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
@@ -392,25 +392,23 @@ void PdSolver::buildContactList(const Vec3& shift, double still) {
   }
   // Pairs (i, j) found from i, in fixed chunks of the searched points (the rows are sorted at the end,
   // so the result does not depend on how the chunks are scheduled).
-  constexpr std::size_t kChunk = 256;
-  const std::size_t searches = everyone ? n : from.size(), chunks = (searches + kChunk - 1) / kChunk;
-  std::vector<std::vector<std::uint32_t>> found(chunks);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t c = r.begin(); c != r.end(); ++c)
-      for (std::size_t f = c * kChunk; f < std::min(searches, (c + 1) * kChunk); ++f) {
-        const std::uint32_t i = everyone ? std::uint32_t(f) : from[f];
-        auto keep = [&](std::uint32_t j) {
-          if (unbonded(std::min(i, j), std::max(i, j))) found[c].push_back(i), found[c].push_back(j);
-        };
-        if (everyone) {
-          grid.forNearOnceWithin(i, x_[i], r2max, points_.position[i], complete2, keep);
-        } else {
-          // Each pair once: from its lower end when both strayed, from the one that did otherwise.
-          grid.forNearWithin(x_[i], r2max, points_.position[i], complete2, [&](std::uint32_t j) {
-            if (j != i && !(searched[j] && j < i)) keep(j);
-          });
-        }
+  const std::size_t searches = everyone ? n : from.size();
+  std::vector<std::vector<std::uint32_t>> found((searches + kChunk - 1) / kChunk);
+  forChunks(searches, [&](std::size_t c, std::size_t begin, std::size_t end) {
+    for (std::size_t f = begin; f < end; ++f) {
+      const std::uint32_t i = everyone ? std::uint32_t(f) : from[f];
+      auto keep = [&](std::uint32_t j) {
+        if (unbonded(std::min(i, j), std::max(i, j))) found[c].push_back(i), found[c].push_back(j);
+      };
+      if (everyone) {
+        grid.forNearOnceWithin(i, x_[i], r2max, points_.position[i], complete2, keep);
+      } else {
+        // Each pair once: from its lower end when both strayed, from the one that did otherwise.
+        grid.forNearWithin(x_[i], r2max, points_.position[i], complete2, [&](std::uint32_t j) {
+          if (j != i && !(searched[j] && j < i)) keep(j);
+        });
       }
+    }
   });
   // Both directions, each row by increasing neighbour.
   near_offset_.assign(n + 1, 0);
@@ -455,8 +453,7 @@ PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3
 // those positions, it stays valid while twice the largest deformation since is at most the skin.
 void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
-  const double reach = options_.contact_reach * points_.spacing, skin = options_.contact_skin * points_.spacing;
-  const double room = bonds_.complete_within - reach;
+  const double skin = options_.contact_skin * points_.spacing, room = contactRoom();
   // The bound, and the centre of the box from which the next shift is predicted.
   auto remember = [n](std::array<Vec3, 2>& c, const Spread& s) {
     c = {c[1], n ? Vec3(0.5 * (s.lo + s.hi)) : Vec3::Zero()};
@@ -485,12 +482,12 @@ void PdSolver::refreshContactList() {
 }
 
 // The first half kick and the drift, in one pass that also writes the new positions into the bond
-// loop's arrays (clearing its accumulators) and measures how far they have strayed for the contact
-// list, with the shifts refreshContactList will use.
+// loop's arrays and measures how far they have strayed for the contact list, with the shifts
+// refreshContactList will use.
 void PdSolver::drift(double dt) {
   const std::size_t n = x_.size();
-  const bool contact = options_.contact && points_.spacing > 0 && n > 1;
-  const bool reference = contact && bonds_.complete_within - options_.contact_reach * points_.spacing > 0;
+  const bool contact = unbondedContact();
+  const bool reference = contact && contactRoom() > 0;
   const bool listed = contact && x_listed_.size() == n;
   const Vec3 c_reference = predictShift(shift_reference_), c_listed = predictShift(shift_listed_);
   double* point = point_buf_.data();
@@ -638,6 +635,10 @@ double PdSolver::groundStiffness() const {
   const double h = points_.spacing;
   return contactStiffness() * h * h * h;
 }
+
+bool PdSolver::unbondedContact() const { return options_.contact && points_.spacing > 0 && x_.size() > 1; }
+
+double PdSolver::contactRoom() const { return bonds_.complete_within - options_.contact_reach * points_.spacing; }
 
 bool PdSolver::hasExternalForces() const { return options_.gravity != Vec3::Zero() || !options_.indenters.empty(); }
 

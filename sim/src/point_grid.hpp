@@ -117,8 +117,15 @@ private:
     std::uint32_t begin, end;
     if (!slots(cell, begin, end)) return;
     const std::size_t m = order_.size();
-    const SlotScan scan{pos_.data(),         pos_.data() + m,     pos_.data() + 2 * m, pos_.data() + 3 * m,
-                        pos_.data() + 4 * m, pos_.data() + 5 * m, order_.data(),       has_second_ && far2 > 0};
+    const double* second = has_second_ ? pos_.data() + 3 * m : nullptr;
+    const SlotScan scan{pos_.data(),
+                        pos_.data() + m,
+                        pos_.data() + 2 * m,
+                        second,
+                        second ? second + m : nullptr,
+                        second ? second + 2 * m : nullptr,
+                        order_.data(),
+                        second && far2 > 0};
     std::uint32_t hit[kScanChunk + 8];
     for (std::uint32_t k0 = begin; k0 < end; k0 += kScanChunk) {
       const std::uint32_t found = scanSlots(scan, k0, std::min(end, k0 + kScanChunk), p, r2, q, far2, lowest, hit);

@@ -216,6 +216,8 @@ private:
   double groundEnergy() const;
   double groundStiffness() const;
   bool hasExternalForces() const;  // gravity or indenters: the drift books their work
+  bool unbondedContact() const;    // contact on, a spacing and two points: pairs outside the network may touch
+  double contactRoom() const;      // complete_within − reach, m: the deformation below which none can
   double contactStiffness() const; // kContactStiffness · c / δ, N/m⁷ per unit volume²
   double sphereEnergy() const;
 
