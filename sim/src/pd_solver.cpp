@@ -23,11 +23,12 @@ namespace {
 constexpr std::size_t kChunk = 512;
 
 template <class F> void forChunks(std::size_t n, F&& f) {
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kChunk - 1) / kChunk, 1),
-                    [&](const tbb::blocked_range<std::size_t>& r) {
-                      for (std::size_t c = r.begin(); c != r.end(); ++c)
-                        f(c, c * kChunk, std::min(n, (c + 1) * kChunk));
-                    });
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, (n + kChunk - 1) / kChunk, 1),
+      [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t c = r.begin(); c != r.end(); ++c) f(c, c * kChunk, std::min(n, (c + 1) * kChunk));
+      },
+      tbb::static_partitioner());
 }
 
 // The shift each deformation bound is measured about, predicted from the last two steps' centres
@@ -35,6 +36,10 @@ template <class F> void forChunks(std::size_t n, F&& f) {
 Vec3 predictShift(const std::array<Vec3, 2>& c) { return 2 * c[1] - c[0]; }
 
 constexpr double kNoStretch = std::numeric_limits<double>::infinity();
+
+// A point whose squared distance from an indenter's centre exceeds this multiple of R² is outside it,
+// whatever the rounding of the root the exact test takes.
+constexpr double kIndenterFilter = 1 + 1e-12;
 
 template <class F> void forPoints(std::size_t n, F&& f) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -237,14 +242,16 @@ void PdSolver::bondForces(bool break_bonds) {
   const std::size_t phases = phases_;
   const auto start = std::chrono::steady_clock::now();
   for (std::size_t phase = 0; phase < phases; ++phase)
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (blocks + phases - 1 - phase) / phases, 1),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                        for (std::size_t q = r.begin(); q != r.end(); ++q) {
-                          const std::size_t b = phases * q + phase;
-                          block_released_[b] = detail::bondRows(k, b * block_, std::min(n, (b + 1) * block_),
-                                                                block_broken_[b], options_.vectorise);
-                        }
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, (blocks + phases - 1 - phase) / phases, 1),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+          for (std::size_t q = r.begin(); q != r.end(); ++q) {
+            const std::size_t b = phases * q + phase;
+            block_released_[b] =
+                detail::bondRows(k, b * block_, std::min(n, (b + 1) * block_), block_broken_[b], options_.vectorise);
+          }
+        },
+        tbb::static_partitioner());
   bond_loop_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   bond_loop_updates_ += bonds_.bonds();
   for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
@@ -269,84 +276,79 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   const bool external = hasExternalForces(), gravity = options_.gravity != Vec3::Zero();
   const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
   const std::size_t cs = column_stride_;
+  const bool paper = options_.strengthening == Strengthening::Paper, ground = options_.ground.has_value();
+  const bool spheres = !spheres_.empty();
+  // The indenters' centres and reach² at time t, for a test per point before the exact force.
+  indenter_now_.clear();
+  for (const Indenter& ind : options_.indenters)
+    indenter_now_.push_back({ind.center + t * ind.velocity, kIndenterFilter * ind.radius * ind.radius});
+  const std::size_t indenters = indenter_now_.size();
+  const double shrink = options_.contact_shrink;
   forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+    // What the common path reads, as locals: through the captured references, the compiler would
+    // reload each after every store into the arrays written here (they might alias).
+    double* __restrict acc_l = acc;
+    double* __restrict reaction_l = reaction;
+    const std::uint8_t* __restrict rows = in_rows;
+    const std::size_t stride = cs;
+    double* __restrict s0 = s0_.data();
+    Vec3* __restrict acceleration = a_.data();
+    Vec3* __restrict velocity = v_.data();
+    Vec3* __restrict external_force = f_ext_.data();
+    const Vec3* __restrict x = x_.data();
+    const Vec3* __restrict x0 = points_.position.data();
+    const double* __restrict volume = points_.volume.data();
+    const double* __restrict inverse_mass = inverse_mass_.data();
+    const std::uint32_t* __restrict near_offset = contact ? near_offset_.data() : nullptr;
+    const std::uint32_t* __restrict near = contact ? near_.data() : nullptr;
+    const double s00_l = s00, alpha_l = alpha, reach_l = reach, contact_k_l = contact_k, shrink_l = shrink;
+    const double kick_l = kick;
+    const bool paper_l = paper, contact_l = contact, external_l = external, gravity_l = gravity;
+    const bool rare = ground || spheres;
+    const IndenterNow* __restrict indenter = indenter_now_.data();
     // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
-    double v2max = 0, s0_min = HUGE_VAL;
-    bool finite = true;
+    double v2max = 0, s0_min = HUGE_VAL, check = 0; // check: 0 while every velocity is finite
     for (std::size_t i = begin; i < end; ++i) {
       double stretch = kNoStretch;
-      a_[i] = Vec3::Zero();
-      if (!in_rows || in_rows[i]) {
-        a_[i] = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]), stretch = acc[4 * i + 3];
-        acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
+      Vec3 force = Vec3::Zero();
+      if (!rows || rows[i]) {
+        force = Vec3(acc_l[4 * i], acc_l[4 * i + 1], acc_l[4 * i + 2]), stretch = acc_l[4 * i + 3];
+        acc_l[4 * i] = acc_l[4 * i + 1] = acc_l[4 * i + 2] = 0, acc_l[4 * i + 3] = kNoStretch;
       }
-      if (reaction) {
-        a_[i] += Vec3(reaction[i], reaction[cs + i], reaction[2 * cs + i]);
-        stretch = std::min(stretch, reaction[3 * cs + i]);
-        reaction[i] = reaction[cs + i] = reaction[2 * cs + i] = 0, reaction[3 * cs + i] = kNoStretch;
+      if (reaction_l) {
+        force += Vec3(reaction_l[i], reaction_l[stride + i], reaction_l[2 * stride + i]);
+        stretch = std::min(stretch, reaction_l[3 * stride + i]);
+        reaction_l[i] = reaction_l[stride + i] = reaction_l[2 * stride + i] = 0,
+        reaction_l[3 * stride + i] = kNoStretch;
       }
       const double smin = std::isfinite(stretch) ? stretch : 0.0;
-      s0_[i] = options_.strengthening == Strengthening::Paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
-      if (contact)
-        for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) {
-          const std::uint32_t j = near_[e];
-          const Vec3 d = x_[i] - x_[j];
+      s0[i] = paper_l ? s00_l - alpha_l * std::min(0.0, smin) : s00_l - alpha_l * smin;
+      if (contact_l)
+        for (std::uint32_t e = near_offset[i]; e < near_offset[i + 1]; ++e) {
+          const std::uint32_t j = near[e];
+          const Vec3 d = x[i] - x[j];
           const double r2 = d.squaredNorm();
-          const double dij =
-              std::min(options_.contact_shrink * (points_.position[i] - points_.position[j]).norm(), reach);
+          const double dij = std::min(shrink_l * (x0[i] - x0[j]).norm(), reach_l);
           if (r2 >= dij * dij || !(r2 > 0)) continue;
           const double r = std::sqrt(r2);
-          a_[i] += (contact_k * points_.volume[j] * points_.volume[i] * (dij - r) / r) * d;
+          force += (contact_k_l * volume[j] * volume[i] * (dij - r) / r) * d;
         }
-      // The ground (its energy counted apart; with restitution < 1 its loss too); gravity and indenters do
-      // external work.
-      if (options_.ground) {
-        const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
-        const Vec3& up = options_.ground->normal;
-        const double normal_force = groundPressure(i, depth) * points_.volume[i];
-        a_[i] += normal_force * up;
-        if (options_.ground->friction > 0 && normal_force > 0 && dt > 0) {
-          const Vec3 slide = v_[i] - up.dot(v_[i]) * up;
-          const double speed = slide.norm();
-          if (speed > 0) {
-            const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt);
-            a_[i] -= (f / speed) * slide;
-            ground_loss_[i] += f * speed * dt;
-          }
-        }
-      }
       Vec3 fe = Vec3::Zero();
-      if (gravity) fe = mass_[i] * options_.gravity;
-      for (const Indenter& ind : options_.indenters) {
-        const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
-        const double r = d.norm();
-        if (r < ind.radius && r > 0) {
-          const double dr = ind.radius - r;
-          fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
-        }
-      }
-      for (std::size_t k = 0; k < spheres_.size(); ++k) {
-        const DynamicSphere& sp = spheres_[k];
-        const bool at_surface = !sp.touches.empty() && sp.touches[i];
-        const Vec3 d = x_[i] + (at_surface ? sp.touch[i] : Vec3::Zero()) - sp.center;
-        const double r = d.norm(), reach = sp.radius + (at_surface ? 0.0 : lift_[i]);
-        Vec3 push = Vec3::Zero();
-        if (r < reach && r > 0) {
-          const double dr = reach - r;
-          push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
-          a_[i] += push; // internal to the system: not external work
-        }
-        push_[k * n + i] = push;
-      }
-      a_[i] = (a_[i] + fe) * inverse_mass_[i];
-      if (external) f_ext_[i] = fe; // (zero from the start otherwise)
-      if (kick > 0) v_[i] += kick * a_[i];
-      v2max = std::max(v2max, v_[i].squaredNorm());
-      s0_min = std::min(s0_min, s0_[i]);
-      finite = finite && v_[i].allFinite();
+      if (gravity_l) fe = mass_[i] * options_.gravity;
+      for (std::size_t k = 0; k < indenters; ++k)
+        if ((x[i] - indenter[k].centre).squaredNorm() <= indenter[k].reach2) indenterForce(k, i, t, fe);
+      if (rare) externalForces(i, dt, force);
+      const Vec3 ai = (force + fe) * inverse_mass[i];
+      acceleration[i] = ai;
+      if (external_l) external_force[i] = fe; // (zero from the start otherwise)
+      Vec3 vi = velocity[i];
+      if (kick_l > 0) vi += kick_l * ai, velocity[i] = vi;
+      v2max = std::max(v2max, vi.squaredNorm());
+      s0_min = std::min(s0_min, s0[i]);
+      check += (vi.x() - vi.x()) + (vi.y() - vi.y()) + (vi.z() - vi.z());
     }
     ChunkResult& out = chunks_[chunk];
-    out.v2max = v2max, out.s0_min = s0_min, out.finite = finite;
+    out.v2max = v2max, out.s0_min = s0_min, out.finite = check == 0;
   });
   s0_floor_ = s00;
   if (n) {
@@ -358,6 +360,52 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
     Vec3 total = Vec3::Zero();
     for (std::size_t i = 0; i < n; ++i) total -= push_[k * n + i];
     sphere_force_[k] = total;
+  }
+}
+
+// Indenter k's force on point i at time t (LAMMPS's fix indent: K (R − r)² V_i inward of the centre
+// for r < R), added to fe (N; external work).
+void PdSolver::indenterForce(std::size_t k, std::size_t i, double t, Vec3& fe) const {
+  const Indenter& ind = options_.indenters[k];
+  const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
+  const double r = d.norm();
+  if (r < ind.radius && r > 0) {
+    const double dr = ind.radius - r;
+    fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
+  }
+}
+
+// Point i's forces from the ground (its energy counted apart; with restitution < 1 its loss too) and
+// the dynamic spheres (internal to the system, their reactions kept in push_), added to `force`. N;
+// dt in s (0: no friction).
+void PdSolver::externalForces(std::size_t i, double dt, Vec3& force) {
+  if (options_.ground) {
+    const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
+    const Vec3& up = options_.ground->normal;
+    const double normal_force = groundPressure(i, depth) * points_.volume[i];
+    force += normal_force * up;
+    if (options_.ground->friction > 0 && normal_force > 0 && dt > 0) {
+      const Vec3 slide = v_[i] - up.dot(v_[i]) * up;
+      const double speed = slide.norm();
+      if (speed > 0) {
+        const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt);
+        force -= (f / speed) * slide;
+        ground_loss_[i] += f * speed * dt;
+      }
+    }
+  }
+  for (std::size_t k = 0; k < spheres_.size(); ++k) {
+    const DynamicSphere& sp = spheres_[k];
+    const bool at_surface = !sp.touches.empty() && sp.touches[i];
+    const Vec3 d = x_[i] + (at_surface ? sp.touch[i] : Vec3::Zero()) - sp.center;
+    const double r = d.norm(), reach = sp.radius + (at_surface ? 0.0 : lift_[i]);
+    Vec3 push = Vec3::Zero();
+    if (r < reach && r > 0) {
+      const double dr = reach - r;
+      push = (sp.stiffness * dr * dr * points_.volume[i] / r) * d;
+      force += push; // internal to the system: not external work
+    }
+    push_[k * x_.size() + i] = push;
   }
 }
 
@@ -495,25 +543,44 @@ void PdSolver::drift(double dt) {
   double* column = columns ? column_buf_.data() : nullptr;
   const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
   const std::size_t cs = column_stride_;
+  const double half = 0.5 * dt;
   forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+    // Everything the loop reads, as locals: through the captured references, the compiler would reload
+    // each after every store into the loop's arrays (they might alias).
+    double* __restrict v = v_.data()->data();
+    double* __restrict x = x_.data()->data();
+    const double* __restrict a = a_.data()->data();
+    const double* __restrict f = f_ext_.data()->data();
+    const double* __restrict ref = points_.position.data()->data();
+    const double* __restrict lst = listed ? x_listed_.data()->data() : nullptr;
+    double* __restrict pt = point;
+    double* __restrict col = column;
+    const std::uint8_t* __restrict rows = in_rows;
+    const double step = dt, half_step = half;
+    const std::size_t stride = cs;
+    const bool with_work = external, with_columns = columns, with_reference = reference, with_listed = listed;
+    const Vec3 cr = c_reference, cl = c_listed;
     // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
-    double work = 0;
+    double work = 0, check = 0; // check: 0 while every position is finite, NaN otherwise
     Spread from_reference, from_listed;
-    bool finite = true;
     for (std::size_t i = begin; i < end; ++i) {
-      v_[i] += 0.5 * dt * a_[i];
-      const Vec3 dx = dt * v_[i];
-      const Vec3 x = x_[i] += dx;
-      finite = finite && x.allFinite();
+      const double vx = v[3 * i] + half_step * a[3 * i], vy = v[3 * i + 1] + half_step * a[3 * i + 1],
+                   vz = v[3 * i + 2] + half_step * a[3 * i + 2];
+      v[3 * i] = vx, v[3 * i + 1] = vy, v[3 * i + 2] = vz;
+      const double mx = step * vx, my = step * vy, mz = step * vz;
+      const double xx = x[3 * i] + mx, xy = x[3 * i + 1] + my, xz = x[3 * i + 2] + mz;
+      x[3 * i] = xx, x[3 * i + 1] = xy, x[3 * i + 2] = xz;
+      check += (xx - xx) + (xy - xy) + (xz - xz);
       // External forces' work over the drift (gravity exactly, indenters to first order).
-      if (external) work += f_ext_[i].dot(dx);
-      if (!in_rows || in_rows[i]) point[4 * i] = x.x(), point[4 * i + 1] = x.y(), point[4 * i + 2] = x.z();
-      if (columns) column[i] = x.x(), column[cs + i] = x.y(), column[2 * cs + i] = x.z();
-      if (reference) from_reference.add(x - points_.position[i], c_reference);
-      if (listed) from_listed.add(x - x_listed_[i], c_listed);
+      if (with_work) work += f[3 * i] * mx + f[3 * i + 1] * my + f[3 * i + 2] * mz;
+      if (!rows || rows[i]) pt[4 * i] = xx, pt[4 * i + 1] = xy, pt[4 * i + 2] = xz;
+      if (with_columns) col[i] = xx, col[stride + i] = xy, col[2 * stride + i] = xz;
+      const Vec3 xi(xx, xy, xz);
+      if (with_reference) from_reference.add(xi - Vec3(ref[3 * i], ref[3 * i + 1], ref[3 * i + 2]), cr);
+      if (with_listed) from_listed.add(xi - Vec3(lst[3 * i], lst[3 * i + 1], lst[3 * i + 2]), cl);
     }
     ChunkResult& out = chunks_[chunk];
-    out.work = work, out.reference = from_reference, out.listed = from_listed, out.moved_finite = finite;
+    out.work = work, out.reference = from_reference, out.listed = from_listed, out.moved_finite = check == 0;
   });
   drift_reference_ = drift_listed_ = Spread();
   for (const ChunkResult& c : chunks_) {

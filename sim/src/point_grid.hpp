@@ -84,8 +84,7 @@ public:
   template <class F> void forNearWithin(const Vec3& p, double r2, const Vec3& q, double far2, F&& f) const {
     const auto c = cellOf(p);
     for (std::int64_t dx = -1; dx <= 1; ++dx)
-      for (std::int64_t dy = -1; dy <= 1; ++dy)
-        for (std::int64_t dz = -1; dz <= 1; ++dz) scan({c[0] + dx, c[1] + dy, c[2] + dz}, p, r2, q, far2, 0, f);
+      for (std::int64_t dy = -1; dy <= 1; ++dy) scanRow(c[0] + dx, c[1] + dy, c[2] - 1, c[2] + 1, p, r2, q, far2, 0, f);
   }
 
   /// As forNearWithin, for point i (at p, one of the grid's points) over half of the 27-cell stencil:
@@ -93,10 +92,10 @@ public:
   template <class F>
   void forNearOnceWithin(std::uint32_t i, const Vec3& p, double r2, const Vec3& q, double far2, F&& f) const {
     const auto c = cellOf(p);
-    for (std::int64_t dx = 0; dx <= 1; ++dx)
-      for (std::int64_t dy = dx ? -1 : 0; dy <= 1; ++dy)
-        for (std::int64_t dz = (dx || dy) ? -1 : 0; dz <= 1; ++dz)
-          scan({c[0] + dx, c[1] + dy, c[2] + dz}, p, r2, q, far2, !dx && !dy && !dz ? i + 1 : 0, f);
+    scanRow(c[0], c[1], c[2], c[2], p, r2, q, far2, i + 1, f);
+    scanRow(c[0], c[1], c[2] + 1, c[2] + 1, p, r2, q, far2, 0, f);
+    scanRow(c[0], c[1] + 1, c[2] - 1, c[2] + 1, p, r2, q, far2, 0, f);
+    for (std::int64_t dy = -1; dy <= 1; ++dy) scanRow(c[0] + 1, c[1] + dy, c[2] - 1, c[2] + 1, p, r2, q, far2, 0, f);
   }
 
 private:
@@ -109,13 +108,29 @@ private:
     for (std::size_t k = 0; k < m && has_second_; ++k)
       for (int a = 0; a < 3; ++a) pos_[(3 + a) * m + k] = second[order_[k]][a];
   }
-  // Cell `cell`'s points j >= lowest that pass the tests of forNearWithin (scanSlots), handed to f in
-  // order.
+  // The points j >= lowest of cells (x, y, z0..z1) that pass the tests of forNearWithin (scanSlots),
+  // handed to f in order (cell by cell, by index within a cell). In a dense grid those cells' slots
+  // are contiguous and are scanned as one range.
   template <class F>
-  void scan(const std::array<std::int64_t, 3>& cell, const Vec3& p, double r2, const Vec3& q, double far2,
-            std::uint32_t lowest, F&& f) const {
-    std::uint32_t begin, end;
-    if (!slots(cell, begin, end)) return;
+  void scanRow(std::int64_t x, std::int64_t y, std::int64_t z0, std::int64_t z1, const Vec3& p, double r2,
+               const Vec3& q, double far2, std::uint32_t lowest, F&& f) const {
+    if (x < 0 || y < 0 || x >= g_[0] || y >= g_[1]) return;
+    z0 = std::max<std::int64_t>(z0, 0), z1 = std::min<std::int64_t>(z1, g_[2] - 1);
+    if (dense_) {
+      if (z0 <= z1)
+        scanSlotRange(start_[std::size_t(key({x, y, z0}))], start_[std::size_t(key({x, y, z1})) + 1], p, r2, q, far2,
+                      lowest, f);
+      return;
+    }
+    for (std::int64_t z = z0; z <= z1; ++z) {
+      std::uint32_t begin, end;
+      if (slots({x, y, z}, begin, end)) scanSlotRange(begin, end, p, r2, q, far2, lowest, f);
+    }
+  }
+  template <class F>
+  void scanSlotRange(std::uint32_t begin, std::uint32_t end, const Vec3& p, double r2, const Vec3& q, double far2,
+                     std::uint32_t lowest, F&& f) const {
+    if (begin >= end) return;
     const std::size_t m = order_.size();
     const double* second = has_second_ ? pos_.data() + 3 * m : nullptr;
     const SlotScan scan{pos_.data(),

@@ -285,6 +285,13 @@ private:
   bool packed_ = false, spread_ready_ = false, listed_ready_ = false;
   Spread drift_reference_, drift_listed_;
   void drift(double dt);
+  void externalForces(std::size_t i, double dt, Vec3& force);
+  void indenterForce(std::size_t k, std::size_t i, double t, Vec3& fe) const;
+  struct IndenterNow {
+    Vec3 centre;   // at the pass's time, m
+    double reach2; // kIndenterFilter · R², m²
+  };
+  std::vector<IndenterNow> indenter_now_; // scratch of the force pass
   Spread deformation(const std::vector<Vec3>& from, const Vec3& c) const;
   std::vector<Vec3> push_; // per sphere and point: the sphere's push (its reaction is their sum)
 };
