@@ -54,7 +54,7 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
         smin_i = std::min(smin_i, st);
         aj[3] = std::min(aj[3], st);
         // The same test from both ends (s, the draw and min(s0_i, s0_j) are symmetric).
-        if (break_bonds && st > scale * std::min(s0i, s0[j])) {
+        if (break_bonds && code != BondNetwork::kUnbreakable && st > scale * std::min(s0i, s0[j])) {
           strength[e] = BondNetwork::kBroken;
           released += 0.5 * kb * st * st * r0 * pair;
           ++count;
@@ -130,14 +130,15 @@ CLEAVE_AVX512 inline void breakLanes(const BondKernel& k, __mmask8 broke, const 
 // The contact repulsion of bonded pairs (LAMMPS's pair peri/pmb): lanes nearer than
 // dij = min(shrink · r0, reach) are pushed apart, those of broken bonds always and those of intact ones
 // when bonded_contact. Returns g (force over distance, N/m) with the push taken off.
-CLEAVE_AVX512 inline __m512d withContact(const BondKernel& k, __m512d g, __mmask8 valid, __mmask8 intact,
-                                         __mmask8 broke, __m512d dij, __m512d r, __m512d inv_r, __m512d pair) {
-  if (!k.contact) return g;
-  const __mmask8 eligible = k.bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
+CLEAVE_AVX512 inline __m512d withContact(bool contact, bool bonded_contact, double contact_k, __m512d g, __mmask8 valid,
+                                         __mmask8 intact, __mmask8 broke, __m512d dij, __m512d r, __m512d inv_r,
+                                         __m512d pair) {
+  if (!contact) return g;
+  const __mmask8 eligible = bonded_contact ? valid : __mmask8(valid & ~(intact & ~broke));
   const __mmask8 touching = _mm512_mask_cmp_pd_mask(eligible, r, dij, _CMP_LT_OQ);
   if (!touching) return g;
   const __m512d push =
-      _mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(k.contact_k), pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
+      _mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(contact_k), pair), _mm512_mul_pd(_mm512_sub_pd(dij, r), inv_r));
   return _mm512_mask_sub_pd(g, touching, g, push);
 }
 
@@ -147,10 +148,18 @@ CLEAVE_AVX512 inline __m512d withContact(const BondKernel& k, __m512d g, __mmask
 // lanes that hold the bond). The reference length and micromodulus are one value per entry, the
 // strength codes one 16-byte load. The rows' own forces stay in registers until the group ends. Same
 // arithmetic as vectorRows but for 1/r0 (divided once, when the groups form), summed in another order.
+// Uniform: every point has the volume k.uniform_volume (its column is not read).
+template <bool Uniform>
 CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& released, std::size_t& count) {
   LatticeGroups& G = *k.groups;
-  const double *cx = k.columns, *cy = cx + k.stride, *cz = cy + k.stride, *cv = cz + k.stride;
-  double *rx = k.reactions, *ry = rx + k.stride, *rz = ry + k.stride, *rs = rz + k.stride;
+  // The kernel's fields as locals: the stores into the reaction columns might alias k, and the
+  // compiler would reload each field after every one.
+  const std::size_t stride = k.stride;
+  const double *cx = k.columns, *cy = cx + stride, *cz = cy + stride, *cv = cz + stride;
+  double *rx = k.reactions, *ry = rx + stride, *rz = ry + stride, *rs = rz + stride;
+  const double* __restrict s0 = k.s0;
+  const bool break_bonds = k.break_bonds, contact = k.contact, bonded_contact = k.bonded_contact;
+  const double contact_k = k.contact_k, shrink = k.shrink, reach = k.reach;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
@@ -162,8 +171,15 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
   const double* __restrict modulus = G.modulus.data();
   const std::uint16_t* __restrict codes = G.strength.data();
   const __m512d xi = _mm512_loadu_pd(cx + i0), yi = _mm512_loadu_pd(cy + i0), zi = _mm512_loadu_pd(cz + i0);
-  const __m512d Vi = _mm512_loadu_pd(cv + i0), s0i = _mm512_loadu_pd(k.s0 + i0);
+  const __m512d Vi = Uniform ? _mm512_set1_pd(k.uniform_volume) : _mm512_loadu_pd(cv + i0);
+  const __m512d s0i = _mm512_loadu_pd(s0 + i0);
   const __m512d s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
+  // A lane can break only over scale · s0_floor (see below), and every lane's scale lies in
+  // [weakest, strongest]: no lane under this can break (s0 < 0 is possible with LAMMPS's rule).
+  const __m512d first_test =
+      _mm512_mul_pd(s0_floor, _mm512_mask_blend_pd(_mm512_cmp_pd_mask(s0_floor, zero, _CMP_LT_OQ),
+                                                   _mm512_set1_pd(G.weakest), _mm512_set1_pd(G.strongest)));
+  const __m512d uniform_pair = _mm512_set1_pd(k.uniform_volume * k.uniform_volume);
   __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
   for (std::uint32_t t = G.first[g], last = G.first[g + 1]; t < last; ++t) {
     const std::size_t j = target[t];
@@ -171,46 +187,50 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
     const __m512d dx = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cx + j), xi);
     const __m512d dy = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cy + j), yi);
     const __m512d dz = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cz + j), zi);
-    const __m512d pair = _mm512_mul_pd(Vi, _mm512_maskz_loadu_pd(lanes, cv + j));
+    const __m512d pair = Uniform ? uniform_pair : _mm512_mul_pd(Vi, _mm512_maskz_loadu_pd(lanes, cv + j));
     const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
     const __mmask8 valid = _mm512_mask_cmp_pd_mask(lanes, r2, zero, _CMP_GT_OQ);
     if (!valid) continue;
     const __m256i code =
         _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(codes + 8 * std::size_t(t))));
     const __m512d inv_r0 = _mm512_set1_pd(inverse_length[t]), kb = _mm512_set1_pd(modulus[t]);
-    const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
-    const __m512d inv_r = reciprocalSqrt(r2v);
-    const __m512d r = _mm512_mul_pd(r2v, inv_r);
+    // Lanes outside `valid` (r² = 0, or no bond) give NaN here; every use below is masked to valid.
+    const __m512d inv_r = reciprocalSqrt(r2);
+    const __m512d r = _mm512_mul_pd(r2, inv_r);
     const __mmask8 intact = _mm256_mask_cmpneq_epi32_mask(valid, code, _mm256_setzero_si256());
     const __m512d st = _mm512_fmsub_pd(r, inv_r0, one); // (r − r0) / r0
     __m512d gf = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
     smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
     __mmask8 broke = 0;
     // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break: load s0_j for those.
-    const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
-    const __m512d scale =
-        _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
-    const __mmask8 may_break =
-        k.break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ) : 0;
-    if (may_break) {
-      const __m512d r0 = _mm512_set1_pd(length[t]);
-      const __m512d s0j = _mm512_maskz_loadu_pd(may_break, k.s0 + j);
-      broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
-      if (broke) {
-        // Each broken lane's bond in the network: row i0 + l's entry for j + l (rows are sorted).
-        alignas(64) std::uint32_t at[8];
-        for (unsigned l = 0; l < 8; ++l)
-          if (broke & (1u << l)) {
-            G.strength[8 * std::size_t(t) + l] = BondNetwork::kBroken;
-            const std::uint32_t* row = k.neighbour + k.offset[i0 + l];
-            const std::uint32_t* end = k.neighbour + k.offset[i0 + l + 1];
-            at[l] = std::uint32_t(std::lower_bound(row, end, std::uint32_t(j + l)) - k.neighbour);
-          }
-        breakLanes(k, broke, at, st, kb, r0, pair, released, count);
+    const __mmask8 may_break_any =
+        break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, first_test, _CMP_GT_OQ) : __mmask8(0);
+    if (may_break_any) {
+      const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
+      const __m512d scale =
+          _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
+      const __mmask8 may_break =
+          _mm512_mask_cmp_pd_mask(may_break_any & ~unbreakable, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ);
+      if (may_break) {
+        const __m512d r0 = _mm512_set1_pd(length[t]);
+        const __m512d s0j = _mm512_maskz_loadu_pd(may_break, s0 + j);
+        broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
+        if (broke) {
+          // Each broken lane's bond in the network: row i0 + l's entry for j + l (rows are sorted).
+          alignas(64) std::uint32_t at[8];
+          for (unsigned l = 0; l < 8; ++l)
+            if (broke & (1u << l)) {
+              G.strength[8 * std::size_t(t) + l] = BondNetwork::kBroken;
+              const std::uint32_t* row = k.neighbour + k.offset[i0 + l];
+              const std::uint32_t* end = k.neighbour + k.offset[i0 + l + 1];
+              at[l] = std::uint32_t(std::lower_bound(row, end, std::uint32_t(j + l)) - k.neighbour);
+            }
+          breakLanes(k, broke, at, st, kb, r0, pair, released, count);
+        }
       }
     }
-    gf = withContact(k, gf, valid, intact, broke, _mm512_set1_pd(std::min(k.shrink * length[t], k.reach)), r, inv_r,
-                     pair);
+    gf = withContact(contact, bonded_contact, contact_k, gf, valid, intact, broke,
+                     _mm512_set1_pd(std::min(shrink * length[t], reach)), r, inv_r, pair);
     const __m512d gx = _mm512_mul_pd(gf, dx), gy = _mm512_mul_pd(gf, dy), gz = _mm512_mul_pd(gf, dz);
     fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
     _mm512_mask_storeu_pd(rx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, rx + j), gx));
@@ -233,6 +253,15 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
 CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::size_t end, std::size_t& broken) {
   const double* p = k.point;
   double* acc = k.acc;
+  // The kernel's fields as locals: the reaction stores might alias k, and the compiler would reload
+  // each field after every one.
+  const std::uint32_t* __restrict offset = k.offset;
+  const std::uint32_t* __restrict neighbour = k.neighbour;
+  const std::uint16_t* __restrict stiffness = k.stiffness;
+  const double* __restrict length = k.length;
+  const double* __restrict s0 = k.s0;
+  const bool break_bonds = k.break_bonds, contact = k.contact, bonded_contact = k.bonded_contact;
+  const double contact_k = k.contact_k;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
@@ -255,20 +284,23 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
           : 0;
   for (std::size_t i = begin; i < end; ++i) {
     if (g < groups && k.groups->row[g] == i) {
-      latticeGroup(k, g++, released, count);
+      if (k.uniform_volume > 0)
+        latticeGroup<true>(k, g++, released, count);
+      else
+        latticeGroup<false>(k, g++, released, count);
       i += 7;
       continue;
     }
     const double* pi = p + 4 * i;
     const __m512d xi = _mm512_set1_pd(pi[0]), yi = _mm512_set1_pd(pi[1]), zi = _mm512_set1_pd(pi[2]);
-    const __m512d Vi = _mm512_set1_pd(pi[3]), s0i = _mm512_set1_pd(k.s0[i]);
+    const __m512d Vi = _mm512_set1_pd(pi[3]), s0i = _mm512_set1_pd(s0[i]);
     const __m512d s0_floor = _mm512_min_pd(s0i, s0_all);
     __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
-    const std::uint32_t row_end = k.offset[i + 1];
-    for (std::uint32_t e = k.offset[i]; e < row_end; e += 8) {
+    const std::uint32_t row_end = offset[i + 1];
+    for (std::uint32_t e = offset[i]; e < row_end; e += 8) {
       const unsigned left = row_end - e;
       const __mmask8 lanes = left >= 8 ? __mmask8(0xFF) : __mmask8((1u << left) - 1);
-      const __m256i j = _mm256_mask_loadu_epi32(_mm256_set1_epi32(int(i)), lanes, k.neighbour + e);
+      const __m256i j = _mm256_mask_loadu_epi32(_mm256_set1_epi32(int(i)), lanes, neighbour + e);
       // Byte offsets of the neighbours' rows (32 bytes each), computed once for loads and updates.
       alignas(64) std::uint64_t at[8];
       _mm512_store_si512(at, _mm512_slli_epi64(_mm512_cvtepu32_epi64(j), 5));
@@ -288,11 +320,11 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
       const __mmask8 valid = _mm512_mask_cmp_pd_mask(lanes, r2, zero, _CMP_GT_OQ);
       if (!valid) continue;
       const __m256i code = _mm256_cvtepu16_epi32(_mm_maskz_loadu_epi16(lanes, k.strength + e));
-      const __m256i stiff = _mm256_cvtepu16_epi32(_mm_maskz_loadu_epi16(lanes, k.stiffness + e));
+      const __m256i stiff = _mm256_cvtepu16_epi32(_mm_maskz_loadu_epi16(lanes, stiffness + e));
       const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
       const __m512d scale =
           _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
-      const __m512d r0 = _mm512_mask_loadu_pd(one, lanes, k.length + e);
+      const __m512d r0 = _mm512_mask_loadu_pd(one, lanes, length + e);
       const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
       const __m512d inv_r = reciprocalSqrt(r2v);
       const __m512d r = _mm512_mul_pd(r2v, inv_r);
@@ -305,9 +337,10 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
       __mmask8 broke = 0;
       // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break: gather s0_j for those.
       const __mmask8 may_break =
-          k.break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ) : 0;
+          break_bonds ? _mm512_mask_cmp_pd_mask(intact & ~unbreakable, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ)
+                      : 0;
       if (may_break) {
-        const __m512d s0j = _mm512_mask_i32gather_pd(one, may_break, j, k.s0, 8);
+        const __m512d s0j = _mm512_mask_i32gather_pd(one, may_break, j, s0, 8);
         broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
         if (broke) {
           alignas(64) std::uint32_t at[8];
@@ -315,7 +348,8 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
           breakLanes(k, broke, at, st, kb, r0, pair, released, count);
         }
       }
-      g = withContact(k, g, valid, intact, broke, _mm512_min_pd(_mm512_mul_pd(shrink, r0), reach), r, inv_r, pair);
+      g = withContact(contact, bonded_contact, contact_k, g, valid, intact, broke,
+                      _mm512_min_pd(_mm512_mul_pd(shrink, r0), reach), r, inv_r, pair);
       const __m512d gx = _mm512_mul_pd(g, dx), gy = _mm512_mul_pd(g, dy), gz = _mm512_mul_pd(g, dz);
       fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
       // The reactions, as rows (gx, gy, gz, s) of lanes 0|2, 4|6, 1|3 and 5|7.
@@ -454,7 +488,13 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, d
       }
     }
   });
+  out.weakest = HUGE_VAL, out.strongest = 0;
   for (const LatticeGroups& G : parts) {
+    for (std::uint16_t code : G.strength)
+      if (code != BondNetwork::kBroken && code != BondNetwork::kUnbreakable) {
+        out.weakest = std::min(out.weakest, double(code) * BondNetwork::kStrengthUnit);
+        out.strongest = std::max(out.strongest, double(code) * BondNetwork::kStrengthUnit);
+      }
     const auto base = std::uint32_t(out.target.size());
     out.row.insert(out.row.end(), G.row.begin(), G.row.end());
     for (std::size_t g = 0; g < G.row.size(); ++g) out.first.push_back(base + G.first[g]);
@@ -466,6 +506,7 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, d
     out.strength.insert(out.strength.end(), G.strength.begin(), G.strength.end());
     out.bonds += G.bonds;
   }
+  if (out.weakest > out.strongest) out.weakest = out.strongest = 1; // no breakable lane
   return out;
 }
 

@@ -42,6 +42,9 @@ struct BondKernel {
   const double* columns = nullptr;
   double* reactions = nullptr;
   std::size_t stride = 0;
+  /// V (m³) when every point has exactly this volume (the groups then skip the volume column); 0
+  /// otherwise.
+  double uniform_volume = 0;
 };
 
 /// Forms groups greedily, row by row: rows i0..i0+7 become a group when they lie in one block of

@@ -164,6 +164,9 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
         s.row_point_[s.bonds_.neighbour[e]] = 1;
     }
   }
+  if (n &&
+      std::all_of(s.points_.volume.begin(), s.points_.volume.end(), [&](double v) { return v == s.points_.volume[0]; }))
+    s.uniform_volume_ = s.points_.volume[0];
   s.chunks_.resize((n + kChunk - 1) / kChunk);
   s.s0_floor_ = pmb.critical_stretch;
   const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
@@ -238,7 +241,8 @@ void PdSolver::bondForces(bool break_bonds) {
                              columns ? &groups_ : nullptr,
                              column,
                              reaction,
-                             cs};
+                             cs,
+                             uniform_volume_};
   const std::size_t phases = phases_;
   const auto start = std::chrono::steady_clock::now();
   for (std::size_t phase = 0; phase < phases; ++phase)

@@ -137,6 +137,9 @@ struct LatticeGroups {
   /// these, and marks a bond that breaks both here and in the network.
   std::vector<std::uint16_t> strength;
   std::size_t bonds = 0; ///< how many of the network's bonds the groups hold
+  /// The smallest and largest strength scale (code · kStrengthUnit) of the lanes that can break, from
+  /// when the groups formed: a break only removes lanes, so they stay bounds.
+  double weakest = 1, strongest = 1;
 };
 
 } // namespace detail
@@ -249,6 +252,7 @@ private:
   // The vector loop's regular groups of 8 rows (detail::latticeGroups), and for them the positions and
   // volumes again as four columns of column_stride_ doubles, and four columns of their reactions.
   detail::LatticeGroups groups_;
+  double uniform_volume_ = 0; // every point's volume when they all have the same (m³), 0 otherwise
   std::vector<double, detail::CacheAligned<double>> column_buf_, reaction_buf_;
   std::size_t column_stride_ = 0;
   std::vector<double> block_released_;
