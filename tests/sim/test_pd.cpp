@@ -278,6 +278,36 @@ TEST(PdSolver, LatticeGroupsAgreeWithTheScalarLoop) {
   EXPECT_GT(a.latticeBondFraction(), 0.3);
 }
 
+TEST(PdSolver, UnbreakableBondsHoldWhenLammpsRuleDrivesS0BelowZero) {
+  // A 12³ block expanding uniformly at 20 s00 per step: after a few steps every point's smallest stretch
+  // is above s00 / α, so LAMMPS's rule gives s0 = s00 − α s_min < 0. Bonds marked unbreakable must
+  // still hold, in the scalar loop, the vector rows and the lattice groups; ordinary ones break.
+  const double h = 5e-4;
+  const MaterialPoints pts = block(12, h);
+  for (const bool unbreakable : {true, false})
+    for (const int loop : {0, 1, 2}) {
+      BondOptions o;
+      o.horizon = 3.0002 * h;
+      o.unbreakable_within_fragment = unbreakable;
+      SolverOptions so;
+      so.strengthening = Strengthening::Lammps;
+      so.vectorise = loop > 0;
+      so.lattice_groups = loop == 2;
+      so.contact = false;
+      auto s = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
+      ASSERT_TRUE(s.isOk());
+      const double rate = 20 * 5e-4 / s->stableTimeStep();
+      for (std::size_t i = 0; i < pts.size(); ++i) s->velocities()[i] = rate * pts.position[i];
+      ASSERT_TRUE(s->step(5).isOk());
+      if (unbreakable) {
+        EXPECT_EQ(s->brokenBonds(), 0u) << "loop " << loop;
+      } else {
+        EXPECT_GT(s->brokenBonds(), s->bonds().bonds() / 2) << "loop " << loop;
+      }
+      if (loop == 2 && s->vectorised()) EXPECT_GT(s->latticeBondFraction(), 0.5);
+    }
+}
+
 TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {
   // An unbreakable 6x6x6 block falls 1 m/s onto the ground and bounces, under gravity, for 10,000 steps.
   const double h = 5e-4;
