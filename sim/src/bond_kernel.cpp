@@ -442,21 +442,22 @@ bool formGroup(const BondNetwork& b, std::size_t i0, std::vector<std::pair<std::
 
 } // namespace
 
-LatticeGroups latticeGroups(const BondNetwork& b, std::size_t block, double c, double inner, double slope) {
+LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> segments, double c, double inner,
+                            double slope) {
   LatticeGroups out;
   out.first.push_back(0);
   const std::size_t n = b.offset.empty() ? 0 : b.offset.size() - 1;
-  if (n < 8 || block < 8) return out;
-  const std::size_t blocks = (n + block - 1) / block;
-  std::vector<LatticeGroups> parts(blocks); // per block, merged in block order
+  if (n < 8 || segments.size() < 2) return out;
+  const std::size_t blocks = segments.size() - 1;
+  std::vector<LatticeGroups> parts(blocks); // per segment, merged in segment order
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> uses;
     std::vector<GroupEntry> entries;
     std::vector<std::size_t> run_start;
     for (std::size_t blk = r.begin(); blk != r.end(); ++blk) {
       LatticeGroups& G = parts[blk];
-      const std::size_t end = std::min(n, (blk + 1) * block);
-      for (std::size_t i0 = blk * block; i0 + 8 <= end;) {
+      const std::size_t end = std::min(n, segments[blk + 1]);
+      for (std::size_t i0 = segments[blk]; i0 + 8 <= end;) {
         std::size_t held = 0;
         if (!formGroup(b, i0, uses, entries, held)) {
           ++i0;

@@ -37,6 +37,9 @@ Vec3 predictShift(const std::array<Vec3, 2>& c) { return 2 * c[1] - c[0]; }
 
 constexpr double kNoStretch = std::numeric_limits<double>::infinity();
 
+// The bond loop's parts (see create): at least this many rows each, and at most this many.
+constexpr std::size_t kShortestPart = 512, kMostParts = 256;
+
 // A point whose squared distance from an indenter's centre exceeds this multiple of R² is outside it,
 // whatever the rounding of the root the exact test takes.
 constexpr double kIndenterFilter = 1 + 1e-12;
@@ -131,18 +134,39 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.spheres_ = options.spheres;
   s.sphere_force_.assign(s.spheres_.size(), Vec3::Zero());
   s.push_.assign(s.spheres_.size() * n, Vec3::Zero());
-  // Blocks of at least span/k points write into the next k blocks at most, so blocks k + 1 apart never
-  // share a point: k + 1 phases. k grows (to 8) until there are 16 blocks, for balance. All of it
-  // depends on the bonds alone, not on the thread count.
+  // The bond loop's parallel work: P parts of about equal bond counts, each at least 2 · reach rows
+  // long (a row writes to points at most `reach` − 1 ahead). A part's interior (all but its last
+  // reach rows) writes only inside the part, its tail into the next part's first reach rows at most:
+  // the interiors run at once, then the tails. All of it depends on the bonds alone, not on the
+  // thread count.
   {
     const std::size_t reach = std::size_t(s.bonds_.span()) + 1;
-    std::size_t k = 1;
-    while (k < 8 && n / std::max<std::size_t>((reach + k - 1) / k, 64) < 16) ++k;
-    s.block_ = std::max<std::size_t>((reach + k - 1) / k, 64);
-    s.phases_ = k + 1;
+    const std::size_t shortest = std::max<std::size_t>(2 * reach, kShortestPart);
+    const std::size_t parts = std::clamp<std::size_t>(n / shortest, 1, kMostParts);
+    s.segment_ = {0};
+    if (parts == 1) {
+      s.segment_.push_back(n);
+      s.phases_ = 1;
+    } else {
+      const double total = double(s.bonds_.bonds());
+      std::size_t begin = 0;
+      for (std::size_t p = 1; p <= parts; ++p) {
+        std::size_t end = n;
+        if (p < parts) {
+          const auto target = std::uint32_t(total * double(p) / double(parts));
+          end = std::size_t(std::lower_bound(s.bonds_.offset.begin(), s.bonds_.offset.end(), target) -
+                            s.bonds_.offset.begin());
+          end = std::clamp(end, begin + shortest, n - (parts - p) * shortest);
+        }
+        s.segment_.push_back(end - reach);
+        s.segment_.push_back(end);
+        begin = end;
+      }
+      s.phases_ = 2;
+    }
   }
   if (s.vectorised() && options.lattice_groups) {
-    s.groups_ = detail::latticeGroups(s.bonds_, s.block_, pmb.micromodulus, s.bonds_.horizon - 0.5 * s.bonds_.spacing,
+    s.groups_ = detail::latticeGroups(s.bonds_, s.segment_, pmb.micromodulus, s.bonds_.horizon - 0.5 * s.bonds_.spacing,
                                       s.bonds_.spacing > 0 ? 1.0 / s.bonds_.spacing : 0.0);
     s.column_stride_ = (n + 7) / 8 * 8;
   }
@@ -169,9 +193,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.uniform_volume_ = s.points_.volume[0];
   s.chunks_.resize((n + kChunk - 1) / kChunk);
   s.s0_floor_ = pmb.critical_stretch;
-  const std::size_t blocks = n ? (n + s.block_ - 1) / s.block_ : 0;
-  s.block_released_.assign(blocks, 0);
-  s.block_broken_.assign(blocks, 0);
+  s.segment_released_.assign(s.segment_.size() - 1, 0);
+  s.segment_broken_.assign(s.segment_.size() - 1, 0);
   s.computeForces(false, 0, 0);
   return s;
 }
@@ -200,7 +223,7 @@ double PdSolver::stepFor(double vmax) const {
 // once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
 // pair within the horizon for it).
 void PdSolver::bondForces(bool break_bonds) {
-  const std::size_t n = x_.size(), blocks = block_released_.size();
+  const std::size_t n = x_.size(), segments = segment_released_.size();
   double* point = point_buf_.data();
   double* acc = acc_buf_.data();
   const bool columns = !groups_.row.empty();
@@ -247,18 +270,18 @@ void PdSolver::bondForces(bool break_bonds) {
   const auto start = std::chrono::steady_clock::now();
   for (std::size_t phase = 0; phase < phases; ++phase)
     tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, (blocks + phases - 1 - phase) / phases, 1),
+        tbb::blocked_range<std::size_t>(0, (segments + phases - 1 - phase) / phases, 1),
         [&](const tbb::blocked_range<std::size_t>& r) {
           for (std::size_t q = r.begin(); q != r.end(); ++q) {
-            const std::size_t b = phases * q + phase;
-            block_released_[b] =
-                detail::bondRows(k, b * block_, std::min(n, (b + 1) * block_), block_broken_[b], options_.vectorise);
+            const std::size_t g = phases * q + phase;
+            segment_released_[g] =
+                detail::bondRows(k, segment_[g], segment_[g + 1], segment_broken_[g], options_.vectorise);
           }
         },
         tbb::static_partitioner());
   bond_loop_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   bond_loop_updates_ += bonds_.bonds();
-  for (std::size_t b = 0; b < blocks; ++b) released_ += block_released_[b], broken_ += block_broken_[b];
+  for (std::size_t g = 0; g < segments; ++g) released_ += segment_released_[g], broken_ += segment_broken_[g];
 }
 
 void PdSolver::computeForces(bool break_bonds, double dt, double kick) {

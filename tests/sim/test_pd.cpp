@@ -304,7 +304,9 @@ TEST(PdSolver, UnbreakableBondsHoldWhenLammpsRuleDrivesS0BelowZero) {
       } else {
         EXPECT_GT(s->brokenBonds(), s->bonds().bonds() / 2) << "loop " << loop;
       }
-      if (loop == 2 && s->vectorised()) EXPECT_GT(s->latticeBondFraction(), 0.5);
+      if (loop == 2 && s->vectorised()) {
+        EXPECT_GT(s->latticeBondFraction(), 0.5);
+      }
     }
 }
 

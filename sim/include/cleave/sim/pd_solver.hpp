@@ -240,10 +240,11 @@ private:
   std::vector<std::string> warnings_;
   std::vector<DynamicSphere> spheres_;
   std::vector<Vec3> sphere_force_;
-  // Rows are processed in blocks of block_ points, in phases_ phases (block b in phase b mod phases_),
-  // so two blocks that run at once never write the same point: the forces are summed in an order that
-  // does not depend on the thread count.
-  std::size_t block_ = 1, phases_ = 2;
+  // The bond loop's rows in segments [segment_[g], segment_[g + 1]), run in phases_ phases (segment g
+  // in phase g mod phases_), so two segments that run at once never write the same point: the forces
+  // are summed in an order that does not depend on the thread count (see create).
+  std::vector<std::size_t> segment_{0, 0};
+  std::size_t phases_ = 1;
   double s0_floor_ = 0; // the smallest s0_ (no bond below scale · s0_floor_ can break)
   // Per point, 4 doubles for the bond loop's rows: (x, y, z, V) and (f, s_min). Only the points the
   // rows touch (row_point_; empty: all) are kept up to date.
@@ -255,8 +256,8 @@ private:
   double uniform_volume_ = 0; // every point's volume when they all have the same (m³), 0 otherwise
   std::vector<double, detail::CacheAligned<double>> column_buf_, reaction_buf_;
   std::size_t column_stride_ = 0;
-  std::vector<double> block_released_;
-  std::vector<std::size_t> block_broken_;
+  std::vector<double> segment_released_;
+  std::vector<std::size_t> segment_broken_;
   // Pairs that are not bonded but near (within 1.35 h plus a skin), both directions, found at the
   // positions x_listed_ and found again once a point has moved half the skin.
   std::vector<std::uint32_t> near_offset_, near_;
