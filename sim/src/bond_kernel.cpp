@@ -393,7 +393,8 @@ struct GroupEntry {
 
 // Rows i0..i0+7 as one group's entries, or false where they fill less than kGroupFill of them.
 bool formGroup(const BondNetwork& b, std::size_t i0, std::vector<std::pair<std::uint64_t, std::uint32_t>>& uses,
-               std::vector<GroupEntry>& entries, std::size_t& held) {
+               std::vector<std::pair<std::uint64_t, std::uint32_t>>& merged, std::vector<GroupEntry>& entries,
+               std::size_t& held) {
   const std::uint32_t* nb = b.neighbour.data();
   // Cheap rejection first: the last lane must share at least kGroupFill of the first lane's shapes.
   {
@@ -411,12 +412,25 @@ bool formGroup(const BondNetwork& b, std::size_t i0, std::vector<std::pair<std::
         ++common, ++p, ++q;
     if (double(common) < kGroupFill * double(most)) return false;
   }
-  // Every bond of the 8 rows as (d, lane) in the high and low bits, with its index.
+  // Every bond of the 8 rows as (d, lane) in the high and low bits, with its index, in increasing
+  // order: each row is sorted by neighbour, so its keys are too, and the 8 rows are merged pairwise.
   uses.clear();
-  for (std::uint32_t l = 0; l < 8; ++l)
+  std::size_t row_start[9];
+  for (std::uint32_t l = 0; l < 8; ++l) {
+    row_start[l] = uses.size();
     for (std::uint32_t e = b.offset[i0 + l]; e < b.offset[i0 + l + 1]; ++e)
       uses.push_back({std::uint64_t(nb[e] - std::uint32_t(i0) - l) * 8 + l, e});
-  std::sort(uses.begin(), uses.end());
+  }
+  row_start[8] = uses.size();
+  merged.resize(uses.size());
+  for (std::size_t width = 1; width < 8; width *= 2) {
+    for (std::size_t l = 0; l < 8; l += 2 * width)
+      std::merge(uses.begin() + std::ptrdiff_t(row_start[l]), uses.begin() + std::ptrdiff_t(row_start[l + width]),
+                 uses.begin() + std::ptrdiff_t(row_start[l + width]),
+                 uses.begin() + std::ptrdiff_t(row_start[l + 2 * width]),
+                 merged.begin() + std::ptrdiff_t(row_start[l]));
+    uses.swap(merged);
+  }
   entries.clear();
   std::size_t d_first = 0; // the first entry of the current d
   for (std::size_t u = 0; u < uses.size(); ++u) {
@@ -451,15 +465,19 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
   const std::size_t blocks = segments.size() - 1;
   std::vector<LatticeGroups> parts(blocks); // per segment, merged in segment order
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> uses;
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> uses, merged;
     std::vector<GroupEntry> entries;
     std::vector<std::size_t> run_start;
     for (std::size_t blk = r.begin(); blk != r.end(); ++blk) {
       LatticeGroups& G = parts[blk];
       const std::size_t end = std::min(n, segments[blk + 1]);
+      // Room for about one entry per 6 bonds (a full lattice fills 8 lanes, a surface fewer).
+      const std::size_t guess = (b.offset[end] - b.offset[std::min(segments[blk], end)]) / 6 + 8;
+      G.target.reserve(guess), G.lanes.reserve(guess), G.length.reserve(guess), G.inverse_length.reserve(guess);
+      G.modulus.reserve(guess), G.strength.reserve(8 * guess);
       for (std::size_t i0 = segments[blk]; i0 + 8 <= end;) {
         std::size_t held = 0;
-        if (!formGroup(b, i0, uses, entries, held)) {
+        if (!formGroup(b, i0, uses, merged, entries, held)) {
           ++i0;
           continue;
         }
@@ -489,6 +507,12 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
       }
     }
   });
+  // One allocation per column (growing them part by part would fault in fresh pages at every step).
+  std::size_t groups = 0, entries = 0;
+  for (const LatticeGroups& G : parts) groups += G.row.size(), entries += G.target.size();
+  out.row.reserve(groups), out.first.reserve(groups + 1), out.target.reserve(entries), out.lanes.reserve(entries);
+  out.length.reserve(entries), out.inverse_length.reserve(entries), out.modulus.reserve(entries);
+  out.strength.reserve(8 * entries);
   out.weakest = HUGE_VAL, out.strongest = 0;
   for (const LatticeGroups& G : parts) {
     for (std::uint16_t code : G.strength)

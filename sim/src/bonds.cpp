@@ -159,8 +159,12 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
   const double d2 = std::nextafter(o.horizon * o.horizon, HUGE_VAL);
   std::vector<std::vector<std::uint32_t>> rows(n);
   // Every neighbour is found from both ends (for the bond volumes); a row keeps the higher ones.
+  // About half the lattice points within δ (4π/3 (δ/h)³) go to each row: room for them up front.
+  const double per_row = pts.spacing > 0 ? 2.1 * std::pow(o.horizon / pts.spacing, 3) + 8 : 0;
+  const std::size_t room = std::size_t(std::min(per_row, 4096.0));
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     auto& row = rows[i];
+    row.reserve(room);
     double bond_volume = 0;
     grid.forNearWithin(pts.position[i], d2, pts.position[i], 0, [&](std::uint32_t j) {
       if (j == i) return;
