@@ -290,7 +290,7 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
   const bool contact = unbondedContact();
   if (contact) refreshContactList();
-  spread_ready_ = listed_ready_ = false;
+  moved_ready_ = listed_ready_ = false;
   // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
   // the current time, the ground, gravity and the dynamic spheres; then the half kick, the fastest
   // speed and a check for divergence.
@@ -329,7 +329,7 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
     const std::uint32_t* __restrict near_offset = contact ? near_offset_.data() : nullptr;
     const std::uint32_t* __restrict near = contact ? near_.data() : nullptr;
     const double s00_l = s00, alpha_l = alpha, reach_l = reach, contact_k_l = contact_k, shrink_l = shrink;
-    const double kick_l = kick;
+    const double kick_l = kick, reach2 = reach * reach;
     const bool paper_l = paper, contact_l = contact, external_l = external, gravity_l = gravity;
     const bool rare = ground || spheres;
     const IndenterNow* __restrict indenter = indenter_now_.data();
@@ -355,6 +355,7 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
           const std::uint32_t j = near[e];
           const Vec3 d = x[i] - x[j];
           const double r2 = d.squaredNorm();
+          if (r2 >= reach2) continue; // (beyond any pair's contact distance: no root needed)
           const double dij = std::min(shrink_l * (x0[i] - x0[j]).norm(), reach_l);
           if (r2 >= dij * dij || !(r2 > 0)) continue;
           const double r = std::sqrt(r2);
@@ -501,10 +502,9 @@ void PdSolver::buildContactList(const Vec3& shift, double still) {
 }
 
 // How far a set of displacements d_i = x_i − from_i strays from the common shift c: max_i |d_i − c|²,
-// with the box of the d_i (from whose centre the next call's c is predicted: any c gives a valid
-// bound, the centre the tightest). Min and max do not depend on the order, so the result is the same
-// with any thread count. The drift measures the same while it moves the points (drift_reference_,
-// drift_listed_); this pass serves the set-up's first step.
+// with the box of the d_i (any c gives a valid bound, the box's centre the tightest). Min and max do
+// not depend on the order, so the result is the same with any thread count. The drift measures the
+// same from x_listed_ while it moves the points (drift_listed_); this pass serves the rest.
 PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3& c) const {
   return tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, x_.size(), 4096), Spread(),
@@ -520,37 +520,42 @@ PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3
 
 // Pairs outside the bond network need a list only once some could be within reach. Those are at
 // least complete_within apart at reference, and |x_i − x_j| >= |X_i − X_j| − |Δ_i − c| − |Δ_j − c|
-// for the displacements Δ from the reference and any common c (predicted from the last steps'
-// centres): while twice the largest |Δ_k − c| stays under complete_within − reach, none is near and no
-// list is kept (a body at rest, falling or flying needs none). Otherwise the list holds every unbonded
-// pair within reach + skin when it was made, searched from the points that have strayed enough to be
-// in such a pair (the indenter's crater, a crack's faces), and by the same bound, with Δ measured from
-// those positions, it stays valid while twice the largest deformation since is at most the skin.
+// for the displacements Δ from the reference and any common c: while twice the largest |Δ_k − c|
+// stays under complete_within − reach, none is near and no list is kept (a body at rest, falling or
+// flying needs none). That largest distance is measured about the centre of the Δ's box, and between
+// measurements bounded by adding each step's largest move (the drift's), so it is measured again only
+// once the bound reaches the room. Once a list is needed it is kept (a valid list, if not a needed
+// one). It holds every unbonded pair within reach + skin when it was made, searched from the points
+// that have strayed enough to be in such a pair (the indenter's crater, a crack's faces), and by the
+// same bound, with Δ measured from those positions, it stays valid while twice the largest
+// deformation since is at most the skin.
 void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
   const double skin = options_.contact_skin * points_.spacing, room = contactRoom();
-  // The bound, and the centre of the box from which the next shift is predicted.
-  auto remember = [n](std::array<Vec3, 2>& c, const Spread& s) {
-    c = {c[1], n ? Vec3(0.5 * (s.lo + s.hi)) : Vec3::Zero()};
-    return std::sqrt(s.worst);
-  };
   Vec3 shift = Vec3::Zero();
   double still = -1; // every point strays (see buildContactList)
   if (room > 0) {
-    shift = predictShift(shift_reference_);
-    const double reached =
-        remember(shift_reference_, spread_ready_ ? drift_reference_ : deformation(points_.position, shift));
-    if (2 * reached < room) {
-      if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
-      x_listed_.clear();
-      return;
+    if (x_listed_.size() != n) {
+      // The bound grows by the largest move, a little more for the rounding of the sum.
+      constexpr double kRounding = 1e-12;
+      reference_bound_ = moved_ready_ ? reference_bound_ + std::sqrt(drift_moved_) * (1 + kRounding) : double(HUGE_VAL);
+      if (!(2 * reference_bound_ < room)) {
+        const Spread box = deformation(points_.position, reference_centre_);
+        reference_centre_ = n ? Vec3(0.5 * (box.lo + box.hi)) : Vec3::Zero();
+        reference_bound_ = std::sqrt(deformation(points_.position, reference_centre_).worst) * (1 + kRounding);
+      }
+      if (2 * reference_bound_ < room) {
+        if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
+        return;
+      }
     }
+    shift = reference_centre_;
     still = 0.5 * (room - skin);
   }
   if (x_listed_.size() == n) {
-    const double reached =
-        remember(shift_listed_, listed_ready_ ? drift_listed_ : deformation(x_listed_, predictShift(shift_listed_)));
-    if (2 * reached <= skin) return;
+    const Spread s = listed_ready_ ? drift_listed_ : deformation(x_listed_, predictShift(shift_listed_));
+    shift_listed_ = {shift_listed_[1], n ? Vec3(0.5 * (s.lo + s.hi)) : Vec3::Zero()};
+    if (2 * std::sqrt(s.worst) <= skin) return;
   }
   buildContactList(shift, still);
   shift_listed_ = {Vec3::Zero(), Vec3::Zero()};
@@ -562,9 +567,9 @@ void PdSolver::refreshContactList() {
 void PdSolver::drift(double dt) {
   const std::size_t n = x_.size();
   const bool contact = unbondedContact();
-  const bool reference = contact && contactRoom() > 0;
   const bool listed = contact && x_listed_.size() == n;
-  const Vec3 c_reference = predictShift(shift_reference_), c_listed = predictShift(shift_listed_);
+  const bool moves = contact && contactRoom() > 0 && !listed; // for the reference bound
+  const Vec3 c_listed = predictShift(shift_listed_);
   double* point = point_buf_.data();
   const bool columns = !groups_.row.empty(), external = hasExternalForces();
   double* column = columns ? column_buf_.data() : nullptr;
@@ -578,18 +583,17 @@ void PdSolver::drift(double dt) {
     double* __restrict x = x_.data()->data();
     const double* __restrict a = a_.data()->data();
     const double* __restrict f = f_ext_.data()->data();
-    const double* __restrict ref = points_.position.data()->data();
     const double* __restrict lst = listed ? x_listed_.data()->data() : nullptr;
     double* __restrict pt = point;
     double* __restrict col = column;
     const std::uint8_t* __restrict rows = in_rows;
     const double step = dt, half_step = half;
     const std::size_t stride = cs;
-    const bool with_work = external, with_columns = columns, with_reference = reference, with_listed = listed;
-    const Vec3 cr = c_reference, cl = c_listed;
+    const bool with_work = external, with_columns = columns, with_moves = moves, with_listed = listed;
+    const Vec3 cl = c_listed;
     // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
-    double work = 0, check = 0; // check: 0 while every position is finite, NaN otherwise
-    Spread from_reference, from_listed;
+    double work = 0, check = 0, moved2 = 0; // check: 0 while every position is finite, NaN otherwise
+    Spread from_listed;
     for (std::size_t i = begin; i < end; ++i) {
       const double vx = v[3 * i] + half_step * a[3 * i], vy = v[3 * i + 1] + half_step * a[3 * i + 1],
                    vz = v[3 * i + 2] + half_step * a[3 * i + 2];
@@ -603,20 +607,21 @@ void PdSolver::drift(double dt) {
       if (!rows || rows[i]) pt[4 * i] = xx, pt[4 * i + 1] = xy, pt[4 * i + 2] = xz;
       if (with_columns) col[i] = xx, col[stride + i] = xy, col[2 * stride + i] = xz;
       const Vec3 xi(xx, xy, xz);
-      if (with_reference) from_reference.add(xi - Vec3(ref[3 * i], ref[3 * i + 1], ref[3 * i + 2]), cr);
+      if (with_moves) moved2 = std::max(moved2, mx * mx + my * my + mz * mz);
       if (with_listed) from_listed.add(xi - Vec3(lst[3 * i], lst[3 * i + 1], lst[3 * i + 2]), cl);
     }
     ChunkResult& out = chunks_[chunk];
-    out.work = work, out.reference = from_reference, out.listed = from_listed, out.moved_finite = check == 0;
+    out.work = work, out.moved2 = moved2, out.listed = from_listed, out.moved_finite = check == 0;
   });
-  drift_reference_ = drift_listed_ = Spread();
+  drift_listed_ = Spread();
+  drift_moved_ = 0;
   for (const ChunkResult& c : chunks_) {
     external_work_ += c.work;
-    drift_reference_.merge(c.reference);
+    drift_moved_ = std::max(drift_moved_, c.moved2);
     drift_listed_.merge(c.listed);
   }
   packed_ = true;
-  spread_ready_ = reference;
+  moved_ready_ = moves;
   listed_ready_ = listed;
 }
 

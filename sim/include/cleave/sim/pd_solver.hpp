@@ -262,9 +262,14 @@ private:
   // positions x_listed_ and found again once a point has moved half the skin.
   std::vector<std::uint32_t> near_offset_, near_;
   std::vector<Vec3> x_listed_;
-  // The centres of the boxes of the displacements from the reference and from x_listed_ at the last
-  // two steps (older first), from which the shift each is measured about is predicted.
-  std::array<Vec3, 2> shift_reference_{Vec3::Zero(), Vec3::Zero()}, shift_listed_{Vec3::Zero(), Vec3::Zero()};
+  // The centres of the boxes of the displacements from x_listed_ at the last two steps (older first),
+  // from which the shift they are measured about is predicted.
+  std::array<Vec3, 2> shift_listed_{Vec3::Zero(), Vec3::Zero()};
+  // While there is no list: a bound on max_i |Δ_i − reference_centre_| for the displacements Δ from
+  // the reference (m), measured exactly now and then and grown by each step's largest move in between
+  // (HUGE_VAL: unknown).
+  Vec3 reference_centre_ = Vec3::Zero();
+  double reference_bound_ = HUGE_VAL;
   std::size_t contact_lists_ = 0;
   double bond_loop_seconds_ = 0;
   std::size_t bond_loop_updates_ = 0;
@@ -282,13 +287,15 @@ private:
   struct ChunkResult {
     double work = 0, v2max = 0, s0_min = HUGE_VAL;
     bool finite = true, moved_finite = true; // the velocities after the kick, the positions after the drift
-    Spread reference, listed;
+    double moved2 = 0;                       // the largest squared move of the drift
+    Spread listed;
   };
   std::vector<ChunkResult> chunks_;
   // Set by the drift, which has already written this step's positions into the bond loop's arrays
-  // (packed_) and measured their spread from the reference and from x_listed_ (spread_ready_).
-  bool packed_ = false, spread_ready_ = false, listed_ready_ = false;
-  Spread drift_reference_, drift_listed_;
+  // (packed_), measured the largest move (moved_ready_) and the spread from x_listed_ (listed_ready_).
+  bool packed_ = false, moved_ready_ = false, listed_ready_ = false;
+  double drift_moved_ = 0; // m
+  Spread drift_listed_;
   void drift(double dt);
   void externalForces(std::size_t i, double dt, Vec3& force);
   void indenterForce(std::size_t k, std::size_t i, double t, Vec3& fe) const;
