@@ -821,10 +821,11 @@ std::vector<double> PdSolver::damage() const {
   std::vector<double> intact(n, 0), d(n, 0);
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      if (!bonds_.intact(e)) continue;
+      // Without a branch (which bonds broke is unpredictable): a broken bond adds exactly +0.
+      const double m = bonds_.intact(e) ? 1.0 : 0.0;
       const std::uint32_t j = bonds_.neighbour[e];
-      intact[i] += points_.volume[j];
-      intact[j] += points_.volume[i];
+      intact[i] += m * points_.volume[j];
+      intact[j] += m * points_.volume[i];
     }
   for (std::size_t i = 0; i < n; ++i) {
     const double total = bonds_.initial_bond_volume[i];
