@@ -37,6 +37,10 @@ Vec3 predictShift(const std::array<Vec3, 2>& c) { return 2 * c[1] - c[0]; }
 
 constexpr double kNoStretch = std::numeric_limits<double>::infinity();
 
+// The reference bound of the contact list's test (refreshContactList) grows by this fraction more than
+// the moves it adds, for the rounding of the sum.
+constexpr double kBoundRounding = 1e-12;
+
 // The bond loop's parts (see create): at least this many rows each, and at most this many.
 constexpr std::size_t kShortestPart = 512, kMostParts = 256;
 
@@ -537,12 +541,12 @@ void PdSolver::refreshContactList() {
   if (room > 0) {
     if (x_listed_.size() != n) {
       // The bound grows by the largest move, a little more for the rounding of the sum.
-      constexpr double kRounding = 1e-12;
-      reference_bound_ = moved_ready_ ? reference_bound_ + std::sqrt(drift_moved_) * (1 + kRounding) : double(HUGE_VAL);
+      reference_bound_ =
+          moved_ready_ ? reference_bound_ + std::sqrt(drift_moved_) * (1 + kBoundRounding) : double(HUGE_VAL);
       if (!(2 * reference_bound_ < room)) {
         const Spread box = deformation(points_.position, reference_centre_);
         reference_centre_ = n ? Vec3(0.5 * (box.lo + box.hi)) : Vec3::Zero();
-        reference_bound_ = std::sqrt(deformation(points_.position, reference_centre_).worst) * (1 + kRounding);
+        reference_bound_ = std::sqrt(deformation(points_.position, reference_centre_).worst) * (1 + kBoundRounding);
       }
       if (2 * reference_bound_ < room) {
         if (!near_.empty() || near_offset_.size() != n + 1) near_.clear(), near_offset_.assign(n + 1, 0);
@@ -562,8 +566,8 @@ void PdSolver::refreshContactList() {
 }
 
 // The first half kick and the drift, in one pass that also writes the new positions into the bond
-// loop's arrays and measures how far they have strayed for the contact list, with the shifts
-// refreshContactList will use.
+// loop's arrays and measures, for the contact list, the largest move (while there is no list) or how
+// far the points have strayed from the list's positions (about the shift predicted for it).
 void PdSolver::drift(double dt) {
   const std::size_t n = x_.size();
   const bool contact = unbondedContact();

@@ -64,23 +64,11 @@ public:
     gather(points, second);
   }
 
-  /// Calls f(j) for every point j in the 27 cells around p (p itself included if it is one of them),
-  /// cell by cell in a fixed order, by increasing index within a cell.
-  template <class F> void forNear(const Vec3& p, F&& f) const {
-    const auto c = cellOf(p);
-    for (std::int64_t dx = -1; dx <= 1; ++dx)
-      for (std::int64_t dy = -1; dy <= 1; ++dy)
-        for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          std::uint32_t begin, end;
-          if (!slots({c[0] + dx, c[1] + dy, c[2] + dz}, begin, end)) continue;
-          for (std::uint32_t k = begin; k < end; ++k) f(order_[k]);
-        }
-  }
-
   /// Calls f(j) for every grid point j within distance √r2 of p that lies in the same or an adjacent
   /// cell (p itself included if it is one of them) and, when far2 > 0, whose `second` position (the
   /// constructor's) is farther than √far2 from q. Distances are to the positions the grid was built
-  /// from, kept in cell order so the scan reads them contiguously. Order: fixed, as forNear.
+  /// from, kept in cell order so the scan reads them contiguously. Order: fixed, cell by cell, by
+  /// increasing index within a cell.
   template <class F> void forNearWithin(const Vec3& p, double r2, const Vec3& q, double far2, F&& f) const {
     const auto c = cellOf(p);
     for (std::int64_t dx = -1; dx <= 1; ++dx)
