@@ -41,8 +41,8 @@ constexpr double kNoStretch = std::numeric_limits<double>::infinity();
 // the moves it adds, for the rounding of the sum.
 constexpr double kBoundRounding = 1e-12;
 
-// The bond loop's parts (see create): at least this many rows each, and at most this many.
-constexpr std::size_t kShortestPart = 512, kMostParts = 256;
+// The bond loop's segments (see create): at least this many rows each, and at most this many.
+constexpr std::size_t kShortestSegment = 512, kMostSegments = 512;
 
 // A point whose squared distance from an indenter's centre exceeds this multiple of R² is outside it,
 // whatever the rounding of the root the exact test takes.
@@ -138,34 +138,29 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.spheres_ = options.spheres;
   s.sphere_force_.assign(s.spheres_.size(), Vec3::Zero());
   s.push_.assign(s.spheres_.size() * n, Vec3::Zero());
-  // The bond loop's parallel work: P parts of about equal bond counts, each at least 2 · reach rows
-  // long (a row writes to points at most `reach` − 1 ahead). A part's interior (all but its last
-  // reach rows) writes only inside the part, its tail into the next part's first reach rows at most:
-  // the interiors run at once, then the tails. All of it depends on the bonds alone, not on the
-  // thread count.
+  // The bond loop's parallel work: an even number of segments of about equal bond counts, each at
+  // least `reach` rows long (a row writes to points at most reach − 1 ahead), in two phases (segment g
+  // in phase g mod 2): two segments of a phase have a whole segment between them, so they never write
+  // the same point, and every phase's segments carry about the same work. All of it depends on the
+  // bonds alone, not on the thread count.
   {
     const std::size_t reach = std::size_t(s.bonds_.span()) + 1;
-    const std::size_t shortest = std::max<std::size_t>(2 * reach, kShortestPart);
-    const std::size_t parts = std::clamp<std::size_t>(n / shortest, 1, kMostParts);
+    const std::size_t shortest = std::max<std::size_t>(reach, kShortestSegment);
+    std::size_t segments = std::min<std::size_t>(n / shortest, kMostSegments);
+    segments -= segments % 2;
     s.segment_ = {0};
-    if (parts == 1) {
+    if (segments < 2) {
       s.segment_.push_back(n);
       s.phases_ = 1;
     } else {
       const double total = double(s.bonds_.bonds());
-      std::size_t begin = 0;
-      for (std::size_t p = 1; p <= parts; ++p) {
-        std::size_t end = n;
-        if (p < parts) {
-          const auto target = std::uint32_t(total * double(p) / double(parts));
-          end = std::size_t(std::lower_bound(s.bonds_.offset.begin(), s.bonds_.offset.end(), target) -
-                            s.bonds_.offset.begin());
-          end = std::clamp(end, begin + shortest, n - (parts - p) * shortest);
-        }
-        s.segment_.push_back(end - reach);
-        s.segment_.push_back(end);
-        begin = end;
+      for (std::size_t g = 1; g < segments; ++g) {
+        const auto target = std::uint32_t(total * double(g) / double(segments));
+        const auto end = std::size_t(std::lower_bound(s.bonds_.offset.begin(), s.bonds_.offset.end(), target) -
+                                     s.bonds_.offset.begin());
+        s.segment_.push_back(std::clamp(end, s.segment_.back() + shortest, n - (segments - g) * shortest));
       }
+      s.segment_.push_back(n);
       s.phases_ = 2;
     }
   }
