@@ -96,6 +96,14 @@ CLEAVE_AVX512 inline __m512d reciprocal(__m512d a) {
   return _mm512_mul_pd(y, _mm512_fnmadd_pd(a, y, two));
 }
 
+// The lanes' s0 scales, code · kStrengthUnit as BondNetwork::scale gives them, infinite where
+// `unbreakable`.
+CLEAVE_AVX512 inline __m512d strengthScale(__m256i code, __mmask8 unbreakable) {
+  return _mm512_mask_blend_pd(unbreakable,
+                              _mm512_mul_pd(_mm512_cvtepi32_pd(code), _mm512_set1_pd(BondNetwork::kStrengthUnit)),
+                              _mm512_set1_pd(HUGE_VAL));
+}
+
 CLEAVE_AVX512 inline __m256d loadRow(const char* base, std::uint64_t byte_offset) {
   return _mm256_load_pd(reinterpret_cast<const double*>(base + byte_offset));
 }
@@ -161,7 +169,6 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
   const bool break_bonds = k.break_bonds, contact = k.contact, bonded_contact = k.bonded_contact;
   const double contact_k = k.contact_k, shrink = k.shrink, reach = k.reach;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
-  const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
   const std::size_t i0 = G.row[g];
   const std::uint32_t* __restrict target = G.target.data();
@@ -207,8 +214,7 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
         break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, first_test, _CMP_GT_OQ) : __mmask8(0);
     if (may_break_any) {
       const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
-      const __m512d scale =
-          _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
+      const __m512d scale = strengthScale(code, unbreakable);
       const __mmask8 may_break =
           _mm512_mask_cmp_pd_mask(may_break_any & ~unbreakable, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ);
       if (may_break) {
@@ -263,7 +269,6 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
   const bool break_bonds = k.break_bonds, contact = k.contact, bonded_contact = k.bonded_contact;
   const double contact_k = k.contact_k;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
-  const __m512d strength_unit = _mm512_set1_pd(BondNetwork::kStrengthUnit);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
   const __m512d c_unit = _mm512_set1_pd(k.c * BondNetwork::kStiffnessUnit);
   const __m512d inner = _mm512_set1_pd(k.inner), slope = _mm512_set1_pd(k.slope);
@@ -322,8 +327,7 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
       const __m256i code = _mm256_cvtepu16_epi32(_mm_maskz_loadu_epi16(lanes, k.strength + e));
       const __m256i stiff = _mm256_cvtepu16_epi32(_mm_maskz_loadu_epi16(lanes, stiffness + e));
       const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
-      const __m512d scale =
-          _mm512_mask_blend_pd(unbreakable, _mm512_mul_pd(_mm512_cvtepi32_pd(code), strength_unit), huge);
+      const __m512d scale = strengthScale(code, unbreakable);
       const __m512d r0 = _mm512_mask_loadu_pd(one, lanes, length + e);
       const __m512d r2v = _mm512_mask_blend_pd(valid, one, r2);
       const __m512d inv_r = reciprocalSqrt(r2v);

@@ -363,8 +363,9 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
       Vec3 fe = Vec3::Zero();
       if (gravity_l) fe = mass_[i] * options_.gravity;
       for (std::size_t k = 0; k < indenters; ++k)
-        if ((x[i] - indenter[k].centre).squaredNorm() <= indenter[k].reach2) indenterForce(k, i, t, fe);
-      if (rare) externalForces(i, dt, force);
+        if ((x[i] - indenter[k].centre).squaredNorm() <= indenter[k].reach2)
+          indenterForce(k, indenter[k].centre, i, fe);
+      if (rare) groundAndSphereForces(i, dt, force);
       const Vec3 ai = (force + fe) * inverse_mass[i];
       acceleration[i] = ai;
       if (external_l) external_force[i] = fe; // (zero from the start otherwise)
@@ -390,11 +391,11 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   }
 }
 
-// Indenter k's force on point i at time t (LAMMPS's fix indent: K (R − r)² V_i inward of the centre
-// for r < R), added to fe (N; external work).
-void PdSolver::indenterForce(std::size_t k, std::size_t i, double t, Vec3& fe) const {
+// Indenter k's force on point i, the indenter's centre at this time being `centre` (LAMMPS's fix
+// indent: K (R − r)² V_i away from the centre for r < R), added to fe (N; external work).
+void PdSolver::indenterForce(std::size_t k, const Vec3& centre, std::size_t i, Vec3& fe) const {
   const Indenter& ind = options_.indenters[k];
-  const Vec3 d = x_[i] - (ind.center + t * ind.velocity);
+  const Vec3 d = x_[i] - centre;
   const double r = d.norm();
   if (r < ind.radius && r > 0) {
     const double dr = ind.radius - r;
@@ -405,7 +406,7 @@ void PdSolver::indenterForce(std::size_t k, std::size_t i, double t, Vec3& fe) c
 // Point i's forces from the ground (its energy counted apart; with restitution < 1 its loss too) and
 // the dynamic spheres (internal to the system, their reactions kept in push_), added to `force`. N;
 // dt in s (0: no friction).
-void PdSolver::externalForces(std::size_t i, double dt, Vec3& force) {
+void PdSolver::groundAndSphereForces(std::size_t i, double dt, Vec3& force) {
   if (options_.ground) {
     const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
     const Vec3& up = options_.ground->normal;

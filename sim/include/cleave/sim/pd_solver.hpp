@@ -297,8 +297,8 @@ private:
   double drift_moved_ = 0; // m
   Spread drift_listed_;
   void drift(double dt);
-  void externalForces(std::size_t i, double dt, Vec3& force);
-  void indenterForce(std::size_t k, std::size_t i, double t, Vec3& fe) const;
+  void groundAndSphereForces(std::size_t i, double dt, Vec3& force);
+  void indenterForce(std::size_t k, const Vec3& centre, std::size_t i, Vec3& fe) const;
   struct IndenterNow {
     Vec3 centre;   // at the pass's time, m
     double reach2; // kIndenterFilter · R², m²
