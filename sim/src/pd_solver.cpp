@@ -438,11 +438,14 @@ void PdSolver::groundAndSphereForces(std::size_t i, double dt, Vec3& force) {
 }
 
 // The pairs that are not bonded and lie within 1.35 h + skin at the current positions, both
-// directions. Only pairs with an end that has strayed more than `still` from the reference (about the
-// common shift `shift`) are searched from it: two points that have both strayed less are at least
+// directions. Only pairs with an end that has strayed more than `still` from the reference (about a
+// common shift) are searched from it: two points that have both strayed less are at least
 // complete_within − 2 · still apart, which the caller makes at least reach + skin (still < 0: every
-// point is searched from).
-void PdSolver::buildContactList(const Vec3& shift, double still) {
+// point is searched from). Any shift keeps that promise; the median displacement, component by
+// component, keeps the bulk of a body still whatever a few fast points do (in LAMMPS's example, the
+// crater's points shift the box of the displacements by 0.8 h, and about the box's centre every point
+// strays, about the median 5 to 300 of 3487).
+void PdSolver::buildContactList(double still) {
   const std::size_t n = x_.size();
   const double h = points_.spacing, radius = (options_.contact_reach + options_.contact_skin) * h,
                r2max = radius * radius;
@@ -457,6 +460,7 @@ void PdSolver::buildContactList(const Vec3& shift, double still) {
   };
   std::vector<std::uint32_t> from;
   if (still >= 0) {
+    const Vec3 shift = medianDisplacement();
     for (std::size_t i = 0; i < n; ++i)
       if ((x_[i] - points_.position[i] - shift).squaredNorm() > still * still) from.push_back(std::uint32_t(i));
   }
@@ -501,6 +505,21 @@ void PdSolver::buildContactList(const Vec3& shift, double still) {
   ++contact_lists_;
 }
 
+// The median of the displacements from the reference, component by component (m). Order statistics
+// do not depend on how they are found, so neither does the result.
+Vec3 PdSolver::medianDisplacement() const {
+  const std::size_t n = x_.size();
+  if (n == 0) return Vec3::Zero();
+  std::vector<double> d(n);
+  Vec3 median;
+  for (int a = 0; a < 3; ++a) {
+    for (std::size_t i = 0; i < n; ++i) d[i] = x_[i][a] - points_.position[i][a];
+    std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(n / 2), d.end());
+    median[a] = d[n / 2];
+  }
+  return median;
+}
+
 // How far a set of displacements d_i = x_i − from_i strays from the common shift c: max_i |d_i − c|²,
 // with the box of the d_i (any c gives a valid bound, the box's centre the tightest). Min and max do
 // not depend on the order, so the result is the same with any thread count. The drift measures the
@@ -532,7 +551,6 @@ PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3
 void PdSolver::refreshContactList() {
   const std::size_t n = x_.size();
   const double skin = options_.contact_skin * points_.spacing, room = contactRoom();
-  Vec3 shift = Vec3::Zero();
   double still = -1; // every point strays (see buildContactList)
   if (room > 0) {
     if (x_listed_.size() != n) {
@@ -549,7 +567,6 @@ void PdSolver::refreshContactList() {
         return;
       }
     }
-    shift = reference_centre_;
     still = 0.5 * (room - skin);
   }
   if (x_listed_.size() == n) {
@@ -557,7 +574,7 @@ void PdSolver::refreshContactList() {
     shift_listed_ = {shift_listed_[1], n ? Vec3(0.5 * (s.lo + s.hi)) : Vec3::Zero()};
     if (2 * std::sqrt(s.worst) <= skin) return;
   }
-  buildContactList(shift, still);
+  buildContactList(still);
   shift_listed_ = {Vec3::Zero(), Vec3::Zero()};
 }
 

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <random>
@@ -449,4 +450,51 @@ TEST(PdSolver, ContactListIgnoresRigidTranslationButFollowsRelativeMotion) {
     ASSERT_TRUE(parting.step(steps).isOk());
     EXPECT_EQ(parting.contactListBuilds(), lists) << skin;
   }
+}
+
+// The contact list is searched only from the points that have strayed from the bulk; every pair that
+// touches must still be in it. A small cube (27 points) falls at 100 m/s onto a slab (500) that it is
+// not bonded to, so only the cube's points and then the slab's nearest stray: at every check the
+// solver's contact energy equals a brute-force sum over all pairs (bonded pairs touch too, as in
+// LAMMPS), and some of it comes from pairs outside the bond network.
+TEST(PdSolver, ContactListHoldsEveryTouchingPairWhenFewPointsStray) {
+  const double h = 5e-4;
+  MaterialPoints pts = latticeInBox(Vec3::Zero(), Vec3(10 * h, 10 * h, 5 * h), h).value();
+  const MaterialPoints cube = latticeInBox(Vec3(3 * h, 3 * h, 9 * h), Vec3(6.25 * h, 6.25 * h, 12.25 * h), h).value();
+  const std::size_t slab = pts.size();
+  for (std::size_t i = 0; i < cube.size(); ++i)
+    pts.position.push_back(cube.position[i]), pts.volume.push_back(cube.volume[i]), pts.fragment.push_back(1);
+  ASSERT_EQ(slab, 500u);
+  ASSERT_EQ(pts.size() - slab, 27u);
+  BondOptions o;
+  o.horizon = 3 * h;
+  auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200);
+  ASSERT_TRUE(solver.isOk());
+  for (std::size_t i = slab; i < pts.size(); ++i) solver->velocities()[i] = Vec3(0, 0, -100);
+  const BondNetwork& net = solver->bonds();
+  const double k = 15 * lammpsPmb().micromodulus / o.horizon, reach = 1.35 * h;
+  double unbonded_seen = 0;
+  for (int check = 0; check < 40; ++check) {
+    ASSERT_TRUE(solver->step(10).isOk());
+    const auto x = solver->positions();
+    double all = 0, unbonded = 0;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      const auto* row = net.neighbour.data() + net.offset[i];
+      const auto* row_end = net.neighbour.data() + net.offset[i + 1];
+      for (std::size_t j = i + 1; j < pts.size(); ++j) {
+        const double d = std::min(0.9 * (pts.position[i] - pts.position[j]).norm(), reach);
+        const double r = (x[i] - x[j]).norm();
+        if (r >= d) continue;
+        const double e = 0.5 * k * pts.volume[i] * pts.volume[j] * (d - r) * (d - r);
+        all += e;
+        if (!std::binary_search(row, row_end, std::uint32_t(j))) unbonded += e;
+      }
+    }
+    EXPECT_NEAR(solver->energy().contact, all, 1e-9 * all) << "after " << solver->steps() << " steps";
+    unbonded_seen = std::max(unbonded_seen, unbonded);
+  }
+  EXPECT_GT(solver->contactListBuilds(), 1u);
+  EXPECT_GT(unbonded_seen, 0);
+  std::cout << "cube on slab: " << solver->contactListBuilds() << " contact lists, largest unbonded contact energy "
+            << unbonded_seen << " J\n";
 }

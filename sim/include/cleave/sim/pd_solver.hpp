@@ -212,7 +212,8 @@ private:
   void computeForces(bool break_bonds, double dt, double kick);
   void bondForces(bool break_bonds);
   void refreshContactList();
-  void buildContactList(const Vec3& shift, double still);
+  void buildContactList(double still);
+  Vec3 medianDisplacement() const;
   double stepFor(double vmax) const;
   double elasticEnergy() const;
   double contactEnergy() const;
