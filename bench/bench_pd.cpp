@@ -4,8 +4,8 @@
 // Counters: bonds/s over whole steps (each bond evaluated once per step, its force applied to both
 // ends), loop_bonds/s over the bond loop alone, and bond_bytes/s: the network's 16 bytes per bond
 // times bonds/s, what the rows stream. Bonds in lattice groups are read from the groups' table instead,
-// 45 bytes per entry of up to 8 bonds (about 6 bytes per bond on a lattice: README), so where
-// `lattice` is near 1 the loop streams about two fifths of bond_bytes/s.
+// 56 bytes per entry of up to 8 bonds (about 7 to 8.5 bytes per bond on a lattice: README), so where
+// `lattice` is near 1 the loop streams about half of bond_bytes/s.
 #include <cleave/sim/pd_solver.hpp>
 
 #include <benchmark/benchmark.h>

@@ -84,10 +84,13 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
 // 1/√a and 1/a to full double precision: the 14-bit hardware estimates, refined by two Newton steps
 // (14 → 28 → 56 bits), about five times cheaper than a square root and a division.
 CLEAVE_AVX512 inline __m512d reciprocalSqrt(__m512d a) {
-  const __m512d half_a = _mm512_mul_pd(_mm512_set1_pd(0.5), a), three_halves = _mm512_set1_pd(1.5);
-  __m512d y = _mm512_rsqrt14_pd(a);
-  y = _mm512_mul_pd(y, _mm512_fnmadd_pd(_mm512_mul_pd(half_a, y), y, three_halves));
-  return _mm512_mul_pd(y, _mm512_fnmadd_pd(_mm512_mul_pd(half_a, y), y, three_halves));
+  // With e = 1 − a y0² (|e| < 2^-13 from the 14-bit estimate), 1/√a = y0 (1 − e)^(-1/2)
+  // = y0 (1 + e/2 + 3e²/8 + 5e³/16 + …): the terms kept leave 35e⁴/128 < 1e-16, below rounding.
+  const __m512d y0 = _mm512_rsqrt14_pd(a);
+  const __m512d e = _mm512_fnmadd_pd(_mm512_mul_pd(a, y0), y0, _mm512_set1_pd(1.0));
+  const __m512d p = _mm512_fmadd_pd(_mm512_fmadd_pd(e, _mm512_set1_pd(5.0 / 16), _mm512_set1_pd(3.0 / 8)), e,
+                                    _mm512_set1_pd(0.5));
+  return _mm512_fmadd_pd(y0, _mm512_mul_pd(e, p), y0);
 }
 CLEAVE_AVX512 inline __m512d reciprocal(__m512d a) {
   const __m512d two = _mm512_set1_pd(2.0);
@@ -171,12 +174,6 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
   const std::size_t i0 = G.row[g];
-  const std::uint32_t* __restrict target = G.target.data();
-  const std::uint8_t* __restrict lane_mask = G.lanes.data();
-  const double* __restrict length = G.length.data();
-  const double* __restrict inverse_length = G.inverse_length.data();
-  const double* __restrict modulus = G.modulus.data();
-  const std::uint16_t* __restrict codes = G.strength.data();
   const __m512d xi = _mm512_loadu_pd(cx + i0), yi = _mm512_loadu_pd(cy + i0), zi = _mm512_loadu_pd(cz + i0);
   const __m512d Vi = Uniform ? _mm512_set1_pd(k.uniform_volume) : _mm512_loadu_pd(cv + i0);
   const __m512d s0i = _mm512_loadu_pd(s0 + i0);
@@ -188,37 +185,43 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
                                                    _mm512_set1_pd(G.weakest), _mm512_set1_pd(G.strongest)));
   const __m512d uniform_pair = _mm512_set1_pd(k.uniform_volume * k.uniform_volume);
   __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
-  for (std::uint32_t t = G.first[g], last = G.first[g + 1]; t < last; ++t) {
-    const std::size_t j = target[t];
-    const __mmask8 lanes = lane_mask[t];
-    const __m512d dx = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cx + j), xi);
-    const __m512d dy = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cy + j), yi);
-    const __m512d dz = _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, cz + j), zi);
-    const __m512d pair = Uniform ? uniform_pair : _mm512_mul_pd(Vi, _mm512_maskz_loadu_pd(lanes, cv + j));
+  for (LatticeEntry *en = G.entry.data() + G.first[g], *last = G.entry.data() + G.first[g + 1]; en != last; ++en) {
+    const std::size_t j = en->target;
+    const __mmask8 lanes = en->lanes;
+    // Whole-vector loads and updates, lanes without the bond included: those lanes read finite values
+    // (another point's, or the zeroed padding past the columns' ends), get exactly zero force, and
+    // write back what they read. Their addresses lie between the group's rows and their reach, where no
+    // other segment of the phase writes (create's layout), so the extra writes race with nothing.
+    const __m512d dx = _mm512_sub_pd(_mm512_loadu_pd(cx + j), xi);
+    const __m512d dy = _mm512_sub_pd(_mm512_loadu_pd(cy + j), yi);
+    const __m512d dz = _mm512_sub_pd(_mm512_loadu_pd(cz + j), zi);
+    const __m512d pair = Uniform ? uniform_pair : _mm512_mul_pd(Vi, _mm512_loadu_pd(cv + j));
     const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
     const __mmask8 valid = _mm512_mask_cmp_pd_mask(lanes, r2, zero, _CMP_GT_OQ);
-    if (!valid) continue;
-    const __m256i code =
-        _mm256_cvtepu16_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(codes + 8 * std::size_t(t))));
-    const __m512d inv_r0 = _mm512_set1_pd(inverse_length[t]), kb = _mm512_set1_pd(modulus[t]);
-    // Lanes outside `valid` (r² = 0, or no bond) give NaN here; every use below is masked to valid.
+    const __m128i codes = _mm_loadu_si128(reinterpret_cast<const __m128i*>(en->strength));
+    const __m512d inv_r0 = _mm512_set1_pd(en->inverse_length), kb = _mm512_set1_pd(en->modulus);
+    // Lanes outside `valid` (r² = 0, or no bond) may give NaN here; every use below is masked to valid.
     const __m512d inv_r = reciprocalSqrt(r2);
     const __m512d r = _mm512_mul_pd(r2, inv_r);
-    const __mmask8 intact = _mm256_mask_cmpneq_epi32_mask(valid, code, _mm256_setzero_si256());
+    const __mmask8 intact = _mm_mask_cmpneq_epi16_mask(valid, codes, _mm_setzero_si128());
     const __m512d st = _mm512_fmsub_pd(r, inv_r0, one); // (r − r0) / r0
     __m512d gf = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
     smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
-    __mmask8 broke = 0;
-    // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break: load s0_j for those.
+    // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break, and only lanes nearer than
+    // the entry's dij (tested first by r² against dij², rarely any lane) touch: one test for both.
     const __mmask8 may_break_any =
         break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, first_test, _CMP_GT_OQ) : __mmask8(0);
-    if (may_break_any) {
+    const __mmask8 near =
+        contact ? _mm512_mask_cmp_pd_mask(valid, r2, _mm512_set1_pd(en->contact2), _CMP_LT_OQ) : __mmask8(0);
+    if (may_break_any | near) [[unlikely]] {
+      __mmask8 broke = 0;
+      const __m256i code = _mm256_cvtepu16_epi32(codes);
       const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
       const __m512d scale = strengthScale(code, unbreakable);
       const __mmask8 may_break =
           _mm512_mask_cmp_pd_mask(may_break_any & ~unbreakable, st, _mm512_mul_pd(scale, s0_floor), _CMP_GT_OQ);
       if (may_break) {
-        const __m512d r0 = _mm512_set1_pd(length[t]);
+        const __m512d r0 = _mm512_set1_pd(en->length);
         const __m512d s0j = _mm512_maskz_loadu_pd(may_break, s0 + j);
         broke = _mm512_mask_cmp_pd_mask(may_break, st, _mm512_mul_pd(scale, _mm512_min_pd(s0i, s0j)), _CMP_GT_OQ);
         if (broke) {
@@ -226,7 +229,7 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
           alignas(64) std::uint32_t at[8];
           for (unsigned l = 0; l < 8; ++l)
             if (broke & (1u << l)) {
-              G.strength[8 * std::size_t(t) + l] = BondNetwork::kBroken;
+              en->strength[l] = BondNetwork::kBroken;
               const std::uint32_t* row = k.neighbour + k.offset[i0 + l];
               const std::uint32_t* end = k.neighbour + k.offset[i0 + l + 1];
               at[l] = std::uint32_t(std::lower_bound(row, end, std::uint32_t(j + l)) - k.neighbour);
@@ -234,16 +237,16 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
           breakLanes(k, broke, at, st, kb, r0, pair, released, count);
         }
       }
+      if (near)
+        gf = withContact(true, bonded_contact, contact_k, gf, near, intact, broke,
+                         _mm512_set1_pd(std::min(shrink * en->length, reach)), r, inv_r, pair);
     }
-    gf = withContact(contact, bonded_contact, contact_k, gf, valid, intact, broke,
-                     _mm512_set1_pd(std::min(shrink * length[t], reach)), r, inv_r, pair);
-    const __m512d gx = _mm512_mul_pd(gf, dx), gy = _mm512_mul_pd(gf, dy), gz = _mm512_mul_pd(gf, dz);
-    fx = _mm512_add_pd(fx, gx), fy = _mm512_add_pd(fy, gy), fz = _mm512_add_pd(fz, gz);
-    _mm512_mask_storeu_pd(rx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, rx + j), gx));
-    _mm512_mask_storeu_pd(ry + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, ry + j), gy));
-    _mm512_mask_storeu_pd(rz + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, rz + j), gz));
-    const __m512d sj = _mm512_maskz_loadu_pd(intact, rs + j);
-    _mm512_mask_storeu_pd(rs + j, intact, _mm512_min_pd(sj, st));
+    fx = _mm512_fmadd_pd(gf, dx, fx), fy = _mm512_fmadd_pd(gf, dy, fy), fz = _mm512_fmadd_pd(gf, dz, fz);
+    _mm512_storeu_pd(rx + j, _mm512_fnmadd_pd(gf, dx, _mm512_loadu_pd(rx + j)));
+    _mm512_storeu_pd(ry + j, _mm512_fnmadd_pd(gf, dy, _mm512_loadu_pd(ry + j)));
+    _mm512_storeu_pd(rz + j, _mm512_fnmadd_pd(gf, dz, _mm512_loadu_pd(rz + j)));
+    const __m512d sj = _mm512_loadu_pd(rs + j);
+    _mm512_storeu_pd(rs + j, _mm512_mask_min_pd(sj, intact, sj, st));
   }
   _mm512_storeu_pd(rx + i0, _mm512_add_pd(_mm512_loadu_pd(rx + i0), fx));
   _mm512_storeu_pd(ry + i0, _mm512_add_pd(_mm512_loadu_pd(ry + i0), fy));
@@ -385,6 +388,10 @@ constexpr double kLatticeLength = 1e-14;
 // cost in the vector rows: a group forms only where its bonds fill at least this fraction of its lanes.
 constexpr double kGroupFill = 0.35;
 
+// An entry's dij² is this much larger than the rounded square, so that the test r² < dij² lets through
+// every pair that the exact test r < dij (withContact) may find touching.
+constexpr double kContactMargin = 1 + 1e-12;
+
 namespace {
 
 struct GroupEntry {
@@ -461,7 +468,7 @@ bool formGroup(const BondNetwork& b, std::size_t i0, std::vector<std::pair<std::
 } // namespace
 
 LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> segments, double c, double inner,
-                            double slope) {
+                            double slope, double shrink, double reach) {
   LatticeGroups out;
   out.first.push_back(0);
   const std::size_t n = b.offset.empty() ? 0 : b.offset.size() - 1;
@@ -477,8 +484,7 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
       const std::size_t end = std::min(n, segments[blk + 1]);
       // Room for about one entry per 6 bonds (a full lattice fills 8 lanes, a surface fewer).
       const std::size_t guess = (b.offset[end] - b.offset[std::min(segments[blk], end)]) / 6 + 8;
-      G.target.reserve(guess), G.lanes.reserve(guess), G.length.reserve(guess), G.inverse_length.reserve(guess);
-      G.modulus.reserve(guess), G.strength.reserve(8 * guess);
+      G.entry.reserve(guess);
       for (std::size_t i0 = segments[blk]; i0 + 8 <= end;) {
         std::size_t held = 0;
         if (!formGroup(b, i0, uses, merged, entries, held)) {
@@ -496,16 +502,20 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
           for (std::size_t q = 0; q + 1 < run_start.size(); ++q) {
             if (run_start[q] + depth >= run_start[q + 1]) continue;
             const GroupEntry& en = entries[run_start[q] + depth];
-            G.target.push_back(std::uint32_t(i0) + en.d);
-            G.lanes.push_back(en.lanes);
-            G.length.push_back(en.length);
-            G.inverse_length.push_back(1.0 / en.length);
             const double lambda = std::min(1.0, 1.0 - (en.length - inner) * slope);
-            G.modulus.push_back(c * lambda * double(en.stiffness) * BondNetwork::kStiffnessUnit);
-            G.strength.insert(G.strength.end(), std::begin(en.strength), std::end(en.strength));
+            const double dij = std::min(shrink * en.length, reach);
+            LatticeEntry out{en.length,
+                             1.0 / en.length,
+                             c * lambda * double(en.stiffness) * BondNetwork::kStiffnessUnit,
+                             dij * dij * kContactMargin,
+                             {},
+                             std::uint32_t(i0) + en.d,
+                             en.lanes};
+            std::copy(std::begin(en.strength), std::end(en.strength), std::begin(out.strength));
+            G.entry.push_back(out);
             ++emitted;
           }
-        G.first.push_back(std::uint32_t(G.target.size()));
+        G.first.push_back(std::uint32_t(G.entry.size()));
         G.bonds += held;
         i0 += 8;
       }
@@ -513,26 +523,20 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
   });
   // One allocation per column (growing them part by part would fault in fresh pages at every step).
   std::size_t groups = 0, entries = 0;
-  for (const LatticeGroups& G : parts) groups += G.row.size(), entries += G.target.size();
-  out.row.reserve(groups), out.first.reserve(groups + 1), out.target.reserve(entries), out.lanes.reserve(entries);
-  out.length.reserve(entries), out.inverse_length.reserve(entries), out.modulus.reserve(entries);
-  out.strength.reserve(8 * entries);
+  for (const LatticeGroups& G : parts) groups += G.row.size(), entries += G.entry.size();
+  out.row.reserve(groups), out.first.reserve(groups + 1), out.entry.reserve(entries);
   out.weakest = HUGE_VAL, out.strongest = 0;
   for (const LatticeGroups& G : parts) {
-    for (std::uint16_t code : G.strength)
-      if (code != BondNetwork::kBroken && code != BondNetwork::kUnbreakable) {
-        out.weakest = std::min(out.weakest, double(code) * BondNetwork::kStrengthUnit);
-        out.strongest = std::max(out.strongest, double(code) * BondNetwork::kStrengthUnit);
-      }
-    const auto base = std::uint32_t(out.target.size());
+    for (const LatticeEntry& en : G.entry)
+      for (std::uint16_t code : en.strength)
+        if (code != BondNetwork::kBroken && code != BondNetwork::kUnbreakable) {
+          out.weakest = std::min(out.weakest, double(code) * BondNetwork::kStrengthUnit);
+          out.strongest = std::max(out.strongest, double(code) * BondNetwork::kStrengthUnit);
+        }
+    const auto base = std::uint32_t(out.entry.size());
     out.row.insert(out.row.end(), G.row.begin(), G.row.end());
     for (std::size_t g = 0; g < G.row.size(); ++g) out.first.push_back(base + G.first[g]);
-    out.target.insert(out.target.end(), G.target.begin(), G.target.end());
-    out.lanes.insert(out.lanes.end(), G.lanes.begin(), G.lanes.end());
-    out.length.insert(out.length.end(), G.length.begin(), G.length.end());
-    out.inverse_length.insert(out.inverse_length.end(), G.inverse_length.begin(), G.inverse_length.end());
-    out.modulus.insert(out.modulus.end(), G.modulus.begin(), G.modulus.end());
-    out.strength.insert(out.strength.end(), G.strength.begin(), G.strength.end());
+    out.entry.insert(out.entry.end(), G.entry.begin(), G.entry.end());
     out.bonds += G.bonds;
   }
   if (out.weakest > out.strongest) out.weakest = out.strongest = 1; // no breakable lane

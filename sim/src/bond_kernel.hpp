@@ -52,10 +52,10 @@ struct BondKernel {
 /// [segments[s], segments[s + 1]) (segments are the solver's units of parallel work, increasing from 0
 /// to the row count) and their bonds fill at least kGroupFill of the group's entries' lanes. Entries
 /// are ordered so that consecutive ones update disjoint stretches of the reaction arrays where they
-/// can. c (N/m⁶), inner and slope as in BondKernel. Depends only on the network and these arguments;
-/// empty when no group forms.
+/// can. c (N/m⁶), inner and slope, shrink and reach (m) as in BondKernel. Depends only on the network
+/// and these arguments; empty when no group forms.
 LatticeGroups latticeGroups(const BondNetwork& bonds, std::span<const std::size_t> segments, double c, double inner,
-                            double slope);
+                            double slope, double shrink, double reach);
 /// Rows [begin, end). Returns the energy released by the bonds that broke (J) and their number in
 /// `broken`. Rows must not share a point with rows another thread runs at the same time.
 /// `vector` picks the AVX-512 path when the CPU has it (the scalar one otherwise); the two agree to

@@ -166,7 +166,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   }
   if (s.vectorised() && options.lattice_groups) {
     s.groups_ = detail::latticeGroups(s.bonds_, s.segment_, pmb.micromodulus, s.bonds_.horizon - 0.5 * s.bonds_.spacing,
-                                      s.bonds_.spacing > 0 ? 1.0 / s.bonds_.spacing : 0.0);
+                                      s.bonds_.spacing > 0 ? 1.0 / s.bonds_.spacing : 0.0, options.contact_shrink,
+                                      options.contact_reach * s.points_.spacing);
     s.column_stride_ = (n + 7) / 8 * 8;
   }
   s.point_buf_.assign(4 * n, 0);

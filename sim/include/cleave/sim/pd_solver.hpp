@@ -125,17 +125,26 @@ template <class T> struct CacheAligned {
 /// points along its fastest axis form such groups, the lanes that reach past a surface simply lacking
 /// the bond. The vector loop runs an entry as eight lanes whose neighbours are contiguous: whole-vector
 /// loads and updates, no transposes, no gathers. Internal to PdSolver (bond_kernel.cpp).
+/// One entry of a lattice group: one bond shape, held by the lanes in `lanes`. All of an entry is one
+/// 56-byte record, so the loop walks a single pointer through them.
+struct LatticeEntry {
+  double length;         ///< r0, m
+  double inverse_length; ///< 1 / r0, 1/m
+  double modulus;        ///< c λ f, the bond's micromodulus, N/m⁶
+  /// dij², m²: the squared distance min(contact_shrink · r0, contact_reach · h) under which the pair's
+  /// contact pushes (set by PdSolver::create; 0 makes the loop skip the test's rare path).
+  double contact2;
+  /// The lanes' strength codes (kBroken where a lane lacks the bond). The loop reads these, and marks a
+  /// bond that breaks both here and in the network.
+  std::uint16_t strength[8];
+  std::uint32_t target; ///< j0
+  std::uint8_t lanes;   ///< bit l is set where lane l has the bond
+};
+static_assert(sizeof(LatticeEntry) == 56);
 struct LatticeGroups {
-  std::vector<std::uint32_t> row;     ///< per group: its first row i0, increasing
-  std::vector<std::uint32_t> first;   ///< per group, and one more: its first entry
-  std::vector<std::uint32_t> target;  ///< per entry: j0
-  std::vector<std::uint8_t> lanes;    ///< per entry: bit l is set where lane l has the bond
-  std::vector<double> length;         ///< per entry: r0, m
-  std::vector<double> inverse_length; ///< per entry: 1 / r0, 1/m
-  std::vector<double> modulus;        ///< per entry: c λ f, the bond's micromodulus, N/m⁶
-  /// Per entry, 8 lanes: the lanes' strength codes (kBroken where a lane lacks the bond). The loop reads
-  /// these, and marks a bond that breaks both here and in the network.
-  std::vector<std::uint16_t> strength;
+  std::vector<std::uint32_t> row;   ///< per group: its first row i0, increasing
+  std::vector<std::uint32_t> first; ///< per group, and one more: its first entry
+  std::vector<LatticeEntry> entry;
   std::size_t bonds = 0; ///< how many of the network's bonds the groups hold
   /// The smallest and largest strength scale (code · kStrengthUnit) of the lanes that can break, from
   /// when the groups formed: a break only removes lanes, so they stay bounds.
