@@ -88,8 +88,8 @@ CLEAVE_AVX512 inline __m512d reciprocalSqrt(__m512d a) {
   // = y0 (1 + e/2 + 3e²/8 + 5e³/16 + …): the terms kept leave 35e⁴/128 < 1e-16, below rounding.
   const __m512d y0 = _mm512_rsqrt14_pd(a);
   const __m512d e = _mm512_fnmadd_pd(_mm512_mul_pd(a, y0), y0, _mm512_set1_pd(1.0));
-  const __m512d p = _mm512_fmadd_pd(_mm512_fmadd_pd(e, _mm512_set1_pd(5.0 / 16), _mm512_set1_pd(3.0 / 8)), e,
-                                    _mm512_set1_pd(0.5));
+  const __m512d p =
+      _mm512_fmadd_pd(_mm512_fmadd_pd(e, _mm512_set1_pd(5.0 / 16), _mm512_set1_pd(3.0 / 8)), e, _mm512_set1_pd(0.5));
   return _mm512_fmadd_pd(y0, _mm512_mul_pd(e, p), y0);
 }
 CLEAVE_AVX512 inline __m512d reciprocal(__m512d a) {

@@ -5,14 +5,19 @@
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <limits>
+#include <mutex>
+#include <thread>
 
 namespace cleave::sim {
 
@@ -53,6 +58,117 @@ template <class F> void forPoints(std::size_t n, F&& f) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) f(i);
   });
 }
+
+// The threads that run one call of PdSolver::step through its stages. Each stage is a count of
+// independent pieces, and every member waits until all of a stage's pieces are done before it goes on
+// (a spin on one counter, where a TBB parallel region per stage cost about 20 µs each on this 2-core
+// VM, four a step). Member m owns the stage's m-th share of the pieces, the same share every step, so
+// each thread keeps touching the same points and bonds and its cache stays warm; serial stages belong
+// to the calling thread (member 0). The members are TBB tasks, which TBB may start late or run one
+// after another, so no member may wait for one that is not there: a member that has done its own
+// share takes the pieces of any member that has not yet reached the stage. A late member finds its
+// earlier stages done or taken and catches up; a member alone runs every stage. Serial stages run in
+// isolation, so a nested parallel loop in them never picks up a member's task.
+class StageTeam {
+public:
+  explicit StageTeam(std::size_t members) : members_(members), slots_(members) {}
+  std::size_t members() const { return members_; }
+
+  class Member {
+  public:
+    Member(StageTeam& team, bool caller) : team_(team), index_(caller ? 0 : team.joined_.fetch_add(1)) {}
+    template <class F> void parallel(std::size_t count, F&& piece) { stage(count, false, piece); }
+    template <class F> void serial(F&& work) {
+      stage(1, true, [&](std::size_t) { tbb::this_task_arena::isolate(work); });
+    }
+
+  private:
+    template <class F> void stage(std::size_t count, bool serial, F&& piece) {
+      const std::size_t m = team_.members_, end = done_before_ + count;
+      auto share = [&](std::size_t owner, std::size_t& lo, std::size_t& hi) {
+        lo = serial ? (owner == 0 ? 0 : 1) : count * owner / m;
+        hi = serial ? 1 : count * (owner + 1) / m;
+      };
+      auto run = [&](std::size_t owner, bool own) {
+        for (;;) {
+          std::size_t p;
+          if (!team_.claim(
+                  owner, stage_, own, [&](std::size_t& lo, std::size_t& hi) { share(owner, lo, hi); }, p))
+            return;
+          try {
+            piece(p);
+          } catch (...) {
+            team_.fail(std::current_exception());
+          }
+          team_.done_.fetch_add(1, std::memory_order_release);
+        }
+      };
+      if (index_ < m) run(index_, true);
+      if (!serial) // (a serial stage waits for the caller, which takes part from the start)
+        for (std::size_t o = 0; o < m; ++o)
+          if (o != index_) run(o, false);
+      for (unsigned spin = 0; team_.done_.load(std::memory_order_acquire) < end && !team_.failed(); ++spin)
+        if (spin < 4096)
+          pause();
+        else
+          std::this_thread::yield();
+      done_before_ = end;
+      ++stage_;
+    }
+    static void pause() {
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+    }
+    StageTeam& team_;
+    std::size_t index_;
+    std::size_t stage_ = 1;       // this member's current stage (1, 2, …: the same sequence in every member)
+    std::size_t done_before_ = 0; // the pieces of all earlier stages
+  };
+  bool failed() const { return failed_.load(std::memory_order_acquire); }
+  void rethrow() {
+    if (error_) std::rethrow_exception(error_);
+  }
+
+private:
+  // One member's share of the current stage: [front, back) not yet claimed.
+  struct alignas(64) Slot {
+    std::atomic_flag lock = ATOMIC_FLAG_INIT;
+    std::size_t stage = 0, front = 0, back = 0;
+    bool taken = false; // opened by another member (its owner had not reached the stage)
+  };
+  // Claims a piece of owner's share in `stage` into p. The owner opens its own share; another member
+  // opens it only while the owner has not reached the stage, and takes only from shares it opened.
+  template <class Share> bool claim(std::size_t owner, std::size_t stage, bool own, Share&& share, std::size_t& p) {
+    Slot& s = slots_[owner];
+    while (s.lock.test_and_set(std::memory_order_acquire)) pause();
+    bool got = false;
+    if (s.stage < stage) { // nobody has opened this share for the stage yet
+      s.stage = stage, s.taken = !own;
+      share(s.front, s.back);
+    }
+    if (s.stage == stage && (own || s.taken) && s.front < s.back) p = s.front++, got = true;
+    s.lock.clear(std::memory_order_release);
+    return got;
+  }
+  static void pause() {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+  }
+  void fail(std::exception_ptr e) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!error_) error_ = e;
+    failed_.store(true, std::memory_order_release);
+  }
+  std::size_t members_;
+  std::vector<Slot> slots_;
+  std::atomic<std::size_t> joined_{1}; // the next index for a member that is not the caller
+  alignas(64) std::atomic<std::size_t> done_{0};
+  std::atomic<bool> failed_{false};
+  std::mutex mutex_;
+  std::exception_ptr error_;
+};
 
 } // namespace
 
@@ -222,8 +338,8 @@ double PdSolver::stepFor(double vmax) const {
 // order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks. Each bond is evaluated
 // once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
 // pair within the horizon for it).
-void PdSolver::bondForces(bool break_bonds) {
-  const std::size_t n = x_.size(), segments = segment_released_.size();
+detail::BondKernel PdSolver::bondKernel(bool break_bonds) {
+  const std::size_t n = x_.size();
   double* point = point_buf_.data();
   double* acc = acc_buf_.data();
   const bool columns = !groups_.row.empty();
@@ -243,142 +359,166 @@ void PdSolver::bondForces(bool break_bonds) {
       }
     });
   packed_ = false;
-  const detail::BondKernel k{bonds_.offset.data(),
-                             bonds_.neighbour.data(),
-                             bonds_.strength.data(),
-                             bonds_.stiffness.data(),
-                             bonds_.length.data(),
-                             point,
-                             s0_.data(),
-                             acc,
-                             pmb_.micromodulus,
-                             contactStiffness(),
-                             options_.contact_reach * points_.spacing,
-                             options_.contact_shrink,
-                             bonds_.horizon - 0.5 * bonds_.spacing,
-                             bonds_.spacing > 0 ? 1.0 / bonds_.spacing : 0.0,
-                             s0_floor_,
-                             break_bonds,
-                             options_.contact && points_.spacing > 0,
-                             options_.contact_bonded_pairs,
-                             columns ? &groups_ : nullptr,
-                             column,
-                             reaction,
-                             cs,
-                             uniform_volume_};
-  const std::size_t phases = phases_;
-  const auto start = std::chrono::steady_clock::now();
-  for (std::size_t phase = 0; phase < phases; ++phase)
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, (segments + phases - 1 - phase) / phases, 1),
-        [&](const tbb::blocked_range<std::size_t>& r) {
-          for (std::size_t q = r.begin(); q != r.end(); ++q) {
-            const std::size_t g = phases * q + phase;
-            segment_released_[g] =
-                detail::bondRows(k, segment_[g], segment_[g + 1], segment_broken_[g], options_.vectorise);
-          }
-        },
-        tbb::static_partitioner());
-  bond_loop_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  bond_loop_updates_ += bonds_.bonds();
-  for (std::size_t g = 0; g < segments; ++g) released_ += segment_released_[g], broken_ += segment_broken_[g];
+  return detail::BondKernel{bonds_.offset.data(),
+                            bonds_.neighbour.data(),
+                            bonds_.strength.data(),
+                            bonds_.stiffness.data(),
+                            bonds_.length.data(),
+                            point,
+                            s0_.data(),
+                            acc,
+                            pmb_.micromodulus,
+                            contactStiffness(),
+                            options_.contact_reach * points_.spacing,
+                            options_.contact_shrink,
+                            bonds_.horizon - 0.5 * bonds_.spacing,
+                            bonds_.spacing > 0 ? 1.0 / bonds_.spacing : 0.0,
+                            s0_floor_,
+                            break_bonds,
+                            options_.contact && points_.spacing > 0,
+                            options_.contact_bonded_pairs,
+                            columns ? &groups_ : nullptr,
+                            column,
+                            reaction,
+                            cs,
+                            uniform_volume_};
 }
 
+std::size_t PdSolver::phaseSegments(std::size_t phase) const {
+  return (segment_released_.size() + phases_ - 1 - phase) / phases_;
+}
+
+void PdSolver::bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q) {
+  const std::size_t g = phases_ * q + phase;
+  segment_released_[g] = detail::bondRows(k, segment_[g], segment_[g + 1], segment_broken_[g], options_.vectorise);
+}
+
+void PdSolver::bondsDone(double seconds) {
+  bond_loop_seconds_ += seconds;
+  bond_loop_updates_ += bonds_.bonds();
+  for (std::size_t g = 0; g < segment_released_.size(); ++g)
+    released_ += segment_released_[g], broken_ += segment_broken_[g];
+}
+
+// Bond forces from the intact bonds at the current positions, then (when asked) the breaking check
+// against each point's critical stretch of the previous step, then the new critical stretches: the
+// order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks. Each bond is evaluated
+// once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
+// pair within the horizon for it). Serial composition of the pieces step() runs with its team.
 void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
-  const std::size_t n = x_.size();
-  bondForces(break_bonds);
-  const double s00 = pmb_.critical_stretch, alpha = options_.alpha;
-  const bool contact = unbondedContact();
-  if (contact) refreshContactList();
+  const detail::BondKernel k = bondKernel(break_bonds);
+  const auto start = std::chrono::steady_clock::now();
+  for (std::size_t phase = 0; phase < phases_; ++phase)
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, phaseSegments(phase), 1),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+          for (std::size_t q = r.begin(); q != r.end(); ++q) bondSegment(k, phase, q);
+        },
+        tbb::static_partitioner());
+  bondsDone(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  const ForcePlan plan = forcePlan(dt, kick);
+  forChunks(x_.size(), [&](std::size_t chunk, std::size_t, std::size_t) { forceChunk(plan, chunk); });
+  forcesDone();
+}
+
+// What the force pass needs besides the state, worked out once per step (and the contact list
+// brought up to date).
+PdSolver::ForcePlan PdSolver::forcePlan(double dt, double kick) {
+  ForcePlan plan;
+  plan.dt = dt, plan.kick = kick;
+  plan.contact = unbondedContact();
+  if (plan.contact) refreshContactList();
   moved_ready_ = listed_ready_ = false;
-  // Per point, in one pass: the new critical stretch, contact with unbonded neighbours, indenters at
-  // the current time, the ground, gravity and the dynamic spheres; then the half kick, the fastest
-  // speed and a check for divergence.
-  const double t = time_;
-  const double reach = options_.contact_reach * points_.spacing, contact_k = contactStiffness();
-  // The lattice groups' reactions (bondForces' columns) join the rows' here, and both are cleared for
-  // the next step once read (cheaper than in the drift, which would fetch them only to overwrite them).
-  double* acc = acc_buf_.data();
-  double* reaction = groups_.row.empty() ? nullptr : reaction_buf_.data();
-  const bool external = hasExternalForces(), gravity = options_.gravity != Vec3::Zero();
-  const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
-  const std::size_t cs = column_stride_;
-  const bool paper = options_.strengthening == Strengthening::Paper, ground = options_.ground.has_value();
-  const bool spheres = !spheres_.empty();
   // The indenters' centres and reach² at time t, for a test per point before the exact force.
   indenter_now_.clear();
   for (const Indenter& ind : options_.indenters)
-    indenter_now_.push_back({ind.center + t * ind.velocity, kIndenterFilter * ind.radius * ind.radius});
+    indenter_now_.push_back({ind.center + time_ * ind.velocity, kIndenterFilter * ind.radius * ind.radius});
+  return plan;
+}
+
+// Per point of one chunk, in one pass: the new critical stretch, contact with unbonded neighbours,
+// indenters at the current time, the ground, gravity and the dynamic spheres; then the half kick, the
+// fastest speed and a check for divergence.
+void PdSolver::forceChunk(const ForcePlan& plan, std::size_t chunk) {
+  const std::size_t n = x_.size(), begin = chunk * kChunk, end = std::min(n, begin + kChunk);
+  // What the loop reads, as locals: through the members, the compiler would reload each after every
+  // store into the arrays written here (they might alias). The lattice groups' reactions (the bond
+  // loop's columns) join the rows' here, and both are cleared for the next step once read (cheaper
+  // than in the drift, which would fetch them only to overwrite them).
+  double* __restrict acc_l = acc_buf_.data();
+  double* __restrict reaction_l = groups_.row.empty() ? nullptr : reaction_buf_.data();
+  const std::uint8_t* __restrict rows = row_point_.empty() ? nullptr : row_point_.data();
+  const std::size_t stride = column_stride_;
+  double* __restrict s0 = s0_.data();
+  Vec3* __restrict acceleration = a_.data();
+  Vec3* __restrict velocity = v_.data();
+  Vec3* __restrict external_force = f_ext_.data();
+  const Vec3* __restrict x = x_.data();
+  const Vec3* __restrict x0 = points_.position.data();
+  const double* __restrict volume = points_.volume.data();
+  const double* __restrict inverse_mass = inverse_mass_.data();
+  const bool contact_l = plan.contact;
+  const std::uint32_t* __restrict near_offset = contact_l ? near_offset_.data() : nullptr;
+  const std::uint32_t* __restrict near = contact_l ? near_.data() : nullptr;
+  const double s00_l = pmb_.critical_stretch, alpha_l = options_.alpha,
+               reach_l = options_.contact_reach * points_.spacing;
+  const double contact_k_l = contactStiffness(), shrink_l = options_.contact_shrink;
+  const double dt = plan.dt, kick_l = plan.kick, reach2 = reach_l * reach_l;
+  const bool paper_l = options_.strengthening == Strengthening::Paper, external_l = hasExternalForces();
+  const bool gravity_l = options_.gravity != Vec3::Zero();
+  const bool rare = options_.ground.has_value() || !spheres_.empty();
   const std::size_t indenters = indenter_now_.size();
-  const double shrink = options_.contact_shrink;
-  forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
-    // What the common path reads, as locals: through the captured references, the compiler would
-    // reload each after every store into the arrays written here (they might alias).
-    double* __restrict acc_l = acc;
-    double* __restrict reaction_l = reaction;
-    const std::uint8_t* __restrict rows = in_rows;
-    const std::size_t stride = cs;
-    double* __restrict s0 = s0_.data();
-    Vec3* __restrict acceleration = a_.data();
-    Vec3* __restrict velocity = v_.data();
-    Vec3* __restrict external_force = f_ext_.data();
-    const Vec3* __restrict x = x_.data();
-    const Vec3* __restrict x0 = points_.position.data();
-    const double* __restrict volume = points_.volume.data();
-    const double* __restrict inverse_mass = inverse_mass_.data();
-    const std::uint32_t* __restrict near_offset = contact ? near_offset_.data() : nullptr;
-    const std::uint32_t* __restrict near = contact ? near_.data() : nullptr;
-    const double s00_l = s00, alpha_l = alpha, reach_l = reach, contact_k_l = contact_k, shrink_l = shrink;
-    const double kick_l = kick, reach2 = reach * reach;
-    const bool paper_l = paper, contact_l = contact, external_l = external, gravity_l = gravity;
-    const bool rare = ground || spheres;
-    const IndenterNow* __restrict indenter = indenter_now_.data();
-    // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
-    double v2max = 0, s0_min = HUGE_VAL, check = 0; // check: 0 while every velocity is finite
-    for (std::size_t i = begin; i < end; ++i) {
-      double stretch = kNoStretch;
-      Vec3 force = Vec3::Zero();
-      if (!rows || rows[i]) {
-        force = Vec3(acc_l[4 * i], acc_l[4 * i + 1], acc_l[4 * i + 2]), stretch = acc_l[4 * i + 3];
-        acc_l[4 * i] = acc_l[4 * i + 1] = acc_l[4 * i + 2] = 0, acc_l[4 * i + 3] = kNoStretch;
-      }
-      if (reaction_l) {
-        force += Vec3(reaction_l[i], reaction_l[stride + i], reaction_l[2 * stride + i]);
-        stretch = std::min(stretch, reaction_l[3 * stride + i]);
-        reaction_l[i] = reaction_l[stride + i] = reaction_l[2 * stride + i] = 0,
-        reaction_l[3 * stride + i] = kNoStretch;
-      }
-      const double smin = std::isfinite(stretch) ? stretch : 0.0;
-      s0[i] = paper_l ? s00_l - alpha_l * std::min(0.0, smin) : s00_l - alpha_l * smin;
-      if (contact_l)
-        for (std::uint32_t e = near_offset[i]; e < near_offset[i + 1]; ++e) {
-          const std::uint32_t j = near[e];
-          const Vec3 d = x[i] - x[j];
-          const double r2 = d.squaredNorm();
-          if (r2 >= reach2) continue; // (beyond any pair's contact distance: no root needed)
-          const double dij = std::min(shrink_l * (x0[i] - x0[j]).norm(), reach_l);
-          if (r2 >= dij * dij || !(r2 > 0)) continue;
-          const double r = std::sqrt(r2);
-          force += (contact_k_l * volume[j] * volume[i] * (dij - r) / r) * d;
-        }
-      Vec3 fe = Vec3::Zero();
-      if (gravity_l) fe = mass_[i] * options_.gravity;
-      for (std::size_t k = 0; k < indenters; ++k)
-        if ((x[i] - indenter[k].centre).squaredNorm() <= indenter[k].reach2)
-          indenterForce(k, indenter[k].centre, i, fe);
-      if (rare) groundAndSphereForces(i, dt, force);
-      const Vec3 ai = (force + fe) * inverse_mass[i];
-      acceleration[i] = ai;
-      if (external_l) external_force[i] = fe; // (zero from the start otherwise)
-      Vec3 vi = velocity[i];
-      if (kick_l > 0) vi += kick_l * ai, velocity[i] = vi;
-      v2max = std::max(v2max, vi.squaredNorm());
-      s0_min = std::min(s0_min, s0[i]);
-      check += (vi.x() - vi.x()) + (vi.y() - vi.y()) + (vi.z() - vi.z());
+  const IndenterNow* __restrict indenter = indenter_now_.data();
+  // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
+  double v2max = 0, s0_min = HUGE_VAL, check = 0; // check: 0 while every velocity is finite
+  for (std::size_t i = begin; i < end; ++i) {
+    double stretch = kNoStretch;
+    Vec3 force = Vec3::Zero();
+    if (!rows || rows[i]) {
+      force = Vec3(acc_l[4 * i], acc_l[4 * i + 1], acc_l[4 * i + 2]), stretch = acc_l[4 * i + 3];
+      acc_l[4 * i] = acc_l[4 * i + 1] = acc_l[4 * i + 2] = 0, acc_l[4 * i + 3] = kNoStretch;
     }
-    ChunkResult& out = chunks_[chunk];
-    out.v2max = v2max, out.s0_min = s0_min, out.finite = check == 0;
-  });
+    if (reaction_l) {
+      force += Vec3(reaction_l[i], reaction_l[stride + i], reaction_l[2 * stride + i]);
+      stretch = std::min(stretch, reaction_l[3 * stride + i]);
+      reaction_l[i] = reaction_l[stride + i] = reaction_l[2 * stride + i] = 0, reaction_l[3 * stride + i] = kNoStretch;
+    }
+    const double smin = std::isfinite(stretch) ? stretch : 0.0;
+    s0[i] = paper_l ? s00_l - alpha_l * std::min(0.0, smin) : s00_l - alpha_l * smin;
+    if (contact_l)
+      for (std::uint32_t e = near_offset[i]; e < near_offset[i + 1]; ++e) {
+        const std::uint32_t j = near[e];
+        const Vec3 d = x[i] - x[j];
+        const double r2 = d.squaredNorm();
+        if (r2 >= reach2) continue; // (beyond any pair's contact distance: no root needed)
+        const double dij = std::min(shrink_l * (x0[i] - x0[j]).norm(), reach_l);
+        if (r2 >= dij * dij || !(r2 > 0)) continue;
+        const double r = std::sqrt(r2);
+        force += (contact_k_l * volume[j] * volume[i] * (dij - r) / r) * d;
+      }
+    Vec3 fe = Vec3::Zero();
+    if (gravity_l) fe = mass_[i] * options_.gravity;
+    for (std::size_t k = 0; k < indenters; ++k)
+      if ((x[i] - indenter[k].centre).squaredNorm() <= indenter[k].reach2) indenterForce(k, indenter[k].centre, i, fe);
+    if (rare) groundAndSphereForces(i, dt, force);
+    const Vec3 ai = (force + fe) * inverse_mass[i];
+    acceleration[i] = ai;
+    if (external_l) external_force[i] = fe; // (zero from the start otherwise)
+    Vec3 vi = velocity[i];
+    if (kick_l > 0) vi += kick_l * ai, velocity[i] = vi;
+    v2max = std::max(v2max, vi.squaredNorm());
+    s0_min = std::min(s0_min, s0[i]);
+    check += (vi.x() - vi.x()) + (vi.y() - vi.y()) + (vi.z() - vi.z());
+  }
+  ChunkResult& out = chunks_[chunk];
+  out.v2max = v2max, out.s0_min = s0_min, out.finite = check == 0;
+}
+
+// After the force pass: the smallest s0 anywhere (for the next step's breaking prefilter) and the
+// reactions on the dynamic spheres.
+void PdSolver::forcesDone() {
+  const std::size_t n = x_.size();
+  const double s00 = pmb_.critical_stretch;
   s0_floor_ = s00;
   if (n) {
     s0_floor_ = HUGE_VAL;
@@ -582,55 +722,57 @@ void PdSolver::refreshContactList() {
 // The first half kick and the drift, in one pass that also writes the new positions into the bond
 // loop's arrays and measures, for the contact list, the largest move (while there is no list) or how
 // far the points have strayed from the list's positions (about the shift predicted for it).
-void PdSolver::drift(double dt) {
-  const std::size_t n = x_.size();
+PdSolver::DriftPlan PdSolver::driftPlan(double dt) const {
+  DriftPlan plan;
+  plan.dt = dt;
   const bool contact = unbondedContact();
-  const bool listed = contact && x_listed_.size() == n;
-  const bool moves = contact && contactRoom() > 0 && !listed; // for the reference bound
-  const Vec3 c_listed = predictShift(shift_listed_);
-  double* point = point_buf_.data();
-  const bool columns = !groups_.row.empty(), external = hasExternalForces();
-  double* column = columns ? column_buf_.data() : nullptr;
-  const std::uint8_t* in_rows = row_point_.empty() ? nullptr : row_point_.data();
-  const std::size_t cs = column_stride_;
-  const double half = 0.5 * dt;
-  forChunks(n, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
-    // Everything the loop reads, as locals: through the captured references, the compiler would reload
-    // each after every store into the loop's arrays (they might alias).
-    double* __restrict v = v_.data()->data();
-    double* __restrict x = x_.data()->data();
-    const double* __restrict a = a_.data()->data();
-    const double* __restrict f = f_ext_.data()->data();
-    const double* __restrict lst = listed ? x_listed_.data()->data() : nullptr;
-    double* __restrict pt = point;
-    double* __restrict col = column;
-    const std::uint8_t* __restrict rows = in_rows;
-    const double step = dt, half_step = half;
-    const std::size_t stride = cs;
-    const bool with_work = external, with_columns = columns, with_moves = moves, with_listed = listed;
-    const Vec3 cl = c_listed;
-    // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
-    double work = 0, check = 0, moved2 = 0; // check: 0 while every position is finite, NaN otherwise
-    Spread from_listed;
-    for (std::size_t i = begin; i < end; ++i) {
-      const double vx = v[3 * i] + half_step * a[3 * i], vy = v[3 * i + 1] + half_step * a[3 * i + 1],
-                   vz = v[3 * i + 2] + half_step * a[3 * i + 2];
-      v[3 * i] = vx, v[3 * i + 1] = vy, v[3 * i + 2] = vz;
-      const double mx = step * vx, my = step * vy, mz = step * vz;
-      const double xx = x[3 * i] + mx, xy = x[3 * i + 1] + my, xz = x[3 * i + 2] + mz;
-      x[3 * i] = xx, x[3 * i + 1] = xy, x[3 * i + 2] = xz;
-      check += (xx - xx) + (xy - xy) + (xz - xz);
-      // External forces' work over the drift (gravity exactly, indenters to first order).
-      if (with_work) work += f[3 * i] * mx + f[3 * i + 1] * my + f[3 * i + 2] * mz;
-      if (!rows || rows[i]) pt[4 * i] = xx, pt[4 * i + 1] = xy, pt[4 * i + 2] = xz;
-      if (with_columns) col[i] = xx, col[stride + i] = xy, col[2 * stride + i] = xz;
-      const Vec3 xi(xx, xy, xz);
-      if (with_moves) moved2 = std::max(moved2, mx * mx + my * my + mz * mz);
-      if (with_listed) from_listed.add(xi - Vec3(lst[3 * i], lst[3 * i + 1], lst[3 * i + 2]), cl);
-    }
-    ChunkResult& out = chunks_[chunk];
-    out.work = work, out.moved2 = moved2, out.listed = from_listed, out.moved_finite = check == 0;
-  });
+  plan.listed = contact && x_listed_.size() == x_.size();
+  plan.moves = contact && contactRoom() > 0 && !plan.listed; // for the reference bound
+  plan.c_listed = predictShift(shift_listed_);
+  return plan;
+}
+
+void PdSolver::driftChunk(const DriftPlan& plan, std::size_t chunk) {
+  const std::size_t n = x_.size(), begin = chunk * kChunk, end = std::min(n, begin + kChunk);
+  // Everything the loop reads, as locals: through the members, the compiler would reload each after
+  // every store into the loop's arrays (they might alias).
+  double* __restrict v = v_.data()->data();
+  double* __restrict x = x_.data()->data();
+  const double* __restrict a = a_.data()->data();
+  const double* __restrict f = f_ext_.data()->data();
+  const double* __restrict lst = plan.listed ? x_listed_.data()->data() : nullptr;
+  double* __restrict pt = point_buf_.data();
+  const bool with_columns = !groups_.row.empty();
+  double* __restrict col = with_columns ? column_buf_.data() : nullptr;
+  const std::uint8_t* __restrict rows = row_point_.empty() ? nullptr : row_point_.data();
+  const double step = plan.dt, half_step = 0.5 * plan.dt;
+  const std::size_t stride = column_stride_;
+  const bool with_work = hasExternalForces(), with_moves = plan.moves, with_listed = plan.listed;
+  const Vec3 cl = plan.c_listed;
+  // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
+  double work = 0, check = 0, moved2 = 0; // check: 0 while every position is finite, NaN otherwise
+  Spread from_listed;
+  for (std::size_t i = begin; i < end; ++i) {
+    const double vx = v[3 * i] + half_step * a[3 * i], vy = v[3 * i + 1] + half_step * a[3 * i + 1],
+                 vz = v[3 * i + 2] + half_step * a[3 * i + 2];
+    v[3 * i] = vx, v[3 * i + 1] = vy, v[3 * i + 2] = vz;
+    const double mx = step * vx, my = step * vy, mz = step * vz;
+    const double xx = x[3 * i] + mx, xy = x[3 * i + 1] + my, xz = x[3 * i + 2] + mz;
+    x[3 * i] = xx, x[3 * i + 1] = xy, x[3 * i + 2] = xz;
+    check += (xx - xx) + (xy - xy) + (xz - xz);
+    // External forces' work over the drift (gravity exactly, indenters to first order).
+    if (with_work) work += f[3 * i] * mx + f[3 * i + 1] * my + f[3 * i + 2] * mz;
+    if (!rows || rows[i]) pt[4 * i] = xx, pt[4 * i + 1] = xy, pt[4 * i + 2] = xz;
+    if (with_columns) col[i] = xx, col[stride + i] = xy, col[2 * stride + i] = xz;
+    const Vec3 xi(xx, xy, xz);
+    if (with_moves) moved2 = std::max(moved2, mx * mx + my * my + mz * mz);
+    if (with_listed) from_listed.add(xi - Vec3(lst[3 * i], lst[3 * i + 1], lst[3 * i + 2]), cl);
+  }
+  ChunkResult& out = chunks_[chunk];
+  out.work = work, out.moved2 = moved2, out.listed = from_listed, out.moved_finite = check == 0;
+}
+
+void PdSolver::driftDone(const DriftPlan& plan) {
   drift_listed_ = Spread();
   drift_moved_ = 0;
   for (const ChunkResult& c : chunks_) {
@@ -639,8 +781,8 @@ void PdSolver::drift(double dt) {
     drift_listed_.merge(c.listed);
   }
   packed_ = true;
-  moved_ready_ = moves;
-  listed_ready_ = listed;
+  moved_ready_ = plan.moves;
+  listed_ready_ = plan.listed;
 }
 
 Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
@@ -656,29 +798,84 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
     if (!v.allFinite()) return {ErrorCode::NonFiniteInput, "a velocity is not finite; nothing was stepped"};
     vmax = std::max(vmax, v.norm());
   }
-  for (std::size_t k = 0; k < n; ++k) {
-    if (progress && !progress(k, n)) return Status::ok();
-    const double dt = stepFor(vmax);
-    drift(dt);
-    for (std::size_t k = 0; k < spheres_.size(); ++k) {
-      spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
-      spheres_[k].center += dt * spheres_[k].velocity;
+  // Each step is a fixed sequence of stages (see StageTeam): the drift's chunks, the bond loop's
+  // phases, the force pass's chunks, and the serial work between them on the calling thread. Every
+  // piece writes only its own slots, combined in a fixed order, so the result does not depend on which
+  // thread ran what.
+  const int members = std::max(1, tbb::this_task_arena::max_concurrency());
+  StageTeam team{std::size_t(members)};
+  const std::thread::id caller = std::this_thread::get_id();
+  const std::size_t chunks = chunks_.size();
+  std::atomic<bool> stop{false};
+  Status status = Status::ok();
+  std::size_t k = 0;
+  double dt = 0;
+  DriftPlan drift_plan;
+  ForcePlan force_plan;
+  detail::BondKernel kernel{};
+  std::chrono::steady_clock::time_point loop_start;
+  auto program = [&] {
+    StageTeam::Member me(team, std::this_thread::get_id() == caller);
+    while (!team.failed()) {
+      me.serial([&] {
+        if (k == n || (progress && !progress(k, n))) {
+          stop = true;
+          return;
+        }
+        dt = stepFor(vmax);
+        drift_plan = driftPlan(dt);
+      });
+      if (stop || team.failed()) break;
+      me.parallel(chunks, [&](std::size_t c) { driftChunk(drift_plan, c); });
+      me.serial([&] {
+        driftDone(drift_plan);
+        for (DynamicSphere& sp : spheres_) {
+          sp.velocity += (0.5 * dt / sp.mass) * sphere_force_[std::size_t(&sp - spheres_.data())];
+          sp.center += dt * sp.velocity;
+        }
+        time_ += dt;
+        ++steps_;
+        kernel = bondKernel(true);
+        loop_start = std::chrono::steady_clock::now();
+      });
+      for (std::size_t phase = 0; phase < phases_; ++phase)
+        me.parallel(phaseSegments(phase), [&](std::size_t q) { bondSegment(kernel, phase, q); });
+      me.serial([&] {
+        bondsDone(std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count());
+        force_plan = forcePlan(dt, 0.5 * dt);
+      });
+      // The forces, then the second half kick, the fastest speed (for the next step) and a check for
+      // divergence, in the same pass.
+      me.parallel(chunks, [&](std::size_t c) { forceChunk(force_plan, c); });
+      me.serial([&] {
+        forcesDone();
+        double v2max = 0;
+        bool finite = true;
+        for (const ChunkResult& c : chunks_)
+          v2max = std::max(v2max, c.v2max), finite = finite && c.finite && c.moved_finite;
+        for (std::size_t s = 0; s < spheres_.size(); ++s)
+          spheres_[s].velocity += (0.5 * dt / spheres_[s].mass) * sphere_force_[s];
+        if (!finite) {
+          status = {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
+          stop = true;
+        }
+        vmax = std::sqrt(v2max);
+        ++k;
+      });
+      if (stop) break;
     }
-    time_ += dt;
-    ++steps_;
-    // The forces, then the second half kick, the fastest speed (for the next step) and a check for
-    // divergence, in the same pass.
-    computeForces(true, dt, 0.5 * dt);
-    double v2max = 0;
-    bool finite = true;
-    for (const ChunkResult& c : chunks_)
-      v2max = std::max(v2max, c.v2max), finite = finite && c.finite && c.moved_finite;
-    for (std::size_t k = 0; k < spheres_.size(); ++k)
-      spheres_[k].velocity += (0.5 * dt / spheres_[k].mass) * sphere_force_[k];
-    if (!finite) return {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
-    vmax = std::sqrt(v2max);
-  }
-  return Status::ok();
+  };
+  if (members == 1)
+    program();
+  else
+    tbb::parallel_for(
+        tbb::blocked_range<int>(0, members, 1),
+        [&](const tbb::blocked_range<int>& r) {
+          for (int m = r.begin(); m != r.end(); ++m) program();
+        },
+        tbb::simple_partitioner());
+  team.rethrow();
+  return status;
 }
 
 double PdSolver::elasticEnergy() const {

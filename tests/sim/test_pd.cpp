@@ -5,11 +5,13 @@
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <random>
+#include <thread>
 
 using namespace cleave;
 using namespace cleave::sim;
@@ -497,4 +499,52 @@ TEST(PdSolver, ContactListHoldsEveryTouchingPairWhenFewPointsStray) {
   EXPECT_GT(unbonded_seen, 0);
   std::cout << "cube on slab: " << solver->contactListBuilds() << " contact lists, largest unbonded contact energy "
             << unbonded_seen << " J\n";
+}
+
+// step() runs its stages with a team of TBB tasks. The progress callback runs on the calling thread,
+// once per step in order, and stops the run when it returns false; solvers stepped side by side
+// inside an outer parallel loop (their teams nested in it) finish and match a one-thread run bit for
+// bit.
+TEST(PdSolver, StepsReportProgressOnTheCallerAndNestInsideParallelLoops) {
+  const double h = 5e-4;
+  const MaterialPoints pts = block(10, h);
+  BondOptions o;
+  o.horizon = 3 * h;
+  auto make = [&] {
+    auto s = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200).value();
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      if (pts.position[i].x() > 5 * h) s.velocities()[i] = Vec3(20, 0, 0);
+    return s;
+  };
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 2);
+    PdSolver s = make();
+    const auto caller = std::this_thread::get_id();
+    std::vector<std::size_t> seen;
+    bool on_caller = true;
+    ASSERT_TRUE(s.step(40, [&](std::size_t k, std::size_t n) {
+                   on_caller = on_caller && std::this_thread::get_id() == caller && n == 40;
+                   seen.push_back(k);
+                   return k < 25;
+                 }).isOk());
+    EXPECT_TRUE(on_caller);
+    EXPECT_EQ(s.steps(), 25u);
+    ASSERT_EQ(seen.size(), 26u);
+    for (std::size_t k = 0; k < seen.size(); ++k) EXPECT_EQ(seen[k], k);
+  }
+  std::uint64_t alone = 0;
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    PdSolver s = make();
+    ASSERT_TRUE(s.step(60).isOk());
+    EXPECT_GT(s.brokenBonds(), 0u);
+    alone = s.stateHash();
+  }
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 2);
+  std::vector<std::uint64_t> hashes(4, 0);
+  tbb::parallel_for(std::size_t(0), hashes.size(), [&](std::size_t r) {
+    PdSolver s = make();
+    if (s.step(60).isOk()) hashes[r] = s.stateHash();
+  });
+  for (std::uint64_t hash : hashes) EXPECT_EQ(hash, alone);
 }

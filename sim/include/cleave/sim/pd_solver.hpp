@@ -108,6 +108,8 @@ struct EnergyAccount {
 
 namespace detail {
 
+struct BondKernel; // bond_kernel.hpp
+
 /// An allocator whose blocks start on a 64-byte boundary, so that a copied vector keeps its elements
 /// aligned as the original's were (the bond loop reads whole aligned rows). Internal to PdSolver.
 template <class T> struct CacheAligned {
@@ -219,7 +221,27 @@ private:
   // dt: the step being taken, for the ground's friction (0 at set-up: no friction, nothing breaks).
   // kick: the half step (s) by which the new accelerations advance the velocities (0: none).
   void computeForces(bool break_bonds, double dt, double kick);
-  void bondForces(bool break_bonds);
+  // The step's pieces (step() runs them through its stages; computeForces composes the force half).
+  // The bond loop's kernel over the current positions (packing them first unless the drift has).
+  detail::BondKernel bondKernel(bool break_bonds);
+  std::size_t phaseSegments(std::size_t phase) const;
+  void bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q); // phase's q-th segment
+  void bondsDone(double seconds); // the segments' released energy and breaks, and the loop's time
+  struct ForcePlan {
+    double dt = 0, kick = 0; // the step (for the ground's friction) and the half kick, s
+    bool contact = false;    // unbonded contact: the list is up to date
+  };
+  ForcePlan forcePlan(double dt, double kick); // also brings the contact list up to date
+  void forceChunk(const ForcePlan& plan, std::size_t chunk);
+  void forcesDone();
+  struct DriftPlan {
+    double dt = 0;
+    bool listed = false, moves = false; // measure the spread from x_listed_, the largest move
+    Vec3 c_listed = Vec3::Zero();       // the shift the spread is measured about
+  };
+  DriftPlan driftPlan(double dt) const;
+  void driftChunk(const DriftPlan& plan, std::size_t chunk);
+  void driftDone(const DriftPlan& plan);
   void refreshContactList();
   void buildContactList(double still);
   Vec3 medianDisplacement() const;
@@ -306,7 +328,6 @@ private:
   bool packed_ = false, moved_ready_ = false, listed_ready_ = false;
   double drift_moved_ = 0; // m
   Spread drift_listed_;
-  void drift(double dt);
   void groundAndSphereForces(std::size_t i, double dt, Vec3& force);
   void indenterForce(std::size_t k, const Vec3& centre, std::size_t i, Vec3& fe) const;
   struct IndenterNow {
