@@ -432,7 +432,8 @@ PdSolver::ForcePlan PdSolver::forcePlan(double dt, double kick) {
   // The indenters' centres and reach² at time t, for a test per point before the exact force.
   indenter_now_.clear();
   for (const Indenter& ind : options_.indenters)
-    indenter_now_.push_back({ind.center + time_ * ind.velocity, kIndenterFilter * ind.radius * ind.radius});
+    indenter_now_.push_back(
+        {ind.center + time_ * ind.velocity, kIndenterFilter * ind.radius * ind.radius, ind.radius, ind.stiffness});
   return plan;
 }
 
@@ -440,6 +441,15 @@ PdSolver::ForcePlan PdSolver::forcePlan(double dt, double kick) {
 // indenters at the current time, the ground, gravity and the dynamic spheres; then the half kick, the
 // fastest speed and a check for divergence.
 void PdSolver::forceChunk(const ForcePlan& plan, std::size_t chunk) {
+  // The ground and the dynamic spheres take a call per point; without them the loop makes none, so the
+  // compiler keeps its sums in registers instead of on the stack around the calls.
+  if (options_.ground.has_value() || !spheres_.empty())
+    forceLoop<true>(plan, chunk);
+  else
+    forceLoop<false>(plan, chunk);
+}
+
+template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t chunk) {
   const std::size_t n = x_.size(), begin = chunk * kChunk, end = std::min(n, begin + kChunk);
   // What the loop reads, as locals: through the members, the compiler would reload each after every
   // store into the arrays written here (they might alias). The lattice groups' reactions (the bond
@@ -465,8 +475,9 @@ void PdSolver::forceChunk(const ForcePlan& plan, std::size_t chunk) {
   const double contact_k_l = contactStiffness(), shrink_l = options_.contact_shrink;
   const double dt = plan.dt, kick_l = plan.kick, reach2 = reach_l * reach_l;
   const bool paper_l = options_.strengthening == Strengthening::Paper, external_l = hasExternalForces();
-  const bool gravity_l = options_.gravity != Vec3::Zero();
-  const bool rare = options_.ground.has_value() || !spheres_.empty();
+  const Vec3 gravity = options_.gravity;
+  const bool gravity_l = gravity != Vec3::Zero();
+  const double* __restrict mass = mass_.data();
   const std::size_t indenters = indenter_now_.size();
   const IndenterNow* __restrict indenter = indenter_now_.data();
   // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
@@ -497,10 +508,16 @@ void PdSolver::forceChunk(const ForcePlan& plan, std::size_t chunk) {
         force += (contact_k_l * volume[j] * volume[i] * (dij - r) / r) * d;
       }
     Vec3 fe = Vec3::Zero();
-    if (gravity_l) fe = mass_[i] * options_.gravity;
-    for (std::size_t k = 0; k < indenters; ++k)
-      if ((x[i] - indenter[k].centre).squaredNorm() <= indenter[k].reach2) indenterForce(k, indenter[k].centre, i, fe);
-    if (rare) groundAndSphereForces(i, dt, force);
+    if (gravity_l) fe = mass[i] * gravity;
+    // LAMMPS's fix indent: K (R − r)² V_i away from the centre for r < R (external work).
+    for (std::size_t k = 0; k < indenters; ++k) {
+      const Vec3 d = x[i] - indenter[k].centre;
+      const double r2 = d.squaredNorm();
+      if (r2 > indenter[k].reach2) continue;
+      const double r = std::sqrt(r2), R = indenter[k].radius;
+      if (r < R && r > 0) fe += (indenter[k].stiffness * (R - r) * (R - r) * volume[i] / r) * d;
+    }
+    if constexpr (Rare) groundAndSphereForces(i, dt, force);
     const Vec3 ai = (force + fe) * inverse_mass[i];
     acceleration[i] = ai;
     if (external_l) external_force[i] = fe; // (zero from the start otherwise)
@@ -529,18 +546,6 @@ void PdSolver::forcesDone() {
     Vec3 total = Vec3::Zero();
     for (std::size_t i = 0; i < n; ++i) total -= push_[k * n + i];
     sphere_force_[k] = total;
-  }
-}
-
-// Indenter k's force on point i, the indenter's centre at this time being `centre` (LAMMPS's fix
-// indent: K (R − r)² V_i away from the centre for r < R), added to fe (N; external work).
-void PdSolver::indenterForce(std::size_t k, const Vec3& centre, std::size_t i, Vec3& fe) const {
-  const Indenter& ind = options_.indenters[k];
-  const Vec3 d = x_[i] - centre;
-  const double r = d.norm();
-  if (r < ind.radius && r > 0) {
-    const double dr = ind.radius - r;
-    fe += (ind.stiffness * dr * dr * points_.volume[i] / r) * d;
   }
 }
 

@@ -233,6 +233,7 @@ private:
   };
   ForcePlan forcePlan(double dt, double kick); // also brings the contact list up to date
   void forceChunk(const ForcePlan& plan, std::size_t chunk);
+  template <bool Rare> void forceLoop(const ForcePlan& plan, std::size_t chunk); // Rare: ground or spheres
   void forcesDone();
   struct DriftPlan {
     double dt = 0;
@@ -329,10 +330,11 @@ private:
   double drift_moved_ = 0; // m
   Spread drift_listed_;
   void groundAndSphereForces(std::size_t i, double dt, Vec3& force);
-  void indenterForce(std::size_t k, const Vec3& centre, std::size_t i, Vec3& fe) const;
   struct IndenterNow {
-    Vec3 centre;   // at the pass's time, m
-    double reach2; // kIndenterFilter · R², m²
+    Vec3 centre;      // at the pass's time, m
+    double reach2;    // kIndenterFilter · R², m²: a point farther is outside, whatever the rounding
+    double radius;    // R, m
+    double stiffness; // K, N/m⁵
   };
   std::vector<IndenterNow> indenter_now_; // scratch of the force pass
   Spread deformation(const std::vector<Vec3>& from, const Vec3& c) const;
