@@ -311,6 +311,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.s0_floor_ = pmb.critical_stretch;
   s.segment_released_.assign(s.segment_.size() - 1, 0);
   s.segment_broken_.assign(s.segment_.size() - 1, 0);
+  s.segment_seconds_.assign(s.segment_.size() - 1, 0);
   s.computeForces(false, 0, 0);
   return s;
 }
@@ -390,11 +391,20 @@ std::size_t PdSolver::phaseSegments(std::size_t phase) const {
 
 void PdSolver::bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q) {
   const std::size_t g = phases_ * q + phase;
+  const auto start = std::chrono::steady_clock::now();
   segment_released_[g] = detail::bondRows(k, segment_[g], segment_[g + 1], segment_broken_[g], options_.vectorise);
+  segment_seconds_[g] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
-void PdSolver::bondsDone(double seconds) {
-  bond_loop_seconds_ += seconds;
+// The loop's time is that of its slowest segment in each phase (the phases' wall time, less the waits
+// and whatever else shared the stage).
+void PdSolver::bondsDone() {
+  for (std::size_t phase = 0; phase < phases_; ++phase) {
+    double slowest = 0;
+    for (std::size_t g = phase; g < segment_seconds_.size(); g += phases_)
+      slowest = std::max(slowest, segment_seconds_[g]);
+    bond_loop_seconds_ += slowest;
+  }
   bond_loop_updates_ += bonds_.bonds();
   for (std::size_t g = 0; g < segment_released_.size(); ++g)
     released_ += segment_released_[g], broken_ += segment_broken_[g];
@@ -407,7 +417,6 @@ void PdSolver::bondsDone(double seconds) {
 // pair within the horizon for it). Serial composition of the pieces step() runs with its team.
 void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   const detail::BondKernel k = bondKernel(break_bonds);
-  const auto start = std::chrono::steady_clock::now();
   for (std::size_t phase = 0; phase < phases_; ++phase)
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, phaseSegments(phase), 1),
@@ -415,7 +424,7 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
           for (std::size_t q = r.begin(); q != r.end(); ++q) bondSegment(k, phase, q);
         },
         tbb::static_partitioner());
-  bondsDone(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  bondsDone();
   const ForcePlan plan = forcePlan(dt, kick);
   forChunks(x_.size(), [&](std::size_t chunk, std::size_t, std::size_t) { forceChunk(plan, chunk); });
   forcesDone();
@@ -818,7 +827,6 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
   DriftPlan drift_plan;
   ForcePlan force_plan;
   detail::BondKernel kernel{};
-  std::chrono::steady_clock::time_point loop_start;
   auto program = [&] {
     StageTeam::Member me(team, std::this_thread::get_id() == caller);
     while (!team.failed()) {
@@ -841,14 +849,20 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
         time_ += dt;
         ++steps_;
         kernel = bondKernel(true);
-        loop_start = std::chrono::steady_clock::now();
       });
-      for (std::size_t phase = 0; phase < phases_; ++phase)
-        me.parallel(phaseSegments(phase), [&](std::size_t q) { bondSegment(kernel, phase, q); });
-      me.serial([&] {
-        bondsDone(std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_start).count());
-        force_plan = forcePlan(dt, 0.5 * dt);
-      });
+      // The last phase has one more piece: the force pass's plan, which brings the contact list up to
+      // date from the new positions while the segments run (neither touches what the other reads).
+      // It is the stage's last piece, so the last member's share holds it.
+      for (std::size_t phase = 0; phase < phases_; ++phase) {
+        const std::size_t segments = phaseSegments(phase), last = phase + 1 == phases_;
+        me.parallel(segments + last, [&](std::size_t q) {
+          if (q < segments)
+            bondSegment(kernel, phase, q);
+          else
+            tbb::this_task_arena::isolate([&] { force_plan = forcePlan(dt, 0.5 * dt); });
+        });
+      }
+      me.serial([&] { bondsDone(); });
       // The forces, then the second half kick, the fastest speed (for the next step) and a check for
       // divergence, in the same pass.
       me.parallel(chunks, [&](std::size_t c) { forceChunk(force_plan, c); });

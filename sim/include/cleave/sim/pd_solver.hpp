@@ -226,7 +226,7 @@ private:
   detail::BondKernel bondKernel(bool break_bonds);
   std::size_t phaseSegments(std::size_t phase) const;
   void bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q); // phase's q-th segment
-  void bondsDone(double seconds); // the segments' released energy and breaks, and the loop's time
+  void bondsDone(); // the segments' released energy and breaks, and the loop's time
   struct ForcePlan {
     double dt = 0, kick = 0; // the step (for the ground's friction) and the half kick, s
     bool contact = false;    // unbonded contact: the list is up to date
@@ -291,6 +291,7 @@ private:
   std::size_t column_stride_ = 0;
   std::vector<double> segment_released_;
   std::vector<std::size_t> segment_broken_;
+  std::vector<double> segment_seconds_; // each segment's time in its last run
   // Pairs that are not bonded but near (within 1.35 h plus a skin), both directions, found at the
   // positions x_listed_ and found again once a point has moved half the skin.
   std::vector<std::uint32_t> near_offset_, near_;
