@@ -209,8 +209,8 @@ public:
   /// moved a half skin relative to each other.
   std::size_t contactListBuilds() const { return contact_lists_; }
   /// Wall seconds spent in the bond loop (forces, stretches, breaking, bonded contact) over all
-  /// steps so far, and how many bond evaluations it made: the loop's own throughput, apart from
-  /// integration, contact lists and the other forces.
+  /// steps so far, each phase counted as its slowest segment's time, and how many bond evaluations it
+  /// made: the loop's own throughput, apart from integration, contact lists and the other forces.
   double bondLoopSeconds() const { return bond_loop_seconds_; }
   std::size_t bondLoopUpdates() const { return bond_loop_updates_; }
   /// FNV-1a over positions and velocities: equal hashes mean bit-identical states.
