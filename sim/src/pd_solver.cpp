@@ -84,13 +84,16 @@ public:
 
   private:
     template <class F> void stage(std::size_t count, bool serial, F&& piece) {
+      // After a failure no piece starts (the state may be half-updated); every member leaves the
+      // stages as soon as it sees it, and step() rethrows.
+      if (team_.failed()) return;
       const std::size_t m = team_.members_, end = done_before_ + count;
       auto share = [&](std::size_t owner, std::size_t& lo, std::size_t& hi) {
         lo = serial ? (owner == 0 ? 0 : 1) : count * owner / m;
         hi = serial ? 1 : count * (owner + 1) / m;
       };
       auto run = [&](std::size_t owner, bool own) {
-        for (;;) {
+        while (!team_.failed()) {
           std::size_t p;
           if (!team_.claim(
                   owner, stage_, own, [&](std::size_t& lo, std::size_t& hi) { share(owner, lo, hi); }, p))

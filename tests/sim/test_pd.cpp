@@ -11,6 +11,7 @@
 #include <cmath>
 #include <iostream>
 #include <random>
+#include <stdexcept>
 #include <thread>
 
 using namespace cleave;
@@ -529,6 +530,14 @@ TEST(PdSolver, StepsReportProgressOnTheCallerAndNestInsideParallelLoops) {
                  }).isOk());
     EXPECT_TRUE(on_caller);
     EXPECT_EQ(s.steps(), 25u);
+    // A callback that throws ends the run with its exception, on every member, without a hang.
+    EXPECT_THROW(s.step(40,
+                        [](std::size_t k, std::size_t) -> bool {
+                          if (k == 7) throw std::runtime_error("cancelled by a test");
+                          return true;
+                        }),
+                 std::runtime_error);
+    EXPECT_EQ(s.steps(), 25u + 7u);
     ASSERT_EQ(seen.size(), 26u);
     for (std::size_t k = 0; k < seen.size(); ++k) EXPECT_EQ(seen[k], k);
   }
