@@ -72,7 +72,6 @@ template <class F> void forPoints(std::size_t n, F&& f) {
 class StageTeam {
 public:
   explicit StageTeam(std::size_t members) : members_(members), slots_(members) {}
-  std::size_t members() const { return members_; }
 
   class Member {
   public:
@@ -117,11 +116,6 @@ public:
           std::this_thread::yield();
       done_before_ = end;
       ++stage_;
-    }
-    static void pause() {
-#if defined(__x86_64__) || defined(__i386__)
-      __builtin_ia32_pause();
-#endif
     }
     StageTeam& team_;
     std::size_t index_;
@@ -337,11 +331,8 @@ double PdSolver::stepFor(double vmax) const {
   return dt;
 }
 
-// Bond forces from the intact bonds at the current positions, then (when asked) the breaking check
-// against each point's critical stretch of the previous step, then the new critical stretches: the
-// order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks. Each bond is evaluated
-// once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
-// pair within the horizon for it).
+// The bond loop's kernel over the current positions: its arrays, constants and flags (computeForces
+// says what the loop does with them).
 detail::BondKernel PdSolver::bondKernel(bool break_bonds) {
   const std::size_t n = x_.size();
   double* point = point_buf_.data();
@@ -845,9 +836,9 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
       me.parallel(chunks, [&](std::size_t c) { driftChunk(drift_plan, c); });
       me.serial([&] {
         driftDone(drift_plan);
-        for (DynamicSphere& sp : spheres_) {
-          sp.velocity += (0.5 * dt / sp.mass) * sphere_force_[std::size_t(&sp - spheres_.data())];
-          sp.center += dt * sp.velocity;
+        for (std::size_t s = 0; s < spheres_.size(); ++s) {
+          spheres_[s].velocity += (0.5 * dt / spheres_[s].mass) * sphere_force_[s];
+          spheres_[s].center += dt * spheres_[s].velocity;
         }
         time_ += dt;
         ++steps_;
