@@ -1,4 +1,5 @@
 #include "bond_kernel.hpp"
+#include "memory.hpp"
 
 #include <tbb/parallel_for.h>
 
@@ -485,6 +486,7 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
       // Room for about one entry per 6 bonds (a full lattice fills 8 lanes, a surface fewer).
       const std::size_t guess = (b.offset[end] - b.offset[std::min(segments[blk], end)]) / 6 + 8;
       G.entry.reserve(guess);
+      populate(G.entry.data(), guess * sizeof(LatticeEntry));
       for (std::size_t i0 = segments[blk]; i0 + 8 <= end;) {
         std::size_t held = 0;
         if (!formGroup(b, i0, uses, merged, entries, held)) {
@@ -525,6 +527,7 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
   std::size_t groups = 0, entries = 0;
   for (const LatticeGroups& G : parts) groups += G.row.size(), entries += G.entry.size();
   out.row.reserve(groups), out.first.reserve(groups + 1), out.entry.reserve(entries);
+  populate(out.entry.data(), entries * sizeof(LatticeEntry));
   out.weakest = HUGE_VAL, out.strongest = 0;
   for (const LatticeGroups& G : parts) {
     for (const LatticeEntry& en : G.entry)

@@ -1,6 +1,7 @@
 #include <cleave/sim/pd_solver.hpp>
 
 #include "bond_kernel.hpp"
+#include "memory.hpp"
 #include "point_grid.hpp"
 
 #include <tbb/parallel_for.h>
@@ -283,11 +284,17 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
                                       options.contact_reach * s.points_.spacing);
     s.column_stride_ = (n + 7) / 8 * 8;
   }
-  s.point_buf_.assign(4 * n, 0);
-  s.acc_buf_.assign(4 * n, 0);
+  // The loop's buffers, their pages faulted in with one request each (detail::populate).
+  auto filled = [](auto& v, std::size_t count) {
+    v.reserve(count);
+    detail::populate(v.data(), count * sizeof(v[0]));
+    v.assign(count, 0);
+  };
+  filled(s.point_buf_, 4 * n);
+  filled(s.acc_buf_, 4 * n);
   if (!s.groups_.row.empty()) {
-    s.column_buf_.assign(4 * s.column_stride_ + 8, 0);
-    s.reaction_buf_.assign(4 * s.column_stride_ + 8, 0);
+    filled(s.column_buf_, 4 * s.column_stride_ + 8);
+    filled(s.reaction_buf_, 4 * s.column_stride_ + 8);
     // The rows the groups do not hold, and their neighbours, are all the row path touches.
     s.row_point_.assign(n, 0);
     std::size_t g = 0;
