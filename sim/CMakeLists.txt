@@ -20,11 +20,11 @@ target_link_libraries(cleave_sim PRIVATE ${CLEAVE_BULLET_BulletDynamics} ${CLEAV
                                          ${CLEAVE_BULLET_LinearMath})
 install(TARGETS cleave_sim EXPORT cleaveTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/cleave DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-# GCC 12's AVX-512 headers start some intrinsics from _mm512_undefined_*(), which -Wmaybe-uninitialized
-# reports inside the headers themselves (a known false positive); keep it quiet for this file only.
 # The force pass's roots need no errno (a negative argument gives NaN either way), so the compiler
 # emits them without a library call on the side, which would make it keep the loop's sums on the stack.
 set_source_files_properties(src/pd_solver.cpp PROPERTIES COMPILE_OPTIONS "-fno-math-errno")
+# GCC 12's AVX-512 headers start some intrinsics from _mm512_undefined_*(), which -Wmaybe-uninitialized
+# reports inside the headers themselves (a known false positive); keep it quiet for this file only.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(src/bond_kernel.cpp PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized")
 endif()

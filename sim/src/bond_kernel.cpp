@@ -82,8 +82,9 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
 #ifdef CLEAVE_HAVE_AVX512
 #define CLEAVE_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw")))
 
-// 1/√a and 1/a to full double precision: the 14-bit hardware estimates, refined by two Newton steps
-// (14 → 28 → 56 bits), about five times cheaper than a square root and a division.
+// 1/√a and 1/a to full double precision from the 14-bit hardware estimates (1/√a refined by one series
+// step, 1/a by two Newton steps: 14 → 28 → 56 bits), several times cheaper than a square root and a
+// division.
 CLEAVE_AVX512 inline __m512d reciprocalSqrt(__m512d a) {
   // With e = 1 − a y0² (|e| < 2^-13 from the 14-bit estimate), 1/√a = y0 (1 − e)^(-1/2)
   // = y0 (1 + e/2 + 3e²/8 + 5e³/16 + …): the terms kept leave 35e⁴/128 < 1e-16, below rounding.
@@ -485,8 +486,7 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
       const std::size_t end = std::min(n, segments[blk + 1]);
       // Room for about one entry per 6 bonds (a full lattice fills 8 lanes, a surface fewer).
       const std::size_t guess = (b.offset[end] - b.offset[std::min(segments[blk], end)]) / 6 + 8;
-      G.entry.reserve(guess);
-      populate(G.entry.data(), guess * sizeof(LatticeEntry));
+      reservePopulated(G.entry, guess);
       for (std::size_t i0 = segments[blk]; i0 + 8 <= end;) {
         std::size_t held = 0;
         if (!formGroup(b, i0, uses, merged, entries, held)) {
@@ -526,8 +526,8 @@ LatticeGroups latticeGroups(const BondNetwork& b, std::span<const std::size_t> s
   // One allocation per column (growing them part by part would fault in fresh pages at every step).
   std::size_t groups = 0, entries = 0;
   for (const LatticeGroups& G : parts) groups += G.row.size(), entries += G.entry.size();
-  out.row.reserve(groups), out.first.reserve(groups + 1), out.entry.reserve(entries);
-  populate(out.entry.data(), entries * sizeof(LatticeEntry));
+  out.row.reserve(groups), out.first.reserve(groups + 1);
+  reservePopulated(out.entry, entries);
   out.weakest = HUGE_VAL, out.strongest = 0;
   for (const LatticeGroups& G : parts) {
     for (const LatticeEntry& en : G.entry)

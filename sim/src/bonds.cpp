@@ -183,17 +183,10 @@ Result<BondNetwork> buildBonds(const MaterialPoints& pts, const BondOptions& o) 
       return {ErrorCode::InvalidArgument, "more than 2^32 bonds; use a coarser lattice"};
     net.offset[i + 1] = std::uint32_t(total);
   }
-  // Fresh pages fault in one at a time on first touch, which costs about 10 µs each on a VM; asking
-  // the kernel for the whole range at once costs about half.
-  auto sized = [&](auto& v, auto value) {
-    v.reserve(total);
-    detail::populate(v.data(), total * sizeof(value));
-    v.assign(total, value);
-  };
-  sized(net.neighbour, std::uint32_t(0));
-  sized(net.strength, std::uint16_t(0));
-  sized(net.stiffness, std::uint16_t(8192));
-  sized(net.length, 0.0);
+  detail::assignPopulated(net.neighbour, total, 0);
+  detail::assignPopulated(net.strength, total, 0);
+  detail::assignPopulated(net.stiffness, total, 8192);
+  detail::assignPopulated(net.length, total, 0.0);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     std::uint32_t at = net.offset[i];
     for (std::uint32_t j : rows[i]) {

@@ -25,4 +25,16 @@ inline void populate(void* p, std::size_t bytes) {
 #endif
 }
 
+/// v.reserve(count), with the new pages faulted in by populate.
+template <class V> void reservePopulated(V& v, std::size_t count) {
+  v.reserve(count);
+  populate(v.data(), count * sizeof(typename V::value_type));
+}
+
+/// v.assign(count, value), its pages faulted in by populate before they are written.
+template <class V> void assignPopulated(V& v, std::size_t count, const typename V::value_type& value) {
+  reservePopulated(v, count);
+  v.assign(count, value);
+}
+
 } // namespace cleave::sim::detail

@@ -284,17 +284,12 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
                                       options.contact_reach * s.points_.spacing);
     s.column_stride_ = (n + 7) / 8 * 8;
   }
-  // The loop's buffers, their pages faulted in with one request each (detail::populate).
-  auto filled = [](auto& v, std::size_t count) {
-    v.reserve(count);
-    detail::populate(v.data(), count * sizeof(v[0]));
-    v.assign(count, 0);
-  };
-  filled(s.point_buf_, 4 * n);
-  filled(s.acc_buf_, 4 * n);
+  // The loop's buffers, their pages faulted in with one request each.
+  detail::assignPopulated(s.point_buf_, 4 * n, 0.0);
+  detail::assignPopulated(s.acc_buf_, 4 * n, 0.0);
   if (!s.groups_.row.empty()) {
-    filled(s.column_buf_, 4 * s.column_stride_ + 8);
-    filled(s.reaction_buf_, 4 * s.column_stride_ + 8);
+    detail::assignPopulated(s.column_buf_, 4 * s.column_stride_ + 8, 0.0);
+    detail::assignPopulated(s.reaction_buf_, 4 * s.column_stride_ + 8, 0.0);
     // The rows the groups do not hold, and their neighbours, are all the row path touches.
     s.row_point_.assign(n, 0);
     std::size_t g = 0;

@@ -134,7 +134,7 @@ struct LatticeEntry {
   double inverse_length; ///< 1 / r0, 1/m
   double modulus;        ///< c λ f, the bond's micromodulus, N/m⁶
   /// dij², m²: the squared distance min(contact_shrink · r0, contact_reach · h) under which the pair's
-  /// contact pushes (set by PdSolver::create; 0 makes the loop skip the test's rare path).
+  /// contact pushes, a margin of 1e-12 up (latticeGroups sets it from the solver's contact options).
   double contact2;
   /// The lanes' strength codes (kBroken where a lane lacks the bond). The loop reads these, and marks a
   /// bond that breaks both here and in the network.
