@@ -85,14 +85,19 @@ double scalarRows(const BondKernel& k, std::size_t begin, std::size_t end, std::
 // 1/√a and 1/a to full double precision from the 14-bit hardware estimates (1/√a refined by one series
 // step, 1/a by two Newton steps: 14 → 28 → 56 bits), several times cheaper than a square root and a
 // division.
-CLEAVE_AVX512 inline __m512d reciprocalSqrt(__m512d a) {
-  // With e = 1 − a y0² (|e| < 2^-13 from the 14-bit estimate), 1/√a = y0 (1 − e)^(-1/2)
-  // = y0 (1 + e/2 + 3e²/8 + 5e³/16 + …): the terms kept leave 35e⁴/128 < 1e-16, below rounding.
-  const __m512d y0 = _mm512_rsqrt14_pd(a);
-  const __m512d e = _mm512_fnmadd_pd(_mm512_mul_pd(a, y0), y0, _mm512_set1_pd(1.0));
+// With e = 1 − a y0² (|e| < 2^-13 from the 14-bit estimate y0), 1/√a = y0 (1 − e)^(-1/2)
+// = y0 (1 + e/2 + 3e²/8 + 5e³/16 + …): the terms kept leave 35e⁴/128 < 1e-16, below rounding.
+CLEAVE_AVX512 inline __m512d sqrtError(__m512d a, __m512d y0) {
+  return _mm512_fnmadd_pd(_mm512_mul_pd(a, y0), y0, _mm512_set1_pd(1.0));
+}
+CLEAVE_AVX512 inline __m512d refinedReciprocalSqrt(__m512d y0, __m512d e) {
   const __m512d p =
       _mm512_fmadd_pd(_mm512_fmadd_pd(e, _mm512_set1_pd(5.0 / 16), _mm512_set1_pd(3.0 / 8)), e, _mm512_set1_pd(0.5));
-  return _mm512_fmadd_pd(y0, _mm512_mul_pd(e, p), y0);
+  return _mm512_fmadd_pd(_mm512_mul_pd(y0, e), p, y0);
+}
+CLEAVE_AVX512 inline __m512d reciprocalSqrt(__m512d a) {
+  const __m512d y0 = _mm512_rsqrt14_pd(a);
+  return refinedReciprocalSqrt(y0, sqrtError(a, y0));
 }
 CLEAVE_AVX512 inline __m512d reciprocal(__m512d a) {
   const __m512d two = _mm512_set1_pd(2.0);
@@ -155,15 +160,38 @@ CLEAVE_AVX512 inline __m512d withContact(bool contact, bool bonded_contact, doub
   return _mm512_mask_sub_pd(g, touching, g, push);
 }
 
+// The first part of an entry's work in latticeGroup: the rows' offsets from their neighbours
+// (x_i − x_j, so that the columns' loads fold into the subtractions), r² and the start of 1/r (the
+// estimate y0 and its error e, see refinedReciprocalSqrt).
+struct Ahead {
+  __m512d dx, dy, dz, r2, y0, e;
+};
+CLEAVE_AVX512 [[gnu::always_inline]] inline Ahead ahead(const LatticeEntry* en, const double* cx, const double* cy,
+                                                        const double* cz, __m512d xi, __m512d yi, __m512d zi) {
+  const std::size_t j = en->target;
+  Ahead a;
+  a.dx = _mm512_sub_pd(xi, _mm512_loadu_pd(cx + j));
+  a.dy = _mm512_sub_pd(yi, _mm512_loadu_pd(cy + j));
+  a.dz = _mm512_sub_pd(zi, _mm512_loadu_pd(cz + j));
+  a.r2 = _mm512_fmadd_pd(a.dz, a.dz, _mm512_fmadd_pd(a.dy, a.dy, _mm512_mul_pd(a.dx, a.dx)));
+  a.y0 = _mm512_rsqrt14_pd(a.r2);
+  a.e = sqrtError(a.r2, a.y0);
+  return a;
+}
+
 // Group g of k.groups: lane l is row i0 + l, and an entry's bond goes to j0 + l, so each entry loads
 // its eight neighbours' coordinates as whole vectors from the columns and adds their reactions into
 // the reaction columns (fx, fy, fz, s_min), contiguous, with four read-modify-writes (masked to the
 // lanes that hold the bond). The reference length and micromodulus are one value per entry, the
-// strength codes one 16-byte load. The rows' own forces stay in registers until the group ends. Same
-// arithmetic as vectorRows but for 1/r0 (divided once, when the groups form), summed in another order.
-// Uniform: every point has the volume k.uniform_volume (its column is not read).
-template <bool Uniform>
-CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& released, std::size_t& count) {
+// strength codes one 16-byte load. The rows' own forces stay in registers until the group ends. The
+// same forces as vectorRows up to rounding: 1/r0 is divided once, when the groups form, g is taken as
+// kb V_i V_j (1/r0 − 1/r), and the sums run in another order.
+// Uniform: every point has the volume k.uniform_volume (its column is not read). Break and Contact are
+// k.break_bonds and k.contact, fixed at compile time so that the loop tests only what can happen. Not
+// inlined into vectorRows, whose live values would crowd this loop's registers.
+template <bool Uniform, bool Break, bool Contact>
+CLEAVE_AVX512 __attribute__((noinline)) void latticeGroup(const BondKernel& k, std::size_t g, double& released,
+                                                          std::size_t& count) {
   LatticeGroups& G = *k.groups;
   // The kernel's fields as locals: the stores into the reaction columns might alias k, and the
   // compiler would reload each field after every one.
@@ -171,7 +199,7 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
   const double *cx = k.columns, *cy = cx + stride, *cz = cy + stride, *cv = cz + stride;
   double *rx = k.reactions, *ry = rx + stride, *rz = ry + stride, *rs = rz + stride;
   const double* __restrict s0 = k.s0;
-  const bool break_bonds = k.break_bonds, contact = k.contact, bonded_contact = k.bonded_contact;
+  const bool bonded_contact = k.bonded_contact;
   const double contact_k = k.contact_k, shrink = k.shrink, reach = k.reach;
   const __m512d one = _mm512_set1_pd(1.0), zero = _mm512_setzero_pd(), huge = _mm512_set1_pd(HUGE_VAL);
   const __m256i kUnbreakable = _mm256_set1_epi32(BondNetwork::kUnbreakable);
@@ -179,7 +207,8 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
   const __m512d xi = _mm512_loadu_pd(cx + i0), yi = _mm512_loadu_pd(cy + i0), zi = _mm512_loadu_pd(cz + i0);
   const __m512d Vi = Uniform ? _mm512_set1_pd(k.uniform_volume) : _mm512_loadu_pd(cv + i0);
   const __m512d s0i = _mm512_loadu_pd(s0 + i0);
-  const __m512d s0_floor = _mm512_min_pd(s0i, _mm512_set1_pd(k.s0_floor));
+  // (A full-mask maskz_min: GCC 12 warns, falsely, of an uninitialised value in _mm512_min_pd here.)
+  const __m512d s0_floor = _mm512_maskz_min_pd(0xFF, s0i, _mm512_set1_pd(k.s0_floor));
   // A lane can break only over scale · s0_floor (see below), and every lane's scale lies in
   // [weakest, strongest]: no lane under this can break (s0 < 0 is possible with LAMMPS's rule).
   const __m512d first_test =
@@ -187,35 +216,40 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
                                                    _mm512_set1_pd(G.weakest), _mm512_set1_pd(G.strongest)));
   const __m512d uniform_pair = _mm512_set1_pd(k.uniform_volume * k.uniform_volume);
   __m512d fx = zero, fy = zero, fz = zero, smin_i = huge;
-  for (LatticeEntry *en = G.entry.data() + G.first[g], *last = G.entry.data() + G.first[g + 1]; en != last; ++en) {
+  // Software-pipelined: each pass loads the next entry's neighbours and starts its 1/r (`Ahead`) while
+  // it finishes the current one, so that the long chain from the loads to the reaction stores is
+  // spread over two passes. (Out of order, the processor would overlap entries itself, but its
+  // scheduler fills with the waiting chain's operations after about three entries.) The last pass
+  // starts its own entry again, harmlessly.
+  LatticeEntry *en = G.entry.data() + G.first[g], *const last = G.entry.data() + G.first[g + 1];
+  if (en == last) return; // (a group of rows without bonds)
+  Ahead a = ahead(en, cx, cy, cz, xi, yi, zi);
+  for (; en != last; ++en) {
+    const Ahead next = ahead(en + 1 != last ? en + 1 : en, cx, cy, cz, xi, yi, zi);
     const std::size_t j = en->target;
-    const __mmask8 lanes = en->lanes;
+    const __m512d dx = a.dx, dy = a.dy, dz = a.dz, r2 = a.r2;
     // Whole-vector loads and updates, lanes without the bond included: those lanes read finite values
     // (another point's, or the zeroed padding past the columns' ends), get exactly zero force, and
     // write back what they read. Their addresses lie between the group's rows and their reach, where no
     // other segment of the phase writes (create's layout), so the extra writes race with nothing.
-    const __m512d dx = _mm512_sub_pd(_mm512_loadu_pd(cx + j), xi);
-    const __m512d dy = _mm512_sub_pd(_mm512_loadu_pd(cy + j), yi);
-    const __m512d dz = _mm512_sub_pd(_mm512_loadu_pd(cz + j), zi);
     const __m512d pair = Uniform ? uniform_pair : _mm512_mul_pd(Vi, _mm512_loadu_pd(cv + j));
-    const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
-    const __mmask8 valid = _mm512_mask_cmp_pd_mask(lanes, r2, zero, _CMP_GT_OQ);
+    const __mmask8 valid = _mm512_mask_cmp_pd_mask(en->lanes, r2, zero, _CMP_GT_OQ);
     const __m128i codes = _mm_loadu_si128(reinterpret_cast<const __m128i*>(en->strength));
     const __m512d inv_r0 = _mm512_set1_pd(en->inverse_length), kb = _mm512_set1_pd(en->modulus);
     // Lanes outside `valid` (r² = 0, or no bond) may give NaN here; every use below is masked to valid.
-    const __m512d inv_r = reciprocalSqrt(r2);
+    const __m512d inv_r = refinedReciprocalSqrt(a.y0, a.e);
     const __m512d r = _mm512_mul_pd(r2, inv_r);
-    const __mmask8 intact = _mm_mask_cmpneq_epi16_mask(valid, codes, _mm_setzero_si128());
-    const __m512d st = _mm512_fmsub_pd(r, inv_r0, one); // (r − r0) / r0
-    __m512d gf = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_mul_pd(st, inv_r));
+    const __mmask8 intact = _mm_mask_test_epi16_mask(valid, codes, codes); // (kBroken is 0)
+    const __m512d st = _mm512_fmsub_pd(r, inv_r0, one);                    // (r − r0) / r0
+    // g = kb V_i V_j s / r = kb V_i V_j (1/r0 − 1/r), which leaves r out of the forces' chain.
+    __m512d gf = _mm512_maskz_mul_pd(intact, _mm512_mul_pd(kb, pair), _mm512_sub_pd(inv_r0, inv_r));
     smin_i = _mm512_mask_min_pd(smin_i, intact, smin_i, st);
     // Only lanes over scale · min(s0_i, the smallest s0 anywhere) can break, and only lanes nearer than
     // the entry's dij (tested first by r² against dij², rarely any lane) touch: one test for both.
-    const __mmask8 may_break_any =
-        break_bonds ? _mm512_mask_cmp_pd_mask(intact, st, first_test, _CMP_GT_OQ) : __mmask8(0);
+    const __mmask8 may_break_any = Break ? _mm512_mask_cmp_pd_mask(intact, st, first_test, _CMP_GT_OQ) : __mmask8(0);
     const __mmask8 near =
-        contact ? _mm512_mask_cmp_pd_mask(valid, r2, _mm512_set1_pd(en->contact2), _CMP_LT_OQ) : __mmask8(0);
-    if (may_break_any | near) [[unlikely]] {
+        Contact ? _mm512_mask_cmp_pd_mask(valid, r2, _mm512_set1_pd(en->contact2), _CMP_LT_OQ) : __mmask8(0);
+    if (!_kortestz_mask8_u8(may_break_any, near)) [[unlikely]] {
       __mmask8 broke = 0;
       const __m256i code = _mm256_cvtepu16_epi32(codes);
       const __mmask8 unbreakable = _mm256_cmpeq_epi32_mask(code, kUnbreakable);
@@ -243,17 +277,30 @@ CLEAVE_AVX512 void latticeGroup(const BondKernel& k, std::size_t g, double& rele
         gf = withContact(true, bonded_contact, contact_k, gf, near, intact, broke,
                          _mm512_set1_pd(std::min(shrink * en->length, reach)), r, inv_r, pair);
     }
-    fx = _mm512_fmadd_pd(gf, dx, fx), fy = _mm512_fmadd_pd(gf, dy, fy), fz = _mm512_fmadd_pd(gf, dz, fz);
-    _mm512_storeu_pd(rx + j, _mm512_fnmadd_pd(gf, dx, _mm512_loadu_pd(rx + j)));
-    _mm512_storeu_pd(ry + j, _mm512_fnmadd_pd(gf, dy, _mm512_loadu_pd(ry + j)));
-    _mm512_storeu_pd(rz + j, _mm512_fnmadd_pd(gf, dz, _mm512_loadu_pd(rz + j)));
+    // The rows get g (x_j − x_i), the neighbours the opposite.
+    fx = _mm512_fnmadd_pd(gf, dx, fx), fy = _mm512_fnmadd_pd(gf, dy, fy), fz = _mm512_fnmadd_pd(gf, dz, fz);
+    _mm512_storeu_pd(rx + j, _mm512_fmadd_pd(gf, dx, _mm512_loadu_pd(rx + j)));
+    _mm512_storeu_pd(ry + j, _mm512_fmadd_pd(gf, dy, _mm512_loadu_pd(ry + j)));
+    _mm512_storeu_pd(rz + j, _mm512_fmadd_pd(gf, dz, _mm512_loadu_pd(rz + j)));
     const __m512d sj = _mm512_loadu_pd(rs + j);
     _mm512_storeu_pd(rs + j, _mm512_mask_min_pd(sj, intact, sj, st));
+    a = next;
   }
   _mm512_storeu_pd(rx + i0, _mm512_add_pd(_mm512_loadu_pd(rx + i0), fx));
   _mm512_storeu_pd(ry + i0, _mm512_add_pd(_mm512_loadu_pd(ry + i0), fy));
   _mm512_storeu_pd(rz + i0, _mm512_add_pd(_mm512_loadu_pd(rz + i0), fz));
   _mm512_storeu_pd(rs + i0, _mm512_min_pd(_mm512_loadu_pd(rs + i0), smin_i));
+}
+
+using GroupKernel = void (*)(const BondKernel&, std::size_t, double&, std::size_t&);
+
+// latticeGroup for k's volumes and flags.
+CLEAVE_AVX512 GroupKernel groupKernel(const BondKernel& k) {
+  static constexpr GroupKernel kernels[8] = {latticeGroup<false, false, false>, latticeGroup<false, false, true>,
+                                             latticeGroup<false, true, false>,  latticeGroup<false, true, true>,
+                                             latticeGroup<true, false, false>,  latticeGroup<true, false, true>,
+                                             latticeGroup<true, true, false>,   latticeGroup<true, true, true>};
+  return kernels[(k.uniform_volume > 0 ? 4 : 0) + (k.break_bonds ? 2 : 0) + (k.contact ? 1 : 0)];
 }
 
 // Eight bonds of a row at a time. Each neighbour's (x, y, z, V) is one 32-byte load, and the eight are
@@ -292,12 +339,10 @@ CLEAVE_AVX512 double vectorRows(const BondKernel& k, std::size_t begin, std::siz
       k.groups
           ? std::size_t(std::lower_bound(k.groups->row.begin(), k.groups->row.end(), begin) - k.groups->row.begin())
           : 0;
+  const GroupKernel group = groupKernel(k);
   for (std::size_t i = begin; i < end; ++i) {
     if (g < groups && k.groups->row[g] == i) {
-      if (k.uniform_volume > 0)
-        latticeGroup<true>(k, g++, released, count);
-      else
-        latticeGroup<false>(k, g++, released, count);
+      group(k, g++, released, count);
       i += 7;
       continue;
     }

@@ -67,9 +67,13 @@ template <class F> void forPoints(std::size_t n, F&& f) {
 // each thread keeps touching the same points and bonds and its cache stays warm; serial stages belong
 // to the calling thread (member 0). The members are TBB tasks, which TBB may start late or run one
 // after another, so no member may wait for one that is not there: a member that has done its own
-// share takes the pieces of any member that has not yet reached the stage. A late member finds its
-// earlier stages done or taken and catches up; a member alone runs every stage. Serial stages run in
-// isolation, so a nested parallel loop in them never picks up a member's task.
+// share takes the pieces of any member that has not yet reached the stage, from the front. A late
+// member finds its earlier stages done or taken and catches up; a member alone runs every stage. A
+// member that has done its share also takes what is left of a busy member's share, from the back (the
+// owner works from the front): an uneven split (7 chunks on 2 threads) or a piece heavier than the
+// others (the contact list's refresh beside the bond segments) then costs at most about one piece of
+// waiting, not the difference of the shares. Serial stages run in isolation, so a nested parallel
+// loop in them never picks up a member's task.
 class StageTeam {
 public:
   explicit StageTeam(std::size_t members) : members_(members), slots_(members) {}
@@ -135,8 +139,9 @@ private:
     std::size_t stage = 0, front = 0, back = 0;
     bool taken = false; // opened by another member (its owner had not reached the stage)
   };
-  // Claims a piece of owner's share in `stage` into p. The owner opens its own share; another member
-  // opens it only while the owner has not reached the stage, and takes only from shares it opened.
+  // Claims a piece of owner's share in `stage` into p. Whoever comes first opens the share: the owner,
+  // or another member while the owner has not reached the stage (which then takes from the front, as
+  // the owner would). From a share its owner opened, another member takes from the back.
   template <class Share> bool claim(std::size_t owner, std::size_t stage, bool own, Share&& share, std::size_t& p) {
     Slot& s = slots_[owner];
     while (s.lock.test_and_set(std::memory_order_acquire)) pause();
@@ -145,7 +150,7 @@ private:
       s.stage = stage, s.taken = !own;
       share(s.front, s.back);
     }
-    if (s.stage == stage && (own || s.taken) && s.front < s.back) p = s.front++, got = true;
+    if (s.stage == stage && s.front < s.back) p = own || s.taken ? s.front++ : --s.back, got = true;
     s.lock.clear(std::memory_order_release);
     return got;
   }
@@ -310,7 +315,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.s0_floor_ = pmb.critical_stretch;
   s.segment_released_.assign(s.segment_.size() - 1, 0);
   s.segment_broken_.assign(s.segment_.size() - 1, 0);
-  s.segment_seconds_.assign(s.segment_.size() - 1, 0);
+  s.segment_span_.assign(s.segment_.size() - 1, {0, 0});
   s.computeForces(false, 0, 0);
   return s;
 }
@@ -387,19 +392,20 @@ std::size_t PdSolver::phaseSegments(std::size_t phase) const {
 
 void PdSolver::bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q) {
   const std::size_t g = phases_ * q + phase;
-  const auto start = std::chrono::steady_clock::now();
+  auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
+  segment_span_[g][0] = now();
   segment_released_[g] = detail::bondRows(k, segment_[g], segment_[g + 1], segment_broken_[g], options_.vectorise);
-  segment_seconds_[g] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  segment_span_[g][1] = now();
 }
 
-// The loop's time is that of its slowest segment in each phase (the phases' wall time, less the waits
-// and whatever else shared the stage).
+// The loop's time is each phase's span, from its first segment's start to its last segment's end on
+// whichever thread: the phase's wall time less the team's wait before it and whatever ran after.
 void PdSolver::bondsDone() {
   for (std::size_t phase = 0; phase < phases_; ++phase) {
-    double slowest = 0;
-    for (std::size_t g = phase; g < segment_seconds_.size(); g += phases_)
-      slowest = std::max(slowest, segment_seconds_[g]);
-    bond_loop_seconds_ += slowest;
+    double first = HUGE_VAL, last = -HUGE_VAL;
+    for (std::size_t g = phase; g < segment_span_.size(); g += phases_)
+      first = std::min(first, segment_span_[g][0]), last = std::max(last, segment_span_[g][1]);
+    if (last > first) bond_loop_seconds_ += last - first;
   }
   bond_loop_updates_ += bonds_.bonds();
   for (std::size_t g = 0; g < segment_released_.size(); ++g)

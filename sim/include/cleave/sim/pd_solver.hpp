@@ -209,7 +209,8 @@ public:
   /// moved a half skin relative to each other.
   std::size_t contactListBuilds() const { return contact_lists_; }
   /// Wall seconds spent in the bond loop (forces, stretches, breaking, bonded contact) over all
-  /// steps so far, each phase counted as its slowest segment's time, and how many bond evaluations it
+  /// steps so far, each phase counted from its first segment's start to its last one's end on any
+  /// thread, and how many bond evaluations it
   /// made: the loop's own throughput, apart from integration, contact lists and the other forces.
   double bondLoopSeconds() const { return bond_loop_seconds_; }
   std::size_t bondLoopUpdates() const { return bond_loop_updates_; }
@@ -291,7 +292,7 @@ private:
   std::size_t column_stride_ = 0;
   std::vector<double> segment_released_;
   std::vector<std::size_t> segment_broken_;
-  std::vector<double> segment_seconds_; // each segment's time in its last run
+  std::vector<std::array<double, 2>> segment_span_; // each segment's start and end in its last run (s)
   // Pairs that are not bonded but near (within 1.35 h plus a skin), both directions, found at the
   // positions x_listed_ and found again once a point has moved half the skin.
   std::vector<std::uint32_t> near_offset_, near_;
