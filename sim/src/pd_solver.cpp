@@ -1055,14 +1055,30 @@ EnergyAccount PdSolver::energy() const {
 std::vector<double> PdSolver::damage() const {
   const std::size_t n = x_.size();
   std::vector<double> intact(n, 0), d(n, 0);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      // Without a branch (which bonds broke is unpredictable): a broken bond adds exactly +0.
-      const double m = bonds_.intact(e) ? 1.0 : 0.0;
-      const std::uint32_t j = bonds_.neighbour[e];
-      intact[i] += m * points_.volume[j];
-      intact[j] += m * points_.volume[i];
+  const double* __restrict volume = points_.volume.data();
+  double* __restrict sum = intact.data();
+  // By the bond loop's segments and phases, so that segments run at once never add to the same point
+  // and every point's sum runs in the same order whatever the thread count.
+  auto rows = [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      // The row's own sum in a register (a row never holds i itself), the neighbours' in memory.
+      double own = 0;
+      const double Vi = volume[i];
+      for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+        // Without a branch (which bonds broke is unpredictable): a broken bond adds exactly +0.
+        const double m = bonds_.intact(e) ? 1.0 : 0.0;
+        const std::uint32_t j = bonds_.neighbour[e];
+        own += m * volume[j];
+        sum[j] += m * Vi;
+      }
+      sum[i] += own;
     }
+  };
+  for (std::size_t phase = 0; phase < phases_; ++phase)
+    tbb::parallel_for(std::size_t(0), phaseSegments(phase), [&](std::size_t q) {
+      const std::size_t g = phases_ * q + phase;
+      rows(segment_[g], segment_[g + 1]);
+    });
   for (std::size_t i = 0; i < n; ++i) {
     const double total = bonds_.initial_bond_volume[i];
     d[i] = total > 0 ? 1.0 - intact[i] / total : 0.0;

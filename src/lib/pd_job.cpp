@@ -237,62 +237,75 @@ Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) 
   const sim::BondOptions& bo = sc.bonds;
   std::optional<tbb::global_control> limit;
   if (threads > 0) limit.emplace(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
-  const auto start = std::chrono::steady_clock::now();
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
   auto bonds = sim::buildBonds(*pts, bo);
   if (!bonds) return {bonds.status().code(), file + ": " + bonds.status().message()};
+  const double bonds_seconds = since(start);
   const std::size_t bond_count = bonds->bonds();
   const double bytes = bonds->bytesPerBond();
   const std::size_t points = pts->size();
+  const auto created = Clock::now();
   auto solver = sim::PdSolver::create(std::move(*pts), std::move(bonds).value(), pmb, density, so);
   if (!solver) return {solver.status().code(), file + ": " + solver.status().message()};
+  const double create_seconds = since(created);
+  double step_seconds = 0, report_seconds = 0;
   json damage = json::array();
   const std::size_t total = sc.steps, block = sc.every;
   while (solver->steps() < total) {
     const std::size_t n = std::min(block - solver->steps() % block, total - solver->steps());
+    const auto stepping = Clock::now();
     if (auto s = solver->step(n); !s) return {s.code(), file + ": " + s.message()};
+    step_seconds += since(stepping);
     if (solver->steps() % block == 0 || solver->steps() == total) {
+      const auto reporting = Clock::now();
       const auto d = solver->damage();
       double mean = 0;
       for (double x : d) mean += x;
       damage.push_back({solver->steps(), d.empty() ? 0.0 : mean / double(d.size())});
+      report_seconds += since(reporting);
     }
   }
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double wall = since(start);
   const auto e = solver->energy();
   // Fragments that own points, and how many separate clusters of them the intact bonds leave.
   std::set<std::uint32_t> owners(solver->fragmentIds().begin(), solver->fragmentIds().end()), clusters;
   const auto joined = solver->fragmentGroups();
   for (std::uint32_t f : owners) clusters.insert(joined[f]);
   const std::size_t fragments = owners.size(), groups = clusters.size();
-  json report = {{"scene", file},
-                 {"points", points},
-                 {"bonds", bond_count},
-                 {"bytes_per_bond", bytes},
-                 {"surface_correction", sc.bonds.surface_correction},
-                 {"vectorised", solver->vectorised()},
-                 {"contact_list_builds", solver->contactListBuilds()},
-                 {"steps", solver->steps()},
-                 {"time_step", solver->timeStep()},
-                 {"stable_time_step", solver->stableTimeStep()},
-                 {"simulated_seconds", solver->time()},
-                 {"broken_bonds", solver->brokenBonds()},
-                 {"fragments", fragments},
-                 {"fragment_groups", groups},
-                 {"wall_seconds", wall},
-                 {"bond_updates_per_second", wall > 0 ? double(bond_count) * double(solver->steps()) / wall : 0.0},
-                 {"bond_loop_seconds", solver->bondLoopSeconds()},
-                 {"bond_loop_updates_per_second",
-                  solver->bondLoopSeconds() > 0 ? double(solver->bondLoopUpdates()) / solver->bondLoopSeconds() : 0.0},
-                 {"lattice_bond_fraction", solver->latticeBondFraction()},
-                 {"mean_damage", damage},
-                 {"energy",
-                  {{"kinetic", e.kinetic},
-                   {"elastic", e.elastic},
-                   {"contact", e.contact},
-                   {"released", e.released},
-                   {"external_work", e.external_work},
-                   {"balance_error", e.balance_error}}},
-                 {"warnings", solver->warnings()}};
+  json report = {
+      {"scene", file},
+      {"points", points},
+      {"bonds", bond_count},
+      {"bytes_per_bond", bytes},
+      {"surface_correction", sc.bonds.surface_correction},
+      {"vectorised", solver->vectorised()},
+      {"contact_list_builds", solver->contactListBuilds()},
+      {"steps", solver->steps()},
+      {"time_step", solver->timeStep()},
+      {"stable_time_step", solver->stableTimeStep()},
+      {"simulated_seconds", solver->time()},
+      {"broken_bonds", solver->brokenBonds()},
+      {"fragments", fragments},
+      {"fragment_groups", groups},
+      {"wall_seconds", wall},
+      {"stage_seconds",
+       {{"bonds", bonds_seconds}, {"solver", create_seconds}, {"steps", step_seconds}, {"damage", report_seconds}}},
+      {"bond_updates_per_second", wall > 0 ? double(bond_count) * double(solver->steps()) / wall : 0.0},
+      {"bond_loop_seconds", solver->bondLoopSeconds()},
+      {"bond_loop_updates_per_second",
+       solver->bondLoopSeconds() > 0 ? double(solver->bondLoopUpdates()) / solver->bondLoopSeconds() : 0.0},
+      {"lattice_bond_fraction", solver->latticeBondFraction()},
+      {"mean_damage", damage},
+      {"energy",
+       {{"kinetic", e.kinetic},
+        {"elastic", e.elastic},
+        {"contact", e.contact},
+        {"released", e.released},
+        {"external_work", e.external_work},
+        {"balance_error", e.balance_error}}},
+      {"warnings", solver->warnings()}};
   return PdRunResult{report.dump(2)};
 }
 
