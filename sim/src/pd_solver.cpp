@@ -67,13 +67,11 @@ template <class F> void forPoints(std::size_t n, F&& f) {
 // each thread keeps touching the same points and bonds and its cache stays warm; serial stages belong
 // to the calling thread (member 0). The members are TBB tasks, which TBB may start late or run one
 // after another, so no member may wait for one that is not there: a member that has done its own
-// share takes the pieces of any member that has not yet reached the stage, from the front. A late
-// member finds its earlier stages done or taken and catches up; a member alone runs every stage. A
-// member that has done its share also takes what is left of a busy member's share, from the back (the
-// owner works from the front): an uneven split (7 chunks on 2 threads) or a piece heavier than the
-// others (the contact list's refresh beside the bond segments) then costs at most about one piece of
-// waiting, not the difference of the shares. Serial stages run in isolation, so a nested parallel
-// loop in them never picks up a member's task.
+// share takes the pieces of any member that has not yet reached the stage. A late member finds its
+// earlier stages done or taken and catches up; a member alone runs every stage. Serial stages run in
+// isolation, so a nested parallel loop in them never picks up a member's task. (Members do not take
+// from a busy member's share: on the example that evened out the shares but cost 8% on 2 threads, the
+// pieces' points and bonds moving between the cores' caches.)
 class StageTeam {
 public:
   explicit StageTeam(std::size_t members) : members_(members), slots_(members) {}
@@ -139,9 +137,8 @@ private:
     std::size_t stage = 0, front = 0, back = 0;
     bool taken = false; // opened by another member (its owner had not reached the stage)
   };
-  // Claims a piece of owner's share in `stage` into p. Whoever comes first opens the share: the owner,
-  // or another member while the owner has not reached the stage (which then takes from the front, as
-  // the owner would). From a share its owner opened, another member takes from the back.
+  // Claims a piece of owner's share in `stage` into p. The owner opens its own share; another member
+  // opens it only while the owner has not reached the stage, and takes only from shares it opened.
   template <class Share> bool claim(std::size_t owner, std::size_t stage, bool own, Share&& share, std::size_t& p) {
     Slot& s = slots_[owner];
     while (s.lock.test_and_set(std::memory_order_acquire)) pause();
@@ -150,7 +147,7 @@ private:
       s.stage = stage, s.taken = !own;
       share(s.front, s.back);
     }
-    if (s.stage == stage && s.front < s.back) p = own || s.taken ? s.front++ : --s.back, got = true;
+    if (s.stage == stage && (own || s.taken) && s.front < s.back) p = s.front++, got = true;
     s.lock.clear(std::memory_order_release);
     return got;
   }
