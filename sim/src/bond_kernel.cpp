@@ -187,9 +187,12 @@ CLEAVE_AVX512 [[gnu::always_inline]] inline Ahead ahead(const LatticeEntry* en, 
 // same forces as vectorRows up to rounding: 1/r0 is divided once, when the groups form, g is taken as
 // kb V_i V_j (1/r0 − 1/r), and the sums run in another order.
 // Uniform: every point has the volume k.uniform_volume (its column is not read). Break and Contact are
-// k.break_bonds and k.contact, fixed at compile time so that the loop tests only what can happen. Not
-// inlined into vectorRows, whose live values would crowd this loop's registers.
-template <bool Uniform, bool Break, bool Contact>
+// k.break_bonds and k.contact, fixed at compile time so that the loop tests only what can happen (with
+// them as run-time flags the example ran 10% slower). Prefetch: k.prefetch, each entry asks for the
+// cache lines the same entry of the next group will use (the group 8 rows on reads and writes 8
+// points on, one line further in each column). Not inlined into vectorRows, whose live values would
+// crowd this loop's registers.
+template <bool Uniform, bool Prefetch, bool Break, bool Contact>
 CLEAVE_AVX512 __attribute__((noinline)) void latticeGroup(const BondKernel& k, std::size_t g, double& released,
                                                           std::size_t& count) {
   LatticeGroups& G = *k.groups;
@@ -227,6 +230,12 @@ CLEAVE_AVX512 __attribute__((noinline)) void latticeGroup(const BondKernel& k, s
   for (; en != last; ++en) {
     const Ahead next = ahead(en + 1 != last ? en + 1 : en, cx, cy, cz, xi, yi, zi);
     const std::size_t j = en->target;
+    if constexpr (Prefetch) {
+      auto ask = [](const double* line) { _mm_prefetch(reinterpret_cast<const char*>(line), _MM_HINT_T0); };
+      ask(cx + j + 8), ask(cy + j + 8), ask(cz + j + 8), ask(rx + j + 8), ask(ry + j + 8), ask(rz + j + 8);
+      ask(rs + j + 8);
+      if constexpr (!Uniform) ask(cv + j + 8);
+    }
     const __m512d dx = a.dx, dy = a.dy, dz = a.dz, r2 = a.r2;
     // Whole-vector loads and updates, lanes without the bond included: those lanes read finite values
     // (another point's, or the zeroed padding past the columns' ends), get exactly zero force, and
@@ -294,13 +303,16 @@ CLEAVE_AVX512 __attribute__((noinline)) void latticeGroup(const BondKernel& k, s
 
 using GroupKernel = void (*)(const BondKernel&, std::size_t, double&, std::size_t&);
 
-// latticeGroup for k's volumes and flags.
+// latticeGroup for k's volumes, prefetching and flags.
+template <bool Uniform, bool Prefetch> CLEAVE_AVX512 GroupKernel groupKernelFor(const BondKernel& k) {
+  static constexpr GroupKernel kernels[4] = {
+      latticeGroup<Uniform, Prefetch, false, false>, latticeGroup<Uniform, Prefetch, false, true>,
+      latticeGroup<Uniform, Prefetch, true, false>, latticeGroup<Uniform, Prefetch, true, true>};
+  return kernels[(k.break_bonds ? 2 : 0) + (k.contact ? 1 : 0)];
+}
 CLEAVE_AVX512 GroupKernel groupKernel(const BondKernel& k) {
-  static constexpr GroupKernel kernels[8] = {latticeGroup<false, false, false>, latticeGroup<false, false, true>,
-                                             latticeGroup<false, true, false>,  latticeGroup<false, true, true>,
-                                             latticeGroup<true, false, false>,  latticeGroup<true, false, true>,
-                                             latticeGroup<true, true, false>,   latticeGroup<true, true, true>};
-  return kernels[(k.uniform_volume > 0 ? 4 : 0) + (k.break_bonds ? 2 : 0) + (k.contact ? 1 : 0)];
+  if (k.uniform_volume > 0) return k.prefetch ? groupKernelFor<true, true>(k) : groupKernelFor<true, false>(k);
+  return k.prefetch ? groupKernelFor<false, true>(k) : groupKernelFor<false, false>(k);
 }
 
 // Eight bonds of a row at a time. Each neighbour's (x, y, z, V) is one 32-byte load, and the eight are

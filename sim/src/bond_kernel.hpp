@@ -46,6 +46,10 @@ struct BondKernel {
   /// V (m³) when every point has exactly this volume (the groups then skip the volume column); 0
   /// otherwise.
   double uniform_volume = 0;
+  /// Whether the groups prefetch the columns' lines ahead: where the band of columns a group reaches
+  /// over is too wide to stay in the cache (a large body), not where it stays (prefetches then only
+  /// cost instructions).
+  bool prefetch = false;
 };
 
 /// Forms groups greedily, row by row: rows i0..i0+7 become a group when they lie in one segment

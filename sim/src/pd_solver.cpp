@@ -50,6 +50,12 @@ constexpr double kBoundRounding = 1e-12;
 // The bond loop's segments (see create): at least this many rows each, and at most this many.
 constexpr std::size_t kShortestSegment = 512, kMostSegments = 512;
 
+// The lattice groups prefetch the columns' lines ahead when the band of the eight columns that a group
+// reaches over (the network's span of rows) is wider than this, in bytes: about half this machine's
+// 1 MiB L2. On LAMMPS's example (42 KB) prefetching cost 3% on two threads; on the million-point block
+// (1.9 MB) it gained 3% and 8% (medians of 6 and 8 interleaved runs, whole steps on two threads).
+constexpr double kPrefetchBand = 512.0 * 1024;
+
 // A point whose squared distance from an indenter's centre exceeds this multiple of R² is outside it,
 // whatever the rounding of the root the exact test takes.
 constexpr double kIndenterFilter = 1 + 1e-12;
@@ -261,6 +267,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   // bonds alone, not on the thread count.
   {
     const std::size_t reach = std::size_t(s.bonds_.span()) + 1;
+    s.prefetch_ = double(reach) * 8 * sizeof(double) > kPrefetchBand;
     const std::size_t shortest = std::max<std::size_t>(reach, kShortestSegment);
     std::size_t segments = std::min<std::size_t>(n / shortest, kMostSegments);
     segments -= segments % 2;
@@ -380,7 +387,8 @@ detail::BondKernel PdSolver::bondKernel(bool break_bonds) {
                             column,
                             reaction,
                             cs,
-                            uniform_volume_};
+                            uniform_volume_,
+                            prefetch_};
 }
 
 std::size_t PdSolver::phaseSegments(std::size_t phase) const {

@@ -279,7 +279,8 @@ private:
   // are summed in an order that does not depend on the thread count (see create).
   std::vector<std::size_t> segment_{0, 0};
   std::size_t phases_ = 1;
-  double s0_floor_ = 0; // the smallest s0_ (no bond below scale · s0_floor_ can break)
+  bool prefetch_ = false; // the lattice groups prefetch ahead (a body too large for the cache; create)
+  double s0_floor_ = 0;   // the smallest s0_ (no bond below scale · s0_floor_ can break)
   // Per point, 4 doubles for the bond loop's rows: (x, y, z, V) and (f, s_min). Only the points the
   // rows touch (row_point_; empty: all) are kept up to date.
   std::vector<double, detail::CacheAligned<double>> point_buf_, acc_buf_;
