@@ -471,8 +471,8 @@ template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t
   // store into the arrays written here (they might alias). The lattice groups' reactions (the bond
   // loop's columns) join the rows' here, and both are cleared for the next step once read (cheaper
   // than in the drift, which would fetch them only to overwrite them).
-  double* __restrict acc_l = acc_buf_.data();
-  double* __restrict reaction_l = groups_.row.empty() ? nullptr : reaction_buf_.data();
+  double* __restrict acc = acc_buf_.data();
+  double* __restrict reaction = groups_.row.empty() ? nullptr : reaction_buf_.data();
   const std::uint8_t* __restrict rows = row_point_.empty() ? nullptr : row_point_.data();
   const std::size_t stride = column_stride_;
   double* __restrict s0 = s0_.data();
@@ -483,16 +483,15 @@ template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t
   const Vec3* __restrict x0 = points_.position.data();
   const double* __restrict volume = points_.volume.data();
   const double* __restrict inverse_mass = inverse_mass_.data();
-  const bool contact_l = plan.contact;
-  const std::uint32_t* __restrict near_offset = contact_l ? near_offset_.data() : nullptr;
-  const std::uint32_t* __restrict near = contact_l ? near_.data() : nullptr;
-  const double s00_l = pmb_.critical_stretch, alpha_l = options_.alpha,
-               reach_l = options_.contact_reach * points_.spacing;
-  const double contact_k_l = contactStiffness(), shrink_l = options_.contact_shrink;
-  const double dt = plan.dt, kick_l = plan.kick, reach2 = reach_l * reach_l;
-  const bool paper_l = options_.strengthening == Strengthening::Paper, external_l = hasExternalForces();
+  const bool contact = plan.contact;
+  const std::uint32_t* __restrict near_offset = contact ? near_offset_.data() : nullptr;
+  const std::uint32_t* __restrict near = contact ? near_.data() : nullptr;
+  const double s00 = pmb_.critical_stretch, alpha = options_.alpha, reach = options_.contact_reach * points_.spacing;
+  const double contact_k = contactStiffness(), shrink = options_.contact_shrink;
+  const double dt = plan.dt, kick = plan.kick, reach2 = reach * reach;
+  const bool paper = options_.strengthening == Strengthening::Paper, external = hasExternalForces();
   const Vec3 gravity = options_.gravity;
-  const bool gravity_l = gravity != Vec3::Zero();
+  const bool has_gravity = gravity != Vec3::Zero();
   const double* __restrict mass = mass_.data();
   const std::size_t indenters = indenter_now_.size();
   const IndenterNow* __restrict indenter = indenter_now_.data();
@@ -502,29 +501,29 @@ template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t
     double stretch = kNoStretch;
     Vec3 force = Vec3::Zero();
     if (!rows || rows[i]) {
-      force = Vec3(acc_l[4 * i], acc_l[4 * i + 1], acc_l[4 * i + 2]), stretch = acc_l[4 * i + 3];
-      acc_l[4 * i] = acc_l[4 * i + 1] = acc_l[4 * i + 2] = 0, acc_l[4 * i + 3] = kNoStretch;
+      force = Vec3(acc[4 * i], acc[4 * i + 1], acc[4 * i + 2]), stretch = acc[4 * i + 3];
+      acc[4 * i] = acc[4 * i + 1] = acc[4 * i + 2] = 0, acc[4 * i + 3] = kNoStretch;
     }
-    if (reaction_l) {
-      force += Vec3(reaction_l[i], reaction_l[stride + i], reaction_l[2 * stride + i]);
-      stretch = std::min(stretch, reaction_l[3 * stride + i]);
-      reaction_l[i] = reaction_l[stride + i] = reaction_l[2 * stride + i] = 0, reaction_l[3 * stride + i] = kNoStretch;
+    if (reaction) {
+      force += Vec3(reaction[i], reaction[stride + i], reaction[2 * stride + i]);
+      stretch = std::min(stretch, reaction[3 * stride + i]);
+      reaction[i] = reaction[stride + i] = reaction[2 * stride + i] = 0, reaction[3 * stride + i] = kNoStretch;
     }
     const double smin = std::isfinite(stretch) ? stretch : 0.0;
-    s0[i] = paper_l ? s00_l - alpha_l * std::min(0.0, smin) : s00_l - alpha_l * smin;
-    if (contact_l)
+    s0[i] = paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
+    if (contact)
       for (std::uint32_t e = near_offset[i]; e < near_offset[i + 1]; ++e) {
         const std::uint32_t j = near[e];
         const Vec3 d = x[i] - x[j];
         const double r2 = d.squaredNorm();
         if (r2 >= reach2) continue; // (beyond any pair's contact distance: no root needed)
-        const double dij = std::min(shrink_l * (x0[i] - x0[j]).norm(), reach_l);
+        const double dij = std::min(shrink * (x0[i] - x0[j]).norm(), reach);
         if (r2 >= dij * dij || !(r2 > 0)) continue;
         const double r = std::sqrt(r2);
-        force += (contact_k_l * volume[j] * volume[i] * (dij - r) / r) * d;
+        force += (contact_k * volume[j] * volume[i] * (dij - r) / r) * d;
       }
     Vec3 fe = Vec3::Zero();
-    if (gravity_l) fe = mass[i] * gravity;
+    if (has_gravity) fe = mass[i] * gravity;
     // LAMMPS's fix indent: K (R − r)² V_i away from the centre for r < R (external work).
     for (std::size_t k = 0; k < indenters; ++k) {
       const Vec3 d = x[i] - indenter[k].centre;
@@ -536,9 +535,9 @@ template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t
     if constexpr (Rare) groundAndSphereForces(i, dt, force);
     const Vec3 ai = (force + fe) * inverse_mass[i];
     acceleration[i] = ai;
-    if (external_l) external_force[i] = fe; // (zero from the start otherwise)
+    if (external) external_force[i] = fe; // (zero from the start otherwise)
     Vec3 vi = velocity[i];
-    if (kick_l > 0) vi += kick_l * ai, velocity[i] = vi;
+    if (kick > 0) vi += kick * ai, velocity[i] = vi;
     v2max = std::max(v2max, vi.squaredNorm());
     s0_min = std::min(s0_min, s0[i]);
     check += (vi.x() - vi.x()) + (vi.y() - vi.y()) + (vi.z() - vi.z());
