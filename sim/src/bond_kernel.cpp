@@ -187,8 +187,8 @@ CLEAVE_AVX512 [[gnu::always_inline]] inline Ahead ahead(const LatticeEntry* en, 
 // same forces as vectorRows up to rounding: 1/r0 is divided once, when the groups form, g is taken as
 // kb V_i V_j (1/r0 − 1/r), and the sums run in another order.
 // Uniform: every point has the volume k.uniform_volume (its column is not read). Break and Contact are
-// k.break_bonds and k.contact, fixed at compile time so that the loop tests only what can happen (with
-// them as run-time flags the example ran 10% slower). Prefetch: k.prefetch, each entry asks for the
+// k.break_bonds and k.contact, fixed at compile time so that the loop tests only what can happen (as
+// run-time flags they cost the example about 7% on two threads). Prefetch: k.prefetch, each entry asks for the
 // cache lines the same entry of the next group will use (the group 8 rows on reads and writes 8
 // points on, one line further in each column). Not inlined into vectorRows, whose live values would
 // crowd this loop's registers.
