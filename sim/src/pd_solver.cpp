@@ -43,6 +43,10 @@ Vec3 predictShift(const std::array<Vec3, 2>& c) { return 2 * c[1] - c[0]; }
 
 constexpr double kNoStretch = std::numeric_limits<double>::infinity();
 
+// The contact list's search is centred on the median displacement of at least this many points
+// (medianDisplacement).
+constexpr std::size_t kMedianSample = 512;
+
 // The reference bound of the contact list's test (refreshContactList) grows by this fraction more than
 // the moves it adds, for the rounding of the sum.
 constexpr double kBoundRounding = 1e-12;
@@ -666,17 +670,21 @@ void PdSolver::buildContactList(double still) {
   ++contact_lists_;
 }
 
-// The median of the displacements from the reference, component by component (m). Order statistics
-// do not depend on how they are found, so neither does the result.
+// The median of the displacements from the reference, component by component (m), over every k-th
+// point, k such that at least kMedianSample points (all of a smaller body) are taken: the list's search
+// only needs a shift that the bulk of the body shares (any shift keeps its promise), and a sample's
+// median finds that bulk as well as the whole body's at a fraction of the cost. Order statistics do not
+// depend on how they are found, so neither does the result.
 Vec3 PdSolver::medianDisplacement() const {
   const std::size_t n = x_.size();
   if (n == 0) return Vec3::Zero();
-  std::vector<double> d(n);
+  const std::size_t every = std::max<std::size_t>(1, n / kMedianSample), m = (n + every - 1) / every;
+  std::vector<double> d(m);
   Vec3 median;
   for (int a = 0; a < 3; ++a) {
-    for (std::size_t i = 0; i < n; ++i) d[i] = x_[i][a] - points_.position[i][a];
-    std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(n / 2), d.end());
-    median[a] = d[n / 2];
+    for (std::size_t s = 0; s < m; ++s) d[s] = x_[s * every][a] - points_.position[s * every][a];
+    std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(m / 2), d.end());
+    median[a] = d[m / 2];
   }
   return median;
 }
