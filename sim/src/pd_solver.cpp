@@ -43,6 +43,10 @@ Vec3 predictShift(const std::array<Vec3, 2>& c) { return 2 * c[1] - c[0]; }
 
 constexpr double kNoStretch = std::numeric_limits<double>::infinity();
 
+// The energy balance's error is relative to at least this fraction of the energy that would stretch
+// every bond to s00 (critical_energy_): below it, the energies of a body at rest are rounding.
+constexpr double kBalanceFloor = 1e-9;
+
 // The contact list's search is centred on the median displacement of at least this many points
 // (medianDisplacement).
 constexpr std::size_t kMedianSample = 512;
@@ -218,7 +222,9 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.inverse_mass_.resize(n);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i], s.inverse_mass_[i] = 1.0 / s.mass_[i];
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
+  // The same pass sums the energy scale of the balance (critical_energy_).
   std::vector<double> stiffness(n, 0);
+  double critical = 0;
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
       const std::uint32_t j = s.bonds_.neighbour[e];
@@ -227,7 +233,9 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
           partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.bonds_.stiffnessFactor(e) * pmb.micromodulus / r0;
       stiffness[i] += k * s.points_.volume[j];
       stiffness[j] += k * s.points_.volume[i];
+      critical += k * r0 * r0 * s.points_.volume[i] * s.points_.volume[j];
     }
+  s.critical_energy_ = 0.5 * pmb.critical_stretch * pmb.critical_stretch * critical;
   double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
   // Stiff boundaries shorten the step too (per unit volume and displacement, N/m⁴): the ground's
   // penalty on top of the bonds, and each sphere's 2 K (R − r) at a penetration of one spacing. A
@@ -1059,7 +1067,8 @@ EnergyAccount PdSolver::energy() const {
   e.external_work = external_work_;
   const double now =
       e.kinetic + e.elastic + e.contact + e.ground + e.impactor + e.released + e.damped - e.external_work;
-  const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic, 1e-300});
+  const double scale = std::max({std::abs(initial_energy_), std::abs(external_work_), e.kinetic + e.elastic,
+                                 kBalanceFloor * critical_energy_, 1e-300});
   e.balance_error = std::abs(now - initial_energy_) / scale;
   return e;
 }

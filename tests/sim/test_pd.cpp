@@ -118,6 +118,26 @@ TEST(PdSolver, ElasticEnergyMatchesThePmbMicropotential) {
   EXPECT_NEAR(pair->energy().elastic / expected, 1.0, 1e-9);
 }
 
+// A body at rest has only rounding for energy. Its balance error must read as about zero, not as the
+// relative error of that rounding (which was 1.0: the scale was the rounding itself).
+TEST(PdSolver, BodyAtRestReportsNoBalanceError) {
+  MaterialPoints pts = latticeInCylinder(1, 0, 0, 0.005, -0.005, 0, 0.0005).value();
+  BondOptions o;
+  o.horizon = 0.0015001;
+  o.spread = 0;
+  SolverOptions so;
+  so.time_step = 1e-7;
+  auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), PmbConstants{0.0015001, 1.6863e22, 5e-4}, 2200, so);
+  ASSERT_TRUE(solver.isOk());
+  ASSERT_TRUE(solver->step(5).isOk());
+  const EnergyAccount e = solver->energy();
+  // The vector loops' 1/r differs from 1/r0 in the last bits, so the body moves by rounding; where it
+  // does not (the scalar loop), there is nothing to test.
+  if (!(e.kinetic > 0)) GTEST_SKIP() << "no rounding motion on this machine";
+  EXPECT_LT(e.kinetic, 1e-20);
+  EXPECT_LT(e.balance_error, 1e-9);
+}
+
 TEST(PdSolver, BondsBreakBeyondTheCriticalStretchAndDamageCounts) {
   const double h = 5e-4;
   auto slow = twoPoints(h);

@@ -98,8 +98,10 @@ struct SolverOptions {
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released + E_damped − W_ext − E_0| /
-/// max(E_0, W_ext, tiny); damped is what the ground has taken: its restitution loop (Ground::restitution
-/// < 1) and its friction (Ground::friction > 0).
+/// max(E_0, W_ext, E_k + E_el, 1e-9 · E_crit), where E_crit is the energy that would stretch every bond
+/// to the critical stretch s00 (so that a body at rest, whose energies are rounding, reads about 0, not
+/// a relative error of its rounding); damped is what the ground has taken: its restitution loop
+/// (Ground::restitution < 1) and its friction (Ground::friction > 0).
 /// kinetic includes the dynamic spheres'; impactor is their contact energy with the points.
 struct EnergyAccount {
   double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0, damped = 0,
@@ -268,6 +270,7 @@ private:
   double stable_dt_ = 0, time_ = 0;
   std::size_t steps_ = 0, broken_ = 0;
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
+  double critical_energy_ = 0; // Σ ½ c λ f s00² r0 V_i V_j over the bonds (J; energy())
   double groundPressure(std::size_t i, double depth);
   double groundRestitution2() const;
   std::vector<double> ground_deepest_, ground_loss_; // per point: this contact's deepest depth, the loss so far
