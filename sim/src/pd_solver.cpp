@@ -407,6 +407,16 @@ std::size_t PdSolver::phaseSegments(std::size_t phase) const {
   return (segment_released_.size() + phases_ - 1 - phase) / phases_;
 }
 
+template <class F> void PdSolver::forSegments(F&& f) const {
+  for (std::size_t phase = 0; phase < phases_; ++phase)
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, phaseSegments(phase), 1),
+        [&](const tbb::blocked_range<std::size_t>& r) {
+          for (std::size_t q = r.begin(); q != r.end(); ++q) f(phase, q);
+        },
+        tbb::static_partitioner());
+}
+
 void PdSolver::bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q) {
   const std::size_t g = phases_ * q + phase;
   auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
@@ -436,13 +446,7 @@ void PdSolver::bondsDone() {
 // pair within the horizon for it). Serial composition of the pieces step() runs with its team.
 void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
   const detail::BondKernel k = bondKernel(break_bonds);
-  for (std::size_t phase = 0; phase < phases_; ++phase)
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, phaseSegments(phase), 1),
-        [&](const tbb::blocked_range<std::size_t>& r) {
-          for (std::size_t q = r.begin(); q != r.end(); ++q) bondSegment(k, phase, q);
-        },
-        tbb::static_partitioner());
+  forSegments([&](std::size_t phase, std::size_t q) { bondSegment(k, phase, q); });
   bondsDone();
   const ForcePlan plan = forcePlan(dt, kick);
   forChunks(x_.size(), [&](std::size_t chunk, std::size_t, std::size_t) { forceChunk(plan, chunk); });
@@ -1095,11 +1099,10 @@ std::vector<double> PdSolver::damage() const {
       sum[i] += own;
     }
   };
-  for (std::size_t phase = 0; phase < phases_; ++phase)
-    tbb::parallel_for(std::size_t(0), phaseSegments(phase), [&](std::size_t q) {
-      const std::size_t g = phases_ * q + phase;
-      rows(segment_[g], segment_[g + 1]);
-    });
+  forSegments([&](std::size_t phase, std::size_t q) {
+    const std::size_t g = phases_ * q + phase;
+    rows(segment_[g], segment_[g + 1]);
+  });
   for (std::size_t i = 0; i < n; ++i) {
     const double total = bonds_.initial_bond_volume[i];
     d[i] = total > 0 ? 1.0 - intact[i] / total : 0.0;

@@ -228,6 +228,8 @@ private:
   // The bond loop's kernel over the current positions (packing them first unless the drift has).
   detail::BondKernel bondKernel(bool break_bonds);
   std::size_t phaseSegments(std::size_t phase) const;
+  // f(phase, q) for every segment, phase after phase, a phase's segments in parallel (outside step()).
+  template <class F> void forSegments(F&& f) const;
   void bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q); // phase's q-th segment
   void bondsDone(); // the segments' released energy and breaks, and the loop's time
   struct ForcePlan {
