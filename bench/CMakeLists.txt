@@ -12,3 +12,6 @@ target_link_libraries(bench_pd PRIVATE cleave::sim benchmark::benchmark TBB::tbb
 add_executable(bench_render bench_render.cpp)
 target_link_libraries(bench_render PRIVATE cleave::cleave benchmark::benchmark)
 target_compile_definitions(bench_render PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
+# The independent reference of bench/assets.sh (not a Google Benchmark program).
+add_executable(winding_volume winding_volume.cpp)
+target_link_libraries(winding_volume PRIVATE cleave::mesh TBB::tbb)

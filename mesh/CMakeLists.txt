@@ -15,6 +15,9 @@ add_library(cleave_mesh STATIC
   src/bsp.cpp
   src/clip.cpp
   src/slivers.cpp
+  src/solid.cpp
+  src/split_solids.cpp
+  src/shell.cpp
   src/impact.cpp)
 add_library(cleave::mesh ALIAS cleave_mesh)
 set_target_properties(cleave_mesh PROPERTIES EXPORT_NAME mesh OUTPUT_NAME cleave_mesh)

@@ -65,6 +65,10 @@ struct AssimpCollector {
     TriangleMesh& mesh = out.mesh;
     const std::uint32_t base = static_cast<std::uint32_t>(mesh.vertices.size());
     const std::uint32_t first_triangle = static_cast<std::uint32_t>(mesh.triangles.size());
+    if ((m.mNumVertices > 0 && !m.mVertices) || (m.mNumFaces > 0 && !m.mFaces)) {
+      error = "a mesh without its vertex or face arrays";
+      return;
+    }
     for (unsigned i = 0; i < m.mNumVertices; ++i) {
       const aiVector3D& v = m.mVertices[i];
       const Eigen::Vector4d p = world * Eigen::Vector4d(v.x, v.y, v.z, 1.0);
@@ -81,6 +85,10 @@ struct AssimpCollector {
       const aiFace& face = m.mFaces[f];
       ++out.report.faces_read;
       const std::uint32_t source = next_source++;
+      if (face.mNumIndices > 0 && !face.mIndices) {
+        error = "face " + std::to_string(source) + " has no index array";
+        return;
+      }
       if (face.mNumIndices < 3) {
         ++out.report.non_surface_faces_skipped;
         continue;
@@ -144,8 +152,17 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   // Points and lines are counted and skipped by the collector, so keep them in the scene.
   const unsigned flags = aiProcess_Triangulate | aiProcess_ValidateDataStructure;
   const aiScene* scene = nullptr;
+  bool unvalidated = false;
   try {
     scene = importer.ReadFile(name, flags);
+    // assimp 5.2's OBJ reader puts an OBJ file's line and point elements into the faces' mesh without
+    // setting their primitive flags, and its own validation then refuses the file. The collector skips
+    // faces of fewer than three corners and checks every index itself, so read such a file again
+    // without that validation.
+    if (!scene && std::string(importer.GetErrorString()).find("mPrimitiveTypes") != std::string::npos) {
+      scene = importer.ReadFile(name, aiProcess_Triangulate);
+      unvalidated = scene != nullptr;
+    }
   } catch (const std::exception& e) {
     return {ErrorCode::ParseError, name + ": " + e.what()};
   }
@@ -163,7 +180,11 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   collect.visit(scene->mRootNode, Eigen::Matrix4d::Identity(), 0);
   if (!collect.error.empty()) return {collect.error_code, name + ": " + collect.error};
   LoadedMesh out = std::move(collect.out);
-  for (std::string& w : warnings) out.report.notes.push_back("assimp: " + w);
+  for (std::string& w : warnings)
+    if (!unvalidated || w.find("mPrimitiveTypes") == std::string::npos) out.report.notes.push_back("assimp: " + w);
+  if (out.report.non_surface_faces_skipped > 0)
+    out.report.notes.push_back(std::to_string(out.report.non_surface_faces_skipped) +
+                               " line and point elements dropped; the faces are kept");
   if (out.mesh.triangles.empty())
     return {ErrorCode::EmptyMesh, name + ": no triangles (" + std::to_string(out.report.faces_read) + " faces)"};
   if (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) out.report.notes.push_back("assimp marked the scene incomplete");

@@ -358,6 +358,9 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   shc->add_flag("--uniform", sh.uniform, "uniform seeds even with an impact point");
+  shc->add_option("--shell", sh.shell,
+                  "give open sheets and single-sided parts this thickness (mesh units) before shattering")
+      ->check(CLI::PositiveNumber);
   shc->add_option("--resolution", sh.resolution,
                   "level-set voxels along the diagonal (default 128 for a closed mesh, 256 for an open one)")
       ->check(CLI::Range(16, 4096));

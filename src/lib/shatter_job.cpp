@@ -1,5 +1,6 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/repair.hpp>
+#include <cleave/mesh/solid.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/fragmentation.hpp>
 
@@ -21,6 +22,11 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // wings) gain a voxel's width of volume, and the validation would then measure fragments against a
 // reference that is itself wrong.
 constexpr double kLevelSetRebuildError = 5e-3;
+
+// With --shell, the level set's voxel is at most the shell's thickness over kShellVoxels, up to
+// kMaxShellResolution voxels along the diagonal.
+constexpr double kShellVoxels = 4;
+constexpr int kMaxShellResolution = 1024;
 
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -63,20 +69,63 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                   " triangles flipped";
     object = std::move(repaired->mesh);
   }
+  if (rq.shell > 0) {
+    mesh::ShellReport shell;
+    auto shelled = mesh::shellOpenParts(object, rq.shell, &shell);
+    if (!shelled) return failed(shelled.status());
+    object = std::move(shelled).value();
+    repair_note += "; " + std::to_string(shell.open_parts) + " of " + std::to_string(shell.parts) +
+                   " parts open, given a shell " + std::to_string(rq.shell) + " thick";
+  }
   // After repair (welded, oriented) the directed-edge test is the whole question: closed, consistently
   // oriented, no edge used twice the same way.
-  const bool closed = mesh::edgeTopology(object).closed;
-  const double divergence = mesh::signedVolume(object);
-  // An open surface is clipped with its holes closed by fans (the BSP path needs a closed surface);
-  // the level set, which defines the solid, comes from the surface as it is.
-  mesh::TriangleMesh clip_surface;
-  if (!closed) {
-    mesh::HoleFillReport fill;
-    clip_surface = mesh::fillHoles(object, &fill);
-    repair_note += "; " + std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
-                   " triangles for clipping";
+  const bool input_closed = mesh::edgeTopology(object).closed;
+  stage("repair", since(t), nullptr, repair_note + (input_closed ? "; closed" : "; open or non-manifold"));
+
+  // The solid is where the winding number of the surface exceeds 1/2 (MISSION.md). A closed surface
+  // free of self-intersections bounds it already; any other soup (overlapping, open, single-sided
+  // parts) is resolved exactly into the surface of that solid, made of pieces of its triangles, and
+  // the holes left where the w = 1/2 surface leaves an open part are closed by fans. That surface is
+  // what the level set is built from and what is clipped.
+  t = Clock::now();
+  const auto pairs = mesh::selfIntersections(object, 0.0);
+  mesh::SolidReport sol;
+  mesh::HoleFillReport fill;
+  std::optional<mesh::TriangleMesh> resolved;
+  std::string solid_note;
+  if (input_closed && pairs.empty()) {
+    solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
+  } else {
+    const volume::WindingNumber winding(object);
+    auto s = mesh::solidSurface(
+        object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &pairs);
+    if (!s) return failed(s.status());
+    if (s->triangles.empty())
+      return Status(ErrorCode::Degenerate,
+                    file + ": no interior: no part of the surface bounds a solid" +
+                        (rq.shell > 0 ? std::string()
+                                      : " (open sheets or single-sided parts; --shell T gives them a thickness T)"));
+    resolved = std::move(s).value();
+    if (!sol.closed) resolved = mesh::fillHoles(*resolved, &fill);
+    solid_note = std::to_string(sol.intersecting_pairs) + " intersecting pairs, " +
+                 std::to_string(sol.triangles_split) + " triangles split into " + std::to_string(sol.pieces) +
+                 " pieces (" + std::to_string(sol.coincident_pieces) + " coincident merged, " +
+                 std::to_string(sol.rounded_away) + " lost in rounding); kept " + std::to_string(sol.kept) +
+                 ", turned " + std::to_string(sol.flipped) + ", dropped " + std::to_string(sol.inside) +
+                 " inside and " + std::to_string(sol.outside) + " outside; " +
+                 (sol.closed ? std::string("closed")
+                             : std::to_string(fill.holes) + " holes closed with " +
+                                   std::to_string(fill.triangles_added) + " triangles") +
+                 (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
   }
-  stage("repair", since(t), nullptr, repair_note + (closed ? "; closed" : "; open or non-manifold"));
+  const mesh::TriangleMesh& surface = resolved ? *resolved : object;
+  // Exact: the solid's surface is closed without any fill, so its divergence volume is the solid's.
+  const bool closed = resolved ? sol.closed && sol.nonmanifold_edges == 0 : true;
+  const double divergence = mesh::signedVolume(surface);
+  const double t_solid = since(t);
+  stage("solid", t_solid, nullptr, solid_note);
+  out.solid_report = sol;
+  out.solid_resolved = resolved.has_value();
 
   auto material = rq.material_values ? Result<sim::Material>(*rq.material_values) : sim::materialPreset(rq.material);
   if (!material) return material.status();
@@ -85,15 +134,22 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   volume::LevelSetOptions lso;
   // Validation only needs a coarse grid on a closed surface; an open one leans on re-extraction more.
   lso.resolution = rq.resolution > 0 ? rq.resolution : (closed ? 128 : 256);
+  // A shell must be a few voxels thick for the level set to see its inside (seeds, validation).
+  if (rq.shell > 0 && rq.resolution <= 0)
+    lso.resolution = std::max(lso.resolution, int(std::min<double>(
+                                                  kMaxShellResolution, std::ceil(kShellVoxels * mesh::referencedBounds(surface).diagonal() / rq.shell))));
   lso.voxel_size = rq.voxel_size;
-  auto solid = volume::LevelSet::fromMesh(object, lso);
+  auto solid = volume::LevelSet::fromMesh(surface, lso);
+  if (!solid && solid.status().code() == ErrorCode::Degenerate && !(rq.shell > 0))
+    return Status(ErrorCode::Degenerate, file + ": " + solid.status().message() +
+                                             " (--shell T gives open sheets and single-sided parts a thickness T)");
   if (!solid) return failed(solid.status());
   auto against = [&](double v) { return closed && divergence > 0 ? std::abs(v - divergence) / divergence : NAN; };
   std::string rebuilt;
   if (const double first = against(solid->volume());
       first > kLevelSetRebuildError && rq.resolution <= 0 && !(rq.voxel_size > 0)) {
     lso.resolution *= 2;
-    auto finer = volume::LevelSet::fromMesh(object, lso);
+    auto finer = volume::LevelSet::fromMesh(surface, lso);
     if (!finer) return failed(finer.status());
     char text[160];
     std::snprintf(text, sizeof text, "; built again at %d voxels per diagonal (volume %.3g%% off at %d)",
@@ -169,12 +225,12 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   volume::ShatterOptions sho;
   sho.exact_volume = closed;
   sho.density = material->density;
-  auto shattered = volume::shatter(closed ? object : clip_surface, solid.value(), seeds.value(), sho);
+  auto shattered = volume::shatter(surface, solid.value(), seeds.value(), sho);
   if (!shattered) return failed(shattered.status());
   const volume::ShatterReport& sr = shattered->report;
   stage("voronoi", sr.seconds_voronoi, sr.voronoi_volume_error,
         std::to_string(sr.cells) + " cells, " + std::to_string(sr.duplicate_seeds) + " duplicate seeds");
-  stage("bsp", sr.seconds_bsp, nullptr, "k-d BSP over " + std::to_string(object.triangleCount()) + " triangles");
+  stage("bsp", sr.seconds_bsp, nullptr, "k-d BSP over " + std::to_string(surface.triangleCount()) + " triangles");
   const double sum_error = closed && divergence > 0
                                ? std::abs(sr.volume_sum - divergence) / divergence
                                : (ls_volume > 0 ? std::abs(sr.volume_sum - ls_volume) / ls_volume : NAN);
@@ -183,7 +239,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             " cap triangles; error: volume sum against the " + (closed ? "divergence" : "level-set") + " volume",
         "fragment volume sum against the object's volume");
   stage("validate", sr.seconds_validate, sr.worst_relative_validation,
-        std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; worst |V - V_ls| / tolerance " +
+        std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; " + std::to_string(sr.cells_split) +
+            " cells split into " + std::to_string(sr.split_solids) + " connected solids; worst |V - V_ls| / tolerance " +
             std::to_string(sr.worst_validation) + "; " + std::to_string(sr.slivers_found) + " sliver triangles, " +
             std::to_string(sr.slivers_left) + " left after " + std::to_string(sr.sliver_flips) + " flips and " +
             std::to_string(sr.sliver_collapses) + " collapses",
@@ -235,7 +292,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                          {"triangles", f.fragment.mesh.triangleCount()},
                          {"cap_triangles", caps},
                          {"closed", f.closed},
-                         {"method", f.method == volume::FragmentMethod::Bsp ? "bsp" : "levelset"},
+                         {"method", f.method == volume::FragmentMethod::Bsp ? "clip" : "levelset"},
+                         {"part", f.part},
+                         {"parts", f.parts},
                          {"why", f.why},
                          {"grown", f.grown}});
   }
@@ -243,7 +302,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   stage("write", t_write, nullptr,
         rq.out_dir.empty() ? "no output folder" : std::to_string(out.files.size()) + " files");
 
-  nlohmann::json timings = {{"levelset", t_levelset}, {"seeds", t_seeds},        {"voronoi", sr.seconds_voronoi},
+  nlohmann::json timings = {{"solid", t_solid}, {"levelset", t_levelset}, {"seeds", t_seeds},        {"voronoi", sr.seconds_voronoi},
                             {"bsp", sr.seconds_bsp},  {"clip", sr.seconds_clip}, {"validate", sr.seconds_validate},
                             {"write", t_write},       {"total", since(t_all)}};
   nlohmann::json report = {
@@ -257,7 +316,26 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                                          {"time", impact->time}}
                         : nlohmann::json(nullptr)},
       {"seed", rq.seed},
-      {"input_closed", closed},
+      {"input_closed", input_closed},
+      {"exact", closed},
+      {"solid",
+       {{"resolved", resolved.has_value()},
+        {"intersecting_pairs", sol.intersecting_pairs},
+        {"triangles_split", sol.triangles_split},
+        {"pieces", sol.pieces},
+        {"coincident_pieces", sol.coincident_pieces},
+        {"kept", sol.kept},
+        {"flipped", sol.flipped},
+        {"dropped_inside", sol.inside},
+        {"dropped_outside", sol.outside},
+        {"rounded_away", sol.rounded_away},
+        {"boundary_edges", sol.boundary_edges},
+        {"nonmanifold_edges", sol.nonmanifold_edges},
+        {"holes_filled", fill.holes},
+        {"fill_area", fill.area_added},
+        {"triangles", surface.triangleCount()}}},
+      {"cells_split", sr.cells_split},
+      {"split_solids", sr.split_solids},
       {"cells", sr.cells},
       {"cells_with_material", sr.cells_with_material},
       {"empty_cells", sr.empty_cells},

@@ -1,6 +1,7 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/tolerances.hpp>
+#include <cleave/mesh/solid.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <tbb/parallel_for.h>
@@ -156,7 +157,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   auto tolerance = [&](double area, bool fill) {
     return (fill ? o.validate_fill_area_factor : o.validate_area_factor) * h * area + h * h * h;
   };
-  std::vector<std::optional<ShatterFragment>> slots(n);
+  std::vector<std::vector<ShatterFragment>> slots(n);
   std::vector<char> lost(n, 0);
   std::vector<mesh::SliverReport> slivers(n);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
@@ -243,9 +244,28 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.closed = topo.closed;
       f.nonmanifold_edges = topo.nonmanifold_edges;
     }
-    auto mp = mesh::massProperties(f.fragment.mesh, o.density);
-    if (mp) f.mass = mp.value();
-    slots[i] = std::move(f);
+    // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
+    // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid.
+    std::vector<mesh::Fragment> solids = mesh::splitSolids(f.fragment);
+    if (solids.size() == 1) {
+      auto mp = mesh::massProperties(f.fragment.mesh, o.density);
+      if (mp) f.mass = mp.value();
+      slots[i].push_back(std::move(f));
+      return;
+    }
+    for (std::size_t k = 0; k < solids.size(); ++k) {
+      ShatterFragment part = f;
+      part.fragment = std::move(solids[k]);
+      part.volume = mesh::signedVolume(part.fragment.mesh);
+      part.part = std::uint32_t(k);
+      part.parts = std::uint32_t(solids.size());
+      const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
+      part.closed = topo.closed;
+      part.nonmanifold_edges = topo.nonmanifold_edges;
+      auto mp = mesh::massProperties(part.fragment.mesh, o.density);
+      if (mp) part.mass = mp.value();
+      slots[i].push_back(std::move(part));
+    }
   });
   rep.seconds_validate = since(t);
   for (std::size_t i = 0; i < n; ++i) {
@@ -256,23 +276,31 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     rep.slivers_left += slivers[i].left;
     rep.sliver_flips += slivers[i].flipped;
     rep.sliver_collapses += slivers[i].collapsed;
-    if (!slots[i]) {
+    if (slots[i].empty()) {
       if (!lost[i]) ++rep.empty_cells;
       continue;
     }
-    ShatterFragment& f = *slots[i];
     ++rep.cells_with_material;
-    rep.volume_sum += f.volume;
+    if (slots[i].size() > 1) {
+      ++rep.cells_split;
+      rep.split_solids += slots[i].size();
+    }
+    double cell_volume = 0;
+    for (const ShatterFragment& f : slots[i]) cell_volume += f.volume;
+    rep.volume_sum += cell_volume;
+    ShatterFragment& f = slots[i].front();
     if (f.method == FragmentMethod::LevelSet) {
       ++rep.fallbacks;
     } else {
-      rep.worst_validation = std::max(rep.worst_validation, std::abs(f.volume - f.level_set_volume) /
-                                                                tolerance(reports[i].area, holdsFill(f.fragment)));
+      bool fill = false;
+      for (const ShatterFragment& g : slots[i]) fill = fill || holdsFill(g.fragment);
+      rep.worst_validation = std::max(rep.worst_validation, std::abs(cell_volume - f.level_set_volume) /
+                                                                tolerance(reports[i].area, fill));
       if (f.level_set_volume > 0)
         rep.worst_relative_validation =
-            std::max(rep.worst_relative_validation, std::abs(f.volume - f.level_set_volume) / f.level_set_volume);
+            std::max(rep.worst_relative_validation, std::abs(cell_volume - f.level_set_volume) / f.level_set_volume);
     }
-    result.fragments.push_back(std::move(f));
+    for (ShatterFragment& g : slots[i]) result.fragments.push_back(std::move(g));
   }
   rep.level_set_volume = solid.volume();
   result.cell_seeds = std::move(cell_seeds);

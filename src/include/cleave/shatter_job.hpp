@@ -6,6 +6,7 @@
 #include <cleave/inspect.hpp>
 #include <cleave/mesh/impact.hpp>
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/solid.hpp>
 #include <cleave/sim/material.hpp>
 #include <cleave/volume/shatter.hpp>
 
@@ -38,6 +39,9 @@ struct ShatterRequest {
   int resolution = 0;           ///< level-set voxels along the diagonal; 0: 128 closed (256 when the
                                 ///< volume at 128 is 0.5% off the divergence volume), 256 open
   double voxel_size = 0;        ///< overrides resolution when > 0
+  /// > 0: every open part (a sheet, a single-sided wall) becomes a shell this thick (mesh units,
+  /// metres in a scene; mesh::shellOpenParts) before the solid is found; closed parts stay as they are.
+  double shell = 0;
   std::size_t max_pieces = 10000;
   bool repair = true;
   std::filesystem::path out_dir; ///< empty: write no fragment files
@@ -53,6 +57,10 @@ struct ShatterJobResult {
   mesh::TriangleMesh object;                     ///< the repaired object that was fractured
   std::shared_ptr<const volume::LevelSet> solid; ///< its level set (inside tests for sampling)
   std::size_t pieces = 0;                        ///< seeds asked for (given, or from the impact speed)
+  /// The solid stage: whether the surface was resolved (anything but a closed surface free of
+  /// self-intersections), and what mesh::solidSurface found.
+  bool solid_resolved = false;
+  mesh::SolidReport solid_report;
 };
 
 /// Runs the request. Failures name the input file and the problem in one line; files are written

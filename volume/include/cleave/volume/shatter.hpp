@@ -72,11 +72,17 @@ struct ShatterFragment {
   double grown = 0;
   bool closed = false;
   std::size_t nonmanifold_edges = 0;
+  /// One solid per fragment: where the cell's piece of the object falls apart into `parts` connected
+  /// solids (mesh::splitSolids), each is its own fragment, numbered `part` within the cell; they share
+  /// the cell's `level_set_volume`, which their volumes sum to.
+  std::uint32_t part = 0, parts = 1;
 };
 
 struct ShatterReport {
   std::size_t seeds = 0, cells = 0, cells_with_material = 0, empty_cells = 0, lost_cells = 0;
   std::size_t fallbacks = 0, duplicate_seeds = 0, clipped_triangles = 0, cap_triangles = 0;
+  std::size_t cells_split = 0;  ///< cells whose piece fell apart into several solids
+  std::size_t split_solids = 0; ///< the fragments those cells gave
   double seconds_voronoi = 0, seconds_bsp = 0, seconds_clip = 0, seconds_validate = 0;
   double voronoi_volume_error = 0;      ///< |Σ cell volumes − box volume| / box volume
   double volume_sum = 0;                ///< Σ fragment volumes (length³)

@@ -1,0 +1,105 @@
+/// @file solid.hpp
+/// @brief The surface of the solid of any triangle soup: every intersection resolved exactly, and the
+///        pieces kept across which the generalized winding number crosses 1/2.
+#pragma once
+
+#include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/result.hpp>
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <cstddef>
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+namespace cleave::mesh {
+
+/// What `solidSurface` found and did.
+struct SolidReport {
+  std::size_t input_triangles = 0;
+  std::size_t intersecting_pairs = 0; ///< pairs of triangles that cross, touch beyond shared corners or overlap
+  std::size_t triangles_split = 0;    ///< input triangles cut along intersection segments
+  std::size_t pieces = 0;             ///< triangles of the refined arrangement, coincident ones counted once
+  std::size_t coincident_pieces = 0;  ///< pieces that coincide with another (coplanar overlaps), merged
+  std::size_t kept = 0;               ///< pieces on the solid's surface, as given
+  std::size_t flipped = 0;            ///< pieces on the solid's surface, turned so the solid is behind them
+  std::size_t inside = 0;             ///< dropped: solid on both sides (a part buried in another)
+  std::size_t outside = 0;            ///< dropped: solid on neither side (a sheet's far part, a fin)
+  std::size_t rounded_away = 0;       ///< pieces collapsed by welding corners within the weld distance
+  std::size_t boundary_edges = 0;     ///< directed edges of the result without their reverse
+  std::size_t nonmanifold_edges = 0;  ///< edges of the result used by more than two triangles
+  bool closed = false;                ///< every directed edge of the result has exactly one reverse
+  bool changed = false;               ///< the result differs from the input
+};
+
+/// Relative factors of the solid extraction (multiplied by the soup's bounding-box diagonal).
+struct SolidTolerances {
+  /// A piece's winding number is sampled this far behind it (at most; a quarter of the piece's
+  /// smallest height where that is less), along its source triangle's normal. Far below any feature,
+  /// far above the rounding of the sampling point.
+  static constexpr double kProbe = 1e-7;
+};
+
+/// The surface of the solid { p : w(p) > 1/2 } of a triangle soup, made only of pieces of the soup's
+/// triangles.
+///
+/// Every pair of triangles that intersects beyond shared corners and edges (mesh::selfIntersections) is
+/// intersected exactly (CGAL's exact constructions); each cut triangle is split along its segments by a
+/// constrained triangulation in its plane, so the arrangement meets only at shared edges and corners.
+/// Coincident pieces (coplanar overlaps) are merged with their signed multiplicity k. Each piece is then
+/// labelled by `winding` sampled just behind it: w_behind, and w_front = w_behind − k (the jump across a
+/// surface is exact). A piece is kept where exactly one side is inside (w > 1/2), turned so the inside
+/// is behind it. New corners are rounded to doubles (bit-identical for equal exact points) and welded
+/// to the corners within the weld distance (RelativeTolerance::kWeld of the diagonal, as repair does),
+/// input corners first; pieces that collapse in the weld are dropped.
+///
+/// Where the soup is closed and free of intersections this returns it unchanged (up to dropping pieces
+/// buried inside or lying outside). Where parts are open the result has boundary edges where the
+/// w = 1/2 surface leaves the soup; `fillHoles` closes them.
+///
+/// Units: the soup's. `winding` is the soup's generalized winding number (for speed the hierarchical
+/// volume::WindingNumber; mesh::windingNumber is the exact reference). `source` of every output
+/// triangle is its input triangle's. Deterministic, whatever the thread count.
+/// Preconditions: isStructurallyValid(soup), vertices welded (mesh::repair).
+/// `known_pairs`, when given, must be selfIntersections(soup, 0) (a caller that already has them).
+/// @return InvalidArgument for a structurally invalid soup; EmptyMesh for a soup without triangles.
+Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunction& winding,
+                                  SolidReport* report = nullptr,
+                                  const std::vector<std::pair<std::uint32_t, std::uint32_t>>* known_pairs = nullptr);
+
+} // namespace cleave::mesh
+
+namespace cleave::mesh {
+
+/// A fragment split into its connected solids: triangles joined across shared edges form a shell; each
+/// shell of positive volume is a solid of its own, and a shell of negative volume (a cavity's wall)
+/// goes with the smallest solid whose winding number at the cavity's first corner exceeds 1/2 (with the
+/// largest solid if none holds it). Triangle order, source ids, cap tags and UVs are kept within each
+/// solid; unused vertices are dropped. Solids come in the order of their first triangle.
+/// A fragment of one shell comes back as it is (one element). Deterministic. Units: the fragment's.
+/// Precondition: the fragment's per-triangle arrays match its mesh (otherwise it comes back whole).
+std::vector<Fragment> splitSolids(const Fragment& fragment);
+
+} // namespace cleave::mesh
+
+namespace cleave::mesh {
+
+/// What `shellOpenParts` did.
+struct ShellReport {
+  std::size_t parts = 0;          ///< edge-connected parts of the input
+  std::size_t open_parts = 0;     ///< parts with boundary edges, each turned into a shell
+  std::size_t boundary_edges = 0; ///< of the open parts, each stitched by a wall of two triangles
+};
+
+/// Gives every open part of `mesh` (an edge-connected component with boundary edges: a sheet, a card,
+/// a single-sided wall, a bin open at the top) a thickness: the part is copied `thickness`/2 to either
+/// side along its vertex normals (mitred, so flat regions are exactly `thickness` thick; at most 1.5
+/// `thickness` at a sharp corner), the inner copy turned, and the two joined along the boundary by
+/// walls. Closed parts stay as they are. Where offsets cross (a crease tighter than the thickness) the
+/// result self-intersects; solidSurface resolves that. Source ids are the original triangle's.
+/// Units: the mesh's; `thickness` > 0 and finite. Deterministic.
+/// Precondition: isStructurallyValid(mesh), welded (mesh::repair).
+/// @return InvalidArgument for a thickness that is not positive and finite.
+Result<TriangleMesh> shellOpenParts(const TriangleMesh& mesh, double thickness, ShellReport* report = nullptr);
+
+} // namespace cleave::mesh

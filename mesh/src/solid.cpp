@@ -1,0 +1,328 @@
+// The solid of a triangle soup: an exact arrangement of its triangles (CGAL's exact constructions),
+// labelled by the generalized winding number. Kept in its own translation unit: CGAL compiles slowly.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/solid.hpp>
+#include <cleave/mesh/tolerances.hpp>
+
+#include <CGAL/Constrained_Delaunay_triangulation_2.h>
+#include <CGAL/Exact_predicates_exact_constructions_kernel.h>
+#include <CGAL/intersections.h>
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <unordered_map>
+
+namespace cleave::mesh {
+
+namespace {
+
+using EK = CGAL::Exact_predicates_exact_constructions_kernel;
+using P3 = EK::Point_3;
+using P2 = EK::Point_2;
+using FT = EK::FT;
+using Vb = CGAL::Triangulation_vertex_base_2<EK>;
+using Fb = CGAL::Constrained_triangulation_face_base_2<EK>;
+using Tds = CGAL::Triangulation_data_structure_2<Vb, Fb>;
+using Cdt = CGAL::Constrained_Delaunay_triangulation_2<EK, Tds, CGAL::Exact_intersections_tag>;
+
+// The nearest-below double of an exact number, the same bits for the same exact value however it was
+// computed (an interval that is already a point is that value).
+double rounded(const FT& x) {
+  const CGAL::Interval_nt<false> i = CGAL::to_interval(x);
+  if (i.inf() == i.sup()) return i.inf();
+  return CGAL::to_double(CGAL::exact(x));
+}
+
+P3 exactPoint(const Vec3& v) { return P3(v.x(), v.y(), v.z()); }
+
+// A segment (or, with a == b, a point) where another triangle meets this one.
+struct Cut {
+  P3 a, b;
+};
+
+// Everything another triangle contributes to `self`'s cuts: its intersection with `self`, exactly.
+void intersect(const EK::Triangle_3& self, const EK::Triangle_3& other, std::vector<Cut>& cuts) {
+  const auto hit = CGAL::intersection(self, other);
+  if (!hit) return;
+  if (const P3* p = boost::get<P3>(&*hit)) {
+    cuts.push_back({*p, *p});
+  } else if (const EK::Segment_3* s = boost::get<EK::Segment_3>(&*hit)) {
+    cuts.push_back({s->source(), s->target()});
+  } else if (const EK::Triangle_3* t = boost::get<EK::Triangle_3>(&*hit)) {
+    for (int k = 0; k < 3; ++k) cuts.push_back({t->vertex(k), t->vertex(k + 1)});
+  } else if (const auto* poly = boost::get<std::vector<P3>>(&*hit)) {
+    for (std::size_t k = 0; k < poly->size(); ++k) cuts.push_back({(*poly)[k], (*poly)[(k + 1) % poly->size()]});
+  }
+}
+
+// Triangle `t` of the soup split along its cuts: the pieces' corners rounded to doubles, each piece
+// oriented as the triangle is. Everything exact is made and dropped on the calling thread (CGAL's lazy
+// numbers are not shared between threads).
+std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::uint32_t t,
+                                               const std::vector<std::uint32_t>& partners) {
+  const Triangle& tri = soup.triangles[t];
+  const P3 A = exactPoint(soup.vertices[tri[0]]), B = exactPoint(soup.vertices[tri[1]]),
+           C = exactPoint(soup.vertices[tri[2]]);
+  const EK::Triangle_3 self(A, B, C);
+  std::vector<Cut> cuts;
+  for (std::uint32_t o : partners) {
+    const Triangle& ot = soup.triangles[o];
+    intersect(self,
+              EK::Triangle_3(exactPoint(soup.vertices[ot[0]]), exactPoint(soup.vertices[ot[1]]),
+                             exactPoint(soup.vertices[ot[2]])),
+              cuts);
+  }
+  // Project along the normal's largest component, keeping the plane's handedness: axis a drops, and
+  // (a+1, a+2) is counter-clockwise seen from +a.
+  const EK::Vector_3 n = CGAL::cross_product(B - A, C - A);
+  const Vec3 nd(CGAL::to_double(n.x()), CGAL::to_double(n.y()), CGAL::to_double(n.z()));
+  int a = 0;
+  nd.cwiseAbs().maxCoeff(&a);
+  const int u = (a + 1) % 3, v = (a + 2) % 3;
+  const FT na = n[a];
+  const bool reversed = CGAL::is_negative(na);
+  auto flat = [&](const P3& p) { return P2(p[u], p[v]); };
+  Cdt cdt;
+  cdt.insert_constraint(flat(A), flat(B));
+  cdt.insert_constraint(flat(B), flat(C));
+  cdt.insert_constraint(flat(C), flat(A));
+  for (const Cut& c : cuts) {
+    if (c.a == c.b)
+      cdt.insert(flat(c.a));
+    else
+      cdt.insert_constraint(flat(c.a), flat(c.b));
+  }
+  // Back to the plane: p_a from n · (p − A) = 0.
+  auto lift = [&](const P2& q) {
+    FT coord[3];
+    coord[u] = q.x();
+    coord[v] = q.y();
+    coord[a] = A[a] - (n[u] * (q.x() - A[u]) + n[v] * (q.y() - A[v])) / na;
+    return Vec3(rounded(coord[0]), rounded(coord[1]), rounded(coord[2]));
+  };
+  std::vector<std::array<Vec3, 3>> out;
+  for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
+    std::array<Vec3, 3> piece{lift(f->vertex(0)->point()), lift(f->vertex(1)->point()), lift(f->vertex(2)->point())};
+    if (reversed) std::swap(piece[1], piece[2]);
+    out.push_back(piece);
+  }
+  return out;
+}
+
+struct VecHash {
+  std::size_t operator()(const Vec3& p) const {
+    std::uint64_t h = 1469598103934665603ull;
+    for (int k = 0; k < 3; ++k) h = (h ^ std::bit_cast<std::uint64_t>(p[k] + 0.0)) * 1099511628211ull;
+    return std::size_t(h ^ (h >> 29));
+  }
+};
+struct VecEqual {
+  bool operator()(const Vec3& p, const Vec3& q) const { return p.x() == q.x() && p.y() == q.y() && p.z() == q.z(); }
+};
+
+// A piece of the arrangement: its corners and the soup triangle it came from.
+struct Piece {
+  Triangle corners;
+  std::uint32_t from;
+};
+
+// The corners sorted, for grouping coincident pieces; and +1 when the piece runs the same way round
+// as the sorted triple's cyclic order, −1 otherwise.
+std::array<std::uint32_t, 3> sortedKey(const Triangle& t) {
+  std::array<std::uint32_t, 3> k = t;
+  std::sort(k.begin(), k.end());
+  return k;
+}
+int windingSign(const Triangle& t) {
+  // Rotate the smallest index to the front; then the order of the other two tells the turn.
+  int m = 0;
+  for (int k = 1; k < 3; ++k)
+    if (t[k] < t[m]) m = k;
+  return t[(m + 1) % 3] < t[(m + 2) % 3] ? 1 : -1;
+}
+
+} // namespace
+
+Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunction& winding, SolidReport* report,
+                                  const std::vector<std::pair<std::uint32_t, std::uint32_t>>* known_pairs) {
+  if (!isStructurallyValid(soup)) return {ErrorCode::InvalidArgument, "solid of a structurally invalid mesh"};
+  if (soup.triangles.empty()) return {ErrorCode::EmptyMesh, "solid of a mesh without triangles"};
+  SolidReport rep;
+  rep.input_triangles = soup.triangleCount();
+  const std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs =
+      known_pairs ? *known_pairs : selfIntersections(soup, 0.0);
+  rep.intersecting_pairs = pairs.size();
+
+  // Partners of every cut triangle, in a fixed order.
+  const std::size_t nt = soup.triangleCount();
+  std::vector<std::vector<std::uint32_t>> partners(nt);
+  for (const auto& [s, t] : pairs) {
+    partners[s].push_back(t);
+    partners[t].push_back(s);
+  }
+  std::vector<std::uint32_t> cut;
+  for (std::uint32_t t = 0; t < nt; ++t)
+    if (!partners[t].empty()) cut.push_back(t);
+  rep.triangles_split = cut.size();
+  std::vector<std::vector<std::array<Vec3, 3>>> split(cut.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cut.size(), 8), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) split[i] = splitTriangle(soup, cut[i], partners[cut[i]]);
+  });
+
+  // One vertex per distinct double point, the soup's own first (uncut triangles keep their corners).
+  TriangleMesh all;
+  all.vertices = soup.vertices;
+  std::unordered_map<Vec3, std::uint32_t, VecHash, VecEqual> index;
+  index.reserve(soup.vertices.size() * 2);
+  for (std::uint32_t i = 0; i < soup.vertices.size(); ++i) index.emplace(soup.vertices[i], i);
+  auto vertexOf = [&](const Vec3& p) {
+    auto [it, added] = index.emplace(p, std::uint32_t(all.vertices.size()));
+    if (added) all.vertices.push_back(p);
+    return it->second;
+  };
+  std::vector<Piece> pieces;
+  pieces.reserve(nt + 4 * cut.size());
+  std::size_t next_cut = 0;
+  for (std::uint32_t t = 0; t < nt; ++t) {
+    const Triangle& tri = soup.triangles[t];
+    if (tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2]) continue;
+    if (next_cut < cut.size() && cut[next_cut] == t) {
+      for (const auto& p : split[next_cut]) pieces.push_back({{vertexOf(p[0]), vertexOf(p[1]), vertexOf(p[2])}, t});
+      ++next_cut;
+      continue;
+    }
+    pieces.push_back({tri, t});
+  }
+  // Distinct exact points that lie within the weld distance of each other (cuts that meet a corner a
+  // rounding error away, near-coplanar overlaps) become one vertex, as repair welds the input: rounding
+  // them apart would leave pieces thinner than any double can hold, and edges that no longer pair up.
+  // The soup's own vertices come first, so a new point snaps onto a corner of the input.
+  if (!cut.empty()) {
+    const std::vector<std::uint32_t> weld =
+        weldMap(all.vertices, RelativeTolerance::kWeld * referencedBounds(soup).diagonal());
+    std::size_t kept_pieces = 0;
+    for (Piece& p : pieces) {
+      for (std::uint32_t& v : p.corners) v = weld[v];
+      if (p.corners[0] == p.corners[1] || p.corners[1] == p.corners[2] || p.corners[0] == p.corners[2]) {
+        ++rep.rounded_away;
+        continue;
+      }
+      pieces[kept_pieces++] = p;
+    }
+    pieces.resize(kept_pieces);
+  }
+
+  // Coincident pieces form one group; its multiplicity is the sum of their turns against the first's.
+  std::vector<std::uint32_t> order(pieces.size());
+  for (std::uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::vector<std::array<std::uint32_t, 3>> keys(pieces.size());
+  for (std::size_t i = 0; i < pieces.size(); ++i) keys[i] = sortedKey(pieces[i].corners);
+  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t x, std::uint32_t y) { return keys[x] < keys[y]; });
+  struct Group {
+    std::uint32_t first;
+    int multiplicity;
+  };
+  std::vector<Group> groups;
+  for (std::size_t i = 0; i < order.size();) {
+    std::size_t j = i;
+    const std::uint32_t first = order[i];
+    const int ref = windingSign(pieces[first].corners);
+    int k = 0;
+    for (; j < order.size() && keys[order[j]] == keys[first]; ++j) k += windingSign(pieces[order[j]].corners) * ref;
+    rep.coincident_pieces += j - i - 1;
+    groups.push_back({first, k});
+    i = j;
+  }
+  rep.pieces = groups.size();
+
+  // Label: w just behind the first piece of each group, along its source triangle's normal; in front it
+  // is exactly k less.
+  const double probe = SolidTolerances::kProbe * referencedBounds(soup).diagonal();
+  std::vector<signed char> label(groups.size(), 0); // +1 keep, -1 keep turned, 0 drop inside, 2 drop outside
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, groups.size(), 256),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      for (std::size_t g = r.begin(); g != r.end(); ++g) {
+                        const Piece& p = pieces[groups[g].first];
+                        const Vec3 a = all.vertices[p.corners[0]], b = all.vertices[p.corners[1]],
+                                   c = all.vertices[p.corners[2]];
+                        Vec3 n = doubleAreaVector(soup, p.from);
+                        n /= n.norm();
+                        const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+                        const double height = longest > 0 ? (b - a).cross(c - a).norm() / longest : 0.0;
+                        const double eps = height > 0 ? std::min(probe, 0.25 * height) : probe;
+                        const double behind = winding((a + b + c) / 3.0 - eps * n);
+                        const double front = behind - groups[g].multiplicity;
+                        const bool in_b = behind > 0.5, in_f = front > 0.5;
+                        label[g] = in_b && !in_f ? 1 : (!in_b && in_f ? -1 : (in_b ? 0 : 2));
+                      }
+                    });
+
+  TriangleMesh out;
+  std::vector<std::uint32_t> remap(all.vertices.size(), UINT32_MAX);
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    if (label[g] == 0) {
+      ++rep.inside;
+      continue;
+    }
+    if (label[g] == 2) {
+      ++rep.outside;
+      continue;
+    }
+    const Piece& p = pieces[groups[g].first];
+    Triangle c = p.corners;
+    if (label[g] < 0) {
+      std::swap(c[1], c[2]);
+      ++rep.flipped;
+    } else {
+      ++rep.kept;
+    }
+    for (std::uint32_t& v : c) {
+      if (remap[v] == UINT32_MAX) {
+        remap[v] = std::uint32_t(out.vertices.size());
+        out.vertices.push_back(all.vertices[v]);
+      }
+      v = remap[v];
+    }
+    out.triangles.push_back(c);
+    out.source.push_back(soup.source[p.from]);
+  }
+  // Triangles in the input's order (grouping sorted them by corners); vertices renumbered in that order.
+  {
+    std::vector<std::uint32_t> perm(out.triangles.size());
+    for (std::uint32_t i = 0; i < perm.size(); ++i) perm[i] = i;
+    // Each output triangle's group's first piece, whose index follows the input triangles' order.
+    std::vector<std::uint32_t> piece_of;
+    piece_of.reserve(out.triangles.size());
+    for (std::size_t g = 0; g < groups.size(); ++g)
+      if (label[g] == 1 || label[g] == -1) piece_of.push_back(groups[g].first);
+    std::sort(perm.begin(), perm.end(), [&](std::uint32_t x, std::uint32_t y) { return piece_of[x] < piece_of[y]; });
+    TriangleMesh sorted;
+    std::vector<std::uint32_t> vmap(out.vertices.size(), UINT32_MAX);
+    for (std::uint32_t i : perm) {
+      Triangle c = out.triangles[i];
+      for (std::uint32_t& v : c) {
+        if (vmap[v] == UINT32_MAX) {
+          vmap[v] = std::uint32_t(sorted.vertices.size());
+          sorted.vertices.push_back(out.vertices[v]);
+        }
+        v = vmap[v];
+      }
+      sorted.triangles.push_back(c);
+      sorted.source.push_back(out.source[i]);
+    }
+    out = std::move(sorted);
+  }
+  const EdgeTopology topo = edgeTopology(out);
+  rep.boundary_edges = topo.open_edges;
+  rep.nonmanifold_edges = topo.nonmanifold_edges;
+  rep.closed = topo.closed;
+  rep.changed = rep.triangles_split > 0 || rep.inside > 0 || rep.outside > 0 || rep.flipped > 0 ||
+                rep.coincident_pieces > 0 || rep.rounded_away > 0;
+  if (report) *report = rep;
+  return out;
+}
+
+} // namespace cleave::mesh

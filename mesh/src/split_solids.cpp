@@ -1,0 +1,104 @@
+// A fragment split into its connected solids, cavities kept with the solid that encloses them.
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/solid.hpp>
+
+#include "edges.hpp"
+
+namespace cleave::mesh {
+
+std::vector<Fragment> splitSolids(const Fragment& fragment) {
+  const TriangleMesh& m = fragment.mesh;
+  const std::size_t nt = m.triangleCount();
+  if (nt == 0 || fragment.cap.size() != nt || fragment.uv.size() != nt || m.source.size() != nt) return {fragment};
+  detail::DisjointSets sets(nt);
+  const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
+  detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
+    for (std::size_t k = first + 1; k < last; ++k) sets.unite(uses[first].triangle, uses[k].triangle);
+  });
+  // Shells numbered by their first triangle.
+  std::vector<std::uint32_t> shell(nt), root_shell(nt, UINT32_MAX);
+  std::uint32_t shells = 0;
+  for (std::uint32_t t = 0; t < nt; ++t) {
+    std::uint32_t& s = root_shell[sets.find(t)];
+    if (s == UINT32_MAX) s = shells++;
+    shell[t] = s;
+  }
+  if (shells == 1) return {fragment};
+  // Signed volume of each shell, about the fragment's box centre (small numbers, little cancellation).
+  const Vec3 o = referencedBounds(m).center();
+  std::vector<double> volume(shells, 0.0);
+  for (std::uint32_t t = 0; t < nt; ++t) {
+    const Triangle& tri = m.triangles[t];
+    volume[shell[t]] += (m.vertices[tri[0]] - o).dot((m.vertices[tri[1]] - o).cross(m.vertices[tri[2]] - o)) / 6.0;
+  }
+  auto subMesh = [&](std::uint32_t s) {
+    TriangleMesh sub;
+    std::vector<std::uint32_t> map(m.vertexCount(), UINT32_MAX);
+    for (std::uint32_t t = 0; t < nt; ++t) {
+      if (shell[t] != s) continue;
+      Triangle c = m.triangles[t];
+      for (std::uint32_t& v : c) {
+        if (map[v] == UINT32_MAX) {
+          map[v] = std::uint32_t(sub.vertices.size());
+          sub.vertices.push_back(m.vertices[v]);
+        }
+        v = map[v];
+      }
+      sub.triangles.push_back(c);
+      sub.source.push_back(m.source[t]);
+    }
+    return sub;
+  };
+  // Each shell's solid: itself when it holds volume, else the smallest solid around it.
+  std::vector<std::uint32_t> solid_of(shells, UINT32_MAX);
+  std::vector<std::uint32_t> solids;
+  for (std::uint32_t s = 0; s < shells; ++s)
+    if (volume[s] > 0) {
+      solid_of[s] = s;
+      solids.push_back(s);
+    }
+  if (solids.empty()) return {fragment};
+  std::vector<TriangleMesh> solid_mesh;
+  for (std::uint32_t s : solids) solid_mesh.push_back(subMesh(s));
+  std::uint32_t largest = solids[0];
+  for (std::uint32_t s : solids)
+    if (volume[s] > volume[largest]) largest = s;
+  for (std::uint32_t s = 0; s < shells; ++s) {
+    if (solid_of[s] != UINT32_MAX) continue;
+    Vec3 corner = Vec3::Zero();
+    for (std::uint32_t t = 0; t < nt; ++t)
+      if (shell[t] == s) {
+        corner = m.vertices[m.triangles[t][0]];
+        break;
+      }
+    std::uint32_t best = UINT32_MAX;
+    for (std::size_t k = 0; k < solids.size(); ++k)
+      if (windingNumber(solid_mesh[k], corner) > 0.5 && (best == UINT32_MAX || volume[solids[k]] < volume[best]))
+        best = solids[k];
+    solid_of[s] = best == UINT32_MAX ? largest : best;
+  }
+  std::vector<Fragment> out(solids.size());
+  std::vector<std::uint32_t> slot(shells, UINT32_MAX);
+  for (std::size_t k = 0; k < solids.size(); ++k) slot[solids[k]] = std::uint32_t(k);
+  std::vector<std::vector<std::uint32_t>> map(solids.size());
+  for (auto& mp : map) mp.assign(m.vertexCount(), UINT32_MAX);
+  for (std::uint32_t t = 0; t < nt; ++t) {
+    const std::uint32_t k = slot[solid_of[shell[t]]];
+    Fragment& f = out[k];
+    Triangle c = m.triangles[t];
+    for (std::uint32_t& v : c) {
+      if (map[k][v] == UINT32_MAX) {
+        map[k][v] = std::uint32_t(f.mesh.vertices.size());
+        f.mesh.vertices.push_back(m.vertices[v]);
+      }
+      v = map[k][v];
+    }
+    f.mesh.triangles.push_back(c);
+    f.mesh.source.push_back(m.source[t]);
+    f.cap.push_back(fragment.cap[t]);
+    f.uv.push_back(fragment.uv[t]);
+  }
+  return out;
+}
+
+} // namespace cleave::mesh

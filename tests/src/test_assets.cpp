@@ -1,0 +1,173 @@
+// Real assets through the whole shatter (cleave::runShatter): assemblies of overlapping, open and
+// single-sided parts give exact fragments (BSP clip of the solid's surface), one connected solid each,
+// whose volumes sum to the analytic volume of the union; open sheets take a shell on request.
+#include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/mesh/solid.hpp>
+#include <cleave/shatter_job.hpp>
+
+#include "test_support.hpp"
+
+#include <nlohmann/json.hpp>
+
+using namespace cleave;
+using mesh::Vec3;
+
+namespace {
+
+mesh::TriangleMesh box(const Vec3& lo, const Vec3& hi) {
+  mesh::TriangleMesh m = mesh::makeBox(hi - lo);
+  for (Vec3& v : m.vertices) v += 0.5 * (lo + hi);
+  return m;
+}
+
+void append(mesh::TriangleMesh& a, const mesh::TriangleMesh& b) {
+  const auto base = std::uint32_t(a.vertices.size());
+  const auto faces = std::uint32_t(a.triangles.size());
+  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
+  for (std::size_t t = 0; t < b.triangles.size(); ++t) {
+    a.triangles.push_back({b.triangles[t][0] + base, b.triangles[t][1] + base, b.triangles[t][2] + base});
+    a.source.push_back(faces + std::uint32_t(t));
+  }
+}
+
+// A box without its top face (z = hi.z): a bin, open on purpose.
+mesh::TriangleMesh openBox(const Vec3& lo, const Vec3& hi) {
+  const mesh::TriangleMesh b = box(lo, hi);
+  mesh::TriangleMesh m;
+  m.vertices = b.vertices;
+  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
+    bool top = true;
+    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() == hi.z();
+    if (top) continue;
+    m.triangles.push_back(b.triangles[t]);
+    m.source.push_back(std::uint32_t(m.source.size()));
+  }
+  return m;
+}
+
+ShatterJobResult shatterOrFail(const mesh::TriangleMesh& object, std::size_t pieces, double shell = 0) {
+  ShatterRequest rq;
+  rq.mesh = "soup";
+  rq.object = object;
+  rq.pieces = pieces;
+  rq.uniform = true;
+  rq.seed = 3;
+  rq.shell = shell;
+  auto r = runShatter(rq);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  return r ? std::move(r).value() : ShatterJobResult{};
+}
+
+// Every fragment exact (BSP clip), closed, manifold, one connected solid; returns the volume sum.
+double expectExactConnected(const ShatterJobResult& r) {
+  double sum = 0;
+  EXPECT_FALSE(r.shatter.fragments.empty());
+  for (const volume::ShatterFragment& f : r.shatter.fragments) {
+    EXPECT_EQ(f.method, volume::FragmentMethod::Bsp) << f.why;
+    const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);
+    EXPECT_TRUE(topo.closed);
+    EXPECT_EQ(topo.nonmanifold_edges, 0u);
+    EXPECT_EQ(mesh::splitSolids(f.fragment).size(), 1u);
+    EXPECT_GT(f.volume, 0);
+    sum += mesh::signedVolume(f.fragment.mesh);
+  }
+  return sum;
+}
+
+} // namespace
+
+TEST(Assets, InterpenetratingBoxesShatterExactlyToTheirUnion) {
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  append(soup, box({0.3, 0.2, 0.15}, {1.7, 0.9, 0.85}));
+  const ShatterJobResult r = shatterOrFail(soup, 20);
+  EXPECT_TRUE(r.solid_resolved);
+  EXPECT_GT(r.solid_report.intersecting_pairs, 0u);
+  const double analytic = 1.0 + 1.4 * 0.7 * 0.7 - 0.7 * 0.7 * 0.7;
+  EXPECT_NEAR(expectExactConnected(r), analytic, 1e-9 * analytic);
+  const auto report = nlohmann::json::parse(r.report_json);
+  EXPECT_TRUE(report["exact"].get<bool>());
+  for (const auto& f : report["fragments"]) EXPECT_EQ(f["method"], "clip");
+}
+
+TEST(Assets, AChairWhoseLegsPierceItsSeatShattersToItsAnalyticVolume) {
+  mesh::TriangleMesh soup = box({0, 0, 0.45}, {0.5, 0.5, 0.5});
+  for (double x : {0.02, 0.44})
+    for (double y : {0.02, 0.44}) append(soup, box({x, y, 0}, {x + 0.04, y + 0.04, 0.52}));
+  append(soup, box({0, 0.46, 0.5}, {0.5, 0.5, 1.0})); // the back, resting on the seat's top face
+  const ShatterJobResult r = shatterOrFail(soup, 20);
+  // The back legs reach 2 cm into the back over 2 of their 4 cm in y.
+  const double legs = 4 * (0.04 * 0.04 * 0.52) - 4 * (0.04 * 0.04 * 0.05) - 2 * (0.04 * 0.02 * 0.02);
+  const double analytic = 0.5 * 0.5 * 0.05 + legs + 0.5 * 0.04 * 0.5;
+  EXPECT_NEAR(expectExactConnected(r), analytic, 1e-9 * analytic);
+}
+
+TEST(Assets, TwoSeparateBitsInOneCellBecomeTwoFragments) {
+  // The bunny's two ear tips in one Voronoi cell: one seed, one cell, two solids.
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  append(soup, box({2, 0, 0}, {3, 1, 2}));
+  const ShatterJobResult r = shatterOrFail(soup, 1);
+  ASSERT_EQ(r.shatter.fragments.size(), 2u);
+  EXPECT_EQ(r.shatter.report.cells_split, 1u);
+  EXPECT_NEAR(expectExactConnected(r), 3.0, 1e-12);
+  EXPECT_NEAR(r.shatter.fragments[0].volume, 1.0, 1e-12);
+  EXPECT_NEAR(r.shatter.fragments[1].volume, 2.0, 1e-12);
+  EXPECT_NEAR(r.shatter.fragments[1].mass.centroid.x(), 2.5, 1e-12);
+}
+
+TEST(Assets, SingleSidedPartsBesideClosedOnesAreDroppedFromTheSolid) {
+  // A closed box, a single-sided card leaning into it, and a bin open at the top standing apart.
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  mesh::TriangleMesh card;
+  card.vertices = {{1.5, -0.2, 0.1}, {2.5, -0.2, 0.1}, {2.5, 1.2, 0.9}, {1.5, 1.2, 0.9}};
+  card.triangles = {{0, 1, 2}, {0, 2, 3}};
+  card.source = {0, 1};
+  append(soup, card);
+  const ShatterJobResult r = shatterOrFail(soup, 12);
+  EXPECT_EQ(r.solid_report.outside, 2u);
+  EXPECT_NEAR(expectExactConnected(r), 1.0, 1e-9);
+}
+
+TEST(Assets, AnOpenBinTakesAShellOfTheAskedThickness) {
+  const double T = 0.02;
+  const mesh::TriangleMesh bin = openBox({0, 0, 0}, {1, 1, 1});
+  // Without --shell an open bin still has a solid where w > 1/2 (its inside, nearly closed by the
+  // walls): it is the hole-filled bin, not a thin shell.
+  const ShatterJobResult full = shatterOrFail(bin, 8);
+  EXPECT_GT(full.shatter.report.volume_sum, 0.9);
+  // With a shell: the walls and floor, T thick, mitred at the corners, open at the top.
+  const ShatterJobResult r = shatterOrFail(bin, 16, T);
+  const double analytic = (1 + T) * (1 + T) * (1 + T / 2) - (1 - T) * (1 - T) * (1 - T / 2);
+  EXPECT_NEAR(expectExactConnected(r), analytic, 1e-9 * analytic);
+  // And a single card, which has no solid at all, shatters as a shell; without it, it is refused
+  // with a message that names --shell.
+  mesh::TriangleMesh card;
+  card.vertices = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0.2}, {0, 1, 0.2}};
+  card.triangles = {{0, 1, 2}, {0, 2, 3}};
+  card.source = {0, 1};
+  ShatterRequest rq;
+  rq.mesh = "card.obj";
+  rq.object = card;
+  rq.pieces = 4;
+  auto refused = runShatter(rq);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("card.obj"), std::string::npos);
+  EXPECT_NE(refused.status().message().find("--shell"), std::string::npos);
+  const ShatterJobResult c = shatterOrFail(card, 4, 0.01);
+  const double card_area = std::sqrt(1 + 0.04);
+  EXPECT_NEAR(expectExactConnected(c), card_area * 0.01, 1e-9);
+}
+
+TEST(Assets, AnObjWithLineAndPointElementsKeepsItsFaces) {
+  const auto dir = test::scratch("obj_lines");
+  test::writeText(dir / "mixed.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+                                     "f 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\nl 1 2\nl 2 3 4\np 1\n");
+  auto loaded = mesh::loadMesh(dir / "mixed.obj");
+  ASSERT_TRUE(loaded.isOk()) << loaded.status().message();
+  EXPECT_EQ(loaded->mesh.triangleCount(), 4u);
+  EXPECT_GT(loaded->report.non_surface_faces_skipped, 0u);
+  bool noted = false;
+  for (const auto& n : loaded->report.notes) noted = noted || n.find("line and point elements dropped") != n.npos;
+  EXPECT_TRUE(noted);
+}
