@@ -50,7 +50,8 @@ int main(int argc, char** argv) {
   for (char c : inside) in += c;
   const double V = e.x() * e.y() * e.z(), f = double(in) / double(samples);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("{\"volume\": %.9g, \"stderr\": %.9g, \"samples\": %zu, \"triangles\": %zu, \"seconds\": %.3f}\n",
-              V * f, V * std::sqrt(f * (1 - f) / double(samples)), samples, m.triangleCount(), seconds);
+  std::printf("{\"volume\": %.9g, \"stderr\": %.9g, \"samples\": %zu, \"triangles\": %zu, \"diagonal\": %.9g, "
+              "\"seconds\": %.3f}\n",
+              V * f, V * std::sqrt(f * (1 - f) / double(samples)), samples, m.triangleCount(), box.diagonal(), seconds);
   return 0;
 }

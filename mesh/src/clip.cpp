@@ -435,6 +435,7 @@ private:
     report.volume = v6 / 6.0;
     report.area = area2 / 2.0;
     report.closed = !out.mesh.triangles.empty() && report.open_edges == 0 && report.nonmanifold_edges == 0;
+    report.balanced = report.closed || (!out.mesh.triangles.empty() && boundaryChain(out.mesh).empty());
     return out;
   }
 

@@ -2,16 +2,17 @@
 // labelled by the generalized winding number. Kept in its own translation unit: CGAL compiles slowly.
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/solid.hpp>
-#include <cleave/mesh/tolerances.hpp>
 
 #include <CGAL/Constrained_Delaunay_triangulation_2.h>
 #include <CGAL/Exact_predicates_exact_constructions_kernel.h>
+#include <CGAL/Triangulation_vertex_base_with_info_2.h>
 #include <CGAL/intersections.h>
 
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <bit>
+#include <chrono>
 #include <cmath>
 #include <unordered_map>
 
@@ -22,19 +23,10 @@ namespace {
 using EK = CGAL::Exact_predicates_exact_constructions_kernel;
 using P3 = EK::Point_3;
 using P2 = EK::Point_2;
-using FT = EK::FT;
-using Vb = CGAL::Triangulation_vertex_base_2<EK>;
+using Vb = CGAL::Triangulation_vertex_base_with_info_2<std::uint32_t, EK>;
 using Fb = CGAL::Constrained_triangulation_face_base_2<EK>;
 using Tds = CGAL::Triangulation_data_structure_2<Vb, Fb>;
 using Cdt = CGAL::Constrained_Delaunay_triangulation_2<EK, Tds, CGAL::Exact_intersections_tag>;
-
-// The nearest-below double of an exact number, the same bits for the same exact value however it was
-// computed (an interval that is already a point is that value).
-double rounded(const FT& x) {
-  const CGAL::Interval_nt<false> i = CGAL::to_interval(x);
-  if (i.inf() == i.sup()) return i.inf();
-  return CGAL::to_double(CGAL::exact(x));
-}
 
 P3 exactPoint(const Vec3& v) { return P3(v.x(), v.y(), v.z()); }
 
@@ -82,8 +74,7 @@ std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::ui
   int a = 0;
   nd.cwiseAbs().maxCoeff(&a);
   const int u = (a + 1) % 3, v = (a + 2) % 3;
-  const FT na = n[a];
-  const bool reversed = CGAL::is_negative(na);
+  const bool reversed = CGAL::is_negative(n[a]);
   auto flat = [&](const P3& p) { return P2(p[u], p[v]); };
   Cdt cdt;
   cdt.insert_constraint(flat(A), flat(B));
@@ -95,17 +86,29 @@ std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::ui
     else
       cdt.insert_constraint(flat(c.a), flat(c.b));
   }
-  // Back to the plane: p_a from n · (p − A) = 0.
+  // Back to the plane: p_a from n · (p − A) = 0, in doubles from the points' interval approximations
+  // (a few ulps off the exact point; corners that should be one are welded afterwards). Each vertex
+  // once; the triangle's own corners keep their input coordinates.
+  const Vec3 a0 = soup.vertices[tri[0]];
   auto lift = [&](const P2& q) {
-    FT coord[3];
-    coord[u] = q.x();
-    coord[v] = q.y();
-    coord[a] = A[a] - (n[u] * (q.x() - A[u]) + n[v] * (q.y() - A[v])) / na;
-    return Vec3(rounded(coord[0]), rounded(coord[1]), rounded(coord[2]));
+    double coord[3];
+    coord[u] = CGAL::to_double(q.x());
+    coord[v] = CGAL::to_double(q.y());
+    coord[a] = a0[a] - (nd[u] * (coord[u] - a0[u]) + nd[v] * (coord[v] - a0[v])) / nd[a];
+    return Vec3(coord[0], coord[1], coord[2]);
   };
+  const P2 fa = flat(A), fb = flat(B), fc = flat(C);
+  std::vector<Vec3> lifted;
+  for (auto vh = cdt.finite_vertices_begin(); vh != cdt.finite_vertices_end(); ++vh) {
+    const P2& q = vh->point();
+    vh->info() = std::uint32_t(lifted.size());
+    lifted.push_back(q == fa ? soup.vertices[tri[0]]
+                             : (q == fb ? soup.vertices[tri[1]] : (q == fc ? soup.vertices[tri[2]] : lift(q))));
+  }
   std::vector<std::array<Vec3, 3>> out;
   for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
-    std::array<Vec3, 3> piece{lift(f->vertex(0)->point()), lift(f->vertex(1)->point()), lift(f->vertex(2)->point())};
+    std::array<Vec3, 3> piece{lifted[f->vertex(0)->info()], lifted[f->vertex(1)->info()],
+                              lifted[f->vertex(2)->info()]};
     if (reversed) std::swap(piece[1], piece[2]);
     out.push_back(piece);
   }
@@ -152,9 +155,17 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
   if (soup.triangles.empty()) return {ErrorCode::EmptyMesh, "solid of a mesh without triangles"};
   SolidReport rep;
   rep.input_triangles = soup.triangleCount();
+  auto t0 = std::chrono::steady_clock::now();
+  auto lap = [&t0] {
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - t0).count();
+    t0 = now;
+    return s;
+  };
   const std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs =
       known_pairs ? *known_pairs : selfIntersections(soup, 0.0);
   rep.intersecting_pairs = pairs.size();
+  rep.seconds_pairs = lap();
 
   // Partners of every cut triangle, in a fixed order.
   const std::size_t nt = soup.triangleCount();
@@ -172,6 +183,7 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
     for (std::size_t i = r.begin(); i != r.end(); ++i) split[i] = splitTriangle(soup, cut[i], partners[cut[i]]);
   });
 
+  rep.seconds_split = lap();
   // One vertex per distinct double point, the soup's own first (uncut triangles keep their corners).
   TriangleMesh all;
   all.vertices = soup.vertices;
@@ -196,13 +208,13 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
     }
     pieces.push_back({tri, t});
   }
-  // Distinct exact points that lie within the weld distance of each other (cuts that meet a corner a
-  // rounding error away, near-coplanar overlaps) become one vertex, as repair welds the input: rounding
-  // them apart would leave pieces thinner than any double can hold, and edges that no longer pair up.
+  // Points within the weld distance of each other (one exact point rounded from two cuts, cuts that
+  // meet a corner a rounding error away) become one vertex: rounding them apart would leave pieces
+  // thinner than any double can hold, and edges that no longer pair up.
   // The soup's own vertices come first, so a new point snaps onto a corner of the input.
   if (!cut.empty()) {
     const std::vector<std::uint32_t> weld =
-        weldMap(all.vertices, RelativeTolerance::kWeld * referencedBounds(soup).diagonal());
+        weldMap(all.vertices, SolidTolerances::kWeld * referencedBounds(soup).diagonal());
     std::size_t kept_pieces = 0;
     for (Piece& p : pieces) {
       for (std::uint32_t& v : p.corners) v = weld[v];
@@ -238,6 +250,7 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
   }
   rep.pieces = groups.size();
 
+  rep.seconds_group = lap();
   // Label: w just behind the first piece of each group, along its source triangle's normal; in front it
   // is exactly k less.
   const double probe = SolidTolerances::kProbe * referencedBounds(soup).diagonal();
@@ -260,6 +273,7 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
                       }
                     });
 
+  rep.seconds_label = lap();
   TriangleMesh out;
   std::vector<std::uint32_t> remap(all.vertices.size(), UINT32_MAX);
   for (std::size_t g = 0; g < groups.size(); ++g) {

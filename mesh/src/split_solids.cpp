@@ -4,7 +4,52 @@
 
 #include "edges.hpp"
 
+#include <cmath>
+
 namespace cleave::mesh {
+
+namespace {
+
+// An edge with more than two triangles (two solids touching along it): sorts the triangles by their
+// angle about the edge and joins each one with its neighbour across the solid sector between them, so
+// that the solids separate there. A triangle running lo -> hi has its outside towards increasing angle
+// (its normal is e × d), one running hi -> lo towards decreasing angle. False when the triangles do not
+// alternate that way (then the caller joins them all).
+bool pairAroundEdge(const TriangleMesh& m, const std::vector<detail::EdgeUse>& uses, std::size_t first,
+                    std::size_t last, detail::DisjointSets& sets) {
+  const Vec3 a = m.vertices[uses[first].lo], b = m.vertices[uses[first].hi];
+  const Vec3 e = (b - a).normalized();
+  struct Around {
+    double angle;
+    std::uint32_t triangle;
+    bool forward;
+  };
+  std::vector<Around> around;
+  Vec3 u = Vec3::Zero();
+  for (std::size_t k = first; k < last; ++k) {
+    const Triangle& t = m.triangles[uses[k].triangle];
+    std::uint32_t c = t[0];
+    for (std::uint32_t v : t)
+      if (v != uses[k].lo && v != uses[k].hi) c = v;
+    Vec3 d = m.vertices[c] - a;
+    d -= d.dot(e) * e;
+    if (!(d.norm() > 0)) return false;
+    if (u.isZero()) u = d.normalized();
+    around.push_back({std::atan2(d.dot(e.cross(u)), d.dot(u)), uses[k].triangle, uses[k].forward});
+  }
+  std::sort(around.begin(), around.end(), [](const Around& x, const Around& y) {
+    return x.angle != y.angle ? x.angle < y.angle : x.triangle < y.triangle;
+  });
+  const std::size_t n = around.size();
+  for (std::size_t k = 0; k < n; ++k)
+    if (around[k].forward == around[(k + 1) % n].forward) return false;
+  // The solid sector lies after a hi -> lo triangle (towards increasing angle) and before the next one.
+  for (std::size_t k = 0; k < n; ++k)
+    if (!around[k].forward) sets.unite(around[k].triangle, around[(k + 1) % n].triangle);
+  return true;
+}
+
+} // namespace
 
 std::vector<Fragment> splitSolids(const Fragment& fragment) {
   const TriangleMesh& m = fragment.mesh;
@@ -13,7 +58,8 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
   detail::DisjointSets sets(nt);
   const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
   detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
-    for (std::size_t k = first + 1; k < last; ++k) sets.unite(uses[first].triangle, uses[k].triangle);
+    if (last - first <= 2 || !pairAroundEdge(m, uses, first, last, sets))
+      for (std::size_t k = first + 1; k < last; ++k) sets.unite(uses[first].triangle, uses[k].triangle);
   });
   // Shells numbered by their first triangle.
   std::vector<std::uint32_t> shell(nt), root_shell(nt, UINT32_MAX);

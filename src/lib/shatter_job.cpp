@@ -106,21 +106,38 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                         (rq.shell > 0 ? std::string()
                                       : " (open sheets or single-sided parts; --shell T gives them a thickness T)"));
     resolved = std::move(s).value();
-    if (!sol.closed) resolved = mesh::fillHoles(*resolved, &fill);
+    if (!sol.closed) {
+      // The fans across the holes may cross the surface or each other: the filled surface is closed
+      // in the edge sense (its winding number is an integer), so its own solid resolves that exactly.
+      const mesh::TriangleMesh filled = mesh::fillHoles(*resolved, &fill);
+      const volume::WindingNumber filled_winding(filled);
+      mesh::SolidReport again;
+      auto s2 = mesh::solidSurface(
+          filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again);
+      if (!s2) return failed(s2.status());
+      if (!s2->triangles.empty()) {
+        resolved = std::move(s2).value();
+        sol.closed = again.closed;
+        sol.boundary_edges = again.boundary_edges;
+        sol.nonmanifold_edges = again.nonmanifold_edges;
+        sol.fill_pairs = again.intersecting_pairs;
+      }
+    }
     solid_note = std::to_string(sol.intersecting_pairs) + " intersecting pairs, " +
                  std::to_string(sol.triangles_split) + " triangles split into " + std::to_string(sol.pieces) +
                  " pieces (" + std::to_string(sol.coincident_pieces) + " coincident merged, " +
                  std::to_string(sol.rounded_away) + " lost in rounding); kept " + std::to_string(sol.kept) +
                  ", turned " + std::to_string(sol.flipped) + ", dropped " + std::to_string(sol.inside) +
                  " inside and " + std::to_string(sol.outside) + " outside; " +
-                 (sol.closed ? std::string("closed")
-                             : std::to_string(fill.holes) + " holes closed with " +
-                                   std::to_string(fill.triangles_added) + " triangles") +
+                 (fill.holes == 0 ? std::string("closed")
+                                  : std::to_string(fill.holes) + " holes closed with " +
+                                        std::to_string(fill.triangles_added) + " triangles, " +
+                                        std::to_string(sol.fill_pairs) + " crossings resolved") +
                  (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
   }
   const mesh::TriangleMesh& surface = resolved ? *resolved : object;
   // Exact: the solid's surface is closed without any fill, so its divergence volume is the solid's.
-  const bool closed = resolved ? sol.closed && sol.nonmanifold_edges == 0 : true;
+  const bool closed = resolved ? sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 : true;
   const double divergence = mesh::signedVolume(surface);
   const double t_solid = since(t);
   stage("solid", t_solid, nullptr, solid_note);
@@ -139,6 +156,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     lso.resolution = std::max(lso.resolution, int(std::min<double>(
                                                   kMaxShellResolution, std::ceil(kShellVoxels * mesh::referencedBounds(surface).diagonal() / rq.shell))));
   lso.voxel_size = rq.voxel_size;
+  // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
+  lso.bounds_solid = !resolved || sol.boundary_edges == 0;
   auto solid = volume::LevelSet::fromMesh(surface, lso);
   if (!solid && solid.status().code() == ErrorCode::Degenerate && !(rq.shell > 0))
     return Status(ErrorCode::Degenerate, file + ": " + solid.status().message() +
@@ -332,6 +351,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         {"boundary_edges", sol.boundary_edges},
         {"nonmanifold_edges", sol.nonmanifold_edges},
         {"holes_filled", fill.holes},
+        {"fill_intersecting_pairs", sol.fill_pairs},
         {"fill_area", fill.area_added},
         {"triangles", surface.triangleCount()}}},
       {"cells_split", sr.cells_split},

@@ -32,6 +32,9 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // face neighbours (their centres are one voxel away); 5% above 1 absorbs the float rounding of the
 // distances the band holds (floats).
 constexpr double kFarVoxelFactor = 1.05;
+// Two triangles whose squared distances to a voxel differ by less than this fraction are both its
+// nearest, for the side hints of a surface that bounds its solid (LevelSetOptions::bounds_solid).
+constexpr double kHintTie = 1e-9;
 
 // Leaves within this many voxels of a boundary edge sign every voxel on its own. Beyond it, w changes
 // by at most about (leaf diagonal)/(2π·reach) ≈ 0.14 across a leaf, well inside the sign margin.
@@ -79,7 +82,9 @@ std::vector<openvdb::Coord> leavesNear(const mesh::TriangleMesh& m, const std::v
 // Squared distance (length units squared) from p to the triangle abc, by the region of the triangle's
 // plane that p projects into (a vertex, an edge or the face). A degenerate triangle falls back to its
 // three edges.
-double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const mesh::Vec3& b, const mesh::Vec3& c) {
+double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const mesh::Vec3& b, const mesh::Vec3& c,
+                                 bool* interior = nullptr) {
+  if (interior) *interior = false;
   auto toSegment = [&p](const mesh::Vec3& u, const mesh::Vec3& v) {
     const mesh::Vec3 e = v - u;
     const double len2 = e.squaredNorm();
@@ -103,6 +108,7 @@ double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const
   const double sum = va + vb + vc;
   if (!(sum > 0)) return std::min({toSegment(a, b), toSegment(b, c), toSegment(a, c)});
   const double v = vb / sum, w = vc / sum;
+  if (interior) *interior = va > 0 && vb > 0 && vc > 0;
   return (ap - v * ab - w * ac).squaredNorm();
 }
 
@@ -113,8 +119,16 @@ double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const
 // takes the minimum over its triangles on its own, so the result does not depend on the thread count.
 // Replaces OpenVDB's meshToUnsignedDistanceField, which spends most of its time on per-triangle
 // bookkeeping when triangles are small against voxels (bunny00 at 128 voxels per diagonal).
+// Per voxel of a band leaf: the side of the nearest triangle the voxel lies on, where that nearest
+// point is inside the triangle's face (+1 in front, −1 behind); 0 where it lies on an edge or a corner,
+// where two nearest triangles disagree, or on the surface.
+struct LeafHints {
+  openvdb::Coord origin;
+  std::array<std::int8_t, openvdb::FloatTree::LeafNodeType::SIZE> side;
+};
+
 openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb::math::Transform::Ptr& xform,
-                                     double voxel, double half_width) {
+                                     double voxel, double half_width, std::vector<LeafHints>* hints = nullptr) {
   using Leaf = openvdb::FloatTree::LeafNodeType;
   constexpr int kDim = Leaf::DIM;
   const double reach = half_width * voxel, reach2 = reach * reach;
@@ -159,13 +173,16 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
   starts.push_back(entries.size());
   const std::size_t leaves = starts.size() - 1;
   std::vector<std::unique_ptr<Leaf>> made(leaves);
+  std::vector<LeafHints> side(hints ? leaves : 0);
   const float background = float(reach);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves), [&](const tbb::blocked_range<std::size_t>& range) {
     std::array<double, Leaf::SIZE> d2;
+    std::array<std::int8_t, Leaf::SIZE> hint;
     for (std::size_t g = range.begin(); g != range.end(); ++g) {
       const openvdb::Coord origin = entries[starts[g]].leaf;
       const openvdb::CoordBBox leaf_box(origin, origin.offsetBy(kDim - 1));
       d2.fill(reach2);
+      hint.fill(0);
       bool any = false;
       for (std::size_t e = starts[g]; e < starts[g + 1]; ++e) {
         const std::uint32_t t = entries[e].triangle;
@@ -183,10 +200,30 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
               const mesh::Vec3 p = voxel * mesh::Vec3(x, y, z);
               const double h = n.dot(p - a);
               const int offset = ((x - origin.x()) * kDim + (y - origin.y())) * kDim + (z - origin.z());
+              if (hints) {
+                // Ties within kHintTie of the nearest distance must agree on the side, or the voxel
+                // gets no hint.
+                if (h * h > d2[offset] * (1 + kHintTie)) continue;
+                bool interior = false;
+                const double q = squaredDistanceToTriangle(p, a, b, c, &interior);
+                const std::int8_t mine = interior && h != 0 ? (h > 0 ? 1 : -1) : 0;
+                if (q < d2[offset] * (1 - kHintTie)) {
+                  d2[offset] = q, any = true;
+                  hint[offset] = mine;
+                } else if (q <= d2[offset] * (1 + kHintTie)) {
+                  if (q < d2[offset]) d2[offset] = q, any = true;
+                  if (hint[offset] != mine) hint[offset] = 0;
+                }
+                continue;
+              }
               if (h * h >= d2[offset]) continue;
               const double q = squaredDistanceToTriangle(p, a, b, c);
               if (q < d2[offset]) d2[offset] = q, any = true;
             }
+      }
+      if (hints) {
+        side[g].origin = origin;
+        side[g].side = hint;
       }
       if (!any) continue;
       auto leaf = std::make_unique<Leaf>(origin, background, false);
@@ -199,6 +236,7 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
   grid->setTransform(xform);
   for (auto& leaf : made)
     if (leaf) grid->tree().addLeaf(leaf.release());
+  if (hints) *hints = std::move(side); // sorted by origin, as the entries are
   return grid;
 }
 
@@ -290,11 +328,12 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   // The unsigned band (threaded) and the winding-number tree (sequential) are independent:
   // build them side by side.
   openvdb::FloatGrid::Ptr grid;
+  std::vector<LeafHints> hints;
   std::optional<WindingNumber>& tree = impl->winding;
   tbb::parallel_invoke(
       [&] {
         const auto start = Clock::now();
-        grid = unsignedBand(m, xform, voxel, half_width);
+        grid = unsignedBand(m, xform, voxel, half_width, options.bounds_solid ? &hints : nullptr);
         impl->report.seconds_band = since(start);
       },
       [&] {
@@ -317,7 +356,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   const float far = float(kFarVoxelFactor * voxel);
   const double sign_beta = std::max(0.1, std::min(options.sign_beta, options.winding.beta));
   const double margin = std::clamp(options.sign_margin, 0.0, 0.5);
-  std::atomic<std::size_t> evaluations{0}, refined{0}, unshared{0};
+  std::atomic<std::size_t> evaluations{0}, refined{0}, unshared{0}, hinted{0};
   std::atomic<bool> deep_inside{false};
   double deep_winding = 0; // the largest w seen more than a voxel inside
   std::mutex deep_mutex;
@@ -325,7 +364,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
     constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
     constexpr int kSize = kDim * kDim * kDim;
-    std::size_t local = 0, local_refined = 0;
+    std::size_t local = 0, local_refined = 0, local_hinted = 0;
     double last_w = 0, local_deep_w = 0;
     auto insideAt = [&](const openvdb::Coord& c) {
       const mesh::Vec3 p = toVec(xform->indexToWorld(c));
@@ -337,6 +376,14 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     };
     const bool share = !std::binary_search(boundary_leaves.begin(), boundary_leaves.end(), leaf.origin());
     if (!share) ++unshared;
+    // Where the surface bounds its solid, a near voxel whose nearest surface point lies inside a face
+    // is on that face's side; away from boundary edges that settles it without a winding number.
+    const std::int8_t* side = nullptr;
+    if (share && !hints.empty()) {
+      auto h = std::lower_bound(hints.begin(), hints.end(), leaf.origin(),
+                                [](const LeafHints& x, const openvdb::Coord& o) { return x.origin < o; });
+      if (h != hints.end() && h->origin == leaf.origin()) side = h->side.data();
+    }
     std::array<std::int16_t, kSize> parent;
     auto find = [&parent](int x) {
       while (parent[x] != x) x = parent[x] = parent[parent[x]];
@@ -371,6 +418,9 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
           local_deep_w = std::max(local_deep_w, last_w);
         }
         inside = root_inside[r] == 1;
+      } else if (side && !is_far && side[n] != 0) {
+        inside = side[n] < 0;
+        ++local_hinted;
       } else {
         inside = insideAt(it.getCoord());
         if (is_far) local_deep_w = std::max(local_deep_w, last_w);
@@ -380,6 +430,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     }
     evaluations += local;
     refined += local_refined;
+    hinted += local_hinted;
     if (deep) deep_inside = true;
     std::lock_guard<std::mutex> lock(deep_mutex);
     deep_winding = std::max(deep_winding, local_deep_w);
@@ -387,6 +438,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   impl->report.boundary_leaves = unshared.load();
   impl->report.refined_evaluations = refined.load();
   impl->report.band_voxels_signed = evaluations.load();
+  impl->report.voxels_signed_by_face = hinted.load();
   // Tiles hold no surface; each is signed by the winding number at its centre.
   // Outside the mesh's bounding box (hence outside its convex hull) |w| < 1/2 for any surface, open or
   // closed: a separating plane keeps the solid angle below 2π. Such tiles are outside without asking.

@@ -65,6 +65,14 @@ mesh::Fragment tagExtracted(mesh::TriangleMesh m, const mesh::CellPolytope& cell
   return f;
 }
 
+// A clipped piece closed in the edge sense whose non-manifold edges lie only where separate solids
+// touch: split into its solids, each is a closed 2-manifold.
+bool separatesIntoManifolds(const mesh::Fragment& f) {
+  for (const mesh::Fragment& part : mesh::splitSolids(f))
+    if (!mesh::edgeTopology(part.mesh).closed) return false;
+  return true;
+}
+
 } // namespace
 
 Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::Aabb& box, const SeedOptions& o,
@@ -173,7 +181,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       // Nothing of the surface in the cell, and no cap: the level set decides whether that is right.
       if (reference <= h * h * h) return;
       why = "clipping found none of the surface, the level set holds " + std::to_string(reference);
-    } else if (!cr.closed) {
+    } else if (!cr.closed && !(cr.balanced && separatesIntoManifolds(clipped[i]))) {
       why = "not closed: " + std::to_string(cr.open_edges) + " open and " + std::to_string(cr.nonmanifold_edges) +
             " non-manifold edges";
     } else if (!(cr.volume > 0)) {
@@ -228,37 +236,34 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.why = why;
       f.volume = v; // the kept surface's (tagging moves nothing)
     }
-    // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
-    // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to the
-    // level set only).
-    const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(f.fragment.mesh));
-    const double fraction =
-        f.method == FragmentMethod::LevelSet || !o.exact_volume ? kLooseSliverVolumeFraction : kSliverVolumeFraction;
-    slivers[i] =
-        mesh::removeSlivers(f.fragment, ft.degenerate_height, std::max(ft.zero_volume, fraction * std::abs(f.volume)));
-    const bool reshaped = slivers[i].flipped || slivers[i].collapsed;
-    if (reshaped) f.volume = mesh::signedVolume(f.fragment.mesh);
-    // A clipped fragment was checked closed when it was made; a re-extracted or reshaped one is now.
-    if (reshaped || f.method == FragmentMethod::LevelSet) {
-      const mesh::EdgeTopology topo = mesh::edgeTopology(f.fragment.mesh);
-      f.closed = topo.closed;
-      f.nonmanifold_edges = topo.nonmanifold_edges;
-    }
     // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
-    // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid.
+    // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid,
+    // and solids that touch along an edge come apart there.
     std::vector<mesh::Fragment> solids = mesh::splitSolids(f.fragment);
-    if (solids.size() == 1) {
-      auto mp = mesh::massProperties(f.fragment.mesh, o.density);
-      if (mp) f.mass = mp.value();
-      slots[i].push_back(std::move(f));
-      return;
-    }
+    const bool exact = f.method == FragmentMethod::Bsp && o.exact_volume;
     for (std::size_t k = 0; k < solids.size(); ++k) {
-      ShatterFragment part = f;
+      ShatterFragment part;
+      part.cell = f.cell;
+      part.method = f.method;
+      part.why = f.why;
+      part.grown = f.grown;
+      part.level_set_volume = f.level_set_volume;
       part.fragment = std::move(solids[k]);
-      part.volume = mesh::signedVolume(part.fragment.mesh);
+      part.volume = solids.size() == 1 ? f.volume : mesh::signedVolume(part.fragment.mesh);
       part.part = std::uint32_t(k);
       part.parts = std::uint32_t(solids.size());
+      // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
+      // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to
+      // the level set only).
+      const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(part.fragment.mesh));
+      const double fraction = exact ? kSliverVolumeFraction : kLooseSliverVolumeFraction;
+      const mesh::SliverReport sl = mesh::removeSlivers(part.fragment, ft.degenerate_height,
+                                                        std::max(ft.zero_volume, fraction * std::abs(part.volume)));
+      slivers[i].found += sl.found;
+      slivers[i].flipped += sl.flipped;
+      slivers[i].collapsed += sl.collapsed;
+      slivers[i].left += sl.left;
+      if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
       const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
       part.closed = topo.closed;
       part.nonmanifold_edges = topo.nonmanifold_edges;

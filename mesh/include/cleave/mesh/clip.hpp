@@ -69,6 +69,9 @@ struct ClipReport {
   std::size_t nonmanifold_edges = 0; ///< directed edges used more than once
   std::size_t degenerate_triangles = 0;
   bool closed = false; ///< every edge used once in each direction: a closed, oriented 2-manifold (edges)
+  /// Every edge used as often in one direction as in the other: closed, but possibly with edges where
+  /// solids touch (more than two triangles), which splitSolids separates.
+  bool balanced = false;
   double volume = 0;   ///< signed, by the divergence theorem (length³)
   double area = 0;     ///< surface area (length²)
 };

@@ -29,7 +29,12 @@ struct SolidReport {
   std::size_t boundary_edges = 0;     ///< directed edges of the result without their reverse
   std::size_t nonmanifold_edges = 0;  ///< edges of the result used by more than two triangles
   bool closed = false;                ///< every directed edge of the result has exactly one reverse
+  /// Set by callers that fill the result's holes and resolve it again: the second pass's pairs.
+  std::size_t fill_pairs = 0;
   bool changed = false;               ///< the result differs from the input
+  /// Seconds: finding the intersecting pairs, splitting the cut triangles, welding and grouping the
+  /// pieces, and labelling them by the winding number.
+  double seconds_pairs = 0, seconds_split = 0, seconds_group = 0, seconds_label = 0;
 };
 
 /// Relative factors of the solid extraction (multiplied by the soup's bounding-box diagonal).
@@ -38,6 +43,11 @@ struct SolidTolerances {
   /// smallest height where that is less), along its source triangle's normal. Far below any feature,
   /// far above the rounding of the sampling point.
   static constexpr double kProbe = 1e-7;
+  /// Corners of the arrangement nearer than this are one vertex: the clip's weld (ClipTolerances), so
+  /// that nothing the clip would merge stays apart here. Far above the rounding of a cut point (a few
+  /// ulps), far below the input's own weld (RelativeTolerance::kWeld): gaps between parts a modeller
+  /// left at 1e-6 stay gaps.
+  static constexpr double kWeld = 1e-9;
 };
 
 /// The surface of the solid { p : w(p) > 1/2 } of a triangle soup, made only of pieces of the soup's
@@ -49,9 +59,9 @@ struct SolidTolerances {
 /// Coincident pieces (coplanar overlaps) are merged with their signed multiplicity k. Each piece is then
 /// labelled by `winding` sampled just behind it: w_behind, and w_front = w_behind − k (the jump across a
 /// surface is exact). A piece is kept where exactly one side is inside (w > 1/2), turned so the inside
-/// is behind it. New corners are rounded to doubles (bit-identical for equal exact points) and welded
-/// to the corners within the weld distance (RelativeTolerance::kWeld of the diagonal, as repair does),
-/// input corners first; pieces that collapse in the weld are dropped.
+/// is behind it. New corners are rounded to doubles from their interval approximations and welded to
+/// the corners within SolidTolerances::kWeld of the diagonal, input corners first; pieces that collapse
+/// in the weld are dropped.
 ///
 /// Where the soup is closed and free of intersections this returns it unchanged (up to dropping pieces
 /// buried inside or lying outside). Where parts are open the result has boundary edges where the

@@ -36,6 +36,13 @@ struct LevelSetOptions {
   double solid_winding = 0.75;
   /// Refuse grids whose estimated memory exceeds this (bytes).
   double memory_budget_bytes = 4.0 * (1ull << 30);
+  /// The caller promises that the surface is the outward-oriented boundary of its own solid
+  /// { w > 1/2 } (mesh::solidSurface's result, closed; or a closed surface free of self-intersections).
+  /// Then a voxel near the surface whose nearest surface point lies inside a face (not on an edge or a
+  /// corner, and with every equally near face agreeing) takes that face's side: exact for such a
+  /// surface, and it spares most near voxels their winding number. Leaves near boundary edges still
+  /// sign every voxel by w. Off (every near voxel by w) for any other surface.
+  bool bounds_solid = false;
   WindingNumberOptions winding;
 };
 
@@ -46,6 +53,7 @@ struct LevelSetReport {
   std::size_t band_voxels_signed = 0;  ///< winding-number evaluations for leaf voxels (far ones share)
   std::size_t tiles_signed = 0;        ///< winding-number evaluations on interior/exterior tiles
   std::size_t refined_evaluations = 0; ///< coarse answers near 1/2 evaluated again at full accuracy
+  std::size_t voxels_signed_by_face = 0; ///< near voxels signed by their nearest face (bounds_solid)
   std::size_t boundary_edges = 0;      ///< edges where the surface's orientation does not cancel (holes)
   std::size_t boundary_leaves = 0;     ///< leaves near those edges, signed voxel by voxel
   double estimated_bytes = 0;          ///< the memory estimate checked against the budget
