@@ -107,8 +107,7 @@ std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::ui
   }
   std::vector<std::array<Vec3, 3>> out;
   for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
-    std::array<Vec3, 3> piece{lifted[f->vertex(0)->info()], lifted[f->vertex(1)->info()],
-                              lifted[f->vertex(2)->info()]};
+    std::array<Vec3, 3> piece{lifted[f->vertex(0)->info()], lifted[f->vertex(1)->info()], lifted[f->vertex(2)->info()]};
     if (reversed) std::swap(piece[1], piece[2]);
     out.push_back(piece);
   }
@@ -255,23 +254,22 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
   // is exactly k less.
   const double probe = SolidTolerances::kProbe * referencedBounds(soup).diagonal();
   std::vector<signed char> label(groups.size(), 0); // +1 keep, -1 keep turned, 0 drop inside, 2 drop outside
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, groups.size(), 256),
-                    [&](const tbb::blocked_range<std::size_t>& r) {
-                      for (std::size_t g = r.begin(); g != r.end(); ++g) {
-                        const Piece& p = pieces[groups[g].first];
-                        const Vec3 a = all.vertices[p.corners[0]], b = all.vertices[p.corners[1]],
-                                   c = all.vertices[p.corners[2]];
-                        Vec3 n = doubleAreaVector(soup, p.from);
-                        n /= n.norm();
-                        const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
-                        const double height = longest > 0 ? (b - a).cross(c - a).norm() / longest : 0.0;
-                        const double eps = height > 0 ? std::min(probe, 0.25 * height) : probe;
-                        const double behind = winding((a + b + c) / 3.0 - eps * n);
-                        const double front = behind - groups[g].multiplicity;
-                        const bool in_b = behind > 0.5, in_f = front > 0.5;
-                        label[g] = in_b && !in_f ? 1 : (!in_b && in_f ? -1 : (in_b ? 0 : 2));
-                      }
-                    });
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, groups.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t g = r.begin(); g != r.end(); ++g) {
+          const Piece& p = pieces[groups[g].first];
+          const Vec3 a = all.vertices[p.corners[0]], b = all.vertices[p.corners[1]], c = all.vertices[p.corners[2]];
+          Vec3 n = doubleAreaVector(soup, p.from);
+          n /= n.norm();
+          const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+          const double height = longest > 0 ? (b - a).cross(c - a).norm() / longest : 0.0;
+          const double eps = height > 0 ? std::min(probe, 0.25 * height) : probe;
+          const double behind = winding((a + b + c) / 3.0 - eps * n);
+          const double front = behind - groups[g].multiplicity;
+          const bool in_b = behind > 0.5, in_f = front > 0.5;
+          label[g] = in_b && !in_f ? 1 : (!in_b && in_f ? -1 : (in_b ? 0 : 2));
+        }
+      });
 
   rep.seconds_label = lap();
   TriangleMesh out;

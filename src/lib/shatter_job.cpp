@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <random>
 
 namespace cleave {
 
@@ -22,6 +23,14 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // wings) gain a voxel's width of volume, and the validation would then measure fragments against a
 // reference that is itself wrong.
 constexpr double kLevelSetRebuildError = 5e-3;
+
+// The solid stage's check: this many points of the box (a fixed stream), and the resolved solid
+// stands where the two winding numbers disagree on at most kSolidCheckSlack + kSolidCheckFraction of
+// the points inside the soup's solid.
+constexpr std::size_t kSolidCheckSamples = 4096;
+constexpr std::uint64_t kSolidCheckSeed = 0x5eed;
+constexpr double kSolidCheckSlack = 3;
+constexpr double kSolidCheckFraction = 0.01;
 
 // With --shell, the level set's voxel is at most the shell's thickness over kShellVoxels, up to
 // kMaxShellResolution voxels along the diagonal.
@@ -95,6 +104,12 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   std::string solid_note;
   if (input_closed && pairs.empty()) {
     solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
+  } else if (pairs.empty()) {
+    // An open surface free of intersections (a mesh with holes, a sheet): nothing to resolve. The
+    // surface defines its solid itself, and its holes are closed by fans for clipping.
+    resolved = mesh::fillHoles(object, &fill);
+    solid_note = "open, no self-intersections: the surface defines its solid; " + std::to_string(fill.holes) +
+                 " holes closed with " + std::to_string(fill.triangles_added) + " triangles for clipping";
   } else {
     const volume::WindingNumber winding(object);
     auto s = mesh::solidSurface(
@@ -123,21 +138,70 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         sol.fill_pairs = again.intersecting_pairs;
       }
     }
-    solid_note = std::to_string(sol.intersecting_pairs) + " intersecting pairs, " +
-                 std::to_string(sol.triangles_split) + " triangles split into " + std::to_string(sol.pieces) +
-                 " pieces (" + std::to_string(sol.coincident_pieces) + " coincident merged, " +
-                 std::to_string(sol.rounded_away) + " lost in rounding); kept " + std::to_string(sol.kept) +
-                 ", turned " + std::to_string(sol.flipped) + ", dropped " + std::to_string(sol.inside) +
-                 " inside and " + std::to_string(sol.outside) + " outside; " +
-                 (fill.holes == 0 ? std::string("closed")
-                                  : std::to_string(fill.holes) + " holes closed with " +
-                                        std::to_string(fill.triangles_added) + " triangles, " +
-                                        std::to_string(sol.fill_pairs) + " crossings resolved") +
-                 (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
+    solid_note =
+        std::to_string(sol.intersecting_pairs) + " intersecting pairs, " + std::to_string(sol.triangles_split) +
+        " triangles split into " + std::to_string(sol.pieces) + " pieces (" + std::to_string(sol.coincident_pieces) +
+        " coincident merged, " + std::to_string(sol.rounded_away) + " lost in rounding); kept " +
+        std::to_string(sol.kept) + ", turned " + std::to_string(sol.flipped) + ", dropped " +
+        std::to_string(sol.inside) + " inside and " + std::to_string(sol.outside) + " outside; " +
+        (fill.holes == 0 ? std::string("closed")
+                         : std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
+                               " triangles, " + std::to_string(sol.fill_pairs) + " crossings resolved") +
+        (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
+  }
+  // The check of the solid stage: the resolved surface's solid against the soup's own, both winding
+  // numbers at the same points of the box. Where they disagree on more than a hundredth of the inside
+  // (an open sheet whose w = 1/2 surface bulges far beyond its rim, where the fans are a poor guess),
+  // the soup itself defines the solid, as the level set, and only its fan-filled surface is clipped.
+  bool soup_defines = resolved && pairs.empty();
+  nlohmann::json solid_check = nullptr;
+  if (resolved && !soup_defines) {
+    const volume::WindingNumber of_soup(object), of_solid(*resolved);
+    const mesh::Aabb box = mesh::referencedBounds(object);
+    std::mt19937_64 rng(kSolidCheckSeed);
+    std::vector<mesh::Vec3> points(kSolidCheckSamples);
+    for (mesh::Vec3& p : points) {
+      mesh::Vec3 u;
+      for (int k = 0; k < 3; ++k) u[k] = double(rng() >> 11) * 0x1.0p-53;
+      p = box.min + u.cwiseProduct(box.extent());
+    }
+    std::vector<double> w0(points.size()), w1(points.size());
+    of_soup.evaluate(points, w0);
+    of_solid.evaluate(points, w1);
+    std::size_t inside = 0, disagree = 0;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      inside += w0[i] > 0.5;
+      disagree += (w0[i] > 0.5) != (w1[i] > 0.5);
+    }
+    soup_defines = double(disagree) > kSolidCheckSlack + kSolidCheckFraction * double(inside);
+    solid_check = {
+        {"samples", points.size()}, {"inside", inside}, {"disagree", disagree}, {"soup_defines_solid", soup_defines}};
+    solid_note += "; check: " + std::to_string(disagree) + " of " + std::to_string(points.size()) +
+                  " points on other sides (" + std::to_string(inside) + " inside)";
+    if (soup_defines) {
+      resolved = mesh::fillHoles(object, &fill);
+      solid_note += ": the soup defines the solid, its holes closed by fans for clipping";
+    }
+  }
+  if (resolved && !soup_defines) {
+    // The arrangement's slivers (cuts that pass a rounding error from a corner) out before clipping:
+    // repair's degenerate-triangle pass, which splits the neighbour across a needle so the surface
+    // stays closed; no weld (the arrangement is welded at the clip's tolerance already), no reorienting.
+    mesh::RepairOptions ro;
+    ro.weld = false;
+    ro.orient = false;
+    auto cleaned = mesh::repair(*resolved, ro);
+    if (cleaned && !cleaned->mesh.triangles.empty()) {
+      if (cleaned->report.degenerate_triangles_dropped)
+        solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " slivers dropped";
+      resolved = std::move(cleaned->mesh);
+    }
   }
   const mesh::TriangleMesh& surface = resolved ? *resolved : object;
+  // What the level set is built from: the solid's surface, or the soup where that failed its check.
+  const mesh::TriangleMesh& definition = soup_defines ? object : surface;
   // Exact: the solid's surface is closed without any fill, so its divergence volume is the solid's.
-  const bool closed = resolved ? sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 : true;
+  const bool closed = resolved ? !soup_defines && sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 : true;
   const double divergence = mesh::signedVolume(surface);
   const double t_solid = since(t);
   stage("solid", t_solid, nullptr, solid_note);
@@ -153,12 +217,14 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   lso.resolution = rq.resolution > 0 ? rq.resolution : (closed ? 128 : 256);
   // A shell must be a few voxels thick for the level set to see its inside (seeds, validation).
   if (rq.shell > 0 && rq.resolution <= 0)
-    lso.resolution = std::max(lso.resolution, int(std::min<double>(
-                                                  kMaxShellResolution, std::ceil(kShellVoxels * mesh::referencedBounds(surface).diagonal() / rq.shell))));
+    lso.resolution = std::max(
+        lso.resolution,
+        int(std::min<double>(kMaxShellResolution,
+                             std::ceil(kShellVoxels * mesh::referencedBounds(surface).diagonal() / rq.shell))));
   lso.voxel_size = rq.voxel_size;
   // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
-  lso.bounds_solid = !resolved || sol.boundary_edges == 0;
-  auto solid = volume::LevelSet::fromMesh(surface, lso);
+  lso.bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
+  auto solid = volume::LevelSet::fromMesh(definition, lso);
   if (!solid && solid.status().code() == ErrorCode::Degenerate && !(rq.shell > 0))
     return Status(ErrorCode::Degenerate, file + ": " + solid.status().message() +
                                              " (--shell T gives open sheets and single-sided parts a thickness T)");
@@ -168,7 +234,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   if (const double first = against(solid->volume());
       first > kLevelSetRebuildError && rq.resolution <= 0 && !(rq.voxel_size > 0)) {
     lso.resolution *= 2;
-    auto finer = volume::LevelSet::fromMesh(surface, lso);
+    auto finer = volume::LevelSet::fromMesh(definition, lso);
     if (!finer) return failed(finer.status());
     char text[160];
     std::snprintf(text, sizeof text, "; built again at %d voxels per diagonal (volume %.3g%% off at %d)",
@@ -259,10 +325,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         "fragment volume sum against the object's volume");
   stage("validate", sr.seconds_validate, sr.worst_relative_validation,
         std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; " + std::to_string(sr.cells_split) +
-            " cells split into " + std::to_string(sr.split_solids) + " connected solids; worst |V - V_ls| / tolerance " +
-            std::to_string(sr.worst_validation) + "; " + std::to_string(sr.slivers_found) + " sliver triangles, " +
-            std::to_string(sr.slivers_left) + " left after " + std::to_string(sr.sliver_flips) + " flips and " +
-            std::to_string(sr.sliver_collapses) + " collapses",
+            " cells split into " + std::to_string(sr.split_solids) +
+            " connected solids; worst |V - V_ls| / tolerance " + std::to_string(sr.worst_validation) + "; " +
+            std::to_string(sr.slivers_found) + " sliver triangles, " + std::to_string(sr.slivers_left) +
+            " left after " + std::to_string(sr.sliver_flips) + " flips and " + std::to_string(sr.sliver_collapses) +
+            " collapses",
         "worst fragment's |V - V_levelset| / V_levelset");
 
   // Files.
@@ -321,9 +388,15 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   stage("write", t_write, nullptr,
         rq.out_dir.empty() ? "no output folder" : std::to_string(out.files.size()) + " files");
 
-  nlohmann::json timings = {{"solid", t_solid}, {"levelset", t_levelset}, {"seeds", t_seeds},        {"voronoi", sr.seconds_voronoi},
-                            {"bsp", sr.seconds_bsp},  {"clip", sr.seconds_clip}, {"validate", sr.seconds_validate},
-                            {"write", t_write},       {"total", since(t_all)}};
+  nlohmann::json timings = {{"solid", t_solid},
+                            {"levelset", t_levelset},
+                            {"seeds", t_seeds},
+                            {"voronoi", sr.seconds_voronoi},
+                            {"bsp", sr.seconds_bsp},
+                            {"clip", sr.seconds_clip},
+                            {"validate", sr.seconds_validate},
+                            {"write", t_write},
+                            {"total", since(t_all)}};
   nlohmann::json report = {
       {"file", file},
       {"material", material->name},
@@ -353,7 +426,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         {"holes_filled", fill.holes},
         {"fill_intersecting_pairs", sol.fill_pairs},
         {"fill_area", fill.area_added},
-        {"triangles", surface.triangleCount()}}},
+        {"triangles", surface.triangleCount()},
+        {"check", solid_check}}},
       {"cells_split", sr.cells_split},
       {"split_solids", sr.split_solids},
       {"cells", sr.cells},

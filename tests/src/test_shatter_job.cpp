@@ -10,6 +10,7 @@
 #include <tbb/global_control.h>
 
 #include <filesystem>
+#include <map>
 
 using namespace cleave;
 
@@ -49,11 +50,19 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
     const auto& rep = r->shatter.report;
     EXPECT_EQ(rep.lost_cells, 0u) << path;
     EXPECT_GT(r->shatter.fragments.size(), 0u) << path;
-    for (const auto& f : r->shatter.fragments) {
+    // A cell's re-extracted piece may fall apart into several solids: their volumes together hold the
+    // cell's level-set volume.
+    std::map<std::uint32_t, std::pair<double, double>> cells;
+    for (const auto& f : r->shatter.fragments)
       if (f.method == volume::FragmentMethod::LevelSet) {
-        ++extracted;
-        matched += std::abs(f.volume / f.level_set_volume - 1) <= 1e-3;
+        cells[f.cell].first += f.volume;
+        cells[f.cell].second = f.level_set_volume;
       }
+    for (const auto& [cell, v] : cells) {
+      ++extracted;
+      matched += std::abs(v.first / v.second - 1) <= 1e-3;
+    }
+    for (const auto& f : r->shatter.fragments) {
       const mesh::MeshDiagnostics d = mesh::diagnose(f.fragment.mesh, {false});
       EXPECT_TRUE(d.closed && d.oriented) << path << " cell " << f.cell;
       EXPECT_EQ(d.nonmanifold_edges, 0u) << path << " cell " << f.cell;

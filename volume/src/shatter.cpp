@@ -299,8 +299,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     } else {
       bool fill = false;
       for (const ShatterFragment& g : slots[i]) fill = fill || holdsFill(g.fragment);
-      rep.worst_validation = std::max(rep.worst_validation, std::abs(cell_volume - f.level_set_volume) /
-                                                                tolerance(reports[i].area, fill));
+      rep.worst_validation =
+          std::max(rep.worst_validation, std::abs(cell_volume - f.level_set_volume) / tolerance(reports[i].area, fill));
       if (f.level_set_volume > 0)
         rep.worst_relative_validation =
             std::max(rep.worst_relative_validation, std::abs(cell_volume - f.level_set_volume) / f.level_set_volume);

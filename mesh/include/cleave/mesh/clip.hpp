@@ -72,8 +72,8 @@ struct ClipReport {
   /// Every edge used as often in one direction as in the other: closed, but possibly with edges where
   /// solids touch (more than two triangles), which splitSolids separates.
   bool balanced = false;
-  double volume = 0;   ///< signed, by the divergence theorem (length³)
-  double area = 0;     ///< surface area (length²)
+  double volume = 0; ///< signed, by the divergence theorem (length³)
+  double area = 0;   ///< surface area (length²)
 };
 
 /// The mesh ∩ cell. `uv_scale` (length units) is the size of one unit of cap texture space.

@@ -31,7 +31,7 @@ struct SolidReport {
   bool closed = false;                ///< every directed edge of the result has exactly one reverse
   /// Set by callers that fill the result's holes and resolve it again: the second pass's pairs.
   std::size_t fill_pairs = 0;
-  bool changed = false;               ///< the result differs from the input
+  bool changed = false; ///< the result differs from the input
   /// Seconds: finding the intersecting pairs, splitting the cut triangles, welding and grouping the
   /// pieces, and labelling them by the winding number.
   double seconds_pairs = 0, seconds_split = 0, seconds_group = 0, seconds_label = 0;

@@ -50,17 +50,17 @@ struct LevelSetOptions {
 struct LevelSetReport {
   double voxel_size = 0;
   std::size_t active_voxels = 0;
-  std::size_t band_voxels_signed = 0;  ///< winding-number evaluations for leaf voxels (far ones share)
-  std::size_t tiles_signed = 0;        ///< winding-number evaluations on interior/exterior tiles
-  std::size_t refined_evaluations = 0; ///< coarse answers near 1/2 evaluated again at full accuracy
+  std::size_t band_voxels_signed = 0;    ///< winding-number evaluations for leaf voxels (far ones share)
+  std::size_t tiles_signed = 0;          ///< winding-number evaluations on interior/exterior tiles
+  std::size_t refined_evaluations = 0;   ///< coarse answers near 1/2 evaluated again at full accuracy
   std::size_t voxels_signed_by_face = 0; ///< near voxels signed by their nearest face (bounds_solid)
-  std::size_t boundary_edges = 0;      ///< edges where the surface's orientation does not cancel (holes)
-  std::size_t boundary_leaves = 0;     ///< leaves near those edges, signed voxel by voxel
-  double estimated_bytes = 0;          ///< the memory estimate checked against the budget
-  double deep_winding = 0;             ///< largest winding number seen more than a voxel inside
-  double seconds_band = 0;             ///< unsigned distance band (OpenVDB)
-  double seconds_winding_tree = 0;     ///< building the winding-number tree
-  double seconds_sign = 0;             ///< signing band voxels and tiles
+  std::size_t boundary_edges = 0;        ///< edges where the surface's orientation does not cancel (holes)
+  std::size_t boundary_leaves = 0;       ///< leaves near those edges, signed voxel by voxel
+  double estimated_bytes = 0;            ///< the memory estimate checked against the budget
+  double deep_winding = 0;               ///< largest winding number seen more than a voxel inside
+  double seconds_band = 0;               ///< unsigned distance band (OpenVDB)
+  double seconds_winding_tree = 0;       ///< building the winding-number tree
+  double seconds_sign = 0;               ///< signing band voxels and tiles
 };
 
 /// A signed-distance grid: negative inside, with the sign decided by winding number > 1/2.
