@@ -10,6 +10,11 @@ namespace cleave::mesh {
 
 namespace {
 
+// A shell of positive volume under this fraction of the fragment's is a crumb (a sliver of the surface
+// caught in a cell's corner): it stays with the largest solid instead of becoming a body of nearly no
+// mass (the camel dropped from 20 m threw one at 48 m/s).
+constexpr double kCrumbFraction = 1e-4;
+
 // An edge with more than two triangles (two solids touching along it): sorts the triangles by their
 // angle about the edge and joins each one with its neighbour across the solid sector between them, so
 // that the solids separate there. A triangle running lo -> hi has its outside towards increasing angle
@@ -98,12 +103,14 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
   // Each shell's solid: itself when it holds volume, else the smallest solid around it.
   std::vector<std::uint32_t> solid_of(shells, UINT32_MAX);
   std::vector<std::uint32_t> solids;
+  double total = 0;
+  for (std::uint32_t s = 0; s < shells; ++s) total += std::max(0.0, volume[s]);
   for (std::uint32_t s = 0; s < shells; ++s)
-    if (volume[s] > 0) {
+    if (volume[s] > kCrumbFraction * total) {
       solid_of[s] = s;
       solids.push_back(s);
     }
-  if (solids.empty()) return {fragment};
+  if (solids.size() <= 1) return {fragment};
   std::vector<TriangleMesh> solid_mesh;
   for (std::uint32_t s : solids) solid_mesh.push_back(subMesh(s));
   std::uint32_t largest = solids[0];
@@ -111,6 +118,10 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
     if (volume[s] > volume[largest]) largest = s;
   for (std::uint32_t s = 0; s < shells; ++s) {
     if (solid_of[s] != UINT32_MAX) continue;
+    if (volume[s] > 0) { // a crumb: with the largest solid
+      solid_of[s] = largest;
+      continue;
+    }
     Vec3 corner = Vec3::Zero();
     for (std::uint32_t t = 0; t < nt; ++t)
       if (shell[t] == s) {

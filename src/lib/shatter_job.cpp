@@ -102,26 +102,32 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   mesh::HoleFillReport fill;
   std::optional<mesh::TriangleMesh> resolved;
   std::string solid_note;
+  bool open_as_is = false;
   if (input_closed && pairs.empty()) {
     solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
-  } else if (pairs.empty()) {
-    // An open surface free of intersections (a mesh with holes, a sheet): nothing to resolve. The
-    // surface defines its solid itself, and its holes are closed by fans for clipping.
-    resolved = mesh::fillHoles(object, &fill);
-    solid_note = "open, no self-intersections: the surface defines its solid; " + std::to_string(fill.holes) +
-                 " holes closed with " + std::to_string(fill.triangles_added) + " triangles for clipping";
   } else {
     const volume::WindingNumber winding(object);
     auto s = mesh::solidSurface(
         object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &pairs);
     if (!s) return failed(s.status());
-    if (s->triangles.empty())
+    if (pairs.empty() && sol.inside == 0 && sol.outside == 0 && sol.flipped == 0) {
+      // An open surface free of intersections whose every triangle bounds the solid (a mesh with
+      // holes): nothing to resolve. The surface defines its solid itself, and its holes are closed by
+      // fans for clipping.
+      open_as_is = true;
+      resolved = mesh::fillHoles(object, &fill);
+      solid_note = "open, no self-intersections, every triangle on the solid's surface: the surface defines "
+                   "its solid; " +
+                   std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
+                   " triangles for clipping";
+    } else if (s->triangles.empty())
       return Status(ErrorCode::Degenerate,
                     file + ": no interior: no part of the surface bounds a solid" +
                         (rq.shell > 0 ? std::string()
                                       : " (open sheets or single-sided parts; --shell T gives them a thickness T)"));
-    resolved = std::move(s).value();
-    if (!sol.closed) {
+    else
+      resolved = std::move(s).value();
+    if (!open_as_is && !sol.closed) {
       // The fans across the holes may cross the surface or each other: the filled surface is closed
       // in the edge sense (its winding number is an integer), so its own solid resolves that exactly.
       const mesh::TriangleMesh filled = mesh::fillHoles(*resolved, &fill);
@@ -138,22 +144,23 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         sol.fill_pairs = again.intersecting_pairs;
       }
     }
-    solid_note =
-        std::to_string(sol.intersecting_pairs) + " intersecting pairs, " + std::to_string(sol.triangles_split) +
-        " triangles split into " + std::to_string(sol.pieces) + " pieces (" + std::to_string(sol.coincident_pieces) +
-        " coincident merged, " + std::to_string(sol.rounded_away) + " lost in rounding); kept " +
-        std::to_string(sol.kept) + ", turned " + std::to_string(sol.flipped) + ", dropped " +
-        std::to_string(sol.inside) + " inside and " + std::to_string(sol.outside) + " outside; " +
-        (fill.holes == 0 ? std::string("closed")
-                         : std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
-                               " triangles, " + std::to_string(sol.fill_pairs) + " crossings resolved") +
-        (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
+    if (!open_as_is)
+      solid_note =
+          std::to_string(sol.intersecting_pairs) + " intersecting pairs, " + std::to_string(sol.triangles_split) +
+          " triangles split into " + std::to_string(sol.pieces) + " pieces (" + std::to_string(sol.coincident_pieces) +
+          " coincident merged, " + std::to_string(sol.rounded_away) + " lost in rounding); kept " +
+          std::to_string(sol.kept) + ", turned " + std::to_string(sol.flipped) + ", dropped " +
+          std::to_string(sol.inside) + " inside and " + std::to_string(sol.outside) + " outside; " +
+          (fill.holes == 0 ? std::string("closed")
+                           : std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
+                                 " triangles, " + std::to_string(sol.fill_pairs) + " crossings resolved") +
+          (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
   }
   // The check of the solid stage: the resolved surface's solid against the soup's own, both winding
   // numbers at the same points of the box. Where they disagree on more than a hundredth of the inside
   // (an open sheet whose w = 1/2 surface bulges far beyond its rim, where the fans are a poor guess),
   // the soup itself defines the solid, as the level set, and only its fan-filled surface is clipped.
-  bool soup_defines = resolved && pairs.empty();
+  bool soup_defines = open_as_is;
   nlohmann::json solid_check = nullptr;
   if (resolved && !soup_defines) {
     const volume::WindingNumber of_soup(object), of_solid(*resolved);

@@ -12,6 +12,7 @@
 #include <cleave/mesh/repair.hpp>
 
 #include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
 #include <cstdlib>
@@ -297,4 +298,30 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
   EXPECT_LE(refused, kFurnitureRefusalsAllowed);
   EXPECT_GE(double(exact), kFurnitureExactFraction * double(fragments));
   EXPECT_GE(double(right_volume), kFurnitureVolumeFraction * double(checked));
+}
+
+TEST(Assets, TheSolidStageIsBitIdenticalWithOneAndTwoThreads) {
+  // A furniture-like soup: a seat, legs through it, a sheet leaning on it.
+  mesh::TriangleMesh soup = box({0, 0, 0.45}, {0.5, 0.5, 0.5});
+  for (double x : {0.02, 0.44})
+    for (double y : {0.02, 0.44}) append(soup, box({x, y, 0}, {x + 0.04, y + 0.04, 0.52}));
+  mesh::TriangleMesh card;
+  card.vertices = {{0.1, 0.1, 0.4}, {0.4, 0.1, 0.4}, {0.4, 0.4, 0.6}, {0.1, 0.4, 0.6}};
+  card.triangles = {{0, 1, 2}, {0, 2, 3}};
+  card.source = {0, 1};
+  append(soup, card);
+  auto run = [&](int threads) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+    return shatterOrFail(soup, 24);
+  };
+  const ShatterJobResult one = run(1), two = run(2);
+  ASSERT_EQ(one.shatter.fragments.size(), two.shatter.fragments.size());
+  for (std::size_t i = 0; i < one.shatter.fragments.size(); ++i) {
+    const auto &a = one.shatter.fragments[i].fragment.mesh, &b = two.shatter.fragments[i].fragment.mesh;
+    ASSERT_EQ(a.vertices.size(), b.vertices.size());
+    for (std::size_t v = 0; v < a.vertices.size(); ++v)
+      ASSERT_TRUE(a.vertices[v] == b.vertices[v]) << "fragment " << i << " vertex " << v;
+    EXPECT_EQ(a.triangles, b.triangles);
+    EXPECT_EQ(a.source, b.source);
+  }
 }

@@ -223,7 +223,11 @@ TEST(Cli, ShatterWritesFragmentsAndTheReport) {
     EXPECT_TRUE(s.contains("error")) << s.dump();
     EXPECT_GE(s["seconds"].get<double>(), 0);
   }
-  ASSERT_EQ(j["fragments"].size(), 12u);
+  // One solid per fragment: 12 cells, and a cell that cut separate bits (legs, the trunk) gives one
+  // fragment for each.
+  ASSERT_EQ(j["fragments"].size(), j["cells_with_material"].get<std::size_t>() - j["cells_split"].get<std::size_t>() +
+                                       j["split_solids"].get<std::size_t>());
+  ASSERT_GE(j["fragments"].size(), 12u);
   double sum = 0;
   for (const auto& f : j["fragments"]) {
     for (const char* key : {"file", "volume", "mass", "centroid", "triangles", "closed", "method"})

@@ -80,7 +80,9 @@ TEST(Render, TheNormalMapActsOnTheFractureFacesOnly) {
   std::cout << changed << " pixels changed by the normal map, " << on_caps << " of them on the " << cap_pixels
             << " fracture-face pixels\n";
   EXPECT_GT(cap_pixels, 500u);
-  EXPECT_GT(changed, cap_pixels / 10); // the map is visible
+  // The map is visible: 117 of 1257 cap pixels change since one solid per fragment (issue 22) parted
+  // the ear tips, which turned other caps to the camera (over a tenth before).
+  EXPECT_GT(changed, cap_pixels / 12);
   EXPECT_GT(double(on_caps), 0.95 * double(changed));
 }
 
