@@ -1,7 +1,9 @@
 # Blender's Cell Fracture add-on on one mesh, headless, for bench/shatter_vs_blender.sh.
-# usage: blender -b --factory-startup --python bench/blender_fracture.py -- MESH.off PIECES SEED OUT.json
+# usage: blender -b --factory-startup --python bench/blender_fracture.py -- MESH.off|MESH.obj PIECES SEED OUT.json
 # Times the fracture operator alone (not Blender's start-up or the mesh import), with seeds drawn
 # uniformly in the mesh's bounding box, and reports the fragments' volume sum and non-manifold edges.
+# An OBJ goes through Blender's own importer (wm.obj_import), keeping the file's axes, and all its
+# objects are joined into one, as a user would before Cell Fracture.
 import json
 import random
 import sys
@@ -47,12 +49,28 @@ def signed_volume(obj):
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
 addon_utils.enable("object_fracture_cell", default_set=True)
-verts, faces = read_off(mesh_path)
-data = bpy.data.meshes.new("object")
-data.from_pydata(verts, [], faces)
-data.update()
-obj = bpy.data.objects.new("object", data)
-bpy.context.scene.collection.objects.link(obj)
+if mesh_path.lower().endswith(".obj"):
+    bpy.ops.wm.obj_import(filepath=mesh_path, forward_axis='Y', up_axis='Z')
+    parts = [o for o in bpy.context.scene.objects if o.type == 'MESH']
+    if not parts:
+        raise SystemExit(mesh_path + ": no mesh objects")
+    bpy.ops.object.select_all(action='DESELECT')
+    for o in parts:
+        o.select_set(True)
+    bpy.context.view_layer.objects.active = parts[0]
+    if len(parts) > 1:
+        bpy.ops.object.join()
+    obj = bpy.context.view_layer.objects.active
+    bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
+    obj.name = "object"
+    verts = [tuple(v.co) for v in obj.data.vertices]
+else:
+    verts, faces = read_off(mesh_path)
+    data = bpy.data.meshes.new("object")
+    data.from_pydata(verts, [], faces)
+    data.update()
+    obj = bpy.data.objects.new("object", data)
+    bpy.context.scene.collection.objects.link(obj)
 bpy.context.view_layer.objects.active = obj
 obj.select_set(True)
 original = signed_volume(obj)
@@ -84,6 +102,7 @@ for o in pieces:
     bm.free()
 with open(report_path, "w") as f:
     json.dump({"mesh": mesh_path, "pieces": piece_count, "fragments": len(pieces), "seconds": seconds,
+               "triangles": sum(len(p.vertices) - 2 for p in obj.data.polygons),
                "volume_original": original, "volume_sum": total,
                "relative_error": (total - original) / original if original else None,
                "nonmanifold_edges": nonmanifold}, f, indent=1)

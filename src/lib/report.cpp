@@ -337,7 +337,12 @@ Section clipSection(bool quick, const Progress& say) {
   s.title = "Clipping: pieces, triangles, seconds, volume conservation";
   s.intro = "Uniform seeds, `cleave shatter`'s pipeline (runShatter). Seconds are the fracture stages (seeds, Voronoi, "
             "BSP, clip, validate); the error is |Σ V_fragment − V_divergence| / V_divergence of the closed input.";
-  Table t{"clip", {"mesh", "pieces", "fragments", "triangles_out", "seconds", "volume_error", "fallbacks"}, {}};
+  // fragments = cells with material, each split cell counted as its solids (a cell that cuts both
+  // tips of the bunny's ears gives two fragments).
+  Table t{"clip",
+          {"mesh", "pieces", "cells_with_material", "cells_split", "split_solids", "fragments", "triangles_out",
+           "seconds", "volume_error", "fallbacks"},
+          {}};
   Plot p{"clip",
          "Clipping: volume conservation error against seconds (labels: pieces)",
          "seconds (fracture stages)",
@@ -370,8 +375,10 @@ Section clipSection(bool quick, const Progress& say) {
       const double ref = mesh::signedVolume(r->object);
       const double err = std::abs(r->shatter.report.volume_sum - ref) / ref;
       worst = std::max(worst, err);
-      t.add({name, std::to_string(n), std::to_string(r->shatter.fragments.size()), std::to_string(tris), num(sec),
-             num(err), std::to_string(r->shatter.report.fallbacks)});
+      const volume::ShatterReport& sr = r->shatter.report;
+      t.add({name, std::to_string(n), std::to_string(sr.cells_with_material), std::to_string(sr.cells_split),
+             std::to_string(sr.split_solids), std::to_string(r->shatter.fragments.size()), std::to_string(tris),
+             num(sec), num(err), std::to_string(sr.fallbacks)});
       ser.add(sec, err, std::to_string(n));
       if (name == "bunny00.off") pieces_x.push_back(double(n)), seconds_y.push_back(sec);
       say("clip " + name + " " + std::to_string(n) + " pieces: " + num(sec) + " s, error " + num(err));

@@ -88,7 +88,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (r.failed()) return bad();
   const json& jo = j["object"];
   r.allow(jo, "/object",
-          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position"});
+          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell"});
   if (r.failed()) return bad();
   if (jo.contains("mesh") == jo.contains("primitive")) r.fail("/object", "needs exactly one of mesh and primitive");
   if (r.failed()) return bad();
@@ -112,6 +112,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   }
   s.rotation_degrees = r.vec(jo, "/object", "rotation", mesh::Vec3::Zero());
   s.position = r.vec(jo, "/object", "position", mesh::Vec3::Zero());
+  if (jo.contains("shell")) s.shell = r.positive(jo, "/object", "shell");
   if (r.failed()) return bad();
 
   // Material: a preset, with any of its values overridden.
@@ -421,6 +422,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   rq.uniform = s.uniform;
   rq.max_pieces = s.max_pieces;
   rq.material_values = s.material;
+  rq.shell = s.shell;
   if (contact->time >= 0) {
     rq.impact_point = contact->point_on_object;
     rq.impact_speed = contact->speed;

@@ -24,23 +24,53 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // reference that is itself wrong.
 constexpr double kLevelSetRebuildError = 5e-3;
 
-// The solid stage's check: this many points of the box (a fixed stream), and the resolved solid
-// stands where the two winding numbers disagree on at most kSolidCheckSlack + kSolidCheckFraction of
-// the points inside the soup's solid.
+// The solid stage's check: this many points of the box (a fixed stream). The resolved solid stands
+// where its volume agrees with the soup's, the points in one solid only netted against those in the
+// other only, to kSolidCheckSlack + kSolidCheckFraction of the points inside the soup's solid, and
+// where the points on other sides in all are at most kSolidCheckSlack + kSolidCheckShapeFraction of
+// them. Near the rim of an open part the w = 1/2 surface curves away from the fans that close it:
+// a lantern's shade, open at both ends, puts 2.5% of its inside points on other sides for a net 0.5%.
 constexpr std::size_t kSolidCheckSamples = 4096;
 constexpr std::uint64_t kSolidCheckSeed = 0x5eed;
 constexpr double kSolidCheckSlack = 3;
 constexpr double kSolidCheckFraction = 0.01;
+constexpr double kSolidCheckShapeFraction = 0.05;
 
 // With --shell, the level set's voxel is at most the shell's thickness over kShellVoxels, up to
 // kMaxShellResolution voxels along the diagonal.
 constexpr double kShellVoxels = 4;
 constexpr int kMaxShellResolution = 1024;
 
+// A solid the level set sees no inside of at the default resolution is built again at twice it, up to
+// this many voxels per diagonal (OpenVDB's band then costs about 8x the default's memory and time).
+constexpr int kMaxThinResolution = 512;
+
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
 // A JSON number, or null when the value is not finite (JSON has no NaN).
 nlohmann::json number(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+// The level set's build, as the report gives it: what it cost and what it evaluated.
+nlohmann::json levelSetJson(const volume::LevelSetReport& r) {
+  return {{"voxel_size", r.voxel_size},
+          {"active_voxels", r.active_voxels},
+          {"band_voxels_signed", r.band_voxels_signed},
+          {"tiles_signed", r.tiles_signed},
+          {"refined_evaluations", r.refined_evaluations},
+          {"voxels_signed_by_face", r.voxels_signed_by_face},
+          {"boundary_edges", r.boundary_edges},
+          {"boundary_leaves", r.boundary_leaves},
+          {"seconds_band", r.seconds_band},
+          {"seconds_winding_tree", r.seconds_winding_tree},
+          {"seconds_sign", r.seconds_sign}};
+}
+
+// x with three significant digits, for messages.
+std::string threeDigits(double x) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.3g", x);
+  return text;
+}
 
 } // namespace
 
@@ -98,6 +128,12 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // what the level set is built from and what is clipped.
   t = Clock::now();
   const auto pairs = mesh::selfIntersections(object, 0.0);
+  // Where the solid stage's time goes, by step (seconds).
+  nlohmann::json solid_seconds = {{"pairs", since(t)}};
+  auto lap = [&solid_seconds, last = Clock::now()](const char* step) mutable {
+    solid_seconds[step] = since(last);
+    last = Clock::now();
+  };
   mesh::SolidReport sol;
   mesh::HoleFillReport fill;
   std::optional<mesh::TriangleMesh> resolved;
@@ -110,6 +146,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     auto s = mesh::solidSurface(
         object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &pairs);
     if (!s) return failed(s.status());
+    lap("resolve");
+    solid_seconds["resolve_steps"] = {
+        {"split", sol.seconds_split}, {"group", sol.seconds_group}, {"label", sol.seconds_label}};
     if (pairs.empty() && sol.inside == 0 && sol.outside == 0 && sol.flipped == 0) {
       // An open surface free of intersections whose every triangle bounds the solid (a mesh with
       // holes): nothing to resolve. The surface defines its solid itself, and its holes are closed by
@@ -124,7 +163,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       return Status(ErrorCode::Degenerate,
                     file + ": no interior: no part of the surface bounds a solid" +
                         (rq.shell > 0 ? std::string()
-                                      : " (open sheets or single-sided parts; --shell T gives them a thickness T)"));
+                                      : " (open sheets or single-sided parts; --shell T, or a scene's object.shell, "
+                                        "gives them a thickness T)"));
     else
       resolved = std::move(s).value();
     if (!open_as_is && !sol.closed) {
@@ -143,6 +183,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         sol.nonmanifold_edges = again.nonmanifold_edges;
         sol.fill_pairs = again.intersecting_pairs;
       }
+      lap("fill_and_resolve_again");
     }
     if (!open_as_is)
       solid_note =
@@ -175,20 +216,26 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     std::vector<double> w0(points.size()), w1(points.size());
     of_soup.evaluate(points, w0);
     of_solid.evaluate(points, w1);
-    std::size_t inside = 0, disagree = 0;
+    std::size_t inside = 0, soup_only = 0, solid_only = 0;
     for (std::size_t i = 0; i < points.size(); ++i) {
       inside += w0[i] > 0.5;
-      disagree += (w0[i] > 0.5) != (w1[i] > 0.5);
+      soup_only += w0[i] > 0.5 && !(w1[i] > 0.5);
+      solid_only += !(w0[i] > 0.5) && w1[i] > 0.5;
     }
-    soup_defines = double(disagree) > kSolidCheckSlack + kSolidCheckFraction * double(inside);
-    solid_check = {
-        {"samples", points.size()}, {"inside", inside}, {"disagree", disagree}, {"soup_defines_solid", soup_defines}};
+    const std::size_t disagree = soup_only + solid_only;
+    const double net = std::abs(double(solid_only) - double(soup_only));
+    soup_defines = net > kSolidCheckSlack + kSolidCheckFraction * double(inside) ||
+                   double(disagree) > kSolidCheckSlack + kSolidCheckShapeFraction * double(inside);
+    solid_check = {{"samples", points.size()}, {"inside", inside},         {"disagree", disagree},
+                   {"soup_only", soup_only},   {"solid_only", solid_only}, {"soup_defines_solid", soup_defines}};
     solid_note += "; check: " + std::to_string(disagree) + " of " + std::to_string(points.size()) +
-                  " points on other sides (" + std::to_string(inside) + " inside)";
+                  " points on other sides (" + std::to_string(soup_only) + " in the soup's solid only, " +
+                  std::to_string(solid_only) + " in the resolved one only; " + std::to_string(inside) + " inside)";
     if (soup_defines) {
       resolved = mesh::fillHoles(object, &fill);
       solid_note += ": the soup defines the solid, its holes closed by fans for clipping";
     }
+    lap("check");
   }
   if (resolved && !soup_defines) {
     // The arrangement's slivers (cuts that pass a rounding error from a corner) out before clipping:
@@ -198,11 +245,18 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     ro.weld = false;
     ro.orient = false;
     auto cleaned = mesh::repair(*resolved, ro);
-    if (cleaned && !cleaned->mesh.triangles.empty()) {
-      if (cleaned->report.degenerate_triangles_dropped)
-        solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " slivers dropped";
+    // Where a sliver's neighbours are slivers too (two needles along one edge), the pass leaves the
+    // slit open, and the cells it touches are re-extracted; keeping the slivers instead left
+    // degenerate triangles in exact fragments (furniture's dog-house), and no fragment may keep one.
+    if (cleaned && !cleaned->mesh.triangles.empty() && cleaned->report.degenerate_triangles_dropped) {
+      const std::size_t chain_before = mesh::boundaryChain(*resolved).size();
+      const std::size_t chain_after = mesh::boundaryChain(cleaned->mesh).size();
+      solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " slivers dropped";
+      if (chain_after > chain_before)
+        solid_note += " (" + std::to_string(chain_after - chain_before) + " edges left open where they were)";
       resolved = std::move(cleaned->mesh);
     }
+    lap("slivers");
   }
   const mesh::TriangleMesh& surface = resolved ? *resolved : object;
   // What the level set is built from: the solid's surface, or the soup where that failed its check.
@@ -220,7 +274,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
 
   t = Clock::now();
   volume::LevelSetOptions lso;
-  // Validation only needs a coarse grid on a closed surface; an open one leans on re-extraction more.
+  // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
+  lso.bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
+  // Validation only needs a coarse grid on an exact surface; any other leans on re-extraction more.
+  // (128 where the resolved surface bounds its solid after a fill, 4x faster, lets clipped cells
+  // with slivers the per-fragment pass cannot remove pass validation: furniture's dog-house.)
   lso.resolution = rq.resolution > 0 ? rq.resolution : (closed ? 128 : 256);
   // A shell must be a few voxels thick for the level set to see its inside (seeds, validation).
   if (rq.shell > 0 && rq.resolution <= 0)
@@ -229,16 +287,41 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         int(std::min<double>(kMaxShellResolution,
                              std::ceil(kShellVoxels * mesh::referencedBounds(surface).diagonal() / rq.shell))));
   lso.voxel_size = rq.voxel_size;
-  // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
-  lso.bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
   auto solid = volume::LevelSet::fromMesh(definition, lso);
-  if (!solid && solid.status().code() == ErrorCode::Degenerate && !(rq.shell > 0))
-    return Status(ErrorCode::Degenerate, file + ": " + solid.status().message() +
-                                             " (--shell T gives open sheets and single-sided parts a thickness T)");
+  // A surface that encloses a volume the grid does not see inside is thinner than two voxels (a
+  // cabinet of thin panels at 128): finer grids, up to kMaxThinResolution, before giving up.
+  std::string refined_for_thin;
+  while (!solid && solid.status().code() == ErrorCode::Degenerate && divergence > 0 && rq.resolution <= 0 &&
+         !(rq.voxel_size > 0) && lso.resolution * 2 <= kMaxThinResolution) {
+    lso.resolution *= 2;
+    solid = volume::LevelSet::fromMesh(definition, lso);
+    refined_for_thin = "; no voxel inside at " + std::to_string(lso.resolution / 2) +
+                       " voxels per diagonal, built at " + std::to_string(lso.resolution);
+  }
+  if (!solid && solid.status().code() == ErrorCode::Degenerate) {
+    // A surface that encloses a volume the grid cannot see is thinner than a voxel: a finer grid sees
+    // it. One that encloses none is a sheet: a shell gives it a thickness.
+    const double voxel =
+        rq.voxel_size > 0 ? rq.voxel_size : mesh::referencedBounds(definition).diagonal() / lso.resolution;
+    if (divergence > 0)
+      return Status(ErrorCode::Degenerate, file + ": " + solid.status().message() + " (its solid, " +
+                                               threeDigits(divergence) + " cubic units, is thinner than the voxel " +
+                                               threeDigits(voxel) + "; a finer --resolution N sees it)");
+    if (!(rq.shell > 0))
+      return Status(
+          ErrorCode::Degenerate,
+          file + ": " + solid.status().message() +
+              " (--shell T, or a scene's object.shell, gives open sheets and single-sided parts a thickness T)");
+  }
   if (!solid) return failed(solid.status());
   auto against = [&](double v) { return closed && divergence > 0 ? std::abs(v - divergence) / divergence : NAN; };
+  // The grid against the surface it was built from, where that surface bounds its solid (with the
+  // fans of a fill too): a grid too coarse for the thin parts is built again finer.
+  auto againstSurface = [&](double v) {
+    return lso.bounds_solid && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
+  };
   std::string rebuilt;
-  if (const double first = against(solid->volume());
+  if (const double first = againstSurface(solid->volume());
       first > kLevelSetRebuildError && rq.resolution <= 0 && !(rq.voxel_size > 0)) {
     lso.resolution *= 2;
     auto finer = volume::LevelSet::fromMesh(definition, lso);
@@ -254,7 +337,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   const double t_levelset = since(t);
   stage("levelset", t_levelset, number(ls_error),
         "voxel " + std::to_string(solid->voxelSize()) + ", " + std::to_string(solid->activeVoxelCount()) +
-            " active voxels" + rebuilt,
+            " active voxels" + refined_for_thin + rebuilt,
         "level-set volume against the mesh's divergence volume");
 
   // Impact: given, from an impactor's path, or from a drop.
@@ -434,7 +517,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         {"fill_intersecting_pairs", sol.fill_pairs},
         {"fill_area", fill.area_added},
         {"triangles", surface.triangleCount()},
-        {"check", solid_check}}},
+        {"check", solid_check},
+        {"seconds", solid_seconds}}},
       {"cells_split", sr.cells_split},
       {"split_solids", sr.split_solids},
       {"cells", sr.cells},
@@ -455,6 +539,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
        {{"against_divergence", closed && divergence > 0 ? nlohmann::json(sr.volume_sum / divergence - 1) : nullptr},
         {"against_level_set", ls_volume > 0 ? nlohmann::json(sr.volume_sum / ls_volume - 1) : nullptr}}},
       {"voxel_size", solid->voxelSize()},
+      {"level_set", levelSetJson(solid->report())},
       {"timings", timings},
       {"stages", stages},
       {"warnings", out.warnings}};

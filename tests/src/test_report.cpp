@@ -112,7 +112,11 @@ TEST(Report, QuickReportWritesReadableTablesPlotsAndAPageWhoseNumbersHold) {
     ASSERT_EQ(t["pieces"].size(), 3u);
     for (std::size_t i = 0; i < t["pieces"].size(); ++i) {
       EXPECT_LT(number(t["volume_error"][i]), 1e-9);
-      EXPECT_EQ(t["fragments"][i], t["pieces"][i]);
+      // Every cell of a closed bunny holds material; a cell cutting two separate bits of it gives a
+      // fragment per bit.
+      EXPECT_EQ(t["cells_with_material"][i], t["pieces"][i]);
+      EXPECT_EQ(number(t["fragments"][i]),
+                number(t["pieces"][i]) - number(t["cells_split"][i]) + number(t["split_solids"][i]));
     }
     auto m = columns(dir / "clip_messy.csv");
     EXPECT_GE(m["mesh"].size(), 4u);

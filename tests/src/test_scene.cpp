@@ -373,6 +373,42 @@ TEST(Scene, AShatterOnlySceneRunsNoNetworkNoSimulationAndNoRenderer) {
   EXPECT_EQ(report["fragments"].size(), r.fragments.size());
 }
 
+// object.shell in a scene: a single-sided card (an OBJ of two triangles), placed at 0.2 m across,
+// is refused without it (the message names object.shell) and shatters into a shell T thick with it:
+// the fragments' volumes sum to the placed card's area times T.
+TEST(Scene, AnOpenCardTakesTheSceneShell) {
+  const fs::path dir = test::scratch("scene_shell");
+  {
+    std::ofstream obj(dir / "card.obj");
+    obj << "v 0 0 0\nv 1 0 0\nv 1 1 0.2\nv 0 1 0.2\nf 1 2 3\nf 1 3 4\n";
+  }
+  nlohmann::json j = {{"object", {{"mesh", "card.obj"}, {"size", 0.2}}},
+                      {"ground", {{"restitution", 0.15}}},
+                      {"drop_height", 1},
+                      {"seeding", {{"count", 6}}},
+                      {"outputs", {{"fragments", false}, {"gltf", false}, {"frames", false}, {"motion", false}}}};
+  auto refused_scene = parseScene(j.dump(), dir / "s.json");
+  ASSERT_TRUE(refused_scene.isOk()) << refused_scene.status().message();
+  auto refused = runScene(refused_scene.value(), SceneRunOptions{});
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("object.shell"), std::string::npos) << refused.status().message();
+  const double T = 0.002;
+  j["object"]["shell"] = T;
+  auto scene = parseScene(j.dump(), dir / "s.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  EXPECT_EQ(scene->shell, T);
+  auto r = runScene(scene.value(), SceneRunOptions{});
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const double area = 0.2 * 0.2 * std::sqrt(1 + 0.2 * 0.2);
+  EXPECT_GT(r->shatter.fragments.size(), 1u);
+  EXPECT_NEAR(r->shatter.report.volume_sum, area * T, 1e-9 * area * T);
+  // A shell must be a positive length.
+  j["object"]["shell"] = -1;
+  auto bad = parseScene(j.dump(), dir / "s.json");
+  ASSERT_FALSE(bad.isOk());
+  EXPECT_NE(bad.status().message().find("/object/shell"), std::string::npos) << bad.status().message();
+}
+
 // The OBJ sequence: one file per frame, every fragment an object at its pose that frame (read back by
 // assimp: the last file's vertices are the fragments' final ones); a given camera is the frames' camera.
 TEST(Scene, ObjSequencesAndAGivenCameraFollowTheEvent) {

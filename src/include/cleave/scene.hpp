@@ -36,6 +36,7 @@ struct Scene {
   double scale = 1;                                 ///< mesh units to metres
   mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
   mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
+  double shell = 0;                                 ///< m, > 0: open parts become shells this thick, once placed
   std::optional<double> drop_height;                ///< m: the lowest point this far above the ground
   mesh::Vec3 velocity = mesh::Vec3::Zero();         ///< m/s at time 0
   sim::Material material;
