@@ -30,11 +30,86 @@ void dropTriangles(TriangleMesh& m, const std::vector<char>& drop) {
   m.source.resize(w);
 }
 
+// The undirected edges used once, each with its one triangle and direction, sorted by (lo, hi).
+std::vector<detail::EdgeUse> singleUses(const TriangleMesh& m) {
+  const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
+  std::vector<detail::EdgeUse> single;
+  for (std::size_t i = 0; i < uses.size();) {
+    std::size_t j = i;
+    while (j < uses.size() && uses[j].lo == uses[i].lo && uses[j].hi == uses[i].hi) ++j;
+    if (j == i + 1) single.push_back(uses[i]);
+    i = j;
+  }
+  return single;
+}
+
+// Zips the slits that dropping needles left: the triangle of every edge used once that was not so
+// before (`before`: sorted (lo, hi) pairs) is split at the corner of such an edge that lies on it
+// within `reach` (length units) nearest its start, pass after pass, until the slit's two sides meet
+// edge for edge. A split that would make a triangle no higher than `degenerate` is not made. Returns
+// the splits made.
+std::size_t zipSlits(TriangleMesh& m, const std::vector<std::pair<std::uint32_t, std::uint32_t>>& before, double reach,
+                     double degenerate) {
+  constexpr int kMaxPasses = 32; // a pass splits each open edge once: a slit zips in as many as its corners
+  std::size_t splits = 0;
+  for (int pass = 0; pass < kMaxPasses; ++pass) {
+    std::vector<detail::EdgeUse> open;
+    for (const detail::EdgeUse& u : singleUses(m))
+      if (!std::binary_search(before.begin(), before.end(), std::make_pair(u.lo, u.hi))) open.push_back(u);
+    if (open.empty()) break;
+    std::vector<std::uint32_t> corners;
+    for (const detail::EdgeUse& u : open) corners.push_back(u.lo), corners.push_back(u.hi);
+    std::sort(corners.begin(), corners.end());
+    corners.erase(std::unique(corners.begin(), corners.end()), corners.end());
+    std::vector<char> touched(m.triangles.size(), 0);
+    std::size_t pass_splits = 0;
+    for (const detail::EdgeUse& u : open) {
+      if (touched[u.triangle]) continue;
+      const std::uint32_t a = u.forward ? u.lo : u.hi, b = u.forward ? u.hi : u.lo;
+      const Vec3 pa = m.vertices[a], ab = m.vertices[b] - pa;
+      const double len2 = ab.squaredNorm();
+      if (!(len2 > 0)) continue;
+      const Triangle t = m.triangles[u.triangle];
+      int i = 0;
+      while (!(t[i] == a && t[(i + 1) % 3] == b)) ++i;
+      const std::uint32_t x = t[(i + 2) % 3];
+      std::uint32_t best = a;
+      double best_s = 2;
+      for (std::uint32_t w : corners) {
+        if (w == a || w == b || w == x) continue;
+        const Vec3 aw = m.vertices[w] - pa;
+        const double s = aw.dot(ab) / len2;
+        if (!(s > 0 && s < 1) || s >= best_s || (aw - s * ab).norm() > reach) continue;
+        if (detail::triangleHeight(m.vertices, {a, w, x}) <= degenerate ||
+            detail::triangleHeight(m.vertices, {w, b, x}) <= degenerate)
+          continue;
+        best = w, best_s = s;
+      }
+      if (best == a) continue;
+      // (a, b, x), with a → b its open edge, becomes (a, w, x) and (w, b, x): the same winding.
+      m.triangles[u.triangle] = {a, best, x};
+      m.triangles.push_back({best, b, x});
+      m.source.push_back(m.source[u.triangle]);
+      touched[u.triangle] = 1;
+      ++pass_splits;
+    }
+    splits += pass_splits;
+    if (pass_splits == 0) break;
+  }
+  return splits;
+}
+
 // Removes degenerate triangles (height over the longest edge at most `tol`). A needle whose middle
 // corner c lies on the long edge (a, b) leaves a T-junction; the neighbours across (a, b) are split at c
 // so the surface stays closed. Returns {dropped, splits}.
-std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol) {
+std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol, double slit_reach) {
   std::size_t dropped = 0, splits = 0;
+  if (std::none_of(m.triangles.begin(), m.triangles.end(),
+                   [&](const Triangle& t) { return detail::triangleHeight(m.vertices, t) <= tol; }))
+    return {0, 0};
+  // The edges open before: only the slits the drops open are zipped afterwards.
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> open_before;
+  for (const detail::EdgeUse& u : singleUses(m)) open_before.emplace_back(u.lo, u.hi);
   constexpr int kMaxPasses = 16; // each pass resolves every needle whose neighbours it did not touch
   for (int pass = 0; pass < kMaxPasses; ++pass) {
     std::vector<char> degenerate(m.triangles.size(), 0);
@@ -107,6 +182,7 @@ std::pair<std::size_t, std::size_t> removeDegenerate(TriangleMesh& m, double tol
   for (std::size_t t = 0; t < m.triangles.size(); ++t)
     if (detail::triangleHeight(m.vertices, m.triangles[t]) <= tol) drop[t] = 1, ++dropped;
   dropTriangles(m, drop);
+  splits += zipSlits(m, open_before, slit_reach, tol);
   return {dropped, splits};
 }
 
@@ -271,7 +347,9 @@ Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& opti
       r.actions.push_back("dropped " + count(r.collapsed_triangles_dropped, "triangles") + " collapsed by the weld");
   }
   if (options.drop_degenerate) {
-    auto [dropped, splits] = removeDegenerate(m, tol.degenerate_height);
+    const double slit_reach =
+        RelativeTolerance::kSlitReach / RelativeTolerance::kDegenerateHeight * tol.degenerate_height;
+    auto [dropped, splits] = removeDegenerate(m, tol.degenerate_height, slit_reach);
     r.degenerate_triangles_dropped = dropped;
     r.tjunction_splits = splits;
     if (dropped)

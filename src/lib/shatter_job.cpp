@@ -276,10 +276,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   volume::LevelSetOptions lso;
   // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
   lso.bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
-  // Validation only needs a coarse grid on an exact surface; any other leans on re-extraction more.
-  // (128 where the resolved surface bounds its solid after a fill, 4x faster, lets clipped cells
-  // with slivers the per-fragment pass cannot remove pass validation: furniture's dog-house.)
-  lso.resolution = rq.resolution > 0 ? rq.resolution : (closed ? 128 : 256);
+  // Validation only needs a coarse grid on a surface that bounds its solid (the clip then succeeds
+  // and the grid only checks it); a soup that defines its solid leans on re-extraction more.
+  lso.resolution = rq.resolution > 0 ? rq.resolution : (lso.bounds_solid ? 128 : 256);
   // A shell must be a few voxels thick for the level set to see its inside (seeds, validation).
   if (rq.shell > 0 && rq.resolution <= 0)
     lso.resolution = std::max(

@@ -125,6 +125,37 @@ TEST(Repair, NeedleIsRemovedAndItsTJunctionSplit) {
   EXPECT_NEAR(signedVolume(r.mesh), signedVolume(sphere), 1e-12);
 }
 
+// Two needles along one edge (p, q), each the other's neighbour across it, between the two faces
+// that meet there, each split on its own side (at c and at d): a closed tetrahedron with a slit of
+// zero area. Dropping both needles opens the slit; its corners lie on its opposite edges, and
+// splitting them there closes it again.
+TEST(Repair, TwoNeedlesAlongOneEdgeLeaveNoSlit) {
+  const double eps = 1e-9;
+  TriangleMesh m;
+  const std::uint32_t p = 0, q = 1, c = 2, d = 3, r = 4, s = 5;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {1.0 / 3, eps, 0}, {2.0 / 3, -eps, 0}, {0.5, 1, 0.5}, {0.5, -1, 0.5}};
+  m.triangles = {{q, p, c}, {p, q, d},                       // the needles, sharing (p, q)
+                 {c, p, r}, {q, c, r}, {d, q, s}, {p, d, s}, // the faces along the slit
+                 {r, p, s}, {s, q, r}};                      // the rest of the tetrahedron
+  m.source = {0, 1, 2, 3, 4, 5, 6, 7};
+  const MeshDiagnostics before = diagnose(m);
+  ASSERT_TRUE(before.closed);
+  ASSERT_EQ(before.degenerate_triangles, 2u);
+  RepairOptions o;
+  o.weld = false;
+  o.orient = false;
+  auto r2 = repair(m, o);
+  ASSERT_TRUE(r2.isOk()) << r2.status().message();
+  EXPECT_EQ(r2->report.degenerate_triangles_dropped, 2u);
+  const MeshDiagnostics after = diagnose(r2->mesh);
+  EXPECT_TRUE(after.closed) << after.boundary_edges << " boundary edges";
+  EXPECT_EQ(after.degenerate_triangles, 0u);
+  EXPECT_EQ(r2->mesh.triangleCount(), 8u); // 6 kept, 2 of them split in two
+  // The slit's corners move onto the faces across it, at most eps away: the volume moves by no more
+  // than eps times the faces' area (about 1).
+  EXPECT_NEAR(signedVolume(r2->mesh), signedVolume(m), eps);
+}
+
 TEST(Repair, CollapsedAndDuplicateTriangles) {
   TriangleMesh m = makeBox(Vec3(1, 1, 1));
   m.triangles.push_back({0, 0, 1});

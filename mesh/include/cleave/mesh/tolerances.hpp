@@ -19,6 +19,10 @@ struct RelativeTolerance {
   /// A triangle whose height over its longest edge is below this is degenerate (a needle or a cap).
   /// Equal to the weld distance: dropping such a triangle moves the surface by less than a weld does.
   static constexpr double kDegenerateHeight = kWeld;
+  /// Dropping needles whose neighbours are needles too (two along one edge) leaves a slit: open edges
+  /// whose corners lie on one another's edges. A corner within this of an open edge is split into it,
+  /// which zips the slit. Twice the degenerate height: both needles' corners are within it of the edge.
+  static constexpr double kSlitReach = 2 * kDegenerateHeight;
   /// Volumes below this fraction of the bounding-box volume count as zero (mass properties, orientation).
   static constexpr double kZeroVolume = 1e-12;
 };
