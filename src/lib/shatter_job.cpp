@@ -42,8 +42,10 @@ constexpr double kShellVoxels = 4;
 constexpr int kMaxShellResolution = 1024;
 
 // A solid the level set sees no inside of at the default resolution is built again at twice it, up to
-// this many voxels per diagonal (OpenVDB's band then costs about 8x the default's memory and time).
-constexpr int kMaxThinResolution = 512;
+// this many voxels per diagonal: the resolution a soup that defines its own solid gets anyway. Finer
+// grids let thinner solids through whose check (kSolidCheckSamples over the whole box) is too coarse
+// to trust: CGAL's negative.off came out at 91 against a winding-number volume of 256 +- 9 at 512.
+constexpr int kMaxThinResolution = 256;
 
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
