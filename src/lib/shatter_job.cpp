@@ -204,6 +204,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // (an open sheet whose w = 1/2 surface bulges far beyond its rim, where the fans are a poor guess),
   // the soup itself defines the solid, as the level set, and only its fan-filled surface is clipped.
   bool soup_defines = open_as_is;
+  // Slits that dropping the arrangement's slivers left open: the surface then no longer bounds a
+  // volume exactly (the level set's side hints stay sound: it signs the leaves near open edges
+  // voxel by voxel).
+  bool slits_open = false;
   nlohmann::json solid_check = nullptr;
   if (resolved && !soup_defines) {
     const volume::WindingNumber of_soup(object), of_solid(*resolved);
@@ -254,8 +258,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       const std::size_t chain_before = mesh::boundaryChain(*resolved).size();
       const std::size_t chain_after = mesh::boundaryChain(cleaned->mesh).size();
       solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " slivers dropped";
-      if (chain_after > chain_before)
+      if (chain_after > chain_before) {
         solid_note += " (" + std::to_string(chain_after - chain_before) + " edges left open where they were)";
+        slits_open = true;
+      }
       resolved = std::move(cleaned->mesh);
     }
     lap("slivers");
@@ -264,7 +270,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // What the level set is built from: the solid's surface, or the soup where that failed its check.
   const mesh::TriangleMesh& definition = soup_defines ? object : surface;
   // Exact: the solid's surface is closed without any fill, so its divergence volume is the solid's.
-  const bool closed = resolved ? !soup_defines && sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 : true;
+  const bool closed =
+      resolved ? !soup_defines && sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 && !slits_open : true;
   const double divergence = mesh::signedVolume(surface);
   const double t_solid = since(t);
   stage("solid", t_solid, nullptr, solid_note);
@@ -319,7 +326,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // The grid against the surface it was built from, where that surface bounds its solid (with the
   // fans of a fill too): a grid too coarse for the thin parts is built again finer.
   auto againstSurface = [&](double v) {
-    return lso.bounds_solid && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
+    return lso.bounds_solid && !slits_open && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
   };
   std::string rebuilt;
   if (const double first = againstSurface(solid->volume());
