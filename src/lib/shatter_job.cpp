@@ -47,6 +47,10 @@ constexpr int kMaxShellResolution = 1024;
 // to trust: CGAL's negative.off came out at 91 against a winding-number volume of 256 +- 9 at 512.
 constexpr int kMaxThinResolution = 256;
 
+// The most crossings per triangle of the resolved surface that the fans closing its holes may make
+// before the second pass over the filled surface is skipped (the soup then defines the solid).
+constexpr double kMaxFillCrossingsPerTriangle = 4;
+
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
 // A JSON number, or null when the value is not finite (JSON has no NaN).
@@ -141,6 +145,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   std::optional<mesh::TriangleMesh> resolved;
   std::string solid_note;
   bool open_as_is = false;
+  // Fans across the holes that cross the surface more than kMaxFillCrossingsPerTriangle times per
+  // triangle: their resolution would cost more than the rest of the job (a table-tennis table's net:
+  // 78,510 crossings, 46 s), and the fans guess the w = 1/2 surface badly anyway.
+  bool fans_tangled = false;
   if (input_closed && pairs.empty()) {
     solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
   } else {
@@ -173,11 +181,16 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       // The fans across the holes may cross the surface or each other: the filled surface is closed
       // in the edge sense (its winding number is an integer), so its own solid resolves that exactly.
       const mesh::TriangleMesh filled = mesh::fillHoles(*resolved, &fill);
+      const auto fill_crossings = mesh::selfIntersections(filled, 0.0);
+      fans_tangled = double(fill_crossings.size()) > kMaxFillCrossingsPerTriangle * double(resolved->triangleCount());
       const volume::WindingNumber filled_winding(filled);
       mesh::SolidReport again;
-      auto s2 = mesh::solidSurface(
-          filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again);
+      auto s2 = fans_tangled ? Result<mesh::TriangleMesh>(mesh::TriangleMesh{})
+                             : mesh::solidSurface(
+                                   filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again,
+                                   &fill_crossings);
       if (!s2) return failed(s2.status());
+      if (fans_tangled) sol.fill_pairs = fill_crossings.size();
       if (!s2->triangles.empty()) {
         resolved = std::move(s2).value();
         sol.closed = again.closed;
@@ -196,7 +209,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           std::to_string(sol.inside) + " inside and " + std::to_string(sol.outside) + " outside; " +
           (fill.holes == 0 ? std::string("closed")
                            : std::to_string(fill.holes) + " holes closed with " + std::to_string(fill.triangles_added) +
-                                 " triangles, " + std::to_string(sol.fill_pairs) + " crossings resolved") +
+                                 " triangles, " + std::to_string(sol.fill_pairs) +
+                                 (fans_tangled ? " crossings" : " crossings resolved")) +
           (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
   }
   // The check of the solid stage: the resolved surface's solid against the soup's own, both winding
@@ -209,6 +223,12 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // voxel by voxel).
   bool slits_open = false;
   nlohmann::json solid_check = nullptr;
+  if (fans_tangled) {
+    soup_defines = true;
+    resolved = mesh::fillHoles(object, &fill);
+    solid_note += "; the fans cross the surface more than " + threeDigits(kMaxFillCrossingsPerTriangle) +
+                  " times per triangle: the soup defines the solid, its holes closed by fans for clipping";
+  }
   if (resolved && !soup_defines) {
     const volume::WindingNumber of_soup(object), of_solid(*resolved);
     const mesh::Aabb box = mesh::referencedBounds(object);
