@@ -20,6 +20,9 @@ pieces=${3:-20}
 runs=${4:-3}
 command -v blender >/dev/null || { echo "blender is not installed (apt-get install blender)" >&2; exit 1; }
 meshcheck=$root/../shared/tools/meshcheck.py
+# The independent checker needs numpy in Debian's Python (python3-numpy); without it the fragments'
+# closedness comes from cleave's own report.
+/usr/bin/python3 -c "import numpy" 2>/dev/null || { echo "python3-numpy is missing: cleave's edges from its report" >&2; meshcheck=; }
 mkdir -p "$out"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -45,7 +48,7 @@ while read -r obj; do
     timeout 300 "$build/bin/cleave" shatter "$obj" --pieces "$pieces" --seed 1 --uniform "${frag[@]}" \
       --json "$base.c$i.json" --quiet 2>"$base.cleave.err"
   done
-  [ -f "$meshcheck" ] && [ -d "$base.frag" ] && /usr/bin/python3 "$meshcheck" --sum "$base.frag" >"$base.meshcheck.json"
+  [ -n "$meshcheck" ] && [ -f "$meshcheck" ] && [ -d "$base.frag" ] && /usr/bin/python3 "$meshcheck" --sum "$base.frag" >"$base.meshcheck.json"
   timeout 600 blender -b --factory-startup --python "$root/bench/blender_fracture.py" -- "$obj" "$pieces" 1 \
     "$base.blender.json" >"$base.blender.log" 2>&1
   timeout 600 "$build/bin/winding_volume" "$obj" 20000 1 >"$base.wn" 2>/dev/null
