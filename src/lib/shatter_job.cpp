@@ -214,9 +214,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           (sol.nonmanifold_edges ? ", " + std::to_string(sol.nonmanifold_edges) + " non-manifold edges" : "");
   }
   // The check of the solid stage: the resolved surface's solid against the soup's own, both winding
-  // numbers at the same points of the box. Where they disagree on more than a hundredth of the inside
-  // (an open sheet whose w = 1/2 surface bulges far beyond its rim, where the fans are a poor guess),
-  // the soup itself defines the solid, as the level set, and only its fan-filled surface is clipped.
+  // numbers at the same points of the box. Where their volumes or shapes disagree beyond the bounds
+  // above (an open sheet whose w = 1/2 surface bulges far beyond its rim, where the fans are a poor
+  // guess), the soup itself defines the solid, as the level set, and only its fan-filled surface is
+  // clipped.
   bool soup_defines = open_as_is;
   // Slits that dropping the arrangement's slivers left open: the surface then no longer bounds a
   // volume exactly (the level set's side hints stay sound: it signs the leaves near open edges
