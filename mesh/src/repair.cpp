@@ -51,12 +51,15 @@ std::vector<detail::EdgeUse> singleUses(const TriangleMesh& m) {
 std::size_t zipSlits(TriangleMesh& m, const std::vector<std::pair<std::uint32_t, std::uint32_t>>& before, double reach,
                      double degenerate) {
   constexpr int kMaxPasses = 32; // a pass splits each open edge once: a slit zips in as many as its corners
+  // Each pass compares every new open edge with every corner: past this many edges (a mesh that is
+  // mostly needles, not a few slits) the zip is not tried, so hostile input stays linear.
+  constexpr std::size_t kMaxSlitEdges = 4096;
   std::size_t splits = 0;
   for (int pass = 0; pass < kMaxPasses; ++pass) {
     std::vector<detail::EdgeUse> open;
     for (const detail::EdgeUse& u : singleUses(m))
       if (!std::binary_search(before.begin(), before.end(), std::make_pair(u.lo, u.hi))) open.push_back(u);
-    if (open.empty()) break;
+    if (open.empty() || open.size() > kMaxSlitEdges) break;
     std::vector<std::uint32_t> corners;
     for (const detail::EdgeUse& u : open) corners.push_back(u.lo), corners.push_back(u.hi);
     std::sort(corners.begin(), corners.end());
