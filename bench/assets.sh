@@ -25,12 +25,9 @@ mkdir -p "$out/runs"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
-for a in /usr/share/sweethome3d/furniture/*.sh3f; do
-  [ -f "$a" ] || { echo "sweethome3d-furniture is not installed (apt-get install sweethome3d-furniture)" >&2; exit 1; }
-  d="$work/$(basename "$a" .sh3f)"
-  mkdir -p "$d" && unzip -q -o "$a" -d "$d"
-done
-find "$work" -name '*.obj' | sort | awk -v s="$stride" '(NR - 1) % s == 0' >"$work/list"
+. "$root/bench/furniture_corpus.sh"
+extract_furniture "$work"
+awk -v s="$stride" '(NR - 1) % s == 0' "$work/all" >"$work/list"
 echo "$(wc -l <"$work/list") models, $pieces pieces each" >&2
 
 i=0

@@ -27,12 +27,8 @@ mkdir -p "$out"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
-for a in /usr/share/sweethome3d/furniture/*.sh3f; do
-  [ -f "$a" ] || { echo "sweethome3d-furniture is not installed (apt-get install sweethome3d-furniture)" >&2; exit 1; }
-  d="$work/$(basename "$a" .sh3f)"
-  mkdir -p "$d" && unzip -q -o "$a" -d "$d"
-done
-find "$work" -name '*.obj' | sort >"$work/all"
+. "$root/bench/furniture_corpus.sh"
+extract_furniture "$work"
 total=$(wc -l <"$work/all")
 stride=$((total / models))
 awk -v s="$stride" -v m="$models" '(NR - 1) % s == 0 && n < m { print; n++ }' "$work/all" >"$work/list"

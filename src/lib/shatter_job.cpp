@@ -183,12 +183,13 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       const mesh::TriangleMesh filled = mesh::fillHoles(*resolved, &fill);
       const auto fill_crossings = mesh::selfIntersections(filled, 0.0);
       fans_tangled = double(fill_crossings.size()) > kMaxFillCrossingsPerTriangle * double(resolved->triangleCount());
-      const volume::WindingNumber filled_winding(filled);
       mesh::SolidReport again;
-      auto s2 = fans_tangled ? Result<mesh::TriangleMesh>(mesh::TriangleMesh{})
-                             : mesh::solidSurface(
-                                   filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again,
-                                   &fill_crossings);
+      Result<mesh::TriangleMesh> s2 = mesh::TriangleMesh{};
+      if (!fans_tangled) {
+        const volume::WindingNumber filled_winding(filled);
+        s2 = mesh::solidSurface(
+            filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again, &fill_crossings);
+      }
       if (!s2) return failed(s2.status());
       if (fans_tangled) sol.fill_pairs = fill_crossings.size();
       if (!s2->triangles.empty()) {
