@@ -30,6 +30,19 @@ public:
       for (std::uint32_t v : m_.triangles[t]) around_[v].push_back(t);
     }
     alive_count_ = m_.triangleCount();
+    // Every vertex of an edge that is not used once in each direction (a rim, a fin, an edge where
+    // two solids touch) is locked: the edge map cannot tell such an edge's triangles apart, so no
+    // change may touch a triangle there, move the vertex, or take it away.
+    locked_.assign(m_.vertexCount(), 0);
+    const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m_.triangles);
+    detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
+      std::size_t forward = 0;
+      for (std::size_t k = first; k < last; ++k) forward += uses[k].forward;
+      if (last - first != 2 || forward != 1) locked_[uses[first].lo] = locked_[uses[first].hi] = 1;
+    });
+    for (std::uint32_t t = 0; t < m_.triangleCount(); ++t)
+      if (detail::isCollapsed(m_.triangles[t]))
+        for (std::uint32_t v : m_.triangles[t]) locked_[v] = 1;
   }
 
   SliverReport run() {
@@ -53,6 +66,7 @@ public:
 
 private:
   const Vec3& at(std::uint32_t v) const { return m_.vertices[v]; }
+  bool touchesLocked(const Triangle& t) const { return locked_[t[0]] || locked_[t[1]] || locked_[t[2]]; }
   bool isSliver(const Triangle& t) const { return detail::triangleHeight(m_.vertices, t) <= height_; }
   Vec3 normal(const Triangle& t) const { return (at(t[1]) - at(t[0])).cross(at(t[2]) - at(t[0])); }
   // The triangle's signed volume against origin o (length³).
@@ -127,9 +141,11 @@ private:
   bool flip(std::uint32_t t, int edge) {
     const Triangle tri = m_.triangles[t];
     const std::uint32_t a = tri[edge], b = tri[(edge + 1) % 3], c = tri[(edge + 2) % 3];
+    if (touchesLocked(tri)) return false;
     const long other = across(a, b, t);
     if (other < 0) return false;
     const std::uint32_t t2 = std::uint32_t(other), d = third(m_.triangles[t2], a, b);
+    if (touchesLocked(m_.triangles[t2])) return false;
     if (d == c || edges_.count(edgeKey(c, d)) || edges_.count(edgeKey(d, c))) return false;
     // The flip must leave a better worst triangle than the pair had; a sliver it leaves (the next
     // corner along a run of nearly collinear ones) is taken in a later sweep.
@@ -167,6 +183,7 @@ private:
   // lies in that plane where it was; it is done when the volume of all of them moves by at most the
   // tolerance, and makes the flip exact (c on a -> b).
   bool snapOnto(std::uint32_t t, std::uint32_t c, std::uint32_t a, std::uint32_t b) {
+    if (locked_[c]) return false;
     const Vec3 ab = at(b) - at(a);
     const double s = (at(c) - at(a)).dot(ab) / ab.squaredNorm();
     if (!(s > 0 && s < 1)) return false;
@@ -200,6 +217,7 @@ private:
     if (alive_count_ <= 4) return false;
     const Triangle tri = m_.triangles[t];
     const std::uint32_t u = tri[edge], v = tri[(edge + 1) % 3], x = tri[(edge + 2) % 3];
+    if (locked_[u] && locked_[v]) return false;
     const long other = across(u, v, t);
     if (other < 0) return false;
     const std::uint32_t t2 = std::uint32_t(other), y = third(m_.triangles[t2], u, v);
@@ -234,7 +252,9 @@ private:
       }
       return dv;
     };
-    const double keep_u = change(u, v), keep_v = change(v, u);
+    // The end that goes must be free: its triangles all lie in one disc of manifold edges.
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    const double keep_u = locked_[v] ? nan : change(u, v), keep_v = locked_[u] ? nan : change(v, u);
     const bool by_u = std::isfinite(keep_u) && (!std::isfinite(keep_v) || std::abs(keep_u) <= std::abs(keep_v));
     const double dv = by_u ? keep_u : keep_v;
     if (!(std::abs(dv) <= volume_)) return false;
@@ -277,7 +297,7 @@ private:
         const std::uint32_t t = stack.back();
         stack.pop_back();
         members.push_back(t);
-        flat = flat && isSliver(m_.triangles[t]);
+        flat = flat && isSliver(m_.triangles[t]) && !touchesLocked(m_.triangles[t]);
         for (int c = 0; c < 3; ++c) {
           const long o = across(m_.triangles[t][c], m_.triangles[t][(c + 1) % 3], t);
           if (o >= 0 && piece[std::size_t(o)] == ~0u) piece[std::size_t(o)] = seed, stack.push_back(std::uint32_t(o));
@@ -325,6 +345,7 @@ private:
   TriangleMesh& m_;
   double height_, volume_;
   std::vector<std::uint8_t> alive_;
+  std::vector<std::uint8_t> locked_; // per vertex: on an edge not used once each way (left alone)
   std::size_t alive_count_ = 0;
   std::vector<std::vector<std::uint32_t>> around_;
   std::unordered_map<std::uint64_t, std::uint32_t> edges_;
@@ -346,12 +367,6 @@ SliverReport removeSlivers(Fragment& fragment, double height, double volume) {
   };
   const auto& tris = fragment.mesh.triangles;
   if (std::none_of(tris.begin(), tris.end(), sliver)) return {};
-  // The edge bookkeeping assumes each directed edge once: anything else is counted and left alone.
-  if (!edgeTopology(fragment.mesh).closed) {
-    SliverReport r;
-    r.found = r.left = std::size_t(std::count_if(tris.begin(), tris.end(), sliver));
-    return r;
-  }
   return SliverRemover(fragment, height, volume).run();
 }
 

@@ -10,7 +10,7 @@ namespace cleave::mesh {
 
 namespace {
 
-// A shell of positive volume under this fraction of the fragment's is a crumb (a sliver of the surface
+// A shell of positive volume under this fraction of the fragment's largest shell is a crumb (a sliver of the surface
 // caught in a cell's corner): it stays with the largest solid instead of becoming a body of nearly no
 // mass (the camel dropped from 20 m threw one at 48 m/s).
 constexpr double kCrumbFraction = 1e-4;
@@ -103,10 +103,13 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
   // Each shell's solid: itself when it holds volume, else the smallest solid around it.
   std::vector<std::uint32_t> solid_of(shells, UINT32_MAX);
   std::vector<std::uint32_t> solids;
-  double total = 0;
-  for (std::uint32_t s = 0; s < shells; ++s) total += std::max(0.0, volume[s]);
+  // Crumbs are measured against the largest shell, not the whole: a solid that kept its crumbs then
+  // splits the same way again (against the whole, a crumb kept with the largest of five solids came out
+  // as a solid of its own when that solid alone was split).
+  double biggest = 0;
+  for (std::uint32_t s = 0; s < shells; ++s) biggest = std::max(biggest, volume[s]);
   for (std::uint32_t s = 0; s < shells; ++s)
-    if (volume[s] > kCrumbFraction * total) {
+    if (volume[s] > kCrumbFraction * biggest) {
       solid_of[s] = s;
       solids.push_back(s);
     }

@@ -1,4 +1,6 @@
+#include <cleave/mesh/clip.hpp>
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/tolerances.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/solid.hpp>
 #include <cleave/shatter_job.hpp>
@@ -46,6 +48,13 @@ constexpr int kMaxShellResolution = 1024;
 // grids let thinner solids through whose check (kSolidCheckSamples over the whole box) is too coarse
 // to trust: CGAL's negative.off came out at 91 against a winding-number volume of 256 +- 9 at 512.
 constexpr int kMaxThinResolution = 256;
+
+// The solid surface's slivers (cuts of the arrangement that pass a rounding error from a corner) go
+// by flips and collapses that each move the solid by at most this fraction of its volume: far below
+// the check's resolution (1/4096 of the box) and any volume tolerance a fragment is held to, and
+// enough for a needle whose short edge is a degenerate height (1e-6 of the diagonal) to collapse
+// where the surface bends. At 1e-10 a furniture dog-house kept 9 slivers whose dropping opened slits.
+constexpr double kSolidSliverVolumeFraction = 1e-6;
 
 // The most crossings per triangle of the resolved surface that the fans closing its holes may make
 // before the second pass over the filled surface is skipped (the soup then defines the solid).
@@ -224,6 +233,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // volume exactly (the level set's side hints stay sound: it signs the leaves near open edges
   // voxel by voxel).
   bool slits_open = false;
+  nlohmann::json sliver_json = nullptr;
   nlohmann::json solid_check = nullptr;
   if (fans_tangled) {
     soup_defines = true;
@@ -266,20 +276,48 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     lap("check");
   }
   if (resolved && !soup_defines) {
-    // The arrangement's slivers (cuts that pass a rounding error from a corner) out before clipping:
-    // repair's degenerate-triangle pass, which splits the neighbour across a needle so the surface
-    // stays closed; no weld (the arrangement is welded at the clip's tolerance already), no reorienting.
+    // The arrangement's slivers (cuts that pass a rounding error from a corner) out before clipping.
+    // First the fragments' own pass, which keeps the surface a closed 2-manifold: caps flipped and
+    // needles collapsed, each change moving the solid by at most kSolidSliverVolumeFraction of it.
+    {
+      mesh::Fragment whole;
+      whole.mesh = std::move(*resolved);
+      whole.cap.assign(whole.mesh.triangleCount(), 0);
+      whole.uv.assign(whole.mesh.triangleCount(), {});
+      const mesh::Tolerances st = mesh::Tolerances::forBounds(mesh::referencedBounds(whole.mesh));
+      const double before = mesh::signedVolume(whole.mesh);
+      const mesh::SliverReport sr = mesh::removeSlivers(
+          whole, st.degenerate_height, std::max(st.zero_volume, kSolidSliverVolumeFraction * std::abs(before)));
+      resolved = std::move(whole.mesh);
+      if (sr.found) {
+        const double moved = mesh::signedVolume(*resolved) - before;
+        solid_note += "; " + std::to_string(sr.found) + " slivers: " + std::to_string(sr.flipped) + " flipped, " +
+                      std::to_string(sr.collapsed) + " collapsed (volume moved by " +
+                      threeDigits(before != 0 ? moved / std::abs(before) : 0.0) + " of it), " +
+                      std::to_string(sr.left) + " left";
+        sliver_json = {{"found", sr.found},
+                       {"flipped", sr.flipped},
+                       {"collapsed", sr.collapsed},
+                       {"left", sr.left},
+                       {"volume_moved", number(moved)}};
+      }
+    }
+    // Then, for what that left (needles whose collapse would pinch the surface, or a surface that is
+    // not closed), repair's degenerate-triangle pass, which splits the neighbour across a needle;
+    // no weld (the arrangement is welded at the clip's tolerance already), no reorienting.
     mesh::RepairOptions ro;
     ro.weld = false;
     ro.orient = false;
-    auto cleaned = mesh::repair(*resolved, ro);
+    const bool any_left = !sliver_json.is_object() || sliver_json["left"].get<std::size_t>() > 0;
     // Where a sliver's neighbours are slivers too (two needles along one edge), the pass leaves the
     // slit open, and the cells it touches are re-extracted; keeping the slivers instead left
     // degenerate triangles in exact fragments (furniture's dog-house), and no fragment may keep one.
+    auto cleaned = any_left ? mesh::repair(*resolved, ro) : Result<mesh::RepairedMesh>(mesh::RepairedMesh{});
     if (cleaned && !cleaned->mesh.triangles.empty() && cleaned->report.degenerate_triangles_dropped) {
       const std::size_t chain_before = mesh::boundaryChain(*resolved).size();
       const std::size_t chain_after = mesh::boundaryChain(cleaned->mesh).size();
-      solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " slivers dropped";
+      solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " more dropped";
+      if (sliver_json.is_object()) sliver_json["dropped"] = cleaned->report.degenerate_triangles_dropped;
       if (chain_after > chain_before) {
         solid_note += " (" + std::to_string(chain_after - chain_before) + " edges left open where they were)";
         slits_open = true;
@@ -548,6 +586,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         {"fill_area", fill.area_added},
         {"triangles", surface.triangleCount()},
         {"check", solid_check},
+        {"slivers", sliver_json},
         {"seconds", solid_seconds}}},
       {"cells_split", sr.cells_split},
       {"split_solids", sr.split_solids},

@@ -182,3 +182,32 @@ TEST(SplitSolids, TwoBitsInOneCellBecomeTwoFragmentsAndACavityStays) {
   one.uv.assign(12, {});
   EXPECT_EQ(mesh::splitSolids(one).size(), 1u);
 }
+
+TEST(SplitSolids, ASolidSplitsTheSameWayAgain) {
+  // Two unit boxes and a bit of 1.5e-4: above 1e-4 of the largest shell, below 1e-4 of all three.
+  // Measured against the whole, the bit went with the first box as a crumb, and that box alone then
+  // split in two.
+  mesh::Fragment f;
+  f.mesh = box({0, 0, 0}, {1, 1, 1});
+  append(f.mesh, box({3, 0, 0}, {4, 1, 1}));
+  const double side = std::cbrt(1.5e-4);
+  append(f.mesh, box({0, 2, 0}, {side, 2 + side, side}));
+  f.cap.assign(f.mesh.triangleCount(), 0);
+  f.uv.assign(f.mesh.triangleCount(), {});
+  const std::vector<mesh::Fragment> parts = mesh::splitSolids(f);
+  ASSERT_EQ(parts.size(), 3u);
+  EXPECT_NEAR(mesh::signedVolume(parts[2].mesh), 1.5e-4, 1e-15);
+  for (const auto& p : parts) EXPECT_EQ(mesh::splitSolids(p).size(), 1u);
+  // A bit under 1e-4 of the largest is a crumb: it stays with the largest, which then splits no more.
+  mesh::Fragment g;
+  g.mesh = box({0, 0, 0}, {1, 1, 1});
+  append(g.mesh, box({3, 0, 0}, {3.5, 1, 1}));
+  const double crumb = std::cbrt(0.5e-4);
+  append(g.mesh, box({0, 2, 0}, {crumb, 2 + crumb, crumb}));
+  g.cap.assign(g.mesh.triangleCount(), 0);
+  g.uv.assign(g.mesh.triangleCount(), {});
+  const std::vector<mesh::Fragment> kept = mesh::splitSolids(g);
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_NEAR(mesh::signedVolume(kept[0].mesh), 1.0 + 0.5e-4, 1e-14);
+  for (const auto& p : kept) EXPECT_EQ(mesh::splitSolids(p).size(), 1u);
+}

@@ -91,7 +91,7 @@ struct SliverReport {
   std::size_t left = 0;      ///< slivers no allowed change could remove
 };
 
-/// Removes sliver triangles from a closed, oriented fragment: those whose height over their longest
+/// Removes sliver triangles from an oriented fragment or surface: those whose height over their longest
 /// edge is at most `height` (length units; diagnose() counts Tolerances::degenerate_height of the
 /// fragment's own box). A cap (a corner next to the opposite edge) has that edge flipped with the
 /// triangle across it, its corner first moved onto the edge within its own plane where the edge is a
@@ -101,8 +101,10 @@ struct SliverReport {
 /// `volume` (length³): flips within one planar cap or one input face, collapses of a needle lying
 /// flat. A closed piece made of slivers alone, enclosing at most `volume`, is dropped. Cap tags,
 /// source ids and UVs follow the triangles; vertices no triangle uses are dropped.
-/// Deterministic. A fragment that is not closed in the edge sense, or whose per-triangle arrays do not
-/// match its mesh, is left as it is (its slivers counted as left, or nothing counted).
+/// Deterministic. Works on any surface: the vertices of an edge not used exactly once in each
+/// direction (a rim, a fin, an edge where two solids touch) are locked, and nothing that touches them
+/// changes (their slivers are counted as left). A fragment whose per-triangle arrays do not match its
+/// mesh is left as it is, with nothing counted.
 SliverReport removeSlivers(Fragment& fragment, double height, double volume);
 
 } // namespace cleave::mesh

@@ -84,13 +84,14 @@ namespace cleave::mesh {
 /// A fragment split into its connected solids: triangles joined across shared edges form a shell; each
 /// shell of positive volume is a solid of its own, and a shell of negative volume (a cavity's wall)
 /// goes with the smallest solid whose winding number at the cavity's first corner exceeds 1/2 (with the
-/// largest solid if none holds it). A shell holding under 1e-4 of the fragment's volume (a crumb of
-/// surface in a cell's corner) also stays with the largest solid. At an edge of more than two triangles
-/// (solids touching along it) the triangles are paired around the edge, so the solids come apart there.
-/// Triangle order, source ids, cap tags and UVs are kept within each
-/// solid; unused vertices are dropped. Solids come in the order of their first triangle.
-/// A fragment of one shell comes back as it is (one element). Deterministic. Units: the fragment's.
-/// Precondition: the fragment's per-triangle arrays match its mesh (otherwise it comes back whole).
+/// largest solid if none holds it). A shell holding under 1e-4 of the largest shell's volume (a crumb
+/// of surface in a cell's corner) also stays with the largest solid, so that a solid splits the same
+/// way again. At an edge of more than two triangles (solids touching along it) the triangles are
+/// paired around the edge, so the solids come apart there. Triangle order, source ids, cap tags and
+/// UVs are kept within each solid; unused vertices are dropped. Solids come in the order of their
+/// first triangle. A fragment of one shell comes back as it is (one element). Deterministic. Units:
+/// the fragment's. Precondition: the fragment's per-triangle arrays match its mesh (otherwise it comes
+/// back whole).
 std::vector<Fragment> splitSolids(const Fragment& fragment);
 
 } // namespace cleave::mesh
