@@ -38,6 +38,25 @@ Eigen::Matrix4d toEigen(const aiMatrix4x4& m) {
   return e;
 }
 
+// The file's up axis: glTF is y up by specification; assimp's Collada reader turns every file y up
+// (from its <up_axis>); an FBX file names its own in the metadata assimp keeps (UpAxis 0, 1, 2 for
+// x, y, z, and UpAxisSign). Formats that say nothing (OBJ, PLY, STL) are taken as they are.
+FileFrame frameOf(const aiScene& scene, const std::string& format) {
+  FileFrame f;
+  if (format == "gltf" || format == "glb") {
+    f.up_axis = 'y', f.from = "gltf";
+  } else if (format == "dae" || format == "zae") {
+    f.up_axis = 'y', f.from = "collada";
+  } else if (format == "fbx" && scene.mMetaData) {
+    std::int32_t axis = -1, sign = 1;
+    if (scene.mMetaData->Get("UpAxis", axis) && axis >= 0 && axis <= 2) {
+      scene.mMetaData->Get("UpAxisSign", sign);
+      f.up_axis = char('x' + axis), f.up_negative = sign < 0, f.from = "fbx";
+    }
+  }
+  return f;
+}
+
 struct AssimpCollector {
   const aiScene* scene;
   const LoadOptions& options;
@@ -188,6 +207,11 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   if (out.mesh.triangles.empty())
     return {ErrorCode::EmptyMesh, name + ": no triangles (" + std::to_string(out.report.faces_read) + " faces)"};
   if (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) out.report.notes.push_back("assimp marked the scene incomplete");
+  out.report.frame = frameOf(*scene, out.report.format);
+  if (out.report.frame.up_axis != 'z' || out.report.frame.up_negative) {
+    const Eigen::Matrix3d r = out.report.frame.toWorld();
+    for (Vec3& v : out.mesh.vertices) v = r * v;
+  }
   if (options.merge_exact_duplicates) out.report.exact_duplicates_merged = detail::mergeExactDuplicates(out.mesh);
   return out;
 }
@@ -270,6 +294,9 @@ std::string serialize(const Result<LoadedMesh>& r) {
     put(b, p.first_triangle);
     put(b, p.triangle_count);
   }
+  put(b, m.report.frame.up_axis);
+  put(b, static_cast<std::uint8_t>(m.report.frame.up_negative));
+  putString(b, m.report.frame.from);
   put(b, static_cast<std::uint64_t>(m.report.notes.size()));
   for (const std::string& n : m.report.notes) putString(b, n);
   return b;
@@ -303,6 +330,9 @@ Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
     if (!in.string(p.name) || !in.get(p.first_triangle) || !in.get(p.triangle_count)) return corrupt;
     m.report.parts.push_back(std::move(p));
   }
+  std::uint8_t negative = 0;
+  if (!in.get(m.report.frame.up_axis) || !in.get(negative) || !in.string(m.report.frame.from)) return corrupt;
+  m.report.frame.up_negative = negative != 0;
   if (!in.get(n)) return corrupt;
   for (std::uint64_t i = 0; i < n; ++i) {
     std::string s;
@@ -391,6 +421,30 @@ bool looksLikeOff(const std::filesystem::path& path) {
 }
 
 } // namespace
+
+Eigen::Matrix3d upToWorld(char axis, bool negative) {
+  Eigen::Matrix3d r;
+  const double s = negative ? -1 : 1;
+  switch (axis) {
+  case 'y': // (x, y, z) → (x, −z, y) for +y; (x, z, −y) for −y
+    r << 1, 0, 0, 0, 0, -s, 0, s, 0;
+    return r;
+  case 'x': // (x, y, z) → (−z, y, x) for +x; (z, y, −x) for −x
+    r << 0, 0, -s, 0, 1, 0, s, 0, 0;
+    return r;
+  case 'z': // identity for +z; a half turn about x for −z
+    r << 1, 0, 0, 0, s, 0, 0, 0, s;
+    return r;
+  default:
+    return Eigen::Matrix3d::Identity();
+  }
+}
+
+Eigen::Matrix3d worldToGltf() { return upToWorld('y', false).transpose(); }
+
+Eigen::Matrix3d FileFrame::toWorld() const { return upToWorld(up_axis, up_negative); }
+
+std::string FileFrame::upName() const { return std::string(up_negative ? "-" : "+") + up_axis; }
 
 Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions& options) {
   const std::string name = path.string();

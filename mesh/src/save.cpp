@@ -123,18 +123,19 @@ bool writeStl(const TriangleMesh& mesh, std::ostream& out) {
 }
 
 // glTF 2.0 binary: one mesh, one node, positions and area-weighted vertex normals as float32,
-// indices as uint32.
+// indices as uint32; turned from cleave's z up to glTF's y up.
 bool writeGlb(const TriangleMesh& mesh, std::ostream& out) {
+  const Eigen::Matrix3d to_gltf = worldToGltf();
   std::vector<Vec3> normals(mesh.vertexCount(), Vec3::Zero());
   for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
-    const Vec3 n = doubleAreaVector(mesh, t);
+    const Vec3 n = to_gltf * doubleAreaVector(mesh, t);
     for (std::uint32_t v : mesh.triangles[t]) normals[v] += n;
   }
   std::string bin;
   auto append = [&bin](const void* data, std::size_t size) { bin.append(static_cast<const char*>(data), size); };
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
   for (const Vec3& p : mesh.vertices) {
-    const Eigen::Vector3f f = p.cast<float>();
+    const Eigen::Vector3f f = (to_gltf * p).cast<float>();
     lo = lo.cwiseMin(f);
     hi = hi.cwiseMax(f);
     append(f.data(), sizeof(float) * 3);

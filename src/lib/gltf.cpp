@@ -79,6 +79,12 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
       if (!finitePose(p)) return {ErrorCode::NonFiniteInput, file + ": frame " + std::to_string(k) + " is not finite"};
   }
 
+  // Everything is given in cleave's world, z up; glTF is y up by specification, so every position,
+  // direction and rotation is turned by G: a rotation q becomes G q G⁻¹, the quaternion whose axis is
+  // turned by G.
+  const Eigen::Matrix3d to_gltf = mesh::worldToGltf();
+  const Eigen::Quaterniond g(to_gltf);
+  auto turned = [&](const Eigen::Quaterniond& q) { return g * q.normalized() * g.conjugate(); };
   GlbBuilder b;
   json meshes = json::array(), nodes = json::array(), scene_nodes = json::array();
   for (std::size_t f = 0; f < fragments.size(); ++f) {
@@ -103,12 +109,13 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
         if (normals[3 * t].cross(tangent).dot(along_v) < 0) handedness = -1;
       }
       for (int c = 0; c < 3; ++c) {
-        const mesh::Vec3 p = m.vertices[m.triangles[t][c]] - fr.centroid, n = normals[3 * t + c];
+        const mesh::Vec3 p = to_gltf * (m.vertices[m.triangles[t][c]] - fr.centroid), n = to_gltf * normals[3 * t + c];
         for (int k = 0; k < 3; ++k) pos[part].push_back(float(p[k])), nrm[part].push_back(float(n[k]));
         if (part == 1) {
           uv.push_back(mapped ? fr.uv[t][2 * c] : 0.0f);
           uv.push_back(mapped ? fr.uv[t][2 * c + 1] : 0.0f);
-          for (int k = 0; k < 3; ++k) tan.push_back(float(tangent[k]));
+          const mesh::Vec3 tg = to_gltf * tangent;
+          for (int k = 0; k < 3; ++k) tan.push_back(float(tg[k]));
           tan.push_back(handedness);
         }
       }
@@ -126,10 +133,11 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
     }
     meshes.push_back({{"name", "fragment " + std::to_string(f)}, {"primitives", primitives}});
     const RigidPose start = frames.empty() ? RigidPose{fr.centroid, Eigen::Quaterniond::Identity()} : frames[0][f];
-    const Eigen::Quaterniond q = start.rotation.normalized();
+    const Eigen::Quaterniond q = turned(start.rotation);
+    const mesh::Vec3 at = to_gltf * start.position;
     nodes.push_back({{"name", "fragment " + std::to_string(f)},
                      {"mesh", f},
-                     {"translation", {start.position.x(), start.position.y(), start.position.z()}},
+                     {"translation", {at.x(), at.y(), at.z()}},
                      {"rotation", {q.x(), q.y(), q.z(), q.w()}}});
     scene_nodes.push_back(f);
   }
@@ -169,8 +177,9 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
       Eigen::Quaterniond previous = Eigen::Quaterniond::Identity();
       for (std::size_t k = 0; k < frames.size(); ++k) {
         const RigidPose& p = frames[k][f];
-        for (int c = 0; c < 3; ++c) t.push_back(float(p.position[c]));
-        Eigen::Quaterniond q = p.rotation.normalized();
+        const mesh::Vec3 at = to_gltf * p.position;
+        for (int c = 0; c < 3; ++c) t.push_back(float(at[c]));
+        Eigen::Quaterniond q = turned(p.rotation);
         if (k > 0 && q.dot(previous) < 0) q.coeffs() = -q.coeffs(); // the short way between keys
         previous = q;
         r.push_back(float(q.x())), r.push_back(float(q.y())), r.push_back(float(q.z())), r.push_back(float(q.w()));

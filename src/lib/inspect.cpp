@@ -125,6 +125,8 @@ std::string inspectionJson(const Inspection& in, int indent) {
                {"non_surface_faces_skipped", in.load.non_surface_faces_skipped},
                {"exact_duplicates_merged", in.load.exact_duplicates_merged},
                {"parts", in.load.parts.size()},
+               {"up", in.load.frame.upName()},
+               {"up_from", in.load.frame.from},
                {"notes", in.load.notes}};
   if (in.repair) {
     const mesh::RepairReport& r = *in.repair;

@@ -351,7 +351,10 @@ Result<Image> renderFile(const std::filesystem::path& path, double explode, cons
   if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
   // The loader reads the file first in its forked, time-limited child (assimp crashes or hangs on
   // some malformed files); only a file it read is parsed again here, for its nodes and materials.
-  if (auto checked = mesh::loadMesh(path); !checked) return checked.status();
+  auto checked = mesh::loadMesh(path);
+  if (!checked) return checked.status();
+  // The file's up axis, as the loader read it (a .glb is y up): the picture is drawn in cleave's z up.
+  const Eigen::Matrix3d to_world = checked->report.frame.toWorld();
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(path.string(), aiProcess_Triangulate);
   if (!scene || !scene->mRootNode)
@@ -377,7 +380,7 @@ Result<Image> renderFile(const std::filesystem::path& path, double explode, cons
         for (unsigned v = 0; v < m->mNumVertices; ++v) {
           const aiVector3D p = world * m->mVertices[v];
           const auto [it, fresh] = welded.try_emplace({p.x, p.y, p.z}, std::uint32_t(part.mesh.vertices.size()));
-          if (fresh) part.mesh.vertices.emplace_back(p.x, p.y, p.z);
+          if (fresh) part.mesh.vertices.push_back(to_world * mesh::Vec3(p.x, p.y, p.z));
           index[v] = it->second;
         }
         for (unsigned f = 0; f < m->mNumFaces; ++f) {

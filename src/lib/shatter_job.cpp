@@ -110,7 +110,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     if (!loaded) return loaded.status(); // the loader's message names the file
     for (const std::string& n : loaded->report.notes) out.warnings.push_back(file + ": " + n);
     object = std::move(loaded->mesh);
-    stage("load", since(t), nullptr, std::to_string(object.triangleCount()) + " triangles");
+    out.frame = loaded->report.frame;
+    stage("load", since(t), nullptr,
+          std::to_string(object.triangleCount()) + " triangles; up axis " + out.frame.upName() + " (" + out.frame.from +
+              ")" + (out.frame.toWorld().isIdentity() ? "" : ", turned to cleave's +z"));
   }
 
   t = Clock::now();
@@ -507,10 +510,22 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     return std::string(buf);
   };
   if (!rq.out_dir.empty()) {
+    // OBJ, PLY and STL fragments go back into the input's own frame, so they sit where the input sat in
+    // the user's tool; a .glb is written y up by the writer, as glTF wants.
+    const Eigen::Matrix3d to_file = out.frame.toWorld().transpose();
+    const bool in_file_frame = rq.format != mesh::MeshFormat::Glb && !to_file.isIdentity();
     std::vector<Status> saved(count);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i)
-        saved[i] = mesh::saveMesh(shattered->fragments[i].fragment.mesh, rq.out_dir / fileName(i), rq.format);
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const mesh::TriangleMesh& m = shattered->fragments[i].fragment.mesh;
+        if (!in_file_frame) {
+          saved[i] = mesh::saveMesh(m, rq.out_dir / fileName(i), rq.format);
+          continue;
+        }
+        mesh::TriangleMesh turned = m;
+        for (mesh::Vec3& v : turned.vertices) v = to_file * v;
+        saved[i] = mesh::saveMesh(turned, rq.out_dir / fileName(i), rq.format);
+      }
     });
     for (const Status& s : saved)
       if (!s) return s;
@@ -557,6 +572,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                             {"total", since(t_all)}};
   nlohmann::json report = {
       {"file", file},
+      {"frame", {{"up", out.frame.upName()}, {"from", out.frame.from}}},
       {"material", material->name},
       {"pieces_requested", pieces},
       {"count_law", count_law},

@@ -117,9 +117,12 @@ TEST(Loader, AssimpSceneNodesWithTransformsApplied) {
   auto r = loadMesh(dir / "nodes.gltf");
   ASSERT_TRUE(r.isOk()) << r.status().message();
   ASSERT_EQ(r->mesh.triangleCount(), 2u);
+  // glTF is y up: the file's y is cleave's z (and its z cleave's -y).
+  EXPECT_EQ(r->report.frame.up_axis, 'y');
   const Aabb box = referencedBounds(r->mesh);
   EXPECT_DOUBLE_EQ(box.max.x(), 11.0);
-  EXPECT_DOUBLE_EQ(box.max.y(), 2.0);
+  EXPECT_DOUBLE_EQ(box.max.z(), 2.0);
+  EXPECT_DOUBLE_EQ(box.max.y(), 0.0);
   EXPECT_EQ(r->report.parts.size(), 2u);
   EXPECT_EQ(r->mesh.source[0], 0u);
   EXPECT_EQ(r->mesh.source[1], 1u);
@@ -137,6 +140,53 @@ TEST(Loader, ColladaDuckAndStlWithHole) {
   EXPECT_GT(d.boundary_edges, 0u);
 }
 
+TEST(Loader, ColladaStandsOnItsUpAxis) {
+  // The duck is authored y up (<up_axis>Y_UP</up_axis>): it stands along cleave's z, its height (z)
+  // the file's y extent. The same file saying Z_UP stands as its numbers are.
+  const auto dir = test::scratch("collada_up");
+  std::string text = test::readText(test::assimpModels() / "Collada" / "duck.dae");
+  const std::string tag = "<up_axis>Y_UP</up_axis>";
+  const std::size_t at = text.find(tag);
+  ASSERT_NE(at, std::string::npos);
+  test::writeText(dir / "duck_y.dae", text);
+  text.replace(at, tag.size(), "<up_axis>Z_UP</up_axis>");
+  test::writeText(dir / "duck_z.dae", text);
+  auto y = loadMesh(dir / "duck_y.dae"), z = loadMesh(dir / "duck_z.dae");
+  ASSERT_TRUE(y.isOk()) << y.status().message();
+  ASSERT_TRUE(z.isOk()) << z.status().message();
+  EXPECT_EQ(y->report.frame.up_axis, 'y');
+  EXPECT_EQ(y->report.frame.from, "collada");
+  ASSERT_EQ(y->mesh.vertexCount(), z->mesh.vertexCount());
+  // assimp turns the Z_UP file y up and the loader turns it back: its numbers as written. The Y_UP
+  // file's (x, y, z) is cleave's (x, -z, y).
+  double worst = 0;
+  for (std::size_t v = 0; v < y->mesh.vertexCount(); ++v) {
+    const Vec3 raw = z->mesh.vertices[v];
+    worst = std::max(worst, (y->mesh.vertices[v] - Vec3(raw.x(), -raw.z(), raw.y())).norm());
+  }
+  EXPECT_LT(worst, 1e-6);
+  // The duck stands: taller (z) than it is deep (y).
+  const Aabb box = referencedBounds(y->mesh);
+  EXPECT_GT(box.extent().z(), box.extent().y());
+  // Formats that say nothing about axes are taken as they are.
+  auto stl = loadMesh(test::assimpModels() / "STL" / "sphereWithHole.stl");
+  ASSERT_TRUE(stl.isOk());
+  EXPECT_EQ(stl->report.frame.from, "none");
+  EXPECT_TRUE(stl->report.frame.toWorld().isIdentity());
+}
+
+TEST(Loader, UpAxesTurnToZ) {
+  for (char axis : {'x', 'y', 'z'})
+    for (bool negative : {false, true}) {
+      const Eigen::Matrix3d r = upToWorld(axis, negative);
+      Vec3 up = Vec3::Zero();
+      up[axis - 'x'] = negative ? -1 : 1;
+      EXPECT_LT((r * up - Vec3::UnitZ()).norm(), 1e-15) << axis << negative;
+      EXPECT_NEAR(r.determinant(), 1.0, 1e-15) << axis << negative; // a rotation, not a mirror
+    }
+  EXPECT_LT((worldToGltf() * Vec3::UnitZ() - Vec3::UnitY()).norm(), 1e-15);
+}
+
 TEST(Loader, MissingAndEmptyFiles) {
   const auto dir = test::scratch("missing");
   auto none = loadMesh(dir / "nope.obj");
@@ -149,7 +199,8 @@ TEST(Loader, MissingAndEmptyFiles) {
 class RoundTrip : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(RoundTrip, WrittenFileReadsBackThroughAssimp) {
-  const TriangleMesh sphere = makeIcosphere(0.7, 3);
+  TriangleMesh sphere = makeIcosphere(0.7, 3);
+  for (Vec3& v : sphere.vertices) v += Vec3(0.1, 0.2, 0.3); // off the axes, so that a turn would show
   const auto dir = test::scratch(std::string("roundtrip_") + GetParam());
   const auto file = dir / (std::string("sphere.") + GetParam());
   ASSERT_TRUE(saveMesh(sphere, file).isOk());
@@ -162,6 +213,9 @@ TEST_P(RoundTrip, WrittenFileReadsBackThroughAssimp) {
   // assimp 5.2 keeps coordinates as 32-bit floats, whatever precision the file has.
   EXPECT_NEAR(signedVolume(back->mesh), signedVolume(sphere), 1e-6);
   EXPECT_TRUE(diagnose(back->mesh).closed);
+  // Where it was: a .glb is written y up and read back z up.
+  const Aabb written = referencedBounds(sphere), read = referencedBounds(back->mesh);
+  EXPECT_LT((written.min - read.min).norm() + (written.max - read.max).norm(), 1e-6);
   for (const auto& entry : std::filesystem::directory_iterator(dir))
     EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos) << "temporary file left behind";
 }

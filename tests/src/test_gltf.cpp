@@ -2,6 +2,7 @@
 // normal map, keyframe counts, the last keyframe equal to the final poses, vertices where they
 // were), checked by the Khronos validator when it installed, and bad input refused by name.
 #include <cleave/gltf.hpp>
+#include <cleave/mesh/io.hpp>
 
 #include "shattered.hpp"
 #include "test_support.hpp"
@@ -14,6 +15,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <map>
+#include <sstream>
 
 using namespace cleave;
 
@@ -86,21 +88,83 @@ TEST(Gltf, AnimatedFragmentsReadBackThroughAssimp) {
     const std::size_t f = std::stoul(name.substr(name.find(' ') + 1));
     ASSERT_EQ(ch->mNumPositionKeys, 30u);
     ASSERT_EQ(ch->mNumRotationKeys, 30u);
+    // glTF is y up: the file holds the world's (x, y, z) as (x, z, -y), and rotations turned likewise.
     const RigidPose& last = frames.back()[f];
     const aiVector3D p = ch->mPositionKeys[29].mValue;
-    worst = std::max(worst, (mesh::Vec3(p.x, p.y, p.z) - last.position).norm());
+    worst = std::max(worst, (mesh::Vec3(p.x, -p.z, p.y) - last.position).norm());
     const aiQuaternion q = ch->mRotationKeys[29].mValue;
-    const Eigen::Quaterniond got(q.w, q.x, q.y, q.z);
+    const Eigen::Quaterniond got(q.w, q.x, -q.z, q.y);
     EXPECT_NEAR(std::abs(got.dot(last.rotation)), 1.0, 1e-6) << f;
   }
   EXPECT_LT(worst, 1e-5);
-  // At rest (frame 0 is the start), node transform × stored vertex = the fragment's own vertex.
+  // At rest (frame 0 is the start), node transform × stored vertex = the fragment's own vertex, turned
+  // y up.
   const aiNode* n0 = nodes["fragment 0"];
   const aiMesh* m0 = scene->mMeshes[n0->mMeshes[0]];
   const aiVector3D v = n0->mTransformation * m0->mVertices[0];
   double nearest = 1e30;
-  for (const mesh::Vec3& u : fr[0].mesh->vertices) nearest = std::min(nearest, (u - mesh::Vec3(v.x, v.y, v.z)).norm());
+  for (const mesh::Vec3& u : fr[0].mesh->vertices) nearest = std::min(nearest, (u - mesh::Vec3(v.x, -v.z, v.y)).norm());
   EXPECT_LT(nearest, 1e-5);
+  // Through cleave's own reader, which knows glTF is y up, the fragments stand as they were.
+  auto back = mesh::loadMesh(dir / "bunny.glb");
+  ASSERT_TRUE(back.isOk()) << back.status().message();
+  EXPECT_EQ(back->report.frame.up_axis, 'y');
+  mesh::Aabb written, read;
+  for (const GltfFragment& g : fr)
+    for (const mesh::Vec3& u : g.mesh->vertices) written.extend(u);
+  for (const mesh::Vec3& u : back->mesh.vertices) read.extend(u);
+  EXPECT_LT((written.min - read.min).norm() + (written.max - read.max).norm(), 1e-5);
+}
+
+// Blender, the tool the users open the event in, plays it upright: a drop along the world's z falls
+// along Blender's z (Blender is z up; its glTF importer turns glTF's y up into it). Skips without
+// blender.
+TEST(Gltf, BlenderPlaysADropUpright) {
+  if (std::system("command -v blender >/dev/null 2>&1") != 0) GTEST_SKIP() << "blender is not installed";
+  const auto fr = fragments();
+  // 60 frames: every fragment drops 10 m along z and stops at the ground, turning about z.
+  std::vector<std::vector<RigidPose>> frames(60);
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const double t = double(k) / 59.0;
+    for (std::size_t f = 0; f < fr.size(); ++f) {
+      RigidPose p;
+      p.position = fr[f].centroid + mesh::Vec3(0, 0, 10.0 * (1.0 - t * t));
+      p.rotation = Eigen::AngleAxisd(0.5 * t, mesh::Vec3::UnitZ());
+      frames[k].push_back(p);
+    }
+  }
+  const auto dir = test::scratch("gltf_blender");
+  ASSERT_TRUE(writeGlb(fr, frames, dir / "drop.glb").isOk());
+  // Debian 12's Blender 3.4 importer uses numpy.bool, which its numpy no longer has.
+  const std::string script = "import bpy, numpy\n"
+                             "numpy.bool = bool\n"
+                             "bpy.ops.import_scene.gltf(filepath='" +
+                             (dir / "drop.glb").string() +
+                             "')\n"
+                             "o = bpy.data.objects['fragment 0']\n"
+                             "out = open('" +
+                             (dir / "poses.txt").string() +
+                             "', 'w')\n"
+                             "for frame in (0, 60):\n"
+                             "    bpy.context.scene.frame_set(frame)\n"
+                             "    p = o.matrix_world.translation\n"
+                             "    out.write('%.6f %.6f %.6f\\n' % (p.x, p.y, p.z))\n"
+                             "out.close()\n";
+  test::writeText(dir / "import.py", script);
+  const std::string cmd = "blender -b --factory-startup --python '" + (dir / "import.py").string() + "' > '" +
+                          (dir / "blender.log").string() + "' 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << test::readText(dir / "blender.log");
+  std::istringstream poses(test::readText(dir / "poses.txt"));
+  mesh::Vec3 first, last;
+  ASSERT_TRUE(poses >> first.x() >> first.y() >> first.z() >> last.x() >> last.y() >> last.z())
+      << test::readText(dir / "blender.log");
+  std::cout << "fragment 0 in Blender: (" << first.transpose() << ") at frame 0, (" << last.transpose()
+            << ") at frame 60; written from (" << frames.front()[0].position.transpose() << ") to ("
+            << frames.back()[0].position.transpose() << ")\n";
+  // Blender's frame is the world's: the fall is along z, 10 m, and x and y stay.
+  EXPECT_NEAR(first.z() - last.z(), 10.0, 1e-3);
+  EXPECT_NEAR((first - frames.front()[0].position).norm(), 0.0, 1e-4);
+  EXPECT_NEAR((last - frames.back()[0].position).norm(), 0.0, 1e-4);
 }
 
 TEST(Gltf, KhronosValidatorFindsNoErrors) {

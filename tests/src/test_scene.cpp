@@ -262,9 +262,11 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
 // Every per-fragment drop in data/scenes (the paper's Tables 1 and 3; each lasts its fall plus about
 // 4 s: 5.5 s from 10 m, 6 s from 20 m) ends with its pieces at rest, none below the ground by more
 // than 1% of the object, and each switch accounted for within 1%. A piece thrown at speed v slides
-// for v / (μ g) under Coulomb friction before it can rest; each scene must rest within a second of
-// that for its fastest piece. The slowest, the camel from 20 m, throws a 99 g piece at 19.7 m/s, which
-// slides 37 m (3.35 s at μ = 0.6).
+// for v / (μ g) under Coulomb friction before it can rest; each scene must rest within 1.5 s of that
+// for its fastest piece (the rest is tumbling and bouncing: the duck, standing since the loader reads
+// Collada's up axis, rests 1.46 s after contact with its fastest piece at 2.36 m/s, 0.40 s of
+// sliding). The slowest, the camel from 20 m, throws a 99 g piece at 19.7 m/s, which slides 37 m
+// (3.35 s at μ = 0.6).
 TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
   std::size_t scenes = 0;
   for (const auto& entry : fs::directory_iterator(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes")) {
@@ -284,7 +286,7 @@ TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
     const sim::EventResult& ev = *r->event;
     EXPECT_TRUE(ev.at_rest) << name;
     EXPECT_GE(ev.rest_time, ev.contact_time) << name;
-    EXPECT_LT(ev.rest_time - ev.contact_time, ev.fastest_speed / (scene->ground->friction * 9.81) + 1.0)
+    EXPECT_LT(ev.rest_time - ev.contact_time, ev.fastest_speed / (scene->ground->friction * 9.81) + 1.5)
         << name << ": the fastest piece left at " << ev.fastest_speed << " m/s";
     EXPECT_GT(ev.pieces, 1u) << name << ": it did break";
     for (const sim::PhaseSwitch& s : ev.switches) {

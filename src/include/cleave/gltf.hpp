@@ -4,7 +4,9 @@
 ///        an embedded texture), and optionally translation and rotation keyframes per frame.
 ///
 /// Units: metres, seconds. Each fragment's mesh is stored relative to its centroid, so a node's
-/// translation is where its centroid is and its rotation turns the fragment about it.
+/// translation is where its centroid is and its rotation turns the fragment about it. Everything is
+/// given in cleave's z-up world and written y up, as glTF's specification says (mesh::worldToGltf):
+/// Blender and every glTF viewer show the world's +z as up.
 #pragma once
 
 #include <cleave/mesh/result.hpp>

@@ -50,11 +50,14 @@ struct ShatterRequest {
 
 struct ShatterJobResult {
   volume::ShatterResult shatter;
-  std::vector<std::filesystem::path> files;      ///< one per fragment, in fragment order
-  std::string report_json;                       ///< the report (see README: `cleave shatter`)
-  std::vector<std::string> warnings;             ///< reader notes and anything the run chose for the user
-  std::vector<StageRecord> stages;               ///< load, repair, levelset, seeds, voronoi, bsp, clip, validate, write
-  mesh::TriangleMesh object;                     ///< the repaired object that was fractured
+  std::vector<std::filesystem::path> files; ///< one per fragment, in fragment order
+  std::string report_json;                  ///< the report (see README: `cleave shatter`)
+  std::vector<std::string> warnings;        ///< reader notes and anything the run chose for the user
+  std::vector<StageRecord> stages;          ///< load, repair, levelset, seeds, voronoi, bsp, clip, validate, write
+  mesh::TriangleMesh object;                ///< the repaired object that was fractured
+  /// The input file's up axis (identity for an object given in memory). The object and the fragments
+  /// are in cleave's z-up world; fragment files in OBJ, PLY or STL are turned back into this frame.
+  mesh::FileFrame frame;
   std::shared_ptr<const volume::LevelSet> solid; ///< its level set (inside tests for sampling)
   std::size_t pieces = 0;                        ///< seeds asked for (given, or from the impact speed)
   /// The solid stage: whether the surface was resolved (anything but a closed surface free of

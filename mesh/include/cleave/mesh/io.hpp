@@ -6,6 +6,8 @@
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 
+#include <Eigen/Core>
+
 #include <filesystem>
 #include <functional>
 #include <iosfwd>
@@ -22,6 +24,29 @@ struct MeshPart {
   std::uint32_t triangle_count = 0;
 };
 
+/// A file's own axes against cleave's world, which is z up: which of the file's axes points up, where
+/// that came from, and the rotation the loader applied to every vertex. Units are kept as read
+/// (assimp already scales Collada by its <unit>).
+struct FileFrame {
+  char up_axis = 'z';       ///< 'x', 'y' or 'z': the file's up axis
+  bool up_negative = false; ///< the file's up points along minus that axis
+  /// Why: "gltf" (y up by specification), "collada" (assimp turns every Collada file y up), "fbx"
+  /// (its UpAxis and UpAxisSign), or "none" (the format says nothing: taken as z up, as it is).
+  std::string from = "none";
+  /// The rotation taken file → world (upToWorld of the two fields above).
+  Eigen::Matrix3d toWorld() const;
+  /// "+y", "-z", ...
+  std::string upName() const;
+};
+
+/// The rotation that turns a frame whose up is `axis` (x, y or z; minus it when `negative`) into one
+/// whose up is +z: a quarter turn about x for y up, about y for x up, a half turn for -z, identity for
+/// +z. Any other axis gives the identity.
+Eigen::Matrix3d upToWorld(char axis, bool negative);
+
+/// cleave's world (z up) to glTF's y up: (x, y, z) → (x, z, −y), the inverse of upToWorld('y', false).
+Eigen::Matrix3d worldToGltf();
+
 /// What the reader found and did. Nothing is changed silently: every dropped or merged item is counted.
 struct LoadReport {
   std::string reader;                        ///< "cleave-off" or "assimp"
@@ -31,6 +56,7 @@ struct LoadReport {
   std::size_t non_surface_faces_skipped = 0; ///< points and lines, which carry no surface
   std::size_t exact_duplicates_merged = 0;   ///< vertices at bit-identical positions, merged into one
   std::vector<MeshPart> parts;
+  FileFrame frame;                ///< the file's up axis, applied: the mesh is in cleave's z-up world
   std::vector<std::string> notes; ///< anything else worth telling the user
 };
 
@@ -54,7 +80,9 @@ struct LoadedMesh {
   LoadReport report;
 };
 
-/// Load a triangle mesh from `path`: every mesh of every scene node, with node transforms applied.
+/// Load a triangle mesh from `path`: every mesh of every scene node, with node transforms applied,
+/// then turned from the file's up axis to cleave's z up (`report.frame`): glTF and Collada files are
+/// y up, an FBX file says its own, other formats are taken as z up.
 ///
 /// `.off` files are read by cleave's own OFF reader (OFF, COFF, NOFF, CNOFF, STOFF, 4OFF headers,
 /// counts on the header line, comments, colours, polygons); everything else goes through assimp.
@@ -77,7 +105,9 @@ Result<MeshFormat> formatFromExtension(const std::filesystem::path& path);
 const char* extensionOf(MeshFormat format);
 
 /// Write `mesh` to `path` in `format`. Coordinates are written at full double precision for OBJ and
-/// PLY; STL and glTF store 32-bit floats by specification. The file is written to a temporary name in
+/// PLY; STL and glTF store 32-bit floats by specification. OBJ, PLY and STL get the coordinates as
+/// they are; glTF, which is y up by specification, gets them turned from cleave's z up (worldToGltf),
+/// so that loadMesh reads back what was written. The file is written to a temporary name in
 /// the same folder and renamed, so a failure never leaves a half-written file at `path`.
 /// @return IoError on failure (the message names the path), EmptyMesh for a mesh with no triangles.
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format);
