@@ -587,6 +587,8 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   return Renderer(std::move(r));
 }
 
+void Renderer::setCamera(const Camera& camera) { impl_->o.camera = camera; }
+
 Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   Impl& r = *impl_;
   const RenderOptions& o = r.o;

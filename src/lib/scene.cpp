@@ -87,8 +87,9 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (!j.contains("object")) r.fail("/object", "missing");
   if (r.failed()) return bad();
   const json& jo = j["object"];
-  r.allow(jo, "/object",
-          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell"});
+  r.allow(
+      jo, "/object",
+      {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell", "up"});
   if (r.failed()) return bad();
   if (jo.contains("mesh") == jo.contains("primitive")) r.fail("/object", "needs exactly one of mesh and primitive");
   if (r.failed()) return bad();
@@ -100,6 +101,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     if (!std::filesystem::is_regular_file(s.mesh, ec)) r.fail("/object/mesh", "no such file: " + s.mesh.string());
     s.size = jo.contains("size") ? r.positive(jo, "/object", "size") : 0.0;
     s.scale = r.positive(jo, "/object", "scale", 1.0);
+    s.up = r.text(jo, "/object", "up", {"+x", "-x", "+y", "-y", "+z", "-z"}, std::string());
   } else {
     s.primitive = r.text(jo, "/object", "primitive", {"box", "sphere", "cylinder"});
     if (s.primitive == "box") {
@@ -317,6 +319,53 @@ Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std
   return m;
 }
 
+// The default camera's direction, from what it looks at towards the eye: in front, to the right and
+// a little above.
+const mesh::Vec3 kCameraDirection = mesh::Vec3(0.55, -0.75, 0.38).normalized();
+// The box of the pieces fills at most 1 / kCameraMargin of the picture's width and height.
+constexpr double kCameraMargin = 1.2;
+// The default camera of every frame: it follows the event, the fall included. At frame k it looks at
+// the centre of the box the pieces fill (each centroid padded by that piece's reach from it, each ball
+// by its radius) from kCameraDirection, far enough that the box's corners fit the picture with
+// kCameraMargin to spare, at least `nearest` away, and never nearer than it stood the frame before (it
+// backs away as the pieces scatter and does not zoom back in). The poses are continuous in time, and
+// so is the camera.
+std::vector<Camera> followingCameras(const sim::EventResult& ev, const std::vector<double>& reach,
+                                     const std::vector<double>& ball_radius, double fov_degrees, double aspect,
+                                     double nearest) {
+  const std::size_t nf = ev.frames.size();
+  std::vector<mesh::Aabb> boxes(nf);
+  for (std::size_t k = 0; k < nf; ++k) {
+    for (std::size_t f = 0; f < ev.frames[k].size() && f < reach.size(); ++f) {
+      boxes[k].extend(ev.frames[k][f].position - mesh::Vec3::Constant(reach[f]));
+      boxes[k].extend(ev.frames[k][f].position + mesh::Vec3::Constant(reach[f]));
+    }
+    for (std::size_t b = 0; k < ev.impactor_paths.size() && b < ev.impactor_paths[k].size(); ++b) {
+      boxes[k].extend(ev.impactor_paths[k][b] - mesh::Vec3::Constant(ball_radius[b]));
+      boxes[k].extend(ev.impactor_paths[k][b] + mesh::Vec3::Constant(ball_radius[b]));
+    }
+  }
+  const mesh::Vec3 forward = -kCameraDirection;
+  const mesh::Vec3 right = forward.cross(mesh::Vec3::UnitZ()).normalized(), up = right.cross(forward);
+  const double tv = std::tan(0.5 * fov_degrees * M_PI / 180.0) / kCameraMargin, th = tv * aspect;
+  std::vector<Camera> out(nf);
+  double distance = nearest;
+  for (std::size_t k = 0; k < nf; ++k) {
+    const mesh::Vec3 target = boxes[k].center();
+    // A corner at q from the target is in view from distance d when |q·right| <= (d + q·forward) th
+    // and |q·up| <= (d + q·forward) tv.
+    for (int c = 0; c < 8; ++c) {
+      const mesh::Aabb& b = boxes[k];
+      const mesh::Vec3 corner((c & 1 ? b.max : b.min).x(), (c & 2 ? b.max : b.min).y(), (c & 4 ? b.max : b.min).z());
+      const mesh::Vec3 q = corner - target;
+      distance =
+          std::max({distance, std::abs(q.dot(right)) / th - q.dot(forward), std::abs(q.dot(up)) / tv - q.dot(forward)});
+    }
+    out[k] = Camera{target + distance * kCameraDirection, target, fov_degrees};
+  }
+  return out;
+}
+
 // The lattice spacing that gives about `target` points in a solid of volume V.
 double spacingFor(double volume, std::size_t target) { return std::cbrt(volume / double(target)); }
 
@@ -343,6 +392,16 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     if (!loaded) return loaded.status();
     for (const std::string& n : loaded->report.notes) out.warnings.push_back(s.mesh.string() + ": " + n);
     raw = std::move(loaded->mesh);
+    const mesh::FileFrame& frame = loaded->report.frame;
+    if (!s.up.empty()) {
+      // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
+      const Eigen::Matrix3d r = mesh::upToWorld(s.up[1], s.up[0] == '-') * frame.toWorld().transpose();
+      for (mesh::Vec3& v : raw.vertices) v = r * v;
+      notes.push_back("up axis " + s.up + " (the scene's; the file's " + frame.upName() + ", from " + frame.from +
+                      ", overridden)");
+    } else if (frame.from != "none") {
+      notes.push_back("up axis " + frame.upName() + " (" + frame.from + ")");
+    }
   } else if (s.primitive == "box") {
     raw = mesh::makeBox(s.box_size);
   } else if (s.primitive == "sphere") {
@@ -527,19 +586,23 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       opt.ground_level = s.ground->height;
     else
       opt.ground = false;
-    // One camera for the whole sequence, on the first contact (or the object's start), looking
-    // slightly down from five object sizes away: the object falls into view and its pieces settle in it.
+    // A given camera stays where it is; the default one follows the event (followingCameras), from
+    // 3.2 object sizes away at the nearest.
     mesh::Aabb box;
     for (const mesh::Vec3& v : shattered->object.vertices) box.extend(v);
-    const double size = box.diagonal();
-    Camera cam;
-    cam.target = out.event->contact_time >= 0 ? out.event->contact_point : box.center();
-    // A contact in mid-air: frame both it and the ground below, where the pieces end.
-    const double above = s.ground ? std::max(0.0, cam.target.z() - ground_h) : 0.0;
-    cam.target.z() = std::max(cam.target.z() - 0.5 * above, ground_h) + 0.25 * size;
-    cam.eye = cam.target + std::max(3.2 * size, 1.6 * above) * mesh::Vec3(0.55, -0.75, 0.38).normalized();
-    if (s.camera) cam = Camera{s.camera->eye, s.camera->target, s.camera->fov_degrees};
-    opt.camera = cam;
+    std::vector<double> reach(n, 0.0), ball_radius;
+    for (std::size_t f = 0; f < n; ++f)
+      for (const mesh::Vec3& v : sr.fragments[f].fragment.mesh.vertices)
+        reach[f] = std::max(reach[f], (v - sr.fragments[f].mass.centroid).norm());
+    for (const auto& b : s.impactors) ball_radius.push_back(b.radius);
+    if (s.camera) {
+      opt.camera = Camera{s.camera->eye, s.camera->target, s.camera->fov_degrees};
+      out.cameras.assign(out.event->frames.size(), *opt.camera);
+    } else {
+      out.cameras = followingCameras(*out.event, reach, ball_radius, Camera{}.fov_degrees,
+                                     double(opt.width) / opt.height, 3.2 * box.diagonal());
+      opt.camera = out.cameras.front();
+    }
     auto renderer = Renderer::create(opt);
     if (!renderer) return named(renderer.status());
     std::vector<mesh::TriangleMesh> moved(n);
@@ -558,6 +621,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
         for (mesh::Vec3& v : balls[b].vertices) v = v * s.impactors[b].radius + out.event->impactor_paths[k][b];
         items.push_back({&balls[b], {}, {}, mesh::Vec3::Zero(), {0.55f, 0.18f, 0.12f}});
       }
+      renderer->setCamera(out.cameras[k]);
       auto img = renderer->frame(items);
       if (!img) return named(img.status());
       pngs.emplace_back(k, encodePng(*img));

@@ -3,6 +3,7 @@
 #include "test_support.hpp"
 
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/primitives.hpp>
 #include <cleave/render.hpp>
 #include <cleave/scene.hpp>
 #include <cleave/volume/winding_number.hpp>
@@ -411,6 +412,37 @@ TEST(Scene, AnOpenCardTakesTheSceneShell) {
   EXPECT_NE(bad.status().message().find("/object/shell"), std::string::npos) << bad.status().message();
 }
 
+// object.up names the file's up axis where its format says nothing (or says it wrong): an OBJ box
+// 0.1 x 1 x 0.2 m, y up, stands 1 m tall; without it, an OBJ is taken as z up and lies 0.2 m tall.
+TEST(Scene, ObjectUpTurnsTheFilesAxisToZ) {
+  const fs::path dir = test::scratch("scene_up");
+  ASSERT_TRUE(mesh::saveMesh(mesh::makeBox(mesh::Vec3(0.1, 1.0, 0.2)), dir / "post.obj").isOk());
+  nlohmann::json j = {{"object", {{"mesh", "post.obj"}}},
+                      {"seeding", {{"count", 4}}},
+                      {"outputs", {{"fragments", false}, {"gltf", false}, {"frames", false}, {"motion", false}}}};
+  auto height = [&](const nlohmann::json& scene_json) {
+    auto scene = parseScene(scene_json.dump(), dir / "s.json");
+    EXPECT_TRUE(scene.isOk()) << scene.status().message();
+    auto r = runScene(scene.value(), SceneRunOptions{});
+    EXPECT_TRUE(r.isOk()) << r.status().message();
+    mesh::Aabb box;
+    for (const auto& f : r->shatter.fragments)
+      for (const mesh::Vec3& v : f.fragment.mesh.vertices) box.extend(v);
+    return box.extent();
+  };
+  const mesh::Vec3 lying = height(j);
+  EXPECT_NEAR(lying.z(), 0.2, 1e-6); // assimp reads floats
+  j["object"]["up"] = "+y";
+  const mesh::Vec3 standing = height(j);
+  EXPECT_NEAR(standing.z(), 1.0, 1e-6); // assimp reads floats
+  EXPECT_NEAR(standing.y(), 0.2, 1e-6); // assimp reads floats
+  EXPECT_NEAR(standing.x(), 0.1, 1e-6); // assimp reads floats
+  j["object"]["up"] = "y";
+  auto bad = parseScene(j.dump(), dir / "s.json");
+  ASSERT_FALSE(bad.isOk());
+  EXPECT_NE(bad.status().message().find("/object/up"), std::string::npos) << bad.status().message();
+}
+
 // The OBJ sequence: one file per frame, every fragment an object at its pose that frame (read back by
 // assimp: the last file's vertices are the fragments' final ones); a given camera is the frames' camera.
 TEST(Scene, ObjSequencesAndAGivenCameraFollowTheEvent) {
@@ -562,6 +594,43 @@ TEST(Scene, ABallStrikingAFaceSquareOnLeavesAlongItsNormal) {
   EXPECT_GT(v.x(), 1.0) << "the ball bounces back";
   EXPECT_LT(std::abs(vz), 0.15 * v.x()) << "vertical " << vz << " m/s against " << v.x() << " m/s back";
   EXPECT_LT(std::abs(v.y()), 0.15 * v.x()) << "sideways " << v.y() << " m/s against " << v.x() << " m/s back";
+}
+
+// The default camera follows the event: every piece, padded by its reach from its centroid, is in the
+// picture of every frame, from the start 2 m up to the end on the ground (the renderer's projection:
+// a vertical field of view, z up). The camera that stood on the contact had the box out of the
+// picture for the first half of the fall.
+TEST(Scene, TheDefaultCameraKeepsEveryPieceInViewFromTheFirstFrame) {
+  nlohmann::json j = boxDrop(2);
+  j["duration"] = 1.5;
+  j["outputs"] = {{"fragments", false}, {"gltf", false}, {"frames", true}, {"frame_width", 96}, {"frame_every", 30}};
+  const SceneResult r = run(j);
+  ASSERT_TRUE(r.event);
+  ASSERT_EQ(r.cameras.size(), r.event->frames.size());
+  const double aspect = 96.0 / 54.0;
+  double worst = 0;
+  for (std::size_t k = 0; k < r.cameras.size(); ++k) {
+    const Camera& c = r.cameras[k];
+    const mesh::Vec3 forward = (c.target - c.eye).normalized();
+    const mesh::Vec3 right = forward.cross(mesh::Vec3::UnitZ()).normalized(), up = right.cross(forward);
+    const double tv = std::tan(0.5 * c.fov_degrees * M_PI / 180.0), th = tv * aspect;
+    for (std::size_t f = 0; f < r.shatter.fragments.size(); ++f) {
+      const auto& fr = r.shatter.fragments[f];
+      double reach = 0;
+      for (const mesh::Vec3& v : fr.fragment.mesh.vertices) reach = std::max(reach, (v - fr.mass.centroid).norm());
+      for (int corner = 0; corner < 8; ++corner) {
+        const mesh::Vec3 offset(corner & 1 ? reach : -reach, corner & 2 ? reach : -reach, corner & 4 ? reach : -reach);
+        const mesh::Vec3 q = r.event->frames[k][f].position + offset - c.eye;
+        const double depth = q.dot(forward);
+        ASSERT_GT(depth, 0) << "frame " << k << " piece " << f;
+        worst = std::max({worst, std::abs(q.dot(right)) / (depth * th), std::abs(q.dot(up)) / (depth * tv)});
+      }
+    }
+  }
+  std::cout << "the farthest corner of any piece, in any frame, is at " << worst << " of the picture's half size\n";
+  EXPECT_LE(worst, 1.0);
+  // It followed the fall: its target came down with the box.
+  EXPECT_GT(r.cameras.front().target.z() - r.cameras.back().target.z(), 1.5);
 }
 
 TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {

@@ -68,6 +68,9 @@ public:
   static Result<Renderer> create(const RenderOptions& options = {});
   /// One frame of the items (InvalidArgument when they hold no triangle).
   Result<Image> frame(std::span<const RenderItem> items);
+  /// The camera of the frames that follow (a camera that moves with the event); RenderOptions::camera
+  /// until it is called.
+  void setCamera(const Camera& camera);
   Renderer(Renderer&&) noexcept;
   Renderer& operator=(Renderer&&) noexcept;
   ~Renderer();

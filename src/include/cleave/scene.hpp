@@ -13,6 +13,7 @@
 
 #include <cleave/inspect.hpp>
 #include <cleave/mesh/io.hpp>
+#include <cleave/render.hpp>
 #include <cleave/sim/event.hpp>
 #include <cleave/volume/shatter.hpp>
 
@@ -28,12 +29,16 @@ struct Scene {
   std::filesystem::path file; ///< where it was read from (names it in messages)
   std::string description;
   // The object.
-  std::filesystem::path mesh;                       ///< empty with a primitive
-  std::string primitive;                            ///< "box", "sphere", "cylinder" (empty with a mesh)
-  mesh::Vec3 box_size = mesh::Vec3::Constant(1);    ///< m, box
-  double radius = 0.5, height = 1;                  ///< m, sphere and cylinder (axis z)
-  double size = 0;                                  ///< m: scale the mesh so its largest extent is this (0: `scale`)
-  double scale = 1;                                 ///< mesh units to metres
+  std::filesystem::path mesh;                    ///< empty with a primitive
+  std::string primitive;                         ///< "box", "sphere", "cylinder" (empty with a mesh)
+  mesh::Vec3 box_size = mesh::Vec3::Constant(1); ///< m, box
+  double radius = 0.5, height = 1;               ///< m, sphere and cylinder (axis z)
+  double size = 0;                               ///< m: scale the mesh so its largest extent is this (0: `scale`)
+  double scale = 1;                              ///< mesh units to metres
+  /// The mesh file's up axis ("+x", "-x", "+y", "-y", "+z", "-z"), overriding what its format says
+  /// (mesh::FileFrame: glTF and Collada are y up, FBX names its own, others are taken as z up);
+  /// empty: the file's own. Turned to the world's +z before `rotation_degrees`.
+  std::string up;
   mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
   mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
   double shell = 0;                                 ///< m, > 0: open parts become shells this thick, once placed
@@ -110,7 +115,10 @@ struct SceneResult {
                                    ///< vertices v at final_rotation · (v − centroid) + final_position)
   std::vector<SceneFragment> fragments;
   std::optional<sim::EventResult> event; ///< when motion was simulated
-  double seconds_per_frame = 0;          ///< wall seconds of the simulation stages per output frame
+  /// With frames: the camera of every event frame (the given one, or the default that follows the
+  /// event and keeps every piece and ball in view).
+  std::vector<Camera> cameras;
+  double seconds_per_frame = 0; ///< wall seconds of the simulation stages per output frame
   double total_seconds = 0;
   std::vector<std::filesystem::path> files; ///< everything written, report last
   std::vector<std::string> warnings;
