@@ -60,6 +60,22 @@ void BM_WindingFast(benchmark::State& state) {
     for (const auto& p : pts) benchmark::DoNotOptimize(w(p));
   state.SetItemsProcessed(state.iterations() * pts.size());
 }
+// Points just off the surface (each 100th triangle's centroid, 1e-4 of the diagonal along its normal):
+// the near field, where the level set's band and the solid's labels evaluate, sums exact solid angles.
+void BM_WindingNearSurface(benchmark::State& state) {
+  const mesh::TriangleMesh& m = bunny();
+  const double offset = 1e-4 * mesh::referencedBounds(m).diagonal();
+  std::vector<mesh::Vec3> pts;
+  for (std::size_t t = 0; t < m.triangleCount(); t += 100) {
+    const auto& tri = m.triangles[t];
+    const mesh::Vec3 n = mesh::doubleAreaVector(m, t).normalized();
+    pts.push_back((m.vertices[tri[0]] + m.vertices[tri[1]] + m.vertices[tri[2]]) / 3.0 + offset * n);
+  }
+  const volume::WindingNumber w(m);
+  for (auto _ : state)
+    for (const auto& p : pts) benchmark::DoNotOptimize(w(p));
+  state.SetItemsProcessed(state.iterations() * pts.size());
+}
 void BM_WindingBuild(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(volume::WindingNumber(bunny()).nodeCount());
 }
@@ -81,6 +97,7 @@ BENCHMARK(BM_RepairBunny)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_MassPropertiesBunny)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_WindingExact)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_WindingFast)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_WindingNearSurface)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_WindingBuild)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_LevelSetBunny)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_LevelSetVolumeBunny)->Unit(benchmark::kMillisecond);

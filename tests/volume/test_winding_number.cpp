@@ -46,6 +46,32 @@ TEST(FastWindingNumber, MatchesExactSumOnBunny) {
   EXPECT_LT(worst, 0.01);
 }
 
+// With no node expanded (beta beyond any distance) every solid angle is summed exactly, as the
+// product of 75k complex factors whose argument wraps every half turn: it must equal the reference sum
+// of atan2s to rounding, inside (w = 1, the wraps counted), outside and just off the surface.
+TEST(FastWindingNumber, NearFieldAngleSumEqualsTheExactSum) {
+  const TriangleMesh bunny = test::loadOrFail(test::cgalMesh("bunny00.off"));
+  const volume::WindingNumber fast(bunny);
+  auto points = randomPoints(referencedBounds(bunny), 200, 3);
+  const double offset = 1e-6 * referencedBounds(bunny).diagonal();
+  for (std::size_t t = 0; t < bunny.triangleCount(); t += 7500) {
+    const auto& tri = bunny.triangles[t];
+    const Vec3 c = (bunny.vertices[tri[0]] + bunny.vertices[tri[1]] + bunny.vertices[tri[2]]) / 3.0;
+    const Vec3 n = doubleAreaVector(bunny, t).normalized();
+    points.push_back(c + offset * n), points.push_back(c - offset * n);
+  }
+  double worst = 0;
+  std::size_t inside = 0;
+  for (const Vec3& p : points) {
+    const double exact = windingNumber(bunny, p);
+    inside += exact > 0.5;
+    worst = std::max(worst, std::abs(fast.at(p, 1e300) - exact));
+  }
+  std::cout << inside << " of " << points.size() << " points inside; worst |sum - exact| " << worst << "\n";
+  EXPECT_GT(inside, 20u);
+  EXPECT_LT(worst, 1e-9);
+}
+
 TEST(FastWindingNumber, HolesGiveFractionalValuesNotFlips) {
   TriangleMesh sphere = makeIcosphere(1.0, 4);
   const auto hole = test::growPatch(sphere, 0, 0.05);

@@ -11,6 +11,39 @@ namespace cleave::volume {
 
 namespace {
 
+// A sum of angles atan2(y, x) kept as the product z of the complex numbers x + i y and the number of
+// whole turns its argument has wrapped, so that only total() calls atan2. Each factor's angle is in
+// (−π, π]; multiplying by it wraps the product's argument past π exactly when both angles are in
+// (0, π] and the product lands below the real axis (or on the positive one), and past −π when both
+// are in (−π, 0) and it lands above (or on the negative one). The decision reads the computed product
+// itself, so the count agrees with the argument total() takes, and the rounding is that of the
+// products (a few ulps per factor). The product is rescaled by powers of two, which keeps its
+// argument exactly, whenever it leaves [2^-400, 2^400].
+class AngleSum {
+public:
+  void add(const std::array<double, 2>& f) { // {x, y}: the factor x + i y
+    const double x = f[0], y = f[1];
+    if (x == 0 && y == 0) return; // atan2(0, 0) = 0
+    const double re = re_ * x - im_ * y, im = re_ * y + im_ * x;
+    const bool upper = im_ > 0 || (im_ == 0 && re_ < 0), f_upper = y > 0 || (y == 0 && x < 0);
+    if (upper && f_upper && (im < 0 || (im == 0 && re > 0)))
+      ++turns_;
+    else if (im_ < 0 && y < 0 && (im > 0 || (im == 0 && re < 0)))
+      --turns_;
+    re_ = re, im_ = im;
+    const double size = std::max(std::abs(re_), std::abs(im_));
+    if (size > 0x1p400 || size < 0x1p-400) {
+      const int e = std::ilogb(size);
+      re_ = std::scalbn(re_, -e), im_ = std::scalbn(im_, -e);
+    }
+  }
+  double total() const { return std::atan2(im_, re_) + 2.0 * std::numbers::pi * double(turns_); }
+
+private:
+  double re_ = 1, im_ = 0;
+  long turns_ = 0;
+};
+
 constexpr int kMaxDepth = 64; // median splits of up to 2^32 triangles never get this deep
 
 } // namespace
@@ -84,6 +117,9 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
 double WindingNumber::at(const Vec3& p, double beta) const {
   if (nodes_.empty()) return 0;
   double omega = 0;
+  // The near field's solid angles, 2 atan2(num, den) each, summed as the argument of the product of
+  // the complex numbers den + i num (one atan2 at the end instead of one per triangle).
+  AngleSum near;
   std::uint32_t stack[2 * kMaxDepth + 2];
   int top = 0;
   stack[top++] = 0;
@@ -108,14 +144,15 @@ double WindingNumber::at(const Vec3& p, double beta) const {
     } else if (node.count > 0) {
       for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
         const auto& tri = triangles_[order_[k]];
-        omega += mesh::solidAngle(vertices_[tri[0]] - p, vertices_[tri[1]] - p, vertices_[tri[2]] - p);
+        const Vec3 a = vertices_[tri[0]] - p, b = vertices_[tri[1]] - p, c = vertices_[tri[2]] - p;
+        near.add(mesh::solidAngleTangent(a, b, c));
       }
     } else {
       stack[top++] = node.left;
       stack[top++] = node.right;
     }
   }
-  return omega / (4.0 * std::numbers::pi);
+  return (omega + 2.0 * near.total()) / (4.0 * std::numbers::pi);
 }
 
 void WindingNumber::evaluate(std::span<const Vec3> points, std::span<double> out) const {
