@@ -5,7 +5,7 @@
 # paper's figure and the ratio, the median seconds per frame of all computing stages (shatter included),
 # the median total seconds, and when the pieces came to rest, in seconds after the first contact ("-": not by
 # the scene's end).
-# usage: bench/event_vs_paper.sh [RUNS]
+# usage: [SCENES=GLOB] bench/event_vs_paper.sh [RUNS]   (SCENES: which data/scenes/GLOB.json, default table*)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${CLEAVE_BUILD_DIR:-$root/build}
@@ -22,7 +22,7 @@ declare -A paper=(
   [table4-camel-ball-10ms]=0.011 [table4-camel-ball-15ms]=0.019 [table4-camel-ball-20ms]=0.032
 )
 printf '%-34s %5s %6s %11s %8s %7s %11s %8s %6s\n' scene frags pieces "s/frame" paper ratio "all s/frame" total rest
-for scene in "$root"/data/scenes/table*.json; do
+for scene in "$root"/data/scenes/${SCENES:-table*}.json; do
   name=$(basename "$scene" .json)
   for ((k = 0; k < runs; ++k)); do
     "$build/bin/cleave" run "$scene" --json >"$work/$name.$k.json"

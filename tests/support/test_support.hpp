@@ -19,9 +19,14 @@ inline std::filesystem::path cgalMesh(const std::string& name) {
 }
 inline std::filesystem::path assimpModels() { return CLEAVE_ASSIMP_MODELS; }
 
-/// A fresh, empty scratch folder for one test.
+/// A fresh, empty scratch folder for one test, under the running test's own folder: ctest runs the
+/// tests of one binary as parallel processes, and two that asked for the same name removed each
+/// other's folder (a scene test failed with "cannot create directories: File exists").
 inline std::filesystem::path scratch(const std::string& name) {
-  const auto dir = std::filesystem::path(CLEAVE_TEST_TMP) / name;
+  std::filesystem::path dir(CLEAVE_TEST_TMP);
+  if (const ::testing::TestInfo* info = ::testing::UnitTest::GetInstance()->current_test_info())
+    dir /= std::string(info->test_suite_name()) + "." + info->name();
+  dir /= name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
