@@ -70,6 +70,21 @@ TEST(Cli, InfoRepairWritesARepairedMesh) {
   EXPECT_GT(mesh::diagnose(back->mesh).signed_volume, 0);
 }
 
+// The repaired copy stays in the file's own frame: the y-up duck written as PLY (a format without an
+// axis) is y up, as it was in the Collada file, while cleave's world has it z up.
+TEST(Cli, InfoOutKeepsTheFilesFrame) {
+  const fs::path dir = test::scratch("cli_frame");
+  const fs::path duck = test::assimpModels() / "Collada" / "duck.dae";
+  const CliRun r = cleaveCli("info " + quoted(duck) + " --out " + quoted(dir / "duck.ply"), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto world = mesh::loadMesh(duck), copy = mesh::loadMesh(dir / "duck.ply");
+  ASSERT_TRUE(world.isOk() && copy.isOk());
+  const mesh::Aabb w = mesh::referencedBounds(world->mesh), c = mesh::referencedBounds(copy->mesh);
+  EXPECT_NEAR(c.extent().y(), w.extent().z(), 1e-5);
+  EXPECT_NEAR(c.extent().z(), w.extent().y(), 1e-5);
+  EXPECT_GT(std::abs(w.extent().z() - w.extent().y()), 1e-2); // the check can tell the two apart
+}
+
 TEST(Cli, InvalidCorpusFilesGiveAOneLineErrorAndNonZeroExit) {
   const fs::path dir = test::scratch("cli_invalid");
   std::size_t tried = 0;
