@@ -56,6 +56,11 @@ constexpr int kMaxThinResolution = 256;
 // where the surface bends. At 1e-10 a furniture dog-house kept 9 slivers whose dropping opened slits.
 constexpr double kSolidSliverVolumeFraction = 1e-6;
 
+// A shatter whose fragments hold a volume further than this (relative) from the object's is refused:
+// far beyond any error of a clip (1e-9) or of re-extraction (each fragment to 1e-3 of its cell's
+// level-set volume), it means cells were lost.
+constexpr double kMaxVolumeSumError = 0.05;
+
 // The most crossings per triangle of the resolved surface that the fans closing its holes may make
 // before the second pass over the filled surface is skipped (the soup then defines the solid).
 constexpr double kMaxFillCrossingsPerTriangle = 4;
@@ -492,6 +497,15 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             " left after " + std::to_string(sr.sliver_flips) + " flips and " + std::to_string(sr.sliver_collapses) +
             " collapses",
         "worst fragment's |V - V_levelset| / V_levelset");
+  // Nothing goes out that lost part of the object: seeds that all fell together (a spread of 1e-200),
+  // cells lost or empty. The fragments must hold the object's volume to kMaxVolumeSumError.
+  if (shattered->fragments.empty() || !(sum_error <= kMaxVolumeSumError))
+    return Status(ErrorCode::Degenerate,
+                  file + ": the fragments hold " + threeDigits(sr.volume_sum) + " of the object's " +
+                      threeDigits(closed && divergence > 0 ? divergence : ls_volume) + " (" +
+                      std::to_string(shattered->fragments.size()) + " fragments from " + std::to_string(sr.cells) +
+                      " cells, " + std::to_string(sr.empty_cells) + " empty, " + std::to_string(sr.lost_cells) +
+                      " lost): nothing written; spread the seeds wider (--sigma) or ask for fewer pieces");
 
   // Files.
   t = Clock::now();

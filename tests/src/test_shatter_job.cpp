@@ -176,3 +176,27 @@ TEST(ShatterJob, ImpactSpeedSetsThePieceCountAndFragmentsReadBack) {
     EXPECT_NEAR(mesh::signedVolume(back) / v, 1.0, 1e-5) << r->files[i]; // STL stores floats
   }
 }
+
+// A shatter that lost part of the object is refused, naming the file, and writes nothing: with a
+// spread of 1e-200 every seed falls on one point and the cells come out empty (the run used to exit 0
+// with no fragment and a volume sum of 0 against 8).
+TEST(ShatterJob, FragmentsThatLoseTheObjectAreRefused) {
+  ShatterRequest rq;
+  rq.mesh = test::cgalMesh("cube.off");
+  rq.pieces = 50;
+  rq.impact_point = mesh::Vec3(0, 0, 0);
+  rq.sigma_relative = 1e-200;
+  rq.out_dir = test::scratch("shatter_lost");
+  auto r = runShatter(rq);
+  ASSERT_FALSE(r.isOk());
+  const std::string& msg = r.status().message();
+  EXPECT_NE(msg.find("cube.off"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("the fragments hold"), std::string::npos) << msg;
+  EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+  EXPECT_TRUE(std::filesystem::is_empty(rq.out_dir));
+  // With a spread that leaves the seeds apart the same request holds the cube's volume.
+  rq.sigma_relative = 0.25;
+  auto ok = runShatter(rq);
+  ASSERT_TRUE(ok.isOk()) << ok.status().message();
+  EXPECT_GT(ok->files.size(), 1u);
+}
