@@ -35,6 +35,25 @@ namespace {
 constexpr int kExitBadInput = 1;
 constexpr int kExitUsage = 2;
 
+// A number given on the command line: finite, and above `low` (or at least it, unless `strict`).
+// CLI11's PositiveNumber and NonNegativeNumber let NaN through (every comparison with it is false)
+// and quote their bound with 309 digits; these refuse NaN and the infinities by name, and say the
+// bound in words. A failure is a usage error (exit 2).
+CLI::Validator finiteNumber(double low, bool strict, const char* what) {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double x = std::strtod(text.c_str(), &end);
+        if (text.empty() || end == text.c_str() || *end != '\0') return "'" + text + "' is not a number";
+        if (!std::isfinite(x)) return "must be a finite number, not '" + text + "'";
+        if (strict ? !(x > low) : !(x >= low)) return std::string("must be ") + what + ", not '" + text + "'";
+        return {};
+      },
+      what);
+}
+const CLI::Validator kPositive = finiteNumber(0, true, "positive");
+const CLI::Validator kNonNegative = finiteNumber(0, false, "zero or more");
+
 int fail(const std::string& message, int code = kExitBadInput) {
   std::cerr << "cleave: " << message << "\n";
   return code;
@@ -329,7 +348,7 @@ int main(int argc, char** argv) {
   int ls_resolution = 0;
   CLI::App* ls = app.add_subcommand("levelset", "Convert a mesh to an OpenVDB level set signed by winding number");
   ls->add_option("MESH", ls_mesh, "mesh file")->required();
-  auto* voxel_opt = ls->add_option("--voxel-size", ls_voxel, "voxel edge in mesh units")->check(CLI::PositiveNumber);
+  auto* voxel_opt = ls->add_option("--voxel-size", ls_voxel, "voxel edge in mesh units")->check(kPositive);
   ls->add_option("--resolution", ls_resolution, "voxels along the bounding-box diagonal (default 256)")
       ->check(CLI::Range(8, 4096))
       ->excludes(voxel_opt);
@@ -349,26 +368,29 @@ int main(int argc, char** argv) {
       shc->add_option("--pieces", sh.pieces, "number of seeds (default: from the impact speed, else 100)")
           ->check(CLI::Range(1, 100000));
   auto* impact_opt = shc->add_option("--impact", sh_impact, "impact point X,Y,Z (seeds cluster around it)");
-  shc->add_option("--speed", sh.impact_speed, "normal impact speed at --impact, m/s")->check(CLI::NonNegativeNumber);
+  shc->add_option("--speed", sh.impact_speed, "normal impact speed at --impact, m/s")->check(kNonNegative);
   auto* impactor_opt =
       shc->add_option("--impactor", sh_impactor, "impacting sphere X,Y,Z,R: its first contact is the impact")
           ->excludes(impact_opt);
   shc->add_option("--velocity", sh_velocity, "the impactor's velocity VX,VY,VZ (m/s)");
   shc->add_option("--drop", sh_drop, "drop height (m): the lowest point hits the ground first")
-      ->check(CLI::NonNegativeNumber)
+      ->check(kNonNegative)
       ->excludes(impact_opt)
       ->excludes(impactor_opt);
   shc->add_option("--up", sh_up, "up axis for --drop: x, y or z")->check(CLI::IsMember({"x", "y", "z"}));
+  std::vector<std::string> presets;
+  for (const cleave::sim::Material& m : cleave::sim::materialPresets()) presets.push_back(m.name);
   shc->add_option("--material", sh.material, "material preset: glass, porcelain, stone, artistic")
+      ->check(CLI::IsMember(presets))
       ->capture_default_str();
   shc->add_option("--seed", sh.seed, "random seed")->capture_default_str();
   shc->add_option("--sigma", sh.sigma_relative, "seed spread around the impact / the diagonal")
-      ->check(CLI::PositiveNumber)
+      ->check(kPositive)
       ->capture_default_str();
   shc->add_flag("--uniform", sh.uniform, "uniform seeds even with an impact point");
   shc->add_option("--shell", sh.shell,
                   "give open sheets and single-sided parts this thickness (mesh units) before shattering")
-      ->check(CLI::PositiveNumber);
+      ->check(kPositive);
   shc->add_option("--resolution", sh.resolution,
                   "level-set voxels along the diagonal (default 128 for a closed mesh, 256 for an open one)")
       ->check(CLI::Range(16, 4096));
@@ -382,7 +404,7 @@ int main(int argc, char** argv) {
   shc->add_option("--glb", sh_frame.glb, "write all fragments into one .glb, fracture faces normal-mapped");
   shc->add_option("--render", sh_frame.png, "render the fragments to this PNG (OSMesa, no display needed)");
   shc->add_option("--explode", sh_frame.explode, "for --render: move each fragment out by this x its offset")
-      ->check(CLI::NonNegativeNumber)
+      ->check(kNonNegative)
       ->capture_default_str();
   shc->add_option("--size", sh_frame.width, "for --render: image width (height = 9/16 of it)")
       ->check(CLI::Range(16, 8192))
@@ -416,7 +438,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(16, 8192))
       ->capture_default_str();
   rnc->add_option("--explode", rn_explode, "move each node out by this x its offset")
-      ->check(CLI::NonNegativeNumber)
+      ->check(kNonNegative)
       ->capture_default_str();
   rnc->add_option("--up", rn_up, "up axis: x, y or z")->check(CLI::IsMember({"x", "y", "z"}))->capture_default_str();
   rnc->add_flag("--no-normal-map", rn_flat, "flat fracture faces");
@@ -495,9 +517,12 @@ int main(int argc, char** argv) {
     }
     if (*pdc) {
       auto r = cleave::runPdScene(pd_scene, pd_threads);
+      // A scene that is not valid JSON, or not a valid scene, is a usage error, as for `run`.
       if (!r)
-        return fail(r.status().message(),
-                    r.status().code() == cleave::ErrorCode::InvalidArgument ? kExitUsage : kExitBadInput);
+        return fail(r.status().message(), r.status().code() == cleave::ErrorCode::InvalidArgument ||
+                                                  r.status().code() == cleave::ErrorCode::ParseError
+                                              ? kExitUsage
+                                              : kExitBadInput);
       if (!pd_json.empty())
         if (auto s = writeText(pd_json, r->report_json); !s) return fail(s.message());
       if (pd_json != "-") {

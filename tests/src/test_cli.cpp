@@ -145,6 +145,33 @@ TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {
   EXPECT_FALSE(fs::exists(dir / "cube.xyz"));
 }
 
+// NaN and the infinities are refused by name, as usage errors (CLI11's own checks let NaN through, and
+// --sigma nan, --drop nan and --voxel-size nan used to be ignored or taken); so are an unknown
+// material and a PD scene that is not JSON.
+TEST(Cli, NonFiniteNumbersAndUnknownNamesAreUsageErrors) {
+  const fs::path dir = test::scratch("cli_nan");
+  const std::string cube = quoted(test::cgalMesh("cube.off"));
+  for (const std::string& args :
+       std::vector<std::string>{"levelset " + cube + " --voxel-size nan", "shatter " + cube + " --drop nan",
+                                "shatter " + cube + " --sigma nan", "shatter " + cube + " --impact 1,0,0 --speed inf",
+                                "shatter " + cube + " --sigma -1", "shatter " + cube + " --shell -inf",
+                                std::string("render x.glb --out x.png --explode nan")}) {
+    const CliRun r = cleaveCli(args, dir);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.err;
+    EXPECT_TRUE(r.err.find("finite") != std::string::npos || r.err.find("positive") != std::string::npos)
+        << args << "\n"
+        << r.err;
+    EXPECT_LT(r.err.size(), 200u) << args << "\n" << r.err; // no 309-digit bound
+  }
+  const CliRun jelly = cleaveCli("shatter " + cube + " --material jelly", dir);
+  EXPECT_EQ(jelly.exit_code, 2) << jelly.err;
+  EXPECT_NE(jelly.err.find("jelly"), std::string::npos) << jelly.err;
+  test::writeText(dir / "not.json", "OFF\n");
+  const CliRun pd = cleaveCli("pd " + quoted(dir / "not.json"), dir);
+  EXPECT_EQ(pd.exit_code, 2) << pd.err;
+  EXPECT_NE(pd.err.find("not.json"), std::string::npos) << pd.err;
+}
+
 TEST(Cli, DemoRunsTheDefaultSceneWithEveryOutput) {
   const fs::path dir = test::scratch("cli_demo");
   const CliRun r = cleaveCli("demo --out " + quoted(dir / "out"), dir);
