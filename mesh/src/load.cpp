@@ -451,6 +451,10 @@ Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return {ErrorCode::NotFound, name + ": no such file"};
   if (std::filesystem::is_directory(path, ec)) return {ErrorCode::NotFound, name + ": is a directory, not a mesh file"};
+  // A device (/dev/zero reads without end) or a FIFO (blocks until a writer comes) is refused before
+  // it is opened; a symbolic link is followed to what it names.
+  if (!std::filesystem::is_regular_file(path, ec))
+    return {ErrorCode::NotFound, name + ": not a regular file (a device, FIFO or socket), not a mesh file"};
   if (std::filesystem::file_size(path, ec) == 0 && !ec) return {ErrorCode::EmptyMesh, name + ": empty file"};
   try {
     if (lowerExtension(path) == ".off" || looksLikeOff(path)) {

@@ -9,6 +9,8 @@
 #include <cstring>
 #include <sstream>
 
+#include <sys/stat.h>
+
 using namespace cleave;
 using namespace cleave::mesh;
 
@@ -185,6 +187,23 @@ TEST(Loader, UpAxesTurnToZ) {
       EXPECT_NEAR(r.determinant(), 1.0, 1e-15) << axis << negative; // a rotation, not a mirror
     }
   EXPECT_LT((worldToGltf() * Vec3::UnitZ() - Vec3::UnitY()).norm(), 1e-15);
+}
+
+TEST(Loader, DevicesAndFifosAreRefusedWithoutReading) {
+  // /dev/zero read without end (2 GB in 10 s) and a FIFO blocked forever: both are refused, by name,
+  // before anything is opened. A symbolic link to a mesh is followed.
+  const auto dir = test::scratch("not_regular");
+  auto zero = loadMesh("/dev/zero");
+  EXPECT_EQ(zero.status().code(), ErrorCode::NotFound);
+  EXPECT_NE(zero.status().message().find("/dev/zero: not a regular file"), std::string::npos)
+      << zero.status().message();
+  const std::string fifo = (dir / "f.off").string();
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  auto blocked = loadMesh(fifo);
+  EXPECT_EQ(blocked.status().code(), ErrorCode::NotFound);
+  EXPECT_NE(blocked.status().message().find("not a regular file"), std::string::npos) << blocked.status().message();
+  std::filesystem::create_symlink(test::cgalMesh("cube.off"), dir / "link.off");
+  EXPECT_TRUE(loadMesh(dir / "link.off").isOk());
 }
 
 TEST(Loader, MissingAndEmptyFiles) {

@@ -90,7 +90,8 @@ struct LoadedMesh {
 /// assimp's triangulation, counted over the scene's meshes in node order.
 ///
 /// @return the mesh, or an error (NotFound, UnsupportedFormat, ParseError, EmptyMesh,
-///         NonFiniteInput) whose message starts with the path.
+///         NonFiniteInput) whose message starts with the path. NotFound also for a folder, a device,
+///         a FIFO or a socket, refused before they are opened.
 Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions& options = {});
 
 /// Parse OFF text from a stream. `name` is used in error messages. Exposed for tests and pipes.
