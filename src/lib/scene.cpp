@@ -324,27 +324,27 @@ Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std
 const mesh::Vec3 kCameraDirection = mesh::Vec3(0.55, -0.75, 0.38).normalized();
 // The box of the pieces fills at most 1 / kCameraMargin of the picture's width and height.
 constexpr double kCameraMargin = 1.2;
+// The pieces the camera keeps in view: those holding at least this share of the object's mass (and
+// the largest). A crumb thrown far, or the ball flying on after it struck, would otherwise pull the
+// camera back until the object is a few pixels (a bunny struck at 10 m/s shrank to a twentieth).
+constexpr double kCameraPieceShare = 0.02;
 // The default camera of every frame: it follows the event, the fall included. At frame k it looks at
-// the centre of the box the pieces fill (each centroid padded by that piece's reach from it, each ball
-// by its radius) from kCameraDirection, far enough that the box's corners fit the picture with
-// kCameraMargin to spare, at least `nearest` away, and never nearer than it stood the frame before (it
-// backs away as the pieces scatter and does not zoom back in). The poses are continuous in time, and
-// so is the camera.
+// the centre of the box the framed pieces fill (each centroid padded by that piece's reach from it)
+// from kCameraDirection, far enough that the box's corners fit the picture with kCameraMargin to
+// spare, at least `nearest` away, and never nearer than it stood the frame before (it backs away as
+// the pieces scatter and does not zoom back in). The poses are continuous in time, and so is the
+// camera.
 std::vector<Camera> followingCameras(const sim::EventResult& ev, const std::vector<double>& reach,
-                                     const std::vector<double>& ball_radius, double fov_degrees, double aspect,
+                                     const std::vector<std::uint8_t>& framed, double fov_degrees, double aspect,
                                      double nearest) {
   const std::size_t nf = ev.frames.size();
   std::vector<mesh::Aabb> boxes(nf);
-  for (std::size_t k = 0; k < nf; ++k) {
+  for (std::size_t k = 0; k < nf; ++k)
     for (std::size_t f = 0; f < ev.frames[k].size() && f < reach.size(); ++f) {
+      if (!framed[f]) continue;
       boxes[k].extend(ev.frames[k][f].position - mesh::Vec3::Constant(reach[f]));
       boxes[k].extend(ev.frames[k][f].position + mesh::Vec3::Constant(reach[f]));
     }
-    for (std::size_t b = 0; k < ev.impactor_paths.size() && b < ev.impactor_paths[k].size(); ++b) {
-      boxes[k].extend(ev.impactor_paths[k][b] - mesh::Vec3::Constant(ball_radius[b]));
-      boxes[k].extend(ev.impactor_paths[k][b] + mesh::Vec3::Constant(ball_radius[b]));
-    }
-  }
   const mesh::Vec3 forward = -kCameraDirection;
   const mesh::Vec3 right = forward.cross(mesh::Vec3::UnitZ()).normalized(), up = right.cross(forward);
   const double tv = std::tan(0.5 * fov_degrees * M_PI / 180.0) / kCameraMargin, th = tv * aspect;
@@ -590,17 +590,24 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     // 3.2 object sizes away at the nearest.
     mesh::Aabb box;
     for (const mesh::Vec3& v : shattered->object.vertices) box.extend(v);
-    std::vector<double> reach(n, 0.0), ball_radius;
-    for (std::size_t f = 0; f < n; ++f)
+    std::vector<double> reach(n, 0.0);
+    std::vector<std::uint8_t> framed(n, 0);
+    double total_mass = 0;
+    std::size_t largest = 0;
+    for (std::size_t f = 0; f < n; ++f) {
       for (const mesh::Vec3& v : sr.fragments[f].fragment.mesh.vertices)
         reach[f] = std::max(reach[f], (v - sr.fragments[f].mass.centroid).norm());
-    for (const auto& b : s.impactors) ball_radius.push_back(b.radius);
+      total_mass += sr.fragments[f].mass.mass;
+      if (sr.fragments[f].mass.mass > sr.fragments[largest].mass.mass) largest = f;
+    }
+    for (std::size_t f = 0; f < n; ++f)
+      framed[f] = f == largest || sr.fragments[f].mass.mass >= kCameraPieceShare * total_mass;
     if (s.camera) {
       opt.camera = Camera{s.camera->eye, s.camera->target, s.camera->fov_degrees};
       out.cameras.assign(out.event->frames.size(), *opt.camera);
     } else {
-      out.cameras = followingCameras(*out.event, reach, ball_radius, Camera{}.fov_degrees,
-                                     double(opt.width) / opt.height, 3.2 * box.diagonal());
+      out.cameras = followingCameras(*out.event, reach, framed, Camera{}.fov_degrees, double(opt.width) / opt.height,
+                                     3.2 * box.diagonal());
       opt.camera = out.cameras.front();
     }
     auto renderer = Renderer::create(opt);

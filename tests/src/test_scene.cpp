@@ -596,10 +596,10 @@ TEST(Scene, ABallStrikingAFaceSquareOnLeavesAlongItsNormal) {
   EXPECT_LT(std::abs(v.y()), 0.15 * v.x()) << "sideways " << v.y() << " m/s against " << v.x() << " m/s back";
 }
 
-// The default camera follows the event: every piece, padded by its reach from its centroid, is in the
-// picture of every frame, from the start 2 m up to the end on the ground (the renderer's projection:
-// a vertical field of view, z up). The camera that stood on the contact had the box out of the
-// picture for the first half of the fall.
+// The default camera follows the event: every piece that holds at least 2% of the mass, padded by its
+// reach from its centroid, is in the picture of every frame, from the start 2 m up to the end on the
+// ground (the renderer's projection: a vertical field of view, z up). The camera that stood on the
+// contact had the box out of the picture for the first half of the fall.
 TEST(Scene, TheDefaultCameraKeepsEveryPieceInViewFromTheFirstFrame) {
   nlohmann::json j = boxDrop(2);
   j["duration"] = 1.5;
@@ -609,13 +609,18 @@ TEST(Scene, TheDefaultCameraKeepsEveryPieceInViewFromTheFirstFrame) {
   ASSERT_EQ(r.cameras.size(), r.event->frames.size());
   const double aspect = 96.0 / 54.0;
   double worst = 0;
+  std::size_t framed = 0;
   for (std::size_t k = 0; k < r.cameras.size(); ++k) {
     const Camera& c = r.cameras[k];
     const mesh::Vec3 forward = (c.target - c.eye).normalized();
     const mesh::Vec3 right = forward.cross(mesh::Vec3::UnitZ()).normalized(), up = right.cross(forward);
     const double tv = std::tan(0.5 * c.fov_degrees * M_PI / 180.0), th = tv * aspect;
+    double total = 0;
+    for (const auto& fr : r.shatter.fragments) total += fr.mass.mass;
     for (std::size_t f = 0; f < r.shatter.fragments.size(); ++f) {
       const auto& fr = r.shatter.fragments[f];
+      if (fr.mass.mass < 0.02 * total) continue;
+      ++framed;
       double reach = 0;
       for (const mesh::Vec3& v : fr.fragment.mesh.vertices) reach = std::max(reach, (v - fr.mass.centroid).norm());
       for (int corner = 0; corner < 8; ++corner) {
@@ -629,6 +634,7 @@ TEST(Scene, TheDefaultCameraKeepsEveryPieceInViewFromTheFirstFrame) {
   }
   std::cout << "the farthest corner of any piece, in any frame, is at " << worst << " of the picture's half size\n";
   EXPECT_LE(worst, 1.0);
+  EXPECT_GE(framed, 2 * r.cameras.size()); // at least two pieces checked in every frame
   // It followed the fall: its target came down with the box.
   EXPECT_GT(r.cameras.front().target.z() - r.cameras.back().target.z(), 1.5);
 }

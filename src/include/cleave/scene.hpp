@@ -116,7 +116,7 @@ struct SceneResult {
   std::vector<SceneFragment> fragments;
   std::optional<sim::EventResult> event; ///< when motion was simulated
   /// With frames: the camera of every event frame (the given one, or the default that follows the
-  /// event and keeps every piece and ball in view).
+  /// event and keeps in view every piece that holds at least 2% of the mass).
   std::vector<Camera> cameras;
   double seconds_per_frame = 0; ///< wall seconds of the simulation stages per output frame
   double total_seconds = 0;
