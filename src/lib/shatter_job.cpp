@@ -500,12 +500,15 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // Nothing goes out that lost part of the object: seeds that all fell together (a spread of 1e-200),
   // cells lost or empty. The fragments must hold the object's volume to kMaxVolumeSumError.
   if (shattered->fragments.empty() || !(sum_error <= kMaxVolumeSumError))
-    return Status(ErrorCode::Degenerate,
-                  file + ": the fragments hold " + threeDigits(sr.volume_sum) + " of the object's " +
-                      threeDigits(closed && divergence > 0 ? divergence : ls_volume) + " (" +
-                      std::to_string(shattered->fragments.size()) + " fragments from " + std::to_string(sr.cells) +
-                      " cells, " + std::to_string(sr.empty_cells) + " empty, " + std::to_string(sr.lost_cells) +
-                      " lost): nothing written; spread the seeds wider (--sigma) or ask for fewer pieces");
+    return Status(
+        ErrorCode::Degenerate,
+        file + ": the fragments hold " + threeDigits(sr.volume_sum) + " of the object's " +
+            threeDigits(closed && divergence > 0 ? divergence : ls_volume) + " (" +
+            std::to_string(shattered->fragments.size()) + " fragments from " + std::to_string(sr.cells) + " cells, " +
+            std::to_string(sr.empty_cells) + " empty, " + std::to_string(sr.lost_cells) + " lost): nothing written" +
+            (shattered->fragments.empty() || sr.empty_cells + sr.lost_cells > 0
+                 ? "; spread the seeds wider (--sigma) or ask for fewer pieces"
+                 : "; no cell was lost: the fragments fall short of the solid, a defect of cleave's to report"));
 
   // Files.
   t = Clock::now();
