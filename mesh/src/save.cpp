@@ -253,6 +253,15 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, Mes
   });
 }
 
+Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format,
+                const FileFrame& frame) {
+  const Eigen::Matrix3d to_file = frame.toWorld().transpose();
+  if (format == MeshFormat::Glb || to_file.isIdentity()) return saveMesh(mesh, path, format);
+  TriangleMesh turned = mesh;
+  for (Vec3& v : turned.vertices) v = to_file * v;
+  return saveMesh(turned, path, format);
+}
+
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path) {
   auto format = formatFromExtension(path);
   if (!format) return format.status();

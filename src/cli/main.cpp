@@ -144,15 +144,11 @@ int runInfo(const std::string& path, const std::string& json, bool repair, const
   }
   if (json != "-") std::cout << cleave::inspectionText(inspection.value());
   if (!out.empty()) {
-    // The copy goes back into the file's own frame (a .glb is written y up by the writer itself).
+    // The copy goes back into the file's own frame.
     auto format = cleave::mesh::formatFromExtension(out);
     if (!format) return fail(format.status().message());
-    cleave::mesh::TriangleMesh copy = inspection->mesh;
-    if (*format != cleave::mesh::MeshFormat::Glb) {
-      const Eigen::Matrix3d to_file = inspection->load.frame.toWorld().transpose();
-      for (cleave::mesh::Vec3& v : copy.vertices) v = to_file * v;
-    }
-    if (auto s = cleave::mesh::saveMesh(copy, out, *format); !s) return fail(s.message());
+    if (auto s = cleave::mesh::saveMesh(inspection->mesh, out, *format, inspection->load.frame); !s)
+      return fail(s.message());
     if (json != "-") std::cout << "wrote " << out << "\n";
   }
   return 0;

@@ -287,6 +287,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     // The arrangement's slivers (cuts that pass a rounding error from a corner) out before clipping.
     // First the fragments' own pass, which keeps the surface a closed 2-manifold: caps flipped and
     // needles collapsed, each change moving the solid by at most kSolidSliverVolumeFraction of it.
+    mesh::SliverReport slivers;
     {
       mesh::Fragment whole;
       whole.mesh = std::move(*resolved);
@@ -294,19 +295,19 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       whole.uv.assign(whole.mesh.triangleCount(), {});
       const mesh::Tolerances st = mesh::Tolerances::forBounds(mesh::referencedBounds(whole.mesh));
       const double before = mesh::signedVolume(whole.mesh);
-      const mesh::SliverReport sr = mesh::removeSlivers(
-          whole, st.degenerate_height, std::max(st.zero_volume, kSolidSliverVolumeFraction * std::abs(before)));
+      slivers = mesh::removeSlivers(whole, st.degenerate_height,
+                                    std::max(st.zero_volume, kSolidSliverVolumeFraction * std::abs(before)));
       resolved = std::move(whole.mesh);
-      if (sr.found) {
+      if (slivers.found) {
         const double moved = mesh::signedVolume(*resolved) - before;
-        solid_note += "; " + std::to_string(sr.found) + " slivers: " + std::to_string(sr.flipped) + " flipped, " +
-                      std::to_string(sr.collapsed) + " collapsed (volume moved by " +
+        solid_note += "; " + std::to_string(slivers.found) + " slivers: " + std::to_string(slivers.flipped) +
+                      " flipped, " + std::to_string(slivers.collapsed) + " collapsed (volume moved by " +
                       threeDigits(before != 0 ? moved / std::abs(before) : 0.0) + " of it), " +
-                      std::to_string(sr.left) + " left";
-        sliver_json = {{"found", sr.found},
-                       {"flipped", sr.flipped},
-                       {"collapsed", sr.collapsed},
-                       {"left", sr.left},
+                      std::to_string(slivers.left) + " left";
+        sliver_json = {{"found", slivers.found},
+                       {"flipped", slivers.flipped},
+                       {"collapsed", slivers.collapsed},
+                       {"left", slivers.left},
                        {"volume_moved", number(moved)}};
       }
     }
@@ -316,21 +317,22 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     mesh::RepairOptions ro;
     ro.weld = false;
     ro.orient = false;
-    const bool any_left = !sliver_json.is_object() || sliver_json["left"].get<std::size_t>() > 0;
     // Where a sliver's neighbours are slivers too (two needles along one edge), the pass leaves the
     // slit open, and the cells it touches are re-extracted; keeping the slivers instead left
     // degenerate triangles in exact fragments (furniture's dog-house), and no fragment may keep one.
-    auto cleaned = any_left ? mesh::repair(*resolved, ro) : Result<mesh::RepairedMesh>(mesh::RepairedMesh{});
-    if (cleaned && !cleaned->mesh.triangles.empty() && cleaned->report.degenerate_triangles_dropped) {
-      const std::size_t chain_before = mesh::boundaryChain(*resolved).size();
-      const std::size_t chain_after = mesh::boundaryChain(cleaned->mesh).size();
-      solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " more dropped";
-      if (sliver_json.is_object()) sliver_json["dropped"] = cleaned->report.degenerate_triangles_dropped;
-      if (chain_after > chain_before) {
-        solid_note += " (" + std::to_string(chain_after - chain_before) + " edges left open where they were)";
-        slits_open = true;
+    if (slivers.found == 0 || slivers.left > 0) {
+      auto cleaned = mesh::repair(*resolved, ro);
+      if (cleaned && !cleaned->mesh.triangles.empty() && cleaned->report.degenerate_triangles_dropped) {
+        const std::size_t chain_before = mesh::boundaryChain(*resolved).size();
+        const std::size_t chain_after = mesh::boundaryChain(cleaned->mesh).size();
+        solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " more dropped";
+        if (sliver_json.is_object()) sliver_json["dropped"] = cleaned->report.degenerate_triangles_dropped;
+        if (chain_after > chain_before) {
+          solid_note += " (" + std::to_string(chain_after - chain_before) + " edges left open where they were)";
+          slits_open = true;
+        }
+        resolved = std::move(cleaned->mesh);
       }
-      resolved = std::move(cleaned->mesh);
     }
     lap("slivers");
   }
@@ -527,22 +529,12 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     return std::string(buf);
   };
   if (!rq.out_dir.empty()) {
-    // OBJ, PLY and STL fragments go back into the input's own frame, so they sit where the input sat in
-    // the user's tool; a .glb is written y up by the writer, as glTF wants.
-    const Eigen::Matrix3d to_file = out.frame.toWorld().transpose();
-    const bool in_file_frame = rq.format != mesh::MeshFormat::Glb && !to_file.isIdentity();
+    // In the input's own frame (a .glb y up, as glTF wants).
     std::vector<Status> saved(count);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        const mesh::TriangleMesh& m = shattered->fragments[i].fragment.mesh;
-        if (!in_file_frame) {
-          saved[i] = mesh::saveMesh(m, rq.out_dir / fileName(i), rq.format);
-          continue;
-        }
-        mesh::TriangleMesh turned = m;
-        for (mesh::Vec3& v : turned.vertices) v = to_file * v;
-        saved[i] = mesh::saveMesh(turned, rq.out_dir / fileName(i), rq.format);
-      }
+      for (std::size_t i = r.begin(); i != r.end(); ++i)
+        saved[i] =
+            mesh::saveMesh(shattered->fragments[i].fragment.mesh, rq.out_dir / fileName(i), rq.format, out.frame);
     });
     for (const Status& s : saved)
       if (!s) return s;

@@ -116,6 +116,11 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, Mes
 /// As above with the format taken from the extension.
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path);
 
+/// Write `mesh`, given in cleave's z-up world, in the frame of the file it was read from: OBJ, PLY
+/// and STL turned back by `frame` (the inverse of FileFrame::toWorld), so that the result sits where
+/// the input sat in the user's tool; glTF y up as above, whatever the input. Failures as saveMesh.
+Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format, const FileFrame& frame);
+
 /// The glTF 2.0 binary container: the 12-byte header, the JSON chunk (padded with spaces) and the
 /// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.
 bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin);
