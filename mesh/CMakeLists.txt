@@ -1,6 +1,7 @@
 # cleave::mesh: mesh types, IO, diagnostics, repair, mass properties Voronoi cells, BSP tree, clipping and caps.
 add_library(cleave_mesh STATIC
   src/triangle_mesh.cpp
+  src/attributes.cpp
   src/polygon.cpp
   src/off_reader.cpp
   src/load.cpp

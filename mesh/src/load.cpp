@@ -3,6 +3,8 @@
 
 #include <cleave/mesh/io.hpp>
 
+#include <assimp/material.h>
+
 #include <assimp/DefaultLogger.hpp>
 #include <assimp/Importer.hpp>
 #include <assimp/LogStream.hpp>
@@ -66,6 +68,77 @@ struct AssimpCollector {
   ErrorCode error_code = ErrorCode::ParseError;
   std::vector<std::array<std::uint32_t, 3>> tris; // scratch, reused for every face
   std::vector<Vec3> corners;
+  bool has_normals = false, has_colours = false, has_tangents = false;
+
+  // The scene's materials in glTF's terms; textures named by file (against the model's folder) or
+  // embedded ("*N", or a name the scene's textures carry).
+  void addMaterials(const std::filesystem::path& folder) {
+    for (unsigned i = 0; i < scene->mNumMaterials; ++i) {
+      const aiMaterial* mat = scene->mMaterials[i];
+      SurfaceMaterial sm;
+      aiString name;
+      if (mat->Get(AI_MATKEY_NAME, name) == AI_SUCCESS) sm.name = name.C_Str();
+      aiColor4D c(0.8f, 0.8f, 0.8f, 1.0f);
+      if (mat->Get(AI_MATKEY_BASE_COLOR, c) == AI_SUCCESS || mat->Get(AI_MATKEY_COLOR_DIFFUSE, c) == AI_SUCCESS)
+        sm.base_colour = {c.r, c.g, c.b, c.a};
+      float opacity = 1;
+      if (mat->Get(AI_MATKEY_OPACITY, opacity) == AI_SUCCESS) sm.base_colour[3] = opacity;
+      for (float& v : sm.base_colour) v = std::isfinite(v) ? std::clamp(v, 0.0f, 1.0f) : 1.0f;
+      float metallic = 0, roughness = 0, shininess = 0;
+      if (mat->Get(AI_MATKEY_METALLIC_FACTOR, metallic) == AI_SUCCESS && std::isfinite(metallic))
+        sm.metallic = std::clamp(metallic, 0.0f, 1.0f);
+      if (mat->Get(AI_MATKEY_ROUGHNESS_FACTOR, roughness) == AI_SUCCESS && std::isfinite(roughness))
+        sm.roughness = std::clamp(roughness, 0.0f, 1.0f);
+      else if (mat->Get(AI_MATKEY_SHININESS, shininess) == AI_SUCCESS && std::isfinite(shininess) && shininess >= 0)
+        sm.roughness = std::clamp(std::sqrt(2.0f / (shininess + 2.0f)), 0.0f, 1.0f);
+      aiColor3D e(0, 0, 0);
+      if (mat->Get(AI_MATKEY_COLOR_EMISSIVE, e) == AI_SUCCESS)
+        sm.emissive = {std::clamp(e.r, 0.0f, 1.0f), std::clamp(e.g, 0.0f, 1.0f), std::clamp(e.b, 0.0f, 1.0f)};
+      for (float& v : sm.emissive) v = std::isfinite(v) ? v : 0.0f;
+      int two = 0;
+      if (mat->Get(AI_MATKEY_TWOSIDED, two) == AI_SUCCESS) sm.double_sided = two != 0;
+      sm.base_colour_texture = texture(*mat, {aiTextureType_BASE_COLOR, aiTextureType_DIFFUSE}, folder);
+      sm.normal_texture = texture(*mat, {aiTextureType_NORMALS}, folder);
+      sm.emissive_texture = texture(*mat, {aiTextureType_EMISSIVE}, folder);
+      out.attributes.materials.push_back(std::move(sm));
+    }
+  }
+
+  TextureRef texture(const aiMaterial& mat, std::initializer_list<aiTextureType> types,
+                     const std::filesystem::path& folder) {
+    TextureRef ref;
+    for (aiTextureType type : types) {
+      if (mat.GetTextureCount(type) == 0) continue;
+      aiString path;
+      unsigned uv = 0;
+      if (mat.GetTexture(type, 0, &path, nullptr, &uv) != AI_SUCCESS || path.length == 0) continue;
+      ref.uv_set = uv < AI_MAX_NUMBER_OF_TEXTURECOORDS ? uv : 0;
+      if (const aiTexture* tex = scene->GetEmbeddedTexture(path.C_Str())) {
+        if (tex->mHeight == 0 && tex->pcData && tex->mWidth > 0) {
+          const auto* p = reinterpret_cast<const std::uint8_t*>(tex->pcData);
+          ref.bytes.assign(p, p + tex->mWidth);
+          ref.hint = tex->achFormatHint;
+        } else if (tex->pcData && tex->mWidth > 0 && tex->mHeight > 0 &&
+                   std::uint64_t(tex->mWidth) * tex->mHeight <= (std::uint64_t(1) << 26)) {
+          // Raw texels (B, G, R, A bytes each): kept as RGBA rows, named "rgba8" with their size.
+          ref.hint = "rgba8:" + std::to_string(tex->mWidth) + "x" + std::to_string(tex->mHeight);
+          for (std::size_t k = 0; k < std::size_t(tex->mWidth) * tex->mHeight; ++k) {
+            const aiTexel& t = tex->pcData[k];
+            ref.bytes.insert(ref.bytes.end(), {t.r, t.g, t.b, t.a});
+          }
+        }
+        if (!ref.bytes.empty()) return ref;
+        continue;
+      }
+      std::string file = path.C_Str();
+      std::replace(file.begin(), file.end(), '\\', '/');
+      if (file.rfind("file://", 0) == 0) file.erase(0, 7);
+      const std::filesystem::path p(file);
+      ref.file = (p.is_absolute() ? p : folder / p).lexically_normal();
+      return ref;
+    }
+    return ref;
+  }
 
   void visit(const aiNode* node, const Eigen::Matrix4d& parent, int depth) {
     if (!error.empty() || depth > 256) return; // a cyclic or absurdly deep hierarchy is not a scene
@@ -80,8 +153,67 @@ struct AssimpCollector {
     for (unsigned c = 0; c < node->mNumChildren; ++c) visit(node->mChildren[c], world, depth + 1);
   }
 
+  // One entry per source id in every per-face attribute array: a face of fewer than three corners
+  // (a line, a point) keeps its id, so its entry stays zero.
+  void addFaceAttributes(const aiMesh& m, const aiFace& face, const Eigen::Matrix3d& normal_turn,
+                         const Eigen::Matrix3d& tangent_turn, std::uint32_t base) {
+    SurfaceAttributes& a = out.attributes;
+    a.corners.emplace_back();
+    for (auto& set : a.uv) set.emplace_back();
+    a.normal.emplace_back();
+    a.colour.emplace_back();
+    a.tangent.emplace_back();
+    a.material.push_back(m.mMaterialIndex < scene->mNumMaterials ? m.mMaterialIndex : SurfaceAttributes::kNoMaterial);
+    if (face.mNumIndices < 3) return;
+    for (unsigned c = 0; c < 3; ++c) {
+      const unsigned i = face.mIndices[c];
+      a.corners.back()[c] = out.mesh.vertices[base + i];
+      for (unsigned k = 0; k < a.uv.size(); ++k)
+        if (m.mTextureCoords[k]) {
+          a.uv[k].back()[2 * c] = m.mTextureCoords[k][i].x;
+          a.uv[k].back()[2 * c + 1] = m.mTextureCoords[k][i].y;
+        }
+      Vec3 n = Vec3::Zero();
+      if (m.mNormals) {
+        n = normal_turn * Vec3(m.mNormals[i].x, m.mNormals[i].y, m.mNormals[i].z);
+        if (!n.allFinite() || !(n.norm() > 1e-12))
+          n.setZero();
+        else
+          n.normalize();
+        for (int k = 0; k < 3; ++k) a.normal.back()[3 * c + k] = float(n[k]);
+      }
+      if (m.mColors[0]) {
+        const aiColor4D& col = m.mColors[0][i];
+        const float rgba[4] = {col.r, col.g, col.b, col.a};
+        for (int k = 0; k < 4; ++k)
+          a.colour.back()[4 * c + k] = std::isfinite(rgba[k]) ? std::clamp(rgba[k], 0.0f, 1.0f) : 1.0f;
+      } else {
+        for (int k = 0; k < 4; ++k) a.colour.back()[4 * c + k] = 1.0f;
+      }
+      if (m.mTangents && m.mBitangents && n.norm() > 0) {
+        Vec3 t = tangent_turn * Vec3(m.mTangents[i].x, m.mTangents[i].y, m.mTangents[i].z);
+        const Vec3 b = tangent_turn * Vec3(m.mBitangents[i].x, m.mBitangents[i].y, m.mBitangents[i].z);
+        t -= n * n.dot(t); // orthogonal to the normal, as glTF wants it
+        if (t.allFinite() && t.norm() > 1e-12 && b.allFinite()) {
+          t.normalize();
+          for (int k = 0; k < 3; ++k) a.tangent.back()[4 * c + k] = float(t[k]);
+          a.tangent.back()[4 * c + 3] = n.cross(t).dot(b) < 0 ? -1.0f : 1.0f;
+        }
+      }
+    }
+  }
+
   void addMesh(const aiMesh& m, const Eigen::Matrix4d& world, const std::string& node_name) {
     TriangleMesh& mesh = out.mesh;
+    const Eigen::Matrix3d linear = world.topLeftCorner<3, 3>();
+    Eigen::Matrix3d normal_turn = linear.inverse().transpose();
+    if (!normal_turn.allFinite()) normal_turn = linear;
+    for (unsigned k = 0; k < AI_MAX_NUMBER_OF_TEXTURECOORDS; ++k)
+      if (m.mTextureCoords[k] && out.attributes.uv.size() <= k)
+        out.attributes.uv.resize(k + 1, std::vector<std::array<float, 6>>(out.attributes.corners.size()));
+    has_normals = has_normals || m.mNormals;
+    has_colours = has_colours || m.mColors[0];
+    has_tangents = has_tangents || (m.mTangents && m.mBitangents);
     const std::uint32_t base = static_cast<std::uint32_t>(mesh.vertices.size());
     const std::uint32_t first_triangle = static_cast<std::uint32_t>(mesh.triangles.size());
     if ((m.mNumVertices > 0 && !m.mVertices) || (m.mNumFaces > 0 && !m.mFaces)) {
@@ -108,6 +240,12 @@ struct AssimpCollector {
         error = "face " + std::to_string(source) + " has no index array";
         return;
       }
+      for (unsigned k = 0; k < std::min(face.mNumIndices, 3u); ++k)
+        if (face.mIndices[k] >= m.mNumVertices) {
+          error = "face " + std::to_string(source) + " refers to a missing vertex";
+          return;
+        }
+      addFaceAttributes(m, face, normal_turn, linear, base);
       if (face.mNumIndices < 3) {
         ++out.report.non_surface_faces_skipped;
         continue;
@@ -198,7 +336,12 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   if (!collect.out.report.format.empty()) collect.out.report.format.erase(0, 1);
   collect.visit(scene->mRootNode, Eigen::Matrix4d::Identity(), 0);
   if (!collect.error.empty()) return {collect.error_code, name + ": " + collect.error};
+  if (options.attributes) collect.addMaterials(path.parent_path());
   LoadedMesh out = std::move(collect.out);
+  if (!options.attributes) out.attributes = {};
+  if (!collect.has_normals) out.attributes.normal.clear();
+  if (!collect.has_colours) out.attributes.colour.clear();
+  if (!collect.has_tangents) out.attributes.tangent.clear();
   for (std::string& w : warnings)
     if (!unvalidated || w.find("mPrimitiveTypes") == std::string::npos) out.report.notes.push_back("assimp: " + w);
   if (out.report.non_surface_faces_skipped > 0)
@@ -211,6 +354,7 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   if (out.report.frame.up_axis != 'z' || out.report.frame.up_negative) {
     const Eigen::Matrix3d r = out.report.frame.toWorld();
     for (Vec3& v : out.mesh.vertices) v = r * v;
+    out.attributes.transform(Eigen::Affine3d(r));
   }
   if (options.merge_exact_duplicates) out.report.exact_duplicates_merged = detail::mergeExactDuplicates(out.mesh);
   return out;
@@ -299,6 +443,29 @@ std::string serialize(const Result<LoadedMesh>& r) {
   putString(b, m.report.frame.from);
   put(b, static_cast<std::uint64_t>(m.report.notes.size()));
   for (const std::string& n : m.report.notes) putString(b, n);
+  const SurfaceAttributes& a = m.attributes;
+  putVec(a.corners);
+  put(b, static_cast<std::uint64_t>(a.uv.size()));
+  for (const auto& set : a.uv) putVec(set);
+  putVec(a.normal);
+  putVec(a.colour);
+  putVec(a.tangent);
+  putVec(a.material);
+  put(b, static_cast<std::uint64_t>(a.materials.size()));
+  for (const SurfaceMaterial& sm : a.materials) {
+    putString(b, sm.name);
+    putVec(sm.base_colour);
+    put(b, sm.metallic);
+    put(b, sm.roughness);
+    putVec(sm.emissive);
+    put(b, static_cast<std::uint8_t>(sm.double_sided));
+    for (const TextureRef* t : {&sm.base_colour_texture, &sm.normal_texture, &sm.emissive_texture}) {
+      putString(b, t->file.string());
+      putVec(t->bytes);
+      putString(b, t->hint);
+      put(b, t->uv_set);
+    }
+  }
   return b;
 }
 
@@ -339,7 +506,31 @@ Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
     if (!in.string(s)) return corrupt;
     m.report.notes.push_back(std::move(s));
   }
-  if (!isStructurallyValid(m.mesh)) return corrupt;
+  SurfaceAttributes& a = m.attributes;
+  if (!in.vector(a.corners) || !in.get(n) || n > AI_MAX_NUMBER_OF_TEXTURECOORDS) return corrupt;
+  a.uv.resize(n);
+  for (auto& set : a.uv)
+    if (!in.vector(set)) return corrupt;
+  if (!in.vector(a.normal) || !in.vector(a.colour) || !in.vector(a.tangent) || !in.vector(a.material) || !in.get(n) ||
+      n > b.size())
+    return corrupt;
+  a.materials.resize(n);
+  for (SurfaceMaterial& sm : a.materials) {
+    std::vector<float> base, emissive;
+    std::uint8_t two = 0;
+    if (!in.string(sm.name) || !in.vector(base) || base.size() != 4 || !in.get(sm.metallic) || !in.get(sm.roughness) ||
+        !in.vector(emissive) || emissive.size() != 3 || !in.get(two))
+      return corrupt;
+    std::copy(base.begin(), base.end(), sm.base_colour.begin());
+    std::copy(emissive.begin(), emissive.end(), sm.emissive.begin());
+    sm.double_sided = two != 0;
+    for (TextureRef* t : {&sm.base_colour_texture, &sm.normal_texture, &sm.emissive_texture}) {
+      std::string file;
+      if (!in.string(file) || !in.vector(t->bytes) || !in.string(t->hint) || !in.get(t->uv_set)) return corrupt;
+      t->file = file;
+    }
+  }
+  if (!isStructurallyValid(m.mesh) || !a.valid()) return corrupt;
   return m;
 }
 

@@ -99,9 +99,18 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
   auto r = cleave::runShatter(rq);
   if (!r) return fail(r.status().message());
   if (!frame.glb.empty()) {
-    const std::vector<cleave::GltfFragment> parts = cleave::gltfFragments(r->shatter);
-    if (auto s = cleave::writeGlb(parts, {}, frame.glb); !s) return fail(s.message());
-    if (!quiet && json != "-") std::cout << "wrote " << frame.glb << " (" << parts.size() << " fragment nodes)\n";
+    // The asset's UVs, normals, colours and materials at every fragment corner.
+    const std::vector<cleave::mesh::CornerAttributes> corners = cleave::sampleAttributes(r->shatter, *r->attributes);
+    const std::vector<cleave::GltfFragment> parts = cleave::gltfFragments(r->shatter, corners);
+    cleave::GltfOptions go;
+    go.materials = r->attributes->materials;
+    std::vector<std::string> warnings;
+    go.warnings = &warnings;
+    if (auto s = cleave::writeGlb(parts, {}, frame.glb, go); !s) return fail(s.message());
+    for (const std::string& w : warnings) std::cerr << "cleave: warning: " << w << "\n";
+    if (!quiet && json != "-")
+      std::cout << "wrote " << frame.glb << " (" << parts.size() << " fragment nodes; "
+                << cleave::mesh::describe(*r->attributes) << ")\n";
   }
   if (!frame.png.empty()) {
     cleave::RenderOptions ro;

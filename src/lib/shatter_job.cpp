@@ -110,15 +110,18 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   mesh::TriangleMesh object;
   if (rq.object) {
     object = *rq.object;
+    out.attributes = rq.attributes ? rq.attributes : std::make_shared<const mesh::SurfaceAttributes>();
   } else {
     auto loaded = mesh::loadMesh(rq.mesh);
     if (!loaded) return loaded.status(); // the loader's message names the file
     for (const std::string& n : loaded->report.notes) out.warnings.push_back(file + ": " + n);
     object = std::move(loaded->mesh);
     out.frame = loaded->report.frame;
+    out.attributes = std::make_shared<const mesh::SurfaceAttributes>(std::move(loaded->attributes));
     stage("load", since(t), nullptr,
           std::to_string(object.triangleCount()) + " triangles; up axis " + out.frame.upName() + " (" + out.frame.from +
-              ")" + (out.frame.toWorld().isIdentity() ? "" : ", turned to cleave's +z"));
+              ")" + (out.frame.toWorld().isIdentity() ? "" : ", turned to cleave's +z") + "; " +
+              mesh::describe(*out.attributes));
   }
 
   t = Clock::now();

@@ -583,7 +583,7 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const
     m.triangles.push_back({q[0], q[2], q[3]});
   }
   if (m.triangles.empty()) return {ErrorCode::Degenerate, "the cell's part of the solid is smaller than a voxel"};
-  m.source.assign(m.triangles.size(), 0);
+  m.source.assign(m.triangles.size(), mesh::kUnknownSource);
   double v6 = 0;
   for (const auto& t : m.triangles) v6 += m.vertices[t[0]].dot(m.vertices[t[1]].cross(m.vertices[t[2]]));
   if (v6 < 0)

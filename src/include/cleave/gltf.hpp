@@ -9,6 +9,7 @@
 /// Blender and every glTF viewer show the world's +z as up.
 #pragma once
 
+#include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 #include <cleave/sim/rigid.hpp>
@@ -19,21 +20,32 @@
 #include <array>
 #include <filesystem>
 #include <span>
+#include <string>
 #include <vector>
 
 namespace cleave {
 
 /// One fragment: its triangles (in the object's frame), which are caps and their UVs (as
-/// mesh::Fragment holds them), and its centroid (the origin of its node).
+/// mesh::Fragment holds them), its centroid (the origin of its node), and optionally the asset's
+/// attributes at its corners (mesh::AttributeSampler::sample of this mesh): then its outer triangles
+/// keep the asset's materials, UV sets, normals, colours and tangents.
 struct GltfFragment {
   const mesh::TriangleMesh* mesh = nullptr;
   std::span<const std::uint8_t> cap;
   std::span<const std::array<float, 6>> uv;
   mesh::Vec3 centroid = mesh::Vec3::Zero();
+  const mesh::CornerAttributes* attributes = nullptr;
 };
 
 /// A shatter result's fragments as glTF fragments (pointing into `result`, which must outlive them).
-std::vector<GltfFragment> gltfFragments(const volume::ShatterResult& result);
+/// With `attributes` (one per fragment, as sampleAttributes gives them), each points at its own.
+std::vector<GltfFragment> gltfFragments(const volume::ShatterResult& result,
+                                        std::span<const mesh::CornerAttributes> attributes = {});
+
+/// The asset's attributes at the corners of every fragment of `result`, in fragment order; empty when
+/// the table carries nothing (an OFF file, a primitive).
+std::vector<mesh::CornerAttributes> sampleAttributes(const volume::ShatterResult& result,
+                                                     const mesh::SurfaceAttributes& table);
 
 /// Where a fragment is at one frame: its centroid's position (m) and its rotation since the start.
 using RigidPose = sim::Pose;
@@ -44,7 +56,13 @@ struct GltfOptions {
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f};
   bool normal_map = true;     ///< embed the fracture normal map and use it
   int normal_map_size = 256;  ///< pixels per side (16 to 2048)
-  double crease_degrees = 40; ///< outer normals are smoothed across flatter edges
+  double crease_degrees = 40; ///< outer normals are smoothed across flatter edges (where the asset gives none)
+  /// The asset's materials (mesh::SurfaceAttributes::materials), which fragments' attributes index.
+  /// Those used are written after glTF's conventions, their textures embedded as PNG or JPEG;
+  /// triangles without one take `outer_colour`.
+  std::span<const mesh::SurfaceMaterial> materials;
+  /// Textures that could not be embedded are named here (the material keeps its colour), when given.
+  std::vector<std::string>* warnings = nullptr;
 };
 
 /// Writes the fragments atomically. `frames[k][f]` is fragment f's pose at time k / frame_rate; with no

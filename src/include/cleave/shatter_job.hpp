@@ -20,9 +20,11 @@ namespace cleave {
 struct ShatterRequest {
   std::filesystem::path mesh;               ///< input mesh file (with `object`: only its name, for messages)
   std::optional<mesh::TriangleMesh> object; ///< a mesh already in memory (placed, in m): no load stage
-  std::size_t pieces = 0;                   ///< explicit seed count; 0: from the impact speed (Grady), else 100
-  std::optional<mesh::Vec3> impact_point;   ///< given impact point (with impact_speed)
-  double impact_speed = 0;                  ///< m/s, with impact_point
+  /// With `object`: its surface attributes, placed the same way (else the fragments carry none).
+  std::shared_ptr<const mesh::SurfaceAttributes> attributes;
+  std::size_t pieces = 0;                 ///< explicit seed count; 0: from the impact speed (Grady), else 100
+  std::optional<mesh::Vec3> impact_point; ///< given impact point (with impact_speed)
+  double impact_speed = 0;                ///< m/s, with impact_point
   struct Impactor {
     mesh::Vec3 center = mesh::Vec3::Zero();
     double radius = 0;
@@ -58,6 +60,9 @@ struct ShatterJobResult {
   /// The input file's up axis (identity for an object given in memory). The object and the fragments
   /// are in cleave's z-up world; fragment files in OBJ, PLY or STL are turned back into this frame.
   mesh::FileFrame frame;
+  /// The input's surface attributes (UVs, normals, colours, materials) in the world frame of `object`,
+  /// indexed by its source ids: the loaded file's, or the request's. Never null; empty for OFF files.
+  std::shared_ptr<const mesh::SurfaceAttributes> attributes;
   std::shared_ptr<const volume::LevelSet> solid; ///< its level set (inside tests for sampling)
   std::size_t pieces = 0;                        ///< seeds asked for (given, or from the impact speed)
   /// The solid stage: whether the surface was resolved (anything but a closed surface free of

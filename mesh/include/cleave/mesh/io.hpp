@@ -3,6 +3,7 @@
 ///        STL and binary glTF, always atomically.
 #pragma once
 
+#include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 
@@ -73,11 +74,17 @@ struct LoadOptions {
   bool isolate_reader = true;
   /// With isolate_reader: give up on a reader that has not finished after this long (seconds).
   double reader_timeout_seconds = 120;
+  /// Keep the faces' UVs, normals, colours, tangents and materials (`LoadedMesh::attributes`). Off,
+  /// only positions are read (what the geometry stages need).
+  bool attributes = true;
 };
 
 struct LoadedMesh {
   TriangleMesh mesh;
   LoadReport report;
+  /// Per source face: UVs, normals, colours, tangents, material; and the materials. Empty for OFF
+  /// files and with LoadOptions::attributes off. In the same z-up frame as `mesh`.
+  SurfaceAttributes attributes;
 };
 
 /// Load a triangle mesh from `path`: every mesh of every scene node, with node transforms applied,

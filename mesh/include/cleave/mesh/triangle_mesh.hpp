@@ -17,6 +17,10 @@ using Mat3 = Eigen::Matrix3d;
 /// Three vertex indices. Counter-clockwise seen from outside means the normal points outward.
 using Triangle = std::array<std::uint32_t, 3>;
 
+/// The source id of a triangle that no input face gave (a level-set re-extraction's surface). Other
+/// reserved ids: repair's kHoleFillSource and clipping's Fragment::kCapSource.
+inline constexpr std::uint32_t kUnknownSource = 0xfffffffdu;
+
 /// An indexed triangle mesh. Units are the file's (metres once the scene says so).
 ///
 /// Invariants a valid mesh keeps (checked by `validate`): every index is < vertices.size(), every

@@ -1,0 +1,121 @@
+/// @file attributes.hpp
+/// @brief What an asset's surface carries besides its positions (UV sets, normals, colours, tangents,
+///        the material of each face, and the materials with their textures), kept per input face and
+///        carried to any later surface through `TriangleMesh::source`.
+///
+/// The stages between load and output keep positions and source ids only. Attributes are looked up at
+/// the end: a triangle that came from input face s (whole, cut by the clip, turned by the solid stage,
+/// thickened by the shell) takes, at each corner, the attributes of face s interpolated barycentrically
+/// at the corner's closest point on that face. A triangle with no input face of its own (a level-set
+/// re-extraction, a hole fill) takes those of the closest point of the whole input surface. So UVs run
+/// on exactly where the clip cut a textured face, and hard edges and split normals stay split.
+#pragma once
+
+#include <cleave/mesh/triangle_mesh.hpp>
+
+#include <Eigen/Geometry>
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace cleave::mesh {
+
+/// A texture a material uses: a file (its path resolved against the model's folder) or bytes the model
+/// file embeds (the image as stored: PNG, JPEG, ..., named by `hint`).
+struct TextureRef {
+  std::filesystem::path file;      ///< empty for an embedded texture
+  std::vector<std::uint8_t> bytes; ///< an embedded texture's compressed image
+  std::string hint;                ///< an embedded texture's format as assimp names it ("png", "jpg")
+  std::uint32_t uv_set = 0;        ///< the UV set it is mapped by
+  bool empty() const { return file.empty() && bytes.empty(); }
+};
+
+/// A material of the asset in glTF's metallic-roughness terms. Phong materials (OBJ's MTL, Collada)
+/// are mapped: diffuse → base colour, dissolve → alpha, shininess Ns → roughness √(2 / (Ns + 2)).
+struct SurfaceMaterial {
+  std::string name;
+  std::array<float, 4> base_colour = {0.8f, 0.8f, 0.8f, 1.0f}; ///< linear RGB in [0, 1] and alpha
+  float metallic = 0;                                          ///< [0, 1]
+  float roughness = 0.5f;                                      ///< [0, 1]
+  std::array<float, 3> emissive = {0, 0, 0};                   ///< linear RGB in [0, 1]
+  bool double_sided = false;
+  TextureRef base_colour_texture, normal_texture, emissive_texture;
+};
+
+/// Attributes of the input's faces, indexed by the source ids the loader gave (`TriangleMesh::source`;
+/// for assimp, the triangle's index after triangulation, lines and points counted). Each face is a
+/// triangle: its corners' positions (in the same frame as the mesh: `transform` follows any placement),
+/// and per corner its UVs, normal, colour and tangent.
+///
+/// Invariants (`valid()`): every per-face array is either empty (the input has no such attribute) or
+/// holds one entry per face; every material index is < materials.size() or kNoMaterial. A zero normal or
+/// tangent means the input gave none for that corner.
+struct SurfaceAttributes {
+  static constexpr std::uint32_t kNoMaterial = 0xffffffffu;
+  std::vector<std::array<Vec3, 3>> corners;          ///< positions of each face's corners
+  std::vector<std::vector<std::array<float, 6>>> uv; ///< uv[set][face]: (u, v) of its 3 corners
+  std::vector<std::array<float, 9>> normal;          ///< per face: 3 corner normals (unit or zero)
+  std::vector<std::array<float, 12>> colour;         ///< per face: 3 corner RGBA colours in [0, 1]
+  std::vector<std::array<float, 12>> tangent;        ///< per face: 3 corner (xyz unit, w = ±1) or zero
+  std::vector<std::uint32_t> material;               ///< per face: index into materials
+  std::vector<SurfaceMaterial> materials;
+
+  std::size_t faceCount() const { return corners.size(); }
+  /// True when the input carries anything beyond positions (UVs, normals, colours or materials).
+  bool any() const { return !uv.empty() || !normal.empty() || !colour.empty() || !materials.empty(); }
+  bool valid() const;
+  /// Moves the faces with the mesh: positions by `a`, normals by its inverse transpose and tangents by
+  /// its linear part, both renormalised. Precondition: `a` is invertible.
+  void transform(const Eigen::Affine3d& a);
+};
+
+/// What the table carries in words: "1 UV set, normals, 2 materials (1 textured)", or "positions only".
+std::string describe(const SurfaceAttributes& attributes);
+
+/// The attributes of every corner of a surface, as `AttributeSampler::sample` found them.
+struct CornerAttributes {
+  static constexpr std::uint32_t kCapMaterial = 0xfffffffeu; ///< a fracture face
+  std::vector<std::uint32_t> material;                       ///< per triangle: asset material, kCap or kNo
+  std::vector<std::vector<std::array<float, 6>>> uv;         ///< uv[set][triangle], 0 on caps
+  std::vector<std::array<float, 9>> normal;                  ///< per triangle: corner normals, zero: none
+  std::vector<std::array<float, 12>> colour;                 ///< per triangle: corner RGBA (empty: none)
+  std::vector<std::array<float, 12>> tangent;                ///< per triangle: corner tangents, zero: none
+  std::size_t from_own_face = 0;                             ///< outer triangles interpolated in their own source face
+  std::size_t from_nearest_face = 0; ///< outer triangles with no source face, given the nearest face's
+  double max_distance_to_face = 0;   ///< length units: the farthest a corner lay from the face it used
+};
+
+/// Samples a SurfaceAttributes table at the corners of later surfaces. Builds a search tree over the
+/// input faces the first time a triangle without a source face needs the nearest one. Not thread-safe:
+/// one thread at a time per sampler. The table must outlive the sampler.
+class AttributeSampler {
+public:
+  explicit AttributeSampler(const SurfaceAttributes& table);
+  AttributeSampler(AttributeSampler&&) noexcept;
+  ~AttributeSampler();
+
+  /// The attributes at every corner of `m` (in the table's frame). Triangles with `cap[t] != 0` or
+  /// source Fragment::kCapSource are fracture faces (kCapMaterial, zero UVs and normals). Every other
+  /// triangle interpolates in its source face when the table has it, else in the nearest face of the
+  /// table; with an empty table everything is kNoMaterial with no UVs. Normals are flipped to the
+  /// triangle's side where the solid stage turned a face. Never fails; never produces a NaN.
+  CornerAttributes sample(const TriangleMesh& m, std::span<const std::uint8_t> cap);
+
+  const SurfaceAttributes& table() const { return table_; }
+
+private:
+  const SurfaceAttributes& table_;
+  struct Tree;
+  std::unique_ptr<Tree> tree_;
+};
+
+/// Barycentric coordinates (summing to 1, each in [0, 1]) of the point of triangle (a, b, c) closest to
+/// p. For a degenerate triangle the closest point of its longest edge (or its first corner).
+Eigen::Vector3d closestBarycentric(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c);
+
+} // namespace cleave::mesh

@@ -1,0 +1,230 @@
+// Surface attributes: kept per input face, sampled at the corners of later surfaces.
+#include <cleave/mesh/attributes.hpp>
+#include <cleave/mesh/clip.hpp>
+
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/AABB_triangle_primitive.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace cleave::mesh {
+
+namespace {
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using CgalTriangle = K::Triangle_3;
+using Iterator = std::vector<CgalTriangle>::const_iterator;
+using Primitive = CGAL::AABB_triangle_primitive<K, Iterator>;
+using CgalTree = CGAL::AABB_tree<CGAL::AABB_traits<K, Primitive>>;
+
+K::Point_3 point(const Vec3& p) { return {p.x(), p.y(), p.z()}; }
+
+// Barycentrics of the point of segment (a, b) closest to p, as weights of (a, b).
+std::pair<double, double> onSegment(const Vec3& p, const Vec3& a, const Vec3& b) {
+  const Vec3 ab = b - a;
+  const double len2 = ab.squaredNorm();
+  if (!(len2 > 0)) return {1.0, 0.0};
+  const double t = std::clamp((p - a).dot(ab) / len2, 0.0, 1.0);
+  return {1.0 - t, t};
+}
+
+template <std::size_t N>
+void interpolate(const std::array<float, 3 * N>& corners, const Eigen::Vector3d& w, float* out) {
+  for (std::size_t k = 0; k < N; ++k)
+    out[k] = float(w[0] * corners[k] + w[1] * corners[N + k] + w[2] * corners[2 * N + k]);
+}
+
+// Normalises the first three of n floats; leaves zero (no value given) as zero.
+void normalise3(float* v) {
+  const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
+  if (!(len > 1e-12) || !std::isfinite(len)) {
+    v[0] = v[1] = v[2] = 0;
+    return;
+  }
+  for (int k = 0; k < 3; ++k) v[k] = float(v[k] / len);
+}
+
+} // namespace
+
+Eigen::Vector3d closestBarycentric(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  // The Voronoi regions of the corners, then the edges, then the face (Ericson, Real-Time Collision
+  // Detection, 5.1.5), each decided by signs of dot products.
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return {1, 0, 0};
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return {0, 1, 0};
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return {0, 0, 1};
+  const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+  const double denom = va + vb + vc;
+  const double scale = ab.squaredNorm() * ac.squaredNorm();
+  if (!(denom > 1e-14 * scale) || !std::isfinite(denom)) {
+    // A degenerate triangle: the closest point of its longest edge.
+    const double lab = ab.squaredNorm(), lbc = (c - b).squaredNorm(), lca = ac.squaredNorm();
+    if (lab >= lbc && lab >= lca) {
+      auto [wa, wb] = onSegment(p, a, b);
+      return {wa, wb, 0};
+    }
+    if (lbc >= lca) {
+      auto [wb, wc] = onSegment(p, b, c);
+      return {0, wb, wc};
+    }
+    auto [wc, wa] = onSegment(p, c, a);
+    return {wa, 0, wc};
+  }
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    const double v = d1 / (d1 - d3);
+    return {1 - v, v, 0};
+  }
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    const double w = d2 / (d2 - d6);
+    return {1 - w, 0, w};
+  }
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return {0, 1 - w, w};
+  }
+  const double v = vb / denom, w = vc / denom;
+  return {std::max(0.0, 1 - v - w), v, w};
+}
+
+bool SurfaceAttributes::valid() const {
+  const std::size_t n = corners.size();
+  for (const auto& set : uv)
+    if (set.size() != n) return false;
+  if ((!normal.empty() && normal.size() != n) || (!colour.empty() && colour.size() != n) ||
+      (!tangent.empty() && tangent.size() != n) || (!material.empty() && material.size() != n))
+    return false;
+  for (std::uint32_t m : material)
+    if (m != kNoMaterial && m >= materials.size()) return false;
+  return true;
+}
+
+void SurfaceAttributes::transform(const Eigen::Affine3d& a) {
+  const Eigen::Matrix3d l = a.linear(), n = l.inverse().transpose();
+  for (auto& face : corners)
+    for (Vec3& p : face) p = a * p;
+  auto turn = [](const Eigen::Matrix3d& m, float* v) {
+    if (v[0] == 0 && v[1] == 0 && v[2] == 0) return;
+    const Vec3 r = m * Vec3(v[0], v[1], v[2]);
+    for (int k = 0; k < 3; ++k) v[k] = float(r[k]);
+    normalise3(v);
+  };
+  for (auto& face : normal)
+    for (int c = 0; c < 3; ++c) turn(n, &face[3 * c]);
+  for (auto& face : tangent)
+    for (int c = 0; c < 3; ++c) turn(l, &face[4 * c]);
+}
+
+std::string describe(const SurfaceAttributes& a) {
+  std::vector<std::string> parts;
+  if (!a.uv.empty()) parts.push_back(std::to_string(a.uv.size()) + (a.uv.size() == 1 ? " UV set" : " UV sets"));
+  if (!a.normal.empty()) parts.push_back("normals");
+  if (!a.colour.empty()) parts.push_back("vertex colours");
+  if (!a.tangent.empty()) parts.push_back("tangents");
+  if (!a.materials.empty()) {
+    std::size_t textured = 0;
+    for (const SurfaceMaterial& m : a.materials) textured += !m.base_colour_texture.empty();
+    parts.push_back(std::to_string(a.materials.size()) + (a.materials.size() == 1 ? " material" : " materials") + " (" +
+                    std::to_string(textured) + " textured)");
+  }
+  if (parts.empty()) return "positions only";
+  std::string out;
+  for (const std::string& p : parts) out += (out.empty() ? "" : ", ") + p;
+  return out;
+}
+
+struct AttributeSampler::Tree {
+  std::vector<CgalTriangle> triangles;
+  std::vector<std::uint32_t> face; // the table's face of each triangle in the tree
+  CgalTree tree;
+};
+
+AttributeSampler::AttributeSampler(const SurfaceAttributes& table) : table_(table) {}
+AttributeSampler::AttributeSampler(AttributeSampler&&) noexcept = default;
+AttributeSampler::~AttributeSampler() = default;
+
+CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const std::uint8_t> cap) {
+  const SurfaceAttributes& a = table_;
+  const std::size_t nt = m.triangles.size(), nf = a.faceCount();
+  CornerAttributes out;
+  out.material.assign(nt, SurfaceAttributes::kNoMaterial);
+  out.uv.assign(nf > 0 ? a.uv.size() : 0, std::vector<std::array<float, 6>>(nt, std::array<float, 6>{}));
+  out.normal.assign(nt, std::array<float, 9>{});
+  if (nf > 0 && !a.colour.empty()) out.colour.assign(nt, std::array<float, 12>{});
+  if (nf > 0 && !a.tangent.empty()) out.tangent.assign(nt, std::array<float, 12>{});
+
+  auto nearestFace = [&](const Vec3& p, double& distance) -> std::uint32_t {
+    if (!tree_) {
+      tree_ = std::make_unique<Tree>();
+      for (std::uint32_t f = 0; f < nf; ++f) {
+        const auto& c = a.corners[f];
+        if (!((c[1] - c[0]).cross(c[2] - c[0]).squaredNorm() > 0)) continue; // CGAL wants real triangles
+        tree_->triangles.emplace_back(point(c[0]), point(c[1]), point(c[2]));
+        tree_->face.push_back(f);
+      }
+      if (!tree_->triangles.empty()) {
+        tree_->tree.insert(tree_->triangles.cbegin(), tree_->triangles.cend());
+        tree_->tree.accelerate_distance_queries();
+      }
+    }
+    if (tree_->triangles.empty()) return 0;
+    const auto hit = tree_->tree.closest_point_and_primitive(point(p));
+    distance = std::sqrt(CGAL::to_double(CGAL::squared_distance(hit.first, point(p))));
+    return tree_->face[std::size_t(hit.second - tree_->triangles.cbegin())];
+  };
+
+  for (std::size_t t = 0; t < nt; ++t) {
+    const std::uint32_t s = m.source[t];
+    if ((t < cap.size() && cap[t]) || s == Fragment::kCapSource) {
+      out.material[t] = CornerAttributes::kCapMaterial;
+      continue;
+    }
+    if (nf == 0) continue;
+    const auto& tri = m.triangles[t];
+    const Vec3 face_normal = (m.vertices[tri[1]] - m.vertices[tri[0]]).cross(m.vertices[tri[2]] - m.vertices[tri[0]]);
+    const bool own = s < nf;
+    if (own)
+      ++out.from_own_face;
+    else
+      ++out.from_nearest_face;
+    for (int c = 0; c < 3; ++c) {
+      const Vec3& p = m.vertices[tri[c]];
+      double distance = 0;
+      const std::uint32_t f = own ? s : nearestFace(p, distance);
+      const auto& fc = a.corners[f];
+      const Eigen::Vector3d w = closestBarycentric(p, fc[0], fc[1], fc[2]);
+      if (own) distance = (p - (w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2])).norm();
+      out.max_distance_to_face = std::max(out.max_distance_to_face, distance);
+      if (c == 0 || own) {
+        if (!a.material.empty()) out.material[t] = a.material[f];
+      }
+      for (std::size_t k = 0; k < a.uv.size(); ++k) interpolate<2>(a.uv[k][f], w, &out.uv[k][t][2 * c]);
+      if (!a.normal.empty()) {
+        float* n = &out.normal[t][3 * c];
+        interpolate<3>(a.normal[f], w, n);
+        normalise3(n);
+        // The solid stage turns faces that had the solid on their wrong side: the normal goes with them.
+        if (double(n[0]) * face_normal.x() + double(n[1]) * face_normal.y() + double(n[2]) * face_normal.z() < 0)
+          n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
+      }
+      if (!a.colour.empty()) interpolate<4>(a.colour[f], w, &out.colour[t][4 * c]);
+      if (!a.tangent.empty()) {
+        float* tg = &out.tangent[t][4 * c];
+        interpolate<4>(a.tangent[f], w, tg);
+        normalise3(tg);
+        const float hand = a.tangent[f][3] < 0 ? -1.0f : 1.0f;
+        tg[3] = (tg[0] == 0 && tg[1] == 0 && tg[2] == 0) ? 0.0f : hand;
+      }
+    }
+  }
+  return out;
+}
+
+} // namespace cleave::mesh
