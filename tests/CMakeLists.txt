@@ -65,3 +65,6 @@ add_test(NAME install_consumer
                  -DMESH=${CLEAVE_CGAL_MESHES}/cube.off -DSANITIZE=${CLEAVE_SANITIZE}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)
+cleave_test(test_attributes src/test_attributes.cpp)
+target_link_libraries(test_attributes PRIVATE assimp::assimp)
+target_compile_definitions(test_attributes PRIVATE CLEAVE_BINARY_DIR="${CMAKE_BINARY_DIR}")

@@ -7,6 +7,9 @@
 #include <atomic>
 #include <bit>
 #include <charconv>
+#include <cctype>
+#include <cmath>
+#include <iterator>
 #include <cstring>
 #include <fstream>
 #include <ostream>
@@ -203,6 +206,266 @@ bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin
   putRaw(out, std::uint32_t(0x004E4942)); // "BIN\0"
   out.write(padded.data(), static_cast<std::streamsize>(padded.size()));
   return bool(out);
+}
+
+namespace {
+
+// A material name OBJ and MTL can carry: no white space, not empty.
+std::string mtlName(const std::string& name, std::size_t index) {
+  std::string out;
+  for (char c : name) out.push_back(std::isspace(static_cast<unsigned char>(c)) || c == '#' ? '_' : c);
+  return out.empty() ? "material_" + std::to_string(index) : out;
+}
+
+void putFloat(std::ostream& out, float x) {
+  char buf[32];
+  auto [end, ec] = std::to_chars(buf, buf + sizeof buf, x);
+  out.write(buf, end - buf);
+}
+
+bool lookMatches(const TriangleMesh& mesh, const FragmentLook& look) {
+  const std::size_t n = mesh.triangleCount();
+  if ((!look.cap.empty() && look.cap.size() != n) || (!look.cap_uv.empty() && look.cap_uv.size() != n)) return false;
+  if (!look.texture_files.empty() && look.texture_files.size() != look.materials.size()) return false;
+  if (const CornerAttributes* a = look.corners) {
+    if (a->material.size() != n || a->normal.size() != n || (!a->colour.empty() && a->colour.size() != n)) return false;
+    for (const auto& set : a->uv)
+      if (set.size() != n) return false;
+    for (std::uint32_t m : a->material)
+      if (m != CornerAttributes::kCapMaterial && m != SurfaceAttributes::kNoMaterial && m >= look.materials.size())
+        return false;
+  }
+  return true;
+}
+
+constexpr std::uint32_t kNoMat = SurfaceAttributes::kNoMaterial, kCapMat = CornerAttributes::kCapMaterial;
+
+std::uint32_t materialOf(const FragmentLook& look, std::size_t t) {
+  if (t < look.cap.size() && look.cap[t]) return kCapMat;
+  return look.corners ? look.corners->material[t] : kNoMat;
+}
+
+bool writeMtl(const FragmentLook& look, const std::vector<std::uint32_t>& used, std::ostream& out) {
+  out << "# written by cleave\n";
+  for (std::uint32_t key : used) {
+    if (key == kCapMat) {
+      out << "\nnewmtl fracture_surface\nKd " << look.cap_colour[0] << ' ' << look.cap_colour[1] << ' '
+          << look.cap_colour[2] << "\nKs 0 0 0\nNs 1\nd 1\nillum 2\n";
+    } else if (key == kNoMat) {
+      out << "\nnewmtl outer_surface\nKd " << look.outer_colour[0] << ' ' << look.outer_colour[1] << ' '
+          << look.outer_colour[2] << "\nKs 0.1 0.1 0.1\nNs 30\nd 1\nillum 2\n";
+    } else {
+      const SurfaceMaterial& m = look.materials[key];
+      const double r = std::clamp(double(m.roughness), 0.01, 1.0);
+      out << "\nnewmtl " << mtlName(m.name, key) << "\nKd ";
+      putFloat(out, m.base_colour[0]), out << ' ', putFloat(out, m.base_colour[1]), out << ' ';
+      putFloat(out, m.base_colour[2]);
+      out << "\nd ";
+      putFloat(out, m.base_colour[3]);
+      out << "\nNs " << 2.0 / (r * r) - 2.0 << "\nKs 0.1 0.1 0.1\n";
+      if (m.emissive[0] > 0 || m.emissive[1] > 0 || m.emissive[2] > 0)
+        out << "Ke " << m.emissive[0] << ' ' << m.emissive[1] << ' ' << m.emissive[2] << '\n';
+      out << "illum 2\n";
+      if (key < look.texture_files.size() && !look.texture_files[key].empty())
+        out << "map_Kd " << look.texture_files[key] << '\n';
+    }
+  }
+  return bool(out);
+}
+
+bool writeObjLook(const TriangleMesh& mesh, const Eigen::Matrix3d& to_file, const FragmentLook& look,
+                  const std::string& mtl_file, const std::vector<std::uint32_t>& used, std::ostream& out) {
+  const CornerAttributes* a = look.corners;
+  out << "# written by cleave: " << mesh.vertexCount() << " vertices, " << mesh.triangleCount() << " triangles\n"
+      << "mtllib " << mtl_file << '\n';
+  for (const Vec3& v : mesh.vertices) {
+    const Vec3 p = to_file * v;
+    out << "v ";
+    putDouble(out, p.x()), out << ' ', putDouble(out, p.y()), out << ' ', putDouble(out, p.z());
+    out << '\n';
+  }
+  // Per corner: a vt and a vn, numbered 3t + c + 1.
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
+    const bool cap = materialOf(look, t) == kCapMat;
+    for (int c = 0; c < 3; ++c) {
+      float u = 0, v = 0;
+      if (cap && t < look.cap_uv.size())
+        u = look.cap_uv[t][2 * c], v = look.cap_uv[t][2 * c + 1];
+      else if (!cap && a && !a->uv.empty())
+        u = a->uv[0][t][2 * c], v = a->uv[0][t][2 * c + 1];
+      out << "vt ";
+      putFloat(out, u), out << ' ', putFloat(out, v);
+      out << '\n';
+    }
+  }
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
+    const bool cap = materialOf(look, t) == kCapMat;
+    const Vec3 face = unitNormal(mesh, t);
+    for (int c = 0; c < 3; ++c) {
+      Vec3 n = face;
+      if (!cap && a) {
+        const float* g = &a->normal[t][3 * c];
+        if (g[0] != 0 || g[1] != 0 || g[2] != 0) n = Vec3(g[0], g[1], g[2]);
+      }
+      n = to_file * n;
+      out << "vn ";
+      putFloat(out, float(n.x())), out << ' ', putFloat(out, float(n.y())), out << ' ', putFloat(out, float(n.z()));
+      out << '\n';
+    }
+  }
+  for (std::uint32_t key : used) {
+    out << "usemtl "
+        << (key == kCapMat  ? std::string("fracture_surface")
+            : key == kNoMat ? std::string("outer_surface")
+                            : mtlName(look.materials[key].name, key))
+        << '\n';
+    for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
+      if (materialOf(look, t) != key) continue;
+      out << 'f';
+      for (int c = 0; c < 3; ++c) {
+        const std::size_t corner = 3 * t + c + 1;
+        out << ' ' << mesh.triangles[t][c] + 1 << '/' << corner << '/' << corner;
+      }
+      out << '\n';
+    }
+  }
+  return bool(out);
+}
+
+bool writePlyLook(const TriangleMesh& mesh, const Eigen::Matrix3d& to_file, const FragmentLook& look,
+                  std::ostream& out) {
+  // Each corner's colour; a vertex is split where its corners' colours differ.
+  auto byte = [](double x) { return std::uint8_t(std::lround(std::clamp(x, 0.0, 1.0) * 255.0)); };
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keys; // (vertex << 32 | rgba, corner)
+  keys.reserve(3 * mesh.triangleCount());
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
+    const std::uint32_t key = materialOf(look, t);
+    for (int c = 0; c < 3; ++c) {
+      std::array<double, 4> rgba = {look.outer_colour[0], look.outer_colour[1], look.outer_colour[2], 1.0};
+      if (key == kCapMat) {
+        rgba = {look.cap_colour[0], look.cap_colour[1], look.cap_colour[2], 1.0};
+      } else if (key != kNoMat) {
+        const SurfaceMaterial& m = look.materials[key];
+        for (int k = 0; k < 4; ++k) rgba[k] = m.base_colour[k];
+      }
+      if (key != kCapMat && look.corners && !look.corners->colour.empty())
+        for (int k = 0; k < 4; ++k) rgba[k] *= look.corners->colour[t][4 * c + k];
+      const std::uint32_t packed = std::uint32_t(byte(rgba[0])) | std::uint32_t(byte(rgba[1])) << 8 |
+                                   std::uint32_t(byte(rgba[2])) << 16 | std::uint32_t(byte(rgba[3])) << 24;
+      keys.push_back({std::uint64_t(mesh.triangles[t][c]) << 32 | packed, std::uint32_t(3 * t + c)});
+    }
+  }
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> sorted = keys;
+  std::sort(sorted.begin(), sorted.end());
+  std::vector<std::uint32_t> corner_vertex(keys.size());
+  std::vector<std::uint64_t> vertices;
+  for (std::size_t i = 0; i < sorted.size(); ++i) {
+    if (i == 0 || sorted[i].first != sorted[i - 1].first) vertices.push_back(sorted[i].first);
+    corner_vertex[sorted[i].second] = std::uint32_t(vertices.size() - 1);
+  }
+  out << "ply\nformat binary_little_endian 1.0\ncomment written by cleave\n"
+      << "element vertex " << vertices.size()
+      << "\nproperty double x\nproperty double y\nproperty double z\n"
+         "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
+      << "element face " << mesh.triangleCount() << "\nproperty list uchar int vertex_indices\nend_header\n";
+  // As writePly: the first data byte must not be white space (assimp skips it). Vertices are sorted by
+  // index, so rotate the list to start at one whose x does not begin with such a byte.
+  const std::size_t n = vertices.size();
+  auto firstByteIsSpace = [&](std::size_t k) {
+    unsigned char b[sizeof(double)];
+    const double x = (to_file * mesh.vertices[vertices[k] >> 32]).x();
+    std::memcpy(b, &x, sizeof x);
+    return b[0] == ' ' || (b[0] >= '\t' && b[0] <= '\r');
+  };
+  std::size_t first = 0;
+  while (first < n && firstByteIsSpace(first)) ++first;
+  if (first == n) first = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::uint64_t v = vertices[(first + k) % n];
+    const Vec3 p = to_file * mesh.vertices[v >> 32];
+    for (int c = 0; c < 3; ++c) putRaw(out, p[c]);
+    for (int c = 0; c < 4; ++c) putRaw(out, std::uint8_t((v >> (8 * c)) & 0xff));
+  }
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
+    putRaw(out, std::uint8_t(3));
+    for (int c = 0; c < 3; ++c) putRaw(out, static_cast<std::int32_t>((corner_vertex[3 * t + c] + n - first) % n));
+  }
+  return bool(out);
+}
+
+} // namespace
+
+Status saveFragment(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format,
+                    const FileFrame& frame, const FragmentLook& look) {
+  if (format == MeshFormat::Stl || format == MeshFormat::Glb) return saveMesh(mesh, path, format, frame);
+  if (mesh.triangles.empty())
+    return {ErrorCode::EmptyMesh, path.string() + ": refusing to write a mesh with no triangles"};
+  if (!isStructurallyValid(mesh))
+    return {ErrorCode::InvalidArgument,
+            path.string() + ": the mesh has out-of-range indices or non-finite coordinates"};
+  if (!lookMatches(mesh, look))
+    return {ErrorCode::InvalidArgument, path.string() + ": the fragment's attributes do not match its mesh"};
+  if (3 * mesh.triangleCount() > std::size_t(std::numeric_limits<std::int32_t>::max()))
+    return {ErrorCode::InvalidArgument, path.string() + ": too many triangles"};
+  const Eigen::Matrix3d to_file = frame.toWorld().transpose();
+  if (format == MeshFormat::Ply)
+    return writeFileAtomically(path, [&](std::ostream& out) { return writePlyLook(mesh, to_file, look, out); });
+  std::vector<std::uint32_t> used;
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) used.push_back(materialOf(look, t));
+  std::sort(used.begin(), used.end());
+  used.erase(std::unique(used.begin(), used.end()), used.end());
+  std::filesystem::path mtl = path;
+  mtl.replace_extension(".mtl");
+  if (Status st = writeFileAtomically(mtl, [&](std::ostream& out) { return writeMtl(look, used, out); }); !st)
+    return st;
+  return writeFileAtomically(
+      path, [&](std::ostream& out) { return writeObjLook(mesh, to_file, look, mtl.filename().string(), used, out); });
+}
+
+Result<std::vector<std::string>> exportTextures(std::span<const SurfaceMaterial> materials,
+                                                const std::filesystem::path& folder) {
+  std::vector<std::string> out(materials.size());
+  std::vector<std::pair<std::string, std::string>> written; // (source, name)
+  for (std::size_t i = 0; i < materials.size(); ++i) {
+    const TextureRef& t = materials[i].base_colour_texture;
+    if (t.empty()) continue;
+    std::string source, name;
+    std::vector<char> bytes;
+    if (!t.file.empty()) {
+      source = t.file.string();
+      name = t.file.filename().string();
+    } else {
+      const bool png = t.bytes.size() >= 4 && t.bytes[1] == 'P' && t.bytes[2] == 'N' && t.bytes[3] == 'G';
+      const bool jpg = t.bytes.size() >= 3 && t.bytes[0] == 0xff && t.bytes[1] == 0xd8 && t.bytes[2] == 0xff;
+      if (!png && !jpg) continue;
+      source = "embedded " + std::to_string(i);
+      name = "texture_" + std::to_string(i) + (png ? ".png" : ".jpg");
+      bytes.assign(t.bytes.begin(), t.bytes.end());
+    }
+    bool done = false;
+    for (const auto& [s, n] : written)
+      if (s == source) out[i] = n, done = true;
+    if (done) continue;
+    for (const auto& w : written)
+      if (w.second == name) name = "t" + std::to_string(i) + "_" + name;
+    if (!t.file.empty()) {
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(t.file, ec)) continue; // a missing texture: the colour stays
+      std::ifstream in(t.file, std::ios::binary);
+      bytes.assign(std::istreambuf_iterator<char>(in), {});
+      if (!in.eof() && in.fail()) return {ErrorCode::IoError, source + ": texture unreadable"};
+    }
+    if (Status st = writeFileAtomically(folder / name,
+                                        [&](std::ostream& o) {
+                                          o.write(bytes.data(), std::streamsize(bytes.size()));
+                                          return bool(o);
+                                        });
+        !st)
+      return st;
+    written.push_back({source, name});
+    out[i] = name;
+  }
+  return out;
 }
 
 const char* extensionOf(MeshFormat format) {

@@ -293,7 +293,10 @@ Result<Scene> loadScene(const std::filesystem::path& path) {
 namespace {
 
 // The object in metres at its place at time 0.
-Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std::vector<std::string>& notes) {
+// Scales, turns and moves the object into the scene; `placed` is that map (the attributes follow it).
+Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std::vector<std::string>& notes,
+                                       Eigen::Affine3d& placed) {
+  double scale = 1;
   if (s.mesh.empty()) {
     // Primitives are made in metres already.
   } else {
@@ -301,7 +304,7 @@ Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std
     for (const mesh::Vec3& v : m.vertices) box.extend(v);
     const double extent = box.extent().maxCoeff();
     if (!(extent > 0) || !std::isfinite(extent)) return {ErrorCode::Degenerate, "the mesh has no extent"};
-    const double scale = s.size > 0 ? s.size / extent : s.scale;
+    scale = s.size > 0 ? s.size / extent : s.scale;
     for (mesh::Vec3& v : m.vertices) v *= scale;
     if (s.size > 0) notes.push_back("scaled by " + std::to_string(scale) + " to " + std::to_string(s.size) + " m");
   }
@@ -316,6 +319,7 @@ Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std
   mesh::Vec3 shift = s.position - box.center();
   if (s.drop_height) shift.z() = s.ground->height + *s.drop_height - box.min.z();
   for (mesh::Vec3& v : m.vertices) v += shift;
+  placed = Eigen::Translation3d(shift) * Eigen::Affine3d(R) * Eigen::Scaling(scale);
   return m;
 }
 
@@ -386,17 +390,21 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   progress("load", 0);
   auto t = Clock::now();
   mesh::TriangleMesh raw;
+  auto attributes = std::make_shared<mesh::SurfaceAttributes>();
   std::vector<std::string> notes;
   if (!s.mesh.empty()) {
     auto loaded = mesh::loadMesh(s.mesh);
     if (!loaded) return loaded.status();
     for (const std::string& n : loaded->report.notes) out.warnings.push_back(s.mesh.string() + ": " + n);
     raw = std::move(loaded->mesh);
+    *attributes = std::move(loaded->attributes);
+    notes.push_back(mesh::describe(*attributes));
     const mesh::FileFrame& frame = loaded->report.frame;
     if (!s.up.empty()) {
       // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
       const Eigen::Matrix3d r = mesh::upToWorld(s.up[1], s.up[0] == '-') * frame.toWorld().transpose();
       for (mesh::Vec3& v : raw.vertices) v = r * v;
+      attributes->transform(Eigen::Affine3d(r));
       notes.push_back("up axis " + s.up + " (the scene's; the file's " + frame.upName() + ", from " + frame.from +
                       ", overridden)");
     } else if (frame.from != "none") {
@@ -409,8 +417,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   } else {
     raw = mesh::makeCylinder(s.radius, s.height, 64);
   }
-  auto placed = placeObject(s, std::move(raw), notes);
+  Eigen::Affine3d placement = Eigen::Affine3d::Identity();
+  auto placed = placeObject(s, std::move(raw), notes, placement);
   if (!placed) return named(placed.status());
+  attributes->transform(placement);
   const mesh::TriangleMesh object = std::move(placed).value();
   {
     std::string note = std::to_string(object.triangleCount()) + " triangles" +
@@ -475,6 +485,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   ShatterRequest rq;
   rq.mesh = s.mesh.empty() ? std::filesystem::path(s.primitive) : s.mesh;
   rq.object = object;
+  rq.attributes = attributes;
   rq.pieces = s.pieces;
   rq.seed = s.seed;
   rq.sigma_relative = s.sigma_relative;
@@ -667,7 +678,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       const auto path = ro.out_dir / "event.glb";
       GltfOptions go;
       go.frame_rate = s.frame_rate;
-      if (auto st = writeGlb(gltfFragments(sr), out.event->frames, path, go); !st) return st;
+      go.materials = attributes->materials;
+      go.warnings = &out.warnings;
+      const std::vector<mesh::CornerAttributes> corners = sampleAttributes(sr, *attributes);
+      if (auto st = writeGlb(gltfFragments(sr, corners), out.event->frames, path, go); !st) return st;
       out.files.push_back(path);
       ++written;
     }

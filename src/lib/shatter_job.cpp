@@ -3,6 +3,7 @@
 #include <cleave/mesh/tolerances.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/solid.hpp>
+#include <cleave/gltf.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/fragmentation.hpp>
 
@@ -531,13 +532,49 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, mesh::extensionOf(rq.format));
     return std::string(buf);
   };
+  std::string look_note;
   if (!rq.out_dir.empty()) {
+    // The asset's look at every corner (one sampler: its search tree is built once, when a
+    // re-extracted fragment first needs it), and its textures copied beside the files once.
+    const std::vector<mesh::CornerAttributes> corners = sampleAttributes(*shattered, *out.attributes);
+    std::vector<std::string> textures;
+    if (!corners.empty() && rq.format == mesh::MeshFormat::Obj) {
+      auto exported = mesh::exportTextures(out.attributes->materials, rq.out_dir);
+      if (!exported) return exported.status();
+      textures = std::move(exported).value();
+      std::size_t wanted = 0, copied = 0;
+      for (std::size_t k = 0; k < textures.size(); ++k) {
+        wanted += !out.attributes->materials[k].base_colour_texture.empty();
+        copied += !textures[k].empty();
+      }
+      look_note = "; " + std::to_string(copied) + " of " + std::to_string(wanted) + " textures copied beside them";
+      if (copied < wanted)
+        out.warnings.push_back(file + ": " + std::to_string(wanted - copied) +
+                               " textures are missing or embedded in a format OBJ cannot name; those materials keep "
+                               "their colour");
+    }
+    if (!corners.empty()) look_note = "; " + mesh::describe(*out.attributes) + " carried" + look_note;
     // In the input's own frame (a .glb y up, as glTF wants).
     std::vector<Status> saved(count);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i)
-        saved[i] =
-            mesh::saveMesh(shattered->fragments[i].fragment.mesh, rq.out_dir / fileName(i), rq.format, out.frame);
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const mesh::Fragment& fr = shattered->fragments[i].fragment;
+        const mesh::CornerAttributes* c = i < corners.size() ? &corners[i] : nullptr;
+        if (rq.format == mesh::MeshFormat::Glb) {
+          const GltfFragment g{&fr.mesh, fr.cap, fr.uv, shattered->fragments[i].mass.centroid, c};
+          GltfOptions go;
+          go.materials = out.attributes->materials;
+          saved[i] = writeGlb(std::span<const GltfFragment>(&g, 1), {}, rq.out_dir / fileName(i), go);
+        } else {
+          mesh::FragmentLook look;
+          look.corners = c;
+          look.materials = out.attributes->materials;
+          look.texture_files = textures;
+          look.cap = fr.cap;
+          look.cap_uv = fr.uv;
+          saved[i] = mesh::saveFragment(fr.mesh, rq.out_dir / fileName(i), rq.format, out.frame, look);
+        }
+      }
     });
     for (const Status& s : saved)
       if (!s) return s;
@@ -571,7 +608,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   }
   const double t_write = since(t);
   stage("write", t_write, nullptr,
-        rq.out_dir.empty() ? "no output folder" : std::to_string(out.files.size()) + " files");
+        rq.out_dir.empty() ? "no output folder" : std::to_string(out.files.size()) + " files" + look_note);
 
   nlohmann::json timings = {{"solid", t_solid},
                             {"levelset", t_levelset},

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <functional>
 #include <iosfwd>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -127,6 +128,38 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path);
 /// and STL turned back by `frame` (the inverse of FileFrame::toWorld), so that the result sits where
 /// the input sat in the user's tool; glTF y up as above, whatever the input. Failures as saveMesh.
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format, const FileFrame& frame);
+
+/// How a fragment looks, for the writers that carry more than positions: the asset's attributes at its
+/// corners (AttributeSampler::sample), the materials they index, and its caps with their UVs.
+struct FragmentLook {
+  const CornerAttributes* corners = nullptr; ///< null: the outer surface takes `outer_colour`
+  std::span<const SurfaceMaterial> materials;
+  /// Per material: the file name (beside the fragment files) of its base-colour texture, or empty;
+  /// exportTextures gives them.
+  std::span<const std::string> texture_files;
+  std::span<const std::uint8_t> cap;            ///< per triangle: 1 on a fracture face
+  std::span<const std::array<float, 6>> cap_uv; ///< per triangle: the caps' planar UVs
+  std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f};
+  std::array<float, 3> outer_colour = {0.46f, 0.62f, 0.70f};
+};
+
+/// Writes a fragment like saveMesh(mesh, path, format, frame), with its look where the format has room:
+/// OBJ gets per-corner UVs (the asset's first set; the caps' own) and normals (the asset's, else the
+/// face's), a `usemtl` per material and an MTL file of the same stem beside it (the asset's materials
+/// with their base colours, alpha, roughness as Ns, emission and `map_Kd` textures, plus
+/// "fracture_surface" and, where needed, "outer_surface"); PLY gets per-vertex RGBA colours (the
+/// material's base colour times the vertex colour; the cap colour on caps), a vertex split where its
+/// corners differ; STL and glTF are written as saveMesh writes them. Every file is written atomically.
+/// Failures as saveMesh; InvalidArgument when the look does not match the mesh.
+Status saveFragment(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format,
+                    const FileFrame& frame, const FragmentLook& look);
+
+/// Copies the materials' base-colour textures into `folder` once (embedded PNG or JPEG images written
+/// as files) and returns, per material, the file's name there ("" where it has none, or where an
+/// embedded image is neither PNG nor JPEG). Two textures of one name are told apart by a prefix.
+/// Failures: IoError naming the texture or the folder.
+Result<std::vector<std::string>> exportTextures(std::span<const SurfaceMaterial> materials,
+                                                const std::filesystem::path& folder);
 
 /// The glTF 2.0 binary container: the 12-byte header, the JSON chunk (padded with spaces) and the
 /// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.

@@ -1,0 +1,378 @@
+// The asset's look through the pipeline: the loader keeps each face's UVs, normals and materials as
+// the file gives them; every outer corner of every fragment carries the UVs of the input surface at
+// that point (found here without source ids, by searching the input faces); caps carry the fracture
+// material; the .glb holds the asset's materials and its textures, reads back through assimp, passes
+// the Khronos validator and imports into Blender with its texture in use.
+#include <cleave/gltf.hpp>
+#include <cleave/mesh/attributes.hpp>
+#include <cleave/mesh/io.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/render.hpp>
+#include <cleave/shatter_job.hpp>
+
+#include "test_support.hpp"
+
+#include <assimp/Importer.hpp>
+#include <assimp/scene.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+#include <set>
+#include <unordered_map>
+
+using namespace cleave;
+
+namespace {
+
+// Outer corners lie on the input surface within this many diagonals: repair's weld (1e-6) moves a
+// vertex onto a neighbour that far at most.
+constexpr double kOnSurface = 2e-6;
+// UVs agree to this, relative to their own size (they are stored as 32-bit floats).
+constexpr double kUvTolerance = 1e-6;
+
+// The input faces near a point, by a uniform grid over their boxes.
+class FaceGrid {
+public:
+  FaceGrid(const mesh::SurfaceAttributes& a, double cell) : a_(a), cell_(cell) {
+    for (std::uint32_t f = 0; f < a.faceCount(); ++f) {
+      mesh::Aabb box;
+      for (const mesh::Vec3& p : a.corners[f]) box.extend(p);
+      const Eigen::Vector3i lo = key(box.min.array() - cell_ * 0.01), hi = key(box.max.array() + cell_ * 0.01);
+      for (int x = lo.x(); x <= hi.x(); ++x)
+        for (int y = lo.y(); y <= hi.y(); ++y)
+          for (int z = lo.z(); z <= hi.z(); ++z) cells_[hash({x, y, z})].push_back(f);
+    }
+  }
+  const std::vector<std::uint32_t>& near(const mesh::Vec3& p) const {
+    static const std::vector<std::uint32_t> none;
+    auto it = cells_.find(hash(key(p)));
+    return it == cells_.end() ? none : it->second;
+  }
+
+private:
+  Eigen::Vector3i key(const mesh::Vec3& p) const { return (p / cell_).array().floor().cast<int>(); }
+  static std::uint64_t hash(const Eigen::Vector3i& k) {
+    return (std::uint64_t(std::uint32_t(k.x())) * 73856093u) ^ (std::uint64_t(std::uint32_t(k.y())) * 19349663u) ^
+           (std::uint64_t(std::uint32_t(k.z())) * 83492791u);
+  }
+  const mesh::SurfaceAttributes& a_;
+  double cell_;
+  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> cells_;
+};
+
+// Barycentrics of p's projection onto the plane of (a, b, c), by the 2 × 2 normal equations; its
+// distance to that plane in `distance`. False for a degenerate face.
+bool planeBarycentric(const mesh::Vec3& p, const std::array<mesh::Vec3, 3>& t, Eigen::Vector3d& w, double& distance) {
+  const mesh::Vec3 e1 = t[1] - t[0], e2 = t[2] - t[0], d = p - t[0];
+  const double a = e1.dot(e1), b = e1.dot(e2), c = e2.dot(e2), det = a * c - b * b;
+  if (!(det > 1e-20 * a * c)) return false;
+  const double u = (c * e1.dot(d) - b * e2.dot(d)) / det, v = (a * e2.dot(d) - b * e1.dot(d)) / det;
+  w = {1 - u - v, u, v};
+  distance = (p - (t[0] + u * e1 + v * e2)).norm();
+  return true;
+}
+
+struct Fidelity {
+  std::size_t outer_corners = 0, matched = 0, caps = 0, caps_tagged = 0, material_kept = 0, outer_triangles = 0;
+  std::size_t filled = 0; // hole-fill triangles, given their nearest face's attributes
+  double worst_uv = 0;
+};
+
+// Every outer corner's UVs against the input faces that hold the point (any of them: a corner on a
+// seam belongs to both sides), and the triangle's material against those faces' materials.
+Fidelity checkFidelity(const ShatterJobResult& r, const std::vector<mesh::CornerAttributes>& corners) {
+  const mesh::SurfaceAttributes& a = *r.attributes;
+  mesh::Aabb box;
+  for (const auto& f : a.corners)
+    for (const mesh::Vec3& p : f) box.extend(p);
+  const double diag = box.diagonal(), tol = kOnSurface * diag;
+  FaceGrid grid(a, diag / 64);
+  Fidelity out;
+  for (std::size_t i = 0; i < r.shatter.fragments.size(); ++i) {
+    const mesh::Fragment& fr = r.shatter.fragments[i].fragment;
+    const mesh::CornerAttributes& c = corners[i];
+    for (std::size_t t = 0; t < fr.mesh.triangleCount(); ++t) {
+      if (fr.cap[t]) {
+        ++out.caps;
+        out.caps_tagged += c.material[t] == mesh::CornerAttributes::kCapMaterial;
+        continue;
+      }
+      // Re-extracted fragments and hole fills are not on the input surface: they take the nearest point's.
+      if (r.shatter.fragments[i].method != volume::FragmentMethod::Bsp) continue;
+      if (fr.mesh.source[t] == mesh::kHoleFillSource) {
+        ++out.filled;
+        continue;
+      }
+      ++out.outer_triangles;
+      bool material_seen = false;
+      for (int k = 0; k < 3; ++k) {
+        const mesh::Vec3& p = fr.mesh.vertices[fr.mesh.triangles[t][k]];
+        ++out.outer_corners;
+        double best = 1e30;
+        for (std::uint32_t f : grid.near(p)) {
+          Eigen::Vector3d w;
+          double distance = 0;
+          if (!planeBarycentric(p, a.corners[f], w, distance) || distance > tol || w.minCoeff() < -1e-6) continue;
+          double err = 0;
+          for (std::size_t s = 0; s < a.uv.size(); ++s)
+            for (int j = 0; j < 2; ++j) {
+              const double want = w[0] * a.uv[s][f][j] + w[1] * a.uv[s][f][2 + j] + w[2] * a.uv[s][f][4 + j];
+              err = std::max(err, std::abs(want - c.uv[s][t][2 * k + j]) / std::max(1.0, std::abs(want)));
+            }
+          if (err < best) best = err;
+          material_seen = material_seen || a.material[f] == c.material[t];
+        }
+        if (best <= kUvTolerance)
+          ++out.matched;
+        else if (best < 1e30)
+          out.worst_uv = std::max(out.worst_uv, best);
+      }
+      out.material_kept += material_seen;
+    }
+  }
+  return out;
+}
+
+struct Asset {
+  const char* archive; // a sweethome3d-furniture archive, or nullptr for an assimp model
+  const char* path;
+};
+
+constexpr Asset kTextured[] = {
+    {nullptr, "Collada/duck.dae"},
+    {nullptr, "glTF2/BoxTextured-glTF/BoxTextured.gltf"},
+    {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/littlePlant/littlePlant.obj"},
+    {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/JapaneseLantern/JapaneseLantern.obj"},
+    {"KatorLegaz.sh3f", "katorlegaz/red-wine-bottle-01/red-wine-bottle-01.obj"},
+    {"Scopia.sh3f", "scopia/casquette/casquette.obj"},
+};
+
+std::filesystem::path assetPath(const Asset& m, const std::filesystem::path& dir) {
+  if (!m.archive) return test::assimpModels() / m.path;
+  const std::filesystem::path obj(m.path);
+  const std::string cmd = "unzip -q -o '/usr/share/sweethome3d/furniture/" + std::string(m.archive) + "' '" +
+                          obj.parent_path().string() + "/*' -d '" + dir.string() + "'";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  return dir / obj;
+}
+
+// The Khronos validator's verdict on a file: {errors, warnings}, or {-1, -1} when it is not installed.
+std::pair<int, int> validate(const std::filesystem::path& glb, const std::filesystem::path& dir) {
+  const std::filesystem::path validator =
+      std::filesystem::path(CLEAVE_BINARY_DIR) / "tools/node_modules/gltf-validator";
+  if (!std::filesystem::exists(validator / "package.json") || std::system("command -v node >/dev/null 2>&1") != 0)
+    return {-1, -1};
+  test::writeText(dir / "validate.js",
+                  "const v = require('" + validator.string() +
+                      "'); const fs = require('fs');"
+                      "v.validateBytes(new Uint8Array(fs.readFileSync(process.argv[2]))).then(r => {"
+                      "console.log(r.issues.numErrors + ' ' + r.issues.numWarnings + ' ' +"
+                      "JSON.stringify(r.issues.messages.filter(m => m.severity <= 1).slice(0, 3))); },"
+                      "e => console.log('-2 -2 ' + String(e)));");
+  const std::string cmd = "node '" + (dir / "validate.js").string() + "' '" + glb.string() + "' > '" +
+                          (dir / "validate.txt").string() + "' 2>&1";
+  std::system(cmd.c_str());
+  const std::string text = test::readText(dir / "validate.txt");
+  std::cout << glb.filename().string() << ": validator " << text;
+  int errors = -2, warnings = -2;
+  std::sscanf(text.c_str(), "%d %d", &errors, &warnings);
+  return {errors, warnings};
+}
+
+} // namespace
+
+TEST(Attributes, ClosestBarycentricOfCornersEdgesFaceAndDegenerateTriangles) {
+  const mesh::Vec3 a(0, 0, 0), b(2, 0, 0), c(0, 2, 0);
+  auto near = [](const Eigen::Vector3d& w, const Eigen::Vector3d& want) { return (w - want).norm() < 1e-12; };
+  EXPECT_TRUE(near(mesh::closestBarycentric({0.5, 0.5, 3}, a, b, c), {0.5, 0.25, 0.25}));
+  EXPECT_TRUE(near(mesh::closestBarycentric({-1, -1, 0}, a, b, c), {1, 0, 0}));
+  EXPECT_TRUE(near(mesh::closestBarycentric({5, -1, 0}, a, b, c), {0, 1, 0}));
+  EXPECT_TRUE(near(mesh::closestBarycentric({1, -1, 0}, a, b, c), {0.5, 0.5, 0}));
+  EXPECT_TRUE(near(mesh::closestBarycentric({2, 2, 0}, a, b, c), {0, 0.5, 0.5}));
+  // A needle (all corners on a line) and a point: finite weights summing to one.
+  for (const auto& w :
+       {mesh::closestBarycentric({1, 1, 0}, a, b, mesh::Vec3(1, 0, 0)), mesh::closestBarycentric({1, 1, 0}, a, a, a)}) {
+    EXPECT_TRUE(w.allFinite());
+    EXPECT_NEAR(w.sum(), 1.0, 1e-12);
+    EXPECT_GE(w.minCoeff(), 0.0);
+  }
+}
+
+TEST(Loader, AnObjKeepsItsUvsNormalsAndMaterials) {
+  const auto dir = test::scratch("obj_attributes");
+  Image texel;
+  texel.width = 2, texel.height = 2, texel.rgb = {255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255};
+  ASSERT_TRUE(writePng(texel, dir / "wood.png").isOk());
+  test::writeText(dir / "two.mtl", "newmtl plain\nKd 0.2 0.4 0.6\nd 0.5\nNs 98\n"
+                                   "newmtl wood\nKd 1 1 1\nmap_Kd wood.png\n");
+  test::writeText(dir / "two.obj", "mtllib two.mtl\n"
+                                   "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\n"
+                                   "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvt 0.25 0.75\n"
+                                   "vn 0 0 -1\nvn 0 -1 0\n"
+                                   "usemtl plain\nf 1/1/1 4/4/1 3/3/1 2/2/1\n"
+                                   "usemtl wood\nf 1/5/2 2/2/2 5/3/2\n");
+  auto r = mesh::loadMesh(dir / "two.obj");
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const mesh::SurfaceAttributes& a = r->attributes;
+  ASSERT_TRUE(a.valid());
+  ASSERT_EQ(a.faceCount(), 3u); // the quad as two triangles, then the triangle
+  ASSERT_EQ(a.uv.size(), 1u);
+  ASSERT_EQ(a.normal.size(), 3u);
+  ASSERT_EQ(a.materials.size(), 3u); // assimp adds its default material
+  // Every corner's UV and normal is the one its OBJ corner names.
+  const std::map<std::array<double, 3>, std::array<float, 2>> quad_uv = {
+      {{0, 0, 0}, {0, 0}}, {{1, 0, 0}, {1, 0}}, {{1, 1, 0}, {1, 1}}, {{0, 1, 0}, {0, 1}}};
+  for (std::uint32_t f = 0; f < 2; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const mesh::Vec3& p = a.corners[f][c];
+      const auto want = quad_uv.at({p.x(), p.y(), p.z()});
+      EXPECT_EQ(a.uv[0][f][2 * c], want[0]);
+      EXPECT_EQ(a.uv[0][f][2 * c + 1], want[1]);
+      EXPECT_EQ(a.normal[f][3 * c + 2], -1.0f);
+    }
+  for (int c = 0; c < 3; ++c) {
+    const mesh::Vec3& p = a.corners[2][c];
+    const std::array<float, 2> want = p.z() == 1   ? std::array<float, 2>{1, 1}
+                                      : p.x() == 1 ? std::array<float, 2>{1, 0}
+                                                   : std::array<float, 2>{0.25f, 0.75f};
+    EXPECT_EQ(a.uv[0][2][2 * c], want[0]);
+    EXPECT_EQ(a.uv[0][2][2 * c + 1], want[1]);
+    EXPECT_EQ(a.normal[2][3 * c + 1], -1.0f);
+  }
+  const mesh::SurfaceMaterial& plain = a.materials[a.material[0]];
+  const mesh::SurfaceMaterial& wood = a.materials[a.material[2]];
+  EXPECT_EQ(plain.name, "plain");
+  EXPECT_FLOAT_EQ(plain.base_colour[2], 0.6f);
+  EXPECT_FLOAT_EQ(plain.base_colour[3], 0.5f);
+  EXPECT_NEAR(plain.roughness, std::sqrt(2.0 / 100.0), 1e-6);
+  EXPECT_TRUE(plain.base_colour_texture.empty());
+  EXPECT_EQ(wood.name, "wood");
+  EXPECT_EQ(wood.base_colour_texture.file, (dir / "wood.png").lexically_normal());
+  EXPECT_NE(mesh::describe(a).find("1 UV set"), std::string::npos) << mesh::describe(a);
+  // Off, the loader keeps positions only.
+  mesh::LoadOptions bare;
+  bare.attributes = false;
+  auto positions = mesh::loadMesh(dir / "two.obj", bare);
+  ASSERT_TRUE(positions.isOk());
+  EXPECT_FALSE(positions->attributes.any());
+  EXPECT_EQ(positions->mesh.triangleCount(), r->mesh.triangleCount());
+}
+
+// The issue's UV fidelity on the duck, BoxTextured and four textured furniture models: every outer
+// corner's UVs are the input's at that point within 1e-6, caps carry the fracture material and outer
+// triangles keep their own. The .glb embeds the textures, reads back through assimp and passes the
+// validator with no error and no warning.
+TEST(Attributes, ShatteredAssetsKeepTheirUvsMaterialsAndTextures) {
+  const auto dir = test::scratch("fidelity");
+  for (const Asset& m : kTextured) {
+    const std::filesystem::path file = assetPath(m, dir);
+    const std::string name = file.stem().string();
+    ShatterRequest rq;
+    rq.mesh = file;
+    rq.pieces = 20;
+    rq.seed = 1;
+    auto r = runShatter(rq);
+    ASSERT_TRUE(r.isOk()) << r.status().message();
+    ASSERT_TRUE(r->attributes && r->attributes->valid()) << name;
+    ASSERT_FALSE(r->attributes->uv.empty()) << name;
+    const std::vector<mesh::CornerAttributes> corners = sampleAttributes(r->shatter, *r->attributes);
+    ASSERT_EQ(corners.size(), r->shatter.fragments.size());
+    const Fidelity fid = checkFidelity(*r, corners);
+    std::cout << name << ": " << r->shatter.fragments.size() << " fragments; UVs right at " << fid.matched << " of "
+              << fid.outer_corners << " outer corners (worst miss " << fid.worst_uv << "); " << fid.caps_tagged
+              << " of " << fid.caps << " caps tagged; material kept on " << fid.material_kept << " of "
+              << fid.outer_triangles << " outer triangles (" << fid.filled << " hole-fill triangles apart)\n";
+    EXPECT_GT(fid.outer_corners, 0u) << name;
+    EXPECT_EQ(fid.matched, fid.outer_corners) << name;
+    EXPECT_EQ(fid.caps_tagged, fid.caps) << name;
+    EXPECT_EQ(fid.material_kept, fid.outer_triangles) << name;
+
+    GltfOptions go;
+    go.materials = r->attributes->materials;
+    std::vector<std::string> warnings;
+    go.warnings = &warnings;
+    const auto glb = dir / (name + ".glb");
+    ASSERT_TRUE(writeGlb(gltfFragments(r->shatter, corners), {}, glb, go).isOk()) << name;
+    EXPECT_TRUE(warnings.empty()) << name << ": " << warnings.front();
+    Assimp::Importer importer;
+    const aiScene* scene = importer.ReadFile(glb.string(), 0);
+    ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+    std::set<std::string> read_materials, asset_materials, textured;
+    for (unsigned k = 0; k < scene->mNumMaterials; ++k) read_materials.insert(scene->mMaterials[k]->GetName().C_Str());
+    for (const auto& c : corners)
+      for (std::uint32_t mi : c.material)
+        if (mi < r->attributes->materials.size()) {
+          const mesh::SurfaceMaterial& sm = r->attributes->materials[mi];
+          asset_materials.insert(sm.name);
+          if (!sm.base_colour_texture.empty()) textured.insert(sm.base_colour_texture.file.string());
+        }
+    EXPECT_TRUE(read_materials.count("fracture surface")) << name;
+    for (const std::string& s : asset_materials) EXPECT_TRUE(read_materials.count(s)) << name << ": " << s;
+    // Each texture the fragments use once, and the fracture normal map.
+    EXPECT_EQ(scene->mNumTextures, textured.size() + 1) << name;
+    std::size_t with_uv = 0, meshes = scene->mNumMeshes;
+    for (unsigned k = 0; k < scene->mNumMeshes; ++k) with_uv += scene->mMeshes[k]->HasTextureCoords(0);
+    EXPECT_EQ(with_uv, meshes) << name;
+    const auto [errors, warns] = validate(glb, dir);
+    if (errors != -1) {
+      EXPECT_EQ(errors, 0) << name;
+      EXPECT_EQ(warns, 0) << name;
+    }
+  }
+}
+
+// Blender imports the shattered duck with its own material and texture on every fragment, beside the
+// fracture material, and a UV layer. Skips without blender.
+TEST(Attributes, BlenderShowsTheDucksTextureOnEveryFragment) {
+  if (std::system("command -v blender >/dev/null 2>&1") != 0) GTEST_SKIP() << "blender is not installed";
+  const auto dir = test::scratch("blender_duck");
+  ShatterRequest rq;
+  rq.mesh = test::assimpModels() / "Collada/duck.dae";
+  rq.pieces = 12;
+  rq.seed = 1;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const auto corners = sampleAttributes(r->shatter, *r->attributes);
+  GltfOptions go;
+  go.materials = r->attributes->materials;
+  ASSERT_TRUE(writeGlb(gltfFragments(r->shatter, corners), {}, dir / "duck.glb", go).isOk());
+  // Per fragment: its materials, UV layers and the images its materials' base colours read.
+  const std::string script =
+      "import bpy, numpy\n"
+      "numpy.bool = bool\n"
+      "bpy.ops.import_scene.gltf(filepath='" +
+      (dir / "duck.glb").string() +
+      "')\n"
+      "out = open('" +
+      (dir / "fragments.txt").string() +
+      "', 'w')\n"
+      "for o in bpy.data.objects:\n"
+      "    if o.type != 'MESH' or not o.name.startswith('fragment'): continue\n"
+      "    images = []\n"
+      "    for m in o.data.materials:\n"
+      "        bsdf = m.node_tree.nodes.get('Principled BSDF')\n"
+      "        link = bsdf.inputs['Base Color'].links if bsdf else []\n"
+      "        if link and link[0].from_node.type == 'TEX_IMAGE' and link[0].from_node.image:\n"
+      "            img = link[0].from_node.image\n"
+      "            images.append('%dx%d' % (img.size[0], img.size[1]))\n"
+      "    out.write('%s|%s|%d|%s\\n' % (o.name, ','.join(m.name for m in o.data.materials), len(o.data.uv_layers),"
+      " ','.join(images)))\n"
+      "out.close()\n";
+  test::writeText(dir / "import.py", script);
+  const std::string cmd = "blender -b --factory-startup --python '" + (dir / "import.py").string() + "' > '" +
+                          (dir / "blender.log").string() + "' 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << test::readText(dir / "blender.log");
+  std::istringstream lines(test::readText(dir / "fragments.txt"));
+  std::string line;
+  std::size_t fragments = 0, textured = 0;
+  while (std::getline(lines, line)) {
+    ++fragments;
+    EXPECT_NE(line.find("|blinn3,fracture surface|"), std::string::npos) << line;
+    EXPECT_EQ(line.find("|0|"), std::string::npos) << line; // a UV layer
+    textured += line.find("512x512") != std::string::npos;  // duckCM.tga is 512 x 512
+  }
+  EXPECT_EQ(fragments, r->shatter.fragments.size()) << test::readText(dir / "blender.log");
+  EXPECT_EQ(textured, fragments);
+}
