@@ -66,5 +66,7 @@ add_test(NAME install_consumer
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)
 cleave_test(test_attributes src/test_attributes.cpp)
-target_link_libraries(test_attributes PRIVATE assimp::assimp)
+# The picture check decodes the duck's TGA texture itself, with stb.
+target_link_libraries(test_attributes PRIVATE assimp::assimp ${CLEAVE_STB})
+target_include_directories(test_attributes PRIVATE /usr/include/stb)
 target_compile_definitions(test_attributes PRIVATE CLEAVE_BINARY_DIR="${CMAKE_BINARY_DIR}")

@@ -1,6 +1,7 @@
 // The cleave command-line tool.
 //
 // Exit codes: 0 success, 1 bad input (the file named in the one-line error), 2 bad usage.
+#include <algorithm>
 #include <cleave/gltf.hpp>
 #include <cleave/inspect.hpp>
 #include <cleave/pd_job.hpp>
@@ -104,6 +105,7 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
     const std::vector<cleave::GltfFragment> parts = cleave::gltfFragments(r->shatter, corners);
     cleave::GltfOptions go;
     go.materials = r->attributes->materials;
+    go.cap_colour = rq.interior_colour;
     std::vector<std::string> warnings;
     go.warnings = &warnings;
     if (auto s = cleave::writeGlb(parts, {}, frame.glb, go); !s) return fail(s.message());
@@ -116,7 +118,9 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
     cleave::RenderOptions ro;
     ro.width = frame.width, ro.height = frame.height, ro.normal_map = frame.normal_map, ro.up = rq.up;
     const auto t0 = std::chrono::steady_clock::now();
-    auto img = cleave::renderFragments(r->shatter, frame.explode, ro);
+    std::vector<std::string> warnings;
+    auto img = cleave::renderFragments(r->shatter, frame.explode, ro, r->attributes.get(), &warnings);
+    for (const std::string& w : warnings) std::cerr << "cleave: warning: " << w << "\n";
     if (!img) return fail(frame.png + ": " + img.status().message());
     if (auto s = cleave::writePng(*img, frame.png); !s) return fail(s.message());
     if (!quiet && json != "-")
@@ -405,6 +409,9 @@ int main(int argc, char** argv) {
   shc->add_flag("--no-repair", sh_no_repair, "use the mesh as loaded");
   shc->add_flag("--quiet", sh_quiet, "print nothing but errors and warnings");
   shc->add_option("--threads", sh_threads, "worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  std::string sh_interior;
+  shc->add_option("--interior-color", sh_interior,
+                  "R,G,B in [0, 1]: the fracture surface's colour in --glb and the fragment files");
   FrameRequest sh_frame;
   shc->add_option("--glb", sh_frame.glb, "write all fragments into one .glb, fracture faces normal-mapped");
   shc->add_option("--render", sh_frame.png, "render the fragments to this PNG (OSMesa, no display needed)");
@@ -561,6 +568,12 @@ int main(int argc, char** argv) {
         if (!parseNumbers(sh_velocity, 3, v)) return fail("--impactor needs --velocity VX,VY,VZ", kExitUsage);
         im.velocity = cleave::mesh::Vec3(v[0], v[1], v[2]);
         sh.impactor = im;
+      }
+      if (!sh_interior.empty()) {
+        if (!parseNumbers(sh_interior, 3, v) || *std::min_element(v.begin(), v.end()) < 0 ||
+            *std::max_element(v.begin(), v.end()) > 1)
+          return fail("--interior-color wants R,G,B each in [0, 1], got '" + sh_interior + "'", kExitUsage);
+        sh.interior_colour = {float(v[0]), float(v[1]), float(v[2])};
       }
       if (sh_drop >= 0) sh.drop_height = sh_drop;
       sh.up = cleave::mesh::Vec3::Unit(sh_up == "x" ? 0 : sh_up == "y" ? 1 : 2);

@@ -2,6 +2,7 @@
 #include <cleave/render.hpp>
 
 #include "shading.hpp"
+#include "textures.hpp"
 
 #define GL_GLEXT_PROTOTYPES 1
 #include <GL/osmesa.h>
@@ -77,6 +78,8 @@ namespace {
   X(glReadBuffer) \
   X(glShaderSource) \
   X(glTexImage2D) \
+  X(glTexImage3D) \
+  X(glTexSubImage3D) \
   X(glTexParameteri) \
   X(glUniform1f) \
   X(glUniform1i) \
@@ -131,11 +134,23 @@ Status loadOsmesa() {
 
 using Vec3f = Eigen::Vector3f;
 using Mat4f = Eigen::Matrix4f;
+// The asset's textures are drawn from one array of this many layers at most, each resampled to
+// kAlbedoSide texels square (mipmapped): 64 MiB of texels at most.
+constexpr std::size_t kMaxAlbedoLayers = 64;
+constexpr int kAlbedoSide = 512;
 constexpr double kPi = 3.14159265358979323846;
 
-// One vertex as the shaders take it: position, normal, tangent, uv, cap flag, colour (15 floats).
+// One vertex as the shaders take it: position, normal, tangent, uv, cap flag, colour, and the layer
+// of its base-colour texture (-1: none) (16 floats).
 struct Vertex {
-  float p[3], n[3], t[3], uv[2], cap, c[3];
+  float p[3], n[3], t[3], uv[2], cap, c[3], layer;
+};
+
+// The asset's materials as the renderer draws them: a base colour and a texture layer each.
+struct DrawnMaterial {
+  std::array<float, 3> colour = {1, 1, 1};
+  float layer = -1;
+  std::uint32_t uv_set = 0;
 };
 
 const char* kVertexShader = R"(#version 330 core
@@ -145,11 +160,13 @@ layout(location = 2) in vec3 t;
 layout(location = 3) in vec2 uv;
 layout(location = 4) in float cap;
 layout(location = 5) in vec3 colour;
+layout(location = 6) in float layer;
 uniform mat4 view_projection;
 uniform mat4 light_projection;
 out vec3 world; out vec4 light_space; out vec3 normal; out vec3 tangent; out vec2 tex; out float is_cap; out vec3 base;
+out float albedo_layer;
 void main() {
-  world = p; normal = n; tangent = t; tex = uv; is_cap = cap; base = colour;
+  world = p; normal = n; tangent = t; tex = uv; is_cap = cap; base = colour; albedo_layer = layer;
   light_space = light_projection * vec4(p, 1.0);
   gl_Position = view_projection * vec4(p, 1.0);
 }
@@ -159,6 +176,8 @@ void main() {
 // ground gets a soft checker so that scale and contact read; gamma 2.2 on the way out.
 const char* kFragmentShader = R"(#version 330 core
 in vec3 world; in vec4 light_space; in vec3 normal; in vec3 tangent; in vec2 tex; in float is_cap; in vec3 base;
+in float albedo_layer;
+uniform sampler2DArray albedo_maps; // the asset's base-colour textures, sRGB, one layer each
 uniform vec3 eye; uniform vec3 light; uniform vec3 up; uniform sampler2D normal_map; uniform int use_map;
 uniform float checker;
 uniform sampler2D shadow_map; uniform int use_shadows; uniform float shadow_bias;
@@ -181,6 +200,7 @@ void main() {
   vec3 V = normalize(eye - world);
   if (dot(N, V) < 0.0) N = -N;
   vec3 albedo = base;
+  if (is_cap < 0.5 && albedo_layer > -0.5) albedo *= pow(texture(albedo_maps, vec3(tex, albedo_layer)).rgb, vec3(2.2));
   float shininess = 60.0, spec_strength = 0.35;
   if (is_cap > 1.5) { // the ground
     vec2 q = floor(world.xy * checker) + floor(world.yz * checker) + floor(world.zx * checker);
@@ -205,24 +225,43 @@ void main() {
 }
 )";
 
-// The item's triangles as vertices: smooth outer normals, flat cap normals with their UV tangents.
+// The item's triangles as vertices: smooth outer normals (the asset's own where it gives them), flat
+// cap normals with their UV tangents; outer triangles with the asset's attributes take their
+// material's colour, times the vertex colour, and its texture at their UVs.
 void appendItem(const RenderItem& item, const RenderOptions& o, const std::array<float, 3>& cap_colour,
-                std::vector<Vertex>& out) {
+                const std::vector<DrawnMaterial>& materials, std::vector<Vertex>& out) {
   const mesh::TriangleMesh& m = *item.mesh;
+  const mesh::CornerAttributes* a = item.attributes;
+  if (a && a->material.size() != m.triangleCount()) a = nullptr; // not this mesh's
   const std::vector<mesh::Vec3> normals = detail::cornerNormals(m, item.cap, o.crease_degrees);
   for (std::size_t t = 0; t < m.triangles.size(); ++t) {
     if (!(normals[3 * t].norm() > 0)) continue; // degenerate: nothing to see
     const bool cap = t < item.cap.size() && item.cap[t];
     const bool mapped = cap && t < item.uv.size();
     const mesh::Vec3 tangent = mapped ? detail::uvTangent(m, t, item.uv[t]) : mesh::Vec3::UnitX();
+    const DrawnMaterial* dm = nullptr;
+    if (!cap && a && a->material[t] < materials.size()) dm = &materials[a->material[t]];
     for (int c = 0; c < 3; ++c) {
       Vertex v{};
-      const mesh::Vec3 p = m.vertices[m.triangles[t][c]] + item.offset, n = normals[3 * t + c];
+      const mesh::Vec3 p = m.vertices[m.triangles[t][c]] + item.offset;
+      mesh::Vec3 n = normals[3 * t + c];
+      if (!cap && a) {
+        const float* g = &a->normal[t][3 * c];
+        if (g[0] != 0 || g[1] != 0 || g[2] != 0) n = item.attributes_turn * mesh::Vec3(g[0], g[1], g[2]);
+      }
       for (int k = 0; k < 3; ++k) v.p[k] = float(p[k]), v.n[k] = float(n[k]), v.t[k] = float(tangent[k]);
       if (mapped) v.uv[0] = item.uv[t][2 * c], v.uv[1] = item.uv[t][2 * c + 1];
       v.cap = cap ? 1.0f : 0.0f;
-      const auto& col = cap ? cap_colour : item.colour;
+      v.layer = -1;
+      const auto& col = cap ? cap_colour : dm ? dm->colour : item.colour;
       for (int k = 0; k < 3; ++k) v.c[k] = col[k];
+      if (dm && !a->colour.empty())
+        for (int k = 0; k < 3; ++k) v.c[k] *= a->colour[t][4 * c + k];
+      if (dm && dm->layer >= 0 && dm->uv_set < a->uv.size()) {
+        // Texture rows are uploaded top first, so the image's top is t = 0; the asset's v runs up.
+        v.uv[0] = a->uv[dm->uv_set][t][2 * c], v.uv[1] = 1.0f - a->uv[dm->uv_set][t][2 * c + 1];
+        v.layer = dm->layer;
+      }
       out.push_back(v);
     }
   }
@@ -325,7 +364,8 @@ Image noiseNormalMap(int size, double strength, std::uint32_t seed) {
   return img;
 }
 
-std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, double explode) {
+std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, double explode,
+                                      std::span<const mesh::CornerAttributes> attributes) {
   double volume = 0;
   mesh::Vec3 centre = mesh::Vec3::Zero();
   for (const auto& f : result.fragments) volume += f.volume, centre += f.volume * f.mass.centroid;
@@ -337,14 +377,25 @@ std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, doubl
     item.cap = f.fragment.cap;
     item.uv = f.fragment.uv;
     item.offset = explode * (f.mass.centroid - centre);
+    if (items.size() < attributes.size()) item.attributes = &attributes[items.size()];
     items.push_back(item);
   }
   return items;
 }
 
-Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options) {
+Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options,
+                              const mesh::SurfaceAttributes* attributes, std::vector<std::string>* warnings) {
   if (!std::isfinite(explode) || explode < 0) return {ErrorCode::InvalidArgument, "explode must be >= 0"};
-  return render(fragmentItems(result, explode), options);
+  auto r = Renderer::create(options);
+  if (!r) return r.status();
+  std::vector<mesh::CornerAttributes> corners;
+  if (attributes && attributes->any()) {
+    std::vector<std::string> w = r->setMaterials(attributes->materials);
+    if (warnings) warnings->insert(warnings->end(), w.begin(), w.end());
+    mesh::AttributeSampler sampler(*attributes);
+    for (const auto& f : result.fragments) corners.push_back(sampler.sample(f.fragment.mesh, f.fragment.cap));
+  }
+  return r->frame(fragmentItems(result, explode, corners));
 }
 
 Result<Image> renderFile(const std::filesystem::path& path, double explode, const RenderOptions& options) {
@@ -465,6 +516,8 @@ struct Renderer::Impl {
   std::vector<std::uint8_t> buffer;
   GLuint program = 0, vs = 0, fs = 0, vao = 0, vbo = 0, tex = 0;
   GLuint depth_program = 0, depth_vs = 0, depth_fs = 0, shadow_fbo = 0, shadow_tex = 0; // shadows only
+  GLuint albedo = 0; // the asset's base-colour textures as one array, a layer each (1 × 1 white until set)
+  std::vector<DrawnMaterial> materials;
   int W = 0, H = 0;
   // Kept between frames: the vertex list (no allocation once it has grown) and the GL buffer's size
   // (re-specified only when a frame needs more, otherwise overwritten in place).
@@ -474,6 +527,7 @@ struct Renderer::Impl {
     if (!ctx) return;
     if (OSMesaMakeCurrent(ctx, buffer.data(), GL_UNSIGNED_BYTE, W, H)) {
       glDeleteTextures(1, &tex);
+      glDeleteTextures(1, &albedo);
       if (shadow_fbo) glDeleteFramebuffers(1, &shadow_fbo);
       if (shadow_tex) glDeleteTextures(1, &shadow_tex);
       if (depth_program) glDeleteProgram(depth_program);
@@ -541,10 +595,11 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   glBindVertexArray(r->vao);
   glGenBuffers(1, &r->vbo);
   glBindBuffer(GL_ARRAY_BUFFER, r->vbo);
-  const std::size_t offsets[] = {offsetof(Vertex, p),  offsetof(Vertex, n),   offsetof(Vertex, t),
-                                 offsetof(Vertex, uv), offsetof(Vertex, cap), offsetof(Vertex, c)};
-  const int sizes[] = {3, 3, 3, 2, 1, 3};
-  for (GLuint a = 0; a < 6; ++a) {
+  const std::size_t offsets[] = {offsetof(Vertex, p),    offsetof(Vertex, n),   offsetof(Vertex, t),
+                                 offsetof(Vertex, uv),   offsetof(Vertex, cap), offsetof(Vertex, c),
+                                 offsetof(Vertex, layer)};
+  const int sizes[] = {3, 3, 3, 2, 1, 3, 1};
+  for (GLuint a = 0; a < 7; ++a) {
     glEnableVertexAttribArray(a);
     glVertexAttribPointer(a, sizes[a], GL_FLOAT, GL_FALSE, sizeof(Vertex), reinterpret_cast<const void*>(offsets[a]));
   }
@@ -559,6 +614,15 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_REPEAT);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  // Until setMaterials: a one-texel white array, so that the sampler is always complete.
+  glGenTextures(1, &r->albedo);
+  glActiveTexture(GL_TEXTURE2);
+  glBindTexture(GL_TEXTURE_2D_ARRAY, r->albedo);
+  const std::uint8_t white[4] = {255, 255, 255, 255};
+  glTexImage3D(GL_TEXTURE_2D_ARRAY, 0, GL_RGBA8, 1, 1, 1, 0, GL_RGBA, GL_UNSIGNED_BYTE, white);
+  glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glActiveTexture(GL_TEXTURE0);
   if (o.shadows) {
     if (auto st =
             build(kDepthVertexShader, kDepthFragmentShader, r->depth_vs, r->depth_fs, r->depth_program, "depth shader");
@@ -589,13 +653,72 @@ Result<Renderer> Renderer::create(const RenderOptions& o) {
 
 void Renderer::setCamera(const Camera& camera) { impl_->o.camera = camera; }
 
+std::vector<std::string> Renderer::setMaterials(std::span<const mesh::SurfaceMaterial> materials) {
+  Impl& r = *impl_;
+  std::vector<std::string> warnings;
+  r.materials.assign(materials.size(), DrawnMaterial{});
+  std::vector<std::vector<std::uint8_t>> layers;
+  std::vector<std::pair<std::string, int>> layer_of; // (texture's file or "embedded N", layer)
+  for (std::size_t i = 0; i < materials.size(); ++i) {
+    const mesh::SurfaceMaterial& sm = materials[i];
+    DrawnMaterial& dm = r.materials[i];
+    for (int k = 0; k < 3; ++k) dm.colour[k] = sm.base_colour[k];
+    dm.uv_set = sm.base_colour_texture.uv_set;
+    const mesh::TextureRef& ref = sm.base_colour_texture;
+    if (ref.empty()) continue;
+    const std::string key = ref.file.empty() ? "embedded " + std::to_string(i) : ref.file.string();
+    auto known = std::find_if(layer_of.begin(), layer_of.end(), [&](const auto& e) { return e.first == key; });
+    if (known != layer_of.end()) {
+      dm.layer = float(known->second);
+      continue;
+    }
+    int layer = -1;
+    if (layers.size() >= kMaxAlbedoLayers) {
+      warnings.push_back(key + ": over " + std::to_string(kMaxAlbedoLayers) + " textures; drawn in its colour");
+    } else if (auto image = detail::decodeTexture(ref); !image) {
+      warnings.push_back(image.status().message() + "; drawn in its colour");
+    } else {
+      layers.push_back(detail::resampleSquare(*image, kAlbedoSide));
+      layer = int(layers.size()) - 1;
+    }
+    layer_of.push_back({key, layer});
+    dm.layer = float(layer);
+  }
+  if (!OSMesaMakeCurrent(r.ctx, r.buffer.data(), GL_UNSIGNED_BYTE, r.W, r.H)) {
+    warnings.push_back("OSMesa: cannot make the context current; textures not drawn");
+    for (DrawnMaterial& dm : r.materials) dm.layer = -1;
+    return warnings;
+  }
+  glActiveTexture(GL_TEXTURE2);
+  glBindTexture(GL_TEXTURE_2D_ARRAY, r.albedo);
+  if (!layers.empty()) {
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTexImage3D(GL_TEXTURE_2D_ARRAY, 0, GL_RGBA8, kAlbedoSide, kAlbedoSide, GLsizei(layers.size()), 0, GL_RGBA,
+                 GL_UNSIGNED_BYTE, nullptr);
+    for (std::size_t l = 0; l < layers.size(); ++l)
+      glTexSubImage3D(GL_TEXTURE_2D_ARRAY, 0, 0, 0, GLint(l), kAlbedoSide, kAlbedoSide, 1, GL_RGBA, GL_UNSIGNED_BYTE,
+                      layers[l].data());
+    glGenerateMipmap(GL_TEXTURE_2D_ARRAY);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MIN_FILTER, GL_LINEAR_MIPMAP_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_S, GL_REPEAT);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_T, GL_REPEAT);
+  }
+  glActiveTexture(GL_TEXTURE0);
+  if (glGetError() != GL_NO_ERROR) {
+    warnings.push_back("OSMesa: the textures did not upload; drawn in their colours");
+    for (DrawnMaterial& dm : r.materials) dm.layer = -1;
+  }
+  return warnings;
+}
+
 Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   Impl& r = *impl_;
   const RenderOptions& o = r.o;
   std::vector<Vertex>& vertices = r.vertices;
   vertices.clear();
   for (const RenderItem& item : items)
-    if (item.mesh) appendItem(item, o, o.cap_colour, vertices);
+    if (item.mesh) appendItem(item, o, o.cap_colour, r.materials, vertices);
   if (vertices.empty()) return {ErrorCode::InvalidArgument, "nothing to render: no triangles"};
   // Frame: the bounding sphere of everything drawn.
   mesh::Aabb box;
@@ -630,6 +753,7 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
       Vertex v{};
       for (int d = 0; d < 3; ++d) v.p[d] = float(corner[k][d]), v.n[d] = float(up[d]);
       v.cap = 2;
+      v.layer = -1;
       v.c[0] = 0.55f, v.c[1] = 0.56f, v.c[2] = 0.58f;
       vertices.push_back(v);
     }
@@ -645,6 +769,8 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
     glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(r.vbo_bytes), nullptr, GL_DYNAMIC_DRAW);
   }
   glBufferSubData(GL_ARRAY_BUFFER, 0, GLsizeiptr(bytes), vertices.data());
+  glActiveTexture(GL_TEXTURE2);
+  glBindTexture(GL_TEXTURE_2D_ARRAY, r.albedo);
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D, r.tex);
 
@@ -686,6 +812,7 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   glUniform3f(glGetUniformLocation(program, "light"), float(light.x()), float(light.y()), float(light.z()));
   glUniform3f(glGetUniformLocation(program, "up"), float(up.x()), float(up.y()), float(up.z()));
   glUniform1i(glGetUniformLocation(program, "normal_map"), 0);
+  glUniform1i(glGetUniformLocation(program, "albedo_maps"), 2);
   glUniform1i(glGetUniformLocation(program, "use_map"), o.normal_map ? 1 : 0);
   glUniform1f(glGetUniformLocation(program, "checker"), float(2.0 / radius));
   glViewport(0, 0, r.W, r.H);

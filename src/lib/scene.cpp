@@ -623,6 +623,11 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     }
     auto renderer = Renderer::create(opt);
     if (!renderer) return named(renderer.status());
+    // The asset's look at every fragment corner, at rest; each frame turns its normals with the pose.
+    const std::vector<mesh::CornerAttributes> corners = sampleAttributes(sr, *attributes);
+    if (!corners.empty())
+      for (const std::string& w : renderer->setMaterials(attributes->materials))
+        out.warnings.push_back(file + ": " + w);
     std::vector<mesh::TriangleMesh> moved(n);
     const mesh::TriangleMesh ball = mesh::makeIcosphere(1.0, 3);
     std::vector<mesh::TriangleMesh> balls(s.impactors.size(), ball);
@@ -632,7 +637,12 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       for (std::size_t f = 0; f < n; ++f) {
         const auto& src = sr.fragments[f];
         posed(src, frames[k][f], moved[f]);
-        items.push_back({&moved[f], src.fragment.cap, src.fragment.uv, mesh::Vec3::Zero()});
+        RenderItem item{&moved[f], src.fragment.cap, src.fragment.uv, mesh::Vec3::Zero()};
+        if (f < corners.size()) {
+          item.attributes = &corners[f];
+          item.attributes_turn = frames[k][f].rotation.normalized().toRotationMatrix();
+        }
+        items.push_back(item);
       }
       for (std::size_t b = 0; b < balls.size() && b < out.event->impactor_paths[k].size(); ++b) {
         balls[b] = ball;

@@ -564,6 +564,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           const GltfFragment g{&fr.mesh, fr.cap, fr.uv, shattered->fragments[i].mass.centroid, c};
           GltfOptions go;
           go.materials = out.attributes->materials;
+          go.cap_colour = rq.interior_colour;
           saved[i] = writeGlb(std::span<const GltfFragment>(&g, 1), {}, rq.out_dir / fileName(i), go);
         } else {
           mesh::FragmentLook look;
@@ -572,6 +573,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           look.texture_files = textures;
           look.cap = fr.cap;
           look.cap_uv = fr.uv;
+          look.cap_colour = rq.interior_colour;
           saved[i] = mesh::saveFragment(fr.mesh, rq.out_dir / fileName(i), rq.format, out.frame, look);
         }
       }

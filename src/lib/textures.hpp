@@ -24,4 +24,16 @@ inline constexpr std::uintmax_t kMaxTextureBytes = std::uintmax_t(256) << 20;
 /// decoded and encoded as PNG, alpha kept. Failures (NotFound, ParseError, IoError) name the file.
 Result<EncodedTexture> encodeTexture(const mesh::TextureRef& texture);
 
+/// A decoded texture: RGBA, 8 bits a channel, rows top to bottom.
+struct RgbaImage {
+  int width = 0, height = 0;
+  std::vector<std::uint8_t> rgba;
+};
+
+/// The texture's pixels (any format stb reads, or embedded raw texels). Failures as encodeTexture.
+Result<RgbaImage> decodeTexture(const mesh::TextureRef& texture);
+
+/// `image` resampled bilinearly to side × side (rows top to bottom), for a texture array's layer.
+std::vector<std::uint8_t> resampleSquare(const RgbaImage& image, int side);
+
 } // namespace cleave::detail

@@ -13,12 +13,17 @@
 #include "test_support.hpp"
 
 #include <assimp/Importer.hpp>
+#include <stb_image.h>
 #include <assimp/scene.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <functional>
+#include <memory>
 #include <cstdlib>
 #include <iostream>
+#include <map>
 #include <set>
 #include <unordered_map>
 
@@ -375,4 +380,136 @@ TEST(Attributes, BlenderShowsTheDucksTextureOnEveryFragment) {
   }
   EXPECT_EQ(fragments, r->shatter.fragments.size()) << test::readText(dir / "blender.log");
   EXPECT_EQ(textured, fragments);
+}
+
+// Fragment files as a user opens them: the OBJ's MTL names the asset's material with its texture
+// copied beside it and the fracture material, every OBJ has UVs, and assimp reads the same triangles
+// back; the PLY has per-vertex colours, the caps' the fracture colour.
+TEST(Attributes, FragmentFilesCarryMaterialsUvsAndColours) {
+  const auto dir = test::scratch("files");
+  for (const mesh::MeshFormat format : {mesh::MeshFormat::Obj, mesh::MeshFormat::Ply}) {
+    ShatterRequest rq;
+    rq.mesh = test::assimpModels() / "Collada/duck.dae";
+    rq.pieces = 8;
+    rq.seed = 3;
+    rq.format = format;
+    rq.out_dir = dir / (format == mesh::MeshFormat::Obj ? "obj" : "ply");
+    auto r = runShatter(rq);
+    ASSERT_TRUE(r.isOk()) << r.status().message();
+    ASSERT_EQ(r->files.size(), r->shatter.fragments.size());
+    if (format == mesh::MeshFormat::Obj) EXPECT_TRUE(std::filesystem::exists(rq.out_dir / "duckCM.tga"));
+    for (std::size_t i = 0; i < r->files.size(); ++i) {
+      const mesh::Fragment& fr = r->shatter.fragments[i].fragment;
+      Assimp::Importer importer;
+      const aiScene* scene = importer.ReadFile(r->files[i].string(), 0);
+      ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+      std::size_t faces = 0, caps = 0;
+      for (std::size_t t = 0; t < fr.cap.size(); ++t) caps += fr.cap[t];
+      if (format == mesh::MeshFormat::Obj) {
+        std::map<std::string, std::size_t> faces_of;
+        for (unsigned k = 0; k < scene->mNumMeshes; ++k) {
+          const aiMesh* m = scene->mMeshes[k];
+          faces += m->mNumFaces;
+          EXPECT_TRUE(m->HasTextureCoords(0)) << r->files[i];
+          faces_of[scene->mMaterials[m->mMaterialIndex]->GetName().C_Str()] += m->mNumFaces;
+        }
+        EXPECT_EQ(faces_of["fracture_surface"], caps) << r->files[i];
+        EXPECT_EQ(faces_of["blinn3"], fr.mesh.triangleCount() - caps) << r->files[i];
+        bool textured = false;
+        for (unsigned k = 0; k < scene->mNumMaterials; ++k) {
+          aiString tex;
+          if (scene->mMaterials[k]->GetTexture(aiTextureType_DIFFUSE, 0, &tex) == AI_SUCCESS)
+            textured = textured || std::string(tex.C_Str()) == "duckCM.tga";
+        }
+        EXPECT_TRUE(textured) << r->files[i];
+      } else {
+        ASSERT_EQ(scene->mNumMeshes, 1u);
+        const aiMesh* m = scene->mMeshes[0];
+        faces = m->mNumFaces;
+        ASSERT_TRUE(m->HasVertexColors(0)) << r->files[i];
+        // The caps' corners carry the fracture colour (0.92, 0.91, 0.87), the duck's others not.
+        const mesh::FragmentLook look;
+        std::size_t cap_coloured = 0;
+        for (unsigned v = 0; v < m->mNumVertices; ++v)
+          cap_coloured += std::abs(m->mColors[0][v].r - look.cap_colour[0]) < 0.003 &&
+                          std::abs(m->mColors[0][v].b - look.cap_colour[2]) < 0.003;
+        EXPECT_GT(cap_coloured, 0u);
+        EXPECT_LT(cap_coloured, m->mNumVertices);
+      }
+      EXPECT_EQ(faces, fr.mesh.triangleCount()) << r->files[i];
+    }
+  }
+}
+
+namespace {
+
+// Hue histogram (12 bins of 30°) of the saturated pixels of an RGB(A) buffer, normalised to sum 1;
+// `skip` says which pixels are not the object's.
+std::array<double, 12> hueHistogram(const std::uint8_t* px, std::size_t count, int channels,
+                                    const std::function<bool(const std::uint8_t*)>& skip) {
+  std::array<double, 12> h{};
+  double total = 0;
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::uint8_t* p = px + i * channels;
+    if (skip(p)) continue;
+    const double r = p[0] / 255.0, g = p[1] / 255.0, b = p[2] / 255.0;
+    const double mx = std::max({r, g, b}), mn = std::min({r, g, b});
+    if (mx <= 0 || (mx - mn) / mx < 0.25 || mx < 0.15) continue; // grey, white, black: no hue
+    double hue = 0;
+    if (mx == r)
+      hue = std::fmod((g - b) / (mx - mn) + 6, 6.0);
+    else if (mx == g)
+      hue = (b - r) / (mx - mn) + 2;
+    else
+      hue = (r - g) / (mx - mn) + 4;
+    h[std::min(11, int(hue * 2))] += 1;
+    total += 1;
+  }
+  if (total > 0)
+    for (double& v : h) v /= total;
+  return h;
+}
+
+double intersection(const std::array<double, 12>& a, const std::array<double, 12>& b) {
+  double s = 0;
+  for (int k = 0; k < 12; ++k) s += std::min(a[k], b[k]);
+  return s;
+}
+
+} // namespace
+
+// The picture check: cleave's own renderer draws the shattered duck in its texture. The hue
+// histogram of the duck's pixels matches the texture's, and a render without the attributes (the flat
+// celadon of before) does not.
+TEST(Attributes, TheRenderedDuckWearsItsTexture) {
+  ShatterRequest rq;
+  rq.mesh = test::assimpModels() / "Collada/duck.dae";
+  rq.pieces = 12;
+  rq.seed = 1;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  RenderOptions o;
+  o.width = 480, o.height = 270, o.ground = false;
+  std::vector<std::string> warnings;
+  auto textured = renderFragments(r->shatter, 0.2, o, r->attributes.get(), &warnings);
+  if (!textured && textured.status().code() == ErrorCode::IoError) GTEST_SKIP() << textured.status().message();
+  ASSERT_TRUE(textured.isOk()) << textured.status().message();
+  EXPECT_TRUE(warnings.empty()) << warnings.front();
+  auto flat = renderFragments(r->shatter, 0.2, o);
+  ASSERT_TRUE(flat.isOk()) << flat.status().message();
+  // The clear colour (0.86, 0.89, 0.93) is the background.
+  auto background = [](const std::uint8_t* p) {
+    return std::abs(p[0] - 219) + std::abs(p[1] - 227) + std::abs(p[2] - 237) < 12;
+  };
+  int w = 0, h = 0, channels = 0;
+  std::unique_ptr<stbi_uc, void (*)(void*)> tex(
+      stbi_load((test::assimpModels() / "Collada/duckCM.tga").c_str(), &w, &h, &channels, 3), stbi_image_free);
+  ASSERT_TRUE(tex);
+  const auto want = hueHistogram(tex.get(), std::size_t(w) * h, 3, [](const std::uint8_t*) { return false; });
+  const auto got = hueHistogram(textured->rgb.data(), textured->rgb.size() / 3, 3, background);
+  const auto before = hueHistogram(flat->rgb.data(), flat->rgb.size() / 3, 3, background);
+  std::cout << "hue histogram intersection with the texture: textured render " << intersection(got, want)
+            << ", flat render " << intersection(before, want) << "\n";
+  EXPECT_GT(intersection(got, want), 0.6);
+  EXPECT_LT(intersection(before, want), 0.2);
 }

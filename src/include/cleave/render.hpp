@@ -8,6 +8,7 @@
 /// a tangent frame from those UVs.
 #pragma once
 
+#include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/clip.hpp>
 #include <cleave/mesh/result.hpp>
 #include <cleave/volume/shatter.hpp>
@@ -18,6 +19,7 @@
 #include <memory>
 #include <optional>
 #include <span>
+#include <string>
 #include <vector>
 
 namespace cleave {
@@ -30,6 +32,11 @@ struct RenderItem {
   std::span<const std::array<float, 6>> uv; ///< per triangle, with cap
   mesh::Vec3 offset = mesh::Vec3::Zero();
   std::array<float, 3> colour = {0.46f, 0.62f, 0.70f}; ///< a glazed celadon
+  /// The asset's attributes at this mesh's corners (mesh::AttributeSampler::sample): outer triangles
+  /// then take their material's colour and texture (Renderer::setMaterials) and the asset's normals.
+  const mesh::CornerAttributes* attributes = nullptr;
+  /// The rotation the mesh has been turned by since its attributes were sampled (their normals follow).
+  mesh::Mat3 attributes_turn = mesh::Mat3::Identity();
 };
 
 struct Camera {
@@ -71,6 +78,10 @@ public:
   /// The camera of the frames that follow (a camera that moves with the event); RenderOptions::camera
   /// until it is called.
   void setCamera(const Camera& camera);
+  /// The asset's materials that items' attributes index: base colours, and base-colour textures
+  /// decoded, resampled to 512 × 512 and kept in one texture array (64 at most). Returns a line per
+  /// texture that could not be read or kept; those materials are drawn in their colour.
+  std::vector<std::string> setMaterials(std::span<const mesh::SurfaceMaterial> materials);
   Renderer(Renderer&&) noexcept;
   Renderer& operator=(Renderer&&) noexcept;
   ~Renderer();
@@ -87,11 +98,17 @@ Result<Image> render(std::span<const RenderItem> items, const RenderOptions& opt
 
 /// A shatter result's fragments as items, each moved away from the object's (volume-weighted) centroid
 /// by `explode` times its own centroid's offset. The items point into `result`, which must outlive them.
-std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, double explode = 0);
+/// With `attributes` (one per fragment), each item points at its own.
+std::vector<RenderItem> fragmentItems(const volume::ShatterResult& result, double explode = 0,
+                                      std::span<const mesh::CornerAttributes> attributes = {});
 
 /// A shatter result's fragments, each moved away from the object's centroid by `explode` times its
 /// own centroid's offset (0: the object as it was; 0.3 opens the cracks so the fracture faces show).
-Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options = {});
+/// With `attributes` (the input's, as the shatter job keeps them) the outer surface wears the asset's
+/// materials and textures; textures that could not be drawn are named in `warnings`.
+Result<Image> renderFragments(const volume::ShatterResult& result, double explode, const RenderOptions& options = {},
+                              const mesh::SurfaceAttributes* attributes = nullptr,
+                              std::vector<std::string>* warnings = nullptr);
 
 /// Writes a PNG atomically (a temporary file, then rename). IoError names the path.
 Status writePng(const Image& image, const std::filesystem::path& path);

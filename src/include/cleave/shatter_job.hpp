@@ -10,6 +10,7 @@
 #include <cleave/sim/material.hpp>
 #include <cleave/volume/shatter.hpp>
 
+#include <array>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -46,6 +47,8 @@ struct ShatterRequest {
   double shell = 0;
   std::size_t max_pieces = 10000;
   bool repair = true;
+  /// Linear RGB in [0, 1] of the fracture surface's material in the fragment files.
+  std::array<float, 3> interior_colour = {0.92f, 0.91f, 0.87f};
   std::filesystem::path out_dir; ///< empty: write no fragment files
   mesh::MeshFormat format = mesh::MeshFormat::Obj;
 };
