@@ -2,12 +2,14 @@
 // whole shatter call with validation, on CGAL's bunny; and the scaling over 1k to 1.3M triangles
 // (icospheres) and 10 to 10,000 pieces.
 // Run: build/bin/bench_shatter --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+#include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/primitives.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <map>
 #include <memory>
 
@@ -85,6 +87,59 @@ void BM_ShatterScaling(benchmark::State& state) {
 
 } // namespace
 
+// The cost of carrying the asset's attributes: sampling every fragment corner's UVs, normals and
+// material (mesh::AttributeSampler) after a shatter, against that shatter's clip stage. The duck
+// (assimp's Collada duck: one UV set, normals, a textured material) and the bunny with a normals-only
+// table (per-vertex normals of its faces), 100 pieces each. Counter `of_clip` is the ratio.
+void sampleAfterShatter(benchmark::State& state, const Object& o, const mesh::SurfaceAttributes& table) {
+  const auto r = volume::shatter(o.mesh, *o.solid, seeds(o, 100)).value();
+  std::size_t corners = 0;
+  double sampling = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    mesh::AttributeSampler sampler(table);
+    corners = 0;
+    for (const auto& f : r.fragments) {
+      auto c = sampler.sample(f.fragment.mesh, f.fragment.cap);
+      corners += 3 * c.material.size();
+      benchmark::DoNotOptimize(c);
+    }
+    sampling += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  state.counters["clip_s"] = r.report.seconds_clip;
+  state.counters["corners"] = double(corners);
+  state.counters["of_clip"] = sampling / double(state.iterations()) / r.report.seconds_clip;
+}
+
+void BM_AttributesDuck(benchmark::State& state) {
+  static auto loaded = mesh::loadMesh(std::string(CLEAVE_ASSIMP_MODELS) + "/Collada/duck.dae").value();
+  static const Object duck = prepare(loaded.mesh);
+  sampleAfterShatter(state, duck, loaded.attributes);
+}
+
+void BM_AttributesBunnyNormals(benchmark::State& state) {
+  const Object& o = bunny();
+  static const mesh::SurfaceAttributes table = [&] {
+    mesh::SurfaceAttributes a;
+    std::vector<mesh::Vec3> vn(o.mesh.vertexCount(), mesh::Vec3::Zero());
+    for (std::size_t t = 0; t < o.mesh.triangleCount(); ++t)
+      for (std::uint32_t v : o.mesh.triangles[t]) vn[v] += mesh::doubleAreaVector(o.mesh, t);
+    a.corners.resize(o.mesh.triangleCount());
+    a.normal.resize(o.mesh.triangleCount());
+    for (std::size_t t = 0; t < o.mesh.triangleCount(); ++t)
+      for (int c = 0; c < 3; ++c) {
+        const std::uint32_t v = o.mesh.triangles[t][c];
+        a.corners[t][c] = o.mesh.vertices[v];
+        const mesh::Vec3 n = vn[v].normalized();
+        for (int k = 0; k < 3; ++k) a.normal[t][3 * c + k] = float(n[k]);
+      }
+    return a;
+  }();
+  sampleAfterShatter(state, o, table);
+}
+
+BENCHMARK(BM_AttributesDuck)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_AttributesBunnyNormals)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SeedsBunny)->Arg(100)->Arg(1000)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ShatterBunny)->Arg(100)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_ShatterScaling)

@@ -199,8 +199,11 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
       double distance = 0;
       const std::uint32_t f = own ? s : nearestFace(p, distance);
       const auto& fc = a.corners[f];
-      const Eigen::Vector3d w = closestBarycentric(p, fc[0], fc[1], fc[2]);
-      if (own) distance = (p - (w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2])).norm();
+      // Most corners are the face's own corners (a triangle taken whole by the clip): no search.
+      const int same = p == fc[0] ? 0 : p == fc[1] ? 1 : p == fc[2] ? 2 : -1;
+      const Eigen::Vector3d w =
+          same >= 0 ? Eigen::Vector3d(Eigen::Vector3d::Unit(same)) : closestBarycentric(p, fc[0], fc[1], fc[2]);
+      if (own && same < 0) distance = (p - (w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2])).norm();
       out.max_distance_to_face = std::max(out.max_distance_to_face, distance);
       if (c == 0 || own) {
         if (!a.material.empty()) out.material[t] = a.material[f];
@@ -209,7 +212,7 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
       if (!a.normal.empty()) {
         float* n = &out.normal[t][3 * c];
         interpolate<3>(a.normal[f], w, n);
-        normalise3(n);
+        if (same < 0) normalise3(n); // a corner's own normal is unit (or zero) already
         // The solid stage turns faces that had the solid on their wrong side: the normal goes with them.
         if (double(n[0]) * face_normal.x() + double(n[1]) * face_normal.y() + double(n[2]) * face_normal.z() < 0)
           n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
