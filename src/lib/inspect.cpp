@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <filesystem>
 #include <cmath>
 #include <sstream>
 
@@ -59,8 +60,10 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
   if (!loaded) return loaded.status();
   out.load = std::move(loaded->report);
   out.mesh = std::move(loaded->mesh);
+  out.attributes = std::move(loaded->attributes);
   out.stages.push_back({"load", true, secondsSince(start), -1, "",
-                        out.load.reader + " read " + std::to_string(out.load.faces_read) + " faces"});
+                        out.load.reader + " read " + std::to_string(out.load.faces_read) + " faces; " +
+                            mesh::describe(out.attributes)});
 
   mesh::DiagnoseOptions diag;
   diag.check_self_intersections = options.self_intersections;
@@ -128,6 +131,31 @@ std::string inspectionJson(const Inspection& in, int indent) {
                {"up", in.load.frame.upName()},
                {"up_from", in.load.frame.from},
                {"notes", in.load.notes}};
+  {
+    const mesh::SurfaceAttributes& a = in.attributes;
+    nlohmann::json materials = nlohmann::json::array();
+    for (const mesh::SurfaceMaterial& m : a.materials) {
+      const mesh::TextureRef& t = m.base_colour_texture;
+      std::error_code ec;
+      nlohmann::json texture = nullptr;
+      if (!t.empty())
+        texture = {{"file", t.file.empty() ? nlohmann::json(nullptr) : nlohmann::json(t.file.string())},
+                   {"embedded", t.file.empty()},
+                   {"found", t.file.empty() || std::filesystem::is_regular_file(t.file, ec)},
+                   {"uv_set", t.uv_set}};
+      materials.push_back({{"name", m.name},
+                           {"base_colour", m.base_colour},
+                           {"metallic", m.metallic},
+                           {"roughness", m.roughness},
+                           {"base_colour_texture", texture},
+                           {"normal_texture", !m.normal_texture.empty()}});
+    }
+    j["attributes"] = {{"uv_sets", a.uv.size()},
+                       {"normals", !a.normal.empty()},
+                       {"vertex_colours", !a.colour.empty()},
+                       {"tangents", !a.tangent.empty()},
+                       {"materials", materials}};
+  }
   if (in.repair) {
     const mesh::RepairReport& r = *in.repair;
     j["repair"] = {{"vertices_welded", r.vertices_welded},

@@ -36,6 +36,7 @@ struct InspectOptions {
 struct Inspection {
   std::string path;
   mesh::LoadReport load;
+  mesh::SurfaceAttributes attributes;            ///< UVs, normals, colours, materials as loaded
   mesh::MeshDiagnostics diagnostics;             ///< of the mesh as loaded
   std::optional<mesh::RepairReport> repair;      ///< when repair was asked for
   std::optional<mesh::MeshDiagnostics> repaired; ///< of the repaired mesh
