@@ -18,6 +18,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <mutex>
@@ -46,15 +47,21 @@ Eigen::Matrix4d toEigen(const aiMatrix4x4& m) {
 FileFrame frameOf(const aiScene& scene, const std::string& format) {
   FileFrame f;
   if (format == "gltf" || format == "glb") {
-    f.up_axis = 'y', f.from = "gltf";
+    f.up_axis = 'y', f.from = "gltf", f.metres_per_unit = 1;
   } else if (format == "dae" || format == "zae") {
-    f.up_axis = 'y', f.from = "collada";
+    f.up_axis = 'y', f.from = "collada", f.metres_per_unit = 1;
   } else if (format == "fbx" && scene.mMetaData) {
     std::int32_t axis = -1, sign = 1;
     if (scene.mMetaData->Get("UpAxis", axis) && axis >= 0 && axis <= 2) {
       scene.mMetaData->Get("UpAxisSign", sign);
       f.up_axis = char('x' + axis), f.up_negative = sign < 0, f.from = "fbx";
     }
+    // assimp keeps UnitScaleFactor (centimetres per unit) as a float or a double, by version.
+    double unit = 0;
+    float unit_f = 0;
+    if (!scene.mMetaData->Get("UnitScaleFactor", unit) && scene.mMetaData->Get("UnitScaleFactor", unit_f))
+      unit = unit_f;
+    if (std::isfinite(unit) && unit > 0) f.metres_per_unit = unit / 100.0;
   }
   return f;
 }
@@ -441,6 +448,7 @@ std::string serialize(const Result<LoadedMesh>& r) {
   put(b, m.report.frame.up_axis);
   put(b, static_cast<std::uint8_t>(m.report.frame.up_negative));
   putString(b, m.report.frame.from);
+  put(b, m.report.frame.metres_per_unit);
   put(b, static_cast<std::uint64_t>(m.report.notes.size()));
   for (const std::string& n : m.report.notes) putString(b, n);
   const SurfaceAttributes& a = m.attributes;
@@ -498,7 +506,9 @@ Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
     m.report.parts.push_back(std::move(p));
   }
   std::uint8_t negative = 0;
-  if (!in.get(m.report.frame.up_axis) || !in.get(negative) || !in.string(m.report.frame.from)) return corrupt;
+  if (!in.get(m.report.frame.up_axis) || !in.get(negative) || !in.string(m.report.frame.from) ||
+      !in.get(m.report.frame.metres_per_unit))
+    return corrupt;
   m.report.frame.up_negative = negative != 0;
   if (!in.get(n)) return corrupt;
   for (std::uint64_t i = 0; i < n; ++i) {

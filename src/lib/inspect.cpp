@@ -61,9 +61,9 @@ Result<Inspection> inspectMesh(const std::string& path, const InspectOptions& op
   out.load = std::move(loaded->report);
   out.mesh = std::move(loaded->mesh);
   out.attributes = std::move(loaded->attributes);
-  out.stages.push_back({"load", true, secondsSince(start), -1, "",
-                        out.load.reader + " read " + std::to_string(out.load.faces_read) + " faces; " +
-                            mesh::describe(out.attributes)});
+  out.stages.push_back(
+      {"load", true, secondsSince(start), -1, "",
+       out.load.reader + " read " + std::to_string(out.load.faces_read) + " faces; " + mesh::describe(out.attributes)});
 
   mesh::DiagnoseOptions diag;
   diag.check_self_intersections = options.self_intersections;
@@ -130,6 +130,8 @@ std::string inspectionJson(const Inspection& in, int indent) {
                {"parts", in.load.parts.size()},
                {"up", in.load.frame.upName()},
                {"up_from", in.load.frame.from},
+               {"metres_per_unit", in.load.frame.metres_per_unit > 0 ? nlohmann::json(in.load.frame.metres_per_unit)
+                                                                     : nlohmann::json(nullptr)},
                {"notes", in.load.notes}};
   {
     const mesh::SurfaceAttributes& a = in.attributes;

@@ -294,8 +294,8 @@ namespace {
 
 // The object in metres at its place at time 0.
 // Scales, turns and moves the object into the scene; `placed` is that map (the attributes follow it).
-Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std::vector<std::string>& notes,
-                                       Eigen::Affine3d& placed) {
+Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, double metres_per_unit,
+                                       std::vector<std::string>& notes, Eigen::Affine3d& placed) {
   double scale = 1;
   if (s.mesh.empty()) {
     // Primitives are made in metres already.
@@ -304,9 +304,14 @@ Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, std
     for (const mesh::Vec3& v : m.vertices) box.extend(v);
     const double extent = box.extent().maxCoeff();
     if (!(extent > 0) || !std::isfinite(extent)) return {ErrorCode::Degenerate, "the mesh has no extent"};
-    scale = s.size > 0 ? s.size / extent : s.scale;
+    // A file that names its unit (FBX, glTF, Collada) is turned into metres before `scale` applies.
+    const double unit = metres_per_unit > 0 ? metres_per_unit : 1.0;
+    scale = s.size > 0 ? s.size / extent : s.scale * unit;
     for (mesh::Vec3& v : m.vertices) v *= scale;
-    if (s.size > 0) notes.push_back("scaled by " + std::to_string(scale) + " to " + std::to_string(s.size) + " m");
+    if (s.size > 0)
+      notes.push_back("scaled by " + std::to_string(scale) + " to " + std::to_string(s.size) + " m");
+    else if (unit != 1.0)
+      notes.push_back("the file's unit is " + std::to_string(unit) + " m");
   }
   const double d2r = M_PI / 180.0;
   const Eigen::Matrix3d R = (Eigen::AngleAxisd(s.rotation_degrees.z() * d2r, mesh::Vec3::UnitZ()) *
@@ -391,6 +396,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   auto t = Clock::now();
   mesh::TriangleMesh raw;
   auto attributes = std::make_shared<mesh::SurfaceAttributes>();
+  double metres_per_unit = 0;
   std::vector<std::string> notes;
   if (!s.mesh.empty()) {
     auto loaded = mesh::loadMesh(s.mesh);
@@ -400,6 +406,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     *attributes = std::move(loaded->attributes);
     notes.push_back(mesh::describe(*attributes));
     const mesh::FileFrame& frame = loaded->report.frame;
+    metres_per_unit = frame.metres_per_unit;
     if (!s.up.empty()) {
       // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
       const Eigen::Matrix3d r = mesh::upToWorld(s.up[1], s.up[0] == '-') * frame.toWorld().transpose();
@@ -418,7 +425,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     raw = mesh::makeCylinder(s.radius, s.height, 64);
   }
   Eigen::Affine3d placement = Eigen::Affine3d::Identity();
-  auto placed = placeObject(s, std::move(raw), notes, placement);
+  auto placed = placeObject(s, std::move(raw), metres_per_unit, notes, placement);
   if (!placed) return named(placed.status());
   attributes->transform(placement);
   const mesh::TriangleMesh object = std::move(placed).value();

@@ -623,7 +623,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                             {"total", since(t_all)}};
   nlohmann::json report = {
       {"file", file},
-      {"frame", {{"up", out.frame.upName()}, {"from", out.frame.from}}},
+      {"frame",
+       {{"up", out.frame.upName()},
+        {"from", out.frame.from},
+        {"metres_per_unit",
+         out.frame.metres_per_unit > 0 ? nlohmann::json(out.frame.metres_per_unit) : nlohmann::json(nullptr)}}},
       {"material", material->name},
       {"pieces_requested", pieces},
       {"count_law", count_law},

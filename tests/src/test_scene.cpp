@@ -443,6 +443,42 @@ TEST(Scene, ObjectUpTurnsTheFilesAxisToZ) {
   EXPECT_NE(bad.status().message().find("/object/up"), std::string::npos) << bad.status().message();
 }
 
+// An FBX file's unit reaches the scene: assimp's cubes saved in centimetres (UnitScaleFactor 1) and
+// again in metres (100, with one cube mirrored and pivoted, which changes the z extent only) land at
+// one size in metres, with no `size` or `scale` given.
+TEST(Scene, AnFbxFilesUnitMakesItsMetres) {
+  const fs::path dir = test::scratch("scene_fbx_unit");
+  auto extent = [&](const char* name) {
+    nlohmann::json j = {{"object", {{"mesh", (test::assimpModels() / "FBX" / name).string()}}},
+                        {"seeding", {{"count", 4}}},
+                        {"outputs", {{"fragments", false}, {"gltf", false}, {"frames", false}, {"motion", false}}}};
+    auto scene = parseScene(j.dump(), dir / "s.json");
+    EXPECT_TRUE(scene.isOk()) << scene.status().message();
+    auto r = runScene(scene.value(), SceneRunOptions{});
+    EXPECT_TRUE(r.isOk()) << r.status().message();
+    mesh::Aabb box;
+    if (r.isOk())
+      for (const auto& f : r->shatter.fragments)
+        for (const mesh::Vec3& v : f.fragment.mesh.vertices) box.extend(v);
+    return box.extent();
+  };
+  auto file_extent = [](const char* name) {
+    auto m = mesh::loadMesh(test::assimpModels() / "FBX" / name);
+    EXPECT_TRUE(m.isOk());
+    return std::make_pair(mesh::referencedBounds(m->mesh).extent(), m->report.frame.metres_per_unit);
+  };
+  const auto [cm_extent, cm_unit] = file_extent("cubes_with_names.fbx");
+  const auto [m_extent, m_unit] = file_extent("cubes_with_mirroring_and_pivot.fbx");
+  EXPECT_DOUBLE_EQ(cm_unit, 0.01);
+  EXPECT_DOUBLE_EQ(m_unit, 1.0);
+  EXPECT_GT(cm_extent.maxCoeff(), 50 * m_extent.maxCoeff()); // as read, a hundred times apart
+  const mesh::Vec3 a = extent("cubes_with_names.fbx"), b = extent("cubes_with_mirroring_and_pivot.fbx");
+  std::cout << "centimetre file: " << a.transpose() << " m; metre file: " << b.transpose() << " m\n";
+  EXPECT_NEAR(a.x(), b.x(), 1e-4 * b.x());
+  EXPECT_NEAR(a.y(), b.y(), 1e-4 * b.y());
+  EXPECT_NEAR(a.maxCoeff(), 0.01 * cm_extent.maxCoeff(), 1e-3 * a.maxCoeff());
+}
+
 // The OBJ sequence: one file per frame, every fragment an object at its pose that frame (read back by
 // assimp: the last file's vertices are the fragments' final ones); a given camera is the frames' camera.
 TEST(Scene, ObjSequencesAndAGivenCameraFollowTheEvent) {

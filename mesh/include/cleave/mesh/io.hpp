@@ -35,6 +35,10 @@ struct FileFrame {
   /// Why: "gltf" (y up by specification), "collada" (assimp turns every Collada file y up), "fbx"
   /// (its UpAxis and UpAxisSign), or "none" (the format says nothing: taken as z up, as it is).
   std::string from = "none";
+  /// Metres per unit of the file's coordinates where the file says (glTF: 1 by specification; Collada:
+  /// 1, assimp scales it by its <unit>; FBX: UnitScaleFactor / 100, its unit being centimetres), else 0.
+  /// The loader keeps the file's units; scenes, which are in metres, scale by it.
+  double metres_per_unit = 0;
   /// The rotation taken file → world (upToWorld of the two fields above).
   Eigen::Matrix3d toWorld() const;
   /// "+y", "-z", ...
