@@ -8,6 +8,7 @@
 
 #include "process.hpp"
 #include "scene_common.hpp"
+#include "staged_folder.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -389,6 +390,15 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   SceneResult out;
   const auto t_all = Clock::now();
   auto record = [&](StageRecord st) { out.stages.push_back(std::move(st)); };
+  // The output folder, refused or locked before any work; written under a hidden sibling and swapped
+  // into place once report.json is written.
+  std::optional<detail::StagedFolder> staged;
+  if (!ro.out_dir.empty()) {
+    auto begun = detail::StagedFolder::begin(ro.out_dir, "run " + file);
+    if (!begun) return begun.status();
+    staged.emplace(std::move(begun).value());
+  }
+  const std::filesystem::path out_dir = staged ? staged->path() : std::filesystem::path();
   auto skipped = [&](const char* name, const std::string& why) { record({name, false, 0, -1, "", why}); };
 
   // Load (or make) the object and place it.
@@ -674,10 +684,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   std::size_t written = 0;
   if (!ro.out_dir.empty()) {
     std::error_code ec;
-    std::filesystem::create_directories(ro.out_dir, ec);
+    std::filesystem::create_directories(out_dir, ec);
     if (ec) return Status(ErrorCode::IoError, ro.out_dir.string() + ": cannot create the folder: " + ec.message());
     if (s.fragment_format) {
-      const std::filesystem::path dir = ro.out_dir / "fragments";
+      const std::filesystem::path dir = out_dir / "fragments";
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
       const char* ext = mesh::extensionOf(*s.fragment_format);
@@ -692,7 +702,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       }
     }
     if (s.gltf && out.event) {
-      const auto path = ro.out_dir / "event.glb";
+      const auto path = out_dir / "event.glb";
       GltfOptions go;
       go.frame_rate = s.frame_rate;
       go.materials = attributes->materials;
@@ -703,7 +713,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       ++written;
     }
     if (!pngs.empty()) {
-      const std::filesystem::path dir = ro.out_dir / "frames";
+      const std::filesystem::path dir = out_dir / "frames";
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
       for (const auto& [k, bytes] : pngs) {
@@ -722,12 +732,12 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       if (!process::haveProgram("ffmpeg")) {
         out.warnings.push_back("ffmpeg is not installed (apt-get install ffmpeg): no event.mp4");
       } else {
-        const std::filesystem::path part = ro.out_dir / "event.part.mp4", mp4 = ro.out_dir / "event.mp4";
+        const std::filesystem::path part = out_dir / "event.part.mp4", mp4 = out_dir / "event.mp4";
         char rate[32];
         std::snprintf(rate, sizeof rate, "%.9g", s.frame_rate / s.frame_every);
         const std::string cmd = "ffmpeg -y -loglevel error -framerate " + std::string(rate) +
                                 " -pattern_type glob -i " +
-                                process::shellQuote((ro.out_dir / "frames").string() + "/frame_*.png") +
+                                process::shellQuote((out_dir / "frames").string() + "/frame_*.png") +
                                 " -vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' -c:v libx264 -pix_fmt yuv420p -crf 20 " +
                                 process::shellQuote(part.string());
         if (process::runLogged(cmd, "/dev/null") != 0 || !std::filesystem::exists(part)) {
@@ -741,7 +751,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       }
     }
     if (s.obj_sequence && out.event) {
-      const std::filesystem::path dir = ro.out_dir / "sequence";
+      const std::filesystem::path dir = out_dir / "sequence";
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
       const auto& frames = out.event->frames;
@@ -860,10 +870,12 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   out.report_json = report.dump(2);
   out.shatter = shattered->shatter;
   if (!ro.out_dir.empty()) {
-    const auto path = ro.out_dir / "report.json";
+    const auto path = out_dir / "report.json";
     auto write = [&out](std::ostream& os) { return bool(os << out.report_json << "\n"); };
     if (auto st = mesh::writeFileAtomically(path, write); !st) return st;
     out.files.push_back(path);
+    if (auto st = staged->commit(out.files); !st) return st;
+    for (auto& f : out.files) f = staged->finalPath(f);
   }
   return out;
 }

@@ -7,9 +7,12 @@
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/fragmentation.hpp>
 
+#include "staged_folder.hpp"
+
 #include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <random>
@@ -106,6 +109,14 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     out.stages.push_back({name, true, seconds, error.is_number() ? error.get<double>() : -1.0, error_kind, note});
   };
   const auto t_all = Clock::now();
+  // The output folder, refused or locked before any work: the files go into a hidden sibling that is
+  // swapped into place once all of them are written (a failed run leaves the folder as it was).
+  std::optional<detail::StagedFolder> staged;
+  if (!rq.out_dir.empty()) {
+    auto begun = detail::StagedFolder::begin(rq.out_dir, "shatter " + file);
+    if (!begun) return begun.status();
+    staged.emplace(std::move(begun).value());
+  }
 
   auto t = Clock::now();
   mesh::TriangleMesh object;
@@ -519,11 +530,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // Files.
   t = Clock::now();
   nlohmann::json fragments = nlohmann::json::array();
-  if (!rq.out_dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(rq.out_dir, ec);
-    if (ec) return Status(ErrorCode::IoError, rq.out_dir.string() + ": cannot create the folder: " + ec.message());
-  }
+  const std::filesystem::path out_dir = staged ? staged->path() : std::filesystem::path();
   // The files are written in parallel (each through its own temporary file); the first failure in
   // fragment order is the one reported, whatever the thread count.
   const std::size_t count = shattered->fragments.size();
@@ -539,7 +546,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     const std::vector<mesh::CornerAttributes> corners = sampleAttributes(*shattered, *out.attributes);
     std::vector<std::string> textures;
     if (!corners.empty() && rq.format == mesh::MeshFormat::Obj) {
-      auto exported = mesh::exportTextures(out.attributes->materials, rq.out_dir);
+      auto exported = mesh::exportTextures(out.attributes->materials, out_dir);
       if (!exported) return exported.status();
       textures = std::move(exported).value();
       std::size_t wanted = 0, copied = 0;
@@ -565,7 +572,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           GltfOptions go;
           go.materials = out.attributes->materials;
           go.cap_colour = rq.interior_colour;
-          saved[i] = writeGlb(std::span<const GltfFragment>(&g, 1), {}, rq.out_dir / fileName(i), go);
+          saved[i] = writeGlb(std::span<const GltfFragment>(&g, 1), {}, out_dir / fileName(i), go);
         } else {
           mesh::FragmentLook look;
           look.corners = c;
@@ -574,12 +581,17 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           look.cap = fr.cap;
           look.cap_uv = fr.uv;
           look.cap_colour = rq.interior_colour;
-          saved[i] = mesh::saveFragment(fr.mesh, rq.out_dir / fileName(i), rq.format, out.frame, look);
+          saved[i] = mesh::saveFragment(fr.mesh, out_dir / fileName(i), rq.format, out.frame, look);
         }
       }
     });
     for (const Status& s : saved)
       if (!s) return s;
+    std::vector<std::filesystem::path> written;
+    std::error_code ec;
+    for (const auto& e : std::filesystem::directory_iterator(out_dir, ec)) written.push_back(e.path());
+    std::sort(written.begin(), written.end());
+    if (auto st = staged->commit(written); !st) return st;
   }
   for (std::size_t i = 0; i < count; ++i) {
     const volume::ShatterFragment& f = shattered->fragments[i];

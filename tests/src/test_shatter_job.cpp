@@ -10,6 +10,7 @@
 #include <tbb/global_control.h>
 
 #include <filesystem>
+#include <thread>
 #include <map>
 
 using namespace cleave;
@@ -199,4 +200,80 @@ TEST(ShatterJob, FragmentsThatLoseTheObjectAreRefused) {
   auto ok = runShatter(rq);
   ASSERT_TRUE(ok.isOk()) << ok.status().message();
   EXPECT_GT(ok->files.size(), 1u);
+}
+
+namespace {
+
+// The fragment files in a folder (the manifest and copied textures apart), and their volume sum as
+// cleave's own reader sees it.
+std::pair<std::size_t, double> folderFragments(const std::filesystem::path& dir) {
+  std::size_t n = 0;
+  double volume = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() != ".obj") continue;
+    ++n;
+    auto m = mesh::loadMesh(e.path());
+    EXPECT_TRUE(m.isOk()) << m.status().message();
+    if (m.isOk()) volume += mesh::diagnose(m->mesh, {false}).signed_volume;
+  }
+  return {n, volume};
+}
+
+bool anyStaging(const std::filesystem::path& parent) {
+  for (const auto& e : std::filesystem::directory_iterator(parent))
+    if (e.path().filename().string().find(".staging-") != std::string::npos) return true;
+  return false;
+}
+
+} // namespace
+
+// Issue 28's W3, W4 and W6: an output folder is complete or untouched. A second run replaces the
+// first's files whole (no stale fragments); a run that fails leaves the earlier run as it was; a folder
+// cleave did not write is refused and kept; two runs into one folder leave one run's files.
+TEST(ShatterJob, AnOutputFolderIsReplacedWholeOrNotAtAll) {
+  const auto parent = test::scratch("staged");
+  ShatterRequest rq;
+  rq.mesh = test::cgalMesh("cube.off");
+  rq.out_dir = parent / "out";
+  rq.pieces = 10;
+  ASSERT_TRUE(runShatter(rq).isOk());
+  EXPECT_TRUE(std::filesystem::exists(rq.out_dir / "cleave-manifest.json"));
+  rq.pieces = 3;
+  auto second = runShatter(rq);
+  ASSERT_TRUE(second.isOk()) << second.status().message();
+  const auto [n, volume] = folderFragments(rq.out_dir);
+  EXPECT_EQ(n, second->files.size());
+  EXPECT_NEAR(volume, 8.0, 1e-9); // CGAL's cube.off is 2 × 2 × 2
+  // A run that fails (W2's lost volume) leaves the earlier run's files.
+  ShatterRequest lost = rq;
+  lost.pieces = 50;
+  lost.impact_point = mesh::Vec3(0, 0, 0);
+  lost.sigma_relative = 1e-200;
+  ASSERT_FALSE(runShatter(lost).isOk());
+  EXPECT_EQ(folderFragments(rq.out_dir).first, second->files.size());
+  EXPECT_FALSE(anyStaging(parent));
+  // A folder that holds someone else's files is refused, by name, and left alone.
+  const auto foreign = parent / "thesis";
+  std::filesystem::create_directories(foreign);
+  test::writeText(foreign / "chapter1.tex", "\\chapter{One}\n");
+  ShatterRequest other = rq;
+  other.out_dir = foreign;
+  auto refused = runShatter(other);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("thesis"), std::string::npos) << refused.status().message();
+  EXPECT_NE(refused.status().message().find("did not write"), std::string::npos) << refused.status().message();
+  EXPECT_EQ(test::readText(foreign / "chapter1.tex"), "\\chapter{One}\n");
+  EXPECT_FALSE(anyStaging(parent));
+  // Two runs at once into one folder: one waits for the other; the folder holds one run's files.
+  ShatterRequest a = rq, b = rq;
+  a.pieces = 7, b.pieces = 5;
+  Result<ShatterJobResult> ra(ErrorCode::InvalidArgument, ""), rb(ErrorCode::InvalidArgument, "");
+  std::thread ta([&] { ra = runShatter(a); }), tb([&] { rb = runShatter(b); });
+  ta.join();
+  tb.join();
+  ASSERT_TRUE(ra.isOk() && rb.isOk());
+  const auto [count, sum] = folderFragments(rq.out_dir);
+  EXPECT_TRUE(count == ra->files.size() || count == rb->files.size()) << count;
+  EXPECT_NEAR(sum, 8.0, 1e-9);
+  EXPECT_FALSE(anyStaging(parent));
 }
