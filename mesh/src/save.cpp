@@ -14,10 +14,79 @@
 #include <fstream>
 #include <ostream>
 #include <unistd.h>
+#include <signal.h>
+#include <sys/wait.h>
+
+#include <cerrno>
+#include <mutex>
 
 namespace cleave::mesh {
 
 static_assert(std::endian::native == std::endian::little, "the binary writers assume a little-endian host");
+
+namespace {
+
+// Temporary files and folders to remove on SIGINT, SIGTERM or SIGHUP. The handler may only call
+// async-signal-safe functions: unlink for a file; for a folder `rm -rf` in a child (fork, execve and
+// waitpid are safe, a directory walk is not).
+constexpr int kSignalSlots = 64;
+constexpr std::size_t kSignalPath = 4096;
+char g_signal_path[kSignalSlots][kSignalPath];
+volatile sig_atomic_t g_signal_used[kSignalSlots];
+
+extern "C" void removeRegisteredAndDie(int sig) {
+  for (int k = 0; k < kSignalSlots; ++k) {
+    if (!g_signal_used[k]) continue;
+    if (::unlink(g_signal_path[k]) == 0 || errno != EISDIR) continue;
+    const pid_t child = ::fork();
+    if (child == 0) {
+      char rm[] = "/bin/rm", flag[] = "-rf";
+      char* argv[] = {rm, flag, g_signal_path[k], nullptr};
+      char* envp[] = {nullptr};
+      ::execve(rm, argv, envp);
+      ::_exit(127);
+    }
+    if (child > 0) {
+      int status = 0;
+      while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
+      }
+    }
+  }
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
+}
+
+} // namespace
+
+int removeOnSignal(const std::filesystem::path& path) {
+  static std::once_flag handlers;
+  std::call_once(handlers, [] {
+    for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
+      struct sigaction old {};
+      if (::sigaction(sig, nullptr, &old) == 0 && old.sa_handler == SIG_DFL) {
+        struct sigaction act {};
+        act.sa_handler = removeRegisteredAndDie;
+        sigemptyset(&act.sa_mask);
+        ::sigaction(sig, &act, nullptr);
+      }
+    }
+  });
+  static std::mutex m;
+  std::lock_guard<std::mutex> lock(m);
+  const std::string s = std::filesystem::absolute(path).string();
+  if (s.size() >= kSignalPath) return -1;
+  for (int k = 0; k < kSignalSlots; ++k)
+    if (!g_signal_used[k]) {
+      std::memcpy(g_signal_path[k], s.c_str(), s.size() + 1);
+      g_signal_used[k] = 1;
+      return k;
+    }
+  return -1;
+}
+
+void keepOnSignal(int slot) {
+  if (slot >= 0 && slot < kSignalSlots) g_signal_used[slot] = 0;
+}
 
 Status writeFileAtomically(const std::filesystem::path& path, const std::function<bool(std::ostream&)>& write) {
   namespace fs = std::filesystem;
@@ -30,6 +99,10 @@ Status writeFileAtomically(const std::filesystem::path& path, const std::functio
   const fs::path tmp = parent / ("." + path.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
                                  std::to_string(counter.fetch_add(1)));
   bool ok = false;
+  struct Registered {
+    int slot;
+    ~Registered() { keepOnSignal(slot); }
+  } registered{removeOnSignal(tmp)};
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) return {ErrorCode::IoError, path.string() + ": cannot write to folder " + parent.string()};

@@ -1,16 +1,20 @@
 #include "staged_folder.hpp"
 
+#include <cleave/mesh/io.hpp>
+
 #include <nlohmann/json.hpp>
 
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/file.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <fstream>
+#include <mutex>
 #include <thread>
 
 namespace cleave::detail {
@@ -21,8 +25,10 @@ struct StagedFolder::Impl {
   fs::path target, staging;
   std::string command;
   int lock_fd = -1;
+  int slot = -1; // in the signal handler's list
   bool committed = false;
   ~Impl() {
+    mesh::keepOnSignal(slot);
     std::error_code ec;
     if (!committed && !staging.empty()) fs::remove_all(staging, ec);
     if (lock_fd >= 0) ::close(lock_fd); // releases the lock
@@ -95,6 +101,7 @@ Result<StagedFolder> StagedFolder::begin(const fs::path& target_in, const std::s
   fs::remove_all(impl->staging, ec);
   fs::create_directories(impl->staging, ec);
   if (ec) return {ErrorCode::IoError, shown + ": cannot create " + impl->staging.string() + ": " + ec.message()};
+  impl->slot = mesh::removeOnSignal(impl->staging);
   return StagedFolder(std::move(impl));
 }
 
@@ -119,6 +126,8 @@ Status StagedFolder::commit(const std::vector<fs::path>& files) {
     fs::rename(s.target, old, ec);
     if (ec) return {ErrorCode::IoError, shown + ": cannot move the earlier run aside: " + ec.message()};
   }
+  mesh::keepOnSignal(s.slot); // from here on the staging folder is the target
+  s.slot = -1;
   fs::rename(s.staging, s.target, ec);
   if (ec) {
     const std::string why = ec.message();

@@ -169,8 +169,19 @@ Result<std::vector<std::string>> exportTextures(std::span<const SurfaceMaterial>
 /// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.
 bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin);
 
+/// Registers a temporary file or folder of this process to be removed when the process is ended by
+/// SIGINT, SIGTERM or SIGHUP; the signal is then raised again with its default action (exit status
+/// 128 + signal). The handlers are installed on the first call, only for signals whose action is still
+/// the default. Returns a slot for keepOnSignal, or -1 when all 64 slots are taken (then nothing is
+/// registered). Thread-safe.
+int removeOnSignal(const std::filesystem::path& path);
+
+/// Forgets a registration (the path was renamed into place or removed). -1 is ignored.
+void keepOnSignal(int slot);
+
 /// Write a file atomically: `write` fills a stream opened on a temporary file next to `path`; when it
-/// returns true and the stream is good, the temporary file is renamed to `path`, else it is removed.
+/// returns true and the stream is good, the temporary file is renamed to `path`, else it is removed;
+/// a signal that ends the process meanwhile removes it too (removeOnSignal).
 /// Creates missing parent folders. Used for every file cleave writes.
 Status writeFileAtomically(const std::filesystem::path& path, const std::function<bool(std::ostream&)>& write);
 
