@@ -378,6 +378,32 @@ Status checkPlyHeader(const std::filesystem::path& path) {
   return Status::ok();
 }
 
+// A binary glTF's header and chunk headers claim sizes that assimp allocates before reading (a 4.7 KB
+// file claiming a 2 GiB JSON chunk took 2 GB of memory). Every size is checked against the file's own.
+Status checkGlbHeader(const std::filesystem::path& path) {
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  std::ifstream in(path, std::ios::binary);
+  std::uint32_t header[3] = {};
+  if (ec || !in.read(reinterpret_cast<char*>(header), sizeof header) || header[0] != 0x46546C67u)
+    return Status::ok(); // not binary glTF: assimp decides
+  const std::string name = path.string();
+  if (header[2] > size)
+    return {ErrorCode::ParseError, name + ": the glTF header claims " + std::to_string(header[2]) +
+                                       " bytes, the file has " + std::to_string(size)};
+  std::uintmax_t at = 12;
+  while (at + 8 <= header[2]) {
+    std::uint32_t chunk[2] = {};
+    in.seekg(std::streamoff(at));
+    if (!in.read(reinterpret_cast<char*>(chunk), sizeof chunk)) break;
+    if (chunk[0] > header[2] - at - 8)
+      return {ErrorCode::ParseError, name + ": a glTF chunk claims " + std::to_string(chunk[0]) + " bytes, " +
+                                         std::to_string(header[2] - at - 8) + " are left in the file"};
+    at += 8 + std::uintmax_t(chunk[0]);
+  }
+  return Status::ok();
+}
+
 // --- Running assimp in a child process -------------------------------------------------------------
 // A third-party reader can crash or hang on a hostile file. In the child, the result is written to a
 // pipe; the parent enforces a deadline and turns a crash or a timeout into an error.
@@ -665,6 +691,7 @@ Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions
     }
     if (lowerExtension(path) == ".ply")
       if (Status s = checkPlyHeader(path); !s) return s;
+    if (Status s = checkGlbHeader(path); !s) return s;
     return options.isolate_reader ? loadWithAssimpIsolated(path, options) : loadWithAssimp(path, options);
   } catch (const std::bad_alloc&) {
     return {ErrorCode::ParseError, name + ": out of memory while reading (corrupt counts?)"};

@@ -322,3 +322,32 @@ TEST(Writer, BinaryPlyWhoseFirstByteWouldBeWhiteSpaceReadsBack) {
     EXPECT_NEAR(signedVolume(back->mesh), signedVolume(m), 1e-12) << int(low);
   }
 }
+
+// Issue 28's lying header: a 4.7 KB .glb whose JSON chunk claims 2 GiB took 2 GB of memory inside
+// assimp. The sizes are checked against the file's before anything is read.
+TEST(Loader, ALyingGlbHeaderIsRefusedBeforeAllocating) {
+  const auto dir = test::scratch("lying_glb");
+  std::string body;
+  auto put32 = [&body](std::uint32_t v) { body.append(reinterpret_cast<const char*>(&v), 4); };
+  put32(0x80000000u);
+  put32(0x4E4F534Au); // "JSON"
+  body += std::string("{\"asset\":{\"version\":\"2.0\"}}   ") + std::string(4600, '\0');
+  std::string file = "glTF";
+  const std::uint32_t version = 2, total = std::uint32_t(12 + body.size());
+  file.append(reinterpret_cast<const char*>(&version), 4).append(reinterpret_cast<const char*>(&total), 4) += body;
+  test::writeText(dir / "lying.glb", file);
+  auto r = loadMesh(dir / "lying.glb");
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().code(), ErrorCode::ParseError);
+  EXPECT_NE(r.status().message().find("lying.glb"), std::string::npos) << r.status().message();
+  EXPECT_NE(r.status().message().find("claims 2147483648 bytes"), std::string::npos) << r.status().message();
+  // A header longer than the file is refused the same way; an honest .glb still loads.
+  std::string longer = file;
+  const std::uint32_t claimed = 1u << 30;
+  longer.replace(8, 4, reinterpret_cast<const char*>(&claimed), 4);
+  test::writeText(dir / "longer.glb", longer);
+  auto l = loadMesh(dir / "longer.glb");
+  ASSERT_FALSE(l.isOk());
+  EXPECT_NE(l.status().message().find("the file has"), std::string::npos) << l.status().message();
+  EXPECT_TRUE(loadMesh(test::assimpModels() / "glTF2/BoxTextured-glTF-Binary/BoxTextured.glb").isOk());
+}
