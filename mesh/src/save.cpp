@@ -324,6 +324,7 @@ bool writeMtl(const FragmentLook& look, const std::vector<std::uint32_t>& used, 
     if (key == kCapMat) {
       out << "\nnewmtl fracture_surface\nKd " << look.cap_colour[0] << ' ' << look.cap_colour[1] << ' '
           << look.cap_colour[2] << "\nKs 0 0 0\nNs 1\nd 1\nillum 2\n";
+      if (!look.cap_texture_file.empty()) out << "map_Kd " << look.cap_texture_file << '\n';
     } else if (key == kNoMat) {
       out << "\nnewmtl outer_surface\nKd " << look.outer_colour[0] << ' ' << look.outer_colour[1] << ' '
           << look.outer_colour[2] << "\nKs 0.1 0.1 0.1\nNs 30\nd 1\nillum 2\n";

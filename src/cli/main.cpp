@@ -106,6 +106,7 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
     cleave::GltfOptions go;
     go.materials = r->attributes->materials;
     go.cap_colour = rq.interior_colour;
+    go.cap_texture = rq.interior_texture;
     std::vector<std::string> warnings;
     go.warnings = &warnings;
     if (auto s = cleave::writeGlb(parts, {}, frame.glb, go); !s) return fail(s.message());
@@ -117,6 +118,8 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
   if (!frame.png.empty()) {
     cleave::RenderOptions ro;
     ro.width = frame.width, ro.height = frame.height, ro.normal_map = frame.normal_map, ro.up = rq.up;
+    ro.cap_colour = rq.interior_colour;
+    ro.cap_texture = rq.interior_texture;
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<std::string> warnings;
     auto img = cleave::renderFragments(r->shatter, frame.explode, ro, r->attributes.get(), &warnings);
@@ -412,6 +415,9 @@ int main(int argc, char** argv) {
   std::string sh_interior;
   shc->add_option("--interior-color", sh_interior,
                   "R,G,B in [0, 1]: the fracture surface's colour in --glb and the fragment files");
+  shc->add_option("--interior-texture", sh.interior_texture,
+                  "an image for the fracture surface, mapped by the caps' planar UVs (--glb, fragment files, --render)")
+      ->check(CLI::ExistingFile);
   FrameRequest sh_frame;
   shc->add_option("--glb", sh_frame.glb, "write all fragments into one .glb, fracture faces normal-mapped");
   shc->add_option("--render", sh_frame.png, "render the fragments to this PNG (OSMesa, no display needed)");

@@ -268,6 +268,12 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
         textures.push_back({{"sampler", 0}, {"source", images.size() - 1}});
         fracture["normalTexture"] = {{"index", textures.size() - 1}};
       }
+      if (!o.cap_texture.empty()) {
+        mesh::TextureRef ref;
+        ref.file = o.cap_texture;
+        if (const int index = textureIndex(ref, "interior " + o.cap_texture.string()); index >= 0)
+          fracture["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", index}, {"texCoord", 0}};
+      }
       materials.push_back(fracture);
     } else if (key == kNo) {
       materials.push_back({{"name", "outer surface"},

@@ -178,6 +178,7 @@ const char* kFragmentShader = R"(#version 330 core
 in vec3 world; in vec4 light_space; in vec3 normal; in vec3 tangent; in vec2 tex; in float is_cap; in vec3 base;
 in float albedo_layer;
 uniform sampler2DArray albedo_maps; // the asset's base-colour textures, sRGB, one layer each
+uniform float cap_layer;            // the fracture faces' texture layer, -1: none
 uniform vec3 eye; uniform vec3 light; uniform vec3 up; uniform sampler2D normal_map; uniform int use_map;
 uniform float checker;
 uniform sampler2D shadow_map; uniform int use_shadows; uniform float shadow_bias;
@@ -201,6 +202,7 @@ void main() {
   if (dot(N, V) < 0.0) N = -N;
   vec3 albedo = base;
   if (is_cap < 0.5 && albedo_layer > -0.5) albedo *= pow(texture(albedo_maps, vec3(tex, albedo_layer)).rgb, vec3(2.2));
+  if (is_cap > 0.5 && is_cap < 1.5 && cap_layer > -0.5) albedo *= pow(texture(albedo_maps, vec3(tex, cap_layer)).rgb, vec3(2.2));
   float shininess = 60.0, spec_strength = 0.35;
   if (is_cap > 1.5) { // the ground
     vec2 q = floor(world.xy * checker) + floor(world.yz * checker) + floor(world.zx * checker);
@@ -389,9 +391,13 @@ Result<Image> renderFragments(const volume::ShatterResult& result, double explod
   auto r = Renderer::create(options);
   if (!r) return r.status();
   std::vector<mesh::CornerAttributes> corners;
-  if (attributes && attributes->any()) {
-    std::vector<std::string> w = r->setMaterials(attributes->materials);
+  const bool asset = attributes && attributes->any();
+  if (asset || !options.cap_texture.empty()) {
+    std::vector<std::string> w = r->setMaterials(asset ? std::span<const mesh::SurfaceMaterial>(attributes->materials)
+                                                       : std::span<const mesh::SurfaceMaterial>());
     if (warnings) warnings->insert(warnings->end(), w.begin(), w.end());
+  }
+  if (asset) {
     mesh::AttributeSampler sampler(*attributes);
     for (const auto& f : result.fragments) corners.push_back(sampler.sample(f.fragment.mesh, f.fragment.cap));
   }
@@ -518,6 +524,7 @@ struct Renderer::Impl {
   GLuint depth_program = 0, depth_vs = 0, depth_fs = 0, shadow_fbo = 0, shadow_tex = 0; // shadows only
   GLuint albedo = 0; // the asset's base-colour textures as one array, a layer each (1 × 1 white until set)
   std::vector<DrawnMaterial> materials;
+  float cap_layer = -1; // the fracture faces' texture in `albedo`
   int W = 0, H = 0;
   // Kept between frames: the vertex list (no allocation once it has grown) and the GL buffer's size
   // (re-specified only when a frame needs more, otherwise overwritten in place).
@@ -684,6 +691,17 @@ std::vector<std::string> Renderer::setMaterials(std::span<const mesh::SurfaceMat
     layer_of.push_back({key, layer});
     dm.layer = float(layer);
   }
+  r.cap_layer = -1;
+  if (!r.o.cap_texture.empty()) {
+    mesh::TextureRef ref;
+    ref.file = r.o.cap_texture;
+    if (auto image = detail::decodeTexture(ref); !image) {
+      warnings.push_back(image.status().message() + "; the fracture faces keep their colour");
+    } else if (layers.size() < kMaxAlbedoLayers) {
+      layers.push_back(detail::resampleSquare(*image, kAlbedoSide));
+      r.cap_layer = float(layers.size() - 1);
+    }
+  }
   if (!OSMesaMakeCurrent(r.ctx, r.buffer.data(), GL_UNSIGNED_BYTE, r.W, r.H)) {
     warnings.push_back("OSMesa: cannot make the context current; textures not drawn");
     for (DrawnMaterial& dm : r.materials) dm.layer = -1;
@@ -708,6 +726,7 @@ std::vector<std::string> Renderer::setMaterials(std::span<const mesh::SurfaceMat
   if (glGetError() != GL_NO_ERROR) {
     warnings.push_back("OSMesa: the textures did not upload; drawn in their colours");
     for (DrawnMaterial& dm : r.materials) dm.layer = -1;
+    r.cap_layer = -1;
   }
   return warnings;
 }
@@ -813,6 +832,7 @@ Result<Image> Renderer::frame(std::span<const RenderItem> items) {
   glUniform3f(glGetUniformLocation(program, "up"), float(up.x()), float(up.y()), float(up.z()));
   glUniform1i(glGetUniformLocation(program, "normal_map"), 0);
   glUniform1i(glGetUniformLocation(program, "albedo_maps"), 2);
+  glUniform1f(glGetUniformLocation(program, "cap_layer"), r.cap_layer);
   glUniform1i(glGetUniformLocation(program, "use_map"), o.normal_map ? 1 : 0);
   glUniform1f(glGetUniformLocation(program, "checker"), float(2.0 / radius));
   glViewport(0, 0, r.W, r.H);

@@ -88,9 +88,9 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (!j.contains("object")) r.fail("/object", "missing");
   if (r.failed()) return bad();
   const json& jo = j["object"];
-  r.allow(
-      jo, "/object",
-      {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell", "up"});
+  r.allow(jo, "/object",
+          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell",
+           "up", "interior_color", "interior_texture"});
   if (r.failed()) return bad();
   if (jo.contains("mesh") == jo.contains("primitive")) r.fail("/object", "needs exactly one of mesh and primitive");
   if (r.failed()) return bad();
@@ -116,6 +116,18 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.rotation_degrees = r.vec(jo, "/object", "rotation", mesh::Vec3::Zero());
   s.position = r.vec(jo, "/object", "position", mesh::Vec3::Zero());
   if (jo.contains("shell")) s.shell = r.positive(jo, "/object", "shell");
+  if (jo.contains("interior_color")) {
+    const mesh::Vec3 c = r.vec(jo, "/object", "interior_color", mesh::Vec3::Zero());
+    if (!r.failed() && !(c.minCoeff() >= 0 && c.maxCoeff() <= 1))
+      r.fail("/object/interior_color", "each of R, G, B must be in [0, 1]");
+    s.interior_colour = {float(c.x()), float(c.y()), float(c.z())};
+  }
+  if (jo.contains("interior_texture")) {
+    s.interior_texture = meshPath(r.text(jo, "/object", "interior_texture", {}), name);
+    std::error_code ec;
+    if (!r.failed() && !std::filesystem::is_regular_file(s.interior_texture, ec))
+      r.fail("/object/interior_texture", "no such file: " + s.interior_texture.string());
+  }
   if (r.failed()) return bad();
 
   // Material: a preset, with any of its values overridden.
@@ -638,11 +650,13 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                                      3.2 * box.diagonal());
       opt.camera = out.cameras.front();
     }
+    opt.cap_colour = s.interior_colour;
+    opt.cap_texture = s.interior_texture;
     auto renderer = Renderer::create(opt);
     if (!renderer) return named(renderer.status());
     // The asset's look at every fragment corner, at rest; each frame turns its normals with the pose.
     const std::vector<mesh::CornerAttributes> corners = sampleAttributes(sr, *attributes);
-    if (!corners.empty())
+    if (!corners.empty() || !s.interior_texture.empty())
       for (const std::string& w : renderer->setMaterials(attributes->materials))
         out.warnings.push_back(file + ": " + w);
     std::vector<mesh::TriangleMesh> moved(n);
@@ -707,6 +721,8 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       go.frame_rate = s.frame_rate;
       go.materials = attributes->materials;
       go.warnings = &out.warnings;
+      go.cap_colour = s.interior_colour;
+      go.cap_texture = s.interior_texture;
       const std::vector<mesh::CornerAttributes> corners = sampleAttributes(sr, *attributes);
       if (auto st = writeGlb(gltfFragments(sr, corners), out.event->frames, path, go); !st) return st;
       out.files.push_back(path);

@@ -561,6 +561,17 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                                "their colour");
     }
     if (!corners.empty()) look_note = "; " + mesh::describe(*out.attributes) + " carried" + look_note;
+    // The fracture surface's own texture, copied beside OBJ files.
+    std::string interior_file;
+    if (!rq.interior_texture.empty() && rq.format == mesh::MeshFormat::Obj) {
+      mesh::SurfaceMaterial interior;
+      interior.base_colour_texture.file = rq.interior_texture;
+      auto copied = mesh::exportTextures(std::span<const mesh::SurfaceMaterial>(&interior, 1), out_dir);
+      if (!copied) return copied.status();
+      interior_file = copied->front();
+      if (interior_file.empty())
+        out.warnings.push_back(rq.interior_texture.string() + ": the interior texture was not found; not used");
+    }
     // In the input's own frame (a .glb y up, as glTF wants).
     std::vector<Status> saved(count);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -572,6 +583,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           GltfOptions go;
           go.materials = out.attributes->materials;
           go.cap_colour = rq.interior_colour;
+          go.cap_texture = rq.interior_texture;
           saved[i] = writeGlb(std::span<const GltfFragment>(&g, 1), {}, out_dir / fileName(i), go);
         } else {
           mesh::FragmentLook look;
@@ -581,6 +593,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
           look.cap = fr.cap;
           look.cap_uv = fr.uv;
           look.cap_colour = rq.interior_colour;
+          look.cap_texture_file = interior_file;
           saved[i] = mesh::saveFragment(fr.mesh, out_dir / fileName(i), rq.format, out.frame, look);
         }
       }

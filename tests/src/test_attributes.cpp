@@ -513,3 +513,56 @@ TEST(Attributes, TheRenderedDuckWearsItsTexture) {
   EXPECT_GT(intersection(got, want), 0.6);
   EXPECT_LT(intersection(before, want), 0.2);
 }
+
+// The fracture surface's own texture (--interior-texture, object.interior_texture): embedded in the
+// .glb as the fracture material's base colour, named by the OBJ files' MTL and copied beside them, and
+// drawn on the caps by the renderer.
+TEST(Attributes, AnInteriorTextureReachesEveryOutput) {
+  const auto dir = test::scratch("interior");
+  Image red;
+  red.width = 4, red.height = 4;
+  for (int k = 0; k < 16; ++k) red.rgb.insert(red.rgb.end(), {200, 30, 20});
+  ASSERT_TRUE(writePng(red, dir / "red.png").isOk());
+  ShatterRequest rq;
+  rq.mesh = test::cgalMesh("cube.off");
+  rq.pieces = 6;
+  rq.interior_texture = dir / "red.png";
+  rq.out_dir = dir / "obj";
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  EXPECT_TRUE(std::filesystem::exists(rq.out_dir / "red.png"));
+  EXPECT_NE(test::readText(rq.out_dir / "fragment_0000.mtl").find("map_Kd red.png"), std::string::npos);
+  GltfOptions go;
+  go.cap_texture = rq.interior_texture;
+  ASSERT_TRUE(writeGlb(gltfFragments(r->shatter), {}, dir / "cube.glb", go).isOk());
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile((dir / "cube.glb").string(), 0);
+  ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+  EXPECT_EQ(scene->mNumTextures, 2u); // the normal map and the interior texture
+  bool fracture_textured = false;
+  for (unsigned k = 0; k < scene->mNumMaterials; ++k)
+    if (std::string(scene->mMaterials[k]->GetName().C_Str()) == "fracture surface")
+      fracture_textured = scene->mMaterials[k]->GetTextureCount(aiTextureType_BASE_COLOR) +
+                              scene->mMaterials[k]->GetTextureCount(aiTextureType_DIFFUSE) >
+                          0;
+  EXPECT_TRUE(fracture_textured);
+  RenderOptions o;
+  o.width = 320, o.height = 180, o.ground = false;
+  auto plain = renderFragments(r->shatter, 0.4, o);
+  if (!plain && plain.status().code() == ErrorCode::IoError) GTEST_SKIP() << plain.status().message();
+  ASSERT_TRUE(plain.isOk());
+  o.cap_texture = rq.interior_texture;
+  std::vector<std::string> warnings;
+  auto textured = renderFragments(r->shatter, 0.4, o, nullptr, &warnings);
+  ASSERT_TRUE(textured.isOk());
+  EXPECT_TRUE(warnings.empty());
+  auto reddish = [](const Image& img) {
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < img.rgb.size(); i += 3)
+      n += img.rgb[i] > img.rgb[i + 1] + 60 && img.rgb[i] > img.rgb[i + 2] + 60;
+    return n;
+  };
+  std::cout << "red pixels: " << reddish(*plain) << " plain, " << reddish(*textured) << " with the texture\n";
+  EXPECT_EQ(reddish(*plain), 0u);
+  EXPECT_GT(reddish(*textured), std::size_t(o.width * o.height / 50));
+}

@@ -729,3 +729,26 @@ TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {
   }
   EXPECT_FALSE(fs::exists(out / "frames" / "frame_00001.png"));
 }
+
+// object.interior_color and object.interior_texture: read, checked by JSON path, the texture's path
+// taken relative to the scene file.
+TEST(Scene, InteriorColourAndTextureAreCheckedByPath) {
+  const fs::path dir = test::scratch("scene_interior");
+  test::writeText(dir / "stone.png", "not read at parse time");
+  nlohmann::json j = {
+      {"object", {{"primitive", "box"}, {"interior_color", {0.2, 0.3, 0.4}}, {"interior_texture", "stone.png"}}}};
+  auto ok = parseScene(j.dump(), dir / "s.json");
+  ASSERT_TRUE(ok.isOk()) << ok.status().message();
+  EXPECT_FLOAT_EQ(ok->interior_colour[1], 0.3f);
+  EXPECT_EQ(ok->interior_texture, dir / "stone.png");
+  j["object"]["interior_color"] = {0.2, 1.5, 0.4};
+  auto bright = parseScene(j.dump(), dir / "s.json");
+  ASSERT_FALSE(bright.isOk());
+  EXPECT_NE(bright.status().message().find("/object/interior_color"), std::string::npos) << bright.status().message();
+  j["object"]["interior_color"] = {0.2, 0.3, 0.4};
+  j["object"]["interior_texture"] = "missing.png";
+  auto missing = parseScene(j.dump(), dir / "s.json");
+  ASSERT_FALSE(missing.isOk());
+  EXPECT_NE(missing.status().message().find("/object/interior_texture"), std::string::npos)
+      << missing.status().message();
+}

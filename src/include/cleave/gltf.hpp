@@ -54,6 +54,8 @@ struct GltfOptions {
   double frame_rate = 60; ///< frames per second of the keyframes
   std::array<float, 3> outer_colour = {0.46f, 0.62f, 0.70f};
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f};
+  /// An image file for the fracture surface's base colour, mapped by the caps' UVs (empty: none).
+  std::filesystem::path cap_texture;
   bool normal_map = true;     ///< embed the fracture normal map and use it
   int normal_map_size = 256;  ///< pixels per side (16 to 2048)
   double crease_degrees = 40; ///< outer normals are smoothed across flatter edges (where the asset gives none)

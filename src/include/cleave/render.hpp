@@ -58,6 +58,8 @@ struct RenderOptions {
   /// filtering. They fall on the ground and on other items. Off by default.
   bool shadows = false;
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f}; ///< the unglazed body inside
+  /// An image for the fracture faces' colour, mapped by their planar UVs (empty: cap_colour alone).
+  std::filesystem::path cap_texture;
   std::filesystem::path cache_dir; ///< where the normal map is kept (empty: the system temp folder)
 };
 

@@ -42,8 +42,12 @@ struct Scene {
   mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
   mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
   double shell = 0;                                 ///< m, > 0: open parts become shells this thick, once placed
-  std::optional<double> drop_height;                ///< m: the lowest point this far above the ground
-  mesh::Vec3 velocity = mesh::Vec3::Zero();         ///< m/s at time 0
+  /// The fracture surface's colour (linear RGB in [0, 1]) and texture (an image file, mapped by the caps'
+  /// planar UVs, which run on across neighbouring pieces), in the frames and the exported files.
+  std::array<float, 3> interior_colour = {0.92f, 0.91f, 0.87f};
+  std::filesystem::path interior_texture;
+  std::optional<double> drop_height;        ///< m: the lowest point this far above the ground
+  mesh::Vec3 velocity = mesh::Vec3::Zero(); ///< m/s at time 0
   sim::Material material;
   std::optional<sim::EventGround> ground;
   std::vector<sim::EventImpactor> impactors;

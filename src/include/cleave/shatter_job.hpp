@@ -49,6 +49,9 @@ struct ShatterRequest {
   bool repair = true;
   /// Linear RGB in [0, 1] of the fracture surface's material in the fragment files.
   std::array<float, 3> interior_colour = {0.92f, 0.91f, 0.87f};
+  /// An image file for the fracture surface, mapped by the caps' UVs (empty: none); copied beside OBJ
+  /// fragment files, embedded in .glb ones.
+  std::filesystem::path interior_texture;
   std::filesystem::path out_dir; ///< empty: write no fragment files
   mesh::MeshFormat format = mesh::MeshFormat::Obj;
 };

@@ -145,6 +145,7 @@ struct FragmentLook {
   std::span<const std::array<float, 6>> cap_uv; ///< per triangle: the caps' planar UVs
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f};
   std::array<float, 3> outer_colour = {0.46f, 0.62f, 0.70f};
+  std::string cap_texture_file; ///< the fracture surface's texture, a file name beside the fragment files
 };
 
 /// Writes a fragment like saveMesh(mesh, path, format, frame), with its look where the format has room:
