@@ -186,6 +186,15 @@ std::pair<int, int> validate(const std::filesystem::path& glb, const std::filesy
   return {errors, warnings};
 }
 
+// assimp's Collada duck (one UV set, normals, a TGA-textured material) into `pieces`, seed 1.
+Result<ShatterJobResult> shatterDuck(std::size_t pieces) {
+  ShatterRequest rq;
+  rq.mesh = test::assimpModels() / "Collada/duck.dae";
+  rq.pieces = pieces;
+  rq.seed = 1;
+  return runShatter(rq);
+}
+
 } // namespace
 
 TEST(Attributes, ClosestBarycentricOfCornersEdgesFaceAndDegenerateTriangles) {
@@ -333,11 +342,7 @@ TEST(Attributes, ShatteredAssetsKeepTheirUvsMaterialsAndTextures) {
 TEST(Attributes, BlenderShowsTheDucksTextureOnEveryFragment) {
   if (std::system("command -v blender >/dev/null 2>&1") != 0) GTEST_SKIP() << "blender is not installed";
   const auto dir = test::scratch("blender_duck");
-  ShatterRequest rq;
-  rq.mesh = test::assimpModels() / "Collada/duck.dae";
-  rq.pieces = 12;
-  rq.seed = 1;
-  auto r = runShatter(rq);
+  auto r = shatterDuck(12);
   ASSERT_TRUE(r.isOk()) << r.status().message();
   const auto corners = sampleAttributes(r->shatter, *r->attributes);
   GltfOptions go;
@@ -482,11 +487,7 @@ double intersection(const std::array<double, 12>& a, const std::array<double, 12
 // histogram of the duck's pixels matches the texture's, and a render without the attributes (the flat
 // celadon of before) does not.
 TEST(Attributes, TheRenderedDuckWearsItsTexture) {
-  ShatterRequest rq;
-  rq.mesh = test::assimpModels() / "Collada/duck.dae";
-  rq.pieces = 12;
-  rq.seed = 1;
-  auto r = runShatter(rq);
+  auto r = shatterDuck(12);
   ASSERT_TRUE(r.isOk()) << r.status().message();
   RenderOptions o;
   o.width = 480, o.height = 270, o.ground = false;
