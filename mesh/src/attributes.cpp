@@ -122,6 +122,13 @@ void SurfaceAttributes::transform(const Eigen::Affine3d& a) {
     for (int c = 0; c < 3; ++c) turn(l, &face[4 * c]);
 }
 
+const char* imageMime(std::span<const std::uint8_t> b) {
+  static const std::uint8_t png[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
+  if (b.size() >= 8 && std::equal(png, png + 8, b.begin())) return "image/png";
+  if (b.size() >= 3 && b[0] == 0xff && b[1] == 0xd8 && b[2] == 0xff) return "image/jpeg";
+  return nullptr;
+}
+
 std::string describe(const SurfaceAttributes& a) {
   std::vector<std::string> parts;
   if (!a.uv.empty()) parts.push_back(std::to_string(a.uv.size()) + (a.uv.size() == 1 ? " UV set" : " UV sets"));

@@ -157,23 +157,29 @@ bool writeObj(const TriangleMesh& mesh, std::ostream& out) {
   return true;
 }
 
-bool writePly(const TriangleMesh& mesh, std::ostream& out) {
-  out << "ply\nformat binary_little_endian 1.0\ncomment written by cleave\n"
-      << "element vertex " << mesh.vertexCount() << "\nproperty double x\nproperty double y\nproperty double z\n"
-      << "element face " << mesh.triangleCount() << "\nproperty list uchar int vertex_indices\nend_header\n";
-  // assimp's binary PLY reader skips white space after end_header, eating the first data byte when it
-  // happens to be one (the low byte of the first x). Start the vertex list at a vertex whose x does not
-  // begin with such a byte, and renumber the faces to match: the same mesh, readable everywhere.
-  const std::size_t n = mesh.vertexCount();
-  auto firstByteIsSpace = [&](std::size_t v) {
+// assimp's binary PLY reader skips white space after end_header, eating the first data byte when it
+// happens to be one (the low byte of the first x). The index of the first of `n` vertices (x of k given
+// by `x`) whose x does not begin with such a byte: writers start the vertex list there and renumber the
+// faces to match, the same mesh, readable everywhere. 0 when every x starts with white space (nothing
+// helps; not seen in practice).
+template <class X> std::size_t plyFirstVertex(std::size_t n, const X& x) {
+  auto firstByteIsSpace = [&](std::size_t k) {
     unsigned char b[sizeof(double)];
-    const double x = mesh.vertices[v].x();
-    std::memcpy(b, &x, sizeof x);
+    const double v = x(k);
+    std::memcpy(b, &v, sizeof v);
     return b[0] == ' ' || (b[0] >= '\t' && b[0] <= '\r');
   };
   std::size_t first = 0;
   while (first < n && firstByteIsSpace(first)) ++first;
-  if (first == n) first = 0; // every x starts with white space: nothing helps (not seen in practice)
+  return first == n ? 0 : first;
+}
+
+bool writePly(const TriangleMesh& mesh, std::ostream& out) {
+  out << "ply\nformat binary_little_endian 1.0\ncomment written by cleave\n"
+      << "element vertex " << mesh.vertexCount() << "\nproperty double x\nproperty double y\nproperty double z\n"
+      << "element face " << mesh.triangleCount() << "\nproperty list uchar int vertex_indices\nend_header\n";
+  const std::size_t n = mesh.vertexCount();
+  const std::size_t first = plyFirstVertex(n, [&](std::size_t v) { return mesh.vertices[v].x(); });
   for (std::size_t k = 0; k < n; ++k)
     for (int c = 0; c < 3; ++c) putRaw(out, mesh.vertices[(first + k) % n][c]);
   for (const Triangle& t : mesh.triangles) {
@@ -442,18 +448,10 @@ bool writePlyLook(const TriangleMesh& mesh, const Eigen::Matrix3d& to_file, cons
       << "\nproperty double x\nproperty double y\nproperty double z\n"
          "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
       << "element face " << mesh.triangleCount() << "\nproperty list uchar int vertex_indices\nend_header\n";
-  // As writePly: the first data byte must not be white space (assimp skips it). Vertices are sorted by
-  // index, so rotate the list to start at one whose x does not begin with such a byte.
+  // As writePly: the first data byte must not be white space (assimp skips it).
   const std::size_t n = vertices.size();
-  auto firstByteIsSpace = [&](std::size_t k) {
-    unsigned char b[sizeof(double)];
-    const double x = (to_file * mesh.vertices[vertices[k] >> 32]).x();
-    std::memcpy(b, &x, sizeof x);
-    return b[0] == ' ' || (b[0] >= '\t' && b[0] <= '\r');
-  };
-  std::size_t first = 0;
-  while (first < n && firstByteIsSpace(first)) ++first;
-  if (first == n) first = 0;
+  const std::size_t first =
+      plyFirstVertex(n, [&](std::size_t k) { return (to_file * mesh.vertices[vertices[k] >> 32]).x(); });
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint64_t v = vertices[(first + k) % n];
     const Vec3 p = to_file * mesh.vertices[v >> 32];
@@ -509,11 +507,10 @@ Result<std::vector<std::string>> exportTextures(std::span<const SurfaceMaterial>
       source = t.file.string();
       name = t.file.filename().string();
     } else {
-      const bool png = t.bytes.size() >= 4 && t.bytes[1] == 'P' && t.bytes[2] == 'N' && t.bytes[3] == 'G';
-      const bool jpg = t.bytes.size() >= 3 && t.bytes[0] == 0xff && t.bytes[1] == 0xd8 && t.bytes[2] == 0xff;
-      if (!png && !jpg) continue;
+      const char* mime = imageMime(t.bytes);
+      if (!mime) continue;
       source = "embedded " + std::to_string(i);
-      name = "texture_" + std::to_string(i) + (png ? ".png" : ".jpg");
+      name = "texture_" + std::to_string(i) + (std::string(mime) == "image/png" ? ".png" : ".jpg");
       bytes.assign(t.bytes.begin(), t.bytes.end());
     }
     bool done = false;

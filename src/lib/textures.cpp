@@ -15,14 +15,6 @@ namespace cleave::detail {
 
 namespace {
 
-bool isPng(const std::vector<std::uint8_t>& b) {
-  static const std::uint8_t magic[8] = {0x89, 'P', 'N', 'G', 0x0d, 0x0a, 0x1a, 0x0a};
-  return b.size() >= 8 && std::memcmp(b.data(), magic, 8) == 0;
-}
-bool isJpeg(const std::vector<std::uint8_t>& b) {
-  return b.size() >= 3 && b[0] == 0xff && b[1] == 0xd8 && b[2] == 0xff;
-}
-
 Result<EncodedTexture> pngOf(const std::uint8_t* rgba, int w, int h, const std::string& name) {
   EncodedTexture out;
   out.mime = "image/png";
@@ -72,8 +64,7 @@ Result<EncodedTexture> encodeTexture(const mesh::TextureRef& t) {
   if (rawSize(t, w, h)) return pngOf(t.bytes.data(), w, h, name);
   std::vector<std::uint8_t> bytes;
   if (Status st = readTexture(t, bytes); !st) return st;
-  if (isPng(bytes)) return EncodedTexture{std::move(bytes), "image/png"};
-  if (isJpeg(bytes)) return EncodedTexture{std::move(bytes), "image/jpeg"};
+  if (const char* mime = mesh::imageMime(bytes)) return EncodedTexture{std::move(bytes), mime};
   auto image = decodeTexture(t);
   if (!image) return image.status();
   return pngOf(image->rgba.data(), image->width, image->height, name);

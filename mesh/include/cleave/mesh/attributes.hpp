@@ -74,6 +74,9 @@ struct SurfaceAttributes {
   void transform(const Eigen::Affine3d& a);
 };
 
+/// "image/png" or "image/jpeg" for bytes that start as those formats do (the two glTF embeds), else null.
+const char* imageMime(std::span<const std::uint8_t> bytes);
+
 /// What the table carries in words: "1 UV set, normals, 2 materials (1 textured)", or "positions only".
 std::string describe(const SurfaceAttributes& attributes);
 
