@@ -10,6 +10,8 @@
 #include <cmath>
 #include <array>
 #include <span>
+#include <unordered_map>
+#include <functional>
 #include <numbers>
 
 namespace cleave::mesh {
@@ -456,6 +458,93 @@ TriangleMesh fillHoles(const TriangleMesh& mesh, HoleFillReport* report) {
     ++r.vertices_added;
     for (std::size_t i = 0; i < loop.size(); ++i) add(loop[i], loop[(i + 1) % loop.size()], centre);
   }
+  if (report) *report = r;
+  return out;
+}
+
+} // namespace cleave::mesh
+
+namespace cleave::mesh {
+
+// A run of nearly equal coordinates is snapped only where at least this many vertices hold its most
+// common value: an axis-aligned face (a triangle's three corners at least). Scanned and organic
+// surfaces, whose coordinates rarely repeat, stay as they are.
+constexpr std::size_t kMinPlaneVertices = 3;
+
+TriangleMesh snapAxisCoordinates(const TriangleMesh& mesh, double tolerance, AxisSnapReport* report) {
+  AxisSnapReport r;
+  const std::size_t nv = mesh.vertexCount();
+  std::vector<Vec3> snapped = mesh.vertices;
+  std::vector<std::uint32_t> order(nv);
+  for (int axis = 0; axis < 3; ++axis) {
+    std::iota(order.begin(), order.end(), 0u);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::uint32_t a, std::uint32_t b) { return mesh.vertices[a][axis] < mesh.vertices[b][axis]; });
+    for (std::size_t first = 0; first < nv;) {
+      const double start = mesh.vertices[order[first]][axis];
+      std::size_t last = first + 1;
+      while (last < nv && mesh.vertices[order[last]][axis] - start <= tolerance) ++last;
+      if (mesh.vertices[order[last - 1]][axis] != start) {
+        // The value most of the run's vertices hold (runs of equal values are adjacent), the first
+        // such on a tie.
+        double mode = start;
+        std::size_t best = 0;
+        for (std::size_t i = first; i < last;) {
+          std::size_t j = i + 1;
+          while (j < last && mesh.vertices[order[j]][axis] == mesh.vertices[order[i]][axis]) ++j;
+          if (j - i > best) best = j - i, mode = mesh.vertices[order[i]][axis];
+          i = j;
+        }
+        for (std::size_t i = first; i < last && best >= kMinPlaneVertices; ++i) {
+          double& c = snapped[order[i]][axis];
+          if (c == mode) continue;
+          r.largest_move = std::max(r.largest_move, std::abs(c - mode));
+          c = mode;
+          ++r.coordinates_moved;
+        }
+      }
+      first = last;
+    }
+  }
+  if (r.coordinates_moved == 0) {
+    if (report) *report = r;
+    return mesh;
+  }
+  // Vertices that now coincide become one, numbered in order of first use.
+  struct PointHash {
+    std::size_t operator()(const Vec3& p) const {
+      std::size_t h = 0;
+      for (int k = 0; k < 3; ++k) h = h * 1000003u ^ std::hash<double>()(p[k] + 0.0);
+      return h;
+    }
+  };
+  struct PointEq {
+    bool operator()(const Vec3& a, const Vec3& b) const { return a == b; }
+  };
+  std::unordered_map<Vec3, std::uint32_t, PointHash, PointEq> id;
+  std::vector<std::uint32_t> local(nv, UINT32_MAX);
+  TriangleMesh out;
+  std::size_t used = 0;
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) {
+    Triangle tri;
+    for (int c = 0; c < 3; ++c) {
+      const std::uint32_t v = mesh.triangles[t][c];
+      if (local[v] == UINT32_MAX) {
+        ++used;
+        auto [it, fresh] = id.emplace(snapped[v], std::uint32_t(out.vertices.size()));
+        if (fresh) out.vertices.push_back(snapped[v]);
+        local[v] = it->second;
+      }
+      tri[c] = local[v];
+    }
+    if (detail::isCollapsed(tri)) {
+      ++r.triangles_dropped;
+      continue;
+    }
+    out.triangles.push_back(tri);
+    out.source.push_back(mesh.source[t]);
+  }
+  r.vertices_merged = used - out.vertices.size();
   if (report) *report = r;
   return out;
 }

@@ -16,12 +16,13 @@ namespace {
 constexpr double kCrumbFraction = 1e-4;
 
 // An edge with more than two triangles (two solids touching along it): sorts the triangles by their
-// angle about the edge and joins each one with its neighbour across the solid sector between them, so
-// that the solids separate there. A triangle running lo -> hi has its outside towards increasing angle
-// (its normal is e × d), one running hi -> lo towards decreasing angle. False when the triangles do not
-// alternate that way (then the caller joins them all).
+// angle about the edge and calls join(s, t) for each triangle s and its neighbour t across the solid
+// sector between them, the pairs a 2-manifold would join there. A triangle running lo -> hi has its
+// outside towards increasing angle (its normal is e × d), one running hi -> lo towards decreasing
+// angle. False, with no call made, when the triangles do not alternate that way.
+template <class Join>
 bool pairAroundEdge(const TriangleMesh& m, const std::vector<detail::EdgeUse>& uses, std::size_t first,
-                    std::size_t last, detail::DisjointSets& sets) {
+                    std::size_t last, Join&& join) {
   const Vec3 a = m.vertices[uses[first].lo], b = m.vertices[uses[first].hi];
   const Vec3 e = (b - a).normalized();
   struct Around {
@@ -50,11 +51,66 @@ bool pairAroundEdge(const TriangleMesh& m, const std::vector<detail::EdgeUse>& u
     if (around[k].forward == around[(k + 1) % n].forward) return false;
   // The solid sector lies after a hi -> lo triangle (towards increasing angle) and before the next one.
   for (std::size_t k = 0; k < n; ++k)
-    if (!around[k].forward) sets.unite(around[k].triangle, around[(k + 1) % n].triangle);
+    if (!around[k].forward) join(around[k].triangle, around[(k + 1) % n].triangle);
   return true;
 }
 
+// The corner of triangle t at vertex v (t must use v).
+std::uint32_t cornerAt(const TriangleMesh& m, std::uint32_t t, std::uint32_t v) {
+  const Triangle& tri = m.triangles[t];
+  return 3 * t + (tri[0] == v ? 0 : tri[1] == v ? 1 : 2);
+}
+
 } // namespace
+
+std::size_t unzipPinches(TriangleMesh& m) {
+  const std::size_t nt = m.triangleCount();
+  if (nt == 0) return 0;
+  // Corners that must share a vertex: those of two triangles joined across an edge, at the edge's ends.
+  detail::DisjointSets corners(3 * nt);
+  const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
+  auto join = [&](std::uint32_t s, std::uint32_t t, std::uint32_t lo, std::uint32_t hi) {
+    corners.unite(cornerAt(m, s, lo), cornerAt(m, t, lo));
+    corners.unite(cornerAt(m, s, hi), cornerAt(m, t, hi));
+  };
+  detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
+    const std::uint32_t lo = uses[first].lo, hi = uses[first].hi;
+    if (last - first == 2 && uses[first].forward != uses[first + 1].forward) {
+      join(uses[first].triangle, uses[first + 1].triangle, lo, hi);
+      return;
+    }
+    if (last - first > 2 &&
+        pairAroundEdge(m, uses, first, last, [&](std::uint32_t s, std::uint32_t t) { join(s, t, lo, hi); }))
+      return;
+    // An open or misoriented edge, or a fan that does not alternate: its triangles stay joined at
+    // both ends, as they are.
+    for (std::size_t k = first + 1; k < last; ++k) join(uses[first].triangle, uses[k].triangle, lo, hi);
+  });
+  // One vertex per class of corners: the first class met (in triangle order) keeps the vertex's index,
+  // every further one gets a copy at the same position.
+  std::vector<std::uint32_t> copy_of_class(3 * nt, UINT32_MAX);
+  std::vector<char> taken(m.vertexCount(), 0);
+  std::size_t copies = 0;
+  for (std::uint32_t t = 0; t < nt; ++t) {
+    if (detail::isCollapsed(m.triangles[t])) continue;
+    for (int c = 0; c < 3; ++c) {
+      const std::uint32_t v = m.triangles[t][c];
+      std::uint32_t& id = copy_of_class[corners.find(3 * t + c)];
+      if (id == UINT32_MAX) {
+        if (!taken[v]) {
+          taken[v] = 1;
+          id = v;
+        } else {
+          id = std::uint32_t(m.vertices.size());
+          m.vertices.push_back(m.vertices[v]);
+          ++copies;
+        }
+      }
+      m.triangles[t][c] = id;
+    }
+  }
+  return copies;
+}
 
 std::vector<Fragment> splitSolids(const Fragment& fragment) {
   const TriangleMesh& m = fragment.mesh;
@@ -63,7 +119,8 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
   detail::DisjointSets sets(nt);
   const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(m.triangles);
   detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
-    if (last - first <= 2 || !pairAroundEdge(m, uses, first, last, sets))
+    if (last - first <= 2 ||
+        !pairAroundEdge(m, uses, first, last, [&sets](std::uint32_t s, std::uint32_t t) { sets.unite(s, t); }))
       for (std::size_t k = first + 1; k < last; ++k) sets.unite(uses[first].triangle, uses[k].triangle);
   });
   // Shells numbered by their first triangle.
@@ -74,7 +131,12 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
     if (s == UINT32_MAX) s = shells++;
     shell[t] = s;
   }
-  if (shells == 1) return {fragment};
+  auto whole = [&fragment] {
+    Fragment f = fragment;
+    unzipPinches(f.mesh);
+    return std::vector<Fragment>{std::move(f)};
+  };
+  if (shells == 1) return whole();
   // Signed volume of each shell, about the fragment's box centre (small numbers, little cancellation).
   const Vec3 o = referencedBounds(m).center();
   std::vector<double> volume(shells, 0.0);
@@ -113,7 +175,7 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
       solid_of[s] = s;
       solids.push_back(s);
     }
-  if (solids.size() <= 1) return {fragment};
+  if (solids.size() <= 1) return whole();
   std::vector<TriangleMesh> solid_mesh;
   for (std::uint32_t s : solids) solid_mesh.push_back(subMesh(s));
   std::uint32_t largest = solids[0];
@@ -158,6 +220,7 @@ std::vector<Fragment> splitSolids(const Fragment& fragment) {
     f.cap.push_back(fragment.cap[t]);
     f.uv.push_back(fragment.uv[t]);
   }
+  for (Fragment& f : out) unzipPinches(f.mesh);
   return out;
 }
 

@@ -165,7 +165,26 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // the holes left where the w = 1/2 surface leaves an open part are closed by fans. That surface is
   // what the level set is built from and what is clipped.
   t = Clock::now();
-  const auto pairs = mesh::selfIntersections(object, 0.0);
+  auto pairs = mesh::selfIntersections(object, 0.0);
+  // A soup's coordinates that differ by rounding alone (single precision) are made equal first, so
+  // that faces meant to be coplanar are coplanar and the arrangement merges them instead of cutting
+  // slivers between them.
+  mesh::AxisSnapReport snap;
+  if (!(input_closed && pairs.empty())) {
+    mesh::TriangleMesh snapped = mesh::snapAxisCoordinates(
+        object, mesh::RelativeTolerance::kAxisSnap * mesh::referencedBounds(object).diagonal(), &snap);
+    if (snap.coordinates_moved) {
+      object = std::move(snapped);
+      pairs = mesh::selfIntersections(object, 0.0);
+    }
+  }
+  const std::string snap_note = snap.coordinates_moved
+                                    ? std::to_string(snap.coordinates_moved) + " coordinates within " +
+                                          threeDigits(mesh::RelativeTolerance::kAxisSnap) +
+                                          " of the diagonal along an axis made equal (" +
+                                          std::to_string(snap.vertices_merged) + " vertices merged, " +
+                                          std::to_string(snap.triangles_dropped) + " triangles collapsed); "
+                                    : std::string();
   // Where the solid stage's time goes, by step (seconds).
   nlohmann::json solid_seconds = {{"pairs", since(t)}};
   auto lap = [&solid_seconds, last = Clock::now()](const char* step) mutable {
@@ -306,6 +325,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     {
       mesh::Fragment whole;
       whole.mesh = std::move(*resolved);
+      // Where the solid touches itself along an edge or at a corner, its fans get vertices of their
+      // own first: such vertices would otherwise be locked, and the slivers beside them left for the
+      // pass below, which may open slits there.
+      const std::size_t unzipped = mesh::unzipPinches(whole.mesh);
+      if (unzipped) solid_note += "; " + std::to_string(unzipped) + " vertices of pinched edges and corners unzipped";
       whole.cap.assign(whole.mesh.triangleCount(), 0);
       whole.uv.assign(whole.mesh.triangleCount(), {});
       const mesh::Tolerances st = mesh::Tolerances::forBounds(mesh::referencedBounds(whole.mesh));
@@ -359,7 +383,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       resolved ? !soup_defines && sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 && !slits_open : true;
   const double divergence = mesh::signedVolume(surface);
   const double t_solid = since(t);
-  stage("solid", t_solid, nullptr, solid_note);
+  stage("solid", t_solid, nullptr, snap_note + solid_note);
   out.solid_report = sol;
   out.solid_resolved = resolved.has_value();
 

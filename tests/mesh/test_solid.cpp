@@ -3,6 +3,8 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
+#include <cleave/mesh/repair.hpp>
+#include <cleave/mesh/tolerances.hpp>
 #include <cleave/mesh/solid.hpp>
 
 #include <gtest/gtest.h>
@@ -210,4 +212,79 @@ TEST(SplitSolids, ASolidSplitsTheSameWayAgain) {
   ASSERT_EQ(kept.size(), 2u);
   EXPECT_NEAR(mesh::signedVolume(kept[0].mesh), 1.0 + 0.5e-4, 1e-14);
   for (const auto& p : kept) EXPECT_EQ(mesh::splitSolids(p).size(), 1u);
+}
+
+TEST(SplitSolids, ASolidPinchedAlongAnEdgeIsUnzippedIntoAClosedManifold) {
+  // Two cubes that touch along the edge x = y = 1 and stand on one slab: the union is one solid, and
+  // its surface uses that edge four times. Unzipped, it is a closed 2-manifold of the same volume.
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  append(soup, box({1, 1, 0}, {2, 2, 1}));
+  append(soup, box({0, 0, 1}, {2, 2, 2}));
+  mesh::SolidReport rep;
+  const mesh::TriangleMesh s = solidOf(soup, rep);
+  EXPECT_GT(rep.nonmanifold_edges, 0u);
+  EXPECT_NEAR(mesh::signedVolume(s), 6.0, 1e-12);
+  mesh::Fragment f;
+  f.mesh = s;
+  f.cap.assign(s.triangleCount(), 0);
+  f.uv.assign(s.triangleCount(), {});
+  const std::vector<mesh::Fragment> parts = mesh::splitSolids(f);
+  ASSERT_EQ(parts.size(), 1u); // one solid: the slab joins the cubes
+  expectClosedManifold(parts[0].mesh);
+  EXPECT_EQ(parts[0].mesh.triangleCount(), s.triangleCount());
+  EXPECT_NEAR(mesh::signedVolume(parts[0].mesh), 6.0, 1e-12);
+  // The pinch's lower end got a copy (its upper end lies in the slab's face, one fan); a 2-manifold is
+  // left as it is.
+  mesh::TriangleMesh again = s;
+  EXPECT_EQ(mesh::unzipPinches(again), 1u);
+  EXPECT_EQ(mesh::unzipPinches(again), 0u);
+  // Without the slab the two cubes are two solids, each a closed 2-manifold.
+  mesh::TriangleMesh two = box({0, 0, 0}, {1, 1, 1});
+  append(two, box({1, 1, 0}, {2, 2, 1}));
+  mesh::Fragment g;
+  g.mesh = two;
+  g.cap.assign(two.triangleCount(), 0);
+  g.uv.assign(two.triangleCount(), {});
+  EXPECT_EQ(mesh::splitSolids(g).size(), 2u);
+}
+
+TEST(Solid, FacesASinglePrecisionUlpApartAreSnappedCoplanarBeforeTheArrangement) {
+  // A box half inside another whose far face lies 1e-7 beyond the first's (21 and 20.999998, a
+  // modeller's coplanar faces written through single precision): resolved as it is, the union keeps
+  // a slab 1e-7 thick cut into slivers; snapped, it is the first box exactly.
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  append(soup, box({0.5, 0, 0}, {1 + 1e-7, 1, 1}));
+  const double tolerance = mesh::RelativeTolerance::kAxisSnap * mesh::referencedBounds(soup).diagonal();
+  auto slivers = [](const mesh::TriangleMesh& m) {
+    const mesh::Tolerances tol = mesh::Tolerances::forBounds(mesh::referencedBounds(m));
+    std::size_t n = 0;
+    for (const auto& t : m.triangles) {
+      const Vec3 a = m.vertices[t[0]], b = m.vertices[t[1]], c = m.vertices[t[2]];
+      const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+      n += (b - a).cross(c - a).norm() / longest <= tol.degenerate_height;
+    }
+    return n;
+  };
+  mesh::SolidReport raw;
+  EXPECT_GT(slivers(solidOf(soup, raw)), 0u);
+  mesh::AxisSnapReport snap;
+  const mesh::TriangleMesh snapped = mesh::snapAxisCoordinates(soup, tolerance, &snap);
+  EXPECT_EQ(snap.coordinates_moved, 4u); // the second box's four corners at x = 1 + 1e-7
+  EXPECT_NEAR(snap.largest_move, 1e-7, 1e-15);
+  EXPECT_EQ(snap.triangles_dropped, 0u);
+  EXPECT_EQ(snapped.triangleCount(), soup.triangleCount());
+  EXPECT_EQ(snapped.source, soup.source);
+  mesh::SolidReport rep;
+  const mesh::TriangleMesh s = solidOf(snapped, rep);
+  expectClosedManifold(s);
+  EXPECT_EQ(slivers(s), 0u);
+  EXPECT_NEAR(mesh::signedVolume(s), 1.0, 1e-12);
+  // Coordinates that never repeat (a turned sphere's) are left alone, even where two are nearly equal.
+  mesh::TriangleMesh sphere = mesh::makeIcosphere(1.0, 4);
+  const Eigen::Matrix3d turn = Eigen::AngleAxisd(0.7, Vec3(1, 2, 3).normalized()).toRotationMatrix();
+  for (Vec3& v : sphere.vertices) v = turn * v;
+  mesh::AxisSnapReport none;
+  const mesh::TriangleMesh same = mesh::snapAxisCoordinates(sphere, 1e-3, &none);
+  EXPECT_EQ(none.coordinates_moved, 0u);
+  EXPECT_EQ(same.vertices, sphere.vertices);
 }

@@ -188,11 +188,12 @@ struct Model {
   const char* obj; // path inside the archive
 };
 // What the sample must reach. Measured on it: 1 refused (bandeja, a tray of sheets thinner than a
-// voxel), 645 of 729 fragments exact (88%; 581 of 702 before the solid's slivers were collapsed
-// instead of dropped, 590 of 838 before the check netted its points), the volume right on 24 of 24.
-// The issue asks 97% exact of the corpus.
+// voxel), 692 of 741 fragments exact (93%; 645 of 729 before pinches were unzipped and single-precision
+// coordinates snapped, 581 of 702 before the solid's slivers were collapsed instead of dropped, 590 of
+// 838 before the check netted its points), the volume right on 24 of 24. The issue asks 97% exact of
+// the corpus.
 constexpr std::size_t kFurnitureRefusalsAllowed = 2;
-constexpr double kFurnitureExactFraction = 0.85;
+constexpr double kFurnitureExactFraction = 0.9;
 constexpr double kFurnitureVolumeFraction = 0.9;
 constexpr double kFurnitureVolumeTolerance = 0.02;
 

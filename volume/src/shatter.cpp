@@ -192,12 +192,67 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         why = "volume " + std::to_string(cr.volume) + " differs from the level set's " + std::to_string(reference) +
               " by more than " + std::to_string(allowed);
     }
+    // The fragment's solids, slivers out; what the sliver passes found and did is added to sr.
+    auto partsOf = [&](const ShatterFragment& whole, mesh::SliverReport& sr) {
+      // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
+      // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid,
+      // and solids that touch along an edge come apart there.
+      std::vector<mesh::Fragment> solids = mesh::splitSolids(whole.fragment);
+      std::vector<ShatterFragment> parts;
+      const bool exact = whole.method == FragmentMethod::Bsp && o.exact_volume;
+      for (std::size_t k = 0; k < solids.size(); ++k) {
+        ShatterFragment part;
+        part.cell = whole.cell;
+        part.method = whole.method;
+        part.why = whole.why;
+        part.grown = whole.grown;
+        part.level_set_volume = whole.level_set_volume;
+        part.fragment = std::move(solids[k]);
+        part.volume = solids.size() == 1 ? whole.volume : mesh::signedVolume(part.fragment.mesh);
+        part.part = std::uint32_t(k);
+        part.parts = std::uint32_t(solids.size());
+        // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
+        // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to
+        // the level set only).
+        const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(part.fragment.mesh));
+        const double fraction = exact ? kSliverVolumeFraction : kLooseSliverVolumeFraction;
+        const mesh::SliverReport sl = mesh::removeSlivers(part.fragment, ft.degenerate_height,
+                                                          std::max(ft.zero_volume, fraction * std::abs(part.volume)));
+        sr.found += sl.found;
+        sr.flipped += sl.flipped;
+        sr.collapsed += sl.collapsed;
+        sr.left += sl.left;
+        if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
+        const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
+        part.closed = topo.closed;
+        part.nonmanifold_edges = topo.nonmanifold_edges;
+        auto mp = mesh::massProperties(part.fragment.mesh, o.density);
+        if (mp) part.mass = mp.value();
+        parts.push_back(std::move(part));
+      }
+      return parts;
+    };
     if (why.empty()) {
       f.fragment = std::move(clipped[i]);
       f.method = FragmentMethod::Bsp;
       f.closed = true;
       f.volume = cr.volume;
-    } else {
+      mesh::SliverReport sr;
+      std::vector<ShatterFragment> parts = partsOf(f, sr);
+      if (sr.left == 0 || o.exact_volume) {
+        slivers[i] = sr;
+        slots[i] = std::move(parts);
+        return;
+      }
+      // A sliver no allowed change removes is a degenerate triangle, which no fragment may keep; where
+      // the fragment is held to the level set anyway (not exact_volume), re-extraction costs nothing the
+      // user was promised. A fragment of a closed input keeps its exact volume instead.
+      why = std::to_string(sr.left) + " sliver triangles left after the clip";
+      f = ShatterFragment{};
+      f.cell = std::uint32_t(i);
+      f.level_set_volume = reference;
+    }
+    {
       auto extracted = solid.extract(cell.cell, cell.bounds);
       if (!extracted) {
         lost[i] = 1;
@@ -236,41 +291,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.why = why;
       f.volume = v; // the kept surface's (tagging moves nothing)
     }
-    // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
-    // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid,
-    // and solids that touch along an edge come apart there.
-    std::vector<mesh::Fragment> solids = mesh::splitSolids(f.fragment);
-    const bool exact = f.method == FragmentMethod::Bsp && o.exact_volume;
-    for (std::size_t k = 0; k < solids.size(); ++k) {
-      ShatterFragment part;
-      part.cell = f.cell;
-      part.method = f.method;
-      part.why = f.why;
-      part.grown = f.grown;
-      part.level_set_volume = f.level_set_volume;
-      part.fragment = std::move(solids[k]);
-      part.volume = solids.size() == 1 ? f.volume : mesh::signedVolume(part.fragment.mesh);
-      part.part = std::uint32_t(k);
-      part.parts = std::uint32_t(solids.size());
-      // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
-      // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to
-      // the level set only).
-      const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(part.fragment.mesh));
-      const double fraction = exact ? kSliverVolumeFraction : kLooseSliverVolumeFraction;
-      const mesh::SliverReport sl = mesh::removeSlivers(part.fragment, ft.degenerate_height,
-                                                        std::max(ft.zero_volume, fraction * std::abs(part.volume)));
-      slivers[i].found += sl.found;
-      slivers[i].flipped += sl.flipped;
-      slivers[i].collapsed += sl.collapsed;
-      slivers[i].left += sl.left;
-      if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
-      const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
-      part.closed = topo.closed;
-      part.nonmanifold_edges = topo.nonmanifold_edges;
-      auto mp = mesh::massProperties(part.fragment.mesh, o.density);
-      if (mp) part.mass = mp.value();
-      slots[i].push_back(std::move(part));
-    }
+    slots[i] = partsOf(f, slivers[i]);
   });
   rep.seconds_validate = since(t);
   for (std::size_t i = 0; i < n; ++i) {

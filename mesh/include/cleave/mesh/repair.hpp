@@ -54,6 +54,25 @@ struct RepairedMesh {
 /// @return InvalidArgument when the mesh is structurally invalid (bad index, non-finite coordinate).
 Result<RepairedMesh> repair(const TriangleMesh& mesh, const RepairOptions& options = {});
 
+/// What snapAxisCoordinates changed.
+struct AxisSnapReport {
+  std::size_t coordinates_moved = 0; ///< vertex coordinates (x, y or z) set to a neighbour's value
+  std::size_t vertices_merged = 0;   ///< vertices that came to coincide with another, merged
+  std::size_t triangles_dropped = 0; ///< triangles collapsed by the merge
+  double largest_move = 0;           ///< length units, at most the tolerance per axis
+};
+
+/// Makes coordinates that differ by rounding alone equal, axis by axis: the values of one axis, sorted, fall into
+/// runs that span at most `tolerance` (length units), each run starting at its smallest value; where at least three
+/// vertices hold the run's most common value (an axis-aligned face), every coordinate of the run is set to it (the
+/// smallest such value on a tie). Faces a modeller meant to be coplanar and axis-aligned, written through single
+/// precision (21, 20.999998 and 21.000002), become coplanar, so the solid's arrangement merges them instead of
+/// cutting slivers between them. Vertices that then coincide are merged and the triangles that collapse are
+/// dropped; source ids travel with their triangles, the vertices are renumbered in order of first use. A mesh whose
+/// coordinates are all further apart than `tolerance` comes back as it is. Precondition: isStructurallyValid(mesh),
+/// tolerance >= 0. Deterministic; never throws.
+TriangleMesh snapAxisCoordinates(const TriangleMesh& mesh, double tolerance, AxisSnapReport* report = nullptr);
+
 } // namespace cleave::mesh
 
 namespace cleave::mesh {

@@ -89,10 +89,22 @@ namespace cleave::mesh {
 /// way again. At an edge of more than two triangles (solids touching along it) the triangles are
 /// paired around the edge, so the solids come apart there. Triangle order, source ids, cap tags and
 /// UVs are kept within each solid; unused vertices are dropped. Solids come in the order of their
-/// first triangle. A fragment of one shell comes back as it is (one element). Deterministic. Units:
+/// first triangle. Each solid's pinches are then unzipped (unzipPinches), so a solid that touches
+/// itself along an edge or at a corner is a closed 2-manifold too. A fragment of one shell comes back
+/// whole (one element), its pinches unzipped. Deterministic. Units:
 /// the fragment's. Precondition: the fragment's per-triangle arrays match its mesh (otherwise it comes
 /// back whole).
 std::vector<Fragment> splitSolids(const Fragment& fragment);
+
+/// Makes a surface that touches itself a 2-manifold in the index sense: at an edge of more than two
+/// triangles whose directions alternate about it (a solid pinched along the edge), the triangles are
+/// paired across the solid sectors as splitSolids pairs them; then every vertex gets one copy, at the
+/// same position, per fan of its triangles joined across its edges (a pinched edge's ends, a corner
+/// where two parts of a solid meet). Open, misoriented and non-alternating edges keep their triangles
+/// joined, so such a surface stays as open as it was. Geometry, triangle order and the per-triangle
+/// arrays are unchanged; copies are appended after the existing vertices (deterministic). Returns the
+/// number of vertex copies made (0 for a 2-manifold). Never throws.
+std::size_t unzipPinches(TriangleMesh& m);
 
 } // namespace cleave::mesh
 

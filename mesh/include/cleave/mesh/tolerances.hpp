@@ -23,6 +23,11 @@ struct RelativeTolerance {
   /// whose corners lie on one another's edges. A corner within this of an open edge is split into it,
   /// which zips the slit. Twice the degenerate height: both needles' corners are within it of the edge.
   static constexpr double kSlitReach = 2 * kDegenerateHeight;
+  /// Coordinates of a soup closer than this along one axis are one value (snapAxisCoordinates, before
+  /// the solid's arrangement): the weld distance, per axis. Above the single-precision rounding of
+  /// coordinates (6e-8 of their size) that leaves axis-aligned faces a modeller meant to be coplanar a
+  /// few ulps apart.
+  static constexpr double kAxisSnap = kWeld;
   /// Volumes below this fraction of the bounding-box volume count as zero (mass properties, orientation).
   static constexpr double kZeroVolume = 1e-12;
 };
