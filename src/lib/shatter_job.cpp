@@ -64,6 +64,12 @@ constexpr double kSolidSliverVolumeFraction = 1e-6;
 // far beyond any error of a clip (1e-9) or of re-extraction (each fragment to 1e-3 of its cell's
 // level-set volume), it means cells were lost.
 constexpr double kMaxVolumeSumError = 0.05;
+// Where the resolved surface failed its check and the soup's level set defines the solid, the exact
+// fragments together may be this far (relative to the whole) from their cells' level-set volume before
+// the cells adding most to it are re-extracted: half the 1% bar on the volume sum, the other
+// half left to the level set. Where the check passed, the resolved solid is the better measure (the
+// level set rounds thin panels), and no such limit applies.
+constexpr double kMaxExactDrift = 0.005;
 
 // The most crossings per triangle of the resolved surface that the fans closing its holes may make
 // before the second pass over the filled surface is skipped (the soup then defines the solid).
@@ -271,6 +277,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // guess), the soup itself defines the solid, as the level set, and only its fan-filled surface is
   // clipped.
   bool soup_defines = open_as_is;
+  // The soup defines the solid because the resolved surface failed the check below.
+  bool check_failed = false;
   // Slits that dropping the arrangement's slivers left open: the surface then no longer bounds a
   // volume exactly (the level set's side hints stay sound: it signs the leaves near open edges
   // voxel by voxel).
@@ -312,12 +320,17 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                   " points on other sides (" + std::to_string(soup_only) + " in the soup's solid only, " +
                   std::to_string(solid_only) + " in the resolved one only; " + std::to_string(inside) + " inside)";
     if (soup_defines) {
-      resolved = mesh::fillHoles(object, &fill);
-      solid_note += ": the soup defines the solid, its holes closed by fans for clipping";
+      // The soup's level set is then the solid, but the resolved surface is still what is clipped:
+      // closed, its fragments are exact wherever the two solids agree within validation's tolerance,
+      // and re-extracted from the soup's level set where they do not (the fan-filled soup itself,
+      // clipped, was open in nearly every cell).
+      check_failed = true;
+      solid_note += ": the soup defines the solid (its level set), the resolved surface is clipped and each "
+                    "fragment checked against it";
     }
     lap("check");
   }
-  if (resolved && !soup_defines) {
+  if (resolved && (!soup_defines || check_failed)) {
     // The arrangement's slivers (cuts that pass a rounding error from a corner) out before clipping.
     // First the fragments' own pass, which keeps the surface a closed 2-manifold: caps flipped and
     // needles collapsed, each change moving the solid by at most kSolidSliverVolumeFraction of it.
@@ -516,6 +529,13 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
 
   volume::ShatterOptions sho;
   sho.exact_volume = closed;
+  // A resolved surface that failed the check differs from the soup's solid somewhere: every fragment
+  // of it is held as tightly as one that holds a fan across a hole.
+  if (check_failed) sho.validate_area_factor = sho.validate_fill_area_factor;
+  if (check_failed) {
+    sho.max_exact_drift = kMaxExactDrift;
+    sho.cover = mesh::referencedBounds(object);
+  }
   sho.density = material->density;
   auto shattered = volume::shatter(surface, solid.value(), seeds.value(), sho);
   if (!shattered) return failed(shattered.status());
@@ -531,8 +551,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             " cap triangles; error: volume sum against the " + (closed ? "divergence" : "level-set") + " volume",
         "fragment volume sum against the object's volume");
   stage("validate", sr.seconds_validate, sr.worst_relative_validation,
-        std::to_string(sr.fallbacks) + " fragments re-extracted from the level set; " + std::to_string(sr.cells_split) +
-            " cells split into " + std::to_string(sr.split_solids) +
+        std::to_string(sr.fallbacks) + " fragments re-extracted from the level set" +
+            (sr.drift_extractions ? " (" + std::to_string(sr.drift_extractions) +
+                                        " of them as the exact fragments together drifted from it)"
+                                  : std::string()) +
+            "; " + std::to_string(sr.cells_split) + " cells split into " + std::to_string(sr.split_solids) +
             " connected solids; worst |V - V_ls| / tolerance " + std::to_string(sr.worst_validation) + "; " +
             std::to_string(sr.slivers_found) + " sliver triangles, " + std::to_string(sr.slivers_left) +
             " left after " + std::to_string(sr.sliver_flips) + " flips and " + std::to_string(sr.sliver_collapses) +
@@ -715,6 +738,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       {"empty_cells", sr.empty_cells},
       {"lost_cells", sr.lost_cells},
       {"fallbacks", sr.fallbacks},
+      {"drift_extractions", sr.drift_extractions},
       {"slivers",
        {{"found", sr.slivers_found},
         {"left", sr.slivers_left},

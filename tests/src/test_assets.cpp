@@ -12,6 +12,8 @@
 #include <cleave/mesh/repair.hpp>
 
 #include <nlohmann/json.hpp>
+
+#include <map>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
@@ -327,4 +329,44 @@ TEST(Assets, TheSolidStageIsBitIdenticalWithOneAndTwoThreads) {
     EXPECT_EQ(a.triangles, b.triangles);
     EXPECT_EQ(a.source, b.source);
   }
+}
+
+TEST(Assets, ASoupWhoseResolvedSurfaceFailsItsCheckIsStillClippedExactly) {
+  // Reallusion's sitMale01: a figure of overlapping open parts whose resolved surface misses 2% of
+  // the soup's solid (8 of 382 sample points), so the soup's level set defines the solid. The resolved
+  // surface is clipped all the same: 21 of 26 fragments exact (3 of 26 when the fan-filled soup was
+  // clipped), the rest re-extracted where the two solids disagree or the exact ones drifted together.
+  const std::filesystem::path furniture = "/usr/share/sweethome3d/furniture";
+  ASSERT_TRUE(std::filesystem::exists(furniture)) << "sweethome3d-furniture is not installed (.ci/bootstrap)";
+  const auto dir = test::scratch("furniture-check");
+  const std::filesystem::path obj = "reallusion/sitMale01/sitMale01.obj";
+  const std::string cmd = "unzip -q -o '" + (furniture / "Reallusion.sh3f").string() + "' '" +
+                          obj.parent_path().string() + "/*' -d '" + dir.string() + "'";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  ShatterRequest rq;
+  rq.mesh = dir / obj;
+  rq.pieces = 20;
+  rq.seed = 1;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const auto report = nlohmann::json::parse(r->report_json);
+  EXPECT_TRUE(report["solid"]["check"]["soup_defines_solid"].get<bool>());
+  std::size_t exact = 0;
+  std::map<std::uint32_t, std::pair<double, double>> exact_cells; // volume, level-set volume
+  for (const auto& f : r->shatter.fragments) {
+    const mesh::MeshDiagnostics d = mesh::diagnose(f.fragment.mesh, {false});
+    EXPECT_TRUE(d.closed && d.oriented && d.nonmanifold_edges == 0) << "cell " << f.cell;
+    EXPECT_EQ(d.degenerate_triangles, 0u) << "cell " << f.cell;
+    if (f.method != volume::FragmentMethod::Bsp) continue;
+    ++exact;
+    exact_cells[f.cell].first += f.volume;
+    exact_cells[f.cell].second = f.level_set_volume;
+  }
+  EXPECT_GE(2 * exact, r->shatter.fragments.size());
+  // The exact fragments together hold their cells' level-set volume to half a percent of the whole.
+  double drift = 0;
+  for (const auto& [cell, v] : exact_cells) drift += v.first - v.second;
+  const double whole = r->shatter.report.level_set_volume;
+  EXPECT_LE(std::abs(drift), 0.005 * whole);
+  EXPECT_NEAR(r->shatter.report.volume_sum / whole, 1.0, 0.01);
 }

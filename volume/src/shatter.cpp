@@ -121,7 +121,11 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   if (seeds.empty()) return {ErrorCode::InvalidArgument, "shatter with no seeds"};
   ShatterResult result;
   ShatterReport& rep = result.report;
-  const mesh::Aabb object = mesh::referencedBounds(m);
+  mesh::Aabb object = mesh::referencedBounds(m);
+  if (!o.cover.empty()) {
+    object.extend(o.cover.min);
+    object.extend(o.cover.max);
+  }
   const double diag = object.diagonal();
   mesh::Aabb box = object;
   box.min -= o.box_margin_relative * diag * mesh::Vec3::Ones();
@@ -168,6 +172,87 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   std::vector<std::vector<ShatterFragment>> slots(n);
   std::vector<char> lost(n, 0);
   std::vector<mesh::SliverReport> slivers(n);
+  // The fragment's solids, slivers out; what the sliver passes found and did is added to sr.
+  auto partsOf = [&](const ShatterFragment& whole, mesh::SliverReport& sr) {
+    // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
+    // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid,
+    // and solids that touch along an edge come apart there.
+    std::vector<mesh::Fragment> solids = mesh::splitSolids(whole.fragment);
+    std::vector<ShatterFragment> parts;
+    const bool exact = whole.method == FragmentMethod::Bsp && o.exact_volume;
+    for (std::size_t k = 0; k < solids.size(); ++k) {
+      ShatterFragment part;
+      part.cell = whole.cell;
+      part.method = whole.method;
+      part.why = whole.why;
+      part.grown = whole.grown;
+      part.level_set_volume = whole.level_set_volume;
+      part.fragment = std::move(solids[k]);
+      part.volume = solids.size() == 1 ? whole.volume : mesh::signedVolume(part.fragment.mesh);
+      part.part = std::uint32_t(k);
+      part.parts = std::uint32_t(solids.size());
+      // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
+      // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to
+      // the level set only).
+      const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(part.fragment.mesh));
+      const double fraction = exact ? kSliverVolumeFraction : kLooseSliverVolumeFraction;
+      const mesh::SliverReport sl = mesh::removeSlivers(part.fragment, ft.degenerate_height,
+                                                        std::max(ft.zero_volume, fraction * std::abs(part.volume)));
+      sr.found += sl.found;
+      sr.flipped += sl.flipped;
+      sr.collapsed += sl.collapsed;
+      sr.left += sl.left;
+      if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
+      const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
+      part.closed = topo.closed;
+      part.nonmanifold_edges = topo.nonmanifold_edges;
+      auto mp = mesh::massProperties(part.fragment.mesh, o.density);
+      if (mp) part.mass = mp.value();
+      parts.push_back(std::move(part));
+    }
+    return parts;
+  };
+  // Cell i re-extracted from the level set into f (which holds its cell and reference volume), marked
+  // with the reason; false when the level set holds nothing there.
+  auto extractCell = [&](std::size_t i, const std::string& why, ShatterFragment& f) {
+    const mesh::CellPolytope& cell = diagram->cells[i].polytope;
+    const double reference = f.level_set_volume;
+    auto extracted = solid.extract(cell.cell, cell.bounds);
+    if (!extracted) return false;
+    // The extracted surface loses volume where the solid is thinner than a few voxels (and gains it
+    // in sharp hollows). Grow or shrink it, within kMaxGrowVoxels voxels, until it holds the level
+    // set's own volume in the cell: secant steps on the offset, starting from volume error / area.
+    double v = mesh::signedVolume(extracted.value()), grow = 0;
+    double area = 0;
+    for (std::size_t tri = 0; tri < extracted->triangleCount(); ++tri)
+      area += 0.5 * mesh::doubleAreaVector(extracted.value(), tri).norm();
+    double prev_grow = 0, prev_v = v;
+    for (int step = 0; step < kMatchSteps && std::abs(v - reference) > kMatchTolerance * reference && area > 0;
+         ++step) {
+      const double slope = grow == prev_grow ? area : (v - prev_v) / (grow - prev_grow);
+      if (!(slope > 0)) break;
+      const double next = std::clamp(grow + (reference - v) / slope, -kMaxGrowVoxels * h, kMaxGrowVoxels * h);
+      if (next == grow) break;
+      auto again = solid.extract(cell.cell, cell.bounds, 0.0, next);
+      if (!again) break;
+      const double v_next = mesh::signedVolume(again.value());
+      // Keep the better surface; either way the two last offsets make the next secant (a step that
+      // overshot, or met the mesher's noise, is followed by one between the two).
+      if (std::abs(v_next - reference) < std::abs(v - reference)) {
+        prev_grow = grow, prev_v = v;
+        extracted = std::move(again);
+        grow = next, v = v_next;
+      } else {
+        prev_grow = next, prev_v = v_next;
+      }
+    }
+    f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
+    f.grown = grow;
+    f.method = FragmentMethod::LevelSet;
+    f.why = why;
+    f.volume = v; // the kept surface's (tagging moves nothing)
+    return true;
+  };
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
     const mesh::CellPolytope& cell = diagram->cells[i].polytope;
     if (cell.faces.empty()) return;
@@ -192,46 +277,6 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         why = "volume " + std::to_string(cr.volume) + " differs from the level set's " + std::to_string(reference) +
               " by more than " + std::to_string(allowed);
     }
-    // The fragment's solids, slivers out; what the sliver passes found and did is added to sr.
-    auto partsOf = [&](const ShatterFragment& whole, mesh::SliverReport& sr) {
-      // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
-      // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid,
-      // and solids that touch along an edge come apart there.
-      std::vector<mesh::Fragment> solids = mesh::splitSolids(whole.fragment);
-      std::vector<ShatterFragment> parts;
-      const bool exact = whole.method == FragmentMethod::Bsp && o.exact_volume;
-      for (std::size_t k = 0; k < solids.size(); ++k) {
-        ShatterFragment part;
-        part.cell = whole.cell;
-        part.method = whole.method;
-        part.why = whole.why;
-        part.grown = whole.grown;
-        part.level_set_volume = whole.level_set_volume;
-        part.fragment = std::move(solids[k]);
-        part.volume = solids.size() == 1 ? whole.volume : mesh::signedVolume(part.fragment.mesh);
-        part.part = std::uint32_t(k);
-        part.parts = std::uint32_t(solids.size());
-        // Slivers out, on both paths: caps flipped and needles collapsed wherever that moves the volume
-        // by no more than kSliverVolumeFraction of it (kLooseSliverVolumeFraction where it is held to
-        // the level set only).
-        const mesh::Tolerances ft = mesh::Tolerances::forBounds(mesh::referencedBounds(part.fragment.mesh));
-        const double fraction = exact ? kSliverVolumeFraction : kLooseSliverVolumeFraction;
-        const mesh::SliverReport sl = mesh::removeSlivers(part.fragment, ft.degenerate_height,
-                                                          std::max(ft.zero_volume, fraction * std::abs(part.volume)));
-        sr.found += sl.found;
-        sr.flipped += sl.flipped;
-        sr.collapsed += sl.collapsed;
-        sr.left += sl.left;
-        if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
-        const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
-        part.closed = topo.closed;
-        part.nonmanifold_edges = topo.nonmanifold_edges;
-        auto mp = mesh::massProperties(part.fragment.mesh, o.density);
-        if (mp) part.mass = mp.value();
-        parts.push_back(std::move(part));
-      }
-      return parts;
-    };
     if (why.empty()) {
       f.fragment = std::move(clipped[i]);
       f.method = FragmentMethod::Bsp;
@@ -252,47 +297,48 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       f.cell = std::uint32_t(i);
       f.level_set_volume = reference;
     }
-    {
-      auto extracted = solid.extract(cell.cell, cell.bounds);
-      if (!extracted) {
-        lost[i] = 1;
-        return;
-      }
-      // The extracted surface loses volume where the solid is thinner than a few voxels (and gains it
-      // in sharp hollows). Grow or shrink it, within kMaxGrowVoxels voxels, until it holds the level
-      // set's own volume in the cell: secant steps on the offset, starting from volume error / area.
-      double v = mesh::signedVolume(extracted.value()), grow = 0;
-      double area = 0;
-      for (std::size_t tri = 0; tri < extracted->triangleCount(); ++tri)
-        area += 0.5 * mesh::doubleAreaVector(extracted.value(), tri).norm();
-      double prev_grow = 0, prev_v = v;
-      for (int step = 0; step < kMatchSteps && std::abs(v - reference) > kMatchTolerance * reference && area > 0;
-           ++step) {
-        const double slope = grow == prev_grow ? area : (v - prev_v) / (grow - prev_grow);
-        if (!(slope > 0)) break;
-        const double next = std::clamp(grow + (reference - v) / slope, -kMaxGrowVoxels * h, kMaxGrowVoxels * h);
-        if (next == grow) break;
-        auto again = solid.extract(cell.cell, cell.bounds, 0.0, next);
-        if (!again) break;
-        const double v_next = mesh::signedVolume(again.value());
-        // Keep the better surface; either way the two last offsets make the next secant (a step that
-        // overshot, or met the mesher's noise, is followed by one between the two).
-        if (std::abs(v_next - reference) < std::abs(v - reference)) {
-          prev_grow = grow, prev_v = v;
-          extracted = std::move(again);
-          grow = next, v = v_next;
-        } else {
-          prev_grow = next, prev_v = v_next;
-        }
-      }
-      f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
-      f.grown = grow;
-      f.method = FragmentMethod::LevelSet;
-      f.why = why;
-      f.volume = v; // the kept surface's (tagging moves nothing)
+    if (!extractCell(i, why, f)) {
+      lost[i] = 1;
+      return;
     }
     slots[i] = partsOf(f, slivers[i]);
   });
+  // Each exact fragment of a surface held to the level set passed within its own tolerance, but a
+  // surface off the level set's solid the same way in many cells (a resolved soup whose fans missed a
+  // part) adds those errors up. The cells that add most are re-extracted, largest first, until the
+  // exact fragments together hold their cells' level-set volume to max_exact_drift of the whole.
+  if (o.max_exact_drift >= 0 && !o.exact_volume) {
+    std::vector<double> excess(n, 0.0);
+    double drift = 0, whole = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (slots[i].empty()) continue;
+      whole += slots[i].front().level_set_volume;
+      if (slots[i].front().method != FragmentMethod::Bsp) continue;
+      for (const ShatterFragment& g : slots[i]) excess[i] += g.volume;
+      excess[i] -= slots[i].front().level_set_volume;
+      drift += excess[i];
+    }
+    std::vector<std::size_t> order;
+    for (std::size_t i = 0; i < n; ++i)
+      if (excess[i] * drift > 0) order.push_back(i);
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      return std::abs(excess[a]) != std::abs(excess[b]) ? std::abs(excess[a]) > std::abs(excess[b]) : a < b;
+    });
+    const double total = drift;
+    for (std::size_t i : order) {
+      if (!(std::abs(drift) > o.max_exact_drift * whole)) break;
+      ShatterFragment f;
+      f.cell = std::uint32_t(i);
+      f.level_set_volume = slots[i].front().level_set_volume;
+      const std::string why = "the exact fragments together are " + std::to_string(total) +
+                              " off their cells' level-set volume, this cell " + std::to_string(excess[i]);
+      if (!extractCell(i, why, f)) continue; // nothing to extract: the exact fragment stays
+      slivers[i] = {};
+      slots[i] = partsOf(f, slivers[i]);
+      drift -= excess[i];
+      ++rep.drift_extractions;
+    }
+  }
   rep.seconds_validate = since(t);
   for (std::size_t i = 0; i < n; ++i) {
     rep.clipped_triangles += reports[i].clipped_triangles;

@@ -55,6 +55,14 @@ struct ShatterOptions {
   /// the level set (to 1%), and each sliver fix may move 1e-6 of the fragment, as it may for a
   /// re-extracted fragment (matched to 1e-3) in either case.
   bool exact_volume = true;
+  /// Where exact_volume is false: the exact fragments' volumes together may differ from their cells'
+  /// level-set volume by at most this fraction of the level set's whole volume; the cells that add
+  /// most to a larger difference are re-extracted, largest first. Negative: no such limit.
+  double max_exact_drift = -1;
+  /// A box (length units) the Voronoi cells must cover besides the surface's own: the soup's where its
+  /// level set, not the clipped surface, defines the solid (that solid may reach beyond the surface).
+  /// Empty (the default): the surface's box only.
+  mesh::Aabb cover;
 };
 
 enum class FragmentMethod { Bsp, LevelSet };
@@ -81,6 +89,9 @@ struct ShatterFragment {
 struct ShatterReport {
   std::size_t seeds = 0, cells = 0, cells_with_material = 0, empty_cells = 0, lost_cells = 0;
   std::size_t fallbacks = 0, duplicate_seeds = 0, clipped_triangles = 0, cap_triangles = 0;
+  /// Of the fallbacks, cells re-extracted because the exact fragments together drifted from the level
+  /// set by more than ShatterOptions::max_exact_drift.
+  std::size_t drift_extractions = 0;
   std::size_t cells_split = 0;  ///< cells whose piece fell apart into several solids
   std::size_t split_solids = 0; ///< the fragments those cells gave
   double seconds_voronoi = 0, seconds_bsp = 0, seconds_clip = 0, seconds_validate = 0;
