@@ -189,11 +189,11 @@ struct Model {
   const char* archive;
   const char* obj; // path inside the archive
 };
-// What the sample must reach. Measured on it: 1 refused (bandeja, a tray of sheets thinner than a
-// voxel), 692 of 741 fragments exact (93%; 645 of 729 before pinches were unzipped and single-precision
-// coordinates snapped, 581 of 702 before the solid's slivers were collapsed instead of dropped, 590 of
-// 838 before the check netted its points), the volume right on 24 of 24. The issue asks 97% exact of
-// the corpus.
+// What the sample must reach. Measured on it: 1 refused (bandeja, a tray of sheets thinner than a voxel),
+// 702 of 741 fragments exact (95%; 692 before a resolved surface that fails its check was clipped, 645 of
+// 729 before pinches were unzipped and single-precision coordinates snapped, 581 of 702 before the solid's
+// slivers were collapsed instead of dropped, 590 of 838 before the check netted its points), the volume
+// right on 24 of 24. The issue asks 97% exact of the corpus.
 constexpr std::size_t kFurnitureRefusalsAllowed = 2;
 constexpr double kFurnitureExactFraction = 0.9;
 constexpr double kFurnitureVolumeFraction = 0.9;
