@@ -195,7 +195,7 @@ struct Model {
 // slivers were collapsed instead of dropped, 590 of 838 before the check netted its points), the volume
 // right on 24 of 24. The issue asks 97% exact of the corpus.
 constexpr std::size_t kFurnitureRefusalsAllowed = 2;
-constexpr double kFurnitureExactFraction = 0.9;
+constexpr double kFurnitureExactFraction = 0.92;
 constexpr double kFurnitureVolumeFraction = 0.9;
 constexpr double kFurnitureVolumeTolerance = 0.02;
 
