@@ -171,19 +171,20 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // the holes left where the w = 1/2 surface leaves an open part are closed by fans. That surface is
   // what the level set is built from and what is clipped.
   t = Clock::now();
-  auto pairs = mesh::selfIntersections(object, 0.0);
   // A soup's coordinates that differ by rounding alone (single precision) are made equal first, so
   // that faces meant to be coplanar are coplanar and the arrangement merges them instead of cutting
-  // slivers between them.
+  // slivers between them. An open input is a soup whatever its pairs; a closed one is only where it
+  // intersects itself, so its pairs are found first, and found again only if the snap moved it.
   mesh::AxisSnapReport snap;
-  if (!(input_closed && pairs.empty())) {
+  auto snapSoup = [&] {
     mesh::TriangleMesh snapped = mesh::snapAxisCoordinates(
         object, mesh::RelativeTolerance::kAxisSnap * mesh::referencedBounds(object).diagonal(), &snap);
-    if (snap.coordinates_moved) {
-      object = std::move(snapped);
-      pairs = mesh::selfIntersections(object, 0.0);
-    }
-  }
+    if (snap.coordinates_moved) object = std::move(snapped);
+    return snap.coordinates_moved > 0;
+  };
+  if (!input_closed) snapSoup();
+  auto pairs = mesh::selfIntersections(object, 0.0);
+  if (input_closed && !pairs.empty() && snapSoup()) pairs = mesh::selfIntersections(object, 0.0);
   const std::string snap_note = snap.coordinates_moved
                                     ? std::to_string(snap.coordinates_moved) + " coordinates within " +
                                           threeDigits(mesh::RelativeTolerance::kAxisSnap) +
@@ -274,8 +275,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // The check of the solid stage: the resolved surface's solid against the soup's own, both winding
   // numbers at the same points of the box. Where their volumes or shapes disagree beyond the bounds
   // above (an open sheet whose w = 1/2 surface bulges far beyond its rim, where the fans are a poor
-  // guess), the soup itself defines the solid, as the level set, and only its fan-filled surface is
-  // clipped.
+  // guess), the soup itself defines the solid, as the level set; the resolved surface is still what is
+  // clipped, each fragment checked against that level set.
   bool soup_defines = open_as_is;
   // The soup defines the solid because the resolved surface failed the check below.
   bool check_failed = false;
@@ -531,8 +532,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   sho.exact_volume = closed;
   // A resolved surface that failed the check differs from the soup's solid somewhere: every fragment
   // of it is held as tightly as one that holds a fan across a hole.
-  if (check_failed) sho.validate_area_factor = sho.validate_fill_area_factor;
   if (check_failed) {
+    sho.validate_area_factor = sho.validate_fill_area_factor;
     sho.max_exact_drift = kMaxExactDrift;
     sho.cover = mesh::referencedBounds(object);
   }
