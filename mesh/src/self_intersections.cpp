@@ -92,4 +92,25 @@ detail::selfIntersectionPairs(const TriangleMesh& mesh, const std::vector<std::u
   return out;
 }
 
+Crossing segmentCrossing(const Vec3& p, const Vec3& q, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Point P(p.x(), p.y(), p.z()), Q(q.x(), q.y(), q.z());
+  const Point A(a.x(), a.y(), a.z()), B(b.x(), b.y(), b.z()), C(c.x(), c.y(), c.z());
+  // CGAL's orientation(u, v, w, x) is the sign of det[v − u, w − u, x − u]: positive where x lies on
+  // the side of the plane u, v, w that (v − u) × (w − u) points to.
+  const int sp = CGAL::orientation(A, B, C, P), sq = CGAL::orientation(A, B, C, Q);
+  if (sp != 0 && sp == sq) return Crossing::kMisses;
+  if (sp == 0 && sq == 0) {
+    // In the triangle's plane (or a degenerate triangle): touching unless the segment's line misses
+    // the triangle's box, which the caller's candidate search has mostly ruled out; stay on the safe side.
+    return Crossing::kTouches;
+  }
+  // The line through p and q passes the triangle's edges on one side each when it goes through it.
+  const int e0 = CGAL::orientation(P, Q, A, B), e1 = CGAL::orientation(P, Q, B, C), e2 = CGAL::orientation(P, Q, C, A);
+  const bool plus = e0 > 0 || e1 > 0 || e2 > 0, minus = e0 < 0 || e1 < 0 || e2 < 0;
+  if (plus && minus) return Crossing::kMisses;
+  if (!plus && !minus) return Crossing::kTouches; // a degenerate triangle on the line
+  if (e0 == 0 || e1 == 0 || e2 == 0 || sp == 0 || sq == 0) return Crossing::kTouches;
+  return sp > 0 ? Crossing::kFrontToBack : Crossing::kBackToFront;
+}
+
 } // namespace cleave::mesh

@@ -220,6 +220,7 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
                       {"refined_evaluations", r.refined_evaluations},
                       {"boundary_edges", r.boundary_edges},
                       {"boundary_leaves", r.boundary_leaves},
+                      {"voxels_carried", r.voxels_carried},
                       {"estimated_bytes", r.estimated_bytes},
                       {"volume", volume},
                       {"mesh_closed", d.closed && d.oriented},
@@ -255,7 +256,7 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
     if (r.boundary_edges > 0)
       std::cout << "  open surface    " << r.boundary_edges
                 << " boundary edges; inside is where the winding number exceeds 1/2 (" << r.boundary_leaves
-                << " leaves near them signed voxel by voxel)\n";
+                << " leaves near them, where it changes fastest)\n";
     std::cout << "  seconds         load " << t_load << ", band " << r.seconds_band << ", winding tree "
               << r.seconds_winding_tree << ", sign " << r.seconds_sign << ", volume " << t_volume << "\n";
     if (!out.empty()) std::cout << "wrote " << out << "\n";

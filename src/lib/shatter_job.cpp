@@ -87,9 +87,9 @@ nlohmann::json levelSetJson(const volume::LevelSetReport& r) {
           {"band_voxels_signed", r.band_voxels_signed},
           {"tiles_signed", r.tiles_signed},
           {"refined_evaluations", r.refined_evaluations},
-          {"voxels_signed_by_face", r.voxels_signed_by_face},
           {"boundary_edges", r.boundary_edges},
           {"boundary_leaves", r.boundary_leaves},
+          {"voxels_carried", r.voxels_carried},
           {"seconds_band", r.seconds_band},
           {"seconds_winding_tree", r.seconds_winding_tree},
           {"seconds_sign", r.seconds_sign}};
@@ -407,10 +407,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   t = Clock::now();
   volume::LevelSetOptions lso;
   // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
-  lso.bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
+  const bool bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
   // Validation only needs a coarse grid on a surface that bounds its solid (the clip then succeeds
   // and the grid only checks it); a soup that defines its solid leans on re-extraction more.
-  lso.resolution = rq.resolution > 0 ? rq.resolution : (lso.bounds_solid ? 128 : 256);
+  lso.resolution = rq.resolution > 0 ? rq.resolution : (bounds_solid ? 128 : 256);
   // A shell must be a few voxels thick for the level set to see its inside (seeds, validation).
   if (rq.shell > 0 && rq.resolution <= 0)
     lso.resolution = std::max(
@@ -449,7 +449,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // The grid against the surface it was built from, where that surface bounds its solid (with the
   // fans of a fill too): a grid too coarse for the thin parts is built again finer.
   auto againstSurface = [&](double v) {
-    return lso.bounds_solid && !slits_open && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
+    return bounds_solid && !slits_open && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
   };
   std::string rebuilt;
   if (const double first = againstSurface(solid->volume());

@@ -1,5 +1,6 @@
 // Diagnostics on constructed defects with known counts, and on real corpus meshes.
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
 
 #include "test_support.hpp"
@@ -104,6 +105,26 @@ TEST(Diagnostics, DegenerateNeedle) {
   m.triangles.push_back({0, 1, 8});
   m.source.push_back(12);
   EXPECT_EQ(diagnose(m).degenerate_triangles, 1u);
+}
+
+TEST(Diagnostics, SegmentCrossingsHaveTheWindingNumbersDirection) {
+  // The triangle lies in z = 0 with its normal along +z: front is z > 0.
+  const Vec3 a(0, 0, 0), b(1, 0, 0), c(0, 1, 0);
+  EXPECT_EQ(segmentCrossing(Vec3(0.2, 0.2, 1), Vec3(0.2, 0.2, -1), a, b, c), Crossing::kFrontToBack);
+  EXPECT_EQ(segmentCrossing(Vec3(0.2, 0.2, -1), Vec3(0.2, 0.2, 1), a, b, c), Crossing::kBackToFront);
+  // The winding number rises by one front to back, as kFrontToBack says.
+  TriangleMesh one;
+  one.vertices = {a, b, c};
+  one.triangles = {{0, 1, 2}};
+  one.source = {0};
+  EXPECT_NEAR(windingNumber(one, Vec3(0.2, 0.2, -1e-9)) - windingNumber(one, Vec3(0.2, 0.2, 1e-9)), 1.0, 1e-6);
+  EXPECT_EQ(segmentCrossing(Vec3(2, 2, 1), Vec3(2, 2, -1), a, b, c), Crossing::kMisses);          // beside it
+  EXPECT_EQ(segmentCrossing(Vec3(0.2, 0.2, 1), Vec3(0.2, 0.2, 0.5), a, b, c), Crossing::kMisses); // short of it
+  EXPECT_EQ(segmentCrossing(Vec3(0.5, 0, 1), Vec3(0.5, 0, -1), a, b, c), Crossing::kTouches);     // an edge
+  EXPECT_EQ(segmentCrossing(Vec3(0, 0, 1), Vec3(0, 0, -1), a, b, c), Crossing::kTouches);         // a corner
+  EXPECT_EQ(segmentCrossing(Vec3(0.2, 0.2, 0), Vec3(0.2, 0.2, 1), a, b, c), Crossing::kTouches);  // an end on it
+  EXPECT_EQ(segmentCrossing(Vec3(2, 2, 0), Vec3(2, 2, 1), a, b, c), Crossing::kMisses);           // an end beside it
+  EXPECT_EQ(segmentCrossing(Vec3(-1, 0.2, 0), Vec3(1, 0.2, 0), a, b, c), Crossing::kTouches);     // in its plane
 }
 
 TEST(Diagnostics, RealMeshes) {

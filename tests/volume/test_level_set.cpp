@@ -306,7 +306,7 @@ TEST(LevelSet, OpenSurfacesWithoutInteriorAreReportedNotPassedOn) {
     EXPECT_NE(r.status().message().find("no interior"), std::string::npos) << r.status().message();
   }
   // A cube missing one face still encloses its inside by winding number (5/6 at the centre): a solid
-  // close to the cube, reported as open, with the leaves near the opening signed voxel by voxel.
+  // close to the cube, reported as open, with leaves near the opening where w changes fastest.
   const LevelSet open_cube = build(test::loadOrFail(test::cgalMesh("cube-ouvert.off")));
   EXPECT_EQ(open_cube.report().boundary_edges, 4u);
   EXPECT_GT(open_cube.report().boundary_leaves, 0u);
@@ -315,10 +315,58 @@ TEST(LevelSet, OpenSurfacesWithoutInteriorAreReportedNotPassedOn) {
   EXPECT_FALSE(open_cube.inside(Vec3(0, 0, 1.2)));
 }
 
-TEST(LevelSet, ClosedMeshesHaveNoBoundaryAndShareSigns) {
+// Every voxel centre's sign against the winding number evaluated there at full accuracy: carried
+// signs (exact crossings plus the gradient bound) must never differ from it. Voxels within 0.05 of
+// 1/2 are left out (the evaluation's own error). Returns the voxels compared.
+namespace {
+std::size_t expectSignsMatchTheWindingNumber(const TriangleMesh& m, int resolution) {
+  volume::LevelSetOptions o;
+  o.resolution = resolution;
+  const LevelSet ls = build(m, o);
+  const double h = ls.voxelSize();
+  const Aabb box = referencedBounds(m);
+  std::size_t compared = 0, wrong = 0;
+  for (int i = int(std::floor(box.min.x() / h)) - 1; i <= int(std::ceil(box.max.x() / h)) + 1; ++i)
+    for (int j = int(std::floor(box.min.y() / h)) - 1; j <= int(std::ceil(box.max.y() / h)) + 1; ++j)
+      for (int k = int(std::floor(box.min.z() / h)) - 1; k <= int(std::ceil(box.max.z() / h)) + 1; ++k) {
+        const Vec3 p = h * Vec3(i, j, k);
+        const double w = ls.windingNumber()(p);
+        if (std::abs(w - 0.5) < 0.05 || std::abs(ls.distance(p)) > 2 * h) continue;
+        ++compared;
+        if ((w > 0.5) != ls.inside(p)) ++wrong;
+      }
+  EXPECT_EQ(wrong, 0u) << "of " << compared << " band voxels";
+  // The carrying does the work: few evaluations against the voxels signed.
+  EXPECT_GT(ls.report().voxels_carried, 0u);
+  EXPECT_LT(ls.report().band_voxels_signed, ls.report().voxels_carried);
+  return compared;
+}
+} // namespace
+
+TEST(LevelSet, CarriedSignsAgreeWithTheWindingNumberAtEveryVoxel) {
+  // Closed: no boundary chain, every sign carried exactly.
+  EXPECT_GT(expectSignsMatchTheWindingNumber(bunny(), 96), 10000u);
+  // Open: a cube missing a face, pierced by a sphere (overlap, a boundary, w from 0 to 2).
+  TriangleMesh open = test::loadOrFail(test::cgalMesh("cube-ouvert.off"));
+  const TriangleMesh ball = makeIcosphere(0.8, 4);
+  const auto base = static_cast<std::uint32_t>(open.vertices.size());
+  for (const Vec3& p : ball.vertices) open.vertices.push_back(p + Vec3(1, 0.3, 0.2));
+  for (const Triangle& t : ball.triangles) open.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+  open.source.resize(open.triangles.size(), 0);
+  EXPECT_GT(expectSignsMatchTheWindingNumber(open, 128), 10000u);
+  // Holed: the bunny with patches cut out.
+  std::vector<char> drop(bunny().triangleCount(), 0);
+  std::mt19937 rng(4);
+  for (int p = 0; p < 6; ++p)
+    for (std::uint32_t t : test::growPatch(bunny(), rng() % bunny().triangleCount(), 0.01)) drop[t] = 1;
+  EXPECT_GT(expectSignsMatchTheWindingNumber(withoutTriangles(bunny(), drop), 128), 10000u);
+}
+
+TEST(LevelSet, ClosedMeshesHaveNoBoundaryAndCarrySigns) {
   const LevelSet ls = build(bunny());
   EXPECT_EQ(ls.report().boundary_edges, 0u);
   EXPECT_EQ(ls.report().boundary_leaves, 0u);
-  // Sharing signs within far groups: far fewer evaluations than active voxels.
-  EXPECT_LT(ls.report().band_voxels_signed, ls.activeVoxelCount());
+  // Without a boundary, carrying is exact: about one evaluation per leaf (8³ voxels), far fewer than
+  // the active voxels.
+  EXPECT_LT(ls.report().band_voxels_signed, ls.activeVoxelCount() / 100);
 }

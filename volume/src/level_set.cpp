@@ -17,9 +17,11 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <numbers>
 #include <optional>
+#include <span>
 
 namespace cleave::volume {
 
@@ -32,13 +34,20 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // face neighbours (their centres are one voxel away); 5% above 1 absorbs the float rounding of the
 // distances the band holds (floats).
 constexpr double kFarVoxelFactor = 1.05;
-// Two triangles whose squared distances to a voxel differ by less than this fraction are both its
-// nearest, for the side hints of a surface that bounds its solid (LevelSetOptions::bounds_solid).
-constexpr double kHintTie = 1e-9;
 
-// Leaves within this many voxels of a boundary edge sign every voxel on its own. Beyond it, w changes
-// by at most about (leaf diagonal)/(2π·reach) ≈ 0.14 across a leaf, well inside the sign margin.
-constexpr double kBoundaryReachVoxels = 16;
+// Steps between voxel centres are searched for triangle crossings within this many voxels of the
+// triangle's box and plane (index space: it only has to exceed the rounding of dividing by the voxel).
+constexpr double kStepSlack = 1e-4;
+// A triangle whose normal is this close to perpendicular to an axis (as a fraction of its length) is
+// tested against every step of its box along that axis rather than the one its plane crosses.
+constexpr double kAxisParallel = 1e-9;
+// The error of a winding number evaluated at full accuracy (WindingNumberOptions::beta), as a sign
+// carried from it counts it: 10× the worst measured on bunny00 (0.005). A coarse value's error is
+// LevelSetOptions::sign_margin, which bounds it by contract.
+constexpr double kFineWindingError = 0.05;
+// A carried far voxel's first value is refined where the coarse one lies within sign_margin plus this
+// of 1/2: its smaller error then carries it farther.
+constexpr double kCarryRefineBand = 0.0;
 
 // Memory of the band build per band voxel, as measured on OpenVDB's (distance and closest-triangle
 // grids, leaf slack: 43 bytes on bunny00 at 256 and 512 voxels per diagonal), rounded up. unsignedBand
@@ -51,40 +60,122 @@ openvdb::Coord leafOrigin(const openvdb::Coord& c) {
   return openvdb::Coord(c.x() & kMask, c.y() & kMask, c.z() & kMask);
 }
 
-// Origins of the leaves within kBoundaryReachVoxels of any edge of `chain`, sorted.
-std::vector<openvdb::Coord> leavesNear(const mesh::TriangleMesh& m, const std::vector<mesh::ChainEdge>& chain,
-                                       const openvdb::math::Transform& xform) {
-  constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
-  std::vector<openvdb::Coord> out;
-  for (const auto& e : chain) {
-    const std::uint32_t lo = std::min(e.from, e.to), hi = std::max(e.from, e.to);
-    const openvdb::Vec3d a = xform.worldToIndex(openvdb::Vec3d(m.vertices[lo].data()));
-    const openvdb::Vec3d b = xform.worldToIndex(openvdb::Vec3d(m.vertices[hi].data()));
-    const int steps = 1 + int(std::ceil((b - a).length() / kDim));
-    for (int s = 0; s <= steps; ++s) {
-      const openvdb::Vec3d p = a + (b - a) * (double(s) / steps);
-      const openvdb::Coord lo = leafOrigin(openvdb::Coord::floor(p - openvdb::Vec3d(kBoundaryReachVoxels + kDim)));
-      const openvdb::Coord hi = leafOrigin(openvdb::Coord::floor(p + openvdb::Vec3d(kBoundaryReachVoxels + kDim)));
-      for (int x = lo.x(); x <= hi.x(); x += kDim)
-        for (int y = lo.y(); y <= hi.y(); y += kDim)
-          for (int z = lo.z(); z <= hi.z(); z += kDim) out.emplace_back(x, y, z);
+// Off the surface the winding number's gradient depends on the boundary chain alone: the gradient of
+// a surface's solid angle is the Biot–Savart field of a unit current along its boundary, so
+//   |∇w(x)| <= (1/4π) Σ_e s_e ∫_e dl / |x − y|²
+// over the chain's edges e (surplus s_e). For a segment of length L whose points all lie at least d
+// from x, the integral is at most L/d², and at most π/d whatever L (the line through the segment,
+// integrated from the foot of the perpendicular when it falls on the segment, from the nearer end
+// when it does not). BoundaryGradient bounds |∇w| (per voxel: dimensionless) over small balls in a
+// leaf, so that a sign found at one far voxel can be carried to its far neighbours while the bound
+// keeps w on the same side of 1/2.
+class BoundaryGradient {
+public:
+  BoundaryGradient(const mesh::TriangleMesh& m, const std::vector<mesh::ChainEdge>& chain,
+                   const openvdb::math::Transform& xform) {
+    segments_.reserve(chain.size());
+    for (const auto& e : chain) {
+      const openvdb::Vec3d a = xform.worldToIndex(openvdb::Vec3d(m.vertices[e.from].data()));
+      const openvdb::Vec3d b = xform.worldToIndex(openvdb::Vec3d(m.vertices[e.to].data()));
+      segments_.push_back({a, b, double(e.surplus), (b - a).length()});
     }
-    if (out.size() > (1u << 22)) {
-      std::sort(out.begin(), out.end());
-      out.erase(std::unique(out.begin(), out.end()), out.end());
+    // Segments bucketed by the cell of their midpoint; each cell keeps the box of its segments.
+    std::vector<std::pair<openvdb::Coord, std::uint32_t>> keyed;
+    keyed.reserve(segments_.size());
+    for (std::uint32_t i = 0; i < segments_.size(); ++i) {
+      const openvdb::Vec3d mid = 0.5 * (segments_[i].a + segments_[i].b) / double(kCell);
+      keyed.emplace_back(openvdb::Coord::floor(mid), i);
     }
+    std::sort(keyed.begin(), keyed.end(), [](const auto& x, const auto& y) {
+      return x.first != y.first ? x.first < y.first : x.second < y.second;
+    });
+    for (std::size_t i = 0; i < keyed.size(); ++i) {
+      const Segment& s = segments_[keyed[i].second];
+      if (i == 0 || keyed[i].first != keyed[i - 1].first) {
+        cells_.push_back({openvdb::Vec3d(std::numeric_limits<double>::max()),
+                          openvdb::Vec3d(std::numeric_limits<double>::lowest()), 0, 0, i, i});
+      }
+      Cell& c = cells_.back();
+      c.lo = openvdb::math::minComponent(c.lo, openvdb::math::minComponent(s.a, s.b));
+      c.hi = openvdb::math::maxComponent(c.hi, openvdb::math::maxComponent(s.a, s.b));
+      c.weighted_length += s.surplus * s.length;
+      c.weight += s.surplus;
+      c.end = i + 1;
+    }
+    order_.reserve(keyed.size());
+    for (const auto& k : keyed) order_.push_back(k.second);
   }
-  std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
-  return out;
-}
+
+  // The chain's part near the leaf at `origin`, for bound(): `near` gets the segments of the cells
+  // within kNearCellVoxels of the leaf's box; the returned sum bounds the rest over the whole box
+  // (before the 1/4π).
+  double prepareLeaf(const openvdb::Coord& origin, std::vector<std::uint32_t>& near) const {
+    constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
+    const openvdb::Vec3d lo = openvdb::Vec3d(origin.asVec3d()) - openvdb::Vec3d(0.5);
+    const openvdb::Vec3d hi = lo + openvdb::Vec3d(kDim);
+    double far = 0;
+    near.clear();
+    for (const Cell& c : cells_) {
+      double d2 = 0;
+      for (int k = 0; k < 3; ++k) {
+        const double gap = std::max({0.0, c.lo[k] - hi[k], lo[k] - c.hi[k]});
+        d2 += gap * gap;
+      }
+      if (d2 > kNearCellVoxels * kNearCellVoxels)
+        far += std::min(c.weighted_length / d2, std::numbers::pi * c.weight / std::sqrt(d2));
+      else
+        for (std::size_t i = c.begin; i < c.end; ++i) near.push_back(order_[i]);
+    }
+    return far;
+  }
+
+  // A bound on |∇w| (per voxel) over the ball of `radius` voxels about the index-space point `p` in
+  // the leaf that prepareLeaf gave `far` and `near` for; infinite where an edge comes within
+  // kMinEdgeDistanceVoxels of that ball.
+  double bound(const openvdb::Vec3d& p, double radius, double far, const std::vector<std::uint32_t>& near) const {
+    double sum = far;
+    for (std::uint32_t i : near) {
+      const Segment& s = segments_[i];
+      const double d = distanceToSegment(p, s) - radius;
+      if (!(d > kMinEdgeDistanceVoxels)) return std::numeric_limits<double>::infinity();
+      sum += s.surplus * std::min(s.length / (d * d), std::numbers::pi / d);
+    }
+    return sum / (4 * std::numbers::pi);
+  }
+
+private:
+  struct Segment {
+    openvdb::Vec3d a, b;
+    double surplus, length;
+  };
+  struct Cell {
+    openvdb::Vec3d lo, hi;
+    double weighted_length, weight;
+    std::size_t begin, end; // into order_
+  };
+  // Cells of this many voxels bucket the segments; a cell farther than kNearCellVoxels from a leaf is
+  // bounded as a whole, a nearer one segment by segment against each block.
+  static constexpr int kCell = 16;
+  static constexpr double kNearCellVoxels = 8;
+  // A block whose grown box comes within this of an edge (voxels) gets no bound.
+  static constexpr double kMinEdgeDistanceVoxels = 0.25;
+
+  static double distanceToSegment(const openvdb::Vec3d& p, const Segment& s) {
+    const openvdb::Vec3d e = s.b - s.a;
+    const double len2 = e.lengthSqr();
+    const double t = len2 > 0 ? std::clamp((p - s.a).dot(e) / len2, 0.0, 1.0) : 0.0;
+    return (p - s.a - t * e).length();
+  }
+
+  std::vector<Segment> segments_;
+  std::vector<Cell> cells_;
+  std::vector<std::uint32_t> order_;
+};
 
 // Squared distance (length units squared) from p to the triangle abc, by the region of the triangle's
 // plane that p projects into (a vertex, an edge or the face). A degenerate triangle falls back to its
 // three edges.
-double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const mesh::Vec3& b, const mesh::Vec3& c,
-                                 bool* interior = nullptr) {
-  if (interior) *interior = false;
+double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const mesh::Vec3& b, const mesh::Vec3& c) {
   auto toSegment = [&p](const mesh::Vec3& u, const mesh::Vec3& v) {
     const mesh::Vec3 e = v - u;
     const double len2 = e.squaredNorm();
@@ -108,7 +199,6 @@ double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const
   const double sum = va + vb + vc;
   if (!(sum > 0)) return std::min({toSegment(a, b), toSegment(b, c), toSegment(a, c)});
   const double v = vb / sum, w = vc / sum;
-  if (interior) *interior = va > 0 && vb > 0 && vc > 0;
   return (ap - v * ab - w * ac).squaredNorm();
 }
 
@@ -119,16 +209,23 @@ double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const
 // takes the minimum over its triangles on its own, so the result does not depend on the thread count.
 // Replaces OpenVDB's meshToUnsignedDistanceField, which spends most of its time on per-triangle
 // bookkeeping when triangles are small against voxels (bunny00 at 128 voxels per diagonal).
-// Per voxel of a band leaf: the side of the nearest triangle the voxel lies on, where that nearest
-// point is inside the triangle's face (+1 in front, −1 behind); 0 where it lies on an edge or a corner,
-// where two nearest triangles disagree, or on the surface.
-struct LeafHints {
-  openvdb::Coord origin;
-  std::array<std::int8_t, openvdb::FloatTree::LeafNodeType::SIZE> side;
+// Each leaf's triangles are handed back too: every triangle that meets a segment between two voxel
+// centres of the leaf is among them (it passes within half a voxel of one of them, inside the leaf).
+struct LeafTriangles {
+  std::vector<openvdb::Coord> origins; // sorted
+  std::vector<std::size_t> starts;     // origins.size() + 1 offsets into triangles
+  std::vector<std::uint32_t> triangles;
+
+  std::span<const std::uint32_t> of(const openvdb::Coord& origin) const {
+    const auto it = std::lower_bound(origins.begin(), origins.end(), origin);
+    if (it == origins.end() || *it != origin) return {};
+    const std::size_t g = std::size_t(it - origins.begin());
+    return {triangles.data() + starts[g], starts[g + 1] - starts[g]};
+  }
 };
 
 openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb::math::Transform::Ptr& xform,
-                                     double voxel, double half_width, std::vector<LeafHints>* hints = nullptr) {
+                                     double voxel, double half_width, LeafTriangles& lists) {
   using Leaf = openvdb::FloatTree::LeafNodeType;
   constexpr int kDim = Leaf::DIM;
   const double reach = half_width * voxel, reach2 = reach * reach;
@@ -173,16 +270,13 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
   starts.push_back(entries.size());
   const std::size_t leaves = starts.size() - 1;
   std::vector<std::unique_ptr<Leaf>> made(leaves);
-  std::vector<LeafHints> side(hints ? leaves : 0);
   const float background = float(reach);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves), [&](const tbb::blocked_range<std::size_t>& range) {
     std::array<double, Leaf::SIZE> d2;
-    std::array<std::int8_t, Leaf::SIZE> hint;
     for (std::size_t g = range.begin(); g != range.end(); ++g) {
       const openvdb::Coord origin = entries[starts[g]].leaf;
       const openvdb::CoordBBox leaf_box(origin, origin.offsetBy(kDim - 1));
       d2.fill(reach2);
-      hint.fill(0);
       bool any = false;
       for (std::size_t e = starts[g]; e < starts[g + 1]; ++e) {
         const std::uint32_t t = entries[e].triangle;
@@ -200,30 +294,10 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
               const mesh::Vec3 p = voxel * mesh::Vec3(x, y, z);
               const double h = n.dot(p - a);
               const int offset = ((x - origin.x()) * kDim + (y - origin.y())) * kDim + (z - origin.z());
-              if (hints) {
-                // Ties within kHintTie of the nearest distance must agree on the side, or the voxel
-                // gets no hint.
-                if (h * h > d2[offset] * (1 + kHintTie)) continue;
-                bool interior = false;
-                const double q = squaredDistanceToTriangle(p, a, b, c, &interior);
-                const std::int8_t mine = interior && h != 0 ? (h > 0 ? 1 : -1) : 0;
-                if (q < d2[offset] * (1 - kHintTie)) {
-                  d2[offset] = q, any = true;
-                  hint[offset] = mine;
-                } else if (q <= d2[offset] * (1 + kHintTie)) {
-                  if (q < d2[offset]) d2[offset] = q, any = true;
-                  if (hint[offset] != mine) hint[offset] = 0;
-                }
-                continue;
-              }
               if (h * h >= d2[offset]) continue;
               const double q = squaredDistanceToTriangle(p, a, b, c);
               if (q < d2[offset]) d2[offset] = q, any = true;
             }
-      }
-      if (hints) {
-        side[g].origin = origin;
-        side[g].side = hint;
       }
       if (!any) continue;
       auto leaf = std::make_unique<Leaf>(origin, background, false);
@@ -234,9 +308,15 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
   });
   openvdb::FloatGrid::Ptr grid = openvdb::FloatGrid::create(background);
   grid->setTransform(xform);
-  for (auto& leaf : made)
-    if (leaf) grid->tree().addLeaf(leaf.release());
-  if (hints) *hints = std::move(side); // sorted by origin, as the entries are
+  lists = {};
+  lists.starts.push_back(0);
+  for (std::size_t g = 0; g < leaves; ++g) {
+    if (!made[g]) continue;
+    lists.origins.push_back(entries[starts[g]].leaf);
+    for (std::size_t e = starts[g]; e < starts[g + 1]; ++e) lists.triangles.push_back(entries[e].triangle);
+    lists.starts.push_back(lists.triangles.size());
+    grid->tree().addLeaf(made[g].release());
+  }
   return grid;
 }
 
@@ -328,12 +408,12 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   // The unsigned band (threaded) and the winding-number tree (sequential) are independent:
   // build them side by side.
   openvdb::FloatGrid::Ptr grid;
-  std::vector<LeafHints> hints;
+  LeafTriangles lists;
   std::optional<WindingNumber>& tree = impl->winding;
   tbb::parallel_invoke(
       [&] {
         const auto start = Clock::now();
-        grid = unsignedBand(m, xform, voxel, half_width, options.bounds_solid ? &hints : nullptr);
+        grid = unsignedBand(m, xform, voxel, half_width, lists);
         impl->report.seconds_band = since(start);
       },
       [&] {
@@ -343,20 +423,32 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
       });
   const WindingNumber& winding = *tree;
 
-  // Sign every voxel of every leaf by the winding number. A voxel whose unsigned distance exceeds the
-  // voxel size (every inactive one does) has no surface within one voxel of it, so, away from boundary
-  // edges, it shares its sign with each face neighbour: within a leaf, each connected group of such far
-  // voxels needs one evaluation. Voxels nearer the surface, and every voxel of a leaf near a boundary
-  // edge, get their own. No flood fill: through a hole it would carry the sign from one side to the other.
-  // Each evaluation is a coarse pass (sign_beta), repeated at full accuracy when it lands near 1/2.
+  // Sign every voxel of every leaf, leaf by leaf. The winding number is evaluated at one voxel and
+  // carried to its face neighbours, breadth first: along a step between two voxel centres it rises by
+  // the step's exact signed count of triangle crossings, and changes otherwise by at most the
+  // boundary's gradient bound (zero for a closed surface). A value is carried while that keeps it
+  // clear of 1/2 by more than its slack (its evaluation's error plus the bounds along the way); where
+  // it is not, or where a triangle touches the step other than through its interior, the neighbour is
+  // evaluated itself and carries on from there. Near a hole the bound grows without limit, so no sign
+  // is carried through it. Each evaluation is a coarse pass (sign_beta), repeated at full accuracy
+  // when it lands near 1/2.
   const auto t = Clock::now();
   const auto chain = mesh::boundaryChain(m);
-  const std::vector<openvdb::Coord> boundary_leaves = leavesNear(m, chain, *xform);
   impl->report.boundary_edges = chain.size();
   const float far = float(kFarVoxelFactor * voxel);
   const double sign_beta = std::max(0.1, std::min(options.sign_beta, options.winding.beta));
   const double margin = std::clamp(options.sign_margin, 0.0, 0.5);
-  std::atomic<std::size_t> evaluations{0}, refined{0}, unshared{0}, hinted{0};
+  std::atomic<std::size_t> evaluations{0}, refined{0}, near_boundary{0}, carried_total{0};
+  // The gradient bound takes the chain of the surface as it lies in space: vertices at the same point
+  // merged, so that the edges of a soup whose triangles each have their own corners cancel.
+  std::optional<BoundaryGradient> gradient;
+  if (!chain.empty()) {
+    mesh::TriangleMesh welded = m;
+    const std::vector<std::uint32_t> same = mesh::weldMap(m.vertices, 0.0);
+    for (mesh::Triangle& tri : welded.triangles)
+      for (std::uint32_t& v : tri) v = same[v];
+    if (const auto spatial = mesh::boundaryChain(welded); !spatial.empty()) gradient.emplace(welded, spatial, *xform);
+  }
   std::atomic<bool> deep_inside{false};
   double deep_winding = 0; // the largest w seen more than a voxel inside
   std::mutex deep_mutex;
@@ -364,81 +456,136 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
     constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
     constexpr int kSize = kDim * kDim * kDim;
-    std::size_t local = 0, local_refined = 0, local_hinted = 0;
-    double last_w = 0, local_deep_w = 0;
-    auto insideAt = [&](const openvdb::Coord& c) {
-      const mesh::Vec3 p = toVec(xform->indexToWorld(c));
-      double w = winding.at(p, sign_beta);
-      if (std::abs(w - 0.5) < margin) w = winding(p), ++local_refined;
-      ++local;
-      last_w = w;
-      return w > 0.5;
-    };
-    const bool share = !std::binary_search(boundary_leaves.begin(), boundary_leaves.end(), leaf.origin());
-    if (!share) ++unshared;
-    // Where the surface bounds its solid, a near voxel whose nearest surface point lies inside a face
-    // is on that face's side; away from boundary edges that settles it without a winding number.
-    const std::int8_t* side = nullptr;
-    if (share && !hints.empty()) {
-      auto h = std::lower_bound(hints.begin(), hints.end(), leaf.origin(),
-                                [](const LeafHints& x, const openvdb::Coord& o) { return x.origin < o; });
-      if (h != hints.end() && h->origin == leaf.origin()) side = h->side.data();
-    }
-    std::array<std::int16_t, kSize> parent;
-    auto find = [&parent](int x) {
-      while (parent[x] != x) x = parent[x] = parent[parent[x]];
-      return x;
-    };
-    for (int n = 0; n < kSize; ++n) parent[n] = static_cast<std::int16_t>(n);
-    // Inactive voxels lie beyond the band: far by construction.
-    auto isFar = [&](int n) { return !leaf.isValueOn(n) || leaf.getValue(n) > far; };
-    if (share)
-      for (int n = 0; n < kSize; ++n) {
-        if (!isFar(n)) continue;
-        const int x = n / (kDim * kDim), y = (n / kDim) % kDim, z = n % kDim;
-        const int up[3] = {x + 1 < kDim ? n + kDim * kDim : -1, y + 1 < kDim ? n + kDim : -1,
-                           z + 1 < kDim ? n + 1 : -1};
-        for (int m : up)
-          if (m >= 0 && isFar(m)) {
-            const int a = find(n), b = find(m);
-            parent[std::max(a, b)] = static_cast<std::int16_t>(std::min(a, b));
+    const openvdb::Coord origin = leaf.origin();
+    auto centre = [&](int n) { return toVec(xform->indexToWorld(leaf.offsetToGlobalCoord(n))); };
+    // Signed crossings of the step from voxel n up axis k (index k·kSize + n), and the steps a
+    // triangle touches otherwise.
+    std::array<std::int16_t, 3 * kSize> rise{};
+    std::array<bool, 3 * kSize> touched{};
+    for (const std::uint32_t t : lists.of(origin)) {
+      const mesh::Triangle& tri = m.triangles[t];
+      const mesh::Vec3 &A = m.vertices[tri[0]], &B = m.vertices[tri[1]], &C = m.vertices[tri[2]];
+      const mesh::Vec3 a = A / voxel, b = B / voxel, c = C / voxel; // index space
+      const mesh::Vec3 lo = a.cwiseMin(b).cwiseMin(c), hi = a.cwiseMax(b).cwiseMax(c);
+      const mesh::Vec3 normal = (b - a).cross(c - a);
+      for (int k = 0; k < 3; ++k) {
+        const int i = (k + 1) % 3, j = (k + 2) % 3;
+        auto clampRange = [](double from, double to, int first, int last) {
+          return std::pair<int, int>(std::max(first, int(std::ceil(from))), std::min(last, int(std::floor(to))));
+        };
+        const auto [i0, i1] = clampRange(lo[i] - kStepSlack, hi[i] + kStepSlack, origin[i], origin[i] + kDim - 1);
+        const auto [j0, j1] = clampRange(lo[j] - kStepSlack, hi[j] + kStepSlack, origin[j], origin[j] + kDim - 1);
+        // Step s spans [s, s + 1] along k.
+        const auto [s0, s1] = clampRange(lo[k] - 1 - kStepSlack, hi[k] + kStepSlack, origin[k], origin[k] + kDim - 2);
+        if (i0 > i1 || j0 > j1 || s0 > s1) continue;
+        const bool across = std::abs(normal[k]) > kAxisParallel * normal.norm();
+        for (int ci = i0; ci <= i1; ++ci)
+          for (int cj = j0; cj <= j1; ++cj) {
+            int from = s0, to = s1;
+            if (across) {
+              // Where the triangle's plane crosses the line of this column of steps.
+              const double x = a[k] - (normal[i] * (ci - a[i]) + normal[j] * (cj - a[j])) / normal[k];
+              from = std::max(s0, int(std::floor(x - kStepSlack)));
+              to = std::min(s1, int(std::floor(x + kStepSlack)));
+            }
+            for (int st = from; st <= to; ++st) {
+              openvdb::Coord v;
+              v[k] = st, v[i] = ci, v[j] = cj;
+              openvdb::Coord w = v;
+              w[k] += 1;
+              const int index = k * kSize + int(openvdb::FloatTree::LeafNodeType::coordToOffset(v));
+              switch (mesh::segmentCrossing(toVec(xform->indexToWorld(v)), toVec(xform->indexToWorld(w)), A, B, C)) {
+              case mesh::Crossing::kFrontToBack:
+                ++rise[index];
+                break;
+              case mesh::Crossing::kBackToFront:
+                --rise[index];
+                break;
+              case mesh::Crossing::kTouches:
+                touched[index] = true;
+                break;
+              case mesh::Crossing::kMisses:
+                break;
+              }
+            }
           }
       }
-    std::array<std::int8_t, kSize> root_inside;
-    root_inside.fill(-1);
+    }
+    // The gradient bound: its far part for the whole leaf, the near segments voxel by voxel (over the
+    // half-voxel ball about each centre, so a step is bounded by the larger of its ends' bounds).
+    std::vector<std::uint32_t> near;
+    const double far_sum = gradient ? gradient->prepareLeaf(origin, near) : 0.0;
+    if (!near.empty()) ++near_boundary;
+    std::array<double, kSize> w_at, slack, g;
+    g.fill(-1);
+    auto gradientAt = [&](int n) {
+      if (g[n] < 0) g[n] = gradient ? gradient->bound(leaf.offsetToGlobalCoord(n).asVec3d(), 0.5, far_sum, near) : 0.0;
+      return g[n];
+    };
+    auto isFar = [&](int n) { return !leaf.isValueOn(n) || leaf.getValue(n) > far; };
+    std::array<std::int8_t, kSize> inside;
+    inside.fill(-1);
+    std::size_t local = 0, local_refined = 0, local_carried = 0;
+    double local_deep_w = 0;
+    auto settle = [&](int n, double w, double err) {
+      w_at[n] = w;
+      slack[n] = err;
+      inside[n] = w > 0.5 ? 1 : 0;
+      if (isFar(n)) local_deep_w = std::max(local_deep_w, w);
+    };
+    auto evaluate = [&](int n) {
+      const mesh::Vec3 p = centre(n);
+      double w = winding.at(p, sign_beta), err = margin;
+      ++local;
+      if (std::abs(w - 0.5) < margin + kCarryRefineBand) w = winding(p), err = kFineWindingError, ++local_refined;
+      settle(n, w, err);
+    };
+    std::array<std::int16_t, kSize> queue;
+    for (int n = 0; n < kSize; ++n) {
+      if (inside[n] >= 0) continue;
+      evaluate(n);
+      int head = 0, tail = 0;
+      queue[tail++] = static_cast<std::int16_t>(n);
+      while (head < tail) {
+        const int from = queue[head++];
+        const int x = from / (kDim * kDim), y = (from / kDim) % kDim, z = from % kDim;
+        constexpr int kStride[3] = {kDim * kDim, kDim, 1};
+        const int at[3] = {x, y, z};
+        for (int k = 0; k < 3; ++k)
+          for (int dir = -1; dir <= 1; dir += 2) {
+            if (at[k] + dir < 0 || at[k] + dir >= kDim) continue;
+            const int to = from + dir * kStride[k];
+            if (inside[to] >= 0) continue;
+            const int step = k * kSize + (dir > 0 ? from : to);
+            const double w = w_at[from] + (dir > 0 ? rise[step] : -rise[step]);
+            if (const double sl = touched[step] ? 0.0 : slack[from] + std::max(gradientAt(from), gradientAt(to));
+                !touched[step] && std::abs(w - 0.5) > sl) {
+              settle(to, w, sl);
+              ++local_carried;
+            } else {
+              evaluate(to);
+            }
+            queue[tail++] = static_cast<std::int16_t>(to);
+          }
+      }
+    }
     bool deep = false;
     for (auto it = leaf.beginValueAll(); it; ++it) {
       const int n = static_cast<int>(it.pos());
-      const bool is_far = isFar(n);
-      bool inside;
-      if (share && is_far) {
-        const int r = find(n);
-        if (root_inside[r] < 0) {
-          root_inside[r] = insideAt(it.getCoord()) ? 1 : 0;
-          local_deep_w = std::max(local_deep_w, last_w);
-        }
-        inside = root_inside[r] == 1;
-      } else if (side && !is_far && side[n] != 0) {
-        inside = side[n] < 0;
-        ++local_hinted;
-      } else {
-        inside = insideAt(it.getCoord());
-        if (is_far) local_deep_w = std::max(local_deep_w, last_w);
-      }
-      if (inside) it.setValue(-it.getValue());
-      deep = deep || (inside && is_far);
+      deep = deep || (inside[n] == 1 && isFar(n));
+      if (inside[n] == 1) it.setValue(-it.getValue());
     }
     evaluations += local;
     refined += local_refined;
-    hinted += local_hinted;
+    carried_total += local_carried;
     if (deep) deep_inside = true;
     std::lock_guard<std::mutex> lock(deep_mutex);
     deep_winding = std::max(deep_winding, local_deep_w);
   });
-  impl->report.boundary_leaves = unshared.load();
+  impl->report.boundary_leaves = near_boundary.load();
   impl->report.refined_evaluations = refined.load();
   impl->report.band_voxels_signed = evaluations.load();
-  impl->report.voxels_signed_by_face = hinted.load();
+  impl->report.voxels_carried = carried_total.load();
   // Tiles hold no surface; each is signed by the winding number at its centre.
   // Outside the mesh's bounding box (hence outside its convex hull) |w| < 1/2 for any surface, open or
   // closed: a separating plane keeps the solid angle below 2π. Such tiles are outside without asking.

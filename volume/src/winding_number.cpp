@@ -60,14 +60,26 @@ WindingNumber::WindingNumber(const mesh::TriangleMesh& mesh, const WindingNumber
   }
   if (!triangles_.empty()) {
     nodes_.reserve(2 * triangles_.size() / options_.leaf_size + 2);
+    moments_.reserve(nodes_.capacity());
     build(0, static_cast<std::uint32_t>(triangles_.size()), 0);
   }
+  corners_.resize(triangles_.size());
+  for (std::size_t k = 0; k < order_.size(); ++k) {
+    const auto& tri = triangles_[order_[k]];
+    corners_[k] = {vertices_[tri[0]], vertices_[tri[1]], vertices_[tri[2]]};
+  }
+  vertices_ = {};
+  triangles_ = {};
+  order_ = {};
+  centroid_ = {};
 }
 
 std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int depth) {
   const std::uint32_t id = static_cast<std::uint32_t>(nodes_.size());
   nodes_.emplace_back();
+  moments_.emplace_back();
   Node node;
+  Moments mo;
   double area = 0;
   Vec3 weighted = Vec3::Zero();
   mesh::Aabb box;
@@ -75,7 +87,7 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
     const auto& tri = triangles_[order_[k]];
     const Vec3 n = 0.5 * (vertices_[tri[1]] - vertices_[tri[0]]).cross(vertices_[tri[2]] - vertices_[tri[0]]);
     const double a = n.norm();
-    node.area_normal += n;
+    mo.area_normal += n;
     area += a;
     weighted += a * centroid_[order_[k]];
     box.extend(centroid_[order_[k]]);
@@ -85,20 +97,21 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
     const auto& tri = triangles_[order_[k]];
     const Vec3 n = 0.5 * (vertices_[tri[1]] - vertices_[tri[0]]).cross(vertices_[tri[2]] - vertices_[tri[0]]);
     const Vec3 yc = centroid_[order_[k]] - node.center;
-    node.spread += yc * n.transpose();
+    mo.spread += yc * n.transpose();
     // ∫_T y yᵀ dA = A/12 (Σ_corners y_v y_vᵀ + 9 y_c y_cᵀ) for a flat triangle; times the unit normal.
     mesh::Mat3 moment = 9.0 * yc * yc.transpose();
     for (std::uint32_t v : tri) {
       const Vec3 y = vertices_[v] - node.center;
       moment += y * y.transpose();
     }
-    for (int i = 0; i < 3; ++i) node.second[i] += (n[i] / 12.0) * moment;
+    for (int i = 0; i < 3; ++i) mo.second[i] += (n[i] / 12.0) * moment;
     for (std::uint32_t v : tri) node.radius = std::max(node.radius, (vertices_[v] - node.center).norm());
   }
   if (count <= static_cast<std::uint32_t>(options_.leaf_size) || depth >= kMaxDepth) {
     node.first = first;
     node.count = count;
     nodes_[id] = node;
+    moments_[id] = mo;
     return id;
   }
   int axis = 0;
@@ -111,6 +124,7 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
   node.left = build(first, half, depth + 1);
   node.right = build(first + half, count - half, depth + 1);
   nodes_[id] = node;
+  moments_[id] = mo;
   return id;
 }
 
@@ -124,7 +138,8 @@ double WindingNumber::at(const Vec3& p, double beta) const {
   int top = 0;
   stack[top++] = 0;
   while (top > 0) {
-    const Node& node = nodes_[stack[--top]];
+    const std::uint32_t id = stack[--top];
+    const Node& node = nodes_[id];
     const Vec3 d = node.center - p;
     const double dist = d.norm();
     if (dist > beta * node.radius) {
@@ -132,19 +147,20 @@ double WindingNumber::at(const Vec3& p, double beta) const {
       // K(d + y) ≈ K(d) + J(d) y with J = 1/|d|³ − 3 d dᵀ/|d|⁵; the y-term integrates to tr(J S), S = spread.
       // The second derivative H_ijk = −3 (δ_ij d_k + δ_ik d_j + δ_jk d_i)/|d|⁵ + 15 d_i d_j d_k/|d|⁷
       // contracts with T_ijk = Σ n_i ∫ y_j y_k dA to the next term, with a factor 1/2.
+      const Moments& mo = moments_[id];
       const double inv2 = 1.0 / (dist * dist), inv3 = inv2 / dist, inv5 = inv3 * inv2, inv7 = inv5 * inv2;
       double cross_terms = 0, trace_terms = 0, cubic = 0;
       for (int i = 0; i < 3; ++i) {
-        cross_terms += node.second[i].row(i).dot(d);
-        trace_terms += d[i] * node.second[i].trace();
-        cubic += d[i] * d.dot(node.second[i] * d);
+        cross_terms += mo.second[i].row(i).dot(d);
+        trace_terms += d[i] * mo.second[i].trace();
+        cubic += d[i] * d.dot(mo.second[i] * d);
       }
-      omega += d.dot(node.area_normal) * inv3 + node.spread.trace() * inv3 - 3.0 * d.dot(node.spread * d) * inv5 +
+      omega += d.dot(mo.area_normal) * inv3 + mo.spread.trace() * inv3 - 3.0 * d.dot(mo.spread * d) * inv5 +
                0.5 * (-3.0 * inv5 * (2.0 * cross_terms + trace_terms) + 15.0 * inv7 * cubic);
     } else if (node.count > 0) {
       for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
-        const auto& tri = triangles_[order_[k]];
-        const Vec3 a = vertices_[tri[0]] - p, b = vertices_[tri[1]] - p, c = vertices_[tri[2]] - p;
+        const auto& tri = corners_[k];
+        const Vec3 a = tri[0] - p, b = tri[1] - p, c = tri[2] - p;
         near.add(mesh::solidAngleTangent(a, b, c));
       }
     } else {

@@ -71,6 +71,21 @@ std::vector<ChainEdge> boundaryChain(const TriangleMesh& mesh);
 /// Exact predicates (CGAL), so the answer does not depend on rounding.
 std::vector<std::pair<std::uint32_t, std::uint32_t>> selfIntersections(const TriangleMesh& mesh, double weld);
 
+/// What segmentCrossing finds.
+enum class Crossing : std::int8_t {
+  kMisses,      ///< the segment and the triangle do not meet
+  kFrontToBack, ///< through the interior from the side the normal (b − a) × (c − a) points to
+  kBackToFront, ///< through the interior the other way
+  kTouches,     ///< they meet otherwise: at an end of the segment, an edge or a corner, or in the plane
+};
+
+/// How the segment p→q meets the triangle abc. Along a path through the interior front to back, the
+/// triangle's winding number rises by exactly 1 (it falls by 1 back to front); no other point of space
+/// changes it discontinuously but the triangle's edges. Exact for any finite input (CGAL's filtered
+/// predicates); a degenerate triangle gives kTouches where the segment meets its line or point, and
+/// a degenerate segment (p = q) kTouches where p lies on the triangle.
+Crossing segmentCrossing(const Vec3& p, const Vec3& q, const Vec3& a, const Vec3& b, const Vec3& c);
+
 /// For each vertex, the index of the earliest vertex within `weld` of it along a greedy scan in index
 /// order (itself when none). The map the weld in repair uses.
 std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double weld);

@@ -36,13 +36,6 @@ struct LevelSetOptions {
   double solid_winding = 0.75;
   /// Refuse grids whose estimated memory exceeds this (bytes).
   double memory_budget_bytes = 4.0 * (1ull << 30);
-  /// The caller promises that the surface is the outward-oriented boundary of its own solid
-  /// { w > 1/2 } (mesh::solidSurface's result, closed; or a closed surface free of self-intersections).
-  /// Then a voxel near the surface whose nearest surface point lies inside a face (not on an edge or a
-  /// corner, and with every equally near face agreeing) takes that face's side: exact for such a
-  /// surface, and it spares most near voxels their winding number. Leaves near boundary edges still
-  /// sign every voxel by w. Off (every near voxel by w) for any other surface.
-  bool bounds_solid = false;
   WindingNumberOptions winding;
 };
 
@@ -50,17 +43,19 @@ struct LevelSetOptions {
 struct LevelSetReport {
   double voxel_size = 0;
   std::size_t active_voxels = 0;
-  std::size_t band_voxels_signed = 0;    ///< winding-number evaluations for leaf voxels (far ones share)
-  std::size_t tiles_signed = 0;          ///< winding-number evaluations on interior/exterior tiles
-  std::size_t refined_evaluations = 0;   ///< coarse answers near 1/2 evaluated again at full accuracy
-  std::size_t voxels_signed_by_face = 0; ///< near voxels signed by their nearest face (bounds_solid)
-  std::size_t boundary_edges = 0;        ///< edges where the surface's orientation does not cancel (holes)
-  std::size_t boundary_leaves = 0;       ///< leaves near those edges, signed voxel by voxel
-  double estimated_bytes = 0;            ///< the memory estimate checked against the budget
-  double deep_winding = 0;               ///< largest winding number seen more than a voxel inside
-  double seconds_band = 0;               ///< unsigned distance band (OpenVDB)
-  double seconds_winding_tree = 0;       ///< building the winding-number tree
-  double seconds_sign = 0;               ///< signing band voxels and tiles
+  std::size_t band_voxels_signed = 0;  ///< winding-number evaluations for leaf voxels (the rest are carried)
+  std::size_t tiles_signed = 0;        ///< winding-number evaluations on interior/exterior tiles
+  std::size_t refined_evaluations = 0; ///< coarse answers near 1/2 evaluated again at full accuracy
+  std::size_t boundary_edges = 0;      ///< edges where the surface's orientation does not cancel (holes)
+  std::size_t boundary_leaves = 0;     ///< leaves near those edges, where w changes fast off the surface
+  std::size_t voxels_carried = 0;      ///< leaf voxels signed by a neighbour's w, the exact crossings of
+                                       ///< the step between them and a bound on w's gradient, without an
+                                       ///< evaluation of their own
+  double estimated_bytes = 0;          ///< the memory estimate checked against the budget
+  double deep_winding = 0;             ///< largest winding number seen more than a voxel inside
+  double seconds_band = 0;             ///< unsigned distance band (OpenVDB)
+  double seconds_winding_tree = 0;     ///< building the winding-number tree
+  double seconds_sign = 0;             ///< signing band voxels and tiles
 };
 
 /// A signed-distance grid: negative inside, with the sign decided by winding number > 1/2.
@@ -70,8 +65,10 @@ public:
   /// and every tile signed by the fast winding number (so holes do not leak the sign the way ray parity
   /// and exterior flood fill do). Orientation matters: repair flipped patches first (mesh::repair).
   /// Precondition: mesh::isStructurallyValid(mesh).
-  /// Within a leaf, voxels farther than a voxel from the surface share one evaluation per connected
-  /// group, except near boundary edges (holes), where w changes without crossing the surface.
+  /// Within a leaf, w found at one voxel is carried from voxel to voxel by the exact count of triangle
+  /// crossings between them, while a bound on its gradient off the surface (from the boundary edges:
+  /// zero for a closed surface) keeps it clear of 1/2; near holes, where w changes fast without
+  /// crossing the surface, voxels are evaluated one by one.
   /// @return EmptyMesh for a mesh without triangles; NonFiniteInput for NaN or infinite coordinates;
   ///         InvalidArgument for a non-positive voxel size, a grid over 2^20 voxels along an axis or one
   ///         whose estimated memory exceeds the budget (the message gives the estimate); Degenerate when

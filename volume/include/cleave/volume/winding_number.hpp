@@ -8,6 +8,7 @@
 
 #include <cleave/mesh/triangle_mesh.hpp>
 
+#include <array>
 #include <span>
 #include <vector>
 
@@ -47,22 +48,30 @@ public:
   std::size_t nodeCount() const { return nodes_.size(); }
 
 private:
+  // What a traversal reads at every node it visits, kept apart from the expansion coefficients that
+  // only an accepted far node needs (48 bytes against 288: a visit touches one cache line).
   struct Node {
-    Vec3 center = Vec3::Zero();             ///< area-weighted centroid of the node's triangles
+    Vec3 center = Vec3::Zero();         ///< area-weighted centroid of the node's triangles
+    double radius = 0;                  ///< largest distance from `center` to a corner in the node
+    std::uint32_t first = 0, count = 0; ///< leaf: range in corners_; inner: count == 0
+    std::uint32_t left = 0, right = 0;  ///< inner: children
+  };
+  struct Moments {
     Vec3 area_normal = Vec3::Zero();        ///< sum of area × unit normal (the dipole moment)
     mesh::Mat3 spread = mesh::Mat3::Zero(); ///< Σ ∫ y nᵀ dA, y = x − center (first derivative term)
     mesh::Mat3 second[3] = {mesh::Mat3::Zero(), mesh::Mat3::Zero(), mesh::Mat3::Zero()}; ///< Σ n_i ∫ y yᵀ dA
-    double radius = 0;                  ///< largest distance from `center` to a corner in the node
-    std::uint32_t first = 0, count = 0; ///< leaf: range in order_; inner: count == 0
-    std::uint32_t left = 0, right = 0;  ///< inner: children
   };
   std::uint32_t build(std::uint32_t first, std::uint32_t count, int depth);
 
+  // Build-time only (cleared once the tree is built).
   std::vector<Vec3> vertices_;
   std::vector<mesh::Triangle> triangles_;
   std::vector<std::uint32_t> order_;
   std::vector<Vec3> centroid_;
+  // The tree, and each triangle's corners in the order its leaves list them.
   std::vector<Node> nodes_;
+  std::vector<Moments> moments_;
+  std::vector<std::array<Vec3, 3>> corners_;
   WindingNumberOptions options_;
 };
 
