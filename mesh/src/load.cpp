@@ -11,8 +11,10 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <malloc.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/mman.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -570,6 +572,30 @@ Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
   return m;
 }
 
+// assimp's OBJ reader allocates and clears two 16 MiB buffers per file (its stream cache and its line
+// buffer), whatever the file's size: some 8,000 page faults, about 40 ms of a small model's load on a
+// 2-core virtual machine. The reader's own process therefore grows its heap once, up front, marks it
+// for transparent huge pages and keeps it: the buffers land on it and fault 2 MiB at a time. Where the
+// kernel offers no huge pages, the advice is ignored and nothing else changes.
+void prepareReaderHeap() {
+  constexpr std::size_t kBlock = std::size_t(20) << 20, kHuge = std::size_t(2) << 20;
+  // glibc's largest mmap threshold (32 MiB): blocks this size come from the heap, not maps of their
+  // own, and freed memory stays in the heap.
+  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  ::mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  // Two blocks, side by side at the top of the heap: room for both buffers once freed.
+  void* a = std::malloc(kBlock);
+  void* b = std::malloc(kBlock);
+  if (a && b) {
+    const auto lo = std::min(reinterpret_cast<std::uintptr_t>(a), reinterpret_cast<std::uintptr_t>(b));
+    const auto hi = std::max(reinterpret_cast<std::uintptr_t>(a), reinterpret_cast<std::uintptr_t>(b)) + kBlock;
+    const auto begin = (lo + kHuge - 1) & ~(kHuge - 1), end = hi & ~(kHuge - 1);
+    if (end > begin) ::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+  }
+  std::free(b);
+  std::free(a);
+}
+
 Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, const LoadOptions& options) {
   const std::string name = path.string();
   int fds[2];
@@ -582,6 +608,7 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   }
   if (pid == 0) {
     ::close(fds[0]);
+    prepareReaderHeap();
     std::string bytes;
     try {
       bytes = serialize(loadWithAssimp(path, options));
