@@ -424,7 +424,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
   const WindingNumber& winding = *tree;
 
   // Sign every voxel of every leaf, leaf by leaf. The winding number is evaluated at one voxel and
-  // carried to its face neighbours, breadth first: along a step between two voxel centres it rises by
+  // carried to the others along shortest paths of face steps: along a step between two voxel centres it rises by
   // the step's exact signed count of triangle crossings, and changes otherwise by at most the
   // boundary's gradient bound (zero for a closed surface). A value is carried while that keeps it
   // clear of 1/2 by more than its slack (its evaluation's error plus the bounds along the way); where
@@ -473,8 +473,12 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
         auto clampRange = [](double from, double to, int first, int last) {
           return std::pair<int, int>(std::max(first, int(std::ceil(from))), std::min(last, int(std::floor(to))));
         };
-        const auto [i0, i1] = clampRange(lo[i] - kStepSlack, hi[i] + kStepSlack, origin[i], origin[i] + kDim - 1);
-        const auto [j0, j1] = clampRange(lo[j] - kStepSlack, hi[j] + kStepSlack, origin[j], origin[j] + kDim - 1);
+        // The tree below steps along z everywhere, along y only at the leaf's lowest z and along x only
+        // at its lowest y and z.
+        const int i_last = k == 2 || (k == 1 && i == 0) ? origin[i] + kDim - 1 : origin[i];
+        const int j_last = k == 2 || (k == 1 && j == 0) ? origin[j] + kDim - 1 : origin[j];
+        const auto [i0, i1] = clampRange(lo[i] - kStepSlack, hi[i] + kStepSlack, origin[i], i_last);
+        const auto [j0, j1] = clampRange(lo[j] - kStepSlack, hi[j] + kStepSlack, origin[j], j_last);
         // Step s spans [s, s + 1] along k.
         const auto [s0, s1] = clampRange(lo[k] - 1 - kStepSlack, hi[k] + kStepSlack, origin[k], origin[k] + kDim - 2);
         if (i0 > i1 || j0 > j1 || s0 > s1) continue;
@@ -525,6 +529,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     auto isFar = [&](int n) { return !leaf.isValueOn(n) || leaf.getValue(n) > far; };
     std::array<std::int8_t, kSize> inside;
     inside.fill(-1);
+    constexpr int kStride[3] = {kDim * kDim, kDim, 1};
     std::size_t local = 0, local_refined = 0, local_carried = 0;
     double local_deep_w = 0;
     auto settle = [&](int n, double w, double err) {
@@ -540,34 +545,26 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
       if (std::abs(w - 0.5) < margin + kCarryRefineBand) w = winding(p), err = kFineWindingError, ++local_refined;
       settle(n, w, err);
     };
-    std::array<std::int16_t, kSize> queue;
+    // Voxels in offset order (z fastest), each carried from the one before it along z, or along y at
+    // z = 0, or along x at y = z = 0: a tree of shortest paths from the first voxel, which needs
+    // only those steps' crossings.
     for (int n = 0; n < kSize; ++n) {
-      if (inside[n] >= 0) continue;
-      evaluate(n);
-      int head = 0, tail = 0;
-      queue[tail++] = static_cast<std::int16_t>(n);
-      while (head < tail) {
-        const int from = queue[head++];
-        const int x = from / (kDim * kDim), y = (from / kDim) % kDim, z = from % kDim;
-        constexpr int kStride[3] = {kDim * kDim, kDim, 1};
-        const int at[3] = {x, y, z};
-        for (int k = 0; k < 3; ++k)
-          for (int dir = -1; dir <= 1; dir += 2) {
-            if (at[k] + dir < 0 || at[k] + dir >= kDim) continue;
-            const int to = from + dir * kStride[k];
-            if (inside[to] >= 0) continue;
-            const int step = k * kSize + (dir > 0 ? from : to);
-            const double w = w_at[from] + (dir > 0 ? rise[step] : -rise[step]);
-            if (const double sl = touched[step] ? 0.0 : slack[from] + std::max(gradientAt(from), gradientAt(to));
-                !touched[step] && std::abs(w - 0.5) > sl) {
-              settle(to, w, sl);
-              ++local_carried;
-            } else {
-              evaluate(to);
-            }
-            queue[tail++] = static_cast<std::int16_t>(to);
-          }
+      if (n == 0) {
+        evaluate(0);
+        continue;
       }
+      const int k = n % kDim != 0 ? 2 : ((n / kDim) % kDim != 0 ? 1 : 0);
+      const int from = n - kStride[k];
+      const int step = k * kSize + from;
+      if (!touched[step]) {
+        const double w = w_at[from] + rise[step];
+        if (const double sl = slack[from] + std::max(gradientAt(from), gradientAt(n)); std::abs(w - 0.5) > sl) {
+          settle(n, w, sl);
+          ++local_carried;
+          continue;
+        }
+      }
+      evaluate(n);
     }
     bool deep = false;
     for (auto it = leaf.beginValueAll(); it; ++it) {
