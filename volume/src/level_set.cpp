@@ -45,9 +45,6 @@ constexpr double kAxisParallel = 1e-9;
 // carried from it counts it: 10× the worst measured on bunny00 (0.005). A coarse value's error is
 // LevelSetOptions::sign_margin, which bounds it by contract.
 constexpr double kFineWindingError = 0.05;
-// A carried far voxel's first value is refined where the coarse one lies within sign_margin plus this
-// of 1/2: its smaller error then carries it farther.
-constexpr double kCarryRefineBand = 0.0;
 
 // Memory of the band build per band voxel, as measured on OpenVDB's (distance and closest-triangle
 // grids, leaf slack: 43 bytes on bunny00 at 256 and 512 voxels per diagonal), rounded up. unsignedBand
@@ -67,8 +64,8 @@ openvdb::Coord leafOrigin(const openvdb::Coord& c) {
 // from x, the integral is at most L/d², and at most π/d whatever L (the line through the segment,
 // integrated from the foot of the perpendicular when it falls on the segment, from the nearer end
 // when it does not). BoundaryGradient bounds |∇w| (per voxel: dimensionless) over small balls in a
-// leaf, so that a sign found at one far voxel can be carried to its far neighbours while the bound
-// keeps w on the same side of 1/2.
+// leaf, so that a value found at one voxel can be carried to its neighbours (with the exact jumps of
+// the triangles crossed on the way) while the bound keeps it on the same side of 1/2.
 class BoundaryGradient {
 public:
   BoundaryGradient(const mesh::TriangleMesh& m, const std::vector<mesh::ChainEdge>& chain,
@@ -154,10 +151,10 @@ private:
     std::size_t begin, end; // into order_
   };
   // Cells of this many voxels bucket the segments; a cell farther than kNearCellVoxels from a leaf is
-  // bounded as a whole, a nearer one segment by segment against each block.
+  // bounded as a whole, a nearer one segment by segment against each voxel's ball.
   static constexpr int kCell = 16;
   static constexpr double kNearCellVoxels = 8;
-  // A block whose grown box comes within this of an edge (voxels) gets no bound.
+  // A ball that comes within this of an edge (voxels) gets no bound.
   static constexpr double kMinEdgeDistanceVoxels = 0.25;
 
   static double distanceToSegment(const openvdb::Vec3d& p, const Segment& s) {
@@ -542,7 +539,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
       const mesh::Vec3 p = centre(n);
       double w = winding.at(p, sign_beta), err = margin;
       ++local;
-      if (std::abs(w - 0.5) < margin + kCarryRefineBand) w = winding(p), err = kFineWindingError, ++local_refined;
+      if (std::abs(w - 0.5) < margin) w = winding(p), err = kFineWindingError, ++local_refined;
       settle(n, w, err);
     };
     // Voxels in offset order (z fastest), each carried from the one before it along z, or along y at
