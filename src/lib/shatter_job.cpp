@@ -281,8 +281,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // The soup defines the solid because the resolved surface failed the check below.
   bool check_failed = false;
   // Slits that dropping the arrangement's slivers left open: the surface then no longer bounds a
-  // volume exactly (the level set's side hints stay sound: it signs the leaves near open edges
-  // voxel by voxel).
+  // volume exactly (the level set stays sound: near open edges its gradient bound stops carrying
+  // signs, and the voxels there are evaluated).
   bool slits_open = false;
   nlohmann::json sliver_json = nullptr;
   nlohmann::json solid_check = nullptr;
