@@ -57,6 +57,16 @@ openvdb::Coord leafOrigin(const openvdb::Coord& c) {
   return openvdb::Coord(c.x() & kMask, c.y() & kMask, c.z() & kMask);
 }
 
+mesh::Vec3 toVec(const openvdb::Vec3d& v) { return {v.x(), v.y(), v.z()}; }
+
+// Squared distance from p to the segment uv (length units squared; uv may be a point).
+double squaredDistanceToSegment(const mesh::Vec3& p, const mesh::Vec3& u, const mesh::Vec3& v) {
+  const mesh::Vec3 e = v - u;
+  const double len2 = e.squaredNorm();
+  const double s = len2 > 0 ? std::clamp((p - u).dot(e) / len2, 0.0, 1.0) : 0.0;
+  return (p - u - s * e).squaredNorm();
+}
+
 // Off the surface the winding number's gradient depends on the boundary chain alone: the gradient of
 // a surface's solid angle is the Biot–Savart field of a unit current along its boundary, so
 //   |∇w(x)| <= (1/4π) Σ_e s_e ∫_e dl / |x − y|²
@@ -72,16 +82,16 @@ public:
                    const openvdb::math::Transform& xform) {
     segments_.reserve(chain.size());
     for (const auto& e : chain) {
-      const openvdb::Vec3d a = xform.worldToIndex(openvdb::Vec3d(m.vertices[e.from].data()));
-      const openvdb::Vec3d b = xform.worldToIndex(openvdb::Vec3d(m.vertices[e.to].data()));
-      segments_.push_back({a, b, double(e.surplus), (b - a).length()});
+      const mesh::Vec3 a = toVec(xform.worldToIndex(openvdb::Vec3d(m.vertices[e.from].data())));
+      const mesh::Vec3 b = toVec(xform.worldToIndex(openvdb::Vec3d(m.vertices[e.to].data())));
+      segments_.push_back({a, b, double(e.surplus), (b - a).norm()});
     }
     // Segments bucketed by the cell of their midpoint; each cell keeps the box of its segments.
     std::vector<std::pair<openvdb::Coord, std::uint32_t>> keyed;
     keyed.reserve(segments_.size());
     for (std::uint32_t i = 0; i < segments_.size(); ++i) {
-      const openvdb::Vec3d mid = 0.5 * (segments_[i].a + segments_[i].b) / double(kCell);
-      keyed.emplace_back(openvdb::Coord::floor(mid), i);
+      const mesh::Vec3 mid = 0.5 * (segments_[i].a + segments_[i].b) / double(kCell);
+      keyed.emplace_back(openvdb::Coord::floor(openvdb::Vec3d(mid.x(), mid.y(), mid.z())), i);
     }
     std::sort(keyed.begin(), keyed.end(), [](const auto& x, const auto& y) {
       return x.first != y.first ? x.first < y.first : x.second < y.second;
@@ -89,12 +99,12 @@ public:
     for (std::size_t i = 0; i < keyed.size(); ++i) {
       const Segment& s = segments_[keyed[i].second];
       if (i == 0 || keyed[i].first != keyed[i - 1].first) {
-        cells_.push_back({openvdb::Vec3d(std::numeric_limits<double>::max()),
-                          openvdb::Vec3d(std::numeric_limits<double>::lowest()), 0, 0, i, i});
+        cells_.push_back({mesh::Vec3::Constant(std::numeric_limits<double>::max()),
+                          mesh::Vec3::Constant(std::numeric_limits<double>::lowest()), 0, 0, i, i});
       }
       Cell& c = cells_.back();
-      c.lo = openvdb::math::minComponent(c.lo, openvdb::math::minComponent(s.a, s.b));
-      c.hi = openvdb::math::maxComponent(c.hi, openvdb::math::maxComponent(s.a, s.b));
+      c.lo = c.lo.cwiseMin(s.a).cwiseMin(s.b);
+      c.hi = c.hi.cwiseMax(s.a).cwiseMax(s.b);
       c.weighted_length += s.surplus * s.length;
       c.weight += s.surplus;
       c.end = i + 1;
@@ -129,11 +139,11 @@ public:
   // A bound on |∇w| (per voxel) over the ball of `radius` voxels about the index-space point `p` in
   // the leaf that prepareLeaf gave `far` and `near` for; infinite where an edge comes within
   // kMinEdgeDistanceVoxels of that ball.
-  double bound(const openvdb::Vec3d& p, double radius, double far, const std::vector<std::uint32_t>& near) const {
+  double bound(const mesh::Vec3& p, double radius, double far, const std::vector<std::uint32_t>& near) const {
     double sum = far;
     for (std::uint32_t i : near) {
       const Segment& s = segments_[i];
-      const double d = distanceToSegment(p, s) - radius;
+      const double d = std::sqrt(squaredDistanceToSegment(p, s.a, s.b)) - radius;
       if (!(d > kMinEdgeDistanceVoxels)) return std::numeric_limits<double>::infinity();
       sum += s.surplus * std::min(s.length / (d * d), std::numbers::pi / d);
     }
@@ -142,11 +152,11 @@ public:
 
 private:
   struct Segment {
-    openvdb::Vec3d a, b;
+    mesh::Vec3 a, b;
     double surplus, length;
   };
   struct Cell {
-    openvdb::Vec3d lo, hi;
+    mesh::Vec3 lo, hi;
     double weighted_length, weight;
     std::size_t begin, end; // into order_
   };
@@ -157,13 +167,6 @@ private:
   // A ball that comes within this of an edge (voxels) gets no bound.
   static constexpr double kMinEdgeDistanceVoxels = 0.25;
 
-  static double distanceToSegment(const openvdb::Vec3d& p, const Segment& s) {
-    const openvdb::Vec3d e = s.b - s.a;
-    const double len2 = e.lengthSqr();
-    const double t = len2 > 0 ? std::clamp((p - s.a).dot(e) / len2, 0.0, 1.0) : 0.0;
-    return (p - s.a - t * e).length();
-  }
-
   std::vector<Segment> segments_;
   std::vector<Cell> cells_;
   std::vector<std::uint32_t> order_;
@@ -173,12 +176,7 @@ private:
 // plane that p projects into (a vertex, an edge or the face). A degenerate triangle falls back to its
 // three edges.
 double squaredDistanceToTriangle(const mesh::Vec3& p, const mesh::Vec3& a, const mesh::Vec3& b, const mesh::Vec3& c) {
-  auto toSegment = [&p](const mesh::Vec3& u, const mesh::Vec3& v) {
-    const mesh::Vec3 e = v - u;
-    const double len2 = e.squaredNorm();
-    const double s = len2 > 0 ? std::clamp((p - u).dot(e) / len2, 0.0, 1.0) : 0.0;
-    return (p - u - s * e).squaredNorm();
-  };
+  auto toSegment = [&p](const mesh::Vec3& u, const mesh::Vec3& v) { return squaredDistanceToSegment(p, u, v); };
   const mesh::Vec3 ab = b - a, ac = c - a, ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
   if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
@@ -321,8 +319,6 @@ void initializeOpenVdb() {
   static std::once_flag once;
   std::call_once(once, [] { openvdb::initialize(); });
 }
-
-mesh::Vec3 toVec(const openvdb::Vec3d& v) { return {v.x(), v.y(), v.z()}; }
 
 // Smoothed Heaviside of -f over one voxel on each side: the fraction of a voxel with signed value f
 // (length units) that lies inside. 1 for f <= -eps, 0 for f >= eps.
@@ -520,7 +516,8 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     std::array<double, kSize> w_at, slack, g;
     g.fill(-1);
     auto gradientAt = [&](int n) {
-      if (g[n] < 0) g[n] = gradient ? gradient->bound(leaf.offsetToGlobalCoord(n).asVec3d(), 0.5, far_sum, near) : 0.0;
+      if (g[n] < 0)
+        g[n] = gradient ? gradient->bound(toVec(leaf.offsetToGlobalCoord(n).asVec3d()), 0.5, far_sum, near) : 0.0;
       return g[n];
     };
     auto isFar = [&](int n) { return !leaf.isValueOn(n) || leaf.getValue(n) > far; };
