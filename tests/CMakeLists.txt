@@ -21,7 +21,13 @@ function(cleave_test name)
     CLEAVE_BIN="$<TARGET_FILE:cleave_cli>"
     CLEAVE_TEST_TMP="${CLEAVE_TEST_TMP}"
     CLEAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${CLEAVE_TEST_TIMEOUT})
+  if(CLEAVE_SANITIZE)
+    # Mesa keeps a few bytes from OSMesaMakeCurrent that it never frees (lsan.supp says which).
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${CLEAVE_TEST_TIMEOUT}
+                         ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:print_suppressions=0")
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${CLEAVE_TEST_TIMEOUT})
+  endif()
 endfunction()
 
 cleave_test(test_mesh_io mesh/test_io.cpp)

@@ -2,6 +2,7 @@
 #include "polygon.hpp"
 
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/tolerances.hpp>
 
 #include <assimp/material.h>
 
@@ -11,6 +12,7 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <fcntl.h>
 #include <malloc.h>
 #include <poll.h>
 #include <signal.h>
@@ -19,11 +21,16 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <mutex>
+#include <optional>
+#include <sstream>
+#include <string_view>
 #include <system_error>
 
 namespace cleave::mesh {
@@ -45,10 +52,13 @@ Eigen::Matrix4d toEigen(const aiMatrix4x4& m) {
 
 // The file's up axis: glTF is y up by specification; assimp's Collada reader turns every file y up
 // (from its <up_axis>); an FBX file names its own in the metadata assimp keeps (UpAxis 0, 1, 2 for
-// x, y, z, and UpAxisSign). Formats that say nothing (OBJ, PLY, STL) are taken as they are.
+// x, y, z, and UpAxisSign). OBJ says nothing, but is y up by convention (conventionalFrame). PLY and
+// STL, which say nothing either, are taken as they are.
 FileFrame frameOf(const aiScene& scene, const std::string& format) {
   FileFrame f;
-  if (format == "gltf" || format == "glb") {
+  if (format == "obj") {
+    f = conventionalFrame(MeshFormat::Obj);
+  } else if (format == "gltf" || format == "glb") {
     f.up_axis = 'y', f.from = "gltf", f.metres_per_unit = 1;
   } else if (format == "dae" || format == "zae") {
     f.up_axis = 'y', f.from = "collada", f.metres_per_unit = 1;
@@ -109,6 +119,10 @@ struct AssimpCollector {
       sm.base_colour_texture = texture(*mat, {aiTextureType_BASE_COLOR, aiTextureType_DIFFUSE}, folder);
       sm.normal_texture = texture(*mat, {aiTextureType_NORMALS}, folder);
       sm.emissive_texture = texture(*mat, {aiTextureType_EMISSIVE}, folder);
+      if (out.report.format == "gltf" || out.report.format == "glb") {
+        sm.metallic_roughness_texture = texture(*mat, {aiTextureType_UNKNOWN}, folder);
+        sm.occlusion_texture = texture(*mat, {aiTextureType_LIGHTMAP}, folder);
+      }
       out.attributes.materials.push_back(std::move(sm));
     }
   }
@@ -369,14 +383,92 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
   return out;
 }
 
+// A plain decimal number: [+-] digits [. digits] [e [+-] digits], with digits on one side of the point.
+bool isDecimal(std::string_view t) {
+  std::size_t i = 0;
+  if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+  std::size_t digits = 0;
+  while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++digits;
+  if (i < t.size() && t[i] == '.') {
+    ++i;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++digits;
+  }
+  if (digits == 0) return false;
+  if (i < t.size() && (t[i] == 'e' || t[i] == 'E')) {
+    ++i;
+    if (i < t.size() && (t[i] == '+' || t[i] == '-')) ++i;
+    std::size_t exp = 0;
+    while (i < t.size() && std::isdigit(static_cast<unsigned char>(t[i]))) ++i, ++exp;
+    if (exp == 0) return false;
+  }
+  return i == t.size();
+}
+
 // assimp 5.2's PLY reader loops forever on a header without end_header: check before handing it over.
+// In an ASCII file it also reads what is not a number ("0x41", "-inf") as some index or coordinate and
+// drops the face without a word: every token of the body must be a plain decimal number.
 Status checkPlyHeader(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   std::string head(64 * 1024, '\0');
   in.read(head.data(), static_cast<std::streamsize>(head.size()));
   head.resize(static_cast<std::size_t>(in.gcount()));
-  if (head.find("end_header") == std::string::npos)
+  const std::size_t end = head.find("end_header");
+  if (end == std::string::npos)
     return {ErrorCode::ParseError, path.string() + ": PLY header has no end_header (truncated file?)"};
+  // Every row of an element takes at least a byte per property: counts the file cannot hold are
+  // refused before assimp allocates for them.
+  {
+    std::error_code ec;
+    const double size = double(std::filesystem::file_size(path, ec));
+    std::istringstream header(head.substr(0, end));
+    std::string line, element;
+    double count = 0, properties = 0, least = 0;
+    auto fits = [&] {
+      least += count * std::max(properties, 1.0);
+      return ec || least <= size;
+    };
+    auto refused = [&] {
+      return Status(ErrorCode::ParseError,
+                    path.string() + ": the PLY header claims " + std::to_string(std::uint64_t(count)) + " '" + element +
+                        "' rows, more than the file's " + std::to_string(std::uint64_t(size)) + " bytes can hold");
+    };
+    while (std::getline(header, line)) {
+      std::istringstream words(line);
+      std::string key;
+      words >> key;
+      if (key == "element") {
+        if (!fits()) return refused();
+        std::string n;
+        words >> element >> n;
+        if (!isDecimal(n) || n[0] == '-' || n.find_first_of(".eE") != std::string::npos)
+          return {ErrorCode::ParseError, path.string() + ": PLY element '" + element + "' has the count '" + n + "'"};
+        count = std::strtod(n.c_str(), nullptr), properties = 0;
+      } else if (key == "property") {
+        ++properties;
+      }
+    }
+    if (!fits()) return refused();
+  }
+  if (head.find("format ascii") == std::string::npos || head.find("format ascii") > end) return Status::ok();
+  in.clear();
+  in.seekg(static_cast<std::streamoff>(end));
+  std::string line;
+  std::getline(in, line); // the end_header line itself
+  std::size_t number = std::size_t(std::count(head.begin(), head.begin() + std::ptrdiff_t(end), '\n')) + 1;
+  while (std::getline(in, line)) {
+    ++number;
+    std::size_t i = 0;
+    while (i < line.size()) {
+      while (i < line.size() && std::isspace(static_cast<unsigned char>(line[i]))) ++i;
+      std::size_t j = i;
+      while (j < line.size() && !std::isspace(static_cast<unsigned char>(line[j]))) ++j;
+      if (j > i && !isDecimal(std::string_view(line).substr(i, j - i)))
+        return {ErrorCode::ParseError, path.string() + ": line " + std::to_string(number) + ": '" +
+                                           line.substr(i, std::min<std::size_t>(j - i, 40)) +
+                                           "' is not a decimal number"};
+      i = j;
+    }
+  }
   return Status::ok();
 }
 
@@ -495,7 +587,7 @@ std::string serialize(const Result<LoadedMesh>& r) {
     put(b, sm.roughness);
     putVec(sm.emissive);
     put(b, static_cast<std::uint8_t>(sm.double_sided));
-    for (const TextureRef* t : {&sm.base_colour_texture, &sm.normal_texture, &sm.emissive_texture}) {
+    for (const TextureRef* t : sm.textures()) {
       putString(b, t->file.string());
       putVec(t->bytes);
       putString(b, t->hint);
@@ -562,7 +654,7 @@ Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
     std::copy(base.begin(), base.end(), sm.base_colour.begin());
     std::copy(emissive.begin(), emissive.end(), sm.emissive.begin());
     sm.double_sided = two != 0;
-    for (TextureRef* t : {&sm.base_colour_texture, &sm.normal_texture, &sm.emissive_texture}) {
+    for (TextureRef* t : sm.textures()) {
       std::string file;
       if (!in.string(file) || !in.vector(t->bytes) || !in.string(t->hint) || !in.get(t->uv_set)) return corrupt;
       t->file = file;
@@ -608,6 +700,14 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   }
   if (pid == 0) {
     ::close(fds[0]);
+    // The readers print some complaints of their own to the standard streams (OpenGEX's parser:
+    // "nullptr returned by creating DDLNode."); what matters comes back through the pipe and
+    // assimp's logger, so the child's streams go nowhere.
+    if (const int quiet = ::open("/dev/null", O_WRONLY | O_CLOEXEC); quiet >= 0) {
+      ::dup2(quiet, STDOUT_FILENO);
+      ::dup2(quiet, STDERR_FILENO);
+      ::close(quiet);
+    }
     prepareReaderHeap();
     std::string bytes;
     try {
@@ -700,26 +800,79 @@ Eigen::Matrix3d FileFrame::toWorld() const { return upToWorld(up_axis, up_negati
 
 std::string FileFrame::upName() const { return std::string(up_negative ? "-" : "+") + up_axis; }
 
+FileFrame conventionalFrame(MeshFormat format) {
+  FileFrame f;
+  if (format == MeshFormat::Obj) f.up_axis = 'y', f.from = "obj convention";
+  if (format == MeshFormat::Glb) f.up_axis = 'y', f.from = "gltf", f.metres_per_unit = 1;
+  return f;
+}
+
+Result<FileFrame> parseUp(const std::string& up) {
+  if (up.size() != 2 || (up[0] != '+' && up[0] != '-') || up[1] < 'x' || up[1] > 'z')
+    return {ErrorCode::InvalidArgument, "up axis '" + up + "' is not one of +x, -x, +y, -y, +z, -z"};
+  FileFrame f;
+  f.up_axis = up[1], f.up_negative = up[0] == '-', f.from = "given";
+  return f;
+}
+
+void reorient(LoadedMesh& loaded, const FileFrame& frame) {
+  const Eigen::Matrix3d r = frame.toWorld() * loaded.report.frame.toWorld().transpose();
+  if (!r.isIdentity()) {
+    for (Vec3& v : loaded.mesh.vertices) v = r * v;
+    loaded.attributes.transform(Eigen::Affine3d(r));
+  }
+  const double metres_per_unit = loaded.report.frame.metres_per_unit;
+  loaded.report.frame = frame;
+  if (loaded.report.frame.metres_per_unit == 0) loaded.report.frame.metres_per_unit = metres_per_unit;
+}
+
 Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions& options) {
   const std::string name = path.string();
   std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) return {ErrorCode::NotFound, name + ": no such file"};
+  if (!std::filesystem::exists(path, ec)) {
+    if (ec && ec != std::errc::no_such_file_or_directory)
+      return {ErrorCode::NotFound, name + ": cannot reach the file: " + ec.message()}; // a link loop, no permission
+    return {ErrorCode::NotFound, name + ": no such file"};
+  }
   if (std::filesystem::is_directory(path, ec)) return {ErrorCode::NotFound, name + ": is a directory, not a mesh file"};
   // A device (/dev/zero reads without end) or a FIFO (blocks until a writer comes) is refused before
   // it is opened; a symbolic link is followed to what it names.
   if (!std::filesystem::is_regular_file(path, ec))
     return {ErrorCode::NotFound, name + ": not a regular file (a device, FIFO or socket), not a mesh file"};
   if (std::filesystem::file_size(path, ec) == 0 && !ec) return {ErrorCode::EmptyMesh, name + ": empty file"};
+  std::optional<FileFrame> given;
+  if (!options.up.empty()) {
+    auto up = parseUp(options.up);
+    if (!up) return {up.status().code(), name + ": " + up.status().message()};
+    given = up.value();
+  }
   try {
-    if (lowerExtension(path) == ".off" || looksLikeOff(path)) {
-      std::ifstream in(path, std::ios::binary);
-      if (!in) return {ErrorCode::NotFound, name + ": cannot open"};
-      return readOff(in, name, options);
+    Result<LoadedMesh> read = [&]() -> Result<LoadedMesh> {
+      if (lowerExtension(path) == ".off" || looksLikeOff(path)) {
+        std::ifstream in(path, std::ios::binary);
+        if (!in) return {ErrorCode::NotFound, name + ": cannot open: " + std::strerror(errno)};
+        return readOff(in, name, options);
+      }
+      if (std::ifstream probe(path, std::ios::binary); !probe)
+        return {ErrorCode::NotFound, name + ": cannot open: " + std::strerror(errno)};
+      if (lowerExtension(path) == ".ply")
+        if (Status s = checkPlyHeader(path); !s) return s;
+      if (Status s = checkGlbHeader(path); !s) return s;
+      return options.isolate_reader ? loadWithAssimpIsolated(path, options) : loadWithAssimp(path, options);
+    }();
+    if (read && given) reorient(read.value(), *given);
+    if (read) {
+      const std::vector<Vec3>& vs = read->mesh.vertices;
+      for (std::size_t i = 0; i < vs.size(); ++i)
+        if (vs[i].cwiseAbs().maxCoeff() > kMaxCoordinate) {
+          char at[96];
+          std::snprintf(at, sizeof at, "(%.3g, %.3g, %.3g)", vs[i].x(), vs[i].y(), vs[i].z());
+          return {ErrorCode::NonFiniteInput, name + ": vertex " + std::to_string(i) + " lies at " + at +
+                                                 ", beyond the +-1e15 that cleave's volumes and inertia can hold; "
+                                                 "rescale the file"};
+        }
     }
-    if (lowerExtension(path) == ".ply")
-      if (Status s = checkPlyHeader(path); !s) return s;
-    if (Status s = checkGlbHeader(path); !s) return s;
-    return options.isolate_reader ? loadWithAssimpIsolated(path, options) : loadWithAssimp(path, options);
+    return read;
   } catch (const std::bad_alloc&) {
     return {ErrorCode::ParseError, name + ": out of memory while reading (corrupt counts?)"};
   }

@@ -218,6 +218,9 @@ Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const Load
   if (mesh.triangles.empty()) return {ErrorCode::EmptyMesh, name + ": no triangles (" + std::to_string(nf) + " faces)"};
   if (lex.nextLine(line))
     out.report.notes.push_back("ignored text after the last face (line " + std::to_string(lex.lineNumber()) + ")");
+  if (out.report.non_surface_faces_skipped > 0)
+    out.report.notes.push_back(std::to_string(out.report.non_surface_faces_skipped) +
+                               " faces with fewer than 3 corners dropped; the others are kept");
   if (options.merge_exact_duplicates) out.report.exact_duplicates_merged = detail::mergeExactDuplicates(mesh);
   out.report.parts.push_back({name, 0, static_cast<std::uint32_t>(mesh.triangles.size())});
   return out;

@@ -13,6 +13,8 @@
 #include <cstring>
 #include <fstream>
 #include <ostream>
+#include <sstream>
+#include <fcntl.h>
 #include <unistd.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -88,13 +90,71 @@ void keepOnSignal(int slot) {
   if (slot >= 0 && slot < kSignalSlots) g_signal_used[slot] = 0;
 }
 
-Status writeFileAtomically(const std::filesystem::path& path, const std::function<bool(std::ostream&)>& write) {
+namespace {
+
+// Where a write to `path` lands: a symbolic link followed (through chains of them) to what it names,
+// which may not exist yet. IoError for a loop or a chain longer than the system allows.
+Result<std::filesystem::path> followLinks(const std::filesystem::path& path) {
+  namespace fs = std::filesystem;
+  fs::path p = path;
+  std::error_code ec;
+  for (int hops = 0; fs::is_symlink(fs::symlink_status(p, ec)); ++hops) {
+    if (hops == 40) return {ErrorCode::IoError, path.string() + ": too many levels of symbolic links"};
+    const fs::path to = fs::read_symlink(p, ec);
+    if (ec) return {ErrorCode::IoError, path.string() + ": cannot read the link: " + ec.message()};
+    p = to.is_absolute() ? to : p.parent_path() / to;
+  }
+  return p;
+}
+
+// The bytes `write` gives, streamed into a character device or a FIFO that is already open for
+// reading (a FIFO with no reader is refused rather than waited on).
+Status streamInto(const std::filesystem::path& path, const std::filesystem::path& shown, bool fifo,
+                  const std::function<bool(std::ostream&)>& write) {
+  std::ostringstream buffer;
+  if (!write(buffer) || !buffer) return {ErrorCode::IoError, shown.string() + ": write failed"};
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC | (fifo ? O_NONBLOCK : 0));
+  if (fd < 0) {
+    const int e = errno;
+    return {ErrorCode::IoError,
+            shown.string() + (fifo && e == ENXIO ? ": a FIFO that nothing reads; not waiting"
+                                                 : ": cannot open: " + std::string(std::strerror(e)))};
+  }
+  if (fifo) ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+  const std::string bytes = std::move(buffer).str();
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string why = n < 0 ? std::strerror(errno) : "nothing written";
+      ::close(fd);
+      return {ErrorCode::IoError, shown.string() + ": write failed: " + why};
+    }
+    done += std::size_t(n);
+  }
+  if (::close(fd) != 0) return {ErrorCode::IoError, shown.string() + ": write failed: " + std::strerror(errno)};
+  return Status::ok();
+}
+
+} // namespace
+
+Status writeFileAtomically(const std::filesystem::path& shown, const std::function<bool(std::ostream&)>& write) {
   namespace fs = std::filesystem;
   std::error_code ec;
+  auto followed = followLinks(shown);
+  if (!followed) return followed.status();
+  const fs::path path = followed.value();
+  const fs::file_status st = fs::status(path, ec);
+  if (fs::exists(st) && !fs::is_regular_file(st)) {
+    if (fs::is_character_file(st) || fs::is_fifo(st)) return streamInto(path, shown, fs::is_fifo(st), write);
+    return {ErrorCode::IoError, shown.string() + (fs::is_directory(st) ? ": is a folder" : ": is not a regular file") +
+                                    "; refusing to replace it"};
+  }
   const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
   fs::create_directories(parent, ec);
   if (ec)
-    return {ErrorCode::IoError, path.string() + ": cannot create folder " + parent.string() + ": " + ec.message()};
+    return {ErrorCode::IoError, shown.string() + ": cannot create folder " + parent.string() + ": " + ec.message()};
   static std::atomic<unsigned> counter{0};
   const fs::path tmp = parent / ("." + path.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
                                  std::to_string(counter.fetch_add(1)));
@@ -105,20 +165,21 @@ Status writeFileAtomically(const std::filesystem::path& path, const std::functio
   } registered{removeOnSignal(tmp)};
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return {ErrorCode::IoError, path.string() + ": cannot write to folder " + parent.string()};
+    if (!out) return {ErrorCode::IoError, shown.string() + ": cannot write to folder " + parent.string()};
     ok = write(out);
     out.flush();
     ok = ok && out.good();
   }
   if (!ok) {
     fs::remove(tmp, ec);
-    return {ErrorCode::IoError, path.string() + ": write failed"};
+    return {ErrorCode::IoError, shown.string() + ": write failed"};
   }
+  if (fs::is_regular_file(st)) fs::permissions(tmp, st.permissions(), ec); // the replaced file's mode stays
   fs::rename(tmp, path, ec);
   if (ec) {
     const std::string why = ec.message(); // before the clean-up reuses ec
     fs::remove(tmp, ec);
-    return {ErrorCode::IoError, path.string() + ": cannot rename temporary file: " + why};
+    return {ErrorCode::IoError, shown.string() + ": cannot rename temporary file: " + why};
   }
   return Status::ok();
 }
@@ -346,8 +407,14 @@ bool writeMtl(const FragmentLook& look, const std::vector<std::uint32_t>& used, 
       if (m.emissive[0] > 0 || m.emissive[1] > 0 || m.emissive[2] > 0)
         out << "Ke " << m.emissive[0] << ' ' << m.emissive[1] << ' ' << m.emissive[2] << '\n';
       out << "illum 2\n";
-      if (key < look.texture_files.size() && !look.texture_files[key].empty())
-        out << "map_Kd " << look.texture_files[key] << '\n';
+      if (key < look.texture_files.size()) {
+        const TextureFiles& f = look.texture_files[key];
+        if (!f.base_colour.empty()) out << "map_Kd " << f.base_colour << '\n';
+        // Blender's OBJ reader takes map_Bump as the normal map; assimp's reads it as a height map
+        // and takes `norm` as the normal map.
+        if (!f.normal.empty()) out << "map_Bump " << f.normal << "\nnorm " << f.normal << '\n';
+        if (!f.emissive.empty()) out << "map_Ke " << f.emissive << '\n';
+      }
     }
   }
   return bool(out);
@@ -494,47 +561,57 @@ Status saveFragment(const TriangleMesh& mesh, const std::filesystem::path& path,
       path, [&](std::ostream& out) { return writeObjLook(mesh, to_file, look, mtl.filename().string(), used, out); });
 }
 
-Result<std::vector<std::string>> exportTextures(std::span<const SurfaceMaterial> materials,
-                                                const std::filesystem::path& folder) {
-  std::vector<std::string> out(materials.size());
+Result<ExportedTextures> exportTextures(std::span<const SurfaceMaterial> materials,
+                                        const std::filesystem::path& folder) {
+  ExportedTextures out;
+  out.files.resize(materials.size());
   std::vector<std::pair<std::string, std::string>> written; // (source, name)
   for (std::size_t i = 0; i < materials.size(); ++i) {
-    const TextureRef& t = materials[i].base_colour_texture;
-    if (t.empty()) continue;
-    std::string source, name;
-    std::vector<char> bytes;
-    if (!t.file.empty()) {
-      source = t.file.string();
-      name = t.file.filename().string();
-    } else {
-      const char* mime = imageMime(t.bytes);
-      if (!mime) continue;
-      source = "embedded " + std::to_string(i);
-      name = "texture_" + std::to_string(i) + (std::string(mime) == "image/png" ? ".png" : ".jpg");
-      bytes.assign(t.bytes.begin(), t.bytes.end());
+    const SurfaceMaterial& m = materials[i];
+    const std::array<std::pair<const TextureRef*, std::string*>, 3> slots = {
+        {{&m.base_colour_texture, &out.files[i].base_colour},
+         {&m.normal_texture, &out.files[i].normal},
+         {&m.emissive_texture, &out.files[i].emissive}}};
+    for (std::size_t k = 0; k < slots.size(); ++k) {
+      const TextureRef& t = *slots[k].first;
+      if (t.empty()) continue;
+      std::string source, name;
+      std::vector<char> bytes;
+      if (!t.file.empty()) {
+        source = t.file.string();
+        name = t.file.filename().string();
+      } else {
+        const char* mime = imageMime(t.bytes);
+        if (!mime) continue;
+        source = "embedded " + std::to_string(i) + "." + std::to_string(k);
+        name = "texture_" + std::to_string(i) + (k ? "_" + std::to_string(k) : std::string()) +
+               (std::string(mime) == "image/png" ? ".png" : ".jpg");
+        bytes.assign(t.bytes.begin(), t.bytes.end());
+      }
+      bool done = false;
+      for (const auto& [s, n] : written)
+        if (s == source) *slots[k].second = n, done = true;
+      if (done) continue;
+      for (const auto& w : written)
+        if (w.second == name) name = "t" + std::to_string(i) + "_" + std::to_string(k) + "_" + name;
+      if (!t.file.empty()) {
+        std::error_code ec;
+        if (!std::filesystem::is_regular_file(t.file, ec)) continue; // a missing texture: the colour stays
+        std::ifstream in(t.file, std::ios::binary);
+        bytes.assign(std::istreambuf_iterator<char>(in), {});
+        if (!in.eof() && in.fail()) return {ErrorCode::IoError, source + ": texture unreadable"};
+      }
+      if (Status st = writeFileAtomically(folder / name,
+                                          [&](std::ostream& o) {
+                                            o.write(bytes.data(), std::streamsize(bytes.size()));
+                                            return bool(o);
+                                          });
+          !st)
+        return st;
+      written.push_back({source, name});
+      out.written.push_back(folder / name);
+      *slots[k].second = name;
     }
-    bool done = false;
-    for (const auto& [s, n] : written)
-      if (s == source) out[i] = n, done = true;
-    if (done) continue;
-    for (const auto& w : written)
-      if (w.second == name) name = "t" + std::to_string(i) + "_" + name;
-    if (!t.file.empty()) {
-      std::error_code ec;
-      if (!std::filesystem::is_regular_file(t.file, ec)) continue; // a missing texture: the colour stays
-      std::ifstream in(t.file, std::ios::binary);
-      bytes.assign(std::istreambuf_iterator<char>(in), {});
-      if (!in.eof() && in.fail()) return {ErrorCode::IoError, source + ": texture unreadable"};
-    }
-    if (Status st = writeFileAtomically(folder / name,
-                                        [&](std::ostream& o) {
-                                          o.write(bytes.data(), std::streamsize(bytes.size()));
-                                          return bool(o);
-                                        });
-        !st)
-      return st;
-    written.push_back({source, name});
-    out[i] = name;
   }
   return out;
 }
@@ -564,7 +641,10 @@ Result<MeshFormat> formatFromExtension(const std::filesystem::path& path) {
   return {ErrorCode::UnsupportedFormat, path.string() + ": cannot write '" + ext + "' (use .obj, .ply, .stl or .glb)"};
 }
 
-Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format) {
+namespace {
+
+// `mesh` written with its coordinates as they are (glTF's turned to y up by writeGlb).
+Status writeAs(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format) {
   if (mesh.triangles.empty())
     return {ErrorCode::EmptyMesh, path.string() + ": refusing to write a mesh with no triangles"};
   if (!isStructurallyValid(mesh))
@@ -587,13 +667,19 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, Mes
   });
 }
 
+} // namespace
+
+Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format) {
+  return saveMesh(mesh, path, format, conventionalFrame(format));
+}
+
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format,
                 const FileFrame& frame) {
   const Eigen::Matrix3d to_file = frame.toWorld().transpose();
-  if (format == MeshFormat::Glb || to_file.isIdentity()) return saveMesh(mesh, path, format);
+  if (format == MeshFormat::Glb || to_file.isIdentity()) return writeAs(mesh, path, format);
   TriangleMesh turned = mesh;
   for (Vec3& v : turned.vertices) v = to_file * v;
-  return saveMesh(turned, path, format);
+  return writeAs(turned, path, format);
 }
 
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path) {

@@ -10,6 +10,9 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <map>
+
 namespace cleave::mesh {
 
 namespace {
@@ -60,9 +63,15 @@ std::vector<std::pair<std::uint32_t, std::uint32_t>>
 detail::selfIntersectionPairs(const TriangleMesh& mesh, const std::vector<std::uint32_t>& rep) {
   std::vector<std::array<std::uint32_t, 3>> ids(mesh.triangleCount());
   std::vector<std::array<Point, 3>> pts(mesh.triangleCount());
+  // Triangles on the same three (welded) corners are one for the search: they never cross each other,
+  // and a pile of them (30k copies of one facet) made every pair of boxes overlap, in memory quadratic
+  // in the pile. Each copy gets the pairs of the first afterwards.
+  std::vector<std::uint32_t> first_of(mesh.triangleCount());
+  std::map<std::array<std::uint32_t, 3>, std::uint32_t> seen;
   std::vector<Box> boxes;
   boxes.reserve(mesh.triangleCount());
   for (std::uint32_t t = 0; t < mesh.triangleCount(); ++t) {
+    first_of[t] = t;
     for (int k = 0; k < 3; ++k) {
       ids[t][k] = rep[mesh.triangles[t][k]];
       const Vec3& v = mesh.vertices[ids[t][k]];
@@ -70,23 +79,59 @@ detail::selfIntersectionPairs(const TriangleMesh& mesh, const std::vector<std::u
     }
     if (ids[t][0] == ids[t][1] || ids[t][1] == ids[t][2] || ids[t][0] == ids[t][2]) continue;
     if (CGAL::collinear(pts[t][0], pts[t][1], pts[t][2])) continue; // degenerate: no interior to cross
+    std::array<std::uint32_t, 3> key = ids[t];
+    std::sort(key.begin(), key.end());
+    const auto [it, added] = seen.emplace(key, t);
+    if (!added) {
+      first_of[t] = it->second;
+      continue;
+    }
     boxes.emplace_back(pts[t][0].bbox() + pts[t][1].bbox() + pts[t][2].bbox(), t);
   }
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> candidates;
+  // Candidates are tested in chunks as the box search finds them, so memory holds one chunk and the hits.
+  constexpr std::size_t kChunk = std::size_t(1) << 20;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> candidates, out;
+  candidates.reserve(std::min(kChunk, 4 * boxes.size() + 16));
+  std::vector<char> hit;
+  auto test = [&] {
+    hit.assign(candidates.size(), 0);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                          const auto [s, t] = candidates[i];
+                          hit[i] = trianglesIntersect(ids[s], pts[s], ids[t], pts[t]) ? 1 : 0;
+                        }
+                      });
+    for (std::size_t i = 0; i < candidates.size(); ++i)
+      if (hit[i]) out.push_back(candidates[i]);
+    candidates.clear();
+  };
   CGAL::box_self_intersection_d(boxes.begin(), boxes.end(), [&](const Box& a, const Box& b) {
     candidates.emplace_back(std::min(a.info(), b.info()), std::max(a.info(), b.info()));
+    if (candidates.size() == kChunk) test();
   });
-  std::vector<char> hit(candidates.size(), 0);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 256),
-                    [&](const tbb::blocked_range<std::size_t>& r) {
-                      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                        const auto [s, t] = candidates[i];
-                        hit[i] = trianglesIntersect(ids[s], pts[s], ids[t], pts[t]) ? 1 : 0;
-                      }
-                    });
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> out;
-  for (std::size_t i = 0; i < candidates.size(); ++i)
-    if (hit[i]) out.push_back(candidates[i]);
+  test();
+  {
+    // The copies' pairs: every triangle whose first is in a pair pairs with the other's copies too.
+    std::map<std::uint32_t, std::vector<std::uint32_t>> copies;
+    for (std::uint32_t t = 0; t < mesh.triangleCount(); ++t)
+      if (first_of[t] != t) copies[first_of[t]].push_back(t);
+    if (!copies.empty() && !out.empty()) {
+      auto family = [&](std::uint32_t t) {
+        std::vector<std::uint32_t> f{t};
+        if (auto it = copies.find(t); it != copies.end()) f.insert(f.end(), it->second.begin(), it->second.end());
+        return f;
+      };
+      const std::size_t found = out.size();
+      for (std::size_t i = 0; i < found; ++i) {
+        const auto [s, t] = out[i];
+        const std::vector<std::uint32_t> fs = family(s), ft = family(t);
+        for (std::uint32_t a : fs)
+          for (std::uint32_t b : ft)
+            if (a != s || b != t) out.emplace_back(std::min(a, b), std::max(a, b));
+      }
+    }
+  }
   std::sort(out.begin(), out.end());
   out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;

@@ -391,6 +391,10 @@ int main(int argc, char** argv) {
       ->excludes(impact_opt)
       ->excludes(impactor_opt);
   shc->add_option("--up", sh_up, "up axis for --drop: x, y or z")->check(CLI::IsMember({"x", "y", "z"}));
+  shc->add_option("--file-up", sh.file_up,
+                  "the input file's up axis where its format says nothing or says wrong (OBJ is taken as +y, "
+                  "PLY, STL and OFF as +z): +x, -x, +y, -y, +z or -z")
+      ->check(CLI::IsMember({"+x", "-x", "+y", "-y", "+z", "-z"}));
   std::vector<std::string> presets;
   for (const cleave::sim::Material& m : cleave::sim::materialPresets()) presets.push_back(m.name);
   shc->add_option("--material", sh.material, "material preset: glass, porcelain, stone, artistic")
@@ -488,6 +492,16 @@ int main(int argc, char** argv) {
                    "the source tree with data/scenes (default: the one cleave was built from)");
   repc->add_flag("--quiet", report_quiet, "print nothing but warnings and the page's path");
 
+  // An unknown first word is named (CLI11 would say "A subcommand is required").
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string known;
+    bool found = false;
+    for (const CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) {
+      found = found || sub->get_name() == argv[1];
+      known += (known.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!found) return fail(std::string("unknown command '") + argv[1] + "' (one of " + known + ")", kExitUsage);
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -594,6 +608,17 @@ int main(int argc, char** argv) {
       sh_frame.height = std::max(9, sh_frame.width * 9 / 16);
       return runShatterCommand(sh, sh_json, sh_quiet, sh_frame);
     }
+  } catch (const std::bad_alloc&) {
+    // Whatever ran out names its input: the subcommand's file.
+    const std::string input = *info   ? info_mesh
+                              : *shc  ? sh_mesh
+                              : *runc ? run_scene
+                              : *pdc  ? pd_scene
+                              : *ls   ? ls_mesh
+                              : *rnc  ? rn_in
+                                      : std::string();
+    return fail((input.empty() ? std::string() : input + ": ") +
+                "out of memory (the machine's or the process's limit)");
   } catch (const std::exception& e) {
     return fail(std::string("internal error: ") + e.what());
   }

@@ -297,6 +297,9 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
       if (json t = slot(sm.base_colour_texture, "base"); !t.is_null()) pbr["baseColorTexture"] = t;
       if (json t = slot(sm.normal_texture, "normal"); !t.is_null()) mat["normalTexture"] = t;
       if (json t = slot(sm.emissive_texture, "emissive"); !t.is_null()) mat["emissiveTexture"] = t;
+      if (json t = slot(sm.metallic_roughness_texture, "metallic-roughness"); !t.is_null())
+        pbr["metallicRoughnessTexture"] = t;
+      if (json t = slot(sm.occlusion_texture, "occlusion"); !t.is_null()) mat["occlusionTexture"] = t;
       mat["pbrMetallicRoughness"] = pbr;
       if (sm.emissive[0] > 0 || sm.emissive[1] > 0 || sm.emissive[2] > 0 || mat.contains("emissiveTexture"))
         mat["emissiveFactor"] = {mat.contains("emissiveTexture") ? 1.0f : sm.emissive[0],

@@ -43,9 +43,9 @@ nlohmann::json diagnosticsJson(const mesh::MeshDiagnostics& d) {
       {"oriented", d.oriented},
       {"volume", d.signed_volume},
       {"surface_area", d.surface_area},
-      {"bounds",
-       {{"min", {d.bounds.min.x(), d.bounds.min.y(), d.bounds.min.z()}},
-        {"max", {d.bounds.max.x(), d.bounds.max.y(), d.bounds.max.z()}}}},
+      {"bounds", d.bounds.empty() ? nlohmann::json(nullptr)
+                                  : nlohmann::json{{"min", {d.bounds.min.x(), d.bounds.min.y(), d.bounds.min.z()}},
+                                                   {"max", {d.bounds.max.x(), d.bounds.max.y(), d.bounds.max.z()}}}},
       {"weld_tolerance", d.weld_tolerance},
   };
 }
@@ -150,7 +150,9 @@ std::string inspectionJson(const Inspection& in, int indent) {
                            {"metallic", m.metallic},
                            {"roughness", m.roughness},
                            {"base_colour_texture", texture},
-                           {"normal_texture", !m.normal_texture.empty()}});
+                           {"normal_texture", !m.normal_texture.empty()},
+                           {"metallic_roughness_texture", !m.metallic_roughness_texture.empty()},
+                           {"occlusion_texture", !m.occlusion_texture.empty()}});
     }
     j["attributes"] = {{"uv_sets", a.uv.size()},
                        {"normals", !a.normal.empty()},
@@ -219,7 +221,10 @@ std::string inspectionText(const Inspection& in) {
       << (d.self_intersection_checked ? std::to_string(d.self_intersecting_pairs) + " pairs" : "not checked") << "\n";
     s << "  signed volume         " << d.signed_volume << (d.closed ? "" : " (open mesh: indicative only)") << "\n";
     s << "  surface area          " << d.surface_area << "\n";
-    s << "  bounds                [" << d.bounds.min.transpose() << "] .. [" << d.bounds.max.transpose() << "]\n";
+    if (d.bounds.empty())
+      s << "  bounds                none (no vertices)\n";
+    else
+      s << "  bounds                [" << d.bounds.min.transpose() << "] .. [" << d.bounds.max.transpose() << "]\n";
   };
   s << in.path << "  (" << in.load.reader << ", " << in.load.faces_read << " faces";
   if (in.load.polygons_triangulated) s << ", " << in.load.polygons_triangulated << " polygons triangulated";

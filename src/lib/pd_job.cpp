@@ -185,6 +185,9 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
         ind.velocity = r.vec(ji, path, "velocity", sim::Vec3::Zero());
         ind.radius = r.positive(ji, path, "radius");
         ind.stiffness = r.positive(ji, path, "stiffness");
+        // The same bounds as a scene's (cleave run): 100 km/s and 1000 km.
+        if (!r.failed() && ind.velocity.norm() > 1e5) r.fail(path + "/velocity", "faster than 100 km/s");
+        if (!r.failed() && ind.center.norm() > 1e6) r.fail(path + "/center", "farther than 1000 km");
         so.indenters.push_back(ind);
       }
   }
@@ -196,6 +199,9 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const double steps = r.positive(j, "", "steps");
   const double every = r.positive(j, "", "report_every", 100);
   if (!r.failed() && steps > 1e8) r.fail("/steps", "more than 1e8 steps");
+  if (!r.failed() && steps != std::floor(steps)) r.fail("/steps", "must be a whole number");
+  if (!r.failed() && every != std::floor(every)) r.fail("/report_every", "must be a whole number");
+  if (!r.failed() && so.gravity.norm() > 1e4) r.fail("/gravity", "stronger than 10,000 m/s^2");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   // Memory before anything is built: 20 bytes per bond at the peak (16 kept, 4 more while the rows
   // are sorted), about (4π/3)(δ/h)³ / 2 bonds per point, plus the per-point state (positions, velocities, forces,

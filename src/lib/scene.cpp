@@ -7,6 +7,7 @@
 #include <cleave/sim/bonds.hpp>
 
 #include "process.hpp"
+#include "fragment_files.hpp"
 #include "scene_common.hpp"
 #include "staged_folder.hpp"
 
@@ -99,7 +100,15 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     if (r.failed()) return bad();
     s.mesh = meshPath(spec, name);
     std::error_code ec;
-    if (!std::filesystem::is_regular_file(s.mesh, ec)) r.fail("/object/mesh", "no such file: " + s.mesh.string());
+    if (!std::filesystem::is_regular_file(s.mesh, ec)) {
+      std::error_code exists_ec;
+      if (ec && ec != std::errc::no_such_file_or_directory) // a loop of links, no permission
+        r.fail("/object/mesh", "cannot reach " + s.mesh.string() + ": " + ec.message());
+      else if (std::filesystem::exists(s.mesh, exists_ec))
+        r.fail("/object/mesh", "not a regular file (a folder, device, FIFO or socket): " + s.mesh.string());
+      else
+        r.fail("/object/mesh", "no such file: " + s.mesh.string());
+    }
     s.size = jo.contains("size") ? r.positive(jo, "/object", "size") : 0.0;
     s.scale = r.positive(jo, "/object", "scale", 1.0);
     s.up = r.text(jo, "/object", "up", {"+x", "-x", "+y", "-y", "+z", "-z"}, std::string());
@@ -160,6 +169,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     g.restitution = r.number(jg, "/ground", "restitution", 0.2);
     if (!r.failed() && !(g.friction >= 0 && g.friction <= 10)) r.fail("/ground/friction", "must be in [0, 10]");
     if (!r.failed() && !(g.restitution >= 0 && g.restitution <= 1)) r.fail("/ground/restitution", "must be in [0, 1]");
+    if (!r.failed() && std::abs(g.height) > kMaxDistance) r.fail("/ground/height", "farther than 1000 km");
     s.ground = g;
   }
   if (j.contains("impactors")) {
@@ -424,21 +434,21 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     auto loaded = mesh::loadMesh(s.mesh);
     if (!loaded) return loaded.status();
     for (const std::string& n : loaded->report.notes) out.warnings.push_back(s.mesh.string() + ": " + n);
+    const mesh::FileFrame own = loaded->report.frame;
+    if (!s.up.empty()) {
+      // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
+      auto given = mesh::parseUp(s.up);
+      if (!given) return given.status();
+      mesh::reorient(loaded.value(), given.value());
+      notes.push_back("up axis " + s.up + " (the scene's; the file's " + own.upName() + ", from " + own.from +
+                      ", overridden)");
+    } else if (own.from != "none") {
+      notes.push_back("up axis " + own.upName() + " (" + own.from + ")");
+    }
     raw = std::move(loaded->mesh);
     *attributes = std::move(loaded->attributes);
     notes.push_back(mesh::describe(*attributes));
-    const mesh::FileFrame& frame = loaded->report.frame;
-    metres_per_unit = frame.metres_per_unit;
-    if (!s.up.empty()) {
-      // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
-      const Eigen::Matrix3d r = mesh::upToWorld(s.up[1], s.up[0] == '-') * frame.toWorld().transpose();
-      for (mesh::Vec3& v : raw.vertices) v = r * v;
-      attributes->transform(Eigen::Affine3d(r));
-      notes.push_back("up axis " + s.up + " (the scene's; the file's " + frame.upName() + ", from " + frame.from +
-                      ", overridden)");
-    } else if (frame.from != "none") {
-      notes.push_back("up axis " + frame.upName() + " (" + frame.from + ")");
-    }
+    metres_per_unit = loaded->report.frame.metres_per_unit;
   } else if (s.primitive == "box") {
     raw = mesh::makeBox(s.box_size);
   } else if (s.primitive == "sphere") {
@@ -704,16 +714,25 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       const std::filesystem::path dir = out_dir / "fragments";
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
-      const char* ext = mesh::extensionOf(*s.fragment_format);
-      for (std::size_t f = 0; f < n; ++f) {
-        mesh::TriangleMesh m;
-        posed(sr.fragments[f], sim::Pose{out.fragments[f].final_position, out.fragments[f].final_rotation}, m);
-        char name[64];
-        std::snprintf(name, sizeof name, "fragment_%04zu%s", f, ext);
-        if (auto st = mesh::saveMesh(m, dir / name, *s.fragment_format); !st) return st;
-        out.files.push_back(dir / name);
-        ++written;
-      }
+      // At their final poses, in the scene's world (metres; OBJ y up by its convention), with the
+      // asset's look.
+      std::vector<sim::Pose> poses(n);
+      for (std::size_t f = 0; f < n; ++f) poses[f] = {out.fragments[f].final_position, out.fragments[f].final_rotation};
+      detail::FragmentFileOptions fo;
+      fo.format = *s.fragment_format;
+      fo.frame = mesh::conventionalFrame(fo.format);
+      fo.poses = poses;
+      fo.interior_colour = s.interior_colour;
+      fo.interior_texture = s.interior_texture;
+      auto files = detail::writeFragmentFiles(sr, sampleAttributes(sr, *attributes), *attributes, fo, dir,
+                                              s.mesh.empty() ? std::string("the scene's object") : s.mesh.string());
+      if (!files) return files.status();
+      for (std::string& w : files->warnings) out.warnings.push_back(std::move(w));
+      for (auto* list : {&files->files, &files->extra})
+        for (std::filesystem::path& p : *list) {
+          out.files.push_back(std::move(p));
+          ++written;
+        }
     }
     if (s.gltf && out.event) {
       const auto path = out_dir / "event.glb";
@@ -771,6 +790,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
       const auto& frames = out.event->frames;
+      const Eigen::Matrix3d to_obj = mesh::conventionalFrame(mesh::MeshFormat::Obj).toWorld().transpose();
       for (std::size_t k = 0; k < frames.size(); k += std::size_t(s.frame_every)) {
         char name[64];
         std::snprintf(name, sizeof name, "frame_%05zu.obj", k);
@@ -783,7 +803,8 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
             posed(sr.fragments[f], frames[k][f], m);
             std::snprintf(line, sizeof line, "o fragment_%04zu\n", f);
             os << line;
-            for (const mesh::Vec3& v : m.vertices) {
+            for (const mesh::Vec3& w : m.vertices) {
+              const mesh::Vec3 v = to_obj * w; // OBJ's y up (mesh::conventionalFrame), exact
               std::snprintf(line, sizeof line, "v %.17g %.17g %.17g\n", v.x(), v.y(), v.z());
               os << line;
             }

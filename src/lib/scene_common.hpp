@@ -31,7 +31,7 @@ public:
   bool failed() const { return !error_.empty(); }
   const std::string& error() const { return error_; }
   void fail(const std::string& path, const std::string& what) {
-    if (error_.empty()) error_ = file_ + ": " + path + ": " + what;
+    if (error_.empty()) error_ = file_ + ": " + (path.empty() ? std::string("the document") : path) + ": " + what;
   }
   void allow(const json& obj, const std::string& path, std::set<std::string> keys) {
     if (!obj.is_object()) return fail(path, "must be an object");

@@ -7,6 +7,7 @@
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/fragmentation.hpp>
 
+#include "fragment_files.hpp"
 #include "staged_folder.hpp"
 
 #include <nlohmann/json.hpp>
@@ -102,6 +103,24 @@ std::string threeDigits(double x) {
   return text;
 }
 
+// An object whose box lies this many diagonals or more from the origin (along some axis) is computed
+// moved to it: at 5e7 diagonals (a 2-unit cube at 1e8) the Voronoi cells' volumes came out 5e5 off.
+constexpr double kFarFromOriginDiagonals = 1e4;
+
+// The exact move that brings a far box to the origin: per axis, the bound nearer the origin where the
+// other is within twice it (then x − bound is exact for every x between them, by Sterbenz's lemma),
+// else 0. Zero unless the box is kFarFromOriginDiagonals away.
+mesh::Vec3 exactShiftToOrigin(const mesh::Aabb& box) {
+  mesh::Vec3 shift = mesh::Vec3::Zero();
+  if (box.empty()) return shift;
+  for (int a = 0; a < 3; ++a) {
+    if (box.min[a] > 0 && box.max[a] <= 2 * box.min[a]) shift[a] = box.min[a];
+    if (box.max[a] < 0 && box.min[a] >= 2 * box.max[a]) shift[a] = box.max[a];
+  }
+  if (!(shift.cwiseAbs().maxCoeff() >= kFarFromOriginDiagonals * box.diagonal())) return mesh::Vec3::Zero();
+  return shift;
+}
+
 } // namespace
 
 Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
@@ -130,7 +149,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     object = *rq.object;
     out.attributes = rq.attributes ? rq.attributes : std::make_shared<const mesh::SurfaceAttributes>();
   } else {
-    auto loaded = mesh::loadMesh(rq.mesh);
+    mesh::LoadOptions load_options;
+    load_options.up = rq.file_up;
+    auto loaded = mesh::loadMesh(rq.mesh, load_options);
     if (!loaded) return loaded.status(); // the loader's message names the file
     for (const std::string& n : loaded->report.notes) out.warnings.push_back(file + ": " + n);
     object = std::move(loaded->mesh);
@@ -141,6 +162,19 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
               ")" + (out.frame.toWorld().isIdentity() ? "" : ", turned to cleave's +z") + "; " +
               mesh::describe(*out.attributes));
   }
+
+  // An object far from the origin against its size (a 2-unit cube at 1e8) is computed moved to it: the
+  // Voronoi cells, the clip and the mass properties all work in coordinates about the origin. The move
+  // is exact (each axis shifts by a bound within a factor two of every coordinate on it: Sterbenz), and
+  // the fragments, their centroids, the impact and the object are moved back before anything is
+  // written or reported.
+  const mesh::Vec3 shift = exactShiftToOrigin(mesh::referencedBounds(object));
+  if (!shift.isZero()) {
+    for (mesh::Vec3& v : object.vertices) v -= shift;
+    out.warnings.push_back(file + ": the object lies " + threeDigits(shift.norm()) +
+                           " from the origin, far against its size; computed moved there (exactly) and moved back");
+  }
+  out.shift = shift;
 
   t = Clock::now();
   std::string repair_note = "not requested";
@@ -476,11 +510,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   std::optional<mesh::Impact> impact;
   if (rq.impact_point) {
     mesh::Impact i;
-    i.point = *rq.impact_point;
+    i.point = *rq.impact_point - shift;
     i.normal_speed = rq.impact_speed;
     impact = i;
   } else if (rq.impactor) {
-    auto i = mesh::predictSphereImpact(object, rq.impactor->center, rq.impactor->radius, rq.impactor->velocity);
+    auto i = mesh::predictSphereImpact(object, rq.impactor->center - shift, rq.impactor->radius, rq.impactor->velocity);
     if (!i) return failed(i.status());
     if (i->overlapping) return Status(ErrorCode::InvalidArgument, file + ": the impactor already overlaps the object");
     impact = i.value();
@@ -562,6 +596,14 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             " left after " + std::to_string(sr.sliver_flips) + " flips and " + std::to_string(sr.sliver_collapses) +
             " collapses",
         "worst fragment's |V - V_levelset| / V_levelset");
+  // Back where the object was.
+  if (!shift.isZero()) {
+    for (volume::ShatterFragment& f : shattered->fragments) {
+      for (mesh::Vec3& v : f.fragment.mesh.vertices) v += shift;
+      f.mass.centroid += shift;
+    }
+    if (impact) impact->point += shift;
+  }
   // Nothing goes out that lost part of the object: seeds that all fell together (a spread of 1e-200),
   // cells lost or empty. The fragments must hold the object's volume to kMaxVolumeSumError.
   if (shattered->fragments.empty() || !(sum_error <= kMaxVolumeSumError))
@@ -579,75 +621,23 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   t = Clock::now();
   nlohmann::json fragments = nlohmann::json::array();
   const std::filesystem::path out_dir = staged ? staged->path() : std::filesystem::path();
-  // The files are written in parallel (each through its own temporary file); the first failure in
-  // fragment order is the one reported, whatever the thread count.
   const std::size_t count = shattered->fragments.size();
-  auto fileName = [&](std::size_t i) {
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "fragment_%04zu%s", i, mesh::extensionOf(rq.format));
-    return std::string(buf);
-  };
+  std::vector<std::string> names(count);
   std::string look_note;
   if (!rq.out_dir.empty()) {
     // The asset's look at every corner (one sampler: its search tree is built once, when a
     // re-extracted fragment first needs it), and its textures copied beside the files once.
     const std::vector<mesh::CornerAttributes> corners = sampleAttributes(*shattered, *out.attributes);
-    std::vector<std::string> textures;
-    if (!corners.empty() && rq.format == mesh::MeshFormat::Obj) {
-      auto exported = mesh::exportTextures(out.attributes->materials, out_dir);
-      if (!exported) return exported.status();
-      textures = std::move(exported).value();
-      std::size_t wanted = 0, copied = 0;
-      for (std::size_t k = 0; k < textures.size(); ++k) {
-        wanted += !out.attributes->materials[k].base_colour_texture.empty();
-        copied += !textures[k].empty();
-      }
-      look_note = "; " + std::to_string(copied) + " of " + std::to_string(wanted) + " textures copied beside them";
-      if (copied < wanted)
-        out.warnings.push_back(file + ": " + std::to_string(wanted - copied) +
-                               " textures are missing or embedded in a format OBJ cannot name; those materials keep "
-                               "their colour");
-    }
-    if (!corners.empty()) look_note = "; " + mesh::describe(*out.attributes) + " carried" + look_note;
-    // The fracture surface's own texture, copied beside OBJ files.
-    std::string interior_file;
-    if (!rq.interior_texture.empty() && rq.format == mesh::MeshFormat::Obj) {
-      mesh::SurfaceMaterial interior;
-      interior.base_colour_texture.file = rq.interior_texture;
-      auto copied = mesh::exportTextures(std::span<const mesh::SurfaceMaterial>(&interior, 1), out_dir);
-      if (!copied) return copied.status();
-      interior_file = copied->front();
-      if (interior_file.empty())
-        out.warnings.push_back(rq.interior_texture.string() + ": the interior texture was not found; not used");
-    }
-    // In the input's own frame (a .glb y up, as glTF wants).
-    std::vector<Status> saved(count);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        const mesh::Fragment& fr = shattered->fragments[i].fragment;
-        const mesh::CornerAttributes* c = i < corners.size() ? &corners[i] : nullptr;
-        if (rq.format == mesh::MeshFormat::Glb) {
-          const GltfFragment g{&fr.mesh, fr.cap, fr.uv, shattered->fragments[i].mass.centroid, c};
-          GltfOptions go;
-          go.materials = out.attributes->materials;
-          go.cap_colour = rq.interior_colour;
-          go.cap_texture = rq.interior_texture;
-          saved[i] = writeGlb(std::span<const GltfFragment>(&g, 1), {}, out_dir / fileName(i), go);
-        } else {
-          mesh::FragmentLook look;
-          look.corners = c;
-          look.materials = out.attributes->materials;
-          look.texture_files = textures;
-          look.cap = fr.cap;
-          look.cap_uv = fr.uv;
-          look.cap_colour = rq.interior_colour;
-          look.cap_texture_file = interior_file;
-          saved[i] = mesh::saveFragment(fr.mesh, out_dir / fileName(i), rq.format, out.frame, look);
-        }
-      }
-    });
-    for (const Status& s : saved)
-      if (!s) return s;
+    detail::FragmentFileOptions fo;
+    fo.format = rq.format;
+    fo.frame = out.frame; // in the input's own frame (a .glb y up, as glTF wants)
+    fo.interior_colour = rq.interior_colour;
+    fo.interior_texture = rq.interior_texture;
+    auto files = detail::writeFragmentFiles(*shattered, corners, *out.attributes, fo, out_dir, file);
+    if (!files) return files.status();
+    look_note = files->note;
+    for (std::string& w : files->warnings) out.warnings.push_back(std::move(w));
+    for (std::size_t i = 0; i < count; ++i) names[i] = files->files[i].filename().string();
     std::vector<std::filesystem::path> written;
     std::error_code ec;
     for (const auto& e : std::filesystem::directory_iterator(out_dir, ec)) written.push_back(e.path());
@@ -658,7 +648,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
     const volume::ShatterFragment& f = shattered->fragments[i];
     std::string name;
     if (!rq.out_dir.empty()) {
-      name = fileName(i);
+      name = names[i];
       out.files.push_back(rq.out_dir / name);
     }
     std::size_t caps = 0;
@@ -759,6 +749,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       {"warnings", out.warnings}};
   out.report_json = report.dump(2);
   out.shatter = std::move(shattered).value();
+  if (!shift.isZero())
+    for (mesh::Vec3& v : object.vertices) v += shift; // exact: each was moved by an exact difference
   out.object = std::move(object);
   out.solid = std::make_shared<const volume::LevelSet>(std::move(solid).value());
   out.pieces = pieces;

@@ -99,6 +99,29 @@ TEST(Diagnostics, SelfIntersectionOfOverlappingComponents) {
   EXPECT_TRUE(diagnose(fold).self_intersecting);
 }
 
+// Issue 28's H2: copies of one triangle (an STL of 30k identical facets took 4.2 GB) are searched once,
+// and every copy still gets the pairs of the first: 3,000 copies of a facet pierced by one triangle
+// give 3,000 pairs, in either winding, the same as a search of each copy alone.
+TEST(Diagnostics, CopiesOfATriangleAreSearchedOnceAndKeepTheirPairs) {
+  TriangleMesh pile;
+  pile.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0.2, 0.2, -1}, {0.3, 0.2, 1}, {0.2, 0.3, 1}};
+  constexpr std::uint32_t kCopies = 3000;
+  for (std::uint32_t k = 0; k < kCopies; ++k) {
+    pile.triangles.push_back(k % 2 ? Triangle{0, 2, 1} : Triangle{0, 1, 2});
+    pile.source.push_back(k);
+  }
+  pile.triangles.push_back({3, 4, 5}); // pierces the facet
+  pile.source.push_back(kCopies);
+  const auto pairs = selfIntersections(pile, 0.0);
+  ASSERT_EQ(pairs.size(), kCopies);
+  for (std::uint32_t k = 0; k < kCopies; ++k) EXPECT_EQ(pairs[k], std::make_pair(k, kCopies));
+  TriangleMesh one = pile;
+  one.triangles = {pile.triangles[1], pile.triangles.back()};
+  one.source = {0, 1};
+  EXPECT_EQ(selfIntersections(one, 0.0).size(), 1u);
+  EXPECT_EQ(diagnose(pile).self_intersecting_pairs, kCopies);
+}
+
 TEST(Diagnostics, DegenerateNeedle) {
   TriangleMesh m = makeBox(Vec3(1, 1, 1));
   m.vertices.push_back(0.5 * (m.vertices[0] + m.vertices[1]));

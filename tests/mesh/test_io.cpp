@@ -6,10 +6,13 @@
 
 #include "test_support.hpp"
 
+#include <cstdlib>
 #include <cstring>
 #include <sstream>
 
 #include <sys/stat.h>
+#include <sys/sysmacros.h>
+#include <unistd.h>
 
 using namespace cleave;
 using namespace cleave::mesh;
@@ -267,13 +270,15 @@ TEST(AtomicWrite, RefusesBadTargets) {
   bad.vertices[0].x() = std::nan("");
   EXPECT_EQ(saveMesh(bad, dir / "nan.obj").code(), ErrorCode::InvalidArgument);
   EXPECT_FALSE(std::filesystem::exists(dir / "nan.obj"));
-  // A target that is a non-empty folder: the rename fails, the message gives the system's reason (not
-  // that of the clean-up after it), and no temporary file stays.
+  // A target that is a folder is refused before anything is written, and no temporary file stays.
   std::filesystem::create_directories(dir / "taken.obj" / "inside");
   const Status taken = saveMesh(box, dir / "taken.obj");
   EXPECT_EQ(taken.code(), ErrorCode::IoError);
-  EXPECT_NE(taken.message().find("cannot rename"), std::string::npos) << taken.message();
-  EXPECT_EQ(taken.message().find("Success"), std::string::npos) << taken.message();
+  EXPECT_NE(taken.message().find("taken.obj: is a folder; refusing to replace it"), std::string::npos)
+      << taken.message();
+  // A failure gives the system's reason, never that of the clean-up after it.
+  const Status under_file = saveMesh(box, dir / "file" / "box.obj");
+  EXPECT_EQ(under_file.message().find("Success"), std::string::npos) << under_file.message();
   for (const auto& e : std::filesystem::directory_iterator(dir))
     EXPECT_EQ(e.path().filename().string().find(".tmp-"), std::string::npos) << e.path();
 }
@@ -350,4 +355,121 @@ TEST(Loader, ALyingGlbHeaderIsRefusedBeforeAllocating) {
   ASSERT_FALSE(l.isOk());
   EXPECT_NE(l.status().message().find("the file has"), std::string::npos) << l.status().message();
   EXPECT_TRUE(loadMesh(test::assimpModels() / "glTF2/BoxTextured-glTF-Binary/BoxTextured.glb").isOk());
+}
+
+// Issue 28, W8: what a reader would drop without a word is either counted in a note or refused.
+// OFF faces with fewer than 3 corners are dropped with a note; an ASCII PLY token that is not a plain
+// decimal number ("0x41", "-inf", which assimp read as some index and dropped the face) and element
+// counts the file cannot hold (2^31 vertices in 300 bytes: std::bad_alloc before) are refused by line.
+TEST(Loader, DroppedFacesAreCountedAndUnreadableNumbersRefused) {
+  const auto dir = test::scratch("dropped");
+  test::writeText(dir / "deg.off", "OFF\n8 8 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n0 0 1\n1 0 1\n1 1 1\n0 1 1\n"
+                                   "4 0 3 2 1\n4 4 5 6 7\n4 0 1 5 4\n4 1 2 6 5\n4 2 3 7 6\n4 3 0 4 7\n0\n2 1 2\n");
+  auto off = loadMesh(dir / "deg.off");
+  ASSERT_TRUE(off.isOk()) << off.status().message();
+  EXPECT_EQ(off->report.non_surface_faces_skipped, 2u);
+  ASSERT_FALSE(off->report.notes.empty());
+  EXPECT_NE(off->report.notes.back().find("2 faces with fewer than 3 corners dropped"), std::string::npos)
+      << off->report.notes.back();
+  const std::string header = "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\n"
+                             "property float z\nelement face 6\nproperty list uchar int vertex_indices\nend_header\n";
+  const std::string vertices = "0 0 0\n1 0 0\n1 1 0\n0 1 0\n0 0 1\n1 0 1\n1 1 1\n0 1 1\n";
+  const std::string faces = "4 0 3 2 1\n4 4 5 6 7\n4 0 1 5 4\n4 1 2 6 5\n4 2 3 7 6\n";
+  test::writeText(dir / "good.ply", header + vertices + faces + "4 3 0 4 7\n");
+  auto good = loadMesh(dir / "good.ply");
+  ASSERT_TRUE(good.isOk()) << good.status().message();
+  EXPECT_EQ(good->mesh.triangleCount(), 12u);
+  for (const char* bad : {"0x41", "-inf", "nan", "1e", "--3"}) {
+    test::writeText(dir / "bad.ply", header + vertices + faces + "4 3 0 4 " + bad + "\n");
+    auto r = loadMesh(dir / "bad.ply");
+    ASSERT_FALSE(r.isOk()) << bad;
+    EXPECT_EQ(r.status().code(), ErrorCode::ParseError) << bad;
+    EXPECT_NE(r.status().message().find("bad.ply: line 23: '" + std::string(bad) + "' is not a decimal number"),
+              std::string::npos)
+        << r.status().message();
+  }
+  std::string huge = header;
+  huge.replace(huge.find("vertex 8"), 8, "vertex 2147483647");
+  test::writeText(dir / "huge.ply", huge + vertices + faces + "4 3 0 4 7\n");
+  auto h = loadMesh(dir / "huge.ply");
+  ASSERT_FALSE(h.isOk());
+  EXPECT_NE(h.status().message().find("claims 2147483647 'vertex' rows"), std::string::npos) << h.status().message();
+}
+
+// Issue 28, W7: a finite coordinate too large for the volumes and inertia built from it (1e308, a cube
+// of side 1e110) is refused by the loader, naming the vertex, instead of printing inf and NaN later.
+TEST(Loader, CoordinatesBeyondWhatVolumesCanHoldAreRefused) {
+  const auto dir = test::scratch("huge_coordinates");
+  const std::string faces = "4 0 3 2 1\n4 4 5 6 7\n4 0 1 5 4\n4 1 2 6 5\n4 2 3 7 6\n4 3 0 4 7\n";
+  test::writeText(dir / "far.off", "OFF\n8 6 0\n0 0 0\n1e308 0 0\n1 1 0\n0 1 0\n0 0 1\n1 0 1\n1 1 1\n0 1 1\n" + faces);
+  auto r = loadMesh(dir / "far.off");
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().code(), ErrorCode::NonFiniteInput);
+  EXPECT_NE(r.status().message().find("far.off: vertex 1 lies at (1e+308, 0, 0)"), std::string::npos)
+      << r.status().message();
+  test::writeText(dir / "edge.off", "OFF\n8 6 0\n0 0 0\n1e15 0 0\n1 1 0\n0 1 0\n0 0 1\n1 0 1\n1 1 1\n0 1 1\n" + faces);
+  EXPECT_TRUE(loadMesh(dir / "edge.off").isOk()); // the bound itself is taken
+}
+
+// Issue 28, W1: a write never replaces what is not a regular file. A symbolic link is followed and
+// its target replaced; a FIFO being read and a character device are written into; a FIFO that nothing
+// reads is refused at once; a folder is refused.
+TEST(Writer, SpecialFilesAreWrittenIntoOrRefusedNeverReplaced) {
+  namespace fs = std::filesystem;
+  const auto dir = test::scratch("special");
+  auto text = [](const std::string& t) {
+    return [t](std::ostream& o) {
+      o << t;
+      return true;
+    };
+  };
+  test::writeText(dir / "real.json", "old");
+  fs::create_symlink("real.json", dir / "link.json");
+  fs::create_symlink("chain.json", dir / "chain2.json");
+  fs::create_symlink("link.json", dir / "chain.json");
+  ASSERT_TRUE(writeFileAtomically(dir / "chain2.json", text("new")).isOk());
+  EXPECT_TRUE(fs::is_symlink(dir / "link.json"));
+  EXPECT_TRUE(fs::is_symlink(dir / "chain2.json"));
+  EXPECT_EQ(test::readText(dir / "real.json"), "new");
+  fs::create_symlink("loop-b", dir / "loop-a");
+  fs::create_symlink("loop-a", dir / "loop-b");
+  const Status loop = writeFileAtomically(dir / "loop-a", text("x"));
+  ASSERT_FALSE(loop.isOk());
+  EXPECT_NE(loop.message().find("too many levels of symbolic links"), std::string::npos) << loop.message();
+  // A FIFO with a reader gets the bytes; without one it is refused, not waited on.
+  const fs::path fifo = dir / "pipe";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const Status lonely = writeFileAtomically(fifo, text("x"));
+  ASSERT_FALSE(lonely.isOk());
+  EXPECT_NE(lonely.message().find("a FIFO that nothing reads"), std::string::npos) << lonely.message();
+  const std::string reader = "cat '" + fifo.string() + "' > '" + (dir / "read.txt").string() + "' &";
+  ASSERT_EQ(std::system(reader.c_str()), 0);
+  Status fed = Status(ErrorCode::IoError, "not tried");
+  for (int tries = 0; tries < 200 && !fed.isOk(); ++tries) { // until cat has the FIFO open
+    fed = writeFileAtomically(fifo, text("through the pipe"));
+    if (!fed.isOk()) ::usleep(10000);
+  }
+  ASSERT_TRUE(fed.isOk()) << fed.message();
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  for (int tries = 0; tries < 200 && test::readText(dir / "read.txt").empty(); ++tries) ::usleep(10000);
+  EXPECT_EQ(test::readText(dir / "read.txt"), "through the pipe");
+  // A private character device like /dev/null (root only; skipped otherwise), and /dev/full's error.
+  const fs::path null_device = dir / "null";
+  if (::mknod(null_device.c_str(), S_IFCHR | 0666, ::makedev(1, 3)) == 0) {
+    EXPECT_TRUE(writeFileAtomically(null_device, text("gone")).isOk());
+    EXPECT_TRUE(fs::is_character_file(null_device));
+    const fs::path full_device = dir / "full";
+    ASSERT_EQ(::mknod(full_device.c_str(), S_IFCHR | 0666, ::makedev(1, 7)), 0);
+    const Status full = writeFileAtomically(full_device, text("no room"));
+    EXPECT_FALSE(full.isOk());
+    EXPECT_NE(full.message().find("No space left"), std::string::npos) << full.message();
+    EXPECT_TRUE(fs::is_character_file(full_device));
+  } else {
+    std::cout << "mknod not permitted: the character-device part is skipped\n";
+  }
+  fs::create_directories(dir / "folder.json");
+  const Status folder = writeFileAtomically(dir / "folder.json", text("x"));
+  ASSERT_FALSE(folder.isOk());
+  EXPECT_NE(folder.message().find("is a folder"), std::string::npos) << folder.message();
+  EXPECT_TRUE(fs::is_directory(dir / "folder.json"));
 }

@@ -347,6 +347,9 @@ TEST(Assets, ASoupWhoseResolvedSurfaceFailsItsCheckIsStillClippedExactly) {
   rq.mesh = dir / obj;
   rq.pieces = 20;
   rq.seed = 1;
+  // Taken z up, as the file is written: the voxels then fall where the check fails. Stood up (OBJ's
+  // y-up convention) the same figure passes its check and all 30 fragments are exact.
+  rq.file_up = "+z";
   auto r = runShatter(rq);
   ASSERT_TRUE(r.isOk()) << r.status().message();
   const auto report = nlohmann::json::parse(r->report_json);

@@ -8,6 +8,8 @@
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/render.hpp>
+#include <cleave/scene.hpp>
+#include <nlohmann/json.hpp>
 #include <cleave/shatter_job.hpp>
 
 #include "test_support.hpp"
@@ -22,6 +24,7 @@
 #include <functional>
 #include <memory>
 #include <cstdlib>
+#include <cstring>
 #include <iostream>
 #include <map>
 #include <set>
@@ -148,6 +151,7 @@ struct Asset {
 constexpr Asset kTextured[] = {
     {nullptr, "Collada/duck.dae"},
     {nullptr, "glTF2/BoxTextured-glTF/BoxTextured.gltf"},
+    {nullptr, "glTF2/BoxTexcoords-glTF/boxTexcoords.gltf"}, // two UV sets; a metallic-roughness map on set 1
     {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/littlePlant/littlePlant.obj"},
     {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/JapaneseLantern/JapaneseLantern.obj"},
     {"KatorLegaz.sh3f", "katorlegaz/red-wine-bottle-01/red-wine-bottle-01.obj"},
@@ -227,8 +231,12 @@ TEST(Loader, AnObjKeepsItsUvsNormalsAndMaterials) {
                                    "vn 0 0 -1\nvn 0 -1 0\n"
                                    "usemtl plain\nf 1/1/1 4/4/1 3/3/1 2/2/1\n"
                                    "usemtl wood\nf 1/5/2 2/2/2 5/3/2\n");
-  auto r = mesh::loadMesh(dir / "two.obj");
+  // Read as written (z up), so the corners below are the file's; OBJ's own convention is y up.
+  mesh::LoadOptions as_written;
+  as_written.up = "+z";
+  auto r = mesh::loadMesh(dir / "two.obj", as_written);
   ASSERT_TRUE(r.isOk()) << r.status().message();
+  EXPECT_EQ(r->report.frame.from, "given");
   const mesh::SurfaceAttributes& a = r->attributes;
   ASSERT_TRUE(a.valid());
   ASSERT_EQ(a.faceCount(), 3u); // the quad as two triangles, then the triangle
@@ -265,6 +273,25 @@ TEST(Loader, AnObjKeepsItsUvsNormalsAndMaterials) {
   EXPECT_EQ(wood.name, "wood");
   EXPECT_EQ(wood.base_colour_texture.file, (dir / "wood.png").lexically_normal());
   EXPECT_NE(mesh::describe(a).find("1 UV set"), std::string::npos) << mesh::describe(a);
+  // By OBJ's convention the file is y up: the corner (0, 0, 1) lands at (0, −1, 0) in cleave's z-up
+  // world, and the quad's normal (0, 0, −1) turns with it to (0, 1, 0).
+  auto turned = mesh::loadMesh(dir / "two.obj");
+  ASSERT_TRUE(turned.isOk()) << turned.status().message();
+  EXPECT_EQ(turned->report.frame.from, "obj convention");
+  EXPECT_EQ(turned->report.frame.upName(), "+y");
+  ASSERT_EQ(turned->mesh.vertices.size(), r->mesh.vertices.size());
+  for (std::size_t v = 0; v < r->mesh.vertices.size(); ++v) {
+    const mesh::Vec3 p = r->mesh.vertices[v], q = turned->mesh.vertices[v];
+    EXPECT_TRUE(q == mesh::Vec3(p.x(), -p.z(), p.y())) << v;
+  }
+  EXPECT_FLOAT_EQ(turned->attributes.normal[0][1], 1.0f);
+  EXPECT_FLOAT_EQ(turned->attributes.normal[0][2], 0.0f);
+  // A caller's axis that names none is refused with the file's name.
+  mesh::LoadOptions wrong;
+  wrong.up = "y";
+  auto refused = mesh::loadMesh(dir / "two.obj", wrong);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("two.obj"), std::string::npos);
   // Off, the loader keeps positions only.
   mesh::LoadOptions bare;
   bare.attributes = false;
@@ -566,4 +593,225 @@ TEST(Attributes, AnInteriorTextureReachesEveryOutput) {
   std::cout << "red pixels: " << reddish(*plain) << " plain, " << reddish(*textured) << " with the texture\n";
   EXPECT_EQ(reddish(*plain), 0u);
   EXPECT_GT(reddish(*textured), std::size_t(o.width * o.height / 50));
+}
+
+namespace {
+
+// A 1 m cube in OBJ, each face with its own UVs, one textured material with a normal map and an
+// emission map (the MTL's `norm` and `map_Ke`).
+void writeMappedCube(const std::filesystem::path& dir) {
+  Image texel;
+  texel.width = 2, texel.height = 2, texel.rgb = {255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255};
+  ASSERT_TRUE(writePng(texel, dir / "wood.png").isOk());
+  texel.rgb = {128, 128, 255, 128, 128, 255, 128, 128, 255, 128, 128, 255};
+  ASSERT_TRUE(writePng(texel, dir / "bumps.png").isOk());
+  texel.rgb = {255, 200, 0, 255, 200, 0, 255, 200, 0, 255, 200, 0};
+  ASSERT_TRUE(writePng(texel, dir / "glow.png").isOk());
+  test::writeText(dir / "cube.mtl", "newmtl wood\nKd 1 1 1\nmap_Kd wood.png\nnorm bumps.png\nmap_Ke glow.png\n");
+  test::writeText(dir / "cube.obj", "mtllib cube.mtl\n"
+                                    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+                                    "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+                                    "usemtl wood\n"
+                                    "f 1/1 4/2 3/3 2/4\nf 5/1 6/2 7/3 8/4\nf 1/1 2/2 6/3 5/4\n"
+                                    "f 2/1 3/2 7/3 6/4\nf 3/1 4/2 8/3 7/4\nf 4/1 1/2 5/3 8/4\n");
+}
+
+// The name of the texture of `type` on the material called `name` in an assimp scene, or "".
+std::string textureOf(const aiScene& scene, const std::string& name, aiTextureType type) {
+  for (unsigned k = 0; k < scene.mNumMaterials; ++k) {
+    if (scene.mMaterials[k]->GetName().C_Str() != name) continue;
+    aiString tex;
+    if (scene.mMaterials[k]->GetTexture(type, 0, &tex) == AI_SUCCESS) return tex.C_Str();
+  }
+  return "";
+}
+
+} // namespace
+
+// A material's normal map and emission map are read, copied beside the OBJ fragments and named by
+// their MTL: map_Bump (Blender's reading) and norm (assimp's), and map_Ke; assimp reads them back.
+TEST(Attributes, NormalAndEmissionMapsReachTheFragmentsMtl) {
+  const auto dir = test::scratch("mapped");
+  writeMappedCube(dir);
+  auto loaded = mesh::loadMesh(dir / "cube.obj");
+  ASSERT_TRUE(loaded.isOk()) << loaded.status().message();
+  const mesh::SurfaceMaterial* wood = nullptr;
+  for (const auto& m : loaded->attributes.materials)
+    if (m.name == "wood") wood = &m;
+  ASSERT_NE(wood, nullptr);
+  EXPECT_EQ(wood->normal_texture.file, (dir / "bumps.png").lexically_normal());
+  EXPECT_EQ(wood->emissive_texture.file, (dir / "glow.png").lexically_normal());
+
+  ShatterRequest rq;
+  rq.mesh = dir / "cube.obj";
+  rq.pieces = 5;
+  rq.seed = 2;
+  rq.out_dir = dir / "out";
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_EQ(r->files.size(), r->shatter.fragments.size());
+  for (const char* tex : {"wood.png", "bumps.png", "glow.png"})
+    EXPECT_EQ(test::readText(rq.out_dir / tex), test::readText(dir / tex)) << tex;
+  for (const auto& file : r->files) {
+    const std::string mtl = test::readText(std::filesystem::path(file).replace_extension(".mtl"));
+    EXPECT_NE(mtl.find("map_Kd wood.png\n"), std::string::npos) << mtl;
+    EXPECT_NE(mtl.find("map_Bump bumps.png\n"), std::string::npos) << mtl;
+    EXPECT_NE(mtl.find("norm bumps.png\n"), std::string::npos) << mtl;
+    EXPECT_NE(mtl.find("map_Ke glow.png\n"), std::string::npos) << mtl;
+    Assimp::Importer importer;
+    const aiScene* scene = importer.ReadFile(file.string(), 0);
+    ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+    EXPECT_EQ(textureOf(*scene, "wood", aiTextureType_DIFFUSE), "wood.png");
+    EXPECT_EQ(textureOf(*scene, "wood", aiTextureType_NORMALS), "bumps.png");
+    EXPECT_EQ(textureOf(*scene, "wood", aiTextureType_EMISSIVE), "glow.png");
+    EXPECT_EQ(textureOf(*scene, "fracture_surface", aiTextureType_NORMALS), "");
+  }
+}
+
+// A scene's fragment files (outputs.fragments) keep the asset's look, as the shatter command's do,
+// at the fragments' final poses: the duck's UVs, its material and texture beside the files, the
+// fracture material on the caps, and the asset's normals turned with each fragment.
+TEST(Attributes, SceneFragmentFilesKeepTheLookAtTheirFinalPoses) {
+  const auto dir = test::scratch("scene_look");
+  nlohmann::json j = {
+      {"object",
+       {{"mesh", (test::assimpModels() / "Collada/duck.dae").string()}, {"size", 0.3}, {"rotation", {0, 40, 0}}}},
+      {"material", {{"preset", "glass"}}},
+      {"seeding", {{"count", 8}}},
+      {"ground", {{"restitution", 0.15}, {"friction", 0.6}}},
+      {"drop_height", 2},
+      {"duration", 1.5},
+      {"outputs", {{"fragments", "obj"}, {"gltf", false}, {"frames", false}}}};
+  auto scene = parseScene(j.dump(), dir / "s.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  SceneRunOptions o;
+  o.out_dir = dir / "out";
+  auto r = runScene(scene.value(), o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const std::filesystem::path folder = o.out_dir / "fragments";
+  EXPECT_TRUE(std::filesystem::exists(folder / "duckCM.tga"));
+  std::size_t outer_faces = 0, normals_agree = 0, turned = 0;
+  for (std::size_t f = 0; f < r->fragments.size(); ++f) {
+    char name[64];
+    std::snprintf(name, sizeof name, "fragment_%04zu.obj", f);
+    const auto& src = r->shatter.fragments[f];
+    const Eigen::Matrix3d rot = r->fragments[f].final_rotation.normalized().toRotationMatrix();
+    turned += Eigen::AngleAxisd(rot).angle() > 0.2;
+    mesh::Aabb want;
+    for (const mesh::Vec3& v : src.fragment.mesh.vertices)
+      want.extend(rot * (v - src.mass.centroid) + r->fragments[f].final_position);
+    // Read as a user's tool reads it: OBJ is y up, so cleave's loader turns it back to z up.
+    auto back = mesh::loadMesh(folder / name);
+    ASSERT_TRUE(back.isOk()) << back.status().message();
+    mesh::Aabb got;
+    for (const mesh::Vec3& v : back->mesh.vertices) got.extend(v);
+    EXPECT_LT((got.min - want.min).norm(), 1e-5) << name; // assimp reads floats
+    EXPECT_LT((got.max - want.max).norm(), 1e-5) << name;
+    Assimp::Importer importer;
+    const aiScene* s = importer.ReadFile((folder / name).string(), 0);
+    ASSERT_NE(s, nullptr) << importer.GetErrorString();
+    EXPECT_EQ(textureOf(*s, "blinn3", aiTextureType_DIFFUSE), "duckCM.tga") << name;
+    std::size_t caps = 0, faces_capped = 0;
+    for (auto c : src.fragment.cap) caps += c;
+    for (unsigned k = 0; k < s->mNumMeshes; ++k) {
+      const aiMesh* m = s->mMeshes[k];
+      const std::string mat = s->mMaterials[m->mMaterialIndex]->GetName().C_Str();
+      if (mat == "fracture_surface") {
+        faces_capped += m->mNumFaces;
+        continue;
+      }
+      ASSERT_TRUE(m->HasTextureCoords(0)) << name;
+      ASSERT_TRUE(m->HasNormals()) << name;
+      // The file's own normals against its faces' turn, both in the file's frame.
+      for (unsigned t = 0; t < m->mNumFaces; ++t) {
+        const aiFace& face = m->mFaces[t];
+        if (face.mNumIndices != 3) continue;
+        const aiVector3D a = m->mVertices[face.mIndices[0]], b = m->mVertices[face.mIndices[1]],
+                         c = m->mVertices[face.mIndices[2]];
+        const aiVector3D n = (b - a) ^ (c - a);
+        if (n.Length() == 0) continue;
+        aiVector3D sum = m->mNormals[face.mIndices[0]] + m->mNormals[face.mIndices[1]] + m->mNormals[face.mIndices[2]];
+        ++outer_faces;
+        normals_agree += (sum * n) > 0.7f * sum.Length() * n.Length();
+      }
+    }
+    EXPECT_EQ(faces_capped, caps) << name;
+  }
+  std::cout << r->fragments.size() << " fragments, " << turned << " turned by over 0.2 rad; " << normals_agree << " of "
+            << outer_faces << " outer faces have normals within 45 degrees of their own\n";
+  EXPECT_GT(turned, 0u);
+  EXPECT_GT(normals_agree, 0.9 * outer_faces);
+}
+
+namespace {
+
+// The JSON chunk of a binary glTF.
+nlohmann::json glbJson(const std::filesystem::path& glb) {
+  const std::string bytes = test::readText(glb);
+  if (bytes.size() < 20) return nullptr;
+  std::uint32_t length = 0;
+  std::memcpy(&length, bytes.data() + 12, 4);
+  return nlohmann::json::parse(bytes.substr(20, length));
+}
+
+} // namespace
+
+// glTF's own maps go through: assimp's BoxTexcoords has a metallic-roughness map on its second UV set,
+// which the .glb names with texCoord 1 beside a TEXCOORD_1; an occlusion map is written as one.
+TEST(Attributes, MetallicRoughnessAndOcclusionMapsReachTheGlb) {
+  const auto dir = test::scratch("mr");
+  ShatterRequest rq;
+  rq.mesh = test::assimpModels() / "glTF2/BoxTexcoords-glTF/boxTexcoords.gltf";
+  rq.pieces = 6;
+  rq.seed = 1;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_EQ(r->attributes->uv.size(), 2u);
+  const mesh::SurfaceMaterial* box = nullptr;
+  for (const auto& m : r->attributes->materials)
+    if (m.name == "Material") box = &m;
+  ASSERT_NE(box, nullptr);
+  ASSERT_FALSE(box->metallic_roughness_texture.empty());
+  EXPECT_EQ(box->metallic_roughness_texture.uv_set, 1u);
+  EXPECT_TRUE(box->occlusion_texture.empty());
+  // The same material with an occlusion map (the file has none), to see the writer name it.
+  std::vector<mesh::SurfaceMaterial> materials = r->attributes->materials;
+  for (auto& m : materials)
+    if (m.name == "Material") m.occlusion_texture = m.base_colour_texture;
+  const std::vector<mesh::CornerAttributes> corners = sampleAttributes(r->shatter, *r->attributes);
+  GltfOptions go;
+  go.materials = materials;
+  const auto glb = dir / "box.glb";
+  ASSERT_TRUE(writeGlb(gltfFragments(r->shatter, corners), {}, glb, go).isOk());
+  const nlohmann::json j = glbJson(glb);
+  ASSERT_TRUE(j.is_object());
+  int material = -1;
+  for (std::size_t k = 0; k < j["materials"].size(); ++k)
+    if (j["materials"][k].value("name", "") == "Material") material = int(k);
+  ASSERT_GE(material, 0);
+  const nlohmann::json& m = j["materials"][material];
+  ASSERT_TRUE(m["pbrMetallicRoughness"].contains("metallicRoughnessTexture")) << m.dump();
+  EXPECT_EQ(m["pbrMetallicRoughness"]["metallicRoughnessTexture"]["texCoord"], 1);
+  ASSERT_TRUE(m.contains("occlusionTexture")) << m.dump();
+  EXPECT_EQ(m["occlusionTexture"]["texCoord"], 0);
+  std::size_t primitives = 0;
+  for (const auto& mesh_json : j["meshes"])
+    for (const auto& p : mesh_json["primitives"])
+      if (p.value("material", -1) == material) {
+        ++primitives;
+        EXPECT_TRUE(p["attributes"].contains("TEXCOORD_1")) << p.dump();
+      }
+  EXPECT_GT(primitives, 0u);
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(glb.string(), 0);
+  ASSERT_NE(scene, nullptr) << importer.GetErrorString();
+  bool mr = false;
+  for (unsigned k = 0; k < scene->mNumMaterials; ++k)
+    mr = mr || scene->mMaterials[k]->GetTextureCount(aiTextureType_UNKNOWN) > 0;
+  EXPECT_TRUE(mr);
+  const auto [errors, warns] = validate(glb, dir);
+  if (errors != -1) {
+    EXPECT_EQ(errors, 0);
+    EXPECT_EQ(warns, 0);
+  }
 }

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdlib>
+#include <optional>
 #include <sys/wait.h>
 
 using namespace cleave;
@@ -85,6 +86,50 @@ TEST(Cli, InfoOutKeepsTheFilesFrame) {
   EXPECT_GT(std::abs(w.extent().z() - w.extent().y()), 1e-2); // the check can tell the two apart
 }
 
+// An OBJ is y up by convention; --file-up says otherwise. Either way the fragment files come back in
+// the file's own coordinates: read as written, they fill the input's box.
+TEST(Cli, ShatterFileUpTurnsAnObjAndItsFragmentsGoBack) {
+  const fs::path dir = test::scratch("cli_file_up");
+  const fs::path obj = test::assimpModels() / "OBJ" / "WusonOBJ.obj";
+  mesh::LoadOptions as_written;
+  as_written.up = "+z";
+  auto raw = mesh::loadMesh(obj, as_written);
+  ASSERT_TRUE(raw.isOk()) << raw.status().message();
+  const mesh::Aabb input = mesh::referencedBounds(raw->mesh);
+  std::optional<mesh::Aabb> first;
+  for (const char* up : {"", "+z", "-x"}) {
+    const fs::path out = dir / (std::string("out") + up);
+    const std::string flag = *up ? std::string(" --file-up ") + up : std::string();
+    const CliRun r = cleaveCli("shatter " + quoted(obj) + " --pieces 6 --seed 1" + flag + " --out " + quoted(out) +
+                                   " --json " + quoted(dir / "r.json"),
+                               dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto j = nlohmann::json::parse(test::readText(dir / "r.json"));
+    EXPECT_EQ(j["frame"]["up"], *up ? std::string(up) : std::string("+y"));
+    EXPECT_EQ(j["frame"]["from"], *up ? "given" : "obj convention");
+    mesh::Aabb files;
+    std::size_t count = 0;
+    for (const auto& e : fs::directory_iterator(out)) {
+      if (e.path().extension() != ".obj") continue;
+      auto f = mesh::loadMesh(e.path(), as_written);
+      ASSERT_TRUE(f.isOk()) << f.status().message();
+      for (const mesh::Vec3& v : f->mesh.vertices) files.extend(v);
+      ++count;
+    }
+    EXPECT_EQ(count, j["fragments"].size());
+    // Inside the input's box (Wuson's solid stops short of its box's top), and the same box for every
+    // frame: turned back, a wrong turn would swap or mirror the extents.
+    const double tol = 1e-3 * input.diagonal();
+    EXPECT_LT((files.min - input.min).cwiseAbs().maxCoeff(), tol) << up;
+    EXPECT_TRUE((files.max.array() <= input.max.array() + tol).all()) << up;
+    EXPECT_GT(files.extent().minCoeff(), 0.5 * input.extent().minCoeff()) << up;
+    if (!first) first = files;
+    EXPECT_LT((files.max - first->max).cwiseAbs().maxCoeff(), tol) << up;
+  }
+  const CliRun bad = cleaveCli("shatter " + quoted(obj) + " --file-up y", dir);
+  EXPECT_EQ(bad.exit_code, 2);
+}
+
 TEST(Cli, InvalidCorpusFilesGiveAOneLineErrorAndNonZeroExit) {
   const fs::path dir = test::scratch("cli_invalid");
   std::size_t tried = 0;
@@ -136,7 +181,9 @@ TEST(Cli, TruncatedAndGarbageFiles) {
 TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {
   const fs::path dir = test::scratch("cli_usage");
   EXPECT_EQ(cleaveCli("", dir).exit_code, 2);
-  EXPECT_EQ(cleaveCli("frobnicate", dir).exit_code, 2);
+  const CliRun unknown = cleaveCli("frobnicate", dir);
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_NE(unknown.err.find("unknown command 'frobnicate' (one of info, "), std::string::npos) << unknown.err;
   EXPECT_EQ(cleaveCli("info", dir).exit_code, 2);
   const CliRun bad_out =
       cleaveCli("info " + quoted(test::cgalMesh("cube.off")) + " --out " + quoted(dir / "cube.xyz"), dir);
@@ -333,6 +380,12 @@ TEST(Cli, PdRunsASceneAndNamesTheJsonPathOfEveryProblem) {
   auto type = scene;
   type["steps"] = "many";
   expectRefused(type, "/steps: must be a number");
+  auto fraction = scene; // was taken as 10
+  fraction["steps"] = 10.5;
+  expectRefused(fraction, "/steps: must be a whole number");
+  auto rocket = scene; // was accepted, where `run` caps speeds at 100 km/s
+  rocket["indenters"][0]["velocity"] = {0, 0, -1e300};
+  expectRefused(rocket, "/indenters/0/velocity: faster than 100 km/s");
   auto huge = scene;
   huge["points"]["spacing"] = 2e-5; // 49 million points at m = 9: about 1,100 GiB of bonds
   huge["material"]["horizon"] = 1.8e-4;

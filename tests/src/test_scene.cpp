@@ -142,6 +142,15 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
          j["outputs"]["camera"] = {{"eye", {0, 0, 3}}, {"target", {0, 0, 0}}};
        },
        "/outputs/camera: looks straight up or down"},
+      // Issue 28's U5: blamed on the mesh before, with no JSON path.
+      {"absurd ground", [](nlohmann::json& j) { j["ground"]["height"] = 1e300; }, "/ground/height: farther than"},
+      // An empty path read ": must be an object".
+      {"not an object", [](nlohmann::json& j) { j = nullptr; }, "s.json: the document: must be an object"},
+      {"a folder as the mesh",
+       [](nlohmann::json& j) {
+         j["object"] = {{"mesh", "/tmp"}};
+       },
+       "/object/mesh: not a regular file"},
   };
   for (const Case& c : cases) {
     nlohmann::json j = boxDrop(1);
@@ -413,10 +422,14 @@ TEST(Scene, AnOpenCardTakesTheSceneShell) {
 }
 
 // object.up names the file's up axis where its format says nothing (or says it wrong): an OBJ box
-// 0.1 x 1 x 0.2 m, y up, stands 1 m tall; without it, an OBJ is taken as z up and lies 0.2 m tall.
+// 0.1 x 1 x 0.2 m along the file's x, y, z is y up by OBJ's convention and stands 1 m tall; with
+// "+z" it lies 0.2 m tall.
 TEST(Scene, ObjectUpTurnsTheFilesAxisToZ) {
   const fs::path dir = test::scratch("scene_up");
-  ASSERT_TRUE(mesh::saveMesh(mesh::makeBox(mesh::Vec3(0.1, 1.0, 0.2)), dir / "post.obj").isOk());
+  // Written as it is (a z-up frame), so the file's y holds the 1 m.
+  ASSERT_TRUE(mesh::saveMesh(mesh::makeBox(mesh::Vec3(0.1, 1.0, 0.2)), dir / "post.obj", mesh::MeshFormat::Obj,
+                             mesh::FileFrame{})
+                  .isOk());
   nlohmann::json j = {{"object", {{"mesh", "post.obj"}}},
                       {"seeding", {{"count", 4}}},
                       {"outputs", {{"fragments", false}, {"gltf", false}, {"frames", false}, {"motion", false}}}};
@@ -430,13 +443,16 @@ TEST(Scene, ObjectUpTurnsTheFilesAxisToZ) {
       for (const mesh::Vec3& v : f.fragment.mesh.vertices) box.extend(v);
     return box.extent();
   };
-  const mesh::Vec3 lying = height(j);
-  EXPECT_NEAR(lying.z(), 0.2, 1e-6); // assimp reads floats
-  j["object"]["up"] = "+y";
   const mesh::Vec3 standing = height(j);
   EXPECT_NEAR(standing.z(), 1.0, 1e-6); // assimp reads floats
-  EXPECT_NEAR(standing.y(), 0.2, 1e-6); // assimp reads floats
-  EXPECT_NEAR(standing.x(), 0.1, 1e-6); // assimp reads floats
+  EXPECT_NEAR(standing.y(), 0.2, 1e-6);
+  EXPECT_NEAR(standing.x(), 0.1, 1e-6);
+  j["object"]["up"] = "+y"; // the convention, said
+  EXPECT_NEAR(height(j).z(), 1.0, 1e-6);
+  j["object"]["up"] = "+z";
+  const mesh::Vec3 lying = height(j);
+  EXPECT_NEAR(lying.z(), 0.2, 1e-6);
+  EXPECT_NEAR(lying.y(), 1.0, 1e-6);
   j["object"]["up"] = "y";
   auto bad = parseScene(j.dump(), dir / "s.json");
   ASSERT_FALSE(bad.isOk());

@@ -2,6 +2,7 @@
 // real corpora: every mesh with an interior shatters into closed 2-manifolds with no non-manifold edge,
 // whose volumes add up to the level set's; outputs are byte-identical with 1 and 2 threads.
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/primitives.hpp>
 #include <cleave/shatter_job.hpp>
 
 #include "test_support.hpp"
@@ -200,6 +201,47 @@ TEST(ShatterJob, FragmentsThatLoseTheObjectAreRefused) {
   auto ok = runShatter(rq);
   ASSERT_TRUE(ok.isOk()) << ok.status().message();
   EXPECT_GT(ok->files.size(), 1u);
+}
+
+// Issue 28's U1 and U6: a half-millimetre cube (a voxel of 3.4e-6, under what OpenVDB's transforms
+// take: "Non-zero scale values required" before) and a 2-unit cube at 1e8 (refused as 2^30 voxels from
+// the origin, then Voronoi volumes 5e5 off) shatter into exact fragments that hold their volume. The far
+// cube is computed moved to the origin and back exactly: the object comes back bit for bit.
+TEST(ShatterJob, TinyAndFarObjectsShatterExactly) {
+  for (const double size : {5e-4, 2.0}) {
+    const bool far = size == 2.0;
+    mesh::TriangleMesh box = mesh::makeBox(mesh::Vec3::Constant(size));
+    const mesh::Vec3 offset = far ? mesh::Vec3(1e8 + 1, 1e8, -1e8) : mesh::Vec3::Zero();
+    for (mesh::Vec3& v : box.vertices) v += offset;
+    ShatterRequest rq;
+    rq.mesh = far ? "far-cube" : "tiny-cube";
+    rq.object = box;
+    rq.pieces = 12;
+    rq.seed = 3;
+    auto r = runShatter(rq);
+    ASSERT_TRUE(r.isOk()) << r.status().message();
+    EXPECT_EQ(r->shift.isZero(), !far);
+    const double volume = size * size * size;
+    double sum = 0;
+    std::size_t exact = 0;
+    mesh::Aabb all;
+    for (const auto& f : r->shatter.fragments) {
+      sum += f.volume;
+      exact += f.method == volume::FragmentMethod::Bsp;
+      for (const mesh::Vec3& v : f.fragment.mesh.vertices) all.extend(v);
+      const mesh::Aabb b = mesh::referencedBounds(f.fragment.mesh);
+      EXPECT_TRUE((f.mass.centroid.array() >= b.min.array()).all() && (f.mass.centroid.array() <= b.max.array()).all());
+    }
+    EXPECT_GE(r->shatter.fragments.size(), 8u) << rq.mesh;
+    EXPECT_EQ(exact, r->shatter.fragments.size()) << rq.mesh;
+    EXPECT_NEAR(sum, volume, 1e-9 * volume) << rq.mesh;
+    const mesh::Aabb input = mesh::referencedBounds(box);
+    // The fragments fill the box to the rounding of the clip's new corners.
+    EXPECT_LT((all.min - input.min).cwiseAbs().maxCoeff(), 1e-12 * size) << rq.mesh;
+    EXPECT_LT((all.max - input.max).cwiseAbs().maxCoeff(), 1e-12 * size) << rq.mesh;
+    const mesh::Aabb object = mesh::referencedBounds(r->object);
+    EXPECT_TRUE(object.min == input.min && object.max == input.max) << rq.mesh;
+  }
 }
 
 namespace {

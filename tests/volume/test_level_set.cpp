@@ -271,12 +271,41 @@ TEST(LevelSet, RefusesEmptyMeshAndBadVoxel) {
   TriangleMesh nan = makeBox(Vec3(1, 1, 1));
   nan.vertices[3].y() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(LevelSet::fromMesh(nan).status().code(), ErrorCode::NonFiniteInput);
-  // A unit box 1e12 from the origin: its voxel indices would not fit 32 bits.
-  TriangleMesh far = makeBox(Vec3(1, 1, 1));
-  for (Vec3& v : far.vertices) v.x() += 1e12;
-  const auto refused = LevelSet::fromMesh(far);
-  EXPECT_EQ(refused.status().code(), ErrorCode::InvalidArgument);
-  EXPECT_NE(refused.status().message().find("from the origin"), std::string::npos) << refused.status().message();
+}
+
+// Issue 28's U1 and U6: a unit box 1e12 from the origin (its voxel indices would not fit 32 bits) and
+// a box 0.2 mm wide (a voxel under OpenVDB's smallest at 128 per diagonal) were refused; each is now
+// gridded in its own frame, and every answer comes back in the world's.
+TEST(LevelSet, FarAndTinyMeshesAreGriddedInTheirOwnFrame) {
+  for (const double size : {1.0, 2e-4}) {
+    TriangleMesh box = makeBox(Vec3::Constant(size));
+    const Vec3 at = size == 1.0 ? Vec3(1e12, 0, 0) : Vec3(0, 0, 0);
+    for (Vec3& v : box.vertices) v += at;
+    volume::LevelSetOptions o;
+    o.resolution = 128;
+    auto ls = LevelSet::fromMesh(box, o);
+    ASSERT_TRUE(ls.isOk()) << ls.status().message();
+    const double v = size * size * size;
+    EXPECT_NEAR(ls->volume(), v, 0.01 * v) << size;
+    EXPECT_NEAR(ls->voxelSize(), std::sqrt(3.0) * size / 128, 1e-12 * size) << size;
+    EXPECT_LT(ls->distance(at), 0) << size;
+    EXPECT_GT(ls->distance(at + Vec3(2 * size, 0, 0)), 0) << size;
+    // A point half a voxel outside a face: in the band, at its distance (world units).
+    const Vec3 near = at + Vec3(0.5 * size + 0.5 * ls->voxelSize(), 0, 0);
+    EXPECT_NEAR(ls->distance(near), 0.5 * ls->voxelSize(), 0.25 * ls->voxelSize()) << size;
+    EXPECT_NEAR(ls->winding(at), 1.0, 1e-6) << size;
+    EXPECT_NEAR(ls->winding(at + Vec3(2 * size, 0, 0)), 0.0, 1e-6) << size;
+    // The solid in half the box, as a mesh, lies in the world's coordinates.
+    const mesh::ConvexCell half = mesh::ConvexCell::box(at - Vec3::Constant(size), at + Vec3(0, size, size));
+    EXPECT_NEAR(ls->volumeInside(half), 0.5 * v, 0.01 * v) << size;
+    auto piece = ls->extract(half);
+    ASSERT_TRUE(piece.isOk()) << piece.status().message();
+    const mesh::Aabb b = mesh::referencedBounds(*piece);
+    EXPECT_NEAR(b.min.x(), at.x() - 0.5 * size, 0.02 * size) << size;
+    EXPECT_NEAR(b.max.x(), at.x(), 0.02 * size) << size;
+    EXPECT_NEAR(mesh::signedVolume(*piece), 0.5 * v, 0.02 * v) << size;
+    EXPECT_TRUE(ls->write(test::scratch("far_tiny") / "grid.vdb").isOk());
+  }
 }
 
 TEST(LevelSet, RefusesAVoxelOverTheMemoryBudgetWithTheEstimate) {
@@ -330,7 +359,7 @@ std::size_t expectSignsMatchTheWindingNumber(const TriangleMesh& m, int resoluti
     for (int j = int(std::floor(box.min.y() / h)) - 1; j <= int(std::ceil(box.max.y() / h)) + 1; ++j)
       for (int k = int(std::floor(box.min.z() / h)) - 1; k <= int(std::ceil(box.max.z() / h)) + 1; ++k) {
         const Vec3 p = h * Vec3(i, j, k);
-        const double w = ls.windingNumber()(p);
+        const double w = ls.winding(p);
         if (std::abs(w - 0.5) < 0.05 || std::abs(ls.distance(p)) > 2 * h) continue;
         ++compared;
         if ((w > 0.5) != ls.inside(p)) ++wrong;

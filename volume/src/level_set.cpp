@@ -52,6 +52,13 @@ constexpr double kFineWindingError = 0.05;
 // where the budget matters; at coarse ones (bunny00 at 128: 2.4 MB) the pairs can outweigh the band.
 constexpr double kBytesPerBandVoxel = 48;
 
+// OpenVDB refuses a transform whose voxel volume is under 3e-15 (a voxel edge under 1.44e-5 units: a
+// 2 mm object at 256 voxels in metres). A level set whose voxel is smaller than this is built on its
+// mesh scaled by a power of two (exact), so that the grid's voxel is at least this.
+constexpr double kMinGridVoxel = 1e-3;
+// Voxel indices are 32-bit: a mesh farther than this many voxels from the origin is built moved to it.
+constexpr double kFarFromOriginVoxels = double(1 << 28);
+
 openvdb::Coord leafOrigin(const openvdb::Coord& c) {
   constexpr int kMask = ~(int(openvdb::FloatTree::LeafNodeType::DIM) - 1);
   return openvdb::Coord(c.x() & kMask, c.y() & kMask, c.z() & kMask);
@@ -336,6 +343,28 @@ struct LevelSet::Impl {
   std::optional<WindingNumber> winding;
   LevelSetReport report;
   double background = 0;
+  // The grid's frame: grid = (world − origin) · scale, scale a power of two. Identity (origin 0,
+  // scale 1) unless the mesh is too small for OpenVDB's transforms or too far from the origin.
+  mesh::Vec3 origin = mesh::Vec3::Zero();
+  double scale = 1;
+  double voxel = 0; // in the grid's frame
+
+  bool identity() const { return scale == 1 && origin.isZero(); }
+  mesh::Vec3 toGrid(const mesh::Vec3& p) const { return identity() ? p : mesh::Vec3((p - origin) * scale); }
+  mesh::Vec3 toWorld(const mesh::Vec3& q) const { return identity() ? q : mesh::Vec3(q / scale + origin); }
+  mesh::ConvexCell toGrid(const mesh::ConvexCell& c) const {
+    if (identity()) return c;
+    mesh::ConvexCell out = c;
+    for (mesh::Plane& pl : out.planes) pl.offset = scale * (pl.offset - pl.normal.dot(origin));
+    return out;
+  }
+  mesh::Aabb toGrid(const mesh::Aabb& b) const {
+    if (identity() || b.empty()) return b;
+    mesh::Aabb out;
+    out.extend(toGrid(b.min));
+    out.extend(toGrid(b.max));
+    return out;
+  }
 
   // Index-space box holding every voxel whose value is not the exterior background, grown by one.
   openvdb::CoordBBox region() const {
@@ -362,24 +391,37 @@ LevelSet::LevelSet(LevelSet&&) noexcept = default;
 LevelSet& LevelSet::operator=(LevelSet&&) noexcept = default;
 LevelSet::~LevelSet() = default;
 
-Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetOptions& options) {
-  if (m.triangles.empty()) return {ErrorCode::EmptyMesh, "level set of a mesh without triangles"};
-  if (!mesh::isStructurallyValid(m)) {
-    for (const mesh::Vec3& p : m.vertices)
+Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const LevelSetOptions& options) {
+  if (input.triangles.empty()) return {ErrorCode::EmptyMesh, "level set of a mesh without triangles"};
+  if (!mesh::isStructurallyValid(input)) {
+    for (const mesh::Vec3& p : input.vertices)
       if (!p.allFinite()) return {ErrorCode::NonFiniteInput, "level set of a mesh with NaN or infinite coordinates"};
     return {ErrorCode::InvalidArgument, "level set of a mesh with out-of-range vertex indices"};
   }
-  const mesh::Aabb box = mesh::referencedBounds(m);
-  const double diagonal = box.diagonal();
-  const double voxel = options.voxel_size > 0 ? options.voxel_size : diagonal / std::max(1, options.resolution);
-  if (!(voxel > 0) || !std::isfinite(voxel))
-    return {ErrorCode::InvalidArgument, "level set voxel size must be positive (got " + std::to_string(voxel) + ")"};
-  if (box.extent().maxCoeff() / voxel > 1 << 20)
-    return {ErrorCode::InvalidArgument, "level set would have more than 2^20 voxels along an axis; use a larger voxel"};
-  // Voxel indices are 32-bit (OpenVDB's Coord): the mesh must lie within 2^30 voxels of the origin.
-  if (std::max(box.min.cwiseAbs().maxCoeff(), box.max.cwiseAbs().maxCoeff()) / voxel > double(1 << 30))
+  const mesh::Aabb world_box = mesh::referencedBounds(input);
+  const double world_voxel =
+      options.voxel_size > 0 ? options.voxel_size : world_box.diagonal() / std::max(1, options.resolution);
+  if (!(world_voxel > 0) || !std::isfinite(world_voxel))
     return {ErrorCode::InvalidArgument,
-            "the mesh lies more than 2^30 voxels from the origin; move it nearer or use a larger voxel"};
+            "level set voxel size must be positive (got " + std::to_string(world_voxel) + ")"};
+  if (world_box.extent().maxCoeff() / world_voxel > 1 << 20)
+    return {ErrorCode::InvalidArgument, "level set would have more than 2^20 voxels along an axis; use a larger voxel"};
+  auto impl = std::make_unique<Impl>();
+  // The grid's frame (Impl::toGrid): the mesh scaled up by a power of two where its voxel is below
+  // what OpenVDB takes, and moved to the origin where it lies too far for 32-bit voxel indices.
+  if (world_voxel < kMinGridVoxel) impl->scale = std::exp2(std::ceil(std::log2(kMinGridVoxel / world_voxel)));
+  if (std::max(world_box.min.cwiseAbs().maxCoeff(), world_box.max.cwiseAbs().maxCoeff()) / world_voxel >
+      kFarFromOriginVoxels)
+    impl->origin = world_box.center();
+  std::optional<mesh::TriangleMesh> moved;
+  if (!impl->identity()) {
+    moved = input;
+    for (mesh::Vec3& v : moved->vertices) v = impl->toGrid(v);
+  }
+  const mesh::TriangleMesh& m = moved ? *moved : input;
+  const mesh::Aabb box = moved ? mesh::referencedBounds(m) : world_box;
+  const double voxel = world_voxel * impl->scale;
+  impl->voxel = voxel;
   const double half_width = std::max(2.0, options.half_width);
   double area = 0;
   for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
@@ -389,13 +431,12 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     std::snprintf(text, sizeof text,
                   "level set at voxel size %.6g would need about %.3g GiB, over the budget of %.3g GiB; use a larger "
                   "voxel size",
-                  voxel, estimate / (1ull << 30), options.memory_budget_bytes / (1ull << 30));
+                  world_voxel, estimate / (1ull << 30), options.memory_budget_bytes / (1ull << 30));
     return {ErrorCode::InvalidArgument, text};
   }
   initializeOpenVdb();
 
-  auto impl = std::make_unique<Impl>();
-  impl->report.voxel_size = voxel;
+  impl->report.voxel_size = world_voxel;
   impl->report.estimated_bytes = estimate;
   const openvdb::math::Transform::Ptr xform = openvdb::math::Transform::createLinearTransform(voxel);
   // The unsigned band (threaded) and the winding-number tree (sequential) are independent:
@@ -623,7 +664,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& m, const LevelSetO
     std::snprintf(text, sizeof text,
                   "no interior: the winding number exceeds 1/2 nowhere deeper than one voxel (%.6g) inside; the "
                   "surface is open (%zu boundary edges) or thinner than two voxels",
-                  voxel, chain.size());
+                  world_voxel, chain.size());
     return {ErrorCode::Degenerate, text};
   }
   grid->setGridClass(openvdb::GRID_LEVEL_SET);
@@ -639,23 +680,26 @@ std::size_t LevelSet::activeVoxelCount() const { return impl_->report.active_vox
 const LevelSetReport& LevelSet::report() const { return impl_->report; }
 
 double LevelSet::distance(const mesh::Vec3& p) const {
-  const openvdb::Vec3d index = impl_->grid->transform().worldToIndex(openvdb::Vec3d(p.x(), p.y(), p.z()));
-  return openvdb::tools::BoxSampler::sample(impl_->grid->tree(), index);
+  const mesh::Vec3 q = impl_->toGrid(p);
+  const openvdb::Vec3d index = impl_->grid->transform().worldToIndex(openvdb::Vec3d(q.x(), q.y(), q.z()));
+  const double d = openvdb::tools::BoxSampler::sample(impl_->grid->tree(), index);
+  return impl_->scale == 1 ? d : d / impl_->scale;
 }
 
 bool LevelSet::inside(const mesh::Vec3& p) const { return distance(p) < 0; }
 
 double LevelSet::volume() const { return volumeInside(mesh::ConvexCell{}); }
 
-const WindingNumber& LevelSet::windingNumber() const { return *impl_->winding; }
+double LevelSet::winding(const mesh::Vec3& p) const { return (*impl_->winding)(impl_->toGrid(p)); }
 
 double LevelSet::volumeInside(const mesh::ConvexCell& cell) const { return volumeInside(cell, mesh::Aabb{}); }
 
-double LevelSet::volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bounds) const {
-  const openvdb::CoordBBox box = impl_->regionWithin(bounds);
+double LevelSet::volumeInside(const mesh::ConvexCell& world_cell, const mesh::Aabb& bounds) const {
+  const openvdb::CoordBBox box = impl_->regionWithin(impl_->toGrid(bounds));
   if (box.empty()) return 0;
+  const mesh::ConvexCell cell = impl_->toGrid(world_cell);
   const auto& xform = impl_->grid->transform();
-  const double h = impl_->report.voxel_size;
+  const double h = impl_->voxel;
   const int z0 = box.min().z(), nz = box.max().z() - z0 + 1;
   std::vector<double> slab(static_cast<std::size_t>(std::max(0, nz)), 0.0);
   tbb::parallel_for(0, nz, [&](int s) {
@@ -673,18 +717,21 @@ double LevelSet::volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bo
   });
   double total = 0;
   for (double s : slab) total += s; // fixed order: the same sum whatever the thread count
-  return total * h * h * h;
+  const double world_h = impl_->report.voxel_size;
+  return total * world_h * world_h * world_h;
 }
 
 Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, double adaptivity) const {
   return extract(cell, mesh::Aabb{}, adaptivity);
 }
 
-Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const mesh::Aabb& bounds, double adaptivity,
-                                             double grow) const {
-  if (!std::isfinite(grow) || std::abs(grow) > 2 * voxelSize())
+Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& world_cell, const mesh::Aabb& bounds,
+                                             double adaptivity, double world_grow) const {
+  if (!std::isfinite(world_grow) || std::abs(world_grow) > 2 * voxelSize())
     return {ErrorCode::InvalidArgument, "a level-set extraction may grow the surface by at most two voxels"};
-  const openvdb::CoordBBox box = impl_->regionWithin(bounds);
+  const openvdb::CoordBBox box = impl_->regionWithin(impl_->toGrid(bounds));
+  const mesh::ConvexCell cell = impl_->toGrid(world_cell);
+  const double grow = world_grow * impl_->scale;
   const auto& xform = impl_->grid->transform();
   const float bg = impl_->background;
   openvdb::FloatGrid::Ptr clipped = openvdb::FloatGrid::create(bg);
@@ -714,7 +761,7 @@ Result<mesh::TriangleMesh> LevelSet::extract(const mesh::ConvexCell& cell, const
   openvdb::tools::volumeToMesh(*clipped, points, tris, quads, 0.0, std::clamp(adaptivity, 0.0, 1.0));
   mesh::TriangleMesh m;
   m.vertices.reserve(points.size());
-  for (const auto& p : points) m.vertices.emplace_back(p.x(), p.y(), p.z());
+  for (const auto& p : points) m.vertices.push_back(impl_->toWorld(mesh::Vec3(p.x(), p.y(), p.z())));
   for (const auto& t : tris) m.triangles.push_back({t[0], t[1], t[2]});
   for (const auto& q : quads) {
     m.triangles.push_back({q[0], q[1], q[2]});
@@ -747,8 +794,15 @@ std::uint64_t LevelSet::stateHash() const {
 }
 
 Status LevelSet::write(const std::filesystem::path& path) const {
+  openvdb::FloatGrid::Ptr grid = impl_->grid;
+  if (!impl_->identity()) {
+    grid = impl_->grid->copy(); // shares the tree: only the metadata differs
+    grid->insertMeta("cleave_world_origin",
+                     openvdb::Vec3DMetadata(openvdb::Vec3d(impl_->origin.x(), impl_->origin.y(), impl_->origin.z())));
+    grid->insertMeta("cleave_world_scale", openvdb::DoubleMetadata(impl_->scale));
+  }
   return mesh::writeFileAtomically(path, [&](std::ostream& os) {
-    openvdb::GridPtrVec grids{impl_->grid};
+    openvdb::GridPtrVec grids{grid};
     openvdb::io::Stream(os).write(grids);
     return true;
   });

@@ -146,8 +146,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   const mesh::TriangleBsp bsp(m);
   rep.seconds_bsp = since(t);
 
-  const WindingNumber& winding = solid.windingNumber();
-  const mesh::WindingFunction inside = [&winding](const mesh::Vec3& p) { return winding(p); };
+  const mesh::WindingFunction inside = [&solid](const mesh::Vec3& p) { return solid.winding(p); };
   const mesh::ClipTolerances tol = mesh::ClipTolerances::forBounds(object);
   const double uv_scale = o.uv_scale_relative * diag;
   const std::size_t n = diagram->cells.size();

@@ -19,7 +19,11 @@
 namespace cleave {
 
 struct ShatterRequest {
-  std::filesystem::path mesh;               ///< input mesh file (with `object`: only its name, for messages)
+  std::filesystem::path mesh; ///< input mesh file (with `object`: only its name, for messages)
+  /// The input file's up axis, "+x" ... "-z", where its format says nothing or says wrong (OBJ is
+  /// taken as y up by convention, PLY, STL and OFF as z up); empty: the file's own. Fragment files
+  /// are written back into this frame.
+  std::string file_up;
   std::optional<mesh::TriangleMesh> object; ///< a mesh already in memory (placed, in m): no load stage
   /// With `object`: its surface attributes, placed the same way (else the fragments carry none).
   std::shared_ptr<const mesh::SurfaceAttributes> attributes;
@@ -69,8 +73,14 @@ struct ShatterJobResult {
   /// The input's surface attributes (UVs, normals, colours, materials) in the world frame of `object`,
   /// indexed by its source ids: the loaded file's, or the request's. Never null; empty for OFF files.
   std::shared_ptr<const mesh::SurfaceAttributes> attributes;
-  std::shared_ptr<const volume::LevelSet> solid; ///< its level set (inside tests for sampling)
-  std::size_t pieces = 0;                        ///< seeds asked for (given, or from the impact speed)
+  /// Its level set (inside tests for sampling), in the frame it was computed in: `object` moved by
+  /// −shift.
+  std::shared_ptr<const volume::LevelSet> solid;
+  /// Zero, or the exact move of an object far from the origin against its size (a 2-unit cube at
+  /// 1e8): everything was computed at object − shift, and the fragments, the object and the report
+  /// were moved back.
+  mesh::Vec3 shift = mesh::Vec3::Zero();
+  std::size_t pieces = 0; ///< seeds asked for (given, or from the impact speed)
   /// The solid stage: whether the surface was resolved (anything but a closed surface free of
   /// self-intersections), and what mesh::solidSurface found.
   bool solid_resolved = false;

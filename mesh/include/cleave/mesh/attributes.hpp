@@ -45,6 +45,17 @@ struct SurfaceMaterial {
   std::array<float, 3> emissive = {0, 0, 0};                   ///< linear RGB in [0, 1]
   bool double_sided = false;
   TextureRef base_colour_texture, normal_texture, emissive_texture;
+  /// glTF's own maps, read from glTF files only: roughness in G and metallic in B of one image, and
+  /// ambient occlusion in R (assimp gives them as its UNKNOWN and LIGHTMAP textures).
+  TextureRef metallic_roughness_texture, occlusion_texture;
+
+  /// Every texture slot, in the order above.
+  std::array<TextureRef*, 5> textures() {
+    return {&base_colour_texture, &normal_texture, &emissive_texture, &metallic_roughness_texture, &occlusion_texture};
+  }
+  std::array<const TextureRef*, 5> textures() const {
+    return {&base_colour_texture, &normal_texture, &emissive_texture, &metallic_roughness_texture, &occlusion_texture};
+  }
 };
 
 /// Attributes of the input's faces, indexed by the source ids the loader gave (`TriangleMesh::source`;

@@ -33,7 +33,9 @@ struct FileFrame {
   char up_axis = 'z';       ///< 'x', 'y' or 'z': the file's up axis
   bool up_negative = false; ///< the file's up points along minus that axis
   /// Why: "gltf" (y up by specification), "collada" (assimp turns every Collada file y up), "fbx"
-  /// (its UpAxis and UpAxisSign), or "none" (the format says nothing: taken as z up, as it is).
+  /// (its UpAxis and UpAxisSign), "obj convention" (OBJ says nothing, but the tools that write it,
+  /// Blender and Sweet Home 3D among them, write y up, and Blender reads it so), "given" (the caller
+  /// named it: reorient), or "none" (the format says nothing: taken as z up, as it is).
   std::string from = "none";
   /// Metres per unit of the file's coordinates where the file says (glTF: 1 by specification; Collada:
   /// 1, assimp scales it by its <unit>; FBX: UnitScaleFactor / 100, its unit being centimetres), else 0.
@@ -82,6 +84,9 @@ struct LoadOptions {
   /// Keep the faces' UVs, normals, colours, tangents and materials (`LoadedMesh::attributes`). Off,
   /// only positions are read (what the geometry stages need).
   bool attributes = true;
+  /// The file's up axis when the caller knows better than the file or its format's convention: "+x",
+  /// "-x", "+y", "-y", "+z" or "-z" (report.frame.from is then "given"). Empty: the file's own.
+  std::string up;
 };
 
 struct LoadedMesh {
@@ -94,7 +99,7 @@ struct LoadedMesh {
 
 /// Load a triangle mesh from `path`: every mesh of every scene node, with node transforms applied,
 /// then turned from the file's up axis to cleave's z up (`report.frame`): glTF and Collada files are
-/// y up, an FBX file says its own, other formats are taken as z up.
+/// y up, an FBX file says its own, OBJ files are y up by convention, other formats are taken as z up.
 ///
 /// `.off` files are read by cleave's own OFF reader (OFF, COFF, NOFF, CNOFF, STOFF, 4OFF headers,
 /// counts on the header line, comments, colours, polygons); everything else goes through assimp.
@@ -102,7 +107,8 @@ struct LoadedMesh {
 /// assimp's triangulation, counted over the scene's meshes in node order.
 ///
 /// @return the mesh, or an error (NotFound, UnsupportedFormat, ParseError, EmptyMesh,
-///         NonFiniteInput) whose message starts with the path. NotFound also for a folder, a device,
+///         NonFiniteInput; InvalidArgument for a LoadOptions::up that names no axis) whose message
+///         starts with the path. NotFound also for a folder, a device,
 ///         a FIFO or a socket, refused before they are opened.
 Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions& options = {});
 
@@ -117,10 +123,23 @@ Result<MeshFormat> formatFromExtension(const std::filesystem::path& path);
 /// The extension a format's files get, with its dot: ".obj", ".ply", ".stl" or ".glb".
 const char* extensionOf(MeshFormat format);
 
+/// The frame a format's files have when nothing else is known: y up for OBJ (by convention) and glTF
+/// (by specification, in metres); z up, as it is, for PLY and STL.
+FileFrame conventionalFrame(MeshFormat format);
+
+/// A caller's up axis for a file ("+x", "-x", "+y", "-y", "+z" or "-z"), as a frame with `from` =
+/// "given". @return InvalidArgument, naming the text, for anything else.
+Result<FileFrame> parseUp(const std::string& up);
+
+/// Take `loaded` as if its file's up axis were `frame`'s: undo the loader's turn (report.frame) and
+/// turn from `frame` instead, the mesh and its attributes alike; report.frame becomes `frame` (keeping
+/// the file's metres_per_unit where `frame` has none). Exact: the turns are quarter turns.
+void reorient(LoadedMesh& loaded, const FileFrame& frame);
+
 /// Write `mesh` to `path` in `format`. Coordinates are written at full double precision for OBJ and
-/// PLY; STL and glTF store 32-bit floats by specification. OBJ, PLY and STL get the coordinates as
-/// they are; glTF, which is y up by specification, gets them turned from cleave's z up (worldToGltf),
-/// so that loadMesh reads back what was written. The file is written to a temporary name in
+/// PLY; STL and glTF store 32-bit floats by specification. Each format gets its conventionalFrame:
+/// OBJ and glTF are turned from cleave's z up to y up (worldToGltf), PLY and STL get the coordinates
+/// as they are; so loadMesh reads back what was written. The file is written to a temporary name in
 /// the same folder and renamed, so a failure never leaves a half-written file at `path`.
 /// @return IoError on failure (the message names the path), EmptyMesh for a mesh with no triangles.
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format);
@@ -133,14 +152,18 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path);
 /// the input sat in the user's tool; glTF y up as above, whatever the input. Failures as saveMesh.
 Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format, const FileFrame& frame);
 
+/// A material's textures as files beside the fragment files, by name ("" where it has none).
+struct TextureFiles {
+  std::string base_colour, normal, emissive;
+};
+
 /// How a fragment looks, for the writers that carry more than positions: the asset's attributes at its
 /// corners (AttributeSampler::sample), the materials they index, and its caps with their UVs.
 struct FragmentLook {
   const CornerAttributes* corners = nullptr; ///< null: the outer surface takes `outer_colour`
   std::span<const SurfaceMaterial> materials;
-  /// Per material: the file name (beside the fragment files) of its base-colour texture, or empty;
-  /// exportTextures gives them.
-  std::span<const std::string> texture_files;
+  /// Per material: the file names (beside the fragment files) of its textures; exportTextures gives them.
+  std::span<const TextureFiles> texture_files;
   std::span<const std::uint8_t> cap;            ///< per triangle: 1 on a fracture face
   std::span<const std::array<float, 6>> cap_uv; ///< per triangle: the caps' planar UVs
   std::array<float, 3> cap_colour = {0.92f, 0.91f, 0.87f};
@@ -151,7 +174,8 @@ struct FragmentLook {
 /// Writes a fragment like saveMesh(mesh, path, format, frame), with its look where the format has room:
 /// OBJ gets per-corner UVs (the asset's first set; the caps' own) and normals (the asset's, else the
 /// face's), a `usemtl` per material and an MTL file of the same stem beside it (the asset's materials
-/// with their base colours, alpha, roughness as Ns, emission and `map_Kd` textures, plus
+/// with their base colours, alpha, roughness as Ns, emission, and their textures: `map_Kd`, the normal
+/// map as `map_Bump` (which Blender reads as one) and `norm` (assimp's name), `map_Ke`; plus
 /// "fracture_surface" and, where needed, "outer_surface"); PLY gets per-vertex RGBA colours (the
 /// material's base colour times the vertex colour; the cap colour on caps), a vertex split where its
 /// corners differ; STL and glTF are written as saveMesh writes them. Every file is written atomically.
@@ -159,12 +183,18 @@ struct FragmentLook {
 Status saveFragment(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format,
                     const FileFrame& frame, const FragmentLook& look);
 
-/// Copies the materials' base-colour textures into `folder` once (embedded PNG or JPEG images written
-/// as files) and returns, per material, the file's name there ("" where it has none, or where an
-/// embedded image is neither PNG nor JPEG). Two textures of one name are told apart by a prefix.
+struct ExportedTextures {
+  std::vector<TextureFiles> files;            ///< per material
+  std::vector<std::filesystem::path> written; ///< every file written, once
+};
+
+/// Copies the materials' textures (base colour, normal map, emission) into `folder` once each
+/// (embedded PNG or JPEG images written as files) and gives, per material, their names there (""
+/// where it has none, where the file is missing, or where an embedded image is neither PNG nor JPEG).
+/// Two different textures of one name are told apart by a prefix.
 /// Failures: IoError naming the texture or the folder.
-Result<std::vector<std::string>> exportTextures(std::span<const SurfaceMaterial> materials,
-                                                const std::filesystem::path& folder);
+Result<ExportedTextures> exportTextures(std::span<const SurfaceMaterial> materials,
+                                        const std::filesystem::path& folder);
 
 /// The glTF 2.0 binary container: the 12-byte header, the JSON chunk (padded with spaces) and the
 /// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.
@@ -181,9 +211,13 @@ int removeOnSignal(const std::filesystem::path& path);
 void keepOnSignal(int slot);
 
 /// Write a file atomically: `write` fills a stream opened on a temporary file next to `path`; when it
-/// returns true and the stream is good, the temporary file is renamed to `path`, else it is removed;
-/// a signal that ends the process meanwhile removes it too (removeOnSignal).
-/// Creates missing parent folders. Used for every file cleave writes.
+/// returns true and the stream is good, the temporary file is renamed to `path` (keeping the mode of
+/// a regular file it replaces), else it is removed; a signal that ends the process meanwhile removes
+/// it too (removeOnSignal). Creates missing parent folders. Used for every file cleave writes.
+/// A symbolic link is followed (through chains) and what it names is replaced. A character device
+/// (/dev/null, /dev/full) or a FIFO is not replaced but written into, whole, after `write` has
+/// finished; a FIFO that nothing reads is refused rather than waited on. Anything else that is not a
+/// regular file (a folder, a socket, a block device) is refused. Failures: IoError naming `path`.
 Status writeFileAtomically(const std::filesystem::path& path, const std::function<bool(std::ostream&)>& write);
 
 } // namespace cleave::mesh

@@ -20,7 +20,7 @@ enum class ErrorCode {
   UnsupportedFormat, ///< No reader or writer for this format.
   ParseError,        ///< The file is malformed or truncated.
   EmptyMesh,         ///< The input holds no usable triangle.
-  NonFiniteInput,    ///< A coordinate or parameter is NaN or infinite.
+  NonFiniteInput,    ///< A coordinate or parameter is NaN, infinite or beyond kMaxCoordinate.
   InvalidArgument,   ///< A parameter is out of its documented range.
   IoError,           ///< Writing failed (disk full, permissions, ...).
   Degenerate,        ///< The geometry cannot support the operation (zero volume, ...).

@@ -32,6 +32,13 @@ struct RelativeTolerance {
   static constexpr double kZeroVolume = 1e-12;
 };
 
+/// The range of coordinates cleave takes (absolute, in the file's units): beyond it, products that the
+/// stages form (areas, volumes, inertia: up to the fifth power of a length) would overflow a double or
+/// lose every digit, so the loader refuses the file instead of printing inf or NaN. 1e15 keeps a fifth
+/// power (1e75) and any difference of two coordinates far inside a double's range; a file in
+/// millimetres may span 1e12 m.
+inline constexpr double kMaxCoordinate = 1e15;
+
 /// Absolute tolerances of one object, derived from its bounding box.
 struct Tolerances {
   double weld = 0;              ///< length units

@@ -101,9 +101,10 @@ public:
   /// lies inside `bounds`. Cost in proportion to the box, not to the whole grid.
   double volumeInside(const mesh::ConvexCell& cell, const mesh::Aabb& bounds) const;
 
-  /// The winding-number evaluator the grid was signed with (built once per object; reuse it for every
-  /// later inside test instead of building another).
-  const WindingNumber& windingNumber() const;
+  /// The generalized winding number of the mesh at `p` (world coordinates; dimensionless), from the
+  /// evaluator the grid was signed with (built once per object; reuse it for every later inside test
+  /// instead of building another). Thread-safe.
+  double winding(const mesh::Vec3& p) const;
 
   /// The solid ∩ cell as a closed, outward-oriented triangle mesh (OpenVDB volumeToMesh of
   /// max(φ, cell distance)). `adaptivity` in [0, 1] merges flat regions (0: none).
@@ -119,7 +120,11 @@ public:
   /// equal hashes mean bit-identical grids (the determinism check across thread counts).
   std::uint64_t stateHash() const;
 
-  /// Write the grid to a .vdb file, atomically. @return IoError on failure.
+  /// Write the grid to a .vdb file, atomically. A mesh too small for OpenVDB's transforms (a voxel
+  /// under 1.44e-5 units) or too far from the origin for its 32-bit voxel indices is gridded scaled by
+  /// a power of two and moved; the file then holds that grid, with the world's origin and the scale in
+  /// its metadata ("cleave_world_origin", "cleave_world_scale": world = grid / scale + origin).
+  /// @return IoError on failure.
   Status write(const std::filesystem::path& path) const;
 
 private:
