@@ -750,9 +750,11 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
-  if (timed_out)
-    return {ErrorCode::ParseError, name + ": the reader did not finish within " +
-                                       std::to_string(options.reader_timeout_seconds) + " s (malformed file?)"};
+  if (timed_out) {
+    char limit[32];
+    std::snprintf(limit, sizeof limit, "%g", options.reader_timeout_seconds);
+    return {ErrorCode::ParseError, name + ": the reader did not finish within " + limit + " s (malformed file?)"};
+  }
   if (WIFSIGNALED(status))
     return {ErrorCode::ParseError,
             name + ": the reader crashed on this file (signal " + std::to_string(WTERMSIG(status)) + ")"};

@@ -79,8 +79,11 @@ struct LoadOptions {
   /// file (assimp 5.2 has both) becomes an error instead of taking the caller down. Costs a fork per
   /// load (a few milliseconds). Turn it off where forking is not allowed.
   bool isolate_reader = true;
-  /// With isolate_reader: give up on a reader that has not finished after this long (seconds).
-  double reader_timeout_seconds = 120;
+  /// With isolate_reader: give up on a reader that has not finished after this long (seconds). The
+  /// largest real assets cleave meets (assimp's 2CylinderEngine, 121k triangles; sweethome3d's largest
+  /// furniture) read in about a second; assimp's Collada reader spins for minutes on a face index
+  /// mutated to 2^31 - 1.
+  double reader_timeout_seconds = 30;
   /// Keep the faces' UVs, normals, colours, tangents and materials (`LoadedMesh::attributes`). Off,
   /// only positions are read (what the geometry stages need).
   bool attributes = true;
