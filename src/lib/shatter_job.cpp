@@ -75,6 +75,12 @@ constexpr double kMaxExactDrift = 0.005;
 // The most crossings per triangle of the resolved surface that the fans closing its holes may make
 // before the second pass over the filled surface is skipped (the soup then defines the solid).
 constexpr double kMaxFillCrossingsPerTriangle = 4;
+// The most self-intersecting pairs per triangle of the soup itself before its exact arrangement is
+// skipped (the soup then defines the solid, and its fan-filled copy is clipped). The arrangement's
+// exact constructions (GMP rationals) cost more the more cuts each triangle takes: the furniture
+// corpus's densest, a bonsai at 7.9 pairs per triangle, resolves in 25 s; a mutated duck at 15.8
+// (4,212 triangles) had not in 120 s.
+constexpr double kMaxPairsPerTriangle = 10;
 
 nlohmann::json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -241,8 +247,14 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   // triangle: their resolution would cost more than the rest of the job (a table-tennis table's net:
   // 78,510 crossings, 46 s), and the fans guess the w = 1/2 surface badly anyway.
   bool fans_tangled = false;
+  const bool soup_tangled = double(pairs.size()) > kMaxPairsPerTriangle * double(object.triangleCount());
   if (input_closed && pairs.empty()) {
     solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
+  } else if (soup_tangled) {
+    sol.intersecting_pairs = pairs.size();
+    solid_note = std::to_string(pairs.size()) + " intersecting pairs, more than " + threeDigits(kMaxPairsPerTriangle) +
+                 " per triangle: no exact arrangement; the soup defines the solid, its holes closed by fans for "
+                 "clipping";
   } else {
     const volume::WindingNumber winding(object);
     auto s = mesh::solidSurface(
@@ -320,6 +332,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   bool slits_open = false;
   nlohmann::json sliver_json = nullptr;
   nlohmann::json solid_check = nullptr;
+  if (soup_tangled) {
+    soup_defines = true;
+    resolved = mesh::fillHoles(object, &fill);
+  }
   if (fans_tangled) {
     soup_defines = true;
     resolved = mesh::fillHoles(object, &fill);

@@ -319,3 +319,31 @@ TEST(ShatterJob, AnOutputFolderIsReplacedWholeOrNotAtAll) {
   EXPECT_NEAR(sum, 8.0, 1e-9);
   EXPECT_FALSE(anyStaging(parent));
 }
+
+// Issue 28's no-hang rule, found by bench/mutate.py: assimp's duck with a stretch of its positions
+// repeated (data/regressions/tangled-duck.dae) is a soup of 4,212 triangles in 65,191 crossing pairs.
+// Its exact arrangement had not finished in 120 s; past kMaxPairsPerTriangle the soup's level set
+// defines the solid, and the job ends with closed fragments that hold it.
+TEST(ShatterJob, ASoupTooTangledForTheArrangementDefinesItsSolid) {
+  ShatterRequest rq;
+  rq.mesh = std::filesystem::path(CLEAVE_SOURCE_DIR) / "data" / "regressions" / "tangled-duck.dae";
+  rq.pieces = 4;
+  rq.seed = 1;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const auto report = nlohmann::json::parse(r->report_json);
+  EXPECT_GT(report["solid"]["intersecting_pairs"].get<double>(), 10.0 * 4212);
+  bool noted = false;
+  for (const auto& s : report["stages"])
+    noted = noted ||
+            (s["name"] == "solid" && s["note"].get<std::string>().find("no exact arrangement") != std::string::npos);
+  EXPECT_TRUE(noted);
+  double sum = 0;
+  for (const auto& f : r->shatter.fragments) {
+    const mesh::MeshDiagnostics d = mesh::diagnose(f.fragment.mesh, {false});
+    EXPECT_TRUE(d.closed && d.oriented && d.nonmanifold_edges == 0) << "cell " << f.cell;
+    sum += f.volume;
+  }
+  EXPECT_GE(r->shatter.fragments.size(), 4u);
+  EXPECT_NEAR(sum / r->shatter.report.level_set_volume, 1.0, 0.01);
+}
