@@ -78,7 +78,7 @@ constexpr double kMaxFillCrossingsPerTriangle = 4;
 // The most self-intersecting pairs per triangle of the soup itself before its exact arrangement is
 // skipped (the soup then defines the solid, and its fan-filled copy is clipped). The arrangement's
 // exact constructions (GMP rationals) cost more the more cuts each triangle takes: the furniture
-// corpus's densest, a bonsai at 7.9 pairs per triangle, resolves in 25 s; a mutated duck at 15.8
+// corpus's densest, a bonsai at 7.9 pairs per triangle, resolves in 25 s; a mutated duck at 15.5
 // (4,212 triangles) had not in 120 s.
 constexpr double kMaxPairsPerTriangle = 10;
 
@@ -332,16 +332,15 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   bool slits_open = false;
   nlohmann::json sliver_json = nullptr;
   nlohmann::json solid_check = nullptr;
-  if (soup_tangled) {
+  // Too tangled to resolve (the soup, or the fans across its holes): the soup defines the solid, and
+  // its fan-filled copy is what is clipped.
+  if (soup_tangled || fans_tangled) {
     soup_defines = true;
     resolved = mesh::fillHoles(object, &fill);
   }
-  if (fans_tangled) {
-    soup_defines = true;
-    resolved = mesh::fillHoles(object, &fill);
+  if (fans_tangled)
     solid_note += "; the fans cross the surface more than " + threeDigits(kMaxFillCrossingsPerTriangle) +
                   " times per triangle: the soup defines the solid, its holes closed by fans for clipping";
-  }
   if (resolved && !soup_defines) {
     const volume::WindingNumber of_soup(object), of_solid(*resolved);
     const mesh::Aabb box = mesh::referencedBounds(object);
