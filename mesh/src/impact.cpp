@@ -1,8 +1,10 @@
 #include <cleave/mesh/impact.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 namespace cleave::mesh {
 
@@ -67,21 +69,43 @@ Result<Impact> predictSphereImpact(const TriangleMesh& m, const Vec3& center, do
   const double speed = velocity.norm();
   if (!(speed > 0)) return {ErrorCode::InvalidArgument, "impactor velocity is zero"};
   const Vec3 d = velocity / speed;
-  double best = std::numeric_limits<double>::infinity();
-  double closest0 = std::numeric_limits<double>::infinity();
-  for (const Triangle& t : m.triangles) {
+  // Each triangle's bounding sphere (centre and radius) culls the exact tests: a triangle whose sphere
+  // stays farther than `radius` from the path cannot be hit, and one farther from a point than the
+  // nearest found so far cannot be nearer. The results are those of testing every triangle.
+  std::vector<Vec3> centre(m.triangles.size());
+  std::vector<double> reach(m.triangles.size());
+  Aabb box;
+  for (std::size_t k = 0; k < m.triangles.size(); ++k) {
+    const Triangle& t = m.triangles[k];
     const Vec3 &a = m.vertices[t[0]], &b = m.vertices[t[1]], &c = m.vertices[t[2]];
-    closest0 = std::min(closest0, (closestOnTriangle(center, a, b, c) - center).norm());
+    centre[k] = (a + b + c) / 3;
+    reach[k] = std::sqrt(
+        std::max({(a - centre[k]).squaredNorm(), (b - centre[k]).squaredNorm(), (c - centre[k]).squaredNorm()}));
+    box.extend(a), box.extend(b), box.extend(c);
+  }
+  double best = std::numeric_limits<double>::infinity();
+  bool touching = false;
+  for (std::size_t k = 0; k < m.triangles.size(); ++k) {
+    const Vec3 q = centre[k] - center;
+    const double ahead = q.dot(d), side = (q - ahead * d).norm(), clear = radius + reach[k];
+    if (!touching && q.norm() - reach[k] <= radius) {
+      const Triangle& t = m.triangles[k];
+      touching =
+          (closestOnTriangle(center, m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]]) - center).norm() <= radius;
+    }
+    if (side > clear || ahead < -clear || ahead - clear >= best) continue;
+    const Triangle& t = m.triangles[k];
+    const Vec3 &a = m.vertices[t[0]], &b = m.vertices[t[1]], &c = m.vertices[t[2]];
     const Vec3 n0 = (b - a).cross(c - a);
     const double nn = n0.norm();
     if (nn > 0) {
       const Vec3 n = n0 / nn;
       const double e0 = n.dot(center - a), rate = n.dot(d);
       if (rate != 0)
-        for (double side : {radius, -radius}) {
-          const double s = (side - e0) / rate;
+        for (double face_side : {radius, -radius}) {
+          const double s = (face_side - e0) / rate;
           if (s < 0 || s >= best) continue;
-          const Vec3 p = center + s * d - side * n; // the touching point on the plane
+          const Vec3 p = center + s * d - face_side * n; // the touching point on the plane
           // Inside the triangle: same side of all three edges.
           const double w0 = n.dot((b - a).cross(p - a)), w1 = n.dot((c - b).cross(p - b)),
                        w2 = n.dot((a - c).cross(p - c));
@@ -93,15 +117,19 @@ Result<Impact> predictSphereImpact(const TriangleMesh& m, const Vec3& center, do
                      cylinderHit(center, d, b, c, radius), cylinderHit(center, d, c, a, radius)});
   }
   Impact out;
-  // Touching the surface, or wholly inside the solid (winding number > 1/2 at the centre).
-  if (closest0 <= radius || windingNumber(m, center) > 0.5) {
+  // Touching the surface, or wholly inside the solid (winding number > 1/2 at the centre). Outside the
+  // mesh's box the winding number of a closed surface is 0, and the sum is skipped there.
+  const bool in_box = (center.array() >= box.min.array()).all() && (center.array() <= box.max.array()).all();
+  if (touching || (in_box && windingNumber(m, center) > 0.5)) {
     out.overlapping = true;
     best = 0;
   }
   if (!std::isfinite(best)) return {ErrorCode::Degenerate, "the impactor's path misses the object"};
   const Vec3 at = center + best * d;
   double nearest = std::numeric_limits<double>::infinity();
-  for (const Triangle& t : m.triangles) {
+  for (std::size_t k = 0; k < m.triangles.size(); ++k) {
+    if ((centre[k] - at).norm() - reach[k] > nearest) continue;
+    const Triangle& t = m.triangles[k];
     const Vec3 q = closestOnTriangle(at, m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]]);
     const double dist = (q - at).norm();
     if (dist < nearest) nearest = dist, out.point = q;

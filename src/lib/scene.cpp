@@ -33,6 +33,11 @@ json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 // Budgets a scene must stay within, checked before anything runs.
 constexpr double kMaxFrames = 1e5;     // output frames (duration × frame rate)
 constexpr double kMaxRigidSteps = 2e6; // rigid steps at 240 Hz (about 2.3 hours of scene)
+// Bodies (pieces and impactors) times rigid steps at 240 Hz, as the seeds asked for bound them. The
+// rigid phase grows faster than its bodies with pieces in a heap: on 2 cores, the bunny over 5.5 s took
+// 37 s for 500 seeds (273 bodies) and 126 s for 1,000 (474 bodies). This bounds it at minutes; 5,000
+// seeds over 5.5 s, which did not finish, ask for 6.6 million.
+constexpr double kMaxRigidBodySteps = 2e6;
 constexpr double kMaxPieces = 1e5;
 constexpr double kMaxPoints = 5e6;                // volumetric PD points
 constexpr double kMaxSpeed = 1e5;                 // m/s
@@ -48,6 +53,19 @@ void posed(const volume::ShatterFragment& f, const sim::Pose& pose, mesh::Triang
 }
 
 bool wholeNumber(double x, double lo, double hi) { return x == std::floor(x) && x >= lo && x <= hi; }
+
+// Empty when `pieces` and `impactors` stepped as rigid bodies for `duration` seconds fit the budget;
+// otherwise why not, in words.
+std::string rigidBudget(std::size_t pieces, std::size_t impactors, double duration) {
+  const double body_steps = double(pieces + impactors) * std::ceil(duration * 240);
+  if (body_steps <= kMaxRigidBodySteps) return "";
+  char text[240];
+  std::snprintf(text, sizeof text,
+                "%zu pieces and %zu impactors over %.4g s are up to %.3g million rigid body-steps, over the "
+                "budget of %.3g million: ask for fewer pieces or impactors, or a shorter duration",
+                pieces, impactors, duration, body_steps / 1e6, kMaxRigidBodySteps / 1e6);
+  return text;
+}
 
 } // namespace
 
@@ -302,6 +320,12 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     if (ju.contains("motion")) r.fail("/outputs/motion", "false, but gltf, frames or obj_sequence need the motion");
     if (r.failed()) return bad();
   }
+  // The rigid phase's budget, for the pieces asked for (a count from the impact speed is checked once
+  // the shatter has made it).
+  if (s.motion && (s.ground || !s.impactors.empty()))
+    if (const std::string why = rigidBudget(s.pieces, s.impactors.size(), s.duration); !why.empty())
+      r.fail(s.pieces > 0 ? "/seeding/count" : "/impactors", why);
+  if (r.failed()) return bad();
   return s;
 }
 
@@ -546,6 +570,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   const volume::ShatterResult& sr = shattered->shatter;
   const std::size_t n = sr.fragments.size();
   if (n == 0) return Status(ErrorCode::Degenerate, file + ": the object gave no fragment");
+  if (s.motion && (s.ground || !s.impactors.empty()))
+    if (const std::string why = rigidBudget(n, s.impactors.size(), s.duration); !why.empty())
+      return Status(ErrorCode::InvalidArgument, file + ": /seeding: the shatter made " + std::to_string(n) +
+                                                    " fragments; " + why + " (or set /seeding/max)");
 
   // Network and simulation, when motion is wanted.
   std::vector<sim::EventFragment> frags(n);

@@ -109,6 +109,21 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
          j["frame_rate"] = 1;
        },
        "/duration: needs 2400000 rigid steps"},
+      // Issue 28's H3: 5,000 seeds over 5.5 s did not finish; refused before anything runs.
+      {"rigid budget for pieces",
+       [](nlohmann::json& j) {
+         j["seeding"] = {{"count", 5000}};
+         j["duration"] = 5.5;
+       },
+       "/seeding/count: 5000 pieces and 0 impactors over 5.5 s are up to 6.6 million rigid body-steps"},
+      {"rigid budget for impactors",
+       [](nlohmann::json& j) {
+         j["impactors"] = nlohmann::json::array();
+         for (int k = 0; k < 3000; ++k)
+           j["impactors"].push_back(
+               {{"radius", 0.01}, {"mass", 1}, {"position", {1 + 0.03 * k, 0, 0.3}}, {"velocity", {-10, 0, 0}}});
+       },
+       "/impactors: 0 pieces and 3000 impactors over 3 s are up to 2.16 million rigid body-steps"},
       {"restitution range", [](nlohmann::json& j) { j["ground"]["restitution"] = 1.5; }, "/ground/restitution"},
       {"drop without ground", [](nlohmann::json& j) { j.erase("ground"); }, "/drop_height: needs a ground"},
       {"bad mode",
@@ -180,6 +195,35 @@ TEST(Scene, AnImpactorInsideTheObjectIsRefusedAndNothingIsWritten) {
   EXPECT_NE(r.status().message().find("/impactors/0: inside or touching the object"), std::string::npos)
       << r.status().message();
   EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(Scene, AFragmentCountFromTheImpactIsHeldToTheRigidBudgetBeforeTheMotion) {
+  // No count: Grady's law picks it from the impact speed, and the budget is checked once the shatter
+  // has made the fragments, before the peridynamics and the rigid phase run. 600 s at 1 frame a
+  // second passes the frame and step budgets, and fails this one from 14 pieces on.
+  nlohmann::json j = boxDrop(10);
+  j["duration"] = 600;
+  j["frame_rate"] = 1;
+  auto scene = parse(j);
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  const fs::path out = test::scratch("scene_rigid_budget") / "out";
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(*scene, o);
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().code(), ErrorCode::InvalidArgument);
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("/seeding: the shatter made "), std::string::npos) << m;
+  EXPECT_NE(m.find("over the budget of 2 million"), std::string::npos) << m;
+  EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  EXPECT_FALSE(fs::exists(out));
+  // The same scene shattered only is not held to it.
+  j["outputs"]["motion"] = false;
+  auto still = parse(j);
+  ASSERT_TRUE(still.isOk()) << still.status().message();
+  auto shattered = runScene(*still);
+  ASSERT_TRUE(shattered.isOk()) << shattered.status().message();
+  EXPECT_GE(shattered->shatter.fragments.size(), 14u);
 }
 
 TEST(Scene, AnObjectThatStartsBelowTheGroundIsRefused) {
