@@ -37,6 +37,12 @@ char g_signal_path[kSignalSlots][kSignalPath];
 volatile sig_atomic_t g_signal_used[kSignalSlots];
 
 extern "C" void removeRegisteredAndDie(int sig) {
+  // One line saying why the run ends (write(2) is async-signal-safe; stdio is not).
+  const char* name = sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : sig == SIGHUP ? "SIGHUP" : "a signal";
+  const char head[] = "cleave: stopped by ", tail[] = "; its unfinished output is removed\n";
+  [[maybe_unused]] ssize_t w = ::write(2, head, sizeof head - 1);
+  w = ::write(2, name, std::strlen(name));
+  w = ::write(2, tail, sizeof tail - 1);
   for (int k = 0; k < kSignalSlots; ++k) {
     if (!g_signal_used[k]) continue;
     if (::unlink(g_signal_path[k]) == 0 || errno != EISDIR) continue;
@@ -60,7 +66,7 @@ extern "C" void removeRegisteredAndDie(int sig) {
 
 } // namespace
 
-int removeOnSignal(const std::filesystem::path& path) {
+void stopCleanlyOnSignals() {
   static std::once_flag handlers;
   std::call_once(handlers, [] {
     for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
@@ -73,6 +79,10 @@ int removeOnSignal(const std::filesystem::path& path) {
       }
     }
   });
+}
+
+int removeOnSignal(const std::filesystem::path& path) {
+  stopCleanlyOnSignals();
   static std::mutex m;
   std::lock_guard<std::mutex> lock(m);
   const std::string s = std::filesystem::absolute(path).string();

@@ -344,6 +344,7 @@ int runSceneCommand(const std::string& scene_path, bool builtin, const std::stri
 } // namespace
 
 int main(int argc, char** argv) {
+  cleave::mesh::stopCleanlyOnSignals();
   CLI::App app{"cleave: brittle fracture of real triangle meshes"};
   app.require_subcommand(1);
 

@@ -6,7 +6,9 @@
 
 #include <fcntl.h>
 #include <signal.h>
+#include <pthread.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -16,6 +18,7 @@
 #include <fstream>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 namespace cleave::detail {
 
@@ -27,28 +30,65 @@ struct StagedFolder::Impl {
   int lock_fd = -1;
   int slot = -1; // in the signal handler's list
   bool committed = false;
+  fs::path lock;
+  int lock_slot = -1; // the lock file, also removed on a signal
   ~Impl() {
     mesh::keepOnSignal(slot);
     std::error_code ec;
     if (!committed && !staging.empty()) fs::remove_all(staging, ec);
-    if (lock_fd >= 0) ::close(lock_fd); // releases the lock
+    if (lock_fd >= 0) {
+      // Unlinked while held, so that no lock file stays beside the folder; a run waiting on this one
+      // then holds a lock on a file that is gone, sees it (begin() compares the inodes) and opens anew.
+      ::unlink(lock.c_str());
+      mesh::keepOnSignal(lock_slot);
+      ::close(lock_fd); // releases the lock
+    }
   }
 };
 
 namespace {
 
-// ".NAME.staging-PID" folders whose process is gone.
+// ".NAME.staging-PID" folders whose process is gone are removed. A ".NAME.old-PID" is an earlier run
+// moved aside by a process that died (SIGKILL or a power cut) before its new folder took its place:
+// with no NAME beside it, it goes back; otherwise it is removed.
 void removeDeadStaging(const fs::path& parent, const std::string& name) {
   std::error_code ec;
   const std::string prefix = "." + name + ".staging-", old_prefix = "." + name + ".old-";
+  std::vector<fs::path> dead_old;
   for (const auto& e : fs::directory_iterator(parent, ec)) {
     const std::string n = e.path().filename().string();
-    const std::string* p = n.rfind(prefix, 0) == 0 ? &prefix : n.rfind(old_prefix, 0) == 0 ? &old_prefix : nullptr;
-    if (!p) continue;
-    const long pid = std::strtol(n.c_str() + p->size(), nullptr, 10);
-    if (pid > 0 && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH) fs::remove_all(e.path(), ec);
+    const bool old = n.rfind(old_prefix, 0) == 0;
+    if (!old && n.rfind(prefix, 0) != 0) continue;
+    const long pid = std::strtol(n.c_str() + (old ? old_prefix : prefix).size(), nullptr, 10);
+    if (!(pid > 0 && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH)) continue;
+    if (old)
+      dead_old.push_back(e.path());
+    else
+      fs::remove_all(e.path(), ec);
+  }
+  for (const fs::path& old : dead_old) {
+    if (!fs::exists(fs::symlink_status(parent / name, ec))) fs::rename(old, parent / name, ec);
+    if (fs::exists(fs::symlink_status(old, ec))) fs::remove_all(old, ec);
   }
 }
+
+// SIGINT, SIGTERM and SIGHUP held back for its lifetime: the two renames of a commit happen both or
+// neither, and a signal that came meanwhile is delivered after them.
+class HeldSignals {
+public:
+  HeldSignals() {
+    sigset_t held;
+    sigemptyset(&held);
+    for (int sig : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&held, sig);
+    ::pthread_sigmask(SIG_BLOCK, &held, &before_);
+  }
+  ~HeldSignals() { ::pthread_sigmask(SIG_SETMASK, &before_, nullptr); }
+  HeldSignals(const HeldSignals&) = delete;
+  HeldSignals& operator=(const HeldSignals&) = delete;
+
+private:
+  sigset_t before_;
+};
 
 } // namespace
 
@@ -78,17 +118,37 @@ Result<StagedFolder> StagedFolder::begin(const fs::path& target_in, const std::s
   impl->target = target;
   impl->command = command;
   const fs::path lock = parent / ("." + name + ".lock");
-  impl->lock_fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (impl->lock_fd < 0)
-    return {ErrorCode::IoError, shown + ": cannot open its lock " + lock.string() + ": " + std::strerror(errno)};
+  impl->lock = lock;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(kFolderLockWaitSeconds);
-  while (::flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
-    if (errno != EWOULDBLOCK && errno != EINTR)
-      return {ErrorCode::IoError, shown + ": cannot lock it: " + std::strerror(errno)};
-    if (std::chrono::steady_clock::now() > deadline)
-      return {ErrorCode::IoError, shown + ": another cleave run has been writing it for 10 minutes; giving up"};
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  for (;;) {
+    impl->lock_fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (impl->lock_fd < 0)
+      return {ErrorCode::IoError, shown + ": cannot open its lock " + lock.string() + ": " + std::strerror(errno)};
+    while (::flock(impl->lock_fd, LOCK_EX | LOCK_NB) != 0) {
+      if (errno != EWOULDBLOCK && errno != EINTR) {
+        const std::string why = std::strerror(errno);
+        ::close(impl->lock_fd);
+        impl->lock_fd = -1;
+        return {ErrorCode::IoError, shown + ": cannot lock it: " + why};
+      }
+      if (std::chrono::steady_clock::now() > deadline) {
+        ::close(impl->lock_fd);
+        impl->lock_fd = -1;
+        return {ErrorCode::IoError, shown + ": another cleave run has been writing it for 10 minutes; giving up"};
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    // Held; but the run before may have unlinked the file as it let go. The lock counts only on the
+    // file that is at the path now.
+    struct stat held {
+    }, named{};
+    if (::fstat(impl->lock_fd, &held) == 0 && ::stat(lock.c_str(), &named) == 0 && held.st_ino == named.st_ino &&
+        held.st_dev == named.st_dev)
+      break;
+    ::close(impl->lock_fd);
+    impl->lock_fd = -1;
   }
+  impl->lock_slot = mesh::removeOnSignal(lock);
   removeDeadStaging(parent, name);
   if (fs::exists(fs::symlink_status(target, ec))) {
     if (!fs::is_directory(target, ec)) return {ErrorCode::InvalidArgument, shown + ": exists and is not a folder"};
@@ -120,6 +180,7 @@ Status StagedFolder::commit(const std::vector<fs::path>& files) {
   std::error_code ec;
   const fs::path old =
       s.target.parent_path() / ("." + s.target.filename().string() + ".old-" + std::to_string(::getpid()));
+  const HeldSignals held;
   const bool had = fs::exists(fs::symlink_status(s.target, ec));
   if (had) {
     fs::remove_all(old, ec);

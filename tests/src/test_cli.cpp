@@ -8,7 +8,12 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdlib>
+#include <unistd.h>
+#include <chrono>
+#include <thread>
+#include <csignal>
 #include <optional>
+#include <regex>
 #include <sys/wait.h>
 
 using namespace cleave;
@@ -176,6 +181,77 @@ TEST(Cli, TruncatedAndGarbageFiles) {
     ++tried;
   }
   EXPECT_GE(tried, 10u);
+}
+
+// Every file kept in data/regressions (hostile inputs and the fuzzers' findings, bench/fuzz.sh) goes
+// through the two commands a user runs first: no crash, an exit code the README lists, one line naming
+// the file for a failure, and no number that is not finite in a report.
+TEST(Cli, EveryRegressionFileIsReadOrRefusedInOneLine) {
+  const fs::path data = fs::path(CLEAVE_SOURCE_DIR) / "data" / "regressions";
+  std::size_t tried = 0;
+  for (const auto& e : fs::recursive_directory_iterator(data)) {
+    if (!e.is_regular_file()) continue;
+    const fs::path dir = test::scratch("cli_regressions") / std::to_string(tried);
+    fs::create_directories(dir);
+    std::vector<std::string> commands = {"info " + quoted(e.path()) + " --json -"};
+    // The shatter of the large ones is covered by their own tests (the tangled duck's takes 20 s).
+    if (e.file_size() < 65536)
+      commands.push_back("shatter " + quoted(e.path()) + " --pieces 4 --seed 1 --json - --out " + quoted(dir / "out"));
+    for (const std::string& c : commands) {
+      const CliRun r = cleaveCli(c, dir);
+      ASSERT_GE(r.exit_code, 0) << c;
+      EXPECT_LE(r.exit_code, 2) << c << ": " << r.err;
+      if (r.exit_code != 0) {
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c << ": " << r.err;
+        EXPECT_NE(r.err.find(e.path().string()), std::string::npos) << c << ": " << r.err;
+      } else {
+        EXPECT_TRUE(nlohmann::json::accept(r.out)) << c;
+        // As a JSON token or inside a summary's text ("inf GiB").
+        static const std::regex non_finite(R"(\b(nan|NaN|inf|Infinity)\b)");
+        EXPECT_FALSE(std::regex_search(r.out, non_finite)) << c << ": " << r.out.substr(0, 2000);
+      }
+    }
+    ++tried;
+  }
+  EXPECT_GE(tried, 3u);
+}
+
+// Issue 28's W5: a signal during the stages ends the run in one line naming it, by the signal (exit
+// status 130 in a shell), with no partial folder, no staging folder and no lock left, and an earlier
+// run in the folder as it was.
+TEST(Cli, ASignalLeavesNoPartialOutputAndSaysWhy) {
+  const fs::path dir = test::scratch("cli_signal");
+  const fs::path out = dir / "out";
+  const CliRun first =
+      cleaveCli("shatter " + quoted(test::cgalMesh("cube.off")) + " --pieces 3 --out " + quoted(out), dir);
+  ASSERT_EQ(first.exit_code, 0) << first.err;
+  const std::string manifest = test::readText(out / "cleave-manifest.json");
+  ASSERT_FALSE(manifest.empty());
+  for (int sig : {SIGINT, SIGTERM}) {
+    // 1,000 pieces of the 75k-triangle bunny take over a second before anything is written.
+    const std::string cmd = "exec '" + std::string(CLEAVE_BIN) + "' shatter " + quoted(test::cgalMesh("bunny00.off")) +
+                            " --pieces 1000 --out " + quoted(out) + " 2>" + quoted(dir / "signal-stderr.txt");
+    const pid_t pid = ::fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      ::execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(600));
+    ::kill(pid, sig);
+    int status = 0;
+    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before the signal came, exit " << WEXITSTATUS(status);
+    EXPECT_EQ(WTERMSIG(status), sig);
+    const std::string err = test::readText(dir / "signal-stderr.txt");
+    EXPECT_NE(err.find(sig == SIGINT ? "stopped by SIGINT" : "stopped by SIGTERM"), std::string::npos) << err;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+    EXPECT_EQ(test::readText(out / "cleave-manifest.json"), manifest) << "the earlier run changed";
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string name = e.path().filename().string();
+      EXPECT_TRUE(name == "out" || name.ends_with(".txt")) << "left beside the folder: " << name;
+    }
+  }
 }
 
 TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {

@@ -12,6 +12,9 @@
 
 #include <filesystem>
 #include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
 #include <map>
 
 using namespace cleave;
@@ -318,6 +321,20 @@ TEST(ShatterJob, AnOutputFolderIsReplacedWholeOrNotAtAll) {
   EXPECT_TRUE(count == ra->files.size() || count == rb->files.size()) << count;
   EXPECT_NEAR(sum, 8.0, 1e-9);
   EXPECT_FALSE(anyStaging(parent));
+  // No lock file stays beside the folder.
+  EXPECT_FALSE(std::filesystem::exists(parent / ".out.lock"));
+  // A run killed (SIGKILL, a power cut) between moving the earlier run aside and moving its own into
+  // place leaves ".out.old-PID": the next run puts it back before it starts, so that one that fails
+  // leaves the earlier run where it was.
+  const pid_t dead = ::fork();
+  if (dead == 0) ::_exit(0);
+  ASSERT_GT(dead, 0);
+  ASSERT_EQ(::waitpid(dead, nullptr, 0), dead);
+  const auto aside = parent / (".out.old-" + std::to_string(dead));
+  std::filesystem::rename(rq.out_dir, aside);
+  ASSERT_FALSE(runShatter(lost).isOk());
+  EXPECT_FALSE(std::filesystem::exists(aside));
+  EXPECT_EQ(folderFragments(rq.out_dir).first, count);
 }
 
 // Issue 28's no-hang rule, found by bench/mutate.py: assimp's duck with a stretch of its positions

@@ -210,6 +210,12 @@ bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin
 /// registered). Thread-safe.
 int removeOnSignal(const std::filesystem::path& path);
 
+/// Installs removeOnSignal's handlers now (for SIGINT, SIGTERM and SIGHUP whose action is still the
+/// default), so that a signal at any point, with or without output registered, ends the process the
+/// same way: one line on standard error naming the signal, the registered paths removed, and the
+/// signal raised again (exit status 128 + signal). The CLI calls it first thing. Thread-safe.
+void stopCleanlyOnSignals();
+
 /// Forgets a registration (the path was renamed into place or removed). -1 is ignored.
 void keepOnSignal(int slot);
 
