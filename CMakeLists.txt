@@ -23,6 +23,17 @@ if(CLEAVE_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# libFuzzer targets for the readers and parsers (tests/fuzz, run by bench/fuzz.sh). Clang only; every
+# library is instrumented for coverage, so one build serves the fuzzers and, with CLEAVE_SANITIZE, the
+# sanitizer suite.
+option(CLEAVE_FUZZ "Build the libFuzzer targets in tests/fuzz (needs Clang)" OFF)
+if(CLEAVE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "CLEAVE_FUZZ needs Clang (CXX=clang++): GCC has no libFuzzer")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
@@ -60,6 +71,9 @@ add_subdirectory(src)
 if(CLEAVE_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(CLEAVE_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 if(CLEAVE_BUILD_BENCH)
   add_subdirectory(bench)

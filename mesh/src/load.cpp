@@ -29,6 +29,7 @@
 #include <fstream>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <string_view>
 #include <system_error>
@@ -432,10 +433,30 @@ Status checkPlyHeader(const std::filesystem::path& path) {
                     path.string() + ": the PLY header claims " + std::to_string(std::uint64_t(count)) + " '" + element +
                         "' rows, more than the file's " + std::to_string(std::uint64_t(size)) + " bytes can hold");
     };
+    // Each property's grammar: assimp's reader spins for its whole deadline on a type it does not know
+    // ("doubl\xfd"). Lines with other words it takes as comments (Blender 2.47 wrote "Created by
+    // Blender3D 247" with no "comment" before it: assimp's Wuson.ply), and so does this check.
+    static const std::set<std::string, std::less<>> types = {"char",  "uchar",  "short",   "ushort", "int",   "uint",
+                                                             "float", "double", "int8",    "uint8",  "int16", "uint16",
+                                                             "int32", "uint32", "float32", "float64"};
+    std::size_t number = 0;
+    auto bad_line = [&](const std::string& what) {
+      return Status(ErrorCode::ParseError, path.string() + ": PLY header line " + std::to_string(number) + ": " + what);
+    };
     while (std::getline(header, line)) {
+      ++number;
+      if (!line.empty() && line.back() == '\r') line.pop_back();
       std::istringstream words(line);
       std::string key;
       words >> key;
+      if (key == "property") {
+        std::string type, a, b;
+        words >> type;
+        const bool list = type == "list";
+        if (list) words >> a >> b;
+        const bool valid = list ? types.count(a) && types.count(b) && words >> type : types.count(type) && words >> a;
+        if (!valid) return bad_line("a property is neither 'TYPE NAME' nor 'list TYPE TYPE NAME' with a PLY type");
+      }
       if (key == "element") {
         if (!fits()) return refused();
         std::string n;

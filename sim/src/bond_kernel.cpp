@@ -166,7 +166,7 @@ CLEAVE_AVX512 inline __m512d withContact(bool contact, bool bonded_contact, doub
 struct Ahead {
   __m512d dx, dy, dz, r2, y0, e;
 };
-CLEAVE_AVX512 [[gnu::always_inline]] inline Ahead ahead(const LatticeEntry* en, const double* cx, const double* cy,
+[[gnu::always_inline]] CLEAVE_AVX512 inline Ahead ahead(const LatticeEntry* en, const double* cx, const double* cy,
                                                         const double* cz, __m512d xi, __m512d yi, __m512d zi) {
   const std::size_t j = en->target;
   Ahead a;

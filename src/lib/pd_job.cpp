@@ -231,6 +231,11 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
 
 } // namespace
 
+Status checkPdScene(const std::filesystem::path& scene) {
+  auto loaded = loadScene(scene);
+  return loaded ? Status::ok() : loaded.status();
+}
+
 Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads) {
   const std::string file = scene.string();
   auto loaded = loadScene(scene);

@@ -779,9 +779,10 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       const std::filesystem::path dir = out_dir / "frames";
       std::filesystem::create_directories(dir, ec);
       if (ec) return Status(ErrorCode::IoError, dir.string() + ": cannot create the folder: " + ec.message());
-      for (const auto& [k, bytes] : pngs) {
+      for (const auto& frame : pngs) {
+        const auto& bytes = frame.second; // a plain reference: Clang 14 cannot capture a structured binding
         char name[64];
-        std::snprintf(name, sizeof name, "frame_%05zu.png", k);
+        std::snprintf(name, sizeof name, "frame_%05zu.png", frame.first);
         auto write = [&bytes](std::ostream& os) {
           return bool(os.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size())));
         };

@@ -288,6 +288,13 @@ TEST(Regressions, DataFolderFiles) {
   auto hexagon = loadMesh(data / "concave-hexagon.off");
   ASSERT_TRUE(hexagon.isOk()) << hexagon.status().message();
   EXPECT_EQ(hexagon->mesh.triangleCount(), 4u);
+  // bench/fuzz.sh's first finding: a property type mangled to "doubl\xfd" kept assimp's PLY reader
+  // busy until the isolated reader's 30 s deadline; the header check refuses it at once, by line.
+  auto mangled = loadMesh(data / "fuzz-ply-unknown-property-type.ply");
+  ASSERT_FALSE(mangled.isOk());
+  EXPECT_EQ(mangled.status().code(), ErrorCode::ParseError);
+  EXPECT_NE(mangled.status().message().find("PLY header line 4: a property is neither"), std::string::npos)
+      << mangled.status().message();
   auto ply = loadMesh(data / "ply-without-end-header.ply"); // would hang inside assimp
   ASSERT_FALSE(ply.isOk());
   EXPECT_EQ(ply.status().code(), ErrorCode::ParseError);

@@ -26,6 +26,10 @@ struct PdRunResult {
   std::string report_json; ///< steps, bonds, broken_bonds, wall_seconds, mean_damage [[step, value]], ...
 };
 
+/// Reads and checks the scene without running it: every key, the lattice (built, so that a mesh
+/// region is read) and the memory budget. The failures are runPdScene's, for the same scenes.
+Status checkPdScene(const std::filesystem::path& scene);
+
 /// Runs the scene. Bad scenes fail with InvalidArgument and a message "FILE: /json/path: problem".
 Result<PdRunResult> runPdScene(const std::filesystem::path& scene, int threads = 0);
 
