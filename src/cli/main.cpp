@@ -12,6 +12,7 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/text.hpp>
 #include <cleave/volume/level_set.hpp>
 
 #include <CLI/CLI.hpp>
@@ -56,7 +57,8 @@ const CLI::Validator kPositive = finiteNumber(0, true, "positive");
 const CLI::Validator kNonNegative = finiteNumber(0, false, "zero or more");
 
 int fail(const std::string& message, int code = kExitBadInput) {
-  std::cerr << "cleave: " << message << "\n";
+  // One line whatever the message quotes (a file name or a key with a newline in it).
+  std::cerr << "cleave: " << cleave::printableLine(message) << "\n";
   return code;
 }
 
@@ -110,7 +112,7 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
     std::vector<std::string> warnings;
     go.warnings = &warnings;
     if (auto s = cleave::writeGlb(parts, {}, frame.glb, go); !s) return fail(s.message());
-    for (const std::string& w : warnings) std::cerr << "cleave: warning: " << w << "\n";
+    for (const std::string& w : warnings) std::cerr << "cleave: warning: " << cleave::printableLine(w) << "\n";
     if (!quiet && json != "-")
       std::cout << "wrote " << frame.glb << " (" << parts.size() << " fragment nodes; "
                 << cleave::mesh::describe(*r->attributes) << ")\n";
@@ -123,14 +125,14 @@ int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool q
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<std::string> warnings;
     auto img = cleave::renderFragments(r->shatter, frame.explode, ro, r->attributes.get(), &warnings);
-    for (const std::string& w : warnings) std::cerr << "cleave: warning: " << w << "\n";
+    for (const std::string& w : warnings) std::cerr << "cleave: warning: " << cleave::printableLine(w) << "\n";
     if (!img) return fail(frame.png + ": " + img.status().message());
     if (auto s = cleave::writePng(*img, frame.png); !s) return fail(s.message());
     if (!quiet && json != "-")
       std::cout << "rendered " << frame.png << " (" << frame.width << "x" << frame.height << ", "
                 << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s)\n";
   }
-  for (const std::string& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
+  for (const std::string& w : r->warnings) std::cerr << "cleave: warning: " << cleave::printableLine(w) << "\n";
   if (!json.empty())
     if (auto s = writeText(json, r->report_json); !s) return fail(s.message());
   if (!quiet && json != "-") {
@@ -154,7 +156,7 @@ int runInfo(const std::string& path, const std::string& json, bool repair, const
   auto inspection = cleave::inspectMesh(path, options);
   if (!inspection) return fail(inspection.status().message());
   for (const std::string& note : inspection->load.notes)
-    std::cerr << "cleave: warning: " << path << ": " << note << "\n";
+    std::cerr << "cleave: warning: " << cleave::printableLine(path + ": " + note) << "\n";
   if (!json.empty()) {
     if (auto s = writeText(json, cleave::inspectionJson(inspection.value())); !s) return fail(s.message());
   }
@@ -180,7 +182,8 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
   auto loaded = cleave::mesh::loadMesh(path);
   if (!loaded) return fail(loaded.status().message());
   const double t_load = seconds(t);
-  for (const std::string& note : loaded->report.notes) std::cerr << "cleave: warning: " << path << ": " << note << "\n";
+  for (const std::string& note : loaded->report.notes)
+    std::cerr << "cleave: warning: " << cleave::printableLine(path + ": " + note) << "\n";
   cleave::mesh::DiagnoseOptions quick;
   quick.check_self_intersections = false;
   const cleave::mesh::MeshDiagnostics d = cleave::mesh::diagnose(loaded->mesh, quick);
@@ -319,7 +322,7 @@ int runSceneCommand(const std::string& scene_path, bool builtin, const std::stri
     std::cout << result->report_json << "\n";
     return 0;
   }
-  for (const auto& w : result->warnings) std::cerr << "cleave: warning: " << w << "\n";
+  for (const auto& w : result->warnings) std::cerr << "cleave: warning: " << cleave::printableLine(w) << "\n";
   if (quiet) return 0;
   std::printf("%-13s %-4s %9s %11s  %s\n", "stage", "ran", "seconds", "error", "what it found and did");
   for (const auto& st : result->stages) {
@@ -522,7 +525,7 @@ int main(int argc, char** argv) {
       if (!report_quiet) ro.progress = [](const std::string& line) { std::cout << line << std::endl; };
       auto r = cleave::runReport(ro);
       if (!r) return fail(r.status().message(), kExitBadInput);
-      for (const auto& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
+      for (const auto& w : r->warnings) std::cerr << "cleave: warning: " << cleave::printableLine(w) << "\n";
       std::cout << "wrote " << (std::filesystem::path(report_out) / "report.md").string() << " and "
                 << r->files.size() - 1 << " other files in " << r->seconds << " s\n";
       return 0;
@@ -544,7 +547,7 @@ int main(int argc, char** argv) {
       if (!r)
         return fail(r.status().message(),
                     r.status().code() == cleave::ErrorCode::InvalidArgument ? kExitUsage : kExitBadInput);
-      for (const auto& w : r->warnings) std::cerr << "cleave: warning: " << w << "\n";
+      for (const auto& w : r->warnings) std::cerr << "cleave: warning: " << cleave::printableLine(w) << "\n";
       std::cout << "wrote " << r->data.string() << " and " << r->input.string() << "\nrun: cd " << ex_out
                 << " && mpirun -np 2 lmp -in in.cleave\n";
       return 0;

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cleave/mesh/result.hpp>
+#include <cleave/mesh/text.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 
 #include <nlohmann/json.hpp>
@@ -30,8 +31,10 @@ public:
   explicit Reader(std::string file) : file_(std::move(file)) {}
   bool failed() const { return !error_.empty(); }
   const std::string& error() const { return error_; }
+  // Keys and values come from the document: a key with a newline in it must not break the line.
   void fail(const std::string& path, const std::string& what) {
-    if (error_.empty()) error_ = file_ + ": " + (path.empty() ? std::string("the document") : path) + ": " + what;
+    if (error_.empty())
+      error_ = printableLine(file_ + ": " + (path.empty() ? std::string("the document") : path) + ": " + what);
   }
   void allow(const json& obj, const std::string& path, std::set<std::string> keys) {
     if (!obj.is_object()) return fail(path, "must be an object");

@@ -254,6 +254,17 @@ TEST(Cli, ASignalLeavesNoPartialOutputAndSaysWhy) {
   }
 }
 
+// A file name with a newline in it stays on the error's one line, escaped.
+TEST(Cli, AFileNameWithANewlineIsQuotedOnOneLine) {
+  const fs::path dir = test::scratch("cli_newline");
+  const fs::path odd = dir / "two\nlines.obj";
+  test::writeText(odd, ""); // refused: an empty file
+  const CliRun r = cleaveCli("info " + quoted(odd), dir);
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_NE(r.err.find("two\\nlines.obj"), std::string::npos) << r.err;
+}
+
 TEST(Cli, UsageErrorsExitTwoAndWriteNothing) {
   const fs::path dir = test::scratch("cli_usage");
   EXPECT_EQ(cleaveCli("", dir).exit_code, 2);

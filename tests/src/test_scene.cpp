@@ -90,6 +90,9 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
   const Case cases[] = {
       {"unknown key", [](nlohmann::json& j) { j["object"]["colour"] = "red"; }, "/object/colour: unknown key"},
       {"unknown top key", [](nlohmann::json& j) { j["speed"] = 3; }, "/speed: unknown key"},
+      // bench/fuzz.sh's finding: a key with a newline in it broke the message in two.
+      {"a key with a newline", [](nlohmann::json& j) { j["object"]["dim\nsions"] = 1; },
+       "/object/dim\\nsions: unknown key"},
       {"wrong type", [](nlohmann::json& j) { j["duration"] = "3"; }, "/duration: must be a number"},
       {"negative density", [](nlohmann::json& j) { j["material"]["density"] = -2500; }, "/material/density"},
       {"negative radius",
