@@ -536,7 +536,7 @@ public:
   template <class T> bool get(T& v) { return bytes(&v, sizeof v); }
   bool bytes(void* p, std::size_t n) {
     if (n > buf_.size() - pos_) return false;
-    std::memcpy(p, buf_.data() + pos_, n);
+    if (n > 0) std::memcpy(p, buf_.data() + pos_, n); // an empty vector's data() may be null
     pos_ += n;
     return true;
   }
