@@ -511,8 +511,9 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    app.exit(e);
-    return kExitUsage;
+    if (e.get_exit_code() == 0) return app.exit(e); // --help-all and the like
+    // One line, as every other error (CLI11 adds "Run with --help" on a second).
+    return fail(std::string(e.what()) + " (--help lists the options)", kExitUsage);
   }
   try {
     if (*info) return runInfo(info_mesh, info_json, info_repair, info_out, info_no_si);

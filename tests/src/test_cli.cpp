@@ -296,10 +296,14 @@ TEST(Cli, NonFiniteNumbersAndUnknownNamesAreUsageErrors) {
         << args << "\n"
         << r.err;
     EXPECT_LT(r.err.size(), 200u) << args << "\n" << r.err; // no 309-digit bound
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << "\n" << r.err;
   }
   const CliRun jelly = cleaveCli("shatter " + cube + " --material jelly", dir);
   EXPECT_EQ(jelly.exit_code, 2) << jelly.err;
   EXPECT_NE(jelly.err.find("jelly"), std::string::npos) << jelly.err;
+  // One line, as every error: CLI11's "Run with --help" second line is folded into it.
+  EXPECT_EQ(std::count(jelly.err.begin(), jelly.err.end(), '\n'), 1) << jelly.err;
+  EXPECT_NE(jelly.err.find("(--help lists the options)"), std::string::npos) << jelly.err;
   test::writeText(dir / "not.json", "OFF\n");
   const CliRun pd = cleaveCli("pd " + quoted(dir / "not.json"), dir);
   EXPECT_EQ(pd.exit_code, 2) << pd.err;
