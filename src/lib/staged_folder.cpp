@@ -140,8 +140,8 @@ Result<StagedFolder> StagedFolder::begin(const fs::path& target_in, const std::s
     }
     // Held; but the run before may have unlinked the file as it let go. The lock counts only on the
     // file that is at the path now.
-    struct stat held {
-    }, named{};
+    struct stat held = {};
+    struct stat named = {};
     if (::fstat(impl->lock_fd, &held) == 0 && ::stat(lock.c_str(), &named) == 0 && held.st_ino == named.st_ino &&
         held.st_dev == named.st_dev)
       break;
