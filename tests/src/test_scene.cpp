@@ -33,6 +33,21 @@ nlohmann::json boxDrop(double height) {
 
 Result<Scene> parse(const nlohmann::json& j) { return parseScene(j.dump(), test::scratch("scene_parse") / "s.json"); }
 
+// A scene that parses but is refused when it runs, into an output folder under scratch `name`: checks
+// that the folder was not made and returns the refusal (Ok when it parsed wrong or ran, which the
+// caller's checks then fail on).
+Status refusedWhenRun(const nlohmann::json& j, const std::string& name) {
+  auto scene = parse(j);
+  EXPECT_TRUE(scene.isOk()) << scene.status().message();
+  if (!scene) return Status::ok();
+  const fs::path out = test::scratch(name) / "out";
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(*scene, o);
+  EXPECT_FALSE(fs::exists(out));
+  return r.isOk() ? Status::ok() : r.status();
+}
+
 SceneResult run(const nlohmann::json& j, const fs::path& out = {}) {
   auto scene = parse(j);
   EXPECT_TRUE(scene.isOk()) << scene.status().message();
@@ -187,17 +202,10 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
 TEST(Scene, AnImpactorInsideTheObjectIsRefusedAndNothingIsWritten) {
   nlohmann::json j = boxDrop(1);
   j["impactors"] = {{{"radius", 0.05}, {"mass", 1}, {"position", {0, 0, 1.1}}, {"velocity", {0, 0, -10}}}};
-  auto scene = parse(j);
-  ASSERT_TRUE(scene.isOk()) << scene.status().message();
-  const fs::path out = test::scratch("scene_inside") / "out";
-  SceneRunOptions o;
-  o.out_dir = out;
-  auto r = runScene(*scene, o);
+  const Status r = refusedWhenRun(j, "scene_inside");
   ASSERT_FALSE(r.isOk());
-  EXPECT_EQ(r.status().code(), ErrorCode::InvalidArgument);
-  EXPECT_NE(r.status().message().find("/impactors/0: inside or touching the object"), std::string::npos)
-      << r.status().message();
-  EXPECT_FALSE(fs::exists(out));
+  EXPECT_EQ(r.code(), ErrorCode::InvalidArgument);
+  EXPECT_NE(r.message().find("/impactors/0: inside or touching the object"), std::string::npos) << r.message();
 }
 
 TEST(Scene, AFragmentCountFromTheImpactIsHeldToTheRigidBudgetBeforeTheMotion) {
@@ -207,19 +215,13 @@ TEST(Scene, AFragmentCountFromTheImpactIsHeldToTheRigidBudgetBeforeTheMotion) {
   nlohmann::json j = boxDrop(10);
   j["duration"] = 600;
   j["frame_rate"] = 1;
-  auto scene = parse(j);
-  ASSERT_TRUE(scene.isOk()) << scene.status().message();
-  const fs::path out = test::scratch("scene_rigid_budget") / "out";
-  SceneRunOptions o;
-  o.out_dir = out;
-  auto r = runScene(*scene, o);
+  const Status r = refusedWhenRun(j, "scene_rigid_budget");
   ASSERT_FALSE(r.isOk());
-  EXPECT_EQ(r.status().code(), ErrorCode::InvalidArgument);
-  const std::string& m = r.status().message();
+  EXPECT_EQ(r.code(), ErrorCode::InvalidArgument);
+  const std::string& m = r.message();
   EXPECT_NE(m.find("/seeding: the shatter made "), std::string::npos) << m;
   EXPECT_NE(m.find("over the budget of 2 million"), std::string::npos) << m;
   EXPECT_EQ(m.find('\n'), std::string::npos) << m;
-  EXPECT_FALSE(fs::exists(out));
   // The same scene shattered only is not held to it.
   j["outputs"]["motion"] = false;
   auto still = parse(j);
