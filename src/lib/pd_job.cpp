@@ -121,9 +121,8 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   } else {
     const std::string spec = r.text(jp, "/points", "mesh", {});
     const double scale = r.positive(jp, "/points", "scale", 1.0);
-    const double pieces = r.positive(jp, "/points", "pieces", 1.0);
-    const double seed = r.number(jp, "/points", "seed", 1.0);
-    if (!r.failed() && (pieces != std::floor(pieces) || pieces > 1e5)) r.fail("/points/pieces", "must be 1 to 100000");
+    const double pieces = r.whole(jp, "/points", "pieces", 1, 1e5, 1.0, "must be 1 to 100000");
+    const double seed = r.whole(jp, "/points", "seed", 0, 9.007e15, 1.0, "must be a whole number >= 0");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
     pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed));
     if (!pts) return {ErrorCode::InvalidArgument, file + ": /points/mesh: " + pts.status().message()};
@@ -197,10 +196,9 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   so.safety = r.positive(j, "", "safety", 0.7);
   if (!r.failed() && so.safety > 1) r.fail("/safety", "must be <= 1");
   const double steps = r.positive(j, "", "steps");
-  const double every = r.positive(j, "", "report_every", 100);
   if (!r.failed() && steps > 1e8) r.fail("/steps", "more than 1e8 steps");
   if (!r.failed() && steps != std::floor(steps)) r.fail("/steps", "must be a whole number");
-  if (!r.failed() && every != std::floor(every)) r.fail("/report_every", "must be a whole number");
+  const double every = r.whole(j, "", "report_every", 1, 1e8, 100.0, "must be a whole number from 1 to 1e8");
   if (!r.failed() && so.gravity.norm() > 1e4) r.fail("/gravity", "stronger than 10,000 m/s^2");
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   // Memory before anything is built: 20 bytes per bond at the peak (16 kept, 4 more while the rows

@@ -64,6 +64,19 @@ public:
     }
     return obj[key].get<bool>();
   }
+  // A whole number from `lo` to `hi`, or `fallback` when absent. One that is not, fails with `what`
+  // and reads as `lo`, so that the caller's cast to an integer type holding [lo, hi] is always
+  // defined (bench/fuzz.sh: a count of -2 was cast to std::size_t after its failure was noted).
+  double whole(const json& obj, const std::string& path, const char* key, double lo, double hi,
+               std::optional<double> fallback, const std::string& what) {
+    const double x = number(obj, path, key, fallback);
+    if (failed()) return lo;
+    if (!(x == std::floor(x) && x >= lo && x <= hi)) {
+      fail(path + "/" + key, what);
+      return lo;
+    }
+    return x;
+  }
   double positive(const json& obj, const std::string& path, const char* key, std::optional<double> fallback = {}) {
     const double x = number(obj, path, key, fallback);
     if (!failed() && !(x > 0)) fail(path + "/" + key, "must be positive");

@@ -193,10 +193,17 @@ TEST(Cli, EveryRegressionFileIsReadOrRefusedInOneLine) {
     if (!e.is_regular_file()) continue;
     const fs::path dir = test::scratch("cli_regressions") / std::to_string(tried);
     fs::create_directories(dir);
-    std::vector<std::string> commands = {"info " + quoted(e.path()) + " --json -"};
-    // The shatter of the large ones is covered by their own tests (the tangled duck's takes 20 s).
-    if (e.file_size() < 65536)
-      commands.push_back("shatter " + quoted(e.path()) + " --pieces 4 --seed 1 --json - --out " + quoted(dir / "out"));
+    std::vector<std::string> commands;
+    if (e.path().extension() == ".json") {
+      // A scene (fuzz_scene's findings): run, with a folder it must not leave half-written.
+      commands.push_back("run " + quoted(e.path()) + " --quiet --out " + quoted(dir / "out"));
+    } else {
+      commands.push_back("info " + quoted(e.path()) + " --json -");
+      // The shatter of the large ones is covered by their own tests (the tangled duck's takes 20 s).
+      if (e.file_size() < 65536)
+        commands.push_back("shatter " + quoted(e.path()) + " --pieces 4 --seed 1 --json - --out " +
+                           quoted(dir / "out"));
+    }
     for (const std::string& c : commands) {
       const CliRun r = cleaveCli(c, dir);
       ASSERT_GE(r.exit_code, 0) << c;
@@ -204,7 +211,8 @@ TEST(Cli, EveryRegressionFileIsReadOrRefusedInOneLine) {
       if (r.exit_code != 0) {
         EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c << ": " << r.err;
         EXPECT_NE(r.err.find(e.path().string()), std::string::npos) << c << ": " << r.err;
-      } else {
+        EXPECT_FALSE(fs::exists(dir / "out")) << c << ": a refused run left its folder";
+      } else if (e.path().extension() != ".json") {
         EXPECT_TRUE(nlohmann::json::accept(r.out)) << c;
         // As a JSON token or inside a summary's text ("inf GiB").
         static const std::regex non_finite(R"(\b(nan|NaN|inf|Infinity)\b)");
