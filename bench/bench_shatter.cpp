@@ -5,6 +5,7 @@
 #include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/primitives.hpp>
+#include <cleave/shatterer.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <benchmark/benchmark.h>
@@ -85,6 +86,40 @@ void BM_ShatterScaling(benchmark::State& state) {
                                                      double(o.mesh.triangleCount() + std::size_t(state.range(1))));
 }
 
+// The Shatterer (issue 26) against the stages called by hand on the same object: BM_ShatterBunny/100
+// is seeds + volume::shatter on a ready level set, building its BSP each call; BM_ShattererBunny
+// shatters a Shatterer made once (its BSP too). BM_ShattererFirstCall makes the object and shatters it
+// (what a first call costs: repair, solid check, level set, BSP, shatter); the ratio of the two is
+// what shattering an object again with new seeds costs against the first time.
+const Shatterer& bunnyShatterer() {
+  static const Shatterer s =
+      Shatterer::create(mesh::loadMesh(std::string(CLEAVE_CGAL_MESHES) + "/bunny00.off").value().mesh).value();
+  return s;
+}
+
+void BM_ShattererBunny(benchmark::State& state) {
+  const Shatterer& s = bunnyShatterer();
+  SeedSettings seeds;
+  seeds.count = std::size_t(state.range(0));
+  std::uint64_t k = 0;
+  for (auto _ : state) {
+    seeds.seed = 1 + (k++ % 3); // new seeds each time, as a user would shatter again
+    auto r = s.shatter(seeds);
+    benchmark::DoNotOptimize(r);
+  }
+}
+
+void BM_ShattererFirstCall(benchmark::State& state) {
+  const mesh::TriangleMesh m = mesh::loadMesh(std::string(CLEAVE_CGAL_MESHES) + "/bunny00.off").value().mesh;
+  SeedSettings seeds;
+  seeds.count = std::size_t(state.range(0));
+  for (auto _ : state) {
+    auto s = Shatterer::create(m);
+    auto r = s->shatter(seeds);
+    benchmark::DoNotOptimize(r);
+  }
+}
+
 } // namespace
 
 // The cost of carrying the asset's attributes: sampling every fragment corner's UVs, normals and
@@ -142,6 +177,8 @@ BENCHMARK(BM_AttributesDuck)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_AttributesBunnyNormals)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SeedsBunny)->Arg(100)->Arg(1000)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ShatterBunny)->Arg(100)->Arg(1000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ShattererBunny)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_ShattererFirstCall)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_ShatterScaling)
     ->ArgsProduct({{3, 5, 7, 8}, {10, 100, 1000, 10000}})
     ->Iterations(1)

@@ -1,5 +1,5 @@
 # cleave::cleave: the pipeline API (scene in, result out), reports; and the cleave CLI.
-add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatter_job.cpp lib/pd_job.cpp lib/render.cpp
+add_library(cleave_cleave STATIC lib/inspect.cpp lib/shatterer.cpp lib/shatter_job.cpp lib/pd_job.cpp lib/render.cpp
                                 lib/shading.cpp lib/staged_folder.cpp lib/fragment_files.cpp lib/textures.cpp lib/gltf.cpp lib/scene.cpp lib/report.cpp)
 add_library(cleave::cleave ALIAS cleave_cleave)
 set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cleave)

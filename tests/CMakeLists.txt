@@ -56,6 +56,7 @@ cleave_test(test_sim_rigid sim/test_rigid.cpp)
 cleave_test(test_sim_rigid_world sim/test_rigid_world.cpp)
 cleave_test(test_sim_lammps sim/test_lammps.cpp)
 cleave_test(test_shatter_job src/test_shatter_job.cpp)
+cleave_test(test_shatterer src/test_shatterer.cpp)
 cleave_test(test_assets src/test_assets.cpp)
 cleave_test(test_cli src/test_cli.cpp)
 cleave_test(test_render src/test_render.cpp)
@@ -71,7 +72,8 @@ add_dependencies(test_cli cleave_cli)
 add_test(NAME install_consumer
          COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
                  -DWORK=${CMAKE_CURRENT_BINARY_DIR}/consumer-work -DGENERATOR=${CMAKE_GENERATOR}
-                 -DMESH=${CLEAVE_CGAL_MESHES}/cube.off -DSANITIZE=${CLEAVE_SANITIZE}
+                 -DMESH=${CLEAVE_CGAL_MESHES}/cube.off
+                 -DBUNNY=${CLEAVE_CGAL_MESHES}/bunny00.off -DSANITIZE=${CLEAVE_SANITIZE}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)
 cleave_test(test_attributes src/test_attributes.cpp)

@@ -96,4 +96,47 @@ TriangleMesh makeCornerTetrahedron(double a) {
   return m;
 }
 
+// An object's lowest point may lie this far (relative to its box's diagonal) under the ground before
+// it counts as below it: the rounding of the move that put it there.
+constexpr double kGroundSlack = 1e-6;
+
+Result<Placed> place(TriangleMesh m, const Placement& p) {
+  Placed out;
+  Aabb box;
+  for (const Vec3& v : m.vertices) box.extend(v);
+  const double extent = box.extent().maxCoeff();
+  if (!(extent > 0) || !std::isfinite(extent)) return {ErrorCode::Degenerate, "the mesh has no extent"};
+  if (p.size != 0 && !(p.size > 0 && std::isfinite(p.size)))
+    return {ErrorCode::InvalidArgument, "placement: the size must be positive and finite"};
+  if (!(p.scale > 0 && std::isfinite(p.scale)))
+    return {ErrorCode::InvalidArgument, "placement: the scale must be positive and finite"};
+  if (p.drop_height && !(*p.drop_height >= 0 && std::isfinite(*p.drop_height)))
+    return {ErrorCode::InvalidArgument, "placement: the drop height must be zero or more, and finite"};
+  const double scale = p.size > 0 ? p.size / extent : p.scale;
+  if (scale != 1)
+    for (Vec3& v : m.vertices) v *= scale;
+  if (p.size > 0) out.notes.push_back("scaled by " + std::to_string(scale) + " to " + std::to_string(p.size) + " m");
+  const double d2r = std::numbers::pi / 180.0;
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(p.rotation_degrees.z() * d2r, Vec3::UnitZ()) *
+                             Eigen::AngleAxisd(p.rotation_degrees.y() * d2r, Vec3::UnitY()) *
+                             Eigen::AngleAxisd(p.rotation_degrees.x() * d2r, Vec3::UnitX()))
+                                .toRotationMatrix();
+  for (Vec3& v : m.vertices) v = R * v;
+  box = Aabb();
+  for (const Vec3& v : m.vertices) box.extend(v);
+  Vec3 shift = p.position - box.center();
+  const double ground = p.ground_height.value_or(0.0);
+  if (p.drop_height) shift.z() = ground + *p.drop_height - box.min.z();
+  for (Vec3& v : m.vertices) v += shift;
+  if (p.ground_height) {
+    const double low = box.min.z() + shift.z();
+    if (low < ground - kGroundSlack * box.diagonal())
+      return {ErrorCode::InvalidArgument, "placement: the object starts below the ground (its lowest point is " +
+                                              std::to_string(ground - low) + " under it)"};
+  }
+  out.transform = Eigen::Translation3d(shift) * Eigen::Affine3d(R) * Eigen::Scaling(scale);
+  out.mesh = std::move(m);
+  return out;
+}
+
 } // namespace cleave::mesh

@@ -81,6 +81,18 @@ Vec3 objectGravity(const mesh::TriangleMesh& object, const EventOptions& o) {
 
 } // namespace
 
+EventFragments toEventFragments(volume::ShatterResult shattered) {
+  EventFragments out;
+  const std::size_t n = shattered.fragments.size();
+  out.meshes.reserve(n);
+  out.fragments.reserve(n);
+  for (volume::ShatterFragment& f : shattered.fragments) {
+    out.meshes.push_back(std::move(f.fragment.mesh));
+    out.fragments.push_back({&out.meshes.back(), f.volume, f.mass.mass, f.mass.centroid, f.mass.inertia});
+  }
+  return out;
+}
+
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& o) {
   FirstContact best;
   if (object.vertices.empty()) return {ErrorCode::InvalidArgument, "the object has no vertices"};

@@ -25,9 +25,8 @@ Material fromHandbook(std::string name, double E, double nu, double KIc, double 
 const std::vector<Material>& materialPresets() {
   static const std::vector<Material> presets = [] {
     std::vector<Material> p;
-    p.push_back(fromHandbook("glass", 70e9, 0.22, 0.75e6, 2500,
-                             "soda-lime glass: E 70 GPa, nu 0.22, K_Ic 0.75 MPa m^0.5, 2500 kg/m3 (Shelby, "
-                             "Introduction to Glass Science and Technology)"));
+    p.push_back(fromHandbook("glass", glass::kYoungModulus, glass::kPoissonRatio, glass::kToughness, glass::kDensity,
+                             kGlassSource));
     p.push_back(fromHandbook("porcelain", 85e9, 0.22, 1.2e6, 2400,
                              "hard porcelain: E 70-100 GPa, nu 0.22, K_Ic 1.0-1.4 MPa m^0.5, 2400 kg/m3 (Carty & "
                              "Senapati, J. Am. Ceram. Soc. 81, 1998)"));

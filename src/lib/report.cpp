@@ -554,6 +554,7 @@ Section pdSection(bool quick, const fs::path& scenes, const Progress& say) {
         sc.gltf = false;
         sc.frames = false;
         auto r = runScene(sc);
+        if (!r) say("pd mode: " + r.status().message());
         if (!r || !r->event) return std::nullopt;
         std::map<std::uint32_t, double> mass;
         for (const SceneFragment& f : r->fragments) mass[f.piece] += f.mass;
@@ -711,7 +712,10 @@ Section scenesSection(bool quick, const fs::path& scenes, const Progress& say) {
     std::optional<SceneResult> last;
     for (int k = 0; k < runs; ++k) {
       auto r = runScene(scene.value());
-      if (!r) break;
+      if (!r) {
+        say(name + ": " + r.status().message());
+        break;
+      }
       spf.push_back(r->seconds_per_frame);
       double total = 0;
       for (const StageRecord& st : r->stages) total += st.seconds;

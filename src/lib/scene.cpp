@@ -52,11 +52,12 @@ void posed(const volume::ShatterFragment& f, const sim::Pose& pose, mesh::Triang
   for (mesh::Vec3& v : out.vertices) v = pose.rotation * (v - f.mass.centroid) + pose.position;
 }
 
-bool wholeNumber(double x, double lo, double hi) { return x == std::floor(x) && x >= lo && x <= hi; }
-
 // Empty when `pieces` and `impactors` stepped as rigid bodies for `duration` seconds fit the budget;
 // otherwise why not, in words.
-std::string rigidBudget(std::size_t pieces, std::size_t impactors, double duration) {
+std::string rigidBudget(const Scene& s, std::size_t pieces) {
+  if (!s.motion || (!s.ground && s.impactors.empty())) return ""; // nothing to collide with: no rigid phase
+  const std::size_t impactors = s.impactors.size();
+  const double duration = s.duration;
   const double body_steps = double(pieces + impactors) * std::ceil(duration * 240);
   if (body_steps <= kMaxRigidBodySteps) return "";
   char text[240];
@@ -134,7 +135,6 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     s.primitive = r.text(jo, "/object", "primitive", {"box", "sphere", "cylinder"});
     if (s.primitive == "box") {
       s.box_size = r.vec(jo, "/object", "dimensions", mesh::Vec3::Constant(0.2));
-      if (!r.failed() && !(s.box_size.minCoeff() > 0)) r.fail("/object/dimensions", "must be positive");
     } else {
       s.radius = r.positive(jo, "/object", "radius", 0.1);
       if (s.primitive == "cylinder") s.height = r.positive(jo, "/object", "height", 0.2);
@@ -145,8 +145,6 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (jo.contains("shell")) s.shell = r.positive(jo, "/object", "shell");
   if (jo.contains("interior_color")) {
     const mesh::Vec3 c = r.vec(jo, "/object", "interior_color", mesh::Vec3::Zero());
-    if (!r.failed() && !(c.minCoeff() >= 0 && c.maxCoeff() <= 1))
-      r.fail("/object/interior_color", "each of R, G, B must be in [0, 1]");
     s.interior_colour = {float(c.x()), float(c.y()), float(c.z())};
   }
   if (jo.contains("interior_texture")) {
@@ -174,8 +172,6 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     s.material.stretch_spread = r.number(jm, "/material", "spread", s.material.stretch_spread);
     s.material.compression_alpha = r.number(jm, "/material", "alpha", s.material.compression_alpha);
     if (r.failed()) return bad();
-    if (auto v = sim::validate(s.material); !v)
-      return {ErrorCode::InvalidArgument, file + ": /material: " + v.message()};
   }
   // Ground and impactors.
   if (j.contains("ground") && !j["ground"].is_null()) {
@@ -185,9 +181,6 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     g.height = r.number(jg, "/ground", "height", 0.0);
     g.friction = r.number(jg, "/ground", "friction", 0.5);
     g.restitution = r.number(jg, "/ground", "restitution", 0.2);
-    if (!r.failed() && !(g.friction >= 0 && g.friction <= 10)) r.fail("/ground/friction", "must be in [0, 10]");
-    if (!r.failed() && !(g.restitution >= 0 && g.restitution <= 1)) r.fail("/ground/restitution", "must be in [0, 1]");
-    if (!r.failed() && std::abs(g.height) > kMaxDistance) r.fail("/ground/height", "farther than 1000 km");
     s.ground = g;
   }
   if (j.contains("impactors")) {
@@ -206,62 +199,35 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   }
   if (j.contains("drop_height")) {
     s.drop_height = r.number(j, "", "drop_height");
-    if (!r.failed() && !(*s.drop_height >= 0)) r.fail("/drop_height", "must be zero or more");
-    if (!r.failed() && !s.ground) r.fail("/drop_height", "needs a ground");
   }
   s.velocity = r.vec(j, "", "velocity", mesh::Vec3::Zero());
   s.gravity = r.vec(j, "", "gravity", s.gravity);
-  // Magnitudes beyond any fracture event (and where squares overflow): refused by name.
-  if (!r.failed() && s.velocity.norm() > kMaxSpeed) r.fail("/velocity", "faster than 100 km/s");
-  if (!r.failed() && s.gravity.norm() > kMaxGravity) r.fail("/gravity", "stronger than 10,000 m/s^2");
-  for (std::size_t k = 0; !r.failed() && k < s.impactors.size(); ++k) {
-    const std::string p = "/impactors/" + std::to_string(k);
-    if (s.impactors[k].velocity.norm() > kMaxSpeed) r.fail(p + "/velocity", "faster than 100 km/s");
-    if (s.impactors[k].position.norm() > kMaxDistance) r.fail(p + "/position", "farther than 1000 km");
-  }
-  if (!r.failed() && s.position.norm() > kMaxDistance) r.fail("/object/position", "farther than 1000 km");
-  if (!r.failed() && s.drop_height && *s.drop_height > kMaxDistance) r.fail("/drop_height", "higher than 1000 km");
   if (r.failed()) return bad();
 
   // Seeding and PD.
   const json js = j.contains("seeding") ? j["seeding"] : json::object();
   r.allow(js, "/seeding", {"count", "seed", "sigma", "uniform", "max"});
-  if (js.contains("count")) {
-    const double c = r.number(js, "/seeding", "count");
-    if (!r.failed() && !wholeNumber(c, 1, kMaxPieces))
-      r.fail("/seeding/count", "must be a whole number from 1 to 100000");
-    s.pieces = std::size_t(c);
-  }
-  const double seed = r.number(js, "/seeding", "seed", 1.0);
-  if (!r.failed() && !wholeNumber(seed, 0, 9.007e15)) r.fail("/seeding/seed", "must be a whole number >= 0");
-  s.seed = std::uint64_t(seed);
+  if (js.contains("count"))
+    s.pieces =
+        std::size_t(r.whole(js, "/seeding", "count", 1, kMaxPieces, {}, "must be a whole number from 1 to 100000"));
+  s.seed = std::uint64_t(r.whole(js, "/seeding", "seed", 0, 9.007e15, 1.0, "must be a whole number >= 0"));
   s.sigma_relative = r.positive(js, "/seeding", "sigma", 0.25);
   s.uniform = r.flag(js, "/seeding", "uniform", false);
-  const double mx = r.number(js, "/seeding", "max", 10000.0);
-  if (!r.failed() && !wholeNumber(mx, 1, kMaxPieces)) r.fail("/seeding/max", "must be a whole number from 1 to 100000");
-  s.max_pieces = std::size_t(mx);
+  s.max_pieces =
+      std::size_t(r.whole(js, "/seeding", "max", 1, kMaxPieces, 10000.0, "must be a whole number from 1 to 100000"));
   const json jp = j.contains("pd") ? j["pd"] : json::object();
   r.allow(jp, "/pd", {"mode", "spacing", "points"});
   const std::string mode = r.text(jp, "/pd", "mode", {"fragment", "volumetric", "none"}, std::string("fragment"));
   s.mode = mode == "volumetric" ? sim::PdMode::Volumetric : sim::PdMode::PerFragment;
   s.pd = mode != "none";
   s.spacing = jp.contains("spacing") ? r.positive(jp, "/pd", "spacing") : 0.0;
-  const double pts = r.number(jp, "/pd", "points", 20000.0);
-  if (!r.failed() && !wholeNumber(pts, 100, kMaxPoints))
-    r.fail("/pd/points", "must be a whole number from 100 to 5000000");
-  s.points = std::size_t(pts);
+  s.points =
+      std::size_t(r.whole(jp, "/pd", "points", 100, kMaxPoints, 20000.0, "must be a whole number from 100 to 5000000"));
   if (r.failed()) return bad();
 
-  // Time, with its budgets.
+  // Time (its budgets: validate).
   s.duration = r.positive(j, "", "duration", 3.0);
   s.frame_rate = r.positive(j, "", "frame_rate", 60.0);
-  if (!r.failed() && s.frame_rate > 1000) r.fail("/frame_rate", "must be at most 1000");
-  if (!r.failed() && s.duration * s.frame_rate > kMaxFrames)
-    r.fail("/duration",
-           "needs " + std::to_string(std::llround(s.duration * s.frame_rate)) + " frames, over the budget of 100000");
-  if (!r.failed() && s.duration * 240 > kMaxRigidSteps)
-    r.fail("/duration",
-           "needs " + std::to_string(std::llround(s.duration * 240)) + " rigid steps, over the budget of 2000000");
   if (r.failed()) return bad();
 
   // Outputs.
@@ -284,21 +250,14 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.gltf = r.flag(ju, "/outputs", "gltf", true);
   s.frames = r.flag(ju, "/outputs", "frames", false);
   s.motion = r.flag(ju, "/outputs", "motion", true);
-  const double width = r.number(ju, "/outputs", "frame_width", 640.0);
-  if (!r.failed() && !wholeNumber(width, 16, 8192))
-    r.fail("/outputs/frame_width", "must be a whole number from 16 to 8192");
-  s.frame_width = int(width);
-  const double every = r.number(ju, "/outputs", "frame_every", 1.0);
-  if (!r.failed() && !wholeNumber(every, 1, 1e5)) r.fail("/outputs/frame_every", "must be a whole number >= 1");
-  s.frame_every = int(every);
+  s.frame_width =
+      int(r.whole(ju, "/outputs", "frame_width", 16, 8192, 640.0, "must be a whole number from 16 to 8192"));
+  s.frame_every = int(r.whole(ju, "/outputs", "frame_every", 1, 1e5, 1.0, "must be a whole number >= 1"));
   s.obj_sequence = r.flag(ju, "/outputs", "obj_sequence", false);
   s.mp4 = r.flag(ju, "/outputs", "mp4", false);
   s.shadows = r.flag(ju, "/outputs", "shadows", true);
   s.normal_map = r.flag(ju, "/outputs", "normal_map", true);
-  const double samples = r.number(ju, "/outputs", "supersample", 1.0);
-  if (!r.failed() && !wholeNumber(samples, 1, 4)) r.fail("/outputs/supersample", "must be a whole number from 1 to 4");
-  s.supersample = int(samples);
-  if (!r.failed() && s.mp4 && !s.frames) r.fail("/outputs/mp4", "needs frames: true");
+  s.supersample = int(r.whole(ju, "/outputs", "supersample", 1, 4, 1.0, "must be a whole number from 1 to 4"));
   if (ju.contains("camera")) {
     const json& jc = ju["camera"];
     r.allow(jc, "/outputs/camera", {"eye", "target", "fov"});
@@ -306,27 +265,115 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     v.eye = r.vec(jc, "/outputs/camera", "eye");
     v.target = r.vec(jc, "/outputs/camera", "target");
     v.fov_degrees = r.number(jc, "/outputs/camera", "fov", 35.0);
-    if (!r.failed() && !(v.fov_degrees >= 5 && v.fov_degrees <= 150))
-      r.fail("/outputs/camera/fov", "must be from 5 to 150 degrees");
+    s.camera = v;
+  }
+  if (r.failed()) return bad();
+  // Every value's range and the budgets, as for a scene made in code.
+  if (Status valid = validate(s); !valid) return valid;
+  return s;
+}
+
+Status validate(const Scene& s) {
+  const std::string file = s.file.empty() ? std::string("scene") : s.file.string();
+  Reader r(file);
+  auto finite = [](const mesh::Vec3& v) { return v.allFinite(); };
+  auto positive = [](double x) { return std::isfinite(x) && x > 0; };
+  // A vector no longer than `most`, or the problem.
+  auto within = [&](const std::string& path, const mesh::Vec3& v, double most, const char* beyond) {
+    if (!finite(v))
+      r.fail(path, "must be finite");
+    else if (v.norm() > most)
+      r.fail(path, beyond);
+  };
+  // The object.
+  if (s.mesh.empty() == s.primitive.empty()) r.fail("/object", "needs exactly one of mesh and primitive");
+  if (!s.primitive.empty()) {
+    if (s.primitive != "box" && s.primitive != "sphere" && s.primitive != "cylinder")
+      r.fail("/object/primitive", "must be one of box, sphere, cylinder");
+    if (s.primitive == "box" && !(finite(s.box_size) && s.box_size.minCoeff() > 0))
+      r.fail("/object/dimensions", "must be positive");
+    if (s.primitive != "box" && !positive(s.radius)) r.fail("/object/radius", "must be positive");
+    if (s.primitive == "cylinder" && !positive(s.height)) r.fail("/object/height", "must be positive");
+  } else {
+    if (!(s.size == 0 || positive(s.size))) r.fail("/object/size", "must be positive");
+    if (!positive(s.scale)) r.fail("/object/scale", "must be positive");
+    if (!s.up.empty() && s.up != "+x" && s.up != "-x" && s.up != "+y" && s.up != "-y" && s.up != "+z" && s.up != "-z")
+      r.fail("/object/up", "must be one of +x, -x, +y, -y, +z, -z");
+  }
+  if (!finite(s.rotation_degrees)) r.fail("/object/rotation", "must be finite");
+  within("/object/position", s.position, kMaxDistance, "farther than 1000 km");
+  if (!(s.shell == 0 || positive(s.shell))) r.fail("/object/shell", "must be positive");
+  for (float c : s.interior_colour)
+    if (!(c >= 0 && c <= 1)) r.fail("/object/interior_color", "each of R, G, B must be in [0, 1]");
+  if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+  if (auto v = sim::validate(s.material); !v) r.fail("/material", v.message());
+  // Ground, impactors, motion.
+  if (s.ground) {
+    if (!(s.ground->friction >= 0 && s.ground->friction <= 10)) r.fail("/ground/friction", "must be in [0, 10]");
+    if (!(s.ground->restitution >= 0 && s.ground->restitution <= 1)) r.fail("/ground/restitution", "must be in [0, 1]");
+    if (!std::isfinite(s.ground->height))
+      r.fail("/ground/height", "must be finite");
+    else if (std::abs(s.ground->height) > kMaxDistance)
+      r.fail("/ground/height", "farther than 1000 km");
+  }
+  for (std::size_t k = 0; k < s.impactors.size(); ++k) {
+    const std::string p = "/impactors/" + std::to_string(k);
+    const sim::EventImpactor& b = s.impactors[k];
+    if (!positive(b.radius)) r.fail(p + "/radius", "must be positive");
+    if (!positive(b.mass)) r.fail(p + "/mass", "must be positive");
+    within(p + "/velocity", b.velocity, kMaxSpeed, "faster than 100 km/s");
+    within(p + "/position", b.position, kMaxDistance, "farther than 1000 km");
+  }
+  if (s.drop_height) {
+    if (!(*s.drop_height >= 0)) r.fail("/drop_height", "must be zero or more");
+    if (!s.ground) r.fail("/drop_height", "needs a ground");
+    if (!(*s.drop_height <= kMaxDistance)) r.fail("/drop_height", "higher than 1000 km");
+  }
+  within("/velocity", s.velocity, kMaxSpeed, "faster than 100 km/s");
+  within("/gravity", s.gravity, kMaxGravity, "stronger than 10,000 m/s^2");
+  // Seeding and PD.
+  if (!(double(s.pieces) <= kMaxPieces)) r.fail("/seeding/count", "must be a whole number from 1 to 100000");
+  if (!(s.max_pieces >= 1 && double(s.max_pieces) <= kMaxPieces))
+    r.fail("/seeding/max", "must be a whole number from 1 to 100000");
+  if (!positive(s.sigma_relative)) r.fail("/seeding/sigma", "must be positive");
+  if (!(s.spacing == 0 || positive(s.spacing))) r.fail("/pd/spacing", "must be positive");
+  // The point count matters only where it sets the volumetric lattice.
+  if (s.pd && s.mode == sim::PdMode::Volumetric && s.spacing == 0 &&
+      !(s.points >= 100 && double(s.points) <= kMaxPoints))
+    r.fail("/pd/points", "must be a whole number from 100 to 5000000");
+  // Time, with its budgets.
+  if (!positive(s.duration)) r.fail("/duration", "must be positive");
+  if (!positive(s.frame_rate)) r.fail("/frame_rate", "must be positive");
+  if (!r.failed() && s.frame_rate > 1000) r.fail("/frame_rate", "must be at most 1000");
+  if (!r.failed() && s.duration * s.frame_rate > kMaxFrames)
+    r.fail("/duration",
+           "needs " + std::to_string(std::llround(s.duration * s.frame_rate)) + " frames, over the budget of 100000");
+  if (!r.failed() && s.duration * 240 > kMaxRigidSteps)
+    r.fail("/duration",
+           "needs " + std::to_string(std::llround(s.duration * 240)) + " rigid steps, over the budget of 2000000");
+  // Outputs.
+  if (!(s.frame_width >= 16 && s.frame_width <= 8192))
+    r.fail("/outputs/frame_width", "must be a whole number from 16 to 8192");
+  if (!(s.frame_every >= 1)) r.fail("/outputs/frame_every", "must be a whole number >= 1");
+  if (!(s.supersample >= 1 && s.supersample <= 4)) r.fail("/outputs/supersample", "must be a whole number from 1 to 4");
+  if (s.mp4 && !s.frames) r.fail("/outputs/mp4", "needs frames: true");
+  if (s.camera) {
+    const Scene::View& v = *s.camera;
+    if (!(v.fov_degrees >= 5 && v.fov_degrees <= 150)) r.fail("/outputs/camera/fov", "must be from 5 to 150 degrees");
+    if (!(finite(v.eye) && finite(v.target))) r.fail("/outputs/camera", "the eye and the target must be finite");
     if (!r.failed() && !((v.eye - v.target).norm() > 0))
       r.fail("/outputs/camera", "the eye and the target are the same point");
     if (!r.failed() && (v.target - v.eye).normalized().cross(mesh::Vec3::UnitZ()).norm() < 1e-6)
       r.fail("/outputs/camera", "looks straight up or down: the view has no up direction");
-    s.camera = v;
   }
-  if (r.failed()) return bad();
-  if (!s.motion && (s.gltf || s.frames || s.obj_sequence)) {
-    // An animation or frames need the motion: keep the user's explicit choice consistent.
-    if (ju.contains("motion")) r.fail("/outputs/motion", "false, but gltf, frames or obj_sequence need the motion");
-    if (r.failed()) return bad();
-  }
+  if (!s.motion && (s.gltf || s.frames || s.obj_sequence))
+    r.fail("/outputs/motion", "false, but gltf, frames or obj_sequence need the motion");
   // The rigid phase's budget, for the pieces asked for (a count from the impact speed is checked once
   // the shatter has made it).
-  if (s.motion && (s.ground || !s.impactors.empty()))
-    if (const std::string why = rigidBudget(s.pieces, s.impactors.size(), s.duration); !why.empty())
-      r.fail(s.pieces > 0 ? "/seeding/count" : "/impactors", why);
-  if (r.failed()) return bad();
-  return s;
+  if (const std::string why = rigidBudget(s, s.pieces); !why.empty())
+    r.fail(s.pieces > 0 ? "/seeding/count" : "/impactors", why);
+  if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
+  return Status::ok();
 }
 
 Result<Scene> loadScene(const std::filesystem::path& path) {
@@ -343,36 +390,26 @@ namespace {
 // Scales, turns and moves the object into the scene; `placed` is that map (the attributes follow it).
 Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, double metres_per_unit,
                                        std::vector<std::string>& notes, Eigen::Affine3d& placed) {
-  double scale = 1;
-  if (s.mesh.empty()) {
-    // Primitives are made in metres already.
-  } else {
-    mesh::Aabb box;
-    for (const mesh::Vec3& v : m.vertices) box.extend(v);
-    const double extent = box.extent().maxCoeff();
-    if (!(extent > 0) || !std::isfinite(extent)) return {ErrorCode::Degenerate, "the mesh has no extent"};
-    // A file that names its unit (FBX, glTF, Collada) is turned into metres before `scale` applies.
-    const double unit = metres_per_unit > 0 ? metres_per_unit : 1.0;
-    scale = s.size > 0 ? s.size / extent : s.scale * unit;
-    for (mesh::Vec3& v : m.vertices) v *= scale;
-    if (s.size > 0)
-      notes.push_back("scaled by " + std::to_string(scale) + " to " + std::to_string(s.size) + " m");
-    else if (unit != 1.0)
-      notes.push_back("the file's unit is " + std::to_string(unit) + " m");
+  mesh::Placement p;
+  // Primitives are made in metres already; a file that names its unit (FBX, glTF, Collada) is turned
+  // into metres before `scale` applies.
+  const double unit = metres_per_unit > 0 ? metres_per_unit : 1.0;
+  if (!s.mesh.empty()) {
+    p.size = s.size;
+    p.scale = s.scale * unit;
+    if (!(s.size > 0) && unit != 1.0) notes.push_back("the file's unit is " + std::to_string(unit) + " m");
   }
-  const double d2r = M_PI / 180.0;
-  const Eigen::Matrix3d R = (Eigen::AngleAxisd(s.rotation_degrees.z() * d2r, mesh::Vec3::UnitZ()) *
-                             Eigen::AngleAxisd(s.rotation_degrees.y() * d2r, mesh::Vec3::UnitY()) *
-                             Eigen::AngleAxisd(s.rotation_degrees.x() * d2r, mesh::Vec3::UnitX()))
-                                .toRotationMatrix();
-  for (mesh::Vec3& v : m.vertices) v = R * v;
-  mesh::Aabb box;
-  for (const mesh::Vec3& v : m.vertices) box.extend(v);
-  mesh::Vec3 shift = s.position - box.center();
-  if (s.drop_height) shift.z() = s.ground->height + *s.drop_height - box.min.z();
-  for (mesh::Vec3& v : m.vertices) v += shift;
-  placed = Eigen::Translation3d(shift) * Eigen::Affine3d(R) * Eigen::Scaling(scale);
-  return m;
+  p.rotation_degrees = s.rotation_degrees;
+  p.position = s.position;
+  if (s.drop_height) {
+    p.drop_height = s.drop_height;
+    p.ground_height = s.ground->height;
+  }
+  auto done = mesh::place(std::move(m), p);
+  if (!done) return done.status();
+  for (std::string& n : done->notes) notes.push_back(std::move(n));
+  placed = done->transform;
+  return std::move(done->mesh);
 }
 
 // The default camera's direction, from what it looks at towards the eye: in front, to the right and
@@ -428,7 +465,9 @@ double spacingFor(double volume, std::size_t target) { return std::cbrt(volume /
 } // namespace
 
 Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
-  const std::string file = s.file.string();
+  // A scene made in code is held to what a scene file is.
+  if (Status valid = validate(s); !valid) return valid;
+  const std::string file = s.file.empty() ? std::string("scene") : s.file.string();
   auto named = [&](const Status& st) { return Status(st.code(), file + ": " + st.message()); };
   auto progress = [&](const std::string& stage, double f) {
     if (ro.progress) ro.progress(stage, f);
@@ -570,10 +609,9 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   const volume::ShatterResult& sr = shattered->shatter;
   const std::size_t n = sr.fragments.size();
   if (n == 0) return Status(ErrorCode::Degenerate, file + ": the object gave no fragment");
-  if (s.motion && (s.ground || !s.impactors.empty()))
-    if (const std::string why = rigidBudget(n, s.impactors.size(), s.duration); !why.empty())
-      return Status(ErrorCode::InvalidArgument, file + ": /seeding: the shatter made " + std::to_string(n) +
-                                                    " fragments; " + why + " (or set /seeding/max)");
+  if (const std::string why = rigidBudget(s, n); !why.empty())
+    return Status(ErrorCode::InvalidArgument, file + ": /seeding: the shatter made " + std::to_string(n) +
+                                                  " fragments; " + why + " (or set /seeding/max)");
 
   // Network and simulation, when motion is wanted.
   std::vector<sim::EventFragment> frags(n);

@@ -199,6 +199,70 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
   EXPECT_EQ(loadScene("/no/such/scene.json").status().code(), ErrorCode::NotFound);
 }
 
+TEST(Scene, ASceneMadeInCodeIsHeldToTheSameRangesAsAFile) {
+  // A default Scene with a primitive is valid: glass, no ground, 3 s at 60 frames per second.
+  Scene s;
+  s.primitive = "box";
+  EXPECT_TRUE(validate(s).isOk()) << validate(s).message();
+  s.ground = sim::EventGround{};
+  s.drop_height = 1.0;
+  EXPECT_TRUE(validate(s).isOk()) << validate(s).message();
+  struct Case {
+    const char* what;
+    std::function<void(Scene&)> edit;
+    const char* message;
+  };
+  const Case cases[] = {
+      {"no object", [](Scene& c) { c.primitive.clear(); }, "scene: /object: needs exactly one of mesh and primitive"},
+      {"an unknown primitive", [](Scene& c) { c.primitive = "torus"; }, "scene: /object/primitive: must be one of"},
+      {"a flat box", [](Scene& c) { c.box_size.z() = 0; }, "scene: /object/dimensions: must be positive"},
+      {"friction", [](Scene& c) { c.ground->friction = 11; }, "scene: /ground/friction: must be in [0, 10]"},
+      {"a drop without ground", [](Scene& c) { c.ground.reset(); }, "scene: /drop_height: needs a ground"},
+      {"a weightless material", [](Scene& c) { c.material.density = 0; }, "scene: /material: density must be"},
+      {"a massless ball",
+       [](Scene& c) {
+         c.impactors.push_back({0.05, 0.0, mesh::Vec3(1, 0, 0.3), mesh::Vec3(-10, 0, 0)});
+       },
+       "scene: /impactors/0/mass: must be positive"},
+      {"a NaN velocity", [](Scene& c) { c.velocity.x() = NAN; }, "scene: /velocity: must be finite"},
+      {"too many frames", [](Scene& c) { c.duration = 1e4; }, "scene: /duration: needs 600000 frames"},
+      {"a zero frame rate", [](Scene& c) { c.frame_rate = 0; }, "scene: /frame_rate: must be positive"},
+      {"mp4 without frames", [](Scene& c) { c.mp4 = true; }, "scene: /outputs/mp4: needs frames: true"},
+      {"no motion, yet an animation", [](Scene& c) { c.motion = false; }, "scene: /outputs/motion: false, but gltf"},
+      {"the rigid budget",
+       [](Scene& c) {
+         c.pieces = 5000;
+         c.duration = 5.5;
+       },
+       "scene: /seeding/count: 5000 pieces and 0 impactors over 5.5 s"},
+      {"too few points",
+       [](Scene& c) {
+         c.mode = sim::PdMode::Volumetric;
+         c.points = 10;
+       },
+       "scene: /pd/points: must be a whole number from 100"},
+  };
+  for (const Case& c : cases) {
+    Scene bad = s;
+    c.edit(bad);
+    const Status v = validate(bad);
+    ASSERT_FALSE(v.isOk()) << c.what;
+    EXPECT_EQ(v.code(), ErrorCode::InvalidArgument) << c.what;
+    EXPECT_EQ(v.message().rfind(c.message, 0), 0u) << c.what << ": " << v.message();
+    EXPECT_EQ(v.message().find('\n'), std::string::npos) << c.what;
+  }
+  // runScene refuses it the same way, before any work or file.
+  Scene bad = s;
+  bad.ground->friction = 11;
+  const fs::path out = test::scratch("scene_in_code") / "out";
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(bad, o);
+  ASSERT_FALSE(r.isOk());
+  EXPECT_EQ(r.status().message(), validate(bad).message());
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(Scene, AnImpactorInsideTheObjectIsRefusedAndNothingIsWritten) {
   nlohmann::json j = boxDrop(1);
   j["impactors"] = {{{"radius", 0.05}, {"mass", 1}, {"position", {0, 0, 1.1}}, {"velocity", {0, 0, -10}}}};

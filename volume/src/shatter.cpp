@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <numbers>
+#include <optional>
 #include <random>
 
 namespace cleave::volume {
@@ -119,6 +120,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
                               const ShatterOptions& o) {
   if (m.triangles.empty()) return {ErrorCode::EmptyMesh, "shatter of a mesh without triangles"};
   if (seeds.empty()) return {ErrorCode::InvalidArgument, "shatter with no seeds"};
+  if (o.bsp && &o.bsp->mesh() != &m) return {ErrorCode::InvalidArgument, "shatter with a BSP built on another mesh"};
   ShatterResult result;
   ShatterReport& rep = result.report;
   mesh::Aabb object = mesh::referencedBounds(m);
@@ -143,8 +145,10 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   for (const mesh::VoronoiCell& c : diagram->cells) cell_seeds.push_back(diagram->seeds[c.seed]);
 
   t = Clock::now();
-  const mesh::TriangleBsp bsp(m);
-  rep.seconds_bsp = since(t);
+  std::optional<mesh::TriangleBsp> own_bsp;
+  if (!o.bsp) own_bsp.emplace(m);
+  const mesh::TriangleBsp& bsp = o.bsp ? *o.bsp : *own_bsp;
+  rep.seconds_bsp = o.bsp ? 0.0 : since(t);
 
   const mesh::WindingFunction inside = [&solid](const mesh::Vec3& p) { return solid.winding(p); };
   const mesh::ClipTolerances tol = mesh::ClipTolerances::forBounds(object);

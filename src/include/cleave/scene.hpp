@@ -7,8 +7,9 @@
 /// are listed in README.md ("Scenes"). Only the stages the outputs need run: without motion no bond
 /// network is built, without frames no GL context is opened, without a ground nothing touches one.
 ///
-/// The same stages are callable one by one for users who want their own loop: runShatter
-/// (shatter_job.hpp), sim::simulateEvent (sim/event.hpp), Renderer (render.hpp), writeGlb (gltf.hpp).
+/// The same stages are callable one by one for users who want their own loop: mesh::place
+/// (mesh/primitives.hpp), Shatterer (shatterer.hpp), sim::toEventFragments and sim::simulateEvent
+/// (sim/event.hpp), Renderer (render.hpp), writeGlb (gltf.hpp); src/examples/ shows them.
 #pragma once
 
 #include <cleave/inspect.hpp>
@@ -97,6 +98,13 @@ struct Scene {
 Result<Scene> loadScene(const std::filesystem::path& path);
 /// The same from text; `name` stands for the file in messages and anchors relative mesh paths.
 Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name);
+
+/// Checks every value of a scene against the ranges and budgets a scene file is held to (the parser
+/// calls it last, runScene first), so that a scene made in code fails the same way. A default Scene
+/// with a mesh or a primitive passes.
+/// @return InvalidArgument with one line "FILE: /json/path: problem" (FILE is "scene" when
+///         Scene::file is empty) for the first value out of range; ok otherwise.
+Status validate(const Scene& scene);
 
 /// The built-in default scene (`cleave demo`): CGAL's bunny, 30 cm tall, glass, dropped from 10 m
 /// onto the ground, all outputs on.

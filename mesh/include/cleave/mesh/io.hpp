@@ -28,7 +28,7 @@ struct MeshPart {
 
 /// A file's own axes against cleave's world, which is z up: which of the file's axes points up, where
 /// that came from, and the rotation the loader applied to every vertex. Units are kept as read
-/// (assimp already scales Collada by its <unit>).
+/// (assimp already scales Collada by its `<unit>`).
 struct FileFrame {
   char up_axis = 'z';       ///< 'x', 'y' or 'z': the file's up axis
   bool up_negative = false; ///< the file's up points along minus that axis
@@ -38,7 +38,7 @@ struct FileFrame {
   /// named it: reorient), or "none" (the format says nothing: taken as z up, as it is).
   std::string from = "none";
   /// Metres per unit of the file's coordinates where the file says (glTF: 1 by specification; Collada:
-  /// 1, assimp scales it by its <unit>; FBX: UnitScaleFactor / 100, its unit being centimetres), else 0.
+  /// 1, assimp scales it by its `<unit>`; FBX: UnitScaleFactor / 100, its unit being centimetres), else 0.
   /// The loader keeps the file's units; scenes, which are in metres, scale by it.
   double metres_per_unit = 0;
   /// The rotation taken file → world (upToWorld of the two fields above).

@@ -8,7 +8,7 @@
 
 namespace cleave {
 
-/// `text` with every control character written as an escape (\n, \r, \t, or \xNN), so that a
+/// `text` with every control character written as an escape (`\n`, `\r`, `\t`, or `\xNN`), so that a
 /// message quoting it (a JSON key, a value, a file name) stays on one line. Other bytes, UTF-8
 /// included, are kept. Never fails.
 inline std::string printableLine(std::string_view text) {

@@ -26,6 +26,7 @@
 #include <cleave/sim/material.hpp>
 #include <cleave/sim/pd_solver.hpp>
 #include <cleave/sim/rigid.hpp>
+#include <cleave/volume/shatter.hpp>
 
 #include <functional>
 #include <optional>
@@ -42,6 +43,23 @@ struct EventFragment {
   Vec3 centroid = Vec3::Zero();                      ///< m
   Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero(); ///< kg·m², about the centroid, world axes
 };
+
+/// A shatter's fragments as the event takes them, owning their meshes: `fragments[i].mesh` points at
+/// `meshes[i]`. Move-only, so that the pointers stay valid (a move keeps the meshes where they are).
+struct EventFragments {
+  std::vector<mesh::TriangleMesh> meshes; ///< closed, in the shatter's units (m for an event)
+  std::vector<EventFragment> fragments;   ///< volume, mass, centroid and inertia from the shatter
+  EventFragments() = default;
+  EventFragments(EventFragments&&) noexcept = default;
+  EventFragments& operator=(EventFragments&&) noexcept = default;
+  EventFragments(const EventFragments&) = delete;
+  EventFragments& operator=(const EventFragments&) = delete;
+};
+
+/// The event's fragments from a shatter (mass properties as the shatter computed them, with its
+/// density). The result is moved in, so that its meshes are taken rather than copied; pass a copy to
+/// keep it. Precondition: every fragment closed with a positive mass (what volume::shatter gives).
+EventFragments toEventFragments(volume::ShatterResult shattered);
 
 struct EventImpactor {
   double radius = 0;            ///< m

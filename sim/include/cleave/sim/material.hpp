@@ -14,16 +14,30 @@
 
 namespace cleave::sim {
 
-/// Bulk properties of a brittle solid. SI units throughout.
+/// Soda-lime glass's handbook values (Shelby, Introduction to Glass Science and Technology): Young's
+/// modulus E (Pa), Poisson's ratio ν, fracture toughness K_Ic (Pa·m^0.5) and density (kg/m³).
+namespace glass {
+inline constexpr double kYoungModulus = 70e9, kPoissonRatio = 0.22, kToughness = 0.75e6, kDensity = 2500;
+}
+
+/// Where the default material's numbers come from.
+inline constexpr const char* kGlassSource =
+    "soda-lime glass: E 70 GPa, nu 0.22, K_Ic 0.75 MPa m^0.5, 2500 kg/m3 (Shelby, Introduction to Glass "
+    "Science and Technology)";
+
+/// Bulk properties of a brittle solid. SI units throughout. A default Material is glass, the
+/// "glass" preset (K = E / (3 (1 − 2ν)), G = K_Ic² (1 − ν²) / E, plane strain), so that the structs
+/// that hold one (sim::EventOptions, Scene, ShatterSettings) are valid as they are.
 struct Material {
-  std::string name;
-  double bulk_modulus = 0;         ///< K, Pa
-  double fracture_energy = 0;      ///< G, J/m²
-  double density = 0;              ///< ρ, kg/m³
-  double horizon_factor = 3;       ///< m in δ = m·h (2 <= m <= 6)
-  double stretch_spread = 0.02;    ///< relative standard deviation of each bond's s0 (paper: 2%)
-  double compression_alpha = 0.25; ///< α in s0' = s0 − α·min(0, s_min) (paper eq. 14)
-  std::string source;              ///< where the numbers come from
+  std::string name = "glass";
+  double bulk_modulus = glass::kYoungModulus / (3.0 * (1.0 - 2.0 * glass::kPoissonRatio)); ///< K, Pa
+  double fracture_energy = glass::kToughness * glass::kToughness * (1.0 - glass::kPoissonRatio * glass::kPoissonRatio) /
+                           glass::kYoungModulus; ///< G, J/m²
+  double density = glass::kDensity;              ///< ρ, kg/m³
+  double horizon_factor = 3;                     ///< m in δ = m·h (2 <= m <= 6)
+  double stretch_spread = 0.02;                  ///< relative standard deviation of each bond's s0 (paper: 2%)
+  double compression_alpha = 0.25;               ///< α in s0' = s0 − α·min(0, s_min) (paper eq. 14)
+  std::string source = kGlassSource;             ///< where the numbers come from
 };
 
 /// The named presets: "glass", "porcelain", "stone", "artistic".

@@ -63,6 +63,10 @@ struct ShatterOptions {
   /// level set, not the clipped surface, defines the solid (that solid may reach beyond the surface).
   /// Empty (the default): the surface's box only.
   mesh::Aabb cover;
+  /// A k-d BSP built on the very mesh given to shatter() (mesh::TriangleBsp::mesh() is it), kept by
+  /// the caller to shatter one object many times; null (the default): built by each call
+  /// (ShatterReport::seconds_bsp is then its time, else 0).
+  const mesh::TriangleBsp* bsp = nullptr;
 };
 
 enum class FragmentMethod { Bsp, LevelSet };
@@ -113,7 +117,8 @@ struct ShatterResult {
 };
 
 /// Fractures `mesh` (the repaired object, the same one `solid` was built from) at `seeds`.
-/// @return InvalidArgument for no seeds or a non-finite one; EmptyMesh for a mesh without triangles.
+/// @return InvalidArgument for no seeds or a non-finite one, or a ShatterOptions::bsp built on another
+///         mesh; EmptyMesh for a mesh without triangles.
 Result<ShatterResult> shatter(const mesh::TriangleMesh& mesh, const LevelSet& solid, std::span<const mesh::Vec3> seeds,
                               const ShatterOptions& options = {});
 
