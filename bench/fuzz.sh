@@ -3,6 +3,7 @@
 # what it finds. Build first:
 #   CLEAVE_BUILD_DIR=build-asan CLEAVE_SANITIZE=ON CLEAVE_FUZZ=ON .ci/bootstrap
 # usage: bench/fuzz.sh [SECONDS per target, default 60] [BUILD folder, default build-asan] [OUT, default fuzz-out]
+#        FUZZ_TARGETS="fuzz_scene" bench/fuzz.sh ... runs only the targets named (default: all three).
 #
 # Targets: fuzz_mesh (OFF, PLY, STL, OBJ, glTF, .glb, Collada and no extension, by the first byte),
 # fuzz_scene (cleave run's scenes) and fuzz_pd_scene (cleave pd's scenes). fuzz_mesh runs assimp in
@@ -19,7 +20,9 @@ out=${3:-fuzz-out}
 # The replay uses the build's own CLI, or the plain build's when only the fuzz targets were built.
 cleave_bin=${CLEAVE:-$build/bin/cleave}
 [ -x "$cleave_bin" ] || cleave_bin=build/bin/cleave
-for t in fuzz_mesh fuzz_scene fuzz_pd_scene; do
+targets=${FUZZ_TARGETS:-fuzz_mesh fuzz_scene fuzz_pd_scene}
+for t in $targets; do
+  case " fuzz_mesh fuzz_scene fuzz_pd_scene " in *" $t "*) ;; *) echo "fuzz.sh: unknown target $t" >&2; exit 2 ;; esac
   [ -x "$build/bin/$t" ] || { echo "fuzz.sh: $build/bin/$t is missing; build with CLEAVE_FUZZ=ON (see above)" >&2; exit 2; }
 done
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=0:allocator_may_return_null=1}
@@ -55,7 +58,7 @@ seed_scenes
 
 status=0
 printf '%-14s %8s %10s %8s %8s %8s %s\n' target seconds execs exec/s cov ft findings
-for t in fuzz_mesh fuzz_scene fuzz_pd_scene; do
+for t in $targets; do
   findings=$out/findings/$t
   mkdir -p "$findings"
   log=$out/$t.log

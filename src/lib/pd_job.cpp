@@ -66,7 +66,7 @@ Result<sim::MaterialPoints> shatteredMeshPoints(const std::filesystem::path& pat
 Result<PdScene> loadScene(const std::filesystem::path& scene) {
   const std::string file = scene.string();
   std::ifstream in(scene);
-  if (!in) return {ErrorCode::NotFound, file + ": cannot open the scene"};
+  if (!in) return {ErrorCode::NotFound, printableLine(file + ": cannot open the scene")};
   std::ostringstream text;
   text << in.rdbuf();
   auto parsed = parseJson(text.str(), file);
@@ -91,7 +91,7 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   Result<sim::MaterialPoints> pts{ErrorCode::InvalidArgument, "no lattice"};
   const auto tooMany = [&](const mesh::Vec3& extent) -> std::optional<Status> {
     if (Status budget = pointBudget(latticeBound(extent, h)); !budget)
-      return Status{budget.code(), file + ": /points: " + budget.message()};
+      return Status{budget.code(), printableLine(file + ": /points: " + budget.message())};
     return std::nullopt;
   };
   if (lattice == "cylinder") {
@@ -125,10 +125,11 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const double seed = r.whole(jp, "/points", "seed", 0, 9.007e15, 1.0, "must be a whole number >= 0");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
     pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed));
-    if (!pts) return {ErrorCode::InvalidArgument, file + ": /points/mesh: " + pts.status().message()};
+    if (!pts) return {ErrorCode::InvalidArgument, printableLine(file + ": /points/mesh: " + pts.status().message())};
   }
-  if (!pts) return {pts.status().code(), file + ": /points: " + pts.status().message()};
-  if (pts->size() == 0) return {ErrorCode::InvalidArgument, file + ": /points: the lattice holds no point"};
+  if (!pts) return {pts.status().code(), printableLine(file + ": /points: " + pts.status().message())};
+  if (pts->size() == 0)
+    return {ErrorCode::InvalidArgument, printableLine(file + ": /points: the lattice holds no point")};
   const double point_volume = r.positive(jp, "/points", "point_volume", h * h * h);
   for (double& v : pts->volume) v = point_volume;
 
@@ -142,12 +143,12 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
   if (jm.contains("preset")) {
     const std::string name = r.text(jm, "/material", "preset", {});
     auto m = sim::materialPreset(name);
-    if (!m) return {ErrorCode::InvalidArgument, file + ": /material/preset: " + m.status().message()};
+    if (!m) return {ErrorCode::InvalidArgument, printableLine(file + ": /material/preset: " + m.status().message())};
     const double factor = r.positive(jm, "/material", "horizon_factor", m->horizon_factor);
     if (!r.failed() && (factor < 2 || factor > 6)) r.fail("/material/horizon_factor", "must be in [2, 6]");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
     auto c = sim::pmbConstants(m->bulk_modulus, m->fracture_energy, factor * h);
-    if (!c) return {ErrorCode::InvalidArgument, file + ": /material: " + c.status().message()};
+    if (!c) return {ErrorCode::InvalidArgument, printableLine(file + ": /material: " + c.status().message())};
     pmb = *c;
     density = r.positive(jm, "/material", "density", m->density);
   } else {
@@ -212,7 +213,7 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
       std::snprintf(text, sizeof text,
                     "%zu points with horizon %.3g h would need about %.3g GiB, over the budget of %.3g GiB",
                     pts->size(), m, bytes / (1ull << 30), kPdMemoryBudget / (1ull << 30));
-      return {ErrorCode::InvalidArgument, file + ": /points: " + text};
+      return {ErrorCode::InvalidArgument, printableLine(file + ": /points: " + text)};
     }
   }
 

@@ -163,7 +163,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   {
     auto m = sim::materialPreset(r.text(jm, "/material", "preset", {}, std::string("glass")));
     if (r.failed()) return bad();
-    if (!m) return {ErrorCode::InvalidArgument, file + ": /material/preset: " + m.status().message()};
+    if (!m) r.fail("/material/preset", m.status().message()); // the name as given, escaped to one line
+    if (r.failed()) return bad();
     s.material = m.value();
     s.material.density = r.positive(jm, "/material", "density", s.material.density);
     s.material.bulk_modulus = r.positive(jm, "/material", "bulk_modulus", s.material.bulk_modulus);

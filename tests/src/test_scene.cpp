@@ -109,6 +109,9 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
       {"a key with a newline", [](nlohmann::json& j) { j["object"]["dim\nsions"] = 1; },
        "/object/dim\\nsions: unknown key"},
       {"wrong type", [](nlohmann::json& j) { j["duration"] = "3"; }, "/duration: must be a number"},
+      // fuzz_scene's second finding: the preset's name was quoted with its newline.
+      {"a preset with a newline", [](nlohmann::json& j) { j["material"]["preset"] = "\nlass"; },
+       "/material/preset: unknown material '\\nlass'"},
       {"negative density", [](nlohmann::json& j) { j["material"]["density"] = -2500; }, "/material/density"},
       {"negative radius",
        [](nlohmann::json& j) {
