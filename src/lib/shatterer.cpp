@@ -501,11 +501,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
 
     im.shift = shift;
     im.input_closed = input_closed;
-    im.soup_defines = soup_defines;
     im.check_failed = check_failed;
     im.closed = closed;
-    im.bounds_solid = bounds_solid;
-    im.slits_open = slits_open;
     im.divergence = divergence;
     im.sol = sol;
     im.fill = fill;

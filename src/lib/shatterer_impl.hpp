@@ -23,12 +23,9 @@ struct Shatterer::Impl {
   /// The solid stage: the resolved surface (when the input was not a closed surface free of
   /// self-intersections), and how the solid came to be.
   std::optional<mesh::TriangleMesh> resolved;
-  bool soup_defines = false; ///< the soup's level set defines the solid
-  bool check_failed = false; ///< ... because the resolved surface failed the check
+  bool check_failed = false; ///< the soup's level set defines the solid: the resolved surface failed the check
   bool closed = true;        ///< the surface bounds the solid exactly (divergence volume is its volume)
-  bool bounds_solid = true;  ///< the level set was built from a surface that bounds its solid
-  bool slits_open = false;
-  double divergence = 0; ///< of surface(), mesh units³
+  double divergence = 0;     ///< of surface(), mesh units³
   mesh::SolidReport sol;
   mesh::HoleFillReport fill;
   nlohmann::json solid_check = nullptr, sliver_json = nullptr, solid_seconds = nlohmann::json::object();
