@@ -15,6 +15,9 @@ endif()
 option(CLEAVE_BUILD_TESTS "Build the test suite" ON)
 option(CLEAVE_BUILD_BENCH "Build the Google Benchmark programs in bench/" ON)
 option(CLEAVE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# Shared libraries, each with a SONAME: an application needs cleave's headers and Eigen, and no
+# development package of cleave's private dependencies (CGAL, OpenVDB, assimp, TBB, Bullet, ...).
+option(BUILD_SHARED_LIBS "Build cleave's libraries shared (OFF: static archives)" ON)
 
 # Results must not depend on whether the compiler fuses a*b+c.
 add_compile_options(-ffp-contract=off -Wall -Wextra)
@@ -34,11 +37,31 @@ if(CLEAVE_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
-set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+
+# The build tree is laid out like an installed prefix (bin/, lib/), and every installed file finds the
+# others through a RUNPATH relative to itself, so an installed prefix can be moved as a whole.
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/${CMAKE_INSTALL_BINDIR})
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/${CMAKE_INSTALL_LIBDIR})
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/${CMAKE_INSTALL_LIBDIR})
+file(RELATIVE_PATH cleave_bin_to_lib ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_LIBDIR})
+set(CMAKE_INSTALL_RPATH "$ORIGIN/${cleave_bin_to_lib};$ORIGIN")
+if(BUILD_SHARED_LIBS)
+  # Calls inside a library bind to its own functions, as they did when it was static: they can be
+  # inlined and need no PLT.
+  add_compile_options(-fno-semantic-interposition)
+  string(APPEND CMAKE_SHARED_LINKER_FLAGS " -Wl,-Bsymbolic-functions")
+endif()
+# Every module library: versioned (SONAME libcleave_X.so.MAJOR.MINOR; the ABI may change with each
+# minor version before 1.0) and installed into the export set.
+function(cleave_library target)
+  set_target_properties(${target} PROPERTIES VERSION ${PROJECT_VERSION}
+                                             SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+  install(TARGETS ${target} EXPORT cleaveTargets)
+endfunction()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(assimp REQUIRED)
@@ -86,3 +109,10 @@ configure_package_config_file(src/cleaveConfig.cmake.in ${CMAKE_BINARY_DIR}/clea
 write_basic_package_version_file(${CMAKE_BINARY_DIR}/cleaveConfigVersion.cmake COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_BINARY_DIR}/cleaveConfig.cmake ${CMAKE_BINARY_DIR}/cleaveConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cleave)
+# pkg-config, for builds without CMake; its prefix is found from the .pc file's own folder.
+file(RELATIVE_PATH CLEAVE_PC_TO_PREFIX ${CMAKE_INSTALL_FULL_LIBDIR}/pkgconfig ${CMAKE_INSTALL_PREFIX})
+string(REGEX REPLACE "/$" "" CLEAVE_PC_TO_PREFIX "${CLEAVE_PC_TO_PREFIX}")
+configure_file(src/cleave.pc.in ${CMAKE_BINARY_DIR}/cleave.pc @ONLY)
+install(FILES ${CMAKE_BINARY_DIR}/cleave.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+
+include(src/package.cmake)

@@ -12,7 +12,7 @@ endif()
 file(MAKE_DIRECTORY ${CLEAVE_TEST_TMP})
 
 function(cleave_test name)
-  add_executable(${name} ${ARGN})
+  add_executable(${name} ${ARGN} ${CMAKE_CURRENT_SOURCE_DIR}/support/environment.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
   target_link_libraries(${name} PRIVATE cleave::cleave GTest::gtest_main TBB::tbb nlohmann_json::nlohmann_json)
   target_compile_definitions(${name} PRIVATE
@@ -61,7 +61,9 @@ cleave_test(test_assets src/test_assets.cpp)
 cleave_test(test_cli src/test_cli.cpp)
 cleave_test(test_render src/test_render.cpp)
 cleave_test(test_gltf src/test_gltf.cpp)
-cleave_test(test_scene src/test_scene.cpp)
+# The scene test encodes its MP4 with the cleave command's own encoder (src/cli/video.cpp).
+cleave_test(test_scene src/test_scene.cpp ${CMAKE_SOURCE_DIR}/src/cli/video.cpp)
+target_include_directories(test_scene PRIVATE ${CMAKE_SOURCE_DIR}/src/cli)
 cleave_test(test_report src/test_report.cpp)
 add_dependencies(test_report cleave_cli)
 target_link_libraries(test_gltf PRIVATE assimp::assimp)
@@ -74,8 +76,15 @@ add_test(NAME install_consumer
                  -DWORK=${CMAKE_CURRENT_BINARY_DIR}/consumer-work -DGENERATOR=${CMAKE_GENERATOR}
                  -DMESH=${CLEAVE_CGAL_MESHES}/cube.off
                  -DBUNNY=${CLEAVE_CGAL_MESHES}/bunny00.off -DSANITIZE=${CLEAVE_SANITIZE}
+                 -DSTATIC=$<NOT:$<BOOL:${BUILD_SHARED_LIBS}>> -DCXX=${CMAKE_CXX_COMPILER}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)
+# The Debian package: its contents, SONAMEs, Depends and size (dpkg-deb).
+add_test(NAME package_deb
+         COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
+                 -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package-work -DSANITIZE=${CLEAVE_SANITIZE}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
+set_tests_properties(package_deb PROPERTIES TIMEOUT 900)
 cleave_test(test_attributes src/test_attributes.cpp)
 # The picture check decodes the duck's TGA texture itself, with stb.
 target_link_libraries(test_attributes PRIVATE assimp::assimp ${CLEAVE_STB})

@@ -1,3 +1,4 @@
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/clip.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/tolerances.hpp>
@@ -435,7 +436,7 @@ private:
     report.volume = v6 / 6.0;
     report.area = area2 / 2.0;
     report.closed = !out.mesh.triangles.empty() && report.open_edges == 0 && report.nonmanifold_edges == 0;
-    report.balanced = report.closed || (!out.mesh.triangles.empty() && boundaryChain(out.mesh).empty());
+    report.balanced = report.closed || (!out.mesh.triangles.empty() && detail::boundaryChain(out.mesh).empty());
     return out;
   }
 

@@ -1,3 +1,4 @@
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/tolerances.hpp>
@@ -10,7 +11,7 @@
 
 namespace cleave::mesh {
 
-std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double weld) {
+std::vector<std::uint32_t> detail::weldMap(const std::vector<Vec3>& vertices, double weld) {
   std::vector<std::uint32_t> rep(vertices.size());
   std::iota(rep.begin(), rep.end(), 0u);
   if (vertices.empty()) return rep;
@@ -134,7 +135,7 @@ MeshDiagnostics diagnose(const TriangleMesh& mesh, const DiagnoseOptions& option
     if (detail::triangleHeight(mesh.vertices, t) <= tol.degenerate_height) ++d.degenerate_triangles;
   for (char later : detail::laterDuplicateTriangles(mesh.triangles)) d.duplicate_triangles += later;
 
-  const std::vector<std::uint32_t> rep = weldMap(mesh.vertices, tol.weld);
+  const std::vector<std::uint32_t> rep = detail::weldMap(mesh.vertices, tol.weld);
   for (std::uint32_t v = 0; v < rep.size(); ++v)
     if (rep[v] != v) ++d.duplicate_vertices;
 
@@ -174,7 +175,7 @@ EdgeTopology edgeTopology(const TriangleMesh& mesh) {
   return e;
 }
 
-std::vector<ChainEdge> boundaryChain(const TriangleMesh& mesh) {
+std::vector<detail::ChainEdge> detail::boundaryChain(const TriangleMesh& mesh) {
   // Net directed uses per undirected edge: +1 for a→b with a < b, -1 for b→a.
   std::vector<std::pair<std::uint64_t, int>> uses;
   uses.reserve(3 * mesh.triangleCount());

@@ -1,3 +1,4 @@
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/repair.hpp>
@@ -333,7 +334,7 @@ Result<RepairedMesh> repair(const TriangleMesh& input, const RepairOptions& opti
   r.weld_tolerance = tol.weld;
 
   if (options.weld) {
-    const std::vector<std::uint32_t> rep = weldMap(m.vertices, tol.weld);
+    const std::vector<std::uint32_t> rep = detail::weldMap(m.vertices, tol.weld);
     for (std::uint32_t v = 0; v < rep.size(); ++v)
       if (rep[v] != v) {
         ++r.vertices_welded;
@@ -416,7 +417,7 @@ TriangleMesh fillHoles(const TriangleMesh& mesh, HoleFillReport* report) {
   TriangleMesh out = mesh;
   // The hole runs against the boundary: for a surplus of a→b, the filling needs b→a.
   std::vector<std::pair<std::uint32_t, std::uint32_t>> hole_edges;
-  for (const ChainEdge& e : boundaryChain(mesh))
+  for (const detail::ChainEdge& e : detail::boundaryChain(mesh))
     for (std::uint32_t n = 0; n < e.surplus; ++n) hole_edges.emplace_back(e.to, e.from);
   std::sort(hole_edges.begin(), hole_edges.end());
   std::vector<char> used(hole_edges.size(), 0);

@@ -1,4 +1,5 @@
 // Mesh writers (OBJ, PLY, STL, GLB) and the atomic file writer they all go through.
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/io.hpp>
 
 #include <nlohmann/json.hpp>
@@ -335,12 +336,12 @@ bool writeGlb(const TriangleMesh& mesh, std::ostream& out) {
             {{"bufferView", 1}, {"componentType", 5126}, {"count", nv}, {"type", "VEC3"}},
             {{"bufferView", 2}, {"componentType", 5125}, {"count", mesh.triangleCount() * 3}, {"type", "SCALAR"}}})},
   };
-  return writeGlbContainer(out, doc.dump(), bin);
+  return detail::writeGlbContainer(out, doc.dump(), bin);
 }
 
 } // namespace
 
-bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin) {
+bool detail::writeGlbContainer(std::ostream& out, std::string json, std::string_view bin) {
   while (json.size() % 4) json.push_back(' ');
   std::string padded(bin);
   while (padded.size() % 4) padded.push_back('\0');

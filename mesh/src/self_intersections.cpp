@@ -1,5 +1,6 @@
 // Self-intersection search: CGAL's box intersection for candidate pairs, exact predicates to decide.
 // Kept in its own translation unit because CGAL headers compile slowly.
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 
 #include "edges.hpp"
@@ -56,7 +57,7 @@ bool trianglesIntersect(const std::array<std::uint32_t, 3>& i1, const std::array
 } // namespace
 
 std::vector<std::pair<std::uint32_t, std::uint32_t>> selfIntersections(const TriangleMesh& mesh, double weld) {
-  return detail::selfIntersectionPairs(mesh, weldMap(mesh.vertices, weld));
+  return detail::selfIntersectionPairs(mesh, detail::weldMap(mesh.vertices, weld));
 }
 
 std::vector<std::pair<std::uint32_t, std::uint32_t>>

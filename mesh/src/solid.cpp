@@ -1,5 +1,6 @@
 // The solid of a triangle soup: an exact arrangement of its triangles (CGAL's exact constructions),
 // labelled by the generalized winding number. Kept in its own translation unit: CGAL compiles slowly.
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/solid.hpp>
 
@@ -213,7 +214,7 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
   // The soup's own vertices come first, so a new point snaps onto a corner of the input.
   if (!cut.empty()) {
     const std::vector<std::uint32_t> weld =
-        weldMap(all.vertices, SolidTolerances::kWeld * referencedBounds(soup).diagonal());
+        detail::weldMap(all.vertices, SolidTolerances::kWeld * referencedBounds(soup).diagonal());
     std::size_t kept_pieces = 0;
     for (Piece& p : pieces) {
       for (std::uint32_t& v : p.corners) v = weld[v];

@@ -2,7 +2,7 @@
 // the contact repulsion of bonded pairs. Internal to cleave::sim.
 #pragma once
 
-#include <cleave/sim/pd_solver.hpp>
+#include "pd_solver_impl.hpp"
 
 #include <cstddef>
 #include <cstdint>

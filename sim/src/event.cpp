@@ -4,6 +4,8 @@
 #include <cleave/sim/event.hpp>
 #include <cleave/sim/rigid_world.hpp>
 
+#include <tbb/task_arena.h>
+
 #include <Eigen/LU>
 #include <Eigen/QR>
 
@@ -146,8 +148,9 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   return best;
 }
 
-Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
-                                  const EventOptions& o, const std::function<void(const char*, double)>& progress) {
+namespace {
+Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                      const EventOptions& o, const Progress& progress) {
   const std::size_t n = fragments.size();
   if (n == 0) return {ErrorCode::InvalidArgument, "no fragments"};
   for (const EventFragment& f : fragments)
@@ -158,8 +161,9 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
   if (auto s = validate(o.material); !s) return s;
   if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
     return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
-  auto report = [&](const char* phase, double f) {
-    if (progress) progress(phase, std::clamp(f, 0.0, 1.0));
+  auto report = [&](const char* phase, double f) { return reportProgress(progress, phase, std::clamp(f, 0.0, 1.0)); };
+  auto cancelled = [](const char* phase) {
+    return Status(ErrorCode::Cancelled, std::string("event cancelled in the ") + phase + " phase");
   };
 
   const Vec3 u = o.up.normalized();
@@ -209,7 +213,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
                                      : "nothing is hit before the end: rigid flight throughout";
     r.phases.push_back(ph);
   }
-  report("flight", 1);
+  if (!report("flight", 1)) return cancelled("flight");
   const Vec3 v_contact = o.velocity + g_obj * t_flight_end;
   std::vector<Vec3> shifted(n); // fragment centroids at the contact
   for (std::size_t f = 0; f < n; ++f) shifted[f] = carried(fragments[f].centroid, t_flight_end);
@@ -453,7 +457,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       r.pd_energy_error = std::max(r.pd_energy_error, e.balance_error);
       const double stored = e.elastic + e.contact + e.ground + e.impactor;
       peak = std::max(peak, stored);
-      report("peridynamics", t / t_end_max);
+      if (!report("peridynamics", t / t_end_max)) return cancelled("peridynamics");
       if (peak > 0 && t - last_break >= o.quiet_crossings * crossing && stored <= o.quiet_energy_fraction * peak) {
         why_end = "no bond broke for " + std::to_string(o.quiet_crossings) +
                   " wave crossings and the stored energy fell below " + std::to_string(o.quiet_energy_fraction) +
@@ -560,7 +564,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
   }
   for (const Cluster& c : clusters)
     for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
-  r.pieces = clusters.size();
+  r.clusters = clusters.size();
 
   // Phase 3: rigid bodies, while there is time left and something to collide with.
   t0 = Clock::now();
@@ -683,7 +687,7 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
       } else {
         r.rest_time = -1;
       }
-      report("rigid", (t - t_rigid) / (o.duration - t_rigid));
+      if (!report("rigid", (t - t_rigid) / (o.duration - t_rigid))) return cancelled("rigid");
     }
     place();
     r.at_rest = allAtRest();
@@ -716,6 +720,16 @@ Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, cons
   r.final_pose = last;
   r.final_velocity = last_v;
   return r;
+}
+
+} // namespace
+
+Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                  const EventOptions& options, const Progress& progress) {
+  if (options.threads < 0) return {ErrorCode::InvalidArgument, "a negative thread count"};
+  if (options.threads == 0) return simulateEventHere(fragments, object, options, progress);
+  tbb::task_arena arena(options.threads);
+  return arena.execute([&] { return simulateEventHere(fragments, object, options, progress); });
 }
 
 } // namespace cleave::sim

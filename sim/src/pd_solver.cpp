@@ -1,6 +1,7 @@
 #include <cleave/sim/pd_solver.hpp>
 
 #include "bond_kernel.hpp"
+#include "pd_solver_impl.hpp"
 #include "memory.hpp"
 #include "point_grid.hpp"
 
@@ -205,7 +206,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     return {ErrorCode::InvalidArgument, "the contact shrink must be in (0, 1] and the contact reach positive"};
   if (!(options.contact_skin >= 0) || !std::isfinite(options.contact_skin))
     return {ErrorCode::InvalidArgument, "the contact skin must be zero or positive"};
-  PdSolver s;
+  auto impl = std::make_unique<Impl>();
+  Impl& s = *impl;
   s.points_ = std::move(points);
   s.bonds_ = std::move(bonds);
   s.pmb_ = pmb;
@@ -333,22 +335,22 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.segment_broken_.assign(s.segment_.size() - 1, 0);
   s.segment_span_.assign(s.segment_.size() - 1, {0, 0});
   s.computeForces(false, 0, 0);
-  return s;
+  return PdSolver(std::move(impl));
 }
 
-bool PdSolver::vectorised() const { return options_.vectorise && detail::bondRowsVectorised(); }
+bool PdSolver::Impl::vectorised() const { return options_.vectorise && detail::bondRowsVectorised(); }
 
-double PdSolver::latticeBondFraction() const {
+double PdSolver::Impl::latticeBondFraction() const {
   return bonds_.bonds() ? double(groups_.bonds) / double(bonds_.bonds()) : 0.0;
 }
 
-double PdSolver::timeStep() const {
+double PdSolver::Impl::timeStep() const {
   double vmax = 0;
   for (const Vec3& v : v_) vmax = std::max(vmax, v.norm());
   return stepFor(vmax);
 }
 
-double PdSolver::stepFor(double vmax) const {
+double PdSolver::Impl::stepFor(double vmax) const {
   double dt = options_.time_step > 0 ? options_.time_step : stable_dt_;
   if (vmax > 0 && points_.spacing > 0) dt = std::min(dt, options_.max_move_fraction * points_.spacing / vmax);
   return dt;
@@ -356,7 +358,7 @@ double PdSolver::stepFor(double vmax) const {
 
 // The bond loop's kernel over the current positions: its arrays, constants and flags (computeForces
 // says what the loop does with them).
-detail::BondKernel PdSolver::bondKernel(bool break_bonds) {
+detail::BondKernel PdSolver::Impl::bondKernel(bool break_bonds) {
   const std::size_t n = x_.size();
   double* point = point_buf_.data();
   double* acc = acc_buf_.data();
@@ -403,11 +405,11 @@ detail::BondKernel PdSolver::bondKernel(bool break_bonds) {
                             prefetch_};
 }
 
-std::size_t PdSolver::phaseSegments(std::size_t phase) const {
+std::size_t PdSolver::Impl::phaseSegments(std::size_t phase) const {
   return (segment_released_.size() + phases_ - 1 - phase) / phases_;
 }
 
-template <class F> void PdSolver::forSegments(F&& f) const {
+template <class F> void PdSolver::Impl::forSegments(F&& f) const {
   for (std::size_t phase = 0; phase < phases_; ++phase)
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, phaseSegments(phase), 1),
@@ -417,7 +419,7 @@ template <class F> void PdSolver::forSegments(F&& f) const {
         tbb::static_partitioner());
 }
 
-void PdSolver::bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q) {
+void PdSolver::Impl::bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q) {
   const std::size_t g = phases_ * q + phase;
   auto now = [] { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); };
   segment_span_[g][0] = now();
@@ -427,7 +429,7 @@ void PdSolver::bondSegment(const detail::BondKernel& k, std::size_t phase, std::
 
 // The loop's time is each phase's span, from its first segment's start to its last segment's end on
 // whichever thread: the phase's wall time less the team's wait before it and whatever ran after.
-void PdSolver::bondsDone() {
+void PdSolver::Impl::bondsDone() {
   for (std::size_t phase = 0; phase < phases_; ++phase) {
     double first = HUGE_VAL, last = -HUGE_VAL;
     for (std::size_t g = phase; g < segment_span_.size(); g += phases_)
@@ -444,7 +446,7 @@ void PdSolver::bondsDone() {
 // order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks. Each bond is evaluated
 // once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
 // pair within the horizon for it). Serial composition of the pieces step() runs with its team.
-void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
+void PdSolver::Impl::computeForces(bool break_bonds, double dt, double kick) {
   const detail::BondKernel k = bondKernel(break_bonds);
   forSegments([&](std::size_t phase, std::size_t q) { bondSegment(k, phase, q); });
   bondsDone();
@@ -455,7 +457,7 @@ void PdSolver::computeForces(bool break_bonds, double dt, double kick) {
 
 // What the force pass needs besides the state, worked out once per step (and the contact list
 // brought up to date).
-PdSolver::ForcePlan PdSolver::forcePlan(double dt, double kick) {
+PdSolver::Impl::ForcePlan PdSolver::Impl::forcePlan(double dt, double kick) {
   ForcePlan plan;
   plan.dt = dt, plan.kick = kick;
   plan.contact = unbondedContact();
@@ -472,7 +474,7 @@ PdSolver::ForcePlan PdSolver::forcePlan(double dt, double kick) {
 // Per point of one chunk, in one pass: the new critical stretch, contact with unbonded neighbours,
 // indenters at the current time, the ground, gravity and the dynamic spheres; then the half kick, the
 // fastest speed and a check for divergence.
-void PdSolver::forceChunk(const ForcePlan& plan, std::size_t chunk) {
+void PdSolver::Impl::forceChunk(const ForcePlan& plan, std::size_t chunk) {
   // The ground and the dynamic spheres take a call per point; without them the loop makes none, so the
   // compiler keeps its sums in registers instead of on the stack around the calls.
   if (options_.ground.has_value() || !spheres_.empty())
@@ -481,7 +483,7 @@ void PdSolver::forceChunk(const ForcePlan& plan, std::size_t chunk) {
     forceLoop<false>(plan, chunk);
 }
 
-template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t chunk) {
+template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::size_t chunk) {
   const std::size_t n = x_.size(), begin = chunk * kChunk, end = std::min(n, begin + kChunk);
   // What the loop reads, as locals: through the members, the compiler would reload each after every
   // store into the arrays written here (they might alias). The lattice groups' reactions (the bond
@@ -564,7 +566,7 @@ template <bool Rare> void PdSolver::forceLoop(const ForcePlan& plan, std::size_t
 
 // After the force pass: the smallest s0 anywhere (for the next step's breaking prefilter) and the
 // reactions on the dynamic spheres.
-void PdSolver::forcesDone() {
+void PdSolver::Impl::forcesDone() {
   const std::size_t n = x_.size();
   const double s00 = pmb_.critical_stretch;
   s0_floor_ = s00;
@@ -583,7 +585,7 @@ void PdSolver::forcesDone() {
 // Point i's forces from the ground (its energy counted apart; with restitution < 1 its loss too) and
 // the dynamic spheres (internal to the system, their reactions kept in push_), added to `force`. N;
 // dt in s (0: no friction).
-void PdSolver::groundAndSphereForces(std::size_t i, double dt, Vec3& force) {
+void PdSolver::Impl::groundAndSphereForces(std::size_t i, double dt, Vec3& force) {
   if (options_.ground) {
     const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
     const Vec3& up = options_.ground->normal;
@@ -622,7 +624,7 @@ void PdSolver::groundAndSphereForces(std::size_t i, double dt, Vec3& force) {
 // component, keeps the bulk of a body still whatever a few fast points do (in LAMMPS's example, the
 // crater's points shift the box of the displacements by 0.8 h, and about the box's centre every point
 // strays, about the median 5 to 300 of 3487).
-void PdSolver::buildContactList(double still) {
+void PdSolver::Impl::buildContactList(double still) {
   const std::size_t n = x_.size();
   const double h = points_.spacing, radius = (options_.contact_reach + options_.contact_skin) * h,
                r2max = radius * radius;
@@ -687,7 +689,7 @@ void PdSolver::buildContactList(double still) {
 // only needs a shift that the bulk of the body shares (any shift keeps its promise), and a sample's
 // median finds that bulk as well as the whole body's at a fraction of the cost. Order statistics do not
 // depend on how they are found, so neither does the result.
-Vec3 PdSolver::medianDisplacement() const {
+Vec3 PdSolver::Impl::medianDisplacement() const {
   const std::size_t n = x_.size();
   if (n == 0) return Vec3::Zero();
   const std::size_t every = std::max<std::size_t>(1, n / kMedianSample), m = (n + every - 1) / every;
@@ -705,7 +707,7 @@ Vec3 PdSolver::medianDisplacement() const {
 // with the box of the d_i (any c gives a valid bound, the box's centre the tightest). Min and max do
 // not depend on the order, so the result is the same with any thread count. The drift measures the
 // same from x_listed_ while it moves the points (drift_listed_); this pass serves the rest.
-PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3& c) const {
+PdSolver::Impl::Spread PdSolver::Impl::deformation(const std::vector<Vec3>& from, const Vec3& c) const {
   return tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, x_.size(), 4096), Spread(),
       [&](const tbb::blocked_range<std::size_t>& range, Spread acc) {
@@ -729,7 +731,7 @@ PdSolver::Spread PdSolver::deformation(const std::vector<Vec3>& from, const Vec3
 // that have strayed enough to be in such a pair (the indenter's crater, a crack's faces), and by the
 // same bound, with Δ measured from those positions, it stays valid while twice the largest
 // deformation since is at most the skin.
-void PdSolver::refreshContactList() {
+void PdSolver::Impl::refreshContactList() {
   const std::size_t n = x_.size();
   const double skin = options_.contact_skin * points_.spacing, room = contactRoom();
   double still = -1; // every point strays (see buildContactList)
@@ -762,7 +764,7 @@ void PdSolver::refreshContactList() {
 // The first half kick and the drift, in one pass that also writes the new positions into the bond
 // loop's arrays and measures, for the contact list, the largest move (while there is no list) or how
 // far the points have strayed from the list's positions (about the shift predicted for it).
-PdSolver::DriftPlan PdSolver::driftPlan(double dt) const {
+PdSolver::Impl::DriftPlan PdSolver::Impl::driftPlan(double dt) const {
   DriftPlan plan;
   plan.dt = dt;
   const bool contact = unbondedContact();
@@ -772,7 +774,7 @@ PdSolver::DriftPlan PdSolver::driftPlan(double dt) const {
   return plan;
 }
 
-void PdSolver::driftChunk(const DriftPlan& plan, std::size_t chunk) {
+void PdSolver::Impl::driftChunk(const DriftPlan& plan, std::size_t chunk) {
   const std::size_t n = x_.size(), begin = chunk * kChunk, end = std::min(n, begin + kChunk);
   // Everything the loop reads, as locals: through the members, the compiler would reload each after
   // every store into the loop's arrays (they might alias).
@@ -812,7 +814,7 @@ void PdSolver::driftChunk(const DriftPlan& plan, std::size_t chunk) {
   out.work = work, out.moved2 = moved2, out.listed = from_listed, out.moved_finite = check == 0;
 }
 
-void PdSolver::driftDone(const DriftPlan& plan) {
+void PdSolver::Impl::driftDone(const DriftPlan& plan) {
   drift_listed_ = Spread();
   drift_moved_ = 0;
   for (const ChunkResult& c : chunks_) {
@@ -825,7 +827,7 @@ void PdSolver::driftDone(const DriftPlan& plan) {
   listed_ready_ = plan.listed;
 }
 
-Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
+Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
   if (steps_ == 0) {
     // The reference of the energy balance: the state the caller set up (velocities included).
     double kinetic = 0;
@@ -923,7 +925,7 @@ Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::
   return status;
 }
 
-double PdSolver::elasticEnergy() const {
+double PdSolver::Impl::elasticEnergy() const {
   const double c = pmb_.micromodulus;
   std::vector<double> w(x_.size(), 0);
   forPoints(x_.size(), [&](std::size_t i) {
@@ -943,7 +945,7 @@ double PdSolver::elasticEnergy() const {
   return total;
 }
 
-double PdSolver::contactEnergy() const {
+double PdSolver::Impl::contactEnergy() const {
   if (!options_.contact || !(points_.spacing > 0)) return 0;
   // k V_i V_j (d − r)² / 2 per pair (k = 15 c / δ): the potential whose gradient is the contact force.
   const double reach = options_.contact_reach * points_.spacing, k = contactStiffness();
@@ -966,7 +968,7 @@ double PdSolver::contactEnergy() const {
 // loads at k and unloads at k/e² along a line through the deepest point (Walton & Braun), so a point
 // leaves with e times its approach speed whatever the mass behind it; the loop's energy is booked in
 // ground_loss_ as the depth grows.
-double PdSolver::groundPressure(std::size_t i, double depth) {
+double PdSolver::Impl::groundPressure(std::size_t i, double depth) {
   const double k = groundStiffness(), e2 = groundRestitution2();
   if (e2 >= 1) return depth > 0 ? k * depth : 0.0;
   double& deepest = ground_deepest_[i];
@@ -982,28 +984,32 @@ double PdSolver::groundPressure(std::size_t i, double depth) {
   return depth > rest ? k / e2 * (depth - rest) : 0.0;
 }
 
-double PdSolver::groundRestitution2() const {
+double PdSolver::Impl::groundRestitution2() const {
   if (!options_.ground) return 1;
   const double e = std::clamp(options_.ground->restitution, 0.05, 1.0);
   return e * e;
 }
 
-double PdSolver::groundStiffness() const {
+double PdSolver::Impl::groundStiffness() const {
   if (!options_.ground) return 0;
   if (options_.ground->stiffness > 0) return options_.ground->stiffness;
   const double h = points_.spacing;
   return contactStiffness() * h * h * h;
 }
 
-bool PdSolver::unbondedContact() const { return options_.contact && points_.spacing > 0 && x_.size() > 1; }
+bool PdSolver::Impl::unbondedContact() const { return options_.contact && points_.spacing > 0 && x_.size() > 1; }
 
-double PdSolver::contactRoom() const { return bonds_.complete_within - options_.contact_reach * points_.spacing; }
+double PdSolver::Impl::contactRoom() const { return bonds_.complete_within - options_.contact_reach * points_.spacing; }
 
-bool PdSolver::hasExternalForces() const { return options_.gravity != Vec3::Zero() || !options_.indenters.empty(); }
+bool PdSolver::Impl::hasExternalForces() const {
+  return options_.gravity != Vec3::Zero() || !options_.indenters.empty();
+}
 
-double PdSolver::contactStiffness() const { return detail::kContactStiffness * pmb_.micromodulus / bonds_.horizon; }
+double PdSolver::Impl::contactStiffness() const {
+  return detail::kContactStiffness * pmb_.micromodulus / bonds_.horizon;
+}
 
-double PdSolver::groundEnergy() const {
+double PdSolver::Impl::groundEnergy() const {
   if (!options_.ground) return 0;
   const double k = groundStiffness(), e2 = groundRestitution2();
   double total = 0;
@@ -1020,7 +1026,7 @@ double PdSolver::groundEnergy() const {
   return total;
 }
 
-std::vector<std::uint32_t> PdSolver::fragmentGroups() const {
+std::vector<std::uint32_t> PdSolver::Impl::fragmentGroups() const {
   std::uint32_t count = 0;
   for (std::uint32_t f : points_.fragment) count = std::max(count, f + 1);
   std::vector<std::uint32_t> parent(count);
@@ -1039,7 +1045,7 @@ std::vector<std::uint32_t> PdSolver::fragmentGroups() const {
   return parent;
 }
 
-double PdSolver::sphereEnergy() const {
+double PdSolver::Impl::sphereEnergy() const {
   double total = 0;
   for (const DynamicSphere& sp : spheres_)
     for (std::size_t i = 0; i < x_.size(); ++i) {
@@ -1051,14 +1057,14 @@ double PdSolver::sphereEnergy() const {
   return total;
 }
 
-Vec3 PdSolver::momentum() const {
+Vec3 PdSolver::Impl::momentum() const {
   Vec3 p = Vec3::Zero();
   for (std::size_t i = 0; i < x_.size(); ++i) p += mass_[i] * v_[i];
   for (const DynamicSphere& sp : spheres_) p += sp.mass * sp.velocity;
   return p;
 }
 
-EnergyAccount PdSolver::energy() const {
+EnergyAccount PdSolver::Impl::energy() const {
   EnergyAccount e;
   for (std::size_t i = 0; i < x_.size(); ++i) e.kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
   e.elastic = elasticEnergy();
@@ -1077,7 +1083,7 @@ EnergyAccount PdSolver::energy() const {
   return e;
 }
 
-std::vector<double> PdSolver::damage() const {
+std::vector<double> PdSolver::Impl::damage() const {
   const std::size_t n = x_.size();
   std::vector<double> intact(n, 0), d(n, 0);
   const double* __restrict volume = points_.volume.data();
@@ -1110,7 +1116,7 @@ std::vector<double> PdSolver::damage() const {
   return d;
 }
 
-std::uint64_t PdSolver::stateHash() const {
+std::uint64_t PdSolver::Impl::stateHash() const {
   std::uint64_t h = 1469598103934665603ull;
   auto mix = [&h](const Vec3& v) {
     unsigned char b[sizeof(double) * 3];
@@ -1121,5 +1127,37 @@ std::uint64_t PdSolver::stateHash() const {
   for (const Vec3& v : v_) mix(v);
   return h;
 }
+
+// The public interface, forwarded to the state.
+PdSolver::PdSolver(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+PdSolver::~PdSolver() = default;
+PdSolver::PdSolver(PdSolver&&) noexcept = default;
+PdSolver& PdSolver::operator=(PdSolver&&) noexcept = default;
+double PdSolver::stableTimeStep() const { return impl_->stable_dt_; }
+double PdSolver::timeStep() const { return impl_->timeStep(); }
+double PdSolver::time() const { return impl_->time_; }
+std::size_t PdSolver::steps() const { return impl_->steps_; }
+bool PdSolver::vectorised() const { return impl_->vectorised(); }
+double PdSolver::latticeBondFraction() const { return impl_->latticeBondFraction(); }
+Status PdSolver::step(std::size_t n, const std::function<bool(std::size_t, std::size_t)>& progress) {
+  return impl_->step(n, progress);
+}
+std::span<const Vec3> PdSolver::positions() const { return impl_->x_; }
+std::span<Vec3> PdSolver::velocities() { return impl_->v_; }
+std::span<const Vec3> PdSolver::velocities() const { return impl_->v_; }
+std::span<const Vec3> PdSolver::referencePositions() const { return impl_->points_.position; }
+std::span<const std::uint32_t> PdSolver::fragmentIds() const { return impl_->points_.fragment; }
+std::vector<double> PdSolver::damage() const { return impl_->damage(); }
+std::size_t PdSolver::brokenBonds() const { return impl_->broken_; }
+std::vector<std::uint32_t> PdSolver::fragmentGroups() const { return impl_->fragmentGroups(); }
+const BondNetwork& PdSolver::bonds() const { return impl_->bonds_; }
+EnergyAccount PdSolver::energy() const { return impl_->energy(); }
+std::vector<std::string> PdSolver::warnings() const { return impl_->warnings_; }
+std::span<const DynamicSphere> PdSolver::spheres() const { return impl_->spheres_; }
+Vec3 PdSolver::momentum() const { return impl_->momentum(); }
+std::size_t PdSolver::contactListBuilds() const { return impl_->contact_lists_; }
+double PdSolver::bondLoopSeconds() const { return impl_->bond_loop_seconds_; }
+std::size_t PdSolver::bondLoopUpdates() const { return impl_->bond_loop_updates_; }
+std::uint64_t PdSolver::stateHash() const { return impl_->stateHash(); }
 
 } // namespace cleave::sim

@@ -6,7 +6,8 @@
 #include <cleave/inspect.hpp>
 #include <cleave/pd_job.hpp>
 #include <cleave/render.hpp>
-#include <cleave/report.hpp>
+#include "report.hpp"
+#include "video.hpp"
 #include <cleave/scene.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
@@ -27,10 +28,6 @@
 #include <filesystem>
 #include <iostream>
 #include <unistd.h>
-
-#ifndef CLEAVE_CGAL_MESHES
-#define CLEAVE_CGAL_MESHES ""
-#endif
 
 namespace {
 
@@ -89,6 +86,37 @@ bool parseNumbers(const std::string& text, std::size_t n, std::vector<double>& o
   return out.size() == n;
 }
 
+// A progress bar on standard error, for a terminal only, for stages that have run over a second.
+class ProgressBar {
+public:
+  explicit ProgressBar(bool enabled) : enabled_(enabled && isatty(2)) {}
+  ~ProgressBar() { finish(); }
+  void operator()(const std::string& stage, double fraction) {
+    if (!enabled_) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (stage != stage_) {
+      finish();
+      stage_ = stage, start_ = now;
+    }
+    if (now - start_ < std::chrono::seconds(1) || now - drawn_ < std::chrono::milliseconds(100)) return;
+    drawn_ = now;
+    const int filled = int(std::clamp(fraction, 0.0, 1.0) * 30);
+    std::fprintf(stderr, "\r%-14s [%s%s] %3d%%", stage.c_str(), std::string(filled, '#').c_str(),
+                 std::string(30 - filled, ' ').c_str(), int(fraction * 100));
+    shown_ = true;
+  }
+  void finish() {
+    if (shown_) std::fprintf(stderr, "\n");
+    shown_ = false;
+  }
+
+private:
+  bool enabled_;
+  bool shown_ = false;
+  std::string stage_;
+  std::chrono::steady_clock::time_point start_{}, drawn_{};
+};
+
 // What `--render` asks of a shatter: one PNG of the fragments, pulled apart to show the fracture faces.
 struct FrameRequest {
   std::string glb; // all fragments in one glTF binary, with outer and fracture materials
@@ -99,7 +127,13 @@ struct FrameRequest {
 };
 
 int runShatterCommand(cleave::ShatterRequest rq, const std::string& json, bool quiet, const FrameRequest& frame = {}) {
+  ProgressBar bar(!quiet && json != "-");
+  rq.progress = [&](std::string_view stage, double f) {
+    bar(std::string(stage), f);
+    return true;
+  };
   auto r = cleave::runShatter(rq);
+  bar.finish();
   if (!r) return fail(r.status().message());
   if (!frame.glb.empty()) {
     // The asset's UVs, normals, colours and materials at every fragment corner.
@@ -267,37 +301,6 @@ int runLevelSet(const std::string& path, double voxel_size, int resolution, cons
   return 0;
 }
 
-// A progress bar on standard error, for a terminal only, for stages that have run over a second.
-class ProgressBar {
-public:
-  explicit ProgressBar(bool enabled) : enabled_(enabled && isatty(2)) {}
-  ~ProgressBar() { finish(); }
-  void operator()(const std::string& stage, double fraction) {
-    if (!enabled_) return;
-    const auto now = std::chrono::steady_clock::now();
-    if (stage != stage_) {
-      finish();
-      stage_ = stage, start_ = now;
-    }
-    if (now - start_ < std::chrono::seconds(1) || now - drawn_ < std::chrono::milliseconds(100)) return;
-    drawn_ = now;
-    const int filled = int(std::clamp(fraction, 0.0, 1.0) * 30);
-    std::fprintf(stderr, "\r%-14s [%s%s] %3d%%", stage.c_str(), std::string(filled, '#').c_str(),
-                 std::string(30 - filled, ' ').c_str(), int(fraction * 100));
-    shown_ = true;
-  }
-  void finish() {
-    if (shown_) std::fprintf(stderr, "\n");
-    shown_ = false;
-  }
-
-private:
-  bool enabled_;
-  bool shown_ = false;
-  std::string stage_;
-  std::chrono::steady_clock::time_point start_{}, drawn_{};
-};
-
 // `cleave run SCENE` and `cleave demo` (the built-in scene).
 int runSceneCommand(const std::string& scene_path, bool builtin, const std::string& out_dir, bool quiet, bool json) {
   auto scene =
@@ -311,7 +314,11 @@ int runSceneCommand(const std::string& scene_path, bool builtin, const std::stri
   ProgressBar bar(!quiet && !json);
   cleave::SceneRunOptions options;
   options.out_dir = out_dir;
-  options.progress = [&](const std::string& stage, double f) { bar(stage, f); };
+  options.encode_video = cleave::cli::encodeWithFfmpeg;
+  options.progress = [&](std::string_view stage, double f) {
+    bar(std::string(stage), f);
+    return true;
+  };
   auto result = cleave::runScene(*scene, options);
   bar.finish();
   if (!result) {
@@ -332,7 +339,7 @@ int runSceneCommand(const std::string& scene_path, bool builtin, const std::stri
                 st.summary.c_str());
   }
   std::size_t pieces = result->fragments.size();
-  if (result->event) pieces = result->event->pieces;
+  if (result->event) pieces = result->event->clusters;
   std::printf("%zu fragments in %zu pieces; %.4f s per frame (simulation), %.2f s in all\n", result->fragments.size(),
               pieces, result->seconds_per_frame, result->total_seconds);
   if (result->event)
@@ -492,8 +499,7 @@ int main(int argc, char** argv) {
       "Measure error against run time (sweeps, the paper's scenes, LAMMPS and Blender): CSV, plots, report.md");
   repc->add_flag("--quick", report_quick, "the short form (under 2 minutes on 2 cores; CI runs it)");
   repc->add_option("--out", report_out, "output folder")->capture_default_str();
-  repc->add_option("--source", report_source,
-                   "the source tree with data/scenes (default: the one cleave was built from)");
+  repc->add_option("--source", report_source, "the source tree with data/scenes (default: the current folder)");
   repc->add_flag("--quiet", report_quiet, "print nothing but warnings and the page's path");
 
   // An unknown first word is named (CLI11 would say "A subcommand is required").

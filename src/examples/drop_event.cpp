@@ -1,9 +1,6 @@
 // Drops a mesh, 30 cm tall, from 1 m onto the ground; it shatters where it lands, and the pieces fly
 // and come to rest. Prints where each piece ends.   usage: drop_event MESH
-#include <cleave/mesh/io.hpp>
-#include <cleave/mesh/primitives.hpp>
-#include <cleave/shatterer.hpp>
-#include <cleave/sim/event.hpp>
+#include <cleave/cleave.hpp>
 
 #include <cstdio>
 
@@ -28,7 +25,7 @@ int main(int argc, char** argv) {
   if (!event) return std::fprintf(stderr, "%s\n", event.status().message().c_str()), 1;
 
   std::printf("landed at %.3f s at %.3f m/s; %zu fragments in %zu pieces, %s\n", event->contact_time,
-              event->contact_speed, fragments.fragments.size(), event->pieces, event->at_rest ? "at rest" : "moving");
+              event->contact_speed, fragments.fragments.size(), event->clusters, event->at_rest ? "at rest" : "moving");
   for (std::size_t i = 0; i < event->final_pose.size(); ++i) {
     const auto& p = event->final_pose[i].position;
     std::printf("fragment %zu (piece %u): %.4f %.4f %.4f m\n", i, event->piece[i], p.x(), p.y(), p.z());

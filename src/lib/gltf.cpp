@@ -1,3 +1,4 @@
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/gltf.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/render.hpp>
@@ -345,8 +346,8 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
   out["bufferViews"] = b.views;
   out["accessors"] = b.accessors;
   const std::string_view bin(reinterpret_cast<const char*>(b.bin.data()), b.bin.size());
-  return mesh::writeFileAtomically(path,
-                                   [&](std::ostream& os) { return mesh::writeGlbContainer(os, out.dump(), bin); });
+  return mesh::writeFileAtomically(
+      path, [&](std::ostream& os) { return mesh::detail::writeGlbContainer(os, out.dump(), bin); });
 }
 
 } // namespace cleave

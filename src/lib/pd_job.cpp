@@ -124,7 +124,9 @@ Result<PdScene> loadScene(const std::filesystem::path& scene) {
     const double pieces = r.whole(jp, "/points", "pieces", 1, 1e5, 1.0, "must be 1 to 100000");
     const double seed = r.whole(jp, "/points", "seed", 0, 9.007e15, 1.0, "must be a whole number >= 0");
     if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
-    pts = shatteredMeshPoints(meshPath(spec, scene), scale, h, std::size_t(pieces), std::uint64_t(seed));
+    auto where = meshPath(spec, scene);
+    if (!where) return {where.status().code(), printableLine(file + ": /points/mesh: " + where.status().message())};
+    pts = shatteredMeshPoints(where.value(), scale, h, std::size_t(pieces), std::uint64_t(seed));
     if (!pts) return {ErrorCode::InvalidArgument, printableLine(file + ": /points/mesh: " + pts.status().message())};
   }
   if (!pts) return {pts.status().code(), printableLine(file + ": /points: " + pts.status().message())};

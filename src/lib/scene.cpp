@@ -6,12 +6,12 @@
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/bonds.hpp>
 
-#include "process.hpp"
 #include "fragment_files.hpp"
 #include "scene_common.hpp"
 #include "staged_folder.hpp"
 
 #include <nlohmann/json.hpp>
+#include <tbb/task_arena.h>
 
 #include <chrono>
 #include <cstdio>
@@ -117,9 +117,11 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (jo.contains("mesh")) {
     const std::string spec = r.text(jo, "/object", "mesh", {});
     if (r.failed()) return bad();
-    s.mesh = meshPath(spec, name);
+    auto where = meshPath(spec, name);
+    if (!where) r.fail("/object/mesh", where.status().message());
+    if (where) s.mesh = where.value();
     std::error_code ec;
-    if (!std::filesystem::is_regular_file(s.mesh, ec)) {
+    if (where && !std::filesystem::is_regular_file(s.mesh, ec)) {
       std::error_code exists_ec;
       if (ec && ec != std::errc::no_such_file_or_directory) // a loop of links, no permission
         r.fail("/object/mesh", "cannot reach " + s.mesh.string() + ": " + ec.message());
@@ -148,7 +150,9 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     s.interior_colour = {float(c.x()), float(c.y()), float(c.z())};
   }
   if (jo.contains("interior_texture")) {
-    s.interior_texture = meshPath(r.text(jo, "/object", "interior_texture", {}), name);
+    auto where = meshPath(r.text(jo, "/object", "interior_texture", {}), name);
+    if (!where) r.fail("/object/interior_texture", where.status().message());
+    if (where) s.interior_texture = where.value();
     std::error_code ec;
     if (!r.failed() && !std::filesystem::is_regular_file(s.interior_texture, ec))
       r.fail("/object/interior_texture", "no such file: " + s.interior_texture.string());
@@ -465,14 +469,14 @@ double spacingFor(double volume, std::size_t target) { return std::cbrt(volume /
 
 } // namespace
 
-Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
+namespace {
+Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   // A scene made in code is held to what a scene file is.
   if (Status valid = validate(s); !valid) return valid;
   const std::string file = s.file.empty() ? std::string("scene") : s.file.string();
   auto named = [&](const Status& st) { return Status(st.code(), file + ": " + st.message()); };
-  auto progress = [&](const std::string& stage, double f) {
-    if (ro.progress) ro.progress(stage, f);
-  };
+  auto progress = [&](std::string_view stage, double f) { return reportProgress(ro.progress, stage, f); };
+  const Status cancelled(ErrorCode::Cancelled, file + ": cancelled");
   SceneResult out;
   const auto t_all = Clock::now();
   auto record = [&](StageRecord st) { out.stages.push_back(std::move(st)); };
@@ -488,7 +492,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   auto skipped = [&](const char* name, const std::string& why) { record({name, false, 0, -1, "", why}); };
 
   // Load (or make) the object and place it.
-  progress("load", 0);
+  if (!progress("load", 0)) return cancelled;
   auto t = Clock::now();
   mesh::TriangleMesh raw;
   auto attributes = std::make_shared<mesh::SurfaceAttributes>();
@@ -531,7 +535,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     for (const std::string& n : notes) note += "; " + n;
     record({"load", true, since(t), -1, "", note});
   }
-  progress("load", 1);
+  if (!progress("load", 1)) return cancelled;
 
   // Sizes the grids and solvers are made for: from 0.1 mm to 10 km.
   mesh::Aabb object_box;
@@ -600,10 +604,9 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     rq.impact_point = contact->point_on_object;
     rq.impact_speed = contact->speed;
   }
-  progress("shatter", 0);
+  rq.progress = ro.progress; // "level set" and "shatter"
   auto shattered = runShatter(rq);
   if (!shattered) return shattered.status();
-  progress("shatter", 1);
   for (const std::string& w : shattered->warnings) out.warnings.push_back(w);
   for (const StageRecord& st : shattered->stages)
     if (st.name != "write") record(st);
@@ -649,9 +652,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     } else {
       skipped("network", "pd mode none: the object stays whole");
     }
-    progress("simulate", 0);
-    auto ev =
-        sim::simulateEvent(frags, shattered->object, eo, [&](const char* phase, double f) { progress(phase, f); });
+    auto ev = sim::simulateEvent(frags, shattered->object, eo, ro.progress);
     if (!ev) return named(ev.status());
     for (const sim::PhaseRecord& ph : ev->phases)
       record({ph.name, ph.ran, ph.seconds, ph.error, ph.error_kind, ph.summary});
@@ -691,7 +692,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   std::vector<std::pair<std::size_t, std::vector<std::uint8_t>>> pngs;
   if (s.frames && out.event) {
     t = Clock::now();
-    progress("render", 0);
+    if (!progress("render", 0)) return cancelled;
     RenderOptions opt;
     opt.width = s.frame_width;
     opt.height = std::max(9, s.frame_width * 9 / 16);
@@ -761,7 +762,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       auto img = renderer->frame(items);
       if (!img) return named(img.status());
       pngs.emplace_back(k, encodePng(*img));
-      progress("render", double(k + 1) / double(frames.size()));
+      if (!progress("render", double(k + 1) / double(frames.size()))) return cancelled;
     }
     record({"render", true, since(t), -1, "",
             std::to_string(pngs.size()) + " frames of " + std::to_string(opt.width) + "x" + std::to_string(opt.height) +
@@ -771,6 +772,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
   }
 
   // Export: fragments at their final poses, the animated glTF, the frames. Atomic files.
+  if (!progress("export", 0)) return cancelled;
   t = Clock::now();
   std::size_t written = 0;
   if (!ro.out_dir.empty()) {
@@ -831,26 +833,28 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
       }
     }
     if (s.mp4 && !pngs.empty()) {
-      // The frames as H.264, through ffmpeg when it is installed, into a temporary name first.
-      if (!process::haveProgram("ffmpeg")) {
-        out.warnings.push_back("ffmpeg is not installed (apt-get install ffmpeg): no event.mp4");
+      // The library runs no programs: the caller's encoder (the cleave command's calls ffmpeg) makes
+      // the video, into a temporary name that is renamed here.
+      if (!ro.encode_video) {
+        out.warnings.push_back("no video encoder was given (SceneRunOptions::encode_video): no event.mp4");
       } else {
         const std::filesystem::path part = out_dir / "event.part.mp4", mp4 = out_dir / "event.mp4";
-        char rate[32];
-        std::snprintf(rate, sizeof rate, "%.9g", s.frame_rate / s.frame_every);
-        const std::string cmd = "ffmpeg -y -loglevel error -framerate " + std::string(rate) +
-                                " -pattern_type glob -i " +
-                                process::shellQuote((out_dir / "frames").string() + "/frame_*.png") +
-                                " -vf 'pad=ceil(iw/2)*2:ceil(ih/2)*2' -c:v libx264 -pix_fmt yuv420p -crf 20 " +
-                                process::shellQuote(part.string());
-        if (process::runLogged(cmd, "/dev/null") != 0 || !std::filesystem::exists(part)) {
+        const Status encoded = ro.encode_video(out_dir / "frames", s.frame_rate / s.frame_every, part);
+        if (!encoded) {
           std::filesystem::remove(part, ec);
-          return Status(ErrorCode::IoError, mp4.string() + ": ffmpeg could not encode the frames");
+          if (encoded.code() == ErrorCode::NotFound) { // the encoder's program is not installed
+            out.warnings.push_back(encoded.message() + ": no event.mp4");
+          } else {
+            return Status(ErrorCode::IoError, mp4.string() + ": " + encoded.message());
+          }
+        } else {
+          if (!std::filesystem::is_regular_file(part, ec))
+            return Status(ErrorCode::IoError, mp4.string() + ": the video encoder wrote no file");
+          std::filesystem::rename(part, mp4, ec);
+          if (ec) return Status(ErrorCode::IoError, mp4.string() + ": " + ec.message());
+          out.files.push_back(mp4);
+          ++written;
         }
-        std::filesystem::rename(part, mp4, ec);
-        if (ec) return Status(ErrorCode::IoError, mp4.string() + ": " + ec.message());
-        out.files.push_back(mp4);
-        ++written;
       }
     }
     if (s.obj_sequence && out.event) {
@@ -932,7 +936,7 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
                  {"description", s.description},
                  {"material", s.material.name},
                  {"fragment_count", n},
-                 {"pieces", out.event ? out.event->pieces : n},
+                 {"pieces", out.event ? out.event->clusters : n},
                  {"stages", stages},
                  {"fragments", fragments},
                  {"seconds_per_frame", out.seconds_per_frame},
@@ -983,6 +987,15 @@ Result<SceneResult> runScene(const Scene& s, const SceneRunOptions& ro) {
     for (auto& f : out.files) f = staged->finalPath(f);
   }
   return out;
+}
+
+} // namespace
+
+Result<SceneResult> runScene(const Scene& scene, const SceneRunOptions& options) {
+  if (options.threads < 0) return {ErrorCode::InvalidArgument, "a negative thread count"};
+  if (options.threads == 0) return runSceneHere(scene, options);
+  tbb::task_arena arena(options.threads);
+  return arena.execute([&] { return runSceneHere(scene, options); });
 }
 
 } // namespace cleave

@@ -4,6 +4,8 @@
 ///        owner of lattice points.
 #pragma once
 
+#include "data_paths.hpp"
+
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/text.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
@@ -129,9 +131,6 @@ constexpr double kPdMemoryBudget = 4.0 * (1ull << 30);
 // 36 B) and the solver's per-point state (positions, velocities, forces, masses, s0, ...: ~200 B).
 constexpr double kBytesPerPointAlone = 240;
 
-// "cgal:NAME" is NAME in the CGAL corpus (libcgal-demo; CLEAVE_CGAL_MESHES overrides where it is),
-// "assimp:PATH" is PATH in assimp's test models (assimp-testmodels; CLEAVE_ASSIMP_MODELS overrides);
-// a relative path is relative to the scene's folder.
 // A scene's text as JSON, or ParseError "FILE: not valid JSON: ...".
 inline Result<nlohmann::json> parseJson(const std::string& text, const std::string& file) {
   try {
@@ -141,15 +140,12 @@ inline Result<nlohmann::json> parseJson(const std::string& text, const std::stri
   }
 }
 
-inline std::filesystem::path meshPath(const std::string& spec, const std::filesystem::path& scene) {
-  if (spec.rfind("cgal:", 0) == 0) {
-    const char* env = std::getenv("CLEAVE_CGAL_MESHES");
-    return std::filesystem::path(env && *env ? env : CLEAVE_CGAL_MESHES) / spec.substr(5);
-  }
-  if (spec.rfind("assimp:", 0) == 0) {
-    const char* env = std::getenv("CLEAVE_ASSIMP_MODELS");
-    return std::filesystem::path(env && *env ? env : CLEAVE_ASSIMP_MODELS) / spec.substr(7);
-  }
+// "cgal:NAME" is NAME in CGAL's corpus and "assimp:PATH" is PATH in assimp's test models, both found
+// at run time (data_paths.hpp says where); any other spec is a path, relative to the scene's folder
+// unless absolute. Fails as detail::cgalMesh does for a "cgal:" name that cannot be had.
+inline Result<std::filesystem::path> meshPath(const std::string& spec, const std::filesystem::path& scene) {
+  if (spec.rfind("cgal:", 0) == 0) return detail::cgalMesh(spec.substr(5));
+  if (spec.rfind("assimp:", 0) == 0) return detail::assimpModels() / spec.substr(7);
   const std::filesystem::path p(spec);
   return p.is_absolute() ? p : scene.parent_path() / p;
 }

@@ -86,6 +86,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   settings.resolution = rq.resolution;
   settings.voxel_size = rq.voxel_size;
   settings.material = material.value();
+  settings.threads = rq.threads;
+  settings.progress = rq.progress;
   auto made = Shatterer::create(std::move(object), settings);
   if (!made) return made.status();
   const Shatterer& shatterer = made.value();

@@ -1,4 +1,5 @@
 // The Shatterer: the policy between a loaded mesh and its fragments (see shatterer.hpp).
+#include <cleave/mesh/detail/internal.hpp>
 #include "shatterer_impl.hpp"
 
 #include <cleave/mesh/diagnostics.hpp>
@@ -409,8 +410,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       if (slivers.found == 0 || slivers.left > 0) {
         auto cleaned = mesh::repair(*resolved, ro);
         if (cleaned && !cleaned->mesh.triangles.empty() && cleaned->report.degenerate_triangles_dropped) {
-          const std::size_t chain_before = mesh::boundaryChain(*resolved).size();
-          const std::size_t chain_after = mesh::boundaryChain(cleaned->mesh).size();
+          const std::size_t chain_before = mesh::detail::boundaryChain(*resolved).size();
+          const std::size_t chain_after = mesh::detail::boundaryChain(cleaned->mesh).size();
           solid_note += "; " + std::to_string(cleaned->report.degenerate_triangles_dropped) + " more dropped";
           if (sliver_json.is_object()) sliver_json["dropped"] = cleaned->report.degenerate_triangles_dropped;
           if (chain_after > chain_before) {
@@ -434,6 +435,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
 
     t = Clock::now();
     volume::LevelSetOptions lso;
+    lso.progress = settings.progress;
     // The resolved surface (closed), or a closed input free of self-intersections, bounds its own solid.
     const bool bounds_solid = !soup_defines && (!resolved || sol.boundary_edges == 0);
     // Validation only needs a coarse grid on a surface that bounds its solid (the clip then succeeds
@@ -573,6 +575,7 @@ Result<volume::ShatterResult> Shatterer::Impl::shatter(std::span<const mesh::Vec
   }
   sho.density = settings.material.density;
   sho.bsp = bsp.get();
+  sho.progress = settings.progress;
   auto shattered = inArena(settings.threads, [&] { return volume::shatter(surface(), *solid, seeds, sho); });
   if (!shattered) return Status(shattered.status().code(), file + ": " + shattered.status().message());
   const volume::ShatterReport& sr = shattered->report;

@@ -1,9 +1,37 @@
-# Installs the build tree into a scratch prefix, then configures, builds and runs tests/consumer
-# against it with find_package(cleave).
+# Installs the build tree into a scratch prefix and moves the prefix elsewhere (an installed cleave is
+# relocatable), then configures, builds and runs tests/consumer and the examples against the moved copy
+# with find_package(cleave), builds the consumer again with pkg-config alone, and runs the moved command.
 file(REMOVE_RECURSE ${WORK})
-execute_process(COMMAND ${CMAKE_COMMAND} --install ${BUILD} --prefix ${WORK}/prefix RESULT_VARIABLE rc OUTPUT_QUIET)
+execute_process(COMMAND ${CMAKE_COMMAND} --install ${BUILD} --prefix ${WORK}/installed RESULT_VARIABLE rc OUTPUT_QUIET)
 if(rc)
   message(FATAL_ERROR "cmake --install failed: ${rc}")
+endif()
+file(RENAME ${WORK}/installed ${WORK}/prefix)
+
+# The exported targets' interfaces name cleave's own targets and Eigen only, and no file names a path
+# of the source or build tree, so a consumer needs cleave's headers and Eigen (shared build). The
+# consumer below configures with find_package(cleave) alone, which would fail otherwise.
+file(GLOB exported ${WORK}/prefix/lib/cmake/cleave/*.cmake)
+set(interfaces_seen 0)
+foreach(f ${exported})
+  file(READ ${f} text)
+  foreach(tree ${SOURCE} ${BUILD})
+    string(FIND "${text}" "${tree}" at)
+    if(NOT at EQUAL -1)
+      message(FATAL_ERROR "${f} holds the path ${tree}")
+    endif()
+  endforeach()
+  string(REGEX MATCHALL "INTERFACE_LINK_LIBRARIES \"[^\"]*\"" interfaces "${text}")
+  foreach(i ${interfaces})
+    math(EXPR interfaces_seen "${interfaces_seen} + 1")
+    string(REGEX REPLACE "(cleave::[a-z]+|Eigen3::Eigen|;)" "" rest "${i}")
+    if(NOT STATIC AND NOT rest STREQUAL "INTERFACE_LINK_LIBRARIES \"\"")
+      message(FATAL_ERROR "${f}: ${i} names more than cleave and Eigen")
+    endif()
+  endforeach()
+endforeach()
+if(interfaces_seen LESS 4)
+  message(FATAL_ERROR "found ${interfaces_seen} INTERFACE_LINK_LIBRARIES in the exported targets, expected 4")
 endif()
 set(link_flags "")
 if(SANITIZE)
@@ -26,6 +54,34 @@ execute_process(COMMAND ${WORK}/build/consumer ${MESH} RESULT_VARIABLE rc OUTPUT
 message(STATUS "consumer: ${out}")
 if(rc)
   message(FATAL_ERROR "the consumer failed: ${rc}")
+endif()
+
+# The same program built by hand with pkg-config's flags (shared libraries only: a .pc file cannot
+# carry the private dependencies of static archives).
+if(NOT STATIC)
+  set(ENV{PKG_CONFIG_PATH} ${WORK}/prefix/lib/pkgconfig)
+  execute_process(COMMAND pkg-config --cflags --libs cleave RESULT_VARIABLE rc OUTPUT_VARIABLE flags
+                  ERROR_VARIABLE err OUTPUT_STRIP_TRAILING_WHITESPACE)
+  if(rc)
+    message(FATAL_ERROR "pkg-config --cflags --libs cleave failed: ${err}")
+  endif()
+  separate_arguments(flags UNIX_COMMAND "${flags}")
+  execute_process(COMMAND ${CXX} -std=c++20 ${SOURCE}/tests/consumer/main.cpp -o ${WORK}/consumer-pc ${flags}
+                          -Wl,-rpath,${WORK}/prefix/lib ${link_flags} RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(rc)
+    message(FATAL_ERROR "building the consumer with pkg-config's flags failed: ${err}")
+  endif()
+  execute_process(COMMAND ${WORK}/consumer-pc ${MESH} RESULT_VARIABLE rc OUTPUT_VARIABLE out_pc)
+  if(rc OR NOT out_pc STREQUAL out)
+    message(FATAL_ERROR "the pkg-config consumer failed (${rc}) or printed otherwise:\n${out_pc}")
+  endif()
+endif()
+
+# The moved command runs, and finds its libraries beside itself.
+execute_process(COMMAND ${WORK}/prefix/bin/cleave info ${MESH} --json - RESULT_VARIABLE rc OUTPUT_VARIABLE info
+                ERROR_VARIABLE err)
+if(rc OR NOT info MATCHES "\"triangles\"")
+  message(FATAL_ERROR "the moved cleave command failed (${rc}): ${err}${info}")
 endif()
 
 # The examples (src/examples/), built against the same installed copy and run: each checks its own numbers

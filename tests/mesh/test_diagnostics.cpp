@@ -1,4 +1,5 @@
 // Diagnostics on constructed defects with known counts, and on real corpus meshes.
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
@@ -64,7 +65,7 @@ TEST(Diagnostics, NonManifoldEdgeAndVertex) {
   const TriangleMesh box = makeBox(Vec3(1, 1, 1));
   // Two cubes sharing one edge: that edge has four triangles; its two end vertices are pinched too.
   TriangleMesh edge = concat(box, box, Vec3(1, 1, 0));
-  auto welded = weldMap(edge.vertices, 1e-9);
+  auto welded = mesh::detail::weldMap(edge.vertices, 1e-9);
   for (Triangle& t : edge.triangles)
     for (std::uint32_t& v : t) v = welded[v];
   MeshDiagnostics d = diagnose(edge);
@@ -73,7 +74,7 @@ TEST(Diagnostics, NonManifoldEdgeAndVertex) {
   EXPECT_FALSE(d.closed);
   // Two cubes sharing one corner: a non-manifold vertex, every edge manifold.
   TriangleMesh corner = concat(box, box, Vec3(1, 1, 1));
-  welded = weldMap(corner.vertices, 1e-9);
+  welded = mesh::detail::weldMap(corner.vertices, 1e-9);
   for (Triangle& t : corner.triangles)
     for (std::uint32_t& v : t) v = welded[v];
   d = diagnose(corner);

@@ -75,8 +75,9 @@ double number(const std::string& s) {
 
 TEST(Report, QuickReportWritesReadableTablesPlotsAndAPageWhoseNumbersHold) {
   const fs::path dir = cleave::test::scratch("report_quick");
-  const std::string cmd = std::string(CLEAVE_BIN) + " report --quick --quiet --out '" + dir.string() + "' > '" +
-                          (dir.parent_path() / "report_quick.log").string() + "' 2>&1";
+  const std::string cmd = std::string(CLEAVE_BIN) + " report --quick --quiet --source '" + CLEAVE_SOURCE_DIR +
+                          "' --out '" + dir.string() + "' > '" + (dir.parent_path() / "report_quick.log").string() +
+                          "' 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cleave::test::readText(dir.parent_path() / "report_quick.log");
 
   const std::string page = cleave::test::readText(dir / "report.md");

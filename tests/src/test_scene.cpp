@@ -1,6 +1,7 @@
 // The fracture event end to end: scene validation by JSON path, the stage list, the phases and their
 // momentum and energy accounts, physical sense of drops, determinism, and the files read back.
 #include "test_support.hpp"
+#include "video.hpp"
 
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/primitives.hpp>
@@ -15,6 +16,7 @@
 #include <algorithm>
 #include <fstream>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -48,11 +50,12 @@ Status refusedWhenRun(const nlohmann::json& j, const std::string& name) {
   return r.isOk() ? Status::ok() : r.status();
 }
 
-SceneResult run(const nlohmann::json& j, const fs::path& out = {}) {
+SceneResult run(const nlohmann::json& j, const fs::path& out = {}, VideoEncoder video = {}) {
   auto scene = parse(j);
   EXPECT_TRUE(scene.isOk()) << scene.status().message();
   SceneRunOptions o;
   o.out_dir = out;
+  o.encode_video = std::move(video);
   auto r = runScene(scene.value(), o);
   EXPECT_TRUE(r.isOk()) << r.status().message();
   return std::move(r).value();
@@ -326,7 +329,7 @@ TEST(Scene, HigherDropsMakeMorePiecesAndEverySwitchIsAccountedFor) {
   ASSERT_TRUE(low.event && high.event);
   // Seeds follow the impact speed (Grady), and the PD decides which stay joined.
   EXPECT_GT(high.fragments.size(), low.fragments.size());
-  EXPECT_GT(high.event->pieces, low.event->pieces);
+  EXPECT_GT(high.event->clusters, low.event->clusters);
   for (const SceneResult* r : {&low, &high}) {
     ASSERT_EQ(r->event->switches.size(), 2u);
     for (const sim::PhaseSwitch& s : r->event->switches) {
@@ -371,7 +374,7 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
   ASSERT_TRUE(r.event);
   EXPECT_TRUE(r.event->at_rest);
   EXPECT_LT(r.event->rest_time, 3.0);
-  EXPECT_GT(r.event->pieces, 10u); // it did shatter
+  EXPECT_GT(r.event->clusters, 10u); // it did shatter
   // Every stage says what it cost, and the rigid one how deep anything ended in the ground.
   const StageRecord* rigid = stage(r, "rigid");
   ASSERT_TRUE(rigid && rigid->ran);
@@ -414,7 +417,7 @@ TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
     EXPECT_GE(ev.rest_time, ev.contact_time) << name;
     EXPECT_LT(ev.rest_time - ev.contact_time, ev.fastest_speed / (scene->ground->friction * 9.81) + 1.5)
         << name << ": the fastest piece left at " << ev.fastest_speed << " m/s";
-    EXPECT_GT(ev.pieces, 1u) << name << ": it did break";
+    EXPECT_GT(ev.clusters, 1u) << name << ": it did break";
     for (const sim::PhaseSwitch& s : ev.switches) {
       EXPECT_LT(s.momentum_error, 0.01) << name << ": " << s.name;
       EXPECT_LT(s.energy_error, 0.01) << name << ": " << s.name;
@@ -455,6 +458,48 @@ TEST(Scene, ResultsAreBitIdenticalWhateverTheThreadCount) {
     EXPECT_EQ(a[i].final_position, b[i].final_position) << i;
     EXPECT_EQ(a[i].final_rotation.coeffs(), b[i].final_rotation.coeffs()) << i;
     EXPECT_EQ(a[i].piece, b[i].piece) << i;
+  }
+}
+
+// SceneRunOptions::threads gives the same run as the global limit does, and a cancel from the
+// progress callback stops the run with Cancelled and leaves no output folder.
+TEST(Scene, ThreadsInTheOptionsAndACancelThatLeavesNoFolder) {
+  auto scene = parse(boxDrop(10));
+  ASSERT_TRUE(scene);
+  SceneRunOptions one, two;
+  one.threads = 1;
+  two.threads = 2;
+  auto a = runScene(*scene, one), b = runScene(*scene, two);
+  ASSERT_TRUE(a && b);
+  ASSERT_EQ(a->fragments.size(), b->fragments.size());
+  for (std::size_t i = 0; i < a->fragments.size(); ++i) {
+    EXPECT_EQ(a->fragments[i].final_position, b->fragments[i].final_position) << i;
+    EXPECT_EQ(a->fragments[i].final_rotation.coeffs(), b->fragments[i].final_rotation.coeffs()) << i;
+  }
+  SceneRunOptions bad;
+  bad.threads = -1;
+  EXPECT_EQ(runScene(*scene, bad).status().code(), ErrorCode::InvalidArgument);
+
+  std::set<std::string> stages;
+  SceneRunOptions watch;
+  watch.progress = [&](std::string_view stage, double) {
+    stages.insert(std::string(stage));
+    return true;
+  };
+  ASSERT_TRUE(runScene(*scene, watch));
+  for (const char* st : {"load", "level set", "shatter", "flight", "peridynamics", "rigid", "export"})
+    EXPECT_TRUE(stages.count(st)) << st;
+
+  for (const char* at : {"shatter", "peridynamics", "rigid"}) {
+    const fs::path out = test::scratch(std::string("scene_cancel_") + at) / "out";
+    SceneRunOptions stop;
+    stop.out_dir = out;
+    stop.progress = [&](std::string_view stage, double f) { return !(stage == at && f > 0.2); };
+    auto r = runScene(*scene, stop);
+    ASSERT_FALSE(r) << at;
+    EXPECT_EQ(r.status().code(), ErrorCode::Cancelled) << at << ": " << r.status().message();
+    EXPECT_FALSE(fs::exists(out)) << at;
+    EXPECT_TRUE(fs::is_empty(out.parent_path())) << at << ": a staging folder was left";
   }
 }
 
@@ -678,8 +723,15 @@ TEST(Scene, Mp4FromTheFramesReadsBackWithEveryFrame) {
   j["duration"] = 1.0;
   j["frame_rate"] = 10;
   j["outputs"] = {{"fragments", false}, {"gltf", false}, {"frames", true}, {"frame_width", 160}, {"mp4", true}};
+  // Without an encoder (the library starts no process), a warning and no video.
+  const fs::path bare = test::scratch("scene_mp4_bare");
+  const SceneResult none = run(j, bare);
+  EXPECT_FALSE(fs::exists(bare / "event.mp4"));
+  EXPECT_TRUE(std::any_of(none.warnings.begin(), none.warnings.end(),
+                          [](const std::string& w) { return w.find("encode_video") != std::string::npos; }));
+  // With the cleave command's encoder.
   const fs::path out = test::scratch("scene_mp4");
-  const SceneResult r = run(j, out);
+  const SceneResult r = run(j, out, cli::encodeWithFfmpeg);
   if (std::system("command -v ffprobe >/dev/null 2>&1") != 0) {
     ASSERT_FALSE(fs::exists(out / "event.mp4"));
     ASSERT_FALSE(r.warnings.empty());
@@ -721,7 +773,7 @@ TEST(Scene, AnObjectThatNothingHitsStaysWholeAndAtRest) {
   const SceneResult r = run(j);
   ASSERT_TRUE(r.event);
   EXPECT_LT(r.event->contact_time, 0);
-  EXPECT_EQ(r.event->pieces, 1u);
+  EXPECT_EQ(r.event->clusters, 1u);
   EXPECT_TRUE(r.event->at_rest);
   EXPECT_EQ(r.event->rest_time, 0.0);
   // Its pre-fractured pieces stay where they were: the lowest touches the ground, none is below it.
@@ -883,4 +935,56 @@ TEST(Scene, InteriorColourAndTextureAreCheckedByPath) {
   ASSERT_FALSE(missing.isOk());
   EXPECT_NE(missing.status().message().find("/object/interior_texture"), std::string::npos)
       << missing.status().message();
+}
+
+// "cgal:" names are resolved at run time, not from a path compiled in: without CLEAVE_CGAL_MESHES the
+// file is extracted from libcgal-demo's tarball into the cache folder, once, through a rename; a name
+// the corpus lacks and a damaged tarball are one-line errors that leave nothing in the cache.
+TEST(CgalCorpus, ANameIsExtractedFromTheTarballIntoTheCacheOnce) {
+  const fs::path cache = test::scratch("cgal_cache");
+  const std::string kept = std::getenv("CLEAVE_CGAL_MESHES") ? std::getenv("CLEAVE_CGAL_MESHES") : "";
+  const char* old_cache = std::getenv("XDG_CACHE_HOME");
+  const std::string kept_cache = old_cache ? old_cache : "";
+  unsetenv("CLEAVE_CGAL_MESHES");
+  setenv("XDG_CACHE_HOME", cache.c_str(), 1);
+  const std::string scene = R"({"object": {"mesh": "cgal:cube.off"}})";
+  auto s = parseScene(scene, "cube.json");
+  ASSERT_TRUE(s) << s.status().message();
+  EXPECT_EQ(s->mesh, cache / "cleave" / "cgal-meshes" / "cube.off");
+  EXPECT_EQ(test::readText(s->mesh), test::readText(fs::path(CLEAVE_CGAL_MESHES) / "cube.off"));
+  const auto written = fs::last_write_time(s->mesh);
+  auto again = parseScene(scene, "cube.json");
+  ASSERT_TRUE(again);
+  EXPECT_EQ(fs::last_write_time(again->mesh), written) << "the cached copy was extracted again";
+
+  auto missing = parseScene(R"({"object": {"mesh": "cgal:no-such-mesh.off"}})", "missing.json");
+  ASSERT_FALSE(missing);
+  EXPECT_NE(missing.status().message().find("missing.json: /object/mesh: cgal:no-such-mesh.off: "), std::string::npos)
+      << missing.status().message();
+  EXPECT_NE(missing.status().message().find("libcgal-demo"), std::string::npos) << missing.status().message();
+  EXPECT_EQ(missing.status().message().find('\n'), std::string::npos);
+
+  // The first 200 kB of the tarball: the stream ends inside the archive.
+  const fs::path cut = cache / "cut.tar.gz";
+  {
+    std::ifstream in("/usr/share/doc/libcgal-dev/data.tar.gz", std::ios::binary);
+    std::string bytes(200000, '\0');
+    in.read(bytes.data(), std::streamsize(bytes.size()));
+    std::ofstream(cut, std::ios::binary).write(bytes.data(), in.gcount());
+  }
+  setenv("CLEAVE_CGAL_TARBALL", cut.c_str(), 1);
+  auto damaged = parseScene(R"({"object": {"mesh": "cgal:no-such-mesh.off"}})", "damaged.json");
+  unsetenv("CLEAVE_CGAL_TARBALL");
+  ASSERT_FALSE(damaged);
+  EXPECT_NE(damaged.status().message().find(cut.string() + ": truncated"), std::string::npos)
+      << damaged.status().message();
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(cache / "cleave" / "cgal-meshes")) files += e.is_regular_file();
+  EXPECT_EQ(files, 1u) << "only cube.off belongs in the cache";
+
+  setenv("CLEAVE_CGAL_MESHES", kept.c_str(), 1);
+  if (old_cache)
+    setenv("XDG_CACHE_HOME", kept_cache.c_str(), 1);
+  else
+    unsetenv("XDG_CACHE_HOME");
 }

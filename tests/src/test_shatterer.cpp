@@ -177,6 +177,58 @@ TEST(Shatterer, TheThreadCountDoesNotChangeTheFragments) {
   EXPECT_TRUE(sameFragments(ra.value(), rb.value()));
 }
 
+// One Progress type for the stages: the level set in create(), the shatter in each call, each from 0
+// to 1 and never backwards; a false return cancels with ErrorCode::Cancelled, and the same object then
+// shatters as if nothing had happened.
+TEST(Shatterer, ReportsItsStagesAndStopsWhenTheCallbackSaysSo) {
+  std::vector<std::pair<std::string, double>> seen;
+  bool stop = false;
+  ShatterSettings settings;
+  settings.progress = [&](std::string_view stage, double f) {
+    seen.emplace_back(std::string(stage), f);
+    return !(stop && stage == "shatter" && f >= 0.3);
+  };
+  auto s = Shatterer::create(bunny(), settings);
+  ASSERT_TRUE(s) << s.status().message();
+  auto stages = [&](const std::string& name) {
+    std::vector<double> f;
+    for (const auto& [stage, x] : seen)
+      if (stage == name) f.push_back(x);
+    return f;
+  };
+  const std::vector<double> ls = stages("level set");
+  ASSERT_GE(ls.size(), 5u) << "the level set should report its signing pass";
+  EXPECT_EQ(ls.front(), 0.0);
+  EXPECT_EQ(ls.back(), 1.0);
+  seen.clear();
+  SeedSettings seeds;
+  seeds.count = 40;
+  auto whole = s->shatter(seeds);
+  ASSERT_TRUE(whole) << whole.status().message();
+  const std::vector<double> sh = stages("shatter");
+  ASSERT_GE(sh.size(), 10u);
+  EXPECT_EQ(sh.front(), 0.0);
+  EXPECT_EQ(sh.back(), 1.0);
+  for (std::size_t i = 1; i < sh.size(); ++i) EXPECT_LE(sh[i - 1], sh[i]) << i;
+
+  stop = true;
+  auto cut = s->shatter(seeds);
+  ASSERT_FALSE(cut);
+  EXPECT_EQ(cut.status().code(), ErrorCode::Cancelled);
+  EXPECT_NE(cut.status().message().find("cancelled"), std::string::npos) << cut.status().message();
+  stop = false;
+  auto again = s->shatter(seeds);
+  ASSERT_TRUE(again) << again.status().message();
+  EXPECT_TRUE(sameFragments(whole.value(), again.value()));
+
+  // A cancel during create() leaves no object.
+  ShatterSettings refuse;
+  refuse.progress = [](std::string_view stage, double f) { return !(stage == "level set" && f > 0.5); };
+  auto none = Shatterer::create(bunny(), refuse);
+  ASSERT_FALSE(none);
+  EXPECT_EQ(none.status().code(), ErrorCode::Cancelled);
+}
+
 TEST(Shatterer, AnOpenSoupGetsTheCommandsSolidAndIsHeldToItsLevelSet) {
   // An open mesh (a corner of triangles with a hole): its holes are closed for clipping and the
   // fragments held to the level set.

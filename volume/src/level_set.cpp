@@ -1,3 +1,4 @@
+#include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/volume/level_set.hpp>
@@ -29,6 +30,10 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Shares of the level set's progress: the band and the winding tree, then the signing of the leaves.
+constexpr double kBandShare = 0.2, kSignShare = 0.95;
+Status cancelled() { return {ErrorCode::Cancelled, "level set cancelled"}; }
 
 // A band voxel farther than this many voxel sizes from the surface has no surface between it and its
 // face neighbours (their centres are one voxel away); 5% above 1 absorbs the float rounding of the
@@ -85,7 +90,7 @@ double squaredDistanceToSegment(const mesh::Vec3& p, const mesh::Vec3& u, const 
 // the triangles crossed on the way) while the bound keeps it on the same side of 1/2.
 class BoundaryGradient {
 public:
-  BoundaryGradient(const mesh::TriangleMesh& m, const std::vector<mesh::ChainEdge>& chain,
+  BoundaryGradient(const mesh::TriangleMesh& m, const std::vector<mesh::detail::ChainEdge>& chain,
                    const openvdb::math::Transform& xform) {
     segments_.reserve(chain.size());
     for (const auto& e : chain) {
@@ -435,6 +440,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
     return {ErrorCode::InvalidArgument, text};
   }
   initializeOpenVdb();
+  if (!reportProgress(options.progress, "level set", 0)) return cancelled();
 
   impl->report.voxel_size = world_voxel;
   impl->report.estimated_bytes = estimate;
@@ -456,6 +462,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
         impl->report.seconds_winding_tree = since(start);
       });
   const WindingNumber& winding = *tree;
+  if (!reportProgress(options.progress, "level set", kBandShare)) return cancelled();
 
   // Sign every voxel of every leaf, leaf by leaf. The winding number is evaluated at one voxel and
   // carried to the others along shortest paths of face steps: along a step between two voxel centres it rises by
@@ -467,7 +474,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
   // is carried through it. Each evaluation is a coarse pass (sign_beta), repeated at full accuracy
   // when it lands near 1/2.
   const auto t = Clock::now();
-  const auto chain = mesh::boundaryChain(m);
+  const auto chain = mesh::detail::boundaryChain(m);
   impl->report.boundary_edges = chain.size();
   const float far = float(kFarVoxelFactor * voxel);
   const double sign_beta = std::max(0.1, std::min(options.sign_beta, options.winding.beta));
@@ -478,16 +485,19 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
   std::optional<BoundaryGradient> gradient;
   if (!chain.empty()) {
     mesh::TriangleMesh welded = m;
-    const std::vector<std::uint32_t> same = mesh::weldMap(m.vertices, 0.0);
+    const std::vector<std::uint32_t> same = mesh::detail::weldMap(m.vertices, 0.0);
     for (mesh::Triangle& tri : welded.triangles)
       for (std::uint32_t& v : tri) v = same[v];
-    if (const auto spatial = mesh::boundaryChain(welded); !spatial.empty()) gradient.emplace(welded, spatial, *xform);
+    if (const auto spatial = mesh::detail::boundaryChain(welded); !spatial.empty())
+      gradient.emplace(welded, spatial, *xform);
   }
   std::atomic<bool> deep_inside{false};
   double deep_winding = 0; // the largest w seen more than a voxel inside
   std::mutex deep_mutex;
   openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
+  ParallelProgress signing(options.progress, "level set", kBandShare, kSignShare, leaves.leafCount());
   leaves.foreach ([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+    if (signing.cancelled()) return;
     constexpr int kDim = openvdb::FloatTree::LeafNodeType::DIM;
     constexpr int kSize = kDim * kDim * kDim;
     const openvdb::Coord origin = leaf.origin();
@@ -611,9 +621,13 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
     refined += local_refined;
     carried_total += local_carried;
     if (deep) deep_inside = true;
-    std::lock_guard<std::mutex> lock(deep_mutex);
-    deep_winding = std::max(deep_winding, local_deep_w);
+    {
+      std::lock_guard<std::mutex> lock(deep_mutex);
+      deep_winding = std::max(deep_winding, local_deep_w);
+    }
+    signing.finish();
   });
+  if (signing.cancelled()) return cancelled();
   impl->report.boundary_leaves = near_boundary.load();
   impl->report.refined_evaluations = refined.load();
   impl->report.band_voxels_signed = evaluations.load();
@@ -672,6 +686,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
   impl->report.active_voxels = grid->activeVoxelCount();
   impl->background = bg;
   impl->grid = grid;
+  if (!reportProgress(options.progress, "level set", 1)) return cancelled();
   return LevelSet(std::move(impl));
 }
 

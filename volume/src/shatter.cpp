@@ -32,6 +32,9 @@ constexpr double kLooseSliverVolumeFraction = 1e-3 * kMatchTolerance;
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
+// Shares of the shatter's progress: the Voronoi cells, the clip of every cell, its validation.
+constexpr double kVoronoiShare = 0.05, kClipShare = 0.6, kValidateShare = 0.95;
+
 // A double in [0, 1) from 53 bits of the stream: the same on every platform.
 double unit(std::mt19937_64& rng) { return double(rng() >> 11) * 0x1.0p-53; }
 
@@ -133,6 +136,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   box.min -= o.box_margin_relative * diag * mesh::Vec3::Ones();
   box.max += o.box_margin_relative * diag * mesh::Vec3::Ones();
 
+  const Status cancelled{ErrorCode::Cancelled, "shatter cancelled"};
+  if (!reportProgress(o.progress, "shatter", 0)) return cancelled;
   auto t = Clock::now();
   auto diagram = mesh::voronoiCells(seeds, box);
   if (!diagram) return diagram.status();
@@ -157,9 +162,13 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   std::vector<mesh::Fragment> clipped(n);
   std::vector<mesh::ClipReport> reports(n);
   t = Clock::now();
+  ParallelProgress clipping(o.progress, "shatter", kVoronoiShare, kClipShare, n);
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    if (clipping.cancelled()) return;
     clipped[i] = mesh::clipToCell(bsp, diagram->cells[i].polytope, inside, tol, uv_scale, reports[i]);
+    clipping.finish();
   });
+  if (clipping.cancelled()) return cancelled;
   rep.seconds_clip = since(t);
 
   // Validation against the level set, and re-extraction where clipping failed.
@@ -256,7 +265,14 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     f.volume = v; // the kept surface's (tagging moves nothing)
     return true;
   };
+  ParallelProgress validating(o.progress, "shatter", kClipShare, kValidateShare, n);
+  struct Finished { // counts the cell however its body returns
+    ParallelProgress& p;
+    ~Finished() { p.finish(); }
+  };
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    if (validating.cancelled()) return;
+    const Finished finished{validating};
     const mesh::CellPolytope& cell = diagram->cells[i].polytope;
     if (cell.faces.empty()) return;
     const mesh::ClipReport& cr = reports[i];
@@ -306,6 +322,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     }
     slots[i] = partsOf(f, slivers[i]);
   });
+  if (validating.cancelled()) return cancelled;
   // Each exact fragment of a surface held to the level set passed within its own tolerance, but a
   // surface off the level set's solid the same way in many cells (a resolved soup whose fans missed a
   // part) adds those errors up. The cells that add most are re-extracted, largest first, until the
@@ -379,6 +396,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   }
   rep.level_set_volume = solid.volume();
   result.cell_seeds = std::move(cell_seeds);
+  if (!reportProgress(o.progress, "shatter", 1)) return cancelled;
   return result;
 }
 

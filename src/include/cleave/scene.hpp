@@ -83,8 +83,9 @@ struct Scene {
   /// DIR/sequence/frame_NNNNN.obj at every `frame_every`-th frame: every fragment at its pose that
   /// frame, one `o fragment_FFFF` object each (for tools that read mesh sequences).
   bool obj_sequence = false;
-  /// DIR/event.mp4 from the frames (H.264, the frame rate over frame_every) when ffmpeg is on the PATH;
-  /// without it, a warning and no MP4. Needs `frames`.
+  /// DIR/event.mp4 from the frames (the frame rate over frame_every), made by
+  /// SceneRunOptions::encode_video (the cleave command's encodes H.264 with ffmpeg when it is
+  /// installed); without an encoder, a warning and no MP4. Needs `frames`.
   bool mp4 = false;
   bool shadows = true;    ///< the frames' shadows from the key light (RenderOptions::shadows)
   bool normal_map = true; ///< fracture faces bump-mapped (false: flat, the paper's Fig. 7/8 comparison)
@@ -137,13 +138,29 @@ struct SceneResult {
   std::string report_json;
 };
 
+/// Makes a video of a scene's frames: `frames` is the folder of frame_NNNNN.png (in order),
+/// `frames_per_second` their rate, and `video` the file to write. Returns NotFound when its program is
+/// not installed (the scene then warns and goes on), any other failure with a one-line reason (the
+/// run fails). The library itself starts no process; the cleave command's encoder runs ffmpeg.
+using VideoEncoder = std::function<Status(const std::filesystem::path& frames, double frames_per_second,
+                                          const std::filesystem::path& video)>;
+
 struct SceneRunOptions {
   std::filesystem::path out_dir; ///< empty: write nothing
-  /// Called at the start and end of each stage and now and then inside long ones (fraction 0 to 1).
-  std::function<void(const std::string& stage, double fraction)> progress;
+  /// For Scene::mp4; empty: no video, with a warning.
+  VideoEncoder encode_video;
+  /// Stages "load", "level set", "shatter", "flight", "peridynamics", "rigid", "render" and "export",
+  /// each from 0 to 1 as it runs. Returning false stops the run with ErrorCode::Cancelled; the output
+  /// folder is then left as it was.
+  Progress progress;
+  /// Worker threads for the whole run; 0: those of the calling context (all cores by default). The
+  /// results do not depend on it.
+  int threads = 0;
 };
 
 /// Runs the scene. Files are written atomically, and only after every computing stage succeeded.
+/// Fails with the scene's refusals (validate), each stage's own, InvalidArgument for a negative
+/// thread count, and Cancelled when the progress callback says stop.
 Result<SceneResult> runScene(const Scene& scene, const SceneRunOptions& options = {});
 
 } // namespace cleave

@@ -58,6 +58,10 @@ struct ShatterRequest {
   std::filesystem::path interior_texture;
   std::filesystem::path out_dir; ///< empty: write no fragment files
   mesh::MeshFormat format = mesh::MeshFormat::Obj;
+  /// As ShatterSettings::threads and ShatterSettings::progress ("level set", "shatter"); a cancel
+  /// returns ErrorCode::Cancelled with no file written.
+  int threads = 0;
+  Progress progress;
 };
 
 struct ShatterJobResult {

@@ -42,6 +42,9 @@ struct ShatterSettings {
   /// Worker threads for this object's work (creation and every shatter); 0: those of the calling
   /// context (all cores by default). The results do not depend on it.
   int threads = 0;
+  /// Stages "level set" (in create(), once per grid it builds) and "shatter" (in every shatter call).
+  /// Returning false stops the call with ErrorCode::Cancelled.
+  Progress progress;
 };
 
 /// How many seeds, and where.

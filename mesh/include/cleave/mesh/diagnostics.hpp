@@ -56,16 +56,6 @@ struct EdgeTopology {
 };
 EdgeTopology edgeTopology(const TriangleMesh& mesh);
 
-/// One edge of the surface's boundary chain: an undirected edge whose directed uses do not cancel
-/// (a hole's rim, a fin, an orientation seam), given in the direction of its surplus uses.
-struct ChainEdge {
-  std::uint32_t from = 0, to = 0;
-  std::uint32_t surplus = 0; ///< uses from→to minus uses to→from (> 0)
-};
-/// The boundary chain, sorted by (min, max) vertex index. Away from it the winding number is constant
-/// off the surface; closing it (mesh::fillHoles) closes the surface. Empty for a closed, oriented mesh.
-std::vector<ChainEdge> boundaryChain(const TriangleMesh& mesh);
-
 /// Pairs of triangles (i < j) that intersect other than along shared vertices or edges, sharing decided
 /// after merging vertices within `weld` of each other. Degenerate triangles are skipped.
 /// Exact predicates (CGAL), so the answer does not depend on rounding.
@@ -85,9 +75,5 @@ enum class Crossing : std::int8_t {
 /// predicates); a degenerate triangle gives kTouches where the segment meets its line or point, and
 /// a degenerate segment (p = q) kTouches where p lies on the triangle.
 Crossing segmentCrossing(const Vec3& p, const Vec3& q, const Vec3& a, const Vec3& b, const Vec3& c);
-
-/// For each vertex, the index of the earliest vertex within `weld` of it along a greedy scan in index
-/// order (itself when none). The map the weld in repair uses.
-std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double weld);
 
 } // namespace cleave::mesh

@@ -199,10 +199,6 @@ struct ExportedTextures {
 Result<ExportedTextures> exportTextures(std::span<const SurfaceMaterial> materials,
                                         const std::filesystem::path& folder);
 
-/// The glTF 2.0 binary container: the 12-byte header, the JSON chunk (padded with spaces) and the
-/// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.
-bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin);
-
 /// Registers a temporary file or folder of this process to be removed when the process is ended by
 /// SIGINT, SIGTERM or SIGHUP; the signal is then raised again with its default action (exit status
 /// 128 + signal). The handlers are installed on the first call, only for signals whose action is still

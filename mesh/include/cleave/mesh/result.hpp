@@ -24,6 +24,7 @@ enum class ErrorCode {
   InvalidArgument,   ///< A parameter is out of its documented range.
   IoError,           ///< Writing failed (disk full, permissions, ...).
   Degenerate,        ///< The geometry cannot support the operation (zero volume, ...).
+  Cancelled,         ///< The caller's Progress callback asked the call to stop.
 };
 
 /// Success, or an error code with a one-line message.

@@ -108,6 +108,9 @@ struct EventOptions {
   /// diagonal are pushed apart (RigidWorld::separate) before the first rigid step.
   double overlap_tolerance = 1e-3;
   bool pd = true; ///< false: no PD phase (the object stays whole; a shatter-only or rigid scene)
+  /// Worker threads for the event (the PD phase is threaded); 0: those of the calling context (all
+  /// cores by default). The result does not depend on it.
+  int threads = 0;
 };
 
 /// One phase as it ran: its span of simulated time, its wall time and its error measure.
@@ -140,9 +143,11 @@ struct EventResult {
   std::vector<std::vector<Pose>> frames;         ///< [frame][fragment], frame k at k / frame_rate
   std::vector<std::vector<Vec3>> impactor_paths; ///< [frame][impactor] centre
   std::vector<Pose> final_pose;
-  std::vector<Vec3> final_velocity;  ///< of each fragment's centroid, m/s
-  std::vector<std::uint32_t> piece;  ///< per fragment: its cluster (the smallest fragment id in it)
-  std::size_t pieces = 1;            ///< clusters at the end
+  std::vector<Vec3> final_velocity; ///< of each fragment's centroid, m/s
+  std::vector<std::uint32_t> piece; ///< per fragment: its cluster (the smallest fragment id in it)
+  /// Pieces at the end: clusters of fragments still joined (a Scene's or ShatterRequest's `pieces`
+  /// is the seed count asked for, which this is not).
+  std::size_t clusters = 1;
   std::vector<PhaseRecord> phases;   ///< flight, peridynamics, rigid (in that order)
   std::vector<PhaseSwitch> switches; ///< the switches that happened
   double contact_time = -1;          ///< s, first contact; negative when nothing was hit
@@ -174,12 +179,13 @@ struct FirstContact {
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
 
 /// Runs the event for the pre-fractured object (`fragments`, which make up `object`).
-/// `progress(phase, fraction)` is called now and then.
-/// @return InvalidArgument for no fragments, a fragment without mesh or with a non-positive mass,
+/// `progress` gets the stages "flight", "peridynamics" and "rigid" (each to 1 when it is done);
+/// returning false stops the event with ErrorCode::Cancelled.
+/// @return InvalidArgument for no fragments, a fragment without mesh or with a non-positive mass, a
+///         negative thread count,
 ///         a non-positive duration or frame rate, or a material that fails validate(); the PD solver's
 ///         own refusals (named).
 Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
-                                  const EventOptions& options,
-                                  const std::function<void(const char*, double)>& progress = {});
+                                  const EventOptions& options, const Progress& progress = {});
 
 } // namespace cleave::sim

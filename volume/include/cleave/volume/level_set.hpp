@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cleave/mesh/convex_cell.hpp>
+#include <cleave/mesh/progress.hpp>
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 #include <cleave/volume/winding_number.hpp>
@@ -37,6 +38,9 @@ struct LevelSetOptions {
   /// Refuse grids whose estimated memory exceeds this (bytes).
   double memory_budget_bytes = 4.0 * (1ull << 30);
   WindingNumberOptions winding;
+  /// Stage "level set": 0 at the start, about 1% steps while the voxels are signed, 1 at the end.
+  /// Returning false stops the build with ErrorCode::Cancelled.
+  Progress progress;
 };
 
 /// What building the level set cost and found, stage by stage.

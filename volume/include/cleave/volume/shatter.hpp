@@ -67,6 +67,9 @@ struct ShatterOptions {
   /// the caller to shatter one object many times; null (the default): built by each call
   /// (ShatterReport::seconds_bsp is then its time, else 0).
   const mesh::TriangleBsp* bsp = nullptr;
+  /// Stage "shatter": 0 at the start, about 1% steps while the cells are clipped and validated, 1 at
+  /// the end. Returning false stops it with ErrorCode::Cancelled.
+  Progress progress;
 };
 
 enum class FragmentMethod { Bsp, LevelSet };

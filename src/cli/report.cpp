@@ -6,7 +6,6 @@
 #include <cleave/mesh/primitives.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/pd_job.hpp>
-#include <cleave/report.hpp>
 #include <cleave/scene.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/sim/calibration.hpp>
@@ -15,7 +14,9 @@
 #include <cleave/volume/level_set.hpp>
 #include <cleave/volume/shatter.hpp>
 
+#include "data_paths.hpp"
 #include "process.hpp"
+#include "report.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -35,6 +36,12 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 using nlohmann::json;
+
+// A mesh of CGAL's corpus, or an empty path (which every loader refuses) when it cannot be had.
+fs::path corpusFile(const std::string& name) {
+  auto p = detail::cgalMesh(name);
+  return p ? p.value() : fs::path();
+}
 
 // Values at or below zero cannot sit on a log axis: they are drawn at this floor (below double
 // rounding of a relative error) and the page says so.
@@ -248,7 +255,7 @@ struct Section {
   std::vector<Plot> plots;
 };
 
-using Progress = std::function<void(const std::string&)>;
+using Say = std::function<void(const std::string&)>; // a line for each measurement
 
 Result<mesh::TriangleMesh> loadRepaired(const fs::path& path) {
   auto loaded = mesh::loadMesh(path);
@@ -259,7 +266,7 @@ Result<mesh::TriangleMesh> loadRepaired(const fs::path& path) {
 }
 
 // ---- Level set: voxel size against volume error and seconds ----
-Section levelSetSection(bool quick, const Progress& say) {
+Section levelSetSection(bool quick, const Say& say) {
   Section s;
   s.title = "Level set: voxel size, volume error, seconds";
   s.intro = "Each object is converted to an OpenVDB level set signed by the winding number, at voxel sizes from "
@@ -280,7 +287,7 @@ Section levelSetSection(bool quick, const Progress& say) {
     objects.push_back({"icosphere r 0.1 m (analytic)", std::move(ball), v});
   }
   for (const char* name : {"bunny00.off", "elephant.off"}) {
-    auto m = loadRepaired(fs::path(CLEAVE_CGAL_MESHES) / name);
+    auto m = loadRepaired(corpusFile(name));
     if (!m) continue;
     const double v = mesh::signedVolume(m.value());
     objects.push_back({name, std::move(m).value(), v});
@@ -332,7 +339,7 @@ Section levelSetSection(bool quick, const Progress& say) {
 }
 
 // ---- Clipping: pieces and triangles against seconds; volume conservation; fallbacks on messy meshes ----
-Section clipSection(bool quick, const Progress& say) {
+Section clipSection(bool quick, const Say& say) {
   Section s;
   s.title = "Clipping: pieces, triangles, seconds, volume conservation";
   s.intro = "Uniform seeds, `cleave shatter`'s pipeline (runShatter). Seconds are the fracture stages (seeds, Voronoi, "
@@ -360,7 +367,7 @@ Section clipSection(bool quick, const Progress& say) {
     Series ser{name, {}, {}, {}};
     for (std::size_t n : counts) {
       ShatterRequest rq;
-      rq.mesh = fs::path(CLEAVE_CGAL_MESHES) / name;
+      rq.mesh = corpusFile(name);
       rq.pieces = n;
       rq.uniform = true;
       auto r = runShatter(rq);
@@ -392,10 +399,11 @@ Section clipSection(bool quick, const Progress& say) {
   if (quick) {
     for (const char* n : {"elephant-with-holes.off", "cube-ouvert.off", "blobby-shuffled.off", "corner_with_hole.off",
                           "degtri_sliding.off", "hedra_open.off"})
-      messy.push_back(fs::path(CLEAVE_CGAL_MESHES) / n);
+      messy.push_back(corpusFile(n));
   } else {
     std::error_code ec;
-    for (const auto& e : fs::directory_iterator(CLEAVE_CGAL_MESHES, ec))
+    const auto corpus = detail::cgalCorpus();
+    for (const auto& e : fs::directory_iterator(corpus ? corpus.value() : fs::path(), ec))
       if (e.is_regular_file()) messy.push_back(e.path());
     std::sort(messy.begin(), messy.end());
   }
@@ -432,7 +440,7 @@ Section clipSection(bool quick, const Progress& say) {
 }
 
 // ---- PD: lattice spacing, horizon factor, safety factor; per-fragment against volumetric ----
-Section pdSection(bool quick, const fs::path& scenes, const Progress& say) {
+Section pdSection(bool quick, const fs::path& scenes, const Say& say) {
   Section s;
   s.title = "Peridynamics: lattice spacing, horizon factor and time step against physics and seconds";
   s.intro = "A pulse along a 0.24 m bar of 8 mm square section (wave speed against sqrt(1.5 K/ρ), K = 40 GPa, "
@@ -561,7 +569,7 @@ Section pdSection(bool quick, const fs::path& scenes, const Progress& say) {
         Run run{mode == sim::PdMode::PerFragment ? "per fragment" : "volumetric " + std::to_string(r->event->points),
                 r->event->points,
                 r->event->bonds,
-                r->event->pieces,
+                r->event->clusters,
                 0,
                 r->seconds_per_frame,
                 {}};
@@ -681,7 +689,7 @@ const std::map<std::string, double>& paperSecondsPerFrame() {
   return m;
 }
 
-Section scenesSection(bool quick, const fs::path& scenes, const Progress& say) {
+Section scenesSection(bool quick, const fs::path& scenes, const Say& say) {
   Section s;
   s.title = "Whole scenes: the paper's Tables 1, 3 and 4";
   s.intro = "Each scene from data/scenes, per-fragment mode. Seconds per frame: the simulation stages (flight, "
@@ -728,7 +736,7 @@ Section scenesSection(bool quick, const fs::path& scenes, const Progress& say) {
     for (const auto& x : last->event->switches) sw = std::max(sw, x.energy_error);
     for (const StageRecord& st : last->stages)
       if (st.name == "rigid") rigid = st.error;
-    t.add({name, std::to_string(last->fragments.size()), std::to_string(last->event->pieces), num(m), num(paper),
+    t.add({name, std::to_string(last->fragments.size()), std::to_string(last->event->clusters), num(m), num(paper),
            num(paper / m, 3) + "x", num(median(all)), num(sw), num(rigid)});
     cs.add(0, m, name);
     ps.add(0, paper, name);
@@ -749,7 +757,7 @@ Section scenesSection(bool quick, const fs::path& scenes, const Progress& say) {
 }
 
 // ---- Peers ----
-Section peersSection(bool quick, const fs::path& source, const fs::path& work, const Progress& say,
+Section peersSection(bool quick, const fs::path& source, const fs::path& work, const Say& say,
                      std::vector<std::string>& warnings) {
   Section s;
   s.title = "Peers: LAMMPS (peri/pmb) and Blender's Cell Fracture";
@@ -804,7 +812,7 @@ Section peersSection(bool quick, const fs::path& source, const fs::path& work, c
   if (!quick) {
     const fs::path script = source / "bench/blender_fracture.py";
     if (haveProgram("blender") && fs::exists(script)) {
-      const fs::path mesh_path = fs::path(CLEAVE_CGAL_MESHES) / "bunny00.off", out_json = work / "blender.json";
+      const fs::path mesh_path = corpusFile("bunny00.off"), out_json = work / "blender.json";
       const int rc = runLogged("blender -b --factory-startup --python " + shellQuote(script.string()) + " -- " +
                                    shellQuote(mesh_path.string()) + " 100 1 " + shellQuote(out_json.string()),
                                work / "blender.log");
@@ -841,7 +849,7 @@ Section peersSection(bool quick, const fs::path& source, const fs::path& work, c
 }
 
 // ---- Numerical stability ----
-Section stabilitySection(bool quick, const Progress& say) {
+Section stabilitySection(bool quick, const Say& say) {
   Section s;
   s.title = "Numerical stability: stiff and extreme cases";
   s.intro = "A 3 cm block of 6 × 6 × 6 points (h = 5 mm, δ = 3h, G = 10 J/m², ρ = 2500 kg/m³) touching an "
@@ -989,7 +997,7 @@ Section stabilitySection(bool quick, const Progress& say) {
 Result<ReportResult> runReport(const ReportOptions& options) {
   const auto t0 = Clock::now();
   ReportResult out;
-  const fs::path source = options.source_dir.empty() ? fs::path(CLEAVE_SOURCE_DIR) : options.source_dir;
+  const fs::path source = options.source_dir.empty() ? fs::current_path() : options.source_dir;
   const fs::path scenes = source / "data/scenes";
   if (!fs::exists(scenes / "table3-bunny-drop-10m.json"))
     return {ErrorCode::NotFound, scenes.string() + ": the paper's scenes are not there (give --source)"};
@@ -1000,7 +1008,7 @@ Result<ReportResult> runReport(const ReportOptions& options) {
   const fs::path work = options.out_dir / ".work";
   fs::create_directories(work, ec);
   Writer w(options.out_dir, out);
-  const Progress say = [&](const std::string& line) {
+  const Say say = [&](const std::string& line) {
     if (options.progress) options.progress(line);
   };
 

@@ -1,6 +1,6 @@
 /// @file process.hpp
 /// @brief Child programs through the shell (gnuplot, LAMMPS, Blender, ffmpeg): quoting, whether a
-///        program is installed, and a run with its output sent to a file. Internal to src/lib.
+///        program is installed, and a run with its output sent to a file. Internal to the cleave command (src/cli).
 #pragma once
 
 #include <cstdlib>

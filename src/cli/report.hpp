@@ -21,7 +21,8 @@ struct ReportOptions {
   /// Smaller sweeps (under 2 minutes on 2 cores; CI runs it). The full report takes under 30.
   bool quick = false;
   std::filesystem::path out_dir = "report";
-  /// Where data/scenes and bench/blender_fracture.py are; empty: the source tree cleave was built from.
+  /// The source tree, where data/scenes and bench/blender_fracture.py are; empty: the current folder.
+  /// CGAL's meshes are found as scenes find them ("cgal:" names; $CLEAVE_CGAL_MESHES or the cache).
   std::filesystem::path source_dir;
   /// Called with a line for each measurement as it finishes.
   std::function<void(const std::string& line)> progress;
