@@ -4,6 +4,7 @@ function(cleave_fuzz name source)
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE cleave::cleave)
   target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  target_compile_definitions(${name} PRIVATE CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}")
 endfunction()
 
 cleave_fuzz(fuzz_mesh fuzz_mesh.cpp)

@@ -12,6 +12,13 @@
 #include <fstream>
 #include <string>
 
+// "cgal:" meshes come from the build's copy of the corpus, never from the tarball: scanning it for a
+// name it lacks takes 0.3 s, which would stall the fuzzer, and extracting would write the cache.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  setenv("CLEAVE_CGAL_MESHES", CLEAVE_CGAL_MESHES, 0);
+  return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static const std::filesystem::path path =
       std::filesystem::temp_directory_path() / ("cleave-fuzz-" + std::to_string(::getpid()) + "-pd.json");
