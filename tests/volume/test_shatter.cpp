@@ -152,3 +152,31 @@ TEST(Shatter, SeedsAreReproducibleInsideAndClusterAroundTheImpact) {
   given.given = {Vec3(0, 0, 0), Vec3(0.1, 0, 0)};
   EXPECT_EQ(volume::scatterSeeds(ls, box, given)->size(), 2u);
 }
+
+// LevelSetOptions::threads and ShatterOptions::threads run the call in an arena of that many workers:
+// the grid and the fragments are bit-identical with 1 and 2, and a negative count is refused by name.
+TEST(Shatter, ThreadCountsInTheOptionsChangeNothingInTheResult) {
+  const TriangleMesh m = test::loadOrFail(test::cgalMesh("bunny00.off"));
+  volume::LevelSetOptions one, two, bad;
+  one.threads = 1, two.threads = 2, bad.threads = -1;
+  one.resolution = two.resolution = 96;
+  auto a = LevelSet::fromMesh(m, one), b = LevelSet::fromMesh(m, two);
+  ASSERT_TRUE(a && b);
+  EXPECT_EQ(a->volume(), b->volume());
+  EXPECT_EQ(a->activeVoxelCount(), b->activeVoxelCount());
+  auto refused = LevelSet::fromMesh(m, bad);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.status().message().find("negative thread count"), std::string::npos);
+
+  const std::vector<Vec3> seeds = seedsIn(*a, m, 40, 5);
+  volume::ShatterOptions s1, s2, sbad;
+  s1.threads = 1, s2.threads = 2, sbad.threads = -2;
+  auto f1 = volume::shatter(m, *a, seeds, s1), f2 = volume::shatter(m, *a, seeds, s2);
+  ASSERT_TRUE(f1 && f2);
+  ASSERT_EQ(f1->fragments.size(), f2->fragments.size());
+  for (std::size_t i = 0; i < f1->fragments.size(); ++i) {
+    EXPECT_EQ(f1->fragments[i].fragment.mesh.vertices, f2->fragments[i].fragment.mesh.vertices) << i;
+    EXPECT_EQ(f1->fragments[i].fragment.mesh.triangles, f2->fragments[i].fragment.mesh.triangles) << i;
+  }
+  EXPECT_EQ(volume::shatter(m, *a, seeds, sbad).status().code(), ErrorCode::InvalidArgument);
+}

@@ -11,6 +11,7 @@
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
@@ -397,6 +398,13 @@ LevelSet& LevelSet::operator=(LevelSet&&) noexcept = default;
 LevelSet::~LevelSet() = default;
 
 Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const LevelSetOptions& options) {
+  if (options.threads < 0) return {ErrorCode::InvalidArgument, "level set with a negative thread count"};
+  if (options.threads > 0) { // the same build, in an arena of that many workers
+    LevelSetOptions here = options;
+    here.threads = 0;
+    tbb::task_arena arena(options.threads);
+    return arena.execute([&] { return fromMesh(input, here); });
+  }
   if (input.triangles.empty()) return {ErrorCode::EmptyMesh, "level set of a mesh without triangles"};
   if (!mesh::isStructurallyValid(input)) {
     for (const mesh::Vec3& p : input.vertices)

@@ -5,6 +5,7 @@
 #include <cleave/volume/shatter.hpp>
 
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <chrono>
 #include <cmath>
@@ -121,6 +122,13 @@ Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::
 
 Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid, std::span<const mesh::Vec3> seeds,
                               const ShatterOptions& o) {
+  if (o.threads < 0) return {ErrorCode::InvalidArgument, "shatter with a negative thread count"};
+  if (o.threads > 0) { // the same shatter, in an arena of that many workers
+    ShatterOptions here = o;
+    here.threads = 0;
+    tbb::task_arena arena(o.threads);
+    return arena.execute([&] { return shatter(m, solid, seeds, here); });
+  }
   if (m.triangles.empty()) return {ErrorCode::EmptyMesh, "shatter of a mesh without triangles"};
   if (seeds.empty()) return {ErrorCode::InvalidArgument, "shatter with no seeds"};
   if (o.bsp && &o.bsp->mesh() != &m) return {ErrorCode::InvalidArgument, "shatter with a BSP built on another mesh"};

@@ -41,6 +41,9 @@ struct LevelSetOptions {
   /// Stage "level set": 0 at the start, about 1% steps while the voxels are signed, 1 at the end.
   /// Returning false stops the build with ErrorCode::Cancelled.
   Progress progress;
+  /// Worker threads; 0: those of the calling context (all cores by default). The grid does not depend
+  /// on it. Negative: InvalidArgument.
+  int threads = 0;
 };
 
 /// What building the level set cost and found, stage by stage.
@@ -77,7 +80,8 @@ public:
   ///         InvalidArgument for a non-positive voxel size, a grid over 2^20 voxels along an axis or one
   ///         whose estimated memory exceeds the budget (the message gives the estimate); Degenerate when
   ///         no voxel lies more than a voxel deep inside (an open sheet, a plane, a single triangle, or
-  ///         a solid thinner than two voxels), or w never reaches `solid_winding` there: "no interior".
+  ///         a solid thinner than two voxels), or w never reaches `solid_winding` there: "no interior";
+  ///         InvalidArgument for a negative thread count; Cancelled when the progress callback says stop.
   static Result<LevelSet> fromMesh(const mesh::TriangleMesh& mesh, const LevelSetOptions& options = {});
 
   LevelSet(LevelSet&&) noexcept;

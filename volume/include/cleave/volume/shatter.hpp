@@ -70,6 +70,9 @@ struct ShatterOptions {
   /// Stage "shatter": 0 at the start, about 1% steps while the cells are clipped and validated, 1 at
   /// the end. Returning false stops it with ErrorCode::Cancelled.
   Progress progress;
+  /// Worker threads; 0: those of the calling context (all cores by default). The fragments do not
+  /// depend on it. Negative: InvalidArgument.
+  int threads = 0;
 };
 
 enum class FragmentMethod { Bsp, LevelSet };
@@ -120,8 +123,9 @@ struct ShatterResult {
 };
 
 /// Fractures `mesh` (the repaired object, the same one `solid` was built from) at `seeds`.
-/// @return InvalidArgument for no seeds or a non-finite one, or a ShatterOptions::bsp built on another
-///         mesh; EmptyMesh for a mesh without triangles.
+/// @return InvalidArgument for no seeds or a non-finite one, a negative thread count, or a
+///         ShatterOptions::bsp built on another mesh; EmptyMesh for a mesh without triangles;
+///         Cancelled when ShatterOptions::progress says stop.
 Result<ShatterResult> shatter(const mesh::TriangleMesh& mesh, const LevelSet& solid, std::span<const mesh::Vec3> seeds,
                               const ShatterOptions& options = {});
 
