@@ -22,6 +22,8 @@ option(BUILD_SHARED_LIBS "Build cleave's libraries shared (OFF: static archives)
 # Results must not depend on whether the compiler fuses a*b+c.
 add_compile_options(-ffp-contract=off -Wall -Wextra)
 if(CLEAVE_SANITIZE)
+  # CLEAVE_SANITIZED_BUILD: wall-clock deadlines (the isolated reader's) allow for the instrumentation.
+  add_compile_definitions(CLEAVE_SANITIZED_BUILD)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()

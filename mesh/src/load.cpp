@@ -519,6 +519,15 @@ Status checkGlbHeader(const std::filesystem::path& path) {
   return Status::ok();
 }
 
+// A build instrumented by the sanitizers (and libFuzzer's coverage) runs the reader 10 to 20 times
+// slower: its deadline is the same work, not the same wall time (the Collada duck took over 30 s of
+// wall time under ASan with four jobs on two cores).
+#ifdef CLEAVE_SANITIZED_BUILD
+constexpr double kInstrumentedSlowdown = 10;
+#else
+constexpr double kInstrumentedSlowdown = 1;
+#endif
+
 // --- Running assimp in a child process -------------------------------------------------------------
 // A third-party reader can crash or hang on a hostile file. In the child, the result is written to a
 // pipe; the parent enforces a deadline and turns a crash or a timeout into an error.
@@ -746,8 +755,8 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   }
   ::close(fds[1]);
   std::string bytes;
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::duration<double>(options.reader_timeout_seconds);
+  const double allowed = options.reader_timeout_seconds * kInstrumentedSlowdown;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(allowed);
   bool timed_out = false;
   char chunk[1 << 16];
   for (;;) {
@@ -773,7 +782,7 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   }
   if (timed_out) {
     char limit[32];
-    std::snprintf(limit, sizeof limit, "%g", options.reader_timeout_seconds);
+    std::snprintf(limit, sizeof limit, "%g", allowed);
     return {ErrorCode::ParseError, name + ": the reader did not finish within " + limit + " s (malformed file?)"};
   }
   if (WIFSIGNALED(status))

@@ -82,7 +82,7 @@ struct LoadOptions {
   /// With isolate_reader: give up on a reader that has not finished after this long (seconds). The
   /// largest real assets cleave meets (assimp's 2CylinderEngine, 121k triangles; sweethome3d's largest
   /// furniture) read in about a second; assimp's Collada reader spins for minutes on a face index
-  /// mutated to 2^31 - 1.
+  /// mutated to 2^31 - 1. A sanitizer build (CLEAVE_SANITIZE) allows ten times as long.
   double reader_timeout_seconds = 30;
   /// Keep the faces' UVs, normals, colours, tangents and materials (`LoadedMesh::attributes`). Off,
   /// only positions are read (what the geometry stages need).
