@@ -31,3 +31,9 @@ target_include_directories(cleave_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 set_target_properties(cleave_cli PROPERTIES OUTPUT_NAME cleave)
 target_link_libraries(cleave_cli PRIVATE cleave::cleave CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb)
 install(TARGETS cleave_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# The Python module (needs pybind11-dev; skipped with a message without it, and in sanitizer builds).
+option(CLEAVE_PYTHON "Build the Python module cleave (src/python)" ON)
+if(CLEAVE_PYTHON AND NOT CLEAVE_SANITIZE)
+  add_subdirectory(python)
+endif()

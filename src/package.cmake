@@ -21,6 +21,6 @@ set(CPACK_STRIP_FILES ON)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "libosmesa6, libeigen3-dev (>= 3.4)")
 # `cleave demo` and "cgal:" scenes read CGAL's corpus, "assimp:" scenes assimp's models; MP4s need ffmpeg.
-set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libcgal-demo, assimp-testmodels, ffmpeg")
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libcgal-demo, assimp-testmodels, ffmpeg, python3, python3-numpy")
 set(CPACK_DEBIAN_PACKAGE_SUGGESTS "gnuplot-nox, lammps, blender")
 include(CPack)

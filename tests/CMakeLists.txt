@@ -83,6 +83,8 @@ set_tests_properties(install_consumer PROPERTIES TIMEOUT 900)
 add_test(NAME package_deb
          COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
                  -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package-work -DSANITIZE=${CLEAVE_SANITIZE}
+                 -DPYTHON=$<IF:$<TARGET_EXISTS:cleave_python>,${CLEAVE_PYTHON_EXECUTABLE},>
+                 -DBUNNY=${CLEAVE_CGAL_MESHES}/bunny00.off
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
 set_tests_properties(package_deb PROPERTIES TIMEOUT 900)
 cleave_test(test_attributes src/test_attributes.cpp)
@@ -90,3 +92,10 @@ cleave_test(test_attributes src/test_attributes.cpp)
 target_link_libraries(test_attributes PRIVATE assimp::assimp ${CLEAVE_STB})
 target_include_directories(test_attributes PRIVATE /usr/include/stb)
 target_compile_definitions(test_attributes PRIVATE CLEAVE_BINARY_DIR="${CMAKE_BINARY_DIR}")
+
+# The Python module (src/python), with Python's unittest, from the build tree's package.
+if(TARGET cleave_python)
+  add_test(NAME python_module COMMAND ${CLEAVE_PYTHON_EXECUTABLE} -m unittest discover -v -s ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python_module PROPERTIES TIMEOUT 600 WORKING_DIRECTORY ${CLEAVE_TEST_TMP}
+                       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;CLEAVE_CGAL_MESHES=${CLEAVE_CGAL_MESHES};CLEAVE_ASSIMP_MODELS=${CLEAVE_ASSIMP_MODELS}")
+endif()

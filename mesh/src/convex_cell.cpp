@@ -6,6 +6,15 @@
 
 namespace cleave::mesh {
 
+ConvexCell ConvexCell::box(const Vec3& min, const Vec3& max) {
+  ConvexCell c;
+  for (int a = 0; a < 3; ++a) {
+    c.planes.push_back({Vec3::Unit(a), max[a]});
+    c.planes.push_back({-Vec3::Unit(a), -min[a]});
+  }
+  return c;
+}
+
 namespace {
 
 // The point on three planes, from their sorted indices so that every face that meets there computes

@@ -2,6 +2,11 @@
 
 namespace cleave::mesh {
 
+// Out of line so that an application's compile does not instantiate these Eigen expressions.
+Vec3 Aabb::center() const { return 0.5 * (min + max); }
+Vec3 Aabb::extent() const { return empty() ? Vec3::Zero() : Vec3(max - min); }
+double Aabb::diagonal() const { return extent().norm(); }
+
 Aabb referencedBounds(const TriangleMesh& mesh) {
   Aabb box;
   for (const Triangle& t : mesh.triangles)

@@ -7,6 +7,8 @@
 
 namespace cleave::sim {
 
+Vec3 RigidTransform::apply(const Vec3& X) const { return rotation * (X - reference_centroid) + centroid; }
+
 namespace {
 // H's second singular value below this fraction of its first: the points lie on a line.
 constexpr double kCollinearRatio = 1e-9;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/solid.hpp>
 #include <cleave/shatterer.hpp>
 

@@ -94,3 +94,35 @@ foreach(tree ${SOURCE} ${BUILD})
     message(FATAL_ERROR "these packaged files hold the path ${tree}:\n${hits}")
   endif()
 endforeach()
+
+# The Python module, when it was built: in the system's dist-packages, and importable from the
+# unpacked root, where it finds the packaged libraries through its RUNPATH (not the build tree's).
+if(PYTHON)
+  file(GLOB ext ${WORK}/root/usr/lib/python3/dist-packages/cleave/_cleave*.so)
+  foreach(path __init__.py _cleave.pyi py.typed)
+    if(NOT EXISTS ${WORK}/root/usr/lib/python3/dist-packages/cleave/${path})
+      message(FATAL_ERROR "the package lacks usr/lib/python3/dist-packages/cleave/${path}")
+    endif()
+  endforeach()
+  if(NOT ext)
+    message(FATAL_ERROR "the package lacks the extension usr/lib/python3/dist-packages/cleave/_cleave*.so")
+  endif()
+  execute_process(COMMAND readelf -d ${ext} OUTPUT_VARIABLE dyn)
+  if(NOT dyn MATCHES "RUNPATH.*\\$ORIGIN/\\.\\./\\.\\./\\.\\.")
+    message(FATAL_ERROR "the extension's RUNPATH does not lead to usr/lib:\n${dyn}")
+  endif()
+  execute_process(
+    COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${WORK}/root/usr/lib/python3/dist-packages
+            ${PYTHON} -c "import cleave, sys; m = cleave.load(sys.argv[1]); p = cleave.shatter(m, pieces=5); ref = cleave.info(m, self_intersections=False)['volume']; assert cleave.__file__.startswith(sys.argv[2]), cleave.__file__; assert abs(sum(f.volume for f in p) - ref) <= 1e-9 * ref; print(len(p), 'fragments from the packaged module')"
+            ${BUNNY} ${WORK}/root
+    RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "the packaged Python module does not shatter (${rc}):\n${out}${err}")
+  endif()
+  message(STATUS "${out}")
+  execute_process(COMMAND ldd ${ext} OUTPUT_VARIABLE libs)
+  string(REGEX MATCH "libcleave\\.so[^\n]*" line "${libs}")
+  if(NOT line MATCHES "${WORK}/root/usr/lib/")
+    message(FATAL_ERROR "the extension takes libcleave from outside the package: ${line}")
+  endif()
+endif()

@@ -7,23 +7,13 @@
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/repair.hpp>
+#include <cleave/stage.hpp>
 
 #include <optional>
 #include <string>
 #include <vector>
 
 namespace cleave {
-
-/// One step of a run: whether it ran, what it cost, and how far its result may be off.
-struct StageRecord {
-  std::string name;
-  bool ran = false;
-  double seconds = 0;
-  /// The stage's error measure, dimensionless (see `error_kind`); negative when it has none.
-  double error = -1;
-  std::string error_kind; ///< what `error` measures
-  std::string summary;    ///< one line: what the stage found and did
-};
 
 struct InspectOptions {
   bool repair = false;

@@ -11,11 +11,13 @@
 /// density per unit³ (kg/m³ when the mesh is in metres).
 #pragma once
 
-#include <cleave/inspect.hpp>
 #include <cleave/mesh/impact.hpp>
+#include <cleave/mesh/progress.hpp>
+#include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 #include <cleave/sim/fragmentation.hpp>
 #include <cleave/sim/material.hpp>
+#include <cleave/stage.hpp>
 #include <cleave/volume/shatter.hpp>
 
 #include <cstdint>

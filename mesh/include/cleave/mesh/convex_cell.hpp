@@ -31,14 +31,7 @@ struct ConvexCell {
   bool contains(const Vec3& p) const { return signedDistance(p) <= 0; }
 
   /// The axis-aligned box [min, max] as a cell of six planes. Precondition: min <= max.
-  static ConvexCell box(const Vec3& min, const Vec3& max) {
-    ConvexCell c;
-    for (int a = 0; a < 3; ++a) {
-      c.planes.push_back({Vec3::Unit(a), max[a]});
-      c.planes.push_back({-Vec3::Unit(a), -min[a]});
-    }
-    return c;
-  }
+  static ConvexCell box(const Vec3& min, const Vec3& max);
 };
 
 } // namespace cleave::mesh

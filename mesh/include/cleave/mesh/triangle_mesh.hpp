@@ -42,15 +42,15 @@ struct Aabb {
   Vec3 min = Vec3::Constant(std::numeric_limits<double>::infinity());
   Vec3 max = Vec3::Constant(-std::numeric_limits<double>::infinity());
 
-  bool empty() const { return (min.array() > max.array()).any(); }
+  bool empty() const { return min.x() > max.x() || min.y() > max.y() || min.z() > max.z(); }
   void extend(const Vec3& p) {
     min = min.cwiseMin(p);
     max = max.cwiseMax(p);
   }
-  Vec3 center() const { return 0.5 * (min + max); }
-  Vec3 extent() const { return empty() ? Vec3::Zero() : Vec3(max - min); }
+  Vec3 center() const; ///< the midpoint of min and max (not meaningful for an empty box)
+  Vec3 extent() const; ///< max − min; zero for an empty box
   /// Length of the diagonal; 0 for an empty box or a single point.
-  double diagonal() const { return extent().norm(); }
+  double diagonal() const;
 };
 
 /// Bounding box of the vertices referenced by at least one triangle (unreferenced vertices do not count).

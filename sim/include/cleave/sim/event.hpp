@@ -23,8 +23,10 @@
 /// re-enter the PD phase: clusters stay whole once rigid.
 #pragma once
 
+#include <cleave/mesh/progress.hpp>
+#include <cleave/mesh/result.hpp>
+#include <cleave/sim/bonds.hpp>
 #include <cleave/sim/material.hpp>
-#include <cleave/sim/pd_solver.hpp>
 #include <cleave/sim/rigid.hpp>
 #include <cleave/volume/shatter.hpp>
 

@@ -29,7 +29,7 @@ struct RigidTransform {
   Vec3 reference_centroid = Vec3::Zero(); ///< m, weighted mean of the reference positions
   Vec3 centroid = Vec3::Zero();           ///< m, weighted mean of the current positions
   double rms_error = 0;                   ///< m, weighted RMS distance of the points from the fit
-  Vec3 apply(const Vec3& X) const { return rotation * (X - reference_centroid) + centroid; }
+  Vec3 apply(const Vec3& X) const;        ///< m: where the fit puts the reference point X (m)
 };
 
 /// The rotation R and translation minimising Σ w_i |R (X_i − X̄) + x̄ − x_i|², from the polar
