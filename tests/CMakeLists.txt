@@ -99,3 +99,18 @@ if(TARGET cleave_python)
   set_tests_properties(python_module PROPERTIES TIMEOUT 600 WORKING_DIRECTORY ${CLEAVE_TEST_TMP}
                        ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;CLEAVE_CGAL_MESHES=${CLEAVE_CGAL_MESHES};CLEAVE_ASSIMP_MODELS=${CLEAVE_ASSIMP_MODELS}")
 endif()
+
+# The Blender add-on (src/blender/cleave_fracture), driven headless: installed from its zip, run on the
+# bunny, elephant-with-holes and two textured sweethome3d-furniture models, with and without Simulate.
+# Skipped (77) on a machine without blender; the bootstrap does not install it.
+if(TARGET cleave_python)
+  set(CLEAVE_FURNITURE_DIR ${CLEAVE_TEST_TMP}/furniture)
+  add_test(NAME blender_addon
+           COMMAND sh -c "command -v blender >/dev/null || { echo 'blender is not installed: skipped'; exit 77; }; \
+mkdir -p ${CLEAVE_FURNITURE_DIR} ${CLEAVE_TEST_TMP}/blender-user && \
+unzip -o -q /usr/share/sweethome3d/furniture/BlendSwap-CC-0.sh3f 'blendswap-cc-0/bookcase/*' 'blendswap-cc-0/JapaneseLantern/*' -d ${CLEAVE_FURNITURE_DIR} && \
+exec blender -b --factory-startup --python-use-system-env --python ${CMAKE_CURRENT_SOURCE_DIR}/blender/addon_check.py -- \
+${CMAKE_SOURCE_DIR}/src/blender/cleave_fracture ${CLEAVE_CGAL_MESHES} ${CLEAVE_FURNITURE_DIR}/blendswap-cc-0 ${CLEAVE_TEST_TMP}/blender-lantern.png")
+  set_tests_properties(blender_addon PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77
+                       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;BLENDER_USER_SCRIPTS=${CLEAVE_TEST_TMP}/blender-user;CLEAVE_CGAL_MESHES=${CLEAVE_CGAL_MESHES}")
+endif()

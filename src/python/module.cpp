@@ -563,6 +563,19 @@ PYBIND11_MODULE(_cleave, m) {
       });
 
   m.def(
+      "materials",
+      [] {
+        py::list out;
+        for (const auto& mat : cleave::sim::materialPresets())
+          out.append(py::dict("name"_a = mat.name, "bulk_modulus"_a = mat.bulk_modulus,
+                              "fracture_energy"_a = mat.fracture_energy, "density"_a = mat.density,
+                              "horizon_factor"_a = mat.horizon_factor, "source"_a = mat.source));
+        return out;
+      },
+      "The material presets: name, bulk modulus (Pa), fracture energy (J/m²), density (kg/m³) and the "
+      "source of the numbers.");
+
+  m.def(
       "load",
       [](const std::string& path, const std::string& up, bool attributes) {
         cleave::mesh::LoadOptions options;

@@ -29,6 +29,7 @@ from ._cleave import (  # noqa: F401  (the package's interface)
     info,
     level_set,
     load,
+    materials,
     repair,
     shatter,
 )
@@ -38,7 +39,7 @@ __version__ = "@PROJECT_VERSION@"
 
 __all__ = [
     "CAP_MATERIAL", "NO_MATERIAL", "Cancelled", "Error", "Fragment", "LevelSet", "Mesh", "RunResult",
-    "Shatterer", "info", "level_set", "load", "repair", "run", "shatter", "simulate",
+    "Shatterer", "info", "level_set", "load", "materials", "repair", "run", "shatter", "simulate",
 ]
 
 
