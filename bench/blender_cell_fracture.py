@@ -4,10 +4,15 @@ Blender included), the fragments' volume error against the reference and their n
 then the speed ratio.
 
   blender -b --factory-startup --python-use-system-env --python bench/blender_cell_fracture.py -- \
-      ADDON_DIR CGAL_MESHES [NAME:CELLS ...]        (default: bunny00.off:100 elephant-with-holes.off:50)
+      ADDON_DIR CGAL_MESHES [NAME:CELLS | obj:PATH:CELLS ...]
+                                        (default: bunny00.off:100 elephant-with-holes.off:50)
+
+obj:PATH imports an OBJ (a sweethome3d-furniture model unzipped from its .sh3f) with Blender's importer
+and joins its parts into one object, which both tools then fracture.
 
 The reference volume is the divergence volume of the closed mesh (for elephant-with-holes, of the closed
-elephant.off it was cut from), computed here with numpy. Volumes are measured on what Blender holds
+elephant.off it was cut from), computed here with numpy; for furniture, which has no closed original,
+the volume of the parts' winding-number solid (cleave's level set). Volumes are measured on what Blender holds
 (single-precision vertices). PYTHONPATH must reach the cleave module (build/python)."""
 
 import os
@@ -70,14 +75,27 @@ sys.path.insert(0, os.path.dirname(ADDON))
 addon_utils.enable("object_fracture_cell", default_set=True)
 addon_utils.enable(os.path.basename(ADDON), default_set=True)
 rows = []
-for name, cells in CASES:
-    cells = int(cells)
+def furniture_object(path, name):
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.wm.obj_import(filepath=path)
+    parts = [o for o in bpy.context.selected_objects if o.type == "MESH"]
+    bpy.context.view_layer.objects.active = parts[0]
+    if len(parts) > 1:
+        bpy.ops.object.join()
+    obj = bpy.context.view_layer.objects.active
+    obj.name = name
+    return obj
+
+
+for case in CASES:
+    furniture = case[0] == "obj"
+    name, cells = (case[1], int(case[2])) if furniture else (case[0], int(case[1]))
     bpy.ops.wm.read_factory_settings(use_empty=True)
     addon_utils.enable("object_fracture_cell", default_set=True)
     addon_utils.enable(os.path.basename(ADDON), default_set=True)
-    reference = divergence(cleave.load(os.path.join(CGAL, CLOSED.get(name, name))))
+    reference = None if furniture else divergence(cleave.load(os.path.join(CGAL, CLOSED.get(name, name))))
 
-    obj, _ = make_object(os.path.join(CGAL, name), "cf")
+    obj = furniture_object(name, "cf") if furniture else make_object(os.path.join(CGAL, name), "cf")[0]
     select_only(obj)
     before = set(bpy.data.objects)
     t = time.perf_counter()
@@ -87,17 +105,22 @@ for name, cells in CASES:
     cf_objects = [o for o in bpy.data.objects if o not in before and o.type == "MESH"]
     cf_volume, cf_bad = measure(cf_objects)
 
-    obj2, _ = make_object(os.path.join(CGAL, name), "cleave")
+    obj2 = furniture_object(name, "cleave") if furniture else make_object(os.path.join(CGAL, name), "cleave")[0]
     select_only(obj2)
     t = time.perf_counter()
     bpy.ops.object.cleave_fracture(pieces=cells, impact="UNIFORM", seed=1, hide_original=False)
     cl_time = time.perf_counter() - t
-    coll = bpy.data.collections["cleave fragments"]
+    coll = bpy.data.collections.get("cleave fragments")
+    if coll is None:
+        print("cleave refused %s" % name)
+        continue
+    if reference is None:
+        reference = coll["cleave_reference_volume"]
     cl_volume, cl_bad = measure(coll.objects)
     cl_exact = abs(coll["cleave_volume"] - reference) / reference
 
-    rows.append((name, cells, len(cf_objects), cf_time, abs(cf_volume - reference) / reference, cf_bad,
-                 len(coll.objects), cl_time, cl_exact, abs(cl_volume - reference) / reference, cl_bad))
+    rows.append((os.path.basename(name), cells, len(cf_objects), cf_time, abs(cf_volume - reference) / reference,
+                 cf_bad, len(coll.objects), cl_time, cl_exact, abs(cl_volume - reference) / reference, cl_bad))
 
 print()
 print("%-24s %5s | %-34s | %-52s | %s" % ("mesh", "cells", "Cell Fracture: n, s, vol err, bad", "cleave: n, s, vol err (double / in Blender), bad edges", "speed-up"))

@@ -28,3 +28,7 @@ set_target_properties(cleave_python PROPERTIES INSTALL_RPATH "$ORIGIN/${cleave_p
 install(TARGETS cleave_python LIBRARY DESTINATION ${CLEAVE_PYTHON_INSTALL_DIR}/cleave)
 install(FILES ${CLEAVE_PYTHON_DIR}/__init__.py ${CLEAVE_PYTHON_DIR}/_cleave.pyi ${CLEAVE_PYTHON_DIR}/py.typed
         DESTINATION ${CLEAVE_PYTHON_INSTALL_DIR}/cleave)
+# The Blender add-on rides with the module it needs: share/cleave/blender/cleave_fracture (zip it, or put
+# the folder on Blender's add-on path).
+install(DIRECTORY ${CMAKE_SOURCE_DIR}/src/blender/cleave_fracture DESTINATION ${CMAKE_INSTALL_DATADIR}/cleave/blender
+        PATTERN "__pycache__" EXCLUDE)

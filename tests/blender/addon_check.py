@@ -85,6 +85,9 @@ bpy.ops.preferences.addon_install(filepath=archive, overwrite=True)
 addon_utils.enable("cleave_fracture", default_set=True, handle_error=None)
 check(hasattr(bpy.ops.object, "cleave_fracture") and "cleave_fracture" in bpy.context.preferences.addons,
       "the add-on installs from its zip and enables")
+settings = bpy.context.scene.cleave_settings
+check(settings.pieces == 50 and settings.material == "glass" and settings.impact == "CURSOR",
+      "the sidebar's settings are on the scene (pieces %d, material %s)" % (settings.pieces, settings.material))
 bpy.ops.wm.read_factory_settings(use_empty=True)
 addon_utils.enable("cleave_fracture", default_set=True)
 

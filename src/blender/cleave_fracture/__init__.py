@@ -281,6 +281,27 @@ class CLEAVE_OT_fracture(bpy.types.Operator):
 
 
 
+SETTINGS = ("pieces", "impact", "sigma", "material", "seed", "shell", "interior_colour", "hide_original", "join",
+            "simulate", "duration", "ground")
+
+
+class CLEAVE_PG_settings(bpy.types.PropertyGroup):
+    """The sidebar's settings (the scene keeps them); the panel's button runs the operator with them."""
+
+    pieces: CLEAVE_OT_fracture.__annotations__["pieces"]
+    impact: CLEAVE_OT_fracture.__annotations__["impact"]
+    sigma: CLEAVE_OT_fracture.__annotations__["sigma"]
+    material: CLEAVE_OT_fracture.__annotations__["material"]
+    seed: CLEAVE_OT_fracture.__annotations__["seed"]
+    shell: CLEAVE_OT_fracture.__annotations__["shell"]
+    interior_colour: CLEAVE_OT_fracture.__annotations__["interior_colour"]
+    hide_original: CLEAVE_OT_fracture.__annotations__["hide_original"]
+    join: CLEAVE_OT_fracture.__annotations__["join"]
+    simulate: CLEAVE_OT_fracture.__annotations__["simulate"]
+    duration: CLEAVE_OT_fracture.__annotations__["duration"]
+    ground: CLEAVE_OT_fracture.__annotations__["ground"]
+
+
 class CLEAVE_PT_panel(bpy.types.Panel):
     bl_label = "Cleave Fracture"
     bl_space_type = "VIEW_3D"
@@ -289,25 +310,39 @@ class CLEAVE_PT_panel(bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
+        settings = context.scene.cleave_settings
         layout.label(text="Selected: %d mesh objects" % sum(o.type == "MESH" for o in context.selected_objects))
-        layout.operator(CLEAVE_OT_fracture.bl_idname, icon="MOD_EXPLODE")
-        layout.label(text="Settings: the operator's panel (F9) after a run")
+        col = layout.column()
+        for name in ("pieces", "impact", "sigma", "material", "seed", "shell", "interior_colour", "join",
+                     "hide_original"):
+            col.prop(settings, name)
+        col.separator()
+        col.prop(settings, "simulate")
+        sub = col.column()
+        sub.enabled = settings.simulate
+        sub.prop(settings, "duration")
+        sub.prop(settings, "ground")
+        op = layout.operator(CLEAVE_OT_fracture.bl_idname, icon="MOD_EXPLODE")
+        for name in SETTINGS:
+            setattr(op, name, getattr(settings, name))
 
 
 def menu_func(self, context):
     self.layout.operator(CLEAVE_OT_fracture.bl_idname, icon="MOD_EXPLODE")
 
 
-classes = (CLEAVE_OT_fracture, CLEAVE_PT_panel)
+classes = (CLEAVE_OT_fracture, CLEAVE_PG_settings, CLEAVE_PT_panel)
 
 
 def register():
     for c in classes:
         bpy.utils.register_class(c)
+    bpy.types.Scene.cleave_settings = bpy.props.PointerProperty(type=CLEAVE_PG_settings)
     bpy.types.VIEW3D_MT_object_quick_effects.append(menu_func)
 
 
 def unregister():
     bpy.types.VIEW3D_MT_object_quick_effects.remove(menu_func)
+    del bpy.types.Scene.cleave_settings
     for c in reversed(classes):
         bpy.utils.unregister_class(c)
