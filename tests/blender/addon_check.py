@@ -112,6 +112,15 @@ check(all(abs(o["cleave_mass"] - 2500.0 * o["cleave_volume"]) <= 1e-9 for o in f
 centroid_err = max(float(np.linalg.norm(np.array(o.location) - np.array(o.matrix_world.translation))) for o in frags)
 check(bunny.hide_get() and centroid_err == 0.0, "bunny: original hidden, origins at the fragments' centroids")
 
+# Rigid bodies for Blender's own physics, with cleave's masses.
+small = object_from_file(os.path.join(CGAL, "bunny00.off"), "rigid")
+select_only([small])
+bpy.ops.object.cleave_fracture(pieces=5, impact="UNIFORM", rigid_bodies=True)
+_, frags = fragments_of("rigid")
+check(bool(frags) and all(o.rigid_body is not None and abs(o.rigid_body.mass - o["cleave_mass"]) <= 1e-6 * o["cleave_mass"]
+                          and o.rigid_body.collision_shape == "CONVEX_HULL" for o in frags),
+      "rigid bodies: %d fragments are active rigid bodies with cleave's masses" % len(frags))
+
 # 3. The elephant with holes, 20 pieces: within 1% of the closed elephant it was cut from.
 holed = object_from_file(os.path.join(CGAL, "elephant-with-holes.off"), "elephant")
 closed = object_from_file(os.path.join(CGAL, "elephant.off"), "elephant closed")

@@ -129,6 +129,21 @@ def fragment_object(name, fragment, materials, cap_material, uv_name):
     return obj
 
 
+
+def add_rigid_bodies(context, objects):
+    """Active rigid bodies (convex hull shapes) with the masses cleave computed for the fragments."""
+    if context.scene.rigidbody_world is None:
+        bpy.ops.rigidbody.world_add()
+    bpy.ops.object.select_all(action="DESELECT")
+    for o in objects:
+        o.select_set(True)
+    context.view_layer.objects.active = objects[0]
+    bpy.ops.rigidbody.objects_add(type="ACTIVE")
+    for o in objects:
+        o.rigid_body.collision_shape = "CONVEX_HULL"
+        o.rigid_body.mass = o["cleave_mass"]
+
+
 def bake(objects, result, frame_start):
     """Keyframes every frame of cleave's event onto the fragments (location and quaternion), linear."""
     frames = result.positions.shape[0]
@@ -173,6 +188,9 @@ class CLEAVE_OT_fracture(bpy.types.Operator):
                            default=False)
     duration: FloatProperty(name="Duration", description="Seconds simulated", default=3.0, min=0.1, max=60.0)
     ground: FloatProperty(name="Ground Height", default=0.0, unit="LENGTH")
+    rigid_bodies: BoolProperty(name="Rigid Bodies", default=False,
+                               description="Make the fragments active rigid bodies (convex hulls) with cleave's "
+                                           "masses, for Blender's own physics (not with Simulate)")
     join: BoolProperty(name="As One Object", default=True,
                        description="Shatter the selected meshes together, as one object (an asset made of "
                                    "parts breaks as a whole); off: each on its own")
@@ -262,6 +280,8 @@ class CLEAVE_OT_fracture(bpy.types.Operator):
             frag = fragment_object("%s.cleave.%03d" % (name, i), p, materials, cap_material, uv_name)
             coll.objects.link(frag)
             objects.append(frag)
+        if self.rigid_bodies and result is None:
+            add_rigid_bodies(context, objects)
         if result is not None:
             bake(objects, result, context.scene.frame_start)
             context.scene.frame_end = max(context.scene.frame_end,
@@ -282,7 +302,7 @@ class CLEAVE_OT_fracture(bpy.types.Operator):
 
 
 SETTINGS = ("pieces", "impact", "sigma", "material", "seed", "shell", "interior_colour", "hide_original", "join",
-            "simulate", "duration", "ground")
+            "rigid_bodies", "simulate", "duration", "ground")
 
 
 class CLEAVE_PG_settings(bpy.types.PropertyGroup):
@@ -297,6 +317,7 @@ class CLEAVE_PG_settings(bpy.types.PropertyGroup):
     interior_colour: CLEAVE_OT_fracture.__annotations__["interior_colour"]
     hide_original: CLEAVE_OT_fracture.__annotations__["hide_original"]
     join: CLEAVE_OT_fracture.__annotations__["join"]
+    rigid_bodies: CLEAVE_OT_fracture.__annotations__["rigid_bodies"]
     simulate: CLEAVE_OT_fracture.__annotations__["simulate"]
     duration: CLEAVE_OT_fracture.__annotations__["duration"]
     ground: CLEAVE_OT_fracture.__annotations__["ground"]
@@ -314,7 +335,7 @@ class CLEAVE_PT_panel(bpy.types.Panel):
         layout.label(text="Selected: %d mesh objects" % sum(o.type == "MESH" for o in context.selected_objects))
         col = layout.column()
         for name in ("pieces", "impact", "sigma", "material", "seed", "shell", "interior_colour", "join",
-                     "hide_original"):
+                     "hide_original", "rigid_bodies"):
             col.prop(settings, name)
         col.separator()
         col.prop(settings, "simulate")
