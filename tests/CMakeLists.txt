@@ -6,6 +6,9 @@ set(CLEAVE_TEST_TMP ${CMAKE_CURRENT_BINARY_DIR}/tmp)
 # The corpus-wide tests take about a minute each; under the sanitizers about ten times as long.
 if(CLEAVE_SANITIZE)
   set(CLEAVE_TEST_TIMEOUT 3600)
+  # The quick report runs every table's scenes: 3,399 s under the sanitizers beside three other jobs,
+  # and over 3,600 s beside four (a timeout, not a finding).
+  set(CLEAVE_TIMEOUT_test_report 7200)
 else()
   set(CLEAVE_TEST_TIMEOUT 600)
 endif()
@@ -21,12 +24,16 @@ function(cleave_test name)
     CLEAVE_BIN="$<TARGET_FILE:cleave_cli>"
     CLEAVE_TEST_TMP="${CLEAVE_TEST_TMP}"
     CLEAVE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  set(timeout ${CLEAVE_TEST_TIMEOUT})
+  if(DEFINED CLEAVE_TIMEOUT_${name})
+    set(timeout ${CLEAVE_TIMEOUT_${name}})
+  endif()
   if(CLEAVE_SANITIZE)
     # Mesa keeps a few bytes from OSMesaMakeCurrent that it never frees (lsan.supp says which).
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${CLEAVE_TEST_TIMEOUT}
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${timeout}
                          ENVIRONMENT "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:print_suppressions=0")
   else()
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${CLEAVE_TEST_TIMEOUT})
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT ${timeout})
   endif()
 endfunction()
 
