@@ -22,10 +22,10 @@ printf '#include <%s>\n' Eigen/Geometry algorithm filesystem functional variant 
 for f in app eigen_std; do
   valgrind --tool=callgrind --trace-children=yes --callgrind-out-file="$work/cg.$f.%p" \
     g++ -std=c++20 -c "${inc[@]}" "$work/$f.cpp" -o /dev/null 2>/dev/null
-  ir=$(cat "$work"/cg.$f.* | awk '/^summary:/ {s += $2} END {print s}')
+  ir=$(cat "$work"/cg.$f.* | awk '/^summary:/ {s += $2} END {printf "%.2f", s / 1e9}')
   times=$(for i in $(seq "$n"); do /usr/bin/time -f %U g++ -std=c++20 -c "${inc[@]}" "$work/$f.cpp" -o /dev/null 2>&1; done | sort -n)
   median=$(echo "$times" | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}')
   lines=$(g++ -std=c++20 -E "${inc[@]}" "$work/$f.cpp" | wc -l)
-  printf '%-10s %6.2f G instructions  median user %5.2f s of %d  %d preprocessed lines\n' "$f" \
-    "$(echo "$ir / 1000000000" | bc -l)" "$median" "$n" "$lines"
+  printf '%-10s %6s G instructions  median user %5.2f s of %d  %d preprocessed lines\n' "$f" "$ir" "$median" \
+    "$n" "$lines"
 done
