@@ -17,6 +17,7 @@ bl_info = {
     "category": "Object",
 }
 
+import threading
 import time
 
 import bpy
@@ -264,13 +265,26 @@ class CLEAVE_OT_fracture(bpy.types.Operator):
         mesh = cleave.Mesh(np.concatenate(vertices), np.concatenate(tris), name=name,
                            uvs=np.concatenate(uvs) if any_uv else None, material_ids=np.concatenate(ids),
                            materials=[m.name if m is not None else "" for m in materials])
-        shatterer = cleave.Shatterer(mesh, material=self.material, shell=self.shell)
-        pieces = shatterer.shatter(pieces=self.pieces, impact=impact, seed=self.seed, sigma=self.sigma,
-                                   uniform=impact is None)
-        result = None
-        if self.simulate:
-            result = cleave.simulate(pieces, mesh, material=self.material, ground=self.ground,
-                                     duration=self.duration, frame_rate=fps)
+        wm = context.window_manager
+        main = threading.main_thread()
+
+        def progress(stage, fraction):
+            # cleave reports from its worker threads too; Blender's API is for the main thread only.
+            if threading.current_thread() is main:
+                wm.progress_update(int(100 * fraction))
+            return True
+
+        wm.progress_begin(0, 100)
+        try:
+            shatterer = cleave.Shatterer(mesh, material=self.material, shell=self.shell, progress=progress)
+            pieces = shatterer.shatter(pieces=self.pieces, impact=impact, seed=self.seed, sigma=self.sigma,
+                                       uniform=impact is None, progress=progress)
+            result = None
+            if self.simulate:
+                result = cleave.simulate(pieces, mesh, material=self.material, ground=self.ground,
+                                         duration=self.duration, frame_rate=fps, progress=progress)
+        finally:
+            wm.progress_end()
         coll = bpy.data.collections.new(self.collection_name or name + " fragments")
         context.scene.collection.children.link(coll)
         first = group[0].data.uv_layers.active
