@@ -322,19 +322,8 @@ SETTINGS = ("pieces", "impact", "sigma", "material", "seed", "shell", "interior_
 class CLEAVE_PG_settings(bpy.types.PropertyGroup):
     """The sidebar's settings (the scene keeps them); the panel's button runs the operator with them."""
 
-    pieces: CLEAVE_OT_fracture.__annotations__["pieces"]
-    impact: CLEAVE_OT_fracture.__annotations__["impact"]
-    sigma: CLEAVE_OT_fracture.__annotations__["sigma"]
-    material: CLEAVE_OT_fracture.__annotations__["material"]
-    seed: CLEAVE_OT_fracture.__annotations__["seed"]
-    shell: CLEAVE_OT_fracture.__annotations__["shell"]
-    interior_colour: CLEAVE_OT_fracture.__annotations__["interior_colour"]
-    hide_original: CLEAVE_OT_fracture.__annotations__["hide_original"]
-    join: CLEAVE_OT_fracture.__annotations__["join"]
-    rigid_bodies: CLEAVE_OT_fracture.__annotations__["rigid_bodies"]
-    simulate: CLEAVE_OT_fracture.__annotations__["simulate"]
-    duration: CLEAVE_OT_fracture.__annotations__["duration"]
-    ground: CLEAVE_OT_fracture.__annotations__["ground"]
+    # The operator's own property definitions, one list for both (SETTINGS).
+    __annotations__ = {name: CLEAVE_OT_fracture.__annotations__[name] for name in SETTINGS}
 
 
 class CLEAVE_PT_panel(bpy.types.Panel):
