@@ -7,6 +7,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include <filesystem>
+
 using namespace cleave;
 
 namespace {

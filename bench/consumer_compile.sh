@@ -17,7 +17,7 @@ int main() {
   return m ? 0 : 1;
 }
 CPP
-printf '#include <%s>\n' Eigen/Geometry algorithm filesystem functional variant mutex string vector optional \
+printf '#include <%s>\n' Eigen/Geometry algorithm functional mutex string vector optional \
   span memory atomic array limits cmath iosfwd string_view new >"$work/eigen_std.cpp"
 for f in app eigen_std; do
   valgrind --tool=callgrind --trace-children=yes --callgrind-out-file="$work/cg.$f.%p" \

@@ -26,6 +26,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <optional>
@@ -618,7 +619,7 @@ std::string serialize(const Result<LoadedMesh>& r) {
     putVec(sm.emissive);
     put(b, static_cast<std::uint8_t>(sm.double_sided));
     for (const TextureRef* t : sm.textures()) {
-      putString(b, t->file.string());
+      putString(b, t->file);
       putVec(t->bytes);
       putString(b, t->hint);
       put(b, t->uv_set);
@@ -858,8 +859,16 @@ void reorient(LoadedMesh& loaded, const FileFrame& frame) {
   if (loaded.report.frame.metres_per_unit == 0) loaded.report.frame.metres_per_unit = metres_per_unit;
 }
 
-Result<LoadedMesh> loadMesh(const std::filesystem::path& path, const LoadOptions& options) {
-  const std::string name = path.string();
+LoadedMesh::LoadedMesh() = default;
+LoadedMesh::~LoadedMesh() = default;
+LoadedMesh::LoadedMesh(const LoadedMesh&) = default;
+LoadedMesh::LoadedMesh(LoadedMesh&&) noexcept = default;
+LoadedMesh& LoadedMesh::operator=(const LoadedMesh&) = default;
+LoadedMesh& LoadedMesh::operator=(LoadedMesh&&) noexcept = default;
+
+Result<LoadedMesh> loadMesh(const std::string& file, const LoadOptions& options) {
+  const std::filesystem::path path(file);
+  const std::string& name = file;
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     if (ec && ec != std::errc::no_such_file_or_directory)

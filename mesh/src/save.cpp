@@ -1,9 +1,11 @@
 // Mesh writers (OBJ, PLY, STL, GLB) and the atomic file writer they all go through.
 #include <cleave/mesh/detail/internal.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 
 #include <nlohmann/json.hpp>
 
+#include <filesystem>
 #include <algorithm>
 #include <atomic>
 #include <bit>
@@ -589,8 +591,8 @@ Result<ExportedTextures> exportTextures(std::span<const SurfaceMaterial> materia
       std::string source, name;
       std::vector<char> bytes;
       if (!t.file.empty()) {
-        source = t.file.string();
-        name = t.file.filename().string();
+        source = t.file;
+        name = std::filesystem::path(t.file).filename().string();
       } else {
         const char* mime = imageMime(t.bytes);
         if (!mime) continue;
@@ -641,15 +643,15 @@ const char* extensionOf(MeshFormat format) {
   return ".obj";
 }
 
-Result<MeshFormat> formatFromExtension(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
+Result<MeshFormat> formatFromExtension(const std::string& path) {
+  std::string ext = std::filesystem::path(path).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(),
                  [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   if (ext == ".obj") return MeshFormat::Obj;
   if (ext == ".ply") return MeshFormat::Ply;
   if (ext == ".stl") return MeshFormat::Stl;
   if (ext == ".glb") return MeshFormat::Glb;
-  return {ErrorCode::UnsupportedFormat, path.string() + ": cannot write '" + ext + "' (use .obj, .ply, .stl or .glb)"};
+  return {ErrorCode::UnsupportedFormat, path + ": cannot write '" + ext + "' (use .obj, .ply, .stl or .glb)"};
 }
 
 namespace {
@@ -680,12 +682,11 @@ Status writeAs(const TriangleMesh& mesh, const std::filesystem::path& path, Mesh
 
 } // namespace
 
-Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format) {
+Status saveMesh(const TriangleMesh& mesh, const std::string& path, MeshFormat format) {
   return saveMesh(mesh, path, format, conventionalFrame(format));
 }
 
-Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, MeshFormat format,
-                const FileFrame& frame) {
+Status saveMesh(const TriangleMesh& mesh, const std::string& path, MeshFormat format, const FileFrame& frame) {
   const Eigen::Matrix3d to_file = frame.toWorld().transpose();
   if (format == MeshFormat::Glb || to_file.isIdentity()) return writeAs(mesh, path, format);
   TriangleMesh turned = mesh;
@@ -693,7 +694,7 @@ Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path, Mes
   return writeAs(turned, path, format);
 }
 
-Status saveMesh(const TriangleMesh& mesh, const std::filesystem::path& path) {
+Status saveMesh(const TriangleMesh& mesh, const std::string& path) {
   auto format = formatFromExtension(path);
   if (!format) return format.status();
   return saveMesh(mesh, path, format.value());

@@ -67,6 +67,8 @@ Result<RigidTransform> fitRigidTransform(std::span<const Vec3> reference, std::s
   return t;
 }
 
+Vec3 RigidBody::velocityAt(const Vec3& x) const { return velocity + angular_velocity.cross(x - centroid); }
+
 Result<RigidBody> rigidBodyFromPoints(std::span<const Vec3> positions, std::span<const Vec3> velocities,
                                       std::span<const double> masses, double point_spread) {
   const std::size_t n = positions.size();

@@ -11,6 +11,7 @@
 #include <cleave/scene.hpp>
 #include <cleave/shatter_job.hpp>
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/text.hpp>

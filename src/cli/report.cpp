@@ -1,6 +1,7 @@
 // `cleave report`: the sweeps, their CSV files, gnuplot plots and the Markdown page. Each section
 // measures with the library's own calls (level set, shatter, PD calibration, scenes) and, for the
 // peers, runs their programs (LAMMPS's lmp, Blender) as child processes when they are installed.
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
@@ -25,6 +26,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>

@@ -3,6 +3,7 @@
 #include "process.hpp"
 
 #include <cstdio>
+#include <filesystem>
 #include <string>
 
 namespace cleave::cli {

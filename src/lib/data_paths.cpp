@@ -2,6 +2,7 @@
 
 #include <zlib.h>
 
+#include <filesystem>
 #include <algorithm>
 #include <array>
 #include <atomic>

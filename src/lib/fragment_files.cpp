@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include <cstdio>
+#include <filesystem>
 #include <optional>
 
 namespace cleave::detail {

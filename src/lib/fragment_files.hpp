@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cleave/mesh/attributes.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/result.hpp>
 #include <cleave/sim/rigid.hpp>

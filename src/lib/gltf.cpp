@@ -1,5 +1,6 @@
 #include <cleave/mesh/detail/internal.hpp>
 #include <cleave/gltf.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/render.hpp>
 
@@ -11,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 
 namespace cleave {
@@ -290,7 +292,7 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
       json mat = {{"name", sm.name.empty() ? "material " + std::to_string(key) : sm.name}};
       auto slot = [&](const mesh::TextureRef& ref, const char* which) -> json {
         if (ref.empty() || ref.uv_set >= uv_sets) return nullptr;
-        const std::string k = ref.file.empty() ? "embedded " + std::to_string(key) + " " + which : ref.file.string();
+        const std::string k = ref.file.empty() ? "embedded " + std::to_string(key) + " " + which : ref.file;
         const int index = textureIndex(ref, k);
         if (index < 0) return nullptr;
         return {{"index", index}, {"texCoord", ref.uv_set}};

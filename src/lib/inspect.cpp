@@ -141,7 +141,7 @@ std::string inspectionJson(const Inspection& in, int indent) {
       std::error_code ec;
       nlohmann::json texture = nullptr;
       if (!t.empty())
-        texture = {{"file", t.file.empty() ? nlohmann::json(nullptr) : nlohmann::json(t.file.string())},
+        texture = {{"file", t.file.empty() ? nlohmann::json(nullptr) : nlohmann::json(t.file)},
                    {"embedded", t.file.empty()},
                    {"found", t.file.empty() || std::filesystem::is_regular_file(t.file, ec)},
                    {"uv_set", t.uv_set}};

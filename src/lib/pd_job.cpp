@@ -1,3 +1,4 @@
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/volume/level_set.hpp>
@@ -15,6 +16,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <optional>

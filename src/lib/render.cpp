@@ -1,3 +1,4 @@
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/render.hpp>
 
@@ -17,6 +18,7 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <filesystem>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -673,7 +675,7 @@ std::vector<std::string> Renderer::setMaterials(std::span<const mesh::SurfaceMat
     dm.uv_set = sm.base_colour_texture.uv_set;
     const mesh::TextureRef& ref = sm.base_colour_texture;
     if (ref.empty()) continue;
-    const std::string key = ref.file.empty() ? "embedded " + std::to_string(i) : ref.file.string();
+    const std::string key = ref.file.empty() ? "embedded " + std::to_string(i) : ref.file;
     auto known = std::find_if(layer_of.begin(), layer_of.end(), [&](const auto& e) { return e.first == key; });
     if (known != layer_of.end()) {
       dm.layer = float(known->second);

@@ -1,3 +1,4 @@
+#include <cleave/mesh/files.hpp>
 #include <cleave/gltf.hpp>
 #include <cleave/mesh/impact.hpp>
 #include <cleave/mesh/primitives.hpp>
@@ -16,6 +17,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 

@@ -1,5 +1,6 @@
 #include "staged_folder.hpp"
 
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 
 #include <nlohmann/json.hpp>
@@ -15,6 +16,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <thread>

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <fstream>
 #include <memory>
@@ -28,7 +29,7 @@ Result<EncodedTexture> pngOf(const std::uint8_t* rgba, int w, int h, const std::
 }
 
 std::string nameOf(const mesh::TextureRef& t) {
-  return t.file.empty() ? "embedded texture (" + t.hint + ")" : t.file.string();
+  return t.file.empty() ? "embedded texture (" + t.hint + ")" : t.file;
 }
 
 // A texture file's bytes (or the embedded ones), after the size limit.

@@ -231,7 +231,7 @@ py::dict loadReportDict(const cleave::mesh::LoadReport& r) {
 }
 
 py::object texturePath(const cleave::mesh::TextureRef& t) {
-  if (!t.file.empty()) return py::str(t.file.string());
+  if (!t.file.empty()) return py::str(t.file);
   if (!t.bytes.empty()) return py::bytes(reinterpret_cast<const char*>(t.bytes.data()), t.bytes.size());
   return py::none();
 }

@@ -13,6 +13,7 @@
 #include <CGAL/Surface_mesh.h>
 
 #include <cmath>
+#include <filesystem>
 
 using namespace cleave;
 using namespace cleave::mesh;

@@ -1,5 +1,6 @@
 // Mesh in and out: OFF dialects, assimp formats, writers read back by assimp, atomic writes.
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
@@ -8,6 +9,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <sstream>
 
 #include <sys/stat.h>

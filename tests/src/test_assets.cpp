@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <filesystem>
 #include <map>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>

@@ -5,6 +5,7 @@
 // the Khronos validator and imports into Blender with its texture in use.
 #include <cleave/gltf.hpp>
 #include <cleave/mesh/attributes.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/render.hpp>
@@ -21,6 +22,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <cstdlib>
@@ -347,7 +349,7 @@ TEST(Attributes, ShatteredAssetsKeepTheirUvsMaterialsAndTextures) {
         if (mi < r->attributes->materials.size()) {
           const mesh::SurfaceMaterial& sm = r->attributes->materials[mi];
           asset_materials.insert(sm.name);
-          if (!sm.base_colour_texture.empty()) textured.insert(sm.base_colour_texture.file.string());
+          if (!sm.base_colour_texture.empty()) textured.insert(sm.base_colour_texture.file);
         }
     EXPECT_TRUE(read_materials.count("fracture surface")) << name;
     for (const std::string& s : asset_materials) EXPECT_TRUE(read_materials.count(s)) << name << ": " << s;

@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <filesystem>
 #include <cstdlib>
 #include <unistd.h>
 #include <chrono>

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 namespace cleave::test {
 
 /// CGAL's bunny00 (y up) shattered into `pieces` uniform-seed fragments.

@@ -1,5 +1,6 @@
 #include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
 #include <cleave/volume/level_set.hpp>
 
@@ -816,7 +817,7 @@ std::uint64_t LevelSet::stateHash() const {
   return h;
 }
 
-Status LevelSet::write(const std::filesystem::path& path) const {
+Status LevelSet::write(const std::string& path) const {
   openvdb::FloatGrid::Ptr grid = impl_->grid;
   if (!impl_->identity()) {
     grid = impl_->grid->copy(); // shares the tree: only the metadata differs

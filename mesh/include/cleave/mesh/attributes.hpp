@@ -17,7 +17,6 @@
 
 #include <array>
 #include <cstdint>
-#include <filesystem>
 #include <memory>
 #include <span>
 #include <string>
@@ -28,7 +27,7 @@ namespace cleave::mesh {
 /// A texture a material uses: a file (its path resolved against the model's folder) or bytes the model
 /// file embeds (the image as stored: PNG, JPEG, ..., named by `hint`).
 struct TextureRef {
-  std::filesystem::path file;      ///< empty for an embedded texture
+  std::string file;                ///< the file's path; empty for an embedded texture
   std::vector<std::uint8_t> bytes; ///< an embedded texture's compressed image
   std::string hint;                ///< an embedded texture's format as assimp names it ("png", "jpg")
   std::uint32_t uv_set = 0;        ///< the UV set it is mapped by

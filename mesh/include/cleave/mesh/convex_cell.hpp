@@ -12,9 +12,12 @@ namespace cleave::mesh {
 
 /// The half-space n·x <= offset, with n a unit vector pointing out of the cell (length units).
 struct Plane {
-  Vec3 normal = Vec3::UnitZ();
+  Vec3 normal{0.0, 0.0, 1.0};
   double offset = 0;
-  double signedDistance(const Vec3& p) const { return normal.dot(p) - offset; }
+  /// normal · p − offset, summed as Eigen's dot sums (x, then y, then z): the same bits.
+  double signedDistance(const Vec3& p) const {
+    return normal.x() * p.x() + normal.y() * p.y() + normal.z() * p.z() - offset;
+  }
 };
 
 /// Intersection of half-spaces. An empty plane list is all of space.

@@ -8,12 +8,12 @@
 namespace cleave::mesh {
 
 struct Impact {
-  Vec3 point = Vec3::Zero();   ///< first point of contact on the object (length units)
-  Vec3 normal = Vec3::UnitZ(); ///< unit normal there, pointing out of the object toward the impactor
-  double normal_speed = 0;     ///< closing speed along the normal (length units / s), > 0 when approaching
-  double time = 0;             ///< seconds until contact at the given speed
-  double travel = 0;           ///< distance the impactor (or the object) moves before contact (length units)
-  bool overlapping = false;    ///< the sphere already touches or overlaps the object at time 0
+  Vec3 point{0.0, 0.0, 0.0};  ///< first point of contact on the object (length units)
+  Vec3 normal{0.0, 0.0, 1.0}; ///< unit normal there, pointing out of the object toward the impactor
+  double normal_speed = 0;    ///< closing speed along the normal (length units / s), > 0 when approaching
+  double time = 0;            ///< seconds until contact at the given speed
+  double travel = 0;          ///< distance the impactor (or the object) moves before contact (length units)
+  bool overlapping = false;   ///< the sphere already touches or overlaps the object at time 0
 };
 
 /// A sphere of `radius` at `center` moving with constant `velocity` (length units, length units / s):

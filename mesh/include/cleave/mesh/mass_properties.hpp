@@ -11,9 +11,9 @@ namespace cleave::mesh {
 struct MassProperties {
   double volume = 0;            ///< length³ (m³ when the mesh is in metres)
   double mass = 0;              ///< density × volume (kg for density in kg/m³)
-  Vec3 centroid = Vec3::Zero(); ///< centre of mass (length units)
+  Vec3 centroid{0.0, 0.0, 0.0}; ///< centre of mass (length units)
   /// Inertia tensor about the centroid, in the mesh's axes: kg·m² for metres and kg/m³.
-  Mat3 inertia = Mat3::Zero();
+  Mat3 inertia{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}};
 };
 
 /// Signed volume enclosed by the triangles (length³), summed about the bounding-box centre to limit

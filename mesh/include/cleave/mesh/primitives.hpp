@@ -32,8 +32,8 @@ TriangleMesh makeCornerTetrahedron(double a);
 struct Placement {
   double size = 0;  ///< > 0: scaled so that its largest box extent is this (world units); 0: by `scale`
   double scale = 1; ///< world units per mesh unit, where `size` is 0 (> 0)
-  Vec3 rotation_degrees = Vec3::Zero(); ///< about x, then y, then z (degrees), after the scaling
-  Vec3 position = Vec3::Zero();         ///< where the box's centre goes (world units)
+  Vec3 rotation_degrees{0.0, 0.0, 0.0}; ///< about x, then y, then z (degrees), after the scaling
+  Vec3 position{0.0, 0.0, 0.0};         ///< where the box's centre goes (world units)
   /// Where the ground is (the plane z = ground_height); empty: no ground. With a ground, an object
   /// that reaches below it is refused.
   std::optional<double> ground_height;

@@ -9,7 +9,6 @@
 #include <optional>
 #include <string>
 #include <utility>
-#include <variant>
 
 namespace cleave {
 
@@ -45,30 +44,33 @@ private:
 };
 
 /// Either a value of type T or a failed Status.
+///
+/// Held as an optional value beside a status rather than as a std::variant: the variant's visitation
+/// machinery, instantiated for every T an application touches, cost more to compile than the rest of
+/// the type (bench/consumer_compile.sh).
 template <class T> class Result {
 public:
-  Result(T value) : state_(std::move(value)) {}
-  Result(Status status) : state_(std::move(status)) {}
-  Result(ErrorCode code, std::string message) : state_(Status(code, std::move(message))) {}
+  Result(T value) : value_(std::move(value)) {}
+  /// A failure. (An ok `status` still makes a result without a value: isOk() is false.)
+  Result(Status status) : status_(std::move(status)) {}
+  Result(ErrorCode code, std::string message) : status_(code, std::move(message)) {}
 
-  bool isOk() const { return std::holds_alternative<T>(state_); }
+  bool isOk() const { return value_.has_value(); }
   explicit operator bool() const { return isOk(); }
-  /// Precondition: isOk().
-  T& value() & { return std::get<T>(state_); }
-  const T& value() const& { return std::get<T>(state_); }
-  T&& value() && { return std::get<T>(std::move(state_)); }
+  /// Precondition: isOk(). Throws std::bad_optional_access otherwise.
+  T& value() & { return value_.value(); }
+  const T& value() const& { return value_.value(); }
+  T&& value() && { return std::move(value_).value(); }
   T& operator*() & { return value(); }
   const T& operator*() const& { return value(); }
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
   /// The failure; an Ok status when the result holds a value.
-  const Status& status() const {
-    static const Status ok;
-    return isOk() ? ok : std::get<Status>(state_);
-  }
+  const Status& status() const { return status_; }
 
 private:
-  std::variant<T, Status> state_;
+  std::optional<T> value_;
+  Status status_;
 };
 
 } // namespace cleave

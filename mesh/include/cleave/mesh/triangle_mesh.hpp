@@ -38,14 +38,22 @@ struct TriangleMesh {
 };
 
 /// Axis-aligned bounding box. An empty box has min > max.
+///
+/// The inline members and the default values of this header and the other public ones are written
+/// per coordinate, without Eigen's expression templates (Vec3::Zero(), cwiseMin, dot, ...): each
+/// such expression is compiled by every application that includes cleave/cleave.hpp, and together
+/// they cost it a third of a second (bench/consumer_compile.sh). The library's own code uses Eigen's.
 struct Aabb {
-  Vec3 min = Vec3::Constant(std::numeric_limits<double>::infinity());
-  Vec3 max = Vec3::Constant(-std::numeric_limits<double>::infinity());
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  Vec3 min{kInf, kInf, kInf};
+  Vec3 max{-kInf, -kInf, -kInf};
 
   bool empty() const { return min.x() > max.x() || min.y() > max.y() || min.z() > max.z(); }
   void extend(const Vec3& p) {
-    min = min.cwiseMin(p);
-    max = max.cwiseMax(p);
+    for (int i = 0; i < 3; ++i) {
+      min[i] = p[i] < min[i] ? p[i] : min[i];
+      max[i] = p[i] > max[i] ? p[i] : max[i];
+    }
   }
   Vec3 center() const; ///< the midpoint of min and max (not meaningful for an empty box)
   Vec3 extent() const; ///< max − min; zero for an empty box

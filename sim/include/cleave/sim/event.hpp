@@ -39,11 +39,11 @@ namespace cleave::sim {
 
 /// A fragment at its rest pose at time 0 (world coordinates).
 struct EventFragment {
-  const mesh::TriangleMesh* mesh = nullptr;          ///< closed, m
-  double volume = 0;                                 ///< m³
-  double mass = 0;                                   ///< kg
-  Vec3 centroid = Vec3::Zero();                      ///< m
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero(); ///< kg·m², about the centroid, world axes
+  const mesh::TriangleMesh* mesh = nullptr;                                   ///< closed, m
+  double volume = 0;                                                          ///< m³
+  double mass = 0;                                                            ///< kg
+  Vec3 centroid{0.0, 0.0, 0.0};                                               ///< m
+  Eigen::Matrix3d inertia{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}}; ///< kg·m², about the centroid, world axes
 };
 
 /// A shatter's fragments as the event takes them, owning their meshes: `fragments[i].mesh` points at
@@ -66,8 +66,8 @@ EventFragments toEventFragments(volume::ShatterResult shattered);
 struct EventImpactor {
   double radius = 0;            ///< m
   double mass = 0;              ///< kg
-  Vec3 position = Vec3::Zero(); ///< m, at time 0
-  Vec3 velocity = Vec3::Zero(); ///< m/s, at time 0
+  Vec3 position{0.0, 0.0, 0.0}; ///< m, at time 0
+  Vec3 velocity{0.0, 0.0, 0.0}; ///< m/s, at time 0
 };
 
 struct EventGround {
@@ -83,9 +83,9 @@ enum class PdMode {
 
 struct EventOptions {
   Material material;
-  Vec3 up = Vec3::UnitZ();
-  Vec3 gravity = Vec3(0, 0, -9.81); ///< m/s²
-  Vec3 velocity = Vec3::Zero();     ///< the object's at time 0, m/s
+  Vec3 up{0.0, 0.0, 1.0};
+  Vec3 gravity{0.0, 0.0, -9.81}; ///< m/s²
+  Vec3 velocity{0.0, 0.0, 0.0};  ///< the object's at time 0, m/s
   std::optional<EventGround> ground;
   std::vector<EventImpactor> impactors;
   PdMode mode = PdMode::PerFragment;
@@ -136,7 +136,7 @@ struct PhaseRecord {
 struct PhaseSwitch {
   std::string name; ///< "flight to peridynamics", "peridynamics to rigid"
   double time = 0;  ///< s
-  Vec3 momentum_before = Vec3::Zero(), momentum_after = Vec3::Zero();
+  Vec3 momentum_before{0.0, 0.0, 0.0}, momentum_after{0.0, 0.0, 0.0};
   double energy_before = 0, energy_after = 0, vibration = 0, stored = 0, rotation_dropped = 0;
   double momentum_error = 0, energy_error = 0;
 };
@@ -153,7 +153,7 @@ struct EventResult {
   std::vector<PhaseRecord> phases;   ///< flight, peridynamics, rigid (in that order)
   std::vector<PhaseSwitch> switches; ///< the switches that happened
   double contact_time = -1;          ///< s, first contact; negative when nothing was hit
-  Vec3 contact_point = Vec3::Zero(); ///< m
+  Vec3 contact_point{0.0, 0.0, 0.0}; ///< m
   double contact_speed = 0;          ///< closing speed, m/s
   std::size_t points = 0, bonds = 0, broken_bonds = 0;
   double pd_time_step = 0;        ///< s
@@ -172,9 +172,9 @@ struct EventResult {
 /// or an impactor, when it moves with `options.velocity` under gravity. Negative time: no contact.
 struct FirstContact {
   double time = -1;
-  Vec3 point = Vec3::Zero();           ///< m, where the contact happens
-  Vec3 point_on_object = Vec3::Zero(); ///< m, the same point of the object at time 0
-  Vec3 normal = Vec3::UnitZ();         ///< out of the object, toward what it hits
+  Vec3 point{0.0, 0.0, 0.0};           ///< m, where the contact happens
+  Vec3 point_on_object{0.0, 0.0, 0.0}; ///< m, the same point of the object at time 0
+  Vec3 normal{0.0, 0.0, 1.0};          ///< out of the object, toward what it hits
   double speed = 0;                    ///< closing speed along the normal, m/s
   int impactor = -1;                   ///< which impactor; -1: the ground
 };

@@ -19,15 +19,15 @@ using mesh::Vec3;
 /// Where a rigid piece is: its centroid's position (m) and its rotation since a reference pose. A
 /// point X of the piece at the reference pose (centroid c) is at rotation · (X − c) + position.
 struct Pose {
-  Vec3 position = Vec3::Zero();
+  Vec3 position{0.0, 0.0, 0.0};
   Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
 };
 
 /// x ≈ rotation · (X − reference_centroid) + centroid.
 struct RigidTransform {
   Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
-  Vec3 reference_centroid = Vec3::Zero(); ///< m, weighted mean of the reference positions
-  Vec3 centroid = Vec3::Zero();           ///< m, weighted mean of the current positions
+  Vec3 reference_centroid{0.0, 0.0, 0.0}; ///< m, weighted mean of the reference positions
+  Vec3 centroid{0.0, 0.0, 0.0};           ///< m, weighted mean of the current positions
   double rms_error = 0;                   ///< m, weighted RMS distance of the points from the fit
   Vec3 apply(const Vec3& X) const;        ///< m: where the fit puts the reference point X (m)
 };
@@ -45,15 +45,15 @@ Result<RigidTransform> fitRigidTransform(std::span<const Vec3> reference, std::s
 /// the linear and angular momentum of the points' motion (about the centroid). velocity and
 /// angular_velocity are the rigid motion with exactly that momentum (ω = I⁻¹ L).
 struct RigidBody {
-  double mass = 0;                                   ///< kg
-  Vec3 centroid = Vec3::Zero();                      ///< m
-  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero(); ///< kg·m², about the centroid
-  Vec3 momentum = Vec3::Zero();                      ///< kg·m/s
-  Vec3 angular_momentum = Vec3::Zero();              ///< kg·m²/s, about the centroid
-  Vec3 velocity = Vec3::Zero();                      ///< m/s, of the centroid
-  Vec3 angular_velocity = Vec3::Zero();              ///< rad/s
+  double mass = 0;                                                            ///< kg
+  Vec3 centroid{0.0, 0.0, 0.0};                                               ///< m
+  Eigen::Matrix3d inertia{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}}; ///< kg·m², about the centroid
+  Vec3 momentum{0.0, 0.0, 0.0};                                               ///< kg·m/s
+  Vec3 angular_momentum{0.0, 0.0, 0.0};                                       ///< kg·m²/s, about the centroid
+  Vec3 velocity{0.0, 0.0, 0.0};                                               ///< m/s, of the centroid
+  Vec3 angular_velocity{0.0, 0.0, 0.0};                                       ///< rad/s
   /// The rigid velocity field at x: velocity + ω × (x − centroid).
-  Vec3 velocityAt(const Vec3& x) const { return velocity + angular_velocity.cross(x - centroid); }
+  Vec3 velocityAt(const Vec3& x) const;
 };
 
 /// The rigid body of point masses m_i at x_i moving at v_i. `point_spread` (m²) is the second moment

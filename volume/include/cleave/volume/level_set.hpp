@@ -12,7 +12,6 @@
 #include <cleave/mesh/triangle_mesh.hpp>
 #include <cleave/volume/winding_number.hpp>
 
-#include <filesystem>
 #include <memory>
 
 namespace cleave::volume {
@@ -133,7 +132,7 @@ public:
   /// a power of two and moved; the file then holds that grid, with the world's origin and the scale in
   /// its metadata ("cleave_world_origin", "cleave_world_scale": world = grid / scale + origin).
   /// @return IoError on failure.
-  Status write(const std::filesystem::path& path) const;
+  Status write(const std::string& path) const;
 
 private:
   struct Impl;

@@ -16,13 +16,13 @@ namespace cleave::volume {
 /// Where seeds come from. Reproducible: the same options give the same seeds on every machine
 /// (std::mt19937_64 and our own Box-Muller; no library distribution whose output may change).
 struct SeedOptions {
-  std::size_t count = 100;                ///< seeds to draw (besides `given`)
-  std::uint64_t seed = 1;                 ///< the random stream
-  bool normal = false;                    ///< false: uniform in the box; true: normal around `center`
-  mesh::Vec3 center = mesh::Vec3::Zero(); ///< the impact point (length units), for `normal`
-  double sigma_relative = 0.25;           ///< standard deviation per axis / the box's diagonal (dimensionless)
-  std::vector<mesh::Vec3> given;          ///< user seeds, used as they are (inside or not)
-  std::size_t attempts_per_seed = 200;    ///< give up after count × this many draws
+  std::size_t count = 100;             ///< seeds to draw (besides `given`)
+  std::uint64_t seed = 1;              ///< the random stream
+  bool normal = false;                 ///< false: uniform in the box; true: normal around `center`
+  mesh::Vec3 center{0.0, 0.0, 0.0};    ///< the impact point (length units), for `normal`
+  double sigma_relative = 0.25;        ///< standard deviation per axis / the box's diagonal (dimensionless)
+  std::vector<mesh::Vec3> given;       ///< user seeds, used as they are (inside or not)
+  std::size_t attempts_per_seed = 200; ///< give up after count × this many draws
 };
 
 struct SeedReport {

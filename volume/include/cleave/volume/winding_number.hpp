@@ -51,15 +51,18 @@ private:
   // What a traversal reads at every node it visits, kept apart from the expansion coefficients that
   // only an accepted far node needs (48 bytes against 288: a visit touches one cache line).
   struct Node {
-    Vec3 center = Vec3::Zero();         ///< area-weighted centroid of the node's triangles
+    Vec3 center{0.0, 0.0, 0.0};         ///< area-weighted centroid of the node's triangles
     double radius = 0;                  ///< largest distance from `center` to a corner in the node
     std::uint32_t first = 0, count = 0; ///< leaf: range in corners_; inner: count == 0
     std::uint32_t left = 0, right = 0;  ///< inner: children
   };
   struct Moments {
-    Vec3 area_normal = Vec3::Zero();        ///< sum of area × unit normal (the dipole moment)
-    mesh::Mat3 spread = mesh::Mat3::Zero(); ///< Σ ∫ y nᵀ dA, y = x − center (first derivative term)
-    mesh::Mat3 second[3] = {mesh::Mat3::Zero(), mesh::Mat3::Zero(), mesh::Mat3::Zero()}; ///< Σ n_i ∫ y yᵀ dA
+    Vec3 area_normal{0.0, 0.0, 0.0}; ///< sum of area × unit normal (the dipole moment)
+    mesh::Mat3 spread{
+        {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}}; ///< Σ ∫ y nᵀ dA, y = x − center (first derivative term)
+    mesh::Mat3 second[3] = {mesh::Mat3{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}},
+                            mesh::Mat3{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}},
+                            mesh::Mat3{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}}}; ///< Σ n_i ∫ y yᵀ dA
   };
   std::uint32_t build(std::uint32_t first, std::uint32_t count, int depth);
 
