@@ -28,9 +28,7 @@ Result<EncodedTexture> pngOf(const std::uint8_t* rgba, int w, int h, const std::
   return out;
 }
 
-std::string nameOf(const mesh::TextureRef& t) {
-  return t.file.empty() ? "embedded texture (" + t.hint + ")" : t.file;
-}
+std::string nameOf(const mesh::TextureRef& t) { return t.file.empty() ? "embedded texture (" + t.hint + ")" : t.file; }
 
 // A texture file's bytes (or the embedded ones), after the size limit.
 Status readTexture(const mesh::TextureRef& t, std::vector<std::uint8_t>& bytes) {
