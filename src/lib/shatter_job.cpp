@@ -145,7 +145,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                  {"strain_rate", drawn->law.strain_rate},
                  {"fragment_size", jsonNumber(drawn->law.fragment_size)},
                  {"raw_count", drawn->law.raw_count}};
-  if (drawn->clamped)
+  if (drawn->clamped && drawn->from_law)
+    out.warnings.push_back(file + ": Grady's law gives " + std::to_string(std::llround(drawn->law.raw_count)) +
+                           " pieces for this impact, clamped to the largest count allowed (" +
+                           std::to_string(rq.max_pieces) + "; raise it with /seeding/max)");
+  else if (drawn->clamped)
     out.warnings.push_back(file + ": " + std::to_string(rq.pieces) + " pieces asked for, clamped to " +
                            std::to_string(rq.max_pieces));
   const volume::SeedReport& seed_report = drawn->report;

@@ -540,6 +540,8 @@ Result<SeedDraw> Shatterer::Impl::drawSeeds(const mesh::Impact* impact, const Se
     count = est->count;
     out.from_law = true;
     out.law = est.value();
+    // fragmentCount clamps to max_count itself: the law's own count says whether it did.
+    if (std::round(est->raw_count) > double(seeds.max_count)) out.clamped = true;
   }
   if (count == 0) count = 100;
   if (count > seeds.max_count) {

@@ -133,6 +133,21 @@ TEST(Shatterer, AnImpactClustersTheSeedsAndItsSpeedGivesTheirCount) {
   ASSERT_TRUE(clamped.isOk());
   EXPECT_TRUE(clamped->clamped);
   EXPECT_EQ(clamped->asked, 12u);
+  // So is Grady's count when it exceeds the cap (D7: it was clamped with no sign), and only then.
+  impact.normal_speed = 8.0;
+  SeedSettings law_capped;
+  law_capped.max_count = 3;
+  auto capped = made->drawSeeds(&impact, law_capped);
+  ASSERT_TRUE(capped.isOk());
+  ASSERT_TRUE(capped->from_law);
+  ASSERT_GT(capped->law.raw_count, 3.5);
+  EXPECT_TRUE(capped->clamped);
+  EXPECT_EQ(capped->asked, 3u);
+  SeedSettings roomy;
+  roomy.max_count = 100000;
+  auto free_count = made->drawSeeds(&impact, roomy);
+  ASSERT_TRUE(free_count.isOk());
+  EXPECT_FALSE(free_count->clamped);
 }
 
 TEST(Shatterer, AFarObjectsFragmentsAndSeedsAreWhereItWasGiven) {
