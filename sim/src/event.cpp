@@ -331,6 +331,10 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       so.contact_shrink = 1.0;
       so.contact_reach = horizon / points.spacing;
       so.contact_bonded_pairs = false;
+      // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
+      so.pair_friction.coefficient = o.material.fragment_friction;
+      if (so.pair_friction.coefficient > 0)
+        for (std::size_t f = 0; f < n; ++f) so.pair_friction.inertia.push_back(fragments[f].inertia);
     }
     if (o.ground)
       so.ground =
@@ -498,9 +502,15 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     out.stored = e.elastic + e.contact + e.ground + e.impactor;
     const auto x = solver.positions();
     const auto v = solver.velocities();
+    const auto spins = solver.spins();
+    const auto spin_inertia = solver.spinInertia();
     for (Cluster& c : clusters) {
       std::vector<Vec3> ref, cur, vel;
       std::vector<double> w, m;
+      // The points' own spins (pair friction): their angular momentum, energy and inertia.
+      Vec3 spin_L = Vec3::Zero();
+      double spin_energy = 0;
+      Eigen::Matrix3d spin_I = Eigen::Matrix3d::Zero();
       for (std::uint32_t f : c.members)
         for (std::uint32_t i : members[f]) {
           ref.push_back(reference[i]);
@@ -508,6 +518,11 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
           vel.push_back(v[i]);
           w.push_back(weight[i]);
           m.push_back(weight[i] * o.material.density);
+          if (!spins.empty()) {
+            spin_L += spin_inertia[i] * spins[i];
+            spin_energy += 0.5 * spins[i].dot(spin_inertia[i] * spins[i]);
+            spin_I += spin_inertia[i];
+          }
         }
       auto fit = fitRigidTransform(ref, cur, w);
       if (!fit) return fit.status();
@@ -518,19 +533,21 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       const Lump l = lump(fragments, c.members, c.placed, c.rotation);
       // The body keeps the points' momentum and angular momentum (about its own centroid).
       c.velocity = body->momentum / l.mass;
-      const Vec3 L = body->angular_momentum + (body->centroid - l.centroid).cross(body->momentum);
+      const Vec3 L = body->angular_momentum + spin_L + (body->centroid - l.centroid).cross(body->momentum);
       c.angular_velocity = l.inertia.inverse() * L;
       const double body_energy =
           0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
       out.momentum_after += l.mass * c.velocity;
       out.energy_after += body_energy;
       // The points' kinetic energy splits exactly into their own rigid motion and the rest (vibration).
-      double kinetic = 0;
+      double kinetic = spin_energy;
       for (std::size_t i = 0; i < cur.size(); ++i) kinetic += 0.5 * m[i] * vel[i].squaredNorm();
       // (Least squares: a single point or a line of points has a singular inertia, and no spin about it.)
-      const Vec3 w_points = body->inertia.completeOrthogonalDecomposition().solve(body->angular_momentum);
+      const Eigen::Matrix3d points_inertia = body->inertia + spin_I;
+      const Vec3 w_points =
+          points_inertia.completeOrthogonalDecomposition().solve(Vec3(body->angular_momentum + spin_L));
       const double points_rigid =
-          0.5 * body->momentum.squaredNorm() / body->mass + 0.5 * w_points.dot(body->inertia * w_points);
+          0.5 * body->momentum.squaredNorm() / body->mass + 0.5 * w_points.dot(points_inertia * w_points);
       out.vibration += kinetic - points_rigid;
       out.rotation_dropped += points_rigid - body_energy;
       // A piece pressed into the ground by the PD penalty starts the rigid phase on it, not in it.

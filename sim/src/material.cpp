@@ -66,6 +66,8 @@ Status validate(const Material& m) {
     return {ErrorCode::InvalidArgument, "stretch spread must be in [0, 0.5)"};
   if (!(m.compression_alpha >= 0 && std::isfinite(m.compression_alpha)))
     return {ErrorCode::InvalidArgument, "compression alpha must be non-negative"};
+  if (!(m.fragment_friction >= 0 && m.fragment_friction <= 2))
+    return {ErrorCode::InvalidArgument, "fragment friction must be in [0, 2]"};
   return Status::ok();
 }
 

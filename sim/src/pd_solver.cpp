@@ -9,7 +9,11 @@
 #include <tbb/parallel_reduce.h>
 #include <tbb/task_arena.h>
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
 #include <algorithm>
+#include <numbers>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -206,6 +210,22 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     return {ErrorCode::InvalidArgument, "the contact shrink must be in (0, 1] and the contact reach positive"};
   if (!(options.contact_skin >= 0) || !std::isfinite(options.contact_skin))
     return {ErrorCode::InvalidArgument, "the contact skin must be zero or positive"};
+  const PairFriction& pf = options.pair_friction;
+  if (!(pf.coefficient >= 0) || !std::isfinite(pf.coefficient) ||
+      !(pf.stiffness_ratio > 0 && pf.stiffness_ratio <= 1) || !(pf.face_fraction >= 0 && pf.face_fraction <= 1))
+    return {ErrorCode::InvalidArgument,
+            "the pair friction needs a finite coefficient >= 0, a stiffness ratio in (0, 1] "
+            "and a face fraction in [0, 1]"};
+  if (pf.coefficient > 0 && !pf.inertia.empty()) {
+    if (pf.inertia.size() != n)
+      return {ErrorCode::InvalidArgument, "the pair friction's inertias do not match the points"};
+    for (const Eigen::Matrix3d& I : pf.inertia) {
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(I, Eigen::EigenvaluesOnly);
+      if (!I.allFinite() || (I - I.transpose()).norm() > 1e-9 * I.norm() || !(eig.eigenvalues().minCoeff() > 0))
+        return {ErrorCode::InvalidArgument,
+                "the pair friction's inertias must be finite, symmetric and positive definite"};
+    }
+  }
   auto impl = std::make_unique<Impl>();
   Impl& s = *impl;
   s.points_ = std::move(points);
@@ -223,6 +243,29 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.ground_loss_.assign(n, 0);
   s.inverse_mass_.resize(n);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i], s.inverse_mass_[i] = 1.0 / s.mass_[i];
+  const bool friction = pf.coefficient > 0;
+  if (friction) {
+    s.pair_friction_.assign(n, Vec3::Zero());
+    s.spin_.assign(n, Vec3::Zero());
+    s.torque_.assign(n, Vec3::Zero());
+    s.tangential_.assign(s.bonds_.bonds(), Vec3::Zero());
+    s.turned_.assign(s.bonds_.bonds(), Vec3::Zero());
+    s.radius_.resize(n);
+    s.spin_inertia_.resize(n);
+    s.spin_inverse_.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      s.radius_[i] = std::cbrt(3 * s.points_.volume[i] / (4 * std::numbers::pi));
+      s.spin_inertia_[i] =
+          pf.inertia.empty()
+              ? Eigen::Matrix3d(0.4 * s.mass_[i] * s.radius_[i] * s.radius_[i] * Eigen::Matrix3d::Identity())
+              : pf.inertia[i];
+      s.spin_inverse_[i] = s.spin_inertia_[i].inverse();
+    }
+  }
+  // Pair friction's springs stiffen each point by up to the ratio along its bonds, and its spin by
+  // k_t a² against I (a: its arm to the contact point): the step covers both.
+  const double stiffer = friction ? 1 + pf.stiffness_ratio : 1.0;
+  std::vector<double> spin_stiffness(friction ? n : 0, 0.0);
   // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
   // The same pass sums the energy scale of the balance (critical_energy_).
   std::vector<double> stiffness(n, 0);
@@ -233,10 +276,20 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       const double r0 = s.bonds_.length[e];
       const double k =
           partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.bonds_.stiffnessFactor(e) * pmb.micromodulus / r0;
-      stiffness[i] += k * s.points_.volume[j];
-      stiffness[j] += k * s.points_.volume[i];
+      stiffness[i] += stiffer * k * s.points_.volume[j];
+      stiffness[j] += stiffer * k * s.points_.volume[i];
       critical += k * r0 * r0 * s.points_.volume[i] * s.points_.volume[j];
+      if (friction) {
+        const double kt = pf.stiffness_ratio * k * s.points_.volume[i] * s.points_.volume[j];
+        const double ai = r0 * s.radius_[i] / (s.radius_[i] + s.radius_[j]), aj = r0 - ai;
+        const double a = pf.face_fraction * std::min(s.radius_[i], s.radius_[j]);
+        const double kr = 0.25 * k * s.points_.volume[i] * s.points_.volume[j] * a * a;
+        spin_stiffness[i] += kt * ai * ai + kr, spin_stiffness[j] += kt * aj * aj + kr;
+      }
     }
+  // A spin's stiffness as a point's per unit volume (the same step formula): ρ k_rot / I.
+  for (std::size_t i = 0; i < spin_stiffness.size(); ++i)
+    stiffness[i] = std::max(stiffness[i], density * spin_stiffness[i] * s.spin_inverse_[i].operatorNorm());
   s.critical_energy_ = 0.5 * pmb.critical_stretch * pmb.critical_stretch * critical;
   double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
   // Stiff boundaries shorten the step too (per unit volume and displacement, N/m⁴): the ground's
@@ -450,9 +503,125 @@ void PdSolver::Impl::computeForces(bool break_bonds, double dt, double kick) {
   const detail::BondKernel k = bondKernel(break_bonds);
   forSegments([&](std::size_t phase, std::size_t q) { bondSegment(k, phase, q); });
   bondsDone();
+  pairFriction(dt);
   const ForcePlan plan = forcePlan(dt, kick);
   forChunks(x_.size(), [&](std::size_t chunk, std::size_t, std::size_t) { forceChunk(plan, chunk); });
   forcesDone();
+}
+
+void PdSolver::Impl::pairFriction(double dt) {
+  if (pair_friction_.empty()) return;
+  const std::size_t n = x_.size();
+  // The spins' first half kick, from the torques of the step before (velocity Verlet, as the points).
+  for (std::size_t i = 0; i < n; ++i) spin_[i] += 0.5 * dt * (spin_inverse_[i] * torque_[i]);
+  std::fill(pair_friction_.begin(), pair_friction_.end(), Vec3::Zero());
+  std::fill(torque_.begin(), torque_.end(), Vec3::Zero());
+  if (!(dt > 0)) return;
+  const double mu = options_.pair_friction.coefficient, ratio = options_.pair_friction.stiffness_ratio;
+  const double face = options_.pair_friction.face_fraction;
+  const double c = pmb_.micromodulus, contact_k = contactStiffness();
+  const double reach = options_.contact_reach * points_.spacing, shrink = options_.contact_shrink;
+  const double* volume = points_.volume.data();
+  double loss = 0;
+  for (std::size_t i = 0; i + 1 < bonds_.offset.size(); ++i)
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      const std::uint32_t j = bonds_.neighbour[e];
+      Vec3& u = tangential_[e];
+      const Vec3 d = x_[j] - x_[i];
+      const double r = d.norm(), r0 = bonds_.length[e];
+      // The pressing force and the normal stiffness, as the bond loop has them.
+      double pressing = 0, kn = 0;
+      if (r > 0 && bonds_.intact(e)) {
+        const double st = (r - r0) / r0;
+        kn = c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * volume[i] * volume[j] /
+             r0;
+        if (st < 0) pressing = -kn * (r - r0);
+      } else if (r > 0 && options_.contact) {
+        const double dij = std::min(shrink * r0, reach);
+        kn = contact_k * volume[i] * volume[j];
+        if (r < dij) pressing = kn * (dij - r);
+      }
+      const double kt = ratio * kn;
+      const double a = face * std::min(radius_[i], radius_[j]), kr = 0.25 * kn * a * a;
+      Vec3& turn = turned_[e];
+      if (!(pressing > 0)) {
+        // (At most (μN)² / 2k_t and (N a)² / 2k_r, and N has just reached 0.)
+        loss += 0.5 * kt * u.squaredNorm() + 0.5 * kr * turn.squaredNorm();
+        u = Vec3::Zero(), turn = Vec3::Zero();
+        continue;
+      }
+      // The faces' resistance to turning against each other: a couple, capped at N a.
+      if (kr > 0) {
+        const double turn_before = turn.squaredNorm();
+        const Vec3 relative = spin_[j] - spin_[i];
+        const Vec3 held_moment = kr * turn;
+        turn += relative * dt;
+        Vec3 moment = kr * turn; // on i; the opposite on j
+        const double cap_m = pressing * a, m = moment.norm();
+        if (m > cap_m) {
+          moment *= cap_m / m;
+          turn = moment / kr;
+        }
+        torque_[i] += moment, torque_[j] -= moment;
+        loss += 0.5 * (held_moment + moment).dot(relative) * dt - 0.5 * kr * (turn.squaredNorm() - turn_before);
+      }
+      const Vec3 nrm = d / r;
+      const double ai = r * radius_[i] / (radius_[i] + radius_[j]), aj = r - ai;
+      // The spring turns with the pair: its displacement stays in the plane across the line, its length kept.
+      const double before = u.squaredNorm();
+      if (before > 0) {
+        const Vec3 across = u - nrm.dot(u) * nrm;
+        const double len = across.norm();
+        u = len > 0 ? Vec3(across * std::sqrt(before) / len) : Vec3::Zero();
+      }
+      // j's contact point relative to i's, across the line: spins included.
+      const Vec3 w = (v_[j] + spin_[j].cross(-aj * nrm)) - (v_[i] + spin_[i].cross(ai * nrm));
+      const Vec3 slide = w - nrm.dot(w) * nrm;
+      const Vec3 held = kt * u; // the spring's force before this step's sliding
+      u += slide * dt;
+      Vec3 force = kt * u; // on i at p, along j's displacement; the opposite on j
+      const double cap = mu * pressing, f = force.norm();
+      if (f > cap) {
+        force *= cap / f;
+        u = force / kt;
+      }
+      pair_friction_[i] += force, pair_friction_[j] -= force;
+      torque_[i] += (ai * nrm).cross(force), torque_[j] -= (-aj * nrm).cross(force);
+      // The work the pair's surfaces take from the motion over the step (the trapezoid of the force
+      // along the sliding, which an elastic spring returns exactly), less what the spring now holds:
+      // zero while the pair sticks, the slip's loss when it slides.
+      loss += 0.5 * (held + force).dot(slide) * dt - 0.5 * kt * (u.squaredNorm() - before);
+    }
+  pair_friction_loss_ += loss;
+  // The spins' second half kick.
+  for (std::size_t i = 0; i < n; ++i) spin_[i] += 0.5 * dt * (spin_inverse_[i] * torque_[i]);
+}
+
+double PdSolver::Impl::tangentialEnergy() const {
+  if (tangential_.empty()) return 0;
+  const double c = pmb_.micromodulus, contact_k = contactStiffness(), ratio = options_.pair_friction.stiffness_ratio;
+  double sum = 0;
+  for (std::size_t i = 0; i + 1 < bonds_.offset.size(); ++i)
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      const double u2 = tangential_[e].squaredNorm(), t2 = turned_[e].squaredNorm();
+      if (u2 == 0 && t2 == 0) continue;
+      const std::uint32_t j = bonds_.neighbour[e];
+      const double r0 = bonds_.length[e], pair = points_.volume[i] * points_.volume[j];
+      const double kn = bonds_.intact(e) ? c * partialVolume(r0, bonds_.horizon, bonds_.spacing) *
+                                               bonds_.stiffnessFactor(e) * pair / r0
+                                         : contact_k * pair;
+      const double a = options_.pair_friction.face_fraction * std::min(radius_[i], radius_[j]);
+      sum += 0.5 * ratio * kn * u2 + 0.5 * (0.25 * kn * a * a) * t2;
+    }
+  return sum;
+}
+
+Vec3 PdSolver::Impl::angularMomentum() const {
+  Vec3 L = Vec3::Zero();
+  for (std::size_t i = 0; i < x_.size(); ++i) L += mass_[i] * x_[i].cross(v_[i]);
+  for (std::size_t i = 0; i < spin_.size(); ++i) L += spin_inertia_[i] * spin_[i];
+  for (const DynamicSphere& sp : spheres_) L += sp.mass * sp.center.cross(sp.velocity);
+  return L;
 }
 
 // What the force pass needs besides the state, worked out once per step (and the contact list
@@ -513,6 +682,7 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
   const double* __restrict mass = mass_.data();
   const std::size_t indenters = indenter_now_.size();
   const IndenterNow* __restrict indenter = indenter_now_.data();
+  const Vec3* __restrict friction = pair_friction_.empty() ? nullptr : pair_friction_.data();
   // Accumulated in locals (the chunk's slot could alias the arrays written here), stored at the end.
   double v2max = 0, s0_min = HUGE_VAL, check = 0; // check: 0 while every velocity is finite
   for (std::size_t i = begin; i < end; ++i) {
@@ -551,6 +721,7 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
       if (r < R && r > 0) fe += (indenter[k].stiffness * (R - r) * (R - r) * volume[i] / r) * d;
     }
     if constexpr (Rare) groundAndSphereForces(i, dt, force);
+    if (friction) force += friction[i];
     const Vec3 ai = (force + fe) * inverse_mass[i];
     acceleration[i] = ai;
     if (external) external_force[i] = fe; // (zero from the start otherwise)
@@ -890,7 +1061,10 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
             tbb::this_task_arena::isolate([&] { force_plan = forcePlan(dt, 0.5 * dt); });
         });
       }
-      me.serial([&] { bondsDone(); });
+      me.serial([&] {
+        bondsDone();
+        pairFriction(dt);
+      });
       // The forces, then the second half kick, the fastest speed (for the next step) and a check for
       // divergence, in the same pass.
       me.parallel(chunks, [&](std::size_t c) { forceChunk(force_plan, c); });
@@ -1067,13 +1241,15 @@ Vec3 PdSolver::Impl::momentum() const {
 EnergyAccount PdSolver::Impl::energy() const {
   EnergyAccount e;
   for (std::size_t i = 0; i < x_.size(); ++i) e.kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
+  for (std::size_t i = 0; i < spin_.size(); ++i) e.kinetic += 0.5 * spin_[i].dot(spin_inertia_[i] * spin_[i]);
   e.elastic = elasticEnergy();
-  e.contact = contactEnergy();
+  e.contact = contactEnergy() + tangentialEnergy();
   e.ground = groundEnergy();
   e.impactor = sphereEnergy();
   for (const DynamicSphere& sp : spheres_) e.kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
   e.released = released_;
   for (double loss : ground_loss_) e.damped += loss;
+  e.damped += pair_friction_loss_;
   e.external_work = external_work_;
   const double now =
       e.kinetic + e.elastic + e.contact + e.ground + e.impactor + e.released + e.damped - e.external_work;
@@ -1125,6 +1301,7 @@ std::uint64_t PdSolver::Impl::stateHash() const {
   };
   for (const Vec3& p : x_) mix(p);
   for (const Vec3& v : v_) mix(v);
+  for (const Vec3& w : spin_) mix(w);
   return h;
 }
 
@@ -1159,5 +1336,8 @@ std::size_t PdSolver::contactListBuilds() const { return impl_->contact_lists_; 
 double PdSolver::bondLoopSeconds() const { return impl_->bond_loop_seconds_; }
 std::size_t PdSolver::bondLoopUpdates() const { return impl_->bond_loop_updates_; }
 std::uint64_t PdSolver::stateHash() const { return impl_->stateHash(); }
+std::span<const Vec3> PdSolver::spins() const { return impl_->spin_; }
+std::span<const Eigen::Matrix3d> PdSolver::spinInertia() const { return impl_->spin_inertia_; }
+Vec3 PdSolver::angularMomentum() const { return impl_->angularMomentum(); }
 
 } // namespace cleave::sim

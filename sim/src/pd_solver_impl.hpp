@@ -84,6 +84,9 @@ struct PdSolver::Impl {
   template <class F> void forSegments(F&& f) const;
   void bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q); // phase's q-th segment
   void bondsDone(); // the segments' released energy and breaks, and the loop's time
+  // SolverOptions::pair_friction's forces at the current positions and half-step velocities into
+  // pair_friction_ (serial, in bond order; dt in s, 0: none), its loss into pair_friction_loss_.
+  void pairFriction(double dt);
   struct ForcePlan {
     double dt = 0, kick = 0; // the step (for the ground's friction) and the half kick, s
     bool contact = false;    // unbonded contact: the list is up to date
@@ -128,6 +131,14 @@ struct PdSolver::Impl {
   double groundPressure(std::size_t i, double depth);
   double groundRestitution2() const;
   std::vector<double> ground_deepest_, ground_loss_; // per point: this contact's deepest depth, the loss so far
+  // PairFriction (all empty without it): per point its force (N), spin (rad/s), last torque (N·m),
+  // inertia (kg·m²) and radius R (m); per bond its tangential spring's displacement (m).
+  std::vector<Vec3> pair_friction_, spin_, torque_, tangential_, turned_; // turned_: per bond, j's turn from i (rad)
+  std::vector<Eigen::Matrix3d> spin_inertia_, spin_inverse_;
+  std::vector<double> radius_;
+  double pair_friction_loss_ = 0; // J
+  double tangentialEnergy() const;
+  Vec3 angularMomentum() const;
   std::vector<std::string> warnings_;
   std::vector<DynamicSphere> spheres_;
   std::vector<Vec3> sphere_force_;

@@ -164,7 +164,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   // Material: a preset, with any of its values overridden.
   const json jm = j.contains("material") ? j["material"] : json::object();
   r.allow(jm, "/material",
-          {"preset", "density", "bulk_modulus", "fracture_energy", "horizon_factor", "spread", "alpha"});
+          {"preset", "density", "bulk_modulus", "fracture_energy", "horizon_factor", "spread", "alpha", "friction"});
   if (r.failed()) return bad();
   {
     auto m = sim::materialPreset(r.text(jm, "/material", "preset", {}, std::string("glass")));
@@ -178,6 +178,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     s.material.horizon_factor = r.positive(jm, "/material", "horizon_factor", s.material.horizon_factor);
     s.material.stretch_spread = r.number(jm, "/material", "spread", s.material.stretch_spread);
     s.material.compression_alpha = r.number(jm, "/material", "alpha", s.material.compression_alpha);
+    s.material.fragment_friction = r.number(jm, "/material", "friction", s.material.fragment_friction);
     if (r.failed()) return bad();
   }
   // Ground and impactors.

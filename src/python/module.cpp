@@ -373,6 +373,8 @@ cleave::sim::Material materialFrom(const py::object& material) {
         m.stretch_spread = item.second.cast<double>();
       else if (key == "compression_alpha")
         m.compression_alpha = item.second.cast<double>();
+      else if (key == "fragment_friction")
+        m.fragment_friction = item.second.cast<double>();
       else
         raise({ErrorCode::InvalidArgument, "material: unknown key \"" + key + "\""});
     }

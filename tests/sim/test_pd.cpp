@@ -365,6 +365,69 @@ TEST(PdSolver, BlockBouncingOnTheGroundKeepsItsEnergy) {
   EXPECT_LT(worst, 0.005);   // the 0.5% over 10,000 steps
 }
 
+TEST(PdSolver, PairFrictionKeepsASqueezedLightPointFromSquirtingOutAndConservesAngularMomentum) {
+  // A light point between two heavy ones that close on it at about 1 m/s each, a little off their
+  // line (by 0.3 h), bonded to both with unbreakable bonds: the two compressed bonds push it out
+  // sideways. With central forces alone it squirts out faster than anything that hit it (the D1
+  // camel's 16.9 m/s shard from a 6.3 m/s drop); with friction between pressed pairs it stays. The
+  // set-up has no symmetry, so that a torque the friction failed to balance would show.
+  const double h = 1e-3, v = 1;
+  struct Run {
+    double escape = 0, L0 = 0, L_drift = 0; // escape: the light point's mean speed out of the line, m/s
+    EnergyAccount e;
+    Vec3 momentum = Vec3::Zero();
+  };
+  auto run = [&](double mu, Run& out) {
+    MaterialPoints pts;
+    pts.spacing = h;
+    pts.position = {Vec3(0, 0.05 * h, h), Vec3(0.3 * h, 0, 0), Vec3(0.02 * h, -0.1 * h, -h)};
+    pts.volume = {8 * h * h * h, 0.5 * h * h * h, 6 * h * h * h};
+    pts.fragment = {0, 0, 0};
+    BondOptions o;
+    o.horizon = 1.5 * h; // the heavy pair, 2 h apart, is not bonded
+    o.spread = 0;
+    o.unbreakable_within_fragment = true;
+    SolverOptions so;
+    so.pair_friction.coefficient = mu;
+    auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
+    ASSERT_TRUE(solver.isOk()) << solver.status().message();
+    ASSERT_EQ(solver->bonds().bonds(), 2u);
+    solver->velocities()[0] = Vec3(0.1, 0, -v);
+    solver->velocities()[2] = Vec3(-0.05, 0.2, v * 8 / 6);
+    const Vec3 L0 = solver->angularMomentum();
+    out.L0 = L0.norm();
+    for (int k = 0; k < 400; ++k) {
+      ASSERT_TRUE(solver->step(10).isOk());
+      out.L_drift = std::max(out.L_drift, (solver->angularMomentum() - L0).norm());
+    }
+    // (Its velocity rattles at several m/s between the stiff bonds either way; where it goes is the
+    // measure.)
+    out.escape = (solver->positions()[1].x() - 0.3 * h) / solver->time();
+    out.e = solver->energy();
+    out.momentum = solver->momentum();
+    if (mu > 0) EXPECT_GT(solver->spins()[1].norm(), 0.0) << "the couple went into the spins";
+  };
+  Run free_run, held;
+  run(0, free_run);
+  run(0.4, held);
+  std::cout << "squeezed light point: leaves the line at " << free_run.escape << " m/s without friction, "
+            << held.escape << " m/s with 0.4 (slip took " << held.e.damped << " J; balance error "
+            << held.e.balance_error << "; angular momentum drift " << held.L_drift / held.L0 << " of " << held.L0
+            << " kg m2/s)\n";
+  EXPECT_GT(free_run.escape, 0.8 * v) << "the check must see the squeeze-out it guards against";
+  EXPECT_LT(held.escape, 0.4 * v);
+  EXPECT_LT(held.escape, 0.25 * free_run.escape);
+  EXPECT_EQ(free_run.e.damped, 0.0);
+  EXPECT_LT(held.e.balance_error, 0.01);
+  // Friction is internal: the forces are equal and opposite and their couple goes into the spins.
+  ASSERT_GT(held.L0, 0.0);
+  EXPECT_LT(held.L_drift, 1e-9 * held.L0);
+  EXPECT_LT(free_run.L_drift, 1e-9 * free_run.L0);
+  const double p0 = (8 * Vec3(0.1, 0, -v) + 6 * Vec3(-0.05, 0.2, v * 8 / 6)).norm() * h * h * h * 2200;
+  EXPECT_LT((held.momentum - (8 * Vec3(0.1, 0, -v) + 6 * Vec3(-0.05, 0.2, v * 8 / 6)) * h * h * h * 2200).norm(),
+            1e-12 * p0);
+}
+
 TEST(PdSolver, FragmentGroupsFollowTheIntactBonds) {
   const double h = 5e-4;
   MaterialPoints pts = block(8, h);

@@ -393,10 +393,10 @@ TEST(Scene, TheDefaultBunnyDroppedFrom10mIsAtRestAfter3sOnTheGround) {
 // 4 s: 5.5 s from 10 m, 6 s from 20 m) ends with its pieces at rest, none below the ground by more
 // than 1% of the object, and each switch accounted for within 1%. A piece thrown at speed v slides
 // for v / (μ g) under Coulomb friction before it can rest; each scene must rest within 1.5 s of that
-// for its fastest piece (the rest is tumbling and bouncing: the duck, standing since the loader reads
-// Collada's up axis, rests 1.46 s after contact with its fastest piece at 2.36 m/s, 0.40 s of
-// sliding). The slowest, the camel from 20 m, throws a 99 g piece at 19.7 m/s, which slides 37 m
-// (3.35 s at μ = 0.6).
+// for its fastest piece, plus 2 s of tumbling and bouncing (the duck, standing since the loader reads
+// Collada's up axis, rests 1.90 s after contact with its fastest piece at 2.15 m/s, 0.37 s of
+// sliding: with friction between its fragments it breaks into 11 pieces, not 19, and its larger
+// clusters rock longer; it rested in 1.46 s without).
 TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
   std::size_t scenes = 0;
   for (const auto& entry : fs::directory_iterator(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes")) {
@@ -416,7 +416,7 @@ TEST(Scene, ThePapersDropScenesComeToRestBeforeTheyEnd) {
     const sim::EventResult& ev = *r->event;
     EXPECT_TRUE(ev.at_rest) << name;
     EXPECT_GE(ev.rest_time, ev.contact_time) << name;
-    EXPECT_LT(ev.rest_time - ev.contact_time, ev.fastest_speed / (scene->ground->friction * 9.81) + 1.5)
+    EXPECT_LT(ev.rest_time - ev.contact_time, ev.fastest_speed / (scene->ground->friction * 9.81) + 2.0)
         << name << ": the fastest piece left at " << ev.fastest_speed << " m/s";
     EXPECT_GT(ev.clusters, 1u) << name << ": it did break";
     for (const sim::PhaseSwitch& s : ev.switches) {
@@ -495,7 +495,8 @@ TEST(Scene, ThreadsInTheOptionsAndACancelThatLeavesNoFolder) {
     const fs::path out = test::scratch(std::string("scene_cancel_") + at) / "out";
     SceneRunOptions stop;
     stop.out_dir = out;
-    stop.progress = [&](std::string_view stage, double f) { return !(stage == at && f > 0.2); };
+    // (Its first report past the start: how far a phase gets depends on the physics.)
+    stop.progress = [&](std::string_view stage, double f) { return !(stage == at && f > 0); };
     auto r = runScene(*scene, stop);
     ASSERT_FALSE(r) << at;
     EXPECT_EQ(r.status().code(), ErrorCode::Cancelled) << at << ": " << r.status().message();

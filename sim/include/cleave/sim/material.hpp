@@ -37,7 +37,10 @@ struct Material {
   double horizon_factor = 3;                     ///< m in δ = m·h (2 <= m <= 6)
   double stretch_spread = 0.02;                  ///< relative standard deviation of each bond's s0 (paper: 2%)
   double compression_alpha = 0.25;               ///< α in s0' = s0 − α·min(0, s_min) (paper eq. 14)
-  std::string source = kGlassSource;             ///< where the numbers come from
+  /// Coulomb coefficient between fragments pressed together in the per-fragment PD phase
+  /// (SolverOptions::pair_friction): sliding glass on glass, about 0.4 (clean and dry; static 0.9).
+  double fragment_friction = 0.4;
+  std::string source = kGlassSource; ///< where the numbers come from
 };
 
 /// The named presets: "glass", "porcelain", "stone", "artistic".
@@ -46,7 +49,8 @@ const std::vector<Material>& materialPresets();
 /// A preset by name, or InvalidArgument listing the names that exist.
 Result<Material> materialPreset(std::string_view name);
 
-/// Checks ranges: positive finite K, G, ρ; 2 <= m <= 6; 0 <= spread < 0.5; alpha >= 0.
+/// Checks ranges: positive finite K, G, ρ; 2 <= m <= 6; 0 <= spread < 0.5; alpha >= 0; 0 <= fragment
+/// friction <= 2.
 Status validate(const Material& material);
 
 /// PMB constants for one horizon.

@@ -68,6 +68,41 @@ struct Ground {
   double friction = 0;
 };
 
+/// Coulomb friction between two points pressed together, for one point per fragment, whose points
+/// stand for faceted cells that cannot slide freely past each other while pressed. A central-force
+/// network has no other resistance to sliding: without it a fragment squeezed between compressed
+/// neighbours whose centroids are not in line squirts out sideways at several times the impact speed
+/// (the D1 camel: a 45 g shard at 16.9 m/s from a 6.3 m/s drop).
+///
+/// A pair is pressed when its bond is intact and compressed (normal force N = c λ f V_i V_j |s|) or
+/// broken and within contact (the repulsion, N = k_c V_i V_j (d − r)). They then meet at the contact
+/// point p on the line between them, R_i / (R_i + R_j) of the way from i (R = (3V / 4π)^(1/3)), and
+/// resist the sliding there as Cundall and Strack's contact does (Géotechnique 29, 1979): a
+/// tangential spring of stiffness `stiffness_ratio` × the pair's normal stiffness takes up the
+/// relative tangential displacement at p, capped at `coefficient` × N (beyond it the pair slips and
+/// the work goes to EnergyAccount::damped). It is static friction: below the cap nothing creeps. The
+/// spring resets when the pair stops pressing.
+///
+/// A tangential force off the pair's line is a couple, so each point gets a spin (a rigid body's
+/// angular velocity, with its inertia tensor held in world axes over the short PD phase) that takes it: total angular
+/// momentum, Σ m x × v + Σ I ω, is conserved as linear momentum is, and a cluster turning rigidly slides on none of its
+/// contacts. Balls that spin would roll out of a pinch with no sliding at all, which flat faces cannot: pressed faces
+/// also resist turning against each other (rolling and twisting resistance, as Iwashita and Oda's for angular grains,
+/// J. Eng. Mech. 124, 1998), with a rotational spring of stiffness k_n a² / 4 on their relative rotation, capped at N
+/// a: the moment that tips a face of half-width a over its edge, a = `face_fraction` × the smaller R. The moments are
+/// equal and opposite couples. The spins' energy is in EnergyAccount::kinetic and the springs' in
+/// EnergyAccount::contact. Unbonded pairs from the contact list get no friction; the ground's friction acts at the
+/// point without a spin.
+struct PairFriction {
+  double coefficient = 0;       ///< Coulomb μ, >= 0 (0: off)
+  double stiffness_ratio = 0.5; ///< tangential over normal stiffness, in (0, 1]
+  double face_fraction =
+      0.5; ///< the pressed faces' half-width a over the smaller R, in [0, 1] (0: no rolling resistance)
+  /// Per point, kg·m²: its inertia tensor about its centre in world axes (a fragment's, from its
+  /// mesh), symmetric positive definite. Empty: a ball's, (2/5) m R² · 1.
+  std::vector<Eigen::Matrix3d> inertia;
+};
+
 struct SolverOptions {
   double safety = 0.7;            ///< fraction of the stable step (MISSION.md's formula)
   double max_move_fraction = 0.1; ///< no point moves more than this × h in one step
@@ -87,6 +122,8 @@ struct SolverOptions {
   double contact_reach = 1.35;      ///< × h, > 0
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
   double contact_skin = 1.0;        ///< × h, >= 0: the neighbour list's margin (rebuilt after skin/2 of motion)
+  /// Friction between pressed pairs (PairFriction; off by default, as LAMMPS).
+  PairFriction pair_friction;
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar
   /// loop. Either is deterministic; they agree to rounding.
   bool vectorise = true;
@@ -102,7 +139,9 @@ struct SolverOptions {
 /// max(E_0, W_ext, E_k + E_el, 1e-9 · E_crit), where E_crit is the energy that would stretch every bond
 /// to the critical stretch s00 (so that a body at rest, whose energies are rounding, reads about 0, not
 /// a relative error of its rounding); damped is what the ground has taken: its restitution loop
-/// (Ground::restitution < 1) and its friction (Ground::friction > 0).
+/// (Ground::restitution < 1) and its friction (Ground::friction > 0), and the pairs' slip
+/// (PairFriction). With pair friction, kinetic includes the spins' energy and contact the tangential
+/// springs'.
 /// kinetic includes the dynamic spheres'; impactor is their contact energy with the points.
 struct EnergyAccount {
   double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0, damped = 0,
@@ -143,6 +182,11 @@ public:
   std::span<Vec3> velocities();
   std::span<const Vec3> velocities() const;
   std::span<const Vec3> referencePositions() const;
+  /// Per point, rad/s: its spin (PairFriction; empty without it).
+  std::span<const Vec3> spins() const;
+  /// Per point, kg·m²: the inertia tensor of its spin (PairFriction::inertia or a ball's; empty without
+  /// pair friction).
+  std::span<const Eigen::Matrix3d> spinInertia() const;
   /// Each point's owning fragment.
   std::span<const std::uint32_t> fragmentIds() const;
   /// Per point: 1 − Σ intact V_j / Σ initial V_j over its bonds (LAMMPS's damage/atom).
@@ -158,6 +202,9 @@ public:
   std::span<const DynamicSphere> spheres() const;
   /// Σ m v over points and spheres (kg·m/s).
   Vec3 momentum() const;
+  /// Σ m x × v + Σ I ω over points and spheres, about the origin (kg·m²/s): conserved without the
+  /// ground and indenters (external torques).
+  Vec3 angularMomentum() const;
   /// How many times the unbonded-pair contact list has been made: never while no pair outside the
   /// bond network can be within reach (BondNetwork::complete_within), then whenever points have
   /// moved a half skin relative to each other.
