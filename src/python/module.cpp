@@ -571,11 +571,13 @@ PYBIND11_MODULE(_cleave, m) {
         for (const auto& mat : cleave::sim::materialPresets())
           out.append(py::dict("name"_a = mat.name, "bulk_modulus"_a = mat.bulk_modulus,
                               "fracture_energy"_a = mat.fracture_energy, "density"_a = mat.density,
-                              "horizon_factor"_a = mat.horizon_factor, "source"_a = mat.source));
+                              "horizon_factor"_a = mat.horizon_factor, "fragment_friction"_a = mat.fragment_friction,
+                              "source"_a = mat.source));
         return out;
       },
-      "The material presets: name, bulk modulus (Pa), fracture energy (J/m²), density (kg/m³) and the "
-      "source of the numbers.");
+      "The material presets: name, bulk modulus (Pa), fracture energy (J/m²), density (kg/m³), horizon "
+      "factor, the Coulomb coefficient between fragments in the per-fragment PD phase, and the source of "
+      "the numbers.");
 
   m.def(
       "load",
