@@ -87,8 +87,14 @@ if(NOT SANITIZE AND total GREATER 40000000)
   message(FATAL_ERROR "the stripped shared libraries total ${total} bytes, over 40 MB")
 endif()
 
-# grep -r exits 0 when it finds the string, 1 when it does not.
-foreach(tree ${SOURCE} ${BUILD})
+# grep -r exits 0 when it finds the string, 1 when it does not. A sanitizer build is exempt from the
+# source tree's path: its instrumentation records each source file's path so that a report can name
+# it (UBSan's check data, one string per file), and such a package is for testing, never shipped.
+set(trees ${SOURCE} ${BUILD})
+if(SANITIZE)
+  set(trees ${BUILD})
+endif()
+foreach(tree ${trees})
   execute_process(COMMAND grep -rlF ${tree} ${WORK}/root RESULT_VARIABLE rc OUTPUT_VARIABLE hits)
   if(rc EQUAL 0)
     message(FATAL_ERROR "these packaged files hold the path ${tree}:\n${hits}")
