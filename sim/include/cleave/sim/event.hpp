@@ -131,8 +131,9 @@ struct PhaseRecord {
 /// energy_error = |E_before − E_after − E_vibration − E_stored − E_rotation| / E_before, where
 /// E_vibration is the points' kinetic energy beyond their own rigid motion, E_stored the elastic and
 /// contact energy the rigid bodies drop, and E_rotation the spin energy lost because a body's inertia
-/// (from its fragments' meshes) exceeds its points' (one point per fragment has no inertia of its own)
-/// while the angular momentum is kept; momentum_error = |P_before − P_after| / |P_before|.
+/// (from its fragments' meshes) exceeds its points' (their orbits, plus each point's own spin inertia
+/// under PairFriction) while the angular momentum is kept; momentum_error = |P_before − P_after| /
+/// |P_before|.
 struct PhaseSwitch {
   std::string name; ///< "flight to peridynamics", "peridynamics to rigid"
   double time = 0;  ///< s
