@@ -519,9 +519,7 @@ void PdSolver::Impl::pairFriction(double dt) {
   if (!(dt > 0)) return;
   const double mu = options_.pair_friction.coefficient, ratio = options_.pair_friction.stiffness_ratio;
   const double face = options_.pair_friction.face_fraction;
-  const double c = pmb_.micromodulus, contact_k = contactStiffness();
   const double reach = options_.contact_reach * points_.spacing, shrink = options_.contact_shrink;
-  const double* volume = points_.volume.data();
   double loss = 0;
   for (std::size_t i = 0; i + 1 < bonds_.offset.size(); ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
@@ -530,15 +528,12 @@ void PdSolver::Impl::pairFriction(double dt) {
       const Vec3 d = x_[j] - x_[i];
       const double r = d.norm(), r0 = bonds_.length[e];
       // The pressing force and the normal stiffness, as the bond loop has them.
-      double pressing = 0, kn = 0;
+      const double kn = pairStiffness(i, e);
+      double pressing = 0;
       if (r > 0 && bonds_.intact(e)) {
-        const double st = (r - r0) / r0;
-        kn = c * partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * volume[i] * volume[j] /
-             r0;
-        if (st < 0) pressing = -kn * (r - r0);
+        if (r < r0) pressing = -kn * (r - r0);
       } else if (r > 0 && options_.contact) {
         const double dij = std::min(shrink * r0, reach);
-        kn = contact_k * volume[i] * volume[j];
         if (r < dij) pressing = kn * (dij - r);
       }
       const double kt = ratio * kn;
@@ -597,19 +592,24 @@ void PdSolver::Impl::pairFriction(double dt) {
   for (std::size_t i = 0; i < n; ++i) spin_[i] += 0.5 * dt * (spin_inverse_[i] * torque_[i]);
 }
 
+double PdSolver::Impl::pairStiffness(std::size_t i, std::size_t e) const {
+  const std::uint32_t j = bonds_.neighbour[e];
+  const double r0 = bonds_.length[e], *volume = points_.volume.data();
+  return bonds_.intact(e) ? pmb_.micromodulus * partialVolume(r0, bonds_.horizon, bonds_.spacing) *
+                                bonds_.stiffnessFactor(e) * volume[i] * volume[j] / r0
+                          : contactStiffness() * volume[i] * volume[j];
+}
+
 double PdSolver::Impl::tangentialEnergy() const {
   if (tangential_.empty()) return 0;
-  const double c = pmb_.micromodulus, contact_k = contactStiffness(), ratio = options_.pair_friction.stiffness_ratio;
+  const double ratio = options_.pair_friction.stiffness_ratio;
   double sum = 0;
   for (std::size_t i = 0; i + 1 < bonds_.offset.size(); ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
       const double u2 = tangential_[e].squaredNorm(), t2 = turned_[e].squaredNorm();
       if (u2 == 0 && t2 == 0) continue;
       const std::uint32_t j = bonds_.neighbour[e];
-      const double r0 = bonds_.length[e], pair = points_.volume[i] * points_.volume[j];
-      const double kn = bonds_.intact(e) ? c * partialVolume(r0, bonds_.horizon, bonds_.spacing) *
-                                               bonds_.stiffnessFactor(e) * pair / r0
-                                         : contact_k * pair;
+      const double kn = pairStiffness(i, e);
       const double a = options_.pair_friction.face_fraction * std::min(radius_[i], radius_[j]);
       sum += 0.5 * ratio * kn * u2 + 0.5 * (0.25 * kn * a * a) * t2;
     }

@@ -138,6 +138,9 @@ struct PdSolver::Impl {
   std::vector<double> radius_;
   double pair_friction_loss_ = 0; // J
   double tangentialEnergy() const;
+  // Bond e's (in row i) normal stiffness, N/m: its own while intact (c λ f V_i V_j / r0), the contact
+  // repulsion's once broken (k_c V_i V_j). Pair friction's springs are fractions of it.
+  double pairStiffness(std::size_t i, std::size_t e) const;
   Vec3 angularMomentum() const;
   std::vector<std::string> warnings_;
   std::vector<DynamicSphere> spheres_;
