@@ -30,6 +30,7 @@ add_executable(cleave_cli cli/main.cpp cli/report.cpp cli/video.cpp)
 target_include_directories(cleave_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/lib)
 set_target_properties(cleave_cli PROPERTIES OUTPUT_NAME cleave)
 target_link_libraries(cleave_cli PRIVATE cleave::cleave CLI11::CLI11 nlohmann_json::nlohmann_json TBB::tbb)
+add_dependencies(cleave_cli cleave_reader) # loadMesh runs assimp in it
 install(TARGETS cleave_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # The Python module (needs pybind11-dev; skipped with a message without it, and in sanitizer builds).

@@ -18,6 +18,7 @@ function(cleave_test name)
   add_executable(${name} ${ARGN} ${CMAKE_CURRENT_SOURCE_DIR}/support/environment.cpp)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
   target_link_libraries(${name} PRIVATE cleave::cleave GTest::gtest_main TBB::tbb nlohmann_json::nlohmann_json)
+  add_dependencies(${name} cleave_reader) # loadMesh runs assimp in it
   target_compile_definitions(${name} PRIVATE
     CLEAVE_CGAL_MESHES="${CLEAVE_CGAL_MESHES}"
     CLEAVE_ASSIMP_MODELS="${CLEAVE_ASSIMP_MODELS}"
@@ -38,6 +39,7 @@ function(cleave_test name)
 endfunction()
 
 cleave_test(test_mesh_io mesh/test_io.cpp)
+target_compile_definitions(test_mesh_io PRIVATE CLEAVE_READER_BIN="$<TARGET_FILE:cleave_reader>")
 cleave_test(test_mesh_diagnostics mesh/test_diagnostics.cpp)
 cleave_test(test_mesh_repair mesh/test_repair.cpp)
 cleave_test(test_mesh_mass_properties mesh/test_mass_properties.cpp)
@@ -91,7 +93,7 @@ add_test(NAME package_deb
          COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
                  -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package-work -DSANITIZE=${CLEAVE_SANITIZE}
                  -DPYTHON=$<IF:$<TARGET_EXISTS:cleave_python>,${CLEAVE_PYTHON_EXECUTABLE},>
-                 -DBUNNY=${CLEAVE_CGAL_MESHES}/bunny00.off
+                 -DBUNNY=${CLEAVE_CGAL_MESHES}/bunny00.off -DASSIMP_MODEL=${CLEAVE_ASSIMP_MODELS}/OBJ/box.obj
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
 set_tests_properties(package_deb PROPERTIES TIMEOUT 900)
 cleave_test(test_attributes src/test_attributes.cpp)

@@ -12,17 +12,24 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <cleave/mesh/detail/internal.hpp>
+
+#include <dlfcn.h>
 #include <fcntl.h>
 #include <malloc.h>
 #include <poll.h>
 #include <signal.h>
+#include <spawn.h>
 #include <sys/mman.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <cstdio>
+#include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -529,9 +536,9 @@ constexpr double kInstrumentedSlowdown = 10;
 constexpr double kInstrumentedSlowdown = 1;
 #endif
 
-// --- Running assimp in a child process -------------------------------------------------------------
-// A third-party reader can crash or hang on a hostile file. In the child, the result is written to a
-// pipe; the parent enforces a deadline and turns a crash or a timeout into an error.
+// --- Running assimp in a process of its own ----------------------------------------------------------
+// A third-party reader can crash or hang on a hostile file. The helper process writes the result to a
+// pipe; the caller enforces a deadline and turns a crash or a timeout into an error.
 
 void putBytes(std::string& buf, const void* p, std::size_t n) { buf.append(static_cast<const char*>(p), n); }
 template <class T> void put(std::string& buf, const T& v) { putBytes(buf, &v, sizeof v); }
@@ -719,42 +726,85 @@ void prepareReaderHeap() {
   std::free(a);
 }
 
-Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, const LoadOptions& options) {
+// --- The reader helper --------------------------------------------------------------------------------
+// assimp runs in its own process, `cleave-reader` (readerHelperMain), started with posix_spawn: the
+// helper is a fresh program, not a fork of the caller. Forking the caller would copy a process that may
+// run TBB's (or the host application's) threads, and the child would then allocate and take locks that
+// some other thread held at the moment of the fork: it hung on ASan's allocator lock in the sanitizer
+// suite. posix_spawn runs nothing in the child before the exec, so it is safe from any thread.
+
+// The helper's argument list: a protocol word (a helper from another build refuses it), the caller's
+// pid, the file and the options the reader uses.
+constexpr const char* kHelperProtocol = "cleave-reader-1";
+constexpr const char* kHelperEnv = "CLEAVE_READER";
+
+// Where the helper lies relative to the library (or, linked statically, the program) that holds this
+// code: the build tree is laid out like an installed prefix, so one relative path serves both.
+std::vector<std::filesystem::path> helperCandidates() {
+  if (const char* given = std::getenv(kHelperEnv); given && *given) return {std::filesystem::path(given)};
+  static const std::filesystem::path here = [] {
+    Dl_info info{};
+    if (::dladdr(reinterpret_cast<const void*>(&detail::readerHelperMain), &info) == 0 || !info.dli_fname)
+      return std::filesystem::path();
+    std::error_code ec;
+    const std::filesystem::path self = std::filesystem::canonical(info.dli_fname, ec);
+    return ec ? std::filesystem::path() : self.parent_path();
+  }();
+  if (here.empty()) return {};
+  return {here / CLEAVE_READER_FROM_LIBDIR, here / CLEAVE_READER_FROM_BINDIR};
+}
+
+std::optional<std::filesystem::path> findHelper() {
+  for (const std::filesystem::path& p : helperCandidates())
+    if (::access(p.c_str(), X_OK) == 0 && std::filesystem::is_regular_file(p)) return p;
+  return std::nullopt;
+}
+
+// Runs the helper on `path` and reads its result, within the deadline. The helper's standard input and
+// error are /dev/null (some readers print complaints of their own: OpenGEX's "nullptr returned by
+// creating DDLNode."); what matters comes back through the pipe and assimp's logger.
+Result<LoadedMesh> runHelper(const std::filesystem::path& helper, const std::filesystem::path& path,
+                             const LoadOptions& options) {
   const std::string name = path.string();
   int fds[2];
-  if (::pipe(fds) != 0) return loadWithAssimp(path, options);
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(fds[0]);
-    ::close(fds[1]);
-    return loadWithAssimp(path, options);
-  }
-  if (pid == 0) {
-    ::close(fds[0]);
-    // The readers print some complaints of their own to the standard streams (OpenGEX's parser:
-    // "nullptr returned by creating DDLNode."); what matters comes back through the pipe and
-    // assimp's logger, so the child's streams go nowhere.
-    if (const int quiet = ::open("/dev/null", O_WRONLY | O_CLOEXEC); quiet >= 0) {
-      ::dup2(quiet, STDOUT_FILENO);
-      ::dup2(quiet, STDERR_FILENO);
-      ::close(quiet);
-    }
-    prepareReaderHeap();
-    std::string bytes;
-    try {
-      bytes = serialize(loadWithAssimp(path, options));
-    } catch (...) {
-      bytes = serialize(Result<LoadedMesh>(ErrorCode::ParseError, name + ": the reader failed"));
-    }
-    std::size_t done = 0;
-    while (done < bytes.size()) {
-      const ssize_t w = ::write(fds[1], bytes.data() + done, bytes.size() - done);
-      if (w <= 0) break;
-      done += static_cast<std::size_t>(w);
-    }
-    ::_exit(0);
-  }
+  // Close-on-exec, so that a helper another thread spawns at the same time does not hold this pipe open.
+  if (::pipe2(fds, O_CLOEXEC) != 0)
+    return {ErrorCode::ParseError, name + ": cannot start the reader: pipe: " + std::strerror(errno)};
+  posix_spawn_file_actions_t actions;
+  posix_spawnattr_t attributes;
+  ::posix_spawn_file_actions_init(&actions);
+  ::posix_spawnattr_init(&attributes);
+  ::posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  ::posix_spawn_file_actions_adddup2(&actions, fds[1], STDOUT_FILENO);
+  ::posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
+  // The caller may block signals or catch them (the CLI's clean-up handlers); the helper starts with
+  // none blocked and every one at its default, so SIGINT, SIGTERM and the deadline's SIGKILL end it.
+  sigset_t none, all;
+  sigemptyset(&none);
+  sigfillset(&all);
+  ::posix_spawnattr_setsigmask(&attributes, &none);
+  ::posix_spawnattr_setsigdefault(&attributes, &all);
+  ::posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  const std::string parent = std::to_string(::getpid()), merge = options.merge_exact_duplicates ? "1" : "0",
+                    limit = std::to_string(options.max_triangles), attrs = options.attributes ? "1" : "0";
+  std::string program = helper.string(), file = name;
+  std::vector<char*> argv = {program.data(),
+                             const_cast<char*>(kHelperProtocol),
+                             const_cast<char*>(parent.c_str()),
+                             file.data(),
+                             const_cast<char*>(merge.c_str()),
+                             const_cast<char*>(limit.c_str()),
+                             const_cast<char*>(attrs.c_str()),
+                             nullptr};
+  pid_t pid = -1;
+  const int spawned = ::posix_spawn(&pid, program.c_str(), &actions, &attributes, argv.data(), environ);
+  ::posix_spawn_file_actions_destroy(&actions);
+  ::posix_spawnattr_destroy(&attributes);
   ::close(fds[1]);
+  if (spawned != 0) {
+    ::close(fds[0]);
+    return {ErrorCode::ParseError, name + ": cannot start the reader " + program + ": " + std::strerror(spawned)};
+  }
   std::string bytes;
   const double allowed = options.reader_timeout_seconds * kInstrumentedSlowdown;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(allowed);
@@ -782,14 +832,32 @@ Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, con
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
   if (timed_out) {
-    char limit[32];
-    std::snprintf(limit, sizeof limit, "%g", allowed);
-    return {ErrorCode::ParseError, name + ": the reader did not finish within " + limit + " s (malformed file?)"};
+    char seconds[32];
+    std::snprintf(seconds, sizeof seconds, "%g", allowed);
+    return {ErrorCode::ParseError, name + ": the reader did not finish within " + seconds + " s (malformed file?)"};
   }
   if (WIFSIGNALED(status))
     return {ErrorCode::ParseError,
             name + ": the reader crashed on this file (signal " + std::to_string(WTERMSIG(status)) + ")"};
+  if (bytes.empty())
+    return {ErrorCode::ParseError, name + ": the reader " + program + " gave no result (exit status " +
+                                       std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) + ")"};
   return deserialize(bytes, name);
+}
+
+Result<LoadedMesh> loadWithAssimpIsolated(const std::filesystem::path& path, const LoadOptions& options) {
+  if (const std::optional<std::filesystem::path> helper = findHelper()) return runHelper(*helper, path, options);
+  // No helper beside the library (a copied library, a moved program): read here, unguarded, and say so.
+  Result<LoadedMesh> read = loadWithAssimp(path, options);
+  if (read) {
+    std::string looked;
+    for (const std::filesystem::path& p : helperCandidates()) looked += (looked.empty() ? "" : ", ") + p.string();
+    read->report.notes.push_back("the reader ran in this process, without a deadline: its helper cleave-reader is "
+                                 "not at " +
+                                 (looked.empty() ? std::string("any known place") : looked) + " (set " + kHelperEnv +
+                                 " to its path)");
+  }
+  return read;
 }
 
 // True when the file starts (after blank lines and comments) with an OFF keyword, whatever its name.
@@ -808,6 +876,40 @@ bool looksLikeOff(const std::filesystem::path& path) {
 }
 
 } // namespace
+
+int detail::readerHelperMain(int argc, char** argv) {
+  if (argc != 7 || std::string_view(argv[1]) != kHelperProtocol) {
+    std::fprintf(stderr,
+                 "cleave-reader: cleave's mesh reader helper, started by libcleave_mesh (protocol %s); "
+                 "not a command to run by hand\n",
+                 kHelperProtocol);
+    return 2;
+  }
+  // Die with the caller: a reader left spinning on a hostile file must not outlive the program that
+  // started it (a caller killed by SIGKILL cannot kill it on its way out).
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (std::to_string(::getppid()) != argv[2]) return 3; // the caller died before the line above
+  LoadOptions options;
+  options.isolate_reader = false;
+  options.merge_exact_duplicates = std::string_view(argv[4]) == "1";
+  options.max_triangles = std::strtoull(argv[5], nullptr, 10);
+  options.attributes = std::string_view(argv[6]) == "1";
+  prepareReaderHeap();
+  std::string bytes;
+  try {
+    bytes = serialize(loadWithAssimp(argv[3], options));
+  } catch (...) {
+    bytes = serialize(Result<LoadedMesh>(ErrorCode::ParseError, std::string(argv[3]) + ": the reader failed"));
+  }
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t w = ::write(STDOUT_FILENO, bytes.data() + done, bytes.size() - done);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return 4;
+    done += static_cast<std::size_t>(w);
+  }
+  return 0;
+}
 
 Eigen::Matrix3d upToWorld(char axis, bool negative) {
   Eigen::Matrix3d r;

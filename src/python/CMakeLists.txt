@@ -18,6 +18,7 @@ set(CLEAVE_PYTHON_DIR ${CMAKE_BINARY_DIR}/python/cleave)
 pybind11_add_module(cleave_python MODULE module.cpp)
 set_target_properties(cleave_python PROPERTIES OUTPUT_NAME _cleave LIBRARY_OUTPUT_DIRECTORY ${CLEAVE_PYTHON_DIR})
 target_link_libraries(cleave_python PRIVATE cleave::cleave)
+add_dependencies(cleave_python cleave_reader) # loadMesh runs assimp in it
 configure_file(cleave/__init__.py ${CLEAVE_PYTHON_DIR}/__init__.py @ONLY)
 configure_file(cleave/_cleave.pyi ${CLEAVE_PYTHON_DIR}/_cleave.pyi COPYONLY)
 configure_file(cleave/py.typed ${CLEAVE_PYTHON_DIR}/py.typed COPYONLY)

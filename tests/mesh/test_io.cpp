@@ -7,13 +7,20 @@
 
 #include "test_support.hpp"
 
+#include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <memory>
 #include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
 
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 using namespace cleave;
@@ -307,6 +314,89 @@ TEST(Regressions, DataFolderFiles) {
   quick.reader_timeout_seconds = 5;
   auto hung = loadMesh(dir / "noext", quick);
   EXPECT_FALSE(hung.isOk());
+}
+
+// The isolated reader is a program of its own (cleave-reader), started with posix_spawn, not a fork of
+// the caller: a fork copies a process whose other threads may hold the allocator's or any other lock,
+// and the child then hangs on it (the sanitizer suite's Collada duck, under TBB's busy workers). Here
+// four threads allocate and free without pause while the duck is read twenty times.
+TEST(Loader, IsolatedReaderIsAProgramOfItsOwnAndSafeBesideBusyThreads) {
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> busy;
+  for (int t = 0; t < 4; ++t)
+    busy.emplace_back([&stop] {
+      std::vector<std::unique_ptr<std::string>> held(64);
+      for (std::size_t i = 0; !stop.load(std::memory_order_relaxed); ++i)
+        held[i % held.size()] = std::make_unique<std::string>(100 + i % 4000, 'x');
+    });
+  const std::filesystem::path duck = test::assimpModels() / "Collada" / "duck.dae";
+  std::size_t first = 0;
+  for (int i = 0; i < 20; ++i) {
+    auto r = loadMesh(duck);
+    ASSERT_TRUE(r.isOk()) << i << ": " << r.status().message();
+    if (i == 0) first = r->mesh.triangleCount();
+    EXPECT_EQ(r->mesh.triangleCount(), first) << i;
+    for (const std::string& note : r->report.notes)
+      EXPECT_EQ(note.find("ran in this process"), std::string::npos) << note; // the helper was found
+  }
+  stop = true;
+  for (std::thread& t : busy) t.join();
+  EXPECT_GT(first, 4000u);
+  // The helper runs assimp: a file on which assimp 5.2 crashes (a fuzzer's finding) becomes an error.
+  const std::filesystem::path segv =
+      std::filesystem::path(CLEAVE_SOURCE_DIR) / "data" / "regressions" / "fuzz-assimp-ply-segv.ply";
+  // Renamed without its extension, so that cleave's own PLY header check leaves it to assimp.
+  const auto dir = test::scratch("helper_crash");
+  std::filesystem::copy_file(segv, dir / "noext");
+  auto crashed = loadMesh(dir / "noext");
+  ASSERT_FALSE(crashed.isOk());
+  EXPECT_EQ(crashed.status().code(), ErrorCode::ParseError);
+  EXPECT_EQ(crashed.status().message().rfind((dir / "noext").string(), 0), 0u) << crashed.status().message();
+}
+
+// Where the helper is not where the library expects it (CLEAVE_READER names another place), the file
+// is read in the caller's process, and the report says so; a helper that gives no result is an error
+// that names it; the program it names is what reads the file; the helper run by hand says what it is
+// and exits 2.
+TEST(Loader, WithoutItsHelperTheReaderRunsInProcessAndSaysSo) {
+  const auto dir = test::scratch("no_helper");
+  test::writeText(dir / "tri.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n");
+  ASSERT_EQ(::setenv("CLEAVE_READER", (dir / "missing").c_str(), 1), 0);
+  auto here = loadMesh(dir / "tri.obj");
+  ASSERT_TRUE(here.isOk()) << here.status().message();
+  EXPECT_EQ(here->mesh.triangleCount(), 4u);
+  bool said = false;
+  for (const std::string& note : here->report.notes)
+    said = said || (note.find("ran in this process") != std::string::npos &&
+                    note.find((dir / "missing").string()) != std::string::npos);
+  EXPECT_TRUE(said) << "no note names the missing helper";
+  ASSERT_EQ(::setenv("CLEAVE_READER", "/bin/false", 1), 0);
+  auto none = loadMesh(dir / "tri.obj");
+  ASSERT_FALSE(none.isOk());
+  EXPECT_NE(none.status().message().find("/bin/false gave no result (exit status 1)"), std::string::npos)
+      << none.status().message();
+  // The reader is the program CLEAVE_READER names, started afresh: a wrapper that logs its arguments
+  // and then becomes the real helper reads the file.
+  const std::filesystem::path helper = CLEAVE_READER_BIN;
+  ASSERT_TRUE(std::filesystem::exists(helper)) << helper;
+  test::writeText(dir / "wrapper.sh", "#!/bin/sh\necho \"$@\" > '" + (dir / "args").string() + "'\nexec '" +
+                                          helper.string() + "' \"$@\"\n");
+  std::filesystem::permissions(dir / "wrapper.sh", std::filesystem::perms::owner_all);
+  ASSERT_EQ(::setenv("CLEAVE_READER", (dir / "wrapper.sh").c_str(), 1), 0);
+  auto wrapped = loadMesh(dir / "tri.obj");
+  ASSERT_TRUE(wrapped.isOk()) << wrapped.status().message();
+  EXPECT_EQ(wrapped->mesh.triangleCount(), 4u);
+  std::ifstream args(dir / "args");
+  std::string logged;
+  std::getline(args, logged);
+  EXPECT_EQ(logged.rfind("cleave-reader-1 " + std::to_string(::getpid()) + " " + (dir / "tri.obj").string(), 0), 0u)
+      << logged;
+  ASSERT_EQ(::unsetenv("CLEAVE_READER"), 0);
+  EXPECT_EQ(WEXITSTATUS(std::system((helper.string() + " 2>/dev/null").c_str())), 2);
+  auto back = loadMesh(dir / "tri.obj");
+  ASSERT_TRUE(back.isOk()) << back.status().message();
+  for (const std::string& note : back->report.notes)
+    EXPECT_EQ(note.find("ran in this process"), std::string::npos) << note;
 }
 
 TEST(Loader, NonFiniteCoordinateThroughAssimp) {

@@ -43,7 +43,7 @@ foreach(entry ${entries})
 endforeach()
 
 execute_process(COMMAND dpkg-deb -c ${deb} OUTPUT_VARIABLE contents)
-foreach(path ./usr/bin/cleave ./usr/include/cleave/shatterer.hpp ./usr/include/cleave/mesh/io.hpp
+foreach(path ./usr/bin/cleave ./usr/libexec/cleave/cleave-reader ./usr/include/cleave/shatterer.hpp ./usr/include/cleave/mesh/io.hpp
              ./usr/lib/cmake/cleave/cleaveConfig.cmake ./usr/lib/cmake/cleave/cleaveTargets.cmake
              ./usr/lib/pkgconfig/cleave.pc)
   string(FIND "${contents}" " ${path}\n" at)
@@ -100,6 +100,18 @@ foreach(tree ${trees})
     message(FATAL_ERROR "these packaged files hold the path ${tree}:\n${hits}")
   endif()
 endforeach()
+
+# The packaged command reads a file through assimp in the packaged reader helper, which the packaged
+# library finds beside itself (usr/lib/../libexec/cleave): no note that the file was read in-process.
+execute_process(COMMAND readelf -d ${WORK}/root/usr/libexec/cleave/cleave-reader OUTPUT_VARIABLE dyn)
+if(NOT dyn MATCHES "RUNPATH.*\\$ORIGIN/\\.\\./\\.\\./lib")
+  message(FATAL_ERROR "the reader helper's RUNPATH does not lead to usr/lib:\n${dyn}")
+endif()
+execute_process(COMMAND ${WORK}/root/usr/bin/cleave info ${ASSIMP_MODEL} --no-self-intersections --json -
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT rc EQUAL 0 OR NOT out MATCHES "\"triangles\"" OR out MATCHES "ran in this process")
+  message(FATAL_ERROR "the packaged command did not read ${ASSIMP_MODEL} through its helper (${rc}):\n${out}${err}")
+endif()
 
 # The Python module, when it was built: in the system's dist-packages, and importable from the
 # unpacked root, where it finds the packaged libraries through its RUNPATH (not the build tree's).

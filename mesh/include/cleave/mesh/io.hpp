@@ -75,9 +75,13 @@ struct LoadOptions {
   bool merge_exact_duplicates = true;
   /// Refuse files with more triangles than this (guards against hostile headers).
   std::size_t max_triangles = std::size_t(1) << 28;
-  /// Run assimp in a forked child process, so that a reader that crashes or loops forever on a hostile
-  /// file (assimp 5.2 has both) becomes an error instead of taking the caller down. Costs a fork per
-  /// load (a few milliseconds). Turn it off where forking is not allowed.
+  /// Run assimp in a process of its own, the helper program `cleave-reader` (installed in
+  /// libexec/cleave/ beside the library's lib/, or named by $CLEAVE_READER), so that a reader that
+  /// crashes or loops forever on a hostile file (assimp 5.2 has both) becomes an error instead of taking
+  /// the caller down. The helper is spawned, not forked, so this is safe from any thread of a threaded
+  /// program. Costs a process start per load (a few milliseconds). Without the helper, the file is read
+  /// in the caller's process and `LoadReport::notes` says so. Turn it off where starting a process is
+  /// not allowed.
   bool isolate_reader = true;
   /// With isolate_reader: give up on a reader that has not finished after this long (seconds). The
   /// largest real assets cleave meets (assimp's 2CylinderEngine, 121k triangles; sweethome3d's largest

@@ -32,4 +32,11 @@ std::vector<std::uint32_t> weldMap(const std::vector<Vec3>& vertices, double wel
 /// BIN chunk (padded with zeros), lengths as the spec wants them. False when the stream fails.
 bool writeGlbContainer(std::ostream& out, std::string json, std::string_view bin);
 
+/// The main function of `cleave-reader`, the helper program that runs assimp for loadMesh when
+/// LoadOptions::isolate_reader is on: argv is a protocol word, the caller's pid, the file and the
+/// reader's options, as the loader passes them. Writes the serialized result to standard output.
+/// @return the exit status: 0 when a result was written (an error is a result too); 2 for arguments
+///         that are not the loader's; 3 when the caller is gone; 4 when the pipe failed.
+int readerHelperMain(int argc, char** argv);
+
 } // namespace cleave::mesh::detail
