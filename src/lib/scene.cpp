@@ -1,6 +1,7 @@
 #include <cleave/mesh/files.hpp>
 #include <cleave/gltf.hpp>
 #include <cleave/mesh/impact.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
 #include <cleave/render.hpp>
 #include <cleave/scene.hpp>
@@ -15,6 +16,7 @@
 #include <tbb/task_arena.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -637,18 +639,35 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
         return Status(ErrorCode::InvalidArgument, file + ": /pd/spacing: " + budget.message());
       if (latticeBound(box.extent(), h) > 20 * kMaxPoints)
         return Status(ErrorCode::InvalidArgument, file + ": /pd/spacing: too fine for the object's size");
-      std::vector<std::int64_t> owner_of_cell(sr.cell_seeds.size(), -1);
-      for (std::size_t f = 0; f < n; ++f) owner_of_cell[sr.fragments[f].cell] = std::int64_t(f);
+      // A point belongs to its Voronoi cell's fragment. Where the cell's piece fell apart into several
+      // solids, each its own fragment, it belongs to the one whose surface winds around it most: w is
+      // 1 inside exactly one of them, and near a surface, where the level set and the exact fragments
+      // differ by up to a voxel, the largest w is the nearest solid. (Giving all of a split cell's
+      // points to one of its solids left the other with one point of its whole mass at its centroid:
+      // the volumetric bunny's stable step fell 20-fold.)
+      std::vector<std::vector<std::uint32_t>> fragments_of_cell(sr.cell_seeds.size());
+      for (std::size_t f = 0; f < n; ++f) fragments_of_cell[sr.fragments[f].cell].push_back(std::uint32_t(f));
       const NearestSeed nearest(sr.cell_seeds);
       const volume::LevelSet& solid = *shattered->solid;
+      auto owner = [&](const mesh::Vec3& p) {
+        const std::vector<std::uint32_t>& of = fragments_of_cell[nearest(p)];
+        std::uint32_t best = of.front();
+        double most = -HUGE_VAL;
+        for (std::size_t k = 0; of.size() > 1 && k < of.size(); ++k)
+          if (const double w = mesh::windingNumber(sr.fragments[of[k]].fragment.mesh, p); w > most)
+            most = w, best = of[k];
+        return best;
+      };
       auto pts = sim::latticeWhere(
-          box, h, [&](const mesh::Vec3& p) { return solid.inside(p) && owner_of_cell[nearest(p)] >= 0; },
-          [&](const mesh::Vec3& p) { return std::uint32_t(owner_of_cell[nearest(p)]); });
+          box, h, [&](const mesh::Vec3& p) { return solid.inside(p) && !fragments_of_cell[nearest(p)].empty(); },
+          owner);
       if (!pts) return named(pts.status());
       eo.points = std::move(pts).value();
       record({"network", true, since(t), -1, "",
               std::to_string(eo.points.size()) + " lattice points at h = " + std::to_string(h) +
-                  " m inside the level set, owned by their Voronoi cell's fragment; bonds are made at contact"});
+                  " m inside the level set, owned by their Voronoi cell's fragment (by the winding number where the "
+                  "cell split into solids); bonds "
+                  "are made at contact"});
     } else if (s.pd) {
       record({"network", true, since(t), -1, "",
               std::to_string(n) + " points, one per fragment at its centroid; bonds are made at contact"});

@@ -522,6 +522,46 @@ TEST(Scene, VolumetricModeRunsOnTwentyThousandPoints) {
   EXPECT_LT(r.event->switches[1].rotation_dropped, 0.02 * r.event->switches[1].energy_before);
 }
 
+// Two separate cubes in one Voronoi cell: the cell's piece is two solids, two fragments. Each owns the
+// lattice points inside it (before, the cell's points all went to one of them, and the other got a
+// single point of its whole mass at its centroid, which cut the stable step 20-fold on the bunny). The
+// step is then that of one cube alone on the same lattice.
+TEST(Scene, VolumetricPointsOfACellThatSplitBelongToTheSolidAroundThem) {
+  const fs::path dir = test::scratch("scene_split_cell");
+  auto cubes = [&](int count) {
+    const mesh::TriangleMesh box = mesh::makeBox(mesh::Vec3(0.1, 0.1, 0.1));
+    std::ostringstream off;
+    off << "OFF\n" << count * box.vertexCount() << " " << count * box.triangleCount() << " 0\n";
+    for (int c = 0; c < count; ++c)
+      for (const mesh::Vec3& v : box.vertices) off << v.x() + 0.15 * c << " " << v.y() << " " << v.z() << "\n";
+    for (int c = 0; c < count; ++c)
+      for (const auto& t : box.triangles)
+        off << "3 " << t[0] + c * box.vertexCount() << " " << t[1] + c * box.vertexCount() << " "
+            << t[2] + c * box.vertexCount() << "\n";
+    const fs::path path = dir / ("cubes" + std::to_string(count) + ".off");
+    test::writeText(path, off.str());
+    return path;
+  };
+  auto scene = [&](int count) {
+    nlohmann::json j = {{"object", {{"mesh", cubes(count).string()}}},
+                        {"ground", {{"restitution", 0.15}, {"friction", 0.6}}},
+                        {"drop_height", 1},
+                        {"duration", 0.6},
+                        {"seeding", {{"count", 1}}},
+                        {"pd", {{"mode", "volumetric"}, {"spacing", 0.01}}},
+                        {"outputs", {{"fragments", false}, {"gltf", false}}}};
+    return run(j);
+  };
+  const SceneResult two = scene(2), one = scene(1);
+  ASSERT_TRUE(two.event && one.event);
+  ASSERT_EQ(two.fragments.size(), 2u) << "the cell's piece did not split into its two cubes";
+  for (const std::string& note : two.event->notes)
+    EXPECT_EQ(note.find("one point at their centroid"), std::string::npos) << note;
+  EXPECT_EQ(two.event->points, 2 * one.event->points);
+  EXPECT_GT(one.event->pd_time_step, 0);
+  EXPECT_NEAR(two.event->pd_time_step, one.event->pd_time_step, 0.01 * one.event->pd_time_step);
+}
+
 TEST(Scene, AShatterOnlySceneRunsNoNetworkNoSimulationAndNoRenderer) {
   nlohmann::json j = boxDrop(1);
   j["outputs"] = {{"fragments", "obj"}, {"gltf", false}, {"frames", false}, {"motion", false}};
