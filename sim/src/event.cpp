@@ -10,6 +10,7 @@
 #include <Eigen/QR>
 
 #include <algorithm>
+#include <cstdio>
 #include <chrono>
 #include <cmath>
 #include <map>
@@ -481,9 +482,10 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
                      r.pd_energy_error,
                      "worst energy balance error",
                      ""};
+      char step[64]; // std::to_string's six decimals print a lattice's step of 6e-7 s as 0.000001
+      std::snprintf(step, sizeof step, "%.4g s (%zu steps)", r.pd_time_step, solver.steps());
       ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
-                   std::to_string(r.broken_bonds) + " broken; step " + std::to_string(r.pd_time_step) +
-                   " s; ended by " + why_end;
+                   std::to_string(r.broken_bonds) + " broken; step " + step + "; ended by " + why_end;
       r.phases.push_back(ph);
     }
 
