@@ -160,7 +160,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
   stage("seeds", t_seeds,
         seed_report.drawn ? nlohmann::json(double(seed_report.rejected) / double(seed_report.drawn)) : nullptr,
         std::to_string(drawn->seeds.size()) + " seeds, " + std::to_string(seed_report.rejected) + " draws rejected" +
-            (drawn->normal ? " (normal around the impact point)" : " (uniform)"));
+            (drawn->normal ? " (normal around the impact point)" : " (uniform)") +
+            (seed_report.from_voxels ? "; " + std::to_string(seed_report.from_voxels) +
+                                           " drawn among the inside voxels, the solid filling too little of its box"
+                                     : std::string()));
 
   auto shattered = im.shatter(drawn->seeds);
   if (!shattered) return shattered.status();

@@ -153,6 +153,35 @@ TEST(Shatter, SeedsAreReproducibleInsideAndClusterAroundTheImpact) {
   EXPECT_EQ(volume::scatterSeeds(ls, box, given)->size(), 2u);
 }
 
+// A solid that fills a tiny share of its box (two 4 cm cubes at opposite corners of a 1 m box: 1.3e-4
+// of it, as a bush's leaves or a net fill theirs): the 4,000 draws in the box land about half a seed,
+// and the rest are drawn among the level set's inside voxels. Every seed is inside, and the draw is
+// reproducible. (Before, such a shatter failed with "no seed landed inside the solid after 4000 draws".)
+TEST(Shatter, SeedsForASolidThatFillsATinyShareOfItsBoxComeFromItsInsideVoxels) {
+  TriangleMesh m;
+  for (int corner = 0; corner < 2; ++corner) {
+    TriangleMesh cube = makeBox(Vec3(0.04, 0.04, 0.04));
+    const Aabb b = referencedBounds(cube);
+    const std::uint32_t base = std::uint32_t(m.vertices.size());
+    for (const Vec3& v : cube.vertices) m.vertices.push_back(v - b.min + Vec3::Constant(0.96 * corner));
+    for (const auto& t : cube.triangles) m.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+  }
+  m.source.resize(m.triangles.size());
+  for (std::size_t t = 0; t < m.source.size(); ++t) m.source[t] = std::uint32_t(t);
+  const LevelSet ls = levelSet(m, 256);
+  volume::SeedOptions o;
+  o.count = 20;
+  o.seed = 1;
+  volume::SeedReport report;
+  auto a = volume::scatterSeeds(ls, referencedBounds(m), o, &report);
+  ASSERT_TRUE(a.isOk()) << a.status().message();
+  EXPECT_EQ(a->size(), 20u);
+  EXPECT_FALSE(report.exhausted);
+  EXPECT_GE(report.from_voxels, 15u) << "the box's draws alone should have found almost none";
+  for (const Vec3& p : *a) EXPECT_GT(windingNumber(m, p), 0.5) << p.transpose();
+  EXPECT_EQ(*volume::scatterSeeds(ls, referencedBounds(m), o), *a);
+}
+
 // LevelSetOptions::threads and ShatterOptions::threads run the call in an arena of that many workers:
 // the grid and the fragments are bit-identical with 1 and 2, and a negative count is refused by name.
 TEST(Shatter, ThreadCountsInTheOptionsChangeNothingInTheResult) {

@@ -712,6 +712,18 @@ double LevelSet::distance(const mesh::Vec3& p) const {
 
 bool LevelSet::inside(const mesh::Vec3& p) const { return distance(p) < 0; }
 
+std::vector<mesh::Vec3> LevelSet::insideVoxelCentres() const {
+  std::vector<mesh::Vec3> out;
+  const openvdb::math::Transform& xf = impl_->grid->transform();
+  for (auto it = impl_->grid->tree().cbeginValueOn(); it; ++it) {
+    if (!it.isVoxelValue() || !(*it < 0)) continue;
+    const openvdb::Vec3d w = xf.indexToWorld(it.getCoord());
+    const mesh::Vec3 q(w.x(), w.y(), w.z());
+    out.push_back(impl_->identity() ? q : mesh::Vec3(q / impl_->scale + impl_->origin));
+  }
+  return out;
+}
+
 double LevelSet::volume() const { return volumeInside(mesh::ConvexCell{}); }
 
 double LevelSet::winding(const mesh::Vec3& p) const { return (*impl_->winding)(impl_->toGrid(p)); }

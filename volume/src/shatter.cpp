@@ -113,6 +113,26 @@ Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::
     out.push_back(p);
     ++found;
   }
+  // A solid that fills a tiny share of its box (a bush's leaves, a net) can exhaust the draws with
+  // few or no seeds: the rest are drawn among the band's inside voxels instead, each jittered within
+  // its voxel and kept where the level set says inside, from the same random stream.
+  if (found < o.count) {
+    const std::vector<mesh::Vec3> voxels = solid.insideVoxelCentres();
+    const double h = solid.voxelSize();
+    for (std::size_t tries = 0; found < o.count && !voxels.empty() && tries < budget; ++tries) {
+      const mesh::Vec3& c = voxels[std::min(voxels.size() - 1, std::size_t(unit(rng) * double(voxels.size())))];
+      const double x = unit(rng), y = unit(rng), z = unit(rng);
+      const mesh::Vec3 p = c + h * mesh::Vec3(x - 0.5, y - 0.5, z - 0.5);
+      ++r.drawn;
+      if ((p.array() < box.min.array()).any() || (p.array() > box.max.array()).any() || !solid.inside(p)) {
+        ++r.rejected;
+        continue;
+      }
+      out.push_back(p);
+      ++found;
+      ++r.from_voxels;
+    }
+  }
   r.exhausted = found < o.count;
   if (report) *report = r;
   if (out.empty())

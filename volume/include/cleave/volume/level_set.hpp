@@ -95,6 +95,10 @@ public:
   double distance(const mesh::Vec3& p) const;
   /// distance(p) < 0. O(1).
   bool inside(const mesh::Vec3& p) const;
+  /// The centres (length units) of the band's voxels inside the surface (φ < 0), in the grid's fixed
+  /// order; the interior beyond the band, held as tiles, is not listed. Empty for a grid with none.
+  /// O(active voxels) time and memory.
+  std::vector<mesh::Vec3> insideVoxelCentres() const;
 
   /// Enclosed volume (length³): Σ over voxels of a smoothed Heaviside of φ, one voxel wide. A count
   /// of voxels, not a surface integral over the zero crossing (OpenVDB's LevelSetMeasure), which is

@@ -30,10 +30,15 @@ struct SeedReport {
   std::size_t rejected = 0; ///< outside the box or outside the solid
   std::size_t given = 0;
   bool exhausted = false; ///< the attempt budget ran out before `count` seeds were found
+  /// Seeds drawn among the band's inside voxels after the draws in the box ran out with too few (a
+  /// solid that fills a tiny share of its box).
+  std::size_t from_voxels = 0;
 };
 
-/// Seeds inside the solid: random points in `box` kept where the level set (signed by the winding
-/// number) says inside, plus `given`. @return Degenerate when no seed at all could be placed.
+/// Seeds inside the solid: random points in `box` (or about `center`) kept where the level set
+/// (signed by the winding number) says inside, plus `given`. When count × attempts_per_seed draws
+/// leave seeds missing, the rest are drawn among the inside voxels of the level set's band
+/// (SeedReport::from_voxels). @return Degenerate when no seed at all could be placed.
 Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::Aabb& box, const SeedOptions& options,
                                              SeedReport* report = nullptr);
 
