@@ -506,6 +506,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     im.check_failed = check_failed;
     im.closed = closed;
     im.divergence = divergence;
+    im.surface_bounds_solid = resolved.has_value() && !soup_defines;
     im.sol = sol;
     im.fill = fill;
     im.solid_check = std::move(solid_check);
@@ -590,8 +591,14 @@ Result<volume::ShatterResult> Shatterer::Impl::shatter(std::span<const mesh::Vec
     for (mesh::Vec3& p : shattered->cell_seeds) p += shift;
   }
   // Nothing goes out that lost part of the object: seeds that all fell together (a spread of 1e-200),
-  // cells lost or empty. The fragments must hold the object's volume to kMaxVolumeSumError.
-  if (shattered->fragments.empty() || !(sumError(sr.volume_sum) <= kMaxVolumeSumError))
+  // cells lost or empty. The fragments must hold the object's volume to kMaxVolumeSumError: the level
+  // set's, or, where the resolved surface bounds the solid, that surface's own. (sweethome3d's hammock,
+  // a net of cords a few voxels thick, has a level set 29% above the winding number's volume, and its
+  // fragments, within 10% of the winding number's, were refused as "falling short".)
+  const bool held = sumError(sr.volume_sum) <= kMaxVolumeSumError ||
+                    (surface_bounds_solid && divergence > 0 &&
+                     std::abs(sr.volume_sum - divergence) <= kMaxVolumeSumError * divergence);
+  if (shattered->fragments.empty() || !held)
     return Status(
         ErrorCode::Degenerate,
         file + ": the fragments hold " + threeDigits(sr.volume_sum) + " of the object's " + threeDigits(reference()) +

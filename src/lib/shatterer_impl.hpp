@@ -27,6 +27,10 @@ struct Shatterer::Impl {
   bool check_failed = false; ///< the soup's level set defines the solid: the resolved surface failed the check
   bool closed = true;        ///< the surface bounds the solid exactly (divergence volume is its volume)
   double divergence = 0;     ///< of surface(), mesh units³
+  /// The resolved surface bounds the solid (it passed the check, the soup does not define it), holes
+  /// closed by fans or not: its divergence volume measures the solid where the level set rounds thin
+  /// parts up (the volume check below accepts either).
+  bool surface_bounds_solid = false;
   mesh::SolidReport sol;
   mesh::HoleFillReport fill;
   nlohmann::json solid_check = nullptr, sliver_json = nullptr, solid_seconds = nlohmann::json::object();

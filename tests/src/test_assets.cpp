@@ -306,6 +306,37 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
   EXPECT_GE(double(right_volume), kFurnitureVolumeFraction * double(checked));
 }
 
+// sweethome3d's hammock, a net of cords a few voxels thick: its level set rounds the cords up to 29%
+// above the winding number's volume, and its fragments, right by the winding number, were refused as
+// "falling short of the solid". The volume check now also takes the resolved surface's own volume,
+// which passed its check against the soup: the net shatters, and its fragments hold the winding
+// number's volume within 4 sigma, while the level set lies further off.
+TEST(Assets, ANetWhoseLevelSetRoundsItsCordsUpIsNotRefused) {
+  const std::filesystem::path furniture = "/usr/share/sweethome3d/furniture";
+  ASSERT_TRUE(std::filesystem::exists(furniture)) << "sweethome3d-furniture is not installed (.ci/bootstrap)";
+  const auto dir = test::scratch("hammock");
+  const std::string cmd =
+      "unzip -q -o '" + (furniture / "Scopia.sh3f").string() + "' 'scopia/hammock/*' -d '" + dir.string() + "'";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  ShatterRequest rq;
+  rq.mesh = dir / "scopia" / "hammock" / "hammock.obj";
+  rq.pieces = 20;
+  rq.seed = 1;
+  auto r = runShatter(rq);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  double sum = 0;
+  for (const auto& f : r->shatter.fragments) sum += f.volume;
+  auto loaded = mesh::loadMesh(rq.mesh);
+  ASSERT_TRUE(loaded.isOk());
+  auto soup = mesh::repair(loaded->mesh);
+  ASSERT_TRUE(soup.isOk());
+  const auto [mc, sigma] = windingVolume(soup->mesh, 6000);
+  EXPECT_LE(std::abs(sum - mc), 4 * sigma) << "fragments " << sum << ", winding number " << mc << " +- " << sigma;
+  const double level_set = r->shatter.report.level_set_volume;
+  EXPECT_GT(std::abs(level_set - mc), std::abs(sum - mc)) << "level set " << level_set;
+  EXPECT_GT(level_set, 1.05 * sum) << "the old check would not have refused it";
+}
+
 TEST(Assets, TheSolidStageIsBitIdenticalWithOneAndTwoThreads) {
   // A furniture-like soup: a seat, legs through it, a sheet leaning on it.
   mesh::TriangleMesh soup = box({0, 0, 0.45}, {0.5, 0.5, 0.5});
