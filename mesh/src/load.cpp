@@ -755,8 +755,9 @@ std::vector<std::filesystem::path> helperCandidates() {
 }
 
 std::optional<std::filesystem::path> findHelper() {
+  std::error_code ec; // (the throwing overload would make an unreadable folder an exception)
   for (const std::filesystem::path& p : helperCandidates())
-    if (::access(p.c_str(), X_OK) == 0 && std::filesystem::is_regular_file(p)) return p;
+    if (::access(p.c_str(), X_OK) == 0 && std::filesystem::is_regular_file(p, ec)) return p;
   return std::nullopt;
 }
 
