@@ -205,7 +205,10 @@ public:
 private:
   std::array<int, 3> cellOf(const mesh::Vec3& p) const {
     std::array<int, 3> c{};
-    for (int k = 0; k < 3; ++k) c[k] = std::clamp(int(std::floor((p[k] - box_.min[k]) / cell_[k])), 0, dims_[k] - 1);
+    // Clamped as a double, then converted: a point far from the seeds' box (a box of zero size around
+    // one seed has cells 1e-12 wide) is beyond what an int holds.
+    for (int k = 0; k < 3; ++k)
+      c[k] = int(std::clamp(std::floor((p[k] - box_.min[k]) / cell_[k]), 0.0, double(dims_[k] - 1)));
     return c;
   }
   std::size_t index(const std::array<int, 3>& c) const {
