@@ -32,8 +32,11 @@ static_assert(std::endian::native == std::endian::little, "the binary writers as
 namespace {
 
 // Temporary files and folders to remove on SIGINT, SIGTERM or SIGHUP. The handler may only call
-// async-signal-safe functions: unlink for a file; for a folder `rm -rf` in a child (fork, execve and
-// waitpid are safe, a directory walk is not).
+// async-signal-safe functions: unlink for a file; for a folder `rm -rf` in a child (_Fork, execve and
+// waitpid are safe, a directory walk is not). Not fork(): glibc's fork runs its atfork handlers, which
+// take malloc's arena locks, and a signal that lands while this thread is inside malloc then deadlocks
+// the handler on its own lock (a SIGTERM during a 1,000-piece shatter hung that way in the suite).
+// _Fork (glibc 2.34) runs no handler; the child only calls execve.
 constexpr int kSignalSlots = 64;
 constexpr std::size_t kSignalPath = 4096;
 char g_signal_path[kSignalSlots][kSignalPath];
@@ -49,7 +52,7 @@ extern "C" void removeRegisteredAndDie(int sig) {
   for (int k = 0; k < kSignalSlots; ++k) {
     if (!g_signal_used[k]) continue;
     if (::unlink(g_signal_path[k]) == 0 || errno != EISDIR) continue;
-    const pid_t child = ::fork();
+    const pid_t child = ::_Fork();
     if (child == 0) {
       char rm[] = "/bin/rm", flag[] = "-rf";
       char* argv[] = {rm, flag, g_signal_path[k], nullptr};

@@ -20,6 +20,7 @@
 
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -397,6 +398,50 @@ TEST(Loader, WithoutItsHelperTheReaderRunsInProcessAndSaysSo) {
   ASSERT_TRUE(back.isOk()) << back.status().message();
   for (const std::string& note : back->report.notes)
     EXPECT_EQ(note.find("ran in this process"), std::string::npos) << note;
+}
+
+// The clean-up handler removes a registered folder with `rm -rf` in a child process. A signal that
+// lands while the thread it runs on is inside malloc must not hang it: glibc's fork() takes malloc's
+// locks for its atfork handlers, and the handler then waited on its own thread's lock forever (a
+// SIGTERM during a 1,000-piece shatter hung so in the suite). Here a child process registers a
+// folder, three threads allocate and free without pause, and SIGTERM arrives: twenty times, each
+// must end by SIGTERM within 10 s with the folder gone.
+TEST(AtomicWrite, ASignalThatLandsInsideMallocStillRemovesTheFolderAndEnds) {
+  const auto dir = test::scratch("signal_in_malloc");
+  for (int round = 0; round < 20; ++round) {
+    const std::filesystem::path folder = dir / ("staging" + std::to_string(round));
+    std::filesystem::create_directories(folder / "inner");
+    test::writeText(folder / "inner" / "f.txt", "x");
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      removeOnSignal(folder);
+      auto churn = [] {
+        std::vector<void*> held(64, nullptr);
+        for (std::size_t i = 0;; ++i) {
+          std::free(held[i % held.size()]);
+          held[i % held.size()] = std::malloc(16 + (i * 7919) % 4000);
+        }
+      };
+      std::thread a(churn), b(churn);
+      churn();
+    }
+    ::usleep(20000 + 3000 * round);
+    ::kill(child, SIGTERM);
+    int status = 0;
+    bool ended = false;
+    for (int wait = 0; wait < 1000 && !ended; ++wait) {
+      ended = ::waitpid(child, &status, WNOHANG) == child;
+      if (!ended) ::usleep(10000);
+    }
+    if (!ended) {
+      ::kill(child, SIGKILL);
+      ::waitpid(child, &status, 0);
+    }
+    ASSERT_TRUE(ended) << "round " << round << ": the handler hung";
+    EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "round " << round << ": status " << status;
+    EXPECT_FALSE(std::filesystem::exists(folder)) << "round " << round;
+  }
 }
 
 TEST(Loader, NonFiniteCoordinateThroughAssimp) {
