@@ -96,6 +96,17 @@ Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::
   const double sigma = o.sigma_relative * box.diagonal();
   const std::size_t budget = o.count * std::max<std::size_t>(1, o.attempts_per_seed);
   std::size_t found = 0;
+  // Counts a drawn point and keeps it where it lies in the box and inside the solid.
+  auto keep = [&](const mesh::Vec3& p) {
+    ++r.drawn;
+    if ((p.array() < box.min.array()).any() || (p.array() > box.max.array()).any() || !solid.inside(p)) {
+      ++r.rejected;
+      return false;
+    }
+    out.push_back(p);
+    ++found;
+    return true;
+  };
   while (found < o.count && r.drawn < budget) {
     mesh::Vec3 p;
     if (o.normal) {
@@ -105,13 +116,7 @@ Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::
       const double x = unit(rng), y = unit(rng), z = unit(rng);
       p = box.min + mesh::Vec3(x * e.x(), y * e.y(), z * e.z());
     }
-    ++r.drawn;
-    if ((p.array() < box.min.array()).any() || (p.array() > box.max.array()).any() || !solid.inside(p)) {
-      ++r.rejected;
-      continue;
-    }
-    out.push_back(p);
-    ++found;
+    keep(p);
   }
   // A solid that fills a tiny share of its box (a bush's leaves, a net) can exhaust the draws with
   // few or no seeds: the rest are drawn among the band's inside voxels instead, each jittered within
@@ -122,15 +127,7 @@ Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::
     for (std::size_t tries = 0; found < o.count && !voxels.empty() && tries < budget; ++tries) {
       const mesh::Vec3& c = voxels[std::min(voxels.size() - 1, std::size_t(unit(rng) * double(voxels.size())))];
       const double x = unit(rng), y = unit(rng), z = unit(rng);
-      const mesh::Vec3 p = c + h * mesh::Vec3(x - 0.5, y - 0.5, z - 0.5);
-      ++r.drawn;
-      if ((p.array() < box.min.array()).any() || (p.array() > box.max.array()).any() || !solid.inside(p)) {
-        ++r.rejected;
-        continue;
-      }
-      out.push_back(p);
-      ++found;
-      ++r.from_voxels;
+      if (keep(c + h * mesh::Vec3(x - 0.5, y - 0.5, z - 0.5))) ++r.from_voxels;
     }
   }
   r.exhausted = found < o.count;
