@@ -651,11 +651,11 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       const volume::LevelSet& solid = *shattered->solid;
       auto owner = [&](const mesh::Vec3& p) {
         const std::vector<std::uint32_t>& of = fragments_of_cell[nearest(p)];
+        if (of.size() == 1) return of.front();
         std::uint32_t best = of.front();
         double most = -HUGE_VAL;
-        for (std::size_t k = 0; of.size() > 1 && k < of.size(); ++k)
-          if (const double w = mesh::windingNumber(sr.fragments[of[k]].fragment.mesh, p); w > most)
-            most = w, best = of[k];
+        for (std::uint32_t f : of)
+          if (const double w = mesh::windingNumber(sr.fragments[f].fragment.mesh, p); w > most) most = w, best = f;
         return best;
       };
       auto pts = sim::latticeWhere(
