@@ -1,7 +1,7 @@
 # cleave::sim: materials, fragment-count law, bond network, PD integrator and contacts, rigid motion (fits and a
 # Bullet-backed rigid world) and the phases of a fracture event.
 add_library(cleave_sim src/material.cpp src/fragmentation.cpp src/bonds.cpp src/bond_kernel.cpp src/point_grid.cpp src/rigid.cpp
-                              src/rigid_world.cpp src/pd_solver.cpp src/event.cpp
+                              src/rigid_world.cpp src/support_map.cpp src/pd_solver.cpp src/event.cpp
                               src/calibration.cpp)
 add_library(cleave::sim ALIAS cleave_sim)
 set_target_properties(cleave_sim PROPERTIES EXPORT_NAME sim OUTPUT_NAME cleave_sim)

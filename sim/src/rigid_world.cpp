@@ -1,6 +1,8 @@
 #include <cleave/mesh/primitives.hpp>
 #include <cleave/sim/rigid_world.hpp>
 
+#include "support_map.hpp"
+
 #include <Eigen/Eigenvalues>
 
 #include <LinearMath/btConvexHullComputer.h>
@@ -42,6 +44,51 @@ Eigen::Matrix3d eig(const btMatrix3x3& m) {
     for (int j = 0; j < 3; ++j) r(i, j) = m[i][j];
   return r;
 }
+
+// A convex hull whose support map climbs its edges (detail::SupportMap) instead of scanning every
+// vertex: GJK asks each hull of a pair for a few support points per step, and with about a hundred
+// vertices per hull the scan was half the rigid phase. Bullet's own support code switches on the shape
+// type and scans a CONVEX_HULL_SHAPE_PROXYTYPE itself: this one reports the custom polyhedral type,
+// for which Bullet calls the virtual functions below. The points it keeps in its base are the same as
+// the map's (its AABB and Bullet's debug queries read them).
+ATTRIBUTE_ALIGNED16(class) ClimbingHull : public btConvexHullShape {
+public:
+  BT_DECLARE_ALIGNED_ALLOCATOR();
+
+  explicit ClimbingHull(const btConvexHullComputer& hull) {
+    m_shapeType = CUSTOM_POLYHEDRAL_SHAPE_TYPE;
+    const int n = hull.vertices.size();
+    std::vector<Vec3> points;
+    for (int i = 0; i < n; ++i) {
+      addPoint(hull.vertices[i], false);
+      points.push_back(eig(hull.vertices[i]));
+    }
+    // Each of the hull's edges is stored once per direction: listed by its source vertex, every vertex
+    // gets all its neighbours.
+    std::vector<std::vector<std::uint32_t>> neighbours(static_cast<std::size_t>(n));
+    for (int e = 0; e < hull.edges.size(); ++e)
+      neighbours[std::size_t(hull.edges[e].getSourceVertex())].push_back(
+          std::uint32_t(hull.edges[e].getTargetVertex()));
+    map_ = detail::SupportMap(std::move(points), neighbours);
+    recalcLocalAabb(); // (through the support map: after it is made)
+  }
+
+  btVector3 localGetSupportingVertexWithoutMargin(const btVector3& d) const override {
+    const std::uint32_t i = map_.farthest(eig(d));
+    btVector3 out = m_unscaledPoints[int(i)];
+    out[3] = out.dot(d); // as Bullet's own scan leaves it
+    return out;
+  }
+
+  void batchedUnitVectorGetSupportingVertexWithoutMargin(const btVector3* d, btVector3* out, int n) const override {
+    for (int i = 0; i < n; ++i) out[i] = localGetSupportingVertexWithoutMargin(d[i]);
+  }
+
+  void setLocalScaling(const btVector3&) override {} // the hull is built at its size: no scaling
+
+private:
+  detail::SupportMap map_;
+};
 
 } // namespace
 
@@ -193,9 +240,7 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     const double shrunk =
         computer.compute(extreme.data(), 3 * sizeof(double), int(extreme.size() / 3), margin, kMaxShrinkOfInnerRadius);
     if (computer.vertices.size() < 4 || !(shrunk > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
-    auto shape = std::make_unique<btConvexHullShape>();
-    for (int i = 0; i < computer.vertices.size(); ++i) shape->addPoint(computer.vertices[i], false);
-    shape->recalcLocalAabb();
+    auto shape = std::make_unique<ClimbingHull>(computer);
     shape->setMargin(shrunk);
     compound->addChildShape(btTransform::getIdentity(), shape.get());
     m.shapes.push_back(std::move(shape));

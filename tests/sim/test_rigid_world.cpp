@@ -1,9 +1,15 @@
 // The rigid phase's world: overlaps between bodies handed over by the PD phase are undone before the
 // first step, by translations in the inverse ratio of the masses, with momentum and kinetic energy
 // untouched; a piece pressed into a pocket of a cluster goes back to where it fitted.
+#include <cleave/mesh/primitives.hpp>
 #include <cleave/sim/rigid_world.hpp>
 
+#include "support_map.hpp"
+
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
 
 using namespace cleave;
 using namespace cleave::sim;
@@ -85,4 +91,67 @@ TEST(RigidWorld, APiecePressedIntoAPocketGoesBackToWhereItFitted) {
   EXPECT_LT((offset - (slot - u.centroid)).norm(), 3 * tolerance) << offset.transpose();
   // Nothing went into the ground.
   EXPECT_GT(w.pose(0).position.z(), u.centroid.z() - tolerance);
+}
+
+namespace {
+
+// A convex polytope as the support map takes it: the mesh's vertices, and its triangles' edges as the
+// neighbours (each edge from both ends).
+detail::SupportMap mapOf(const mesh::TriangleMesh& m) {
+  std::vector<std::vector<std::uint32_t>> nb(m.vertices.size());
+  for (const auto& t : m.triangles)
+    for (int k = 0; k < 3; ++k) nb[t[k]].push_back(t[(k + 1) % 3]), nb[t[(k + 1) % 3]].push_back(t[k]);
+  return detail::SupportMap(m.vertices, nb);
+}
+
+double scan(const detail::SupportMap& s, const Vec3& d) {
+  double best = -HUGE_VAL;
+  for (std::uint32_t i = 0; i < s.size(); ++i) best = std::max(best, s.point(i).dot(d));
+  return best;
+}
+
+} // namespace
+
+// The climb reaches as far as a scan of every vertex, in every direction: on a stretched and sheared
+// 642-vertex sphere (an affine image keeps it convex, its edges those of its triangles), and on a box,
+// whose faces across the axes tie four vertices each.
+TEST(SupportMap, ClimbingTheEdgesReachesAsFarAsAScanOfEveryVertex) {
+  mesh::TriangleMesh ball = mesh::makeIcosphere(1.0, 3), box = mesh::makeBox(Vec3(0.3, 2.0, 0.05));
+  ASSERT_EQ(ball.vertices.size(), 642u);
+  Eigen::Matrix3d affine;
+  affine << 3.0, 0.4, 0.0, 0.0, 1.0, 0.7, 0.2, 0.0, 0.25;
+  for (Vec3& v : ball.vertices) v = affine * v + Vec3(5, -2, 1);
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> g;
+  for (const mesh::TriangleMesh* m : {&ball, &box}) {
+    const detail::SupportMap s = mapOf(*m);
+    std::vector<Vec3> dirs;
+    for (int k = 0; k < 20000; ++k) dirs.emplace_back(g(rng), g(rng), g(rng));
+    for (int a = 0; a < 3; ++a)
+      for (double sign : {-1.0, 1.0}) dirs.push_back(sign * Vec3::Unit(a)); // the ties
+    dirs.emplace_back(1, 1, 0), dirs.emplace_back(-1, 1, 1);                // cube-cell corners
+    int worse = 0;
+    for (const Vec3& d : dirs) {
+      const std::uint32_t i = s.farthest(d);
+      ASSERT_LT(i, s.size());
+      const double want = scan(s, d), got = s.point(i).dot(d);
+      if (got < want - 1e-12 * (1 + std::abs(want))) ++worse;
+    }
+    EXPECT_EQ(worse, 0) << m->vertices.size() << " vertices";
+  }
+}
+
+// Zero, NaN and infinite directions give a vertex of the hull; a map whose neighbour lists are empty
+// (a wrong input) stops at its start vertex instead of looping.
+TEST(SupportMap, DegenerateDirectionsAndMissingNeighboursStillGiveAVertex) {
+  const detail::SupportMap s = mapOf(mesh::makeIcosphere(1.0, 1));
+  for (const Vec3& d : {Vec3(0, 0, 0), Vec3(NAN, 1, 0), Vec3(HUGE_VAL, 0, 1), Vec3(1e-300, -1e-300, 0)})
+    EXPECT_LT(s.farthest(d), s.size()) << d.transpose();
+  const mesh::TriangleMesh ball = mesh::makeIcosphere(1.0, 1);
+  const detail::SupportMap lonely(ball.vertices, {});
+  const Vec3 d(0.3, -0.2, 0.9);
+  const std::uint32_t i = lonely.farthest(d);
+  ASSERT_LT(i, lonely.size());
+  // The start cell's vertex is the farthest along the cell's centre, so it is close to the best.
+  EXPECT_GT(lonely.point(i).dot(d.normalized()), 0.8);
 }
