@@ -731,6 +731,8 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
                  std::to_string(steps) + " steps of " + std::to_string(o.rigid_step) + " s; " +
                  (r.at_rest ? "all pieces at rest from " + std::to_string(r.rest_time) + " s"
                             : "pieces still moving at the end") +
+                 "; still bodies fixed " + std::to_string(world.sleepCounts().fixings) + " times, freed " +
+                 std::to_string(world.sleepCounts().freeings) + " times by motion near them" +
                  "; overlaps at the start undone by moving bodies up to " + std::to_string(r.separation) + " m (" +
                  std::to_string(sep.passes) + " passes, " + std::to_string(r.overlap_left) + " m left)";
     r.phases.push_back(ph);

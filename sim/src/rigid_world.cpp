@@ -31,6 +31,11 @@ const std::vector<Vec3>& directions() {
 constexpr double kMaxShrinkOfInnerRadius = 0.5;
 // Bullet's collision margin as a fraction of a hull's thinnest extent.
 constexpr double kMarginOfExtent = 0.01;
+// How far a hull's bounds reach past it, as a fraction of its largest extent. Bullet keeps a pair of
+// hulls of two bodies, with its contact points from step to step, while their bounds overlap: with
+// bounds that end at the hull, pieces resting on each other lost their contacts whenever they parted
+// by a hair, and the cube from 20 m settled at 4.56 s against 3.84 s with this pad.
+constexpr double kContactPadOfExtent = 0.1;
 
 btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
 Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
@@ -55,8 +60,13 @@ ATTRIBUTE_ALIGNED16(class) ClimbingHull : public btConvexHullShape {
 public:
   BT_DECLARE_ALIGNED_ALLOCATOR();
 
-  explicit ClimbingHull(const btConvexHullComputer& hull) {
+  // margin: Bullet's collision margin, m. Set before the bounds are cached: Bullet's setMargin does not
+  // recompute them, and bounds cached with its default margin (4 cm) had made every 3 cm fragment's
+  // bounds 11 cm wide, so that each piece's bounds overlapped dozens of others. pad: how far the
+  // bounds reach past the hull and its margin, m.
+  ClimbingHull(const btConvexHullComputer& hull, double margin, double pad) : pad_(pad) {
     m_shapeType = CUSTOM_POLYHEDRAL_SHAPE_TYPE;
+    setMargin(margin);
     const int n = hull.vertices.size();
     std::vector<Vec3> points;
     for (int i = 0; i < n; ++i) {
@@ -86,8 +96,15 @@ public:
 
   void setLocalScaling(const btVector3&) override {} // the hull is built at its size: no scaling
 
+  void getAabb(const btTransform& t, btVector3& lo, btVector3& hi) const override {
+    btConvexHullShape::getAabb(t, lo, hi);
+    lo -= btVector3(pad_, pad_, pad_);
+    hi += btVector3(pad_, pad_, pad_);
+  }
+
 private:
   detail::SupportMap map_;
+  double pad_ = 0;
 };
 
 } // namespace
@@ -107,9 +124,88 @@ struct RigidWorld::Impl {
     Eigen::Matrix3d principal; // body axes in world axes at creation
     double mass = 0;
     Vec3 inertia = Vec3::Zero(); // principal moments
+    bool fixed = false;          // a fixed collider for now (sleep_by_body)
   };
   std::vector<Entry> entries;
   double time = 0;
+  RigidWorld::SleepCounts sleep;
+
+  // An entry's index, or -1 for the ground (Bullet's user index; entries set theirs when added).
+  static int entryOf(const btCollisionObject* o) { return o->getUserIndex(); }
+
+  bool moving(const Entry& e) const {
+    const btRigidBody& b = *e.body;
+    if (e.fixed || b.getActivationState() == ISLAND_SLEEPING) return false;
+    return !(b.getLinearVelocity().length() < options.rest_speed &&
+             b.getAngularVelocity().length() < options.rest_spin);
+  }
+
+  // The pairs of entries whose bounds overlap (Bullet's broadphase, as of the last collision pass), in
+  // the entries' order.
+  std::vector<std::pair<int, int>> neighbourPairs() {
+    std::vector<std::pair<int, int>> out;
+    btBroadphasePairArray& pairs = world.getPairCache()->getOverlappingPairArray();
+    for (int i = 0; i < pairs.size(); ++i) {
+      const int a = entryOf(static_cast<const btCollisionObject*>(pairs[i].m_pProxy0->m_clientObject));
+      const int b = entryOf(static_cast<const btCollisionObject*>(pairs[i].m_pProxy1->m_clientObject));
+      if (a >= 0 && b >= 0) out.emplace_back(std::min(a, b), std::max(a, b));
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+
+  // A body becomes a fixed collider at its pose (removed and added back, so that Bullet files it with
+  // the static objects, which neither test each other nor join islands), or a body again.
+  void fix(Entry& e) {
+    btRigidBody* b = e.body.get();
+    world.removeRigidBody(b);
+    b->setLinearVelocity(btVector3(0, 0, 0));
+    b->setAngularVelocity(btVector3(0, 0, 0));
+    b->setMassProps(0, btVector3(0, 0, 0)); // (sets CF_STATIC_OBJECT)
+    world.addRigidBody(b);
+    b->forceActivationState(ISLAND_SLEEPING);
+    e.fixed = true;
+    ++sleep.fixings;
+  }
+  void free(Entry& e) {
+    btRigidBody* b = e.body.get();
+    world.removeRigidBody(b);
+    b->setMassProps(e.mass, bt(e.inertia)); // (clears CF_STATIC_OBJECT)
+    b->updateInertiaTensor();
+    world.addRigidBody(b); // (gives it gravity again)
+    b->forceActivationState(ACTIVE_TAG);
+    b->setDeactivationTime(0);
+    e.fixed = false;
+    ++sleep.freeings;
+  }
+
+  // Before a step: a fixed body whose bounds a moving body's overlap is freed. After it: a body still
+  // for rest_time whose bounds no moving body's overlap is fixed.
+  void freeNearMotion() {
+    std::vector<int> wake;
+    for (const auto& [a, b] : neighbourPairs()) {
+      if (entries[a].fixed && moving(entries[b])) wake.push_back(a);
+      if (entries[b].fixed && moving(entries[a])) wake.push_back(b);
+    }
+    std::sort(wake.begin(), wake.end());
+    wake.erase(std::unique(wake.begin(), wake.end()), wake.end());
+    for (int k : wake) free(entries[std::size_t(k)]);
+  }
+  void fixStill() {
+    std::vector<char> near_motion(entries.size(), 0);
+    for (const auto& [a, b] : neighbourPairs()) {
+      if (moving(entries[b])) near_motion[std::size_t(a)] = 1;
+      if (moving(entries[a])) near_motion[std::size_t(b)] = 1;
+    }
+    for (std::size_t k = 0; k < entries.size(); ++k) {
+      Entry& e = entries[k];
+      const btRigidBody& b = *e.body;
+      // (Bullet counts a body's time below its sleeping thresholds, and restarts it when it moves.)
+      if (!e.fixed && !near_motion[k] && b.getActivationState() != ISLAND_SLEEPING &&
+          b.getDeactivationTime() > options.rest_time && !moving(e))
+        fix(e);
+    }
+  }
 
   ~Impl() {
     for (Entry& e : entries) world.removeRigidBody(e.body.get());
@@ -141,6 +237,7 @@ struct RigidWorld::Impl {
     // Continuous collision for pieces that move more than half their size in one step.
     body->setCcdMotionThreshold(0.5 * size);
     body->setCcdSweptSphereRadius(0.25 * size);
+    body->setUserIndex(int(entries.size()));
     world.addRigidBody(body.get());
     btRigidBody* raw = body.get();
     entries.push_back({std::move(body), principal, mass, moments});
@@ -240,8 +337,7 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     const double shrunk =
         computer.compute(extreme.data(), 3 * sizeof(double), int(extreme.size() / 3), margin, kMaxShrinkOfInnerRadius);
     if (computer.vertices.size() < 4 || !(shrunk > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
-    auto shape = std::make_unique<ClimbingHull>(computer);
-    shape->setMargin(shrunk);
+    auto shape = std::make_unique<ClimbingHull>(computer, shrunk, kContactPadOfExtent * (box.max - box.min).maxCoeff());
     compound->addChildShape(btTransform::getIdentity(), shape.get());
     m.shapes.push_back(std::move(shape));
     size = std::min(size, (box.max - box.min).maxCoeff());
@@ -290,6 +386,11 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
     btRigidBody *a, *b;
     const btManifoldPoint* point;
   };
+  // Positions only: the bounds are not swept along the bodies' velocities (Bullet's default, for the
+  // step that follows), which right after the PD phase made every body's bounds overlap every other's.
+  btDispatcherInfo& info = m.world.getDispatchInfo();
+  const bool swept = info.m_useContinuous;
+  info.m_useContinuous = false;
   for (; out.passes < max_passes; ++out.passes) {
     m.world.performDiscreteCollisionDetection();
     // The deepest contact of each pair of bodies (a compound pair has a manifold per pair of hulls).
@@ -338,6 +439,7 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
   for (std::size_t k = 0; k < m.entries.size(); ++k)
     out.largest_move =
         std::max(out.largest_move, double((m.entries[k].body->getCenterOfMassPosition() - start[k]).length()));
+  info.m_useContinuous = swept;
   for (Impl::Entry& e : m.entries) {
     e.body->forceActivationState(ACTIVE_TAG);
     e.body->setDeactivationTime(0);
@@ -349,9 +451,17 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
 }
 
 void RigidWorld::step() {
-  impl_->world.stepSimulation(impl_->options.step, 0);
-  impl_->time += impl_->options.step;
+  Impl& m = *impl_;
+  if (m.options.sleep_by_body) m.freeNearMotion();
+  m.world.stepSimulation(m.options.step, 0);
+  m.time += m.options.step;
+  if (m.options.sleep_by_body) m.fixStill();
+  std::size_t fixed = 0;
+  for (const Impl::Entry& e : m.entries) fixed += e.fixed;
+  m.sleep.fixed_now = fixed;
 }
+
+RigidWorld::SleepCounts RigidWorld::sleepCounts() const { return impl_->sleep; }
 
 double RigidWorld::time() const { return impl_->time; }
 std::size_t RigidWorld::bodies() const { return impl_->entries.size(); }
@@ -385,7 +495,9 @@ Vec3 RigidWorld::momentum() const {
   return p;
 }
 
-bool RigidWorld::asleep(std::size_t k) const { return impl_->entries[k].body->getActivationState() == ISLAND_SLEEPING; }
+bool RigidWorld::asleep(std::size_t k) const {
+  return impl_->entries[k].fixed || impl_->entries[k].body->getActivationState() == ISLAND_SLEEPING;
+}
 
 bool RigidWorld::atRest(std::size_t k) const {
   const btRigidBody& b = *impl_->entries[k].body;

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <random>
+#include <tuple>
 
 using namespace cleave;
 using namespace cleave::sim;
@@ -91,6 +92,79 @@ TEST(RigidWorld, APiecePressedIntoAPocketGoesBackToWhereItFitted) {
   EXPECT_LT((offset - (slot - u.centroid)).norm(), 3 * tolerance) << offset.transpose();
   // Nothing went into the ground.
   EXPECT_GT(w.pose(0).position.z(), u.centroid.z() - tolerance);
+}
+
+// A ball that rolls on along a row of still boxes keeps Bullet's whole island awake: the boxes touch
+// each other and the ball touches the box under it. Sleeping by the body fixes the boxes far from the
+// ball while it rolls, frees each box before the ball reaches it, and the run ends as Bullet's own
+// sleeping would have it: every box where it was, the ball rolled across.
+TEST(RigidWorld, OneMovingBodyDoesNotKeepAStillPileAwake) {
+  auto run = [](bool by_body) {
+    RigidWorldOptions o;
+    o.ground = RigidGround{};
+    o.ground->friction = 0.8;
+    o.rolling_resistance = 0, o.angular_damping = 0, o.linear_damping = 0;
+    o.sleep_by_body = by_body;
+    RigidWorld w = RigidWorld::create(o).value();
+    for (int k = 0; k < 24; ++k)
+      EXPECT_TRUE(w.addBody(box(1.0, Vec3(0.1 * k, 0, 0), Vec3(0.1 * k + 0.1, 0.1, 0.1))).isOk());
+    // A 5 cm ball on the first box, rolling along the row at 0.6 m/s.
+    EXPECT_TRUE(w.addSphere(0.025, 0.05, Vec3(0.05, 0.05, 0.125), Vec3(0.6, 0, 0), 0.8, 0.0).isOk());
+    std::size_t most_fixed = 0;
+    for (int i = 0; i < 240 * 3; ++i) {
+      w.step();
+      most_fixed = std::max(most_fixed, w.sleepCounts().fixed_now);
+    }
+    std::vector<Vec3> at;
+    for (std::size_t k = 0; k < w.bodies(); ++k) at.push_back(w.pose(k).position);
+    return std::make_tuple(most_fixed, w.sleepCounts(), at);
+  };
+  const auto [fixed_island, counts_island, at_island] = run(false);
+  const auto [fixed_body, counts_body, at_body] = run(true);
+  EXPECT_EQ(fixed_island, 0u);
+  EXPECT_EQ(counts_island.fixings, 0u);
+  // Most of the row is fixed at some point while the ball rolls on, and boxes ahead of it are freed.
+  EXPECT_GE(fixed_body, 16u);
+  EXPECT_GT(counts_body.freeings, 5u);
+  // The ball rolled well along the row in both runs (0.6 m/s for 3 s, less its start), and no box moved
+  // by more than a millimetre.
+  EXPECT_GT(at_island.back().x(), 1.2);
+  EXPECT_GT(at_body.back().x(), 1.2);
+  EXPECT_NEAR(at_body.back().x(), at_island.back().x(), 0.05);
+  for (int k = 0; k < 24; ++k) {
+    EXPECT_LT((at_body[k] - Vec3(0.1 * k + 0.05, 0.05, 0.05)).norm(), 1e-3) << k;
+    EXPECT_LT((at_island[k] - Vec3(0.1 * k + 0.05, 0.05, 0.05)).norm(), 1e-3) << k;
+  }
+}
+
+// A fixed body is a body again before a moving one reaches it: a box at rest long enough to be fixed,
+// hit by a ball at 3 m/s, takes the ball's momentum as a free box does.
+TEST(RigidWorld, AFixedBodyHitByAMovingOneMovesAsIfItHadNeverSlept) {
+  auto run = [](bool by_body) {
+    RigidWorldOptions o;
+    o.ground = RigidGround{};
+    o.sleep_by_body = by_body;
+    RigidWorld w = RigidWorld::create(o).value();
+    EXPECT_TRUE(w.addBody(box(0.5, Vec3(0, 0, 0), Vec3(0.1, 0.1, 0.1))).isOk());
+    // A far ball that sits still, so that Bullet's island sleeping is not what is tested.
+    EXPECT_TRUE(w.addSphere(0.03, 0.1, Vec3(5, 0, 0.03), Vec3::Zero()).isOk());
+    for (int i = 0; i < 240; ++i) w.step();
+    const bool fixed = w.sleepCounts().fixed_now == 2;
+    EXPECT_TRUE(w.addSphere(0.03, 0.5, Vec3(-0.5, 0.05, 0.05), Vec3(3, 0, 0), 0.5, 0.5).isOk());
+    double fastest = 0;
+    for (int i = 0; i < 60; ++i) {
+      w.step();
+      fastest = std::max(fastest, w.velocity(0).x());
+    }
+    return std::make_tuple(fixed, fastest, w.pose(0).position.x());
+  };
+  const auto [fixed_body, fastest_body, x_body] = run(true);
+  const auto [fixed_island, fastest_island, x_island] = run(false);
+  EXPECT_TRUE(fixed_body);
+  EXPECT_FALSE(fixed_island);
+  EXPECT_GT(fastest_island, 1.0);
+  EXPECT_NEAR(fastest_body, fastest_island, 0.05 * fastest_island);
+  EXPECT_NEAR(x_body, x_island, 0.01);
 }
 
 namespace {

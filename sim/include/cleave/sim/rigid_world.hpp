@@ -28,6 +28,14 @@ struct RigidWorldOptions {
   /// A body whose speed stays below `rest_speed` (m/s) and spin below `rest_spin` (rad/s) for
   /// `rest_time` seconds is put to sleep (Bullet's deactivation) and stays still until something hits it.
   double rest_speed = 0.03, rest_spin = 0.3, rest_time = 0.25;
+  /// Sleep by the body, not only by the island. Bullet puts a group of touching bodies to sleep only
+  /// when every one of them is still, so one piece that keeps creeping in a pile keeps the whole pile
+  /// awake and every contact in it computed. With this, a body that has been still for `rest_time`
+  /// and touches nothing that moves (no moving body's bounds overlap its own) becomes a fixed collider
+  /// with its pose: its velocity (below the rest speed) is dropped, and contacts between two fixed
+  /// bodies are no longer computed. It is a body again, with its mass, as soon as a moving body's bounds
+  /// (Bullet's, which cover the next step's motion) overlap its own: before that body can touch it.
+  bool sleep_by_body = true;
   double angular_damping = 0.3;    ///< fraction of spin lost per second (air, and losses in contacts)
   double linear_damping = 0.02;    ///< fraction of speed lost per second (air)
   double rolling_resistance = 0.3; ///< rolling and spinning friction, as a fraction of each body's size
@@ -102,8 +110,14 @@ public:
   Vec3 momentum() const;
   /// Whether body k is asleep or below the rest speed and spin.
   bool atRest(std::size_t k) const;
-  /// Whether body k is asleep (Bullet's deactivation): it will not move until something wakes it.
+  /// Whether body k is asleep (Bullet's deactivation, or fixed by `sleep_by_body`): it will not move
+  /// until something wakes it.
   bool asleep(std::size_t k) const;
+  /// How many bodies are fixed by `sleep_by_body` now, and how many times one was fixed or freed.
+  struct SleepCounts {
+    std::size_t fixed_now = 0, fixings = 0, freeings = 0;
+  };
+  SleepCounts sleepCounts() const;
 
 private:
   RigidWorld() = default;
