@@ -65,6 +65,7 @@ cleave_test(test_sim_rigid sim/test_rigid.cpp)
 cleave_test(test_sim_rigid_world sim/test_rigid_world.cpp)
 # The hulls' support map is internal to the sim module (sim/src/support_map.hpp).
 target_include_directories(test_sim_rigid_world PRIVATE ${CMAKE_SOURCE_DIR}/sim/src)
+cleave_test(test_sim_event sim/test_event.cpp)
 cleave_test(test_sim_lammps sim/test_lammps.cpp)
 cleave_test(test_shatter_job src/test_shatter_job.cpp)
 cleave_test(test_shatterer src/test_shatterer.cpp)

@@ -221,20 +221,14 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   const Vec3 shift = carried(Vec3::Zero(), t_flight_end);
 
   // State handed to the rigid phase: per cluster, its fragments placed by one rigid motion.
-  struct Cluster {
-    std::vector<std::uint32_t> members;
-    Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); // since time 0
-    std::vector<Vec3> placed;                               // member fragment centroids at the switch
-    Vec3 velocity = Vec3::Zero(), angular_velocity = Vec3::Zero();
-  };
-  std::vector<Cluster> clusters;
+  std::vector<EventCluster> clusters;
   std::vector<DynamicSphere> balls_after;
   double t_rigid = t_flight_end;
   r.piece.assign(n, 0);
 
   if (!pd) {
     r.phases.push_back({"peridynamics", false, 0, 0, 0, 0, -1, "", o.pd ? "nothing is hit" : "not requested"});
-    Cluster c;
+    EventCluster c;
     for (std::uint32_t f = 0; f < n; ++f) c.members.push_back(f);
     c.placed = shifted;
     c.velocity = v_contact;
@@ -506,7 +500,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     const auto v = solver.velocities();
     const auto spins = solver.spins();
     const auto spin_inertia = solver.spinInertia();
-    for (Cluster& c : clusters) {
+    for (EventCluster& c : clusters) {
       std::vector<Vec3> ref, cur, vel;
       std::vector<double> w, m;
       // The points' own spins (pair friction): their angular momentum, energy and inertia.
@@ -566,7 +560,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       }
     }
     double fastest = 0;
-    for (const Cluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
+    for (const EventCluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
     r.fastest_speed = fastest;
     r.phases.back().summary += "; the fastest piece leaves at " + std::to_string(fastest) + " m/s";
     for (const DynamicSphere& b : solver.spheres()) {
@@ -581,12 +575,51 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
         std::max(out.energy_before, 1e-300);
     r.switches.push_back(out);
   }
-  for (const Cluster& c : clusters)
+  for (const EventCluster& c : clusters)
     for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
   r.clusters = clusters.size();
 
   // Phase 3: rigid bodies, while there is time left and something to collide with.
-  t0 = Clock::now();
+  if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, progress); !s) return s;
+  if (r.frames.size() != frame_count) return {ErrorCode::Degenerate, "internal: frames missing"};
+  return r;
+}
+
+} // namespace
+
+Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                          std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
+                          EventResult& r, const Progress& progress) {
+  const std::size_t n = fragments.size();
+  std::vector<char> seen(n, 0);
+  for (const EventCluster& c : clusters) {
+    if (c.members.empty() || c.placed.size() != c.members.size())
+      return {ErrorCode::InvalidArgument, "a cluster without members, or without a place for each"};
+    for (std::uint32_t f : c.members) {
+      if (f >= n || seen[f]) return {ErrorCode::InvalidArgument, "a cluster's fragment does not exist or is in two"};
+      seen[f] = 1;
+    }
+  }
+  if (std::find(seen.begin(), seen.end(), 0) != seen.end())
+    return {ErrorCode::InvalidArgument, "a fragment is in no cluster"};
+  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate) ||
+      !std::isfinite(t_rigid))
+    return {ErrorCode::InvalidArgument, "duration, frame rate and start must be finite (the first two positive)"};
+  auto report = [&](const char* phase, double f) { return reportProgress(progress, phase, std::clamp(f, 0.0, 1.0)); };
+  auto cancelled = [](const char* phase) {
+    return Status(ErrorCode::Cancelled, std::string("event cancelled in the ") + phase + " phase");
+  };
+  const Vec3 u = o.up.normalized();
+  const Vec3 g = o.gravity;
+  const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
+  auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
+  auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
+  std::size_t next_frame = r.frames.size();
+  // The object's box: that of its fragments at time 0.
+  mesh::Aabb box;
+  for (const EventFragment& f : fragments)
+    for (const Vec3& p : f.mesh->vertices) box.extend(p);
+  auto t0 = Clock::now();
   std::vector<Vec3> body_centroid(clusters.size());
   std::vector<Pose> last(n);
   std::vector<Vec3> last_v(n, Vec3::Zero());
@@ -596,7 +629,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     for (; next_frame < frame_count; ++next_frame) {
       const double dt = frameTime(next_frame) - t_rigid;
       std::vector<Pose> poses(n);
-      for (const Cluster& c : clusters)
+      for (const EventCluster& c : clusters)
         for (std::size_t k = 0; k < c.members.size(); ++k) {
           poses[c.members[k]].position = flight(c.placed[k], c.velocity, dt);
           poses[c.members[k]].rotation = Eigen::Quaterniond(c.rotation);
@@ -607,7 +640,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     }
     last = r.frames.back();
     const double dt = frameTime(frame_count - 1) - t_rigid;
-    for (const Cluster& c : clusters)
+    for (const EventCluster& c : clusters)
       for (std::uint32_t f : c.members) last_v[f] = c.velocity + g * std::max(dt, 0.0);
     // An object standing untouched (or pieces that stopped before the end) is at rest.
     r.at_rest = std::all_of(last_v.begin(), last_v.end(), [&](const Vec3& v) { return v.norm() < o.rest_speed; });
@@ -623,7 +656,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     if (!made) return made.status();
     RigidWorld world = std::move(made).value();
     for (std::size_t k = 0; k < clusters.size(); ++k) {
-      const Cluster& c = clusters[k];
+      const EventCluster& c = clusters[k];
       const Lump l = lump(fragments, c.members, c.placed, c.rotation);
       RigidBodySpec spec;
       spec.mass = l.mass;
@@ -663,7 +696,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       for (std::size_t k = 0; k < clusters.size(); ++k) {
         const Pose p = world.pose(k);
         const Vec3 w = world.angularVelocity(k), vb = world.velocity(k);
-        const Cluster& c = clusters[k];
+        const EventCluster& c = clusters[k];
         for (std::size_t j = 0; j < c.members.size(); ++j) {
           const Vec3 arm = p.rotation * (c.placed[j] - body_centroid[k]);
           last[c.members[j]].position = p.position + arm;
@@ -737,13 +770,10 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
                  std::to_string(sep.passes) + " passes, " + std::to_string(r.overlap_left) + " m left)";
     r.phases.push_back(ph);
   }
-  if (r.frames.size() != frame_count) return {ErrorCode::Degenerate, "internal: frames missing"};
   r.final_pose = last;
   r.final_velocity = last_v;
-  return r;
+  return Status::ok();
 }
-
-} // namespace
 
 Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
                                   const EventOptions& options, const Progress& progress) {

@@ -27,6 +27,7 @@
 #include <cleave/mesh/result.hpp>
 #include <cleave/sim/bonds.hpp>
 #include <cleave/sim/material.hpp>
+#include <cleave/sim/pd_solver.hpp>
 #include <cleave/sim/rigid.hpp>
 #include <cleave/volume/shatter.hpp>
 
@@ -180,6 +181,30 @@ struct FirstContact {
   int impactor = -1;                   ///< which impactor; -1: the ground
 };
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
+
+/// A piece as one phase of the event hands it to the next: fragments still joined, all placed by one
+/// rigid motion.
+struct EventCluster {
+  std::vector<std::uint32_t> members;                     ///< fragment indices
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); ///< the members' turn since time 0
+  std::vector<Vec3> placed;                               ///< m: each member's centroid at the hand-over
+  Vec3 velocity = Vec3::Zero();                           ///< m/s, of the cluster's centre of mass
+  Vec3 angular_velocity = Vec3::Zero();                   ///< rad/s, world axes
+};
+
+/// The event's third phase, on its own: `clusters` as rigid bodies (each the union of its members'
+/// convex hulls, with their mass properties) and `balls` as spheres, from `start` (s) to
+/// `options.duration`, on `options.ground` under `options.gravity` (Bullet, `options.rigid_step`;
+/// overlaps at the start undone first). Without a ground or balls, or with no time left, the clusters
+/// fly on in closed form. It appends frames `result.frames.size()` onwards (frame k at k / frame_rate)
+/// to `result.frames` and `result.impactor_paths`, and sets `final_pose`, `final_velocity`, `at_rest`,
+/// `rest_time`, `separation`, `overlap_left` and the "rigid" PhaseRecord. `progress` gets "rigid".
+/// Preconditions: each fragment in exactly one cluster, `placed` one per member.
+/// @return InvalidArgument when a cluster breaks those, a fragment's hull is flat (named), or the
+///         duration, frame rate or start is not finite; Cancelled when `progress` says stop.
+Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                          std::span<const DynamicSphere> balls, double start, const EventOptions& options,
+                          EventResult& result, const Progress& progress = {});
 
 /// Runs the event for the pre-fractured object (`fragments`, which make up `object`).
 /// `progress` gets the stages "flight", "peridynamics" and "rigid" (each to 1 when it is done);

@@ -1,0 +1,145 @@
+// The event's phases as stage functions, each on its own: the rigid phase from clusters handed to it,
+// against closed-form motion (free flight, a block sliding to a stop under Coulomb friction) and the
+// ground it lands on.
+#include <cleave/mesh/mass_properties.hpp>
+#include <cleave/mesh/primitives.hpp>
+#include <cleave/sim/event.hpp>
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <deque>
+
+using namespace cleave;
+using namespace cleave::sim;
+
+namespace {
+
+// Glass blocks as event fragments, owning their meshes (a deque keeps the pointers valid).
+struct Blocks {
+  std::deque<mesh::TriangleMesh> meshes;
+  std::vector<EventFragment> fragments;
+
+  // A block of `size` (m) with its centre at `centre`.
+  void add(const Vec3& size, const Vec3& centre) {
+    mesh::TriangleMesh m = mesh::makeBox(size);
+    for (Vec3& v : m.vertices) v += centre;
+    meshes.push_back(std::move(m));
+    const mesh::MassProperties mp = mesh::massProperties(meshes.back(), 2500).value();
+    fragments.push_back({&meshes.back(), mp.volume, mp.mass, mp.centroid, mp.inertia});
+  }
+};
+
+// One cluster per fragment, at its rest pose, moving at v.
+std::vector<EventCluster> alone(const Blocks& b, const Vec3& v = Vec3::Zero()) {
+  std::vector<EventCluster> out;
+  for (std::uint32_t f = 0; f < b.fragments.size(); ++f) {
+    EventCluster c;
+    c.members = {f};
+    c.placed = {b.fragments[f].centroid};
+    c.velocity = v;
+    out.push_back(c);
+  }
+  return out;
+}
+
+double lowest(const Blocks& b, const EventResult& r) {
+  double low = HUGE_VAL;
+  for (std::size_t f = 0; f < b.fragments.size(); ++f)
+    for (const Vec3& p : b.meshes[f].vertices)
+      low = std::min(low, (r.final_pose[f].rotation * (p - b.fragments[f].centroid) + r.final_pose[f].position).z());
+  return low;
+}
+
+} // namespace
+
+// Without a ground or balls the pieces fly on in closed form: p + v t + ½ g t², frame by frame.
+TEST(RigidPhase, WithNothingToHitThePiecesFlyInClosedForm) {
+  Blocks b;
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 1));
+  b.add(Vec3(0.1, 0.2, 0.1), Vec3(0.5, 0, 1));
+  EventOptions o;
+  o.duration = 1, o.frame_rate = 10;
+  const Vec3 v(1, 0, 2);
+  EventResult r;
+  r.frames.resize(3); // three frames already made by an earlier phase: the phase starts at 0.2 s
+  r.impactor_paths.resize(3);
+  ASSERT_TRUE(simulateRigidPhase(b.fragments, alone(b, v), {}, 0.2, o, r).isOk());
+  ASSERT_EQ(r.frames.size(), 11u);
+  for (std::size_t k = 3; k < r.frames.size(); ++k) {
+    const double t = 0.1 * double(k) - 0.2;
+    for (std::size_t f = 0; f < 2; ++f) {
+      const Vec3 want = b.fragments[f].centroid + v * t + 0.5 * o.gravity * t * t;
+      EXPECT_LT((r.frames[k][f].position - want).norm(), 1e-12) << k << " " << f;
+    }
+  }
+  ASSERT_FALSE(r.phases.empty());
+  EXPECT_EQ(r.phases.back().name, "rigid");
+  EXPECT_FALSE(r.phases.back().ran);
+  EXPECT_FALSE(r.at_rest);
+}
+
+// Two blocks let go 2 cm above the ground land, settle on it (not in it), and are at rest well before
+// the end; the phase's error is the deepest any piece ends in the ground.
+TEST(RigidPhase, BlocksLetGoAboveTheGroundSettleOnIt) {
+  Blocks b;
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 0.07));
+  b.add(Vec3(0.2, 0.1, 0.05), Vec3(0.3, 0, 0.045));
+  EventOptions o;
+  o.ground = EventGround{0, 0.6, 0.1};
+  o.duration = 1.5;
+  EventResult r;
+  ASSERT_TRUE(simulateRigidPhase(b.fragments, alone(b), {}, 0, o, r).isOk());
+  EXPECT_EQ(r.frames.size(), 91u);
+  EXPECT_TRUE(r.at_rest);
+  EXPECT_GE(r.rest_time, 0.05); // it fell first
+  EXPECT_LT(r.rest_time, 1.0);
+  EXPECT_NEAR(lowest(b, r), 0, 1e-3);
+  EXPECT_NEAR(r.final_pose[0].position.z(), 0.05, 1e-3);
+  EXPECT_NEAR(r.final_pose[1].position.z(), 0.025, 1e-3);
+  // The blocks land flat: no turn.
+  for (const Pose& p : r.final_pose) EXPECT_LT(p.rotation.angularDistance(Eigen::Quaterniond::Identity()), 0.01);
+  ASSERT_FALSE(r.phases.empty());
+  EXPECT_TRUE(r.phases.back().ran);
+  EXPECT_LT(r.phases.back().error, 0.01);
+}
+
+// A block sliding on the ground at v stops after v² / (2 μ g), Coulomb's law (Bullet's friction is
+// the product of the two objects' square roots: μ itself).
+TEST(RigidPhase, ASlidingBlockStopsWhereCoulombFrictionSays) {
+  Blocks b;
+  b.add(Vec3(0.2, 0.2, 0.1), Vec3(0, 0, 0.05));
+  EventOptions o;
+  const double mu = 0.5, v = 2.0;
+  o.ground = EventGround{0, mu, 0.0};
+  o.duration = 2;
+  EventResult r;
+  ASSERT_TRUE(simulateRigidPhase(b.fragments, alone(b, Vec3(v, 0, 0)), {}, 0, o, r).isOk());
+  const double want = v * v / (2 * mu * 9.81);
+  EXPECT_NEAR(r.final_pose[0].position.x(), want, 0.05 * want);
+  EXPECT_NEAR(r.final_pose[0].position.y(), 0, 1e-3); // (Bullet's contact points: a quarter millimetre aside)
+  EXPECT_TRUE(r.at_rest);
+  // It slid for v / (μ g) = 0.41 s, then stood still.
+  EXPECT_NEAR(r.rest_time, v / (mu * 9.81), 0.1);
+}
+
+// Clusters that leave a fragment out, hold one twice, or lack a place for a member are refused.
+TEST(RigidPhase, ClustersThatDoNotCoverTheFragmentsOnceAreRefused) {
+  Blocks b;
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 1));
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(1, 0, 1));
+  EventOptions o;
+  o.ground = EventGround{};
+  std::vector<EventCluster> c = alone(b);
+  EventResult r;
+  std::vector<EventCluster> missing(c.begin(), c.begin() + 1);
+  EXPECT_EQ(simulateRigidPhase(b.fragments, missing, {}, 0, o, r).code(), ErrorCode::InvalidArgument);
+  std::vector<EventCluster> twice = c;
+  twice[1].members = {0};
+  EXPECT_EQ(simulateRigidPhase(b.fragments, twice, {}, 0, o, r).code(), ErrorCode::InvalidArgument);
+  std::vector<EventCluster> unplaced = c;
+  unplaced[0].placed.clear();
+  EXPECT_EQ(simulateRigidPhase(b.fragments, unplaced, {}, 0, o, r).code(), ErrorCode::InvalidArgument);
+  EXPECT_EQ(simulateRigidPhase(b.fragments, c, {}, NAN, o, r).code(), ErrorCode::InvalidArgument);
+  EXPECT_TRUE(r.frames.empty());
+}
