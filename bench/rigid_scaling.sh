@@ -5,7 +5,8 @@
 #    4.5 s: the 1.43 s fall, then 3 s of rigid motion at 60 frames per second;
 #  - impactors: the same bunny standing on the ground (26 fragments), under a rain of N balls (2 cm,
 #    30 g) released 0.4 to 0.7 m above it at 3 m/s downwards, for 3 s.
-# Then the slope of log(time) against log(bodies) by least squares, per family: 1 is linear.
+# Then the slope of log(time) against log(bodies), and against log(hulls), by least squares, per
+# family: 1 is linear.
 # usage: [PIECES="125 250 500 1000 2000"] [IMPACTORS="25 50 100"] bench/rigid_scaling.sh [RUNS]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -13,7 +14,7 @@ build=${CLEAVE_BUILD_DIR:-$root/build}
 runs=${1:-3}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-/usr/bin/python3 - "$build/bin/cleave" "$work" "$runs" "${PIECES:-125 250 500 1000 2000}" "${IMPACTORS:-25 50 100}" <<'PY'
+/usr/bin/python3 - "$build/bin/cleave" "$work" "$runs" "${PIECES-125 250 500 1000 2000}" "${IMPACTORS-25 50 100}" <<'PY'
 import json, math, statistics, subprocess, sys
 
 cleave, work, runs = sys.argv[1], sys.argv[2], int(sys.argv[3])
@@ -53,7 +54,7 @@ def rigid_seconds(scene, name):
     path = f"{work}/{name}.json"
     with open(path, "w") as f:
         json.dump(scene, f)
-    times, bodies = [], 0
+    times, bodies, hulls = [], 0, 0
     for _ in range(runs):
         out = subprocess.run([cleave, "run", path, "--json"], capture_output=True, text=True)
         if out.returncode != 0:
@@ -62,19 +63,25 @@ def rigid_seconds(scene, name):
         stage = next(s for s in r["stages"] if s["name"] == "rigid")
         times.append(stage["seconds"])
         bodies = r["pieces"] + len(scene.get("impactors", []))
-    return bodies, statistics.median(times)
+        hulls = r["fragment_count"] + len(scene.get("impactors", []))
+    return bodies, hulls, statistics.median(times)
 
+def slope(xs, ys):
+    mx, my = statistics.mean(xs), statistics.mean(ys)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+
+# bodies: the rigid bodies (pieces at the switch, which hold one hull per fragment, and balls);
+# hulls: the convex shapes Bullet tests (fragments and balls).
 def family(label, sizes, make):
-    print(f"{label:>9} {'bodies':>7} {'rigid s':>9}")
-    xs, ys = [], []
+    print(f"{label:>9} {'bodies':>7} {'hulls':>7} {'rigid s':>9}")
+    xb, xh, ys = [], [], []
     for n in sizes:
-        bodies, t = rigid_seconds(make(n), f"{label}-{n}")
-        print(f"{n:>9} {bodies:>7} {t:>9.3f}")
-        xs.append(math.log(bodies)), ys.append(math.log(max(t, 1e-6)))
-    if len(xs) > 1:
-        mx, my = statistics.mean(xs), statistics.mean(ys)
-        slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
-        print(f"{label}: slope of log(rigid s) against log(bodies) {slope:.2f}")
+        bodies, hulls, t = rigid_seconds(make(n), f"{label}-{n}")
+        print(f"{n:>9} {bodies:>7} {hulls:>7} {t:>9.3f}")
+        xb.append(math.log(bodies)), xh.append(math.log(hulls)), ys.append(math.log(max(t, 1e-6)))
+    if len(ys) > 1:
+        print(f"{label}: slope of log(rigid s) against log(bodies) {slope(xb, ys):.2f}, against log(hulls) "
+              f"{slope(xh, ys):.2f}")
 
 if pieces:
     family("pieces", pieces, drop)

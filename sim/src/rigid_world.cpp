@@ -140,39 +140,46 @@ struct RigidWorld::Impl {
              b.getAngularVelocity().length() < options.rest_spin);
   }
 
-  // The pairs of entries whose bounds overlap (Bullet's broadphase, as of the last collision pass), in
-  // the entries' order.
-  std::vector<std::pair<int, int>> neighbourPairs() {
-    std::vector<std::pair<int, int>> out;
+  // For each entry, whether a moving entry's bounds overlap its own (Bullet's broadphase pairs, as of
+  // the last collision pass). Flags, not a list, so that the pairs' order in Bullet's cache is moot.
+  std::vector<char> nearMotion() {
+    std::vector<char> out(entries.size(), 0);
     btBroadphasePairArray& pairs = world.getPairCache()->getOverlappingPairArray();
     for (int i = 0; i < pairs.size(); ++i) {
       const int a = entryOf(static_cast<const btCollisionObject*>(pairs[i].m_pProxy0->m_clientObject));
       const int b = entryOf(static_cast<const btCollisionObject*>(pairs[i].m_pProxy1->m_clientObject));
-      if (a >= 0 && b >= 0) out.emplace_back(std::min(a, b), std::max(a, b));
+      if (a < 0 || b < 0) continue;
+      if (moving(entries[std::size_t(b)])) out[std::size_t(a)] = 1;
+      if (moving(entries[std::size_t(a)])) out[std::size_t(b)] = 1;
     }
-    std::sort(out.begin(), out.end());
     return out;
   }
 
-  // A body becomes a fixed collider at its pose (removed and added back, so that Bullet files it with
-  // the static objects, which neither test each other nor join islands), or a body again.
+  // A body becomes a fixed collider at its pose, or a body again, in place: with no mass it is one of
+  // Bullet's static objects (no gravity, no motion, no island), and its broadphase filter is a static
+  // object's, so that no new pair with another static object is made; a pair of two fixed bodies is
+  // asleep on both sides, which Bullet's dispatcher skips. (Removing the body and adding it back does
+  // the same at a cost of every pair in the cache per call: quadratic in a heap.)
   void fix(Entry& e) {
     btRigidBody* b = e.body.get();
-    world.removeRigidBody(b);
     b->setLinearVelocity(btVector3(0, 0, 0));
     b->setAngularVelocity(btVector3(0, 0, 0));
     b->setMassProps(0, btVector3(0, 0, 0)); // (sets CF_STATIC_OBJECT)
-    world.addRigidBody(b);
+    b->updateInertiaTensor();
+    b->getBroadphaseHandle()->m_collisionFilterGroup = int(btBroadphaseProxy::StaticFilter);
+    b->getBroadphaseHandle()->m_collisionFilterMask =
+        int(btBroadphaseProxy::AllFilter ^ btBroadphaseProxy::StaticFilter);
     b->forceActivationState(ISLAND_SLEEPING);
     e.fixed = true;
     ++sleep.fixings;
   }
   void free(Entry& e) {
     btRigidBody* b = e.body.get();
-    world.removeRigidBody(b);
     b->setMassProps(e.mass, bt(e.inertia)); // (clears CF_STATIC_OBJECT)
     b->updateInertiaTensor();
-    world.addRigidBody(b); // (gives it gravity again)
+    b->setGravity(world.getGravity());
+    b->getBroadphaseHandle()->m_collisionFilterGroup = int(btBroadphaseProxy::DefaultFilter);
+    b->getBroadphaseHandle()->m_collisionFilterMask = int(btBroadphaseProxy::AllFilter);
     b->forceActivationState(ACTIVE_TAG);
     b->setDeactivationTime(0);
     e.fixed = false;
@@ -180,28 +187,19 @@ struct RigidWorld::Impl {
   }
 
   // Before a step: a fixed body whose bounds a moving body's overlap is freed. After it: a body still
-  // for rest_time whose bounds no moving body's overlap is fixed.
+  // for rest_time whose bounds no moving body's overlap is fixed. Both in the entries' order.
   void freeNearMotion() {
-    std::vector<int> wake;
-    for (const auto& [a, b] : neighbourPairs()) {
-      if (entries[a].fixed && moving(entries[b])) wake.push_back(a);
-      if (entries[b].fixed && moving(entries[a])) wake.push_back(b);
-    }
-    std::sort(wake.begin(), wake.end());
-    wake.erase(std::unique(wake.begin(), wake.end()), wake.end());
-    for (int k : wake) free(entries[std::size_t(k)]);
+    const std::vector<char> near = nearMotion();
+    for (std::size_t k = 0; k < entries.size(); ++k)
+      if (entries[k].fixed && near[k]) free(entries[k]);
   }
   void fixStill() {
-    std::vector<char> near_motion(entries.size(), 0);
-    for (const auto& [a, b] : neighbourPairs()) {
-      if (moving(entries[b])) near_motion[std::size_t(a)] = 1;
-      if (moving(entries[a])) near_motion[std::size_t(b)] = 1;
-    }
+    const std::vector<char> near = nearMotion();
     for (std::size_t k = 0; k < entries.size(); ++k) {
       Entry& e = entries[k];
       const btRigidBody& b = *e.body;
       // (Bullet counts a body's time below its sleeping thresholds, and restarts it when it moves.)
-      if (!e.fixed && !near_motion[k] && b.getActivationState() != ISLAND_SLEEPING &&
+      if (!e.fixed && !near[k] && b.getActivationState() != ISLAND_SLEEPING &&
           b.getDeactivationTime() > options.rest_time && !moving(e))
         fix(e);
     }

@@ -41,7 +41,7 @@ constexpr double kMaxRigidSteps = 2e6; // rigid steps at 240 Hz (about 2.3 hours
 // rigid phase grows faster than its bodies with pieces in a heap: on 2 cores, the bunny over 5.5 s took
 // 37 s for 500 seeds (273 bodies) and 126 s for 1,000 (474 bodies). This bounds it at minutes; 5,000
 // seeds over 5.5 s, which did not finish, ask for 6.6 million.
-constexpr double kMaxRigidBodySteps = 2e6;
+constexpr double kMaxRigidBodySteps = 4e6;
 constexpr double kMaxPieces = 1e5;
 constexpr double kMaxPoints = 5e6;                // volumetric PD points
 constexpr double kMaxSpeed = 1e5;                 // m/s

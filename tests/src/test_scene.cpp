@@ -144,11 +144,11 @@ TEST(Scene, EveryProblemIsOneLineWithItsJsonPath) {
       {"rigid budget for impactors",
        [](nlohmann::json& j) {
          j["impactors"] = nlohmann::json::array();
-         for (int k = 0; k < 3000; ++k)
+         for (int k = 0; k < 6000; ++k)
            j["impactors"].push_back(
                {{"radius", 0.01}, {"mass", 1}, {"position", {1 + 0.03 * k, 0, 0.3}}, {"velocity", {-10, 0, 0}}});
        },
-       "/impactors: 0 pieces and 3000 impactors over 3 s are up to 2.16 million rigid body-steps"},
+       "/impactors: 0 pieces and 6000 impactors over 3 s are up to 4.32 million rigid body-steps"},
       {"restitution range", [](nlohmann::json& j) { j["ground"]["restitution"] = 1.5; }, "/ground/restitution"},
       {"drop without ground", [](nlohmann::json& j) { j.erase("ground"); }, "/drop_height: needs a ground"},
       {"bad mode",
@@ -281,17 +281,17 @@ TEST(Scene, AnImpactorInsideTheObjectIsRefusedAndNothingIsWritten) {
 
 TEST(Scene, AFragmentCountFromTheImpactIsHeldToTheRigidBudgetBeforeTheMotion) {
   // No count: Grady's law picks it from the impact speed, and the budget is checked once the shatter
-  // has made the fragments, before the peridynamics and the rigid phase run. 600 s at 1 frame a
+  // has made the fragments, before the peridynamics and the rigid phase run. 1,200 s at 1 frame a
   // second passes the frame and step budgets, and fails this one from 14 pieces on.
   nlohmann::json j = boxDrop(10);
-  j["duration"] = 600;
+  j["duration"] = 1200;
   j["frame_rate"] = 1;
   const Status r = refusedWhenRun(j, "scene_rigid_budget");
   ASSERT_FALSE(r.isOk());
   EXPECT_EQ(r.code(), ErrorCode::InvalidArgument);
   const std::string& m = r.message();
   EXPECT_NE(m.find("/seeding: the shatter made "), std::string::npos) << m;
-  EXPECT_NE(m.find("over the budget of 2 million"), std::string::npos) << m;
+  EXPECT_NE(m.find("over the budget of 4 million"), std::string::npos) << m;
   EXPECT_EQ(m.find('\n'), std::string::npos) << m;
   // The same scene shattered only is not held to it.
   j["outputs"]["motion"] = false;
