@@ -37,10 +37,10 @@ json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 // Budgets a scene must stay within, checked before anything runs.
 constexpr double kMaxFrames = 1e5;     // output frames (duration × frame rate)
 constexpr double kMaxRigidSteps = 2e6; // rigid steps at 240 Hz (about 2.3 hours of scene)
-// Bodies (pieces and impactors) times rigid steps at 240 Hz, as the seeds asked for bound them. The
-// rigid phase grows faster than its bodies with pieces in a heap: on 2 cores, the bunny over 5.5 s took
-// 37 s for 500 seeds (273 bodies) and 126 s for 1,000 (474 bodies). This bounds it at minutes; 5,000
-// seeds over 5.5 s, which did not finish, ask for 6.6 million.
+// Bodies (pieces and impactors) times rigid steps at 240 Hz, as the seeds asked for bound them. On 2
+// cores the bunny's rigid phase over 3 s took 1.1 s for 500 seeds and 6.2 s for 2,000 (2.2 million),
+// a rain of 800 balls 8.9 s (0.6 million): this bounds it at about a minute. 5,000 seeds over 5.5 s
+// ask for 6.6 million.
 constexpr double kMaxRigidBodySteps = 4e6;
 constexpr double kMaxPieces = 1e5;
 constexpr double kMaxPoints = 5e6;                // volumetric PD points
