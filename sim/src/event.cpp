@@ -149,6 +149,61 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   return best;
 }
 
+Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                 const EventOptions& o, EventResult& r, const Progress& progress) {
+  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate))
+    return {ErrorCode::InvalidArgument, "duration and frame rate must be positive"};
+  if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
+    return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
+  for (const EventFragment& f : fragments)
+    if (!f.centroid.allFinite()) return {ErrorCode::InvalidArgument, "a fragment's centroid is not finite"};
+  const std::size_t n = fragments.size();
+  const Vec3 g = o.gravity;
+  const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
+  auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
+  auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
+  const Vec3 g_obj = objectGravity(object, o);
+  auto carried = [&](const Vec3& p, double t) -> Vec3 { return p + o.velocity * t + 0.5 * g_obj * t * t; };
+
+  auto contact = firstContact(object, o);
+  if (!contact) return contact.status();
+  FlightEnd out;
+  out.contact = contact.value();
+  r.contact_time = contact->time < o.duration ? contact->time : -1;
+  r.contact_point = contact->point;
+  r.contact_speed = contact->speed;
+  const double t_flight_end = r.contact_time >= 0 ? r.contact_time : o.duration;
+  auto t0 = Clock::now();
+  std::size_t next_frame = r.frames.size();
+  auto flightFrame = [&](double t) {
+    std::vector<Pose> poses(n);
+    for (std::size_t f = 0; f < n; ++f) poses[f].position = carried(fragments[f].centroid, t);
+    std::vector<Vec3> balls;
+    for (const EventImpactor& b : o.impactors) balls.push_back(flight(b.position, b.velocity, t));
+    r.frames.push_back(std::move(poses));
+    r.impactor_paths.push_back(std::move(balls));
+  };
+  while (next_frame < frame_count && (frameTime(next_frame) < t_flight_end || r.contact_time < 0))
+    flightFrame(frameTime(next_frame++));
+  {
+    PhaseRecord ph{"flight", true, 0, t_flight_end, since(t0), 0, 0, "exact (closed form)", ""};
+    ph.summary = r.contact_time >= 0 ? "rigid flight in closed form until the first contact at " +
+                                           std::to_string(r.contact_time) + " s (" +
+                                           (contact->impactor < 0 ? std::string("the ground")
+                                                                  : "impactor " + std::to_string(contact->impactor)) +
+                                           ", " + std::to_string(r.contact_speed) + " m/s)"
+                                     : "nothing is hit before the end: rigid flight throughout";
+    r.phases.push_back(ph);
+  }
+  if (!reportProgress(progress, "flight", 1)) return {ErrorCode::Cancelled, "event cancelled in the flight phase"};
+  out.end = t_flight_end;
+  out.velocity = o.velocity + g_obj * t_flight_end;
+  out.shift = carried(Vec3::Zero(), t_flight_end);
+  out.centroids.resize(n);
+  for (std::size_t f = 0; f < n; ++f) out.centroids[f] = carried(fragments[f].centroid, t_flight_end);
+  return out;
+}
+
 namespace {
 Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
                                       const EventOptions& o, const Progress& progress) {
@@ -173,8 +228,6 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
-  const Vec3 g_obj = objectGravity(object, o);
-  auto carried = [&](const Vec3& p, double t) -> Vec3 { return p + o.velocity * t + 0.5 * g_obj * t * t; };
   double total_mass = 0;
   for (const EventFragment& f : fragments) total_mass += f.mass;
   mesh::Aabb box;
@@ -183,42 +236,15 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   const double wave_speed = std::sqrt(1.8 * o.material.bulk_modulus / o.material.density);
   r.wave_crossing = box.diagonal() / wave_speed;
 
-  auto contact = firstContact(object, o);
-  if (!contact) return contact.status();
-  r.contact_time = contact->time < o.duration ? contact->time : -1;
-  r.contact_point = contact->point;
-  r.contact_speed = contact->speed;
-  const bool pd = o.pd && r.contact_time >= 0;
-  const double t_flight_end = r.contact_time >= 0 ? r.contact_time : o.duration;
-
   // Phase 1: flight in closed form.
-  auto t0 = Clock::now();
-  std::size_t next_frame = 0;
-  auto flightFrame = [&](double t) {
-    std::vector<Pose> poses(n);
-    for (std::size_t f = 0; f < n; ++f) poses[f].position = carried(fragments[f].centroid, t);
-    std::vector<Vec3> balls;
-    for (const EventImpactor& b : o.impactors) balls.push_back(flight(b.position, b.velocity, t));
-    r.frames.push_back(std::move(poses));
-    r.impactor_paths.push_back(std::move(balls));
-  };
-  while (next_frame < frame_count && (frameTime(next_frame) < t_flight_end || r.contact_time < 0))
-    flightFrame(frameTime(next_frame++));
-  {
-    PhaseRecord ph{"flight", true, 0, t_flight_end, since(t0), 0, 0, "exact (closed form)", ""};
-    ph.summary = r.contact_time >= 0 ? "rigid flight in closed form until the first contact at " +
-                                           std::to_string(r.contact_time) + " s (" +
-                                           (contact->impactor < 0 ? std::string("the ground")
-                                                                  : "impactor " + std::to_string(contact->impactor)) +
-                                           ", " + std::to_string(r.contact_speed) + " m/s)"
-                                     : "nothing is hit before the end: rigid flight throughout";
-    r.phases.push_back(ph);
-  }
-  if (!report("flight", 1)) return cancelled("flight");
-  const Vec3 v_contact = o.velocity + g_obj * t_flight_end;
-  std::vector<Vec3> shifted(n); // fragment centroids at the contact
-  for (std::size_t f = 0; f < n; ++f) shifted[f] = carried(fragments[f].centroid, t_flight_end);
-  const Vec3 shift = carried(Vec3::Zero(), t_flight_end);
+  auto flown = simulateFlight(fragments, object, o, r, progress);
+  if (!flown) return flown.status();
+  const bool pd = o.pd && r.contact_time >= 0;
+  const double t_flight_end = flown->end;
+  const Vec3 v_contact = flown->velocity;
+  const std::vector<Vec3>& shifted = flown->centroids; // fragment centroids at the contact
+  const Vec3 shift = flown->shift;
+  std::size_t next_frame = r.frames.size();
 
   // State handed to the rigid phase: per cluster, its fragments placed by one rigid motion.
   std::vector<EventCluster> clusters;
@@ -238,7 +264,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
           {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, 0, b.mass, {}, {}});
   } else {
     // Phase 2: peridynamics from the rigid motion at the contact.
-    t0 = Clock::now();
+    const auto t0 = Clock::now();
     MaterialPoints points;
     double horizon = 0;
     if (o.mode == PdMode::PerFragment) {

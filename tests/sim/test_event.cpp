@@ -143,3 +143,75 @@ TEST(RigidPhase, ClustersThatDoNotCoverTheFragmentsOnceAreRefused) {
   EXPECT_EQ(simulateRigidPhase(b.fragments, c, {}, NAN, o, r).code(), ErrorCode::InvalidArgument);
   EXPECT_TRUE(r.frames.empty());
 }
+
+// The flight: a block dropped from 2 m (its lowest face) meets the ground after √(2h/g), moving at
+// g t; every frame before that is the closed form, and the fragments are handed on where it says.
+TEST(Flight, ADropMeetsTheGroundWhenTheClosedFormSays) {
+  Blocks b;
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 2.05));
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0.1, 0, 2.05));
+  mesh::TriangleMesh object = b.meshes[0]; // the two blocks as one mesh
+  const auto base = std::uint32_t(object.vertices.size());
+  object.vertices.insert(object.vertices.end(), b.meshes[1].vertices.begin(), b.meshes[1].vertices.end());
+  for (mesh::Triangle t : b.meshes[1].triangles) {
+    for (auto& v : t) v += base;
+    object.triangles.push_back(t);
+    object.source.push_back(object.source.empty() ? 0 : object.source.back());
+  }
+  EventOptions o;
+  o.ground = EventGround{};
+  o.duration = 3, o.frame_rate = 60;
+  EventResult r;
+  auto end = simulateFlight(b.fragments, object, o, r);
+  ASSERT_TRUE(end.isOk()) << end.status().message();
+  const double t = std::sqrt(2 * 2.0 / 9.81);
+  EXPECT_NEAR(r.contact_time, t, 1e-12);
+  EXPECT_NEAR(end->end, t, 1e-12);
+  EXPECT_EQ(end->contact.impactor, -1);
+  EXPECT_NEAR(end->velocity.z(), -9.81 * t, 1e-9);
+  EXPECT_NEAR(r.contact_speed, 9.81 * t, 1e-9);
+  EXPECT_EQ(r.frames.size(), std::size_t(std::floor(t * 60)) + 1); // the frames before the contact
+  for (std::size_t k = 0; k < r.frames.size(); ++k) {
+    const double tk = double(k) / 60;
+    EXPECT_NEAR(r.frames[k][1].position.z(), 2.05 - 0.5 * 9.81 * tk * tk, 1e-12) << k;
+    EXPECT_EQ(r.frames[k][1].position.x(), 0.1);
+  }
+  ASSERT_EQ(end->centroids.size(), 2u);
+  EXPECT_NEAR(end->centroids[0].z(), 0.05, 1e-9); // the lowest face on the ground
+  EXPECT_NEAR(end->shift.z(), -2.0, 1e-9);
+  ASSERT_EQ(r.phases.size(), 1u);
+  EXPECT_EQ(r.phases[0].name, "flight");
+}
+
+// An object standing on the ground does not fall (the ground carries it) while a ball flies at it
+// under gravity; the ball is what it meets, and with nothing to meet every frame is flight.
+TEST(Flight, AStandingObjectWaitsForItsBallAndWithoutOneFliesThroughout) {
+  Blocks b;
+  b.add(Vec3(0.2, 0.2, 0.2), Vec3(0, 0, 0.1));
+  EventOptions o;
+  o.ground = EventGround{};
+  o.duration = 1, o.frame_rate = 50;
+  o.impactors.push_back({0.05, 0.5, Vec3(-1.0, 0, 0.15), Vec3(5, 0, 0)});
+  EventResult r;
+  auto end = simulateFlight(b.fragments, b.meshes[0], o, r);
+  ASSERT_TRUE(end.isOk()) << end.status().message();
+  EXPECT_EQ(end->contact.impactor, 0);
+  EXPECT_GT(end->end, 0.1);
+  EXPECT_LT(end->end, 0.2); // 0.85 m at 5 m/s, less the drop's curve
+  for (std::size_t k = 0; k < r.frames.size(); ++k) {
+    EXPECT_EQ(r.frames[k][0].position, Vec3(0, 0, 0.1)) << k;
+    const double tk = double(k) / 50;
+    EXPECT_NEAR(r.impactor_paths[k][0].z(), 0.15 - 0.5 * 9.81 * tk * tk, 1e-12) << k;
+  }
+  EXPECT_EQ(end->velocity, Vec3::Zero());
+  // No ground and no ball: nothing is hit, every frame is flight.
+  EventOptions free;
+  free.duration = 1, free.frame_rate = 50;
+  EventResult rf;
+  auto all = simulateFlight(b.fragments, b.meshes[0], free, rf);
+  ASSERT_TRUE(all.isOk());
+  EXPECT_LT(rf.contact_time, 0);
+  EXPECT_EQ(all->end, 1.0);
+  EXPECT_EQ(rf.frames.size(), 51u);
+  EXPECT_NEAR(rf.frames.back()[0].position.z(), 0.1 - 0.5 * 9.81, 1e-12);
+}

@@ -182,6 +182,27 @@ struct FirstContact {
 };
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
 
+/// What the flight hands to the next phase: the object at its first contact (or at the end).
+struct FlightEnd {
+  FirstContact contact;         ///< as firstContact found it (negative time: nothing is ever hit)
+  double end = 0;               ///< s: the contact, or the duration when nothing is hit before it
+  Vec3 velocity = Vec3::Zero(); ///< m/s: the object's at `end`
+  Vec3 shift = Vec3::Zero();    ///< m: how far the object moved by `end`
+  std::vector<Vec3> centroids;  ///< m: each fragment's centroid at `end`
+};
+
+/// The event's first phase, on its own: the object (its fragments, which make up `object`) moves with
+/// `options.velocity` under gravity (less what the ground carries when it stands on it) in closed
+/// form until its first contact with the ground or an impactor, or to the end; the impactors fly under
+/// gravity. It sets `result`'s contact time (negative when nothing is hit before the end), point and
+/// speed, appends the frames before the contact (every frame when nothing is hit) from
+/// `result.frames.size()` on, and the "flight" PhaseRecord. `progress` gets "flight".
+/// @return InvalidArgument for a non-positive or non-finite duration or frame rate, non-finite up,
+///         gravity, velocity or centroids, an impactor that already touches the object (named), or
+///         what firstContact refuses; Cancelled when `progress` says stop.
+Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                 const EventOptions& options, EventResult& result, const Progress& progress = {});
+
 /// A piece as one phase of the event hands it to the next: fragments still joined, all placed by one
 /// rigid motion.
 struct EventCluster {
