@@ -4,6 +4,7 @@
 #include <cleave/sim/event.hpp>
 #include <cleave/sim/rigid_world.hpp>
 
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include <Eigen/LU>
@@ -14,6 +15,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <optional>
 
 namespace cleave::sim {
 
@@ -115,13 +117,16 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
       best.speed = -(u.dot(o.velocity) + u.dot(g) * t);
     }
   }
-  for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+  // Each impactor's hit on its own (in parallel: each scans every triangle of the object), then the
+  // earliest, in the impactors' order, so that the answer does not depend on the threads.
+  std::vector<std::optional<Result<mesh::Impact>>> hits(o.impactors.size());
+  tbb::parallel_for(std::size_t(0), o.impactors.size(), [&](std::size_t k) {
     const EventImpactor& b = o.impactors[k];
     // Relative motion is a straight line when both feel gravity. For an object standing on the ground
     // the ball also drops, relative to it, by ½ g_rel t²: the path is then taken as the chord to where
     // the ball is at the time of the hit, found again from the new chord until the time settles.
     const Vec3 w = b.velocity - o.velocity, g_rel = o.gravity - g;
-    if (!(w.norm() > 0)) continue;
+    if (!(w.norm() > 0)) return;
     auto hit = mesh::predictSphereImpact(object, b.position, b.radius, w);
     for (int pass = 0; pass < 8 && hit && !hit->overlapping && g_rel.squaredNorm() > 0; ++pass) {
       const double t = hit->time;
@@ -132,6 +137,11 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
     }
     // The closing speed is the ball's at the hit, not the chord's mean.
     if (hit && g_rel.squaredNorm() > 0) hit->normal_speed = -hit->normal.dot(w + g_rel * hit->time);
+    hits[k] = std::move(hit);
+  });
+  for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+    if (!hits[k]) continue; // it does not move relative to the object
+    Result<mesh::Impact>& hit = *hits[k];
     if (!hit) {
       if (hit.status().code() == ErrorCode::Degenerate) continue; // its path misses the object
       return hit.status();

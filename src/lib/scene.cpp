@@ -13,6 +13,7 @@
 #include "staged_folder.hpp"
 
 #include <nlohmann/json.hpp>
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include <chrono>
@@ -559,15 +560,19 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
                     file + ": /ground/height: the object starts below the ground (its lowest point is " +
                         std::to_string(s.ground->height - low) + " m under it)");
   }
-  // Impactors must start clear of the object.
-  for (std::size_t k = 0; k < s.impactors.size(); ++k) {
+  // Impactors must start clear of the object (each tested on its own, in parallel: every test scans
+  // the object's triangles; the first one inside, in order, is named).
+  std::vector<char> inside(s.impactors.size(), 0);
+  tbb::parallel_for(std::size_t(0), s.impactors.size(), [&](std::size_t k) {
     const sim::EventImpactor& b = s.impactors[k];
     const mesh::Vec3 dir = b.velocity.norm() > 0 ? mesh::Vec3(b.velocity) : mesh::Vec3::UnitX();
     auto hit = mesh::predictSphereImpact(object, b.position, b.radius, dir);
-    if (hit && hit->overlapping)
+    inside[k] = hit && hit->overlapping;
+  });
+  for (std::size_t k = 0; k < s.impactors.size(); ++k)
+    if (inside[k])
       return Status(ErrorCode::InvalidArgument,
                     file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
-  }
 
   // The first contact decides the seeding.
   t = Clock::now();
