@@ -84,6 +84,17 @@ Vec3 objectGravity(const mesh::TriangleMesh& object, const EventOptions& o) {
   return standing(object, o) ? Vec3(o.gravity - u * u.dot(o.gravity)) : o.gravity;
 }
 
+// The event's frames: frame k at k / frame_rate, up to the duration.
+std::size_t frameCount(const EventOptions& o) { return std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1; }
+
+// A phase's progress, as a fraction (clamped to [0, 1]); false: the caller asks to stop.
+bool reportPhase(const Progress& progress, const char* phase, double f) {
+  return reportProgress(progress, phase, std::clamp(f, 0.0, 1.0));
+}
+Status cancelledIn(const char* phase) {
+  return Status(ErrorCode::Cancelled, std::string("event cancelled in the ") + phase + " phase");
+}
+
 } // namespace
 
 EventFragments toEventFragments(volume::ShatterResult shattered) {
@@ -169,7 +180,7 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
     if (!f.centroid.allFinite()) return {ErrorCode::InvalidArgument, "a fragment's centroid is not finite"};
   const std::size_t n = fragments.size();
   const Vec3 g = o.gravity;
-  const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
+  const std::size_t frame_count = frameCount(o);
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
   const Vec3 g_obj = objectGravity(object, o);
@@ -205,7 +216,7 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
                                      : "nothing is hit before the end: rigid flight throughout";
     r.phases.push_back(ph);
   }
-  if (!reportProgress(progress, "flight", 1)) return {ErrorCode::Cancelled, "event cancelled in the flight phase"};
+  if (!reportPhase(progress, "flight", 1)) return cancelledIn("flight");
   out.end = t_flight_end;
   out.velocity = o.velocity + g_obj * t_flight_end;
   out.shift = carried(Vec3::Zero(), t_flight_end);
@@ -227,15 +238,11 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   if (auto s = validate(o.material); !s) return s;
   if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
     return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
-  auto report = [&](const char* phase, double f) { return reportProgress(progress, phase, std::clamp(f, 0.0, 1.0)); };
-  auto cancelled = [](const char* phase) {
-    return Status(ErrorCode::Cancelled, std::string("event cancelled in the ") + phase + " phase");
-  };
 
   const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
   EventResult r;
-  const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
+  const std::size_t frame_count = frameCount(o);
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
   double total_mass = 0;
@@ -492,7 +499,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       r.pd_energy_error = std::max(r.pd_energy_error, e.balance_error);
       const double stored = e.elastic + e.contact + e.ground + e.impactor;
       peak = std::max(peak, stored);
-      if (!report("peridynamics", t / t_end_max)) return cancelled("peridynamics");
+      if (!reportPhase(progress, "peridynamics", t / t_end_max)) return cancelledIn("peridynamics");
       if (peak > 0 && t - last_break >= o.quiet_crossings * crossing && stored <= o.quiet_energy_fraction * peak) {
         why_end = "no bond broke for " + std::to_string(o.quiet_crossings) +
                   " wave crossings and the stored energy fell below " + std::to_string(o.quiet_energy_fraction) +
@@ -641,13 +648,9 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
   if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate) ||
       !std::isfinite(t_rigid))
     return {ErrorCode::InvalidArgument, "duration, frame rate and start must be finite (the first two positive)"};
-  auto report = [&](const char* phase, double f) { return reportProgress(progress, phase, std::clamp(f, 0.0, 1.0)); };
-  auto cancelled = [](const char* phase) {
-    return Status(ErrorCode::Cancelled, std::string("event cancelled in the ") + phase + " phase");
-  };
   const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
-  const std::size_t frame_count = std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1;
+  const std::size_t frame_count = frameCount(o);
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
   std::size_t next_frame = r.frames.size();
@@ -775,7 +778,7 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
       } else {
         r.rest_time = -1;
       }
-      if (!report("rigid", (t - t_rigid) / (o.duration - t_rigid))) return cancelled("rigid");
+      if (!reportPhase(progress, "rigid", (t - t_rigid) / (o.duration - t_rigid))) return cancelledIn("rigid");
     }
     place();
     r.at_rest = allAtRest();
