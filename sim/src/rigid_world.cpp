@@ -133,11 +133,11 @@ struct RigidWorld::Impl {
   // An entry's index, or -1 for the ground (Bullet's user index; entries set theirs when added).
   static int entryOf(const btCollisionObject* o) { return o->getUserIndex(); }
 
-  bool moving(const Entry& e) const {
+  // Asleep (Bullet's or fixed, which is asleep too) or below the rest speed and spin.
+  bool atRest(const Entry& e) const {
     const btRigidBody& b = *e.body;
-    if (e.fixed || b.getActivationState() == ISLAND_SLEEPING) return false;
-    return !(b.getLinearVelocity().length() < options.rest_speed &&
-             b.getAngularVelocity().length() < options.rest_spin);
+    if (b.getActivationState() == ISLAND_SLEEPING) return true;
+    return b.getLinearVelocity().length() < options.rest_speed && b.getAngularVelocity().length() < options.rest_spin;
   }
 
   // For each entry, whether a moving entry's bounds overlap its own (Bullet's broadphase pairs, as of
@@ -149,8 +149,8 @@ struct RigidWorld::Impl {
       const int a = entryOf(static_cast<const btCollisionObject*>(pairs[i].m_pProxy0->m_clientObject));
       const int b = entryOf(static_cast<const btCollisionObject*>(pairs[i].m_pProxy1->m_clientObject));
       if (a < 0 || b < 0) continue;
-      if (moving(entries[std::size_t(b)])) out[std::size_t(a)] = 1;
-      if (moving(entries[std::size_t(a)])) out[std::size_t(b)] = 1;
+      if (!atRest(entries[std::size_t(b)])) out[std::size_t(a)] = 1;
+      if (!atRest(entries[std::size_t(a)])) out[std::size_t(b)] = 1;
     }
     return out;
   }
@@ -186,21 +186,19 @@ struct RigidWorld::Impl {
     ++sleep.freeings;
   }
 
-  // Before a step: a fixed body whose bounds a moving body's overlap is freed. After it: a body still
-  // for rest_time whose bounds no moving body's overlap is fixed. Both in the entries' order.
-  void freeNearMotion() {
-    const std::vector<char> near = nearMotion();
-    for (std::size_t k = 0; k < entries.size(); ++k)
-      if (entries[k].fixed && near[k]) free(entries[k]);
-  }
-  void fixStill() {
+  // After a step, from one look at the bounds that overlap: a fixed body that a moving body nears is
+  // freed (before the next step, in which they could touch), and a body still for rest_time that no
+  // moving body nears is fixed; both in the entries' order.
+  void sleepByBody() {
     const std::vector<char> near = nearMotion();
     for (std::size_t k = 0; k < entries.size(); ++k) {
       Entry& e = entries[k];
       const btRigidBody& b = *e.body;
       // (Bullet counts a body's time below its sleeping thresholds, and restarts it when it moves.)
-      if (!e.fixed && !near[k] && b.getActivationState() != ISLAND_SLEEPING &&
-          b.getDeactivationTime() > options.rest_time && !moving(e))
+      if (e.fixed && near[k])
+        free(e);
+      else if (!e.fixed && !near[k] && b.getActivationState() != ISLAND_SLEEPING &&
+               b.getDeactivationTime() > options.rest_time && atRest(e))
         fix(e);
     }
   }
@@ -450,16 +448,16 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
 
 void RigidWorld::step() {
   Impl& m = *impl_;
-  if (m.options.sleep_by_body) m.freeNearMotion();
   m.world.stepSimulation(m.options.step, 0);
   m.time += m.options.step;
-  if (m.options.sleep_by_body) m.fixStill();
-  std::size_t fixed = 0;
-  for (const Impl::Entry& e : m.entries) fixed += e.fixed;
-  m.sleep.fixed_now = fixed;
+  if (m.options.sleep_by_body) m.sleepByBody();
 }
 
-RigidWorld::SleepCounts RigidWorld::sleepCounts() const { return impl_->sleep; }
+RigidWorld::SleepCounts RigidWorld::sleepCounts() const {
+  SleepCounts out = impl_->sleep;
+  for (const Impl::Entry& e : impl_->entries) out.fixed_now += e.fixed;
+  return out;
+}
 
 double RigidWorld::time() const { return impl_->time; }
 std::size_t RigidWorld::bodies() const { return impl_->entries.size(); }
@@ -497,11 +495,6 @@ bool RigidWorld::asleep(std::size_t k) const {
   return impl_->entries[k].fixed || impl_->entries[k].body->getActivationState() == ISLAND_SLEEPING;
 }
 
-bool RigidWorld::atRest(std::size_t k) const {
-  const btRigidBody& b = *impl_->entries[k].body;
-  if (b.getActivationState() == ISLAND_SLEEPING) return true;
-  return b.getLinearVelocity().length() < impl_->options.rest_speed &&
-         b.getAngularVelocity().length() < impl_->options.rest_spin;
-}
+bool RigidWorld::atRest(std::size_t k) const { return impl_->atRest(impl_->entries[k]); }
 
 } // namespace cleave::sim
