@@ -84,6 +84,16 @@ Vec3 objectGravity(const mesh::TriangleMesh& object, const EventOptions& o) {
   return standing(object, o) ? Vec3(o.gravity - u * u.dot(o.gravity)) : o.gravity;
 }
 
+// The options every phase needs: a positive, finite duration and frame rate, and a finite up (not
+// zero), gravity and velocity.
+Status checkTimingAndMotion(const EventOptions& o) {
+  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate))
+    return {ErrorCode::InvalidArgument, "duration and frame rate must be positive"};
+  if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
+    return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
+  return Status::ok();
+}
+
 // The event's frames: frame k at k / frame_rate, up to the duration.
 std::size_t frameCount(const EventOptions& o) { return std::size_t(std::floor(o.duration * o.frame_rate + 1e-9)) + 1; }
 
@@ -172,10 +182,7 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
 
 Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
                                  const EventOptions& o, EventResult& r, const Progress& progress) {
-  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate))
-    return {ErrorCode::InvalidArgument, "duration and frame rate must be positive"};
-  if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
-    return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
+  if (Status bad = checkTimingAndMotion(o); !bad) return bad;
   for (const EventFragment& f : fragments)
     if (!f.centroid.allFinite()) return {ErrorCode::InvalidArgument, "a fragment's centroid is not finite"};
   const std::size_t n = fragments.size();
@@ -233,11 +240,8 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   for (const EventFragment& f : fragments)
     if (!f.mesh || f.mesh->vertices.empty() || !(f.mass > 0) || !(f.volume > 0) || !f.centroid.allFinite())
       return {ErrorCode::InvalidArgument, "a fragment has no mesh or a non-positive mass"};
-  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate))
-    return {ErrorCode::InvalidArgument, "duration and frame rate must be positive"};
+  if (Status bad = checkTimingAndMotion(o); !bad) return bad;
   if (auto s = validate(o.material); !s) return s;
-  if (!(o.up.norm() > 0) || !o.gravity.allFinite() || !o.velocity.allFinite())
-    return {ErrorCode::InvalidArgument, "up, gravity and velocity must be finite (up non-zero)"};
 
   const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
@@ -645,9 +649,8 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
   }
   if (std::find(seen.begin(), seen.end(), 0) != seen.end())
     return {ErrorCode::InvalidArgument, "a fragment is in no cluster"};
-  if (!(o.duration > 0) || !(o.frame_rate > 0) || !std::isfinite(o.duration) || !std::isfinite(o.frame_rate) ||
-      !std::isfinite(t_rigid))
-    return {ErrorCode::InvalidArgument, "duration, frame rate and start must be finite (the first two positive)"};
+  if (Status bad = checkTimingAndMotion(o); !bad) return bad;
+  if (!std::isfinite(t_rigid)) return {ErrorCode::InvalidArgument, "the rigid phase's start is not finite"};
   const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
   const std::size_t frame_count = frameCount(o);

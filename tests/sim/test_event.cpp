@@ -123,7 +123,8 @@ TEST(RigidPhase, ASlidingBlockStopsWhereCoulombFrictionSays) {
   EXPECT_NEAR(r.rest_time, v / (mu * 9.81), 0.1);
 }
 
-// Clusters that leave a fragment out, hold one twice, or lack a place for a member are refused.
+// Clusters that leave a fragment out, hold one twice, or lack a place for a member are refused, and so
+// are a start, gravity or frame rate that no phase can use (by the rigid phase and the flight alike).
 TEST(RigidPhase, ClustersThatDoNotCoverTheFragmentsOnceAreRefused) {
   Blocks b;
   b.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 1));
@@ -141,6 +142,14 @@ TEST(RigidPhase, ClustersThatDoNotCoverTheFragmentsOnceAreRefused) {
   unplaced[0].placed.clear();
   EXPECT_EQ(simulateRigidPhase(b.fragments, unplaced, {}, 0, o, r).code(), ErrorCode::InvalidArgument);
   EXPECT_EQ(simulateRigidPhase(b.fragments, c, {}, NAN, o, r).code(), ErrorCode::InvalidArgument);
+  EventOptions bad = o;
+  bad.gravity = Vec3(0, 0, NAN);
+  EXPECT_EQ(simulateRigidPhase(b.fragments, c, {}, 0, bad, r).code(), ErrorCode::InvalidArgument);
+  EXPECT_EQ(simulateFlight(b.fragments, b.meshes[0], bad, r).status().code(), ErrorCode::InvalidArgument);
+  bad = o;
+  bad.frame_rate = 0;
+  EXPECT_EQ(simulateRigidPhase(b.fragments, c, {}, 0, bad, r).code(), ErrorCode::InvalidArgument);
+  EXPECT_EQ(simulateFlight(b.fragments, b.meshes[0], bad, r).status().code(), ErrorCode::InvalidArgument);
   EXPECT_TRUE(r.frames.empty());
 }
 

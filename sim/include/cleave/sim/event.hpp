@@ -221,8 +221,9 @@ struct EventCluster {
 /// to `result.frames` and `result.impactor_paths`, and sets `final_pose`, `final_velocity`, `at_rest`,
 /// `rest_time`, `separation`, `overlap_left` and the "rigid" PhaseRecord. `progress` gets "rigid".
 /// Preconditions: each fragment in exactly one cluster, `placed` one per member.
-/// @return InvalidArgument when a cluster breaks those, a fragment's hull is flat (named), or the
-///         duration, frame rate or start is not finite; Cancelled when `progress` says stop.
+/// @return InvalidArgument when a cluster breaks those, a fragment's hull is flat (named), the
+///         duration or frame rate is not positive and finite, the start, up, gravity or velocity is
+///         not finite (or up is zero); Cancelled when `progress` says stop.
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls, double start, const EventOptions& options,
                           EventResult& result, const Progress& progress = {});
