@@ -42,7 +42,19 @@ constexpr std::size_t kSignalPath = 4096;
 char g_signal_path[kSignalSlots][kSignalPath];
 volatile sig_atomic_t g_signal_used[kSignalSlots];
 
+// Set by the first handler to run. `timeout` and shells send a signal to the process and then to its
+// group, so a second one can land on another thread while the first handler still runs; it waits
+// for the first to end the process instead of writing its line and removing the files again. A
+// writer that starts once it is set waits too, so that it creates no folder the handler removed.
+std::atomic<bool> g_signal_handling{false};
+static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler's flag must be lock-free");
+// A folder to remove is renamed to its path plus this, then removed; removal is tried this often.
+constexpr char kDoomedSuffix[] = ".removing";
+constexpr int kFolderRemovalAttempts = 4;
+
 extern "C" void removeRegisteredAndDie(int sig) {
+  if (g_signal_handling.exchange(true))
+    for (;;) ::pause();
   // One line saying why the run ends (write(2) is async-signal-safe; stdio is not).
   const char* name = sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : sig == SIGHUP ? "SIGHUP" : "a signal";
   const char head[] = "cleave: stopped by ", tail[] = "; its unfinished output is removed\n";
@@ -52,15 +64,26 @@ extern "C" void removeRegisteredAndDie(int sig) {
   for (int k = 0; k < kSignalSlots; ++k) {
     if (!g_signal_used[k]) continue;
     if (::unlink(g_signal_path[k]) == 0 || errno != EISDIR) continue;
-    const pid_t child = ::_Fork();
-    if (child == 0) {
-      char rm[] = "/bin/rm", flag[] = "-rf";
-      char* argv[] = {rm, flag, g_signal_path[k], nullptr};
-      char* envp[] = {nullptr};
-      ::execve(rm, argv, envp);
-      ::_exit(127);
-    }
-    if (child > 0) {
+    // A folder: the run's other threads may still be writing into it. Renamed first, it takes no
+    // new file by its path; then `rm -rf`, quiet.
+    static char doomed[kSignalPath + sizeof kDoomedSuffix];
+    const char* const path = g_signal_path[k];
+    const std::size_t length = std::strlen(path);
+    std::memcpy(doomed, path, length);
+    std::memcpy(doomed + length, kDoomedSuffix, sizeof kDoomedSuffix);
+    // A writer already past its check may create the folder again: removed again while it is there.
+    for (int attempt = 0; attempt < kFolderRemovalAttempts && ::access(path, F_OK) == 0; ++attempt) {
+      const char* target = ::rename(path, doomed) == 0 ? doomed : path;
+      const pid_t child = ::_Fork();
+      if (child == 0) {
+        if (const int null = ::open("/dev/null", O_WRONLY); null >= 0) ::dup2(null, 2);
+        char rm[] = "/bin/rm", flag[] = "-rf";
+        char* argv[] = {rm, flag, const_cast<char*>(target), nullptr};
+        char* envp[] = {nullptr};
+        ::execve(rm, argv, envp);
+        ::_exit(127);
+      }
+      if (child < 0) break;
       int status = 0;
       while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
       }
@@ -80,7 +103,9 @@ void stopCleanlyOnSignals() {
       if (::sigaction(sig, nullptr, &old) == 0 && old.sa_handler == SIG_DFL) {
         struct sigaction act {};
         act.sa_handler = removeRegisteredAndDie;
+        // The other two wait while one is handled on this thread.
         sigemptyset(&act.sa_mask);
+        for (int other : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&act.sa_mask, other);
         ::sigaction(sig, &act, nullptr);
       }
     }
@@ -168,6 +193,8 @@ Status writeFileAtomically(const std::filesystem::path& shown, const std::functi
                                     "; refusing to replace it"};
   }
   const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  // The process is ending on a signal: nothing more is written (the handler ends the process).
+  while (g_signal_handling.load()) ::pause();
   fs::create_directories(parent, ec);
   if (ec)
     return {ErrorCode::IoError, shown.string() + ": cannot create folder " + parent.string() + ": " + ec.message()};

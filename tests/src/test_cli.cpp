@@ -247,6 +247,9 @@ TEST(Cli, ASignalLeavesNoPartialOutputAndSaysWhy) {
       ::_exit(127);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(600));
+    // Twice, as `timeout` sends it (to the process, then to its group): the second lands on another
+    // thread while the first handler runs, and must add no second line.
+    ::kill(pid, sig);
     ::kill(pid, sig);
     int status = 0;
     ASSERT_EQ(::waitpid(pid, &status, 0), pid);
