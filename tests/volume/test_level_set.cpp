@@ -294,8 +294,10 @@ TEST(LevelSet, FarAndTinyMeshesAreGriddedInTheirOwnFrame) {
     // A point half a voxel outside a face: in the band, at its distance (world units).
     const Vec3 near = at + Vec3(0.5 * size + 0.5 * ls->voxelSize(), 0, 0);
     EXPECT_NEAR(ls->distance(near), 0.5 * ls->voxelSize(), 0.25 * ls->voxelSize()) << size;
-    EXPECT_NEAR(ls->winding(at), 1.0, 1e-6) << size;
-    EXPECT_NEAR(ls->winding(at + Vec3(2 * size, 0, 0)), 0.0, 1e-6) << size;
+    // To the tree's accuracy (WindingNumberOptions::beta = 2: 0.005 at worst): the box's faces are
+    // built into it as pieces of 8 voxels, whose far ones are expanded.
+    EXPECT_NEAR(ls->winding(at), 1.0, 5e-3) << size;
+    EXPECT_NEAR(ls->winding(at + Vec3(2 * size, 0, 0)), 0.0, 5e-3) << size;
     // The solid in half the box, as a mesh, lies in the world's coordinates.
     const mesh::ConvexCell half = mesh::ConvexCell::box(at - Vec3::Constant(size), at + Vec3(0, size, size));
     EXPECT_NEAR(ls->volumeInside(half), 0.5 * v, 0.01 * v) << size;

@@ -53,6 +53,11 @@ constexpr double kAxisParallel = 1e-9;
 // LevelSetOptions::sign_margin, which bounds it by contract.
 constexpr double kFineWindingError = 0.05;
 
+// The winding-number tree is built over pieces of the triangles no longer than this many voxels
+// (WindingNumberOptions::max_edge): a voxel's evaluation near a long triangle then expands its far
+// parts instead of summing, exactly, every long triangle whose node's sphere reaches the voxel.
+constexpr double kWindingPieceVoxels = 4;
+
 // Memory of the band build per band voxel, as measured on OpenVDB's (distance and closest-triangle
 // grids, leaf slack: 43 bytes on bunny00 at 256 and 512 voxels per diagonal), rounded up. unsignedBand
 // keeps no closest-triangle grid but 16 bytes per (leaf, triangle) pair: less at the fine resolutions
@@ -467,7 +472,9 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
       },
       [&] {
         const auto start = Clock::now();
-        tree.emplace(m, options.winding);
+        WindingNumberOptions wo = options.winding;
+        if (!(wo.max_edge > 0)) wo.max_edge = kWindingPieceVoxels * voxel;
+        tree.emplace(m, wo);
         impl->report.seconds_winding_tree = since(start);
       });
   const WindingNumber& winding = *tree;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace cleave::volume {
@@ -45,31 +46,79 @@ private:
 };
 
 constexpr int kMaxDepth = 64; // median splits of up to 2^32 triangles never get this deep
+// The pieces may number at most this many times the triangles (a memory bound): where max_edge
+// would give more, it is doubled until they fit.
+constexpr std::size_t kMaxPiecesPerTriangle = 16;
 
 } // namespace
 
-WindingNumber::WindingNumber(const mesh::TriangleMesh& mesh, const WindingNumberOptions& options)
-    : vertices_(mesh.vertices), triangles_(mesh.triangles), options_(options) {
+WindingNumber::WindingNumber(const mesh::TriangleMesh& mesh, const WindingNumberOptions& options) : options_(options) {
   options_.leaf_size = std::max(1, options_.leaf_size);
-  order_.resize(triangles_.size());
-  centroid_.resize(triangles_.size());
-  for (std::uint32_t t = 0; t < triangles_.size(); ++t) {
+  // The pieces the tree is built over: each triangle, or where it is longer than max_edge, the
+  // halves of repeated longest-edge bisections (their solid angles and moments sum to the
+  // triangle's). Long triangles otherwise give nodes spheres far larger than their area, and every
+  // query near one sums all of them exactly.
+  double max_edge = options_.max_edge > 0 && std::isfinite(options_.max_edge) ? options_.max_edge : 0.0;
+  // Longest-edge bisection of t until no piece is longer than max_edge: pieces to `out`, or only
+  // counted (up to `limit`) when out is null.
+  std::vector<std::array<Vec3, 3>> stack;
+  auto bisect = [&mesh, &stack](const mesh::Triangle& tri, double edge, std::vector<std::array<Vec3, 3>>* out,
+                                std::size_t limit) {
+    std::size_t made = 0;
+    stack.assign(1, {mesh.vertices[tri[0]], mesh.vertices[tri[1]], mesh.vertices[tri[2]]});
+    while (!stack.empty() && made < limit) {
+      const std::array<Vec3, 3> t = stack.back();
+      stack.pop_back();
+      int longest = 0;
+      double length = 0;
+      for (int k = 0; k < 3; ++k)
+        if (const double l = (t[(k + 1) % 3] - t[k]).squaredNorm(); l > length) length = l, longest = k;
+      if (!(length > edge * edge)) {
+        ++made;
+        if (out) out->push_back(t);
+        continue;
+      }
+      // Corners a, b across the longest edge, c opposite; both halves keep the triangle's winding.
+      const Vec3 &a = t[longest], &b = t[(longest + 1) % 3], &c = t[(longest + 2) % 3];
+      const Vec3 m = 0.5 * (a + b);
+      stack.push_back({m, b, c});
+      stack.push_back({a, m, c});
+    }
+    return made;
+  };
+  // The longest pieces the memory bound allows: max_edge doubled until the count fits.
+  const std::size_t budget = kMaxPiecesPerTriangle * mesh.triangleCount();
+  while (max_edge > 0) {
+    std::size_t count = 0;
+    for (const mesh::Triangle& tri : mesh.triangles) {
+      count += bisect(tri, max_edge, nullptr, budget - count + 1);
+      if (count > budget) break;
+    }
+    if (count <= budget) break;
+    max_edge *= 2;
+  }
+  std::vector<std::array<Vec3, 3>>& pieces = corners_;
+  pieces.reserve(mesh.triangleCount());
+  for (const mesh::Triangle& tri : mesh.triangles)
+    if (max_edge > 0)
+      bisect(tri, max_edge, &pieces, std::numeric_limits<std::size_t>::max());
+    else
+      pieces.push_back({mesh.vertices[tri[0]], mesh.vertices[tri[1]], mesh.vertices[tri[2]]});
+  order_.resize(pieces.size());
+  centroid_.resize(pieces.size());
+  for (std::uint32_t t = 0; t < pieces.size(); ++t) {
     order_[t] = t;
-    const auto& tri = triangles_[t];
-    centroid_[t] = (vertices_[tri[0]] + vertices_[tri[1]] + vertices_[tri[2]]) / 3.0;
+    centroid_[t] = (pieces[t][0] + pieces[t][1] + pieces[t][2]) / 3.0;
   }
-  if (!triangles_.empty()) {
-    nodes_.reserve(2 * triangles_.size() / options_.leaf_size + 2);
+  if (!pieces.empty()) {
+    nodes_.reserve(2 * pieces.size() / options_.leaf_size + 2);
     moments_.reserve(nodes_.capacity());
-    build(0, static_cast<std::uint32_t>(triangles_.size()), 0);
+    build(0, static_cast<std::uint32_t>(pieces.size()), 0);
   }
-  corners_.resize(triangles_.size());
-  for (std::size_t k = 0; k < order_.size(); ++k) {
-    const auto& tri = triangles_[order_[k]];
-    corners_[k] = {vertices_[tri[0]], vertices_[tri[1]], vertices_[tri[2]]};
-  }
-  vertices_ = {};
-  triangles_ = {};
+  // Each piece's corners in the order the leaves list them.
+  std::vector<std::array<Vec3, 3>> ordered(pieces.size());
+  for (std::size_t k = 0; k < order_.size(); ++k) ordered[k] = pieces[order_[k]];
+  corners_ = std::move(ordered);
   order_ = {};
   centroid_ = {};
 }
@@ -84,8 +133,8 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
   Vec3 weighted = Vec3::Zero();
   mesh::Aabb box;
   for (std::uint32_t k = first; k < first + count; ++k) {
-    const auto& tri = triangles_[order_[k]];
-    const Vec3 n = 0.5 * (vertices_[tri[1]] - vertices_[tri[0]]).cross(vertices_[tri[2]] - vertices_[tri[0]]);
+    const auto& tri = corners_[order_[k]];
+    const Vec3 n = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]);
     const double a = n.norm();
     mo.area_normal += n;
     area += a;
@@ -94,24 +143,24 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
   }
   node.center = area > 0 ? Vec3(weighted / area) : box.center();
   for (std::uint32_t k = first; k < first + count; ++k) {
-    const auto& tri = triangles_[order_[k]];
-    const Vec3 n = 0.5 * (vertices_[tri[1]] - vertices_[tri[0]]).cross(vertices_[tri[2]] - vertices_[tri[0]]);
+    const auto& tri = corners_[order_[k]];
+    const Vec3 n = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]);
     const Vec3 yc = centroid_[order_[k]] - node.center;
     mo.spread += yc * n.transpose();
     // ∫_T y yᵀ dA = A/12 (Σ_corners y_v y_vᵀ + 9 y_c y_cᵀ) for a flat triangle; times the unit normal.
     mesh::Mat3 moment = 9.0 * yc * yc.transpose();
-    for (std::uint32_t v : tri) {
-      const Vec3 y = vertices_[v] - node.center;
+    for (const Vec3& v : tri) {
+      const Vec3 y = v - node.center;
       moment += y * y.transpose();
     }
     for (int i = 0; i < 3; ++i) mo.second[i] += (n[i] / 12.0) * moment;
-    for (std::uint32_t v : tri) node.radius = std::max(node.radius, (vertices_[v] - node.center).norm());
+    for (const Vec3& v : tri) node.radius = std::max(node.radius, (v - node.center).norm());
   }
   if (count <= static_cast<std::uint32_t>(options_.leaf_size) || depth >= kMaxDepth) {
     node.first = first;
     node.count = count;
     nodes_[id] = node;
-    moments_[id] = mo;
+    moments_[id] = contract(mo);
     return id;
   }
   int axis = 0;
@@ -124,8 +173,29 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
   node.left = build(first, half, depth + 1);
   node.right = build(first + half, count - half, depth + 1);
   nodes_[id] = node;
-  moments_[id] = mo;
+  moments_[id] = contract(mo);
   return id;
+}
+
+WindingNumber::Expansion WindingNumber::contract(const Moments& mo) {
+  // Monomials of d: quadratic xx, yy, zz, xy, xz, yz; cubic xxx, yyy, zzz, xxy, xxz, xyy, yyz, xzz, yzz, xyz.
+  constexpr int kPair[3][3] = {{0, 3, 4}, {3, 1, 5}, {4, 5, 2}};
+  constexpr int kTriple[3][3][3] = {{{0, 3, 4}, {3, 5, 9}, {4, 9, 7}},
+                                    {{3, 5, 9}, {5, 1, 6}, {9, 6, 8}},
+                                    {{4, 9, 7}, {9, 6, 8}, {7, 8, 2}}};
+  Expansion e{};
+  for (int i = 0; i < 3; ++i) {
+    e.dipole[i] = mo.area_normal[i];
+    e.trace += mo.spread(i, i);
+    for (int j = 0; j < 3; ++j) {
+      e.quadratic[kPair[i][j]] += -3.0 * mo.spread(i, j);
+      // Σ_i second[i](i, j) d_j twice, and Σ_i tr(second[i]) d_i.
+      e.linear[j] += -1.5 * 2.0 * mo.second[i](i, j);
+      if (i == j) e.linear[i] += -1.5 * mo.second[i].trace();
+      for (int k = 0; k < 3; ++k) e.cubic[kTriple[i][j][k]] += 7.5 * mo.second[i](j, k);
+    }
+  }
+  return e;
 }
 
 double WindingNumber::at(const Vec3& p, double beta) const {
@@ -147,16 +217,17 @@ double WindingNumber::at(const Vec3& p, double beta) const {
       // K(d + y) ≈ K(d) + J(d) y with J = 1/|d|³ − 3 d dᵀ/|d|⁵; the y-term integrates to tr(J S), S = spread.
       // The second derivative H_ijk = −3 (δ_ij d_k + δ_ik d_j + δ_jk d_i)/|d|⁵ + 15 d_i d_j d_k/|d|⁷
       // contracts with T_ijk = Σ n_i ∫ y_j y_k dA to the next term, with a factor 1/2.
-      const Moments& mo = moments_[id];
+      const Expansion& e = moments_[id];
       const double inv2 = 1.0 / (dist * dist), inv3 = inv2 / dist, inv5 = inv3 * inv2, inv7 = inv5 * inv2;
-      double cross_terms = 0, trace_terms = 0, cubic = 0;
-      for (int i = 0; i < 3; ++i) {
-        cross_terms += mo.second[i].row(i).dot(d);
-        trace_terms += d[i] * mo.second[i].trace();
-        cubic += d[i] * d.dot(mo.second[i] * d);
-      }
-      omega += d.dot(mo.area_normal) * inv3 + mo.spread.trace() * inv3 - 3.0 * d.dot(mo.spread * d) * inv5 +
-               0.5 * (-3.0 * inv5 * (2.0 * cross_terms + trace_terms) + 15.0 * inv7 * cubic);
+      const double x = d[0], y = d[1], z = d[2];
+      const double first = e.dipole[0] * x + e.dipole[1] * y + e.dipole[2] * z + e.trace;
+      const double second = e.quadratic[0] * x * x + e.quadratic[1] * y * y + e.quadratic[2] * z * z +
+                            e.quadratic[3] * x * y + e.quadratic[4] * x * z + e.quadratic[5] * y * z +
+                            e.linear[0] * x + e.linear[1] * y + e.linear[2] * z;
+      const double third = x * (x * (e.cubic[0] * x + e.cubic[3] * y + e.cubic[4] * z) + y * (e.cubic[5] * y + e.cubic[9] * z) +
+                                e.cubic[7] * z * z) +
+                           y * y * (e.cubic[1] * y + e.cubic[6] * z) + z * z * (e.cubic[8] * y + e.cubic[2] * z);
+      omega += first * inv3 + second * inv5 + third * inv7;
     } else if (node.count > 0) {
       for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
         const auto& tri = corners_[k];

@@ -25,10 +25,15 @@ struct WindingNumberOptions {
   double beta = 2.0;
   /// Most triangles in a leaf (summed exactly).
   int leaf_size = 8;
+  /// Triangles with an edge longer than this (the mesh's units; 0: none) are built into the tree as
+  /// pieces no longer than it (longest-edge bisection, at most 16 pieces per triangle overall). The
+  /// sum is the same; queries near long triangles get far cheaper: a node's sphere then fits its
+  /// area, and the far parts of a long triangle are expanded instead of summed exactly.
+  double max_edge = 0;
 };
 
 /// Reusable evaluator: build once per mesh (O(n log n)), query in O(log n) per point.
-/// Thread-safe for concurrent queries. Keeps a copy of the mesh's vertices and triangles.
+/// Thread-safe for concurrent queries. Keeps a copy of every triangle's (or piece's) corners.
 class WindingNumber {
 public:
   /// Precondition: mesh::isStructurallyValid(mesh). An empty mesh gives 0 everywhere.
@@ -49,7 +54,7 @@ public:
 
 private:
   // What a traversal reads at every node it visits, kept apart from the expansion coefficients that
-  // only an accepted far node needs (48 bytes against 288: a visit touches one cache line).
+  // only an accepted far node needs (48 bytes against 184: a visit touches one cache line).
   struct Node {
     Vec3 center{0.0, 0.0, 0.0};         ///< area-weighted centroid of the node's triangles
     double radius = 0;                  ///< largest distance from `center` to a corner in the node
@@ -64,16 +69,25 @@ private:
                             mesh::Mat3{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}},
                             mesh::Mat3{{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}}}; ///< Σ n_i ∫ y yᵀ dA
   };
+  // The far field of a node as a polynomial in d = centre − p over powers of 1/|d|: the moments
+  // contracted once at build time (only the symmetric parts of the quadratic and cubic forms count),
+  // 23 numbers instead of 39.
+  struct Expansion {
+    double dipole[3];    ///< area_normal: the d/|d|³ term
+    double trace;        ///< tr(spread): the 1/|d|³ term
+    double quadratic[6]; ///< −3 × the symmetric part of spread (xx, yy, zz, xy, xz, yz): the 1/|d|⁵ form
+    double linear[3];    ///< −3/2 × (2 Σ_i second[i].row(i) + tr second[·]): the other 1/|d|⁵ term
+    double cubic[10];    ///< 15/2 × Σ second[i]_jk d_i d_j d_k by monomial: the 1/|d|⁷ form
+  };
+  static Expansion contract(const Moments& mo);
   std::uint32_t build(std::uint32_t first, std::uint32_t count, int depth);
 
   // Build-time only (cleared once the tree is built).
-  std::vector<Vec3> vertices_;
-  std::vector<mesh::Triangle> triangles_;
   std::vector<std::uint32_t> order_;
   std::vector<Vec3> centroid_;
   // The tree, and each triangle's corners in the order its leaves list them.
   std::vector<Node> nodes_;
-  std::vector<Moments> moments_;
+  std::vector<Expansion> moments_;
   std::vector<std::array<Vec3, 3>> corners_;
   WindingNumberOptions options_;
 };
