@@ -351,7 +351,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       solid_note += "; the fans cross the surface more than " + threeDigits(kMaxFillCrossingsPerTriangle) +
                     " times per triangle: the soup defines the solid, its holes closed by fans for clipping";
     if (resolved && !soup_defines) {
-      const volume::WindingNumber of_soup(object, windingOptions(object)), of_solid(*resolved, windingOptions(*resolved));
+      const volume::WindingNumber of_soup(object, windingOptions(object)),
+          of_solid(*resolved, windingOptions(*resolved));
       const mesh::Aabb box = mesh::referencedBounds(object);
       std::mt19937_64 rng(kSolidCheckSeed);
       std::vector<mesh::Vec3> points(kSolidCheckSamples);

@@ -107,3 +107,42 @@ TEST(FastWindingNumber, EmptyMeshIsZero) {
   const volume::WindingNumber w(TriangleMesh{});
   EXPECT_EQ(w(Vec3(0, 0, 0)), 0.0);
 }
+
+// Long triangles (a 10 m beam of 12, a cylinder's strips and cap fans) built into the tree as pieces
+// (WindingNumberOptions::max_edge): the pieces sum to the triangles exactly when nothing is expanded,
+// the expansion keeps its accuracy, and the memory bound holds for an absurd max_edge.
+TEST(FastWindingNumber, LongTrianglesBuiltAsPiecesKeepTheirSum) {
+  TriangleMesh beam = makeBox(Vec3(10, 1, 1));
+  TriangleMesh cylinder = makeCylinder(0.5, 8, 48);
+  for (Vec3& v : cylinder.vertices) v += Vec3(0, 3, 0);
+  for (const TriangleMesh* m : {&beam, &cylinder}) {
+    const volume::WindingNumber whole(*m);
+    volume::WindingNumberOptions o;
+    o.max_edge = 0.25;
+    const volume::WindingNumber pieces(*m, o);
+    // A 10 m edge halves until under 0.25 m: many pieces, far more nodes.
+    EXPECT_GT(pieces.nodeCount(), 8 * whole.nodeCount()) << whole.nodeCount();
+    const auto points = randomPoints(referencedBounds(*m), 2000, 5);
+    double worst_sum = 0, worst = 0;
+    std::size_t agree = 0, inside = 0;
+    for (const Vec3& p : points) {
+      const double exact = windingNumber(*m, p);
+      worst_sum = std::max(worst_sum, std::abs(pieces.at(p, 1e300) - exact));
+      const double w = pieces(p);
+      worst = std::max(worst, std::abs(w - exact));
+      agree += (w > 0.5) == (exact > 0.5);
+      inside += exact > 0.5;
+    }
+    std::cout << whole.nodeCount() << " nodes whole, " << pieces.nodeCount() << " in pieces; worst |sum - exact| "
+              << worst_sum << ", worst |fast - exact| " << worst << "; " << inside << " inside\n";
+    EXPECT_GT(inside, 20u);
+    EXPECT_LT(worst_sum, 1e-9);
+    EXPECT_LT(worst, 0.01);
+    EXPECT_EQ(agree, points.size());
+    // max_edge far below any sensible size: at most 16 pieces per triangle, so at most 2 × 16 n / 1 nodes.
+    o.max_edge = 1e-12;
+    const volume::WindingNumber bounded(*m, o);
+    EXPECT_LE(bounded.nodeCount(), 2 * 16 * m->triangleCount());
+    EXPECT_NEAR(bounded(Vec3(0, 0, 0)), windingNumber(*m, Vec3(0, 0, 0)), 0.01);
+  }
+}

@@ -180,9 +180,8 @@ std::uint32_t WindingNumber::build(std::uint32_t first, std::uint32_t count, int
 WindingNumber::Expansion WindingNumber::contract(const Moments& mo) {
   // Monomials of d: quadratic xx, yy, zz, xy, xz, yz; cubic xxx, yyy, zzz, xxy, xxz, xyy, yyz, xzz, yzz, xyz.
   constexpr int kPair[3][3] = {{0, 3, 4}, {3, 1, 5}, {4, 5, 2}};
-  constexpr int kTriple[3][3][3] = {{{0, 3, 4}, {3, 5, 9}, {4, 9, 7}},
-                                    {{3, 5, 9}, {5, 1, 6}, {9, 6, 8}},
-                                    {{4, 9, 7}, {9, 6, 8}, {7, 8, 2}}};
+  constexpr int kTriple[3][3][3] = {
+      {{0, 3, 4}, {3, 5, 9}, {4, 9, 7}}, {{3, 5, 9}, {5, 1, 6}, {9, 6, 8}}, {{4, 9, 7}, {9, 6, 8}, {7, 8, 2}}};
   Expansion e{};
   for (int i = 0; i < 3; ++i) {
     e.dipole[i] = mo.area_normal[i];
@@ -222,10 +221,10 @@ double WindingNumber::at(const Vec3& p, double beta) const {
       const double x = d[0], y = d[1], z = d[2];
       const double first = e.dipole[0] * x + e.dipole[1] * y + e.dipole[2] * z + e.trace;
       const double second = e.quadratic[0] * x * x + e.quadratic[1] * y * y + e.quadratic[2] * z * z +
-                            e.quadratic[3] * x * y + e.quadratic[4] * x * z + e.quadratic[5] * y * z +
-                            e.linear[0] * x + e.linear[1] * y + e.linear[2] * z;
-      const double third = x * (x * (e.cubic[0] * x + e.cubic[3] * y + e.cubic[4] * z) + y * (e.cubic[5] * y + e.cubic[9] * z) +
-                                e.cubic[7] * z * z) +
+                            e.quadratic[3] * x * y + e.quadratic[4] * x * z + e.quadratic[5] * y * z + e.linear[0] * x +
+                            e.linear[1] * y + e.linear[2] * z;
+      const double third = x * (x * (e.cubic[0] * x + e.cubic[3] * y + e.cubic[4] * z) +
+                                y * (e.cubic[5] * y + e.cubic[9] * z) + e.cubic[7] * z * z) +
                            y * y * (e.cubic[1] * y + e.cubic[6] * z) + z * z * (e.cubic[8] * y + e.cubic[2] * z);
       omega += first * inv3 + second * inv5 + third * inv7;
     } else if (node.count > 0) {
