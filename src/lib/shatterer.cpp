@@ -83,27 +83,15 @@ constexpr double kMaxPairsPerTriangle = 10;
 // The most self-intersecting pairs in all before the exact arrangement is skipped the same way: its
 // cost grows with them, about 150 µs per pair on 2 cores for the splits, labels and the fill's second
 // pass (measured over 28 furniture models), so this bounds it near 45 s. Beyond it in the corpus: a
-// ficus at 579,647 pairs, 123 s resolved (9 of 478 fragments exact), 3.5 s without (8 of 433). Not
+// ficus at 579,647 pairs, 139 s resolved (9 of 478 fragments exact), 3.5 s without (8 of 433). Not
 // lower: a peach blossom at 247,042 pairs (45 s, 17 of 145 exact) is refused without its resolved
 // surface, whose divergence volume the volume check needs (its re-extracted leaves hold 6% less than
 // the level set, which rounds them up).
 constexpr std::size_t kMaxArrangementPairs = 300000;
 
-// The solid stage's winding-number trees (the labels of the arrangement's pieces, the check) are
-// built over pieces of the triangles no longer than this fraction of the diagonal
-// (WindingNumberOptions::max_edge; 8 voxels of the default 256 per diagonal, as the level set's).
-constexpr double kWindingPieceOfDiagonal = 1.0 / 32;
-
 // An object this many diagonals or more from the origin (its box's nearer bound) is shattered
 // moved to it: at 5e7 diagonals (a 2-unit cube at 1e8) the Voronoi cells' volumes came out 5e5 off.
 constexpr double kFarFromOriginDiagonals = 1e4;
-
-// The solid stage's winding-number options for a mesh: pieces of kWindingPieceOfDiagonal.
-volume::WindingNumberOptions windingOptions(const mesh::TriangleMesh& m) {
-  volume::WindingNumberOptions o;
-  o.max_edge = kWindingPieceOfDiagonal * mesh::referencedBounds(m).diagonal();
-  return o;
-}
 
 // The exact move that brings a far box to the origin: per axis, the bound nearer the origin where the
 // other is within twice it (then x − bound is exact for every x between them, by Sterbenz's lemma),
@@ -264,7 +252,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
                    ": no exact arrangement; the soup defines the solid, its holes closed by fans for "
                    "clipping";
     } else {
-      const volume::WindingNumber winding(object, windingOptions(object));
+      const volume::WindingNumber winding(object);
       auto s = mesh::solidSurface(
           object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &pairs);
       if (!s) return failed(s.status());
@@ -298,7 +286,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         mesh::SolidReport again;
         Result<mesh::TriangleMesh> s2 = mesh::TriangleMesh{};
         if (!fans_tangled) {
-          const volume::WindingNumber filled_winding(filled, windingOptions(filled));
+          const volume::WindingNumber filled_winding(filled);
           s2 = mesh::solidSurface(
               filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again, &fill_crossings);
         }
@@ -351,8 +339,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       solid_note += "; the fans cross the surface more than " + threeDigits(kMaxFillCrossingsPerTriangle) +
                     " times per triangle: the soup defines the solid, its holes closed by fans for clipping";
     if (resolved && !soup_defines) {
-      const volume::WindingNumber of_soup(object, windingOptions(object)),
-          of_solid(*resolved, windingOptions(*resolved));
+      const volume::WindingNumber of_soup(object), of_solid(*resolved);
       const mesh::Aabb box = mesh::referencedBounds(object);
       std::mt19937_64 rng(kSolidCheckSeed);
       std::vector<mesh::Vec3> points(kSolidCheckSamples);
