@@ -5,6 +5,7 @@
 #
 # usage: bench/assets.sh [OUT_DIR] [PIECES=20]
 #   STRIDE=k   run every k-th model only (sorted by path; default 1: all)
+#   OFFSET=j   starting from the j-th (0-based, below k; default 0): another sample of the same size
 #   SHELL_RELATIVE=f  models refused for having no interior are run again with --shell f x diagonal
 #                     (default 0.005; 0 turns the retry off)
 #   TIMEOUT=s  seconds per run before it counts as a failure (default 120)
@@ -19,6 +20,7 @@ build=${CLEAVE_BUILD_DIR:-$root/build}
 out=${1:-$build/assets}
 pieces=${2:-20}
 stride=${STRIDE:-1}
+offset=${OFFSET:-0}
 shell_rel=${SHELL_RELATIVE:-0.005}
 timeout_s=${TIMEOUT:-120}
 mkdir -p "$out/runs"
@@ -27,7 +29,7 @@ trap 'rm -rf "$work"' EXIT
 
 . "$root/bench/furniture_corpus.sh"
 extract_furniture "$work"
-awk -v s="$stride" '(NR - 1) % s == 0' "$work/all" >"$work/list"
+awk -v s="$stride" -v o="$offset" '(NR - 1) % s == o' "$work/all" >"$work/list"
 echo "$(wc -l <"$work/list") models, $pieces pieces each" >&2
 
 i=0

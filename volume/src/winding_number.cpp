@@ -46,9 +46,11 @@ private:
 };
 
 constexpr int kMaxDepth = 64; // median splits of up to 2^32 triangles never get this deep
-// The pieces may number at most this many times the triangles (a memory bound): where max_edge
-// would give more, it is doubled until they fit.
+// The pieces may number at most this many times the triangles, and at most kMaxPieces in all unless
+// the triangles alone are more (a memory bound: about 130 bytes per piece with its share of the
+// nodes): where max_edge would give more, it is doubled until they fit.
 constexpr std::size_t kMaxPiecesPerTriangle = 16;
+constexpr std::size_t kMaxPieces = 2000000;
 
 } // namespace
 
@@ -87,7 +89,8 @@ WindingNumber::WindingNumber(const mesh::TriangleMesh& mesh, const WindingNumber
     return made;
   };
   // The longest pieces the memory bound allows: max_edge doubled until the count fits.
-  const std::size_t budget = kMaxPiecesPerTriangle * mesh.triangleCount();
+  const std::size_t budget =
+      std::max(mesh.triangleCount(), std::min(kMaxPiecesPerTriangle * mesh.triangleCount(), kMaxPieces));
   while (max_edge > 0) {
     std::size_t count = 0;
     for (const mesh::Triangle& tri : mesh.triangles) {

@@ -26,7 +26,8 @@ struct WindingNumberOptions {
   /// Most triangles in a leaf (summed exactly).
   int leaf_size = 8;
   /// Triangles with an edge longer than this (the mesh's units; 0: none) are built into the tree as
-  /// pieces no longer than it (longest-edge bisection, at most 16 pieces per triangle overall). The
+  /// pieces no longer than it (longest-edge bisection; at most 16 pieces per triangle and 2 million
+  /// in all, or the triangles themselves where they are more: max_edge is doubled until they fit). The
   /// sum is the same; queries near long triangles get far cheaper: a node's sphere then fits its
   /// area, and the far parts of a long triangle are expanded instead of summed exactly.
   double max_edge = 0;
