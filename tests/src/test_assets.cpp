@@ -306,12 +306,14 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
   EXPECT_GE(double(right_volume), kFurnitureVolumeFraction * double(checked));
 }
 
-// sweethome3d's hammock, a net of cords a few voxels thick: its level set rounds the cords up to 29%
+// sweethome3d's hammock, a net of cords a few voxels thick: its level set rounded the cords up to 29%
 // above the winding number's volume, and its fragments, right by the winding number, were refused as
-// "falling short of the solid". The volume check now also takes the resolved surface's own volume,
-// which passed its check against the soup: the net shatters, and its fragments hold the winding
-// number's volume within 4 sigma, while the level set lies further off.
-TEST(Assets, ANetWhoseLevelSetRoundsItsCordsUpIsNotRefused) {
+// "falling short of the solid". The volume check also takes the resolved surface's own volume, which
+// passed its check against the soup; and the level set's volume no longer counts the band beside the
+// cords where no face neighbour lies across the surface (it was 76,337 against fragments of 65,174).
+// The net shatters, its fragments hold the winding number's volume within 4 sigma, and the level set
+// agrees with them within 5%.
+TEST(Assets, ANetOfThinCordsShattersWithTheWindingNumbersVolume) {
   const std::filesystem::path furniture = "/usr/share/sweethome3d/furniture";
   ASSERT_TRUE(std::filesystem::exists(furniture)) << "sweethome3d-furniture is not installed (.ci/bootstrap)";
   const auto dir = test::scratch("hammock");
@@ -333,8 +335,8 @@ TEST(Assets, ANetWhoseLevelSetRoundsItsCordsUpIsNotRefused) {
   const auto [mc, sigma] = windingVolume(soup->mesh, 6000);
   EXPECT_LE(std::abs(sum - mc), 4 * sigma) << "fragments " << sum << ", winding number " << mc << " +- " << sigma;
   const double level_set = r->shatter.report.level_set_volume;
-  EXPECT_GT(std::abs(level_set - mc), std::abs(sum - mc)) << "level set " << level_set;
-  EXPECT_GT(level_set, 1.05 * sum) << "the old check would not have refused it";
+  EXPECT_LE(std::abs(level_set - mc), 4 * sigma) << "level set " << level_set;
+  EXPECT_LE(std::abs(level_set - sum), 0.05 * sum) << "level set " << level_set << ", fragments " << sum;
 }
 
 TEST(Assets, TheSolidStageIsBitIdenticalWithOneAndTwoThreads) {

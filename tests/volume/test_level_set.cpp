@@ -209,6 +209,38 @@ TEST(LevelSet, OverlappingCopiesGiveTheirUnion) {
   EXPECT_NEAR(build(both).volume() / (2 * sphere - lens), 1.0, 0.01);
 }
 
+// A single-sided sheet (w below 1/2 on both sides) beside a unit cube, and a wall inside a second
+// cube (w above 1/2 on both sides): a voxel within one voxel of either surface has no face neighbour
+// across the solid's surface, so it counts wholly out or in. The sheet's band had counted about a
+// quarter of a voxel per voxel of its area: 0.034 m³ here, 3.4% of the first cube.
+TEST(LevelSet, SheetsBesideAndInsideTheSolidAddAndRemoveNothing) {
+  TriangleMesh m = makeBox(Vec3(1, 1, 1));
+  auto append = [&m](const TriangleMesh& part, const Vec3& at) {
+    const auto base = static_cast<std::uint32_t>(m.vertices.size());
+    for (const Vec3& p : part.vertices) m.vertices.push_back(p + at);
+    for (const Triangle& t : part.triangles) m.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+    m.source.resize(m.triangles.size(), 0);
+  };
+  append(makeBox(Vec3(1, 1, 1)), Vec3(0, 3, 0));
+  TriangleMesh sheet; // 3 x 2 m, upright, 1.3 m beside the first cube
+  sheet.vertices = {{1.8, -1.5, -1}, {1.8, 1.5, -1}, {1.8, 1.5, 1}, {1.8, -1.5, 1}};
+  sheet.triangles = {{0, 1, 2}, {0, 2, 3}};
+  append(sheet, Vec3::Zero());
+  TriangleMesh wall; // across the middle of the second cube
+  wall.vertices = {{0.1, -0.4, -0.4}, {0.1, 0.4, -0.4}, {0.1, 0.4, 0.4}, {0.1, -0.4, 0.4}};
+  wall.triangles = {{0, 1, 2}, {0, 2, 3}};
+  append(wall, Vec3(0, 3, 0));
+  volume::LevelSetOptions o;
+  o.resolution = 256;
+  auto ls = LevelSet::fromMesh(m, o);
+  ASSERT_TRUE(ls.isOk()) << ls.status().message();
+  std::cout << "volume " << ls->volume() << " (cubes 2), voxel " << ls->voxelSize() << "\n";
+  EXPECT_NEAR(ls->volume(), 2.0, 0.01 * 2.0);
+  // Each cube by itself, through a cell around it.
+  const mesh::ConvexCell first = mesh::ConvexCell::box(Vec3(-1, -1.5, -1), Vec3(2.5, 1.5, 1));
+  EXPECT_NEAR(ls->volumeInside(first), 1.0, 0.01);
+}
+
 TEST(LevelSet, VolumeInsideCellsAndReExtraction) {
   const TriangleMesh sphere = makeIcosphere(1.0, 6);
   const LevelSet ls = build(sphere);

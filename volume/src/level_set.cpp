@@ -348,6 +348,18 @@ double insideFraction(double f, double eps) {
   return 0.5 * (1.0 + x + std::sin(std::numbers::pi * x) / std::numbers::pi);
 }
 
+// Whether a face neighbour of voxel ijk (value phi) lies on the other side of the solid's surface.
+template <typename Accessor> bool acrossInterface(Accessor& acc, const openvdb::Coord& ijk, double phi) {
+  const bool inside = phi < 0;
+  for (int k = 0; k < 3; ++k)
+    for (const int step : {-1, 1}) {
+      openvdb::Coord n = ijk;
+      n[k] += step;
+      if ((acc.getValue(n) < 0) != inside) return true;
+    }
+  return false;
+}
+
 } // namespace
 
 struct LevelSet::Impl {
@@ -751,8 +763,17 @@ double LevelSet::volumeInside(const mesh::ConvexCell& world_cell, const mesh::Aa
     for (int x = box.min().x(); x <= box.max().x(); ++x)
       for (int y = box.min().y(); y <= box.max().y(); ++y) {
         const openvdb::Coord ijk(x, y, z0 + s);
-        const double phi = acc.getValue(ijk);
+        double phi = acc.getValue(ijk);
         if (phi >= h) continue;
+        // Within a voxel of the surface, the smoothing stands for the share of the voxel across an
+        // interface of the solid: only where a face neighbour lies on the other side. Beside a sheet
+        // (w below 1/2 on both sides, or above it on both: a single-sided panel, an internal wall),
+        // no interface: the voxel is wholly out or in. Else a sheet's band would count half a voxel
+        // per voxel of its area (a plant's leaves, a net's cords).
+        if (std::abs(phi) < h && !acrossInterface(acc, ijk, phi)) {
+          if (phi >= 0) continue;
+          phi = -h;
+        }
         const double f = std::max(phi, cell.signedDistance(toVec(xform.indexToWorld(ijk))));
         sum += insideFraction(f, h);
       }
