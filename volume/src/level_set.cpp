@@ -768,8 +768,8 @@ double LevelSet::volumeInside(const mesh::ConvexCell& world_cell, const mesh::Aa
         // Within a voxel of the surface, the smoothing stands for the share of the voxel across an
         // interface of the solid: only where a face neighbour lies on the other side. Beside a sheet
         // (w below 1/2 on both sides, or above it on both: a single-sided panel, an internal wall),
-        // no interface: the voxel is wholly out or in. Else a sheet's band would count half a voxel
-        // per voxel of its area (a plant's leaves, a net's cords).
+        // no interface: the voxel is wholly out or in. Else a sheet's band would count about a
+        // quarter of a voxel per voxel of its area (a plant's leaves, a net's cords).
         if (std::abs(phi) < h && !acrossInterface(acc, ijk, phi)) {
           if (phi >= 0) continue;
           phi = -h;
