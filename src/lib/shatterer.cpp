@@ -82,12 +82,13 @@ constexpr double kMaxFillCrossingsPerTriangle = 4;
 constexpr double kMaxPairsPerTriangle = 10;
 // The most self-intersecting pairs in all before the exact arrangement is skipped the same way: its
 // cost grows with them, about 150 µs per pair on 2 cores for the splits, labels and the fill's second
-// pass (measured over 28 furniture models), so this bounds it near 45 s. Beyond it in the corpus: a
-// ficus at 579,647 pairs, 139 s resolved (9 of 478 fragments exact), 3.5 s without (8 of 433). Not
-// lower: a peach blossom at 247,042 pairs (45 s, 17 of 145 exact) is refused without its resolved
-// surface, whose divergence volume the volume check needs (its re-extracted leaves hold 6% less than
-// the level set, which rounds them up).
-constexpr std::size_t kMaxArrangementPairs = 300000;
+// pass (measured over 28 furniture models), so this bounds it near 8 s. Beyond it in two samples of
+// the furniture corpus are plants and a shelving unit of single-sided panels, whose fragments the
+// arrangement hardly made exact: a ficus at 579,647 pairs, 139 s resolved (9 of 478 fragments exact),
+// 2.2 s without (8 of 932); a peach blossom at 247,042, 45.6 s (17 of 361) against 1.4 s (291 of
+// 631); a bonsai at 63,817, 21.1 s against 5.9 s (0 of 142 either way); utility-shelving with a
+// shell, 69,487, 13.1 s (8 of 26) against 4.0 s (0 of 26).
+constexpr std::size_t kMaxArrangementPairs = 50000;
 
 // An object this many diagonals or more from the origin (its box's nearer bound) is shattered
 // moved to it: at 5e7 diagonals (a 2-unit cube at 1e8) the Voronoi cells' volumes came out 5e5 off.
