@@ -77,8 +77,8 @@ constexpr double kMaxFillCrossingsPerTriangle = 4;
 // The most self-intersecting pairs per triangle of the soup itself before its exact arrangement is
 // skipped (the soup then defines the solid, and its fan-filled copy is clipped). The arrangement's
 // exact constructions (GMP rationals) cost more the more cuts each triangle takes: the furniture
-// corpus's densest, a bonsai at 7.9 pairs per triangle, resolves in 25 s; a mutated duck at 15.5
-// (4,212 triangles) had not in 120 s.
+// corpus's densest, a bonsai at 7.9 pairs per triangle, resolved in 25 s (it is now past
+// kMaxArrangementPairs below); a mutated duck at 15.5 (4,212 triangles) had not in 120 s.
 constexpr double kMaxPairsPerTriangle = 10;
 // The most self-intersecting pairs in all before the exact arrangement is skipped the same way: its
 // cost grows with them, about 150 µs per pair on 2 cores for the splits, labels and the fill's second
@@ -242,7 +242,6 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     bool fans_tangled = false;
     const bool soup_tangled = double(pairs.size()) > kMaxPairsPerTriangle * double(object.triangleCount()) ||
                               pairs.size() > kMaxArrangementPairs;
-
     if (input_closed && pairs.empty()) {
       solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
     } else if (soup_tangled) {

@@ -327,7 +327,7 @@ TEST(LevelSet, FarAndTinyMeshesAreGriddedInTheirOwnFrame) {
     const Vec3 near = at + Vec3(0.5 * size + 0.5 * ls->voxelSize(), 0, 0);
     EXPECT_NEAR(ls->distance(near), 0.5 * ls->voxelSize(), 0.25 * ls->voxelSize()) << size;
     // To the tree's accuracy (WindingNumberOptions::beta = 2: 0.005 at worst): the box's faces are
-    // built into it as pieces of 8 voxels, whose far ones are expanded.
+    // built into it as pieces of a few voxels, whose far ones are expanded.
     EXPECT_NEAR(ls->winding(at), 1.0, 5e-3) << size;
     EXPECT_NEAR(ls->winding(at + Vec3(2 * size, 0, 0)), 0.0, 5e-3) << size;
     // The solid in half the box, as a mesh, lies in the world's coordinates.

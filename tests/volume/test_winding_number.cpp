@@ -120,7 +120,7 @@ TEST(FastWindingNumber, LongTrianglesBuiltAsPiecesKeepTheirSum) {
     volume::WindingNumberOptions o;
     o.max_edge = 0.25;
     const volume::WindingNumber pieces(*m, o);
-    // A 10 m edge halves until under 0.25 m: many pieces, far more nodes.
+    // A 10 m edge halves until under 0.25 m, or until the cap of 16 pieces per triangle: far more nodes.
     EXPECT_GT(pieces.nodeCount(), 8 * whole.nodeCount()) << whole.nodeCount();
     const auto points = randomPoints(referencedBounds(*m), 2000, 5);
     double worst_sum = 0, worst = 0;
