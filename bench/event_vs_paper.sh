@@ -6,12 +6,8 @@
 # the median total seconds, and when the pieces came to rest, in seconds after the first contact ("-": not by
 # the scene's end).
 # usage: [SCENES=GLOB] bench/event_vs_paper.sh [RUNS]   (SCENES: which data/scenes/GLOB.json, default table*)
-set -euo pipefail
-root=$(cd "$(dirname "$0")/.." && pwd)
-build=${CLEAVE_BUILD_DIR:-$root/build}
+. "$(dirname "$0")/preamble.sh"
 runs=${1:-3}
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
 # The paper's seconds per frame (Tables 1, 3, 4). The camel stands in for the paper's horse.
 declare -A paper=(
   [table1-cube]=0.012

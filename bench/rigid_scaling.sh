@@ -8,12 +8,8 @@
 # Then the slope of log(time) against log(bodies), and against log(hulls), by least squares, per
 # family: 1 is linear.
 # usage: [PIECES="125 250 500 1000 2000"] [IMPACTORS="25 50 100"] bench/rigid_scaling.sh [RUNS]
-set -euo pipefail
-root=$(cd "$(dirname "$0")/.." && pwd)
-build=${CLEAVE_BUILD_DIR:-$root/build}
+. "$(dirname "$0")/preamble.sh"
 runs=${1:-3}
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
 /usr/bin/python3 - "$build/bin/cleave" "$work" "$runs" "${PIECES-125 250 500 1000 2000}" "${IMPACTORS-25 50 100}" <<'PY'
 import json, math, statistics, subprocess, sys
 
