@@ -52,6 +52,13 @@ constexpr int kMaxShellResolution = 1024;
 // grids let thinner solids through whose check (kSolidCheckSamples over the whole box) is too coarse
 // to trust: CGAL's negative.off came out at 91 against a winding-number volume of 256 +- 9 at 512.
 constexpr int kMaxThinResolution = 256;
+// A surface that bounds its solid exactly (closed, no fill) whose inside that grid still does not see
+// is a thin solid (a rug, a tray): no check stands in for the grid there, so it is built once more with
+// kThinVoxels voxels across the solid's mean thickness, up to kMaxShellResolution voxels per diagonal
+// and about kMaxThinVoxels active voxels (an estimate from its area, checked before building). A
+// rug 3.3 units thick under a 419-unit diagonal gets 520 voxels, about 1.3 million active.
+constexpr double kThinVoxels = 4;
+constexpr double kMaxThinVoxels = 4e6;
 
 // The solid surface's slivers (cuts of the arrangement that pass a rounding error from a corner) go
 // by flips and collapses that each move the solid by at most this fraction of its volume: far below
@@ -470,6 +477,32 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       solid = volume::LevelSet::fromMesh(definition, lso);
       refined_for_thin = "; no voxel inside at " + std::to_string(lso.resolution / 2) +
                          " voxels per diagonal, built at " + std::to_string(lso.resolution);
+    }
+    if (!solid && solid.status().code() == ErrorCode::Degenerate && closed && divergence > 0 && st.resolution <= 0 &&
+        !(st.voxel_size > 0)) {
+      // The mean thickness of a slab is 2V/A: its two faces hold its whole area.
+      double area = 0;
+      for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
+        area += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
+      const double diagonal = mesh::referencedBounds(definition).diagonal();
+      const double thickness = area > 0 ? 2 * divergence / area : 0;
+      // Active voxels at r voxels per diagonal: one face's area in voxels, times the voxels across the
+      // solid and the band on either side.
+      auto voxels = [&](double r) {
+        const double h = diagonal / r;
+        return 0.5 * area / (h * h) * (thickness / h + 2 * lso.half_width + 1);
+      };
+      double r =
+          thickness > 0 ? std::min<double>(kMaxShellResolution, std::ceil(kThinVoxels * diagonal / thickness)) : 0;
+      while (r > lso.resolution && voxels(r) > kMaxThinVoxels) r = std::floor(0.9 * r);
+      if (r > lso.resolution) {
+        const int coarser = lso.resolution;
+        lso.resolution = int(r);
+        solid = volume::LevelSet::fromMesh(definition, lso);
+        refined_for_thin = "; no voxel inside at " + std::to_string(coarser) + " voxels per diagonal: a thin solid (" +
+                           threeDigits(thickness) + " units thick on average), built at " +
+                           std::to_string(lso.resolution);
+      }
     }
     if (!solid && solid.status().code() == ErrorCode::Degenerate) {
       // A surface that encloses a volume the grid cannot see is thinner than a voxel: a finer grid sees

@@ -113,6 +113,28 @@ TEST(Assets, AChairWhoseLegsPierceItsSeatShattersToItsAnalyticVolume) {
   EXPECT_NEAR(expectExactConnected(r), analytic, 1e-9 * analytic);
 }
 
+// A closed solid thinner than two voxels of the default grids (a rug, sweethome3d's oriental-rug: 3.3
+// units under a 419-unit diagonal) was refused with "no interior". Its surface bounds the solid
+// exactly, so the grid is built once more from its mean thickness (2V/A): it shatters, every fragment
+// exact, to its analytic volume. A slab far thinner still stays refused, in one line.
+TEST(Assets, AThinClosedSlabShattersExactlyWithAGridFromItsThickness) {
+  const mesh::TriangleMesh rug = box({0, 0, 0}, {100, 70, 0.8});
+  const ShatterJobResult r = shatterOrFail(rug, 12);
+  EXPECT_NEAR(expectExactConnected(r), 100 * 70 * 0.8, 1e-9 * 100 * 70 * 0.8);
+  bool noted = false;
+  for (const auto& s : r.stages)
+    noted = noted || (s.name == "levelset" && s.summary.find("a thin solid") != s.summary.npos);
+  EXPECT_TRUE(noted);
+  ShatterRequest rq;
+  rq.mesh = "foil.obj";
+  rq.object = box({0, 0, 0}, {100, 70, 0.005});
+  rq.pieces = 12;
+  auto refused = runShatter(rq);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("foil.obj: no interior"), std::string::npos) << refused.status().message();
+  EXPECT_EQ(refused.status().message().find('\n'), std::string::npos);
+}
+
 TEST(Assets, TwoSeparateBitsInOneCellBecomeTwoFragments) {
   // The bunny's two ear tips in one Voronoi cell: one seed, one cell, two solids.
   mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
@@ -190,12 +212,13 @@ struct Model {
   const char* archive;
   const char* obj; // path inside the archive
 };
-// What the sample must reach. Measured on it: 1 refused (bandeja, a tray of sheets thinner than a voxel),
-// 702 of 741 fragments exact (95%; 692 before a resolved surface that fails its check was clipped, 645 of
-// 729 before pinches were unzipped and single-precision coordinates snapped, 581 of 702 before the solid's
-// slivers were collapsed instead of dropped, 590 of 838 before the check netted its points), the volume
-// right on 24 of 24. The issue asks 97% exact of the corpus.
-constexpr std::size_t kFurnitureRefusalsAllowed = 2;
+// What the sample must reach. Measured on it: none refused (bandeja, a closed tray of sheets thinner than
+// two voxels, was refused until its grid was built from its thickness: 22 of 22 fragments exact now),
+// 700 of 753 fragments exact (93%), the volume right on 25 of 25. Earlier: 702 of 741 exact (95%; 692 before a resolved
+// surface that fails its check was clipped, 645 of 729 before pinches were unzipped and single-precision coordinates
+// snapped, 581 of 702 before the solid's slivers were collapsed instead of dropped, 590 of 838 before the check netted
+// its points), the volume right on 24 of 24. The issue asks 97% exact of the corpus.
+constexpr std::size_t kFurnitureRefusalsAllowed = 1;
 constexpr double kFurnitureExactFraction = 0.92;
 constexpr double kFurnitureVolumeFraction = 0.9;
 constexpr double kFurnitureVolumeTolerance = 0.02;

@@ -703,10 +703,16 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
   }
   if (!deep_inside) {
     char text[240];
-    std::snprintf(text, sizeof text,
-                  "no interior: the winding number exceeds 1/2 nowhere deeper than one voxel (%.6g) inside; the "
-                  "surface is open (%zu boundary edges) or thinner than two voxels",
-                  world_voxel, chain.size());
+    if (chain.empty())
+      std::snprintf(text, sizeof text,
+                    "no interior: the winding number exceeds 1/2 nowhere deeper than one voxel (%.6g) inside; the "
+                    "surface is closed but thinner than two voxels",
+                    world_voxel);
+    else
+      std::snprintf(text, sizeof text,
+                    "no interior: the winding number exceeds 1/2 nowhere deeper than one voxel (%.6g) inside; the "
+                    "surface is open (%zu boundary edges) or thinner than two voxels",
+                    world_voxel, chain.size());
     return {ErrorCode::Degenerate, text};
   }
   grid->setGridClass(openvdb::GRID_LEVEL_SET);
