@@ -1,6 +1,7 @@
 // Surface attributes: kept per input face, sampled at the corners of later surfaces.
 #include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/clip.hpp>
+#include <cleave/mesh/tolerances.hpp>
 
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
@@ -187,6 +188,16 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
     return tree_->face[std::size_t(hit.second - tree_->triangles.cbegin())];
   };
 
+  // RelativeTolerance::kWeld of the table's box: a corner farther than this from its own face is not on it.
+  auto offFace = [&] {
+    if (off_face_ < 0) {
+      Aabb box;
+      for (const auto& c : a.corners)
+        for (const Vec3& q : c) box.extend(q);
+      off_face_ = RelativeTolerance::kWeld * box.diagonal();
+    }
+    return off_face_;
+  };
   for (std::size_t t = 0; t < nt; ++t) {
     const std::uint32_t s = m.source[t];
     if ((t < cap.size() && cap[t]) || s == Fragment::kCapSource) {
@@ -211,25 +222,42 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
       const Eigen::Vector3d w =
           same >= 0 ? Eigen::Vector3d(Eigen::Vector3d::Unit(same)) : closestBarycentric(p, fc[0], fc[1], fc[2]);
       if (own && same < 0) distance = (p - (w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2])).norm();
+      // A corner off its own face (a sliver's apex moved across a crease onto the face beside it, a
+      // needle collapsed into a corner of another face) takes the attributes of the input face it lies
+      // on: its own face's, clamped there, would not be the input's at that point where the two maps
+      // meet at a seam.
+      std::uint32_t g = f;
+      Eigen::Vector3d wg = w;
+      if (own && same < 0 && distance > offFace()) {
+        double nearest = 0;
+        const std::uint32_t h = nearestFace(p, nearest);
+        if (nearest < distance) {
+          g = h;
+          const auto& hc = a.corners[h];
+          wg = closestBarycentric(p, hc[0], hc[1], hc[2]);
+          distance = nearest;
+          ++out.from_face_beside;
+        }
+      }
       out.max_distance_to_face = std::max(out.max_distance_to_face, distance);
       if (c == 0 || own) {
         if (!a.material.empty()) out.material[t] = a.material[f];
       }
-      for (std::size_t k = 0; k < a.uv.size(); ++k) interpolate<2>(a.uv[k][f], w, &out.uv[k][t][2 * c]);
+      for (std::size_t k = 0; k < a.uv.size(); ++k) interpolate<2>(a.uv[k][g], wg, &out.uv[k][t][2 * c]);
       if (!a.normal.empty()) {
         float* n = &out.normal[t][3 * c];
-        interpolate<3>(a.normal[f], w, n);
+        interpolate<3>(a.normal[g], wg, n);
         if (same < 0) normalise3(n); // a corner's own normal is unit (or zero) already
         // The solid stage turns faces that had the solid on their wrong side: the normal goes with them.
         if (double(n[0]) * face_normal.x() + double(n[1]) * face_normal.y() + double(n[2]) * face_normal.z() < 0)
           n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
       }
-      if (!a.colour.empty()) interpolate<4>(a.colour[f], w, &out.colour[t][4 * c]);
+      if (!a.colour.empty()) interpolate<4>(a.colour[g], wg, &out.colour[t][4 * c]);
       if (!a.tangent.empty()) {
         float* tg = &out.tangent[t][4 * c];
-        interpolate<4>(a.tangent[f], w, tg);
+        interpolate<4>(a.tangent[g], wg, tg);
         normalise3(tg);
-        const float hand = a.tangent[f][3] < 0 ? -1.0f : 1.0f;
+        const float hand = a.tangent[g][3] < 0 ? -1.0f : 1.0f;
         tg[3] = (tg[0] == 0 && tg[1] == 0 && tg[2] == 0) ? 0.0f : hand;
       }
     }

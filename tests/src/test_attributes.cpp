@@ -203,6 +203,28 @@ Result<ShatterJobResult> shatterDuck(std::size_t pieces) {
 
 } // namespace
 
+// Two input faces meet at a crease (x = 0) with a UV seam there: face 0 maps u = 10 + y, face 1
+// u = 20 + y. A sliver pass moved a corner of a piece of face 0 onto face 1 (x = 0.2): it takes face
+// 1's UVs at that point, the input's there, not face 0's clamped to the crease. A corner a rounding
+// error off its face keeps its own face's.
+TEST(Attributes, ACornerMovedOntoTheFaceBesideTakesThatFacesUvs) {
+  using mesh::Vec3;
+  mesh::SurfaceAttributes table;
+  table.corners = {{{Vec3(-1, 0, 0), Vec3(0, 0, 0), Vec3(0, 1, 0)}}, {{Vec3(0, 0, 0), Vec3(1, 0, 0.5), Vec3(0, 1, 0)}}};
+  table.uv = {{{10, 0, 10, 0, 11, 0}, {20, 0, 20, 0, 21, 0}}};
+  mesh::TriangleMesh m;
+  m.vertices = {Vec3(-1, 0, 0), Vec3(0.2, 0.5, 0.1), Vec3(0, 1, 0), Vec3(-0.5, 0.25, 1e-9)};
+  m.triangles = {{0, 1, 2}, {0, 3, 2}};
+  m.source = {0, 0};
+  mesh::AttributeSampler sampler(table);
+  const mesh::CornerAttributes c = sampler.sample(m, {});
+  EXPECT_NEAR(c.uv[0][0][0], 10.0, 1e-6);  // its own corner
+  EXPECT_NEAR(c.uv[0][0][2], 20.5, 1e-5);  // on face 1, at y = 0.5
+  EXPECT_NEAR(c.uv[0][0][4], 11.0, 1e-6);  // on the crease: face 0's own corner
+  EXPECT_NEAR(c.uv[0][1][2], 10.25, 1e-5); // a rounding error off face 0: its own
+  EXPECT_EQ(c.from_face_beside, 1u);
+}
+
 TEST(Attributes, ClosestBarycentricOfCornersEdgesFaceAndDegenerateTriangles) {
   const mesh::Vec3 a(0, 0, 0), b(2, 0, 0), c(0, 2, 0);
   auto near = [](const Eigen::Vector3d& w, const Eigen::Vector3d& want) { return (w - want).norm() < 1e-12; };

@@ -100,7 +100,10 @@ struct CornerAttributes {
   std::vector<std::array<float, 12>> tangent;                ///< per triangle: corner tangents, zero: none
   std::size_t from_own_face = 0;                             ///< outer triangles interpolated in their own source face
   std::size_t from_nearest_face = 0; ///< outer triangles with no source face, given the nearest face's
-  double max_distance_to_face = 0;   ///< length units: the farthest a corner lay from the face it used
+  /// Corners of outer triangles farther than RelativeTolerance::kWeld of the table's box from their own
+  /// face (moved across a crease by the sliver passes), given the face they lie on instead.
+  std::size_t from_face_beside = 0;
+  double max_distance_to_face = 0; ///< length units: the farthest a corner lay from the face it used
 };
 
 /// Samples a SurfaceAttributes table at the corners of later surfaces. Builds a search tree over the
@@ -115,8 +118,10 @@ public:
   /// The attributes at every corner of `m` (in the table's frame). Triangles with `cap[t] != 0` or
   /// source Fragment::kCapSource are fracture faces (kCapMaterial, zero UVs and normals). Every other
   /// triangle interpolates in its source face when the table has it, else in the nearest face of the
-  /// table; with an empty table everything is kNoMaterial with no UVs. Normals are flipped to the
-  /// triangle's side where the solid stage turned a face. Never fails; never produces a NaN.
+  /// table; a corner farther than RelativeTolerance::kWeld (of the table's box) from its own face takes
+  /// the face of the table it lies on. With an empty table everything is kNoMaterial with no UVs.
+  /// Normals are flipped to the triangle's side where the solid stage turned a face. Never fails;
+  /// never produces a NaN.
   CornerAttributes sample(const TriangleMesh& m, std::span<const std::uint8_t> cap);
 
   const SurfaceAttributes& table() const { return table_; }
@@ -125,6 +130,7 @@ private:
   const SurfaceAttributes& table_;
   struct Tree;
   std::unique_ptr<Tree> tree_;
+  double off_face_ = -1; ///< length units; set on first use
 };
 
 /// Barycentric coordinates (summing to 1, each in [0, 1]) of the point of triangle (a, b, c) closest to
