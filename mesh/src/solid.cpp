@@ -4,6 +4,8 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/solid.hpp>
 
+#include "edges.hpp"
+
 #include <CGAL/Constrained_Delaunay_triangulation_2.h>
 #include <CGAL/Exact_predicates_exact_constructions_kernel.h>
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
@@ -251,26 +253,106 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
   rep.pieces = groups.size();
 
   rep.seconds_group = lap();
+  // Patches: where the soup is closed in the edge sense (every directed edge balanced by its reverse),
+  // its winding number is an integer, constant on either side of the surface between the arrangement's
+  // cut lines. Two groups of multiplicity ±1 that alone share an edge, running it in opposite
+  // directions (each as its multiplicity turns it), then have the same w behind and in front: the
+  // patch they belong to is labelled as a whole. An open soup's w varies along a patch (it depends on
+  // the distance to the rim), and every group is evaluated.
+  std::vector<std::uint32_t> patch(groups.size());
+  for (std::uint32_t g = 0; g < patch.size(); ++g) patch[g] = g;
+  if (detail::boundaryChain(soup).empty()) {
+    std::vector<Triangle> turned(groups.size(), Triangle{0, 0, 0}); // collapsed: no edges
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+      if (std::abs(groups[g].multiplicity) != 1) continue;
+      turned[g] = pieces[groups[g].first].corners;
+      if (groups[g].multiplicity < 0) std::swap(turned[g][1], turned[g][2]);
+    }
+    detail::DisjointSets sets(groups.size());
+    const std::vector<detail::EdgeUse> uses = detail::sortedEdgeUses(turned);
+    detail::forEachEdge(uses, [&](std::size_t first, std::size_t last) {
+      if (last - first == 2 && uses[first].forward != uses[first + 1].forward)
+        sets.unite(uses[first].triangle, uses[first + 1].triangle);
+    });
+    for (std::uint32_t g = 0; g < patch.size(); ++g) patch[g] = sets.find(g);
+  }
   // Label: w just behind the first piece of each group, along its source triangle's normal; in front it
-  // is exactly k less.
+  // is exactly k less. A patch is sampled at its two groups of largest height (the probes farthest from
+  // any other surface; the first in group order among equals). Where the two disagree (a cut the
+  // arrangement missed, a weld that joined what it should not), every group of the patch is evaluated.
   const double probe = SolidTolerances::kProbe * referencedBounds(soup).diagonal();
+  std::vector<double> height(groups.size(), 0.0);
+  auto corners = [&](std::size_t g) {
+    const Piece& p = pieces[groups[g].first];
+    return std::array<Vec3, 3>{all.vertices[p.corners[0]], all.vertices[p.corners[1]], all.vertices[p.corners[2]]};
+  };
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    const auto [a, b, c] = corners(g);
+    const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+    height[g] = longest > 0 ? (b - a).cross(c - a).norm() / longest : 0.0;
+  }
+  std::vector<std::uint32_t> best(groups.size(), UINT32_MAX), second(groups.size(), UINT32_MAX);
+  for (std::uint32_t g = 0; g < groups.size(); ++g) {
+    std::uint32_t &b1 = best[patch[g]], &b2 = second[patch[g]];
+    if (b1 == UINT32_MAX || height[g] > height[b1]) {
+      b2 = b1;
+      b1 = g;
+    } else if (b2 == UINT32_MAX || height[g] > height[b2]) {
+      b2 = g;
+    }
+  }
+  // w behind each evaluated group, as its first piece runs.
+  std::vector<double> behind_of(groups.size(), 0.0);
+  auto evaluate = [&](const std::vector<std::uint32_t>& which) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, which.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                          const std::uint32_t g = which[i];
+                          const auto [a, b, c] = corners(g);
+                          Vec3 n = doubleAreaVector(soup, pieces[groups[g].first].from);
+                          n /= n.norm();
+                          const double eps = height[g] > 0 ? std::min(probe, 0.25 * height[g]) : probe;
+                          behind_of[g] = winding((a + b + c) / 3.0 - eps * n);
+                        }
+                      });
+    rep.evaluations += which.size();
+  };
+  std::vector<std::uint32_t> samples;
+  for (std::uint32_t g = 0; g < groups.size(); ++g)
+    for (std::uint32_t s : {best[g], second[g]})
+      if (s != UINT32_MAX) samples.push_back(s);
+  evaluate(samples);
+  // Where a patch is one group or its samples agree, w behind group g (as its first piece runs) follows
+  // from the best sample's: behind the patch as the multiplicities turn its groups, one more than behind
+  // a group turned against it.
+  auto labelOf = [&](std::uint32_t g, double behind) -> signed char {
+    const double front = behind - groups[g].multiplicity;
+    const bool in_b = behind > 0.5, in_f = front > 0.5;
+    return in_b && !in_f ? 1 : (!in_b && in_f ? -1 : (in_b ? 0 : 2));
+  };
+  auto turnedBehind = [&](std::uint32_t s) { return groups[s].multiplicity < 0 ? behind_of[s] + 1 : behind_of[s]; };
+  auto fromPatch = [&](std::uint32_t g, double turned_behind) {
+    return groups[g].multiplicity < 0 ? turned_behind - 1 : turned_behind;
+  };
+  std::vector<char> patch_split(groups.size(), 0);
+  std::vector<std::uint32_t> rest;
+  for (std::uint32_t r = 0; r < groups.size(); ++r) {
+    if (second[r] == UINT32_MAX) continue;
+    const std::uint32_t s = best[r];
+    if (labelOf(second[r], fromPatch(second[r], turnedBehind(s))) != labelOf(second[r], behind_of[second[r]])) {
+      patch_split[r] = 1;
+      ++rep.patches_split;
+    }
+  }
+  for (std::uint32_t g = 0; g < groups.size(); ++g)
+    if (patch_split[patch[g]] && g != best[patch[g]] && g != second[patch[g]]) rest.push_back(g);
+  evaluate(rest);
   std::vector<signed char> label(groups.size(), 0); // +1 keep, -1 keep turned, 0 drop inside, 2 drop outside
-  tbb::parallel_for(
-      tbb::blocked_range<std::size_t>(0, groups.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t g = r.begin(); g != r.end(); ++g) {
-          const Piece& p = pieces[groups[g].first];
-          const Vec3 a = all.vertices[p.corners[0]], b = all.vertices[p.corners[1]], c = all.vertices[p.corners[2]];
-          Vec3 n = doubleAreaVector(soup, p.from);
-          n /= n.norm();
-          const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
-          const double height = longest > 0 ? (b - a).cross(c - a).norm() / longest : 0.0;
-          const double eps = height > 0 ? std::min(probe, 0.25 * height) : probe;
-          const double behind = winding((a + b + c) / 3.0 - eps * n);
-          const double front = behind - groups[g].multiplicity;
-          const bool in_b = behind > 0.5, in_f = front > 0.5;
-          label[g] = in_b && !in_f ? 1 : (!in_b && in_f ? -1 : (in_b ? 0 : 2));
-        }
-      });
+  for (std::uint32_t g = 0; g < groups.size(); ++g) {
+    const std::uint32_t r = patch[g], s = best[r];
+    const bool own = patch_split[r] || g == s || g == second[r];
+    label[g] = labelOf(g, own ? behind_of[g] : fromPatch(g, turnedBehind(s)));
+  }
 
   rep.seconds_label = lap();
   TriangleMesh out;

@@ -305,6 +305,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
           sol.boundary_edges = again.boundary_edges;
           sol.nonmanifold_edges = again.nonmanifold_edges;
           sol.fill_pairs = again.intersecting_pairs;
+          sol.fill_evaluations = again.evaluations;
         }
         lap("fill_and_resolve_again");
       }

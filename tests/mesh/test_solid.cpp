@@ -65,6 +65,36 @@ TEST(Solid, InterpenetratingBoxesGiveTheirUnion) {
   for (std::uint32_t src : s.source) EXPECT_LT(src, soup.triangleCount());
 }
 
+// Closed parts (here boxes) make a soup closed in the edge sense, whose winding number is an integer:
+// each patch between the cut lines is labelled by two evaluations. Turned parts carve (w = 1 - 1 in
+// them), a buried part is dropped, a crossing part adds what lies outside: the union's analytic volume.
+TEST(Solid, AClosedSoupIsLabelledPatchByPatchToItsAnalyticVolume) {
+  auto turned = [](mesh::TriangleMesh m) {
+    for (mesh::Triangle& t : m.triangles) std::swap(t[1], t[2]);
+    return m;
+  };
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  append(soup, box({0.5, 0.25, 0.25}, {1.5, 0.75, 0.75}));     // through the face x = 1
+  append(soup, box({0.2, 0.2, 0.2}, {0.4, 0.4, 0.4}));         // buried
+  append(soup, turned(box({0.1, 0.6, 0.6}, {0.3, 0.9, 0.9}))); // a cavity
+  append(soup, turned(box({0.9, 0.8, 0.8}, {1.1, 0.9, 0.9}))); // a notch in the face x = 1
+  mesh::SolidReport rep;
+  const mesh::TriangleMesh s = solidOf(soup, rep);
+  EXPECT_GT(rep.triangles_split, 0u);
+  EXPECT_GT(rep.inside, 0u);
+  EXPECT_LT(4 * rep.evaluations, rep.pieces) << rep.evaluations << " evaluations for " << rep.pieces << " pieces";
+  expectClosedManifold(s);
+  const double analytic = 1.0 + 0.5 * 0.5 * 0.5 - 0.2 * 0.3 * 0.3 - 0.1 * 0.1 * 0.1;
+  EXPECT_NEAR(mesh::signedVolume(s), analytic, 1e-12 * analytic);
+  // An open soup's winding number is not constant along a patch: every piece is evaluated.
+  mesh::TriangleMesh open = soup;
+  open.triangles.pop_back();
+  open.source.pop_back();
+  mesh::SolidReport open_rep;
+  (void)solidOf(open, open_rep);
+  EXPECT_EQ(open_rep.evaluations, open_rep.pieces);
+}
+
 TEST(Solid, CoplanarOverlapsMergeIntoOneSurface) {
   // Four faces of the second box lie in the planes of the first's: coincident pieces must merge.
   mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});

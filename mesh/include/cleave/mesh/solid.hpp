@@ -26,12 +26,19 @@ struct SolidReport {
   std::size_t inside = 0;             ///< dropped: solid on both sides (a part buried in another)
   std::size_t outside = 0;            ///< dropped: solid on neither side (a sheet's far part, a fin)
   std::size_t rounded_away = 0;       ///< pieces collapsed by welding corners within the weld distance
-  std::size_t boundary_edges = 0;     ///< directed edges of the result without their reverse
-  std::size_t nonmanifold_edges = 0;  ///< edges of the result used by more than two triangles
-  bool closed = false;                ///< every directed edge of the result has exactly one reverse
+  /// Winding-number evaluations that labelled the pieces: two per patch where the soup is closed in the
+  /// edge sense (see solidSurface), one per piece otherwise.
+  std::size_t evaluations = 0;
+  /// Patches whose two samples disagreed (a cut missed, a weld across parts): each of their pieces was
+  /// evaluated on its own.
+  std::size_t patches_split = 0;
+  std::size_t boundary_edges = 0;    ///< directed edges of the result without their reverse
+  std::size_t nonmanifold_edges = 0; ///< edges of the result used by more than two triangles
+  bool closed = false;               ///< every directed edge of the result has exactly one reverse
   /// Set by callers that fill the result's holes and resolve it again: the second pass's pairs.
   std::size_t fill_pairs = 0;
-  bool changed = false; ///< the result differs from the input
+  std::size_t fill_evaluations = 0; ///< set by the same callers: the second pass's `evaluations`
+  bool changed = false;             ///< the result differs from the input
   /// Seconds: finding the intersecting pairs, splitting the cut triangles, welding and grouping the
   /// pieces, and labelling them by the winding number.
   double seconds_pairs = 0, seconds_split = 0, seconds_group = 0, seconds_label = 0;
@@ -59,9 +66,11 @@ struct SolidTolerances {
 /// Coincident pieces (coplanar overlaps) are merged with their signed multiplicity k. Each piece is then
 /// labelled by `winding` sampled just behind it: w_behind, and w_front = w_behind − k (the jump across a
 /// surface is exact). A piece is kept where exactly one side is inside (w > 1/2), turned so the inside
-/// is behind it. New corners are rounded to doubles from their interval approximations and welded to
-/// the corners within SolidTolerances::kWeld of the diagonal, input corners first; pieces that collapse
-/// in the weld are dropped.
+/// is behind it. Where the soup is closed in the edge sense (w an integer), the pieces joined across
+/// edges that only they share form patches, each labelled by two samples (every piece of a patch whose
+/// two samples disagree is sampled). New corners are rounded to doubles from their interval approximations and welded
+/// to the corners within SolidTolerances::kWeld of the diagonal, input corners first; pieces that collapse in the weld
+/// are dropped.
 ///
 /// Where the soup is closed and free of intersections this returns it unchanged (up to dropping pieces
 /// buried inside or lying outside). Where parts are open the result has boundary edges where the
