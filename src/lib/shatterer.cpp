@@ -53,10 +53,12 @@ constexpr int kMaxShellResolution = 1024;
 // to trust: CGAL's negative.off came out at 91 against a winding-number volume of 256 +- 9 at 512.
 constexpr int kMaxThinResolution = 256;
 // A surface that bounds its solid exactly (closed, no fill) whose inside that grid still does not see
-// is a thin solid (a rug, a tray): no check stands in for the grid there, so it is built once more with
-// kThinVoxels voxels across the solid's mean thickness, up to kMaxShellResolution voxels per diagonal
-// and about kMaxThinVoxels active voxels (an estimate from its area, checked before building). A
-// rug 3.3 units thick under a 419-unit diagonal gets 520 voxels, about 1.3 million active.
+// is a thin solid (a rug, a tray), and so is a resolved surface closed by fans that also agrees with the
+// soup's winding number just inside and outside it (agreesNearSurface below: a ruler, a calendar):
+// it is built once more with kThinVoxels voxels across the solid's mean thickness, up to
+// kMaxShellResolution voxels per diagonal and about kMaxThinVoxels active voxels (an estimate from
+// its area, checked before building). A rug 3.3 units thick under a 419-unit diagonal gets 521
+// voxels, about 1 million active.
 constexpr double kThinVoxels = 4;
 constexpr double kMaxThinVoxels = 4e6;
 
@@ -479,14 +481,58 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       refined_for_thin = "; no voxel inside at " + std::to_string(lso.resolution / 2) +
                          " voxels per diagonal, built at " + std::to_string(lso.resolution);
     }
-    if (!solid && solid.status().code() == ErrorCode::Degenerate && closed && divergence > 0 && st.resolution <= 0 &&
-        !(st.voxel_size > 0)) {
+    // A resolved surface closed by fans passed a check over the whole box, which sees little of a
+    // thin solid (CGAL's negative.off, 6 open triangles: resolved to 91 cubic units against the
+    // winding number's 292 +- 41, and its check passed). Before its grid is refined from its thickness,
+    // the two winding numbers must also agree just inside and just outside it: kSolidCheckSamples
+    // points a quarter of the mean thickness off the surface, on either side of random points of it
+    // (area-weighted), at most kSolidCheckSlack + kSolidCheckShapeFraction of them on other sides.
+    auto agreesNearSurface = [&](double thickness, std::string& note) {
+      std::vector<double> cumulative(surface.triangleCount());
+      double total = 0;
+      for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
+        cumulative[tri] = total += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
+      if (!(total > 0)) return false;
+      std::mt19937_64 rng(kSolidCheckSeed);
+      auto unit = [&rng] { return double(rng() >> 11) * 0x1.0p-53; };
+      std::vector<mesh::Vec3> points;
+      points.reserve(kSolidCheckSamples);
+      std::vector<char> inward;
+      while (points.size() < kSolidCheckSamples) {
+        const std::size_t tri =
+            std::size_t(std::lower_bound(cumulative.begin(), cumulative.end(), unit() * total) - cumulative.begin());
+        if (tri >= surface.triangleCount()) continue;
+        const mesh::Triangle& t = surface.triangles[tri];
+        double u = unit(), v = unit();
+        if (u + v > 1) u = 1 - u, v = 1 - v;
+        const mesh::Vec3 a = surface.vertices[t[0]], b = surface.vertices[t[1]], c = surface.vertices[t[2]];
+        const mesh::Vec3 n = mesh::doubleAreaVector(surface, tri).normalized();
+        const mesh::Vec3 on = a + u * (b - a) + v * (c - a);
+        for (double side : {-1.0, 1.0}) {
+          points.push_back(on + side * 0.25 * thickness * n);
+          inward.push_back(side < 0);
+        }
+      }
+      const volume::WindingNumber of_soup(object), of_solid(surface);
+      std::vector<double> w0(points.size()), w1(points.size());
+      of_soup.evaluate(points, w0);
+      of_solid.evaluate(points, w1);
+      std::size_t disagree = 0;
+      for (std::size_t i = 0; i < points.size(); ++i) disagree += (w0[i] > 0.5) != (w1[i] > 0.5);
+      note = "; " + std::to_string(disagree) + " of " + std::to_string(points.size()) +
+             " points a quarter of its thickness off its surface on other sides of the soup's";
+      return double(disagree) <= kSolidCheckSlack + kSolidCheckShapeFraction * double(points.size());
+    };
+    if (!solid && solid.status().code() == ErrorCode::Degenerate && divergence > 0 && st.resolution <= 0 &&
+        !(st.voxel_size > 0) && (closed || (bounds_solid && !slits_open))) {
       // The mean thickness of a slab is 2V/A: its two faces hold its whole area.
       double area = 0;
       for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
         area += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
       const double diagonal = mesh::referencedBounds(definition).diagonal();
       const double thickness = area > 0 ? 2 * divergence / area : 0;
+      std::string near_note;
+      const bool trusted = closed || (thickness > 0 && agreesNearSurface(thickness, near_note));
       // Active voxels at r voxels per diagonal: one face's area in voxels, times the voxels across the
       // solid and the band on either side.
       auto voxels = [&](double r) {
@@ -496,13 +542,14 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       double r =
           thickness > 0 ? std::min<double>(kMaxShellResolution, std::ceil(kThinVoxels * diagonal / thickness)) : 0;
       while (r > lso.resolution && voxels(r) > kMaxThinVoxels) r = std::floor(0.9 * r);
-      if (r > lso.resolution) {
+      refined_for_thin = near_note;
+      if (trusted && r > lso.resolution) {
         const int coarser = lso.resolution;
         lso.resolution = int(r);
         solid = volume::LevelSet::fromMesh(definition, lso);
         refined_for_thin = "; no voxel inside at " + std::to_string(coarser) + " voxels per diagonal: a thin solid (" +
                            threeDigits(thickness) + " units thick on average), built at " +
-                           std::to_string(lso.resolution);
+                           std::to_string(lso.resolution) + near_note;
       }
     }
     if (!solid && solid.status().code() == ErrorCode::Degenerate) {

@@ -133,6 +133,16 @@ TEST(Assets, AThinClosedSlabShattersExactlyWithAGridFromItsThickness) {
   ASSERT_FALSE(refused.isOk());
   EXPECT_NE(refused.status().message().find("foil.obj: no interior"), std::string::npos) << refused.status().message();
   EXPECT_EQ(refused.status().message().find('\n'), std::string::npos);
+  // CGAL's negative.off, six open triangles, resolves (closed by fans) to 91 cubic units against the
+  // winding number's 292 +- 41, and its check over the whole box passes: the points just off its
+  // surface disagree with the soup's winding number, so no finer grid is built for it, and it stays
+  // refused as thinner than the voxel.
+  ShatterRequest negative;
+  negative.mesh = test::cgalMesh("negative.off");
+  negative.pieces = 16;
+  auto kept_out = runShatter(negative);
+  ASSERT_FALSE(kept_out.isOk());
+  EXPECT_NE(kept_out.status().message().find("no interior"), std::string::npos) << kept_out.status().message();
 }
 
 TEST(Assets, TwoSeparateBitsInOneCellBecomeTwoFragments) {
@@ -213,13 +223,15 @@ struct Model {
   const char* obj; // path inside the archive
 };
 // What the sample must reach. Measured on it: none refused (bandeja, a closed tray of sheets thinner than
-// two voxels, was refused until its grid was built from its thickness: 22 of 22 fragments exact now),
-// 700 of 753 fragments exact (93%), the volume right on 25 of 25. Earlier: 702 of 741 exact (95%; 692 before a resolved
+// two voxels, was refused until its grid was built from its thickness: 22 of 22 fragments exact now; so
+// was kalender, a calendar of thin open parts whose fan-closed solid agrees with the soup near its surface),
+// 778 of 819 fragments exact (95%; 700 of 753 without kalender and before the solid labelled its
+// patches), the volume right on 26 of 26. Earlier: 702 of 741 exact (95%; 692 before a resolved
 // surface that fails its check was clipped, 645 of 729 before pinches were unzipped and single-precision coordinates
 // snapped, 581 of 702 before the solid's slivers were collapsed instead of dropped, 590 of 838 before the check netted
 // its points), the volume right on 24 of 24. The issue asks 97% exact of the corpus.
 constexpr std::size_t kFurnitureRefusalsAllowed = 1;
-constexpr double kFurnitureExactFraction = 0.92;
+constexpr double kFurnitureExactFraction = 0.93;
 constexpr double kFurnitureVolumeFraction = 0.9;
 constexpr double kFurnitureVolumeTolerance = 0.02;
 
@@ -229,6 +241,7 @@ constexpr Model kFurniture[] = {
     {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/upperShelves/upperShelves.obj"},
     {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/upperCornerCabinet/upperCornerCabinet.obj"},
     {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/littlePlant/littlePlant.obj"},
+    {"BlendSwap-CC-0.sh3f", "blendswap-cc-0/kalender/kalender.obj"},
     {"BlendSwap-CC-BY.sh3f", "blendswap-cc-by/bookcase/bookcase.obj"},
     {"BlendSwap-CC-BY.sh3f", "blendswap-cc-by/chair3/chair3.obj"},
     {"BlendSwap-CC-BY.sh3f", "blendswap-cc-by/kitchenLowerCabinet/kitchenLowerCabinet.obj"},

@@ -706,7 +706,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
     if (chain.empty())
       std::snprintf(text, sizeof text,
                     "no interior: the winding number exceeds 1/2 nowhere deeper than one voxel (%.6g) inside; the "
-                    "surface is closed but thinner than two voxels",
+                    "surface has no open edge: it is thinner than two voxels",
                     world_voxel);
     else
       std::snprintf(text, sizeof text,
