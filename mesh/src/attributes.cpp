@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace cleave::mesh {
 
@@ -229,7 +230,7 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
       std::uint32_t g = f;
       Eigen::Vector3d wg = w;
       if (own && same < 0 && distance > offFace()) {
-        double nearest = 0;
+        double nearest = std::numeric_limits<double>::infinity(); // stays so where the tree has no face
         const std::uint32_t h = nearestFace(p, nearest);
         if (nearest < distance) {
           g = h;

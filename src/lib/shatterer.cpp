@@ -482,8 +482,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
                          " voxels per diagonal, built at " + std::to_string(lso.resolution);
     }
     // A resolved surface closed by fans passed a check over the whole box, which sees little of a
-    // thin solid (CGAL's negative.off, 6 open triangles: resolved to 91 cubic units against the
-    // winding number's 292 +- 41, and its check passed). Before its grid is refined from its thickness,
+    // thin solid (CGAL's negative.off, 6 open triangles: resolved to 91 cubic units, about a third of
+    // its winding number's volume, and its check passed). Before its grid is refined from its thickness,
     // the two winding numbers must also agree just inside and just outside it: kSolidCheckSamples
     // points a quarter of the mean thickness off the surface, on either side of random points of it
     // (area-weighted), at most kSolidCheckSlack + kSolidCheckShapeFraction of them on other sides.
@@ -497,7 +497,6 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       auto unit = [&rng] { return double(rng() >> 11) * 0x1.0p-53; };
       std::vector<mesh::Vec3> points;
       points.reserve(kSolidCheckSamples);
-      std::vector<char> inward;
       while (points.size() < kSolidCheckSamples) {
         const std::size_t tri =
             std::size_t(std::lower_bound(cumulative.begin(), cumulative.end(), unit() * total) - cumulative.begin());
@@ -508,10 +507,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         const mesh::Vec3 a = surface.vertices[t[0]], b = surface.vertices[t[1]], c = surface.vertices[t[2]];
         const mesh::Vec3 n = mesh::doubleAreaVector(surface, tri).normalized();
         const mesh::Vec3 on = a + u * (b - a) + v * (c - a);
-        for (double side : {-1.0, 1.0}) {
-          points.push_back(on + side * 0.25 * thickness * n);
-          inward.push_back(side < 0);
-        }
+        for (double side : {-1.0, 1.0}) points.push_back(on + side * 0.25 * thickness * n);
       }
       const volume::WindingNumber of_soup(object), of_solid(surface);
       std::vector<double> w0(points.size()), w1(points.size());
