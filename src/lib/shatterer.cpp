@@ -103,6 +103,26 @@ constexpr std::size_t kMaxArrangementPairs = 50000;
 // moved to it: at 5e7 diagonals (a 2-unit cube at 1e8) the Voronoi cells' volumes came out 5e5 off.
 constexpr double kFarFromOriginDiagonals = 1e4;
 
+// Whether the soup's winding number and the solid surface's put each point inside (w > 1/2): how many
+// points the soup has inside, and how many each has inside alone.
+struct SideCounts {
+  std::size_t inside = 0, soup_only = 0, solid_only = 0;
+};
+SideCounts sideCounts(const mesh::TriangleMesh& soup, const mesh::TriangleMesh& solid,
+                      const std::vector<mesh::Vec3>& points) {
+  const volume::WindingNumber of_soup(soup), of_solid(solid);
+  std::vector<double> w0(points.size()), w1(points.size());
+  of_soup.evaluate(points, w0);
+  of_solid.evaluate(points, w1);
+  SideCounts c;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    c.inside += w0[i] > 0.5;
+    c.soup_only += w0[i] > 0.5 && !(w1[i] > 0.5);
+    c.solid_only += !(w0[i] > 0.5) && w1[i] > 0.5;
+  }
+  return c;
+}
+
 // The exact move that brings a far box to the origin: per axis, the bound nearer the origin where the
 // other is within twice it (then x − bound is exact for every x between them, by Sterbenz's lemma),
 // else 0. Zero unless the box is kFarFromOriginDiagonals away.
@@ -349,7 +369,6 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       solid_note += "; the fans cross the surface more than " + threeDigits(kMaxFillCrossingsPerTriangle) +
                     " times per triangle: the soup defines the solid, its holes closed by fans for clipping";
     if (resolved && !soup_defines) {
-      const volume::WindingNumber of_soup(object), of_solid(*resolved);
       const mesh::Aabb box = mesh::referencedBounds(object);
       std::mt19937_64 rng(kSolidCheckSeed);
       std::vector<mesh::Vec3> points(kSolidCheckSamples);
@@ -358,15 +377,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         for (int k = 0; k < 3; ++k) u[k] = double(rng() >> 11) * 0x1.0p-53;
         p = box.min + u.cwiseProduct(box.extent());
       }
-      std::vector<double> w0(points.size()), w1(points.size());
-      of_soup.evaluate(points, w0);
-      of_solid.evaluate(points, w1);
-      std::size_t inside = 0, soup_only = 0, solid_only = 0;
-      for (std::size_t i = 0; i < points.size(); ++i) {
-        inside += w0[i] > 0.5;
-        soup_only += w0[i] > 0.5 && !(w1[i] > 0.5);
-        solid_only += !(w0[i] > 0.5) && w1[i] > 0.5;
-      }
+      const auto [inside, soup_only, solid_only] = sideCounts(object, *resolved, points);
       const std::size_t disagree = soup_only + solid_only;
       const double net = std::abs(double(solid_only) - double(soup_only));
       soup_defines = net > kSolidCheckSlack + kSolidCheckFraction * double(inside) ||
@@ -487,11 +498,9 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     // the two winding numbers must also agree just inside and just outside it: kSolidCheckSamples
     // points a quarter of the mean thickness off the surface, on either side of random points of it
     // (area-weighted), at most kSolidCheckSlack + kSolidCheckShapeFraction of them on other sides.
-    auto agreesNearSurface = [&](double thickness, std::string& note) {
-      std::vector<double> cumulative(surface.triangleCount());
-      double total = 0;
-      for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
-        cumulative[tri] = total += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
+    // `cumulative`: the surface's areas summed triangle by triangle.
+    auto agreesNearSurface = [&](double thickness, const std::vector<double>& cumulative, std::string& note) {
+      const double total = cumulative.empty() ? 0.0 : cumulative.back();
       if (!(total > 0)) return false;
       std::mt19937_64 rng(kSolidCheckSeed);
       auto unit = [&rng] { return double(rng() >> 11) * 0x1.0p-53; };
@@ -509,12 +518,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         const mesh::Vec3 on = a + u * (b - a) + v * (c - a);
         for (double side : {-1.0, 1.0}) points.push_back(on + side * 0.25 * thickness * n);
       }
-      const volume::WindingNumber of_soup(object), of_solid(surface);
-      std::vector<double> w0(points.size()), w1(points.size());
-      of_soup.evaluate(points, w0);
-      of_solid.evaluate(points, w1);
-      std::size_t disagree = 0;
-      for (std::size_t i = 0; i < points.size(); ++i) disagree += (w0[i] > 0.5) != (w1[i] > 0.5);
+      const SideCounts c = sideCounts(object, surface, points);
+      const std::size_t disagree = c.soup_only + c.solid_only;
       note = "; " + std::to_string(disagree) + " of " + std::to_string(points.size()) +
              " points a quarter of its thickness off its surface on other sides of the soup's";
       return double(disagree) <= kSolidCheckSlack + kSolidCheckShapeFraction * double(points.size());
@@ -522,13 +527,14 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     if (!solid && solid.status().code() == ErrorCode::Degenerate && divergence > 0 && st.resolution <= 0 &&
         !(st.voxel_size > 0) && (closed || (bounds_solid && !slits_open))) {
       // The mean thickness of a slab is 2V/A: its two faces hold its whole area.
+      std::vector<double> cumulative(surface.triangleCount());
       double area = 0;
       for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
-        area += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
+        cumulative[tri] = area += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
       const double diagonal = mesh::referencedBounds(definition).diagonal();
       const double thickness = area > 0 ? 2 * divergence / area : 0;
       std::string near_note;
-      const bool trusted = closed || (thickness > 0 && agreesNearSurface(thickness, near_note));
+      const bool trusted = closed || (thickness > 0 && agreesNearSurface(thickness, cumulative, near_note));
       // Active voxels at r voxels per diagonal: one face's area in voxels, times the voxels across the
       // solid and the band on either side.
       auto voxels = [&](double r) {
