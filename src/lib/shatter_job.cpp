@@ -182,6 +182,11 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             (sr.drift_extractions ? " (" + std::to_string(sr.drift_extractions) +
                                         " of them as the exact fragments together drifted from it)"
                                   : std::string()) +
+            (sr.mixed_cells
+                 ? " (" + std::to_string(sr.mixed_cells) + " of them in part, their other clipped solids kept exact: " +
+                       std::to_string(sr.mixed_filled) + " failing solids closed by fans, " +
+                       std::to_string(sr.mixed_own_grids) + " re-extracted on grids of their own)"
+                 : std::string()) +
             "; " + std::to_string(sr.cells_split) + " cells split into " + std::to_string(sr.split_solids) +
             " connected solids; worst |V - V_ls| / tolerance " + std::to_string(sr.worst_validation) + "; " +
             std::to_string(sr.slivers_found) + " sliver triangles, " + std::to_string(sr.slivers_left) +
@@ -306,6 +311,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       {"lost_cells", sr.lost_cells},
       {"fallbacks", sr.fallbacks},
       {"drift_extractions", sr.drift_extractions},
+      {"mixed_cells", sr.mixed_cells},
+      {"mixed_filled", sr.mixed_filled},
+      {"mixed_own_grids", sr.mixed_own_grids},
       {"slivers",
        {{"found", sr.slivers_found},
         {"left", sr.slivers_left},

@@ -671,6 +671,10 @@ Result<volume::ShatterResult> Shatterer::Impl::shatter(std::span<const mesh::Vec
     sho.max_exact_drift = kMaxExactDrift;
     sho.cover = mesh::referencedBounds(object);
   }
+  // A cell's clipped solids stay exact beside re-extracted ones only where the clipped surface is a
+  // resolved one: a soup too tangled to resolve, clipped with its holes fanned, counts the parts that
+  // cross each other twice (peachBlossom's fragments then held 9% less than its level set).
+  sho.mix_exact_parts = surface_bounds_solid || check_failed;
   sho.density = settings.material.density;
   sho.bsp = bsp.get();
   sho.progress = settings.progress;

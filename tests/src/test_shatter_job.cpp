@@ -16,6 +16,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 #include <map>
+#include <set>
 
 using namespace cleave;
 
@@ -57,13 +58,19 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
     EXPECT_GT(r->shatter.fragments.size(), 0u) << path;
     // A cell's re-extracted piece may fall apart into several solids: their volumes together hold the
     // cell's level-set volume.
+    // Cells re-extracted whole (a cell that kept some clipped solids exact beside re-extracted ones
+    // holds its level-set volume only with them).
     std::map<std::uint32_t, std::pair<double, double>> cells;
+    std::set<std::uint32_t> mixed;
     for (const auto& f : r->shatter.fragments)
       if (f.method == volume::FragmentMethod::LevelSet) {
         cells[f.cell].first += f.volume;
         cells[f.cell].second = f.level_set_volume;
+      } else {
+        mixed.insert(f.cell);
       }
     for (const auto& [cell, v] : cells) {
+      if (mixed.count(cell)) continue;
       ++extracted;
       matched += std::abs(v.first / v.second - 1) <= 1e-3;
     }
@@ -101,7 +108,8 @@ TEST(ShatterJob, EveryMeshWithAnInteriorGivesClosedManifoldFragments) {
   // holding hole fills were held to a tighter tolerance and boeing's level set was rebuilt finer);
   // the worst is camel.off at 0.46%.
   EXPECT_EQ(within_1, shattered);
-  // 199 of 215 here; the others need more than a voxel of offset, or stop improving.
+  // 166 of 181 here (199 of 215 before cells kept some solids exact); the others need more than a
+  // voxel of offset, or stop improving.
   EXPECT_GE(double(matched), 0.9 * double(extracted));
 }
 

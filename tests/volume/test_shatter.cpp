@@ -209,3 +209,80 @@ TEST(Shatter, ThreadCountsInTheOptionsChangeNothingInTheResult) {
   }
   EXPECT_EQ(volume::shatter(m, *a, seeds, sbad).status().code(), ErrorCode::InvalidArgument);
 }
+
+namespace {
+
+// `m` with `part` appended, moved by `offset`.
+void append(TriangleMesh& m, const TriangleMesh& part, const Vec3& offset) {
+  const std::uint32_t base = std::uint32_t(m.vertexCount());
+  for (const Vec3& v : part.vertices) m.vertices.push_back(v + offset);
+  for (std::size_t t = 0; t < part.triangleCount(); ++t) {
+    const Triangle& tri = part.triangles[t];
+    m.triangles.push_back({tri[0] + base, tri[1] + base, tri[2] + base});
+    m.source.push_back(std::uint32_t(m.source.size()));
+  }
+}
+
+} // namespace
+
+TEST(Shatter, ACellWhoseClipFailsForOneSolidKeepsItsOtherSolidsExact) {
+  // Two unit cubes and a sphere apart; the second cube misses one triangle (an open solid, as a
+  // resolved assembly leaves where two sheets nearly meet). Two cells cut all three: the first cell's
+  // clip is open, and it was re-extracted whole from the level set, the two solids that the clip
+  // gave closed with it.
+  TriangleMesh m;
+  const TriangleMesh cube = makeBox(Vec3(1, 1, 1));
+  append(m, cube, Vec3(0, 0, 0));
+  // The missing triangle lies in the face y = -1/2, wholly in the first cell.
+  TriangleMesh holed = cube;
+  std::size_t gone = holed.triangleCount();
+  for (std::size_t t = 0; t < holed.triangleCount() && gone == holed.triangleCount(); ++t) {
+    bool on = true;
+    for (std::uint32_t v : holed.triangles[t]) on = on && holed.vertices[v].y() == -0.5;
+    if (on) gone = t;
+  }
+  ASSERT_LT(gone, holed.triangleCount());
+  holed.triangles.erase(holed.triangles.begin() + std::ptrdiff_t(gone));
+  holed.source.erase(holed.source.begin() + std::ptrdiff_t(gone));
+  append(m, holed, Vec3(2, 0, 0));
+  append(m, makeIcosphere(0.5, 3), Vec3(4, 0, 0));
+  const LevelSet ls = levelSet(m, 256);
+  // Two cells cut through all three solids along y.
+  const std::vector<Vec3> seeds = {Vec3(2, -0.3, 0.1), Vec3(2, 0.3, -0.1)};
+  volume::ShatterOptions mixed, whole;
+  mixed.exact_volume = whole.exact_volume = false;
+  whole.mix_exact_parts = false;
+  auto r = volume::shatter(m, ls, seeds, mixed);
+  auto w = volume::shatter(m, ls, seeds, whole);
+  ASSERT_TRUE(r && w);
+  std::size_t exact = 0, whole_exact = 0;
+  double volume = 0, exact_volume = 0;
+  for (const auto& f : r->fragments) {
+    const MeshDiagnostics d = diagnose(f.fragment.mesh, {false});
+    EXPECT_TRUE(d.closed && d.oriented) << f.cell;
+    EXPECT_EQ(d.nonmanifold_edges, 0u) << f.cell;
+    EXPECT_EQ(d.degenerate_triangles, 0u) << f.cell;
+    volume += f.volume;
+    if (f.method == volume::FragmentMethod::Bsp) {
+      ++exact;
+      exact_volume += f.volume;
+    } else {
+      EXPECT_FALSE(f.why.empty());
+    }
+  }
+  for (const auto& f : w->fragments) whole_exact += f.method == volume::FragmentMethod::Bsp;
+  std::cout << "mixed: " << exact << " of " << r->fragments.size() << " fragments exact (" << whole_exact << " of "
+            << w->fragments.size() << " without), " << r->report.mixed_cells << " cells mixed; volume " << volume
+            << "\n";
+  // Re-extracted whole, the first cell's 3 fragments are not exact; mixed, every one is: the holed
+  // cube's piece is closed by the fan across its hole (the missing triangle itself).
+  EXPECT_EQ(whole_exact, 3u);
+  EXPECT_EQ(w->report.mixed_cells, 0u);
+  EXPECT_EQ(r->report.mixed_cells, 1u);
+  EXPECT_EQ(r->report.mixed_filled, 1u);
+  EXPECT_EQ(r->fragments.size(), 6u);
+  EXPECT_EQ(exact, 6u);
+  // Exact: the cubes' 2 plus the icosphere's divergence volume, to rounding.
+  const double sphere = signedVolume(makeIcosphere(0.5, 3));
+  EXPECT_NEAR(exact_volume, 2 + sphere, 1e-9 * (2 + sphere));
+}

@@ -78,6 +78,42 @@ bool separatesIntoManifolds(const mesh::Fragment& f) {
   return true;
 }
 
+// A cell whose clip failed for some of its solids only (an open leaf among a plant's many, a sheet
+// that stayed open beside closed parts) keeps the others exact and re-extracts each failing one from a
+// level set of its own surface, on a grid of its own: at least kPartResolution voxels along its
+// diagonal and kThinVoxels across its mean thickness 2V/A, no coarser than the object's grid, no
+// finer than kMaxPartResolution per diagonal, and about kMaxPartVoxels active voxels at most. At most
+// kMaxOwnGrids such solids per cell; beyond, the cell is re-extracted from the object's level set.
+// Before any grid, a failing solid with open edges is closed by fans across them (mesh::fillHoles),
+// and stays exact where that makes it a closed 2-manifold: the holes a clip leaves where two sheets of
+// a resolved surface nearly meet are a few edges wide.
+constexpr double kPartResolution = 128;
+constexpr double kMaxPartResolution = 1024;
+constexpr double kThinVoxels = 2;
+constexpr double kMaxPartVoxels = 2e5;
+constexpr std::size_t kMaxOwnGrids = 8;
+// The estimated active voxels of a cell's own grids together (above) may not exceed this.
+constexpr double kMaxCellOwnVoxels = 5e5;
+
+// A grid of its own for one solid's surface (above), for an object grid of voxel h: its voxel and the
+// active voxels it is estimated to hold, from its area A and mean thickness t as (A/2)/v² · (t/v + 2·band + 1).
+struct GridPlan {
+  double voxel = 0, voxels = 0;
+};
+GridPlan ownGridPlan(const mesh::TriangleMesh& m, double h, double half_width) {
+  const double diag = mesh::referencedBounds(m).diagonal();
+  double area = 0;
+  for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
+  const double thickness = area > 0 ? 2 * std::abs(mesh::signedVolume(m)) / area : 0;
+  double voxel = std::min(h, diag / kPartResolution);
+  if (thickness > 0) voxel = std::min(voxel, thickness / kThinVoxels);
+  voxel = std::max(voxel, diag / kMaxPartResolution);
+  auto estimate = [&](double v) { return 0.5 * area / (v * v) * (thickness / v + 2 * half_width + 1); };
+  while (estimate(voxel) > kMaxPartVoxels && voxel < h) voxel *= 1.1;
+  if (!(voxel > 0) || !std::isfinite(voxel)) return {};
+  return {voxel, estimate(voxel)};
+}
+
 } // namespace
 
 Result<std::vector<mesh::Vec3>> scatterSeeds(const LevelSet& solid, const mesh::Aabb& box, const SeedOptions& o,
@@ -209,8 +245,12 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   std::vector<std::vector<ShatterFragment>> slots(n);
   std::vector<char> lost(n, 0);
   std::vector<mesh::SliverReport> slivers(n);
+  // Cells whose exact solids stay beside re-extracted ones.
+  std::vector<char> mixed(n, 0);
+  std::vector<std::size_t> filled(n, 0), own_grids(n, 0);
   // The fragment's solids, slivers out; what the sliver passes found and did is added to sr.
-  auto partsOf = [&](const ShatterFragment& whole, mesh::SliverReport& sr) {
+  auto partsOf = [&](const ShatterFragment& whole, mesh::SliverReport& sr,
+                     std::vector<mesh::SliverReport>* per_part = nullptr) {
     // One solid per fragment: a cell that cut two separate bits of the object (both tips of an ear)
     // gives one fragment per bit, each with its own mass properties; a cavity stays with its solid,
     // and solids that touch along an edge come apart there.
@@ -239,6 +279,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       sr.flipped += sl.flipped;
       sr.collapsed += sl.collapsed;
       sr.left += sl.left;
+      if (per_part) per_part->push_back(sl);
       if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
       const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
       part.closed = topo.closed;
@@ -251,10 +292,12 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
   };
   // Cell i re-extracted from the level set into f (which holds its cell and reference volume), marked
   // with the reason; false when the level set holds nothing there.
-  auto extractCell = [&](std::size_t i, const std::string& why, ShatterFragment& f) {
+  // From `grid` (the object's level set, or one solid's own), held to `reference` (its volume in the cell).
+  auto extractFrom = [&](const LevelSet& grid, std::size_t i, const std::string& why, double reference,
+                         ShatterFragment& f) {
     const mesh::CellPolytope& cell = diagram->cells[i].polytope;
-    const double reference = f.level_set_volume;
-    auto extracted = solid.extract(cell.cell, cell.bounds);
+    const double h = grid.voxelSize();
+    auto extracted = grid.extract(cell.cell, cell.bounds);
     if (!extracted) return false;
     // The extracted surface loses volume where the solid is thinner than a few voxels (and gains it
     // in sharp hollows). Grow or shrink it, within kMaxGrowVoxels voxels, until it holds the level
@@ -270,7 +313,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       if (!(slope > 0)) break;
       const double next = std::clamp(grow + (reference - v) / slope, -kMaxGrowVoxels * h, kMaxGrowVoxels * h);
       if (next == grow) break;
-      auto again = solid.extract(cell.cell, cell.bounds, 0.0, next);
+      auto again = grid.extract(cell.cell, cell.bounds, 0.0, next);
       if (!again) break;
       const double v_next = mesh::signedVolume(again.value());
       // Keep the better surface; either way the two last offsets make the next secant (a step that
@@ -289,6 +332,116 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     f.why = why;
     f.volume = v; // the kept surface's (tagging moves nothing)
     return true;
+  };
+  auto extractCell = [&](std::size_t i, const std::string& why, ShatterFragment& f) {
+    return extractFrom(solid, i, why, f.level_set_volume, f);
+  };
+  // Cell i's clip `clip` (its solids, with their sliver reports), some of which failed: the others
+  // exact, each failing one closed by fans or else re-extracted from its own grid within the cell
+  // (ownGridPlan), all of them together holding the cell's `reference` within `allowed`; nothing where
+  // any step fails. The cheap steps and checks come first: the fans, then the estimate of the whole from
+  // the failing solids' divergence volumes and the grids' voxel budget, then the grids.
+  struct Mixed {
+    std::vector<ShatterFragment> parts;
+    std::size_t filled = 0, own_grids = 0;
+  };
+  auto passes = [&](const ShatterFragment& p, const mesh::SliverReport& s) {
+    return p.closed && p.nonmanifold_edges == 0 && p.volume > 0 && std::isfinite(p.volume) &&
+           (s.left == 0 || o.exact_volume);
+  };
+  auto mixCell = [&](std::size_t i, const std::string& why, double reference, double allowed,
+                     std::vector<ShatterFragment>& clip, const std::vector<mesh::SliverReport>& clip_slivers,
+                     mesh::SliverReport& sr) -> std::optional<Mixed> {
+    const mesh::CellPolytope& cell = diagram->cells[i].polytope;
+    if (clip_slivers.size() != clip.size()) return std::nullopt;
+    std::vector<std::size_t> failing;
+    for (std::size_t k = 0; k < clip.size(); ++k)
+      if (!passes(clip[k], clip_slivers[k])) failing.push_back(k);
+    if (failing.size() == clip.size() || failing.size() > kMaxOwnGrids) return std::nullopt;
+    Mixed m;
+    mesh::SliverReport rep;
+    auto add = [&rep](const mesh::SliverReport& s) {
+      rep.found += s.found, rep.flipped += s.flipped, rep.collapsed += s.collapsed, rep.left += s.left;
+    };
+    double total = 0;
+    for (std::size_t k = 0; k < clip.size(); ++k)
+      if (passes(clip[k], clip_slivers[k])) {
+        add(clip_slivers[k]);
+        total += clip[k].volume;
+        m.parts.push_back(std::move(clip[k]));
+      }
+    // Fans across the open edges of each failing solid.
+    std::vector<std::size_t> left;
+    for (std::size_t k : failing) {
+      const mesh::Fragment& c = clip[k].fragment;
+      const std::size_t nt = c.mesh.triangleCount();
+      mesh::TriangleMesh filled = mesh::fillHoles(c.mesh);
+      bool closed = false;
+      if (filled.triangleCount() > nt &&
+          std::equal(c.mesh.triangles.begin(), c.mesh.triangles.end(), filled.triangles.begin())) {
+        ShatterFragment w;
+        w.cell = std::uint32_t(i);
+        w.level_set_volume = reference;
+        w.fragment.cap = c.cap;
+        w.fragment.uv = c.uv;
+        w.fragment.cap.resize(filled.triangleCount(), 0);
+        w.fragment.uv.resize(filled.triangleCount(), {});
+        w.fragment.mesh = std::move(filled);
+        w.volume = mesh::signedVolume(w.fragment.mesh);
+        mesh::SliverReport wr;
+        std::vector<mesh::SliverReport> per;
+        std::vector<ShatterFragment> q = partsOf(w, wr, &per);
+        closed = !q.empty();
+        for (std::size_t j = 0; j < q.size(); ++j) closed = closed && passes(q[j], per[j]);
+        if (closed) {
+          add(wr);
+          for (ShatterFragment& x : q) {
+            total += x.volume;
+            m.parts.push_back(std::move(x));
+            ++m.filled;
+          }
+        }
+      }
+      if (!closed) left.push_back(k);
+    }
+    // What is left is re-extracted on grids of its own, where the whole would then plausibly hold the
+    // cell's volume (the left solids' divergence volumes stand for theirs) and the grids are small.
+    double estimate = total, voxels = 0;
+    std::vector<GridPlan> plans;
+    for (std::size_t k : left) {
+      estimate += clip[k].volume;
+      plans.push_back(ownGridPlan(clip[k].fragment.mesh, h, LevelSetOptions{}.half_width));
+      voxels += plans.back().voxels;
+      if (!(plans.back().voxel > 0)) return std::nullopt;
+    }
+    if (!(std::abs(estimate - reference) <= allowed) || voxels > kMaxCellOwnVoxels) return std::nullopt;
+    for (std::size_t j = 0; j < left.size(); ++j) {
+      LevelSetOptions lo;
+      lo.voxel_size = plans[j].voxel;
+      auto grid = LevelSet::fromMesh(clip[left[j]].fragment.mesh, lo);
+      if (!grid) return std::nullopt;
+      const double target = grid->volumeInside(cell.cell, cell.bounds);
+      ShatterFragment g;
+      g.cell = std::uint32_t(i);
+      g.level_set_volume = reference;
+      if (!(target > 0) || !extractFrom(grid.value(), i,
+                                        why + "; this solid re-extracted on a grid of its own, voxel " +
+                                            std::to_string(grid->voxelSize()),
+                                        target, g))
+        return std::nullopt;
+      ++m.own_grids;
+      for (ShatterFragment& q : partsOf(g, rep)) {
+        total += q.volume;
+        m.parts.push_back(std::move(q));
+      }
+    }
+    if (!(std::abs(total - reference) <= allowed)) return std::nullopt;
+    for (std::size_t k = 0; k < m.parts.size(); ++k) {
+      m.parts[k].part = std::uint32_t(k);
+      m.parts[k].parts = std::uint32_t(m.parts.size());
+    }
+    sr = rep;
+    return m;
   };
   ParallelProgress validating(o.progress, "shatter", kClipShare, kValidateShare, n);
   struct Finished { // counts the cell however its body returns
@@ -321,13 +474,18 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         why = "volume " + std::to_string(cr.volume) + " differs from the level set's " + std::to_string(reference) +
               " by more than " + std::to_string(allowed);
     }
+    // The clip's solids where some of them failed: those that passed may stay exact beside the
+    // level set's surface for the rest (mixCell).
+    std::vector<ShatterFragment> clip_parts;
+    std::vector<mesh::SliverReport> clip_slivers;
+    const bool clip_fill = holdsFill(clipped[i]);
     if (why.empty()) {
       f.fragment = std::move(clipped[i]);
       f.method = FragmentMethod::Bsp;
       f.closed = true;
       f.volume = cr.volume;
       mesh::SliverReport sr;
-      std::vector<ShatterFragment> parts = partsOf(f, sr);
+      std::vector<ShatterFragment> parts = partsOf(f, sr, &clip_slivers);
       if (sr.left == 0 || o.exact_volume) {
         slivers[i] = sr;
         slots[i] = std::move(parts);
@@ -337,9 +495,27 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       // the fragment is held to the level set anyway (not exact_volume), re-extraction costs nothing the
       // user was promised. A fragment of a closed input keeps its exact volume instead.
       why = std::to_string(sr.left) + " sliver triangles left after the clip";
+      clip_parts = std::move(parts);
       f = ShatterFragment{};
       f.cell = std::uint32_t(i);
       f.level_set_volume = reference;
+    } else if (o.mix_exact_parts && !clipped[i].mesh.triangles.empty()) {
+      ShatterFragment whole;
+      whole.cell = std::uint32_t(i);
+      whole.level_set_volume = reference;
+      whole.fragment = std::move(clipped[i]);
+      whole.volume = cr.volume;
+      mesh::SliverReport sr;
+      clip_parts = partsOf(whole, sr, &clip_slivers);
+    }
+    if (o.mix_exact_parts && !clip_parts.empty()) {
+      if (auto m = mixCell(i, why, reference, tolerance(cr.area, clip_fill), clip_parts, clip_slivers, slivers[i])) {
+        slots[i] = std::move(m->parts);
+        mixed[i] = 1;
+        filled[i] = m->filled;
+        own_grids[i] = m->own_grids;
+        return;
+      }
     }
     if (!extractCell(i, why, f)) {
       lost[i] = 1;
@@ -380,6 +556,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       if (!extractCell(i, why, f)) continue; // nothing to extract: the exact fragment stays
       slivers[i] = {};
       slots[i] = partsOf(f, slivers[i]);
+      mixed[i] = 0, filled[i] = 0, own_grids[i] = 0;
       drift -= excess[i];
       ++rep.drift_extractions;
     }
@@ -406,8 +583,11 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     for (const ShatterFragment& f : slots[i]) cell_volume += f.volume;
     rep.volume_sum += cell_volume;
     ShatterFragment& f = slots[i].front();
-    if (f.method == FragmentMethod::LevelSet) {
+    if (f.method == FragmentMethod::LevelSet || mixed[i]) {
       ++rep.fallbacks;
+      if (mixed[i]) ++rep.mixed_cells;
+      rep.mixed_filled += filled[i];
+      rep.mixed_own_grids += own_grids[i];
     } else {
       bool fill = false;
       for (const ShatterFragment& g : slots[i]) fill = fill || holdsFill(g.fragment);

@@ -64,6 +64,13 @@ struct ShatterOptions {
   /// level-set volume by at most this fraction of the level set's whole volume; the cells that add
   /// most to a larger difference are re-extracted, largest first. Negative: no such limit.
   double max_exact_drift = -1;
+  /// Where a cell's clip fails for some of its solids only (open, non-manifold, a sliver left), its
+  /// other solids stay exact: each failing solid is closed by fans across its open edges where that
+  /// makes it a closed 2-manifold, or else re-extracted from a level set of its own surface on a grid
+  /// of its own (at most 8 per cell, about 5e5 active voxels in all); the cell's solids together must
+  /// still hold its level-set volume within the validation tolerance of the clip's area. Where any step
+  /// fails, and where this is false, such a cell is re-extracted whole from the object's level set.
+  bool mix_exact_parts = true;
   /// A box (length units) the Voronoi cells must cover besides the surface's own: the soup's where its
   /// level set, not the clipped surface, defines the solid (that solid may reach beyond the surface).
   /// Empty (the default): the surface's box only.
@@ -107,6 +114,12 @@ struct ShatterReport {
   /// Of the fallbacks, cells re-extracted because the exact fragments together drifted from the level
   /// set by more than ShatterOptions::max_exact_drift.
   std::size_t drift_extractions = 0;
+  /// Of the fallbacks, cells that keep some of their clipped solids exact beside the re-extracted
+  /// ones (ShatterOptions::mix_exact_parts).
+  std::size_t mixed_cells = 0;
+  /// In those cells: failing solids closed by fans across their open edges, and failing solids
+  /// re-extracted on grids of their own.
+  std::size_t mixed_filled = 0, mixed_own_grids = 0;
   std::size_t cells_split = 0;  ///< cells whose piece fell apart into several solids
   std::size_t split_solids = 0; ///< the fragments those cells gave
   double seconds_voronoi = 0, seconds_bsp = 0, seconds_clip = 0, seconds_validate = 0;
