@@ -31,6 +31,9 @@ struct Shatterer::Impl {
   /// closed by fans or not: its divergence volume measures the solid where the level set rounds thin
   /// parts up (the volume check below accepts either).
   bool surface_bounds_solid = false;
+  /// A cell's clipped solids may stay exact beside re-extracted ones (volume::ShatterOptions::
+  /// mix_exact_parts): where the clipped surface is resolved, or open but free of intersections.
+  bool mix_parts = false;
   mesh::SolidReport sol;
   mesh::HoleFillReport fill;
   nlohmann::json solid_check = nullptr, sliver_json = nullptr, solid_seconds = nlohmann::json::object();
