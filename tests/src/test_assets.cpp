@@ -225,13 +225,15 @@ struct Model {
 // What the sample must reach. Measured on it: none refused (bandeja, a closed tray of sheets thinner than
 // two voxels, was refused until its grid was built from its thickness: 22 of 22 fragments exact now; so
 // was kalender, a calendar of thin open parts whose fan-closed solid agrees with the soup near its surface),
-// 778 of 819 fragments exact (95%; 700 of 753 without kalender and before the solid labelled its
-// patches), the volume right on 26 of 26. Earlier: 702 of 741 exact (95%; 692 before a resolved
-// surface that fails its check was clipped, 645 of 729 before pinches were unzipped and single-precision coordinates
-// snapped, 581 of 702 before the solid's slivers were collapsed instead of dropped, 590 of 838 before the check netted
-// its points), the volume right on 24 of 24. The issue asks 97% exact of the corpus.
+// 798 of 832 fragments exact (95.9%; 778 of 819 before cells kept the solids that clipped well exact
+// beside re-extracted ones: 6 cells, 3 solids closed by fans, 3 re-extracted on grids of their own;
+// 700 of 753 without kalender and before the solid labelled its patches), the volume right on 26 of 26. Earlier: 702 of
+// 741 exact (95%; 692 before a resolved surface that fails its check was clipped, 645 of 729 before pinches were
+// unzipped and single-precision coordinates snapped, 581 of 702 before the solid's slivers were collapsed instead of
+// dropped, 590 of 838 before the check netted its points), the volume right on 24 of 24. The issue asks 97% exact of
+// the corpus.
 constexpr std::size_t kFurnitureRefusalsAllowed = 1;
-constexpr double kFurnitureExactFraction = 0.93;
+constexpr double kFurnitureExactFraction = 0.955;
 constexpr double kFurnitureVolumeFraction = 0.9;
 constexpr double kFurnitureVolumeTolerance = 0.02;
 
@@ -290,6 +292,7 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
   ASSERT_TRUE(std::filesystem::exists(furniture)) << "sweethome3d-furniture is not installed (.ci/bootstrap)";
   const auto dir = test::scratch("furniture");
   std::size_t models = 0, refused = 0, fragments = 0, exact = 0, right_volume = 0, checked = 0;
+  std::size_t mixed = 0, filled = 0, own_grids = 0;
   for (const Model& m : kFurniture) {
     const std::filesystem::path obj(m.obj);
     const std::string cmd = "unzip -q -o '" + (furniture / m.archive).string() + "' '" + obj.parent_path().string() +
@@ -324,6 +327,9 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
     }
     fragments += r->shatter.fragments.size();
     exact += model_exact;
+    mixed += r->shatter.report.mixed_cells;
+    filled += r->shatter.report.mixed_filled;
+    own_grids += r->shatter.report.mixed_own_grids;
     auto loaded = mesh::loadMesh(dir / obj);
     ASSERT_TRUE(loaded.isOk());
     auto soup = mesh::repair(loaded->mesh);
@@ -336,7 +342,9 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
               << " exact; volume " << sum << " against the winding number's " << mc << " +- " << sigma << "\n";
   }
   std::cout << models << " models, " << refused << " refused; " << exact << " of " << fragments
-            << " fragments exact; volume right on " << right_volume << " of " << checked << "\n";
+            << " fragments exact; volume right on " << right_volume << " of " << checked << "; " << mixed
+            << " cells kept some solids exact beside re-extracted ones (" << filled << " closed by fans, " << own_grids
+            << " on grids of their own)\n";
   EXPECT_LE(refused, kFurnitureRefusalsAllowed);
   EXPECT_GE(double(exact), kFurnitureExactFraction * double(fragments));
   EXPECT_GE(double(right_volume), kFurnitureVolumeFraction * double(checked));
