@@ -184,8 +184,10 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
                                   : std::string()) +
             (sr.mixed_cells
                  ? " (" + std::to_string(sr.mixed_cells) + " of them in part, their other clipped solids kept exact: " +
-                       std::to_string(sr.mixed_filled) + " failing solids closed by fans, " +
-                       std::to_string(sr.mixed_own_grids) + " re-extracted on grids of their own)"
+                       std::to_string(sr.mixed_own_grids) + " solids re-extracted on grids of their own)"
+                 : std::string()) +
+            (sr.mixed_filled
+                 ? "; " + std::to_string(sr.mixed_filled) + " clipped solids closed by fans across their open edges"
                  : std::string()) +
             "; " + std::to_string(sr.cells_split) + " cells split into " + std::to_string(sr.split_solids) +
             " connected solids; worst |V - V_ls| / tolerance " + std::to_string(sr.worst_validation) + "; " +

@@ -226,7 +226,7 @@ struct Model {
 // two voxels, was refused until its grid was built from its thickness: 22 of 22 fragments exact now; so
 // was kalender, a calendar of thin open parts whose fan-closed solid agrees with the soup near its surface),
 // 798 of 832 fragments exact (95.9%; 778 of 819 before cells kept the solids that clipped well exact
-// beside re-extracted ones: 6 cells, 3 solids closed by fans, 3 re-extracted on grids of their own;
+// beside re-extracted ones: 3 solids closed by fans, 3 re-extracted on grids of their own in 3 cells;
 // 700 of 753 without kalender and before the solid labelled its patches), the volume right on 26 of 26. Earlier: 702 of
 // 741 exact (95%; 692 before a resolved surface that fails its check was clipped, 645 of 729 before pinches were
 // unzipped and single-precision coordinates snapped, 581 of 702 before the solid's slivers were collapsed instead of

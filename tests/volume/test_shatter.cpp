@@ -272,13 +272,16 @@ TEST(Shatter, ACellWhoseClipFailsForOneSolidKeepsItsOtherSolidsExact) {
   }
   for (const auto& f : w->fragments) whole_exact += f.method == volume::FragmentMethod::Bsp;
   std::cout << "mixed: " << exact << " of " << r->fragments.size() << " fragments exact (" << whole_exact << " of "
-            << w->fragments.size() << " without), " << r->report.mixed_cells << " cells mixed; volume " << volume
-            << "\n";
-  // Re-extracted whole, the first cell's 3 fragments are not exact; mixed, every one is: the holed
-  // cube's piece is closed by the fan across its hole (the missing triangle itself).
+            << w->fragments.size() << " without), " << r->report.mixed_filled << " solids closed by fans; volume "
+            << volume << "\n";
+  // Re-extracted whole, the first cell's 3 fragments are not exact; now every one is: the holed
+  // cube's piece is closed by the fan across its hole (the missing triangle itself), and nothing of
+  // the cell is re-extracted, so it is not a mixed cell.
   EXPECT_EQ(whole_exact, 3u);
-  EXPECT_EQ(w->report.mixed_cells, 0u);
-  EXPECT_EQ(r->report.mixed_cells, 1u);
+  EXPECT_EQ(w->report.fallbacks, 1u);
+  EXPECT_EQ(w->report.mixed_filled, 0u);
+  EXPECT_EQ(r->report.fallbacks, 0u);
+  EXPECT_EQ(r->report.mixed_cells, 0u);
   EXPECT_EQ(r->report.mixed_filled, 1u);
   EXPECT_EQ(r->fragments.size(), 6u);
   EXPECT_EQ(exact, 6u);

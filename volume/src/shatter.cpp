@@ -80,17 +80,17 @@ bool separatesIntoManifolds(const mesh::Fragment& f) {
 
 // A cell whose clip failed for some of its solids only (an open leaf among a plant's many, a sheet
 // that stayed open beside closed parts) keeps the others exact and re-extracts each failing one from a
-// level set of its own surface, on a grid of its own: at least kPartResolution voxels along its
-// diagonal and kThinVoxels across its mean thickness 2V/A, no coarser than the object's grid, no
-// finer than kMaxPartResolution per diagonal, and about kMaxPartVoxels active voxels at most. At most
+// level set of its own surface, on a grid of its own: at least kOwnResolution voxels along its
+// diagonal and kOwnThinVoxels across its mean thickness 2V/A, no coarser than the object's grid, no
+// finer than kMaxOwnResolution per diagonal, and about kMaxOwnVoxels active voxels at most. At most
 // kMaxOwnGrids such solids per cell; beyond, the cell is re-extracted from the object's level set.
 // Before any grid, a failing solid with open edges is closed by fans across them (mesh::fillHoles),
 // and stays exact where that makes it a closed 2-manifold: the holes a clip leaves where two sheets of
 // a resolved surface nearly meet are a few edges wide.
-constexpr double kPartResolution = 128;
-constexpr double kMaxPartResolution = 1024;
-constexpr double kThinVoxels = 2;
-constexpr double kMaxPartVoxels = 2e5;
+constexpr double kOwnResolution = 128;
+constexpr double kMaxOwnResolution = 1024;
+constexpr double kOwnThinVoxels = 2;
+constexpr double kMaxOwnVoxels = 2e5;
 constexpr std::size_t kMaxOwnGrids = 8;
 // The estimated active voxels of a cell's own grids together (above) may not exceed this.
 constexpr double kMaxCellOwnVoxels = 5e5;
@@ -105,11 +105,11 @@ GridPlan ownGridPlan(const mesh::TriangleMesh& m, double h, double half_width) {
   double area = 0;
   for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
   const double thickness = area > 0 ? 2 * std::abs(mesh::signedVolume(m)) / area : 0;
-  double voxel = std::min(h, diag / kPartResolution);
-  if (thickness > 0) voxel = std::min(voxel, thickness / kThinVoxels);
-  voxel = std::max(voxel, diag / kMaxPartResolution);
+  double voxel = std::min(h, diag / kOwnResolution);
+  if (thickness > 0) voxel = std::min(voxel, thickness / kOwnThinVoxels);
+  voxel = std::max(voxel, diag / kMaxOwnResolution);
   auto estimate = [&](double v) { return 0.5 * area / (v * v) * (thickness / v + 2 * half_width + 1); };
-  while (estimate(voxel) > kMaxPartVoxels && voxel < h) voxel *= 1.1;
+  while (estimate(voxel) > kMaxOwnVoxels && voxel < h) voxel *= 1.1;
   if (!(voxel > 0) || !std::isfinite(voxel)) return {};
   return {voxel, estimate(voxel)};
 }
@@ -511,7 +511,8 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     if (o.mix_exact_parts && !clip_parts.empty()) {
       if (auto m = mixCell(i, why, reference, tolerance(cr.area, clip_fill), clip_parts, clip_slivers, slivers[i])) {
         slots[i] = std::move(m->parts);
-        mixed[i] = 1;
+        // Mixed where some solid is re-extracted; where fans closed every failing one, the cell is exact.
+        mixed[i] = m->own_grids > 0;
         filled[i] = m->filled;
         own_grids[i] = m->own_grids;
         return;
@@ -583,11 +584,11 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     for (const ShatterFragment& f : slots[i]) cell_volume += f.volume;
     rep.volume_sum += cell_volume;
     ShatterFragment& f = slots[i].front();
+    rep.mixed_filled += filled[i];
+    rep.mixed_own_grids += own_grids[i];
     if (f.method == FragmentMethod::LevelSet || mixed[i]) {
       ++rep.fallbacks;
       if (mixed[i]) ++rep.mixed_cells;
-      rep.mixed_filled += filled[i];
-      rep.mixed_own_grids += own_grids[i];
     } else {
       bool fill = false;
       for (const ShatterFragment& g : slots[i]) fill = fill || holdsFill(g.fragment);

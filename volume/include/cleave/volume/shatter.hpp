@@ -117,8 +117,9 @@ struct ShatterReport {
   /// Of the fallbacks, cells that keep some of their clipped solids exact beside the re-extracted
   /// ones (ShatterOptions::mix_exact_parts).
   std::size_t mixed_cells = 0;
-  /// In those cells: failing solids closed by fans across their open edges, and failing solids
-  /// re-extracted on grids of their own.
+  /// Failing solids of cells whose clip failed for some of its solids only: those closed by fans
+  /// across their open edges (exact; a cell where fans closed every failing solid is exact, not
+  /// mixed), and those re-extracted on grids of their own (in mixed cells).
   std::size_t mixed_filled = 0, mixed_own_grids = 0;
   std::size_t cells_split = 0;  ///< cells whose piece fell apart into several solids
   std::size_t split_solids = 0; ///< the fragments those cells gave
