@@ -330,6 +330,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
           sol.fill_evaluations = again.evaluations;
         }
         lap("fill_and_resolve_again");
+        solid_seconds["fill_resolve_steps"] = {
+            {"split", again.seconds_split}, {"group", again.seconds_group}, {"label", again.seconds_label}};
       }
       if (!open_as_is)
         solid_note =
