@@ -674,13 +674,13 @@ Result<volume::ShatterResult> Shatterer::Impl::shatter(std::span<const mesh::Vec
     sho.max_exact_drift = kMaxExactDrift;
     sho.cover = mesh::referencedBounds(object);
   }
-  // A cell's clipped solids stay exact beside re-extracted ones only where the clipped surface is
-  // resolved, or open but free of intersections. A soup too tangled to resolve is clipped as it is, its
-  // holes fanned: its solids that cross each other count their overlap twice, and its level set rounds
-  // leaves thinner than a voxel up, so that the exact leaves fall short of it (peachBlossom's fragments
-  // then held 9% less than its level set, ficusTree's 6%, and both were refused). Re-extracting the
-  // crossing solids together on one grid of their own, and holding the cells to 3% of the level set,
-  // gave back nearly every exact fragment (ficusTree 19 of 1,171, peachBlossom 16 of 418).
+  // A cell's clipped solids stay exact beside re-extracted ones wherever the clipped surface is free
+  // of crossings (closed, resolved, or open without intersections). A soup too tangled to resolve is clipped as it is,
+  // its holes fanned: its solids that cross each other count their overlap twice, and its level set rounds leaves
+  // thinner than a voxel up, so that the exact leaves fall short of it (peachBlossom's fragments then held 9% less than
+  // its level set, ficusTree's 6%, and both were refused). Re-extracting the crossing solids together on one grid of
+  // their own, and holding the cells to 3% of the level set, gave back nearly every exact fragment (ficusTree 19 of
+  // 1,171, peachBlossom 16 of 418).
   sho.mix_exact_parts = mix_parts;
   sho.density = settings.material.density;
   sho.bsp = bsp.get();

@@ -32,7 +32,8 @@ struct Shatterer::Impl {
   /// parts up (the volume check below accepts either).
   bool surface_bounds_solid = false;
   /// A cell's clipped solids may stay exact beside re-extracted ones (volume::ShatterOptions::
-  /// mix_exact_parts): where the clipped surface is resolved, or open but free of intersections.
+  /// mix_exact_parts): everywhere but where the soup, or the fans across its resolved surface's holes,
+  /// were too tangled to resolve.
   bool mix_parts = false;
   mesh::SolidReport sol;
   mesh::HoleFillReport fill;
