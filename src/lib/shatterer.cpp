@@ -487,6 +487,8 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     // A surface that encloses a volume the grid does not see inside is thinner than two voxels (a
     // cabinet of thin panels at 128): finer grids, up to kMaxThinResolution, before giving up.
     std::string refined_for_thin;
+    // The grid was built from the solid's thickness (below): it is not built again finer.
+    bool thin_grid = false;
     while (!solid && solid.status().code() == ErrorCode::Degenerate && divergence > 0 && st.resolution <= 0 &&
            !(st.voxel_size > 0) && lso.resolution * 2 <= kMaxThinResolution) {
       lso.resolution *= 2;
@@ -551,6 +553,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         const int coarser = lso.resolution;
         lso.resolution = int(r);
         solid = volume::LevelSet::fromMesh(definition, lso);
+        thin_grid = true;
         refined_for_thin = "; no voxel inside at " + std::to_string(coarser) + " voxels per diagonal: a thin solid (" +
                            threeDigits(thickness) + " units thick on average), built at " +
                            std::to_string(lso.resolution) + near_note;
@@ -579,8 +582,10 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       return bounds_solid && !slits_open && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
     };
     std::string rebuilt;
+    // Not where the grid already came from the solid's thickness: clothes-horse, built at 1024 voxels per
+    // diagonal and 1.8% off, took 13.4 s at 2048 and its validation over those 5.3 M voxels 16.9 s.
     if (const double first = againstSurface(solid->volume());
-        first > kLevelSetRebuildError && st.resolution <= 0 && !(st.voxel_size > 0)) {
+        first > kLevelSetRebuildError && st.resolution <= 0 && !(st.voxel_size > 0) && !thin_grid) {
       lso.resolution *= 2;
       auto finer = volume::LevelSet::fromMesh(definition, lso);
       if (!finer) return failed(finer.status());
