@@ -95,6 +95,21 @@ constexpr std::size_t kMaxOwnGrids = 8;
 // The estimated active voxels of a cell's own grids together (above) may not exceed this.
 constexpr double kMaxCellOwnVoxels = 5e5;
 
+// Surface area (length²).
+double surfaceArea(const mesh::TriangleMesh& m) {
+  double area = 0;
+  for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
+  return area;
+}
+
+// What one sliver pass found and did, added to a total.
+void addSlivers(mesh::SliverReport& total, const mesh::SliverReport& s) {
+  total.found += s.found;
+  total.flipped += s.flipped;
+  total.collapsed += s.collapsed;
+  total.left += s.left;
+}
+
 // A grid of its own for one solid's surface (above), for an object grid of voxel h: its voxel and the
 // active voxels it is estimated to hold, from its area A and mean thickness t as (A/2)/v² · (t/v + 2·band + 1).
 struct GridPlan {
@@ -102,8 +117,7 @@ struct GridPlan {
 };
 GridPlan ownGridPlan(const mesh::TriangleMesh& m, double h, double half_width) {
   const double diag = mesh::referencedBounds(m).diagonal();
-  double area = 0;
-  for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
+  const double area = surfaceArea(m);
   const double thickness = area > 0 ? 2 * std::abs(mesh::signedVolume(m)) / area : 0;
   double voxel = std::min(h, diag / kOwnResolution);
   if (thickness > 0) voxel = std::min(voxel, thickness / kOwnThinVoxels);
@@ -275,10 +289,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       const double fraction = exact ? kSliverVolumeFraction : kLooseSliverVolumeFraction;
       const mesh::SliverReport sl = mesh::removeSlivers(part.fragment, ft.degenerate_height,
                                                         std::max(ft.zero_volume, fraction * std::abs(part.volume)));
-      sr.found += sl.found;
-      sr.flipped += sl.flipped;
-      sr.collapsed += sl.collapsed;
-      sr.left += sl.left;
+      addSlivers(sr, sl);
       if (per_part) per_part->push_back(sl);
       if (sl.flipped || sl.collapsed) part.volume = mesh::signedVolume(part.fragment.mesh);
       const mesh::EdgeTopology topo = mesh::edgeTopology(part.fragment.mesh);
@@ -303,9 +314,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     // in sharp hollows). Grow or shrink it, within kMaxGrowVoxels voxels, until it holds the level
     // set's own volume in the cell: secant steps on the offset, starting from volume error / area.
     double v = mesh::signedVolume(extracted.value()), grow = 0;
-    double area = 0;
-    for (std::size_t tri = 0; tri < extracted->triangleCount(); ++tri)
-      area += 0.5 * mesh::doubleAreaVector(extracted.value(), tri).norm();
+    const double area = surfaceArea(extracted.value());
     double prev_grow = 0, prev_v = v;
     for (int step = 0; step < kMatchSteps && std::abs(v - reference) > kMatchTolerance * reference && area > 0;
          ++step) {
@@ -354,22 +363,17 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
                      mesh::SliverReport& sr) -> std::optional<Mixed> {
     const mesh::CellPolytope& cell = diagram->cells[i].polytope;
     if (clip_slivers.size() != clip.size()) return std::nullopt;
-    std::vector<std::size_t> failing;
-    for (std::size_t k = 0; k < clip.size(); ++k)
-      if (!passes(clip[k], clip_slivers[k])) failing.push_back(k);
-    if (failing.size() == clip.size() || failing.size() > kMaxOwnGrids) return std::nullopt;
+    std::vector<std::size_t> failing, passing;
+    for (std::size_t k = 0; k < clip.size(); ++k) (passes(clip[k], clip_slivers[k]) ? passing : failing).push_back(k);
+    if (passing.empty() || failing.size() > kMaxOwnGrids) return std::nullopt;
     Mixed m;
     mesh::SliverReport rep;
-    auto add = [&rep](const mesh::SliverReport& s) {
-      rep.found += s.found, rep.flipped += s.flipped, rep.collapsed += s.collapsed, rep.left += s.left;
-    };
     double total = 0;
-    for (std::size_t k = 0; k < clip.size(); ++k)
-      if (passes(clip[k], clip_slivers[k])) {
-        add(clip_slivers[k]);
-        total += clip[k].volume;
-        m.parts.push_back(std::move(clip[k]));
-      }
+    for (std::size_t k : passing) {
+      addSlivers(rep, clip_slivers[k]);
+      total += clip[k].volume;
+      m.parts.push_back(std::move(clip[k]));
+    }
     // Fans across the open edges of each failing solid.
     std::vector<std::size_t> left;
     for (std::size_t k : failing) {
@@ -394,7 +398,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         closed = !q.empty();
         for (std::size_t j = 0; j < q.size(); ++j) closed = closed && passes(q[j], per[j]);
         if (closed) {
-          add(wr);
+          addSlivers(rep, wr);
           for (ShatterFragment& x : q) {
             total += x.volume;
             m.parts.push_back(std::move(x));
