@@ -4,7 +4,9 @@
 #include <cleave/mesh/triangle_mesh.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdlib>
 #include <numeric>
 #include <vector>
 
@@ -87,6 +89,50 @@ public:
 private:
   std::vector<std::uint32_t> parent_;
 };
+
+/// The edge-connected parts of a mesh: `of[t]` numbers triangle t's part (0, 1, ... in the order of each
+/// part's first triangle) and `open[p]` says whether part p has boundary edges, directed edge uses that
+/// do not cancel. `boundary`, when given, receives each such surplus use as (from, to, triangle), once
+/// per unit of surplus, in the direction of the surplus. Collapsed triangles are parts of their own.
+/// Deterministic.
+struct Parts {
+  std::vector<std::uint32_t> of;
+  std::vector<char> open;
+};
+inline Parts edgeConnectedParts(const TriangleMesh& mesh, const std::vector<EdgeUse>& uses,
+                                std::vector<std::array<std::uint32_t, 3>>* boundary = nullptr) {
+  const std::size_t nt = mesh.triangles.size();
+  DisjointSets sets(nt);
+  std::vector<char> open_root(nt, 0);
+  forEachEdge(uses, [&](std::size_t first, std::size_t last) {
+    int surplus = 0;
+    for (std::size_t k = first; k < last; ++k) {
+      surplus += uses[k].forward ? 1 : -1;
+      if (k > first) sets.unite(uses[first].triangle, uses[k].triangle);
+    }
+    if (surplus == 0) return;
+    open_root[uses[first].triangle] = 1; // moved to the root below
+    if (!boundary) return;
+    const EdgeUse& u = uses[first];
+    for (int s = 0; s < std::abs(surplus); ++s)
+      boundary->push_back(surplus > 0 ? std::array<std::uint32_t, 3>{u.lo, u.hi, u.triangle}
+                                      : std::array<std::uint32_t, 3>{u.hi, u.lo, u.triangle});
+  });
+  Parts parts;
+  parts.of.assign(nt, 0);
+  std::vector<std::uint32_t> number(nt, UINT32_MAX);
+  for (std::uint32_t t = 0; t < nt; ++t) {
+    const std::uint32_t r = sets.find(t);
+    if (number[r] == UINT32_MAX) {
+      number[r] = std::uint32_t(parts.open.size());
+      parts.open.push_back(0);
+    }
+    parts.of[t] = number[r];
+  }
+  for (std::uint32_t t = 0; t < nt; ++t)
+    if (open_root[t]) parts.open[parts.of[t]] = 1;
+  return parts;
+}
 
 /// Height of triangle t over its longest edge (length units); 0 for a collapsed triangle.
 inline double triangleHeight(const std::vector<Vec3>& v, const Triangle& t) {

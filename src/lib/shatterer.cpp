@@ -271,6 +271,27 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     bool fans_tangled = false;
     const bool soup_tangled = double(pairs.size()) > kMaxPairsPerTriangle * double(object.triangleCount()) ||
                               pairs.size() > kMaxArrangementPairs;
+    // The soup's winding number, built once for what needs it (the resolve, the open parts' check).
+    std::optional<volume::WindingNumber> soup_winding;
+    auto soupWinding = [&]() -> const volume::WindingNumber& {
+      if (!soup_winding) soup_winding.emplace(object);
+      return *soup_winding;
+    };
+    // Open parts that bound no solid are dropped whole, however large (a lily's petals, a card on a
+    // table): the user is told how much, and of --shell. With a shell every open part has a thickness.
+    mesh::OpenPartsReport open_parts;
+    if (!input_closed && st.shell <= 0) {
+      const volume::WindingNumber& w = soupWinding();
+      open_parts = mesh::openPartsOutside(object, [&w](const mesh::Vec3& p) { return w(p); });
+      lap("open_parts");
+      if (open_parts.outside_parts > 0)
+        im.warnings.push_back(
+            file + ": " + std::to_string(open_parts.outside_parts) + " of " + std::to_string(open_parts.parts) +
+            " parts are open and bound no solid (" + std::to_string(open_parts.outside_triangles) + " triangles, " +
+            threeDigits(100.0 * open_parts.outside_area / open_parts.area) +
+            "% of the surface's area); the fragments leave them out. --shell T (a scene's object.shell) gives "
+            "open parts a thickness T");
+    }
     if (input_closed && pairs.empty()) {
       solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
     } else if (soup_tangled) {
@@ -281,7 +302,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
                    ": no exact arrangement; the soup defines the solid, its holes closed by fans for "
                    "clipping";
     } else {
-      const volume::WindingNumber winding(object);
+      const volume::WindingNumber& winding = soupWinding();
       auto s = mesh::solidSurface(
           object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &pairs);
       if (!s) return failed(s.status());
@@ -466,6 +487,10 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         resolved ? !soup_defines && sol.closed && sol.nonmanifold_edges == 0 && fill.holes == 0 && !slits_open : true;
     const double divergence = mesh::signedVolume(surface);
     const double t_solid = since(t);
+    if (open_parts.outside_parts > 0)
+      solid_note += "; " + std::to_string(open_parts.outside_parts) + " open parts (" +
+                    threeDigits(100.0 * open_parts.outside_area / open_parts.area) +
+                    "% of the area) bound no solid and are left out";
     stage("solid", t_solid, nullptr, snap_note + solid_note);
 
     t = Clock::now();
@@ -611,6 +636,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     im.surface_bounds_solid = resolved.has_value() && !soup_defines;
     im.mix_parts = !soup_tangled && !fans_tangled;
     im.sol = sol;
+    im.open_parts = open_parts;
     im.fill = fill;
     im.solid_check = std::move(solid_check);
     im.sliver_json = std::move(sliver_json);

@@ -37,6 +37,8 @@ struct Shatterer::Impl {
   bool mix_parts = false;
   mesh::SolidReport sol;
   mesh::HoleFillReport fill;
+  /// The soup's open parts that bound no solid (counted where the input is open and has no shell).
+  mesh::OpenPartsReport open_parts;
   nlohmann::json solid_check = nullptr, sliver_json = nullptr, solid_seconds = nlohmann::json::object();
   std::shared_ptr<const volume::LevelSet> solid;
   double ls_volume = 0;

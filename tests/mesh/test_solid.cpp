@@ -167,6 +167,44 @@ TEST(Solid, ASheetAwayFromABoxIsDroppedAndOneThroughItIsCut) {
   EXPECT_EQ(s.triangleCount(), 12u);
 }
 
+TEST(Solid, OpenPartsThatBoundNoSolidAreCountedWithTheirArea) {
+  // A closed box, an open box (no top: its walls still bound a solid where w > 1/2) and two free
+  // single-sided squares, one of them 2 x 2: the squares bound nothing, the open box does.
+  mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
+  const mesh::TriangleMesh b = box({2, 0, 0}, {3, 1, 1});
+  mesh::TriangleMesh open;
+  open.vertices = b.vertices;
+  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
+    bool top = true;
+    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > 0.99;
+    if (!top) open.triangles.push_back(b.triangles[t]);
+  }
+  append(soup, open);
+  for (double x : {5.0, 8.0}) {
+    const double side = x > 6 ? 2.0 : 1.0;
+    mesh::TriangleMesh sheet;
+    sheet.vertices = {{x, 0, 0}, {x + side, 0, 0}, {x + side, side, 0}, {x, side, 0}};
+    sheet.triangles = {{0, 1, 2}, {0, 2, 3}};
+    append(soup, sheet);
+  }
+  const mesh::OpenPartsReport rep =
+      mesh::openPartsOutside(soup, [&soup](const Vec3& p) { return mesh::windingNumber(soup, p); });
+  EXPECT_EQ(rep.parts, 4u);
+  EXPECT_EQ(rep.open_parts, 3u);
+  EXPECT_EQ(rep.outside_parts, 2u);
+  EXPECT_EQ(rep.outside_triangles, 4u);
+  EXPECT_NEAR(rep.outside_area, 5.0, 1e-12);
+  EXPECT_NEAR(rep.area, 6.0 + 5.0 + 5.0, 1e-12);
+  // The same squares given a shell are closed: nothing is left open.
+  auto shelled = mesh::shellOpenParts(soup, 0.1);
+  ASSERT_TRUE(shelled.isOk());
+  const mesh::TriangleMesh& sh = shelled.value();
+  const mesh::OpenPartsReport none =
+      mesh::openPartsOutside(sh, [&sh](const Vec3& p) { return mesh::windingNumber(sh, p); });
+  EXPECT_EQ(none.open_parts, 0u);
+  EXPECT_EQ(none.outside_parts, 0u);
+}
+
 TEST(Solid, AnOpenBoxKeepsItsWallsAndLeavesTheHoleToFill) {
   // A box without its top: the walls are kept where w crosses 1/2, and the rim is the boundary.
   mesh::TriangleMesh b = box({0, 0, 0}, {1, 1, 1});

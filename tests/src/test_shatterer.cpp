@@ -10,6 +10,7 @@
 
 #include "test_support.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <optional>
 
@@ -255,6 +256,36 @@ TEST(Shatterer, AnOpenSoupGetsTheCommandsSolidAndIsHeldToItsLevelSet) {
   ASSERT_TRUE(r.isOk()) << r.status().message();
   EXPECT_NEAR(volumeSum(r.value()) / made->levelSet().volume(), 1.0, 0.01);
   for (const auto& f : r->fragments) EXPECT_TRUE(mesh::diagnose(f.fragment.mesh).closed) << "cell " << f.cell;
+}
+
+TEST(Shatterer, OpenPartsLeftOutOfTheSolidAreWarnedOfWithTheirShareOfTheArea) {
+  // A unit box and, beside it, a free single-sided 1 x 1 card: the card bounds no solid, so the
+  // fragments leave it out, and the user is told so and of --shell.
+  mesh::TriangleMesh soup = mesh::makeBox(mesh::Vec3::Ones());
+  const auto base = std::uint32_t(soup.vertices.size());
+  for (const mesh::Vec3& v : {mesh::Vec3(1, 0, 0), mesh::Vec3(2, 0, 0), mesh::Vec3(2, 1, 0), mesh::Vec3(1, 1, 0)})
+    soup.vertices.push_back(v);
+  soup.triangles.push_back({base, base + 1, base + 2});
+  soup.triangles.push_back({base, base + 2, base + 3});
+  soup.source = {};
+  ShatterSettings named;
+  named.name = "card.obj";
+  auto made = Shatterer::create(soup, named);
+  ASSERT_TRUE(made.isOk()) << made.status().message();
+  const auto& w = made->warnings();
+  const auto said = std::find_if(w.begin(), w.end(),
+                                 [](const std::string& s) { return s.find("bound no solid") != std::string::npos; });
+  ASSERT_NE(said, w.end());
+  EXPECT_EQ(said->rfind("card.obj: 1 of 2 parts are open", 0), 0u) << *said;
+  EXPECT_NE(said->find("(2 triangles, 14.3% of the surface's area)"), std::string::npos) << *said;
+  EXPECT_NE(said->find("--shell"), std::string::npos) << *said;
+  // With a shell the card is a solid of its own, and nothing is said.
+  ShatterSettings shelled = named;
+  shelled.shell = 0.05;
+  auto thick = Shatterer::create(soup, shelled);
+  ASSERT_TRUE(thick.isOk()) << thick.status().message();
+  for (const std::string& s : thick->warnings()) EXPECT_EQ(s.find("bound no solid"), std::string::npos) << s;
+  EXPECT_GT(thick->levelSet().volume(), 1.0 + 0.5 * 0.05);
 }
 
 TEST(Shatterer, BadInputIsRefusedInOneLineNamingTheObject) {

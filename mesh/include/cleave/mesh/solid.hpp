@@ -137,4 +137,26 @@ struct ShellReport {
 /// @return InvalidArgument for a thickness that is not positive and finite.
 Result<TriangleMesh> shellOpenParts(const TriangleMesh& mesh, double thickness, ShellReport* report = nullptr);
 
+/// What `openPartsOutside` found.
+struct OpenPartsReport {
+  std::size_t parts = 0;             ///< edge-connected parts of the soup
+  std::size_t open_parts = 0;        ///< parts with boundary edges
+  std::size_t outside_parts = 0;     ///< open parts that bound no solid
+  std::size_t outside_triangles = 0; ///< the triangles of those parts
+  double outside_area = 0;           ///< their area (the soup's units, squared)
+  double area = 0;                   ///< the whole soup's area (the soup's units, squared)
+};
+
+/// The open parts of a soup that bound no part of its solid { p : w(p) > 1/2 }: sheets, cards,
+/// single-sided walls and petals that stand apart, which solidSurface drops whole as lying outside and
+/// which shellOpenParts would give a thickness. Each open part (an edge-connected component with
+/// boundary edges) is judged at its 8 largest triangles (the first in order among equals): `winding` is
+/// sampled just in front of and just behind each centroid (SolidTolerances::kProbe of the diagonal, a
+/// quarter of the triangle's height where that is less), and the part bounds nothing where the samples
+/// with w <= 1/2 on both sides hold more than half of its sampled area. A part partly outside and
+/// partly on the solid's surface is not counted. Units: the soup's. Deterministic, whatever the thread
+/// count. Preconditions: vertices welded (mesh::repair); `winding` is the soup's winding number.
+/// A structurally invalid or empty soup gives an empty report.
+OpenPartsReport openPartsOutside(const TriangleMesh& soup, const WindingFunction& winding);
+
 } // namespace cleave::mesh
