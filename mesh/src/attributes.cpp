@@ -8,6 +8,9 @@
 #include <CGAL/AABB_triangle_primitive.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -169,26 +172,6 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
   if (nf > 0 && !a.colour.empty()) out.colour.assign(nt, std::array<float, 12>{});
   if (nf > 0 && !a.tangent.empty()) out.tangent.assign(nt, std::array<float, 12>{});
 
-  auto nearestFace = [&](const Vec3& p, double& distance) -> std::uint32_t {
-    if (!tree_) {
-      tree_ = std::make_unique<Tree>();
-      for (std::uint32_t f = 0; f < nf; ++f) {
-        const auto& c = a.corners[f];
-        if (!((c[1] - c[0]).cross(c[2] - c[0]).squaredNorm() > 0)) continue; // CGAL wants real triangles
-        tree_->triangles.emplace_back(point(c[0]), point(c[1]), point(c[2]));
-        tree_->face.push_back(f);
-      }
-      if (!tree_->triangles.empty()) {
-        tree_->tree.insert(tree_->triangles.cbegin(), tree_->triangles.cend());
-        tree_->tree.accelerate_distance_queries();
-      }
-    }
-    if (tree_->triangles.empty()) return 0;
-    const auto hit = tree_->tree.closest_point_and_primitive(point(p));
-    distance = std::sqrt(CGAL::to_double(CGAL::squared_distance(hit.first, point(p))));
-    return tree_->face[std::size_t(hit.second - tree_->triangles.cbegin())];
-  };
-
   // RelativeTolerance::kWeld of the table's box: a corner farther than this from its own face is not on it.
   auto offFace = [&] {
     if (off_face_ < 0) {
@@ -199,9 +182,72 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
     }
     return off_face_;
   };
+  auto isCap = [&](std::size_t t) { return (t < cap.size() && cap[t]) || m.source[t] == Fragment::kCapSource; };
+  // A corner's weights in a face: the face's own corner where it is one (a triangle taken whole by the
+  // clip: no search), else the closest point's.
+  auto weights = [](const Vec3& p, const std::array<Vec3, 3>& fc, int& same) {
+    same = p == fc[0] ? 0 : p == fc[1] ? 1 : p == fc[2] ? 2 : -1;
+    return same >= 0 ? Eigen::Vector3d(Eigen::Vector3d::Unit(same)) : closestBarycentric(p, fc[0], fc[1], fc[2]);
+  };
+  // The vertices that need the table's nearest face: every corner of a triangle without a source face
+  // (a re-extracted fragment's), and an own face's corner that lies off it. The search runs once per
+  // vertex, not per corner, and in parallel: each query reads the tree only, so the answers are the
+  // same whatever the thread count.
+  constexpr std::uint32_t kUnsearched = UINT32_MAX;
+  std::vector<std::uint32_t> nearest_face(m.vertices.size(), kUnsearched);
+  std::vector<double> nearest_distance(m.vertices.size(), std::numeric_limits<double>::infinity());
+  if (nf > 0) {
+    std::vector<char> need(m.vertices.size(), 0);
+    for (std::size_t t = 0; t < nt; ++t) {
+      if (isCap(t)) continue;
+      const std::uint32_t s = m.source[t];
+      for (int c = 0; c < 3; ++c) {
+        const std::uint32_t v = m.triangles[t][c];
+        if (s >= nf) {
+          need[v] = 1;
+          continue;
+        }
+        int same = -1;
+        const auto& fc = a.corners[s];
+        const Eigen::Vector3d w = weights(m.vertices[v], fc, same);
+        if (same < 0 && (m.vertices[v] - (w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2])).norm() > offFace()) need[v] = 1;
+      }
+    }
+    std::vector<std::uint32_t> queries;
+    for (std::uint32_t v = 0; v < need.size(); ++v)
+      if (need[v]) queries.push_back(v);
+    if (!queries.empty() && !tree_) {
+      tree_ = std::make_unique<Tree>();
+      for (std::uint32_t f = 0; f < nf; ++f) {
+        const auto& c = a.corners[f];
+        if (!((c[1] - c[0]).cross(c[2] - c[0]).squaredNorm() > 0)) continue; // CGAL wants real triangles
+        tree_->triangles.emplace_back(point(c[0]), point(c[1]), point(c[2]));
+        tree_->face.push_back(f);
+      }
+      if (!tree_->triangles.empty()) {
+        tree_->tree.insert(tree_->triangles.cbegin(), tree_->triangles.cend());
+        tree_->tree.build();
+        tree_->tree.accelerate_distance_queries();
+        tree_->tree.closest_point(point(m.vertices[queries.front()])); // any lazy construction, on one thread
+      }
+    }
+    if (!queries.empty() && !tree_->triangles.empty()) {
+      const Tree& tree = *tree_;
+      tbb::parallel_for(
+          tbb::blocked_range<std::size_t>(0, queries.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+              const std::uint32_t v = queries[i];
+              const auto hit = tree.tree.closest_point_and_primitive(point(m.vertices[v]));
+              nearest_distance[v] = std::sqrt(CGAL::to_double(CGAL::squared_distance(hit.first, point(m.vertices[v]))));
+              nearest_face[v] = tree.face[std::size_t(hit.second - tree.triangles.cbegin())];
+            }
+          });
+    }
+  }
+
   for (std::size_t t = 0; t < nt; ++t) {
     const std::uint32_t s = m.source[t];
-    if ((t < cap.size() && cap[t]) || s == Fragment::kCapSource) {
+    if (isCap(t)) {
       out.material[t] = CornerAttributes::kCapMaterial;
       continue;
     }
@@ -214,14 +260,14 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
     else
       ++out.from_nearest_face;
     for (int c = 0; c < 3; ++c) {
-      const Vec3& p = m.vertices[tri[c]];
-      double distance = 0;
-      const std::uint32_t f = own ? s : nearestFace(p, distance);
+      const std::uint32_t v = tri[c];
+      const Vec3& p = m.vertices[v];
+      // A table whose faces are all degenerate gives no nearest face: face 0's attributes, as before.
+      const std::uint32_t f = own ? s : (nearest_face[v] == kUnsearched ? 0 : nearest_face[v]);
+      double distance = own || nearest_face[v] == kUnsearched ? 0.0 : nearest_distance[v];
       const auto& fc = a.corners[f];
-      // Most corners are the face's own corners (a triangle taken whole by the clip): no search.
-      const int same = p == fc[0] ? 0 : p == fc[1] ? 1 : p == fc[2] ? 2 : -1;
-      const Eigen::Vector3d w =
-          same >= 0 ? Eigen::Vector3d(Eigen::Vector3d::Unit(same)) : closestBarycentric(p, fc[0], fc[1], fc[2]);
+      int same = -1;
+      const Eigen::Vector3d w = weights(p, fc, same);
       if (own && same < 0) distance = (p - (w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2])).norm();
       // A corner off its own face (a sliver's apex moved across a crease onto the face beside it, a
       // needle collapsed into a corner of another face) takes the attributes of the input face it lies
@@ -230,9 +276,9 @@ CornerAttributes AttributeSampler::sample(const TriangleMesh& m, std::span<const
       std::uint32_t g = f;
       Eigen::Vector3d wg = w;
       if (own && same < 0 && distance > offFace()) {
-        double nearest = std::numeric_limits<double>::infinity(); // stays so where the tree has no face
-        const std::uint32_t h = nearestFace(p, nearest);
-        if (nearest < distance) {
+        const double nearest = nearest_distance[v]; // infinite where the tree has no face
+        const std::uint32_t h = nearest_face[v];
+        if (h != kUnsearched && nearest < distance) {
           g = h;
           const auto& hc = a.corners[h];
           wg = closestBarycentric(p, hc[0], hc[1], hc[2]);

@@ -107,7 +107,8 @@ struct CornerAttributes {
 };
 
 /// Samples a SurfaceAttributes table at the corners of later surfaces. Builds a search tree over the
-/// input faces the first time a triangle without a source face needs the nearest one. Not thread-safe:
+/// input faces the first time a triangle without a source face needs the nearest one, and searches it
+/// once per vertex, in parallel (TBB; the same answers whatever the thread count). Not thread-safe:
 /// one thread at a time per sampler. The table must outlive the sampler.
 class AttributeSampler {
 public:
