@@ -9,6 +9,8 @@
 #   SHELL_RELATIVE=f  models refused for having no interior are run again with --shell f x diagonal
 #                     (default 0.005; 0 turns the retry off)
 #   TIMEOUT=s  seconds per run before it counts as a failure (default 120)
+#   WRITE=0    time the shatter without writing the fragment files (default 1: each run writes its
+#              fragments, with the asset's look carried, into a scratch folder, as a user's run does)
 # For each model: triangles and parts (from the report), seconds by stage, fragments, exact (clip)
 # fragments, cells split into several solids, the volume sum against the winding-number volume of the
 # input (bench/winding_volume: Monte Carlo, 6000 samples, the exact O(n) winding number of the
@@ -23,6 +25,7 @@ stride=${STRIDE:-1}
 offset=${OFFSET:-0}
 shell_rel=${SHELL_RELATIVE:-0.005}
 timeout_s=${TIMEOUT:-120}
+write=${WRITE:-1}
 mkdir -p "$out/runs"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -38,11 +41,15 @@ while read -r obj; do
   name=$(echo "${obj#"$work"/}" | tr '/' '_' | sed 's/\.obj$//')
   json="$out/runs/$name.json"
   rm -f "$json" "$out/runs/$name.err" "$out/runs/$name.shell.json"
+  files=()
+  rm -rf "$work/fragments"
+  [ "$write" = 1 ] && files=(--out "$work/fragments")
   start=$(date +%s.%N)
   timeout "$timeout_s" "$build/bin/cleave" shatter "$obj" --pieces "$pieces" --seed 1 --json "$json" --quiet \
-    2>"$out/runs/$name.err"
+    "${files[@]}" 2>"$out/runs/$name.err"
   rc=$?
   end=$(date +%s.%N)
+  rm -rf "$work/fragments"
   echo "$rc $(echo "$end - $start" | bc)" >"$out/runs/$name.rc"
   timeout 600 "$build/bin/winding_volume" "$obj" 6000 1 >"$out/runs/$name.wn" 2>/dev/null
   if [ "$rc" != 0 ] && grep -q "no interior" "$out/runs/$name.err" && [ "$shell_rel" != 0 ]; then

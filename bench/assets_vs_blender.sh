@@ -4,8 +4,9 @@
 # PIECES pieces with seeds drawn uniformly in the bounding box by both (--uniform, seed 1), side by side.
 #
 # usage: bench/assets_vs_blender.sh [OUT_DIR] [MODELS=20] [PIECES=20] [RUNS=3]
-# For each model it prints cleave's whole command (median of RUNS) against Blender's fracture operator
-# alone (one run; Blender's start-up and its OBJ import are not counted), both volume errors against
+# For each model it prints cleave's whole command, its fragment files written (median of RUNS),
+# against Blender's fracture operator alone (one run; Blender's start-up and its OBJ import are not
+# counted), both volume errors against
 # the independent winding-number volume of the input (bench/winding_volume, 20,000 Monte Carlo samples,
 # with its standard error), and both outputs' non-manifold and open edges (cleave's from the fragment
 # files by ../shared/tools/meshcheck.py when it is there, else from the report; Blender's from bmesh).
@@ -38,10 +39,10 @@ while read -r obj; do
   name=$(echo "${obj#"$work"/}" | tr '/' '_' | sed 's/\.obj$//')
   base="$out/$name"
   rm -rf "$base.frag" "$base".c*.json "$base.blender.json" "$base.meshcheck.json"
+  # Every run writes its fragment files (the asset's look carried), as a user's does; the last stays.
   for i in $(seq "$runs"); do
-    frag=()
-    [ "$i" = "$runs" ] && frag=(--out "$base.frag")
-    timeout 300 "$build/bin/cleave" shatter "$obj" --pieces "$pieces" --seed 1 --uniform "${frag[@]}" \
+    rm -rf "$base.frag"
+    timeout 300 "$build/bin/cleave" shatter "$obj" --pieces "$pieces" --seed 1 --uniform --out "$base.frag" \
       --json "$base.c$i.json" --quiet 2>"$base.cleave.err"
   done
   [ -n "$meshcheck" ] && [ -f "$meshcheck" ] && [ -d "$base.frag" ] && /usr/bin/python3 "$meshcheck" --sum "$base.frag" >"$base.meshcheck.json"
