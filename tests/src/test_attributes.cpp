@@ -15,7 +15,10 @@
 
 #include "test_support.hpp"
 
+#include <cleave/mesh/primitives.hpp>
+
 #include <assimp/Importer.hpp>
+#include <tbb/global_control.h>
 #include <stb_image.h>
 #include <assimp/scene.h>
 #include <gtest/gtest.h>
@@ -28,6 +31,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <set>
 #include <unordered_map>
@@ -223,6 +227,57 @@ TEST(Attributes, ACornerMovedOntoTheFaceBesideTakesThatFacesUvs) {
   EXPECT_NEAR(c.uv[0][0][4], 11.0, 1e-6);  // on the crease: face 0's own corner
   EXPECT_NEAR(c.uv[0][1][2], 10.25, 1e-5); // a rounding error off face 0: its own
   EXPECT_EQ(c.from_face_beside, 1u);
+}
+
+// Corners without a source face (a re-extracted fragment's) take the UVs of the nearest input face at
+// the closest point. The search runs once per vertex and in parallel: its answers match a brute-force
+// search over every face, and are bit for bit the same with one thread and two. The table's UVs are a
+// continuous field (u = x + 2y, v = z), so faces tied at a shared edge give the same UVs there.
+TEST(Attributes, NearestFaceUvsMatchABruteForceSearchWithOneThreadOrTwo) {
+  using mesh::Vec3;
+  const mesh::TriangleMesh input = mesh::makeIcosphere(1.0, 2);
+  mesh::SurfaceAttributes table;
+  auto field = [](const Vec3& p) { return std::array<double, 2>{p.x() + 2 * p.y(), p.z()}; };
+  table.uv.resize(1);
+  for (const mesh::Triangle& t : input.triangles) {
+    std::array<Vec3, 3> c{input.vertices[t[0]], input.vertices[t[1]], input.vertices[t[2]]};
+    table.corners.push_back(c);
+    std::array<float, 6> uv{};
+    for (int k = 0; k < 3; ++k) {
+      const auto f = field(c[k]);
+      uv[2 * k] = float(f[0]), uv[2 * k + 1] = float(f[1]);
+    }
+    table.uv[0].push_back(uv);
+  }
+  // A finer sphere a little off the input: every corner searches.
+  mesh::TriangleMesh probe = mesh::makeIcosphere(1.03, 3);
+  probe.source.assign(probe.triangles.size(), std::uint32_t(table.faceCount() + 7));
+  auto sample = [&](int threads) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+    mesh::AttributeSampler sampler(table);
+    return sampler.sample(probe, {});
+  };
+  const mesh::CornerAttributes one = sample(1), two = sample(2);
+  ASSERT_EQ(one.uv.size(), 1u);
+  EXPECT_EQ(one.from_nearest_face, probe.triangleCount());
+  EXPECT_EQ(one.uv[0], two.uv[0]);
+  EXPECT_EQ(one.max_distance_to_face, two.max_distance_to_face);
+  double worst = 0;
+  for (std::size_t t = 0; t < probe.triangleCount(); ++t)
+    for (int c = 0; c < 3; ++c) {
+      const Vec3& p = probe.vertices[probe.triangles[t][c]];
+      double best = std::numeric_limits<double>::infinity();
+      std::array<double, 2> expected{};
+      for (const auto& fc : table.corners) {
+        const Eigen::Vector3d w = mesh::closestBarycentric(p, fc[0], fc[1], fc[2]);
+        const Vec3 q = w[0] * fc[0] + w[1] * fc[1] + w[2] * fc[2];
+        if ((q - p).norm() < best) best = (q - p).norm(), expected = field(q);
+      }
+      worst = std::max(worst, best);
+      EXPECT_NEAR(one.uv[0][t][2 * c], expected[0], 1e-5) << "triangle " << t << " corner " << c;
+      EXPECT_NEAR(one.uv[0][t][2 * c + 1], expected[1], 1e-5) << "triangle " << t << " corner " << c;
+    }
+  EXPECT_NEAR(one.max_distance_to_face, worst, 1e-12);
 }
 
 TEST(Attributes, ClosestBarycentricOfCornersEdgesFaceAndDegenerateTriangles) {
