@@ -19,6 +19,7 @@ add_library(cleave_mesh
   src/solid.cpp
   src/split_solids.cpp
   src/shell.cpp
+  src/simplify.cpp
   src/impact.cpp)
 add_library(cleave::mesh ALIAS cleave_mesh)
 set_target_properties(cleave_mesh PROPERTIES EXPORT_NAME mesh OUTPUT_NAME cleave_mesh)

@@ -49,6 +49,7 @@ target_link_libraries(test_mesh_corpus PRIVATE CGAL::CGAL)
 cleave_test(test_mesh_voronoi mesh/test_voronoi.cpp)
 cleave_test(test_mesh_clip mesh/test_clip.cpp)
 cleave_test(test_mesh_solid mesh/test_solid.cpp)
+cleave_test(test_mesh_simplify mesh/test_simplify.cpp)
 cleave_test(test_volume_winding volume/test_winding_number.cpp)
 cleave_test(test_volume_level_set volume/test_level_set.cpp)
 # The band is checked against CGAL's point-triangle distance.

@@ -189,6 +189,9 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
             (sr.mixed_filled
                  ? "; " + std::to_string(sr.mixed_filled) + " clipped solids closed by fans across their open edges"
                  : std::string()) +
+            (sr.mesher_triangles ? "; their surfaces simplified from " + std::to_string(sr.mesher_triangles) + " to " +
+                                       std::to_string(sr.extracted_triangles) + " triangles"
+                                 : std::string()) +
             "; " + std::to_string(sr.cells_split) + " cells split into " + std::to_string(sr.split_solids) +
             " connected solids; worst |V - V_ls| / tolerance " + std::to_string(sr.worst_validation) + "; " +
             std::to_string(sr.slivers_found) + " sliver triangles, " + std::to_string(sr.slivers_left) +
@@ -323,6 +326,8 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
       {"mixed_cells", sr.mixed_cells},
       {"mixed_filled", sr.mixed_filled},
       {"mixed_own_grids", sr.mixed_own_grids},
+      {"mesher_triangles", sr.mesher_triangles},
+      {"extracted_triangles", sr.extracted_triangles},
       {"slivers",
        {{"found", sr.slivers_found},
         {"left", sr.slivers_left},

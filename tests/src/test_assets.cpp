@@ -292,7 +292,7 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
   ASSERT_TRUE(std::filesystem::exists(furniture)) << "sweethome3d-furniture is not installed (.ci/bootstrap)";
   const auto dir = test::scratch("furniture");
   std::size_t models = 0, refused = 0, fragments = 0, exact = 0, right_volume = 0, checked = 0;
-  std::size_t mixed = 0, filled = 0, own_grids = 0;
+  std::size_t mixed = 0, filled = 0, own_grids = 0, mesher_triangles = 0, extracted_triangles = 0;
   for (const Model& m : kFurniture) {
     const std::filesystem::path obj(m.obj);
     const std::string cmd = "unzip -q -o '" + (furniture / m.archive).string() + "' '" + obj.parent_path().string() +
@@ -330,6 +330,14 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
     mixed += r->shatter.report.mixed_cells;
     filled += r->shatter.report.mixed_filled;
     own_grids += r->shatter.report.mixed_own_grids;
+    mesher_triangles += r->shatter.report.mesher_triangles;
+    extracted_triangles += r->shatter.report.extracted_triangles;
+    // The report's count is the fragments' own: every re-extracted fragment's triangles.
+    std::size_t extracted_here = 0;
+    for (const auto& f : r->shatter.fragments)
+      if (f.method == volume::FragmentMethod::LevelSet) extracted_here += f.fragment.mesh.triangleCount();
+    EXPECT_EQ(extracted_here, r->shatter.report.extracted_triangles) << m.obj;
+    EXPECT_LE(r->shatter.report.extracted_triangles, r->shatter.report.mesher_triangles) << m.obj;
     auto loaded = mesh::loadMesh(dir / obj);
     ASSERT_TRUE(loaded.isOk());
     auto soup = mesh::repair(loaded->mesh);
@@ -344,7 +352,8 @@ TEST(Assets, FurnitureSampleShattersIntoClosedConnectedFragmentsOfTheRightVolume
   std::cout << models << " models, " << refused << " refused; " << exact << " of " << fragments
             << " fragments exact; volume right on " << right_volume << " of " << checked << "; " << mixed
             << " cells kept some solids exact beside re-extracted ones (" << filled << " closed by fans, " << own_grids
-            << " on grids of their own)\n";
+            << " on grids of their own); re-extracted surfaces simplified from " << mesher_triangles << " to "
+            << extracted_triangles << " triangles\n";
   EXPECT_LE(refused, kFurnitureRefusalsAllowed);
   EXPECT_GE(double(exact), kFurnitureExactFraction * double(fragments));
   EXPECT_GE(double(right_volume), kFurnitureVolumeFraction * double(checked));

@@ -1,5 +1,6 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/repair.hpp>
+#include <cleave/mesh/simplify.hpp>
 #include <cleave/mesh/tolerances.hpp>
 #include <cleave/mesh/solid.hpp>
 #include <cleave/volume/shatter.hpp>
@@ -22,6 +23,13 @@ namespace {
 constexpr int kMatchSteps = 6;
 constexpr double kMatchTolerance = 1e-3;
 constexpr double kMaxGrowVoxels = 1.0;
+// A re-extracted surface's simplification (ShatterOptions::simplify_extracted): each collapse within
+// this many voxels of the planes it absorbs, the volume moved by at most this fraction of the match.
+constexpr double kSimplifyVoxels = 0.1;
+constexpr double kSimplifyVolumeFraction = 0.1 * kMatchTolerance;
+// Only surfaces of more triangles than this are simplified: below, writing them costs less than the
+// collapses would (about 8 µs a triangle).
+constexpr std::size_t kSimplifyAbove = 20000;
 // Removing a fragment's sliver triangles may move its volume by at most this fraction of it (so a
 // closed input's fragments still sum to its volume ten times closer than the 1e-9 asked of them).
 // A re-extracted fragment is matched to its cell's level-set volume only to kMatchTolerance, and the
@@ -278,6 +286,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       part.why = whole.why;
       part.grown = whole.grown;
       part.level_set_volume = whole.level_set_volume;
+      part.mesher_triangles = k == 0 ? whole.mesher_triangles : 0;
       part.fragment = std::move(solids[k]);
       part.volume = solids.size() == 1 ? whole.volume : mesh::signedVolume(part.fragment.mesh);
       part.part = std::uint32_t(k);
@@ -334,6 +343,38 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       } else {
         prev_grow = next, prev_v = v_next;
       }
+    }
+    f.mesher_triangles = extracted->triangleCount();
+    if (o.simplify_extracted && f.mesher_triangles > kSimplifyAbove) {
+      // Solid by solid, each a closed 2-manifold once split (the mesher's surface may pinch where
+      // solids touch), joined again for the tags and the split that follow; a solid whose simplified
+      // surface intersects itself tries once more at half the distance, else stays as it is.
+      mesh::Fragment whole;
+      whole.mesh = std::move(extracted).value();
+      whole.cap.assign(whole.mesh.triangleCount(), 0);
+      whole.uv.assign(whole.mesh.triangleCount(), {});
+      mesh::TriangleMesh joined;
+      joined.vertices.reserve(whole.mesh.vertexCount());
+      for (mesh::Fragment& solid : mesh::splitSolids(whole)) {
+        mesh::TriangleMesh m = std::move(solid.mesh);
+        const double bound = kSimplifyVolumeFraction * std::abs(mesh::signedVolume(m));
+        for (const double error : {kSimplifyVoxels * h, 0.5 * kSimplifyVoxels * h}) {
+          if (m.triangleCount() <= kSimplifyAbove / 4 || !(bound > 0)) break;
+          mesh::SimplifyReport simplified;
+          auto fewer = mesh::simplifyClosed(m, error, bound, &simplified);
+          if (fewer && simplified.simplified) {
+            m = std::move(fewer).value();
+            break;
+          }
+          if (!simplified.self_intersecting) break;
+        }
+        const auto base = std::uint32_t(joined.vertices.size());
+        joined.vertices.insert(joined.vertices.end(), m.vertices.begin(), m.vertices.end());
+        for (const mesh::Triangle& t : m.triangles) joined.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+      }
+      joined.source.assign(joined.triangles.size(), mesh::kUnknownSource);
+      extracted = std::move(joined);
+      v = mesh::signedVolume(extracted.value());
     }
     f.fragment = tagExtracted(std::move(extracted).value(), cell, h, uv_scale);
     f.grown = grow;
@@ -602,7 +643,13 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
         rep.worst_relative_validation =
             std::max(rep.worst_relative_validation, std::abs(cell_volume - f.level_set_volume) / f.level_set_volume);
     }
-    for (ShatterFragment& g : slots[i]) result.fragments.push_back(std::move(g));
+    for (ShatterFragment& g : slots[i]) {
+      if (g.method == FragmentMethod::LevelSet) {
+        rep.mesher_triangles += g.mesher_triangles;
+        rep.extracted_triangles += g.fragment.mesh.triangleCount();
+      }
+      result.fragments.push_back(std::move(g));
+    }
   }
   rep.level_set_volume = solid.volume();
   result.cell_seeds = std::move(cell_seeds);

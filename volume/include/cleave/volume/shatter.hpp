@@ -71,6 +71,12 @@ struct ShatterOptions {
   /// still hold its level-set volume within the validation tolerance of the clip's area. Where any step
   /// fails, and where this is false, such a cell is re-extracted whole from the object's level set.
   bool mix_exact_parts = true;
+  /// A re-extracted fragment's surface, a few triangles per voxel it crosses (a petal's crumb on a fine
+  /// grid of its own: 88,622), is simplified by edge collapses that stay within a tenth of a voxel of
+  /// the planes they absorb (mesh::simplifyClosed), kept only where it is still a closed 2-manifold
+  /// free of self-intersections whose volume moved by under a tenth of the re-extraction's match
+  /// (1e-4 of it). False: the mesher's surface as it is.
+  bool simplify_extracted = true;
   /// A box (length units) the Voronoi cells must cover besides the surface's own: the soup's where its
   /// level set, not the clipped surface, defines the solid (that solid may reach beyond the surface).
   /// Empty (the default): the surface's box only.
@@ -106,6 +112,9 @@ struct ShatterFragment {
   /// solids (mesh::splitSolids), each is its own fragment, numbered `part` within the cell; they share
   /// the cell's `level_set_volume`, which their volumes sum to.
   std::uint32_t part = 0, parts = 1;
+  /// For LevelSet, on the first part of an extraction (0 on its other parts and on clipped fragments):
+  /// the triangles the mesher gave the extraction before ShatterOptions::simplify_extracted.
+  std::size_t mesher_triangles = 0;
 };
 
 struct ShatterReport {
@@ -132,6 +141,9 @@ struct ShatterReport {
   /// Sliver triangles (mesh::removeSlivers) over all fragments: found, and left in place after the
   /// flips and collapses that removed the others.
   std::size_t slivers_found = 0, slivers_left = 0, sliver_flips = 0, sliver_collapses = 0;
+  /// Re-extracted fragments: the triangles the mesher gave them, and the triangles they have (after
+  /// ShatterOptions::simplify_extracted).
+  std::size_t mesher_triangles = 0, extracted_triangles = 0;
 };
 
 struct ShatterResult {
