@@ -39,7 +39,8 @@ struct ErrorStop {
 
 // No collapse may leave a vertex with more triangles about it than this: on a flat region every
 // collapse costs nothing, and without a bound its vertices gather into fans whose every later
-// collapse and cost update visits the whole fan (a bookcase's 53,358 triangles took 4.6 s).
+// collapse and cost update visits the whole fan (full-bookcase, one re-extraction of 44,220
+// triangles: its validation took 4.69 s, 0.65 s with the bound, 0.10 s without simplifying).
 constexpr std::size_t kMaxValence = 12;
 // No collapse may make a triangle of its star thinner (height over longest edge) than this, or than
 // that triangle was before where it was thinner already.

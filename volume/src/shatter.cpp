@@ -30,6 +30,8 @@ constexpr double kSimplifyVolumeFraction = 0.1 * kMatchTolerance;
 // Only surfaces of more triangles than this are simplified: below, writing them costs less than the
 // collapses would (about 8 µs a triangle).
 constexpr std::size_t kSimplifyAbove = 20000;
+// Within such a surface, its solids of this many triangles or fewer stay as they are.
+constexpr std::size_t kSimplifySolidsAbove = kSimplifyAbove / 4;
 // Removing a fragment's sliver triangles may move its volume by at most this fraction of it (so a
 // closed input's fragments still sum to its volume ten times closer than the 1e-9 asked of them).
 // A re-extracted fragment is matched to its cell's level-set volume only to kMatchTolerance, and the
@@ -356,21 +358,22 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
       mesh::TriangleMesh joined;
       joined.vertices.reserve(whole.mesh.vertexCount());
       for (mesh::Fragment& solid : mesh::splitSolids(whole)) {
-        mesh::TriangleMesh m = std::move(solid.mesh);
-        const double bound = kSimplifyVolumeFraction * std::abs(mesh::signedVolume(m));
+        mesh::TriangleMesh surface = std::move(solid.mesh);
+        const double bound = kSimplifyVolumeFraction * std::abs(mesh::signedVolume(surface));
         for (const double error : {kSimplifyVoxels * h, 0.5 * kSimplifyVoxels * h}) {
-          if (m.triangleCount() <= kSimplifyAbove / 4 || !(bound > 0)) break;
+          if (surface.triangleCount() <= kSimplifySolidsAbove || !(bound > 0)) break;
           mesh::SimplifyReport simplified;
-          auto fewer = mesh::simplifyClosed(m, error, bound, &simplified);
+          auto fewer = mesh::simplifyClosed(surface, error, bound, &simplified);
           if (fewer && simplified.simplified) {
-            m = std::move(fewer).value();
+            surface = std::move(fewer).value();
             break;
           }
           if (!simplified.self_intersecting) break;
         }
         const auto base = std::uint32_t(joined.vertices.size());
-        joined.vertices.insert(joined.vertices.end(), m.vertices.begin(), m.vertices.end());
-        for (const mesh::Triangle& t : m.triangles) joined.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+        joined.vertices.insert(joined.vertices.end(), surface.vertices.begin(), surface.vertices.end());
+        for (const mesh::Triangle& t : surface.triangles)
+          joined.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
       }
       joined.source.assign(joined.triangles.size(), mesh::kUnknownSource);
       extracted = std::move(joined);

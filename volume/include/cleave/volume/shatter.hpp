@@ -71,11 +71,12 @@ struct ShatterOptions {
   /// still hold its level-set volume within the validation tolerance of the clip's area. Where any step
   /// fails, and where this is false, such a cell is re-extracted whole from the object's level set.
   bool mix_exact_parts = true;
-  /// A re-extracted fragment's surface, a few triangles per voxel it crosses (a petal's crumb on a fine
-  /// grid of its own: 88,622), is simplified by edge collapses that stay within a tenth of a voxel of
-  /// the planes they absorb (mesh::simplifyClosed), kept only where it is still a closed 2-manifold
-  /// free of self-intersections whose volume moved by under a tenth of the re-extraction's match
-  /// (1e-4 of it). False: the mesher's surface as it is.
+  /// A re-extraction of more than 20,000 triangles (a few per voxel the surface crosses: a petal's
+  /// crumb on a fine grid of its own had 88,622) is simplified, each of its solids of over 5,000
+  /// triangles by edge collapses that stay within a tenth of a voxel of the planes they absorb
+  /// (mesh::simplifyClosed), kept only where it is still a closed 2-manifold free of self-intersections
+  /// whose volume moved by under 1e-4 of it (once more at half the distance where it intersected
+  /// itself). False: the mesher's surface as it is.
   bool simplify_extracted = true;
   /// A box (length units) the Voronoi cells must cover besides the surface's own: the soup's where its
   /// level set, not the clipped surface, defines the solid (that solid may reach beyond the surface).
