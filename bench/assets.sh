@@ -12,10 +12,10 @@
 #   WRITE=0    time the shatter without writing the fragment files (default 1: each run writes its
 #              fragments, with the asset's look carried, into a scratch folder, as a user's run does)
 # For each model: triangles and parts (from the report), seconds by stage, fragments, exact (clip)
-# fragments, cells split into several solids, the volume sum against the winding-number volume of the
-# input (bench/winding_volume: Monte Carlo, 6000 samples, the exact O(n) winding number of the
-# repaired soup, independent of the pipeline's solid, fill and level set) and its sampling error, and
-# the refusal with its reason.
+# fragments, cells split into several solids, the fragments' triangles, the volume sum against the
+# winding-number volume of the input (bench/winding_volume: Monte Carlo, 6000 samples, the exact O(n)
+# winding number of the repaired soup, independent of the pipeline's solid, fill and level set) and
+# its sampling error, and the refusal with its reason.
 set -uo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${CLEAVE_BUILD_DIR:-$root/build}
@@ -98,14 +98,17 @@ for rc_path in sorted(glob.glob(os.path.join(out, "runs", "*.rc"))):
     t = r["timings"]
     rows.append(dict(name=name, tris=r["solid"]["triangles"], wall=wall, total=t["total"], solid=t.get("solid", 0),
                      levelset=t["levelset"], validate=t["validate"], frags=len(f), exact=exact, bad=bad,
-                     split=r.get("cells_split", 0), err=err, sig=sig))
+                     split=r.get("cells_split", 0), err=err, sig=sig,
+                     written=sum(x["triangles"] for x in f), mesher=r.get("mesher_triangles", 0),
+                     extracted=r.get("extracted_triangles", 0)))
 with open(os.path.join(out, "assets.tsv"), "w") as tsv:
-    tsv.write("model\ttriangles\twall_s\ttotal_s\tsolid_s\tlevelset_s\tvalidate_s\tfragments\texact\topen\tcells_split\tvolume_vs_winding\tsampling_sigma\n")
+    tsv.write("model\ttriangles\twall_s\ttotal_s\tsolid_s\tlevelset_s\tvalidate_s\tfragments\texact\topen\tcells_split\tvolume_vs_winding\tsampling_sigma\ttriangles_out\n")
     for x in rows:
         err = "" if x["err"] is None else f"{x['err']:+.4f}"
         sig = "" if x["sig"] is None else f"{x['sig']:.4f}"
         tsv.write(f"{x['name']}\t{x['tris']}\t{x['wall']:.3f}\t{x['total']:.3f}\t{x['solid']:.3f}\t{x['levelset']:.3f}\t"
-                  f"{x['validate']:.3f}\t{x['frags']}\t{x['exact']}\t{x['bad']}\t{x['split']}\t{err}\t{sig}\n")
+                  f"{x['validate']:.3f}\t{x['frags']}\t{x['exact']}\t{x['bad']}\t{x['split']}\t{err}\t{sig}\t"
+                  f"{x['written']}\n")
     for name, why, shell in refused + failed:
         tsv.write(f"{name}\trefused\t{why}\t{'shell: %d fragments' % len(shell['fragments']) if shell else ''}\n")
 n = len(rows) + len(refused) + len(failed)
@@ -123,6 +126,8 @@ print(f"models {n}: shattered {len(rows)} ({100 * len(rows) / max(n, 1):.1f}%), 
       f"; of the refused, {shelled} shatter with --shell")
 print(f"fragments {frags}: exact {exact} ({100 * exact / max(frags, 1):.1f}%), open {sum(x['bad'] for x in rows)}, "
       f"cells split into solids {sum(x['split'] for x in rows)}")
+print(f"fragment triangles {sum(x['written'] for x in rows)}; re-extracted ones simplified from "
+      f"{sum(x['mesher'] for x in rows)} to {sum(x['extracted'] for x in rows)}")
 print(f"volume within 1% (or 3 sigma) of the winding-number volume: {within} of {len(checked)} "
       f"({100 * within / max(len(checked), 1):.1f}%)")
 if walls:
