@@ -280,17 +280,19 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     // Open parts that bound no solid are dropped whole, however large (a lily's petals, a card on a
     // table): the user is told how much, and of --shell. With a shell every open part has a thickness.
     mesh::OpenPartsReport open_parts;
+    std::string open_share; // their share of the surface's area, in percent (three digits)
     if (!input_closed && st.shell <= 0) {
       const volume::WindingNumber& w = soupWinding();
       open_parts = mesh::openPartsOutside(object, [&w](const mesh::Vec3& p) { return w(p); });
       lap("open_parts");
-      if (open_parts.outside_parts > 0)
-        im.warnings.push_back(
-            file + ": " + std::to_string(open_parts.outside_parts) + " of " + std::to_string(open_parts.parts) +
-            " parts are open and bound no solid (" + std::to_string(open_parts.outside_triangles) + " triangles, " +
-            threeDigits(100.0 * open_parts.outside_area / open_parts.area) +
-            "% of the surface's area); the fragments leave them out. --shell T (a scene's object.shell) gives "
-            "open parts a thickness T");
+      if (open_parts.outside_parts > 0) {
+        open_share = threeDigits(100.0 * open_parts.outside_area / open_parts.area);
+        im.warnings.push_back(file + ": " + std::to_string(open_parts.outside_parts) + " of " +
+                              std::to_string(open_parts.parts) + " parts are open and bound no solid (" +
+                              std::to_string(open_parts.outside_triangles) + " triangles, " + open_share +
+                              "% of the surface's area); the fragments leave them out. --shell T (a scene's "
+                              "object.shell) gives open parts a thickness T");
+      }
     }
     if (input_closed && pairs.empty()) {
       solid_note = "closed, no self-intersections: the surface bounds its solid as it is";
@@ -488,8 +490,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     const double divergence = mesh::signedVolume(surface);
     const double t_solid = since(t);
     if (open_parts.outside_parts > 0)
-      solid_note += "; " + std::to_string(open_parts.outside_parts) + " open parts (" +
-                    threeDigits(100.0 * open_parts.outside_area / open_parts.area) +
+      solid_note += "; " + std::to_string(open_parts.outside_parts) + " open parts (" + open_share +
                     "% of the area) bound no solid and are left out";
     stage("solid", t_solid, nullptr, snap_note + solid_note);
 
