@@ -8,15 +8,19 @@
 
 #include <CGAL/Constrained_Delaunay_triangulation_2.h>
 #include <CGAL/Exact_predicates_exact_constructions_kernel.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
 #include <CGAL/intersections.h>
 
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <map>
+#include <optional>
 #include <unordered_map>
 
 namespace cleave::mesh {
@@ -53,46 +57,218 @@ void intersect(const EK::Triangle_3& self, const EK::Triangle_3& other, std::vec
   }
 }
 
+// Exact predicates on the input's doubles (CGAL's static and dynamic filters, exact where they fail).
+using IK = CGAL::Exact_predicates_inexact_constructions_kernel;
+IK::Point_3 inputPoint(const Vec3& v) { return IK::Point_3(v.x(), v.y(), v.z()); }
+
+// Which side of the plane of (a, b, c) the point d lies on: +1, −1, or 0 on it. Exact.
+int side(const IK::Point_3& a, const IK::Point_3& b, const IK::Point_3& c, const IK::Point_3& d) {
+  return int(CGAL::orientation(a, b, c, d));
+}
+
+// The vertex of three side signs (none zero, not all equal) that lies alone on its side.
+int lonely(const std::array<int, 3>& s) { return s[0] == s[1] ? 2 : (s[0] == s[2] ? 1 : 0); }
+
+// Whether the line through u and v meets the triangle (a, b, c) inside: +1 strictly inside, −1
+// outside, 0 on an edge or corner (then the general intersection decides). Exact.
+int lineThroughInside(const IK::Point_3& u, const IK::Point_3& v, const std::array<IK::Point_3, 3>& t) {
+  const int o0 = side(u, v, t[0], t[1]), o1 = side(u, v, t[1], t[2]), o2 = side(u, v, t[2], t[0]);
+  if (o0 == 0 || o1 == 0 || o2 == 0) return 0;
+  return o0 == o1 && o1 == o2 ? 1 : -1;
+}
+
+// A pair in general position meets in a segment whose two ends are each where an edge of one
+// triangle crosses the other's plane: found with exact predicates on the input alone, and built as
+// such (an edge's point at a ratio of two plane distances), so that an exact evaluation, where a
+// filter of the triangulation fails, costs a few rational operations instead of CGAL's whole
+// triangle–triangle intersection. End points on an edge of `self` carry the edge (0: corners 0–1,
+// 1: 1–2, 2: 2–0); the others lie strictly inside `self`, on an edge of `other` (its corners'
+// coordinates, sorted, name the point: the cuts of two triangles that share that edge meet there).
+struct GenericEnd {
+  int self_edge = -1;             // −1: inside self
+  std::array<Vec3, 2> other_edge; // inside self: the edge of other through it, its ends sorted
+};
+struct GenericCut {
+  GenericEnd end[2];
+  std::uint32_t other;
+};
+
+// Classifies the pair: true and `cut` set where it is in general position (no corner of either on the
+// other's plane, no edge through the other's rim); false where the general intersection must decide.
+bool genericCut(const std::array<IK::Point_3, 3>& t, const std::array<IK::Point_3, 3>& o, const std::array<Vec3, 3>& ov,
+                GenericCut& cut) {
+  std::array<int, 3> so{}, st{};
+  for (int i = 0; i < 3; ++i) {
+    so[i] = side(t[0], t[1], t[2], o[i]);
+    st[i] = side(o[0], o[1], o[2], t[i]);
+    if (so[i] == 0 || st[i] == 0) return false;
+  }
+  if ((so[0] == so[1] && so[1] == so[2]) || (st[0] == st[1] && st[1] == st[2])) return false;
+  const int k = lonely(so), m = lonely(st);
+  int found = 0;
+  // The two edges of `other` from its lonely corner cross self's plane: inside self, they end the cut.
+  for (const int j : {(k + 1) % 3, (k + 2) % 3}) {
+    const int in = lineThroughInside(o[k], o[j], t);
+    if (in == 0) return false;
+    if (in > 0) {
+      if (found == 2) return false;
+      GenericEnd& e = cut.end[found++];
+      e.self_edge = -1;
+      e.other_edge = {ov[k], ov[j]};
+      if (std::lexicographical_compare(e.other_edge[1].data(), e.other_edge[1].data() + 3, e.other_edge[0].data(),
+                                       e.other_edge[0].data() + 3))
+        std::swap(e.other_edge[0], e.other_edge[1]);
+    }
+  }
+  // The two edges of self from its lonely corner cross other's plane: inside other, they end the cut.
+  for (const int j : {(m + 1) % 3, (m + 2) % 3}) {
+    const int in = lineThroughInside(t[m], t[j], o);
+    if (in == 0) return false;
+    if (in > 0) {
+      if (found == 2) return false;
+      // Edge (m, m+1) is edge m; edge (m+2, m) is edge m+2.
+      cut.end[found++].self_edge = j == (m + 1) % 3 ? m : j;
+    }
+  }
+  return found == 2;
+}
+
 // Triangle `t` of the soup split along its cuts: the pieces' corners rounded to doubles, each piece
 // oriented as the triangle is. Everything exact is made and dropped on the calling thread (CGAL's lazy
-// numbers are not shared between threads).
+// numbers are not shared between threads). `generic` counts the partners met in general position.
 std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::uint32_t t,
-                                               const std::vector<std::uint32_t>& partners) {
+                                               const std::vector<std::uint32_t>& partners, std::size_t& generic) {
   const Triangle& tri = soup.triangles[t];
-  const P3 A = exactPoint(soup.vertices[tri[0]]), B = exactPoint(soup.vertices[tri[1]]),
-           C = exactPoint(soup.vertices[tri[2]]);
-  const EK::Triangle_3 self(A, B, C);
+  const std::array<Vec3, 3> tv{soup.vertices[tri[0]], soup.vertices[tri[1]], soup.vertices[tri[2]]};
+  const std::array<IK::Point_3, 3> ti{inputPoint(tv[0]), inputPoint(tv[1]), inputPoint(tv[2])};
+  const P3 A = exactPoint(tv[0]), B = exactPoint(tv[1]), C = exactPoint(tv[2]);
+  std::optional<EK::Triangle_3> self; // built only for a pair the general intersection decides
   std::vector<Cut> cuts;
+  std::vector<GenericCut> generic_cuts;
   for (std::uint32_t o : partners) {
     const Triangle& ot = soup.triangles[o];
-    intersect(self,
-              EK::Triangle_3(exactPoint(soup.vertices[ot[0]]), exactPoint(soup.vertices[ot[1]]),
-                             exactPoint(soup.vertices[ot[2]])),
-              cuts);
+    const std::array<Vec3, 3> ov{soup.vertices[ot[0]], soup.vertices[ot[1]], soup.vertices[ot[2]]};
+    GenericCut g;
+    if (genericCut(ti, {inputPoint(ov[0]), inputPoint(ov[1]), inputPoint(ov[2])}, ov, g)) {
+      g.other = o;
+      generic_cuts.push_back(g);
+      continue;
+    }
+    if (!self) self.emplace(A, B, C);
+    intersect(*self, EK::Triangle_3(exactPoint(ov[0]), exactPoint(ov[1]), exactPoint(ov[2])), cuts);
   }
+  generic += generic_cuts.size();
   // Project along the normal's largest component, keeping the plane's handedness: axis a drops, and
   // (a+1, a+2) is counter-clockwise seen from +a.
+  const Vec3 nd = (tv[1] - tv[0]).cross(tv[2] - tv[0]);
   const EK::Vector_3 n = CGAL::cross_product(B - A, C - A);
-  const Vec3 nd(CGAL::to_double(n.x()), CGAL::to_double(n.y()), CGAL::to_double(n.z()));
   int a = 0;
   nd.cwiseAbs().maxCoeff(&a);
   const int u = (a + 1) % 3, v = (a + 2) % 3;
   const bool reversed = CGAL::is_negative(n[a]);
   auto flat = [&](const P3& p) { return P2(p[u], p[v]); };
+  auto flatInput = [&](const Vec3& p) { return P2(p[u], p[v]); };
+  // The point of segment (p, q) on the plane through `on` with normal `normal`, seen in self's
+  // projection: p + (q − p)·d_p / (d_p − d_q), d the distances to the plane (scaled by the normal).
+  auto crossing = [&](const Vec3& p, const Vec3& q, const P3& on, const EK::Vector_3& normal) {
+    const EK::FT dp = normal * (exactPoint(p) - on), dq = normal * (exactPoint(q) - on);
+    const EK::FT r = dp / (dp - dq);
+    const P2 fp = flatInput(p), fq = flatInput(q);
+    return P2(fp.x() + (fq.x() - fp.x()) * r, fp.y() + (fq.y() - fp.y()) * r);
+  };
   Cdt cdt;
-  cdt.insert_constraint(flat(A), flat(B));
-  cdt.insert_constraint(flat(B), flat(C));
-  cdt.insert_constraint(flat(C), flat(A));
+  const Cdt::Vertex_handle corner[3] = {cdt.insert(flatInput(tv[0])), cdt.insert(flatInput(tv[1])),
+                                        cdt.insert(flatInput(tv[2]))};
+  std::vector<std::pair<Cdt::Vertex_handle, Cdt::Vertex_handle>> generic_edges(generic_cuts.size());
+  if (!generic_cuts.empty()) {
+    // Ends on self's edges: sorted along each edge by their ratio (exact comparisons, equal ratios one
+    // vertex) and inserted into the edge they lie on, so that no point is located through a
+    // collinear test.
+    struct OnEdge {
+      EK::FT ratio; // from the edge's first corner
+      P2 point;
+      std::size_t cut;
+      int end;
+    };
+    std::array<std::vector<OnEdge>, 3> on_edge;
+    std::map<std::array<double, 6>, Cdt::Vertex_handle> inside; // by the edge of other through the point
+    std::map<std::uint32_t, EK::Vector_3> normals;
+    auto normalOf = [&](std::uint32_t o) -> const EK::Vector_3& {
+      auto it = normals.find(o);
+      if (it == normals.end()) {
+        const Triangle& ot = soup.triangles[o];
+        const P3 o0 = exactPoint(soup.vertices[ot[0]]);
+        it = normals
+                 .emplace(o, CGAL::cross_product(exactPoint(soup.vertices[ot[1]]) - o0,
+                                                 exactPoint(soup.vertices[ot[2]]) - o0))
+                 .first;
+      }
+      return it->second;
+    };
+    for (std::size_t c = 0; c < generic_cuts.size(); ++c)
+      for (int e = 0; e < 2; ++e) {
+        const GenericEnd& end = generic_cuts[c].end[e];
+        if (end.self_edge < 0) {
+          std::array<double, 6> key;
+          for (int k = 0; k < 3; ++k) key[k] = end.other_edge[0][k], key[3 + k] = end.other_edge[1][k];
+          auto [it, added] = inside.emplace(key, Cdt::Vertex_handle());
+          if (added) it->second = cdt.insert(crossing(end.other_edge[0], end.other_edge[1], A, n));
+          (e == 0 ? generic_edges[c].first : generic_edges[c].second) = it->second;
+          continue;
+        }
+        const int i0 = end.self_edge, i1 = (end.self_edge + 1) % 3;
+        const Triangle& ot = soup.triangles[generic_cuts[c].other];
+        const P3 on = exactPoint(soup.vertices[ot[0]]);
+        const EK::Vector_3& no = normalOf(generic_cuts[c].other);
+        const EK::FT d0 = no * (exactPoint(tv[i0]) - on), d1 = no * (exactPoint(tv[i1]) - on);
+        const EK::FT r = d0 / (d0 - d1);
+        const P2 f0 = flatInput(tv[i0]), f1 = flatInput(tv[i1]);
+        on_edge[i0].push_back({r, P2(f0.x() + (f1.x() - f0.x()) * r, f0.y() + (f1.y() - f0.y()) * r), c, e});
+      }
+    for (int e = 0; e < 3; ++e) {
+      auto& list = on_edge[e];
+      std::stable_sort(list.begin(), list.end(), [](const OnEdge& x, const OnEdge& y) { return x.ratio < y.ratio; });
+      Cdt::Vertex_handle prev = corner[e], last;
+      const Cdt::Vertex_handle to = corner[(e + 1) % 3];
+      for (std::size_t k = 0; k < list.size(); ++k) {
+        if (k == 0 || list[k].ratio != list[k - 1].ratio) {
+          Cdt::Face_handle f;
+          int i = 0;
+          // The rest of the edge is always an edge of the triangulation: it lies on the hull.
+          if (cdt.is_edge(prev, to, f, i))
+            last = cdt.insert(list[k].point, Cdt::EDGE, f, i);
+          else
+            last = cdt.insert(list[k].point);
+          prev = last;
+        }
+        (list[k].end == 0 ? generic_edges[list[k].cut].first : generic_edges[list[k].cut].second) = last;
+      }
+    }
+  }
   for (const Cut& c : cuts) {
     if (c.a == c.b)
       cdt.insert(flat(c.a));
     else
       cdt.insert_constraint(flat(c.a), flat(c.b));
   }
+  // A generic cut that is already an edge of the triangulation is marked as a constraint on both of
+  // its faces (what insert_constraint does after testing every edge around its end for collinearity);
+  // the others are inserted.
+  for (const auto& [x, y] : generic_edges) {
+    if (x == y) continue;
+    Cdt::Face_handle f;
+    int i = 0;
+    if (cdt.is_edge(x, y, f, i)) {
+      f->set_constraint(i, true);
+      f->neighbor(i)->set_constraint(cdt.mirror_index(f, i), true);
+    } else {
+      cdt.insert_constraint(x, y);
+    }
+  }
   // Back to the plane: p_a from n · (p − A) = 0, in doubles from the points' interval approximations
   // (a few ulps off the exact point; corners that should be one are welded afterwards). Each vertex
   // once; the triangle's own corners keep their input coordinates.
-  const Vec3 a0 = soup.vertices[tri[0]];
+  const Vec3 a0 = tv[0];
   auto lift = [&](const P2& q) {
     double coord[3];
     coord[u] = CGAL::to_double(q.x());
@@ -100,13 +276,11 @@ std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::ui
     coord[a] = a0[a] - (nd[u] * (coord[u] - a0[u]) + nd[v] * (coord[v] - a0[v])) / nd[a];
     return Vec3(coord[0], coord[1], coord[2]);
   };
-  const P2 fa = flat(A), fb = flat(B), fc = flat(C);
   std::vector<Vec3> lifted;
   for (auto vh = cdt.finite_vertices_begin(); vh != cdt.finite_vertices_end(); ++vh) {
-    const P2& q = vh->point();
     vh->info() = std::uint32_t(lifted.size());
-    lifted.push_back(q == fa ? soup.vertices[tri[0]]
-                             : (q == fb ? soup.vertices[tri[1]] : (q == fc ? soup.vertices[tri[2]] : lift(q))));
+    const Cdt::Vertex_handle h = vh;
+    lifted.push_back(h == corner[0] ? tv[0] : (h == corner[1] ? tv[1] : (h == corner[2] ? tv[2] : lift(vh->point()))));
   }
   std::vector<std::array<Vec3, 3>> out;
   for (auto f = cdt.finite_faces_begin(); f != cdt.finite_faces_end(); ++f) {
@@ -181,9 +355,13 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
     if (!partners[t].empty()) cut.push_back(t);
   rep.triangles_split = cut.size();
   std::vector<std::vector<std::array<Vec3, 3>>> split(cut.size());
+  std::atomic<std::size_t> generic{0};
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cut.size(), 8), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i != r.end(); ++i) split[i] = splitTriangle(soup, cut[i], partners[cut[i]]);
+    std::size_t g = 0;
+    for (std::size_t i = r.begin(); i != r.end(); ++i) split[i] = splitTriangle(soup, cut[i], partners[cut[i]], g);
+    generic += g;
   });
+  rep.generic_pairs = generic / 2;
 
   rep.seconds_split = lap();
   // One vertex per distinct double point, the soup's own first (uncut triangles keep their corners).

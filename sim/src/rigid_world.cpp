@@ -36,6 +36,11 @@ constexpr double kMarginOfExtent = 0.01;
 // bounds that end at the hull, pieces resting on each other lost their contacts whenever they parted
 // by a hair, and the cube from 20 m settled at 4.56 s against 3.84 s with this pad.
 constexpr double kContactPadOfExtent = 0.1;
+// A body whose pose stays this close to where it was for RigidWorldOptions::rest_time is still, whatever
+// its velocity does from step to step: its centre within this fraction of its size, its turn within
+// this angle (rad). A sliding or rolling piece leaves both within a few steps.
+constexpr double kStillShiftOfSize = 0.03;
+constexpr double kStillTurn = 0.03;
 
 btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
 Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
@@ -125,6 +130,10 @@ struct RigidWorld::Impl {
     double mass = 0;
     Vec3 inertia = Vec3::Zero(); // principal moments
     bool fixed = false;          // a fixed collider for now (sleep_by_body)
+    double size = 0;             // m, the piece's size (as given to add)
+    // Where the body was when it last moved by more than the stillness bounds, and since when (s).
+    btTransform still_pose = btTransform::getIdentity();
+    double still_since = 0;
   };
   std::vector<Entry> entries;
   double time = 0;
@@ -182,6 +191,8 @@ struct RigidWorld::Impl {
     b->getBroadphaseHandle()->m_collisionFilterMask = int(btBroadphaseProxy::AllFilter);
     b->forceActivationState(ACTIVE_TAG);
     b->setDeactivationTime(0);
+    e.still_pose = b->getWorldTransform();
+    e.still_since = time;
     e.fixed = false;
     ++sleep.freeings;
   }
@@ -189,16 +200,32 @@ struct RigidWorld::Impl {
   // After a step, from one look at the bounds that overlap: a fixed body that a moving body nears is
   // freed (before the next step, in which they could touch), and a body still for rest_time that no
   // moving body nears is fixed; both in the entries' order.
+  //
+  // Still is either of two things: Bullet's time below its sleeping thresholds (which one step above
+  // them restarts), or a pose that has stayed within kStillShiftOfSize of the body's size and
+  // kStillTurn for rest_time. The second is for a small piece the contact solver keeps rattling in
+  // place: a camel's 1 cm shard from 20 m, lifted a tenth of a millimetre out of the ground and
+  // dropped back every 0.14 s with a one-step spin of 2 rad/s, kept every piece of the scene awake
+  // for 3.5 s more.
   void sleepByBody() {
     const std::vector<char> near = nearMotion();
     for (std::size_t k = 0; k < entries.size(); ++k) {
       Entry& e = entries[k];
       const btRigidBody& b = *e.body;
+      if (!e.fixed) {
+        const btTransform& now = b.getWorldTransform();
+        const btQuaternion turn = e.still_pose.getRotation().inverse() * now.getRotation();
+        if ((now.getOrigin() - e.still_pose.getOrigin()).length() > kStillShiftOfSize * e.size ||
+            std::abs(turn.getAngle()) > kStillTurn) {
+          e.still_pose = now;
+          e.still_since = time;
+        }
+      }
+      const bool still = b.getDeactivationTime() > options.rest_time || time - e.still_since >= options.rest_time;
       // (Bullet counts a body's time below its sleeping thresholds, and restarts it when it moves.)
       if (e.fixed && near[k])
         free(e);
-      else if (!e.fixed && !near[k] && b.getActivationState() != ISLAND_SLEEPING &&
-               b.getDeactivationTime() > options.rest_time && atRest(e))
+      else if (!e.fixed && !near[k] && b.getActivationState() != ISLAND_SLEEPING && still && atRest(e))
         fix(e);
     }
   }
@@ -236,7 +263,7 @@ struct RigidWorld::Impl {
     body->setUserIndex(int(entries.size()));
     world.addRigidBody(body.get());
     btRigidBody* raw = body.get();
-    entries.push_back({std::move(body), principal, mass, moments});
+    entries.push_back({std::move(body), principal, mass, moments, false, size, start, time});
     return raw;
   }
 };
@@ -439,6 +466,8 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
   for (Impl::Entry& e : m.entries) {
     e.body->forceActivationState(ACTIVE_TAG);
     e.body->setDeactivationTime(0);
+    e.still_pose = e.body->getWorldTransform();
+    e.still_since = m.time;
   }
   // Contacts found while separating are of the old positions: let the first step find its own.
   for (int i = m.world.getDispatcher()->getNumManifolds() - 1; i >= 0; --i)

@@ -289,6 +289,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
        {{"resolved", im.resolved.has_value()},
         {"intersecting_pairs", im.sol.intersecting_pairs},
         {"triangles_split", im.sol.triangles_split},
+        {"generic_pairs", im.sol.generic_pairs},
         {"pieces", im.sol.pieces},
         {"coincident_pieces", im.sol.coincident_pieces},
         {"kept", im.sol.kept},

@@ -6,6 +6,7 @@
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/tolerances.hpp>
 #include <cleave/mesh/solid.hpp>
+#include <cleave/mesh/voronoi.hpp>
 
 #include <gtest/gtest.h>
 
@@ -46,6 +47,16 @@ void expectClosedManifold(const mesh::TriangleMesh& m) {
   EXPECT_TRUE(topo.closed);
   EXPECT_EQ(topo.open_edges, 0u);
   EXPECT_EQ(topo.nonmanifold_edges, 0u);
+}
+
+// A convex mesh as the cell of its faces' half-spaces.
+mesh::ConvexCell halfSpacesOf(const mesh::TriangleMesh& m) {
+  mesh::ConvexCell c;
+  for (std::size_t t = 0; t < m.triangleCount(); ++t) {
+    const Vec3 n = mesh::doubleAreaVector(m, t).normalized();
+    c.planes.push_back({n, n.dot(m.vertices[m.triangles[t][0]])});
+  }
+  return c;
 }
 
 } // namespace
@@ -149,6 +160,54 @@ TEST(Solid, ARotatedBoxThroughABoxIsClosedAndExactToItsParts) {
   EXPECT_EQ(agree, n);
   const double mc = inside_soup / double(n) * std::pow(4.4, 3);
   EXPECT_NEAR(v, mc, 4 * std::sqrt(mc * std::pow(4.4, 3) / n));
+}
+
+TEST(Solid, ThreeSpheresInGeneralPositionResolveToTheirUnionByInclusionExclusion) {
+  // Turned icospheres: no corner on another's plane, no edge through another's rim, so every pair is
+  // cut through edge–plane crossings, and the three overlap, so that cuts of two partners cross inside
+  // a triangle. The reference is independent of the arrangement: each intersection of the convex
+  // parts is the polytope of their faces' half-spaces (makePolytope), and the union follows by
+  // inclusion–exclusion.
+  struct Part {
+    double radius, angle;
+    Vec3 axis, centre;
+  };
+  const Part parts[3] = {{1.0, 0.3, Vec3(1, 2, 3), Vec3(0, 0, 0)},
+                         {0.8, 1.1, Vec3(-2, 1, 0.5), Vec3(0.9, 0.2, 0.1)},
+                         {0.7, 2.3, Vec3(0.4, -1, 2), Vec3(0.4, 0.8, -0.3)}};
+  mesh::TriangleMesh soup;
+  std::vector<mesh::ConvexCell> cells;
+  for (const Part& p : parts) {
+    mesh::TriangleMesh m = mesh::makeIcosphere(p.radius, 2);
+    const Eigen::Matrix3d r = Eigen::AngleAxisd(p.angle, p.axis.normalized()).toRotationMatrix();
+    for (Vec3& v : m.vertices) v = r * v + p.centre;
+    cells.push_back(halfSpacesOf(m));
+    append(soup, m);
+  }
+  auto volumeOf = [&](std::initializer_list<int> which) {
+    mesh::ConvexCell c;
+    for (int k : which) c.planes.insert(c.planes.end(), cells[k].planes.begin(), cells[k].planes.end());
+    return mesh::makePolytope(c, 1e-12).volume;
+  };
+  const double v012 = volumeOf({0, 1, 2});
+  ASSERT_GT(v012, 0.01); // the three overlap
+  const double reference =
+      volumeOf({0}) + volumeOf({1}) + volumeOf({2}) - volumeOf({0, 1}) - volumeOf({0, 2}) - volumeOf({1, 2}) + v012;
+  mesh::SolidReport rep;
+  const mesh::TriangleMesh s = solidOf(soup, rep);
+  EXPECT_GT(rep.intersecting_pairs, 100u);
+  EXPECT_EQ(rep.generic_pairs, rep.intersecting_pairs);
+  EXPECT_GT(rep.inside, 0u);
+  expectClosedManifold(s);
+  EXPECT_NEAR(mesh::signedVolume(s), reference, 1e-9 * reference);
+  // Every piece lies on one of the input's triangles (its source), and the labelled solid is the soup's.
+  for (std::size_t t = 0; t < s.triangleCount(); ++t) {
+    const std::uint32_t from = s.source[t];
+    ASSERT_LT(from, soup.triangleCount());
+    const mesh::Triangle& f = soup.triangles[from];
+    const Vec3 n = mesh::doubleAreaVector(soup, from).normalized();
+    for (std::uint32_t v : s.triangles[t]) EXPECT_NEAR(n.dot(s.vertices[v] - soup.vertices[f[0]]), 0.0, 1e-12);
+  }
 }
 
 TEST(Solid, ASheetAwayFromABoxIsDroppedAndOneThroughItIsCut) {

@@ -70,6 +70,11 @@ constexpr double kBytesPerBandVoxel = 48;
 constexpr double kMinGridVoxel = 1e-3;
 // Voxel indices are 32-bit: a mesh farther than this many voxels from the origin is built moved to it.
 constexpr double kFarFromOriginVoxels = double(1 << 28);
+// volumeInside counts a run of a tile's voxels whole where both its ends lie inside the cell by a
+// voxel and this fraction of one more: far above the rounding of a plane's distance in doubles
+// (under 1e-6 of a voxel even 2^28 voxels from the origin), so every voxel between them lies inside
+// by a voxel as the voxel-by-voxel walk computes it.
+constexpr double kCellInteriorMargin = 1e-5;
 
 openvdb::Coord leafOrigin(const openvdb::Coord& c) {
   constexpr int kMask = ~(int(openvdb::FloatTree::LeafNodeType::DIM) - 1);
@@ -359,6 +364,18 @@ template <typename Accessor> bool acrossInterface(Accessor& acc, const openvdb::
     }
   return false;
 }
+
+// The tree's depth of its leaves (root 0, then the two internal levels), and log2 of the side of
+// the region a value held at `depth` stands for: a leaf's voxel, a tile of an internal node, a tile
+// of the root, or (depth -1) the background across a missing child of the root.
+constexpr int kLeafDepth = 3;
+constexpr int tileLog2Dim(int depth) {
+  using Leaf = openvdb::FloatTree::LeafNodeType;
+  using Lower = openvdb::FloatTree::RootNodeType::ChildNodeType::ChildNodeType;
+  using Upper = openvdb::FloatTree::RootNodeType::ChildNodeType;
+  return depth >= kLeafDepth ? 0 : depth == 2 ? Leaf::TOTAL : depth == 1 ? Lower::TOTAL : Upper::TOTAL;
+}
+static_assert(openvdb::FloatTree::DEPTH == kLeafDepth + 1);
 
 } // namespace
 
@@ -763,13 +780,35 @@ double LevelSet::volumeInside(const mesh::ConvexCell& world_cell, const mesh::Aa
   const double h = impl_->voxel;
   const int z0 = box.min().z(), nz = box.max().z() - z0 + 1;
   std::vector<double> slab(static_cast<std::size_t>(std::max(0, nz)), 0.0);
+  // Sparse where the tree is: a run of voxels in y that one tile (or the background) holds is passed
+  // over whole where it lies outside the solid by a voxel or more, and counted whole, voxel by voxel
+  // as before, where it lies inside the solid and both its ends lie inside the cell by a voxel or
+  // more (the cell is convex, so every voxel between them does too). The sum is the dense walk's, bit
+  // for bit: every voxel it passes over adds nothing, and every one it counts adds 1.
+  const double inner = -h * (1 + kCellInteriorMargin);
   tbb::parallel_for(0, nz, [&](int s) {
     auto acc = impl_->grid->getConstAccessor();
     double sum = 0;
+    const int y_end = box.max().y() + 1;
     for (int x = box.min().x(); x <= box.max().x(); ++x)
-      for (int y = box.min().y(); y <= box.max().y(); ++y) {
+      for (int y = box.min().y(); y < y_end;) {
         const openvdb::Coord ijk(x, y, z0 + s);
         double phi = acc.getValue(ijk);
+        if (const int depth = acc.getValueDepth(ijk); depth < kLeafDepth) {
+          // Held by a tile of side 2^bits, or by the background across a child of the root.
+          const int bits = tileLog2Dim(depth);
+          const int run_end = std::min(y_end, ((y >> bits) + 1) * (1 << bits));
+          if (phi >= h) {
+            y = run_end;
+            continue;
+          }
+          if (phi <= -h && run_end - y > 1 && cell.signedDistance(toVec(xform.indexToWorld(ijk))) <= inner &&
+              cell.signedDistance(toVec(xform.indexToWorld(openvdb::Coord(x, run_end - 1, z0 + s)))) <= inner) {
+            for (; y < run_end; ++y) sum += 1.0;
+            continue;
+          }
+        }
+        ++y;
         if (phi >= h) continue;
         // Within a voxel of the surface, the smoothing stands for the share of the voxel across an
         // interface of the solid: only where a face neighbour lies on the other side. Beside a sheet

@@ -19,13 +19,17 @@ struct SolidReport {
   std::size_t input_triangles = 0;
   std::size_t intersecting_pairs = 0; ///< pairs of triangles that cross, touch beyond shared corners or overlap
   std::size_t triangles_split = 0;    ///< input triangles cut along intersection segments
-  std::size_t pieces = 0;             ///< triangles of the refined arrangement, coincident ones counted once
-  std::size_t coincident_pieces = 0;  ///< pieces that coincide with another (coplanar overlaps), merged
-  std::size_t kept = 0;               ///< pieces on the solid's surface, as given
-  std::size_t flipped = 0;            ///< pieces on the solid's surface, turned so the solid is behind them
-  std::size_t inside = 0;             ///< dropped: solid on both sides (a part buried in another)
-  std::size_t outside = 0;            ///< dropped: solid on neither side (a sheet's far part, a fin)
-  std::size_t rounded_away = 0;       ///< pieces collapsed by welding corners within the weld distance
+  /// Pairs in general position (no corner on the other's plane, no edge through the other's rim): their
+  /// cuts are found by exact predicates on the input and built as edge–plane crossings; the others by
+  /// CGAL's exact triangle–triangle intersection.
+  std::size_t generic_pairs = 0;
+  std::size_t pieces = 0;            ///< triangles of the refined arrangement, coincident ones counted once
+  std::size_t coincident_pieces = 0; ///< pieces that coincide with another (coplanar overlaps), merged
+  std::size_t kept = 0;              ///< pieces on the solid's surface, as given
+  std::size_t flipped = 0;           ///< pieces on the solid's surface, turned so the solid is behind them
+  std::size_t inside = 0;            ///< dropped: solid on both sides (a part buried in another)
+  std::size_t outside = 0;           ///< dropped: solid on neither side (a sheet's far part, a fin)
+  std::size_t rounded_away = 0;      ///< pieces collapsed by welding corners within the weld distance
   /// Winding-number evaluations that labelled the pieces: two per patch where the soup is closed in the
   /// edge sense (see solidSurface), one per piece otherwise.
   std::size_t evaluations = 0;
