@@ -37,6 +37,11 @@ using Cdt = CGAL::Constrained_Delaunay_triangulation_2<EK, Tds, CGAL::Exact_inte
 
 P3 exactPoint(const Vec3& v) { return P3(v.x(), v.y(), v.z()); }
 
+// The labelling's pilot of the coarse winding number (solidSurface's CoarseWinding): this many groups,
+// and the share of them it must decide for the rest to be tried coarse first.
+constexpr std::size_t kCoarsePilot = 256;
+constexpr double kCoarseKeep = 0.75;
+
 // A segment (or, with a == b, a point) where another triangle meets this one.
 struct Cut {
   P3 a, b;
@@ -326,6 +331,7 @@ int windingSign(const Triangle& t) {
 } // namespace
 
 Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunction& winding, SolidReport* report,
+                                  const CoarseWinding* coarse,
                                   const std::vector<std::pair<std::uint32_t, std::uint32_t>>* known_pairs) {
   if (!isStructurallyValid(soup)) return {ErrorCode::InvalidArgument, "solid of a structurally invalid mesh"};
   if (soup.triangles.empty()) return {ErrorCode::EmptyMesh, "solid of a mesh without triangles"};
@@ -481,16 +487,47 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
   }
   // w behind each evaluated group, as its first piece runs.
   std::vector<double> behind_of(groups.size(), 0.0);
+  std::atomic<std::size_t> coarse_taken{0};
+  // Where a group's w is sampled: behind its first piece's centroid along its source's normal.
+  auto probeOf = [&](std::uint32_t g) {
+    const auto [a, b, c] = corners(g);
+    Vec3 n = doubleAreaVector(soup, pieces[groups[g].first].from);
+    n /= n.norm();
+    const double eps = height[g] > 0 ? std::min(probe, 0.25 * height[g]) : probe;
+    return Vec3((a + b + c) / 3.0 - eps * n);
+  };
+  // The coarse value where it is within 1/2 − error of an integer: then on the same side of every
+  // half-integer as the true one, and the labels (behind, in front, and across a patch) compare w with
+  // half-integers only.
+  auto tryCoarse = [&](std::uint32_t g) {
+    const double w = coarse->at(probeOf(g));
+    if (!(std::abs(w - std::round(w)) < 0.5 - coarse->error)) return false;
+    behind_of[g] = w;
+    ++coarse_taken;
+    return true;
+  };
   auto evaluate = [&](const std::vector<std::uint32_t>& which) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, which.size(), 256),
+    // A pilot of the first kCoarsePilot groups, in order, says whether the coarse pass pays: it costs
+    // about 0.7 of a full evaluation so close to the surface (hammock), so it is kept where it decides
+    // at least kCoarseKeep of the pilot (hammock 99.9%, white_lily 79%; table_football's 24% made its
+    // labelling 1.36× slower). The labels are the same either way.
+    std::size_t first = 0;
+    bool use_coarse = false;
+    if (coarse) {
+      first = std::min(which.size(), kCoarsePilot);
+      std::size_t taken = 0;
+      for (std::size_t i = 0; i < first; ++i)
+        if (tryCoarse(which[i]))
+          ++taken;
+        else
+          behind_of[which[i]] = winding(probeOf(which[i]));
+      use_coarse = double(taken) >= kCoarseKeep * double(first);
+    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(first, which.size(), 256),
                       [&](const tbb::blocked_range<std::size_t>& r) {
                         for (std::size_t i = r.begin(); i != r.end(); ++i) {
                           const std::uint32_t g = which[i];
-                          const auto [a, b, c] = corners(g);
-                          Vec3 n = doubleAreaVector(soup, pieces[groups[g].first].from);
-                          n /= n.norm();
-                          const double eps = height[g] > 0 ? std::min(probe, 0.25 * height[g]) : probe;
-                          behind_of[g] = winding((a + b + c) / 3.0 - eps * n);
+                          if (!(use_coarse && tryCoarse(g))) behind_of[g] = winding(probeOf(g));
                         }
                       });
     rep.evaluations += which.size();
@@ -532,6 +569,7 @@ Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunctio
     label[g] = labelOf(g, own ? behind_of[g] : fromPatch(g, turnedBehind(s)));
   }
 
+  rep.coarse_evaluations = coarse_taken.load();
   rep.seconds_label = lap();
   TriangleMesh out;
   std::vector<std::uint32_t> remap(all.vertices.size(), UINT32_MAX);

@@ -298,6 +298,7 @@ Result<ShatterJobResult> runShatter(const ShatterRequest& rq) {
         {"dropped_outside", im.sol.outside},
         {"rounded_away", im.sol.rounded_away},
         {"label_evaluations", im.sol.evaluations},
+        {"label_coarse_evaluations", im.sol.coarse_evaluations},
         {"label_patches_split", im.sol.patches_split},
         {"fill_label_evaluations", im.sol.fill_evaluations},
         {"boundary_edges", im.sol.boundary_edges},

@@ -104,13 +104,14 @@ constexpr std::size_t kMaxArrangementPairs = 50000;
 constexpr double kFarFromOriginDiagonals = 1e4;
 
 // Whether the soup's winding number and the solid surface's put each point inside (w > 1/2): how many
-// points the soup has inside, and how many each has inside alone.
+// points the soup has inside, and how many each has inside alone. `of_soup`: the soup's winding number,
+// built once for the job.
 struct SideCounts {
   std::size_t inside = 0, soup_only = 0, solid_only = 0;
 };
-SideCounts sideCounts(const mesh::TriangleMesh& soup, const mesh::TriangleMesh& solid,
+SideCounts sideCounts(const volume::WindingNumber& of_soup, const mesh::TriangleMesh& solid,
                       const std::vector<mesh::Vec3>& points) {
-  const volume::WindingNumber of_soup(soup), of_solid(solid);
+  const volume::WindingNumber of_solid(solid);
   std::vector<double> w0(points.size()), w1(points.size());
   of_soup.evaluate(points, w0);
   of_solid.evaluate(points, w1);
@@ -305,8 +306,14 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
                    "clipping";
     } else {
       const volume::WindingNumber& winding = soupWinding();
+      // The pieces are labelled by a coarse pass first (the level set's), and at full accuracy only
+      // where that lands within its margin of a half-integer.
+      const volume::LevelSetOptions coarse_options;
+      const mesh::CoarseWinding coarse{
+          [&winding, beta = coarse_options.sign_beta](const mesh::Vec3& p) { return winding.at(p, beta); },
+          coarse_options.sign_margin};
       auto s = mesh::solidSurface(
-          object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &pairs);
+          object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &coarse, &pairs);
       if (!s) return failed(s.status());
       lap("resolve");
       solid_seconds["resolve_steps"] = {
@@ -339,8 +346,12 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         Result<mesh::TriangleMesh> s2 = mesh::TriangleMesh{};
         if (!fans_tangled) {
           const volume::WindingNumber filled_winding(filled);
+          const mesh::CoarseWinding filled_coarse{[&filled_winding, beta = coarse_options.sign_beta](
+                                                      const mesh::Vec3& p) { return filled_winding.at(p, beta); },
+                                                  coarse_options.sign_margin};
           s2 = mesh::solidSurface(
-              filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again, &fill_crossings);
+              filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again, &filled_coarse,
+              &fill_crossings);
         }
         if (!s2) return failed(s2.status());
         if (fans_tangled) sol.fill_pairs = fill_crossings.size();
@@ -402,7 +413,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         for (int k = 0; k < 3; ++k) u[k] = double(rng() >> 11) * 0x1.0p-53;
         p = box.min + u.cwiseProduct(box.extent());
       }
-      const auto [inside, soup_only, solid_only] = sideCounts(object, *resolved, points);
+      const auto [inside, soup_only, solid_only] = sideCounts(soupWinding(), *resolved, points);
       const std::size_t disagree = soup_only + solid_only;
       const double net = std::abs(double(solid_only) - double(soup_only));
       soup_defines = net > kSolidCheckSlack + kSolidCheckFraction * double(inside) ||
@@ -548,7 +559,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         const mesh::Vec3 on = a + u * (b - a) + v * (c - a);
         for (double side : {-1.0, 1.0}) points.push_back(on + side * 0.25 * thickness * n);
       }
-      const SideCounts c = sideCounts(object, surface, points);
+      const SideCounts c = sideCounts(soupWinding(), surface, points);
       const std::size_t disagree = c.soup_only + c.solid_only;
       note = "; " + std::to_string(disagree) + " of " + std::to_string(points.size()) +
              " points a quarter of its thickness off its surface on other sides of the soup's";

@@ -264,6 +264,47 @@ TEST(Solid, OpenPartsThatBoundNoSolidAreCountedWithTheirArea) {
   EXPECT_EQ(none.outside_parts, 0u);
 }
 
+TEST(Solid, ACoarseWindingNumberWithinItsErrorGivesTheSameSurface) {
+  // An open box with a sheet through it and a rotated box piercing both: w near 1/2 beside the
+  // sheet and the rim, integers inside the boxes. A coarse winding number off by up to 0.2 (inside its
+  // stated error of 0.25) must label every piece as the exact one does; the labelling takes it where it
+  // is within 0.25 of an integer and evaluates the exact one elsewhere.
+  mesh::TriangleMesh b = box({0, 0, 0}, {1, 1, 1});
+  mesh::TriangleMesh soup;
+  soup.vertices = b.vertices;
+  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
+    bool top = true;
+    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > 0.99;
+    if (top) continue;
+    soup.triangles.push_back(b.triangles[t]);
+    soup.source.push_back(std::uint32_t(t));
+  }
+  mesh::TriangleMesh sheet;
+  sheet.vertices = {{-0.5, -0.5, 0.43}, {1.5, -0.5, 0.47}, {1.5, 1.5, 0.41}, {-0.5, 1.5, 0.45}};
+  sheet.triangles = {{0, 1, 2}, {0, 2, 3}};
+  sheet.source = {0, 1};
+  append(soup, sheet);
+  mesh::TriangleMesh rod = box({-0.2, -0.2, -0.9}, {0.2, 0.2, 0.9});
+  const Eigen::Matrix3d r = Eigen::AngleAxisd(0.41, Vec3(2, -1, 1).normalized()).toRotationMatrix();
+  for (Vec3& v : rod.vertices) v = r * v + Vec3(0.55, 0.48, 0.6);
+  append(soup, rod);
+  auto exact = [&soup](const Vec3& p) { return mesh::windingNumber(soup, p); };
+  mesh::SolidReport plain, with_coarse;
+  auto s0 = mesh::solidSurface(soup, exact, &plain);
+  const mesh::CoarseWinding coarse{[&exact](const Vec3& p) { return exact(p) + 0.2 * std::sin(1e3 * p.sum()); }, 0.25};
+  auto s1 = mesh::solidSurface(soup, exact, &with_coarse, &coarse);
+  ASSERT_TRUE(s0.isOk() && s1.isOk());
+  EXPECT_GT(with_coarse.coarse_evaluations, 0u);
+  EXPECT_LT(with_coarse.coarse_evaluations, with_coarse.evaluations); // some were near a half-integer
+  EXPECT_EQ(plain.coarse_evaluations, 0u);
+  EXPECT_EQ(plain.kept, with_coarse.kept);
+  EXPECT_EQ(plain.flipped, with_coarse.flipped);
+  EXPECT_EQ(plain.inside, with_coarse.inside);
+  EXPECT_EQ(plain.outside, with_coarse.outside);
+  EXPECT_EQ(s0->triangles, s1->triangles);
+  EXPECT_EQ(s0->vertices, s1->vertices);
+}
+
 TEST(Solid, AnOpenBoxKeepsItsWallsAndLeavesTheHoleToFill) {
   // A box without its top: the walls are kept where w crosses 1/2, and the rim is the boundary.
   mesh::TriangleMesh b = box({0, 0, 0}, {1, 1, 1});

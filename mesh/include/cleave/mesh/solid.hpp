@@ -33,6 +33,7 @@ struct SolidReport {
   /// Winding-number evaluations that labelled the pieces: two per patch where the soup is closed in the
   /// edge sense (see solidSurface), one per piece otherwise.
   std::size_t evaluations = 0;
+  std::size_t coarse_evaluations = 0; ///< of `evaluations`, those the coarse winding number decided
   /// Patches whose two samples disagreed (a cut missed, a weld across parts): each of their pieces was
   /// evaluated on its own.
   std::size_t patches_split = 0;
@@ -61,6 +62,15 @@ struct SolidTolerances {
   static constexpr double kWeld = 1e-9;
 };
 
+/// A cheaper winding number of the same soup and a bound on its error (dimensionless): where its value
+/// lies within 1/2 − error of an integer it labels a piece as the full one would, and the full one is
+/// not evaluated. volume::WindingNumber::at with LevelSetOptions' sign_beta (1.2) is one, with error
+/// sign_margin (0.25).
+struct CoarseWinding {
+  WindingFunction at;
+  double error = 0.25;
+};
+
 /// The surface of the solid { p : w(p) > 1/2 } of a triangle soup, made only of pieces of the soup's
 /// triangles.
 ///
@@ -87,7 +97,7 @@ struct SolidTolerances {
 /// `known_pairs`, when given, must be selfIntersections(soup, 0) (a caller that already has them).
 /// @return InvalidArgument for a structurally invalid soup; EmptyMesh for a soup without triangles.
 Result<TriangleMesh> solidSurface(const TriangleMesh& soup, const WindingFunction& winding,
-                                  SolidReport* report = nullptr,
+                                  SolidReport* report = nullptr, const CoarseWinding* coarse = nullptr,
                                   const std::vector<std::pair<std::uint32_t, std::uint32_t>>* known_pairs = nullptr);
 
 } // namespace cleave::mesh
