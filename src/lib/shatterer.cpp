@@ -29,6 +29,11 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // wings) gain a voxel's width of volume, and the validation would then measure fragments against a
 // reference that is itself wrong.
 constexpr double kLevelSetRebuildError = 5e-3;
+// A surface that bounds its solid is built at 256 voxels per diagonal straight away, not at 128 first,
+// where its mean thickness (2 V / A) is under this many voxels at 128: in the every-8th corpus sample,
+// each of the 15 such surfaces (football-goal at 0.2 to bench at 1.5) was then more than
+// kLevelSetRebuildError off and built again, and none of the thicker ones below 1.84 was.
+constexpr double kCoarseGridThicknessVoxels = 1.6;
 
 // The solid stage's check: this many points of the box (a fixed stream). The resolved solid stands
 // where its volume agrees with the soup's, the points in one solid only netted against those in the
@@ -513,6 +518,18 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     // Validation only needs a coarse grid on a surface that bounds its solid (the clip then succeeds
     // and the grid only checks it); a soup that defines its solid leans on re-extraction more.
     lso.resolution = st.resolution > 0 ? st.resolution : (bounds_solid ? 128 : 256);
+    std::string thin_at_coarse;
+    if (st.resolution <= 0 && !(st.voxel_size > 0) && bounds_solid && divergence > 0) {
+      double area = 0;
+      for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
+        area += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
+      const double voxels_thick = 2 * divergence / area / (mesh::referencedBounds(definition).diagonal() / 128);
+      if (area > 0 && voxels_thick < kCoarseGridThicknessVoxels) {
+        lso.resolution = 256;
+        thin_at_coarse =
+            "; built at 256 voxels per diagonal: " + threeDigits(voxels_thick) + " voxels thick on average at 128";
+      }
+    }
     // A shell must be a few voxels thick for the level set to see its inside (seeds, validation).
     if (st.shell > 0 && st.resolution <= 0)
       lso.resolution = std::max(
@@ -619,10 +636,12 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       return bounds_solid && !slits_open && divergence > 0 ? std::abs(v - divergence) / divergence : NAN;
     };
     std::string rebuilt;
-    // Not where the grid already came from the solid's thickness: clothes-horse, built at 1024 voxels per
+    // Not where the grid already came from the solid's thickness (or was built at 256 for it, as a
+    // rebuild would have been): clothes-horse, built at 1024 voxels per
     // diagonal and 1.8% off, took 13.4 s at 2048 and its validation over those 5.3 M voxels 16.9 s.
-    if (const double first = againstSurface(solid->volume());
-        first > kLevelSetRebuildError && st.resolution <= 0 && !(st.voxel_size > 0) && !thin_grid) {
+    if (const double first = againstSurface(solid->volume()); first > kLevelSetRebuildError && st.resolution <= 0 &&
+                                                              !(st.voxel_size > 0) && !thin_grid &&
+                                                              thin_at_coarse.empty()) {
       lso.resolution *= 2;
       auto finer = volume::LevelSet::fromMesh(definition, lso);
       if (!finer) return failed(finer.status());
@@ -637,7 +656,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     const double t_levelset = since(t);
     stage("levelset", t_levelset, jsonNumber(ls_error),
           "voxel " + std::to_string(solid->voxelSize()) + ", " + std::to_string(solid->activeVoxelCount()) +
-              " active voxels" + refined_for_thin + rebuilt,
+              " active voxels" + thin_at_coarse + refined_for_thin + rebuilt,
           "level-set volume against the mesh's divergence volume");
 
     im.shift = shift;

@@ -159,6 +159,30 @@ TEST(ShatterJob, ALevelSetOffAClosedSurfacesVolumeIsBuiltOnceMoreAtTwiceTheResol
   EXPECT_EQ(bunny_note.find("built again"), std::string::npos) << bunny_note;
 }
 
+TEST(ShatterJob, ASolidUnderOneAndAHalfVoxelsThickAt128IsBuiltAt256StraightAway) {
+  // Mean thickness 2V/A in voxels of 128 per diagonal: a 1.5% slab is 1.3, a 5% one 4.4.
+  auto levelset = [](double thickness) {
+    ShatterRequest rq;
+    rq.mesh = "slab";
+    rq.object = mesh::makeBox(mesh::Vec3(1, 1, thickness));
+    rq.pieces = 8;
+    auto r = runShatter(rq);
+    EXPECT_TRUE(r.isOk()) << r.status().message();
+    for (const StageRecord& s : r->stages)
+      if (s.name == "levelset") return std::make_pair(s.error, s.summary);
+    ADD_FAILURE() << "no levelset stage";
+    return std::make_pair(-1.0, std::string());
+  };
+  const auto [thin, thin_note] = levelset(0.015);
+  EXPECT_NE(thin_note.find("built at 256 voxels per diagonal: 1.3"), std::string::npos) << thin_note;
+  EXPECT_EQ(thin_note.find("built again"), std::string::npos) << thin_note;
+  EXPECT_LT(thin, 0.005) << thin_note;
+  const auto [thick, thick_note] = levelset(0.05);
+  EXPECT_EQ(thick_note.find("built at 256"), std::string::npos) << thick_note;
+  EXPECT_EQ(thick_note.find("built again"), std::string::npos) << thick_note;
+  EXPECT_LT(thick, 0.005) << thick_note;
+}
+
 TEST(ShatterJob, ImpactSpeedSetsThePieceCountAndFragmentsReadBack) {
   auto pieces = [](double speed) {
     ShatterRequest rq;
