@@ -49,6 +49,21 @@ void expectClosedManifold(const mesh::TriangleMesh& m) {
   EXPECT_EQ(topo.nonmanifold_edges, 0u);
 }
 
+// The box [lo, hi] without its top face (z = hi.z).
+mesh::TriangleMesh openBox(const Vec3& lo, const Vec3& hi) {
+  const mesh::TriangleMesh b = box(lo, hi);
+  mesh::TriangleMesh open;
+  open.vertices = b.vertices;
+  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
+    bool top = true;
+    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > hi.z() - 1e-9;
+    if (top) continue;
+    open.triangles.push_back(b.triangles[t]);
+    open.source.push_back(std::uint32_t(t));
+  }
+  return open;
+}
+
 // A convex mesh as the cell of its faces' half-spaces.
 mesh::ConvexCell halfSpacesOf(const mesh::TriangleMesh& m) {
   mesh::ConvexCell c;
@@ -230,15 +245,7 @@ TEST(Solid, OpenPartsThatBoundNoSolidAreCountedWithTheirArea) {
   // A closed box, an open box (no top: its walls still bound a solid where w > 1/2) and two free
   // single-sided squares, one of them 2 x 2: the squares bound nothing, the open box does.
   mesh::TriangleMesh soup = box({0, 0, 0}, {1, 1, 1});
-  const mesh::TriangleMesh b = box({2, 0, 0}, {3, 1, 1});
-  mesh::TriangleMesh open;
-  open.vertices = b.vertices;
-  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
-    bool top = true;
-    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > 0.99;
-    if (!top) open.triangles.push_back(b.triangles[t]);
-  }
-  append(soup, open);
+  append(soup, openBox({2, 0, 0}, {3, 1, 1}));
   for (double x : {5.0, 8.0}) {
     const double side = x > 6 ? 2.0 : 1.0;
     mesh::TriangleMesh sheet;
@@ -269,16 +276,7 @@ TEST(Solid, ACoarseWindingNumberWithinItsErrorGivesTheSameSurface) {
   // sheet and the rim, integers inside the boxes. A coarse winding number off by up to 0.2 (inside its
   // stated error of 0.25) must label every piece as the exact one does; the labelling takes it where it
   // is within 0.25 of an integer and evaluates the exact one elsewhere.
-  mesh::TriangleMesh b = box({0, 0, 0}, {1, 1, 1});
-  mesh::TriangleMesh soup;
-  soup.vertices = b.vertices;
-  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
-    bool top = true;
-    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > 0.99;
-    if (top) continue;
-    soup.triangles.push_back(b.triangles[t]);
-    soup.source.push_back(std::uint32_t(t));
-  }
+  mesh::TriangleMesh soup = openBox({0, 0, 0}, {1, 1, 1});
   mesh::TriangleMesh sheet;
   sheet.vertices = {{-0.5, -0.5, 0.43}, {1.5, -0.5, 0.47}, {1.5, 1.5, 0.41}, {-0.5, 1.5, 0.45}};
   sheet.triangles = {{0, 1, 2}, {0, 2, 3}};
@@ -307,16 +305,7 @@ TEST(Solid, ACoarseWindingNumberWithinItsErrorGivesTheSameSurface) {
 
 TEST(Solid, AnOpenBoxKeepsItsWallsAndLeavesTheHoleToFill) {
   // A box without its top: the walls are kept where w crosses 1/2, and the rim is the boundary.
-  mesh::TriangleMesh b = box({0, 0, 0}, {1, 1, 1});
-  mesh::TriangleMesh open;
-  open.vertices = b.vertices;
-  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
-    bool top = true;
-    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > 0.99;
-    if (top) continue;
-    open.triangles.push_back(b.triangles[t]);
-    open.source.push_back(std::uint32_t(t));
-  }
+  const mesh::TriangleMesh open = openBox({0, 0, 0}, {1, 1, 1});
   mesh::SolidReport rep;
   const mesh::TriangleMesh s = solidOf(open, rep);
   EXPECT_FALSE(rep.closed);

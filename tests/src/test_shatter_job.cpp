@@ -133,18 +133,26 @@ TEST(ShatterJob, OutputFilesAreByteIdenticalWithOneAndTwoThreads) {
   for (std::size_t i = 0; i < one.size(); ++i) EXPECT_EQ(test::readText(one[i]), test::readText(two[i])) << one[i];
 }
 
+namespace {
+// The level-set stage of a shatter: its error and its note.
+std::pair<double, std::string> levelSetStage(const ShatterRequest& rq) {
+  auto r = runShatter(rq);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  if (r)
+    for (const StageRecord& s : r->stages)
+      if (s.name == "levelset") return std::make_pair(s.error, s.summary);
+  ADD_FAILURE() << "no levelset stage";
+  return std::make_pair(-1.0, std::string());
+}
+} // namespace
+
 TEST(ShatterJob, ALevelSetOffAClosedSurfacesVolumeIsBuiltOnceMoreAtTwiceTheResolution) {
   auto levelset = [](const char* name, int resolution) {
     ShatterRequest rq;
     rq.mesh = test::cgalMesh(name);
     rq.pieces = 16;
     rq.resolution = resolution;
-    auto r = runShatter(rq);
-    EXPECT_TRUE(r.isOk()) << r.status().message();
-    for (const StageRecord& s : r->stages)
-      if (s.name == "levelset") return std::make_pair(s.error, s.summary);
-    ADD_FAILURE() << "no levelset stage";
-    return std::make_pair(-1.0, std::string());
+    return levelSetStage(rq);
   };
   // boeing.off's thin wings: 1.07% too much volume at 128 voxels per diagonal, under 0.1% at 256.
   const auto [given, given_note] = levelset("boeing.off", 128);
@@ -166,12 +174,7 @@ TEST(ShatterJob, ASolidUnderOneAndAHalfVoxelsThickAt128IsBuiltAt256StraightAway)
     rq.mesh = "slab";
     rq.object = mesh::makeBox(mesh::Vec3(1, 1, thickness));
     rq.pieces = 8;
-    auto r = runShatter(rq);
-    EXPECT_TRUE(r.isOk()) << r.status().message();
-    for (const StageRecord& s : r->stages)
-      if (s.name == "levelset") return std::make_pair(s.error, s.summary);
-    ADD_FAILURE() << "no levelset stage";
-    return std::make_pair(-1.0, std::string());
+    return levelSetStage(rq);
   };
   const auto [thin, thin_note] = levelset(0.015);
   EXPECT_NE(thin_note.find("built at 256 voxels per diagonal: 1.3"), std::string::npos) << thin_note;
