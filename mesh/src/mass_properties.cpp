@@ -42,6 +42,12 @@ double signedVolumeAbout(const TriangleMesh& mesh, const Vec3& origin) {
   return v / 6.0;
 }
 
+double surfaceArea(const TriangleMesh& mesh) {
+  double area = 0;
+  for (std::size_t t = 0; t < mesh.triangleCount(); ++t) area += 0.5 * doubleAreaVector(mesh, t).norm();
+  return area;
+}
+
 double signedVolume(const TriangleMesh& mesh) {
   const Aabb box = referencedBounds(mesh);
   return box.empty() ? 0.0 : signedVolumeAbout(mesh, box.center());

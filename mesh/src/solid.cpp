@@ -173,11 +173,14 @@ std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::ui
   const bool reversed = CGAL::is_negative(n[a]);
   auto flat = [&](const P3& p) { return P2(p[u], p[v]); };
   auto flatInput = [&](const Vec3& p) { return P2(p[u], p[v]); };
-  // The point of segment (p, q) on the plane through `on` with normal `normal`, seen in self's
-  // projection: p + (q − p)·d_p / (d_p − d_q), d the distances to the plane (scaled by the normal).
-  auto crossing = [&](const Vec3& p, const Vec3& q, const P3& on, const EK::Vector_3& normal) {
+  // Where segment (p, q) crosses the plane through `on` with normal `normal`: the ratio d_p / (d_p − d_q)
+  // along it from p, d the distances to the plane (scaled by the normal); and that point, seen in
+  // self's projection.
+  auto ratioTo = [](const Vec3& p, const Vec3& q, const P3& on, const EK::Vector_3& normal) {
     const EK::FT dp = normal * (exactPoint(p) - on), dq = normal * (exactPoint(q) - on);
-    const EK::FT r = dp / (dp - dq);
+    return EK::FT(dp / (dp - dq));
+  };
+  auto pointAt = [&](const Vec3& p, const Vec3& q, const EK::FT& r) {
     const P2 fp = flatInput(p), fq = flatInput(q);
     return P2(fp.x() + (fq.x() - fp.x()) * r, fp.y() + (fq.y() - fp.y()) * r);
   };
@@ -197,39 +200,32 @@ std::vector<std::array<Vec3, 3>> splitTriangle(const TriangleMesh& soup, std::ui
     };
     std::array<std::vector<OnEdge>, 3> on_edge;
     std::map<std::array<double, 6>, Cdt::Vertex_handle> inside; // by the edge of other through the point
-    std::map<std::uint32_t, EK::Vector_3> normals;
-    auto normalOf = [&](std::uint32_t o) -> const EK::Vector_3& {
-      auto it = normals.find(o);
-      if (it == normals.end()) {
-        const Triangle& ot = soup.triangles[o];
-        const P3 o0 = exactPoint(soup.vertices[ot[0]]);
-        it = normals
-                 .emplace(o, CGAL::cross_product(exactPoint(soup.vertices[ot[1]]) - o0,
-                                                 exactPoint(soup.vertices[ot[2]]) - o0))
-                 .first;
-      }
-      return it->second;
-    };
-    for (std::size_t c = 0; c < generic_cuts.size(); ++c)
+    for (std::size_t c = 0; c < generic_cuts.size(); ++c) {
+      // Other's plane, made only for an end on self's edges (both ends may be).
+      std::optional<std::pair<P3, EK::Vector_3>> other_plane;
       for (int e = 0; e < 2; ++e) {
         const GenericEnd& end = generic_cuts[c].end[e];
         if (end.self_edge < 0) {
           std::array<double, 6> key;
           for (int k = 0; k < 3; ++k) key[k] = end.other_edge[0][k], key[3 + k] = end.other_edge[1][k];
           auto [it, added] = inside.emplace(key, Cdt::Vertex_handle());
-          if (added) it->second = cdt.insert(crossing(end.other_edge[0], end.other_edge[1], A, n));
+          if (added)
+            it->second = cdt.insert(
+                pointAt(end.other_edge[0], end.other_edge[1], ratioTo(end.other_edge[0], end.other_edge[1], A, n)));
           (e == 0 ? generic_edges[c].first : generic_edges[c].second) = it->second;
           continue;
         }
         const int i0 = end.self_edge, i1 = (end.self_edge + 1) % 3;
-        const Triangle& ot = soup.triangles[generic_cuts[c].other];
-        const P3 on = exactPoint(soup.vertices[ot[0]]);
-        const EK::Vector_3& no = normalOf(generic_cuts[c].other);
-        const EK::FT d0 = no * (exactPoint(tv[i0]) - on), d1 = no * (exactPoint(tv[i1]) - on);
-        const EK::FT r = d0 / (d0 - d1);
-        const P2 f0 = flatInput(tv[i0]), f1 = flatInput(tv[i1]);
-        on_edge[i0].push_back({r, P2(f0.x() + (f1.x() - f0.x()) * r, f0.y() + (f1.y() - f0.y()) * r), c, e});
+        if (!other_plane) {
+          const Triangle& ot = soup.triangles[generic_cuts[c].other];
+          const P3 o0 = exactPoint(soup.vertices[ot[0]]);
+          other_plane.emplace(
+              o0, CGAL::cross_product(exactPoint(soup.vertices[ot[1]]) - o0, exactPoint(soup.vertices[ot[2]]) - o0));
+        }
+        const EK::FT r = ratioTo(tv[i0], tv[i1], other_plane->first, other_plane->second);
+        on_edge[i0].push_back({r, pointAt(tv[i0], tv[i1], r), c, e});
       }
+    }
     for (int e = 0; e < 3; ++e) {
       auto& list = on_edge[e];
       std::stable_sort(list.begin(), list.end(), [](const OnEdge& x, const OnEdge& y) { return x.ratio < y.ratio; });

@@ -3,6 +3,7 @@
 #include "shatterer_impl.hpp"
 
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/tolerances.hpp>
 #include <cleave/sim/fragmentation.hpp>
@@ -313,10 +314,12 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
       const volume::WindingNumber& winding = soupWinding();
       // The pieces are labelled by a coarse pass first (the level set's), and at full accuracy only
       // where that lands within its margin of a half-integer.
-      const volume::LevelSetOptions coarse_options;
-      const mesh::CoarseWinding coarse{
-          [&winding, beta = coarse_options.sign_beta](const mesh::Vec3& p) { return winding.at(p, beta); },
-          coarse_options.sign_margin};
+      auto coarseOf = [](const volume::WindingNumber& w) {
+        const volume::LevelSetOptions o;
+        return mesh::CoarseWinding{[&w, beta = o.sign_beta](const mesh::Vec3& p) { return w.at(p, beta); },
+                                   o.sign_margin};
+      };
+      const mesh::CoarseWinding coarse = coarseOf(winding);
       auto s = mesh::solidSurface(
           object, [&winding](const mesh::Vec3& p) { return winding(p); }, &sol, &coarse, &pairs);
       if (!s) return failed(s.status());
@@ -351,9 +354,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
         Result<mesh::TriangleMesh> s2 = mesh::TriangleMesh{};
         if (!fans_tangled) {
           const volume::WindingNumber filled_winding(filled);
-          const mesh::CoarseWinding filled_coarse{[&filled_winding, beta = coarse_options.sign_beta](
-                                                      const mesh::Vec3& p) { return filled_winding.at(p, beta); },
-                                                  coarse_options.sign_margin};
+          const mesh::CoarseWinding filled_coarse = coarseOf(filled_winding);
           s2 = mesh::solidSurface(
               filled, [&filled_winding](const mesh::Vec3& p) { return filled_winding(p); }, &again, &filled_coarse,
               &fill_crossings);
@@ -520,9 +521,7 @@ Result<Shatterer> Shatterer::create(mesh::TriangleMesh object, const ShatterSett
     lso.resolution = st.resolution > 0 ? st.resolution : (bounds_solid ? 128 : 256);
     std::string thin_at_coarse;
     if (st.resolution <= 0 && !(st.voxel_size > 0) && bounds_solid && divergence > 0) {
-      double area = 0;
-      for (std::size_t tri = 0; tri < surface.triangleCount(); ++tri)
-        area += 0.5 * mesh::doubleAreaVector(surface, tri).norm();
+      const double area = mesh::surfaceArea(surface);
       const double voxels_thick = 2 * divergence / area / (mesh::referencedBounds(definition).diagonal() / 128);
       if (area > 0 && voxels_thick < kCoarseGridThicknessVoxels) {
         lso.resolution = 256;

@@ -2,6 +2,7 @@
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/files.hpp>
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 #include <cleave/volume/level_set.hpp>
 
 #include <openvdb/io/Stream.h>
@@ -471,8 +472,7 @@ Result<LevelSet> LevelSet::fromMesh(const mesh::TriangleMesh& input, const Level
   const double voxel = world_voxel * impl->scale;
   impl->voxel = voxel;
   const double half_width = std::max(2.0, options.half_width);
-  double area = 0;
-  for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
+  const double area = mesh::surfaceArea(m);
   const double estimate = (area / (voxel * voxel) * 2 * half_width + 1) * kBytesPerBandVoxel;
   if (estimate > options.memory_budget_bytes) {
     char text[200];

@@ -1,4 +1,5 @@
 #include <cleave/mesh/diagnostics.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/repair.hpp>
 #include <cleave/mesh/simplify.hpp>
 #include <cleave/mesh/tolerances.hpp>
@@ -105,13 +106,6 @@ constexpr std::size_t kMaxOwnGrids = 8;
 // The estimated active voxels of a cell's own grids together (above) may not exceed this.
 constexpr double kMaxCellOwnVoxels = 5e5;
 
-// Surface area (length²).
-double surfaceArea(const mesh::TriangleMesh& m) {
-  double area = 0;
-  for (std::size_t t = 0; t < m.triangleCount(); ++t) area += 0.5 * mesh::doubleAreaVector(m, t).norm();
-  return area;
-}
-
 // What one sliver pass found and did, added to a total.
 void addSlivers(mesh::SliverReport& total, const mesh::SliverReport& s) {
   total.found += s.found;
@@ -127,7 +121,7 @@ struct GridPlan {
 };
 GridPlan ownGridPlan(const mesh::TriangleMesh& m, double h, double half_width) {
   const double diag = mesh::referencedBounds(m).diagonal();
-  const double area = surfaceArea(m);
+  const double area = mesh::surfaceArea(m);
   const double thickness = area > 0 ? 2 * std::abs(mesh::signedVolume(m)) / area : 0;
   double voxel = std::min(h, diag / kOwnResolution);
   if (thickness > 0) voxel = std::min(voxel, thickness / kOwnThinVoxels);
@@ -325,7 +319,7 @@ Result<ShatterResult> shatter(const mesh::TriangleMesh& m, const LevelSet& solid
     // in sharp hollows). Grow or shrink it, within kMaxGrowVoxels voxels, until it holds the level
     // set's own volume in the cell: secant steps on the offset, starting from volume error / area.
     double v = mesh::signedVolume(extracted.value()), grow = 0;
-    const double area = surfaceArea(extracted.value());
+    const double area = mesh::surfaceArea(extracted.value());
     double prev_grow = 0, prev_v = v;
     for (int step = 0; step < kMatchSteps && std::abs(v - reference) > kMatchTolerance * reference && area > 0;
          ++step) {

@@ -20,6 +20,9 @@ struct MassProperties {
 /// cancellation. Exact for a closed outward-oriented mesh; negative when inverted.
 double signedVolume(const TriangleMesh& mesh);
 
+/// Surface area (length²): the triangles' areas summed in their order. Any mesh; 0 for none.
+double surfaceArea(const TriangleMesh& mesh);
+
 /// Signed volume summed over tetrahedra from `origin` (length³). For a closed mesh the origin cancels
 /// out up to rounding, so comparing two origins measures how closed the surface really is.
 double signedVolumeAbout(const TriangleMesh& mesh, const Vec3& origin);
