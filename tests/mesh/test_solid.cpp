@@ -8,6 +8,8 @@
 #include <cleave/mesh/solid.hpp>
 #include <cleave/mesh/voronoi.hpp>
 
+#include "test_support.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -18,22 +20,8 @@ using mesh::Vec3;
 
 namespace {
 
-mesh::TriangleMesh box(const Vec3& lo, const Vec3& hi) {
-  mesh::TriangleMesh m = mesh::makeBox(hi - lo);
-  for (Vec3& v : m.vertices) v += 0.5 * (lo + hi);
-  return m;
-}
-
-// Appends b to a as further parts of one soup (no vertex shared), numbering b's faces after a's.
-void append(mesh::TriangleMesh& a, const mesh::TriangleMesh& b) {
-  const auto base = std::uint32_t(a.vertices.size());
-  const auto faces = std::uint32_t(a.triangles.size());
-  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
-  for (std::size_t t = 0; t < b.triangles.size(); ++t) {
-    a.triangles.push_back({b.triangles[t][0] + base, b.triangles[t][1] + base, b.triangles[t][2] + base});
-    a.source.push_back(faces + std::uint32_t(t));
-  }
-}
+using test::append;
+using test::box;
 
 mesh::TriangleMesh solidOf(const mesh::TriangleMesh& soup, mesh::SolidReport& rep) {
   auto s = mesh::solidSurface(
@@ -49,20 +37,7 @@ void expectClosedManifold(const mesh::TriangleMesh& m) {
   EXPECT_EQ(topo.nonmanifold_edges, 0u);
 }
 
-// The box [lo, hi] without its top face (z = hi.z).
-mesh::TriangleMesh openBox(const Vec3& lo, const Vec3& hi) {
-  const mesh::TriangleMesh b = box(lo, hi);
-  mesh::TriangleMesh open;
-  open.vertices = b.vertices;
-  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
-    bool top = true;
-    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() > hi.z() - 1e-9;
-    if (top) continue;
-    open.triangles.push_back(b.triangles[t]);
-    open.source.push_back(std::uint32_t(t));
-  }
-  return open;
-}
+using test::openBox;
 
 // A convex mesh as the cell of its faces' half-spaces.
 mesh::ConvexCell halfSpacesOf(const mesh::TriangleMesh& m) {

@@ -26,36 +26,9 @@ using mesh::Vec3;
 
 namespace {
 
-mesh::TriangleMesh box(const Vec3& lo, const Vec3& hi) {
-  mesh::TriangleMesh m = mesh::makeBox(hi - lo);
-  for (Vec3& v : m.vertices) v += 0.5 * (lo + hi);
-  return m;
-}
-
-void append(mesh::TriangleMesh& a, const mesh::TriangleMesh& b) {
-  const auto base = std::uint32_t(a.vertices.size());
-  const auto faces = std::uint32_t(a.triangles.size());
-  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
-  for (std::size_t t = 0; t < b.triangles.size(); ++t) {
-    a.triangles.push_back({b.triangles[t][0] + base, b.triangles[t][1] + base, b.triangles[t][2] + base});
-    a.source.push_back(faces + std::uint32_t(t));
-  }
-}
-
-// A box without its top face (z = hi.z): a bin, open on purpose.
-mesh::TriangleMesh openBox(const Vec3& lo, const Vec3& hi) {
-  const mesh::TriangleMesh b = box(lo, hi);
-  mesh::TriangleMesh m;
-  m.vertices = b.vertices;
-  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
-    bool top = true;
-    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() == hi.z();
-    if (top) continue;
-    m.triangles.push_back(b.triangles[t]);
-    m.source.push_back(std::uint32_t(m.source.size()));
-  }
-  return m;
-}
+using test::append;
+using test::box;
+using test::openBox;
 
 ShatterJobResult shatterOrFail(const mesh::TriangleMesh& object, std::size_t pieces, double shell = 0) {
   ShatterRequest rq;

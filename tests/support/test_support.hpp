@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cleave/mesh/io.hpp>
+#include <cleave/mesh/primitives.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 
 #include <gtest/gtest.h>
@@ -67,6 +68,39 @@ inline std::vector<std::uint32_t> growPatch(const mesh::TriangleMesh& m, std::ui
         if (!taken[n]) taken[n] = 1, queue.push_back(n);
   }
   return out;
+}
+
+// The box [lo, hi] as a closed mesh.
+inline mesh::TriangleMesh box(const mesh::Vec3& lo, const mesh::Vec3& hi) {
+  mesh::TriangleMesh m = mesh::makeBox(hi - lo);
+  for (mesh::Vec3& v : m.vertices) v += 0.5 * (lo + hi);
+  return m;
+}
+
+// Appends b to a as further parts of one soup (no vertex shared), numbering b's faces after a's.
+inline void append(mesh::TriangleMesh& a, const mesh::TriangleMesh& b) {
+  const auto base = std::uint32_t(a.vertices.size());
+  const auto faces = std::uint32_t(a.triangles.size());
+  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
+  for (std::size_t t = 0; t < b.triangles.size(); ++t) {
+    a.triangles.push_back({b.triangles[t][0] + base, b.triangles[t][1] + base, b.triangles[t][2] + base});
+    a.source.push_back(faces + std::uint32_t(t));
+  }
+}
+
+// The box [lo, hi] without its top face (z = hi.z): a bin, open on purpose.
+inline mesh::TriangleMesh openBox(const mesh::Vec3& lo, const mesh::Vec3& hi) {
+  const mesh::TriangleMesh b = box(lo, hi);
+  mesh::TriangleMesh m;
+  m.vertices = b.vertices;
+  for (std::size_t t = 0; t < b.triangleCount(); ++t) {
+    bool top = true;
+    for (auto v : b.triangles[t]) top = top && b.vertices[v].z() == hi.z();
+    if (top) continue;
+    m.triangles.push_back(b.triangles[t]);
+    m.source.push_back(std::uint32_t(m.source.size()));
+  }
+  return m;
 }
 
 } // namespace cleave::test
