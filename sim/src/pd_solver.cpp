@@ -62,6 +62,8 @@ constexpr double kBoundRounding = 1e-12;
 
 // The bond loop's segments (see create): at least this many rows each, and at most this many.
 constexpr std::size_t kShortestSegment = 512, kMostSegments = 512;
+// Pair friction's row chunks hold about this many bonds each.
+constexpr std::uint32_t kPairChunkBonds = 2048;
 
 // The lattice groups prefetch the columns' lines ahead when the band of the eight columns that a group
 // reaches over (the network's span of rows) is wider than this, in bytes: about half this machine's
@@ -250,6 +252,21 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
     s.torque_.assign(n, Vec3::Zero());
     s.tangential_.assign(s.bonds_.bonds(), Vec3::Zero());
     s.turned_.assign(s.bonds_.bonds(), Vec3::Zero());
+    s.pair_push_.resize(s.bonds_.bonds());
+    s.pair_pushed_.assign(s.bonds_.bonds(), 0);
+    // Each point's incoming bonds (rows before it that name it), in bond order.
+    s.incoming_offset_.assign(n + 1, 0);
+    for (const std::uint32_t j : s.bonds_.neighbour) ++s.incoming_offset_[j + 1];
+    for (std::size_t i = 0; i < n; ++i) s.incoming_offset_[i + 1] += s.incoming_offset_[i];
+    s.incoming_.resize(s.bonds_.bonds());
+    std::vector<std::uint32_t> fill(s.incoming_offset_.begin(), s.incoming_offset_.end() - 1);
+    for (std::uint32_t e = 0; e < s.bonds_.bonds(); ++e) s.incoming_[fill[s.bonds_.neighbour[e]]++] = e;
+    // Row chunks of about kPairChunkBonds bonds each.
+    s.pair_rows_ = {0};
+    for (std::size_t i = 0; i < n; ++i)
+      if (s.bonds_.offset[i + 1] - s.bonds_.offset[s.pair_rows_.back()] >= kPairChunkBonds || i + 1 == n)
+        s.pair_rows_.push_back(i + 1);
+    s.pair_chunk_loss_.assign(s.pair_rows_.size() - 1, 0);
     s.radius_.resize(n);
     s.spin_inertia_.resize(n);
     s.spin_inverse_.resize(n);
@@ -512,33 +529,46 @@ void PdSolver::Impl::computeForces(bool break_bonds, double dt, double kick) {
 void PdSolver::Impl::pairFriction(double dt) {
   if (pair_friction_.empty()) return;
   const std::size_t n = x_.size();
-  // The spins' first half kick, from the torques of the step before (velocity Verlet, as the points).
-  for (std::size_t i = 0; i < n; ++i) spin_[i] += 0.5 * dt * (spin_inverse_[i] * torque_[i]);
-  std::fill(pair_friction_.begin(), pair_friction_.end(), Vec3::Zero());
-  std::fill(torque_.begin(), torque_.end(), Vec3::Zero());
-  if (!(dt > 0)) return;
+  kickSpins(0, n, 0.5 * dt);
+  if (!(dt > 0)) {
+    std::fill(pair_friction_.begin(), pair_friction_.end(), Vec3::Zero());
+    std::fill(torque_.begin(), torque_.end(), Vec3::Zero());
+    return;
+  }
+  for (std::size_t c = 0; c + 1 < pair_rows_.size(); ++c) pairChunk(c, dt);
+  for (double loss : pair_chunk_loss_) pair_friction_loss_ += loss;
+  gatherPairs(0, n);
+  kickSpins(0, n, 0.5 * dt);
+}
+
+void PdSolver::Impl::kickSpins(std::size_t begin, std::size_t end, double half_dt) {
+  for (std::size_t i = begin; i < end; ++i) spin_[i] += half_dt * (spin_inverse_[i] * torque_[i]);
+}
+
+void PdSolver::Impl::pairChunk(std::size_t c, double dt) {
   const double mu = options_.pair_friction.coefficient, ratio = options_.pair_friction.stiffness_ratio;
   const double face = options_.pair_friction.face_fraction;
   const double reach = options_.contact_reach * points_.spacing, shrink = options_.contact_shrink;
+  const bool contact = options_.contact;
   double loss = 0;
-  for (std::size_t i = 0; i + 1 < bonds_.offset.size(); ++i)
+  for (std::size_t i = pair_rows_[c]; i < pair_rows_[c + 1]; ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      pair_pushed_[e] = 0;
       const std::uint32_t j = bonds_.neighbour[e];
       Vec3& u = tangential_[e];
+      Vec3& turn = turned_[e];
       const Vec3 d = x_[j] - x_[i];
       const double r = d.norm(), r0 = bonds_.length[e];
-      // The pressing force and the normal stiffness, as the bond loop has them.
+      // Whether the pair presses, as the bond loop has it: an intact bond under compression, or a
+      // broken (or never bonded) pair nearer than its contact distance.
+      const bool intact = bonds_.intact(e);
+      const double dij = std::min(shrink * r0, reach);
+      const bool presses = r > 0 && (intact ? r < r0 : contact && r < dij);
+      if (!presses && u == Vec3::Zero() && turn == Vec3::Zero()) continue; // it holds nothing and pushes nothing
       const double kn = pairStiffness(i, e);
-      double pressing = 0;
-      if (r > 0 && bonds_.intact(e)) {
-        if (r < r0) pressing = -kn * (r - r0);
-      } else if (r > 0 && options_.contact) {
-        const double dij = std::min(shrink * r0, reach);
-        if (r < dij) pressing = kn * (dij - r);
-      }
+      const double pressing = !presses ? 0.0 : intact ? -kn * (r - r0) : kn * (dij - r);
       const double kt = ratio * kn;
       const double a = face * std::min(radius_[i], radius_[j]), kr = 0.25 * kn * a * a;
-      Vec3& turn = turned_[e];
       if (!(pressing > 0)) {
         // (At most (μN)² / 2k_t and (N a)² / 2k_r, and N has just reached 0.)
         loss += 0.5 * kt * u.squaredNorm() + 0.5 * kr * turn.squaredNorm();
@@ -546,18 +576,18 @@ void PdSolver::Impl::pairFriction(double dt) {
         continue;
       }
       // The faces' resistance to turning against each other: a couple, capped at N a.
+      Vec3 moment = Vec3::Zero(); // on i; the opposite on j
       if (kr > 0) {
         const double turn_before = turn.squaredNorm();
         const Vec3 relative = spin_[j] - spin_[i];
         const Vec3 held_moment = kr * turn;
         turn += relative * dt;
-        Vec3 moment = kr * turn; // on i; the opposite on j
+        moment = kr * turn;
         const double cap_m = pressing * a, m = moment.norm();
         if (m > cap_m) {
           moment *= cap_m / m;
           turn = moment / kr;
         }
-        torque_[i] += moment, torque_[j] -= moment;
         loss += 0.5 * (held_moment + moment).dot(relative) * dt - 0.5 * kr * (turn.squaredNorm() - turn_before);
       }
       const Vec3 nrm = d / r;
@@ -580,16 +610,27 @@ void PdSolver::Impl::pairFriction(double dt) {
         force *= cap / f;
         u = force / kt;
       }
-      pair_friction_[i] += force, pair_friction_[j] -= force;
-      torque_[i] += (ai * nrm).cross(force), torque_[j] -= (-aj * nrm).cross(force);
+      pair_push_[e] = {force, moment + (ai * nrm).cross(force), -moment - (-aj * nrm).cross(force)};
+      pair_pushed_[e] = 1;
       // The work the pair's surfaces take from the motion over the step (the trapezoid of the force
       // along the sliding, which an elastic spring returns exactly), less what the spring now holds:
       // zero while the pair sticks, the slip's loss when it slides.
       loss += 0.5 * (held + force).dot(slide) * dt - 0.5 * kt * (u.squaredNorm() - before);
     }
-  pair_friction_loss_ += loss;
-  // The spins' second half kick.
-  for (std::size_t i = 0; i < n; ++i) spin_[i] += 0.5 * dt * (spin_inverse_[i] * torque_[i]);
+  pair_chunk_loss_[c] = loss;
+}
+
+void PdSolver::Impl::gatherPairs(std::size_t begin, std::size_t end) {
+  for (std::size_t p = begin; p < end; ++p) {
+    Vec3 force = Vec3::Zero(), torque = Vec3::Zero();
+    for (std::uint32_t e = bonds_.offset[p]; e < bonds_.offset[p + 1]; ++e)
+      if (pair_pushed_[e]) force += pair_push_[e].force, torque += pair_push_[e].on_i;
+    for (std::uint32_t k = incoming_offset_[p]; k < incoming_offset_[p + 1]; ++k) {
+      const std::uint32_t e = incoming_[k];
+      if (pair_pushed_[e]) force -= pair_push_[e].force, torque += pair_push_[e].on_j;
+    }
+    pair_friction_[p] = force, torque_[p] = torque;
+  }
 }
 
 double PdSolver::Impl::pairStiffness(std::size_t i, std::size_t e) const {
@@ -646,6 +687,11 @@ PdSolver::Impl::ForcePlan PdSolver::Impl::forcePlan(double dt, double kick) {
 void PdSolver::Impl::forceChunk(const ForcePlan& plan, std::size_t chunk) {
   // The ground and the dynamic spheres take a call per point; without them the loop makes none, so the
   // compiler keeps its sums in registers instead of on the stack around the calls.
+  if (plan.spin_kick > 0) {
+    const std::size_t begin = chunk * kChunk, end = std::min(x_.size(), begin + kChunk);
+    gatherPairs(begin, end);
+    kickSpins(begin, end, plan.spin_kick);
+  }
   if (options_.ground.has_value() || !spheres_.empty())
     forceLoop<true>(plan, chunk);
   else
@@ -983,6 +1029,8 @@ void PdSolver::Impl::driftChunk(const DriftPlan& plan, std::size_t chunk) {
   }
   ChunkResult& out = chunks_[chunk];
   out.work = work, out.moved2 = moved2, out.listed = from_listed, out.moved_finite = check == 0;
+  // Pair friction's first half kick of the spins, from the torques of the step before.
+  if (!pair_friction_.empty()) kickSpins(begin, end, half_step);
 }
 
 void PdSolver::Impl::driftDone(const DriftPlan& plan) {
@@ -1061,9 +1109,13 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
             tbb::this_task_arena::isolate([&] { force_plan = forcePlan(dt, 0.5 * dt); });
         });
       }
+      if (!pair_friction_.empty()) me.parallel(pair_rows_.size() - 1, [&](std::size_t c) { pairChunk(c, dt); });
       me.serial([&] {
         bondsDone();
-        pairFriction(dt);
+        if (!pair_friction_.empty()) {
+          for (double loss : pair_chunk_loss_) pair_friction_loss_ += loss;
+          force_plan.spin_kick = 0.5 * dt;
+        }
       });
       // The forces, then the second half kick, the fastest speed (for the next step) and a check for
       // divergence, in the same pass.

@@ -85,11 +85,20 @@ struct PdSolver::Impl {
   void bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q); // phase's q-th segment
   void bondsDone(); // the segments' released energy and breaks, and the loop's time
   // SolverOptions::pair_friction's forces at the current positions and half-step velocities into
-  // pair_friction_ (serial, in bond order; dt in s, 0: none), its loss into pair_friction_loss_.
+  // pair_friction_ (serial; dt in s, 0: none), its loss into pair_friction_loss_: the spins' first
+  // half kick, every row chunk's pairs, each point's sum, the second half kick. step() runs the same
+  // pieces in parallel: the first kick in the drift, the row chunks as a stage of their own after the
+  // bond loop, the sums and the second kick in the force pass.
   void pairFriction(double dt);
+  void kickSpins(std::size_t begin, std::size_t end, double half_dt); // points [begin, end), by I⁻¹ torque
+  // Row chunk c's pairs over a step dt (s): each bond's push into pair_push_ (pair_pushed_ 1 where
+  // it has one), the chunk's loss into pair_chunk_loss_[c] (J). Writes nothing another chunk writes.
+  void pairChunk(std::size_t c, double dt);
+  void gatherPairs(std::size_t begin, std::size_t end); // pair_friction_ and torque_ of points [begin, end)
   struct ForcePlan {
     double dt = 0, kick = 0; // the step (for the ground's friction) and the half kick, s
     bool contact = false;    // unbonded contact: the list is up to date
+    double spin_kick = 0;    // > 0: gather the pair pushes and kick the spins by this (s) first
   };
   ForcePlan forcePlan(double dt, double kick); // also brings the contact list up to date
   void forceChunk(const ForcePlan& plan, std::size_t chunk);
@@ -137,6 +146,18 @@ struct PdSolver::Impl {
   std::vector<Eigen::Matrix3d> spin_inertia_, spin_inverse_;
   std::vector<double> radius_;
   double pair_friction_loss_ = 0; // J
+  // Per bond, its pair's push in the last step: the force on i (N, the opposite on j) and the torques
+  // on i and on j (N·m), valid where pair_pushed_ is 1. Per point, the bonds whose other end it is
+  // (incoming_ from incoming_offset_), in bond order. Row chunk c: rows [pair_rows_[c], pair_rows_[c + 1]),
+  // set by the bond counts alone, so the sums do not depend on the thread count.
+  struct PairPush {
+    Vec3 force, on_i, on_j;
+  };
+  std::vector<PairPush> pair_push_;
+  std::vector<std::uint8_t> pair_pushed_;
+  std::vector<std::uint32_t> incoming_offset_, incoming_;
+  std::vector<std::size_t> pair_rows_;
+  std::vector<double> pair_chunk_loss_;
   double tangentialEnergy() const;
   // Bond e's (in row i) normal stiffness, N/m: its own while intact (c λ f V_i V_j / r0), the contact
   // repulsion's once broken (k_c V_i V_j). Pair friction's springs are fractions of it.

@@ -222,7 +222,7 @@ TEST(PdSolver, ElasticRunConservesEnergyToSecondOrder) {
 }
 
 TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
-  auto run = [](int threads, bool vectorise) {
+  auto run = [](int threads, bool vectorise, double friction) {
     tbb::global_control limit(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
     const double h = 5e-4;
     MaterialPoints pts = block(10, h);
@@ -231,6 +231,8 @@ TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
     o.seed = 5;
     SolverOptions so;
     so.vectorise = vectorise;
+    // Pair friction's row chunks run in parallel too (1,000 points: many chunks of bonds).
+    so.pair_friction.coefficient = friction;
     auto solver = PdSolver::create(pts, buildBonds(pts, o).value(), lammpsPmb(), 2200, so);
     // One half flies off the other fast enough to tear the bonds between them.
     auto v = solver->velocities();
@@ -240,7 +242,11 @@ TEST(PdSolver, BitIdenticalWithOneAndTwoThreadsThroughFracture) {
     EXPECT_GT(solver->brokenBonds(), 0u);
     return std::make_pair(solver->stateHash(), solver->brokenBonds());
   };
-  for (bool vectorise : {true, false}) EXPECT_EQ(run(1, vectorise), run(2, vectorise)) << vectorise;
+  for (bool vectorise : {true, false})
+    for (double friction : {0.0, 0.5})
+      EXPECT_EQ(run(1, vectorise, friction), run(2, vectorise, friction)) << vectorise << " " << friction;
+  // The hash sees the spins that pair friction drives: with it, the run differs.
+  EXPECT_NE(run(2, true, 0.0).first, run(2, true, 0.5).first);
 }
 
 // The same elastic run (every bond intact, random velocities) through the vector and the scalar loop
