@@ -119,6 +119,63 @@ EventFragments toEventFragments(volume::ShatterResult shattered) {
   return out;
 }
 
+// A ball at `start` (m) moving at w (m/s) and falling at g_rel (m/s²) relative to the object, swept
+// against it up to `until` (s): its path is cut into chords short enough that the parabola strays from
+// each by at most a quarter of the ball's radius. A chord that passes within the object's bounding
+// sphere (centre, reach) is swept with the ball grown by that sag, and a hit on it is then found
+// again along the true path: from the chord's start, along the chord to where the ball is at the
+// time of the hit, until that time settles. nullopt: the path never comes near; Degenerate: it misses.
+std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::TriangleMesh& object, const Vec3& centre,
+                                                      double reach, const EventImpactor& b, const Vec3& w,
+                                                      const Vec3& g_rel, double until) {
+  const double r = b.radius, g = g_rel.norm();
+  auto at = [&](double t) { return Vec3(b.position + w * t + 0.5 * g_rel * t * t); };
+  const double longest = std::sqrt(2 * r / g); // the sag g Δt² / 8 of a chord this long is r / 4
+  const auto chords = std::size_t(std::clamp(std::ceil(until / longest), 1.0, 1e6));
+  const double dt = until / double(chords), sag = g * dt * dt / 8;
+  bool near = false;
+  for (std::size_t c = 0; c < chords; ++c) {
+    const double ta = dt * double(c);
+    const Vec3 a = at(ta), chord = (at(ta + dt) - a) / dt;
+    // The chord's nearest approach to the bounding sphere's centre.
+    const double len2 = chord.squaredNorm() * dt * dt;
+    const double s = len2 > 0 ? std::clamp((centre - a).dot(chord * dt) / len2, 0.0, 1.0) : 0.0;
+    if ((a + s * dt * chord - centre).norm() > reach + r + sag) continue;
+    near = true;
+    if (!(chord.norm() > 0)) continue;
+    auto coarse = mesh::predictSphereImpact(object, a, r + sag, chord);
+    if (!coarse) {
+      if (coarse.status().code() == ErrorCode::Degenerate) continue;
+      return coarse;
+    }
+    if (c == 0 && coarse->overlapping) {
+      auto exact = mesh::predictSphereImpact(object, a, r, chord);
+      if (exact ? exact->overlapping : exact.status().code() != ErrorCode::Degenerate) return exact;
+    }
+    if (coarse->time > dt) continue;
+    // Along the true path from the chord's start: the chord to where the ball is at the hit's time.
+    const Vec3 va = w + g_rel * ta;
+    double tau = std::max(coarse->time, 1e-9 * dt);
+    std::optional<mesh::Impact> found;
+    for (int pass = 0; pass < 16; ++pass) {
+      const Vec3 toward = va + 0.5 * g_rel * tau;
+      if (!(toward.norm() > 0)) break;
+      auto again = mesh::predictSphereImpact(object, a, r, toward);
+      if (!again || again->overlapping) break;
+      const bool settled = std::abs(again->time - tau) <= 1e-9 * std::max(tau, 1e-300);
+      tau = again->time;
+      found = *again;
+      if (settled) break;
+    }
+    if (!found || tau > 2 * dt) continue; // the grown ball grazed it; the ball itself passes
+    found->time = ta + tau;
+    found->normal_speed = -found->normal.dot(va + g_rel * tau); // the ball's speed at the hit
+    return Result<mesh::Impact>(*found);
+  }
+  if (!near) return std::nullopt;
+  return Result<mesh::Impact>(Status{ErrorCode::Degenerate, "the ball's path misses the object"});
+}
+
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& o) {
   FirstContact best;
   if (object.vertices.empty()) return {ErrorCode::InvalidArgument, "the object has no vertices"};
@@ -141,24 +198,23 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   // Each impactor's hit on its own (in parallel: each scans every triangle of the object), then the
   // earliest, in the impactors' order, so that the answer does not depend on the threads.
   std::vector<std::optional<Result<mesh::Impact>>> hits(o.impactors.size());
+  Vec3 centre = Vec3::Zero();
+  double reach = 0; // the object's bounding sphere (about its box's centre), m
+  {
+    mesh::Aabb box;
+    for (const Vec3& p : object.vertices) box.extend(p);
+    centre = box.center();
+    for (const Vec3& p : object.vertices) reach = std::max(reach, (p - centre).norm());
+  }
   tbb::parallel_for(std::size_t(0), o.impactors.size(), [&](std::size_t k) {
     const EventImpactor& b = o.impactors[k];
     // Relative motion is a straight line when both feel gravity. For an object standing on the ground
-    // the ball also drops, relative to it, by ½ g_rel t²: the path is then taken as the chord to where
-    // the ball is at the time of the hit, found again from the new chord until the time settles.
+    // the ball also drops relative to it, by ½ g_rel t²: see sweepUnderGravity.
     const Vec3 w = b.velocity - o.velocity, g_rel = o.gravity - g;
-    if (!(w.norm() > 0)) return;
-    auto hit = mesh::predictSphereImpact(object, b.position, b.radius, w);
-    for (int pass = 0; pass < 8 && hit && !hit->overlapping && g_rel.squaredNorm() > 0; ++pass) {
-      const double t = hit->time;
-      auto again = mesh::predictSphereImpact(object, b.position, b.radius, w + 0.5 * g_rel * t);
-      if (!again) break; // the chord misses: keep the straight path's hit
-      hit = std::move(again);
-      if (std::abs(hit->time - t) <= 1e-9 * std::max(t, 1e-300)) break;
-    }
-    // The closing speed is the ball's at the hit, not the chord's mean.
-    if (hit && g_rel.squaredNorm() > 0) hit->normal_speed = -hit->normal.dot(w + g_rel * hit->time);
-    hits[k] = std::move(hit);
+    if (g_rel.squaredNorm() > 0)
+      hits[k] = sweepUnderGravity(object, centre, reach, b, w, g_rel, o.duration);
+    else if (w.norm() > 0)
+      hits[k] = mesh::predictSphereImpact(object, b.position, b.radius, w);
   });
   for (std::size_t k = 0; k < o.impactors.size(); ++k) {
     if (!hits[k]) continue; // it does not move relative to the object

@@ -224,3 +224,45 @@ TEST(Flight, AStandingObjectWaitsForItsBallAndWithoutOneFliesThroughout) {
   EXPECT_EQ(rf.frames.size(), 51u);
   EXPECT_NEAR(rf.frames.back()[0].position.z(), 0.1 - 0.5 * 9.81, 1e-12);
 }
+
+// A ball let go at rest above a standing block falls onto its top face when the closed form says,
+// at the speed it has gained; a ball lobbed upward, whose straight line passes above the block, comes
+// down on it along its parabola; one thrown the other way misses.
+TEST(Flight, ABallLetGoAboveAStandingBlockOrLobbedOntoItFollowsItsParabola) {
+  Blocks b;
+  b.add(Vec3(0.2, 0.2, 0.2), Vec3(0, 0, 0.1)); // the top face at 0.2 m
+  EventOptions o;
+  o.ground = EventGround{};
+  o.duration = 2, o.frame_rate = 50;
+  o.impactors.push_back({0.05, 0.5, Vec3(0.02, -0.03, 1.25), Vec3::Zero()});
+  auto hit = firstContact(b.meshes[0], o);
+  ASSERT_TRUE(hit.isOk()) << hit.status().message();
+  ASSERT_EQ(hit->impactor, 0);
+  const double fall = 1.25 - 0.05 - 0.2, t = std::sqrt(2 * fall / 9.81);
+  EXPECT_NEAR(hit->time, t, 1e-9);
+  EXPECT_NEAR(hit->speed, 9.81 * t, 1e-6);
+  EXPECT_NEAR(hit->point.z(), 0.2, 1e-9);
+  EXPECT_NEAR(hit->normal.z(), 1.0, 1e-9);
+  // Lobbed from 1 m to the side, 45° up at √(g · 1 m): its tangent passes 1 m over the block, and the
+  // parabola comes back to z = 0.25 m at x = 0, on the top face.
+  const double v = std::sqrt(9.81 / 2);
+  o.impactors[0] = {0.05, 0.5, Vec3(-1.0, 0, 0.25), Vec3(v, 0, v)};
+  hit = firstContact(b.meshes[0], o);
+  ASSERT_TRUE(hit.isOk()) << hit.status().message();
+  ASSERT_EQ(hit->impactor, 0);
+  const double land = 2 * v / 9.81; // back at z = 0.25 m, over the middle of the top
+  EXPECT_GT(hit->time, 0.8 * land);
+  EXPECT_LE(hit->time, land + 1e-9);
+  const double x = -1.0 + v * hit->time, z = 0.25 + v * hit->time - 0.5 * 9.81 * hit->time * hit->time;
+  // The ball's centre at the hit lies one radius from the contact point, which is on the block.
+  EXPECT_NEAR((Vec3(x, 0, z) - hit->point).norm(), 0.05, 1e-7);
+  EXPECT_NEAR(hit->point.z(), 0.2, 1e-9);
+  EXPECT_NEAR(hit->normal.z(), 1.0, 1e-9);
+  EXPECT_NEAR(hit->speed, -(v - 9.81 * hit->time), 1e-6); // falling onto the top face
+  // Thrown away from the block, it never comes near.
+  o.impactors[0] = {0.05, 0.5, Vec3(-1.0, 0, 0.25), Vec3(-v, 0, v)};
+  hit = firstContact(b.meshes[0], o);
+  ASSERT_TRUE(hit.isOk()) << hit.status().message();
+  EXPECT_EQ(hit->impactor, -1);
+  EXPECT_LT(hit->time, 0); // a standing block meets nothing else
+}
