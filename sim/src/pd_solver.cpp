@@ -553,18 +553,22 @@ void PdSolver::Impl::pairChunk(std::size_t c, double dt) {
   double loss = 0;
   for (std::size_t i = pair_rows_[c]; i < pair_rows_[c + 1]; ++i)
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      // The springs hold something only where the pair pushed in the step before (they are cleared
+      // whenever it stops pressing).
+      const bool holding = pair_pushed_[e];
       pair_pushed_[e] = 0;
       const std::uint32_t j = bonds_.neighbour[e];
-      Vec3& u = tangential_[e];
-      Vec3& turn = turned_[e];
       const Vec3 d = x_[j] - x_[i];
-      const double r = d.norm(), r0 = bonds_.length[e];
+      const double r2 = d.squaredNorm(), r0 = bonds_.length[e];
       // Whether the pair presses, as the bond loop has it: an intact bond under compression, or a
       // broken (or never bonded) pair nearer than its contact distance.
       const bool intact = bonds_.intact(e);
       const double dij = std::min(shrink * r0, reach);
-      const bool presses = r > 0 && (intact ? r < r0 : contact && r < dij);
-      if (!presses && u == Vec3::Zero() && turn == Vec3::Zero()) continue; // it holds nothing and pushes nothing
+      const bool presses = r2 > 0 && (intact ? r2 < r0 * r0 : contact && r2 < dij * dij);
+      if (!presses && !holding) continue; // it holds nothing and pushes nothing
+      Vec3& u = tangential_[e];
+      Vec3& turn = turned_[e];
+      const double r = std::sqrt(r2);
       const double kn = pairStiffness(i, e);
       const double pressing = !presses ? 0.0 : intact ? -kn * (r - r0) : kn * (dij - r);
       const double kt = ratio * kn;
