@@ -1,6 +1,7 @@
 #!/bin/bash
 # How the rigid phase's time grows with its bodies (issue 25's figures). Two families of scenes, each
-# run RUNS times (default 3), the median of the rigid stage's seconds printed per size:
+# run RUNS times (default 3), the medians of the rigid stage's seconds, the peridynamics stage's and
+# the whole command's (`total_seconds`: every stage, shatter included) printed per size:
 #  - pieces: the default bunny (30 cm, glass) dropped from 10 m, with seeding.count = N fragments, for
 #    4.5 s: the 1.43 s fall, then 3 s of rigid motion at 60 frames per second;
 #  - impactors: the same bunny standing on the ground (26 fragments), under a rain of N balls (2 cm,
@@ -50,17 +51,17 @@ def rigid_seconds(scene, name):
     path = f"{work}/{name}.json"
     with open(path, "w") as f:
         json.dump(scene, f)
-    times, bodies, hulls = [], 0, 0
+    times, pd, total, bodies, hulls = [], [], [], 0, 0
     for _ in range(runs):
         out = subprocess.run([cleave, "run", path, "--json"], capture_output=True, text=True)
         if out.returncode != 0:
             sys.exit(f"{name}: cleave exited {out.returncode}: {out.stderr.strip()}")
         r = json.loads(out.stdout)
-        stage = next(s for s in r["stages"] if s["name"] == "rigid")
-        times.append(stage["seconds"])
+        seconds = {s["name"]: s["seconds"] for s in r["stages"]}
+        times.append(seconds["rigid"]), pd.append(seconds["peridynamics"]), total.append(r["total_seconds"])
         bodies = r["pieces"] + len(scene.get("impactors", []))
         hulls = r["fragment_count"] + len(scene.get("impactors", []))
-    return bodies, hulls, statistics.median(times)
+    return bodies, hulls, statistics.median(times), statistics.median(pd), statistics.median(total)
 
 def slope(xs, ys):
     mx, my = statistics.mean(xs), statistics.mean(ys)
@@ -69,11 +70,11 @@ def slope(xs, ys):
 # bodies: the rigid bodies (pieces at the switch, which hold one hull per fragment, and balls);
 # hulls: the convex shapes Bullet tests (fragments and balls).
 def family(label, sizes, make):
-    print(f"{label:>9} {'bodies':>7} {'hulls':>7} {'rigid s':>9}")
+    print(f"{label:>9} {'bodies':>7} {'hulls':>7} {'rigid s':>9} {'pd s':>9} {'total s':>9}")
     xb, xh, ys = [], [], []
     for n in sizes:
-        bodies, hulls, t = rigid_seconds(make(n), f"{label}-{n}")
-        print(f"{n:>9} {bodies:>7} {hulls:>7} {t:>9.3f}")
+        bodies, hulls, t, pd, total = rigid_seconds(make(n), f"{label}-{n}")
+        print(f"{n:>9} {bodies:>7} {hulls:>7} {t:>9.3f} {pd:>9.3f} {total:>9.3f}")
         xb.append(math.log(bodies)), xh.append(math.log(hulls)), ys.append(math.log(max(t, 1e-6)))
     if len(ys) > 1:
         print(f"{label}: slope of log(rigid s) against log(bodies) {slope(xb, ys):.2f}, against log(hulls) "

@@ -62,6 +62,29 @@ double cylinderHit(const Vec3& o, const Vec3& d, const Vec3& a, const Vec3& b, d
 } // namespace
 
 Result<Impact> predictSphereImpact(const TriangleMesh& m, const Vec3& center, double radius, const Vec3& velocity) {
+  return SphereImpactTarget(m).predict(center, radius, velocity);
+}
+
+// Each triangle's bounding sphere (centre and radius) culls the exact tests of predict(): a triangle
+// whose sphere stays farther than `radius` from the path cannot be hit, and one farther from a point
+// than the nearest found so far cannot be nearer. The results are those of testing every triangle.
+SphereImpactTarget::SphereImpactTarget(const TriangleMesh& m)
+    : mesh_(&m), centre_(m.triangles.size()), reach_(m.triangles.size()) {
+  for (std::size_t k = 0; k < m.triangles.size(); ++k) {
+    const Triangle& t = m.triangles[k];
+    const Vec3 &a = m.vertices[t[0]], &b = m.vertices[t[1]], &c = m.vertices[t[2]];
+    centre_[k] = (a + b + c) / 3;
+    reach_[k] = std::sqrt(
+        std::max({(a - centre_[k]).squaredNorm(), (b - centre_[k]).squaredNorm(), (c - centre_[k]).squaredNorm()}));
+    box_.extend(a), box_.extend(b), box_.extend(c);
+  }
+}
+
+Result<Impact> SphereImpactTarget::predict(const Vec3& center, double radius, const Vec3& velocity) const {
+  const TriangleMesh& m = *mesh_;
+  const std::vector<Vec3>& centre = centre_;
+  const std::vector<double>& reach = reach_;
+  const Aabb& box = box_;
   if (m.triangles.empty()) return {ErrorCode::EmptyMesh, "impact on a mesh without triangles"};
   if (!center.allFinite() || !velocity.allFinite() || !std::isfinite(radius))
     return {ErrorCode::NonFiniteInput, "impactor position, radius or velocity is not finite"};
@@ -69,20 +92,6 @@ Result<Impact> predictSphereImpact(const TriangleMesh& m, const Vec3& center, do
   const double speed = velocity.norm();
   if (!(speed > 0)) return {ErrorCode::InvalidArgument, "impactor velocity is zero"};
   const Vec3 d = velocity / speed;
-  // Each triangle's bounding sphere (centre and radius) culls the exact tests: a triangle whose sphere
-  // stays farther than `radius` from the path cannot be hit, and one farther from a point than the
-  // nearest found so far cannot be nearer. The results are those of testing every triangle.
-  std::vector<Vec3> centre(m.triangles.size());
-  std::vector<double> reach(m.triangles.size());
-  Aabb box;
-  for (std::size_t k = 0; k < m.triangles.size(); ++k) {
-    const Triangle& t = m.triangles[k];
-    const Vec3 &a = m.vertices[t[0]], &b = m.vertices[t[1]], &c = m.vertices[t[2]];
-    centre[k] = (a + b + c) / 3;
-    reach[k] = std::sqrt(
-        std::max({(a - centre[k]).squaredNorm(), (b - centre[k]).squaredNorm(), (c - centre[k]).squaredNorm()}));
-    box.extend(a), box.extend(b), box.extend(c);
-  }
   double best = std::numeric_limits<double>::infinity();
   bool touching = false;
   for (std::size_t k = 0; k < m.triangles.size(); ++k) {

@@ -125,7 +125,7 @@ EventFragments toEventFragments(volume::ShatterResult shattered) {
 // sphere (centre, reach) is swept with the ball grown by that sag, and a hit on it is then found
 // again along the true path: from the chord's start, along the chord to where the ball is at the
 // time of the hit, until that time settles. nullopt: the path never comes near; Degenerate: it misses.
-std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::TriangleMesh& object, const Vec3& centre,
+std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::SphereImpactTarget& object, const Vec3& centre,
                                                       double reach, const EventImpactor& b, const Vec3& w,
                                                       const Vec3& g_rel, double until) {
   const double r = b.radius, g = g_rel.norm();
@@ -143,13 +143,13 @@ std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::TriangleMesh& 
     if ((a + s * dt * chord - centre).norm() > reach + r + sag) continue;
     near = true;
     if (!(chord.norm() > 0)) continue;
-    auto coarse = mesh::predictSphereImpact(object, a, r + sag, chord);
+    auto coarse = object.predict(a, r + sag, chord);
     if (!coarse) {
       if (coarse.status().code() == ErrorCode::Degenerate) continue;
       return coarse;
     }
     if (c == 0 && coarse->overlapping) {
-      auto exact = mesh::predictSphereImpact(object, a, r, chord);
+      auto exact = object.predict(a, r, chord);
       if (exact ? exact->overlapping : exact.status().code() != ErrorCode::Degenerate) return exact;
     }
     if (coarse->time > dt) continue;
@@ -160,7 +160,7 @@ std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::TriangleMesh& 
     for (int pass = 0; pass < 16; ++pass) {
       const Vec3 toward = va + 0.5 * g_rel * tau;
       if (!(toward.norm() > 0)) break;
-      auto again = mesh::predictSphereImpact(object, a, r, toward);
+      auto again = object.predict(a, r, toward);
       if (!again || again->overlapping) break;
       const bool settled = std::abs(again->time - tau) <= 1e-9 * std::max(tau, 1e-300);
       tau = again->time;
@@ -206,15 +206,16 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
     centre = box.center();
     for (const Vec3& p : object.vertices) reach = std::max(reach, (p - centre).norm());
   }
+  const mesh::SphereImpactTarget target(object);
   tbb::parallel_for(std::size_t(0), o.impactors.size(), [&](std::size_t k) {
     const EventImpactor& b = o.impactors[k];
     // Relative motion is a straight line when both feel gravity. For an object standing on the ground
     // the ball also drops relative to it, by ½ g_rel t²: see sweepUnderGravity.
     const Vec3 w = b.velocity - o.velocity, g_rel = o.gravity - g;
     if (g_rel.squaredNorm() > 0)
-      hits[k] = sweepUnderGravity(object, centre, reach, b, w, g_rel, o.duration);
+      hits[k] = sweepUnderGravity(target, centre, reach, b, w, g_rel, o.duration);
     else if (w.norm() > 0)
-      hits[k] = mesh::predictSphereImpact(object, b.position, b.radius, w);
+      hits[k] = target.predict(b.position, b.radius, w);
   });
   for (std::size_t k = 0; k < o.impactors.size(); ++k) {
     if (!hits[k]) continue; // it does not move relative to the object
@@ -449,24 +450,32 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       // Each fragment in a ball's path meets it at the surface point the path touches first (the swept
       // sphere, relative to the object), so the push follows the surface normal there. A fragment out
       // of the path keeps the ball of its reach.
-      std::size_t touching = 0;
-      for (DynamicSphere& sp : so.spheres) {
+      // Each ball on its own, in parallel (each writes only its own touches).
+      std::vector<mesh::SphereImpactTarget> targets;
+      std::vector<mesh::Aabb> boxes(so.spheres.empty() ? 0 : n);
+      if (!so.spheres.empty()) {
+        targets.reserve(n);
+        for (std::uint32_t f = 0; f < n; ++f) {
+          targets.emplace_back(*fragments[f].mesh);
+          for (const Vec3& p : fragments[f].mesh->vertices) boxes[f].extend(p);
+        }
+      }
+      tbb::parallel_for(std::size_t(0), so.spheres.size(), [&](std::size_t s) {
+        DynamicSphere& sp = so.spheres[s];
         sp.touch.assign(n, Vec3::Zero());
         sp.touches.assign(n, 0);
         const Vec3 rel = sp.velocity - v_contact;
-        if (!(rel.squaredNorm() > 0)) continue;
+        if (!(rel.squaredNorm() > 0)) return;
         const Vec3 dir = rel.normalized();
         // In the frame of time 0, backed off by a radius: the ball touches the first fragment now (and
         // overlaps it by its own drop when the object stands; see firstContact), and the swept test
         // wants it clear. On a straight path the first touches are the same from farther back.
         const Vec3 start = sp.center - shift - sp.radius * dir;
         for (std::uint32_t f = 0; f < n; ++f) {
-          const mesh::TriangleMesh& fm = *fragments[f].mesh;
-          mesh::Aabb fb;
-          for (const Vec3& p : fm.vertices) fb.extend(p);
+          const mesh::Aabb& fb = boxes[f];
           const Vec3 c = 0.5 * (fb.min + fb.max), off = (c - start) - (c - start).dot(dir) * dir;
           if ((c - start).dot(dir) < -0.5 * fb.diagonal() || off.norm() > sp.radius + 0.5 * fb.diagonal()) continue;
-          auto hit = mesh::predictSphereImpact(fm, start, sp.radius, rel);
+          auto hit = targets[f].predict(start, sp.radius, rel);
           if (!hit || hit->overlapping) continue;
           // Never inside the ball now (the chord's error in firstContact): on its surface at worst.
           Vec3 at = hit->point;
@@ -474,9 +483,11 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
           if (from.norm() < sp.radius) at = (sp.center - shift) - sp.radius * from.normalized();
           sp.touch[f] = at - fragments[f].centroid;
           sp.touches[f] = 1;
-          ++touching;
         }
-      }
+      });
+      std::size_t touching = 0;
+      for (const DynamicSphere& sp : so.spheres)
+        touching += std::size_t(std::count(sp.touches.begin(), sp.touches.end(), std::uint8_t(1)));
       if (!so.spheres.empty())
         r.notes.push_back(std::to_string(touching) +
                           " fragments meet a ball at the surface point its path touches first");

@@ -563,10 +563,11 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   // Impactors must start clear of the object (each tested on its own, in parallel: every test scans
   // the object's triangles; the first one inside, in order, is named).
   std::vector<char> inside(s.impactors.size(), 0);
+  const mesh::SphereImpactTarget target(object);
   tbb::parallel_for(std::size_t(0), s.impactors.size(), [&](std::size_t k) {
     const sim::EventImpactor& b = s.impactors[k];
     const mesh::Vec3 dir = b.velocity.norm() > 0 ? mesh::Vec3(b.velocity) : mesh::Vec3::UnitX();
-    auto hit = mesh::predictSphereImpact(object, b.position, b.radius, dir);
+    auto hit = target.predict(b.position, b.radius, dir);
     inside[k] = hit && hit->overlapping;
   });
   for (std::size_t k = 0; k < s.impactors.size(); ++k)

@@ -5,6 +5,8 @@
 #include <cleave/mesh/result.hpp>
 #include <cleave/mesh/triangle_mesh.hpp>
 
+#include <vector>
+
 namespace cleave::mesh {
 
 struct Impact {
@@ -21,6 +23,22 @@ struct Impact {
 /// @return NotFound-free errors: InvalidArgument for a non-positive radius, zero velocity or non-finite
 ///         input; Degenerate when the sphere's path misses the object.
 Result<Impact> predictSphereImpact(const TriangleMesh& mesh, const Vec3& center, double radius, const Vec3& velocity);
+
+/// A mesh made ready for many predictSphereImpact queries: each triangle's bounding sphere and the
+/// mesh's box, found once. It refers to `mesh`, which must outlive it unchanged. Queries on one
+/// target may run at once from several threads.
+class SphereImpactTarget {
+public:
+  explicit SphereImpactTarget(const TriangleMesh& mesh);
+  /// predictSphereImpact(mesh, center, radius, velocity), with the same result and errors.
+  Result<Impact> predict(const Vec3& center, double radius, const Vec3& velocity) const;
+
+private:
+  const TriangleMesh* mesh_;
+  std::vector<Vec3> centre_;  // per triangle: the centroid of its corners
+  std::vector<double> reach_; // per triangle: its farthest corner from centre_
+  Aabb box_;
+};
 
 /// The object falls from rest along −`up` (unit) under gravity `g` (> 0, length units / s²) until its
 /// lowest point, `height` above the ground (length units), touches it. The contact is that lowest
