@@ -290,6 +290,408 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
 }
 
 namespace {
+
+// The time a P-wave takes to cross the object's box diagonal, s: the speed of the bond-based solid's
+// (ν = 1/4: M = 9K(1 − ν)/(3(1 + ν))·... = 1.8 K).
+double waveCrossing(const mesh::TriangleMesh& object, const Material& material) {
+  mesh::Aabb box;
+  for (const Vec3& p : object.vertices) box.extend(p);
+  return box.diagonal() / std::sqrt(1.8 * material.bulk_modulus / material.density);
+}
+
+// The switch from the PD points (spacing h, m) to rigid bodies: the fragments whose bonds still join them make one
+// cluster each, placed by the rigid fit of its points and moving with their momentum and angular
+// momentum (spins included); a cluster the ground's penalty pressed in is lifted onto it. The
+// balls go on as they are. The energy the bodies cannot hold (vibration, the stored energy, the
+// points' rotation a body's inertia does not take) is named in the switch's record.
+Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> fragments,
+                     const std::vector<std::vector<std::uint32_t>>& members, const std::vector<double>& weight,
+                     const std::vector<Vec3>& shifted, double h, double t_rigid, const EventOptions& o,
+                     PdPhaseEnd& ended, EventResult& r) {
+  const std::size_t n = fragments.size();
+  const Vec3 u = o.up.normalized();
+  const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
+  std::vector<EventCluster>& clusters = ended.clusters;
+  std::vector<DynamicSphere>& balls_after = ended.balls;
+  const std::vector<std::uint32_t> groups = solver.fragmentGroups();
+  std::map<std::uint32_t, std::size_t> index;
+  for (std::uint32_t f = 0; f < n; ++f) {
+    auto [it, fresh] = index.try_emplace(groups[f], clusters.size());
+    if (fresh) clusters.emplace_back();
+    clusters[it->second].members.push_back(f);
+  }
+  PhaseSwitch out{"peridynamics to rigid", t_rigid};
+  const EnergyAccount e = solver.energy();
+  out.momentum_before = solver.momentum();
+  out.energy_before = e.kinetic + e.elastic + e.contact + e.ground + e.impactor;
+  out.stored = e.elastic + e.contact + e.ground + e.impactor;
+  const auto x = solver.positions();
+  const auto v = solver.velocities();
+  const auto spins = solver.spins();
+  const auto spin_inertia = solver.spinInertia();
+  for (EventCluster& c : clusters) {
+    std::vector<Vec3> ref, cur, vel;
+    std::vector<double> w, m;
+    // The points' own spins (pair friction): their angular momentum, energy and inertia.
+    Vec3 spin_L = Vec3::Zero();
+    double spin_energy = 0;
+    Eigen::Matrix3d spin_I = Eigen::Matrix3d::Zero();
+    for (std::uint32_t f : c.members)
+      for (std::uint32_t i : members[f]) {
+        ref.push_back(reference[i]);
+        cur.push_back(x[i]);
+        vel.push_back(v[i]);
+        w.push_back(weight[i]);
+        m.push_back(weight[i] * o.material.density);
+        if (!spins.empty()) {
+          spin_L += spin_inertia[i] * spins[i];
+          spin_energy += 0.5 * spins[i].dot(spin_inertia[i] * spins[i]);
+          spin_I += spin_inertia[i];
+        }
+      }
+    auto fit = fitRigidTransform(ref, cur, w);
+    if (!fit) return fit.status();
+    auto body = rigidBodyFromPoints(cur, vel, m, o.mode == PdMode::Volumetric ? h * h / 12 : 0.0);
+    if (!body) return body.status();
+    c.rotation = fit->rotation.toRotationMatrix();
+    for (std::uint32_t f : c.members) c.placed.push_back(fit->apply(shifted[f]));
+    const Lump l = lump(fragments, c.members, c.placed, c.rotation);
+    // The body keeps the points' momentum and angular momentum (about its own centroid).
+    c.velocity = body->momentum / l.mass;
+    const Vec3 L = body->angular_momentum + spin_L + (body->centroid - l.centroid).cross(body->momentum);
+    c.angular_velocity = l.inertia.inverse() * L;
+    const double body_energy =
+        0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
+    out.momentum_after += l.mass * c.velocity;
+    out.energy_after += body_energy;
+    // The points' kinetic energy splits exactly into their own rigid motion and the rest (vibration).
+    double kinetic = spin_energy;
+    for (std::size_t i = 0; i < cur.size(); ++i) kinetic += 0.5 * m[i] * vel[i].squaredNorm();
+    // (Least squares: a single point or a line of points has a singular inertia, and no spin about it.)
+    const Eigen::Matrix3d points_inertia = body->inertia + spin_I;
+    const Vec3 w_points = points_inertia.completeOrthogonalDecomposition().solve(Vec3(body->angular_momentum + spin_L));
+    const double points_rigid =
+        0.5 * body->momentum.squaredNorm() / body->mass + 0.5 * w_points.dot(points_inertia * w_points);
+    out.vibration += kinetic - points_rigid;
+    out.rotation_dropped += points_rigid - body_energy;
+    // A piece pressed into the ground by the PD penalty starts the rigid phase on it, not in it.
+    if (o.ground) {
+      double low = HUGE_VAL;
+      for (std::size_t j = 0; j < c.members.size(); ++j)
+        for (const Vec3& p : fragments[c.members[j]].mesh->vertices)
+          low = std::min(low, u.dot(c.rotation * (p - fragments[c.members[j]].centroid) + c.placed[j]));
+      const double depth = o.ground->height - low;
+      if (depth > 0) {
+        for (Vec3& p : c.placed) p += depth * u;
+        r.ground_lift = std::max(r.ground_lift, depth);
+      }
+    }
+  }
+  double fastest = 0;
+  for (const EventCluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
+  r.fastest_speed = fastest;
+  r.phases.back().summary += "; the fastest piece leaves at " + std::to_string(fastest) + " m/s";
+  for (const DynamicSphere& b : solver.spheres()) {
+    out.momentum_after += b.mass * b.velocity;
+    out.energy_after += 0.5 * b.mass * b.velocity.squaredNorm();
+    balls_after.push_back(b);
+  }
+  out.momentum_error = (out.momentum_before - out.momentum_after).norm() / std::max(out.momentum_before.norm(), 1e-300);
+  out.energy_error =
+      std::abs(out.energy_before - out.energy_after - out.vibration - out.stored - out.rotation_dropped) /
+      std::max(out.energy_before, 1e-300);
+  r.switches.push_back(out);
+  return {};
+}
+
+} // namespace
+
+Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                   const FlightEnd& flown, const EventOptions& o, EventResult& r,
+                                   const Progress& progress) {
+  const std::size_t n = fragments.size();
+  if (n == 0) return {ErrorCode::InvalidArgument, "no fragments"};
+  for (const EventFragment& f : fragments)
+    if (!f.mesh || f.mesh->vertices.empty() || !(f.mass > 0) || !(f.volume > 0) || !f.centroid.allFinite())
+      return {ErrorCode::InvalidArgument, "a fragment has no mesh or a non-positive mass"};
+  if (flown.centroids.size() != n)
+    return {ErrorCode::InvalidArgument, "the flight's end does not place every fragment"};
+  if (Status bad = checkTimingAndMotion(o); !bad) return bad;
+  if (auto s = validate(o.material); !s) return s;
+  const Vec3 u = o.up.normalized();
+  const Vec3 g = o.gravity;
+  const std::size_t frame_count = frameCount(o);
+  auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
+  auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
+  double total_mass = 0;
+  for (const EventFragment& f : fragments) total_mass += f.mass;
+  r.wave_crossing = waveCrossing(object, o.material);
+  const double t_flight_end = flown.end;
+  const Vec3 v_contact = flown.velocity;
+  const std::vector<Vec3>& shifted = flown.centroids;
+  const Vec3 shift = flown.shift;
+  std::size_t next_frame = r.frames.size();
+  PdPhaseEnd ended;
+  double t_rigid = t_flight_end;
+  const auto t0 = Clock::now();
+  MaterialPoints points;
+  double horizon = 0;
+  if (o.mode == PdMode::PerFragment) {
+    std::vector<double> volumes(n);
+    for (std::size_t f = 0; f < n; ++f) volumes[f] = fragments[f].volume;
+    auto made = pointsAtCentroids(shifted, volumes);
+    if (!made) return made.status();
+    points = std::move(made).value();
+    // Each point reaches down to its fragment's lowest vertex.
+    points.contact_radius.resize(n);
+    for (std::size_t f = 0; f < n; ++f) {
+      double reach = 0;
+      for (const Vec3& p : fragments[f].mesh->vertices) reach = std::max(reach, u.dot(fragments[f].centroid - p));
+      // Clear of every impactor at the start: the reach is downward, a ball may come from the side.
+      for (const EventImpactor& b : o.impactors) {
+        const Vec3 ball = flight(b.position, b.velocity, t_flight_end);
+        reach = std::min(reach, std::max(0.0, (ball - shifted[f]).norm() - b.radius - 1e-9));
+      }
+      points.contact_radius[f] = reach;
+    }
+    // δ = m·h with h the cube root of the mean volume, but never so small that a point has no bond.
+    horizon = o.material.horizon_factor * points.spacing;
+    double widest = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      double nearest = HUGE_VAL;
+      for (std::size_t j = 0; j < n; ++j)
+        if (j != i) nearest = std::min(nearest, (shifted[i] - shifted[j]).norm());
+      if (std::isfinite(nearest)) widest = std::max(widest, nearest);
+    }
+    if (1.05 * widest > horizon) {
+      r.notes.push_back("per-fragment horizon widened from " + std::to_string(horizon) + " m to " +
+                        std::to_string(1.05 * widest) + " m so that every fragment has a bond");
+      horizon = 1.05 * widest;
+    }
+  } else {
+    points = o.points;
+    if (!(points.spacing > 0) || points.size() == 0 || points.volume.size() != points.size() ||
+        points.fragment.size() != points.size())
+      return {ErrorCode::InvalidArgument, "volumetric mode needs points with a spacing"};
+    std::vector<double> held(n, 0);
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      if (points.fragment[i] >= n) return {ErrorCode::InvalidArgument, "a point's fragment does not exist"};
+      held[points.fragment[i]] += points.volume[i];
+      points.position[i] += shift;
+    }
+    std::size_t added = 0;
+    for (std::uint32_t f = 0; f < n; ++f)
+      if (held[f] == 0) {
+        points.position.push_back(shifted[f]);
+        points.volume.push_back(fragments[f].volume);
+        points.fragment.push_back(f);
+        held[f] = fragments[f].volume;
+        ++added;
+      }
+    for (std::size_t i = 0; i < points.size(); ++i)
+      points.volume[i] *= fragments[points.fragment[i]].volume / held[points.fragment[i]];
+    if (added)
+      r.notes.push_back(std::to_string(added) + " fragments smaller than the lattice got one point at their centroid");
+    points.contact_radius.assign(points.size(), 0.5 * points.spacing);
+    horizon = o.material.horizon_factor * points.spacing;
+  }
+  auto pmb = pmbConstants(o.material.bulk_modulus, o.material.fracture_energy, horizon);
+  if (!pmb) return pmb.status();
+  BondOptions bo;
+  bo.horizon = horizon;
+  bo.spread = o.material.stretch_spread;
+  bo.seed = o.seed;
+  bo.unbreakable_within_fragment = true;
+  bo.surface_correction = o.mode == PdMode::Volumetric;
+  auto bonds = buildBonds(points, bo);
+  if (!bonds) return bonds.status();
+  r.points = points.size();
+  r.bonds = bonds->bonds();
+  const double h = points.spacing;
+  const double ground_k = detail::kContactStiffness * pmb->micromodulus / horizon * h * h * h;
+  SolverOptions so;
+  so.safety = o.safety;
+  so.alpha = o.material.compression_alpha;
+  so.gravity = g;
+  if (o.mode == PdMode::PerFragment) {
+    // The points stand for space-filling cells: two whose centroids come nearer than at rest overlap.
+    // Broken and never-bonded pairs repel from their rest distance (within the horizon); an intact
+    // bond resists compression by itself.
+    so.contact_shrink = 1.0;
+    so.contact_reach = horizon / points.spacing;
+    so.contact_bonded_pairs = false;
+    // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
+    so.pair_friction.coefficient = o.material.fragment_friction;
+    if (so.pair_friction.coefficient > 0)
+      for (std::size_t f = 0; f < n; ++f) so.pair_friction.inertia.push_back(fragments[f].inertia);
+  }
+  if (o.ground)
+    so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution, o.ground->friction};
+  for (const EventImpactor& b : o.impactors)
+    so.spheres.push_back({flight(b.position, b.velocity, t_flight_end),
+                          b.velocity + g * t_flight_end,
+                          b.radius,
+                          ground_k / h,
+                          b.mass,
+                          {},
+                          {}});
+  if (o.mode == PdMode::PerFragment) {
+    // Each fragment in a ball's path meets it at the surface point the path touches first (the swept
+    // sphere, relative to the object), so the push follows the surface normal there. A fragment out
+    // of the path keeps the ball of its reach.
+    // Each ball on its own, in parallel (each writes only its own touches).
+    std::vector<mesh::SphereImpactTarget> targets;
+    std::vector<mesh::Aabb> boxes(so.spheres.empty() ? 0 : n);
+    if (!so.spheres.empty()) {
+      targets.reserve(n);
+      for (std::uint32_t f = 0; f < n; ++f) {
+        targets.emplace_back(*fragments[f].mesh);
+        for (const Vec3& p : fragments[f].mesh->vertices) boxes[f].extend(p);
+      }
+    }
+    tbb::parallel_for(std::size_t(0), so.spheres.size(), [&](std::size_t s) {
+      DynamicSphere& sp = so.spheres[s];
+      sp.touch.assign(n, Vec3::Zero());
+      sp.touches.assign(n, 0);
+      const Vec3 rel = sp.velocity - v_contact;
+      if (!(rel.squaredNorm() > 0)) return;
+      const Vec3 dir = rel.normalized();
+      // In the frame of time 0, backed off by a radius: the ball touches the first fragment now (and
+      // overlaps it by its own drop when the object stands; see firstContact), and the swept test
+      // wants it clear. On a straight path the first touches are the same from farther back.
+      const Vec3 start = sp.center - shift - sp.radius * dir;
+      for (std::uint32_t f = 0; f < n; ++f) {
+        const mesh::Aabb& fb = boxes[f];
+        const Vec3 c = 0.5 * (fb.min + fb.max), off = (c - start) - (c - start).dot(dir) * dir;
+        if ((c - start).dot(dir) < -0.5 * fb.diagonal() || off.norm() > sp.radius + 0.5 * fb.diagonal()) continue;
+        auto hit = targets[f].predict(start, sp.radius, rel);
+        if (!hit || hit->overlapping) continue;
+        // Never inside the ball now (the chord's error in firstContact): on its surface at worst.
+        Vec3 at = hit->point;
+        const Vec3 from = (sp.center - shift) - at;
+        if (from.norm() < sp.radius) at = (sp.center - shift) - sp.radius * from.normalized();
+        sp.touch[f] = at - fragments[f].centroid;
+        sp.touches[f] = 1;
+      }
+    });
+    std::size_t touching = 0;
+    for (const DynamicSphere& sp : so.spheres)
+      touching += std::size_t(std::count(sp.touches.begin(), sp.touches.end(), std::uint8_t(1)));
+    if (!so.spheres.empty())
+      r.notes.push_back(std::to_string(touching) +
+                        " fragments meet a ball at the surface point its path touches first");
+  }
+  std::vector<std::vector<std::uint32_t>> members(n);
+  for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
+  auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
+  if (!made) return made.status();
+  PdSolver solver = std::move(made).value();
+  for (Vec3& v : solver.velocities()) v = v_contact;
+  r.pd_time_step = solver.timeStep();
+
+  PhaseSwitch in{"flight to peridynamics", t_flight_end};
+  in.momentum_before = total_mass * v_contact;
+  in.energy_before = 0.5 * total_mass * v_contact.squaredNorm();
+  for (const DynamicSphere& b : so.spheres) {
+    in.momentum_before += b.mass * b.velocity;
+    in.energy_before += 0.5 * b.mass * b.velocity.squaredNorm();
+  }
+  {
+    const EnergyAccount e = solver.energy();
+    in.momentum_after = solver.momentum();
+    in.energy_after = e.kinetic;
+    in.stored = e.elastic + e.contact + e.ground + e.impactor;
+    in.momentum_error = (in.momentum_before - in.momentum_after).norm() / std::max(in.momentum_before.norm(), 1e-300);
+    in.energy_error = std::abs(in.energy_before - in.energy_after - in.stored) / std::max(in.energy_before, 1e-300);
+  }
+  r.switches.push_back(in);
+
+  // Fragment poses from their points.
+  const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
+  std::vector<double> weight(points.volume);
+  auto fragmentPose = [&](std::uint32_t f) -> Result<RigidTransform> {
+    std::vector<Vec3> ref, cur;
+    std::vector<double> w;
+    for (std::uint32_t i : members[f]) {
+      ref.push_back(reference[i]);
+      cur.push_back(solver.positions()[i]);
+      w.push_back(weight[i]);
+    }
+    return fitRigidTransform(ref, cur, w);
+  };
+  auto pdFrame = [&]() -> Status {
+    std::vector<Pose> poses(n);
+    for (std::uint32_t f = 0; f < n; ++f) {
+      auto fit = fragmentPose(f);
+      if (!fit) return fit.status();
+      poses[f].rotation = fit->rotation;
+      poses[f].position = fit->apply(shifted[f]);
+    }
+    std::vector<Vec3> balls;
+    for (const DynamicSphere& b : solver.spheres()) balls.push_back(b.center);
+    r.frames.push_back(std::move(poses));
+    r.impactor_paths.push_back(std::move(balls));
+    return {};
+  };
+
+  const double crossing = r.wave_crossing;
+  const double t_end_max = std::min(o.duration - t_flight_end, o.max_pd_crossings * crossing);
+  double peak = 0, last_break = 0;
+  std::size_t broken = 0;
+  std::string why_end = "the PD time limit (" + std::to_string(o.max_pd_crossings) + " wave crossings)";
+  const std::size_t chunk = 32;
+  while (solver.time() < t_end_max) {
+    if (auto s = solver.step(chunk); !s) return s;
+    const double t = solver.time();
+    while (next_frame < frame_count && frameTime(next_frame) <= t_flight_end + t)
+      if (auto s = pdFrame(); !s)
+        return s;
+      else
+        ++next_frame;
+    if (solver.brokenBonds() != broken) {
+      broken = solver.brokenBonds();
+      last_break = t;
+    }
+    const EnergyAccount e = solver.energy();
+    if (!std::isfinite(e.kinetic) || !std::isfinite(e.elastic))
+      return {ErrorCode::Degenerate, "the PD phase went non-finite at t = " + std::to_string(t_flight_end + t) + " s"};
+    r.pd_energy_error = std::max(r.pd_energy_error, e.balance_error);
+    const double stored = e.elastic + e.contact + e.ground + e.impactor;
+    peak = std::max(peak, stored);
+    if (!reportPhase(progress, "peridynamics", t / t_end_max)) return cancelledIn("peridynamics");
+    if (peak > 0 && t - last_break >= o.quiet_crossings * crossing && stored <= o.quiet_energy_fraction * peak) {
+      why_end = "no bond broke for " + std::to_string(o.quiet_crossings) +
+                " wave crossings and the stored energy fell below " + std::to_string(o.quiet_energy_fraction) +
+                " of its peak";
+      break;
+    }
+  }
+  r.broken_bonds = solver.brokenBonds();
+  t_rigid = t_flight_end + solver.time();
+  {
+    PhaseRecord ph{"peridynamics",
+                   true,
+                   t_flight_end,
+                   t_rigid,
+                   since(t0),
+                   solver.steps(),
+                   r.pd_energy_error,
+                   "worst energy balance error",
+                   ""};
+    char step[64]; // std::to_string's six decimals print a lattice's step of 6e-7 s as 0.000001
+    std::snprintf(step, sizeof step, "%.4g s (%zu steps)", r.pd_time_step, solver.steps());
+    ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
+                 std::to_string(r.broken_bonds) + " broken; step " + step + "; ended by " + why_end;
+    r.phases.push_back(ph);
+  }
+
+  // The switch to rigid bodies: clusters of still-joined fragments.
+  if (Status st = switchToRigid(solver, fragments, members, weight, shifted, h, t_rigid, o, ended, r); !st) return st;
+  ended.end = t_rigid;
+  return ended;
+}
+
+namespace {
 Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
                                       const EventOptions& o, const Progress& progress) {
   const std::size_t n = fragments.size();
@@ -300,19 +702,11 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   if (Status bad = checkTimingAndMotion(o); !bad) return bad;
   if (auto s = validate(o.material); !s) return s;
 
-  const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
   EventResult r;
   const std::size_t frame_count = frameCount(o);
-  auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
-  double total_mass = 0;
-  for (const EventFragment& f : fragments) total_mass += f.mass;
-  mesh::Aabb box;
-  for (const Vec3& p : object.vertices) box.extend(p);
-  // The P-wave speed of the bond-based solid (ν = 1/4: M = 9K(1 − ν)/(3(1 + ν))·... = 1.8 K).
-  const double wave_speed = std::sqrt(1.8 * o.material.bulk_modulus / o.material.density);
-  r.wave_crossing = box.diagonal() / wave_speed;
+  r.wave_crossing = waveCrossing(object, o.material);
 
   // Phase 1: flight in closed form.
   auto flown = simulateFlight(fragments, object, o, r, progress);
@@ -321,8 +715,6 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   const double t_flight_end = flown->end;
   const Vec3 v_contact = flown->velocity;
   const std::vector<Vec3>& shifted = flown->centroids; // fragment centroids at the contact
-  const Vec3 shift = flown->shift;
-  std::size_t next_frame = r.frames.size();
 
   // State handed to the rigid phase: per cluster, its fragments placed by one rigid motion.
   std::vector<EventCluster> clusters;
@@ -342,352 +734,11 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
           {flight(b.position, b.velocity, t_flight_end), b.velocity + g * t_flight_end, b.radius, 0, b.mass, {}, {}});
   } else {
     // Phase 2: peridynamics from the rigid motion at the contact.
-    const auto t0 = Clock::now();
-    MaterialPoints points;
-    double horizon = 0;
-    if (o.mode == PdMode::PerFragment) {
-      std::vector<double> volumes(n);
-      for (std::size_t f = 0; f < n; ++f) volumes[f] = fragments[f].volume;
-      auto made = pointsAtCentroids(shifted, volumes);
-      if (!made) return made.status();
-      points = std::move(made).value();
-      // Each point reaches down to its fragment's lowest vertex.
-      points.contact_radius.resize(n);
-      for (std::size_t f = 0; f < n; ++f) {
-        double reach = 0;
-        for (const Vec3& p : fragments[f].mesh->vertices) reach = std::max(reach, u.dot(fragments[f].centroid - p));
-        // Clear of every impactor at the start: the reach is downward, a ball may come from the side.
-        for (const EventImpactor& b : o.impactors) {
-          const Vec3 ball = flight(b.position, b.velocity, t_flight_end);
-          reach = std::min(reach, std::max(0.0, (ball - shifted[f]).norm() - b.radius - 1e-9));
-        }
-        points.contact_radius[f] = reach;
-      }
-      // δ = m·h with h the cube root of the mean volume, but never so small that a point has no bond.
-      horizon = o.material.horizon_factor * points.spacing;
-      double widest = 0;
-      for (std::size_t i = 0; i < n; ++i) {
-        double nearest = HUGE_VAL;
-        for (std::size_t j = 0; j < n; ++j)
-          if (j != i) nearest = std::min(nearest, (shifted[i] - shifted[j]).norm());
-        if (std::isfinite(nearest)) widest = std::max(widest, nearest);
-      }
-      if (1.05 * widest > horizon) {
-        r.notes.push_back("per-fragment horizon widened from " + std::to_string(horizon) + " m to " +
-                          std::to_string(1.05 * widest) + " m so that every fragment has a bond");
-        horizon = 1.05 * widest;
-      }
-    } else {
-      points = o.points;
-      if (!(points.spacing > 0) || points.size() == 0 || points.volume.size() != points.size() ||
-          points.fragment.size() != points.size())
-        return {ErrorCode::InvalidArgument, "volumetric mode needs points with a spacing"};
-      std::vector<double> held(n, 0);
-      for (std::size_t i = 0; i < points.size(); ++i) {
-        if (points.fragment[i] >= n) return {ErrorCode::InvalidArgument, "a point's fragment does not exist"};
-        held[points.fragment[i]] += points.volume[i];
-        points.position[i] += shift;
-      }
-      std::size_t added = 0;
-      for (std::uint32_t f = 0; f < n; ++f)
-        if (held[f] == 0) {
-          points.position.push_back(shifted[f]);
-          points.volume.push_back(fragments[f].volume);
-          points.fragment.push_back(f);
-          held[f] = fragments[f].volume;
-          ++added;
-        }
-      for (std::size_t i = 0; i < points.size(); ++i)
-        points.volume[i] *= fragments[points.fragment[i]].volume / held[points.fragment[i]];
-      if (added)
-        r.notes.push_back(std::to_string(added) +
-                          " fragments smaller than the lattice got one point at their centroid");
-      points.contact_radius.assign(points.size(), 0.5 * points.spacing);
-      horizon = o.material.horizon_factor * points.spacing;
-    }
-    auto pmb = pmbConstants(o.material.bulk_modulus, o.material.fracture_energy, horizon);
-    if (!pmb) return pmb.status();
-    BondOptions bo;
-    bo.horizon = horizon;
-    bo.spread = o.material.stretch_spread;
-    bo.seed = o.seed;
-    bo.unbreakable_within_fragment = true;
-    bo.surface_correction = o.mode == PdMode::Volumetric;
-    auto bonds = buildBonds(points, bo);
-    if (!bonds) return bonds.status();
-    r.points = points.size();
-    r.bonds = bonds->bonds();
-    const double h = points.spacing;
-    const double ground_k = detail::kContactStiffness * pmb->micromodulus / horizon * h * h * h;
-    SolverOptions so;
-    so.safety = o.safety;
-    so.alpha = o.material.compression_alpha;
-    so.gravity = g;
-    if (o.mode == PdMode::PerFragment) {
-      // The points stand for space-filling cells: two whose centroids come nearer than at rest overlap.
-      // Broken and never-bonded pairs repel from their rest distance (within the horizon); an intact
-      // bond resists compression by itself.
-      so.contact_shrink = 1.0;
-      so.contact_reach = horizon / points.spacing;
-      so.contact_bonded_pairs = false;
-      // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
-      so.pair_friction.coefficient = o.material.fragment_friction;
-      if (so.pair_friction.coefficient > 0)
-        for (std::size_t f = 0; f < n; ++f) so.pair_friction.inertia.push_back(fragments[f].inertia);
-    }
-    if (o.ground)
-      so.ground =
-          Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution, o.ground->friction};
-    for (const EventImpactor& b : o.impactors)
-      so.spheres.push_back({flight(b.position, b.velocity, t_flight_end),
-                            b.velocity + g * t_flight_end,
-                            b.radius,
-                            ground_k / h,
-                            b.mass,
-                            {},
-                            {}});
-    if (o.mode == PdMode::PerFragment) {
-      // Each fragment in a ball's path meets it at the surface point the path touches first (the swept
-      // sphere, relative to the object), so the push follows the surface normal there. A fragment out
-      // of the path keeps the ball of its reach.
-      // Each ball on its own, in parallel (each writes only its own touches).
-      std::vector<mesh::SphereImpactTarget> targets;
-      std::vector<mesh::Aabb> boxes(so.spheres.empty() ? 0 : n);
-      if (!so.spheres.empty()) {
-        targets.reserve(n);
-        for (std::uint32_t f = 0; f < n; ++f) {
-          targets.emplace_back(*fragments[f].mesh);
-          for (const Vec3& p : fragments[f].mesh->vertices) boxes[f].extend(p);
-        }
-      }
-      tbb::parallel_for(std::size_t(0), so.spheres.size(), [&](std::size_t s) {
-        DynamicSphere& sp = so.spheres[s];
-        sp.touch.assign(n, Vec3::Zero());
-        sp.touches.assign(n, 0);
-        const Vec3 rel = sp.velocity - v_contact;
-        if (!(rel.squaredNorm() > 0)) return;
-        const Vec3 dir = rel.normalized();
-        // In the frame of time 0, backed off by a radius: the ball touches the first fragment now (and
-        // overlaps it by its own drop when the object stands; see firstContact), and the swept test
-        // wants it clear. On a straight path the first touches are the same from farther back.
-        const Vec3 start = sp.center - shift - sp.radius * dir;
-        for (std::uint32_t f = 0; f < n; ++f) {
-          const mesh::Aabb& fb = boxes[f];
-          const Vec3 c = 0.5 * (fb.min + fb.max), off = (c - start) - (c - start).dot(dir) * dir;
-          if ((c - start).dot(dir) < -0.5 * fb.diagonal() || off.norm() > sp.radius + 0.5 * fb.diagonal()) continue;
-          auto hit = targets[f].predict(start, sp.radius, rel);
-          if (!hit || hit->overlapping) continue;
-          // Never inside the ball now (the chord's error in firstContact): on its surface at worst.
-          Vec3 at = hit->point;
-          const Vec3 from = (sp.center - shift) - at;
-          if (from.norm() < sp.radius) at = (sp.center - shift) - sp.radius * from.normalized();
-          sp.touch[f] = at - fragments[f].centroid;
-          sp.touches[f] = 1;
-        }
-      });
-      std::size_t touching = 0;
-      for (const DynamicSphere& sp : so.spheres)
-        touching += std::size_t(std::count(sp.touches.begin(), sp.touches.end(), std::uint8_t(1)));
-      if (!so.spheres.empty())
-        r.notes.push_back(std::to_string(touching) +
-                          " fragments meet a ball at the surface point its path touches first");
-    }
-    std::vector<std::vector<std::uint32_t>> members(n);
-    for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
-    auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
-    if (!made) return made.status();
-    PdSolver solver = std::move(made).value();
-    for (Vec3& v : solver.velocities()) v = v_contact;
-    r.pd_time_step = solver.timeStep();
-
-    PhaseSwitch in{"flight to peridynamics", t_flight_end};
-    in.momentum_before = total_mass * v_contact;
-    in.energy_before = 0.5 * total_mass * v_contact.squaredNorm();
-    for (const DynamicSphere& b : so.spheres) {
-      in.momentum_before += b.mass * b.velocity;
-      in.energy_before += 0.5 * b.mass * b.velocity.squaredNorm();
-    }
-    {
-      const EnergyAccount e = solver.energy();
-      in.momentum_after = solver.momentum();
-      in.energy_after = e.kinetic;
-      in.stored = e.elastic + e.contact + e.ground + e.impactor;
-      in.momentum_error = (in.momentum_before - in.momentum_after).norm() / std::max(in.momentum_before.norm(), 1e-300);
-      in.energy_error = std::abs(in.energy_before - in.energy_after - in.stored) / std::max(in.energy_before, 1e-300);
-    }
-    r.switches.push_back(in);
-
-    // Fragment poses from their points.
-    const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
-    std::vector<double> weight(points.volume);
-    auto fragmentPose = [&](std::uint32_t f) -> Result<RigidTransform> {
-      std::vector<Vec3> ref, cur;
-      std::vector<double> w;
-      for (std::uint32_t i : members[f]) {
-        ref.push_back(reference[i]);
-        cur.push_back(solver.positions()[i]);
-        w.push_back(weight[i]);
-      }
-      return fitRigidTransform(ref, cur, w);
-    };
-    auto pdFrame = [&]() -> Status {
-      std::vector<Pose> poses(n);
-      for (std::uint32_t f = 0; f < n; ++f) {
-        auto fit = fragmentPose(f);
-        if (!fit) return fit.status();
-        poses[f].rotation = fit->rotation;
-        poses[f].position = fit->apply(shifted[f]);
-      }
-      std::vector<Vec3> balls;
-      for (const DynamicSphere& b : solver.spheres()) balls.push_back(b.center);
-      r.frames.push_back(std::move(poses));
-      r.impactor_paths.push_back(std::move(balls));
-      return {};
-    };
-
-    const double crossing = r.wave_crossing;
-    const double t_end_max = std::min(o.duration - t_flight_end, o.max_pd_crossings * crossing);
-    double peak = 0, last_break = 0;
-    std::size_t broken = 0;
-    std::string why_end = "the PD time limit (" + std::to_string(o.max_pd_crossings) + " wave crossings)";
-    const std::size_t chunk = 32;
-    while (solver.time() < t_end_max) {
-      if (auto s = solver.step(chunk); !s) return s;
-      const double t = solver.time();
-      while (next_frame < frame_count && frameTime(next_frame) <= t_flight_end + t)
-        if (auto s = pdFrame(); !s)
-          return s;
-        else
-          ++next_frame;
-      if (solver.brokenBonds() != broken) {
-        broken = solver.brokenBonds();
-        last_break = t;
-      }
-      const EnergyAccount e = solver.energy();
-      if (!std::isfinite(e.kinetic) || !std::isfinite(e.elastic))
-        return {ErrorCode::Degenerate,
-                "the PD phase went non-finite at t = " + std::to_string(t_flight_end + t) + " s"};
-      r.pd_energy_error = std::max(r.pd_energy_error, e.balance_error);
-      const double stored = e.elastic + e.contact + e.ground + e.impactor;
-      peak = std::max(peak, stored);
-      if (!reportPhase(progress, "peridynamics", t / t_end_max)) return cancelledIn("peridynamics");
-      if (peak > 0 && t - last_break >= o.quiet_crossings * crossing && stored <= o.quiet_energy_fraction * peak) {
-        why_end = "no bond broke for " + std::to_string(o.quiet_crossings) +
-                  " wave crossings and the stored energy fell below " + std::to_string(o.quiet_energy_fraction) +
-                  " of its peak";
-        break;
-      }
-    }
-    r.broken_bonds = solver.brokenBonds();
-    t_rigid = t_flight_end + solver.time();
-    {
-      PhaseRecord ph{"peridynamics",
-                     true,
-                     t_flight_end,
-                     t_rigid,
-                     since(t0),
-                     solver.steps(),
-                     r.pd_energy_error,
-                     "worst energy balance error",
-                     ""};
-      char step[64]; // std::to_string's six decimals print a lattice's step of 6e-7 s as 0.000001
-      std::snprintf(step, sizeof step, "%.4g s (%zu steps)", r.pd_time_step, solver.steps());
-      ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
-                   std::to_string(r.broken_bonds) + " broken; step " + step + "; ended by " + why_end;
-      r.phases.push_back(ph);
-    }
-
-    // The switch to rigid bodies: clusters of still-joined fragments.
-    const std::vector<std::uint32_t> groups = solver.fragmentGroups();
-    std::map<std::uint32_t, std::size_t> index;
-    for (std::uint32_t f = 0; f < n; ++f) {
-      auto [it, fresh] = index.try_emplace(groups[f], clusters.size());
-      if (fresh) clusters.emplace_back();
-      clusters[it->second].members.push_back(f);
-    }
-    PhaseSwitch out{"peridynamics to rigid", t_rigid};
-    const EnergyAccount e = solver.energy();
-    out.momentum_before = solver.momentum();
-    out.energy_before = e.kinetic + e.elastic + e.contact + e.ground + e.impactor;
-    out.stored = e.elastic + e.contact + e.ground + e.impactor;
-    const auto x = solver.positions();
-    const auto v = solver.velocities();
-    const auto spins = solver.spins();
-    const auto spin_inertia = solver.spinInertia();
-    for (EventCluster& c : clusters) {
-      std::vector<Vec3> ref, cur, vel;
-      std::vector<double> w, m;
-      // The points' own spins (pair friction): their angular momentum, energy and inertia.
-      Vec3 spin_L = Vec3::Zero();
-      double spin_energy = 0;
-      Eigen::Matrix3d spin_I = Eigen::Matrix3d::Zero();
-      for (std::uint32_t f : c.members)
-        for (std::uint32_t i : members[f]) {
-          ref.push_back(reference[i]);
-          cur.push_back(x[i]);
-          vel.push_back(v[i]);
-          w.push_back(weight[i]);
-          m.push_back(weight[i] * o.material.density);
-          if (!spins.empty()) {
-            spin_L += spin_inertia[i] * spins[i];
-            spin_energy += 0.5 * spins[i].dot(spin_inertia[i] * spins[i]);
-            spin_I += spin_inertia[i];
-          }
-        }
-      auto fit = fitRigidTransform(ref, cur, w);
-      if (!fit) return fit.status();
-      auto body = rigidBodyFromPoints(cur, vel, m, o.mode == PdMode::Volumetric ? h * h / 12 : 0.0);
-      if (!body) return body.status();
-      c.rotation = fit->rotation.toRotationMatrix();
-      for (std::uint32_t f : c.members) c.placed.push_back(fit->apply(shifted[f]));
-      const Lump l = lump(fragments, c.members, c.placed, c.rotation);
-      // The body keeps the points' momentum and angular momentum (about its own centroid).
-      c.velocity = body->momentum / l.mass;
-      const Vec3 L = body->angular_momentum + spin_L + (body->centroid - l.centroid).cross(body->momentum);
-      c.angular_velocity = l.inertia.inverse() * L;
-      const double body_energy =
-          0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
-      out.momentum_after += l.mass * c.velocity;
-      out.energy_after += body_energy;
-      // The points' kinetic energy splits exactly into their own rigid motion and the rest (vibration).
-      double kinetic = spin_energy;
-      for (std::size_t i = 0; i < cur.size(); ++i) kinetic += 0.5 * m[i] * vel[i].squaredNorm();
-      // (Least squares: a single point or a line of points has a singular inertia, and no spin about it.)
-      const Eigen::Matrix3d points_inertia = body->inertia + spin_I;
-      const Vec3 w_points =
-          points_inertia.completeOrthogonalDecomposition().solve(Vec3(body->angular_momentum + spin_L));
-      const double points_rigid =
-          0.5 * body->momentum.squaredNorm() / body->mass + 0.5 * w_points.dot(points_inertia * w_points);
-      out.vibration += kinetic - points_rigid;
-      out.rotation_dropped += points_rigid - body_energy;
-      // A piece pressed into the ground by the PD penalty starts the rigid phase on it, not in it.
-      if (o.ground) {
-        double low = HUGE_VAL;
-        for (std::size_t j = 0; j < c.members.size(); ++j)
-          for (const Vec3& p : fragments[c.members[j]].mesh->vertices)
-            low = std::min(low, u.dot(c.rotation * (p - fragments[c.members[j]].centroid) + c.placed[j]));
-        const double depth = o.ground->height - low;
-        if (depth > 0) {
-          for (Vec3& p : c.placed) p += depth * u;
-          r.ground_lift = std::max(r.ground_lift, depth);
-        }
-      }
-    }
-    double fastest = 0;
-    for (const EventCluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
-    r.fastest_speed = fastest;
-    r.phases.back().summary += "; the fastest piece leaves at " + std::to_string(fastest) + " m/s";
-    for (const DynamicSphere& b : solver.spheres()) {
-      out.momentum_after += b.mass * b.velocity;
-      out.energy_after += 0.5 * b.mass * b.velocity.squaredNorm();
-      balls_after.push_back(b);
-    }
-    out.momentum_error =
-        (out.momentum_before - out.momentum_after).norm() / std::max(out.momentum_before.norm(), 1e-300);
-    out.energy_error =
-        std::abs(out.energy_before - out.energy_after - out.vibration - out.stored - out.rotation_dropped) /
-        std::max(out.energy_before, 1e-300);
-    r.switches.push_back(out);
+    auto ended = simulatePdPhase(fragments, object, *flown, o, r, progress);
+    if (!ended) return ended.status();
+    clusters = std::move(ended->clusters);
+    balls_after = std::move(ended->balls);
+    t_rigid = ended->end;
   }
   for (const EventCluster& c : clusters)
     for (std::uint32_t f : c.members) r.piece[f] = c.members.front();

@@ -4,6 +4,7 @@
 #include <cleave/mesh/mass_properties.hpp>
 #include <cleave/mesh/primitives.hpp>
 #include <cleave/sim/event.hpp>
+#include <cleave/sim/material.hpp>
 
 #include <gtest/gtest.h>
 
@@ -265,4 +266,66 @@ TEST(Flight, ABallLetGoAboveAStandingBlockOrLobbedOntoItFollowsItsParabola) {
   ASSERT_TRUE(hit.isOk()) << hit.status().message();
   EXPECT_EQ(hit->impactor, -1);
   EXPECT_LT(hit->time, 0); // a standing block meets nothing else
+}
+
+// The PD phase on its own: a row of four glass cubes bonded face to face stands on the ground and a
+// ball hits its end along the row. Slowly the row stays one piece; fast, its bonds break and it leaves
+// in several. Either way both switches book momentum and energy, the phase's frames continue the
+// flight's, and no piece leaves faster than the ball came.
+TEST(PdPhase, ARowOfCubesHitSlowlyStaysWholeAndHitFastBreaksWithEverySwitchBooked) {
+  auto land = [](double speed, EventResult& r) {
+    Blocks b;
+    for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 0, 0.025));
+    mesh::TriangleMesh object;
+    for (const mesh::TriangleMesh& m : b.meshes) {
+      const auto base = std::uint32_t(object.vertices.size());
+      object.vertices.insert(object.vertices.end(), m.vertices.begin(), m.vertices.end());
+      for (mesh::Triangle t : m.triangles) {
+        for (auto& v : t) v += base;
+        object.triangles.push_back(t);
+        object.source.push_back(0);
+      }
+    }
+    EventOptions o;
+    o.material = materialPreset("glass").value();
+    o.ground = EventGround{0, 0.6, 0.15};
+    o.duration = 1, o.frame_rate = 1000;
+    // The ball touches the first cube's outer face at 0.2 s, moving along the row.
+    const double t = 0.2, fall = 0.5 * 9.81 * t * t;
+    o.impactors.push_back({0.02, 0.5, Vec3(-0.045 - speed * t, 0, 0.025 + fall), Vec3(speed, 0, 0)});
+    FlightEnd flown;
+    flown.end = t;
+    for (const EventFragment& f : b.fragments) flown.centroids.push_back(f.centroid);
+    r.frames.assign(201, std::vector<Pose>(4)); // the flight's frames, to 0.2 s
+    r.impactor_paths.assign(201, {});
+    auto ended = simulatePdPhase(b.fragments, object, flown, o, r);
+    EXPECT_TRUE(ended.isOk()) << ended.status().message();
+    if (!ended) return PdPhaseEnd{};
+    EXPECT_GT(ended->end, flown.end);
+    EXPECT_EQ(r.frames.size(), std::size_t(std::floor(ended->end * 1000 + 1e-9)) + 1);
+    EXPECT_EQ(r.points, 4u);
+    EXPECT_EQ(r.bonds, 6u); // every pair within the horizon
+    EXPECT_EQ(r.switches.size(), 2u);
+    for (const PhaseSwitch& s : r.switches) {
+      EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+      EXPECT_LT(s.energy_error, 1e-9) << s.name;
+    }
+    std::size_t members = 0;
+    for (const EventCluster& c : ended->clusters) {
+      members += c.members.size();
+      EXPECT_LT(c.velocity.norm(), speed);
+    }
+    EXPECT_EQ(members, 4u);
+    EXPECT_EQ(r.phases.back().name, "peridynamics");
+    return std::move(ended).value();
+  };
+  EventResult slow_r, fast_r;
+  const PdPhaseEnd slow = land(0.5, slow_r), fast = land(40, fast_r);
+  EXPECT_EQ(slow.clusters.size(), 1u);
+  EXPECT_EQ(slow_r.broken_bonds, 0u);
+  EXPECT_GT(fast.clusters.size(), 1u);
+  EXPECT_GT(fast_r.broken_bonds, 0u);
+  // No fragment without a place and none in two clusters.
+  for (const PdPhaseEnd* e : {&slow, &fast})
+    for (const EventCluster& c : e->clusters) EXPECT_EQ(c.placed.size(), c.members.size());
 }

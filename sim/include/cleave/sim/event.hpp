@@ -213,6 +213,33 @@ struct EventCluster {
   Vec3 angular_velocity = Vec3::Zero();                   ///< rad/s, world axes
 };
 
+/// What the PD phase hands to the rigid phase.
+struct PdPhaseEnd {
+  double end = 0;                     ///< s: when the PD phase stopped
+  std::vector<EventCluster> clusters; ///< the pieces: fragments whose bonds still join them
+  std::vector<DynamicSphere> balls;   ///< the impactors at `end`
+};
+
+/// The event's second phase, on its own: from the flight's end (`flown`: the object at its first
+/// contact, moving at flown.velocity), the fragments as PD points (one per fragment at its centroid,
+/// or `options.points` in volumetric mode) joined by bonds, against the ground and the impactors,
+/// until no bond has broken for `quiet_crossings` wave crossings and the stored energy has fallen
+/// below `quiet_energy_fraction` of its peak (or `max_pd_crossings`, or the duration). Then the
+/// switch: each cluster of fragments still joined becomes one rigid body with the points' momentum
+/// and angular momentum, lifted out of the ground if the penalty pressed it in. It appends the
+/// frames of the phase from `result.frames.size()` on, the "peridynamics" PhaseRecord and both
+/// PhaseSwitch records (flight to peridynamics, peridynamics to rigid: momentum and energy booked,
+/// the vibration and the stored energy the rigid bodies drop named), and sets points, bonds,
+/// broken_bonds, pd_time_step, wave_crossing, pd_energy_error, fastest_speed and ground_lift.
+/// `progress` gets "peridynamics".
+/// @return InvalidArgument for no fragments, a fragment without a mesh or with a non-positive mass,
+///         a flight end that does not place every fragment, bad timing or motion, a material that fails
+///         validate(), volumetric mode without points; the PD solver's own refusals (named);
+///         Degenerate when the simulation goes non-finite; Cancelled when `progress` says stop.
+Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
+                                   const FlightEnd& flown, const EventOptions& options, EventResult& result,
+                                   const Progress& progress = {});
+
 /// The event's third phase, on its own: `clusters` as rigid bodies (each the union of its members'
 /// convex hulls, with their mass properties) and `balls` as spheres, from `start` (s) to
 /// `options.duration`, on `options.ground` under `options.gravity` (Bullet, `options.rigid_step`;
