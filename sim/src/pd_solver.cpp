@@ -279,47 +279,16 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       s.spin_inverse_[i] = s.spin_inertia_[i].inverse();
     }
   }
-  // Pair friction's springs stiffen each point by up to the ratio along its bonds, and its spin by
-  // k_t a² against I (a: its arm to the contact point): the step covers both.
-  const double stiffer = friction ? 1 + pf.stiffness_ratio : 1.0;
-  std::vector<double> spin_stiffness(friction ? n : 0, 0.0);
-  // Stable step: safety · min_i sqrt(2ρ / Σ_j λ V_j c / |ξ|), over both ends of every bond.
-  // The same pass sums the energy scale of the balance (critical_energy_).
-  std::vector<double> stiffness(n, 0);
+  // The energy scale of the balance (critical_energy_): Σ ½ c λ f s00² r0 V_i V_j over the bonds.
   double critical = 0;
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
-      const std::uint32_t j = s.bonds_.neighbour[e];
       const double r0 = s.bonds_.length[e];
-      const double k =
-          partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.bonds_.stiffnessFactor(e) * pmb.micromodulus / r0;
-      stiffness[i] += stiffer * k * s.points_.volume[j];
-      stiffness[j] += stiffer * k * s.points_.volume[i];
-      critical += k * r0 * r0 * s.points_.volume[i] * s.points_.volume[j];
-      if (friction) {
-        const double kt = pf.stiffness_ratio * k * s.points_.volume[i] * s.points_.volume[j];
-        const double ai = r0 * s.radius_[i] / (s.radius_[i] + s.radius_[j]), aj = r0 - ai;
-        const double a = pf.face_fraction * std::min(s.radius_[i], s.radius_[j]);
-        const double kr = 0.25 * k * s.points_.volume[i] * s.points_.volume[j] * a * a;
-        spin_stiffness[i] += kt * ai * ai + kr, spin_stiffness[j] += kt * aj * aj + kr;
-      }
+      critical += partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.bonds_.stiffnessFactor(e) *
+                  pmb.micromodulus * r0 * s.points_.volume[i] * s.points_.volume[s.bonds_.neighbour[e]];
     }
-  // A spin's stiffness as a point's per unit volume (the same step formula): ρ k_rot / I.
-  for (std::size_t i = 0; i < spin_stiffness.size(); ++i)
-    stiffness[i] = std::max(stiffness[i], density * spin_stiffness[i] * s.spin_inverse_[i].operatorNorm());
   s.critical_energy_ = 0.5 * pmb.critical_stretch * pmb.critical_stretch * critical;
-  double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
-  // Stiff boundaries shorten the step too (per unit volume and displacement, N/m⁴): the ground's
-  // penalty on top of the bonds, and each sphere's 2 K (R − r) at a penetration of one spacing. A
-  // penalty switches on abruptly, so stability is not enough: each counts kContactResolution times,
-  // which spreads the shortest contact over about ten steps (one point per fragment bouncing on the
-  // ground: a 1% energy balance error instead of 10%).
-  constexpr double kContactResolution = 12;
-  double boundary = 0;
-  if (options.ground) boundary += s.groundStiffness() / s.groundRestitution2(); // the unloading stiffness
-  for (const Indenter& ind : options.indenters) boundary += 2 * ind.stiffness * s.points_.spacing;
-  for (const DynamicSphere& d : options.spheres) boundary += 2 * d.stiffness * s.points_.spacing;
-  worst += kContactResolution * boundary;
+  const double worst = s.worstStiffness();
   if (!std::isfinite(worst)) return {ErrorCode::InvalidArgument, "a stiffness is not finite: no stable step exists"};
   s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
   if (!std::isfinite(s.stable_dt_) && !(options.time_step > 0))
@@ -418,6 +387,52 @@ double PdSolver::Impl::timeStep() const {
   double vmax = 0;
   for (const Vec3& v : v_) vmax = std::max(vmax, v.norm());
   return stepFor(vmax);
+}
+
+// The stiffest point, per unit volume and displacement (N/m⁴), for the stable step safety ·
+// sqrt(2ρ / it): over both ends of every bond Σ_j k V_j, with k = λ f c / |ξ| while the bond is intact.
+// Once it is broken, where the pair then repels in its bond's place (contact without bonded contact:
+// from its rest distance on), k is the stiffer of that and the contact's k_c. Pair friction's springs
+// stiffen a point by up to their ratio along its pairs, and its spin by k_t a² + k_r against I (a:
+// its arm to the contact point), as ρ k_rot / I. Then the boundaries: the ground's penalty on top of
+// the bonds, and each indenter's and sphere's 2 K (R − r) at a penetration of one spacing. A penalty
+// switches on abruptly, so stability is not enough: each counts kContactResolution times, which
+// spreads the shortest contact over about ten steps (one point per fragment bouncing on the ground:
+// a 1% energy balance error instead of 10%).
+double PdSolver::Impl::worstStiffness() const {
+  const std::size_t n = x_.size();
+  const PairFriction& pf = options_.pair_friction;
+  const bool friction = !pair_friction_.empty();
+  const double stiffer = friction ? 1 + pf.stiffness_ratio : 1.0;
+  const bool broken_repel = options_.contact && !options_.contact_bonded_pairs && points_.spacing > 0;
+  const double contact_k = contactStiffness();
+  std::vector<double> stiffness(n, 0), spin_stiffness(friction ? n : 0, 0.0);
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+      const std::uint32_t j = bonds_.neighbour[e];
+      const double r0 = bonds_.length[e];
+      const double bond_k =
+          partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * pmb_.micromodulus / r0;
+      const double k = broken_repel && !bonds_.intact(e) ? std::max(bond_k, contact_k) : bond_k;
+      stiffness[i] += stiffer * k * points_.volume[j];
+      stiffness[j] += stiffer * k * points_.volume[i];
+      if (friction) {
+        const double kt = pf.stiffness_ratio * k * points_.volume[i] * points_.volume[j];
+        const double ai = r0 * radius_[i] / (radius_[i] + radius_[j]), aj = r0 - ai;
+        const double a = pf.face_fraction * std::min(radius_[i], radius_[j]);
+        const double kr = 0.25 * k * points_.volume[i] * points_.volume[j] * a * a;
+        spin_stiffness[i] += kt * ai * ai + kr, spin_stiffness[j] += kt * aj * aj + kr;
+      }
+    }
+  for (std::size_t i = 0; i < spin_stiffness.size(); ++i)
+    stiffness[i] = std::max(stiffness[i], density_ * spin_stiffness[i] * spin_inverse_[i].operatorNorm());
+  double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
+  constexpr double kContactResolution = 12;
+  double boundary = 0;
+  if (options_.ground) boundary += groundStiffness() / groundRestitution2(); // the unloading stiffness
+  for (const Indenter& ind : options_.indenters) boundary += 2 * ind.stiffness * points_.spacing;
+  for (const DynamicSphere& d : options_.spheres) boundary += 2 * d.stiffness * points_.spacing;
+  return worst + kContactResolution * boundary;
 }
 
 double PdSolver::Impl::stepFor(double vmax) const {
@@ -1116,6 +1131,11 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
       if (!pair_friction_.empty()) me.parallel(pair_rows_.size() - 1, [&](std::size_t c) { pairChunk(c, dt); });
       me.serial([&] {
         bondsDone();
+        // A broken pair that repels in its bond's place may be stiffer than the bond was.
+        if (broken_ != broken_stepped_ && options_.contact && !options_.contact_bonded_pairs) {
+          broken_stepped_ = broken_;
+          stable_dt_ = std::min(stable_dt_, options_.safety * std::sqrt(2 * density_ / worstStiffness()));
+        }
         if (!pair_friction_.empty()) {
           for (double loss : pair_chunk_loss_) pair_friction_loss_ += loss;
           force_plan.spin_kick = 0.5 * dt;

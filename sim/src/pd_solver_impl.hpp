@@ -116,6 +116,8 @@ struct PdSolver::Impl {
   void buildContactList(double still);
   Vec3 medianDisplacement() const;
   double stepFor(double vmax) const;
+  double worstStiffness() const;   // the stiffest point per unit volume and displacement, N/m⁴ (stable_dt_)
+  std::size_t broken_stepped_ = 0; // broken_ when stable_dt_ was last made
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;

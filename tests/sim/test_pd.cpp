@@ -646,3 +646,47 @@ TEST(PdSolver, StepsReportProgressOnTheCallerAndNestInsideParallelLoops) {
   });
   for (std::uint64_t hash : hashes) EXPECT_EQ(hash, alone);
 }
+
+// Where broken pairs repel in their bonds' place (per-fragment mode: contact without bonded contact,
+// from the rest distance), a broken pair can be much stiffer than its bond was: the step must shrink
+// when the bond breaks, or a light point that then meets its heavy neighbour gains energy from
+// nothing (the camel from 5 m: a 1.3 g shard leaving at 5.5 times the contact speed). After the break
+// the step is the one the same network gives with that bond broken from the start, and the light
+// point rebounds off the heavy one at about the elastic speed.
+TEST(PdSolver, TheStepShrinksWhenABondBreaksIntoAStifferContact) {
+  const double h = 1e-3;
+  MaterialPoints pts;
+  pts.spacing = h;
+  pts.position = {Vec3(0, 0, 0), Vec3(h, 0, 0)};
+  pts.volume = {8 * h * h * h, 0.5 * h * h * h};
+  pts.fragment = {0, 1};
+  BondOptions o;
+  o.horizon = 1.5 * h;
+  o.spread = 0;
+  SolverOptions so;
+  so.contact_shrink = 1.0;
+  so.contact_reach = 1.5;
+  so.contact_bonded_pairs = false;
+  const BondNetwork network = buildBonds(pts, o).value();
+  ASSERT_EQ(network.bonds(), 1u);
+  BondNetwork cut = network;
+  cut.strength[0] = BondNetwork::kBroken;
+  const double step_cut = PdSolver::create(pts, cut, lammpsPmb(), 2200, so).value().timeStep();
+  auto solver = PdSolver::create(pts, network, lammpsPmb(), 2200, so).value();
+  const double step_whole = solver.timeStep();
+  EXPECT_LT(step_cut, 0.5 * step_whole); // 15 c / δ against c / h
+  // Pulled apart until the bond breaks, stopped, then thrown back at the heavy point.
+  solver.velocities()[1] = Vec3(5, 0, 0);
+  for (int k = 0; k < 2000 && solver.brokenBonds() == 0; ++k) ASSERT_TRUE(solver.step(1).isOk());
+  ASSERT_EQ(solver.brokenBonds(), 1u);
+  for (Vec3& v : solver.velocities()) v = Vec3::Zero();
+  EXPECT_EQ(solver.timeStep(), step_cut);
+  solver.velocities()[1] = Vec3(-2, 0, 0);
+  for (int k = 0; k < 400; ++k) ASSERT_TRUE(solver.step(5).isOk());
+  EXPECT_GT(solver.velocities()[1].x(), 0.0); // it bounced back
+  // The elastic rebound is 1.76 m/s ((8 − 0.5) / 8.5 of 2 m/s). The contact lasts a few steps, which
+  // leaves it 1.28 times that; with the step of the unbroken bond it left at 37 m/s.
+  EXPECT_LT(solver.velocities()[1].norm(), 1.5 * 2);
+  const Vec3 p = solver.momentum();
+  EXPECT_NEAR(p.x(), -2 * 0.5 * h * h * h * 2200, 1e-12);
+}
