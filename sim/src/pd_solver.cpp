@@ -389,6 +389,26 @@ double PdSolver::Impl::timeStep() const {
   return stepFor(vmax);
 }
 
+void PdSolver::Impl::addPairStiffness(std::size_t i, std::uint32_t e, bool as_broken, double sign) {
+  const PairFriction& pf = options_.pair_friction;
+  const bool friction = !pair_friction_.empty();
+  const double stiffer = friction ? 1 + pf.stiffness_ratio : 1.0;
+  const std::uint32_t j = bonds_.neighbour[e];
+  const double r0 = bonds_.length[e];
+  const double bond_k =
+      partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * pmb_.micromodulus / r0;
+  const double k = (as_broken ? std::max(bond_k, contactStiffness()) : bond_k) * sign;
+  point_stiffness_[i] += stiffer * k * points_.volume[j];
+  point_stiffness_[j] += stiffer * k * points_.volume[i];
+  if (friction) {
+    const double kt = pf.stiffness_ratio * k * points_.volume[i] * points_.volume[j];
+    const double ai = r0 * radius_[i] / (radius_[i] + radius_[j]), aj = r0 - ai;
+    const double a = pf.face_fraction * std::min(radius_[i], radius_[j]);
+    const double kr = 0.25 * k * points_.volume[i] * points_.volume[j] * a * a;
+    spin_stiffness_[i] += kt * ai * ai + kr, spin_stiffness_[j] += kt * aj * aj + kr;
+  }
+}
+
 // The stiffest point, per unit volume and displacement (N/m⁴), for the stable step safety ·
 // sqrt(2ρ / it): over both ends of every bond Σ_j k V_j, with k = λ f c / |ξ| while the bond is intact.
 // Once it is broken, where the pair then repels in its bond's place (contact without bonded contact:
@@ -399,34 +419,35 @@ double PdSolver::Impl::timeStep() const {
 // switches on abruptly, so stability is not enough: each counts kContactResolution times, which
 // spreads the shortest contact over about ten steps (one point per fragment bouncing on the ground:
 // a 1% energy balance error instead of 10%).
-double PdSolver::Impl::worstStiffness() const {
+double PdSolver::Impl::worstStiffness() {
   const std::size_t n = x_.size();
-  const PairFriction& pf = options_.pair_friction;
-  const bool friction = !pair_friction_.empty();
-  const double stiffer = friction ? 1 + pf.stiffness_ratio : 1.0;
   const bool broken_repel = options_.contact && !options_.contact_bonded_pairs && points_.spacing > 0;
-  const double contact_k = contactStiffness();
-  std::vector<double> stiffness(n, 0), spin_stiffness(friction ? n : 0, 0.0);
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
-      const std::uint32_t j = bonds_.neighbour[e];
-      const double r0 = bonds_.length[e];
-      const double bond_k =
-          partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * pmb_.micromodulus / r0;
-      const double k = broken_repel && !bonds_.intact(e) ? std::max(bond_k, contact_k) : bond_k;
-      stiffness[i] += stiffer * k * points_.volume[j];
-      stiffness[j] += stiffer * k * points_.volume[i];
-      if (friction) {
-        const double kt = pf.stiffness_ratio * k * points_.volume[i] * points_.volume[j];
-        const double ai = r0 * radius_[i] / (radius_[i] + radius_[j]), aj = r0 - ai;
-        const double a = pf.face_fraction * std::min(radius_[i], radius_[j]);
-        const double kr = 0.25 * k * points_.volume[i] * points_.volume[j] * a * a;
-        spin_stiffness[i] += kt * ai * ai + kr, spin_stiffness[j] += kt * aj * aj + kr;
+  if (point_stiffness_.size() != n) {
+    point_stiffness_.assign(n, 0.0);
+    spin_stiffness_.assign(pair_friction_.empty() ? 0 : n, 0.0);
+    spin_scale_.resize(spin_stiffness_.size());
+    for (std::size_t i = 0; i < spin_scale_.size(); ++i) spin_scale_[i] = density_ * spin_inverse_[i].operatorNorm();
+    counted_broken_.assign(bonds_.bonds(), 0);
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e) {
+        counted_broken_[e] = broken_repel && !bonds_.intact(e);
+        addPairStiffness(i, e, counted_broken_[e], 1.0);
       }
-    }
-  for (std::size_t i = 0; i < spin_stiffness.size(); ++i)
-    stiffness[i] = std::max(stiffness[i], density_ * spin_stiffness[i] * spin_inverse_[i].operatorNorm());
-  double worst = n ? *std::max_element(stiffness.begin(), stiffness.end()) : 0.0;
+  } else if (broken_repel) {
+    // Only the bonds broken since: each moves from its bond's stiffness to the broken pair's.
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e)
+        if (!counted_broken_[e] && !bonds_.intact(e)) {
+          counted_broken_[e] = 1;
+          addPairStiffness(i, e, false, -1.0);
+          addPairStiffness(i, e, true, 1.0);
+        }
+  }
+  double worst = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    worst = std::max(worst, point_stiffness_[i]);
+    if (!spin_stiffness_.empty()) worst = std::max(worst, spin_scale_[i] * spin_stiffness_[i]);
+  }
   constexpr double kContactResolution = 12;
   double boundary = 0;
   if (options_.ground) boundary += groundStiffness() / groundRestitution2(); // the unloading stiffness

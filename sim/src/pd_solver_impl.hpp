@@ -116,8 +116,15 @@ struct PdSolver::Impl {
   void buildContactList(double still);
   Vec3 medianDisplacement() const;
   double stepFor(double vmax) const;
-  double worstStiffness() const;   // the stiffest point per unit volume and displacement, N/m⁴ (stable_dt_)
-  std::size_t broken_stepped_ = 0; // broken_ when stable_dt_ was last made
+  // The stiffest point per unit volume and displacement, N/m⁴ (stable_dt_): its sums kept per point
+  // (point_stiffness_, and spin_stiffness_ with pair friction, N·m/rad), the bonds broken since the
+  // last call moved from their bond's stiffness to the broken pair's.
+  double worstStiffness();
+  // Bond e (row i) into those sums: `sign` × its stiffness, that of a broken pair when as_broken.
+  void addPairStiffness(std::size_t i, std::uint32_t e, bool as_broken, double sign);
+  std::vector<double> point_stiffness_, spin_stiffness_, spin_scale_; // spin_scale_: ρ ‖I⁻¹‖
+  std::vector<std::uint8_t> counted_broken_;                          // per bond: summed as broken
+  std::size_t broken_stepped_ = 0;                                    // broken_ when stable_dt_ was last made
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;
