@@ -432,6 +432,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   const Vec3 shift = flown.shift;
   std::size_t next_frame = r.frames.size();
   PdPhaseEnd ended;
+  std::string ball_touches; // what the phase's summary says of the balls' first touches
   double t_rigid = t_flight_end;
   const auto t0 = Clock::now();
   MaterialPoints points;
@@ -578,8 +579,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     for (const DynamicSphere& sp : so.spheres)
       touching += std::size_t(std::count(sp.touches.begin(), sp.touches.end(), std::uint8_t(1)));
     if (!so.spheres.empty())
-      r.notes.push_back(std::to_string(touching) +
-                        " fragments meet a ball at the surface point its path touches first");
+      ball_touches =
+          "; " + std::to_string(touching) + " fragments meet a ball at the surface point its path touches first";
   }
   std::vector<std::vector<std::uint32_t>> members(n);
   for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
@@ -681,7 +682,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     char step[64]; // std::to_string's six decimals print a lattice's step of 6e-7 s as 0.000001
     std::snprintf(step, sizeof step, "%.4g s (%zu steps)", r.pd_time_step, solver.steps());
     ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
-                 std::to_string(r.broken_bonds) + " broken; step " + step + "; ended by " + why_end;
+                 std::to_string(r.broken_bonds) + " broken; step " + step + ball_touches + "; ended by " + why_end;
     r.phases.push_back(ph);
   }
 
