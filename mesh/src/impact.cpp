@@ -80,7 +80,8 @@ SphereImpactTarget::SphereImpactTarget(const TriangleMesh& m)
   }
 }
 
-Result<Impact> SphereImpactTarget::predict(const Vec3& center, double radius, const Vec3& velocity) const {
+Result<Impact> SphereImpactTarget::predict(const Vec3& center, double radius, const Vec3& velocity,
+                                           bool test_inside) const {
   const TriangleMesh& m = *mesh_;
   const std::vector<Vec3>& centre = centre_;
   const std::vector<double>& reach = reach_;
@@ -129,7 +130,7 @@ Result<Impact> SphereImpactTarget::predict(const Vec3& center, double radius, co
   // Touching the surface, or wholly inside the solid (winding number > 1/2 at the centre). Outside the
   // mesh's box the winding number of a closed surface is 0, and the sum is skipped there.
   const bool in_box = (center.array() >= box.min.array()).all() && (center.array() <= box.max.array()).all();
-  if (touching || (in_box && windingNumber(m, center) > 0.5)) {
+  if (touching || (test_inside && in_box && windingNumber(m, center) > 0.5)) {
     out.overlapping = true;
     best = 0;
   }

@@ -143,7 +143,9 @@ std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::SphereImpactTa
     if ((a + s * dt * chord - centre).norm() > reach + r + sag) continue;
     near = true;
     if (!(chord.norm() > 0)) continue;
-    auto coarse = object.predict(a, r + sag, chord);
+    // Only the first chord can start inside the object: a later one starts where the one before it
+    // hit nothing.
+    auto coarse = object.predict(a, r + sag, chord, c == 0);
     if (!coarse) {
       if (coarse.status().code() == ErrorCode::Degenerate) continue;
       return coarse;
@@ -160,7 +162,7 @@ std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::SphereImpactTa
     for (int pass = 0; pass < 16; ++pass) {
       const Vec3 toward = va + 0.5 * g_rel * tau;
       if (!(toward.norm() > 0)) break;
-      auto again = object.predict(a, r, toward);
+      auto again = object.predict(a, r, toward, false);
       if (!again || again->overlapping) break;
       const bool settled = std::abs(again->time - tau) <= 1e-9 * std::max(tau, 1e-300);
       tau = again->time;

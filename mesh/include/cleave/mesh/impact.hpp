@@ -30,8 +30,11 @@ Result<Impact> predictSphereImpact(const TriangleMesh& mesh, const Vec3& center,
 class SphereImpactTarget {
 public:
   explicit SphereImpactTarget(const TriangleMesh& mesh);
-  /// predictSphereImpact(mesh, center, radius, velocity), with the same result and errors.
-  Result<Impact> predict(const Vec3& center, double radius, const Vec3& velocity) const;
+  /// predictSphereImpact(mesh, center, radius, velocity), with the same result and errors. Without
+  /// `test_inside`, a sphere that touches nothing is not tested for lying wholly inside (the winding
+  /// number, a pass over every triangle): for a caller that knows it is outside (a path swept in
+  /// pieces, from the end of a piece that hit nothing).
+  Result<Impact> predict(const Vec3& center, double radius, const Vec3& velocity, bool test_inside = true) const;
 
 private:
   const TriangleMesh* mesh_;
