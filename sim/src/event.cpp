@@ -119,7 +119,9 @@ EventFragments toEventFragments(volume::ShatterResult shattered) {
   return out;
 }
 
-// A ball at `start` (m) moving at w (m/s) and falling at g_rel (m/s²) relative to the object, swept
+namespace {
+
+// A ball (`b`: at b.position, m, at time 0) moving at w (m/s) and falling at g_rel (m/s²) relative to the object, swept
 // against it up to `until` (s): its path is cut into chords short enough that the parabola strays from
 // each by at most a quarter of the ball's radius. A chord that passes within the object's bounding
 // sphere (centre, reach) is swept with the ball grown by that sag, and a hit on it is then found
@@ -177,6 +179,8 @@ std::optional<Result<mesh::Impact>> sweepUnderGravity(const mesh::SphereImpactTa
   if (!near) return std::nullopt;
   return Result<mesh::Impact>(Status{ErrorCode::Degenerate, "the ball's path misses the object"});
 }
+
+} // namespace
 
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& o) {
   FirstContact best;
