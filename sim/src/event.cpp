@@ -204,14 +204,9 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   // Each impactor's hit on its own (in parallel: each scans every triangle of the object), then the
   // earliest, in the impactors' order, so that the answer does not depend on the threads.
   std::vector<std::optional<Result<mesh::Impact>>> hits(o.impactors.size());
-  Vec3 centre = Vec3::Zero();
+  const Vec3 centre = mesh::vertexBounds(object).center();
   double reach = 0; // the object's bounding sphere (about its box's centre), m
-  {
-    mesh::Aabb box;
-    for (const Vec3& p : object.vertices) box.extend(p);
-    centre = box.center();
-    for (const Vec3& p : object.vertices) reach = std::max(reach, (p - centre).norm());
-  }
+  for (const Vec3& p : object.vertices) reach = std::max(reach, (p - centre).norm());
   const mesh::SphereImpactTarget target(object);
   tbb::parallel_for(std::size_t(0), o.impactors.size(), [&](std::size_t k) {
     const EventImpactor& b = o.impactors[k];
@@ -300,9 +295,7 @@ namespace {
 // The time a P-wave takes to cross the object's box diagonal, s: the speed of the bond-based solid's
 // (ν = 1/4: M = 9K(1 − ν)/(3(1 + ν))·... = 1.8 K).
 double waveCrossing(const mesh::TriangleMesh& object, const Material& material) {
-  mesh::Aabb box;
-  for (const Vec3& p : object.vertices) box.extend(p);
-  return box.diagonal() / std::sqrt(1.8 * material.bulk_modulus / material.density);
+  return mesh::vertexBounds(object).diagonal() / std::sqrt(1.8 * material.bulk_modulus / material.density);
 }
 
 // The switch from the PD points (spacing h, m) to rigid bodies: the fragments whose bonds still join them make one
@@ -548,14 +541,12 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     // of the path keeps the ball of its reach.
     // Each ball on its own, in parallel (each writes only its own touches).
     std::vector<mesh::SphereImpactTarget> targets;
-    std::vector<mesh::Aabb> boxes(so.spheres.empty() ? 0 : n);
-    if (!so.spheres.empty()) {
-      targets.reserve(n);
+    std::vector<mesh::Aabb> boxes;
+    if (!so.spheres.empty())
       for (std::uint32_t f = 0; f < n; ++f) {
         targets.emplace_back(*fragments[f].mesh);
-        for (const Vec3& p : fragments[f].mesh->vertices) boxes[f].extend(p);
+        boxes.push_back(mesh::vertexBounds(*fragments[f].mesh));
       }
-    }
     tbb::parallel_for(std::size_t(0), so.spheres.size(), [&](std::size_t s) {
       DynamicSphere& sp = so.spheres[s];
       sp.touch.assign(n, Vec3::Zero());

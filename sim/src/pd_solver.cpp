@@ -284,8 +284,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
       const double r0 = s.bonds_.length[e];
-      critical += partialVolume(r0, s.bonds_.horizon, s.bonds_.spacing) * s.bonds_.stiffnessFactor(e) *
-                  pmb.micromodulus * r0 * s.points_.volume[i] * s.points_.volume[s.bonds_.neighbour[e]];
+      critical += s.bondStiffness(e) * r0 * r0 * s.points_.volume[i] * s.points_.volume[s.bonds_.neighbour[e]];
     }
   s.critical_energy_ = 0.5 * pmb.critical_stretch * pmb.critical_stretch * critical;
   const double worst = s.worstStiffness();
@@ -389,14 +388,22 @@ double PdSolver::Impl::timeStep() const {
   return stepFor(vmax);
 }
 
+double PdSolver::Impl::bondStiffness(std::uint32_t e) const {
+  const double r0 = bonds_.length[e];
+  return partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * pmb_.micromodulus / r0;
+}
+
+bool PdSolver::Impl::brokenPairsRepel() const {
+  return options_.contact && !options_.contact_bonded_pairs && points_.spacing > 0;
+}
+
 void PdSolver::Impl::addPairStiffness(std::size_t i, std::uint32_t e, bool as_broken, double sign) {
   const PairFriction& pf = options_.pair_friction;
   const bool friction = !pair_friction_.empty();
   const double stiffer = friction ? 1 + pf.stiffness_ratio : 1.0;
   const std::uint32_t j = bonds_.neighbour[e];
   const double r0 = bonds_.length[e];
-  const double bond_k =
-      partialVolume(r0, bonds_.horizon, bonds_.spacing) * bonds_.stiffnessFactor(e) * pmb_.micromodulus / r0;
+  const double bond_k = bondStiffness(e);
   const double k = (as_broken ? std::max(bond_k, contactStiffness()) : bond_k) * sign;
   point_stiffness_[i] += stiffer * k * points_.volume[j];
   point_stiffness_[j] += stiffer * k * points_.volume[i];
@@ -421,7 +428,7 @@ void PdSolver::Impl::addPairStiffness(std::size_t i, std::uint32_t e, bool as_br
 // a 1% energy balance error instead of 10%).
 double PdSolver::Impl::worstStiffness() {
   const std::size_t n = x_.size();
-  const bool broken_repel = options_.contact && !options_.contact_bonded_pairs && points_.spacing > 0;
+  const bool broken_repel = brokenPairsRepel();
   if (point_stiffness_.size() != n) {
     point_stiffness_.assign(n, 0.0);
     spin_stiffness_.assign(pair_friction_.empty() ? 0 : n, 0.0);
@@ -551,30 +558,15 @@ void PdSolver::Impl::bondsDone() {
 // against each point's critical stretch of the previous step, then the new critical stretches: the
 // order of LAMMPS's pair peri/pmb, so a bond still pulls in the step it breaks. Each bond is evaluated
 // once and acts on both ends. Bonded pairs also get the contact repulsion here (LAMMPS tests every
-// pair within the horizon for it). Serial composition of the pieces step() runs with its team.
+// pair within the horizon for it). Serial composition of the pieces step() runs with its team, less
+// pair friction, which needs a step (its forces are zero until the first).
 void PdSolver::Impl::computeForces(bool break_bonds, double dt, double kick) {
   const detail::BondKernel k = bondKernel(break_bonds);
   forSegments([&](std::size_t phase, std::size_t q) { bondSegment(k, phase, q); });
   bondsDone();
-  pairFriction(dt);
   const ForcePlan plan = forcePlan(dt, kick);
   forChunks(x_.size(), [&](std::size_t chunk, std::size_t, std::size_t) { forceChunk(plan, chunk); });
   forcesDone();
-}
-
-void PdSolver::Impl::pairFriction(double dt) {
-  if (pair_friction_.empty()) return;
-  const std::size_t n = x_.size();
-  kickSpins(0, n, 0.5 * dt);
-  if (!(dt > 0)) {
-    std::fill(pair_friction_.begin(), pair_friction_.end(), Vec3::Zero());
-    std::fill(torque_.begin(), torque_.end(), Vec3::Zero());
-    return;
-  }
-  for (std::size_t c = 0; c + 1 < pair_rows_.size(); ++c) pairChunk(c, dt);
-  for (double loss : pair_chunk_loss_) pair_friction_loss_ += loss;
-  gatherPairs(0, n);
-  kickSpins(0, n, 0.5 * dt);
 }
 
 void PdSolver::Impl::kickSpins(std::size_t begin, std::size_t end, double half_dt) {
@@ -1153,7 +1145,7 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
       me.serial([&] {
         bondsDone();
         // A broken pair that repels in its bond's place may be stiffer than the bond was.
-        if (broken_ != broken_stepped_ && options_.contact && !options_.contact_bonded_pairs) {
+        if (broken_ != broken_stepped_ && brokenPairsRepel()) {
           broken_stepped_ = broken_;
           stable_dt_ = std::min(stable_dt_, options_.safety * std::sqrt(2 * density_ / worstStiffness()));
         }

@@ -84,12 +84,9 @@ struct PdSolver::Impl {
   template <class F> void forSegments(F&& f) const;
   void bondSegment(const detail::BondKernel& k, std::size_t phase, std::size_t q); // phase's q-th segment
   void bondsDone(); // the segments' released energy and breaks, and the loop's time
-  // SolverOptions::pair_friction's forces at the current positions and half-step velocities into
-  // pair_friction_ (serial; dt in s, 0: none), its loss into pair_friction_loss_: the spins' first
-  // half kick, every row chunk's pairs, each point's sum, the second half kick. step() runs the same
-  // pieces in parallel: the first kick in the drift, the row chunks as a stage of their own after the
-  // bond loop, the sums and the second kick in the force pass.
-  void pairFriction(double dt);
+  // SolverOptions::pair_friction's forces and torques, per step (step() only: until the first step
+  // they are zero): the spins' first half kick in the drift, the friction chunks as a stage of their
+  // own after the bond loop, each point's sum and its second half kick in the force pass.
   void kickSpins(std::size_t begin, std::size_t end, double half_dt); // points [begin, end), by I⁻¹ torque
   // Row chunk c's pairs over a step dt (s): each bond's push into pair_push_ (pair_pushed_ 1 where
   // it has one), the chunk's loss into pair_chunk_loss_[c] (J). Writes nothing another chunk writes.
@@ -120,6 +117,8 @@ struct PdSolver::Impl {
   // (point_stiffness_, and spin_stiffness_ with pair friction, N·m/rad), the bonds broken since the
   // last call moved from their bond's stiffness to the broken pair's.
   double worstStiffness();
+  double bondStiffness(std::uint32_t e) const; // intact bond e's λ f c / r0, per unit volume², N/m⁷
+  bool brokenPairsRepel() const; // a broken pair repels in its bond's place (contact without bonded contact)
   // Bond e (row i) into those sums: `sign` × its stiffness, that of a broken pair when as_broken.
   void addPairStiffness(std::size_t i, std::uint32_t e, bool as_broken, double sign);
   std::vector<double> point_stiffness_, spin_stiffness_, spin_scale_; // spin_scale_: ρ ‖I⁻¹‖
