@@ -3,8 +3,10 @@
 #include <cleave/mesh/impact.hpp>
 #include <cleave/sim/event.hpp>
 #include <cleave/sim/rigid_world.hpp>
+#include <cleave/volume/level_set.hpp>
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/task_arena.h>
 
 #include <Eigen/LU>
@@ -65,6 +67,150 @@ double closingTime(double d, double b, double a) {
   if (r1 >= 0) return r1;
   if (r2 >= 0) return r2;
   return -1;
+}
+
+// A collider's distance field holds at most about this many voxels: beyond it the voxel is coarsened
+// (a large floor under a small object).
+constexpr double kColliderFieldVoxels = 4e6;
+// The flight's field reaches this many voxels from the collider, and a contact is found when the
+// nearest vertex comes within kContactGapVoxels of it.
+constexpr double kFlightReachVoxels = 4;
+constexpr double kContactGapVoxels = 1;
+// Conservative advancement gives up (and takes the contact as found) after this many steps.
+constexpr int kMaxAdvanceSteps = 200000;
+// In the PD phase (one point per fragment), the field's voxel is at least the largest fragment's
+// reach over this.
+constexpr double kFieldVoxelsPerReach = 8;
+
+// The distance field of the triangles of `mesh` whose boxes come within `reach` (m) of `region`, at
+// `voxel` (m), coarsened until the band holds at most kColliderFieldVoxels voxels; nullopt when no
+// triangle comes that near.
+Result<std::optional<volume::DistanceField>> colliderField(const mesh::TriangleMesh& mesh, const mesh::Aabb& region,
+                                                           double voxel, double reach) {
+  mesh::TriangleMesh near;
+  std::vector<std::uint32_t> index(mesh.vertices.size(), UINT32_MAX);
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t) {
+    const mesh::Triangle& tri = mesh.triangles[t];
+    bool far = false;
+    for (int k = 0; k < 3 && !far; ++k) {
+      double lo = HUGE_VAL, hi = -HUGE_VAL;
+      for (int c = 0; c < 3; ++c) {
+        if (tri[c] >= mesh.vertices.size())
+          return {ErrorCode::InvalidArgument, "a collider's triangle is out of range"};
+        lo = std::min(lo, mesh.vertices[tri[c]][k]), hi = std::max(hi, mesh.vertices[tri[c]][k]);
+      }
+      far = lo > region.max[k] + reach || hi < region.min[k] - reach;
+    }
+    if (far) continue;
+    mesh::Triangle out;
+    for (int c = 0; c < 3; ++c) {
+      std::uint32_t& i = index[tri[c]];
+      if (i == UINT32_MAX) i = std::uint32_t(near.vertices.size()), near.vertices.push_back(mesh.vertices[tri[c]]);
+      out[c] = i;
+    }
+    near.triangles.push_back(out);
+    near.source.push_back(std::uint32_t(t));
+  }
+  if (near.triangles.empty()) return std::optional<volume::DistanceField>();
+  const double area = mesh::surfaceArea(near);
+  // The band holds about 2 · area · reach / voxel³ voxels.
+  voxel = std::max(voxel, std::cbrt(2 * area * reach / kColliderFieldVoxels));
+  reach = std::max(reach, 2 * voxel);
+  auto field = volume::DistanceField::fromMesh(near, voxel, reach, 4 * kColliderFieldVoxels);
+  if (!field) return field.status();
+  return std::optional<volume::DistanceField>(std::move(field).value());
+}
+
+// The box that `box` sweeps when moved by v t + ½ g t² for t in [0, T].
+mesh::Aabb sweptBox(const mesh::Aabb& box, const Vec3& v, const Vec3& g, double T) {
+  mesh::Aabb out = box;
+  for (int k = 0; k < 3; ++k) {
+    auto at = [&](double t) { return v[k] * t + 0.5 * g[k] * t * t; };
+    double lo = std::min(0.0, at(T)), hi = std::max(0.0, at(T));
+    if (g[k] != 0) {
+      const double turn = -v[k] / g[k];
+      if (turn > 0 && turn < T) lo = std::min(lo, at(turn)), hi = std::max(hi, at(turn));
+    }
+    out.min[k] += lo, out.max[k] += hi;
+  }
+  return out;
+}
+
+// The gap between two boxes (0 when they overlap), m.
+double boxGap(const mesh::Aabb& a, const mesh::Aabb& b) {
+  Vec3 d = Vec3::Zero();
+  for (int k = 0; k < 3; ++k) d[k] = std::max({0.0, a.min[k] - b.max[k], b.min[k] - a.max[k]});
+  return d.norm();
+}
+
+// The nearest vertex of `object` moved by `shift` to the field: its distance and index (the lowest
+// index among equals, so that the answer does not depend on the threads).
+std::pair<double, std::size_t> nearestVertex(const mesh::TriangleMesh& object, const volume::DistanceField& field,
+                                             const Vec3& shift) {
+  using Best = std::pair<double, std::size_t>;
+  return tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, object.vertices.size(), 1024), Best{HUGE_VAL, SIZE_MAX},
+      [&](const tbb::blocked_range<std::size_t>& r, Best best) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+          const double d = field.distance(object.vertices[i] + shift);
+          if (d < best.first) best = {d, i};
+        }
+        return best;
+      },
+      [](const Best& a, const Best& b) {
+        return b.first < a.first || (b.first == a.first && b.second < a.second) ? b : a;
+      });
+}
+
+// One collider's first contact with the object moving by v t + ½ g t² from time 0 to `until`, by
+// conservative advancement: at each step no vertex can travel farther than the nearest one's distance
+// less the gap, so none passes the collider. Negative time: none. `touching` says the object is
+// within the gap of it at time 0 (the time is then 0).
+struct ColliderHit {
+  double time = -1;
+  std::size_t vertex = 0;
+  Vec3 normal = Vec3::Zero(); // out of the object, toward the collider
+  bool touching = false;
+};
+Result<ColliderHit> colliderContact(const mesh::TriangleMesh& object, const mesh::TriangleMesh& collider, const Vec3& v,
+                                    const Vec3& g, double until) {
+  ColliderHit hit;
+  const mesh::Aabb box = mesh::vertexBounds(object);
+  const double voxel = box.diagonal() / kColliderVoxelsPerDiagonal;
+  auto made = colliderField(collider, sweptBox(box, v, g, until), voxel, kFlightReachVoxels * voxel);
+  if (!made) return made.status();
+  if (!made->has_value()) return hit;
+  const volume::DistanceField& field = **made;
+  const double gap = kContactGapVoxels * field.voxelSize();
+  double t = 0;
+  for (int step = 0; step < kMaxAdvanceSteps; ++step) {
+    const Vec3 shift = v * t + 0.5 * g * t * t;
+    mesh::Aabb moved = box;
+    moved.min += shift, moved.max += shift;
+    double d = boxGap(moved, field.bounds());
+    std::size_t nearest = 0;
+    if (d > 0) {
+      d += field.reach();
+    } else {
+      std::tie(d, nearest) = nearestVertex(object, field, shift);
+      if (d <= gap || step + 1 == kMaxAdvanceSteps) {
+        hit.time = t;
+        hit.vertex = nearest;
+        Vec3 grad;
+        field.distance(object.vertices[nearest] + shift, grad);
+        hit.normal = -grad;
+        hit.touching = step == 0;
+        return hit;
+      }
+    }
+    // No vertex moves farther than d − gap/2 in the next Δ: |v + g t| Δ + ½ |g| Δ² = d − gap/2.
+    const double speed = (v + g * t).norm();
+    const double dt = closingTime(d - 0.5 * gap, -speed, -g.norm());
+    if (!(dt > 0)) return hit; // not moving: never closer
+    t += dt;
+    if (t > until) return hit;
+  }
+  return hit;
 }
 
 // Whether the object stands on the ground at time 0 (touching it and not moving into or away from
@@ -186,8 +332,22 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   FirstContact best;
   if (object.vertices.empty()) return {ErrorCode::InvalidArgument, "the object has no vertices"};
   const Vec3 u = o.up.normalized();
-  const Vec3 g = objectGravity(object, o);
-  if (o.ground && !standing(object, o)) {
+  // The static colliders first: one the object rests on holds it still.
+  std::vector<ColliderHit> collider_hits(o.colliders.size());
+  for (std::size_t k = 0; k < o.colliders.size(); ++k) {
+    const std::string name = "static collider " + std::to_string(k);
+    if (!o.colliders[k].mesh) return {ErrorCode::InvalidArgument, name + " has no mesh"};
+    auto hit = colliderContact(object, *o.colliders[k].mesh, o.velocity, objectGravity(object, o), o.duration);
+    if (!hit) return Status(hit.status().code(), name + ": " + hit.status().message());
+    collider_hits[k] = hit.value();
+    if (hit->touching) {
+      if (!o.velocity.isZero())
+        return {ErrorCode::InvalidArgument, "the object starts touching " + name + " while it moves"};
+      if (best.resting_on < 0) best.resting_on = int(k);
+    }
+  }
+  const Vec3 g = best.resting_on >= 0 ? Vec3::Zero() : objectGravity(object, o);
+  if (o.ground && !standing(object, o) && best.resting_on < 0) {
     std::size_t low = 0;
     for (std::size_t i = 1; i < object.vertices.size(); ++i)
       if (u.dot(object.vertices[i]) < u.dot(object.vertices[low])) low = i;
@@ -235,6 +395,18 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
     best.speed = hit->normal_speed;
     best.impactor = int(k);
   }
+  if (best.resting_on < 0)
+    for (std::size_t k = 0; k < o.colliders.size(); ++k) {
+      const ColliderHit& hit = collider_hits[k];
+      if (hit.time < 0 || (best.time >= 0 && hit.time >= best.time)) continue;
+      best.time = hit.time;
+      best.point_on_object = object.vertices[hit.vertex];
+      best.point = best.point_on_object + o.velocity * hit.time + 0.5 * g * hit.time * hit.time;
+      best.normal = hit.normal;
+      best.speed = std::max(0.0, hit.normal.dot(o.velocity + g * hit.time));
+      best.impactor = -1;
+      best.collider = int(k);
+    }
   return best;
 }
 
@@ -248,11 +420,11 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
   const std::size_t frame_count = frameCount(o);
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
-  const Vec3 g_obj = objectGravity(object, o);
-  auto carried = [&](const Vec3& p, double t) -> Vec3 { return p + o.velocity * t + 0.5 * g_obj * t * t; };
-
   auto contact = firstContact(object, o);
   if (!contact) return contact.status();
+  const Vec3 g_obj = contact->resting_on >= 0 ? Vec3::Zero() : objectGravity(object, o);
+  auto carried = [&](const Vec3& p, double t) -> Vec3 { return p + o.velocity * t + 0.5 * g_obj * t * t; };
+
   FlightEnd out;
   out.contact = contact.value();
   r.contact_time = contact->time < o.duration ? contact->time : -1;
@@ -273,12 +445,14 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
     flightFrame(frameTime(next_frame++));
   {
     PhaseRecord ph{"flight", true, 0, t_flight_end, since(t0), 0, 0, "exact (closed form)", ""};
-    ph.summary = r.contact_time >= 0 ? "rigid flight in closed form until the first contact at " +
-                                           std::to_string(r.contact_time) + " s (" +
-                                           (contact->impactor < 0 ? std::string("the ground")
-                                                                  : "impactor " + std::to_string(contact->impactor)) +
-                                           ", " + std::to_string(r.contact_speed) + " m/s)"
-                                     : "nothing is hit before the end: rigid flight throughout";
+    ph.summary = r.contact_time >= 0
+                     ? "rigid flight in closed form until the first contact at " + std::to_string(r.contact_time) +
+                           " s (" +
+                           (contact->collider >= 0  ? "static collider " + std::to_string(contact->collider)
+                            : contact->impactor < 0 ? std::string("the ground")
+                                                    : "impactor " + std::to_string(contact->impactor)) +
+                           ", " + std::to_string(r.contact_speed) + " m/s)"
+                     : "nothing is hit before the end: rigid flight throughout";
     r.phases.push_back(ph);
   }
   if (!reportPhase(progress, "flight", 1)) return cancelledIn("flight");
@@ -535,6 +709,51 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
                         " in the peridynamic phase (a penalty contact unloads at 1/e² its stiffness)");
   };
   if (o.ground) raised(o.ground->restitution, "the ground's");
+  // Static colliders: each a distance field over the region the pieces can reach in the phase (the
+  // object's box at the contact grown by half its diagonal), reaching as far as the largest fragment does
+  // from its point; each fragment meets it with its hull's corners (SolverOptions::probes).
+  std::vector<std::shared_ptr<const volume::DistanceField>> fields;
+  if (!o.colliders.empty()) {
+    mesh::Aabb region = mesh::vertexBounds(object);
+    const double diagonal = region.diagonal();
+    region.min += shift - Vec3::Constant(0.5 * diagonal), region.max += shift + Vec3::Constant(0.5 * diagonal);
+    double voxel = diagonal / kColliderVoxelsPerDiagonal;
+    double reach = 0;
+    if (o.mode == PdMode::Volumetric) {
+      voxel = std::min(voxel, 0.25 * points.spacing);
+      reach = 0.5 * points.spacing;
+    } else {
+      so.probe_offset.push_back(0);
+      for (std::size_t f = 0; f < n; ++f) {
+        for (const Vec3& c : convexHullCorners(fragments[f].mesh->vertices))
+          so.probes.push_back(c - fragments[f].centroid);
+        for (std::size_t q = so.probe_offset.back(); q < so.probes.size(); ++q)
+          reach = std::max(reach, so.probes[q].norm());
+        so.probe_offset.push_back(std::uint32_t(so.probes.size()));
+      }
+    }
+    // A point meets the collider at its centre's distance, as far off as its fragment reaches: there
+    // the field is smooth (its half-voxel error is at the surface), so the voxel can grow with the
+    // reach, and the band holds 2 · area · 16 / (reach / 8)² voxels whatever the fragment's size.
+    if (o.mode == PdMode::PerFragment) voxel = std::max(voxel, reach / kFieldVoxelsPerReach);
+    for (std::size_t k = 0; k < o.colliders.size(); ++k) {
+      if (!o.colliders[k].mesh) return {ErrorCode::InvalidArgument, "a static collider has no mesh"};
+      auto field = colliderField(*o.colliders[k].mesh, region, voxel, reach + 3 * voxel);
+      if (!field)
+        return Status(field.status().code(), "static collider " + std::to_string(k) + ": " + field.status().message());
+      if (!field->has_value()) continue;
+      auto shared = std::make_shared<const volume::DistanceField>(std::move(**field));
+      fields.push_back(shared);
+      Obstacle ob;
+      ob.distance = [shared](const Vec3& p, Vec3& gradient) { return shared->distance(p, gradient); };
+      ob.stiffness = o.ground_compliance * ground_k;
+      ob.restitution = o.colliders[k].restitution;
+      ob.friction = o.colliders[k].friction;
+      so.obstacles.push_back(std::move(ob));
+      raised(o.colliders[k].restitution, "static collider " + std::to_string(k) + "'s");
+    }
+    if (so.obstacles.empty()) so.probe_offset.clear(), so.probes.clear();
+  }
   for (std::size_t k = 0; k < o.impactors.size(); ++k)
     raised(o.impactors[k].restitution, "impactor " + std::to_string(k) + "'s");
   for (const EventImpactor& b : o.impactors) {
@@ -800,7 +1019,7 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
   std::vector<Vec3> body_centroid(clusters.size());
   std::vector<Pose> last(n);
   std::vector<Vec3> last_v(n, Vec3::Zero());
-  const bool rigid = t_rigid < o.duration && (o.ground || !o.impactors.empty());
+  const bool rigid = t_rigid < o.duration && (o.ground || !o.impactors.empty() || !o.colliders.empty());
   if (!rigid) {
     // Nothing left to hit (or no time left): the pieces fly on from the switch in closed form.
     for (; next_frame < frame_count; ++next_frame) {
@@ -829,6 +1048,15 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
     if (o.ground) wo.ground = RigidGround{u, o.ground->height, o.ground->friction, o.ground->restitution};
     wo.step = o.rigid_step;
     wo.rest_speed = o.rest_speed;
+    for (const EventCollider& c : o.colliders) {
+      if (!c.mesh) return {ErrorCode::InvalidArgument, "a static collider has no mesh"};
+      RigidStaticMesh sm;
+      sm.vertices = c.mesh->vertices;
+      sm.triangles.assign(c.mesh->triangles.begin(), c.mesh->triangles.end());
+      sm.friction = c.friction;
+      sm.restitution = c.restitution;
+      wo.meshes.push_back(std::move(sm));
+    }
     auto made = RigidWorld::create(wo);
     if (!made) return made.status();
     RigidWorld world = std::move(made).value();

@@ -36,6 +36,33 @@ double restitution2(double e) {
   return e * e;
 }
 
+// A linear penalty contact's force per unit volume at penetration `depth` (m), stiffness k (N/m⁴),
+// with e² = `e2` < 1: it loads at k and unloads at k/e² along a line through the deepest point
+// (Walton & Braun), so a point leaves with e times its approach speed whatever the mass behind it.
+// `deepest` is the contact's deepest depth so far (reset when it opens); the loop's energy is added
+// to `loss` (J, with the point's `volume`) as the depth grows.
+double penaltyPressure(double k, double e2, double depth, double& deepest, double& loss, double volume) {
+  if (e2 >= 1) return depth > 0 ? k * depth : 0.0;
+  if (depth <= 0) {
+    deepest = 0;
+    return 0;
+  }
+  if (depth > deepest) {
+    loss += 0.5 * k * (1 - e2) * (depth * depth - deepest * deepest) * volume;
+    deepest = depth;
+  }
+  const double rest = deepest * (1 - e2);
+  return depth > rest ? k / e2 * (depth - rest) : 0.0;
+}
+
+// The energy per unit volume that contact holds at `depth` (the integral of penaltyPressure back
+// to where it lets go).
+double penaltyStored(double k, double e2, double depth, double deepest) {
+  if (e2 >= 1) return depth > 0 ? 0.5 * k * depth * depth : 0.0;
+  const double rest = deepest * (1 - e2);
+  return depth > rest && deepest > 0 ? 0.5 * k / e2 * (depth - rest) * (depth - rest) : 0.0;
+}
+
 // Fixed chunks of points for the passes that sum or bound something: each chunk's result is kept and
 // the chunks are combined in order, so the result does not depend on the thread count.
 constexpr std::size_t kChunk = 512;
@@ -235,6 +262,18 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
                 "the pair friction's inertias must be finite, symmetric and positive definite"};
     }
   }
+  for (const Obstacle& ob : options.obstacles)
+    if (!ob.distance || !(ob.stiffness >= 0) || !std::isfinite(ob.stiffness) || !(ob.restitution >= 0) ||
+        !(ob.restitution <= 1) || !(ob.friction >= 0) || !std::isfinite(ob.friction))
+      return {ErrorCode::InvalidArgument,
+              "an obstacle needs a distance, a stiffness >= 0, a restitution from 0 to 1 and a friction >= 0"};
+  if (!options.probe_offset.empty()) {
+    bool ok = options.probe_offset.size() == n + 1 && options.probe_offset.front() == 0 &&
+              options.probe_offset.back() == options.probes.size();
+    for (std::size_t i = 0; ok && i < n; ++i) ok = options.probe_offset[i] <= options.probe_offset[i + 1];
+    for (const Vec3& o : options.probes) ok = ok && o.allFinite();
+    if (!ok) return {ErrorCode::InvalidArgument, "the obstacle probes do not match the points or are not finite"};
+  }
   auto impl = std::make_unique<Impl>();
   Impl& s = *impl;
   s.points_ = std::move(points);
@@ -250,6 +289,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.lift_ = s.points_.contact_radius.empty() ? std::vector<double>(n, 0.0) : s.points_.contact_radius;
   s.ground_deepest_.assign(n, 0);
   s.ground_loss_.assign(n, 0);
+  s.obstacle_deepest_.assign(options.obstacles.size() * n, 0);
+  s.obstacle_loss_.assign(options.obstacles.empty() ? 0 : n, 0);
   s.inverse_mass_.resize(n);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i], s.inverse_mass_[i] = 1.0 / s.mass_[i];
   const bool friction = pf.coefficient > 0;
@@ -469,6 +510,8 @@ double PdSolver::Impl::worstStiffness() {
   constexpr double kContactResolution = 12;
   double boundary = 0;
   if (options_.ground) boundary += groundStiffness() / groundRestitution2(); // the unloading stiffness
+  for (std::size_t k = 0; k < options_.obstacles.size(); ++k)
+    boundary += obstacleStiffness(k) / restitution2(options_.obstacles[k].restitution);
   for (const Indenter& ind : options_.indenters) boundary += 2 * ind.stiffness * points_.spacing;
   for (const DynamicSphere& d : options_.spheres) { // the unloading stiffness: 1/e² the loading's at the deepest
     boundary += 2 * d.stiffness * points_.spacing / restitution2(d.restitution);
@@ -737,7 +780,7 @@ void PdSolver::Impl::forceChunk(const ForcePlan& plan, std::size_t chunk) {
     gatherPairs(begin, end);
     kickSpins(begin, end, plan.spin_kick);
   }
-  if (options_.ground.has_value() || !spheres_.empty())
+  if (options_.ground.has_value() || !spheres_.empty() || !options_.obstacles.empty())
     forceLoop<true>(plan, chunk);
   else
     forceLoop<false>(plan, chunk);
@@ -860,6 +903,25 @@ void PdSolver::Impl::groundAndSphereForces(std::size_t i, double dt, Vec3& force
         const double f = std::min(options_.ground->friction * normal_force, mass_[i] * speed / dt);
         force -= (f / speed) * slide;
         ground_loss_[i] += f * speed * dt;
+      }
+    }
+  }
+  for (std::size_t k = 0; k < options_.obstacles.size(); ++k) {
+    const Obstacle& ob = options_.obstacles[k];
+    Vec3 n;
+    const double depth = obstacleDepth(k, i, n);
+    const double normal_force =
+        penaltyPressure(obstacleStiffness(k), restitution2(ob.restitution), depth, obstacle_deepest_[k * x_.size() + i],
+                        obstacle_loss_[i], points_.volume[i]) *
+        points_.volume[i];
+    force += normal_force * n;
+    if (ob.friction > 0 && normal_force > 0 && dt > 0) {
+      const Vec3 slide = v_[i] - n.dot(v_[i]) * n;
+      const double speed = slide.norm();
+      if (speed > 0) {
+        const double f = std::min(ob.friction * normal_force, mass_[i] * speed / dt);
+        force -= (f / speed) * slide;
+        obstacle_loss_[i] += f * speed * dt;
       }
     }
   }
@@ -1097,7 +1159,7 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
     double kinetic = 0;
     for (std::size_t i = 0; i < x_.size(); ++i) kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
     for (const DynamicSphere& sp : spheres_) kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
-    initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy() + sphereEnergy();
+    initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy() + obstacleEnergy() + sphereEnergy();
   }
   double vmax = 0;
   for (const Vec3& v : v_) {
@@ -1240,24 +1302,42 @@ double PdSolver::Impl::contactEnergy() const {
   return total;
 }
 
-// The ground's force per unit volume on point i at penetration `depth`. With restitution e < 1 it
-// loads at k and unloads at k/e² along a line through the deepest point (Walton & Braun), so a point
-// leaves with e times its approach speed whatever the mass behind it; the loop's energy is booked in
-// ground_loss_ as the depth grows.
+// The ground's force per unit volume on point i at penetration `depth` (penaltyPressure; the loop's
+// energy booked in ground_loss_).
 double PdSolver::Impl::groundPressure(std::size_t i, double depth) {
-  const double k = groundStiffness(), e2 = groundRestitution2();
-  if (e2 >= 1) return depth > 0 ? k * depth : 0.0;
-  double& deepest = ground_deepest_[i];
-  if (depth <= 0) {
-    deepest = 0;
-    return 0;
+  return penaltyPressure(groundStiffness(), groundRestitution2(), depth, ground_deepest_[i], ground_loss_[i],
+                         points_.volume[i]);
+}
+
+double PdSolver::Impl::obstacleDepth(std::size_t k, std::size_t i, Vec3& normal) const {
+  const double d = options_.obstacles[k].distance(x_[i], normal);
+  if (!(normal.squaredNorm() > 0) || !std::isfinite(d)) return -HUGE_VAL;
+  double reach = lift_[i];
+  if (!options_.probe_offset.empty()) {
+    reach = 0;
+    for (std::uint32_t q = options_.probe_offset[i]; q < options_.probe_offset[i + 1]; ++q)
+      reach = std::max(reach, -normal.dot(options_.probes[q]));
   }
-  if (depth > deepest) {
-    ground_loss_[i] += 0.5 * k * (1 - e2) * (depth * depth - deepest * deepest) * points_.volume[i];
-    deepest = depth;
+  return reach - d;
+}
+
+double PdSolver::Impl::obstacleStiffness(std::size_t k) const {
+  if (options_.obstacles[k].stiffness > 0) return options_.obstacles[k].stiffness;
+  const double h = points_.spacing;
+  return contactStiffness() * h * h * h;
+}
+
+double PdSolver::Impl::obstacleEnergy() const {
+  double total = 0;
+  for (std::size_t k = 0; k < options_.obstacles.size(); ++k) {
+    const double stiffness = obstacleStiffness(k), e2 = restitution2(options_.obstacles[k].restitution);
+    for (std::size_t i = 0; i < x_.size(); ++i) {
+      Vec3 n;
+      total += penaltyStored(stiffness, e2, obstacleDepth(k, i, n), obstacle_deepest_[k * x_.size() + i]) *
+               points_.volume[i];
+    }
   }
-  const double rest = deepest * (1 - e2);
-  return depth > rest ? k / e2 * (depth - rest) : 0.0;
+  return total;
 }
 
 double PdSolver::Impl::groundRestitution2() const {
@@ -1290,13 +1370,7 @@ double PdSolver::Impl::groundEnergy() const {
   double total = 0;
   for (std::size_t i = 0; i < x_.size(); ++i) {
     const double depth = options_.ground->offset + lift_[i] - options_.ground->normal.dot(x_[i]);
-    if (e2 >= 1) {
-      if (depth > 0) total += 0.5 * k * depth * depth * points_.volume[i];
-      continue;
-    }
-    const double rest = ground_deepest_[i] * (1 - e2);
-    if (depth > rest && ground_deepest_[i] > 0)
-      total += 0.5 * k / e2 * (depth - rest) * (depth - rest) * points_.volume[i];
+    total += penaltyStored(k, e2, depth, ground_deepest_[i]) * points_.volume[i];
   }
   return total;
 }
@@ -1371,11 +1445,12 @@ EnergyAccount PdSolver::Impl::energy() const {
   for (std::size_t i = 0; i < spin_.size(); ++i) e.kinetic += 0.5 * spin_[i].dot(spin_inertia_[i] * spin_[i]);
   e.elastic = elasticEnergy();
   e.contact = contactEnergy() + tangentialEnergy();
-  e.ground = groundEnergy();
+  e.ground = groundEnergy() + obstacleEnergy();
   e.impactor = sphereEnergy();
   for (const DynamicSphere& sp : spheres_) e.kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
   e.released = released_;
   for (double loss : ground_loss_) e.damped += loss;
+  for (double loss : obstacle_loss_) e.damped += loss;
   for (double loss : sphere_loss_) e.damped += loss;
   e.damped += pair_friction_loss_;
   e.external_work = external_work_;

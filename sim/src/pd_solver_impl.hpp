@@ -146,6 +146,11 @@ struct PdSolver::Impl {
   double released_ = 0, external_work_ = 0, initial_energy_ = 0;
   double critical_energy_ = 0; // Σ ½ c λ f s00² r0 V_i V_j over the bonds (J; energy())
   double groundPressure(std::size_t i, double depth);
+  // Obstacle k's depth at point i (m; negative: clear of it) and its normal there.
+  double obstacleDepth(std::size_t k, std::size_t i, Vec3& normal) const;
+  double obstacleStiffness(std::size_t k) const;
+  double obstacleEnergy() const;
+  std::vector<double> obstacle_deepest_, obstacle_loss_; // per obstacle and point (k·n + i); per point
   double groundRestitution2() const;
   // Sphere k's force on point i per unit volume and its stored energy per unit volume, at penetration
   // `depth` (m): the quadratic law, or its loading and unloading branches (DynamicSphere::restitution),

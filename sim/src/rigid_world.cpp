@@ -124,6 +124,9 @@ struct RigidWorld::Impl {
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
   std::vector<std::unique_ptr<btDefaultMotionState>> states;
   std::unique_ptr<btRigidBody> ground;
+  // The static meshes: their triangles (Bullet's shapes point into them) and bodies.
+  std::vector<std::unique_ptr<btTriangleMesh>> triangle_meshes;
+  std::vector<std::unique_ptr<btRigidBody>> statics;
   struct Entry {
     std::unique_ptr<btRigidBody> body;
     Eigen::Matrix3d principal; // body axes in world axes at creation
@@ -233,6 +236,7 @@ struct RigidWorld::Impl {
   ~Impl() {
     for (Entry& e : entries) world.removeRigidBody(e.body.get());
     if (ground) world.removeRigidBody(ground.get());
+    for (auto& b : statics) world.removeRigidBody(b.get());
   }
 
   btRigidBody* add(btCollisionShape* shape, double mass, const Eigen::Matrix3d& principal, const Vec3& moments,
@@ -268,6 +272,21 @@ struct RigidWorld::Impl {
   }
 };
 
+std::vector<Vec3> convexHullCorners(std::span<const Vec3> points) {
+  std::vector<Vec3> out(points.begin(), points.end());
+  if (points.size() < 4) return out;
+  std::vector<btScalar> flat;
+  flat.reserve(3 * points.size());
+  for (const Vec3& p : points) flat.insert(flat.end(), {btScalar(p.x()), btScalar(p.y()), btScalar(p.z())});
+  btConvexHullComputer hull;
+  if (!(hull.compute(flat.data(), 3 * int(sizeof(btScalar)), int(points.size()), 0, 0) >= 0) ||
+      hull.vertices.size() < 4)
+    return out;
+  out.clear();
+  for (int q = 0; q < hull.vertices.size(); ++q) out.push_back(eig(hull.vertices[q]));
+  return out;
+}
+
 Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
   if (!(options.step > 0) || !std::isfinite(options.step))
     return {ErrorCode::InvalidArgument, "the rigid step must be positive"};
@@ -296,6 +315,28 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
     info.m_rollingFriction = 0;
     m.ground = std::make_unique<btRigidBody>(info);
     m.world.addRigidBody(m.ground.get());
+  }
+  // Static meshes: a bounding-volume tree of their triangles each, with the user index of the ground
+  // (-1: nothing of theirs moves, and separate() pushes only the body off them).
+  for (const RigidStaticMesh& sm : options.meshes) {
+    if (sm.triangles.empty()) return {ErrorCode::InvalidArgument, "a static mesh has no triangle"};
+    auto tm = std::make_unique<btTriangleMesh>(true, false);
+    for (const auto& t : sm.triangles) {
+      for (std::uint32_t i : t)
+        if (i >= sm.vertices.size() || !sm.vertices[i].allFinite())
+          return {ErrorCode::InvalidArgument, "a static mesh's triangle names a missing or non-finite vertex"};
+      tm->addTriangle(bt(sm.vertices[t[0]]), bt(sm.vertices[t[1]]), bt(sm.vertices[t[2]]), false);
+    }
+    m.shapes.push_back(std::make_unique<btBvhTriangleMeshShape>(tm.get(), true));
+    m.shapes.back()->setMargin(0);
+    m.triangle_meshes.push_back(std::move(tm));
+    m.states.push_back(std::make_unique<btDefaultMotionState>());
+    btRigidBody::btRigidBodyConstructionInfo info(0, m.states.back().get(), m.shapes.back().get());
+    info.m_friction = std::sqrt(std::max(sm.friction, 0.0));
+    info.m_restitution = std::sqrt(std::clamp(sm.restitution, 0.0, 1.0));
+    info.m_rollingFriction = 0;
+    m.statics.push_back(std::make_unique<btRigidBody>(info));
+    m.world.addRigidBody(m.statics.back().get());
   }
   return w;
 }

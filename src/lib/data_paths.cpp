@@ -224,6 +224,128 @@ Result<fs::path> cgalCorpus() {
   return dir;
 }
 
+namespace {
+
+// Little-endian fields of a zip record.
+std::uint32_t le16(const unsigned char* p) { return std::uint32_t(p[0]) | std::uint32_t(p[1]) << 8; }
+std::uint32_t le32(const unsigned char* p) { return le16(p) | le16(p + 2) << 16; }
+
+// A member name that stays inside its folder: relative, no "..", no empty or "." parts.
+bool safeMember(const std::string& name) {
+  if (name.empty() || name.front() == '/' || name.find('\\') != std::string::npos) return false;
+  std::size_t at = 0;
+  while (at <= name.size()) {
+    const std::size_t slash = std::min(name.find('/', at), name.size());
+    const std::string part = name.substr(at, slash - at);
+    if (part == ".." || part == "." || (part.empty() && slash != name.size())) return false;
+    at = slash + 1;
+  }
+  return true;
+}
+
+} // namespace
+
+Result<std::size_t> extractFromZip(const fs::path& zip, const std::string& member_folder, const fs::path& destination) {
+  std::error_code ec;
+  if (!fs::is_regular_file(zip, ec))
+    return {ErrorCode::NotFound, zip.string() + (fs::exists(zip, ec) ? ": not a regular file" : ": no such file")};
+  std::ifstream in(zip, std::ios::binary);
+  if (!in) return {ErrorCode::NotFound, zip.string() + ": cannot open"};
+  const Status damaged(ErrorCode::ParseError, zip.string() + ": not a readable zip archive");
+  in.seekg(0, std::ios::end);
+  const std::uint64_t length = std::uint64_t(in.tellg());
+  // The end-of-central-directory record: 22 bytes and a comment of up to 65535, at the very end.
+  const std::uint64_t tail_size = std::min<std::uint64_t>(length, 22 + 65535);
+  std::vector<unsigned char> tail(tail_size);
+  in.seekg(std::streamoff(length - tail_size));
+  if (!in.read(reinterpret_cast<char*>(tail.data()), std::streamsize(tail_size))) return damaged;
+  std::optional<std::size_t> end;
+  for (std::size_t i = tail_size >= 22 ? tail_size - 22 + 1 : 0; i-- > 0;)
+    if (le32(&tail[i]) == 0x06054b50u) {
+      end = i;
+      break;
+    }
+  if (!end) return damaged;
+  const std::uint32_t entries = le16(&tail[*end + 10]), dir_size = le32(&tail[*end + 12]),
+                      dir_offset = le32(&tail[*end + 16]);
+  if (std::uint64_t(dir_offset) + dir_size > length) return damaged;
+  std::vector<unsigned char> dir(dir_size);
+  in.seekg(std::streamoff(dir_offset));
+  if (!in.read(reinterpret_cast<char*>(dir.data()), std::streamsize(dir_size))) return damaged;
+  std::size_t written = 0, at = 0;
+  for (std::uint32_t e = 0; e < entries; ++e) {
+    if (at + 46 > dir.size() || le32(&dir[at]) != 0x02014b50u) return damaged;
+    const unsigned char* h = &dir[at];
+    const std::uint32_t method = le16(h + 10), crc = le32(h + 16), packed = le32(h + 20), size = le32(h + 24);
+    const std::uint32_t name_len = le16(h + 28), extra_len = le16(h + 30), comment_len = le16(h + 32);
+    const std::uint32_t local = le32(h + 42);
+    if (at + 46 + name_len > dir.size()) return damaged;
+    const std::string name(reinterpret_cast<const char*>(h + 46), name_len);
+    at += 46 + name_len + extra_len + comment_len;
+    if (name.rfind(member_folder, 0) != 0 || name.back() == '/') continue;
+    if (!safeMember(name)) return {ErrorCode::ParseError, zip.string() + ": a member climbs out of its folder"};
+    if (packed == 0xffffffffu || size == 0xffffffffu || size > kMaxMemberBytes)
+      return {ErrorCode::ParseError, zip.string() + ": " + name + ": too large (zip64) to extract"};
+    if (method != 0 && method != 8)
+      return {ErrorCode::ParseError, zip.string() + ": " + name + ": compressed by a method other than deflate"};
+    unsigned char lh[30];
+    in.seekg(std::streamoff(local));
+    if (!in.read(reinterpret_cast<char*>(lh), 30) || le32(lh) != 0x04034b50u) return damaged;
+    in.seekg(std::streamoff(local + 30 + le16(lh + 26) + le16(lh + 28)));
+    std::vector<char> data(packed), bytes(size);
+    if (!in.read(data.data(), std::streamsize(packed))) return damaged;
+    if (method == 0) {
+      if (packed != size) return damaged;
+      bytes = std::move(data);
+    } else {
+      z_stream z{};
+      if (inflateInit2(&z, -MAX_WBITS) != Z_OK) return damaged;
+      z.next_in = reinterpret_cast<Bytef*>(data.data());
+      z.avail_in = packed;
+      z.next_out = reinterpret_cast<Bytef*>(bytes.data());
+      z.avail_out = size;
+      const int done = inflate(&z, Z_FINISH);
+      const bool whole = done == Z_STREAM_END && z.total_out == size;
+      inflateEnd(&z);
+      if (!whole) return {ErrorCode::ParseError, zip.string() + ": " + name + ": does not inflate to its size"};
+    }
+    if (crc32(0L, reinterpret_cast<const Bytef*>(bytes.data()), uInt(bytes.size())) != crc)
+      return {ErrorCode::ParseError, zip.string() + ": " + name + ": its CRC-32 does not match"};
+    const fs::path target = destination / name;
+    fs::create_directories(target.parent_path(), ec);
+    if (Status s = writeAtomically(target, bytes); !s) return s;
+    ++written;
+  }
+  return written;
+}
+
+Result<fs::path> sweetHome3dModel(const std::string& spec) {
+  const std::size_t slash = spec.find('/');
+  const std::string archive = spec.substr(0, slash), member = slash == std::string::npos ? "" : spec.substr(slash + 1);
+  if (slash == std::string::npos || archive.empty() || archive == "." || archive == ".." || !safeMember(member) ||
+      member.find('/') == std::string::npos)
+    return {ErrorCode::InvalidArgument,
+            "sweethome3d:" + spec + ": not ARCHIVE.sh3f/FOLDER/MODEL.obj of sweethome3d-furniture"};
+  const char* env = std::getenv("CLEAVE_SWEETHOME3D_FURNITURE");
+  const fs::path zip = fs::path(env && *env ? env : kSweetHome3dFurniture) / archive;
+  const fs::path dir = cacheFolder() / "sweethome3d" / archive;
+  const fs::path cached = dir / member;
+  const std::string folder = member.substr(0, member.rfind('/') + 1);
+  std::error_code ec;
+  const fs::path marker = dir / folder / kWholeCorpusMarker;
+  if (fs::is_regular_file(cached, ec) && fs::exists(marker, ec)) return cached;
+  auto n = extractFromZip(zip, folder, dir);
+  if (!n) {
+    const bool missing = n.status().code() == ErrorCode::NotFound;
+    return {n.status().code(), "sweethome3d:" + spec + ": " + n.status().message() +
+                                   (missing ? " (the models come with Debian's sweethome3d-furniture)" : "")};
+  }
+  if (!fs::is_regular_file(cached, ec))
+    return {ErrorCode::NotFound, "sweethome3d:" + spec + ": " + zip.string() + " holds no " + member};
+  if (Status s = writeAtomically(marker, {}); !s) return s;
+  return cached;
+}
+
 fs::path assimpModels() {
   const char* env = std::getenv("CLEAVE_ASSIMP_MODELS");
   return env && *env ? fs::path(env) : fs::path(kAssimpModels);

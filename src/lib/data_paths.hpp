@@ -32,6 +32,22 @@ Result<std::filesystem::path> cgalMesh(const std::string& name);
 /// walk it). Failures as for cgalMesh.
 Result<std::filesystem::path> cgalCorpus();
 
+/// Debian's sweethome3d-furniture: zip archives (.sh3f) of OBJ+MTL models with their textures.
+inline constexpr const char* kSweetHome3dFurniture = "/usr/share/sweethome3d/furniture";
+/// The model `member` (a path inside the archive, such as "katorlegaz/cafe-table/cafe-table.obj") of
+/// the archive `archive` (such as "KatorLegaz.sh3f") in $CLEAVE_SWEETHOME3D_FURNITURE, else
+/// kSweetHome3dFurniture: the member's whole folder (its MTL and textures) is extracted on first use
+/// into cleave's cache folder (sweethome3d/ARCHIVE/...), each file through a temporary name and a
+/// rename. Fails with InvalidArgument for a name that climbs out of its folder ("..") or is not
+/// ARCHIVE/MEMBER, NotFound naming the archive and the package when it is missing or lacks the
+/// member, ParseError for a damaged archive (a bad record, a CRC that does not match, an entry
+/// compressed other than stored or deflated), IoError when the cache cannot be written.
+Result<std::filesystem::path> sweetHome3dModel(const std::string& archive_and_member);
+/// Extracts the files under `member_folder` (ending in '/') of a zip archive into `destination`
+/// (keeping their paths below it), checking each one's CRC-32. Returns how many were written.
+/// Failures as for sweetHome3dModel.
+Result<std::size_t> extractFromZip(const std::filesystem::path& zip, const std::string& member_folder,
+                                   const std::filesystem::path& destination);
 /// assimp's test models: $CLEAVE_ASSIMP_MODELS when set, else kAssimpModels.
 std::filesystem::path assimpModels();
 

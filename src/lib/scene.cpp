@@ -90,6 +90,47 @@ std::string defaultSceneJson() {
 })";
 }
 
+namespace {
+
+// The keys the object and a static object share (what it is and where it goes), read into `out`
+// (Scene or SceneStatic); relative paths are anchored at the scene file `name`.
+template <class T>
+void parseShape(Reader& r, const json& jo, const std::string& op, const std::filesystem::path& name, T& out) {
+  if (jo.contains("mesh") == jo.contains("primitive")) return r.fail(op, "needs exactly one of mesh and primitive");
+  if (jo.contains("mesh")) {
+    const std::string spec = r.text(jo, op, "mesh", {});
+    if (r.failed()) return;
+    auto where = meshPath(spec, name);
+    if (!where) r.fail(op + "/mesh", where.status().message());
+    if (where) out.mesh = where.value();
+    std::error_code ec;
+    if (where && !std::filesystem::is_regular_file(out.mesh, ec)) {
+      std::error_code exists_ec;
+      if (ec && ec != std::errc::no_such_file_or_directory) // a loop of links, no permission
+        r.fail(op + "/mesh", "cannot reach " + out.mesh.string() + ": " + ec.message());
+      else if (std::filesystem::exists(out.mesh, exists_ec))
+        r.fail(op + "/mesh", "not a regular file (a folder, device, FIFO or socket): " + out.mesh.string());
+      else
+        r.fail(op + "/mesh", "no such file: " + out.mesh.string());
+    }
+    out.size = jo.contains("size") ? r.positive(jo, op, "size") : 0.0;
+    out.scale = r.positive(jo, op, "scale", 1.0);
+    out.up = r.text(jo, op, "up", {"+x", "-x", "+y", "-y", "+z", "-z"}, std::string());
+  } else {
+    out.primitive = r.text(jo, op, "primitive", {"box", "sphere", "cylinder"});
+    if (out.primitive == "box") {
+      out.box_size = r.vec(jo, op, "dimensions", mesh::Vec3::Constant(0.2));
+    } else {
+      out.radius = r.positive(jo, op, "radius", 0.1);
+      if (out.primitive == "cylinder") out.height = r.positive(jo, op, "height", 0.2);
+    }
+  }
+  out.rotation_degrees = r.vec(jo, op, "rotation", mesh::Vec3::Zero());
+  out.position = r.vec(jo, op, "position", mesh::Vec3::Zero());
+}
+
+} // namespace
+
 Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name) {
   const std::string file = name.string();
   auto parsed = parseJson(text, file);
@@ -98,8 +139,8 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   Reader r(file);
   auto bad = [&]() -> Status { return {ErrorCode::InvalidArgument, r.error()}; };
   r.allow(j, "",
-          {"description", "object", "material", "ground", "impactors", "drop_height", "velocity", "gravity", "seeding",
-           "pd", "duration", "frame_rate", "outputs"});
+          {"description", "object", "objects", "material", "ground", "impactors", "drop_height", "velocity", "gravity",
+           "seeding", "pd", "duration", "frame_rate", "outputs"});
   if (r.failed()) return bad();
   Scene s;
   s.file = name;
@@ -109,58 +150,67 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     else
       s.description = j["description"].get<std::string>();
   }
-  // Object.
-  if (!j.contains("object")) r.fail("/object", "missing");
+  // Objects: `object`, or the one entry of `objects` that is not static; the rest are static.
+  if (!j.contains("object") && !j.contains("objects")) r.fail("/object", "missing");
   if (r.failed()) return bad();
-  const json& jo = j["object"];
-  r.allow(jo, "/object",
-          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell",
-           "up", "interior_color", "interior_texture"});
-  if (r.failed()) return bad();
-  if (jo.contains("mesh") == jo.contains("primitive")) r.fail("/object", "needs exactly one of mesh and primitive");
-  if (r.failed()) return bad();
-  if (jo.contains("mesh")) {
-    const std::string spec = r.text(jo, "/object", "mesh", {});
-    if (r.failed()) return bad();
-    auto where = meshPath(spec, name);
-    if (!where) r.fail("/object/mesh", where.status().message());
-    if (where) s.mesh = where.value();
-    std::error_code ec;
-    if (where && !std::filesystem::is_regular_file(s.mesh, ec)) {
-      std::error_code exists_ec;
-      if (ec && ec != std::errc::no_such_file_or_directory) // a loop of links, no permission
-        r.fail("/object/mesh", "cannot reach " + s.mesh.string() + ": " + ec.message());
-      else if (std::filesystem::exists(s.mesh, exists_ec))
-        r.fail("/object/mesh", "not a regular file (a folder, device, FIFO or socket): " + s.mesh.string());
-      else
-        r.fail("/object/mesh", "no such file: " + s.mesh.string());
+  const json* breakable = nullptr;
+  std::string op = "/object"; // where the object was given
+  if (j.contains("object")) breakable = &j["object"];
+  if (j.contains("objects")) {
+    const json& jl = j["objects"];
+    if (!jl.is_array()) r.fail("/objects", "must be a list");
+    for (std::size_t k = 0; !r.failed() && k < jl.size(); ++k) {
+      const std::string p = "/objects/" + std::to_string(k);
+      if (!jl[k].is_object()) {
+        r.fail(p, "must be an object");
+        break;
+      }
+      if (!r.flag(jl[k], p, "static", false)) {
+        if (breakable)
+          r.fail(p, std::string("a second object that can break (") +
+                        (op == "/object" ? "besides /object" : "after " + op) +
+                        "): only one object may break in a scene for now; mark the others \"static\": true");
+        breakable = &jl[k];
+        op = p;
+        continue;
+      }
+      SceneStatic st;
+      st.json_path = p;
+      r.allow(jl[k], p,
+              {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "up",
+               "static", "friction", "restitution", "color"});
+      if (r.failed()) break;
+      parseShape(r, jl[k], p, name, st);
+      st.friction = r.number(jl[k], p, "friction", st.friction);
+      st.restitution = r.number(jl[k], p, "restitution", st.restitution);
+      if (jl[k].contains("color")) {
+        const mesh::Vec3 c = r.vec(jl[k], p, "color", mesh::Vec3::Zero());
+        st.colour = {float(c.x()), float(c.y()), float(c.z())};
+      }
+      s.statics.push_back(std::move(st));
     }
-    s.size = jo.contains("size") ? r.positive(jo, "/object", "size") : 0.0;
-    s.scale = r.positive(jo, "/object", "scale", 1.0);
-    s.up = r.text(jo, "/object", "up", {"+x", "-x", "+y", "-y", "+z", "-z"}, std::string());
-  } else {
-    s.primitive = r.text(jo, "/object", "primitive", {"box", "sphere", "cylinder"});
-    if (s.primitive == "box") {
-      s.box_size = r.vec(jo, "/object", "dimensions", mesh::Vec3::Constant(0.2));
-    } else {
-      s.radius = r.positive(jo, "/object", "radius", 0.1);
-      if (s.primitive == "cylinder") s.height = r.positive(jo, "/object", "height", 0.2);
-    }
+    if (!r.failed() && !breakable) r.fail("/objects", "every entry is static: there is no object to break");
   }
-  s.rotation_degrees = r.vec(jo, "/object", "rotation", mesh::Vec3::Zero());
-  s.position = r.vec(jo, "/object", "position", mesh::Vec3::Zero());
-  if (jo.contains("shell")) s.shell = r.positive(jo, "/object", "shell");
+  if (r.failed()) return bad();
+  s.object_path = op;
+  const json& jo = *breakable;
+  r.allow(jo, op,
+          {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell",
+           "up", "interior_color", "interior_texture", op == "/object" ? "" : "static"});
+  if (r.failed()) return bad();
+  parseShape(r, jo, op, name, s);
+  if (jo.contains("shell")) s.shell = r.positive(jo, op, "shell");
   if (jo.contains("interior_color")) {
-    const mesh::Vec3 c = r.vec(jo, "/object", "interior_color", mesh::Vec3::Zero());
+    const mesh::Vec3 c = r.vec(jo, op, "interior_color", mesh::Vec3::Zero());
     s.interior_colour = {float(c.x()), float(c.y()), float(c.z())};
   }
   if (jo.contains("interior_texture")) {
-    auto where = meshPath(r.text(jo, "/object", "interior_texture", {}), name);
-    if (!where) r.fail("/object/interior_texture", where.status().message());
+    auto where = meshPath(r.text(jo, op, "interior_texture", {}), name);
+    if (!where) r.fail(op + "/interior_texture", where.status().message());
     if (where) s.interior_texture = where.value();
     std::error_code ec;
     if (!r.failed() && !std::filesystem::is_regular_file(s.interior_texture, ec))
-      r.fail("/object/interior_texture", "no such file: " + s.interior_texture.string());
+      r.fail(op + "/interior_texture", "no such file: " + s.interior_texture.string());
   }
   if (r.failed()) return bad();
 
@@ -285,6 +335,35 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   return s;
 }
 
+namespace {
+
+// The ranges of what parseShape reads, for the object or a static object at `op`.
+template <class T> void validateShape(Reader& r, const T& s, const std::string& op) {
+  auto finite = [](const mesh::Vec3& v) { return v.allFinite(); };
+  auto positive = [](double x) { return std::isfinite(x) && x > 0; };
+  if (s.mesh.empty() == s.primitive.empty()) r.fail(op, "needs exactly one of mesh and primitive");
+  if (!s.primitive.empty()) {
+    if (s.primitive != "box" && s.primitive != "sphere" && s.primitive != "cylinder")
+      r.fail(op + "/primitive", "must be one of box, sphere, cylinder");
+    if (s.primitive == "box" && !(finite(s.box_size) && s.box_size.minCoeff() > 0))
+      r.fail(op + "/dimensions", "must be positive");
+    if (s.primitive != "box" && !positive(s.radius)) r.fail(op + "/radius", "must be positive");
+    if (s.primitive == "cylinder" && !positive(s.height)) r.fail(op + "/height", "must be positive");
+  } else {
+    if (!(s.size == 0 || positive(s.size))) r.fail(op + "/size", "must be positive");
+    if (!positive(s.scale)) r.fail(op + "/scale", "must be positive");
+    if (!s.up.empty() && s.up != "+x" && s.up != "-x" && s.up != "+y" && s.up != "-y" && s.up != "+z" && s.up != "-z")
+      r.fail(op + "/up", "must be one of +x, -x, +y, -y, +z, -z");
+  }
+  if (!finite(s.rotation_degrees)) r.fail(op + "/rotation", "must be finite");
+  if (!finite(s.position))
+    r.fail(op + "/position", "must be finite");
+  else if (s.position.norm() > kMaxDistance)
+    r.fail(op + "/position", "farther than 1000 km");
+}
+
+} // namespace
+
 Status validate(const Scene& s) {
   const std::string file = s.file.empty() ? std::string("scene") : s.file.string();
   Reader r(file);
@@ -297,26 +376,21 @@ Status validate(const Scene& s) {
     else if (v.norm() > most)
       r.fail(path, beyond);
   };
-  // The object.
-  if (s.mesh.empty() == s.primitive.empty()) r.fail("/object", "needs exactly one of mesh and primitive");
-  if (!s.primitive.empty()) {
-    if (s.primitive != "box" && s.primitive != "sphere" && s.primitive != "cylinder")
-      r.fail("/object/primitive", "must be one of box, sphere, cylinder");
-    if (s.primitive == "box" && !(finite(s.box_size) && s.box_size.minCoeff() > 0))
-      r.fail("/object/dimensions", "must be positive");
-    if (s.primitive != "box" && !positive(s.radius)) r.fail("/object/radius", "must be positive");
-    if (s.primitive == "cylinder" && !positive(s.height)) r.fail("/object/height", "must be positive");
-  } else {
-    if (!(s.size == 0 || positive(s.size))) r.fail("/object/size", "must be positive");
-    if (!positive(s.scale)) r.fail("/object/scale", "must be positive");
-    if (!s.up.empty() && s.up != "+x" && s.up != "-x" && s.up != "+y" && s.up != "-y" && s.up != "+z" && s.up != "-z")
-      r.fail("/object/up", "must be one of +x, -x, +y, -y, +z, -z");
-  }
-  if (!finite(s.rotation_degrees)) r.fail("/object/rotation", "must be finite");
-  within("/object/position", s.position, kMaxDistance, "farther than 1000 km");
-  if (!(s.shell == 0 || positive(s.shell))) r.fail("/object/shell", "must be positive");
+  // The object and the static objects.
+  validateShape(r, s, s.object_path);
+  const std::string& op = s.object_path;
+  if (!(s.shell == 0 || positive(s.shell))) r.fail(op + "/shell", "must be positive");
   for (float c : s.interior_colour)
-    if (!(c >= 0 && c <= 1)) r.fail("/object/interior_color", "each of R, G, B must be in [0, 1]");
+    if (!(c >= 0 && c <= 1)) r.fail(op + "/interior_color", "each of R, G, B must be in [0, 1]");
+  for (std::size_t k = 0; k < s.statics.size(); ++k) {
+    const SceneStatic& st = s.statics[k];
+    const std::string p = st.json_path.empty() ? "/objects/" + std::to_string(k) : st.json_path;
+    validateShape(r, st, p);
+    if (!(st.friction >= 0 && st.friction <= 10)) r.fail(p + "/friction", "must be in [0, 10]");
+    if (!(st.restitution >= 0 && st.restitution <= 1)) r.fail(p + "/restitution", "must be in [0, 1]");
+    for (float c : st.colour)
+      if (!(c >= 0 && c <= 1)) r.fail(p + "/color", "each of R, G, B must be in [0, 1]");
+  }
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   if (auto v = sim::validate(s.material); !v) r.fail("/material", v.message());
   // Ground, impactors, motion.
@@ -401,7 +475,8 @@ namespace {
 
 // The object in metres at its place at time 0.
 // Scales, turns and moves the object into the scene; `placed` is that map (the attributes follow it).
-Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, double metres_per_unit,
+template <class T>
+Result<mesh::TriangleMesh> placeObject(const T& s, mesh::TriangleMesh m, double metres_per_unit,
                                        std::vector<std::string>& notes, Eigen::Affine3d& placed) {
   mesh::Placement p;
   // Primitives are made in metres already; a file that names its unit (FBX, glTF, Collada) is turned
@@ -414,15 +489,42 @@ Result<mesh::TriangleMesh> placeObject(const Scene& s, mesh::TriangleMesh m, dou
   }
   p.rotation_degrees = s.rotation_degrees;
   p.position = s.position;
-  if (s.drop_height) {
-    p.drop_height = s.drop_height;
-    p.ground_height = s.ground->height;
-  }
+  if constexpr (std::is_same_v<T, Scene>)
+    if (s.drop_height) {
+      p.drop_height = s.drop_height;
+      p.ground_height = s.ground->height;
+    }
   auto done = mesh::place(std::move(m), p);
   if (!done) return done.status();
   for (std::string& n : done->notes) notes.push_back(std::move(n));
   placed = done->transform;
   return std::move(done->mesh);
+}
+
+// A static object loaded (or made) and placed in the scene, in metres; `notes` gets what loading found.
+Result<mesh::TriangleMesh> loadStatic(const SceneStatic& st, std::vector<std::string>& notes) {
+  mesh::TriangleMesh raw;
+  double metres_per_unit = 0;
+  if (!st.mesh.empty()) {
+    auto loaded = mesh::loadMesh(st.mesh);
+    if (!loaded) return loaded.status();
+    for (const std::string& n : loaded->report.notes) notes.push_back(st.mesh.string() + ": " + n);
+    if (!st.up.empty()) {
+      auto given = mesh::parseUp(st.up);
+      if (!given) return given.status();
+      mesh::reorient(loaded.value(), given.value());
+    }
+    raw = std::move(loaded->mesh);
+    metres_per_unit = loaded->report.frame.metres_per_unit;
+  } else if (st.primitive == "box") {
+    raw = mesh::makeBox(st.box_size);
+  } else if (st.primitive == "sphere") {
+    raw = mesh::makeIcosphere(st.radius, 4);
+  } else {
+    raw = mesh::makeCylinder(st.radius, st.height, 64);
+  }
+  Eigen::Affine3d placed;
+  return placeObject(st, std::move(raw), metres_per_unit, notes, placed);
 }
 
 // The default camera's direction, from what it looks at towards the eye: in front, to the right and
@@ -577,6 +679,30 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       return Status(ErrorCode::InvalidArgument,
                     file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
 
+  // The static objects, placed; the object must not start inside one (touching it at rest, it stands
+  // on it: firstContact).
+  t = Clock::now();
+  std::vector<mesh::TriangleMesh> statics;
+  for (const SceneStatic& st : s.statics) {
+    std::vector<std::string> static_notes;
+    auto made = loadStatic(st, static_notes);
+    if (!made) return Status(made.status().code(), file + ": " + st.json_path + ": " + made.status().message());
+    for (std::string& n : static_notes) out.warnings.push_back(file + ": " + st.json_path + ": " + n);
+    statics.push_back(std::move(made).value());
+  }
+  if (!s.statics.empty()) {
+    std::string note = std::to_string(statics.size()) + " static objects:";
+    for (std::size_t k = 0; k < statics.size(); ++k) {
+      const mesh::Aabb b = mesh::vertexBounds(statics[k]);
+      char text[200];
+      std::snprintf(text, sizeof text, " %s%s (%zu triangles, %.3g x %.3g x %.3g m)", k ? "; " : "",
+                    s.statics[k].mesh.empty() ? s.statics[k].primitive.c_str() : s.statics[k].mesh.string().c_str(),
+                    statics[k].triangleCount(), b.extent().x(), b.extent().y(), b.extent().z());
+      note += text;
+    }
+    record({"statics", true, since(t), -1, "", note});
+  }
+
   // The first contact decides the seeding.
   t = Clock::now();
   sim::EventOptions eo;
@@ -585,19 +711,34 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   eo.velocity = s.velocity;
   eo.ground = s.ground;
   eo.impactors = s.impactors;
+  for (std::size_t k = 0; k < statics.size(); ++k)
+    eo.colliders.push_back({&statics[k], s.statics[k].friction, s.statics[k].restitution});
   eo.mode = s.mode;
   eo.seed = s.seed;
   eo.duration = s.duration;
   eo.frame_rate = s.frame_rate;
   eo.pd = s.pd;
   auto contact = sim::firstContact(object, eo);
-  if (!contact) return named(contact.status());
+  if (!contact) {
+    std::string message = contact.status().message();
+    // A collider's refusal names it by its place in the scene.
+    for (std::size_t k = 0; k < statics.size(); ++k) {
+      const std::string name = "static collider " + std::to_string(k);
+      if (const auto at = message.find(name); at != std::string::npos)
+        message.replace(at, name.size(), "the static object " + s.statics[k].json_path);
+    }
+    return Status(contact.status().code(), file + ": " + message);
+  }
   {
-    std::string note =
-        contact->time < 0
-            ? "nothing is hit: uniform seeds"
-            : std::string(contact->impactor < 0 ? "the ground" : "impactor " + std::to_string(contact->impactor)) +
-                  " at " + std::to_string(contact->time) + " s, " + std::to_string(contact->speed) + " m/s";
+    std::string what = contact->collider >= 0
+                           ? "the static object " + s.statics[std::size_t(contact->collider)].json_path
+                       : contact->impactor < 0 ? std::string("the ground")
+                                               : "impactor " + std::to_string(contact->impactor);
+    std::string note = contact->time < 0 ? "nothing is hit: uniform seeds"
+                                         : what + " at " + std::to_string(contact->time) + " s, " +
+                                               std::to_string(contact->speed) + " m/s";
+    if (contact->resting_on >= 0)
+      note += "; the object stands on the static object " + s.statics[std::size_t(contact->resting_on)].json_path;
     record({"impact", true, since(t), 0, "exact (closed form and swept sphere)", note});
   }
 
@@ -783,6 +924,8 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
         }
         items.push_back(item);
       }
+      for (std::size_t q = 0; q < statics.size(); ++q)
+        items.push_back({&statics[q], {}, {}, mesh::Vec3::Zero(), s.statics[q].colour});
       for (std::size_t b = 0; b < balls.size() && b < out.event->impactor_paths[k].size(); ++b) {
         balls[b] = ball;
         for (mesh::Vec3& v : balls[b].vertices) v = v * s.impactors[b].radius + out.event->impactor_paths[k][b];
@@ -842,7 +985,19 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       go.cap_colour = s.interior_colour;
       go.cap_texture = s.interior_texture;
       const std::vector<mesh::CornerAttributes> corners = sampleAttributes(sr, *attributes);
-      if (auto st = writeGlb(gltfFragments(sr, corners), out.event->frames, path, go); !st) return st;
+      std::vector<GltfFragment> parts = gltfFragments(sr, corners);
+      if (statics.empty()) {
+        if (auto st = writeGlb(parts, out.event->frames, path, go); !st) return st;
+      } else {
+        // The static objects after the fragments, each a node that stays where it is.
+        std::vector<std::vector<RigidPose>> frames = out.event->frames;
+        for (const mesh::TriangleMesh& m : statics) {
+          const mesh::Vec3 c = mesh::vertexBounds(m).center();
+          parts.push_back({&m, {}, {}, c, nullptr});
+          for (std::vector<RigidPose>& f : frames) f.push_back({c, Eigen::Quaterniond::Identity()});
+        }
+        if (auto st = writeGlb(parts, frames, path, go); !st) return st;
+      }
       out.files.push_back(path);
       ++written;
     }

@@ -140,12 +140,14 @@ inline Result<nlohmann::json> parseJson(const std::string& text, const std::stri
   }
 }
 
-// "cgal:NAME" is NAME in CGAL's corpus and "assimp:PATH" is PATH in assimp's test models, both found
-// at run time (data_paths.hpp says where); any other spec is a path, relative to the scene's folder
-// unless absolute. Fails as detail::cgalMesh does for a "cgal:" name that cannot be had.
+// "cgal:NAME" is NAME in CGAL's corpus, "assimp:PATH" is PATH in assimp's test models and
+// "sweethome3d:ARCHIVE.sh3f/FOLDER/MODEL.obj" a model of sweethome3d-furniture, all found at run time
+// (data_paths.hpp says where); any other spec is a path, relative to the scene's folder unless
+// absolute. Fails as detail::cgalMesh and detail::sweetHome3dModel do for a name that cannot be had.
 inline Result<std::filesystem::path> meshPath(const std::string& spec, const std::filesystem::path& scene) {
   if (spec.rfind("cgal:", 0) == 0) return detail::cgalMesh(spec.substr(5));
   if (spec.rfind("assimp:", 0) == 0) return detail::assimpModels() / spec.substr(7);
+  if (spec.rfind("sweethome3d:", 0) == 0) return detail::sweetHome3dModel(spec.substr(12));
   const std::filesystem::path p(spec);
   return p.is_absolute() ? p : scene.parent_path() / p;
 }

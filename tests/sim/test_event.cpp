@@ -375,3 +375,100 @@ TEST(PdPhase, ARowOfCubesHitSlowlyStaysWholeAndHitFastBreaksWithEverySwitchBooke
   for (const PdPhaseEnd* e : {&slow, &fast})
     for (const EventCluster& c : e->clusters) EXPECT_EQ(c.placed.size(), c.members.size());
 }
+
+namespace {
+
+// A flat open sheet (two triangles, no inside: the kind of single-sided part a table top is in real
+// assets) of half-width `half` at height z.
+mesh::TriangleMesh sheet(double half, double z) {
+  mesh::TriangleMesh m;
+  m.vertices = {Vec3(-half, -half, z), Vec3(half, -half, z), Vec3(half, half, z), Vec3(-half, half, z)};
+  m.triangles = {{0, 1, 2}, {0, 2, 3}};
+  m.source = {0, 1};
+  return m;
+}
+
+} // namespace
+
+// A drop onto a static sheet meets it when the closed form says, early by at most the contact gap's
+// travel (a voxel and a half of kColliderVoxelsPerDiagonal), never late; the sheet's normal is the
+// contact's. Resting on the sheet, the object is held there: it does not fall through it.
+TEST(Flight, ADropMeetsAStaticSheetWhenTheClosedFormSaysAndRestingOnItIsHeld) {
+  Blocks b;
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 2.05));
+  b.add(Vec3(0.1, 0.1, 0.1), Vec3(0.1, 0, 2.05));
+  const mesh::TriangleMesh object = b.whole(), table = sheet(0.5, 0.5);
+  EventOptions o;
+  o.colliders.push_back({&table, 0.5, 0.2});
+  o.duration = 3, o.frame_rate = 60;
+  EventResult r;
+  auto end = simulateFlight(b.fragments, object, o, r);
+  ASSERT_TRUE(end.isOk()) << end.status().message();
+  EXPECT_EQ(end->contact.collider, 0);
+  EXPECT_EQ(end->contact.impactor, -1);
+  const double t = std::sqrt(2 * 1.5 / 9.81), speed = 9.81 * t;
+  const double voxel = mesh::vertexBounds(object).diagonal() / kColliderVoxelsPerDiagonal;
+  EXPECT_LE(r.contact_time, t);
+  EXPECT_GT(r.contact_time, t - 2 * voxel / speed);
+  EXPECT_NEAR(end->contact.normal.z(), -1, 1e-6);
+  EXPECT_NEAR(r.contact_speed, speed, 2 * voxel / t);
+  EXPECT_NEAR(end->contact.point.z(), 0.5, 2 * voxel);
+  // Without the sheet, nothing is hit before the end.
+  EventOptions bare = o;
+  bare.colliders.clear();
+  EventResult rb;
+  ASSERT_TRUE(simulateFlight(b.fragments, object, bare, rb).isOk());
+  EXPECT_LT(rb.contact_time, 0);
+  // Standing on the sheet at rest: held, nothing is hit, every frame is where it started.
+  Blocks s;
+  s.add(Vec3(0.1, 0.1, 0.1), Vec3(0, 0, 0.55));
+  EventResult rs;
+  auto held = simulateFlight(s.fragments, s.meshes[0], o, rs);
+  ASSERT_TRUE(held.isOk()) << held.status().message();
+  EXPECT_EQ(held->contact.resting_on, 0);
+  EXPECT_LT(rs.contact_time, 0);
+  EXPECT_EQ(rs.frames.back()[0].position, Vec3(0, 0, 0.55));
+  // Touching it while moving is refused, by name.
+  EventOptions moving = o;
+  moving.velocity = Vec3(1, 0, 0);
+  EventResult rm;
+  auto refused = simulateFlight(s.fragments, s.meshes[0], moving, rm);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("static collider 0"), std::string::npos) << refused.status().message();
+}
+
+// A row of glass cubes dropped 30 cm onto a static table (a closed box mesh, its top at 0.5 m, no
+// ground at all) lands on it and comes to rest on its top, as onto a ground at that height: the PD
+// phase's penalty pushes along the table's normal, the rigid phase collides with its triangles.
+TEST(Event, ARowDroppedOntoAStaticMeshRestsOnItAsOnAGroundAtItsHeight) {
+  Blocks b;
+  for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k - 0.075, 0, 0.825));
+  const mesh::TriangleMesh object = b.whole();
+  mesh::TriangleMesh table = mesh::makeBox(Vec3(1.0, 0.6, 0.1));
+  for (Vec3& v : table.vertices) v.z() += 0.45;
+  EventOptions o;
+  o.material = materialPreset("glass").value();
+  o.colliders.push_back({&table, 0.6, 0.15});
+  o.duration = 1.5, o.frame_rate = 60;
+  auto on_table = simulateEvent(b.fragments, object, o);
+  ASSERT_TRUE(on_table.isOk()) << on_table.status().message();
+  EventOptions g = o;
+  g.colliders.clear();
+  g.ground = EventGround{0.5, 0.6, 0.15};
+  auto on_ground = simulateEvent(b.fragments, object, g);
+  ASSERT_TRUE(on_ground.isOk()) << on_ground.status().message();
+  const double voxel = mesh::vertexBounds(object).diagonal() / kColliderVoxelsPerDiagonal;
+  EXPECT_NEAR(on_table->contact_time, on_ground->contact_time, 2 * voxel / on_ground->contact_speed);
+  EXPECT_TRUE(on_table->at_rest);
+  EXPECT_NEAR(lowest(b, *on_table), 0.5, 3e-3);
+  EXPECT_NEAR(lowest(b, *on_ground), 0.5, 3e-3);
+  // The PD phase saw the table: the pieces leave it no faster than off the ground, give or take.
+  EXPECT_LT(on_table->fastest_speed, 1.5 * on_ground->fastest_speed + 0.1);
+  for (const PhaseSwitch& s : on_table->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  EXPECT_LT(on_table->pd_energy_error, 0.05);
+  // Every piece ends on the table's top, within its footprint.
+  for (const Pose& p : on_table->final_pose) EXPECT_LT(std::abs(p.position.x()), 0.5);
+}

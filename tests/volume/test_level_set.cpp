@@ -458,3 +458,59 @@ TEST(LevelSet, ClosedMeshesHaveNoBoundaryAndCarrySigns) {
   // the active voxels.
   EXPECT_LT(ls.report().band_voxels_signed, ls.activeVoxelCount() / 100);
 }
+
+// The distance field of an open soup (a square sheet and a second one crossing it at right angles:
+// no inside anywhere) against the exact distance to the two squares: within half a voxel (trilinear
+// between exact voxel-centre values) everywhere in the band, its gradient the unit normal away from
+// the nearest sheet, the reach beyond the band and outside the bounds, and refused when the band
+// would be over its budget or the voxel is not positive.
+TEST(DistanceField, AnOpenSoupsDistanceIsExactToHalfAVoxelWithItsNormalAsGradient) {
+  mesh::TriangleMesh m;
+  m.vertices = {mesh::Vec3(-1, -1, 0), mesh::Vec3(1, -1, 0), mesh::Vec3(1, 1, 0), mesh::Vec3(-1, 1, 0),
+                mesh::Vec3(0, -1, -1), mesh::Vec3(0, 1, -1), mesh::Vec3(0, 1, 1), mesh::Vec3(0, -1, 1)};
+  m.triangles = {{0, 1, 2}, {0, 2, 3}, {4, 5, 6}, {4, 6, 7}};
+  m.source = {0, 1, 2, 3};
+  const double voxel = 0.02, reach = 0.1;
+  auto field = volume::DistanceField::fromMesh(m, voxel, reach);
+  ASSERT_TRUE(field.isOk()) << field.status().message();
+  // The exact distance to the two squares (each |x| or |z| ≤ 1 across, both |y| ≤ 1).
+  auto exact = [](const mesh::Vec3& p) {
+    auto toSquare = [](double across, double along1, double along2) {
+      const double a = std::max(0.0, std::abs(along1) - 1), b = std::max(0.0, std::abs(along2) - 1);
+      return std::sqrt(across * across + a * a + b * b);
+    };
+    return std::min(toSquare(p.z(), p.x(), p.y()), toSquare(p.x(), p.z(), p.y()));
+  };
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.2, 1.2);
+  int in_band = 0;
+  for (int k = 0; k < 4000; ++k) {
+    const mesh::Vec3 p(u(rng), u(rng), u(rng));
+    const double want = exact(p);
+    mesh::Vec3 g;
+    const double got = field->distance(p, g);
+    if (want < reach - voxel) {
+      ++in_band;
+      EXPECT_NEAR(got, want, 0.5 * voxel) << p.transpose();
+      // Away from the squares' crossing and rims, the gradient is the normal of the nearer one.
+      if (want > 2 * voxel && std::abs(std::abs(p.x()) - std::abs(p.z())) > 4 * voxel && std::abs(p.y()) < 0.9 &&
+          std::max(std::abs(p.x()), std::abs(p.z())) < 0.9) {
+        const mesh::Vec3 n = std::abs(p.z()) < std::abs(p.x()) ? mesh::Vec3(0, 0, p.z() > 0 ? 1 : -1)
+                                                               : mesh::Vec3(p.x() > 0 ? 1 : -1, 0, 0);
+        EXPECT_GT(g.dot(n), 0.99) << p.transpose() << " " << g.transpose();
+      }
+    } else if (want > reach + voxel) {
+      EXPECT_NEAR(got, reach, 1e-6) << p.transpose();
+    }
+  }
+  EXPECT_GT(in_band, 300);
+  EXPECT_EQ(field->distance(mesh::Vec3(5, 0, 0)), reach);
+  mesh::Vec3 g;
+  EXPECT_EQ(field->distance(mesh::Vec3(5, 0, 0), g), reach);
+  EXPECT_EQ(g, mesh::Vec3::Zero());
+  EXPECT_FALSE(volume::DistanceField::fromMesh(m, 0.0, reach).isOk());
+  EXPECT_FALSE(volume::DistanceField::fromMesh(m, voxel, voxel).isOk()); // a reach under 2 voxels
+  auto over = volume::DistanceField::fromMesh(m, 1e-4, 1e-3, 1e6);
+  ASSERT_FALSE(over.isOk());
+  EXPECT_NE(over.status().message().find("budget"), std::string::npos);
+}

@@ -956,3 +956,107 @@ Status LevelSet::write(const std::string& path) const {
 }
 
 } // namespace cleave::volume
+
+namespace cleave::volume {
+
+namespace {
+bool within(const mesh::Aabb& b, const mesh::Vec3& p) {
+  return (p.array() >= b.min.array()).all() && (p.array() <= b.max.array()).all();
+}
+} // namespace
+
+struct DistanceField::Impl {
+  openvdb::FloatGrid::Ptr grid;
+  // The grid's frame: grid = (world − origin) · scale (origin the mesh's box centre, so that voxel
+  // indices stay small wherever the collider stands; scale a power of two for voxels below what
+  // OpenVDB's transforms take).
+  mesh::Vec3 origin = mesh::Vec3::Zero();
+  double scale = 1;
+  double voxel = 0, reach = 0; // world units
+  mesh::Aabb bounds;
+
+  // An accessor that does not register with the tree (the tree never changes after the build, and
+  // registering takes a lock per query).
+  using Accessor = openvdb::tree::ValueAccessor<const openvdb::FloatTree, false>;
+  double sample(const Accessor& acc, const mesh::Vec3& p) const {
+    const mesh::Vec3 q = (p - origin) * scale;
+    const openvdb::Vec3d index = grid->transform().worldToIndex(openvdb::Vec3d(q.x(), q.y(), q.z()));
+    return openvdb::tools::BoxSampler::sample(acc, index) / scale;
+  }
+};
+
+DistanceField::DistanceField(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DistanceField::DistanceField(DistanceField&&) noexcept = default;
+DistanceField& DistanceField::operator=(DistanceField&&) noexcept = default;
+DistanceField::~DistanceField() = default;
+
+Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, double voxel, double reach,
+                                              double budget_voxels) {
+  if (input.triangles.empty()) return {ErrorCode::EmptyMesh, "distance field of a mesh without triangles"};
+  if (!mesh::isStructurallyValid(input)) {
+    for (const mesh::Vec3& p : input.vertices)
+      if (!p.allFinite())
+        return {ErrorCode::NonFiniteInput, "distance field of a mesh with NaN or infinite coordinates"};
+    return {ErrorCode::InvalidArgument, "distance field of a mesh with out-of-range vertex indices"};
+  }
+  if (!(voxel > 0) || !std::isfinite(voxel) || !(reach >= 2 * voxel) || !std::isfinite(reach))
+    return {ErrorCode::InvalidArgument, "distance field needs a positive voxel and a reach of at least 2 voxels"};
+  const mesh::Aabb box = mesh::referencedBounds(input);
+  if ((box.extent().maxCoeff() + 2 * reach) / voxel > 1 << 20)
+    return {ErrorCode::InvalidArgument, "distance field would have more than 2^20 voxels along an axis"};
+  const double estimate = mesh::surfaceArea(input) / (voxel * voxel) * 2 * (reach / voxel) + 1;
+  if (estimate > budget_voxels) {
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "distance field at voxel %.6g with reach %.6g would hold about %.3g voxels, over the budget of %.3g",
+                  voxel, reach, estimate, budget_voxels);
+    return {ErrorCode::InvalidArgument, text};
+  }
+  initializeOpenVdb();
+  auto impl = std::make_unique<Impl>();
+  impl->origin = box.center();
+  if (voxel < kMinGridVoxel) impl->scale = std::exp2(std::ceil(std::log2(kMinGridVoxel / voxel)));
+  impl->voxel = voxel;
+  impl->reach = reach;
+  impl->bounds = box;
+  impl->bounds.extend(box.min - mesh::Vec3::Constant(reach));
+  impl->bounds.extend(box.max + mesh::Vec3::Constant(reach));
+  mesh::TriangleMesh moved = input;
+  for (mesh::Vec3& v : moved.vertices) v = (v - impl->origin) * impl->scale;
+  const double grid_voxel = voxel * impl->scale;
+  LeafTriangles lists;
+  impl->grid = unsignedBand(moved, openvdb::math::Transform::createLinearTransform(grid_voxel), grid_voxel,
+                            reach / voxel, lists);
+  return DistanceField(std::move(impl));
+}
+
+double DistanceField::voxelSize() const { return impl_->voxel; }
+double DistanceField::reach() const { return impl_->reach; }
+std::size_t DistanceField::activeVoxelCount() const { return std::size_t(impl_->grid->activeVoxelCount()); }
+const mesh::Aabb& DistanceField::bounds() const { return impl_->bounds; }
+
+double DistanceField::distance(const mesh::Vec3& p) const {
+  if (!within(impl_->bounds, p)) return impl_->reach;
+  const Impl::Accessor acc(impl_->grid->tree());
+  return std::min(impl_->sample(acc, p), impl_->reach);
+}
+
+double DistanceField::distance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
+  gradient.setZero();
+  if (!within(impl_->bounds, p)) return impl_->reach;
+  const Impl::Accessor acc(impl_->grid->tree());
+  const double d = std::min(impl_->sample(acc, p), impl_->reach);
+  if (d >= impl_->reach) return d;
+  const double e = 0.5 * impl_->voxel;
+  for (int k = 0; k < 3; ++k) {
+    mesh::Vec3 a = p, b = p;
+    a[k] += e;
+    b[k] -= e;
+    gradient[k] = (impl_->sample(acc, a) - impl_->sample(acc, b)) / (2 * e);
+  }
+  const double len = gradient.norm();
+  gradient = len > 0 ? mesh::Vec3(gradient / len) : mesh::Vec3::Zero();
+  return d;
+}
+
+} // namespace cleave::volume

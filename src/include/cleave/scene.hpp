@@ -18,6 +18,7 @@
 #include <cleave/sim/event.hpp>
 #include <cleave/volume/shatter.hpp>
 
+#include <array>
 #include <filesystem>
 #include <functional>
 #include <optional>
@@ -26,9 +27,28 @@
 
 namespace cleave {
 
+/// A static object: a collider that never moves or breaks (a table, a shelf, stairs, a floor made of a
+/// mesh). It is placed the way the object is (the same keys, in `objects` with "static": true) and is
+/// met by the flight, the PD phase and the rigid phase (sim::EventCollider). Any soup will do.
+struct SceneStatic {
+  std::filesystem::path mesh;                       ///< empty with a primitive
+  std::string primitive;                            ///< "box", "sphere", "cylinder" (empty with a mesh)
+  mesh::Vec3 box_size = mesh::Vec3::Constant(1);    ///< m, box
+  double radius = 0.5, height = 1;                  ///< m, sphere and cylinder (axis z)
+  double size = 0;                                  ///< m: scale the mesh so its largest extent is this (0: `scale`)
+  double scale = 1;                                 ///< mesh units to metres
+  std::string up;                                   ///< the file's up axis, as Scene::up
+  mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
+  mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
+  double friction = 0.5, restitution = 0.2;
+  std::array<float, 3> colour = {0.62f, 0.50f, 0.38f}; ///< linear RGB in the frames (a light wood)
+  std::string json_path;                               ///< where it was given ("/objects/1"), for messages
+};
+
 struct Scene {
   std::filesystem::path file; ///< where it was read from (names it in messages)
   std::string description;
+  std::string object_path = "/object"; ///< where the object was given ("/objects/0" from a list), for messages
   // The object.
   std::filesystem::path mesh;                    ///< empty with a primitive
   std::string primitive;                         ///< "box", "sphere", "cylinder" (empty with a mesh)
@@ -52,6 +72,7 @@ struct Scene {
   sim::Material material;
   std::optional<sim::EventGround> ground;
   std::vector<sim::EventImpactor> impactors;
+  std::vector<SceneStatic> statics; ///< the static objects of `objects`
   mesh::Vec3 gravity = mesh::Vec3(0, 0, -9.81);
   // Seeding.
   std::size_t pieces = 0; ///< 0: from the impact speed (Grady's law)
@@ -92,7 +113,10 @@ struct Scene {
   int supersample = 1;    ///< anti-aliasing: n × n samples per pixel (1 to 4)
 };
 
-/// Reads and checks a scene. Every problem is one line "FILE: /json/path: problem" with
+/// Reads and checks a scene. The object is `object`, or the one entry of the list `objects` without
+/// "static": true; every other entry of `objects` is static (SceneStatic: the object's placement keys
+/// plus "friction", "restitution" and "color"). Only one object may break in a scene for now: a second
+/// one without "static" is refused. Every problem is one line "FILE: /json/path: problem" with
 /// InvalidArgument (unknown keys, wrong types, out-of-range values, a mesh file that does not exist,
 /// an impactor inside the object's bounds, a duration over the step budget); NotFound or ParseError
 /// for a file that cannot be read or is not JSON.

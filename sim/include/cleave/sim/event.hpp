@@ -82,6 +82,21 @@ struct EventGround {
   double restitution = 0.2; ///< 0 to 1 (rigid phase)
 };
 
+/// A static mesh the object can hit: it never moves or breaks (a table, a shelf, stairs, a floor made
+/// of a mesh). Any soup will do: open, single-sided and overlapping parts are met from either side.
+/// The flight finds the first contact with it and the PD phase pushes on the points with it through
+/// its distance field (volume::DistanceField, Obstacle), both at a voxel of kColliderVoxelsPerDiagonal
+/// of the object's diagonal; the rigid phase collides with its triangles.
+struct EventCollider {
+  const mesh::TriangleMesh* mesh = nullptr; ///< m, world coordinates; not owned
+  double friction = 0.5;                    ///< Coulomb coefficient
+  double restitution = 0.2;                 ///< 0 to 1
+};
+
+/// The distance fields of static colliders are sampled at this many voxels along the object's
+/// bounding-box diagonal (the flight's and the PD phase's contacts are found to about half a voxel).
+inline constexpr double kColliderVoxelsPerDiagonal = 256;
+
 enum class PdMode {
   PerFragment, ///< one point per fragment at its centroid (the paper's real-time mode)
   Volumetric,  ///< lattice points of spacing h inside the object, each owned by a fragment
@@ -94,6 +109,7 @@ struct EventOptions {
   Vec3 velocity{0.0, 0.0, 0.0};  ///< the object's at time 0, m/s
   std::optional<EventGround> ground;
   std::vector<EventImpactor> impactors;
+  std::vector<EventCollider> colliders;
   PdMode mode = PdMode::PerFragment;
   /// Volumetric mode: the points (reference positions at time 0, fragment owners, spacing). Their
   /// volumes are rescaled per fragment so that each fragment's points weigh what its mesh weighs; a
@@ -179,15 +195,24 @@ struct EventResult {
   std::vector<std::string> notes; ///< what the event chose and found, one line each
 };
 
-/// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground
-/// or an impactor, when it moves with `options.velocity` under gravity. Negative time: no contact.
+/// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground,
+/// an impactor or a static collider, when it moves with `options.velocity` under gravity. Negative
+/// time: no contact. A collider is found by conservative advancement of the object's vertices in its
+/// distance field (the object turns not in flight): the contact is where the nearest vertex comes
+/// within a voxel of it, so the time is early by at most a voxel's travel.
+/// @return what the swept sphere refuses; InvalidArgument for a collider without a mesh or that the
+///         object already overlaps while moving, or one whose distance field is refused.
 struct FirstContact {
   double time = -1;
   Vec3 point{0.0, 0.0, 0.0};           ///< m, where the contact happens
   Vec3 point_on_object{0.0, 0.0, 0.0}; ///< m, the same point of the object at time 0
   Vec3 normal{0.0, 0.0, 1.0};          ///< out of the object, toward what it hits
   double speed = 0;                    ///< closing speed along the normal, m/s
-  int impactor = -1;                   ///< which impactor; -1: the ground
+  int impactor = -1;                   ///< which impactor; -1: the ground or a collider
+  int collider = -1;                   ///< which static collider; -1: the ground or an impactor
+  /// A collider the object rests on at time 0 (touching it, not moving): it holds the object still,
+  /// and only an impactor can start the event. -1: none.
+  int resting_on = -1;
 };
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
 

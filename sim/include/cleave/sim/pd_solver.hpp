@@ -79,6 +79,23 @@ struct Ground {
   double friction = 0;
 };
 
+/// A static collider of any shape, known by its distance field (an event's static meshes give
+/// volume::DistanceField's). Point i is pushed out along the field's gradient n at its centre with
+/// the ground's law (stiffness, restitution loop and Coulomb friction, Ground's), at the depth
+/// R_i(n) − d(x_i): d is the distance of the point's centre from the collider and R_i(n) how far the
+/// point's shape reaches toward it, the largest −n·o over its probes o (SolverOptions::probes: a
+/// fragment's hull corners, so that a fragment meets a table with its face, not its centroid) or,
+/// without probes, its contact radius. Exact for a flat collider, as the ground is; at an edge the
+/// gradient turns over the distance the field is smooth over, and the energy balance shows the rest.
+struct Obstacle {
+  /// d (m) from p to the collider and its unit gradient (out of the collider, toward p); a zero
+  /// gradient means out of reach (no force). Called from several threads at once.
+  std::function<double(const Vec3& p, Vec3& gradient)> distance;
+  double stiffness = 0;   ///< N/m⁴, as Ground::stiffness (0: the same default)
+  double restitution = 1; ///< as Ground::restitution
+  double friction = 0;    ///< as Ground::friction
+};
+
 /// Coulomb friction between two points pressed together, for one point per fragment, whose points
 /// stand for faceted cells that cannot slide freely past each other while pressed. A central-force
 /// network has no other resistance to sliding: without it a fragment squeezed between compressed
@@ -144,6 +161,12 @@ struct SolverOptions {
   std::vector<Indenter> indenters;
   std::optional<Ground> ground;
   std::vector<DynamicSphere> spheres;
+  std::vector<Obstacle> obstacles;
+  /// The points' shapes toward the obstacles: point i's probes are probes[probe_offset[i] ..
+  /// probe_offset[i + 1]), offsets (m, world axes) from the point, carried along with it without
+  /// turning. Empty: each point is a ball of its contact radius. Otherwise one more offset than points.
+  std::vector<std::uint32_t> probe_offset;
+  std::vector<Vec3> probes;
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released + E_damped − W_ext − E_0| /
@@ -153,7 +176,8 @@ struct SolverOptions {
 /// (Ground::restitution < 1) and its friction (Ground::friction > 0), and the pairs' slip
 /// (PairFriction). With pair friction, kinetic includes the spins' energy and contact the tangential
 /// springs'.
-/// kinetic includes the dynamic spheres'; impactor is their contact energy with the points.
+/// kinetic includes the dynamic spheres'; impactor is their contact energy with the points; ground
+/// holds the obstacles' penalty energy too, and damped their losses.
 struct EnergyAccount {
   double kinetic = 0, elastic = 0, contact = 0, ground = 0, impactor = 0, released = 0, external_work = 0, damped = 0,
          balance_error = 0;

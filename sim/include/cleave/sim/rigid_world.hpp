@@ -7,6 +7,8 @@
 
 #include <cleave/sim/rigid.hpp>
 
+#include <array>
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <span>
@@ -21,10 +23,19 @@ struct RigidGround {
   double restitution = 0.2;    ///< 0 to 1
 };
 
+/// A static triangle mesh (any soup: open, single-sided or overlapping parts), collided with from
+/// either side of every triangle. It never moves.
+struct RigidStaticMesh {
+  std::vector<Vec3> vertices;                          ///< m, world coordinates
+  std::vector<std::array<std::uint32_t, 3>> triangles; ///< indices into vertices
+  double friction = 0.5, restitution = 0.2;
+};
+
 struct RigidWorldOptions {
   Vec3 gravity = Vec3(0, 0, -9.81);
   std::optional<RigidGround> ground;
-  double step = 1.0 / 240.0; ///< s, fixed
+  std::vector<RigidStaticMesh> meshes; ///< static colliders besides the ground
+  double step = 1.0 / 240.0;           ///< s, fixed
   /// A body whose speed stays below `rest_speed` (m/s) and spin below `rest_spin` (rad/s) for
   /// `rest_time` seconds is put to sleep (Bullet's deactivation) and stays still until something hits it.
   double rest_speed = 0.03, rest_spin = 0.3, rest_time = 0.25;
@@ -57,9 +68,14 @@ struct RigidBodySpec {
   double friction = 0.5, restitution = 0.2;
 };
 
+/// The corners of the convex hull of `points` (any units), in a fixed order; the points themselves
+/// when they span no volume (fewer than 4, or flat). Failures: none.
+std::vector<Vec3> convexHullCorners(std::span<const Vec3> points);
+
 class RigidWorld {
 public:
-  /// @return InvalidArgument for a non-positive step or a ground normal that is not unit length.
+  /// @return InvalidArgument for a non-positive step, a ground normal that is not unit length, or a
+  ///         static mesh with no triangle, an index out of range or a coordinate that is not finite.
   static Result<RigidWorld> create(const RigidWorldOptions& options);
   RigidWorld(RigidWorld&&) noexcept;
   RigidWorld& operator=(RigidWorld&&) noexcept;

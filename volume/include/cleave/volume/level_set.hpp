@@ -144,4 +144,43 @@ private:
   std::unique_ptr<Impl> impl_;
 };
 
+/// The unsigned distance to a triangle soup within a band: the field a static collider's contacts are
+/// found in (sim::EventCollider). Any soup will do (open, single-sided, self-intersecting parts): no
+/// inside is decided, only how far a point is from the nearest triangle. Built from OpenVDB's tree of
+/// exact point-triangle distances at voxel centres; between them it is trilinear, so that the surface
+/// reads up to half a voxel thick where it passes between voxel centres. Move-only; thread-safe to
+/// query.
+class DistanceField {
+public:
+  /// @param mesh the soup (any units; the field's are the same).
+  /// @param voxel edge length, > 0 and finite.
+  /// @param reach the band's half width, >= 2 voxels (length units): distances up to it are held,
+  ///        beyond it (and outside bounds()) distance() reads `reach`.
+  /// @param budget_voxels refuse a band estimated to hold more voxels than this.
+  /// @return EmptyMesh for no triangles; NonFiniteInput for NaN or infinite coordinates;
+  ///         InvalidArgument for out-of-range indices, a bad voxel or reach, more than 2^20 voxels along
+  ///         an axis, or a band over the budget (the message gives the estimate).
+  static Result<DistanceField> fromMesh(const mesh::TriangleMesh& mesh, double voxel, double reach,
+                                        double budget_voxels = 2e7);
+  DistanceField(DistanceField&&) noexcept;
+  DistanceField& operator=(DistanceField&&) noexcept;
+  ~DistanceField();
+
+  double voxelSize() const;
+  double reach() const;
+  std::size_t activeVoxelCount() const;
+  /// The mesh's box grown by the reach: outside it, every distance is at least the reach.
+  const mesh::Aabb& bounds() const;
+  /// Unsigned distance at p (length units), clamped to reach().
+  double distance(const mesh::Vec3& p) const;
+  /// The same, and its gradient (central differences over half a voxel each way; unit length where the
+  /// field is smooth, zero where it is flat: beyond the band).
+  double distance(const mesh::Vec3& p, mesh::Vec3& gradient) const;
+
+private:
+  struct Impl;
+  explicit DistanceField(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
 } // namespace cleave::volume
