@@ -1,3 +1,4 @@
+#include <cleave/mesh/attributes.hpp>
 #include <cleave/mesh/detail/internal.hpp>
 #include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/files.hpp>
@@ -974,6 +975,10 @@ struct DistanceField::Impl {
   double scale = 1;
   double voxel = 0, reach = 0; // world units
   mesh::Aabb bounds;
+  // The exact distance's index: the mesh in the grid's frame and, per leaf of the band, every
+  // triangle that comes within the reach of one of its voxel centres (unsignedBand's lists).
+  mesh::TriangleMesh moved;
+  LeafTriangles lists;
 
   // An accessor that does not register with the tree (the tree never changes after the build, and
   // registering takes a lock per query).
@@ -1021,12 +1026,11 @@ Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, d
   impl->bounds = box;
   impl->bounds.extend(box.min - mesh::Vec3::Constant(reach));
   impl->bounds.extend(box.max + mesh::Vec3::Constant(reach));
-  mesh::TriangleMesh moved = input;
-  for (mesh::Vec3& v : moved.vertices) v = (v - impl->origin) * impl->scale;
+  impl->moved = input;
+  for (mesh::Vec3& v : impl->moved.vertices) v = (v - impl->origin) * impl->scale;
   const double grid_voxel = voxel * impl->scale;
-  LeafTriangles lists;
-  impl->grid = unsignedBand(moved, openvdb::math::Transform::createLinearTransform(grid_voxel), grid_voxel,
-                            reach / voxel, lists);
+  impl->grid = unsignedBand(impl->moved, openvdb::math::Transform::createLinearTransform(grid_voxel), grid_voxel,
+                            reach / voxel, impl->lists);
   return DistanceField(std::move(impl));
 }
 
@@ -1044,19 +1048,26 @@ double DistanceField::distance(const mesh::Vec3& p) const {
 double DistanceField::distance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
   gradient.setZero();
   if (!within(impl_->bounds, p)) return impl_->reach;
-  const Impl::Accessor acc(impl_->grid->tree());
-  const double d = std::min(impl_->sample(acc, p), impl_->reach);
-  if (d >= impl_->reach) return d;
-  const double e = 0.5 * impl_->voxel;
-  for (int k = 0; k < 3; ++k) {
-    mesh::Vec3 a = p, b = p;
-    a[k] += e;
-    b[k] -= e;
-    gradient[k] = (impl_->sample(acc, a) - impl_->sample(acc, b)) / (2 * e);
+  const Impl& m = *impl_;
+  const mesh::Vec3 q = (p - m.origin) * m.scale;
+  const double grid_voxel = m.voxel * m.scale;
+  const openvdb::Coord nearest(int(std::lround(q.x() / grid_voxel)), int(std::lround(q.y() / grid_voxel)),
+                               int(std::lround(q.z() / grid_voxel)));
+  const std::span<const std::uint32_t> near = m.lists.of(leafOrigin(nearest));
+  const double reach = m.reach * m.scale;
+  double best = reach * reach;
+  mesh::Vec3 closest = q;
+  for (const std::uint32_t t : near) {
+    const mesh::Triangle& tri = m.moved.triangles[t];
+    const mesh::Vec3 &a = m.moved.vertices[tri[0]], &b = m.moved.vertices[tri[1]], &c = m.moved.vertices[tri[2]];
+    const Eigen::Vector3d w = mesh::closestBarycentric(q, a, b, c);
+    const mesh::Vec3 x = w[0] * a + w[1] * b + w[2] * c;
+    if (const double d2 = (q - x).squaredNorm(); d2 < best) best = d2, closest = x;
   }
-  const double len = gradient.norm();
-  gradient = len > 0 ? mesh::Vec3(gradient / len) : mesh::Vec3::Zero();
-  return d;
+  if (!(best < reach * reach)) return m.reach;
+  const double d = std::sqrt(best);
+  if (d > 0) gradient = (q - closest) / d;
+  return d / m.scale;
 }
 
 } // namespace cleave::volume

@@ -147,9 +147,10 @@ private:
 /// The unsigned distance to a triangle soup within a band: the field a static collider's contacts are
 /// found in (sim::EventCollider). Any soup will do (open, single-sided, self-intersecting parts): no
 /// inside is decided, only how far a point is from the nearest triangle. Built from OpenVDB's tree of
-/// exact point-triangle distances at voxel centres; between them it is trilinear, so that the surface
-/// reads up to half a voxel thick where it passes between voxel centres. Move-only; thread-safe to
-/// query.
+/// exact point-triangle distances at voxel centres; between them it is trilinear (distance(p)), so
+/// that the surface reads up to half a voxel thick where it passes between voxel centres; the
+/// gradient's overload is exact, from the triangles the band lists near p. Move-only; thread-safe
+/// to query.
 class DistanceField {
 public:
   /// @param mesh the soup (any units; the field's are the same).
@@ -173,8 +174,10 @@ public:
   const mesh::Aabb& bounds() const;
   /// Unsigned distance at p (length units), clamped to reach().
   double distance(const mesh::Vec3& p) const;
-  /// The same, and its gradient (central differences over half a voxel each way; unit length where the
-  /// field is smooth, zero where it is flat: beyond the band).
+  /// The exact distance to the nearest triangle (among those the band lists for p's nearest voxel's
+  /// leaf: every one within the reach of it), and its gradient: the unit vector from that closest
+  /// point to p (zero on the surface and beyond the reach, where it reads `reach`). A true distance
+  /// function, so that a penalty along its gradient is conservative away from the medial axis.
   double distance(const mesh::Vec3& p, mesh::Vec3& gradient) const;
 
 private:
