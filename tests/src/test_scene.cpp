@@ -14,6 +14,8 @@
 #include <tbb/global_control.h>
 
 #include <algorithm>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -1029,4 +1031,115 @@ TEST(CgalCorpus, ANameIsExtractedFromTheTarballIntoTheCacheOnce) {
     setenv("XDG_CACHE_HOME", kept_cache.c_str(), 1);
   else
     unsetenv("XDG_CACHE_HOME");
+}
+
+// Many objects: a highball glass of sweethome3d-furniture pre-cut into 30 cells and dropped onto a
+// static cafe table of the same package (data/scenes/glass-onto-cafe-table.json, both read straight
+// from their .sh3f zip archives). The first contact is the table's top, the glass breaks on it, and
+// most of its mass comes to rest on the top: above the table's height less 0.3% of the glass's size,
+// and nowhere near the ground. The table is in the frames' items and in the glb as one more node.
+TEST(Scene, AGlassDroppedOntoAStaticFurnitureTableBreaksAndRestsOnItsTop) {
+  auto scene = loadScene(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/glass-onto-cafe-table.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  ASSERT_EQ(scene->statics.size(), 1u);
+  EXPECT_EQ(scene->object_path, "/objects/0");
+  scene->fragment_format.reset();
+  const fs::path out = test::scratch("glass_on_table") / "out";
+  fs::remove_all(out);
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(scene.value(), o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_TRUE(r->event);
+  const StageRecord* impact = stage(r.value(), "impact");
+  ASSERT_TRUE(impact);
+  EXPECT_NE(impact->summary.find("the static object /objects/1"), std::string::npos) << impact->summary;
+  const sim::EventResult& ev = *r->event;
+  EXPECT_GT(ev.clusters, 5u) << "it broke";
+  EXPECT_TRUE(ev.at_rest);
+  EXPECT_LT(ev.pd_energy_error, 1e-3);
+  EXPECT_LT(ev.fastest_speed, 1.5 * ev.contact_speed);
+  for (const sim::PhaseSwitch& s : ev.switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  // The table's top: its highest point once scaled to 0.75 m across and centred 0.375 m up (0.729 m).
+  auto table = mesh::loadMesh(scene->statics[0].mesh);
+  ASSERT_TRUE(table.isOk()) << table.status().message();
+  const mesh::Vec3 extent = mesh::vertexBounds(table->mesh).extent();
+  const double top = 0.375 + 0.5 * extent.z() * 0.75 / extent.maxCoeff(), size = 0.15;
+  EXPECT_NEAR(ev.contact_point.z(), top, 0.01 * size);
+  double mass = 0, on_top = 0;
+  for (const SceneFragment& f : r->fragments) {
+    mass += f.mass;
+    if (f.lowest_point > top - 0.003 * size && f.final_position.z() < top + size) on_top += f.mass;
+    EXPECT_GT(f.lowest_point, -0.003 * size) << "fragment " << f.id << " below the ground";
+  }
+  EXPECT_GT(on_top, 0.9 * mass);
+  // The glb holds the fragments and the table, each a node with a mesh.
+  std::ifstream glb(out / "event.glb", std::ios::binary);
+  ASSERT_TRUE(glb);
+  std::string bytes((std::istreambuf_iterator<char>(glb)), std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 20u);
+  std::uint32_t json_length = 0;
+  std::memcpy(&json_length, bytes.data() + 12, 4);
+  const auto doc = nlohmann::json::parse(bytes.substr(20, json_length));
+  std::size_t with_mesh = 0;
+  for (const auto& node : doc["nodes"]) with_mesh += node.contains("mesh");
+  EXPECT_EQ(with_mesh, r->fragments.size() + 1);
+}
+
+// The list of objects is checked by path: a second object that can break, a list with none, a static
+// object's friction, a sweethome3d name that its archive does not hold, and an archive whose member
+// does not match its CRC.
+TEST(Scene, TheObjectsListIsCheckedByPath) {
+  const nlohmann::json box = {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}, {"position", {0, 0, 1}}};
+  nlohmann::json table = {{"static", true}, {"primitive", "box"}, {"dimensions", {1, 1, 0.1}}};
+  auto message = [](const nlohmann::json& j) {
+    auto s = parse(j);
+    return s.isOk() ? std::string("parsed") : s.status().message();
+  };
+  EXPECT_NE(message({{"objects", {box, table, box}}}).find("/objects/2: a second object that can break"),
+            std::string::npos)
+      << message({{"objects", {box, table, box}}});
+  EXPECT_NE(message({{"object", box}, {"objects", {box}}}).find("/objects/0"), std::string::npos);
+  EXPECT_NE(message({{"objects", {table}}}).find("/objects: every entry is static"), std::string::npos);
+  nlohmann::json slippery = table;
+  slippery["friction"] = -1;
+  EXPECT_NE(message({{"objects", {box, slippery}}}).find("/objects/1/friction: must be in [0, 10]"), std::string::npos);
+  nlohmann::json unknown = table;
+  unknown["shell"] = 0.01;
+  EXPECT_NE(message({{"objects", {box, unknown}}}).find("/objects/1/shell: unknown key"), std::string::npos);
+  auto fine = parse({{"objects", {box, table}}, {"ground", nlohmann::json::object()}});
+  ASSERT_TRUE(fine.isOk()) << fine.status().message();
+  EXPECT_EQ(fine->statics.size(), 1u);
+  EXPECT_EQ(fine->statics[0].json_path, "/objects/1");
+  nlohmann::json missing = table;
+  missing.erase("primitive");
+  missing.erase("dimensions");
+  missing["mesh"] = "sweethome3d:KatorLegaz.sh3f/katorlegaz/no-such-model/no-such-model.obj";
+  EXPECT_NE(message({{"objects", {box, missing}}}).find("holds no"), std::string::npos)
+      << message({{"objects", {box, missing}}});
+  missing["mesh"] = "sweethome3d:KatorLegaz.sh3f/../etc/passwd";
+  EXPECT_NE(message({{"objects", {box, missing}}}).find("not ARCHIVE.sh3f/FOLDER/MODEL.obj"), std::string::npos);
+  // A zip whose member's bytes were changed after it was written (stored, so one byte is one byte).
+  const fs::path dir = test::scratch("damaged_zip");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string make =
+      "/usr/bin/python3 -c \"import zipfile; z = zipfile.ZipFile('" + (dir / "Bad.sh3f").string() +
+      "', 'w'); z.writestr('bad/box/box.obj', 'v 0 0 0\\nv 1 0 0\\nv 0 1 0\\nf 1 2 3\\n'); z.close()\"";
+  ASSERT_EQ(std::system(make.c_str()), 0) << make;
+  {
+    std::fstream f(dir / "Bad.sh3f", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(30 + std::streamoff(std::string("bad/box/box.obj").size()));
+    f.put('w'); // "v 0 0 0" becomes "w 0 0 0"
+  }
+  setenv("CLEAVE_SWEETHOME3D_FURNITURE", dir.c_str(), 1);
+  setenv("XDG_CACHE_HOME", (dir / "cache").c_str(), 1);
+  missing["mesh"] = "sweethome3d:Bad.sh3f/bad/box/box.obj";
+  const std::string crc = message({{"objects", {box, missing}}});
+  unsetenv("CLEAVE_SWEETHOME3D_FURNITURE");
+  unsetenv("XDG_CACHE_HOME");
+  EXPECT_NE(crc.find("CRC-32 does not match"), std::string::npos) << crc;
 }
