@@ -466,6 +466,31 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
 
 namespace {
 
+// Drops the bonds between fragments of different pieces (`piece`, per fragment): a return to
+// peridynamics joins only what was still joined. The network then promises no completeness (pairs
+// within the horizon may have no bond), so the solver lists unbonded pairs for contact.
+void keepBondsWithinPieces(BondNetwork& b, const MaterialPoints& points, std::span<const std::uint32_t> piece) {
+  BondNetwork kept;
+  kept.horizon = b.horizon;
+  kept.spacing = b.spacing;
+  kept.offset.push_back(0);
+  kept.initial_bond_volume.assign(points.size(), 0);
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    for (std::uint32_t e = b.offset[i]; e < b.offset[i + 1]; ++e) {
+      const std::uint32_t j = b.neighbour[e];
+      if (piece[points.fragment[i]] != piece[points.fragment[j]]) continue;
+      kept.neighbour.push_back(j);
+      kept.length.push_back(b.length[e]);
+      kept.strength.push_back(b.strength[e]);
+      kept.stiffness.push_back(b.stiffness[e]);
+      kept.initial_bond_volume[i] += points.volume[j];
+      kept.initial_bond_volume[j] += points.volume[i];
+    }
+    kept.offset.push_back(std::uint32_t(kept.neighbour.size()));
+  }
+  b = std::move(kept);
+}
+
 // The time a P-wave takes to cross the object's box diagonal, s: the speed of the bond-based solid's
 // (ν = 1/4: M = 9K(1 − ν)/(3(1 + ν))·... = 1.8 K).
 double waveCrossing(const mesh::TriangleMesh& object, const Material& material) {
@@ -479,8 +504,8 @@ double waveCrossing(const mesh::TriangleMesh& object, const Material& material) 
 // points' rotation a body's inertia does not take) is named in the switch's record.
 Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> fragments,
                      const std::vector<std::vector<std::uint32_t>>& members, const std::vector<double>& weight,
-                     const std::vector<Vec3>& shifted, double h, double t_rigid, const EventOptions& o,
-                     PdPhaseEnd& ended, EventResult& r) {
+                     const std::vector<Vec3>& shifted, std::span<const Eigen::Matrix3d> turns, double h, double t_rigid,
+                     const EventOptions& o, PdPhaseEnd& ended, EventResult& r) {
   const std::size_t n = fragments.size();
   const Vec3 u = o.up.normalized();
   const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
@@ -526,7 +551,9 @@ Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> frag
     if (!fit) return fit.status();
     auto body = rigidBodyFromPoints(cur, vel, m, o.mode == PdMode::Volumetric ? h * h / 12 : 0.0);
     if (!body) return body.status();
-    c.rotation = fit->rotation.toRotationMatrix();
+    // (Its fragments turned together before, when this is a return to peridynamics: they were one piece.)
+    c.rotation = fit->rotation.toRotationMatrix() *
+                 (turns.empty() ? Eigen::Matrix3d(Eigen::Matrix3d::Identity()) : turns[c.members.front()]);
     for (std::uint32_t f : c.members) c.placed.push_back(fit->apply(shifted[f]));
     const Lump l = lump(fragments, c.members, c.placed, c.rotation);
     // The body keeps the points' momentum and angular momentum (about its own centroid).
@@ -562,7 +589,7 @@ Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> frag
   }
   double fastest = 0;
   for (const EventCluster& c : clusters) fastest = std::max(fastest, c.velocity.norm());
-  r.fastest_speed = fastest;
+  r.fastest_speed = std::max(r.fastest_speed, fastest);
   r.phases.back().summary += "; the fastest piece leaves at " + std::to_string(fastest) + " m/s";
   for (const DynamicSphere& b : solver.spheres()) {
     out.momentum_after += b.mass * b.velocity;
@@ -591,6 +618,18 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     return {ErrorCode::InvalidArgument, "the flight's end does not place every fragment"};
   if (Status bad = checkTimingAndMotion(o); !bad) return bad;
   if (auto s = validate(o.material); !s) return s;
+  // A return from the rigid phase: the pieces have turned and move apart, each its own way.
+  const bool again = !flown.velocities.empty();
+  if (again) {
+    if (flown.velocities.size() != n || flown.rotations.size() != n || flown.angular_velocities.size() != n ||
+        flown.piece.size() != n || flown.balls.size() != o.impactors.size())
+      return {ErrorCode::InvalidArgument, "the rigid phase's hand-over does not place every fragment and ball"};
+    if (o.mode != PdMode::PerFragment)
+      return {ErrorCode::InvalidArgument, "a return to peridynamics needs one point per fragment"};
+  }
+  auto turn = [&](std::size_t f) -> Eigen::Matrix3d {
+    return again ? flown.rotations[f] : Eigen::Matrix3d(Eigen::Matrix3d::Identity());
+  };
   const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
   const std::size_t frame_count = frameCount(o);
@@ -601,7 +640,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   r.wave_crossing = waveCrossing(object, o.material);
   const double t_flight_end = flown.end;
   const Vec3 v_contact = flown.velocity;
-  const std::vector<Vec3>& shifted = flown.centroids;
+  std::vector<Vec3> shifted = flown.centroids; // (a return lifts the pieces pressed into a contact)
   const Vec3 shift = flown.shift;
   std::size_t next_frame = r.frames.size();
   PdPhaseEnd ended;
@@ -620,10 +659,12 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     points.contact_radius.resize(n);
     for (std::size_t f = 0; f < n; ++f) {
       double reach = 0;
-      for (const Vec3& p : fragments[f].mesh->vertices) reach = std::max(reach, u.dot(fragments[f].centroid - p));
+      const Eigen::Matrix3d R = turn(f);
+      for (const Vec3& p : fragments[f].mesh->vertices) reach = std::max(reach, u.dot(R * (fragments[f].centroid - p)));
       // Clear of every impactor at the start: the reach is downward, a ball may come from the side.
-      for (const EventImpactor& b : o.impactors) {
-        const Vec3 ball = flight(b.position, b.velocity, t_flight_end);
+      for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+        const EventImpactor& b = o.impactors[k];
+        const Vec3 ball = again ? flown.balls[k].center : flight(b.position, b.velocity, t_flight_end);
         reach = std::min(reach, std::max(0.0, (ball - shifted[f]).norm() - b.radius - 1e-9));
       }
       points.contact_radius[f] = reach;
@@ -679,8 +720,11 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   bo.surface_correction = o.mode == PdMode::Volumetric;
   auto bonds = buildBonds(points, bo);
   if (!bonds) return bonds.status();
-  r.points = points.size();
-  r.bonds = bonds->bonds();
+  if (again) keepBondsWithinPieces(bonds.value(), points, flown.piece);
+  if (!again) { // (the event's counts are its first PD phase's; a return's are in its phase record)
+    r.points = points.size();
+    r.bonds = bonds->bonds();
+  }
   const double h = points.spacing;
   const double ground_k = detail::kContactStiffness * pmb->micromodulus / horizon * h * h * h;
   SolverOptions so;
@@ -697,7 +741,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
     so.pair_friction.coefficient = o.material.fragment_friction;
     if (so.pair_friction.coefficient > 0)
-      for (std::size_t f = 0; f < n; ++f) so.pair_friction.inertia.push_back(fragments[f].inertia);
+      for (std::size_t f = 0; f < n; ++f)
+        so.pair_friction.inertia.push_back(turn(f) * fragments[f].inertia * turn(f).transpose());
   }
   if (o.ground)
     so.ground = Ground{u, o.ground->height, o.ground_compliance * ground_k, o.ground->restitution, o.ground->friction};
@@ -717,6 +762,15 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     mesh::Aabb region = mesh::vertexBounds(object);
     const double diagonal = region.diagonal();
     region.min += shift - Vec3::Constant(0.5 * diagonal), region.max += shift + Vec3::Constant(0.5 * diagonal);
+    if (again) { // the pieces where they are, each as far as it reaches
+      region = mesh::Aabb();
+      for (std::size_t f = 0; f < n; ++f) {
+        double far = 0;
+        for (const Vec3& p : fragments[f].mesh->vertices) far = std::max(far, (p - fragments[f].centroid).norm());
+        region.extend(shifted[f] - Vec3::Constant(far + 0.5 * diagonal));
+        region.extend(shifted[f] + Vec3::Constant(far + 0.5 * diagonal));
+      }
+    }
     double voxel = diagonal / kColliderVoxelsPerDiagonal;
     double reach = 0;
     if (o.mode == PdMode::Volumetric) {
@@ -726,7 +780,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       so.probe_offset.push_back(0);
       for (std::size_t f = 0; f < n; ++f) {
         for (const Vec3& c : convexHullCorners(fragments[f].mesh->vertices))
-          so.probes.push_back(c - fragments[f].centroid);
+          so.probes.push_back(turn(f) * (c - fragments[f].centroid));
         for (std::size_t q = so.probe_offset.back(); q < so.probes.size(); ++q)
           reach = std::max(reach, so.probes[q].norm());
         so.probe_offset.push_back(std::uint32_t(so.probes.size()));
@@ -756,9 +810,10 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   }
   for (std::size_t k = 0; k < o.impactors.size(); ++k)
     raised(o.impactors[k].restitution, "impactor " + std::to_string(k) + "'s");
-  for (const EventImpactor& b : o.impactors) {
-    so.spheres.push_back({flight(b.position, b.velocity, t_flight_end),
-                          b.velocity + g * t_flight_end,
+  for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+    const EventImpactor& b = o.impactors[k];
+    so.spheres.push_back({again ? flown.balls[k].center : flight(b.position, b.velocity, t_flight_end),
+                          again ? flown.balls[k].velocity : Vec3(b.velocity + g * t_flight_end),
                           b.radius,
                           ground_k / h,
                           b.mass,
@@ -766,7 +821,9 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
                           {}});
     so.spheres.back().restitution = b.restitution;
   }
-  if (o.mode == PdMode::PerFragment) {
+  // (A return from the rigid phase meets the balls with each point's reach: the swept touches are of
+  // the unbroken object's frame.)
+  if (o.mode == PdMode::PerFragment && !again) {
     // Each fragment in a ball's path meets it at the surface point the path touches first (the swept
     // sphere, relative to the object), so the push follows the surface normal there. A fragment out
     // of the path keeps the ball of its reach.
@@ -810,17 +867,66 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       ball_touches =
           "; " + std::to_string(touching) + " fragments meet a ball at the surface point its path touches first";
   }
+  if (again) {
+    // The rigid bodies rest on the ground and the colliders within Bullet's tolerance, the points
+    // meet them by penalty: a piece pressed into one would start with energy the bodies did not
+    // have. Each piece is lifted as a whole, along the contact's normal, out of its deepest press.
+    std::map<std::uint32_t, std::vector<std::uint32_t>> of_piece;
+    for (std::uint32_t f = 0; f < n; ++f) of_piece[flown.piece[f]].push_back(f);
+    auto reachToward = [&](std::uint32_t f, const Vec3& normal) {
+      double most = 0;
+      for (std::uint32_t q = so.probe_offset[f]; q < so.probe_offset[f + 1]; ++q)
+        most = std::max(most, -normal.dot(so.probes[q]));
+      return most;
+    };
+    for (const auto& [piece, fs] : of_piece) {
+      for (int pass = 0; pass < 2; ++pass) { // the ground, then the colliders from where that left it
+        double deepest = 0;
+        Vec3 along = u;
+        for (std::uint32_t f : fs) {
+          if (pass == 0 && so.ground) {
+            const double depth = o.ground->height + points.contact_radius[f] - u.dot(shifted[f]);
+            if (depth > deepest) deepest = depth, along = u;
+          }
+          if (pass == 1)
+            for (const Obstacle& ob : so.obstacles) {
+              Vec3 normal;
+              const double d = ob.distance(shifted[f], normal);
+              if (!(normal.squaredNorm() > 0)) continue;
+              const double depth = reachToward(f, normal) - d;
+              if (depth > deepest) deepest = depth, along = normal;
+            }
+        }
+        if (deepest > 0)
+          for (std::uint32_t f : fs) shifted[f] += deepest * along, points.position[f] = shifted[f];
+      }
+    }
+  }
   std::vector<std::vector<std::uint32_t>> members(n);
   for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
   auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
   if (!made) return made.status();
   PdSolver solver = std::move(made).value();
-  for (Vec3& v : solver.velocities()) v = v_contact;
+  for (std::size_t i = 0; i < solver.velocities().size(); ++i)
+    solver.velocities()[i] = again ? flown.velocities[points.fragment[i]] : v_contact;
   r.pd_time_step = solver.timeStep();
 
-  PhaseSwitch in{"flight to peridynamics", t_flight_end};
+  PhaseSwitch in{again ? "rigid to peridynamics" : "flight to peridynamics", t_flight_end};
   in.momentum_before = total_mass * v_contact;
   in.energy_before = 0.5 * total_mass * v_contact.squaredNorm();
+  if (again) {
+    // The bodies' momentum and energy, fragment by fragment: each centroid's motion, and its spin
+    // about its own centroid, which a point does not hold (booked as dropped rotation).
+    in.momentum_before = Vec3::Zero();
+    in.energy_before = 0;
+    for (std::size_t f = 0; f < n; ++f) {
+      const Vec3& w = flown.angular_velocities[f];
+      const double spin = 0.5 * w.dot(turn(f) * fragments[f].inertia * turn(f).transpose() * w);
+      in.momentum_before += fragments[f].mass * flown.velocities[f];
+      in.energy_before += 0.5 * fragments[f].mass * flown.velocities[f].squaredNorm() + spin;
+      in.rotation_dropped += spin;
+    }
+  }
   for (const DynamicSphere& b : so.spheres) {
     in.momentum_before += b.mass * b.velocity;
     in.energy_before += 0.5 * b.mass * b.velocity.squaredNorm();
@@ -831,7 +937,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     in.energy_after = e.kinetic;
     in.stored = e.elastic + e.contact + e.ground + e.impactor;
     in.momentum_error = (in.momentum_before - in.momentum_after).norm() / std::max(in.momentum_before.norm(), 1e-300);
-    in.energy_error = std::abs(in.energy_before - in.energy_after - in.stored) / std::max(in.energy_before, 1e-300);
+    in.energy_error = std::abs(in.energy_before - in.energy_after - in.stored - in.rotation_dropped) /
+                      std::max(in.energy_before, 1e-300);
   }
   r.switches.push_back(in);
 
@@ -853,7 +960,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     for (std::uint32_t f = 0; f < n; ++f) {
       auto fit = fragmentPose(f);
       if (!fit) return fit.status();
-      poses[f].rotation = fit->rotation;
+      poses[f].rotation = (fit->rotation * Eigen::Quaterniond(turn(f))).normalized();
       poses[f].position = fit->apply(shifted[f]);
     }
     std::vector<Vec3> balls;
@@ -888,18 +995,23 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     const double stored = e.elastic + e.contact + e.ground + e.impactor;
     peak = std::max(peak, stored);
     if (!reportPhase(progress, "peridynamics", t / t_end_max)) return cancelledIn("peridynamics");
-    if (peak > 0 && t - last_break >= o.quiet_crossings * crossing && stored <= o.quiet_energy_fraction * peak) {
+    if (peak > 0 && t >= flown.hold && t - last_break >= o.quiet_crossings * crossing &&
+        stored <= o.quiet_energy_fraction * peak) {
       why_end = "no bond broke for " + std::to_string(o.quiet_crossings) +
                 " wave crossings and the stored energy fell below " + std::to_string(o.quiet_energy_fraction) +
                 " of its peak";
       break;
     }
   }
-  r.broken_bonds = solver.brokenBonds();
-  r.pd_energy = solver.energy();
+  if (again) {
+    r.broken_bonds += solver.brokenBonds();
+  } else {
+    r.broken_bonds = solver.brokenBonds();
+    r.pd_energy = solver.energy();
+  }
   t_rigid = t_flight_end + solver.time();
   {
-    PhaseRecord ph{"peridynamics",
+    PhaseRecord ph{again ? "peridynamics, struck again" : "peridynamics",
                    true,
                    t_flight_end,
                    t_rigid,
@@ -911,16 +1023,20 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     char step[64]; // std::to_string's six decimals print a lattice's step of 6e-7 s as 0.000001
     std::snprintf(step, sizeof step, "%.4g s (%zu steps)", r.pd_time_step, solver.steps());
     char energy[160];
+    const EnergyAccount account = solver.energy();
     std::snprintf(energy, sizeof energy, "; %.4g J into the cracks, %.4g J lost in the contacts, %.4g J kinetic left",
-                  r.pd_energy.released, r.pd_energy.damped, r.pd_energy.kinetic);
-    ph.summary = std::to_string(r.points) + " points, " + std::to_string(r.bonds) + " bonds, " +
-                 std::to_string(r.broken_bonds) + " broken; step " + step + ball_touches + energy + "; ended by " +
-                 why_end;
+                  account.released, account.damped, account.kinetic);
+    ph.summary = std::to_string(points.size()) + " points, " + std::to_string(solver.bonds().bonds()) + " bonds, " +
+                 std::to_string(solver.brokenBonds()) + " broken; step " + step + ball_touches + energy +
+                 "; ended by " + why_end;
     r.phases.push_back(ph);
   }
 
   // The switch to rigid bodies: clusters of still-joined fragments.
-  if (Status st = switchToRigid(solver, fragments, members, weight, shifted, h, t_rigid, o, ended, r); !st) return st;
+  std::vector<Eigen::Matrix3d> turns;
+  if (again) turns = flown.rotations;
+  if (Status st = switchToRigid(solver, fragments, members, weight, shifted, turns, h, t_rigid, o, ended, r); !st)
+    return st;
   ended.end = t_rigid;
   return ended;
 }
@@ -976,12 +1092,25 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     balls_after = std::move(ended->balls);
     t_rigid = ended->end;
   }
+  // Phase 3: rigid bodies, while there is time left and something to collide with; a piece struck
+  // hard there goes back to peridynamics, with every other (secondary fracture).
+  std::optional<FlightEnd> struck;
+  if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, struck, progress); !s) return s;
+  while (struck) {
+    ++r.refractures;
+    const std::size_t before = clusters.size();
+    auto ended = simulatePdPhase(fragments, object, *struck, o, r, progress);
+    if (!ended) return ended.status();
+    clusters = std::move(ended->clusters);
+    balls_after = std::move(ended->balls);
+    t_rigid = ended->end;
+    r.notes.push_back("struck again at " + std::to_string(struck->end) + " s: back to peridynamics, " +
+                      std::to_string(before) + " pieces became " + std::to_string(clusters.size()));
+    if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, struck, progress); !s) return s;
+  }
   for (const EventCluster& c : clusters)
     for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
   r.clusters = clusters.size();
-
-  // Phase 3: rigid bodies, while there is time left and something to collide with.
-  if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, progress); !s) return s;
   if (r.frames.size() != frame_count) return {ErrorCode::Degenerate, "internal: frames missing"};
   return r;
 }
@@ -991,6 +1120,16 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
                           EventResult& r, const Progress& progress) {
+  std::optional<FlightEnd> never;
+  EventOptions whole = o;
+  whole.refracture_speed = 0;
+  return simulateRigidPhase(fragments, clusters, balls_after, t_rigid, whole, r, never, progress);
+}
+
+Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                          std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
+                          EventResult& r, std::optional<FlightEnd>& struck, const Progress& progress) {
+  struck.reset();
   const std::size_t n = fragments.size();
   std::vector<char> seen(n, 0);
   for (const EventCluster& c : clusters) {
@@ -1118,6 +1257,14 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
     };
     std::size_t steps = 0;
     double t = t_rigid;
+    // Secondary fracture: the pieces of two or more fragments are watched for a strike, and every
+    // body's state before each step is kept to go back to.
+    const bool watch =
+        o.refracture_speed > 0 && r.refractures < o.max_refractures &&
+        std::any_of(clusters.begin(), clusters.end(), [](const EventCluster& c) { return c.members.size() > 1; });
+    std::vector<Pose> pose_before(watch ? world.bodies() : 0);
+    std::vector<Vec3> v_before(pose_before.size()), w_before(pose_before.size());
+    std::string struck_by;
     while (next_frame < frame_count) {
       if (frameTime(next_frame) <= t + 1e-12) {
         place();
@@ -1136,15 +1283,83 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
         t = frameTime(next_frame);
         continue;
       }
+      for (std::size_t k = 0; k < pose_before.size(); ++k)
+        pose_before[k] = world.pose(k), v_before[k] = world.velocity(k), w_before[k] = world.angularVelocity(k);
       world.step();
       ++steps;
       t = t_rigid + world.time();
+      if (watch) {
+        // A strike: a contact the solver pushed on, on a piece of two or more fragments, closing
+        // faster than refracture_speed at its point as the bodies moved before the step.
+        std::size_t hit = clusters.size();
+        double jump = 0;
+        auto pointVelocity = [&](int e, const Vec3& at) -> Vec3 {
+          if (e < 0) return Vec3::Zero(); // the ground or a static mesh
+          const auto k = std::size_t(e);
+          return v_before[k] + w_before[k].cross(at - pose_before[k].position);
+        };
+        for (const RigidWorld::Contact& c : world.contacts()) {
+          const bool a_piece = c.a >= 0 && std::size_t(c.a) < clusters.size() && clusters[c.a].members.size() > 1;
+          const bool b_piece = c.b >= 0 && std::size_t(c.b) < clusters.size() && clusters[c.b].members.size() > 1;
+          if (!a_piece && !b_piece) continue;
+          const double closing = (pointVelocity(c.b, c.point) - pointVelocity(c.a, c.point)).dot(c.normal);
+          if (closing > o.refracture_speed && closing > jump) hit = std::size_t(a_piece ? c.a : c.b), jump = closing;
+        }
+        if (hit < clusters.size()) {
+          // Back to the step's start: every piece as it was, each fragment placed by its piece's pose.
+          FlightEnd back;
+          back.end = t - o.rigid_step;
+          back.centroids.resize(n);
+          back.rotations.resize(n);
+          back.velocities.resize(n);
+          back.angular_velocities.resize(n);
+          back.piece.resize(n);
+          for (std::size_t k = 0; k < clusters.size(); ++k) {
+            const EventCluster& c = clusters[k];
+            for (std::size_t j = 0; j < c.members.size(); ++j) {
+              const std::uint32_t f = c.members[j];
+              const Vec3 arm = pose_before[k].rotation * (c.placed[j] - body_centroid[k]);
+              back.centroids[f] = pose_before[k].position + arm;
+              back.rotations[f] = pose_before[k].rotation.toRotationMatrix() * c.rotation;
+              back.velocities[f] = v_before[k] + w_before[k].cross(arm);
+              back.angular_velocities[f] = w_before[k];
+              back.piece[f] = std::uint32_t(k);
+            }
+          }
+          for (std::size_t b = 0; b < balls_after.size(); ++b) {
+            DynamicSphere ball = balls_after[b];
+            ball.center = pose_before[clusters.size() + b].position;
+            ball.velocity = v_before[clusters.size() + b];
+            ball.touch.clear();
+            ball.touches.clear();
+            back.balls.push_back(std::move(ball));
+          }
+          back.velocity = v_before[hit];
+          // The strike came within the step: the PD phase runs over it, and as long again.
+          back.hold = 2 * o.rigid_step;
+          struck = std::move(back);
+          char text[200];
+          std::snprintf(text, sizeof text,
+                        "; until a piece of %zu fragments was struck at %.4f s (closing at %.3g m/s)",
+                        clusters[hit].members.size(), t - o.rigid_step, jump);
+          struck_by = text;
+          t -= o.rigid_step;
+          break;
+        }
+      }
       if (allAtRest()) {
         if (r.rest_time < 0) r.rest_time = t;
       } else {
         r.rest_time = -1;
       }
       if (!reportPhase(progress, "rigid", (t - t_rigid) / (o.duration - t_rigid))) return cancelledIn("rigid");
+    }
+    if (struck) {
+      // The phase ends at the step before the strike: the PD phase takes it from there.
+      PhaseRecord ph{"rigid, until struck", true, t_rigid, t, since(t0), steps, -1, "", ""};
+      ph.summary = std::to_string(clusters.size()) + " bodies, " + std::to_string(steps) + " steps" + struck_by;
+      r.phases.push_back(ph);
+      return Status::ok();
     }
     place();
     r.at_rest = allAtRest();

@@ -529,6 +529,27 @@ RigidWorld::SleepCounts RigidWorld::sleepCounts() const {
   return out;
 }
 
+std::vector<RigidWorld::Contact> RigidWorld::contacts() const {
+  std::vector<Contact> out;
+  btDispatcher* d = impl_->world.getDispatcher();
+  for (int i = 0; i < d->getNumManifolds(); ++i) {
+    const btPersistentManifold* pm = d->getManifoldByIndexInternal(i);
+    const int a = Impl::entryOf(pm->getBody0()), b = Impl::entryOf(pm->getBody1());
+    for (int c = 0; c < pm->getNumContacts(); ++c) {
+      const btManifoldPoint& p = pm->getContactPoint(c);
+      if (!(p.getAppliedImpulse() > 0)) continue;
+      out.push_back({a, b, eig(p.getPositionWorldOnB()), eig(p.m_normalWorldOnB), double(p.getAppliedImpulse())});
+    }
+  }
+  // Bullet's manifolds are in the order their pairs were found: sort by the entries (stable, so a
+  // pair's points keep Bullet's order) for an order that depends on nothing else.
+  std::stable_sort(out.begin(), out.end(), [](const Contact& x, const Contact& y) {
+    return std::make_pair(std::min(x.a, x.b), std::max(x.a, x.b)) <
+           std::make_pair(std::min(y.a, y.b), std::max(y.a, y.b));
+  });
+  return out;
+}
+
 double RigidWorld::time() const { return impl_->time; }
 std::size_t RigidWorld::bodies() const { return impl_->entries.size(); }
 

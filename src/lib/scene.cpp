@@ -278,11 +278,12 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.max_pieces =
       std::size_t(r.whole(js, "/seeding", "max", 1, kMaxPieces, 10000.0, "must be a whole number from 1 to 100000"));
   const json jp = j.contains("pd") ? j["pd"] : json::object();
-  r.allow(jp, "/pd", {"mode", "spacing", "points"});
+  r.allow(jp, "/pd", {"mode", "spacing", "points", "refracture_speed"});
   const std::string mode = r.text(jp, "/pd", "mode", {"fragment", "volumetric", "none"}, std::string("fragment"));
   s.mode = mode == "volumetric" ? sim::PdMode::Volumetric : sim::PdMode::PerFragment;
   s.pd = mode != "none";
   s.spacing = jp.contains("spacing") ? r.positive(jp, "/pd", "spacing") : 0.0;
+  s.refracture_speed = r.number(jp, "/pd", "refracture_speed", 0.0);
   s.points =
       std::size_t(r.whole(jp, "/pd", "points", 100, kMaxPoints, 20000.0, "must be a whole number from 100 to 5000000"));
   if (r.failed()) return bad();
@@ -424,6 +425,10 @@ Status validate(const Scene& s) {
     r.fail("/seeding/max", "must be a whole number from 1 to 100000");
   if (!positive(s.sigma_relative)) r.fail("/seeding/sigma", "must be positive");
   if (!(s.spacing == 0 || positive(s.spacing))) r.fail("/pd/spacing", "must be positive");
+  if (!(s.refracture_speed >= 0 && s.refracture_speed <= kMaxSpeed))
+    r.fail("/pd/refracture_speed", "must be zero or more");
+  if (s.refracture_speed > 0 && s.mode == sim::PdMode::Volumetric)
+    r.fail("/pd/refracture_speed", "needs one point per fragment (mode fragment)");
   // The point count matters only where it sets the volumetric lattice.
   if (s.pd && s.mode == sim::PdMode::Volumetric && s.spacing == 0 &&
       !(s.points >= 100 && double(s.points) <= kMaxPoints))
@@ -718,6 +723,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   eo.duration = s.duration;
   eo.frame_rate = s.frame_rate;
   eo.pd = s.pd;
+  eo.refracture_speed = s.refracture_speed;
   auto contact = sim::firstContact(object, eo);
   if (!contact) {
     std::string message = contact.status().message();
@@ -1085,7 +1091,8 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   // Report.
   double sim_seconds = 0, all_but_output = 0;
   for (const StageRecord& st : out.stages) {
-    if (st.name == "flight" || st.name == "peridynamics" || st.name == "rigid") sim_seconds += st.seconds;
+    if (st.name == "flight" || st.name.rfind("peridynamics", 0) == 0 || st.name.rfind("rigid", 0) == 0)
+      sim_seconds += st.seconds;
     if (st.name != "render" && st.name != "export") all_but_output += st.seconds;
   }
   const double frame_count = out.event ? double(out.event->frames.size()) : 1.0;
@@ -1150,6 +1157,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
                        {"points", e.points},
                        {"bonds", e.bonds},
                        {"broken_bonds", e.broken_bonds},
+                       {"refractures", e.refractures},
                        {"pd_time_step", e.pd_time_step},
                        {"wave_crossing", e.wave_crossing},
                        {"pd_energy_error", e.pd_energy_error},

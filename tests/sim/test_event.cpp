@@ -472,3 +472,53 @@ TEST(Event, ARowDroppedOntoAStaticMeshRestsOnItAsOnAGroundAtItsHeight) {
   // Every piece ends on the table's top, within its footprint.
   for (const Pose& p : on_table->final_pose) EXPECT_LT(std::abs(p.position.x()), 0.5);
 }
+
+// Secondary fracture: a row of four glass cubes dropped 20 cm lands whole (the drop is far too soft to
+// break it) and rests; a 0.5 kg ball lobbed from 24 m away then strikes its end at 40 m/s. Without
+// refracture_speed the rigid row only bounces off; with it, the strike sends the event back to
+// peridynamics from the step before it, and the row breaks: more pieces after the second contact
+// than before it, every switch booked.
+TEST(Event, ARowThatLandedWholeBreaksWhenABallStrikesItAgain) {
+  Blocks b;
+  for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 0, 0.225));
+  const mesh::TriangleMesh object = b.whole();
+  EventOptions o;
+  o.material = materialPreset("glass").value();
+  o.ground = EventGround{0, 0.6, 0.15};
+  o.duration = 1.2, o.frame_rate = 60;
+  // The ball reaches the row's first face (x = -0.025, z = 0.025) at t = 0.8 s.
+  const double t = 0.8, speed = 40, fall = 0.5 * 9.81 * t * t;
+  o.impactors.push_back({0.02, 0.5, Vec3(-0.045 - speed * t, 0, 0.025 + fall), Vec3(speed, 0, 0)});
+  auto whole = simulateEvent(b.fragments, object, o);
+  ASSERT_TRUE(whole.isOk()) << whole.status().message();
+  EXPECT_EQ(whole->refractures, 0u);
+  EXPECT_EQ(whole->clusters, 1u) << "the ball only bounces off a rigid row";
+  o.refracture_speed = 1.0;
+  auto again = simulateEvent(b.fragments, object, o);
+  ASSERT_TRUE(again.isOk()) << again.status().message();
+  EXPECT_GE(again->refractures, 1u);
+  EXPECT_GT(again->clusters, 1u) << "the strike broke the row";
+  // The first PD phase (the landing) left it whole; the phases say where the strike came.
+  std::size_t pd_phases = 0, struck = 0;
+  for (const PhaseRecord& ph : again->phases) {
+    pd_phases += ph.name.rfind("peridynamics", 0) == 0;
+    if (ph.name == "rigid, until struck") {
+      ++struck;
+      EXPECT_GT(ph.end, 0.7);
+      EXPECT_LT(ph.end, 0.81);
+    }
+  }
+  EXPECT_EQ(pd_phases, 2u);
+  EXPECT_EQ(struck, 1u);
+  ASSERT_EQ(again->switches.size(), 4u);
+  EXPECT_EQ(again->switches[2].name, "rigid to peridynamics");
+  // (The return lifts a piece that Bullet's tolerance left pressed into the ground out of the PD
+  // penalty, which would otherwise hold energy the bodies did not have.)
+  for (const PhaseSwitch& s : again->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  EXPECT_EQ(again->frames.size(), whole->frames.size());
+  // Until the strike both runs are the same event.
+  EXPECT_EQ(again->frames[40][0].position, whole->frames[40][0].position);
+}

@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -1142,4 +1143,44 @@ TEST(Scene, TheObjectsListIsCheckedByPath) {
   unsetenv("CLEAVE_SWEETHOME3D_FURNITURE");
   unsetenv("XDG_CACHE_HOME");
   EXPECT_NE(crc.find("CRC-32 does not match"), std::string::npos) << crc;
+}
+
+// Secondary fracture (data/scenes/box-dropped-then-struck.json): a stone box dropped from 2 m cracks
+// into a few pieces, the largest holding most of it; a ball then strikes it where it lies. Without
+// refracture_speed the ball bounces off the rigid pieces, and the pieces after the second contact are
+// those before it; with it, the struck piece goes back to peridynamics and breaks further.
+TEST(Scene, ABoxThatSurvivedItsDropBreaksFurtherWhenABallStrikesIt) {
+  auto scene = loadScene(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/box-dropped-then-struck.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  scene->fragment_format.reset();
+  scene->gltf = false;
+  EXPECT_EQ(scene->refracture_speed, 1.0);
+  Scene once = scene.value();
+  once.refracture_speed = 0;
+  auto before = runScene(once);
+  ASSERT_TRUE(before.isOk()) << before.status().message();
+  auto after = runScene(scene.value());
+  ASSERT_TRUE(after.isOk()) << after.status().message();
+  const sim::EventResult &b = *before->event, &a = *after->event;
+  EXPECT_EQ(b.refractures, 0u);
+  EXPECT_GE(a.refractures, 1u);
+  // The drop left it mostly whole: its largest piece holds most of its mass.
+  std::map<std::uint32_t, double> mass;
+  double total = 0;
+  for (const SceneFragment& f : before->fragments) mass[f.piece] += f.mass, total += f.mass;
+  double largest = 0;
+  for (const auto& [piece, m] : mass) largest = std::max(largest, m);
+  EXPECT_GT(largest, 0.5 * total);
+  EXPECT_GT(a.clusters, b.clusters) << "the strike broke it further";
+  const StageRecord* struck = stage(after.value(), "rigid, until struck");
+  ASSERT_TRUE(struck) << "the rigid phase stopped at the strike";
+  EXPECT_NE(struck->summary.find("struck at 1.1"), std::string::npos) << struck->summary;
+  ASSERT_TRUE(stage(after.value(), "peridynamics, struck again"));
+  for (const sim::PhaseSwitch& s : a.switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  bool said = false;
+  for (const std::string& w : after->warnings) said = said || w.find("struck again at") != std::string::npos;
+  EXPECT_TRUE(said);
 }

@@ -82,9 +82,10 @@ struct Scene {
   std::size_t max_pieces = 10000;
   // PD resolution.
   sim::PdMode mode = sim::PdMode::PerFragment;
-  bool pd = true;             ///< false: the object stays whole (rigid only)
-  double spacing = 0;         ///< m, volumetric mode (0: from `points`)
-  std::size_t points = 20000; ///< volumetric mode without a spacing: about this many points
+  bool pd = true;              ///< false: the object stays whole (rigid only)
+  double spacing = 0;          ///< m, volumetric mode (0: from `points`)
+  std::size_t points = 20000;  ///< volumetric mode without a spacing: about this many points
+  double refracture_speed = 0; ///< m/s, sim::EventOptions::refracture_speed (0: a piece stays whole once rigid)
   // Time.
   double duration = 3, frame_rate = 60;
   // Outputs.

@@ -132,6 +132,13 @@ struct EventOptions {
   /// diagonal are pushed apart (RigidWorld::separate) before the first rigid step.
   double overlap_tolerance = 1e-3;
   bool pd = true; ///< false: no PD phase (the object stays whole; a shatter-only or rigid scene)
+  /// Secondary fracture (one point per fragment): a piece of two or more fragments whose velocity
+  /// changes by more than this (m/s, beyond gravity's) in one rigid step (a ball, the ground or
+  /// another piece struck it) sends the event back to peridynamics from the step before, every piece
+  /// as it is then (bonds only within each piece), and then to rigid bodies again. 0: off (a piece
+  /// stays whole once rigid).
+  double refracture_speed = 0;
+  std::size_t max_refractures = 4; ///< at most this many returns to peridynamics
   /// Worker threads for the event (the PD phase is threaded); 0: those of the calling context (all
   /// cores by default). The result does not depend on it.
   int threads = 0;
@@ -193,6 +200,7 @@ struct EventResult {
   bool at_rest = false;           ///< every piece below rest_speed at the end (impactors aside)
   double rest_time = -1;          ///< s, from when every piece stayed at rest; negative if never
   std::vector<std::string> notes; ///< what the event chose and found, one line each
+  std::size_t refractures = 0;    ///< returns to peridynamics (EventOptions::refracture_speed)
 };
 
 /// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground,
@@ -223,6 +231,14 @@ struct FlightEnd {
   Vec3 velocity = Vec3::Zero(); ///< m/s: the object's at `end`
   Vec3 shift = Vec3::Zero();    ///< m: how far the object moved by `end`
   std::vector<Vec3> centroids;  ///< m: each fragment's centroid at `end`
+  /// A return to peridynamics from the rigid phase (secondary fracture) starts from pieces that have
+  /// moved apart and turned; all empty after a flight.
+  std::vector<Eigen::Matrix3d> rotations; ///< per fragment: its turn since time 0
+  std::vector<Vec3> velocities;           ///< per fragment: its centroid's velocity, m/s
+  std::vector<Vec3> angular_velocities;   ///< per fragment: its piece's spin, rad/s
+  std::vector<std::uint32_t> piece;       ///< per fragment: its piece; bonds join one piece's only
+  std::vector<DynamicSphere> balls;       ///< the balls as they are at `end`
+  double hold = 0; ///< s: the PD phase runs at least this long (a return: until the strike has come)
 };
 
 /// The event's first phase, on its own: the object (its fragments, which make up `object`) moves with
@@ -288,6 +304,13 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls, double start, const EventOptions& options,
                           EventResult& result, const Progress& progress = {});
+/// The same, stopping where a piece of two or more fragments is struck (options.refracture_speed >
+/// 0): `struck` is then set to the state of every piece and ball before the step that struck it
+/// (its `end` that step's start, its `piece` the pieces), the frames end before it, and the phase is
+/// recorded as "rigid, until struck". Unset: it ran to the end, as the overload above.
+Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                          std::span<const DynamicSphere> balls, double start, const EventOptions& options,
+                          EventResult& result, std::optional<FlightEnd>& struck, const Progress& progress = {});
 
 /// Runs the event for the pre-fractured object (`fragments`, which make up `object`).
 /// `progress` gets the stages "flight", "peridynamics" and "rigid" (each to 1 when it is done);

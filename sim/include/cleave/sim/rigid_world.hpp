@@ -129,6 +129,17 @@ public:
   /// Whether body k is asleep (Bullet's deactivation, or fixed by `sleep_by_body`): it will not move
   /// until something wakes it.
   bool asleep(std::size_t k) const;
+  /// A contact point of the last step: the two entries it joins (bodies and spheres by their index;
+  /// -1 for the ground or a static mesh), where it is (m, on b), its normal (from b toward a) and the
+  /// impulse the solver applied along it (N·s).
+  struct Contact {
+    int a = -1, b = -1;
+    Vec3 point = Vec3::Zero(), normal = Vec3::UnitZ();
+    double impulse = 0;
+  };
+  /// Every contact point of the last step that the solver pushed on (impulse > 0), in a fixed order
+  /// (by the pair's entries, then Bullet's points).
+  std::vector<Contact> contacts() const;
   /// How many bodies are fixed by `sleep_by_body` now, and how many times one was fixed or freed.
   struct SleepCounts {
     std::size_t fixed_now = 0, fixings = 0, freeings = 0;
