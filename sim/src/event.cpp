@@ -112,11 +112,18 @@ Result<std::optional<volume::DistanceField>> colliderField(const mesh::TriangleM
     near.source.push_back(std::uint32_t(t));
   }
   if (near.triangles.empty()) return std::optional<volume::DistanceField>();
-  const double area = mesh::surfaceArea(near);
-  // The band holds about 2 · area · reach / voxel³ voxels.
+  // The band holds about 2 · area · reach / voxel³ voxels, of the triangles' area within the region
+  // (each at most the region's cross-section: a floor far wider than the object).
+  mesh::Vec3 e = region.extent() + mesh::Vec3::Constant(2 * reach);
+  std::sort(e.data(), e.data() + 3);
+  double area = 0;
+  for (const mesh::Triangle& t : near.triangles) {
+    const Vec3 &a = near.vertices[t[0]], &b = near.vertices[t[1]], &c = near.vertices[t[2]];
+    area += std::min(0.5 * (b - a).cross(c - a).norm(), e[1] * e[2]);
+  }
   voxel = std::max(voxel, std::cbrt(2 * area * reach / kColliderFieldVoxels));
   reach = std::max(reach, 2 * voxel);
-  auto field = volume::DistanceField::fromMesh(near, voxel, reach, 4 * kColliderFieldVoxels);
+  auto field = volume::DistanceField::fromMesh(near, voxel, reach, 4 * kColliderFieldVoxels, region);
   if (!field) return field.status();
   return std::optional<volume::DistanceField>(std::move(field).value());
 }

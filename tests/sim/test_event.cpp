@@ -413,6 +413,16 @@ TEST(Flight, ADropMeetsAStaticSheetWhenTheClosedFormSaysAndRestingOnItIsHeld) {
   EXPECT_NEAR(end->contact.normal.z(), -1, 1e-6);
   EXPECT_NEAR(r.contact_speed, speed, 2 * voxel / t);
   EXPECT_NEAR(end->contact.point.z(), 0.5, 2 * voxel);
+  // A floor 100 m across under the 25 cm object: only its band near the object's path is built.
+  const mesh::TriangleMesh floor = sheet(50, 0.5);
+  EventOptions wide = o;
+  wide.colliders = {{&floor, 0.5, 0.2}};
+  EventResult rw;
+  auto onto_floor = simulateFlight(b.fragments, object, wide, rw);
+  ASSERT_TRUE(onto_floor.isOk()) << onto_floor.status().message();
+  EXPECT_EQ(onto_floor->contact.collider, 0);
+  EXPECT_LE(rw.contact_time, t);
+  EXPECT_GT(rw.contact_time, t - 2 * voxel / speed);
   // Without the sheet, nothing is hit before the end.
   EventOptions bare = o;
   bare.colliders.clear();

@@ -269,7 +269,8 @@ struct LeafTriangles {
 };
 
 openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb::math::Transform::Ptr& xform,
-                                     double voxel, double half_width, LeafTriangles& lists) {
+                                     double voxel, double half_width, LeafTriangles& lists,
+                                     const openvdb::CoordBBox* domain = nullptr) {
   using Leaf = openvdb::FloatTree::LeafNodeType;
   constexpr int kDim = Leaf::DIM;
   const double reach = half_width * voxel, reach2 = reach * reach;
@@ -290,7 +291,8 @@ openvdb::FloatGrid::Ptr unsignedBand(const mesh::TriangleMesh& m, const openvdb:
                               openvdb::Coord(int(std::floor(b.x())), int(std::floor(b.y())), int(std::floor(b.z()))));
   };
   for (std::uint32_t t = 0; t < m.triangleCount(); ++t) {
-    const openvdb::CoordBBox box = indexBox(t);
+    openvdb::CoordBBox box = indexBox(t);
+    if (domain) box.intersect(*domain); // only the voxels asked for
     if (box.empty()) continue;
     const mesh::Triangle& tri = m.triangles[t];
     const mesh::Vec3& a = m.vertices[tri[0]];
@@ -996,7 +998,7 @@ DistanceField& DistanceField::operator=(DistanceField&&) noexcept = default;
 DistanceField::~DistanceField() = default;
 
 Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, double voxel, double reach,
-                                              double budget_voxels) {
+                                              double budget_voxels, const mesh::Aabb& domain) {
   if (input.triangles.empty()) return {ErrorCode::EmptyMesh, "distance field of a mesh without triangles"};
   if (!mesh::isStructurallyValid(input)) {
     for (const mesh::Vec3& p : input.vertices)
@@ -1009,7 +1011,19 @@ Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, d
   const mesh::Aabb box = mesh::referencedBounds(input);
   if ((box.extent().maxCoeff() + 2 * reach) / voxel > 1 << 20)
     return {ErrorCode::InvalidArgument, "distance field would have more than 2^20 voxels along an axis"};
-  const double estimate = mesh::surfaceArea(input) / (voxel * voxel) * 2 * (reach / voxel) + 1;
+  // Within a domain a triangle's band is at most the domain's (grown by the reach) across.
+  double area = 0;
+  double across = HUGE_VAL;
+  if (!domain.empty()) {
+    mesh::Vec3 e = domain.extent() + mesh::Vec3::Constant(2 * reach);
+    std::sort(e.data(), e.data() + 3);
+    across = e[1] * e[2];
+  }
+  for (const mesh::Triangle& t : input.triangles) {
+    const mesh::Vec3 &a = input.vertices[t[0]], &b = input.vertices[t[1]], &c = input.vertices[t[2]];
+    area += std::min(0.5 * (b - a).cross(c - a).norm(), across);
+  }
+  const double estimate = area / (voxel * voxel) * 2 * (reach / voxel) + 1;
   if (estimate > budget_voxels) {
     char text[200];
     std::snprintf(text, sizeof text,
@@ -1026,11 +1040,26 @@ Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, d
   impl->bounds = box;
   impl->bounds.extend(box.min - mesh::Vec3::Constant(reach));
   impl->bounds.extend(box.max + mesh::Vec3::Constant(reach));
+  if (!domain.empty())
+    for (int k = 0; k < 3; ++k) {
+      impl->bounds.min[k] = std::max(impl->bounds.min[k], domain.min[k] - reach);
+      impl->bounds.max[k] = std::min(impl->bounds.max[k], domain.max[k] + reach);
+    }
+  if (impl->bounds.empty()) impl->bounds = mesh::Aabb(); // nothing of the mesh comes near the domain
   impl->moved = input;
   for (mesh::Vec3& v : impl->moved.vertices) v = (v - impl->origin) * impl->scale;
   const double grid_voxel = voxel * impl->scale;
+  // The domain in the grid's index space, grown by the reach.
+  std::optional<openvdb::CoordBBox> index_domain;
+  if (!domain.empty()) {
+    const mesh::Vec3 lo = ((domain.min - impl->origin) * impl->scale / grid_voxel).array() - reach / voxel;
+    const mesh::Vec3 hi = ((domain.max - impl->origin) * impl->scale / grid_voxel).array() + reach / voxel;
+    index_domain =
+        openvdb::CoordBBox(openvdb::Coord(int(std::floor(lo.x())), int(std::floor(lo.y())), int(std::floor(lo.z()))),
+                           openvdb::Coord(int(std::ceil(hi.x())), int(std::ceil(hi.y())), int(std::ceil(hi.z()))));
+  }
   impl->grid = unsignedBand(impl->moved, openvdb::math::Transform::createLinearTransform(grid_voxel), grid_voxel,
-                            reach / voxel, impl->lists);
+                            reach / voxel, impl->lists, index_domain ? &*index_domain : nullptr);
   return DistanceField(std::move(impl));
 }
 

@@ -158,11 +158,13 @@ public:
   /// @param reach the band's half width, >= 2 voxels (length units): distances up to it are held,
   ///        beyond it (and outside bounds()) distance() reads `reach`.
   /// @param budget_voxels refuse a band estimated to hold more voxels than this.
+  /// @param domain when not empty, only the band within it (grown by the reach) is built, and outside
+  ///        it distance() reads `reach` (a large floor under a small object; length units).
   /// @return EmptyMesh for no triangles; NonFiniteInput for NaN or infinite coordinates;
   ///         InvalidArgument for out-of-range indices, a bad voxel or reach, more than 2^20 voxels along
   ///         an axis, or a band over the budget (the message gives the estimate).
   static Result<DistanceField> fromMesh(const mesh::TriangleMesh& mesh, double voxel, double reach,
-                                        double budget_voxels = 2e7);
+                                        double budget_voxels = 2e7, const mesh::Aabb& domain = {});
   DistanceField(DistanceField&&) noexcept;
   DistanceField& operator=(DistanceField&&) noexcept;
   ~DistanceField();
@@ -170,7 +172,8 @@ public:
   double voxelSize() const;
   double reach() const;
   std::size_t activeVoxelCount() const;
-  /// The mesh's box grown by the reach: outside it, every distance is at least the reach.
+  /// The mesh's box grown by the reach (cut to the domain's grown by it): outside it, every distance
+  /// reads the reach.
   const mesh::Aabb& bounds() const;
   /// Unsigned distance at p (length units), clamped to reach().
   double distance(const mesh::Vec3& p) const;
