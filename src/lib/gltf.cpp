@@ -120,12 +120,19 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
   // Materials in the file: the asset's that some triangle uses, the default outer surface where a
   // triangle has none, the fracture surface. Keys: the asset's index, kNoMaterial, kCapMaterial.
   constexpr std::uint32_t kNo = mesh::SurfaceAttributes::kNoMaterial, kCap = mesh::CornerAttributes::kCapMaterial;
+  // A fragment's own colour (GltfFragment::colour) is a material of its own: key kColour + f.
+  constexpr std::uint32_t kColour = 0xf0000000u;
+  if (fragments.size() >= kCap - kColour)
+    return {ErrorCode::InvalidArgument, file + ": too many fragments for one file"};
+  auto outerKey = [&](std::size_t f) { return fragments[f].colour ? kColour + std::uint32_t(f) : kNo; };
   std::vector<std::uint32_t> used = {kCap}; // the fracture material is always there
-  for (const GltfFragment& fr : fragments)
+  for (std::size_t f = 0; f < fragments.size(); ++f) {
+    const GltfFragment& fr = fragments[f];
     for (std::size_t t = 0; t < fr.mesh->triangleCount(); ++t) {
       const bool cap = t < fr.cap.size() && fr.cap[t];
-      used.push_back(cap ? kCap : fr.attributes ? fr.attributes->material[t] : kNo);
+      used.push_back(cap ? kCap : fr.attributes ? fr.attributes->material[t] : outerKey(f));
     }
+  }
   // The asset's in their order, then the outer default, then the fracture surface last.
   auto rank = [&](std::uint32_t key) { return key == kNo ? kCap : key == kCap ? kNo : key; };
   auto byRank = [&](std::uint32_t x, std::uint32_t y) { return rank(x) < rank(y); };
@@ -149,7 +156,7 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
     for (std::uint32_t t = 0; t < m.triangleCount(); ++t) {
       if (!(normals[3 * t].norm() > 0)) continue;
       const bool cap = t < fr.cap.size() && fr.cap[t];
-      order.push_back({cap ? kCap : attr ? attr->material[t] : kNo, t});
+      order.push_back({cap ? kCap : attr ? attr->material[t] : outerKey(f), t});
     }
     std::stable_sort(order.begin(), order.end(),
                      [&](const auto& x, const auto& y) { return byRank(x.first, y.first); });
@@ -278,6 +285,12 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
           fracture["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", index}, {"texCoord", 0}};
       }
       materials.push_back(fracture);
+    } else if (key >= kColour && key < kCap) {
+      const std::array<float, 3>& c = *fragments[key - kColour].colour;
+      materials.push_back(
+          {{"name", "object " + std::to_string(key - kColour)},
+           {"pbrMetallicRoughness",
+            {{"baseColorFactor", {c[0], c[1], c[2], 1.0}}, {"metallicFactor", 0.0}, {"roughnessFactor", 0.6}}}});
     } else if (key == kNo) {
       materials.push_back({{"name", "outer surface"},
                            {"pbrMetallicRoughness",

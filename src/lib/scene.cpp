@@ -997,9 +997,10 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       } else {
         // The static objects after the fragments, each a node that stays where it is.
         std::vector<std::vector<RigidPose>> frames = out.event->frames;
-        for (const mesh::TriangleMesh& m : statics) {
+        for (std::size_t q = 0; q < statics.size(); ++q) {
+          const mesh::TriangleMesh& m = statics[q];
           const mesh::Vec3 c = mesh::vertexBounds(m).center();
-          parts.push_back({&m, {}, {}, c, nullptr});
+          parts.push_back({&m, {}, {}, c, nullptr, s.statics[q].colour});
           for (std::vector<RigidPose>& f : frames) f.push_back({c, Eigen::Quaterniond::Identity()});
         }
         if (auto st = writeGlb(parts, frames, path, go); !st) return st;

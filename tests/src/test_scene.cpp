@@ -1088,6 +1088,15 @@ TEST(Scene, AGlassDroppedOntoAStaticFurnitureTableBreaksAndRestsOnItsTop) {
   std::size_t with_mesh = 0;
   for (const auto& node : doc["nodes"]) with_mesh += node.contains("mesh");
   EXPECT_EQ(with_mesh, r->fragments.size() + 1);
+  // The table has its own colour (SceneStatic::colour), not the object's.
+  bool wood = false;
+  for (const auto& m : doc["materials"]) {
+    const auto& c = m["pbrMetallicRoughness"]["baseColorFactor"];
+    wood = wood || (std::abs(c[0].get<double>() - scene->statics[0].colour[0]) < 1e-6 &&
+                    std::abs(c[1].get<double>() - scene->statics[0].colour[1]) < 1e-6 &&
+                    std::abs(c[2].get<double>() - scene->statics[0].colour[2]) < 1e-6);
+  }
+  EXPECT_TRUE(wood);
 }
 
 // The list of objects is checked by path: a second object that can break, a list with none, a static

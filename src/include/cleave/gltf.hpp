@@ -19,6 +19,7 @@
 
 #include <array>
 #include <filesystem>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -35,6 +36,9 @@ struct GltfFragment {
   std::span<const std::array<float, 6>> uv;
   mesh::Vec3 centroid = mesh::Vec3::Zero();
   const mesh::CornerAttributes* attributes = nullptr;
+  /// Linear RGB in [0, 1] for its triangles that have no material of the asset's (a scene's static
+  /// objects); empty: GltfOptions::outer_colour.
+  std::optional<std::array<float, 3>> colour;
 };
 
 /// A shatter result's fragments as glTF fragments (pointing into `result`, which must outlive them).
