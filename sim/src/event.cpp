@@ -1,6 +1,8 @@
 #include "bond_kernel.hpp"
 
+#include <cleave/mesh/diagnostics.hpp>
 #include <cleave/mesh/impact.hpp>
+#include <cleave/mesh/mass_properties.hpp>
 #include <cleave/sim/event.hpp>
 #include <cleave/sim/rigid_world.hpp>
 #include <cleave/volume/level_set.hpp>
@@ -220,6 +222,41 @@ Result<ColliderHit> colliderContact(const mesh::TriangleMesh& object, const mesh
   return hit;
 }
 
+// A mesh impactor's first contact with the object, which moves relative to it by w t + ½ a t² (m/s,
+// m/s²) up to `until`: both ways, the object's vertices in the impactor's field and the impactor's in
+// the object's (a corner that strikes a face between the face's vertices), the earlier. As
+// sweepUnderGravity: nullopt when nothing moves, Degenerate when it misses; the point is on the object
+// at time 0 and the normal out of it toward the impactor.
+std::optional<Result<mesh::Impact>> meshImpactorContact(const mesh::TriangleMesh& object,
+                                                        const mesh::TriangleMesh& impactor, const Vec3& w,
+                                                        const Vec3& a, double until) {
+  if (!(w.squaredNorm() > 0) && !(a.squaredNorm() > 0)) return std::nullopt;
+  auto forward = colliderContact(object, impactor, w, a, until);
+  if (!forward) return Result<mesh::Impact>(forward.status());
+  auto backward = colliderContact(impactor, object, -w, -a, until);
+  if (!backward) return Result<mesh::Impact>(backward.status());
+  mesh::Impact out;
+  if (forward->touching || backward->touching) {
+    out.overlapping = true;
+    return Result<mesh::Impact>(out);
+  }
+  const bool fore = forward->time >= 0 && (backward->time < 0 || forward->time <= backward->time);
+  const ColliderHit& hit = fore ? *forward : *backward;
+  if (hit.time < 0) return Result<mesh::Impact>(Status{ErrorCode::Degenerate, "the impactor misses the object"});
+  const double t = hit.time;
+  out.time = t;
+  if (fore) {
+    out.point = object.vertices[hit.vertex];
+    out.normal = hit.normal;
+  } else { // the impactor's vertex, where it meets the object (which stands still in this frame)
+    out.point = impactor.vertices[hit.vertex] - w * t - 0.5 * a * t * t;
+    out.normal = -hit.normal;
+  }
+  out.normal_speed = std::max(0.0, out.normal.dot(w + a * t));
+  out.travel = (w * t + 0.5 * a * t * t).norm();
+  return Result<mesh::Impact>(out);
+}
+
 // Whether the object stands on the ground at time 0 (touching it and not moving into or away from
 // it): the ground then carries its weight, and only an impactor can start the event.
 bool standing(const mesh::TriangleMesh& object, const EventOptions& o) {
@@ -380,7 +417,9 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
     // Relative motion is a straight line when both feel gravity. For an object standing on the ground
     // the ball also drops relative to it, by ½ g_rel t²: see sweepUnderGravity.
     const Vec3 w = b.velocity - o.velocity, g_rel = o.gravity - g;
-    if (g_rel.squaredNorm() > 0)
+    if (b.mesh) // the object relative to the impactor: −w, −g_rel
+      hits[k] = meshImpactorContact(object, *b.mesh, -w, -g_rel, o.duration);
+    else if (g_rel.squaredNorm() > 0)
       hits[k] = sweepUnderGravity(target, centre, reach, b, w, g_rel, o.duration);
     else if (w.norm() > 0)
       hits[k] = target.predict(b.position, b.radius, w);
@@ -447,6 +486,7 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
     for (const EventImpactor& b : o.impactors) balls.push_back(flight(b.position, b.velocity, t));
     r.frames.push_back(std::move(poses));
     r.impactor_paths.push_back(std::move(balls));
+    r.impactor_turns.emplace_back(o.impactors.size(), Eigen::Quaterniond::Identity());
   };
   while (next_frame < frame_count && (frameTime(next_frame) < t_flight_end || r.contact_time < 0))
     flightFrame(frameTime(next_frame++));
@@ -511,8 +551,9 @@ double waveCrossing(const mesh::TriangleMesh& object, const Material& material) 
 // points' rotation a body's inertia does not take) is named in the switch's record.
 Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> fragments,
                      const std::vector<std::vector<std::uint32_t>>& members, const std::vector<double>& weight,
-                     const std::vector<Vec3>& shifted, std::span<const Eigen::Matrix3d> turns, double h, double t_rigid,
-                     const EventOptions& o, PdPhaseEnd& ended, EventResult& r) {
+                     const std::vector<Vec3>& shifted, std::span<const Eigen::Matrix3d> turns,
+                     std::span<const double> obstacle_mass, double h, double t_rigid, const EventOptions& o,
+                     PdPhaseEnd& ended, EventResult& r) {
   const std::size_t n = fragments.size();
   const Vec3 u = o.up.normalized();
   const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
@@ -602,6 +643,11 @@ Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> frag
     out.momentum_after += b.mass * b.velocity;
     out.energy_after += 0.5 * b.mass * b.velocity.squaredNorm();
     balls_after.push_back(b);
+  }
+  for (std::size_t k = 0; k < obstacle_mass.size(); ++k) { // the mesh impactors go on as they are
+    const Vec3& v = solver.obstacleVelocities()[k];
+    out.momentum_after += obstacle_mass[k] * v;
+    out.energy_after += 0.5 * obstacle_mass[k] * v.squaredNorm();
   }
   out.momentum_error = (out.momentum_before - out.momentum_after).norm() / std::max(out.momentum_before.norm(), 1e-300);
   out.energy_error =
@@ -765,7 +811,12 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   // object's box at the contact grown by half its diagonal), reaching as far as the largest fragment does
   // from its point; each fragment meets it with its hull's corners (SolverOptions::probes).
   std::vector<std::shared_ptr<const volume::DistanceField>> fields;
-  if (!o.colliders.empty()) {
+  const bool meshes =
+      std::any_of(o.impactors.begin(), o.impactors.end(), [](const EventImpactor& b) { return b.mesh != nullptr; });
+  // Per impactor: its DynamicSphere (a ball) or its Obstacle (a mesh), -1 for the other.
+  std::vector<int> sphere_of(o.impactors.size(), -1), obstacle_of(o.impactors.size(), -1);
+  std::vector<double> obstacle_mass;
+  if (!o.colliders.empty() || meshes) {
     mesh::Aabb region = mesh::vertexBounds(object);
     const double diagonal = region.diagonal();
     region.min += shift - Vec3::Constant(0.5 * diagonal), region.max += shift + Vec3::Constant(0.5 * diagonal);
@@ -785,9 +836,16 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       reach = 0.5 * points.spacing;
     } else {
       so.probe_offset.push_back(0);
+      if (meshes) so.plane_offset.push_back(0);
       for (std::size_t f = 0; f < n; ++f) {
         for (const Vec3& c : convexHullCorners(fragments[f].mesh->vertices))
           so.probes.push_back(turn(f) * (c - fragments[f].centroid));
+        if (meshes) { // the hull's faces, for a thrown mesh's corners
+          std::vector<Vec3> turned;
+          for (const Vec3& p : fragments[f].mesh->vertices) turned.push_back(turn(f) * (p - fragments[f].centroid));
+          for (const Eigen::Vector4d& pl : convexHullPlanes(turned)) so.probe_planes.push_back(pl);
+          so.plane_offset.push_back(std::uint32_t(so.probe_planes.size()));
+        }
         for (std::size_t q = so.probe_offset.back(); q < so.probes.size(); ++q)
           reach = std::max(reach, so.probes[q].norm());
         so.probe_offset.push_back(std::uint32_t(so.probes.size()));
@@ -811,14 +869,50 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       ob.restitution = o.colliders[k].restitution;
       ob.friction = o.colliders[k].friction;
       so.obstacles.push_back(std::move(ob));
+      obstacle_mass.push_back(0);
       raised(o.colliders[k].restitution, "static collider " + std::to_string(k) + "'s");
     }
-    if (so.obstacles.empty()) so.probe_offset.clear(), so.probes.clear();
+    // Mesh impactors: each a moving obstacle of its mass, its field built where it is now.
+    for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+      const EventImpactor& b = o.impactors[k];
+      if (!b.mesh) continue;
+      const Vec3 at = again ? flown.balls[k].center : flight(b.position, b.velocity, t_flight_end);
+      mesh::TriangleMesh placed = *b.mesh;
+      for (Vec3& v : placed.vertices) v += at - b.position;
+      auto field = colliderField(placed, region, voxel, reach + 3 * voxel);
+      if (!field)
+        return Status(field.status().code(), "impactor " + std::to_string(k) + ": " + field.status().message());
+      if (!field->has_value()) continue; // nowhere near the pieces in this phase: it flies on
+      auto shared = std::make_shared<const volume::DistanceField>(std::move(**field));
+      fields.push_back(shared);
+      Obstacle ob;
+      // A closed impactor is met by the fragments' deepest corners (signed); an open one as a static
+      // collider is, by its nearest point.
+      ob.is_signed = mesh::edgeTopology(*b.mesh).closed;
+      if (ob.is_signed)
+        ob.distance = [shared](const Vec3& p, Vec3& gradient) { return shared->signedDistance(p, gradient); };
+      else
+        ob.distance = [shared](const Vec3& p, Vec3& gradient) { return shared->distance(p, gradient); };
+      if (ob.is_signed) ob.corners = convexHullCorners(placed.vertices);
+      // As stiff as a ball is at a penetration of one spacing (K h, K = ground_k / h): a thrown
+      // body is hard, not a floor (ground_compliance is the floor's).
+      ob.stiffness = ground_k;
+      ob.restitution = b.restitution;
+      ob.mass = b.mass;
+      ob.velocity = again ? flown.balls[k].velocity : Vec3(b.velocity + g * t_flight_end);
+      obstacle_of[k] = int(so.obstacles.size());
+      so.obstacles.push_back(std::move(ob));
+      obstacle_mass.push_back(b.mass);
+    }
+    if (so.obstacles.empty())
+      so.probe_offset.clear(), so.probes.clear(), so.plane_offset.clear(), so.probe_planes.clear();
   }
   for (std::size_t k = 0; k < o.impactors.size(); ++k)
     raised(o.impactors[k].restitution, "impactor " + std::to_string(k) + "'s");
   for (std::size_t k = 0; k < o.impactors.size(); ++k) {
     const EventImpactor& b = o.impactors[k];
+    if (b.mesh) continue;
+    sphere_of[k] = int(so.spheres.size());
     so.spheres.push_back({again ? flown.balls[k].center : flight(b.position, b.velocity, t_flight_end),
                           again ? flown.balls[k].velocity : Vec3(b.velocity + g * t_flight_end),
                           b.radius,
@@ -938,6 +1032,10 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     in.momentum_before += b.mass * b.velocity;
     in.energy_before += 0.5 * b.mass * b.velocity.squaredNorm();
   }
+  for (const Obstacle& ob : so.obstacles) {
+    in.momentum_before += ob.mass * ob.velocity;
+    in.energy_before += 0.5 * ob.mass * ob.velocity.squaredNorm();
+  }
   {
     const EnergyAccount e = solver.energy();
     in.momentum_after = solver.momentum();
@@ -949,6 +1047,24 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   }
   r.switches.push_back(in);
 
+  // Each impactor's point now, in their order: a ball's centre, a mesh's point moved with it (a mesh
+  // that no piece comes near in this phase flies on under gravity).
+  const double t_start = t_flight_end;
+  auto impactorsNow = [&]() {
+    std::vector<Vec3> at;
+    for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+      const EventImpactor& b = o.impactors[k];
+      const Vec3 start = again ? flown.balls[k].center : flight(b.position, b.velocity, t_start);
+      const Vec3 v0 = again ? flown.balls[k].velocity : Vec3(b.velocity + g * t_start);
+      if (sphere_of[k] >= 0)
+        at.push_back(solver.spheres()[std::size_t(sphere_of[k])].center);
+      else if (obstacle_of[k] >= 0)
+        at.push_back(start + solver.obstacleShifts()[std::size_t(obstacle_of[k])]);
+      else
+        at.push_back(start + v0 * solver.time() + 0.5 * g * solver.time() * solver.time());
+    }
+    return at;
+  };
   // Fragment poses from their points.
   const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
   std::vector<double> weight(points.volume);
@@ -970,10 +1086,9 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       poses[f].rotation = (fit->rotation * Eigen::Quaterniond(turn(f))).normalized();
       poses[f].position = fit->apply(shifted[f]);
     }
-    std::vector<Vec3> balls;
-    for (const DynamicSphere& b : solver.spheres()) balls.push_back(b.center);
     r.frames.push_back(std::move(poses));
-    r.impactor_paths.push_back(std::move(balls));
+    r.impactor_paths.push_back(impactorsNow());
+    r.impactor_turns.emplace_back(o.impactors.size(), Eigen::Quaterniond::Identity());
     return {};
   };
 
@@ -1042,8 +1157,31 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   // The switch to rigid bodies: clusters of still-joined fragments.
   std::vector<Eigen::Matrix3d> turns;
   if (again) turns = flown.rotations;
-  if (Status st = switchToRigid(solver, fragments, members, weight, shifted, turns, h, t_rigid, o, ended, r); !st)
+  if (Status st =
+          switchToRigid(solver, fragments, members, weight, shifted, turns, obstacle_mass, h, t_rigid, o, ended, r);
+      !st)
     return st;
+  // The impactors in their order for the rigid phase: a mesh's point and velocity as a sphere's.
+  {
+    std::vector<DynamicSphere> ordered;
+    const std::vector<Vec3> at = impactorsNow();
+    for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+      const EventImpactor& b = o.impactors[k];
+      if (sphere_of[k] >= 0) {
+        ordered.push_back(ended.balls[std::size_t(sphere_of[k])]);
+        continue;
+      }
+      DynamicSphere d;
+      d.center = at[k];
+      d.velocity = obstacle_of[k] >= 0
+                       ? solver.obstacleVelocities()[std::size_t(obstacle_of[k])]
+                       : Vec3((again ? flown.balls[k].velocity : Vec3(b.velocity + g * t_start)) + g * solver.time());
+      d.mass = b.mass;
+      d.restitution = b.restitution;
+      ordered.push_back(std::move(d));
+    }
+    ended.balls = std::move(ordered);
+  }
   ended.end = t_rigid;
   return ended;
 }
@@ -1179,6 +1317,7 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
       r.frames.push_back(std::move(poses));
       r.impactor_paths.emplace_back();
       for (const DynamicSphere& b : balls_after) r.impactor_paths.back().push_back(flight(b.center, b.velocity, dt));
+      r.impactor_turns.emplace_back(balls_after.size(), Eigen::Quaterniond::Identity());
     }
     last = r.frames.back();
     const double dt = frameTime(frame_count - 1) - t_rigid;
@@ -1229,8 +1368,43 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
                       "fragment " + std::to_string(c.members.front()) + ": " + added.status().message());
       body_centroid[k] = l.centroid;
     }
-    for (const DynamicSphere& b : balls_after)
-      if (auto s = world.addSphere(b.radius, b.mass, b.center, b.velocity, 0.5, b.restitution); !s) return s.status();
+    // The impactors in their order: balls, and meshes as bodies of their convex hulls, whose paths
+    // follow their points (`offset`: from the body's centroid to its point, body axes at the start).
+    std::vector<Vec3> offset(balls_after.size(), Vec3::Zero());
+    for (std::size_t k = 0; k < balls_after.size(); ++k) {
+      const DynamicSphere& b = balls_after[k];
+      const mesh::TriangleMesh* shape = k < o.impactors.size() ? o.impactors[k].mesh : nullptr;
+      if (!shape) {
+        if (auto s = world.addSphere(b.radius, b.mass, b.center, b.velocity, 0.5, b.restitution); !s) return s.status();
+        continue;
+      }
+      mesh::TriangleMesh placed = *shape;
+      for (Vec3& v : placed.vertices) v += b.center - o.impactors[k].position;
+      RigidBodySpec spec;
+      spec.mass = b.mass;
+      spec.velocity = b.velocity;
+      spec.friction = o.ground ? o.ground->friction : 0.5;
+      spec.restitution = b.restitution;
+      spec.hulls.push_back(convexHullCorners(placed.vertices));
+      // Its inertia: of the mesh filled at its mass where it is closed, else of its box.
+      auto mp = mesh::massProperties(placed, 1.0);
+      if (mp && mp->volume > 0) {
+        spec.centroid = mp->centroid;
+        spec.inertia = mp->inertia * (b.mass / mp->mass);
+      } else {
+        const mesh::Aabb bb = mesh::vertexBounds(placed);
+        const Vec3 e = bb.extent().cwiseMax(Vec3::Constant(1e-6 * bb.diagonal()));
+        spec.centroid = bb.center();
+        spec.inertia =
+            (b.mass / 12.0 *
+             Vec3(e.y() * e.y() + e.z() * e.z(), e.x() * e.x() + e.z() * e.z(), e.x() * e.x() + e.y() * e.y()))
+                .asDiagonal();
+      }
+      offset[k] = b.center - spec.centroid;
+      auto added = world.addBody(spec);
+      if (!added)
+        return Status(added.status().code(), "impactor " + std::to_string(k) + ": " + added.status().message());
+    }
     // Each cluster's home: its centroid in the unbroken object, where no two fragments overlap.
     std::vector<Pose> homes(clusters.size());
     for (std::size_t k = 0; k < clusters.size(); ++k) {
@@ -1266,8 +1440,11 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
     double t = t_rigid;
     // Secondary fracture: the pieces of two or more fragments are watched for a strike, and every
     // body's state before each step is kept to go back to.
+    // (Not with mesh impactors: a return would need their turn, which the PD phase does not carry.)
     const bool watch =
         o.refracture_speed > 0 && r.refractures < o.max_refractures &&
+        std::none_of(o.impactors.begin(), o.impactors.end(),
+                     [](const EventImpactor& b) { return b.mesh != nullptr; }) &&
         std::any_of(clusters.begin(), clusters.end(), [](const EventCluster& c) { return c.members.size() > 1; });
     std::vector<Pose> pose_before(watch ? world.bodies() : 0);
     std::vector<Vec3> v_before(pose_before.size()), w_before(pose_before.size());
@@ -1277,8 +1454,12 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
         place();
         r.frames.push_back(last);
         r.impactor_paths.emplace_back();
-        for (std::size_t k = clusters.size(); k < world.bodies(); ++k)
-          r.impactor_paths.back().push_back(world.pose(k).position);
+        r.impactor_turns.emplace_back();
+        for (std::size_t k = clusters.size(); k < world.bodies(); ++k) {
+          const Pose p = world.pose(k);
+          r.impactor_paths.back().push_back(p.position + p.rotation * offset[k - clusters.size()]);
+          r.impactor_turns.back().push_back(p.rotation);
+        }
         ++next_frame;
         continue;
       }

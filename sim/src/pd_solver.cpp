@@ -264,7 +264,8 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   }
   for (const Obstacle& ob : options.obstacles)
     if (!ob.distance || !(ob.stiffness >= 0) || !std::isfinite(ob.stiffness) || !(ob.restitution >= 0) ||
-        !(ob.restitution <= 1) || !(ob.friction >= 0) || !std::isfinite(ob.friction))
+        !(ob.restitution <= 1) || !(ob.friction >= 0) || !std::isfinite(ob.friction) || !(ob.mass >= 0) ||
+        !std::isfinite(ob.mass) || !ob.velocity.allFinite())
       return {ErrorCode::InvalidArgument,
               "an obstacle needs a distance, a stiffness >= 0, a restitution from 0 to 1 and a friction >= 0"};
   if (!options.probe_offset.empty()) {
@@ -291,6 +292,16 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.ground_loss_.assign(n, 0);
   s.obstacle_deepest_.assign(options.obstacles.size() * n, 0);
   s.obstacle_loss_.assign(options.obstacles.empty() ? 0 : n, 0);
+  s.obstacle_shift_.assign(options.obstacles.size(), Vec3::Zero());
+  if (!options.probe_offset.empty()) {
+    s.probe_reach_.assign(n, 0);
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::uint32_t q = options.probe_offset[i]; q < options.probe_offset[i + 1]; ++q)
+        s.probe_reach_[i] = std::max(s.probe_reach_[i], options.probes[q].norm());
+  }
+  s.obstacle_force_.assign(options.obstacles.size(), Vec3::Zero());
+  s.obstacle_push_.assign(options.obstacles.size() * n, Vec3::Zero());
+  for (const Obstacle& ob : options.obstacles) s.obstacle_velocity_.push_back(ob.mass > 0 ? ob.velocity : Vec3::Zero());
   s.inverse_mass_.resize(n);
   for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i], s.inverse_mass_[i] = 1.0 / s.mass_[i];
   const bool friction = pf.coefficient > 0;
@@ -879,7 +890,14 @@ void PdSolver::Impl::forcesDone() {
     s0_floor_ = HUGE_VAL;
     for (std::size_t c = 0; c < chunks_.size(); ++c) s0_floor_ = std::min(s0_floor_, chunks_[c].s0_min);
   }
-  // Reactions on the dynamic spheres: summed over points in index order (deterministic).
+  // Reactions on the moving obstacles and the dynamic spheres: summed over points in index order
+  // (deterministic).
+  for (std::size_t k = 0; k < obstacle_force_.size(); ++k) {
+    if (!(options_.obstacles[k].mass > 0)) continue;
+    Vec3 total = Vec3::Zero();
+    for (std::size_t i = 0; i < n; ++i) total -= obstacle_push_[k * n + i];
+    obstacle_force_[k] = total;
+  }
   for (std::size_t k = 0; k < spheres_.size(); ++k) {
     Vec3 total = Vec3::Zero();
     for (std::size_t i = 0; i < n; ++i) total -= push_[k * n + i];
@@ -914,16 +932,19 @@ void PdSolver::Impl::groundAndSphereForces(std::size_t i, double dt, Vec3& force
         penaltyPressure(obstacleStiffness(k), restitution2(ob.restitution), depth, obstacle_deepest_[k * x_.size() + i],
                         obstacle_loss_[i], points_.volume[i]) *
         points_.volume[i];
-    force += normal_force * n;
+    Vec3 push = normal_force * n;
     if (ob.friction > 0 && normal_force > 0 && dt > 0) {
-      const Vec3 slide = v_[i] - n.dot(v_[i]) * n;
+      const Vec3 relative = v_[i] - obstacle_velocity_[k];
+      const Vec3 slide = relative - n.dot(relative) * n;
       const double speed = slide.norm();
       if (speed > 0) {
         const double f = std::min(ob.friction * normal_force, mass_[i] * speed / dt);
-        force -= (f / speed) * slide;
+        push -= (f / speed) * slide;
         obstacle_loss_[i] += f * speed * dt;
       }
     }
+    force += push;
+    if (ob.mass > 0) obstacle_push_[k * x_.size() + i] = push;
   }
   for (std::size_t k = 0; k < spheres_.size(); ++k) {
     const DynamicSphere& sp = spheres_[k];
@@ -1159,6 +1180,8 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
     double kinetic = 0;
     for (std::size_t i = 0; i < x_.size(); ++i) kinetic += 0.5 * mass_[i] * v_[i].squaredNorm();
     for (const DynamicSphere& sp : spheres_) kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
+    for (std::size_t k = 0; k < obstacle_velocity_.size(); ++k)
+      kinetic += 0.5 * options_.obstacles[k].mass * obstacle_velocity_[k].squaredNorm();
     initial_energy_ = kinetic + elasticEnergy() + contactEnergy() + groundEnergy() + obstacleEnergy() + sphereEnergy();
   }
   double vmax = 0;
@@ -1200,6 +1223,12 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
           spheres_[s].velocity += (0.5 * dt / spheres_[s].mass) * sphere_force_[s];
           spheres_[s].center += dt * spheres_[s].velocity;
         }
+        for (std::size_t k = 0; k < obstacle_force_.size(); ++k) {
+          const double m = options_.obstacles[k].mass;
+          if (!(m > 0)) continue;
+          obstacle_velocity_[k] += (0.5 * dt / m) * obstacle_force_[k];
+          obstacle_shift_[k] += dt * obstacle_velocity_[k];
+        }
         time_ += dt;
         ++steps_;
         kernel = bondKernel(true);
@@ -1240,6 +1269,9 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
           v2max = std::max(v2max, c.v2max), finite = finite && c.finite && c.moved_finite;
         for (std::size_t s = 0; s < spheres_.size(); ++s)
           spheres_[s].velocity += (0.5 * dt / spheres_[s].mass) * sphere_force_[s];
+        for (std::size_t k = 0; k < obstacle_force_.size(); ++k)
+          if (options_.obstacles[k].mass > 0)
+            obstacle_velocity_[k] += (0.5 * dt / options_.obstacles[k].mass) * obstacle_force_[k];
         if (!finite) {
           status = {ErrorCode::NonFiniteInput, "the simulation diverged (a position is not finite)"};
           stop = true;
@@ -1310,7 +1342,35 @@ double PdSolver::Impl::groundPressure(std::size_t i, double depth) {
 }
 
 double PdSolver::Impl::obstacleDepth(std::size_t k, std::size_t i, Vec3& normal) const {
-  const double d = options_.obstacles[k].distance(x_[i], normal);
+  const Obstacle& ob = options_.obstacles[k];
+  const Vec3 at = x_[i] - obstacle_shift_[k];
+  if (ob.is_signed && !options_.probe_offset.empty()) {
+    // The deepest probe, once the centre is near enough for any probe to touch.
+    Vec3 g;
+    const double d = ob.distance(at, g);
+    if (!std::isfinite(d) || d > probe_reach_[i]) return -HUGE_VAL;
+    double deepest = -HUGE_VAL;
+    for (std::uint32_t q = options_.probe_offset[i]; q < options_.probe_offset[i + 1]; ++q) {
+      const double dq = ob.distance(at + options_.probes[q], g);
+      if (g.squaredNorm() > 0 && -dq > deepest) deepest = -dq, normal = g;
+    }
+    // The obstacle's corners inside the point's hull: each at the depth to the hull's nearest face,
+    // pushing the point against that face's normal.
+    if (!options_.plane_offset.empty())
+      for (const Vec3& c : ob.corners) {
+        const Vec3 y = c - at; // the corner relative to the point, in the obstacle's start frame
+        double least = HUGE_VAL;
+        Vec3 face = Vec3::Zero();
+        for (std::uint32_t p = options_.plane_offset[i]; p < options_.plane_offset[i + 1]; ++p) {
+          const Eigen::Vector4d& pl = options_.probe_planes[p];
+          const double room = pl[3] - pl.head<3>().dot(y);
+          if (room < least) least = room, face = pl.head<3>();
+        }
+        if (least > 0 && least < HUGE_VAL && least > deepest) deepest = least, normal = -face;
+      }
+    return deepest;
+  }
+  const double d = ob.distance(at, normal);
   if (!(normal.squaredNorm() > 0) || !std::isfinite(d)) return -HUGE_VAL;
   double reach = lift_[i];
   if (!options_.probe_offset.empty()) {
@@ -1436,6 +1496,7 @@ Vec3 PdSolver::Impl::momentum() const {
   Vec3 p = Vec3::Zero();
   for (std::size_t i = 0; i < x_.size(); ++i) p += mass_[i] * v_[i];
   for (const DynamicSphere& sp : spheres_) p += sp.mass * sp.velocity;
+  for (std::size_t k = 0; k < obstacle_velocity_.size(); ++k) p += options_.obstacles[k].mass * obstacle_velocity_[k];
   return p;
 }
 
@@ -1448,6 +1509,8 @@ EnergyAccount PdSolver::Impl::energy() const {
   e.ground = groundEnergy() + obstacleEnergy();
   e.impactor = sphereEnergy();
   for (const DynamicSphere& sp : spheres_) e.kinetic += 0.5 * sp.mass * sp.velocity.squaredNorm();
+  for (std::size_t k = 0; k < obstacle_velocity_.size(); ++k)
+    e.kinetic += 0.5 * options_.obstacles[k].mass * obstacle_velocity_[k].squaredNorm();
   e.released = released_;
   for (double loss : ground_loss_) e.damped += loss;
   for (double loss : obstacle_loss_) e.damped += loss;
@@ -1534,6 +1597,8 @@ const BondNetwork& PdSolver::bonds() const { return impl_->bonds_; }
 EnergyAccount PdSolver::energy() const { return impl_->energy(); }
 std::vector<std::string> PdSolver::warnings() const { return impl_->warnings_; }
 std::span<const DynamicSphere> PdSolver::spheres() const { return impl_->spheres_; }
+std::span<const Vec3> PdSolver::obstacleShifts() const { return impl_->obstacle_shift_; }
+std::span<const Vec3> PdSolver::obstacleVelocities() const { return impl_->obstacle_velocity_; }
 Vec3 PdSolver::momentum() const { return impl_->momentum(); }
 std::size_t PdSolver::contactListBuilds() const { return impl_->contact_lists_; }
 double PdSolver::bondLoopSeconds() const { return impl_->bond_loop_seconds_; }

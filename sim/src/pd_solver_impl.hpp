@@ -151,6 +151,10 @@ struct PdSolver::Impl {
   double obstacleStiffness(std::size_t k) const;
   double obstacleEnergy() const;
   std::vector<double> obstacle_deepest_, obstacle_loss_; // per obstacle and point (k·n + i); per point
+  // Moving obstacles (Obstacle::mass > 0): per obstacle its displacement, velocity and the points'
+  // total reaction; per obstacle and point (k·n + i) the force on the point, summed in index order.
+  std::vector<Vec3> obstacle_shift_, obstacle_velocity_, obstacle_force_, obstacle_push_;
+  std::vector<double> probe_reach_; // per point: its farthest probe (m)
   double groundRestitution2() const;
   // Sphere k's force on point i per unit volume and its stored energy per unit volume, at penetration
   // `depth` (m): the quadratic law, or its loading and unloading branches (DynamicSphere::restitution),

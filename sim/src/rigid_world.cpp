@@ -287,6 +287,43 @@ std::vector<Vec3> convexHullCorners(std::span<const Vec3> points) {
   return out;
 }
 
+std::vector<Eigen::Vector4d> convexHullPlanes(std::span<const Vec3> points) {
+  std::vector<Eigen::Vector4d> out;
+  if (points.size() < 4) return out;
+  std::vector<btScalar> flat;
+  flat.reserve(3 * points.size());
+  for (const Vec3& p : points) flat.insert(flat.end(), {btScalar(p.x()), btScalar(p.y()), btScalar(p.z())});
+  btConvexHullComputer hull;
+  if (!(hull.compute(flat.data(), 3 * int(sizeof(btScalar)), int(points.size()), 0, 0) >= 0) ||
+      hull.vertices.size() < 4)
+    return out;
+  Vec3 centre = Vec3::Zero();
+  for (int q = 0; q < hull.vertices.size(); ++q) centre += eig(hull.vertices[q]);
+  centre /= double(hull.vertices.size());
+  for (int f = 0; f < hull.faces.size(); ++f) {
+    // Newell's normal over the face's corners (counter-clockwise seen from outside).
+    const btConvexHullComputer::Edge* first = &hull.edges[hull.faces[f]];
+    const btConvexHullComputer::Edge* e = first;
+    Vec3 n = Vec3::Zero(), mid = Vec3::Zero();
+    int corners = 0;
+    do {
+      const Vec3 a = eig(hull.vertices[e->getSourceVertex()]), b = eig(hull.vertices[e->getTargetVertex()]);
+      n += a.cross(b);
+      mid += a;
+      ++corners;
+      e = e->getNextEdgeOfFace();
+    } while (e != first && corners < hull.vertices.size() + 1);
+    if (!(n.norm() > 0)) continue;
+    n.normalize();
+    mid /= double(corners);
+    if (n.dot(mid - centre) < 0) n = -n; // out of the hull whatever Bullet's winding
+    double h = -HUGE_VAL;
+    for (int q = 0; q < hull.vertices.size(); ++q) h = std::max(h, n.dot(eig(hull.vertices[q])));
+    out.emplace_back(n.x(), n.y(), n.z(), h);
+  }
+  return out;
+}
+
 Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
   if (!(options.step > 0) || !std::isfinite(options.step))
     return {ErrorCode::InvalidArgument, "the rigid step must be positive"};

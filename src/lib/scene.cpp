@@ -249,11 +249,24 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     if (!ji.is_array()) r.fail("/impactors", "must be a list");
     for (std::size_t k = 0; !r.failed() && k < ji.size(); ++k) {
       const std::string p = "/impactors/" + std::to_string(k);
-      r.allow(ji[k], p, {"radius", "mass", "position", "velocity", "restitution"});
+      r.allow(ji[k], p,
+              {"radius", "mass", "position", "velocity", "restitution", "mesh", "primitive", "dimensions", "height",
+               "size", "scale", "rotation", "up"});
+      if (r.failed()) break;
       sim::EventImpactor b;
-      b.radius = r.positive(ji[k], p, "radius");
+      SceneStatic shape; // a ball's stays empty
+      shape.json_path = p;
+      const bool thrown = ji[k].contains("mesh") || ji[k].contains("primitive");
+      if (thrown) {
+        parseShape(r, ji[k], p, name, shape);
+        b.position = shape.position;
+      } else {
+        b.radius = r.positive(ji[k], p, "radius");
+      }
+      s.impactor_shapes.resize(k);
+      s.impactor_shapes.push_back(std::move(shape));
       b.mass = r.positive(ji[k], p, "mass");
-      b.position = r.vec(ji[k], p, "position");
+      if (!thrown) b.position = r.vec(ji[k], p, "position");
       b.velocity = r.vec(ji[k], p, "velocity", mesh::Vec3::Zero());
       b.restitution = r.number(ji[k], p, "restitution", b.restitution);
       s.impactors.push_back(b);
@@ -406,7 +419,10 @@ Status validate(const Scene& s) {
   for (std::size_t k = 0; k < s.impactors.size(); ++k) {
     const std::string p = "/impactors/" + std::to_string(k);
     const sim::EventImpactor& b = s.impactors[k];
-    if (!positive(b.radius)) r.fail(p + "/radius", "must be positive");
+    const bool thrown =
+        k < s.impactor_shapes.size() && !(s.impactor_shapes[k].mesh.empty() && s.impactor_shapes[k].primitive.empty());
+    if (thrown) validateShape(r, s.impactor_shapes[k], p);
+    if (!thrown && !positive(b.radius)) r.fail(p + "/radius", "must be positive");
     if (!positive(b.mass)) r.fail(p + "/mass", "must be positive");
     if (!(b.restitution >= 0 && b.restitution <= 1)) r.fail(p + "/restitution", "must be in [0, 1]");
     within(p + "/velocity", b.velocity, kMaxSpeed, "faster than 100 km/s");
@@ -673,7 +689,12 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   // the object's triangles; the first one inside, in order, is named).
   std::vector<char> inside(s.impactors.size(), 0);
   const mesh::SphereImpactTarget target(object);
+  auto thrown = [&](std::size_t k) {
+    return k < s.impactor_shapes.size() &&
+           !(s.impactor_shapes[k].mesh.empty() && s.impactor_shapes[k].primitive.empty());
+  };
   tbb::parallel_for(std::size_t(0), s.impactors.size(), [&](std::size_t k) {
+    if (thrown(k)) return; // a mesh: firstContact refuses one that touches the object
     const sim::EventImpactor& b = s.impactors[k];
     const mesh::Vec3 dir = b.velocity.norm() > 0 ? mesh::Vec3(b.velocity) : mesh::Vec3::UnitX();
     auto hit = target.predict(b.position, b.radius, dir);
@@ -716,6 +737,19 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   eo.velocity = s.velocity;
   eo.ground = s.ground;
   eo.impactors = s.impactors;
+  // Thrown meshes and primitives, placed as a static object is (their box's centre at `position`).
+  std::vector<mesh::TriangleMesh> thrown_meshes(s.impactors.size());
+  for (std::size_t k = 0; k < s.impactors.size(); ++k) {
+    if (!thrown(k)) continue;
+    std::vector<std::string> shape_notes;
+    auto made = loadStatic(s.impactor_shapes[k], shape_notes);
+    if (!made)
+      return Status(made.status().code(), file + ": /impactors/" + std::to_string(k) + ": " + made.status().message());
+    for (std::string& nt : shape_notes) out.warnings.push_back(file + ": /impactors/" + std::to_string(k) + ": " + nt);
+    thrown_meshes[k] = std::move(made).value();
+    eo.impactors[k].mesh = &thrown_meshes[k];
+    eo.impactors[k].position = mesh::vertexBounds(thrown_meshes[k]).center();
+  }
   for (std::size_t k = 0; k < statics.size(); ++k)
     eo.colliders.push_back({&statics[k], s.statics[k].friction, s.statics[k].restitution});
   eo.mode = s.mode;
@@ -933,8 +967,16 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       for (std::size_t q = 0; q < statics.size(); ++q)
         items.push_back({&statics[q], {}, {}, mesh::Vec3::Zero(), s.statics[q].colour});
       for (std::size_t b = 0; b < balls.size() && b < out.event->impactor_paths[k].size(); ++b) {
-        balls[b] = ball;
-        for (mesh::Vec3& v : balls[b].vertices) v = v * s.impactors[b].radius + out.event->impactor_paths[k][b];
+        const mesh::Vec3& at = out.event->impactor_paths[k][b];
+        if (eo.impactors[b].mesh) { // a thrown mesh, turned about its point and moved with it
+          const Eigen::Quaterniond turn = b < out.event->impactor_turns[k].size() ? out.event->impactor_turns[k][b]
+                                                                                  : Eigen::Quaterniond::Identity();
+          balls[b] = *eo.impactors[b].mesh;
+          for (mesh::Vec3& v : balls[b].vertices) v = turn * (v - eo.impactors[b].position) + at;
+        } else {
+          balls[b] = ball;
+          for (mesh::Vec3& v : balls[b].vertices) v = v * s.impactors[b].radius + at;
+        }
         items.push_back({&balls[b], {}, {}, mesh::Vec3::Zero(), {0.55f, 0.18f, 0.12f}});
       }
       renderer->setCamera(out.cameras[k]);

@@ -532,3 +532,54 @@ TEST(Event, ARowThatLandedWholeBreaksWhenABallStrikesItAgain) {
   // Until the strike both runs are the same event.
   EXPECT_EQ(again->frames[40][0].position, whole->frames[40][0].position);
 }
+
+// A thrown mesh instead of a ball: a 4 cm steel cube (0.5 kg) flying at 40 m/s along a row of four
+// glass cubes, both falling freely (no ground: their relative motion is a straight line). Its face
+// meets the row's end face when the closed form says (early by at most the contact gap's travel);
+// the PD phase pushes the row with it as a moving obstacle and the row breaks, with the momentum of
+// cubes and impactor booked at both switches; the rigid phase carries it on as a body of its hull.
+TEST(Event, AThrownCubeMeshMeetsARowWhenTheClosedFormSaysAndBreaksIt) {
+  Blocks b;
+  for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 0, 1));
+  const mesh::TriangleMesh object = b.whole();
+  mesh::TriangleMesh brick = mesh::makeBox(Vec3(0.04, 0.04, 0.04));
+  const double t = 0.05, speed = 40;
+  const Vec3 start(-0.025 - 0.02 - speed * t, 0, 1);
+  for (Vec3& v : brick.vertices) v += start;
+  EventOptions o;
+  o.material = materialPreset("glass").value();
+  o.duration = 0.3, o.frame_rate = 100;
+  EventImpactor thrown;
+  thrown.mass = 0.5, thrown.position = start, thrown.velocity = Vec3(speed, 0, 0), thrown.mesh = &brick;
+  o.impactors.push_back(thrown);
+  auto contact = firstContact(object, o);
+  ASSERT_TRUE(contact.isOk()) << contact.status().message();
+  EXPECT_EQ(contact->impactor, 0);
+  const double voxel = mesh::vertexBounds(object).diagonal() / kColliderVoxelsPerDiagonal;
+  EXPECT_LE(contact->time, t + 1e-12);
+  EXPECT_GT(contact->time, t - 2 * voxel / speed);
+  EXPECT_NEAR(contact->normal.x(), -1, 1e-6);
+  EXPECT_NEAR(contact->speed, speed, 1e-6);
+  auto r = simulateEvent(b.fragments, object, o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  EXPECT_GT(r->broken_bonds, 0u);
+  EXPECT_GT(r->clusters, 1u);
+  ASSERT_EQ(r->switches.size(), 2u);
+  for (const PhaseSwitch& s : r->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  // The impactor gave up speed to the row (0.5 kg against 1.25 kg of glass, restitution 0.9: it
+  // rebounds), and its path runs on through every frame.
+  ASSERT_EQ(r->impactor_paths.size(), r->frames.size());
+  ASSERT_EQ(r->impactor_turns.size(), r->frames.size());
+  const Vec3 last = r->impactor_paths.back()[0], before = r->impactor_paths[r->frames.size() - 2][0];
+  const double v_end = (last - before).x() * o.frame_rate;
+  EXPECT_LT(std::abs(v_end), 0.8 * speed);
+  for (std::size_t k = 1; k < r->frames.size(); ++k)
+    EXPECT_LT((r->impactor_paths[k][0] - r->impactor_paths[k - 1][0]).norm(), 1.1 * speed / o.frame_rate) << k;
+  // The row took the momentum the impactor lost: the pieces move along +x on the whole.
+  double px = 0;
+  for (std::size_t f = 0; f < b.fragments.size(); ++f) px += b.fragments[f].mass * r->final_velocity[f].x();
+  EXPECT_GT(px, 0);
+}

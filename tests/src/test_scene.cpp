@@ -1193,3 +1193,47 @@ TEST(Scene, ABoxThatSurvivedItsDropBreaksFurtherWhenABallStrikesIt) {
   for (const std::string& w : after->warnings) said = said || w.find("struck again at") != std::string::npos;
   EXPECT_TRUE(said);
 }
+
+// A thrown mesh (data/scenes/box-onto-box.json): a 12 cm steel box (a primitive impactor, 4 kg,
+// turned a little) dropped 1 m onto a 20 cm glass box on the ground. The first contact is the
+// impactor's; the glass box breaks under it, every switch books momentum and energy, and it all comes
+// to rest with the steel box on the ground or on the pieces, not in them; the frames draw it.
+TEST(Scene, ASteelBoxDroppedOntoAGlassBoxBreaksIt) {
+  auto scene = loadScene(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/box-onto-box.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  ASSERT_EQ(scene->impactor_shapes.size(), 1u);
+  EXPECT_EQ(scene->impactor_shapes[0].primitive, "box");
+  scene->fragment_format.reset();
+  scene->gltf = false;
+  auto r = runScene(scene.value());
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const StageRecord* impact = stage(r.value(), "impact");
+  ASSERT_TRUE(impact);
+  EXPECT_NE(impact->summary.find("impactor 0"), std::string::npos) << impact->summary;
+  const sim::EventResult& ev = *r->event;
+  // 0.3 − 0.2 m of fall less the tilted box's half-depth: about 1 m, at about 4.4 m/s.
+  EXPECT_GT(ev.contact_speed, 4.0);
+  EXPECT_LT(ev.contact_speed, 4.7);
+  EXPECT_GT(ev.clusters, 5u);
+  EXPECT_TRUE(ev.at_rest);
+  EXPECT_LT(ev.pd_energy_error, 0.01);
+  for (const sim::PhaseSwitch& s : ev.switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  // The steel box ends out of the ground: its point (its box's centre) at least its half-size less
+  // 0.3% of the glass box's size above it, whatever its turn (12 cm: 6 cm up to 10.4 cm on a corner).
+  ASSERT_FALSE(ev.impactor_paths.empty());
+  EXPECT_GT(ev.impactor_paths.back()[0].z(), 0.06 - 0.003 * 0.35);
+  ASSERT_EQ(ev.impactor_turns.size(), ev.frames.size());
+  // An impactor needs its mass, a ball its radius.
+  nlohmann::json j = boxDrop(1.0);
+  j["impactors"] = {{{"primitive", "box"}, {"position", {1, 0, 1}}}};
+  auto no_mass = parse(j);
+  ASSERT_FALSE(no_mass.isOk());
+  EXPECT_NE(no_mass.status().message().find("/impactors/0/mass"), std::string::npos) << no_mass.status().message();
+  j["impactors"] = {{{"mass", 1}, {"position", {1, 0, 1}}}};
+  auto no_radius = parse(j);
+  ASSERT_FALSE(no_radius.isOk());
+  EXPECT_NE(no_radius.status().message().find("/impactors/0/radius"), std::string::npos);
+}

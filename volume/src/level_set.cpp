@@ -1074,6 +1074,42 @@ double DistanceField::distance(const mesh::Vec3& p) const {
   return std::min(impl_->sample(acc, p), impl_->reach);
 }
 
+double DistanceField::signedDistance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
+  gradient.setZero();
+  if (!within(impl_->bounds, p)) return impl_->reach;
+  const Impl& m = *impl_;
+  const mesh::Vec3 q = (p - m.origin) * m.scale;
+  const double grid_voxel = m.voxel * m.scale;
+  const openvdb::Coord nearest(int(std::lround(q.x() / grid_voxel)), int(std::lround(q.y() / grid_voxel)),
+                               int(std::lround(q.z() / grid_voxel)));
+  const std::span<const std::uint32_t> near = m.lists.of(leafOrigin(nearest));
+  const double reach = m.reach * m.scale;
+  double best = reach * reach;
+  mesh::Vec3 closest = q, normal = mesh::Vec3::Zero();
+  for (const std::uint32_t t : near) {
+    const mesh::Triangle& tri = m.moved.triangles[t];
+    const mesh::Vec3 &a = m.moved.vertices[tri[0]], &b = m.moved.vertices[tri[1]], &c = m.moved.vertices[tri[2]];
+    const Eigen::Vector3d w = mesh::closestBarycentric(q, a, b, c);
+    const mesh::Vec3 x = w[0] * a + w[1] * b + w[2] * c;
+    const mesh::Vec3 face = (b - a).cross(c - a);
+    const double d2 = (q - x).squaredNorm();
+    // Triangles whose closest point is the same (an edge or corner they share) add their normals.
+    // (The same point through two triangles differs by rounding: ties within a relative 1e-9.)
+    const double tie = 1e-9 * std::min(best, d2) + 1e-300;
+    if (d2 < best - tie) {
+      best = d2, closest = x;
+      normal = face.norm() > 0 ? mesh::Vec3(face.normalized()) : mesh::Vec3::Zero();
+    } else if (std::abs(d2 - best) <= tie && face.norm() > 0) {
+      normal += face.normalized();
+    }
+  }
+  if (!(best < reach * reach)) return m.reach;
+  const double d = std::sqrt(best);
+  const double side = (q - closest).dot(normal) < 0 ? -1.0 : 1.0;
+  if (d > 0) gradient = side * (q - closest) / d;
+  return side * d / m.scale;
+}
+
 double DistanceField::distance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
   gradient.setZero();
   if (!within(impl_->bounds, p)) return impl_->reach;

@@ -73,6 +73,10 @@ struct Scene {
   std::optional<sim::EventGround> ground;
   std::vector<sim::EventImpactor> impactors;
   std::vector<SceneStatic> statics; ///< the static objects of `objects`
+  /// Per impactor: what it is when it is a thrown mesh or primitive rather than a ball (its `mesh` or
+  /// `primitive` and placement, as a static object's; `position` is its box's centre, the point its
+  /// path follows); empty mesh and primitive: a ball. Empty, or shorter than `impactors`: balls.
+  std::vector<SceneStatic> impactor_shapes;
   mesh::Vec3 gravity = mesh::Vec3(0, 0, -9.81);
   // Seeding.
   std::size_t pieces = 0; ///< 0: from the impact speed (Grady's law)

@@ -67,13 +67,19 @@ EventFragments toEventFragments(volume::ShatterResult shattered);
 struct EventImpactor {
   double radius = 0;            ///< m
   double mass = 0;              ///< kg
-  Vec3 position{0.0, 0.0, 0.0}; ///< m, at time 0
+  Vec3 position{0.0, 0.0, 0.0}; ///< m, at time 0 (with a mesh: the point its path follows)
   Vec3 velocity{0.0, 0.0, 0.0}; ///< m/s, at time 0
   /// Of the ball's contact with the object's points in the peridynamic phase (DynamicSphere::
   /// restitution), and its own in the rigid phase (where Bullet takes the geometric mean of the two
   /// bodies'). 0 to 1. The default is steel on glass: both are among the most elastic of solids, and
   /// glass marbles bounce off a hard floor with 0.92 to 0.93 (Pebralia 2022, by the bounces' sound).
   double restitution = 0.9;
+  /// A thrown rigid mesh instead of a ball (a brick, a box, a hammer's head): world coordinates at
+  /// time 0, not owned; `radius` is then unused. The flight finds its first contact both ways (its
+  /// vertices in the object's field and the object's in its own), the PD phase pushes with it as a
+  /// moving Obstacle of its mass (translating, not turning, over the phase's milliseconds), the
+  /// rigid phase makes it a body of its convex hull with the hull's inertia at its mass.
+  const mesh::TriangleMesh* mesh = nullptr;
 };
 
 struct EventGround {
@@ -174,6 +180,9 @@ struct PhaseSwitch {
 struct EventResult {
   std::vector<std::vector<Pose>> frames;         ///< [frame][fragment], frame k at k / frame_rate
   std::vector<std::vector<Vec3>> impactor_paths; ///< [frame][impactor] centre
+  /// [frame][impactor]: its turn since time 0 (a mesh impactor tumbles in the rigid phase; a ball's,
+  /// and every turn before the rigid phase, is the identity).
+  std::vector<std::vector<Eigen::Quaterniond>> impactor_turns;
   std::vector<Pose> final_pose;
   std::vector<Vec3> final_velocity; ///< of each fragment's centroid, m/s
   std::vector<std::uint32_t> piece; ///< per fragment: its cluster (the smallest fragment id in it)
@@ -233,11 +242,12 @@ struct FlightEnd {
   std::vector<Vec3> centroids;  ///< m: each fragment's centroid at `end`
   /// A return to peridynamics from the rigid phase (secondary fracture) starts from pieces that have
   /// moved apart and turned; all empty after a flight.
-  std::vector<Eigen::Matrix3d> rotations; ///< per fragment: its turn since time 0
-  std::vector<Vec3> velocities;           ///< per fragment: its centroid's velocity, m/s
-  std::vector<Vec3> angular_velocities;   ///< per fragment: its piece's spin, rad/s
-  std::vector<std::uint32_t> piece;       ///< per fragment: its piece; bonds join one piece's only
-  std::vector<DynamicSphere> balls;       ///< the balls as they are at `end`
+  std::vector<Eigen::Matrix3d> rotations;      ///< per fragment: its turn since time 0
+  std::vector<Vec3> velocities;                ///< per fragment: its centroid's velocity, m/s
+  std::vector<Vec3> angular_velocities;        ///< per fragment: its piece's spin, rad/s
+  std::vector<std::uint32_t> piece;            ///< per fragment: its piece; bonds join one piece's only
+  std::vector<DynamicSphere> balls;            ///< the impactors as they are at `end` (a mesh's: its point)
+  std::vector<Eigen::Matrix3d> impactor_turns; ///< per impactor: its turn since time 0 (empty: none)
   double hold = 0; ///< s: the PD phase runs at least this long (a return: until the strike has come)
 };
 
@@ -267,7 +277,7 @@ struct EventCluster {
 struct PdPhaseEnd {
   double end = 0;                     ///< s: when the PD phase stopped
   std::vector<EventCluster> clusters; ///< the pieces: fragments whose bonds still join them
-  std::vector<DynamicSphere> balls;   ///< the impactors at `end`
+  std::vector<DynamicSphere> balls;   ///< the impactors at `end`, in their order (a mesh's: its point)
 };
 
 /// The event's second phase, on its own: from the flight's end (`flown`: the object at its first

@@ -94,6 +94,22 @@ struct Obstacle {
   double stiffness = 0;   ///< N/m⁴, as Ground::stiffness (0: the same default)
   double restitution = 1; ///< as Ground::restitution
   double friction = 0;    ///< as Ground::friction
+  /// A thrown rigid mesh instead of a static one: mass (kg) > 0 and its velocity (m/s) at the start.
+  /// It translates under the points' reactions (two-way, as a DynamicSphere; no spin: the reactions'
+  /// torque is not taken, so the angular momentum is not kept) and `distance` is then asked at p less
+  /// its displacement. Its kinetic energy is in EnergyAccount::kinetic, its momentum in momentum().
+  double mass = 0;
+  Vec3 velocity = Vec3::Zero();
+  /// `distance` is signed (negative inside a closed obstacle): then a point with probes meets it at
+  /// its deepest probe, depth = max over the probes o of −d(x + o), pushed along the gradient there,
+  /// which is exact for a convex fragment against any closed solid (a thrown box's corner on a
+  /// fragment's face); without probes, depth = contact radius − d(x).
+  bool is_signed = false;
+  /// With is_signed: the obstacle's hull corners (m, where it is at the start; they move with it).
+  /// Each one inside a point's hull (SolverOptions::probe_planes) presses it too, at the depth to
+  /// that hull's nearest face, along the face's normal: a corner that strikes a face between the
+  /// face's own corners.
+  std::vector<Vec3> corners;
 };
 
 /// Coulomb friction between two points pressed together, for one point per fragment, whose points
@@ -167,6 +183,10 @@ struct SolverOptions {
   /// turning. Empty: each point is a ball of its contact radius. Otherwise one more offset than points.
   std::vector<std::uint32_t> probe_offset;
   std::vector<Vec3> probes;
+  /// The points' hulls as planes (n, h: n·(y − x_i) <= h), probe_planes[plane_offset[i] ..
+  /// plane_offset[i + 1]); with signed obstacles' corners. Empty: none.
+  std::vector<std::uint32_t> plane_offset;
+  std::vector<Eigen::Vector4d> probe_planes;
 };
 
 /// Energies in joules. balance_error = |E_k + E_el + E_released + E_damped − W_ext − E_0| /
@@ -235,6 +255,10 @@ public:
   std::vector<std::string> warnings() const;
   /// The dynamic spheres' current state (same order as SolverOptions::spheres).
   std::span<const DynamicSphere> spheres() const;
+  /// The obstacles' displacements since the start (m) and velocities (m/s), in their order (zero and
+  /// their own for static ones).
+  std::span<const Vec3> obstacleShifts() const;
+  std::span<const Vec3> obstacleVelocities() const;
   /// Σ m v over points and spheres (kg·m/s).
   Vec3 momentum() const;
   /// Σ m x × v + Σ I ω over points and spheres, about the origin (kg·m²/s): conserved without the

@@ -71,6 +71,9 @@ struct RigidBodySpec {
 /// The corners of the convex hull of `points` (any units), in a fixed order; the points themselves
 /// when they span no volume (fewer than 4, or flat). Failures: none.
 std::vector<Vec3> convexHullCorners(std::span<const Vec3> points);
+/// The faces of that hull as planes (unit normal n out of it and offset h: the hull is n·y <= h for
+/// every plane), in a fixed order; empty when the points span no volume. Failures: none.
+std::vector<Eigen::Vector4d> convexHullPlanes(std::span<const Vec3> points);
 
 class RigidWorld {
 public:

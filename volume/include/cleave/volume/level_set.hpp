@@ -182,6 +182,11 @@ public:
   /// point to p (zero on the surface and beyond the reach, where it reads `reach`). A true distance
   /// function, so that a penalty along its gradient is conservative away from the medial axis.
   double distance(const mesh::Vec3& p, mesh::Vec3& gradient) const;
+  /// For a closed, outward-oriented mesh: the exact distance signed negative inside, and its gradient
+  /// (out of the solid). The side is that of the closest triangle's normal, or where the closest point
+  /// is on an edge or corner shared by several, of the sum of their normals (a pseudo-normal). Within
+  /// the reach of the surface; beyond it `reach` (outside or in, the band does not say).
+  double signedDistance(const mesh::Vec3& p, mesh::Vec3& gradient) const;
 
 private:
   struct Impl;
