@@ -272,31 +272,30 @@ struct RigidWorld::Impl {
   }
 };
 
-std::vector<Vec3> convexHullCorners(std::span<const Vec3> points) {
-  std::vector<Vec3> out(points.begin(), points.end());
-  if (points.size() < 4) return out;
+namespace {
+// Bullet's hull of `points`; false when they span no volume (fewer than 4, or flat).
+bool hullOf(std::span<const Vec3> points, btConvexHullComputer& hull) {
+  if (points.size() < 4) return false;
   std::vector<btScalar> flat;
   flat.reserve(3 * points.size());
   for (const Vec3& p : points) flat.insert(flat.end(), {btScalar(p.x()), btScalar(p.y()), btScalar(p.z())});
+  return hull.compute(flat.data(), 3 * int(sizeof(btScalar)), int(points.size()), 0, 0) >= 0 &&
+         hull.vertices.size() >= 4;
+}
+} // namespace
+
+std::vector<Vec3> convexHullCorners(std::span<const Vec3> points) {
   btConvexHullComputer hull;
-  if (!(hull.compute(flat.data(), 3 * int(sizeof(btScalar)), int(points.size()), 0, 0) >= 0) ||
-      hull.vertices.size() < 4)
-    return out;
-  out.clear();
+  if (!hullOf(points, hull)) return {points.begin(), points.end()};
+  std::vector<Vec3> out;
   for (int q = 0; q < hull.vertices.size(); ++q) out.push_back(eig(hull.vertices[q]));
   return out;
 }
 
 std::vector<Eigen::Vector4d> convexHullPlanes(std::span<const Vec3> points) {
   std::vector<Eigen::Vector4d> out;
-  if (points.size() < 4) return out;
-  std::vector<btScalar> flat;
-  flat.reserve(3 * points.size());
-  for (const Vec3& p : points) flat.insert(flat.end(), {btScalar(p.x()), btScalar(p.y()), btScalar(p.z())});
   btConvexHullComputer hull;
-  if (!(hull.compute(flat.data(), 3 * int(sizeof(btScalar)), int(points.size()), 0, 0) >= 0) ||
-      hull.vertices.size() < 4)
-    return out;
+  if (!hullOf(points, hull)) return out;
   Vec3 centre = Vec3::Zero();
   for (int q = 0; q < hull.vertices.size(); ++q) centre += eig(hull.vertices[q]);
   centre /= double(hull.vertices.size());

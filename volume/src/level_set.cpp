@@ -981,6 +981,7 @@ struct DistanceField::Impl {
   // triangle that comes within the reach of one of its voxel centres (unsignedBand's lists).
   mesh::TriangleMesh moved;
   LeafTriangles lists;
+  bool closest(const mesh::Vec3& q, mesh::Vec3& point, mesh::Vec3& normal) const;
 
   // An accessor that does not register with the tree (the tree never changes after the build, and
   // registering takes a lock per query).
@@ -1074,65 +1075,54 @@ double DistanceField::distance(const mesh::Vec3& p) const {
   return std::min(impl_->sample(acc, p), impl_->reach);
 }
 
-double DistanceField::signedDistance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
-  gradient.setZero();
-  if (!within(impl_->bounds, p)) return impl_->reach;
-  const Impl& m = *impl_;
-  const mesh::Vec3 q = (p - m.origin) * m.scale;
-  const double grid_voxel = m.voxel * m.scale;
+// The closest point of the triangles the band lists near p (the grid's frame) and, summed over the
+// triangles it is closest on (an edge or corner they share: the same point through two triangles
+// differs by rounding, so ties are within a relative 1e-9), their unit normals: the pseudo-normal that
+// tells a closed surface's sides. False beyond the reach.
+bool DistanceField::Impl::closest(const mesh::Vec3& q, mesh::Vec3& point, mesh::Vec3& normal) const {
+  const double grid_voxel = voxel * scale;
   const openvdb::Coord nearest(int(std::lround(q.x() / grid_voxel)), int(std::lround(q.y() / grid_voxel)),
                                int(std::lround(q.z() / grid_voxel)));
-  const std::span<const std::uint32_t> near = m.lists.of(leafOrigin(nearest));
-  const double reach = m.reach * m.scale;
-  double best = reach * reach;
-  mesh::Vec3 closest = q, normal = mesh::Vec3::Zero();
+  const std::span<const std::uint32_t> near = lists.of(leafOrigin(nearest));
+  const double far = reach * scale;
+  double best = far * far;
+  point = q, normal.setZero();
   for (const std::uint32_t t : near) {
-    const mesh::Triangle& tri = m.moved.triangles[t];
-    const mesh::Vec3 &a = m.moved.vertices[tri[0]], &b = m.moved.vertices[tri[1]], &c = m.moved.vertices[tri[2]];
+    const mesh::Triangle& tri = moved.triangles[t];
+    const mesh::Vec3 &a = moved.vertices[tri[0]], &b = moved.vertices[tri[1]], &c = moved.vertices[tri[2]];
     const Eigen::Vector3d w = mesh::closestBarycentric(q, a, b, c);
     const mesh::Vec3 x = w[0] * a + w[1] * b + w[2] * c;
     const mesh::Vec3 face = (b - a).cross(c - a);
-    const double d2 = (q - x).squaredNorm();
-    // Triangles whose closest point is the same (an edge or corner they share) add their normals.
-    // (The same point through two triangles differs by rounding: ties within a relative 1e-9.)
-    const double tie = 1e-9 * std::min(best, d2) + 1e-300;
-    if (d2 < best - tie) {
-      best = d2, closest = x;
-      normal = face.norm() > 0 ? mesh::Vec3(face.normalized()) : mesh::Vec3::Zero();
-    } else if (std::abs(d2 - best) <= tie && face.norm() > 0) {
-      normal += face.normalized();
-    }
+    const mesh::Vec3 unit = face.norm() > 0 ? mesh::Vec3(face.normalized()) : mesh::Vec3::Zero();
+    const double d2 = (q - x).squaredNorm(), tie = 1e-9 * std::min(best, d2) + 1e-300;
+    if (d2 < best - tie)
+      best = d2, point = x, normal = unit;
+    else if (std::abs(d2 - best) <= tie)
+      normal += unit;
   }
-  if (!(best < reach * reach)) return m.reach;
-  const double d = std::sqrt(best);
-  const double side = (q - closest).dot(normal) < 0 ? -1.0 : 1.0;
-  if (d > 0) gradient = side * (q - closest) / d;
-  return side * d / m.scale;
+  return best < far * far;
+}
+
+double DistanceField::signedDistance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
+  gradient.setZero();
+  if (!within(impl_->bounds, p)) return impl_->reach;
+  const mesh::Vec3 q = (p - impl_->origin) * impl_->scale;
+  mesh::Vec3 x, normal;
+  if (!impl_->closest(q, x, normal)) return impl_->reach;
+  const double d = (q - x).norm(), side = (q - x).dot(normal) < 0 ? -1.0 : 1.0;
+  if (d > 0) gradient = side * (q - x) / d;
+  return side * d / impl_->scale;
 }
 
 double DistanceField::distance(const mesh::Vec3& p, mesh::Vec3& gradient) const {
   gradient.setZero();
   if (!within(impl_->bounds, p)) return impl_->reach;
-  const Impl& m = *impl_;
-  const mesh::Vec3 q = (p - m.origin) * m.scale;
-  const double grid_voxel = m.voxel * m.scale;
-  const openvdb::Coord nearest(int(std::lround(q.x() / grid_voxel)), int(std::lround(q.y() / grid_voxel)),
-                               int(std::lround(q.z() / grid_voxel)));
-  const std::span<const std::uint32_t> near = m.lists.of(leafOrigin(nearest));
-  const double reach = m.reach * m.scale;
-  double best = reach * reach;
-  mesh::Vec3 closest = q;
-  for (const std::uint32_t t : near) {
-    const mesh::Triangle& tri = m.moved.triangles[t];
-    const mesh::Vec3 &a = m.moved.vertices[tri[0]], &b = m.moved.vertices[tri[1]], &c = m.moved.vertices[tri[2]];
-    const Eigen::Vector3d w = mesh::closestBarycentric(q, a, b, c);
-    const mesh::Vec3 x = w[0] * a + w[1] * b + w[2] * c;
-    if (const double d2 = (q - x).squaredNorm(); d2 < best) best = d2, closest = x;
-  }
-  if (!(best < reach * reach)) return m.reach;
-  const double d = std::sqrt(best);
-  if (d > 0) gradient = (q - closest) / d;
-  return d / m.scale;
+  const mesh::Vec3 q = (p - impl_->origin) * impl_->scale;
+  mesh::Vec3 x, normal;
+  if (!impl_->closest(q, x, normal)) return impl_->reach;
+  const double d = (q - x).norm();
+  if (d > 0) gradient = (q - x) / d;
+  return d / impl_->scale;
 }
 
 } // namespace cleave::volume
