@@ -1551,21 +1551,50 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
     }
     place();
     r.at_rest = allAtRest();
-    // Its error: the deepest any piece ends in the ground, relative to the object's size.
+    // Its error: the deepest any piece ends in the ground or in a closed static collider (by its
+    // signed distance, within a tenth of the object's size of its surface), relative to the
+    // object's size. An open collider has no inside to end in.
     double sink = 0;
     if (o.ground)
       for (std::size_t f = 0; f < n; ++f)
         for (const Vec3& p : fragments[f].mesh->vertices)
           sink = std::max(sink,
                           o.ground->height - u.dot(last[f].rotation * (p - fragments[f].centroid) + last[f].position));
+    std::size_t closed_colliders = 0;
+    for (const EventCollider& c : o.colliders) {
+      if (!c.mesh || !mesh::edgeTopology(*c.mesh).closed) continue;
+      mesh::Aabb ends;
+      std::vector<Vec3> at;
+      for (std::size_t f = 0; f < n; ++f)
+        for (const Vec3& p : fragments[f].mesh->vertices) {
+          at.push_back(last[f].rotation * (p - fragments[f].centroid) + last[f].position);
+          ends.extend(at.back());
+        }
+      const double voxel = box.diagonal() / kColliderVoxelsPerDiagonal;
+      auto field = colliderField(*c.mesh, ends, voxel, std::max(0.1 * box.diagonal(), 4 * voxel));
+      if (!field) return field.status();
+      ++closed_colliders;
+      if (!field->has_value()) continue;
+      // Each vertex's depth into its own slot, then the largest: the same in any order.
+      std::vector<double> depth(at.size(), 0);
+      tbb::parallel_for(std::size_t(0), at.size(), [&](std::size_t i) {
+        Vec3 g;
+        depth[i] = std::max(0.0, -(*field)->signedDistance(at[i], g));
+      });
+      for (double d : depth) sink = std::max(sink, d);
+    }
+    const bool measured = o.ground || closed_colliders > 0;
     PhaseRecord ph{"rigid",
                    true,
                    t_rigid,
                    o.duration,
                    since(t0),
                    steps,
-                   o.ground ? sink / box.diagonal() : -1.0,
-                   o.ground ? "deepest penetration into the ground at the end / the object's size" : "",
+                   measured ? sink / box.diagonal() : -1.0,
+                   measured ? std::string(o.ground ? "deepest penetration into the ground" : "deepest penetration") +
+                                  (closed_colliders ? " or a closed static collider" : "") +
+                                  " at the end / the object's size"
+                            : "",
                    ""};
     ph.summary = std::to_string(clusters.size()) + " bodies" +
                  (balls_after.empty() ? "" : " and " + std::to_string(balls_after.size()) + " spheres") + ", " +

@@ -479,6 +479,12 @@ TEST(Event, ARowDroppedOntoAStaticMeshRestsOnItAsOnAGroundAtItsHeight) {
     EXPECT_LT(s.energy_error, 1e-9) << s.name;
   }
   EXPECT_LT(on_table->pd_energy_error, 0.05);
+  // The rigid phase's error is the deepest any piece ends inside the (closed) table: under 0.3% of
+  // the row's size.
+  ASSERT_EQ(on_table->phases.back().name, "rigid");
+  EXPECT_GE(on_table->phases.back().error, 0.0);
+  EXPECT_LT(on_table->phases.back().error, 0.003);
+  EXPECT_NE(on_table->phases.back().error_kind.find("closed static collider"), std::string::npos);
   // Every piece ends on the table's top, within its footprint.
   for (const Pose& p : on_table->final_pose) EXPECT_LT(std::abs(p.position.x()), 0.5);
 }
