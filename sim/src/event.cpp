@@ -116,13 +116,7 @@ Result<std::optional<volume::DistanceField>> colliderField(const mesh::TriangleM
   if (near.triangles.empty()) return std::optional<volume::DistanceField>();
   // The band holds about 2 · area · reach / voxel³ voxels, of the triangles' area within the region
   // (each at most the region's cross-section: a floor far wider than the object).
-  mesh::Vec3 e = region.extent() + mesh::Vec3::Constant(2 * reach);
-  std::sort(e.data(), e.data() + 3);
-  double area = 0;
-  for (const mesh::Triangle& t : near.triangles) {
-    const Vec3 &a = near.vertices[t[0]], &b = near.vertices[t[1]], &c = near.vertices[t[2]];
-    area += std::min(0.5 * (b - a).cross(c - a).norm(), e[1] * e[2]);
-  }
+  const double area = volume::DistanceField::bandArea(near, reach, region);
   voxel = std::max(voxel, std::cbrt(2 * area * reach / kColliderFieldVoxels));
   reach = std::max(reach, 2 * voxel);
   auto field = volume::DistanceField::fromMesh(near, voxel, reach, 4 * kColliderFieldVoxels, region);
@@ -378,10 +372,11 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
   const Vec3 u = o.up.normalized();
   // The static colliders first: one the object rests on holds it still.
   std::vector<ColliderHit> collider_hits(o.colliders.size());
+  const Vec3 falling = objectGravity(object, o);
   for (std::size_t k = 0; k < o.colliders.size(); ++k) {
     const std::string name = "static collider " + std::to_string(k);
     if (!o.colliders[k].mesh) return {ErrorCode::InvalidArgument, name + " has no mesh"};
-    auto hit = colliderContact(object, *o.colliders[k].mesh, o.velocity, objectGravity(object, o), o.duration);
+    auto hit = colliderContact(object, *o.colliders[k].mesh, o.velocity, falling, o.duration);
     if (!hit) return Status(hit.status().code(), name + ": " + hit.status().message());
     collider_hits[k] = hit.value();
     if (hit->touching) {
@@ -390,7 +385,7 @@ Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventO
       if (best.resting_on < 0) best.resting_on = int(k);
     }
   }
-  const Vec3 g = best.resting_on >= 0 ? Vec3::Zero() : objectGravity(object, o);
+  const Vec3 g = best.resting_on >= 0 ? Vec3::Zero() : falling;
   if (o.ground && !standing(object, o) && best.resting_on < 0) {
     std::size_t low = 0;
     for (std::size_t i = 1; i < object.vertices.size(); ++i)
@@ -1561,15 +1556,16 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
           sink = std::max(sink,
                           o.ground->height - u.dot(last[f].rotation * (p - fragments[f].centroid) + last[f].position));
     std::size_t closed_colliders = 0;
+    mesh::Aabb ends; // every fragment's vertices where they end, made once for the closed colliders
+    std::vector<Vec3> at;
     for (const EventCollider& c : o.colliders) {
       if (!c.mesh || !mesh::edgeTopology(*c.mesh).closed) continue;
-      mesh::Aabb ends;
-      std::vector<Vec3> at;
-      for (std::size_t f = 0; f < n; ++f)
-        for (const Vec3& p : fragments[f].mesh->vertices) {
-          at.push_back(last[f].rotation * (p - fragments[f].centroid) + last[f].position);
-          ends.extend(at.back());
-        }
+      if (at.empty())
+        for (std::size_t f = 0; f < n; ++f)
+          for (const Vec3& p : fragments[f].mesh->vertices) {
+            at.push_back(last[f].rotation * (p - fragments[f].centroid) + last[f].position);
+            ends.extend(at.back());
+          }
       const double voxel = box.diagonal() / kColliderVoxelsPerDiagonal;
       auto field = colliderField(*c.mesh, ends, voxel, std::max(0.1 * box.diagonal(), 4 * voxel));
       if (!field) return field.status();

@@ -351,6 +351,11 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
 
 namespace {
 
+// Whether impactor k is a thrown mesh or primitive (Scene::impactor_shapes), not a ball.
+bool thrownImpactor(const Scene& s, std::size_t k) {
+  return k < s.impactor_shapes.size() && !(s.impactor_shapes[k].mesh.empty() && s.impactor_shapes[k].primitive.empty());
+}
+
 // The ranges of what parseShape reads, for the object or a static object at `op`.
 template <class T> void validateShape(Reader& r, const T& s, const std::string& op) {
   auto finite = [](const mesh::Vec3& v) { return v.allFinite(); };
@@ -419,8 +424,7 @@ Status validate(const Scene& s) {
   for (std::size_t k = 0; k < s.impactors.size(); ++k) {
     const std::string p = "/impactors/" + std::to_string(k);
     const sim::EventImpactor& b = s.impactors[k];
-    const bool thrown =
-        k < s.impactor_shapes.size() && !(s.impactor_shapes[k].mesh.empty() && s.impactor_shapes[k].primitive.empty());
+    const bool thrown = thrownImpactor(s, k);
     if (thrown) validateShape(r, s.impactor_shapes[k], p);
     if (!thrown && !positive(b.radius)) r.fail(p + "/radius", "must be positive");
     if (!positive(b.mass)) r.fail(p + "/mass", "must be positive");
@@ -522,6 +526,13 @@ Result<mesh::TriangleMesh> placeObject(const T& s, mesh::TriangleMesh m, double 
   return std::move(done->mesh);
 }
 
+// The primitive that `s` (Scene or SceneStatic) names, in metres: a box, an icosphere or a cylinder.
+template <class T> mesh::TriangleMesh makePrimitive(const T& s) {
+  if (s.primitive == "box") return mesh::makeBox(s.box_size);
+  if (s.primitive == "sphere") return mesh::makeIcosphere(s.radius, 4);
+  return mesh::makeCylinder(s.radius, s.height, 64);
+}
+
 // A static object loaded (or made) and placed in the scene, in metres; `notes` gets what loading found.
 Result<mesh::TriangleMesh> loadStatic(const SceneStatic& st, std::vector<std::string>& notes) {
   mesh::TriangleMesh raw;
@@ -537,12 +548,8 @@ Result<mesh::TriangleMesh> loadStatic(const SceneStatic& st, std::vector<std::st
     }
     raw = std::move(loaded->mesh);
     metres_per_unit = loaded->report.frame.metres_per_unit;
-  } else if (st.primitive == "box") {
-    raw = mesh::makeBox(st.box_size);
-  } else if (st.primitive == "sphere") {
-    raw = mesh::makeIcosphere(st.radius, 4);
   } else {
-    raw = mesh::makeCylinder(st.radius, st.height, 64);
+    raw = makePrimitive(st);
   }
   Eigen::Affine3d placed;
   return placeObject(st, std::move(raw), metres_per_unit, notes, placed);
@@ -648,12 +655,8 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     *attributes = std::move(loaded->attributes);
     notes.push_back(mesh::describe(*attributes));
     metres_per_unit = loaded->report.frame.metres_per_unit;
-  } else if (s.primitive == "box") {
-    raw = mesh::makeBox(s.box_size);
-  } else if (s.primitive == "sphere") {
-    raw = mesh::makeIcosphere(s.radius, 4);
   } else {
-    raw = mesh::makeCylinder(s.radius, s.height, 64);
+    raw = makePrimitive(s);
   }
   Eigen::Affine3d placement = Eigen::Affine3d::Identity();
   auto placed = placeObject(s, std::move(raw), metres_per_unit, notes, placement);
@@ -689,10 +692,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   // the object's triangles; the first one inside, in order, is named).
   std::vector<char> inside(s.impactors.size(), 0);
   const mesh::SphereImpactTarget target(object);
-  auto thrown = [&](std::size_t k) {
-    return k < s.impactor_shapes.size() &&
-           !(s.impactor_shapes[k].mesh.empty() && s.impactor_shapes[k].primitive.empty());
-  };
+  auto thrown = [&](std::size_t k) { return thrownImpactor(s, k); };
   tbb::parallel_for(std::size_t(0), s.impactors.size(), [&](std::size_t k) {
     if (thrown(k)) return; // a mesh: firstContact refuses one that touches the object
     const sim::EventImpactor& b = s.impactors[k];

@@ -998,6 +998,22 @@ DistanceField::DistanceField(DistanceField&&) noexcept = default;
 DistanceField& DistanceField::operator=(DistanceField&&) noexcept = default;
 DistanceField::~DistanceField() = default;
 
+double DistanceField::bandArea(const mesh::TriangleMesh& m, double reach, const mesh::Aabb& domain) {
+  // Within a domain a triangle's band is at most the domain's (grown by the reach) across.
+  double across = HUGE_VAL;
+  if (!domain.empty()) {
+    mesh::Vec3 e = domain.extent() + mesh::Vec3::Constant(2 * reach);
+    std::sort(e.data(), e.data() + 3);
+    across = e[1] * e[2];
+  }
+  double area = 0;
+  for (const mesh::Triangle& t : m.triangles) {
+    const mesh::Vec3 &a = m.vertices[t[0]], &b = m.vertices[t[1]], &c = m.vertices[t[2]];
+    area += std::min(0.5 * (b - a).cross(c - a).norm(), across);
+  }
+  return area;
+}
+
 Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, double voxel, double reach,
                                               double budget_voxels, const mesh::Aabb& domain) {
   if (input.triangles.empty()) return {ErrorCode::EmptyMesh, "distance field of a mesh without triangles"};
@@ -1012,19 +1028,7 @@ Result<DistanceField> DistanceField::fromMesh(const mesh::TriangleMesh& input, d
   const mesh::Aabb box = mesh::referencedBounds(input);
   if ((box.extent().maxCoeff() + 2 * reach) / voxel > 1 << 20)
     return {ErrorCode::InvalidArgument, "distance field would have more than 2^20 voxels along an axis"};
-  // Within a domain a triangle's band is at most the domain's (grown by the reach) across.
-  double area = 0;
-  double across = HUGE_VAL;
-  if (!domain.empty()) {
-    mesh::Vec3 e = domain.extent() + mesh::Vec3::Constant(2 * reach);
-    std::sort(e.data(), e.data() + 3);
-    across = e[1] * e[2];
-  }
-  for (const mesh::Triangle& t : input.triangles) {
-    const mesh::Vec3 &a = input.vertices[t[0]], &b = input.vertices[t[1]], &c = input.vertices[t[2]];
-    area += std::min(0.5 * (b - a).cross(c - a).norm(), across);
-  }
-  const double estimate = area / (voxel * voxel) * 2 * (reach / voxel) + 1;
+  const double estimate = bandArea(input, reach, domain) / (voxel * voxel) * 2 * (reach / voxel) + 1;
   if (estimate > budget_voxels) {
     char text[200];
     std::snprintf(text, sizeof text,
@@ -1096,9 +1100,10 @@ bool DistanceField::Impl::closest(const mesh::Vec3& q, mesh::Vec3& point, mesh::
     const mesh::Vec3 unit = face.norm() > 0 ? mesh::Vec3(face.normalized()) : mesh::Vec3::Zero();
     const double d2 = (q - x).squaredNorm(), tie = 1e-9 * std::min(best, d2) + 1e-300;
     if (d2 < best - tie)
-      best = d2, point = x, normal = unit;
+      normal = unit;
     else if (std::abs(d2 - best) <= tie)
       normal += unit;
+    if (d2 < best) best = d2, point = x; // the nearest of all, ties or not
   }
   return best < far * far;
 }

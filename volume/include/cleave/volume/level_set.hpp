@@ -165,6 +165,10 @@ public:
   ///         an axis, or a band over the budget (the message gives the estimate).
   static Result<DistanceField> fromMesh(const mesh::TriangleMesh& mesh, double voxel, double reach,
                                         double budget_voxels = 2e7, const mesh::Aabb& domain = {});
+  /// The surface area (length²) whose band a field of this reach within `domain` holds: each
+  /// triangle's, at most the domain's cross-section grown by the reach (all of it with no domain).
+  /// The band holds about 2 · bandArea · reach / voxel³ voxels. Precondition: the indices are in range.
+  static double bandArea(const mesh::TriangleMesh& mesh, double reach, const mesh::Aabb& domain = {});
   DistanceField(DistanceField&&) noexcept;
   DistanceField& operator=(DistanceField&&) noexcept;
   ~DistanceField();
