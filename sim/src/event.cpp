@@ -224,7 +224,6 @@ Result<ColliderHit> colliderContact(const mesh::TriangleMesh& object, const mesh
 std::optional<Result<mesh::Impact>> meshImpactorContact(const mesh::TriangleMesh& object,
                                                         const mesh::TriangleMesh& impactor, const Vec3& w,
                                                         const Vec3& a, double until) {
-  if (!(w.squaredNorm() > 0) && !(a.squaredNorm() > 0)) return std::nullopt;
   auto forward = colliderContact(object, impactor, w, a, until);
   if (!forward) return Result<mesh::Impact>(forward.status());
   auto backward = colliderContact(impactor, object, -w, -a, until);
@@ -234,6 +233,7 @@ std::optional<Result<mesh::Impact>> meshImpactorContact(const mesh::TriangleMesh
     out.overlapping = true;
     return Result<mesh::Impact>(out);
   }
+  if (!(w.squaredNorm() > 0) && !(a.squaredNorm() > 0)) return std::nullopt; // apart, and they stay so
   const bool fore = forward->time >= 0 && (backward->time < 0 || forward->time <= backward->time);
   const ColliderHit& hit = fore ? *forward : *backward;
   if (hit.time < 0) return Result<mesh::Impact>(Status{ErrorCode::Degenerate, "the impactor misses the object"});

@@ -747,6 +747,16 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       return Status(made.status().code(), file + ": /impactors/" + std::to_string(k) + ": " + made.status().message());
     for (std::string& nt : shape_notes) out.warnings.push_back(file + ": /impactors/" + std::to_string(k) + ": " + nt);
     thrown_meshes[k] = std::move(made).value();
+    // One that starts wholly inside the object touches none of its surface: its box's centre and
+    // corners (up to 64 of its vertices) are tested by the object's winding number.
+    const mesh::TriangleMesh& m = thrown_meshes[k];
+    std::vector<mesh::Vec3> probes = {mesh::vertexBounds(m).center()};
+    const std::size_t every = std::max<std::size_t>(1, m.vertices.size() / 64);
+    for (std::size_t v = 0; v < m.vertices.size(); v += every) probes.push_back(m.vertices[v]);
+    for (const mesh::Vec3& p : probes)
+      if (mesh::windingNumber(object, p) > 0.5)
+        return Status(ErrorCode::InvalidArgument,
+                      file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
     eo.impactors[k].mesh = &thrown_meshes[k];
     eo.impactors[k].position = mesh::vertexBounds(thrown_meshes[k]).center();
   }

@@ -1226,6 +1226,19 @@ TEST(Scene, ASteelBoxDroppedOntoAGlassBoxBreaksIt) {
   ASSERT_FALSE(ev.impactor_paths.empty());
   EXPECT_GT(ev.impactor_paths.back()[0].z(), 0.06 - 0.003 * 0.35);
   ASSERT_EQ(ev.impactor_turns.size(), ev.frames.size());
+  // A thrown box placed wholly inside the object, or across its surface, is refused by its path
+  // (nothing moves relative to it as both fall: no sweep would find it).
+  for (const double side : {0.05, 0.3}) {
+    nlohmann::json inside = {
+        {"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}, {"position", {0, 0, 1}}}},
+        {"duration", 0.5},
+        {"outputs", {{"fragments", false}, {"gltf", false}}}};
+    inside["impactors"] = {
+        {{"primitive", "box"}, {"dimensions", {side, side, side}}, {"position", {0, 0, 1}}, {"mass", 1}}};
+    const Status refused = refusedWhenRun(inside, "thrown_inside");
+    EXPECT_NE(refused.message().find("/impactors/0: inside or touching the object"), std::string::npos)
+        << side << ": " << refused.message();
+  }
   // An impactor needs its mass, a ball its radius.
   nlohmann::json j = boxDrop(1.0);
   j["impactors"] = {{{"primitive", "box"}, {"position", {1, 0, 1}}}};
