@@ -719,11 +719,14 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     }
     // δ = m·h with h the cube root of the mean volume, but never so small that a point has no bond.
     horizon = o.material.horizon_factor * points.spacing;
+    // (In a world, within its own piece: the bodies may stand far apart, and bonds join no two.)
+    const bool world = !o.bodies.empty() && again;
     double widest = 0;
     for (std::size_t i = 0; i < n; ++i) {
       double nearest = HUGE_VAL;
       for (std::size_t j = 0; j < n; ++j)
-        if (j != i) nearest = std::min(nearest, (shifted[i] - shifted[j]).norm());
+        if (j != i && (!world || flown.piece[i] == flown.piece[j]))
+          nearest = std::min(nearest, (shifted[i] - shifted[j]).norm());
       if (std::isfinite(nearest)) widest = std::max(widest, nearest);
     }
     if (1.05 * widest > horizon) {
@@ -769,7 +772,10 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   auto bonds = buildBonds(points, bo);
   if (!bonds) return bonds.status();
   if (again) keepBondsWithinPieces(bonds.value(), points, flown.piece);
-  if (!again) { // (the event's counts are its first PD phase's; a return's are in its phase record)
+  // The event's counts are its first PD phase's (a world's first strike's); a return's are in its
+  // phase record.
+  const bool first = !again || r.points == 0;
+  if (first) {
     r.points = points.size();
     r.bonds = bonds->bonds();
   }
@@ -1120,15 +1126,16 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       break;
     }
   }
-  if (again) {
+  if (first) r.pd_energy = solver.energy();
+  if (again)
     r.broken_bonds += solver.brokenBonds();
-  } else {
+  else
     r.broken_bonds = solver.brokenBonds();
-    r.pd_energy = solver.energy();
-  }
   t_rigid = t_flight_end + solver.time();
   {
-    PhaseRecord ph{again ? "peridynamics, struck again" : "peridynamics",
+    PhaseRecord ph{!again             ? "peridynamics"
+                   : o.bodies.empty() ? "peridynamics, struck again"
+                                      : "peridynamics, struck",
                    true,
                    t_flight_end,
                    t_rigid,
@@ -1182,6 +1189,110 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
 }
 
 namespace {
+
+Status rigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                  std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o, EventResult& r,
+                  std::optional<FlightEnd>* struck_out, const Progress& progress);
+
+// A world of breakable bodies (EventOptions::bodies): every body whole in the rigid phase from time 0,
+// each strike into peridynamics and back (see EventOptions::bodies).
+Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, const EventOptions& o,
+                                  const Progress& progress) {
+  const std::size_t n = fragments.size();
+  std::vector<int> body_of(n, -1);
+  for (std::size_t b = 0; b < o.bodies.size(); ++b) {
+    const EventBody& body = o.bodies[b];
+    if (body.members.empty()) return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + " has no fragments"};
+    if (!body.velocity.allFinite() || !body.angular_velocity.allFinite())
+      return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + "'s motion is not finite"};
+    for (std::uint32_t f : body.members) {
+      if (f >= n || body_of[f] >= 0)
+        return {ErrorCode::InvalidArgument,
+                "body " + std::to_string(b) + ": a fragment that does not exist or is in two bodies"};
+      body_of[f] = int(b);
+    }
+  }
+  if (std::find(body_of.begin(), body_of.end(), -1) != body_of.end())
+    return {ErrorCode::InvalidArgument, "a fragment is in no body"};
+  if (o.pd && o.mode != PdMode::PerFragment)
+    return {ErrorCode::InvalidArgument, "a world of bodies needs one point per fragment"};
+  if (!(o.strike_speed > 0) || !std::isfinite(o.strike_speed))
+    return {ErrorCode::InvalidArgument, "the strike speed must be positive and finite"};
+  EventResult r;
+  r.piece.assign(n, 0);
+  // The PD phase's sizes (its wave crossing, the reach of its colliders' fields) are the largest
+  // body's: the world's box may be a room.
+  mesh::TriangleMesh sizing;
+  {
+    double largest = -1;
+    for (const EventBody& body : o.bodies) {
+      mesh::Aabb box;
+      for (std::uint32_t f : body.members)
+        for (const Vec3& p : fragments[f].mesh->vertices) box.extend(p);
+      if (box.diagonal() > largest) {
+        largest = box.diagonal();
+        sizing.vertices = {box.min, box.max};
+      }
+    }
+  }
+  r.wave_crossing = waveCrossing(sizing, o.material);
+  r.phases.push_back({"flight", false, 0, 0, 0, 0, -1, "",
+                      std::to_string(o.bodies.size()) +
+                          " bodies: each flies whole as a rigid body from time 0, into peridynamics where struck"});
+  // A cluster that is a whole body breaks when struck at strike_speed; a piece of a broken one at
+  // the options' refracture speed.
+  auto markWhole = [&](std::vector<EventCluster>& clusters) {
+    for (EventCluster& c : clusters) {
+      const int b = body_of[c.members.front()];
+      const bool whole =
+          c.members.size() == o.bodies[std::size_t(b)].members.size() &&
+          std::all_of(c.members.begin(), c.members.end(), [&](std::uint32_t f) { return body_of[f] == b; });
+      c.strike_speed = whole && o.pd ? o.strike_speed : 0.0;
+    }
+  };
+  std::vector<EventCluster> clusters;
+  for (const EventBody& body : o.bodies) {
+    EventCluster c;
+    c.members = body.members;
+    for (std::uint32_t f : body.members) c.placed.push_back(fragments[f].centroid);
+    c.velocity = body.velocity;
+    c.angular_velocity = body.angular_velocity;
+    clusters.push_back(std::move(c));
+  }
+  markWhole(clusters);
+  std::vector<DynamicSphere> balls;
+  for (const EventImpactor& b : o.impactors) {
+    balls.push_back({b.position, b.velocity, b.radius, 0, b.mass, {}, {}});
+    balls.back().restitution = b.restitution;
+  }
+  std::optional<FlightEnd> struck;
+  if (Status s = simulateRigidPhase(fragments, clusters, balls, 0.0, o, r, struck, progress); !s) return s;
+  while (struck) {
+    if (r.contact_time < 0) {
+      r.contact_time = struck->contact.time;
+      r.contact_point = struck->contact.point;
+      r.contact_speed = struck->contact.speed;
+    }
+    ++r.refractures;
+    const std::size_t before = clusters.size();
+    auto ended = simulatePdPhase(fragments, sizing, *struck, o, r, progress);
+    if (!ended) return ended.status();
+    clusters = std::move(ended->clusters);
+    markWhole(clusters);
+    char text[200];
+    std::snprintf(text, sizeof text, "struck at %.4f s (closing at %.3g m/s): to peridynamics, %zu pieces became %zu",
+                  struck->end, struck->contact.speed, before, clusters.size());
+    r.notes.push_back(text);
+    if (Status s = simulateRigidPhase(fragments, clusters, ended->balls, ended->end, o, r, struck, progress); !s)
+      return s;
+  }
+  for (const EventCluster& c : clusters)
+    for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
+  r.clusters = clusters.size();
+  if (r.frames.size() != frameCount(o)) return {ErrorCode::Degenerate, "internal: frames missing"};
+  return r;
+}
+
 Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
                                       const EventOptions& o, const Progress& progress) {
   const std::size_t n = fragments.size();
@@ -1191,6 +1302,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
       return {ErrorCode::InvalidArgument, "a fragment has no mesh or a non-positive mass"};
   if (Status bad = checkTimingAndMotion(o); !bad) return bad;
   if (auto s = validate(o.material); !s) return s;
+  if (!o.bodies.empty()) return simulateWorld(fragments, o, progress);
 
   const Vec3 g = o.gravity;
   EventResult r;
@@ -1260,15 +1372,23 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
                           EventResult& r, const Progress& progress) {
-  std::optional<FlightEnd> never;
-  EventOptions whole = o;
-  whole.refracture_speed = 0;
-  return simulateRigidPhase(fragments, clusters, balls_after, t_rigid, whole, r, never, progress);
+  return rigidPhase(fragments, clusters, balls_after, t_rigid, o, r, nullptr, progress);
 }
 
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
                           EventResult& r, std::optional<FlightEnd>& struck, const Progress& progress) {
+  return rigidPhase(fragments, clusters, balls_after, t_rigid, o, r, &struck, progress);
+}
+
+namespace {
+
+// The rigid phase; with `struck`, watching for strikes (simulateRigidPhase's second overload).
+Status rigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                  std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o, EventResult& r,
+                  std::optional<FlightEnd>* struck_out, const Progress& progress) {
+  std::optional<FlightEnd> never;
+  std::optional<FlightEnd>& struck = struck_out ? *struck_out : never;
   struck.reset();
   const std::size_t n = fragments.size();
   std::vector<char> seen(n, 0);
@@ -1298,7 +1418,9 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
   std::vector<Vec3> body_centroid(clusters.size());
   std::vector<Pose> last(n);
   std::vector<Vec3> last_v(n, Vec3::Zero());
-  const bool rigid = t_rigid < o.duration && (o.ground || !o.impactors.empty() || !o.colliders.empty());
+  // (The bodies of a world can strike each other; the pieces of one object fly apart.)
+  const bool rigid = t_rigid < o.duration && (o.ground || !o.impactors.empty() || !o.colliders.empty() ||
+                                              (!o.bodies.empty() && clusters.size() > 1));
   if (!rigid) {
     // Nothing left to hit (or no time left): the pieces fly on from the switch in closed form.
     for (; next_frame < frame_count; ++next_frame) {
@@ -1436,11 +1558,15 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
     // Secondary fracture: the pieces of two or more fragments are watched for a strike, and every
     // body's state before each step is kept to go back to.
     // (Not with mesh impactors: a return would need their turn, which the PD phase does not carry.)
-    const bool watch =
-        o.refracture_speed > 0 && r.refractures < o.max_refractures &&
-        std::none_of(o.impactors.begin(), o.impactors.end(),
-                     [](const EventImpactor& b) { return b.mesh != nullptr; }) &&
-        std::any_of(clusters.begin(), clusters.end(), [](const EventCluster& c) { return c.members.size() > 1; });
+    // Each cluster's strike speed (0: not watched): its own, else the options' refracture speed.
+    std::vector<double> strike(clusters.size(), 0.0);
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      if (clusters[k].members.size() > 1)
+        strike[k] = clusters[k].strike_speed > 0 ? clusters[k].strike_speed : o.refracture_speed;
+    const bool watch = struck_out && r.refractures < o.max_refractures + o.bodies.size() &&
+                       std::none_of(o.impactors.begin(), o.impactors.end(),
+                                    [](const EventImpactor& b) { return b.mesh != nullptr; }) &&
+                       std::any_of(strike.begin(), strike.end(), [](double v) { return v > 0; });
     std::vector<Pose> pose_before(watch ? world.bodies() : 0);
     std::vector<Vec3> v_before(pose_before.size()), w_before(pose_before.size());
     std::string struck_by;
@@ -1476,17 +1602,25 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
         // faster than refracture_speed at its point as the bodies moved before the step.
         std::size_t hit = clusters.size();
         double jump = 0;
+        const RigidWorld::Contact* strike_contact = nullptr;
         auto pointVelocity = [&](int e, const Vec3& at) -> Vec3 {
           if (e < 0) return Vec3::Zero(); // the ground or a static mesh
           const auto k = std::size_t(e);
           return v_before[k] + w_before[k].cross(at - pose_before[k].position);
         };
         for (const RigidWorld::Contact& c : world.contacts()) {
-          const bool a_piece = c.a >= 0 && std::size_t(c.a) < clusters.size() && clusters[c.a].members.size() > 1;
-          const bool b_piece = c.b >= 0 && std::size_t(c.b) < clusters.size() && clusters[c.b].members.size() > 1;
-          if (!a_piece && !b_piece) continue;
+          auto watched = [&](int e) {
+            return e >= 0 && std::size_t(e) < clusters.size() ? strike[std::size_t(e)] : 0.0;
+          };
+          const double a_speed = watched(c.a), b_speed = watched(c.b);
+          if (!(a_speed > 0) && !(b_speed > 0)) continue;
           const double closing = (pointVelocity(c.b, c.point) - pointVelocity(c.a, c.point)).dot(c.normal);
-          if (closing > o.refracture_speed && closing > jump) hit = std::size_t(a_piece ? c.a : c.b), jump = closing;
+          if (closing <= jump) continue;
+          // The piece struck: the one whose strike speed the contact exceeds (the first, if both).
+          if (a_speed > 0 && closing > a_speed)
+            hit = std::size_t(c.a), jump = closing, strike_contact = &c;
+          else if (b_speed > 0 && closing > b_speed)
+            hit = std::size_t(c.b), jump = closing, strike_contact = &c;
         }
         if (hit < clusters.size()) {
           // Back to the step's start: every piece as it was, each fragment placed by its piece's pose.
@@ -1518,6 +1652,11 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
             back.balls.push_back(std::move(ball));
           }
           back.velocity = v_before[hit];
+          back.contact.time = t - o.rigid_step;
+          back.contact.point = strike_contact->point;
+          back.contact.speed = jump;
+          // (The contact's normal points from b toward a.)
+          back.contact.normal = strike_contact->a == int(hit) ? Vec3(-strike_contact->normal) : strike_contact->normal;
           // The strike came within the step: the PD phase runs over it, and as long again.
           back.hold = 2 * o.rigid_step;
           struck = std::move(back);
@@ -1607,6 +1746,8 @@ Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<co
   r.final_velocity = last_v;
   return Status::ok();
 }
+
+} // namespace
 
 Result<EventResult> simulateEvent(std::span<const EventFragment> fragments, const mesh::TriangleMesh& object,
                                   const EventOptions& options, const Progress& progress) {

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <deque>
+#include <set>
 
 using namespace cleave;
 using namespace cleave::sim;
@@ -588,4 +589,75 @@ TEST(Event, AThrownCubeMeshMeetsARowWhenTheClosedFormSaysAndBreaksIt) {
   double px = 0;
   for (std::size_t f = 0; f < b.fragments.size(); ++f) px += b.fragments[f].mass * r->final_velocity[f].x();
   EXPECT_GT(px, 0);
+}
+
+// A world of three breakable bodies (EventOptions::bodies): a row of four glass cubes on the ground, a
+// second row across it, 0.5 m above, thrown down at 20 m/s, and a pair of cubes a metre away that
+// nothing hits. The falling row flies whole as a rigid body until it strikes the lower one (its
+// frames until then the closed form's), the strike sends the world into peridynamics, and both rows
+// break; the pair stays one piece, never bonded to the others. Every switch books momentum and
+// energy, and the frames are bit-identical on one thread.
+TEST(Event, TwoRowsOfAWorldStrikeEachOtherAndBothBreakWhileWhatNothingHitsStaysWhole) {
+  Blocks b;
+  EventOptions o;
+  for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 0, 0.025));
+  const double z0 = 0.075 + 0.5, v0 = 20;
+  for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.075, 0.05 * k - 0.075, z0));
+  for (int k = 0; k < 2; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(1.0 + 0.05 * k, 0, 0.025));
+  o.bodies.push_back({{0, 1, 2, 3}, Vec3::Zero(), Vec3::Zero()});
+  o.bodies.push_back({{4, 5, 6, 7}, Vec3(0, 0, -v0), Vec3::Zero()});
+  o.bodies.push_back({{8, 9}, Vec3::Zero(), Vec3::Zero()});
+  const mesh::TriangleMesh object = b.whole();
+  o.material = materialPreset("glass").value();
+  o.ground = EventGround{0, 0.6, 0.15};
+  o.duration = 1.0, o.frame_rate = 240;
+  auto r = simulateEvent(b.fragments, object, o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  // The strike: the upper row's bottom (z0 - 0.025) meets the lower row's top (0.05).
+  const double gap = z0 - 0.025 - 0.05, t_hit = (-v0 + std::sqrt(v0 * v0 + 2 * 9.81 * gap)) / 9.81;
+  ASSERT_GE(r->contact_time, 0.0);
+  EXPECT_NEAR(r->contact_time, t_hit, 2 * o.rigid_step);
+  EXPECT_NEAR(r->contact_speed, v0 + 9.81 * t_hit, 0.1);
+  EXPECT_GE(r->refractures, 1u);
+  // Before it, the upper row falls as the closed form says, to the first-order error of Bullet's
+  // semi-implicit Euler steps (g t Δt, and as much again for its first step).
+  for (std::size_t k = 0; double(k) / o.frame_rate < t_hit - o.rigid_step; ++k) {
+    const double t = double(k) / o.frame_rate, error = 9.81 * (t + 2 * o.rigid_step) * o.rigid_step;
+    EXPECT_NEAR(r->frames[k][5].position.z(), z0 - v0 * t - 0.5 * 9.81 * t * t, error) << "frame " << k;
+    EXPECT_NEAR(r->frames[k][5].position.x(), 0.075, 1e-12) << "frame " << k;
+  }
+  auto pieces = [&](std::uint32_t from, std::uint32_t to) {
+    std::set<std::uint32_t> of;
+    for (std::uint32_t f = from; f < to; ++f) of.insert(r->piece[f]);
+    return of.size();
+  };
+  EXPECT_GT(pieces(0, 4), 1u) << "the lower row broke";
+  EXPECT_GT(pieces(4, 8), 1u) << "the upper row broke";
+  EXPECT_EQ(pieces(8, 10), 1u) << "the pair nothing hit stays whole";
+  EXPECT_GE(r->piece[8], 8u) << "and joined to nothing else";
+  for (const PhaseSwitch& s : r->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  EXPECT_EQ(r->phases.front().name, "flight");
+  EXPECT_FALSE(r->phases.front().ran);
+  EXPECT_EQ(r->frames.size(), std::size_t(o.duration * o.frame_rate) + 1);
+  // The pair never moved.
+  EXPECT_NEAR(r->final_pose[8].position.z(), 0.025, 1e-3);
+  EventOptions one = o;
+  one.threads = 1;
+  auto alone = simulateEvent(b.fragments, object, one);
+  ASSERT_TRUE(alone.isOk()) << alone.status().message();
+  ASSERT_EQ(alone->frames.size(), r->frames.size());
+  for (std::size_t k = 0; k < r->frames.size(); ++k)
+    for (std::size_t f = 0; f < r->frames[k].size(); ++f) {
+      ASSERT_EQ(alone->frames[k][f].position, r->frames[k][f].position) << "frame " << k << ", fragment " << f;
+      ASSERT_EQ(alone->frames[k][f].rotation.coeffs(), r->frames[k][f].rotation.coeffs());
+    }
+  // Every fragment in one body, once: a fragment in two is refused.
+  EventOptions twice = o;
+  twice.bodies[2].members.push_back(0);
+  auto refused = simulateEvent(b.fragments, object, twice);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("two bodies"), std::string::npos) << refused.status().message();
 }

@@ -103,6 +103,14 @@ struct EventCollider {
 /// bounding-box diagonal (the flight's and the PD phase's contacts are found to about half a voxel).
 inline constexpr double kColliderVoxelsPerDiagonal = 256;
 
+/// A breakable body of a world (EventOptions::bodies): the fragments it is cut into and its rigid
+/// motion at time 0.
+struct EventBody {
+  std::vector<std::uint32_t> members;   ///< fragment indices; every fragment in exactly one body
+  Vec3 velocity = Vec3::Zero();         ///< m/s, of its centre of mass
+  Vec3 angular_velocity = Vec3::Zero(); ///< rad/s, world axes
+};
+
 enum class PdMode {
   PerFragment, ///< one point per fragment at its centroid (the paper's real-time mode)
   Volumetric,  ///< lattice points of spacing h inside the object, each owned by a fragment
@@ -138,13 +146,24 @@ struct EventOptions {
   /// diagonal are pushed apart (RigidWorld::separate) before the first rigid step.
   double overlap_tolerance = 1e-3;
   bool pd = true; ///< false: no PD phase (the object stays whole; a shatter-only or rigid scene)
-  /// Secondary fracture (one point per fragment): a piece of two or more fragments whose velocity
-  /// changes by more than this (m/s, beyond gravity's) in one rigid step (a ball, the ground or
-  /// another piece struck it) sends the event back to peridynamics from the step before, every piece
+  /// Secondary fracture (one point per fragment): a contact on a piece of two or more fragments
+  /// closing faster than this (m/s, at the contact point as the bodies moved before the step: a ball,
+  /// the ground or another piece struck it) sends the event back to peridynamics from the step before, every piece
   /// as it is then (bonds only within each piece), and then to rigid bodies again. 0: off (a piece
   /// stays whole once rigid).
   double refracture_speed = 0;
   std::size_t max_refractures = 4; ///< at most this many returns to peridynamics
+  /// A world of breakable bodies instead of one object (a shelf of glasses, a stack of plates, two
+  /// boxes that strike each other). Every body starts whole, as one rigid body (the union of its
+  /// fragments' hulls) moving as its EventBody says, in the rigid phase from time 0. A contact on a
+  /// whole body of two or more fragments closing faster than `strike_speed` sends the event to
+  /// peridynamics from the step before (every body as it is then, bonds only within each), and from
+  /// there to rigid bodies again; so does a strike on a piece of a broken body when
+  /// refracture_speed > 0. At most max_refractures plus one per body such returns. One point per
+  /// fragment only. Empty: one object of all fragments, moving with `velocity`, its first contact
+  /// found in closed form (the flight).
+  std::vector<EventBody> bodies;
+  double strike_speed = 1.0; ///< m/s: for `bodies`, a contact on a whole body closing faster than this
   /// Worker threads for the event (the PD phase is threaded); 0: those of the calling context (all
   /// cores by default). The result does not depend on it.
   int threads = 0;
@@ -266,7 +285,10 @@ Result<FlightEnd> simulateFlight(std::span<const EventFragment> fragments, const
 /// A piece as one phase of the event hands it to the next: fragments still joined, all placed by one
 /// rigid motion.
 struct EventCluster {
-  std::vector<std::uint32_t> members;                     ///< fragment indices
+  std::vector<std::uint32_t> members; ///< fragment indices
+  /// m/s: a contact closing faster than this on the cluster (of two or more fragments) stops the rigid
+  /// phase for peridynamics (simulateRigidPhase's `struck`); 0: options.refracture_speed.
+  double strike_speed = 0;
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); ///< the members' turn since time 0
   std::vector<Vec3> placed;                               ///< m: each member's centroid at the hand-over
   Vec3 velocity = Vec3::Zero();                           ///< m/s, of the cluster's centre of mass
@@ -314,10 +336,13 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls, double start, const EventOptions& options,
                           EventResult& result, const Progress& progress = {});
-/// The same, stopping where a piece of two or more fragments is struck (options.refracture_speed >
-/// 0): `struck` is then set to the state of every piece and ball before the step that struck it
-/// (its `end` that step's start, its `piece` the pieces), the frames end before it, and the phase is
-/// recorded as "rigid, until struck". Unset: it ran to the end, as the overload above.
+/// The same, stopping where a piece of two or more fragments is struck (a contact closing faster
+/// than its EventCluster::strike_speed, or options.refracture_speed where that is 0; neither with a
+/// thrown mesh, whose turn a return cannot carry): `struck` is then set to the state of every piece
+/// and ball before the step that struck it (its `end` that step's start, its `piece` the pieces'
+/// indices in `clusters`, its `contact` the strike's time, point, normal out of the struck piece and
+/// closing speed), the frames end before it, and the phase is recorded as "rigid, until struck".
+/// Unset: it ran to the end, as the overload above.
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls, double start, const EventOptions& options,
                           EventResult& result, std::optional<FlightEnd>& struck, const Progress& progress = {});
