@@ -111,6 +111,52 @@ bool SurfaceAttributes::valid() const {
   return true;
 }
 
+std::size_t appendAttributes(SurfaceAttributes& into, const SurfaceAttributes& from, const TriangleMesh& surface) {
+  const std::size_t base = into.faceCount();
+  const auto material_base = std::uint32_t(into.materials.size());
+  SurfaceAttributes own; // `from`'s faces, or one per source id of the surface
+  const SurfaceAttributes* add = &from;
+  if (from.faceCount() == 0) {
+    std::uint32_t faces = 0;
+    for (std::uint32_t id : surface.source)
+      if (id < kUnknownSource) faces = std::max(faces, id + 1);
+    own.corners.assign(faces, {Vec3::Zero(), Vec3::Zero(), Vec3::Zero()});
+    for (std::size_t t = 0; t < surface.triangles.size(); ++t)
+      if (surface.source[t] < faces)
+        for (int c = 0; c < 3; ++c) own.corners[surface.source[t]][c] = surface.vertices[surface.triangles[t][c]];
+    add = &own;
+  }
+  const std::size_t n = add->faceCount();
+  // Each per-face list: into's padded to `base`, then add's (or the filler) for its n faces.
+  auto join = [&](auto& mine, const auto& theirs, const auto& filler) {
+    if (mine.empty() && theirs.empty()) return;
+    mine.resize(base, filler);
+    if (theirs.empty())
+      mine.resize(base + n, filler);
+    else
+      mine.insert(mine.end(), theirs.begin(), theirs.end());
+  };
+  into.corners.insert(into.corners.end(), add->corners.begin(), add->corners.end());
+  const std::size_t sets = std::max(into.uv.size(), add->uv.size());
+  into.uv.resize(sets, std::vector<std::array<float, 6>>(base, std::array<float, 6>{}));
+  for (std::size_t k = 0; k < sets; ++k) {
+    into.uv[k].resize(base, std::array<float, 6>{});
+    into.uv[k].resize(base + n, std::array<float, 6>{});
+    if (k < add->uv.size()) std::copy(add->uv[k].begin(), add->uv[k].end(), into.uv[k].begin() + std::ptrdiff_t(base));
+  }
+  join(into.normal, add->normal, std::array<float, 9>{});
+  std::array<float, 12> white;
+  white.fill(1.0f);
+  join(into.colour, add->colour, white);
+  join(into.tangent, add->tangent, std::array<float, 12>{});
+  std::vector<std::uint32_t> materials = add->material;
+  for (std::uint32_t& m : materials)
+    if (m != SurfaceAttributes::kNoMaterial) m += material_base;
+  join(into.material, materials, SurfaceAttributes::kNoMaterial);
+  into.materials.insert(into.materials.end(), add->materials.begin(), add->materials.end());
+  return base;
+}
+
 void SurfaceAttributes::transform(const Eigen::Affine3d& a) {
   const Eigen::Matrix3d l = a.linear(), n = l.inverse().transpose();
   for (auto& face : corners)

@@ -18,6 +18,7 @@
 #include <cstdio>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <map>
 #include <optional>
 
@@ -792,6 +793,11 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     so.contact_shrink = 1.0;
     so.contact_reach = horizon / points.spacing;
     so.contact_bonded_pairs = false;
+    // Pieces that were never bonded (of two bodies, or two pieces of a return) touch where spheres of
+    // their volumes would: their distance at the return says only where they were.
+    if (again)
+      for (std::size_t f = 0; f < n; ++f)
+        so.near_contact_radius.push_back(std::cbrt(3 * fragments[f].volume / (4 * std::numbers::pi)));
     // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
     so.pair_friction.coefficient = o.material.fragment_friction;
     if (so.pair_friction.coefficient > 0)
@@ -1530,7 +1536,16 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
       homes[k] = {lump(fragments, clusters[k].members, at_rest, Eigen::Matrix3d::Identity()).centroid,
                   Eigen::Quaterniond(clusters[k].rotation)};
     }
-    const RigidWorld::Separation sep = world.separate(o.overlap_tolerance * box.diagonal(), 60, homes);
+    // (In a world, only the pieces of one body were ever fitted together.)
+    std::vector<std::uint32_t> groups;
+    if (!o.bodies.empty()) {
+      std::vector<std::uint32_t> body_of(n, 0);
+      for (std::size_t b = 0; b < o.bodies.size(); ++b)
+        for (std::uint32_t f : o.bodies[b].members)
+          if (f < n) body_of[f] = std::uint32_t(b);
+      for (const EventCluster& c : clusters) groups.push_back(body_of[c.members.front()]);
+    }
+    const RigidWorld::Separation sep = world.separate(o.overlap_tolerance * box.diagonal(), 60, homes, 10, groups);
     r.separation = sep.largest_move;
     r.overlap_left = sep.deepest_left;
     // Where the bodies moved, the pieces' poses come from the world from here on: place() reads them.

@@ -237,6 +237,11 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   for (double r : points.contact_radius)
     if (!(r >= 0) || !std::isfinite(r))
       return {ErrorCode::InvalidArgument, "a contact radius is negative or not finite"};
+  if (!options.near_contact_radius.empty() && options.near_contact_radius.size() != n)
+    return {ErrorCode::InvalidArgument, "near contact radii do not match the points"};
+  for (double r : options.near_contact_radius)
+    if (!(r > 0) || !std::isfinite(r))
+      return {ErrorCode::InvalidArgument, "a near contact radius is not positive and finite"};
   if (!(pmb.micromodulus > 0) || !(pmb.critical_stretch > 0) || !(density > 0) || !std::isfinite(pmb.micromodulus))
     return {ErrorCode::InvalidArgument, "micromodulus, critical stretch and density must be positive"};
   if (!(options.safety > 0 && options.safety <= 1) || !(options.max_move_fraction > 0))
@@ -436,6 +441,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.segment_broken_.assign(s.segment_.size() - 1, 0);
   s.segment_span_.assign(s.segment_.size() - 1, {0, 0});
   s.computeForces(false, 0, 0);
+  s.restabilise();
   return PdSolver(std::move(impl));
 }
 
@@ -513,9 +519,11 @@ double PdSolver::Impl::worstStiffness() {
           addPairStiffness(i, e, true, 1.0);
         }
   }
+  constexpr double kNearResolution = 12;
   double worst = 0;
+  const bool near = near_stiffness_.size() == n;
   for (std::size_t i = 0; i < n; ++i) {
-    worst = std::max(worst, point_stiffness_[i]);
+    worst = std::max(worst, point_stiffness_[i] + (near ? kNearResolution * near_stiffness_[i] : 0.0));
     if (!spin_stiffness_.empty()) worst = std::max(worst, spin_scale_[i] * spin_stiffness_[i]);
   }
   constexpr double kContactResolution = 12;
@@ -528,6 +536,16 @@ double PdSolver::Impl::worstStiffness() {
     boundary += 2 * d.stiffness * points_.spacing / restitution2(d.restitution);
   }
   return worst + kContactResolution * boundary;
+}
+
+// A broken pair that repels in its bond's place may be stiffer than the bond was, and the pairs a new
+// contact list holds (two bodies, or two pieces, that come together) add their contact stiffness.
+void PdSolver::Impl::restabilise() {
+  const bool broken = broken_ != broken_stepped_ && brokenPairsRepel();
+  if (!broken && !near_listed_) return;
+  broken_stepped_ = broken_;
+  near_listed_ = false;
+  stable_dt_ = std::min(stable_dt_, options_.safety * std::sqrt(2 * density_ / worstStiffness()));
 }
 
 double PdSolver::Impl::stepFor(double vmax) const {
@@ -818,6 +836,8 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
   const bool contact = plan.contact;
   const std::uint32_t* __restrict near_offset = contact ? near_offset_.data() : nullptr;
   const std::uint32_t* __restrict near = contact ? near_.data() : nullptr;
+  const double* __restrict near_radius =
+      options_.near_contact_radius.empty() ? nullptr : options_.near_contact_radius.data();
   const double s00 = pmb_.critical_stretch, alpha = options_.alpha, reach = options_.contact_reach * points_.spacing;
   const double contact_k = contactStiffness(), shrink = options_.contact_shrink;
   const double dt = plan.dt, kick = plan.kick, reach2 = reach * reach;
@@ -850,7 +870,8 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
         const Vec3 d = x[i] - x[j];
         const double r2 = d.squaredNorm();
         if (r2 >= reach2) continue; // (beyond any pair's contact distance: no root needed)
-        const double dij = std::min(shrink * (x0[i] - x0[j]).norm(), reach);
+        double dij = std::min(shrink * (x0[i] - x0[j]).norm(), reach);
+        if (near_radius) dij = std::min(dij, near_radius[i] + near_radius[j]);
         if (r2 >= dij * dij || !(r2 > 0)) continue;
         const double r = std::sqrt(r2);
         force += (contact_k * volume[j] * volume[i] * (dij - r) / r) * d;
@@ -1025,6 +1046,15 @@ void PdSolver::Impl::buildContactList(double still) {
     for (std::size_t t = 0; t < pairs.size(); t += 2)
       near_[at[pairs[t]]++] = pairs[t + 1], near_[at[pairs[t + 1]]++] = pairs[t];
   forPoints(n, [&](std::size_t i) { std::sort(near_.begin() + near_offset_[i], near_.begin() + near_offset_[i + 1]); });
+  // Each listed pair may press with the contact's stiffness (the stable step's bound: restabilise).
+  near_stiffness_.assign(n, 0.0);
+  const double kc = contactStiffness();
+  forPoints(n, [&](std::size_t i) {
+    double sum = 0;
+    for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) sum += kc * points_.volume[near_[e]];
+    near_stiffness_[i] = sum;
+  });
+  near_listed_ = true;
   x_listed_ = x_;
   ++contact_lists_;
 }
@@ -1248,11 +1278,7 @@ Status PdSolver::Impl::step(std::size_t n, const std::function<bool(std::size_t,
       if (!pair_friction_.empty()) me.parallel(pair_rows_.size() - 1, [&](std::size_t c) { pairChunk(c, dt); });
       me.serial([&] {
         bondsDone();
-        // A broken pair that repels in its bond's place may be stiffer than the bond was.
-        if (broken_ != broken_stepped_ && brokenPairsRepel()) {
-          broken_stepped_ = broken_;
-          stable_dt_ = std::min(stable_dt_, options_.safety * std::sqrt(2 * density_ / worstStiffness()));
-        }
+        restabilise();
         if (!pair_friction_.empty()) {
           for (double loss : pair_chunk_loss_) pair_friction_loss_ += loss;
           force_plan.spin_kick = 0.5 * dt;
@@ -1319,17 +1345,21 @@ double PdSolver::Impl::contactEnergy() const {
   if (!options_.contact || !(points_.spacing > 0)) return 0;
   // k V_i V_j (d − r)² / 2 per pair (k = 15 c / δ): the potential whose gradient is the contact force.
   const double reach = options_.contact_reach * points_.spacing, k = contactStiffness();
-  auto pair = [&](std::size_t i, std::size_t j, double r0) {
-    const double r = (x_[i] - x_[j]).norm(), dij = std::min(options_.contact_shrink * r0, reach);
+  const std::vector<double>& radius = options_.near_contact_radius;
+  auto pair = [&](std::size_t i, std::size_t j, double r0, bool never_bonded) {
+    const double r = (x_[i] - x_[j]).norm();
+    double dij = std::min(options_.contact_shrink * r0, reach);
+    if (never_bonded && !radius.empty()) dij = std::min(dij, radius[i] + radius[j]);
     return r < dij ? 0.5 * k * points_.volume[i] * points_.volume[j] * (dij - r) * (dij - r) : 0.0;
   };
   double total = 0;
   for (std::size_t i = 0; i < x_.size(); ++i) {
     for (std::uint32_t e = bonds_.offset[i]; e < bonds_.offset[i + 1]; ++e)
-      if (options_.contact_bonded_pairs || !bonds_.intact(e)) total += pair(i, bonds_.neighbour[e], bonds_.length[e]);
+      if (options_.contact_bonded_pairs || !bonds_.intact(e))
+        total += pair(i, bonds_.neighbour[e], bonds_.length[e], false);
     if (i + 1 < near_offset_.size())
       for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e)
-        if (near_[e] > i) total += pair(i, near_[e], (points_.position[i] - points_.position[near_[e]]).norm());
+        if (near_[e] > i) total += pair(i, near_[e], (points_.position[i] - points_.position[near_[e]]).norm(), true);
   }
   return total;
 }

@@ -124,6 +124,12 @@ struct PdSolver::Impl {
   std::vector<double> point_stiffness_, spin_stiffness_, spin_scale_; // spin_scale_: ρ ‖I⁻¹‖
   std::vector<std::uint8_t> counted_broken_;                          // per bond: summed as broken
   std::size_t broken_stepped_ = 0;                                    // broken_ when stable_dt_ was last made
+  // Per point, Σ k_c V_j over the unbonded pairs of the contact list (never-bonded pairs that may
+  // press: two bodies that meet), made with each list; near_listed_: a list was made since stable_dt_.
+  std::vector<double> near_stiffness_;
+  bool near_listed_ = false;
+  // Brings stable_dt_ down to what a new contact list or new broken pairs need (not below a given step).
+  void restabilise();
   double elasticEnergy() const;
   double contactEnergy() const;
   double groundEnergy() const;

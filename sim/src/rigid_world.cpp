@@ -463,7 +463,7 @@ Result<std::size_t> RigidWorld::addSphere(double radius, double mass, const Vec3
 }
 
 RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, std::span<const Pose> homes,
-                                            int push_passes) {
+                                            int push_passes, std::span<const std::uint32_t> groups) {
   Impl& m = *impl_;
   Separation out;
   std::vector<btVector3> start(m.entries.size());
@@ -525,7 +525,8 @@ RigidWorld::Separation RigidWorld::separate(double tolerance, int max_passes, st
     for (const auto& [ia, ib, a, b, n, depth] : fixes) {
       const double wa = a->getInvMass(), wb = b->getInvMass();
       btVector3 move = n * depth; // of A relative to B
-      if (out.passes >= push_passes && ia < homes.size() && ib < homes.size()) {
+      const bool together = groups.empty() || (ia < groups.size() && ib < groups.size() && groups[ia] == groups[ib]);
+      if (out.passes >= push_passes && ia < homes.size() && ib < homes.size() && together) {
         const Pose& turn = wa <= wb ? homes[ia] : homes[ib];
         const Vec3 home = turn.rotation * (homes[ia].position - homes[ib].position);
         move = 0.5 * (bt(home) - (a->getCenterOfMassPosition() - b->getCenterOfMassPosition()));

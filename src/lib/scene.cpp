@@ -16,6 +16,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -46,6 +47,7 @@ constexpr double kMaxRigidBodySteps = 4e6;
 constexpr double kMaxPieces = 1e5;
 constexpr double kMaxPoints = 5e6;                // volumetric PD points
 constexpr double kMaxSpeed = 1e5;                 // m/s
+constexpr double kMaxSpin = 1e5;                  // rad/s
 constexpr double kMaxGravity = 1e4;               // m/s²
 constexpr double kMaxDistance = 1e6;              // m
 constexpr double kMinSize = 1e-4, kMaxSize = 1e4; // m, the object's largest extent
@@ -71,6 +73,66 @@ std::string rigidBudget(const Scene& s, std::size_t pieces) {
                 "budget of %.3g million: ask for fewer pieces or impactors, or a shorter duration",
                 pieces, impactors, duration, body_steps / 1e6, kMaxRigidBodySteps / 1e6);
   return text;
+}
+
+// A point is inside an object where the object's winding number about it exceeds this (1 inside, 0.5
+// on its surface: an object resting on another touches it).
+constexpr double kInsideWinding = 0.75;
+
+// Whether the boxes of two meshes are apart (some axis separates them), m.
+double boxGap(const mesh::TriangleMesh& a, const mesh::TriangleMesh& b) {
+  const mesh::Aabb x = mesh::vertexBounds(a), y = mesh::vertexBounds(b);
+  double gap = 0;
+  for (int k = 0; k < 3; ++k) gap = std::max({gap, x.min[k] - y.max[k], y.min[k] - x.max[k]});
+  return gap;
+}
+
+// Appends `from`'s vertices and triangles (with their source ids) to `into`.
+void appendMesh(mesh::TriangleMesh& into, const mesh::TriangleMesh& from) {
+  const auto base = std::uint32_t(into.vertices.size());
+  into.vertices.insert(into.vertices.end(), from.vertices.begin(), from.vertices.end());
+  for (mesh::Triangle tri : from.triangles) {
+    for (std::uint32_t& v : tri) v += base;
+    into.triangles.push_back(tri);
+  }
+  into.source.insert(into.source.end(), from.source.begin(), from.source.end());
+}
+
+// The report of several shatters as one: counts and times summed, the worst errors the worst.
+void addReport(volume::ShatterReport& into, const volume::ShatterReport& r) {
+  for (auto [a, b] : {std::pair{&into.seeds, &r.seeds},
+                      {&into.cells, &r.cells},
+                      {&into.cells_with_material, &r.cells_with_material},
+                      {&into.empty_cells, &r.empty_cells},
+                      {&into.lost_cells, &r.lost_cells},
+                      {&into.fallbacks, &r.fallbacks},
+                      {&into.duplicate_seeds, &r.duplicate_seeds},
+                      {&into.clipped_triangles, &r.clipped_triangles},
+                      {&into.cap_triangles, &r.cap_triangles},
+                      {&into.drift_extractions, &r.drift_extractions},
+                      {&into.mixed_cells, &r.mixed_cells},
+                      {&into.mixed_filled, &r.mixed_filled},
+                      {&into.mixed_own_grids, &r.mixed_own_grids},
+                      {&into.cells_split, &r.cells_split},
+                      {&into.split_solids, &r.split_solids},
+                      {&into.slivers_found, &r.slivers_found},
+                      {&into.slivers_left, &r.slivers_left},
+                      {&into.sliver_flips, &r.sliver_flips},
+                      {&into.sliver_collapses, &r.sliver_collapses},
+                      {&into.mesher_triangles, &r.mesher_triangles},
+                      {&into.extracted_triangles, &r.extracted_triangles}})
+    *a += *b;
+  for (auto [a, b] : {std::pair{&into.seconds_voronoi, &r.seconds_voronoi},
+                      {&into.seconds_bsp, &r.seconds_bsp},
+                      {&into.seconds_clip, &r.seconds_clip},
+                      {&into.seconds_validate, &r.seconds_validate},
+                      {&into.volume_sum, &r.volume_sum},
+                      {&into.level_set_volume, &r.level_set_volume}})
+    *a += *b;
+  into.voronoi_volume_error = std::max(into.voronoi_volume_error, r.voronoi_volume_error);
+  into.worst_validation = std::max(into.worst_validation, r.worst_validation);
+  into.worst_relative_validation = std::max(into.worst_relative_validation, r.worst_relative_validation);
+  into.notes.insert(into.notes.end(), r.notes.begin(), r.notes.end());
 }
 
 } // namespace
@@ -166,12 +228,23 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
         break;
       }
       if (!r.flag(jl[k], p, "static", false)) {
-        if (breakable)
-          r.fail(p, std::string("a second object that can break (") +
-                        (op == "/object" ? "besides /object" : "after " + op) +
-                        "): only one object may break in a scene for now; mark the others \"static\": true");
-        breakable = &jl[k];
-        op = p;
+        if (!breakable) {
+          breakable = &jl[k];
+          op = p;
+          continue;
+        }
+        // A further object that breaks: the scene is a world of bodies.
+        SceneBreakable b;
+        b.json_path = p;
+        r.allow(jl[k], p,
+                {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "up",
+                 "static", "shell", "velocity", "angular_velocity"});
+        if (r.failed()) break;
+        parseShape(r, jl[k], p, name, b);
+        if (jl[k].contains("shell")) b.shell = r.positive(jl[k], p, "shell");
+        b.velocity = r.vec(jl[k], p, "velocity", mesh::Vec3::Zero());
+        b.angular_velocity = r.vec(jl[k], p, "angular_velocity", mesh::Vec3::Zero());
+        s.breakables.push_back(std::move(b));
         continue;
       }
       SceneStatic st;
@@ -196,9 +269,16 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   const json& jo = *breakable;
   r.allow(jo, op,
           {"mesh", "primitive", "dimensions", "radius", "height", "size", "scale", "rotation", "position", "shell",
-           "up", "interior_color", "interior_texture", op == "/object" ? "" : "static"});
+           "up", "interior_color", "interior_texture", "velocity", "angular_velocity",
+           op == "/object" ? "" : "static"});
   if (r.failed()) return bad();
   parseShape(r, jo, op, name, s);
+  // Its motion here, or (the older form) the scene's `velocity`; not both.
+  if (jo.contains("velocity") && j.contains("velocity"))
+    r.fail(op + "/velocity", "given here and as /velocity: give it once");
+  const json& motion = jo.contains("velocity") ? jo : j;
+  s.velocity = r.vec(motion, jo.contains("velocity") ? op : "", "velocity", mesh::Vec3::Zero());
+  s.angular_velocity = r.vec(jo, op, "angular_velocity", mesh::Vec3::Zero());
   if (jo.contains("shell")) s.shell = r.positive(jo, op, "shell");
   if (jo.contains("interior_color")) {
     const mesh::Vec3 c = r.vec(jo, op, "interior_color", mesh::Vec3::Zero());
@@ -275,7 +355,6 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   if (j.contains("drop_height")) {
     s.drop_height = r.number(j, "", "drop_height");
   }
-  s.velocity = r.vec(j, "", "velocity", mesh::Vec3::Zero());
   s.gravity = r.vec(j, "", "gravity", s.gravity);
   if (r.failed()) return bad();
 
@@ -291,12 +370,13 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.max_pieces =
       std::size_t(r.whole(js, "/seeding", "max", 1, kMaxPieces, 10000.0, "must be a whole number from 1 to 100000"));
   const json jp = j.contains("pd") ? j["pd"] : json::object();
-  r.allow(jp, "/pd", {"mode", "spacing", "points", "refracture_speed"});
+  r.allow(jp, "/pd", {"mode", "spacing", "points", "refracture_speed", "strike_speed"});
   const std::string mode = r.text(jp, "/pd", "mode", {"fragment", "volumetric", "none"}, std::string("fragment"));
   s.mode = mode == "volumetric" ? sim::PdMode::Volumetric : sim::PdMode::PerFragment;
   s.pd = mode != "none";
   s.spacing = jp.contains("spacing") ? r.positive(jp, "/pd", "spacing") : 0.0;
   s.refracture_speed = r.number(jp, "/pd", "refracture_speed", 0.0);
+  s.strike_speed = r.number(jp, "/pd", "strike_speed", s.strike_speed);
   s.points =
       std::size_t(r.whole(jp, "/pd", "points", 100, kMaxPoints, 20000.0, "must be a whole number from 100 to 5000000"));
   if (r.failed()) return bad();
@@ -355,6 +435,10 @@ namespace {
 bool thrownImpactor(const Scene& s, std::size_t k) {
   return k < s.impactor_shapes.size() && !(s.impactor_shapes[k].mesh.empty() && s.impactor_shapes[k].primitive.empty());
 }
+
+// Whether the scene is a world of bodies (sim::EventOptions::bodies): further objects that break, or
+// an object that spins from the start (the flight in closed form does not turn).
+bool isWorld(const Scene& s) { return !s.breakables.empty() || s.angular_velocity.squaredNorm() > 0; }
 
 // The ranges of what parseShape reads, for the object or a static object at `op`.
 template <class T> void validateShape(Reader& r, const T& s, const std::string& op) {
@@ -437,7 +521,27 @@ Status validate(const Scene& s) {
     if (!s.ground) r.fail("/drop_height", "needs a ground");
     if (!(*s.drop_height <= kMaxDistance)) r.fail("/drop_height", "higher than 1000 km");
   }
-  within("/velocity", s.velocity, kMaxSpeed, "faster than 100 km/s");
+  within(s.object_path == "/object" ? "/velocity" : s.object_path + "/velocity", s.velocity, kMaxSpeed,
+         "faster than 100 km/s");
+  within(s.object_path + "/angular_velocity", s.angular_velocity, kMaxSpin, "faster than 100,000 rad/s");
+  // A world of bodies: further objects that break, or an object that spins from the start.
+  for (const SceneBreakable& b : s.breakables) {
+    validateShape(r, b, b.json_path);
+    if (!(b.shell == 0 || positive(b.shell))) r.fail(b.json_path + "/shell", "must be positive");
+    within(b.json_path + "/velocity", b.velocity, kMaxSpeed, "faster than 100 km/s");
+    within(b.json_path + "/angular_velocity", b.angular_velocity, kMaxSpin, "faster than 100,000 rad/s");
+  }
+  if (!(positive(s.strike_speed) && s.strike_speed <= kMaxSpeed)) r.fail("/pd/strike_speed", "must be positive (m/s)");
+  if (isWorld(s)) {
+    const std::string what = s.breakables.empty() ? s.object_path + "/angular_velocity: an object that spins"
+                                                  : s.breakables.front().json_path + ": several objects that break";
+    if (s.pd && s.mode == sim::PdMode::Volumetric)
+      r.fail("/pd/mode", "volumetric, but " + what + " need one point per fragment (mode fragment)");
+    for (std::size_t k = 0; k < s.impactors.size(); ++k)
+      if (thrownImpactor(s, k))
+        r.fail("/impactors/" + std::to_string(k),
+               "a thrown mesh, but " + what + " (a world of bodies) meet balls only for now");
+  }
   within("/gravity", s.gravity, kMaxGravity, "stronger than 10,000 m/s^2");
   // Seeding and PD.
   if (!(double(s.pieces) <= kMaxPieces)) r.fail("/seeding/count", "must be a whole number from 1 to 100000");
@@ -498,11 +602,11 @@ Result<Scene> loadScene(const std::filesystem::path& path) {
 
 namespace {
 
-// The object in metres at its place at time 0.
-// Scales, turns and moves the object into the scene; `placed` is that map (the attributes follow it).
-template <class T>
-Result<mesh::TriangleMesh> placeObject(const T& s, mesh::TriangleMesh m, double metres_per_unit,
-                                       std::vector<std::string>& notes, Eigen::Affine3d& placed) {
+// Scales, turns and moves a shape's mesh into the scene, in metres (`drop_height` above the ground at
+// `ground_height`, when given); `placed` is that map (the attributes follow it).
+Result<mesh::TriangleMesh> placeObject(const SceneShape& s, mesh::TriangleMesh m, double metres_per_unit,
+                                       std::vector<std::string>& notes, Eigen::Affine3d& placed,
+                                       std::optional<double> drop_height = {}, double ground_height = 0) {
   mesh::Placement p;
   // Primitives are made in metres already; a file that names its unit (FBX, glTF, Collada) is turned
   // into metres before `scale` applies.
@@ -514,11 +618,10 @@ Result<mesh::TriangleMesh> placeObject(const T& s, mesh::TriangleMesh m, double 
   }
   p.rotation_degrees = s.rotation_degrees;
   p.position = s.position;
-  if constexpr (std::is_same_v<T, Scene>)
-    if (s.drop_height) {
-      p.drop_height = s.drop_height;
-      p.ground_height = s.ground->height;
-    }
+  if (drop_height) {
+    p.drop_height = drop_height;
+    p.ground_height = ground_height;
+  }
   auto done = mesh::place(std::move(m), p);
   if (!done) return done.status();
   for (std::string& n : done->notes) notes.push_back(std::move(n));
@@ -526,33 +629,64 @@ Result<mesh::TriangleMesh> placeObject(const T& s, mesh::TriangleMesh m, double 
   return std::move(done->mesh);
 }
 
-// The primitive that `s` (Scene or SceneStatic) names, in metres: a box, an icosphere or a cylinder.
-template <class T> mesh::TriangleMesh makePrimitive(const T& s) {
+// The primitive that `s` names, in metres: a box, an icosphere or a cylinder.
+mesh::TriangleMesh makePrimitive(const SceneShape& s) {
   if (s.primitive == "box") return mesh::makeBox(s.box_size);
   if (s.primitive == "sphere") return mesh::makeIcosphere(s.radius, 4);
   return mesh::makeCylinder(s.radius, s.height, 64);
 }
 
-// A static object loaded (or made) and placed in the scene, in metres; `notes` gets what loading found.
-Result<mesh::TriangleMesh> loadStatic(const SceneStatic& st, std::vector<std::string>& notes) {
+// A shape loaded (or made) and placed in the scene, in metres, with its surface attributes placed
+// the same way (empty for a primitive).
+struct PlacedShape {
+  mesh::TriangleMesh mesh;
+  std::shared_ptr<mesh::SurfaceAttributes> attributes = std::make_shared<mesh::SurfaceAttributes>();
+  std::vector<std::string> notes;    // what loading and placing chose (the file's axes, its unit)
+  std::vector<std::string> warnings; // what the reader found, each naming the file
+};
+// A placement's failure is prefixed with `placing` ("FILE: " for the object; the reader's own
+// failures name the mesh file).
+Result<PlacedShape> loadShape(const SceneShape& st, const std::string& placing = {},
+                              std::optional<double> drop_height = {}, double ground_height = 0) {
+  PlacedShape out;
   mesh::TriangleMesh raw;
   double metres_per_unit = 0;
   if (!st.mesh.empty()) {
     auto loaded = mesh::loadMesh(st.mesh);
     if (!loaded) return loaded.status();
-    for (const std::string& n : loaded->report.notes) notes.push_back(st.mesh.string() + ": " + n);
+    for (const std::string& n : loaded->report.notes) out.warnings.push_back(st.mesh.string() + ": " + n);
+    const mesh::FileFrame own = loaded->report.frame;
     if (!st.up.empty()) {
+      // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
       auto given = mesh::parseUp(st.up);
       if (!given) return given.status();
       mesh::reorient(loaded.value(), given.value());
+      out.notes.push_back("up axis " + st.up + " (the scene's; the file's " + own.upName() + ", from " + own.from +
+                          ", overridden)");
+    } else if (own.from != "none") {
+      out.notes.push_back("up axis " + own.upName() + " (" + own.from + ")");
     }
     raw = std::move(loaded->mesh);
+    *out.attributes = std::move(loaded->attributes);
+    out.notes.push_back(mesh::describe(*out.attributes));
     metres_per_unit = loaded->report.frame.metres_per_unit;
   } else {
     raw = makePrimitive(st);
   }
-  Eigen::Affine3d placed;
-  return placeObject(st, std::move(raw), metres_per_unit, notes, placed);
+  Eigen::Affine3d placement = Eigen::Affine3d::Identity();
+  auto placed = placeObject(st, std::move(raw), metres_per_unit, out.notes, placement, drop_height, ground_height);
+  if (!placed) return Status(placed.status().code(), placing + placed.status().message());
+  out.attributes->transform(placement);
+  out.mesh = std::move(placed).value();
+  return out;
+}
+
+// A static object loaded (or made) and placed in the scene, in metres; `notes` gets what loading found.
+Result<mesh::TriangleMesh> loadStatic(const SceneStatic& st, std::vector<std::string>& notes) {
+  auto made = loadShape(st);
+  if (!made) return made.status();
+  for (std::string& n : made->warnings) notes.push_back(std::move(n));
+  return std::move(made->mesh);
 }
 
 // The default camera's direction, from what it looks at towards the eye: in front, to the right and
@@ -629,81 +763,97 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   const std::filesystem::path out_dir = staged ? staged->path() : std::filesystem::path();
   auto skipped = [&](const char* name, const std::string& why) { record({name, false, 0, -1, "", why}); };
 
-  // Load (or make) the object and place it.
+  // Load (or make) the objects that break and place them: the object, then any further ones (a world).
   if (!progress("load", 0)) return cancelled;
   auto t = Clock::now();
-  mesh::TriangleMesh raw;
-  auto attributes = std::make_shared<mesh::SurfaceAttributes>();
-  double metres_per_unit = 0;
-  std::vector<std::string> notes;
-  if (!s.mesh.empty()) {
-    auto loaded = mesh::loadMesh(s.mesh);
-    if (!loaded) return loaded.status();
-    for (const std::string& n : loaded->report.notes) out.warnings.push_back(s.mesh.string() + ": " + n);
-    const mesh::FileFrame own = loaded->report.frame;
-    if (!s.up.empty()) {
-      // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
-      auto given = mesh::parseUp(s.up);
-      if (!given) return given.status();
-      mesh::reorient(loaded.value(), given.value());
-      notes.push_back("up axis " + s.up + " (the scene's; the file's " + own.upName() + ", from " + own.from +
-                      ", overridden)");
-    } else if (own.from != "none") {
-      notes.push_back("up axis " + own.upName() + " (" + own.from + ")");
-    }
-    raw = std::move(loaded->mesh);
-    *attributes = std::move(loaded->attributes);
-    notes.push_back(mesh::describe(*attributes));
-    metres_per_unit = loaded->report.frame.metres_per_unit;
-  } else {
-    raw = makePrimitive(s);
-  }
-  Eigen::Affine3d placement = Eigen::Affine3d::Identity();
-  auto placed = placeObject(s, std::move(raw), metres_per_unit, notes, placement);
-  if (!placed) return named(placed.status());
-  attributes->transform(placement);
-  const mesh::TriangleMesh object = std::move(placed).value();
+  const bool world = isWorld(s);
+  struct Breaking {   // an object that breaks, placed
+    std::string path; // its JSON path
+    std::filesystem::path name;
+    PlacedShape placed;
+    double shell = 0;
+    mesh::Vec3 velocity = mesh::Vec3::Zero(), angular_velocity = mesh::Vec3::Zero();
+  };
+  std::vector<Breaking> objects;
   {
-    std::string note = std::to_string(object.triangleCount()) + " triangles" +
-                       (s.mesh.empty() ? " (" + s.primitive + ")" : " from " + s.mesh.string());
-    for (const std::string& n : notes) note += "; " + n;
+    auto first = loadShape(s, file + ": ", s.drop_height, s.ground ? s.ground->height : 0.0);
+    if (!first) return first.status();
+    objects.push_back({s.object_path, s.mesh.empty() ? std::filesystem::path(s.primitive) : s.mesh,
+                       std::move(first).value(), s.shell, s.velocity, s.angular_velocity});
+  }
+  for (const SceneBreakable& b : s.breakables) {
+    auto made = loadShape(b);
+    if (!made) return Status(made.status().code(), file + ": " + b.json_path + ": " + made.status().message());
+    objects.push_back({b.json_path, b.mesh.empty() ? std::filesystem::path(b.primitive) : b.mesh,
+                       std::move(made).value(), b.shell, b.velocity, b.angular_velocity});
+  }
+  {
+    std::string note;
+    for (std::size_t i = 0; i < objects.size(); ++i) {
+      const Breaking& o = objects[i];
+      const bool primitive = i == 0 ? s.mesh.empty() : s.breakables[i - 1].mesh.empty();
+      note += (i ? "; " : "") + (world && objects.size() > 1 ? o.path + ": " : std::string()) +
+              std::to_string(o.placed.mesh.triangleCount()) + " triangles" +
+              (primitive ? " (" + o.name.string() + ")" : " from " + o.name.string());
+      for (const std::string& n : o.placed.notes) note += "; " + n;
+      for (const std::string& w : o.placed.warnings) out.warnings.push_back(w);
+    }
     record({"load", true, since(t), -1, "", note});
   }
   if (!progress("load", 1)) return cancelled;
 
-  // Sizes the grids and solvers are made for: from 0.1 mm to 10 km.
-  mesh::Aabb object_box;
-  for (const mesh::Vec3& v : object.vertices) object_box.extend(v);
-  const double extent = object_box.extent().maxCoeff();
-  if (!(extent >= kMinSize && extent <= kMaxSize)) {
-    char text[160];
-    std::snprintf(text, sizeof text, ": /object: its largest extent, %.3g m, is outside 0.1 mm to 10 km", extent);
-    return Status(ErrorCode::InvalidArgument, file + text);
+  for (const Breaking& o : objects) {
+    // Sizes the grids and solvers are made for: from 0.1 mm to 10 km.
+    const mesh::Aabb object_box = mesh::vertexBounds(o.placed.mesh);
+    const double extent = object_box.extent().maxCoeff();
+    if (!(extent >= kMinSize && extent <= kMaxSize)) {
+      char text[160];
+      std::snprintf(text, sizeof text, ": its largest extent, %.3g m, is outside 0.1 mm to 10 km", extent);
+      return Status(ErrorCode::InvalidArgument, file + ": " + o.path + text);
+    }
+    // Each object must start on or above the ground.
+    if (s.ground) {
+      const double low = object_box.min.z();
+      if (low < s.ground->height - 1e-6 * object_box.diagonal())
+        return Status(ErrorCode::InvalidArgument,
+                      file + ": /ground/height: " + (objects.size() > 1 ? o.path : std::string("the object")) +
+                          " starts below the ground (its lowest point is " + std::to_string(s.ground->height - low) +
+                          " m under it)");
+    }
   }
-  // The object must start on or above the ground.
-  if (s.ground) {
-    const double low = object_box.min.z();
-    if (low < s.ground->height - 1e-6 * object_box.diagonal())
-      return Status(ErrorCode::InvalidArgument,
-                    file + ": /ground/height: the object starts below the ground (its lowest point is " +
-                        std::to_string(s.ground->height - low) + " m under it)");
-  }
-  // Impactors must start clear of the object (each tested on its own, in parallel: every test scans
+  // No object starts inside another (touching is resting on it): each one's box centre and up to 64
+  // of its vertices, by the other's winding number (1 inside; 0.5 on its surface).
+  for (std::size_t i = 0; i < objects.size(); ++i)
+    for (std::size_t j = 0; j < objects.size(); ++j) {
+      if (i == j || boxGap(objects[i].placed.mesh, objects[j].placed.mesh) > 0) continue;
+      const mesh::TriangleMesh& m = objects[j].placed.mesh;
+      std::vector<mesh::Vec3> probes = {mesh::vertexBounds(m).center()};
+      const std::size_t every = std::max<std::size_t>(1, m.vertices.size() / 64);
+      for (std::size_t v = 0; v < m.vertices.size(); v += every) probes.push_back(m.vertices[v]);
+      for (const mesh::Vec3& p : probes)
+        if (mesh::windingNumber(objects[i].placed.mesh, p) > kInsideWinding)
+          return Status(ErrorCode::InvalidArgument,
+                        file + ": " + objects[j].path + ": starts inside " + objects[i].path);
+    }
+  // Impactors must start clear of every object (each tested on its own, in parallel: every test scans
   // the object's triangles; the first one inside, in order, is named).
-  std::vector<char> inside(s.impactors.size(), 0);
-  const mesh::SphereImpactTarget target(object);
   auto thrown = [&](std::size_t k) { return thrownImpactor(s, k); };
-  tbb::parallel_for(std::size_t(0), s.impactors.size(), [&](std::size_t k) {
-    if (thrown(k)) return; // a mesh: firstContact refuses one that touches the object
-    const sim::EventImpactor& b = s.impactors[k];
-    const mesh::Vec3 dir = b.velocity.norm() > 0 ? mesh::Vec3(b.velocity) : mesh::Vec3::UnitX();
-    auto hit = target.predict(b.position, b.radius, dir);
-    inside[k] = hit && hit->overlapping;
-  });
-  for (std::size_t k = 0; k < s.impactors.size(); ++k)
-    if (inside[k])
-      return Status(ErrorCode::InvalidArgument,
-                    file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
+  for (const Breaking& o : objects) {
+    std::vector<char> inside(s.impactors.size(), 0);
+    const mesh::SphereImpactTarget target(o.placed.mesh);
+    tbb::parallel_for(std::size_t(0), s.impactors.size(), [&](std::size_t k) {
+      if (thrown(k)) return; // a mesh: firstContact refuses one that touches the object
+      const sim::EventImpactor& b = s.impactors[k];
+      const mesh::Vec3 dir = b.velocity.norm() > 0 ? mesh::Vec3(b.velocity) : mesh::Vec3::UnitX();
+      auto hit = target.predict(b.position, b.radius, dir);
+      inside[k] = hit && hit->overlapping;
+    });
+    for (std::size_t k = 0; k < s.impactors.size(); ++k)
+      if (inside[k])
+        return Status(ErrorCode::InvalidArgument, file + ": /impactors/" + std::to_string(k) + ": inside or touching " +
+                                                      (objects.size() > 1 ? o.path : std::string("the object")) +
+                                                      " at time 0");
+  }
 
   // The static objects, placed; the object must not start inside one (touching it at rest, it stands
   // on it: firstContact).
@@ -753,10 +903,11 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     std::vector<mesh::Vec3> probes = {mesh::vertexBounds(m).center()};
     const std::size_t every = std::max<std::size_t>(1, m.vertices.size() / 64);
     for (std::size_t v = 0; v < m.vertices.size(); v += every) probes.push_back(m.vertices[v]);
-    for (const mesh::Vec3& p : probes)
-      if (mesh::windingNumber(object, p) > 0.5)
-        return Status(ErrorCode::InvalidArgument,
-                      file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
+    for (const Breaking& o : objects)
+      for (const mesh::Vec3& p : probes)
+        if (mesh::windingNumber(o.placed.mesh, p) > 0.5)
+          return Status(ErrorCode::InvalidArgument,
+                        file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
     eo.impactors[k].mesh = &thrown_meshes[k];
     eo.impactors[k].position = mesh::vertexBounds(thrown_meshes[k]).center();
   }
@@ -768,53 +919,112 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   eo.frame_rate = s.frame_rate;
   eo.pd = s.pd;
   eo.refracture_speed = s.refracture_speed;
-  auto contact = sim::firstContact(object, eo);
-  if (!contact) {
-    std::string message = contact.status().message();
-    // A collider's refusal names it by its place in the scene.
-    for (std::size_t k = 0; k < statics.size(); ++k) {
-      const std::string name = "static collider " + std::to_string(k);
-      if (const auto at = message.find(name); at != std::string::npos)
-        message.replace(at, name.size(), "the static object " + s.statics[k].json_path);
-    }
-    return Status(contact.status().code(), file + ": " + message);
-  }
+  eo.strike_speed = s.strike_speed;
+  // Each object's own first contact with the ground, the static objects and the impactors (in a
+  // world, as if the other objects were not there: it only places the seeds).
+  std::vector<sim::FirstContact> contacts;
   {
-    std::string what = contact->collider >= 0
-                           ? "the static object " + s.statics[std::size_t(contact->collider)].json_path
-                       : contact->impactor < 0 ? std::string("the ground")
-                                               : "impactor " + std::to_string(contact->impactor);
-    std::string note = contact->time < 0 ? "nothing is hit: uniform seeds"
-                                         : what + " at " + std::to_string(contact->time) + " s, " +
-                                               std::to_string(contact->speed) + " m/s";
-    if (contact->resting_on >= 0)
-      note += "; the object stands on the static object " + s.statics[std::size_t(contact->resting_on)].json_path;
+    std::string note;
+    for (const Breaking& o : objects) {
+      sim::EventOptions alone = eo;
+      alone.velocity = o.velocity;
+      auto contact = sim::firstContact(o.placed.mesh, alone);
+      if (!contact) {
+        std::string message = contact.status().message();
+        // A collider's refusal names it by its place in the scene.
+        for (std::size_t k = 0; k < statics.size(); ++k) {
+          const std::string name = "static collider " + std::to_string(k);
+          if (const auto at = message.find(name); at != std::string::npos)
+            message.replace(at, name.size(), "the static object " + s.statics[k].json_path);
+        }
+        return Status(contact.status().code(), file + ": " + (objects.size() > 1 ? o.path + ": " : "") + message);
+      }
+      std::string what = contact->collider >= 0
+                             ? "the static object " + s.statics[std::size_t(contact->collider)].json_path
+                         : contact->impactor < 0 ? std::string("the ground")
+                                                 : "impactor " + std::to_string(contact->impactor);
+      if (!note.empty()) note += "; ";
+      if (objects.size() > 1) note += o.path + ": ";
+      note += contact->time < 0
+                  ? "nothing is hit: uniform seeds"
+                  : what + " at " + std::to_string(contact->time) + " s, " + std::to_string(contact->speed) + " m/s";
+      if (contact->resting_on >= 0)
+        note += "; the object stands on the static object " + s.statics[std::size_t(contact->resting_on)].json_path;
+      contacts.push_back(*contact);
+    }
+    if (world) note += " (a world of bodies: the seeds are placed by each object's own first contact, as if alone)";
     record({"impact", true, since(t), 0, "exact (closed form and swept sphere)", note});
   }
 
-  // Pre-fracture: repair, level set, seeds, Voronoi, clipping, validation.
-  ShatterRequest rq;
-  rq.mesh = s.mesh.empty() ? std::filesystem::path(s.primitive) : s.mesh;
-  rq.object = object;
-  rq.attributes = attributes;
-  rq.pieces = s.pieces;
-  rq.seed = s.seed;
-  rq.sigma_relative = s.sigma_relative;
-  rq.uniform = s.uniform;
-  rq.max_pieces = s.max_pieces;
-  rq.material_values = s.material;
-  rq.shell = s.shell;
-  if (contact->time >= 0) {
-    rq.impact_point = contact->point_on_object;
-    rq.impact_speed = contact->speed;
+  // Pre-fracture, each object on its own: repair, level set, seeds, Voronoi, clipping, validation.
+  // The fragments of all follow each other, object by object (sim::EventOptions::bodies), and their
+  // attributes are one table.
+  volume::ShatterResult sr;
+  mesh::TriangleMesh fractured; // the repaired objects, one mesh
+  std::shared_ptr<const volume::LevelSet> solid;
+  auto attributes = objects.front().placed.attributes;
+  const bool any_attributes =
+      std::any_of(objects.begin(), objects.end(), [](const Breaking& o) { return o.placed.attributes->any(); });
+  if (objects.size() > 1) attributes = std::make_shared<mesh::SurfaceAttributes>();
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    const Breaking& o = objects[i];
+    ShatterRequest rq;
+    rq.mesh = o.name;
+    rq.object = o.placed.mesh;
+    rq.attributes = o.placed.attributes;
+    rq.pieces = s.pieces;
+    rq.seed = s.seed + i; // each object its own draw
+    rq.sigma_relative = s.sigma_relative;
+    rq.uniform = s.uniform;
+    rq.max_pieces = s.max_pieces;
+    rq.material_values = s.material;
+    rq.shell = o.shell;
+    if (contacts[i].time >= 0) {
+      rq.impact_point = contacts[i].point_on_object;
+      rq.impact_speed = contacts[i].speed;
+    }
+    rq.progress = ro.progress; // "level set" and "shatter"
+    auto shattered = runShatter(rq);
+    if (!shattered)
+      return objects.size() > 1 ? Status(shattered.status().code(), o.path + ": " + shattered.status().message())
+                                : shattered.status();
+    for (const std::string& w : shattered->warnings) out.warnings.push_back(w);
+    for (StageRecord st : shattered->stages)
+      if (st.name != "write") {
+        if (i > 0) st.name += " (" + o.path + ")";
+        record(st);
+      }
+    if (objects.size() == 1) {
+      sr = std::move(shattered->shatter);
+      fractured = std::move(shattered->object);
+      solid = shattered->solid;
+      break;
+    }
+    // Appended: its source ids follow its faces into the one table, its cells follow the others'.
+    const std::size_t faces =
+        any_attributes ? mesh::appendAttributes(*attributes, *o.placed.attributes, o.placed.mesh) : 0;
+    sim::EventBody body;
+    body.velocity = o.velocity;
+    body.angular_velocity = o.angular_velocity;
+    const auto cells = std::uint32_t(sr.cell_seeds.size());
+    for (volume::ShatterFragment& f : shattered->shatter.fragments) {
+      for (std::uint32_t& id : f.fragment.mesh.source)
+        if (id < mesh::kUnknownSource) id += std::uint32_t(faces);
+      f.cell += cells;
+      body.members.push_back(std::uint32_t(sr.fragments.size()));
+      sr.fragments.push_back(std::move(f));
+    }
+    sr.cell_seeds.insert(sr.cell_seeds.end(), shattered->shatter.cell_seeds.begin(),
+                         shattered->shatter.cell_seeds.end());
+    addReport(sr.report, shattered->shatter.report);
+    appendMesh(fractured, shattered->object);
+    eo.bodies.push_back(std::move(body));
   }
-  rq.progress = ro.progress; // "level set" and "shatter"
-  auto shattered = runShatter(rq);
-  if (!shattered) return shattered.status();
-  for (const std::string& w : shattered->warnings) out.warnings.push_back(w);
-  for (const StageRecord& st : shattered->stages)
-    if (st.name != "write") record(st);
-  const volume::ShatterResult& sr = shattered->shatter;
+  if (world && objects.size() == 1) { // one object that spins from the start
+    sim::EventBody body{{}, objects.front().velocity, objects.front().angular_velocity};
+    for (std::uint32_t f = 0; f < sr.fragments.size(); ++f) body.members.push_back(f);
+    eo.bodies.push_back(std::move(body));
+  }
   const std::size_t n = sr.fragments.size();
   if (n == 0) return Status(ErrorCode::Degenerate, file + ": the object gave no fragment");
   if (const std::string why = rigidBudget(s, n); !why.empty())
@@ -833,7 +1043,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       for (const auto& f : sr.fragments) volume += f.volume;
       const double h = s.spacing > 0 ? s.spacing : spacingFor(volume, s.points);
       mesh::Aabb box;
-      for (const mesh::Vec3& v : shattered->object.vertices) box.extend(v);
+      for (const mesh::Vec3& v : fractured.vertices) box.extend(v);
       if (Status budget = pointBudget(latticeBound(box.extent(), h)); !budget)
         return Status(ErrorCode::InvalidArgument, file + ": /pd/spacing: " + budget.message());
       if (latticeBound(box.extent(), h) > 20 * kMaxPoints)
@@ -847,7 +1057,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
       std::vector<std::vector<std::uint32_t>> fragments_of_cell(sr.cell_seeds.size());
       for (std::size_t f = 0; f < n; ++f) fragments_of_cell[sr.fragments[f].cell].push_back(std::uint32_t(f));
       const NearestSeed nearest(sr.cell_seeds);
-      const volume::LevelSet& solid = *shattered->solid;
+      const volume::LevelSet& level_set = *solid;
       auto owner = [&](const mesh::Vec3& p) {
         const std::vector<std::uint32_t>& of = fragments_of_cell[nearest(p)];
         if (of.size() == 1) return of.front();
@@ -858,7 +1068,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
         return best;
       };
       auto pts = sim::latticeWhere(
-          box, h, [&](const mesh::Vec3& p) { return solid.inside(p) && !fragments_of_cell[nearest(p)].empty(); },
+          box, h, [&](const mesh::Vec3& p) { return level_set.inside(p) && !fragments_of_cell[nearest(p)].empty(); },
           owner);
       if (!pts) return named(pts.status());
       eo.points = std::move(pts).value();
@@ -873,7 +1083,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     } else {
       skipped("network", "pd mode none: the object stays whole");
     }
-    auto ev = sim::simulateEvent(frags, shattered->object, eo, ro.progress);
+    auto ev = sim::simulateEvent(frags, fractured, eo, ro.progress);
     if (!ev) return named(ev.status());
     for (const sim::PhaseRecord& ph : ev->phases)
       record({ph.name, ph.ran, ph.seconds, ph.error, ph.error_kind, ph.summary});
@@ -928,7 +1138,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     // A given camera stays where it is; the default one follows the event (followingCameras), from
     // 3.2 object sizes away at the nearest.
     mesh::Aabb box;
-    for (const mesh::Vec3& v : shattered->object.vertices) box.extend(v);
+    for (const mesh::Vec3& v : fractured.vertices) box.extend(v);
     std::vector<double> reach(n, 0.0);
     std::vector<std::uint8_t> framed(n, 0);
     double total_mass = 0;
@@ -1232,7 +1442,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
                        {"rest_time", e.rest_time}};
   }
   out.report_json = report.dump(2);
-  out.shatter = shattered->shatter;
+  out.shatter = sr;
   if (!ro.out_dir.empty()) {
     const auto path = out_dir / "report.json";
     auto write = [&out](std::ostream& os) { return bool(os << out.report_json << "\n"); };

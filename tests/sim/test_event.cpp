@@ -592,7 +592,7 @@ TEST(Event, AThrownCubeMeshMeetsARowWhenTheClosedFormSaysAndBreaksIt) {
 }
 
 // A world of three breakable bodies (EventOptions::bodies): a row of four glass cubes on the ground, a
-// second row across it, 0.5 m above, thrown down at 20 m/s, and a pair of cubes a metre away that
+// second row across it, 0.5 m above, thrown down at 20 m/s, and a pair of cubes 10 m away that
 // nothing hits. The falling row flies whole as a rigid body until it strikes the lower one (its
 // frames until then the closed form's), the strike sends the world into peridynamics, and both rows
 // break; the pair stays one piece, never bonded to the others. Every switch books momentum and
@@ -603,7 +603,7 @@ TEST(Event, TwoRowsOfAWorldStrikeEachOtherAndBothBreakWhileWhatNothingHitsStaysW
   for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 0, 0.025));
   const double z0 = 0.075 + 0.5, v0 = 20;
   for (int k = 0; k < 4; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.075, 0.05 * k - 0.075, z0));
-  for (int k = 0; k < 2; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(1.0 + 0.05 * k, 0, 0.025));
+  for (int k = 0; k < 2; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(10.0 + 0.05 * k, 0, 0.025));
   o.bodies.push_back({{0, 1, 2, 3}, Vec3::Zero(), Vec3::Zero()});
   o.bodies.push_back({{4, 5, 6, 7}, Vec3(0, 0, -v0), Vec3::Zero()});
   o.bodies.push_back({{8, 9}, Vec3::Zero(), Vec3::Zero()});
@@ -639,6 +639,9 @@ TEST(Event, TwoRowsOfAWorldStrikeEachOtherAndBothBreakWhileWhatNothingHitsStaysW
     EXPECT_LT(s.momentum_error, 1e-9) << s.name;
     EXPECT_LT(s.energy_error, 1e-9) << s.name;
   }
+  // The two bodies' points meet as spheres of their fragments' volumes, on a step that resolves the
+  // contact (without, the step of the bonds alone let the strike make energy: a balance error of 1.8).
+  EXPECT_LT(r->pd_energy_error, 0.01);
   EXPECT_EQ(r->phases.front().name, "flight");
   EXPECT_FALSE(r->phases.front().ran);
   EXPECT_EQ(r->frames.size(), std::size_t(o.duration * o.frame_rate) + 1);

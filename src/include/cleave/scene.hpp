@@ -27,29 +27,10 @@
 
 namespace cleave {
 
-/// A static object: a collider that never moves or breaks (a table, a shelf, stairs, a floor made of a
-/// mesh). It is placed the way the object is (the same keys, in `objects` with "static": true) and is
-/// met by the flight, the PD phase and the rigid phase (sim::EventCollider). Any soup will do.
-struct SceneStatic {
-  std::filesystem::path mesh;                       ///< empty with a primitive
-  std::string primitive;                            ///< "box", "sphere", "cylinder" (empty with a mesh)
-  mesh::Vec3 box_size = mesh::Vec3::Constant(1);    ///< m, box
-  double radius = 0.5, height = 1;                  ///< m, sphere and cylinder (axis z)
-  double size = 0;                                  ///< m: scale the mesh so its largest extent is this (0: `scale`)
-  double scale = 1;                                 ///< mesh units to metres
-  std::string up;                                   ///< the file's up axis, as Scene::up
-  mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
-  mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
-  double friction = 0.5, restitution = 0.2;
-  std::array<float, 3> colour = {0.62f, 0.50f, 0.38f}; ///< linear RGB in the frames (a light wood)
-  std::string json_path;                               ///< where it was given ("/objects/1"), for messages
-};
-
-struct Scene {
-  std::filesystem::path file; ///< where it was read from (names it in messages)
-  std::string description;
-  std::string object_path = "/object"; ///< where the object was given ("/objects/0" from a list), for messages
-  // The object.
+/// What an object of a scene is and where it goes: a mesh file or a primitive, scaled, turned and
+/// placed (the object, a static object, a further object that breaks and a thrown mesh share these
+/// keys).
+struct SceneShape {
   std::filesystem::path mesh;                    ///< empty with a primitive
   std::string primitive;                         ///< "box", "sphere", "cylinder" (empty with a mesh)
   mesh::Vec3 box_size = mesh::Vec3::Constant(1); ///< m, box
@@ -62,13 +43,44 @@ struct Scene {
   std::string up;
   mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
   mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
-  double shell = 0;                                 ///< m, > 0: open parts become shells this thick, once placed
+};
+
+/// A static object: a collider that never moves or breaks (a table, a shelf, stairs, a floor made of a
+/// mesh). It is placed the way the object is (the same keys, in `objects` with "static": true) and is
+/// met by the flight, the PD phase and the rigid phase (sim::EventCollider). Any soup will do.
+struct SceneStatic : SceneShape {
+  double friction = 0.5, restitution = 0.2;
+  std::array<float, 3> colour = {0.62f, 0.50f, 0.38f}; ///< linear RGB in the frames (a light wood)
+  std::string json_path;                               ///< where it was given ("/objects/1"), for messages
+};
+
+/// A further object that breaks (the second and later entries of `objects` without "static"): placed
+/// as the object is, cut with the scene's seeding into `seeding.count` pieces of its own (or as its
+/// own first contact says), of the scene's material, and moving from time 0 with its own velocity
+/// and spin. With one, the scene is a world of bodies (sim::EventOptions::bodies).
+struct SceneBreakable : SceneShape {
+  double shell = 0;                                 ///< m, as Scene::shell
+  mesh::Vec3 velocity = mesh::Vec3::Zero();         ///< m/s at time 0, of its centre of mass
+  mesh::Vec3 angular_velocity = mesh::Vec3::Zero(); ///< rad/s at time 0, world axes
+  std::string json_path;                            ///< where it was given ("/objects/2"), for messages
+};
+
+struct Scene : SceneShape {
+  std::filesystem::path file; ///< where it was read from (names it in messages)
+  std::string description;
+  std::string object_path = "/object"; ///< where the object was given ("/objects/0" from a list), for messages
+  // The object: its shape (SceneShape), and
+  double shell = 0; ///< m, > 0: open parts become shells this thick, once placed
   /// The fracture surface's colour (linear RGB in [0, 1]) and texture (an image file, mapped by the caps'
   /// planar UVs, which run on across neighbouring pieces), in the frames and the exported files.
   std::array<float, 3> interior_colour = {0.92f, 0.91f, 0.87f};
   std::filesystem::path interior_texture;
-  std::optional<double> drop_height;        ///< m: the lowest point this far above the ground
-  mesh::Vec3 velocity = mesh::Vec3::Zero(); ///< m/s at time 0
+  std::optional<double> drop_height;                ///< m: the lowest point this far above the ground
+  mesh::Vec3 velocity = mesh::Vec3::Zero();         ///< m/s at time 0
+  mesh::Vec3 angular_velocity = mesh::Vec3::Zero(); ///< rad/s at time 0 (non-zero: the scene is a world)
+  /// The further objects that break, after the object (which is the first); non-empty: a world of
+  /// bodies, each flying whole as a rigid body until something strikes it (sim::EventOptions::bodies).
+  std::vector<SceneBreakable> breakables;
   sim::Material material;
   std::optional<sim::EventGround> ground;
   std::vector<sim::EventImpactor> impactors;
@@ -90,6 +102,7 @@ struct Scene {
   double spacing = 0;          ///< m, volumetric mode (0: from `points`)
   std::size_t points = 20000;  ///< volumetric mode without a spacing: about this many points
   double refracture_speed = 0; ///< m/s, sim::EventOptions::refracture_speed (0: a piece stays whole once rigid)
+  double strike_speed = 1.0;   ///< m/s, sim::EventOptions::strike_speed (a world: what breaks a whole body)
   // Time.
   double duration = 3, frame_rate = 60;
   // Outputs.
@@ -118,13 +131,13 @@ struct Scene {
   int supersample = 1;    ///< anti-aliasing: n × n samples per pixel (1 to 4)
 };
 
-/// Reads and checks a scene. The object is `object`, or the one entry of the list `objects` without
-/// "static": true; every other entry of `objects` is static (SceneStatic: the object's placement keys
-/// plus "friction", "restitution" and "color"). Only one object may break in a scene for now: a second
-/// one without "static" is refused. Every problem is one line "FILE: /json/path: problem" with
-/// InvalidArgument (unknown keys, wrong types, out-of-range values, a mesh file that does not exist,
-/// an impactor inside the object's bounds, a duration over the step budget); NotFound or ParseError
-/// for a file that cannot be read or is not JSON.
+/// Reads and checks a scene. The object is `object`, or the first entry of the list `objects` without
+/// "static": true; every further such entry is another object that breaks (SceneBreakable: the scene
+/// is then a world of bodies), and every entry with "static": true a static object (SceneStatic: the
+/// object's placement keys plus "friction", "restitution" and "color"). Every problem is one line
+/// "FILE: /json/path: problem" with InvalidArgument (unknown keys, wrong types, out-of-range values, a
+/// mesh file that does not exist, an impactor inside the object's bounds, a duration over the step
+/// budget); NotFound or ParseError for a file that cannot be read or is not JSON.
 Result<Scene> loadScene(const std::filesystem::path& path);
 /// The same from text; `name` stands for the file in messages and anchors relative mesh paths.
 Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name);

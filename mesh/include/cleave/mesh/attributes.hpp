@@ -87,6 +87,16 @@ struct SurfaceAttributes {
 /// "image/png" or "image/jpeg" for bytes that start as those formats do (the two glTF embeds), else null.
 const char* imageMime(std::span<const std::uint8_t> bytes);
 
+/// Appends `from`'s faces and materials to `into` (one table for several objects): its faces become
+/// faces into.faceCount() onwards (a surface that used source id s of `from` now uses s plus that
+/// count) and its materials are renumbered after into's. What one table carries and the other does
+/// not is filled in: UV sets and normals and tangents with zeros (none), colours with opaque white,
+/// materials with kNoMaterial. A `from` without faces (a primitive, a file without attributes) gets
+/// one face per source id of `surface`, its triangle's corners, with nothing but positions.
+/// @return the offset its source ids moved by (into.faceCount() before the call).
+/// Precondition: both tables valid(); `surface` is the mesh `from` belongs to.
+std::size_t appendAttributes(SurfaceAttributes& into, const SurfaceAttributes& from, const TriangleMesh& surface);
+
 /// What the table carries in words: "1 UV set, normals, 2 materials (1 textured)", or "positions only".
 std::string describe(const SurfaceAttributes& attributes);
 

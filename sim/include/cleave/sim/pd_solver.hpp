@@ -166,6 +166,10 @@ struct SolverOptions {
   double contact_reach = 1.35;      ///< × h, > 0
   bool contact_bonded_pairs = true; ///< also between bonded points, as LAMMPS does
   double contact_skin = 1.0;        ///< × h, >= 0: the neighbour list's margin (rebuilt after skin/2 of motion)
+  /// Per point (m; empty: none): a pair that was never bonded (two bodies, or two pieces, that meet)
+  /// touches at most at the sum of its two radii, not at its reference distance (which says only
+  /// where the two were when the phase began).
+  std::vector<double> near_contact_radius;
   /// Friction between pressed pairs (PairFriction; off by default, as LAMMPS).
   PairFriction pair_friction;
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar

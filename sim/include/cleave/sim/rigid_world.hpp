@@ -111,8 +111,11 @@ public:
   /// they did not overlap (the unbroken object), and their rotations since then. A pair that still
   /// overlaps after `push_passes` passes (pushing along the normal cannot free a piece wedged in a
   /// pocket: the normals alternate) is instead drawn halfway back to its home offset each pass, turned
-  /// with the heavier body of the two, which frees it as the pocket fitted it.
-  Separation separate(double tolerance, int max_passes = 60, std::span<const Pose> homes = {}, int push_passes = 10);
+  /// with the heavier body of the two, which frees it as the pocket fitted it. `groups` (optional, one
+  /// per home): only two bodies of the same group share a home configuration (the pieces of one
+  /// object; two objects of a world were never fitted together).
+  Separation separate(double tolerance, int max_passes = 60, std::span<const Pose> homes = {}, int push_passes = 10,
+                      std::span<const std::uint32_t> groups = {});
 
   /// Advances by one fixed step.
   void step();
