@@ -1096,9 +1096,14 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
 
   // Per-fragment results.
   const double ground_h = s.ground ? s.ground->height : 0.0;
+  std::vector<std::size_t> object_of(n, 0);
+  if (objects.size() > 1)
+    for (std::size_t b = 0; b < eo.bodies.size(); ++b)
+      for (std::uint32_t f : eo.bodies[b].members) object_of[f] = b;
   for (std::size_t f = 0; f < n; ++f) {
     SceneFragment sf;
     sf.id = f;
+    sf.object = object_of[f];
     sf.volume = sr.fragments[f].volume;
     sf.mass = sr.fragments[f].mass.mass;
     const mesh::Vec3 c = sr.fragments[f].mass.centroid;
@@ -1379,6 +1384,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   for (const SceneFragment& f : out.fragments) {
     const Eigen::Quaterniond& q = f.final_rotation;
     fragments.push_back({{"id", f.id},
+                         {"object", f.object == 0 ? s.object_path : s.breakables[f.object - 1].json_path},
                          {"piece", f.piece},
                          {"volume", f.volume},
                          {"mass", f.mass},

@@ -155,10 +155,11 @@ std::string defaultSceneJson();
 
 struct SceneFragment {
   std::size_t id = 0;
-  std::uint32_t piece = 0;                        ///< the cluster it ended in (the smallest fragment id of it)
-  double volume = 0;                              ///< m³
-  double mass = 0;                                ///< kg
-  mesh::Vec3 final_position = mesh::Vec3::Zero(); ///< centroid, m
+  std::uint32_t piece = 0; ///< the cluster it ended in (the smallest fragment id of it)
+  std::size_t object = 0;  ///< the object it was cut from: 0 the object, k the k-th of Scene::breakables
+  double volume = 0;       ///< m³
+  double mass = 0;         ///< kg
+  mesh::Vec3 final_position = mesh::Vec3::Zero();                     ///< centroid, m
   Eigen::Quaterniond final_rotation = Eigen::Quaterniond::Identity(); ///< since time 0
   double final_speed = 0;                                             ///< m/s
   double lowest_point = 0; ///< m, its lowest vertex above the ground plane (above z = 0 without one)
