@@ -704,6 +704,17 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     auto made = pointsAtCentroids(shifted, volumes);
     if (!made) return made.status();
     points = std::move(made).value();
+    // In a world, the spacing is that of the bodies that are cut: one that is still whole is a single
+    // point of its whole volume, which says nothing of the fragments' size.
+    if (again && !o.bodies.empty()) {
+      double cut_volume = 0;
+      std::size_t cut_count = 0;
+      for (const EventBody& body : o.bodies)
+        if (body.members.size() > 1)
+          for (std::uint32_t f : body.members)
+            if (f < n) cut_volume += fragments[f].volume, ++cut_count;
+      if (cut_count > 0) points.spacing = std::cbrt(cut_volume / double(cut_count));
+    }
     // Each point reaches down to its fragment's lowest vertex.
     points.contact_radius.resize(n);
     for (std::size_t f = 0; f < n; ++f) {
@@ -1201,18 +1212,25 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
                   std::optional<FlightEnd>* struck_out, const Progress& progress);
 
 // A world of breakable bodies (EventOptions::bodies): every body whole in the rigid phase from time 0,
-// each strike into peridynamics and back (see EventOptions::bodies).
-Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, const EventOptions& o,
+// each strike into peridynamics and back (see EventOptions::bodies), a body given whole cut where it is
+// first struck.
+Result<EventResult> simulateWorld(std::span<const EventFragment> given, const EventOptions& o,
                                   const Progress& progress) {
-  const std::size_t n = fragments.size();
-  std::vector<int> body_of(n, -1);
+  // The fragments and bodies as they are now: a cut replaces a body's whole mesh by its fragments
+  // (the first in its place, the others after every fragment so far).
+  std::vector<EventFragment> frags(given.begin(), given.end());
+  EventOptions cur = o;
+  std::vector<int> body_of(frags.size(), -1);
   for (std::size_t b = 0; b < o.bodies.size(); ++b) {
     const EventBody& body = o.bodies[b];
     if (body.members.empty()) return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + " has no fragments"};
     if (!body.velocity.allFinite() || !body.angular_velocity.allFinite())
       return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + "'s motion is not finite"};
+    if (body.whole && (body.members.size() != 1 || !o.cut))
+      return {ErrorCode::InvalidArgument,
+              "body " + std::to_string(b) + " is given whole, which needs one fragment (its mesh) and a cutter"};
     for (std::uint32_t f : body.members) {
-      if (f >= n || body_of[f] >= 0)
+      if (f >= frags.size() || body_of[f] >= 0)
         return {ErrorCode::InvalidArgument,
                 "body " + std::to_string(b) + ": a fragment that does not exist or is in two bodies"};
       body_of[f] = int(b);
@@ -1225,7 +1243,6 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, cons
   if (!(o.strike_speed > 0) || !std::isfinite(o.strike_speed))
     return {ErrorCode::InvalidArgument, "the strike speed must be positive and finite"};
   EventResult r;
-  r.piece.assign(n, 0);
   // The PD phase's sizes (its wave crossing, the reach of its colliders' fields) are the largest
   // body's: the world's box may be a room.
   mesh::TriangleMesh sizing;
@@ -1234,7 +1251,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, cons
     for (const EventBody& body : o.bodies) {
       mesh::Aabb box;
       for (std::uint32_t f : body.members)
-        for (const Vec3& p : fragments[f].mesh->vertices) box.extend(p);
+        for (const Vec3& p : frags[f].mesh->vertices) box.extend(p);
       if (box.diagonal() > largest) {
         largest = box.diagonal();
         sizing.vertices = {box.min, box.max};
@@ -1251,16 +1268,17 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, cons
     for (EventCluster& c : clusters) {
       const int b = body_of[c.members.front()];
       const bool whole =
-          c.members.size() == o.bodies[std::size_t(b)].members.size() &&
+          c.members.size() == cur.bodies[std::size_t(b)].members.size() &&
           std::all_of(c.members.begin(), c.members.end(), [&](std::uint32_t f) { return body_of[f] == b; });
-      c.strike_speed = whole && o.pd ? o.strike_speed : 0.0;
+      const bool breaks = c.members.size() > 1 || cur.bodies[std::size_t(b)].whole;
+      c.strike_speed = whole && breaks && o.pd ? o.strike_speed : 0.0;
     }
   };
   std::vector<EventCluster> clusters;
   for (const EventBody& body : o.bodies) {
     EventCluster c;
     c.members = body.members;
-    for (std::uint32_t f : body.members) c.placed.push_back(fragments[f].centroid);
+    for (std::uint32_t f : body.members) c.placed.push_back(frags[f].centroid);
     c.velocity = body.velocity;
     c.angular_velocity = body.angular_velocity;
     clusters.push_back(std::move(c));
@@ -1271,8 +1289,65 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, cons
     balls.push_back({b.position, b.velocity, b.radius, 0, b.mass, {}, {}});
     balls.back().restitution = b.restitution;
   }
+  // Cuts a struck body that is still whole: its fragments take its place at the strike, each placed
+  // by the body's motion, and in every frame so far (where they moved as the body did).
+  auto cutStruck = [&](FlightEnd& at) -> Status {
+    for (std::uint32_t k : at.struck_pieces) {
+      if (k >= clusters.size() || clusters[k].members.size() != 1) continue;
+      const std::uint32_t w = clusters[k].members.front();
+      const auto b = std::size_t(body_of[w]);
+      if (!cur.bodies[b].whole) continue;
+      const Eigen::Matrix3d R = at.rotations[w];
+      const Vec3 c_now = at.centroids[w], c_then = frags[w].centroid;
+      Vec3 normal = at.contact.normal; // out of the struck piece; into the other one
+      if (k != at.struck_pieces.front()) normal = -normal;
+      const Vec3 point = c_then + R.transpose() * (at.contact.point - c_now);
+      auto cut = o.cut(b, point, -(R.transpose() * normal), at.contact.speed);
+      if (!cut) return Status(cut.status().code(), "cutting body " + std::to_string(b) + ": " + cut.status().message());
+      if (cut->empty()) return {ErrorCode::Degenerate, "cutting body " + std::to_string(b) + " gave no fragment"};
+      for (const EventFragment& f : *cut)
+        if (!f.mesh || f.mesh->vertices.empty() || !(f.mass > 0) || !(f.volume > 0) || !f.centroid.allFinite())
+          return {ErrorCode::InvalidArgument, "cutting body " + std::to_string(b) + " gave a fragment without mass"};
+      std::vector<std::uint32_t> members = {w};
+      for (std::size_t j = 1; j < cut->size(); ++j) members.push_back(std::uint32_t(frags.size() + j - 1));
+      auto placeAt = [&](const Vec3& p, const Eigen::Matrix3d& turn, const Vec3& f_then) -> Vec3 {
+        return p + turn * (f_then - c_then);
+      };
+      for (std::vector<Pose>& frame : r.frames) {
+        const Pose whole_pose = frame[w];
+        const Eigen::Matrix3d turn = whole_pose.rotation.toRotationMatrix();
+        frame.resize(frags.size() + cut->size() - 1);
+        for (std::size_t j = 0; j < cut->size(); ++j)
+          frame[members[j]] = {placeAt(whole_pose.position, turn, (*cut)[j].centroid), whole_pose.rotation};
+      }
+      const Vec3 v = at.velocities[w], spin = at.angular_velocities[w];
+      const std::uint32_t piece = at.piece[w];
+      for (std::size_t j = 0; j < cut->size(); ++j) {
+        const std::uint32_t g = members[j];
+        if (j > 0) {
+          frags.push_back((*cut)[j]);
+          body_of.push_back(int(b));
+          at.centroids.emplace_back(), at.rotations.emplace_back(), at.velocities.emplace_back();
+          at.angular_velocities.emplace_back(), at.piece.push_back(piece);
+        } else {
+          frags[w] = (*cut)[0];
+        }
+        at.centroids[g] = placeAt(c_now, R, (*cut)[j].centroid);
+        at.rotations[g] = R;
+        at.velocities[g] = v + spin.cross(at.centroids[g] - c_now);
+        at.angular_velocities[g] = spin;
+      }
+      cur.bodies[b].members = members;
+      cur.bodies[b].whole = false;
+      char text[160];
+      std::snprintf(text, sizeof text, "body %zu cut into %zu fragments where first struck, at %.4f s (%.3g m/s)", b,
+                    cut->size(), at.end, at.contact.speed);
+      r.notes.push_back(text);
+    }
+    return Status::ok();
+  };
   std::optional<FlightEnd> struck;
-  if (Status s = simulateRigidPhase(fragments, clusters, balls, 0.0, o, r, struck, progress); !s) return s;
+  if (Status s = simulateRigidPhase(frags, clusters, balls, 0.0, cur, r, struck, progress); !s) return s;
   while (struck) {
     if (r.contact_time < 0) {
       r.contact_time = struck->contact.time;
@@ -1280,8 +1355,9 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, cons
       r.contact_speed = struck->contact.speed;
     }
     ++r.refractures;
+    if (Status s = cutStruck(*struck); !s) return s;
     const std::size_t before = clusters.size();
-    auto ended = simulatePdPhase(fragments, sizing, *struck, o, r, progress);
+    auto ended = simulatePdPhase(frags, sizing, *struck, cur, r, progress);
     if (!ended) return ended.status();
     clusters = std::move(ended->clusters);
     markWhole(clusters);
@@ -1289,13 +1365,30 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> fragments, cons
     std::snprintf(text, sizeof text, "struck at %.4f s (closing at %.3g m/s): to peridynamics, %zu pieces became %zu",
                   struck->end, struck->contact.speed, before, clusters.size());
     r.notes.push_back(text);
-    if (Status s = simulateRigidPhase(fragments, clusters, ended->balls, ended->end, o, r, struck, progress); !s)
+    if (Status s = simulateRigidPhase(frags, clusters, ended->balls, ended->end, cur, r, struck, progress); !s)
       return s;
   }
-  for (const EventCluster& c : clusters)
-    for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
-  r.clusters = clusters.size();
   if (r.frames.size() != frameCount(o)) return {ErrorCode::Degenerate, "internal: frames missing"};
+  // The fragments body by body, each body's in the order it was given or cut into.
+  std::vector<std::uint32_t> order, at(frags.size());
+  for (const EventBody& body : cur.bodies) {
+    r.body_fragments.push_back(body.members.size());
+    for (std::uint32_t f : body.members) at[f] = std::uint32_t(order.size()), order.push_back(f);
+  }
+  auto reorder = [&](auto& list) {
+    auto copy = list;
+    for (std::size_t i = 0; i < order.size(); ++i) list[i] = copy[order[i]];
+  };
+  for (std::vector<Pose>& frame : r.frames) reorder(frame);
+  reorder(r.final_pose);
+  reorder(r.final_velocity);
+  r.piece.assign(frags.size(), 0);
+  for (const EventCluster& c : clusters) {
+    std::uint32_t first = UINT32_MAX;
+    for (std::uint32_t f : c.members) first = std::min(first, at[f]);
+    for (std::uint32_t f : c.members) r.piece[at[f]] = first;
+  }
+  r.clusters = clusters.size();
   return r;
 }
 
@@ -1575,8 +1668,9 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
     // (Not with mesh impactors: a return would need their turn, which the PD phase does not carry.)
     // Each cluster's strike speed (0: not watched): its own, else the options' refracture speed.
     std::vector<double> strike(clusters.size(), 0.0);
+    // (A whole body of a world, not yet cut, is one fragment with its own strike speed.)
     for (std::size_t k = 0; k < clusters.size(); ++k)
-      if (clusters[k].members.size() > 1)
+      if (clusters[k].members.size() > 1 || clusters[k].strike_speed > 0)
         strike[k] = clusters[k].strike_speed > 0 ? clusters[k].strike_speed : o.refracture_speed;
     const bool watch = struck_out && r.refractures < o.max_refractures + o.bodies.size() &&
                        std::none_of(o.impactors.begin(), o.impactors.end(),
@@ -1667,6 +1761,9 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
             back.balls.push_back(std::move(ball));
           }
           back.velocity = v_before[hit];
+          back.struck_pieces = {std::uint32_t(hit)};
+          const int other = strike_contact->a == int(hit) ? strike_contact->b : strike_contact->a;
+          if (other >= 0 && std::size_t(other) < clusters.size()) back.struck_pieces.push_back(std::uint32_t(other));
           back.contact.time = t - o.rigid_step;
           back.contact.point = strike_contact->point;
           back.contact.speed = jump;

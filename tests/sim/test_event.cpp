@@ -664,3 +664,79 @@ TEST(Event, TwoRowsOfAWorldStrikeEachOtherAndBothBreakWhileWhatNothingHitsStaysW
   ASSERT_FALSE(refused.isOk());
   EXPECT_NE(refused.status().message().find("two bodies"), std::string::npos) << refused.status().message();
 }
+
+// Lazy cutting (EventBody::whole, EventOptions::cut): the same world with every body given whole, one
+// fragment of its whole box. Nothing is cut until a body is struck; then the cutter gets the strike's
+// point on the body where it stood at time 0 and the strike's direction into it, and its fragments take
+// the body's place, in every frame so far too. The two rows are cut (where they meet: the lower row's
+// top, the upper row's bottom) and break as before; the pair that nothing hits is never cut. The result
+// lists the fragments body by body.
+TEST(Event, BodiesGivenWholeAreCutWhereTheyAreFirstStruckAndOnlyThen) {
+  Blocks parts; // the fragments the cutter hands out: rows of four cubes, and the pair
+  for (int k = 0; k < 4; ++k) parts.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 0, 0.025));
+  const double z0 = 0.075 + 0.5, v0 = 20;
+  for (int k = 0; k < 4; ++k) parts.add(Vec3(0.05, 0.05, 0.05), Vec3(0.075, 0.05 * k - 0.075, z0));
+  Blocks whole; // each body's whole box
+  whole.add(Vec3(0.2, 0.05, 0.05), Vec3(0.075, 0, 0.025));
+  whole.add(Vec3(0.05, 0.2, 0.05), Vec3(0.075, 0, z0));
+  whole.add(Vec3(0.1, 0.05, 0.05), Vec3(10.025, 0, 0.025));
+  EventOptions o;
+  o.bodies.push_back({{0}, Vec3::Zero(), Vec3::Zero(), true});
+  o.bodies.push_back({{1}, Vec3(0, 0, -v0), Vec3::Zero(), true});
+  o.bodies.push_back({{2}, Vec3::Zero(), Vec3::Zero(), true});
+  std::vector<std::size_t> cut_bodies;
+  std::vector<Vec3> points, normals;
+  o.cut = [&](std::size_t body, const Vec3& point, const Vec3& normal,
+              double speed) -> Result<std::vector<EventFragment>> {
+    EXPECT_GT(speed, v0);
+    cut_bodies.push_back(body);
+    points.push_back(point);
+    normals.push_back(normal);
+    if (body > 1) return Status(ErrorCode::InvalidArgument, "the pair is never struck");
+    return std::vector<EventFragment>(parts.fragments.begin() + std::ptrdiff_t(4 * body),
+                                      parts.fragments.begin() + std::ptrdiff_t(4 * body + 4));
+  };
+  o.material = materialPreset("glass").value();
+  o.ground = EventGround{0, 0.6, 0.15};
+  o.duration = 1.0, o.frame_rate = 240;
+  auto r = simulateEvent(whole.fragments, whole.whole(), o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_EQ(cut_bodies.size(), 2u) << "the two rows, once each";
+  EXPECT_EQ(std::set<std::size_t>(cut_bodies.begin(), cut_bodies.end()), (std::set<std::size_t>{0, 1}));
+  for (std::size_t k = 0; k < 2; ++k) {
+    // The lower row is struck on its top (z = 0.05) from above, the upper row on its bottom from below.
+    const bool lower = cut_bodies[k] == 0;
+    EXPECT_NEAR(points[k].z(), lower ? 0.05 : z0 - 0.025, 0.01) << "body " << cut_bodies[k];
+    EXPECT_NEAR(normals[k].z(), lower ? -1.0 : 1.0, 0.05) << "body " << cut_bodies[k];
+  }
+  EXPECT_EQ(r->body_fragments, (std::vector<std::size_t>{4, 4, 1}));
+  ASSERT_EQ(r->final_pose.size(), 9u);
+  for (const std::vector<Pose>& frame : r->frames) ASSERT_EQ(frame.size(), 9u);
+  // Before the strike the lower row's cubes stand where they were cut from, and the upper row's fall
+  // as its whole box did.
+  const double t_hit = r->contact_time;
+  for (std::size_t k = 0; double(k) / o.frame_rate < t_hit - o.rigid_step; ++k) {
+    const double t = double(k) / o.frame_rate, error = 9.81 * (t + 2 * o.rigid_step) * o.rigid_step;
+    for (std::size_t f = 0; f < 4; ++f)
+      EXPECT_NEAR((r->frames[k][f].position - parts.fragments[f].centroid).norm(), 0.0, 1e-3) << k << ", " << f;
+    EXPECT_NEAR(r->frames[k][5].position.z(), z0 - v0 * t - 0.5 * 9.81 * t * t, error) << "frame " << k;
+    EXPECT_NEAR(r->frames[k][5].position.y(), parts.fragments[5].centroid.y(), 1e-9) << "frame " << k;
+  }
+  auto pieces = [&](std::uint32_t from, std::uint32_t to) {
+    std::set<std::uint32_t> of;
+    for (std::uint32_t f = from; f < to; ++f) of.insert(r->piece[f]);
+    return of.size();
+  };
+  EXPECT_GT(pieces(0, 4), 1u) << "the lower row broke";
+  EXPECT_GT(pieces(4, 8), 1u) << "the upper row broke";
+  EXPECT_EQ(r->piece[8], 8u) << "the pair, whole, is its own piece";
+  for (const PhaseSwitch& s : r->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  EXPECT_LT(r->pd_energy_error, 0.01);
+  // A body given whole needs a cutter.
+  EventOptions uncut = o;
+  uncut.cut = nullptr;
+  EXPECT_FALSE(simulateEvent(whole.fragments, whole.whole(), uncut).isOk());
+}

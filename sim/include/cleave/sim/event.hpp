@@ -109,7 +109,18 @@ struct EventBody {
   std::vector<std::uint32_t> members;   ///< fragment indices; every fragment in exactly one body
   Vec3 velocity = Vec3::Zero();         ///< m/s, of its centre of mass
   Vec3 angular_velocity = Vec3::Zero(); ///< rad/s, world axes
+  /// Not cut yet: `members` is one fragment, the body's whole mesh, and EventOptions::cut cuts it
+  /// where it is first struck (nothing is cut or bonded for a body that nothing strikes).
+  bool whole = false;
 };
+
+/// Cuts a world's body lazily, where it is first struck: `body` its index in EventOptions::bodies,
+/// `point` (m) the strike's point on it and `normal` the direction of the strike into it, both where
+/// the body was at time 0, and `speed` (m/s) the closing speed. Returns its fragments at time 0 (world
+/// coordinates, meshes owned by the caller and kept alive until the event returns), which together
+/// make up the whole body; or a failure, which ends the event with it.
+using BodyCutter = std::function<Result<std::vector<EventFragment>>(std::size_t body, const Vec3& point,
+                                                                    const Vec3& normal, double speed)>;
 
 enum class PdMode {
   PerFragment, ///< one point per fragment at its centroid (the paper's real-time mode)
@@ -164,6 +175,10 @@ struct EventOptions {
   /// found in closed form (the flight).
   std::vector<EventBody> bodies;
   double strike_speed = 1.0; ///< m/s: for `bodies`, a contact on a whole body closing faster than this
+  /// For bodies given whole (EventBody::whole): cuts each where it is first struck. The event's result
+  /// then lists the fragments body by body: a body's whole mesh where it was never cut, else the
+  /// fragments `cut` gave, in their order (EventResult::body_fragments says how many each has).
+  BodyCutter cut;
   /// Worker threads for the event (the PD phase is threaded); 0: those of the calling context (all
   /// cores by default). The result does not depend on it.
   int threads = 0;
@@ -229,6 +244,9 @@ struct EventResult {
   double rest_time = -1;          ///< s, from when every piece stayed at rest; negative if never
   std::vector<std::string> notes; ///< what the event chose and found, one line each
   std::size_t refractures = 0;    ///< returns to peridynamics (EventOptions::refracture_speed)
+  /// A world (EventOptions::bodies): per body, how many of the result's fragments are its, in order
+  /// (1 for a body given whole and never cut); empty otherwise.
+  std::vector<std::size_t> body_fragments;
 };
 
 /// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground,
@@ -268,6 +286,9 @@ struct FlightEnd {
   std::vector<DynamicSphere> balls;            ///< the impactors as they are at `end` (a mesh's: its point)
   std::vector<Eigen::Matrix3d> impactor_turns; ///< per impactor: its turn since time 0 (empty: none)
   double hold = 0; ///< s: the PD phase runs at least this long (a return: until the strike has come)
+  /// A strike in the rigid phase: the struck piece's index in the phase's clusters, then the other
+  /// one's when the strike came from another piece (empty after a flight).
+  std::vector<std::uint32_t> struck_pieces;
 };
 
 /// The event's first phase, on its own: the object (its fragments, which make up `object`) moves with
