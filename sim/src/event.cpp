@@ -882,7 +882,14 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       auto shared = std::make_shared<const volume::DistanceField>(std::move(**field));
       fields.push_back(shared);
       Obstacle ob;
-      ob.distance = [shared](const Vec3& p, Vec3& gradient) { return shared->distance(p, gradient); };
+      // A closed collider by its signed distance at each point (its fragment reaching toward it as
+      // far as its hull's corners do): a piece whose centroid the soft penalty lets in (a shard driven
+      // into a board) is pushed back out, where an unsigned distance's gradient, reversed inside,
+      // pushes it on through. An open one (a soup) is met from either side.
+      if (mesh::edgeTopology(*o.colliders[k].mesh).closed)
+        ob.distance = [shared](const Vec3& p, Vec3& gradient) { return shared->signedDistance(p, gradient); };
+      else
+        ob.distance = [shared](const Vec3& p, Vec3& gradient) { return shared->distance(p, gradient); };
       ob.stiffness = o.ground_compliance * ground_k;
       ob.restitution = o.colliders[k].restitution;
       ob.friction = o.colliders[k].friction;
@@ -1711,7 +1718,7 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
         // faster than refracture_speed at its point as the bodies moved before the step.
         std::size_t hit = clusters.size();
         double jump = 0;
-        const RigidWorld::Contact* strike_contact = nullptr;
+        RigidWorld::Contact strike_contact; // (a copy: contacts() returns a temporary list)
         auto pointVelocity = [&](int e, const Vec3& at) -> Vec3 {
           if (e < 0) return Vec3::Zero(); // the ground or a static mesh
           const auto k = std::size_t(e);
@@ -1727,9 +1734,9 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
           if (closing <= jump) continue;
           // The piece struck: the one whose strike speed the contact exceeds (the first, if both).
           if (a_speed > 0 && closing > a_speed)
-            hit = std::size_t(c.a), jump = closing, strike_contact = &c;
+            hit = std::size_t(c.a), jump = closing, strike_contact = c;
           else if (b_speed > 0 && closing > b_speed)
-            hit = std::size_t(c.b), jump = closing, strike_contact = &c;
+            hit = std::size_t(c.b), jump = closing, strike_contact = c;
         }
         if (hit < clusters.size()) {
           // Back to the step's start: every piece as it was, each fragment placed by its piece's pose.
@@ -1762,13 +1769,13 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
           }
           back.velocity = v_before[hit];
           back.struck_pieces = {std::uint32_t(hit)};
-          const int other = strike_contact->a == int(hit) ? strike_contact->b : strike_contact->a;
+          const int other = strike_contact.a == int(hit) ? strike_contact.b : strike_contact.a;
           if (other >= 0 && std::size_t(other) < clusters.size()) back.struck_pieces.push_back(std::uint32_t(other));
           back.contact.time = t - o.rigid_step;
-          back.contact.point = strike_contact->point;
+          back.contact.point = strike_contact.point;
           back.contact.speed = jump;
           // (The contact's normal points from b toward a.)
-          back.contact.normal = strike_contact->a == int(hit) ? Vec3(-strike_contact->normal) : strike_contact->normal;
+          back.contact.normal = strike_contact.a == int(hit) ? Vec3(-strike_contact.normal) : strike_contact.normal;
           // The strike came within the step: the PD phase runs over it, and as long again.
           back.hold = 2 * o.rigid_step;
           struck = std::move(back);

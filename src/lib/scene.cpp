@@ -952,21 +952,29 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
         note += "; the object stands on the static object " + s.statics[std::size_t(contact->resting_on)].json_path;
       contacts.push_back(*contact);
     }
-    if (world) note += " (a world of bodies: the seeds are placed by each object's own first contact, as if alone)";
+    if (world)
+      note += s.motion && s.pd ? " (a world of bodies: each object is cut where it is first struck, its seeds "
+                                 "placed around the strike; these contacts, each as if the object were alone, only "
+                                 "check the start)"
+                               : " (a world of bodies: the seeds are placed by each object's own first contact, as if "
+                                 "alone)";
     record({"impact", true, since(t), 0, "exact (closed form and swept sphere)", note});
   }
 
-  // Pre-fracture, each object on its own: repair, level set, seeds, Voronoi, clipping, validation.
-  // The fragments of all follow each other, object by object (sim::EventOptions::bodies), and their
-  // attributes are one table.
-  volume::ShatterResult sr;
-  mesh::TriangleMesh fractured; // the repaired objects, one mesh
-  std::shared_ptr<const volume::LevelSet> solid;
-  auto attributes = objects.front().placed.attributes;
-  const bool any_attributes =
-      std::any_of(objects.begin(), objects.end(), [](const Breaking& o) { return o.placed.attributes->any(); });
-  if (objects.size() > 1) attributes = std::make_shared<mesh::SurfaceAttributes>();
-  for (std::size_t i = 0; i < objects.size(); ++i) {
+  // Pre-fracture, each object on its own: repair, level set, seeds, Voronoi, clipping, validation. In
+  // a world that moves and breaks, each closed object is cut lazily, where it is first struck (its
+  // whole mesh until then, and for good where nothing strikes it); the others now, seeded by their own
+  // first contact as if alone. The fragments of all follow each other, object by object
+  // (sim::EventOptions::bodies), and their attributes are one table.
+  const bool lazy = world && s.motion && s.pd;
+  struct Parts {
+    std::unique_ptr<ShatterJobResult> cut;        // its fragments, once cut
+    std::optional<volume::ShatterFragment> whole; // its whole mesh, while it is not
+  };
+  std::vector<Parts> parts(objects.size());
+  // Cuts object i around `point` (on it at time 0) at `speed`; `when` names a lazy cut's strike.
+  auto cutObject = [&](std::size_t i, std::optional<mesh::Vec3> point, double speed,
+                       const std::string& when) -> Status {
     const Breaking& o = objects[i];
     ShatterRequest rq;
     rq.mesh = o.name;
@@ -979,63 +987,139 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     rq.max_pieces = s.max_pieces;
     rq.material_values = s.material;
     rq.shell = o.shell;
-    if (contacts[i].time >= 0) {
-      rq.impact_point = contacts[i].point_on_object;
-      rq.impact_speed = contacts[i].speed;
+    if (point) {
+      rq.impact_point = *point;
+      rq.impact_speed = speed;
     }
     rq.progress = ro.progress; // "level set" and "shatter"
     auto shattered = runShatter(rq);
     if (!shattered)
       return objects.size() > 1 ? Status(shattered.status().code(), o.path + ": " + shattered.status().message())
                                 : shattered.status();
+    if (shattered->shatter.fragments.empty())
+      return Status(ErrorCode::Degenerate, file + ": " + o.path + ": the object gave no fragment");
     for (const std::string& w : shattered->warnings) out.warnings.push_back(w);
     for (StageRecord st : shattered->stages)
       if (st.name != "write") {
-        if (i > 0) st.name += " (" + o.path + ")";
+        if (objects.size() > 1 || !when.empty()) st.name += " (" + o.path + when + ")";
         record(st);
       }
-    if (objects.size() == 1) {
-      sr = std::move(shattered->shatter);
-      fractured = std::move(shattered->object);
-      solid = shattered->solid;
-      break;
-    }
-    // Appended: its source ids follow its faces into the one table, its cells follow the others'.
-    const std::size_t faces =
-        any_attributes ? mesh::appendAttributes(*attributes, *o.placed.attributes, o.placed.mesh) : 0;
+    parts[i].cut = std::make_unique<ShatterJobResult>(std::move(shattered).value());
+    return Status::ok();
+  };
+  auto eventFragment = [](const volume::ShatterFragment& f) -> sim::EventFragment {
+    return {&f.fragment.mesh, f.volume, f.mass.mass, f.mass.centroid, f.mass.inertia};
+  };
+  std::vector<sim::EventFragment> frags;
+  std::size_t whole_count = 0;
+  for (std::size_t i = 0; i < objects.size(); ++i) {
     sim::EventBody body;
-    body.velocity = o.velocity;
-    body.angular_velocity = o.angular_velocity;
-    const auto cells = std::uint32_t(sr.cell_seeds.size());
-    for (volume::ShatterFragment& f : shattered->shatter.fragments) {
-      for (std::uint32_t& id : f.fragment.mesh.source)
-        if (id < mesh::kUnknownSource) id += std::uint32_t(faces);
-      f.cell += cells;
-      body.members.push_back(std::uint32_t(sr.fragments.size()));
-      sr.fragments.push_back(std::move(f));
+    body.velocity = objects[i].velocity;
+    body.angular_velocity = objects[i].angular_velocity;
+    if (lazy) {
+      // Whole while it is not struck: its mesh, welded, when that bounds a solid.
+      auto welded = mesh::repair(objects[i].placed.mesh);
+      if (welded && mesh::edgeTopology(welded->mesh).closed) {
+        auto mp = mesh::massProperties(welded->mesh, s.material.density);
+        if (mp && mp->volume > 0) {
+          volume::ShatterFragment w;
+          w.fragment.mesh = std::move(welded->mesh);
+          w.fragment.cap.assign(w.fragment.mesh.triangleCount(), 0);
+          w.fragment.uv.assign(w.fragment.mesh.triangleCount(), std::array<float, 6>{});
+          w.mass = mp.value();
+          w.volume = w.level_set_volume = mp->volume;
+          w.closed = true;
+          parts[i].whole = std::move(w);
+          body.whole = true;
+          body.members.push_back(std::uint32_t(frags.size()));
+          frags.push_back(eventFragment(*parts[i].whole));
+          ++whole_count;
+          eo.bodies.push_back(std::move(body));
+          continue;
+        }
+      }
+      out.warnings.push_back(
+          file + ": " + objects[i].path +
+          ": not a closed solid as it is: cut now, at its own first contact, not where it is struck");
     }
-    sr.cell_seeds.insert(sr.cell_seeds.end(), shattered->shatter.cell_seeds.begin(),
-                         shattered->shatter.cell_seeds.end());
-    addReport(sr.report, shattered->shatter.report);
-    appendMesh(fractured, shattered->object);
+    std::optional<mesh::Vec3> at;
+    if (contacts[i].time >= 0) at = contacts[i].point_on_object;
+    if (Status st = cutObject(i, at, contacts[i].speed, ""); !st) return st;
+    for (const volume::ShatterFragment& f : parts[i].cut->shatter.fragments) {
+      body.members.push_back(std::uint32_t(frags.size()));
+      frags.push_back(eventFragment(f));
+    }
     eo.bodies.push_back(std::move(body));
   }
-  if (world && objects.size() == 1) { // one object that spins from the start
-    sim::EventBody body{{}, objects.front().velocity, objects.front().angular_velocity};
-    for (std::uint32_t f = 0; f < sr.fragments.size(); ++f) body.members.push_back(f);
-    eo.bodies.push_back(std::move(body));
+  if (!world) eo.bodies.clear(); // one object: its flight in closed form
+  if (lazy && whole_count > 0) {
+    eo.cut = [&](std::size_t body, const mesh::Vec3& point, const mesh::Vec3&,
+                 double speed) -> Result<std::vector<sim::EventFragment>> {
+      char when[64];
+      std::snprintf(when, sizeof when, ", struck at %.3g m/s", speed);
+      if (Status st = cutObject(body, point, speed, when); !st) return st;
+      std::vector<sim::EventFragment> cut;
+      for (const volume::ShatterFragment& f : parts[body].cut->shatter.fragments) cut.push_back(eventFragment(f));
+      return cut;
+    };
   }
-  const std::size_t n = sr.fragments.size();
-  if (n == 0) return Status(ErrorCode::Degenerate, file + ": the object gave no fragment");
+  // The fragments as one shatter result, body by body: each body's cut, or its whole mesh where it was
+  // never cut. Their source ids follow their object's faces into the one table, their cells the others'.
+  volume::ShatterResult sr;
+  mesh::TriangleMesh fractured; // the repaired objects, one mesh
+  std::shared_ptr<const volume::LevelSet> solid;
+  auto attributes = objects.front().placed.attributes;
+  std::vector<std::size_t> fragment_object; // per fragment of `sr`: its object
+  auto assemble = [&]() {
+    fragment_object.clear();
+    if (objects.size() == 1 && parts[0].cut) {
+      sr = std::move(parts[0].cut->shatter);
+      fractured = std::move(parts[0].cut->object);
+      solid = parts[0].cut->solid;
+      fragment_object.assign(sr.fragments.size(), 0);
+      return;
+    }
+    sr = volume::ShatterResult();
+    fractured = mesh::TriangleMesh();
+    const bool any_attributes =
+        std::any_of(objects.begin(), objects.end(), [](const Breaking& o) { return o.placed.attributes->any(); });
+    attributes = std::make_shared<mesh::SurfaceAttributes>();
+    for (std::size_t i = 0; i < objects.size(); ++i) {
+      const Breaking& o = objects[i];
+      const std::size_t faces =
+          any_attributes ? mesh::appendAttributes(*attributes, *o.placed.attributes, o.placed.mesh) : 0;
+      const auto cells = std::uint32_t(sr.cell_seeds.size());
+      std::vector<volume::ShatterFragment> taken;
+      if (parts[i].cut) {
+        taken = std::move(parts[i].cut->shatter.fragments);
+        sr.cell_seeds.insert(sr.cell_seeds.end(), parts[i].cut->shatter.cell_seeds.begin(),
+                             parts[i].cut->shatter.cell_seeds.end());
+        addReport(sr.report, parts[i].cut->shatter.report);
+        appendMesh(fractured, parts[i].cut->object);
+      } else {
+        taken = {*parts[i].whole};
+        sr.cell_seeds.push_back(parts[i].whole->mass.centroid);
+        appendMesh(fractured, parts[i].whole->fragment.mesh);
+      }
+      for (volume::ShatterFragment& f : taken) {
+        for (std::uint32_t& id : f.fragment.mesh.source)
+          if (id < mesh::kUnknownSource) id += std::uint32_t(faces);
+        f.cell += cells;
+        sr.fragments.push_back(std::move(f));
+        fragment_object.push_back(i);
+      }
+    }
+  };
+  if (!lazy || whole_count == 0) { // (the event then takes the fragments from the one result)
+    assemble();
+    for (std::size_t f = 0; f < frags.size(); ++f) frags[f] = eventFragment(sr.fragments[f]);
+  }
+  std::size_t n = frags.size();
   if (const std::string why = rigidBudget(s, n); !why.empty())
     return Status(ErrorCode::InvalidArgument, file + ": /seeding: the shatter made " + std::to_string(n) +
                                                   " fragments; " + why + " (or set /seeding/max)");
 
   // Network and simulation, when motion is wanted.
-  std::vector<sim::EventFragment> frags(n);
-  for (std::size_t f = 0; f < n; ++f)
-    frags[f] = {&sr.fragments[f].fragment.mesh, sr.fragments[f].volume, sr.fragments[f].mass.mass,
-                sr.fragments[f].mass.centroid, sr.fragments[f].mass.inertia};
   if (s.motion) {
     t = Clock::now();
     if (s.pd && s.mode == sim::PdMode::Volumetric) {
@@ -1083,8 +1167,17 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     } else {
       skipped("network", "pd mode none: the object stays whole");
     }
-    auto ev = sim::simulateEvent(frags, fractured, eo, ro.progress);
+    mesh::TriangleMesh whole_world; // the objects as they start (a world's bodies)
+    if (lazy && whole_count > 0)
+      for (const sim::EventFragment& f : frags) appendMesh(whole_world, *f.mesh);
+    auto ev = sim::simulateEvent(frags, lazy && whole_count > 0 ? whole_world : fractured, eo, ro.progress);
     if (!ev) return named(ev.status());
+    if (lazy && whole_count > 0) {
+      assemble();
+      n = sr.fragments.size();
+      if (ev->final_pose.size() != n)
+        return Status(ErrorCode::Degenerate, file + ": internal: fragments lost in the event");
+    }
     for (const sim::PhaseRecord& ph : ev->phases)
       record({ph.name, ph.ran, ph.seconds, ph.error, ph.error_kind, ph.summary});
     for (const std::string& nt : ev->notes) out.warnings.push_back(file + ": " + nt);
@@ -1096,10 +1189,7 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
 
   // Per-fragment results.
   const double ground_h = s.ground ? s.ground->height : 0.0;
-  std::vector<std::size_t> object_of(n, 0);
-  if (objects.size() > 1)
-    for (std::size_t b = 0; b < eo.bodies.size(); ++b)
-      for (std::uint32_t f : eo.bodies[b].members) object_of[f] = b;
+  const std::vector<std::size_t>& object_of = fragment_object;
   for (std::size_t f = 0; f < n; ++f) {
     SceneFragment sf;
     sf.id = f;

@@ -735,6 +735,16 @@ TEST(Event, BodiesGivenWholeAreCutWhereTheyAreFirstStruckAndOnlyThen) {
     EXPECT_LT(s.energy_error, 1e-9) << s.name;
   }
   EXPECT_LT(r->pd_energy_error, 0.01);
+  // The same on one thread, to the bit.
+  EventOptions one = o;
+  one.threads = 1;
+  cut_bodies.clear(), points.clear(), normals.clear();
+  auto alone = simulateEvent(whole.fragments, whole.whole(), one);
+  ASSERT_TRUE(alone.isOk()) << alone.status().message();
+  ASSERT_EQ(alone->frames.size(), r->frames.size());
+  for (std::size_t k = 0; k < r->frames.size(); ++k)
+    for (std::size_t f = 0; f < 9; ++f)
+      ASSERT_EQ(alone->frames[k][f].position, r->frames[k][f].position) << "frame " << k << ", fragment " << f;
   // A body given whole needs a cutter.
   EventOptions uncut = o;
   uncut.cut = nullptr;

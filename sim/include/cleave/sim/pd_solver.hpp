@@ -100,6 +100,8 @@ struct Obstacle {
   /// its displacement. Its kinetic energy is in EnergyAccount::kinetic, its momentum in momentum().
   double mass = 0;
   Vec3 velocity = Vec3::Zero();
+  /// (`distance` may be signed, negative inside, without is_signed: a point then meets it at its own
+  /// distance less its reach, which keeps pushing out along the outward gradient from inside.)
   /// `distance` is signed (negative inside a closed obstacle): then a point with probes meets it at
   /// its deepest probe, depth = max over the probes o of −d(x + o), pushed along the gradient there,
   /// which is exact for a convex fragment against any closed solid (a thrown box's corner on a

@@ -1,0 +1,82 @@
+#!/bin/bash
+# Issue 25's figures for scenes of several objects that break (a world of bodies), on this machine,
+# each run RUNS times (default 3), medians of the whole command's wall time (`total_seconds`):
+#  - each world demo of data/scenes/ against the single-object drop with the same total fragment
+#    count (its first object alone, cut into as many fragments as the world ended with, dropped from
+#    the same height onto the ground for the same duration), and the ratio (the issue asks at most 3);
+#    whether it came to rest, the worst switch's momentum and energy error, and the deepest piece below
+#    the ground over its object's size;
+#  - the cost of what is not hit: the shelf of glasses with 10 more glasses standing 2 m away, which
+#    nothing reaches, against the shelf alone: the time ratio (the issue asks at most 1.1) and how many
+#    fragments each run cut (the 10 stay whole: one fragment each, no bond).
+# usage: bench/world_scenes.sh [RUNS]
+. "$(dirname "$0")/preamble.sh"
+runs=${1:-3}
+/usr/bin/python3 - "$build/bin/cleave" "$root" "$work" "$runs" <<'PY'
+import copy, json, statistics, subprocess, sys
+
+cleave, root, work, runs = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+
+def run(scene, name):
+    path = f"{work}/{name}.json"
+    with open(path, "w") as f:
+        json.dump(scene, f)
+    times, report = [], None
+    for _ in range(runs):
+        out = subprocess.run([cleave, "run", path, "--json"], capture_output=True, text=True)
+        if out.returncode != 0:
+            sys.exit(f"{name}: cleave exited {out.returncode}: {out.stderr.strip()}")
+        report = json.loads(out.stdout)
+        times.append(report["total_seconds"])
+    return statistics.median(times), report
+
+def load(name):
+    with open(f"{root}/data/scenes/{name}.json") as f:
+        scene = json.load(f)
+    scene["outputs"] = {"fragments": False, "gltf": False, "frames": False}
+    for o in scene["objects"]:
+        if "mesh" in o and not o["mesh"].startswith(("sweethome3d:", "cgal:", "assimp:", "/")):
+            o["mesh"] = f"{root}/data/scenes/{o['mesh']}"
+    return scene
+
+def single(scene, fragments):
+    # The first object that breaks, alone, as many fragments, dropped from its place onto the ground.
+    s = copy.deepcopy(scene)
+    first = next(o for o in s["objects"] if not o.get("static"))
+    first = {k: v for k, v in first.items() if k not in ("velocity", "angular_velocity")}
+    s["objects"] = [first]
+    s.pop("impactors", None)
+    s["seeding"] = {"count": fragments, "seed": 1}
+    s.setdefault("ground", {"height": 0})
+    return s
+
+print(f"{'scene':24} {'fragments':>9} {'pieces':>6} {'world s':>8} {'single s':>8} {'ratio':>6} "
+      f"{'at rest':>7} {'switch err':>10} {'sink/size':>9}")
+for name in ["shelf-of-glasses", "stack-of-plates"]:
+    scene = load(name)
+    t_world, r = run(scene, name)
+    n = r["fragment_count"]
+    t_single, _ = run(single(scene, n), name + "-single")
+    ev = r["event"]
+    err = max([max(s["momentum_error"], s["energy_error"]) for s in ev["switches"]] or [0])
+    size = 0.27 if "plate" in name else 0.15
+    sink = max(0.0, -min(f["lowest_point"] for f in r["fragments"])) / size
+    print(f"{name:24} {n:9d} {r['pieces']:6d} {t_world:8.2f} {t_single:8.2f} {t_world / t_single:6.2f} "
+          f"{str(ev['at_rest']):>7} {err:10.1e} {sink:9.4f}")
+
+# The cost of what is not hit.
+scene = load("shelf-of-glasses")
+glass = next(o for o in scene["objects"] if not o.get("static"))
+crowd = copy.deepcopy(scene)
+for k in range(10):
+    extra = copy.deepcopy(glass)
+    extra["position"] = [0.1 * k, 2.0, glass["size"] / 2 + 1e-3]
+    crowd["objects"].append(extra)
+t_alone, r_alone = run(scene, "shelf")
+t_crowd, r_crowd = run(crowd, "shelf-and-10")
+whole = sum(1 for f in r_crowd["fragments"] if f["object"] in
+            {f"/objects/{len(scene['objects']) + k}" for k in range(10)})
+print(f"shelf alone: {t_alone:.2f} s, {r_alone['fragment_count']} fragments; with 10 glasses nothing hits: "
+      f"{t_crowd:.2f} s, {r_crowd['fragment_count']} fragments ({whole} of them the 10, whole); "
+      f"ratio {t_crowd / t_alone:.3f}")
+PY
