@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <numbers>
@@ -1027,6 +1028,15 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
           for (std::uint32_t f : fs) shifted[f] += deepest * along, points.position[f] = shifted[f];
       }
     }
+    // A lifted piece may have come nearer a ball: each point's reach stays clear of every ball as it
+    // is now (else the phase would start with the ball's penalty energy, which no body had).
+    if (o.mode == PdMode::PerFragment)
+      for (std::size_t f = 0; f < n; ++f)
+        for (std::size_t k = 0; k < o.impactors.size(); ++k)
+          if (!o.impactors[k].mesh)
+            points.contact_radius[f] =
+                std::min(points.contact_radius[f],
+                         std::max(0.0, (flown.balls[k].center - shifted[f]).norm() - o.impactors[k].radius - 1e-9));
   }
   std::vector<std::vector<std::uint32_t>> members(n);
   for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
@@ -1218,6 +1228,10 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
                   std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o, EventResult& r,
                   std::optional<FlightEnd>* struck_out, const Progress& progress);
 
+// A whole body of a world that comes within this fraction of a struck body's size (the smaller box's
+// diagonal) is cut with it: it touches the struck one, and the strike loads it too.
+constexpr double kTouchFraction = 0.02;
+
 // A world of breakable bodies (EventOptions::bodies): every body whole in the rigid phase from time 0,
 // each strike into peridynamics and back (see EventOptions::bodies), a body given whole cut where it is
 // first struck.
@@ -1296,60 +1310,96 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     balls.push_back({b.position, b.velocity, b.radius, 0, b.mass, {}, {}});
     balls.back().restitution = b.restitution;
   }
-  // Cuts a struck body that is still whole: its fragments take its place at the strike, each placed
-  // by the body's motion, and in every frame so far (where they moved as the body did).
+  // Cuts body b, still whole (its one fragment w), at `point` (m, where it is at the hand-over `at`)
+  // struck along `into` (into it) at `speed`: its fragments take its place there, each placed by the
+  // body's motion, and in every frame so far (where they moved as the body did).
+  auto cutBody = [&](FlightEnd& at, std::size_t b, std::uint32_t w, const Vec3& point, const Vec3& into,
+                     double speed) -> Status {
+    const Eigen::Matrix3d R = at.rotations[w];
+    const Vec3 c_now = at.centroids[w], c_then = frags[w].centroid;
+    auto cut = o.cut(b, c_then + R.transpose() * (point - c_now), R.transpose() * into, speed);
+    if (!cut) return Status(cut.status().code(), "cutting body " + std::to_string(b) + ": " + cut.status().message());
+    if (cut->empty()) return {ErrorCode::Degenerate, "cutting body " + std::to_string(b) + " gave no fragment"};
+    for (const EventFragment& f : *cut)
+      if (!f.mesh || f.mesh->vertices.empty() || !(f.mass > 0) || !(f.volume > 0) || !f.centroid.allFinite())
+        return {ErrorCode::InvalidArgument, "cutting body " + std::to_string(b) + " gave a fragment without mass"};
+    std::vector<std::uint32_t> members = {w};
+    for (std::size_t j = 1; j < cut->size(); ++j) members.push_back(std::uint32_t(frags.size() + j - 1));
+    auto placeAt = [&](const Vec3& p, const Eigen::Matrix3d& turn, const Vec3& f_then) -> Vec3 {
+      return p + turn * (f_then - c_then);
+    };
+    for (std::vector<Pose>& frame : r.frames) {
+      const Pose whole_pose = frame[w];
+      const Eigen::Matrix3d turn = whole_pose.rotation.toRotationMatrix();
+      frame.resize(frags.size() + cut->size() - 1);
+      for (std::size_t j = 0; j < cut->size(); ++j)
+        frame[members[j]] = {placeAt(whole_pose.position, turn, (*cut)[j].centroid), whole_pose.rotation};
+    }
+    const Vec3 v = at.velocities[w], spin = at.angular_velocities[w];
+    const std::uint32_t piece = at.piece[w];
+    for (std::size_t j = 0; j < cut->size(); ++j) {
+      const std::uint32_t g = members[j];
+      if (j > 0) {
+        frags.push_back((*cut)[j]);
+        body_of.push_back(int(b));
+        at.centroids.emplace_back(), at.rotations.emplace_back(), at.velocities.emplace_back();
+        at.angular_velocities.emplace_back(), at.piece.push_back(piece);
+      } else {
+        frags[w] = (*cut)[0];
+      }
+      at.centroids[g] = placeAt(c_now, R, (*cut)[j].centroid);
+      at.rotations[g] = R;
+      at.velocities[g] = v + spin.cross(at.centroids[g] - c_now);
+      at.angular_velocities[g] = spin;
+    }
+    cur.bodies[b].members = members;
+    cur.bodies[b].whole = false;
+    char text[160];
+    std::snprintf(text, sizeof text, "body %zu cut into %zu fragments where first struck, at %.4f s (%.3g m/s)", b,
+                  cut->size(), at.end, speed);
+    r.notes.push_back(text);
+    return Status::ok();
+  };
+  // Where a whole body's one fragment is at the hand-over: its box.
+  auto boxAt = [&](const FlightEnd& at, std::uint32_t w) {
+    mesh::Aabb box;
+    for (const Vec3& p : frags[w].mesh->vertices)
+      box.extend(at.rotations[w] * (p - frags[w].centroid) + at.centroids[w]);
+    return box;
+  };
+  // Cuts the struck bodies that are still whole, and every whole body that touches one of them (a
+  // stack of plates: the strike on the lowest loads them all): within kTouchFraction of the smaller
+  // box's diagonal, struck where it is nearest the strike's point, at the strike's speed.
   auto cutStruck = [&](FlightEnd& at) -> Status {
+    std::vector<mesh::Aabb> struck_boxes;
     for (std::uint32_t k : at.struck_pieces) {
       if (k >= clusters.size() || clusters[k].members.size() != 1) continue;
       const std::uint32_t w = clusters[k].members.front();
       const auto b = std::size_t(body_of[w]);
       if (!cur.bodies[b].whole) continue;
-      const Eigen::Matrix3d R = at.rotations[w];
-      const Vec3 c_now = at.centroids[w], c_then = frags[w].centroid;
-      Vec3 normal = at.contact.normal; // out of the struck piece; into the other one
-      if (k != at.struck_pieces.front()) normal = -normal;
-      const Vec3 point = c_then + R.transpose() * (at.contact.point - c_now);
-      auto cut = o.cut(b, point, -(R.transpose() * normal), at.contact.speed);
-      if (!cut) return Status(cut.status().code(), "cutting body " + std::to_string(b) + ": " + cut.status().message());
-      if (cut->empty()) return {ErrorCode::Degenerate, "cutting body " + std::to_string(b) + " gave no fragment"};
-      for (const EventFragment& f : *cut)
-        if (!f.mesh || f.mesh->vertices.empty() || !(f.mass > 0) || !(f.volume > 0) || !f.centroid.allFinite())
-          return {ErrorCode::InvalidArgument, "cutting body " + std::to_string(b) + " gave a fragment without mass"};
-      std::vector<std::uint32_t> members = {w};
-      for (std::size_t j = 1; j < cut->size(); ++j) members.push_back(std::uint32_t(frags.size() + j - 1));
-      auto placeAt = [&](const Vec3& p, const Eigen::Matrix3d& turn, const Vec3& f_then) -> Vec3 {
-        return p + turn * (f_then - c_then);
-      };
-      for (std::vector<Pose>& frame : r.frames) {
-        const Pose whole_pose = frame[w];
-        const Eigen::Matrix3d turn = whole_pose.rotation.toRotationMatrix();
-        frame.resize(frags.size() + cut->size() - 1);
-        for (std::size_t j = 0; j < cut->size(); ++j)
-          frame[members[j]] = {placeAt(whole_pose.position, turn, (*cut)[j].centroid), whole_pose.rotation};
-      }
-      const Vec3 v = at.velocities[w], spin = at.angular_velocities[w];
-      const std::uint32_t piece = at.piece[w];
-      for (std::size_t j = 0; j < cut->size(); ++j) {
-        const std::uint32_t g = members[j];
-        if (j > 0) {
-          frags.push_back((*cut)[j]);
-          body_of.push_back(int(b));
-          at.centroids.emplace_back(), at.rotations.emplace_back(), at.velocities.emplace_back();
-          at.angular_velocities.emplace_back(), at.piece.push_back(piece);
-        } else {
-          frags[w] = (*cut)[0];
+      // The normal is out of the struck piece; out of the other one when it is the other.
+      const Vec3 out = k == at.struck_pieces.front() ? at.contact.normal : Vec3(-at.contact.normal);
+      struck_boxes.push_back(boxAt(at, w));
+      if (Status st = cutBody(at, b, w, at.contact.point, -out, at.contact.speed); !st) return st;
+    }
+    for (bool more = !struck_boxes.empty(); more;) {
+      more = false;
+      for (std::size_t b = 0; b < cur.bodies.size(); ++b) {
+        if (!cur.bodies[b].whole) continue;
+        const std::uint32_t w = cur.bodies[b].members.front();
+        const mesh::Aabb box = boxAt(at, w);
+        for (const mesh::Aabb& other : struck_boxes) {
+          double gap = 0;
+          for (int a = 0; a < 3; ++a) gap = std::max({gap, box.min[a] - other.max[a], other.min[a] - box.max[a]});
+          if (gap > kTouchFraction * std::min(box.diagonal(), other.diagonal())) continue;
+          const Vec3 nearest = at.contact.point.cwiseMax(box.min).cwiseMin(box.max);
+          const Vec3 into = (box.center() - other.center()).normalized();
+          struck_boxes.push_back(box);
+          if (Status st = cutBody(at, b, w, nearest, into, at.contact.speed); !st) return st;
+          more = true;
+          break;
         }
-        at.centroids[g] = placeAt(c_now, R, (*cut)[j].centroid);
-        at.rotations[g] = R;
-        at.velocities[g] = v + spin.cross(at.centroids[g] - c_now);
-        at.angular_velocities[g] = spin;
       }
-      cur.bodies[b].members = members;
-      cur.bodies[b].whole = false;
-      char text[160];
-      std::snprintf(text, sizeof text, "body %zu cut into %zu fragments where first struck, at %.4f s (%.3g m/s)", b,
-                    cut->size(), at.end, at.contact.speed);
-      r.notes.push_back(text);
     }
     return Status::ok();
   };

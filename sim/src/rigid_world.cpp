@@ -17,6 +17,8 @@ namespace cleave::sim {
 
 namespace {
 
+bool closedConvex(const RigidStaticMesh& sm);
+
 // The vertices of a twice-subdivided icosahedron: 162 directions, evenly spread.
 const std::vector<Vec3>& directions() {
   static const std::vector<Vec3> dirs = [] {
@@ -363,8 +365,29 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
           return {ErrorCode::InvalidArgument, "a static mesh's triangle names a missing or non-finite vertex"};
       tm->addTriangle(bt(sm.vertices[t[0]]), bt(sm.vertices[t[1]]), bt(sm.vertices[t[2]]), false);
     }
-    m.shapes.push_back(std::make_unique<btBvhTriangleMeshShape>(tm.get(), true));
-    m.shapes.back()->setMargin(0);
+    double margin = 0;
+    if (closedConvex(sm)) {
+      // Shrunk by Bullet's margin, which Bullet adds back, as a piece's hull is (addBody).
+      mesh::Aabb box;
+      std::vector<double> points;
+      for (const Vec3& v : sm.vertices) box.extend(v), points.insert(points.end(), {v.x(), v.y(), v.z()});
+      btConvexHullComputer computer;
+      const double shrink = std::min(0.04, kMarginOfExtent * (box.max - box.min).minCoeff());
+      margin =
+          computer.compute(points.data(), 3 * sizeof(double), int(sm.vertices.size()), shrink, kMaxShrinkOfInnerRadius);
+      if (computer.vertices.size() >= 4 && margin >= 0) {
+        auto hull = std::make_unique<btConvexHullShape>();
+        for (int i = 0; i < computer.vertices.size(); ++i) hull->addPoint(computer.vertices[i], false);
+        hull->recalcLocalAabb();
+        m.shapes.push_back(std::move(hull));
+      } else {
+        margin = 0;
+        m.shapes.push_back(std::make_unique<btBvhTriangleMeshShape>(tm.get(), true));
+      }
+    } else {
+      m.shapes.push_back(std::make_unique<btBvhTriangleMeshShape>(tm.get(), true));
+    }
+    m.shapes.back()->setMargin(btScalar(margin));
     m.triangle_meshes.push_back(std::move(tm));
     m.states.push_back(std::make_unique<btDefaultMotionState>());
     btRigidBody::btRigidBodyConstructionInfo info(0, m.states.back().get(), m.shapes.back().get());
@@ -378,6 +401,35 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
 }
 
 RigidWorld::RigidWorld(RigidWorld&&) noexcept = default;
+
+namespace {
+
+// Whether a static mesh is closed (every edge used once each way) and convex (every vertex on or
+// behind every triangle's plane, to a billionth of its size).
+bool closedConvex(const RigidStaticMesh& sm) {
+  std::map<std::pair<std::uint32_t, std::uint32_t>, int> edges;
+  for (const auto& t : sm.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const std::uint32_t a = t[k], b = t[(k + 1) % 3];
+      edges[{std::min(a, b), std::max(a, b)}] += a < b ? 1 : -1;
+    }
+  for (const auto& [edge, balance] : edges)
+    if (balance != 0) return false;
+  mesh::Aabb box;
+  for (const Vec3& v : sm.vertices) box.extend(v);
+  const double tolerance = 1e-9 * box.diagonal();
+  for (const auto& t : sm.triangles) {
+    const Vec3 &a = sm.vertices[t[0]], &b = sm.vertices[t[1]], &c = sm.vertices[t[2]];
+    const Vec3 n = (b - a).cross(c - a);
+    if (!(n.norm() > 0)) continue;
+    const Vec3 u = n.normalized();
+    for (const Vec3& v : sm.vertices)
+      if (u.dot(v - a) > tolerance) return false;
+  }
+  return true;
+}
+
+} // namespace
 RigidWorld& RigidWorld::operator=(RigidWorld&&) noexcept = default;
 RigidWorld::~RigidWorld() = default;
 

@@ -1330,13 +1330,21 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
   EXPECT_GT(pieces[0].size(), 2u) << "the first glass broke";
   EXPECT_GT(pieces[1].size(), 2u) << "and the second";
   EXPECT_EQ(pieces[5].size(), 1u) << "the last one stays whole";
-  // At rest on the board (its top at z = 1) or the ground, sunk by at most 0.3% of 15 cm.
-  const double size = 0.15, top = 1.0;
+  // At rest on the board or the ground, sunk into neither by more than 0.3% of 15 cm: each vertex
+  // where it ends, its depth inside the board's box (1.2 x 0.3 x 0.03 m about (0.25, 0, 0.985)).
+  const double size = 0.15;
+  const mesh::Vec3 board_min(-0.35, -0.15, 0.97), board_max(0.85, 0.15, 1.0);
+  double deepest = 0;
   for (const SceneFragment& f : r->fragments) {
     EXPECT_GT(f.lowest_point, -0.003 * size) << "fragment " << f.id << " below the ground";
-    if (f.final_position.z() > 0.9 && std::abs(f.final_position.x() - 0.25) < 0.6)
-      EXPECT_GT(f.lowest_point, top - 0.003 * size) << "fragment " << f.id << " in the board";
+    const volume::ShatterFragment& sf = r->shatter.fragments[f.id];
+    for (const mesh::Vec3& v : sf.fragment.mesh.vertices) {
+      const mesh::Vec3 p = f.final_rotation * (v - sf.mass.centroid) + f.final_position;
+      const double depth = std::min((p - board_min).minCoeff(), (board_max - p).minCoeff());
+      deepest = std::max(deepest, depth);
+    }
   }
+  EXPECT_LT(deepest, 0.003 * size) << "a piece ends inside the board";
   // The report names each fragment's object by its path.
   std::ifstream in(out / "report.json");
   const auto report = nlohmann::json::parse(in);
@@ -1345,8 +1353,8 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
 }
 
 // A stack of three plates (data/scenes/stack-of-plates.json), each its own body, dropped 1 m: they fly
-// as one whole stack until the bottom plate meets the ground, then every plate breaks (the upper ones
-// on the plates below them) and the pieces come to rest, every switch booked, none sunk into the
+// as one whole stack until the bottom plate meets the ground; that strike cuts the plates touching it
+// too, and every plate breaks and the pieces come to rest, every switch booked, none sunk into the
 // ground by more than 0.4% of a plate's size.
 TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   auto scene = loadScene(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/stack-of-plates.json");
@@ -1358,8 +1366,9 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   ASSERT_TRUE(r.isOk()) << r.status().message();
   ASSERT_TRUE(r->event);
   const sim::EventResult& ev = *r->event;
-  // The bottom plate's lowest point (1 m less half a plate's height) meets the ground.
-  EXPECT_NEAR(ev.contact_speed, std::sqrt(2 * 9.81 * (1.02 - 0.5 * (1.06 - 1.02))), 0.15);
+  // The bottom plate's lowest point (its centre at 1.012 m less half a plate's 2.34 cm) meets the
+  // ground; the plates above it touch it (0.5 mm apart), so the strike cuts them all.
+  EXPECT_NEAR(ev.contact_speed, std::sqrt(2 * 9.81 * (1.012 - 0.0117)), 0.15);
   for (const sim::PhaseSwitch& s : ev.switches) {
     EXPECT_LT(s.momentum_error, 1e-9) << s.name;
     EXPECT_LT(s.energy_error, 1e-9) << s.name;

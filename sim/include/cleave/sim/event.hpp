@@ -19,8 +19,12 @@
 /// the mass, centroid and inertia of its fragments' meshes and the linear and angular momentum of its
 /// points (ω = I⁻¹ L), shaped as the convex hulls of its fragments (RigidWorld). The overlaps the PD
 /// phase leaves between hulls (its points know nothing of the shapes) are pushed apart before the first
-/// rigid step (RigidWorld::separate; EventResult::separation says how far). A later impact does not
-/// re-enter the PD phase: clusters stay whole once rigid.
+/// rigid step (RigidWorld::separate; EventResult::separation says how far). A later impact re-enters
+/// the PD phase only with EventOptions::refracture_speed (secondary fracture).
+///
+/// A world of several bodies that break (EventOptions::bodies) has no flight in closed form: every
+/// body starts whole in the rigid phase, each strike on one sends the world to peridynamics and back,
+/// and a body given whole is cut where it is first struck (EventOptions::cut).
 #pragma once
 
 #include <cleave/mesh/progress.hpp>

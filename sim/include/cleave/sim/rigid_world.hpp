@@ -25,6 +25,9 @@ struct RigidGround {
 
 /// A static triangle mesh (any soup: open, single-sided or overlapping parts), collided with from
 /// either side of every triangle. It never moves.
+/// A static collider of triangles. One that is closed and convex (a box: a shelf's board, a table's
+/// top, a step) is collided as a solid, its convex hull, so that nothing can end up inside it; any
+/// other as its triangles, hollow and two-sided (a piece that passes one of them is inside).
 struct RigidStaticMesh {
   std::vector<Vec3> vertices;                          ///< m, world coordinates
   std::vector<std::array<std::uint32_t, 3>> triangles; ///< indices into vertices
