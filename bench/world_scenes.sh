@@ -6,9 +6,9 @@
 #    the same height onto the ground for the same duration), and the ratio (the issue asks at most 3);
 #    whether it came to rest, the worst switch's momentum and energy error, and the deepest piece below
 #    the ground over its object's size;
-#  - the cost of what is not hit: the shelf of glasses with 10 more glasses standing 2 m away, which
-#    nothing reaches, against the shelf alone: the time ratio (the issue asks at most 1.1) and how many
-#    fragments each run cut (the 10 stay whole: one fragment each, no bond).
+#  - the cost of what is not hit: the shelf of glasses with 10 more glasses standing 20 m away, which
+#    nothing reaches, against the shelf alone, over seeds 1 to 5: the time ratio (the issue asks at
+#    most 1.1) and the fragments (the 10 stay whole: one fragment each, never cut, never bonded).
 # usage: bench/world_scenes.sh [RUNS]
 . "$(dirname "$0")/preamble.sh"
 runs=${1:-3}
@@ -64,19 +64,29 @@ for name in ["shelf-of-glasses", "stack-of-plates"]:
     print(f"{name:24} {n:9d} {r['pieces']:6d} {t_world:8.2f} {t_single:8.2f} {t_world / t_single:6.2f} "
           f"{str(ev['at_rest']):>7} {err:10.1e} {sink:9.4f}")
 
-# The cost of what is not hit.
+# The cost of what is not hit. A far body still changes the world's floating-point path (Bullet orders
+# the contacts of all its islands together), so one seed's outcome differs with and without the ten;
+# the times are summed over seeds 1 to 5, each the median of RUNS runs.
 scene = load("shelf-of-glasses")
 glass = next(o for o in scene["objects"] if not o.get("static"))
 crowd = copy.deepcopy(scene)
 for k in range(10):
     extra = copy.deepcopy(glass)
-    extra["position"] = [0.1 * k, 2.0, glass["size"] / 2 + 1e-3]
+    extra["position"] = [0.1 * k, 20.0, glass["size"] / 2]  # standing on the ground, 20 m away
     crowd["objects"].append(extra)
-t_alone, r_alone = run(scene, "shelf")
-t_crowd, r_crowd = run(crowd, "shelf-and-10")
-whole = sum(1 for f in r_crowd["fragments"] if f["object"] in
-            {f"/objects/{len(scene['objects']) + k}" for k in range(10)})
-print(f"shelf alone: {t_alone:.2f} s, {r_alone['fragment_count']} fragments; with 10 glasses nothing hits: "
-      f"{t_crowd:.2f} s, {r_crowd['fragment_count']} fragments ({whole} of them the 10, whole); "
+t_alone = t_crowd = 0.0
+cut_alone = cut_crowd = whole = 0
+ten = {f"/objects/{len(scene['objects']) + k}" for k in range(10)}
+for seed in range(1, 6):
+    scene["seeding"]["seed"] = crowd["seeding"]["seed"] = seed
+    t, r = run(scene, f"shelf-{seed}")
+    t_alone += t
+    cut_alone += r["fragment_count"]
+    t, r = run(crowd, f"shelf-and-10-{seed}")
+    t_crowd += t
+    cut_crowd += r["fragment_count"]
+    whole += sum(1 for f in r["fragments"] if f["object"] in ten)
+print(f"shelf alone, seeds 1-5: {t_alone:.2f} s, {cut_alone} fragments; with 10 glasses nothing hits: "
+      f"{t_crowd:.2f} s, {cut_crowd} fragments ({whole} of them the ten's, each one whole glass); "
       f"ratio {t_crowd / t_alone:.3f}")
 PY

@@ -1231,6 +1231,9 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
 // A whole body of a world that comes within this fraction of a struck body's size (the smaller box's
 // diagonal) is cut with it: it touches the struck one, and the strike loads it too.
 constexpr double kTouchFraction = 0.02;
+// A piece at rest of a world joins a strike's PD phase when it is within this fraction of the largest
+// body's size (its box's diagonal) of a struck or moving piece or a ball; farther, it is held still.
+constexpr double kInvolvedFraction = 0.25;
 
 // A world of breakable bodies (EventOptions::bodies): every body whole in the rigid phase from time 0,
 // each strike into peridynamics and back (see EventOptions::bodies), a body given whole cut where it is
@@ -1403,6 +1406,115 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     }
     return Status::ok();
   };
+  // The PD phase of a strike, for the pieces in it only: the struck ones, every piece that moves, and
+  // those at rest within kInvolvedFraction of the largest body's size of one of them or of a ball.
+  // The others are held where they are for the phase (as Bullet holds a sleeping body) and cost
+  // nothing; with none to hold, every piece runs.
+  auto pdPhaseOfTheStruck = [&](const FlightEnd& at) -> Result<PdPhaseEnd> {
+    const std::size_t n = frags.size();
+    std::vector<std::vector<std::uint32_t>> of_piece(clusters.size());
+    for (std::uint32_t f = 0; f < n; ++f) of_piece[at.piece[f]].push_back(f);
+    std::vector<mesh::Aabb> boxes(clusters.size());
+    std::vector<char> involved(clusters.size(), 0), moving(clusters.size(), 0);
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      for (std::uint32_t f : of_piece[k]) {
+        for (const Vec3& p : frags[f].mesh->vertices)
+          boxes[k].extend(at.rotations[f] * (p - frags[f].centroid) + at.centroids[f]);
+        if (at.velocities[f].norm() >= o.rest_speed) moving[k] = 1;
+      }
+    for (std::uint32_t k : at.struck_pieces)
+      if (k < clusters.size()) involved[k] = 1;
+    for (std::size_t k = 0; k < clusters.size(); ++k) involved[k] |= moving[k];
+    std::vector<mesh::Aabb> near(boxes.size());
+    std::vector<mesh::Aabb> sources;
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      if (involved[k]) sources.push_back(boxes[k]);
+    for (const DynamicSphere& b : at.balls) {
+      mesh::Aabb box;
+      box.extend(b.center - Vec3::Constant(b.radius)), box.extend(b.center + Vec3::Constant(b.radius));
+      sources.push_back(box);
+    }
+    const double margin = kInvolvedFraction * mesh::vertexBounds(sizing).diagonal();
+    for (std::size_t k = 0; k < clusters.size(); ++k)
+      for (const mesh::Aabb& src : sources) {
+        double gap = 0;
+        for (int a = 0; a < 3; ++a) gap = std::max({gap, boxes[k].min[a] - src.max[a], src.min[a] - boxes[k].max[a]});
+        if (gap <= margin) involved[k] = 1;
+      }
+    if (std::all_of(involved.begin(), involved.end(), [](char c) { return c != 0; }))
+      return simulatePdPhase(frags, sizing, at, cur, r, progress);
+    // The sub-world: the involved pieces' fragments, in order, and the bodies they belong to.
+    std::vector<std::uint32_t> old_of, new_of(n, UINT32_MAX);
+    for (std::uint32_t f = 0; f < n; ++f)
+      if (involved[at.piece[f]]) new_of[f] = std::uint32_t(old_of.size()), old_of.push_back(f);
+    std::vector<EventFragment> sub_frags;
+    FlightEnd sub_at = at;
+    sub_at.centroids.clear(), sub_at.rotations.clear(), sub_at.velocities.clear();
+    sub_at.angular_velocities.clear(), sub_at.piece.clear();
+    for (std::uint32_t f : old_of) {
+      sub_frags.push_back(frags[f]);
+      sub_at.centroids.push_back(at.centroids[f]), sub_at.rotations.push_back(at.rotations[f]);
+      sub_at.velocities.push_back(at.velocities[f]), sub_at.angular_velocities.push_back(at.angular_velocities[f]);
+      sub_at.piece.push_back(at.piece[f]);
+    }
+    EventOptions sub_o = cur;
+    sub_o.bodies.clear();
+    for (const EventBody& body : cur.bodies) {
+      EventBody part = body;
+      part.members.clear();
+      for (std::uint32_t f : body.members)
+        if (new_of[f] != UINT32_MAX) part.members.push_back(new_of[f]);
+      if (!part.members.empty()) sub_o.bodies.push_back(std::move(part));
+    }
+    EventResult sub;
+    const std::size_t frames_before = r.frames.size();
+    sub.frames.resize(frames_before), sub.impactor_paths.resize(frames_before);
+    sub.impactor_turns.resize(frames_before);
+    sub.points = r.points, sub.bonds = r.bonds, sub.broken_bonds = r.broken_bonds;
+    sub.pd_energy_error = r.pd_energy_error, sub.pd_energy = r.pd_energy, sub.pd_time_step = r.pd_time_step;
+    sub.refractures = r.refractures;
+    auto ended = simulatePdPhase(sub_frags, sizing, sub_at, sub_o, sub, progress);
+    if (!ended) return ended.status();
+    // Back into the world: the held pieces where they were in every frame of the phase.
+    for (std::size_t k = frames_before; k < sub.frames.size(); ++k) {
+      std::vector<Pose> poses(n);
+      for (std::uint32_t f = 0; f < n; ++f)
+        poses[f] = new_of[f] == UINT32_MAX ? Pose{at.centroids[f], Eigen::Quaterniond(at.rotations[f]).normalized()}
+                                           : sub.frames[k][new_of[f]];
+      r.frames.push_back(std::move(poses));
+      r.impactor_paths.push_back(std::move(sub.impactor_paths[k]));
+      r.impactor_turns.push_back(std::move(sub.impactor_turns[k]));
+    }
+    for (PhaseRecord& ph : sub.phases) {
+      std::size_t held = 0;
+      for (std::size_t k = 0; k < clusters.size(); ++k) held += !involved[k];
+      ph.summary += "; " + std::to_string(held) + " pieces at rest away from the strike held where they are";
+      r.phases.push_back(std::move(ph));
+    }
+    for (PhaseSwitch& sw : sub.switches) r.switches.push_back(std::move(sw));
+    for (std::string& note : sub.notes) r.notes.push_back(std::move(note));
+    r.points = sub.points, r.bonds = sub.bonds, r.broken_bonds = sub.broken_bonds;
+    r.pd_energy_error = sub.pd_energy_error, r.pd_energy = sub.pd_energy, r.pd_time_step = sub.pd_time_step;
+    r.fastest_speed = sub.fastest_speed, r.ground_lift = std::max(r.ground_lift, sub.ground_lift);
+    for (EventCluster& c : ended->clusters)
+      for (std::uint32_t& f : c.members) f = old_of[f];
+    for (std::size_t k = 0; k < clusters.size(); ++k) {
+      if (involved[k]) continue;
+      EventCluster c;
+      c.members = of_piece[k];
+      c.rotation = at.rotations[c.members.front()];
+      double mass = 0;
+      for (std::uint32_t f : c.members) {
+        c.placed.push_back(at.centroids[f]);
+        c.velocity += frags[f].mass * at.velocities[f];
+        mass += frags[f].mass;
+      }
+      c.velocity /= mass;
+      c.angular_velocity = at.angular_velocities[c.members.front()];
+      ended->clusters.push_back(std::move(c));
+    }
+    return ended;
+  };
   std::optional<FlightEnd> struck;
   if (Status s = simulateRigidPhase(frags, clusters, balls, 0.0, cur, r, struck, progress); !s) return s;
   while (struck) {
@@ -1414,7 +1526,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     ++r.refractures;
     if (Status s = cutStruck(*struck); !s) return s;
     const std::size_t before = clusters.size();
-    auto ended = simulatePdPhase(frags, sizing, *struck, cur, r, progress);
+    auto ended = pdPhaseOfTheStruck(*struck);
     if (!ended) return ended.status();
     clusters = std::move(ended->clusters);
     markWhole(clusters);
@@ -1566,10 +1678,21 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
   auto frameTime = [&](std::size_t k) { return double(k) / o.frame_rate; };
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
   std::size_t next_frame = r.frames.size();
-  // The object's box: that of its fragments at time 0.
+  // The object's box: that of its fragments at time 0; in a world, the largest body's (the tolerances
+  // and the error are of an object's size, not of the room the bodies stand in).
   mesh::Aabb box;
-  for (const EventFragment& f : fragments)
-    for (const Vec3& p : f.mesh->vertices) box.extend(p);
+  if (o.bodies.empty()) {
+    for (const EventFragment& f : fragments)
+      for (const Vec3& p : f.mesh->vertices) box.extend(p);
+  } else {
+    for (const EventBody& body : o.bodies) {
+      mesh::Aabb own;
+      for (std::uint32_t f : body.members)
+        if (f < n)
+          for (const Vec3& p : fragments[f].mesh->vertices) own.extend(p);
+      if (own.diagonal() > box.diagonal()) box = own;
+    }
+  }
   auto t0 = Clock::now();
   std::vector<Vec3> body_centroid(clusters.size());
   std::vector<Pose> last(n);
@@ -1826,8 +1949,10 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
           back.contact.speed = jump;
           // (The contact's normal points from b toward a.)
           back.contact.normal = strike_contact.a == int(hit) ? Vec3(-strike_contact.normal) : strike_contact.normal;
-          // The strike came within the step: the PD phase runs over it, and as long again.
-          back.hold = 2 * o.rigid_step;
+          // The strike came within the step: the PD phase runs over it (and a quarter step more), then
+          // until it is quiet (no bond broken for quiet_crossings, the stored energy down from its
+          // peak). Two steps' hold had each return's phase run 8 ms of steps of 0.4 µs for a glass.
+          back.hold = 1.25 * o.rigid_step;
           struck = std::move(back);
           char text[200];
           std::snprintf(text, sizeof text,

@@ -23,6 +23,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 namespace cleave {
@@ -646,15 +647,26 @@ struct PlacedShape {
 };
 // A placement's failure is prefixed with `placing` ("FILE: " for the object; the reader's own
 // failures name the mesh file).
+// `cache` (optional) keeps every file read, so that a scene of many copies of one model (a shelf of
+// glasses) reads it once; the reader's notes are told the first time only.
+using MeshCache = std::map<std::filesystem::path, mesh::LoadedMesh>;
 Result<PlacedShape> loadShape(const SceneShape& st, const std::string& placing = {},
-                              std::optional<double> drop_height = {}, double ground_height = 0) {
+                              std::optional<double> drop_height = {}, double ground_height = 0,
+                              MeshCache* cache = nullptr) {
   PlacedShape out;
   mesh::TriangleMesh raw;
   double metres_per_unit = 0;
   if (!st.mesh.empty()) {
-    auto loaded = mesh::loadMesh(st.mesh);
-    if (!loaded) return loaded.status();
-    for (const std::string& n : loaded->report.notes) out.warnings.push_back(st.mesh.string() + ": " + n);
+    Result<mesh::LoadedMesh> loaded = Status(ErrorCode::NotFound, st.mesh.string());
+    const auto known = cache ? cache->find(st.mesh) : MeshCache::iterator();
+    if (cache && known != cache->end()) {
+      loaded = known->second;
+    } else {
+      loaded = mesh::loadMesh(st.mesh);
+      if (!loaded) return loaded.status();
+      for (const std::string& n : loaded->report.notes) out.warnings.push_back(st.mesh.string() + ": " + n);
+      if (cache) cache->emplace(st.mesh, loaded.value());
+    }
     const mesh::FileFrame own = loaded->report.frame;
     if (!st.up.empty()) {
       // The scene knows better than the file: undo the loader's turn, then turn from the given axis.
@@ -775,14 +787,15 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     mesh::Vec3 velocity = mesh::Vec3::Zero(), angular_velocity = mesh::Vec3::Zero();
   };
   std::vector<Breaking> objects;
+  MeshCache meshes_read;
   {
-    auto first = loadShape(s, file + ": ", s.drop_height, s.ground ? s.ground->height : 0.0);
+    auto first = loadShape(s, file + ": ", s.drop_height, s.ground ? s.ground->height : 0.0, &meshes_read);
     if (!first) return first.status();
     objects.push_back({s.object_path, s.mesh.empty() ? std::filesystem::path(s.primitive) : s.mesh,
                        std::move(first).value(), s.shell, s.velocity, s.angular_velocity});
   }
   for (const SceneBreakable& b : s.breakables) {
-    auto made = loadShape(b);
+    auto made = loadShape(b, {}, {}, 0, &meshes_read);
     if (!made) return Status(made.status().code(), file + ": " + b.json_path + ": " + made.status().message());
     objects.push_back({b.json_path, b.mesh.empty() ? std::filesystem::path(b.primitive) : b.mesh,
                        std::move(made).value(), b.shell, b.velocity, b.angular_velocity});
