@@ -60,6 +60,21 @@ std::vector<EventCluster> alone(const Blocks& b, const Vec3& v = Vec3::Zero()) {
   return out;
 }
 
+// How many pieces fragments [from, to) ended in.
+std::size_t piecesAmong(const EventResult& r, std::uint32_t from, std::uint32_t to) {
+  std::set<std::uint32_t> of;
+  for (std::uint32_t f = from; f < to; ++f) of.insert(r.piece[f]);
+  return of.size();
+}
+
+// Every switch of the event booked momentum and energy to 1e-9.
+void expectSwitchesBooked(const EventResult& r) {
+  for (const PhaseSwitch& s : r.switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+}
+
 double lowest(const Blocks& b, const EventResult& r) {
   double low = HUGE_VAL;
   for (std::size_t f = 0; f < b.fragments.size(); ++f)
@@ -626,19 +641,11 @@ TEST(Event, TwoRowsOfAWorldStrikeEachOtherAndBothBreakWhileWhatNothingHitsStaysW
     EXPECT_NEAR(r->frames[k][5].position.z(), z0 - v0 * t - 0.5 * 9.81 * t * t, error) << "frame " << k;
     EXPECT_NEAR(r->frames[k][5].position.x(), 0.075, 1e-12) << "frame " << k;
   }
-  auto pieces = [&](std::uint32_t from, std::uint32_t to) {
-    std::set<std::uint32_t> of;
-    for (std::uint32_t f = from; f < to; ++f) of.insert(r->piece[f]);
-    return of.size();
-  };
-  EXPECT_GT(pieces(0, 4), 1u) << "the lower row broke";
-  EXPECT_GT(pieces(4, 8), 1u) << "the upper row broke";
-  EXPECT_EQ(pieces(8, 10), 1u) << "the pair nothing hit stays whole";
+  EXPECT_GT(piecesAmong(*r, 0, 4), 1u) << "the lower row broke";
+  EXPECT_GT(piecesAmong(*r, 4, 8), 1u) << "the upper row broke";
+  EXPECT_EQ(piecesAmong(*r, 8, 10), 1u) << "the pair nothing hit stays whole";
   EXPECT_GE(r->piece[8], 8u) << "and joined to nothing else";
-  for (const PhaseSwitch& s : r->switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(*r);
   // The two bodies' points meet as spheres of their fragments' volumes, on a step that resolves the
   // contact (without, the step of the bonds alone let the strike make energy: a balance error of 1.8).
   EXPECT_LT(r->pd_energy_error, 0.01);
@@ -722,18 +729,10 @@ TEST(Event, BodiesGivenWholeAreCutWhereTheyAreFirstStruckAndOnlyThen) {
     EXPECT_NEAR(r->frames[k][5].position.z(), z0 - v0 * t - 0.5 * 9.81 * t * t, error) << "frame " << k;
     EXPECT_NEAR(r->frames[k][5].position.y(), parts.fragments[5].centroid.y(), 1e-9) << "frame " << k;
   }
-  auto pieces = [&](std::uint32_t from, std::uint32_t to) {
-    std::set<std::uint32_t> of;
-    for (std::uint32_t f = from; f < to; ++f) of.insert(r->piece[f]);
-    return of.size();
-  };
-  EXPECT_GT(pieces(0, 4), 1u) << "the lower row broke";
-  EXPECT_GT(pieces(4, 8), 1u) << "the upper row broke";
+  EXPECT_GT(piecesAmong(*r, 0, 4), 1u) << "the lower row broke";
+  EXPECT_GT(piecesAmong(*r, 4, 8), 1u) << "the upper row broke";
   EXPECT_EQ(r->piece[8], 8u) << "the pair, whole, is its own piece";
-  for (const PhaseSwitch& s : r->switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(*r);
   EXPECT_LT(r->pd_energy_error, 0.01);
   // The same on one thread, to the bit.
   EventOptions one = o;
