@@ -63,7 +63,8 @@ void posed(const volume::ShatterFragment& f, const sim::Pose& pose, mesh::Triang
 // Empty when `pieces` and `impactors` stepped as rigid bodies for `duration` seconds fit the budget;
 // otherwise why not, in words.
 std::string rigidBudget(const Scene& s, std::size_t pieces) {
-  if (!s.motion || (!s.ground && s.impactors.empty())) return ""; // nothing to collide with: no rigid phase
+  // Nothing to collide with (no ground, impactor, static object or second body): no rigid phase.
+  if (!s.motion || (!s.ground && s.impactors.empty() && s.statics.empty() && s.breakables.empty())) return "";
   const std::size_t impactors = s.impactors.size();
   const double duration = s.duration;
   const double body_steps = double(pieces + impactors) * std::ceil(duration * 240);
@@ -585,9 +586,9 @@ Status validate(const Scene& s) {
   }
   if (!s.motion && (s.gltf || s.frames || s.obj_sequence))
     r.fail("/outputs/motion", "false, but gltf, frames or obj_sequence need the motion");
-  // The rigid phase's budget, for the pieces asked for (a count from the impact speed is checked once
-  // the shatter has made it).
-  if (const std::string why = rigidBudget(s, s.pieces); !why.empty())
+  // The rigid phase's budget, for the pieces asked for, of every object that breaks (a count from the
+  // impact speed is checked once the shatter has made it).
+  if (const std::string why = rigidBudget(s, s.pieces * (1 + s.breakables.size())); !why.empty())
     r.fail(s.pieces > 0 ? "/seeding/count" : "/impactors", why);
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   return Status::ok();

@@ -1148,6 +1148,11 @@ TEST(Scene, TheObjectsListIsCheckedByPath) {
             std::string::npos);
   EXPECT_NE(message({{"objects", {box, thrown}}, {"pd", {{"strike_speed", 0}}}}).find("/pd/strike_speed"),
             std::string::npos);
+  // The rigid budget counts every object's pieces: 3,000 each fit for one object, not for two.
+  const nlohmann::json ground = {{"height", 0}};
+  EXPECT_EQ(message({{"objects", {box}}, {"ground", ground}, {"seeding", {{"count", 3000}}}}), "parsed");
+  const std::string over = message({{"objects", {box, thrown}}, {"ground", ground}, {"seeding", {{"count", 3000}}}});
+  EXPECT_NE(over.find("/seeding/count: 6000 pieces"), std::string::npos) << over;
   EXPECT_NE(message({{"objects", {table}}}).find("/objects: every entry is static"), std::string::npos);
   nlohmann::json slippery = table;
   slippery["friction"] = -1;
