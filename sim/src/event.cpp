@@ -807,9 +807,11 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     so.contact_bonded_pairs = false;
     // Pieces that were never bonded (of two bodies, or two pieces of a return) touch where spheres of
     // their volumes would: their distance at the return says only where they were.
-    if (again)
+    if (again) {
       for (std::size_t f = 0; f < n; ++f)
         so.near_contact_radius.push_back(std::cbrt(3 * fragments[f].volume / (4 * std::numbers::pi)));
+      so.step_for_contact_list = true;
+    }
     // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
     so.pair_friction.coefficient = o.material.fragment_friction;
     if (so.pair_friction.coefficient > 0)

@@ -521,7 +521,7 @@ double PdSolver::Impl::worstStiffness() {
   }
   constexpr double kNearResolution = 12;
   double worst = 0;
-  const bool near = near_stiffness_.size() == n;
+  const bool near = options_.step_for_contact_list && near_stiffness_.size() == n;
   for (std::size_t i = 0; i < n; ++i) {
     worst = std::max(worst, point_stiffness_[i] + (near ? kNearResolution * near_stiffness_[i] : 0.0));
     if (!spin_stiffness_.empty()) worst = std::max(worst, spin_scale_[i] * spin_stiffness_[i]);
@@ -542,7 +542,7 @@ double PdSolver::Impl::worstStiffness() {
 // contact list holds (two bodies, or two pieces, that come together) add their contact stiffness.
 void PdSolver::Impl::restabilise() {
   const bool broken = broken_ != broken_stepped_ && brokenPairsRepel();
-  if (!broken && !near_listed_) return;
+  if (!broken && !(near_listed_ && options_.step_for_contact_list)) return;
   broken_stepped_ = broken_;
   near_listed_ = false;
   stable_dt_ = std::min(stable_dt_, options_.safety * std::sqrt(2 * density_ / worstStiffness()));
@@ -1047,14 +1047,16 @@ void PdSolver::Impl::buildContactList(double still) {
       near_[at[pairs[t]]++] = pairs[t + 1], near_[at[pairs[t + 1]]++] = pairs[t];
   forPoints(n, [&](std::size_t i) { std::sort(near_.begin() + near_offset_[i], near_.begin() + near_offset_[i + 1]); });
   // Each listed pair may press with the contact's stiffness (the stable step's bound: restabilise).
-  near_stiffness_.assign(n, 0.0);
-  const double kc = contactStiffness();
-  forPoints(n, [&](std::size_t i) {
-    double sum = 0;
-    for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) sum += kc * points_.volume[near_[e]];
-    near_stiffness_[i] = sum;
-  });
-  near_listed_ = true;
+  if (options_.step_for_contact_list) {
+    near_stiffness_.assign(n, 0.0);
+    const double kc = contactStiffness();
+    forPoints(n, [&](std::size_t i) {
+      double sum = 0;
+      for (std::uint32_t e = near_offset_[i]; e < near_offset_[i + 1]; ++e) sum += kc * points_.volume[near_[e]];
+      near_stiffness_[i] = sum;
+    });
+    near_listed_ = true;
+  }
   x_listed_ = x_;
   ++contact_lists_;
 }

@@ -172,6 +172,10 @@ struct SolverOptions {
   /// touches at most at the sum of its two radii, not at its reference distance (which says only
   /// where the two were when the phase began).
   std::vector<double> near_contact_radius;
+  /// The stable step also counts the contact list's pairs, twelvefold as every penalty that switches on
+  /// abruptly (two bodies that strike each other: their points were never bonded, and the bonds'
+  /// step let such a strike make energy). Off, the step is the bonds' and the boundaries' alone.
+  bool step_for_contact_list = false;
   /// Friction between pressed pairs (PairFriction; off by default, as LAMMPS).
   PairFriction pair_friction;
   /// The bond loop's AVX-512 path where the CPU has one (8 bonds at a time); false forces the scalar
