@@ -148,6 +148,13 @@ double boxGap(const mesh::Aabb& a, const mesh::Aabb& b) {
   return d.norm();
 }
 
+// The widest gap between two boxes along one axis (0 when they overlap), m.
+double axisGap(const mesh::Aabb& a, const mesh::Aabb& b) {
+  double gap = 0;
+  for (int k = 0; k < 3; ++k) gap = std::max({gap, a.min[k] - b.max[k], b.min[k] - a.max[k]});
+  return gap;
+}
+
 // The nearest vertex of `object` moved by `shift` to the field: its distance and index (the lowest
 // index among equals, so that the answer does not depend on the threads).
 std::pair<double, std::size_t> nearestVertex(const mesh::TriangleMesh& object, const volume::DistanceField& field,
@@ -1394,9 +1401,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
         const std::uint32_t w = cur.bodies[b].members.front();
         const mesh::Aabb box = boxAt(at, w);
         for (const mesh::Aabb& other : struck_boxes) {
-          double gap = 0;
-          for (int a = 0; a < 3; ++a) gap = std::max({gap, box.min[a] - other.max[a], other.min[a] - box.max[a]});
-          if (gap > kTouchFraction * std::min(box.diagonal(), other.diagonal())) continue;
+          if (axisGap(box, other) > kTouchFraction * std::min(box.diagonal(), other.diagonal())) continue;
           const Vec3 nearest = at.contact.point.cwiseMax(box.min).cwiseMin(box.max);
           const Vec3 into = (box.center() - other.center()).normalized();
           struck_boxes.push_back(box);
@@ -1427,7 +1432,6 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     for (std::uint32_t k : at.struck_pieces)
       if (k < clusters.size()) involved[k] = 1;
     for (std::size_t k = 0; k < clusters.size(); ++k) involved[k] |= moving[k];
-    std::vector<mesh::Aabb> near(boxes.size());
     std::vector<mesh::Aabb> sources;
     for (std::size_t k = 0; k < clusters.size(); ++k)
       if (involved[k]) sources.push_back(boxes[k]);
@@ -1438,11 +1442,8 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     }
     const double margin = kInvolvedFraction * mesh::vertexBounds(sizing).diagonal();
     for (std::size_t k = 0; k < clusters.size(); ++k)
-      for (const mesh::Aabb& src : sources) {
-        double gap = 0;
-        for (int a = 0; a < 3; ++a) gap = std::max({gap, boxes[k].min[a] - src.max[a], src.min[a] - boxes[k].max[a]});
-        if (gap <= margin) involved[k] = 1;
-      }
+      for (const mesh::Aabb& src : sources)
+        if (axisGap(boxes[k], src) <= margin) involved[k] = 1;
     if (std::all_of(involved.begin(), involved.end(), [](char c) { return c != 0; }))
       return simulatePdPhase(frags, sizing, at, cur, r, progress);
     // The sub-world: the involved pieces' fragments, in order, and the bodies they belong to.

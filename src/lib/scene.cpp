@@ -81,6 +81,17 @@ std::string rigidBudget(const Scene& s, std::size_t pieces) {
 // on its surface: an object resting on another touches it).
 constexpr double kInsideWinding = 0.75;
 
+// Whether `inner` starts inside `outer`: its box's centre or one of up to 64 of its vertices, evenly
+// spaced in its list, where outer's winding number exceeds `winding`.
+bool probedInside(const mesh::TriangleMesh& outer, const mesh::TriangleMesh& inner, double winding) {
+  std::vector<mesh::Vec3> probes = {mesh::vertexBounds(inner).center()};
+  const std::size_t every = std::max<std::size_t>(1, inner.vertices.size() / 64);
+  for (std::size_t v = 0; v < inner.vertices.size(); v += every) probes.push_back(inner.vertices[v]);
+  for (const mesh::Vec3& p : probes)
+    if (mesh::windingNumber(outer, p) > winding) return true;
+  return false;
+}
+
 // Whether the boxes of two meshes are apart (some axis separates them), m.
 double boxGap(const mesh::TriangleMesh& a, const mesh::TriangleMesh& b) {
   const mesh::Aabb x = mesh::vertexBounds(a), y = mesh::vertexBounds(b);
@@ -840,14 +851,8 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
   for (std::size_t i = 0; i < objects.size(); ++i)
     for (std::size_t j = 0; j < objects.size(); ++j) {
       if (i == j || boxGap(objects[i].placed.mesh, objects[j].placed.mesh) > 0) continue;
-      const mesh::TriangleMesh& m = objects[j].placed.mesh;
-      std::vector<mesh::Vec3> probes = {mesh::vertexBounds(m).center()};
-      const std::size_t every = std::max<std::size_t>(1, m.vertices.size() / 64);
-      for (std::size_t v = 0; v < m.vertices.size(); v += every) probes.push_back(m.vertices[v]);
-      for (const mesh::Vec3& p : probes)
-        if (mesh::windingNumber(objects[i].placed.mesh, p) > kInsideWinding)
-          return Status(ErrorCode::InvalidArgument,
-                        file + ": " + objects[j].path + ": starts inside " + objects[i].path);
+      if (probedInside(objects[i].placed.mesh, objects[j].placed.mesh, kInsideWinding))
+        return Status(ErrorCode::InvalidArgument, file + ": " + objects[j].path + ": starts inside " + objects[i].path);
     }
   // Impactors must start clear of every object (each tested on its own, in parallel: every test scans
   // the object's triangles; the first one inside, in order, is named).
@@ -913,15 +918,10 @@ Result<SceneResult> runSceneHere(const Scene& s, const SceneRunOptions& ro) {
     thrown_meshes[k] = std::move(made).value();
     // One that starts wholly inside the object touches none of its surface: its box's centre and
     // corners (up to 64 of its vertices) are tested by the object's winding number.
-    const mesh::TriangleMesh& m = thrown_meshes[k];
-    std::vector<mesh::Vec3> probes = {mesh::vertexBounds(m).center()};
-    const std::size_t every = std::max<std::size_t>(1, m.vertices.size() / 64);
-    for (std::size_t v = 0; v < m.vertices.size(); v += every) probes.push_back(m.vertices[v]);
     for (const Breaking& o : objects)
-      for (const mesh::Vec3& p : probes)
-        if (mesh::windingNumber(o.placed.mesh, p) > 0.5)
-          return Status(ErrorCode::InvalidArgument,
-                        file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
+      if (probedInside(o.placed.mesh, thrown_meshes[k], 0.5))
+        return Status(ErrorCode::InvalidArgument,
+                      file + ": /impactors/" + std::to_string(k) + ": inside or touching the object at time 0");
     eo.impactors[k].mesh = &thrown_meshes[k];
     eo.impactors[k].position = mesh::vertexBounds(thrown_meshes[k]).center();
   }
