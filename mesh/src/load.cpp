@@ -87,12 +87,86 @@ FileFrame frameOf(const aiScene& scene, const std::string& format) {
   return f;
 }
 
+// A JSON string literal of `s` (quotes, backslashes and control characters escaped).
+std::string jsonString(const std::string& s) {
+  std::string out = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char code[8];
+      std::snprintf(code, sizeof code, "\\u%04x", static_cast<unsigned>(static_cast<unsigned char>(c)));
+      out += code;
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
+// A node's metadata (glTF's `extras`, FBX's user properties, ...) as JSON text: an object of its
+// keys. assimp 5.2 reads a JSON array as a nested table whose every key is the array's own (`parent`)
+// or its index: that is an array again. A value that is not finite, or nested deeper than 8, is left
+// out.
+std::string metadataJson(const aiMetadata& m, int depth, const aiString& parent = aiString()) {
+  bool array = depth > 0 && m.mNumProperties > 0;
+  for (unsigned i = 0; i < m.mNumProperties && array; ++i)
+    array = m.mKeys[i] == parent || m.mKeys[i] == aiString(std::to_string(i));
+  std::string out = array ? "[" : "{";
+  bool first = true;
+  for (unsigned i = 0; i < m.mNumProperties; ++i) {
+    const aiMetadataEntry& e = m.mValues[i];
+    std::string value;
+    char number[40];
+    switch (e.mType) {
+    case AI_BOOL:
+      value = *static_cast<const bool*>(e.mData) ? "true" : "false";
+      break;
+    case AI_INT32:
+      value = std::to_string(*static_cast<const std::int32_t*>(e.mData));
+      break;
+    case AI_UINT64:
+      value = std::to_string(*static_cast<const std::uint64_t*>(e.mData));
+      break;
+    case AI_FLOAT:
+    case AI_DOUBLE: {
+      const double x =
+          e.mType == AI_FLOAT ? double(*static_cast<const float*>(e.mData)) : *static_cast<const double*>(e.mData);
+      if (std::isfinite(x)) std::snprintf(number, sizeof number, "%.17g", x), value = number;
+      break;
+    }
+    case AI_AISTRING:
+      value = jsonString(static_cast<const aiString*>(e.mData)->C_Str());
+      break;
+    case AI_AIVECTOR3D: {
+      const aiVector3D& v = *static_cast<const aiVector3D*>(e.mData);
+      if (std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z))
+        std::snprintf(number, sizeof number, "[%.9g,%.9g,%.9g]", double(v.x), double(v.y), double(v.z)), value = number;
+      break;
+    }
+    case AI_AIMETADATA:
+      if (depth < 8) value = metadataJson(*static_cast<const aiMetadata*>(e.mData), depth + 1, m.mKeys[i]);
+      break;
+    default:
+      break;
+    }
+    if (value.empty() || !e.mData) continue;
+    out += first ? "" : ",";
+    first = false;
+    if (!array) out += jsonString(m.mKeys[i].C_Str()) + ":";
+    out += value;
+  }
+  return out + (array ? "]" : "}");
+}
+
 struct AssimpCollector {
   const aiScene* scene;
   const LoadOptions& options;
   LoadedMesh out;
   std::uint32_t next_source = 0;
-  std::string error; ///< empty while all is well
+  std::string error;            ///< empty while all is well
+  std::uint32_t mesh_nodes = 0; ///< nodes visited so far that hold a mesh (MeshPart::node_index)
   ErrorCode error_code = ErrorCode::ParseError;
   std::vector<std::array<std::uint32_t, 3>> tris; // scratch, reused for every face
   std::vector<Vec3> corners;
@@ -180,8 +254,10 @@ struct AssimpCollector {
         error = "node refers to a missing mesh";
         return;
       }
-      addMesh(*scene->mMeshes[node->mMeshes[k]], world, node->mName.C_Str());
+      addMesh(*scene->mMeshes[node->mMeshes[k]], world, node->mName.C_Str(),
+              node->mMetaData ? metadataJson(*node->mMetaData, 0) : std::string());
     }
+    if (node->mNumMeshes > 0) ++mesh_nodes;
     for (unsigned c = 0; c < node->mNumChildren; ++c) visit(node->mChildren[c], world, depth + 1);
   }
 
@@ -235,7 +311,8 @@ struct AssimpCollector {
     }
   }
 
-  void addMesh(const aiMesh& m, const Eigen::Matrix4d& world, const std::string& node_name) {
+  void addMesh(const aiMesh& m, const Eigen::Matrix4d& world, const std::string& node_name,
+               const std::string& node_extras) {
     TriangleMesh& mesh = out.mesh;
     const Eigen::Matrix3d linear = world.topLeftCorner<3, 3>();
     Eigen::Matrix3d normal_turn = linear.inverse().transpose();
@@ -303,8 +380,9 @@ struct AssimpCollector {
       }
     }
     std::string name = m.mName.length ? std::string(m.mName.C_Str()) : node_name;
-    out.report.parts.push_back(
-        {name, first_triangle, static_cast<std::uint32_t>(mesh.triangles.size()) - first_triangle});
+    out.report.parts.push_back({name, first_triangle,
+                                static_cast<std::uint32_t>(mesh.triangles.size()) - first_triangle, node_name,
+                                mesh_nodes, node_extras});
   }
 };
 
@@ -362,7 +440,7 @@ Result<LoadedMesh> loadWithAssimp(const std::filesystem::path& path, const LoadO
     return {ErrorCode::ParseError, name + ": " + why};
   }
   if (!scene->mRootNode || scene->mNumMeshes == 0) return {ErrorCode::EmptyMesh, name + ": the file holds no mesh"};
-  AssimpCollector collect{scene, options, {}, 0, {}, ErrorCode::ParseError, {}, {}};
+  AssimpCollector collect{scene, options, {}, 0, {}, 0, ErrorCode::ParseError, {}, {}};
   collect.out.report.reader = "assimp";
   collect.out.report.format = lowerExtension(path);
   if (!collect.out.report.format.empty()) collect.out.report.format.erase(0, 1);
@@ -602,6 +680,9 @@ std::string serialize(const Result<LoadedMesh>& r) {
     putString(b, p.name);
     put(b, p.first_triangle);
     put(b, p.triangle_count);
+    putString(b, p.node);
+    put(b, p.node_index);
+    putString(b, p.node_extras);
   }
   put(b, m.report.frame.up_axis);
   put(b, static_cast<std::uint8_t>(m.report.frame.up_negative));
@@ -660,7 +741,9 @@ Result<LoadedMesh> deserialize(const std::string& b, const std::string& name) {
   if (!in.get(n)) return corrupt;
   for (std::uint64_t i = 0; i < n; ++i) {
     MeshPart p;
-    if (!in.string(p.name) || !in.get(p.first_triangle) || !in.get(p.triangle_count)) return corrupt;
+    if (!in.string(p.name) || !in.get(p.first_triangle) || !in.get(p.triangle_count) || !in.string(p.node) ||
+        !in.get(p.node_index) || !in.string(p.node_extras))
+      return corrupt;
     m.report.parts.push_back(std::move(p));
   }
   std::uint8_t negative = 0;

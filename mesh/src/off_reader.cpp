@@ -222,7 +222,7 @@ Result<LoadedMesh> readOff(std::istream& in, const std::string& name, const Load
     out.report.notes.push_back(std::to_string(out.report.non_surface_faces_skipped) +
                                " faces with fewer than 3 corners dropped; the others are kept");
   if (options.merge_exact_duplicates) out.report.exact_duplicates_merged = detail::mergeExactDuplicates(mesh);
-  out.report.parts.push_back({name, 0, static_cast<std::uint32_t>(mesh.triangles.size())});
+  out.report.parts.push_back({name, 0, static_cast<std::uint32_t>(mesh.triangles.size()), "", 0, ""});
   return out;
 }
 

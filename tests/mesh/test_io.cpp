@@ -7,6 +7,8 @@
 
 #include "test_support.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
@@ -141,6 +143,62 @@ TEST(Loader, AssimpSceneNodesWithTransformsApplied) {
   EXPECT_EQ(r->report.parts.size(), 2u);
   EXPECT_EQ(r->mesh.source[0], 0u);
   EXPECT_EQ(r->mesh.source[1], 1u);
+}
+
+// Each part names the node that places it, its place among the nodes that hold meshes, and the
+// node's metadata (glTF's extras) as JSON, through the reader process and without it alike.
+TEST(Loader, PartsNameTheirNodesAndCarryTheirExtras) {
+  const auto dir = test::scratch("gltf_node_extras");
+  const float tri[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  std::string b64;
+  {
+    static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    const auto* bytes = reinterpret_cast<const unsigned char*>(tri);
+    for (std::size_t i = 0; i < sizeof tri; i += 3) {
+      const unsigned v = bytes[i] << 16 | bytes[i + 1] << 8 | bytes[i + 2];
+      for (int k = 3; k >= 0; --k) b64 += tbl[(v >> (6 * k)) & 63];
+    }
+  }
+  // Node 0 (no mesh) holds "Vase" and an unnamed node; "Table" comes last.
+  test::writeText(
+      dir / "extras.gltf",
+      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,3]}],)"
+      R"("nodes":[{"name":"Group","children":[1,2]},)"
+      R"({"name":"Vase","mesh":0,"translation":[0,5,0],"extras":{"cleave_velocity":[1.5,0,-2],"note":"a \"blue\" vase","n":7}},)"
+      R"({"mesh":0,"translation":[3,0,0]},)"
+      R"({"name":"Table","mesh":0,"extras":{"cleave_static":true,"cleave_friction":0.25}}],)"
+      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+      R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" +
+          b64 +
+          R"("}],)"
+          R"("bufferViews":[{"buffer":0,"byteLength":36}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})");
+  for (const bool isolate : {true, false}) {
+    LoadOptions o;
+    o.isolate_reader = isolate;
+    auto r = loadMesh(dir / "extras.gltf", o);
+    ASSERT_TRUE(r.isOk()) << r.status().message();
+    ASSERT_EQ(r->report.parts.size(), 3u) << isolate;
+    const MeshPart &vase = r->report.parts[0], &unnamed = r->report.parts[1], &table = r->report.parts[2];
+    EXPECT_EQ(vase.node, "Vase");
+    EXPECT_EQ(unnamed.node, "nodes[2]"); // assimp names an unnamed glTF node by its place in the file
+    EXPECT_EQ(table.node, "Table");
+    EXPECT_EQ(vase.node_index, 0u);
+    EXPECT_EQ(unnamed.node_index, 1u);
+    EXPECT_EQ(table.node_index, 2u);
+    // The node's triangle is where its translation puts it (y up: the file's y is cleave's z).
+    EXPECT_DOUBLE_EQ(r->mesh.vertices[r->mesh.triangles[vase.first_triangle][0]].z(), 5.0);
+    const auto extras = nlohmann::json::parse(vase.node_extras);
+    ASSERT_TRUE(extras.is_object()) << vase.node_extras;
+    EXPECT_EQ(extras["cleave_velocity"], nlohmann::json({1.5, 0, -2})) << vase.node_extras;
+    EXPECT_EQ(extras["note"], "a \"blue\" vase");
+    EXPECT_EQ(extras["n"], 7);
+    const auto table_extras = nlohmann::json::parse(table.node_extras);
+    EXPECT_TRUE(table_extras["cleave_static"] == true || table_extras["cleave_static"] == 1) << table.node_extras;
+    EXPECT_DOUBLE_EQ(table_extras["cleave_friction"].get<double>(), 0.25);
+    EXPECT_TRUE(unnamed.node_extras.empty() || nlohmann::json::parse(unnamed.node_extras).empty())
+        << unnamed.node_extras;
+  }
 }
 
 TEST(Loader, ColladaDuckAndStlWithHole) {

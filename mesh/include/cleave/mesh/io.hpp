@@ -21,9 +21,17 @@ namespace cleave::mesh {
 
 /// A named part of the loaded scene (one assimp mesh instance, or the whole OFF file).
 struct MeshPart {
-  std::string name;
+  std::string name;                 ///< the mesh's name, or its node's where the mesh has none
   std::uint32_t first_triangle = 0; ///< index into TriangleMesh::triangles right after loading
   std::uint32_t triangle_count = 0;
+  /// The scene node that places it (assimp's): its name (empty where it has none) and its place in
+  /// the depth-first order of the nodes that hold meshes, so that two nodes of one name differ. A node
+  /// with several meshes (a glTF mesh of several primitives) gives several parts of one node.
+  std::string node;
+  std::uint32_t node_index = 0;
+  /// The node's metadata as a JSON object's text (glTF's `extras`, FBX's user properties, as assimp
+  /// reads them; "{}" or empty when it has none). Not parsed here: the scene reader takes its keys.
+  std::string node_extras;
 };
 
 /// A file's own axes against cleave's world, which is z up: which of the file's axes points up, where
