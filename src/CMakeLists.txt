@@ -1,6 +1,6 @@
 # cleave::cleave: the pipeline API (scene in, result out), rendering, exports; and the cleave CLI.
 add_library(cleave_cleave lib/inspect.cpp lib/data_paths.cpp lib/shatterer.cpp lib/shatter_job.cpp lib/pd_job.cpp lib/render.cpp
-                                lib/shading.cpp lib/staged_folder.cpp lib/fragment_files.cpp lib/textures.cpp lib/gltf.cpp lib/scene.cpp)
+                                lib/shading.cpp lib/staged_folder.cpp lib/fragment_files.cpp lib/textures.cpp lib/gltf.cpp lib/scene.cpp lib/scene_run.cpp lib/scene_output.cpp)
 add_library(cleave::cleave ALIAS cleave_cleave)
 set_target_properties(cleave_cleave PROPERTIES EXPORT_NAME cleave OUTPUT_NAME cleave)
 target_include_directories(cleave_cleave PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -1367,9 +1367,9 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     cur.bodies[b].members = members;
     cur.bodies[b].whole = false;
     char text[160];
-    std::snprintf(text, sizeof text, "body %zu cut into %zu fragments where first struck, at %.4f s (%.3g m/s)", b,
-                  cut->size(), at.end, speed);
-    r.notes.push_back(text);
+    std::snprintf(text, sizeof text, " cut into %zu fragments where first struck, at %.4f s (%.3g m/s)", cut->size(),
+                  at.end, speed);
+    r.notes.push_back((o.bodies[b].name.empty() ? "body " + std::to_string(b) : o.bodies[b].name) + text);
     return Status::ok();
   };
   // Where a whole body's one fragment is at the hand-over: its box.

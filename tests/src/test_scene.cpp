@@ -1390,3 +1390,128 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   }
   for (std::size_t k = 0; k < 3; ++k) EXPECT_GT(pieces[k].size(), 2u) << "plate " << k << " broke";
 }
+
+namespace {
+
+// The JSON chunk of a .glb file (its first chunk, by the glTF 2.0 container's layout), read here
+// with nlohmann rather than assimp: the reference for where the file puts its nodes.
+nlohmann::json glbJson(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.size() < 20) return {};
+  std::uint32_t length = 0;
+  std::memcpy(&length, bytes.data() + 12, 4);
+  if (bytes.size() < 20 + std::size_t(length)) return {};
+  return nlohmann::json::parse(bytes.begin() + 20, bytes.begin() + 20 + length);
+}
+
+} // namespace
+
+// A scene given as a glTF file made in Blender (data/scenes/cafe-table-and-glasses.glb): every mesh
+// node is an object where the file puts it, the table static by the file's extras, its friction from
+// the scene file, and the glass let go above the other strikes it when its fall from where the file
+// holds it says, and both break.
+TEST(Scene, AModelFilesMeshNodesBecomeObjectsWhereTheFilePutsThem) {
+  const fs::path dir = fs::path(CLEAVE_SOURCE_DIR) / "data/scenes";
+  auto scene = loadScene(dir / "cafe-table-and-glasses.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  ASSERT_EQ(scene->statics.size(), 1u);
+  EXPECT_EQ(scene->statics[0].node, "Table");
+  EXPECT_EQ(scene->statics[0].json_path, "/model/nodes/Table");
+  EXPECT_DOUBLE_EQ(scene->statics[0].friction, 0.5); // the scene file's, over the default
+  EXPECT_EQ(scene->node, "StandingGlass");
+  EXPECT_EQ(scene->object_path, "/model/nodes/StandingGlass");
+  ASSERT_EQ(scene->breakables.size(), 1u);
+  EXPECT_EQ(scene->breakables[0].node, "FallingGlass");
+  EXPECT_TRUE(scene->in_place);
+
+  // The reference: the nodes' translations and the glass mesh's height, from the file's JSON (y up).
+  const nlohmann::json gltf = glbJson(dir / "cafe-table-and-glasses.glb");
+  ASSERT_TRUE(gltf.contains("nodes")) << "not a glb";
+  std::map<std::string, nlohmann::json> node;
+  for (const auto& n : gltf["nodes"]) node[n.value("name", "")] = n;
+  ASSERT_TRUE(node.count("StandingGlass") && node.count("FallingGlass") && node.count("Table"));
+  const int accessor =
+      gltf["meshes"][node["StandingGlass"]["mesh"].get<int>()]["primitives"][0]["attributes"]["POSITION"];
+  const auto& acc = gltf["accessors"][accessor];
+  const double glass_height = acc["max"][1].get<double>() - acc["min"][1].get<double>();
+  const double standing = node["StandingGlass"]["translation"][1].get<double>() + acc["min"][1].get<double>();
+  const double falling = node["FallingGlass"]["translation"][1].get<double>() + acc["min"][1].get<double>();
+  EXPECT_NEAR(glass_height, 0.15, 1e-6);
+
+  scene->fragment_format.reset();
+  scene->gltf = false;
+  const fs::path out = test::scratch("model_scene") / "out";
+  fs::remove_all(out);
+  SceneRunOptions o;
+  o.out_dir = out;
+  auto r = runScene(scene.value(), o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_TRUE(r->event);
+  const sim::EventResult& ev = *r->event;
+  // The falling glass's lowest point meets the standing one's rim: the strike is the rigid step before.
+  const double fall = falling - (standing + glass_height);
+  EXPECT_NEAR(ev.contact_time, std::sqrt(2 * fall / 9.81), 2.0 / 240) << "a fall of " << fall << " m";
+  for (const sim::PhaseSwitch& s : ev.switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  EXPECT_TRUE(ev.at_rest);
+  std::vector<std::set<std::uint32_t>> pieces(2);
+  for (const SceneFragment& f : r->fragments) {
+    ASSERT_LT(f.object, 2u);
+    pieces[f.object].insert(f.piece);
+    EXPECT_GT(f.lowest_point, -0.003 * 0.15) << "fragment " << f.id << " below the ground";
+  }
+  EXPECT_GT(pieces[0].size(), 2u) << "the standing glass broke";
+  EXPECT_GT(pieces[1].size(), 2u) << "and the falling one";
+  std::ifstream in(out / "report.json");
+  const auto report = nlohmann::json::parse(in);
+  EXPECT_EQ(report["fragments"][0]["object"], "/model/nodes/StandingGlass");
+  EXPECT_EQ(report["fragments"].back()["object"], "/model/nodes/FallingGlass");
+
+  // The scene file leaves the standing glass out: the other falls on to the table's top.
+  const std::string base = R"("ground": {"height": 0}, "seeding": {"count": 8}, "duration": 1,
+                              "outputs": {"fragments": false, "gltf": false})";
+  auto alone = parseScene(R"({"model": {"file": "cafe-table-and-glasses.glb",
+                               "nodes": {"StandingGlass": {"skip": true}}}, )" +
+                              base + "}",
+                          dir / "alone.json");
+  ASSERT_TRUE(alone.isOk()) << alone.status().message();
+  EXPECT_TRUE(alone->breakables.empty());
+  EXPECT_EQ(alone->node, "FallingGlass");
+  auto fell = runScene(alone.value());
+  ASSERT_TRUE(fell.isOk()) << fell.status().message();
+  ASSERT_TRUE(fell->event);
+  EXPECT_NEAR(fell->event->contact_time, std::sqrt(2 * (falling - standing) / 9.81), 2.0 / 240);
+
+  // The model file alone is a scene: the table static by its extras, on a ground under its legs.
+  auto by_itself = loadScene(dir / "cafe-table-and-glasses.glb");
+  ASSERT_TRUE(by_itself.isOk()) << by_itself.status().message();
+  ASSERT_EQ(by_itself->statics.size(), 1u);
+  EXPECT_EQ(by_itself->statics[0].node, "Table");
+  ASSERT_TRUE(by_itself->ground);
+  EXPECT_NEAR(by_itself->ground->height, 0.0, 1e-6);
+
+  // Each mistake names its path.
+  auto refused = [&](const std::string& model, const std::string& path) {
+    auto bad = parseScene(R"({"model": {"file": "cafe-table-and-glasses.glb", )" + model + "}, " + base + "}",
+                          dir / "bad.json");
+    ASSERT_FALSE(bad.isOk()) << model;
+    EXPECT_EQ(bad.status().code(), ErrorCode::InvalidArgument) << model;
+    EXPECT_NE(bad.status().message().find("bad.json: " + path + ": "), std::string::npos) << bad.status().message();
+  };
+  refused(R"("nodes": {"Tabel": {"static": true}})", "/model/nodes/Tabel");
+  refused(R"("nodes": {"#9": {}})", "/model/nodes/#9");
+  refused(R"("nodes": {"Table": {"size": 2}})", "/model/nodes/Table/size");
+  refused(R"("nodes": {"Table": {"frction": 2}})", "/model/nodes/Table/frction");
+  refused(R"("nodes": {"StandingGlass": {"skip": true}, "FallingGlass": {"skip": true}})", "/model/nodes");
+  refused(R"("flie": "x")", "/model/flie");
+  auto dropped = parseScene(R"({"model": {"file": "cafe-table-and-glasses.glb"}, "drop_height": 2, )" + base + "}",
+                            dir / "bad.json");
+  ASSERT_FALSE(dropped.isOk());
+  EXPECT_NE(dropped.status().message().find("/drop_height"), std::string::npos) << dropped.status().message();
+  auto missing = parseScene(R"({"model": {"file": "no-such.glb"}, )" + base + "}", dir / "bad.json");
+  ASSERT_FALSE(missing.isOk());
+  EXPECT_NE(missing.status().message().find("/model/file"), std::string::npos) << missing.status().message();
+}

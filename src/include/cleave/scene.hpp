@@ -43,6 +43,16 @@ struct SceneShape {
   std::string up;
   mesh::Vec3 rotation_degrees = mesh::Vec3::Zero(); ///< about x, then y, then z
   mesh::Vec3 position = mesh::Vec3::Zero();         ///< m, the bounding box's centre
+  /// One scene node of the mesh file (a glTF, Collada, FBX or OBJ node: mesh::MeshPart::node), by its
+  /// name, or by `node_index` (its place among the file's nodes that hold meshes, from 0) where that is
+  /// >= 0; both empty: the whole file. The placement above then applies to the whole file, so that the
+  /// nodes of one file given with the same keys keep their places relative to each other.
+  std::string node;
+  int node_index = -1;
+  /// Keep the file's own coordinates (in metres, turned up, scaled and rotated about the file's
+  /// origin) instead of moving the bounding box's centre to `position`: a node given without a
+  /// position stands where its file puts it.
+  bool in_place = false;
 };
 
 /// A static object: a collider that never moves or breaks (a table, a shelf, stairs, a floor made of a
@@ -131,14 +141,26 @@ struct Scene : SceneShape {
   int supersample = 1;    ///< anti-aliasing: n × n samples per pixel (1 to 4)
 };
 
-/// Reads and checks a scene. The object is `object`, or the first entry of the list `objects` without
-/// "static": true; every further such entry is another object that breaks (SceneBreakable: the scene
+/// Reads and checks a scene. The object is `object`, or the first entry of `model`'s nodes and the list
+/// `objects` without "static": true (`model` names a glTF, Collada, FBX or OBJ file whose every mesh
+/// node is such an entry, placed where the file puts it: see README "Scenes from a model file"); every
+/// further such entry is another object that breaks (SceneBreakable: the scene
 /// is then a world of bodies), and every entry with "static": true a static object (SceneStatic: the
 /// object's placement keys plus "friction", "restitution" and "color"). Every problem is one line
 /// "FILE: /json/path: problem" with InvalidArgument (unknown keys, wrong types, out-of-range values, a
 /// mesh file that does not exist, an impactor inside the object's bounds, a duration over the step
 /// budget); NotFound or ParseError for a file that cannot be read or is not JSON.
+///
+/// A model file (.glb, .gltf, .dae, .fbx or .obj) is a scene of its own: modelSceneJson's, every mesh
+/// node an object where the file puts it, on a ground under its lowest point; its reader's failure
+/// otherwise.
 Result<Scene> loadScene(const std::filesystem::path& path);
+/// The scene a model file makes by itself: `/model` the file (every mesh node an object where the
+/// file puts it; a node whose glTF extras hold cleave_static: true or 1 is a static object, and any
+/// other cleave_KEY extra is its KEY), glass, a ground at `ground_height` (m; loadScene puts it under
+/// the model's lowest point), 20 fragments per object that breaks, 3 s at 60 frames per second,
+/// fragment files and event.glb.
+std::string modelSceneJson(const std::filesystem::path& model, double ground_height = 0);
 /// The same from text; `name` stands for the file in messages and anchors relative mesh paths.
 Result<Scene> parseScene(const std::string& text, const std::filesystem::path& name);
 

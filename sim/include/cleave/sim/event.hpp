@@ -116,6 +116,8 @@ struct EventBody {
   /// Not cut yet: `members` is one fragment, the body's whole mesh, and EventOptions::cut cuts it
   /// where it is first struck (nothing is cut or bonded for a body that nothing strikes).
   bool whole = false;
+  /// What messages call it (a scene's JSON path, "/objects/2"); empty: "body K", its index.
+  std::string name;
 };
 
 /// Cuts a world's body lazily, where it is first struck: `body` its index in EventOptions::bodies,
