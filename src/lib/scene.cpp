@@ -154,6 +154,21 @@ std::set<std::string> shapeKeysAnd(std::initializer_list<std::string> more) {
   return keys;
 }
 
+// A "seeding" object at `path`, each key it leaves out `fallback`'s.
+SceneSeeding parseSeeding(Reader& r, const json& js, const std::string& path, const SceneSeeding& fallback) {
+  SceneSeeding out = fallback;
+  r.allow(js, path, {"count", "seed", "sigma", "uniform", "max"});
+  if (js.contains("count"))
+    out.pieces = std::size_t(r.whole(js, path, "count", 1, kMaxPieces, {}, "must be a whole number from 1 to 100000"));
+  out.seed =
+      std::uint64_t(r.whole(js, path, "seed", 0, 9.007e15, double(fallback.seed), "must be a whole number >= 0"));
+  out.sigma_relative = r.positive(js, path, "sigma", fallback.sigma_relative);
+  out.uniform = r.flag(js, path, "uniform", fallback.uniform);
+  out.max_pieces = std::size_t(
+      r.whole(js, path, "max", 1, kMaxPieces, double(fallback.max_pieces), "must be a whole number from 1 to 100000"));
+  return out;
+}
+
 // An entry of `objects`, or of the model's nodes: its JSON object and its path.
 struct Entry {
   json value;
@@ -310,7 +325,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
       // A further object that breaks: the scene is a world of bodies.
       SceneBreakable b;
       b.json_path = p;
-      r.allow(je, p, shapeKeysAnd({"static", "shell", "velocity", "angular_velocity"}));
+      r.allow(je, p, shapeKeysAnd({"static", "shell", "velocity", "angular_velocity", "seeding"}));
       if (r.failed()) break;
       parseShape(r, je, p, name, b);
       if (je.contains("shell")) b.shell = r.positive(je, p, "shell");
@@ -338,7 +353,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.object_path = op;
   const json& jo = *breakable;
   r.allow(jo, op,
-          shapeKeysAnd({"shell", "interior_color", "interior_texture", "velocity", "angular_velocity",
+          shapeKeysAnd({"shell", "interior_color", "interior_texture", "velocity", "angular_velocity", "seeding",
                         op == "/object" ? "" : "static"}));
   if (r.failed()) return bad();
   parseShape(r, jo, op, name, s);
@@ -427,17 +442,18 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   s.gravity = r.vec(j, "", "gravity", s.gravity);
   if (r.failed()) return bad();
 
-  // Seeding and PD.
-  const json js = j.contains("seeding") ? j["seeding"] : json::object();
-  r.allow(js, "/seeding", {"count", "seed", "sigma", "uniform", "max"});
-  if (js.contains("count"))
-    s.pieces =
-        std::size_t(r.whole(js, "/seeding", "count", 1, kMaxPieces, {}, "must be a whole number from 1 to 100000"));
-  s.seed = std::uint64_t(r.whole(js, "/seeding", "seed", 0, 9.007e15, 1.0, "must be a whole number >= 0"));
-  s.sigma_relative = r.positive(js, "/seeding", "sigma", 0.25);
-  s.uniform = r.flag(js, "/seeding", "uniform", false);
-  s.max_pieces =
-      std::size_t(r.whole(js, "/seeding", "max", 1, kMaxPieces, 10000.0, "must be a whole number from 1 to 100000"));
+  // Seeding (the scene's, then each object's own over it) and PD.
+  {
+    const SceneSeeding given =
+        parseSeeding(r, j.contains("seeding") ? j["seeding"] : json::object(), "/seeding", SceneSeeding());
+    s.pieces = given.pieces, s.seed = given.seed, s.sigma_relative = given.sigma_relative, s.uniform = given.uniform,
+    s.max_pieces = given.max_pieces;
+    if (jo.contains("seeding")) s.object_seeding = parseSeeding(r, jo["seeding"], op + "/seeding", given);
+    for (SceneBreakable& b : s.breakables)
+      for (const Entry& e : entries)
+        if (e.path == b.json_path && e.value.contains("seeding"))
+          b.seeding = parseSeeding(r, e.value["seeding"], b.json_path + "/seeding", given);
+  }
   const json jp = j.contains("pd") ? j["pd"] : json::object();
   r.allow(jp, "/pd", {"mode", "spacing", "points", "refracture_speed", "strike_speed"});
   const std::string mode = r.text(jp, "/pd", "mode", {"fragment", "volumetric", "none"}, std::string("fragment"));
@@ -528,6 +544,14 @@ template <class T> void validateShape(Reader& r, const T& s, const std::string& 
 
 } // namespace
 
+SceneSeeding Scene::seedingOf(std::size_t k) const {
+  const std::optional<SceneSeeding>& own = k == 0                   ? object_seeding
+                                           : k <= breakables.size() ? breakables[k - 1].seeding
+                                                                    : std::nullopt;
+  if (own) return *own;
+  return {pieces, seed + k, sigma_relative, uniform, max_pieces};
+}
+
 Status validate(const Scene& s) {
   const std::string file = s.file.empty() ? std::string("scene") : s.file.string();
   Reader r(file);
@@ -609,6 +633,15 @@ Status validate(const Scene& s) {
   if (!(s.max_pieces >= 1 && double(s.max_pieces) <= kMaxPieces))
     r.fail("/seeding/max", "must be a whole number from 1 to 100000");
   if (!positive(s.sigma_relative)) r.fail("/seeding/sigma", "must be positive");
+  for (std::size_t k = 0; k < 1 + s.breakables.size(); ++k) {
+    const std::optional<SceneSeeding>& own = k == 0 ? s.object_seeding : s.breakables[k - 1].seeding;
+    if (!own) continue;
+    const std::string op = (k == 0 ? s.object_path : s.breakables[k - 1].json_path) + "/seeding";
+    if (!(double(own->pieces) <= kMaxPieces)) r.fail(op + "/count", "must be a whole number from 1 to 100000");
+    if (!(own->max_pieces >= 1 && double(own->max_pieces) <= kMaxPieces))
+      r.fail(op + "/max", "must be a whole number from 1 to 100000");
+    if (!positive(own->sigma_relative)) r.fail(op + "/sigma", "must be positive");
+  }
   if (!(s.spacing == 0 || positive(s.spacing))) r.fail("/pd/spacing", "must be positive");
   if (!(s.refracture_speed >= 0 && s.refracture_speed <= kMaxSpeed))
     r.fail("/pd/refracture_speed", "must be zero or more");
@@ -647,8 +680,10 @@ Status validate(const Scene& s) {
     r.fail("/outputs/motion", "false, but gltf, frames or obj_sequence need the motion");
   // The rigid phase's budget, for the pieces asked for, of every object that breaks (a count from the
   // impact speed is checked once the shatter has made it).
-  if (const std::string why = rigidBudget(s, s.pieces * (1 + s.breakables.size())); !why.empty())
-    r.fail(s.pieces > 0 ? "/seeding/count" : "/impactors", why);
+  std::size_t asked = 0;
+  for (std::size_t k = 0; k < 1 + s.breakables.size(); ++k) asked += s.seedingOf(k).pieces;
+  if (const std::string why = rigidBudget(s, asked); !why.empty())
+    r.fail(asked > 0 ? "/seeding/count" : "/impactors", why);
   if (r.failed()) return {ErrorCode::InvalidArgument, r.error()};
   return Status::ok();
 }

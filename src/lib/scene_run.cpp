@@ -450,11 +450,12 @@ Status SceneRun::cutObject(std::size_t i, std::optional<mesh::Vec3> point, doubl
   rq.mesh = o.name;
   rq.object = o.placed.mesh;
   rq.attributes = o.placed.attributes;
-  rq.pieces = s.pieces;
-  rq.seed = s.seed + i; // each object its own draw
-  rq.sigma_relative = s.sigma_relative;
-  rq.uniform = s.uniform;
-  rq.max_pieces = s.max_pieces;
+  const SceneSeeding seeding = s.seedingOf(i); // each object its own draw
+  rq.pieces = seeding.pieces;
+  rq.seed = seeding.seed;
+  rq.sigma_relative = seeding.sigma_relative;
+  rq.uniform = seeding.uniform;
+  rq.max_pieces = seeding.max_pieces;
   rq.material_values = s.material;
   rq.shell = o.shell;
   if (point) {

@@ -1515,3 +1515,44 @@ TEST(Scene, AModelFilesMeshNodesBecomeObjectsWhereTheFilePutsThem) {
   ASSERT_FALSE(missing.isOk());
   EXPECT_NE(missing.status().message().find("/model/file"), std::string::npos) << missing.status().message();
 }
+
+// Each object of a world may give its own seeding; what it leaves out, and every object that gives
+// none, is the scene's (the seed then plus the object's place, so that copies are cut differently).
+TEST(Scene, EachObjectMayBeSeededOnItsOwn) {
+  const std::string text = R"({
+    "objects": [
+      {"primitive": "box", "dimensions": [0.2, 0.2, 0.2], "position": [0, 0, 0.1], "seeding": {"count": 12, "seed": 5}},
+      {"primitive": "box", "dimensions": [0.2, 0.2, 0.2], "position": [1, 0, 0.1]},
+      {"primitive": "box", "dimensions": [0.2, 0.2, 0.2], "position": [2, 0, 0.1], "seeding": {"uniform": true}}
+    ],
+    "ground": {"height": 0}, "seeding": {"count": 6, "seed": 3}, "duration": 1,
+    "outputs": {"fragments": false, "gltf": false, "motion": false}})";
+  auto scene = parseScene(text, "seeded.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  ASSERT_EQ(scene->breakables.size(), 2u);
+  EXPECT_EQ(scene->seedingOf(0).pieces, 12u);
+  EXPECT_EQ(scene->seedingOf(0).seed, 5u);
+  EXPECT_EQ(scene->seedingOf(1).pieces, 6u);
+  EXPECT_EQ(scene->seedingOf(1).seed, 4u); // the scene's 3, plus its place
+  EXPECT_FALSE(scene->seedingOf(1).uniform);
+  EXPECT_TRUE(scene->seedingOf(2).uniform);
+  EXPECT_EQ(scene->seedingOf(2).pieces, 6u); // the keys it leaves out are the scene's
+  auto r = runScene(scene.value());
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  std::vector<std::size_t> per_object(3, 0);
+  for (const SceneFragment& f : r->fragments) {
+    ASSERT_LT(f.object, 3u);
+    ++per_object[f.object];
+  }
+  // A box is convex: every cell is one fragment.
+  EXPECT_EQ(per_object[0], 12u);
+  EXPECT_EQ(per_object[1], 6u);
+  EXPECT_EQ(per_object[2], 6u);
+  // Its keys are checked by path.
+  std::string bad = text;
+  bad.replace(bad.find(R"("seed": 5)"), 9, R"("sigma": -1)");
+  auto refused = parseScene(bad, "seeded.json");
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("seeded.json: /objects/0/seeding/sigma: "), std::string::npos)
+      << refused.status().message();
+}

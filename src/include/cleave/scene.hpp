@@ -64,6 +64,17 @@ struct SceneStatic : SceneShape {
   std::string json_path;                               ///< where it was given ("/objects/1"), for messages
 };
 
+/// How an object is seeded: its cells (0: from the impact speed, by Grady's law), their draw and its
+/// spread around the impact point (sigma, relative to the object's size), uniform seeds instead, and
+/// the most cells Grady's law may ask for. The scene's `seeding`, or an object entry's own.
+struct SceneSeeding {
+  std::size_t pieces = 0;
+  std::uint64_t seed = 1;
+  double sigma_relative = 0.25;
+  bool uniform = false;
+  std::size_t max_pieces = 10000;
+};
+
 /// A further object that breaks (the second and later entries of `objects` without "static"): placed
 /// as the object is, cut with the scene's seeding into `seeding.count` pieces of its own (or as its
 /// own first contact says), of the scene's material, and moving from time 0 with its own velocity
@@ -73,6 +84,9 @@ struct SceneBreakable : SceneShape {
   mesh::Vec3 velocity = mesh::Vec3::Zero();         ///< m/s at time 0, of its centre of mass
   mesh::Vec3 angular_velocity = mesh::Vec3::Zero(); ///< rad/s at time 0, world axes
   std::string json_path;                            ///< where it was given ("/objects/2"), for messages
+  /// Its own "seeding" (each key it leaves out is the scene's); empty: the scene's, with the seed
+  /// plus its place among the objects that break.
+  std::optional<SceneSeeding> seeding;
 };
 
 struct Scene : SceneShape {
@@ -106,6 +120,11 @@ struct Scene : SceneShape {
   double sigma_relative = 0.25;
   bool uniform = false;
   std::size_t max_pieces = 10000;
+  /// The object's own "seeding" where its entry of `objects` gives one (as SceneBreakable::seeding).
+  std::optional<SceneSeeding> object_seeding;
+  /// The seeding of object `k` (0 the object, k the k-th of `breakables`; k < 1 + breakables.size()):
+  /// its own, or the scene's with the seed plus k, so that copies of one model are cut differently.
+  SceneSeeding seedingOf(std::size_t k) const;
   // PD resolution.
   sim::PdMode mode = sim::PdMode::PerFragment;
   bool pd = true;              ///< false: the object stays whole (rigid only)
