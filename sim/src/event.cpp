@@ -553,6 +553,38 @@ double waveCrossing(const mesh::TriangleMesh& object, const Material& material) 
 // momentum (spins included); a cluster the ground's penalty pressed in is lifted onto it. The
 // balls go on as they are. The energy the bodies cannot hold (vibration, the stored energy, the
 // points' rotation a body's inertia does not take) is named in the switch's record.
+} // namespace
+
+Result<SwitchedBody> switchToBody(std::span<const Vec3> x, std::span<const Vec3> v, std::span<const double> m,
+                                  double point_spread, const PointSpins& spins, double mass, const Vec3& centroid,
+                                  const Eigen::Matrix3d& inertia) {
+  auto points = rigidBodyFromPoints(x, v, m, point_spread);
+  if (!points) return points.status();
+  if (!(mass > 0) || !std::isfinite(mass) || !centroid.allFinite() || !inertia.allFinite())
+    return {ErrorCode::InvalidArgument, "the body's mass, centroid or inertia is not positive and finite"};
+  const Eigen::FullPivLU<Eigen::Matrix3d> lu(inertia);
+  if (!lu.isInvertible()) return {ErrorCode::InvalidArgument, "the body's inertia cannot be inverted"};
+  SwitchedBody out;
+  // The body keeps the points' momentum and angular momentum (about its own centroid).
+  out.velocity = points->momentum / mass;
+  const Vec3 L = points->angular_momentum + spins.momentum + (points->centroid - centroid).cross(points->momentum);
+  out.angular_velocity = inertia.inverse() * L;
+  out.body_kinetic =
+      0.5 * mass * out.velocity.squaredNorm() + 0.5 * out.angular_velocity.dot(inertia * out.angular_velocity);
+  // The points' kinetic energy splits exactly into their own rigid motion and the rest (vibration).
+  out.points_kinetic = spins.energy;
+  for (std::size_t i = 0; i < x.size(); ++i) out.points_kinetic += 0.5 * m[i] * v[i].squaredNorm();
+  // (Least squares: a single point or a line of points has a singular inertia, and no spin about it.)
+  const Eigen::Matrix3d points_inertia = points->inertia + spins.inertia;
+  const Vec3 w_points =
+      points_inertia.completeOrthogonalDecomposition().solve(Vec3(points->angular_momentum + spins.momentum));
+  out.points_rigid =
+      0.5 * points->momentum.squaredNorm() / points->mass + 0.5 * w_points.dot(points_inertia * w_points);
+  return out;
+}
+
+namespace {
+
 Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> fragments,
                      const std::vector<std::vector<std::uint32_t>>& members, const std::vector<double>& weight,
                      const std::vector<Vec3>& shifted, std::span<const Eigen::Matrix3d> turns,
@@ -601,31 +633,20 @@ Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> frag
       }
     auto fit = fitRigidTransform(ref, cur, w);
     if (!fit) return fit.status();
-    auto body = rigidBodyFromPoints(cur, vel, m, o.mode == PdMode::Volumetric ? h * h / 12 : 0.0);
-    if (!body) return body.status();
     // (Its fragments turned together before, when this is a return to peridynamics: they were one piece.)
     c.rotation = fit->rotation.toRotationMatrix() *
                  (turns.empty() ? Eigen::Matrix3d(Eigen::Matrix3d::Identity()) : turns[c.members.front()]);
     for (std::uint32_t f : c.members) c.placed.push_back(fit->apply(shifted[f]));
     const Lump l = lump(fragments, c.members, c.placed, c.rotation);
-    // The body keeps the points' momentum and angular momentum (about its own centroid).
-    c.velocity = body->momentum / l.mass;
-    const Vec3 L = body->angular_momentum + spin_L + (body->centroid - l.centroid).cross(body->momentum);
-    c.angular_velocity = l.inertia.inverse() * L;
-    const double body_energy =
-        0.5 * l.mass * c.velocity.squaredNorm() + 0.5 * c.angular_velocity.dot(l.inertia * c.angular_velocity);
+    auto body = switchToBody(cur, vel, m, o.mode == PdMode::Volumetric ? h * h / 12 : 0.0,
+                             PointSpins{spin_L, spin_energy, spin_I}, l.mass, l.centroid, l.inertia);
+    if (!body) return body.status();
+    c.velocity = body->velocity;
+    c.angular_velocity = body->angular_velocity;
     out.momentum_after += l.mass * c.velocity;
-    out.energy_after += body_energy;
-    // The points' kinetic energy splits exactly into their own rigid motion and the rest (vibration).
-    double kinetic = spin_energy;
-    for (std::size_t i = 0; i < cur.size(); ++i) kinetic += 0.5 * m[i] * vel[i].squaredNorm();
-    // (Least squares: a single point or a line of points has a singular inertia, and no spin about it.)
-    const Eigen::Matrix3d points_inertia = body->inertia + spin_I;
-    const Vec3 w_points = points_inertia.completeOrthogonalDecomposition().solve(Vec3(body->angular_momentum + spin_L));
-    const double points_rigid =
-        0.5 * body->momentum.squaredNorm() / body->mass + 0.5 * w_points.dot(points_inertia * w_points);
-    out.vibration += kinetic - points_rigid;
-    out.rotation_dropped += points_rigid - body_energy;
+    out.energy_after += body->body_kinetic;
+    out.vibration += body->points_kinetic - body->points_rigid;
+    out.rotation_dropped += body->points_rigid - body->body_kinetic;
     // A piece pressed into the ground by the PD penalty starts the rigid phase on it, not in it.
     if (o.ground) {
       double low = HUGE_VAL;

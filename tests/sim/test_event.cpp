@@ -749,3 +749,98 @@ TEST(Event, BodiesGivenWholeAreCutWhereTheyAreFirstStruckAndOnlyThen) {
   uncut.cut = nullptr;
   EXPECT_FALSE(simulateEvent(whole.fragments, whole.whole(), uncut).isOk());
 }
+
+namespace {
+
+// Σ m (|r|² I − r rᵀ) about `c`: the points' inertia, written out here for the test.
+Eigen::Matrix3d inertiaOf(const std::vector<Vec3>& x, const std::vector<double>& m, const Vec3& c) {
+  Eigen::Matrix3d I = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const Vec3 r = x[i] - c;
+    I += m[i] * (r.squaredNorm() * Eigen::Matrix3d::Identity() - r * r.transpose());
+  }
+  return I;
+}
+
+} // namespace
+
+// The switch accounting on its own: a piece's rigid motion passes to its body whole; a vibration (no
+// momentum, no angular momentum) is booked as exactly its kinetic energy; a body whose inertia is
+// twice the points' turns at half their rate with the same angular momentum, and half the spin energy
+// is booked as dropped rotation; a body whose centroid is not the points' takes the moment of their
+// momentum about its own.
+TEST(Switch, APiecesRigidMotionPassesToItsBodyAndOnlyTheRestIsBooked) {
+  std::vector<Vec3> x;
+  std::vector<double> m;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 3; ++k) {
+        x.emplace_back(0.1 * i + 0.013 * j, 0.1 * j, 0.1 * k - 0.02 * i);
+        m.push_back(0.5 + 0.1 * ((i * 9 + j * 3 + k) % 5));
+      }
+  double M = 0;
+  Vec3 c = Vec3::Zero();
+  for (std::size_t i = 0; i < x.size(); ++i) M += m[i], c += m[i] * x[i];
+  c /= M;
+  const Eigen::Matrix3d I = inertiaOf(x, m, c);
+  const Vec3 V(1.5, -0.4, 2.0), w(3.0, -1.0, 0.5);
+  std::vector<Vec3> v;
+  for (const Vec3& p : x) v.push_back(V + w.cross(p - c));
+  const double rigid = 0.5 * M * V.squaredNorm() + 0.5 * w.dot(I * w);
+
+  auto same = switchToBody(x, v, m, 0.0, PointSpins{}, M, c, I);
+  ASSERT_TRUE(same.isOk()) << same.status().message();
+  EXPECT_LT((same->velocity - V).norm(), 1e-12);
+  EXPECT_LT((same->angular_velocity - w).norm(), 1e-12);
+  EXPECT_NEAR(same->points_kinetic, rigid, 1e-12 * rigid);
+  EXPECT_NEAR(same->points_rigid, rigid, 1e-12 * rigid);
+  EXPECT_NEAR(same->body_kinetic, rigid, 1e-12 * rigid);
+
+  // A vibration: a field with its momentum and its angular momentum about c taken out.
+  std::vector<Vec3> dv(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) dv[i] = Vec3(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i + 1));
+  Vec3 p = Vec3::Zero();
+  for (std::size_t i = 0; i < x.size(); ++i) p += m[i] * dv[i];
+  for (Vec3& d : dv) d -= p / M;
+  Vec3 L = Vec3::Zero();
+  for (std::size_t i = 0; i < x.size(); ++i) L += m[i] * (x[i] - c).cross(dv[i]);
+  const Vec3 spin = I.inverse() * L;
+  double shaking = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    dv[i] -= spin.cross(x[i] - c);
+    shaking += 0.5 * m[i] * dv[i].squaredNorm();
+  }
+  std::vector<Vec3> vv = v;
+  for (std::size_t i = 0; i < x.size(); ++i) vv[i] += dv[i];
+  auto shaken = switchToBody(x, vv, m, 0.0, PointSpins{}, M, c, I);
+  ASSERT_TRUE(shaken.isOk());
+  EXPECT_LT((shaken->velocity - V).norm(), 1e-12);
+  EXPECT_LT((shaken->angular_velocity - w).norm(), 1e-12);
+  EXPECT_GT(shaking, 0.1);
+  EXPECT_NEAR(shaken->points_kinetic - shaken->points_rigid, shaking, 1e-10 * rigid);
+  EXPECT_NEAR(shaken->body_kinetic, rigid, 1e-12 * rigid);
+
+  // A body of twice the points' inertia (its meshes reach farther than its points).
+  auto heavier = switchToBody(x, v, m, 0.0, PointSpins{}, M, c, 2 * I);
+  ASSERT_TRUE(heavier.isOk());
+  EXPECT_LT((heavier->angular_velocity - 0.5 * w).norm(), 1e-12);
+  EXPECT_NEAR(heavier->points_rigid - heavier->body_kinetic, 0.25 * w.dot(I * w), 1e-12 * rigid);
+
+  // A body centred elsewhere keeps the points' angular momentum about its own centroid.
+  const Vec3 off(0.03, -0.02, 0.01);
+  auto moved = switchToBody(x, v, m, 0.0, PointSpins{}, M, c + off, I);
+  ASSERT_TRUE(moved.isOk());
+  EXPECT_LT((I * moved->angular_velocity - (I * w + (c - (c + off)).cross(M * V))).norm(), 1e-12);
+
+  // The points' own spins count in both the points' energy and their rigid motion.
+  const PointSpins spins{Vec3(0.01, 0.0, 0.0), 0.5 * 0.01 * 0.01 / 1e-3, Eigen::Matrix3d::Identity() * 1e-3};
+  auto spun = switchToBody(x, v, m, 0.0, spins, M, c, I + spins.inertia);
+  ASSERT_TRUE(spun.isOk());
+  EXPECT_NEAR(spun->points_kinetic, rigid + spins.energy, 1e-12 * rigid);
+  EXPECT_LT((spun->angular_velocity - (I + spins.inertia).inverse() * (I * w + spins.momentum)).norm(), 1e-12);
+
+  // Refusals.
+  EXPECT_FALSE(switchToBody(x, v, m, 0.0, PointSpins{}, 0.0, c, I).isOk());
+  EXPECT_FALSE(switchToBody(x, v, m, 0.0, PointSpins{}, M, c, Eigen::Matrix3d::Zero()).isOk());
+  EXPECT_FALSE(switchToBody(x, std::vector<Vec3>(2), m, 0.0, PointSpins{}, M, c, I).isOk());
+}

@@ -322,6 +322,38 @@ struct EventCluster {
   Vec3 angular_velocity = Vec3::Zero();                   ///< rad/s, world axes
 };
 
+/// The switch accounting for one piece at the switch from peridynamics to rigid bodies: the body
+/// that takes over its points' motion, and the three energies the books compare.
+/// points_kinetic − points_rigid is the vibration the body drops (PhaseSwitch::vibration), and
+/// points_rigid − body_kinetic the spin its larger inertia cannot carry (PhaseSwitch::rotation_dropped);
+/// both are >= 0 up to rounding when the body's inertia is at least the points'.
+struct SwitchedBody {
+  Vec3 velocity = Vec3::Zero();         ///< m/s, of the body's centroid: the points' momentum over its mass
+  Vec3 angular_velocity = Vec3::Zero(); ///< rad/s: the points' angular momentum about its centroid, kept
+  double points_kinetic = 0;            ///< J: ½ Σ m v² of the points, plus their own spins' energy
+  double points_rigid = 0;              ///< J: of the points' rigid motion alone (their momentum and angular momentum)
+  double body_kinetic = 0;              ///< J: the body's, ½ M |v|² + ½ ω·I ω
+};
+
+/// The points' own spins (SolverOptions::pair_friction), summed over a piece: their angular momentum
+/// (kg·m²/s), energy (J) and inertia (kg·m², each point's about its own centre).
+struct PointSpins {
+  Vec3 momentum = Vec3::Zero();
+  double energy = 0;
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();
+};
+
+/// The rigid body (mass `mass` in kg, centroid `centroid` in m, inertia `inertia` in kg·m² about it, from
+/// the fragments' meshes) that takes over points of masses `m` (kg) at `x` (m) moving at `v` (m/s), each of
+/// per-axis second moment `point_spread` (m², as rigidBodyFromPoints) and with their own `spins`: it keeps
+/// their momentum and their angular momentum about its centroid. The accounting stage of the switch
+/// (simulatePdPhase books every piece with it).
+/// @return InvalidArgument as rigidBodyFromPoints, or for a mass that is not positive and finite or an
+///         inertia that cannot be inverted.
+Result<SwitchedBody> switchToBody(std::span<const Vec3> x, std::span<const Vec3> v, std::span<const double> m,
+                                  double point_spread, const PointSpins& spins, double mass, const Vec3& centroid,
+                                  const Eigen::Matrix3d& inertia);
+
 /// What the PD phase hands to the rigid phase.
 struct PdPhaseEnd {
   double end = 0;                     ///< s: when the PD phase stopped
