@@ -1297,6 +1297,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
   if (!(o.strike_speed > 0) || !std::isfinite(o.strike_speed))
     return {ErrorCode::InvalidArgument, "the strike speed must be positive and finite"};
   EventResult r;
+  r.body_cut_time.assign(o.bodies.size(), -1.0);
   // The PD phase's sizes (its wave crossing, the reach of its colliders' fields) are the largest
   // body's: the world's box may be a room.
   mesh::TriangleMesh sizing;
@@ -1387,6 +1388,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     }
     cur.bodies[b].members = members;
     cur.bodies[b].whole = false;
+    r.body_cut_time[b] = at.end;
     char text[160];
     std::snprintf(text, sizeof text, " cut into %zu fragments where first struck, at %.4f s (%.3g m/s)", cut->size(),
                   at.end, speed);

@@ -229,14 +229,16 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
       primitives.push_back({{"attributes", attributes}, {"material", materialIndex(key)}, {"mode", 4}});
       i = j;
     }
-    meshes.push_back({{"name", "fragment " + std::to_string(f)}, {"primitives", primitives}});
+    const std::string name = fr.name.empty() ? "fragment " + std::to_string(f) : fr.name;
+    meshes.push_back({{"name", name}, {"primitives", primitives}});
     const RigidPose start = frames.empty() ? RigidPose{fr.centroid, Eigen::Quaterniond::Identity()} : frames[0][f];
     const Eigen::Quaterniond q = turned(start.rotation);
     const mesh::Vec3 at = to_gltf * start.position;
-    nodes.push_back({{"name", "fragment " + std::to_string(f)},
+    nodes.push_back({{"name", name},
                      {"mesh", f},
                      {"translation", {at.x(), at.y(), at.z()}},
                      {"rotation", {q.x(), q.y(), q.z(), q.w()}}});
+    if (!(0 >= fr.shown_from && 0 < fr.shown_until)) nodes.back()["scale"] = {0.0, 0.0, 0.0}; // not seen at first
     scene_nodes.push_back(f);
   }
 
@@ -353,6 +355,22 @@ Status writeGlb(std::span<const GltfFragment> fragments, std::span<const std::ve
       channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", f}, {"path", "translation"}}}});
       samplers.push_back({{"input", input}, {"output", b.floats(r, 4, "VEC4", false)}, {"interpolation", "LINEAR"}});
       channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", f}, {"path", "rotation"}}}});
+      // A part seen for a while only: its scale steps between 0 and 1 where the window opens and shuts.
+      const GltfFragment& fr = fragments[f];
+      if (std::isfinite(fr.shown_from) || std::isfinite(fr.shown_until)) {
+        // (Each key's value is decided in double precision, not from its time rounded to a float.)
+        const float at_start = 0 >= fr.shown_from && 0 < fr.shown_until ? 1.0f : 0.0f;
+        std::vector<float> when = {0.0f}, scale = {at_start, at_start, at_start};
+        for (const auto& [edge, after] : {std::pair{fr.shown_from, 1.0f}, std::pair{fr.shown_until, 0.0f}})
+          if (std::isfinite(edge) && edge > 0 && float(edge) > when.back()) {
+            when.push_back(float(edge));
+            scale.insert(scale.end(), {after, after, after});
+          }
+        samplers.push_back({{"input", b.floats(when, 1, "SCALAR", true)},
+                            {"output", b.floats(scale, 3, "VEC3", false)},
+                            {"interpolation", "STEP"}});
+        channels.push_back({{"sampler", samplers.size() - 1}, {"target", {{"node", f}, {"path", "scale"}}}});
+      }
     }
     out["animations"] = {{{"name", "fracture"}, {"samplers", samplers}, {"channels", channels}}};
   }

@@ -19,6 +19,9 @@ using nlohmann::json;
 json vec(const mesh::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 json number(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
 
+// The colour balls and thrown meshes are drawn in (linear RGB): a dark red.
+constexpr std::array<float, 3> kImpactorColour = {0.55f, 0.18f, 0.12f};
+
 // `out` becomes fragment f's mesh at `pose`: its centroid at pose.position, turned by pose.rotation
 // since time 0.
 void posed(const volume::ShatterFragment& f, const sim::Pose& pose, mesh::TriangleMesh& out) {
@@ -101,6 +104,44 @@ std::vector<Camera> defaultCameras(const SceneRun& run, double aspect) {
   return followingCameras(*run.out.event, reach, framed, Camera{}.fov_degrees, aspect, 3.2 * box.diagonal());
 }
 
+// An object cut where it was first struck, after time 0: until then the frames and event.glb show its
+// whole mesh (its fragments, which move as it did, would show their seams on an unbroken glass).
+struct LateCut {
+  std::size_t object = 0;
+  volume::ShatterResult whole;                 // its whole mesh as one fragment, source ids into run.attributes
+  std::vector<mesh::CornerAttributes> corners; // the asset's look on it
+  std::size_t first = 0;                       // its first fragment in run.sr
+  double time = 0;                             // s, of the cut
+};
+
+std::vector<LateCut> lateCuts(const SceneRun& run) {
+  std::vector<LateCut> out;
+  if (!run.out.event) return out;
+  const std::vector<double>& cut_time = run.out.event->body_cut_time;
+  for (std::size_t i = 0; i < cut_time.size() && i < run.objects.size(); ++i) {
+    const auto at = std::find(run.fragment_object.begin(), run.fragment_object.end(), i);
+    if (!(cut_time[i] > 0) || !run.parts[i].whole || at == run.fragment_object.end()) continue;
+    LateCut lc;
+    lc.object = i;
+    lc.time = cut_time[i];
+    lc.first = std::size_t(at - run.fragment_object.begin());
+    volume::ShatterFragment w = *run.parts[i].whole;
+    if (i < run.source_offset.size())
+      for (std::uint32_t& id : w.fragment.mesh.source)
+        if (id < mesh::kUnknownSource) id += std::uint32_t(run.source_offset[i]);
+    lc.whole.fragments.push_back(std::move(w));
+    lc.corners = sampleAttributes(lc.whole, *run.attributes);
+    out.push_back(std::move(lc));
+  }
+  return out;
+}
+
+// The whole mesh's pose when its first fragment's is `p`: until the cut they move as one.
+sim::Pose wholePose(const SceneRun& run, const LateCut& lc, const sim::Pose& p) {
+  const mesh::Vec3 c_f = run.sr.fragments[lc.first].mass.centroid, c_w = lc.whole.fragments[0].mass.centroid;
+  return {p.rotation * (c_w - c_f) + p.position, p.rotation};
+}
+
 } // namespace
 
 Status renderFrames(SceneRun& run) {
@@ -142,13 +183,32 @@ Status renderFrames(SceneRun& run) {
     for (const std::string& w : renderer->setMaterials(run.attributes->materials))
       out.warnings.push_back(run.file + ": " + w);
   std::vector<mesh::TriangleMesh> moved(n);
+  const std::vector<LateCut> late = lateCuts(run);
+  std::vector<int> late_of(run.objects.size(), -1); // per object: its LateCut, or -1
+  for (std::size_t c = 0; c < late.size(); ++c) late_of[late[c].object] = int(c);
+  std::vector<mesh::TriangleMesh> wholes(late.size());
   const mesh::TriangleMesh ball = mesh::makeIcosphere(1.0, 3);
   std::vector<mesh::TriangleMesh> balls(s.impactors.size(), ball);
   const sim::EventOptions& eo = run.eo;
   const auto& frames = out.event->frames;
   for (std::size_t k = 0; k < frames.size(); k += std::size_t(s.frame_every)) {
     std::vector<RenderItem> items;
+    const double time = double(k) / s.frame_rate;
+    for (std::size_t c = 0; c < late.size(); ++c) {
+      if (time >= late[c].time) continue; // not cut yet: whole
+      const volume::ShatterFragment& w = late[c].whole.fragments[0];
+      const sim::Pose pose = wholePose(run, late[c], frames[k][late[c].first]);
+      posed(w, pose, wholes[c]);
+      RenderItem item{&wholes[c], w.fragment.cap, w.fragment.uv, mesh::Vec3::Zero()};
+      if (!late[c].corners.empty()) {
+        item.attributes = &late[c].corners[0];
+        item.attributes_turn = pose.rotation.normalized().toRotationMatrix();
+      }
+      items.push_back(item);
+    }
     for (std::size_t f = 0; f < n; ++f) {
+      const int c = f < run.fragment_object.size() ? late_of[run.fragment_object[f]] : -1;
+      if (c >= 0 && time < late[std::size_t(c)].time) continue; // its whole mesh stands for it
       const auto& src = sr.fragments[f];
       posed(src, frames[k][f], moved[f]);
       RenderItem item{&moved[f], src.fragment.cap, src.fragment.uv, mesh::Vec3::Zero()};
@@ -171,7 +231,7 @@ Status renderFrames(SceneRun& run) {
         balls[b] = ball;
         for (mesh::Vec3& v : balls[b].vertices) v = v * s.impactors[b].radius + at;
       }
-      items.push_back({&balls[b], {}, {}, mesh::Vec3::Zero(), {0.55f, 0.18f, 0.12f}});
+      items.push_back({&balls[b], {}, {}, mesh::Vec3::Zero(), kImpactorColour});
     }
     renderer->setCamera(out.cameras[k]);
     auto img = renderer->frame(items);
@@ -218,7 +278,18 @@ Status writeFragments(SceneRun& run) {
   return Status::ok();
 }
 
-// DIR/event.glb: the fragments animated, then the static objects, each a node that stays where it is.
+// Impactor b's mesh where it starts, in the world (a ball: an icosphere of its radius about its centre;
+// a thrown mesh: as placed), and the point its path follows (the pose's centroid).
+std::pair<mesh::TriangleMesh, mesh::Vec3> impactorAtStart(const SceneRun& run, std::size_t b) {
+  const sim::EventImpactor& im = run.eo.impactors[b];
+  if (im.mesh) return {*im.mesh, im.position};
+  mesh::TriangleMesh ball = mesh::makeIcosphere(1.0, 3);
+  for (mesh::Vec3& v : ball.vertices) v = v * run.s.impactors[b].radius + im.position;
+  return {std::move(ball), im.position};
+}
+
+// DIR/event.glb: the fragments animated, then the static objects, each a node that stays where it is,
+// then the impactors, each a node that follows its path and turn ("impactor K").
 Status writeEventGlb(SceneRun& run) {
   const Scene& s = run.s;
   const auto path = run.out_dir / "event.glb";
@@ -230,15 +301,42 @@ Status writeEventGlb(SceneRun& run) {
   go.cap_texture = s.interior_texture;
   const std::vector<mesh::CornerAttributes> corners = sampleAttributes(run.sr, *run.attributes);
   std::vector<GltfFragment> parts = gltfFragments(run.sr, corners);
-  std::vector<std::vector<RigidPose>> with_statics;
+  std::vector<std::vector<RigidPose>> frames = run.out.event->frames;
   for (std::size_t q = 0; q < run.statics.size(); ++q) {
-    if (q == 0) with_statics = run.out.event->frames;
     const mesh::TriangleMesh& m = run.statics[q];
     const mesh::Vec3 c = mesh::vertexBounds(m).center();
-    parts.push_back({&m, {}, {}, c, nullptr, s.statics[q].colour});
-    for (std::vector<RigidPose>& f : with_statics) f.push_back({c, Eigen::Quaterniond::Identity()});
+    const SceneStatic& st = s.statics[q];
+    parts.push_back({&m, {}, {}, c, nullptr, st.colour, "static " + (st.node.empty() ? st.json_path : st.node)});
+    for (std::vector<RigidPose>& f : frames) f.push_back({c, Eigen::Quaterniond::Identity()});
   }
-  if (auto st = writeGlb(parts, run.statics.empty() ? run.out.event->frames : with_statics, path, go); !st) return st;
+  // An object cut late: its fragments from the cut, its whole mesh until then.
+  const std::vector<LateCut> late = lateCuts(run);
+  for (const LateCut& lc : late) {
+    for (std::size_t f = 0; f < run.sr.fragments.size(); ++f)
+      if (run.fragment_object[f] == lc.object) parts[f].shown_from = lc.time;
+    GltfFragment whole{&lc.whole.fragments[0].fragment.mesh, lc.whole.fragments[0].fragment.cap,
+                       lc.whole.fragments[0].fragment.uv, lc.whole.fragments[0].mass.centroid,
+                       lc.corners.empty() ? nullptr : &lc.corners[0]};
+    whole.name = run.objects[lc.object].path + " whole";
+    whole.shown_until = lc.time;
+    parts.push_back(whole);
+    for (std::size_t k = 0; k < frames.size(); ++k)
+      frames[k].push_back(wholePose(run, lc, run.out.event->frames[k][lc.first]));
+  }
+  const sim::EventResult& ev = *run.out.event;
+  std::vector<mesh::TriangleMesh> impactors(run.eo.impactors.size());
+  for (std::size_t b = 0; b < impactors.size(); ++b) {
+    mesh::Vec3 at;
+    std::tie(impactors[b], at) = impactorAtStart(run, b);
+    parts.push_back({&impactors[b], {}, {}, at, nullptr, kImpactorColour, "impactor " + std::to_string(b)});
+    RigidPose pose{at, Eigen::Quaterniond::Identity()};
+    for (std::size_t k = 0; k < frames.size(); ++k) { // (a frame without it keeps its pose before)
+      if (k < ev.impactor_paths.size() && b < ev.impactor_paths[k].size()) pose.position = ev.impactor_paths[k][b];
+      if (k < ev.impactor_turns.size() && b < ev.impactor_turns[k].size()) pose.rotation = ev.impactor_turns[k][b];
+      frames[k].push_back(pose);
+    }
+  }
+  if (auto st = writeGlb(parts, frames, path, go); !st) return st;
   run.out.files.push_back(path);
   return Status::ok();
 }

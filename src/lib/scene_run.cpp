@@ -481,7 +481,9 @@ Status SceneRun::cutObject(std::size_t i, std::optional<mesh::Vec3> point, doubl
 
 void SceneRun::assemble() {
   fragment_object.clear();
+  source_offset.clear();
   if (objects.size() == 1 && parts[0].cut) {
+    source_offset = {0};
     sr = std::move(parts[0].cut->shatter);
     fractured = std::move(parts[0].cut->object);
     solid = parts[0].cut->solid;
@@ -500,6 +502,7 @@ void SceneRun::assemble() {
     const Breaking& o = objects[i];
     const std::size_t faces =
         any_attributes ? mesh::appendAttributes(*attributes, *o.placed.attributes, o.placed.mesh) : 0;
+    source_offset.push_back(faces);
     const auto cells = std::uint32_t(sr.cell_seeds.size());
     std::vector<volume::ShatterFragment> taken;
     if (parts[i].cut) {

@@ -103,6 +103,7 @@ struct SceneRun {
   std::shared_ptr<const volume::LevelSet> solid;
   std::shared_ptr<mesh::SurfaceAttributes> attributes; ///< indexed by the fragments' source ids
   std::vector<std::size_t> fragment_object;            ///< per fragment of `sr`: its object
+  std::vector<std::size_t> source_offset;              ///< per object: what its source ids moved by into `attributes`
   // render
   std::vector<std::pair<std::size_t, std::vector<std::uint8_t>>> pngs; ///< frame index, PNG bytes
 

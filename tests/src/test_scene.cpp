@@ -933,7 +933,7 @@ TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {
   }
   // The ball hit first (it was aimed at the box's side before the box could fall 0.1 m).
   EXPECT_LT(r.event->contact_time, 0.1);
-  // The animated glTF reads back through assimp with every fragment's triangles.
+  // The animated glTF reads back through assimp with every fragment's triangles,
   std::size_t triangles = 0;
   for (std::size_t f = 0; f < r.fragments.size(); ++f) {
     char name[64];
@@ -942,9 +942,10 @@ TEST(Scene, FilesReadBackAndTheReportHasWhatItPromises) {
     ASSERT_TRUE(m.isOk()) << m.status().message();
     triangles += m->mesh.triangleCount();
   }
+  // and the ball's, an icosphere node of its own.
   auto glb = mesh::loadMesh(out / "event.glb");
   ASSERT_TRUE(glb.isOk()) << glb.status().message();
-  EXPECT_EQ(glb->mesh.triangleCount(), triangles);
+  EXPECT_EQ(glb->mesh.triangleCount(), triangles + mesh::makeIcosphere(1.0, 3).triangleCount());
   // Every 20th frame was rendered, at 96 x 54, and is not blank.
   for (int k : {0, 20, 40, 60}) {
     char name[64];
@@ -1302,7 +1303,6 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
   ASSERT_TRUE(scene.isOk()) << scene.status().message();
   ASSERT_EQ(scene->breakables.size(), 5u);
   scene->fragment_format.reset();
-  scene->gltf = false;
   const fs::path out = test::scratch("shelf_of_glasses") / "out";
   fs::remove_all(out);
   SceneRunOptions o;
@@ -1357,6 +1357,67 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
   const auto report = nlohmann::json::parse(in);
   EXPECT_EQ(report["fragments"][0]["object"], "/objects/1");
   EXPECT_EQ(report["fragments"].back()["object"], "/objects/6");
+
+  // event.glb as a viewer plays it: each glass cut where struck is its whole mesh until the cut and
+  // its fragments from then (a scale that steps 1 to 0, and 0 to 1, at the cut); the glass nothing
+  // cut is its one mesh throughout; the ball is a node that follows its path.
+  std::ifstream glb(out / "event.glb", std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(glb)), std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 28u);
+  std::uint32_t json_length = 0;
+  std::memcpy(&json_length, bytes.data() + 12, 4);
+  const auto doc = nlohmann::json::parse(bytes.substr(20, json_length));
+  const std::size_t bin = 20 + json_length + 8;
+  auto floats = [&](int accessor) {
+    const auto& a = doc["accessors"][accessor];
+    const auto& view = doc["bufferViews"][a["bufferView"].get<int>()];
+    const std::size_t per = a["type"] == "SCALAR" ? 1 : a["type"] == "VEC3" ? 3 : 4;
+    std::vector<float> out(per * a["count"].get<std::size_t>());
+    std::memcpy(out.data(), bytes.data() + bin + view.value("byteOffset", 0) + a.value("byteOffset", 0),
+                4 * out.size());
+    return out;
+  };
+  std::map<std::string, int> node;
+  for (std::size_t k = 0; k < doc["nodes"].size(); ++k) node[doc["nodes"][k]["name"]] = int(k);
+  std::map<std::pair<int, std::string>, nlohmann::json> channel; // (node, path) -> its sampler
+  for (const auto& c : doc["animations"][0]["channels"])
+    channel[{c["target"]["node"].get<int>(), c["target"]["path"].get<std::string>()}] =
+        doc["animations"][0]["samplers"][c["sampler"].get<int>()];
+  ASSERT_EQ(ev.body_cut_time.size(), 6u);
+  std::size_t first = 0; // each glass's first fragment
+  for (std::size_t g = 0; g < 6; ++g) {
+    const std::string whole = "/objects/" + std::to_string(g + 1) + " whole";
+    const int frag = node.at("fragment " + std::to_string(first));
+    const double cut = ev.body_cut_time[g];
+    if (cut > 0) {
+      ASSERT_TRUE(node.count(whole)) << whole;
+      for (const auto& [n, from] : {std::pair{node[whole], 1.0f}, std::pair{frag, 0.0f}}) {
+        const std::pair<int, std::string> key(n, "scale");
+        ASSERT_TRUE(channel.count(key)) << whole;
+        const std::vector<float> when = floats(channel[key]["input"]);
+        const std::vector<float> scale = floats(channel[key]["output"]);
+        EXPECT_EQ(channel[key]["interpolation"], "STEP");
+        ASSERT_EQ(when.size(), 2u);
+        EXPECT_EQ(when[1], float(cut));
+        EXPECT_EQ(scale, std::vector<float>({from, from, from, 1 - from, 1 - from, 1 - from})) << whole;
+      }
+    } else {
+      EXPECT_FALSE(node.count(whole)) << whole;
+      EXPECT_FALSE(channel.count(std::pair<int, std::string>(frag, "scale"))) << "glass " << g << " is never hidden";
+    }
+    first += ev.body_fragments[g];
+  }
+  ASSERT_TRUE(node.count("impactor 0"));
+  ASSERT_TRUE(node.count("static /objects/0"));
+  const std::vector<float> path =
+      floats(channel.at(std::pair<int, std::string>(node["impactor 0"], "translation"))["output"]);
+  ASSERT_EQ(path.size(), 3 * ev.frames.size());
+  for (std::size_t k : {std::size_t(0), ev.frames.size() / 2, ev.frames.size() - 1}) {
+    const mesh::Vec3& p = ev.impactor_paths[k][0]; // glTF is y up: (x, z, -y)
+    EXPECT_NEAR(path[3 * k], p.x(), 1e-6) << k;
+    EXPECT_NEAR(path[3 * k + 1], p.z(), 1e-6) << k;
+    EXPECT_NEAR(path[3 * k + 2], -p.y(), 1e-6) << k;
+  }
 }
 
 // A stack of three plates (data/scenes/stack-of-plates.json), each its own body, dropped 1 m: they fly

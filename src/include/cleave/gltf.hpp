@@ -39,6 +39,11 @@ struct GltfFragment {
   /// Linear RGB in [0, 1] for its triangles that have no material of the asset's (a scene's static
   /// objects); empty: GltfOptions::outer_colour.
   std::optional<std::array<float, 3>> colour;
+  /// Its node's and mesh's name; empty: "fragment F", its index.
+  std::string name;
+  /// Seen only from `shown_from` until `shown_until` (s, animation time; a step in its node's scale,
+  /// 0 outside): an object's whole mesh until it is cut, its fragments from then. Always by default.
+  double shown_from = -HUGE_VAL, shown_until = HUGE_VAL;
 };
 
 /// A shatter result's fragments as glTF fragments (pointing into `result`, which must outlive them).

@@ -253,6 +253,10 @@ struct EventResult {
   /// A world (EventOptions::bodies): per body, how many of the result's fragments are its, in order
   /// (1 for a body given whole and never cut); empty otherwise.
   std::vector<std::size_t> body_fragments;
+  /// A world: per body, when it was cut where first struck (s; its fragments then take over from its
+  /// whole mesh, and in the frames before it they move as that whole did); negative for a body given
+  /// cut and for one never struck.
+  std::vector<double> body_cut_time;
 };
 
 /// The first contact of the object (its vertices `object`, world coordinates at time 0) with the ground,
