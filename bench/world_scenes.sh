@@ -1,7 +1,7 @@
 #!/bin/bash
 # Issue 25's figures for scenes of several objects that break (a world of bodies), on this machine,
 # each run RUNS times (default 3), medians of the whole command's wall time (`total_seconds`):
-#  - each world demo of data/scenes/ against the single-object drop with the same total fragment
+#  - each world demo of data/scenes/ (cafe-table-and-glasses from its glTF file) against the single-object drop with the same total fragment
 #    count (its first object alone, cut into as many fragments as the world ended with, dropped from
 #    the same height onto the ground for the same duration), and the ratio (the issue asks at most 3);
 #    whether it came to rest, the worst switch's momentum and energy error, and the deepest piece below
@@ -34,7 +34,9 @@ def load(name):
     with open(f"{root}/data/scenes/{name}.json") as f:
         scene = json.load(f)
     scene["outputs"] = {"fragments": False, "gltf": False, "frames": False}
-    for o in scene["objects"]:
+    if "model" in scene and not scene["model"]["file"].startswith("/"):
+        scene["model"]["file"] = f"{root}/data/scenes/{scene['model']['file']}"
+    for o in scene.get("objects", []):
         if "mesh" in o and not o["mesh"].startswith(("sweethome3d:", "cgal:", "assimp:", "/")):
             o["mesh"] = f"{root}/data/scenes/{o['mesh']}"
     return scene
@@ -42,6 +44,9 @@ def load(name):
 def single(scene, fragments):
     # The first object that breaks, alone, as many fragments, dropped from its place onto the ground.
     s = copy.deepcopy(scene)
+    if "model" in s:  # a scene from a model file: its first node that breaks, where the file puts it
+        s["objects"] = [{"mesh": s["model"]["file"], "node": first_node}]
+        s.pop("model")
     first = next(o for o in s["objects"] if not o.get("static"))
     first = {k: v for k, v in first.items() if k not in ("velocity", "angular_velocity")}
     s["objects"] = [first]
@@ -52,7 +57,8 @@ def single(scene, fragments):
 
 print(f"{'scene':24} {'fragments':>9} {'pieces':>6} {'world s':>8} {'single s':>8} {'ratio':>6} "
       f"{'at rest':>7} {'switch err':>10} {'sink/size':>9}")
-for name in ["shelf-of-glasses", "stack-of-plates"]:
+first_node = "StandingGlass"  # cafe-table-and-glasses.glb's first node that breaks
+for name in ["shelf-of-glasses", "stack-of-plates", "cafe-table-and-glasses"]:
     scene = load(name)
     t_world, r = run(scene, name)
     n = r["fragment_count"]
