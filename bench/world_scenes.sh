@@ -1,18 +1,21 @@
 #!/bin/bash
 # Issue 25's figures for scenes of several objects that break (a world of bodies), on this machine,
 # each run RUNS times (default 3), medians of the whole command's wall time (`total_seconds`):
-#  - each world demo of data/scenes/ (cafe-table-and-glasses from its glTF file) against the single-object drop with the same total fragment
-#    count (its first object alone, cut into as many fragments as the world ended with, dropped from
-#    the same height onto the ground for the same duration), and the ratio (the issue asks at most 3);
+#  - each demo of several objects in data/scenes/ (cafe-table-and-glasses from its glTF file) against
+#    the single-object drop with the same total fragment count (its first object that breaks alone,
+#    cut into as many fragments as the scene ended with, its lowest point 1 m above the ground, for
+#    the same duration), and the ratio (the issue asks at most 3);
 #    whether it came to rest, the worst switch's momentum and energy error, and the deepest piece below
 #    the ground over its object's size;
 #  - the cost of what is not hit: the shelf of glasses with 10 more glasses standing 20 m away, which
 #    nothing reaches, against the shelf alone, over seeds 1 to 5: the time ratio (the issue asks at
 #    most 1.1) and the fragments (the 10 stay whole: one fragment each, never cut, never bonded).
-# usage: bench/world_scenes.sh [RUNS]
+# usage: [SCENES="shelf-of-glasses ..."] bench/world_scenes.sh [RUNS]   (SCENES: which of data/scenes;
+#        default the scenes of several objects: the worlds, the model file, and the static, thrown and
+#        secondary-fracture demos)
 . "$(dirname "$0")/preamble.sh"
 runs=${1:-3}
-/usr/bin/python3 - "$build/bin/cleave" "$root" "$work" "$runs" <<'PY'
+/usr/bin/python3 - "$build/bin/cleave" "$root" "$work" "$runs" "${SCENES-}" <<'PY'
 import copy, json, statistics, subprocess, sys
 
 cleave, root, work, runs = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
@@ -36,36 +39,44 @@ def load(name):
     scene["outputs"] = {"fragments": False, "gltf": False, "frames": False}
     if "model" in scene and not scene["model"]["file"].startswith("/"):
         scene["model"]["file"] = f"{root}/data/scenes/{scene['model']['file']}"
+    if "object" in scene:  # the single-object form, as a list
+        scene["objects"] = [scene.pop("object")]
     for o in scene.get("objects", []):
         if "mesh" in o and not o["mesh"].startswith(("sweethome3d:", "cgal:", "assimp:", "/")):
             o["mesh"] = f"{root}/data/scenes/{o['mesh']}"
     return scene
 
 def single(scene, fragments):
-    # The first object that breaks, alone, as many fragments, dropped from its place onto the ground.
+    # The first object that breaks, alone, as many fragments, its lowest point 1 m above the ground.
     s = copy.deepcopy(scene)
-    if "model" in s:  # a scene from a model file: its first node that breaks, where the file puts it
+    if "model" in s:  # a scene from a model file: its first node that breaks
         s["objects"] = [{"mesh": s["model"]["file"], "node": first_node}]
         s.pop("model")
     first = next(o for o in s["objects"] if not o.get("static"))
-    first = {k: v for k, v in first.items() if k not in ("velocity", "angular_velocity")}
+    first = {k: v for k, v in first.items() if k not in ("velocity", "angular_velocity", "static")}
+    first["position"] = [0, 0, 0]
     s["objects"] = [first]
     s.pop("impactors", None)
+    s.pop("velocity", None)
+    s["pd"] = {k: v for k, v in s.get("pd", {}).items() if k != "refracture_speed"}
+    s["drop_height"] = 1.0
     s["seeding"] = {"count": fragments, "seed": 1}
     s.setdefault("ground", {"height": 0})
     return s
 
-print(f"{'scene':24} {'fragments':>9} {'pieces':>6} {'world s':>8} {'single s':>8} {'ratio':>6} "
-      f"{'at rest':>7} {'switch err':>10} {'sink/size':>9}")
 first_node = "StandingGlass"  # cafe-table-and-glasses.glb's first node that breaks
-for name in ["shelf-of-glasses", "stack-of-plates", "cafe-table-and-glasses"]:
+scenes = sys.argv[5].split() if len(sys.argv) > 5 and sys.argv[5] else [
+    "shelf-of-glasses", "stack-of-plates", "cafe-table-and-glasses", "glass-onto-cafe-table", "ball-through-pane",
+    "box-onto-box", "box-dropped-then-struck"]
+sizes = {"stack-of-plates": 0.27, "ball-through-pane": 0.6, "box-onto-box": 0.2, "box-dropped-then-struck": 0.2}
+for name in scenes:
     scene = load(name)
     t_world, r = run(scene, name)
     n = r["fragment_count"]
     t_single, _ = run(single(scene, n), name + "-single")
     ev = r["event"]
     err = max([max(s["momentum_error"], s["energy_error"]) for s in ev["switches"]] or [0])
-    size = 0.27 if "plate" in name else 0.15
+    size = sizes.get(name, 0.15)
     sink = max(0.0, -min(f["lowest_point"] for f in r["fragments"])) / size
     print(f"{name:24} {n:9d} {r['pieces']:6d} {t_world:8.2f} {t_single:8.2f} {t_world / t_single:6.2f} "
           f"{str(ev['at_rest']):>7} {err:10.1e} {sink:9.4f}")
