@@ -64,6 +64,8 @@ def single(scene, fragments):
     s.setdefault("ground", {"height": 0})
     return s
 
+print(f"{'scene':24} {'fragments':>9} {'pieces':>6} {'scene s':>8} {'single s':>8} {'ratio':>6} "
+      f"{'at rest':>7} {'switch err':>10} {'sink/size':>9}")
 first_node = "StandingGlass"  # cafe-table-and-glasses.glb's first node that breaks
 scenes = sys.argv[5].split() if len(sys.argv) > 5 and sys.argv[5] else [
     "shelf-of-glasses", "stack-of-plates", "cafe-table-and-glasses", "glass-onto-cafe-table", "ball-through-pane",

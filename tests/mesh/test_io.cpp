@@ -107,30 +107,34 @@ TEST(OffReader, CgalOffStandardHeaders) {
   }
 }
 
+namespace {
+
+// A glTF file whose nodes (`nodes`, JSON) instance one triangle, (0,0,0) (1,0,0) (0,1,0), held in a
+// base64 buffer; `roots` lists the scene's nodes.
+std::string oneTriangleGltf(const std::string& roots, const std::string& nodes) {
+  const float tri[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  const auto* bytes = reinterpret_cast<const unsigned char*>(tri);
+  std::string b64;
+  for (std::size_t i = 0; i < sizeof tri; i += 3) {
+    const unsigned v = bytes[i] << 16 | bytes[i + 1] << 8 | bytes[i + 2];
+    for (int k = 3; k >= 0; --k) b64 += tbl[(v >> (6 * k)) & 63];
+  }
+  return R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":)" + roots + R"(}],"nodes":)" + nodes +
+         R"(,"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+         R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" +
+         b64 +
+         R"("}],"bufferViews":[{"buffer":0,"byteLength":36}],)"
+         R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})";
+}
+
+} // namespace
+
 TEST(Loader, AssimpSceneNodesWithTransformsApplied) {
   // A glTF scene with two nodes instancing one triangle: one translated by (10, 0, 0), one scaled by 2.
   const auto dir = test::scratch("gltf_nodes");
-  const float tri[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
-  const std::string b64 = [&] {
-    static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    const auto* bytes = reinterpret_cast<const unsigned char*>(tri);
-    std::string out;
-    for (std::size_t i = 0; i < sizeof tri; i += 3) {
-      const unsigned v = bytes[i] << 16 | bytes[i + 1] << 8 | bytes[i + 2];
-      for (int k = 3; k >= 0; --k) out += tbl[(v >> (6 * k)) & 63];
-    }
-    return out;
-  }();
-  test::writeText(
-      dir / "nodes.gltf",
-      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,1]}],)"
-      R"("nodes":[{"mesh":0,"translation":[10,0,0]},{"mesh":0,"scale":[2,2,2]}],)"
-      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-      R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" +
-          b64 +
-          R"("}],)"
-          R"("bufferViews":[{"buffer":0,"byteLength":36}],)"
-          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})");
+  test::writeText(dir / "nodes.gltf",
+                  oneTriangleGltf(R"([0,1])", R"([{"mesh":0,"translation":[10,0,0]},{"mesh":0,"scale":[2,2,2]}])"));
   auto r = loadMesh(dir / "nodes.gltf");
   ASSERT_TRUE(r.isOk()) << r.status().message();
   ASSERT_EQ(r->mesh.triangleCount(), 2u);
@@ -149,30 +153,15 @@ TEST(Loader, AssimpSceneNodesWithTransformsApplied) {
 // node's metadata (glTF's extras) as JSON, through the reader process and without it alike.
 TEST(Loader, PartsNameTheirNodesAndCarryTheirExtras) {
   const auto dir = test::scratch("gltf_node_extras");
-  const float tri[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
-  std::string b64;
-  {
-    static const char* tbl = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    const auto* bytes = reinterpret_cast<const unsigned char*>(tri);
-    for (std::size_t i = 0; i < sizeof tri; i += 3) {
-      const unsigned v = bytes[i] << 16 | bytes[i + 1] << 8 | bytes[i + 2];
-      for (int k = 3; k >= 0; --k) b64 += tbl[(v >> (6 * k)) & 63];
-    }
-  }
   // Node 0 (no mesh) holds "Vase" and an unnamed node; "Table" comes last.
   test::writeText(
       dir / "extras.gltf",
-      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0,3]}],)"
-      R"("nodes":[{"name":"Group","children":[1,2]},)"
-      R"({"name":"Vase","mesh":0,"translation":[0,5,0],"extras":{"cleave_velocity":[1.5,0,-2],"note":"a \"blue\" vase","n":7}},)"
-      R"({"mesh":0,"translation":[3,0,0]},)"
-      R"({"name":"Table","mesh":0,"extras":{"cleave_static":true,"cleave_friction":0.25}}],)"
-      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-      R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)" +
-          b64 +
-          R"("}],)"
-          R"("bufferViews":[{"buffer":0,"byteLength":36}],)"
-          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}]})");
+      oneTriangleGltf(
+          R"([0,3])",
+          R"([{"name":"Group","children":[1,2]},)"
+          R"({"name":"Vase","mesh":0,"translation":[0,5,0],"extras":{"cleave_velocity":[1.5,0,-2],"note":"a \"blue\" vase","n":7}},)"
+          R"({"mesh":0,"translation":[3,0,0]},)"
+          R"({"name":"Table","mesh":0,"extras":{"cleave_static":true,"cleave_friction":0.25}}])"));
   for (const bool isolate : {true, false}) {
     LoadOptions o;
     o.isolate_reader = isolate;

@@ -28,6 +28,14 @@ using namespace cleave;
 
 namespace {
 
+// Every phase switch of `ev` books its momentum and its energy to `tolerance` (relative).
+void expectSwitchesBooked(const sim::EventResult& ev, double tolerance) {
+  for (const sim::PhaseSwitch& s : ev.switches) {
+    EXPECT_LT(s.momentum_error, tolerance) << s.name;
+    EXPECT_LT(s.energy_error, tolerance) << s.name;
+  }
+}
+
 // A 20 cm glass box, tilted so that a corner lands first, dropped from `height` metres.
 nlohmann::json boxDrop(double height) {
   return {{"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}, {"rotation", {20, 10, 0}}}},
@@ -1061,10 +1069,7 @@ TEST(Scene, AGlassDroppedOntoAStaticFurnitureTableBreaksAndRestsOnItsTop) {
   EXPECT_TRUE(ev.at_rest);
   EXPECT_LT(ev.pd_energy_error, 1e-3);
   EXPECT_LT(ev.fastest_speed, 1.5 * ev.contact_speed);
-  for (const sim::PhaseSwitch& s : ev.switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(ev, 1e-9);
   // The table's top: its highest point once scaled to 0.75 m across and centred 0.375 m up (0.729 m).
   auto table = mesh::loadMesh(scene->statics[0].mesh);
   ASSERT_TRUE(table.isOk()) << table.status().message();
@@ -1258,10 +1263,7 @@ TEST(Scene, ASteelBoxDroppedOntoAGlassBoxBreaksIt) {
   EXPECT_GT(ev.clusters, 5u);
   EXPECT_TRUE(ev.at_rest);
   EXPECT_LT(ev.pd_energy_error, 0.01);
-  for (const sim::PhaseSwitch& s : ev.switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(ev, 1e-9);
   // The steel box ends out of the ground: its point (its box's centre) at least its half-size less
   // 0.3% of the glass box's size above it, whatever its turn (12 cm: 6 cm up to 10.4 cm on a corner).
   ASSERT_FALSE(ev.impactor_paths.empty());
@@ -1320,10 +1322,7 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
   const mesh::Vec3 extent = mesh::vertexBounds(glass->mesh).extent();
   const double half_width = 0.5 * extent.x() * 0.15 / extent.maxCoeff();
   EXPECT_NEAR(ev.contact_time, (0.35 - half_width - 0.02) / 8.0, 2 * (1.0 / 240));
-  for (const sim::PhaseSwitch& s : ev.switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(ev, 1e-9);
   EXPECT_LT(ev.pd_energy_error, 0.01);
   EXPECT_TRUE(ev.at_rest);
   // Pieces per glass, and every fragment's object.
@@ -1437,10 +1436,7 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   // The bottom plate's lowest point (its centre at 1.012 m less half a plate's 2.34 cm) meets the
   // ground; the plates above it touch it (0.5 mm apart), so the strike cuts them all.
   EXPECT_NEAR(ev.contact_speed, std::sqrt(2 * 9.81 * (1.012 - 0.0117)), 0.15);
-  for (const sim::PhaseSwitch& s : ev.switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(ev, 1e-9);
   EXPECT_TRUE(ev.at_rest);
   std::vector<std::set<std::uint32_t>> pieces(3);
   for (const SceneFragment& f : r->fragments) {
@@ -1513,10 +1509,7 @@ TEST(Scene, AModelFilesMeshNodesBecomeObjectsWhereTheFilePutsThem) {
   // The falling glass's lowest point meets the standing one's rim: the strike is the rigid step before.
   const double fall = falling - (standing + glass_height);
   EXPECT_NEAR(ev.contact_time, std::sqrt(2 * fall / 9.81), 2.0 / 240) << "a fall of " << fall << " m";
-  for (const sim::PhaseSwitch& s : ev.switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(ev, 1e-9);
   EXPECT_TRUE(ev.at_rest);
   std::vector<std::set<std::uint32_t>> pieces(2);
   for (const SceneFragment& f : r->fragments) {
