@@ -468,8 +468,11 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     // (at most 162 vertices; a subset, so the collision shape can only shrink: pieces may sink into
     // each other by the difference, under 1% of their size at rounded corners). With 42 directions
     // the 10 m bunny ended 3.1 mm (1% of it) in the ground; with 162, above it.
-    std::vector<char> keep(hull.size(), 0);
-    for (const Vec3& d : directions()) {
+    // (A hull of no more points than that keeps them all: the subset would only cut its corners, and a
+    // box's fragment standing on one ended 0.7% of the box in the ground.)
+    const bool all = hull.size() <= directions().size();
+    std::vector<char> keep(hull.size(), all ? 1 : 0);
+    for (const Vec3& d : all ? std::span<const Vec3>() : std::span<const Vec3>(directions())) {
       std::size_t best = 0;
       double best_dot = -HUGE_VAL;
       for (std::size_t i = 0; i < hull.size(); ++i) {
