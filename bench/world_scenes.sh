@@ -8,15 +8,18 @@
 #    whether it came to rest, the worst switch's momentum and energy error, and the deepest piece below
 #    the ground over its object's size;
 #  - the cost of what is not hit: the shelf of glasses with 10 more glasses standing 20 m away, which
-#    nothing reaches, against the shelf alone, over seeds 1 to 5: the time ratio (the issue asks at
-#    most 1.1) and the fragments (the 10 stay whole: one fragment each, never cut, never bonded).
+#    nothing reaches, against the shelf alone, over seeds 1 to SEEDS (default 5): the time ratio (the
+#    issue asks at most 1.1), also over the seeds that cut the same glasses of the shelf with and
+#    without the ten (a far body changes Bullet's floating-point path, and so which glasses the debris
+#    reaches),
+#    and the fragments (the 10 stay whole: one fragment each, never cut, never bonded).
 # usage: [SCENES="shelf-of-glasses ..."] bench/world_scenes.sh [RUNS]   (SCENES: which of data/scenes;
 #        default the scenes of several objects: the worlds, the model file, and the static, thrown and
 #        secondary-fracture demos)
 . "$(dirname "$0")/preamble.sh"
 runs=${1:-3}
 /usr/bin/python3 - "$build/bin/cleave" "$root" "$work" "$runs" "${SCENES-}" <<'PY'
-import copy, json, statistics, subprocess, sys
+import copy, json, os, statistics, subprocess, sys
 
 cleave, root, work, runs = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 
@@ -93,19 +96,31 @@ for k in range(10):
     extra = copy.deepcopy(glass)
     extra["position"] = [0.1 * k, 20.0, glass["size"] / 2]  # standing on the ground, 20 m away
     crowd["objects"].append(extra)
-t_alone = t_crowd = 0.0
-cut_alone = cut_crowd = whole = 0
+t_alone = t_crowd = t_same_alone = t_same_crowd = 0.0
+cut_alone = cut_crowd = whole = same = 0
 ten = {f"/objects/{len(scene['objects']) + k}" for k in range(10)}
-for seed in range(1, 6):
+seeds = int(os.environ.get("SEEDS", "5"))
+for seed in range(1, seeds + 1):
     scene["seeding"]["seed"] = crowd["seeding"]["seed"] = seed
-    t, r = run(scene, f"shelf-{seed}")
-    t_alone += t
-    cut_alone += r["fragment_count"]
-    t, r = run(crowd, f"shelf-and-10-{seed}")
-    t_crowd += t
-    cut_crowd += r["fragment_count"]
-    whole += sum(1 for f in r["fragments"] if f["object"] in ten)
-print(f"shelf alone, seeds 1-5: {t_alone:.2f} s, {cut_alone} fragments; with 10 glasses nothing hits: "
-      f"{t_crowd:.2f} s, {cut_crowd} fragments ({whole} of them the ten's, each one whole glass); "
-      f"ratio {t_crowd / t_alone:.3f}")
+    ta, ra = run(scene, f"shelf-{seed}")
+    tc, rc = run(crowd, f"shelf-and-10-{seed}")
+    near = [f for f in rc["fragments"] if f["object"] not in ten]
+    whole += len(rc["fragments"]) - len(near)
+    # The same glasses cut (as many of the shelf's fragments: 20 per cut glass, one per whole one, bar
+    # cells that split), so the same work beside the ten; the pieces may still differ.
+    match = len(near) == ra["fragment_count"]
+    print(f"  seed {seed}: alone {ta:.2f} s ({ra['fragment_count']} fragments, {ra['pieces']} pieces); "
+          f"with the ten {tc:.2f} s ({len(near)} of the shelf's fragments){'' if match else ', other glasses cut'}")
+    t_alone += ta
+    t_crowd += tc
+    cut_alone += ra["fragment_count"]
+    cut_crowd += len(near)
+    if match:
+        same += 1
+        t_same_alone += ta
+        t_same_crowd += tc
+print(f"shelf alone, seeds 1-{seeds}: {t_alone:.2f} s, {cut_alone} fragments; with 10 glasses nothing hits: "
+      f"{t_crowd:.2f} s, {cut_crowd} of the shelf's fragments and {whole} of the ten's (each one whole glass); "
+      f"ratio {t_crowd / t_alone:.3f}; over the {same} seeds that cut the same glasses: "
+      f"{t_same_crowd / t_same_alone if same else float('nan'):.3f}")
 PY
