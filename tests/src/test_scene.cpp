@@ -1442,8 +1442,9 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   for (const SceneFragment& f : r->fragments) {
     ASSERT_LT(f.object, 3u);
     pieces[f.object].insert(f.piece);
-    // (Measured: 0.87 mm, 0.32% of a plate, where thin pieces lie stacked; the issue asks 0.3%.)
-    EXPECT_GT(f.lowest_point, -0.004 * 0.27) << "fragment " << f.id << " below the ground";
+    // (Measured: 0.68 mm, 0.25% of a plate, where thin pieces lie stacked; 0.87 mm before a small
+    // piece's hull kept all its points. The issue asks 0.3%.)
+    EXPECT_GT(f.lowest_point, -0.003 * 0.27) << "fragment " << f.id << " below the ground";
   }
   for (std::size_t k = 0; k < 3; ++k) EXPECT_GT(pieces[k].size(), 2u) << "plate " << k << " broke";
 }
