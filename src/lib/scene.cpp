@@ -145,6 +145,34 @@ void parseShape(Reader& r, const json& jo, const std::string& op, const std::fil
   }
 }
 
+// The names of a model's mesh nodes, in order (mesh::MeshPart::node), for listing in messages; at most
+// `most`, then "...".
+std::string nodeList(const std::vector<mesh::MeshPart>& parts, std::size_t most = 12) {
+  std::string out;
+  std::size_t count = 0;
+  for (std::size_t k = 0; k < parts.size(); ++k) {
+    if (k > 0 && parts[k].node_index == parts[k - 1].node_index) continue;
+    if (count++ < most) out += (out.empty() ? "" : ", ") + parts[k].node;
+  }
+  if (count > most) out += ", ...";
+  return std::to_string(count) + ": " + out;
+}
+
+// An entry at `op` that picks a node of its file (SceneShape::node): the node must be there. (A
+// model's entries are made from its nodes, so they are.)
+void checkNode(Reader& r, const SceneShape& shape, const std::string& op) {
+  if (r.failed() || (shape.node.empty() && shape.node_index < 0) || shape.mesh.empty() || op.rfind("/model/", 0) == 0)
+    return;
+  mesh::LoadOptions lo;
+  lo.attributes = false;
+  auto loaded = mesh::loadMesh(shape.mesh.string(), lo);
+  if (!loaded) return r.fail(op + "/mesh", loaded.status().message());
+  for (const mesh::MeshPart& part : loaded->report.parts)
+    if (shape.node_index >= 0 ? part.node_index == std::uint32_t(shape.node_index) : part.node == shape.node) return;
+  r.fail(op + "/node",
+         "names no mesh node of " + shape.mesh.string() + " (its " + nodeList(loaded->report.parts) + ")");
+}
+
 // The keys of every object entry, static or not: what it is (parseShape) and where it goes.
 const std::set<std::string> kShapeKeys = {"mesh",  "primitive", "dimensions", "radius", "height", "size",
                                           "scale", "rotation",  "position",   "up",     "node"};
@@ -328,6 +356,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
       r.allow(je, p, shapeKeysAnd({"static", "shell", "velocity", "angular_velocity", "seeding"}));
       if (r.failed()) break;
       parseShape(r, je, p, name, b);
+      checkNode(r, b, p);
       if (je.contains("shell")) b.shell = r.positive(je, p, "shell");
       b.velocity = r.vec(je, p, "velocity", mesh::Vec3::Zero());
       b.angular_velocity = r.vec(je, p, "angular_velocity", mesh::Vec3::Zero());
@@ -339,6 +368,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
     r.allow(je, p, shapeKeysAnd({"static", "friction", "restitution", "color"}));
     if (r.failed()) break;
     parseShape(r, je, p, name, st);
+    checkNode(r, st, p);
     st.friction = r.number(je, p, "friction", st.friction);
     st.restitution = r.number(je, p, "restitution", st.restitution);
     if (je.contains("color")) {
@@ -357,6 +387,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
                         op == "/object" ? "" : "static"}));
   if (r.failed()) return bad();
   parseShape(r, jo, op, name, s);
+  checkNode(r, s, op);
   // Its motion here, or (the older form) the scene's `velocity`; not both.
   if (jo.contains("velocity") && j.contains("velocity"))
     r.fail(op + "/velocity", "given here and as /velocity: give it once");

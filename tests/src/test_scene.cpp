@@ -1566,6 +1566,12 @@ TEST(Scene, AModelFilesMeshNodesBecomeObjectsWhereTheFilePutsThem) {
                             dir / "bad.json");
   ASSERT_FALSE(dropped.isOk());
   EXPECT_NE(dropped.status().message().find("/drop_height"), std::string::npos) << dropped.status().message();
+  // An entry of `objects` may pick a node itself; one that is not there is named by its path.
+  auto picked = parseScene(R"({"objects": [{"mesh": "cafe-table-and-glasses.glb", "node": "Nope"}], )" + base + "}",
+                           dir / "bad.json");
+  ASSERT_FALSE(picked.isOk());
+  EXPECT_NE(picked.status().message().find("bad.json: /objects/0/node: names no mesh node"), std::string::npos)
+      << picked.status().message();
   auto missing = parseScene(R"({"model": {"file": "no-such.glb"}, )" + base + "}", dir / "bad.json");
   ASSERT_FALSE(missing.isOk());
   EXPECT_NE(missing.status().message().find("/model/file"), std::string::npos) << missing.status().message();
