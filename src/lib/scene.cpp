@@ -636,6 +636,9 @@ Status validate(const Scene& s) {
     if (!(*s.drop_height >= 0)) r.fail("/drop_height", "must be zero or more");
     if (!s.ground) r.fail("/drop_height", "needs a ground");
     if (!(*s.drop_height <= kMaxDistance)) r.fail("/drop_height", "higher than 1000 km");
+    if (s.in_place)
+      r.fail("/drop_height", "not with a node that stands where its file puts it: give " + s.object_path +
+                                 " a position, or move it in the file");
   }
   within(s.object_path == "/object" ? "/velocity" : s.object_path + "/velocity", s.velocity, kMaxSpeed,
          "faster than 100 km/s");

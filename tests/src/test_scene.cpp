@@ -1572,6 +1572,13 @@ TEST(Scene, AModelFilesMeshNodesBecomeObjectsWhereTheFilePutsThem) {
   ASSERT_FALSE(picked.isOk());
   EXPECT_NE(picked.status().message().find("bad.json: /objects/0/node: names no mesh node"), std::string::npos)
       << picked.status().message();
+  auto lifted = parseScene(R"({"objects": [{"mesh": "cafe-table-and-glasses.glb", "node": "FallingGlass"}], )"
+                           R"("drop_height": 1, )" +
+                               base + "}",
+                           dir / "bad.json");
+  ASSERT_FALSE(lifted.isOk()); // it would be dropped from where the file puts it, silently
+  EXPECT_NE(lifted.status().message().find("bad.json: /drop_height: not with a node"), std::string::npos)
+      << lifted.status().message();
   auto missing = parseScene(R"({"model": {"file": "no-such.glb"}, )" + base + "}", dir / "bad.json");
   ASSERT_FALSE(missing.isOk());
   EXPECT_NE(missing.status().message().find("/model/file"), std::string::npos) << missing.status().message();
