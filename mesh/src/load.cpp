@@ -117,6 +117,7 @@ std::string metadataJson(const aiMetadata& m, int depth, const aiString& parent 
   bool first = true;
   for (unsigned i = 0; i < m.mNumProperties; ++i) {
     const aiMetadataEntry& e = m.mValues[i];
+    if (!e.mData) continue; // (a hostile file's entry without its value)
     std::string value;
     char number[40];
     switch (e.mType) {
@@ -151,7 +152,7 @@ std::string metadataJson(const aiMetadata& m, int depth, const aiString& parent 
     default:
       break;
     }
-    if (value.empty() || !e.mData) continue;
+    if (value.empty()) continue;
     out += first ? "" : ",";
     first = false;
     if (!array) out += jsonString(m.mKeys[i].C_Str()) + ":";
@@ -249,13 +250,13 @@ struct AssimpCollector {
   void visit(const aiNode* node, const Eigen::Matrix4d& parent, int depth) {
     if (!error.empty() || depth > 256) return; // a cyclic or absurdly deep hierarchy is not a scene
     const Eigen::Matrix4d world = parent * toEigen(node->mTransformation);
+    const std::string extras = node->mNumMeshes > 0 && node->mMetaData ? metadataJson(*node->mMetaData, 0) : "";
     for (unsigned k = 0; k < node->mNumMeshes && error.empty(); ++k) {
       if (node->mMeshes[k] >= scene->mNumMeshes) {
         error = "node refers to a missing mesh";
         return;
       }
-      addMesh(*scene->mMeshes[node->mMeshes[k]], world, node->mName.C_Str(),
-              node->mMetaData ? metadataJson(*node->mMetaData, 0) : std::string());
+      addMesh(*scene->mMeshes[node->mMeshes[k]], world, node->mName.C_Str(), extras);
     }
     if (node->mNumMeshes > 0) ++mesh_nodes;
     for (unsigned c = 0; c < node->mNumChildren; ++c) visit(node->mChildren[c], world, depth + 1);
