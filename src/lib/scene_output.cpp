@@ -104,6 +104,12 @@ std::vector<Camera> defaultCameras(const SceneRun& run, double aspect) {
   return followingCameras(*run.out.event, reach, framed, Camera{}.fov_degrees, aspect, 3.2 * box.diagonal());
 }
 
+// The asset's look at every fragment corner, sampled the first time it is asked for.
+const std::vector<mesh::CornerAttributes>& cornersOf(SceneRun& run) {
+  if (!run.corners) run.corners = sampleAttributes(run.sr, *run.attributes);
+  return *run.corners;
+}
+
 // An object cut where it was first struck, after time 0: until then the frames and event.glb show its
 // whole mesh (its fragments, which move as it did, would show their seams on an unbroken glass).
 struct LateCut {
@@ -178,7 +184,7 @@ Status renderFrames(SceneRun& run) {
   auto renderer = Renderer::create(opt);
   if (!renderer) return run.named(renderer.status());
   // The asset's look at every fragment corner, at rest; each frame turns its normals with the pose.
-  const std::vector<mesh::CornerAttributes> corners = sampleAttributes(sr, *run.attributes);
+  const std::vector<mesh::CornerAttributes>& corners = cornersOf(run);
   if (!corners.empty() || !s.interior_texture.empty())
     for (const std::string& w : renderer->setMaterials(run.attributes->materials))
       out.warnings.push_back(run.file + ": " + w);
@@ -269,7 +275,7 @@ Status writeFragments(SceneRun& run) {
   fo.poses = poses;
   fo.interior_colour = run.s.interior_colour;
   fo.interior_texture = run.s.interior_texture;
-  auto files = detail::writeFragmentFiles(run.sr, sampleAttributes(run.sr, *run.attributes), *run.attributes, fo, dir,
+  auto files = detail::writeFragmentFiles(run.sr, cornersOf(run), *run.attributes, fo, dir,
                                           run.s.mesh.empty() ? std::string("the scene's object") : run.s.mesh.string());
   if (!files) return files.status();
   for (std::string& w : files->warnings) run.out.warnings.push_back(std::move(w));
@@ -299,7 +305,7 @@ Status writeEventGlb(SceneRun& run) {
   go.warnings = &run.out.warnings;
   go.cap_colour = s.interior_colour;
   go.cap_texture = s.interior_texture;
-  const std::vector<mesh::CornerAttributes> corners = sampleAttributes(run.sr, *run.attributes);
+  const std::vector<mesh::CornerAttributes>& corners = cornersOf(run);
   std::vector<GltfFragment> parts = gltfFragments(run.sr, corners);
   std::vector<std::vector<RigidPose>> frames = run.out.event->frames;
   for (std::size_t q = 0; q < run.statics.size(); ++q) {

@@ -106,6 +106,9 @@ struct SceneRun {
   std::vector<std::size_t> source_offset;              ///< per object: what its source ids moved by into `attributes`
   // render
   std::vector<std::pair<std::size_t, std::vector<std::uint8_t>>> pngs; ///< frame index, PNG bytes
+  /// The asset's look at every fragment corner (sampleAttributes of `sr`), made once for the frames,
+  /// event.glb and the fragment files (scene_output.cpp's cornersOf).
+  std::optional<std::vector<mesh::CornerAttributes>> corners;
 
   void record(StageRecord st) { out.stages.push_back(std::move(st)); }
   void skipped(const char* name, const std::string& why) { record({name, false, 0, -1, "", why}); }
