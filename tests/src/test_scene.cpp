@@ -28,6 +28,37 @@ using namespace cleave;
 
 namespace {
 
+// A .glb file read by the glTF 2.0 container's layout, with nlohmann rather than assimp: its JSON
+// chunk (`doc`, empty where the file is shorter than its header says) and its binary chunk's data.
+struct Glb {
+  std::string bytes;
+  nlohmann::json doc;
+  std::size_t bin = 0; // where the binary chunk's data starts in `bytes`
+  // An accessor's floats (SCALAR, VEC3 or VEC4).
+  std::vector<float> floats(int accessor) const {
+    const auto& a = doc["accessors"][accessor];
+    const auto& view = doc["bufferViews"][a["bufferView"].get<int>()];
+    const std::size_t per = a["type"] == "SCALAR" ? 1 : a["type"] == "VEC3" ? 3 : 4;
+    std::vector<float> out(per * a["count"].get<std::size_t>());
+    std::memcpy(out.data(), bytes.data() + bin + view.value("byteOffset", 0) + a.value("byteOffset", 0),
+                4 * out.size());
+    return out;
+  }
+};
+
+Glb readGlb(const fs::path& path) {
+  Glb g;
+  std::ifstream in(path, std::ios::binary);
+  g.bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  if (g.bytes.size() < 20) return g;
+  std::uint32_t length = 0;
+  std::memcpy(&length, g.bytes.data() + 12, 4);
+  if (g.bytes.size() < 28 + std::size_t(length)) return g;
+  g.doc = nlohmann::json::parse(g.bytes.substr(20, length));
+  g.bin = 20 + std::size_t(length) + 8;
+  return g;
+}
+
 // Every phase switch of `ev` books its momentum and its energy to `tolerance` (relative).
 void expectSwitchesBooked(const sim::EventResult& ev, double tolerance) {
   for (const sim::PhaseSwitch& s : ev.switches) {
@@ -1084,13 +1115,8 @@ TEST(Scene, AGlassDroppedOntoAStaticFurnitureTableBreaksAndRestsOnItsTop) {
   }
   EXPECT_GT(on_top, 0.9 * mass);
   // The glb holds the fragments and the table, each a node with a mesh.
-  std::ifstream glb(out / "event.glb", std::ios::binary);
-  ASSERT_TRUE(glb);
-  std::string bytes((std::istreambuf_iterator<char>(glb)), std::istreambuf_iterator<char>());
-  ASSERT_GT(bytes.size(), 20u);
-  std::uint32_t json_length = 0;
-  std::memcpy(&json_length, bytes.data() + 12, 4);
-  const auto doc = nlohmann::json::parse(bytes.substr(20, json_length));
+  const nlohmann::json doc = readGlb(out / "event.glb").doc;
+  ASSERT_TRUE(doc.contains("nodes")) << "not a glb";
   std::size_t with_mesh = 0;
   for (const auto& node : doc["nodes"]) with_mesh += node.contains("mesh");
   EXPECT_EQ(with_mesh, r->fragments.size() + 1);
@@ -1360,22 +1386,9 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
   // event.glb as a viewer plays it: each glass cut where struck is its whole mesh until the cut and
   // its fragments from then (a scale that steps 1 to 0, and 0 to 1, at the cut); the glass nothing
   // cut is its one mesh throughout; the ball is a node that follows its path.
-  std::ifstream glb(out / "event.glb", std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(glb)), std::istreambuf_iterator<char>());
-  ASSERT_GT(bytes.size(), 28u);
-  std::uint32_t json_length = 0;
-  std::memcpy(&json_length, bytes.data() + 12, 4);
-  const auto doc = nlohmann::json::parse(bytes.substr(20, json_length));
-  const std::size_t bin = 20 + json_length + 8;
-  auto floats = [&](int accessor) {
-    const auto& a = doc["accessors"][accessor];
-    const auto& view = doc["bufferViews"][a["bufferView"].get<int>()];
-    const std::size_t per = a["type"] == "SCALAR" ? 1 : a["type"] == "VEC3" ? 3 : 4;
-    std::vector<float> out(per * a["count"].get<std::size_t>());
-    std::memcpy(out.data(), bytes.data() + bin + view.value("byteOffset", 0) + a.value("byteOffset", 0),
-                4 * out.size());
-    return out;
-  };
+  const Glb glb = readGlb(out / "event.glb");
+  const nlohmann::json& doc = glb.doc;
+  ASSERT_TRUE(doc.contains("animations")) << "not an animated glb";
   std::map<std::string, int> node;
   for (std::size_t k = 0; k < doc["nodes"].size(); ++k) node[doc["nodes"][k]["name"]] = int(k);
   std::map<std::pair<int, std::string>, nlohmann::json> channel; // (node, path) -> its sampler
@@ -1393,8 +1406,8 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
       for (const auto& [n, from] : {std::pair{node[whole], 1.0f}, std::pair{frag, 0.0f}}) {
         const std::pair<int, std::string> key(n, "scale");
         ASSERT_TRUE(channel.count(key)) << whole;
-        const std::vector<float> when = floats(channel[key]["input"]);
-        const std::vector<float> scale = floats(channel[key]["output"]);
+        const std::vector<float> when = glb.floats(channel[key]["input"]);
+        const std::vector<float> scale = glb.floats(channel[key]["output"]);
         EXPECT_EQ(channel[key]["interpolation"], "STEP");
         ASSERT_EQ(when.size(), 2u);
         EXPECT_EQ(when[1], float(cut));
@@ -1409,7 +1422,7 @@ TEST(Scene, AShelfOfGlassesStruckByABallBreaksTheGlassesItReachesAndLeavesTheRes
   ASSERT_TRUE(node.count("impactor 0"));
   ASSERT_TRUE(node.count("static /objects/0"));
   const std::vector<float> path =
-      floats(channel.at(std::pair<int, std::string>(node["impactor 0"], "translation"))["output"]);
+      glb.floats(channel.at(std::pair<int, std::string>(node["impactor 0"], "translation"))["output"]);
   ASSERT_EQ(path.size(), 3 * ev.frames.size());
   for (std::size_t k : {std::size_t(0), ev.frames.size() / 2, ev.frames.size() - 1}) {
     const mesh::Vec3& p = ev.impactor_paths[k][0]; // glTF is y up: (x, z, -y)
@@ -1449,22 +1462,6 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   for (std::size_t k = 0; k < 3; ++k) EXPECT_GT(pieces[k].size(), 2u) << "plate " << k << " broke";
 }
 
-namespace {
-
-// The JSON chunk of a .glb file (its first chunk, by the glTF 2.0 container's layout), read here
-// with nlohmann rather than assimp: the reference for where the file puts its nodes.
-nlohmann::json glbJson(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (bytes.size() < 20) return {};
-  std::uint32_t length = 0;
-  std::memcpy(&length, bytes.data() + 12, 4);
-  if (bytes.size() < 20 + std::size_t(length)) return {};
-  return nlohmann::json::parse(bytes.begin() + 20, bytes.begin() + 20 + length);
-}
-
-} // namespace
-
 // A scene given as a glTF file made in Blender (data/scenes/cafe-table-and-glasses.glb): every mesh
 // node is an object where the file puts it, the table static by the file's extras, its friction from
 // the scene file, and the glass let go above the other strikes it when its fall from where the file
@@ -1484,7 +1481,7 @@ TEST(Scene, AModelFilesMeshNodesBecomeObjectsWhereTheFilePutsThem) {
   EXPECT_TRUE(scene->in_place);
 
   // The reference: the nodes' translations and the glass mesh's height, from the file's JSON (y up).
-  const nlohmann::json gltf = glbJson(dir / "cafe-table-and-glasses.glb");
+  const nlohmann::json gltf = readGlb(dir / "cafe-table-and-glasses.glb").doc;
   ASSERT_TRUE(gltf.contains("nodes")) << "not a glb";
   std::map<std::string, nlohmann::json> node;
   for (const auto& n : gltf["nodes"]) node[n.value("name", "")] = n;
