@@ -585,11 +585,90 @@ Result<SwitchedBody> switchToBody(std::span<const Vec3> x, std::span<const Vec3>
 
 namespace {
 
+// Each point's material in a PD phase (MixedMaterials), from its fragment's body.
+struct MixedMaterials {
+  std::vector<const Material*> of_point;
+  const Material* reference = nullptr; ///< the stiffest: the phase's c
+  bool several = false;                ///< not all the same
+  bool own = false;                    ///< some point's is not EventOptions::material
+};
+
+// The materials a PD phase's points take (EventBody::material), the options' where a body has none.
+// InvalidArgument where two differ in what one phase holds for all (horizon factor, spread, α) or in
+// bulk modulus by more than kWorldStiffnessRange.
+Result<MixedMaterials> pointMaterials(const MaterialPoints& points, const EventOptions& o) {
+  MixedMaterials mm;
+  std::vector<const Material*> of_fragment;
+  std::vector<std::string> name_of;
+  for (std::size_t b = 0; b < o.bodies.size(); ++b)
+    for (std::uint32_t f : o.bodies[b].members) {
+      if (f >= of_fragment.size()) of_fragment.resize(f + 1, &o.material), name_of.resize(f + 1);
+      if (o.bodies[b].material) of_fragment[f] = &*o.bodies[b].material;
+      name_of[f] = o.bodies[b].name.empty() ? "body " + std::to_string(b) : o.bodies[b].name;
+    }
+  mm.of_point.assign(points.size(), &o.material);
+  std::size_t stiffest = 0, softest = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const std::uint32_t f = points.fragment[i];
+    if (f < of_fragment.size()) mm.of_point[i] = of_fragment[f];
+    const Material& m = *mm.of_point[i];
+    if (Status st = validate(m); !st)
+      return Status(st.code(), (f < name_of.size() ? name_of[f] : "a body") + "'s material: " + st.message());
+    if (m.bulk_modulus > mm.of_point[stiffest]->bulk_modulus) stiffest = i;
+    if (m.bulk_modulus < mm.of_point[softest]->bulk_modulus) softest = i;
+  }
+  mm.reference = points.size() ? mm.of_point[stiffest] : &o.material;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Material& m = *mm.of_point[i];
+    const Material& r = *mm.reference;
+    mm.own = mm.own || &m != &o.material;
+    mm.several = mm.several || m.bulk_modulus != r.bulk_modulus || m.fracture_energy != r.fracture_energy ||
+                 m.density != r.density || m.fragment_friction != r.fragment_friction;
+    if (m.horizon_factor != r.horizon_factor || m.stretch_spread != r.stretch_spread ||
+        m.compression_alpha != r.compression_alpha) {
+      const std::uint32_t f = points.fragment[i];
+      return {ErrorCode::InvalidArgument,
+              (f < name_of.size() ? name_of[f] : "a body") +
+                  "'s material differs from another's in its horizon factor, stretch spread or compression alpha, "
+                  "which one peridynamic phase holds for all its bodies"};
+    }
+  }
+  if (points.size() &&
+      mm.of_point[softest]->bulk_modulus * kWorldStiffnessRange < mm.of_point[stiffest]->bulk_modulus) {
+    auto nameAt = [&](std::size_t i) {
+      const std::uint32_t f = points.fragment[i];
+      return f < name_of.size() ? name_of[f] : std::string("a body");
+    };
+    char text[300];
+    std::snprintf(text, sizeof text,
+                  "%s's bulk modulus (%.3g Pa) is more than %.0f times softer than %s's (%.3g Pa): one peridynamic "
+                  "phase steps both at the stiffer's step; give them materials within that range",
+                  nameAt(softest).c_str(), mm.of_point[softest]->bulk_modulus, kWorldStiffnessRange,
+                  nameAt(stiffest).c_str(), mm.of_point[stiffest]->bulk_modulus);
+    return {ErrorCode::InvalidArgument, text};
+  }
+  return mm;
+}
+
+// The material whose waves cross slowest (the smallest K / ρ) among the options' and the bodies'
+// own: a PD phase's quiet time counts in its crossings.
+const Material& slowestMaterial(const EventOptions& o) {
+  const Material* slow = nullptr;
+  auto consider = [&](const Material& m) {
+    if (!slow || m.bulk_modulus / m.density < slow->bulk_modulus / slow->density) slow = &m;
+  };
+  for (const EventBody& b : o.bodies)
+    if (b.material) consider(*b.material);
+  if (o.bodies.empty() || std::any_of(o.bodies.begin(), o.bodies.end(), [](const EventBody& b) { return !b.material; }))
+    consider(o.material);
+  return *slow;
+}
+
 Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> fragments,
                      const std::vector<std::vector<std::uint32_t>>& members, const std::vector<double>& weight,
-                     const std::vector<Vec3>& shifted, std::span<const Eigen::Matrix3d> turns,
-                     std::span<const double> obstacle_mass, double h, double t_rigid, const EventOptions& o,
-                     PdPhaseEnd& ended, EventResult& r) {
+                     const std::vector<double>& density, const std::vector<Vec3>& shifted,
+                     std::span<const Eigen::Matrix3d> turns, std::span<const double> obstacle_mass, double h,
+                     double t_rigid, const EventOptions& o, PdPhaseEnd& ended, EventResult& r) {
   const std::size_t n = fragments.size();
   const Vec3 u = o.up.normalized();
   const std::vector<Vec3> reference(solver.referencePositions().begin(), solver.referencePositions().end());
@@ -624,7 +703,7 @@ Status switchToRigid(const PdSolver& solver, std::span<const EventFragment> frag
         cur.push_back(x[i]);
         vel.push_back(v[i]);
         w.push_back(weight[i]);
-        m.push_back(weight[i] * o.material.density);
+        m.push_back(weight[i] * (density.empty() ? o.material.density : density[i]));
         if (!spins.empty()) {
           spin_L += spin_inertia[i] * spins[i];
           spin_energy += 0.5 * spins[i].dot(spin_inertia[i] * spins[i]);
@@ -715,7 +794,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   auto flight = [&](const Vec3& p, const Vec3& v, double t) -> Vec3 { return p + v * t + 0.5 * g * t * t; };
   double total_mass = 0;
   for (const EventFragment& f : fragments) total_mass += f.mass;
-  r.wave_crossing = waveCrossing(object, o.material);
+  r.wave_crossing = waveCrossing(object, slowestMaterial(o));
   const double t_flight_end = flown.end;
   const Vec3 v_contact = flown.velocity;
   std::vector<Vec3> shifted = flown.centroids; // (a return lifts the pieces pressed into a contact)
@@ -802,17 +881,41 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     points.contact_radius.assign(points.size(), 0.5 * points.spacing);
     horizon = o.material.horizon_factor * points.spacing;
   }
-  auto pmb = pmbConstants(o.material.bulk_modulus, o.material.fracture_energy, horizon);
+  // Each point's material: its body's in a world (EventBody::material), else the options'. The phase
+  // runs with the stiffest's c; the others' bonds, densities, s00 and friction are their own.
+  auto mixed = pointMaterials(points, o);
+  if (!mixed) return mixed.status();
+  const Material& ref = *mixed->reference;
+  auto pmb = pmbConstants(ref.bulk_modulus, ref.fracture_energy, horizon);
   if (!pmb) return pmb.status();
+  if (mixed->own) {
+    points.density.resize(points.size());
+    points.critical_stretch.resize(points.size());
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const Material& m = *mixed->of_point[i];
+      auto own = pmbConstants(m.bulk_modulus, m.fracture_energy, horizon);
+      if (!own) return own.status();
+      points.density[i] = m.density;
+      points.critical_stretch[i] = own->critical_stretch;
+    }
+  }
   BondOptions bo;
   bo.horizon = horizon;
-  bo.spread = o.material.stretch_spread;
+  bo.spread = ref.stretch_spread;
   bo.seed = o.seed;
   bo.unbreakable_within_fragment = true;
   bo.surface_correction = o.mode == PdMode::Volumetric;
   auto bonds = buildBonds(points, bo);
   if (!bonds) return bonds.status();
   if (again) keepBondsWithinPieces(bonds.value(), points, flown.piece);
+  if (mixed->several) // a softer body's bonds: c K_i / K_ref (bonds join points of one body only)
+    for (std::size_t i = 0; i < points.size(); ++i)
+      for (std::uint32_t e = bonds->offset[i]; e < bonds->offset[i + 1]; ++e) {
+        const double ratio =
+            std::min(mixed->of_point[i]->bulk_modulus, mixed->of_point[bonds->neighbour[e]]->bulk_modulus) /
+            ref.bulk_modulus;
+        bonds->stiffness[e] = std::uint16_t(std::lround(double(bonds->stiffness[e]) * ratio));
+      }
   // The event's counts are its first PD phase's (a world's first strike's); a return's are in its
   // phase record.
   const bool first = !again || r.points == 0;
@@ -824,7 +927,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   const double ground_k = detail::kContactStiffness * pmb->micromodulus / horizon * h * h * h;
   SolverOptions so;
   so.safety = o.safety;
-  so.alpha = o.material.compression_alpha;
+  so.alpha = ref.compression_alpha;
   so.gravity = g;
   if (o.mode == PdMode::PerFragment) {
     // The points stand for space-filling cells: two whose centroids come nearer than at rest overlap.
@@ -841,7 +944,13 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       so.step_for_contact_list = true;
     }
     // Fragments pressed together resist sliding (PairFriction), each spinning with its own inertia.
-    so.pair_friction.coefficient = o.material.fragment_friction;
+    so.pair_friction.coefficient = ref.fragment_friction;
+    if (mixed->several) {
+      for (std::size_t i = 0; i < points.size(); ++i)
+        so.pair_friction.coefficients.push_back(mixed->of_point[i]->fragment_friction);
+      so.pair_friction.coefficient =
+          *std::max_element(so.pair_friction.coefficients.begin(), so.pair_friction.coefficients.end());
+    }
     if (so.pair_friction.coefficient > 0)
       for (std::size_t f = 0; f < n; ++f)
         so.pair_friction.inertia.push_back(turn(f) * fragments[f].inertia * turn(f).transpose());
@@ -1070,7 +1179,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   }
   std::vector<std::vector<std::uint32_t>> members(n);
   for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
-  auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), o.material.density, so);
+  auto made = PdSolver::create(points, std::move(bonds).value(), pmb.value(), ref.density, so);
   if (!made) return made.status();
   PdSolver solver = std::move(made).value();
   for (std::size_t i = 0; i < solver.velocities().size(); ++i)
@@ -1223,8 +1332,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   // The switch to rigid bodies: clusters of still-joined fragments.
   std::vector<Eigen::Matrix3d> turns;
   if (again) turns = flown.rotations;
-  if (Status st =
-          switchToRigid(solver, fragments, members, weight, shifted, turns, obstacle_mass, h, t_rigid, o, ended, r);
+  if (Status st = switchToRigid(solver, fragments, members, weight, points.density, shifted, turns, obstacle_mass, h,
+                                t_rigid, o, ended, r);
       !st)
     return st;
   // The impactors in their order for the rigid phase: a mesh's point and velocity as a sphere's.
@@ -1280,6 +1389,11 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     if (body.members.empty()) return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + " has no fragments"};
     if (!body.velocity.allFinite() || !body.angular_velocity.allFinite())
       return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + "'s motion is not finite"};
+    if (body.material)
+      if (Status st = validate(*body.material); !st)
+        return Status(st.code(), "body " + std::to_string(b) + "'s material: " + st.message());
+    if (!(body.strike_speed >= 0) || !std::isfinite(body.strike_speed) || !std::isfinite(body.refracture_speed))
+      return {ErrorCode::InvalidArgument, "body " + std::to_string(b) + "'s strike or refracture speed is not finite"};
     if (body.whole && (body.members.size() != 1 || !o.cut))
       return {ErrorCode::InvalidArgument,
               "body " + std::to_string(b) + " is given whole, which needs one fragment (its mesh) and a cutter"};
@@ -1313,7 +1427,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
       }
     }
   }
-  r.wave_crossing = waveCrossing(sizing, o.material);
+  r.wave_crossing = waveCrossing(sizing, slowestMaterial(o));
   r.phases.push_back({"flight", false, 0, 0, 0, 0, -1, "",
                       std::to_string(o.bodies.size()) +
                           " bodies: each flies whole as a rigid body from time 0, into peridynamics where struck"});
@@ -1326,7 +1440,9 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
           c.members.size() == cur.bodies[std::size_t(b)].members.size() &&
           std::all_of(c.members.begin(), c.members.end(), [&](std::uint32_t f) { return body_of[f] == b; });
       const bool breaks = c.members.size() > 1 || cur.bodies[std::size_t(b)].whole;
-      c.strike_speed = whole && breaks && o.pd ? o.strike_speed : 0.0;
+      const EventBody& body = cur.bodies[std::size_t(b)];
+      c.strike_speed = whole && breaks && o.pd ? (body.strike_speed > 0 ? body.strike_speed : o.strike_speed) : 0.0;
+      c.refracture_speed = body.refracture_speed;
     }
   };
   std::vector<EventCluster> clusters;
@@ -1405,13 +1521,18 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
   // Cuts the struck bodies that are still whole, and every whole body that touches one of them (a
   // stack of plates: the strike on the lowest loads them all): within kTouchFraction of the smaller
   // box's diagonal, struck where it is nearest the strike's point, at the strike's speed.
+  // (Each only where the strike is faster than its own strike speed.)
   auto cutStruck = [&](FlightEnd& at) -> Status {
+    auto yields = [&](std::size_t b) {
+      const double own = cur.bodies[b].strike_speed;
+      return at.contact.speed > (own > 0 ? own : o.strike_speed);
+    };
     std::vector<mesh::Aabb> struck_boxes;
     for (std::uint32_t k : at.struck_pieces) {
       if (k >= clusters.size() || clusters[k].members.size() != 1) continue;
       const std::uint32_t w = clusters[k].members.front();
       const auto b = std::size_t(body_of[w]);
-      if (!cur.bodies[b].whole) continue;
+      if (!cur.bodies[b].whole || !yields(b)) continue;
       // The normal is out of the struck piece; out of the other one when it is the other.
       const Vec3 out = k == at.struck_pieces.front() ? at.contact.normal : Vec3(-at.contact.normal);
       struck_boxes.push_back(boxAt(at, w));
@@ -1420,7 +1541,7 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     for (bool more = !struck_boxes.empty(); more;) {
       more = false;
       for (std::size_t b = 0; b < cur.bodies.size(); ++b) {
-        if (!cur.bodies[b].whole) continue;
+        if (!cur.bodies[b].whole || !yields(b)) continue;
         const std::uint32_t w = cur.bodies[b].members.front();
         const mesh::Aabb box = boxAt(at, w);
         for (const mesh::Aabb& other : struck_boxes) {
@@ -1877,7 +1998,9 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
     // (A whole body of a world, not yet cut, is one fragment with its own strike speed.)
     for (std::size_t k = 0; k < clusters.size(); ++k)
       if (clusters[k].members.size() > 1 || clusters[k].strike_speed > 0)
-        strike[k] = clusters[k].strike_speed > 0 ? clusters[k].strike_speed : o.refracture_speed;
+        strike[k] = clusters[k].strike_speed > 0        ? clusters[k].strike_speed
+                    : clusters[k].refracture_speed >= 0 ? clusters[k].refracture_speed
+                                                        : o.refracture_speed;
     const bool watch = struck_out && r.refractures < o.max_refractures + o.bodies.size() &&
                        std::none_of(o.impactors.begin(), o.impactors.end(),
                                     [](const EventImpactor& b) { return b.mesh != nullptr; }) &&

@@ -244,6 +244,14 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       return {ErrorCode::InvalidArgument, "a near contact radius is not positive and finite"};
   if (!(pmb.micromodulus > 0) || !(pmb.critical_stretch > 0) || !(density > 0) || !std::isfinite(pmb.micromodulus))
     return {ErrorCode::InvalidArgument, "micromodulus, critical stretch and density must be positive"};
+  auto positiveFinite = [](const std::vector<double>& values) {
+    return std::all_of(values.begin(), values.end(), [](double x) { return std::isfinite(x) && x > 0; });
+  };
+  if ((!points.density.empty() && points.density.size() != n) ||
+      (!points.critical_stretch.empty() && points.critical_stretch.size() != n))
+    return {ErrorCode::InvalidArgument, "the points' own densities or critical stretches do not match the points"};
+  if (!positiveFinite(points.density) || !positiveFinite(points.critical_stretch))
+    return {ErrorCode::InvalidArgument, "a point's own density or critical stretch is not positive and finite"};
   if (!(options.safety > 0 && options.safety <= 1) || !(options.max_move_fraction > 0))
     return {ErrorCode::InvalidArgument, "safety must be in (0, 1] and the move fraction positive"};
   if (!(options.contact_shrink > 0 && options.contact_shrink <= 1) || !(options.contact_reach > 0) ||
@@ -252,12 +260,18 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   if (!(options.contact_skin >= 0) || !std::isfinite(options.contact_skin))
     return {ErrorCode::InvalidArgument, "the contact skin must be zero or positive"};
   const PairFriction& pf = options.pair_friction;
+  if (!pf.coefficients.empty() &&
+      (pf.coefficients.size() != n || !std::all_of(pf.coefficients.begin(), pf.coefficients.end(),
+                                                   [](double mu) { return mu >= 0 && std::isfinite(mu); })))
+    return {ErrorCode::InvalidArgument, "the pair friction's coefficients do not match the points or are not >= 0"};
+  const double mu_most =
+      pf.coefficients.empty() ? pf.coefficient : *std::max_element(pf.coefficients.begin(), pf.coefficients.end());
   if (!(pf.coefficient >= 0) || !std::isfinite(pf.coefficient) ||
       !(pf.stiffness_ratio > 0 && pf.stiffness_ratio <= 1) || !(pf.face_fraction >= 0 && pf.face_fraction <= 1))
     return {ErrorCode::InvalidArgument,
             "the pair friction needs a finite coefficient >= 0, a stiffness ratio in (0, 1] "
             "and a face fraction in [0, 1]"};
-  if (pf.coefficient > 0 && !pf.inertia.empty()) {
+  if (mu_most > 0 && !pf.inertia.empty()) {
     if (pf.inertia.size() != n)
       return {ErrorCode::InvalidArgument, "the pair friction's inertias do not match the points"};
     for (const Eigen::Matrix3d& I : pf.inertia) {
@@ -291,7 +305,10 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.v_.assign(n, Vec3::Zero());
   s.a_.assign(n, Vec3::Zero());
   s.mass_.resize(n);
-  s.s0_.assign(n, pmb.critical_stretch);
+  s.s00_ =
+      s.points_.critical_stretch.empty() ? std::vector<double>(n, pmb.critical_stretch) : s.points_.critical_stretch;
+  s.s0_ = s.s00_;
+  s.pair_mu_point_ = pf.coefficients;
   s.lift_ = s.points_.contact_radius.empty() ? std::vector<double>(n, 0.0) : s.points_.contact_radius;
   s.ground_deepest_.assign(n, 0);
   s.ground_loss_.assign(n, 0);
@@ -308,8 +325,13 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
   s.obstacle_push_.assign(options.obstacles.size() * n, Vec3::Zero());
   for (const Obstacle& ob : options.obstacles) s.obstacle_velocity_.push_back(ob.mass > 0 ? ob.velocity : Vec3::Zero());
   s.inverse_mass_.resize(n);
-  for (std::size_t i = 0; i < n; ++i) s.mass_[i] = density * s.points_.volume[i], s.inverse_mass_[i] = 1.0 / s.mass_[i];
-  const bool friction = pf.coefficient > 0;
+  if (!s.points_.density.empty())
+    for (double rho : s.points_.density) s.density_weight_.push_back(density / rho);
+  for (std::size_t i = 0; i < n; ++i) {
+    s.mass_[i] = (s.points_.density.empty() ? density : s.points_.density[i]) * s.points_.volume[i];
+    s.inverse_mass_[i] = 1.0 / s.mass_[i];
+  }
+  const bool friction = mu_most > 0;
   if (friction) {
     s.pair_friction_.assign(n, Vec3::Zero());
     s.spin_.assign(n, Vec3::Zero());
@@ -343,14 +365,16 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       s.spin_inverse_[i] = s.spin_inertia_[i].inverse();
     }
   }
-  // The energy scale of the balance (critical_energy_): Σ ½ c λ f s00² r0 V_i V_j over the bonds.
+  // The energy scale of the balance (critical_energy_): Σ ½ c λ f s00² r0 V_i V_j over the bonds (s00
+  // the smaller of the two ends').
   double critical = 0;
   for (std::size_t i = 0; i < n; ++i)
     for (std::uint32_t e = s.bonds_.offset[i]; e < s.bonds_.offset[i + 1]; ++e) {
-      const double r0 = s.bonds_.length[e];
-      critical += s.bondStiffness(e) * r0 * r0 * s.points_.volume[i] * s.points_.volume[s.bonds_.neighbour[e]];
+      const double r0 = s.bonds_.length[e], s00 = std::min(s.s00_[i], s.s00_[s.bonds_.neighbour[e]]);
+      critical +=
+          s00 * s00 * s.bondStiffness(e) * r0 * r0 * s.points_.volume[i] * s.points_.volume[s.bonds_.neighbour[e]];
     }
-  s.critical_energy_ = 0.5 * pmb.critical_stretch * pmb.critical_stretch * critical;
+  s.critical_energy_ = 0.5 * critical;
   const double worst = s.worstStiffness();
   if (!std::isfinite(worst)) return {ErrorCode::InvalidArgument, "a stiffness is not finite: no stable step exists"};
   s.stable_dt_ = worst > 0 ? options.safety * std::sqrt(2 * density / worst) : std::numeric_limits<double>::infinity();
@@ -436,7 +460,7 @@ Result<PdSolver> PdSolver::create(MaterialPoints points, BondNetwork bonds, cons
       std::all_of(s.points_.volume.begin(), s.points_.volume.end(), [&](double v) { return v == s.points_.volume[0]; }))
     s.uniform_volume_ = s.points_.volume[0];
   s.chunks_.resize((n + kChunk - 1) / kChunk);
-  s.s0_floor_ = pmb.critical_stretch;
+  s.s0_floor_ = n ? *std::min_element(s.s00_.begin(), s.s00_.end()) : pmb.critical_stretch;
   s.segment_released_.assign(s.segment_.size() - 1, 0);
   s.segment_broken_.assign(s.segment_.size() - 1, 0);
   s.segment_span_.assign(s.segment_.size() - 1, {0, 0});
@@ -522,8 +546,12 @@ double PdSolver::Impl::worstStiffness() {
   constexpr double kNearResolution = 12;
   double worst = 0;
   const bool near = options_.step_for_contact_list && near_stiffness_.size() == n;
+  // (A lighter point of the same stiffness moves faster: each weighed by density_ / ρ_i.)
+  double weight_most = 1;
   for (std::size_t i = 0; i < n; ++i) {
-    worst = std::max(worst, point_stiffness_[i] + (near ? kNearResolution * near_stiffness_[i] : 0.0));
+    const double w = density_weight_.empty() ? 1.0 : density_weight_[i];
+    weight_most = std::max(weight_most, w);
+    worst = std::max(worst, w * (point_stiffness_[i] + (near ? kNearResolution * near_stiffness_[i] : 0.0)));
     if (!spin_stiffness_.empty()) worst = std::max(worst, spin_scale_[i] * spin_stiffness_[i]);
   }
   constexpr double kContactResolution = 12;
@@ -535,7 +563,7 @@ double PdSolver::Impl::worstStiffness() {
   for (const DynamicSphere& d : options_.spheres) { // the unloading stiffness: 1/e² the loading's at the deepest
     boundary += 2 * d.stiffness * points_.spacing / restitution2(d.restitution);
   }
-  return worst + kContactResolution * boundary;
+  return worst + kContactResolution * boundary * weight_most;
 }
 
 // A broken pair that repels in its bond's place may be stiffer than the bond was, and the pairs a new
@@ -659,7 +687,8 @@ void PdSolver::Impl::kickSpins(std::size_t begin, std::size_t end, double half_d
 }
 
 void PdSolver::Impl::pairChunk(std::size_t c, double dt) {
-  const double mu = options_.pair_friction.coefficient, ratio = options_.pair_friction.stiffness_ratio;
+  const double mu_all = options_.pair_friction.coefficient, ratio = options_.pair_friction.stiffness_ratio;
+  const double* mu_point = pair_mu_point_.empty() ? nullptr : pair_mu_point_.data();
   const double face = options_.pair_friction.face_fraction;
   const double reach = options_.contact_reach * points_.spacing, shrink = options_.contact_shrink;
   const bool contact = options_.contact;
@@ -722,6 +751,7 @@ void PdSolver::Impl::pairChunk(std::size_t c, double dt) {
       const Vec3 held = kt * u; // the spring's force before this step's sliding
       u += slide * dt;
       Vec3 force = kt * u; // on i at p, along j's displacement; the opposite on j
+      const double mu = mu_point ? std::min(mu_point[i], mu_point[j]) : mu_all;
       const double cap = mu * pressing, f = force.norm();
       if (f > cap) {
         force *= cap / f;
@@ -838,7 +868,8 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
   const std::uint32_t* __restrict near = contact ? near_.data() : nullptr;
   const double* __restrict near_radius =
       options_.near_contact_radius.empty() ? nullptr : options_.near_contact_radius.data();
-  const double s00 = pmb_.critical_stretch, alpha = options_.alpha, reach = options_.contact_reach * points_.spacing;
+  const double* __restrict s00 = s00_.data();
+  const double alpha = options_.alpha, reach = options_.contact_reach * points_.spacing;
   const double contact_k = contactStiffness(), shrink = options_.contact_shrink;
   const double dt = plan.dt, kick = plan.kick, reach2 = reach * reach;
   const bool paper = options_.strengthening == Strengthening::Paper, external = hasExternalForces();
@@ -863,7 +894,7 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
       reaction[i] = reaction[stride + i] = reaction[2 * stride + i] = 0, reaction[3 * stride + i] = kNoStretch;
     }
     const double smin = std::isfinite(stretch) ? stretch : 0.0;
-    s0[i] = paper ? s00 - alpha * std::min(0.0, smin) : s00 - alpha * smin;
+    s0[i] = paper ? s00[i] - alpha * std::min(0.0, smin) : s00[i] - alpha * smin;
     if (contact)
       for (std::uint32_t e = near_offset[i]; e < near_offset[i + 1]; ++e) {
         const std::uint32_t j = near[e];
@@ -905,8 +936,7 @@ template <bool Rare> void PdSolver::Impl::forceLoop(const ForcePlan& plan, std::
 // reactions on the dynamic spheres.
 void PdSolver::Impl::forcesDone() {
   const std::size_t n = x_.size();
-  const double s00 = pmb_.critical_stretch;
-  s0_floor_ = s00;
+  s0_floor_ = pmb_.critical_stretch;
   if (n) {
     s0_floor_ = HUGE_VAL;
     for (std::size_t c = 0; c < chunks_.size(); ++c) s0_floor_ = std::min(s0_floor_, chunks_[c].s0_min);

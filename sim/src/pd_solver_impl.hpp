@@ -144,6 +144,11 @@ struct PdSolver::Impl {
   BondNetwork bonds_;
   PmbConstants pmb_;
   double density_ = 0;
+  /// Per point: density_ / ρ_i, where points carry their own densities (empty: 1 for each). The
+  /// stable step weighs each point's stiffness by it.
+  std::vector<double> density_weight_;
+  std::vector<double> s00_;           ///< per point: the critical stretch before strengthening
+  std::vector<double> pair_mu_point_; ///< per point: its pair friction μ (empty: the options' one μ)
   SolverOptions options_;
   std::vector<Vec3> x_, v_, a_, f_ext_;
   std::vector<double> mass_, inverse_mass_, s0_, lift_; // lift_: each point's contact radius (0 when none given)

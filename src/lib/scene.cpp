@@ -197,6 +197,58 @@ SceneSeeding parseSeeding(Reader& r, const json& js, const std::string& path, co
   return out;
 }
 
+// A "material" object at `path`: a preset (glass without one) with any of its values overridden. An
+// object's (`base` set: the scene's) starts from the scene's where it names no preset, and keeps the
+// scene's horizon factor, spread and alpha, which one peridynamic phase holds for every body.
+sim::Material parseMaterial(Reader& r, const json& jm, const std::string& path, const sim::Material* base) {
+  if (base)
+    for (const char* phase_wide : {"horizon_factor", "spread", "alpha"})
+      if (jm.is_object() && jm.contains(phase_wide))
+        r.fail(path + "/" + phase_wide, "is the scene's (one peridynamic phase holds it for every object): give it "
+                                        "at /material");
+  r.allow(jm, path,
+          {"preset", "density", "bulk_modulus", "fracture_energy", "horizon_factor", "spread", "alpha", "friction"});
+  if (r.failed()) return {};
+  sim::Material out;
+  if (base && !jm.contains("preset")) {
+    out = *base;
+  } else {
+    auto m = sim::materialPreset(r.text(jm, path, "preset", {}, std::string("glass")));
+    if (r.failed()) return {};
+    if (!m) r.fail(path + "/preset", m.status().message()); // the name as given, escaped to one line
+    if (r.failed()) return {};
+    out = m.value();
+    if (base) {
+      out.horizon_factor = base->horizon_factor;
+      out.stretch_spread = base->stretch_spread;
+      out.compression_alpha = base->compression_alpha;
+    }
+  }
+  out.density = r.positive(jm, path, "density", out.density);
+  out.bulk_modulus = r.positive(jm, path, "bulk_modulus", out.bulk_modulus);
+  out.fracture_energy = r.positive(jm, path, "fracture_energy", out.fracture_energy);
+  out.horizon_factor = r.positive(jm, path, "horizon_factor", out.horizon_factor);
+  out.stretch_spread = r.number(jm, path, "spread", out.stretch_spread);
+  out.compression_alpha = r.number(jm, path, "alpha", out.compression_alpha);
+  out.fragment_friction = r.number(jm, path, "friction", out.fragment_friction);
+  if (base && out.name == base->name &&
+      (out.density != base->density || out.bulk_modulus != base->bulk_modulus ||
+       out.fracture_energy != base->fracture_energy || out.fragment_friction != base->fragment_friction))
+    out.name += " (" + path + ")";
+  return out;
+}
+
+// An object's "pd" at `path`: only its strike and refracture speeds are its own.
+void parseObjectPd(Reader& r, const json& jp, const std::string& path, std::optional<double>& strike,
+                   std::optional<double>& refracture) {
+  for (const char* phase_wide : {"mode", "spacing", "points"})
+    if (jp.is_object() && jp.contains(phase_wide)) r.fail(path + "/" + phase_wide, "is the scene's: give it at /pd");
+  r.allow(jp, path, {"strike_speed", "refracture_speed"});
+  if (r.failed()) return;
+  if (jp.contains("strike_speed")) strike = r.number(jp, path, "strike_speed");
+  if (jp.contains("refracture_speed")) refracture = r.number(jp, path, "refracture_speed");
+}
+
 // An entry of `objects`, or of the model's nodes: its JSON object and its path.
 struct Entry {
   json value;
@@ -353,7 +405,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
       // A further object that breaks: the scene is a world of bodies.
       SceneBreakable b;
       b.json_path = p;
-      r.allow(je, p, shapeKeysAnd({"static", "shell", "velocity", "angular_velocity", "seeding"}));
+      r.allow(je, p, shapeKeysAnd({"static", "shell", "velocity", "angular_velocity", "seeding", "material", "pd"}));
       if (r.failed()) break;
       parseShape(r, je, p, name, b);
       checkNode(r, b, p);
@@ -384,7 +436,7 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   const json& jo = *breakable;
   r.allow(jo, op,
           shapeKeysAnd({"shell", "interior_color", "interior_texture", "velocity", "angular_velocity", "seeding",
-                        op == "/object" ? "" : "static"}));
+                        "material", "pd", op == "/object" ? "" : "static"}));
   if (r.failed()) return bad();
   parseShape(r, jo, op, name, s);
   checkNode(r, s, op);
@@ -409,26 +461,20 @@ Result<Scene> parseScene(const std::string& text, const std::filesystem::path& n
   }
   if (r.failed()) return bad();
 
-  // Material: a preset, with any of its values overridden.
-  const json jm = j.contains("material") ? j["material"] : json::object();
-  r.allow(jm, "/material",
-          {"preset", "density", "bulk_modulus", "fracture_energy", "horizon_factor", "spread", "alpha", "friction"});
+  // Material: the scene's, a preset with any of its values overridden; then each object's own.
+  s.material = parseMaterial(r, j.contains("material") ? j["material"] : json::object(), "/material", nullptr);
   if (r.failed()) return bad();
-  {
-    auto m = sim::materialPreset(r.text(jm, "/material", "preset", {}, std::string("glass")));
-    if (r.failed()) return bad();
-    if (!m) r.fail("/material/preset", m.status().message()); // the name as given, escaped to one line
-    if (r.failed()) return bad();
-    s.material = m.value();
-    s.material.density = r.positive(jm, "/material", "density", s.material.density);
-    s.material.bulk_modulus = r.positive(jm, "/material", "bulk_modulus", s.material.bulk_modulus);
-    s.material.fracture_energy = r.positive(jm, "/material", "fracture_energy", s.material.fracture_energy);
-    s.material.horizon_factor = r.positive(jm, "/material", "horizon_factor", s.material.horizon_factor);
-    s.material.stretch_spread = r.number(jm, "/material", "spread", s.material.stretch_spread);
-    s.material.compression_alpha = r.number(jm, "/material", "alpha", s.material.compression_alpha);
-    s.material.fragment_friction = r.number(jm, "/material", "friction", s.material.fragment_friction);
-    if (r.failed()) return bad();
-  }
+  if (jo.contains("material")) s.object_material = parseMaterial(r, jo["material"], op + "/material", &s.material);
+  if (jo.contains("pd")) parseObjectPd(r, jo["pd"], op + "/pd", s.object_strike_speed, s.object_refracture_speed);
+  for (SceneBreakable& b : s.breakables)
+    for (const Entry& e : entries)
+      if (e.path == b.json_path) {
+        if (e.value.contains("material"))
+          b.material = parseMaterial(r, e.value["material"], b.json_path + "/material", &s.material);
+        if (e.value.contains("pd"))
+          parseObjectPd(r, e.value["pd"], b.json_path + "/pd", b.strike_speed, b.refracture_speed);
+      }
+  if (r.failed()) return bad();
   // Ground and impactors.
   if (j.contains("ground") && !j["ground"].is_null()) {
     const json& jg = j["ground"];
@@ -583,6 +629,30 @@ SceneSeeding Scene::seedingOf(std::size_t k) const {
   return {pieces, seed + k, sigma_relative, uniform, max_pieces};
 }
 
+const std::optional<sim::Material>& Scene::ownMaterial(std::size_t k) const {
+  static const std::optional<sim::Material> none;
+  return k == 0 ? object_material : k <= breakables.size() ? breakables[k - 1].material : none;
+}
+
+const sim::Material& Scene::materialOf(std::size_t k) const {
+  const std::optional<sim::Material>& own = ownMaterial(k);
+  return own ? *own : material;
+}
+
+double Scene::strikeSpeedOf(std::size_t k) const {
+  const std::optional<double>& own = k == 0                   ? object_strike_speed
+                                     : k <= breakables.size() ? breakables[k - 1].strike_speed
+                                                              : std::nullopt;
+  return own.value_or(strike_speed);
+}
+
+double Scene::refractureSpeedOf(std::size_t k) const {
+  const std::optional<double>& own = k == 0                   ? object_refracture_speed
+                                     : k <= breakables.size() ? breakables[k - 1].refracture_speed
+                                                              : std::nullopt;
+  return own.value_or(refracture_speed);
+}
+
 Status validate(const Scene& s) {
   const std::string file = s.file.empty() ? std::string("scene") : s.file.string();
   Reader r(file);
@@ -681,6 +751,32 @@ Status validate(const Scene& s) {
     r.fail("/pd/refracture_speed", "must be zero or more");
   if (s.refracture_speed > 0 && s.mode == sim::PdMode::Volumetric)
     r.fail("/pd/refracture_speed", "needs one point per fragment (mode fragment)");
+  // Each object's own material and speeds; the materials of a world's objects within the range one
+  // peridynamic phase steps together.
+  std::size_t stiffest = 0, softest = 0;
+  for (std::size_t k = 0; k < 1 + s.breakables.size(); ++k) {
+    const std::string at = k == 0 ? s.object_path : s.breakables[k - 1].json_path;
+    if (const std::optional<sim::Material>& own = s.ownMaterial(k)) {
+      if (auto v = sim::validate(*own); !v) r.fail(at + "/material", v.message());
+      if (own->horizon_factor != s.material.horizon_factor || own->stretch_spread != s.material.stretch_spread ||
+          own->compression_alpha != s.material.compression_alpha)
+        r.fail(at + "/material", "its horizon factor, spread and alpha must be the scene's /material's");
+    }
+    const double strike = s.strikeSpeedOf(k), again = s.refractureSpeedOf(k);
+    if (!(positive(strike) && strike <= kMaxSpeed)) r.fail(at + "/pd/strike_speed", "must be positive (m/s)");
+    if (!(again >= 0 && again <= kMaxSpeed)) r.fail(at + "/pd/refracture_speed", "must be zero or more");
+    if (again > 0 && s.mode == sim::PdMode::Volumetric)
+      r.fail(at + "/pd/refracture_speed", "needs one point per fragment (mode fragment)");
+    if (s.materialOf(k).bulk_modulus > s.materialOf(stiffest).bulk_modulus) stiffest = k;
+    if (s.materialOf(k).bulk_modulus < s.materialOf(softest).bulk_modulus) softest = k;
+  }
+  if (!r.failed() && s.pd &&
+      s.materialOf(softest).bulk_modulus * sim::kWorldStiffnessRange < s.materialOf(stiffest).bulk_modulus) {
+    auto at = [&](std::size_t k) { return k == 0 ? s.object_path : s.breakables[k - 1].json_path; };
+    r.fail(at(softest) + "/material",
+           "its bulk modulus is more than " + std::to_string(int(sim::kWorldStiffnessRange)) + " times below " +
+               at(stiffest) + "'s: one peridynamic phase steps every object at the stiffest's step");
+  }
   // The point count matters only where it sets the volumetric lattice.
   if (s.pd && s.mode == sim::PdMode::Volumetric && s.spacing == 0 &&
       !(s.points >= 100 && double(s.points) <= kMaxPoints))

@@ -482,6 +482,7 @@ json fragmentsJson(const SceneRun& run) {
     const Eigen::Quaterniond& q = f.final_rotation;
     fragments.push_back({{"id", f.id},
                          {"object", f.object == 0 ? run.s.object_path : run.s.breakables[f.object - 1].json_path},
+                         {"material", run.s.materialOf(f.object).name},
                          {"piece", f.piece},
                          {"volume", f.volume},
                          {"mass", f.mass},
@@ -551,7 +552,7 @@ Status writeReport(SceneRun& run) {
   out.total_seconds = since(run.started);
   json report = {{"scene", run.file},
                  {"description", run.s.description},
-                 {"material", run.s.material.name},
+                 {"material", run.world ? run.s.material.name : run.s.materialOf(0).name},
                  {"fragment_count", n},
                  {"pieces", out.event ? out.event->clusters : n},
                  {"stages", stagesJson(run)},

@@ -358,7 +358,8 @@ namespace {
 sim::EventOptions eventOptions(SceneRun& run) {
   const Scene& s = run.s;
   sim::EventOptions eo;
-  eo.material = s.material;
+  // (A world's bodies each take their own where they have one: sim::EventBody::material.)
+  eo.material = run.world ? s.material : s.materialOf(0);
   eo.gravity = s.gravity;
   eo.velocity = s.velocity;
   eo.ground = s.ground;
@@ -375,7 +376,7 @@ sim::EventOptions eventOptions(SceneRun& run) {
   eo.duration = s.duration;
   eo.frame_rate = s.frame_rate;
   eo.pd = s.pd;
-  eo.refracture_speed = s.refracture_speed;
+  eo.refracture_speed = run.world ? s.refracture_speed : s.refractureSpeedOf(0);
   eo.strike_speed = s.strike_speed;
   return eo;
 }
@@ -430,7 +431,7 @@ sim::EventFragment eventFragment(const volume::ShatterFragment& f) {
 std::optional<volume::ShatterFragment> wholeFragment(const SceneRun& run, std::size_t i) {
   auto welded = mesh::repair(run.objects[i].placed.mesh);
   if (!welded || !mesh::edgeTopology(welded->mesh).closed) return std::nullopt;
-  auto mp = mesh::massProperties(welded->mesh, run.s.material.density);
+  auto mp = mesh::massProperties(welded->mesh, run.s.materialOf(i).density);
   if (!mp || !(mp->volume > 0)) return std::nullopt;
   volume::ShatterFragment w;
   w.fragment.mesh = std::move(welded->mesh);
@@ -456,7 +457,7 @@ Status SceneRun::cutObject(std::size_t i, std::optional<mesh::Vec3> point, doubl
   rq.sigma_relative = seeding.sigma_relative;
   rq.uniform = seeding.uniform;
   rq.max_pieces = seeding.max_pieces;
-  rq.material_values = s.material;
+  rq.material_values = s.materialOf(i);
   rq.shell = o.shell;
   if (point) {
     rq.impact_point = *point;
@@ -541,6 +542,9 @@ Status shatterObjects(SceneRun& run) {
     body.velocity = run.objects[i].velocity;
     body.angular_velocity = run.objects[i].angular_velocity;
     body.name = run.objects[i].path;
+    body.material = s.ownMaterial(i);
+    body.strike_speed = s.strikeSpeedOf(i);
+    body.refracture_speed = s.refractureSpeedOf(i);
     if (run.lazy) {
       if (auto whole = wholeFragment(run, i)) {
         run.parts[i].whole = std::move(whole);

@@ -750,6 +750,73 @@ TEST(Event, BodiesGivenWholeAreCutWhereTheyAreFirstStruckAndOnlyThen) {
   EXPECT_FALSE(simulateEvent(whole.fragments, whole.whole(), uncut).isOk());
 }
 
+// Each body its own material (EventBody::material): two rows of four cubes on the ground, 1 m apart,
+// each struck from above by a ball at 15 m/s in the same instant, so that one PD phase holds both.
+// One row is glass; the other is half as stiff, a hundred thousand times tougher (s00 × 447) and twice as
+// dense (its fragments weigh twice as much, as the caller gives them). The glass row breaks and the
+// tough one holds; with the materials swapped, the other way round. Every switch books momentum and
+// energy, which it does only where the PD points weigh what their fragments do. A body more than
+// kWorldStiffnessRange softer than another is refused, by name.
+TEST(Event, EachBodyOfAWorldBreaksAsItsOwnMaterialSays) {
+  Material glass = materialPreset("glass").value(), tough = glass;
+  tough.name = "tough";
+  tough.bulk_modulus *= 0.5, tough.fracture_energy *= 1e5, tough.density *= 2;
+  struct Run {
+    Blocks b;
+    EventOptions o;
+  };
+  auto world = [&](bool first_tough) {
+    auto run = std::make_unique<Run>();
+    for (int row = 0; row < 2; ++row) {
+      const bool is_tough = (row == 0) == first_tough;
+      for (int k = 0; k < 4; ++k) {
+        run->b.add(Vec3(0.05, 0.05, 0.05), Vec3(0.05 * k, 1.0 * row, 0.025));
+        if (is_tough) run->b.fragments.back().mass *= 2, run->b.fragments.back().inertia *= 2;
+      }
+      EventBody body{
+          {std::uint32_t(4 * row), std::uint32_t(4 * row + 1), std::uint32_t(4 * row + 2), std::uint32_t(4 * row + 3)}};
+      body.name = "row " + std::to_string(row);
+      if (is_tough) body.material = tough; // (the other takes the options' glass)
+      run->o.bodies.push_back(body);
+      EventImpactor ball;
+      ball.radius = 0.02, ball.mass = 0.2, ball.position = Vec3(0.075, 1.0 * row, 0.2);
+      ball.velocity = Vec3(0, 0, -15);
+      run->o.impactors.push_back(ball);
+    }
+    run->o.material = glass;
+    run->o.ground = EventGround{0, 0.6, 0.15};
+    run->o.duration = 0.3, run->o.frame_rate = 120;
+    return run;
+  };
+  for (bool first_tough : {false, true}) {
+    auto run = world(first_tough);
+    auto r = simulateEvent(run->b.fragments, run->b.whole(), run->o);
+    ASSERT_TRUE(r.isOk()) << r.status().message();
+    const std::uint32_t glass_row = first_tough ? 4 : 0, tough_row = first_tough ? 0 : 4;
+    EXPECT_GT(piecesAmong(*r, glass_row, glass_row + 4), 1u) << "the glass row broke";
+    EXPECT_EQ(piecesAmong(*r, tough_row, tough_row + 4), 1u) << "the tough row held";
+    ASSERT_FALSE(r->switches.empty());
+    expectSwitchesBooked(*r);
+  }
+  // Both rows glass, the second given glass as its own: the same event, to the bit.
+  auto plain = world(false);
+  plain->o.bodies[1].material.reset();
+  auto own = world(false);
+  own->o.bodies[1].material = glass;
+  auto a = simulateEvent(plain->b.fragments, plain->b.whole(), plain->o);
+  auto c = simulateEvent(own->b.fragments, own->b.whole(), own->o);
+  ASSERT_TRUE(a.isOk() && c.isOk());
+  ASSERT_EQ(a->frames.size(), c->frames.size());
+  for (std::size_t f = 0; f < a->final_pose.size(); ++f)
+    EXPECT_EQ(a->final_pose[f].position, c->final_pose[f].position) << f;
+  // The artistic preset (1 MPa) beside glass (42 GPa): refused, naming the softer body.
+  auto soft = world(false);
+  soft->o.bodies[1].material = materialPreset("artistic").value();
+  auto refused = simulateEvent(soft->b.fragments, soft->b.whole(), soft->o);
+  ASSERT_FALSE(refused.isOk());
+  EXPECT_NE(refused.status().message().find("row 1's bulk modulus"), std::string::npos) << refused.status().message();
+}
+
 namespace {
 
 // Σ m (|r|² I − r rᵀ) about `c`: the points' inertia, written out here for the test.

@@ -1621,3 +1621,82 @@ TEST(Scene, EachObjectMayBeSeededOnItsOwn) {
   EXPECT_NE(refused.status().message().find("seeded.json: /objects/0/seeding/sigma: "), std::string::npos)
       << refused.status().message();
 }
+
+// Each object's own "material" and "pd" (SceneBreakable::material, strike_speed): an object's keys go
+// over the scene's material, or over its own preset's; its horizon factor, spread and alpha are the
+// scene's. Shattered only, each fragment weighs its volume at its object's density. Dropped, a
+// porcelain box falls 0.6 m onto a glass one on the ground that only a strike of 50 m/s would cut: the
+// porcelain box is cut where it strikes, the glass one stays whole, and every switch books momentum
+// and energy. Each refusal names its path.
+TEST(Scene, EachObjectBreaksAsItsOwnMaterialAndStrikeSpeedSay) {
+  const std::string text = R"({
+    "objects": [
+      {"primitive": "box", "dimensions": [0.2, 0.2, 0.1], "position": [0, 0, 0.05], "material": {"density": 3000},
+       "pd": {"strike_speed": 50}},
+      {"primitive": "box", "dimensions": [0.1, 0.1, 0.1], "position": [0, 0, 0.75],
+       "material": {"preset": "porcelain"}},
+      {"primitive": "box", "dimensions": [0.1, 0.1, 0.1], "position": [3, 0, 0.05]}
+    ],
+    "material": {"preset": "glass", "horizon_factor": 3.5},
+    "ground": {"height": 0}, "seeding": {"count": 8, "seed": 3}, "duration": 1.2,
+    "outputs": {"fragments": false, "gltf": false, "motion": false}})";
+  auto scene = parseScene(text, "materials.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  const sim::Material glass = sim::materialPreset("glass").value(),
+                      porcelain = sim::materialPreset("porcelain").value();
+  EXPECT_EQ(scene->materialOf(0).density, 3000);
+  EXPECT_EQ(scene->materialOf(0).bulk_modulus, glass.bulk_modulus);
+  EXPECT_EQ(scene->materialOf(0).name, "glass (/objects/0/material)");
+  EXPECT_EQ(scene->materialOf(1).density, porcelain.density);
+  EXPECT_EQ(scene->materialOf(1).fracture_energy, porcelain.fracture_energy);
+  EXPECT_EQ(scene->materialOf(1).horizon_factor, 3.5); // the scene's, not the preset's 3
+  EXPECT_FALSE(scene->ownMaterial(2).has_value());
+  EXPECT_EQ(scene->materialOf(2).density, glass.density);
+  EXPECT_EQ(scene->strikeSpeedOf(0), 50);
+  EXPECT_EQ(scene->strikeSpeedOf(1), scene->strike_speed);
+  auto r = runScene(scene.value());
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  const double density[3] = {3000, porcelain.density, glass.density};
+  for (const SceneFragment& f : r->fragments) {
+    ASSERT_LT(f.object, 3u);
+    EXPECT_NEAR(f.mass, density[f.object] * f.volume, 1e-9 * f.mass) << "fragment " << f.id;
+  }
+  // Dropped: the porcelain box strikes the glass one at about 3.4 m/s.
+  std::string moving = text;
+  moving.replace(moving.find(R"("motion": false)"), 15, R"("motion": true)");
+  auto dropped = parseScene(moving, "materials.json");
+  ASSERT_TRUE(dropped.isOk()) << dropped.status().message();
+  auto d = runScene(dropped.value());
+  ASSERT_TRUE(d.isOk()) << d.status().message();
+  ASSERT_TRUE(d->event.has_value());
+  std::vector<std::size_t> per_object(3, 0);
+  for (const SceneFragment& f : d->fragments) ++per_object[f.object];
+  EXPECT_EQ(per_object[0], 1u) << "the glass box is struck at less than its 50 m/s";
+  EXPECT_GT(per_object[1], 1u) << "the porcelain box is cut where it strikes";
+  EXPECT_EQ(per_object[2], 1u) << "nothing strikes the third";
+  ASSERT_FALSE(d->event->switches.empty());
+  for (const sim::PhaseSwitch& s : d->event->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
+  // Refusals, by path.
+  auto refusal = [&](const std::string& from, const std::string& to) {
+    std::string bad = text;
+    bad.replace(bad.find(from), from.size(), to);
+    auto refused = parseScene(bad, "materials.json");
+    EXPECT_FALSE(refused.isOk()) << to;
+    return refused.isOk() ? std::string() : refused.status().message();
+  };
+  EXPECT_NE(refusal(R"("density": 3000)", R"("horizon_factor": 4)")
+                .find("materials.json: /objects/0/material/horizon_factor: is the scene's"),
+            std::string::npos);
+  EXPECT_NE(refusal(R"("strike_speed": 50)", R"("mode": "volumetric")").find("/objects/0/pd/mode: is the scene's"),
+            std::string::npos);
+  EXPECT_NE(refusal(R"("strike_speed": 50)", R"("strike_speed": -1)").find("/objects/0/pd/strike_speed: must be"),
+            std::string::npos);
+  EXPECT_NE(refusal(R"("preset": "porcelain")", R"("preset": "artistic")")
+                .find("/objects/1/material: its bulk modulus is more than 8 times below /objects/0's"),
+            std::string::npos);
+  EXPECT_NE(refusal(R"("preset": "porcelain")", R"("preset": "steel")").find("/objects/1/material/preset: unknown"),
+            std::string::npos);
+}

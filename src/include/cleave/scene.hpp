@@ -87,6 +87,13 @@ struct SceneBreakable : SceneShape {
   /// Its own "seeding" (each key it leaves out is the scene's); empty: the scene's, with the seed
   /// plus its place among the objects that break.
   std::optional<SceneSeeding> seeding;
+  /// Its own "material" (the scene's, with its keys over it, or its "preset"'s; the horizon factor,
+  /// spread and alpha are the scene's): its fragments' density, Grady's count and its bonds in the PD
+  /// phase (sim::EventBody::material). Empty: the scene's.
+  std::optional<sim::Material> material;
+  /// Its own "pd": the speeds of a strike that cuts it while whole and of one that sends a piece of it
+  /// back to peridynamics (m/s; empty: the scene's /pd/strike_speed and /pd/refracture_speed).
+  std::optional<double> strike_speed, refracture_speed;
 };
 
 struct Scene : SceneShape {
@@ -125,6 +132,16 @@ struct Scene : SceneShape {
   /// The seeding of object `k` (0 the object, k the k-th of `breakables`; k < 1 + breakables.size()):
   /// its own, or the scene's with the seed plus k, so that copies of one model are cut differently.
   SceneSeeding seedingOf(std::size_t k) const;
+  /// The object's own "material" and "pd" speeds where its entry of `objects` gives them (as
+  /// SceneBreakable's).
+  std::optional<sim::Material> object_material;
+  std::optional<double> object_strike_speed, object_refracture_speed;
+  /// The material of object `k` (numbered as for seedingOf): its own, or the scene's.
+  const sim::Material& materialOf(std::size_t k) const;
+  /// Object `k`'s own material, strike speed and refracture speed (empty where it takes the scene's).
+  const std::optional<sim::Material>& ownMaterial(std::size_t k) const;
+  double strikeSpeedOf(std::size_t k) const;     ///< m/s
+  double refractureSpeedOf(std::size_t k) const; ///< m/s
   // PD resolution.
   sim::PdMode mode = sim::PdMode::PerFragment;
   bool pd = true;              ///< false: the object stays whole (rigid only)

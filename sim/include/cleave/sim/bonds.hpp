@@ -33,6 +33,13 @@ struct MaterialPoints {
   /// ball of this radius. The paper's one-point-per-fragment mode gives each point its fragment's reach
   /// below its centroid, so that a fragment meets the ground with its surface, not its centre.
   std::vector<double> contact_radius;
+  /// Optional (empty: the solver's one density for every point), kg/m³, each positive: several bodies
+  /// of different materials in one solver (a world's PD phase).
+  std::vector<double> density;
+  /// Optional (empty: the PMB constants' s00 for every point): each point's critical stretch before
+  /// strengthening, positive. A bond between two points breaks beyond its draw times the smaller of
+  /// their two (as it does for the strengthened s0 of each).
+  std::vector<double> critical_stretch;
   std::size_t size() const { return position.size(); }
 };
 

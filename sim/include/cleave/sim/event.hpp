@@ -118,7 +118,20 @@ struct EventBody {
   bool whole = false;
   /// What messages call it (a scene's JSON path, "/objects/2"); empty: "body K", its index.
   std::string name;
+  /// Its own material (unset: EventOptions::material): its points' density, critical stretch and pair
+  /// friction, and its bonds' stiffness, in every PD phase. The fragments' masses are the caller's, at
+  /// its density. The bodies of one world share the horizon factor, stretch spread and compression α,
+  /// and their bulk moduli lie within kWorldStiffnessRange of the stiffest's (the phase's c is the
+  /// stiffest body's; each other body's bonds scale theirs by their K over its K, to the stiffness
+  /// codes' 1.2e-4).
+  std::optional<Material> material;
+  double strike_speed = 0;      ///< m/s: a strike that cuts it while whole; 0: EventOptions::strike_speed
+  double refracture_speed = -1; ///< m/s: a strike that sends a piece of it back to PD; < 0: the options'
 };
+
+/// The widest spread of bulk moduli among a world's breakable bodies: one PD phase steps them all at
+/// the stiffest's step, and the softest's bond stiffness is a code of the stiffest's.
+inline constexpr double kWorldStiffnessRange = 8;
 
 /// Cuts a world's body lazily, where it is first struck: `body` its index in EventOptions::bodies,
 /// `point` (m) the strike's point on it and `normal` the direction of the strike into it, both where
@@ -320,6 +333,9 @@ struct EventCluster {
   /// m/s: a contact closing faster than this on the cluster (of two or more fragments) stops the rigid
   /// phase for peridynamics (simulateRigidPhase's `struck`); 0: options.refracture_speed.
   double strike_speed = 0;
+  /// m/s: for a piece of two or more fragments, the speed that sends it back to PD when strike_speed
+  /// is 0; < 0: options.refracture_speed.
+  double refracture_speed = -1;
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity(); ///< the members' turn since time 0
   std::vector<Vec3> placed;                               ///< m: each member's centroid at the hand-over
   Vec3 velocity = Vec3::Zero();                           ///< m/s, of the cluster's centre of mass

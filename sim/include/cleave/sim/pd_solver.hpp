@@ -140,7 +140,10 @@ struct Obstacle {
 /// EnergyAccount::contact. Unbonded pairs from the contact list get no friction; the ground's friction acts at the
 /// point without a spin.
 struct PairFriction {
-  double coefficient = 0;       ///< Coulomb μ, >= 0 (0: off)
+  double coefficient = 0; ///< Coulomb μ, >= 0 (0: off)
+  /// Optional per point (empty: `coefficient` for every pair), each finite and >= 0: a pair takes the
+  /// smaller of its two points' μ. Friction is on where the largest of them is above 0.
+  std::vector<double> coefficients;
   double stiffness_ratio = 0.5; ///< tangential over normal stiffness, in (0, 1]
   double face_fraction =
       0.5; ///< the pressed faces' half-width a over the smaller R, in [0, 1] (0: no rolling resistance)
@@ -216,13 +219,16 @@ struct EnergyAccount {
 class PdSolver {
 public:
   /// Takes the points, their bonds and the PMB constants (micromodulus c in N/m⁶, critical stretch s00)
-  /// for a material of density ρ (kg/m³).
-  /// @return InvalidArgument for mismatched sizes, non-positive constants, or a given time step above
+  /// for a material of density ρ (kg/m³). Points that carry their own density or s00
+  /// (MaterialPoints::density, critical_stretch) take those instead; a bond's stiffness is c times its
+  /// stiffness factor, so bodies of other moduli give their bonds their own factors.
+  /// @return InvalidArgument for mismatched sizes, non-positive constants (a point's own density or
+  ///         s00 among them), or a given time step above
   ///         the stable one (the message gives the stable value) unless clamp_time_step.
   static Result<PdSolver> create(MaterialPoints points, BondNetwork bonds, const PmbConstants& pmb, double density,
                                  const SolverOptions& options = {});
 
-  /// The stable step at rest, s: safety · min_i sqrt(2ρ / k_i), with k_i = Σ_j λ f V_j c / |ξ_ij| (f the
+  /// The stable step at rest, s: safety · min_i sqrt(2ρ_i / k_i), with k_i = Σ_j λ f V_j c / |ξ_ij| (f the
   /// bond's stiffness factor) plus the ground's penalty stiffness and 2 K h for each indenter and
   /// dynamic sphere (their stiffness at a penetration of one spacing). create() refuses a scene where
   /// nothing bounds it (no bonds, ground or spheres) unless a time step is given.
