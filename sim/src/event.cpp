@@ -787,6 +787,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
   auto turn = [&](std::size_t f) -> Eigen::Matrix3d {
     return again ? flown.rotations[f] : Eigen::Matrix3d(Eigen::Matrix3d::Identity());
   };
+  // The thrown meshes' turns and spins: carried through the phase as they came.
+  const ImpactorTurns impactor_turns = again ? flown.impactor_turns : ImpactorTurns();
   const Vec3 u = o.up.normalized();
   const Vec3 g = o.gravity;
   const std::size_t frame_count = frameCount(o);
@@ -1043,7 +1045,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       if (!b.mesh) continue;
       const Vec3 at = again ? flown.balls[k].center : flight(b.position, b.velocity, t_flight_end);
       mesh::TriangleMesh placed = *b.mesh;
-      for (Vec3& v : placed.vertices) v += at - b.position;
+      const Eigen::Matrix3d turned = impactor_turns.turnOf(k);
+      for (Vec3& v : placed.vertices) v = at + turned * (v - b.position);
       auto field = colliderField(placed, region, voxel, reach + 3 * voxel);
       if (!field)
         return Status(field.status().code(), "impactor " + std::to_string(k) + ": " + field.status().message());
@@ -1262,7 +1265,9 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     }
     r.frames.push_back(std::move(poses));
     r.impactor_paths.push_back(impactorsNow());
-    r.impactor_turns.emplace_back(o.impactors.size(), Eigen::Quaterniond::Identity());
+    r.impactor_turns.emplace_back();
+    for (std::size_t k = 0; k < o.impactors.size(); ++k)
+      r.impactor_turns.back().push_back(Eigen::Quaterniond(impactor_turns.turnOf(k)).normalized());
     return {};
   };
 
@@ -1357,6 +1362,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
     }
     ended.balls = std::move(ordered);
   }
+  ended.impactor_turns = impactor_turns;
   ended.end = t_rigid;
   return ended;
 }
@@ -1365,7 +1371,7 @@ namespace {
 
 Status rigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                   std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o, EventResult& r,
-                  std::optional<FlightEnd>* struck_out, const Progress& progress);
+                  std::optional<FlightEnd>* struck_out, const Progress& progress, const ImpactorTurns& turns);
 
 // A whole body of a world that comes within this fraction of a struck body's size (the smaller box's
 // diagonal) is cut with it: it touches the struck one, and the strike loads it too.
@@ -1681,7 +1687,9 @@ Result<EventResult> simulateWorld(std::span<const EventFragment> given, const Ev
     std::snprintf(text, sizeof text, "struck at %.4f s (closing at %.3g m/s): to peridynamics, %zu pieces became %zu",
                   struck->end, struck->contact.speed, before, clusters.size());
     r.notes.push_back(text);
-    if (Status s = simulateRigidPhase(frags, clusters, ended->balls, ended->end, cur, r, struck, progress); !s)
+    if (Status s = simulateRigidPhase(frags, clusters, ended->balls, ended->end, cur, r, struck, progress,
+                                      ended->impactor_turns);
+        !s)
       return s;
   }
   if (r.frames.size() != frameCount(o)) return {ErrorCode::Degenerate, "internal: frames missing"};
@@ -1736,6 +1744,7 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
   // State handed to the rigid phase: per cluster, its fragments placed by one rigid motion.
   std::vector<EventCluster> clusters;
   std::vector<DynamicSphere> balls_after;
+  ImpactorTurns impactor_turns; // the thrown meshes', from one phase to the next
   double t_rigid = t_flight_end;
   r.piece.assign(n, 0);
 
@@ -1757,12 +1766,15 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     if (!ended) return ended.status();
     clusters = std::move(ended->clusters);
     balls_after = std::move(ended->balls);
+    impactor_turns = std::move(ended->impactor_turns);
     t_rigid = ended->end;
   }
   // Phase 3: rigid bodies, while there is time left and something to collide with; a piece struck
   // hard there goes back to peridynamics, with every other (secondary fracture).
   std::optional<FlightEnd> struck;
-  if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, struck, progress); !s) return s;
+  if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, struck, progress, impactor_turns);
+      !s)
+    return s;
   while (struck) {
     ++r.refractures;
     const std::size_t before = clusters.size();
@@ -1770,10 +1782,14 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
     if (!ended) return ended.status();
     clusters = std::move(ended->clusters);
     balls_after = std::move(ended->balls);
+    impactor_turns = std::move(ended->impactor_turns);
     t_rigid = ended->end;
     r.notes.push_back("struck again at " + std::to_string(struck->end) + " s: back to peridynamics, " +
                       std::to_string(before) + " pieces became " + std::to_string(clusters.size()));
-    if (Status s = simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, struck, progress); !s) return s;
+    if (Status s =
+            simulateRigidPhase(fragments, clusters, balls_after, t_rigid, o, r, struck, progress, impactor_turns);
+        !s)
+      return s;
   }
   for (const EventCluster& c : clusters)
     for (std::uint32_t f : c.members) r.piece[f] = c.members.front();
@@ -1786,22 +1802,52 @@ Result<EventResult> simulateEventHere(std::span<const EventFragment> fragments, 
 
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
-                          EventResult& r, const Progress& progress) {
-  return rigidPhase(fragments, clusters, balls_after, t_rigid, o, r, nullptr, progress);
+                          EventResult& r, const Progress& progress, const ImpactorTurns& turns) {
+  return rigidPhase(fragments, clusters, balls_after, t_rigid, o, r, nullptr, progress, turns);
 }
 
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o,
-                          EventResult& r, std::optional<FlightEnd>& struck, const Progress& progress) {
-  return rigidPhase(fragments, clusters, balls_after, t_rigid, o, r, &struck, progress);
+                          EventResult& r, std::optional<FlightEnd>& struck, const Progress& progress,
+                          const ImpactorTurns& turns) {
+  return rigidPhase(fragments, clusters, balls_after, t_rigid, o, r, &struck, progress, turns);
 }
 
 namespace {
 
+// The rigid step of a world with thrown meshes: a world has no closed-form first contact, and a mesh
+// that moves more than kThrownTravelOfSize of the smaller of its own size and the thinnest whole body's
+// in one step sinks into what it meets so deep that the contact pushes it out sideways (a 4 cm brick at
+// 10 m/s passed over a 5 cm cube at 1/240 s). The options' step, divided by the fewest whole numbers
+// up to kMostThrownDivisions that keep each thrown mesh within it at its speed when the phase begins.
+constexpr double kThrownTravelOfSize = 0.5;
+constexpr double kMostThrownDivisions = 16;
+double thrownStep(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
+                  std::span<const DynamicSphere> balls, const EventOptions& o) {
+  if (o.bodies.empty()) return o.rigid_step;
+  double thinnest = HUGE_VAL;
+  for (const EventCluster& c : clusters) {
+    if (!(c.strike_speed > 0)) continue; // (a piece of a broken body: its debris is met as it comes)
+    mesh::Aabb box;
+    for (std::uint32_t f : c.members)
+      for (const Vec3& p : fragments[f].mesh->vertices) box.extend(p);
+    thinnest = std::min(thinnest, box.extent().minCoeff());
+  }
+  double divisions = 1;
+  for (std::size_t k = 0; k < balls.size() && k < o.impactors.size(); ++k) {
+    if (!o.impactors[k].mesh) continue;
+    const double size = std::min(thinnest, mesh::vertexBounds(*o.impactors[k].mesh).extent().minCoeff());
+    const double travel = balls[k].velocity.norm() * o.rigid_step;
+    if (size > 0 && travel > kThrownTravelOfSize * size)
+      divisions = std::max(divisions, std::min(kMostThrownDivisions, std::ceil(travel / (kThrownTravelOfSize * size))));
+  }
+  return o.rigid_step / divisions;
+}
+
 // The rigid phase; with `struck`, watching for strikes (simulateRigidPhase's second overload).
 Status rigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                   std::span<const DynamicSphere> balls_after, double t_rigid, const EventOptions& o, EventResult& r,
-                  std::optional<FlightEnd>* struck_out, const Progress& progress) {
+                  std::optional<FlightEnd>* struck_out, const Progress& progress, const ImpactorTurns& turns) {
   std::optional<FlightEnd> never;
   std::optional<FlightEnd>& struck = struck_out ? *struck_out : never;
   struck.reset();
@@ -1860,7 +1906,9 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
       r.frames.push_back(std::move(poses));
       r.impactor_paths.emplace_back();
       for (const DynamicSphere& b : balls_after) r.impactor_paths.back().push_back(flight(b.center, b.velocity, dt));
-      r.impactor_turns.emplace_back(balls_after.size(), Eigen::Quaterniond::Identity());
+      r.impactor_turns.emplace_back();
+      for (std::size_t k = 0; k < balls_after.size(); ++k)
+        r.impactor_turns.back().push_back(Eigen::Quaterniond(turns.turnOf(k)).normalized());
     }
     last = r.frames.back();
     const double dt = frameTime(frame_count - 1) - t_rigid;
@@ -1874,7 +1922,7 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
     RigidWorldOptions wo;
     wo.gravity = g;
     if (o.ground) wo.ground = RigidGround{u, o.ground->height, o.ground->friction, o.ground->restitution};
-    wo.step = o.rigid_step;
+    wo.step = thrownStep(fragments, clusters, balls_after, o);
     wo.rest_speed = o.rest_speed;
     for (const EventCollider& c : o.colliders) {
       if (!c.mesh) return {ErrorCode::InvalidArgument, "a static collider has no mesh"};
@@ -1921,11 +1969,14 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
         if (auto s = world.addSphere(b.radius, b.mass, b.center, b.velocity, 0.5, b.restitution); !s) return s.status();
         continue;
       }
+      // (Turned as it came: the phases before may have spun it.)
       mesh::TriangleMesh placed = *shape;
-      for (Vec3& v : placed.vertices) v += b.center - o.impactors[k].position;
+      const Eigen::Matrix3d turn = turns.turnOf(k);
+      for (Vec3& v : placed.vertices) v = b.center + turn * (v - o.impactors[k].position);
       RigidBodySpec spec;
       spec.mass = b.mass;
       spec.velocity = b.velocity;
+      spec.angular_velocity = turns.spinOf(k);
       spec.friction = o.ground ? o.ground->friction : 0.5;
       spec.restitution = b.restitution;
       spec.hulls.push_back(convexHullCorners(placed.vertices));
@@ -1943,6 +1994,8 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
              Vec3(e.y() * e.y() + e.z() * e.z(), e.x() * e.x() + e.z() * e.z(), e.x() * e.x() + e.y() * e.y()))
                 .asDiagonal();
       }
+      // (Swept for continuous collision as the sphere its box holds: it meets a body at speed face on.)
+      spec.sweep_radius = 0.5 * mesh::vertexBounds(placed).extent().minCoeff();
       offset[k] = b.center - spec.centroid;
       auto added = world.addBody(spec);
       if (!added)
@@ -1992,7 +2045,6 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
     double t = t_rigid;
     // Secondary fracture: the pieces of two or more fragments are watched for a strike, and every
     // body's state before each step is kept to go back to.
-    // (Not with mesh impactors: a return would need their turn, which the PD phase does not carry.)
     // Each cluster's strike speed (0: not watched): its own, else the options' refracture speed.
     std::vector<double> strike(clusters.size(), 0.0);
     // (A whole body of a world, not yet cut, is one fragment with its own strike speed.)
@@ -2002,8 +2054,6 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
                     : clusters[k].refracture_speed >= 0 ? clusters[k].refracture_speed
                                                         : o.refracture_speed;
     const bool watch = struck_out && r.refractures < o.max_refractures + o.bodies.size() &&
-                       std::none_of(o.impactors.begin(), o.impactors.end(),
-                                    [](const EventImpactor& b) { return b.mesh != nullptr; }) &&
                        std::any_of(strike.begin(), strike.end(), [](double v) { return v > 0; });
     std::vector<Pose> pose_before(watch ? world.bodies() : 0);
     std::vector<Vec3> v_before(pose_before.size()), w_before(pose_before.size());
@@ -2017,7 +2067,8 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
         for (std::size_t k = clusters.size(); k < world.bodies(); ++k) {
           const Pose p = world.pose(k);
           r.impactor_paths.back().push_back(p.position + p.rotation * offset[k - clusters.size()]);
-          r.impactor_turns.back().push_back(p.rotation);
+          r.impactor_turns.back().push_back(
+              Eigen::Quaterniond(p.rotation.toRotationMatrix() * turns.turnOf(k - clusters.size())).normalized());
         }
         ++next_frame;
         continue;
@@ -2063,7 +2114,7 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
         if (hit < clusters.size()) {
           // Back to the step's start: every piece as it was, each fragment placed by its piece's pose.
           FlightEnd back;
-          back.end = t - o.rigid_step;
+          back.end = t - wo.step;
           back.centroids.resize(n);
           back.rotations.resize(n);
           back.velocities.resize(n);
@@ -2083,17 +2134,22 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
           }
           for (std::size_t b = 0; b < balls_after.size(); ++b) {
             DynamicSphere ball = balls_after[b];
-            ball.center = pose_before[clusters.size() + b].position;
+            const Pose& p = pose_before[clusters.size() + b];
+            // (A mesh's point, which its path follows, moved and turned with its body; its centroid's
+            // velocity, which carries its momentum; its turn since time 0 and its spin.)
+            ball.center = p.position + p.rotation * offset[b];
             ball.velocity = v_before[clusters.size() + b];
             ball.touch.clear();
             ball.touches.clear();
             back.balls.push_back(std::move(ball));
+            back.impactor_turns.turn.push_back(p.rotation.toRotationMatrix() * turns.turnOf(b));
+            back.impactor_turns.spin.push_back(w_before[clusters.size() + b]);
           }
           back.velocity = v_before[hit];
           back.struck_pieces = {std::uint32_t(hit)};
           const int other = strike_contact.a == int(hit) ? strike_contact.b : strike_contact.a;
           if (other >= 0 && std::size_t(other) < clusters.size()) back.struck_pieces.push_back(std::uint32_t(other));
-          back.contact.time = t - o.rigid_step;
+          back.contact.time = t - wo.step;
           back.contact.point = strike_contact.point;
           back.contact.speed = jump;
           // (The contact's normal points from b toward a.)
@@ -2101,14 +2157,14 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
           // The strike came within the step: the PD phase runs over it (and a quarter step more), then
           // until it is quiet (no bond broken for quiet_crossings, the stored energy down from its
           // peak). Two steps' hold had each return's phase run 8 ms of steps of 0.4 µs for a glass.
-          back.hold = 1.25 * o.rigid_step;
+          back.hold = 1.25 * wo.step;
           struck = std::move(back);
           char text[200];
           std::snprintf(text, sizeof text,
                         "; until a piece of %zu fragments was struck at %.4f s (closing at %.3g m/s)",
-                        clusters[hit].members.size(), t - o.rigid_step, jump);
+                        clusters[hit].members.size(), t - wo.step, jump);
           struck_by = text;
-          t -= o.rigid_step;
+          t -= wo.step;
           break;
         }
       }
@@ -2176,7 +2232,7 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
                    ""};
     ph.summary = std::to_string(clusters.size()) + " bodies" +
                  (balls_after.empty() ? "" : " and " + std::to_string(balls_after.size()) + " spheres") + ", " +
-                 std::to_string(steps) + " steps of " + std::to_string(o.rigid_step) + " s; " +
+                 std::to_string(steps) + " steps of " + std::to_string(wo.step) + " s; " +
                  (r.at_rest ? "all pieces at rest from " + std::to_string(r.rest_time) + " s"
                             : "pieces still moving at the end") +
                  "; still bodies fixed " + std::to_string(world.sleepCounts().fixings) + " times, freed " +

@@ -726,10 +726,6 @@ Status validate(const Scene& s) {
                                                   : s.breakables.front().json_path + ": several objects that break";
     if (s.pd && s.mode == sim::PdMode::Volumetric)
       r.fail("/pd/mode", "volumetric, but " + what + " need one point per fragment (mode fragment)");
-    for (std::size_t k = 0; k < s.impactors.size(); ++k)
-      if (thrownImpactor(s, k))
-        r.fail("/impactors/" + std::to_string(k),
-               "a thrown mesh, but " + what + " (a world of bodies) meet balls only for now");
   }
   within("/gravity", s.gravity, kMaxGravity, "stronger than 10,000 m/s^2");
   // Seeding and PD.

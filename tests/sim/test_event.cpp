@@ -750,6 +750,72 @@ TEST(Event, BodiesGivenWholeAreCutWhereTheyAreFirstStruckAndOnlyThen) {
   EXPECT_FALSE(simulateEvent(whole.fragments, whole.whole(), uncut).isOk());
 }
 
+// A thrown mesh in a world (EventImpactor::mesh with EventOptions::bodies): a 4 cm brick thrown at
+// 10 m/s at the top of a column of two cubes on the ground; a second column stands 3 m further on.
+// The brick strikes the first column (found by the rigid phase, whose step the brick's speed divides:
+// at 1/240 s it passed over the cube) and breaks it, tumbles on and strikes the second; each PD phase
+// pushes with it as a moving obstacle, turned as it came, and hands its turn and spin to the rigid
+// phase after it. Its turn is the same through each PD phase's frames, runs on from each phase to the
+// next without a jump (one that dropped it would snap the brick back to its first pose, over 0.3 rad
+// away by the second strike), every switch books momentum and energy, and the frames are the same to
+// the bit on one thread.
+TEST(Event, AThrownMeshInAWorldBreaksWhatItStrikesAndKeepsItsTurnThroughEveryPhase) {
+  Blocks b;
+  for (int column = 0; column < 2; ++column)
+    for (int k = 0; k < 2; ++k) b.add(Vec3(0.05, 0.05, 0.05), Vec3(3.0 * column, 0, 0.025 + 0.05 * k));
+  mesh::TriangleMesh brick = mesh::makeBox(Vec3(0.04, 0.04, 0.04));
+  const Vec3 start(-0.3, 0.01, 0.09);
+  for (Vec3& v : brick.vertices) v += start;
+  EventOptions o;
+  o.material = materialPreset("glass").value();
+  o.ground = EventGround{0, 0.6, 0.15};
+  o.duration = 0.8, o.frame_rate = 240;
+  o.bodies.push_back({{0, 1}, Vec3::Zero(), Vec3::Zero()});
+  o.bodies.push_back({{2, 3}, Vec3::Zero(), Vec3::Zero()});
+  EventImpactor thrown;
+  thrown.mass = 0.3, thrown.position = start, thrown.velocity = Vec3(10, 0, 0), thrown.mesh = &brick;
+  thrown.restitution = 0.5;
+  o.impactors.push_back(thrown);
+  auto r = simulateEvent(b.fragments, b.whole(), o);
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  // The first strike when the brick's face reaches the cube's (0.255 m at 10 m/s), within a step.
+  ASSERT_GE(r->contact_time, 0.0);
+  EXPECT_NEAR(r->contact_time, 0.255 / 10, o.rigid_step);
+  EXPECT_GE(r->refractures, 2u);
+  EXPECT_GT(piecesAmong(*r, 0, 2), 1u) << "the first column broke";
+  EXPECT_GT(piecesAmong(*r, 2, 4), 1u) << "the second column broke";
+  expectSwitchesBooked(*r);
+  ASSERT_EQ(r->impactor_turns.size(), r->frames.size());
+  ASSERT_EQ(r->impactor_paths.size(), r->frames.size());
+  auto turnAt = [&](std::size_t k) { return r->impactor_turns[k][0]; };
+  for (std::size_t k = 1; k < r->frames.size(); ++k) {
+    EXPECT_LT(turnAt(k).angularDistance(turnAt(k - 1)), 0.3) << "frame " << k;
+    EXPECT_LT((r->impactor_paths[k][0] - r->impactor_paths[k - 1][0]).norm(), 1.01 * 10 / o.frame_rate) << k;
+  }
+  std::size_t pd_phases = 0;
+  double carried = 0; // the brick's turn through the last PD phase, from its first pose
+  for (const PhaseRecord& ph : r->phases) {
+    if (ph.name.rfind("peridynamics", 0) != 0) continue;
+    ++pd_phases;
+    const auto first = std::size_t(std::ceil(ph.start * o.frame_rate - 1e-9));
+    for (std::size_t k = first + 1; k < r->frames.size() && double(k) / o.frame_rate <= ph.end; ++k)
+      EXPECT_EQ(turnAt(k).coeffs(), turnAt(first).coeffs()) << ph.name << ", frame " << k;
+    if (first < r->frames.size()) carried = turnAt(first).angularDistance(Eigen::Quaterniond::Identity());
+  }
+  EXPECT_GE(pd_phases, 2u);
+  EXPECT_GT(carried, 0.3) << "the brick had turned before its second strike";
+  EventOptions one = o;
+  one.threads = 1;
+  auto alone = simulateEvent(b.fragments, b.whole(), one);
+  ASSERT_TRUE(alone.isOk()) << alone.status().message();
+  ASSERT_EQ(alone->frames.size(), r->frames.size());
+  for (std::size_t k = 0; k < r->frames.size(); ++k) {
+    ASSERT_EQ(alone->impactor_paths[k][0], r->impactor_paths[k][0]) << "frame " << k;
+    for (std::size_t f = 0; f < r->frames[k].size(); ++f)
+      ASSERT_EQ(alone->frames[k][f].position, r->frames[k][f].position) << "frame " << k << ", fragment " << f;
+  }
+}
+
 // Each body its own material (EventBody::material): two rows of four cubes on the ground, 1 m apart,
 // each struck from above by a ball at 15 m/s in the same instant, so that one PD phase holds both.
 // One row is glass; the other is half as stiff, a hundred thousand times tougher (s00 × 447) and twice as

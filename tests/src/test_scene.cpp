@@ -1165,8 +1165,8 @@ TEST(Scene, TheObjectsListIsCheckedByPath) {
                           {"mass", 1},
                           {"position", {2, 0, 1}},
                           {"velocity", {-5, 0, 0}}};
-  EXPECT_NE(message({{"objects", {box, thrown}}, {"impactors", {brick}}}).find("/impactors/0: a thrown mesh"),
-            std::string::npos);
+  // (A thrown mesh is taken: Scene.AThrownMeshBreaksAnObjectOfAWorld.)
+  EXPECT_TRUE(parse({{"objects", {box, thrown}}, {"impactors", {brick}}}).isOk());
   nlohmann::json sticky = thrown;
   sticky["friction"] = 0.5;
   EXPECT_NE(message({{"objects", {box, sticky}}}).find("/objects/1/friction: unknown key"), std::string::npos);
@@ -1699,4 +1699,38 @@ TEST(Scene, EachObjectBreaksAsItsOwnMaterialAndStrikeSpeedSay) {
             std::string::npos);
   EXPECT_NE(refusal(R"("preset": "porcelain")", R"("preset": "steel")").find("/objects/1/material/preset: unknown"),
             std::string::npos);
+}
+
+// A thrown mesh in a world of bodies, from a scene file: a 6 cm steel box (a primitive impactor)
+// thrown at 12 m/s at the first of two glass boxes on the ground, the second 2 m to its side. The world
+// takes it (it refused thrown meshes before): the first box is cut where the brick strikes it, the
+// second, which nothing reaches, stays whole, and every switch books momentum and energy.
+TEST(Scene, AThrownMeshBreaksAnObjectOfAWorld) {
+  const std::string text = R"({
+    "objects": [
+      {"primitive": "box", "dimensions": [0.1, 0.1, 0.1], "position": [0, 0, 0.05]},
+      {"primitive": "box", "dimensions": [0.1, 0.1, 0.1], "position": [0, 2, 0.05]}
+    ],
+    "impactors": [{"primitive": "box", "dimensions": [0.06, 0.06, 0.06], "position": [-0.4, 0, 0.06], "mass": 1.5,
+                   "velocity": [12, 0, 0], "restitution": 0.5}],
+    "ground": {"height": 0}, "seeding": {"count": 12, "seed": 2}, "duration": 0.5,
+    "outputs": {"fragments": false, "gltf": false}})";
+  auto scene = parseScene(text, "thrown.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  auto r = runScene(scene.value());
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_TRUE(r->event.has_value());
+  std::vector<std::size_t> per_object(2, 0);
+  for (const SceneFragment& f : r->fragments) ++per_object[f.object];
+  EXPECT_GT(per_object[0], 1u) << "the struck box is cut";
+  EXPECT_EQ(per_object[1], 1u) << "the other stays whole";
+  std::set<std::uint32_t> pieces;
+  for (const SceneFragment& f : r->fragments)
+    if (f.object == 0) pieces.insert(f.piece);
+  EXPECT_GT(pieces.size(), 1u) << "and breaks";
+  ASSERT_FALSE(r->event->switches.empty());
+  for (const sim::PhaseSwitch& s : r->event->switches) {
+    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
+    EXPECT_LT(s.energy_error, 1e-9) << s.name;
+  }
 }

@@ -294,6 +294,18 @@ struct FirstContact {
 Result<FirstContact> firstContact(const mesh::TriangleMesh& object, const EventOptions& options);
 
 /// What the flight hands to the next phase: the object at its first contact (or at the end).
+/// The thrown meshes' turns and spins (EventImpactor::mesh) as one phase hands them to the next: per
+/// impactor, in their order (a ball's entries are unused). Empty: unturned and still. A PD phase
+/// moves a mesh without turning it (its milliseconds), and hands its turn and spin on as they came.
+struct ImpactorTurns {
+  std::vector<Eigen::Matrix3d> turn; ///< since time 0, world axes
+  std::vector<Vec3> spin;            ///< rad/s, world axes
+  Eigen::Matrix3d turnOf(std::size_t k) const {
+    return k < turn.size() ? turn[k] : Eigen::Matrix3d(Eigen::Matrix3d::Identity());
+  }
+  Vec3 spinOf(std::size_t k) const { return k < spin.size() ? spin[k] : Vec3(Vec3::Zero()); }
+};
+
 struct FlightEnd {
   FirstContact contact;         ///< as firstContact found it (negative time: nothing is ever hit)
   double end = 0;               ///< s: the contact, or the duration when nothing is hit before it
@@ -302,12 +314,12 @@ struct FlightEnd {
   std::vector<Vec3> centroids;  ///< m: each fragment's centroid at `end`
   /// A return to peridynamics from the rigid phase (secondary fracture) starts from pieces that have
   /// moved apart and turned; all empty after a flight.
-  std::vector<Eigen::Matrix3d> rotations;      ///< per fragment: its turn since time 0
-  std::vector<Vec3> velocities;                ///< per fragment: its centroid's velocity, m/s
-  std::vector<Vec3> angular_velocities;        ///< per fragment: its piece's spin, rad/s
-  std::vector<std::uint32_t> piece;            ///< per fragment: its piece; bonds join one piece's only
-  std::vector<DynamicSphere> balls;            ///< the impactors as they are at `end` (a mesh's: its point)
-  std::vector<Eigen::Matrix3d> impactor_turns; ///< per impactor: its turn since time 0 (empty: none)
+  std::vector<Eigen::Matrix3d> rotations; ///< per fragment: its turn since time 0
+  std::vector<Vec3> velocities;           ///< per fragment: its centroid's velocity, m/s
+  std::vector<Vec3> angular_velocities;   ///< per fragment: its piece's spin, rad/s
+  std::vector<std::uint32_t> piece;       ///< per fragment: its piece; bonds join one piece's only
+  std::vector<DynamicSphere> balls;       ///< the impactors as they are at `end` (a mesh's: its point)
+  ImpactorTurns impactor_turns;           ///< the thrown meshes' turns and spins at `end`
   double hold = 0; ///< s: the PD phase runs at least this long (a return: until the strike has come)
   /// A strike in the rigid phase: the struck piece's index in the phase's clusters, then the other
   /// one's when the strike came from another piece (empty after a flight).
@@ -379,6 +391,7 @@ struct PdPhaseEnd {
   double end = 0;                     ///< s: when the PD phase stopped
   std::vector<EventCluster> clusters; ///< the pieces: fragments whose bonds still join them
   std::vector<DynamicSphere> balls;   ///< the impactors at `end`, in their order (a mesh's: its point)
+  ImpactorTurns impactor_turns;       ///< the thrown meshes' turns and spins, as they came
 };
 
 /// The event's second phase, on its own: from the flight's end (`flown`: the object at its first
@@ -408,23 +421,25 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
 /// fly on in closed form. It appends frames `result.frames.size()` onwards (frame k at k / frame_rate)
 /// to `result.frames` and `result.impactor_paths`, and sets `final_pose`, `final_velocity`, `at_rest`,
 /// `rest_time`, `separation`, `overlap_left` and the "rigid" PhaseRecord. `progress` gets "rigid".
+/// A thrown mesh starts turned and spinning as `turns` says (a PD phase's PdPhaseEnd::impactor_turns).
 /// Preconditions: each fragment in exactly one cluster, `placed` one per member.
 /// @return InvalidArgument when a cluster breaks those, a fragment's hull is flat (named), the
 ///         duration or frame rate is not positive and finite, the start, up, gravity or velocity is
 ///         not finite (or up is zero); Cancelled when `progress` says stop.
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls, double start, const EventOptions& options,
-                          EventResult& result, const Progress& progress = {});
+                          EventResult& result, const Progress& progress = {}, const ImpactorTurns& turns = {});
 /// The same, stopping where a piece of two or more fragments is struck (a contact closing faster
-/// than its EventCluster::strike_speed, or options.refracture_speed where that is 0; neither with a
-/// thrown mesh, whose turn a return cannot carry): `struck` is then set to the state of every piece
-/// and ball before the step that struck it (its `end` that step's start, its `piece` the pieces'
-/// indices in `clusters`, its `contact` the strike's time, point, normal out of the struck piece and
-/// closing speed), the frames end before it, and the phase is recorded as "rigid, until struck".
-/// Unset: it ran to the end, as the overload above.
+/// than its EventCluster::strike_speed, or options.refracture_speed where that is 0): `struck` is
+/// then set to the state of every piece and ball before the step that struck it (its `end` that
+/// step's start, its `piece` the pieces' indices in `clusters`, its `contact` the strike's time,
+/// point, normal out of the struck piece and closing speed; a thrown mesh's point in `balls`, its turn
+/// and spin in `impactor_turns`), the frames end before it, and the phase is recorded as "rigid,
+/// until struck". Unset: it ran to the end, as the overload above.
 Status simulateRigidPhase(std::span<const EventFragment> fragments, std::span<const EventCluster> clusters,
                           std::span<const DynamicSphere> balls, double start, const EventOptions& options,
-                          EventResult& result, std::optional<FlightEnd>& struck, const Progress& progress = {});
+                          EventResult& result, std::optional<FlightEnd>& struck, const Progress& progress = {},
+                          const ImpactorTurns& turns = {});
 
 /// Runs the event for the pre-fractured object (`fragments`, which make up `object`).
 /// `progress` gets the stages "flight", "peridynamics" and "rigid" (each to 1 when it is done);
