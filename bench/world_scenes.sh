@@ -72,8 +72,8 @@ print(f"{'scene':24} {'fragments':>9} {'pieces':>6} {'scene s':>8} {'single s':>
 first_node = "StandingGlass"  # cafe-table-and-glasses.glb's first node that breaks
 scenes = sys.argv[5].split() if len(sys.argv) > 5 and sys.argv[5] else [
     "shelf-of-glasses", "stack-of-plates", "cafe-table-and-glasses", "glass-onto-cafe-table", "ball-through-pane",
-    "box-onto-box", "box-dropped-then-struck"]
-sizes = {"stack-of-plates": 0.27, "ball-through-pane": 0.6, "box-onto-box": 0.2, "box-dropped-then-struck": 0.2}
+    "box-onto-box", "box-dropped-then-struck", "mug-onto-plate"]
+sizes = {"stack-of-plates": 0.27, "mug-onto-plate": 0.27, "ball-through-pane": 0.6, "box-onto-box": 0.2, "box-dropped-then-struck": 0.2}
 for name in scenes:
     scene = load(name)
     t_world, r = run(scene, name)

@@ -1462,6 +1462,37 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   for (std::size_t k = 0; k < 3; ++k) EXPECT_GT(pieces[k].size(), 2u) << "plate " << k << " broke";
 }
 
+// Each object its own material (data/scenes/mug-onto-plate.json): a porcelain mug let go 0.5 m above
+// a glass dinner plate on the ground. The plate is cut where the mug strikes it (the mug, an open
+// mesh as placed, is cut at the start); both break, each fragment weighs its volume at its object's
+// density and names its material, the pieces come to rest, every switch is booked, and none ends
+// more than 0.3% of the plate's size below the ground.
+TEST(Scene, AMugOfPorcelainBreaksAPlateOfGlassEachAsItsMaterialSays) {
+  auto scene = loadScene(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/mug-onto-plate.json");
+  ASSERT_TRUE(scene.isOk()) << scene.status().message();
+  ASSERT_EQ(scene->breakables.size(), 1u);
+  EXPECT_EQ(scene->materialOf(0).name, "glass");
+  EXPECT_EQ(scene->materialOf(1).name, "porcelain");
+  scene->fragment_format.reset();
+  scene->gltf = false;
+  auto r = runScene(scene.value());
+  ASSERT_TRUE(r.isOk()) << r.status().message();
+  ASSERT_TRUE(r->event);
+  const sim::EventResult& ev = *r->event;
+  expectSwitchesBooked(ev, 1e-9);
+  EXPECT_TRUE(ev.at_rest);
+  const double density[2] = {sim::materialPreset("glass")->density, sim::materialPreset("porcelain")->density};
+  std::vector<std::set<std::uint32_t>> pieces(2);
+  for (const SceneFragment& f : r->fragments) {
+    ASSERT_LT(f.object, 2u);
+    pieces[f.object].insert(f.piece);
+    EXPECT_NEAR(f.mass, density[f.object] * f.volume, 1e-9 * f.mass) << "fragment " << f.id;
+    EXPECT_GT(f.lowest_point, -0.003 * 0.27) << "fragment " << f.id << " below the ground";
+  }
+  EXPECT_GT(pieces[0].size(), 2u) << "the plate broke";
+  EXPECT_GT(pieces[1].size(), 2u) << "the mug broke";
+}
+
 // A scene given as a glTF file made in Blender (data/scenes/cafe-table-and-glasses.glb): every mesh
 // node is an object where the file puts it, the table static by the file's extras, its friction from
 // the scene file, and the glass let go above the other strikes it when its fall from where the file
