@@ -67,6 +67,16 @@ void expectSwitchesBooked(const sim::EventResult& ev, double tolerance) {
   }
 }
 
+// How many fragments each of `objects` objects of a scene's run ended with (SceneFragment::object).
+std::vector<std::size_t> fragmentsPerObject(const SceneResult& r, std::size_t objects) {
+  std::vector<std::size_t> per_object(objects, 0);
+  for (const SceneFragment& f : r.fragments) {
+    EXPECT_LT(f.object, objects) << "fragment " << f.id;
+    if (f.object < objects) ++per_object[f.object];
+  }
+  return per_object;
+}
+
 // A 20 cm glass box, tilted so that a corner lands first, dropped from `height` metres.
 nlohmann::json boxDrop(double height) {
   return {{"object", {{"primitive", "box"}, {"dimensions", {0.2, 0.2, 0.2}}, {"rotation", {20, 10, 0}}}},
@@ -1700,16 +1710,12 @@ TEST(Scene, EachObjectBreaksAsItsOwnMaterialAndStrikeSpeedSay) {
   auto d = runScene(dropped.value());
   ASSERT_TRUE(d.isOk()) << d.status().message();
   ASSERT_TRUE(d->event.has_value());
-  std::vector<std::size_t> per_object(3, 0);
-  for (const SceneFragment& f : d->fragments) ++per_object[f.object];
+  const std::vector<std::size_t> per_object = fragmentsPerObject(d.value(), 3);
   EXPECT_EQ(per_object[0], 1u) << "the glass box is struck at less than its 50 m/s";
   EXPECT_GT(per_object[1], 1u) << "the porcelain box is cut where it strikes";
   EXPECT_EQ(per_object[2], 1u) << "nothing strikes the third";
   ASSERT_FALSE(d->event->switches.empty());
-  for (const sim::PhaseSwitch& s : d->event->switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(*d->event, 1e-9);
   // Refusals, by path.
   auto refusal = [&](const std::string& from, const std::string& to) {
     std::string bad = text;
@@ -1751,8 +1757,7 @@ TEST(Scene, AThrownMeshBreaksAnObjectOfAWorld) {
   auto r = runScene(scene.value());
   ASSERT_TRUE(r.isOk()) << r.status().message();
   ASSERT_TRUE(r->event.has_value());
-  std::vector<std::size_t> per_object(2, 0);
-  for (const SceneFragment& f : r->fragments) ++per_object[f.object];
+  const std::vector<std::size_t> per_object = fragmentsPerObject(r.value(), 2);
   EXPECT_GT(per_object[0], 1u) << "the struck box is cut";
   EXPECT_EQ(per_object[1], 1u) << "the other stays whole";
   std::set<std::uint32_t> pieces;
@@ -1760,8 +1765,5 @@ TEST(Scene, AThrownMeshBreaksAnObjectOfAWorld) {
     if (f.object == 0) pieces.insert(f.piece);
   EXPECT_GT(pieces.size(), 1u) << "and breaks";
   ASSERT_FALSE(r->event->switches.empty());
-  for (const sim::PhaseSwitch& s : r->event->switches) {
-    EXPECT_LT(s.momentum_error, 1e-9) << s.name;
-    EXPECT_LT(s.energy_error, 1e-9) << s.name;
-  }
+  expectSwitchesBooked(*r->event, 1e-9);
 }
