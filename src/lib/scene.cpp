@@ -231,10 +231,10 @@ sim::Material parseMaterial(Reader& r, const json& jm, const std::string& path, 
   out.stretch_spread = r.number(jm, path, "spread", out.stretch_spread);
   out.compression_alpha = r.number(jm, path, "alpha", out.compression_alpha);
   out.fragment_friction = r.number(jm, path, "friction", out.fragment_friction);
-  if (base && out.name == base->name &&
-      (out.density != base->density || out.bulk_modulus != base->bulk_modulus ||
-       out.fracture_energy != base->fracture_energy || out.fragment_friction != base->fragment_friction))
-    out.name += " (" + path + ")";
+  // (An object's material with values of its own is named by its path too: "glass (/objects/2/material)".)
+  bool own_values = false;
+  for (const auto& kv : jm.items()) own_values = own_values || kv.key() != "preset";
+  if (base && own_values) out.name += " (" + path + ")";
   return out;
 }
 
