@@ -1994,8 +1994,6 @@ Status rigidPhase(std::span<const EventFragment> fragments, std::span<const Even
              Vec3(e.y() * e.y() + e.z() * e.z(), e.x() * e.x() + e.z() * e.z(), e.x() * e.x() + e.y() * e.y()))
                 .asDiagonal();
       }
-      // (Swept for continuous collision as the sphere its box holds: it meets a body at speed face on.)
-      spec.sweep_radius = 0.5 * mesh::vertexBounds(placed).extent().minCoeff();
       offset[k] = b.center - spec.centroid;
       auto added = world.addBody(spec);
       if (!added)

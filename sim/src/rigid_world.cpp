@@ -242,8 +242,7 @@ struct RigidWorld::Impl {
   }
 
   btRigidBody* add(btCollisionShape* shape, double mass, const Eigen::Matrix3d& principal, const Vec3& moments,
-                   const Vec3& centre, const Vec3& v, const Vec3& w, double friction, double restitution, double size,
-                   double sweep_radius) {
+                   const Vec3& centre, const Vec3& v, const Vec3& w, double friction, double restitution, double size) {
     btTransform start;
     start.setBasis(bt(principal));
     start.setOrigin(bt(centre));
@@ -266,7 +265,7 @@ struct RigidWorld::Impl {
     body->setAngularVelocity(bt(w));
     // Continuous collision for pieces that move more than half their size in one step.
     body->setCcdMotionThreshold(0.5 * size);
-    body->setCcdSweptSphereRadius(sweep_radius > 0 ? sweep_radius : 0.25 * size);
+    body->setCcdSweptSphereRadius(0.25 * size);
     body->setUserIndex(int(entries.size()));
     world.addRigidBody(body.get());
     btRigidBody* raw = body.get();
@@ -500,10 +499,8 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
   }
   btCollisionShape* shape = compound.get();
   m.shapes.push_back(std::move(compound));
-  if (!(b.sweep_radius >= 0) || !std::isfinite(b.sweep_radius))
-    return {ErrorCode::InvalidArgument, "a rigid body's sweep radius must be zero or positive"};
   m.add(shape, b.mass, axes, es.eigenvalues(), b.centroid, b.velocity, b.angular_velocity, b.friction, b.restitution,
-        size, b.sweep_radius);
+        size);
   return m.entries.size() - 1;
 }
 
@@ -516,7 +513,7 @@ Result<std::size_t> RigidWorld::addSphere(double radius, double mass, const Vec3
   m.shapes.push_back(std::make_unique<btSphereShape>(radius));
   const double moment = 0.4 * mass * radius * radius;
   m.add(m.shapes.back().get(), mass, Eigen::Matrix3d::Identity(), Vec3::Constant(moment), center, velocity,
-        Vec3::Zero(), friction, restitution, 2 * radius, 0.0);
+        Vec3::Zero(), friction, restitution, 2 * radius);
   return m.entries.size() - 1;
 }
 

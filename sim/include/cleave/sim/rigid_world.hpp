@@ -32,11 +32,6 @@ struct RigidStaticMesh {
   std::vector<Vec3> vertices;                          ///< m, world coordinates
   std::vector<std::array<std::uint32_t, 3>> triangles; ///< indices into vertices
   double friction = 0.5, restitution = 0.2;
-  /// m, >= 0: the radius of the sphere Bullet sweeps for continuous collision, which stops the body
-  /// where that sphere first touches another; 0: a quarter of its largest hull's size (a fragment's).
-  /// A thrown body that meets others at speed wants its inscribed sphere: a smaller one lets it sink
-  /// so deep in one step that the contact pushes it out sideways.
-  double sweep_radius = 0;
 };
 
 struct RigidWorldOptions {
@@ -74,11 +69,6 @@ struct RigidBodySpec {
   /// A contact between two objects uses the geometric mean of their coefficients (so two objects of
   /// one material, or a body and a ground of the same values, get exactly these).
   double friction = 0.5, restitution = 0.2;
-  /// m, >= 0: the radius of the sphere Bullet sweeps for continuous collision, which stops the body
-  /// where that sphere first touches another; 0: a quarter of its largest hull's size (a fragment's).
-  /// A thrown body that meets others at speed wants its inscribed sphere: a smaller one lets it sink
-  /// so deep in one step that the contact pushes it out sideways.
-  double sweep_radius = 0;
 };
 
 /// The corners of the convex hull of `points` (any units), in a fixed order; the points themselves
