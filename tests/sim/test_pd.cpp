@@ -736,3 +736,87 @@ TEST(PdSolver, TheStepShrinksWhenABondBreaksIntoAStifferContact) {
   const Vec3 p = solver.momentum();
   EXPECT_NEAR(p.x(), -2 * 0.5 * h * h * h * 2200, 1e-12);
 }
+
+// Points of their own materials (MaterialPoints::density, critical_stretch; PairFriction::
+// coefficients): given the solver's own values they change nothing, to the bit; the stable step is
+// each point's sqrt(2 ρ_i / k_i) whichever density the solver is given as its own; a body of two
+// densities conserves its momentum Σ ρ_i V_i v_i; and a block whose upper half has a tenth the s00,
+// pulled apart across the middle, breaks its upper bonds first. Mismatched sizes are refused.
+TEST(PdSolver, PointsOfTheirOwnMaterialsStepBreakAndConserveAsTheirValuesSay) {
+  const double h = 5e-4, rho = 2200;
+  const PmbConstants pmb = lammpsPmb();
+  BondOptions bo;
+  bo.horizon = 2.5 * h; // (no lattice offset lies at it: no bond is in or out by rounding)
+  bo.spread = 0;
+  auto make = [&](const MaterialPoints& pts, double density, const SolverOptions& so = {}) {
+    auto s = PdSolver::create(pts, buildBonds(pts, bo).value(), pmb, density, so);
+    EXPECT_TRUE(s.isOk()) << s.status().message();
+    return std::move(s).value();
+  };
+  const MaterialPoints plain = block(6, h);
+  const std::size_t n = plain.size();
+  auto kicked = [&](PdSolver& s) {
+    for (std::size_t i = 0; i < n; ++i) s.velocities()[i] = Vec3(0.3 * std::sin(0.7 * double(i)), 0.1, 0);
+    EXPECT_TRUE(s.step(50).isOk());
+  };
+  // Their own values equal to the solver's: the same run to the bit.
+  SolverOptions sticky;
+  sticky.pair_friction.coefficient = 0.4;
+  PdSolver a = make(plain, rho, sticky);
+  MaterialPoints same = plain;
+  same.density.assign(n, rho);
+  same.critical_stretch.assign(n, pmb.critical_stretch);
+  SolverOptions sticky_each = sticky;
+  sticky_each.pair_friction.coefficients.assign(n, 0.4);
+  PdSolver b = make(same, rho, sticky_each);
+  kicked(a), kicked(b);
+  EXPECT_EQ(a.stateHash(), b.stateHash());
+  // Half the points four times as dense: the light ones set the step, whatever the solver's density.
+  MaterialPoints two = plain;
+  two.density.resize(n);
+  for (std::size_t i = 0; i < n; ++i) two.density[i] = two.position[i].x() < 3 * h ? rho : 4 * rho;
+  const double light = make(plain, rho).stableTimeStep();
+  EXPECT_NEAR(make(two, rho).stableTimeStep(), light, 1e-12 * light);
+  EXPECT_NEAR(make(two, 4 * rho).stableTimeStep(), light, 1e-12 * light);
+  EXPECT_NEAR(make(plain, 4 * rho).stableTimeStep(), 2 * light, 1e-12 * light); // (all heavy: twice as long)
+  PdSolver mixed = make(two, rho);
+  Vec3 p0 = Vec3::Zero();
+  for (std::size_t i = 0; i < n; ++i) {
+    mixed.velocities()[i] = Vec3(0.3 * std::sin(0.7 * double(i)), 0.1, 0);
+    p0 += two.density[i] * plain.volume[i] * mixed.velocities()[i];
+  }
+  EXPECT_LT((mixed.momentum() - p0).norm(), 1e-12 * p0.norm());
+  ASSERT_TRUE(mixed.step(200).isOk());
+  EXPECT_LT((mixed.momentum() - p0).norm(), 1e-9 * p0.norm());
+  // Two halves pulled apart at 5 cm/s: where a tenth of the s00 holds (y above the middle), the bonds
+  // across the cut break first.
+  MaterialPoints weak = plain;
+  weak.critical_stretch.resize(n);
+  for (std::size_t i = 0; i < n; ++i)
+    weak.critical_stretch[i] = weak.position[i].y() < 3 * h ? pmb.critical_stretch : 0.1 * pmb.critical_stretch;
+  PdSolver pulled = make(weak, rho);
+  for (std::size_t i = 0; i < n; ++i) pulled.velocities()[i] = Vec3(weak.position[i].x() < 3 * h ? -0.05 : 0.05, 0, 0);
+  std::size_t steps = 0;
+  for (; pulled.brokenBonds() == 0 && steps < 5000; ++steps) ASSERT_TRUE(pulled.step(1).isOk());
+  ASSERT_GT(pulled.brokenBonds(), 0u);
+  const BondNetwork& net = pulled.bonds();
+  std::size_t weak_broken = 0, strong_broken = 0;
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::uint32_t e = net.offset[i]; e < net.offset[i + 1]; ++e)
+      if (!net.intact(e)) {
+        const bool strong = weak.position[i].y() < 3 * h && weak.position[net.neighbour[e]].y() < 3 * h;
+        (strong ? strong_broken : weak_broken) += 1;
+      }
+  EXPECT_GT(weak_broken, 0u);
+  EXPECT_EQ(strong_broken, 0u);
+  // Sizes that do not match the points, and a density that is not positive, are refused.
+  MaterialPoints short_list = plain;
+  short_list.density.assign(n - 1, rho);
+  EXPECT_FALSE(PdSolver::create(short_list, buildBonds(plain, bo).value(), pmb, rho).isOk());
+  MaterialPoints negative = plain;
+  negative.critical_stretch.assign(n, -1);
+  EXPECT_FALSE(PdSolver::create(negative, buildBonds(plain, bo).value(), pmb, rho).isOk());
+  SolverOptions few = sticky;
+  few.pair_friction.coefficients.assign(2, 0.4);
+  EXPECT_FALSE(PdSolver::create(plain, buildBonds(plain, bo).value(), pmb, rho, few).isOk());
+}
