@@ -758,10 +758,13 @@ Status validate(const Scene& s) {
           own->compression_alpha != s.material.compression_alpha)
         r.fail(at + "/material", "its horizon factor, spread and alpha must be the scene's /material's");
     }
-    const double strike = s.strikeSpeedOf(k), again = s.refractureSpeedOf(k);
-    if (!(positive(strike) && strike <= kMaxSpeed)) r.fail(at + "/pd/strike_speed", "must be positive (m/s)");
-    if (!(again >= 0 && again <= kMaxSpeed)) r.fail(at + "/pd/refracture_speed", "must be zero or more");
-    if (again > 0 && s.mode == sim::PdMode::Volumetric)
+    // (Only its own speeds: those it takes from /pd are checked there, by that path.)
+    const std::optional<double>& strike = k == 0 ? s.object_strike_speed : s.breakables[k - 1].strike_speed;
+    const std::optional<double>& again = k == 0 ? s.object_refracture_speed : s.breakables[k - 1].refracture_speed;
+    if (strike && !(positive(*strike) && *strike <= kMaxSpeed))
+      r.fail(at + "/pd/strike_speed", "must be positive (m/s)");
+    if (again && !(*again >= 0 && *again <= kMaxSpeed)) r.fail(at + "/pd/refracture_speed", "must be zero or more");
+    if (again && *again > 0 && s.mode == sim::PdMode::Volumetric)
       r.fail(at + "/pd/refracture_speed", "needs one point per fragment (mode fragment)");
     if (s.materialOf(k).bulk_modulus > s.materialOf(stiffest).bulk_modulus) stiffest = k;
     if (s.materialOf(k).bulk_modulus < s.materialOf(softest).bulk_modulus) softest = k;

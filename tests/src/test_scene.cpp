@@ -1703,19 +1703,16 @@ TEST(Scene, EachObjectBreaksAsItsOwnMaterialAndStrikeSpeedSay) {
     EXPECT_NEAR(f.mass, density[f.object] * f.volume, 1e-9 * f.mass) << "fragment " << f.id;
   }
   // Dropped: the porcelain box strikes the glass one at about 3.4 m/s.
-  std::string moving = text;
-  moving.replace(moving.find(R"("motion": false)"), 15, R"("motion": true)");
-  auto dropped = parseScene(moving, "materials.json");
-  ASSERT_TRUE(dropped.isOk()) << dropped.status().message();
-  auto d = runScene(dropped.value());
-  ASSERT_TRUE(d.isOk()) << d.status().message();
-  ASSERT_TRUE(d->event.has_value());
-  const std::vector<std::size_t> per_object = fragmentsPerObject(d.value(), 3);
+  nlohmann::json moving = nlohmann::json::parse(text);
+  moving["outputs"]["motion"] = true;
+  const SceneResult d = run(moving);
+  ASSERT_TRUE(d.event.has_value());
+  const std::vector<std::size_t> per_object = fragmentsPerObject(d, 3);
   EXPECT_EQ(per_object[0], 1u) << "the glass box is struck at less than its 50 m/s";
   EXPECT_GT(per_object[1], 1u) << "the porcelain box is cut where it strikes";
   EXPECT_EQ(per_object[2], 1u) << "nothing strikes the third";
-  ASSERT_FALSE(d->event->switches.empty());
-  expectSwitchesBooked(*d->event, 1e-9);
+  ASSERT_FALSE(d.event->switches.empty());
+  expectSwitchesBooked(*d.event, 1e-9);
   // Refusals, by path.
   auto refusal = [&](const std::string& from, const std::string& to) {
     std::string bad = text;
@@ -1752,18 +1749,15 @@ TEST(Scene, AThrownMeshBreaksAnObjectOfAWorld) {
                    "velocity": [12, 0, 0], "restitution": 0.5}],
     "ground": {"height": 0}, "seeding": {"count": 12, "seed": 2}, "duration": 0.5,
     "outputs": {"fragments": false, "gltf": false}})";
-  auto scene = parseScene(text, "thrown.json");
-  ASSERT_TRUE(scene.isOk()) << scene.status().message();
-  auto r = runScene(scene.value());
-  ASSERT_TRUE(r.isOk()) << r.status().message();
-  ASSERT_TRUE(r->event.has_value());
-  const std::vector<std::size_t> per_object = fragmentsPerObject(r.value(), 2);
+  const SceneResult r = run(nlohmann::json::parse(text));
+  ASSERT_TRUE(r.event.has_value());
+  const std::vector<std::size_t> per_object = fragmentsPerObject(r, 2);
   EXPECT_GT(per_object[0], 1u) << "the struck box is cut";
   EXPECT_EQ(per_object[1], 1u) << "the other stays whole";
   std::set<std::uint32_t> pieces;
-  for (const SceneFragment& f : r->fragments)
+  for (const SceneFragment& f : r.fragments)
     if (f.object == 0) pieces.insert(f.piece);
   EXPECT_GT(pieces.size(), 1u) << "and breaks";
-  ASSERT_FALSE(r->event->switches.empty());
-  expectSwitchesBooked(*r->event, 1e-9);
+  ASSERT_FALSE(r.event->switches.empty());
+  expectSwitchesBooked(*r.event, 1e-9);
 }
