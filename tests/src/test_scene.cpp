@@ -114,6 +114,15 @@ SceneResult run(const nlohmann::json& j, const fs::path& out = {}, VideoEncoder 
   return std::move(r).value();
 }
 
+// A loaded scene run in memory, with no fragment files and no event.glb asked for.
+SceneResult runWithoutFiles(Scene scene) {
+  scene.fragment_format.reset();
+  scene.gltf = false;
+  auto r = runScene(scene);
+  EXPECT_TRUE(r.isOk()) << r.status().message();
+  return r.isOk() ? std::move(r).value() : SceneResult();
+}
+
 const StageRecord* stage(const SceneResult& r, const std::string& name) {
   for (const StageRecord& s : r.stages)
     if (s.name == name) return &s;
@@ -1285,14 +1294,12 @@ TEST(Scene, ASteelBoxDroppedOntoAGlassBoxBreaksIt) {
   ASSERT_TRUE(scene.isOk()) << scene.status().message();
   ASSERT_EQ(scene->impactor_shapes.size(), 1u);
   EXPECT_EQ(scene->impactor_shapes[0].primitive, "box");
-  scene->fragment_format.reset();
-  scene->gltf = false;
-  auto r = runScene(scene.value());
-  ASSERT_TRUE(r.isOk()) << r.status().message();
-  const StageRecord* impact = stage(r.value(), "impact");
+  const SceneResult r = runWithoutFiles(scene.value());
+  const StageRecord* impact = stage(r, "impact");
   ASSERT_TRUE(impact);
   EXPECT_NE(impact->summary.find("impactor 0"), std::string::npos) << impact->summary;
-  const sim::EventResult& ev = *r->event;
+  ASSERT_TRUE(r.event);
+  const sim::EventResult& ev = *r.event;
   // 0.3 − 0.2 m of fall less the tilted box's half-depth: about 1 m, at about 4.4 m/s.
   EXPECT_GT(ev.contact_speed, 4.0);
   EXPECT_LT(ev.contact_speed, 4.7);
@@ -1450,19 +1457,16 @@ TEST(Scene, AStackOfThreePlatesDroppedOntoTheGroundBreaksEveryPlate) {
   auto scene = loadScene(fs::path(CLEAVE_SOURCE_DIR) / "data/scenes/stack-of-plates.json");
   ASSERT_TRUE(scene.isOk()) << scene.status().message();
   ASSERT_EQ(scene->breakables.size(), 2u);
-  scene->fragment_format.reset();
-  scene->gltf = false;
-  auto r = runScene(scene.value());
-  ASSERT_TRUE(r.isOk()) << r.status().message();
-  ASSERT_TRUE(r->event);
-  const sim::EventResult& ev = *r->event;
+  const SceneResult r = runWithoutFiles(scene.value());
+  ASSERT_TRUE(r.event);
+  const sim::EventResult& ev = *r.event;
   // The bottom plate's lowest point (its centre at 1.012 m less half a plate's 2.34 cm) meets the
   // ground; the plates above it touch it (0.5 mm apart), so the strike cuts them all.
   EXPECT_NEAR(ev.contact_speed, std::sqrt(2 * 9.81 * (1.012 - 0.0117)), 0.15);
   expectSwitchesBooked(ev, 1e-9);
   EXPECT_TRUE(ev.at_rest);
   std::vector<std::set<std::uint32_t>> pieces(3);
-  for (const SceneFragment& f : r->fragments) {
+  for (const SceneFragment& f : r.fragments) {
     ASSERT_LT(f.object, 3u);
     pieces[f.object].insert(f.piece);
     // (Measured: 0.68 mm, 0.25% of a plate, where thin pieces lie stacked; 0.87 mm before a small
@@ -1483,17 +1487,14 @@ TEST(Scene, AMugOfPorcelainBreaksAPlateOfGlassEachAsItsMaterialSays) {
   ASSERT_EQ(scene->breakables.size(), 1u);
   EXPECT_EQ(scene->materialOf(0).name, "glass");
   EXPECT_EQ(scene->materialOf(1).name, "porcelain");
-  scene->fragment_format.reset();
-  scene->gltf = false;
-  auto r = runScene(scene.value());
-  ASSERT_TRUE(r.isOk()) << r.status().message();
-  ASSERT_TRUE(r->event);
-  const sim::EventResult& ev = *r->event;
+  const SceneResult r = runWithoutFiles(scene.value());
+  ASSERT_TRUE(r.event);
+  const sim::EventResult& ev = *r.event;
   expectSwitchesBooked(ev, 1e-9);
   EXPECT_TRUE(ev.at_rest);
   const double density[2] = {sim::materialPreset("glass")->density, sim::materialPreset("porcelain")->density};
   std::vector<std::set<std::uint32_t>> pieces(2);
-  for (const SceneFragment& f : r->fragments) {
+  for (const SceneFragment& f : r.fragments) {
     ASSERT_LT(f.object, 2u);
     pieces[f.object].insert(f.piece);
     EXPECT_NEAR(f.mass, density[f.object] * f.volume, 1e-9 * f.mass) << "fragment " << f.id;
