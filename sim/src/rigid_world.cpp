@@ -33,6 +33,14 @@ const std::vector<Vec3>& directions() {
 constexpr double kMaxShrinkOfInnerRadius = 0.5;
 // Bullet's collision margin as a fraction of a hull's thinnest extent.
 constexpr double kMarginOfExtent = 0.01;
+// The most a shrunk hull with its margin added back may fall short of the hull along any direction,
+// as a fraction of the hull's thinnest extent. Shrinking by m and rounding back by m pulls a corner of
+// angle θ in by about m (1 / sin(θ/2) − 1): a Voronoi piece resting on a sharp corner sank by three
+// margins (a 5 cm piece of the 20 cm glass box, 0.67 mm into the ground: 0.33% of the box).
+constexpr double kMaxCornerLossOfExtent = 0.002;
+// Bullet's turns of a hull about its contact with the ground plane per step, each a contact point
+// more, up to its manifold's four.
+constexpr int kPlaneContactPerturbations = 3;
 // How far a hull's bounds reach past it, as a fraction of its largest extent. Bullet keeps a pair of
 // hulls of two bodies, with its contact points from step to step, while their bounds overlap: with
 // bounds that end at the hull, pieces resting on each other lost their contacts whenever they parted
@@ -46,6 +54,38 @@ constexpr double kStillTurn = 0.03;
 
 btVector3 bt(const Vec3& v) { return btVector3(v.x(), v.y(), v.z()); }
 Vec3 eig(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
+
+// The hull of `points` (x, y, z each) shrunk into `computer` by Bullet's margin for a hull of thinnest
+// extent `extent`: kMarginOfExtent of it (at most Bullet's usual 4 cm), less where the shrunk hull with
+// the margin added back would fall short of the points' hull by more than kMaxCornerLossOfExtent of
+// it along one of directions() (the shortfall grows with the margin, nearly in proportion). Returns
+// the margin to give Bullet, or a negative number where the hull is flat.
+double shrinkHull(const std::vector<double>& points, double extent, btConvexHullComputer& computer) {
+  const int n = int(points.size() / 3);
+  auto support = [](const double* p, int count, const Vec3& d) {
+    double best = -HUGE_VAL;
+    for (int i = 0; i < count; ++i)
+      best = std::max(best, d.x() * p[3 * i] + d.y() * p[3 * i + 1] + d.z() * p[3 * i + 2]);
+    return best;
+  };
+  const double allowed = kMaxCornerLossOfExtent * extent;
+  double margin = std::min(0.04, kMarginOfExtent * extent);
+  double shrunk = -1;
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    shrunk = computer.compute(points.data(), 3 * sizeof(double), n, margin, kMaxShrinkOfInnerRadius);
+    if (computer.vertices.size() < 4 || !(shrunk > 0)) return shrunk;
+    std::vector<double> kept;
+    kept.reserve(3 * computer.vertices.size());
+    for (int q = 0; q < computer.vertices.size(); ++q)
+      kept.insert(kept.end(), {computer.vertices[q].x(), computer.vertices[q].y(), computer.vertices[q].z()});
+    double loss = 0;
+    for (const Vec3& d : directions())
+      loss = std::max(loss, support(points.data(), n, d) - support(kept.data(), int(kept.size() / 3), d) - shrunk);
+    if (!(loss > allowed)) break;
+    margin = shrunk * 0.9 * allowed / loss;
+  }
+  return shrunk;
+}
 
 btMatrix3x3 bt(const Eigen::Matrix3d& m) {
   return btMatrix3x3(m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2));
@@ -338,6 +378,12 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
   // Bullet keeps the sleep delay in a global; every world here uses the same value.
   gDeactivationTime = options.rest_time;
   m.world.setGravity(bt(options.gravity));
+  // Several contact points per step between a hull and the ground plane (Bullet finds them by turning
+  // the hull slightly about the contact), where it found one, the deepest: a sliding piece's points
+  // were then each dropped the next step, and the one left, under a corner far from the centre, was
+  // pushed out mostly by a turn, which split impulse applies only in part. A 68 g shard of the ball
+  // through the pane slid 30 m with its centre 7 mm below the ground.
+  m.config.setPlaneConvexMultipointIterations(kPlaneContactPerturbations, kPlaneContactPerturbations);
   btContactSolverInfo& si = m.world.getSolverInfo();
   si.m_numIterations = options.solver_iterations;
   si.m_splitImpulse = 1; // push out of penetration without adding energy
@@ -372,9 +418,7 @@ Result<RigidWorld> RigidWorld::create(const RigidWorldOptions& options) {
       std::vector<double> points;
       for (const Vec3& v : sm.vertices) box.extend(v), points.insert(points.end(), {v.x(), v.y(), v.z()});
       btConvexHullComputer computer;
-      const double shrink = std::min(0.04, kMarginOfExtent * (box.max - box.min).minCoeff());
-      margin =
-          computer.compute(points.data(), 3 * sizeof(double), int(sm.vertices.size()), shrink, kMaxShrinkOfInnerRadius);
+      margin = shrinkHull(points, (box.max - box.min).minCoeff(), computer);
       if (computer.vertices.size() >= 4 && margin >= 0) {
         auto hull = std::make_unique<btConvexHullShape>();
         for (int i = 0; i < computer.vertices.size(); ++i) hull->addPoint(computer.vertices[i], false);
@@ -459,10 +503,9 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     }
     const double extent = (box.max - box.min).minCoeff();
     if (hull.size() < 4 || !(extent > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
-    // Bullet's margin: kMarginOfExtent of the hull's thinnest extent (at most Bullet's usual 4 cm).
-    // The hull is shrunk by it and Bullet rounds it back out, so corners are rounded by the margin: a
-    // piece standing on a sharp corner sinks by about that much.
-    const double margin = std::min(0.04, kMarginOfExtent * extent);
+    // Bullet's margin (shrinkHull): the hull is shrunk by it and Bullet rounds it back out, so corners
+    // are rounded by the margin, which is kept small enough that a piece standing on a sharp corner
+    // sinks by at most kMaxCornerLossOfExtent of its thinnest extent.
     // A fragment of a fine mesh has thousands of vertices; its hull, hundreds, and every contact query
     // walks them all. Keep the points that are extreme along 162 directions and take the hull of those
     // (at most 162 vertices; a subset, so the collision shape can only shrink: pieces may sink into
@@ -489,8 +532,7 @@ Result<std::size_t> RigidWorld::addBody(const RigidBodySpec& b) {
     // neighbours of the unbroken object overlap by two margins, and the contact solver, pushing them
     // apart, keeps them jittering.
     btConvexHullComputer computer;
-    const double shrunk =
-        computer.compute(extreme.data(), 3 * sizeof(double), int(extreme.size() / 3), margin, kMaxShrinkOfInnerRadius);
+    const double shrunk = shrinkHull(extreme, extent, computer);
     if (computer.vertices.size() < 4 || !(shrunk > 0)) return {ErrorCode::InvalidArgument, "a hull is flat"};
     auto shape = std::make_unique<ClimbingHull>(computer, shrunk, kContactPadOfExtent * (box.max - box.min).maxCoeff());
     compound->addChildShape(btTransform::getIdentity(), shape.get());

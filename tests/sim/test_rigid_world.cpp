@@ -94,6 +94,68 @@ TEST(RigidWorld, APiecePressedIntoAPocketGoesBackToWhereItFitted) {
   EXPECT_GT(w.pose(0).position.z(), u.centroid.z() - tolerance);
 }
 
+// Bullet rounds a hull by its collision margin, so the hull is shrunk by it first; at a sharp corner
+// the rounding pulls the corner in by several margins. A needle-like tetrahedron (its apex 5.7 degrees
+// from its axis), apex down and 1 mm into the ground, is pushed out until its apex itself is at the
+// ground, within the allowed shortfall (0.2% of its thinnest extent, 34 um) and the tolerance. With
+// the margin at 1% of that extent whatever the corner, the rounded apex lay 1.5 mm above the real one,
+// and separate() saw no overlap at all.
+TEST(RigidWorld, ANeedlesApexIsPushedOutOfTheGroundAsFarAsTheApexItself) {
+  RigidWorld w = world();
+  const double depth = 0.001, height = 0.1, half = 0.01;
+  const std::vector<Vec3> hull = {Vec3(0, 0, -depth), Vec3(-half, -half, height - depth),
+                                  Vec3(half, -half, height - depth), Vec3(0, half, height - depth)};
+  RigidBodySpec b;
+  b.mass = 0.01;
+  b.centroid = Vec3::Zero();
+  for (const Vec3& p : hull) b.centroid += p / 4;
+  b.inertia = Eigen::Matrix3d::Identity() * 1e-5;
+  b.hulls = {hull};
+  ASSERT_TRUE(w.addBody(b).isOk());
+  const double tolerance = 1e-6;
+  const RigidWorld::Separation s = w.separate(tolerance);
+  EXPECT_LE(s.deepest_left, tolerance);
+  const Pose p = w.pose(0);
+  const double apex = (p.rotation * (hull[0] - b.centroid) + p.position).z();
+  const double thinnest = 1.5 * half; // the base triangle's height along y
+  EXPECT_GT(apex, -(0.002 * thinnest + 2 * tolerance)) << "the apex was left in the ground";
+  EXPECT_LT(apex, 1e-4) << "pushed out by far more than it was in";
+}
+
+// A thin shard thrown along the ground slides on it, not in it. Bullet found one contact point per
+// step between a hull and the ground plane; sliding, each was dropped the next step, and the one left,
+// under a corner far from the centre, was pushed out mostly by a turn that split impulse applies only
+// in part: the ball-through-pane demo's 68 g shard slid 30 m with its centre 7 mm below the ground.
+TEST(RigidWorld, AShardThrownAlongTheGroundSlidesOnItNotInIt) {
+  RigidWorldOptions o;
+  o.ground = RigidGround{};
+  o.ground->friction = 0.6;
+  o.ground->restitution = 0.15;
+  RigidWorld w = RigidWorld::create(o).value();
+  // 8 x 5 cm of 6 mm glass (60 g), tilted 15 degrees about its long side, its low edge 2 cm up,
+  // thrown at 20 m/s along the ground and falling at 1 m/s.
+  const Vec3 lo(-0.04, -0.025, -0.003), hi(0.04, 0.025, 0.003);
+  RigidBodySpec b = box(0.06, lo, hi, Vec3(20, 0, -1));
+  const Eigen::Quaterniond tilt(Eigen::AngleAxisd(15 * M_PI / 180, Vec3::UnitX()));
+  const Vec3 at(0, 0, 0.02 + 0.025 * std::sin(15 * M_PI / 180) + 0.003);
+  for (Vec3& c : b.hulls[0]) c = tilt * c + at;
+  b.centroid = at;
+  b.inertia = tilt.toRotationMatrix() * b.inertia * tilt.toRotationMatrix().transpose();
+  ASSERT_TRUE(w.addBody(b).isOk());
+  // Its deepest corner once it has landed (a step's fall, 5 mm, can be in the ground as it lands).
+  double deepest = 0, travelled = 0;
+  for (int i = 0; i < 240 * 3; ++i) {
+    w.step();
+    const Pose p = w.pose(0);
+    if (i >= 24)
+      for (const Vec3& c : b.hulls[0]) deepest = std::min(deepest, (p.rotation * (c - b.centroid) + p.position).z());
+    travelled = p.position.x();
+  }
+  EXPECT_GT(travelled, 20.0) << "it slid";
+  // With one contact point per step it slid 8 mm deep.
+  EXPECT_GT(deepest, -0.0005) << "a corner went half a millimetre into the ground";
+}
+
 // A ball that rolls on along a row of still boxes keeps Bullet's whole island awake: the boxes touch
 // each other and the ball touches the box under it. Sleeping by the body fixes the boxes far from the
 // ball while it rolls, frees each box before the ball reaches it, and the run ends as Bullet's own
