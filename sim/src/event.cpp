@@ -85,6 +85,12 @@ constexpr int kMaxAdvanceSteps = 200000;
 // In the PD phase (one point per fragment), the field's voxel is at least the largest fragment's
 // reach over this.
 constexpr double kFieldVoxelsPerReach = 8;
+// A ball handed over by the rigid phase inside the piece it struck is set back along its path in at
+// most this many passes, to this fraction of its radius clear of every point.
+constexpr int kBallSetBackPasses = 8;
+constexpr double kBallSetBackSlack = 1e-6;
+// A thrown mesh's set-back is bisected this many times (to 2^-30 of the first bracket).
+constexpr int kMeshSetBackHalvings = 30;
 
 // The distance field of the triangles of `mesh` whose boxes come within `reach` (m) of `region`, at
 // `voxel` (m), coarsened until the band holds at most kColliderFieldVoxels voxels; nullopt when no
@@ -975,6 +981,8 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       std::any_of(o.impactors.begin(), o.impactors.end(), [](const EventImpactor& b) { return b.mesh != nullptr; });
   // Per impactor: its DynamicSphere (a ball) or its Obstacle (a mesh), -1 for the other.
   std::vector<int> sphere_of(o.impactors.size(), -1), obstacle_of(o.impactors.size(), -1);
+  // A thrown mesh handed over inside a piece is set back along its path by this much (m; see below).
+  std::vector<Vec3> mesh_set_back(o.impactors.size(), Vec3::Zero());
   std::vector<double> obstacle_mass;
   if (!o.colliders.empty() || meshes) {
     mesh::Aabb region = mesh::vertexBounds(object);
@@ -1159,6 +1167,9 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
           }
           if (pass == 1)
             for (const Obstacle& ob : so.obstacles) {
+              // (A thrown mesh is set back instead, below: lifted off one, the box it struck from the
+              // side was pushed 15 mm down into the ground, 14.7 J of the brick's 108 J.)
+              if (ob.mass > 0) continue;
               Vec3 normal;
               const double d = ob.distance(shifted[f], normal);
               if (!(normal.squaredNorm() > 0)) continue;
@@ -1170,15 +1181,72 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
           for (std::uint32_t f : fs) shifted[f] += deepest * along, points.position[f] = shifted[f];
       }
     }
+    // A ball that struck in the rigid phase is found there after the step that brought it into the
+    // piece, up to a step's travel deep (the 8 m/s ball of the shelf of glasses, 3.3 cm at 1/240 s,
+    // with fragments of a glass's wall inside it: 0.2 J of penalty energy that no body had, 2.4% of
+    // the switch). It is set back along its path relative to the pieces it holds until no point is
+    // inside it (kBallSetBackPasses at most, each from the deepest): it then meets them in this
+    // phase. Its velocity, and so the books, are as they were.
+    if (o.mode == PdMode::PerFragment)
+      for (DynamicSphere& sp : so.spheres)
+        for (int pass = 0; pass < kBallSetBackPasses; ++pass) {
+          std::uint32_t deepest = n;
+          double most = 0;
+          for (std::uint32_t f = 0; f < n; ++f)
+            if (const double in = sp.radius - (sp.center - shifted[f]).norm(); in > most) most = in, deepest = f;
+          if (deepest == n) break;
+          const Vec3 rel = sp.velocity - flown.velocities[deepest];
+          if (!(rel.squaredNorm() > 0)) break;
+          const Vec3 dir = rel.normalized(), d = sp.center - shifted[deepest];
+          // The least s > 0 with |d - s dir| = radius (1 + kBallSetBackSlack).
+          const double reach = sp.radius * (1 + kBallSetBackSlack), along = d.dot(dir);
+          sp.center -= (along + std::sqrt(std::max(0.0, along * along - d.squaredNorm() + reach * reach))) * dir;
+        }
+    // So is a thrown mesh (a closed one, met by the points' probes and hulls), in the frame of its
+    // field: the least set-back along its path relative to the piece it presses deepest with which
+    // nothing presses it (bisected, kMeshSetBackHalvings times). The 1.5 kg brick of
+    // Scene.AThrownMeshBreaksAnObjectOfAWorld started 14.7 J of its 108 J inside a box.
+    if (o.mode == PdMode::PerFragment && !so.probe_offset.empty())
+      for (std::size_t k = 0; k < o.impactors.size(); ++k) {
+        if (obstacle_of[k] < 0) continue;
+        Obstacle& ob = so.obstacles[std::size_t(obstacle_of[k])];
+        if (!ob.is_signed) continue;
+        auto deepestAt = [&](const Vec3& back) {
+          std::pair<double, std::uint32_t> most{0.0, std::uint32_t(n)};
+          Vec3 normal;
+          for (std::uint32_t f = 0; f < n; ++f)
+            if (const double d = signedObstacleDepth(ob, so, f, shifted[f] + back, normal); d > most.first)
+              most = {d, f};
+          return most;
+        };
+        const auto [depth, pressed] = deepestAt(Vec3::Zero());
+        if (pressed == n) continue;
+        const Vec3 rel = ob.velocity - flown.velocities[pressed];
+        if (!(rel.squaredNorm() > 0)) continue;
+        const Vec3 dir = rel.normalized();
+        const double size = mesh::vertexBounds(*o.impactors[k].mesh).diagonal();
+        double lo = 0, hi = depth;
+        while (hi < size && deepestAt(hi * dir).second != n) lo = hi, hi *= 2;
+        if (deepestAt(hi * dir).second != n) continue; // (pressed whatever the set-back: left as it is)
+        for (int i = 0; i < kMeshSetBackHalvings; ++i) {
+          const double mid = 0.5 * (lo + hi);
+          (deepestAt(mid * dir).second == n ? hi : lo) = mid;
+        }
+        const Vec3 back = hi * dir;
+        mesh_set_back[k] = back;
+        ob.distance = [d = ob.distance, back](const Vec3& p, Vec3& g) { return d(p + back, g); };
+        for (Vec3& c : ob.corners) c -= back;
+      }
     // A lifted piece may have come nearer a ball: each point's reach stays clear of every ball as it
     // is now (else the phase would start with the ball's penalty energy, which no body had).
     if (o.mode == PdMode::PerFragment)
       for (std::size_t f = 0; f < n; ++f)
         for (std::size_t k = 0; k < o.impactors.size(); ++k)
-          if (!o.impactors[k].mesh)
+          if (sphere_of[k] >= 0)
             points.contact_radius[f] =
                 std::min(points.contact_radius[f],
-                         std::max(0.0, (flown.balls[k].center - shifted[f]).norm() - o.impactors[k].radius - 1e-9));
+                         std::max(0.0, (so.spheres[std::size_t(sphere_of[k])].center - shifted[f]).norm() -
+                                           o.impactors[k].radius - 1e-9));
   }
   std::vector<std::vector<std::uint32_t>> members(n);
   for (std::uint32_t i = 0; i < points.size(); ++i) members[points.fragment[i]].push_back(i);
@@ -1236,7 +1304,7 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
       if (sphere_of[k] >= 0)
         at.push_back(solver.spheres()[std::size_t(sphere_of[k])].center);
       else if (obstacle_of[k] >= 0)
-        at.push_back(start + solver.obstacleShifts()[std::size_t(obstacle_of[k])]);
+        at.push_back(start - mesh_set_back[k] + solver.obstacleShifts()[std::size_t(obstacle_of[k])]);
       else
         at.push_back(start + v0 * solver.time() + 0.5 * g * solver.time() * solver.time());
     }

@@ -1403,34 +1403,41 @@ double PdSolver::Impl::groundPressure(std::size_t i, double depth) {
                          points_.volume[i]);
 }
 
+double signedObstacleDepth(const Obstacle& ob, const SolverOptions& options, std::size_t i, const Vec3& at,
+                           Vec3& normal) {
+  // The deepest probe.
+  Vec3 g;
+  double deepest = -HUGE_VAL;
+  for (std::uint32_t q = options.probe_offset[i]; q < options.probe_offset[i + 1]; ++q) {
+    const double dq = ob.distance(at + options.probes[q], g);
+    if (g.squaredNorm() > 0 && -dq > deepest) deepest = -dq, normal = g;
+  }
+  // The obstacle's corners inside the point's hull: each at the depth to the hull's nearest face,
+  // pushing the point against that face's normal.
+  if (!options.plane_offset.empty())
+    for (const Vec3& c : ob.corners) {
+      const Vec3 y = c - at; // the corner relative to the point, in the obstacle's start frame
+      double least = HUGE_VAL;
+      Vec3 face = Vec3::Zero();
+      for (std::uint32_t p = options.plane_offset[i]; p < options.plane_offset[i + 1]; ++p) {
+        const Eigen::Vector4d& pl = options.probe_planes[p];
+        const double room = pl[3] - pl.head<3>().dot(y);
+        if (room < least) least = room, face = pl.head<3>();
+      }
+      if (least > 0 && least < HUGE_VAL && least > deepest) deepest = least, normal = -face;
+    }
+  return deepest;
+}
+
 double PdSolver::Impl::obstacleDepth(std::size_t k, std::size_t i, Vec3& normal) const {
   const Obstacle& ob = options_.obstacles[k];
   const Vec3 at = x_[i] - obstacle_shift_[k];
   if (ob.is_signed && !options_.probe_offset.empty()) {
-    // The deepest probe, once the centre is near enough for any probe to touch.
+    // Once the centre is near enough for any probe to touch.
     Vec3 g;
     const double d = ob.distance(at, g);
     if (!std::isfinite(d) || d > probe_reach_[i]) return -HUGE_VAL;
-    double deepest = -HUGE_VAL;
-    for (std::uint32_t q = options_.probe_offset[i]; q < options_.probe_offset[i + 1]; ++q) {
-      const double dq = ob.distance(at + options_.probes[q], g);
-      if (g.squaredNorm() > 0 && -dq > deepest) deepest = -dq, normal = g;
-    }
-    // The obstacle's corners inside the point's hull: each at the depth to the hull's nearest face,
-    // pushing the point against that face's normal.
-    if (!options_.plane_offset.empty())
-      for (const Vec3& c : ob.corners) {
-        const Vec3 y = c - at; // the corner relative to the point, in the obstacle's start frame
-        double least = HUGE_VAL;
-        Vec3 face = Vec3::Zero();
-        for (std::uint32_t p = options_.plane_offset[i]; p < options_.plane_offset[i + 1]; ++p) {
-          const Eigen::Vector4d& pl = options_.probe_planes[p];
-          const double room = pl[3] - pl.head<3>().dot(y);
-          if (room < least) least = room, face = pl.head<3>();
-        }
-        if (least > 0 && least < HUGE_VAL && least > deepest) deepest = least, normal = -face;
-      }
-    return deepest;
+    return signedObstacleDepth(ob, options_, i, at, normal);
   }
   const double d = ob.distance(at, normal);
   if (!(normal.squaredNorm() > 0) || !std::isfinite(d)) return -HUGE_VAL;

@@ -202,6 +202,15 @@ struct SolverOptions {
   std::vector<Eigen::Vector4d> probe_planes;
 };
 
+/// How deep (m) a closed obstacle (Obstacle::is_signed) presses a point that stands at `at` in the
+/// obstacle's start frame (the point's position less the obstacle's displacement): the deepest of
+/// the point's probes inside it, −d(at + o), and of the obstacle's corners inside the point's hull
+/// (options.probe_planes), each at its depth to the hull's nearest face; `normal` is set to the push's
+/// direction. Negative or −HUGE_VAL where nothing presses. Preconditions: options.probe_offset is not
+/// empty, and `point` is below its size less one.
+double signedObstacleDepth(const Obstacle& obstacle, const SolverOptions& options, std::size_t point, const Vec3& at,
+                           Vec3& normal);
+
 /// Energies in joules. balance_error = |E_k + E_el + E_released + E_damped − W_ext − E_0| /
 /// max(E_0, W_ext, E_k + E_el, 1e-9 · E_crit), where E_crit is the energy that would stretch every bond
 /// to the critical stretch s00 (so that a body at rest, whose energies are rounding, reads about 0, not
