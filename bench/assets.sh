@@ -13,7 +13,8 @@
 #              fragments, with the asset's look carried, into a scratch folder, as a user's run does)
 # For each model: triangles and parts (from the report), seconds by stage, fragments, exact (clip)
 # fragments, cells split into several solids, the fragments' triangles, the volume sum against the
-# winding-number volume of the input (bench/winding_volume: Monte Carlo, 6000 samples, the exact O(n)
+# winding-number volume of the input (bench/winding_volume: Monte Carlo, WN_SAMPLES samples (default
+# 24000) stratified by a grid of near and far cells, exact where the soup is closed, the exact O(n)
 # winding number of the repaired soup, independent of the pipeline's solid, fill and level set) and
 # its sampling error, and the refusal with its reason.
 set -uo pipefail
@@ -51,7 +52,7 @@ while read -r obj; do
   end=$(date +%s.%N)
   rm -rf "$work/fragments"
   echo "$rc $(echo "$end - $start" | bc)" >"$out/runs/$name.rc"
-  timeout 600 "$build/bin/winding_volume" "$obj" 6000 1 >"$out/runs/$name.wn" 2>/dev/null
+  timeout 600 "$build/bin/winding_volume" "$obj" "${WN_SAMPLES:-24000}" 1 >"$out/runs/$name.wn" 2>/dev/null
   if [ "$rc" != 0 ] && grep -q "no interior" "$out/runs/$name.err" && [ "$shell_rel" != 0 ]; then
     diag=$(/usr/bin/python3 -c "import json,sys; print(json.load(open(sys.argv[1])).get('diagonal', 0))" "$out/runs/$name.wn" 2>/dev/null)
     if [ -n "$diag" ] && [ "$diag" != 0 ]; then

@@ -83,6 +83,14 @@ target_link_libraries(test_gltf PRIVATE assimp::assimp)
 target_compile_definitions(test_gltf PRIVATE CLEAVE_BINARY_DIR="${CMAKE_BINARY_DIR}")
 add_dependencies(test_cli cleave_cli)
 
+# The corpus benchmark's volume reference (bench/winding_volume) against analytic volumes.
+if(CLEAVE_BUILD_BENCH)
+  add_test(NAME winding_volume_reference
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/bench/winding_volume_check.py
+                   $<TARGET_FILE:winding_volume> ${CLEAVE_TEST_TMP}/winding_volume)
+  set_tests_properties(winding_volume_reference PROPERTIES TIMEOUT 120)
+endif()
+
 # find_package(cleave) from another project, against an installed copy.
 add_test(NAME install_consumer
          COMMAND ${CMAKE_COMMAND} -DSOURCE=${CMAKE_SOURCE_DIR} -DBUILD=${CMAKE_BINARY_DIR}
