@@ -208,7 +208,8 @@ int main(int argc, char** argv) {
   std::printf("{\"volume\": %.9g, \"stderr\": %.9g, \"samples\": %zu, \"grid\": [%zu, %zu, %zu], "
               "\"near_share\": %.6g, \"closed\": %s, \"far_regions\": %zu, \"triangles\": %zu, \"diagonal\": %.9g, "
               "\"seconds\": %.3f}\n",
-              volume, error, sampled, n[0], n[1], n[2], near_volume / (cell_volume * double(cells)),
-              closed ? "true" : "false", seed_cell.size(), m.triangleCount(), box.diagonal(), seconds);
+              volume, error, sampled, n[0], n[1], n[2],
+              cell_volume > 0 ? near_volume / (cell_volume * double(cells)) : 0.0, closed ? "true" : "false",
+              seed_cell.size(), m.triangleCount(), box.diagonal(), seconds);
   return 0;
 }
