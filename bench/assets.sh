@@ -14,7 +14,8 @@
 # For each model: triangles and parts (from the report), seconds by stage, fragments, exact (clip)
 # fragments, cells split into several solids, the fragments' triangles, the volume sum against the
 # winding-number volume of the input (bench/winding_volume: Monte Carlo, WN_SAMPLES samples (default
-# 24000) stratified by a grid of near and far cells, exact where the soup is closed, the exact O(n)
+# 24000; WN_REFINE, default 4 x that, again where the volume is over 1% off and 3 sigma is over 1%
+# too) stratified by a grid of near and far cells, exact where the soup is closed, the exact O(n)
 # winding number of the repaired soup, independent of the pipeline's solid, fill and level set) and
 # its sampling error, and the refusal with its reason.
 set -uo pipefail
@@ -53,6 +54,16 @@ while read -r obj; do
   rm -rf "$work/fragments"
   echo "$rc $(echo "$end - $start" | bc)" >"$out/runs/$name.rc"
   timeout 600 "$build/bin/winding_volume" "$obj" "${WN_SAMPLES:-24000}" 1 >"$out/runs/$name.wn" 2>/dev/null
+  # A volume more than 1% off a reference whose 3 sigma is over 1% too: the reference cannot tell, so
+  # it is taken again with WN_REFINE samples (default 4 x WN_SAMPLES: half the sigma).
+  if [ "$rc" = 0 ] && /usr/bin/python3 -c "
+import json, sys
+r, w = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+e = abs(r['volume_sum'] / w['volume'] - 1) if w['volume'] > 0 else 1
+sys.exit(0 if e > 0.01 and 3 * w['stderr'] > 0.01 * w['volume'] else 1)" "$json" "$out/runs/$name.wn" 2>/dev/null; then
+    timeout 1200 "$build/bin/winding_volume" "$obj" "${WN_REFINE:-$((4 * ${WN_SAMPLES:-24000}))}" 1 \
+      >"$out/runs/$name.wn.refined" 2>/dev/null && mv "$out/runs/$name.wn.refined" "$out/runs/$name.wn"
+  fi
   if [ "$rc" != 0 ] && grep -q "no interior" "$out/runs/$name.err" && [ "$shell_rel" != 0 ]; then
     diag=$(/usr/bin/python3 -c "import json,sys; print(json.load(open(sys.argv[1])).get('diagonal', 0))" "$out/runs/$name.wn" 2>/dev/null)
     if [ -n "$diag" ] && [ "$diag" != 0 ]; then
