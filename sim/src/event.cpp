@@ -1167,9 +1167,9 @@ Result<PdPhaseEnd> simulatePdPhase(std::span<const EventFragment> fragments, con
           }
           if (pass == 1)
             for (const Obstacle& ob : so.obstacles) {
-              // (A thrown mesh is set back instead, below: lifted off one, the box it struck from the
-              // side was pushed 15 mm down into the ground, 14.7 J of the brick's 108 J.)
-              if (ob.mass > 0) continue;
+              // (A closed thrown mesh is set back instead, below: lifted off one, the box it struck
+              // from the side was pushed 15 mm down into the ground, 14.7 J of the brick's 108 J.)
+              if (ob.mass > 0 && ob.is_signed) continue;
               Vec3 normal;
               const double d = ob.distance(shifted[f], normal);
               if (!(normal.squaredNorm() > 0)) continue;
